@@ -1,0 +1,42 @@
+/* cli.h — the `cumulus` command registry and shared flag parsing (SPEC §6).
+ *
+ * Each subcommand lives in its own file (app/cmd_<name>.c, listed by its module's module.cmake
+ * in CU_APP_SOURCES) and registers itself with CU_COMMAND. A command returns an exit code of
+ * SPEC §6: 0 ok, 1 check failed, 2 bad input (message names the flag or file:line:col),
+ * 3 internal or I/O failure.
+ *
+ * Flag parsing: cu_flag_* consume "--name VALUE" at argv[*i] and report errors as
+ * "cumulus CMD: --name: ..." on stderr, returning false; the command then returns 2.
+ */
+#ifndef CU_CLI_H
+#define CU_CLI_H
+
+#include <stdbool.h>
+
+typedef int (*cu_command_fn)(int argc, char **argv); /* argv[0] is the command name */
+
+void cu_command_register(const char *name, const char *usage, const char *summary, cu_command_fn fn);
+
+#define CU_COMMAND(ident, name, usage, summary)                                        \
+    static int ident(int argc, char **argv);                                           \
+    __attribute__((constructor)) static void ident##_register(void) {                 \
+        cu_command_register(name, usage, summary, ident);                              \
+    }                                                                                  \
+    static int ident(int argc, char **argv)
+
+/* Print "cumulus <cmd>: <message>" to stderr. */
+void cu_cli_error(const char *cmd, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+
+/* If argv[*i] equals `name`, parse its value into *out (advancing *i) and return 1; on a bad or
+ * missing value print an error naming the flag and return -1; return 0 if argv[*i] is another flag. */
+int cu_flag_int(int argc, char **argv, int *i, const char *name, int lo, int hi, int *out);
+int cu_flag_double(int argc, char **argv, int *i, const char *name, double lo, double hi, double *out);
+int cu_flag_str(int argc, char **argv, int *i, const char *name, const char **out);
+/* "X,Y,Z" */
+int cu_flag_vec3(int argc, char **argv, int *i, const char *name, double out[3]);
+/* "WxH" */
+int cu_flag_size(int argc, char **argv, int *i, const char *name, int *w, int *h);
+/* A bare switch such as --json. */
+int cu_flag_bool(char **argv, int *i, const char *name, bool *out);
+
+#endif

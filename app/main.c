@@ -1,0 +1,164 @@
+/* main.c — `cumulus`: dispatches to the registered subcommands (SPEC §6).
+ * With no arguments it runs the main job (the `demo` command) on the embedded default scene. */
+#include <errno.h>
+#include <limits.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "app/cli.h"
+#include "core/log.h"
+
+typedef struct command {
+    const char *name, *usage, *summary;
+    cu_command_fn fn;
+} command;
+
+static command g_cmds[64];
+static int g_ncmds;
+
+void cu_command_register(const char *name, const char *usage, const char *summary, cu_command_fn fn) {
+    if (g_ncmds < 64) g_cmds[g_ncmds++] = (command){name, usage, summary, fn};
+}
+
+void cu_cli_error(const char *cmd, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    fprintf(stderr, "cumulus %s: ", cmd);
+    vfprintf(stderr, fmt, ap);
+    fputc('\n', stderr);
+    va_end(ap);
+}
+
+static int cmp_cmd(const void *a, const void *b) {
+    return strcmp(((const command *)a)->name, ((const command *)b)->name);
+}
+
+static void usage(FILE *f) {
+    fprintf(f, "usage: cumulus [COMMAND [ARGS...]]\n\n"
+               "With no command, runs the main job (bake the embedded default scene, fly over it,\n"
+               "write cumulus-out/index.html).\n\ncommands:\n");
+    for (int i = 0; i < g_ncmds; i++) fprintf(f, "  %-10s %s\n", g_cmds[i].name, g_cmds[i].summary);
+    fprintf(f, "\n'cumulus COMMAND --help' shows a command's flags.\n"
+               "exit codes: 0 ok, 1 a check failed, 2 bad input, 3 internal or I/O failure\n");
+}
+
+static const char *flag_value(int argc, char **argv, int *i, const char *name) {
+    if (strcmp(argv[*i], name) != 0) return NULL;
+    if (*i + 1 >= argc) {
+        fprintf(stderr, "cumulus %s: %s: missing value\n", argv[0], name);
+        return (const char *)-1;
+    }
+    *i += 1;
+    return argv[*i];
+}
+
+#define FLAG_PRELUDE()                                                 \
+    const char *v = flag_value(argc, argv, i, name);                   \
+    if (!v) return 0;                                                  \
+    if (v == (const char *)-1) return -1
+
+int cu_flag_int(int argc, char **argv, int *i, const char *name, int lo, int hi, int *out) {
+    FLAG_PRELUDE();
+    char *end;
+    errno = 0;
+    long x = strtol(v, &end, 10);
+    if (errno || *end || end == v || x < lo || x > hi) {
+        fprintf(stderr, "cumulus %s: %s: '%s' is not an integer in [%d, %d]\n", argv[0], name, v, lo, hi);
+        return -1;
+    }
+    *out = (int)x;
+    return 1;
+}
+
+int cu_flag_double(int argc, char **argv, int *i, const char *name, double lo, double hi, double *out) {
+    FLAG_PRELUDE();
+    char *end;
+    errno = 0;
+    double x = strtod(v, &end);
+    if (errno || *end || end == v || !(x >= lo && x <= hi)) {
+        fprintf(stderr, "cumulus %s: %s: '%s' is not a number in [%g, %g]\n", argv[0], name, v, lo, hi);
+        return -1;
+    }
+    *out = x;
+    return 1;
+}
+
+int cu_flag_str(int argc, char **argv, int *i, const char *name, const char **out) {
+    FLAG_PRELUDE();
+    *out = v;
+    return 1;
+}
+
+int cu_flag_vec3(int argc, char **argv, int *i, const char *name, double out[3]) {
+    FLAG_PRELUDE();
+    const char *p = v;
+    for (int k = 0; k < 3; k++) {
+        char *end;
+        errno = 0;
+        double x = strtod(p, &end);
+        if (errno || end == p || !(x > -1e12 && x < 1e12) || (k < 2 && *end != ',') || (k == 2 && *end)) {
+            fprintf(stderr, "cumulus %s: %s: '%s' is not X,Y,Z (finite numbers)\n", argv[0], name, v);
+            return -1;
+        }
+        out[k] = x;
+        p = end + 1;
+    }
+    return 1;
+}
+
+int cu_flag_size(int argc, char **argv, int *i, const char *name, int *w, int *h) {
+    FLAG_PRELUDE();
+    char *end;
+    long a = strtol(v, &end, 10);
+    if (end == v || (*end != 'x' && *end != 'X')) goto bad;
+    const char *p = end + 1;
+    long b = strtol(p, &end, 10);
+    if (end == p || *end || a < 1 || b < 1 || a > 16384 || b > 16384) goto bad;
+    *w = (int)a;
+    *h = (int)b;
+    return 1;
+bad:
+    fprintf(stderr, "cumulus %s: %s: '%s' is not WxH with sides in [1, 16384]\n", argv[0], name, v);
+    return -1;
+}
+
+int cu_flag_bool(char **argv, int *i, const char *name, bool *out) {
+    if (strcmp(argv[*i], name) != 0) return 0;
+    *out = true;
+    return 1;
+}
+
+int main(int argc, char **argv) {
+    qsort(g_cmds, (size_t)g_ncmds, sizeof g_cmds[0], cmp_cmd);
+    if (argc < 2) {
+        for (int i = 0; i < g_ncmds; i++)
+            if (strcmp(g_cmds[i].name, "demo") == 0) {
+                char *args[] = {"demo", NULL};
+                return g_cmds[i].fn(1, args);
+            }
+        usage(stderr);
+        return CU_EXIT_INPUT;
+    }
+    if (!strcmp(argv[1], "--help") || !strcmp(argv[1], "-h") || !strcmp(argv[1], "help")) {
+        usage(stdout);
+        return 0;
+    }
+    if (!strcmp(argv[1], "--version")) {
+        printf("cumulus 0.1.0\n");
+        return 0;
+    }
+    for (int i = 0; i < g_ncmds; i++) {
+        if (strcmp(g_cmds[i].name, argv[1]) == 0) {
+            if (argc > 2 && (!strcmp(argv[2], "--help") || !strcmp(argv[2], "-h"))) {
+                printf("usage: cumulus %s %s\n%s\n", g_cmds[i].name, g_cmds[i].usage, g_cmds[i].summary);
+                return 0;
+            }
+            return g_cmds[i].fn(argc - 1, argv + 1);
+        }
+    }
+    fprintf(stderr, "cumulus: unknown command '%s'\n\n", argv[1]);
+    usage(stderr);
+    return CU_EXIT_INPUT;
+}

@@ -1,0 +1,94 @@
+/* reflect.h — field reflection: each field of a component or scene struct is declared once.
+ *
+ * A cu_type lists its fields (name, type, offset, count, default, min, max, units). Scene JSON
+ * load/save (engine/scene) and the editor's property panels walk these tables, so adding a field
+ * to a struct and its table is all that is needed for it to be loaded, saved, validated and shown.
+ *
+ * Conventions:
+ * - CU_F_F64/F32/I32/U32/U64/BOOL: `count` scalars at `offset` (count 1 = scalar, 3 = vec3...).
+ * - CU_F_STR: a char[count] buffer at `offset` (NUL-terminated, count includes the NUL).
+ * - CU_F_ENUM: an int at `offset`, named by `enums` (terminated by a {NULL, 0} item).
+ * - CU_F_STRUCT: a nested struct of type `sub` at `offset`.
+ * - CU_F_ARRAY: a dynamic array: a `void *` at `offset` pointing to elements of type `sub`, and
+ *   an int count at `count_offset`. Elements are malloc'd by the loader; cu_reflect_free frees.
+ * - `present_offset`: when nonzero + flag CU_FIELD_PRESENCE, a bool at that offset is set when
+ *   the key appeared in the file (optional sections such as "terrain", per-cloud "bake").
+ * - def/min/max apply to every scalar of a numeric field; min > max means "no range check".
+ */
+#ifndef CU_REFLECT_H
+#define CU_REFLECT_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+typedef enum cu_ftype {
+    CU_F_BOOL,
+    CU_F_I32,
+    CU_F_U32,
+    CU_F_U64,
+    CU_F_F32,
+    CU_F_F64,
+    CU_F_STR,
+    CU_F_ENUM,
+    CU_F_STRUCT,
+    CU_F_ARRAY,
+} cu_ftype;
+
+enum {
+    CU_FIELD_REQUIRED = 1u << 0, /* missing key is an error */
+    CU_FIELD_PRESENCE = 1u << 1, /* present_offset holds a bool "appeared in the file" */
+    CU_FIELD_NOSAVE = 1u << 2,   /* run-time state, never saved */
+    CU_FIELD_UNIT = 1u << 3,     /* a vec3 normalised on load (directions) */
+    CU_FIELD_HIDDEN = 1u << 4,   /* not shown in editor panels */
+};
+
+typedef struct cu_enum_item {
+    const char *name;
+    int value;
+} cu_enum_item;
+
+struct cu_type;
+
+typedef struct cu_field {
+    const char *name;
+    cu_ftype type;
+    size_t offset;
+    int count;
+    double def, min, max;
+    const char *units;
+    const char *doc;
+    uint32_t flags;
+    const struct cu_type *sub;    /* CU_F_STRUCT, CU_F_ARRAY */
+    const cu_enum_item *enums;    /* CU_F_ENUM */
+    size_t count_offset;          /* CU_F_ARRAY: offset of the int element count */
+    size_t present_offset;        /* CU_FIELD_PRESENCE */
+    int max_count;                /* CU_F_ARRAY: largest accepted element count (0 = no limit) */
+} cu_field;
+
+typedef struct cu_type {
+    const char *name;
+    size_t size;
+    const cu_field *fields;
+    int field_count;
+} cu_type;
+
+/* Fill every field of `obj` (of type t) with its default (recursively; arrays become empty). */
+void cu_reflect_defaults(const cu_type *t, void *obj);
+/* Free the dynamic arrays inside `obj` (recursively); obj itself is not freed. */
+void cu_reflect_free(const cu_type *t, void *obj);
+/* Deep copy src into dst (dst is overwritten, not freed first). Returns false on OOM. */
+bool cu_reflect_copy(const cu_type *t, void *dst, const void *src);
+/* Deep equality. */
+bool cu_reflect_equal(const cu_type *t, const void *a, const void *b);
+/* Find a field by name; NULL if absent. */
+const cu_field *cu_reflect_field(const cu_type *t, const char *name);
+/* Name of an enum value (NULL if none), value of an enum name (-1 if none). */
+const char *cu_reflect_enum_name(const cu_enum_item *items, int value);
+int cu_reflect_enum_value(const cu_enum_item *items, const char *name);
+
+/* Field declaration helpers (designated initialisers: unspecified members are zero). */
+#define CU_FIELD_F64(T, m, n, d, lo, hi, u) \
+    {.name = #m, .type = CU_F_F64, .offset = offsetof(T, m), .count = (n), .def = (d), .min = (lo), .max = (hi), .units = (u)}
+
+#endif

@@ -1,0 +1,140 @@
+/* scene.h — the scene description (SPEC §7): what a scene file holds, as plain C structs.
+ *
+ * Every struct here has a reflection table (cu_type_* in scene_types.c) that drives JSON load,
+ * save and validation (scene_io.c) and the editor's panels. Units: metres, degrees in files.
+ * A scene is loaded into a cu_scene, instantiated into the ECS world by the systems, and saved
+ * back from it. cu_scene_free releases what cu_scene_load allocated.
+ */
+#ifndef CU_SCENE_H
+#define CU_SCENE_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+#include "core/log.h"
+#include "ecs/reflect.h"
+
+#define CU_SCENE_VERSION 1
+#define CU_NAME_MAX 64
+
+/* Limits (issue 13); loader rejects values past them with exit 2. */
+#define CU_MAX_VOXELS 512
+#define CU_MAX_VIEWS 1024
+#define CU_MAX_RESOLUTION 4096
+#define CU_MAX_ELLIPSOIDS 4096
+#define CU_MAX_CLOUDS 100000
+#define CU_MAX_SCENE_BYTES (64u << 20)
+#define CU_MAX_JSON_DEPTH 64
+
+typedef enum cu_phase_model { CU_PHASE_CORNETTE_SHANKS = 0, CU_PHASE_HENYEY_GREENSTEIN = 1, CU_PHASE_ISOTROPIC = 2 } cu_phase_model;
+typedef enum cu_shadow_mode { CU_SHADOWS_PHYSICAL = 0, CU_SHADOWS_PAPER = 1, CU_SHADOWS_OFF = 2 } cu_shadow_mode;
+typedef enum cu_blend_mode { CU_BLEND_PAPER = 0, CU_BLEND_LINEAR = 1 } cu_blend_mode;
+typedef enum cu_under_mode { CU_UNDER_PAPER = 0, CU_UNDER_CALIBRATED = 1 } cu_under_mode;
+typedef enum cu_absorption_mode { CU_ABSORB_UPSTREAM = 0, CU_ABSORB_EXACT = 1 } cu_absorption_mode;
+
+typedef struct cu_phase_desc {
+    int model;        /* cu_phase_model; default cornette-shanks */
+    double g;         /* asymmetry, default 0.85, in [-0.999, 0.999] */
+    int table_size;   /* 0 = exact evaluation, else entries of the paper's cosine table */
+} cu_phase_desc;
+
+typedef struct cu_bake_settings {
+    int views;            /* ring views n, default 32 */
+    int resolution;       /* pixels per side, default 256 */
+    int voxels;           /* cells on the longest side, default 100 */
+    int orders;           /* scattering orders M, default 3 */
+    int pattern_radius;   /* reference-pattern kernel radius R (voxels), default 4 */
+    double view_distance; /* ring radius in metres, default 3000 */
+    int absorption;       /* cu_absorption_mode, default upstream */
+    double ray_step;      /* ray-cast step in voxels, default 0.5 */
+    cu_phase_desc phase;
+} cu_bake_settings;
+
+typedef struct cu_sun {
+    double direction[3];  /* toward the sun, normalised on load */
+    double irradiance[3]; /* RGB, default 1,1,1 */
+} cu_sun;
+
+typedef struct cu_terrain_desc {
+    unsigned seed;        /* default 1 */
+    double size;          /* side in metres, default 8000 */
+    int resolution;       /* samples per side (2^k+1 for diamond-square), default 257 */
+    double height;        /* amplitude in metres, default 400 */
+    double roughness;     /* in (0,1], default 0.5 */
+} cu_terrain_desc;
+
+typedef struct cu_ellipsoid {
+    double center[3];     /* relative to the cloud position */
+    double radii[3];      /* half-axes, > 0 */
+    double density_center;  /* ρc */
+    double density_surface; /* ρs */
+} cu_ellipsoid;
+
+typedef struct cu_cloud_desc {
+    char name[CU_NAME_MAX];
+    double position[3];   /* the cloud centre (SPEC §2) */
+    double yaw;           /* rotation about y in degrees (instances of one model) */
+    double extinction;    /* β in 1/m, default 0.01 */
+    double albedo;        /* ω, default 1 */
+    cu_ellipsoid *ellipsoids;
+    int ellipsoid_count;
+    bool has_bake;        /* the cloud overrides "bake" */
+    cu_bake_settings bake;
+    bool has_phase;       /* the cloud overrides "phase" */
+    cu_phase_desc phase;
+} cu_cloud_desc;
+
+typedef struct cu_camera_bounds {
+    double min[3], max[3]; /* allowed eye positions */
+} cu_camera_bounds;
+
+typedef struct cu_camera_desc {
+    double eye[3];
+    double look[3];
+    double fov;            /* vertical, degrees, default 60 */
+    double near_plane, far_plane;
+    bool has_bounds;
+    cu_camera_bounds bounds;
+} cu_camera_desc;
+
+typedef struct cu_runtime_desc {
+    int blend;             /* cu_blend_mode */
+    int under;             /* cu_under_mode */
+} cu_runtime_desc;
+
+typedef struct cu_scene {
+    int version;
+    cu_sun sun;
+    bool has_terrain;
+    cu_terrain_desc terrain;
+    int shadows;           /* cu_shadow_mode */
+    cu_bake_settings bake;
+    cu_runtime_desc runtime;
+    cu_cloud_desc *clouds;
+    int cloud_count;
+    cu_camera_desc camera;
+    char path[1024];       /* file it was loaded from ("" = embedded/memory); not saved */
+} cu_scene;
+
+/* Reflection tables (scene_types.c). */
+extern const cu_type cu_type_scene, cu_type_sun, cu_type_terrain, cu_type_bake, cu_type_phase,
+    cu_type_cloud, cu_type_ellipsoid, cu_type_camera, cu_type_runtime;
+
+/* Load from a file / from memory (name is used in messages). On failure returns CU_EXIT_INPUT
+ * (or CU_EXIT_IO) and err->msg is "file:line:col: what is wrong". Unknown keys are warnings
+ * (logged with tag SCENE). The scene is left zeroed on failure. */
+cu_status cu_scene_load_file(cu_scene *s, const char *path, cu_error *err);
+cu_status cu_scene_load_memory(cu_scene *s, const char *text, size_t len, const char *name, cu_error *err);
+/* The embedded default scene (a valley with several clouds, morning sun). */
+cu_status cu_scene_load_default(cu_scene *s, cu_error *err);
+const char *cu_scene_default_text(void);
+/* Serialise (canonical key order, stable number formatting: load→save→load→save is identical). */
+char *cu_scene_to_json(const cu_scene *s); /* malloc'd; caller frees */
+cu_status cu_scene_save_file(const cu_scene *s, const char *path, cu_error *err); /* atomic */
+void cu_scene_free(cu_scene *s);
+/* The bake settings that apply to cloud i (the cloud's override or the scene's). */
+cu_bake_settings cu_scene_cloud_bake(const cu_scene *s, int i);
+/* Default values (resolved through reflection). */
+void cu_scene_defaults(cu_scene *s);
+
+#endif

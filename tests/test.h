@@ -1,0 +1,48 @@
+/* test.h — a tiny test harness: TEST(suite, case) registers a case; CHECK* record failures.
+ *
+ * Each test executable links tests/test_main.c, which runs every registered case (or those
+ * whose "suite_case" name contains argv[1]) and exits 1 when any check failed. Each case owns
+ * whatever world it builds. cu_test_capture_* hooks the engine log so tests can assert on exact
+ * messages.
+ */
+#ifndef CU_TEST_H
+#define CU_TEST_H
+
+#include <math.h>
+#include <stdio.h>
+
+typedef void (*cu_test_fn)(void);
+void cu_test_register(const char *suite, const char *name, cu_test_fn fn);
+void cu_test_fail(const char *file, int line, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+extern int cu_test_failures_in_case;
+
+#define TEST(suite, name)                                                              \
+    static void suite##_##name(void);                                                  \
+    __attribute__((constructor)) static void suite##_##name##_reg(void) {              \
+        cu_test_register(#suite, #name, suite##_##name);                               \
+    }                                                                                  \
+    static void suite##_##name(void)
+
+#define CHECK(cond)                                                                    \
+    do { if (!(cond)) cu_test_fail(__FILE__, __LINE__, "CHECK(%s)", #cond); } while (0)
+#define CHECK_MSG(cond, ...)                                                           \
+    do { if (!(cond)) cu_test_fail(__FILE__, __LINE__, __VA_ARGS__); } while (0)
+#define CHECK_EQ_INT(a, b)                                                             \
+    do { long long _a = (long long)(a), _b = (long long)(b);                          \
+         if (_a != _b) cu_test_fail(__FILE__, __LINE__, "%s == %s: %lld != %lld", #a, #b, _a, _b); } while (0)
+#define CHECK_NEAR(a, b, tol)                                                          \
+    do { double _a = (double)(a), _b = (double)(b), _t = (double)(tol);               \
+         if (!(fabs(_a - _b) <= _t)) cu_test_fail(__FILE__, __LINE__, "%s ~ %s: %.9g vs %.9g (tol %.3g)", #a, #b, _a, _b, _t); } while (0)
+#define CHECK_STR(a, b)                                                                \
+    do { const char *_a = (a), *_b = (b);                                              \
+         if (!_a || !_b || strcmp(_a, _b) != 0) cu_test_fail(__FILE__, __LINE__, "%s == %s: \"%s\" vs \"%s\"", #a, #b, _a ? _a : "(null)", _b ? _b : "(null)"); } while (0)
+
+/* Log capture: every message logged while capturing is appended as "TAG: msg\n". */
+void cu_test_capture_begin(void);
+const char *cu_test_capture_text(void); /* valid until the next begin/end */
+void cu_test_capture_end(void);
+
+/* Path of a scratch directory for this test executable (created on first use). */
+const char *cu_test_tmpdir(void);
+
+#endif

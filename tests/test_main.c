@@ -1,0 +1,87 @@
+/* test_main.c — runner for tests/test.h. */
+#include "tests/test.h"
+
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "core/log.h"
+#include "core/util.h"
+
+typedef struct test_case { const char *suite, *name; cu_test_fn fn; } test_case;
+static test_case g_cases[1024];
+static int g_ncases;
+int cu_test_failures_in_case;
+static const char *g_current;
+
+void cu_test_register(const char *suite, const char *name, cu_test_fn fn) {
+    if (g_ncases < 1024) g_cases[g_ncases++] = (test_case){suite, name, fn};
+}
+
+void cu_test_fail(const char *file, int line, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    fprintf(stderr, "%s:%d: [%s] FAIL: ", file, line, g_current ? g_current : "?");
+    vfprintf(stderr, fmt, ap);
+    fputc('\n', stderr);
+    va_end(ap);
+    cu_test_failures_in_case++;
+}
+
+static char *g_cap;
+static size_t g_cap_len, g_cap_cap;
+
+static void capture_sink(cu_log_level level, const char *tag, const char *msg, void *user) {
+    (void)level;
+    (void)user;
+    size_t need = strlen(tag) + strlen(msg) + 4;
+    if (g_cap_len + need + 1 > g_cap_cap) {
+        g_cap_cap = (g_cap_len + need + 1) * 2;
+        g_cap = realloc(g_cap, g_cap_cap);
+    }
+    g_cap_len += (size_t)sprintf(g_cap + g_cap_len, "%s: %s\n", tag, msg);
+}
+
+void cu_test_capture_begin(void) {
+    g_cap_len = 0;
+    if (!g_cap) {
+        g_cap_cap = 4096;
+        g_cap = malloc(g_cap_cap);
+    }
+    g_cap[0] = 0;
+    cu_log_set_sink(capture_sink, NULL);
+}
+
+const char *cu_test_capture_text(void) { return g_cap ? g_cap : ""; }
+
+void cu_test_capture_end(void) { cu_log_set_sink(NULL, NULL); }
+
+const char *cu_test_tmpdir(void) {
+    static char dir[512];
+    if (!dir[0]) {
+        snprintf(dir, sizeof dir, "test-tmp/%ld", (long)getpid());
+        cu_mkdirs(dir, NULL);
+    }
+    return dir;
+}
+
+int main(int argc, char **argv) {
+    const char *filter = argc > 1 ? argv[1] : NULL;
+    int failed = 0, ran = 0;
+    char full[256];
+    for (int i = 0; i < g_ncases; i++) {
+        snprintf(full, sizeof full, "%s_%s", g_cases[i].suite, g_cases[i].name);
+        if (filter && !strstr(full, filter)) continue;
+        g_current = full;
+        cu_test_failures_in_case = 0;
+        double t0 = cu_now();
+        g_cases[i].fn();
+        ran++;
+        if (cu_test_failures_in_case) failed++;
+        fprintf(stderr, "%s %s (%.2fs)\n", cu_test_failures_in_case ? "FAIL" : "ok  ", full, cu_now() - t0);
+    }
+    fprintf(stderr, "%d/%d cases passed\n", ran - failed, ran);
+    free(g_cap);
+    return failed ? 1 : 0;
+}
