@@ -1,0 +1,20 @@
+/* bench.h — `cumulus bench NAME`: benchmarks register with CU_BENCH from their own files.
+ * A benchmark prints its figures and the machine (cu_bench_print_machine) and returns an exit
+ * code; a missed target is reported, not an error (exit 0), unless --strict is given (exit 1). */
+#ifndef CU_APP_BENCH_H
+#define CU_APP_BENCH_H
+
+#include <stdbool.h>
+
+typedef int (*cu_bench_fn)(int argc, char **argv, bool strict);
+void cu_bench_register(const char *name, const char *summary, cu_bench_fn fn);
+void cu_bench_print_machine(void); /* CPU model, cores, OS: one line */
+
+#define CU_BENCH(ident, name, summary)                                                 \
+    static int ident(int argc, char **argv, bool strict);                              \
+    __attribute__((constructor)) static void ident##_register(void) {                 \
+        cu_bench_register(name, summary, ident);                                       \
+    }                                                                                  \
+    static int ident(int argc, char **argv, bool strict)
+
+#endif

@@ -1,0 +1,52 @@
+/* cmd_bench.c — `cumulus bench NAME [--strict] [ARGS]`: runs a registered benchmark. */
+#include <stdio.h>
+#include <string.h>
+#include <sys/utsname.h>
+
+#include "app/bench.h"
+#include "app/cli.h"
+#include "core/util.h"
+
+typedef struct bench { const char *name, *summary; cu_bench_fn fn; } bench;
+static bench g_benches[32];
+static int g_nbench;
+
+void cu_bench_register(const char *name, const char *summary, cu_bench_fn fn) {
+    if (g_nbench < 32) g_benches[g_nbench++] = (bench){name, summary, fn};
+}
+
+void cu_bench_print_machine(void) {
+    char model[256] = "unknown CPU";
+    FILE *f = fopen("/proc/cpuinfo", "r");
+    if (f) {
+        char line[512];
+        while (fgets(line, sizeof line, f)) {
+            if (!strncmp(line, "model name", 10)) {
+                char *c = strchr(line, ':');
+                if (c) {
+                    snprintf(model, sizeof model, "%s", c + 2);
+                    model[strcspn(model, "\n")] = 0;
+                }
+                break;
+            }
+        }
+        fclose(f);
+    }
+    struct utsname u;
+    uname(&u);
+    printf("machine: %s, %d cores, %s %s %s\n", model, cu_cpu_count(), u.sysname, u.release, u.machine);
+}
+
+CU_COMMAND(cmd_bench, "bench", "NAME [--strict] [ARGS...]   (NAME: list to see them)", "run a benchmark") {
+    if (argc < 2 || !strcmp(argv[1], "list")) {
+        for (int i = 0; i < g_nbench; i++) printf("%-10s %s\n", g_benches[i].name, g_benches[i].summary);
+        return argc < 2 ? 2 : 0;
+    }
+    bool strict = false;
+    for (int i = 2; i < argc; i++)
+        if (!strcmp(argv[i], "--strict")) strict = true;
+    for (int i = 0; i < g_nbench; i++)
+        if (!strcmp(g_benches[i].name, argv[1])) return g_benches[i].fn(argc - 1, argv + 1, strict);
+    cu_cli_error("bench", "%s: unknown benchmark ('cumulus bench list' shows them)", argv[1]);
+    return 2;
+}

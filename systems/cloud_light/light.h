@@ -1,0 +1,50 @@
+/* light.h — light transport inside a voxel cloud (paper §5.1–5.2, SPEC §3).
+ *
+ * Given a density grid, the sun direction in object space and the cloud's optical parameters,
+ * cu_light_compute fills a cu_light_field:
+ *   direct[v] = exp(−τ(x_v))  with τ(x) = ∫0^∞ σt(x + sL) ds   (absorption, Eq. 1–2; I(x) = I0·direct)
+ *   ms[v]     = J_ms(x_v)/I0: the isotropic in-scattered radiance of orders 2..M per unit I0,
+ *               from the reference pattern convolved with σs·I (zero when M = 1)
+ * so that the projection (raycast) evaluates, per unit I0,
+ *   L = ∫ T(s)·σs(s)·[ direct(s)·p(μ)/(4π) + ms(s) ] ds ,  alpha = 1 − T(∞).
+ * σt = β·ρ, σs = ω·σt. The sun below the horizon still gives a finite field (the light simply
+ * arrives from below); the caller decides whether a sun under the horizon lights the cloud at all
+ * (`sun_visible` false: direct and ms are zero everywhere).
+ */
+#ifndef CU_LIGHT_H
+#define CU_LIGHT_H
+
+#include <stdbool.h>
+
+#include "cloud_light/phase.h"
+#include "cloud_model/cloud_model.h"
+#include "core/cmath.h"
+#include "core/log.h"
+
+typedef struct cu_light_params {
+    cu_v3 sun_dir;        /* unit, object space, toward the sun */
+    bool sun_visible;     /* false: no direct light (sun below the horizon) */
+    double extinction;    /* β, 1/m */
+    double albedo;        /* ω */
+    const cu_phase *phase;
+    int orders;           /* M >= 1 */
+    int pattern_radius;   /* R in voxels >= 1 */
+    int absorption;       /* cu_absorption_mode */
+    int threads;          /* <= 0: all cores */
+} cu_light_params;
+
+typedef struct cu_light_field {
+    int nx, ny, nz;
+    float *direct;        /* owned */
+    float *ms;            /* owned */
+} cu_light_field;
+
+typedef struct cu_light_timings {
+    double pattern, absorption, scattering; /* seconds */
+} cu_light_timings;
+
+cu_status cu_light_compute(const cu_grid *g, const cu_light_params *p, cu_light_field *out,
+                           cu_light_timings *timings, cu_error *err);
+void cu_light_field_free(cu_light_field *f);
+
+#endif

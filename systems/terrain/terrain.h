@@ -1,0 +1,37 @@
+/* terrain.h — the random height-field terrain (paper §6, SPEC §5).
+ *
+ * Heights come from a seeded diamond-square on an integer hash (cu_rng.h), so a seed gives the
+ * same heights on every machine and compiler. The field is n×n samples (n = resolution, rounded
+ * up to 2^k+1 for diamond-square) over a square of side `size` centred on the origin:
+ * sample (ix, iz) sits at x = −size/2 + ix·size/(n−1), z = −size/2 + iz·size/(n−1), and
+ * h[ix + n·iz] is its height in metres (0 … height).
+ */
+#ifndef CU_TERRAIN_H
+#define CU_TERRAIN_H
+
+#include "core/log.h"
+#include "scene/scene.h"
+
+typedef struct cu_heightfield {
+    int n;
+    double size;
+    float *h;       /* n*n heights; owned (cu_heightfield_free) */
+    float *normal;  /* n*n*3 unit normals; owned */
+} cu_heightfield;
+
+cu_status cu_terrain_generate(const cu_terrain_desc *d, cu_heightfield *hf, cu_error *err);
+void cu_heightfield_free(cu_heightfield *hf);
+/* Bilinear height at a world (x, z); clamped to the border outside. */
+double cu_heightfield_height(const cu_heightfield *hf, double x, double z);
+
+/* A triangle mesh of the field: positions and normals (3 floats each), 32-bit indices. */
+typedef struct cu_terrain_mesh {
+    int vertex_count, index_count;
+    float *positions, *normals;
+    unsigned *indices;
+} cu_terrain_mesh;
+
+cu_status cu_terrain_build_mesh(const cu_heightfield *hf, cu_terrain_mesh *m, cu_error *err);
+void cu_terrain_mesh_free(cu_terrain_mesh *m);
+
+#endif
