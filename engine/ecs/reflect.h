@@ -87,6 +87,24 @@ const cu_field *cu_reflect_field(const cu_type *t, const char *name);
 const char *cu_reflect_enum_name(const cu_enum_item *items, int value);
 int cu_reflect_enum_value(const cu_enum_item *items, const char *name);
 
+/* Added by the ECS module (additive): generic access used by scene I/O, the ECS and the editor. */
+/* Bytes of one scalar of `type` (0 for STR, STRUCT, ARRAY). */
+size_t cu_reflect_scalar_size(cu_ftype type);
+/* Address of field f inside obj. */
+void *cu_reflect_ptr(const cu_field *f, void *obj);
+/* Read / write scalar i (0 <= i < count) of a numeric, bool or enum field as a double;
+ * false for other types or an index out of range. Writing does not range-check. */
+bool cu_reflect_get_number(const cu_field *f, const void *obj, int i, double *out);
+bool cu_reflect_set_number(const cu_field *f, void *obj, int i, double v);
+/* Whether v lies in [min, max] (always true when min > max). */
+bool cu_reflect_in_range(const cu_field *f, double v);
+/* Resize a CU_F_ARRAY field to n elements: new ones get defaults, dropped ones are freed.
+ * Returns false on OOM (the array keeps its old elements) or for a non-array field. */
+bool cu_reflect_array_resize(const cu_field *f, void *obj, int n);
+/* cu_reflect_equal ignoring fields whose flags intersect skip_flags (e.g. CU_FIELD_NOSAVE).
+ * Presence bools are never compared. */
+bool cu_reflect_equal_except(const cu_type *t, const void *a, const void *b, uint32_t skip_flags);
+
 /* Field declaration helpers (designated initialisers: unspecified members are zero). */
 #define CU_FIELD_F64(T, m, n, d, lo, hi, u) \
     {.name = #m, .type = CU_F_F64, .offset = offsetof(T, m), .count = (n), .def = (d), .min = (lo), .max = (hi), .units = (u)}

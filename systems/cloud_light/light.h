@@ -31,7 +31,15 @@ typedef struct cu_light_params {
     int pattern_radius;   /* R in voxels >= 1 */
     int absorption;       /* cu_absorption_mode */
     int threads;          /* <= 0: all cores */
+    /* Added by cloud_light (zero = default, so existing initialisers keep working): */
+    double pattern_density; /* ρ̄ of the pattern's homogeneous medium; 0 = mean ρ of the non-empty voxels */
+    int pattern_photons;    /* photons of the pattern's Monte Carlo; 0 = CU_PATTERN_DEFAULT_PHOTONS */
+    int upstream_interp;    /* cu_upstream_interp: how the upstream mode interpolates τ (default clamped cubic) */
 } cu_light_params;
+
+/* Upstream mode's interpolation of τ in the previous slice: clamped Catmull-Rom (less sideways
+ * blur of shadow edges, the default) or the paper's bilinear. docs/light.md has both errors. */
+typedef enum cu_upstream_interp { CU_UPSTREAM_CUBIC = 0, CU_UPSTREAM_BILINEAR = 1 } cu_upstream_interp;
 
 typedef struct cu_light_field {
     int nx, ny, nz;

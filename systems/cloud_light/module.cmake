@@ -1,4 +1,8 @@
 add_library(cu_cloud_light OBJECT
-  systems/cloud_light/phase.c)
+  systems/cloud_light/phase.c
+  systems/cloud_light/pattern.c
+  systems/cloud_light/light.c)
 target_link_libraries(cu_cloud_light PUBLIC m)
 cu_add_test(test_phase SOURCES tests/unit/test_phase.c LIBS cu_cloud_light)
+cu_add_test(test_light SOURCES tests/unit/test_light.c LIBS cu_cloud_light cu_cloud_model)
+cu_add_test(test_light_pattern SOURCES tests/unit/test_light_pattern.c LIBS cu_cloud_light)

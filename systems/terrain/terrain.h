@@ -9,6 +9,7 @@
 #ifndef CU_TERRAIN_H
 #define CU_TERRAIN_H
 
+#include "core/cmath.h"
 #include "core/log.h"
 #include "scene/scene.h"
 
@@ -33,5 +34,15 @@ typedef struct cu_terrain_mesh {
 
 cu_status cu_terrain_build_mesh(const cu_heightfield *hf, cu_terrain_mesh *m, cu_error *err);
 void cu_terrain_mesh_free(cu_terrain_mesh *m);
+
+/* Added by the terrain module (implementation notes in terrain.c). */
+#define CU_TERRAIN_MAX_RESOLUTION 8193 /* 2^13+1 */
+/* The sample count per side that `resolution` becomes (smallest 2^k+1 >= it, k >= 0). */
+int cu_terrain_rounded_resolution(int resolution);
+/* Check a description: resolution in [2, 8193], size finite > 0, height finite >= 0,
+ * roughness in (0, 1]. Returns 0 or CU_EXIT_INPUT with err->msg naming the key. */
+cu_status cu_terrain_validate(const cu_terrain_desc *d, cu_error *err);
+/* Bilinearly interpolated, renormalised unit normal at a world (x, z); clamped like the height. */
+cu_v3 cu_heightfield_normal_at(const cu_heightfield *hf, double x, double z);
 
 #endif

@@ -1,0 +1,170 @@
+/* bench_frame.c — `cumulus bench frame [--size WxH] [--frames N] [SCENE]`: frame time of the
+ * run-time renderer, headless (EGL; llvmpipe on the development machine), and the CPU time of
+ * the terrain system (height field + mesh). Issue 5's target: >= 60 frames per second for terrain
+ * + 8 clouds at 1280×720. Until baked view textures are wired (issue 6), the 8 clouds are
+ * synthetic: soft discs, 256² RGBA16F premultiplied layers, 4 layers per quad with weights — the
+ * same shader work as baked billboards. The output says so.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "app/bench.h"
+#include "app/cli.h"
+#include "app/gfx_scene.h"
+#include "core/util.h"
+
+static cu_texture disc_layer(int n, double squash) {
+    cu_image img;
+    if (cu_image_alloc(&img, n, n)) return (cu_texture){0};
+    for (int y = 0; y < n; y++)
+        for (int x = 0; x < n; x++) {
+            double dx = (x + 0.5) / n * 2 - 1, dy = ((y + 0.5) / n * 2 - 1) / squash;
+            double r2 = dx * dx + dy * dy;
+            float a = r2 >= 1 ? 0.0f : (float)((1 - r2) * (1 - r2));
+            float *p = img.rgba + 4 * ((size_t)y * n + x);
+            float shade = (float)(0.75 + 0.25 * (1 - (y + 0.5) / n)); /* lit from above */
+            p[0] = p[1] = p[2] = a * shade;
+            p[3] = a;
+        }
+    cu_texture t = cu_gfx_texture_make_layer(&img);
+    cu_image_free(&img);
+    return t;
+}
+
+static int cmp_double(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* Median and mean ms of `frames` frames (each ended by glFinish). */
+static void time_frames(cu_target t, const cu_frame_desc *f, int frames, double *median_ms, double *mean_ms) {
+    double *ms = malloc((size_t)frames * sizeof(double)), sum = 0;
+    cu_error err = {0};
+    for (int i = 0; i < 3; i++) cu_renderer_draw(t, 0, 0, f, &err); /* warm-up */
+    cu_gfx_finish();
+    for (int i = 0; i < frames; i++) {
+        double t0 = cu_now();
+        cu_gfx_frame_begin();
+        cu_renderer_draw(t, 0, 0, f, &err);
+        cu_gfx_finish();
+        ms[i] = (cu_now() - t0) * 1000.0;
+        sum += ms[i];
+    }
+    qsort(ms, (size_t)frames, sizeof *ms, cmp_double);
+    *median_ms = ms[frames / 2];
+    *mean_ms = sum / frames;
+    free(ms);
+}
+
+CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (headless) and terrain CPU time") {
+    int w = 1280, h = 720, frames = 60, r;
+    const char *scene_path = NULL;
+    for (int i = 1; i < argc; i++) {
+        if (!strcmp(argv[i], "--strict")) continue;
+        if ((r = cu_flag_size(argc, argv, &i, "--size", &w, &h))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_int(argc, argv, &i, "--frames", 1, 100000, &frames))) { if (r < 0) return 2; continue; }
+        if (argv[i][0] == '-') {
+            cu_cli_error("bench", "frame: %s: unknown flag", argv[i]);
+            return 2;
+        }
+        scene_path = argv[i];
+    }
+    cu_scene scene;
+    cu_error err = {0};
+    cu_status st = scene_path ? cu_scene_load_file(&scene, scene_path, &err) : cu_scene_load_default(&scene, &err);
+    if (st) {
+        fprintf(stderr, "%s\n", err.msg);
+        return st;
+    }
+    cu_gfx_session sess;
+    if ((st = cu_gfx_session_begin_headless(&sess, NULL, &err))) {
+        cu_cli_error("bench", "frame: %s", err.msg);
+        cu_scene_free(&scene);
+        return CU_EXIT_IO;
+    }
+    /* terrain system CPU time: best of 3 (generate + mesh) */
+    double gen_best = 1e30, mesh_best = 1e30;
+    cu_gfx_scene gs;
+    for (int k = 0; k < 3; k++) {
+        if ((st = cu_gfx_scene_make(&gs, &scene, &err))) {
+            cu_cli_error("bench", "frame: %s", err.msg);
+            cu_gfx_session_end(&sess);
+            cu_scene_free(&scene);
+            return st;
+        }
+        if (gs.terrain_generate_s < gen_best) gen_best = gs.terrain_generate_s;
+        if (gs.terrain_mesh_s < mesh_best) mesh_best = gs.terrain_mesh_s;
+        if (k < 2) cu_gfx_scene_destroy(&gs);
+    }
+    cu_target t = cu_gfx_target_make(w, h);
+    cu_view_desc v = {.fov = scene.camera.fov, .near_plane = scene.camera.near_plane,
+                      .far_plane = scene.camera.far_plane};
+    memcpy(v.eye, scene.camera.eye, sizeof v.eye);
+    memcpy(v.look, scene.camera.look, sizeof v.look);
+    cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
+
+    /* 8 synthetic clouds: the scene's clouds first, then more around the look-at point */
+    enum { NCLOUD = 8 };
+    cu_texture layers[4] = {disc_layer(256, 0.6), disc_layer(256, 0.7), disc_layer(256, 0.8), disc_layer(256, 0.5)};
+    for (int i = 0; i < 100 && cu_gfx_query_stats().pending_uploads; i++) cu_gfx_frame_begin();
+    cu_cloud_quad q[NCLOUD];
+    memset(q, 0, sizeof q);
+    for (int i = 0; i < NCLOUD; i++) {
+        double p[3];
+        if (i < scene.cloud_count) {
+            memcpy(p, scene.clouds[i].position, sizeof p);
+        } else {
+            double a = i * 0.785398, rr = 1500 + 400 * i;
+            p[0] = v.look[0] + rr * cos(a);
+            p[1] = 1500 + 60 * i;
+            p[2] = v.look[2] + rr * sin(a);
+        }
+        for (int k = 0; k < 3; k++) q[i].center[k] = (float)p[k];
+        q[i].half_size[0] = q[i].half_size[1] = 700;
+        q[i].yaw = (float)atan2(v.eye[2] - p[2], v.eye[0] - p[0]);
+        for (int k = 0; k < 4; k++) q[i].layers[k] = layers[k];
+        q[i].weights[0] = 0.5f; q[i].weights[1] = 0.3f; q[i].weights[2] = 0.2f; q[i].weights[3] = 0.0f;
+    }
+    double med_t, mean_t, med_c, mean_c, med_p, mean_p, med_s, mean_s, med_g, mean_g;
+    cu_frame_desc fp = f; /* present only: flat background, no terrain */
+    fp.use_background = true;
+    fp.no_terrain = true;
+    time_frames(t, &fp, frames, &med_p, &mean_p);
+    cu_frame_desc fs = f; /* sky + present */
+    fs.no_terrain = true;
+    time_frames(t, &fs, frames, &med_s, &mean_s);
+    cu_frame_desc fg = f; /* terrain + present */
+    fg.use_background = true;
+    time_frames(t, &fg, frames, &med_g, &mean_g);
+    time_frames(t, &f, frames, &med_t, &mean_t);
+    f.clouds = q;
+    f.cloud_count = NCLOUD;
+    time_frames(t, &f, frames, &med_c, &mean_c);
+    char shot[64];
+    snprintf(shot, sizeof shot, "bench_frame.png");
+    cu_gfx_screenshot_png(t, 0, 0, shot, &err);
+
+    printf("bench frame: %dx%d, %d frames each, headless EGL on %s (%s depth)\n", w, h, frames,
+           cu_gfx_query_renderer(), cu_gfx_query_reversed_z() ? "reversed-Z" : "conventional");
+    printf("  terrain system CPU: generate %.2f ms + mesh %.2f ms (best of 3, %d×%d samples)\n", gen_best * 1e3,
+           mesh_best * 1e3, gs.hf.n, gs.hf.n);
+    printf("  present only:             median %.2f ms\n", med_p);
+    printf("  sky + present:            median %.2f ms\n", med_s);
+    printf("  terrain + present:        median %.2f ms\n", med_g);
+    printf("  sky + terrain:            median %.2f ms (%.1f fps), mean %.2f ms\n", med_t, 1000.0 / med_t, mean_t);
+    printf("  sky + terrain + 8 clouds: median %.2f ms (%.1f fps), mean %.2f ms   [clouds: SYNTHETIC soft discs, "
+           "4 × 256² RGBA16F layers each; baked textures not wired yet]\n",
+           med_c, 1000.0 / med_c, mean_c);
+    bool met = 1000.0 / med_c >= 60.0;
+    printf("  target >= 60 fps (terrain + 8 clouds): %s\n", met ? "met" : "MISSED");
+    printf("  last frame: %s\n", shot);
+    cu_bench_print_machine();
+    for (int k = 0; k < 4; k++) cu_gfx_texture_destroy(layers[k]);
+    cu_gfx_target_destroy(t);
+    cu_gfx_scene_destroy(&gs);
+    cu_gfx_session_end(&sess);
+    cu_scene_free(&scene);
+    return (!met && strict) ? 1 : 0;
+}

@@ -1,0 +1,180 @@
+/* cmd_view.c — `cumulus view [SCENE]`: the interactive window (issue 5).
+ *
+ * A free-fly camera over the scene: left click captures the mouse for mouse look, WASD moves,
+ * Q/E (or Ctrl/Space) go down/up, Shift is ten times faster; ESC or the close button quits. The
+ * title shows the frame time. Shaders are re-read once a second (hot reload: edit
+ * assets/shaders/NAME.frag and watch). For tests: --frames N quits after N frames and --screenshot
+ * FILE writes the last one (read back from the window's back buffer). Without a display the same
+ * frames are drawn headless through EGL when --frames or --screenshot is given (the window is
+ * the only thing that needs a display); otherwise exit 3 with the reason.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "app/cli.h"
+#include "app/gfx_scene.h"
+#include "core/util.h"
+
+typedef struct fly_camera { cu_v3 eye; double yaw, pitch; } fly_camera; /* radians; yaw = atan2(z, x) */
+
+static cu_v3 fly_forward(const fly_camera *c) {
+    return cu_v3_make(cos(c->pitch) * cos(c->yaw), sin(c->pitch), cos(c->pitch) * sin(c->yaw));
+}
+
+static void fly_update(fly_camera *c, const cu_input *in, double dt) {
+    c->yaw += in->mouse_dx * 0.0025;
+    c->pitch = cu_clamp(c->pitch - in->mouse_dy * 0.0025, -1.55, 1.55);
+    cu_v3 f = fly_forward(c);
+    cu_v3 right = cu_v3_norm(cu_v3_cross(f, cu_v3_make(0, 1, 0)));
+    double speed = (in->down[CU_KEY_SHIFT] ? 2500.0 : 250.0) * dt;
+    cu_v3 m = cu_v3_make(0, 0, 0);
+    if (in->down[CU_KEY_W]) m = cu_v3_add(m, f);
+    if (in->down[CU_KEY_S]) m = cu_v3_sub(m, f);
+    if (in->down[CU_KEY_D]) m = cu_v3_add(m, right);
+    if (in->down[CU_KEY_A]) m = cu_v3_sub(m, right);
+    if (in->down[CU_KEY_E] || in->down[CU_KEY_SPACE]) m.y += 1;
+    if (in->down[CU_KEY_Q] || in->down[CU_KEY_CTRL]) m.y -= 1;
+    c->eye = cu_v3_add(c->eye, cu_v3_scale(m, speed));
+}
+
+static cu_view_desc fly_view(const fly_camera *c, const cu_scene *s, double fov) {
+    cu_view_desc v = {.fov = fov, .near_plane = s->camera.near_plane, .far_plane = s->camera.far_plane};
+    cu_v3 look = cu_v3_add(c->eye, cu_v3_scale(fly_forward(c), 1000.0));
+    v.eye[0] = c->eye.x; v.eye[1] = c->eye.y; v.eye[2] = c->eye.z;
+    v.look[0] = look.x; v.look[1] = look.y; v.look[2] = look.z;
+    return v;
+}
+
+CU_COMMAND(cmd_view, "view",
+           "[SCENE] [--size WxH] [--eye X,Y,Z] [--look X,Y,Z] [--fov DEG] [--frames N] [--screenshot FILE.png] [--vsync]\n"
+           "  mouse: left click toggles mouse look; WASD move, Q/E down/up, Shift fast, ESC quits",
+           "open a window on a scene with a free-fly camera") {
+    const char *scene_path = NULL, *shot = NULL;
+    int w = 1280, h = 720, frames = 0, r;
+    double eye[3], look[3], fov = -1;
+    bool has_eye = false, has_look = false, vsync = false;
+    for (int i = 1; i < argc; i++) {
+        if ((r = cu_flag_size(argc, argv, &i, "--size", &w, &h))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_vec3(argc, argv, &i, "--eye", eye))) { if (r < 0) return 2; has_eye = true; continue; }
+        if ((r = cu_flag_vec3(argc, argv, &i, "--look", look))) { if (r < 0) return 2; has_look = true; continue; }
+        if ((r = cu_flag_double(argc, argv, &i, "--fov", 0.01, 179.0, &fov))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_int(argc, argv, &i, "--frames", 1, 1000000, &frames))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_str(argc, argv, &i, "--screenshot", &shot))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_bool(argv, &i, "--vsync", &vsync))) continue;
+        if (argv[i][0] == '-' && argv[i][1]) {
+            cu_cli_error("view", "%s: unknown flag", argv[i]);
+            return 2;
+        }
+        if (scene_path) {
+            cu_cli_error("view", "%s: only one scene may be given", argv[i]);
+            return 2;
+        }
+        scene_path = argv[i];
+    }
+    if (shot && !frames) frames = 1;
+    cu_scene scene;
+    cu_error err = {0};
+    cu_status st = (!scene_path || !strcmp(scene_path, "-") || !strcmp(scene_path, "default"))
+                       ? cu_scene_load_default(&scene, &err)
+                       : cu_scene_load_file(&scene, scene_path, &err);
+    if (st) {
+        fprintf(stderr, "%s\n", err.msg);
+        return st;
+    }
+    if (!has_eye) memcpy(eye, scene.camera.eye, sizeof eye);
+    if (!has_look) memcpy(look, scene.camera.look, sizeof look);
+    if (fov < 0) fov = scene.camera.fov > 0 ? scene.camera.fov : 60;
+    cu_v3 d = cu_v3_sub(cu_v3_from(look), cu_v3_from(eye));
+    if (cu_v3_len(d) == 0) {
+        cu_cli_error("view", "--look: must differ from --eye");
+        cu_scene_free(&scene);
+        return 2;
+    }
+    d = cu_v3_norm(d);
+    fly_camera cam = {cu_v3_from(eye), atan2(d.z, d.x), asin(cu_clamp(d.y, -1, 1))};
+
+    bool headless = !cu_platform_has_display();
+    if (headless && !frames) {
+        cu_cli_error("view", "no display (DISPLAY and WAYLAND_DISPLAY are unset): the window needs one; "
+                             "use --frames N [--screenshot FILE] or `cumulus render` for headless frames");
+        cu_scene_free(&scene);
+        return CU_EXIT_IO;
+    }
+    if (headless) fprintf(stderr, "cumulus view: no display: drawing %d frame(s) headless (EGL)\n", frames);
+    cu_gfx_session sess;
+    st = headless ? cu_gfx_session_begin_headless(&sess, NULL, &err)
+                  : cu_gfx_session_begin_window(&sess, &(cu_window_desc){.width = w, .height = h, .vsync = vsync,
+                                                                         .title = "cumulus view"},
+                                                NULL, &err);
+    if (st) {
+        cu_cli_error("view", "%s", err.msg);
+        cu_scene_free(&scene);
+        return CU_EXIT_IO;
+    }
+    cu_gfx_scene gs;
+    int rc = 0;
+    if ((st = cu_gfx_scene_make(&gs, &scene, &err))) {
+        cu_cli_error("view", "%s", err.msg);
+        cu_gfx_session_end(&sess);
+        cu_scene_free(&scene);
+        return st;
+    }
+    cu_target target = headless ? cu_gfx_target_make(w, h) : (cu_target){0};
+    const cu_cloud_source *src = cu_gfx_cloud_source();
+    double t_prev = cu_now(), t_title = t_prev, t_reload = t_prev, acc = 0;
+    int acc_n = 0;
+    for (int frame = 0; frames == 0 || frame < frames; frame++) {
+        cu_input in;
+        memset(&in, 0, sizeof in);
+        if (!headless) {
+            cu_window_poll(sess.win, &in);
+            if (in.close_requested || in.down[CU_KEY_ESCAPE]) break;
+        }
+        double now = cu_now(), dt = now - t_prev;
+        t_prev = now;
+        if (dt > 0.25) dt = 0.25;
+        fly_update(&cam, &in, dt);
+        if (now - t_reload > 1.0) {
+            cu_gfx_shader_reload_all();
+            t_reload = now;
+        }
+        int fw = w, fh = h;
+        if (!headless) cu_window_framebuffer_size(sess.win, &fw, &fh);
+        if (fw <= 0 || fh <= 0) continue; /* minimised */
+        cu_gfx_frame_begin();
+        cu_view_desc v = fly_view(&cam, &scene, fov);
+        cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
+        if (src && src->frame) f.cloud_count = src->frame(gs.clouds_user, &v, &f.clouds);
+        if ((st = cu_renderer_draw(target, fw, fh, &f, &err))) {
+            cu_cli_error("view", "%s", err.msg);
+            rc = st;
+            break;
+        }
+        bool last = frames && frame == frames - 1;
+        if (last && shot) {
+            if ((st = cu_gfx_screenshot_png(target, fw, fh, shot, &err))) {
+                cu_cli_error("view", "--screenshot: %s", err.msg);
+                rc = st;
+                break;
+            }
+        }
+        if (!headless) cu_window_swap(sess.win);
+        acc += cu_now() - now;
+        acc_n++;
+        if (!headless && cu_now() - t_title > 0.5) {
+            char title[160];
+            snprintf(title, sizeof title, "cumulus view — %.2f ms/frame (%.0f fps) — eye %.0f, %.0f, %.0f",
+                     1000.0 * acc / acc_n, acc_n / acc, cam.eye.x, cam.eye.y, cam.eye.z);
+            cu_window_set_title(sess.win, title);
+            t_title = cu_now();
+            acc = 0;
+            acc_n = 0;
+        }
+    }
+    cu_gfx_target_destroy(target);
+    cu_gfx_scene_destroy(&gs);
+    cu_gfx_session_end(&sess);
+    cu_scene_free(&scene);
+    return rc;
+}

@@ -1,0 +1,195 @@
+/* gfx_scene.c — scene → renderer glue (see gfx_scene.h): sessions, terrain mesh, sky uniforms. */
+#include "app/gfx_scene.h"
+
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/util.h"
+#include "terrain/sky.h"
+
+static cu_cloud_source g_cloud_source;
+static bool g_has_cloud_source;
+
+void cu_gfx_set_cloud_source(const cu_cloud_source *src) {
+    g_has_cloud_source = src != NULL;
+    if (src) g_cloud_source = *src;
+}
+const cu_cloud_source *cu_gfx_cloud_source(void) { return g_has_cloud_source ? &g_cloud_source : NULL; }
+
+static cu_status finish_setup(cu_gfx_session *s, const cu_gfx_desc *gd, cu_error *err) {
+    cu_status st = cu_gfx_setup(gd, err);
+    if (st) return st;
+    s->gfx = true;
+    st = cu_renderer_setup(err);
+    if (st) return st;
+    s->renderer = true;
+    return 0;
+}
+
+cu_status cu_gfx_session_begin_headless(cu_gfx_session *s, const cu_gfx_desc *gd, cu_error *err) {
+    memset(s, 0, sizeof *s);
+    s->ctx = cu_context_make_headless(NULL, err);
+    if (!s->ctx.id) return CU_EXIT_IO;
+    cu_status st = finish_setup(s, gd, err);
+    if (st) cu_gfx_session_end(s);
+    return st;
+}
+
+cu_status cu_gfx_session_begin_window(cu_gfx_session *s, const cu_window_desc *wd, const cu_gfx_desc *gd,
+                                      cu_error *err) {
+    memset(s, 0, sizeof *s);
+    s->win = cu_window_make(wd, err);
+    if (!s->win.id) return CU_EXIT_IO;
+    cu_status st = finish_setup(s, gd, err);
+    if (st) cu_gfx_session_end(s);
+    return st;
+}
+
+void cu_gfx_session_end(cu_gfx_session *s) {
+    if (s->renderer) cu_renderer_shutdown();
+    if (s->gfx) cu_gfx_shutdown();
+    if (s->ctx.id) cu_context_destroy(s->ctx);
+    if (s->win.id) cu_window_destroy(s->win);
+    memset(s, 0, sizeof *s);
+}
+
+void cu_gfx_sky_params(cu_v3 sun, cu_sky_params *o) {
+    cu_sky sky;
+    cu_sky_setup(&sky, NULL, sun);
+    memset(o, 0, sizeof *o);
+    o->valid = true;
+    for (int c = 0; c < 3; c++) {
+        for (int k = 0; k < 5; k++) o->perez[c][k] = (float)sky.perez[c][k];
+        o->zenith[c] = (float)sky.zenith[c];
+        o->norm[c] = (float)sky.norm[c];
+    }
+    o->sun_eval[0] = (float)sky.sun_eval.x;
+    o->sun_eval[1] = (float)sky.sun_eval.y;
+    o->sun_eval[2] = (float)sky.sun_eval.z;
+    o->scale = (float)(sky.exposure * sky.night);
+    for (int k = 0; k < 9; k++)
+        for (int c = 0; c < 3; c++) o->sh[k][c] = (float)sky.sh[k][c];
+    o->ambient_scale = (float)(CU_SKY_PHYSICAL_SCALE / sky.exposure);
+}
+
+/* The height field ends at its square; beyond it a skirt continues the ground to the far distance
+ * (one ring of quads from the border vertices out to CU_SKIRT_M at height 0), so the horizon is
+ * land, not the sky's below-horizon colour. Vertex (ix, iz) of the terrain mesh is ix + n·iz. */
+#define CU_SKIRT_M 60000.0
+
+static cu_status add_skirt(const cu_heightfield *hf, const cu_terrain_mesh *m, float **pos, float **nrm,
+                           uint32_t **idx, int *nv, int *ni) {
+    int n = hf->n, per = 4 * (n - 1);
+    if (m->vertex_count != n * n) return CU_EXIT_IO;
+    *nv = m->vertex_count + per;
+    *ni = m->index_count + per * 6;
+    *pos = malloc((size_t)*nv * 3 * sizeof(float));
+    *nrm = malloc((size_t)*nv * 3 * sizeof(float));
+    *idx = malloc((size_t)*ni * sizeof(uint32_t));
+    if (!*pos || !*nrm || !*idx) {
+        free(*pos); free(*nrm); free(*idx);
+        return CU_EXIT_IO;
+    }
+    memcpy(*pos, m->positions, (size_t)m->vertex_count * 3 * sizeof(float));
+    memcpy(*nrm, m->normals, (size_t)m->vertex_count * 3 * sizeof(float));
+    memcpy(*idx, m->indices, (size_t)m->index_count * sizeof(uint32_t));
+    /* the border, counter-clockwise seen from above: bottom row, right column, top row, left column */
+    uint32_t *ring = malloc((size_t)per * sizeof(uint32_t));
+    if (!ring) return CU_EXIT_IO;
+    int k = 0;
+    for (int i = 0; i < n - 1; i++) ring[k++] = (uint32_t)i;
+    for (int i = 0; i < n - 1; i++) ring[k++] = (uint32_t)((n - 1) + n * i);
+    for (int i = n - 1; i > 0; i--) ring[k++] = (uint32_t)(i + n * (n - 1));
+    for (int i = n - 1; i > 0; i--) ring[k++] = (uint32_t)(n * i);
+    double scale = (CU_SKIRT_M + hf->size * 0.5) / (hf->size * 0.5);
+    for (int i = 0; i < per; i++) {
+        float *p = *pos + 3 * (size_t)(m->vertex_count + i), *q = *nrm + 3 * (size_t)(m->vertex_count + i);
+        const float *b = m->positions + 3 * (size_t)ring[i];
+        p[0] = (float)(b[0] * scale);
+        p[1] = 0.0f;
+        p[2] = (float)(b[2] * scale);
+        q[0] = 0; q[1] = 1; q[2] = 0;
+    }
+    uint32_t *t = *idx + m->index_count;
+    for (int i = 0; i < per; i++) {
+        uint32_t b0 = ring[i], b1 = ring[(i + 1) % per];
+        uint32_t o0 = (uint32_t)(m->vertex_count + i), o1 = (uint32_t)(m->vertex_count + (i + 1) % per);
+        *t++ = b0; *t++ = o0; *t++ = b1;
+        *t++ = b1; *t++ = o0; *t++ = o1;
+    }
+    free(ring);
+    return 0;
+}
+
+cu_status cu_gfx_scene_make(cu_gfx_scene *gs, const cu_scene *s, cu_error *err) {
+    memset(gs, 0, sizeof *gs);
+    memcpy(gs->sun, s->sun.direction, sizeof gs->sun);
+    memcpy(gs->irradiance, s->sun.irradiance, sizeof gs->irradiance);
+    cu_gfx_sky_params(cu_v3_from(s->sun.direction), &gs->sky);
+    if (s->has_terrain) {
+        double t0 = cu_now();
+        cu_status st = cu_terrain_generate(&s->terrain, &gs->hf, err);
+        if (st) return st;
+        double t1 = cu_now();
+        cu_terrain_mesh m;
+        st = cu_terrain_build_mesh(&gs->hf, &m, err);
+        if (st) {
+            cu_heightfield_free(&gs->hf);
+            return st;
+        }
+        gs->terrain_generate_s = t1 - t0;
+        gs->terrain_mesh_s = cu_now() - t1;
+        float *pos = NULL, *nrm = NULL;
+        uint32_t *idx = NULL;
+        int nv = 0, ni = 0;
+        if (add_skirt(&gs->hf, &m, &pos, &nrm, &idx, &nv, &ni) == 0) {
+            gs->terrain = cu_gfx_mesh_make(&(cu_mesh_desc){.positions = pos, .normals = nrm, .vertex_count = nv,
+                                                           .indices = idx, .index_count = ni});
+            free(pos); free(nrm); free(idx);
+        } else { /* unexpected mesh layout: the field alone */
+            gs->terrain = cu_gfx_mesh_make(&(cu_mesh_desc){.positions = m.positions, .normals = m.normals,
+                                                           .vertex_count = m.vertex_count,
+                                                           .indices = (const uint32_t *)m.indices,
+                                                           .index_count = m.index_count});
+        }
+        cu_terrain_mesh_free(&m);
+        if (!gs->terrain.id) {
+            cu_heightfield_free(&gs->hf);
+            cu_error_set(err, CU_EXIT_IO, "GFX: cannot make the terrain mesh");
+            return CU_EXIT_IO;
+        }
+        gs->has_terrain = true;
+        gs->terrain_height = s->terrain.height;
+    }
+    const cu_cloud_source *src = cu_gfx_cloud_source();
+    if (src && src->make) {
+        cu_status st = src->make(s, &gs->clouds_user, err);
+        if (st) {
+            cu_gfx_scene_destroy(gs);
+            return st;
+        }
+    }
+    return 0;
+}
+
+void cu_gfx_scene_destroy(cu_gfx_scene *gs) {
+    const cu_cloud_source *src = cu_gfx_cloud_source();
+    if (src && src->destroy && gs->clouds_user) src->destroy(gs->clouds_user);
+    if (gs->has_terrain) {
+        cu_gfx_mesh_destroy(gs->terrain);
+        cu_heightfield_free(&gs->hf);
+    }
+    memset(gs, 0, sizeof *gs);
+}
+
+cu_frame_desc cu_gfx_scene_frame(const cu_gfx_scene *gs, const cu_view_desc *v) {
+    cu_frame_desc f;
+    memset(&f, 0, sizeof f);
+    f.view = *v;
+    memcpy(f.sun_direction, gs->sun, sizeof f.sun_direction);
+    memcpy(f.sun_irradiance, gs->irradiance, sizeof f.sun_irradiance);
+    f.sky = gs->sky;
+    f.terrain = gs->terrain;
+    f.terrain_height = gs->terrain_height;
+    return f;
+}

@@ -1,0 +1,17 @@
+#version 330 core
+// The blended billboard (SPEC §5): the convex combination of up to four premultiplied linear
+// layers (three ring views + the under view). Output stays premultiplied; the pipeline blends
+// with glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA) ("over").
+in vec2 v_uv;
+flat in vec4 v_weights;
+uniform sampler2D u_layer0;
+uniform sampler2D u_layer1;
+uniform sampler2D u_layer2;
+uniform sampler2D u_layer3;
+uniform vec3 u_irradiance;
+out vec4 o_color;
+void main() {
+    vec4 c = v_weights.x * texture(u_layer0, v_uv) + v_weights.y * texture(u_layer1, v_uv)
+           + v_weights.z * texture(u_layer2, v_uv) + v_weights.w * texture(u_layer3, v_uv);
+    o_color = vec4(c.rgb * u_irradiance, c.a);
+}

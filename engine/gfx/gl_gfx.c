@@ -1,0 +1,750 @@
+/* gl_gfx.c — GPU resources behind typed handles (gfx.h): pools, the texture-upload budget,
+ * shaders from assets/shaders with hot reload, render targets and screenshots.
+ *
+ * Pools are fixed arrays; a handle is (generation << 16) | (slot + 1), and a slot's generation is
+ * bumped on destroy, so a stale handle never matches again (until 65535 reuses of that slot).
+ * Textures are made in two steps: make copies the pixels into a queue entry (state PENDING), and
+ * cu_gfx_frame_begin uploads queue entries in order within the per-frame byte budget (state VALID,
+ * or FAILED if GL reported an error). This is how a streamed bake of many views stays smooth.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/util.h"
+#include "gfx/gl_internal.h"
+
+#define TAG "GFX"
+#define MAX_MESHES 256
+#define MAX_SHADERS 64
+#define MAX_TARGETS 16
+
+typedef struct tex_slot {
+    uint16_t gen;
+    bool used;
+    cu_res_state state;
+    GLuint gl;
+    cu_texture_desc desc; /* data pointer cleared */
+    size_t bytes;
+    void *pending;        /* pixels waiting for upload (owned) */
+    uint64_t pending_seq; /* FIFO order */
+} tex_slot;
+
+typedef struct mesh_slot {
+    uint16_t gen;
+    bool used;
+    GLuint vao, vbo[2], ebo;
+    GLsizei index_count;
+} mesh_slot;
+
+typedef struct shader_slot {
+    uint16_t gen;
+    bool used;
+    char name[64];
+    GLuint program;
+    uint32_t version;
+    char *source_vs, *source_fs; /* last good sources, to detect changes on reload */
+} shader_slot;
+
+typedef struct target_slot {
+    uint16_t gen;
+    bool used;
+    cu_gl_target_info t;
+} target_slot;
+
+typedef struct gfx_state {
+    bool live;
+    cu_gfx_desc desc;
+    char assets[1024];
+    char renderer[256];
+    bool reversed_z;
+    tex_slot *tex;
+    mesh_slot mesh[MAX_MESHES];
+    shader_slot shader[MAX_SHADERS];
+    target_slot target[MAX_TARGETS];
+    uint64_t seq;
+    cu_gfx_stats stats;
+    int draws;
+} gfx_state;
+
+static gfx_state g;
+
+/* ---------------------------------------------------------------- handles */
+
+static uint32_t make_id(uint16_t gen, int slot) { return ((uint32_t)gen << 16) | (uint32_t)(slot + 1); }
+
+/* Slot index of a live handle, or -1. */
+static int slot_of(uint32_t id, int cap, const void *base, size_t stride) {
+    if (!g.live || id == 0) return -1;
+    int s = (int)(id & 0xffffu) - 1;
+    if (s < 0 || s >= cap) return -1;
+    const uint8_t *p = (const uint8_t *)base + (size_t)s * stride;
+    /* every slot struct starts with { uint16_t gen; bool used; } */
+    uint16_t gen;
+    bool used;
+    memcpy(&gen, p, sizeof gen);
+    memcpy(&used, p + offsetof(tex_slot, used), sizeof used);
+    if (!used || gen != (uint16_t)(id >> 16)) return -1;
+    return s;
+}
+
+#define TEX_SLOT(id) slot_of((id), g.desc.max_textures, g.tex, sizeof(tex_slot))
+#define MESH_SLOT(id) slot_of((id), MAX_MESHES, g.mesh, sizeof(mesh_slot))
+#define SHADER_SLOT(id) slot_of((id), MAX_SHADERS, g.shader, sizeof(shader_slot))
+#define TARGET_SLOT(id) slot_of((id), MAX_TARGETS, g.target, sizeof(target_slot))
+
+static uint16_t next_gen(uint16_t gen) { return (uint16_t)(gen == 0xffffu ? 1 : gen + 1); }
+
+/* ---------------------------------------------------------------- setup */
+
+static void resolve_desc(cu_gfx_desc *d) {
+    if (d->upload_budget == 0) d->upload_budget = 16u << 20;
+    if (d->max_textures <= 0) d->max_textures = 4096;
+    if (d->max_textures > 65535) d->max_textures = 65535;
+}
+
+cu_status cu_gfx_setup(const cu_gfx_desc *desc, cu_error *err) {
+    if (g.live) {
+        cu_error_set(err, CU_EXIT_IO, "GFX: already set up");
+        return CU_EXIT_IO;
+    }
+    cu_gfx_desc d = desc ? *desc : (cu_gfx_desc){0};
+    resolve_desc(&d);
+    if (!epoxy_is_desktop_gl() || epoxy_gl_version() < 33) {
+        cu_error_set(err, CU_EXIT_IO, "GFX: need a current desktop OpenGL 3.3 core context (have %s %d.%d)",
+                     epoxy_is_desktop_gl() ? "GL" : "GLES or none", epoxy_gl_version() / 10, epoxy_gl_version() % 10);
+        return CU_EXIT_IO;
+    }
+    memset(&g, 0, sizeof g);
+    g.tex = calloc((size_t)d.max_textures, sizeof *g.tex);
+    if (!g.tex) {
+        cu_error_set(err, CU_EXIT_IO, "GFX: out of memory");
+        return CU_EXIT_IO;
+    }
+    const char *env = getenv("CUMULUS_ASSETS");
+    if (d.assets_dir && *d.assets_dir)
+        snprintf(g.assets, sizeof g.assets, "%s", d.assets_dir);
+    else if (env && *env)
+        snprintf(g.assets, sizeof g.assets, "%s", env);
+    else
+        snprintf(g.assets, sizeof g.assets, "%s/assets", CUMULUS_SOURCE_DIR);
+    d.assets_dir = g.assets;
+    g.desc = d;
+    const char *r = (const char *)glGetString(GL_RENDERER);
+    snprintf(g.renderer, sizeof g.renderer, "%s", r ? r : "unknown");
+    g.reversed_z = epoxy_gl_version() >= 45 || epoxy_has_gl_extension("GL_ARB_clip_control");
+    g.live = true;
+    CU_DEBUG(TAG, "OpenGL %d.%d on %s, %s depth, upload budget %zu bytes/frame, assets %s", epoxy_gl_version() / 10,
+            epoxy_gl_version() % 10, g.renderer, g.reversed_z ? "reversed-Z" : "conventional", d.upload_budget, g.assets);
+    return 0;
+}
+
+void cu_gfx_shutdown(void) {
+    if (!g.live) return;
+    for (int i = 0; i < g.desc.max_textures; i++)
+        if (g.tex[i].used) cu_gfx_texture_destroy((cu_texture){make_id(g.tex[i].gen, i)});
+    for (int i = 0; i < MAX_MESHES; i++)
+        if (g.mesh[i].used) cu_gfx_mesh_destroy((cu_mesh){make_id(g.mesh[i].gen, i)});
+    for (int i = 0; i < MAX_SHADERS; i++)
+        if (g.shader[i].used) cu_gfx_shader_destroy((cu_shader){make_id(g.shader[i].gen, i)});
+    for (int i = 0; i < MAX_TARGETS; i++)
+        if (g.target[i].used) cu_gfx_target_destroy((cu_target){make_id(g.target[i].gen, i)});
+    free(g.tex);
+    memset(&g, 0, sizeof g);
+}
+
+cu_gfx_desc cu_gfx_query_desc(void) { return g.desc; }
+const char *cu_gfx_query_renderer(void) { return g.live ? g.renderer : ""; }
+bool cu_gfx_query_reversed_z(void) { return g.live && g.reversed_z; }
+const char *cu_gfx_assets_dir(void) { return g.assets; }
+
+void cu_gfx_finish(void) {
+    if (g.live) glFinish();
+}
+
+void cu_gl_count_draw(int n) { g.draws += n; }
+void cu_gl_frame_draws_reset(void) { g.draws = 0; }
+
+cu_gfx_stats cu_gfx_query_stats(void) {
+    cu_gfx_stats s = g.stats;
+    s.pending_uploads = 0;
+    s.pending_bytes = 0;
+    s.live_textures = s.live_meshes = 0;
+    if (g.live) {
+        for (int i = 0; i < g.desc.max_textures; i++) {
+            if (!g.tex[i].used) continue;
+            s.live_textures++;
+            if (g.tex[i].pending) {
+                s.pending_uploads++;
+                s.pending_bytes += g.tex[i].bytes;
+            }
+        }
+        for (int i = 0; i < MAX_MESHES; i++) s.live_meshes += g.mesh[i].used;
+    }
+    s.draw_calls = g.draws;
+    return s;
+}
+
+/* ---------------------------------------------------------------- textures */
+
+typedef struct fmt_info { GLint internal; GLenum format, type; size_t texel; } fmt_info;
+
+static bool format_info(cu_pixel_format f, fmt_info *o) {
+    switch (f) {
+    case CU_PIXEL_DEFAULT:
+    case CU_PIXEL_RGBA8: *o = (fmt_info){GL_RGBA8, GL_RGBA, GL_UNSIGNED_BYTE, 4}; return true;
+    case CU_PIXEL_SRGB8A8: *o = (fmt_info){GL_SRGB8_ALPHA8, GL_RGBA, GL_UNSIGNED_BYTE, 4}; return true;
+    case CU_PIXEL_RGBA16F: *o = (fmt_info){GL_RGBA16F, GL_RGBA, GL_FLOAT, 16}; return true;
+    case CU_PIXEL_RGBA32F: *o = (fmt_info){GL_RGBA32F, GL_RGBA, GL_FLOAT, 16}; return true;
+    case CU_PIXEL_R32F: *o = (fmt_info){GL_R32F, GL_RED, GL_FLOAT, 4}; return true;
+    case CU_PIXEL_R8: *o = (fmt_info){GL_R8, GL_RED, GL_UNSIGNED_BYTE, 1}; return true;
+    }
+    return false;
+}
+
+static bool queue_pixels(tex_slot *t, const void *data) {
+    void *copy = calloc(1, t->bytes);
+    if (!copy) return false;
+    if (data) memcpy(copy, data, t->bytes);
+    free(t->pending);
+    t->pending = copy;
+    t->pending_seq = ++g.seq;
+    return true;
+}
+
+cu_texture cu_gfx_texture_make(const cu_texture_desc *desc) {
+    cu_texture none = {0};
+    fmt_info fi;
+    if (!g.live || !desc || desc->width <= 0 || desc->height <= 0 || desc->width > 16384 || desc->height > 16384 ||
+        !format_info(desc->format, &fi)) {
+        CU_WARN(TAG, "texture_make: bad desc");
+        return none;
+    }
+    int s = -1;
+    for (int i = 0; i < g.desc.max_textures; i++)
+        if (!g.tex[i].used) { s = i; break; }
+    if (s < 0) {
+        CU_WARN(TAG, "texture_make: pool full (%d textures)", g.desc.max_textures);
+        return none;
+    }
+    tex_slot *t = &g.tex[s];
+    uint16_t gen = next_gen(t->gen);
+    memset(t, 0, sizeof *t);
+    t->gen = gen;
+    t->desc = *desc;
+    t->desc.data = NULL;
+    t->bytes = (size_t)desc->width * (size_t)desc->height * fi.texel;
+    if (!queue_pixels(t, desc->data)) {
+        CU_WARN(TAG, "texture_make: out of memory for %zu bytes", t->bytes);
+        return none;
+    }
+    t->used = true;
+    t->state = CU_RES_PENDING;
+    return (cu_texture){make_id(gen, s)};
+}
+
+cu_texture cu_gfx_texture_make_layer(const cu_image *img) {
+    if (!img || !img->rgba) return (cu_texture){0};
+    return cu_gfx_texture_make(&(cu_texture_desc){.width = img->width, .height = img->height,
+                                                  .format = CU_PIXEL_RGBA16F, .mipmaps = true, .data = img->rgba});
+}
+
+bool cu_gfx_texture_update(cu_texture h, const void *data) {
+    int s = TEX_SLOT(h.id);
+    if (s < 0 || !data) return false;
+    return queue_pixels(&g.tex[s], data);
+}
+
+void cu_gfx_texture_destroy(cu_texture h) {
+    int s = TEX_SLOT(h.id);
+    if (s < 0) return;
+    tex_slot *t = &g.tex[s];
+    if (t->gl) glDeleteTextures(1, &t->gl);
+    free(t->pending);
+    uint16_t gen = t->gen;
+    memset(t, 0, sizeof *t);
+    t->gen = next_gen(gen); /* the old handle can never match again */
+}
+
+cu_res_state cu_gfx_texture_state(cu_texture h) {
+    int s = TEX_SLOT(h.id);
+    return s < 0 ? CU_RES_INVALID : g.tex[s].state;
+}
+
+size_t cu_gfx_texture_bytes(cu_texture h) {
+    int s = TEX_SLOT(h.id);
+    return s < 0 ? 0 : g.tex[s].bytes;
+}
+
+GLuint cu_gl_texture(cu_texture h) {
+    int s = TEX_SLOT(h.id);
+    return (s >= 0 && g.tex[s].state == CU_RES_VALID) ? g.tex[s].gl : 0;
+}
+
+static void upload(tex_slot *t) {
+    fmt_info fi;
+    format_info(t->desc.format, &fi);
+    while (glGetError() != GL_NO_ERROR) {}
+    bool fresh = t->gl == 0;
+    if (fresh) glGenTextures(1, &t->gl);
+    glBindTexture(GL_TEXTURE_2D, t->gl);
+    glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+    if (fresh) {
+        glTexImage2D(GL_TEXTURE_2D, 0, fi.internal, t->desc.width, t->desc.height, 0, fi.format, fi.type, t->pending);
+        GLint wrap = t->desc.repeat ? GL_REPEAT : GL_CLAMP_TO_EDGE;
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, wrap);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, wrap);
+        GLint mag = t->desc.nearest ? GL_NEAREST : GL_LINEAR;
+        GLint min = t->desc.mipmaps ? (t->desc.nearest ? GL_NEAREST_MIPMAP_NEAREST : GL_LINEAR_MIPMAP_LINEAR) : mag;
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, mag);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, min);
+    } else {
+        glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, t->desc.width, t->desc.height, fi.format, fi.type, t->pending);
+    }
+    if (t->desc.mipmaps) glGenerateMipmap(GL_TEXTURE_2D);
+    glBindTexture(GL_TEXTURE_2D, 0);
+    GLenum e = glGetError();
+    free(t->pending);
+    t->pending = NULL;
+    if (e != GL_NO_ERROR) {
+        CU_WARN(TAG, "texture upload %dx%d failed: GL error 0x%x", t->desc.width, t->desc.height, (unsigned)e);
+        t->state = CU_RES_FAILED;
+    } else {
+        t->state = CU_RES_VALID;
+    }
+}
+
+void cu_gfx_frame_begin(void) {
+    if (!g.live) return;
+    g.stats.frame++;
+    g.stats.frame_upload_bytes = 0;
+    g.stats.frame_uploads = 0;
+    for (;;) {
+        /* the oldest queued upload */
+        int best = -1;
+        for (int i = 0; i < g.desc.max_textures; i++)
+            if (g.tex[i].used && g.tex[i].pending && (best < 0 || g.tex[i].pending_seq < g.tex[best].pending_seq))
+                best = i;
+        if (best < 0) break;
+        tex_slot *t = &g.tex[best];
+        bool fits = g.stats.frame_upload_bytes + t->bytes <= g.desc.upload_budget;
+        if (!fits && g.stats.frame_uploads > 0) break; /* strict FIFO: wait for the next frame */
+        upload(t);
+        g.stats.frame_upload_bytes += t->bytes;
+        g.stats.frame_uploads++;
+    }
+}
+
+/* ---------------------------------------------------------------- meshes */
+
+cu_mesh cu_gfx_mesh_make(const cu_mesh_desc *d) {
+    cu_mesh none = {0};
+    if (!g.live || !d || !d->positions || !d->normals || !d->indices || d->vertex_count <= 0 || d->index_count <= 0 ||
+        d->index_count % 3) {
+        CU_WARN(TAG, "mesh_make: bad desc");
+        return none;
+    }
+    for (int i = 0; i < d->index_count; i++)
+        if (d->indices[i] >= (uint32_t)d->vertex_count) {
+            CU_WARN(TAG, "mesh_make: index %d out of range (%u >= %d)", i, d->indices[i], d->vertex_count);
+            return none;
+        }
+    int s = -1;
+    for (int i = 0; i < MAX_MESHES; i++)
+        if (!g.mesh[i].used) { s = i; break; }
+    if (s < 0) {
+        CU_WARN(TAG, "mesh_make: pool full");
+        return none;
+    }
+    mesh_slot *m = &g.mesh[s];
+    uint16_t gen = next_gen(m->gen);
+    memset(m, 0, sizeof *m);
+    m->gen = gen;
+    m->used = true;
+    glGenVertexArrays(1, &m->vao);
+    glBindVertexArray(m->vao);
+    glGenBuffers(2, m->vbo);
+    glGenBuffers(1, &m->ebo);
+    GLsizeiptr vbytes = (GLsizeiptr)d->vertex_count * 3 * (GLsizeiptr)sizeof(float);
+    glBindBuffer(GL_ARRAY_BUFFER, m->vbo[0]);
+    glBufferData(GL_ARRAY_BUFFER, vbytes, d->positions, GL_STATIC_DRAW);
+    glEnableVertexAttribArray(0);
+    glVertexAttribPointer(0, 3, GL_FLOAT, GL_FALSE, 0, NULL);
+    glBindBuffer(GL_ARRAY_BUFFER, m->vbo[1]);
+    glBufferData(GL_ARRAY_BUFFER, vbytes, d->normals, GL_STATIC_DRAW);
+    glEnableVertexAttribArray(1);
+    glVertexAttribPointer(1, 3, GL_FLOAT, GL_FALSE, 0, NULL);
+    glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, m->ebo);
+    glBufferData(GL_ELEMENT_ARRAY_BUFFER, (GLsizeiptr)d->index_count * (GLsizeiptr)sizeof(uint32_t), d->indices,
+                 GL_STATIC_DRAW);
+    glBindVertexArray(0);
+    m->index_count = d->index_count;
+    return (cu_mesh){make_id(gen, s)};
+}
+
+void cu_gfx_mesh_destroy(cu_mesh h) {
+    int s = MESH_SLOT(h.id);
+    if (s < 0) return;
+    mesh_slot *m = &g.mesh[s];
+    glDeleteVertexArrays(1, &m->vao);
+    glDeleteBuffers(2, m->vbo);
+    glDeleteBuffers(1, &m->ebo);
+    uint16_t gen = m->gen;
+    memset(m, 0, sizeof *m);
+    m->gen = next_gen(gen);
+}
+
+cu_res_state cu_gfx_mesh_state(cu_mesh h) { return MESH_SLOT(h.id) < 0 ? CU_RES_INVALID : CU_RES_VALID; }
+
+bool cu_gl_mesh(cu_mesh h, cu_gl_mesh_info *out) {
+    int s = MESH_SLOT(h.id);
+    if (s < 0) return false;
+    out->vao = g.mesh[s].vao;
+    out->index_count = g.mesh[s].index_count;
+    return true;
+}
+
+/* ---------------------------------------------------------------- shaders */
+
+/* Read ASSETS/shaders/file with `#include "x"` lines expanded (one level deep is all we use;
+ * deeper nesting works up to 4 levels). Returns malloc'd text or NULL + err. */
+static char *read_shader(const char *file, int depth, cu_error *err) {
+    char path[1200];
+    snprintf(path, sizeof path, "%s/shaders/%s", g.assets, file);
+    size_t n;
+    char *src = cu_read_file(path, &n, 1u << 20, err);
+    if (!src) return NULL;
+    size_t cap = n + 1, len = 0;
+    char *out = malloc(cap);
+    if (!out) { free(src); cu_error_set(err, CU_EXIT_IO, "out of memory"); return NULL; }
+    int line = 1;
+    for (char *p = src; *p;) {
+        char *eol = strchr(p, '\n');
+        size_t ll = eol ? (size_t)(eol - p + 1) : strlen(p);
+        const char *chunk = p;
+        size_t clen = ll;
+        char *inc = NULL;
+        if (!strncmp(p, "#include \"", 10)) {
+            char *q = strchr(p + 10, '"');
+            if (!q || q > p + ll || depth >= 4) {
+                cu_error_set(err, CU_EXIT_INPUT, "%s:%d:1: bad #include", path, line);
+                free(src); free(out);
+                return NULL;
+            }
+            char name[256];
+            snprintf(name, sizeof name, "%.*s", (int)(q - (p + 10)), p + 10);
+            inc = read_shader(name, depth + 1, err);
+            if (!inc) { free(src); free(out); return NULL; }
+            chunk = inc;
+            clen = strlen(inc);
+        }
+        if (len + clen + 2 > cap) {
+            cap = (len + clen + 2) * 2;
+            char *o2 = realloc(out, cap);
+            if (!o2) { free(inc); free(src); free(out); cu_error_set(err, CU_EXIT_IO, "out of memory"); return NULL; }
+            out = o2;
+        }
+        memcpy(out + len, chunk, clen);
+        len += clen;
+        if (inc) { out[len++] = '\n'; free(inc); }
+        p += ll;
+        line++;
+    }
+    out[len] = 0;
+    free(src);
+    return out;
+}
+
+static GLuint compile(GLenum type, const char *src, const char *what, cu_error *err) {
+    GLuint sh = glCreateShader(type);
+    glShaderSource(sh, 1, &src, NULL);
+    glCompileShader(sh);
+    GLint ok = 0;
+    glGetShaderiv(sh, GL_COMPILE_STATUS, &ok);
+    if (!ok) {
+        char log[400];
+        glGetShaderInfoLog(sh, sizeof log, NULL, log);
+        cu_error_set(err, CU_EXIT_IO, "shader %s: %s", what, log);
+        glDeleteShader(sh);
+        return 0;
+    }
+    return sh;
+}
+
+static GLuint build_program(const char *name, char **vs_out, char **fs_out, cu_error *err) {
+    char f[128];
+    snprintf(f, sizeof f, "%s.vert", name);
+    char *vs = read_shader(f, 0, err);
+    if (!vs) return 0;
+    snprintf(f, sizeof f, "%s.frag", name);
+    char *fs = read_shader(f, 0, err);
+    if (!fs) { free(vs); return 0; }
+    char what[160];
+    snprintf(what, sizeof what, "%s.vert", name);
+    GLuint v = compile(GL_VERTEX_SHADER, vs, what, err);
+    snprintf(what, sizeof what, "%s.frag", name);
+    GLuint fr = v ? compile(GL_FRAGMENT_SHADER, fs, what, err) : 0;
+    GLuint prog = 0;
+    if (v && fr) {
+        prog = glCreateProgram();
+        glAttachShader(prog, v);
+        glAttachShader(prog, fr);
+        glLinkProgram(prog);
+        GLint ok = 0;
+        glGetProgramiv(prog, GL_LINK_STATUS, &ok);
+        if (!ok) {
+            char log[400];
+            glGetProgramInfoLog(prog, sizeof log, NULL, log);
+            cu_error_set(err, CU_EXIT_IO, "shader %s: link: %s", name, log);
+            glDeleteProgram(prog);
+            prog = 0;
+        }
+    }
+    if (v) glDeleteShader(v);
+    if (fr) glDeleteShader(fr);
+    if (prog && vs_out && fs_out) {
+        *vs_out = vs;
+        *fs_out = fs;
+    } else {
+        free(vs);
+        free(fs);
+    }
+    return prog;
+}
+
+cu_shader cu_gfx_shader_load(const char *name, cu_error *err) {
+    cu_shader none = {0};
+    if (!g.live || !name || strlen(name) >= 64) {
+        cu_error_set(err, CU_EXIT_IO, "GFX: shader_load: not set up or bad name");
+        return none;
+    }
+    int s = -1;
+    for (int i = 0; i < MAX_SHADERS; i++)
+        if (!g.shader[i].used) { s = i; break; }
+    if (s < 0) {
+        cu_error_set(err, CU_EXIT_IO, "GFX: shader pool full");
+        return none;
+    }
+    char *vs = NULL, *fs = NULL;
+    GLuint prog = build_program(name, &vs, &fs, err);
+    if (!prog) return none;
+    shader_slot *sh = &g.shader[s];
+    uint16_t gen = next_gen(sh->gen);
+    memset(sh, 0, sizeof *sh);
+    sh->gen = gen;
+    sh->used = true;
+    snprintf(sh->name, sizeof sh->name, "%s", name);
+    sh->program = prog;
+    sh->version = 1;
+    sh->source_vs = vs;
+    sh->source_fs = fs;
+    return (cu_shader){make_id(gen, s)};
+}
+
+void cu_gfx_shader_destroy(cu_shader h) {
+    int s = SHADER_SLOT(h.id);
+    if (s < 0) return;
+    shader_slot *sh = &g.shader[s];
+    glDeleteProgram(sh->program);
+    free(sh->source_vs);
+    free(sh->source_fs);
+    uint16_t gen = sh->gen;
+    memset(sh, 0, sizeof *sh);
+    sh->gen = next_gen(gen);
+}
+
+int cu_gfx_shader_reload_all(void) {
+    int n = 0;
+    for (int i = 0; g.live && i < MAX_SHADERS; i++) {
+        shader_slot *sh = &g.shader[i];
+        if (!sh->used) continue;
+        cu_error err = {0};
+        char f[128];
+        snprintf(f, sizeof f, "%s.vert", sh->name);
+        char *vs = read_shader(f, 0, &err);
+        snprintf(f, sizeof f, "%s.frag", sh->name);
+        char *fs = vs ? read_shader(f, 0, &err) : NULL;
+        bool same = vs && fs && !strcmp(vs, sh->source_vs) && !strcmp(fs, sh->source_fs);
+        free(vs);
+        free(fs);
+        if (same) continue;
+        char *nvs = NULL, *nfs = NULL;
+        GLuint prog = err.msg[0] ? 0 : build_program(sh->name, &nvs, &nfs, &err);
+        if (!prog) {
+            CU_WARN(TAG, "reload %s: keeping the last good program: %s", sh->name, err.msg);
+            continue;
+        }
+        glDeleteProgram(sh->program);
+        free(sh->source_vs);
+        free(sh->source_fs);
+        sh->program = prog;
+        sh->source_vs = nvs;
+        sh->source_fs = nfs;
+        sh->version++;
+        n++;
+        CU_INFO(TAG, "reloaded shader %s (version %u)", sh->name, sh->version);
+    }
+    return n;
+}
+
+uint32_t cu_gfx_shader_version(cu_shader h) {
+    int s = SHADER_SLOT(h.id);
+    return s < 0 ? 0 : g.shader[s].version;
+}
+
+GLuint cu_gl_program(cu_shader h) {
+    int s = SHADER_SLOT(h.id);
+    return s < 0 ? 0 : g.shader[s].program;
+}
+
+/* ---------------------------------------------------------------- targets */
+
+static GLuint make_tex2d(GLint internal, GLenum format, GLenum type, int w, int h) {
+    GLuint t;
+    glGenTextures(1, &t);
+    glBindTexture(GL_TEXTURE_2D, t);
+    glTexImage2D(GL_TEXTURE_2D, 0, internal, w, h, 0, format, type, NULL);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+    glBindTexture(GL_TEXTURE_2D, 0);
+    return t;
+}
+
+cu_target cu_gfx_target_make(int w, int h) {
+    cu_target none = {0};
+    if (!g.live || w <= 0 || h <= 0 || w > 16384 || h > 16384) return none;
+    int s = -1;
+    for (int i = 0; i < MAX_TARGETS; i++)
+        if (!g.target[i].used) { s = i; break; }
+    if (s < 0) return none;
+    cu_gl_target_info t = {0};
+    t.width = w;
+    t.height = h;
+    t.hdr_color = make_tex2d(GL_RGBA16F, GL_RGBA, GL_FLOAT, w, h);
+    t.depth = make_tex2d(GL_DEPTH_COMPONENT32F, GL_DEPTH_COMPONENT, GL_FLOAT, w, h);
+    t.ldr_color = make_tex2d(GL_RGBA8, GL_RGBA, GL_UNSIGNED_BYTE, w, h);
+    glGenFramebuffers(1, &t.hdr_fbo);
+    glBindFramebuffer(GL_FRAMEBUFFER, t.hdr_fbo);
+    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, t.hdr_color, 0);
+    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_TEXTURE_2D, t.depth, 0);
+    GLenum st1 = glCheckFramebufferStatus(GL_FRAMEBUFFER);
+    glGenFramebuffers(1, &t.ldr_fbo);
+    glBindFramebuffer(GL_FRAMEBUFFER, t.ldr_fbo);
+    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, t.ldr_color, 0);
+    GLenum st2 = glCheckFramebufferStatus(GL_FRAMEBUFFER);
+    glBindFramebuffer(GL_FRAMEBUFFER, 0);
+    target_slot *ts = &g.target[s];
+    uint16_t gen = next_gen(ts->gen);
+    memset(ts, 0, sizeof *ts);
+    ts->gen = gen;
+    ts->used = true;
+    ts->t = t;
+    cu_target h_ = {make_id(gen, s)};
+    if (st1 != GL_FRAMEBUFFER_COMPLETE || st2 != GL_FRAMEBUFFER_COMPLETE) {
+        CU_WARN(TAG, "target %dx%d incomplete (0x%x, 0x%x)", w, h, (unsigned)st1, (unsigned)st2);
+        cu_gfx_target_destroy(h_);
+        return none;
+    }
+    return h_;
+}
+
+void cu_gfx_target_destroy(cu_target h) {
+    int s = TARGET_SLOT(h.id);
+    if (s < 0) return;
+    cu_gl_target_info *t = &g.target[s].t;
+    glDeleteFramebuffers(1, &t->hdr_fbo);
+    glDeleteFramebuffers(1, &t->ldr_fbo);
+    GLuint tex[3] = {t->hdr_color, t->ldr_color, t->depth};
+    glDeleteTextures(3, tex);
+    uint16_t gen = g.target[s].gen;
+    memset(&g.target[s], 0, sizeof g.target[s]);
+    g.target[s].gen = next_gen(gen);
+}
+
+bool cu_gl_target(cu_target h, cu_gl_target_info *out) {
+    int s = TARGET_SLOT(h.id);
+    if (s < 0) return false;
+    *out = g.target[s].t;
+    return true;
+}
+
+bool cu_gfx_target_size(cu_target h, int *w, int *hh) {
+    cu_gl_target_info t;
+    if (!cu_gl_target(h, &t)) return false;
+    *w = t.width;
+    *hh = t.height;
+    return true;
+}
+
+/* Read w×h pixels of the bound read framebuffer, flipping so row 0 is the top. */
+static void read_flipped(int w, int h, GLenum type, size_t texel, void *out) {
+    size_t row = (size_t)w * texel;
+    uint8_t *tmp = malloc(row * (size_t)h);
+    uint8_t *dst = out;
+    glPixelStorei(GL_PACK_ALIGNMENT, 1);
+    glReadPixels(0, 0, w, h, GL_RGBA, type, tmp ? (void *)tmp : out);
+    if (!tmp) return; /* out of memory: leave bottom-up (never happens at these sizes) */
+    for (int y = 0; y < h; y++) memcpy(dst + (size_t)y * row, tmp + (size_t)(h - 1 - y) * row, row);
+    free(tmp);
+}
+
+cu_status cu_gfx_target_read_rgba8(cu_target h, uint8_t *out, cu_error *err) {
+    cu_gl_target_info t;
+    if (!cu_gl_target(h, &t)) {
+        cu_error_set(err, CU_EXIT_IO, "GFX: read_rgba8: invalid target");
+        return CU_EXIT_IO;
+    }
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, t.ldr_fbo);
+    glReadBuffer(GL_COLOR_ATTACHMENT0);
+    read_flipped(t.width, t.height, GL_UNSIGNED_BYTE, 4, out);
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, 0);
+    return 0;
+}
+
+cu_status cu_gfx_target_read_image(cu_target h, cu_image *img, cu_error *err) {
+    cu_gl_target_info t;
+    if (!cu_gl_target(h, &t)) {
+        cu_error_set(err, CU_EXIT_IO, "GFX: read_image: invalid target");
+        return CU_EXIT_IO;
+    }
+    if (cu_image_alloc(img, t.width, t.height)) {
+        cu_error_set(err, CU_EXIT_IO, "GFX: read_image: out of memory");
+        return CU_EXIT_IO;
+    }
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, t.hdr_fbo);
+    glReadBuffer(GL_COLOR_ATTACHMENT0);
+    read_flipped(t.width, t.height, GL_FLOAT, 16, img->rgba);
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, 0);
+    return 0;
+}
+
+cu_status cu_gfx_screenshot_png(cu_target h, int w, int hh, const char *path, cu_error *err) {
+    if (h.id) {
+        if (!cu_gfx_target_size(h, &w, &hh)) {
+            cu_error_set(err, CU_EXIT_IO, "GFX: screenshot: invalid target");
+            return CU_EXIT_IO;
+        }
+    }
+    if (w <= 0 || hh <= 0) {
+        cu_error_set(err, CU_EXIT_IO, "GFX: screenshot: empty framebuffer");
+        return CU_EXIT_IO;
+    }
+    uint8_t *px = malloc((size_t)w * (size_t)hh * 4);
+    if (!px) {
+        cu_error_set(err, CU_EXIT_IO, "GFX: screenshot: out of memory");
+        return CU_EXIT_IO;
+    }
+    cu_status st = 0;
+    if (h.id) {
+        st = cu_gfx_target_read_rgba8(h, px, err);
+    } else {
+        glBindFramebuffer(GL_READ_FRAMEBUFFER, 0);
+        glReadBuffer(GL_BACK);
+        read_flipped(w, hh, GL_UNSIGNED_BYTE, 4, px);
+    }
+    if (!st) st = cu_png_write_rgba8(path, w, hh, 4, px, err);
+    free(px);
+    return st;
+}

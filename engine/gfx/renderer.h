@@ -1,0 +1,91 @@
+/* renderer.h — one frame of the run-time picture: sky, sunlit terrain, cloud billboards.
+ *
+ * Passes (gl_renderer.c), all into the HDR target (premultiplied linear RGBA16F + float depth):
+ *   1. sky     full-screen triangle, analytic sky radiance per view ray (assets/shaders/sky.glsl);
+ *   2. terrain the height-field mesh, Lambert sun term × cloud-shadow factor + ambient sky term,
+ *              aerial perspective toward the horizon sky colour;
+ *   3. clouds  one quad per cloud (paper §6.2–6.3, SPEC §5), sorted back to front by distance of
+ *              its centre from the eye, drawn as instanced quads (consecutive clouds sharing the
+ *              same four layer textures go in one draw) with premultiplied "over"
+ *              (glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA)); the fragment shader forms the convex
+ *              combination Σ w_k·layer_k of the premultiplied layers. Depth-tested, not written.
+ *   4. present clamp, sRGB-encode (the formula of core/image.h) into the target's 8-bit copy and,
+ *              for a window, into the default framebuffer.
+ *
+ * Depth: reversed-Z (glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE), 32-bit float depth, clear 0,
+ * GL_GREATER): float precision is densest near 0, which reversed-Z maps to the far plane, so the
+ * near 0.5 m … far 200 km range of a kilometre-scale landscape has no z-fighting. Without
+ * glClipControl (GL < 4.5 and no ARB_clip_control) a conventional depth range is used.
+ *
+ * Quad orientation (yaw, tilt, SPEC §5): the quad's normal is
+ *   n = (cos tilt·cos yaw, −sin tilt, cos tilt·sin yaw),
+ * i.e. yaw is the ground-plane angle φ = atan2(z, x) of the centre→observer direction and tilt
+ * turns the quad to face an observer below; image up is u = (sin tilt·cos yaw, cos tilt,
+ * sin tilt·sin yaw) and image right is r = u × n (the right of an observer looking along −n).
+ * Layer texture t = 0 is the image's top row (cu_texture_desc.data row 0).
+ */
+#ifndef CU_RENDERER_H
+#define CU_RENDERER_H
+
+#include "gfx/gfx.h"
+
+#define CU_CLOUD_LAYERS 4
+
+typedef struct cu_cloud_quad {
+    float center[3];    /* world metres */
+    float half_size[2]; /* half width, half height (metres) */
+    float yaw, tilt;    /* radians, see above */
+    cu_texture layers[CU_CLOUD_LAYERS]; /* 0 or not VALID: that layer contributes nothing */
+    float weights[CU_CLOUD_LAYERS];     /* convex weights (sum 1) */
+} cu_cloud_quad;
+
+/* The view-independent part of the analytic sky (systems/terrain/sky.h's cu_sky, copied by the
+ * caller so engine/ does not depend on systems/); the GLSL in assets/shaders/sky.glsl evaluates
+ * the per-direction part. valid = false: a built-in gradient that follows the sun. */
+typedef struct cu_sky_params {
+    bool valid;
+    float perez[3][5];  /* A..E for Y, x, y */
+    float zenith[3];    /* Yz, xz, yz */
+    float norm[3];      /* 1 / F(0, θs) */
+    float sun_eval[3];  /* the sun used by the Perez terms */
+    float scale;        /* exposure × night */
+    float sh[9][3];     /* irradiance SH coefficients */
+    float ambient_scale;/* CU_SKY_PHYSICAL_SCALE / exposure */
+} cu_sky_params;
+
+typedef struct cu_view_desc {
+    double eye[3], look[3];
+    double fov;        /* vertical degrees; 0: 60 */
+    double near_plane; /* 0: 0.5 m */
+    double far_plane;  /* 0: 200 km */
+} cu_view_desc;
+
+typedef struct cu_frame_desc {
+    cu_view_desc view;
+    double sun_direction[3];  /* toward the sun (normalised here) */
+    double sun_irradiance[3]; /* 0,0,0: 1,1,1 */
+    cu_sky_params sky;
+    cu_mesh terrain;          /* 0: no terrain */
+    double terrain_height;    /* amplitude in metres (albedo by height); 0: 400 */
+    /* Cloud-shadow hook: a single-channel texture of the fraction of sunlight reaching the ground,
+     * covering the world rectangle [origin, origin+extent] in (x, z). 0: all lit. */
+    cu_texture shadow;
+    double shadow_origin[2], shadow_extent[2];
+    const cu_cloud_quad *clouds;
+    int cloud_count;
+    bool no_sky, no_terrain;  /* clouds alone over a transparent background (the --float output) */
+    bool use_background;      /* a flat background instead of the sky (tests, editor) */
+    float background[4];      /* premultiplied linear RGBA */
+    double exposure;          /* multiplies radiance before encoding; 0: 1 */
+} cu_frame_desc;
+
+/* Loads the shaders and makes the fixed buffers. Needs cu_gfx_setup first. */
+cu_status cu_renderer_setup(cu_error *err);
+void cu_renderer_shutdown(void);
+/* Draw a frame into target (HDR + its sRGB copy). With a 0 target, draw into an internal target of
+ * size w×h and present into the default framebuffer (a window). */
+cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *frame, cu_error *err);
+/* Column-major 4×4 matrices of the view (for tests and for picking). */
+void cu_renderer_view_proj(const cu_view_desc *v, int w, int h, bool reversed_z, float out[16]);
+
+#endif

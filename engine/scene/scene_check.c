@@ -1,0 +1,163 @@
+/* scene_check.c — the scene rules a field's min/max cannot say, and the inheritance rules.
+ *
+ * The generic walker (scene_io.c) checks types and ranges from the tables; what is left is here:
+ * a sun direction that is not zero (then normalised), an eye that differs from the look-at point,
+ * near < far, camera bounds with min <= max, cloud names that are unique and safe to use as file
+ * names (a bake writes files named after clouds: "../x" must not reach outside its folder), and
+ * at least one ellipsoid per cloud. Also the defaults a cloud starts from (the scene's bake), and
+ * the base its overrides are diffed against when saved.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "scene/scene.h"
+#include "scene/scene_internal.h"
+
+
+const char *cu_scene_default_text(void) { return cu_scene_default_json; }
+
+void cu_scene_defaults(cu_scene *s) {
+    cu_reflect_defaults(&cu_type_scene, s);
+    /* A table default is one number per scalar, which cannot name a direction: give the sun the
+     * default scene's morning direction and the camera a view that is not degenerate. */
+    s->sun.direction[0] = 0.8;
+    s->sun.direction[1] = 0.36;
+    s->sun.direction[2] = 0.48;
+    s->camera.eye[0] = -3000;
+    s->camera.eye[1] = 50;
+    s->camera.look[1] = 1500;
+}
+
+cu_bake_settings cu_scene_cloud_bake(const cu_scene *s, int i) {
+    if (!s || i < 0 || i >= s->cloud_count) return s ? s->bake : (cu_bake_settings){0};
+    const cu_cloud_desc *c = &s->clouds[i];
+    cu_bake_settings b = c->has_bake ? c->bake : s->bake;
+    if (c->has_phase) b.phase = c->phase;
+    return b;
+}
+
+void cu_scene_element_defaults(const cu_scene *s, const cu_type *t, void *el) {
+    cu_reflect_defaults(t, el);
+    if (t == &cu_type_cloud) {
+        /* A per-cloud "bake" inherits every key it does not give from the scene's bake. */
+        cu_cloud_desc *c = el;
+        c->bake = s->bake;
+        c->phase = s->bake.phase;
+    }
+}
+
+void cu_scene_before_field(const cu_scene *s, const cu_type *t, void *obj, const cu_field *f) {
+    (void)s;
+    if (t == &cu_type_cloud && f->offset == offsetof(cu_cloud_desc, phase)) {
+        /* "phase" beside "bake" starts from that bake's phase (the table reads bake first). */
+        cu_cloud_desc *c = obj;
+        if (c->has_bake) c->phase = c->bake.phase;
+    }
+}
+
+const void *cu_scene_field_base(const cu_scene *s, const cu_type *t, const void *obj, const cu_field *f) {
+    if (t != &cu_type_cloud) return NULL;
+    const cu_cloud_desc *c = obj;
+    if (f->offset == offsetof(cu_cloud_desc, bake)) return &s->bake;
+    if (f->offset == offsetof(cu_cloud_desc, phase)) return c->has_bake ? &c->bake.phase : &s->bake.phase;
+    return NULL;
+}
+
+/* Names become file names in bake output: a conservative character set, no leading dot. */
+static bool name_ok(const char *n) {
+    if (!n[0] || n[0] == '.') return false;
+    for (const char *p = n; *p; p++) {
+        char ch = *p;
+        bool ok = (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') || ch == '_' ||
+                  ch == '-' || ch == '.';
+        if (!ok) return false;
+    }
+    return true;
+}
+
+
+typedef struct name_sort {
+    const cu_cloud_desc *clouds;
+    int idx;
+} name_sort;
+
+static int cmp_name(const void *a, const void *b) {
+    const name_sort *x = a, *y = b;
+    int c = strcmp(x->clouds[x->idx].name, y->clouds[y->idx].name);
+    if (c) return c;
+    return (x->idx > y->idx) - (x->idx < y->idx);
+}
+
+static void check_unique_names(const cu_scene_check_ctx *c, const cu_scene *s) {
+    if (s->cloud_count < 2) return;
+    name_sort *v = malloc((size_t)s->cloud_count * sizeof *v);
+    if (!v) {
+        cu_scene_check_fail(c, NULL, "clouds", "out of memory");
+        return;
+    }
+    for (int i = 0; i < s->cloud_count; i++) v[i] = (name_sort){s->clouds, i};
+    qsort(v, (size_t)s->cloud_count, sizeof *v, cmp_name);
+    int dup = -1, first = -1;
+    for (int i = 1; i < s->cloud_count; i++)
+        if (strcmp(s->clouds[v[i].idx].name, s->clouds[v[i - 1].idx].name) == 0 && (dup < 0 || v[i].idx < dup)) {
+            dup = v[i].idx;
+            /* v is sorted by (name, index): the run's first entry is the earliest cloud. */
+            int j = i - 1;
+            while (j > 0 && strcmp(s->clouds[v[j - 1].idx].name, s->clouds[v[i].idx].name) == 0) j--;
+            first = v[j].idx;
+        }
+    free(v);
+    if (dup < 0) return;
+    const void *arr = cu_scene_check_child(c, "clouds");
+    const void *el = arr ? cu_scene_check_element(arr, dup) : NULL;
+    cu_scene_check_ctx ec = {c->loader, el};
+    const void *nm = el ? cu_scene_check_child(&ec, "name") : NULL;
+    char key[64];
+    snprintf(key, sizeof key, "clouds[%d].name", dup);
+    cu_scene_check_fail(c, nm, key, "duplicate cloud name \"%s\" (also clouds[%d])", s->clouds[dup].name, first);
+}
+
+void cu_scene_validate(const cu_scene_check_ctx *c, const cu_type *t, void *obj) {
+    if (t == &cu_type_sun) {
+        cu_sun *sun = obj;
+        double *d = sun->direction;
+        double l = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        if (!(l > 1e-12) || !isfinite(l)) {
+            cu_scene_check_fail(c, cu_scene_check_child(c, "direction"), "direction", "sun direction must not be zero");
+            return;
+        }
+        /* Already unit (as in a saved file): leave the bits alone so load → save is a fixed point. */
+        if (fabs(l - 1.0) > 4 * 2.220446049250313e-16)
+            for (int i = 0; i < 3; i++) d[i] /= l;
+    } else if (t == &cu_type_camera) {
+        cu_camera_desc *cam = obj;
+        if (cam->eye[0] == cam->look[0] && cam->eye[1] == cam->look[1] && cam->eye[2] == cam->look[2])
+            cu_scene_check_fail(c, cu_scene_check_child(c, "look"), "look", "look must differ from eye");
+        else if (!(cam->near_plane < cam->far_plane))
+            cu_scene_check_fail(c, cu_scene_check_child(c, "far"), "far", "far (%g) must be greater than near (%g)",
+                                cam->far_plane, cam->near_plane);
+    } else if (t == &cu_type_camera_bounds) {
+        cu_camera_bounds *b = obj;
+        for (int i = 0; i < 3; i++)
+            if (!(b->min[i] <= b->max[i])) {
+                cu_scene_check_fail(c, cu_scene_check_child(c, "max"), "max",
+                                    "bounds max[%d] (%g) is below min[%d] (%g)", i, b->max[i], i, b->min[i]);
+                return;
+            }
+    } else if (t == &cu_type_cloud) {
+        cu_cloud_desc *cl = obj;
+        if (!name_ok(cl->name)) {
+            cu_scene_check_fail(c, cu_scene_check_child(c, "name"), "name",
+                                "cloud name \"%s\" must be 1-63 characters from A-Z a-z 0-9 _ - . and not start with '.'",
+                                cl->name);
+            return;
+        }
+        if (cl->ellipsoid_count < 1)
+            cu_scene_check_fail(c, cu_scene_check_child(c, "ellipsoids"), "ellipsoids",
+                                "a cloud needs at least one ellipsoid");
+    } else if (t == &cu_type_scene) {
+        check_unique_names(c, obj);
+    }
+}

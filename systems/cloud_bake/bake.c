@@ -1,0 +1,234 @@
+/* bake.c — one cloud from ellipsoids to images (paper §4–§6.1, SPEC §2–4), the views of §6.1
+ * and the content hash; the scene loop, manifest and cache are in manifest.c.
+ *
+ * Why the work is split this way: the light field does not depend on the observer, so it is
+ * computed once per cloud and every view is only a projection of it (the paper's Table 1 is per
+ * image because it recomputed everything per image). Views are rendered in batches: with many
+ * images each worker casts whole images on its own (no per-row hand-off, and the PNG encoding of
+ * one image overlaps the casting of another); with fewer images than 2× threads the rows of each
+ * image are spread instead. Either way a pixel depends on nothing but its own ray, so the bytes
+ * are the same for any thread count.
+ */
+#include "cloud_bake/bake.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/util.h"
+
+uint64_t cu_fnv1a64(const void *data, size_t n, uint64_t h) {
+    const unsigned char *p = data;
+    for (size_t i = 0; i < n; i++) {
+        h ^= p[i];
+        h *= 0x100000001b3ull;
+    }
+    return h;
+}
+
+/* Canonical little-endian encodings, so the hash is the same on every machine. */
+static uint64_t hash_u64(uint64_t h, uint64_t x) {
+    unsigned char b[8];
+    for (int k = 0; k < 8; k++) b[k] = (unsigned char)(x >> (8 * k));
+    return cu_fnv1a64(b, 8, h);
+}
+
+static uint64_t hash_f64(uint64_t h, double x) {
+    if (x == 0) x = 0.0; /* −0 and +0 give the same images */
+    if (isnan(x)) x = NAN;
+    uint64_t bits;
+    memcpy(&bits, &x, sizeof bits);
+    return hash_u64(h, bits);
+}
+
+static uint64_t hash_i(uint64_t h, long long x) { return hash_u64(h, (uint64_t)x); }
+
+static cu_v3 sun_unit(const cu_sun *sun) {
+    cu_v3 l = cu_v3_norm(cu_v3_from(sun->direction));
+    if (!(cu_v3_len(l) > 0.5)) l = cu_v3_make(0, 1, 0); /* degenerate: the zenith */
+    return l;
+}
+
+uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const cu_sun *sun) {
+    uint64_t h = CU_FNV_OFFSET;
+    h = cu_fnv1a64("cumulus-bake", 12, h);
+    h = hash_i(h, CU_BAKE_FORMAT_VERSION);
+    h = hash_i(h, c->ellipsoid_count);
+    for (int i = 0; i < c->ellipsoid_count; i++) {
+        const cu_ellipsoid *e = &c->ellipsoids[i];
+        for (int k = 0; k < 3; k++) h = hash_f64(h, e->center[k]);
+        for (int k = 0; k < 3; k++) h = hash_f64(h, e->radii[k]);
+        h = hash_f64(h, e->density_center);
+        h = hash_f64(h, e->density_surface);
+    }
+    h = hash_f64(h, c->extinction);
+    h = hash_f64(h, c->albedo);
+    h = hash_f64(h, c->position[1]);
+    h = hash_f64(h, fmod(fmod(c->yaw, 360.0) + 360.0, 360.0));
+    h = hash_i(h, s->views);
+    h = hash_i(h, s->resolution);
+    h = hash_i(h, s->voxels);
+    h = hash_i(h, s->orders);
+    h = hash_i(h, s->pattern_radius);
+    h = hash_f64(h, s->view_distance);
+    h = hash_i(h, s->absorption);
+    h = hash_f64(h, s->ray_step);
+    h = hash_i(h, s->phase.model);
+    h = hash_f64(h, s->phase.g);
+    h = hash_i(h, s->phase.table_size);
+    cu_v3 l = sun_unit(sun);
+    cu_v3 lo = cu_yaw_to_object(l, c->yaw);
+    h = hash_f64(h, lo.x);
+    h = hash_f64(h, lo.y);
+    h = hash_f64(h, lo.z);
+    h = hash_i(h, l.y >= 0);
+    for (int k = 0; k < 3; k++) h = hash_f64(h, sun->irradiance[k]);
+    return h;
+}
+
+void cu_cloud_volume_unload(cu_cloud_volume *cv) {
+    if (!cv) return;
+    cu_volume_fini(&cv->volume);
+    cu_light_field_free(&cv->light);
+    cu_phase_fini(&cv->phase);
+    cu_grid_free(&cv->grid);
+}
+
+cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
+                               const cu_sun *sun, int threads, cu_bake_timings *t, cu_error *err) {
+    memset(cv, 0, sizeof *cv);
+    if (!isfinite(c->extinction) || c->extinction < 0 || !isfinite(c->albedo) || c->albedo < 0 || c->albedo > 1) {
+        cu_error_set(err, CU_EXIT_INPUT, "cloud '%s': extinction must be >= 0 and albedo in [0, 1]", c->name);
+        return CU_EXIT_INPUT;
+    }
+    cv->position = cu_v3_from(c->position);
+    cv->yaw = c->yaw;
+    cv->radius = fmax(cu_cloud_bounding_radius(c), 1.0);
+    cv->sun_world = sun_unit(sun);
+    cv->sun_object = cu_yaw_to_object(cv->sun_world, c->yaw);
+    cv->sun_visible = cv->sun_world.y >= 0;
+    for (int k = 0; k < 3; k++) cv->irradiance[k] = sun->irradiance[k];
+
+    double t0 = cu_now();
+    cu_status st = cu_cloud_voxelize(c, s->voxels, threads, &cv->grid, err);
+    if (st) return st;
+    double t1 = cu_now();
+    st = cu_phase_init(&cv->phase, &s->phase, err);
+    if (st) {
+        cu_cloud_volume_unload(cv);
+        return st;
+    }
+    cu_light_params lp = {.sun_dir = cv->sun_object,
+                          .sun_visible = cv->sun_visible,
+                          .extinction = c->extinction,
+                          .albedo = c->albedo,
+                          .phase = &cv->phase,
+                          .orders = s->orders,
+                          .pattern_radius = s->pattern_radius,
+                          .absorption = s->absorption,
+                          .threads = threads};
+    cu_light_timings lt = {0};
+    st = cu_light_compute(&cv->grid, &lp, &cv->light, &lt, err);
+    if (st) {
+        cu_cloud_volume_unload(cv);
+        return st;
+    }
+    double t2 = cu_now();
+    cu_volume_desc vd = {.grid = &cv->grid,
+                         .light = &cv->light,
+                         .extinction = c->extinction,
+                         .albedo = c->albedo,
+                         .phase = &cv->phase,
+                         .sun_dir = cv->sun_object,
+                         .step = s->ray_step};
+    st = cu_volume_init(&cv->volume, &vd, err);
+    if (st) {
+        cu_cloud_volume_unload(cv);
+        return st;
+    }
+    double t3 = cu_now();
+    if (t) {
+        t->generator += t1 - t0;
+        t->pattern += lt.pattern;
+        t->absorption += lt.absorption;
+        t->scattering += lt.scattering;
+        /* the phase set-up and anything the light stage did not itemise counts as absorption */
+        double rest = (t2 - t1) - (lt.pattern + lt.absorption + lt.scattering);
+        if (rest > 0) t->absorption += rest;
+        t->raycast += t3 - t2; /* building the sample volume is part of the projection */
+        t->ellipsoids += c->ellipsoid_count;
+    }
+    return 0;
+}
+
+void cu_cloud_volume_trace(const cu_cloud_volume *cv, cu_v3 eye, cu_v3 dir, cu_ray_result *r) {
+    cu_v3 o = cu_yaw_to_object(cu_v3_sub(eye, cv->position), cv->yaw);
+    cu_v3 d = cu_yaw_to_object(dir, cv->yaw);
+    cu_volume_trace(&cv->volume, o, d, r);
+}
+
+/* A world camera moved into the cloud's object space. */
+static cu_camera camera_to_object(cu_camera w, cu_v3 centre, double yaw) {
+    cu_camera o = w;
+    o.eye = cu_yaw_to_object(cu_v3_sub(w.eye, centre), yaw);
+    o.right = cu_yaw_to_object(w.right, yaw);
+    o.up = cu_yaw_to_object(w.up, yaw);
+    o.fwd = cu_yaw_to_object(w.fwd, yaw);
+    return o;
+}
+
+/* The perspective camera from `eye` whose image is exactly the 2R square through the centre. */
+static cu_status square_view(const cu_cloud_desc *c, double radius, cu_v3 eye, int res, cu_bake_view *v,
+                             const char *what, cu_error *err) {
+    cu_v3 centre = cu_v3_from(c->position);
+    double d = cu_v3_len(cu_v3_sub(centre, eye));
+    if (!(d > 1e-6 * fmax(radius, 1.0)) || !isfinite(d)) {
+        cu_error_set(err, CU_EXIT_INPUT, "cloud '%s': the %s observer sits on the cloud centre", c->name, what);
+        return CU_EXIT_INPUT;
+    }
+    v->eye = eye;
+    v->fov = 2.0 * atan(radius / d) / CU_DEG;
+    cu_camera w = cu_camera_look(eye, centre, v->fov, res, res);
+    w.tan_half_fov = radius / d; /* exact, not through degrees */
+    v->camera = camera_to_object(w, centre, c->yaw);
+    return 0;
+}
+
+cu_status cu_bake_ring_view(const cu_cloud_desc *c, double radius, const cu_bake_settings *s, int i,
+                            cu_bake_view *v, cu_error *err) {
+    int n = s->views > 0 ? s->views : 1;
+    v->index = i;
+    v->phi = 360.0 * (double)i / (double)n;
+    double a = v->phi * CU_DEG;
+    cu_v3 eye = cu_v3_make(c->position[0] + s->view_distance * cos(a), 0.0, c->position[2] + s->view_distance * sin(a));
+    return square_view(c, radius, eye, s->resolution, v, "ring", err);
+}
+
+cu_status cu_bake_under_view(const cu_cloud_desc *c, double radius, int resolution, cu_bake_view *v, cu_error *err) {
+    v->index = -1;
+    v->phi = 0;
+    if (!(c->position[1] > 0)) {
+        cu_error_set(err, CU_EXIT_INPUT, "cloud '%s': position y = %g: the under view needs the centre above the ground",
+                     c->name, c->position[1]);
+        return CU_EXIT_INPUT;
+    }
+    return square_view(c, radius, cu_v3_make(c->position[0], 0.0, c->position[2]), resolution, v, "under", err);
+}
+
+void cu_bake_shadow_map_place(const cu_cloud_desc *c, double radius, cu_v3 sun_world, int resolution,
+                              cu_bake_shadow_map *m) {
+    cu_v3 centre = cu_v3_from(c->position);
+    cu_v3 l = cu_v3_norm(sun_world);
+    if (!(cu_v3_len(l) > 0.5)) l = cu_v3_make(0, 1, 0);
+    cu_v3 fwd = cu_v3_scale(l, -1.0);
+    cu_camera basis = cu_camera_look(centre, cu_v3_add(centre, fwd), 90, resolution, resolution);
+    m->center = centre;
+    m->right = basis.right;
+    m->up = basis.up;
+    m->dir = fwd;
+    m->right_obj = cu_yaw_to_object(m->right, c->yaw);
+    m->up_obj = cu_yaw_to_object(m->up, c->yaw);
+    m->dir_obj = cu_yaw_to_object(m->dir, c->yaw);
+    m->size = 2.0 * radius;
+    m->resolution = resolution;
+}

@@ -1,0 +1,138 @@
+/* bake.h — the cloud bake: views, images, manifest and cache (paper §6.1, SPEC §4 and §6).
+ *
+ * The paper renders each cloud once per observer position in a pre-processing step and maps the
+ * images onto billboards at run time. A bake of one cloud is: the generator (cloud_model), the
+ * light transport (cloud_light), then the projection (raycast.h) for
+ *   - n ring views: observer i on the ground (y = 0) at φ_i = i·360°/n on a circle of radius
+ *     view_distance about the centre's ground projection, looking at the cloud centre; the
+ *     projection plane passes through the centre, perpendicular to the view direction, square,
+ *     of side 2R (R = bounding radius): a perspective camera with tan(fov/2) = R/d, d = |eye − C|;
+ *   - the under view: observer on the ground straight below the centre, looking up (+y), image
+ *     up = +z, sized the same way;
+ *   - the sun transmittance map: orthographic along −L over a 2R square about the centre,
+ *     perpendicular to L, storing exp(−τ) of the whole cloud (RGB, alpha 1); the manifest gives
+ *     its world mapping so shadows can project it onto any terrain point.
+ * The cloud's yaw rotates object space about y (raycast.h: cu_yaw_to_object); observers and the
+ * sun are rotated into object space, so the baked images are in world orientation.
+ *
+ * Files: DIR/manifest.json (SPEC §6 shape plus placement keys) and per cloud a folder
+ * cloud_<i>_<name>/ with view_<k>.png, under.png, transmittance.png (+ .pfm/_alpha.pfm with
+ * --float). Every file is written atomically. The cloud's hash is a 64-bit FNV-1a over everything
+ * that changes its images (see cu_bake_hash); a cache keeps one folder per hash with the files and
+ * an entry.json of their sizes and checksums, and a bake reuses an entry only when all of them
+ * match.
+ */
+#ifndef CU_BAKE_H
+#define CU_BAKE_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "cloud_bake/raycast.h"
+#include "cloud_light/light.h"
+#include "cloud_light/phase.h"
+#include "cloud_model/cloud_model.h"
+#include "core/cmath.h"
+#include "core/image.h"
+#include "scene/scene.h"
+
+#define CU_BAKE_FORMAT_VERSION 1
+
+/* Seconds per stage (the paper's Table 1 rows), summed over the clouds that were baked. */
+typedef struct cu_bake_timings {
+    double generator, pattern, absorption, scattering, raycast, io, total;
+    uint64_t samples;    /* ray-cast samples taken */
+    int ellipsoids;      /* ellipsoids voxelised */
+    int images;          /* images ray cast (views + under + transmittance) */
+} cu_bake_timings;
+
+/* A cloud made ready for ray casting: its grid, light field, phase and sample volume, plus its
+ * placement in the world. */
+typedef struct cu_cloud_volume {
+    cu_grid grid;
+    cu_light_field light;
+    cu_phase phase;
+    cu_volume volume;
+    cu_v3 position;        /* world centre */
+    double yaw;            /* degrees */
+    double radius;         /* bounding sphere about the centre, >= 1 m */
+    cu_v3 sun_world, sun_object;
+    bool sun_visible;      /* sun.y >= 0 */
+    double irradiance[3];
+} cu_cloud_volume;
+
+/* Voxelise, light and prepare one cloud (timings are added to *t when not NULL). Release with
+ * cu_cloud_volume_unload. */
+cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
+                               const cu_sun *sun, int threads, cu_bake_timings *t, cu_error *err);
+void cu_cloud_volume_unload(cu_cloud_volume *cv);
+/* Trace a world-space ray through the cloud. */
+void cu_cloud_volume_trace(const cu_cloud_volume *cv, cu_v3 eye, cu_v3 dir, cu_ray_result *r);
+
+/* One baked view: where it was taken from (world) and its camera in object space. */
+typedef struct cu_bake_view {
+    int index;             /* ring index; -1 for the under view */
+    double phi;            /* degrees in [0, 360) */
+    cu_v3 eye;             /* world */
+    double fov;            /* vertical degrees */
+    cu_camera camera;      /* object space */
+} cu_bake_view;
+
+/* Ring view i of n (SPEC §4). Fails with CU_EXIT_INPUT when the observer sits on the centre. */
+cu_status cu_bake_ring_view(const cu_cloud_desc *c, double radius, const cu_bake_settings *s, int i,
+                            cu_bake_view *v, cu_error *err);
+/* The under view; fails with CU_EXIT_INPUT when the centre is not above the ground. */
+cu_status cu_bake_under_view(const cu_cloud_desc *c, double radius, int resolution, cu_bake_view *v, cu_error *err);
+
+/* The sun transmittance map's placement: texel (x, y) covers the world point
+ * center + ((x+½)/res·2−1)·(size/2)·right + (1−(y+½)/res·2)·(size/2)·up, along dir = −L. */
+typedef struct cu_bake_shadow_map {
+    cu_v3 center, right, up, dir;            /* world */
+    cu_v3 right_obj, up_obj, dir_obj;        /* object space */
+    double size;
+    int resolution;
+} cu_bake_shadow_map;
+
+void cu_bake_shadow_map_place(const cu_cloud_desc *c, double radius, cu_v3 sun_world, int resolution,
+                              cu_bake_shadow_map *m);
+
+/* 64-bit content hash of everything that changes the cloud's images: format version, ellipsoids,
+ * extinction, albedo, bake settings and phase, sun direction in object space and irradiance, the
+ * centre's height above the ground and the yaw (they place the observers in object space). The
+ * cloud's x/z position and name do not change the images and are not hashed. */
+uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const cu_sun *sun);
+
+/* FNV-1a 64 of a byte string (used for the cache checksums). */
+uint64_t cu_fnv1a64(const void *data, size_t n, uint64_t h);
+#define CU_FNV_OFFSET 0xcbf29ce484222325ull
+
+typedef void (*cu_bake_progress_fn)(void *user, int done, int total);
+
+/* What to bake and where; zero means "the scene's value" for the overrides. */
+typedef struct cu_bake_desc {
+    const cu_scene *scene;
+    const char *out_dir;         /* required */
+    const char *cache_dir;       /* NULL: no cache */
+    bool write_float;            /* PFM pairs beside every PNG */
+    int threads;                 /* <= 0: all cores */
+    int views, resolution, voxels, orders; /* overrides, 0 = scene */
+    cu_bake_progress_fn progress; /* called on the caller's thread between images; may be NULL */
+    void *progress_user;
+} cu_bake_desc;
+
+typedef struct cu_bake_report {
+    cu_bake_timings t;
+    int images;                  /* image files (PNG) written or reused */
+    int threads;                 /* resolved thread count */
+    int cache_hits, cache_misses;
+    int clouds;
+} cu_bake_report;
+
+/* Bake every cloud of the scene into d->out_dir and write manifest.json last. Returns 0,
+ * CU_EXIT_INPUT (bad settings; err names the cloud) or CU_EXIT_IO. */
+cu_status cu_bake_scene(const cu_bake_desc *d, cu_bake_report *r, cu_error *err);
+
+/* The settings that apply to cloud i with the desc's overrides. */
+cu_bake_settings cu_bake_settings_for(const cu_bake_desc *d, int i);
+
+#endif

@@ -1,0 +1,501 @@
+/* manifest.c — baking a whole scene: per-cloud images, the content-addressed cache and
+ * manifest.json (paper §6.1, SPEC §4 and §6).
+ *
+ * The manifest is the contract with the run time (billboards, blending, shadows): per cloud its
+ * hash, the ring views with their angle and observer, the under view and the sun transmittance
+ * map with the world mapping the shadow pass needs. It is written last, atomically, so a reader
+ * never sees a manifest naming files that are not there yet.
+ *
+ * The cache stores what a bake produced under DIR/<hash>/ with an entry.json of every file's
+ * size and FNV-1a checksum; an entry is reused only when it holds every file this bake needs and
+ * each one still has its recorded size and checksum (a truncated or edited file is a miss). New
+ * entries are written in a temporary folder and renamed into place, so a crash never leaves a
+ * half entry under a valid name. Images do not depend on the cloud's x/z position or name (views
+ * are relative to the centre), so moved or renamed copies of a cloud hit the same entry; the
+ * manifest, which does depend on them, is always regenerated.
+ */
+#include <cjson/cJSON.h>
+#include <dirent.h>
+#include <inttypes.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "cloud_bake/bake.h"
+#include "core/util.h"
+
+#define PATH_CAP 2048
+#define MAX_FILE_BYTES (512u << 20)
+
+/* Paths are built with this one helper; a path longer than PATH_CAP is cut (and then simply
+ * fails to open), which is the worst that can happen with an absurd --out. */
+static void fmt_path(char *dst, size_t cap, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+static void fmt_path(char *dst, size_t cap, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    int n = vsnprintf(dst, cap, fmt, ap);
+    va_end(ap);
+    if (n < 0 && cap) dst[0] = 0;
+}
+
+cu_bake_settings cu_bake_settings_for(const cu_bake_desc *d, int i) {
+    cu_bake_settings s = cu_scene_cloud_bake(d->scene, i);
+    if (d->views > 0) s.views = d->views;
+    if (d->resolution > 0) s.resolution = d->resolution;
+    if (d->voxels > 0) s.voxels = d->voxels;
+    if (d->orders > 0) s.orders = d->orders;
+    if (!(s.ray_step > 0)) s.ray_step = 0.5;
+    return s;
+}
+
+static cu_status check_settings(const cu_cloud_desc *c, const cu_bake_settings *s, cu_error *err) {
+    const char *bad = NULL;
+    if (s->views < 1 || s->views > CU_MAX_VIEWS) bad = "views";
+    else if (s->resolution < 1 || s->resolution > CU_MAX_RESOLUTION) bad = "resolution";
+    else if (s->voxels < 1 || s->voxels > CU_MAX_VOXELS) bad = "voxels";
+    else if (s->orders < 1 || s->orders > 64) bad = "orders";
+    else if (s->pattern_radius < 1 || s->pattern_radius > 64) bad = "pattern_radius";
+    else if (!isfinite(s->view_distance) || s->view_distance < 0) bad = "view_distance";
+    else if (!isfinite(s->ray_step) || s->ray_step > 64) bad = "ray_step";
+    if (bad) {
+        cu_error_set(err, CU_EXIT_INPUT, "cloud '%s': bake.%s is out of range", c->name, bad);
+        return CU_EXIT_INPUT;
+    }
+    return 0;
+}
+
+/* Folder name of cloud i: its index (names may repeat) and a file-system-safe name. */
+static void cloud_folder(int i, const char *name, char *out, size_t cap) {
+    char safe[41];
+    size_t k = 0;
+    for (const char *p = name; *p && k < sizeof safe - 1; p++) {
+        char ch = *p;
+        int ok = (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') || ch == '-' || ch == '_';
+        safe[k++] = ok ? ch : '_';
+    }
+    safe[k] = 0;
+    fmt_path(out, cap, "cloud_%d%s%s", i, k ? "_" : "", safe);
+}
+
+/* ---- one cloud's images -------------------------------------------------------------------- */
+
+enum { JOB_RING, JOB_UNDER, JOB_TRANS };
+
+typedef struct job {
+    int kind;
+    cu_bake_view view;
+    char stem[PATH_CAP];
+    cu_image img;
+    uint64_t samples;
+    cu_status st;
+    cu_error err;
+} job;
+
+typedef struct jobs_ctx {
+    const cu_cloud_volume *cv;
+    const cu_bake_shadow_map *sm;
+    job *jobs;
+    int inner_threads;
+    bool write_float;
+} jobs_ctx;
+
+static void render_job(void *vctx, int i, int thread) {
+    (void)thread;
+    jobs_ctx *c = vctx;
+    job *j = &c->jobs[i];
+    if (j->kind == JOB_TRANS)
+        j->st = cu_volume_render_transmittance(&c->cv->volume, cu_v3_make(0, 0, 0), c->sm->right_obj, c->sm->up_obj,
+                                               c->sm->dir_obj, c->sm->size, c->sm->resolution, c->inner_threads,
+                                               &j->img, &j->err);
+    else
+        j->st = cu_volume_render(&c->cv->volume, &j->view.camera, c->cv->irradiance, c->inner_threads, &j->img,
+                                 &j->samples, &j->err);
+}
+
+static void write_job(void *vctx, int i, int thread) {
+    (void)thread;
+    jobs_ctx *c = vctx;
+    job *j = &c->jobs[i];
+    if (j->st) return;
+    char path[PATH_CAP + 8];
+    fmt_path(path, sizeof path, "%s.png", j->stem);
+    j->st = cu_image_write_png(&j->img, path, &j->err);
+    if (!j->st && c->write_float) j->st = cu_image_write_pfm_pair(&j->img, j->stem, &j->err);
+    cu_image_free(&j->img);
+}
+
+/* The file names (relative to the cloud folder) a complete bake of this cloud has. */
+static int cloud_files(int views, bool with_float, char (*names)[32], int cap) {
+    int n = 0;
+    for (int i = 0; i < views + 2 && n + 3 <= cap; i++) {
+        char stem[24];
+        if (i < views) fmt_path(stem, sizeof stem, "view_%03d", i);
+        else fmt_path(stem, sizeof stem, "%s", i == views ? "under" : "transmittance");
+        fmt_path(names[n++], 32, "%s.png", stem);
+        if (with_float) {
+            fmt_path(names[n++], 32, "%s.pfm", stem);
+            fmt_path(names[n++], 32, "%s_alpha.pfm", stem);
+        }
+    }
+    return n;
+}
+
+typedef struct progress_state {
+    const cu_bake_desc *d;
+    int done, total;
+} progress_state;
+
+static cu_status bake_cloud(const cu_bake_desc *d, int ci, const cu_bake_settings *s, const char *folder,
+                            int threads, cu_bake_timings *t, progress_state *ps, cu_error *err) {
+    const cu_cloud_desc *c = &d->scene->clouds[ci];
+    cu_cloud_volume cv;
+    cu_status st = cu_cloud_volume_load(&cv, c, s, &d->scene->sun, threads, t, err);
+    if (st) return st;
+    cu_bake_shadow_map sm;
+    cu_bake_shadow_map_place(c, cv.radius, cv.sun_world, s->resolution, &sm);
+
+    int total = s->views + 2;
+    /* A batch bounds the memory held in finished-but-unwritten images. */
+    int batch = 4 * threads;
+    if (batch < 8) batch = 8;
+    job *jobs = calloc((size_t)batch, sizeof *jobs);
+    if (!jobs) {
+        cu_cloud_volume_unload(&cv);
+        cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory");
+        return CU_EXIT_IO;
+    }
+    bool per_image = total >= 2 * threads;
+    jobs_ctx ctx = {&cv, &sm, jobs, per_image ? 1 : threads, d->write_float};
+    for (int first = 0; first < total && !st; first += batch) {
+        int n = total - first < batch ? total - first : batch;
+        for (int k = 0; k < n; k++) {
+            job *j = &jobs[k];
+            memset(j, 0, sizeof *j);
+            int i = first + k;
+            char stem[32];
+            if (i < s->views) {
+                j->kind = JOB_RING;
+                st = cu_bake_ring_view(c, cv.radius, s, i, &j->view, err);
+                fmt_path(stem, sizeof stem, "view_%03d", i);
+            } else if (i == s->views) {
+                j->kind = JOB_UNDER;
+                st = cu_bake_under_view(c, cv.radius, s->resolution, &j->view, err);
+                fmt_path(stem, sizeof stem, "under");
+            } else {
+                j->kind = JOB_TRANS;
+                fmt_path(stem, sizeof stem, "transmittance");
+            }
+            if (st) break;
+            fmt_path(j->stem, sizeof j->stem, "%s/%s", folder, stem);
+        }
+        if (st) break;
+        double t0 = cu_now();
+        if (per_image) cu_parallel_for(n, threads, render_job, &ctx);
+        else
+            for (int k = 0; k < n; k++) render_job(&ctx, k, 0);
+        double t1 = cu_now();
+        cu_parallel_for(n, threads, write_job, &ctx);
+        double t2 = cu_now();
+        t->raycast += t1 - t0;
+        t->io += t2 - t1;
+        for (int k = 0; k < n; k++) {
+            t->samples += jobs[k].samples;
+            cu_image_free(&jobs[k].img);
+            if (jobs[k].st && !st) {
+                st = jobs[k].st;
+                *err = jobs[k].err;
+            }
+        }
+        t->images += n;
+        ps->done += n;
+        if (d->progress) d->progress(d->progress_user, ps->done, ps->total);
+    }
+    free(jobs);
+    cu_cloud_volume_unload(&cv);
+    return st;
+}
+
+/* ---- cache ------------------------------------------------------------------------------------ */
+
+static void remove_tree(const char *dir) {
+    DIR *dh = opendir(dir);
+    if (!dh) return;
+    struct dirent *e;
+    char p[PATH_CAP];
+    while ((e = readdir(dh))) {
+        if (!strcmp(e->d_name, ".") || !strcmp(e->d_name, "..")) continue;
+        fmt_path(p, sizeof p, "%s/%s", dir, e->d_name);
+        unlink(p);
+    }
+    closedir(dh);
+    rmdir(dir);
+}
+
+/* Reuse DIR/<hash>/ when it holds every needed file with its recorded size and checksum; the
+ * files are copied into the cloud folder. Returns true on a hit. */
+static bool cache_try(const char *entry_dir, char (*names)[32], int nnames, const char *folder) {
+    char p[PATH_CAP];
+    fmt_path(p, sizeof p, "%s/entry.json", entry_dir);
+    if (!cu_file_exists(p)) return false;
+    size_t len;
+    char *text = cu_read_file(p, &len, 1u << 24, NULL);
+    if (!text) return false;
+    cJSON *root = cJSON_Parse(text);
+    free(text);
+    bool ok = root != NULL;
+    const cJSON *files = ok ? cJSON_GetObjectItemCaseSensitive(root, "files") : NULL;
+    const cJSON *fmt = ok ? cJSON_GetObjectItemCaseSensitive(root, "format") : NULL;
+    if (!cJSON_IsArray(files) || !cJSON_IsNumber(fmt) || fmt->valuedouble != CU_BAKE_FORMAT_VERSION) ok = false;
+    for (int i = 0; ok && i < nnames; i++) {
+        const cJSON *f = NULL, *it;
+        cJSON_ArrayForEach(it, files) {
+            const cJSON *nm = cJSON_GetObjectItemCaseSensitive(it, "name");
+            if (cJSON_IsString(nm) && !strcmp(nm->valuestring, names[i])) f = it;
+        }
+        const cJSON *sz = f ? cJSON_GetObjectItemCaseSensitive(f, "size") : NULL;
+        const cJSON *ck = f ? cJSON_GetObjectItemCaseSensitive(f, "fnv1a64") : NULL;
+        if (!cJSON_IsNumber(sz) || !cJSON_IsString(ck)) {
+            ok = false;
+            break;
+        }
+        fmt_path(p, sizeof p, "%s/%s", entry_dir, names[i]);
+        size_t n = 0;
+        char *data = cu_read_file(p, &n, MAX_FILE_BYTES, NULL);
+        char hex[17];
+        if (data) fmt_path(hex, sizeof hex, "%016" PRIx64, cu_fnv1a64(data, n, CU_FNV_OFFSET));
+        if (!data || (double)n != sz->valuedouble || strcmp(hex, ck->valuestring) != 0) {
+            free(data);
+            ok = false;
+            break;
+        }
+        fmt_path(p, sizeof p, "%s/%s", folder, names[i]);
+        if (cu_write_file_atomic(p, data, n, NULL)) ok = false;
+        free(data);
+    }
+    cJSON_Delete(root);
+    return ok;
+}
+
+/* Store the cloud folder's files as DIR/<hash>/ (temporary folder + rename). */
+static cu_status cache_store(const char *cache_dir, const char *hex, char (*names)[32], int nnames, const char *folder,
+                             cu_error *err) {
+    char tmp[PATH_CAP], final[PATH_CAP], old[PATH_CAP], p[PATH_CAP];
+    fmt_path(tmp, sizeof tmp, "%s/%s.tmp.%ld", cache_dir, hex, (long)getpid());
+    fmt_path(final, sizeof final, "%s/%s", cache_dir, hex);
+    fmt_path(old, sizeof old, "%s/%s.old.%ld", cache_dir, hex, (long)getpid());
+    remove_tree(tmp);
+    cu_status st = cu_mkdirs(tmp, err);
+    if (st) return st;
+    cJSON *root = cJSON_CreateObject();
+    cJSON_AddNumberToObject(root, "format", CU_BAKE_FORMAT_VERSION);
+    cJSON_AddStringToObject(root, "hash", hex);
+    cJSON *files = cJSON_AddArrayToObject(root, "files");
+    for (int i = 0; i < nnames && !st; i++) {
+        fmt_path(p, sizeof p, "%s/%s", folder, names[i]);
+        size_t n = 0;
+        char *data = cu_read_file(p, &n, MAX_FILE_BYTES, err);
+        if (!data) {
+            st = CU_EXIT_IO;
+            break;
+        }
+        fmt_path(p, sizeof p, "%s/%s", tmp, names[i]);
+        st = cu_write_file_atomic(p, data, n, err);
+        char hx[17];
+        fmt_path(hx, sizeof hx, "%016" PRIx64, cu_fnv1a64(data, n, CU_FNV_OFFSET));
+        free(data);
+        cJSON *f = cJSON_CreateObject();
+        cJSON_AddStringToObject(f, "name", names[i]);
+        cJSON_AddNumberToObject(f, "size", (double)n);
+        cJSON_AddStringToObject(f, "fnv1a64", hx);
+        cJSON_AddItemToArray(files, f);
+    }
+    if (!st) {
+        char *text = cJSON_Print(root);
+        fmt_path(p, sizeof p, "%s/entry.json", tmp);
+        st = text ? cu_write_file_atomic(p, text, strlen(text), err) : CU_EXIT_IO;
+        free(text);
+    }
+    cJSON_Delete(root);
+    if (!st) {
+        if (cu_file_exists(final) && rename(final, old) != 0) st = CU_EXIT_IO;
+        if (!st && rename(tmp, final) != 0) st = CU_EXIT_IO;
+        if (st) cu_error_set(err, CU_EXIT_IO, "%s: cannot move the cache entry into place", final);
+        remove_tree(old);
+    }
+    if (st) remove_tree(tmp);
+    return st;
+}
+
+/* ---- manifest ----------------------------------------------------------------------------------- */
+
+static cJSON *vec3(cu_v3 v) {
+    double a[3] = {v.x, v.y, v.z};
+    return cJSON_CreateDoubleArray(a, 3);
+}
+
+static void add_float_names(cJSON *o, const char *rel_stem, bool with_float) {
+    if (!with_float) return;
+    char p[PATH_CAP];
+    fmt_path(p, sizeof p, "%s.pfm", rel_stem);
+    cJSON_AddStringToObject(o, "radiance_pfm", p);
+    fmt_path(p, sizeof p, "%s_alpha.pfm", rel_stem);
+    cJSON_AddStringToObject(o, "alpha_pfm", p);
+}
+
+static cu_status manifest_cloud(cJSON *clouds, const cu_bake_desc *d, int ci, const cu_bake_settings *s,
+                                const char *folder_rel, const char *hex, cu_error *err) {
+    const cu_cloud_desc *c = &d->scene->clouds[ci];
+    double radius = fmax(cu_cloud_bounding_radius(c), 1.0);
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddItemToArray(clouds, o);
+    cJSON_AddStringToObject(o, "name", c->name);
+    cJSON_AddStringToObject(o, "hash", hex);
+    cJSON_AddItemToObject(o, "position", vec3(cu_v3_from(c->position)));
+    cJSON_AddNumberToObject(o, "yaw", c->yaw);
+    cJSON_AddNumberToObject(o, "radius", radius);
+    cJSON_AddNumberToObject(o, "resolution", s->resolution);
+    cJSON_AddNumberToObject(o, "view_distance", s->view_distance);
+    cu_v3 sun = cu_v3_norm(cu_v3_from(d->scene->sun.direction));
+    cJSON_AddBoolToObject(o, "sun_visible", sun.y >= 0);
+    cJSON *views = cJSON_AddArrayToObject(o, "views");
+    char rel[PATH_CAP], stem[PATH_CAP];
+    for (int i = 0; i < s->views; i++) {
+        cu_bake_view v;
+        cu_status st = cu_bake_ring_view(c, radius, s, i, &v, err);
+        if (st) return st;
+        cJSON *e = cJSON_CreateObject();
+        cJSON_AddNumberToObject(e, "index", i);
+        cJSON_AddNumberToObject(e, "phi", v.phi);
+        cJSON_AddItemToObject(e, "eye", vec3(v.eye));
+        fmt_path(stem, sizeof stem, "%s/view_%03d", folder_rel, i);
+        fmt_path(rel, sizeof rel, "%s.png", stem);
+        cJSON_AddStringToObject(e, "file", rel);
+        cJSON_AddNumberToObject(e, "fov", v.fov);
+        add_float_names(e, stem, d->write_float);
+        cJSON_AddItemToArray(views, e);
+    }
+    cu_bake_view uv;
+    cu_status st = cu_bake_under_view(c, radius, s->resolution, &uv, err);
+    if (st) return st;
+    cJSON *u = cJSON_AddObjectToObject(o, "under");
+    fmt_path(stem, sizeof stem, "%s/under", folder_rel);
+    fmt_path(rel, sizeof rel, "%s.png", stem);
+    cJSON_AddStringToObject(u, "file", rel);
+    cJSON_AddItemToObject(u, "eye", vec3(uv.eye));
+    cJSON_AddNumberToObject(u, "fov", uv.fov);
+    cJSON_AddItemToObject(u, "image_up", vec3(cu_v3_make(0, 0, 1)));
+    add_float_names(u, stem, d->write_float);
+
+    cu_bake_shadow_map sm;
+    cu_bake_shadow_map_place(c, radius, cu_v3_from(d->scene->sun.direction), s->resolution, &sm);
+    cJSON *t = cJSON_AddObjectToObject(o, "transmittance");
+    fmt_path(stem, sizeof stem, "%s/transmittance", folder_rel);
+    fmt_path(rel, sizeof rel, "%s.png", stem);
+    cJSON_AddStringToObject(t, "file", rel);
+    add_float_names(t, stem, d->write_float);
+    cJSON_AddStringToObject(t, "encoding", "rgb = exp(-tau) of the whole cloud along direction (linear after sRGB decode), alpha 1");
+    cJSON_AddItemToObject(t, "center", vec3(sm.center));
+    cJSON_AddItemToObject(t, "right", vec3(sm.right));
+    cJSON_AddItemToObject(t, "up", vec3(sm.up));
+    cJSON_AddItemToObject(t, "direction", vec3(sm.dir));
+    cJSON_AddNumberToObject(t, "size", sm.size);
+    cJSON_AddNumberToObject(t, "resolution", sm.resolution);
+    /* (u, v) in [0,1]² of a world point P, v = 0 at the top row: u = row0·(P,1), v = row1·(P,1).
+     * Points are projected along `direction`, so this maps any terrain point to its texel. */
+    double r0[4] = {sm.right.x / sm.size, sm.right.y / sm.size, sm.right.z / sm.size,
+                    0.5 - cu_v3_dot(sm.center, sm.right) / sm.size};
+    double r1[4] = {-sm.up.x / sm.size, -sm.up.y / sm.size, -sm.up.z / sm.size, 0.5 + cu_v3_dot(sm.center, sm.up) / sm.size};
+    cJSON *m = cJSON_AddArrayToObject(t, "uv_from_world");
+    cJSON_AddItemToArray(m, cJSON_CreateDoubleArray(r0, 4));
+    cJSON_AddItemToArray(m, cJSON_CreateDoubleArray(r1, 4));
+    return 0;
+}
+
+cu_status cu_bake_scene(const cu_bake_desc *d, cu_bake_report *r, cu_error *err) {
+    double t_start = cu_now();
+    memset(r, 0, sizeof *r);
+    if (!d || !d->scene || !d->out_dir || !*d->out_dir) {
+        cu_error_set(err, CU_EXIT_INPUT, "BAKE: no scene or output folder");
+        return CU_EXIT_INPUT;
+    }
+    const cu_scene *sc = d->scene;
+    int threads = d->threads > 0 ? d->threads : cu_cpu_count();
+    r->threads = threads;
+    r->clouds = sc->cloud_count;
+    cu_status st = cu_mkdirs(d->out_dir, err);
+    if (st) return st;
+    if (d->cache_dir && (st = cu_mkdirs(d->cache_dir, err))) return st;
+
+    progress_state ps = {d, 0, 0};
+    for (int i = 0; i < sc->cloud_count; i++) {
+        cu_bake_settings s = cu_bake_settings_for(d, i);
+        if ((st = check_settings(&sc->clouds[i], &s, err))) return st;
+        ps.total += s.views + 2;
+    }
+
+    cJSON *root = cJSON_CreateObject();
+    cJSON_AddNumberToObject(root, "version", CU_BAKE_FORMAT_VERSION);
+    cJSON *clouds = cJSON_AddArrayToObject(root, "clouds");
+    for (int i = 0; i < sc->cloud_count && !st; i++) {
+        const cu_cloud_desc *c = &sc->clouds[i];
+        cu_bake_settings s = cu_bake_settings_for(d, i);
+        char folder_rel[128], folder[PATH_CAP], hex[17];
+        cloud_folder(i, c->name, folder_rel, sizeof folder_rel);
+        fmt_path(folder, sizeof folder, "%s/%s", d->out_dir, folder_rel);
+        fmt_path(hex, sizeof hex, "%016" PRIx64, cu_bake_hash(c, &s, &sc->sun));
+        if ((st = cu_mkdirs(folder, err))) break;
+        int cap = 3 * (s.views + 2);
+        char(*names)[32] = malloc((size_t)cap * sizeof *names);
+        if (!names) {
+            st = CU_EXIT_IO;
+            cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory");
+            break;
+        }
+        int nn = cloud_files(s.views, d->write_float, names, cap);
+        bool hit = false;
+        if (d->cache_dir) {
+            char entry[PATH_CAP];
+            fmt_path(entry, sizeof entry, "%s/%s", d->cache_dir, hex);
+            double t0 = cu_now();
+            hit = cache_try(entry, names, nn, folder);
+            if (hit) {
+                r->t.io += cu_now() - t0;
+                ps.done += s.views + 2;
+                if (d->progress) d->progress(d->progress_user, ps.done, ps.total);
+            }
+        }
+        if (hit) {
+            r->cache_hits++;
+            CU_INFO("BAKE", "cloud '%s': cache hit %s", c->name, hex);
+        } else {
+            if (d->cache_dir) r->cache_misses++;
+            st = bake_cloud(d, i, &s, folder, threads, &r->t, &ps, err);
+            if (!st && d->cache_dir) {
+                double t0 = cu_now();
+                st = cache_store(d->cache_dir, hex, names, nn, folder, err);
+                r->t.io += cu_now() - t0;
+            }
+        }
+        free(names);
+        if (!st) st = manifest_cloud(clouds, d, i, &s, folder_rel, hex, err);
+        r->images += s.views + 2;
+    }
+    if (!st) {
+        char *text = cJSON_Print(root);
+        char path[PATH_CAP];
+        fmt_path(path, sizeof path, "%s/manifest.json", d->out_dir);
+        if (!text) {
+            st = CU_EXIT_IO;
+            cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory for the manifest");
+        } else {
+            st = cu_write_file_atomic(path, text, strlen(text), err);
+        }
+        free(text);
+    }
+    cJSON_Delete(root);
+    r->t.total = cu_now() - t_start;
+    return st;
+}

@@ -1,0 +1,409 @@
+/* raycast.c — the ray caster of paper §5.3 (SPEC §3 "Projection"); see raycast.h for the model.
+ *
+ * Why it looks the way it does: a bake casts ~2 million rays (34 images of 256²) through a 100³
+ * grid, so the inner loop is what the bake's speed is. The three sampled fields are interleaved
+ * into one float4 per cell (ρ, direct, ms, 0) so one trilinear fetch is 8 aligned 16-byte loads
+ * and 7 vector lerps; the grid is padded with a ring of zero cells so the loop has no bounds
+ * checks; the phase function is evaluated once per ray (μ is constant along a ray); and a brick
+ * grid of occupancy flags lets a ray jump over empty space without touching the cells.
+ *
+ * Coordinates: "U-space" is padded cell space, U = (p − origin)/h + 0.5, so source cell i has its
+ * centre at U = i + 1 and the source grid box is U ∈ [0.5, n + 0.5]. Ray parameters inside are in
+ * voxels (t·h metres).
+ */
+#include "cloud_bake/raycast.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/util.h"
+
+typedef float v4f __attribute__((vector_size(16)));
+
+cu_v3 cu_yaw_to_world(cu_v3 o, double yaw_deg) {
+    double c = cos(yaw_deg * CU_DEG), s = sin(yaw_deg * CU_DEG);
+    return cu_v3_make(o.x * c - o.z * s, o.y, o.x * s + o.z * c);
+}
+
+cu_v3 cu_yaw_to_object(cu_v3 w, double yaw_deg) {
+    double c = cos(yaw_deg * CU_DEG), s = sin(yaw_deg * CU_DEG);
+    return cu_v3_make(w.x * c + w.z * s, w.y, -w.x * s + w.z * c);
+}
+
+cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err) {
+    memset(v, 0, sizeof *v);
+    const cu_grid *g = d ? d->grid : NULL;
+    if (!g || !g->density || g->nx < 1 || g->ny < 1 || g->nz < 1 || !(g->voxel > 0)) {
+        cu_error_set(err, CU_EXIT_INPUT, "BAKE: ray caster needs a non-empty density grid");
+        return CU_EXIT_INPUT;
+    }
+    const cu_light_field *lf = d->light;
+    if (lf && (lf->nx != g->nx || lf->ny != g->ny || lf->nz != g->nz || !lf->direct || !lf->ms)) {
+        cu_error_set(err, CU_EXIT_INPUT, "BAKE: light field %dx%dx%d does not match the grid %dx%dx%d", lf->nx, lf->ny,
+                     lf->nz, g->nx, g->ny, g->nz);
+        return CU_EXIT_INPUT;
+    }
+    if (!isfinite(d->extinction) || d->extinction < 0 || !isfinite(d->albedo) || d->albedo < 0) {
+        cu_error_set(err, CU_EXIT_INPUT, "BAKE: extinction and albedo must be finite and >= 0");
+        return CU_EXIT_INPUT;
+    }
+    v->nx = g->nx;
+    v->ny = g->ny;
+    v->nz = g->nz;
+    v->px = g->nx + 2;
+    v->py = g->ny + 2;
+    v->pz = g->nz + 2;
+    v->voxel = g->voxel;
+    memcpy(v->origin, g->origin, sizeof v->origin);
+    v->beta = (float)d->extinction;
+    v->omega = (float)d->albedo;
+    v->step = (float)(d->step > 0 ? d->step : 0.5);
+    v->t_min = (float)(d->t_min == 0 ? 1e-4 : (d->t_min < 0 ? 0.0 : d->t_min));
+    v->exact_alpha = d->exact_alpha;
+    v->lit = lf != NULL;
+    v->phase = d->phase;
+    v->sun_dir = cu_v3_norm(d->sun_dir);
+
+    size_t ncell = (size_t)v->px * (size_t)v->py * (size_t)v->pz;
+    v->cells = aligned_alloc(64, (ncell * 4 * sizeof(float) + 63) / 64 * 64);
+    v->bx = (v->px + CU_VOLUME_BRICK - 1) / CU_VOLUME_BRICK;
+    v->by = (v->py + CU_VOLUME_BRICK - 1) / CU_VOLUME_BRICK;
+    v->bz = (v->pz + CU_VOLUME_BRICK - 1) / CU_VOLUME_BRICK;
+    v->brick_occupied = calloc((size_t)v->bx * (size_t)v->by * (size_t)v->bz, 1);
+    if (!v->cells || !v->brick_occupied) {
+        cu_volume_fini(v);
+        cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory for a %dx%dx%d sample volume", g->nx, g->ny, g->nz);
+        return CU_EXIT_IO;
+    }
+    memset(v->cells, 0, ncell * 4 * sizeof(float));
+    /* Interleave; negative or NaN densities (the formula allows ρs < 0) would mean negative
+     * extinction, which no medium has: they are clamped to 0 here. */
+    for (int z = 0; z < g->nz; z++)
+        for (int y = 0; y < g->ny; y++)
+            for (int x = 0; x < g->nx; x++) {
+                size_t si = cu_grid_index(g, x, y, z);
+                size_t di = ((size_t)(x + 1) + (size_t)v->px * ((size_t)(y + 1) + (size_t)v->py * (size_t)(z + 1))) * 4;
+                float rho = g->density[si];
+                if (!(rho > 0)) rho = 0;
+                v->cells[di + 0] = rho;
+                if (lf) {
+                    float a = lf->direct[si], b = lf->ms[si];
+                    v->cells[di + 1] = a > 0 ? a : 0;
+                    v->cells[di + 2] = b > 0 ? b : 0;
+                }
+            }
+    /* A brick is occupied when any cell a sample inside it (or one cell off, for rounding) can
+     * touch has density: padded cells [bB − 1, bB + B + 1]. */
+    const int B = CU_VOLUME_BRICK;
+    for (int bz = 0; bz < v->bz; bz++)
+        for (int by = 0; by < v->by; by++)
+            for (int bx = 0; bx < v->bx; bx++) {
+                int occ = 0;
+                int z0 = bz * B - 1, z1 = bz * B + B + 1, y0 = by * B - 1, y1 = by * B + B + 1, x0 = bx * B - 1,
+                    x1 = bx * B + B + 1;
+                if (z0 < 0) z0 = 0;
+                if (y0 < 0) y0 = 0;
+                if (x0 < 0) x0 = 0;
+                if (z1 > v->pz - 1) z1 = v->pz - 1;
+                if (y1 > v->py - 1) y1 = v->py - 1;
+                if (x1 > v->px - 1) x1 = v->px - 1;
+                for (int z = z0; z <= z1 && !occ; z++)
+                    for (int y = y0; y <= y1 && !occ; y++)
+                        for (int x = x0; x <= x1; x++)
+                            if (v->cells[((size_t)x + (size_t)v->px * ((size_t)y + (size_t)v->py * (size_t)z)) * 4] > 0) {
+                                occ = 1;
+                                break;
+                            }
+                v->brick_occupied[(size_t)bx + (size_t)v->bx * ((size_t)by + (size_t)v->by * (size_t)bz)] = (uint8_t)occ;
+            }
+    return 0;
+}
+
+void cu_volume_fini(cu_volume *v) {
+    if (!v) return;
+    free(v->cells);
+    free(v->brick_occupied);
+    v->cells = NULL;
+    v->brick_occupied = NULL;
+}
+
+/* Clip the line U0 + t·d to the source grid box in U-space; [*t0, *t1] in, narrowed out.
+ * Returns false when nothing is left. */
+static bool clip_box(const cu_volume *v, const double U0[3], const double d[3], double *t0, double *t1) {
+    const double lo = 0.5, hi[3] = {v->nx + 0.5, v->ny + 0.5, v->nz + 0.5};
+    double a = *t0, b = *t1;
+    for (int k = 0; k < 3; k++) {
+        if (fabs(d[k]) < 1e-300) {
+            if (U0[k] < lo || U0[k] > hi[k]) return false;
+            continue;
+        }
+        double inv = 1.0 / d[k];
+        double ta = (lo - U0[k]) * inv, tb = (hi[k] - U0[k]) * inv;
+        if (ta > tb) {
+            double s = ta;
+            ta = tb;
+            tb = s;
+        }
+        if (ta > a) a = ta;
+        if (tb < b) b = tb;
+    }
+    if (!(b > a)) return false;
+    *t0 = a;
+    *t1 = b;
+    return true;
+}
+
+/* The march state shared by the lit and the depth-only loops. */
+typedef struct march {
+    float o[3], d[3];   /* U-space origin (at the clipped entry) and unit direction */
+    float dt;           /* step, voxels */
+    int nsteps;
+    float kx;           /* optical depth per unit density per step: β·h·dt */
+    float tb_inv[3];    /* 1/d or ±inf, for brick exits */
+} march;
+
+/* The parameter (in voxels from the march origin) where the ray leaves brick (bx,by,bz). */
+static inline float brick_exit(const march *m, int bx, int by, int bz) {
+    const float B = (float)CU_VOLUME_BRICK;
+    float te = INFINITY;
+    int bi[3] = {bx, by, bz};
+    for (int k = 0; k < 3; k++) {
+        if (m->d[k] > 0) {
+            float t = ((float)(bi[k] + 1) * B - m->o[k]) * m->tb_inv[k];
+            if (t < te) te = t;
+        } else if (m->d[k] < 0) {
+            float t = ((float)bi[k] * B - m->o[k]) * m->tb_inv[k];
+            if (t < te) te = t;
+        }
+    }
+    return te;
+}
+
+static inline int clampi(int x, int lo, int hi) { return x < lo ? lo : (x > hi ? hi : x); }
+
+/* e^{−x} for x >= 0 without a libm call (the march takes one per sample): 2^y with y = −x·log2 e
+ * split into a nearest integer and f ∈ [−½, ½], 2^f by its degree-6 Taylor polynomial (relative
+ * error below 2e-7, about float precision). Pure arithmetic, so it is the same on every thread. */
+static inline float exp_neg(float x) {
+    if (!(x < 87.0f)) return 0.0f;
+    float y = -x * 1.44269504088896341f;
+    int i = (int)(y - 0.5f);
+    float f = y - (float)i;
+    float p = 1.0f + f * (0.693147181f + f * (0.240226507f + f * (0.0555041087f +
+              f * (0.00961812911f + f * (0.00133335581f + f * 0.000154035304f)))));
+    union { uint32_t u; float f; } sc;
+    sc.u = (uint32_t)(i + 127) << 23;
+    return p * sc.f;
+}
+
+/* Run the march from sample k0 on. `lit`: accumulate radiance with the per-ray phase value P
+ * (= p(μ)/4π) until T < t_min; otherwise optical depth only. Returns the sample index where it
+ * stopped (nsteps when it ran through). Positions need no clamping: setup_march clipped the line
+ * to U ∈ [0.5, n + 0.5], half a cell inside the zero padding on either side. */
+static int run_march(const cu_volume *v, const march *m, int k0, bool lit, float P, float *L_io, float *T_io,
+                     float *tau_io, int *samples_io) {
+    const v4f *cells = (const v4f *)v->cells;
+    const size_t px = (size_t)v->px, pxy = (size_t)v->px * (size_t)v->py;
+    const float omega = v->omega, tmin = v->t_min, kx = m->kx, dt = m->dt;
+    const float ox = m->o[0], oy = m->o[1], oz = m->o[2], dx = m->d[0], dy = m->d[1], dz = m->d[2];
+    float L = *L_io, T = *T_io, tau = *tau_io;
+    int samples = *samples_io;
+    int k = k0;
+    while (k < m->nsteps) {
+        float t = ((float)k + 0.5f) * dt;
+        int bx = clampi((int)(ox + dx * t), 0, v->px - 1) / CU_VOLUME_BRICK;
+        int by = clampi((int)(oy + dy * t), 0, v->py - 1) / CU_VOLUME_BRICK;
+        int bz = clampi((int)(oz + dz * t), 0, v->pz - 1) / CU_VOLUME_BRICK;
+        float te = brick_exit(m, bx, by, bz);
+        /* First sample at or past the brick exit. */
+        float kf = te / dt - 0.5f;
+        int kend = kf >= (float)m->nsteps ? m->nsteps : (int)ceilf(kf);
+        if (kend <= k) kend = k + 1;
+        if (!v->brick_occupied[(size_t)bx + (size_t)v->bx * ((size_t)by + (size_t)v->by * (size_t)bz)]) {
+            k = kend;
+            continue;
+        }
+        samples += kend - k;
+        for (; k < kend; k++) {
+            t = ((float)k + 0.5f) * dt;
+            float ux = ox + dx * t, uy = oy + dy * t, uz = oz + dz * t;
+            int ix = (int)ux, iy = (int)uy, iz = (int)uz;
+            float fx = ux - (float)ix, fy = uy - (float)iy, fz = uz - (float)iz;
+            const v4f *c = cells + (size_t)ix + px * (size_t)iy + pxy * (size_t)iz;
+            v4f c00 = c[0] + (c[1] - c[0]) * fx;
+            v4f c10 = c[px] + (c[px + 1] - c[px]) * fx;
+            v4f c01 = c[pxy] + (c[pxy + 1] - c[pxy]) * fx;
+            v4f c11 = c[pxy + px] + (c[pxy + px + 1] - c[pxy + px]) * fx;
+            v4f c0 = c00 + (c10 - c00) * fy;
+            v4f c1 = c01 + (c11 - c01) * fy;
+            v4f s = c0 + (c1 - c0) * fz;
+            float x = kx * s[0];
+            if (!(x > 0)) continue;
+            tau += x;
+            if (lit) {
+                float e = exp_neg(x);
+                L += T * (1.0f - e) * omega * (s[1] * P + s[2]);
+                T *= e;
+                if (T < tmin) {
+                    samples -= kend - k - 1;
+                    k++;
+                    goto stop;
+                }
+            }
+        }
+    }
+stop:
+    *L_io = L;
+    *T_io = T;
+    *tau_io = tau;
+    *samples_io = samples;
+    return k;
+}
+
+/* Set up the march for the line U0 + t·d over [t0, t1] (U-space, voxels). */
+static bool setup_march(const cu_volume *v, const double U0[3], const double d[3], double t0, double t1, march *m) {
+    if (!clip_box(v, U0, d, &t0, &t1)) return false;
+    double len = t1 - t0;
+    int n = (int)ceil(len / v->step);
+    if (n < 1) n = 1;
+    m->nsteps = n;
+    m->dt = (float)(len / n);
+    m->kx = v->beta * (float)v->voxel * m->dt;
+    for (int k = 0; k < 3; k++) {
+        m->o[k] = (float)(U0[k] + d[k] * t0);
+        m->d[k] = (float)d[k];
+        m->tb_inv[k] = d[k] != 0 ? (float)(1.0 / d[k]) : INFINITY;
+    }
+    return true;
+}
+
+static void to_U(const cu_volume *v, cu_v3 p, double U[3]) {
+    U[0] = (p.x - v->origin[0]) / v->voxel + 0.5;
+    U[1] = (p.y - v->origin[1]) / v->voxel + 0.5;
+    U[2] = (p.z - v->origin[2]) / v->voxel + 0.5;
+}
+
+/* p(μ)/(4π) for a ray with direction d: μ = (−L)·(−d) = L·d. */
+static float ray_phase(const cu_volume *v, cu_v3 d) {
+    double mu = cu_clamp(cu_v3_dot(v->sun_dir, d), -1.0, 1.0);
+    double p = v->phase ? cu_phase_eval(v->phase, mu) : 1.0;
+    return (float)(p / (4.0 * CU_PI));
+}
+
+void cu_volume_trace(const cu_volume *v, cu_v3 o, cu_v3 d, cu_ray_result *r) {
+    memset(r, 0, sizeof *r);
+    d = cu_v3_norm(d);
+    double U0[3], dd[3] = {d.x, d.y, d.z};
+    to_U(v, o, U0);
+    march m;
+    if (!setup_march(v, U0, dd, 0.0, INFINITY, &m)) return;
+    float L = 0, T = 1, tau = 0;
+    int samples = 0;
+    float P = v->lit ? ray_phase(v, d) : 0.0f;
+    int k = run_march(v, &m, 0, v->lit, P, &L, &T, &tau, &samples);
+    if (v->exact_alpha && k < m.nsteps) run_march(v, &m, k, false, 0, &L, &T, &tau, &samples);
+    r->radiance = L;
+    r->tau = tau;
+    r->alpha = (float)-expm1(-(double)tau);
+    r->samples = samples;
+}
+
+double cu_volume_line_depth(const cu_volume *v, cu_v3 p, cu_v3 d) {
+    d = cu_v3_norm(d);
+    double U0[3], dd[3] = {d.x, d.y, d.z};
+    to_U(v, p, U0);
+    march m;
+    if (!setup_march(v, U0, dd, -INFINITY, INFINITY, &m)) return 0.0;
+    float L = 0, T = 1, tau = 0;
+    int samples = 0;
+    run_march(v, &m, 0, false, 0, &L, &T, &tau, &samples);
+    return tau;
+}
+
+typedef struct render_ctx {
+    const cu_volume *v;
+    const cu_camera *cam;
+    float I0[3];
+    cu_image *img;
+    uint64_t *row_samples;
+} render_ctx;
+
+static void render_row(void *vctx, int y, int thread) {
+    (void)thread;
+    render_ctx *c = vctx;
+    const cu_camera *cam = c->cam;
+    uint64_t n = 0;
+    for (int x = 0; x < cam->width; x++) {
+        cu_v3 d = cu_camera_ray(cam, x + 0.5, y + 0.5);
+        cu_ray_result r;
+        cu_volume_trace(c->v, cam->eye, d, &r);
+        float *px = c->img->rgba + ((size_t)y * (size_t)cam->width + (size_t)x) * 4;
+        px[0] = r.radiance * c->I0[0];
+        px[1] = r.radiance * c->I0[1];
+        px[2] = r.radiance * c->I0[2];
+        px[3] = r.alpha;
+        n += (uint64_t)r.samples;
+    }
+    c->row_samples[y] = n;
+}
+
+cu_status cu_volume_render(const cu_volume *v, const cu_camera *cam, const double irradiance[3], int threads,
+                           cu_image *img, uint64_t *samples, cu_error *err) {
+    if (cu_image_alloc(img, cam->width, cam->height)) {
+        cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory for a %dx%d image", cam->width, cam->height);
+        return CU_EXIT_IO;
+    }
+    uint64_t *rows = calloc((size_t)cam->height, sizeof *rows);
+    if (!rows) {
+        cu_image_free(img);
+        cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory");
+        return CU_EXIT_IO;
+    }
+    render_ctx c = {v, cam, {1, 1, 1}, img, rows};
+    if (irradiance)
+        for (int k = 0; k < 3; k++) c.I0[k] = (float)irradiance[k];
+    cu_parallel_for(cam->height, threads, render_row, &c);
+    if (samples) {
+        uint64_t s = 0;
+        for (int y = 0; y < cam->height; y++) s += rows[y];
+        *samples = s;
+    }
+    free(rows);
+    return 0;
+}
+
+typedef struct trans_ctx {
+    const cu_volume *v;
+    cu_v3 center, right, up, dir;
+    double size;
+    int res;
+    cu_image *img;
+} trans_ctx;
+
+static void trans_row(void *vctx, int y, int thread) {
+    (void)thread;
+    trans_ctx *c = vctx;
+    double vy = 1.0 - (y + 0.5) / c->res * 2.0;
+    for (int x = 0; x < c->res; x++) {
+        double ux = (x + 0.5) / c->res * 2.0 - 1.0;
+        cu_v3 p = cu_v3_add(c->center, cu_v3_add(cu_v3_scale(c->right, ux * 0.5 * c->size),
+                                                  cu_v3_scale(c->up, vy * 0.5 * c->size)));
+        double tau = cu_volume_line_depth(c->v, p, c->dir);
+        float t = (float)exp(-tau);
+        float *px = c->img->rgba + ((size_t)y * (size_t)c->res + (size_t)x) * 4;
+        px[0] = px[1] = px[2] = t;
+        px[3] = 1.0f;
+    }
+}
+
+cu_status cu_volume_render_transmittance(const cu_volume *v, cu_v3 center, cu_v3 right, cu_v3 up, cu_v3 dir,
+                                         double size, int resolution, int threads, cu_image *img, cu_error *err) {
+    if (cu_image_alloc(img, resolution, resolution)) {
+        cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory for a %dx%d image", resolution, resolution);
+        return CU_EXIT_IO;
+    }
+    trans_ctx c = {v, center, right, up, cu_v3_norm(dir), size, resolution, img};
+    cu_parallel_for(resolution, threads, trans_row, &c);
+    return 0;
+}

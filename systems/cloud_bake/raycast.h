@@ -1,0 +1,109 @@
+/* raycast.h — projection of a lit voxel cloud onto an image (paper §5.3, SPEC §3).
+ *
+ * The paper's third rendering step: for every pixel of the projection plane a ray is sent from
+ * the observer through the cloud volume and the light along it is accumulated,
+ *   L = ∫ T(s)·σs(s)·[ I0·direct(s)·p(μ)/(4π) + I0·ms(s) ] ds ,  T(s) = exp(−∫0^s σt) ,
+ *   alpha = 1 − T(∞),
+ * with σt = β·ρ, σs = ω·σt, `direct` = exp(−τ) and `ms` = J_ms/I0 from the light field
+ * (cloud_light/light.h). Single scattering is evaluated exactly per ray with the view-dependent
+ * phase: μ, the cosine between the light's propagation direction −L and the direction toward
+ * the observer −d, is L·d and is the same for every sample of one ray. Orders 2..M are
+ * isotropic (ms).
+ *
+ * Sampling: density, direct and ms are interpolated trilinearly between voxel centres; a ray is
+ * clipped to the grid box and cut into equal steps of about `step` voxels (default 0.5), each
+ * integrated exactly for a constant medium (T·ω·J·(1 − e^{−σt·ds})), so any optical depth gives a
+ * finite result and energy is never created. Empty space is skipped with a coarse brick grid
+ * (8³ cells, each storing the maximum density over the brick plus a one-cell apron, so a skipped
+ * sample is exactly zero); the march stops when T < t_min (default 1e-4). Alpha then misses at
+ * most t_min: `exact_alpha` keeps marching density alone past that point so alpha (and τ) stay
+ * exact to the quadrature error.
+ *
+ * Everything here is in the cloud's object space (grid frame, metres). Radiance is grey per unit
+ * I0; images multiply by the RGB irradiance, giving premultiplied linear RGB + alpha. Results
+ * depend on the pixel only, never on the thread that computed it.
+ */
+#ifndef CU_RAYCAST_H
+#define CU_RAYCAST_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "cloud_light/light.h"
+#include "cloud_light/phase.h"
+#include "cloud_model/cloud_model.h"
+#include "core/cmath.h"
+#include "core/image.h"
+#include "core/log.h"
+
+#define CU_VOLUME_BRICK 8
+
+/* What the ray caster samples; zero means default where a default is named. */
+typedef struct cu_volume_desc {
+    const cu_grid *grid;          /* density (required; copied, the caller may free it after) */
+    const cu_light_field *light;  /* NULL: unlit (radiance 0, alpha only); copied */
+    double extinction;            /* β, 1/m */
+    double albedo;                /* ω */
+    const cu_phase *phase;        /* NULL: isotropic; must outlive the volume */
+    cu_v3 sun_dir;                /* object space, toward the sun (normalised here) */
+    double step;                  /* sample spacing in voxels; 0 = 0.5 */
+    double t_min;                 /* early termination threshold; 0 = 1e-4, < 0 = never */
+    bool exact_alpha;             /* keep integrating σt after termination (alpha exact) */
+} cu_volume_desc;
+
+/* A prepared volume: padded, interleaved (ρ, direct, ms, 0) cells and the brick grid. */
+typedef struct cu_volume {
+    int nx, ny, nz;               /* cells of the source grid */
+    int px, py, pz;               /* padded: n + 2 (a ring of zero cells, no bounds checks) */
+    double voxel;                 /* metres */
+    double origin[3];             /* object-space min corner of the source grid */
+    float *cells;                 /* px*py*pz*4 floats; owned */
+    int bx, by, bz;               /* bricks over the padded cells */
+    uint8_t *brick_occupied;      /* bx*by*bz; owned */
+    float beta, omega;
+    float step;                   /* voxels */
+    float t_min;
+    bool exact_alpha;
+    bool lit;
+    const cu_phase *phase;
+    cu_v3 sun_dir;
+} cu_volume;
+
+/* Build the padded sample volume and its brick grid. Returns CU_EXIT_INPUT for a missing or
+ * mismatched grid/light field, CU_EXIT_IO when out of memory. Release with cu_volume_fini. */
+cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err);
+void cu_volume_fini(cu_volume *v);
+
+/* What one ray gathered: grey radiance per unit I0 (premultiplied), alpha = 1 − T, the optical
+ * depth along the part that was integrated, the sample count (for benchmarks). */
+typedef struct cu_ray_result {
+    float radiance;
+    float alpha;
+    float tau;
+    int samples;
+} cu_ray_result;
+
+/* Integrate the ray o + t·d (object space, d unit, t >= 0) through the volume. */
+void cu_volume_trace(const cu_volume *v, cu_v3 o, cu_v3 d, cu_ray_result *r);
+/* Optical depth ∫σt along the whole line through p with direction d (both ways, no early
+ * termination): the sun transmittance map stores exp(−this). */
+double cu_volume_line_depth(const cu_volume *v, cu_v3 p, cu_v3 d);
+
+/* Render a perspective camera given in object space: premultiplied linear RGB = I0·L, alpha.
+ * `img` is allocated to the camera's size (free with cu_image_free). `samples` (may be NULL)
+ * receives the number of samples taken. */
+cu_status cu_volume_render(const cu_volume *v, const cu_camera *cam, const double irradiance[3], int threads,
+                           cu_image *img, uint64_t *samples, cu_error *err);
+
+/* An orthographic map along `dir` (unit, object space) over a square of side `size` centred on
+ * `center`, with image axes `right` and `up` (unit, perpendicular to dir): each texel stores
+ * exp(−τ) of the whole line through it in RGB, alpha 1. */
+cu_status cu_volume_render_transmittance(const cu_volume *v, cu_v3 center, cu_v3 right, cu_v3 up, cu_v3 dir,
+                                         double size, int resolution, int threads, cu_image *img, cu_error *err);
+
+/* Yaw (degrees about +y) between world and object space (the cloud's `yaw`): object +x points
+ * at world φ = yaw, i.e. world = (x·cos − z·sin, y, x·sin + z·cos). */
+cu_v3 cu_yaw_to_world(cu_v3 obj, double yaw_deg);
+cu_v3 cu_yaw_to_object(cu_v3 world, double yaw_deg);
+
+#endif

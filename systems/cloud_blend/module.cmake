@@ -1,0 +1,15 @@
+# Run-time view selection, triple-layer blend, under layer, billboard adjustment (SPEC §5,
+# paper §6.2–6.3), `cumulus inspect` and `cumulus bench blend`.
+add_library(cu_cloud_blend OBJECT
+  systems/cloud_blend/blend.c
+  systems/cloud_blend/blend_scene.c)
+target_link_libraries(cu_cloud_blend PUBLIC m)
+# test_blend also checks the blend against cloud_bake's ring/under view placement.
+cu_add_test(test_blend SOURCES tests/unit/test_blend.c
+  LIBS cu_cloud_blend cu_cloud_bake cu_cloud_light cu_cloud_model cu_scene cu_ecs PkgConfig::CJSON)
+list(APPEND CU_APP_SOURCES app/cmd_inspect.c app/bench_blend.c)
+if(CUMULUS_TESTS)
+  # The same executable, only its inspect_cli case, with the cumulus binary to run.
+  add_test(NAME test_inspect_cli COMMAND test_blend inspect_cli WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
+  set_tests_properties(test_inspect_cli PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>" TIMEOUT 60)
+endif()

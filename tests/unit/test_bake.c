@@ -1,0 +1,359 @@
+/* test_bake.c — the bake of paper §6.1 (SPEC §4, §6): view geometry, yaw, manifest shape, hash,
+ * thread independence of every byte, cache hit/miss, sun below the horizon, ω = 0. Small grids
+ * and images keep it to seconds. */
+#include <cjson/cJSON.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cloud_bake/bake.h"
+#include "core/util.h"
+#include "tests/test.h"
+
+/* A small two-ellipsoid scene with fast settings. The scene owns nothing (do not cu_scene_free). */
+typedef struct fixture {
+    cu_scene scene;
+    cu_cloud_desc cloud[2];
+    cu_ellipsoid ell[2];
+} fixture;
+
+static void make_fixture(fixture *f) {
+    memset(f, 0, sizeof *f);
+    cu_scene_defaults(&f->scene);
+    f->scene.bake.views = 4;
+    f->scene.bake.resolution = 24;
+    f->scene.bake.voxels = 20;
+    f->scene.bake.orders = 2;
+    f->scene.bake.pattern_radius = 2;
+    f->ell[0] = (cu_ellipsoid){{0, 0, 0}, {400, 250, 300}, 1.0, 0.2};
+    f->ell[1] = (cu_ellipsoid){{250, 120, 0}, {200, 150, 180}, 0.8, 0.3};
+    cu_cloud_desc *c = &f->cloud[0];
+    strcpy(c->name, "one");
+    c->position[0] = 100;
+    c->position[1] = 1500;
+    c->position[2] = -200;
+    c->extinction = 0.01;
+    c->albedo = 1;
+    c->ellipsoids = f->ell;
+    c->ellipsoid_count = 2;
+    f->scene.clouds = f->cloud;
+    f->scene.cloud_count = 1;
+}
+
+static char *dir_for(const char *name) {
+    static char buf[8][512];
+    static int k;
+    char *p = buf[k++ & 7];
+    snprintf(p, 512, "%s/%s", cu_test_tmpdir(), name);
+    return p;
+}
+
+static cu_status bake(fixture *f, const char *out, int threads, bool flt, const char *cache, cu_bake_report *r) {
+    cu_bake_desc d = {.scene = &f->scene, .out_dir = out, .threads = threads, .write_float = flt, .cache_dir = cache};
+    cu_error err = {0};
+    cu_status st = cu_bake_scene(&d, r, &err);
+    if (st) fprintf(stderr, "bake: %s\n", err.msg);
+    return st;
+}
+
+static char *slurp(const char *dir, const char *name, size_t *n) {
+    char p[1024];
+    snprintf(p, sizeof p, "%s/%s", dir, name);
+    return cu_read_file(p, n, 0, NULL);
+}
+
+static const char *FILES[] = {"cloud_0_one/view_000.png", "cloud_0_one/view_001.png", "cloud_0_one/view_002.png",
+                              "cloud_0_one/view_003.png", "cloud_0_one/under.png", "cloud_0_one/transmittance.png",
+                              "cloud_0_one/view_002.pfm", "cloud_0_one/view_002_alpha.pfm",
+                              "cloud_0_one/under.pfm", "cloud_0_one/transmittance_alpha.pfm", "manifest.json"};
+#define NFILES ((int)(sizeof FILES / sizeof FILES[0]))
+
+TEST(bake, ring_views_cover_the_bounding_square) {
+    fixture f;
+    make_fixture(&f);
+    cu_bake_settings s = cu_scene_cloud_bake(&f.scene, 0);
+    double R = cu_cloud_bounding_radius(&f.cloud[0]);
+    for (int i = 0; i < 4; i++) {
+        cu_bake_view v;
+        CHECK_EQ_INT(cu_bake_ring_view(&f.cloud[0], R, &s, i, &v, NULL), 0);
+        CHECK_NEAR(v.phi, 90.0 * i, 1e-12);
+        CHECK_NEAR(v.eye.y, 0, 1e-12);
+        double dx = v.eye.x - 100, dz = v.eye.z + 200;
+        CHECK_NEAR(sqrt(dx * dx + dz * dz), 3000, 1e-9);
+        CHECK_NEAR(atan2(dz, dx) / CU_DEG + (i > 2 ? 360 : 0), 90.0 * i, 1e-9);
+        /* the ray through the middle of the top edge meets the plane through the centre at R */
+        const cu_camera *cam = &v.camera;
+        cu_v3 d = cu_camera_ray(cam, cam->width * 0.5, 0);
+        double t = -cu_v3_dot(cam->eye, cam->fwd) / cu_v3_dot(d, cam->fwd);
+        cu_v3 hit = cu_v3_add(cam->eye, cu_v3_scale(d, t));
+        CHECK_NEAR(cu_v3_len(hit), R, 1e-6 * R);
+        CHECK(cu_v3_dot(hit, cu_v3_make(0, 1, 0)) > 0); /* the top of the image is up */
+        /* the centre ray passes through the cloud centre */
+        cu_v3 c = cu_camera_ray(cam, cam->width * 0.5, cam->height * 0.5);
+        CHECK_NEAR(cu_v3_len(cu_v3_cross(c, cam->eye)), 0, 1e-6 * cu_v3_len(cam->eye));
+    }
+    cu_bake_view u;
+    CHECK_EQ_INT(cu_bake_under_view(&f.cloud[0], R, 24, &u, NULL), 0);
+    CHECK_NEAR(u.camera.fwd.y, 1, 1e-12);
+    CHECK_NEAR(u.camera.up.z, 1, 1e-12); /* image up = +z */
+    f.cloud[0].position[1] = 0;
+    cu_error err = {0};
+    CHECK_EQ_INT(cu_bake_under_view(&f.cloud[0], R, 24, &u, &err), CU_EXIT_INPUT);
+    CHECK(strstr(err.msg, "one") != NULL);
+}
+
+/* A yawed cloud under a sun yawed with it, seen from a ring position yawed with it, is the same
+ * object-space picture: view k+1 of the yawed cloud equals view k of the plain one. */
+TEST(bake, yaw_rotates_observers_and_sun_into_object_space) {
+    fixture f;
+    make_fixture(&f);
+    f.scene.sun.direction[0] = 0.6;
+    f.scene.sun.direction[1] = 0.6;
+    f.scene.sun.direction[2] = 0.52915;
+    cu_bake_settings s = cu_scene_cloud_bake(&f.scene, 0);
+    cu_cloud_volume a, b;
+    CHECK_EQ_INT(cu_cloud_volume_load(&a, &f.cloud[0], &s, &f.scene.sun, 2, NULL, NULL), 0);
+    cu_cloud_desc yawed = f.cloud[0];
+    yawed.yaw = 90;
+    cu_sun sun2 = f.scene.sun;
+    cu_v3 l = cu_yaw_to_world(cu_v3_from(f.scene.sun.direction), 90);
+    sun2.direction[0] = l.x;
+    sun2.direction[1] = l.y;
+    sun2.direction[2] = l.z;
+    CHECK_EQ_INT(cu_cloud_volume_load(&b, &yawed, &s, &sun2, 2, NULL, NULL), 0);
+    CHECK_NEAR(a.sun_object.x, b.sun_object.x, 1e-12);
+    CHECK_NEAR(a.sun_object.z, b.sun_object.z, 1e-12);
+    cu_bake_view va, vb;
+    CHECK_EQ_INT(cu_bake_ring_view(&f.cloud[0], a.radius, &s, 0, &va, NULL), 0);
+    CHECK_EQ_INT(cu_bake_ring_view(&yawed, b.radius, &s, 1, &vb, NULL), 0);
+    cu_image ia, ib;
+    CHECK_EQ_INT(cu_volume_render(&a.volume, &va.camera, a.irradiance, 1, &ia, NULL, NULL), 0);
+    CHECK_EQ_INT(cu_volume_render(&b.volume, &vb.camera, b.irradiance, 1, &ib, NULL, NULL), 0);
+    double maxd = 0, sum = 0;
+    for (int i = 0; i < 24 * 24 * 4; i++) {
+        double dd = fabs(ia.rgba[i] - ib.rgba[i]);
+        if (dd > maxd) maxd = dd;
+        sum += ia.rgba[i];
+    }
+    CHECK(sum > 1);
+    CHECK_MSG(maxd < 1e-4, "yawed view differs by %g", maxd);
+    /* and a different view of the plain cloud does differ (the test can fail) */
+    CHECK_EQ_INT(cu_bake_ring_view(&f.cloud[0], a.radius, &s, 1, &va, NULL), 0);
+    cu_image_free(&ia);
+    CHECK_EQ_INT(cu_volume_render(&a.volume, &va.camera, a.irradiance, 1, &ia, NULL, NULL), 0);
+    maxd = 0;
+    for (int i = 0; i < 24 * 24 * 4; i++) maxd = fmax(maxd, fabs(ia.rgba[i] - ib.rgba[i]));
+    CHECK(maxd > 1e-3);
+    cu_image_free(&ia);
+    cu_image_free(&ib);
+    cu_cloud_volume_unload(&a);
+    cu_cloud_volume_unload(&b);
+}
+
+TEST(bake, manifest_shape_and_files) {
+    fixture f;
+    make_fixture(&f);
+    const char *out = dir_for("manifest");
+    cu_bake_report r;
+    CHECK_EQ_INT(bake(&f, out, 2, true, NULL, &r), 0);
+    CHECK_EQ_INT(r.images, 6);
+    CHECK_EQ_INT(r.threads, 2);
+    size_t n;
+    char *text = slurp(out, "manifest.json", &n);
+    CHECK(text != NULL);
+    cJSON *root = cJSON_Parse(text);
+    CHECK(root != NULL);
+    const cJSON *clouds = cJSON_GetObjectItemCaseSensitive(root, "clouds");
+    CHECK(cJSON_IsArray(clouds) && cJSON_GetArraySize(clouds) == 1);
+    const cJSON *c = cJSON_GetArrayItem(clouds, 0);
+    CHECK_STR(cJSON_GetStringValue(cJSON_GetObjectItemCaseSensitive(c, "name")), "one");
+    const char *hash = cJSON_GetStringValue(cJSON_GetObjectItemCaseSensitive(c, "hash"));
+    CHECK(hash && strlen(hash) == 16);
+    const cJSON *views = cJSON_GetObjectItemCaseSensitive(c, "views");
+    CHECK(cJSON_IsArray(views) && cJSON_GetArraySize(views) == 4);
+    for (int i = 0; i < cJSON_GetArraySize(views); i++) {
+        const cJSON *v = cJSON_GetArrayItem(views, i);
+        CHECK_EQ_INT(cJSON_GetObjectItemCaseSensitive(v, "index")->valuedouble, i);
+        CHECK_NEAR(cJSON_GetObjectItemCaseSensitive(v, "phi")->valuedouble, 90.0 * i, 1e-9);
+        const cJSON *eye = cJSON_GetObjectItemCaseSensitive(v, "eye");
+        CHECK(cJSON_IsArray(eye) && cJSON_GetArraySize(eye) == 3);
+        CHECK_NEAR(cJSON_GetArrayItem(eye, 1)->valuedouble, 0, 1e-12);
+        const char *file = cJSON_GetStringValue(cJSON_GetObjectItemCaseSensitive(v, "file"));
+        char p[1024];
+        snprintf(p, sizeof p, "%s/%s", out, file ? file : "");
+        CHECK_MSG(file && cu_file_exists(p), "missing %s", p);
+    }
+    const char *keys[] = {"under", "transmittance"};
+    for (int k = 0; k < 2; k++) {
+        const cJSON *o = cJSON_GetObjectItemCaseSensitive(c, keys[k]);
+        const char *file = cJSON_GetStringValue(cJSON_GetObjectItemCaseSensitive(o, "file"));
+        char p[1024];
+        snprintf(p, sizeof p, "%s/%s", out, file ? file : "");
+        CHECK_MSG(file && cu_file_exists(p), "missing %s", keys[k]);
+    }
+    const cJSON *t = cJSON_GetObjectItemCaseSensitive(c, "transmittance");
+    const cJSON *m = cJSON_GetObjectItemCaseSensitive(t, "uv_from_world");
+    CHECK(cJSON_IsArray(m) && cJSON_GetArraySize(m) == 2);
+    /* the cloud centre maps to the middle of the map */
+    double P[4] = {100, 1500, -200, 1}, uv[2] = {0, 0};
+    for (int row = 0; row < 2; row++)
+        for (int k = 0; k < 4; k++) uv[row] += cJSON_GetArrayItem(cJSON_GetArrayItem(m, row), k)->valuedouble * P[k];
+    CHECK_NEAR(uv[0], 0.5, 1e-9);
+    CHECK_NEAR(uv[1], 0.5, 1e-9);
+    cJSON_Delete(root);
+    free(text);
+    /* the centre texel of the transmittance map is shadowed, the corner is not */
+    cu_image img;
+    char p[1024];
+    snprintf(p, sizeof p, "%s/cloud_0_one/transmittance.png", out);
+    CHECK_EQ_INT(cu_image_read_png(&img, p, NULL), 0);
+    CHECK(img.rgba[(12 * 24 + 12) * 4] < 0.5f);
+    CHECK(img.rgba[0] > 0.99f);
+    cu_image_free(&img);
+}
+
+TEST(bake, one_and_two_threads_give_identical_bytes) {
+    fixture f;
+    make_fixture(&f);
+    f.scene.bake.views = 5; /* 7 images: per-row split with 2 threads, per-image with more */
+    const char *o1 = dir_for("t1"), *o2 = dir_for("t2"), *o3 = dir_for("t3");
+    cu_bake_report r;
+    CHECK_EQ_INT(bake(&f, o1, 1, true, NULL, &r), 0);
+    CHECK_EQ_INT(bake(&f, o2, 2, true, NULL, &r), 0);
+    CHECK_EQ_INT(bake(&f, o3, 5, true, NULL, &r), 0);
+    for (int i = 0; i < NFILES; i++) {
+        size_t n1 = 0, n2 = 0, n3 = 0;
+        char *a = slurp(o1, FILES[i], &n1), *b = slurp(o2, FILES[i], &n2), *c = slurp(o3, FILES[i], &n3);
+        CHECK_MSG(a && b && c && n1 == n2 && n1 == n3 && !memcmp(a, b, n1) && !memcmp(a, c, n1), "%s differs", FILES[i]);
+        free(a);
+        free(b);
+        free(c);
+    }
+}
+
+TEST(bake, cache_hits_on_second_run_and_misses_on_damage) {
+    fixture f;
+    make_fixture(&f);
+    const char *cache = dir_for("cache"), *o1 = dir_for("c1"), *o2 = dir_for("c2"), *o3 = dir_for("c3");
+    cu_bake_report r;
+    CHECK_EQ_INT(bake(&f, o1, 2, false, cache, &r), 0);
+    CHECK_EQ_INT(r.cache_misses, 1);
+    CHECK_EQ_INT(r.cache_hits, 0);
+    /* a moved and renamed copy shares the images: a hit */
+    f.cloud[0].position[0] += 5000;
+    strcpy(f.cloud[0].name, "moved");
+    CHECK_EQ_INT(bake(&f, o2, 2, false, cache, &r), 0);
+    CHECK_EQ_INT(r.cache_hits, 1);
+    CHECK_EQ_INT(r.cache_misses, 0);
+    size_t n1, n2;
+    char *a = slurp(o1, "cloud_0_one/view_001.png", &n1), *b = slurp(o2, "cloud_0_moved/view_001.png", &n2);
+    CHECK(a && b && n1 == n2 && !memcmp(a, b, n1));
+    free(a);
+    free(b);
+    /* damage the entry: a miss, and the entry is rebuilt */
+    char hex[17], p[1024];
+    cu_bake_settings s = cu_scene_cloud_bake(&f.scene, 0);
+    snprintf(hex, sizeof hex, "%016llx", (unsigned long long)cu_bake_hash(&f.cloud[0], &s, &f.scene.sun));
+    snprintf(p, sizeof p, "%s/%s/view_002.png", cache, hex);
+    CHECK_EQ_INT(cu_write_file_atomic(p, "junk", 4, NULL), 0);
+    CHECK_EQ_INT(bake(&f, o3, 2, false, cache, &r), 0);
+    CHECK_EQ_INT(r.cache_misses, 1);
+    CHECK_EQ_INT(bake(&f, o3, 2, false, cache, &r), 0);
+    CHECK_EQ_INT(r.cache_hits, 1);
+    /* asking for float dumps the entry lacks: a miss */
+    CHECK_EQ_INT(bake(&f, o3, 2, true, cache, &r), 0);
+    CHECK_EQ_INT(r.cache_misses, 1);
+}
+
+TEST(bake, hash_tracks_what_changes_the_images) {
+    fixture f;
+    make_fixture(&f);
+    cu_bake_settings s = cu_scene_cloud_bake(&f.scene, 0);
+    uint64_t h0 = cu_bake_hash(&f.cloud[0], &s, &f.scene.sun);
+    cu_cloud_desc c = f.cloud[0];
+    c.position[0] = -999;
+    c.position[2] = 12345;
+    strcpy(c.name, "other");
+    CHECK(cu_bake_hash(&c, &s, &f.scene.sun) == h0);
+    c.position[1] += 1;
+    CHECK(cu_bake_hash(&c, &s, &f.scene.sun) != h0);
+    c = f.cloud[0];
+    c.extinction *= 1.0000001;
+    CHECK(cu_bake_hash(&c, &s, &f.scene.sun) != h0);
+    c = f.cloud[0];
+    c.yaw = 10;
+    CHECK(cu_bake_hash(&c, &s, &f.scene.sun) != h0);
+    cu_sun sun = f.scene.sun;
+    sun.direction[0] += 0.01;
+    CHECK(cu_bake_hash(&f.cloud[0], &s, &sun) != h0);
+    cu_bake_settings s2 = s;
+    s2.phase.g = 0.8;
+    CHECK(cu_bake_hash(&f.cloud[0], &s2, &f.scene.sun) != h0);
+    s2 = s;
+    s2.resolution++;
+    CHECK(cu_bake_hash(&f.cloud[0], &s2, &f.scene.sun) != h0);
+}
+
+static bool pfm_all(const char *dir, const char *name, bool (*pred)(float), int *count) {
+    char p[1024];
+    snprintf(p, sizeof p, "%s/%s", dir, name);
+    int w, h, ch;
+    float *data = NULL;
+    if (cu_pfm_read(p, &w, &h, &ch, &data, NULL)) return false;
+    bool ok = true;
+    for (int i = 0; i < w * h * ch; i++) ok = ok && pred(data[i]);
+    *count = w * h * ch;
+    free(data);
+    return ok;
+}
+
+static bool is_zero(float x) { return x == 0.0f; }
+static bool is_finite(float x) { return isfinite(x) && x >= 0; }
+
+TEST(bake, sun_below_horizon_and_zero_albedo) {
+    fixture f;
+    make_fixture(&f);
+    f.scene.sun.direction[0] = 0.3;
+    f.scene.sun.direction[1] = -0.9;
+    f.scene.sun.direction[2] = 0.3;
+    const char *out = dir_for("night");
+    cu_bake_report r;
+    CHECK_EQ_INT(bake(&f, out, 2, true, NULL, &r), 0);
+    int n = 0;
+    CHECK(pfm_all(out, "cloud_0_one/view_001.pfm", is_zero, &n) && n > 0);
+    CHECK(pfm_all(out, "cloud_0_one/under.pfm", is_zero, &n));
+    CHECK(pfm_all(out, "cloud_0_one/view_001_alpha.pfm", is_finite, &n));
+    CHECK(pfm_all(out, "cloud_0_one/transmittance.pfm", is_finite, &n));
+    /* sun at the horizon: finite */
+    f.scene.sun.direction[1] = 0;
+    CHECK_EQ_INT(bake(&f, out, 2, true, NULL, &r), 0);
+    CHECK(pfm_all(out, "cloud_0_one/view_001.pfm", is_finite, &n));
+    /* daylight, ω = 0: alpha but no light */
+    f.scene.sun.direction[1] = 0.8;
+    f.cloud[0].albedo = 0;
+    CHECK_EQ_INT(bake(&f, out, 2, true, NULL, &r), 0);
+    CHECK(pfm_all(out, "cloud_0_one/view_000.pfm", is_zero, &n));
+    CHECK(!pfm_all(out, "cloud_0_one/view_000_alpha.pfm", is_zero, &n));
+    f.cloud[0].albedo = 1;
+    CHECK_EQ_INT(bake(&f, out, 2, true, NULL, &r), 0);
+    CHECK(!pfm_all(out, "cloud_0_one/view_000.pfm", is_zero, &n));
+}
+
+TEST(bake, empty_one_voxel_and_bad_settings) {
+    fixture f;
+    make_fixture(&f);
+    f.cloud[0].ellipsoid_count = 0;
+    cu_bake_report r;
+    CHECK_EQ_INT(bake(&f, dir_for("empty"), 2, true, NULL, &r), 0);
+    int n;
+    CHECK(pfm_all(dir_for("empty"), "cloud_0_one/view_000_alpha.pfm", is_zero, &n));
+    f.cloud[0].ellipsoid_count = 1;
+    f.scene.bake.voxels = 1;
+    CHECK_EQ_INT(bake(&f, dir_for("onevox"), 2, true, NULL, &r), 0);
+    CHECK(!pfm_all(dir_for("onevox"), "cloud_0_one/under_alpha.pfm", is_zero, &n));
+    f.scene.bake.voxels = 20;
+    f.scene.bake.views = 0;
+    cu_bake_desc d = {.scene = &f.scene, .out_dir = dir_for("bad"), .threads = 1};
+    cu_error err = {0};
+    CHECK_EQ_INT(cu_bake_scene(&d, &r, &err), CU_EXIT_INPUT);
+    CHECK(strstr(err.msg, "views") != NULL);
+}

@@ -1,0 +1,371 @@
+/* test_gfx.c — the renderer on an EGL headless context (no display needed; llvmpipe here).
+ *
+ * Each case makes and ends its own session. What is checked: handles (a destroyed or stale
+ * texture handle is rejected), the per-frame upload budget, premultiplied compositing of the
+ * cloud pass against closed-form "over" values (layer blend, back-to-front order, white over
+ * white without a dark fringe), shader hot reload keeping the last good program, and the
+ * terrain-only frame against a golden PNG (assets/goldens/terrain_only_320x180.png).
+ *
+ * Golden tolerance: mean |diff| ≤ 1/255 per channel and at most 0.5 % of the channel values off
+ * by more than 8/255. On llvmpipe the frame is reproducible bit for bit; another driver
+ * rasterises silhouette pixels (terrain against sky) and evaluates pow/exp/acos slightly
+ * differently, which moves a few edge pixels a lot and the rest by a unit or so.
+ * CUMULUS_UPDATE_GOLDENS=1 rewrites the golden instead of comparing (and the case fails, so an
+ * update is never silent).
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include <stb_image.h>
+
+#include "app/gfx_scene.h"
+#include "core/image.h"
+#include "core/util.h"
+#include "tests/test.h"
+
+static bool begin(cu_gfx_session *s, const cu_gfx_desc *d) {
+    cu_error err = {0};
+    cu_status st = cu_gfx_session_begin_headless(s, d, &err);
+    CHECK_MSG(st == 0, "headless session: %s", err.msg);
+    return st == 0;
+}
+
+static cu_texture uniform_layer(int w, int h, float r, float g, float b, float a) {
+    float *px = malloc((size_t)w * h * 4 * sizeof(float));
+    for (int i = 0; i < w * h; i++) {
+        px[4 * i + 0] = r; px[4 * i + 1] = g; px[4 * i + 2] = b; px[4 * i + 3] = a;
+    }
+    cu_texture t = cu_gfx_texture_make(&(cu_texture_desc){.width = w, .height = h, .format = CU_PIXEL_RGBA16F,
+                                                          .mipmaps = true, .data = px});
+    free(px);
+    return t;
+}
+
+/* A soft white disc, premultiplied (rgb = alpha), transparent at the border. */
+static cu_texture soft_disc(int n) {
+    cu_image img;
+    cu_image_alloc(&img, n, n);
+    for (int y = 0; y < n; y++)
+        for (int x = 0; x < n; x++) {
+            double dx = (x + 0.5) / n * 2 - 1, dy = (y + 0.5) / n * 2 - 1;
+            double r = sqrt(dx * dx + dy * dy);
+            float a = r >= 1 ? 0.0f : (float)(1 - r * r) * (float)(1 - r * r);
+            float *p = img.rgba + 4 * ((size_t)y * n + x);
+            p[0] = p[1] = p[2] = p[3] = a;
+        }
+    cu_texture t = cu_gfx_texture_make_layer(&img);
+    cu_image_free(&img);
+    return t;
+}
+
+static void upload_all(void) {
+    for (int i = 0; i < 100 && cu_gfx_query_stats().pending_uploads; i++) cu_gfx_frame_begin();
+}
+
+/* A camera on the +x axis looking at the origin; a quad facing it (yaw 0) fills the middle. */
+static cu_frame_desc flat_frame(const float bg[4]) {
+    cu_frame_desc f;
+    memset(&f, 0, sizeof f);
+    f.view = (cu_view_desc){.eye = {1000, 0, 0}, .look = {0, 0, 0}, .fov = 60};
+    f.sun_direction[1] = 1;
+    f.use_background = true;
+    memcpy(f.background, bg, sizeof f.background);
+    return f;
+}
+
+static const float *px_at(const cu_image *img, int x, int y) { return img->rgba + 4 * ((size_t)y * img->width + x); }
+
+TEST(gfx, headless_context_without_display) {
+    unsetenv("DISPLAY");
+    unsetenv("WAYLAND_DISPLAY");
+    cu_gfx_session s;
+    if (!begin(&s, NULL)) return;
+    CHECK(strlen(cu_gfx_query_renderer()) > 0);
+    CHECK(strcmp(cu_context_platform_name(s.ctx), "") != 0);
+    cu_gfx_session_end(&s);
+    /* and a second time in the same process */
+    if (!begin(&s, NULL)) return;
+    cu_gfx_session_end(&s);
+}
+
+TEST(gfx, destroyed_texture_handle_is_rejected) {
+    cu_gfx_session s;
+    if (!begin(&s, NULL)) return;
+    cu_texture a = uniform_layer(4, 4, 1, 1, 1, 1);
+    CHECK(a.id != 0);
+    CHECK_EQ_INT(cu_gfx_texture_state(a), CU_RES_PENDING);
+    upload_all();
+    CHECK_EQ_INT(cu_gfx_texture_state(a), CU_RES_VALID);
+    cu_gfx_texture_destroy(a);
+    CHECK_EQ_INT(cu_gfx_texture_state(a), CU_RES_INVALID);
+    CHECK(!cu_gfx_texture_update(a, (float[64]){0}));
+    CHECK_EQ_INT(cu_gfx_texture_bytes(a), 0);
+    /* the slot is reused by the next make, under a new generation: the old handle stays dead */
+    cu_texture b = uniform_layer(4, 4, 1, 1, 1, 1);
+    CHECK(b.id != a.id);
+    CHECK_EQ_INT(b.id & 0xffffu, a.id & 0xffffu);
+    CHECK_EQ_INT(cu_gfx_texture_state(a), CU_RES_INVALID);
+    CHECK_EQ_INT(cu_gfx_texture_state(b), CU_RES_PENDING);
+    cu_gfx_texture_destroy(a); /* destroying a stale handle must not touch b */
+    CHECK_EQ_INT(cu_gfx_texture_state(b), CU_RES_PENDING);
+    CHECK_EQ_INT(cu_gfx_texture_state((cu_texture){0}), CU_RES_INVALID);
+    /* a frame that names the destroyed texture as a layer draws it as transparent */
+    upload_all();
+    cu_target t = cu_gfx_target_make(32, 32);
+    float bg[4] = {0.2f, 0.4f, 0.6f, 1};
+    cu_frame_desc f = flat_frame(bg);
+    cu_cloud_quad q = {.half_size = {2000, 2000}, .layers = {a}, .weights = {1}};
+    f.clouds = &q;
+    f.cloud_count = 1;
+    cu_error err = {0};
+    CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
+    cu_image img = {0};
+    CHECK(cu_gfx_target_read_image(t, &img, &err) == 0);
+    CHECK_NEAR(px_at(&img, 16, 16)[0], 0.2, 1e-3);
+    cu_image_free(&img);
+    cu_gfx_target_destroy(t);
+    cu_gfx_session_end(&s);
+}
+
+TEST(gfx, upload_budget_is_respected) {
+    cu_gfx_session s;
+    if (!begin(&s, &(cu_gfx_desc){.upload_budget = 1u << 20})) return;
+    CHECK_EQ_INT(cu_gfx_query_desc().upload_budget, 1u << 20);
+    cu_texture t[6];
+    for (int i = 0; i < 5; i++) /* 256 KiB each */
+        t[i] = cu_gfx_texture_make(&(cu_texture_desc){.width = 256, .height = 256, .format = CU_PIXEL_RGBA8});
+    t[5] = cu_gfx_texture_make(&(cu_texture_desc){.width = 1024, .height = 1024, .format = CU_PIXEL_RGBA8}); /* 4 MiB */
+    CHECK_EQ_INT(cu_gfx_query_stats().pending_uploads, 6);
+    cu_gfx_frame_begin();
+    cu_gfx_stats st = cu_gfx_query_stats();
+    CHECK_EQ_INT(st.frame_uploads, 4);
+    CHECK_EQ_INT(st.frame_upload_bytes, 4u << 18);
+    CHECK(st.frame_upload_bytes <= (1u << 20));
+    for (int i = 0; i < 4; i++) CHECK_EQ_INT(cu_gfx_texture_state(t[i]), CU_RES_VALID);
+    CHECK_EQ_INT(cu_gfx_texture_state(t[4]), CU_RES_PENDING);
+    cu_gfx_frame_begin(); /* the fifth fits, the 4 MiB one must wait (FIFO, budget) */
+    st = cu_gfx_query_stats();
+    CHECK_EQ_INT(st.frame_uploads, 1);
+    CHECK_EQ_INT(cu_gfx_texture_state(t[4]), CU_RES_VALID);
+    CHECK_EQ_INT(cu_gfx_texture_state(t[5]), CU_RES_PENDING);
+    cu_gfx_frame_begin(); /* larger than the whole budget: goes alone */
+    st = cu_gfx_query_stats();
+    CHECK_EQ_INT(st.frame_uploads, 1);
+    CHECK_EQ_INT(st.frame_upload_bytes, 4u << 20);
+    CHECK_EQ_INT(cu_gfx_texture_state(t[5]), CU_RES_VALID);
+    CHECK_EQ_INT(st.pending_uploads, 0);
+    /* a destroyed pending texture leaves the queue */
+    cu_texture d = cu_gfx_texture_make(&(cu_texture_desc){.width = 8, .height = 8});
+    cu_gfx_texture_destroy(d);
+    CHECK_EQ_INT(cu_gfx_query_stats().pending_uploads, 0);
+    cu_gfx_session_end(&s);
+}
+
+TEST(gfx, cloud_pass_composites_premultiplied_over) {
+    cu_gfx_session s;
+    if (!begin(&s, NULL)) return;
+    cu_target t = cu_gfx_target_make(64, 64);
+    float bg[4] = {0.2f, 0.4f, 0.6f, 1};
+    cu_texture la = uniform_layer(8, 8, 0.25f, 0.25f, 0.25f, 0.5f);
+    cu_texture lb = uniform_layer(8, 8, 0.0f, 0.3f, 0.0f, 0.3f);
+    upload_all();
+    cu_error err = {0};
+    cu_image img = {0};
+
+    /* one quad, the convex combination 0.25·A + 0.75·B, over the background */
+    cu_frame_desc f = flat_frame(bg);
+    cu_cloud_quad q = {.half_size = {2000, 2000}, .layers = {la, lb}, .weights = {0.25f, 0.75f}};
+    f.clouds = &q;
+    f.cloud_count = 1;
+    CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
+    CHECK(cu_gfx_target_read_image(t, &img, &err) == 0);
+    double c[4] = {0.25 * 0.25, 0.25 * 0.25 + 0.75 * 0.3, 0.25 * 0.25, 0.25 * 0.5 + 0.75 * 0.3};
+    for (int k = 0; k < 3; k++) CHECK_NEAR(px_at(&img, 32, 32)[k], c[k] + (1 - c[3]) * bg[k], 2e-3);
+    CHECK_NEAR(px_at(&img, 32, 32)[3], 1.0, 1e-3);
+    cu_image_free(&img);
+
+    /* two quads on the view axis, given near-first: drawn back to front whatever the order */
+    cu_cloud_quad two[2] = {
+        {.center = {500, 0, 0}, .half_size = {1000, 1000}, .layers = {lb}, .weights = {1}}, /* near */
+        {.center = {-500, 0, 0}, .half_size = {3000, 3000}, .layers = {la}, .weights = {1}}, /* far */
+    };
+    f.clouds = two;
+    f.cloud_count = 2;
+    CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
+    CHECK(cu_gfx_target_read_image(t, &img, &err) == 0);
+    for (int k = 0; k < 3; k++) {
+        double far = 0.25 + 0.5 * bg[k];
+        double nearc = (k == 1 ? 0.3 : 0.0) + 0.7 * far;
+        CHECK_NEAR(px_at(&img, 32, 32)[k], nearc, 2e-3);
+    }
+    CHECK_EQ_INT(cu_gfx_query_stats().draw_calls, 3); /* two cloud batches (different layers) + present */
+    cu_image_free(&img);
+    cu_gfx_target_destroy(t);
+    cu_gfx_session_end(&s);
+}
+
+TEST(gfx, white_over_white_has_no_dark_fringe) {
+    cu_gfx_session s;
+    if (!begin(&s, NULL)) return;
+    cu_texture disc = soft_disc(128);
+    upload_all();
+    float white[4] = {1, 1, 1, 1};
+    cu_error err = {0};
+    /* magnified (quad larger than its texels) and minified (mipmaps in use) */
+    const float halves[2] = {600, 8};
+    for (int m = 0; m < 2; m++) {
+        cu_target t = cu_gfx_target_make(96, 96);
+        cu_frame_desc f = flat_frame(white);
+        cu_cloud_quad q = {.half_size = {halves[m], halves[m]}, .yaw = 0.1f, .tilt = 0.2f, .layers = {disc},
+                           .weights = {1}};
+        f.clouds = &q;
+        f.cloud_count = 1;
+        CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
+        uint8_t *px = malloc(96 * 96 * 4);
+        CHECK(cu_gfx_target_read_rgba8(t, px, &err) == 0);
+        int lo = 255;
+        for (int i = 0; i < 96 * 96 * 4; i++)
+            if (i % 4 != 3 && px[i] < lo) lo = px[i];
+        CHECK_MSG(lo >= 254, "darkest channel %d/255 with half size %g (a dark fringe)", lo, halves[m]);
+        free(px);
+        cu_gfx_target_destroy(t);
+    }
+    /* the same disc over a dark background does show up (the test sees the cloud at all) */
+    cu_target t = cu_gfx_target_make(96, 96);
+    cu_frame_desc f = flat_frame((float[4]){0, 0, 0, 1});
+    cu_cloud_quad q = {.half_size = {600, 600}, .layers = {disc}, .weights = {1}};
+    f.clouds = &q;
+    f.cloud_count = 1;
+    CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
+    uint8_t *px = malloc(96 * 96 * 4);
+    CHECK(cu_gfx_target_read_rgba8(t, px, &err) == 0);
+    CHECK(px[4 * (48 * 96 + 48)] > 200);
+    CHECK(px[0] < 5);
+    free(px);
+    cu_gfx_target_destroy(t);
+    cu_gfx_session_end(&s);
+}
+
+static void write_text(const char *path, const char *text) {
+    FILE *f = fopen(path, "w");
+    if (f) { fputs(text, f); fclose(f); }
+}
+
+static void copy_file(const char *from, const char *to) {
+    cu_error err = {0};
+    size_t n;
+    char *buf = cu_read_file(from, &n, 1u << 20, &err);
+    CHECK_MSG(buf != NULL, "%s", err.msg);
+    if (buf) { cu_write_file_atomic(to, buf, n, &err); free(buf); }
+}
+
+TEST(gfx, shader_reload_keeps_last_good_program) {
+    char dir[512], sh[600], path[700], src[700];
+    snprintf(dir, sizeof dir, "%s/assets_reload", cu_test_tmpdir());
+    snprintf(sh, sizeof sh, "%s/shaders", dir);
+    cu_error err = {0};
+    cu_mkdirs(sh, &err);
+    const char *files[] = {"sky.vert", "sky.frag", "sky.glsl", "terrain.vert", "terrain.frag",
+                           "cloud.vert", "cloud.frag", "present.vert", "present.frag"};
+    for (int i = 0; i < 9; i++) {
+        snprintf(src, sizeof src, "%s/assets/shaders/%s", CUMULUS_SOURCE_DIR, files[i]);
+        snprintf(path, sizeof path, "%s/%s", sh, files[i]);
+        copy_file(src, path);
+    }
+    write_text((snprintf(path, sizeof path, "%s/t.vert", sh), path),
+               "#version 330 core\nvoid main() { gl_Position = vec4(0.0); }\n");
+    write_text((snprintf(path, sizeof path, "%s/t.frag", sh), path),
+               "#version 330 core\nout vec4 o;\nvoid main() { o = vec4(1.0); }\n");
+    cu_gfx_session s;
+    if (!begin(&s, &(cu_gfx_desc){.assets_dir = dir})) return;
+    cu_shader t = cu_gfx_shader_load("t", &err);
+    CHECK_MSG(t.id != 0, "%s", err.msg);
+    CHECK_EQ_INT(cu_gfx_shader_version(t), 1);
+    CHECK_EQ_INT(cu_gfx_shader_reload_all(), 0); /* nothing changed */
+    write_text(path, "#version 330 core\nout vec4 o;\nvoid main() { o = vec4(0.5); }\n");
+    CHECK_EQ_INT(cu_gfx_shader_reload_all(), 1);
+    CHECK_EQ_INT(cu_gfx_shader_version(t), 2);
+    cu_test_capture_begin();
+    write_text(path, "#version 330 core\nout vec4 o;\nvoid main() { o = vec4(0.5) }\n"); /* syntax error */
+    CHECK_EQ_INT(cu_gfx_shader_reload_all(), 0);
+    CHECK(strstr(cu_test_capture_text(), "keeping the last good program") != NULL);
+    cu_test_capture_end();
+    CHECK_EQ_INT(cu_gfx_shader_version(t), 2);
+    cu_gfx_shader_destroy(t);
+    CHECK_EQ_INT(cu_gfx_shader_version(t), 0);
+    cu_shader missing = cu_gfx_shader_load("no_such_shader", &err);
+    CHECK(missing.id == 0);
+    cu_gfx_session_end(&s);
+}
+
+/* The terrain-only scene, built in code (SPEC §7 defaults), seen from a hill side at 320×180. */
+static void terrain_scene(cu_scene *sc) {
+    memset(sc, 0, sizeof *sc);
+    sc->version = 1;
+    double L[3] = {0.4, 0.8, 0.2}, n = sqrt(0.16 + 0.64 + 0.04);
+    for (int k = 0; k < 3; k++) { sc->sun.direction[k] = L[k] / n; sc->sun.irradiance[k] = 1; }
+    sc->has_terrain = true;
+    sc->terrain = (cu_terrain_desc){.seed = 1, .size = 8000, .resolution = 257, .height = 400, .roughness = 0.5};
+    sc->shadows = CU_SHADOWS_OFF;
+}
+
+TEST(gfx, terrain_only_frame_matches_golden) {
+    cu_gfx_session s;
+    if (!begin(&s, NULL)) return;
+    cu_scene sc;
+    terrain_scene(&sc);
+    cu_gfx_scene gs;
+    cu_error err = {0};
+    CHECK_MSG(cu_gfx_scene_make(&gs, &sc, &err) == 0, "%s", err.msg);
+    const int W = 320, H = 180;
+    cu_target t = cu_gfx_target_make(W, H);
+    cu_view_desc v = {.eye = {-3500, 700, -2500}, .look = {0, 150, 0}, .fov = 60};
+    cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
+    CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
+    uint8_t *px = malloc((size_t)W * H * 4);
+    CHECK(cu_gfx_target_read_rgba8(t, px, &err) == 0);
+    char out[600];
+    snprintf(out, sizeof out, "%s/terrain_only.png", cu_test_tmpdir());
+    cu_png_write_rgba8(out, W, H, 4, px, &err);
+    /* row 0 is the top: sky (blue above red) at the top, terrain (green above blue) at the bottom */
+    const uint8_t *top = px + 4 * (W / 2), *bot = px + 4 * ((size_t)(H - 1) * W + W / 2);
+    CHECK_MSG(top[2] > top[0], "top pixel %d,%d,%d is not sky", top[0], top[1], top[2]);
+    CHECK_MSG(bot[1] > bot[2], "bottom pixel %d,%d,%d is not terrain", bot[0], bot[1], bot[2]);
+
+    char golden[600];
+    snprintf(golden, sizeof golden, "%s/assets/goldens/terrain_only_320x180.png", CUMULUS_SOURCE_DIR);
+    const char *upd = getenv("CUMULUS_UPDATE_GOLDENS");
+    if (upd && *upd == '1') {
+        CHECK(cu_png_write_rgba8(golden, W, H, 4, px, &err) == 0);
+        CHECK_MSG(false, "golden rewritten: %s (unset CUMULUS_UPDATE_GOLDENS to compare)", golden);
+    } else {
+        int gw = 0, gh = 0, gn = 0;
+        uint8_t *gp = stbi_load(golden, &gw, &gh, &gn, 4);
+        CHECK_MSG(gp != NULL, "golden %s: %s", golden, gp ? "" : stbi_failure_reason());
+        if (gp && gw == W && gh == H) {
+            double sum = 0;
+            int over = 0, maxd = 0;
+            for (int i = 0; i < W * H * 4; i++) {
+                if (i % 4 == 3) continue;
+                int d = abs((int)px[i] - (int)gp[i]);
+                sum += d;
+                if (d > 8) over++;
+                if (d > maxd) maxd = d;
+            }
+            double mean = sum / (W * H * 3);
+            printf("terrain golden: mean |diff| %.4f/255, max %d/255, %d values > 8/255 (frame: %s)\n", mean, maxd,
+                   over, out);
+            CHECK_MSG(mean <= 1.0, "mean |diff| %.3f/255 > 1/255 (frame written to %s)", mean, out);
+            CHECK_MSG(over <= W * H * 3 / 200, "%d channel values differ by > 8/255 (frame: %s)", over, out);
+        } else if (gp) {
+            CHECK_MSG(false, "golden is %dx%d, expected %dx%d", gw, gh, W, H);
+        }
+        if (gp) stbi_image_free(gp);
+    }
+    free(px);
+    cu_gfx_target_destroy(t);
+    cu_gfx_scene_destroy(&gs);
+    cu_gfx_session_end(&s);
+}

@@ -1,0 +1,488 @@
+/* test_light.c — light transport (paper §5.1–5.2, SPEC §3): absorption against analytic values
+ * in both modes, upstream vs exact, sun directions, huge optical depths, the scattering
+ * convolution against a naive sum, thread independence, edge cases and bad input.
+ * Set CUMULUS_BENCH=1 to time the paper configuration (100³) as well. */
+#include <stdlib.h>
+#include <string.h>
+
+#include "cloud_light/light.h"
+#include "cloud_light/pattern.h"
+#include "cloud_model/cloud_model.h"
+#include "core/rng.h"
+#include "core/util.h"
+#include "tests/test.h"
+
+static cu_cloud_desc make_cloud(cu_ellipsoid *e, int n) {
+    cu_cloud_desc c;
+    memset(&c, 0, sizeof c);
+    strcpy(c.name, "t");
+    c.extinction = 0.01;
+    c.albedo = 1;
+    c.ellipsoids = e;
+    c.ellipsoid_count = n;
+    return c;
+}
+
+static void random_ellipsoids(cu_ellipsoid *e, int n, uint64_t seed) {
+    cu_rng r = cu_rng_seed(seed, 3);
+    for (int i = 0; i < n; i++) {
+        for (int k = 0; k < 3; k++) {
+            e[i].center[k] = (cu_rng_f64(&r) - 0.5) * 600.0;
+            e[i].radii[k] = 80.0 + cu_rng_f64(&r) * 250.0;
+        }
+        e[i].density_center = 0.3 + 0.7 * cu_rng_f64(&r);
+        e[i].density_surface = 0.3 * cu_rng_f64(&r);
+    }
+}
+
+static cu_light_params params(cu_v3 sun, double beta, const cu_phase *ph, int orders, int mode, int threads) {
+    cu_light_params p;
+    memset(&p, 0, sizeof p);
+    p.sun_dir = cu_v3_norm(sun);
+    p.sun_visible = true;
+    p.extinction = beta;
+    p.albedo = 1.0;
+    p.phase = ph;
+    p.orders = orders;
+    p.pattern_radius = 3;
+    p.absorption = mode;
+    p.threads = threads;
+    p.pattern_photons = 8192;
+    return p;
+}
+
+static size_t cells(const cu_grid *g) { return (size_t)g->nx * g->ny * g->nz; }
+
+static const cu_v3 AXES[6] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+
+/* Along an axis through an ellipsoid's centre the optical depth to the surface is
+ * β·a·(ρc+ρs)/2 (linear density). The grid is laid out so a voxel centre sits on the ellipsoid's
+ * centre (odd cell counts); the only error left is the last half-open cell at the surface. */
+TEST(light, absorption_through_ellipsoid_centre_along_each_axis) {
+    const double a = 310.0;
+    cu_ellipsoid e = {{0, 0, 0}, {a, a * 21.0 / 31.0, a * 15.0 / 31.0}, 1.0, 0.2};
+    cu_cloud_desc c = make_cloud(&e, 1);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, 33, 2, &g, NULL), 0);
+    CHECK(g.nx == 33 && g.ny == 23 && g.nz == 17);
+    const double taus[] = {0.01, 0.3, 1.0, 3.0, 10.0};
+    double worst = 0;
+    for (int mode = 0; mode < 2; mode++)
+        for (int ax = 0; ax < 6; ax++)
+            for (int t = 0; t < 5; t++) {
+                double half = ax < 2 ? e.radii[0] : (ax < 4 ? e.radii[1] : e.radii[2]);
+                double beta = taus[t] / (half * (e.density_center + e.density_surface) / 2);
+                cu_light_params p = params(AXES[ax], beta, NULL, 1, mode, 2);
+                cu_light_field f;
+                CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+                float d = f.direct[cu_grid_index(&g, g.nx / 2, g.ny / 2, g.nz / 2)];
+                double tau = -log(d);
+                double rel = fabs(tau - taus[t]) / taus[t];
+                if (rel > worst) worst = rel;
+                CHECK_MSG(rel < 0.02, "mode %d axis %d tau %g: got %g", mode, ax, taus[t], tau);
+                cu_light_field_free(&f);
+            }
+    printf("light: centre-to-surface tau, 33-cell ellipsoid: worst relative error %.4f%%\n", worst * 100);
+    cu_grid_free(&g);
+}
+
+/* A grid full of density (the cloud fills and exceeds the grid): τ at a centre along an axis is
+ * β·ρ·(distance to the grid face) — the trilinear field falls to 0 one cell past the last centre,
+ * i.e. half a cell of ramp past the last half cell. Exact in both modes. */
+TEST(light, homogeneous_box_larger_than_grid) {
+    cu_grid g;
+    double o[3] = {0, 0, 0};
+    CHECK_EQ_INT(cu_grid_alloc(&g, 12, 9, 7, 10.0, o), 0);
+    for (size_t i = 0; i < cells(&g); i++) g.density[i] = 0.7f;
+    const double beta = 0.01;
+    for (int mode = 0; mode < 2; mode++)
+        for (int ax = 0; ax < 6; ax++) {
+            cu_light_params p = params(AXES[ax], beta, NULL, 1, mode, 1);
+            cu_light_field f;
+            CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+            double worst = 0;
+            for (int z = 0; z < g.nz; z++)
+                for (int y = 0; y < g.ny; y++)
+                    for (int x = 0; x < g.nx; x++) {
+                        int idx[3] = {x, y, z}, n[3] = {g.nx, g.ny, g.nz};
+                        int k = ax / 2;
+                        double cellsaway = (ax % 2 == 0) ? n[k] - idx[k] - 0.5 : idx[k] + 0.5;
+                        double want = exp(-beta * 0.7 * cellsaway * g.voxel);
+                        double got = f.direct[cu_grid_index(&g, x, y, z)];
+                        if (fabs(got - want) / want > worst) worst = fabs(got - want) / want;
+                    }
+            CHECK_MSG(worst < 1e-5, "mode %d axis %d: worst relative error %g", mode, ax, worst);
+            cu_light_field_free(&f);
+        }
+    cu_grid_free(&g);
+}
+
+/* The paper's recursion diffuses τ sideways (bilinear interpolation of the previous slice) when
+ * the upstream point is not a voxel centre (sun neither on an axis nor on a lattice diagonal). Measured on a 12-ellipsoid cloud at 48 cells; the bound asserted
+ * is the measured worst case plus a margin (docs/light.md has the figures). */
+TEST(light, upstream_vs_exact) {
+    cu_ellipsoid e[12];
+    random_ellipsoids(e, 12, 21);
+    cu_cloud_desc c = make_cloud(e, 12);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, 48, 2, &g, NULL), 0);
+    const cu_v3 dirs[] = {{0, 1, 0}, {1, 1, 1}, {0.4, 0.8, 0.2}, {1, 0, 0.3}, {0.3, -0.8, 0.2}, {-0.7, 0.2, 0.5}};
+    const char *names[] = {"axis +y", "diagonal", "scene sun", "horizon", "below", "low west"};
+    for (int i = 0; i < 6; i++) {
+        cu_light_params pu = params(dirs[i], 0.01, NULL, 1, CU_ABSORB_UPSTREAM, 2);
+        cu_light_params pe = params(dirs[i], 0.01, NULL, 1, CU_ABSORB_EXACT, 2);
+        cu_light_field fu, fe;
+        CHECK_EQ_INT(cu_light_compute(&g, &pu, &fu, NULL, NULL), 0);
+        CHECK_EQ_INT(cu_light_compute(&g, &pe, &fe, NULL, NULL), 0);
+        double maxd = 0, sumd = 0, maxt = 0;
+        size_t cnt = 0;
+        for (size_t v = 0; v < cells(&g); v++) {
+            if (!(g.density[v] > 0)) continue;
+            double d = fabs(fu.direct[v] - fe.direct[v]);
+            double tu = -log(fmax(fu.direct[v], 1e-30)), te = -log(fmax(fe.direct[v], 1e-30));
+            if (te > 0.05 && fabs(tu - te) / te > maxt) maxt = fabs(tu - te) / te;
+            if (d > maxd) maxd = d;
+            sumd += d;
+            cnt++;
+        }
+        printf("light: upstream vs exact, %-9s: max |dT| %.4f, mean |dT| %.5f, max rel tau err %.3f (%zu cells)\n",
+               names[i], maxd, sumd / cnt, maxt, cnt);
+        /* Measured (this grid, 48 cells): worst max 0.303 (sun below, (0.3,-0.8,0.2)), worst mean 0.0141. */
+        CHECK_MSG(maxd < 0.35, "%s: max |direct_up - direct_exact| = %g", names[i], maxd);
+        CHECK_MSG(sumd / cnt < 0.02, "%s: mean |direct_up - direct_exact| = %g", names[i], sumd / cnt);
+        if (i == 1) CHECK_MSG(maxd < 1e-5, "sun along a lattice diagonal: the modes must agree (%g)", maxd);
+        if (i == 0) CHECK_MSG(maxd < 1e-5, "axis-aligned sun: the modes must agree (%g)", maxd);
+        cu_light_field_free(&fu);
+        cu_light_field_free(&fe);
+    }
+    cu_grid_free(&g);
+}
+
+TEST(light, sun_directions_are_finite) {
+    cu_ellipsoid e = {{0, 0, 0}, {300, 200, 250}, 1.0, 0.2};
+    cu_cloud_desc c = make_cloud(&e, 1);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, 24, 2, &g, NULL), 0);
+    cu_phase ph;
+    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
+    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    const cu_v3 dirs[] = {{0, 1, 0}, {1, 0, 0}, {0, 0, -1}, {1, 1, 1}, {1, 0, 1}, {0.3, 0, -0.7}, {0.2, -0.9, 0.1}, {0, -1, 0}};
+    for (int i = 0; i < 8; i++)
+        for (int mode = 0; mode < 2; mode++) {
+            cu_light_params p = params(dirs[i], 0.02, &ph, 3, mode, 2);
+            cu_light_field f;
+            CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+            int bad = 0;
+            double msmax = 0;
+            for (size_t v = 0; v < cells(&g); v++) {
+                if (!(f.direct[v] >= 0 && f.direct[v] <= 1) || !(f.ms[v] >= 0) || !isfinite(f.ms[v])) bad++;
+                if (f.ms[v] > msmax) msmax = f.ms[v];
+            }
+            CHECK_MSG(bad == 0, "dir %d mode %d: %d bad cells", i, mode, bad);
+            CHECK(msmax > 0);
+            /* Lit from its side: the voxel nearest the sun sees more light than the one opposite. */
+            cu_light_field_free(&f);
+        }
+    /* Sun below the horizon and not visible: zero field, no NaN. */
+    cu_light_params p = params(cu_v3_make(0.3, -0.5, 0.1), 0.02, &ph, 3, CU_ABSORB_UPSTREAM, 2);
+    p.sun_visible = false;
+    cu_light_field f;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+    for (size_t v = 0; v < cells(&g); v++) CHECK(f.direct[v] == 0.0f && f.ms[v] == 0.0f);
+    cu_light_field_free(&f);
+    /* ... even with a zero direction (it is not used). */
+    p.sun_dir = cu_v3_make(0, 0, 0);
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+    cu_light_field_free(&f);
+    cu_phase_fini(&ph);
+    cu_grid_free(&g);
+}
+
+/* τ up to 1e4: finite, in [0, 1], monotone in density; and no slower than τ = 10 (denormals are
+ * flushed). Monotone: every voxel's direct light and ms can only drop when β grows... ms is not
+ * monotone (more scatterers), only bounded; so monotonicity is asserted on direct. */
+TEST(light, huge_optical_depth) {
+    cu_ellipsoid e[12];
+    random_ellipsoids(e, 12, 4);
+    cu_cloud_desc c = make_cloud(e, 12);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, 40, 2, &g, NULL), 0);
+    cu_phase ph;
+    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
+    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    /* β such that the cloud's diameter (~1000 m, ρ ~ 0.5) is τ ≈ 10 ... 1e4. */
+    const double betas[] = {0.02, 0.2, 2.0, 20.0};
+    float *prev = NULL;
+    double tm[4] = {0};
+    for (int b = 0; b < 4; b++) {
+        cu_light_params p = params(cu_v3_make(0.4, 0.8, 0.2), betas[b], &ph, 3, CU_ABSORB_UPSTREAM, 2);
+        cu_light_field f;
+        double best = 1e9;
+        for (int rep = 0; rep < 3; rep++) {
+            double t0 = cu_now();
+            CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+            double t = cu_now() - t0;
+            if (t < best) best = t;
+            if (rep < 2) cu_light_field_free(&f);
+        }
+        tm[b] = best;
+        int bad = 0, nonmono = 0;
+        for (size_t v = 0; v < cells(&g); v++) {
+            if (!(f.direct[v] >= 0 && f.direct[v] <= 1) || !isfinite(f.ms[v]) || f.ms[v] < 0) bad++;
+            if (f.direct[v] != 0.0f && fpclassify(f.direct[v]) == FP_SUBNORMAL) bad++;
+            if (f.ms[v] != 0.0f && fpclassify(f.ms[v]) == FP_SUBNORMAL) bad++;
+            if (prev && f.direct[v] > prev[v]) nonmono++;
+        }
+        CHECK_MSG(bad == 0, "beta %g: %d bad cells", betas[b], bad);
+        CHECK_MSG(nonmono == 0, "beta %g: %d cells got brighter with more density", betas[b], nonmono);
+        free(prev);
+        prev = f.direct;
+        f.direct = NULL;
+        cu_light_field_free(&f);
+    }
+    free(prev);
+    printf("light: 40-cell cloud, M=3 R=3, 2 threads, best of 3: tau~10 %.1f ms, ~100 %.1f ms, ~1e3 %.1f ms, ~1e4 %.1f ms\n",
+           tm[0] * 1e3, tm[1] * 1e3, tm[2] * 1e3, tm[3] * 1e3);
+    CHECK_MSG(tm[3] < 3.0 * tm[0] + 0.01, "tau 1e4 took %.1f ms vs %.1f ms at tau 10", tm[3] * 1e3, tm[0] * 1e3);
+    cu_phase_fini(&ph);
+    cu_grid_free(&g);
+}
+
+TEST(light, no_scattered_light_without_albedo_or_orders) {
+    cu_ellipsoid e = {{0, 0, 0}, {300, 200, 250}, 1.0, 0.2};
+    cu_cloud_desc c = make_cloud(&e, 1);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, 24, 2, &g, NULL), 0);
+    cu_light_params p = params(cu_v3_make(0.4, 0.8, 0.2), 0.01, NULL, 3, CU_ABSORB_UPSTREAM, 2);
+    cu_light_field a, b, m;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &a, NULL, NULL), 0);
+    double sum = 0;
+    for (size_t v = 0; v < cells(&g); v++) sum += a.ms[v];
+    CHECK(sum > 0); /* the test can fail: with ω = 1 there is scattered light */
+    p.albedo = 0;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &b, NULL, NULL), 0);
+    p.albedo = 1;
+    p.orders = 1;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &m, NULL, NULL), 0);
+    for (size_t v = 0; v < cells(&g); v++) {
+        CHECK(b.ms[v] == 0.0f);
+        CHECK(m.ms[v] == 0.0f);
+    }
+    /* Absorption does not depend on ω or M. */
+    CHECK(memcmp(a.direct, b.direct, cells(&g) * sizeof(float)) == 0);
+    CHECK(memcmp(a.direct, m.direct, cells(&g) * sizeof(float)) == 0);
+    cu_light_field_free(&a);
+    cu_light_field_free(&b);
+    cu_light_field_free(&m);
+    cu_grid_free(&g);
+}
+
+TEST(light, identical_bytes_with_1_and_2_threads) {
+    cu_ellipsoid e[12];
+    random_ellipsoids(e, 12, 8);
+    cu_cloud_desc c = make_cloud(e, 12);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, 40, 2, &g, NULL), 0);
+    cu_phase ph;
+    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
+    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    for (int mode = 0; mode < 2; mode++) {
+        cu_light_params p1 = params(cu_v3_make(0.4, 0.8, 0.2), 0.01, &ph, 4, mode, 1);
+        cu_light_params p2 = p1;
+        p2.threads = 2;
+        cu_light_field a, b;
+        CHECK_EQ_INT(cu_light_compute(&g, &p1, &a, NULL, NULL), 0);
+        CHECK_EQ_INT(cu_light_compute(&g, &p2, &b, NULL, NULL), 0);
+        CHECK(memcmp(a.direct, b.direct, cells(&g) * sizeof(float)) == 0);
+        CHECK(memcmp(a.ms, b.ms, cells(&g) * sizeof(float)) == 0);
+        cu_light_field_free(&a);
+        cu_light_field_free(&b);
+    }
+    cu_phase_fini(&ph);
+    cu_grid_free(&g);
+}
+
+/* The row-gathered convolution against a naive triple loop with the same pattern. */
+TEST(light, convolution_matches_naive_sum) {
+    cu_ellipsoid e[3] = {{{0, 0, 0}, {200, 120, 150}, 1.0, 0.2}, {{150, 60, -40}, {120, 100, 90}, 0.8, 0.1},
+                         {{-160, -30, 50}, {90, 80, 100}, 0.6, 0.3}};
+    cu_cloud_desc c = make_cloud(e, 3);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, 22, 2, &g, NULL), 0);
+    cu_phase ph;
+    cu_phase_desc pd = {CU_PHASE_HENYEY_GREENSTEIN, 0.7, 0};
+    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    cu_light_params p = params(cu_v3_make(0.5, 0.7, -0.3), 0.015, &ph, 3, CU_ABSORB_UPSTREAM, 2);
+    p.pattern_density = 0.5;
+    p.albedo = 0.9;
+    cu_light_field f;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+    cu_pattern pat;
+    cu_pattern_desc d = {p.sun_dir, &ph, p.extinction * 0.5 * g.voxel, p.albedo, p.pattern_radius, p.orders,
+                         p.pattern_photons, 1, 0};
+    CHECK_EQ_INT(cu_pattern_make(&d, &pat, NULL), 0);
+    double worst = 0, peak = 0;
+    int checked = 0;
+    for (int z = 0; z < g.nz; z++)
+        for (int y = 0; y < g.ny; y++)
+            for (int x = 0; x < g.nx; x++) {
+                /* only voxels within one cell of density carry ms */
+                int near = 0;
+                for (int q = 0; q < 27 && !near; q++) {
+                    int xx = x + q % 3 - 1, yy = y + (q / 3) % 3 - 1, zz = z + q / 9 - 1;
+                    if (xx >= 0 && yy >= 0 && zz >= 0 && xx < g.nx && yy < g.ny && zz < g.nz &&
+                        g.density[cu_grid_index(&g, xx, yy, zz)] > 0)
+                        near = 1;
+                }
+                double want = 0;
+                for (int i = 0; i < pat.count; i++) {
+                        int sx = x - pat.offset[3 * i], sy = y - pat.offset[3 * i + 1], sz = z - pat.offset[3 * i + 2];
+                        if (sx < 0 || sy < 0 || sz < 0 || sx >= g.nx || sy >= g.ny || sz >= g.nz) continue;
+                        size_t s = cu_grid_index(&g, sx, sy, sz);
+                        want += pat.weight[i] * p.extinction * p.albedo * g.density[s] * f.direct[s];
+                    }
+                want *= g.voxel;
+                double got = f.ms[cu_grid_index(&g, x, y, z)];
+                /* far from density ms may be left 0 (no ray sample with σs > 0 reads it) */
+                if ((near || got != 0.0) && fabs(got - want) > worst) worst = fabs(got - want);
+                if (want > peak) peak = want;
+                checked += near;
+            }
+    CHECK(peak > 0 && checked > 100);
+    CHECK_MSG(worst <= 1e-5 * peak, "max |ms - naive| = %g (peak %g)", worst, peak);
+    cu_pattern_free(&pat);
+    cu_light_field_free(&f);
+    cu_phase_fini(&ph);
+    cu_grid_free(&g);
+}
+
+/* The paper's cosine table reaches the pattern: a 2-entry table (p linear in θ between the two
+ * ends) must change ms; a fine table must nearly reproduce the exact phase. */
+TEST(light, phase_table_mode_is_honoured) {
+    cu_ellipsoid e = {{0, 0, 0}, {300, 200, 250}, 1.0, 0.2};
+    cu_cloud_desc c = make_cloud(&e, 1);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, 20, 2, &g, NULL), 0);
+    const int sizes[3] = {0, 2, 100000};
+    double tot[3];
+    for (int k = 0; k < 3; k++) {
+        cu_phase ph;
+        cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, sizes[k]};
+        CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+        cu_light_params p = params(cu_v3_make(0, 1, 0), 0.01, &ph, 3, CU_ABSORB_UPSTREAM, 2);
+        cu_light_field f;
+        CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+        tot[k] = 0;
+        for (size_t v = 0; v < cells(&g); v++) tot[k] += f.ms[v];
+        cu_light_field_free(&f);
+        cu_phase_fini(&ph);
+    }
+    CHECK_MSG(fabs(tot[1] - tot[0]) > 0.01 * tot[0], "2-entry table: %g vs exact %g", tot[1], tot[0]);
+    CHECK_MSG(fabs(tot[2] - tot[0]) < 0.01 * tot[0], "fine table: %g vs exact %g", tot[2], tot[0]);
+    cu_grid_free(&g);
+}
+
+TEST(light, empty_and_one_voxel_clouds) {
+    cu_cloud_desc c0 = make_cloud(NULL, 0);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c0, 100, 2, &g, NULL), 0);
+    for (int mode = 0; mode < 2; mode++) {
+        cu_light_params p = params(cu_v3_make(0.4, 0.8, 0.2), 0.01, NULL, 3, mode, 2);
+        cu_light_field f;
+        CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+        CHECK(f.nx == 1 && f.ny == 1 && f.nz == 1);
+        CHECK(f.direct[0] == 1.0f && f.ms[0] == 0.0f);
+        cu_light_field_free(&f);
+    }
+    cu_grid_free(&g);
+    /* One voxel of density 1: half a cell of ramp toward the sun along any axis. */
+    cu_ellipsoid e = {{0, 0, 0}, {50, 50, 50}, 1.0, 1.0};
+    cu_cloud_desc c1 = make_cloud(&e, 1);
+    CHECK_EQ_INT(cu_cloud_voxelize(&c1, 1, 1, &g, NULL), 0);
+    CHECK(g.nx == 1 && g.density[0] == 1.0f);
+    for (int mode = 0; mode < 2; mode++) {
+        cu_light_params p = params(cu_v3_make(0, 1, 0), 0.01, NULL, 3, mode, 2);
+        cu_light_field f;
+        CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+        CHECK_NEAR(f.direct[0], exp(-0.01 * 100 * 0.5), 1e-6);
+        CHECK(f.ms[0] > 0 && isfinite(f.ms[0]));
+        cu_light_field_free(&f);
+    }
+    cu_grid_free(&g);
+}
+
+TEST(light, bad_input_is_an_input_error) {
+    cu_grid g;
+    double o[3] = {0, 0, 0};
+    CHECK_EQ_INT(cu_grid_alloc(&g, 4, 4, 4, 1.0, o), 0);
+    cu_light_params good = params(cu_v3_make(0, 1, 0), 0.01, NULL, 3, CU_ABSORB_UPSTREAM, 1);
+    cu_light_field f;
+    cu_error err = {0};
+    cu_light_params p = good;
+    p.extinction = NAN;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, &err), CU_EXIT_INPUT);
+    CHECK(strstr(err.msg, "extinction") != NULL);
+    CHECK(f.direct == NULL && f.ms == NULL);
+    p = good;
+    p.albedo = 1.5;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, &err), CU_EXIT_INPUT);
+    p = good;
+    p.orders = 0;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, &err), CU_EXIT_INPUT);
+    p = good;
+    p.pattern_radius = 0;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, &err), CU_EXIT_INPUT);
+    p = good;
+    p.sun_dir = cu_v3_make(NAN, 1, 0);
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, &err), CU_EXIT_INPUT);
+    p = good;
+    p.absorption = 9;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, &err), CU_EXIT_INPUT);
+    CHECK_EQ_INT(cu_light_compute(NULL, &good, &f, NULL, &err), CU_EXIT_INPUT);
+    cu_grid_free(&g);
+}
+
+/* Stage timings: 64 cells always (printed only), the paper's 100³ with CUMULUS_BENCH=1. */
+static void time_stages(int voxels, int reps) {
+    cu_ellipsoid e[12];
+    random_ellipsoids(e, 12, 1);
+    cu_cloud_desc c = make_cloud(e, 12);
+    cu_phase ph;
+    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
+    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    double gen = 1e9, pat = 1e9, ab = 1e9, sc = 1e9, ex = 1e9;
+    cu_grid g;
+    for (int r = 0; r < reps; r++) {
+        double t0 = cu_now();
+        CHECK_EQ_INT(cu_cloud_voxelize(&c, voxels, 2, &g, NULL), 0);
+        gen = fmin(gen, cu_now() - t0);
+        cu_light_params p = params(cu_v3_make(0.4, 0.8, 0.2), 0.01, &ph, 3, CU_ABSORB_UPSTREAM, 2);
+        p.pattern_radius = 4;
+        p.pattern_photons = 0;
+        cu_light_field f;
+        cu_light_timings tm;
+        CHECK_EQ_INT(cu_light_compute(&g, &p, &f, &tm, NULL), 0);
+        pat = fmin(pat, tm.pattern);
+        ab = fmin(ab, tm.absorption);
+        sc = fmin(sc, tm.scattering);
+        cu_light_field_free(&f);
+        if (r == 0) {
+            p.absorption = CU_ABSORB_EXACT;
+            p.orders = 1;
+            CHECK_EQ_INT(cu_light_compute(&g, &p, &f, &tm, NULL), 0);
+            ex = tm.absorption;
+            cu_light_field_free(&f);
+        }
+        if (r + 1 < reps) cu_grid_free(&g);
+    }
+    printf("light: %dx%dx%d (12 ellipsoids), 2 threads, R=4 M=3, best of %d: generator %.1f ms, pattern %.1f ms, "
+           "absorption %.1f ms (exact mode %.0f ms), scattering %.1f ms\n",
+           g.nx, g.ny, g.nz, reps, gen * 1e3, pat * 1e3, ab * 1e3, ex * 1e3, sc * 1e3);
+    cu_grid_free(&g);
+    cu_phase_fini(&ph);
+}
+
+TEST(light, stage_timings) {
+    time_stages(64, 3);
+    if (getenv("CUMULUS_BENCH")) time_stages(100, 5);
+}
