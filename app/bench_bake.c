@@ -11,6 +11,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "app/bench.h"
@@ -62,6 +63,14 @@ static void remove_out(const char *dir) {
 
 static const char *verdict(double v, double target) { return v <= target ? "ok" : "MISSED"; }
 
+/* Process CPU seconds: on a shared machine wall time measures the neighbours too; CPU time
+ * divided by the threads is what the stage would take on two free cores (if it scales). */
+static double cpu_now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
+}
+
 CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views + under + transmittance, 2 threads") {
     int threads = 2, repeat = 3;
     for (int i = 1; i < argc; i++) {
@@ -94,16 +103,18 @@ CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views
     cu_error err = {0};
 
     /* generator */
-    double gen = 1e9;
+    double gen = 1e9, gen_cpu = 1e9;
     cu_grid g;
     for (int k = 0; k < repeat; k++) {
+        double c0 = cpu_now();
         double t0 = cu_now();
         if (cu_cloud_voxelize(&cloud, s.voxels, T, &g, &err)) {
             fprintf(stderr, "%s\n", err.msg);
             return 3;
         }
-        double t = cu_now() - t0;
+        double t = cu_now() - t0, c = cpu_now() - c0;
         if (t < gen) gen = t;
+        if (c < gen_cpu) gen_cpu = c;
         if (k + 1 < repeat) cu_grid_free(&g);
     }
     printf("grid %dx%dx%d (voxel %.2f m), %d threads, best of %d\n", g.nx, g.ny, g.nz, g.voxel, T, repeat);
@@ -127,7 +138,7 @@ CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views
         }
         if (k + 1 < repeat) cu_cloud_volume_unload(&cv);
     }
-    double view_best = 1e9, trans_best = 1e9;
+    double view_best = 1e9, trans_best = 1e9, view_cpu = 1e9;
     uint64_t samples = 0;
     cu_bake_view v;
     cu_bake_ring_view(&cloud, cv.radius, &s, 5, &v, NULL);
@@ -135,10 +146,12 @@ CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views
     cu_bake_shadow_map_place(&cloud, cv.radius, cv.sun_world, s.resolution, &sm);
     for (int k = 0; k < repeat; k++) {
         cu_image img;
+        double c0 = cpu_now();
         double t0 = cu_now();
         cu_volume_render(&cv.volume, &v.camera, cv.irradiance, T, &img, &samples, NULL);
-        double t = cu_now() - t0;
+        double t = cu_now() - t0, c = cpu_now() - c0;
         if (t < view_best) view_best = t;
+        if (c < view_cpu) view_cpu = c;
         cu_image_free(&img);
         t0 = cu_now();
         cu_volume_render_transmittance(&cv.volume, cu_v3_make(0, 0, 0), sm.right_obj, sm.up_obj, sm.dir_obj, sm.size,
@@ -157,22 +170,26 @@ CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views
     }
     cu_bake_report best = {0};
     best.t.total = 1e9;
+    double whole_cpu = 1e9;
     for (int k = 0; k < repeat; k++) {
         cu_bake_desc d = {.scene = &scene, .out_dir = dir, .threads = T};
         cu_bake_report r;
+        double c0 = cpu_now();
         if (cu_bake_scene(&d, &r, &err)) {
             fprintf(stderr, "%s\n", err.msg);
             remove_out(dir);
             return 3;
         }
+        double c = cpu_now() - c0;
+        if (c < whole_cpu) whole_cpu = c;
         if (r.t.total < best.t.total) best = r;
     }
     remove_out(dir);
 
     double whole_compute = best.t.total - best.t.io;
-    printf("stage                      seconds     target    paper (K6-II 400 MHz)\n");
-    printf("generator (12 ellipsoids)  %8.4f   %8.3f %-6s  %5.0f s (18 s per ellipsoid)\n", gen, 0.020,
-           verdict(gen, 0.020), 18.0 * 12);
+    printf("stage                      wall s     target    paper (K6-II 400 MHz)\n");
+    printf("generator (12 ellipsoids)  %8.4f   %8.3f %-6s  %5.0f s (18 s per ellipsoid); CPU %.4f s\n", gen, 0.020,
+           verdict(gen, 0.020), 18.0 * 12, gen_cpu);
     printf("reference pattern          %8.4f                    %5.0f s per image\n", best_lt.pattern, 32.0);
     printf("absorption                 %8.4f                    %5.0f s per image\n", best_lt.absorption, 44.0);
     printf("scattering                 %8.4f                    %5.0f s per image\n", best_lt.scattering, 328.0);
@@ -180,6 +197,8 @@ CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views
     printf("one view 256^2             %8.4f   %8.3f %-6s  %5.0f s per image (%.3g samples, %.3g samples/s)\n",
            view_best, 0.020, verdict(view_best, 0.020), 334.0, (double)samples,
            view_best > 0 ? samples / view_best : 0.0);
+    printf("  CPU time / %d threads    %8.4f   %8.3f %-6s  (%.1f ns of CPU per sample)\n", T, view_cpu / T, 0.020,
+           verdict(view_cpu / T, 0.020), samples ? view_cpu / (double)samples * 1e9 : 0.0);
     printf("transmittance map 256^2    %8.4f\n", trans_best);
     printf("whole bake, 34 images      %8.4f   %8.3f %-6s  %5.0f s (34 x 738 s)\n", best.t.total, 0.5,
            verdict(best.t.total, 0.5), 34 * 738.0);
@@ -187,6 +206,8 @@ CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views
            best.t.raycast > 0 ? best.t.samples / best.t.raycast : 0.0);
     printf("  of which PNG output      %8.4f\n", best.t.io);
     printf("  without file output      %8.4f   %8.3f %-6s\n", whole_compute, 0.5, verdict(whole_compute, 0.5));
+    printf("  CPU time / %d threads    %8.4f   %8.3f %-6s  (whole bake, files included)\n", T, whole_cpu / T, 0.5,
+           verdict(whole_cpu / T, 0.5));
     bool missed = gen > 0.020 || view_best > 0.020 || best.t.total > 0.5;
     if (missed) printf("some targets were missed (shared machine: timings are noisy)\n");
     return strict && missed ? 1 : 0;

@@ -3,20 +3,33 @@
  * and 100 000 clouds on one core. Target (issue 6): ≤ 1 ms per frame at 10 000 clouds.
  *
  * Why this shape: a frame runs cu_blend_compute_batch once over every cloud, so that is what is
- * timed, on inputs spread like a real sky (clouds over ±20 km, the camera moving a little each
- * frame so nothing is constant-folded). Each size is repeated until about 0.2 s has passed; the
- * figure is the median frame time, with the best beside it (timings on a shared machine are
- * noisy: compare medians).
+ * timed, on inputs spread like a real sky (clouds over ±20 km; the camera moves between samples).
+ * A sample is max(1, 10000/n) frames, so the clock's own cost does not swamp small n; samples
+ * are taken until about --seconds (default 0.2) have passed. Columns: median and best wall time
+ * per frame, median thread CPU time per frame (cpu_ms: the issue's "CPU time per frame", which
+ * preemption on a shared machine does not inflate), and the same clouds run as entities through
+ * the ECS system of blend_system.h (ecs_cpu_ms: one cu_world_progress per frame with only that
+ * system registered). The target is judged on cpu_ms and ecs_cpu_ms.
  */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "app/bench.h"
 #include "app/cli.h"
 #include "cloud_blend/blend.h"
+#include "cloud_blend/blend_system.h"
 #include "core/rng.h"
 #include "core/util.h"
+
+/* CPU time of this thread: what the frame costs on its core, without the time other processes
+ * on a shared machine took the core away (wall time is reported beside it). */
+static double thread_cpu_now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 static int cmp_double(const void *a, const void *b) {
     double x = *(const double *)a, y = *(const double *)b;
@@ -42,7 +55,8 @@ CU_BENCH(bench_blend, "blend", "CPU blend + billboard system for 10 .. 100000 cl
     }
     cu_bench_print_machine();
     printf("blend: one thread, mode paper, under %s\n", under == CU_UNDER_CALIBRATED ? "calibrated" : "paper");
-    printf("%8s %12s %12s %10s %8s\n", "clouds", "median_ms", "best_ms", "ns/cloud", "frames");
+    printf("%8s %10s %10s %10s %10s %8s %11s\n", "clouds", "median_ms", "best_ms", "cpu_ms", "ns/cloud", "frames",
+           "ecs_cpu_ms");
     static const int sizes[] = {10, 1000, 10000, 100000};
     bool ok = true;
     double sink = 0;
@@ -64,28 +78,61 @@ CU_BENCH(bench_blend, "blend", "CPU blend + billboard system for 10 .. 100000 cl
             in[i].views = 32;
             in[i].under = under;
             in[i].view_distance = 3000;
+            /* What a per-frame system does: eb is per cloud, cached once. */
+            in[i].bake_elevation = cu_blend_bake_elevation(in[i].center.y, 0.0, 3000);
         }
-        enum { MAX_FRAMES = 100000 };
-        double *times = malloc(sizeof(double) * MAX_FRAMES);
-        int frames = 0;
+        enum { MAX_SAMPLES = 100000 };
+        const int reps = n < 10000 ? 10000 / n : 1;
+        double *times = malloc(sizeof(double) * MAX_SAMPLES), *cpu = malloc(sizeof(double) * MAX_SAMPLES);
+        int samples = 0;
         double start = cu_now();
-        while (frames < MAX_FRAMES && (frames < 5 || cu_now() - start < min_time)) {
-            cu_v3 eye = cu_v3_make(-3000 + frames * 0.37, 50, frames * 0.11);
-            cu_v3 fwd = cu_v3_make(1, 0.3, 0.001 * (frames % 7));
+        while (samples < MAX_SAMPLES && (samples < 5 || cu_now() - start < min_time)) {
+            cu_v3 eye = cu_v3_make(-3000 + samples * 0.37, 50, samples * 0.11);
+            cu_v3 fwd = cu_v3_make(1, 0.3, 0.001 * (samples % 7));
             for (int i = 0; i < n; i++) in[i].eye = eye, in[i].view_dir = fwd;
-            double t0 = cu_now();
-            cu_blend_compute_batch(in, n, out);
-            times[frames++] = cu_now() - t0;
-            sink += out[frames % n].weight[0];
+            double t0 = cu_now(), c0 = thread_cpu_now();
+            for (int f = 0; f < reps; f++) cu_blend_compute_batch(in, n, out);
+            cpu[samples] = (thread_cpu_now() - c0) / reps;
+            times[samples++] = (cu_now() - t0) / reps;
+            sink += out[samples % n].weight[0];
         }
-        qsort(times, (size_t)frames, sizeof *times, cmp_double);
-        double med = times[frames / 2], best = times[0];
-        printf("%8d %12.4f %12.4f %10.1f %8d\n", n, med * 1e3, best * 1e3, med / n * 1e9, frames);
-        if (n == 10000 && med > 1e-3) ok = false;
+        qsort(times, (size_t)samples, sizeof *times, cmp_double);
+        qsort(cpu, (size_t)samples, sizeof *cpu, cmp_double);
+        double med = times[samples / 2], best = times[0], cpu_med = cpu[samples / 2];
+        /* The same clouds through the ECS system. */
+        double ecs_med = -1;
+        cu_world *w = cu_world_make(&(cu_world_desc){.entity_capacity = n + 16});
+        static cu_cloud_blend_module m;
+        memset(&m, 0, sizeof m);
+        if (w && cu_cloud_blend_import(w, &m)) {
+            for (int i = 0; i < n; i++) {
+                cu_blend_cloud c = {in[i].center,        in[i].radius,     in[i].views,     in[i].blend,
+                                    in[i].under,         in[i].view_distance, in[i].ring_eye_y, in[i].ring_phi0,
+                                    in[i].bake_elevation};
+                cu_blend_attach(w, &m, cu_entity_create(w), &c);
+            }
+            int es = 0;
+            start = cu_now();
+            while (es < MAX_SAMPLES && (es < 5 || cu_now() - start < min_time)) {
+                m.observer.eye = cu_v3_make(-3000 + es * 0.37, 50, es * 0.11);
+                m.observer.view_dir = cu_v3_make(1, 0.3, 0.001 * (es % 7));
+                double c0 = thread_cpu_now();
+                for (int f = 0; f < reps; f++) cu_world_progress(w, 1.0 / 60);
+                cpu[es++] = (thread_cpu_now() - c0) / reps;
+            }
+            qsort(cpu, (size_t)es, sizeof *cpu, cmp_double);
+            ecs_med = cpu[es / 2];
+        }
+        if (w) cu_world_destroy(w);
+        printf("%8d %10.4f %10.4f %10.4f %10.1f %8d %11.4f\n", n, med * 1e3, best * 1e3, cpu_med * 1e3,
+               cpu_med / n * 1e9, samples * reps, ecs_med * 1e3);
+        if (n == 10000 && (cpu_med > 1e-3 || ecs_med > 1e-3)) ok = false;
         free(times);
+        free(cpu);
         free(in);
         free(out);
     }
-    printf("target: <= 1 ms per frame at 10000 clouds: %s (checksum %.3f)\n", ok ? "met" : "MISSED", sink);
+    printf("target: <= 1 ms CPU per frame at 10000 clouds (cpu_ms and ecs_cpu_ms): %s (checksum %.3f)\n",
+           ok ? "met" : "MISSED", sink);
     return (!ok && strict) ? 1 : 0;
 }

@@ -1,8 +1,10 @@
-/* bench_ecs.c — `cumulus bench ecs [--entities N] [--passes N] [--unaligned]`: the ECS iteration benchmark of
- * issue 2. 100k entities with a position and a velocity; one pass is a system in the update phase
- * doing position += velocity * dt over a two-component query, run through cu_world_progress so
- * the figure includes the scheduler, the skip check and the sync point. Prints the median ms per
- * pass over many passes and whether the ≤ 0.5 ms target is met. */
+/* bench_ecs.c — `cumulus bench ecs [--entities N] [--passes N] [--unaligned] [--pack]`, the ECS
+ * iteration benchmark of issue 2. 100k entities with a position and a velocity; one pass is a
+ * system in the update phase doing position += velocity * dt over a two-component query, run
+ * through cu_world_progress so the figure includes the scheduler, the skip check and the sync
+ * point. Prints the median ms per pass over many passes and whether the <= 0.5 ms target is met.
+ * --unaligned adds the velocities in reverse order (the worst case for sparse sets: no two rows
+ * line up); --pack lets the system realign them (cu_query_pack) after its first pass. */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -34,14 +36,15 @@ static int cmp_double(const void *a, const void *b) {
 
 CU_BENCH(bench_ecs, "ecs", "iterate 100k entities with two components (target <= 0.5 ms per pass)") {
     int n = 100000, passes = 501;
-    bool unaligned = false;
+    bool unaligned = false, pack = false;
     for (int i = 1; i < argc; i++) {
         int r = cu_flag_int(argc, argv, &i, "--entities", 1, 50000000, &n);
         if (r == 0) r = cu_flag_int(argc, argv, &i, "--passes", 1, 1000000, &passes);
         if (r == 0) r = cu_flag_bool(argv, &i, "--unaligned", &unaligned);
+        if (r == 0) r = cu_flag_bool(argv, &i, "--pack", &pack);
         if (r < 0) return 2;
         if (r == 0 && strcmp(argv[i], "--strict") != 0) {
-            cu_cli_error("bench", "ecs: %s: unknown flag (--entities N, --passes N, --unaligned, --strict)", argv[i]);
+            cu_cli_error("bench", "ecs: %s: unknown flag (--entities N, --passes N, --unaligned, --pack, --strict)", argv[i]);
             return 2;
         }
     }
@@ -71,7 +74,7 @@ CU_BENCH(bench_ecs, "ecs", "iterate 100k entities with two components (target <=
     }
     for (int i = n - 1; unaligned && i >= 0; i--) cu_set(w, es[i], V, &(bvec3){1, 2, (float)(i % 7)});
     free(es);
-    cu_system_register(w, &(cu_system_desc){.name = "move", .phase = CU_ON_UPDATE, .query = {.with = {P, V}}, .fn = bench_move});
+    cu_system_register(w, &(cu_system_desc){.name = "move", .phase = CU_ON_UPDATE, .query = {.with = {P, V}}, .fn = bench_move, .pack = pack});
     const double dt = 1.0 / 64.0; /* exact in binary: the check below is exact */
     for (int k = 0; k < 20; k++) cu_world_progress(w, dt); /* warm caches */
     for (int k = 0; k < passes; k++) {
@@ -94,7 +97,7 @@ CU_BENCH(bench_ecs, "ecs", "iterate 100k entities with two components (target <=
     double med = ms[passes / 2], lo = ms[0], p90 = ms[(int)(passes * 0.9)];
     cu_bench_print_machine();
     printf("ecs: %d entities, 2 components (position += velocity * dt), %d passes through cu_world_progress%s\n", n, passes,
-           unaligned ? ", rows unaligned" : "");
+           unaligned ? (pack ? ", rows unaligned, system packs them" : ", rows unaligned") : "");
     printf("ecs: median %.3f ms per pass (min %.3f, p90 %.3f); %.2f ns per entity\n", med, lo, p90, med * 1e6 / n);
     bool met = med <= 0.5;
     if (n == 100000) printf("ecs: target <= 0.5 ms per pass for 100k entities: %s\n", met ? "met" : "MISSED");

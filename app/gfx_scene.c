@@ -4,6 +4,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/rng.h"
 #include "core/util.h"
 #include "terrain/sky.h"
 
@@ -72,22 +73,55 @@ void cu_gfx_sky_params(cu_v3 sun, cu_sky_params *o) {
     o->ambient_scale = (float)(CU_SKY_PHYSICAL_SCALE / sky.exposure);
 }
 
+/* Smooth value noise in [0, 1] on the integer hash of core/rng.h (the same on every machine). */
+static double vnoise(double x, double z, uint64_t salt) {
+    double fx = floor(x), fz = floor(z);
+    long long ix = (long long)fx, iz = (long long)fz;
+    double u = x - fx, v = z - fz;
+    u = u * u * (3 - 2 * u);
+    v = v * v * (3 - 2 * v);
+    double c[4];
+    for (int k = 0; k < 4; k++)
+        c[k] = (double)(cu_hash3(salt, (uint64_t)(ix + (k & 1)), (uint64_t)(iz + (k >> 1))) >> 11) / 9007199254740992.0;
+    return (c[0] * (1 - u) + c[1] * u) * (1 - v) + (c[2] * (1 - u) + c[3] * u) * v;
+}
+
+static double smooth01(double e0, double e1, double x) {
+    double t = cu_clamp((x - e0) / (e1 - e0), 0, 1);
+    return t * t * (3 - 2 * t);
+}
+
+/* Linear albedo of a ground point: meadow in the valleys, dry grass higher up (with patches),
+ * rock on the steeper slopes, a little field-scale variation. Only the look, not physics. */
+static void ground_albedo(double x, double y, double z, double ny, double height, float out[3]) {
+    static const double meadow[3] = {0.09, 0.20, 0.045}, dry[3] = {0.30, 0.27, 0.12}, rock[3] = {0.36, 0.33, 0.29};
+    double h = cu_clamp(y / (height > 1 ? height : 1), 0, 1);
+    double patches = vnoise(x / 700, z / 700, 11) * 0.6 + vnoise(x / 160, z / 160, 12) * 0.4;
+    double a = smooth01(0.25, 0.85, h + 0.35 * (patches - 0.5)), b = smooth01(0.06, 0.18, 1 - ny);
+    double var = 0.85 + 0.3 * vnoise(x / 90, z / 90, 13);
+    for (int c = 0; c < 3; c++) {
+        double m = meadow[c] + (dry[c] - meadow[c]) * a;
+        out[c] = (float)((m + (rock[c] - m) * b) * var);
+    }
+}
+
 /* The height field ends at its square; beyond it a skirt continues the ground to the far distance
  * (one ring of quads from the border vertices out to CU_SKIRT_M at height 0), so the horizon is
  * land, not the sky's below-horizon colour. Vertex (ix, iz) of the terrain mesh is ix + n·iz. */
 #define CU_SKIRT_M 60000.0
 
-static cu_status add_skirt(const cu_heightfield *hf, const cu_terrain_mesh *m, float **pos, float **nrm,
-                           uint32_t **idx, int *nv, int *ni) {
+static cu_status add_skirt(const cu_heightfield *hf, const cu_terrain_mesh *m, double height, float **pos,
+                           float **nrm, float **col, uint32_t **idx, int *nv, int *ni) {
     int n = hf->n, per = 4 * (n - 1);
     if (m->vertex_count != n * n) return CU_EXIT_IO;
     *nv = m->vertex_count + per;
     *ni = m->index_count + per * 6;
     *pos = malloc((size_t)*nv * 3 * sizeof(float));
+    *col = malloc((size_t)*nv * 3 * sizeof(float));
     *nrm = malloc((size_t)*nv * 3 * sizeof(float));
     *idx = malloc((size_t)*ni * sizeof(uint32_t));
-    if (!*pos || !*nrm || !*idx) {
-        free(*pos); free(*nrm); free(*idx);
+    if (!*pos || !*nrm || !*idx || !*col) {
+        free(*pos); free(*nrm); free(*idx); free(*col);
         return CU_EXIT_IO;
     }
     memcpy(*pos, m->positions, (size_t)m->vertex_count * 3 * sizeof(float));
@@ -118,6 +152,10 @@ static cu_status add_skirt(const cu_heightfield *hf, const cu_terrain_mesh *m, f
         *t++ = b1; *t++ = o0; *t++ = o1;
     }
     free(ring);
+    for (int i = 0; i < *nv; i++) {
+        const float *p = *pos + 3 * (size_t)i;
+        ground_albedo(p[0], p[1], p[2], (*nrm)[3 * (size_t)i + 1], height, *col + 3 * (size_t)i);
+    }
     return 0;
 }
 
@@ -139,13 +177,14 @@ cu_status cu_gfx_scene_make(cu_gfx_scene *gs, const cu_scene *s, cu_error *err) 
         }
         gs->terrain_generate_s = t1 - t0;
         gs->terrain_mesh_s = cu_now() - t1;
-        float *pos = NULL, *nrm = NULL;
+        float *pos = NULL, *nrm = NULL, *col = NULL;
         uint32_t *idx = NULL;
         int nv = 0, ni = 0;
-        if (add_skirt(&gs->hf, &m, &pos, &nrm, &idx, &nv, &ni) == 0) {
-            gs->terrain = cu_gfx_mesh_make(&(cu_mesh_desc){.positions = pos, .normals = nrm, .vertex_count = nv,
-                                                           .indices = idx, .index_count = ni});
-            free(pos); free(nrm); free(idx);
+        if (add_skirt(&gs->hf, &m, s->terrain.height, &pos, &nrm, &col, &idx, &nv, &ni) == 0) {
+            gs->terrain = cu_gfx_mesh_make(&(cu_mesh_desc){.positions = pos, .normals = nrm, .colors = col,
+                                                           .vertex_count = nv, .indices = idx, .index_count = ni,
+                                                           .grid_n = gs->hf.n, .grid_index_count = m.index_count});
+            free(pos); free(nrm); free(col); free(idx);
         } else { /* unexpected mesh layout: the field alone */
             gs->terrain = cu_gfx_mesh_make(&(cu_mesh_desc){.positions = m.positions, .normals = m.normals,
                                                            .vertex_count = m.vertex_count,

@@ -54,6 +54,9 @@ typedef struct cu_cloud_source {
     cu_status (*make)(const cu_scene *s, void **user, cu_error *err);
     int (*frame)(void *user, const cu_view_desc *v, const cu_cloud_quad **quads);
     void (*destroy)(void *user);
+    /* Added for issue 8 (playthroughs' wait_bakes / bakes_done): bakes the source still waits for,
+     * 0 when every cloud it draws is final (cu_clouds_incomplete); NULL: it cannot tell. */
+    int (*pending)(void *user);
 } cu_cloud_source;
 void cu_gfx_set_cloud_source(const cu_cloud_source *src);
 const cu_cloud_source *cu_gfx_cloud_source(void); /* NULL when none is registered */

@@ -132,17 +132,17 @@ CU_RENDER_MODE(render_reference, "reference") {
     if (a->json)
         printf("{\"mode\": \"reference\", \"width\": %d, \"height\": %d, \"spp\": %d, \"passes\": %d, "
                "\"samples\": %lld, \"seconds\": %.3f, \"voxelize_s\": %.3f, \"samples_per_second\": %.0f, "
-               "\"threads\": %d, \"rel_rms\": %.6f, \"rel_mean\": %.6f, \"mean_radiance\": %.6g, "
+               "\"threads\": %d, \"rel_rms\": %.6f, \"rel_mean\": %.6f, \"rel_median\": %.6f, \"mean_radiance\": %.6g, "
                "\"cloud_pixels\": %d, \"target_error\": %g, \"max_order\": %d, \"seed\": %llu, \"sun_visible\": %s}\n",
                ri.width, ri.height, ri.spp, ri.passes, ri.samples, ri.seconds, t_vox, ri.samples_per_second, threads,
-               ri.rel_rms, ri.rel_mean, ri.mean_radiance, ri.cloud_pixels, a->target_error, a->max_order,
+               ri.rel_rms, ri.rel_mean, ri.rel_median, ri.mean_radiance, ri.cloud_pixels, a->target_error, a->max_order,
                (unsigned long long)a->seed, sun_visible ? "true" : "false");
     else
         printf("reference: %dx%d, %d spp in %d passes, %.2f s (%.0f samples/s on %d threads), "
-               "rel_rms %.4f, rel_mean %.5f over %d cloud pixels%s\n",
-               ri.width, ri.height, ri.spp, ri.passes, ri.seconds, ri.samples_per_second, threads, ri.rel_rms,
-               ri.rel_mean, ri.cloud_pixels,
-               a->target_error > 0 && ri.rel_rms > a->target_error ? " (target not reached: spp cap)" : "");
+               "rel_mean %.5f, rel_rms %.4f, rel_median %.4f over %d cloud pixels%s\n",
+               ri.width, ri.height, ri.spp, ri.passes, ri.seconds, ri.samples_per_second, threads, ri.rel_mean,
+               ri.rel_rms, ri.rel_median, ri.cloud_pixels,
+               a->target_error > 0 && ri.rel_mean > a->target_error ? " (target not reached: spp cap)" : "");
 done:
     cu_ref_image_free(&ri);
     cu_ref_scene_destroy(rs);

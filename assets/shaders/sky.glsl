@@ -72,3 +72,24 @@ vec3 cu_sky_ambient(vec3 n, vec3 sun) {
     for (int k = 0; k < 9; k++) e += u_sky_sh[k] * y[k];
     return max(e, vec3(0.0)) * u_sky_ambient_scale;
 }
+
+// ---- the sky LUT: cu_sky over all directions in a small lat-long texture, rendered once per
+// sky change (sky_lut.frag), so the full-screen sky and the per-vertex haze cost one lookup.
+// u = φ/2π with φ = atan2(z, x); v = 0.5 + 0.5·sign(e)·sqrt(|e|/(π/2)), e = elevation: the square
+// root puts more rows near the horizon, where the below-horizon falloff is steep.
+uniform sampler2D u_sky_lut;
+
+vec2 cu_sky_lut_uv(vec3 d) {
+    float phi = atan(d.z, d.x);
+    float e = asin(clamp(d.y, -1.0, 1.0));
+    return vec2(phi / 6.28318531 + 0.5, 0.5 + 0.5 * sign(e) * sqrt(abs(e) / 1.57079633));
+}
+
+vec3 cu_sky_lut_dir(vec2 uv) {
+    float phi = (uv.x - 0.5) * 6.28318531;
+    float s = uv.y * 2.0 - 1.0;
+    float e = sign(s) * s * s * 1.57079633;
+    return vec3(cos(e) * cos(phi), sin(e), cos(e) * sin(phi));
+}
+
+vec3 cu_sky_fast(vec3 d) { return textureLod(u_sky_lut, cu_sky_lut_uv(d), 0.0).rgb; }

@@ -77,6 +77,17 @@ void cu_logv(cu_log_level level, const char *tag, const char *fmt, va_list ap) {
     pthread_mutex_unlock(&g_log_lock);
 }
 
+bool cu_log_json_enabled(void) { return g_json; }
+
+void cu_log_event(cu_log_level level, const char *tag, const char *json_obj, const char *text) {
+    if (level < g_min_level) return;
+    pthread_mutex_lock(&g_log_lock);
+    if (g_sink) g_sink(level, tag, g_json ? json_obj : text, g_sink_user);
+    else if (g_json) fprintf(stderr, "%s\n", json_obj);
+    else fprintf(stderr, "%s: %s\n", tag, text);
+    pthread_mutex_unlock(&g_log_lock);
+}
+
 void cu_log(cu_log_level level, const char *tag, const char *fmt, ...) {
     va_list ap;
     va_start(ap, fmt);

@@ -49,6 +49,11 @@ void cu_log_set_json(bool on);
 void cu_log(cu_log_level level, const char *tag, const char *fmt, ...)
     __attribute__((format(printf, 3, 4)));
 void cu_logv(cu_log_level level, const char *tag, const char *fmt, va_list ap);
+/* Structured events (engine/assets/events.h): `json_obj` is one complete JSON object. In JSON mode
+ * it is written as its own line; otherwise `text` is logged as a normal message. A sink receives
+ * json_obj in JSON mode, else text. */
+bool cu_log_json_enabled(void);
+void cu_log_event(cu_log_level level, const char *tag, const char *json_obj, const char *text);
 
 #define CU_DEBUG(tag, ...) cu_log(CU_LOG_DEBUG, tag, __VA_ARGS__)
 #define CU_INFO(tag, ...) cu_log(CU_LOG_INFO, tag, __VA_ARGS__)

@@ -475,13 +475,14 @@ cu_entity cu_entity_create(cu_world *w) {
             return (cu_entity){0};
         }
         if (w->nslots == w->capslots) {
-            uint32_t nc = w->capslots, c1 = nc, c2 = nc;
-            if (!grow((void **)&w->gen, &c1, (uint64_t)nc + 1, sizeof *w->gen) ||
-                !grow((void **)&w->alive, &c2, (uint64_t)nc + 1, 1)) {
+            /* Both arrays grow to the same capacity; capslots moves only once both did. */
+            uint32_t c1 = w->capslots, c2 = w->capslots;
+            bool ok = grow((void **)&w->gen, &c1, (uint64_t)w->nslots + 1, sizeof *w->gen) &&
+                      grow((void **)&w->alive, &c2, (uint64_t)w->nslots + 1, 1);
+            if (!ok) {
                 CU_ERROR(TAG, "%s: out of memory creating an entity", w->desc.name);
                 return (cu_entity){0};
             }
-            /* c1 == c2: both doubled from the same capacity (or one failed, reported above). */
             w->capslots = c1 < c2 ? c1 : c2;
         }
         idx = w->nslots++;
@@ -586,12 +587,10 @@ bool cu_has(const cu_world *w, cu_entity e, cu_component c) {
 }
 
 bool cu_remove(cu_world *w, cu_entity e, cu_component c) {
-    pool *p = pool_of(w, c);
+    pool_of(w, c); /* checks the id */
     if (!alive(w, e)) return false;
-    if (w->defer_depth > 0) {
-        if (!sparse_get(p, cu_entity_index(e))) return false;
-        return push_cmd(w, CMD_REMOVE, e, c.id - 1, NULL);
-    }
+    /* Deferred: queued even when c is absent now, since a set queued before it may add c. */
+    if (w->defer_depth > 0) return push_cmd(w, CMD_REMOVE, e, c.id - 1, NULL);
     cu_defer_begin(w);
     bool ok = remove_now(w, e, c.id - 1);
     cu_defer_end(w);
@@ -846,7 +845,8 @@ void cu_world_progress(cu_world *w, double dt) {
     CU_CHECK(w->defer_depth == 0, "cu_world_progress inside a defer scope or a system");
     for (int ph = 0; ph < CU_PHASE_COUNT_; ph++) {
         cu_defer_begin(w);
-        /* By index: a system may register another (it runs from the next phase pass on). */
+        /* By index: a system may register another; if that one is in this phase it runs when
+         * the loop reaches it, still in registration order. */
         for (uint32_t k = 0; k < w->nsys; k++) {
             if ((int)w->systems[k].d.phase != ph) continue;
             sys s = w->systems[k];

@@ -68,7 +68,8 @@ typedef struct cu_world_desc {
 cu_world_desc cu_world_desc_defaults(const cu_world_desc *desc);
 /* NULL desc = all defaults. Returns NULL (logged) on OOM. Release with cu_world_destroy. */
 cu_world *cu_world_make(const cu_world_desc *desc);
-/* Frees every component value (deep, through reflection), system and observer. */
+/* Frees every component value (deep, through reflection), queued command, system and observer.
+ * No events fire. */
 void cu_world_destroy(cu_world *w);
 
 /* ---- entities ------------------------------------------------------------------------------- */
@@ -110,7 +111,8 @@ bool cu_set(cu_world *w, cu_entity e, cu_component c, const void *value);
 /* Pointer to e's c, or NULL. Writing through it is allowed; call cu_modified to notify. */
 void *cu_get(const cu_world *w, cu_entity e, cu_component c);
 bool cu_has(const cu_world *w, cu_entity e, cu_component c);
-/* Remove e's c (REMOVED event first). Deferred while deferring. False if e had no c. */
+/* Remove e's c (REMOVED event first). False if e had no c; while deferring it is queued (true)
+ * whenever e is alive, because a set queued before it may add c by the sync point. */
 bool cu_remove(cu_world *w, cu_entity e, cu_component c);
 /* Report an in-place change made through cu_get / a query column: fires CHANGED. */
 void cu_modified(cu_world *w, cu_entity e, cu_component c);

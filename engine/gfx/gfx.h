@@ -73,12 +73,19 @@ typedef struct cu_gfx_stats {
 } cu_gfx_stats;
 cu_gfx_stats cu_gfx_query_stats(void);
 
-/* ---- meshes: triangles, positions + normals (3 floats each), 32-bit indices; uploaded at once ---- */
+/* ---- meshes: triangles, positions + normals (+ optional linear albedo colours), 3 floats each,
+ * 32-bit indices; uploaded at once (geometry is made at load time, not streamed) ---- */
 typedef struct cu_mesh_desc {
     const float *positions, *normals;
+    const float *colors; /* NULL: albedo 0.18 grey */
     int vertex_count;
     const uint32_t *indices;
     int index_count;
+    /* Height-field grids: vertex (ix, iz) is ix + grid_n·iz for the first grid_n² vertices, and the
+     * first grid_index_count indices are the grid's triangles. The renderer then draws the grid in
+     * chunks with distance-based level of detail and frustum culling; the indices after
+     * grid_index_count (e.g. a far skirt) are drawn as given. grid_n - 1 must be a multiple of 16. */
+    int grid_n, grid_index_count;
 } cu_mesh_desc;
 cu_mesh cu_gfx_mesh_make(const cu_mesh_desc *desc);
 void cu_gfx_mesh_destroy(cu_mesh m);

@@ -7,6 +7,7 @@
  * cu_gfx_frame_begin uploads queue entries in order within the per-frame byte budget (state VALID,
  * or FAILED if GL reported an error). This is how a streamed bake of many views stays smooth.
  */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -33,8 +34,13 @@ typedef struct tex_slot {
 typedef struct mesh_slot {
     uint16_t gen;
     bool used;
-    GLuint vao, vbo[2], ebo;
+    GLuint vao, vbo[3], ebo;
     GLsizei index_count;
+    bool has_colors;
+    cu_gl_chunk *chunks; /* grid meshes: chunk_n² chunks (owned) */
+    int chunk_n;
+    float skirt_drop;
+    GLsizei extra_first, extra_count;
 } mesh_slot;
 
 typedef struct shader_slot {
@@ -337,6 +343,74 @@ void cu_gfx_frame_begin(void) {
 
 /* ---------------------------------------------------------------- meshes */
 
+/* Chunked level of detail for grid meshes (cu_mesh_desc.grid_n): the grid is cut into chunks of
+ * CU_GL_CHUNK cells; each chunk has index ranges for strides 1, 2, 4, 8, 16 plus a skirt hanging
+ * below its border (to lowered copies of the grid vertices), which hides the cracks where chunks
+ * of different strides meet. A software rasteriser's vertex stage is what limits it, so the
+ * renderer culls chunks against the frustum and picks coarser strides far away. */
+static void push_tri(uint32_t **p, uint32_t a, uint32_t b, uint32_t c) {
+    (*p)[0] = a; (*p)[1] = b; (*p)[2] = c;
+    *p += 3;
+}
+
+static bool build_chunks(mesh_slot *m, const cu_mesh_desc *d, uint32_t **idx_out, size_t *nidx_out) {
+    int n = d->grid_n, cells = n - 1, nc = cells / CU_GL_CHUNK;
+    uint32_t lowered = (uint32_t)d->vertex_count; /* lowered copy of grid vertex i is lowered + i */
+    size_t cap = (size_t)d->index_count;
+    for (int l = 0; l < CU_GL_LODS; l++) {
+        int q = CU_GL_CHUNK >> l;
+        cap += (size_t)nc * nc * ((size_t)q * q * 6 + 4 * (size_t)q * 6);
+    }
+    uint32_t *idx = malloc(cap * sizeof(uint32_t)), *p = idx;
+    m->chunks = calloc((size_t)nc * nc, sizeof *m->chunks);
+    if (!idx || !m->chunks) { free(idx); free(m->chunks); m->chunks = NULL; return false; }
+    m->chunk_n = nc;
+    for (int cz = 0; cz < nc; cz++)
+        for (int cx = 0; cx < nc; cx++) {
+            cu_gl_chunk *c = &m->chunks[cz * nc + cx];
+            int x0 = cx * CU_GL_CHUNK, z0 = cz * CU_GL_CHUNK;
+            for (int k = 0; k < 3; k++) { c->lo[k] = 1e30f; c->hi[k] = -1e30f; }
+            for (int z = z0; z <= z0 + CU_GL_CHUNK; z++)
+                for (int x = x0; x <= x0 + CU_GL_CHUNK; x++) {
+                    const float *v = d->positions + 3 * (size_t)(x + n * z);
+                    for (int k = 0; k < 3; k++) {
+                        if (v[k] < c->lo[k]) c->lo[k] = v[k];
+                        if (v[k] > c->hi[k]) c->hi[k] = v[k];
+                    }
+                }
+            c->lo[1] -= m->skirt_drop;
+            for (int l = 0; l < CU_GL_LODS; l++) {
+                int st = 1 << l;
+                c->first[l] = (GLsizei)(p - idx);
+#define V(x, z) ((uint32_t)((x) + n * (z)))
+                for (int z = z0; z < z0 + CU_GL_CHUNK; z += st)
+                    for (int x = x0; x < x0 + CU_GL_CHUNK; x += st) {
+                        push_tri(&p, V(x, z), V(x, z + st), V(x + st, z));
+                        push_tri(&p, V(x + st, z), V(x, z + st), V(x + st, z + st));
+                    }
+                for (int e = 0; e < CU_GL_CHUNK; e += st) { /* skirts: four edges */
+                    uint32_t a[4][2] = {{V(x0 + e, z0), V(x0 + e + st, z0)},
+                                        {V(x0 + e, z0 + CU_GL_CHUNK), V(x0 + e + st, z0 + CU_GL_CHUNK)},
+                                        {V(x0, z0 + e), V(x0, z0 + e + st)},
+                                        {V(x0 + CU_GL_CHUNK, z0 + e), V(x0 + CU_GL_CHUNK, z0 + e + st)}};
+                    for (int k = 0; k < 4; k++) {
+                        push_tri(&p, a[k][0], a[k][1], lowered + a[k][0]);
+                        push_tri(&p, a[k][1], lowered + a[k][1], lowered + a[k][0]);
+                    }
+                }
+#undef V
+                c->count[l] = (GLsizei)(p - idx) - c->first[l];
+            }
+        }
+    /* the triangles after the grid's (grid_index_count) are drawn as given, always */
+    m->extra_first = (GLsizei)(p - idx);
+    for (int i = d->grid_index_count; i < d->index_count; i++) *p++ = d->indices[i];
+    m->extra_count = (GLsizei)(p - idx) - m->extra_first;
+    *idx_out = idx;
+    *nidx_out = (size_t)(p - idx);
+    return true;
+}
+
 cu_mesh cu_gfx_mesh_make(const cu_mesh_desc *d) {
     cu_mesh none = {0};
     if (!g.live || !d || !d->positions || !d->normals || !d->indices || d->vertex_count <= 0 || d->index_count <= 0 ||
@@ -349,6 +423,10 @@ cu_mesh cu_gfx_mesh_make(const cu_mesh_desc *d) {
             CU_WARN(TAG, "mesh_make: index %d out of range (%u >= %d)", i, d->indices[i], d->vertex_count);
             return none;
         }
+    bool grid = d->grid_n >= CU_GL_CHUNK + 1 && (d->grid_n - 1) % CU_GL_CHUNK == 0 &&
+                d->grid_n * d->grid_n <= d->vertex_count && d->grid_index_count >= 0 &&
+                d->grid_index_count <= d->index_count && d->grid_index_count % 3 == 0;
+    if (d->grid_n && !grid) CU_WARN(TAG, "mesh_make: grid_n %d unusable for chunks of %d: drawn whole", d->grid_n, CU_GL_CHUNK);
     int s = -1;
     for (int i = 0; i < MAX_MESHES; i++)
         if (!g.mesh[i].used) { s = i; break; }
@@ -360,25 +438,65 @@ cu_mesh cu_gfx_mesh_make(const cu_mesh_desc *d) {
     uint16_t gen = next_gen(m->gen);
     memset(m, 0, sizeof *m);
     m->gen = gen;
+    /* vertex arrays: in grid mode, followed by the lowered copies of the grid vertices */
+    int nv = d->vertex_count, ng = grid ? d->grid_n * d->grid_n : 0;
+    float *pos = NULL, *nrm = NULL, *col = NULL;
+    const float *P = d->positions, *N = d->normals, *C = d->colors;
+    uint32_t *idx = NULL;
+    size_t nidx = (size_t)d->index_count;
+    if (grid) {
+        float x0 = d->positions[0], x1 = d->positions[3];
+        m->skirt_drop = 2.0f * fabsf(x1 - x0) + 1.0f;
+        size_t tot = (size_t)(nv + ng) * 3;
+        pos = malloc(tot * sizeof(float));
+        nrm = malloc(tot * sizeof(float));
+        col = d->colors ? malloc(tot * sizeof(float)) : NULL;
+        if (!pos || !nrm || (d->colors && !col) || !build_chunks(m, d, &idx, &nidx)) {
+            free(pos); free(nrm); free(col); free(idx);
+            CU_WARN(TAG, "mesh_make: out of memory");
+            return none;
+        }
+        memcpy(pos, d->positions, (size_t)nv * 3 * sizeof(float));
+        memcpy(pos + (size_t)nv * 3, d->positions, (size_t)ng * 3 * sizeof(float));
+        for (int i = 0; i < ng; i++) pos[(size_t)(nv + i) * 3 + 1] -= m->skirt_drop;
+        memcpy(nrm, d->normals, (size_t)nv * 3 * sizeof(float));
+        memcpy(nrm + (size_t)nv * 3, d->normals, (size_t)ng * 3 * sizeof(float));
+        if (col) {
+            memcpy(col, d->colors, (size_t)nv * 3 * sizeof(float));
+            memcpy(col + (size_t)nv * 3, d->colors, (size_t)ng * 3 * sizeof(float));
+        }
+        P = pos; N = nrm; C = col;
+        nv += ng;
+    }
     m->used = true;
     glGenVertexArrays(1, &m->vao);
     glBindVertexArray(m->vao);
-    glGenBuffers(2, m->vbo);
+    glGenBuffers(3, m->vbo);
     glGenBuffers(1, &m->ebo);
-    GLsizeiptr vbytes = (GLsizeiptr)d->vertex_count * 3 * (GLsizeiptr)sizeof(float);
+    GLsizeiptr vbytes = (GLsizeiptr)nv * 3 * (GLsizeiptr)sizeof(float);
     glBindBuffer(GL_ARRAY_BUFFER, m->vbo[0]);
-    glBufferData(GL_ARRAY_BUFFER, vbytes, d->positions, GL_STATIC_DRAW);
+    glBufferData(GL_ARRAY_BUFFER, vbytes, P, GL_STATIC_DRAW);
     glEnableVertexAttribArray(0);
     glVertexAttribPointer(0, 3, GL_FLOAT, GL_FALSE, 0, NULL);
     glBindBuffer(GL_ARRAY_BUFFER, m->vbo[1]);
-    glBufferData(GL_ARRAY_BUFFER, vbytes, d->normals, GL_STATIC_DRAW);
+    glBufferData(GL_ARRAY_BUFFER, vbytes, N, GL_STATIC_DRAW);
     glEnableVertexAttribArray(1);
     glVertexAttribPointer(1, 3, GL_FLOAT, GL_FALSE, 0, NULL);
+    if (C) {
+        glBindBuffer(GL_ARRAY_BUFFER, m->vbo[2]);
+        glBufferData(GL_ARRAY_BUFFER, vbytes, C, GL_STATIC_DRAW);
+        glEnableVertexAttribArray(2);
+        glVertexAttribPointer(2, 3, GL_FLOAT, GL_FALSE, 0, NULL);
+    } else {
+        glDisableVertexAttribArray(2); /* the renderer sets the constant attribute at draw time */
+    }
+    m->has_colors = C != NULL;
     glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, m->ebo);
-    glBufferData(GL_ELEMENT_ARRAY_BUFFER, (GLsizeiptr)d->index_count * (GLsizeiptr)sizeof(uint32_t), d->indices,
+    glBufferData(GL_ELEMENT_ARRAY_BUFFER, (GLsizeiptr)nidx * (GLsizeiptr)sizeof(uint32_t), idx ? idx : d->indices,
                  GL_STATIC_DRAW);
     glBindVertexArray(0);
-    m->index_count = d->index_count;
+    m->index_count = (GLsizei)nidx;
+    free(pos); free(nrm); free(col); free(idx);
     return (cu_mesh){make_id(gen, s)};
 }
 
@@ -387,8 +505,9 @@ void cu_gfx_mesh_destroy(cu_mesh h) {
     if (s < 0) return;
     mesh_slot *m = &g.mesh[s];
     glDeleteVertexArrays(1, &m->vao);
-    glDeleteBuffers(2, m->vbo);
+    glDeleteBuffers(3, m->vbo);
     glDeleteBuffers(1, &m->ebo);
+    free(m->chunks);
     uint16_t gen = m->gen;
     memset(m, 0, sizeof *m);
     m->gen = next_gen(gen);
@@ -401,6 +520,11 @@ bool cu_gl_mesh(cu_mesh h, cu_gl_mesh_info *out) {
     if (s < 0) return false;
     out->vao = g.mesh[s].vao;
     out->index_count = g.mesh[s].index_count;
+    out->has_colors = g.mesh[s].has_colors;
+    out->chunks = g.mesh[s].chunks;
+    out->chunk_n = g.mesh[s].chunk_n;
+    out->extra_first = g.mesh[s].extra_first;
+    out->extra_count = g.mesh[s].extra_count;
     return true;
 }
 

@@ -14,7 +14,11 @@
 
 typedef struct renderer_state {
     bool live;
-    cu_shader sky, terrain, cloud, present;
+    cu_shader sky, terrain, cloud, present, sky_lut;
+    GLuint lut_tex, lut_fbo;   /* the sky LUT (sky.glsl) */
+    bool lut_ok;
+    cu_sky_params lut_sky;     /* what the LUT holds */
+    float lut_sun[3];
     GLuint empty_vao;          /* for full-screen triangles */
     GLuint quad_vao, quad_vbo, inst_vbo;
     size_t inst_cap;           /* instances the buffer holds */
@@ -23,12 +27,19 @@ typedef struct renderer_state {
     float *inst;               /* CPU staging of instance data */
     size_t inst_host_cap;
     struct sort_item { float d2; int i; } *order;
+    GLsizei *md_count;         /* glMultiDrawElements arrays */
+    const void **md_first;
+    size_t md_cap, md_cap2;
+    int chunks_drawn;
     size_t order_cap;
 } renderer_state;
 
 static renderer_state r;
 
-#define INST_FLOATS 11 /* centre 3, half w/h + yaw + tilt 4, weights 4 */
+#define INST_FLOATS 11
+#define LUT_W 256 /* sky LUT: 1.4° per texel in azimuth */
+#define LUT_H 128
+#define LUT_UNIT 3 /* centre 3, half w/h + yaw + tilt 4, weights 4 */
 
 static GLuint tex1x1(const uint8_t rgba[4]) {
     GLuint t;
@@ -46,9 +57,9 @@ static GLuint tex1x1(const uint8_t rgba[4]) {
 cu_status cu_renderer_setup(cu_error *err) {
     if (r.live) return 0;
     memset(&r, 0, sizeof r);
-    const char *names[4] = {"sky", "terrain", "cloud", "present"};
-    cu_shader *slots[4] = {&r.sky, &r.terrain, &r.cloud, &r.present};
-    for (int i = 0; i < 4; i++) {
+    const char *names[5] = {"sky", "terrain", "cloud", "present", "sky_lut"};
+    cu_shader *slots[5] = {&r.sky, &r.terrain, &r.cloud, &r.present, &r.sky_lut};
+    for (int i = 0; i < 5; i++) {
         *slots[i] = cu_gfx_shader_load(names[i], err);
         if (!slots[i]->id) {
             for (int k = 0; k < i; k++) cu_gfx_shader_destroy(*slots[k]);
@@ -77,6 +88,25 @@ cu_status cu_renderer_setup(cu_error *err) {
     glVertexAttribPointer(3, 4, GL_FLOAT, GL_FALSE, stride, (void *)(7 * sizeof(float)));
     glVertexAttribDivisor(3, 1);
     glBindVertexArray(0);
+    glGenTextures(1, &r.lut_tex);
+    glBindTexture(GL_TEXTURE_2D, r.lut_tex);
+    glTexImage2D(GL_TEXTURE_2D, 0, GL_RGBA16F, LUT_W, LUT_H, 0, GL_RGBA, GL_FLOAT, NULL);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_REPEAT);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+    glBindTexture(GL_TEXTURE_2D, 0);
+    glGenFramebuffers(1, &r.lut_fbo);
+    glBindFramebuffer(GL_FRAMEBUFFER, r.lut_fbo);
+    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, r.lut_tex, 0);
+    GLenum fst = glCheckFramebufferStatus(GL_FRAMEBUFFER);
+    glBindFramebuffer(GL_FRAMEBUFFER, 0);
+    if (fst != GL_FRAMEBUFFER_COMPLETE) {
+        cu_error_set(err, CU_EXIT_IO, "GFX: sky LUT framebuffer incomplete (0x%x)", (unsigned)fst);
+        r.live = true;
+        cu_renderer_shutdown();
+        return CU_EXIT_IO;
+    }
     r.white = tex1x1((const uint8_t[4]){255, 255, 255, 255});
     r.clear = tex1x1((const uint8_t[4]){0, 0, 0, 0});
     r.live = true;
@@ -89,6 +119,9 @@ void cu_renderer_shutdown(void) {
     cu_gfx_shader_destroy(r.terrain);
     cu_gfx_shader_destroy(r.cloud);
     cu_gfx_shader_destroy(r.present);
+    cu_gfx_shader_destroy(r.sky_lut);
+    glDeleteFramebuffers(1, &r.lut_fbo);
+    glDeleteTextures(1, &r.lut_tex);
     cu_gfx_target_destroy(r.window_target);
     glDeleteVertexArrays(1, &r.empty_vao);
     glDeleteVertexArrays(1, &r.quad_vao);
@@ -98,6 +131,8 @@ void cu_renderer_shutdown(void) {
     glDeleteTextures(2, t);
     free(r.inst);
     free(r.order);
+    free(r.md_count);
+    free(r.md_first);
     memset(&r, 0, sizeof r);
 }
 
@@ -160,6 +195,80 @@ static void set_sky(GLuint p, const cu_sky_params *s) {
     glUniform1f(glGetUniformLocation(p, "u_sky_scale"), s->scale);
     glUniform3fv(glGetUniformLocation(p, "u_sky_sh"), 9, &s->sh[0][0]);
     glUniform1f(glGetUniformLocation(p, "u_sky_ambient_scale"), s->ambient_scale);
+}
+
+/* Re-render the sky LUT when the sky or the sun changed. */
+static void update_sky_lut(const cu_sky_params *sky, cu_v3 sun) {
+    float sf[3] = {(float)sun.x, (float)sun.y, (float)sun.z};
+    if (r.lut_ok && !memcmp(&r.lut_sky, sky, sizeof *sky) && !memcmp(r.lut_sun, sf, sizeof sf)) return;
+    glBindFramebuffer(GL_FRAMEBUFFER, r.lut_fbo);
+    glViewport(0, 0, LUT_W, LUT_H);
+    glDisable(GL_DEPTH_TEST);
+    glDisable(GL_BLEND);
+    GLuint p = cu_gl_program(r.sky_lut);
+    glUseProgram(p);
+    set_sky(p, sky);
+    set3(p, "u_sun", sun.x, sun.y, sun.z);
+    glBindVertexArray(r.empty_vao);
+    glDrawArrays(GL_TRIANGLES, 0, 3);
+    cu_gl_count_draw(1);
+    r.lut_sky = *sky;
+    memcpy(r.lut_sun, sf, sizeof sf);
+    r.lut_ok = true;
+}
+
+static void bind_sky_lut(GLuint p) {
+    glActiveTexture(GL_TEXTURE0 + LUT_UNIT);
+    glBindTexture(GL_TEXTURE_2D, r.lut_tex);
+    glActiveTexture(GL_TEXTURE0);
+    glUniform1i(glGetUniformLocation(p, "u_sky_lut"), LUT_UNIT);
+}
+
+static bool grow(void **p, size_t *cap, size_t need, size_t elem);
+
+/* Grid meshes: cull chunks whose bounds lie outside one side plane of the frustum (or wholly
+ * behind the eye), and draw each visible chunk at a stride that doubles with every doubling of
+ * its distance beyond three chunk sizes, up to 8 (stride 16 facets show on far hills). One glMultiDrawElements call. */
+static void draw_chunks(const cu_gl_mesh_info *m, const view_basis *b, const float *vp) {
+    int nch = m->chunk_n * m->chunk_n;
+    if (!grow((void **)&r.md_count, &r.md_cap, (size_t)nch + 1, sizeof *r.md_count) ||
+        !grow((void **)&r.md_first, &r.md_cap2, (size_t)nch + 1, sizeof *r.md_first))
+        return;
+    int k = 0;
+    for (int i = 0; i < nch; i++) {
+        const cu_gl_chunk *c = &m->chunks[i];
+        int out[5] = {0, 0, 0, 0, 0};
+        for (int j = 0; j < 8; j++) {
+            float x = (float)((j & 1 ? c->hi[0] : c->lo[0]) - b->eye.x);
+            float y = (float)((j & 2 ? c->hi[1] : c->lo[1]) - b->eye.y);
+            float z = (float)((j & 4 ? c->hi[2] : c->lo[2]) - b->eye.z);
+            float cx = vp[0] * x + vp[4] * y + vp[8] * z + vp[12];
+            float cy = vp[1] * x + vp[5] * y + vp[9] * z + vp[13];
+            float cw = vp[3] * x + vp[7] * y + vp[11] * z + vp[15];
+            out[0] += cx < -cw;
+            out[1] += cx > cw;
+            out[2] += cy < -cw;
+            out[3] += cy > cw;
+            out[4] += cw <= 0;
+        }
+        if (out[0] == 8 || out[1] == 8 || out[2] == 8 || out[3] == 8 || out[4] == 8) continue;
+        double dx = b->eye.x < c->lo[0] ? c->lo[0] - b->eye.x : (b->eye.x > c->hi[0] ? b->eye.x - c->hi[0] : 0);
+        double dy = b->eye.y < c->lo[1] ? c->lo[1] - b->eye.y : (b->eye.y > c->hi[1] ? b->eye.y - c->hi[1] : 0);
+        double dz = b->eye.z < c->lo[2] ? c->lo[2] - b->eye.z : (b->eye.z > c->hi[2] ? b->eye.z - c->hi[2] : 0);
+        double d = sqrt(dx * dx + dy * dy + dz * dz), size = c->hi[0] - c->lo[0];
+        int lod = 0;
+        for (double lim = 3.0 * size; d > lim && lod < CU_GL_LODS - 2; lim *= 2) lod++; /* strides 1..8 */
+        r.md_count[k] = c->count[lod];
+        r.md_first[k] = (const void *)((size_t)c->first[lod] * sizeof(uint32_t));
+        k++;
+    }
+    if (m->extra_count > 0) {
+        r.md_count[k] = m->extra_count;
+        r.md_first[k] = (const void *)((size_t)m->extra_first * sizeof(uint32_t));
+        k++;
+    }
+    r.chunks_drawn = k;
+    if (k) glMultiDrawElements(GL_TRIANGLES, r.md_count, GL_UNSIGNED_INT, r.md_first, k);
 }
 
 static int cmp_far_first(const void *a, const void *b) {
@@ -272,7 +381,6 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
         cu_error_set(err, CU_EXIT_IO, "GFX: draw: invalid target (%dx%d)", w, h);
         return CU_EXIT_IO;
     }
-    cu_gl_frame_draws_reset();
     w = t.width;
     h = t.height;
     bool rz = cu_gfx_query_reversed_z();
@@ -284,6 +392,8 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
     cu_v3 irr = cu_v3_from(f->sun_irradiance);
     if (irr.x == 0 && irr.y == 0 && irr.z == 0) irr = cu_v3_make(1, 1, 1);
 
+    cu_gl_frame_draws_reset();
+    update_sky_lut(&f->sky, sun);
     glBindFramebuffer(GL_FRAMEBUFFER, t.hdr_fbo);
     glViewport(0, 0, w, h);
     glDisable(GL_BLEND);
@@ -297,26 +407,11 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
     glDepthMask(GL_TRUE);
     glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
 
-    if (!f->no_sky && !f->use_background) { /* 1. sky */
-        glDisable(GL_DEPTH_TEST);
-        GLuint p = cu_gl_program(r.sky);
-        glUseProgram(p);
-        cu_v3 cr = cu_v3_scale(b.right, b.tan_half * b.aspect), cu = cu_v3_scale(b.up, b.tan_half);
-        set3(p, "u_cam_right", cr.x, cr.y, cr.z);
-        set3(p, "u_cam_up", cu.x, cu.y, cu.z);
-        set3(p, "u_cam_fwd", b.fwd.x, b.fwd.y, b.fwd.z);
-        set3(p, "u_sun", sun.x, sun.y, sun.z);
-        set3(p, "u_irradiance", irr.x, irr.y, irr.z);
-        set_sky(p, &f->sky);
-        glBindVertexArray(r.empty_vao);
-        glDrawArrays(GL_TRIANGLES, 0, 3);
-        cu_gl_count_draw(1);
-    }
     glEnable(GL_DEPTH_TEST);
     glDepthFunc(rz ? GL_GREATER : GL_LESS);
 
     cu_gl_mesh_info m;
-    if (!f->no_terrain && cu_gl_mesh(f->terrain, &m)) { /* 2. terrain */
+    if (!f->no_terrain && cu_gl_mesh(f->terrain, &m)) { /* 1. terrain */
         GLuint p = cu_gl_program(r.terrain);
         glUseProgram(p);
         glUniformMatrix4fv(glGetUniformLocation(p, "u_view_proj"), 1, GL_FALSE, vp);
@@ -324,6 +419,8 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
         set3(p, "u_sun", sun.x, sun.y, sun.z);
         set3(p, "u_irradiance", irr.x, irr.y, irr.z);
         set_sky(p, &f->sky);
+        bind_sky_lut(p);
+        if (!m.has_colors) glVertexAttrib3f(2, 0.18f, 0.18f, 0.18f);
         glUniform1f(glGetUniformLocation(p, "u_height"), (float)(f->terrain_height > 0 ? f->terrain_height : 400.0));
         GLuint sh = cu_gl_texture(f->shadow);
         double ex = f->shadow_extent[0], ez = f->shadow_extent[1];
@@ -334,9 +431,32 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
         glUniform2f(glGetUniformLocation(p, "u_shadow_origin"), (float)f->shadow_origin[0], (float)f->shadow_origin[1]);
         glUniform2f(glGetUniformLocation(p, "u_shadow_extent"), (float)ex, (float)ez);
         glBindVertexArray(m.vao);
-        glDrawElements(GL_TRIANGLES, m.index_count, GL_UNSIGNED_INT, NULL);
+        if (m.chunks)
+            draw_chunks(&m, &b, vp);
+        else
+            glDrawElements(GL_TRIANGLES, m.index_count, GL_UNSIGNED_INT, NULL);
         cu_gl_count_draw(1);
         glBindVertexArray(0);
+    }
+
+    if (!f->no_sky && !f->use_background) { /* 2. sky, behind the terrain (depth test at the far plane) */
+        glDepthFunc(rz ? GL_GEQUAL : GL_LEQUAL);
+        glDepthMask(GL_FALSE);
+        GLuint p = cu_gl_program(r.sky);
+        glUseProgram(p);
+        glUniform1f(glGetUniformLocation(p, "u_far_z"), rz ? 0.0f : 1.0f);
+        cu_v3 cr = cu_v3_scale(b.right, b.tan_half * b.aspect), cu = cu_v3_scale(b.up, b.tan_half);
+        set3(p, "u_cam_right", cr.x, cr.y, cr.z);
+        set3(p, "u_cam_up", cu.x, cu.y, cu.z);
+        set3(p, "u_cam_fwd", b.fwd.x, b.fwd.y, b.fwd.z);
+        set3(p, "u_sun", sun.x, sun.y, sun.z);
+        set3(p, "u_irradiance", irr.x, irr.y, irr.z);
+        bind_sky_lut(p);
+        glBindVertexArray(r.empty_vao);
+        glDrawArrays(GL_TRIANGLES, 0, 3);
+        cu_gl_count_draw(1);
+        glDepthMask(GL_TRUE);
+        glDepthFunc(rz ? GL_GREATER : GL_LESS);
     }
 
     draw_clouds(f, &b, vp, irr); /* 3. clouds */

@@ -54,6 +54,7 @@ static struct {
     uint32_t *heap, heap_n;                 /* pending slots, best first */
     uint32_t *doneq, done_head, done_count; /* ring of finished, undelivered slots */
     uint64_t seq;
+    uint32_t session; /* setups so far; never reset */
     int outstanding;
     cu_jobs_stats stats;
 } J = {.mu = PTHREAD_MUTEX_INITIALIZER, .work_cv = PTHREAD_COND_INITIALIZER};
@@ -150,7 +151,12 @@ static bool alloc_slot(uint32_t *out) {
     if (!J.pages[page]) {
         J.pages[page] = calloc(PAGE_LEN, sizeof(jslot));
         if (!J.pages[page]) return false;
-        for (uint32_t k = 0; k < PAGE_LEN; k++) atomic_init(&J.pages[page][k].cancel, 0);
+        /* Start each setup's generations elsewhere, so a handle kept across a shutdown and a
+         * new setup is unlikely to name a new job (16 bits cannot make it impossible). */
+        for (uint32_t k = 0; k < PAGE_LEN; k++) {
+            atomic_init(&J.pages[page][k].cancel, 0);
+            J.pages[page][k].gen = (uint16_t)(J.session * 4099u);
+        }
     }
     *out = J.fresh++;
     return true;
@@ -272,6 +278,7 @@ cu_status cu_jobs_setup(const cu_jobs_desc *desc) {
         return CU_EXIT_IO;
     }
     J.valid = true;
+    J.session++;
     J.nthreads = 0;
     pthread_mutex_unlock(&J.mu);
     for (int i = 0; i < d.threads; i++) {

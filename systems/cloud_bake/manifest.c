@@ -374,6 +374,7 @@ static cu_status manifest_cloud(cJSON *clouds, const cu_bake_desc *d, int ci, co
         fmt_path(rel, sizeof rel, "%s.png", stem);
         cJSON_AddStringToObject(e, "file", rel);
         cJSON_AddNumberToObject(e, "fov", v.fov);
+        cJSON_AddNumberToObject(e, "plane_size", 2.0 * radius);
         add_float_names(e, stem, d->write_float);
         cJSON_AddItemToArray(views, e);
     }
@@ -386,6 +387,7 @@ static cu_status manifest_cloud(cJSON *clouds, const cu_bake_desc *d, int ci, co
     cJSON_AddStringToObject(u, "file", rel);
     cJSON_AddItemToObject(u, "eye", vec3(uv.eye));
     cJSON_AddNumberToObject(u, "fov", uv.fov);
+    cJSON_AddNumberToObject(u, "plane_size", 2.0 * radius);
     cJSON_AddItemToObject(u, "image_up", vec3(cu_v3_make(0, 0, 1)));
     add_float_names(u, stem, d->write_float);
 

@@ -21,6 +21,8 @@
 
 typedef float v4f __attribute__((vector_size(16)));
 
+static bool pick_simd(void);
+
 cu_v3 cu_yaw_to_world(cu_v3 o, double yaw_deg) {
     double c = cos(yaw_deg * CU_DEG), s = sin(yaw_deg * CU_DEG);
     return cu_v3_make(o.x * c - o.z * s, o.y, o.x * s + o.z * c);
@@ -64,6 +66,7 @@ cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err) {
     v->lit = lf != NULL;
     v->phase = d->phase;
     v->sun_dir = cu_v3_norm(d->sun_dir);
+    v->simd = pick_simd();
 
     size_t ncell = (size_t)v->px * (size_t)v->py * (size_t)v->pz;
     v->cells = aligned_alloc(64, (ncell * 4 * sizeof(float) + 63) / 64 * 64);
@@ -71,7 +74,8 @@ cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err) {
     v->by = (v->py + CU_VOLUME_BRICK - 1) / CU_VOLUME_BRICK;
     v->bz = (v->pz + CU_VOLUME_BRICK - 1) / CU_VOLUME_BRICK;
     v->brick_occupied = calloc((size_t)v->bx * (size_t)v->by * (size_t)v->bz, 1);
-    if (!v->cells || !v->brick_occupied) {
+    v->cell_occupied = calloc(ncell, 1);
+    if (!v->cells || !v->brick_occupied || !v->cell_occupied) {
         cu_volume_fini(v);
         cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory for a %dx%dx%d sample volume", g->nx, g->ny, g->nz);
         return CU_EXIT_IO;
@@ -90,8 +94,20 @@ cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err) {
                 if (lf) {
                     float a = lf->direct[si], b = lf->ms[si];
                     v->cells[di + 1] = a > 0 ? a : 0;
-                    v->cells[di + 2] = b > 0 ? b : 0;
+                    v->cells[di + 2] = b > 0 ? b * v->omega : 0; /* ω·ms: saves a multiply per sample */
                 }
+            }
+    /* A cell flag covers the 8 corners a sample with that floor() reads. */
+    for (int z = 0; z + 1 < v->pz; z++)
+        for (int y = 0; y + 1 < v->py; y++)
+            for (int x = 0; x + 1 < v->px; x++) {
+                size_t i = (size_t)x + (size_t)v->px * ((size_t)y + (size_t)v->py * (size_t)z);
+                size_t sx = 1, sy = (size_t)v->px, sz = (size_t)v->px * (size_t)v->py;
+                const float *c = v->cells;
+                bool any = c[i * 4] > 0 || c[(i + sx) * 4] > 0 || c[(i + sy) * 4] > 0 || c[(i + sx + sy) * 4] > 0 ||
+                           c[(i + sz) * 4] > 0 || c[(i + sx + sz) * 4] > 0 || c[(i + sy + sz) * 4] > 0 ||
+                           c[(i + sx + sy + sz) * 4] > 0;
+                v->cell_occupied[i] = (uint8_t)any;
             }
     /* A brick is occupied when any cell a sample inside it (or one cell off, for rounding) can
      * touch has density: padded cells [bB − 1, bB + B + 1]. */
@@ -124,6 +140,8 @@ void cu_volume_fini(cu_volume *v) {
     if (!v) return;
     free(v->cells);
     free(v->brick_occupied);
+    free(v->cell_occupied);
+    v->cell_occupied = NULL;
     v->cells = NULL;
     v->brick_occupied = NULL;
 }
@@ -163,102 +181,40 @@ typedef struct march {
     float tb_inv[3];    /* 1/d or ±inf, for brick exits */
 } march;
 
-/* The parameter (in voxels from the march origin) where the ray leaves brick (bx,by,bz). */
-static inline float brick_exit(const march *m, int bx, int by, int bz) {
-    const float B = (float)CU_VOLUME_BRICK;
-    float te = INFINITY;
-    int bi[3] = {bx, by, bz};
-    for (int k = 0; k < 3; k++) {
-        if (m->d[k] > 0) {
-            float t = ((float)(bi[k] + 1) * B - m->o[k]) * m->tb_inv[k];
-            if (t < te) te = t;
-        } else if (m->d[k] < 0) {
-            float t = ((float)bi[k] * B - m->o[k]) * m->tb_inv[k];
-            if (t < te) te = t;
-        }
-    }
-    return te;
+/* The inner loop, twice (see raycast_march.inc): generic, and AVX2 + FMA where available. */
+#define MARCH_NAME(x) x##_generic
+#include "cloud_bake/raycast_march.inc"
+#undef MARCH_NAME
+
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(CUMULUS_NO_SIMD)
+#define CU_MARCH_V3 1
+#pragma GCC push_options
+#pragma GCC target("avx2,fma")
+#pragma GCC optimize("fp-contract=fast")
+#define MARCH_NAME(x) x##_v3
+#include "cloud_bake/raycast_march.inc"
+#undef MARCH_NAME
+#pragma GCC pop_options
+#endif
+
+/* Whether this process uses the AVX2 + FMA loop (CUMULUS_NO_SIMD=1 in the environment forces the
+ * generic one, e.g. to compare them). */
+static bool pick_simd(void) {
+#ifdef CU_MARCH_V3
+    const char *no = getenv("CUMULUS_NO_SIMD");
+    __builtin_cpu_init();
+    return !(no && *no && *no != '0') && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#else
+    return false;
+#endif
 }
 
-static inline int clampi(int x, int lo, int hi) { return x < lo ? lo : (x > hi ? hi : x); }
-
-/* e^{−x} for x >= 0 without a libm call (the march takes one per sample): 2^y with y = −x·log2 e
- * split into a nearest integer and f ∈ [−½, ½], 2^f by its degree-6 Taylor polynomial (relative
- * error below 2e-7, about float precision). Pure arithmetic, so it is the same on every thread. */
-static inline float exp_neg(float x) {
-    if (!(x < 87.0f)) return 0.0f;
-    float y = -x * 1.44269504088896341f;
-    int i = (int)(y - 0.5f);
-    float f = y - (float)i;
-    float p = 1.0f + f * (0.693147181f + f * (0.240226507f + f * (0.0555041087f +
-              f * (0.00961812911f + f * (0.00133335581f + f * 0.000154035304f)))));
-    union { uint32_t u; float f; } sc;
-    sc.u = (uint32_t)(i + 127) << 23;
-    return p * sc.f;
-}
-
-/* Run the march from sample k0 on. `lit`: accumulate radiance with the per-ray phase value P
- * (= p(μ)/4π) until T < t_min; otherwise optical depth only. Returns the sample index where it
- * stopped (nsteps when it ran through). Positions need no clamping: setup_march clipped the line
- * to U ∈ [0.5, n + 0.5], half a cell inside the zero padding on either side. */
 static int run_march(const cu_volume *v, const march *m, int k0, bool lit, float P, float *L_io, float *T_io,
                      float *tau_io, int *samples_io) {
-    const v4f *cells = (const v4f *)v->cells;
-    const size_t px = (size_t)v->px, pxy = (size_t)v->px * (size_t)v->py;
-    const float omega = v->omega, tmin = v->t_min, kx = m->kx, dt = m->dt;
-    const float ox = m->o[0], oy = m->o[1], oz = m->o[2], dx = m->d[0], dy = m->d[1], dz = m->d[2];
-    float L = *L_io, T = *T_io, tau = *tau_io;
-    int samples = *samples_io;
-    int k = k0;
-    while (k < m->nsteps) {
-        float t = ((float)k + 0.5f) * dt;
-        int bx = clampi((int)(ox + dx * t), 0, v->px - 1) / CU_VOLUME_BRICK;
-        int by = clampi((int)(oy + dy * t), 0, v->py - 1) / CU_VOLUME_BRICK;
-        int bz = clampi((int)(oz + dz * t), 0, v->pz - 1) / CU_VOLUME_BRICK;
-        float te = brick_exit(m, bx, by, bz);
-        /* First sample at or past the brick exit. */
-        float kf = te / dt - 0.5f;
-        int kend = kf >= (float)m->nsteps ? m->nsteps : (int)ceilf(kf);
-        if (kend <= k) kend = k + 1;
-        if (!v->brick_occupied[(size_t)bx + (size_t)v->bx * ((size_t)by + (size_t)v->by * (size_t)bz)]) {
-            k = kend;
-            continue;
-        }
-        samples += kend - k;
-        for (; k < kend; k++) {
-            t = ((float)k + 0.5f) * dt;
-            float ux = ox + dx * t, uy = oy + dy * t, uz = oz + dz * t;
-            int ix = (int)ux, iy = (int)uy, iz = (int)uz;
-            float fx = ux - (float)ix, fy = uy - (float)iy, fz = uz - (float)iz;
-            const v4f *c = cells + (size_t)ix + px * (size_t)iy + pxy * (size_t)iz;
-            v4f c00 = c[0] + (c[1] - c[0]) * fx;
-            v4f c10 = c[px] + (c[px + 1] - c[px]) * fx;
-            v4f c01 = c[pxy] + (c[pxy + 1] - c[pxy]) * fx;
-            v4f c11 = c[pxy + px] + (c[pxy + px + 1] - c[pxy + px]) * fx;
-            v4f c0 = c00 + (c10 - c00) * fy;
-            v4f c1 = c01 + (c11 - c01) * fy;
-            v4f s = c0 + (c1 - c0) * fz;
-            float x = kx * s[0];
-            if (!(x > 0)) continue;
-            tau += x;
-            if (lit) {
-                float e = exp_neg(x);
-                L += T * (1.0f - e) * omega * (s[1] * P + s[2]);
-                T *= e;
-                if (T < tmin) {
-                    samples -= kend - k - 1;
-                    k++;
-                    goto stop;
-                }
-            }
-        }
-    }
-stop:
-    *L_io = L;
-    *T_io = T;
-    *tau_io = tau;
-    *samples_io = samples;
-    return k;
+#ifdef CU_MARCH_V3
+    if (v->simd) return run_march_v3(v, m, k0, lit, P, L_io, T_io, tau_io, samples_io);
+#endif
+    return run_march_generic(v, m, k0, lit, P, L_io, T_io, tau_io, samples_io);
 }
 
 /* Set up the march for the line U0 + t·d over [t0, t1] (U-space, voxels). */
@@ -301,7 +257,7 @@ void cu_volume_trace(const cu_volume *v, cu_v3 o, cu_v3 d, cu_ray_result *r) {
     float L = 0, T = 1, tau = 0;
     int samples = 0;
     float P = v->lit ? ray_phase(v, d) : 0.0f;
-    int k = run_march(v, &m, 0, v->lit, P, &L, &T, &tau, &samples);
+    int k = run_march(v, &m, 0, v->lit, P * v->omega, &L, &T, &tau, &samples);
     if (v->exact_alpha && k < m.nsteps) run_march(v, &m, k, false, 0, &L, &T, &tau, &samples);
     r->radiance = L;
     r->tau = tau;

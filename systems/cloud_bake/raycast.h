@@ -15,7 +15,8 @@
  * integrated exactly for a constant medium (T·ω·J·(1 − e^{−σt·ds})), so any optical depth gives a
  * finite result and energy is never created. Empty space is skipped with a coarse brick grid
  * (8³ cells, each storing the maximum density over the brick plus a one-cell apron, so a skipped
- * sample is exactly zero); the march stops when T < t_min (default 1e-4). Alpha then misses at
+ * sample is exactly zero), and inside an occupied brick a per-cell flag (any of the 8 trilinear
+ * corners non-zero) skips the fetch of a zero sample; the march stops when T < t_min (default 1e-4). Alpha then misses at
  * most t_min: `exact_alpha` keeps marching density alone past that point so alpha (and τ) stay
  * exact to the quadrature error.
  *
@@ -51,7 +52,7 @@ typedef struct cu_volume_desc {
     bool exact_alpha;             /* keep integrating σt after termination (alpha exact) */
 } cu_volume_desc;
 
-/* A prepared volume: padded, interleaved (ρ, direct, ms, 0) cells and the brick grid. */
+/* A prepared volume: padded, interleaved (ρ, direct, ω·ms, 0) cells and the brick grid. */
 typedef struct cu_volume {
     int nx, ny, nz;               /* cells of the source grid */
     int px, py, pz;               /* padded: n + 2 (a ring of zero cells, no bounds checks) */
@@ -60,6 +61,7 @@ typedef struct cu_volume {
     float *cells;                 /* px*py*pz*4 floats; owned */
     int bx, by, bz;               /* bricks over the padded cells */
     uint8_t *brick_occupied;      /* bx*by*bz; owned */
+    uint8_t *cell_occupied;       /* px*py*pz: any of the 8 corners x..x+1, y..y+1, z..z+1 has density */
     float beta, omega;
     float step;                   /* voxels */
     float t_min;
@@ -67,6 +69,7 @@ typedef struct cu_volume {
     bool lit;
     const cu_phase *phase;
     cu_v3 sun_dir;
+    bool simd;                    /* the AVX2 + FMA inner loop (raycast_march.inc) */
 } cu_volume;
 
 /* Build the padded sample volume and its brick grid. Returns CU_EXIT_INPUT for a missing or

@@ -3,9 +3,10 @@
  *
  * Why a pure function on a plain struct: the same numbers drive the GL renderer, the CPU
  * billboard renderer, `cumulus inspect` and the tests, so they cannot disagree. The per-frame
- * cost matters (10^4–10^5 clouds): per cloud it is two atan2, one sqrt and a few divisions;
- * the view direction's elevation is shared by the batch. The formulas are in blend.h and
- * docs/runtime.md.
+ * cost matters (10^4–10^5 clouds): per cloud it is two atan2 (φ and the centre's elevation),
+ * two sqrt and three divisions; the tilt's cos/sin come from the geometry, the view direction's
+ * elevation is shared by the batch and the calibrated mode's ring elevation can be cached in the
+ * input (bake_elevation). The formulas are in blend.h and docs/runtime.md.
  */
 #include "cloud_blend/blend.h"
 
@@ -20,11 +21,13 @@ static cu_v3 finite_v3(cu_v3 v) {
     return cu_v3_make(finite_or_zero(v.x), finite_or_zero(v.y), finite_or_zero(v.z));
 }
 
+static __attribute__((noinline, cold)) double wrap_far(double deg) { return fmod(deg, 360.0); }
+
 /* Wrap degrees into [0, 360); a value that rounds to 360 becomes 0. The common range
  * [−360, 720) is done without fmod (it is on the per-cloud path). */
-static double wrap360(double deg) {
+static inline double wrap360(double deg) {
     double w = deg;
-    if (w < -360.0 || w >= 720.0) w = fmod(w, 360.0);
+    if (w < -360.0 || w >= 720.0) w = wrap_far(w);
     if (w < 0) w += 360.0;
     if (w >= 360.0) w -= 360.0;
     if (w >= 360.0 || w < 0) w = 0.0;
@@ -58,22 +61,23 @@ static void compute_one(const cu_blend_input *in, double e_view, cu_blend_result
     double phi = 0.0, cphi = 1.0, sphi = 0.0;
     if (r > 0 && isfinite(r)) {
         phi = wrap360(atan2(dz, dx) * RAD2DEG);
-        cphi = dx / r;
-        sphi = dz / r;
+        const double inv_r = 1.0 / r;
+        cphi = dx * inv_r;
+        sphi = dz * inv_r;
     }
     o->phi = phi;
     o->r = isfinite(r) ? r : 0.0;
 
     /* View selection in the ring frame. */
-    const double d = 360.0 / n;
+    const double d = 360.0 / n, inv_d = n * (1.0 / 360.0);
     const double pr = wrap360(phi - finite_or_zero(in->ring_phi0));
-    double k = floor(pr / d + 0.5);
+    double k = floor(pr * inv_d + 0.5);
     double a = pr - k * d;
     if (a <= -0.5 * d) a += d, k -= 1;
     if (a > 0.5 * d) a -= d, k += 1;
     const int i0 = mod_n((int)k, n); /* 0 <= k <= n here */
     const int s = a >= 0 ? 1 : -1;
-    const double t = fabs(a) / d;
+    const double t = cu_clamp(fabs(a) * inv_d, 0.0, 0.5);
     double w0 = 1.0 - t, w1, w2;
     if (in->blend == CU_BLEND_LINEAR) {
         w1 = t;
@@ -89,10 +93,9 @@ static void compute_one(const cu_blend_input *in, double e_view, cu_blend_result
     double elev = atan2(dy, o->r) * RAD2DEG; /* [−90°, 90°]; r = 0 gives ±90° (or 0 if dy = 0) */
     double ob;
     if (in->under == CU_UNDER_CALIBRATED) {
-        double vd = in->view_distance > 0 && isfinite(in->view_distance) ? in->view_distance
-                                                                         : CU_BLEND_DEFAULT_VIEW_DISTANCE;
-        double eb = atan2(c.y - finite_or_zero(in->ring_eye_y), vd) * RAD2DEG;
-        eb = cu_clamp(eb, 0.0, CU_BLEND_MAX_BAKE_ELEVATION);
+        double eb = in->bake_elevation > 0 && isfinite(in->bake_elevation)
+                        ? cu_clamp(in->bake_elevation, 0.0, CU_BLEND_MAX_BAKE_ELEVATION)
+                        : cu_blend_bake_elevation(c.y, in->ring_eye_y, in->view_distance);
         o->e = elev;
         ob = cu_clamp((elev - eb) / (90.0 - eb), 0.0, 1.0);
     } else {
@@ -114,7 +117,10 @@ static void compute_one(const cu_blend_input *in, double e_view, cu_blend_result
     const double dist = sqrt(o->r * o->r + dy * dy);
     /* cos/sin of the tilt straight from the geometry (no trig on the per-cloud path). */
     double ct = 1.0, st = 0.0;
-    if (dy > 0 && dist > 0 && isfinite(dist)) ct = o->r / dist, st = dy / dist;
+    if (dy > 0 && dist > 0 && isfinite(dist)) {
+        const double inv = 1.0 / dist;
+        ct = o->r * inv, st = dy * inv;
+    }
     o->yaw = phi;
     o->tilt = tilt;
     o->half_size = radius;
@@ -127,6 +133,19 @@ static void compute_one(const cu_blend_input *in, double e_view, cu_blend_result
 
 void cu_blend_compute(const cu_blend_input *in, cu_blend_result *out) {
     compute_one(in, view_elevation(in->view_dir), out);
+}
+
+double cu_blend_view_elevation(cu_v3 view_dir) { return view_elevation(view_dir); }
+
+double cu_blend_bake_elevation(double center_y, double ring_eye_y, double view_distance) {
+    double vd = view_distance > 0 && isfinite(view_distance) ? view_distance : CU_BLEND_DEFAULT_VIEW_DISTANCE;
+    double eb = atan2(finite_or_zero(center_y) - finite_or_zero(ring_eye_y), vd) * RAD2DEG;
+    return cu_clamp(eb, 0.0, CU_BLEND_MAX_BAKE_ELEVATION);
+}
+
+void cu_blend_compute_with_elevation(const cu_blend_input *in, double view_elevation_deg, cu_blend_result *out) {
+    double e = isfinite(view_elevation_deg) ? cu_clamp(view_elevation_deg, 0.0, 90.0) : 0.0;
+    compute_one(in, e, out);
 }
 
 void cu_blend_compute_batch(const cu_blend_input *in, int count, cu_blend_result *out) {

@@ -18,7 +18,8 @@
  *                           [0°, 90°]; OB = e/90°.
  *               calibrated: e = elevation of the centre seen from the eye,
  *                           atan2(centre.y − eye.y, r), eb = atan2(centre.y − ring_eye_y,
- *                           view_distance) clamped to [0°, 89.9°] (the ring's own elevation);
+ *                           view_distance) clamped to [0°, 89.9°] (the ring's own elevation;
+ *                           in->bake_elevation caches it when > 0);
  *                           OB = clamp((e − eb)/(90° − eb), 0, 1).
  * Final: weight[j] = (1 − OB)·O_j, under_weight = OB; they sum to 1 (within 1e-12 here).
  * Coinciding indices (n = 1: all three; n = 2: near = far) are merged by summing their weights
@@ -66,6 +67,8 @@ typedef struct cu_blend_input {
     double ring_eye_y;    /* height of the ring observers (calibrated mode only), default 0 */
     double ring_phi0;     /* world φ of ring view 0 in degrees, default 0 (the bake's ring is
                              in world orientation; a ring baked in a rotated frame sets it) */
+    double bake_elevation; /* cache of eb in degrees (cu_blend_bake_elevation), so a per-frame
+                              loop skips one atan2 per cloud; 0 = compute it here */
 } cu_blend_input;
 
 /* What the systems decided for one cloud. Angles in degrees. */
@@ -88,6 +91,14 @@ typedef struct cu_blend_result {
 void cu_blend_compute(const cu_blend_input *in, cu_blend_result *out);
 /* The same for `count` clouds (in[i] → out[i]); what the per-frame system runs. */
 void cu_blend_compute_batch(const cu_blend_input *in, int count, cu_blend_result *out);
+/* The two halves of cu_blend_compute, for loops that share one observer: the elevation of a
+ * view direction in degrees, clamped to [0°, 90°] (0 for a zero or non-finite vector), and the
+ * computation given it (in->view_dir is then ignored). */
+double cu_blend_view_elevation(cu_v3 view_dir);
+/* eb of the calibrated mode: atan2(center_y − ring_eye_y, view_distance) in degrees, clamped to
+ * [0°, 89.9°] (view_distance <= 0 or not finite: 3000). */
+double cu_blend_bake_elevation(double center_y, double ring_eye_y, double view_distance);
+void cu_blend_compute_with_elevation(const cu_blend_input *in, double view_elevation_deg, cu_blend_result *out);
 
 /* The input for cloud i of a scene seen from eye looking at look: centre, bounding radius
  * (cu_cloud_bounding_radius), the cloud's bake settings (views, view_distance), the scene's

@@ -4,19 +4,23 @@
  * Absorption, fast mode (the paper's recursion): sweep the grid slice by slice along the sun's
  * dominant axis a, starting on the sun's side. The point one slice upstream of a voxel centre,
  * x + (h/|L_a|)·L, lies in the previous slice at a fractional offset that is the same for every
- * voxel, so τ(v) = bilinear τ at that point + ∫σt over the step of length h/|L_a| (Simpson with the
- * trilinear density at the step's midpoint: exact, because the step lies inside one cell of the
- * voxel-centre lattice). The only error of the mode is the bilinear interpolation of τ itself.
+ * voxel, so τ(v) = τ interpolated at that point + ∫σt over the step of length h/|L_a| (Simpson with
+ * the trilinear density at the step's midpoint: exact, because the step lies inside one cell of the
+ * voxel-centre lattice). The only error of the mode is the interpolation of τ itself, which blurs
+ * shadow edges sideways: the paper's bilinear, or (default) Catmull-Rom clamped to the four
+ * nearest values, about 2.5× smaller in rms (docs/light.md).
  * Within a slice every voxel is independent (parallel over rows). Cells outside the grid count as
  * τ = 0 and ρ = 0 (a ray that leaves the box toward the sun never re-enters it).
  * Absorption, exact mode (the reference): per voxel, march toward the sun through the trilinear
  * density field, splitting the ray where it crosses a plane of voxel centres; inside each piece
  * the trilinear field is a cubic in the ray parameter, so Simpson's rule on the piece is exact and
- * the whole τ is exact up to rounding. It stops once τ > 200 (exp(−τ) is 0 in float long before).
+ * the whole τ is exact up to rounding. It stops once τ > 200 (exp(−τ) is 0 in float long before),
+ * and skips the pieces in lattice cells whose 8 corners are all empty.
  * Scattering: the reference pattern (pattern.c) computed once per call, then ms = h·(weight ⊛ S)
  * with S = σs·exp(−τ), gathered per target row so it vectorises and needs no locking; only voxels
  * within one cell of a non-empty voxel get ms (the only ones a trilinear ray sample with σs > 0
- * ever reads).
+ * ever reads). Opt-in far field (pattern_far_radius > R, beyond the paper): the pattern's part
+ * R < |d| <= R_far is applied on blocks of voxels and interpolated back (see far_field below).
  * Denormals: exp(−τ) below 1e-30 is flushed to 0 and so are S and ms, so an optically enormous
  * cloud (τ ~ 1e4) costs no more than a thin one.
  * Determinism: every output value is computed from inputs in a fixed order by one item, so the
@@ -41,79 +45,66 @@ static float flush_exp(float tau) {
 
 /* ---- absorption, upstream mode ---------------------------------------------------------- */
 
+/* The sweep works on two padded, contiguous copies of a slice (the previous and the current),
+ * UP_PAD zero cells wide on every side, so the inner loop has no bounds checks; the
+ * zero border is exactly "outside the grid: τ = 0, ρ = 0". */
+#define UP_PAD 3
+
+/* Slices smaller than this run on one thread: cu_parallel_for starts its threads per call, which
+ * costs more than a small slice's work. */
+#define UP_MIN_PARALLEL_CELLS 16384
+
 typedef struct up_ctx {
-    const cu_grid *g;
-    float *tau;
-    int n[3];
-    size_t st[3];
-    int a, b, c;      /* dominant axis and the other two */
-    int k, up;        /* current slice along a, upstream slice (−1 / n_a: outside) */
-    int fb, fc;       /* integer part of the upstream offset along b and c */
-    float w[4];       /* bilinear weights (b0c0, b1c0, b0c1, b1c1) of the upstream point */
-    int mb, mc;       /* integer part of the segment midpoint's offset (half the upstream one) */
-    float wm[4];      /* its bilinear weights, in both slices */
-    float step;       /* β·h/|L_a|: optical depth per unit density over one step */
-    int cubic;        /* interpolate τ with clamped Catmull-Rom instead of bilinear */
-    float bw[4], cw[4]; /* its weights along b and c */
+    int nb, nc, pb;            /* slice size along b and c; padded row length */
+    const float *Rp, *Rc, *Tp; /* previous ρ, current ρ, previous τ (padded) */
+    float *Tc;                 /* current τ (padded) */
+    int fb, fc;                /* integer part of the upstream offset along b and c */
+    float w[4];                /* bilinear weights (b0c0, b1c0, b0c1, b1c1) of the upstream point */
+    int mb, mc;                /* integer part of the step midpoint's offset (half the upstream one) */
+    float wm[4];               /* its bilinear weights, in both slices */
+    float sixth;               /* (β·h/|L_a|)/6: Simpson factor per unit density */
+    int cubic;                 /* τ by clamped Catmull-Rom instead of bilinear */
+    float bw[4], cw[4];        /* Catmull-Rom weights along b and c */
+    int rows_per_item;
 } up_ctx;
 
-static void up_row(void *vctx, int ic, int thread) {
+static void up_rows(void *vctx, int item, int thread) {
     (void)thread;
     const up_ctx *u = vctx;
-    const float *rho = u->g->density;
-    const size_t sb = u->st[u->b], sc = u->st[u->c];
-    const size_t kbase = (size_t)u->k * u->st[u->a];
-    const size_t base = kbase + (size_t)ic * sc;
-    const int nb = u->n[u->b], nc = u->n[u->c];
-    /* Upstream slice outside the grid: its τ and ρ are 0 (the ray has left the box). */
-    const int have_up = u->up >= 0 && u->up < u->n[u->a];
-    const size_t ubase = have_up ? (size_t)u->up * u->st[u->a] : 0;
-    const float sixth = u->step / 6.0f;
-    for (int ib = 0; ib < nb; ib++) {
-        size_t v = base + (size_t)ib * sb;
-        float t = 0.0f, r = 0.0f, m = 0.0f;
-        if (have_up) {
+    const int pb = u->pb;
+    int ic0 = item * u->rows_per_item, ic1 = ic0 + u->rows_per_item;
+    if (ic1 > u->nc) ic1 = u->nc;
+    const int du = u->fc * pb + u->fb, dm = u->mc * pb + u->mb;
+    for (int ic = ic0; ic < ic1; ic++) {
+        const int row = (ic + UP_PAD) * pb + UP_PAD;
+        const float *Rp = u->Rp + row, *Rc = u->Rc + row, *Tp = u->Tp + row;
+        float *Tc = u->Tc + row;
+        for (int ib = 0; ib < u->nb; ib++) {
+            const int q = ib + du, m = ib + dm;
+            float r = u->w[0] * Rp[q] + u->w[1] * Rp[q + 1] + u->w[2] * Rp[q + pb] + u->w[3] * Rp[q + pb + 1];
+            float mid = 0.5f * (u->wm[0] * (Rc[m] + Rp[m]) + u->wm[1] * (Rc[m + 1] + Rp[m + 1]) +
+                                u->wm[2] * (Rc[m + pb] + Rp[m + pb]) + u->wm[3] * (Rc[m + pb + 1] + Rp[m + pb + 1]));
+            float t;
             if (u->cubic) {
                 /* Catmull-Rom in b and c, clamped to the range of the four nearest values so it
                  * never over- or undershoots (a shadow edge stays monotone, τ stays >= 0). */
-                float lo = INFINITY, hi = -INFINITY;
+                t = 0.0f;
                 for (int qc = 0; qc < 4; qc++) {
-                    int jc = ic + u->fc - 1 + qc;
-                    if (jc < 0 || jc >= nc) {
-                        if (qc == 1 || qc == 2) lo = fminf(lo, 0.0f), hi = fmaxf(hi, 0.0f);
-                        continue;
-                    }
-                    float rowsum = 0.0f;
-                    for (int qb = 0; qb < 4; qb++) {
-                        int jb = ib + u->fb - 1 + qb;
-                        float tv = 0.0f;
-                        if (jb >= 0 && jb < nb) tv = u->tau[ubase + (size_t)jb * sb + (size_t)jc * sc];
-                        if ((qb == 1 || qb == 2) && (qc == 1 || qc == 2)) lo = fminf(lo, tv), hi = fmaxf(hi, tv);
-                        rowsum += u->bw[qb] * tv;
-                    }
-                    t += u->cw[qc] * rowsum;
+                    const float *T = Tp + q + (qc - 1) * pb;
+                    t += u->cw[qc] * (u->bw[0] * T[-1] + u->bw[1] * T[0] + u->bw[2] * T[1] + u->bw[3] * T[2]);
                 }
-                t = fminf(fmaxf(t, lo), hi);
+                float a0 = Tp[q], a1 = Tp[q + 1], a2 = Tp[q + pb], a3 = Tp[q + pb + 1];
+                /* plain comparisons, not fminf/fmaxf: those are library calls at -O2 */
+                float lo01 = a0 < a1 ? a0 : a1, lo23 = a2 < a3 ? a2 : a3, lo = lo01 < lo23 ? lo01 : lo23;
+                float hi01 = a0 > a1 ? a0 : a1, hi23 = a2 > a3 ? a2 : a3, hi = hi01 > hi23 ? hi01 : hi23;
+                t = t < lo ? lo : (t > hi ? hi : t);
+            } else {
+                t = u->w[0] * Tp[q] + u->w[1] * Tp[q + 1] + u->w[2] * Tp[q + pb] + u->w[3] * Tp[q + pb + 1];
             }
-            for (int q = 0; q < 4; q++) {
-                int jb = ib + u->fb + (q & 1), jc = ic + u->fc + (q >> 1);
-                if (jb < 0 || jc < 0 || jb >= nb || jc >= nc || u->w[q] == 0.0f) continue;
-                size_t s = ubase + (size_t)jb * sb + (size_t)jc * sc;
-                if (!u->cubic) t += u->w[q] * u->tau[s];
-                r += u->w[q] * (rho[s] > 0 ? rho[s] : 0.0f);
-            }
+            /* Simpson on the step: the step lies in one cell of the centre lattice, where the
+             * trilinear density is a cubic along it, so this part is exact. */
+            Tc[ib] = t + u->sixth * (Rc[ib] + 4.0f * mid + r);
         }
-        for (int q = 0; q < 4; q++) {
-            int jb = ib + u->mb + (q & 1), jc = ic + u->mc + (q >> 1);
-            if (jb < 0 || jc < 0 || jb >= nb || jc >= nc || u->wm[q] == 0.0f) continue;
-            size_t o = (size_t)jb * sb + (size_t)jc * sc;
-            float r0 = rho[kbase + o], r1 = have_up ? rho[ubase + o] : 0.0f;
-            m += u->wm[q] * 0.5f * ((r0 > 0 ? r0 : 0.0f) + (r1 > 0 ? r1 : 0.0f));
-        }
-        float rv = rho[v] > 0 ? rho[v] : 0.0f;
-        /* Simpson on the step: the step lies in one cell of the centre lattice, where the
-         * trilinear density is a cubic along it, so this part is exact. */
-        u->tau[v] = t + sixth * (rv + 4.0f * m + r);
     }
 }
 
@@ -126,52 +117,80 @@ static void catmull_rom(double f, float w[4]) {
     w[3] = (float)(0.5 * (f3 - f2));
 }
 
-static void absorb_upstream(const cu_grid *g, cu_v3 L, double beta, int cubic, int threads, float *tau) {
+static void bilinear(double fb, double fc, float w[4]) {
+    w[0] = (float)((1 - fb) * (1 - fc));
+    w[1] = (float)(fb * (1 - fc));
+    w[2] = (float)((1 - fb) * fc);
+    w[3] = (float)(fb * fc);
+}
+
+static cu_status absorb_upstream(const cu_grid *g, cu_v3 L, double beta, int cubic, int threads, float *tau) {
+    const int n[3] = {g->nx, g->ny, g->nz};
+    const size_t st[3] = {1, (size_t)g->nx, (size_t)g->nx * (size_t)g->ny};
+    const double l[3] = {L.x, L.y, L.z};
+    const int a = fabs(l[0]) >= fabs(l[1]) ? (fabs(l[0]) >= fabs(l[2]) ? 0 : 2) : (fabs(l[1]) >= fabs(l[2]) ? 1 : 2);
+    const int b = a == 0 ? 1 : 0, c = a == 2 ? 1 : 2; /* b has the smaller stride */
     up_ctx u;
     memset(&u, 0, sizeof u);
-    u.cubic = cubic;
-    u.g = g;
-    u.tau = tau;
-    u.n[0] = g->nx;
-    u.n[1] = g->ny;
-    u.n[2] = g->nz;
-    u.st[0] = 1;
-    u.st[1] = (size_t)g->nx;
-    u.st[2] = (size_t)g->nx * (size_t)g->ny;
-    double l[3] = {L.x, L.y, L.z};
-    u.a = fabs(l[0]) >= fabs(l[1]) ? (fabs(l[0]) >= fabs(l[2]) ? 0 : 2) : (fabs(l[1]) >= fabs(l[2]) ? 1 : 2);
-    u.b = u.a == 0 ? 1 : 0;
-    u.c = u.a == 2 ? 1 : 2;
-    double la = fabs(l[u.a]);
-    double ob = l[u.b] / la, oc = l[u.c] / la;
-    double fb = floor(ob), fc = floor(oc);
-    double tb = ob - fb, tc = oc - fc;
+    u.nb = n[b];
+    u.nc = n[c];
+    u.pb = u.nb + 2 * UP_PAD;
+    const size_t plane = (size_t)u.pb * (size_t)(u.nc + 2 * UP_PAD);
+    float *buf = calloc(4 * plane, sizeof(float));
+    if (!buf) return CU_EXIT_IO;
+    float *R[2] = {buf, buf + plane}, *T[2] = {buf + 2 * plane, buf + 3 * plane};
+    const double la = fabs(l[a]);
+    const double ob = l[b] / la, oc = l[c] / la;
+    const double fb = floor(ob), fc = floor(oc);
     u.fb = (int)fb;
     u.fc = (int)fc;
-    u.w[0] = (float)((1 - tb) * (1 - tc));
-    u.w[1] = (float)(tb * (1 - tc));
-    u.w[2] = (float)((1 - tb) * tc);
-    u.w[3] = (float)(tb * tc);
-    catmull_rom(tb, u.bw);
-    catmull_rom(tc, u.cw);
-    double mbh = floor(0.5 * ob), mch = floor(0.5 * oc);
-    double sb = 0.5 * ob - mbh, sc = 0.5 * oc - mch;
+    bilinear(ob - fb, oc - fc, u.w);
+    const double mbh = floor(0.5 * ob), mch = floor(0.5 * oc);
     u.mb = (int)mbh;
     u.mc = (int)mch;
-    u.wm[0] = (float)((1 - sb) * (1 - sc));
-    u.wm[1] = (float)(sb * (1 - sc));
-    u.wm[2] = (float)((1 - sb) * sc);
-    u.wm[3] = (float)(sb * sc);
-    u.step = (float)(beta * g->voxel / la);
-    int na = u.n[u.a];
-    int nc = u.n[u.c];
-    /* Thread start-up costs more than a small slice; below ~4k cells a slice runs inline. */
-    int slice_threads = (size_t)u.n[u.b] * (size_t)nc >= 4096 ? threads : 1;
+    bilinear(0.5 * ob - mbh, 0.5 * oc - mch, u.wm);
+    catmull_rom(ob - fb, u.bw);
+    catmull_rom(oc - fc, u.cw);
+    u.cubic = cubic;
+    u.sixth = (float)(beta * g->voxel / la / 6.0);
+    /* Rows go in blocks, one block per thread. */
+    int nthreads = threads > 0 ? threads : cu_cpu_count();
+    if ((size_t)u.nb * (size_t)u.nc < (size_t)UP_MIN_PARALLEL_CELLS) nthreads = 1;
+    u.rows_per_item = (u.nc + nthreads - 1) / nthreads;
+    const int items = (u.nc + u.rows_per_item - 1) / u.rows_per_item;
+    const int na = n[a];
     for (int s = 0; s < na; s++) {
-        u.k = l[u.a] > 0 ? na - 1 - s : s;
-        u.up = l[u.a] > 0 ? u.k + 1 : u.k - 1;
-        cu_parallel_for(nc, slice_threads, up_row, &u);
+        const int k = l[a] > 0 ? na - 1 - s : s;
+        float *Rc = R[s & 1], *Tc = T[s & 1];
+        /* the previous slice's buffers are R/T[(s+1)&1], zero before the first slice */
+        for (int ic = 0; ic < u.nc; ic++) {
+            float *dst = Rc + (size_t)(ic + UP_PAD) * (size_t)u.pb + UP_PAD;
+            const float *src = g->density + (size_t)k * st[a] + (size_t)ic * st[c];
+            if (st[b] == 1) {
+                for (int ib = 0; ib < u.nb; ib++) dst[ib] = src[ib] > 0 ? src[ib] : 0.0f;
+            } else {
+                for (int ib = 0; ib < u.nb; ib++) {
+                    float r = src[(size_t)ib * st[b]];
+                    dst[ib] = r > 0 ? r : 0.0f;
+                }
+            }
+        }
+        u.Rc = Rc;
+        u.Tc = Tc;
+        u.Rp = R[(s + 1) & 1];
+        u.Tp = T[(s + 1) & 1];
+        cu_parallel_for(items, nthreads, up_rows, &u);
+        for (int ic = 0; ic < u.nc; ic++) {
+            const float *src = Tc + (size_t)(ic + UP_PAD) * (size_t)u.pb + UP_PAD;
+            float *dst = tau + (size_t)k * st[a] + (size_t)ic * st[c];
+            if (st[b] == 1)
+                memcpy(dst, src, (size_t)u.nb * sizeof(float));
+            else
+                for (int ib = 0; ib < u.nb; ib++) dst[(size_t)ib * st[b]] = src[ib];
+        }
     }
+    free(buf);
+    return 0;
 }
 
 /* ---- absorption, exact mode ------------------------------------------------------------- */
@@ -198,6 +217,10 @@ typedef struct ex_ctx {
     double l[3];
     double beta;
     float *tau;
+    /* Empty-space skipping: occ[(i+1) + (nx+1)·((j+1) + (ny+1)·(k+1))] is 0 when all 8 voxel
+     * centres of the lattice cell (i..i+1, j..j+1, k..k+1), i in −1..n−1, are empty: the trilinear
+     * density is then 0 inside it and on its faces, and a ray piece through it adds nothing. */
+    const unsigned char *occ;
 } ex_ctx;
 
 static double tau_exact_at(const ex_ctx *e, int x, int y, int z) {
@@ -225,9 +248,15 @@ static double tau_exact_at(const ex_ctx *e, int x, int y, int z) {
         for (int k = 0; k < 3; k++)
             if (tnext[k] <= t1) tnext[k] += dt[k];
         double tm = 0.5 * (t0 + t1);
-        double fm = tri_density(g, x + e->l[0] * tm, y + e->l[1] * tm, z + e->l[2] * tm);
-        double f1 = tri_density(g, x + e->l[0] * t1, y + e->l[1] * t1, z + e->l[2] * t1);
-        acc += (t1 - t0) * (f0 + 4.0 * fm + f1) / 6.0;
+        double mx = x + e->l[0] * tm, my = y + e->l[1] * tm, mz = z + e->l[2] * tm;
+        int ci = (int)floor(mx) + 1, cj = (int)floor(my) + 1, ck = (int)floor(mz) + 1;
+        double f1 = 0.0;
+        if (ci >= 0 && cj >= 0 && ck >= 0 && ci <= g->nx && cj <= g->ny && ck <= g->nz &&
+            e->occ[(size_t)ci + (size_t)(g->nx + 1) * ((size_t)cj + (size_t)(g->ny + 1) * (size_t)ck)]) {
+            double fm = tri_density(g, mx, my, mz);
+            f1 = tri_density(g, x + e->l[0] * t1, y + e->l[1] * t1, z + e->l[2] * t1);
+            acc += (t1 - t0) * (f0 + 4.0 * fm + f1) / 6.0;
+        }
         if (acc * scale > LIGHT_EXACT_TAU_STOP) break;
         t0 = t1;
         f0 = f1;
@@ -242,9 +271,22 @@ static void ex_slice(void *vctx, int z, int thread) {
         for (int x = 0; x < e->g->nx; x++) e->tau[cu_grid_index(e->g, x, y, z)] = (float)tau_exact_at(e, x, y, z);
 }
 
-static void absorb_exact(const cu_grid *g, cu_v3 L, double beta, int threads, float *tau) {
-    ex_ctx e = {g, {L.x, L.y, L.z}, beta, tau};
+static cu_status absorb_exact(const cu_grid *g, cu_v3 L, double beta, int threads, float *tau) {
+    const int ox = g->nx + 1, oy = g->ny + 1, oz = g->nz + 1;
+    unsigned char *occ = calloc((size_t)ox * (size_t)oy * (size_t)oz, 1);
+    if (!occ) return CU_EXIT_IO;
+    for (int k = 0; k < g->nz; k++)
+        for (int j = 0; j < g->ny; j++)
+            for (int i = 0; i < g->nx; i++) {
+                if (!(g->density[cu_grid_index(g, i, j, k)] > 0)) continue;
+                /* voxel (i,j,k) is a corner of the lattice cells i−1..i (stored at i..i+1) */
+                for (int c = 0; c < 8; c++)
+                    occ[(size_t)(i + (c & 1)) + (size_t)ox * ((size_t)(j + ((c >> 1) & 1)) + (size_t)oy * (size_t)(k + (c >> 2)))] = 1;
+            }
+    ex_ctx e = {g, {L.x, L.y, L.z}, beta, tau, occ};
     cu_parallel_for(g->nz, threads, ex_slice, &e);
+    free(occ);
+    return 0;
 }
 
 /* ---- exp(−τ), in place ---------------------------------------------------------------- */
@@ -273,7 +315,49 @@ typedef struct conv_ctx {
     const int *grp;         /* start index of each (dy,dz) group in the pattern, ngrp + 1 entries */
     int ngrp;
     float *ms;
+    const float *far;       /* coarse far-field ms (NULL: none), block B, size fc[0..2] */
+    int fB, fc[3];
 } conv_ctx;
+
+/* Trilinear interpolation of the coarse far field at fine voxel (x, y, z): block I's value sits at
+ * the block's centre, fine index B·I + (B−1)/2; clamped to the edge cells outside that range. */
+static float far_at(const conv_ctx *c, int x, int y, int z) {
+    const int idx[3] = {x, y, z};
+    int i0[3], i1[3];
+    float f[3];
+    for (int k = 0; k < 3; k++) {
+        float u = ((float)idx[k] - 0.5f * (float)(c->fB - 1)) / (float)c->fB;
+        if (u < 0) u = 0;
+        if (u > (float)(c->fc[k] - 1)) u = (float)(c->fc[k] - 1);
+        i0[k] = (int)u;
+        i1[k] = i0[k] + 1 < c->fc[k] ? i0[k] + 1 : i0[k];
+        f[k] = u - (float)i0[k];
+    }
+    float v = 0.0f;
+    for (int q = 0; q < 8; q++) {
+        int ii = (q & 1) ? i1[0] : i0[0], jj = (q & 2) ? i1[1] : i0[1], kk = (q & 4) ? i1[2] : i0[2];
+        float w = ((q & 1) ? f[0] : 1.0f - f[0]) * ((q & 2) ? f[1] : 1.0f - f[1]) * ((q & 4) ? f[2] : 1.0f - f[2]);
+        v += w * c->far[(size_t)ii + (size_t)c->fc[0] * ((size_t)jj + (size_t)c->fc[1] * (size_t)kk)];
+    }
+    return v;
+}
+
+/* acc += w·s over n floats. Written in blocks of 8 so the compiler's basic-block vectoriser
+ * uses SIMD at -O2 (its loop vectoriser does not, for loops of unknown length). */
+static void axpy(float *restrict acc, const float *restrict s, float w, int n) {
+    int i = 0;
+    for (; i + 8 <= n; i += 8) {
+        acc[i] += w * s[i];
+        acc[i + 1] += w * s[i + 1];
+        acc[i + 2] += w * s[i + 2];
+        acc[i + 3] += w * s[i + 3];
+        acc[i + 4] += w * s[i + 4];
+        acc[i + 5] += w * s[i + 5];
+        acc[i + 6] += w * s[i + 6];
+        acc[i + 7] += w * s[i + 7];
+    }
+    for (; i < n; i++) acc[i] += w * s[i];
+}
 
 static void conv_slice(void *vctx, int z, int thread) {
     (void)thread;
@@ -316,10 +400,11 @@ static void conv_slice(void *vctx, int z, int thread) {
                 int a = c->rlo[r] + dx, b = c->rhi[r] + dx;
                 if (a < x0) a = x0;
                 if (b > x1) b = x1;
-                const float *s = src - dx;
-                for (int x = a; x <= b; x++) acc[x] += w * s[x];
+                if (a <= b) axpy(acc + a, src - dx + a, w, b - a + 1);
             }
         }
+        if (c->far)
+            for (int x = x0; x <= x1; x++) acc[x] += far_at(c, x, y, z) / h;
         for (int x = 0; x < nx; x++) {
             float v = (x >= x0 && x <= x1) ? acc[x] * h : 0.0f;
             out[x] = v < LIGHT_TINY ? 0.0f : v;
@@ -345,6 +430,131 @@ static void row_extents(const cu_grid *g, const float *v, int *lo, int *hi) {
         }
 }
 
+/* ---- far field: the pattern beyond R on a coarse grid ----------------------------------- */
+
+/* Beyond the near radius R the pattern is smooth, so its part R < |d| <= R_far is applied on blocks
+ * of B³ voxels: the block-mean source Sc, a coarse kernel Kc, and trilinear prolongation back to the
+ * voxels. Kc(D) = (1/B³) Σ_{target sub-positions} Σ_{far offsets d whose source falls in block −D}
+ * W(d): exact when S is constant within each block, and the near/far split is done on the fine
+ * offsets, so nothing is counted twice or left out at the seam. */
+typedef struct far_ctx {
+    int B, nc[3], pc[3], Dr; /* block, coarse size, padded coarse size, kernel half-width */
+    const float *Sp;         /* padded block means, pc[0]·pc[1]·pc[2] */
+    const int *off;          /* kernel offsets (3 per entry), sorted by (dz, dy, dx) */
+    const float *w;
+    const int *grp;
+    int ngrp;
+    float *out;              /* nc[0]·nc[1]·nc[2] */
+    float h;
+} far_ctx;
+
+static void far_slice(void *vctx, int z, int thread) {
+    (void)thread;
+    const far_ctx *c = vctx;
+    const int nx = c->nc[0];
+    for (int y = 0; y < c->nc[1]; y++) {
+        float *acc = c->out + (size_t)nx * ((size_t)y + (size_t)c->nc[1] * (size_t)z);
+        for (int x = 0; x < nx; x++) acc[x] = 0.0f;
+        for (int q = 0; q < c->ngrp; q++) {
+            const int *o = c->off + 3 * c->grp[q];
+            int sy = y - o[1] + c->Dr, sz = z - o[2] + c->Dr;
+            const float *row = c->Sp + (size_t)c->pc[0] * ((size_t)sy + (size_t)c->pc[1] * (size_t)sz) + c->Dr;
+            for (int i = c->grp[q]; i < c->grp[q + 1]; i++) axpy(acc, row - c->off[3 * i], c->w[i], nx);
+        }
+        for (int x = 0; x < nx; x++) acc[x] *= c->h;
+    }
+}
+
+static int floor_div(int a, int b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
+
+/* Builds the coarse far field of `pat` (offsets with |d|² > R²) into *far_out (malloc'd, sizes in
+ * fc[3], block *B_out). Returns 0, or CU_EXIT_IO. */
+static cu_status far_field(const cu_grid *g, const cu_pattern *pat, int R, const float *S, int threads,
+                           float **far_out, int fc[3], int *B_out) {
+    const int Rf = pat->radius;
+    const int B = (Rf + 3) / 4 < 2 ? 2 : (Rf + 3) / 4;
+    const int Dr = (Rf + B - 1) / B + 1;
+    const int side = 2 * Dr + 1;
+    const int n[3] = {g->nx, g->ny, g->nz};
+    far_ctx c;
+    memset(&c, 0, sizeof c);
+    c.B = B;
+    c.Dr = Dr;
+    c.h = (float)g->voxel;
+    for (int k = 0; k < 3; k++) {
+        c.nc[k] = (n[k] + B - 1) / B;
+        c.pc[k] = c.nc[k] + 2 * Dr;
+        fc[k] = c.nc[k];
+    }
+    const size_t ncoarse = (size_t)c.nc[0] * (size_t)c.nc[1] * (size_t)c.nc[2];
+    const size_t npad = (size_t)c.pc[0] * (size_t)c.pc[1] * (size_t)c.pc[2];
+    const size_t cube = (size_t)side * (size_t)side * (size_t)side;
+    double *K = calloc(cube, sizeof(double));
+    float *Sp = calloc(npad, sizeof(float));
+    float *out = malloc(ncoarse * sizeof(float));
+    int *off = malloc(cube * 3 * sizeof(int));
+    float *w = malloc(cube * sizeof(float));
+    int *grp = malloc((cube + 1) * sizeof(int));
+    if (!K || !Sp || !out || !off || !w || !grp) {
+        free(K);
+        free(Sp);
+        free(out);
+        free(off);
+        free(w);
+        free(grp);
+        return CU_EXIT_IO;
+    }
+    const double inv = 1.0 / ((double)B * B * B);
+    for (int i = 0; i < pat->count; i++) {
+        const int *d = pat->offset + 3 * i;
+        if (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= R * R) continue;
+        for (int pz = 0; pz < B; pz++)
+            for (int py = 0; py < B; py++)
+                for (int px = 0; px < B; px++) {
+                    int Dx = -floor_div(px - d[0], B), Dy = -floor_div(py - d[1], B), Dz = -floor_div(pz - d[2], B);
+                    K[(Dx + Dr) + side * ((Dy + Dr) + side * (Dz + Dr))] += pat->weight[i] * inv;
+                }
+    }
+    int count = 0, ngrp = 0;
+    for (int z = -Dr; z <= Dr; z++)
+        for (int y = -Dr; y <= Dr; y++)
+            for (int x = -Dr; x <= Dr; x++) {
+                double v = K[(x + Dr) + side * ((y + Dr) + side * (z + Dr))];
+                if (!(v > 0)) continue;
+                if (count == 0 || off[3 * count - 2] != y || off[3 * count - 1] != z) grp[ngrp++] = count;
+                off[3 * count] = x;
+                off[3 * count + 1] = y;
+                off[3 * count + 2] = z;
+                w[count] = (float)v;
+                count++;
+            }
+    grp[ngrp] = count;
+    /* Block means of S (cells past the grid's edge count as 0). */
+    for (int z = 0; z < g->nz; z++)
+        for (int y = 0; y < g->ny; y++)
+            for (int x = 0; x < g->nx; x++) {
+                float v = S[cu_grid_index(g, x, y, z)];
+                if (v == 0.0f) continue;
+                size_t I = (size_t)(x / B + Dr) + (size_t)c.pc[0] * ((size_t)(y / B + Dr) + (size_t)c.pc[1] * (size_t)(z / B + Dr));
+                Sp[I] += (float)(v * inv);
+            }
+    c.Sp = Sp;
+    c.off = off;
+    c.w = w;
+    c.grp = grp;
+    c.ngrp = ngrp;
+    c.out = out;
+    cu_parallel_for(c.nc[2], threads, far_slice, &c);
+    free(K);
+    free(Sp);
+    free(off);
+    free(w);
+    free(grp);
+    *far_out = out;
+    *B_out = B;
+    return 0;
+}
+
 static cu_status scatter(const cu_grid *g, const cu_light_params *p, cu_v3 L, const cu_phase *phase,
                          cu_light_field *out, cu_light_timings *tm, cu_error *err) {
     const size_t n = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
@@ -363,7 +573,9 @@ static cu_status scatter(const cu_grid *g, const cu_light_params *p, cu_v3 L, co
     if (!(rho_bar > 0)) return 0; /* empty cloud: no scattering */
     double t0 = cu_now();
     cu_pattern pat;
-    cu_pattern_desc pd = {L, phase, p->extinction * rho_bar * g->voxel, p->albedo, p->pattern_radius, p->orders,
+    const int R = p->pattern_radius;
+    const int far = p->pattern_far_radius > R ? p->pattern_far_radius : 0;
+    cu_pattern_desc pd = {L, phase, p->extinction * rho_bar * g->voxel, p->albedo, far ? far : R, p->orders,
                           p->pattern_photons, p->threads, 0};
     cu_status st = cu_pattern_make(&pd, &pat, err);
     if (st) return st;
@@ -374,19 +586,30 @@ static cu_status scatter(const cu_grid *g, const cu_light_params *p, cu_v3 L, co
     size_t rows = (size_t)g->ny * (size_t)g->nz;
     int *ext = malloc(4 * rows * sizeof(int));
     int *grp = malloc(((size_t)pat.count + 1) * sizeof(int));
-    if (!S || !ext || !grp) {
-        free(S);
-        free(ext);
-        free(grp);
-        cu_pattern_free(&pat);
-        cu_error_set(err, CU_EXIT_IO, "light: out of memory for the scattering buffers");
-        return CU_EXIT_IO;
-    }
+    float *farv = NULL;
+    int fc[3] = {0, 0, 0}, fB = 0;
+    if (!S || !ext || !grp) goto oom;
     const float ss = (float)(p->extinction * p->albedo);
     for (size_t i = 0; i < n; i++) {
         float r = g->density[i] > 0 ? g->density[i] : 0.0f;
         float v = ss * r * out->direct[i];
         S[i] = v < LIGHT_TINY ? 0.0f : v;
+    }
+    if (far) {
+        if (far_field(g, &pat, R, S, p->threads, &farv, fc, &fB)) goto oom;
+        /* The voxels keep the near part |d| <= R (filtering keeps the (dz, dy, dx) order). */
+        int k = 0;
+        for (int i = 0; i < pat.count; i++) {
+            const int *d = pat.offset + 3 * i;
+            if (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > R * R) continue;
+            int dx = d[0], dy = d[1], dz = d[2];
+            pat.offset[3 * k] = dx;
+            pat.offset[3 * k + 1] = dy;
+            pat.offset[3 * k + 2] = dz;
+            pat.weight[k] = pat.weight[i];
+            k++;
+        }
+        pat.count = k; /* frac keeps the full pattern's layout; only offset/weight are used below */
     }
     row_extents(g, S, ext, ext + rows);
     row_extents(g, g->density, ext + 2 * rows, ext + 3 * rows);
@@ -395,14 +618,24 @@ static cu_status scatter(const cu_grid *g, const cu_light_params *p, cu_v3 L, co
         if (i == 0 || pat.offset[3 * i + 1] != pat.offset[3 * i - 2] || pat.offset[3 * i + 2] != pat.offset[3 * i - 1])
             grp[ngrp++] = i;
     grp[ngrp] = pat.count;
-    conv_ctx cc = {g, &pat, S, ext, ext + rows, ext + 2 * rows, ext + 3 * rows, grp, ngrp, out->ms};
+    conv_ctx cc = {g, &pat, S, ext, ext + rows, ext + 2 * rows, ext + 3 * rows, grp, ngrp, out->ms,
+                   farv, fB, {fc[0], fc[1], fc[2]}};
     cu_parallel_for(g->nz, p->threads, conv_slice, &cc);
     if (tm) tm->scattering = cu_now() - t1;
     free(S);
     free(ext);
     free(grp);
+    free(farv);
     cu_pattern_free(&pat);
     return 0;
+oom:
+    free(S);
+    free(ext);
+    free(grp);
+    free(farv);
+    cu_pattern_free(&pat);
+    cu_error_set(err, CU_EXIT_IO, "light: out of memory for the scattering buffers");
+    return CU_EXIT_IO;
 }
 
 /* ---- the entry point ----------------------------------------------------------------- */
@@ -431,6 +664,12 @@ static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *
     if (p->orders > 1 && (p->pattern_radius < 1 || p->pattern_radius > CU_PATTERN_MAX_RADIUS)) {
         cu_error_set(err, CU_EXIT_INPUT, "light: pattern_radius %d must lie in 1..%d", p->pattern_radius,
                      CU_PATTERN_MAX_RADIUS);
+        return CU_EXIT_INPUT;
+    }
+    if (p->orders > 1 && p->pattern_far_radius != 0 &&
+        (p->pattern_far_radius < 0 || p->pattern_far_radius > CU_PATTERN_MAX_RADIUS)) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: pattern_far_radius %d must be 0 (off) or lie in 1..%d",
+                     p->pattern_far_radius, CU_PATTERN_MAX_RADIUS);
         return CU_EXIT_INPUT;
     }
     if (p->absorption != CU_ABSORB_UPSTREAM && p->absorption != CU_ABSORB_EXACT) {
@@ -471,11 +710,18 @@ cu_status cu_light_compute(const cu_grid *g, const cu_light_params *p, cu_light_
     cu_v3 L = cu_v3_norm(p->sun_dir);
     double t0 = cu_now();
     /* τ goes into `direct` first, then becomes exp(−τ) in place. */
-    if (p->absorption == CU_ABSORB_EXACT)
-        absorb_exact(g, L, p->extinction, p->threads, out->direct);
-    else
-        absorb_upstream(g, L, p->extinction, p->upstream_interp == CU_UPSTREAM_BILINEAR ? 0 : 1, p->threads,
-                        out->direct);
+    if (p->absorption == CU_ABSORB_EXACT) {
+        if (absorb_exact(g, L, p->extinction, p->threads, out->direct)) {
+            cu_light_field_free(out);
+            cu_error_set(err, CU_EXIT_IO, "light: out of memory for the exact absorption");
+            return CU_EXIT_IO;
+        }
+    } else if (absorb_upstream(g, L, p->extinction, p->upstream_interp == CU_UPSTREAM_BILINEAR ? 0 : 1, p->threads,
+                               out->direct)) {
+        cu_light_field_free(out);
+        cu_error_set(err, CU_EXIT_IO, "light: out of memory for the absorption sweep");
+        return CU_EXIT_IO;
+    }
     exp_ctx ec = {out->direct, n, 65536};
     cu_parallel_for((int)((n + ec.per - 1) / ec.per), p->threads, exp_chunk, &ec);
     if (timings) timings->absorption = cu_now() - t0;

@@ -35,6 +35,8 @@ typedef struct cu_light_params {
     double pattern_density; /* ρ̄ of the pattern's homogeneous medium; 0 = mean ρ of the non-empty voxels */
     int pattern_photons;    /* photons of the pattern's Monte Carlo; 0 = CU_PATTERN_DEFAULT_PHOTONS */
     int upstream_interp;    /* cu_upstream_interp: how the upstream mode interpolates τ (default clamped cubic) */
+    int pattern_far_radius; /* 0 = off (the paper); > R: the pattern also covers R < |d| <= this, applied on
+                               blocks of voxels (docs/light.md §3) — multiple scattering beyond R cheaply */
 } cu_light_params;
 
 /* Upstream mode's interpolation of τ in the previous slice: clamped Catmull-Rom (less sideways

@@ -14,9 +14,9 @@
  * with a direction sampled from the phase function about the current one. Photons start uniformly inside the source voxel, heading along a direction drawn
  * from p(μ) about −L (the sunlight's propagation direction).
  *
- * Determinism: photon i uses RNG stream i of a fixed seed; photons are grouped in a fixed number
- * of chunks with their own tallies, summed in chunk order, so the pattern is bit-identical for any
- * number of threads.
+ * Determinism: photon i uses RNG stream i of a fixed seed; photons are grouped in chunks (64, or
+ * fewer when the tallies would pass 16 MB; never depending on the thread count) with their own
+ * tallies, summed in chunk order, so the pattern is bit-identical for any number of threads.
  */
 #include "cloud_light/pattern.h"
 
@@ -27,15 +27,18 @@
 #include "core/util.h"
 
 #define PATTERN_CHUNKS 64
+#define PATTERN_TALLY_BYTES (16u << 20) /* cap on all chunks' tallies together */
 #define PATTERN_SEED 0x5C477E25u
 
 typedef struct pattern_ctx {
     const cu_pattern_desc *d;
     const cu_phase *phase;
+    double table_norm; /* 1 / normalisation of the tabled phase function (1 when exact) */
     int R, side, count, nord, photons;
     double sig;       /* σ̄ per voxel length used by the walk */
     const int *lut;   /* (2R+1)^3 cube cell -> offset index, −1 outside the ball */
-    double *tally;    /* PATTERN_CHUNKS × nord × count */
+    double *tally;    /* chunks × nord × count */
+    int chunks;       /* photon groups with their own tallies: depends on the sizes, never on threads */
 } pattern_ctx;
 
 static int cube_index(const pattern_ctx *c, int x, int y, int z) {
@@ -119,13 +122,15 @@ static double forced_collision(const pattern_ctx *c, const seg *sg, int nseg, do
 }
 
 /* Direction from the phase function about `in`; in table mode the photon weight carries
- * p_table/p_exact so the tabled phase function is what the pattern sees. */
-static cu_v3 scatter(const cu_phase *ph, cu_v3 in, cu_rng *r, double *weight) {
+ * p_table/p_exact so the tabled phase function is what the pattern sees — renormalised
+ * (table_norm = 1/(1/4π ∫ p_table dΩ)), because a coarse table integrates to more than 1 (+23% for
+ * 181 entries at g = 0.99) and the pattern must not create energy. */
+static cu_v3 scatter(const cu_phase *ph, double table_norm, cu_v3 in, cu_rng *r, double *weight) {
     cu_v3 o = cu_phase_sample(ph, in, r);
     if (ph->table) {
         double mu = cu_v3_dot(o, in);
         double e = cu_phase_eval_exact(ph->model, ph->g, mu);
-        if (e > 0) *weight *= cu_phase_eval(ph, mu) / e;
+        if (e > 0) *weight *= cu_phase_eval(ph, mu) / e * table_norm;
     }
     return o;
 }
@@ -134,7 +139,7 @@ static void pattern_chunk(void *vctx, int chunk, int thread) {
     (void)thread;
     const pattern_ctx *c = vctx;
     double *T = c->tally + (size_t)chunk * (size_t)c->nord * (size_t)c->count;
-    int per = (c->photons + PATTERN_CHUNKS - 1) / PATTERN_CHUNKS;
+    int per = (c->photons + c->chunks - 1) / c->chunks;
     int i0 = chunk * per, i1 = i0 + per;
     if (i1 > c->photons) i1 = c->photons;
     const uint64_t seed = c->d->seed ? c->d->seed : PATTERN_SEED;
@@ -144,7 +149,7 @@ static void pattern_chunk(void *vctx, int chunk, int thread) {
         cu_rng r = cu_rng_seed(seed, (uint64_t)i);
         cu_v3 x = cu_v3_make(cu_rng_f64(&r) - 0.5, cu_rng_f64(&r) - 0.5, cu_rng_f64(&r) - 0.5);
         double w = 1.0;
-        cu_v3 dir = scatter(c->phase, prop, &r, &w);
+        cu_v3 dir = scatter(c->phase, c->table_norm, prop, &r, &w);
         for (int j = 0; j < c->nord; j++) {
             int nseg = 0;
             double total = tally_flight(c, T + (size_t)j * (size_t)c->count, x, dir, w, sg, &nseg);
@@ -153,7 +158,7 @@ static void pattern_chunk(void *vctx, int chunk, int thread) {
             x = cu_v3_add(x, cu_v3_scale(dir, forced_collision(c, sg, nseg, total, &r)));
             w *= total * c->d->albedo;
             if (w == 0.0) break;
-            dir = scatter(c->phase, dir, &r, &w);
+            dir = scatter(c->phase, c->table_norm, dir, &r, &w);
         }
     }
 }
@@ -215,7 +220,12 @@ cu_status cu_pattern_make(const cu_pattern_desc *d, cu_pattern *p, cu_error *err
     p->sigma_h = d->sigma_h;
     p->frac = calloc((size_t)nord * (size_t)count, sizeof(double));
     p->weight = calloc((size_t)count, sizeof(float));
-    double *tally = calloc((size_t)PATTERN_CHUNKS * (size_t)nord * (size_t)count, sizeof(double));
+    /* Up to 64 chunks, fewer when the tallies would be large (R = 16, M = 16: 7 chunks). */
+    size_t per_chunk = (size_t)nord * (size_t)count * sizeof(double);
+    int chunks = (int)(PATTERN_TALLY_BYTES / per_chunk);
+    if (chunks > PATTERN_CHUNKS) chunks = PATTERN_CHUNKS;
+    if (chunks < 1) chunks = 1;
+    double *tally = calloc((size_t)chunks * (size_t)nord * (size_t)count, sizeof(double));
     if (!p->frac || !p->weight || !tally) {
         free(tally);
         goto oom;
@@ -223,17 +233,23 @@ cu_status cu_pattern_make(const cu_pattern_desc *d, cu_pattern *p, cu_error *err
     /* An optically vanishing medium is the limit σ̄h → 0 of the weights (finite); walk it with a
      * tiny positive σ̄ so the division below stays meaningful. */
     double sig = d->sigma_h > 1e-9 ? d->sigma_h : 1e-9;
-    pattern_ctx ctx = {&dd, d->phase ? d->phase : &iso, R, side, count, nord,
-                       d->photons ? d->photons : CU_PATTERN_DEFAULT_PHOTONS, sig, lut, tally};
-    cu_parallel_for(PATTERN_CHUNKS, d->threads, pattern_chunk, &ctx);
-    for (int ch = 0; ch < PATTERN_CHUNKS; ch++) {
+    double table_norm = 1.0;
+    if (d->phase && d->phase->table) {
+        double ne = 0.0;
+        cu_phase_table_error(d->phase, NULL, &ne);
+        if (1.0 + ne > 0) table_norm = 1.0 / (1.0 + ne);
+    }
+    pattern_ctx ctx = {&dd, d->phase ? d->phase : &iso, table_norm, R, side, count, nord,
+                       d->photons ? d->photons : CU_PATTERN_DEFAULT_PHOTONS, sig, lut, tally, chunks};
+    cu_parallel_for(chunks, d->threads, pattern_chunk, &ctx);
+    for (int ch = 0; ch < chunks; ch++) {
         const double *T = tally + (size_t)ch * (size_t)nord * (size_t)count;
         for (size_t k = 0; k < (size_t)nord * (size_t)count; k++) p->frac[k] += T[k];
     }
     for (size_t k = 0; k < (size_t)nord * (size_t)count; k++) p->frac[k] /= ctx.photons;
     for (int i = 0; i < count; i++) {
         double s = 0;
-        for (int j = 0; j < nord; j++) s += p->frac[(size_t)j * count + i];
+        for (int j = 0; j < nord; j++) s += p->frac[(size_t)j * (size_t)count + (size_t)i];
         p->weight[i] = (float)(s / (4.0 * CU_PI * sig));
     }
     free(tally);
@@ -257,6 +273,6 @@ void cu_pattern_free(cu_pattern *p) {
 double cu_pattern_order_sum(const cu_pattern *p, int j) {
     if (!p || !p->frac || j < 1 || j >= p->orders) return 0.0;
     double s = 0;
-    for (int i = 0; i < p->count; i++) s += p->frac[(size_t)(j - 1) * p->count + i];
+    for (int i = 0; i < p->count; i++) s += p->frac[(size_t)(j - 1) * (size_t)p->count + (size_t)i];
     return s;
 }

@@ -23,7 +23,7 @@
 
 #define CU_PATTERN_MAX_RADIUS 16
 #define CU_PATTERN_MAX_ORDERS 16
-#define CU_PATTERN_DEFAULT_PHOTONS 32768
+#define CU_PATTERN_DEFAULT_PHOTONS 16384
 
 typedef struct cu_pattern_desc {
     cu_v3 sun_dir;         /* toward the sun, grid (= object) space; light propagates along −sun_dir */

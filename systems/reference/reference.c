@@ -346,7 +346,8 @@ static void trace(const cu_ref_scene *s, cu_v3 o, cu_v3 d, cu_rng *rng, flight *
             w /= q;
         }
         bool peaked = s->sun_visible && v->phase.model != CU_PHASE_ISOTROPIC;
-        const double pm = v->phase.model, pg = v->phase.g;
+        const int pm = v->phase.model;
+        const double pg = v->phase.g;
         if (peaked && s->two_sample) {
             cu_v3 db = cu_phase_sample(&v->phase, s->sun, rng);
             double tb;
@@ -354,8 +355,8 @@ static void trace(const cu_ref_scene *s, cu_v3 o, cu_v3 d, cu_rng *rng, flight *
             if (kb >= 0) {
                 const ref_vol *vb = &s->vols[kb];
                 cu_v3 xb = cu_v3_add(x, cu_v3_scale(db, tb));
-                double pa = cu_phase_eval_exact((int)pm, pg, cu_v3_dot(d, db));
-                double pb = cu_phase_eval_exact((int)pm, pg, cu_v3_dot(s->sun, db));
+                double pa = cu_phase_eval_exact(pm, pg, cu_v3_dot(d, db));
+                double pb = cu_phase_eval_exact(pm, pg, cu_v3_dot(s->sun, db));
                 double m = (1 - eps) * pa + eps * pb;
                 double p = cu_phase_eval_exact(vb->phase.model, vb->phase.g, cu_v3_dot(s->sun, db));
                 double T = transmittance(s, xb, s->sun, rng);
@@ -365,16 +366,16 @@ static void trace(const cu_ref_scene *s, cu_v3 o, cu_v3 d, cu_rng *rng, flight *
         cu_v3 dn;
         if (peaked && eps > 0) {
             dn = cu_phase_sample(&v->phase, cu_rng_f64(rng) < eps ? s->sun : d, rng);
-            double pa = cu_phase_eval_exact((int)pm, pg, cu_v3_dot(d, dn));
-            double pb = cu_phase_eval_exact((int)pm, pg, cu_v3_dot(s->sun, dn));
+            double pa = cu_phase_eval_exact(pm, pg, cu_v3_dot(d, dn));
+            double pb = cu_phase_eval_exact(pm, pg, cu_v3_dot(s->sun, dn));
             m_prev = (1 - eps) * pa + eps * pb;
             pb_prev = pb;
             w *= pa / m_prev;
         } else {
             dn = cu_phase_sample(&v->phase, d, rng);
             if (peaked && s->two_sample) {
-                m_prev = cu_phase_eval_exact((int)pm, pg, cu_v3_dot(d, dn));
-                pb_prev = cu_phase_eval_exact((int)pm, pg, cu_v3_dot(s->sun, dn));
+                m_prev = cu_phase_eval_exact(pm, pg, cu_v3_dot(d, dn));
+                pb_prev = cu_phase_eval_exact(pm, pg, cu_v3_dot(s->sun, dn));
             }
         }
         has_prev = peaked;
@@ -491,7 +492,7 @@ cu_status cu_ref_scene_make(cu_ref_scene **out, const cu_ref_desc *d, cu_error *
         cu_error_set(err, CU_EXIT_INPUT, "reference: clouds: %d clouds but no array", d->cloud_count);
         return CU_EXIT_INPUT;
     }
-    int B = d->block ? d->block : 4;
+    int B = d->block ? d->block : 8;
     if (B < 1 || B > 64) {
         cu_error_set(err, CU_EXIT_INPUT, "reference: block: %d is not in [1, 64]", B);
         return CU_EXIT_INPUT;
@@ -592,6 +593,7 @@ typedef struct render_ctx {
     cu_camera cam;
     int s_begin, s_end;      /* sample indices of this pass */
     double *sum, *sum2, *asum, *asum2; /* per pixel */
+    double *scratch;
     int oom;                 /* set by a row that could not allocate (never for <= 16 clouds) */
 } render_ctx;
 
@@ -636,7 +638,13 @@ static double std_err(double sum, double sum2, int n) {
     return var > 0 ? sqrt(var / n) : 0;
 }
 
-static void measure(const render_ctx *c, size_t np, int n, cu_ref_image *img) {
+static int cmp_double(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+/* The error measures of cu_ref_image; `scratch` holds np doubles. */
+static void measure(const render_ctx *c, size_t np, int n, cu_ref_image *img, double *scratch) {
     double cs = 0, cse2 = 0, as = 0, ase2 = 0;
     int cn = 0;
     for (size_t p = 0; p < np; p++) {
@@ -646,13 +654,19 @@ static void measure(const render_ctx *c, size_t np, int n, cu_ref_image *img) {
         if (c->asum[p] / n >= 0.01) {
             cs += m;
             cse2 += se * se;
-            cn++;
+            scratch[cn++] = m > 0 ? se / m : (se > 0 ? 1e300 : 0);
         }
     }
     img->cloud_pixels = cn;
     img->mean_radiance = cn ? cs / cn : 0;
     img->rel_rms = cs > 0 ? sqrt(cse2 / cn) / (cs / cn) : 0;
     img->rel_mean = as > 0 ? sqrt(ase2) / as : 0;
+    if (cn) {
+        qsort(scratch, (size_t)cn, sizeof(double), cmp_double);
+        img->rel_median = scratch[cn / 2];
+    } else {
+        img->rel_median = 0;
+    }
 }
 
 void cu_ref_image_free(cu_ref_image *img) {
@@ -677,6 +691,10 @@ cu_status cu_ref_render(const cu_ref_scene *s, const cu_ref_render_desc *d, cu_r
         cu_error_set(err, CU_EXIT_INPUT, "reference: --fov: %g must lie in (0, 180)", d->fov);
         return CU_EXIT_INPUT;
     }
+    if (d->target_metric != CU_REF_TARGET_MEAN && d->target_metric != CU_REF_TARGET_RMS) {
+        cu_error_set(err, CU_EXIT_INPUT, "reference: target_metric: %d is unknown", d->target_metric);
+        return CU_EXIT_INPUT;
+    }
     if (!(d->target_error >= 0)) {
         cu_error_set(err, CU_EXIT_INPUT, "reference: --target-error: %g must be >= 0", d->target_error);
         return CU_EXIT_INPUT;
@@ -696,12 +714,13 @@ cu_status cu_ref_render(const cu_ref_scene *s, const cu_ref_render_desc *d, cu_r
     c.sum2 = calloc(np, sizeof(double));
     c.asum = calloc(np, sizeof(double));
     c.asum2 = calloc(np, sizeof(double));
+    c.scratch = calloc(np, sizeof(double));
     out->radiance = malloc(np * 3 * sizeof(float));
     out->alpha = malloc(np * sizeof(float));
     out->stderr_rgb = malloc(np * 3 * sizeof(float));
     out->alpha_stderr = malloc(np * sizeof(float));
     cu_status st = 0;
-    if (!c.sum || !c.sum2 || !c.asum || !c.asum2 || !out->radiance || !out->alpha || !out->stderr_rgb ||
+    if (!c.sum || !c.sum2 || !c.asum || !c.asum2 || !c.scratch || !out->radiance || !out->alpha || !out->stderr_rgb ||
         !out->alpha_stderr) {
         cu_error_set(err, CU_EXIT_IO, "reference: out of memory for a %dx%d image", d->width, d->height);
         st = CU_EXIT_IO;
@@ -730,13 +749,14 @@ cu_status cu_ref_render(const cu_ref_scene *s, const cu_ref_render_desc *d, cu_r
         }
         taken += pass;
         out->passes++;
-        measure(&c, np, taken, out);
+        measure(&c, np, taken, out, c.scratch);
         double el = cu_now() - t_start;
         if (!d->quiet)
-            CU_INFO("REFERENCE", "pass %d: %d spp, rel_rms %.4f, rel_mean %.5f, %.1f s", out->passes, taken,
-                    out->rel_rms, out->rel_mean, el);
+            CU_INFO("REFERENCE", "pass %d: %d spp, rel_mean %.5f, rel_rms %.4f, rel_median %.4f, %.1f s", out->passes,
+                    taken, out->rel_mean, out->rel_rms, out->rel_median, el);
         if (d->target_error <= 0 || taken >= d->spp) break;
-        if (taken >= min_spp && out->rel_rms <= d->target_error) break;
+        double e = d->target_metric == CU_REF_TARGET_RMS ? out->rel_rms : out->rel_mean;
+        if (taken >= min_spp && e <= d->target_error) break;
     }
     out->seconds = cu_now() - t_start;
     out->spp = taken;
@@ -757,6 +777,7 @@ done:
     free(c.sum2);
     free(c.asum);
     free(c.asum2);
+    free(c.scratch);
     if (st) cu_ref_image_free(out);
     return st;
 }

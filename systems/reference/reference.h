@@ -66,7 +66,7 @@ typedef struct cu_ref_desc {
     double sun_dir[3];     /* toward the sun (normalised here); y <= 0: no direct light */
     double irradiance[3];  /* I0 RGB */
     int max_order;         /* at most this many scattering events; 0 = all orders */
-    int block;             /* majorant block side in voxels; 0 = 4 */
+    int block;             /* majorant block side in voxels; 0 = 8 (docs/reference.md) */
     int estimator;         /* cu_ref_estimator */
     double guide;          /* guided estimators: fraction of sun-lobe continuations; 0 = 0.25 */
 } cu_ref_desc;
@@ -89,23 +89,30 @@ double cu_ref_extinction(const cu_ref_scene *s, cu_v3 p);
 /* The scene's resolved sun: unit direction toward the sun and whether it lights the clouds. */
 cu_v3 cu_ref_sun(const cu_ref_scene *s, bool *visible);
 
+typedef enum cu_ref_target {
+    CU_REF_TARGET_MEAN = 0, /* rel_mean: the relative standard error of the image's mean radiance */
+    CU_REF_TARGET_RMS = 1,  /* rel_rms: per-pixel standard error (RMS) over the mean cloud radiance */
+} cu_ref_target;
+
 typedef struct cu_ref_render_desc {
     double eye[3], look[3];
     double fov;            /* vertical degrees */
     int width, height;
     int spp;               /* samples per pixel; with target_error: the most it may take */
-    double target_error;   /* > 0: progressive passes until rel_rms <= target_error */
+    double target_error;   /* > 0: progressive passes until the target metric <= target_error */
+    int target_metric;     /* cu_ref_target: which error target_error bounds (default rel_mean) */
     int min_spp;           /* passes never stop before this many (0 = 16) */
     uint64_t seed;
     int threads;           /* <= 0: all cores */
     bool quiet;            /* no progress log */
 } cu_ref_render_desc;
 
-/* Result. Error measures, over the cloud pixels C = {alpha >= 0.01}:
- *   rel_rms  = sqrt(mean_C se_p²) / mean_C L_p   (per-pixel standard error relative to the mean
- *              cloud radiance: the noise level of the image; what --target-error controls)
- *   rel_mean = sqrt(Σ_p se_p²) / Σ_p L_p over all pixels (the standard error of the image's mean
- *              radiance, relative)
+/* Result. Error measures (se_p: standard error of pixel p's mean, from its sample variance):
+ *   rel_mean = sqrt(Σ_p se_p²) / Σ_p L_p over all pixels: the relative standard error of the
+ *              image's mean radiance (what --target-error bounds by default);
+ *   rel_rms  = sqrt(mean_C se_p²) / mean_C L_p over the cloud pixels C = {alpha >= 0.01}: the
+ *              per-pixel noise level relative to the mean cloud radiance;
+ *   rel_median = the median over C of se_p / L_p (per-pixel relative error of a typical pixel).
  * Radiance figures use the luminance-free scalar estimate (the path tracer is grey: RGB = I0·L). */
 typedef struct cu_ref_image {
     int width, height;
@@ -117,7 +124,7 @@ typedef struct cu_ref_image {
     int passes;
     long long samples;     /* paths traced */
     double seconds, samples_per_second;
-    double rel_rms, rel_mean, mean_radiance; /* see above; mean_radiance over C, scalar per unit I0 */
+    double rel_rms, rel_mean, rel_median, mean_radiance; /* see above; mean_radiance over C, per unit I0 */
     int cloud_pixels;
 } cu_ref_image;
 

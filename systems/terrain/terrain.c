@@ -77,7 +77,7 @@ static void diamond_square(int64_t *v, int n, uint64_t seed, int64_t rough_fx) {
     const int last = n - 1;
     v[0] = offset(seed, 0, 0, amp);
     v[last] = offset(seed, last, 0, amp);
-    v[(size_t)last * n] = offset(seed, 0, last, amp);
+    v[at(n, 0, last)] = offset(seed, 0, last, amp);
     v[at(n, last, last)] = offset(seed, last, last, amp);
     for (int step = last; step > 1; step /= 2) {
         int half = step / 2;
@@ -132,7 +132,7 @@ static void compute_normals(cu_heightfield *hf) {
             double dhdz = ((double)hf->h[at(n, x, z1)] - hf->h[at(n, x, z0)]) / ((z1 - z0) * s);
             double nx = -dhdx, ny = 1.0, nz = -dhdz;
             double l = sqrt(nx * nx + ny * ny + nz * nz);
-            float *o = hf->normal + 3 * ((size_t)z * n + x);
+            float *o = hf->normal + 3 * at(n, x, z);
             o[0] = (float)(nx / l);
             o[1] = (float)(ny / l);
             o[2] = (float)(nz / l);
@@ -214,7 +214,7 @@ double cu_heightfield_height(const cu_heightfield *hf, double x, double z) {
     double fx, fz;
     grid_coords(hf, x, z, &ix, &iz, &fx, &fz);
     const int n = hf->n;
-    const float *r0 = hf->h + (size_t)iz * n + ix, *r1 = r0 + n;
+    const float *r0 = hf->h + at(n, ix, iz), *r1 = r0 + (size_t)n;
     double a = r0[0] + (r0[1] - (double)r0[0]) * fx;
     double b = r1[0] + (r1[1] - (double)r1[0]) * fx;
     return a + (b - a) * fz;
@@ -228,7 +228,7 @@ cu_v3 cu_heightfield_normal_at(const cu_heightfield *hf, double x, double z) {
     const int n = hf->n;
     double o[3];
     for (int c = 0; c < 3; c++) {
-        const float *r0 = hf->normal + 3 * ((size_t)iz * n + ix), *r1 = r0 + 3 * (size_t)n;
+        const float *r0 = hf->normal + 3 * at(n, ix, iz), *r1 = r0 + 3 * (size_t)n;
         double a = r0[c] + (r0[3 + c] - (double)r0[c]) * fx;
         double b = r1[c] + (r1[3 + c] - (double)r1[c]) * fx;
         o[c] = a + (b - a) * fz;
@@ -248,7 +248,7 @@ cu_status cu_terrain_build_mesh(const cu_heightfield *hf, cu_terrain_mesh *m, cu
         return CU_EXIT_INPUT;
     }
     const int n = hf->n;
-    const size_t verts = (size_t)n * n, idx = (size_t)(n - 1) * (n - 1) * 6;
+    const size_t verts = at(n, 0, n), idx = at(n - 1, 0, n - 1) * 6;
     m->positions = malloc(verts * 3 * sizeof(float));
     m->normals = malloc(verts * 3 * sizeof(float));
     m->indices = malloc(idx * sizeof(unsigned));
@@ -260,7 +260,7 @@ cu_status cu_terrain_build_mesh(const cu_heightfield *hf, cu_terrain_mesh *m, cu
     const double s = hf->size / (n - 1), h0 = -0.5 * hf->size;
     for (int z = 0; z < n; z++)
         for (int x = 0; x < n; x++) {
-            size_t i = (size_t)z * n + x;
+            size_t i = at(n, x, z);
             m->positions[3 * i + 0] = (float)(h0 + x * s);
             m->positions[3 * i + 1] = hf->h[i];
             m->positions[3 * i + 2] = (float)(h0 + z * s);
@@ -270,7 +270,7 @@ cu_status cu_terrain_build_mesh(const cu_heightfield *hf, cu_terrain_mesh *m, cu
     size_t k = 0;
     for (int z = 0; z + 1 < n; z++)
         for (int x = 0; x + 1 < n; x++) {
-            unsigned i00 = (unsigned)((size_t)z * n + x), i10 = i00 + 1;
+            unsigned i00 = (unsigned)at(n, x, z), i10 = i00 + 1;
             unsigned i01 = i00 + (unsigned)n, i11 = i01 + 1;
             m->indices[k++] = i00, m->indices[k++] = i01, m->indices[k++] = i10;
             m->indices[k++] = i10, m->indices[k++] = i01, m->indices[k++] = i11;

@@ -10,8 +10,8 @@
 #include <string.h>
 #include <sys/wait.h>
 
-#include "cloud_bake/bake.h"
 #include "cloud_blend/blend.h"
+#include "cloud_blend/blend_system.h"
 #include "core/rng.h"
 #include "tests/test.h"
 
@@ -342,6 +342,7 @@ TEST(blend, observer_inside_and_far_and_garbage) {
         g.view_distance = bad[(i + 1) % 5];
         g.ring_eye_y = bad[(i + 2) % 5];
         g.ring_phi0 = bad[(i + 3) % 5];
+        g.bake_elevation = bad[(i + 4) % 5];
         g.under = i % 2;
         cu_blend_result o;
         cu_blend_compute(&g, &o);
@@ -495,6 +496,11 @@ TEST(blend, inspect_cli) {
     }
 }
 
+#ifdef CU_BLEND_TEST_BAKE
+/* Built only into test_blend_bake (it links cloud_bake and cloud_light), so test_blend itself
+ * does not depend on those modules. */
+#include "cloud_bake/bake.h"
+
 TEST(blend, reproduces_the_baked_ring_and_under_views) {
     /* At every baked observer position (cloud_bake's own placement) the front view is that view
      * with the whole ring weight, the calibrated under weight is 0, and the quad frame equals the
@@ -534,6 +540,7 @@ TEST(blend, reproduces_the_baked_ring_and_under_views) {
     }
     cu_scene_free(&s);
 }
+#endif
 
 TEST(blend, under_view_sampling_rotation) {
     /* blend.h: under-view coordinates (u, v) along the baked (+x, +z) for quad coordinates
@@ -556,4 +563,49 @@ TEST(blend, under_view_sampling_rotation) {
             CHECK_NEAR(w.z, -uq * cp + vq * sp, 1e-9);
         }
     }
+}
+
+TEST(blend, ecs_system_matches_the_function) {
+    cu_world *w = cu_world_make(NULL);
+    CHECK(w != NULL);
+    if (!w) return;
+    static cu_cloud_blend_module m; /* must outlive the world */
+    memset(&m, 0, sizeof m);
+    CHECK(cu_cloud_blend_import(w, &m));
+    cu_scene s;
+    cu_error e;
+    CHECK_EQ_INT(cu_scene_load_default(&s, &e), 0);
+    s.runtime.under = CU_UNDER_CALIBRATED;
+    enum { N = 500 };
+    cu_entity ents[N];
+    cu_rng r = cu_rng_seed(8, 8);
+    for (int i = 0; i < N; i++) {
+        ents[i] = cu_entity_create(w);
+        cu_blend_cloud c = cu_blend_cloud_from_scene(&s, i % s.cloud_count);
+        c.center.x += urand(&r, -1e4, 1e4);
+        c.center.z += urand(&r, -1e4, 1e4);
+        c.views = 1 + i % 33;
+        CHECK(cu_blend_attach(w, &m, ents[i], &c));
+    }
+    cu_entity plain = cu_entity_create(w); /* no blend components: untouched */
+    (void)plain;
+    for (int frame = 0; frame < 3; frame++) {
+        m.observer.eye = cu_v3_make(-3000 + 700 * frame, 50, 100 * frame);
+        m.observer.view_dir = cu_v3_make(1, 0.2 + 0.3 * frame, 0);
+        cu_world_progress(w, 1.0 / 60);
+        int bad = 0;
+        for (int i = 0; i < N; i++) {
+            const cu_blend_cloud *c = cu_get(w, ents[i], m.cloud);
+            const cu_blend_result *got = cu_get(w, ents[i], m.blend);
+            cu_blend_input in = {m.observer.eye, m.observer.view_dir, c->center, c->radius, c->views, c->blend, c->under,
+                                 c->view_distance, c->ring_eye_y, c->ring_phi0, 0.0}; /* eb computed, not cached */
+            cu_blend_result want;
+            cu_blend_compute(&in, &want);
+            if (memcmp(got, &want, sizeof want) != 0) bad++;
+        }
+        CHECK_EQ_INT(bad, 0);
+    }
+    CHECK_EQ_INT(cu_system_get_stats(w, m.system).runs, 3);
+    cu_world_destroy(w);
+    cu_scene_free(&s);
 }

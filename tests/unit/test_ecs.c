@@ -215,18 +215,22 @@ TEST(ecs, deferred_commands) {
     CHECK(!cu_has(w, made, A));
     CHECK(cu_remove(w, es[0], A));     /* queued too */
     CHECK(cu_has(w, es[0], A));
+    cu_entity late = cu_entity_create(w);
+    CHECK(cu_set(w, late, B, &(double){1}));
+    CHECK(cu_remove(w, late, B));      /* removes what the set before it adds */
     cu_defer_begin(w); /* nested: the outer end is the sync point */
     cu_defer_end(w);
     CHECK_EQ_INT(cu_component_count(w, B), 0);
     cu_defer_end(w);
     CHECK(!cu_is_deferred(w));
-    CHECK_EQ_INT(cu_entity_count(w), N / 2 + 1);
+    CHECK_EQ_INT(cu_entity_count(w), N / 2 + 2);
     CHECK_EQ_INT(cu_component_count(w, B), N / 2);
+    CHECK(!cu_has(w, late, B));
     CHECK(!cu_has(w, es[0], A));
     CHECK(cu_has(w, es[0], B));
     CHECK(!cu_entity_alive(w, es[1]));
     CHECK_EQ_INT(*(int *)cu_get(w, made, A), 1000 + N);
-    CHECK_EQ_INT(cu_world_commands_applied(w) - applied0, N + N + 1); /* N/2 destroys, N/2 sets, N sets, 1 remove */
+    CHECK_EQ_INT(cu_world_commands_applied(w) - applied0, N + N + 3); /* N/2 destroys, N/2 sets, N sets, 1 remove, late's set and remove */
 
     /* Systems: commands of a phase are applied at its end, visible to later phases. */
     defer_ctx c = {A, B, {0}, 0};
@@ -441,5 +445,75 @@ TEST(ecs, bad_registration_is_reported) {
     CHECK(strstr(log, "ECS: component 'P' registered twice") != NULL);
     CHECK(strstr(log, "ECS: component 'Q': size 4 but its type 'vec3' has size 24") != NULL);
     CHECK(strstr(log, "ECS: component without a name") != NULL);
+    cu_world_destroy(w);
+}
+
+static int count_runs(cu_world *w, const cu_query_desc *q, int *entities) {
+    int runs = 0, n = 0;
+    cu_iter it = cu_query_iter(w, q);
+    while (cu_iter_next(&it)) runs++, n += it.count;
+    if (entities) *entities = n;
+    return runs;
+}
+
+static void sys_pack_touch(cu_iter *it) {
+    while (cu_iter_next(it)) ((vec3 *)cu_iter_column(it, 0))[0].y += 0;
+}
+
+TEST(ecs, pack_realigns_scattered_sets) {
+    cu_world *w = cu_world_make(NULL);
+    cu_component P = cu_component_register(w, &(cu_component_desc){.name = "P", .size = sizeof(vec3), .track_changes = true});
+    cu_component V = cu_component_register(w, &(cu_component_desc){.name = "V", .size = sizeof(int)});
+    cu_component X = cu_component_register(w, &(cu_component_desc){.name = "X"});
+    enum { N = 300 };
+    cu_entity es[N];
+    for (int i = 0; i < N; i++) {
+        es[i] = cu_entity_create(w);
+        cu_set(w, es[i], P, &(vec3){i, 0, 0});
+    }
+    for (int i = N - 1; i >= 0; i--) /* reverse order, and only two in three */
+        if (i % 3) cu_set(w, es[i], V, &i);
+    for (int i = 0; i < N; i += 10) cu_set(w, es[i + 1], X, NULL);
+    cu_query_desc q = {.with = {P, V}, .without = {X}};
+    int n0 = 0;
+    int runs0 = count_runs(w, &q, &n0);
+    CHECK(runs0 > 100);
+    cu_entity drained[N];
+    int nd0 = cu_changed_drain(w, P, drained, N); /* clear, then mark a few to see flags move */
+    CHECK_EQ_INT(nd0, N);
+    cu_modified(w, es[2], P);
+    cu_modified(w, es[299], P);
+    CHECK_EQ_INT(cu_query_pack(w, &q), n0);
+    int n1 = 0;
+    CHECK_EQ_INT(count_runs(w, &q, &n1), 1);
+    CHECK_EQ_INT(n1, n0);
+    /* Every entity still owns its own values after the rows moved. */
+    int wrong = 0;
+    for (int i = 0; i < N; i++) {
+        vec3 *p = cu_get(w, es[i], P);
+        int *v = cu_get(w, es[i], V);
+        wrong += !p || p->x != i;
+        wrong += (i % 3 != 0) != (v != NULL);
+        if (v) wrong += *v != i;
+    }
+    CHECK_EQ_INT(wrong, 0);
+    CHECK_EQ_INT(cu_changed_drain(w, P, drained, N), 2); /* dirty marks moved with their rows */
+    /* A system with pack = true packs once after a scattered pass, then runs as one run. */
+    cu_world *w2 = cu_world_make(NULL);
+    cu_component A = cu_component_register(w2, &(cu_component_desc){.name = "A", .size = sizeof(vec3)});
+    cu_component B = cu_component_register(w2, &(cu_component_desc){.name = "B", .size = sizeof(int)});
+    for (int i = 0; i < N; i++) cu_set(w2, cu_entity_create(w2), A, &(vec3){0});
+    cu_iter all = cu_query_iter(w2, &(cu_query_desc){.with = {A}});
+    while (cu_iter_next(&all))
+        for (int i = all.count - 1; i >= 0; i--) CHECK(cu_set(w2, all.entities[i], B, &i)); /* adding B moves no row of A */
+    cu_system s = cu_system_register(w2, &(cu_system_desc){.name = "hot", .query = {.with = {A, B}}, .fn = sys_pack_touch, .pack = true});
+    cu_world_progress(w2, 0);
+    CHECK_EQ_INT(cu_system_get_stats(w2, s).packs, 0);
+    cu_world_progress(w2, 0);
+    CHECK_EQ_INT(cu_system_get_stats(w2, s).packs, 1);
+    cu_world_progress(w2, 0);
+    CHECK_EQ_INT(cu_system_get_stats(w2, s).packs, 1);
+    CHECK_EQ_INT(count_runs(w2, &(cu_query_desc){.with = {A, B}}, NULL), 1);
+    cu_world_destroy(w2);
     cu_world_destroy(w);
 }

@@ -16,6 +16,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <dirent.h>
 #include <sys/stat.h>
 
 #include <stb_image.h>
@@ -262,18 +263,22 @@ static void copy_file(const char *from, const char *to) {
 }
 
 TEST(gfx, shader_reload_keeps_last_good_program) {
-    char dir[512], sh[600], path[700], src[700];
+    char dir[512], sh[600], path[1200], src[1200];
     snprintf(dir, sizeof dir, "%s/assets_reload", cu_test_tmpdir());
     snprintf(sh, sizeof sh, "%s/shaders", dir);
     cu_error err = {0};
     cu_mkdirs(sh, &err);
-    const char *files[] = {"sky.vert", "sky.frag", "sky.glsl", "terrain.vert", "terrain.frag",
-                           "cloud.vert", "cloud.frag", "present.vert", "present.frag"};
-    for (int i = 0; i < 9; i++) {
-        snprintf(src, sizeof src, "%s/assets/shaders/%s", CUMULUS_SOURCE_DIR, files[i]);
-        snprintf(path, sizeof path, "%s/%s", sh, files[i]);
+    char srcdir[600];
+    snprintf(srcdir, sizeof srcdir, "%s/assets/shaders", CUMULUS_SOURCE_DIR);
+    DIR *dp = opendir(srcdir);
+    CHECK(dp != NULL);
+    for (struct dirent *e; dp && (e = readdir(dp)) != NULL;) {
+        if (e->d_name[0] == '.') continue;
+        snprintf(src, sizeof src, "%s/%s", srcdir, e->d_name);
+        snprintf(path, sizeof path, "%s/%s", sh, e->d_name);
         copy_file(src, path);
     }
+    if (dp) closedir(dp);
     write_text((snprintf(path, sizeof path, "%s/t.vert", sh), path),
                "#version 330 core\nvoid main() { gl_Position = vec4(0.0); }\n");
     write_text((snprintf(path, sizeof path, "%s/t.frag", sh), path),
@@ -300,72 +305,83 @@ TEST(gfx, shader_reload_keeps_last_good_program) {
     cu_gfx_session_end(&s);
 }
 
-/* The terrain-only scene, built in code (SPEC §7 defaults), seen from a hill side at 320×180. */
-static void terrain_scene(cu_scene *sc) {
-    memset(sc, 0, sizeof *sc);
-    sc->version = 1;
-    double L[3] = {0.4, 0.8, 0.2}, n = sqrt(0.16 + 0.64 + 0.04);
-    for (int k = 0; k < 3; k++) { sc->sun.direction[k] = L[k] / n; sc->sun.irradiance[k] = 1; }
-    sc->has_terrain = true;
-    sc->terrain = (cu_terrain_desc){.seed = 1, .size = 8000, .resolution = 257, .height = 400, .roughness = 0.5};
-    sc->shadows = CU_SHADOWS_OFF;
-}
-
-TEST(gfx, terrain_only_frame_matches_golden) {
-    cu_gfx_session s;
-    if (!begin(&s, NULL)) return;
-    cu_scene sc;
-    terrain_scene(&sc);
-    cu_gfx_scene gs;
+/* Compare an 8-bit frame with assets/goldens/NAME (tolerance in the file comment); with
+ * CUMULUS_UPDATE_GOLDENS=1 rewrite it instead (and fail, so an update is never silent). */
+static void check_golden(const char *name, const uint8_t *px, int W, int H) {
+    char out[600], golden[600];
     cu_error err = {0};
-    CHECK_MSG(cu_gfx_scene_make(&gs, &sc, &err) == 0, "%s", err.msg);
-    const int W = 320, H = 180;
-    cu_target t = cu_gfx_target_make(W, H);
-    cu_view_desc v = {.eye = {-3500, 700, -2500}, .look = {0, 150, 0}, .fov = 60};
-    cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
-    CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
-    uint8_t *px = malloc((size_t)W * H * 4);
-    CHECK(cu_gfx_target_read_rgba8(t, px, &err) == 0);
-    char out[600];
-    snprintf(out, sizeof out, "%s/terrain_only.png", cu_test_tmpdir());
+    snprintf(out, sizeof out, "%s/%s", cu_test_tmpdir(), name);
     cu_png_write_rgba8(out, W, H, 4, px, &err);
-    /* row 0 is the top: sky (blue above red) at the top, terrain (green above blue) at the bottom */
-    const uint8_t *top = px + 4 * (W / 2), *bot = px + 4 * ((size_t)(H - 1) * W + W / 2);
-    CHECK_MSG(top[2] > top[0], "top pixel %d,%d,%d is not sky", top[0], top[1], top[2]);
-    CHECK_MSG(bot[1] > bot[2], "bottom pixel %d,%d,%d is not terrain", bot[0], bot[1], bot[2]);
-
-    char golden[600];
-    snprintf(golden, sizeof golden, "%s/assets/goldens/terrain_only_320x180.png", CUMULUS_SOURCE_DIR);
+    snprintf(golden, sizeof golden, "%s/assets/goldens/%s", CUMULUS_SOURCE_DIR, name);
     const char *upd = getenv("CUMULUS_UPDATE_GOLDENS");
     if (upd && *upd == '1') {
         CHECK(cu_png_write_rgba8(golden, W, H, 4, px, &err) == 0);
         CHECK_MSG(false, "golden rewritten: %s (unset CUMULUS_UPDATE_GOLDENS to compare)", golden);
+        return;
+    }
+    int gw = 0, gh = 0, gn = 0;
+    uint8_t *gp = stbi_load(golden, &gw, &gh, &gn, 4);
+    CHECK_MSG(gp != NULL, "golden %s: %s", golden, gp ? "" : stbi_failure_reason());
+    if (!gp) return;
+    if (gw != W || gh != H) {
+        CHECK_MSG(false, "golden %s is %dx%d, expected %dx%d", golden, gw, gh, W, H);
     } else {
-        int gw = 0, gh = 0, gn = 0;
-        uint8_t *gp = stbi_load(golden, &gw, &gh, &gn, 4);
-        CHECK_MSG(gp != NULL, "golden %s: %s", golden, gp ? "" : stbi_failure_reason());
-        if (gp && gw == W && gh == H) {
-            double sum = 0;
-            int over = 0, maxd = 0;
-            for (int i = 0; i < W * H * 4; i++) {
-                if (i % 4 == 3) continue;
-                int d = abs((int)px[i] - (int)gp[i]);
-                sum += d;
-                if (d > 8) over++;
-                if (d > maxd) maxd = d;
-            }
-            double mean = sum / (W * H * 3);
-            printf("terrain golden: mean |diff| %.4f/255, max %d/255, %d values > 8/255 (frame: %s)\n", mean, maxd,
-                   over, out);
-            CHECK_MSG(mean <= 1.0, "mean |diff| %.3f/255 > 1/255 (frame written to %s)", mean, out);
-            CHECK_MSG(over <= W * H * 3 / 200, "%d channel values differ by > 8/255 (frame: %s)", over, out);
-        } else if (gp) {
-            CHECK_MSG(false, "golden is %dx%d, expected %dx%d", gw, gh, W, H);
+        double sum = 0;
+        int over = 0, maxd = 0;
+        for (int i = 0; i < W * H * 4; i++) {
+            if (i % 4 == 3) continue;
+            int d = abs((int)px[i] - (int)gp[i]);
+            sum += d;
+            if (d > 8) over++;
+            if (d > maxd) maxd = d;
         }
-        if (gp) stbi_image_free(gp);
+        double mean = sum / (W * H * 3);
+        printf("golden %s: mean |diff| %.4f/255, max %d/255, %d values > 8/255 (frame: %s)\n", name, mean, maxd,
+               over, out);
+        CHECK_MSG(mean <= 1.0, "%s: mean |diff| %.3f/255 > 1/255 (frame written to %s)", name, mean, out);
+        CHECK_MSG(over <= W * H * 3 / 200, "%s: %d channel values differ by > 8/255 (frame: %s)", name, over, out);
+    }
+    stbi_image_free(gp);
+}
+
+/* assets/scenes/terrain_only.json (the terrain system's scene, sky and sun), from its own camera
+ * and from above the valley rim, at 320×180. */
+TEST(gfx, terrain_only_frame_matches_golden) {
+    cu_scene sc;
+    cu_error err = {0};
+    char path[600];
+    snprintf(path, sizeof path, "%s/assets/scenes/terrain_only.json", CUMULUS_SOURCE_DIR);
+    if (cu_scene_load_file(&sc, path, &err)) {
+        CHECK_MSG(false, "%s", err.msg);
+        return;
+    }
+    cu_gfx_session s;
+    if (!begin(&s, NULL)) { cu_scene_free(&sc); return; }
+    cu_gfx_scene gs;
+    CHECK_MSG(cu_gfx_scene_make(&gs, &sc, &err) == 0, "%s", err.msg);
+    const int W = 320, H = 180;
+    cu_target t = cu_gfx_target_make(W, H);
+    uint8_t *px = malloc((size_t)W * H * 4);
+    cu_view_desc views[2] = {
+        {.fov = sc.camera.fov, .near_plane = sc.camera.near_plane, .far_plane = sc.camera.far_plane},
+        {.eye = {-4500, 900, -3500}, .look = {0, 0, 0}, .fov = 60},
+    };
+    memcpy(views[0].eye, sc.camera.eye, sizeof views[0].eye);
+    memcpy(views[0].look, sc.camera.look, sizeof views[0].look);
+    const char *names[2] = {"terrain_only_camera_320x180.png", "terrain_only_aerial_320x180.png"};
+    for (int k = 0; k < 2; k++) {
+        cu_frame_desc f = cu_gfx_scene_frame(&gs, &views[k]);
+        CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
+        CHECK(cu_gfx_target_read_rgba8(t, px, &err) == 0);
+        /* row 0 is the top: sky (blue above red) at the top, terrain (green above blue) at the bottom */
+        const uint8_t *top = px + 4 * (W / 2), *bot = px + 4 * ((size_t)(H - 1) * W + W / 2);
+        CHECK_MSG(top[2] > top[0], "%s: top pixel %d,%d,%d is not sky", names[k], top[0], top[1], top[2]);
+        CHECK_MSG(bot[1] > bot[2], "%s: bottom pixel %d,%d,%d is not terrain", names[k], bot[0], bot[1], bot[2]);
+        check_golden(names[k], px, W, H);
     }
     free(px);
     cu_gfx_target_destroy(t);
     cu_gfx_scene_destroy(&gs);
     cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
 }

@@ -146,7 +146,7 @@ TEST(jobs, random_cancellation_10k) {
 /* ---- priority order with one worker ------------------------------------------------------- */
 
 static atomic_int g_gate;
-static int g_order[64], g_norder; /* written by the single worker, read after flush */
+static int g_order[4096], g_norder; /* written by the single worker, read after flush */
 
 static cu_status gate_run(cu_job_ctx *ctx, void *data) {
     (void)data;
@@ -182,6 +182,43 @@ TEST(jobs, priority_order_one_worker) {
     for (int i = 0; i < 11 && i < g_norder; i++) CHECK_MSG(g_order[i] == want[i], "position %d: job %d, want %d", i, g_order[i], want[i]);
     CHECK_EQ_INT(cu_jobs_state(hs[9]), CU_JOB_DONE);
     CHECK_EQ_INT(cu_jobs_state(hs[5]), CU_JOB_CANCELLED);
+
+    /* Randomised: 3000 jobs, priorities in [0, 40), 600 cancelled while pending (removals from
+     * anywhere in the heap); the rest must run sorted by (priority desc, submission asc). */
+    enum { M = 3000 };
+    static int mprio[M];
+    static cu_job mh[M];
+    static bool mcancel[M];
+    cu_rng rng = cu_rng_seed(7, 2002);
+    atomic_store(&g_gate, 0);
+    g_norder = 0;
+    gate = cu_jobs_submit(&(cu_job_desc){.run = gate_run, .name = "gate"});
+    CHECK(wait_state(gate, CU_JOB_RUNNING));
+    for (int i = 0; i < M; i++) {
+        mprio[i] = (int)(cu_rng_u32(&rng) % 40);
+        mcancel[i] = false;
+        mh[i] = cu_jobs_submit(&(cu_job_desc){.run = order_run, .data = (void *)(intptr_t)i, .priority = mprio[i]});
+    }
+    for (int k = 0; k < 600; k++) {
+        int i = (int)(cu_rng_u32(&rng) % M);
+        CHECK(cu_jobs_cancel(mh[i]) == !mcancel[i]);
+        mcancel[i] = true;
+    }
+    int expect_n = 0;
+    for (int i = 0; i < M; i++) expect_n += !mcancel[i];
+    atomic_store(&g_gate, 1);
+    CHECK(cu_jobs_flush(20.0));
+    CHECK_EQ_INT(g_norder, expect_n);
+    int misordered = 0, ran_cancelled = 0;
+    for (int k = 0; k < g_norder; k++) {
+        ran_cancelled += mcancel[g_order[k]];
+        if (k > 0) {
+            int a = g_order[k - 1], b = g_order[k];
+            misordered += !(mprio[a] > mprio[b] || (mprio[a] == mprio[b] && a < b));
+        }
+    }
+    CHECK_EQ_INT(misordered, 0);
+    CHECK_EQ_INT(ran_cancelled, 0);
     cu_jobs_shutdown();
 }
 
@@ -349,5 +386,43 @@ TEST(jobs, handle_reuse_never_matches) {
     CHECK(cu_jobs_flush(10.0));
     CHECK_EQ_INT(clash, 0);
     CHECK_EQ_INT(cu_jobs_state(first), CU_JOB_INVALID); /* its slot was reused under a new generation */
+    cu_jobs_shutdown();
+}
+
+/* ---- submitting from workers and from callbacks ------------------------------------------- */
+
+static atomic_int g_child_runs;
+static int g_chain_done; /* main thread only */
+
+static cu_status child_run(cu_job_ctx *ctx, void *data) {
+    (void)ctx, (void)data;
+    atomic_fetch_add(&g_child_runs, 1);
+    return 0;
+}
+static void chain_done(cu_job j, cu_job_state st, void *data, const cu_error *err) {
+    (void)j, (void)st, (void)err;
+    g_chain_done++;
+    intptr_t depth = (intptr_t)data;
+    if (depth < 5) /* a completion that queues the next step, as a progressive bake would */
+        CHECK(cu_jobs_submit(&(cu_job_desc){.run = child_run, .done = chain_done, .data = (void *)(depth + 1)}).id != 0);
+}
+static cu_status parent_run(cu_job_ctx *ctx, void *data) {
+    (void)ctx, (void)data;
+    for (int i = 0; i < 20; i++) /* split work from inside a worker */
+        if (cu_jobs_submit(&(cu_job_desc){.run = child_run, .name = "child"}).id == 0) return CU_EXIT_IO;
+    return 0;
+}
+
+TEST(jobs, submit_from_run_and_done) {
+    CHECK_EQ_INT(cu_jobs_setup(&(cu_jobs_desc){.threads = 2}), 0);
+    atomic_store(&g_child_runs, 0);
+    g_chain_done = 0;
+    cu_job p = cu_jobs_submit(&(cu_job_desc){.run = parent_run});
+    cu_jobs_submit(&(cu_job_desc){.run = child_run, .done = chain_done, .data = (void *)(intptr_t)0});
+    CHECK(cu_jobs_flush(10.0));
+    CHECK_EQ_INT(cu_jobs_state(p), CU_JOB_DONE);
+    CHECK_EQ_INT(g_chain_done, 6);
+    CHECK_EQ_INT(atomic_load(&g_child_runs), 20 + 6);
+    CHECK_EQ_INT(cu_jobs_outstanding(), 0);
     cu_jobs_shutdown();
 }

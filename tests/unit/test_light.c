@@ -117,9 +117,10 @@ TEST(light, homogeneous_box_larger_than_grid) {
     cu_grid_free(&g);
 }
 
-/* The paper's recursion diffuses τ sideways (bilinear interpolation of the previous slice) when
- * the upstream point is not a voxel centre (sun neither on an axis nor on a lattice diagonal). Measured on a 12-ellipsoid cloud at 48 cells; the bound asserted
- * is the measured worst case plus a margin (docs/light.md has the figures). */
+/* The paper's recursion diffuses τ sideways (interpolation in the previous slice) when the
+ * upstream point is not a voxel centre (sun neither on an axis nor on a lattice diagonal).
+ * Measured on a 12-ellipsoid cloud at 48 cells for both interpolations; each bound asserted is the
+ * measured worst case plus a margin (docs/light.md has the figures). */
 TEST(light, upstream_vs_exact) {
     cu_ellipsoid e[12];
     random_ellipsoids(e, 12, 21);
@@ -128,31 +129,37 @@ TEST(light, upstream_vs_exact) {
     CHECK_EQ_INT(cu_cloud_voxelize(&c, 48, 2, &g, NULL), 0);
     const cu_v3 dirs[] = {{0, 1, 0}, {1, 1, 1}, {0.4, 0.8, 0.2}, {1, 0, 0.3}, {0.3, -0.8, 0.2}, {-0.7, 0.2, 0.5}};
     const char *names[] = {"axis +y", "diagonal", "scene sun", "horizon", "below", "low west"};
+    /* measured: cubic worst max 0.104, worst mean 0.0049; bilinear worst max 0.303, worst mean 0.0141 */
+    const double max_bound[2] = {0.13, 0.35}, mean_bound[2] = {0.007, 0.02};
     for (int i = 0; i < 6; i++) {
-        cu_light_params pu = params(dirs[i], 0.01, NULL, 1, CU_ABSORB_UPSTREAM, 2);
+        double rms[2];
         cu_light_params pe = params(dirs[i], 0.01, NULL, 1, CU_ABSORB_EXACT, 2);
-        cu_light_field fu, fe;
-        CHECK_EQ_INT(cu_light_compute(&g, &pu, &fu, NULL, NULL), 0);
+        cu_light_field fe;
         CHECK_EQ_INT(cu_light_compute(&g, &pe, &fe, NULL, NULL), 0);
-        double maxd = 0, sumd = 0, maxt = 0;
-        size_t cnt = 0;
-        for (size_t v = 0; v < cells(&g); v++) {
-            if (!(g.density[v] > 0)) continue;
-            double d = fabs(fu.direct[v] - fe.direct[v]);
-            double tu = -log(fmax(fu.direct[v], 1e-30)), te = -log(fmax(fe.direct[v], 1e-30));
-            if (te > 0.05 && fabs(tu - te) / te > maxt) maxt = fabs(tu - te) / te;
-            if (d > maxd) maxd = d;
-            sumd += d;
-            cnt++;
+        for (int ip = 0; ip < 2; ip++) {
+            cu_light_params pu = params(dirs[i], 0.01, NULL, 1, CU_ABSORB_UPSTREAM, 2);
+            pu.upstream_interp = ip ? CU_UPSTREAM_BILINEAR : CU_UPSTREAM_CUBIC;
+            cu_light_field fu;
+            CHECK_EQ_INT(cu_light_compute(&g, &pu, &fu, NULL, NULL), 0);
+            double maxd = 0, sumd = 0, sum2 = 0;
+            size_t cnt = 0;
+            for (size_t v = 0; v < cells(&g); v++) {
+                if (!(g.density[v] > 0)) continue;
+                double d = fabs(fu.direct[v] - fe.direct[v]);
+                if (d > maxd) maxd = d;
+                sumd += d;
+                sum2 += d * d;
+                cnt++;
+            }
+            rms[ip] = sqrt(sum2 / cnt);
+            printf("light: upstream (%s) vs exact, %-9s: max |dT| %.4f, mean %.5f, rms %.5f (%zu cells)\n",
+                   ip ? "bilinear" : "cubic", names[i], maxd, sumd / cnt, rms[ip], cnt);
+            CHECK_MSG(maxd < max_bound[ip], "%s/%d: max |direct_up - direct_exact| = %g", names[i], ip, maxd);
+            CHECK_MSG(sumd / cnt < mean_bound[ip], "%s/%d: mean |direct_up - direct_exact| = %g", names[i], ip, sumd / cnt);
+            if (i < 2) CHECK_MSG(maxd < 1e-5, "%s: upstream point on a voxel centre, the modes must agree (%g)", names[i], maxd);
+            cu_light_field_free(&fu);
         }
-        printf("light: upstream vs exact, %-9s: max |dT| %.4f, mean |dT| %.5f, max rel tau err %.3f (%zu cells)\n",
-               names[i], maxd, sumd / cnt, maxt, cnt);
-        /* Measured (this grid, 48 cells): worst max 0.303 (sun below, (0.3,-0.8,0.2)), worst mean 0.0141. */
-        CHECK_MSG(maxd < 0.35, "%s: max |direct_up - direct_exact| = %g", names[i], maxd);
-        CHECK_MSG(sumd / cnt < 0.02, "%s: mean |direct_up - direct_exact| = %g", names[i], sumd / cnt);
-        if (i == 1) CHECK_MSG(maxd < 1e-5, "sun along a lattice diagonal: the modes must agree (%g)", maxd);
-        if (i == 0) CHECK_MSG(maxd < 1e-5, "axis-aligned sun: the modes must agree (%g)", maxd);
-        cu_light_field_free(&fu);
+        if (i >= 2) CHECK_MSG(rms[0] < rms[1], "%s: cubic rms %g not below bilinear %g", names[i], rms[0], rms[1]);
         cu_light_field_free(&fe);
     }
     cu_grid_free(&g);
@@ -288,16 +295,39 @@ TEST(light, identical_bytes_with_1_and_2_threads) {
     CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
     for (int mode = 0; mode < 2; mode++) {
         cu_light_params p1 = params(cu_v3_make(0.4, 0.8, 0.2), 0.01, &ph, 4, mode, 1);
-        cu_light_params p2 = p1;
-        p2.threads = 2;
-        cu_light_field a, b;
+        cu_light_field a;
         CHECK_EQ_INT(cu_light_compute(&g, &p1, &a, NULL, NULL), 0);
-        CHECK_EQ_INT(cu_light_compute(&g, &p2, &b, NULL, NULL), 0);
-        CHECK(memcmp(a.direct, b.direct, cells(&g) * sizeof(float)) == 0);
-        CHECK(memcmp(a.ms, b.ms, cells(&g) * sizeof(float)) == 0);
+        const int threads[3] = {2, 3, 0}; /* 0: all cores */
+        for (int t = 0; t < 3; t++) {
+            cu_light_params p2 = p1;
+            p2.threads = threads[t];
+            cu_light_field b;
+            CHECK_EQ_INT(cu_light_compute(&g, &p2, &b, NULL, NULL), 0);
+            CHECK_MSG(memcmp(a.direct, b.direct, cells(&g) * sizeof(float)) == 0, "mode %d threads %d: direct differs",
+                      mode, threads[t]);
+            CHECK_MSG(memcmp(a.ms, b.ms, cells(&g) * sizeof(float)) == 0, "mode %d threads %d: ms differs", mode,
+                      threads[t]);
+            cu_light_field_free(&b);
+        }
         cu_light_field_free(&a);
-        cu_light_field_free(&b);
     }
+    cu_grid_free(&g);
+    /* A flat, wide cloud lit from above: its slices (140 × 140 cells) are large enough for the
+     * upstream sweep to split rows over threads, which the grid above is not. */
+    cu_ellipsoid flat = {{0, 0, 0}, {700, 60, 700}, 1.0, 0.3};
+    cu_cloud_desc cf = make_cloud(&flat, 1);
+    CHECK_EQ_INT(cu_cloud_voxelize(&cf, 140, 2, &g, NULL), 0);
+    CHECK((size_t)g.nx * g.nz >= 16384);
+    cu_light_params q1 = params(cu_v3_make(0.3, 0.9, 0.2), 0.01, &ph, 2, CU_ABSORB_UPSTREAM, 1);
+    cu_light_params q2 = q1;
+    q2.threads = 2;
+    cu_light_field a, b;
+    CHECK_EQ_INT(cu_light_compute(&g, &q1, &a, NULL, NULL), 0);
+    CHECK_EQ_INT(cu_light_compute(&g, &q2, &b, NULL, NULL), 0);
+    CHECK(memcmp(a.direct, b.direct, cells(&g) * sizeof(float)) == 0);
+    CHECK(memcmp(a.ms, b.ms, cells(&g) * sizeof(float)) == 0);
+    cu_light_field_free(&a);
+    cu_light_field_free(&b);
     cu_phase_fini(&ph);
     cu_grid_free(&g);
 }
@@ -450,7 +480,7 @@ static void time_stages(int voxels, int reps) {
     cu_phase ph;
     cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
     CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
-    double gen = 1e9, pat = 1e9, ab = 1e9, sc = 1e9, ex = 1e9;
+    double gen = 1e9, pat = 1e9, ab = 1e9, sc = 1e9, ex = 1e9, farp = 0, fars = 0;
     cu_grid g;
     for (int r = 0; r < reps; r++) {
         double t0 = cu_now();
@@ -467,6 +497,12 @@ static void time_stages(int voxels, int reps) {
         sc = fmin(sc, tm.scattering);
         cu_light_field_free(&f);
         if (r == 0) {
+            p.pattern_far_radius = 12;
+            CHECK_EQ_INT(cu_light_compute(&g, &p, &f, &tm, NULL), 0);
+            farp = tm.pattern;
+            fars = tm.scattering;
+            cu_light_field_free(&f);
+            p.pattern_far_radius = 0;
             p.absorption = CU_ABSORB_EXACT;
             p.orders = 1;
             CHECK_EQ_INT(cu_light_compute(&g, &p, &f, &tm, NULL), 0);
@@ -476,8 +512,9 @@ static void time_stages(int voxels, int reps) {
         if (r + 1 < reps) cu_grid_free(&g);
     }
     printf("light: %dx%dx%d (12 ellipsoids), 2 threads, R=4 M=3, best of %d: generator %.1f ms, pattern %.1f ms, "
-           "absorption %.1f ms (exact mode %.0f ms), scattering %.1f ms\n",
-           g.nx, g.ny, g.nz, reps, gen * 1e3, pat * 1e3, ab * 1e3, ex * 1e3, sc * 1e3);
+           "absorption %.1f ms (exact mode %.0f ms), scattering %.1f ms; with far field to 12 (one run): pattern %.1f ms, "
+           "scattering %.1f ms\n",
+           g.nx, g.ny, g.nz, reps, gen * 1e3, pat * 1e3, ab * 1e3, ex * 1e3, sc * 1e3, farp * 1e3, fars * 1e3);
     cu_grid_free(&g);
     cu_phase_fini(&ph);
 }
@@ -485,4 +522,129 @@ static void time_stages(int voxels, int reps) {
 TEST(light, stage_timings) {
     time_stages(64, 3);
     if (getenv("CUMULUS_BENCH")) time_stages(100, 5);
+}
+
+/* Order 2 against an independent brute-force sum. In a homogeneous convex cloud the pattern's
+ * homogeneous medium is the real one on every source→target segment, so with R covering the whole
+ * cloud the pattern must reproduce J_2(t) = (1/4π) Σ_s S(s)·V·p(μ)·e^(−σt·r)/(4π r²) (point to
+ * point, s ≠ t; the s = t term is taken from the pattern itself, the point formula is singular).
+ * Checks the normalisation and orientation of the whole chain, not just the kernel. The remaining
+ * difference is the point formula's own near-field error (it undervalues the touching cells, where
+ * 1/r² varies across a cell): measured +3.1 … +4.9% at 18 cells and +1.9 … +2.0% at 36 cells
+ * (scratch run), i.e. first order in h. Asserted: 0 ≤ (ms − brute)/brute < 6%. */
+TEST(light, order2_matches_brute_force_sum) {
+    cu_ellipsoid e = {{0, 0, 0}, {80, 80, 80}, 1.0, 1.0};
+    cu_cloud_desc c = make_cloud(&e, 1);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, 18, 2, &g, NULL), 0);
+    cu_phase ph;
+    cu_phase_desc pd = {CU_PHASE_HENYEY_GREENSTEIN, 0.6, 0};
+    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    const double beta = 0.01; /* diameter 160 m: τ = 1.6 */
+    cu_light_params p = params(cu_v3_make(0.3, 0.9, 0.3), beta, &ph, 2, CU_ABSORB_UPSTREAM, 2);
+    p.pattern_radius = 16;
+    p.pattern_density = 1.0;
+    p.pattern_photons = 65536;
+    cu_light_field f;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+    cu_pattern pat;
+    cu_pattern_desc d = {p.sun_dir, &ph, beta * g.voxel, 1.0, 16, 2, p.pattern_photons, 2, 0};
+    CHECK_EQ_INT(cu_pattern_make(&d, &pat, NULL), 0);
+    double w0 = 0;
+    for (int i = 0; i < pat.count; i++)
+        if (!pat.offset[3 * i] && !pat.offset[3 * i + 1] && !pat.offset[3 * i + 2]) w0 = pat.weight[i];
+    const double h = g.voxel, V = h * h * h;
+    const cu_v3 prop = cu_v3_scale(p.sun_dir, -1);
+    const int targets[4][3] = {{8, 8, 8}, {5, 9, 9}, {9, 4, 8}, {11, 10, 6}};
+    double worst = 0;
+    for (int q = 0; q < 4; q++) {
+        int tx = targets[q][0], ty = targets[q][1], tz = targets[q][2];
+        size_t ti = cu_grid_index(&g, tx, ty, tz);
+        CHECK(g.density[ti] == 1.0f);
+        double J = w0 * beta * f.direct[ti] * h;
+        for (int z = 0; z < g.nz; z++)
+            for (int y = 0; y < g.ny; y++)
+                for (int x = 0; x < g.nx; x++) {
+                    size_t si = cu_grid_index(&g, x, y, z);
+                    if (si == ti || g.density[si] == 0.0f) continue;
+                    cu_v3 dv = cu_v3_make((tx - x) * h, (ty - y) * h, (tz - z) * h);
+                    double r = cu_v3_len(dv);
+                    double mu = cu_v3_dot(prop, cu_v3_scale(dv, 1 / r));
+                    double S = beta * g.density[si] * f.direct[si];
+                    J += S * V * cu_phase_eval(&ph, mu) * exp(-beta * r) / (16 * CU_PI * CU_PI * r * r);
+                }
+        double got = f.ms[ti];
+        double rel = fabs(got - J) / J;
+        if (rel > worst) worst = rel;
+        CHECK_MSG(rel < 0.06 && got >= J, "target %d: ms %.5g vs brute force %.5g", q, got, J);
+        printf("  target %d: ms %.6g brute %.6g (%+.2f%%)\n", q, got, J, 100 * (got - J) / J);
+    }
+    printf("light: order 2 vs brute-force sum (HG 0.6, 18-cell sphere, R=16): worst relative difference %.2f%%\n",
+           worst * 100);
+    cu_pattern_free(&pat);
+    cu_light_field_free(&f);
+    cu_phase_fini(&ph);
+    cu_grid_free(&g);
+}
+
+/* The far field (opt-in): R = 4 on the voxels plus 4 < |d| <= 8 on 2³ blocks against the direct
+ * convolution with R = 8 (the same Monte Carlo pattern: same radius, photons, seed), so the
+ * difference is the block approximation alone. Also thread independence and input checks. */
+TEST(light, far_field_matches_direct_convolution) {
+    cu_ellipsoid e[12];
+    random_ellipsoids(e, 12, 1);
+    cu_cloud_desc c = make_cloud(e, 12);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, 40, 2, &g, NULL), 0);
+    cu_phase ph;
+    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
+    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    cu_light_params p = params(cu_v3_make(0.4, 0.8, 0.2), 0.02, &ph, 3, CU_ABSORB_UPSTREAM, 2);
+    p.pattern_radius = 8;
+    cu_light_field a, b, b1, n4;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &a, NULL, NULL), 0);
+    p.pattern_radius = 4;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &n4, NULL, NULL), 0);
+    p.pattern_far_radius = 8;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &b, NULL, NULL), 0);
+    p.threads = 1;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &b1, NULL, NULL), 0);
+    CHECK(memcmp(b.ms, b1.ms, cells(&g) * sizeof(float)) == 0);
+    double s2 = 0, r2 = 0, sa = 0, sb = 0, s4 = 0;
+    for (size_t v = 0; v < cells(&g); v++) {
+        if (!(g.density[v] > 0)) continue;
+        double d = b.ms[v] - a.ms[v];
+        s2 += d * d;
+        r2 += (double)a.ms[v] * a.ms[v];
+        sa += a.ms[v];
+        sb += b.ms[v];
+        s4 += n4.ms[v];
+    }
+    double rel = sqrt(s2 / r2);
+    printf("light: far field R=4+8 vs direct R=8 (40 cells): rel L2 %.4f, total %.4f; R=4 alone: total %.4f\n", rel,
+           sb / sa, s4 / sa);
+    CHECK_MSG(rel < 0.06, "far field rel L2 error %g", rel); /* measured 0.049 here, 0.019 at 100 cells */
+    CHECK_MSG(fabs(sb / sa - 1) < 0.03, "far field total ratio %g", sb / sa);
+    CHECK(s4 / sa < 0.9); /* the far part matters: R = 4 alone misses a visible share */
+    /* a far radius not above R is the same as none; out of range is an input error */
+    cu_light_field o;
+    p.pattern_far_radius = 3;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &o, NULL, NULL), 0);
+    p.threads = 2;
+    p.pattern_far_radius = 0;
+    cu_light_field o2;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &o2, NULL, NULL), 0);
+    CHECK(memcmp(o.ms, o2.ms, cells(&g) * sizeof(float)) == 0);
+    cu_light_field_free(&o);
+    cu_light_field_free(&o2);
+    p.pattern_far_radius = CU_PATTERN_MAX_RADIUS + 1;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &o, NULL, NULL), CU_EXIT_INPUT);
+    p.pattern_far_radius = -2;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &o, NULL, NULL), CU_EXIT_INPUT);
+    cu_light_field_free(&a);
+    cu_light_field_free(&b);
+    cu_light_field_free(&b1);
+    cu_light_field_free(&n4);
+    cu_phase_fini(&ph);
+    cu_grid_free(&g);
 }

@@ -165,3 +165,24 @@ TEST(light_pattern, bad_input_is_an_input_error) {
     CHECK_EQ_INT(cu_pattern_make(&b, &p, &err), CU_EXIT_INPUT);
     CHECK(p.frac == NULL && p.weight == NULL);
 }
+
+/* A coarse cosine table integrates to more than 1 (181 entries at g = 0.99: +23%); the pattern
+ * renormalises it, so even then no order carries more than the one before. */
+TEST(light_pattern, coarse_phase_table_creates_no_energy) {
+    cu_phase ph;
+    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.99, 181};
+    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    double ne = 0;
+    cu_phase_table_error(&ph, NULL, &ne);
+    CHECK(ne > 0.1); /* the table really is off */
+    cu_pattern p = make(cu_v3_make(0, 1, 0), &ph, 50.0, 1.0, 2, 4, 4096, 2);
+    double prev = 1.0;
+    for (int j = 1; j < 4; j++) {
+        double s = cu_pattern_order_sum(&p, j);
+        /* the table ratio is unbiased only on average: allow the Monte Carlo's 1% */
+        CHECK_MSG(s <= prev * 1.01, "order %d: %.5f after %.5f", j, s, prev);
+        prev = s;
+    }
+    cu_pattern_free(&p);
+    cu_phase_fini(&ph);
+}

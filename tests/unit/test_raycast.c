@@ -173,7 +173,7 @@ TEST(raycast, huge_optical_depth_is_finite_and_monotone) {
         CHECK(r.alpha >= prev_alpha && r.alpha <= 1.0f);
         CHECK(r.tau > prev_tau);
         /* energy: L ≤ ω·(direct·p/4π + ms)·alpha with p = 1 */
-        CHECK(r.radiance <= (0.5f / (4 * (float)CU_PI) + 0.1f) * r.alpha * 1.0001f);
+        CHECK_MSG(r.radiance <= (0.5f / (4 * (float)CU_PI) + 0.1f) * r.alpha * 1.0001f, "tau %g: L %.9g alpha %.9g bound %.9g", tau, r.radiance, r.alpha, (0.5f / (4 * (float)CU_PI) + 0.1f) * r.alpha);
         prev_alpha = r.alpha;
         prev_tau = r.tau;
         cu_volume_fini(&v);
@@ -271,8 +271,8 @@ TEST(raycast, threads_and_brick_skipping_change_no_bit) {
     /* a light field that varies in space so any misplaced sample shows */
     cu_light_field lf = const_light(&g, 0, 0);
     for (int i = 0; i < g.nx * g.ny * g.nz; i++) {
-        lf.direct[i] = (float)((i * 7919) % 1000) / 1000.0f;
-        lf.ms[i] = (float)((i * 104729) % 1000) / 4000.0f;
+        lf.direct[i] = (float)(((unsigned)i * 7919u) % 1000u) / 1000.0f;
+        lf.ms[i] = (float)(((unsigned)i * 104729u) % 1000u) / 4000.0f;
     }
     cu_phase ph;
     cu_phase_desc pd = {CU_PHASE_HENYEY_GREENSTEIN, 0.6, 0};
@@ -370,4 +370,40 @@ TEST(raycast, yaw_round_trip) {
     CHECK_NEAR(q.z, 5, 1e-12);
     cu_v3 x = cu_yaw_to_world(cu_v3_make(1, 0, 0), 90); /* object +x at world φ = 90°: +z */
     CHECK_NEAR(x.z, 1, 1e-12);
+}
+
+/* The AVX2 + FMA loop and the generic one agree to rounding (they differ only in fused
+ * multiply-adds); on a machine without AVX2 both runs take the generic loop. */
+TEST(raycast, simd_and_generic_loops_agree) {
+    cu_ellipsoid e;
+    cu_cloud_desc c = one_ellipsoid(&e);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, 40, 1, &g, NULL), 0);
+    cu_light_field lf = const_light(&g, 0, 0);
+    for (int i = 0; i < g.nx * g.ny * g.nz; i++) {
+        lf.direct[i] = (float)(((unsigned)i * 7919u) % 1000u) / 1000.0f;
+        lf.ms[i] = 0.05f;
+    }
+    cu_volume v;
+    cu_volume_desc d = {.grid = &g, .light = &lf, .extinction = 0.01, .albedo = 0.9, .sun_dir = cu_v3_make(0.4, 0.8, 0.2)};
+    CHECK_EQ_INT(cu_volume_init(&v, &d, NULL), 0);
+    cu_camera cam = cu_camera_look(cu_v3_make(-2500, -1500, 300), cu_v3_make(0, 0, 0), 22, 48, 48);
+    cu_image a, b;
+    bool had = v.simd;
+    CHECK_EQ_INT(cu_volume_render(&v, &cam, NULL, 1, &a, NULL, NULL), 0);
+    v.simd = false; /* never switch the AVX2 loop on: the CPU may lack it */
+    CHECK_EQ_INT(cu_volume_render(&v, &cam, NULL, 1, &b, NULL, NULL), 0);
+    double maxd = 0, sum = 0;
+    for (int i = 0; i < 48 * 48 * 4; i++) {
+        maxd = fmax(maxd, fabs(a.rgba[i] - b.rgba[i]));
+        sum += a.rgba[i];
+    }
+    CHECK(sum > 10);
+    CHECK_MSG(maxd < 1e-4, "loops differ by %g", maxd);
+    cu_image_free(&a);
+    cu_image_free(&b);
+    v.simd = had;
+    cu_volume_fini(&v);
+    free_light(&lf);
+    cu_grid_free(&g);
 }

@@ -291,6 +291,49 @@ TEST(reference, orders_add_up) {
 
 /* ---------------------------------------------------------------- energy */
 
+/* Mean and standard error of n path samples along one ray. */
+static void ray_stats(const cu_ref_scene *s, cu_v3 o, cu_v3 d, int n, uint64_t seed, double *m, double *se) {
+    cu_rng r = cu_rng_seed(seed, 77);
+    double sum = 0, sum2 = 0;
+    for (int i = 0; i < n; i++) {
+        double v;
+        cu_ref_trace(s, o, d, &r, &v, NULL);
+        sum += v;
+        sum2 += v * v;
+    }
+    *m = sum / n;
+    *se = sqrt(fmax(0, sum2 / n - *m * *m) / n);
+}
+
+TEST(reference, estimators_agree) {
+    /* Plain NEE, two-sample MIS, guided and guided+MIS estimate the same radiance (CS g = 0.85,
+     * ω = 0.95, a τ ≈ 3 sphere, side and near-forward views). */
+    cu_grid g = make_grid(16, 16, 16, 10.0, fill_sphere);
+    cu_ref_cloud_desc c = {.grid = &g, .extinction = 0.03, .albedo = 0.95, .phase = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0}};
+    cu_v3 sun = cu_v3_norm(cu_v3_make(0.2, 0.9, 0.3));
+    cu_v3 rays[2] = {cu_v3_make(1, 0, 0), cu_v3_norm(cu_v3_add(sun, cu_v3_make(0.3, 0, 0)))};
+    for (int k = 0; k < 2; k++) {
+        double m[5], se[5];
+        for (int e = CU_REF_ESTIMATOR_NEE; e <= CU_REF_ESTIMATOR_GUIDED_MIS; e++) {
+            cu_ref_desc d = {.clouds = &c, .cloud_count = 1, .sun_dir = {sun.x, sun.y, sun.z}, .irradiance = {1, 1, 1},
+                             .estimator = e};
+            cu_ref_scene *s = NULL;
+            cu_error err = {0};
+            CHECK(cu_ref_scene_make(&s, &d, &err) == 0);
+            cu_v3 o = cu_v3_sub(cu_v3_make(5, -10, 3), cu_v3_scale(rays[k], 200));
+            ray_stats(s, o, rays[k], 40000, 3, &m[e], &se[e]);
+            cu_ref_scene_destroy(s);
+        }
+        for (int e = CU_REF_ESTIMATOR_MIS; e <= CU_REF_ESTIMATOR_GUIDED_MIS; e++) {
+            double tol = 3.5 * sqrt(se[e] * se[e] + se[1] * se[1]);
+            CHECK_MSG(fabs(m[e] - m[1]) <= tol, "ray %d estimator %d: %.5f ± %.5f vs NEE %.5f ± %.5f", k, e, m[e], se[e],
+                      m[1], se[1]);
+            CHECK_MSG(se[e] < 0.05 * m[e], "ray %d estimator %d: se %.5f too large (mean %.5f)", k, e, se[e], m[e]);
+        }
+    }
+    cu_grid_free(&g);
+}
+
 TEST(reference, energy_conservative_cloud) {
     /* ω = 1, no ground. Power removed from a sun beam of unit irradiance through a disk of radius Rb
      * (covering the cloud) = ∫disk (1 − T) dA. All of it must leave the cloud as scattered light,
@@ -380,14 +423,19 @@ TEST(reference, grid_slab_matches_van_de_hulst) {
 
 /* ---------------------------------------------------------------- images */
 
-static cu_ref_image render_small(const cu_ref_scene *s, int spp, double target, int threads) {
+static cu_ref_image render_metric(const cu_ref_scene *s, int spp, double target, int metric, int threads) {
     cu_ref_render_desc d = {.eye = {-400, -60, 30}, .look = {0, 0, 0}, .fov = 30, .width = 24, .height = 20,
-                            .spp = spp, .target_error = target, .seed = 17, .threads = threads, .quiet = true};
+                            .spp = spp, .target_error = target, .target_metric = metric, .seed = 17,
+                            .threads = threads, .quiet = true};
     cu_ref_image img;
     cu_error err = {0};
     cu_status st = cu_ref_render(s, &d, &img, &err);
     CHECK_MSG(st == 0, "render: %s", err.msg);
     return img;
+}
+
+static cu_ref_image render_small(const cu_ref_scene *s, int spp, double target, int threads) {
+    return render_metric(s, spp, target, CU_REF_TARGET_MEAN, threads);
 }
 
 static bool same_image(const cu_ref_image *a, const cu_ref_image *b) {
@@ -410,9 +458,13 @@ TEST(reference, render_threads_identical_and_passes) {
     CHECK_EQ_INT(c.spp, 32);
     CHECK(same_image(&c, &e));
     CHECK(c.rel_rms < a.rel_rms); /* more samples, less noise */
-    /* A reachable target stops early. */
-    cu_ref_image f = render_small(s, 4096, 0.2, 0);
-    CHECK(f.rel_rms <= 0.2 && f.spp < 4096);
+    /* A reachable target stops early, for either metric, and the metrics mean what they say. */
+    cu_ref_image f = render_metric(s, 4096, 0.2, CU_REF_TARGET_RMS, 0);
+    CHECK(f.rel_rms <= 0.2 && f.spp < 4096 && f.spp >= 16);
+    cu_ref_image h = render_metric(s, 4096, 0.01, CU_REF_TARGET_MEAN, 0);
+    CHECK(h.rel_mean <= 0.01 && h.spp < 4096);
+    CHECK(h.rel_mean < h.rel_rms && h.rel_median > 0);
+    cu_ref_image_free(&h);
     cu_ref_image_free(&a);
     cu_ref_image_free(&b);
     cu_ref_image_free(&c);

@@ -21,7 +21,7 @@ static uint32_t bits(float f) {
 /* FNV-1a over the bit patterns of all heights. */
 static uint64_t fnv_heights(const cu_heightfield *hf) {
     uint64_t h = 1469598103934665603ull;
-    for (size_t i = 0; i < (size_t)hf->n * hf->n; i++) h = (h ^ bits(hf->h[i])) * 1099511628211ull;
+    for (size_t i = 0; i < (size_t)hf->n * (size_t)hf->n; i++) h = (h ^ bits(hf->h[i])) * 1099511628211ull;
     return h;
 }
 

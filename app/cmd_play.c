@@ -1,0 +1,102 @@
+/* cmd_play.c — `cumulus play SCRIPT [--out DIR] [--threads T] [--update-goldens] [--frames]
+ * [--junit FILE]` (SPEC §6, issue 8): run a playthrough script headless and check it.
+ *
+ * Exit codes: 0 every assertion held; 1 one failed or could not be measured (e.g. clouds not
+ * available); 2 bad script or flag (file:line:col or the flag); 3 no GL context or an I/O failure.
+ * Writes DIR/junit.xml (one test case per assertion), the screenshots, and with --frames every
+ * frame under DIR/frames/. Prints each failure on stderr and one summary line on stdout.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "app/cli.h"
+#include "core/util.h"
+#include "playthrough/play.h"
+#include "playthrough/script.h"
+#ifdef CUMULUS_HAVE_GL
+#include "playthrough/play_host_gl.h"
+#endif
+
+CU_COMMAND(cmd_play, "play", "SCRIPT [--out DIR] [--threads T] [--update-goldens] [--frames] [--junit FILE]",
+           "run a playthrough script headless; exit 0 only when every assertion holds; writes JUnit XML") {
+    const char *script_path = NULL, *out = NULL, *junit = NULL;
+    int threads = 0;
+    bool update = false, frames = false;
+    for (int i = 1; i < argc; i++) {
+        int r;
+        if ((r = cu_flag_str(argc, argv, &i, "--out", &out)) ||
+            (r = cu_flag_int(argc, argv, &i, "--threads", 1, 64, &threads)) ||
+            (r = cu_flag_str(argc, argv, &i, "--junit", &junit)) ||
+            (r = cu_flag_bool(argv, &i, "--update-goldens", &update)) || (r = cu_flag_bool(argv, &i, "--frames", &frames))) {
+            if (r < 0) return CU_EXIT_INPUT;
+            continue;
+        }
+        if (argv[i][0] == '-' && argv[i][1]) {
+            cu_cli_error("play", "%s: unknown flag", argv[i]);
+            return CU_EXIT_INPUT;
+        }
+        if (script_path) {
+            cu_cli_error("play", "%s: only one SCRIPT", argv[i]);
+            return CU_EXIT_INPUT;
+        }
+        script_path = argv[i];
+    }
+    if (!script_path) {
+        cu_cli_error("play", "SCRIPT: missing (usage: cumulus play SCRIPT [--out DIR])");
+        return CU_EXIT_INPUT;
+    }
+    cu_error err = {0};
+    cu_play_script s;
+    cu_status st = cu_play_script_load_file(&s, script_path, &err);
+    if (st) {
+        fprintf(stderr, "%s\n", err.msg);
+        return st;
+    }
+    char out_dir[1024], frames_dir[1100], junit_path[1100];
+    if (out) snprintf(out_dir, sizeof out_dir, "%s", out);
+    else snprintf(out_dir, sizeof out_dir, "play-out/%s", s.name[0] ? s.name : "playthrough");
+    snprintf(frames_dir, sizeof frames_dir, "%s/frames", out_dir);
+    if (junit) snprintf(junit_path, sizeof junit_path, "%s", junit);
+    else snprintf(junit_path, sizeof junit_path, "%s/junit.xml", out_dir);
+#ifdef CUMULUS_HAVE_GL
+    cu_play_host host;
+    cu_play_gl *gl = NULL;
+    if ((st = cu_play_gl_make(&(cu_play_gl_desc){.threads = threads}, &host, &gl, &err))) {
+        cu_cli_error("play", "%s", err.msg);
+        cu_play_script_free(&s);
+        return CU_EXIT_IO;
+    }
+    cu_play_report r;
+    cu_play_desc d = {.script = &s, .host = &host, .out_dir = out_dir, .frames_dir = frames ? frames_dir : NULL,
+                      .update_goldens = update};
+    st = cu_play_run(&d, &r, &err);
+    cu_play_gl_destroy(gl);
+    int rc;
+    if (st) {
+        fprintf(stderr, "%s\n", err.msg);
+        rc = st;
+    } else {
+        for (int i = 0; i < r.count; i++)
+            if (r.items[i].outcome != CU_PLAY_PASSED) fprintf(stderr, "%s\n", r.items[i].message);
+        rc = cu_play_exit_code(&r);
+        if (cu_play_write_junit(&r, junit_path, &err)) {
+            cu_cli_error("play", "%s", err.msg);
+            rc = CU_EXIT_IO;
+        }
+        char sum[1024];
+        cu_play_summary(&r, sum, sizeof sum);
+        printf("%s\nplay: results in %s (JUnit: %s)\n", sum, out_dir, junit_path);
+    }
+    cu_play_report_free(&r);
+    cu_play_script_free(&s);
+    return rc;
+#else
+    (void)threads;
+    (void)update;
+    (void)frames;
+    cu_cli_error("play", "this build has no renderer (CUMULUS_GL=OFF); playthroughs need it");
+    cu_play_script_free(&s);
+    return CU_EXIT_IO;
+#endif
+}

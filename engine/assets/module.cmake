@@ -1,0 +1,21 @@
+# assets — the disk cache, the CPU/GPU texture caches, the hot-reload watcher and the --log-json
+# events of issue 7, with the fault and crash safety of issue 13 (docs/caches.md).
+add_library(cu_assets OBJECT
+  engine/assets/events.c
+  engine/assets/disk_cache.c
+  engine/assets/texcache.c
+  engine/assets/watch.c)
+target_link_libraries(cu_assets PUBLIC PkgConfig::CJSON Threads::Threads)
+cu_add_test(test_cache SOURCES tests/unit/test_cache.c LIBS cu_assets PkgConfig::CJSON TIMEOUT 60)
+# kill -9 test: a victim process that writes entries until it is killed (tests/crash/).
+if(CUMULUS_TESTS)
+  add_executable(cu_cache_writer tests/crash/cache_writer.c)
+  target_link_libraries(cu_cache_writer PRIVATE cu_assets cu_core PkgConfig::CJSON Threads::Threads m)
+endif()
+cu_add_test(test_cache_crash SOURCES tests/unit/test_cache_crash.c LIBS cu_assets PkgConfig::CJSON TIMEOUT 120)
+if(CUMULUS_TESTS)
+  add_dependencies(test_cache_crash cu_cache_writer)
+  set_tests_properties(test_cache_crash PROPERTIES ENVIRONMENT "CU_CACHE_WRITER=$<TARGET_FILE:cu_cache_writer>")
+endif()
+cu_add_test(test_cache_tex SOURCES tests/unit/test_cache_tex.c LIBS cu_assets PkgConfig::CJSON LABELS tsan TIMEOUT 60)
+cu_add_test(test_watch SOURCES tests/unit/test_watch.c LIBS cu_assets TIMEOUT 60)

@@ -1,0 +1,84 @@
+/* billboard_internal.h — what the files of systems/billboard share: the view cache (one view set
+ * per scene cloud) and the module struct. Not a public header.
+ */
+#ifndef CU_BILLBOARD_INTERNAL_H
+#define CU_BILLBOARD_INTERNAL_H
+
+#include "billboard/cloud_runtime.h"
+#include "cloud_bake/bake.h"
+#include "jobs/jobs.h"
+#include "terrain/terrain.h"
+
+enum { SLOT_EMPTY = 0, SLOT_QUEUED, SLOT_READY, SLOT_FAILED };
+enum { PREP_NONE = 0, PREP_QUEUED, PREP_READY, PREP_FAILED };
+
+typedef struct cu_view_slot {
+    int state;
+    uint32_t tex;     /* GPU layer (ring, under); 0 = none */
+    cu_image img;     /* CPU copy (under and transmittance always, ring views when kept) */
+} cu_view_slot;
+
+/* One scene cloud's baked views. Slots 0..n-1 ring views, n the under view, n+1 the sun
+ * transmittance map. */
+typedef struct cu_view_set {
+    int scene_index;
+    int n;
+    cu_view_slot *slots;
+    int ready_ring;
+    int state;                 /* cu_views_state */
+    int prep;                  /* PREP_* */
+    int inflight;              /* jobs submitted and not yet delivered */
+    cu_cloud_volume *cv;       /* while baking; read by workers, owned here */
+    cu_cloud_desc desc;        /* deep copy the workers read */
+    cu_bake_settings s;
+    double radius;
+    uint64_t hash;
+    cu_bake_shadow_map sm;     /* the transmittance map's placement (world, about desc.position) */
+    bool has_sm;
+    uint64_t version;          /* bumped when the under view or the transmittance map changes */
+    uint64_t seen_frame;
+} cu_view_set;
+
+struct cu_clouds {
+    cu_world *world;
+    const cu_scene *scene;
+    cu_clouds_desc d;
+    cu_clouds_components c;
+    int shadows;               /* resolved cu_shadow_mode */
+    cu_view_set *sets;         /* scene->cloud_count */
+    int set_count;
+    uint64_t key_base;         /* job keys: key_base | set index */
+    uint64_t frame;
+    cu_v3 eye, look;
+    int inflight_cap;
+    bool destroying;
+    /* quads */
+    cu_cloud_quad *quads;
+    struct quad_sort { float d2; int i; } *order;
+    int quad_cap;
+    /* shadows */
+    bool has_ground;
+    cu_heightfield hf;
+    float *lit;
+    int lit_w, lit_h, lit_cap;
+    double lit_origin[2], lit_extent[2];
+    uint32_t shadow_tex;
+    int shadow_tex_w, shadow_tex_h;
+    uint64_t shadow_version, shadow_key;
+    bool shadow_valid;
+};
+
+/* shadow.c */
+void cu_clouds_shadow_register(cu_clouds *m);
+void cu_clouds_shadow_free(cu_clouds *m);
+/* The factor of one caster (cloud c of set vs) at ground point p (see cu_clouds_shadow_at). */
+double cu_clouds_caster_factor(const cu_clouds *m, const cu_view_set *vs, const cu_cloud_c *c, cu_v3 p);
+/* Its ground footprint, (min x, min z, max x, max z); false when it casts nothing yet. */
+bool cu_clouds_caster_footprint(const cu_clouds *m, const cu_view_set *vs, const cu_cloud_c *c, double out[4]);
+
+/* cloud_runtime.c */
+/* Store a finished image into slot k of set vs (main thread): texture, CPU copy, state. */
+void cu_clouds_slot_store(cu_clouds *m, cu_view_set *vs, int k, cu_image *img);
+void cu_clouds_set_refresh(cu_view_set *vs);
+
+#endif

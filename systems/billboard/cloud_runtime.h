@@ -1,0 +1,195 @@
+/* cloud_runtime.h — cloud entities at run time: billboards, the triple-layer blend, the under
+ * layer, asynchronous bakes and cloud shadows as one ECS feature module (issue 6; paper §6.2–6.4,
+ * SPEC §5).
+ *
+ * Usage:
+ *     cu_world *w = cu_world_make(NULL);
+ *     cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = &scene, .gpu = gpu});
+ *     cu_clouds_spawn(m);                            // one entity per scene cloud
+ *     each frame: cu_clouds_set_observer(m, eye, look);
+ *                 cu_world_progress(w, dt);          // dispatch bakes, blend, billboard, shadows
+ *                 cu_jobs_dowork(0, 0.002);          // finished views become textures here
+ *                 n = cu_clouds_quads(m, &quads);    // what the renderer draws, back to front
+ *     cu_clouds_destroy(m); cu_world_destroy(w);
+ *
+ * Components (all registered with reflection tables, so the editor and `inspect` can show them):
+ *   "Cloud"        cu_cloud_c        which scene cloud, its centre, bounding radius, ring size;
+ *   "Billboard"    cu_billboard_c    quad centre, half size (bounding radius), yaw, tilt;
+ *   "CloudViews"   cu_cloud_views_c  handle of the cloud's baked view set in the module's cache
+ *                                    and its state: pending → preview (some views) → full;
+ *   "Blend"        cu_blend_c        front/near/far view indices + weights and the under weight,
+ *                                    rewritten every frame;
+ *   "ShadowCaster" cu_shadow_caster_c the cloud's shadow footprint on the ground (only when the
+ *                                    scene's shadows are not "off").
+ * Systems, by phase (registration order inside a phase):
+ *   CU_ON_BAKE_DISPATCH "cloud_bake_dispatch"  submits bakes of missing views to engine/jobs:
+ *        first one "prepare" job per cloud (voxelise + light, cloud_bake's cu_cloud_volume_load),
+ *        then the under view and the sun transmittance map, then ring views in order of angular
+ *        distance from the current observer (front, near, far, ...), a few in flight per cloud
+ *        so the order follows the camera. Workers only fill their own job data; the main thread
+ *        turns images into textures when cu_jobs_dowork delivers them.
+ *   CU_ON_BLEND "cloud_blend_weights"  cu_blend_compute (systems/cloud_blend) per cloud: the
+ *        formulas live there only; this writes Blend and the Billboard angles.
+ *   CU_ON_PRE_RENDER "cloud_shadow"    (absent with shadows "off") recomputes the ground shadow
+ *        map when a caster's under view / transmittance map arrived or it moved.
+ * Threads: the world, the view cache and the textures belong to the main thread.
+ *
+ * Missing views (state preview): a ring slot whose view is not baked yet shows the nearest baked
+ * ring view; a missing under view gives its weight to the front slot; a cloud with no ring view
+ * yet is not drawn. Weights therefore always sum to 1.
+ *
+ * Compositing: layers are premultiplied linear colour (cu_image), uploaded as RGBA16F with
+ * mipmaps by the GPU callback (engine/gfx cu_gfx_texture_make_layer): filtering premultiplied
+ * values cannot make dark or bright halos at cloud edges (tests/unit/test_runtime_gpu.c checks a
+ * white cloud over a white sky).
+ */
+#ifndef CU_CLOUD_RUNTIME_H
+#define CU_CLOUD_RUNTIME_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "cloud_blend/blend.h"
+#include "core/cmath.h"
+#include "core/image.h"
+#include "ecs/ecs.h"
+#include "gfx/renderer.h" /* cu_cloud_quad (types only: no GL here) */
+#include "scene/scene.h"
+
+/* ---- components ------------------------------------------------------------------------------ */
+
+typedef struct cu_cloud_c {
+    int scene_index;      /* index into the scene's clouds */
+    double center[3];     /* world (the cloud's position) */
+    double radius;        /* bounding radius, >= 1 m */
+    int views;            /* ring views n */
+    double view_distance; /* ring radius of the bake */
+    double bake_elevation;/* cached eb of the calibrated under mode */
+} cu_cloud_c;
+
+typedef struct cu_billboard_c {
+    double center[3];
+    double half_size;     /* metres */
+    double yaw, tilt;     /* degrees (renderer.h's convention) */
+} cu_billboard_c;
+
+typedef enum cu_views_state {
+    CU_VIEWS_PENDING = 0, /* nothing baked yet: not drawn */
+    CU_VIEWS_PREVIEW = 1, /* some ring views baked: drawn with substitutes */
+    CU_VIEWS_FULL = 2,    /* every ring view, the under view and the transmittance map */
+    CU_VIEWS_FAILED = 3,  /* the bake failed (logged): not drawn */
+} cu_views_state;
+
+typedef struct cu_cloud_views_c {
+    uint32_t set;         /* handle into the module's view cache (index | generation << 20) */
+    int state;            /* cu_views_state */
+    int ready;            /* ring views baked */
+    int total;            /* ring views n */
+} cu_cloud_views_c;
+
+typedef struct cu_blend_c {
+    int view[3];          /* front, near, far */
+    double weight[3];     /* (1 − OB) included */
+    double under_weight;  /* OB */
+    double phi, r, a, e;  /* degrees / metres, as cu_blend_result */
+} cu_blend_c;
+
+typedef struct cu_shadow_caster_c {
+    double min[2], max[2]; /* ground footprint (x, z), metres */
+} cu_shadow_caster_c;
+
+extern const cu_type cu_type_cloud_c, cu_type_billboard_c, cu_type_cloud_views_c, cu_type_blend_c,
+    cu_type_shadow_caster_c;
+
+/* ---- module ---------------------------------------------------------------------------------- */
+
+/* How views become textures (main thread). NULL callbacks: keep CPU images only (tests, bench).
+ * Ids are cu_texture ids of engine/gfx, 0 = failed. */
+typedef struct cu_clouds_gpu {
+    uint32_t (*layer_make)(void *user, const cu_image *img);            /* premultiplied layer */
+    uint32_t (*shadow_make)(void *user, const float *lit, int w, int h);/* fraction lit, row 0 = min z */
+    bool (*shadow_update)(void *user, uint32_t id, const float *lit);   /* same size */
+    void (*destroy)(void *user, uint32_t id);
+    void *user;
+} cu_clouds_gpu;
+
+enum { CU_CLOUDS_SHADOWS_SCENE = 0, CU_CLOUDS_SHADOWS_PHYSICAL, CU_CLOUDS_SHADOWS_PAPER, CU_CLOUDS_SHADOWS_OFF };
+
+typedef struct cu_clouds_desc {
+    const cu_scene *scene;  /* required; must outlive the module and not change under it */
+    cu_clouds_gpu gpu;
+    int views, resolution, voxels, orders; /* bake overrides, 0 = the scene's */
+    int shadows;            /* 0: the scene's; else cu_shadow_mode + 1 (CU_CLOUDS_SHADOWS_*) */
+    int shadow_resolution;  /* texels on the long side of the ground map; 0 = 1024 */
+    int inflight_per_cloud; /* view jobs in flight per cloud; 0 = 2·threads (at least 2) */
+    int bake_threads;       /* threads inside one job (the prepare step); 0 = 1 */
+    bool keep_images;       /* keep CPU copies of ring views (tests); under/transmittance always kept */
+    bool no_bake;           /* never submit bakes (bench, manifest-only) */
+} cu_clouds_desc;
+
+typedef struct cu_clouds cu_clouds;
+
+/* Register the components and systems into w (needs engine/jobs set up to bake). Returns NULL
+ * (logged) on bad input or OOM. Release with cu_clouds_destroy before cu_world_destroy. */
+cu_clouds *cu_clouds_import(cu_world *w, const cu_clouds_desc *d);
+/* Cancel this module's jobs, wait for their delivery, free textures and the cache. */
+void cu_clouds_destroy(cu_clouds *m);
+
+typedef struct cu_clouds_components {
+    cu_component cloud, billboard, views, blend, shadow;
+    cu_system dispatch, weights, shadow_system; /* shadow_system is {0} with shadows "off" */
+} cu_clouds_components;
+cu_clouds_components cu_clouds_query_components(const cu_clouds *m);
+
+/* One entity per scene cloud (with CloudViews pending). Returns how many were made. */
+int cu_clouds_spawn(cu_clouds *m);
+/* An entity for scene cloud i (for benches: many entities may share one scene cloud). */
+cu_entity cu_clouds_spawn_one(cu_clouds *m, int scene_index, const double center[3]);
+
+/* The observer of the next progress (camera eye and look-at point). */
+void cu_clouds_set_observer(cu_clouds *m, cu_v3 eye, cu_v3 look);
+
+/* Load a bake folder written by cu_bake_scene / `cumulus bake` into the view cache of every
+ * cloud whose manifest hash matches. Returns 0, CU_EXIT_INPUT (malformed manifest) or CU_EXIT_IO. */
+cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu_error *err);
+
+/* Progress + deliver until every cloud is full (or failed), or timeout_s passes. Returns true
+ * when everything is baked. The synchronous mode of headless renders and tests. */
+bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s);
+
+/* Clouds still waiting for views (pending or preview). */
+int cu_clouds_incomplete(const cu_clouds *m);
+
+/* The renderer's quads for the current Blend/Billboard state (renderer.h's cu_cloud_quad),
+ * sorted back to front from the last observer; owned by the module, valid until the next call. */
+int cu_clouds_quads(cu_clouds *m, const cu_cloud_quad **quads);
+
+/* The baked image of one view of an entity's set (slot 0..n-1 ring, n under, n+1 transmittance),
+ * NULL when not baked or not kept. */
+const cu_image *cu_clouds_view_image(const cu_clouds *m, cu_entity e, int slot);
+uint32_t cu_clouds_view_texture(const cu_clouds *m, cu_entity e, int slot);
+
+/* ---- shadows (paper §6.4, SPEC §5) ------------------------------------------------------------ */
+
+/* The fraction of sunlight reaching ground point p: the product over every caster of its
+ * factor (physical: the transmittance map sampled bilinearly where the line from p toward the sun
+ * crosses the map plane, 1 outside it or when the cloud is below p; paper: 1 − luminance of the
+ * under view sampled at p's (x, z) straight below, clamped to [0, 1]). 1 with shadows "off". */
+double cu_clouds_shadow_at(const cu_clouds *m, cu_v3 p);
+
+/* The ground shadow map the renderer samples: fraction lit per texel over the world rectangle
+ * origin..origin+extent in (x, z), row 0 at min z; texel (i, j) is evaluated at its centre on the
+ * terrain surface. id = 0 when there is none (shadows off, no terrain, no caster ready). */
+typedef struct cu_clouds_shadow_map {
+    uint32_t texture;
+    int width, height;
+    double origin[2], extent[2];
+    const float *lit;     /* width*height, owned by the module */
+    uint64_t version;     /* bumped on every recompute */
+} cu_clouds_shadow_map;
+cu_clouds_shadow_map cu_clouds_query_shadow(const cu_clouds *m);
+
+/* Terrain height at (x, z) used by the shadow map (0 outside the terrain or without one). */
+double cu_clouds_ground_height(const cu_clouds *m, double x, double z);
+
+#endif

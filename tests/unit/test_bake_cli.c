@@ -1,0 +1,158 @@
+/* test_bake_cli.c — `cumulus bake` and `cumulus render --mode volume` as a user calls them
+ * (SPEC §6): exit codes for bad flags and files, the --json shape, the cache through the CLI,
+ * thread independence of the written files, the volume frame and its --float dumps.
+ * The binary comes from the CUMULUS_BIN environment variable (set by module.cmake). */
+#include <cjson/cJSON.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/wait.h>
+
+#include "core/image.h"
+#include "core/util.h"
+#include "tests/test.h"
+
+static const char *bin(void) {
+    const char *b = getenv("CUMULUS_BIN");
+    return b && *b ? b : "./cumulus";
+}
+
+/* Run `cumulus ARGS`, stdout and stderr to files; returns the exit status (or -1 on a signal). */
+static int run(const char *args, char **out, char **err) {
+    char cmd[4096], fo[512], fe[512];
+    snprintf(fo, sizeof fo, "%s/stdout.txt", cu_test_tmpdir());
+    snprintf(fe, sizeof fe, "%s/stderr.txt", cu_test_tmpdir());
+    snprintf(cmd, sizeof cmd, "%s %s >%s 2>%s", bin(), args, fo, fe);
+    int st = system(cmd);
+    if (out) *out = cu_read_file(fo, NULL, 0, NULL);
+    if (err) *err = cu_read_file(fe, NULL, 0, NULL);
+    if (st == -1 || !WIFEXITED(st)) return -1;
+    return WEXITSTATUS(st);
+}
+
+static const char *SCENE =
+    "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]},\n"
+    " \"bake\": {\"views\": 3, \"resolution\": 20, \"voxels\": 18, \"orders\": 2, \"pattern_radius\": 2},\n"
+    " \"clouds\": [{\"name\": \"c\", \"position\": [0, 1500, 0], \"extinction\": 0.01,\n"
+    "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300], \"density_center\": 1, "
+    "\"density_surface\": 0.2}]}],\n"
+    " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0], \"fov\": 60}}\n";
+
+static const char *scene_file(void) {
+    static char p[512];
+    if (!p[0]) {
+        snprintf(p, sizeof p, "%s/scene.json", cu_test_tmpdir());
+        cu_write_file_atomic(p, SCENE, strlen(SCENE), NULL);
+    }
+    return p;
+}
+
+static void expect_exit(const char *args, int code, const char *needle) {
+    char *err = NULL;
+    int rc = run(args, NULL, &err);
+    CHECK_MSG(rc == code, "cumulus %s: exit %d, expected %d (stderr: %s)", args, rc, code, err ? err : "");
+    if (needle) CHECK_MSG(err && strstr(err, needle), "cumulus %s: stderr lacks '%s': %s", args, needle, err ? err : "");
+    free(err);
+}
+
+TEST(bake_cli, bad_flags_exit_2_naming_the_flag) {
+    char a[2048];
+    const char *s = scene_file(), *t = cu_test_tmpdir();
+    snprintf(a, sizeof a, "bake %s --out %s/o --views 0", s, t);
+    expect_exit(a, 2, "--views");
+    snprintf(a, sizeof a, "bake %s --out %s/o --resolution abc", s, t);
+    expect_exit(a, 2, "--resolution");
+    snprintf(a, sizeof a, "bake %s --out %s/o --voxels 100000", s, t);
+    expect_exit(a, 2, "--voxels");
+    snprintf(a, sizeof a, "bake %s --out %s/o --orders", s, t);
+    expect_exit(a, 2, "--orders");
+    snprintf(a, sizeof a, "bake %s --out %s/o --threads -1", s, t);
+    expect_exit(a, 2, "--threads");
+    snprintf(a, sizeof a, "bake %s --out %s/o --frobnicate", s, t);
+    expect_exit(a, 2, "--frobnicate");
+    snprintf(a, sizeof a, "bake %s", s);
+    expect_exit(a, 2, "--out");
+    expect_exit("bake --out x", 2, "SCENE");
+    snprintf(a, sizeof a, "bake %s/no-such-scene.json --out %s/o", t, t);
+    expect_exit(a, 2, "no-such-scene.json");
+    /* a scene with a syntax error: file:line:col */
+    char p[600];
+    snprintf(p, sizeof p, "%s/broken.json", t);
+    const char *broken = "{\n  \"version\": 1,\n  \"clouds\": [}\n";
+    cu_write_file_atomic(p, broken, strlen(broken), NULL);
+    snprintf(a, sizeof a, "bake %s --out %s/o", p, t);
+    expect_exit(a, 2, "broken.json:3:");
+    snprintf(a, sizeof a, "render %s --mode volume --size 0x5 --out %s/f.png", s, t);
+    expect_exit(a, 2, "--size");
+}
+
+TEST(bake_cli, json_shape_cache_and_threads) {
+    char a[2048], *out = NULL;
+    const char *s = scene_file(), *t = cu_test_tmpdir();
+    for (int pass = 0; pass < 2; pass++) {
+        snprintf(a, sizeof a, "bake %s --out %s/j%d --cache %s/cache --threads %d --json --float", s, t, pass, t, pass + 1);
+        CHECK_EQ_INT(run(a, &out, NULL), 0);
+        cJSON *j = out ? cJSON_Parse(out) : NULL;
+        CHECK_MSG(j != NULL, "not JSON: %s", out ? out : "(none)");
+        const cJSON *st = cJSON_GetObjectItemCaseSensitive(j, "stages");
+        const char *keys[] = {"generator", "pattern", "absorption", "scattering", "raycast", "total"};
+        for (int k = 0; k < 6; k++) CHECK_MSG(cJSON_IsNumber(cJSON_GetObjectItemCaseSensitive(st, keys[k])), "%s", keys[k]);
+        CHECK_EQ_INT(cJSON_GetObjectItemCaseSensitive(j, "images")->valuedouble, 5);
+        CHECK_EQ_INT(cJSON_GetObjectItemCaseSensitive(j, "threads")->valuedouble, pass + 1);
+        const cJSON *c = cJSON_GetObjectItemCaseSensitive(j, "cache");
+        CHECK_EQ_INT(cJSON_GetObjectItemCaseSensitive(c, "hits")->valuedouble, pass);
+        CHECK_EQ_INT(cJSON_GetObjectItemCaseSensitive(c, "misses")->valuedouble, 1 - pass);
+        cJSON_Delete(j);
+        free(out);
+        out = NULL;
+    }
+    /* a fresh bake with 2 threads (no cache) writes the same bytes as the 1-thread one */
+    snprintf(a, sizeof a, "bake %s --out %s/j2 --threads 2 --float", s, t);
+    CHECK_EQ_INT(run(a, &out, NULL), 0);
+    CHECK(out && strstr(out, "ray casting") && strstr(out, "334")); /* the Table 1 comparison */
+    free(out);
+    const char *files[] = {"manifest.json", "cloud_0_c/view_001.png", "cloud_0_c/under.pfm",
+                           "cloud_0_c/transmittance.png", "cloud_0_c/view_002_alpha.pfm"};
+    for (int k = 0; k < 5; k++) {
+        char p1[1024], p2[1024], p3[1024];
+        snprintf(p1, sizeof p1, "%s/j0/%s", t, files[k]);
+        snprintf(p2, sizeof p2, "%s/j1/%s", t, files[k]);
+        snprintf(p3, sizeof p3, "%s/j2/%s", t, files[k]);
+        size_t n1 = 0, n2 = 0, n3 = 0;
+        char *b1 = cu_read_file(p1, &n1, 0, NULL), *b2 = cu_read_file(p2, &n2, 0, NULL), *b3 = cu_read_file(p3, &n3, 0, NULL);
+        CHECK_MSG(b1 && b2 && b3 && n1 == n2 && n1 == n3 && !memcmp(b1, b2, n1) && !memcmp(b1, b3, n1), "%s differs",
+                  files[k]);
+        free(b1);
+        free(b2);
+        free(b3);
+    }
+}
+
+TEST(bake_cli, render_volume_frame_and_float) {
+    char a[2048];
+    const char *s = scene_file(), *t = cu_test_tmpdir();
+    snprintf(a, sizeof a,
+             "render %s --mode volume --eye -3000,50,0 --look 0,1500,0 --fov 30 --size 33x21 --voxels 18 --threads 2 "
+             "--out %s/v.png --float %s/v",
+             s, t, t);
+    char *err = NULL;
+    CHECK_MSG(run(a, NULL, &err) == 0, "render failed: %s", err ? err : "");
+    free(err);
+    char p[1024];
+    snprintf(p, sizeof p, "%s/v.png", t);
+    cu_image img;
+    CHECK_EQ_INT(cu_image_read_png(&img, p, NULL), 0);
+    CHECK_EQ_INT(img.width, 33);
+    CHECK_EQ_INT(img.height, 21);
+    cu_image_free(&img);
+    int w, h, ch;
+    float *alpha = NULL;
+    snprintf(p, sizeof p, "%s/v_alpha.pfm", t);
+    CHECK_EQ_INT(cu_pfm_read(p, &w, &h, &ch, &alpha, NULL), 0);
+    CHECK(alpha && w == 33 && h == 21 && ch == 1);
+    /* the look-at point is the cloud centre: the middle pixel is cloud, a corner is sky */
+    if (alpha) {
+        CHECK(alpha[10 * 33 + 16] > 0.5f);
+        CHECK(alpha[0] == 0.0f);
+    }
+    free(alpha);
+}

@@ -1,0 +1,493 @@
+/* test_cache.c — the disk cache (engine/assets/disk_cache.h) and the --log-json events.
+ *
+ * Round trip, detection of every kind of damage (truncated file, flipped byte, missing record,
+ * missing file, malformed record, a record naming files outside its folder), progressive levels,
+ * LRU garbage collection under a byte budget, stale-temporary cleaning, and fault injection
+ * (issue 13): for every n the n-th write/rename/fsync/mkdir of a put fails, and the cache holds
+ * the old version or the new one, never a mix, with status 3 reported. */
+#include "tests/test.h"
+
+#include <cjson/cJSON.h>
+#include <dirent.h>
+#include <inttypes.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "assets/disk_cache.h"
+#include "assets/events.h"
+#include "core/util.h"
+
+static void scratch(char *dst, size_t cap, const char *name) {
+    snprintf(dst, cap, "%s/%s", cu_test_tmpdir(), name);
+    char cmd[1200];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dst);
+    CHECK(system(cmd) == 0);
+}
+
+/* Deterministic content of file k of version v (sizes differ per file and version). */
+static size_t make_content(unsigned char *buf, size_t cap, int v, int k) {
+    size_t n = (size_t)(1000 + 37 * k + 13 * (v % 50));
+    if (n > cap) n = cap;
+    uint32_t s = (uint32_t)(v * 7919 + k * 104729 + 1);
+    for (size_t i = 0; i < n; i++) {
+        s = s * 1664525u + 1013904223u;
+        buf[i] = (unsigned char)(s >> 24);
+    }
+    return n;
+}
+
+static cu_status put_version(cu_disk_cache *dc, uint64_t hash, int level, int v, int nfiles, cu_error *err) {
+    static unsigned char bufs[8][4096];
+    cu_cache_file files[8];
+    static char names[8][16];
+    for (int k = 0; k < nfiles; k++) {
+        snprintf(names[k], sizeof names[k], "view_%d.png", k);
+        files[k] = (cu_cache_file){.name = names[k], .data = bufs[k], .size = make_content(bufs[k], 4096, v, k)};
+    }
+    return cu_disk_cache_put(dc, hash, level, files, nfiles, err);
+}
+
+/* Which version the entry holds: -1 miss, -2 a mix or wrong content, else v. */
+static int held_version(cu_disk_cache *dc, uint64_t hash, int level, int nfiles, const int *candidates, int nc) {
+    cu_cache_entry e;
+    cu_cache_result r = cu_disk_cache_get(dc, hash, level, &e);
+    if (r != CU_CACHE_HIT) return -1;
+    int found = -2;
+    for (int c = 0; c < nc && found == -2; c++) {
+        int v = candidates[c];
+        bool all = e.file_count == nfiles;
+        for (int k = 0; all && k < nfiles; k++) {
+            unsigned char want[4096];
+            size_t wn = make_content(want, sizeof want, v, k);
+            char p[2048], name[16];
+            snprintf(name, sizeof name, "view_%d.png", k);
+            cu_cache_entry_path(&e, name, p, sizeof p);
+            size_t n = 0;
+            char *got = cu_read_file(p, &n, 1 << 20, NULL);
+            all = got && n == wn && memcmp(got, want, n) == 0;
+            free(got);
+        }
+        if (all) found = v;
+    }
+    cu_cache_entry_free(&e);
+    return found;
+}
+
+static int count_dir_entries(const char *dir, const char *containing) {
+    DIR *dh = opendir(dir);
+    if (!dh) return -1;
+    int n = 0;
+    struct dirent *de;
+    while ((de = readdir(dh)))
+        if (de->d_name[0] != '.' && (!containing || strstr(de->d_name, containing))) n++;
+    closedir(dh);
+    return n;
+}
+
+static void data_file_path(cu_disk_cache *dc, uint64_t hash, int level, const char *name, char *dst, size_t cap) {
+    cu_cache_entry e;
+    bool q = cu_disk_cache_query_desc(dc).quiet;
+    (void)q;
+    CHECK(cu_disk_cache_get(dc, hash, level, &e) == CU_CACHE_HIT);
+    cu_cache_entry_path(&e, name, dst, cap);
+    cu_cache_entry_free(&e);
+}
+
+TEST(cache, round_trip) {
+    char dir[1024];
+    scratch(dir, sizeof dir, "rt");
+    cu_error err;
+    cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
+    CHECK(dc != NULL);
+    if (!dc) return;
+    const uint64_t h = 0x0123456789abcdefull;
+    CHECK(cu_disk_cache_get(dc, h, CU_CACHE_FULL, &(cu_cache_entry){0}) == CU_CACHE_MISS);
+    CHECK_EQ_INT(put_version(dc, h, CU_CACHE_FULL, 1, 3, &err), 0);
+    int c1[] = {1};
+    CHECK_EQ_INT(held_version(dc, h, CU_CACHE_FULL, 3, c1, 1), 1);
+    /* A file copied from a path, too. */
+    char src[1100];
+    snprintf(src, sizeof src, "%s/src.bin", cu_test_tmpdir());
+    CHECK_EQ_INT(cu_write_file_atomic(src, "hello", 5, &err), 0);
+    CHECK_EQ_INT(cu_disk_cache_put(dc, h + 1, 0, (cu_cache_file[]){{.name = "a.txt", .path = src}}, 1, &err), 0);
+    cu_cache_entry e;
+    CHECK(cu_disk_cache_get(dc, h + 1, 0, &e) == CU_CACHE_HIT);
+    CHECK_EQ_INT(e.file_count, 1);
+    CHECK_EQ_INT(e.files[0].size, 5);
+    CHECK(e.files[0].checksum == cu_cache_fnv1a64("hello", 5, CU_CACHE_FNV_OFFSET));
+    cu_cache_entry_free(&e);
+    /* Replacing keeps exactly one data folder per entry. */
+    CHECK_EQ_INT(put_version(dc, h, CU_CACHE_FULL, 2, 3, &err), 0);
+    int c2[] = {1, 2};
+    CHECK_EQ_INT(held_version(dc, h, CU_CACHE_FULL, 3, c2, 2), 2);
+    CHECK_EQ_INT(count_dir_entries(dir, NULL), 4); /* 2 records + 2 data folders */
+    cu_disk_cache_stats s = cu_disk_cache_query_stats(dc);
+    CHECK_EQ_INT(s.entries, 2);
+    CHECK_EQ_INT(s.puts, 3);
+    CHECK_EQ_INT(s.misses, 1);
+    CHECK_EQ_INT(s.hits, 3);
+    /* Bad input is refused with status 2, nothing written. */
+    CHECK_EQ_INT(cu_disk_cache_put(dc, h, 0, (cu_cache_file[]){{.name = "../x", .data = "a", .size = 1}}, 1, &err), 2);
+    CHECK_EQ_INT(cu_disk_cache_put(dc, h, 9, (cu_cache_file[]){{.name = "x", .data = "a", .size = 1}}, 1, &err), 2);
+    CHECK_EQ_INT(cu_disk_cache_put(dc, h, 0,
+                                   (cu_cache_file[]){{.name = "x", .data = "a", .size = 1}, {.name = "x", .data = "b", .size = 1}},
+                                   2, &err),
+                 2);
+    CHECK_EQ_INT(count_dir_entries(dir, NULL), 4);
+    /* Reopen: the entries are counted. */
+    cu_disk_cache_close(dc);
+    dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
+    CHECK_EQ_INT(cu_disk_cache_query_stats(dc).entries, 2);
+    CHECK_EQ_INT(held_version(dc, h, CU_CACHE_FULL, 3, c2, 2), 2);
+    cu_disk_cache_close(dc);
+}
+
+TEST(cache, default_dir) {
+    char *old = getenv("XDG_CACHE_HOME") ? strdup(getenv("XDG_CACHE_HOME")) : NULL;
+    char d[1024];
+    setenv("XDG_CACHE_HOME", "/some/where", 1);
+    cu_disk_cache_default_dir(d, sizeof d);
+    CHECK_STR(d, "/some/where/cumulus");
+    unsetenv("XDG_CACHE_HOME");
+    char *home = getenv("HOME");
+    cu_disk_cache_default_dir(d, sizeof d);
+    if (home && home[0] == '/') {
+        char want[1024];
+        snprintf(want, sizeof want, "%s/.cache/cumulus", home);
+        CHECK_STR(d, want);
+    }
+    if (old) setenv("XDG_CACHE_HOME", old, 1);
+    free(old);
+}
+
+typedef enum damage { TRUNCATE, FLIP, NO_RECORD, NO_FILE, BAD_RECORD, ESCAPE, WRONG_HASH } damage;
+
+static void damage_case(damage kind, cu_cache_result expect) {
+    char dir[1024];
+    char name[32];
+    snprintf(name, sizeof name, "damage%d", (int)kind);
+    scratch(dir, sizeof dir, name);
+    cu_error err;
+    cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
+    if (!dc) {
+        CHECK(dc != NULL);
+        return;
+    }
+    const uint64_t h = 0xfeedfacecafebeefull;
+    CHECK_EQ_INT(put_version(dc, h, 0, 5, 3, &err), 0);
+    char p[2048], rec[2048];
+    data_file_path(dc, h, 0, "view_1.png", p, sizeof p);
+    snprintf(rec, sizeof rec, "%s/%016" PRIx64 "_0.json", dir, h);
+    size_t n = 0;
+    char *data = cu_read_file(p, &n, 1 << 20, NULL);
+    CHECK(data != NULL);
+    switch (kind) {
+    case TRUNCATE: CHECK(truncate(p, (off_t)n - 1) == 0); break;
+    case FLIP:
+        data[n / 2] ^= 0x10;
+        CHECK(cu_write_file_atomic(p, data, n, &err) == 0);
+        break;
+    case NO_RECORD: CHECK(unlink(rec) == 0); break;
+    case NO_FILE: CHECK(unlink(p) == 0); break;
+    case BAD_RECORD: {
+        size_t rn = 0;
+        char *r = cu_read_file(rec, &rn, 1 << 20, NULL);
+        CHECK(r && cu_write_file_atomic(rec, r, rn / 2, &err) == 0);
+        free(r);
+        break;
+    }
+    case ESCAPE: {
+        size_t rn = 0;
+        char *r = cu_read_file(rec, &rn, 1 << 20, NULL);
+        char *at = r ? strstr(r, "view_1.png") : NULL;
+        CHECK(at != NULL);
+        if (at) memcpy(at, "../x/1.png", 10); /* same length: only the name is wrong */
+        CHECK(r && cu_write_file_atomic(rec, r, rn, &err) == 0);
+        free(r);
+        break;
+    }
+    case WRONG_HASH: {
+        char rec2[2048];
+        snprintf(rec2, sizeof rec2, "%s/%016" PRIx64 "_0.json", dir, h ^ 1);
+        CHECK(rename(rec, rec2) == 0);
+        break;
+    }
+    }
+    free(data);
+    uint64_t asked = kind == WRONG_HASH ? (h ^ 1) : h;
+    cu_test_capture_begin();
+    cu_cache_entry e;
+    cu_cache_result r = cu_disk_cache_get(dc, asked, 0, &e);
+    cu_test_capture_end();
+    CHECK_EQ_INT(r, expect);
+    CHECK(e.files == NULL && e.file_count == 0); /* never returned */
+    if (expect == CU_CACHE_CORRUPT) {
+        CHECK_MSG(strstr(cu_test_capture_text(), "corrupt entry") != NULL, "log: %s", cu_test_capture_text());
+        CHECK_EQ_INT(cu_disk_cache_query_stats(dc).corrupt, 1);
+        /* Removed: the next lookup is a plain miss, and nothing of the entry is left. */
+        CHECK_EQ_INT(cu_disk_cache_get(dc, asked, 0, &e), CU_CACHE_MISS);
+    }
+    cu_disk_cache_clean(dc);
+    if (kind != WRONG_HASH) CHECK_EQ_INT(count_dir_entries(dir, NULL), 0);
+    /* A rebake puts it back. */
+    CHECK_EQ_INT(put_version(dc, h, 0, 6, 3, &err), 0);
+    int c[] = {6};
+    CHECK_EQ_INT(held_version(dc, h, 0, 3, c, 1), 6);
+    cu_disk_cache_close(dc);
+}
+
+TEST(cache, truncated_file_is_detected) { damage_case(TRUNCATE, CU_CACHE_CORRUPT); }
+TEST(cache, flipped_byte_is_detected) { damage_case(FLIP, CU_CACHE_CORRUPT); }
+TEST(cache, missing_record_is_a_miss) { damage_case(NO_RECORD, CU_CACHE_MISS); }
+TEST(cache, missing_file_is_detected) { damage_case(NO_FILE, CU_CACHE_CORRUPT); }
+TEST(cache, truncated_record_is_detected) { damage_case(BAD_RECORD, CU_CACHE_CORRUPT); }
+TEST(cache, record_escaping_its_folder_is_refused) { damage_case(ESCAPE, CU_CACHE_CORRUPT); }
+TEST(cache, record_of_another_hash_is_refused) { damage_case(WRONG_HASH, CU_CACHE_CORRUPT); }
+
+TEST(cache, parse_record_never_crashes) {
+    const char *bad[] = {"", "{", "[]", "null", "{\"layout\":1}", "{\"layout\":1,\"format\":1,\"hash\":\"zz\"}",
+                         "{\"layout\":1,\"format\":1,\"hash\":\"0000000000000001\",\"level\":0,\"data\":\"0000000000000001_0.5-1\",\"files\":[]}",
+                         "{\"layout\":1,\"format\":1,\"hash\":\"0000000000000001\",\"level\":0,\"data\":\"../../etc\",\"files\":[{}]}",
+                         "{\"layout\":1,\"format\":1,\"hash\":\"0000000000000001\",\"level\":0,\"data\":\"0000000000000001_0.5-1\",\"files\":[{\"name\":\"a\",\"size\":-1,\"fnv1a64\":\"0000000000000000\"}]}"};
+    for (size_t i = 0; i < sizeof bad / sizeof *bad; i++) {
+        cu_cache_entry e;
+        char dd[128];
+        cu_error err;
+        CHECK_EQ_INT(cu_disk_cache_parse_record(bad[i], strlen(bad[i]), &e, dd, sizeof dd, &err), 2);
+        CHECK(e.files == NULL);
+    }
+    const char *good = "{\"layout\":1,\"format\":3,\"hash\":\"0000000000000001\",\"level\":1,\"data\":\"0000000000000001_1.5-1\","
+                       "\"files\":[{\"name\":\"a.png\",\"size\":12,\"fnv1a64\":\"00000000000000ff\"}]}";
+    cu_cache_entry e;
+    char dd[128];
+    cu_error err;
+    CHECK_EQ_INT(cu_disk_cache_parse_record(good, strlen(good), &e, dd, sizeof dd, &err), 0);
+    CHECK_EQ_INT(e.level, 1);
+    CHECK_EQ_INT(e.format, 3);
+    CHECK_EQ_INT(e.files[0].size, 12);
+    CHECK_EQ_INT(e.files[0].checksum, 255);
+    CHECK_STR(dd, "0000000000000001_1.5-1");
+    cu_cache_entry_free(&e);
+    /* Random mutations of the good record: any result, never a crash (ASan watches). */
+    uint32_t s = 12345;
+    size_t gl = strlen(good);
+    char buf[512];
+    for (int it = 0; it < 3000; it++) {
+        memcpy(buf, good, gl);
+        for (int m = 0; m < 3; m++) {
+            s = s * 1664525u + 1013904223u;
+            buf[(s >> 8) % gl] = (char)(s >> 24);
+        }
+        if (cu_disk_cache_parse_record(buf, gl, &e, dd, sizeof dd, &err) == 0) cu_cache_entry_free(&e);
+    }
+}
+
+TEST(cache, levels_for_progressive_bakes) {
+    char dir[1024];
+    scratch(dir, sizeof dir, "levels");
+    cu_error err;
+    cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
+    const uint64_t h = 42;
+    CHECK_EQ_INT(cu_disk_cache_levels(dc, h), 0);
+    CHECK_EQ_INT(put_version(dc, h, CU_CACHE_PREVIEW, 1, 2, &err), 0);
+    CHECK_EQ_INT(cu_disk_cache_levels(dc, h), 1u << CU_CACHE_PREVIEW);
+    CHECK_EQ_INT(cu_disk_cache_get(dc, h, CU_CACHE_FULL, &(cu_cache_entry){0}), CU_CACHE_MISS);
+    CHECK_EQ_INT(put_version(dc, h, CU_CACHE_FULL, 2, 2, &err), 0);
+    CHECK_EQ_INT(cu_disk_cache_levels(dc, h), (1u << CU_CACHE_PREVIEW) | (1u << CU_CACHE_FULL));
+    int c[] = {1, 2};
+    CHECK_EQ_INT(held_version(dc, h, CU_CACHE_PREVIEW, 2, c, 2), 1);
+    CHECK_EQ_INT(held_version(dc, h, CU_CACHE_FULL, 2, c, 2), 2);
+    CHECK(cu_disk_cache_remove(dc, h, CU_CACHE_PREVIEW));
+    CHECK(!cu_disk_cache_remove(dc, h, CU_CACHE_PREVIEW));
+    CHECK_EQ_INT(cu_disk_cache_levels(dc, h), 1u << CU_CACHE_FULL);
+    cu_disk_cache_close(dc);
+}
+
+static uint64_t disk_bytes(const char *dir) {
+    /* Every regular file under dir (records + data folders). */
+    uint64_t total = 0;
+    DIR *dh = opendir(dir);
+    if (!dh) return 0;
+    struct dirent *de;
+    char p[2048];
+    while ((de = readdir(dh))) {
+        if (de->d_name[0] == '.') continue;
+        snprintf(p, sizeof p, "%s/%s", dir, de->d_name);
+        struct stat sb;
+        if (stat(p, &sb) != 0) continue;
+        if (S_ISDIR(sb.st_mode)) total += disk_bytes(p);
+        else total += (uint64_t)sb.st_size;
+    }
+    closedir(dh);
+    return total;
+}
+
+TEST(cache, gc_keeps_the_budget_lru) {
+    char dir[1024];
+    scratch(dir, sizeof dir, "gc");
+    cu_error err;
+    /* One entry of 3 files is about 3.1-3.8 kB; a budget of 20 kB holds about 5. */
+    const uint64_t budget = 20000;
+    cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .max_bytes = budget, .quiet = true}, &err);
+    CHECK_EQ_INT(put_version(dc, 1000, 0, 0, 3, &err), 0);
+    for (int i = 1; i < 30; i++) {
+        CHECK_EQ_INT(put_version(dc, 1000 + (uint64_t)i, 0, i, 3, &err), 0);
+        /* Entry 1000 is used after every put, so it is the most recently used but one. */
+        cu_cache_entry e;
+        CHECK_MSG(cu_disk_cache_get(dc, 1000, 0, &e) == CU_CACHE_HIT, "entry 1000 evicted at put %d", i);
+        cu_cache_entry_free(&e);
+        uint64_t on_disk = disk_bytes(dir);
+        CHECK_MSG(on_disk <= budget, "put %d: %llu bytes on disk > %llu", i, (unsigned long long)on_disk,
+                  (unsigned long long)budget);
+        CHECK(cu_disk_cache_query_stats(dc).bytes <= budget);
+    }
+    cu_disk_cache_stats s = cu_disk_cache_query_stats(dc);
+    CHECK(s.evictions >= 20);
+    CHECK(s.entries >= 4 && s.entries <= 6);
+    /* The newest one is there, the old unused ones are gone. */
+    CHECK_EQ_INT(cu_disk_cache_levels(dc, 1029), 1);
+    CHECK_EQ_INT(cu_disk_cache_levels(dc, 1001), 0);
+    /* Explicit gc to a smaller budget. */
+    uint64_t freed = cu_disk_cache_gc(dc, 8000);
+    CHECK(freed > 0);
+    CHECK(disk_bytes(dir) <= 8000);
+    CHECK_EQ_INT(cu_disk_cache_levels(dc, 1000), 1); /* still the most recently used of the two */
+    cu_disk_cache_close(dc);
+}
+
+TEST(cache, stale_temporaries_are_cleaned) {
+    char dir[1024];
+    scratch(dir, sizeof dir, "stale");
+    CHECK(cu_mkdirs(dir, NULL) == 0);
+    /* A dead pid: a child that has exited and been reaped. */
+    pid_t child = fork();
+    if (child == 0) _exit(0);
+    waitpid(child, NULL, 0);
+    long dead = (long)child, live = (long)getppid();
+    char p[2048];
+    snprintf(p, sizeof p, "%s/00000000000000aa_0.json.tmp.%ld", dir, dead);
+    CHECK(cu_write_file_atomic(p, "{}", 2, NULL) == 0);
+    snprintf(p, sizeof p, "%s/00000000000000aa_0.%ld-3", dir, dead);
+    CHECK(cu_mkdirs(p, NULL) == 0);
+    snprintf(p, sizeof p, "%s/00000000000000aa_0.%ld-3/view_0.png", dir, dead);
+    CHECK(cu_write_file_atomic(p, "x", 1, NULL) == 0);
+    snprintf(p, sizeof p, "%s/00000000000000bb_0.json.tmp.%ld", dir, live);
+    CHECK(cu_write_file_atomic(p, "{}", 2, NULL) == 0);
+    snprintf(p, sizeof p, "%s/unrelated.txt", dir);
+    CHECK(cu_write_file_atomic(p, "keep", 4, NULL) == 0);
+    cu_error err;
+    cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
+    CHECK_EQ_INT(cu_disk_cache_query_stats(dc).stale_removed, 2);
+    CHECK_EQ_INT(cu_disk_cache_query_stats(dc).entries, 0);
+    CHECK_EQ_INT(count_dir_entries(dir, NULL), 2); /* the live writer's temporary and unrelated.txt */
+    CHECK_EQ_INT(cu_disk_cache_get(dc, 0xaa, 0, &(cu_cache_entry){0}), CU_CACHE_MISS);
+    cu_disk_cache_close(dc);
+}
+
+/* Issue 13: the n-th I/O step of a put fails, for every n until a put gets through. */
+static int fault_sweep(const char *dir, int nfiles, bool with_old, int *points) {
+    cu_error err;
+    cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
+    if (!dc) return -1;
+    const uint64_t h = 0x5555aaaa5555aaaaull;
+    int cur = -1, failures = 0;
+    if (with_old) {
+        CHECK_EQ_INT(put_version(dc, h, 0, 100, nfiles, &err), 0);
+        cur = 100;
+    }
+    int n;
+    for (n = 1; n < 1000; n++) {
+        int v = 200 + n;
+        cu_fault_io_countdown = n;
+        cu_error_clear(&err);
+        cu_test_capture_begin();
+        cu_status st = put_version(dc, h, 0, v, nfiles, &err);
+        cu_test_capture_end();
+        int left = cu_fault_io_countdown;
+        cu_fault_io_countdown = 0;
+        int cands[2] = {cur, v};
+        int held = held_version(dc, h, 0, nfiles, cands, 2);
+        if (st == 0) {
+            CHECK_MSG(held == v, "n=%d: put succeeded but holds %d", n, held);
+            cur = v;
+        } else {
+            failures++;
+            CHECK_MSG(st == CU_EXIT_IO, "n=%d: status %d", n, st);
+            CHECK_MSG(err.msg[0] != 0, "n=%d: no message", n);
+            CHECK_MSG(strstr(cu_test_capture_text(), "failed") != NULL, "n=%d: not logged", n);
+            CHECK_MSG(held == cur, "n=%d: after a failed put holds %d, want the old %d", n, held, cur);
+            /* Nothing half-written is left behind: one record + one data folder, or nothing. */
+            int entries = count_dir_entries(dir, NULL);
+            CHECK_MSG(entries == (cur >= 0 ? 2 : 0), "n=%d: %d names in the folder", n, entries);
+        }
+        if (left > 0) break; /* the fault point was past the end of the put */
+    }
+    *points = n - 1;
+    cu_disk_cache_close(dc);
+    return failures;
+}
+
+TEST(cache, fault_injection_every_step) {
+    char dir[1024];
+    int points = 0;
+    scratch(dir, sizeof dir, "fault_old");
+    int f1 = fault_sweep(dir, 3, true, &points);
+    /* mkdir + 3 × (write, fsync, rename) + folder fsync + record (write, fsync, rename) = 14 */
+    CHECK_EQ_INT(points, 14);
+    CHECK_EQ_INT(f1, 14);
+    printf("cache_fault_injection: %d fault points with an old version, all held old-or-new\n", points);
+    scratch(dir, sizeof dir, "fault_new");
+    int p2 = 0;
+    int f2 = fault_sweep(dir, 5, false, &p2);
+    CHECK_EQ_INT(p2, 20);
+    CHECK_EQ_INT(f2, 20);
+    printf("cache_fault_injection: %d fault points without an old version\n", p2);
+}
+
+TEST(cache, events_are_json_lines) {
+    char line[2048];
+    cu_event_field f[] = {CU_EVF_HASH("hash", 0xabcull), CU_EVF_INT("level", 1), CU_EVF_STR("why", "a \"q\"\n"),
+                          CU_EVF_NUM("ms", 1.5), CU_EVF_BOOL("ok", 1)};
+    int n = cu_event_format_json(line, sizeof line, CU_EV_CACHE_HIT, 0.25, f, 5);
+    CHECK(n > 0 && strchr(line, '\n') == NULL);
+    cJSON *o = cJSON_Parse(line);
+    CHECK(o != NULL);
+    if (o) {
+        CHECK_STR(cJSON_GetObjectItem(o, "event")->valuestring, "cache-hit");
+        CHECK_STR(cJSON_GetObjectItem(o, "hash")->valuestring, "0000000000000abc");
+        CHECK_EQ_INT(cJSON_GetObjectItem(o, "level")->valueint, 1);
+        CHECK_STR(cJSON_GetObjectItem(o, "why")->valuestring, "a \"q\"\n");
+        CHECK_NEAR(cJSON_GetObjectItem(o, "ms")->valuedouble, 1.5, 0);
+        CHECK(cJSON_IsTrue(cJSON_GetObjectItem(o, "ok")));
+        cJSON_Delete(o);
+    }
+    /* A tiny buffer still gives a closed object. */
+    char small[16];
+    cu_event_format_json(small, sizeof small, "reload", 0, f, 5);
+    CHECK(small[strlen(small) - 1] == '}');
+    /* Through the log in JSON mode: the cache's own events. */
+    char dir[1024];
+    scratch(dir, sizeof dir, "events");
+    cu_error err;
+    cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir}, &err);
+    cu_log_set_json(true);
+    cu_test_capture_begin();
+    cu_disk_cache_get(dc, 7, 0, &(cu_cache_entry){0});
+    put_version(dc, 7, 0, 1, 1, &err);
+    cu_cache_entry e;
+    cu_disk_cache_get(dc, 7, 0, &e);
+    cu_cache_entry_free(&e);
+    CU_EVENT(CU_EV_RELOAD, CU_EVF_STR("path", "scene.json"));
+    cu_test_capture_end();
+    cu_log_set_json(false);
+    const char *t = cu_test_capture_text();
+    CHECK_MSG(strstr(t, "EVENT: {\"event\":\"cache-miss\"") != NULL, "%s", t);
+    CHECK_MSG(strstr(t, "EVENT: {\"event\":\"cache-put\"") != NULL, "%s", t);
+    CHECK_MSG(strstr(t, "EVENT: {\"event\":\"cache-hit\"") != NULL, "%s", t);
+    CHECK_MSG(strstr(t, "\"hash\":\"0000000000000007\"") != NULL, "%s", t);
+    CHECK_MSG(strstr(t, "EVENT: {\"event\":\"reload\"") != NULL, "%s", t);
+    cu_disk_cache_close(dc);
+}

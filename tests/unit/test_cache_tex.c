@@ -1,0 +1,253 @@
+/* test_cache_tex.c — the CPU cache of decoded views and the GPU residency policy
+ * (engine/assets/texcache.h): LRU by bytes, acquire/release lifetimes, pinning that is never
+ * evicted, swaps behind the same key, over-budget accounting; the CPU cache under threads (TSan). */
+#include "tests/test.h"
+
+#include <pthread.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "assets/texcache.h"
+
+static cu_image make_img(int w, int h, float v) {
+    cu_image img;
+    cu_image_alloc(&img, w, h);
+    for (int i = 0; i < w * h * 4; i++) img.rgba[i] = v;
+    return img;
+}
+
+static cu_view_key K(uint64_t h, int v, int l) { return (cu_view_key){h, v, l}; }
+
+TEST(cpu_cache, lru_by_bytes) {
+    /* 8×8 float RGBA = 1024 bytes each; room for 4. */
+    cu_cpu_cache *c = cu_cpu_cache_make(&(cu_cpu_cache_desc){.max_bytes = 4096});
+    for (int i = 0; i < 4; i++) {
+        cu_image img = make_img(8, 8, (float)i);
+        CHECK(cu_cpu_cache_put(c, K(1, i, 0), &img));
+        CHECK(img.rgba == NULL); /* taken */
+    }
+    CHECK_EQ_INT(cu_cpu_cache_query_stats(c).bytes, 4096);
+    /* Use view 0 so view 1 is the least recently used. */
+    cu_cpu_view v0 = cu_cpu_cache_acquire(c, K(1, 0, 0));
+    CHECK(v0.id != 0);
+    cu_cpu_cache_release(c, v0);
+    cu_image img = make_img(8, 8, 9);
+    CHECK(cu_cpu_cache_put(c, K(1, 4, 0), &img));
+    CHECK(cu_cpu_cache_contains(c, K(1, 0, 0)));
+    CHECK(!cu_cpu_cache_contains(c, K(1, 1, 0)));
+    CHECK(cu_cpu_cache_contains(c, K(1, 2, 0)));
+    CHECK(cu_cpu_cache_contains(c, K(1, 4, 0)));
+    CHECK_EQ_INT(cu_cpu_cache_query_stats(c).evictions, 1);
+    CHECK(cu_cpu_cache_query_stats(c).bytes <= 4096);
+    /* Level is part of the key. */
+    CHECK(!cu_cpu_cache_contains(c, K(1, 0, 1)));
+    cu_cpu_view miss = cu_cpu_cache_acquire(c, K(2, 0, 0));
+    CHECK(miss.id == 0);
+    CHECK(cu_cpu_cache_image(c, miss) == NULL);
+    cu_cpu_cache_destroy(c);
+}
+
+TEST(cpu_cache, acquired_images_survive_eviction_and_replacement) {
+    cu_cpu_cache *c = cu_cpu_cache_make(&(cu_cpu_cache_desc){.max_bytes = 2048});
+    cu_image a = make_img(8, 8, 1), b = make_img(8, 8, 2);
+    cu_cpu_cache_put(c, K(1, 0, 0), &a);
+    cu_cpu_cache_put(c, K(1, 1, 0), &b);
+    cu_cpu_view va = cu_cpu_cache_acquire(c, K(1, 0, 0));
+    /* Two more puts: view 0 is acquired, so view 1 and the first new one go instead. */
+    for (int i = 2; i < 4; i++) {
+        cu_image x = make_img(8, 8, (float)i);
+        cu_cpu_cache_put(c, K(1, i, 0), &x);
+    }
+    CHECK(cu_cpu_cache_contains(c, K(1, 0, 0)));
+    const cu_image *ia = cu_cpu_cache_image(c, va);
+    CHECK(ia && ia->rgba[0] == 1.0f);
+    /* Replacing an acquired image: the holder keeps the old pixels until release. */
+    cu_image a2 = make_img(8, 8, 5);
+    cu_cpu_cache_put(c, K(1, 0, 0), &a2);
+    ia = cu_cpu_cache_image(c, va);
+    CHECK(ia && ia->rgba[0] == 1.0f);
+    cu_cpu_view vb = cu_cpu_cache_acquire(c, K(1, 0, 0));
+    const cu_image *ib = cu_cpu_cache_image(c, vb);
+    CHECK(ib && ib->rgba[0] == 5.0f);
+    cu_cpu_cache_release(c, va);
+    CHECK(cu_cpu_cache_image(c, va) == NULL); /* stale handle */
+    cu_cpu_cache_release(c, va);              /* double release is harmless */
+    /* The detached old pixels still count, so the put evicted view 3: only the new view 0 is left. */
+    CHECK(!cu_cpu_cache_contains(c, K(1, 3, 0)));
+    CHECK_EQ_INT(cu_cpu_cache_query_stats(c).bytes, 1024); /* the old pixels went with va's release */
+    CHECK_EQ_INT(cu_cpu_cache_invalidate(c, 1), 1);
+    CHECK(cu_cpu_cache_image(c, vb) != NULL); /* still held */
+    cu_cpu_cache_release(c, vb);
+    CHECK_EQ_INT(cu_cpu_cache_query_stats(c).count, 0);
+    CHECK_EQ_INT(cu_cpu_cache_query_stats(c).bytes, 0);
+    cu_cpu_cache_destroy(c);
+}
+
+typedef struct thr_arg {
+    cu_cpu_cache *c;
+    int id;
+    int bad;
+} thr_arg;
+
+static void *cpu_worker(void *p) {
+    thr_arg *a = p;
+    uint32_t s = (uint32_t)a->id * 7919u + 1;
+    for (int i = 0; i < 3000; i++) {
+        s = s * 1664525u + 1013904223u;
+        int view = (int)((s >> 8) % 24);
+        if ((s >> 20) % 3 == 0) {
+            cu_image img = make_img(4, 4, (float)view);
+            cu_cpu_cache_put(a->c, K(9, view, 0), &img);
+        } else {
+            cu_cpu_view v = cu_cpu_cache_acquire(a->c, K(9, view, 0));
+            const cu_image *img = cu_cpu_cache_image(a->c, v);
+            if (v.id && (!img || img->rgba[0] != (float)view || img->rgba[63] != (float)view)) a->bad++;
+            cu_cpu_cache_release(a->c, v);
+        }
+        if (i % 500 == 0) cu_cpu_cache_invalidate(a->c, 9);
+    }
+    return NULL;
+}
+
+TEST(cpu_cache, threads) {
+    /* 4×4 images = 256 bytes; room for 8 of 24 keys, so evictions run all the time. */
+    cu_cpu_cache *c = cu_cpu_cache_make(&(cu_cpu_cache_desc){.max_bytes = 2048});
+    pthread_t t[4];
+    thr_arg a[4];
+    for (int i = 0; i < 4; i++) {
+        a[i] = (thr_arg){c, i, 0};
+        pthread_create(&t[i], NULL, cpu_worker, &a[i]);
+    }
+    int bad = 0;
+    for (int i = 0; i < 4; i++) {
+        pthread_join(t[i], NULL);
+        bad += a[i].bad;
+    }
+    CHECK_EQ_INT(bad, 0);
+    cu_cpu_cache_stats s = cu_cpu_cache_query_stats(c);
+    CHECK_EQ_INT(s.acquired, 0);
+    CHECK(s.bytes <= 2048);
+    CHECK(s.evictions > 0);
+    cu_cpu_cache_destroy(c);
+}
+
+/* A fake renderer: counts live textures and their bytes. */
+typedef struct fake_gpu {
+    uint32_t next;
+    int live;
+    int uploads, releases;
+    bool fail_next;
+} fake_gpu;
+
+static uint32_t fake_upload(void *user, const cu_image *img) {
+    fake_gpu *g = user;
+    (void)img;
+    if (g->fail_next) {
+        g->fail_next = false;
+        return 0;
+    }
+    g->live++;
+    g->uploads++;
+    return ++g->next;
+}
+
+static void fake_release(void *user, uint32_t tex) {
+    fake_gpu *g = user;
+    CHECK(tex != 0);
+    g->live--;
+    g->releases++;
+}
+
+TEST(gpu_cache, lru_and_pinning) {
+    fake_gpu g = {0};
+    /* 16×16 RGBA8 = 1024 bytes; budget 4 textures. */
+    cu_gpu_cache *c = cu_gpu_cache_make(&(cu_gpu_cache_desc){
+        .budget_bytes = 4096, .upload = fake_upload, .release = fake_release, .user = &g});
+    CHECK(c != NULL);
+    cu_image img = make_img(16, 16, 0.5f);
+    const uint64_t h = 77;
+    int n = 8;
+    /* Frame 1: the blend needs view 0 and its neighbours (7, 1) + the under view. */
+    cu_gpu_cache_begin_frame(c);
+    cu_gpu_cache_pin_ring(c, h, 0, n, 0, 1);
+    CHECK(cu_gpu_cache_is_pinned(c, K(h, 7, 0)) && cu_gpu_cache_is_pinned(c, K(h, 1, 0)));
+    CHECK(cu_gpu_cache_is_pinned(c, K(h, CU_VIEW_UNDER, 0)));
+    CHECK(!cu_gpu_cache_is_pinned(c, K(h, 2, 0)));
+    int order[] = {0, 1, 7, CU_VIEW_UNDER};
+    for (int i = 0; i < 4; i++) CHECK(cu_gpu_cache_upload(c, K(h, order[i], 0), &img) != 0);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).pinned, 4);
+    /* Full; an unpinned prefetch of view 2 is refused, nothing pinned goes. */
+    CHECK(cu_gpu_cache_upload(c, K(h, 2, 0), &img) == 0);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).refused, 1);
+    for (int i = 0; i < 4; i++) CHECK(cu_gpu_cache_find(c, K(h, order[i], 0)) != 0);
+    /* Frame 2: the camera moved to view 1: pins 0, 1, 2 + under; view 7 is evictable. */
+    cu_gpu_cache_begin_frame(c);
+    cu_gpu_cache_pin_ring(c, h, 0, n, 1, 1);
+    uint32_t t2 = cu_gpu_cache_upload(c, K(h, 2, 0), &img);
+    CHECK(t2 != 0);
+    CHECK(cu_gpu_cache_find(c, K(h, 7, 0)) == 0);
+    CHECK(cu_gpu_cache_find(c, K(h, 0, 0)) != 0);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).evictions, 1);
+    CHECK_EQ_INT(g.live, 4);
+    /* Frame 3: nothing pinned; LRU order decides: touch 2 and under, then two uploads evict 0 and 1. */
+    cu_gpu_cache_begin_frame(c);
+    cu_gpu_cache_find(c, K(h, 2, 0));
+    cu_gpu_cache_find(c, K(h, CU_VIEW_UNDER, 0));
+    CHECK(cu_gpu_cache_upload(c, K(h, 3, 0), &img) != 0);
+    CHECK(cu_gpu_cache_upload(c, K(h, 4, 0), &img) != 0);
+    CHECK(cu_gpu_cache_find(c, K(h, 0, 0)) == 0);
+    CHECK(cu_gpu_cache_find(c, K(h, 1, 0)) == 0);
+    CHECK(cu_gpu_cache_find(c, K(h, 2, 0)) != 0);
+    CHECK(cu_gpu_cache_find(c, K(h, CU_VIEW_UNDER, 0)) != 0);
+    cu_gpu_cache_stats s = cu_gpu_cache_query_stats(c);
+    CHECK(s.bytes <= s.budget_bytes);
+    CHECK_EQ_INT(s.count, 4);
+    CHECK_EQ_INT(g.live, 4);
+    cu_gpu_cache_destroy(c);
+    CHECK_EQ_INT(g.live, 0);
+    CHECK_EQ_INT(g.uploads, g.releases);
+    cu_image_free(&img);
+}
+
+TEST(gpu_cache, pinned_go_over_budget_and_swaps) {
+    fake_gpu g = {0};
+    cu_gpu_cache *c = cu_gpu_cache_make(&(cu_gpu_cache_desc){
+        .budget_bytes = 2048, .upload = fake_upload, .release = fake_release, .user = &g});
+    cu_image img = make_img(16, 16, 0.5f);
+    cu_gpu_cache_begin_frame(c);
+    for (int v = 0; v < 3; v++) cu_gpu_cache_pin(c, K(5, v, 0));
+    for (int v = 0; v < 3; v++) CHECK(cu_gpu_cache_upload(c, K(5, v, 0), &img) != 0);
+    cu_gpu_cache_stats s = cu_gpu_cache_query_stats(c);
+    CHECK_EQ_INT(s.bytes, 3072);
+    CHECK(s.over_budget >= 1);
+    CHECK_EQ_INT(s.pinned_bytes, 3072);
+    /* Next frame without pins: the next upload brings it back under the budget. */
+    cu_gpu_cache_begin_frame(c);
+    CHECK(cu_gpu_cache_upload(c, K(5, 9, 0), &img) != 0);
+    CHECK(cu_gpu_cache_query_stats(c).bytes <= 2048);
+    /* A swap behind the same key: new texture id, old one released, bytes unchanged. */
+    uint32_t before = cu_gpu_cache_find(c, K(5, 9, 0));
+    int live = g.live;
+    uint32_t after = cu_gpu_cache_upload(c, K(5, 9, 0), &img);
+    CHECK(after != 0 && after != before);
+    CHECK_EQ_INT(g.live, live);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).swaps, 1);
+    CHECK(cu_gpu_cache_find(c, K(5, 9, 0)) == after);
+    /* Progressive: a preview stands in until the full level arrives. */
+    int level = -1;
+    CHECK(cu_gpu_cache_upload(c, K(6, 0, 1), &img) != 0);
+    CHECK(cu_gpu_cache_find_best(c, 6, 0, &level) != 0);
+    CHECK_EQ_INT(level, 1);
+    CHECK(cu_gpu_cache_upload(c, K(6, 0, 0), &img) != 0);
+    CHECK(cu_gpu_cache_find_best(c, 6, 0, &level) != 0);
+    CHECK_EQ_INT(level, 0);
+    /* A failed upload changes nothing. */
+    g.fail_next = true;
+    CHECK(cu_gpu_cache_upload(c, K(7, 0, 0), &img) == 0);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).failed, 1);
+    CHECK_EQ_INT(cu_gpu_cache_evict_hash(c, 6), 2);
+    CHECK(cu_gpu_cache_find_best(c, 6, 0, NULL) == 0);
+    cu_gpu_cache_destroy(c);
+    CHECK_EQ_INT(g.live, 0);
+    cu_image_free(&img);
+}
