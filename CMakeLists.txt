@@ -79,7 +79,7 @@ endfunction()
 
 # Engine modules (the core first: everything links it).
 set(CU_ENGINE_MODULES core ecs scene jobs assets gfx platform)
-set(CU_SYSTEM_MODULES cloud_model cloud_light cloud_bake reference terrain cloud_blend billboard playthrough)
+set(CU_SYSTEM_MODULES cloud_model cloud_light cloud_bake reference terrain cloud_blend billboard playthrough report)
 foreach(m ${CU_ENGINE_MODULES})
   include(${CMAKE_SOURCE_DIR}/engine/${m}/module.cmake OPTIONAL)
 endforeach()

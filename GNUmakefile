@@ -1,6 +1,7 @@
 # GNUmakefile — the two commands of the README, over CMake (the way neovim wraps its build).
 #   make demo   install what is missing, build, run the main job on the embedded default scene
-#   make test   install what is missing, build a normal tree and an ASan+UBSan tree, run ctest there
+#   make test   install what is missing, build a normal tree, run the thread tests under TSan,
+#               build an ASan+UBSan tree and run every test there (the output ends with ctest's summary)
 # Other targets: make build, make deps, make tsan, make clean.
 
 JOBS ?= $(shell nproc 2>/dev/null || echo 2)
@@ -37,7 +38,7 @@ build: deps
 demo: build
 	./$(BUILD)/cumulus
 
-test: build
+test: build tsan
 	cmake -S . -B $(ASAN_BUILD) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCUMULUS_SANITIZE=ON $(CMAKE_FLAGS)
 	cmake --build $(ASAN_BUILD) -j $(JOBS)
 	cd $(ASAN_BUILD) && ASAN_OPTIONS=detect_leaks=1:abort_on_error=0 \

@@ -196,14 +196,14 @@ CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views
     printf("light transport, all       %8.4f                    (once per cloud)\n", light_best - gen);
     printf("one view 256^2             %8.4f   %8.3f %-6s  %5.0f s per image (%.3g samples, %.3g samples/s)\n",
            view_best, 0.020, verdict(view_best, 0.020), 334.0, (double)samples,
-           view_best > 0 ? samples / view_best : 0.0);
+           view_best > 0 ? (double)samples / view_best : 0.0);
     printf("  CPU time / %d threads    %8.4f   %8.3f %-6s  (%.1f ns of CPU per sample)\n", T, view_cpu / T, 0.020,
            verdict(view_cpu / T, 0.020), samples ? view_cpu / (double)samples * 1e9 : 0.0);
     printf("transmittance map 256^2    %8.4f\n", trans_best);
     printf("whole bake, 34 images      %8.4f   %8.3f %-6s  %5.0f s (34 x 738 s)\n", best.t.total, 0.5,
            verdict(best.t.total, 0.5), 34 * 738.0);
     printf("  of which ray casting     %8.4f   (%.3g samples, %.3g samples/s)\n", best.t.raycast, (double)best.t.samples,
-           best.t.raycast > 0 ? best.t.samples / best.t.raycast : 0.0);
+           best.t.raycast > 0 ? (double)best.t.samples / best.t.raycast : 0.0);
     printf("  of which PNG output      %8.4f\n", best.t.io);
     printf("  without file output      %8.4f   %8.3f %-6s\n", whole_compute, 0.5, verdict(whole_compute, 0.5));
     printf("  CPU time / %d threads    %8.4f   %8.3f %-6s  (whole bake, files included)\n", T, whole_cpu / T, 0.5,

@@ -230,5 +230,8 @@ cu_frame_desc cu_gfx_scene_frame(const cu_gfx_scene *gs, const cu_view_desc *v) 
     f.sky = gs->sky;
     f.terrain = gs->terrain;
     f.terrain_height = gs->terrain_height;
+    const cu_cloud_source *src = cu_gfx_cloud_source(); /* cloud shadows (issue 6) */
+    if (src && src->shadow && gs->clouds_user && gs->has_terrain)
+        src->shadow(gs->clouds_user, &f.shadow, f.shadow_origin, f.shadow_extent);
     return f;
 }

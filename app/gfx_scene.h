@@ -57,6 +57,9 @@ typedef struct cu_cloud_source {
     /* Added for issue 8 (playthroughs' wait_bakes / bakes_done): bakes the source still waits for,
      * 0 when every cloud it draws is final (cu_clouds_incomplete); NULL: it cannot tell. */
     int (*pending)(void *user);
+    /* Added for issue 6: the cloud-shadow texture for the frame's shadow hook (renderer.h
+     * cu_frame_desc.shadow); false: none. cu_gfx_scene_frame calls it. NULL: no shadows. */
+    bool (*shadow)(void *user, cu_texture *tex, double origin[2], double extent[2]);
 } cu_cloud_source;
 void cu_gfx_set_cloud_source(const cu_cloud_source *src);
 const cu_cloud_source *cu_gfx_cloud_source(void); /* NULL when none is registered */

@@ -133,7 +133,8 @@ CU_RENDER_MODE(render_reference, "reference") {
         printf("{\"mode\": \"reference\", \"width\": %d, \"height\": %d, \"spp\": %d, \"passes\": %d, "
                "\"samples\": %lld, \"seconds\": %.3f, \"voxelize_s\": %.3f, \"samples_per_second\": %.0f, "
                "\"threads\": %d, \"rel_rms\": %.6f, \"rel_mean\": %.6f, \"rel_median\": %.6f, \"mean_radiance\": %.6g, "
-               "\"cloud_pixels\": %d, \"target_error\": %g, \"max_order\": %d, \"seed\": %llu, \"sun_visible\": %s}\n",
+               "\"cloud_pixels\": %d, \"target_error\": %g, \"target_metric\": \"rel_mean\", \"max_order\": %d, "
+               "\"seed\": %llu, \"sun_visible\": %s, \"estimator\": \"mis\", \"background\": \"preetham-sky\"}\n",
                ri.width, ri.height, ri.spp, ri.passes, ri.samples, ri.seconds, t_vox, ri.samples_per_second, threads,
                ri.rel_rms, ri.rel_mean, ri.rel_median, ri.mean_radiance, ri.cloud_pixels, a->target_error, a->max_order,
                (unsigned long long)a->seed, sun_visible ? "true" : "false");

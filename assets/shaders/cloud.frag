@@ -3,6 +3,7 @@
 // layers (three ring views + the under view). Output stays premultiplied; the pipeline blends
 // with glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA) ("over").
 in vec2 v_uv;
+in vec2 v_uv_under; // layer 3, the world-fixed under view (issue 6)
 flat in vec4 v_weights;
 uniform sampler2D u_layer0;
 uniform sampler2D u_layer1;
@@ -12,6 +13,6 @@ uniform vec3 u_irradiance;
 out vec4 o_color;
 void main() {
     vec4 c = v_weights.x * texture(u_layer0, v_uv) + v_weights.y * texture(u_layer1, v_uv)
-           + v_weights.z * texture(u_layer2, v_uv) + v_weights.w * texture(u_layer3, v_uv);
+           + v_weights.z * texture(u_layer2, v_uv) + v_weights.w * texture(u_layer3, v_uv_under);
     o_color = vec4(c.rgb * u_irradiance, c.a);
 }

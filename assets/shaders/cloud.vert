@@ -6,9 +6,11 @@ layout(location = 0) in vec2 a_corner;       // (±1, ±1)
 layout(location = 1) in vec3 i_center;
 layout(location = 2) in vec4 i_size_yaw_tilt; // half width, half height, yaw, tilt
 layout(location = 3) in vec4 i_weights;
+layout(location = 4) in float i_under_rot;  // issue 6: the under view's rotation on the quad
 uniform mat4 u_view_proj;
 uniform vec3 u_eye;
 out vec2 v_uv;
+out vec2 v_uv_under;
 flat out vec4 v_weights;
 void main() {
     float cy = cos(i_size_yaw_tilt.z), sy = sin(i_size_yaw_tilt.z);
@@ -18,6 +20,9 @@ void main() {
     vec3 right = cross(up, n);
     vec3 p = i_center + right * (a_corner.x * i_size_yaw_tilt.x) + up * (a_corner.y * i_size_yaw_tilt.y);
     v_uv = vec2(0.5 + 0.5 * a_corner.x, 0.5 - 0.5 * a_corner.y); // t = 0 is the image's top row
+    float cr = cos(i_under_rot), sr = sin(i_under_rot);
+    vec2 ru = vec2(cr * a_corner.x - sr * a_corner.y, sr * a_corner.x + cr * a_corner.y);
+    v_uv_under = vec2(0.5 + 0.5 * ru.x, 0.5 - 0.5 * ru.y);
     v_weights = i_weights;
     gl_Position = u_view_proj * vec4(p - u_eye, 1.0);
 }

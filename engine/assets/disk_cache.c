@@ -422,7 +422,9 @@ static cu_status put_locked(cu_disk_cache *c, uint64_t hash, int level, const cu
     fmt_ok(data, sizeof data, "%016" PRIx64 "_%d.%ld-%u", hash, level, (long)getpid(), seq);
     fmt_ok(dpath, sizeof dpath, "%s/%s", c->dir, data);
     remove_tree(dpath);
-    if (fault_hit() || mkdir(dpath, 0755) != 0) {
+    bool made = !fault_hit() && mkdir(dpath, 0755) == 0;
+    if (!made && errno == ENOENT && cu_mkdirs(c->dir, NULL) == 0) made = mkdir(dpath, 0755) == 0; /* folder removed under us */
+    if (!made) {
         cu_error_set(err, CU_EXIT_IO, "%s: cannot create the entry folder: %s", dpath, strerror(errno));
         return CU_EXIT_IO;
     }
@@ -598,6 +600,7 @@ cu_cache_result cu_disk_cache_get(cu_disk_cache *c, uint64_t hash, int level, cu
             free(text);
             remove_entry_files(c, rpath, data);
             pthread_mutex_lock(&c->lock);
+            if (c->st.entries > 0) c->st.entries--;
             c->st.misses++;
             pthread_mutex_unlock(&c->lock);
             CU_INFO("CACHE", "%016" PRIx64 "_%d: format %d, not %d: removed", hash, level, ent.format, c->desc.format);
@@ -647,6 +650,7 @@ cu_cache_result cu_disk_cache_get(cu_disk_cache *c, uint64_t hash, int level, cu
         free(text);
         remove_entry_files(c, rpath, data);
         pthread_mutex_lock(&c->lock);
+        if (c->st.entries > 0) c->st.entries--;
         c->st.corrupt++;
         c->st.misses++;
         pthread_mutex_unlock(&c->lock);
@@ -658,8 +662,115 @@ cu_cache_result cu_disk_cache_get(cu_disk_cache *c, uint64_t hash, int level, cu
     return CU_CACHE_MISS;
 }
 
+cu_cache_result cu_disk_cache_get_best(cu_disk_cache *c, uint64_t hash, cu_cache_entry *e) {
+    memset(e, 0, sizeof *e);
+    unsigned levels = cu_disk_cache_levels(c, hash);
+    cu_cache_result worst = CU_CACHE_MISS;
+    for (int l = 0; l < CU_CACHE_LEVELS; l++) {
+        if (!(levels & (1u << l))) continue;
+        cu_cache_result r = cu_disk_cache_get(c, hash, l, e);
+        if (r == CU_CACHE_HIT) return r;
+        if (r == CU_CACHE_CORRUPT) worst = r;
+    }
+    if (!levels) {
+        pthread_mutex_lock(&c->lock);
+        c->st.misses++;
+        pthread_mutex_unlock(&c->lock);
+        if (!c->desc.quiet) CU_EVENT(CU_EV_CACHE_MISS, CU_EVF_HASH("hash", hash), CU_EVF_INT("level", -1));
+    }
+    return worst;
+}
+
 void cu_cache_entry_path(const cu_cache_entry *e, const char *name, char *dst, size_t cap) {
     snprintf(dst, cap, "%s/%s", e->dir, name);
+}
+
+cu_status cu_cache_entry_read(const cu_cache_entry *e, const char *name, void **data, size_t *size, cu_error *err) {
+    *data = NULL;
+    *size = 0;
+    const cu_cache_file_info *fi = NULL;
+    for (int i = 0; i < e->file_count && !fi; i++)
+        if (!strcmp(e->files[i].name, name)) fi = &e->files[i];
+    if (!fi) {
+        cu_error_set(err, CU_EXIT_INPUT, "%s: no file '%s' in the entry", e->dir, name);
+        return CU_EXIT_INPUT;
+    }
+    char p[CU_CACHE_PATH_MAX + 128];
+    fmt_ok(p, sizeof p, "%s/%s", e->dir, name);
+    size_t n = 0;
+    char *buf = cu_read_file(p, &n, (size_t)fi->size + 1, err);
+    if (!buf) {
+        if (err) err->status = CU_EXIT_IO;
+        return CU_EXIT_IO;
+    }
+    if ((uint64_t)n != fi->size || cu_cache_fnv1a64(buf, n, CU_CACHE_FNV_OFFSET) != fi->checksum) {
+        free(buf);
+        cu_error_set(err, CU_EXIT_IO, "%s: does not match its cache record", p);
+        return CU_EXIT_IO;
+    }
+    *data = buf;
+    *size = n;
+    return 0;
+}
+
+cu_status cu_disk_cache_adopt(cu_disk_cache *c, uint64_t hash, int level, cu_error *err) {
+    if (level < 0 || level >= CU_CACHE_LEVELS) {
+        cu_error_set(err, CU_EXIT_INPUT, "CACHE: bad level %d", level);
+        return CU_EXIT_INPUT;
+    }
+    char rpath[CU_CACHE_PATH_MAX + 64], data[128] = "", dpath[CU_CACHE_PATH_MAX + 128];
+    record_path(c, hash, level, rpath, sizeof rpath);
+    pthread_mutex_lock(&c->lock);
+    cu_cache_entry e;
+    cu_error why;
+    if (load_record(c, rpath, &e, data, sizeof data, NULL, &why) != 0 || e.hash != hash || e.level != level) {
+        pthread_mutex_unlock(&c->lock);
+        cu_error_set(err, CU_EXIT_INPUT, "%s: no valid entry to adopt", rpath);
+        return CU_EXIT_INPUT;
+    }
+    fmt_ok(dpath, sizeof dpath, "%s/%s", c->dir, data);
+    cJSON *root = cJSON_CreateObject();
+    cJSON_AddNumberToObject(root, "layout", CU_DISK_CACHE_LAYOUT);
+    cJSON_AddNumberToObject(root, "format", e.format);
+    char hex[17];
+    snprintf(hex, sizeof hex, "%016" PRIx64, hash);
+    cJSON_AddStringToObject(root, "hash", hex);
+    cJSON_AddNumberToObject(root, "level", level);
+    cJSON_AddStringToObject(root, "data", data);
+    cJSON *arr = cJSON_AddArrayToObject(root, "files");
+    cu_status st = 0;
+    uint64_t old_total = 0, new_total = 0;
+    for (int i = 0; i < e.file_count && !st; i++) {
+        char p[CU_CACHE_PATH_MAX + 256];
+        fmt_ok(p, sizeof p, "%s/%s", dpath, e.files[i].name);
+        uint64_t size = 0, sum = 0;
+        if (!file_checksum(p, &size, &sum)) {
+            cu_error_set(err, CU_EXIT_INPUT, "%s: missing, cannot adopt the entry", p);
+            st = CU_EXIT_INPUT;
+            break;
+        }
+        old_total += e.files[i].size;
+        new_total += size;
+        char ck[17];
+        snprintf(ck, sizeof ck, "%016" PRIx64, sum);
+        cJSON *f = cJSON_CreateObject();
+        cJSON_AddStringToObject(f, "name", e.files[i].name);
+        cJSON_AddNumberToObject(f, "size", (double)size);
+        cJSON_AddStringToObject(f, "fnv1a64", ck);
+        cJSON_AddItemToArray(arr, f);
+    }
+    cu_cache_entry_free(&e);
+    char *text = st ? NULL : cJSON_PrintUnformatted(root);
+    cJSON_Delete(root);
+    if (!st) st = text ? cu_write_file_atomic(rpath, text, strlen(text), err) : CU_EXIT_IO;
+    free(text);
+    if (!st) c->st.bytes = c->st.bytes + new_total >= old_total ? c->st.bytes + new_total - old_total : 0;
+    pthread_mutex_unlock(&c->lock);
+    if (!st) {
+        CU_INFO("CACHE", "%016" PRIx64 "_%d: edited files adopted", hash, level);
+        touch_now(dpath);
+    }
+    return st;
 }
 
 unsigned cu_disk_cache_levels(cu_disk_cache *c, uint64_t hash) {
@@ -719,6 +830,12 @@ static uint64_t gc_locked(cu_disk_cache *c, uint64_t max_bytes, bool protect, ui
         cu_cache_entry e;
         int r = load_record(c, rpath, &e, data, sizeof data, NULL, NULL);
         if (r == 0) cu_cache_entry_free(&e);
+        if (items[i].bad && total <= max_bytes && r == 0) {
+            /* Looked broken during the scan; another process may have just replaced it. */
+            char dpath[CU_CACHE_PATH_MAX + 256];
+            struct stat sb;
+            if (fmt_ok(dpath, sizeof dpath, "%s/%s", c->dir, data) && stat(dpath, &sb) == 0) continue;
+        }
         unlink(rpath);
         remove_entry_files(c, rpath, r == 0 ? data : NULL);
         total -= items[i].bytes;

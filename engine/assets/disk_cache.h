@@ -125,9 +125,21 @@ cu_status cu_disk_cache_put(cu_disk_cache *c, uint64_t hash, int level, const cu
 /* Look up and verify (hash, level). On a hit fills *e (free with cu_cache_entry_free) and marks
  * the entry used for LRU. A corrupt entry is logged, counted and removed. */
 cu_cache_result cu_disk_cache_get(cu_disk_cache *c, uint64_t hash, int level, cu_cache_entry *e);
+/* The best level present (lowest level number that verifies: full before preview); e->level
+ * says which. A corrupt level is removed and the next one tried. */
+cu_cache_result cu_disk_cache_get_best(cu_disk_cache *c, uint64_t hash, cu_cache_entry *e);
 void cu_cache_entry_free(cu_cache_entry *e);
 /* dst = e->dir/name. */
 void cu_cache_entry_path(const cu_cache_entry *e, const char *name, char *dst, size_t cap);
+/* Read one file of a hit entry into memory (malloc'd, caller frees) and check it against the
+ * record once more, so a file replaced or damaged after the get is never used. Returns 0,
+ * CU_EXIT_INPUT (no such file in the entry) or CU_EXIT_IO (unreadable or not matching). */
+cu_status cu_cache_entry_read(const cu_cache_entry *e, const char *name, void **data, size_t *size, cu_error *err);
+/* Accept the files of entry (hash, level) as they are now: re-record their sizes and checksums
+ * (a new record, written atomically). For a deliberate edit of a cached image — the runtime saw
+ * the write finish (watch.h) and decoded the file — never for damage found by get. Returns 0,
+ * CU_EXIT_INPUT (no such entry, or a file of the record is missing) or CU_EXIT_IO. */
+cu_status cu_disk_cache_adopt(cu_disk_cache *c, uint64_t hash, int level, cu_error *err);
 /* Bit mask of the levels whose records are present (not verified: cheap, for progressive
  * lookups, "is a preview there?"). */
 unsigned cu_disk_cache_levels(cu_disk_cache *c, uint64_t hash);

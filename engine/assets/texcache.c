@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "assets/disk_cache.h"
 #include "assets/events.h"
 
 /* ---- key index (open addressing, linear probing, backward-shift deletion) ------------------------ */
@@ -303,6 +304,26 @@ cu_cpu_cache_stats cu_cpu_cache_query_stats(cu_cpu_cache *c) {
     cu_cpu_cache_stats s = c->st;
     pthread_mutex_unlock(&c->lock);
     return s;
+}
+
+cu_status cu_cpu_cache_load_png(cu_cpu_cache *c, cu_view_key key, const struct cu_cache_entry *e, const char *name,
+                                cu_error *err) {
+    bool listed = false;
+    for (int i = 0; i < e->file_count && !listed; i++) listed = strcmp(e->files[i].name, name) == 0;
+    if (!listed) {
+        cu_error_set(err, CU_EXIT_INPUT, "%s: no file '%s' in the entry", e->dir, name);
+        return CU_EXIT_INPUT;
+    }
+    char p[CU_CACHE_PATH_MAX + 128];
+    cu_cache_entry_path(e, name, p, sizeof p);
+    cu_image img = {0};
+    cu_status st = cu_image_read_png(&img, p, err);
+    if (st) return st;
+    if (!cu_cpu_cache_put(c, key, &img)) {
+        cu_error_set(err, CU_EXIT_IO, "%s: out of memory for the decoded view", p);
+        return CU_EXIT_IO;
+    }
+    return 0;
 }
 
 /* ---- GPU cache ---------------------------------------------------------------------------------- */

@@ -70,6 +70,12 @@ bool cu_cpu_cache_contains(cu_cpu_cache *c, cu_view_key key);
 int cu_cpu_cache_invalidate(cu_cpu_cache *c, uint64_t hash);
 cu_cpu_cache_stats cu_cpu_cache_query_stats(cu_cpu_cache *c);
 
+/* Disk → CPU: decode the PNG `name` of a verified disk-cache entry (disk_cache.h) and put it as
+ * key. Safe on a worker thread. Returns 0, or CU_EXIT_INPUT/CU_EXIT_IO + err (nothing put). */
+struct cu_cache_entry;
+cu_status cu_cpu_cache_load_png(cu_cpu_cache *c, cu_view_key key, const struct cu_cache_entry *e, const char *name,
+                                cu_error *err);
+
 /* ---- GPU cache policy --------------------------------------------------------------------------- */
 
 typedef struct cu_gpu_cache cu_gpu_cache;

@@ -133,6 +133,7 @@ cu_watch *cu_watch_make(const cu_watch_desc *d, cu_error *err) {
     if (w->desc.settle_ms < 0) w->desc.settle_ms = 0;
     if (w->desc.retry_ms <= 0) w->desc.retry_ms = 250;
     if (w->desc.max_retries <= 0) w->desc.max_retries = 5;
+    if (w->desc.interval_ms < 0) w->desc.interval_ms = 0;
     w->fd = -1;
     if (!w->desc.polling) {
         w->fd = inotify_init1(IN_NONBLOCK | IN_CLOEXEC);
@@ -329,8 +330,9 @@ int cu_watch_poll(cu_watch *w, cu_watch_event *out, int cap) {
         witem *it = &w->items[i];
         if (!it->used) continue;
         bool by_inotify = it->wd >= 0;
-        bool look = by_inotify ? (it->dirty || it->pending || it->retry_at > 0) : true;
+        bool look = by_inotify ? (it->dirty || it->pending || it->retry_at > 0) : now >= it->next_look;
         if (!look) continue;
+        if (!by_inotify) it->next_look = now + w->desc.interval_ms * 1e-3;
         bool had_events = it->dirty;
         bool complete = it->complete;
         it->dirty = false;

@@ -45,6 +45,8 @@ typedef struct cu_watch_desc {
     int settle_ms;      /* polling: minimum time a change must be stable; 0: 20, < 0: none */
     int retry_ms;       /* after cu_watch_retry; 0: 250 */
     int max_retries;    /* 0: 5 */
+    int interval_ms;    /* polled items are looked at no more often than this; 0: at every poll
+                           (a large folder costs a stat per entry per look) */
 } cu_watch_desc;
 
 typedef enum cu_watch_kind {

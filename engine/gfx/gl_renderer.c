@@ -36,7 +36,7 @@ typedef struct renderer_state {
 
 static renderer_state r;
 
-#define INST_FLOATS 11
+#define INST_FLOATS 12 /* + under_rotation (issue 6) */
 #define LUT_W 256 /* sky LUT: 1.4° per texel in azimuth */
 #define LUT_H 128
 #define LUT_UNIT 3 /* centre 3, half w/h + yaw + tilt 4, weights 4 */
@@ -87,6 +87,9 @@ cu_status cu_renderer_setup(cu_error *err) {
     glEnableVertexAttribArray(3);
     glVertexAttribPointer(3, 4, GL_FLOAT, GL_FALSE, stride, (void *)(7 * sizeof(float)));
     glVertexAttribDivisor(3, 1);
+    glEnableVertexAttribArray(4);
+    glVertexAttribPointer(4, 1, GL_FLOAT, GL_FALSE, stride, (void *)(11 * sizeof(float)));
+    glVertexAttribDivisor(4, 1);
     glBindVertexArray(0);
     glGenTextures(1, &r.lut_tex);
     glBindTexture(GL_TEXTURE_2D, r.lut_tex);
@@ -316,6 +319,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         o[5] = q->yaw;
         o[6] = q->tilt;
         for (int k = 0; k < CU_CLOUD_LAYERS; k++) o[7 + k] = cu_gl_texture(q->layers[k]) ? q->weights[k] : 0.0f;
+        o[11] = q->under_rotation;
     }
     glBindVertexArray(r.quad_vao);
     glBindBuffer(GL_ARRAY_BUFFER, r.inst_vbo);
@@ -352,6 +356,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         glVertexAttribPointer(1, 3, GL_FLOAT, GL_FALSE, stride, (void *)off);
         glVertexAttribPointer(2, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 3 * sizeof(float)));
         glVertexAttribPointer(3, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 7 * sizeof(float)));
+        glVertexAttribPointer(4, 1, GL_FLOAT, GL_FALSE, stride, (void *)(off + 11 * sizeof(float)));
         glDrawArraysInstanced(GL_TRIANGLE_STRIP, 0, 4, end - start);
         cu_gl_count_draw(1);
         start = end;

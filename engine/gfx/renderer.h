@@ -37,6 +37,9 @@ typedef struct cu_cloud_quad {
     float yaw, tilt;    /* radians, see above */
     cu_texture layers[CU_CLOUD_LAYERS]; /* 0 or not VALID: that layer contributes nothing */
     float weights[CU_CLOUD_LAYERS];     /* convex weights (sum 1) */
+    float under_rotation; /* added by issue 6: layer 3 (the world-fixed under view) is sampled at the
+                             quad coordinates rotated by this angle (radians) about the centre;
+                             0 = the same uv as the other layers */
 } cu_cloud_quad;
 
 /* The view-independent part of the analytic sky (systems/terrain/sky.h's cu_sky, copied by the

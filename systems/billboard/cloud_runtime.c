@@ -298,9 +298,9 @@ static void dispatch_run(cu_iter *it) {
         for (int i = 0; i < it->count; i++) {
             cu_view_set *vs = set_of(m, v[i].set);
             if (!vs) continue;
-            if (can_bake && vs->seen_frame != m->frame) {
+            if (vs->seen_frame != m->frame) {
                 vs->seen_frame = m->frame;
-                dispatch_set(m, (int)(vs - m->sets), &c[i]);
+                if (can_bake) dispatch_set(m, (int)(vs - m->sets), &c[i]);
             }
             v[i].state = vs->state;
             v[i].ready = vs->ready_ring;
@@ -515,6 +515,7 @@ bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s) {
         for (int i = 0; i < m->set_count; i++) {
             const cu_view_set *vs = &m->sets[i];
             busy |= vs->inflight > 0;
+            if (vs->seen_frame != m->frame) continue; /* no entity shows this cloud */
             if (vs->prep != PREP_FAILED && vs->state != CU_VIEWS_FULL && vs->state != CU_VIEWS_FAILED) {
                 /* a set with a failed slot and nothing in flight is as done as it gets */
                 bool open = vs->inflight > 0 || vs->prep != PREP_READY;
@@ -528,7 +529,11 @@ bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s) {
         cu_jobs_flush(0.02);
     }
     cu_world_progress(w, 0); /* copy the final states into CloudViews */
-    return cu_clouds_incomplete(m) == 0;
+    for (int i = 0; i < m->set_count; i++) {
+        int s = m->sets[i].state;
+        if (m->sets[i].seen_frame == m->frame && (s == CU_VIEWS_PENDING || s == CU_VIEWS_PREVIEW)) return false;
+    }
+    return true;
 }
 
 /* ---- quads ------------------------------------------------------------------------------------ */
@@ -576,6 +581,9 @@ int cu_clouds_quads(cu_clouds *m, const cu_cloud_quad **out) {
             o->half_size[0] = o->half_size[1] = (float)q[i].half_size;
             o->yaw = (float)(q[i].yaw * CU_DEG);
             o->tilt = (float)(q[i].tilt * CU_DEG);
+            /* the under view is world-fixed (right +x, up +z): rotate it on the yawed quad
+             * (blend.h: (u, v) = (uq·sin φ + vq·cos φ, −uq·cos φ + vq·sin φ), a rotation by φ − 90°) */
+            o->under_rotation = (float)((q[i].yaw - 90.0) * CU_DEG);
             for (int k = 0; k < 3; k++) {
                 o->layers[k].id = ring_tex(vs, b[i].view[k]);
                 o->weights[k] = (float)b[i].weight[k];

@@ -9,3 +9,12 @@ target_link_libraries(cu_billboard PUBLIC PkgConfig::CJSON m)
 set(CU_RUNTIME_LIBS cu_billboard cu_cloud_blend cu_cloud_bake cu_cloud_light cu_cloud_model cu_terrain
     cu_scene cu_ecs cu_jobs PkgConfig::CJSON)
 cu_add_test(test_runtime SOURCES tests/unit/test_runtime.c LIBS ${CU_RUNTIME_LIBS} TIMEOUT 120)
+if(CUMULUS_GL)
+  # The renderer's cloud source (engine/gfx textures, app/gfx_scene.h's hook) and its
+  # registration: compiled into the executable (and the GPU tests), not into cu_billboard, so the
+  # module's own tests need no GL.
+  list(APPEND CU_APP_SOURCES systems/billboard/cloud_source.c app/cmd_clouds.c)
+  cu_add_test(test_runtime_gpu SOURCES tests/unit/test_runtime_gpu.c app/gfx_scene.c systems/billboard/cloud_source.c
+              LIBS ${CU_RUNTIME_LIBS} cu_gfx cu_platform PkgConfig::EPOXY PkgConfig::EGL PkgConfig::GLFW PkgConfig::STB
+              LABELS gfx TIMEOUT 300)
+endif()

@@ -61,7 +61,7 @@ double cu_clouds_caster_factor(const cu_clouds *m, const cu_view_set *vs, const 
     /* the map is placed about the scene cloud's position; an entity elsewhere moves it along */
     cu_v3 mc = cu_v3_add(sm->center, cu_v3_sub(C, cu_v3_from(vs->desc.position)));
     cu_v3 d = cu_v3_sub(p, mc);
-    if (!(cu_v3_dot(d, sm->dir) < 0)) return 1.0; /* the centre is not between p and the sun */
+    if (!(cu_v3_dot(d, sm->dir) > 0)) return 1.0; /* p is not downstream of the centre (−L) */
     double u = cu_v3_dot(d, sm->right) / sm->size + 0.5, v = 0.5 - cu_v3_dot(d, sm->up) / sm->size;
     if (!(u >= 0 && u <= 1 && v >= 0 && v <= 1)) return 1.0;
     return cu_clamp(sample(&sl->img, u, v, k_avg), 0, 1);
@@ -201,16 +201,35 @@ static void rebuild(cu_clouds *m, const double u[4], int casters) {
     }
 }
 
+/* Per frame only a hash of what the map depends on (each caster's set, the version of its
+ * under view / transmittance map, its centre); footprints and the map are recomputed when it
+ * changes, so a static sky costs one pass over the casters and no projection. */
 static void shadow_run(cu_iter *it) {
     cu_clouds *m = it->user;
     uint64_t key = 0xcbf29ce484222325ull;
-    double u[4] = {1e300, 1e300, -1e300, -1e300};
-    int casters = 0;
+    int n = 0;
     while (cu_iter_next(it)) {
         const cu_cloud_c *c = cu_iter_column(it, 0);
         const cu_cloud_views_c *v = cu_iter_column(it, 1);
-        cu_shadow_caster_c *f = cu_iter_column(it, 2);
         for (int i = 0; i < it->count; i++) {
+            const cu_view_set *vs = set_for(m, &v[i]);
+            key = mix(key, v[i].set);
+            key = mix(key, vs ? vs->version : 0);
+            for (int k = 0; k < 3; k++) key = mixd(key, c[i].center[k]);
+            n++;
+        }
+    }
+    key = mix(key, (uint64_t)n);
+    if (key == m->shadow_key) return;
+    m->shadow_key = key;
+    double u[4] = {1e300, 1e300, -1e300, -1e300};
+    int casters = 0;
+    cu_iter jt = cu_query_iter(m->world, &(cu_query_desc){.with = {m->c.cloud, m->c.views, m->c.shadow}});
+    while (cu_iter_next(&jt)) {
+        const cu_cloud_c *c = cu_iter_column(&jt, 0);
+        const cu_cloud_views_c *v = cu_iter_column(&jt, 1);
+        cu_shadow_caster_c *f = cu_iter_column(&jt, 2);
+        for (int i = 0; i < jt.count; i++) {
             const cu_view_set *vs = set_for(m, &v[i]);
             double o[4];
             if (!vs || !cu_clouds_caster_footprint(m, vs, &c[i], o)) {
@@ -224,14 +243,8 @@ static void shadow_run(cu_iter *it) {
                 u[k + 2] = fmax(u[k + 2], o[k + 2]);
             }
             casters++;
-            key = mix(key, v[i].set);
-            key = mix(key, vs->version);
-            for (int k = 0; k < 3; k++) key = mixd(key, c[i].center[k]);
         }
     }
-    key = mix(key, (uint64_t)casters);
-    if (key == m->shadow_key && (m->shadow_valid || casters == 0)) return;
-    m->shadow_key = key;
     rebuild(m, u, casters);
 }
 

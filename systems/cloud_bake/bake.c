@@ -3,9 +3,9 @@
  *
  * Why the work is split this way: the light field does not depend on the observer, so it is
  * computed once per cloud and every view is only a projection of it (the paper's Table 1 is per
- * image because it recomputed everything per image). Views are rendered in batches: with many
- * images each worker casts whole images on its own (no per-row hand-off, and the PNG encoding of
- * one image overlaps the casting of another); with fewer images than 2× threads the rows of each
+ * image because it recomputed everything per image). Views are rendered in batches (manifest.c):
+ * with many images each worker casts whole images on its own (no per-row hand-off), then the
+ * batch's PNGs are encoded on all threads; with fewer images than 2× threads the rows of each
  * image are spread instead. Either way a pixel depends on nothing but its own ray, so the bytes
  * are the same for any thread count.
  */
@@ -140,7 +140,8 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
                          .albedo = c->albedo,
                          .phase = &cv->phase,
                          .sun_dir = cv->sun_object,
-                         .step = s->ray_step};
+                         .step = s->ray_step,
+                         .threads = threads};
     st = cu_volume_init(&cv->volume, &vd, err);
     if (st) {
         cu_cloud_volume_unload(cv);

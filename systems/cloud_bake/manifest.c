@@ -321,7 +321,15 @@ static cu_status cache_store(const char *cache_dir, const char *hex, char (*name
     cJSON_Delete(root);
     if (!st) {
         if (cu_file_exists(final) && rename(final, old) != 0) st = CU_EXIT_IO;
-        if (!st && rename(tmp, final) != 0) st = CU_EXIT_IO;
+        if (!st && rename(tmp, final) != 0) {
+            /* Another bake stored the same hash between our two renames: its entry is as good. */
+            if (cu_file_exists(final)) {
+                remove_tree(tmp);
+                remove_tree(old);
+                return 0;
+            }
+            st = CU_EXIT_IO;
+        }
         if (st) cu_error_set(err, CU_EXIT_IO, "%s: cannot move the cache entry into place", final);
         remove_tree(old);
     }

@@ -33,6 +33,78 @@ cu_v3 cu_yaw_to_object(cu_v3 w, double yaw_deg) {
     return cu_v3_make(w.x * c + w.z * s, w.y, -w.x * s + w.z * c);
 }
 
+typedef struct init_ctx {
+    cu_volume *v;
+    const cu_grid *g;
+    const cu_light_field *lf;
+} init_ctx;
+
+/* Interleave one source slice; negative or NaN densities (the formula allows ρs < 0) would mean
+ * negative extinction, which no medium has: they are clamped to 0 here. */
+static void init_pack(void *vctx, int z, int thread) {
+    (void)thread;
+    init_ctx *c = vctx;
+    cu_volume *v = c->v;
+    const cu_grid *g = c->g;
+    for (int y = 0; y < g->ny; y++)
+        for (int x = 0; x < g->nx; x++) {
+            size_t si = cu_grid_index(g, x, y, z);
+            size_t di = ((size_t)(x + 1) + (size_t)v->px * ((size_t)(y + 1) + (size_t)v->py * (size_t)(z + 1))) * 4;
+            float rho = g->density[si];
+            if (!(rho > 0)) rho = 0;
+            v->cells[di + 0] = rho;
+            if (c->lf) {
+                float a = c->lf->direct[si], b = c->lf->ms[si];
+                v->cells[di + 1] = a > 0 ? a : 0;
+                v->cells[di + 2] = b > 0 ? b * v->omega : 0; /* ω·ms: saves a multiply per sample */
+            }
+        }
+}
+
+/* A cell flag covers the 8 corners a sample with that floor() reads. */
+static void init_cells(void *vctx, int z, int thread) {
+    (void)thread;
+    cu_volume *v = ((init_ctx *)vctx)->v;
+    const size_t sx = 1, sy = (size_t)v->px, sz = (size_t)v->px * (size_t)v->py;
+    const float *c = v->cells;
+    for (int y = 0; y + 1 < v->py; y++)
+        for (int x = 0; x + 1 < v->px; x++) {
+            size_t i = (size_t)x + (size_t)v->px * ((size_t)y + (size_t)v->py * (size_t)z);
+            bool any = c[i * 4] > 0 || c[(i + sx) * 4] > 0 || c[(i + sy) * 4] > 0 || c[(i + sx + sy) * 4] > 0 ||
+                       c[(i + sz) * 4] > 0 || c[(i + sx + sz) * 4] > 0 || c[(i + sy + sz) * 4] > 0 ||
+                       c[(i + sx + sy + sz) * 4] > 0;
+            v->cell_occupied[i] = (uint8_t)any;
+        }
+}
+
+/* A brick is occupied when any cell a sample inside it (or one cell off, for rounding) can touch
+ * has density: padded cells [bB − 1, bB + B + 1]. */
+static void init_bricks(void *vctx, int bz, int thread) {
+    (void)thread;
+    cu_volume *v = ((init_ctx *)vctx)->v;
+    const int B = CU_VOLUME_BRICK;
+    for (int by = 0; by < v->by; by++)
+        for (int bx = 0; bx < v->bx; bx++) {
+            int occ = 0;
+            int z0 = bz * B - 1, z1 = bz * B + B + 1, y0 = by * B - 1, y1 = by * B + B + 1, x0 = bx * B - 1,
+                x1 = bx * B + B + 1;
+            if (z0 < 0) z0 = 0;
+            if (y0 < 0) y0 = 0;
+            if (x0 < 0) x0 = 0;
+            if (z1 > v->pz - 1) z1 = v->pz - 1;
+            if (y1 > v->py - 1) y1 = v->py - 1;
+            if (x1 > v->px - 1) x1 = v->px - 1;
+            for (int z = z0; z <= z1 && !occ; z++)
+                for (int y = y0; y <= y1 && !occ; y++)
+                    for (int x = x0; x <= x1; x++)
+                        if (v->cells[((size_t)x + (size_t)v->px * ((size_t)y + (size_t)v->py * (size_t)z)) * 4] > 0) {
+                            occ = 1;
+                            break;
+                        }
+            v->brick_occupied[(size_t)bx + (size_t)v->bx * ((size_t)by + (size_t)v->by * (size_t)bz)] = (uint8_t)occ;
+        }
+}
+
 cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err) {
     memset(v, 0, sizeof *v);
     const cu_grid *g = d ? d->grid : NULL;
@@ -81,58 +153,12 @@ cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err) {
         return CU_EXIT_IO;
     }
     memset(v->cells, 0, ncell * 4 * sizeof(float));
-    /* Interleave; negative or NaN densities (the formula allows ρs < 0) would mean negative
-     * extinction, which no medium has: they are clamped to 0 here. */
-    for (int z = 0; z < g->nz; z++)
-        for (int y = 0; y < g->ny; y++)
-            for (int x = 0; x < g->nx; x++) {
-                size_t si = cu_grid_index(g, x, y, z);
-                size_t di = ((size_t)(x + 1) + (size_t)v->px * ((size_t)(y + 1) + (size_t)v->py * (size_t)(z + 1))) * 4;
-                float rho = g->density[si];
-                if (!(rho > 0)) rho = 0;
-                v->cells[di + 0] = rho;
-                if (lf) {
-                    float a = lf->direct[si], b = lf->ms[si];
-                    v->cells[di + 1] = a > 0 ? a : 0;
-                    v->cells[di + 2] = b > 0 ? b * v->omega : 0; /* ω·ms: saves a multiply per sample */
-                }
-            }
-    /* A cell flag covers the 8 corners a sample with that floor() reads. */
-    for (int z = 0; z + 1 < v->pz; z++)
-        for (int y = 0; y + 1 < v->py; y++)
-            for (int x = 0; x + 1 < v->px; x++) {
-                size_t i = (size_t)x + (size_t)v->px * ((size_t)y + (size_t)v->py * (size_t)z);
-                size_t sx = 1, sy = (size_t)v->px, sz = (size_t)v->px * (size_t)v->py;
-                const float *c = v->cells;
-                bool any = c[i * 4] > 0 || c[(i + sx) * 4] > 0 || c[(i + sy) * 4] > 0 || c[(i + sx + sy) * 4] > 0 ||
-                           c[(i + sz) * 4] > 0 || c[(i + sx + sz) * 4] > 0 || c[(i + sy + sz) * 4] > 0 ||
-                           c[(i + sx + sy + sz) * 4] > 0;
-                v->cell_occupied[i] = (uint8_t)any;
-            }
-    /* A brick is occupied when any cell a sample inside it (or one cell off, for rounding) can
-     * touch has density: padded cells [bB − 1, bB + B + 1]. */
-    const int B = CU_VOLUME_BRICK;
-    for (int bz = 0; bz < v->bz; bz++)
-        for (int by = 0; by < v->by; by++)
-            for (int bx = 0; bx < v->bx; bx++) {
-                int occ = 0;
-                int z0 = bz * B - 1, z1 = bz * B + B + 1, y0 = by * B - 1, y1 = by * B + B + 1, x0 = bx * B - 1,
-                    x1 = bx * B + B + 1;
-                if (z0 < 0) z0 = 0;
-                if (y0 < 0) y0 = 0;
-                if (x0 < 0) x0 = 0;
-                if (z1 > v->pz - 1) z1 = v->pz - 1;
-                if (y1 > v->py - 1) y1 = v->py - 1;
-                if (x1 > v->px - 1) x1 = v->px - 1;
-                for (int z = z0; z <= z1 && !occ; z++)
-                    for (int y = y0; y <= y1 && !occ; y++)
-                        for (int x = x0; x <= x1; x++)
-                            if (v->cells[((size_t)x + (size_t)v->px * ((size_t)y + (size_t)v->py * (size_t)z)) * 4] > 0) {
-                                occ = 1;
-                                break;
-                            }
-                v->brick_occupied[(size_t)bx + (size_t)v->bx * ((size_t)by + (size_t)v->by * (size_t)bz)] = (uint8_t)occ;
-            }
+    /* Three passes over z-slices, each slice written by one item: the same bytes for any thread
+     * count, and a 512³ grid (1 GB of cells) is prepared in seconds rather than tens of them. */
+    init_ctx ic = {v, g, lf};
+    cu_parallel_for(g->nz, d->threads, init_pack, &ic);
+    cu_parallel_for(v->pz - 1, d->threads, init_cells, &ic);
+    cu_parallel_for(v->bz, d->threads, init_bricks, &ic);
     return 0;
 }
 

@@ -14,11 +14,13 @@
  * clipped to the grid box and cut into equal steps of about `step` voxels (default 0.5), each
  * integrated exactly for a constant medium (T·ω·J·(1 − e^{−σt·ds})), so any optical depth gives a
  * finite result and energy is never created. Empty space is skipped with a coarse brick grid
- * (8³ cells, each storing the maximum density over the brick plus a one-cell apron, so a skipped
- * sample is exactly zero), and inside an occupied brick a per-cell flag (any of the 8 trilinear
- * corners non-zero) skips the fetch of a zero sample; the march stops when T < t_min (default 1e-4). Alpha then misses at
- * most t_min: `exact_alpha` keeps marching density alone past that point so alpha (and τ) stay
- * exact to the quadrature error.
+ * (8³ cells, each flagged occupied when any cell of the brick plus a one-cell apron has density,
+ * so a skipped sample is exactly zero), and inside an occupied brick a per-cell flag (any of the
+ * 8 trilinear corners non-zero) skips the fetch of a zero sample. The march stops when
+ * T < t_min (default 1e-4); alpha then misses at most t_min: `exact_alpha` keeps marching
+ * density alone past that point so alpha (and τ) stay exact to the quadrature error.
+ * The inner loop (raycast_march.inc) exists twice, generic and AVX2+FMA, picked once per process
+ * (CUMULUS_NO_SIMD=1 forces the generic one); they agree to rounding, not bit for bit.
  *
  * Everything here is in the cloud's object space (grid frame, metres). Radiance is grey per unit
  * I0; images multiply by the RGB irradiance, giving premultiplied linear RGB + alpha. Results
@@ -50,6 +52,7 @@ typedef struct cu_volume_desc {
     double step;                  /* sample spacing in voxels; 0 = 0.5 */
     double t_min;                 /* early termination threshold; 0 = 1e-4, < 0 = never */
     bool exact_alpha;             /* keep integrating σt after termination (alpha exact) */
+    int threads;                  /* preparing the volume; <= 0: all cores */
 } cu_volume_desc;
 
 /* A prepared volume: padded, interleaved (ρ, direct, ω·ms, 0) cells and the brick grid. */

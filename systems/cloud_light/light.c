@@ -581,6 +581,22 @@ static cu_status scatter(const cu_grid *g, const cu_light_params *p, cu_v3 L, co
     if (st) return st;
     double t1 = cu_now();
     if (tm) tm->pattern = t1 - t0;
+    /* The optional angular shape of ms (light.h): order n = j + 1 arrives after j flights, each
+     * scattering narrows the spread about −L by one factor of the mean cosine (the HG composition
+     * rule), so its lobe is HG(<μ>^n); its weight is its share of the pattern's energy. */
+    {
+        double wsum = 0, mc = phase ? cu_phase_mean_cosine(phase->model, phase->g) : 0.0;
+        int nl = pat.orders - 1 < CU_LIGHT_MS_LOBES ? pat.orders - 1 : CU_LIGHT_MS_LOBES;
+        for (int j = 1; j <= nl; j++) {
+            out->ms_lobe_w[j - 1] = cu_pattern_order_sum(&pat, j);
+            out->ms_lobe_g[j - 1] = pow(mc, (double)(j + 1));
+            wsum += out->ms_lobe_w[j - 1];
+        }
+        if (wsum > 0) {
+            for (int j = 0; j < nl; j++) out->ms_lobe_w[j] /= wsum;
+            out->ms_lobes = nl;
+        }
+    }
 
     float *S = malloc(n * sizeof(float));
     size_t rows = (size_t)g->ny * (size_t)g->nz;
@@ -735,6 +751,14 @@ cu_status cu_light_compute(const cu_grid *g, const cu_light_params *p, cu_light_
     return 0;
 }
 
+double cu_light_ms_phase(const cu_light_field *f, double mu) {
+    if (!f || f->ms_lobes <= 0 || f->ms_lobes > CU_LIGHT_MS_LOBES) return 1.0;
+    double v = 0;
+    for (int k = 0; k < f->ms_lobes; k++)
+        v += f->ms_lobe_w[k] * cu_phase_eval_exact(CU_PHASE_HENYEY_GREENSTEIN, f->ms_lobe_g[k], mu);
+    return v;
+}
+
 void cu_light_field_free(cu_light_field *f) {
     if (!f) return;
     free(f->direct);
@@ -742,4 +766,5 @@ void cu_light_field_free(cu_light_field *f) {
     f->direct = NULL;
     f->ms = NULL;
     f->nx = f->ny = f->nz = 0;
+    f->ms_lobes = 0;
 }

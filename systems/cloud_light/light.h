@@ -43,10 +43,19 @@ typedef struct cu_light_params {
  * blur of shadow edges, the default) or the paper's bilinear. docs/light.md has both errors. */
 typedef enum cu_upstream_interp { CU_UPSTREAM_CUBIC = 0, CU_UPSTREAM_BILINEAR = 1 } cu_upstream_interp;
 
+#define CU_LIGHT_MS_LOBES 16
+
 typedef struct cu_light_field {
     int nx, ny, nz;
     float *direct;        /* owned */
     float *ms;            /* owned */
+    /* Added by cloud_light, optional and beyond SPEC §3 (which treats ms as isotropic): the angular
+     * shape of the multiply scattered light, a mixture of Henyey–Greenstein lobes about −L, one per
+     * order n = 2..M with g_n = <μ>^n (<μ> the phase function's mean cosine) and weight = that
+     * order's share of the pattern's energy. A ray caster that wants it multiplies ms by
+     * cu_light_ms_phase(field, μ) (4π-average 1, so energy is unchanged). 0 lobes: isotropic. */
+    int ms_lobes;
+    double ms_lobe_g[CU_LIGHT_MS_LOBES], ms_lobe_w[CU_LIGHT_MS_LOBES];
 } cu_light_field;
 
 typedef struct cu_light_timings {
@@ -56,5 +65,8 @@ typedef struct cu_light_timings {
 cu_status cu_light_compute(const cu_grid *g, const cu_light_params *p, cu_light_field *out,
                            cu_light_timings *timings, cu_error *err);
 void cu_light_field_free(cu_light_field *f);
+/* Σ_k w_k·p_HG(g_k, μ) over the field's ms lobes (1 when it has none), μ the cosine between −L and
+ * the direction toward the observer, as for single scattering. Optional: see cu_light_field. */
+double cu_light_ms_phase(const cu_light_field *f, double mu);
 
 #endif

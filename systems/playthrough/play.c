@@ -411,6 +411,8 @@ cu_status cu_play_run(const cu_play_desc *d, cu_play_report *r, cu_error *err) {
                           .width = s->width, .height = s->height};
         cu_play_camera_at(s, &R.scene, t, v.eye, v.look);
         R.cur.want_clouds = needs_clouds_layer(&R, t);
+        for (int i = first_due; i < next; i++) /* metrics may be measured on the clouds alone */
+            if (s->steps[i].kind == CU_PLAY_ASSERT_METRIC) R.cur.want_clouds = true;
         if (R.cur.want_clouds) memset(R.cur.clouds.rgba, 0, (size_t)s->width * (size_t)s->height * 4 * sizeof(float));
         if ((rc = h->render(h->user, &v, &R.cur, err))) goto done;
         double cpu_ms = (cpu_now() - c0) * 1e3, wall_ms = (cu_now() - w0) * 1e3;

@@ -533,6 +533,10 @@ static cu_status parse(cu_play_script *s, cu_error *err) {
                           version, CU_PLAY_SCRIPT_VERSION);
     s->version = (int)version;
     if (!get_str(&r, root, "name", s->name, sizeof s->name, false)) return CU_EXIT_INPUT;
+    for (const char *ch = s->name; *ch; ch++) /* it names the default output folder */
+        if (!((*ch >= 'a' && *ch <= 'z') || (*ch >= 'A' && *ch <= 'Z') || (*ch >= '0' && *ch <= '9') || *ch == '_' ||
+              *ch == '-' || (*ch == '.' && ch != s->name)))
+            return cu_pj_fail(&s->doc, cu_pj_get(root, "name"), err, "\"name\" is a plain name ([A-Za-z0-9_.-], not starting with '.')");
     char scene[1024] = "";
     if (!get_str(&r, root, "scene", scene, sizeof scene, true)) return CU_EXIT_INPUT;
     if (!strcmp(scene, "default")) snprintf(s->scene, sizeof s->scene, "default");

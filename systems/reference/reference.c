@@ -110,7 +110,7 @@ static bool vol_ray_make(const ref_vol *v, cu_v3 o, cu_v3 d, double tmin, vol_ra
         if (ta > t0) t0 = ta;
         if (tb < t1) t1 = tb;
     }
-    if (!(t0 < t1)) return false;
+    if (!(t0 < t1) || !(t1 < REF_INF)) return false; /* also rejects a NaN direction */
     r->t0 = t0;
     r->t1 = t1;
     return true;
@@ -557,6 +557,13 @@ cu_status cu_ref_scene_make(cu_ref_scene **out, const cu_ref_desc *d, cu_error *
             cu_error_set(err, CU_EXIT_INPUT, "reference: clouds[%d].position/yaw: must be finite", k);
             goto fail;
         }
+        size_t nv = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+        for (size_t i = 0; i < nv; i++)
+            if (!(g->density[i] >= 0 && g->density[i] < 1e30f)) {
+                cu_error_set(err, CU_EXIT_INPUT, "reference: clouds[%d].grid: density %g at voxel %zu is not finite and >= 0", k,
+                             (double)g->density[i], i);
+                goto fail;
+            }
         cu_phase_desc pd = c->phase;
         pd.table_size = 0;
         st = cu_phase_init(&v->phase, &pd, err);

@@ -199,6 +199,15 @@ TEST(bake, manifest_shape_and_files) {
         for (int k = 0; k < 4; k++) uv[row] += cJSON_GetArrayItem(cJSON_GetArrayItem(m, row), k)->valuedouble * P[k];
     CHECK_NEAR(uv[0], 0.5, 1e-9);
     CHECK_NEAR(uv[1], 0.5, 1e-9);
+    /* so does the ground point its shadow falls on (projected along −L) */
+    cu_v3 L = cu_v3_norm(cu_v3_from(f.scene.sun.direction));
+    double tg = 1500 / L.y;
+    double G[4] = {100 - L.x * tg, 0, -200 - L.z * tg, 1};
+    uv[0] = uv[1] = 0;
+    for (int row = 0; row < 2; row++)
+        for (int k = 0; k < 4; k++) uv[row] += cJSON_GetArrayItem(cJSON_GetArrayItem(m, row), k)->valuedouble * G[k];
+    CHECK_NEAR(uv[0], 0.5, 1e-9);
+    CHECK_NEAR(uv[1], 0.5, 1e-9);
     cJSON_Delete(root);
     free(text);
     /* the centre texel of the transmittance map is shadowed, the corner is not */

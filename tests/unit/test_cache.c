@@ -118,7 +118,21 @@ TEST(cache, round_trip) {
     CHECK_EQ_INT(e.file_count, 1);
     CHECK_EQ_INT(e.files[0].size, 5);
     CHECK(e.files[0].checksum == cu_cache_fnv1a64("hello", 5, CU_CACHE_FNV_OFFSET));
+    void *bytes = NULL;
+    size_t nb = 0;
+    CHECK_EQ_INT(cu_cache_entry_read(&e, "a.txt", &bytes, &nb, &err), 0);
+    CHECK(nb == 5 && bytes && memcmp(bytes, "hello", 5) == 0);
+    free(bytes);
+    CHECK_EQ_INT(cu_cache_entry_read(&e, "b.txt", &bytes, &nb, &err), 2);
+    /* Damaged after the get: the verified read refuses it. */
+    char ap[2048];
+    cu_cache_entry_path(&e, "a.txt", ap, sizeof ap);
+    CHECK_EQ_INT(cu_write_file_atomic(ap, "jello", 5, &err), 0);
+    CHECK_EQ_INT(cu_cache_entry_read(&e, "a.txt", &bytes, &nb, &err), 3);
+    CHECK(bytes == NULL);
     cu_cache_entry_free(&e);
+    CHECK_EQ_INT(cu_disk_cache_get(dc, h + 1, 0, &e), CU_CACHE_CORRUPT);
+    CHECK_EQ_INT(cu_disk_cache_put(dc, h + 1, 0, (cu_cache_file[]){{.name = "a.txt", .path = src}}, 1, &err), 0);
     /* Replacing keeps exactly one data folder per entry. */
     CHECK_EQ_INT(put_version(dc, h, CU_CACHE_FULL, 2, 3, &err), 0);
     int c2[] = {1, 2};
@@ -126,8 +140,9 @@ TEST(cache, round_trip) {
     CHECK_EQ_INT(count_dir_entries(dir, NULL), 4); /* 2 records + 2 data folders */
     cu_disk_cache_stats s = cu_disk_cache_query_stats(dc);
     CHECK_EQ_INT(s.entries, 2);
-    CHECK_EQ_INT(s.puts, 3);
-    CHECK_EQ_INT(s.misses, 1);
+    CHECK_EQ_INT(s.puts, 4);
+    CHECK_EQ_INT(s.misses, 2); /* the first lookup and the corrupt one */
+    CHECK_EQ_INT(s.corrupt, 1);
     CHECK_EQ_INT(s.hits, 3);
     /* Bad input is refused with status 2, nothing written. */
     CHECK_EQ_INT(cu_disk_cache_put(dc, h, 0, (cu_cache_file[]){{.name = "../x", .data = "a", .size = 1}}, 1, &err), 2);
@@ -137,6 +152,13 @@ TEST(cache, round_trip) {
                                    2, &err),
                  2);
     CHECK_EQ_INT(count_dir_entries(dir, NULL), 4);
+    /* The folder removed under a running program: the next put makes it again. */
+    char cmd[1200];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    CHECK(system(cmd) == 0);
+    CHECK_EQ_INT(cu_disk_cache_get(dc, h, CU_CACHE_FULL, &e), CU_CACHE_MISS);
+    CHECK_EQ_INT(put_version(dc, h, CU_CACHE_FULL, 2, 3, &err), 0);
+    CHECK_EQ_INT(cu_disk_cache_put(dc, h + 1, 0, (cu_cache_file[]){{.name = "a.txt", .path = src}}, 1, &err), 0);
     /* Reopen: the entries are counted. */
     cu_disk_cache_close(dc);
     dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
@@ -300,6 +322,20 @@ TEST(cache, levels_for_progressive_bakes) {
     int c[] = {1, 2};
     CHECK_EQ_INT(held_version(dc, h, CU_CACHE_PREVIEW, 2, c, 2), 1);
     CHECK_EQ_INT(held_version(dc, h, CU_CACHE_FULL, 2, c, 2), 2);
+    cu_cache_entry e;
+    CHECK_EQ_INT(cu_disk_cache_get_best(dc, h, &e), CU_CACHE_HIT);
+    CHECK_EQ_INT(e.level, CU_CACHE_FULL);
+    cu_cache_entry_free(&e);
+    /* The full level damaged: the preview is what is left to show. */
+    char p[2048];
+    data_file_path(dc, h, CU_CACHE_FULL, "view_0.png", p, sizeof p);
+    CHECK(truncate(p, 10) == 0);
+    CHECK_EQ_INT(cu_disk_cache_get_best(dc, h, &e), CU_CACHE_HIT);
+    CHECK_EQ_INT(e.level, CU_CACHE_PREVIEW);
+    cu_cache_entry_free(&e);
+    CHECK_EQ_INT(cu_disk_cache_levels(dc, h), 1u << CU_CACHE_PREVIEW);
+    CHECK_EQ_INT(cu_disk_cache_get_best(dc, h + 1, &e), CU_CACHE_MISS);
+    CHECK_EQ_INT(put_version(dc, h, CU_CACHE_FULL, 2, 2, &err), 0);
     CHECK(cu_disk_cache_remove(dc, h, CU_CACHE_PREVIEW));
     CHECK(!cu_disk_cache_remove(dc, h, CU_CACHE_PREVIEW));
     CHECK_EQ_INT(cu_disk_cache_levels(dc, h), 1u << CU_CACHE_FULL);
@@ -431,20 +467,27 @@ static int fault_sweep(const char *dir, int nfiles, bool with_old, int *points) 
 }
 
 TEST(cache, fault_injection_every_step) {
+    /* A put of k files has 3k + 5 fault points: mkdir, k × (write, fsync, rename), the folder's
+     * fsync, and the record's write, fsync, rename. Each is failed in turn, over an existing
+     * version and into an empty cache. */
     char dir[1024];
-    int points = 0;
-    scratch(dir, sizeof dir, "fault_old");
-    int f1 = fault_sweep(dir, 3, true, &points);
-    /* mkdir + 3 × (write, fsync, rename) + folder fsync + record (write, fsync, rename) = 14 */
-    CHECK_EQ_INT(points, 14);
-    CHECK_EQ_INT(f1, 14);
-    printf("cache_fault_injection: %d fault points with an old version, all held old-or-new\n", points);
-    scratch(dir, sizeof dir, "fault_new");
-    int p2 = 0;
-    int f2 = fault_sweep(dir, 5, false, &p2);
-    CHECK_EQ_INT(p2, 20);
-    CHECK_EQ_INT(f2, 20);
-    printf("cache_fault_injection: %d fault points without an old version\n", p2);
+    int total = 0;
+    for (int with_old = 1; with_old >= 0; with_old--) {
+        for (int k = 1; k <= 6; k += (k == 1 ? 2 : 3)) { /* 1, 3, 6 files */
+            char name[32];
+            snprintf(name, sizeof name, "fault_%d_%d", with_old, k);
+            scratch(dir, sizeof dir, name);
+            int points = 0;
+            int failures = fault_sweep(dir, k, with_old != 0, &points);
+            CHECK_EQ_INT(points, 3 * k + 5);
+            CHECK_EQ_INT(failures, 3 * k + 5);
+            total += points;
+        }
+    }
+    printf("cache_fault_injection: %d fault points tried (1, 3 and 6 files, with and without an old version), "
+           "every one left the old version or the new one and reported status 3\n",
+           total);
+    CHECK_EQ_INT(total, 90);
 }
 
 TEST(cache, events_are_json_lines) {
@@ -489,5 +532,64 @@ TEST(cache, events_are_json_lines) {
     CHECK_MSG(strstr(t, "EVENT: {\"event\":\"cache-hit\"") != NULL, "%s", t);
     CHECK_MSG(strstr(t, "\"hash\":\"0000000000000007\"") != NULL, "%s", t);
     CHECK_MSG(strstr(t, "EVENT: {\"event\":\"reload\"") != NULL, "%s", t);
+    cu_disk_cache_close(dc);
+}
+
+TEST(cache, paper_sized_entry_timing) {
+    /* A paper-sized cloud: 32 ring views + under + sun map, 256² PNGs of ~150 kB (random bytes,
+     * as incompressible as PNG data). Prints put and verified-get times. */
+    char dir[1024];
+    scratch(dir, sizeof dir, "paper");
+    cu_error err;
+    cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
+    enum { N = 34, SZ = 150000 };
+    unsigned char *buf = malloc((size_t)N * SZ);
+    uint32_t s = 99;
+    for (size_t i = 0; i < (size_t)N * SZ; i++) {
+        s = s * 1664525u + 1013904223u;
+        buf[i] = (unsigned char)(s >> 24);
+    }
+    cu_cache_file files[N];
+    char names[N][16];
+    for (int k = 0; k < N; k++) {
+        snprintf(names[k], sizeof names[k], "view_%d.png", k);
+        files[k] = (cu_cache_file){.name = names[k], .data = buf + (size_t)k * SZ, .size = SZ};
+    }
+    double t0 = cu_now();
+    CHECK_EQ_INT(cu_disk_cache_put(dc, 0xabc, 0, files, N, &err), 0);
+    double t1 = cu_now();
+    cu_cache_entry e;
+    CHECK_EQ_INT(cu_disk_cache_get(dc, 0xabc, 0, &e), CU_CACHE_HIT);
+    double t2 = cu_now();
+    CHECK_EQ_INT(e.file_count, N);
+    cu_cache_entry_free(&e);
+    printf("cache_paper_entry: %d files, %.1f MB: put %.1f ms, verified get %.1f ms\n", N, N * SZ / 1e6,
+           (t1 - t0) * 1e3, (t2 - t1) * 1e3);
+    free(buf);
+    cu_disk_cache_close(dc);
+}
+
+TEST(cache, adopt_an_edited_file) {
+    /* "An edited PNG in the cache is picked up": a deliberate edit is adopted (new record), after
+     * which get verifies the edited bytes; damage that is not adopted stays a corrupt miss. */
+    char dir[1024];
+    scratch(dir, sizeof dir, "adopt");
+    cu_error err;
+    cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
+    CHECK_EQ_INT(put_version(dc, 11, 0, 1, 2, &err), 0);
+    char p[2048];
+    data_file_path(dc, 11, 0, "view_1.png", p, sizeof p);
+    CHECK_EQ_INT(cu_write_file_atomic(p, "edited by hand", 14, &err), 0);
+    CHECK_EQ_INT(cu_disk_cache_adopt(dc, 11, 0, &err), 0);
+    cu_cache_entry e;
+    CHECK_EQ_INT(cu_disk_cache_get(dc, 11, 0, &e), CU_CACHE_HIT);
+    void *bytes = NULL;
+    size_t n = 0;
+    CHECK_EQ_INT(cu_cache_entry_read(&e, "view_1.png", &bytes, &n, &err), 0);
+    CHECK(n == 14 && bytes && memcmp(bytes, "edited by hand", 14) == 0);
+    free(bytes);
+    cu_cache_entry_free(&e);
+    CHECK_EQ_INT(cu_disk_cache_adopt(dc, 12, 0, &err), 2); /* no such entry */
+    CHECK_EQ_INT(cu_disk_cache_query_stats(dc).corrupt, 0);
     cu_disk_cache_close(dc);
 }

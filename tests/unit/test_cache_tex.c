@@ -7,7 +7,9 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "assets/disk_cache.h"
 #include "assets/texcache.h"
+#include "core/util.h"
 
 static cu_image make_img(int w, int h, float v) {
     cu_image img;
@@ -249,5 +251,106 @@ TEST(gpu_cache, pinned_go_over_budget_and_swaps) {
     CHECK(cu_gpu_cache_find_best(c, 6, 0, NULL) == 0);
     cu_gpu_cache_destroy(c);
     CHECK_EQ_INT(g.live, 0);
+    cu_image_free(&img);
+}
+
+TEST(cpu_cache, load_png_from_disk_cache) {
+    char dir[1024], png[1100];
+    snprintf(dir, sizeof dir, "%s/texload", cu_test_tmpdir());
+    snprintf(png, sizeof png, "%s/src.png", cu_test_tmpdir());
+    cu_image img = make_img(16, 8, 0.25f);
+    cu_error err;
+    CHECK_EQ_INT(cu_image_write_png(&img, png, &err), 0);
+    cu_image_free(&img);
+    cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
+    CHECK(dc != NULL);
+    if (!dc) return;
+    CHECK_EQ_INT(cu_disk_cache_put(dc, 3, 0, (cu_cache_file[]){{.name = "view_0.png", .path = png}}, 1, &err), 0);
+    cu_cache_entry e;
+    CHECK_EQ_INT(cu_disk_cache_get(dc, 3, 0, &e), CU_CACHE_HIT);
+    cu_cpu_cache *c = cu_cpu_cache_make(NULL);
+    CHECK_EQ_INT(cu_cpu_cache_load_png(c, K(3, 0, 0), &e, "view_0.png", &err), 0);
+    CHECK_EQ_INT(cu_cpu_cache_load_png(c, K(3, 1, 0), &e, "view_1.png", &err), 2);
+    cu_cpu_view v = cu_cpu_cache_acquire(c, K(3, 0, 0));
+    const cu_image *got = cu_cpu_cache_image(c, v);
+    CHECK(got && got->width == 16 && got->height == 8);
+    if (got) CHECK_NEAR(got->rgba[3], 0.25, 0.01); /* alpha survives the PNG round trip */
+    cu_cpu_cache_release(c, v);
+    cu_cpu_cache_destroy(c);
+    cu_cache_entry_free(&e);
+    cu_disk_cache_close(dc);
+}
+
+TEST(gpu_cache, random_ops_match_a_model) {
+    /* Random uploads, finds, hash evictions and frames against a plain array model of what must be
+     * resident (budget large enough that only evict_hash removes): exercises the key index. */
+    fake_gpu g = {0};
+    cu_gpu_cache *c = cu_gpu_cache_make(&(cu_gpu_cache_desc){
+        .budget_bytes = (uint64_t)1 << 40, .upload = fake_upload, .release = fake_release, .user = &g});
+    cu_image img = make_img(2, 2, 1);
+    enum { H = 7, V = 40, L = 2 };
+    static uint32_t model[H][V][L];
+    memset(model, 0, sizeof model);
+    uint32_t s = 1;
+    for (int i = 0; i < 20000; i++) {
+        s = s * 1664525u + 1013904223u;
+        int h = (int)((s >> 8) % H), v = (int)((s >> 12) % V) - 2, l = (int)((s >> 20) % L);
+        int op = (int)((s >> 24) % 16);
+        if (op < 7) {
+            uint32_t t = cu_gpu_cache_upload(c, K((uint64_t)h, v, l), &img);
+            CHECK(t != 0);
+            model[h][v + 2][l] = t;
+        } else if (op < 15) {
+            CHECK_EQ_INT(cu_gpu_cache_find(c, K((uint64_t)h, v, l)), model[h][v + 2][l]);
+        } else if ((s & 7) == 0) {
+            int n = 0;
+            for (int a = 0; a < V; a++)
+                for (int b = 0; b < L; b++) {
+                    if (model[h][a][b]) n++;
+                    model[h][a][b] = 0;
+                }
+            CHECK_EQ_INT(cu_gpu_cache_evict_hash(c, (uint64_t)h), n);
+        } else {
+            cu_gpu_cache_begin_frame(c);
+        }
+    }
+    int live = 0;
+    for (int h = 0; h < H; h++)
+        for (int a = 0; a < V; a++)
+            for (int b = 0; b < L; b++) live += model[h][a][b] != 0;
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).count, live);
+    CHECK_EQ_INT(g.live, live);
+    cu_gpu_cache_destroy(c);
+    cu_image_free(&img);
+}
+
+TEST(gpu_cache, frame_cost_50_clouds) {
+    /* 50 clouds × (32 ring + under) × 2 levels resident; per frame: begin, pin the front ±1 and
+     * under of every cloud, find the 4 textures the blend draws. Prints the cost per frame. */
+    fake_gpu g = {0};
+    cu_gpu_cache *c = cu_gpu_cache_make(&(cu_gpu_cache_desc){
+        .budget_bytes = (uint64_t)1 << 40, .upload = fake_upload, .release = fake_release, .user = &g});
+    cu_image img = make_img(2, 2, 1);
+    for (int cl = 0; cl < 50; cl++)
+        for (int v = -1; v < 32; v++)
+            for (int l = 0; l < 2; l++) cu_gpu_cache_upload(c, K(1000 + (uint64_t)cl, v, l), &img);
+    const int frames = 2000;
+    double t0 = cu_now();
+    int found = 0;
+    for (int f = 0; f < frames; f++) {
+        cu_gpu_cache_begin_frame(c);
+        for (int cl = 0; cl < 50; cl++) {
+            int front = (f / 10 + cl) % 32;
+            cu_gpu_cache_pin_ring(c, 1000 + (uint64_t)cl, 0, 32, front, 1);
+            for (int k = -1; k <= 1; k++) found += cu_gpu_cache_find(c, K(1000 + (uint64_t)cl, (front + k + 32) % 32, 0)) != 0;
+            found += cu_gpu_cache_find(c, K(1000 + (uint64_t)cl, CU_VIEW_UNDER, 0)) != 0;
+        }
+    }
+    double us = (cu_now() - t0) / frames * 1e6;
+    CHECK_EQ_INT(found, frames * 50 * 4);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).pinned, 200);
+    printf("gpu_cache_frame_cost: 3300 resident, 50 clouds × 4 pins + 4 finds: %.1f us per frame\n", us);
+    CHECK(us < 2000); /* a small fraction of a 16 ms frame */
+    cu_gpu_cache_destroy(c);
     cu_image_free(&img);
 }

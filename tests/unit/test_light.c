@@ -473,14 +473,14 @@ TEST(light, bad_input_is_an_input_error) {
 }
 
 /* Stage timings: 64 cells always (printed only), the paper's 100³ with CUMULUS_BENCH=1. */
-static void time_stages(int voxels, int reps) {
+static void time_stages(int voxels, int reps, int with_exact) {
     cu_ellipsoid e[12];
     random_ellipsoids(e, 12, 1);
     cu_cloud_desc c = make_cloud(e, 12);
     cu_phase ph;
     cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
     CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
-    double gen = 1e9, pat = 1e9, ab = 1e9, sc = 1e9, ex = 1e9, farp = 0, fars = 0;
+    double gen = 1e9, pat = 1e9, ab = 1e9, sc = 1e9, ex = 0, farp = 0, fars = 0;
     cu_grid g;
     for (int r = 0; r < reps; r++) {
         double t0 = cu_now();
@@ -503,16 +503,18 @@ static void time_stages(int voxels, int reps) {
             fars = tm.scattering;
             cu_light_field_free(&f);
             p.pattern_far_radius = 0;
-            p.absorption = CU_ABSORB_EXACT;
-            p.orders = 1;
-            CHECK_EQ_INT(cu_light_compute(&g, &p, &f, &tm, NULL), 0);
-            ex = tm.absorption;
-            cu_light_field_free(&f);
+            if (with_exact) {
+                p.absorption = CU_ABSORB_EXACT;
+                p.orders = 1;
+                CHECK_EQ_INT(cu_light_compute(&g, &p, &f, &tm, NULL), 0);
+                ex = tm.absorption;
+                cu_light_field_free(&f);
+            }
         }
         if (r + 1 < reps) cu_grid_free(&g);
     }
     printf("light: %dx%dx%d (12 ellipsoids), 2 threads, R=4 M=3, best of %d: generator %.1f ms, pattern %.1f ms, "
-           "absorption %.1f ms (exact mode %.0f ms), scattering %.1f ms; with far field to 12 (one run): pattern %.1f ms, "
+           "absorption %.1f ms (exact mode %.0f ms, 0 = not run), scattering %.1f ms; with far field to 12 (one run): pattern %.1f ms, "
            "scattering %.1f ms\n",
            g.nx, g.ny, g.nz, reps, gen * 1e3, pat * 1e3, ab * 1e3, ex * 1e3, sc * 1e3, farp * 1e3, fars * 1e3);
     cu_grid_free(&g);
@@ -520,8 +522,8 @@ static void time_stages(int voxels, int reps) {
 }
 
 TEST(light, stage_timings) {
-    time_stages(64, 3);
-    if (getenv("CUMULUS_BENCH")) time_stages(100, 5);
+    time_stages(64, 3, 0);
+    if (getenv("CUMULUS_BENCH")) time_stages(100, 5, 1);
 }
 
 /* Order 2 against an independent brute-force sum. In a homogeneous convex cloud the pattern's
@@ -645,6 +647,54 @@ TEST(light, far_field_matches_direct_convolution) {
     cu_light_field_free(&b);
     cu_light_field_free(&b1);
     cu_light_field_free(&n4);
+    cu_phase_fini(&ph);
+    cu_grid_free(&g);
+}
+
+/* The optional angular shape of ms: lobes g_n = <μ>^n, weights summing to 1, and a 4π-average of 1
+ * (so applying it moves light between directions without creating or losing any). */
+TEST(light, ms_lobes_conserve_energy) {
+    cu_ellipsoid e = {{0, 0, 0}, {300, 200, 250}, 1.0, 0.2};
+    cu_cloud_desc c = make_cloud(&e, 1);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, 24, 2, &g, NULL), 0);
+    cu_phase ph;
+    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
+    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    cu_light_params p = params(cu_v3_make(0.4, 0.8, 0.2), 0.01, &ph, 5, CU_ABSORB_UPSTREAM, 2);
+    cu_light_field f;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+    CHECK_EQ_INT(f.ms_lobes, 4);
+    double wsum = 0, mc = cu_phase_mean_cosine(CU_PHASE_CORNETTE_SHANKS, 0.85);
+    for (int k = 0; k < f.ms_lobes; k++) {
+        wsum += f.ms_lobe_w[k];
+        CHECK_NEAR(f.ms_lobe_g[k], pow(mc, k + 2), 1e-12);
+        if (k) CHECK(f.ms_lobe_w[k] <= f.ms_lobe_w[k - 1] * (1 + 1e-9)); /* each order carries less */
+    }
+    CHECK_NEAR(wsum, 1.0, 1e-12);
+    /* (1/2)∫_{−1}^{1} q(μ) dμ by Simpson on 20000 intervals */
+    double s = 0;
+    const int N = 20000;
+    for (int i = 0; i <= N; i++) {
+        double mu = -1 + 2.0 * i / N, w = (i == 0 || i == N) ? 1 : (i % 2 ? 4 : 2);
+        s += w * cu_light_ms_phase(&f, mu);
+    }
+    s *= (2.0 / N) / 3.0 * 0.5;
+    CHECK_NEAR(s, 1.0, 1e-6);
+    CHECK(cu_light_ms_phase(&f, 1.0) > 1.0 && cu_light_ms_phase(&f, -1.0) < 1.0); /* forward-peaked */
+    cu_light_field_free(&f);
+    /* isotropic phase or M = 1: no lobes, factor 1 */
+    p.phase = NULL;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+    CHECK_NEAR(cu_light_ms_phase(&f, 0.7), 1.0, 1e-12);
+    cu_light_field_free(&f);
+    p.phase = &ph;
+    p.orders = 1;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+    CHECK_EQ_INT(f.ms_lobes, 0);
+    CHECK(cu_light_ms_phase(&f, 0.9) == 1.0);
+    CHECK(cu_light_ms_phase(NULL, 0.9) == 1.0);
+    cu_light_field_free(&f);
     cu_phase_fini(&ph);
     cu_grid_free(&g);
 }

@@ -31,7 +31,7 @@ static cu_light_field const_light(const cu_grid *g, float direct, float ms) {
     f.nx = g->nx;
     f.ny = g->ny;
     f.nz = g->nz;
-    size_t n = (size_t)g->nx * g->ny * g->nz;
+    size_t n = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
     f.direct = malloc(n * sizeof(float));
     f.ms = malloc(n * sizeof(float));
     for (size_t i = 0; i < n; i++) {
@@ -249,7 +249,7 @@ static void render_view(const cu_grid *g, const cu_light_field *lf, const cu_pha
     cu_volume_desc d = {.grid = g, .light = lf, .extinction = 0.01, .albedo = 1, .phase = ph,
                         .sun_dir = cu_v3_make(0.4, 0.8, 0.2)};
     CHECK_EQ_INT(cu_volume_init(&v, &d, NULL), 0);
-    if (all_bricks) memset(v.brick_occupied, 1, (size_t)v.bx * v.by * v.bz);
+    if (all_bricks) memset(v.brick_occupied, 1, (size_t)v.bx * (size_t)v.by * (size_t)v.bz);
     cu_camera cam = cu_camera_look(cu_v3_make(-3000, -1500, 300), cu_v3_make(0, 0, 0), 20, 64, 64);
     CHECK_EQ_INT(cu_volume_render(&v, &cam, (double[3]){1, 0.9, 0.8}, threads, img, NULL, NULL), 0);
     cu_volume_fini(&v);
@@ -281,7 +281,7 @@ TEST(raycast, threads_and_brick_skipping_change_no_bit) {
     render_view(&g, &lf, &ph, 1, false, &a);
     render_view(&g, &lf, &ph, 2, false, &b);
     render_view(&g, &lf, &ph, 2, true, &full);
-    size_t bytes = (size_t)a.width * a.height * 4 * sizeof(float);
+    size_t bytes = (size_t)a.width * (size_t)a.height * 4 * sizeof(float);
     CHECK(memcmp(a.rgba, b.rgba, bytes) == 0);
     CHECK(memcmp(a.rgba, full.rgba, bytes) == 0);
     double asum = 0;

@@ -10,12 +10,13 @@
  *   render_*    1 vs 2 threads byte-identical, progressive passes equal one pass, sun below the
  *               horizon gives zero radiance and a finite alpha
  */
+#include "reference/reference.h" /* first: the public header stands alone */
+
 #include <stdlib.h>
 #include <string.h>
 
 #include "cloud_light/phase.h"
 #include "cloud_model/cloud_model.h"
-#include "reference/reference.h"
 #include "tests/test.h"
 
 /* ---------------------------------------------------------------- slab */
@@ -289,8 +290,6 @@ TEST(reference, orders_add_up) {
     cu_grid_free(&g);
 }
 
-/* ---------------------------------------------------------------- energy */
-
 /* Mean and standard error of n path samples along one ray. */
 static void ray_stats(const cu_ref_scene *s, cu_v3 o, cu_v3 d, int n, uint64_t seed, double *m, double *se) {
     cu_rng r = cu_rng_seed(seed, 77);
@@ -304,6 +303,51 @@ static void ray_stats(const cu_ref_scene *s, cu_v3 o, cu_v3 d, int n, uint64_t s
     *m = sum / n;
     *se = sqrt(fmax(0, sum2 / n - *m * *m) / n);
 }
+
+TEST(reference, two_clouds_are_one_medium) {
+    /* Two overlapping clouds (same frame, densities a and b) must light exactly like one cloud of
+     * density a + b: checks the superposition of tentative-collision streams and the product of
+     * transmittances. */
+    cu_grid ga = make_grid(12, 12, 12, 10.0, fill_lumpy), gb = make_grid(12, 12, 12, 10.0, fill_sphere);
+    cu_grid gs = make_grid(12, 12, 12, 10.0, fill_ones);
+    for (size_t i = 0; i < 12 * 12 * 12; i++) gs.density[i] = ga.density[i] + gb.density[i];
+    cu_ref_cloud_desc c2[2] = {
+        {.grid = &ga, .position = {5, 7, -3}, .yaw = 20, .extinction = 0.02, .albedo = 0.9, .phase = {CU_PHASE_HENYEY_GREENSTEIN, 0.5, 0}},
+        {.grid = &gb, .position = {5, 7, -3}, .yaw = 20, .extinction = 0.02, .albedo = 0.9, .phase = {CU_PHASE_HENYEY_GREENSTEIN, 0.5, 0}}};
+    cu_ref_cloud_desc c1 = c2[0];
+    c1.grid = &gs;
+    cu_ref_desc d2 = {.clouds = c2, .cloud_count = 2, .sun_dir = {0.3, 0.8, -0.4}, .irradiance = {1, 1, 1}};
+    cu_ref_desc d1 = d2;
+    d1.clouds = &c1;
+    d1.cloud_count = 1;
+    cu_ref_scene *s1 = NULL, *s2 = NULL;
+    cu_error err = {0};
+    CHECK(cu_ref_scene_make(&s1, &d1, &err) == 0 && cu_ref_scene_make(&s2, &d2, &err) == 0);
+    cu_v3 dir = cu_v3_norm(cu_v3_make(1, 0.2, 0.1)), o = cu_v3_sub(cu_v3_make(5, 7, -3), cu_v3_scale(dir, 150));
+    double m1, se1, m2, se2;
+    ray_stats(s1, o, dir, 60000, 8, &m1, &se1);
+    ray_stats(s2, o, dir, 60000, 9, &m2, &se2);
+    CHECK_MSG(fabs(m1 - m2) <= 3.5 * sqrt(se1 * se1 + se2 * se2) && se1 < 0.03 * m1, "one cloud %.5f ± %.5f, two %.5f ± %.5f",
+              m1, se1, m2, se2);
+    double q1 = quad_transmittance(s1, o, dir, 300, 30000), q2 = quad_transmittance(s2, o, dir, 300, 30000);
+    CHECK_NEAR(q1, q2, 1e-7); /* float sum of the two grids vs the double sum */
+    cu_rng r = cu_rng_seed(4, 4);
+    double sum = 0, sum2 = 0;
+    for (int i = 0; i < 40000; i++) {
+        double t = cu_ref_transmittance(s2, o, dir, &r);
+        sum += t;
+        sum2 += t * t;
+    }
+    double m = sum / 40000, se = sqrt((sum2 / 40000 - m * m) / 40000);
+    CHECK_MSG(fabs(m - q1) <= 3 * se + 1e-5 && q1 < 0.9, "two-cloud ratio tracking %.5f ± %.5f vs %.5f", m, se, q1);
+    cu_ref_scene_destroy(s1);
+    cu_ref_scene_destroy(s2);
+    cu_grid_free(&ga);
+    cu_grid_free(&gb);
+    cu_grid_free(&gs);
+}
+
+/* ---------------------------------------------------------------- energy */
 
 TEST(reference, estimators_agree) {
     /* Plain NEE, two-sample MIS, guided and guided+MIS estimate the same radiance (CS g = 0.85,
@@ -507,6 +551,10 @@ TEST(reference, scene_rejects_bad_input) {
     CHECK_EQ_INT(cu_ref_scene_make(&s, &d, &err), CU_EXIT_INPUT);
     CHECK(strstr(err.msg, "albedo") != NULL);
     c.albedo = 1;
+    g.density[5] = -1.0f;
+    CHECK_EQ_INT(cu_ref_scene_make(&s, &d, &err), CU_EXIT_INPUT);
+    CHECK(strstr(err.msg, "density") != NULL);
+    g.density[5] = 1.0f;
     d.sun_dir[1] = 0;
     CHECK_EQ_INT(cu_ref_scene_make(&s, &d, &err), CU_EXIT_INPUT);
     CHECK(strstr(err.msg, "sun") != NULL);

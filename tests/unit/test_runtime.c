@@ -6,6 +6,8 @@
  * second.
  */
 #include <math.h>
+#include <stdint.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -246,19 +248,28 @@ TEST(runtime, job_bake_equals_bake_scene) {
                 const cu_image *y = cu_clouds_view_image(m2, b.entities[i], k);
                 CHECK(x && y);
                 if (!x || !y || x->width != y->width) continue;
-                /* the PNG is 8-bit sRGB: compare in that encoding */
-                for (int p = 0; p < x->width * x->height; p++)
-                    for (int ch = 0; ch < 4; ch++) {
-                        float u = x->rgba[4 * p + ch], v = y->rgba[4 * p + ch];
-                        if (ch < 3) { u = cu_srgb_encode(fminf(u, 1)); v = cu_srgb_encode(fminf(v, 1)); }
-                        worst = fmax(worst, fabs(u - v));
+                /* the files are 8-bit straight sRGB: compare both in that encoding */
+                size_t nb = (size_t)x->width * x->height * 4;
+                uint8_t *bx = malloc(nb), *by = malloc(nb);
+                if (bx && by) {
+                    cu_image_to_rgba8(x, bx);
+                    cu_image_to_rgba8(y, by);
+                    for (size_t p = 0; p < nb; p++) {
+                        if (bx[p | 3] == 0 && by[p | 3] == 0) continue; /* colour of a transparent texel is undefined */
+                        if (abs((int)bx[p] - (int)by[p]) > worst) {
+                            worst = abs((int)bx[p] - (int)by[p]);
+                            if (worst > 1) printf("cloud %d slot %d byte %zu: %d vs %d (alpha %d %d)\n", i, k, p, bx[p], by[p], bx[p | 3], by[p | 3]);
+                        }
                     }
+                }
+                free(bx);
+                free(by);
                 compared++;
             }
     }
     CHECK_EQ_INT(compared, 20);
-    /* straight↔premultiplied through 8 bits: within 1.5/255 in sRGB encoding */
-    CHECK_MSG(worst <= 1.5 / 255, "job bake vs cumulus bake: worst %.5f", worst);
+    CHECK_MSG(worst <= 1, "job bake vs cumulus bake: worst %.0f/255", worst);
+    printf("job bake vs cumulus bake files: worst %.0f/255 over %d images\n", worst, compared);
     cu_clouds_destroy(m2);
     cu_world_destroy(w2);
     fx_end(&f);

@@ -234,3 +234,58 @@ static void case_folder(bool polling) {
 
 TEST(watch, folder_inotify) { case_folder(false); }
 TEST(watch, folder_polling) { case_folder(true); }
+
+static void case_latency(bool polling) {
+    const char *mode = polling ? "poll" : "inotify";
+    char p[1024];
+    path_in(p, sizeof p, mode, "latency.json");
+    write_text(p, "{}");
+    cu_error err;
+    cu_watch *w = cu_watch_make(&(cu_watch_desc){.polling = polling}, &err); /* default settle */
+    cu_watch_item it = cu_watch_add(w, p, NULL, &err);
+    double worst = 0, sum = 0;
+    for (int r = 0; r < 5; r++) {
+        char text[64];
+        snprintf(text, sizeof text, "{\"edit\": %d%*s}", r, r, "");
+        write_text(p, text); /* temp + fsync + rename: the new version appears at the rename */
+        double t0 = cu_now(), t = -1;
+        while (cu_now() - t0 < 2.0 && t < 0) {
+            cu_watch_event ev[4];
+            int n = cu_watch_poll(w, ev, 4);
+            for (int k = 0; k < n; k++)
+                if (ev[k].kind == CU_WATCH_CHANGED) t = cu_now() - t0;
+            if (t < 0) sleep_ms(1);
+        }
+        CHECK_MSG(t >= 0, "%s: edit %d not seen in 2 s", mode, r);
+        if (t > worst) worst = t;
+        sum += t;
+    }
+    CHECK_EQ_INT(cu_watch_version(w, it), 5);
+    printf("watch_latency (%s, polling every 1 ms): mean %.1f ms, worst %.1f ms from the rename to CHANGED\n", mode,
+           sum / 5 * 1e3, worst * 1e3);
+    CHECK(worst < 0.2); /* well inside the 100 ms preview budget of issue 7 for inotify; polling settles 20 ms */
+    cu_watch_destroy(w);
+}
+
+TEST(watch, latency_inotify) { case_latency(false); }
+TEST(watch, latency_polling) { case_latency(true); }
+
+TEST(watch, polling_interval) {
+    char p[1024];
+    path_in(p, sizeof p, "poll", "interval.json");
+    write_text(p, "{}");
+    cu_error err;
+    cu_watch *w = cu_watch_make(&(cu_watch_desc){.polling = true, .interval_ms = 300, .settle_ms = -1}, &err);
+    cu_watch_item it = cu_watch_add(w, p, NULL, &err);
+    cu_watch_event ev[4];
+    cu_watch_poll(w, ev, 4); /* the first look; the next is due in 300 ms */
+    write_text(p, "{\"x\": 1}");
+    double t0 = cu_now();
+    seen s = poll_for(w, it, 100, false);
+    CHECK_EQ_INT(s.changed, 0); /* not looked at yet */
+    s = poll_for(w, it, 3000, true);
+    double dt = cu_now() - t0;
+    CHECK_EQ_INT(s.changed, 1);
+    CHECK_MSG(dt >= 0.29, "seen after %.3f s, before the interval", dt);
+    cu_watch_destroy(w);
+}

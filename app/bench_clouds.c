@@ -1,0 +1,227 @@
+/* bench_clouds.c — `cumulus bench clouds`: CPU time per frame of the cloud systems of issue 6
+ * (cu_clouds_import: bake dispatch, blend weights + billboard, shadow check) plus the renderer's
+ * quad array (cu_clouds_quads: layers, weights, back-to-front sort) for 10, 1 000, 10 000 and
+ * 100 000 cloud entities on one core (target ≤ 1 ms at 10 000), and the frame time of the default
+ * scene on this machine's GL (llvmpipe here) with its real baked clouds.
+ *
+ * Entities show the default scene's seven clouds (many instances each) at random places over
+ * ±20 km; their view sets are baked once, tiny (32 views of 8 px, 16 voxels), so every entity is
+ * "full" and the quad path does its whole work — the per-frame CPU cost does not depend on the
+ * image size. The camera moves between frames. Times are this thread's CPU time (what the frame
+ * costs on its core; a shared machine's preemption does not inflate it), median over samples;
+ * wall time beside it. The one-off ground shadow-map rebuild (only when a caster's map arrives or
+ * it moves) is reported separately.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "app/bench.h"
+#include "app/cli.h"
+#include "billboard/cloud_runtime.h"
+#include "core/rng.h"
+#include "core/util.h"
+#include "jobs/jobs.h"
+#ifdef CUMULUS_HAVE_GL
+#include "app/gfx_scene.h"
+#endif
+
+static double cpu_now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static int cmp_double(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+static double median(double *v, int n) {
+    qsort(v, (size_t)n, sizeof *v, cmp_double);
+    return n ? v[n / 2] : 0;
+}
+
+#ifdef CUMULUS_HAVE_GL
+/* Frame time of the default scene with its clouds (full default bake) on this GL. */
+static int frame_time(const cu_scene *sc, int w, int h, int frames) {
+    cu_error err = {0};
+    cu_gfx_session s;
+    if (cu_gfx_session_begin_headless(&s, NULL, &err)) {
+        printf("frame: no GL (%s)\n", err.msg);
+        return 0;
+    }
+    double t0 = cu_now();
+    cu_gfx_scene gs;
+    if (cu_gfx_scene_make(&gs, sc, &err)) {
+        printf("frame: %s\n", err.msg);
+        cu_gfx_session_end(&s);
+        return CU_EXIT_IO;
+    }
+    double t_make = cu_now() - t0;
+    for (int i = 0; i < 1000; i++) {
+        cu_gfx_frame_begin();
+        if (cu_gfx_query_stats().pending_uploads == 0) break;
+    }
+    cu_target t = cu_gfx_target_make(w, h);
+    const cu_cloud_source *src = cu_gfx_cloud_source();
+    double *with = malloc(sizeof(double) * (size_t)frames), *without = malloc(sizeof(double) * (size_t)frames);
+    int clouds = 0;
+    for (int k = 0; k < frames && with && without; k++) {
+        double a = 0.01 * k;
+        cu_view_desc v = {.fov = sc->camera.fov, .near_plane = sc->camera.near_plane, .far_plane = sc->camera.far_plane};
+        for (int c = 0; c < 3; c++) {
+            v.eye[c] = sc->camera.eye[c];
+            v.look[c] = sc->camera.look[c];
+        }
+        v.eye[0] += 200 * sin(a);
+        v.eye[2] += 200 * cos(a);
+        for (int pass = 0; pass < 2; pass++) {
+            cu_gfx_frame_begin();
+            double f0 = cu_now();
+            cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
+            if (pass == 0 && src && src->frame) clouds = f.cloud_count = src->frame(gs.clouds_user, &v, &f.clouds);
+            if (pass == 1) f.shadow.id = 0;
+            cu_renderer_draw(t, 0, 0, &f, &err);
+            cu_gfx_finish();
+            (pass == 0 ? with : without)[k] = cu_now() - f0;
+        }
+    }
+    if (with && without)
+        printf("default scene %dx%d on %s: %d clouds, frame median %.2f ms (no clouds, no shadows: %.2f ms) over %d "
+               "frames; scene make (terrain + bake of every view) %.2f s\n",
+               w, h, cu_gfx_query_renderer(), clouds, 1e3 * median(with, frames), 1e3 * median(without, frames), frames,
+               t_make);
+    free(with);
+    free(without);
+    cu_gfx_target_destroy(t);
+    cu_gfx_scene_destroy(&gs);
+    cu_gfx_session_end(&s);
+    return 0;
+}
+#endif
+
+CU_BENCH(bench_clouds, "clouds", "cloud systems per frame for 10 .. 100000 clouds (target <= 1 ms at 10000) + default-scene frame") {
+    double min_time = 0.3;
+    int fw = 1280, fh = 720, frames = 20;
+    bool no_frame = false;
+    for (int i = 1; i < argc; i++) {
+        int r;
+        if ((r = cu_flag_double(argc, argv, &i, "--seconds", 0.001, 60, &min_time))) { if (r < 0) return CU_EXIT_INPUT; continue; }
+        if ((r = cu_flag_size(argc, argv, &i, "--size", &fw, &fh))) { if (r < 0) return CU_EXIT_INPUT; continue; }
+        if ((r = cu_flag_int(argc, argv, &i, "--frames", 1, 100000, &frames))) { if (r < 0) return CU_EXIT_INPUT; continue; }
+        if (!strcmp(argv[i], "--no-frame")) { no_frame = true; continue; }
+        if (!strcmp(argv[i], "--strict")) continue;
+        cu_cli_error("bench clouds", "%s: unknown flag (--seconds S, --size WxH, --frames N, --no-frame, --strict)", argv[i]);
+        return CU_EXIT_INPUT;
+    }
+    cu_scene sc;
+    cu_error err = {0};
+    if (cu_scene_load_default(&sc, &err)) {
+        fprintf(stderr, "%s\n", err.msg);
+        return CU_EXIT_IO;
+    }
+    cu_bench_print_machine();
+    bool own_jobs = !cu_jobs_valid();
+    if (own_jobs && cu_jobs_setup(NULL)) {
+        cu_scene_free(&sc);
+        return CU_EXIT_IO;
+    }
+    printf("clouds: one thread (CPU time of the main thread), default scene's clouds as instances, shadows %s\n",
+           sc.shadows == CU_SHADOWS_OFF ? "off" : sc.shadows == CU_SHADOWS_PAPER ? "paper" : "physical");
+    printf("%8s %11s %10s %10s %10s %11s %8s %14s\n", "clouds", "systems_ms", "quads_ms", "total_ms", "ns/cloud", "wall_ms",
+           "frames", "shadow_map_ms");
+    static const int sizes[] = {10, 1000, 10000, 100000};
+    bool ok = true;
+    int rc = 0;
+    for (int k = 0; k < 4; k++) {
+        int n = sizes[k];
+        cu_world *w = cu_world_make(&(cu_world_desc){.entity_capacity = n + 16});
+        cu_clouds *m = w ? cu_clouds_import(w, &(cu_clouds_desc){.scene = &sc, .views = 32, .resolution = 8, .voxels = 16,
+                                                                  .orders = 2})
+                         : NULL;
+        if (!m) {
+            rc = CU_EXIT_IO;
+            cu_world_destroy(w);
+            break;
+        }
+        cu_rng r = cu_rng_seed(7, (uint64_t)n);
+        for (int i = 0; i < n; i++) {
+            double c[3] = {40000 * cu_rng_f64(&r) - 20000, 900 + 1800 * cu_rng_f64(&r), 40000 * cu_rng_f64(&r) - 20000};
+            cu_clouds_spawn_one(m, i % sc.cloud_count, c);
+        }
+        cu_clouds_set_observer(m, cu_v3_make(0, 300, 0), cu_v3_make(1000, 900, 0));
+        double s0 = cpu_now();
+        bool baked = cu_clouds_bake_all(m, w, 300); /* includes the first shadow-map rebuild */
+        double first = cpu_now() - s0;
+        if (!baked) printf("(%d clouds: bake incomplete)\n", n);
+        /* the first progress after the bake rebuilt the map; time one rebuild alone */
+        double *ts = NULL, *tq = NULL, *tw = NULL;
+        int cap = 0, samples = 0, per = n >= 10000 ? 1 : 10000 / n, frame = 0;
+        double t_start = cu_now(), sink = 0;
+        while (cu_now() - t_start < min_time || samples < 5) {
+            if (samples == cap) {
+                cap = cap ? 2 * cap : 64;
+                ts = realloc(ts, sizeof *ts * (size_t)cap);
+                tq = realloc(tq, sizeof *tq * (size_t)cap);
+                tw = realloc(tw, sizeof *tw * (size_t)cap);
+                if (!ts || !tq || !tw) break;
+            }
+            double a = 0, b = 0, w0 = cu_now();
+            for (int f = 0; f < per; f++, frame++) {
+                double ang = 0.001 * frame;
+                cu_clouds_set_observer(m, cu_v3_make(3000 * cos(ang), 300 + 50 * sin(ang), 3000 * sin(ang)),
+                                       cu_v3_make(0, 1500, 0));
+                double c0 = cpu_now();
+                cu_world_progress(w, 1.0 / 60);
+                double c1 = cpu_now();
+                const cu_cloud_quad *q;
+                int nq = cu_clouds_quads(m, &q);
+                double c2 = cpu_now();
+                if (nq) sink += q[0].weights[0];
+                a += c1 - c0;
+                b += c2 - c1;
+            }
+            ts[samples] = a / per;
+            tq[samples] = b / per;
+            tw[samples] = (cu_now() - w0) / per;
+            samples++;
+        }
+        double ms = 1e3 * median(ts, samples), mq = 1e3 * median(tq, samples), mw = 1e3 * median(tw, samples);
+        /* the one-off shadow-map rebuild: move one caster */
+        double rebuild = 0;
+        cu_clouds_components cc = cu_clouds_query_components(m);
+        if (cc.shadow.id) {
+            cu_iter it = cu_query_iter(w, &(cu_query_desc){.with = {cc.cloud}});
+            if (cu_iter_next(&it)) {
+                cu_cloud_c *c = cu_get(w, it.entities[0], cc.cloud);
+                if (c) c->center[0] += 10;
+            }
+            double r0 = cpu_now();
+            cu_world_progress(w, 1.0 / 60);
+            rebuild = cpu_now() - r0 - ms / 1e3;
+        }
+        printf("%8d %11.4f %10.4f %10.4f %10.1f %11.4f %8d %14.2f\n", n, ms, mq, ms + mq, 1e6 * (ms + mq) / n, mw,
+               samples * per, 1e3 * rebuild);
+        (void)first;
+        if (n == 10000 && ms + mq > 1.0) ok = false;
+        if (sink == 12345.678) printf(" ");
+        free(ts);
+        free(tq);
+        free(tw);
+        cu_clouds_destroy(m);
+        cu_world_destroy(w);
+    }
+    printf("target (<= 1 ms per frame at 10000 clouds, systems + quads, CPU): %s\n", ok ? "met" : "MISSED");
+    if (own_jobs) cu_jobs_shutdown();
+#ifdef CUMULUS_HAVE_GL
+    if (!rc && !no_frame) rc = frame_time(&sc, fw, fh, frames);
+#else
+    (void)fw; (void)fh; (void)frames; (void)no_frame;
+    printf("frame: built without GL\n");
+#endif
+    cu_scene_free(&sc);
+    if (rc) return rc;
+    return (strict && !ok) ? CU_EXIT_CHECK : 0;
+}

@@ -1,0 +1,191 @@
+/* cloud_source.c — the renderer's cloud source (app/gfx_scene.h cu_cloud_source) built on the
+ * cloud module: real baked clouds for `cumulus render --mode billboard`, `cumulus view` and
+ * `cumulus bench frame` (issue 6; paper §6.2–6.4, SPEC §5). GL-dependent: engine/gfx textures.
+ *
+ * make: copies the scene, sets up engine/jobs when nobody has, makes a world with
+ * cu_clouds_import, spawns one entity per cloud, fills the view cache from a bake folder
+ * ($CUMULUS_BAKE_DIR, manifest.json of `cumulus bake`) and bakes whatever is still missing —
+ * synchronously by default (headless frames and tests see every view), or in the background
+ * with $CUMULUS_CLOUDS_ASYNC=1 (cu_clouds_source_set_async), drawing each cloud as soon as a
+ * first view has arrived (front views of the current camera first).
+ * frame: observer = the view's eye and look, one cu_world_progress (dispatch, blend, billboard,
+ * shadows), completed bakes delivered within 2 ms, the quads back to front.
+ * shadow: the ground map of the "cloud_shadow" system as the frame's shadow hook.
+ *
+ * Irradiance: baked images already hold I0·L (cloud_bake/raycast.h), and cloud.frag multiplies
+ * each layer by u_irradiance again; the layers are divided by I0 here so it is applied once.
+ */
+#include <stdlib.h>
+#include <string.h>
+
+#include "app/gfx_scene.h"
+#include "billboard/cloud_source.h"
+#include "billboard/billboard_internal.h"
+#include "core/util.h"
+
+static bool g_async;
+static bool g_async_set;
+
+void cu_clouds_source_set_async(bool async) {
+    g_async = async;
+    g_async_set = true;
+}
+
+static bool source_async(void) {
+    if (g_async_set) return g_async;
+    const char *e = getenv("CUMULUS_CLOUDS_ASYNC");
+    return e && *e && strcmp(e, "0") != 0;
+}
+
+typedef struct source_state {
+    cu_scene scene;
+    cu_world *w;
+    cu_clouds *m;
+    bool own_jobs;
+    double irradiance[3];
+    double t_last;
+} source_state;
+
+static uint32_t gpu_layer(void *user, const cu_image *img) {
+    const source_state *s = user;
+    bool unit = s->irradiance[0] == 1 && s->irradiance[1] == 1 && s->irradiance[2] == 1;
+    if (unit) return cu_gfx_texture_make_layer(img).id;
+    cu_image tmp = {0};
+    if (cu_image_alloc(&tmp, img->width, img->height)) return 0;
+    size_t n = (size_t)img->width * img->height;
+    for (size_t p = 0; p < n; p++) {
+        for (int c = 0; c < 3; c++)
+            tmp.rgba[4 * p + c] = s->irradiance[c] > 0 ? (float)(img->rgba[4 * p + c] / s->irradiance[c]) : 0.0f;
+        tmp.rgba[4 * p + 3] = img->rgba[4 * p + 3];
+    }
+    uint32_t id = cu_gfx_texture_make_layer(&tmp).id;
+    cu_image_free(&tmp);
+    return id;
+}
+
+static uint32_t gpu_shadow(void *user, const float *lit, int w, int h) {
+    (void)user;
+    return cu_gfx_texture_make(&(cu_texture_desc){.width = w, .height = h, .format = CU_PIXEL_R32F, .data = lit}).id;
+}
+
+static bool gpu_shadow_update(void *user, uint32_t id, const float *lit) {
+    (void)user;
+    return cu_gfx_texture_update((cu_texture){id}, lit);
+}
+
+static void gpu_destroy(void *user, uint32_t id) {
+    (void)user;
+    cu_gfx_texture_destroy((cu_texture){id});
+}
+
+static void source_destroy(void *user) {
+    source_state *s = user;
+    if (!s) return;
+    cu_clouds_destroy(s->m);
+    if (s->w) cu_world_destroy(s->w);
+    if (s->own_jobs) cu_jobs_shutdown();
+    cu_reflect_free(&cu_type_scene, &s->scene);
+    free(s);
+}
+
+cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_desc *d, void **user, cu_error *err) {
+    *user = NULL;
+    source_state *s = calloc(1, sizeof *s);
+    if (!s || !cu_reflect_copy(&cu_type_scene, &s->scene, scene)) {
+        free(s);
+        cu_error_set(err, CU_EXIT_IO, "CLOUDS: out of memory");
+        return CU_EXIT_IO;
+    }
+    for (int c = 0; c < 3; c++) s->irradiance[c] = scene->sun.irradiance[c];
+    if (!cu_jobs_valid()) {
+        if (cu_jobs_setup(&(cu_jobs_desc){.threads = d ? d->threads : 0})) {
+            source_destroy(s);
+            cu_error_set(err, CU_EXIT_IO, "CLOUDS: cannot start the bake workers");
+            return CU_EXIT_IO;
+        }
+        s->own_jobs = true;
+    }
+    s->w = cu_world_make(&(cu_world_desc){.name = "clouds"});
+    cu_clouds_desc cd = {.scene = &s->scene,
+                         .gpu = {gpu_layer, gpu_shadow, gpu_shadow_update, gpu_destroy, s}};
+    if (d) {
+        cd.views = d->views;
+        cd.resolution = d->resolution;
+        cd.voxels = d->voxels;
+        cd.orders = d->orders;
+        cd.keep_images = d->keep_images;
+        cd.shadows = d->shadows;
+    }
+    s->m = s->w ? cu_clouds_import(s->w, &cd) : NULL;
+    if (!s->m) {
+        source_destroy(s);
+        cu_error_set(err, CU_EXIT_IO, "CLOUDS: cannot set up the cloud module");
+        return CU_EXIT_IO;
+    }
+    cu_clouds_spawn(s->m);
+    cu_clouds_set_observer(s->m, cu_v3_from(scene->camera.eye), cu_v3_from(scene->camera.look));
+    const char *dir = d && d->bake_dir ? d->bake_dir : getenv("CUMULUS_BAKE_DIR");
+    if (dir && *dir) {
+        int loaded = 0;
+        cu_error e = {0};
+        if (cu_clouds_load_manifest(s->m, dir, &loaded, &e))
+            CU_WARN("CLOUDS", "bake folder not used: %s", e.msg);
+        else
+            CU_INFO("CLOUDS", "%s: %d of %d clouds loaded from the bake", dir, loaded, scene->cloud_count);
+    }
+    bool async = d ? d->async : source_async();
+    if (!async) {
+        double t0 = cu_now();
+        if (!cu_clouds_bake_all(s->m, s->w, 0))
+            CU_WARN("CLOUDS", "%d cloud(s) could not be baked completely", cu_clouds_incomplete(s->m));
+        CU_INFO("CLOUDS", "baked %d cloud(s) in %.2f s", scene->cloud_count, cu_now() - t0);
+    }
+    s->t_last = cu_now();
+    *user = s;
+    return 0;
+}
+
+static cu_status source_make(const cu_scene *scene, void **user, cu_error *err) {
+    return cu_clouds_source_make(scene, NULL, user, err);
+}
+
+static int source_frame(void *user, const cu_view_desc *v, const cu_cloud_quad **quads) {
+    source_state *s = user;
+    *quads = NULL;
+    if (!s) return 0;
+    double now = cu_now(), dt = now - s->t_last;
+    s->t_last = now;
+    cu_clouds_set_observer(s->m, cu_v3_from(v->eye), cu_v3_from(v->look));
+    cu_world_progress(s->w, dt);
+    cu_jobs_dowork(0, 0.002);
+    return cu_clouds_quads(s->m, quads);
+}
+
+static bool source_shadow(void *user, cu_texture *tex, double origin[2], double extent[2]) {
+    source_state *s = user;
+    if (!s) return false;
+    cu_clouds_shadow_map sm = cu_clouds_query_shadow(s->m);
+    if (!sm.texture) return false;
+    tex->id = sm.texture;
+    memcpy(origin, sm.origin, 2 * sizeof(double));
+    memcpy(extent, sm.extent, 2 * sizeof(double));
+    return true;
+}
+
+static int source_pending(void *user) {
+    source_state *s = user;
+    return s ? cu_clouds_incomplete(s->m) : 0;
+}
+
+cu_clouds *cu_clouds_source_module(void *user) { return user ? ((source_state *)user)->m : NULL; }
+cu_world *cu_clouds_source_world(void *user) { return user ? ((source_state *)user)->w : NULL; }
+
+const cu_cloud_source cu_clouds_gfx_source = {
+    .make = source_make,
+    .frame = source_frame,
+    .destroy = source_destroy,
+    .pending = source_pending,
+    .shadow = source_shadow,
+};
+
+void cu_clouds_source_register(void) { cu_gfx_set_cloud_source(&cu_clouds_gfx_source); }

@@ -1,0 +1,42 @@
+/* cloud_source.h — the cloud module as the renderer's cloud source (app/gfx_scene.h
+ * cu_cloud_source; issue 6, paper §6.2–6.4). GL builds only (cloud_source.c uses engine/gfx).
+ *
+ * cu_clouds_source_register() makes `cumulus render --mode billboard`, `cumulus view` and
+ * `cumulus bench frame` draw the scene's baked clouds (app/cmd_clouds.c calls it at start-up).
+ * Environment: CUMULUS_BAKE_DIR = a folder written by `cumulus bake` whose matching clouds are
+ * loaded instead of baked; CUMULUS_CLOUDS_ASYNC=1 = bake in the background while frames are
+ * drawn (default: make waits until every view is baked — the synchronous mode of headless
+ * renders and tests).
+ */
+#ifndef CU_CLOUD_SOURCE_H
+#define CU_CLOUD_SOURCE_H
+
+#include <stdbool.h>
+
+#include "app/gfx_scene.h"
+#include "billboard/cloud_runtime.h"
+#include "core/log.h"
+#include "scene/scene.h"
+
+typedef struct cu_clouds_source_desc {
+    bool async;             /* bake in the background (frames show what has arrived) */
+    const char *bake_dir;   /* NULL: $CUMULUS_BAKE_DIR */
+    int views, resolution, voxels, orders; /* bake overrides, 0 = the scene's */
+    int shadows;            /* cu_clouds_desc.shadows */
+    int threads;            /* workers when the source starts engine/jobs itself; 0 = cores − 1 */
+    bool keep_images;
+} cu_clouds_source_desc;
+
+/* The make of the source with explicit settings (tests); the registered make passes NULL
+ * (defaults + environment). The state is released by the source's destroy. */
+cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_desc *d, void **user, cu_error *err);
+/* The module and world behind a source state (tests, inspect). */
+cu_clouds *cu_clouds_source_module(void *user);
+cu_world *cu_clouds_source_world(void *user);
+void cu_clouds_source_set_async(bool async);
+
+/* The source itself (make = cu_clouds_source_make with defaults and the environment). */
+extern const cu_cloud_source cu_clouds_gfx_source;
+void cu_clouds_source_register(void);
+
+#endif

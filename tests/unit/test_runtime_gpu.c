@@ -1,0 +1,424 @@
+/* test_runtime_gpu.c — cloud entities drawn by the renderer (issue 6; SPEC §5, paper §6.2–6.4),
+ * on an EGL headless context (llvmpipe here; no display needed).
+ *
+ * - At every baked observer position the billboard frame (clouds alone, camera = the ring view's
+ *   camera, calibrated under mode so that OB = 0 there) equals the baked view within 1/255 per
+ *   channel (8-bit straight sRGB) over the cloud's pixels (alpha ≥ 1/255), and alpha within
+ *   1/255 everywhere. The paper under mode is measured too (it blends OB = e/90° of the under
+ *   view in at the same position) and printed, not asserted.
+ * - A terrain point under a cloud: the frame with the cloud-shadow map equals the frame with a
+ *   uniform shadow of exactly cu_clouds_shadow_at(p) (= the transmittance map there, checked on
+ *   the CPU by test_runtime) within 1/255, and is darker than the unshadowed frame.
+ * - White over white: a white layer with a baked cloud's soft alpha, drawn magnified, 1:1 and
+ *   minified (mipmaps) at sub-pixel offsets over a white background stays white within 1/255;
+ *   over a transparent background, colour equals alpha (no bright or dark halo).
+ * - A golden frame of the default scene (assets/goldens/clouds_default_320x180.png). Tolerance
+ *   (as test_gfx): mean |diff| ≤ 1/255 per channel and at most 0.5 % of the channel values off
+ *   by more than 8/255; llvmpipe reproduces it bit for bit. CUMULUS_UPDATE_GOLDENS=1 rewrites it
+ *   (and fails, so an update is never silent).
+ */
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <stb_image.h>
+
+#include "app/gfx_scene.h"
+#include "billboard/cloud_source.h"
+#include "cloud_bake/bake.h"
+#include "core/image.h"
+#include "core/util.h"
+#include "tests/test.h"
+
+static const char *k_scene =
+    "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]},"
+    " \"terrain\": {\"seed\": 3, \"size\": 8000, \"resolution\": 129, \"height\": 300},"
+    " \"shadows\": \"physical\", \"runtime\": {\"under\": \"%s\"},"
+    " \"bake\": {\"views\": 8, \"resolution\": %d, \"voxels\": 32, \"orders\": 2, \"pattern_radius\": 2},"
+    " \"clouds\": [{\"name\": \"a\", \"position\": [200, 1500, -100], \"extinction\": 0.01, \"yaw\": 20,"
+    "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300], \"density_center\": 1, \"density_surface\": 0.2},"
+    "                    {\"center\": [150, 120, 50], \"radii\": [250, 200, 200], \"density_center\": 1, \"density_surface\": 0.3}]}],"
+    " \"camera\": {\"eye\": [-3000, 600, 0], \"look\": [0, 1500, 0]}}";
+
+static bool scene_text(cu_scene *s, const char *under, int res) {
+    char text[4096];
+    snprintf(text, sizeof text, k_scene, under, res);
+    cu_error err = {0};
+    cu_status st = cu_scene_load_memory(s, text, strlen(text), "test", &err);
+    CHECK_MSG(st == 0, "scene: %s", err.msg);
+    return st == 0;
+}
+
+static bool begin(cu_gfx_session *s) {
+    cu_error err = {0};
+    cu_status st = cu_gfx_session_begin_headless(s, NULL, &err);
+    CHECK_MSG(st == 0, "headless session: %s", err.msg);
+    return st == 0;
+}
+
+static void upload_all(void) {
+    for (int i = 0; i < 1000; i++) {
+        cu_gfx_frame_begin();
+        if (cu_gfx_query_stats().pending_uploads == 0) break;
+    }
+}
+
+/* Render the clouds alone from a ring view's camera and compare with the baked view. */
+static void baked_positions(const char *under, bool assert_equal) {
+    const int R = 65;
+    cu_scene sc;
+    if (!scene_text(&sc, under, R)) return;
+    cu_gfx_session s;
+    if (!begin(&s)) { cu_scene_free(&sc); return; }
+    cu_error err = {0};
+    cu_clouds_source_register();
+    void *src = NULL;
+    cu_status st = cu_clouds_source_make(&sc, &(cu_clouds_source_desc){.keep_images = true, .threads = 2}, &src, &err);
+    CHECK_MSG(st == 0, "source: %s", err.msg);
+    if (st) goto end;
+    cu_clouds *m = cu_clouds_source_module(src);
+    cu_world *w = cu_clouds_source_world(src);
+    cu_clouds_components cc = cu_clouds_query_components(m);
+    cu_iter it = cu_query_iter(w, &(cu_query_desc){.with = {cc.cloud}});
+    cu_entity e = {0};
+    while (cu_iter_next(&it)) e = it.entities[0];
+    CHECK(e.id != 0);
+    upload_all();
+    cu_target t = cu_gfx_target_make(R, R);
+    double worst_rgb = 0, worst_a = 0;
+    int pixels = 0;
+    for (int k = 0; k < 8; k++) {
+        const cu_image *baked = cu_clouds_view_image(m, e, k);
+        CHECK(baked != NULL);
+        if (!baked) continue;
+        cu_bake_view bv;
+        CHECK(cu_bake_ring_view(&sc.clouds[0], fmax(cu_cloud_bounding_radius(&sc.clouds[0]), 1.0),
+                                &(cu_bake_settings){.views = 8, .resolution = R, .view_distance = 3000}, k, &bv, &err) == 0);
+        cu_view_desc v = {.fov = bv.fov, .near_plane = 1, .far_plane = 100000};
+        v.eye[0] = bv.eye.x; v.eye[1] = bv.eye.y; v.eye[2] = bv.eye.z;
+        for (int c = 0; c < 3; c++) v.look[c] = sc.clouds[0].position[c];
+        cu_frame_desc f = {0};
+        f.view = v;
+        memcpy(f.sun_direction, sc.sun.direction, sizeof f.sun_direction);
+        f.no_sky = f.no_terrain = true;
+        f.cloud_count = cu_clouds_gfx_source.frame(src, &v, &f.clouds);
+        CHECK_EQ_INT(f.cloud_count, 1);
+        if (f.cloud_count == 1) CHECK_NEAR(f.clouds[0].weights[0], assert_equal ? 1.0 : f.clouds[0].weights[0], 1e-6);
+        cu_image img = {0};
+        CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
+        CHECK(cu_gfx_target_read_image(t, &img, &err) == 0);
+        if (!img.rgba || img.width != baked->width || img.height != baked->height) {
+            CHECK_MSG(false, "sizes differ");
+            cu_image_free(&img);
+            continue;
+        }
+        size_t nb = (size_t)R * R * 4;
+        uint8_t *a = malloc(nb), *b = malloc(nb);
+        cu_image_to_rgba8(&img, a);
+        cu_image_to_rgba8(baked, b);
+        for (size_t p = 0; p < nb; p += 4) {
+            worst_a = fmax(worst_a, abs((int)a[p + 3] - (int)b[p + 3]));
+            if (b[p + 3] < 1) continue;
+            pixels++;
+            for (int c = 0; c < 3; c++) worst_rgb = fmax(worst_rgb, abs((int)a[p + c] - (int)b[p + c]));
+        }
+        free(a);
+        free(b);
+        if (k == 0 && getenv("RT_DUMP")) {
+            char pth[700];
+            snprintf(pth, sizeof pth, "%s/baked_%s_0.png", cu_test_tmpdir(), under);
+            cu_image_write_png(&img, pth, &err);
+        }
+        cu_image_free(&img);
+    }
+    printf("under=%s: at the 8 baked positions: worst |frame - baked view| rgb %.0f/255 over %d cloud pixels, alpha %.0f/255\n",
+           under, worst_rgb, pixels, worst_a);
+    if (assert_equal) {
+        CHECK(pixels > 8 * 200);
+        CHECK_MSG(worst_rgb <= 1 && worst_a <= 1, "frame vs baked view: rgb %.0f/255, alpha %.0f/255", worst_rgb, worst_a);
+    }
+    cu_gfx_target_destroy(t);
+    cu_clouds_gfx_source.destroy(src);
+end:
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+}
+
+TEST(runtime_gpu, frame_equals_baked_view_at_baked_positions) { baked_positions("calibrated", true); }
+TEST(runtime_gpu, paper_under_mode_at_baked_positions_measured) { baked_positions("paper", false); }
+
+/* Straight below the centre (looking up, paper under mode: OB = 1) the frame is the under view,
+ * whichever side the observer came from: the under layer stays world-fixed on the yawed quad. */
+TEST(runtime_gpu, frame_below_equals_under_view_from_any_side) {
+    const int R = 65;
+    cu_scene sc;
+    if (!scene_text(&sc, "paper", R)) return;
+    cu_gfx_session s;
+    if (!begin(&s)) { cu_scene_free(&sc); return; }
+    cu_error err = {0};
+    void *src = NULL;
+    cu_status st = cu_clouds_source_make(&sc, &(cu_clouds_source_desc){.keep_images = true, .threads = 2}, &src, &err);
+    CHECK_MSG(st == 0, "source: %s", err.msg);
+    if (st) goto end;
+    cu_clouds *m = cu_clouds_source_module(src);
+    cu_iter it = cu_query_iter(cu_clouds_source_world(src), &(cu_query_desc){.with = {cu_clouds_query_components(m).cloud}});
+    cu_entity e = {0};
+    while (cu_iter_next(&it)) e = it.entities[0];
+    const cu_image *under = cu_clouds_view_image(m, e, 8);
+    CHECK(under != NULL);
+    upload_all();
+    cu_target t = cu_gfx_target_make(R, R);
+    cu_bake_view uv;
+    CHECK(cu_bake_under_view(&sc.clouds[0], fmax(cu_cloud_bounding_radius(&sc.clouds[0]), 1.0), R, &uv, &err) == 0);
+    double phis[] = {0, 77, 135, 200, 310};
+    double worst = 0, worst_a = 0;
+    for (int k = 0; under && k < 5; k++) {
+        double a = phis[k] * CU_DEG, eps = 0.01;
+        cu_view_desc v = {.fov = uv.fov, .near_plane = 1, .far_plane = 100000};
+        v.eye[0] = uv.eye.x + eps * cos(a); v.eye[1] = uv.eye.y; v.eye[2] = uv.eye.z + eps * sin(a);
+        for (int c = 0; c < 3; c++) v.look[c] = sc.clouds[0].position[c];
+        cu_frame_desc f = {0};
+        f.view = v;
+        f.sun_direction[1] = 1;
+        f.no_sky = f.no_terrain = true;
+        f.cloud_count = cu_clouds_gfx_source.frame(src, &v, &f.clouds);
+        CHECK_EQ_INT(f.cloud_count, 1);
+        if (f.cloud_count != 1) continue;
+        CHECK(f.clouds[0].weights[3] > 0.999);
+        cu_image img = {0};
+        CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_image(t, &img, &err) == 0);
+        if (!img.rgba) continue;
+        size_t nb = (size_t)R * R * 4;
+        uint8_t *x = malloc(nb), *y = malloc(nb);
+        cu_image_to_rgba8(&img, x);
+        cu_image_to_rgba8(under, y);
+        for (size_t p = 0; p < nb; p += 4) {
+            worst_a = fmax(worst_a, abs((int)x[p + 3] - (int)y[p + 3]));
+            if (y[p + 3] < 8) continue; /* the under layer's weight is 1 − 1e-6-ish, not exactly 1 */
+            for (int c = 0; c < 3; c++) worst = fmax(worst, abs((int)x[p + c] - (int)y[p + c]));
+        }
+        free(x);
+        free(y);
+        cu_image_free(&img);
+    }
+    printf("below the cloud from 5 sides: worst |frame - under view| rgb %.0f/255, alpha %.0f/255\n", worst, worst_a);
+    CHECK_MSG(worst <= 2 && worst_a <= 2, "under view not world-fixed: rgb %.0f/255 alpha %.0f/255", worst, worst_a);
+    cu_gfx_target_destroy(t);
+    cu_clouds_gfx_source.destroy(src);
+end:
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+}
+
+/* The centre pixel of the frame (odd size, camera looking straight down at p). */
+static bool centre_pixel(cu_target t, const cu_frame_desc *f, uint8_t out[4]) {
+    cu_error err = {0};
+    int W = 0, H = 0;
+    cu_gfx_target_size(t, &W, &H);
+    uint8_t *px = malloc((size_t)W * H * 4);
+    bool ok = px && cu_renderer_draw(t, 0, 0, f, &err) == 0 && cu_gfx_target_read_rgba8(t, px, &err) == 0;
+    if (ok) memcpy(out, px + 4 * ((size_t)(H / 2) * W + W / 2), 4);
+    free(px);
+    return ok;
+}
+
+TEST(runtime_gpu, terrain_under_cloud_darkened_by_map_transmittance) {
+    cu_scene sc;
+    if (!scene_text(&sc, "paper", 48)) return;
+    cu_gfx_session s;
+    if (!begin(&s)) { cu_scene_free(&sc); return; }
+    cu_error err = {0};
+    cu_clouds_source_register();
+    cu_gfx_scene gs;
+    cu_status st = cu_gfx_scene_make(&gs, &sc, &err);
+    CHECK_MSG(st == 0, "scene: %s", err.msg);
+    if (st) goto end;
+    cu_clouds *m = cu_clouds_source_module(gs.clouds_user);
+    cu_clouds_shadow_map sm = cu_clouds_query_shadow(m);
+    CHECK(sm.texture != 0 && sm.lit != NULL);
+    if (!sm.lit) goto scene_end;
+    upload_all();
+    /* the darkest texel centre of the ground map, and a half-lit one */
+    int best = 0, half = -1;
+    for (int i = 0; i < sm.width * sm.height; i++) {
+        if (sm.lit[i] < sm.lit[best]) best = i;
+        if (half < 0 && sm.lit[i] > 0.45 && sm.lit[i] < 0.75) half = i;
+    }
+    int picks[2] = {best, half};
+    cu_target t = cu_gfx_target_make(33, 33);
+    for (int q = 0; q < 2; q++) {
+        if (picks[q] < 0) continue;
+        int i = picks[q] % sm.width, j = picks[q] / sm.width;
+        double x = sm.origin[0] + (i + 0.5) * sm.extent[0] / sm.width, z = sm.origin[1] + (j + 0.5) * sm.extent[1] / sm.height;
+        cu_v3 p = cu_v3_make(x, cu_clouds_ground_height(m, x, z), z);
+        double lit = cu_clouds_shadow_at(m, p);
+        CHECK_NEAR(lit, sm.lit[picks[q]], 1e-6);
+        cu_view_desc v = {.eye = {x, p.y + 300, z + 1e-3}, .look = {x, p.y, z}, .fov = 2, .near_plane = 1, .far_plane = 10000};
+        cu_frame_desc with = cu_gfx_scene_frame(&gs, &v); /* the cloud source's shadow hook */
+        CHECK(with.shadow.id == sm.texture);
+        cu_frame_desc none = with, uni = with;
+        none.shadow.id = 0;
+        float val = (float)lit;
+        cu_texture ut = cu_gfx_texture_make(&(cu_texture_desc){.width = 1, .height = 1, .format = CU_PIXEL_R32F, .data = &val});
+        upload_all();
+        uni.shadow = ut;
+        uni.shadow_origin[0] = x - 1e5; uni.shadow_origin[1] = z - 1e5;
+        uni.shadow_extent[0] = uni.shadow_extent[1] = 2e5;
+        uint8_t a[4], b[4], c[4];
+        CHECK(centre_pixel(t, &with, a) && centre_pixel(t, &uni, b) && centre_pixel(t, &none, c));
+        int d = 0;
+        for (int k = 0; k < 3; k++) d = abs(a[k] - b[k]) > d ? abs(a[k] - b[k]) : d;
+        printf("ground point (%.1f, %.1f, %.1f): map lit %.4f; pixel with map %d,%d,%d, uniform %.4f %d,%d,%d, unshadowed %d,%d,%d\n",
+               p.x, p.y, p.z, lit, a[0], a[1], a[2], lit, b[0], b[1], b[2], c[0], c[1], c[2]);
+        CHECK_MSG(d <= 1, "shadowed pixel differs from the uniform-shadow pixel by %d/255", d);
+        if (lit < 0.8) CHECK(a[1] + 2 < c[1]);
+        cu_gfx_texture_destroy(ut);
+    }
+    CHECK(sm.lit[best] < 0.6);
+    cu_gfx_target_destroy(t);
+scene_end:
+    cu_gfx_scene_destroy(&gs);
+end:
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+}
+
+TEST(runtime_gpu, white_cloud_over_white_sky_has_no_fringe) {
+    cu_scene sc;
+    if (!scene_text(&sc, "paper", 64)) return;
+    cu_gfx_session s;
+    if (!begin(&s)) { cu_scene_free(&sc); return; }
+    cu_error err = {0};
+    void *src = NULL;
+    cu_status st = cu_clouds_source_make(&sc, &(cu_clouds_source_desc){.keep_images = true, .threads = 2, .shadows = CU_CLOUDS_SHADOWS_OFF}, &src, &err);
+    CHECK_MSG(st == 0, "%s", err.msg);
+    if (st) goto end;
+    cu_clouds *m = cu_clouds_source_module(src);
+    cu_iter it = cu_query_iter(cu_clouds_source_world(src), &(cu_query_desc){.with = {cu_clouds_query_components(m).cloud}});
+    cu_entity e = {0};
+    while (cu_iter_next(&it)) e = it.entities[0];
+    const cu_image *baked = cu_clouds_view_image(m, e, 0);
+    CHECK(baked != NULL);
+    if (!baked) goto src_end;
+    /* white, the baked cloud's soft alpha, premultiplied: rgb = alpha */
+    cu_image white = {0};
+    cu_image_alloc(&white, baked->width, baked->height);
+    for (int p = 0; p < baked->width * baked->height; p++)
+        for (int c = 0; c < 4; c++) white.rgba[4 * p + c] = baked->rgba[4 * p + 3];
+    cu_texture layer = cu_gfx_texture_make_layer(&white);
+    upload_all();
+    const int W = 96, H = 96;
+    cu_target t = cu_gfx_target_make(W, H);
+    double worst_white = 0, worst_black = 0;
+    double dist[] = {300, 1100, 2600, 7000, 20000}; /* magnified .. minified 1:16 */
+    for (int di = 0; di < 5; di++)
+        for (int off = 0; off < 3; off++) {
+            cu_cloud_quad q = {.center = {0, 0, 0}, .half_size = {100, 100}, .yaw = 0.3f, .tilt = 0.1f,
+                               .layers = {layer}, .weights = {1, 0, 0, 0}};
+            q.center[2] = (float)(off * 0.37);
+            cu_frame_desc f = {0};
+            f.view = (cu_view_desc){.eye = {dist[di], 30, 7}, .look = {0, 0, 0}, .fov = 20, .near_plane = 1, .far_plane = 1e5};
+            f.sun_direction[1] = 1;
+            f.clouds = &q;
+            f.cloud_count = 1;
+            f.no_terrain = true;
+            f.use_background = true;
+            for (int bg = 0; bg < 2; bg++) {
+                for (int c = 0; c < 4; c++) f.background[c] = bg == 0 ? 1.0f : 0.0f; /* white sky; transparent */
+                cu_image img = {0};
+                CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_image(t, &img, &err) == 0);
+                if (!img.rgba) continue;
+                double cover = 0;
+                for (int p = 0; p < W * H; p++) {
+                    const float *v = img.rgba + 4 * p;
+                    for (int c = 0; c < 3; c++) {
+                        if (bg == 0) worst_white = fmax(worst_white, fabs(v[c] - 1.0));
+                        else cover += v[c] / 3, worst_black = fmax(worst_black, fabs(v[c] - v[3])); /* white: rgb = alpha */
+                    }
+                }
+                if (bg == 1) CHECK(cover > 1); /* the cloud is on screen */
+                cu_image_free(&img);
+            }
+        }
+    printf("white over white: worst |frame - 1| %.5f (linear); over transparent: worst |rgb - alpha| %.5f (linear)\n", worst_white, worst_black);
+    CHECK_MSG(worst_white <= 1.0 / 255, "white over white: a fringe of %.4f", worst_white);
+    CHECK_MSG(worst_black <= 1.0 / 255, "white over transparent: |rgb - alpha| %.4f", worst_black);
+    cu_gfx_target_destroy(t);
+    cu_gfx_texture_destroy(layer);
+    cu_image_free(&white);
+src_end:
+    cu_clouds_gfx_source.destroy(src);
+end:
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+}
+
+static void check_golden(const char *name, const uint8_t *px, int W, int H) {
+    char out[600], golden[600];
+    cu_error err = {0};
+    snprintf(out, sizeof out, "%s/%s", cu_test_tmpdir(), name);
+    cu_png_write_rgba8(out, W, H, 4, px, &err);
+    snprintf(golden, sizeof golden, "%s/assets/goldens/%s", CUMULUS_SOURCE_DIR, name);
+    const char *upd = getenv("CUMULUS_UPDATE_GOLDENS");
+    if (upd && *upd == '1') {
+        CHECK(cu_png_write_rgba8(golden, W, H, 4, px, &err) == 0);
+        CHECK_MSG(false, "golden rewritten: %s (unset CUMULUS_UPDATE_GOLDENS to compare)", golden);
+        return;
+    }
+    int gw = 0, gh = 0, gn = 0;
+    uint8_t *gp = stbi_load(golden, &gw, &gh, &gn, 4);
+    CHECK_MSG(gp != NULL, "golden %s: %s", golden, gp ? "" : stbi_failure_reason());
+    if (!gp) return;
+    if (gw != W || gh != H) {
+        CHECK_MSG(false, "golden %s is %dx%d, expected %dx%d", golden, gw, gh, W, H);
+    } else {
+        double sum = 0;
+        int over = 0, maxd = 0;
+        for (int i = 0; i < W * H * 4; i++) {
+            if (i % 4 == 3) continue;
+            int d = abs((int)px[i] - (int)gp[i]);
+            sum += d;
+            if (d > 8) over++;
+            if (d > maxd) maxd = d;
+        }
+        double mean = sum / (W * H * 3);
+        printf("golden %s: mean |diff| %.4f/255, max %d/255, %d values > 8/255 (frame: %s)\n", name, mean, maxd, over, out);
+        CHECK_MSG(mean <= 1.0, "%s: mean |diff| %.3f/255 > 1/255 (frame: %s)", name, mean, out);
+        CHECK_MSG(over <= W * H * 3 / 200, "%s: %d channel values differ by > 8/255 (frame: %s)", name, over, out);
+    }
+    stbi_image_free(gp);
+}
+
+/* The default scene from its own camera with the full default bake (32 views, 256 px). */
+TEST(runtime_gpu, default_scene_frame_matches_golden) {
+    cu_scene sc;
+    cu_error err = {0};
+    if (cu_scene_load_default(&sc, &err)) { CHECK_MSG(false, "%s", err.msg); return; }
+    cu_gfx_session s;
+    if (!begin(&s)) { cu_scene_free(&sc); return; }
+    cu_clouds_source_register();
+    cu_gfx_scene gs;
+    cu_status st = cu_gfx_scene_make(&gs, &sc, &err);
+    CHECK_MSG(st == 0, "%s", err.msg);
+    if (!st) {
+        upload_all();
+        const int W = 320, H = 180;
+        cu_target t = cu_gfx_target_make(W, H);
+        cu_view_desc v = {.fov = sc.camera.fov, .near_plane = sc.camera.near_plane, .far_plane = sc.camera.far_plane};
+        memcpy(v.eye, sc.camera.eye, sizeof v.eye);
+        memcpy(v.look, sc.camera.look, sizeof v.look);
+        cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
+        f.cloud_count = cu_clouds_gfx_source.frame(gs.clouds_user, &v, &f.clouds);
+        CHECK_EQ_INT(f.cloud_count, sc.cloud_count);
+        uint8_t *px = malloc((size_t)W * H * 4);
+        CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, px, &err) == 0);
+        check_golden("clouds_default_320x180.png", px, W, H);
+        free(px);
+        cu_gfx_target_destroy(t);
+        cu_gfx_scene_destroy(&gs);
+    }
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+}
