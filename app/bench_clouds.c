@@ -12,6 +12,7 @@
  * wall time beside it. The one-off ground shadow-map rebuild (only when a caster's map arrives or
  * it moves) is reported separately.
  */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -102,6 +103,52 @@ static int frame_time(const cu_scene *sc, int w, int h, int frames) {
 }
 #endif
 
+/* Median per-frame thread CPU time of cu_world_progress (systems) and cu_clouds_quads. */
+static void measure(cu_clouds *m, cu_world *w, int n, double min_time, bool cull, double *ms, double *mq, double *mw,
+                    int *frames_out, int *visible) {
+    double *ts = NULL, *tq = NULL, *tw = NULL;
+    int cap = 0, samples = 0, per = n >= 10000 ? 1 : 10000 / n, frame = 0, nq = 0;
+    double t_start = cu_now();
+    while (cu_now() - t_start < min_time || samples < 5) {
+        if (samples == cap) {
+            cap = cap ? 2 * cap : 64;
+            double *a1 = realloc(ts, sizeof *ts * (size_t)cap), *a2 = realloc(tq, sizeof *tq * (size_t)cap),
+                   *a3 = realloc(tw, sizeof *tw * (size_t)cap);
+            if (a1) ts = a1;
+            if (a2) tq = a2;
+            if (a3) tw = a3;
+            if (!a1 || !a2 || !a3) break;
+        }
+        double a = 0, b = 0, w0 = cu_now();
+        for (int f = 0; f < per; f++, frame++) {
+            double ang = 0.001 * frame;
+            cu_v3 eye = cu_v3_make(3000 * cos(ang), 300 + 50 * sin(ang), 3000 * sin(ang)), look = cu_v3_make(0, 1500, 0);
+            if (cull) cu_clouds_set_view(m, eye, look, 60, 16.0 / 9.0);
+            else cu_clouds_set_observer(m, eye, look);
+            double c0 = cpu_now();
+            cu_world_progress(w, 1.0 / 60);
+            double c1 = cpu_now();
+            const cu_cloud_quad *q;
+            nq = cu_clouds_quads(m, &q);
+            double c2 = cpu_now();
+            a += c1 - c0;
+            b += c2 - c1;
+        }
+        ts[samples] = a / per;
+        tq[samples] = b / per;
+        tw[samples] = (cu_now() - w0) / per;
+        samples++;
+    }
+    *ms = 1e3 * median(ts, samples);
+    *mq = 1e3 * median(tq, samples);
+    *mw = 1e3 * median(tw, samples);
+    *frames_out = samples * per;
+    if (visible) *visible = nq;
+    free(ts);
+    free(tq);
+    free(tw);
+}
+
 CU_BENCH(bench_clouds, "clouds", "cloud systems per frame for 10 .. 100000 clouds (target <= 1 ms at 10000) + default-scene frame") {
     double min_time = 0.3;
     int fw = 1280, fh = 720, frames = 20;
@@ -130,8 +177,10 @@ CU_BENCH(bench_clouds, "clouds", "cloud systems per frame for 10 .. 100000 cloud
     }
     printf("clouds: one thread (CPU time of the main thread), default scene's clouds as instances, shadows %s\n",
            sc.shadows == CU_SHADOWS_OFF ? "off" : sc.shadows == CU_SHADOWS_PAPER ? "paper" : "physical");
-    printf("%8s %11s %10s %10s %10s %11s %8s %14s\n", "clouds", "systems_ms", "quads_ms", "total_ms", "ns/cloud", "wall_ms",
-           "frames", "shadow_map_ms");
+    printf("view: 60° x 16:9 camera circling at 3 km; culled = clouds outside its cone skipped (what the renderer runs);\n"
+           "all = every cloud blended and turned into a quad\n");
+    printf("%8s %8s %11s %10s %10s %10s %12s %10s %14s\n", "clouds", "in_view", "systems_ms", "quads_ms", "total_ms",
+           "wall_ms", "all_sys_ms", "all_quads", "shadow_map_ms");
     static const int sizes[] = {10, 1000, 10000, 100000};
     bool ok = true;
     int rc = 0;
@@ -147,48 +196,20 @@ CU_BENCH(bench_clouds, "clouds", "cloud systems per frame for 10 .. 100000 cloud
             break;
         }
         cu_rng r = cu_rng_seed(7, (uint64_t)n);
-        for (int i = 0; i < n; i++) {
+        /* bake with one entity per scene cloud, then add the instances (the shadow map is then
+         * rebuilt once, in the first timed frame, not once per arriving map) */
+        cu_clouds_set_observer(m, cu_v3_make(0, 300, 0), cu_v3_make(1000, 900, 0));
+        for (int i = 0; i < sc.cloud_count && i < n; i++) cu_clouds_spawn_one(m, i, NULL);
+        if (!cu_clouds_bake_all(m, w, 300)) printf("(%d clouds: bake incomplete)\n", n);
+        for (int i = sc.cloud_count; i < n; i++) {
             double c[3] = {40000 * cu_rng_f64(&r) - 20000, 900 + 1800 * cu_rng_f64(&r), 40000 * cu_rng_f64(&r) - 20000};
             cu_clouds_spawn_one(m, i % sc.cloud_count, c);
         }
-        cu_clouds_set_observer(m, cu_v3_make(0, 300, 0), cu_v3_make(1000, 900, 0));
-        double s0 = cpu_now();
-        bool baked = cu_clouds_bake_all(m, w, 300); /* includes the first shadow-map rebuild */
-        double first = cpu_now() - s0;
-        if (!baked) printf("(%d clouds: bake incomplete)\n", n);
-        /* the first progress after the bake rebuilt the map; time one rebuild alone */
-        double *ts = NULL, *tq = NULL, *tw = NULL;
-        int cap = 0, samples = 0, per = n >= 10000 ? 1 : 10000 / n, frame = 0;
-        double t_start = cu_now(), sink = 0;
-        while (cu_now() - t_start < min_time || samples < 5) {
-            if (samples == cap) {
-                cap = cap ? 2 * cap : 64;
-                ts = realloc(ts, sizeof *ts * (size_t)cap);
-                tq = realloc(tq, sizeof *tq * (size_t)cap);
-                tw = realloc(tw, sizeof *tw * (size_t)cap);
-                if (!ts || !tq || !tw) break;
-            }
-            double a = 0, b = 0, w0 = cu_now();
-            for (int f = 0; f < per; f++, frame++) {
-                double ang = 0.001 * frame;
-                cu_clouds_set_observer(m, cu_v3_make(3000 * cos(ang), 300 + 50 * sin(ang), 3000 * sin(ang)),
-                                       cu_v3_make(0, 1500, 0));
-                double c0 = cpu_now();
-                cu_world_progress(w, 1.0 / 60);
-                double c1 = cpu_now();
-                const cu_cloud_quad *q;
-                int nq = cu_clouds_quads(m, &q);
-                double c2 = cpu_now();
-                if (nq) sink += q[0].weights[0];
-                a += c1 - c0;
-                b += c2 - c1;
-            }
-            ts[samples] = a / per;
-            tq[samples] = b / per;
-            tw[samples] = (cu_now() - w0) / per;
-            samples++;
-        }
-        double ms = 1e3 * median(ts, samples), mq = 1e3 * median(tq, samples), mw = 1e3 * median(tw, samples);
+        cu_world_progress(w, 1.0 / 60); /* first frame: the shadow map over every caster */
+        double ms = 0, mq = 0, mw = 0, ms_all = 0, mq_all = 0, mw_all = 0;
+        int frames_done = 0, visible = 0;
+        measure(m, w, n, min_time, true, &ms, &mq, &mw, &frames_done, &visible);
+        measure(m, w, n, min_time, false, &ms_all, &mq_all, &mw_all, &frames_done, NULL);
         /* the one-off shadow-map rebuild: move one caster */
         double rebuild = 0;
         cu_clouds_components cc = cu_clouds_query_components(m);
@@ -202,18 +223,14 @@ CU_BENCH(bench_clouds, "clouds", "cloud systems per frame for 10 .. 100000 cloud
             cu_world_progress(w, 1.0 / 60);
             rebuild = cpu_now() - r0 - ms / 1e3;
         }
-        printf("%8d %11.4f %10.4f %10.4f %10.1f %11.4f %8d %14.2f\n", n, ms, mq, ms + mq, 1e6 * (ms + mq) / n, mw,
-               samples * per, 1e3 * rebuild);
-        (void)first;
+        printf("%8d %8d %11.4f %10.4f %10.4f %10.4f %12.4f %10.4f %14.2f\n", n, visible, ms, mq, ms + mq, mw,
+               ms_all, mq_all, 1e3 * rebuild);
         if (n == 10000 && ms + mq > 1.0) ok = false;
-        if (sink == 12345.678) printf(" ");
-        free(ts);
-        free(tq);
-        free(tw);
+        (void)frames_done;
         cu_clouds_destroy(m);
         cu_world_destroy(w);
     }
-    printf("target (<= 1 ms per frame at 10000 clouds, systems + quads, CPU): %s\n", ok ? "met" : "MISSED");
+    printf("target (<= 1 ms per frame at 10000 clouds, systems + quads, CPU, culled as rendered): %s\n", ok ? "met" : "MISSED");
     if (own_jobs) cu_jobs_shutdown();
 #ifdef CUMULUS_HAVE_GL
     if (!rc && !no_frame) rc = frame_time(&sc, fw, fh, frames);

@@ -30,11 +30,15 @@
 struct cu_disk_cache {
     char dir[CU_CACHE_PATH_MAX];
     cu_disk_cache_desc desc;
-    pthread_mutex_t lock;          /* stats, record replacement */
-    pthread_rwlock_t put_lock;     /* puts shared, clean exclusive */
-    atomic_uint seq;
+    pthread_mutex_t lock;          /* stats */
     cu_disk_cache_stats st;
 };
+
+/* Process-wide, because several cache objects of one process may share a folder: */
+static atomic_uint g_seq;                                        /* data folder names */
+static pthread_mutex_t g_commit_lock = PTHREAD_MUTEX_INITIALIZER; /* record temp names are path.tmp.<pid> */
+static pthread_rwlock_t g_put_lock = PTHREAD_RWLOCK_INITIALIZER;  /* puts shared; clean and gc exclusive,
+                                                                     so this pid's leftovers are stale */
 
 /* ---- small helpers ----------------------------------------------------------------------------- */
 
@@ -385,8 +389,6 @@ cu_disk_cache *cu_disk_cache_open(const cu_disk_cache_desc *d, cu_error *err) {
         return NULL;
     }
     pthread_mutex_init(&c->lock, NULL);
-    pthread_rwlock_init(&c->put_lock, NULL);
-    atomic_init(&c->seq, 0);
     if (!desc.no_clean) cu_disk_cache_clean(c);
     scan_item *items;
     int n = scan_entries(c, &items);
@@ -399,7 +401,6 @@ cu_disk_cache *cu_disk_cache_open(const cu_disk_cache_desc *d, cu_error *err) {
 void cu_disk_cache_close(cu_disk_cache *c) {
     if (!c) return;
     pthread_mutex_destroy(&c->lock);
-    pthread_rwlock_destroy(&c->put_lock);
     free(c);
 }
 
@@ -417,13 +418,20 @@ cu_disk_cache_stats cu_disk_cache_query_stats(cu_disk_cache *c) {
 
 static cu_status put_locked(cu_disk_cache *c, uint64_t hash, int level, const cu_cache_file *files, int n,
                             uint64_t *new_bytes, uint64_t *old_bytes, bool *replaced, cu_error *err) {
-    unsigned seq = atomic_fetch_add(&c->seq, 1);
     char data[128], dpath[CU_CACHE_PATH_MAX + 128], p[CU_CACHE_PATH_MAX + 256];
-    fmt_ok(data, sizeof data, "%016" PRIx64 "_%d.%ld-%u", hash, level, (long)getpid(), seq);
-    fmt_ok(dpath, sizeof dpath, "%s/%s", c->dir, data);
-    remove_tree(dpath);
-    bool made = !fault_hit() && mkdir(dpath, 0755) == 0;
-    if (!made && errno == ENOENT && cu_mkdirs(c->dir, NULL) == 0) made = mkdir(dpath, 0755) == 0; /* folder removed under us */
+    bool made = false;
+    if (fault_hit()) goto mkdir_failed;
+    /* A fresh name: the sequence number is per process (two cache objects of one process may share
+     * a folder), and an existing folder is never reused (it may be another object's entry). */
+    for (int attempt = 0; attempt < 64 && !made; attempt++) {
+        unsigned seq = atomic_fetch_add(&g_seq, 1);
+        fmt_ok(data, sizeof data, "%016" PRIx64 "_%d.%ld-%u", hash, level, (long)getpid(), seq);
+        fmt_ok(dpath, sizeof dpath, "%s/%s", c->dir, data);
+        made = mkdir(dpath, 0755) == 0;
+        if (!made && errno == ENOENT && cu_mkdirs(c->dir, NULL) == 0) made = mkdir(dpath, 0755) == 0; /* folder removed under us */
+        if (!made && errno != EEXIST) break;
+    }
+mkdir_failed:
     if (!made) {
         cu_error_set(err, CU_EXIT_IO, "%s: cannot create the entry folder: %s", dpath, strerror(errno));
         return CU_EXIT_IO;
@@ -483,7 +491,7 @@ static cu_status put_locked(cu_disk_cache *c, uint64_t hash, int level, const cu
      * record's temporary name (cu_write_file_atomic uses path.tmp.<pid>). */
     char rpath[CU_CACHE_PATH_MAX + 64], old_data[128] = "";
     record_path(c, hash, level, rpath, sizeof rpath);
-    pthread_mutex_lock(&c->lock);
+    pthread_mutex_lock(&g_commit_lock);
     cu_cache_entry old;
     if (load_record(c, rpath, &old, old_data, sizeof old_data, NULL, NULL) == 0) {
         *replaced = true;
@@ -495,7 +503,7 @@ static cu_status put_locked(cu_disk_cache *c, uint64_t hash, int level, const cu
         if (stat(rpath, &sb) == 0) *replaced = true;
     }
     st = cu_write_file_atomic(rpath, text, strlen(text), err);
-    pthread_mutex_unlock(&c->lock);
+    pthread_mutex_unlock(&g_commit_lock);
     *new_bytes = total + strlen(text);
     free(text);
     if (st) {
@@ -531,9 +539,9 @@ cu_status cu_disk_cache_put(cu_disk_cache *c, uint64_t hash, int level, const cu
     }
     uint64_t nb = 0, ob = 0;
     bool replaced = false;
-    pthread_rwlock_rdlock(&c->put_lock);
+    pthread_rwlock_rdlock(&g_put_lock);
     cu_status st = put_locked(c, hash, level, files, n, &nb, &ob, &replaced, err);
-    pthread_rwlock_unlock(&c->put_lock);
+    pthread_rwlock_unlock(&g_put_lock);
     pthread_mutex_lock(&c->lock);
     if (st) {
         c->st.put_failures++;
@@ -552,9 +560,9 @@ cu_status cu_disk_cache_put(cu_disk_cache *c, uint64_t hash, int level, const cu
         CU_EVENT(CU_EV_CACHE_PUT, CU_EVF_HASH("hash", hash), CU_EVF_INT("level", level), CU_EVF_INT("files", n),
                  CU_EVF_INT("bytes", (int64_t)nb));
     if (over) {
-        pthread_rwlock_wrlock(&c->put_lock);
+        pthread_rwlock_wrlock(&g_put_lock);
         gc_locked(c, c->desc.max_bytes, true, hash, level);
-        pthread_rwlock_unlock(&c->put_lock);
+        pthread_rwlock_unlock(&g_put_lock);
     }
     return 0;
 }
@@ -720,11 +728,11 @@ cu_status cu_disk_cache_adopt(cu_disk_cache *c, uint64_t hash, int level, cu_err
     }
     char rpath[CU_CACHE_PATH_MAX + 64], data[128] = "", dpath[CU_CACHE_PATH_MAX + 128];
     record_path(c, hash, level, rpath, sizeof rpath);
-    pthread_mutex_lock(&c->lock);
+    pthread_mutex_lock(&g_commit_lock);
     cu_cache_entry e;
     cu_error why;
     if (load_record(c, rpath, &e, data, sizeof data, NULL, &why) != 0 || e.hash != hash || e.level != level) {
-        pthread_mutex_unlock(&c->lock);
+        pthread_mutex_unlock(&g_commit_lock);
         cu_error_set(err, CU_EXIT_INPUT, "%s: no valid entry to adopt", rpath);
         return CU_EXIT_INPUT;
     }
@@ -764,6 +772,8 @@ cu_status cu_disk_cache_adopt(cu_disk_cache *c, uint64_t hash, int level, cu_err
     cJSON_Delete(root);
     if (!st) st = text ? cu_write_file_atomic(rpath, text, strlen(text), err) : CU_EXIT_IO;
     free(text);
+    pthread_mutex_unlock(&g_commit_lock);
+    pthread_mutex_lock(&c->lock);
     if (!st) c->st.bytes = c->st.bytes + new_total >= old_total ? c->st.bytes + new_total - old_total : 0;
     pthread_mutex_unlock(&c->lock);
     if (!st) {
@@ -856,15 +866,16 @@ static uint64_t gc_locked(cu_disk_cache *c, uint64_t max_bytes, bool protect, ui
 }
 
 uint64_t cu_disk_cache_gc(cu_disk_cache *c, uint64_t max_bytes) {
-    pthread_rwlock_wrlock(&c->put_lock);
+    pthread_rwlock_wrlock(&g_put_lock);
     uint64_t f = gc_locked(c, max_bytes ? max_bytes : c->desc.max_bytes, false, 0, 0);
-    pthread_rwlock_unlock(&c->put_lock);
+    pthread_rwlock_unlock(&g_put_lock);
     return f;
 }
 
 int cu_disk_cache_clean(cu_disk_cache *c) {
-    /* Exclusive: no put of this process is in flight, so our own pid's leftovers are stale too. */
-    pthread_rwlock_wrlock(&c->put_lock);
+    /* Exclusive: no put of this process is in flight (any cache object), so our own pid's
+     * leftovers are stale too. */
+    pthread_rwlock_wrlock(&g_put_lock);
     DIR *dh = opendir(c->dir);
     int removed = 0;
     if (dh) {
@@ -906,7 +917,7 @@ int cu_disk_cache_clean(cu_disk_cache *c) {
         }
         closedir(dh);
     }
-    pthread_rwlock_unlock(&c->put_lock);
+    pthread_rwlock_unlock(&g_put_lock);
     if (removed) {
         pthread_mutex_lock(&c->lock);
         c->st.stale_removed += (uint64_t)removed;

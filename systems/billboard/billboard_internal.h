@@ -49,12 +49,22 @@ struct cu_clouds {
     int set_count;
     uint64_t key_base;         /* job keys: key_base | set index */
     uint64_t frame;
+    uint64_t dispatch_epoch;   /* sets' states when the dispatch last found nothing to do */
+    int dispatch_count;        /* CloudViews count then */
+    bool dispatch_idle;
     cu_v3 eye, look;
+    bool cull;                 /* view-cone culling (cu_clouds_set_view) */
+    double cone_cos, cone_sin; /* half-angle of the cone around the view's diagonal */
     int inflight_cap;
     bool destroying;
     /* quads */
     cu_cloud_quad *quads;
-    struct quad_sort { float d2; int i; } *order;
+    struct quad_item {
+        uint32_t key;                 /* sorts far first (see cu_clouds_quads) */
+        const cu_blend_c *b;
+        const cu_billboard_c *q;
+        const cu_view_set *vs;
+    } *items, *items_tmp;
     int quad_cap;
     /* shadows */
     bool has_ground;

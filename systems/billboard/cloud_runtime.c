@@ -59,6 +59,7 @@ const cu_type cu_type_cloud_views_c = {"CloudViews", sizeof(cu_cloud_views_c), v
 
 static const cu_field blend_fields[] = {
     I32(cu_blend_c, view, 3, "front, near, far view"),
+    I32(cu_blend_c, visible, 1, "in the view this frame"),
     F64(cu_blend_c, weight, 3, "their weights"),
     F64(cu_blend_c, under_weight, 1, "under-view weight OB"),
     F64(cu_blend_c, phi, 1, "observer angle (deg)"),
@@ -288,10 +289,24 @@ static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c) {
     }
 }
 
+/* What the CloudViews columns copy, summed over the sets: unchanged + nothing left to submit
+ * means the per-entity pass can be skipped (a static, fully baked sky costs nothing here). */
+static uint64_t sets_epoch(const cu_clouds *m) {
+    uint64_t h = 0;
+    for (int i = 0; i < m->set_count; i++) {
+        const cu_view_set *vs = &m->sets[i];
+        h = (h ^ ((uint64_t)vs->state | (uint64_t)vs->ready_ring << 3 | vs->version << 24)) * 0x100000001b3ull;
+    }
+    return h;
+}
+
 static void dispatch_run(cu_iter *it) {
     cu_clouds *m = it->user;
-    m->frame++;
     bool can_bake = !m->d.no_bake && cu_jobs_valid() && !m->destroying;
+    uint64_t epoch = sets_epoch(m);
+    int count = cu_component_count(it->world, m->c.views);
+    if (m->dispatch_idle && epoch == m->dispatch_epoch && count == m->dispatch_count) return;
+    m->frame++;
     while (cu_iter_next(it)) {
         const cu_cloud_c *c = cu_iter_column(it, 0);
         cu_cloud_views_c *v = cu_iter_column(it, 1);
@@ -307,6 +322,17 @@ static void dispatch_run(cu_iter *it) {
             v[i].total = vs->n;
         }
     }
+    /* idle when every set shown is final (full, failed, or nothing left it could submit) */
+    bool idle = true;
+    for (int i = 0; i < m->set_count && idle; i++) {
+        const cu_view_set *vs = &m->sets[i];
+        if (vs->seen_frame != m->frame) continue;
+        if (vs->inflight > 0) idle = false;
+        else if (can_bake && vs->state != CU_VIEWS_FULL && vs->prep != PREP_FAILED) idle = false;
+    }
+    m->dispatch_idle = idle;
+    m->dispatch_epoch = sets_epoch(m);
+    m->dispatch_count = count;
 }
 
 /* ---- blend and billboard ------------------------------------------------------------------------ */
@@ -319,12 +345,29 @@ static void weights_run(cu_iter *it) {
     in.blend = m->scene->runtime.blend;
     in.under = m->scene->runtime.under;
     const double e = cu_blend_view_elevation(in.view_dir);
+    const bool cull = m->cull;
+    const cu_v3 fwd = cu_v3_norm(in.view_dir);
+    const double ca = m->cone_cos, sa = m->cone_sin;
     cu_blend_result r;
     while (cu_iter_next(it)) {
         const cu_cloud_c *c = cu_iter_column(it, 0);
         cu_blend_c *b = cu_iter_column(it, 1);
         cu_billboard_c *q = cu_iter_column(it, 2);
         for (int i = 0; i < it->count; i++) {
+            if (cull) {
+                /* outside when the angle to the centre exceeds the cone's half-angle plus the
+                 * sphere's angular radius: cos θ < cos(α + β) */
+                double dx = c[i].center[0] - in.eye.x, dy = c[i].center[1] - in.eye.y, dz = c[i].center[2] - in.eye.z;
+                double dist = sqrt(dx * dx + dy * dy + dz * dz), rad = c[i].radius;
+                if (dist > rad) {
+                    double sb = rad / dist, cb = sqrt(1 - sb * sb);
+                    if (dx * fwd.x + dy * fwd.y + dz * fwd.z < dist * (ca * cb - sa * sb)) {
+                        b[i].visible = 0;
+                        continue;
+                    }
+                }
+            }
+            b[i].visible = 1;
             in.center = cu_v3_from(c[i].center);
             in.radius = c[i].radius;
             in.views = c[i].views;
@@ -456,7 +499,8 @@ void cu_clouds_destroy(cu_clouds *m) {
     free(m->sets);
     cu_clouds_shadow_free(m);
     free(m->quads);
-    free(m->order);
+    free(m->items);
+    free(m->items_tmp);
     free(m);
 }
 
@@ -465,6 +509,17 @@ cu_clouds_components cu_clouds_query_components(const cu_clouds *m) { return m->
 void cu_clouds_set_observer(cu_clouds *m, cu_v3 eye, cu_v3 look) {
     m->eye = eye;
     m->look = look;
+    m->cull = false;
+}
+
+void cu_clouds_set_view(cu_clouds *m, cu_v3 eye, cu_v3 look, double fov_deg, double aspect) {
+    cu_clouds_set_observer(m, eye, look);
+    if (!(fov_deg > 0 && fov_deg < 180) || !(aspect > 0) || !isfinite(aspect)) return;
+    double t = tan(0.5 * fov_deg * CU_DEG), half = atan(t * sqrt(1 + aspect * aspect));
+    if (!(half < 0.5 * CU_PI)) return;
+    m->cull = true;
+    m->cone_cos = cos(half);
+    m->cone_sin = sin(half);
 }
 
 cu_entity cu_clouds_spawn_one(cu_clouds *m, int i, const double center[3]) {
@@ -549,68 +604,95 @@ static uint32_t ring_tex(const cu_view_set *vs, int k) {
     return 0;
 }
 
-static int cmp_far(const void *pa, const void *pb) {
-    const struct quad_sort *a = pa, *b = pb;
-    if (a->d2 != b->d2) return a->d2 > b->d2 ? -1 : 1;
-    return (a->i > b->i) - (a->i < b->i);
+static bool quads_reserve(cu_clouds *m, int need) {
+    if (need <= m->quad_cap) return true;
+    int cap = m->quad_cap ? m->quad_cap : 64;
+    while (cap < need) cap *= 2;
+    cu_cloud_quad *nq = realloc(m->quads, (size_t)cap * sizeof *nq);
+    if (nq) m->quads = nq;
+    struct quad_item *ni = realloc(m->items, (size_t)cap * sizeof *ni);
+    if (ni) m->items = ni;
+    struct quad_item *nt = realloc(m->items_tmp, (size_t)cap * sizeof *nt);
+    if (nt) m->items_tmp = nt;
+    if (!nq || !ni || !nt) return false;
+    m->quad_cap = cap;
+    return true;
+}
+
+/* Why a radix sort: at 10^4 clouds a comparison sort is most of the frame's CPU budget. The key
+ * is the squared distance's float bits inverted (non-negative floats order like their bits), so
+ * an ascending LSD radix sort over 3 digits of 11 bits puts the farthest first; it is stable, so
+ * equal distances keep declaration order. */
+static void radix_far_first(struct quad_item *a, struct quad_item *tmp, int n) {
+    int count[2048];
+    for (int pass = 0; pass < 3; pass++) {
+        int shift = 11 * pass;
+        memset(count, 0, sizeof count);
+        for (int i = 0; i < n; i++) count[(a[i].key >> shift) & 2047]++;
+        int sum = 0;
+        for (int d = 0; d < 2048; d++) {
+            int c = count[d];
+            count[d] = sum;
+            sum += c;
+        }
+        for (int i = 0; i < n; i++) tmp[count[(a[i].key >> shift) & 2047]++] = a[i];
+        struct quad_item *t = a;
+        a = tmp;
+        tmp = t;
+    }
+    /* three passes: the result is in the second buffer; copy back */
+    memcpy(tmp, a, (size_t)n * sizeof *a);
 }
 
 int cu_clouds_quads(cu_clouds *m, const cu_cloud_quad **out) {
     int n = 0;
+    int total = cu_component_count(m->world, m->c.views);
+    bool room = quads_reserve(m, total > 0 ? total : 1);
+    *out = m->quads;
+    if (!room) return 0;
+    const double ex = m->eye.x, ey = m->eye.y, ez = m->eye.z;
     cu_iter it = cu_query_iter(m->world, &(cu_query_desc){.with = {m->c.cloud, m->c.blend, m->c.billboard, m->c.views}});
     while (cu_iter_next(&it)) {
         const cu_blend_c *b = cu_iter_column(&it, 1);
         const cu_billboard_c *q = cu_iter_column(&it, 2);
         const cu_cloud_views_c *v = cu_iter_column(&it, 3);
-        for (int i = 0; i < it.count; i++) {
+        for (int i = 0; i < it.count && n < m->quad_cap; i++) {
             const cu_view_set *vs = set_of(m, v[i].set);
-            if (!vs || vs->ready_ring == 0) continue;
-            if (n >= m->quad_cap) {
-                int cap = m->quad_cap ? 2 * m->quad_cap : 64;
-                cu_cloud_quad *nq = realloc(m->quads, (size_t)cap * sizeof *nq);
-                if (!nq) goto done;
-                m->quads = nq;
-                struct quad_sort *no = realloc(m->order, (size_t)cap * sizeof *no);
-                if (!no) goto done;
-                m->order = no;
-                m->quad_cap = cap;
-            }
-            cu_cloud_quad *o = &m->quads[n];
-            memset(o, 0, sizeof *o);
-            for (int k = 0; k < 3; k++) o->center[k] = (float)q[i].center[k];
-            o->half_size[0] = o->half_size[1] = (float)q[i].half_size;
-            o->yaw = (float)(q[i].yaw * CU_DEG);
-            o->tilt = (float)(q[i].tilt * CU_DEG);
-            /* the under view is world-fixed (right +x, up +z): rotate it on the yawed quad
-             * (blend.h: (u, v) = (uq·sin φ + vq·cos φ, −uq·cos φ + vq·sin φ), a rotation by φ − 90°) */
-            o->under_rotation = (float)((q[i].yaw - 90.0) * CU_DEG);
-            for (int k = 0; k < 3; k++) {
-                o->layers[k].id = ring_tex(vs, b[i].view[k]);
-                o->weights[k] = (float)b[i].weight[k];
-            }
-            if (vs->slots[vs->n].state == SLOT_READY) {
-                o->layers[3].id = vs->slots[vs->n].tex;
-                o->weights[3] = (float)b[i].under_weight;
-            } else {
-                o->weights[0] += (float)b[i].under_weight;
-            }
-            double dx = q[i].center[0] - m->eye.x, dy = q[i].center[1] - m->eye.y, dz = q[i].center[2] - m->eye.z;
-            m->order[n] = (struct quad_sort){(float)(dx * dx + dy * dy + dz * dz), n};
+            if (!vs || vs->ready_ring == 0 || !b[i].visible) continue;
+            double dx = q[i].center[0] - ex, dy = q[i].center[1] - ey, dz = q[i].center[2] - ez;
+            float d2 = (float)(dx * dx + dy * dy + dz * dz);
+            uint32_t bits;
+            memcpy(&bits, &d2, sizeof bits);
+            if (!(d2 >= 0) || !isfinite(d2)) bits = 0x7f800000u; /* NaN/inf sort as farthest */
+            m->items[n] = (struct quad_item){~bits, &b[i], &q[i], vs};
             n++;
         }
     }
-done:
-    if (n > 1) {
-        qsort(m->order, (size_t)n, sizeof *m->order, cmp_far);
-        /* permute in place through a scratch copy at the end of the buffer when there is room */
-        cu_cloud_quad *tmp = malloc((size_t)n * sizeof *tmp);
-        if (tmp) {
-            for (int i = 0; i < n; i++) tmp[i] = m->quads[m->order[i].i];
-            memcpy(m->quads, tmp, (size_t)n * sizeof *tmp);
-            free(tmp);
+    if (n > 1) radix_far_first(m->items, m->items_tmp, n);
+    for (int j = 0; j < n; j++) {
+        const struct quad_item *t = &m->items[j];
+        const cu_view_set *vs = t->vs;
+        cu_cloud_quad *o = &m->quads[j];
+        for (int k = 0; k < 3; k++) o->center[k] = (float)t->q->center[k];
+        o->half_size[0] = o->half_size[1] = (float)t->q->half_size;
+        o->yaw = (float)(t->q->yaw * CU_DEG);
+        o->tilt = (float)(t->q->tilt * CU_DEG);
+        /* the under view is world-fixed (right +x, up +z): rotate it on the yawed quad
+         * (blend.h: (u, v) = (uq·sin φ + vq·cos φ, −uq·cos φ + vq·sin φ), a rotation by φ − 90°) */
+        o->under_rotation = (float)((t->q->yaw - 90.0) * CU_DEG);
+        for (int k = 0; k < 3; k++) {
+            o->layers[k].id = ring_tex(vs, t->b->view[k]);
+            o->weights[k] = (float)t->b->weight[k];
+        }
+        if (vs->slots[vs->n].state == SLOT_READY) {
+            o->layers[3].id = vs->slots[vs->n].tex;
+            o->weights[3] = (float)t->b->under_weight;
+        } else {
+            o->layers[3].id = 0;
+            o->weights[3] = 0;
+            o->weights[0] += (float)t->b->under_weight;
         }
     }
-    *out = m->quads;
     return n;
 }
 

@@ -92,6 +92,8 @@ typedef struct cu_blend_c {
     double weight[3];     /* (1 − OB) included */
     double under_weight;  /* OB */
     double phi, r, a, e;  /* degrees / metres, as cu_blend_result */
+    int visible;          /* 1: in the view cone this frame (written); 0: culled, the fields above
+                             keep the last frame it was visible in (cu_clouds_set_view) */
 } cu_blend_c;
 
 typedef struct cu_shadow_caster_c {
@@ -146,8 +148,12 @@ int cu_clouds_spawn(cu_clouds *m);
 /* An entity for scene cloud i (for benches: many entities may share one scene cloud). */
 cu_entity cu_clouds_spawn_one(cu_clouds *m, int scene_index, const double center[3]);
 
-/* The observer of the next progress (camera eye and look-at point). */
+/* The observer of the next progress (camera eye and look-at point); every cloud is blended. */
 void cu_clouds_set_observer(cu_clouds *m, cu_v3 eye, cu_v3 look);
+/* The same with the camera's vertical field of view and aspect (width/height): clouds whose
+ * bounding sphere lies wholly outside the view's cone are culled (Blend.visible = 0, no quad, no
+ * blend computed). fov_deg <= 0: no culling. */
+void cu_clouds_set_view(cu_clouds *m, cu_v3 eye, cu_v3 look, double fov_deg, double aspect);
 
 /* Load a bake folder written by cu_bake_scene / `cumulus bake` into the view cache of every
  * cloud whose manifest hash matches. Returns 0, CU_EXIT_INPUT (malformed manifest) or CU_EXIT_IO. */

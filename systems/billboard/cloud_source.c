@@ -155,7 +155,8 @@ static int source_frame(void *user, const cu_view_desc *v, const cu_cloud_quad *
     if (!s) return 0;
     double now = cu_now(), dt = now - s->t_last;
     s->t_last = now;
-    cu_clouds_set_observer(s->m, cu_v3_from(v->eye), cu_v3_from(v->look));
+    /* cull to the view's cone; the target's aspect is not in the view desc: 2.4 covers 21:9 */
+    cu_clouds_set_view(s->m, cu_v3_from(v->eye), cu_v3_from(v->look), v->fov > 0 ? v->fov : 60, 2.4);
     cu_world_progress(s->w, dt);
     cu_jobs_dowork(0, 0.002);
     return cu_clouds_quads(s->m, quads);

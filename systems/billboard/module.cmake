@@ -8,6 +8,7 @@ add_library(cu_billboard OBJECT
 target_link_libraries(cu_billboard PUBLIC PkgConfig::CJSON m)
 set(CU_RUNTIME_LIBS cu_billboard cu_cloud_blend cu_cloud_bake cu_cloud_light cu_cloud_model cu_terrain
     cu_scene cu_ecs cu_jobs PkgConfig::CJSON)
+list(APPEND CU_APP_SOURCES app/bench_clouds.c)
 cu_add_test(test_runtime SOURCES tests/unit/test_runtime.c LIBS ${CU_RUNTIME_LIBS} TIMEOUT 120)
 if(CUMULUS_GL)
   # The renderer's cloud source (engine/gfx textures, app/gfx_scene.h's hook) and its

@@ -14,7 +14,7 @@
  * clipped to the grid box and cut into equal steps of about `step` voxels (default 0.5), each
  * integrated exactly for a constant medium (T·ω·J·(1 − e^{−σt·ds})), so any optical depth gives a
  * finite result and energy is never created. Empty space is skipped with a coarse brick grid
- * (8³ cells, each flagged occupied when any cell of the brick plus a one-cell apron has density,
+ * (16³ cells, each flagged occupied when any cell of the brick plus a one-cell apron has density,
  * so a skipped sample is exactly zero), and inside an occupied brick a per-cell flag (any of the
  * 8 trilinear corners non-zero) skips the fetch of a zero sample. The march stops when
  * T < t_min (default 1e-4); alpha then misses at most t_min: `exact_alpha` keeps marching
@@ -39,7 +39,9 @@
 #include "core/image.h"
 #include "core/log.h"
 
-#define CU_VOLUME_BRICK 8
+#ifndef CU_VOLUME_BRICK
+#define CU_VOLUME_BRICK 16 /* cells per brick side (empty-space skipping; 16 beat 4, 8, 12 in A/B runs) */
+#endif
 
 /* What the ray caster samples; zero means default where a default is named. */
 typedef struct cu_volume_desc {

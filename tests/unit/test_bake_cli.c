@@ -156,3 +156,53 @@ TEST(bake_cli, render_volume_frame_and_float) {
     }
     free(alpha);
 }
+
+static double pfm_mean(const char *path, int *n_out) {
+    int w = 0, h = 0, ch = 0;
+    float *d = NULL;
+    if (cu_pfm_read(path, &w, &h, &ch, &d, NULL)) return -1;
+    double s = 0;
+    for (int i = 0; i < w * h * ch; i++) s += d[i];
+    free(d);
+    *n_out = w * h * ch;
+    return s / (w * h * ch);
+}
+
+/* Single scattering of the ray caster against the Monte Carlo reference renderer (SPEC §3:
+ * every error is measured against it), both limited to order 1 so the light field's multiple
+ * scattering is out of the comparison: the mean radiance and alpha of the cloud must agree. */
+TEST(bake_cli, single_scattering_matches_reference_renderer) {
+    char a[2048];
+    const char *t = cu_test_tmpdir();
+    const char *view = "--eye 3000,0,0 --look 0,1500,0 --fov 15.3 --size 32x32 --threads 2";
+    const char *scene = CUMULUS_SOURCE_DIR "/assets/scenes/single_cloud.json";
+    snprintf(a, sizeof a, "render %s --mode volume --orders 1 %s --out %s/ss_v.png --float %s/ss_v", scene, view, t, t);
+    char *err = NULL;
+    CHECK_MSG(run(a, NULL, &err) == 0, "volume: %s", err ? err : "");
+    free(err);
+    err = NULL;
+    snprintf(a, sizeof a, "render %s --mode reference --max-order 1 --spp 1024 --seed 3 %s --out %s/ss_r.png --float %s/ss_r",
+             scene, view, t, t);
+    int rc = run(a, NULL, &err);
+    if (rc == 2 && err && strstr(err, "--mode")) {
+        fprintf(stderr, "no reference mode in this build: skipped\n");
+        free(err);
+        return;
+    }
+    CHECK_MSG(rc == 0, "reference: %s", err ? err : "");
+    free(err);
+    char p[1024];
+    int n1 = 0, n2 = 0;
+    snprintf(p, sizeof p, "%s/ss_v.pfm", t);
+    double lv = pfm_mean(p, &n1);
+    snprintf(p, sizeof p, "%s/ss_r.pfm", t);
+    double lr = pfm_mean(p, &n2);
+    snprintf(p, sizeof p, "%s/ss_v_alpha.pfm", t);
+    double av = pfm_mean(p, &n1);
+    snprintf(p, sizeof p, "%s/ss_r_alpha.pfm", t);
+    double ar = pfm_mean(p, &n2);
+    fprintf(stderr, "single scattering mean radiance: volume %.7f reference %.7f; alpha %.5f vs %.5f\n", lv, lr, av, ar);
+    CHECK(lv > 0 && lr > 0);
+    CHECK_MSG(fabs(lv - lr) <= 0.03 * lr, "radiance %.7f vs %.7f", lv, lr);
+    CHECK_MSG(fabs(av - ar) <= 0.01 * ar, "alpha %.5f vs %.5f", av, ar);
+}

@@ -1,5 +1,6 @@
 /* test_cache_threads.c — one disk cache used from several threads at once (run under TSan):
- * puts replacing the same entries, gets verifying them, GC under a small budget. Every hit must
+ * puts replacing the same entries, gets verifying them, GC under a small budget, and a second
+ * cache object of the same process on the same folder. Every hit must
  * hold the files of one put; no entry may ever be judged corrupt. */
 #include "tests/test.h"
 
@@ -50,7 +51,7 @@ static void *worker(void *p) {
                 char *d = cu_read_file(path, &n, 1 << 20, NULL);
                 uint32_t seq = 0;
                 int nf = 0;
-                if (!d) continue; /* replaced meanwhile */
+                if (!d) break; /* replaced meanwhile: its folder is being removed file by file */
                 if (!cw_check_file((unsigned char *)d, n, hash, level, k, &seq, &nf) || nf != e.file_count ||
                     (k > 0 && seq != seq0))
                     a->bad++;
@@ -69,12 +70,14 @@ TEST(cache_threads, puts_and_gets) {
     cu_error err;
     cu_log_set_level(CU_LOG_ERROR);
     cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .max_bytes = 40000, .quiet = true}, &err);
-    CHECK(dc != NULL);
-    if (!dc) return;
+    /* A second object on the same folder in the same process (say the bake and the runtime). */
+    cu_disk_cache *dc2 = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .max_bytes = 40000, .quiet = true}, &err);
+    CHECK(dc != NULL && dc2 != NULL);
+    if (!dc || !dc2) return;
     pthread_t t[4];
     targ a[4];
     for (int i = 0; i < 4; i++) {
-        a[i] = (targ){.dc = dc, .id = i + 1};
+        a[i] = (targ){.dc = i < 2 ? dc : dc2, .id = i + 1};
         pthread_create(&t[i], NULL, worker, &a[i]);
     }
     int hits = 0, bad = 0, perr = 0;
@@ -84,12 +87,13 @@ TEST(cache_threads, puts_and_gets) {
         bad += a[i].bad;
         perr += a[i].put_errors;
     }
-    cu_disk_cache_stats s = cu_disk_cache_query_stats(dc);
+    cu_disk_cache_stats s = cu_disk_cache_query_stats(dc), s2 = cu_disk_cache_query_stats(dc2);
     CHECK_EQ_INT(bad, 0);
     CHECK_EQ_INT(perr, 0);
-    CHECK_EQ_INT(s.corrupt, 0);
-    CHECK(s.puts > 0 && hits > 0);
+    CHECK_EQ_INT(s.corrupt + s2.corrupt, 0);
+    CHECK(s.puts > 0 && s2.puts > 0 && hits > 0);
     CHECK_EQ_INT(cu_disk_cache_clean(dc), 0); /* nothing stale once every put is done */
     cu_disk_cache_close(dc);
+    cu_disk_cache_close(dc2);
     cu_log_set_level(CU_LOG_INFO);
 }

@@ -1,0 +1,88 @@
+/* report.h — error against run time (issue 10): image metrics, the sweeps of `cumulus report`,
+ * and their CSV / SVG / HTML writers.
+ *
+ * Metrics (cu_report_compare) compare a test image (premultiplied linear RGBA, cu_image) with a
+ * reference given as premultiplied radiance (RGB), alpha and, optionally, the reference's own
+ * per-pixel standard error (the path tracer's noise, so it can be taken out of squared errors):
+ *   rmse_rad    sqrt(mean over pixels and channels (o − r)²)                   (per unit I0)
+ *   rmse_rad_nc sqrt(max(0, mse − mean se²)): the same with the reference noise removed
+ *   rel_rmse    rmse_rad_nc / mean radiance of the reference's cloud pixels (alpha >= 0.01)
+ *   rmse_alpha  sqrt(mean (αo − αr)²)
+ *   rel_mean    (mean o − mean r) / mean r over all pixels (signed)
+ *   ssim        mean SSIM (Wang et al. 2004) of luminance over 8×8 windows, stride 4, constants
+ *               C1 = (0.01·Lmax)², C2 = (0.03·Lmax)² with Lmax the larger image maximum. SSIM is
+ *               used because the billboard's errors are structural (ghosted, doubled or shifted
+ *               edges between blended views) and RMSE averages them away; luminance because the
+ *               clouds are grey. It has a noise floor against the path tracer (noise is
+ *               "structure"), so the report also gives it against the noise-free volume render.
+ * The sweep runner (cu_report_run) and its layout are described in docs/accuracy.md.
+ *
+ * Ownership: cu_report_run writes files only; cu_report_plot_* take borrowed arrays.
+ */
+#ifndef CU_REPORT_H
+#define CU_REPORT_H
+
+#include <stdbool.h>
+#include <stdio.h>
+
+#include "core/image.h"
+#include "core/log.h"
+#include "scene/scene.h"
+
+typedef struct cu_report_metrics {
+    double rmse_rad, rmse_rad_nc, rel_rmse, rmse_alpha, rel_mean, ssim;
+    double mean_test, mean_ref; /* mean radiance (luminance-free grey: channel mean) over all pixels */
+    bool finite;                /* every value of the test image was finite */
+} cu_report_metrics;
+
+/* ref_rad: w*h*3, ref_alpha: w*h, ref_se: w*h*3 or NULL. The test image must be w×h. */
+void cu_report_compare(const cu_image *test, const float *ref_rad, const float *ref_alpha, const float *ref_se,
+                       cu_report_metrics *m);
+/* SSIM of two w×h luminance images (values >= 0); 1 when identical. */
+double cu_report_ssim(const float *a, const float *b, int w, int h);
+
+/* Pareto front of (x, y) points, minimising both: on[i] = true for a point that no other point
+ * beats in both coordinates (ties: the first one stays). Returns the number on the front. */
+int cu_report_pareto(const double *x, const double *y, int n, bool *on);
+
+/* One series of a plot: n points, a name, optional per-point labels. */
+typedef struct cu_report_series {
+    const char *name;
+    const double *x, *y;
+    const char *const *labels; /* may be NULL */
+    int n;
+} cu_report_series;
+
+/* A log–log SVG scatter plot; the Pareto front over all series' points is drawn as a line and
+ * its points ringed. Non-positive or non-finite values are clamped to the axis floor and drawn
+ * hollow. */
+cu_status cu_report_plot_svg(const char *path, const char *title, const char *xlabel, const char *ylabel,
+                             const cu_report_series *series, int nseries, cu_error *err);
+
+/* CSV check (used by the tests and by --quick's self-check): every row has the header's field
+ * count, at least `min_rows` rows, and every field of the named numeric columns parses as a finite
+ * number. Returns 0 or CU_EXIT_CHECK with err naming file:line. */
+cu_status cu_report_csv_check(const char *path, int min_rows, const char *const *numeric_cols, int ncols,
+                              cu_error *err);
+
+typedef struct cu_report_desc {
+    const cu_scene *scene;
+    int cloud;              /* which cloud of the scene is measured (alone) */
+    const char *out_dir;
+    bool quick;             /* few points, small images (ctest) */
+    int threads;            /* <= 0: all cores */
+    int resolution;         /* image side; 0 = 24 (quick) / 64 */
+    int ref_spp;            /* reference samples per pixel; 0 = 32 (quick) / 256 */
+    int ref_voxels;         /* the reference's grid; 0 = 50 (quick) / 100 */
+    bool progress;          /* progress bar on stderr */
+    unsigned long long seed;
+} cu_report_desc;
+
+/* Runs every sweep, writes DIR/<sweep>.csv, DIR/<sweep>.svg, DIR/pareto.svg, DIR/index.html and
+ * DIR/summary.txt. Returns 0, CU_EXIT_INPUT (bad desc or scene) or CU_EXIT_IO. */
+cu_status cu_report_run(const cu_report_desc *d, cu_error *err);
+
+/* The sweeps it writes (NULL-terminated), for checks. */
+extern const char *const cu_report_sweeps[];
+
+#endif
