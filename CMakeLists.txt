@@ -79,7 +79,7 @@ endfunction()
 
 # Engine modules (the core first: everything links it).
 set(CU_ENGINE_MODULES core ecs scene jobs assets gfx platform)
-set(CU_SYSTEM_MODULES cloud_model cloud_light cloud_bake reference terrain cloud_blend billboard playthrough report)
+set(CU_SYSTEM_MODULES cloud_model cloud_light cloud_bake reference terrain cloud_blend billboard playthrough report plan)
 foreach(m ${CU_ENGINE_MODULES})
   include(${CMAKE_SOURCE_DIR}/engine/${m}/module.cmake OPTIONAL)
 endforeach()
@@ -112,3 +112,6 @@ include(${CMAKE_SOURCE_DIR}/app/module.cmake)
 if(CUMULUS_TESTS)
   include(${CMAKE_SOURCE_DIR}/tests/tests.cmake OPTIONAL)
 endif()
+
+# Fuzz targets (libFuzzer; configure with CC=clang -DCUMULUS_FUZZ=ON).
+include(${CMAKE_SOURCE_DIR}/tests/fuzz/fuzz.cmake OPTIONAL)

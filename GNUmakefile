@@ -53,3 +53,25 @@ tsan: deps
 
 clean:
 	rm -rf $(BUILD) $(ASAN_BUILD) $(TSAN_BUILD)
+
+# ---- fuzzing (issue 13; tests/fuzz/, written by the "fuzz" engineer) -------------------------
+# make fuzz         build the libFuzzer targets (clang, ASan+UBSan, no GL) and run each for
+#                   FUZZ_SECONDS (default 300 s); the grown corpus stays in $(FUZZ_BUILD)/fuzz-work
+# make fuzz-smoke   the same for FUZZ_SMOKE_SECONDS per target (12 s x 5 targets = 60 s), for
+#                   `make test`; exit 1 and the crash file's name when a target crashes
+FUZZ_BUILD ?= build-fuzz
+FUZZ_SECONDS ?= 300
+FUZZ_SMOKE_SECONDS ?= 12
+
+.PHONY: fuzz fuzz-build fuzz-smoke
+
+fuzz-build: deps
+	CC=clang cmake -S . -B $(FUZZ_BUILD) -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+	  -DCUMULUS_GL=OFF -DCUMULUS_SANITIZE=ON -DCUMULUS_FUZZ=ON -DCUMULUS_TESTS=OFF $(CMAKE_FLAGS)
+	cmake --build $(FUZZ_BUILD) -j $(JOBS) --target fuzz_targets
+
+fuzz: fuzz-build
+	tests/fuzz/smoke.sh $(FUZZ_BUILD) $(FUZZ_SECONDS) $(FUZZ_BUILD)/fuzz-work
+
+fuzz-smoke: fuzz-build
+	tests/fuzz/smoke.sh $(FUZZ_BUILD) $(FUZZ_SMOKE_SECONDS) $(FUZZ_BUILD)/fuzz-smoke

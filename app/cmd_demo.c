@@ -351,6 +351,9 @@ CU_COMMAND(cmd_demo, "demo", "[--out DIR] [--threads T] [--cache DIR] [--views N
     sh.th = sh.tw * H / W;
     sh.px = calloc((size_t)sh.cols * sh.tw * (size_t)sh.rows * sh.th, 4);
 #ifdef CUMULUS_HAVE_GL
+    /* the cloud source loads matching clouds from a bake folder named by CUMULUS_BAKE_DIR
+     * (systems/billboard/cloud_source.h) instead of baking them a second time */
+    if (info.bake_ok && !getenv("CUMULUS_BAKE_DIR")) setenv("CUMULUS_BAKE_DIR", bake_dir, 1);
     bar pb = {.label = "frames", .t0 = cu_now(), .last_pct = -1, .tty = isatty(2)};
     sh.bar = &pb;
     cu_play_host host;

@@ -14,6 +14,7 @@
 
 #include "app/cli.h"
 #include "app/gfx_scene.h"
+#include "billboard/cloud_source.h"
 #include "core/util.h"
 
 typedef struct fly_camera { cu_v3 eye; double yaw, pitch; } fly_camera; /* radians; yaw = atan2(z, x) */
@@ -114,6 +115,8 @@ CU_COMMAND(cmd_view, "view",
     }
     cu_gfx_scene gs;
     int rc = 0;
+    /* issue 6: in a window, clouds bake in the background (previews first); headless frames wait */
+    if (!headless) cu_clouds_source_set_async(true);
     if ((st = cu_gfx_scene_make(&gs, &scene, &err))) {
         cu_cli_error("view", "%s", err.msg);
         cu_gfx_session_end(&sess);

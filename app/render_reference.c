@@ -40,7 +40,8 @@ static int write_outputs(const cu_render_args *a, const cu_ref_image *ri, cu_v3 
         double bg[3];
         cu_sky_radiance(&sky, cu_camera_ray(&cam, x + 0.5, y + 0.5), bg);
         double al = cu_clamp(ri->alpha[p], 0.0, 1.0);
-        for (int c = 0; c < 3; c++) img.rgba[p * 4 + (size_t)c] = (float)(ri->radiance[p * 3 + (size_t)c] + (1 - al) * bg[c]);
+        for (int c = 0; c < 3; c++) img.rgba[p * 4 + (size_t)c] =
+            (float)(CU_SKY_DISPLAY_EXPOSURE(&sky) * ri->radiance[p * 3 + (size_t)c] + (1 - al) * bg[c]);
         img.rgba[p * 4 + 3] = 1.0f;
     }
     st = cu_image_write_png(&img, a->out, err);

@@ -59,7 +59,7 @@ static void vol_row(void *vctx, int y, int thread) {
         cu_sky_radiance(c->sky, d, sky);
         for (int ch = 0; ch < 3; ch++) {
             c->clouds->rgba[i + (size_t)ch] = (float)rgb[ch];
-            c->frame->rgba[i + (size_t)ch] = (float)(rgb[ch] + (1.0 - a) * sky[ch]);
+            c->frame->rgba[i + (size_t)ch] = (float)(CU_SKY_DISPLAY_EXPOSURE(c->sky) * rgb[ch] + (1.0 - a) * sky[ch]);
         }
         c->clouds->rgba[i + 3] = (float)a;
         c->frame->rgba[i + 3] = 1.0f;

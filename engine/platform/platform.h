@@ -56,7 +56,7 @@ enum cu_key {
 
 /* What happened since the previous poll. */
 typedef struct cu_input {
-    bool down[CU_KEY_COUNT];   /* held now */
+    bool down[CU_KEY_COUNT];   /* held now, or pressed since the previous poll */
     double mouse_dx, mouse_dy; /* pixels moved while the mouse is captured */
     bool captured;             /* mouse look active (left button toggles it) */
     bool close_requested;      /* window close button */

@@ -160,7 +160,9 @@ void cu_context_destroy(cu_context c) {
     eglMakeCurrent(g_egl.dpy, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
     if (g_egl.surf != EGL_NO_SURFACE) eglDestroySurface(g_egl.dpy, g_egl.surf);
     eglDestroyContext(g_egl.dpy, g_egl.ctx);
-    eglTerminate(g_egl.dpy);
+    /* no eglTerminate: Mesa would unload its driver, and leak reports from it could no longer be
+     * attributed (and suppressed); the display is a per-process singleton, re-initialised next time */
+    (void)0;
     eglReleaseThread();
     g_egl.live = false;
     g_egl.dpy = EGL_NO_DISPLAY;

@@ -20,6 +20,7 @@ typedef struct glfw_state {
     bool inited, captured, have_last, mouse_was_down;
     double last_x, last_y;
     char last_error[256];
+    bool tapped[CU_KEY_COUNT]; /* pressed since the last poll (a press and release within one poll) */
 } glfw_state;
 
 static glfw_state g_glfw;
@@ -27,6 +28,17 @@ static glfw_state g_glfw;
 static void on_error(int code, const char *msg) {
     snprintf(g_glfw.last_error, sizeof g_glfw.last_error, "0x%x %s", (unsigned)code, msg ? msg : "");
     CU_WARN("PLATFORM", "GLFW: %s", g_glfw.last_error);
+}
+
+static const int g_keymap[CU_KEY_COUNT] = {GLFW_KEY_W, GLFW_KEY_A, GLFW_KEY_S, GLFW_KEY_D, GLFW_KEY_Q,
+                                           GLFW_KEY_E, GLFW_KEY_LEFT_SHIFT, GLFW_KEY_LEFT_CONTROL,
+                                           GLFW_KEY_SPACE, GLFW_KEY_ESCAPE};
+
+static void on_key(GLFWwindow *win, int key, int scancode, int action, int mods) {
+    (void)win; (void)scancode; (void)mods;
+    if (action != GLFW_PRESS) return;
+    for (int k = 0; k < CU_KEY_COUNT; k++)
+        if (g_keymap[k] == key) g_glfw.tapped[k] = true;
 }
 
 static bool win_live(cu_window w) {
@@ -73,6 +85,8 @@ cu_window cu_window_make(const cu_window_desc *desc, cu_error *err) {
         return none;
     }
     glfwMakeContextCurrent(g_glfw.win);
+    glfwSetKeyCallback(g_glfw.win, on_key);
+    memset(g_glfw.tapped, 0, sizeof g_glfw.tapped);
     glfwSwapInterval(d.vsync ? 1 : 0);
     g_glfw.generation = (g_glfw.generation + 1) & 0xffffu;
     if (!g_glfw.generation) g_glfw.generation = 1;
@@ -86,8 +100,9 @@ void cu_window_destroy(cu_window w) {
     if (!win_live(w)) return;
     glfwDestroyWindow(g_glfw.win);
     g_glfw.win = NULL;
-    glfwTerminate();
-    g_glfw.inited = false;
+    /* GLFW stays initialised (the next window reuses it; the process exit closes the display).
+     * glfwTerminate would close the X display, which makes Mesa unload its GL driver, and the
+     * driver's own small leaks could then no longer be attributed and suppressed under LSan. */
 }
 
 void cu_window_poll(cu_window w, cu_input *in) {
@@ -98,10 +113,10 @@ void cu_window_poll(cu_window w, cu_input *in) {
     }
     glfwPollEvents();
     GLFWwindow *win = g_glfw.win;
-    static const int map[CU_KEY_COUNT] = {GLFW_KEY_W, GLFW_KEY_A, GLFW_KEY_S, GLFW_KEY_D, GLFW_KEY_Q,
-                                          GLFW_KEY_E, GLFW_KEY_LEFT_SHIFT, GLFW_KEY_LEFT_CONTROL,
-                                          GLFW_KEY_SPACE, GLFW_KEY_ESCAPE};
-    for (int k = 0; k < CU_KEY_COUNT; k++) in->down[k] = glfwGetKey(win, map[k]) == GLFW_PRESS;
+    for (int k = 0; k < CU_KEY_COUNT; k++) {
+        in->down[k] = glfwGetKey(win, g_keymap[k]) == GLFW_PRESS || g_glfw.tapped[k];
+        g_glfw.tapped[k] = false;
+    }
     if (glfwGetKey(win, GLFW_KEY_RIGHT_SHIFT) == GLFW_PRESS) in->down[CU_KEY_SHIFT] = true;
     bool mouse = glfwGetMouseButton(win, GLFW_MOUSE_BUTTON_LEFT) == GLFW_PRESS;
     if (mouse && !g_glfw.mouse_was_down) {

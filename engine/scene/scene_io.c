@@ -621,7 +621,8 @@ static cu_status load_text(cu_scene *s, const char *text, size_t len, const char
         if (off >= len)
             cu_error_set(err, CU_EXIT_INPUT, "%s: JSON syntax error: unexpected end of file", where);
         else
-            cu_error_set(err, CU_EXIT_INPUT, "%s: JSON syntax error near '%.12s'", where, text + off);
+            cu_error_set(err, CU_EXIT_INPUT, "%s: JSON syntax error near '%.*s'", where,
+                         (int)(len - off < 12 ? len - off : 12), text + off); /* text need not end in NUL */
         return CU_EXIT_INPUT;
     }
     size_t start = 0;

@@ -118,7 +118,7 @@ static const cu_field cloud_fields[] = {
      .doc = "unique name, 1–63 characters from A–Z a–z 0–9 _ - . (not starting with '.'); names output files"},
     NUM(cu_cloud_desc, "position", CU_F_F64, position, 3, 0, -BIG, BIG, "m", CU_FIELD_REQUIRED,
         "the cloud centre in world space (views, billboard and polar coordinates use it)"),
-    NUM(cu_cloud_desc, "yaw", CU_F_F64, yaw, 1, 0, -360, 360, "deg", 0, "rotation about +y"),
+    NUM(cu_cloud_desc, "yaw", CU_F_F64, yaw, 1, 0, -360, 360, "deg", 0, "rotation about y toward increasing phi (object +x to world +z at 90)"),
     NUM(cu_cloud_desc, "extinction", CU_F_F64, extinction, 1, 0.01, 0, 1000, "1/m", 0,
         "extinction coefficient β (σt = β·ρ)"),
     NUM(cu_cloud_desc, "albedo", CU_F_F64, albedo, 1, 1, 0, 1, "", 0, "single-scattering albedo ω"),

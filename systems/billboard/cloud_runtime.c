@@ -266,26 +266,32 @@ static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c) {
     }
     if (vs->prep != PREP_READY) return;
     int budget = m->inflight_cap - vs->inflight;
-    for (int k = vs->n; k < vs->n + 2 && budget > 0; k++)
-        if (vs->slots[k].state == SLOT_EMPTY && submit(m, si, k, 2500)) budget--;
-    if (budget <= 0) return;
-    /* ring views by angular distance from the observer's φ (in view steps) */
+    /* ring views by angular distance from the observer's φ (in view steps): first the front
+     * view and its two neighbours (what a preview shows), then the under view and the
+     * transmittance map (the under layer, shadows), then the rest of the ring */
     double dx = m->eye.x - c->center[0], dz = m->eye.z - c->center[2];
     double phi = (dx == 0 && dz == 0) ? 0 : atan2(dz, dx) / CU_DEG;
     if (!isfinite(phi)) phi = 0;
     double f = phi / (360.0 / vs->n);
-    for (int rank = 0; budget > 0; rank++) {
-        int best = -1;
-        double bd = 1e300;
-        for (int k = 0; k < vs->n; k++) {
-            if (vs->slots[k].state != SLOT_EMPTY) continue;
-            double d = fabs(fmod(fabs(k - f), (double)vs->n));
-            if (vs->n - d < d) d = vs->n - d;
-            if (d < bd) { bd = d; best = k; }
+    for (int stage = 0; stage < 3 && budget > 0; stage++) {
+        if (stage == 1) {
+            for (int k = vs->n; k < vs->n + 2 && budget > 0; k++)
+                if (vs->slots[k].state == SLOT_EMPTY && submit(m, si, k, 2500)) budget--;
+            continue;
         }
-        if (best < 0) break;
-        if (!submit(m, si, best, 2000 - (rank < 1000 ? rank : 1000))) break;
-        budget--;
+        for (int rank = 0; budget > 0; rank++) {
+            int best = -1;
+            double bd = 1e300;
+            for (int k = 0; k < vs->n; k++) {
+                if (vs->slots[k].state != SLOT_EMPTY) continue;
+                double d = fmod(fabs(k - f), (double)vs->n);
+                if (vs->n - d < d) d = vs->n - d;
+                if (d < bd) { bd = d; best = k; }
+            }
+            if (best < 0 || (stage == 0 && bd > 1.5)) break;
+            if (!submit(m, si, best, stage == 0 ? 2600 - (int)(bd * 10) : 2000 - (int)fmin(bd * 10, 1000))) break;
+            budget--;
+        }
     }
 }
 
@@ -417,6 +423,7 @@ cu_clouds *cu_clouds_import(cu_world *w, const cu_clouds_desc *d) {
     for (int i = 0; i < m->set_count; i++) {
         cu_view_set *vs = &m->sets[i];
         vs->scene_index = i;
+        vs->seen_frame = UINT64_MAX; /* no entity has shown it yet */
         vs->s = cu_scene_cloud_bake(d->scene, i);
         if (d->views > 0) vs->s.views = d->views;
         if (d->resolution > 0) vs->s.resolution = d->resolution;
@@ -563,13 +570,15 @@ int cu_clouds_incomplete(const cu_clouds *m) {
 
 bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s) {
     double t0 = cu_now();
+    int stalled = 0;
     for (;;) {
         cu_world_progress(w, 0);
         cu_jobs_dowork(0, 0);
-        bool busy = false;
+        bool busy = false, flying = false;
         for (int i = 0; i < m->set_count; i++) {
             const cu_view_set *vs = &m->sets[i];
             busy |= vs->inflight > 0;
+            flying |= vs->inflight > 0;
             if (vs->seen_frame != m->frame) continue; /* no entity shows this cloud */
             if (vs->prep != PREP_FAILED && vs->state != CU_VIEWS_FULL && vs->state != CU_VIEWS_FAILED) {
                 /* a set with a failed slot and nothing in flight is as done as it gets */
@@ -580,6 +589,12 @@ bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s) {
         }
         if (!busy) break;
         if (!cu_jobs_valid() || m->d.no_bake) return false;
+        /* open views but nothing in flight after a dispatch: the job system refused them */
+        stalled = flying ? 0 : stalled + 1;
+        if (stalled > 3) {
+            CU_ERROR("CLOUDS", "bake stalled: views could not be submitted");
+            return false;
+        }
         if (timeout_s > 0 && cu_now() - t0 > timeout_s) return false;
         cu_jobs_flush(0.02);
     }

@@ -138,7 +138,14 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
         double t0 = cu_now();
         if (!cu_clouds_bake_all(s->m, s->w, 0))
             CU_WARN("CLOUDS", "%d cloud(s) could not be baked completely", cu_clouds_incomplete(s->m));
-        CU_INFO("CLOUDS", "baked %d cloud(s) in %.2f s", scene->cloud_count, cu_now() - t0);
+        CU_INFO("CLOUDS", "views of %d cloud(s) ready in %.2f s", scene->cloud_count, cu_now() - t0);
+        cu_clouds_shadow_map sm = cu_clouds_query_shadow(s->m);
+        if (sm.lit) {
+            float lo = 1;
+            for (int i = 0; i < sm.width * sm.height; i++) lo = sm.lit[i] < lo ? sm.lit[i] : lo;
+            CU_INFO("CLOUDS", "shadow map %dx%d over %.0f x %.0f m, darkest texel lit %.3f", sm.width, sm.height,
+                    sm.extent[0], sm.extent[1], lo);
+        }
     }
     s->t_last = cu_now();
     *user = s;

@@ -4,9 +4,9 @@
  * Why the work is split this way: the light field does not depend on the observer, so it is
  * computed once per cloud and every view is only a projection of it (the paper's Table 1 is per
  * image because it recomputed everything per image). Views are rendered in batches (manifest.c):
- * with many images each worker casts whole images on its own (no per-row hand-off), then the
- * batch's PNGs are encoded on all threads; with fewer images than 2× threads the rows of each
- * image are spread instead. Either way a pixel depends on nothing but its own ray, so the bytes
+ * with many images each worker casts and writes whole images on its own (no per-row hand-off,
+ * no barrier between casting and PNG encoding); with fewer images than 2× threads the rows of
+ * each image are spread instead. Either way a pixel depends on nothing but its own ray, so the bytes
  * are the same for any thread count.
  */
 #include "cloud_bake/bake.h"

@@ -90,6 +90,7 @@ typedef struct job {
     char stem[PATH_CAP];
     cu_image img;
     uint64_t samples;
+    double cast_s, write_s; /* this item's own casting and writing time (fused mode) */
     cu_status st;
     cu_error err;
 } job;
@@ -127,6 +128,19 @@ static void write_job(void *vctx, int i, int thread) {
     cu_image_free(&j->img);
 }
 
+/* Cast one image and write it at once (whole images per worker): no barrier between casting and
+ * writing, and only one image per worker is held in memory. */
+static void fused_job(void *vctx, int i, int thread) {
+    jobs_ctx *c = vctx;
+    job *j = &c->jobs[i];
+    double t0 = cu_now();
+    render_job(vctx, i, thread);
+    double t1 = cu_now();
+    write_job(vctx, i, thread);
+    j->cast_s = t1 - t0;
+    j->write_s = cu_now() - t1;
+}
+
 /* The file names (relative to the cloud folder) a complete bake of this cloud has. */
 static int cloud_files(int views, bool with_float, char (*names)[32], int cap) {
     int n = 0;
@@ -158,9 +172,9 @@ static cu_status bake_cloud(const cu_bake_desc *d, int ci, const cu_bake_setting
     cu_bake_shadow_map_place(c, cv.radius, cv.sun_world, s->resolution, &sm);
 
     int total = s->views + 2;
-    /* A batch bounds the memory held in finished-but-unwritten images. */
-    int batch = 4 * threads;
-    if (batch < 8) batch = 8;
+    /* Batches only pace the progress bar (and, in the per-row mode, bound the images held). */
+    int batch = 8 * threads;
+    if (batch < 16) batch = 16;
     job *jobs = calloc((size_t)batch, sizeof *jobs);
     if (!jobs) {
         cu_cloud_volume_unload(&cv);
@@ -193,14 +207,25 @@ static cu_status bake_cloud(const cu_bake_desc *d, int ci, const cu_bake_setting
         }
         if (st) break;
         double t0 = cu_now();
-        if (per_image) cu_parallel_for(n, threads, render_job, &ctx);
-        else
+        if (per_image) {
+            /* Casting and writing interleave on the workers; the batch's wall time is split
+             * between the two stages in proportion to the time the items spent in each. */
+            cu_parallel_for(n, threads, fused_job, &ctx);
+            double wall = cu_now() - t0, cs = 0, ws = 0;
+            for (int k = 0; k < n; k++) {
+                cs += jobs[k].cast_s;
+                ws += jobs[k].write_s;
+            }
+            double f = cs + ws > 0 ? cs / (cs + ws) : 1.0;
+            t->raycast += wall * f;
+            t->io += wall * (1.0 - f);
+        } else {
             for (int k = 0; k < n; k++) render_job(&ctx, k, 0);
-        double t1 = cu_now();
-        cu_parallel_for(n, threads, write_job, &ctx);
-        double t2 = cu_now();
-        t->raycast += t1 - t0;
-        t->io += t2 - t1;
+            double t1 = cu_now();
+            cu_parallel_for(n, threads, write_job, &ctx);
+            t->raycast += t1 - t0;
+            t->io += cu_now() - t1;
+        }
         for (int k = 0; k < n; k++) {
             t->samples += jobs[k].samples;
             cu_image_free(&jobs[k].img);

@@ -47,7 +47,11 @@ double cu_play_cloud_change(const cu_image *a, const cu_image *b, long *pixels) 
         }
     }
     if (pixels) *pixels = n;
-    return n ? s / (double)n : 0;
+    /* a floor of 2% of the frame: a cloud that has nearly left the picture is all edge, and its
+     * few remaining pixels would otherwise weigh as much as a whole cloud */
+    double floor_px = 0.02 * (double)a->width * (double)a->height;
+    double den = (double)n > floor_px ? (double)n : floor_px;
+    return n && den > 0 ? s / den : 0;
 }
 
 static double cpu_now(void) {
@@ -65,7 +69,7 @@ static int cmp_double(const void *a, const void *b) {
 typedef struct track {
     bool done;
     /* no_popping */
-    double *changes;
+    double *changes, *times; /* per moving pair: change and the time of its second frame */
     int nchanges, cap;
     double max_change, max_t;
     long cloud_pixels_seen;
@@ -111,8 +115,32 @@ typedef struct runner {
     cu_play_frame cur, prev;
     bool have_prev, prev_moved_ok;
     double prev_eye[3], prev_look[3];
+    bool prev_had_clouds;
     cu_error *err;
+    char *csv;          /* frames.csv: one row per frame (diagnosis of a pop) */
+    size_t csv_len, csv_cap;
 } runner;
+
+static void csv_row(runner *R, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void csv_row(runner *R, const char *fmt, ...) {
+    char line[512];
+    va_list ap;
+    va_start(ap, fmt);
+    int n = vsnprintf(line, sizeof line, fmt, ap);
+    va_end(ap);
+    if (n <= 0) return;
+    if ((size_t)n >= sizeof line) n = (int)sizeof line - 1;
+    if (R->csv_len + (size_t)n + 1 > R->csv_cap) {
+        size_t nc = (R->csv_cap + (size_t)n + 1) * 2;
+        char *q = realloc(R->csv, nc);
+        if (!q) return;
+        R->csv = q;
+        R->csv_cap = nc;
+    }
+    memcpy(R->csv + R->csv_len, line, (size_t)n);
+    R->csv_len += (size_t)n;
+    R->csv[R->csv_len] = 0;
+}
 
 static bool needs_clouds_layer(const runner *R, double t) {
     for (int i = 0; i < R->s->step_count; i++) {
@@ -238,16 +266,36 @@ static void check_point(runner *R, const cu_play_step *st, cu_play_item *it, dou
     }
 }
 
-static cu_status track_push(track *k, double v) {
+static cu_status track_push(track *k, double v, double t) {
     if (k->nchanges == k->cap) {
         int nc = k->cap ? 2 * k->cap : 64;
         double *n = realloc(k->changes, (size_t)nc * sizeof *n);
         if (!n) return CU_EXIT_IO;
         k->changes = n;
+        double *m = realloc(k->times, (size_t)nc * sizeof *m);
+        if (!m) return CU_EXIT_IO;
+        k->times = m;
         k->cap = nc;
     }
-    k->changes[k->nchanges++] = v;
+    k->changes[k->nchanges] = v;
+    k->times[k->nchanges] = t;
+    k->nchanges++;
     return 0;
+}
+
+/* Spike ratio of pair i: its change over the median of up to 4 neighbouring pairs (i±1, i±2). A
+ * pop is a discontinuity; steady motion, even fast or accelerating, changes neighbouring pairs
+ * alike. The median is floored at 1e-4 so pairs next to empty frames do not divide by zero. */
+static double spike_ratio(const track *k, int i) {
+    double nb[4];
+    int n = 0;
+    for (int j = i - 2; j <= i + 2; j++)
+        if (j != i && j >= 0 && j < k->nchanges) nb[n++] = k->changes[j];
+    if (!n) return 1;
+    qsort(nb, (size_t)n, sizeof nb[0], cmp_double);
+    double med = n % 2 ? nb[n / 2] : 0.5 * (nb[n / 2 - 1] + nb[n / 2]);
+    if (med < 1e-4) med = 1e-4;
+    return k->changes[i] / med;
 }
 
 static void finish_interval(runner *R, const cu_play_step *st, track *k, cu_play_item *it) {
@@ -278,27 +326,37 @@ static void finish_interval(runner *R, const cu_play_step *st, track *k, cu_play
                 "no cloud pixel in any frame of [%g, %g] s: nothing was checked (is the cloud in view?)", st->t, st->until);
         return;
     }
+    double ratio = 0, ratio_t = 0, median = 0;
+    for (int i = 0; i < k->nchanges; i++) {
+        double q = spike_ratio(k, i);
+        if (q > ratio) {
+            ratio = q;
+            ratio_t = k->times[i];
+        }
+    }
     double *sorted = malloc((size_t)k->nchanges * sizeof *sorted);
-    double median = 0;
     if (sorted) {
         memcpy(sorted, k->changes, (size_t)k->nchanges * sizeof *sorted);
         qsort(sorted, (size_t)k->nchanges, sizeof *sorted, cmp_double);
         median = sorted[k->nchanges / 2];
         free(sorted);
     }
-    double ratio = median > 0 ? k->max_change / median : (k->max_change > 0 ? INFINITY : 1);
     bool ok_c = st->max_change <= 0 || k->max_change <= st->max_change;
     bool ok_r = st->max_ratio <= 0 || ratio <= st->max_ratio;
     char exp[160] = "";
     if (st->max_change > 0 && st->max_ratio > 0)
-        snprintf(exp, sizeof exp, "largest change <= %.5f and largest/median <= %.2f", st->max_change, st->max_ratio);
+        snprintf(exp, sizeof exp, "largest change <= %.5f and spike ratio <= %.2f", st->max_change, st->max_ratio);
     else if (st->max_change > 0) snprintf(exp, sizeof exp, "largest change <= %.5f", st->max_change);
-    else snprintf(exp, sizeof exp, "largest/median change <= %.2f", st->max_ratio);
-    verdict(it, ok_c && ok_r ? CU_PLAY_PASSED : CU_PLAY_FAILED, k->max_change, st->max_change, k->max_t,
-            "expected %s of %s between frames (%d moving pairs in [%g, %g] s), measured largest %.5f between t=%.3f and "
-            "t=%.3f s, median %.5f, ratio %.2f",
+    else snprintf(exp, sizeof exp, "spike ratio <= %.2f", st->max_ratio);
+    /* the time reported is that of the failing criterion (the change first) */
+    double at = !ok_c || ok_r ? k->max_t : ratio_t;
+    verdict(it, ok_c && ok_r ? CU_PLAY_PASSED : CU_PLAY_FAILED, !ok_c || ok_r ? k->max_change : ratio,
+            !ok_c || ok_r ? st->max_change : st->max_ratio, at,
+            "expected %s of %s between frames (%d moving pairs in [%g, %g] s), measured largest change %.5f between "
+            "t=%.3f and t=%.3f s (median %.5f), largest spike ratio %.2f between t=%.3f and t=%.3f s (change / median "
+            "of the neighbouring pairs)",
             exp, st->whole_frame ? "the frame" : "cloud pixels", k->nchanges, st->t, st->until, k->max_change,
-            k->max_t - R->s->step, k->max_t, median, ratio);
+            k->max_t - R->s->step, k->max_t, median, ratio, ratio_t - R->s->step, ratio_t);
 }
 
 static cu_status frame_alloc(cu_play_frame *f, int w, int h) {
@@ -456,7 +514,7 @@ cu_status cu_play_run(const cu_play_desc *d, cu_play_report *r, cu_error *err) {
                         ch = cu_play_cloud_change(&R.cur.clouds, &R.prev.clouds, &px);
                     }
                     tk->cloud_pixels_seen += px;
-                    if ((rc = track_push(tk, ch))) {
+                    if ((rc = track_push(tk, ch, t))) {
                         cu_error_set(err, CU_EXIT_IO, "play: out of memory");
                         goto done;
                     }
@@ -497,6 +555,14 @@ cu_status cu_play_run(const cu_play_desc *d, cu_play_report *r, cu_error *err) {
                 if ((rc = push_item(r, &pending[i]))) goto done;
             }
         }
+        {
+            double fch = R.have_prev ? cu_play_image_mae(R.cur.rgba8, R.prev.rgba8, s->width, s->height) : 0;
+            long cpx = 0;
+            double cch = R.have_prev && R.cur.want_clouds && R.prev_had_clouds ? cu_play_cloud_change(&R.cur.clouds, &R.prev.clouds, &cpx) : NAN;
+            if (k == 0) csv_row(&R, "frame,t,eye_x,eye_y,eye_z,look_x,look_y,look_z,cpu_ms,wall_ms,frame_change,cloud_change,cloud_pixels\n");
+            csv_row(&R, "%d,%.6f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.6f,%.6f,%ld\n", k, t, v.eye[0], v.eye[1], v.eye[2],
+                    v.look[0], v.look[1], v.look[2], cpu_ms, wall_ms, fch, cch, cpx);
+        }
         if (d->frames_dir) {
             char name[64];
             snprintf(name, sizeof name, "frame_%05d.png", k);
@@ -507,6 +573,7 @@ cu_status cu_play_run(const cu_play_desc *d, cu_play_report *r, cu_error *err) {
         R.prev = R.cur;
         R.cur = tmp;
         R.have_prev = true;
+        R.prev_had_clouds = R.prev.want_clouds;
         memcpy(R.prev_eye, v.eye, sizeof v.eye);
         memcpy(R.prev_look, v.look, sizeof v.look);
     }
@@ -521,6 +588,11 @@ cu_status cu_play_run(const cu_play_desc *d, cu_play_report *r, cu_error *err) {
             if ((rc = push_item(r, &it))) goto done;
         }
     }
+    if (d->out_dir && R.csv) {
+        char path[1100];
+        cu_path_join(path, sizeof path, d->out_dir, "frames.csv");
+        if ((rc = cu_write_file_atomic(path, R.csv, R.csv_len, err))) goto done;
+    }
     if (r->frames) {
         r->frame_cpu_ms_mean = cpu_sum / r->frames;
         r->frame_wall_ms_mean = wall_sum / r->frames;
@@ -534,12 +606,16 @@ done:
     }
     r->wall_s = cu_now() - wall0;
     if (R.tracks)
-        for (int i = 0; i < s->step_count; i++) free(R.tracks[i].changes);
+        for (int i = 0; i < s->step_count; i++) {
+            free(R.tracks[i].changes);
+            free(R.tracks[i].times);
+        }
     free(R.tracks);
     free(pending);
     frame_free(&R.cur);
     frame_free(&R.prev);
     cu_scene_free(&R.scene);
+    free(R.csv);
     if (rc == CU_EXIT_IO && err && !err->msg[0]) cu_error_set(err, CU_EXIT_IO, "play: out of memory");
     return rc;
 }

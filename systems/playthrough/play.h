@@ -15,8 +15,10 @@
  *               (≤ max), or psnr = 10·log10(1/mse) dB over the same values (≥ min);
  *   no_popping  over consecutive frame pairs in [t, until] where the camera moved: the mean |Δ|
  *               of the clouds-alone image (premultiplied RGBA clamped to [0,1]) over the pixels
- *               where either frame has cloud alpha > 1/255 (or of the whole 8-bit frame with
- *               "pixels": "frame"); largest value ≤ max_change, and/or largest / median ≤ max_ratio;
+ *               where either frame has cloud alpha > 1/255, at least 2% of the frame (or the mae
+ *               of the whole 8-bit frame with "pixels": "frame"); largest value ≤ max_change,
+ *               and/or largest spike ratio (a pair's change / median of its 4 neighbours) ≤
+ *               max_ratio;
  *   bakes_done  the host reports no pending bake at t;
  *   frame_time  the host's step + render, thread CPU time (or wall), max or mean ≤ max_ms;
  *   metric      host metric NAME at t compared with a threshold.
@@ -130,7 +132,7 @@ cu_status cu_play_write_junit(const cu_play_report *r, const char *path, cu_erro
  * equal). */
 double cu_play_image_mae(const uint8_t *a, const uint8_t *b, int w, int h);
 double cu_play_image_psnr(const uint8_t *a, const uint8_t *b, int w, int h);
-/* The no_popping change of two clouds-alone images (see above); *pixels = pixels counted. */
+/* The no_popping change of two clouds-alone images (see above); *pixels = cloud pixels counted. */
 double cu_play_cloud_change(const cu_image *a, const cu_image *b, long *pixels);
 
 #endif

@@ -21,7 +21,7 @@ struct cu_play_gl {
     int w, h;
     int frames;
     int clouds_drawn, layers_pending;
-    double coverage, luminance;
+    double coverage, luminance, cloud_radiance;
     bool have_clouds_layer;
     cu_view_desc last_view;
     bool have_view;
@@ -105,8 +105,12 @@ static cu_status gl_render(void *u, const cu_play_view *pv, cu_play_frame *f, cu
     memcpy(v.look, pv->look, sizeof v.look);
     g->last_view = v;
     g->have_view = true;
+    /* the source progresses first, so the frame's shadow hook sees this frame's casters */
+    const cu_cloud_quad *quads = NULL;
+    int nq = count_quads(g, &v, &quads);
     cu_frame_desc fd = cu_gfx_scene_frame(&g->gs, &v);
-    fd.cloud_count = count_quads(g, &v, &fd.clouds);
+    fd.clouds = quads;
+    fd.cloud_count = nq;
     g->clouds_drawn = fd.cloud_count;
     cu_status st = cu_renderer_draw(g->target, 0, 0, &fd, err);
     if (!st) st = cu_gfx_target_read_rgba8(g->target, f->rgba8, err);
@@ -130,7 +134,15 @@ static cu_status gl_render(void *u, const cu_play_view *pv, cu_play_frame *f, cu
         if (!st) {
             memcpy(f->clouds.rgba, img.rgba, np * 4 * sizeof(float));
             size_t cov = 0;
-            for (size_t i = 0; i < np; i++) cov += img.rgba[4 * i + 3] > 1.0f / 255.0f;
+            double rad = 0, alpha = 0;
+            for (size_t i = 0; i < np; i++) {
+                const float *q = img.rgba + 4 * i;
+                if (!(q[3] > 1.0f / 255.0f)) continue;
+                cov++;
+                rad += 0.2126 * q[0] + 0.7152 * q[1] + 0.0722 * q[2]; /* premultiplied */
+                alpha += q[3];
+            }
+            g->cloud_radiance = alpha > 0 ? rad / alpha : 0; /* alpha-weighted mean of the straight radiance */
             g->coverage = np ? (double)cov / (double)np : 0;
             g->have_clouds_layer = true;
         }
@@ -172,6 +184,9 @@ static int gl_metric(void *u, const char *name, double *v) {
     } else if (!strcmp(name, "cloud_coverage")) {
         if (!clouds || !g->have_clouds_layer) return CU_PLAY_METRIC_UNAVAILABLE;
         *v = g->coverage;
+    } else if (!strcmp(name, "cloud_radiance")) {
+        if (!clouds || !g->have_clouds_layer) return CU_PLAY_METRIC_UNAVAILABLE;
+        *v = g->cloud_radiance;
     } else if (!strcmp(name, "mean_luminance")) {
         *v = g->luminance;
     } else if (!strcmp(name, "draw_calls")) {

@@ -154,12 +154,14 @@ typedef struct cu_slab_result {
 
 cu_status cu_slab_run(const cu_slab_desc *d, cu_slab_result *r, cu_error *err);
 
-/* Right-handed rotation about +y by yaw (radians): object -> world direction, and its inverse. */
+/* Rotation about y by yaw toward increasing φ = atan2(z, x) (object +x goes to world +z at yaw
+ * 90°), the project-wide convention shared with the bake (cu_yaw_to_world in cloud_bake/raycast.h):
+ * object -> world direction, and its inverse. c = cos(yaw), s = sin(yaw). */
 static inline cu_v3 cu_ref_yaw_apply(cu_v3 v, double c, double s) {
-    return cu_v3_make(c * v.x + s * v.z, v.y, -s * v.x + c * v.z);
+    return cu_v3_make(c * v.x - s * v.z, v.y, s * v.x + c * v.z);
 }
 static inline cu_v3 cu_ref_yaw_invert(cu_v3 v, double c, double s) {
-    return cu_v3_make(c * v.x - s * v.z, v.y, s * v.x + c * v.z);
+    return cu_v3_make(c * v.x + s * v.z, v.y, -s * v.x + c * v.z);
 }
 
 #endif

@@ -5,6 +5,7 @@
  * ringed. Written atomically like every user-visible file.
  */
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>

@@ -49,6 +49,13 @@
 
 #define CU_SKY_PHYSICAL_SCALE 0.01 /* per kcd/m²: the scale of cu_sky_ambient */
 
+/* The display exposure of a frame: cu_sky_radiance is already at display scale (exposure per
+ * kcd/m²), while clouds and terrain are in physical units of the sun's irradiance I0 (sky
+ * luminance × CU_SKY_PHYSICAL_SCALE). Every renderer multiplies cloud and terrain radiance by
+ * this factor (4 with the defaults) before compositing over the sky, so a cloud and the sky keep
+ * their physical brightness ratio in the picture. Float dumps (PFM) stay physical. */
+#define CU_SKY_DISPLAY_EXPOSURE(sky) ((sky)->exposure / CU_SKY_PHYSICAL_SCALE)
+
 typedef struct cu_sky_desc {
     double turbidity; /* 0 = default 3 (clear); clamped to [1.7, 10] */
     double exposure;  /* 0 = default 0.04 per kcd/m² (display scale of cu_sky_radiance) */

@@ -32,7 +32,7 @@ static int run(const char *args, char **out, char **err) {
 static const char *SCENE =
     "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]},\n"
     " \"bake\": {\"views\": 3, \"resolution\": 20, \"voxels\": 18, \"orders\": 2, \"pattern_radius\": 2},\n"
-    " \"clouds\": [{\"name\": \"c\", \"position\": [0, 1500, 0], \"extinction\": 0.01,\n"
+    " \"clouds\": [{\"name\": \"c\", \"position\": [200, 1500, -100], \"yaw\": 30, \"extinction\": 0.01,\n"
     "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300], \"density_center\": 1, "
     "\"density_surface\": 0.2}]}],\n"
     " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0], \"fov\": 60}}\n";
@@ -205,4 +205,60 @@ TEST(bake_cli, single_scattering_matches_reference_renderer) {
     CHECK(lv > 0 && lr > 0);
     CHECK_MSG(fabs(lv - lr) <= 0.03 * lr, "radiance %.7f vs %.7f", lv, lr);
     CHECK_MSG(fabs(av - ar) <= 0.01 * ar, "alpha %.5f vs %.5f", av, ar);
+}
+
+/* `render --mode volume` from a baked observer (eye, centre, fov and size from the manifest)
+ * reproduces the baked view: the two paths build their cameras and object-space rays
+ * differently (per camera vs per ray, yaw 30°), so this checks both against each other. */
+TEST(bake_cli, volume_frame_at_a_baked_observer_reproduces_the_view) {
+    char a[2048];
+    const char *s = scene_file(), *t = cu_test_tmpdir();
+    snprintf(a, sizeof a, "bake %s --out %s/obs --float --threads 2", s, t);
+    CHECK_EQ_INT(run(a, NULL, NULL), 0);
+    char p[1024];
+    snprintf(p, sizeof p, "%s/obs/manifest.json", t);
+    char *text = cu_read_file(p, NULL, 0, NULL);
+    cJSON *m = text ? cJSON_Parse(text) : NULL;
+    free(text);
+    const cJSON *v = cJSON_GetArrayItem(
+        cJSON_GetObjectItemCaseSensitive(cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(m, "clouds"), 0), "views"), 1);
+    const cJSON *eye = cJSON_GetObjectItemCaseSensitive(v, "eye");
+    double fov = cJSON_GetNumberValue(cJSON_GetObjectItemCaseSensitive(v, "fov"));
+    CHECK(cJSON_IsArray(eye) && fov > 0);
+    if (!cJSON_IsArray(eye)) {
+        cJSON_Delete(m);
+        return;
+    }
+    snprintf(a, sizeof a,
+             "render %s --mode volume --eye %.17g,%.17g,%.17g --look 200,1500,-100 --fov %.17g --size 20x20 --out %s/obs.png "
+             "--float %s/obs_frame",
+             s, cJSON_GetArrayItem(eye, 0)->valuedouble, cJSON_GetArrayItem(eye, 1)->valuedouble,
+             cJSON_GetArrayItem(eye, 2)->valuedouble, fov, t, t);
+    cJSON_Delete(m);
+    char *err = NULL;
+    CHECK_MSG(run(a, NULL, &err) == 0, "render: %s", err ? err : "");
+    free(err);
+    const char *suffix[] = {".pfm", "_alpha.pfm"};
+    for (int k = 0; k < 2; k++) {
+        char p1[1024], p2[1024];
+        snprintf(p1, sizeof p1, "%s/obs/cloud_0_c/view_001%s", t, suffix[k]);
+        snprintf(p2, sizeof p2, "%s/obs_frame%s", t, suffix[k]);
+        int w1, h1, c1, w2, h2, c2;
+        float *d1 = NULL, *d2 = NULL;
+        CHECK_EQ_INT(cu_pfm_read(p1, &w1, &h1, &c1, &d1, NULL), 0);
+        CHECK_EQ_INT(cu_pfm_read(p2, &w2, &h2, &c2, &d2, NULL), 0);
+        if (d1 && d2 && w1 == w2 && h1 == h2 && c1 == c2) {
+            double maxd = 0, sum = 0;
+            for (int i = 0; i < w1 * h1 * c1; i++) {
+                maxd = fmax(maxd, fabs((double)d1[i] - d2[i]));
+                sum += d1[i];
+            }
+            CHECK(sum > 0);
+            CHECK_MSG(maxd < 1e-3 * (k ? 1.0 : 0.1), "%s: baked view and volume frame differ by %g", suffix[k], maxd);
+        } else {
+            CHECK_MSG(0, "%s: missing or mismatched PFMs", suffix[k]);
+        }
+        free(d1);
+        free(d2);
+    }
 }

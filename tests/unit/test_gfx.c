@@ -385,3 +385,45 @@ TEST(gfx, terrain_only_frame_matches_golden) {
     cu_gfx_session_end(&s);
     cu_scene_free(&sc);
 }
+
+/* Reversed-Z at kilometre scale: two planes facing the eye 20 km away and 1 m apart, the far one
+ * (green) drawn first. With too little depth precision the near one (red) would tie and lose;
+ * every covered pixel must be red. */
+TEST(gfx, reversed_z_separates_planes_one_metre_apart_at_20_km) {
+    cu_gfx_session s;
+    if (!begin(&s, NULL)) return;
+    CHECK(cu_gfx_query_reversed_z());
+    float pos[8 * 3], nrm[8 * 3], col[8 * 3];
+    const float xs[2] = {20001.0f, 20000.0f}; /* far first */
+    for (int p = 0; p < 2; p++)
+        for (int k = 0; k < 4; k++) {
+            int v = p * 4 + k;
+            pos[3 * v + 0] = xs[p];
+            pos[3 * v + 1] = (k & 1) ? 15000.0f : -15000.0f;
+            pos[3 * v + 2] = (k & 2) ? 15000.0f : -15000.0f;
+            nrm[3 * v + 0] = -1; nrm[3 * v + 1] = 0; nrm[3 * v + 2] = 0;
+            col[3 * v + 0] = p ? 0.8f : 0.0f; col[3 * v + 1] = p ? 0.0f : 0.8f; col[3 * v + 2] = 0;
+        }
+    uint32_t idx[12] = {0, 1, 2, 1, 3, 2, 4, 5, 6, 5, 7, 6};
+    cu_mesh m = cu_gfx_mesh_make(&(cu_mesh_desc){.positions = pos, .normals = nrm, .colors = col, .vertex_count = 8,
+                                                 .indices = idx, .index_count = 12});
+    CHECK(m.id != 0);
+    cu_target t = cu_gfx_target_make(128, 72);
+    cu_frame_desc f = flat_frame((float[4]){0, 0, 1, 1});
+    f.view = (cu_view_desc){.eye = {0, 0, 0}, .look = {1, 0, 0}, .fov = 60};
+    f.sun_direction[0] = -1;
+    f.sun_direction[1] = 0.3;
+    f.terrain = m;
+    cu_error err = {0};
+    CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
+    uint8_t px[128 * 72 * 4];
+    CHECK(cu_gfx_target_read_rgba8(t, px, &err) == 0);
+    int green = 0;
+    for (int i = 0; i < 128 * 72; i++) green += px[4 * i + 1] >= px[4 * i + 0];
+    CHECK_MSG(green == 0, "%d of %d pixels show the far plane", green, 128 * 72);
+    CHECK(px[0] > 100); /* the near plane does cover the frame */
+    cu_gfx_target_destroy(t);
+    cu_gfx_mesh_destroy(m);
+    CHECK_EQ_INT(cu_gfx_mesh_state(m), CU_RES_INVALID);
+    cu_gfx_session_end(&s);
+}

@@ -170,7 +170,7 @@ static double quad_transmittance(const cu_ref_scene *s, cu_v3 o, cu_v3 d, double
 TEST(reference, grid_yaw_and_position) {
     /* A 20×4×4 bar of density 1, voxel 10 m: along object x the trilinear chord is 20 voxels
      * (19 full plus two half-voxel ramps of mean 1/2), across it 4. With yaw 90° object +x is
-     * world −z, so a world ray along z sees τ = β·200 m and one along x sees β·40 m. */
+     * world +z (yaw turns toward increasing φ = atan2(z, x)), so a world ray along z sees τ = β·200 m and one along x sees β·40 m. */
     cu_grid g = make_grid(20, 4, 4, 10.0, fill_ones);
     double pos[3] = {500, 1500, -300}, sun[3] = {0, 1, 0};
     cu_ref_scene *s = make_scene(&g, 0.01, 1, CU_PHASE_ISOTROPIC, 0, pos, 90.0, sun, 0);
@@ -179,8 +179,8 @@ TEST(reference, grid_yaw_and_position) {
     double Tx = quad_transmittance(s, cu_v3_add(c, cu_v3_make(-500, 0, 0)), cu_v3_make(1, 0, 0), 1000, 200000);
     CHECK_NEAR(Tz, exp(-2.0), 1e-5);
     CHECK_NEAR(Tx, exp(-0.4), 1e-5);
-    /* The object-space bar end at +x sits at world z = −100 (yaw maps +x to −z). */
-    CHECK(cu_ref_extinction(s, cu_v3_add(c, cu_v3_make(0, 0, -95))) > 0.004);
+    /* The object-space bar end at +x sits at world z = +100 (yaw maps +x to +z). */
+    CHECK(cu_ref_extinction(s, cu_v3_add(c, cu_v3_make(0, 0, 95))) > 0.004);
     CHECK(cu_ref_extinction(s, cu_v3_add(c, cu_v3_make(-95, 0, 0))) == 0.0);
     cu_ref_scene_destroy(s);
     cu_grid_free(&g);

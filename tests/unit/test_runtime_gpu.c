@@ -6,6 +6,8 @@
  *   channel (8-bit straight sRGB) over the cloud's pixels (alpha ≥ 1/255), and alpha within
  *   1/255 everywhere. The paper under mode is measured too (it blends OB = e/90° of the under
  *   view in at the same position) and printed, not asserted.
+ * - Below the cloud the frame is the under view from any side (the under layer is world-fixed).
+ * - No popping: frames 0.02° of φ apart across every TEB differ no more than elsewhere.
  * - A terrain point under a cloud: the frame with the cloud-shadow map equals the frame with a
  *   uniform shadow of exactly cu_clouds_shadow_at(p) (= the transmittance map there, checked on
  *   the CPU by test_runtime) within 1/255, and is darker than the unshadowed frame.
@@ -205,6 +207,55 @@ TEST(runtime_gpu, frame_below_equals_under_view_from_any_side) {
     }
     printf("below the cloud from 5 sides: worst |frame - under view| rgb %.0f/255, alpha %.0f/255\n", worst, worst_a);
     CHECK_MSG(worst <= 2 && worst_a <= 2, "under view not world-fixed: rgb %.0f/255 alpha %.0f/255", worst, worst_a);
+    cu_gfx_target_destroy(t);
+    cu_clouds_gfx_source.destroy(src);
+end:
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+}
+
+/* No popping: frames 0.02° of φ apart, straddling each TEB (|a| = d/2, where front and near
+ * swap), differ no more than frames 0.02° apart elsewhere (+1/255), and at most 3/255. */
+TEST(runtime_gpu, no_popping_across_tebs) {
+    cu_scene sc;
+    if (!scene_text(&sc, "paper", 64)) return;
+    cu_gfx_session s;
+    if (!begin(&s)) { cu_scene_free(&sc); return; }
+    cu_error err = {0};
+    void *src = NULL;
+    cu_status st = cu_clouds_source_make(&sc, &(cu_clouds_source_desc){.threads = 2, .shadows = CU_CLOUDS_SHADOWS_OFF}, &src, &err);
+    CHECK_MSG(st == 0, "%s", err.msg);
+    if (st) goto end;
+    upload_all();
+    const int W = 96, H = 96;
+    cu_target t = cu_gfx_target_make(W, H);
+    uint8_t *a = malloc((size_t)W * H * 4), *b = malloc((size_t)W * H * 4);
+    int worst_teb = 0, worst_mid = 0;
+    for (int k = 0; k < 8; k++)
+        for (int teb = 0; teb < 2; teb++) {
+            double phi0 = k * 45.0 + (teb ? 22.5 : 10.0);
+            for (int side = 0; side < 2; side++) {
+                double ph = (phi0 + (side ? 0.01 : -0.01)) * CU_DEG;
+                cu_view_desc v = {.fov = 30, .near_plane = 1, .far_plane = 100000};
+                v.eye[0] = 200 + 2800 * cos(ph); v.eye[1] = 600; v.eye[2] = -100 + 2800 * sin(ph);
+                v.look[0] = 200; v.look[1] = 1500; v.look[2] = -100;
+                cu_frame_desc f = {0};
+                f.view = v;
+                f.sun_direction[1] = 1;
+                f.use_background = true;
+                f.background[2] = f.background[3] = 1;
+                f.cloud_count = cu_clouds_gfx_source.frame(src, &v, &f.clouds);
+                CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, side ? b : a, &err) == 0);
+            }
+            int d = 0;
+            for (int p = 0; p < W * H * 4; p++) d = abs(a[p] - b[p]) > d ? abs(a[p] - b[p]) : d;
+            if (teb) worst_teb = d > worst_teb ? d : worst_teb;
+            else worst_mid = d > worst_mid ? d : worst_mid;
+        }
+    printf("frames 0.02 deg apart: worst across a TEB %d/255, elsewhere %d/255\n", worst_teb, worst_mid);
+    CHECK_MSG(worst_teb <= worst_mid + 1 && worst_teb <= 3, "popping at a TEB: %d/255 (elsewhere %d/255)", worst_teb, worst_mid);
+    free(a);
+    free(b);
     cu_gfx_target_destroy(t);
     cu_clouds_gfx_source.destroy(src);
 end:

@@ -1,0 +1,187 @@
+/* cmd_plan.c — `cumulus plan SCENE [--script SCRIPT] [--json]` (SPEC §6, issue 11): what will be
+ * baked and scheduled for a scene, what is left out and why, the estimated time and memory and
+ * the saving against baking everything. The decisions are cu_plan_make's (systems/plan).
+ *
+ * --script: the allowed camera is the script's path (every frame at its fixed step), its frame
+ * size and fov; steps that edit the scene keep what they touch in full. --size WxH and --fov set
+ * the frame of an unscripted plan; --exact keeps every resolution (only the prunings that leave
+ * frames identical); --max-height the top of an unbounded camera; --calibrate
+ * measures the per-sample costs on this machine with a small bake first, --calibrate-scene with a
+ * bake of SCENE itself (into --calibrate-dir DIR, default ./cumulus-plan-calibration). --bake DIR
+ * then bakes what the plan keeps (cu_plan_scene + cu_bake_scene: cloud selection and resolution;
+ * every kept cloud still gets all three products until bake.h takes a products mask) and prints
+ * the measured time next to the estimate.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "app/cli.h"
+#include "cloud_bake/bake.h"
+#include "core/util.h"
+#include "plan/plan.h"
+#include "playthrough/script.h"
+#include "scene/scene.h"
+
+CU_COMMAND(cmd_plan, "plan",
+           "SCENE [--script SCRIPT] [--json] [--exact] [--size WxH] [--fov DEG] [--max-height M] [--calibrate|--calibrate-scene] [--calibrate-dir DIR] [--bake DIR]",
+           "print what a scene needs baked and scheduled, what is left out and why, and the estimated saving") {
+    const char *path = NULL, *script_path = NULL, *cal_dir = NULL, *bake_dir = NULL;
+    bool json = false, calibrate = false, calibrate_scene = false, exact = false;
+    int w = 0, h = 0;
+    double fov = 0, max_height = 0;
+    for (int i = 1; i < argc; i++) {
+        int r;
+        if ((r = cu_flag_str(argc, argv, &i, "--script", &script_path))) {
+            if (r < 0) return CU_EXIT_INPUT;
+            continue;
+        }
+        if ((r = cu_flag_str(argc, argv, &i, "--bake", &bake_dir))) {
+            if (r < 0) return CU_EXIT_INPUT;
+            continue;
+        }
+        if ((r = cu_flag_str(argc, argv, &i, "--calibrate-dir", &cal_dir))) {
+            if (r < 0) return CU_EXIT_INPUT;
+            continue;
+        }
+        if ((r = cu_flag_size(argc, argv, &i, "--size", &w, &h))) {
+            if (r < 0) return CU_EXIT_INPUT;
+            continue;
+        }
+        if ((r = cu_flag_double(argc, argv, &i, "--fov", 0.01, 179, &fov))) {
+            if (r < 0) return CU_EXIT_INPUT;
+            continue;
+        }
+        if ((r = cu_flag_double(argc, argv, &i, "--max-height", 1, 1e7, &max_height))) {
+            if (r < 0) return CU_EXIT_INPUT;
+            continue;
+        }
+        if (cu_flag_bool(argv, &i, "--json", &json)) continue;
+        if (cu_flag_bool(argv, &i, "--calibrate", &calibrate)) continue;
+        if (cu_flag_bool(argv, &i, "--exact", &exact)) continue;
+        if (cu_flag_bool(argv, &i, "--calibrate-scene", &calibrate_scene)) {
+            calibrate = true;
+            continue;
+        }
+        if (argv[i][0] == '-' && argv[i][1]) {
+            cu_cli_error("plan", "%s: unknown flag", argv[i]);
+            return CU_EXIT_INPUT;
+        }
+        if (path) {
+            cu_cli_error("plan", "%s: only one scene may be given", argv[i]);
+            return CU_EXIT_INPUT;
+        }
+        path = argv[i];
+    }
+    if (!path) {
+        cu_cli_error("plan", "SCENE: missing (a scene file, or 'default')");
+        return CU_EXIT_INPUT;
+    }
+    cu_scene s;
+    cu_error err = {0};
+    cu_status st = (!strcmp(path, "-") || !strcmp(path, "default")) ? cu_scene_load_default(&s, &err)
+                                                                    : cu_scene_load_file(&s, path, &err);
+    if (st) {
+        fprintf(stderr, "%s\n", err.msg);
+        return st;
+    }
+
+    cu_plan_inputs in = {.width = w, .height = h, .fov = fov, .max_height = max_height, .exact = exact};
+    cu_play_script sc;
+    bool have_script = false;
+    double(*eyes)[3] = NULL, (*looks)[3] = NULL;
+    int *edited = NULL;
+    if (script_path) {
+        st = cu_play_script_load_file(&sc, script_path, &err);
+        if (st) {
+            fprintf(stderr, "%s\n", err.msg);
+            cu_scene_free(&s);
+            return st;
+        }
+        have_script = true;
+        int n = sc.frames > 0 ? sc.frames : 1;
+        eyes = malloc((size_t)n * sizeof *eyes);
+        looks = malloc((size_t)n * sizeof *looks);
+        edited = malloc((size_t)(sc.step_count + 1) * sizeof *edited);
+        if (!eyes || !looks || !edited) {
+            cu_cli_error("plan", "out of memory");
+            st = CU_EXIT_IO;
+            goto done;
+        }
+        for (int f = 0; f < n; f++) cu_play_camera_at(&sc, &s, f * sc.step, eyes[f], looks[f]);
+        int ne = 0;
+        for (int k = 0; k < sc.step_count; k++) {
+            const cu_play_step *ps = &sc.steps[k];
+            if (ps->kind == CU_PLAY_MOVE_CLOUD || ps->kind == CU_PLAY_EDIT_CLOUD || ps->kind == CU_PLAY_REMOVE_CLOUD) {
+                int ci = cu_play_find_cloud(&s, ps->cloud);
+                if (ci >= 0) edited[ne++] = ci;
+            } else if (ps->kind == CU_PLAY_SUN) {
+                in.script_edits_sun = true;
+            } else if (ps->kind == CU_PLAY_BAKE_SETTING) {
+                in.script_edits_bake = true;
+            }
+        }
+        in.script_eye = (const double(*)[3])eyes;
+        in.script_look = (const double(*)[3])looks;
+        in.script_frames = n;
+        in.script_name = script_path;
+        in.script_edited = edited;
+        in.script_edited_count = ne;
+        if (!w) in.width = sc.width;
+        if (!h) in.height = sc.height;
+        if (!(fov > 0) && sc.fov > 0) in.fov = sc.fov;
+    }
+    cu_plan_costs costs;
+    if (calibrate) {
+        char dir[1024];
+        snprintf(dir, sizeof dir, "%s", cal_dir ? cal_dir : "cumulus-plan-calibration");
+        st = cu_plan_calibrate(calibrate_scene ? &s : NULL, dir, 0, calibrate_scene ? 0 : 128, 0, &costs, &err);
+        if (st) {
+            fprintf(stderr, "cumulus plan: --calibrate: %s\n", err.msg);
+            goto done;
+        }
+        in.costs = &costs;
+    }
+    cu_plan p;
+    st = cu_plan_make(&s, &in, &p, &err);
+    if (st) {
+        fprintf(stderr, "cumulus plan: %s\n", err.msg);
+        goto done;
+    }
+    if (json) {
+        char *t = cu_plan_to_json(&p, &s);
+        if (t) {
+            fputs(t, stdout);
+            fputc('\n', stdout);
+            free(t);
+        } else {
+            st = CU_EXIT_IO;
+        }
+    } else {
+        if (have_script) printf("script %s: %d frames\n", script_path, in.script_frames);
+        cu_plan_print(&p, &s, stdout);
+    }
+    if (bake_dir) {
+        cu_scene pruned;
+        st = cu_plan_scene(&p, &s, &pruned, NULL, &err);
+        if (!st) {
+            cu_bake_report r;
+            st = cu_bake_scene(&(cu_bake_desc){.scene = &pruned, .out_dir = bake_dir}, &r, &err);
+            if (st) fprintf(stderr, "cumulus plan: --bake: %s\n", err.msg);
+            else
+                fprintf(json ? stderr : stdout,
+                        "baked following the plan into %s: %d clouds, %d images, %.2f s measured (estimate %.2f s with "
+                        "today's bake), %d threads\n",
+                        bake_dir, r.clouds, r.t.images, r.t.total, p.today.seconds, r.threads);
+            cu_plan_scene_release(&pruned);
+        }
+    }
+    cu_plan_free(&p);
+done:
+    free(eyes);
+    free(looks);
+    free(edited);
+    if (have_script) cu_play_script_free(&sc);
+    cu_scene_free(&s);
+    return st;
+}

@@ -1,0 +1,11 @@
+# plan — the bake plan (issue 11): what a scene needs baked and scheduled, what is left out and
+# why, estimates and the saving (docs/plan.md); the command `cumulus plan`.
+add_library(cu_plan OBJECT systems/plan/plan.c)
+target_link_libraries(cu_plan PUBLIC PkgConfig::CJSON m)
+list(APPEND CU_APP_SOURCES app/cmd_plan.c)
+cu_add_test(test_plan SOURCES tests/unit/test_plan.c
+  LIBS cu_plan cu_cloud_bake cu_cloud_blend cu_cloud_model cu_cloud_light cu_scene cu_ecs PkgConfig::CJSON TIMEOUT 120)
+if(CUMULUS_TESTS)
+  add_dependencies(test_plan cumulus)
+  set_tests_properties(test_plan PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>")
+endif()

@@ -1,0 +1,19 @@
+# report — error against run time (issue 10): metrics, sweeps, CSV/SVG/HTML writers, `cumulus report`,
+# and the numerical stability matrix (tests/stability).
+add_library(cu_report OBJECT
+  systems/report/report_metrics.c
+  systems/report/report_plot.c
+  systems/report/report_sweep.c)
+target_link_libraries(cu_report PUBLIC m)
+list(APPEND CU_APP_SOURCES app/cmd_report.c)
+cu_add_test(test_stability SOURCES tests/stability/test_stability.c
+  LIBS cu_billboard cu_cloud_blend cu_cloud_bake cu_cloud_light cu_cloud_model cu_terrain cu_scene cu_ecs cu_jobs PkgConfig::CJSON
+  LABELS stability TIMEOUT 300)
+cu_add_test(test_report SOURCES tests/unit/test_report.c
+  LIBS cu_report cu_reference cu_cloud_bake cu_cloud_blend cu_cloud_light cu_cloud_model cu_scene cu_ecs PkgConfig::CJSON TIMEOUT 60)
+if(CUMULUS_TESTS)
+  # The same executable, only its quick_cli case: `cumulus report --quick` end to end.
+  add_dependencies(test_report cumulus)
+  add_test(NAME test_report_quick COMMAND test_report quick_cli WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
+  set_tests_properties(test_report_quick PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>" TIMEOUT 120)
+endif()

@@ -1,0 +1,65 @@
+# tests/fuzz/fuzz.cmake — issue 13: fuzz targets, their regression replay, limits and path tests.
+#
+# Included from the top-level CMakeLists.txt (after the modules and the app, so every cu_* target
+# and `cumulus` exist). Two parts:
+#  * always (when CUMULUS_TESTS): test_fuzz_regressions replays tests/fuzz/regressions/<target>/*
+#    and tests/fuzz/corpus/<target>/* through the same entry points as the fuzzers
+#    (tests/fuzz/fuzz_entry.c), so under the ASan build every crash once found stays fixed;
+#    test_limits checks the limits and path rules through the library and the CLI.
+#  * CUMULUS_FUZZ=ON (configure with CC=clang -DCUMULUS_SANITIZE=ON -DCUMULUS_GL=OFF): the
+#    libFuzzer executables fuzz_<target>, all built by the `fuzz_targets` target. The engine's
+#    object libraries get coverage instrumentation (-fsanitize=fuzzer-no-link) on top of ASan+UBSan.
+#    tests/fuzz/smoke.sh runs them.
+option(CUMULUS_FUZZ "Build the libFuzzer targets (clang, with CUMULUS_SANITIZE=ON)" OFF)
+
+# Libraries the parsers need (the scene loader, the disk cache, the playthrough script reader).
+set(CU_FUZZ_LIBS cu_scene cu_ecs cu_assets PkgConfig::CJSON PkgConfig::STB)
+set(CU_FUZZ_DEFS)
+if(TARGET cu_playthrough AND EXISTS ${CMAKE_SOURCE_DIR}/systems/playthrough/script.h)
+  list(APPEND CU_FUZZ_LIBS cu_playthrough)
+  list(APPEND CU_FUZZ_DEFS CU_FUZZ_HAVE_SCRIPT=1)
+endif()
+foreach(dep cu_cloud_model cu_terrain)
+  if(TARGET ${dep})
+    list(APPEND CU_FUZZ_LIBS ${dep})
+  endif()
+endforeach()
+
+if(CUMULUS_TESTS)
+  cu_add_test(test_fuzz_regressions SOURCES tests/unit/test_fuzz_regressions.c tests/fuzz/fuzz_entry.c
+              LIBS ${CU_FUZZ_LIBS} LABELS fuzz TIMEOUT 120)
+  target_compile_definitions(test_fuzz_regressions PRIVATE ${CU_FUZZ_DEFS})
+
+  cu_add_test(test_limits SOURCES tests/unit/test_limits.c LIBS ${CU_FUZZ_LIBS} LABELS limits TIMEOUT 300)
+  add_dependencies(test_limits cumulus)
+  set_tests_properties(test_limits PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>")
+endif()
+
+if(CUMULUS_FUZZ)
+  if(NOT CMAKE_C_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "CUMULUS_FUZZ needs clang (configure with CC=clang)")
+  endif()
+  if(NOT CUMULUS_SANITIZE)
+    message(FATAL_ERROR "CUMULUS_FUZZ needs CUMULUS_SANITIZE=ON (libFuzzer runs under ASan+UBSan)")
+  endif()
+  # Coverage feedback inside the parsers, not only in the harness.
+  foreach(lib cu_core cu_scene cu_ecs cu_assets cu_playthrough cu_cloud_model cu_terrain)
+    if(TARGET ${lib})
+      target_compile_options(${lib} PRIVATE -fsanitize=fuzzer-no-link)
+    endif()
+  endforeach()
+  set(CU_FUZZ_TARGETS scene pfm png cache_record)
+  if(CU_FUZZ_DEFS)
+    list(APPEND CU_FUZZ_TARGETS script)
+  endif()
+  add_custom_target(fuzz_targets)
+  foreach(t ${CU_FUZZ_TARGETS})
+    add_executable(fuzz_${t} tests/fuzz/fuzz_${t}.c tests/fuzz/fuzz_entry.c)
+    # The PNG decoder is compiled into the harness (stb_image.h, static) so it is instrumented too.
+    target_compile_definitions(fuzz_${t} PRIVATE ${CU_FUZZ_DEFS} CU_FUZZ_STB_STATIC=1)
+    target_compile_options(fuzz_${t} PRIVATE -fsanitize=fuzzer)
+    target_link_options(fuzz_${t} PRIVATE -fsanitize=fuzzer)
+    target_link_libraries(fuzz_${t} PRIVATE ${CU_FUZZ_LIBS} cu_core m Threads::Threads)
+    add_dependencies(fuzz_targets fuzz_${t})
+  endforeach()
+endif()

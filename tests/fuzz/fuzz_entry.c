@@ -1,0 +1,178 @@
+/* fuzz_entry.c — see fuzz_entry.h. Compiled into every fuzz target and into the regression test. */
+#include "tests/fuzz/fuzz_entry.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "assets/disk_cache.h"
+#include "core/image.h"
+#include "core/log.h"
+#include "scene/scene.h"
+
+#ifdef CU_FUZZ_HAVE_SCRIPT
+#include "playthrough/script.h"
+#endif
+
+/* Largest decoded PNG the harness accepts (pixels). Headers claiming more are refused (after
+ * stbi_info) before stb allocates and inflates: otherwise most executions are spent filling
+ * multi-megapixel buffers and the fuzzer runs at a few hundred inputs a second. 256² still covers
+ * every decoder path (filters, interlacing, bit depths, palettes). */
+#define CU_FUZZ_PNG_MAX_PIXELS ((size_t)256 * 256)
+
+/* The parsers take (text, len) and must not read past len: hand them an exact-size heap copy
+ * (no terminating NUL) so ASan sees any over-read. */
+static char *exact_copy(const uint8_t *data, size_t size) {
+    char *t = malloc(size ? size : 1);
+    if (t && size) memcpy(t, data, size);
+    return t;
+}
+
+int cu_fuzz_scene(const uint8_t *data, size_t size) {
+    char *text = exact_copy(data, size);
+    if (!text) return 0;
+    cu_scene s;
+    cu_error err = {0};
+    int st = cu_scene_load_memory(&s, text, size, "fuzz.json", &err);
+    if (st == 0) {
+        /* An accepted scene must survive the round trip (docs/scene.md "Canonical form"): what
+         * is saved loads again, and saving that gives the same bytes. A break is a bug: abort,
+         * so the fuzzer keeps the input. */
+        char *json = cu_scene_to_json(&s);
+        if (json) {
+            cu_scene s2;
+            cu_error err2 = {0};
+            if (cu_scene_load_memory(&s2, json, strlen(json), "fuzz-saved.json", &err2) != 0) {
+                fprintf(stderr, "fuzz_scene: the saved scene does not load: %s\n", err2.msg);
+                abort();
+            }
+            char *json2 = cu_scene_to_json(&s2);
+            if (json2 && strcmp(json, json2) != 0) {
+                fprintf(stderr, "fuzz_scene: load -> save is not a fixed point\n");
+                abort();
+            }
+            free(json2);
+            cu_scene_free(&s2);
+            free(json);
+        }
+        cu_scene_free(&s);
+    }
+    free(text);
+    return st;
+}
+
+int cu_fuzz_pfm(const uint8_t *data, size_t size) {
+    uint8_t *buf = (uint8_t *)exact_copy(data, size);
+    if (!buf) return 0;
+    int w = 0, h = 0, ch = 0;
+    float *px = NULL;
+    cu_error err = {0};
+    int st = cu_pfm_parse(buf, size, &w, &h, &ch, &px, &err);
+    if (st == 0) {
+        volatile float sum = 0; /* touch every sample: the size must match the allocation */
+        for (size_t i = 0; i < (size_t)w * (size_t)h * (size_t)ch; i++) sum += px[i];
+        (void)sum;
+    }
+    free(px);
+    free(buf);
+    return st;
+}
+
+int cu_fuzz_cache_record(const uint8_t *data, size_t size) {
+    char *text = exact_copy(data, size);
+    if (!text) return 0;
+    cu_cache_entry e;
+    char dir[256];
+    cu_error err = {0};
+    int st = cu_disk_cache_parse_record(text, size, &e, dir, sizeof dir, &err);
+    if (st == 0) {
+        if (strlen(dir) >= sizeof dir) abort();
+        cu_cache_entry_free(&e);
+    }
+    free(text);
+    return st;
+}
+
+int cu_fuzz_script(const uint8_t *data, size_t size) {
+#ifdef CU_FUZZ_HAVE_SCRIPT
+    char *text = exact_copy(data, size);
+    if (!text) return 0;
+    cu_play_script s;
+    cu_error err = {0};
+    int st = cu_play_script_load_memory(&s, text, size, "fuzz-script.json", ".", &err);
+    if (st == 0) cu_play_script_free(&s);
+    free(text);
+    return st;
+#else
+    (void)data;
+    (void)size;
+    return 0;
+#endif
+}
+
+/* PNG: the harness decodes with the same call the runtime uses (stb), then converts the pixels
+ * the way cu_image_read_png does. CU_FUZZ_STB_STATIC (the fuzz build) compiles stb_image into
+ * this file so the decoder itself is instrumented; otherwise Debian's libstb is used. */
+#ifdef CU_FUZZ_STB_STATIC
+#define STB_IMAGE_STATIC
+#define STB_IMAGE_IMPLEMENTATION
+#define STBI_ONLY_PNG
+#endif
+#if defined(__GNUC__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wunused-function"
+#pragma GCC diagnostic ignored "-Wsign-compare"
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#endif
+#include <stb_image.h>
+#if defined(__GNUC__)
+#pragma GCC diagnostic pop
+#endif
+
+/* True when every PNG chunk's length fits in the bytes that are left. stb_image 2.27 grows its
+ * IDAT buffer to the length a chunk header claims before it reads the chunk, so a 60-byte file
+ * claiming a 2 GiB IDAT makes it allocate (and the kernel zero) up to 2 GiB; the fuzzer spent
+ * 90 % of its time there at ~100 inputs a second. The runtime's cu_image_read_png has the same
+ * exposure (see docs/reliability.md); the harness checks the chunk table first, the way the
+ * runtime should. */
+static int png_chunks_fit(const uint8_t *d, size_t n) {
+    static const uint8_t sig[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+    if (n < 8 || memcmp(d, sig, 8) != 0) return 1; /* not a PNG: stb rejects it cheaply */
+    size_t pos = 8;
+    while (n - pos >= 8) {
+        size_t len = ((size_t)d[pos] << 24) | ((size_t)d[pos + 1] << 16) | ((size_t)d[pos + 2] << 8) | d[pos + 3];
+        if (len > n - pos - 8) return 0; /* data + CRC must follow (CRC may be cut: stb ignores it) */
+        if (!memcmp(d + pos + 4, "IEND", 4)) return 1;
+        pos += 12 + len;
+        if (pos > n) return 1;
+    }
+    return 1;
+}
+
+int cu_fuzz_png(const uint8_t *data, size_t size) {
+    if (size > (size_t)INT32_MAX) return 0;
+    if (!png_chunks_fit(data, size)) return CU_EXIT_INPUT;
+    uint8_t *buf = (uint8_t *)exact_copy(data, size);
+    if (!buf) return 0;
+    int w, h, n;
+    int st = CU_EXIT_INPUT;
+    if (stbi_info_from_memory(buf, (int)size, &w, &h, &n) && w > 0 && h > 0 &&
+        (size_t)w * (size_t)h <= CU_FUZZ_PNG_MAX_PIXELS) {
+        unsigned char *px = stbi_load_from_memory(buf, (int)size, &w, &h, &n, 4);
+        if (px) {
+            /* The float conversion is plain loops over w*h: run it on small images only, the
+             * page faults of a fresh calloc per input would otherwise dominate (ASan quarantine). */
+            cu_image img;
+            if ((size_t)w * (size_t)h > 4096) {
+                st = 0;
+            } else if (cu_image_alloc(&img, w, h) == 0) {
+                cu_image_from_rgba8(&img, px);
+                cu_image_free(&img);
+                st = 0;
+            }
+            stbi_image_free(px);
+        }
+    }
+    free(buf);
+    return st;
+}
