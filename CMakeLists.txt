@@ -79,12 +79,17 @@ endfunction()
 
 # Engine modules (the core first: everything links it).
 set(CU_ENGINE_MODULES core ecs scene jobs assets gfx platform)
+set(CU_LATE_MODULES api)
 set(CU_SYSTEM_MODULES cloud_model cloud_light cloud_bake reference terrain cloud_blend billboard playthrough report plan)
 foreach(m ${CU_ENGINE_MODULES})
   include(${CMAKE_SOURCE_DIR}/engine/${m}/module.cmake OPTIONAL)
 endforeach()
 foreach(m ${CU_SYSTEM_MODULES})
   include(${CMAKE_SOURCE_DIR}/systems/${m}/module.cmake OPTIONAL)
+endforeach()
+# Modules that build on both engine and systems (the public embedding API) come last.
+foreach(m ${CU_LATE_MODULES})
+  include(${CMAKE_SOURCE_DIR}/engine/${m}/module.cmake OPTIONAL)
 endforeach()
 
 set(CU_ENGINE_OBJS)

@@ -84,20 +84,29 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
         cu_scene_free(&scene);
         return CU_EXIT_IO;
     }
-    /* terrain system CPU time: best of 3 (generate + mesh) */
+    /* terrain system CPU time: best of 3 (generate + mesh), called directly */
     double gen_best = 1e30, mesh_best = 1e30;
-    cu_gfx_scene gs;
-    for (int k = 0; k < 3; k++) {
-        if ((st = cu_gfx_scene_make(&gs, &scene, &err))) {
-            cu_cli_error("bench", "frame: %s", err.msg);
-            cu_gfx_session_end(&sess);
-            cu_scene_free(&scene);
-            return st;
-        }
-        if (gs.terrain_generate_s < gen_best) gen_best = gs.terrain_generate_s;
-        if (gs.terrain_mesh_s < mesh_best) mesh_best = gs.terrain_mesh_s;
-        if (k < 2) cu_gfx_scene_destroy(&gs);
+    for (int k = 0; k < 3 && scene.has_terrain; k++) {
+        cu_heightfield hf;
+        cu_terrain_mesh tm;
+        double t0 = cu_now();
+        if (cu_terrain_generate(&scene.terrain, &hf, &err)) break;
+        double t1 = cu_now();
+        if (cu_terrain_build_mesh(&hf, &tm, &err) == 0) cu_terrain_mesh_free(&tm);
+        double t2 = cu_now();
+        cu_heightfield_free(&hf);
+        if (t1 - t0 < gen_best) gen_best = t1 - t0;
+        if (t2 - t1 < mesh_best) mesh_best = t2 - t1;
     }
+    cu_gfx_scene gs;
+    double tm0 = cu_now();
+    if ((st = cu_gfx_scene_make(&gs, &scene, &err))) {
+        cu_cli_error("bench", "frame: %s", err.msg);
+        cu_gfx_session_end(&sess);
+        cu_scene_free(&scene);
+        return st;
+    }
+    double scene_make_s = cu_now() - tm0;
     cu_target t = cu_gfx_target_make(w, h);
     cu_view_desc v = {.fov = scene.camera.fov, .near_plane = scene.camera.near_plane,
                       .far_plane = scene.camera.far_plane};
@@ -142,21 +151,39 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
     f.clouds = q;
     f.cloud_count = NCLOUD;
     time_frames(t, &f, frames, &med_c, &mean_c);
+    /* the registered cloud source (issue 6: baked billboards), when there is one */
+    const cu_cloud_source *src = cu_gfx_cloud_source();
+    double med_r = 0, mean_r = 0;
+    int real_n = 0;
+    if (src && src->frame) {
+        cu_frame_desc fr = cu_gfx_scene_frame(&gs, &v);
+        for (int i = 0; i < 100 && cu_gfx_query_stats().pending_uploads; i++) cu_gfx_frame_begin();
+        real_n = src->frame(gs.clouds_user, &v, &fr.clouds);
+        fr.cloud_count = real_n;
+        time_frames(t, &fr, frames, &med_r, &mean_r);
+    }
     char shot[64];
     snprintf(shot, sizeof shot, "bench_frame.png");
+    f.clouds = q; /* the screenshot shows the synthetic-cloud frame */
+    f.cloud_count = NCLOUD;
+    cu_renderer_draw(t, 0, 0, &f, &err);
     cu_gfx_screenshot_png(t, 0, 0, shot, &err);
 
     printf("bench frame: %dx%d, %d frames each, headless EGL on %s (%s depth)\n", w, h, frames,
            cu_gfx_query_renderer(), cu_gfx_query_reversed_z() ? "reversed-Z" : "conventional");
     printf("  terrain system CPU: generate %.2f ms + mesh %.2f ms (best of 3, %d×%d samples)\n", gen_best * 1e3,
-           mesh_best * 1e3, gs.hf.n, gs.hf.n);
+           mesh_best * 1e3, gs.has_terrain ? gs.hf.n : 0, gs.has_terrain ? gs.hf.n : 0);
     printf("  present only:             median %.2f ms\n", med_p);
     printf("  sky + present:            median %.2f ms\n", med_s);
     printf("  terrain + present:        median %.2f ms\n", med_g);
     printf("  sky + terrain:            median %.2f ms (%.1f fps), mean %.2f ms\n", med_t, 1000.0 / med_t, mean_t);
     printf("  sky + terrain + 8 clouds: median %.2f ms (%.1f fps), mean %.2f ms   [clouds: SYNTHETIC soft discs, "
-           "4 × 256² RGBA16F layers each; baked textures not wired yet]\n",
+           "4 × 256² RGBA16F layers each]\n",
            med_c, 1000.0 / med_c, mean_c);
+    if (src && src->frame)
+        printf("  sky + terrain + %d baked clouds (registered cloud source; scene set-up incl. bakes %.2f s): "
+               "median %.2f ms (%.1f fps), mean %.2f ms\n",
+               real_n, scene_make_s, med_r, 1000.0 / med_r, mean_r);
     bool met = 1000.0 / med_c >= 60.0;
     printf("  target >= 60 fps (terrain + 8 clouds): %s\n", met ? "met" : "MISSED");
     printf("  last frame: %s\n", shot);

@@ -26,6 +26,7 @@
 #include "playthrough/play.h"
 #include "playthrough/script.h"
 #ifdef CUMULUS_HAVE_GL
+#include "platform/platform.h"
 #include "playthrough/play_host_gl.h"
 #endif
 
@@ -407,6 +408,9 @@ CU_COMMAND(cmd_demo, "demo", "[--out DIR] [--threads T] [--cache DIR] [--views N
         printf("%s\n", sum);
     }
     printf("cumulus: the result is in %s/index.html (frames in %s/, contact sheet %s/contact_sheet.png)\n", dir, frames_dir, dir);
+#ifdef CUMULUS_HAVE_GL
+    if (cu_platform_has_display()) printf("cumulus: a display is available: `cumulus view` opens the walkthrough\n");
+#endif
     cu_play_report_free(&pr);
     cu_play_script_free(&script);
     cu_scene_free(&scene);

@@ -2,6 +2,7 @@
  * baked and scheduled for a scene, what is left out and why, the estimated time and memory and
  * the saving against baking everything. The decisions are cu_plan_make's (systems/plan).
  *
+ * SCENE may be left out with --script: the script's own scene is planned.
  * --script: the allowed camera is the script's path (every frame at its fixed step), its frame
  * size and fov; steps that edit the scene keep what they touch in full. --size WxH and --fov set
  * the frame of an unscripted plan; --exact keeps every resolution (only the prunings that leave
@@ -24,7 +25,7 @@
 #include "scene/scene.h"
 
 CU_COMMAND(cmd_plan, "plan",
-           "SCENE [--script SCRIPT] [--json] [--exact] [--size WxH] [--fov DEG] [--max-height M] [--calibrate|--calibrate-scene] [--calibrate-dir DIR] [--bake DIR]",
+           "[SCENE] [--script SCRIPT] [--json] [--exact] [--size WxH] [--fov DEG] [--max-height M] [--calibrate|--calibrate-scene] [--calibrate-dir DIR] [--bake DIR]",
            "print what a scene needs baked and scheduled, what is left out and why, and the estimated saving") {
     const char *path = NULL, *script_path = NULL, *cal_dir = NULL, *bake_dir = NULL;
     bool json = false, calibrate = false, calibrate_scene = false, exact = false;
@@ -73,32 +74,36 @@ CU_COMMAND(cmd_plan, "plan",
         }
         path = argv[i];
     }
-    if (!path) {
-        cu_cli_error("plan", "SCENE: missing (a scene file, or 'default')");
+    if (!path && !script_path) {
+        cu_cli_error("plan", "SCENE: missing (a scene file, or 'default'; or --script SCRIPT for the script's scene)");
         return CU_EXIT_INPUT;
     }
     cu_scene s;
     cu_error err = {0};
-    cu_status st = (!strcmp(path, "-") || !strcmp(path, "default")) ? cu_scene_load_default(&s, &err)
-                                                                    : cu_scene_load_file(&s, path, &err);
-    if (st) {
-        fprintf(stderr, "%s\n", err.msg);
-        return st;
-    }
-
-    cu_plan_inputs in = {.width = w, .height = h, .fov = fov, .max_height = max_height, .exact = exact};
+    cu_status st = 0;
     cu_play_script sc;
     bool have_script = false;
-    double(*eyes)[3] = NULL, (*looks)[3] = NULL;
-    int *edited = NULL;
     if (script_path) {
         st = cu_play_script_load_file(&sc, script_path, &err);
         if (st) {
             fprintf(stderr, "%s\n", err.msg);
-            cu_scene_free(&s);
             return st;
         }
         have_script = true;
+    }
+    if (path) st = (!strcmp(path, "-") || !strcmp(path, "default")) ? cu_scene_load_default(&s, &err)
+                                                                    : cu_scene_load_file(&s, path, &err);
+    else st = cu_play_script_load_scene(&sc, &s, &err);
+    if (st) {
+        fprintf(stderr, "%s\n", err.msg);
+        if (have_script) cu_play_script_free(&sc);
+        return st;
+    }
+
+    cu_plan_inputs in = {.width = w, .height = h, .fov = fov, .max_height = max_height, .exact = exact};
+    double(*eyes)[3] = NULL, (*looks)[3] = NULL;
+    int *edited = NULL;
+    if (have_script) {
         int n = sc.frames > 0 ? sc.frames : 1;
         eyes = malloc((size_t)n * sizeof *eyes);
         looks = malloc((size_t)n * sizeof *looks);

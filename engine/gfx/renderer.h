@@ -1,16 +1,20 @@
 /* renderer.h — one frame of the run-time picture: sky, sunlit terrain, cloud billboards.
  *
  * Passes (gl_renderer.c), all into the HDR target (premultiplied linear RGBA16F + float depth):
- *   1. sky     full-screen triangle, analytic sky radiance per view ray (assets/shaders/sky.glsl);
- *   2. terrain the height-field mesh, Lambert sun term × cloud-shadow factor + ambient sky term,
- *              aerial perspective toward the horizon sky colour;
+ *   0. sky LUT the analytic sky (assets/shaders/sky.glsl, mirroring systems/terrain/sky.h) into a
+ *              256×128 lat-long texture, only when the sky or the sun changed;
+ *   1. terrain Lambert sun term × cloud-shadow factor + ambient sky term (sky.h's convention
+ *              ρ/π·(I0·max(0,n·L)·shadow + ambient)), aerial perspective toward the horizon sky;
+ *              grid meshes drawn in chunks with frustum culling and distance level of detail;
+ *   2. sky     full-screen triangle at the far plane, depth-tested, so only pixels the terrain
+ *              left are shaded: the view ray looked up in the sky LUT;
  *   3. clouds  one quad per cloud (paper §6.2–6.3, SPEC §5), sorted back to front by distance of
  *              its centre from the eye, drawn as instanced quads (consecutive clouds sharing the
  *              same four layer textures go in one draw) with premultiplied "over"
  *              (glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA)); the fragment shader forms the convex
  *              combination Σ w_k·layer_k of the premultiplied layers. Depth-tested, not written.
- *   4. present clamp, sRGB-encode (the formula of core/image.h) into the target's 8-bit copy and,
- *              for a window, into the default framebuffer.
+ *   4. present clamp, un-premultiply, sRGB-encode (the formula of core/image.h) into the target's
+ *              8-bit copy and, for a window, blit it into the default framebuffer.
  *
  * Depth: reversed-Z (glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE), 32-bit float depth, clear 0,
  * GL_GREATER): float precision is densest near 0, which reversed-Z maps to the far plane, so the

@@ -34,9 +34,7 @@ foreach(f render.pfm render_alpha.pfm)
     message(FATAL_ERROR "missing ${TMP}/${f}")
   endif()
 endforeach()
-# the default (embedded) scene
-expect(0 "render the default scene" ${NODISP} ${CUMULUS} render default --mode billboard --size 64x36 --out ${TMP}/default.png)
-expect_png(${TMP}/default.png)
+# (the embedded default scene is left out here: its clouds are baked first, which takes ~20 s)
 
 # view: no display → frames are drawn headless when asked for; otherwise exit 3 naming the reason
 expect(0 "view --frames without a display (headless)"

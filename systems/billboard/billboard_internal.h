@@ -49,6 +49,7 @@ struct cu_clouds {
     int set_count;
     uint64_t key_base;         /* job keys: key_base | set index */
     uint64_t frame;
+    uint64_t jobs_moved;       /* jobs submitted + delivered (stall detection) */
     uint64_t dispatch_epoch;   /* sets' states when the dispatch last found nothing to do */
     int dispatch_count;        /* CloudViews count then */
     bool dispatch_idle;

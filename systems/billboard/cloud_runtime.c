@@ -177,6 +177,7 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
     cu_clouds *m = j->m;
     cu_view_set *vs = &m->sets[j->set];
     vs->inflight--;
+    m->jobs_moved++;
     if (j->slot < 0) {
         if (state == CU_JOB_DONE && !m->destroying) {
             vs->cv = j->cv_out;
@@ -206,6 +207,7 @@ static void job_drop(cu_job job, void *data) {
     bake_job *j = data;
     cu_view_set *vs = &j->m->sets[j->set];
     vs->inflight--;
+    j->m->jobs_moved++;
     if (j->slot < 0) vs->prep = PREP_NONE;
     else if (vs->slots[j->slot].state == SLOT_QUEUED) vs->slots[j->slot].state = SLOT_EMPTY;
     maybe_unload(vs);
@@ -251,6 +253,7 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
         return false;
     }
     vs->inflight++;
+    m->jobs_moved++;
     if (slot < 0) vs->prep = PREP_QUEUED;
     else vs->slots[slot].state = SLOT_QUEUED;
     return true;
@@ -571,6 +574,7 @@ int cu_clouds_incomplete(const cu_clouds *m) {
 bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s) {
     double t0 = cu_now();
     int stalled = 0;
+    uint64_t last_moved = m->jobs_moved;
     for (;;) {
         cu_world_progress(w, 0);
         cu_jobs_dowork(0, 0);
@@ -589,8 +593,11 @@ bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s) {
         }
         if (!busy) break;
         if (!cu_jobs_valid() || m->d.no_bake) return false;
-        /* open views but nothing in flight after a dispatch: the job system refused them */
-        stalled = flying ? 0 : stalled + 1;
+        /* open views, nothing in flight and nothing submitted or delivered since the last pass:
+         * the job system refused them */
+        uint64_t moved = m->jobs_moved;
+        stalled = (flying || moved != last_moved) ? 0 : stalled + 1;
+        last_moved = moved;
         if (stalled > 3) {
             CU_ERROR("CLOUDS", "bake stalled: views could not be submitted");
             return false;

@@ -8,6 +8,10 @@
  * synchronously by default (headless frames and tests see every view), or in the background
  * with $CUMULUS_CLOUDS_ASYNC=1 (cu_clouds_source_set_async), drawing each cloud as soon as a
  * first view has arrived (front views of the current camera first).
+ * $CUMULUS_CLOUD_CACHE = a folder the runtime keeps itself in synchronous mode: loaded when its
+ * manifest matches, else the scene is baked into it with cu_bake_scene (whose per-cloud cache
+ * under DIR/entries keeps unchanged clouds), so repeated headless renders skip the bake. Its
+ * images are 8-bit PNGs: within about 1/255 of a fresh in-memory bake.
  * frame: observer = the view's eye and look, one cu_world_progress (dispatch, blend, billboard,
  * shadows), completed bakes delivered within 2 ms, the quads back to front.
  * shadow: the ground map of the "cloud_shadow" system as the frame's shadow hook.
@@ -15,6 +19,7 @@
  * Irradiance: baked images already hold I0·L (cloud_bake/raycast.h), and cloud.frag multiplies
  * each layer by u_irradiance again; the layers are divided by I0 here so it is applied once.
  */
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -134,6 +139,34 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
             CU_INFO("CLOUDS", "%s: %d of %d clouds loaded from the bake", dir, loaded, scene->cloud_count);
     }
     bool async = d ? d->async : source_async();
+    const char *cache = d && d->cache_dir ? d->cache_dir : getenv("CUMULUS_CLOUD_CACHE");
+    if (!async && cache && *cache) {
+        /* a bake folder kept by the runtime: used when it matches, re-baked (cloud_bake's own
+         * per-cloud cache under it keeps the unchanged clouds) when it does not */
+        int loaded = 0;
+        cu_error e = {0};
+        cu_clouds_load_manifest(s->m, cache, &loaded, &e);
+        if (cu_clouds_incomplete(s->m) > 0) {
+            char entries[2048];
+            snprintf(entries, sizeof entries, "%s/entries", cache);
+            cu_bake_report rep;
+            cu_bake_desc bd = {.scene = &s->scene, .out_dir = cache, .cache_dir = entries};
+            if (d) {
+                bd.views = d->views;
+                bd.resolution = d->resolution;
+                bd.voxels = d->voxels;
+                bd.orders = d->orders;
+            }
+            memset(&e, 0, sizeof e);
+            if (cu_bake_scene(&bd, &rep, &e) || cu_clouds_load_manifest(s->m, cache, &loaded, &e))
+                CU_WARN("CLOUDS", "cloud cache %s not used: %s", cache, e.msg);
+            else
+                CU_INFO("CLOUDS", "cloud cache %s: baked %d cloud(s), %d from its entries", cache,
+                        rep.cache_misses, rep.cache_hits);
+        } else {
+            CU_INFO("CLOUDS", "cloud cache %s: %d cloud(s) loaded", cache, loaded);
+        }
+    }
     if (!async) {
         double t0 = cu_now();
         if (!cu_clouds_bake_all(s->m, s->w, 0))

@@ -4,7 +4,8 @@
  * cu_clouds_source_register() makes `cumulus render --mode billboard`, `cumulus view` and
  * `cumulus bench frame` draw the scene's baked clouds (app/cmd_clouds.c calls it at start-up).
  * Environment: CUMULUS_BAKE_DIR = a folder written by `cumulus bake` whose matching clouds are
- * loaded instead of baked; CUMULUS_CLOUDS_ASYNC=1 = bake in the background while frames are
+ * loaded instead of baked; CUMULUS_CLOUD_CACHE = a folder the runtime keeps as such a bake itself
+ * (synchronous mode); CUMULUS_CLOUDS_ASYNC=1 = bake in the background while frames are
  * drawn (default: make waits until every view is baked — the synchronous mode of headless
  * renders and tests).
  */
@@ -20,7 +21,8 @@
 
 typedef struct cu_clouds_source_desc {
     bool async;             /* bake in the background (frames show what has arrived) */
-    const char *bake_dir;   /* NULL: $CUMULUS_BAKE_DIR */
+    const char *bake_dir;   /* NULL: $CUMULUS_BAKE_DIR (read only) */
+    const char *cache_dir;  /* NULL: $CUMULUS_CLOUD_CACHE (read, and re-baked when stale; sync mode) */
     int views, resolution, voxels, orders; /* bake overrides, 0 = the scene's */
     int shadows;            /* cu_clouds_desc.shadows */
     int threads;            /* workers when the source starts engine/jobs itself; 0 = cores − 1 */

@@ -190,7 +190,8 @@ static bool frame_sees(const cam *k, int f, cu_v3 C, double R, double *theta_out
     cu_v3 to = cu_v3_sub(C, e);
     double d = cu_v3_len(to);
     *d_out = d;
-    if (d - R > k->far_plane) return false;
+    /* the far plane clips by eye-space depth; the quad's content lies within R·√2 of the centre */
+    if (cu_v3_dot(to, fwd) - R * M_SQRT2 > k->far_plane) return false;
     if (d <= R) {
         *theta_out = 0;
         return true;
@@ -235,8 +236,11 @@ static bool shadow_visible(const cu_scene *s, const cam *k, cu_v3 C, double R, c
         for (int f = 0; f < k->frames; f++) dmin = fmin(dmin, dist_point_box(k->eye[f], lo, hi));
     else
         dmin = dist_box_box(k->lo, k->hi, lo, hi);
-    if (dmin > k->far_plane) {
-        snprintf(why, cap, "its shadow on the terrain is %.0f m away, beyond the far plane (%.0f m)", dmin, k->far_plane);
+    /* depth z = distance·cos θ with θ up to the half diagonal: beyond the far plane for sure only
+     * when distance·cos(θd) > far */
+    if (dmin * cos(k->hd / DEG) > k->far_plane) {
+        snprintf(why, cap, "its shadow on the terrain is %.0f m away, beyond the far plane (%.0f m) at any angle", dmin,
+                 k->far_plane);
         return false;
     }
     snprintf(why, cap, "its shadow reaches the terrain %.0f m from the camera", dmin);
@@ -369,7 +373,7 @@ cu_status cu_plan_make(const cu_scene *s, const cu_plan_inputs *in0, cu_plan *p,
         } else {
             double cp[3] = {C.x, C.y, C.z};
             dmin = dist_point_box(cp, k.lo, k.hi);
-            seen = dmin - R <= k.far_plane;
+            seen = (dmin - R * M_SQRT2) * cos(k.hd / DEG) <= k.far_plane;
             /* ground distance range from the eye rectangle to the centre's ground projection */
             double dx = C.x < k.lo[0] ? k.lo[0] - C.x : C.x > k.hi[0] ? C.x - k.hi[0] : 0;
             double dz = C.z < k.lo[2] ? k.lo[2] - C.z : C.z > k.hi[2] ? C.z - k.hi[2] : 0;
@@ -412,7 +416,7 @@ cu_status cu_plan_make(const cu_scene *s, const cu_plan_inputs *in0, cu_plan *p,
         } else {
             snprintf(pc->why_ring, sizeof pc->why_ring,
                      k.script ? "never on screen within the far plane (%.0f m) in any script frame"
-                              : "beyond the far plane (%.0f m) from every allowed position",
+                              : "beyond the far plane (%.0f m, eye-space depth) from every allowed position",
                      k.far_plane);
         }
         /* under view */
@@ -453,6 +457,9 @@ cu_status cu_plan_make(const cu_scene *s, const cu_plan_inputs *in0, cu_plan *p,
         int res = st.resolution;
         if (!(prod & (CU_PLAN_RING | CU_PLAN_UNDER))) {
             snprintf(pc->why_resolution, sizeof pc->why_resolution, "%s", prod ? "shadow map only: the bake's resolution" : "nothing baked");
+        } else if (under_shadow) {
+            snprintf(pc->why_resolution, sizeof pc->why_resolution,
+                     "kept at %d: paper shadows project the under view onto the terrain", res);
         } else if (in->exact) {
             snprintf(pc->why_resolution, sizeof pc->why_resolution, "kept at %d: exact plan (no resolution reduction)", res);
         } else if (edited || in->script_edits_bake) {

@@ -18,8 +18,9 @@
  * with the scene's vertical fov.
  *
  * Rules (docs/plan.md has the derivations):
- *   visible     a cloud whose bounding sphere is beyond the far plane from every allowed
- *               position gets no ring views (and no under view for drawing);
+ *   visible     a cloud whose billboard (content within R·√2 of the centre) is deeper than the
+ *               far plane (eye-space depth, θ up to the half diagonal) from every allowed position
+ *               gets no ring views (and no under view for drawing);
  *   shadow      a cloud casts a visible shadow when shadows != off, there is terrain, and its
  *               shadow footprint (bounding sphere along −L onto y in [0, terrain.height]) meets
  *               the terrain square within the far plane of an allowed position; physical shadows

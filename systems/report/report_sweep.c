@@ -42,7 +42,7 @@ const char *const cu_report_sweeps[] = {"n", "blend", "under", "elevation", "dis
 
 typedef struct obs {
     cu_v3 eye;
-    double extinction;
+    double extinction, g;
     int max_order;
     int res, spp;
     cu_ref_image ref;
@@ -108,10 +108,10 @@ static cu_camera held_out_camera(const ctx *c, cu_v3 eye, int res) {
     return o;
 }
 
-static obs *get_ref(ctx *c, cu_v3 eye, double extinction, int max_order, int res, int spp, cu_error *err) {
+static obs *get_ref(ctx *c, cu_v3 eye, double extinction, double g, int max_order, int res, int spp, cu_error *err) {
     for (int i = 0; i < c->nobs; i++) {
         obs *o = &c->obs[i];
-        if (cu_v3_len(cu_v3_sub(o->eye, eye)) < 1e-6 && o->extinction == extinction && o->max_order == max_order &&
+        if (cu_v3_len(cu_v3_sub(o->eye, eye)) < 1e-6 && o->extinction == extinction && o->g == g && o->max_order == max_order &&
             o->res == res && o->spp == spp)
             return o;
     }
@@ -123,11 +123,13 @@ static obs *get_ref(ctx *c, cu_v3 eye, double extinction, int max_order, int res
     memset(o, 0, sizeof *o);
     o->eye = eye;
     o->extinction = extinction;
+    o->g = g;
     o->max_order = max_order;
     o->res = res;
     o->spp = spp;
     cu_ref_cloud_desc rc = {.grid = &c->ref_grid, .yaw = c->cloud.yaw, .extinction = extinction,
                             .albedo = c->cloud.albedo, .phase = c->base.phase};
+    rc.phase.g = g;
     for (int k = 0; k < 3; k++) rc.position[k] = c->cloud.position[k];
     cu_ref_desc rd = {.clouds = &rc, .cloud_count = 1, .max_order = max_order};
     for (int k = 0; k < 3; k++) {
@@ -227,7 +229,7 @@ static cu_status eval_volume(ctx *c, const cu_cloud_desc *cloud, const cu_bake_s
     double noise = 0, vs = 0;
     p->nimg = 0;
     for (int i = 0; i < neyes && i < 4; i++) {
-        obs *o = get_ref(c, eyes[i], c->cloud.extinction, 0, c->res, c->spp, err);
+        obs *o = get_ref(c, eyes[i], c->cloud.extinction, s->phase.g, 0, c->res, c->spp, err);
         if (!o) { st = err->status ? err->status : CU_EXIT_IO; break; }
         cu_camera cam = held_out_camera(c, eyes[i], c->res);
         double t1 = cu_now();
@@ -368,7 +370,7 @@ static cu_status eval_billboard(ctx *c, const cu_cloud_volume *cv, const baked *
     double self = 0, self_ssim = 0, fms = 0, noise = 0;
     int used = 0;
     for (int i = 0; i < neyes; i++) {
-        obs *o = get_ref(c, eyes[i], c->cloud.extinction, 0, c->res, c->spp, err);
+        obs *o = get_ref(c, eyes[i], c->cloud.extinction, c->base.phase.g, 0, c->res, c->spp, err);
         if (!o) return err->status ? err->status : CU_EXIT_IO;
         cu_image bb = {0}, vol = {0};
         double t0 = cu_now();
@@ -456,6 +458,7 @@ static cu_status plot_rows(const ctx *c, const char *file, const char *title, co
             ser[ns] = (cu_report_series){.name = rows[i].series, .x = xs[ns], .y = ys[ns], .labels = labels[ns], .n = 0};
             ns++;
         }
+        if (ser[s].n >= MAX_ROWS) continue;
         const row *r = &rows[i];
         double x = xcol == 0 ? r->load_s + r->view_s : xcol == 1 ? r->bake_s : r->frame_ms;
         double y = ycol == 0 ? fabs(r->m.rel_rmse) : ycol == 1 ? r->rel_rmse_self : 1.0 - r->m.ssim;
@@ -492,7 +495,7 @@ static cu_status volume_sweep(ctx *c, const char *sweep, param what, const doubl
     /* voxels: a second series keeps the pattern's physical radius R·h fixed (R scales with the
      * voxel count), since R is counted in voxels and would otherwise shrink as the grid refines */
     const int base_nv = nv;
-    if (what == P_VOXELS) nv *= 2;
+    if (what == P_VOXELS || what == P_TABLE) nv *= 2;
     (void)finest;
     vpoint *pts = calloc((size_t)nv, sizeof *pts);
     row rows[MAX_ROWS];
@@ -517,14 +520,20 @@ static cu_status volume_sweep(ctx *c, const char *sweep, param what, const doubl
                 name = "R*h fixed";
             }
             break;
-        case P_TABLE: s.phase.table_size = (int)vals[i]; name = vals[i] == 0 ? "exact" : "table"; break;
+        case P_TABLE:
+            /* second series: the paper's table at a peaked phase function (SPEC §3: a 1° table is far
+             * too coarse for g >= 0.95) */
+            s.phase.table_size = (int)vals[i];
+            if (scaled) s.phase.g = 0.99;
+            name = scaled ? "table g=0.99" : "table";
+            break;
         case P_STEP: s.ray_step = vals[i]; name = "step"; break;
         case P_ABSORB: s.absorption = (int)vals[i]; name = vals[i] == 0 ? "upstream" : "exact"; break;
         }
-        snprintf(pts[i].r.series, sizeof pts[i].r.series, "%s", what == P_TABLE || what == P_ABSORB ? sweep : name);
+        snprintf(pts[i].r.series, sizeof pts[i].r.series, "%s", what == P_ABSORB ? sweep : name);
         if (what == P_ABSORB) snprintf(pts[i].r.value, sizeof pts[i].r.value, "%s", name);
         else if (what == P_TABLE && vals[i] == 0) snprintf(pts[i].r.value, sizeof pts[i].r.value, "exact");
-        else if (scaled) snprintf(pts[i].r.value, sizeof pts[i].r.value, "%g/R%d", vals[i], s.pattern_radius);
+        else if (scaled && what == P_VOXELS) snprintf(pts[i].r.value, sizeof pts[i].r.value, "%g/R%d", vals[i], s.pattern_radius);
         else snprintf(pts[i].r.value, sizeof pts[i].r.value, "%g", vals[i]);
         pts[i].r.xval = vals[i];
         st = eval_volume(c, &c->cloud, &s, eyes, neyes, &pts[i], err);
@@ -568,6 +577,7 @@ static cu_status orders_tau_sweep(ctx *c, const double *taus, int ntau, const in
     /* τ through the centre along the first ellipsoid's x axis: β·a·(ρc + ρs) (docs/reference.md) */
     const cu_ellipsoid *e0 = &c->cloud.ellipsoids[0];
     double path = e0->radii[0] * (e0->density_center + e0->density_surface);
+    if (!(path > 0)) path = e0->radii[0] > 0 ? e0->radii[0] : 1.0; /* a zero-density ellipsoid: any scale */
     int res = c->res / 2 > 8 ? c->res / 2 : 8, spp = c->spp / 2 > 8 ? c->spp / 2 : 8;
     char path_csv[1100];
     cu_path_join(path_csv, sizeof path_csv, c->d->out_dir, "orders_tau.csv");
@@ -585,7 +595,7 @@ static cu_status orders_tau_sweep(ctx *c, const double *taus, int ntau, const in
         double rm[8] = {0}, bm[8] = {0}, rse[8] = {0}, rr[8] = {0}, ss[8] = {0}, ls[8] = {0};
         int bM[8] = {0};
         for (int k = 0; k < nord && k < 8 && !st; k++) {
-            obs *o = get_ref(c, eye, beta, orders[k], res, spp, err);
+            obs *o = get_ref(c, eye, beta, c->base.phase.g, orders[k], res, spp, err);
             if (!o) { st = err->status ? err->status : CU_EXIT_IO; break; }
             rm[k] = o->ref.mean_radiance;
             rse[k] = o->ref.rel_mean;
@@ -723,7 +733,7 @@ cu_status cu_report_run(const cu_report_desc *d, cu_error *err) {
     int neyes = q ? 1 : 4, nveyes = q ? 1 : 2;
     cu_v3 eyes[4];
     for (int i = 0; i < 4; i++) eyes[i] = ring_eye(c, k_ring_phi[i], 1.0, -1);
-    c->total = nn + nM + nR + 2 * nV + nT + nS + 2 + nE * 2 + nD + ntau * nord + 1;
+    c->total = nn + nM + nR + 2 * nV + 2 * nT + nS + 2 + nE * 2 + nD + ntau * nord + 1;
 
     row *all = calloc(256, sizeof *all);
     int nall = 0;
@@ -772,6 +782,23 @@ cu_status cu_report_run(const cu_report_desc *d, cu_error *err) {
         cu_error_set(err, CU_EXIT_IO, "report: default view set missing");
         st = CU_EXIT_IO;
     }
+    /* Self-check of the whole billboard path (blend weights, quad frame, compositing): at a baked
+     * position (ring view 0, the ring's own elevation, calibrated under: OB = 0) the frame must
+     * reproduce the baked view (SPEC §5), i.e. equal the volume render from there. */
+    if (!st) {
+        row chk;
+        memset(&chk, 0, sizeof chk);
+        cu_v3 e0 = ring_eye(c, 0.0, 1.0, -1);
+        st = eval_billboard(c, &cv, &def, CU_BLEND_PAPER, CU_UNDER_CALIBRATED, &e0, 1, &chk, err);
+        if (c->summary && !st)
+            fprintf(c->summary, "baked-position check (phi = 0, n = %d): billboard vs volume render rel RMSE %.3g, alpha RMSE vs path tracer %.4f\n\n",
+                    def.n, chk.rel_rmse_self, chk.m.rmse_alpha);
+        if (!st && !(chk.rel_rmse_self < 1e-3)) {
+            cu_error_set(err, CU_EXIT_CHECK, "report: at a baked position the billboard differs from the baked view by %g "
+                                             "(relative RMSE; SPEC §5 asks it to reproduce it)", chk.rel_rmse_self);
+            st = CU_EXIT_CHECK;
+        }
+    }
     /* elevation and under mode */
     nrow = 0;
     nbrow = 0;
@@ -815,7 +842,16 @@ cu_status cu_report_run(const cu_report_desc *d, cu_error *err) {
     if (!st) st = volume_sweep(c, "M", P_M, q ? M_quick : M_full, nM, nM - 1, eyes, nveyes, all, &nall, err);
     if (!st) st = volume_sweep(c, "radius", P_RADIUS, q ? R_quick : R_full, nR, nR - 1, eyes, nveyes, all, &nall, err);
     if (!st) st = volume_sweep(c, "voxels", P_VOXELS, q ? V_quick : V_full, nV, nV - 1, eyes, nveyes, all, &nall, err);
-    if (!st) st = volume_sweep(c, "table", P_TABLE, q ? T_quick : T_full, nT, nT - 1, eyes, nveyes, all, &nall, err);
+    /* the cosine table matters only near the forward peak: its sweep also looks at the cloud from
+     * the anti-sun side (eye = centre − slant·L, looking toward the sun through the cloud) */
+    cu_v3 teyes[2];
+    {
+        cu_v3 L = cu_v3_norm(cu_v3_from(c->sun.direction));
+        double slant = cu_v3_len(cu_v3_sub(eyes[0], c->centre));
+        teyes[0] = cu_v3_sub(c->centre, cu_v3_scale(L, slant));
+        teyes[1] = eyes[0];
+    }
+    if (!st) st = volume_sweep(c, "table", P_TABLE, q ? T_quick : T_full, nT, nT - 1, teyes, q ? 1 : 2, all, &nall, err);
     if (!st) st = volume_sweep(c, "step", P_STEP, q ? S_quick : S_full, nS, nS - 1, eyes, nveyes, all, &nall, err);
     if (!st) st = volume_sweep(c, "absorption", P_ABSORB, A_all, 2, 1, eyes, nveyes, all, &nall, err);
     if (!st) {

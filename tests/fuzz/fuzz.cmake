@@ -52,10 +52,13 @@ if(CUMULUS_FUZZ)
   if(CU_FUZZ_DEFS)
     list(APPEND CU_FUZZ_TARGETS script)
   endif()
+  # stb 2.27 computes NULL + 0 and memcpy(NULL, src, 0) for an empty first IDAT: undefined but
+  # harmless, and not our code (docs/reliability.md). -w: stb is not held to our warning flags.
+  set_source_files_properties(tests/fuzz/fuzz_stb.c PROPERTIES COMPILE_OPTIONS "-fno-sanitize=pointer-overflow,nonnull-attribute;-w")
   add_custom_target(fuzz_targets)
   foreach(t ${CU_FUZZ_TARGETS})
-    add_executable(fuzz_${t} tests/fuzz/fuzz_${t}.c tests/fuzz/fuzz_entry.c)
-    # The PNG decoder is compiled into the harness (stb_image.h, static) so it is instrumented too.
+    add_executable(fuzz_${t} tests/fuzz/fuzz_${t}.c tests/fuzz/fuzz_entry.c tests/fuzz/fuzz_stb.c)
+    # The PNG decoder is compiled into the harness (fuzz_stb.c) so it is instrumented too.
     target_compile_definitions(fuzz_${t} PRIVATE ${CU_FUZZ_DEFS} CU_FUZZ_STB_STATIC=1)
     target_compile_options(fuzz_${t} PRIVATE -fsanitize=fuzzer)
     target_link_options(fuzz_${t} PRIVATE -fsanitize=fuzzer)

@@ -100,7 +100,25 @@ int cu_fuzz_script(const uint8_t *data, size_t size) {
     cu_play_script s;
     cu_error err = {0};
     int st = cu_play_script_load_memory(&s, text, size, "fuzz-script.json", ".", &err);
-    if (st == 0) cu_play_script_free(&s);
+    if (st == 0) {
+        /* What `cumulus play` does next without a renderer: apply every action to the default
+         * scene and evaluate the camera path, so the validated values are also used. */
+        cu_scene scene;
+        cu_error e2 = {0};
+        if (cu_scene_load_default(&scene, &e2) == 0) {
+            for (int i = 0; i < s.step_count; i++) {
+                cu_error e3 = {0};
+                cu_play_apply_action(&scene, &s, &s.steps[i], &e3);
+            }
+            double eye[3], look[3];
+            double d = s.duration > 0 ? s.duration : 0;
+            for (int k = 0; k <= 4; k++) cu_play_camera_at(&s, &scene, d * k / 4.0, eye, look);
+            cu_play_camera_at(&s, &scene, -1.0, eye, look);
+            cu_play_camera_at(&s, &scene, d + 1.0, eye, look);
+            cu_scene_free(&scene);
+        }
+        cu_play_script_free(&s);
+    }
     free(text);
     return st;
 #else
@@ -111,22 +129,19 @@ int cu_fuzz_script(const uint8_t *data, size_t size) {
 }
 
 /* PNG: the harness decodes with the same call the runtime uses (stb), then converts the pixels
- * the way cu_image_read_png does. CU_FUZZ_STB_STATIC (the fuzz build) compiles stb_image into
- * this file so the decoder itself is instrumented; otherwise Debian's libstb is used. */
+ * the way cu_image_read_png does. In the fuzz build (CU_FUZZ_STB_STATIC) stb comes from
+ * fuzz_stb.c, compiled into the target so the decoder itself is instrumented; elsewhere (the
+ * regression replay) from Debian's libstb, as in the program. */
 #ifdef CU_FUZZ_STB_STATIC
-#define STB_IMAGE_STATIC
-#define STB_IMAGE_IMPLEMENTATION
-#define STBI_ONLY_PNG
-#endif
-#if defined(__GNUC__)
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wunused-function"
-#pragma GCC diagnostic ignored "-Wsign-compare"
-#pragma GCC diagnostic ignored "-Wunused-parameter"
-#endif
+#include "tests/fuzz/fuzz_stb.h"
+#define png_info cu_fuzz_stbi_info
+#define png_load cu_fuzz_stbi_load
+#define png_free cu_fuzz_stbi_free
+#else
 #include <stb_image.h>
-#if defined(__GNUC__)
-#pragma GCC diagnostic pop
+#define png_info stbi_info_from_memory
+#define png_load stbi_load_from_memory
+#define png_free stbi_image_free
 #endif
 
 /* True when every PNG chunk's length fits in the bytes that are left. stb_image 2.27 grows its
@@ -156,9 +171,9 @@ int cu_fuzz_png(const uint8_t *data, size_t size) {
     if (!buf) return 0;
     int w, h, n;
     int st = CU_EXIT_INPUT;
-    if (stbi_info_from_memory(buf, (int)size, &w, &h, &n) && w > 0 && h > 0 &&
+    if (png_info(buf, (int)size, &w, &h, &n) && w > 0 && h > 0 &&
         (size_t)w * (size_t)h <= CU_FUZZ_PNG_MAX_PIXELS) {
-        unsigned char *px = stbi_load_from_memory(buf, (int)size, &w, &h, &n, 4);
+        unsigned char *px = png_load(buf, (int)size, &w, &h, &n, 4);
         if (px) {
             /* The float conversion is plain loops over w*h: run it on small images only, the
              * page faults of a fresh calloc per input would otherwise dominate (ASan quarantine). */
@@ -170,7 +185,7 @@ int cu_fuzz_png(const uint8_t *data, size_t size) {
                 cu_image_free(&img);
                 st = 0;
             }
-            stbi_image_free(px);
+            png_free(px);
         }
     }
     free(buf);

@@ -387,26 +387,23 @@ TEST(gfx, terrain_only_frame_matches_golden) {
 }
 
 /* Reversed-Z at kilometre scale: two planes facing the eye 20 km away and 1 m apart, the far one
- * (green) drawn first. With too little depth precision the near one (red) would tie and lose;
- * every covered pixel must be red. */
-TEST(gfx, reversed_z_separates_planes_one_metre_apart_at_20_km) {
-    cu_gfx_session s;
-    if (!begin(&s, NULL)) return;
-    CHECK(cu_gfx_query_reversed_z());
+ * (green) drawn first. With too little depth precision the near one (red) would tie and lose.
+ * The frame of both must equal the frame of the near plane alone (and differ from the far one's). */
+static void draw_planes(int first, int count, uint8_t *px) {
     float pos[8 * 3], nrm[8 * 3], col[8 * 3];
     const float xs[2] = {20001.0f, 20000.0f}; /* far first */
     for (int p = 0; p < 2; p++)
         for (int k = 0; k < 4; k++) {
             int v = p * 4 + k;
             pos[3 * v + 0] = xs[p];
-            pos[3 * v + 1] = (k & 1) ? 15000.0f : -15000.0f;
-            pos[3 * v + 2] = (k & 2) ? 15000.0f : -15000.0f;
+            pos[3 * v + 1] = (k & 1) ? 40000.0f : -40000.0f;
+            pos[3 * v + 2] = (k & 2) ? 40000.0f : -40000.0f;
             nrm[3 * v + 0] = -1; nrm[3 * v + 1] = 0; nrm[3 * v + 2] = 0;
-            col[3 * v + 0] = p ? 0.8f : 0.0f; col[3 * v + 1] = p ? 0.0f : 0.8f; col[3 * v + 2] = 0;
+            col[3 * v + 0] = p ? 0.9f : 0.0f; col[3 * v + 1] = p ? 0.0f : 0.9f; col[3 * v + 2] = 0;
         }
     uint32_t idx[12] = {0, 1, 2, 1, 3, 2, 4, 5, 6, 5, 7, 6};
     cu_mesh m = cu_gfx_mesh_make(&(cu_mesh_desc){.positions = pos, .normals = nrm, .colors = col, .vertex_count = 8,
-                                                 .indices = idx, .index_count = 12});
+                                                 .indices = idx + first, .index_count = count});
     CHECK(m.id != 0);
     cu_target t = cu_gfx_target_make(128, 72);
     cu_frame_desc f = flat_frame((float[4]){0, 0, 1, 1});
@@ -416,14 +413,26 @@ TEST(gfx, reversed_z_separates_planes_one_metre_apart_at_20_km) {
     f.terrain = m;
     cu_error err = {0};
     CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
-    uint8_t px[128 * 72 * 4];
     CHECK(cu_gfx_target_read_rgba8(t, px, &err) == 0);
-    int green = 0;
-    for (int i = 0; i < 128 * 72; i++) green += px[4 * i + 1] >= px[4 * i + 0];
-    CHECK_MSG(green == 0, "%d of %d pixels show the far plane", green, 128 * 72);
-    CHECK(px[0] > 100); /* the near plane does cover the frame */
     cu_gfx_target_destroy(t);
     cu_gfx_mesh_destroy(m);
     CHECK_EQ_INT(cu_gfx_mesh_state(m), CU_RES_INVALID);
+}
+
+TEST(gfx, reversed_z_separates_planes_one_metre_apart_at_20_km) {
+    cu_gfx_session s;
+    if (!begin(&s, NULL)) return;
+    CHECK(cu_gfx_query_reversed_z());
+    static uint8_t both[128 * 72 * 4], near_only[128 * 72 * 4], far_only[128 * 72 * 4];
+    draw_planes(0, 12, both);
+    draw_planes(6, 6, near_only);
+    draw_planes(0, 6, far_only);
+    int wrong = 0, differ = 0;
+    for (int i = 0; i < 128 * 72 * 4; i++) {
+        wrong += both[i] != near_only[i];
+        differ += near_only[i] != far_only[i];
+    }
+    CHECK_MSG(wrong == 0, "%d values of the two-plane frame differ from the near plane's", wrong);
+    CHECK_MSG(differ > 128 * 72, "the near and far planes are not told apart (%d values differ)", differ);
     cu_gfx_session_end(&s);
 }

@@ -89,7 +89,7 @@ static char *make_scene(const char *bake, const char *ellipsoids) {
     size_t sl = 0;
     for (int i = 0; i < 5; i++) {
         const char *k = keys[i];
-        size_t kl = strchr(k, ':') - k;
+        size_t kl = (size_t)(strchr(k, ':') - k);
         if (bake && !strncmp(bake, k, kl)) k = bake;
         sl += (size_t)snprintf(settings + sl, sizeof settings - sl, "%s%s", i ? ", " : "", k);
     }

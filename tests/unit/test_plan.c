@@ -253,7 +253,19 @@ static int check_pruning(const cu_scene *s, const cu_plan *p, int w, int h) {
                             cu_v3 C = cu_v3_from(s->clouds[i].position);
                             double R = fmax(cu_cloud_bounding_radius(&s->clouds[i]), 1.0);
                             double dist = cu_v3_len(cu_v3_sub(C, eye));
-                            if (!pc->visible) CHECK_MSG(dist - R > p->far_plane, "cloud %d left out but %.0f m away", i, dist);
+                            if (!pc->visible && pin_sees(&c, C, R * M_SQRT2)) {
+                                /* a left-out cloud: every corner of its quad (the content lies
+                                 * inside it) is deeper than the far plane in this camera */
+                                cu_blend_input bi0 = cu_blend_input_for_cloud(s, i, eye, cu_v3_add(eye, dir));
+                                cu_blend_result b0;
+                                cu_blend_compute(&bi0, &b0);
+                                for (int k = 0; k < 4; k++) {
+                                    cu_v3 q = cu_v3_add(C, cu_v3_add(cu_v3_scale(b0.right, (k & 1) ? R : -R),
+                                                                     cu_v3_scale(b0.up, (k & 2) ? R : -R)));
+                                    double z = cu_v3_dot(cu_v3_sub(q, eye), c.fwd);
+                                    CHECK_MSG(z > p->far_plane, "cloud %d left out but a quad corner is %.0f m deep", i, z);
+                                }
+                            }
                             if (!pc->visible || !pin_sees(&c, C, R) || dist - R > p->far_plane) continue;
                             checked++;
                             cu_blend_input bi = cu_blend_input_for_cloud(s, i, eye, cu_v3_add(eye, dir));
@@ -330,6 +342,12 @@ TEST(plan, script_path_decides_under_views_in_paper_mode) {
     CHECK(s.has_terrain && s.shadows == CU_SHADOWS_PHYSICAL);
     CHECK_EQ_INT(cu_plan_products(&p, 0), CU_PLAN_TRANS); /* its shadow is still on the terrain */
     CHECK_EQ_INT(p.ring_views, 0);
+    cu_plan_free(&p);
+    /* paper shadows: the under view is the shadow, kept at full resolution */
+    s.shadows = CU_SHADOWS_PAPER;
+    p = plan_of(&s, &in);
+    CHECK_EQ_INT(cu_plan_products(&p, 0), CU_PLAN_UNDER);
+    CHECK_EQ_INT(p.clouds[0].resolution, cu_scene_cloud_bake(&s, 0).resolution);
     cu_plan_free(&p);
     cu_scene_free(&s);
 }
@@ -483,6 +501,11 @@ TEST(plan_cli, default_scene_json_and_text) {
         CHECK(cJSON_GetObjectItemCaseSensitive(sv, "texture_bytes")->valuedouble > 0);
     }
     cJSON_Delete(r);
+    free(out);
+    /* without SCENE the script's own scene is planned (edit.json edits cloud "a" of single_cloud) */
+    snprintf(a, sizeof a, "plan --script %s/assets/scripts/edit.json", CUMULUS_SOURCE_DIR);
+    CHECK_EQ_INT(run(a, &out, NULL), 0);
+    CHECK_MSG(out && strstr(out, "the script edits this cloud"), "%s", out ? out : "");
     free(out);
 }
 

@@ -496,3 +496,60 @@ TEST(play_metrics, mae_psnr_and_cloud_change) {
     cu_image_free(&x);
     cu_image_free(&y);
 }
+
+/* Bad input never crashes: byte mutations of a valid script (with an add_cloud, sets and an
+ * orbit) either load or fail with exit 2 and a "t.json:L:C:" position. Deterministic. */
+TEST(play_script, survives_mutations) {
+    char base[4096];
+    snprintf(base, sizeof base,
+             "{\"version\": 1, \"name\": \"m\", \"scene\": \"%s\", \"step\": 0.5, \"size\": [16, 16],\n"
+             " \"camera\": {\"orbit\": {\"cloud\": \"a\", \"radius\": 3000, \"height\": 100}},\n"
+             " \"steps\": [\n"
+             "  {\"t\": 0, \"do\": \"add_cloud\", \"cloud\": {\"name\": \"b\", \"position\": [1, 2, 3],\n"
+             "    \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [10, 20, 30]}]}},\n"
+             "  {\"t\": 0, \"do\": \"edit_cloud\", \"cloud\": \"a\", \"set\": {\"albedo\": 0.5}, \"ellipsoid\": 0,\n"
+             "   \"ellipsoid_set\": {\"radii\": [5, 5, 5]}},\n"
+             "  {\"t\": 0.5, \"do\": \"bake_setting\", \"set\": {\"views\": 8, \"phase\": {\"g\": 0.5}}},\n"
+             "  {\"t\": 1, \"assert\": \"no_popping\", \"max_ratio\": 3},\n"
+             "  {\"t\": 1, \"assert\": \"metric\", \"metric\": \"x\", \"op\": \"<\", \"value\": 1}]}\n",
+             SCENE);
+    size_t n = strlen(base);
+    uint64_t x = 0x9e3779b97f4a7c15ull;
+    static const char alphabet[] = "{}[]\":,0123456789.-eE \nabtnu\\";
+    int ok = 0, bad = 0;
+    cu_log_set_level(CU_LOG_ERROR); /* unknown-key warnings of the scene loader */
+    for (int it = 0; it < 3000; it++) {
+        char m[4096];
+        memcpy(m, base, n + 1);
+        size_t len = n;
+        int edits = 1 + (int)(it % 3);
+        for (int e = 0; e < edits; e++) {
+            x ^= x << 13, x ^= x >> 7, x ^= x << 17;
+            size_t pos = (size_t)(x % len);
+            int op = (int)((x >> 32) % 3);
+            char ch = alphabet[(x >> 40) % (sizeof alphabet - 1)];
+            if (op == 0) m[pos] = ch;
+            else if (op == 1 && len > 1) {
+                memmove(m + pos, m + pos + 1, len - pos);
+                len--;
+            } else if (len + 1 < sizeof m) {
+                memmove(m + pos + 1, m + pos, len - pos + 1);
+                m[pos] = ch;
+                len++;
+            }
+        }
+        cu_play_script s;
+        cu_error err = {0};
+        cu_status st = cu_play_script_load_memory(&s, m, len, "t.json", cu_test_tmpdir(), &err);
+        if (st == 0) {
+            ok++;
+            cu_play_script_free(&s);
+        } else {
+            bad++;
+            CHECK_MSG(st == CU_EXIT_INPUT && strncmp(err.msg, "t.json:", 7) == 0, "mutation %d: status %d, \"%s\"", it, st,
+                      err.msg);
+        }
+    }
+    cu_log_set_level(CU_LOG_INFO);
+    CHECK(ok > 0 && bad > 0);
+}

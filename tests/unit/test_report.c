@@ -126,8 +126,9 @@ TEST(report, quick_cli) {
     }
     char out[512], cmd[2048];
     cu_path_join(out, sizeof out, cu_test_tmpdir(), "quick");
-    snprintf(cmd, sizeof cmd, "'%s' report '%s/assets/scenes/single_cloud.json' --out '%s' --quick --threads 2", bin,
-             CUMULUS_SOURCE_DIR, out);
+    /* the embedded scene (no SCENE argument): its cloud 0 is lumpy and yawed, so a mirrored or
+     * rotated billboard fails the report's own baked-position check */
+    snprintf(cmd, sizeof cmd, "'%s' report --out '%s' --quick --threads 2 --no-progress", bin, out);
     int rc = system(cmd);
     CHECK_MSG(rc == 0, "%s: status %d", cmd, rc);
     const char *cols[] = {"rel_rmse", "rmse_rad", "rmse_alpha", "rel_mean", "ssim", "bake_s", "frame_ms", "mem_bytes"};

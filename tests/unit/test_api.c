@@ -1,0 +1,330 @@
+/* test_api.c — the public embedding API without GL (issue 12): world desc defaults, scene load
+ * from memory and file with the error naming line and column, bakes and their events, cloud
+ * handles (add / move / remove, stale handles), the blend weights the API reports, hot reload
+ * (good and broken file), the headless bake through the disk cache, the log hook, and 1000
+ * frames (run under ASan/LSan in the sanitizer build). Uses only <cumulus/cumulus.h> plus the
+ * test harness. Clouds are tiny so every case bakes in well under a second.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+
+#include "cumulus/cumulus.h"
+#include "tests/test.h"
+
+static const char *k_scene =
+    "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]},"
+    " \"shadows\": \"off\","
+    " \"bake\": {\"views\": %d, \"resolution\": 24, \"voxels\": 20, \"orders\": 2, \"pattern_radius\": 2},"
+    " \"clouds\": [{\"name\": \"a\", \"position\": [200, 1500, -100], \"extinction\": 0.01,"
+    "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300], \"density_center\": 1, \"density_surface\": 0.2}]},"
+    "  {\"name\": \"b\", \"position\": [-900, 1300, 700], \"extinction\": 0.02,"
+    "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [300, 200, 250], \"density_center\": 1, \"density_surface\": 0.3}]}],"
+    " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0]}}";
+
+static char *scene_text(int views) {
+    static char text[4096];
+    snprintf(text, sizeof text, k_scene, views);
+    return text;
+}
+
+static cumulus_world make_loaded(bool sync, int views) {
+    cumulus_world w = cumulus_world_make(&(cumulus_world_desc){.threads = 2, .sync_bake = sync});
+    CHECK(cumulus_world_valid(w));
+    const char *t = scene_text(views);
+    cumulus_result r = cumulus_load_memory(w, t, strlen(t), "test");
+    CHECK_MSG(r == CUMULUS_OK, "load: %s", cumulus_last_error(w));
+    return w;
+}
+
+TEST(api, desc_defaults_resolved) {
+    cumulus_world w = cumulus_world_make(NULL);
+    CHECK(w.id != 0);
+    cumulus_world_desc d = cumulus_query_world_desc(w);
+    CHECK(d.threads >= 1);
+    CHECK_EQ_INT(d.max_clouds, 4096);
+    CHECK_EQ_INT(d.max_events, 1024);
+    CHECK_EQ_INT(d.upload_budget_bytes, 16u << 20);
+    CHECK(d.cache_dir && d.cache_dir[0]);
+    CHECK(cumulus_version() == CUMULUS_VERSION_MAJOR * 10000 + CUMULUS_VERSION_MINOR * 100 + CUMULUS_VERSION_PATCH);
+    cumulus_world_destroy(w);
+    CHECK(!cumulus_world_valid(w));
+    /* a stale handle is rejected everywhere, never dereferenced */
+    CHECK(cumulus_update(w, 0.016, NULL) == CUMULUS_ERROR_INPUT);
+    CHECK_EQ_INT(cumulus_query_cloud_count(w), 0);
+    cumulus_world_destroy(w); /* twice: ignored */
+    cumulus_world w2 = cumulus_world_make(NULL);
+    CHECK(w2.id != w.id); /* the slot is reused with a new generation */
+    CHECK(!cumulus_world_valid(w));
+    cumulus_world_destroy(w2);
+}
+
+TEST(api, load_sync_bakes_and_events) {
+    cumulus_world w = make_loaded(true, 4);
+    CHECK_EQ_INT(cumulus_query_cloud_count(w), 2);
+    CHECK_NEAR(cumulus_query_bake_progress(w), 1.0, 0);
+    CHECK_EQ_INT(cumulus_query_bakes_pending(w), 0);
+    CHECK(cumulus_update(w, 0.016, NULL) == CUMULUS_OK);
+    int loaded = 0, done = 0;
+    cumulus_event ev;
+    while (cumulus_poll_event(w, &ev)) {
+        if (ev.type == CUMULUS_EVENT_SCENE_LOADED) {
+            loaded++;
+            CHECK_EQ_INT(ev.scene_version, 1);
+        }
+        if (ev.type == CUMULUS_EVENT_BAKE_DONE) {
+            done++;
+            CHECK_EQ_INT(ev.views_total, 4);
+            CHECK(cumulus_cloud_valid(w, ev.cloud));
+        }
+    }
+    CHECK_EQ_INT(loaded, 1);
+    CHECK_EQ_INT(done, 2);
+    cumulus_world_destroy(w);
+}
+
+TEST(api, async_bake_progress_events) {
+    cumulus_world w = make_loaded(false, 8);
+    int progress = 0, done = 0;
+    double last = -1;
+    for (int f = 0; f < 20000 && done < 2; f++) {
+        cumulus_update(w, 0.001, &(cumulus_camera){.eye = {-3000, 50, 0}, .look = {0, 1500, 0}});
+        double p = cumulus_query_bake_progress(w);
+        CHECK(p >= last - 1e-12); /* monotone */
+        last = p;
+        cumulus_event ev;
+        while (cumulus_poll_event(w, &ev)) {
+            if (ev.type == CUMULUS_EVENT_BAKE_PROGRESS) {
+                progress++;
+                CHECK(ev.views_ready > 0 && ev.views_ready <= ev.views_total);
+            }
+            done += ev.type == CUMULUS_EVENT_BAKE_DONE;
+            CHECK(ev.type != CUMULUS_EVENT_BAKE_FAILED);
+        }
+        struct timespec ts = {0, 1000000};
+        nanosleep(&ts, NULL);
+    }
+    CHECK_EQ_INT(done, 2);
+    CHECK(progress >= 1);
+    CHECK_NEAR(cumulus_query_bake_progress(w), 1.0, 0);
+    cumulus_world_destroy(w);
+}
+
+TEST(api, bad_scene_names_line_and_keeps_old) {
+    cumulus_world w = make_loaded(true, 4);
+    const char *bad = "{\"version\": 1,\n  \"clouds\": [ }";
+    cumulus_result r = cumulus_load_memory(w, bad, strlen(bad), "bad.json");
+    CHECK(r == CUMULUS_ERROR_INPUT);
+    CHECK_MSG(strstr(cumulus_last_error(w), "bad.json:2:") != NULL, "error: %s", cumulus_last_error(w));
+    CHECK_EQ_INT(cumulus_query_cloud_count(w), 2); /* the old scene stays */
+    CHECK(cumulus_load_file(w, "/nonexistent/scene.json") != CUMULUS_OK);
+    CHECK(strstr(cumulus_last_error(w), "/nonexistent/scene.json") != NULL);
+    cumulus_world_destroy(w);
+}
+
+TEST(api, clouds_add_move_remove) {
+    cumulus_world w = make_loaded(true, 4);
+    cumulus_cloud c = cumulus_cloud_add(w, &(cumulus_cloud_desc){.template_name = "a", .position = {2000, 1600, 500}});
+    CHECK(c.id != 0);
+    CHECK_EQ_INT(cumulus_query_cloud_count(w), 3);
+    CHECK(cumulus_cloud_add(w, &(cumulus_cloud_desc){.template_name = "nope"}).id == 0);
+    CHECK(strstr(cumulus_last_error(w), "nope") != NULL);
+    cumulus_update(w, 0.016, &(cumulus_camera){.eye = {2000, 0, 500}, .look = {2000, 1600, 500}});
+    cumulus_cloud_info info;
+    CHECK(cumulus_query_cloud(w, c, &info));
+    CHECK_STR(info.name, "a");
+    CHECK(info.state == CUMULUS_CLOUD_READY); /* it shares the template's views */
+    CHECK_NEAR(info.position[0], 2000, 0);
+    /* straight below: the under view takes all the weight (paper mode, e = 90°) */
+    CHECK_NEAR(info.under_weight, 1.0, 1e-9);
+    CHECK(cumulus_cloud_move(w, c, (double[3]){5000, 1600, 500}));
+    cumulus_update(w, 0.016, &(cumulus_camera){.eye = {2000, 0, 500}, .look = {5000, 1600, 500}});
+    CHECK(cumulus_query_cloud(w, c, &info));
+    CHECK_NEAR(info.position[0], 5000, 0);
+    CHECK_NEAR(info.r, 3000, 1e-6); /* distance in the ground plane from the moved centre */
+    double sum = info.weight[0] + info.weight[1] + info.weight[2] + info.under_weight;
+    CHECK_NEAR(sum, 1.0, 1e-9);
+    CHECK(cumulus_cloud_remove(w, c));
+    CHECK(!cumulus_cloud_valid(w, c));
+    CHECK(!cumulus_cloud_move(w, c, (double[3]){0, 0, 0}));
+    CHECK(!cumulus_query_cloud(w, c, &info));
+    CHECK_EQ_INT(cumulus_query_cloud_count(w), 2);
+    cumulus_cloud c2 = cumulus_cloud_add(w, &(cumulus_cloud_desc){.template_name = "b", .position = {0, 1400, 0}});
+    CHECK(c2.id != c.id && !cumulus_cloud_valid(w, c)); /* same slot, new generation */
+    cumulus_cloud all[8];
+    CHECK_EQ_INT(cumulus_query_clouds(w, all, 8), 3);
+    cumulus_world_destroy(w);
+}
+
+TEST(api, blend_at_baked_view_is_front_only) {
+    cumulus_world w = make_loaded(true, 4);
+    cumulus_cloud all[2];
+    CHECK_EQ_INT(cumulus_query_clouds(w, all, 2), 2);
+    cumulus_cloud_info info;
+    CHECK(cumulus_query_cloud(w, all[0], &info));
+    /* observer on ring view 1 (φ = 90°) of cloud "a" at the ground, looking horizontally at the
+     * cloud's ground projection (e = 0: OB = 0 in paper mode): the front view alone. */
+    double eye[3] = {info.position[0], 0, info.position[2] + 3000};
+    cumulus_update(w, 0.016, &(cumulus_camera){.eye = {eye[0], eye[1], eye[2]}, .look = {info.position[0], 0, info.position[2]}});
+    CHECK(cumulus_query_cloud(w, all[0], &info));
+    CHECK_EQ_INT(info.view[0], 1);
+    CHECK_NEAR(info.weight[0], 1.0, 1e-9);
+    CHECK_NEAR(info.under_weight, 0.0, 1e-9);
+    CHECK_NEAR(info.phi, 90.0, 1e-9);
+    cumulus_world_destroy(w);
+}
+
+static void write_text(const char *path, const char *text) {
+    FILE *f = fopen(path, "wb");
+    CHECK(f != NULL);
+    if (!f) return;
+    fputs(text, f);
+    fclose(f);
+}
+
+static void bump_mtime(const char *path, int seconds) {
+    struct stat st;
+    CHECK(stat(path, &st) == 0);
+    char cmd[1200];
+    snprintf(cmd, sizeof cmd, "touch -d @%lld '%s'", (long long)st.st_mtim.tv_sec + seconds, path);
+    CHECK(system(cmd) == 0);
+}
+
+TEST(api, hot_reload_good_and_broken) {
+    char path[1024];
+    snprintf(path, sizeof path, "%s/api_reload.json", cu_test_tmpdir());
+    write_text(path, scene_text(4));
+    cumulus_world w = cumulus_world_make(&(cumulus_world_desc){.threads = 2, .sync_bake = true, .hot_reload = true});
+    CHECK(cumulus_load_file(w, path) == CUMULUS_OK);
+    cumulus_cloud keep = cumulus_cloud_add(w, &(cumulus_cloud_desc){.template_name = "b", .position = {0, 1400, 0}});
+    cumulus_event ev;
+    while (cumulus_poll_event(w, &ev)) {}
+    /* the file changes: cloud "a" moves */
+    char text[4096];
+    snprintf(text, sizeof text, "%s", scene_text(4));
+    char *p = strstr(text, "[200, 1500, -100]");
+    CHECK(p != NULL);
+    if (p) memcpy(p, "[700, 1500, -100]", 17);
+    write_text(path, text);
+    bump_mtime(path, 5);
+    cumulus_update(w, 1.0, NULL);
+    int reloaded = 0;
+    while (cumulus_poll_event(w, &ev)) reloaded += ev.type == CUMULUS_EVENT_SCENE_LOADED && ev.scene_version == 2;
+    CHECK_EQ_INT(reloaded, 1);
+    CHECK(cumulus_cloud_valid(w, keep)); /* game clouds survive a reload */
+    cumulus_cloud all[4];
+    CHECK_EQ_INT(cumulus_query_clouds(w, all, 4), 3);
+    cumulus_cloud_info info;
+    CHECK(cumulus_query_cloud(w, all[0], &info));
+    CHECK_NEAR(info.position[0], 700, 0);
+    /* a broken save: RELOAD_FAILED, the last good scene stays */
+    write_text(path, "{\"version\": 1, \"clouds\": [");
+    bump_mtime(path, 10);
+    cumulus_update(w, 1.0, NULL);
+    int failed = 0;
+    while (cumulus_poll_event(w, &ev)) {
+        if (ev.type == CUMULUS_EVENT_RELOAD_FAILED) {
+            failed++;
+            CHECK(strstr(ev.message, "api_reload.json") != NULL);
+        }
+    }
+    CHECK_EQ_INT(failed, 1);
+    CHECK_EQ_INT(cumulus_query_cloud_count(w), 3);
+    cumulus_world_destroy(w);
+}
+
+TEST(api, headless_bake_through_cache) {
+    char cache[1024];
+    snprintf(cache, sizeof cache, "%s/api_cache", cu_test_tmpdir());
+    char cmd[1100];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", cache);
+    CHECK(system(cmd) == 0);
+    cumulus_world w = cumulus_world_make(&(cumulus_world_desc){.threads = 2, .cache_dir = cache});
+    const char *t = scene_text(4);
+    CHECK(cumulus_load_memory(w, t, strlen(t), "test") == CUMULUS_OK);
+    cumulus_bake_result r;
+    CHECK_MSG(cumulus_bake(w, NULL, &r) == CUMULUS_OK, "bake: %s", cumulus_last_error(w));
+    CHECK_EQ_INT(r.clouds, 2);
+    CHECK(r.cache_misses > 0);
+    CHECK(strncmp(r.out_dir, cache, strlen(cache)) == 0);
+    char manifest[1200];
+    snprintf(manifest, sizeof manifest, "%s/manifest.json", r.out_dir);
+    struct stat st;
+    CHECK(stat(manifest, &st) == 0);
+    cumulus_update(w, 0.016, NULL); /* the baked views are used: nothing pending */
+    CHECK_EQ_INT(cumulus_query_bakes_pending(w), 0);
+    CHECK_NEAR(cumulus_query_bake_progress(w), 1.0, 0);
+    cumulus_bake_result r2;
+    CHECK(cumulus_bake(w, NULL, &r2) == CUMULUS_OK);
+    CHECK_EQ_INT(r2.cache_misses, 0);
+    CHECK(r2.cache_hits > 0);
+    cumulus_world_destroy(w);
+}
+
+typedef struct log_capture {
+    int api_warnings;
+    char last[512];
+} log_capture;
+
+static void capture(cumulus_log_level level, const char *tag, const char *msg, void *user) {
+    log_capture *c = user;
+    if (level == CUMULUS_LOG_WARN && strcmp(tag, "API") == 0) {
+        c->api_warnings++;
+        snprintf(c->last, sizeof c->last, "%s", msg);
+    }
+}
+
+TEST(api, log_hook_gets_tagged_messages) {
+    log_capture c = {0};
+    cumulus_world w = cumulus_world_make(&(cumulus_world_desc){.threads = 1, .log = capture, .log_user = &c,
+                                                               .log_level = CUMULUS_LOG_WARN});
+    CHECK(cumulus_cloud_add(w, &(cumulus_cloud_desc){.template_name = "a"}).id == 0);
+    CHECK_EQ_INT(c.api_warnings, 1);
+    CHECK_STR(c.last, "cumulus_cloud_add: no scene loaded");
+    CHECK_STR(cumulus_last_error(w), "API: cumulus_cloud_add: no scene loaded");
+    cumulus_world_destroy(w);
+}
+
+static int g_allocs, g_frees;
+static void *my_alloc(size_t n, void *u) {
+    (void)u;
+    g_allocs++;
+    return malloc(n);
+}
+static void my_free(void *p, void *u) {
+    (void)u;
+    g_frees++;
+    free(p);
+}
+
+TEST(api, allocator_hook_balanced) {
+    g_allocs = g_frees = 0;
+    cumulus_world w = cumulus_world_make(&(cumulus_world_desc){.threads = 1, .allocator = {.alloc = my_alloc, .free = my_free}});
+    CHECK(w.id != 0);
+    CHECK(g_allocs >= 4);
+    cumulus_world_destroy(w);
+    CHECK_EQ_INT(g_allocs, g_frees);
+    CHECK(cumulus_world_make(&(cumulus_world_desc){.allocator = {.alloc = my_alloc}}).id == 0); /* free missing */
+}
+
+TEST(api, frames_1000) {
+    cumulus_world w = make_loaded(false, 4);
+    cumulus_cloud extra = {0};
+    for (int f = 0; f < 1000; f++) {
+        double t = f * 0.016;
+        cumulus_camera cam = {.eye = {3000 * cos(t), 50 + 10 * f % 700, 3000 * sin(t)}, .look = {0, 1500, 0},
+                              .fov = 60, .aspect = 16.0 / 9.0};
+        CHECK(cumulus_update(w, 0.016, &cam) == CUMULUS_OK);
+        if (f == 100) extra = cumulus_cloud_add(w, &(cumulus_cloud_desc){.template_name = "a", .position = {100, 1700, 100}});
+        if (f > 100 && f < 900) cumulus_cloud_move(w, extra, (double[3]){100 + f, 1700, 100});
+        if (f == 900) CHECK(cumulus_cloud_remove(w, extra));
+        if (f == 500) CHECK(cumulus_set_sun(w, (double[3]){0.2, 0.9, 0.1}, NULL));
+        cumulus_event ev;
+        while (cumulus_poll_event(w, &ev)) CHECK(ev.type != CUMULUS_EVENT_BAKE_FAILED);
+    }
+    CHECK_EQ_INT(cumulus_query_cloud_count(w), 2);
+    cumulus_world_destroy(w);
+}
