@@ -229,8 +229,9 @@ static void write_index(const char *out, const demo_info *d, cu_error *err) {
     }
     hput(&h, "<tr><td class=\"l\">file output</td><td>–</td><td>%.4f s</td><td class=\"l\">total</td><td>–</td><td>%.3f s</td></tr>\n",
          t->io, t->io);
-    hput(&h, "</table>\n<p>Totals are summed over clouds (seconds of work, not wall time, when threads run in "
-             "parallel). The paper's generator figure (18 s) is per ellipsoid; its row is compared per ellipsoid.</p>\n");
+    hput(&h, "</table>\n<p>Totals are the bake's stage timings summed over the clouds baked (cu_bake_timings of "
+             "systems/cloud_bake/bake.h); per-cloud and per-image figures divide them by the clouds and images of this run. "
+             "The paper's generator figure (18 s) is per ellipsoid; its row is compared per ellipsoid.</p>\n");
     /* checks */
     hput(&h, "<h2>What was checked</h2>\n");
     if (d->play) {

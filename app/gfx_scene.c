@@ -67,7 +67,10 @@ void cu_gfx_sky_params(cu_v3 sun, cu_sky_params *o) {
     o->sun_eval[0] = (float)sky.sun_eval.x;
     o->sun_eval[1] = (float)sky.sun_eval.y;
     o->sun_eval[2] = (float)sky.sun_eval.z;
-    o->scale = (float)(sky.exposure * sky.night);
+    /* The sky is drawn in physical units like the terrain and the clouds; the present pass then
+     * multiplies everything by the display exposure (cu_gfx_scene_frame), so the displayed sky
+     * is unchanged and clouds keep their physical brightness relative to it (sky.h). */
+    o->scale = (float)(sky.exposure * sky.night / CU_SKY_DISPLAY_EXPOSURE(&sky));
     for (int k = 0; k < 9; k++)
         for (int c = 0; c < 3; c++) o->sh[k][c] = (float)sky.sh[k][c];
     o->ambient_scale = (float)(CU_SKY_PHYSICAL_SCALE / sky.exposure);
@@ -230,6 +233,8 @@ cu_frame_desc cu_gfx_scene_frame(const cu_gfx_scene *gs, const cu_view_desc *v) 
     f.sky = gs->sky;
     f.terrain = gs->terrain;
     f.terrain_height = gs->terrain_height;
+    cu_sky_desc sd = cu_sky_desc_resolve(NULL);
+    f.exposure = sd.exposure / CU_SKY_PHYSICAL_SCALE; /* = CU_SKY_DISPLAY_EXPOSURE, see sky.h */
     const cu_cloud_source *src = cu_gfx_cloud_source(); /* cloud shadows (issue 6) */
     if (src && src->shadow && gs->clouds_user && gs->has_terrain)
         src->shadow(gs->clouds_user, &f.shadow, f.shadow_origin, f.shadow_extent);

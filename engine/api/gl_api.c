@@ -227,9 +227,9 @@ static uint32_t gpu_layer(void *user, const cu_image *img) {
     if (ir[0] == 1 && ir[1] == 1 && ir[2] == 1) return cu_gfx_texture_make_layer(img).id;
     cu_image tmp = {0};
     if (cu_image_alloc(&tmp, img->width, img->height)) return 0;
-    size_t n = (size_t)img->width * img->height;
+    size_t n = (size_t)img->width * (size_t)img->height;
     for (size_t p = 0; p < n; p++) {
-        for (int c = 0; c < 3; c++)
+        for (size_t c = 0; c < 3; c++)
             tmp.rgba[4 * p + c] = ir[c] > 0 ? (float)(img->rgba[4 * p + c] / ir[c]) : 0.0f;
         tmp.rgba[4 * p + 3] = img->rgba[4 * p + 3];
     }

@@ -33,10 +33,10 @@ endif()
 
 # ---- install: header, library, shaders, CMake package, pkg-config ----
 include(GNUInstallDirs)
-set(CU_PKG_REQUIRES "libcjson")
+set(CU_PKG_REQUIRES "libcjson stb")
 set(CU_PKG_GL OFF)
 if(CUMULUS_GL)
-  set(CU_PKG_REQUIRES "libcjson glfw3 epoxy egl")
+  set(CU_PKG_REQUIRES "libcjson stb glfw3 epoxy egl")
   set(CU_PKG_GL ON)
 endif()
 install(FILES engine/include/cumulus/cumulus.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/cumulus COMPONENT cumulus)
@@ -60,10 +60,22 @@ if(CUMULUS_TESTS)
                    -DTMP=${CMAKE_BINARY_DIR}/test-tmp/headers -P ${CMAKE_SOURCE_DIR}/engine/api/test_headers.cmake)
   set_tests_properties(test_headers PROPERTIES TIMEOUT 60)
 endif()
+if(CUMULUS_GL)
+  cu_add_test(test_api_gl SOURCES tests/unit/test_api_gl.c LIBS cumulus_lib PkgConfig::EPOXY LABELS gfx TIMEOUT 180)
+endif()
 if(CUMULUS_TESTS AND CUMULUS_GL)
   # The example game against the installed package (needs the library and the executable built).
+  # A sanitizer build installs an instrumented libcumulus.a: the example must be built the same way.
+  set(CU_EMBED_SAN "")
+  if(CUMULUS_SANITIZE)
+    set(CU_EMBED_SAN "-fsanitize=address,undefined")
+  elseif(CUMULUS_TSAN)
+    set(CU_EMBED_SAN "-fsanitize=thread")
+  endif()
   add_test(NAME test_embed
            COMMAND ${CMAKE_COMMAND} -DBUILD=${CMAKE_BINARY_DIR} -DSRC=${CMAKE_SOURCE_DIR} -DCUMULUS=$<TARGET_FILE:cumulus>
-                   -DTMP=${CMAKE_BINARY_DIR}/test-tmp/embed -P ${CMAKE_SOURCE_DIR}/engine/api/test_embed.cmake)
-  set_tests_properties(test_embed PROPERTIES LABELS gfx TIMEOUT 300)
+                   -DCC=${CMAKE_C_COMPILER} "-DSAN=${CU_EMBED_SAN}" -DTMP=${CMAKE_BINARY_DIR}/test-tmp/embed
+                   -P ${CMAKE_SOURCE_DIR}/engine/api/test_embed.cmake)
+  set_tests_properties(test_embed PROPERTIES LABELS gfx TIMEOUT 300
+                       ENVIRONMENT "LSAN_OPTIONS=suppressions=${CMAKE_SOURCE_DIR}/tests/lsan.supp")
 endif()

@@ -24,9 +24,21 @@ foreach(f include/cumulus/cumulus.h lib/libcumulus.a lib/cmake/cumulus/cumulusCo
   endif()
 endforeach()
 run("configure example" ${CMAKE_COMMAND} -S "${SRC}/tests/embed" -B "${TMP}/build" "-DCMAKE_PREFIX_PATH=${TMP}/prefix"
-    -DCMAKE_BUILD_TYPE=RelWithDebInfo)
+    -DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_C_FLAGS=${SAN}" "-DCMAKE_EXE_LINKER_FLAGS=${SAN}")
 run("build example" ${CMAKE_COMMAND} --build "${TMP}/build")
 run("cumulus render" ${CUMULUS} render "${scene}" --eye ${eye} --look ${look} --fov 60 --size ${size}
     --out "${TMP}/ref.png")
 run("example" "${TMP}/build/embed_game" "${scene}" --eye ${eye} --look ${look} --fov 60 --size ${size}
     --ref "${TMP}/ref.png" --out "${TMP}/game.ppm")
+# pkg-config alone: compile, link and run a headless program against the same prefix.
+find_program(PKG_CONFIG_EXE pkg-config REQUIRED)
+set(ENV{PKG_CONFIG_PATH} "${TMP}/prefix/lib/pkgconfig")
+execute_process(COMMAND ${PKG_CONFIG_EXE} --cflags --libs --static cumulus RESULT_VARIABLE rc OUTPUT_VARIABLE flags
+                OUTPUT_STRIP_TRAILING_WHITESPACE)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "pkg-config cumulus failed")
+endif()
+separate_arguments(flags UNIX_COMMAND "${flags}")
+separate_arguments(san UNIX_COMMAND "${SAN}")
+run("pkg-config build" ${CC} ${san} "${SRC}/tests/embed/pc_check.c" -o "${TMP}/pc_check" ${flags})
+run("pkg-config program" "${TMP}/pc_check")

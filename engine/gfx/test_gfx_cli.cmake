@@ -66,3 +66,11 @@ find_program(XDOTOOL xdotool)
 if(XVFB_RUN AND XDOTOOL)
   expect(0 "view quits on ESC" ${XVFB_RUN} -a sh ${SRC}/engine/gfx/test_view_escape.sh ${CUMULUS} ${SCENE})
 endif()
+
+# no GL context at all (glvnd finds no EGL vendor): exit 3 with the reason, no crash
+expect(3 "render with no EGL driver"
+       ${CMAKE_COMMAND} -E env --unset=DISPLAY --unset=WAYLAND_DISPLAY __EGL_VENDOR_LIBRARY_FILENAMES=/nonexistent.json
+       ${CUMULUS} render ${SCENE} --mode billboard --size 32x18 --out ${TMP}/noegl.png)
+if(NOT LAST_ERR MATCHES "EGL: no headless OpenGL")
+  message(FATAL_ERROR "render with no EGL driver: message does not say why: ${LAST_ERR}")
+endif()

@@ -31,8 +31,10 @@ cu_add_test(test_play SOURCES tests/unit/test_play.c
 # The command line as CI calls it, and every shipped script. A script whose only failures are
 # assertions that need clouds, in a build where no cloud is drawn (the issue-6 runtime not wired),
 # exits 1 and says "only unavailable assertions failed": ctest shows it as skipped, not passed.
+if(CUMULUS_GL)
 cu_add_test(test_play_cli SOURCES tests/unit/test_play_cli.c LABELS play TIMEOUT 300)
-if(CUMULUS_TESTS)
+endif()
+if(CUMULUS_TESTS AND CUMULUS_GL)
   add_dependencies(test_play_cli cumulus)
   set_tests_properties(test_play_cli PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>")
   foreach(s circle under sun edit valley flyover)

@@ -38,7 +38,8 @@ static bool egl_context(void) {
         if (dpy == EGL_NO_DISPLAY || !eglInitialize(dpy, &maj, &min)) return false;
     }
     if (!eglBindAPI(EGL_OPENGL_API)) return false;
-    EGLint cfg_attr[] = {EGL_RENDERABLE_TYPE, EGL_OPENGL_BIT, EGL_NONE};
+    /* surfaceless first (EGL_SURFACE_TYPE 0: the default, a window bit, matches nothing there) */
+    EGLint cfg_attr[] = {EGL_SURFACE_TYPE, 0, EGL_RENDERABLE_TYPE, EGL_OPENGL_BIT, EGL_NONE};
     EGLConfig cfg;
     EGLint n = 0;
     if (!eglChooseConfig(dpy, cfg_attr, &cfg, 1, &n) || n < 1) return false;

@@ -4,7 +4,8 @@
 #   tests/fuzz/smoke.sh BUILD_DIR [SECONDS_PER_TARGET] [WORK_DIR]
 #
 # BUILD_DIR holds fuzz_<target> (a CUMULUS_FUZZ=ON build). Each target starts from its seed
-# corpus tests/fuzz/corpus/<target>/ plus tests/fuzz/regressions/<target>/ (read, never written);
+# corpus tests/fuzz/corpus/<target>/ plus tests/fuzz/regressions/<target>/ (read, never written),
+# with the dictionary tests/fuzz/<target>.dict when there is one;
 # new inputs go to WORK_DIR/corpus/<target>/ and crash files to WORK_DIR/crashes/. One line per
 # target reports the executions run. Exit 0 when no target crashed, 1 otherwise (the crash file
 # is named; copy it into tests/fuzz/regressions/<target>/ so test_fuzz_regressions replays it).
@@ -26,10 +27,12 @@ for t in scene pfm png cache_record script; do
   mkdir -p "$WORK/corpus/$t" "$HERE/corpus/$t"
   seeds="$HERE/corpus/$t"
   [ -d "$HERE/regressions/$t" ] && seeds="$seeds $HERE/regressions/$t"
+  dict=""
+  [ -f "$HERE/$t.dict" ] && dict="-dict=$HERE/$t.dict"
   log="$WORK/fuzz_$t.log"
   # shellcheck disable=SC2086
   ASAN_OPTIONS=detect_leaks=1:allocator_may_return_null=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-    "$bin" -max_total_time="$SECS" -timeout=10 -rss_limit_mb=2048 -max_len=65536 -print_final_stats=1 \
+    "$bin" $dict -max_total_time="$SECS" -timeout=10 -rss_limit_mb=2048 -max_len=65536 -print_final_stats=1 \
     -artifact_prefix="$WORK/crashes/$t-" "$WORK/corpus/$t" $seeds >"$log" 2>&1
   rc=$?
   runs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)

@@ -328,3 +328,49 @@ TEST(api, frames_1000) {
     CHECK_EQ_INT(cumulus_query_cloud_count(w), 2);
     cumulus_world_destroy(w);
 }
+
+static int count_entries(const char *dir) {
+    char cmd[1200];
+    snprintf(cmd, sizeof cmd, "ls '%s' | grep -cE '^[0-9a-f]{16}$'", dir);
+    FILE *p = popen(cmd, "r");
+    int n = -1;
+    if (p) {
+        if (fscanf(p, "%d", &n) != 1) n = -1;
+        pclose(p);
+    }
+    return n;
+}
+
+TEST(api, bake_cache_stays_within_budget) {
+    char cache[1024], views[1100], cmd[1200];
+    snprintf(cache, sizeof cache, "%s/api_cache_budget", cu_test_tmpdir());
+    snprintf(views, sizeof views, "%s/views", cache);
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", cache);
+    CHECK(system(cmd) == 0);
+    /* a 1-byte budget: only the entries of the current scene may stay */
+    cumulus_world w = cumulus_world_make(&(cumulus_world_desc){.threads = 2, .cache_dir = cache, .cache_budget_bytes = 1});
+    const char *t = scene_text(4);
+    CHECK(cumulus_load_memory(w, t, strlen(t), "test") == CUMULUS_OK);
+    cumulus_bake_result r;
+    CHECK(cumulus_bake(w, NULL, &r) == CUMULUS_OK);
+    CHECK_EQ_INT(r.cache_trimmed, 0);
+    CHECK_EQ_INT(count_entries(views), 2);
+    /* other clouds (other extinction → other hashes): the first scene's two entries go */
+    char text[4096];
+    snprintf(text, sizeof text, "%s", t);
+    char *p = strstr(text, "\"extinction\": 0.01");
+    CHECK(p != NULL);
+    if (p) memcpy(p, "\"extinction\": 0.03", 18);
+    p = strstr(text, "\"extinction\": 0.02");
+    CHECK(p != NULL);
+    if (p) memcpy(p, "\"extinction\": 0.04", 18);
+    CHECK(cumulus_load_memory(w, text, strlen(text), "test2") == CUMULUS_OK);
+    CHECK(cumulus_bake(w, NULL, &r) == CUMULUS_OK);
+    CHECK_EQ_INT(r.cache_misses, 2);
+    CHECK_EQ_INT(r.cache_trimmed, 2);
+    CHECK_EQ_INT(count_entries(views), 2);
+    CHECK(cumulus_bake(w, NULL, &r) == CUMULUS_OK); /* the kept entries still hit */
+    CHECK_EQ_INT(r.cache_hits, 2);
+    CHECK_EQ_INT(r.cache_trimmed, 0);
+    cumulus_world_destroy(w);
+}

@@ -399,6 +399,22 @@ TEST(paths, symlinks_are_followed_lexically) {
     unlink(link);
 }
 
+/* A bake writes a folder named after each cloud: a name cannot carry a path (scene_check.c). */
+TEST(paths, cloud_names_cannot_carry_paths) {
+    const char *bad[] = {"../x", "a/b", "/etc", ".hidden", "..", "", "a\\b", "x y"};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        char *t = make_scene(NULL, NULL);
+        char *at = strstr(t, "\"name\": \"c\"");
+        char buf[8192];
+        snprintf(buf, sizeof buf, "%.*s\"name\": \"%s\"%s", (int)(at - t), t, bad[i], at + strlen("\"name\": \"c\""));
+        cu_error e = {0};
+        cu_status st = load_mem(buf, &e);
+        CHECK_MSG(st == CU_EXIT_INPUT, "cloud name '%s' accepted", bad[i]);
+        CHECK_MSG(strstr(e.msg, "clouds[0].name"), "cloud name '%s': %s", bad[i], e.msg);
+        free(t);
+    }
+}
+
 /* ---- hostile output paths -------------------------------------------------------------------- */
 
 /* No file or folder whose name contains ".tmp." is left anywhere under dir. */

@@ -99,7 +99,9 @@ typedef struct cumulus_world_desc {
     int threads;                 /* bake workers; 0 = cores − 1 (at least 1). Shared by all worlds:
                                     the first world to start them decides. */
     size_t upload_budget_bytes;  /* texture bytes uploaded to GL per cumulus_render; 0 = 16 MiB */
-    size_t cache_budget_bytes;   /* disk cache size for cumulus_bake; 0 = 2 GiB */
+    size_t cache_budget_bytes;   /* view cache size kept by cumulus_bake: after each bake the least
+                                    recently written entries the scene does not use are removed
+                                    until the cache fits; 0 = 2 GiB */
     const char *cache_dir;       /* disk cache of baked views (cumulus_bake); NULL = the default
                                     ($XDG_CACHE_HOME/cumulus or ~/.cache/cumulus) */
     const char *assets_dir;      /* folder holding shaders/ (GL only); NULL = $CUMULUS_ASSETS, else
@@ -117,7 +119,8 @@ typedef struct cumulus_world_desc {
     int max_events;              /* queued events before the oldest are dropped; 0 = 1024 */
     cumulus_log_fn log;          /* NULL: stderr */
     void *log_user;
-    cumulus_log_level log_level; /* messages below this level are dropped; 0 = debug and up */
+    cumulus_log_level log_level; /* with a log hook: messages below this level are not passed to
+                                    it; 0 = debug and up (the stderr sink has its own level) */
     cumulus_allocator allocator;
 } cumulus_world_desc;
 
@@ -248,6 +251,7 @@ typedef struct cumulus_bake_desc {
 
 typedef struct cumulus_bake_result {
     int clouds, images, cache_hits, cache_misses;
+    int cache_trimmed;           /* old cache entries removed to stay within cache_budget_bytes */
     double seconds;
     char out_dir[1024];
 } cumulus_bake_result;
@@ -261,7 +265,9 @@ cumulus_result cumulus_bake(cumulus_world world, const cumulus_bake_desc *desc, 
 typedef struct cumulus_render_desc {
     uint32_t framebuffer;        /* GL framebuffer object name to draw into; 0 = the default one */
     int x, y, width, height;     /* viewport in that framebuffer; width/height 0 = required */
-    const cumulus_camera *camera;/* NULL: the camera of the last cumulus_update */
+    const cumulus_camera *camera;/* NULL: the camera of the last cumulus_update. The billboards
+                                    and blend weights are those of the last update: pass the
+                                    camera you updated with */
     bool no_sky;                 /* clouds only (over whatever the game drew) */
     bool terrain;                /* also draw the scene's own terrain (default: the game's ground) */
     bool over_everything;        /* false (default): sky and clouds fill only pixels whose depth in

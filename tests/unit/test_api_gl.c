@@ -1,0 +1,229 @@
+/* test_api_gl.c — cumulus_render of the embedding API (issue 12) in a headless EGL context: every
+ * piece of GL state the header lists is the same after the call as before (set to unusual values
+ * first), the game's geometry stays in front (depth-tested composite), the clouds-only mode leaves
+ * transparent pixels where there is no cloud, and a world driven for 200 frames with moving clouds,
+ * a sun change and resizes renders without a GL error and frees everything (ASan/LSan build).
+ */
+#include <epoxy/gl.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cumulus/cumulus.h"
+#include "platform/platform.h"
+#include "tests/test.h"
+
+static const char *k_scene =
+    "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]}, \"shadows\": \"off\","
+    " \"bake\": {\"views\": 4, \"resolution\": 32, \"voxels\": 20, \"orders\": 2, \"pattern_radius\": 2},"
+    " \"clouds\": [{\"name\": \"a\", \"position\": [0, 1500, 0], \"extinction\": 0.01,"
+    "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [600, 400, 500], \"density_center\": 1, \"density_surface\": 0.3}]}],"
+    " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0]}}";
+
+typedef struct fx {
+    cu_context ctx;
+    GLuint fbo, color, depth;
+    int w, h;
+    cumulus_world sky;
+} fx;
+
+static bool fx_begin(fx *f, int w, int h, bool sync) {
+    memset(f, 0, sizeof *f);
+    cu_error err = {0};
+    f->ctx = cu_context_make_headless(NULL, &err);
+    CHECK_MSG(f->ctx.id != 0, "EGL: %s", err.msg);
+    if (!f->ctx.id) return false;
+    f->w = w;
+    f->h = h;
+    glGenFramebuffers(1, &f->fbo);
+    glBindFramebuffer(GL_FRAMEBUFFER, f->fbo);
+    glGenRenderbuffers(1, &f->color);
+    glBindRenderbuffer(GL_RENDERBUFFER, f->color);
+    glRenderbufferStorage(GL_RENDERBUFFER, GL_RGBA8, w, h);
+    glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, f->color);
+    glGenRenderbuffers(1, &f->depth);
+    glBindRenderbuffer(GL_RENDERBUFFER, f->depth);
+    glRenderbufferStorage(GL_RENDERBUFFER, GL_DEPTH_COMPONENT24, w, h);
+    glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER, f->depth);
+    CHECK(glCheckFramebufferStatus(GL_FRAMEBUFFER) == GL_FRAMEBUFFER_COMPLETE);
+    f->sky = cumulus_world_make(&(cumulus_world_desc){.gl = true, .threads = 2, .sync_bake = sync});
+    CHECK(f->sky.id != 0);
+    if (!f->sky.id) return false;
+    CHECK_MSG(cumulus_load_memory(f->sky, k_scene, strlen(k_scene), "gl-test") == CUMULUS_OK, "load: %s",
+              cumulus_last_error(f->sky));
+    return true;
+}
+
+static void fx_end(fx *f) {
+    cumulus_world_destroy(f->sky);
+    glDeleteFramebuffers(1, &f->fbo);
+    GLuint rb[2] = {f->color, f->depth};
+    glDeleteRenderbuffers(2, rb);
+    cu_context_destroy(f->ctx);
+}
+
+typedef struct snap {
+    GLint ints[40];
+    GLfloat floats[8];
+    GLboolean bools[12];
+} snap;
+
+static void take(snap *s) {
+    memset(s, 0, sizeof *s);
+    GLint *i = s->ints;
+    glGetIntegerv(GL_DRAW_FRAMEBUFFER_BINDING, i++);
+    glGetIntegerv(GL_READ_FRAMEBUFFER_BINDING, i++);
+    glGetIntegerv(GL_VIEWPORT, i);
+    i += 4;
+    glGetIntegerv(GL_SCISSOR_BOX, i);
+    i += 4;
+    glGetIntegerv(GL_CURRENT_PROGRAM, i++);
+    glGetIntegerv(GL_VERTEX_ARRAY_BINDING, i++);
+    glGetIntegerv(GL_ARRAY_BUFFER_BINDING, i++);
+    glGetIntegerv(GL_ACTIVE_TEXTURE, i++);
+    GLint active = s->ints[13];
+    for (int u = 0; u < 4; u++) {
+        glActiveTexture((GLenum)(GL_TEXTURE0 + u));
+        glGetIntegerv(GL_TEXTURE_BINDING_2D, i++);
+    }
+    glActiveTexture((GLenum)active);
+    glGetIntegerv(GL_BLEND_SRC_RGB, i++);
+    glGetIntegerv(GL_BLEND_DST_RGB, i++);
+    glGetIntegerv(GL_BLEND_SRC_ALPHA, i++);
+    glGetIntegerv(GL_BLEND_DST_ALPHA, i++);
+    glGetIntegerv(GL_BLEND_EQUATION_RGB, i++);
+    glGetIntegerv(GL_BLEND_EQUATION_ALPHA, i++);
+    glGetIntegerv(GL_DEPTH_FUNC, i++);
+    if (epoxy_gl_version() >= 45 || epoxy_has_gl_extension("GL_ARB_clip_control")) {
+        glGetIntegerv(GL_CLIP_ORIGIN, i++);
+        glGetIntegerv(GL_CLIP_DEPTH_MODE, i++);
+    }
+    glGetFloatv(GL_COLOR_CLEAR_VALUE, s->floats);
+    glGetFloatv(GL_DEPTH_CLEAR_VALUE, s->floats + 4);
+    GLboolean *b = s->bools;
+    *b++ = glIsEnabled(GL_BLEND);
+    *b++ = glIsEnabled(GL_DEPTH_TEST);
+    *b++ = glIsEnabled(GL_CULL_FACE);
+    *b++ = glIsEnabled(GL_STENCIL_TEST);
+    *b++ = glIsEnabled(GL_SCISSOR_TEST);
+    *b++ = glIsEnabled(GL_FRAMEBUFFER_SRGB);
+    glGetBooleanv(GL_DEPTH_WRITEMASK, b++);
+    glGetBooleanv(GL_COLOR_WRITEMASK, b);
+}
+
+TEST(api_gl, render_restores_state) {
+    fx f;
+    if (!fx_begin(&f, 96, 64, true)) return;
+    cumulus_update(f.sky, 0.016, &(cumulus_camera){.eye = {-3000, 50, 0}, .look = {0, 1500, 0}, .fov = 60});
+    /* unusual game state */
+    GLuint vao, buf, tex;
+    glGenVertexArrays(1, &vao);
+    glBindVertexArray(vao);
+    glGenBuffers(1, &buf);
+    glBindBuffer(GL_ARRAY_BUFFER, buf);
+    glGenTextures(1, &tex);
+    glActiveTexture(GL_TEXTURE2);
+    glBindTexture(GL_TEXTURE_2D, tex);
+    glBindFramebuffer(GL_FRAMEBUFFER, f.fbo);
+    glViewport(3, 4, 50, 40);
+    glScissor(1, 2, 30, 20);
+    glEnable(GL_SCISSOR_TEST);
+    glEnable(GL_CULL_FACE);
+    glEnable(GL_BLEND);
+    glBlendFuncSeparate(GL_DST_COLOR, GL_ZERO, GL_ONE, GL_ONE);
+    glBlendEquationSeparate(GL_FUNC_REVERSE_SUBTRACT, GL_MAX);
+    glEnable(GL_DEPTH_TEST);
+    glDepthFunc(GL_GEQUAL);
+    glDepthMask(GL_FALSE);
+    glColorMask(GL_TRUE, GL_FALSE, GL_TRUE, GL_FALSE);
+    glClearColor(0.25f, 0.5f, 0.75f, 0.125f);
+    glClearDepth(0.5);
+    glEnable(GL_STENCIL_TEST);
+    snap before, after;
+    take(&before);
+    CHECK(cumulus_render(f.sky, &(cumulus_render_desc){.framebuffer = f.fbo, .width = f.w, .height = f.h}) == CUMULUS_OK);
+    take(&after);
+    for (int k = 0; k < 40; k++) CHECK_MSG(before.ints[k] == after.ints[k], "int state %d: %d -> %d", k, before.ints[k], after.ints[k]);
+    for (int k = 0; k < 8; k++) CHECK_MSG(before.floats[k] == after.floats[k], "float state %d", k);
+    for (int k = 0; k < 12; k++) CHECK_MSG(before.bools[k] == after.bools[k], "bool state %d", k);
+    CHECK_EQ_INT(glGetError(), GL_NO_ERROR);
+    glDeleteTextures(1, &tex);
+    glDeleteBuffers(1, &buf);
+    glDeleteVertexArrays(1, &vao);
+    fx_end(&f);
+}
+
+TEST(api_gl, geometry_stays_in_front_and_clouds_only_is_transparent) {
+    fx f;
+    if (!fx_begin(&f, 64, 48, true)) return;
+    cumulus_update(f.sky, 0.016, &(cumulus_camera){.eye = {-3000, 50, 0}, .look = {0, 1500, 0}, .fov = 60});
+    glBindFramebuffer(GL_FRAMEBUFFER, f.fbo);
+    glViewport(0, 0, f.w, f.h);
+    glClearColor(0, 0, 0, 0);
+    glClearDepth(1.0);
+    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+    /* the "game" covers the left half: depth 0.5 there, colour (10, 20, 30) */
+    glEnable(GL_SCISSOR_TEST);
+    glScissor(0, 0, f.w / 2, f.h);
+    glClearColor(10 / 255.0f, 20 / 255.0f, 30 / 255.0f, 1);
+    glClearDepth(0.5);
+    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+    glDisable(GL_SCISSOR_TEST);
+    CHECK(cumulus_render(f.sky, &(cumulus_render_desc){.framebuffer = f.fbo, .width = f.w, .height = f.h}) == CUMULUS_OK);
+    unsigned char *px = malloc((size_t)f.w * (size_t)f.h * 4);
+    glPixelStorei(GL_PACK_ALIGNMENT, 1);
+    glReadPixels(0, 0, f.w, f.h, GL_RGBA, GL_UNSIGNED_BYTE, px);
+    int left_bad = 0, right_sky = 0;
+    for (int y = 0; y < f.h; y++)
+        for (int x = 0; x < f.w; x++) {
+            const unsigned char *p = px + 4 * (y * f.w + x);
+            if (x < f.w / 2)
+                left_bad += p[0] != 10 || p[1] != 20 || p[2] != 30;
+            else
+                right_sky += p[3] == 255 && (p[2] > p[0]); /* opaque, bluish sky */
+        }
+    CHECK_EQ_INT(left_bad, 0);
+    CHECK_MSG(right_sky > f.w * f.h / 4, "sky pixels on the right: %d", right_sky);
+    /* clouds only, over everything, onto transparent black: the corners (no cloud) stay 0 */
+    glClearColor(0, 0, 0, 0);
+    glClearDepth(1.0);
+    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+    CHECK(cumulus_render(f.sky, &(cumulus_render_desc){.framebuffer = f.fbo, .width = f.w, .height = f.h,
+                                                       .no_sky = true, .over_everything = true}) == CUMULUS_OK);
+    glReadPixels(0, 0, f.w, f.h, GL_RGBA, GL_UNSIGNED_BYTE, px);
+    int covered = 0;
+    for (int i = 0; i < f.w * f.h; i++) covered += px[4 * i + 3] > 0;
+    CHECK_EQ_INT(px[3], 0);
+    CHECK_MSG(covered > 0 && covered < f.w * f.h / 2, "cloud pixels %d of %d", covered, f.w * f.h);
+    free(px);
+    fx_end(&f);
+}
+
+TEST(api_gl, frames_200_async_moves_resizes) {
+    fx f;
+    if (!fx_begin(&f, 80, 60, false)) return;
+    cumulus_cloud extra = cumulus_cloud_add(f.sky, &(cumulus_cloud_desc){.template_name = "a", .position = {800, 1700, 400}});
+    CHECK(extra.id != 0);
+    for (int i = 0; i < 200; i++) {
+        double t = i * 0.02;
+        cumulus_camera cam = {.eye = {-3000 * cos(t), 60, -3000 * sin(t)}, .look = {0, 1500, 0}, .fov = 60, .aspect = 4.0 / 3};
+        CHECK(cumulus_update(f.sky, 0.016, &cam) == CUMULUS_OK);
+        cumulus_cloud_move(f.sky, extra, (double[3]){800 + i, 1700, 400});
+        if (i == 120) CHECK(cumulus_set_sun(f.sky, (double[3]){-0.3, 0.9, 0.2}, (double[3]){1.2, 1.1, 1.0}));
+        int w = i < 100 ? 80 : 64, h = i < 100 ? 60 : 40;
+        CHECK(cumulus_render(f.sky, &(cumulus_render_desc){.framebuffer = f.fbo, .width = w, .height = h}) == CUMULUS_OK);
+        cumulus_event ev;
+        while (cumulus_poll_event(f.sky, &ev)) CHECK(ev.type != CUMULUS_EVENT_BAKE_FAILED);
+    }
+    CHECK_EQ_INT(glGetError(), GL_NO_ERROR);
+    CHECK(cumulus_cloud_remove(f.sky, extra));
+    fx_end(&f);
+}
+
+TEST(api_gl, render_needs_gl_world) {
+    cumulus_world w = cumulus_world_make(&(cumulus_world_desc){.threads = 1});
+    CHECK(cumulus_render(w, &(cumulus_render_desc){.width = 8, .height = 8}) == CUMULUS_ERROR_INPUT);
+    CHECK(strstr(cumulus_last_error(w), ".gl = true") != NULL);
+    cumulus_world_destroy(w);
+}
