@@ -16,6 +16,8 @@ function(run what)
     message(FATAL_ERROR "${what} failed (${rc}):\n${out}\n${err}")
   endif()
 endfunction()
+# The library and the executable must come from the same sources (a stale one would differ).
+run("build library and cumulus" ${CMAKE_COMMAND} --build "${BUILD}" --target cumulus_lib cumulus)
 run("install" ${CMAKE_COMMAND} --install "${BUILD}" --prefix "${TMP}/prefix" --component cumulus)
 foreach(f include/cumulus/cumulus.h lib/libcumulus.a lib/cmake/cumulus/cumulusConfig.cmake lib/pkgconfig/cumulus.pc
           share/cumulus/assets/shaders/cloud.frag)

@@ -86,6 +86,21 @@ uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const c
     return h;
 }
 
+uint64_t cu_bake_hash_select(const cu_cloud_desc *c, const cu_bake_settings *s, const cu_sun *sun,
+                             const cu_bake_select *sel) {
+    uint64_t h = cu_bake_hash(c, s, sun);
+    if (!sel) return h;
+    unsigned pr = sel->products & CU_BAKE_ALL;
+    int res = sel->resolution > 0 ? sel->resolution : s->resolution;
+    int tres = sel->trans_resolution > 0 ? sel->trans_resolution : s->resolution;
+    if (pr == CU_BAKE_ALL && res == s->resolution && tres == s->resolution) return h;
+    h = cu_fnv1a64("select", 6, h);
+    h = hash_i(h, pr);
+    h = hash_i(h, (pr & (CU_BAKE_RING | CU_BAKE_UNDER)) ? res : 0);
+    h = hash_i(h, (pr & CU_BAKE_TRANS) ? tres : 0);
+    return h;
+}
+
 void cu_cloud_volume_unload(cu_cloud_volume *cv) {
     if (!cv) return;
     cu_volume_fini(&cv->volume);

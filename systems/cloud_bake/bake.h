@@ -102,6 +102,24 @@ void cu_bake_shadow_map_place(const cu_cloud_desc *c, double radius, cu_v3 sun_w
  * cloud's x/z position and name do not change the images and are not hashed. */
 uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const cu_sun *sun);
 
+/* Products of one cloud's bake (the same values as the plan's CU_PLAN_* bits). */
+enum { CU_BAKE_RING = 1u << 0, CU_BAKE_UNDER = 1u << 1, CU_BAKE_TRANS = 1u << 2,
+       CU_BAKE_ALL = CU_BAKE_RING | CU_BAKE_UNDER | CU_BAKE_TRANS };
+
+/* What to make of one cloud (a plan's choice, systems/plan): the products and the pixels per
+ * side of the ring/under views and of the transmittance map (0 = the settings' resolution). */
+typedef struct cu_bake_select {
+    unsigned products;           /* CU_BAKE_* bits; 0: nothing (the manifest still lists the cloud) */
+    int resolution;              /* ring and under views */
+    int trans_resolution;        /* transmittance map */
+} cu_bake_select;
+
+/* cu_bake_hash extended by the products and both resolutions (each 0 = s->resolution). The full
+ * set at the settings' resolution hashes exactly as cu_bake_hash, so caches of a bake without a
+ * selection stay valid; any other selection mixes products and resolutions into the hash. */
+uint64_t cu_bake_hash_select(const cu_cloud_desc *c, const cu_bake_settings *s, const cu_sun *sun,
+                             const cu_bake_select *sel);
+
 /* FNV-1a 64 of a byte string (used for the cache checksums). */
 uint64_t cu_fnv1a64(const void *data, size_t n, uint64_t h);
 #define CU_FNV_OFFSET 0xcbf29ce484222325ull
@@ -118,6 +136,10 @@ typedef struct cu_bake_desc {
     int views, resolution, voxels, orders; /* overrides, 0 = scene */
     cu_bake_progress_fn progress; /* called on the caller's thread between images; may be NULL */
     void *progress_user;
+    /* Per scene cloud (scene->cloud_count entries) what to make; NULL = every product at the
+     * settings' resolution (as before). A product left out is not cast, not written, and its
+     * manifest key ("under", "transmittance") is null; no ring views give "views": []. */
+    const cu_bake_select *select;
 } cu_bake_desc;
 
 typedef struct cu_bake_report {
@@ -126,6 +148,8 @@ typedef struct cu_bake_report {
     int threads;                 /* resolved thread count */
     int cache_hits, cache_misses;
     int clouds;
+    /* Per product, images written or reused (ring views, under views, transmittance maps). */
+    int ring_views, under_views, transmittance_maps;
 } cu_bake_report;
 
 /* Bake every cloud of the scene into d->out_dir and write manifest.json last. Returns 0,

@@ -19,6 +19,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #define STB_IMAGE_IMPLEMENTATION
 #include <stb/stb_image.h>
@@ -259,7 +260,18 @@ int main(int argc, char **argv) {
         fprintf(stderr, "embed_game: no cloud pixel in the clouds-only frame\n");
         fails++;
     }
-    printf("{\"cloud_pixels\": %ld, ", cloud_px);
+    /* cost of one cumulus_render (update + render, mean of 10; glFinish so the GPU work counts) */
+    struct timespec t0, t1;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    for (int i = 0; i < 10; i++) {
+        cumulus_update(sky, 1.0 / 60, &cam);
+        cumulus_render(sky, &(cumulus_render_desc){.framebuffer = fbo, .width = W, .height = H});
+    }
+    glFinish();
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    double frame_ms = ((double)(t1.tv_sec - t0.tv_sec) * 1e3 + (double)(t1.tv_nsec - t0.tv_nsec) / 1e6) / 10;
+    printf("{\"frame_ms\": %.3f, \"renderer\": \"%s\", ", frame_ms, (const char *)glGetString(GL_RENDERER));
+    printf("\"cloud_pixels\": %ld, ", cloud_px);
     printf("\"width\": %d, \"height\": %d, \"sky_pixels\": %ld, \"ground_pixels\": %ld, \"sky_mismatch\": %ld, "
            "\"ground_mismatch\": %ld, \"max_diff\": %d, \"tolerance\": %d, \"clouds\": %d}\n",
            W, H, sky_px, ground_px, sky_bad, ground_bad, max_diff, TOL, cumulus_query_cloud_count(sky));

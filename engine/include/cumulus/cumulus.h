@@ -98,7 +98,8 @@ typedef struct cumulus_allocator {
 typedef struct cumulus_world_desc {
     int threads;                 /* bake workers; 0 = cores − 1 (at least 1). Shared by all worlds:
                                     the first world to start them decides. */
-    size_t upload_budget_bytes;  /* texture bytes uploaded to GL per cumulus_render; 0 = 16 MiB */
+    size_t upload_budget_bytes;  /* texture bytes uploaded to GL per cumulus_render; 0 = 16 MiB.
+                                    GL state is shared: the first .gl world decides */
     size_t cache_budget_bytes;   /* view cache size kept by cumulus_bake: after each bake the least
                                     recently written entries the scene does not use are removed
                                     until the cache fits; 0 = 2 GiB */
