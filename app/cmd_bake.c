@@ -6,11 +6,14 @@
  * is a terminal, so logs and pipes stay clean.
  */
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
 
 #include "app/cli.h"
 #include "cloud_bake/bake.h"
+#include "cloud_bake/bake_plan.h"
+#include "playthrough/script.h"
 #include "scene/scene.h"
 
 static void progress_bar(void *user, int done, int total) {
@@ -43,25 +46,86 @@ static void print_table(const cu_bake_report *r) {
            imgs);
     printf("images %d (%d cast), clouds %d, threads %d, cache hits %d misses %d, %.3g ray samples\n", r->images,
            t->images, r->clouds, r->threads, r->cache_hits, r->cache_misses, (double)t->samples);
+    printf("products: %d ring views, %d under views, %d transmittance maps\n", r->ring_views, r->under_views,
+           r->transmittance_maps);
 }
 
 static void print_json(const cu_bake_report *r) {
     const cu_bake_timings *t = &r->t;
     printf("{\"stages\": {\"generator\": %.6f, \"pattern\": %.6f, \"absorption\": %.6f, \"scattering\": %.6f, "
            "\"raycast\": %.6f, \"io\": %.6f, \"total\": %.6f}, \"images\": %d, \"images_cast\": %d, \"threads\": %d, "
-           "\"clouds\": %d, \"ellipsoids\": %d, \"samples\": %llu, \"cache\": {\"hits\": %d, \"misses\": %d}}\n",
+           "\"clouds\": %d, \"ellipsoids\": %d, \"samples\": %llu, \"cache\": {\"hits\": %d, \"misses\": %d}, "
+           "\"products\": {\"ring_views\": %d, \"under_views\": %d, \"transmittance_maps\": %d}}\n",
            t->generator, t->pattern, t->absorption, t->scattering, t->raycast, t->io, t->total, r->images, t->images,
-           r->threads, r->clouds, t->ellipsoids, (unsigned long long)t->samples, r->cache_hits, r->cache_misses);
+           r->threads, r->clouds, t->ellipsoids, (unsigned long long)t->samples, r->cache_hits, r->cache_misses,
+           r->ring_views, r->under_views, r->transmittance_maps);
+}
+
+/* --plan [--script S]: the plan's inputs from the script's camera path (as `cumulus plan`). */
+static cu_status bake_planned(const cu_bake_desc *d, const char *script_path, cu_bake_report *rep, cu_error *err) {
+    cu_plan_inputs in = {0};
+    cu_play_script sc;
+    double(*eyes)[3] = NULL, (*looks)[3] = NULL;
+    int *edited = NULL;
+    cu_status st = 0;
+    if (script_path) {
+        if ((st = cu_play_script_load_file(&sc, script_path, err))) return st;
+        int n = sc.frames > 0 ? sc.frames : 1;
+        eyes = malloc((size_t)n * sizeof *eyes);
+        looks = malloc((size_t)n * sizeof *looks);
+        edited = malloc((size_t)(sc.step_count + 1) * sizeof *edited);
+        if (!eyes || !looks || !edited) {
+            cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory");
+            st = CU_EXIT_IO;
+            goto done;
+        }
+        for (int f = 0; f < n; f++) cu_play_camera_at(&sc, d->scene, f * sc.step, eyes[f], looks[f]);
+        int ne = 0;
+        for (int k = 0; k < sc.step_count; k++) {
+            const cu_play_step *ps = &sc.steps[k];
+            if (ps->kind == CU_PLAY_MOVE_CLOUD || ps->kind == CU_PLAY_EDIT_CLOUD || ps->kind == CU_PLAY_REMOVE_CLOUD) {
+                int ci = cu_play_find_cloud(d->scene, ps->cloud);
+                if (ci >= 0) edited[ne++] = ci;
+            } else if (ps->kind == CU_PLAY_SUN) {
+                in.script_edits_sun = true;
+            } else if (ps->kind == CU_PLAY_BAKE_SETTING) {
+                in.script_edits_bake = true;
+            }
+        }
+        in.script_eye = (const double(*)[3])eyes;
+        in.script_look = (const double(*)[3])looks;
+        in.script_frames = n;
+        in.script_name = script_path;
+        in.script_edited = edited;
+        in.script_edited_count = ne;
+        in.width = sc.width;
+        in.height = sc.height;
+        if (sc.fov > 0) in.fov = sc.fov;
+    }
+    cu_plan p;
+    st = cu_bake_scene_planned(d, &in, &p, rep, err);
+    if (!st) {
+        CU_INFO("BAKE", "following the plan: %d ring views, %d under views, %d transmittance maps (everything: %d images)",
+                rep->ring_views, rep->under_views, rep->transmittance_maps, p.everything.images);
+    }
+    cu_plan_free(&p);
+done:
+    free(eyes);
+    free(looks);
+    free(edited);
+    if (script_path) cu_play_script_free(&sc);
+    return st;
 }
 
 CU_COMMAND(cmd_bake, "bake",
            "SCENE --out DIR [--views N] [--resolution PX] [--voxels N] [--orders M] [--threads T]\n"
-           "       [--cache DIR] [--float] [--json]\n"
-           "  SCENE may be '-' or 'default' for the embedded default scene; --threads 0 = all cores",
+           "       [--cache DIR] [--float] [--json] [--plan [--script SCRIPT]]\n"
+           "  SCENE may be '-' or 'default' for the embedded default scene; --threads 0 = all cores;\n"
+           "  --plan bakes only what `cumulus plan` keeps (--script: the plan's camera is the script's path)",
            "bake every cloud's views, under view and sun transmittance map (writes DIR/manifest.json)") {
-    const char *scene_path = NULL, *out = NULL, *cache = NULL;
+    const char *scene_path = NULL, *out = NULL, *cache = NULL, *script_path = NULL;
     int views = 0, resolution = 0, voxels = 0, orders = 0, threads = 0;
-    bool flt = false, json = false;
+    bool flt = false, json = false, plan = false;
     int r;
     for (int i = 1; i < argc; i++) {
         if ((r = cu_flag_str(argc, argv, &i, "--out", &out))) { if (r < 0) return 2; continue; }
@@ -73,6 +137,8 @@ CU_COMMAND(cmd_bake, "bake",
         if ((r = cu_flag_int(argc, argv, &i, "--threads", 0, 256, &threads))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_bool(argv, &i, "--float", &flt))) continue;
         if ((r = cu_flag_bool(argv, &i, "--json", &json))) continue;
+        if ((r = cu_flag_bool(argv, &i, "--plan", &plan))) continue;
+        if ((r = cu_flag_str(argc, argv, &i, "--script", &script_path))) { if (r < 0) return 2; continue; }
         if (argv[i][0] == '-' && argv[i][1] != 0) {
             cu_cli_error("bake", "%s: unknown flag", argv[i]);
             return 2;
@@ -89,6 +155,10 @@ CU_COMMAND(cmd_bake, "bake",
     }
     if (!out || !*out) {
         cu_cli_error("bake", "--out: missing (the folder to write)");
+        return 2;
+    }
+    if (script_path && !plan) {
+        cu_cli_error("bake", "--script: only with --plan (the script's camera path feeds the plan)");
         return 2;
     }
     if (cache && !*cache) {
@@ -115,7 +185,8 @@ CU_COMMAND(cmd_bake, "bake",
                       .orders = orders,
                       .progress = isatty(2) ? progress_bar : NULL};
     cu_bake_report rep;
-    st = cu_bake_scene(&d, &rep, &err);
+    if (plan) st = bake_planned(&d, script_path, &rep, &err);
+    else st = cu_bake_scene(&d, &rep, &err);
     cu_scene_free(&scene);
     if (st) {
         cu_cli_error("bake", "%s", err.msg);

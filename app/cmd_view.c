@@ -117,6 +117,8 @@ CU_COMMAND(cmd_view, "view",
     int rc = 0;
     /* issue 6: in a window, clouds bake in the background (previews first); headless frames wait */
     if (!headless) cu_clouds_source_set_async(true);
+    /* issue 7: hot reload of the scene file's clouds (and of $CUMULUS_BAKE_DIR's PNGs) */
+    if (scene_path && strcmp(scene_path, "-") && strcmp(scene_path, "default")) cu_clouds_source_set_watch(scene_path);
     if ((st = cu_gfx_scene_make(&gs, &scene, &err))) {
         cu_cli_error("view", "%s", err.msg);
         cu_gfx_session_end(&sess);

@@ -132,6 +132,16 @@ int cu_flag_bool(char **argv, int *i, const char *name, bool *out) {
 
 int main(int argc, char **argv) {
     qsort(g_cmds, (size_t)g_ncmds, sizeof g_cmds[0], cmp_cmd);
+    /* issue 7: --log-json anywhere = one JSON object per log line / event (engine/assets/events.h) */
+    for (int i = 1; i < argc;) {
+        if (!strcmp(argv[i], "--log-json")) {
+            cu_log_set_json(true);
+            memmove(&argv[i], &argv[i + 1], (size_t)(argc - i) * sizeof *argv); /* argv[argc] is NULL */
+            argc--;
+        } else {
+            i++;
+        }
+    }
     if (argc < 2) {
         for (int i = 0; i < g_ncmds; i++)
             if (strcmp(g_cmds[i].name, "demo") == 0) {

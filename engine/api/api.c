@@ -14,10 +14,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <dirent.h>
-#include <inttypes.h>
 #include <sys/stat.h>
-#include <unistd.h>
 
 #include "api/api_internal.h"
 #include "assets/disk_cache.h"
@@ -648,102 +645,28 @@ bool cumulus_query_cloud(cumulus_world world, cumulus_cloud cloud, cumulus_cloud
 
 /* ---- headless bake ---------------------------------------------------------------------------- */
 
-typedef struct cache_entry {
-    char name[17];
-    uint64_t bytes;
-    struct timespec mtime;
-    bool keep;
-} cache_entry;
-
-static bool is_hex16(const char *n) {
-    if (strlen(n) != 16) return false;
-    for (const char *c = n; *c; c++)
-        if (!((*c >= '0' && *c <= '9') || (*c >= 'a' && *c <= 'f'))) return false;
-    return true;
-}
-
-static uint64_t entry_bytes(const char *dir) {
-    DIR *dh = opendir(dir);
-    if (!dh) return 0;
-    uint64_t n = 0;
-    struct dirent *e;
-    char p[1400];
-    struct stat st;
-    while ((e = readdir(dh))) {
-        if (e->d_name[0] == '.') continue;
-        snprintf(p, sizeof p, "%.1100s/%.255s", dir, e->d_name);
-        if (stat(p, &st) == 0 && S_ISREG(st.st_mode)) n += (uint64_t)st.st_size;
+/* Keep the view cache within cache_budget_bytes: the bake's disk cache (engine/assets/disk_cache.h)
+ * evicts least recently used entries (a hit refreshes one), so the scene just baked stays unless
+ * it alone exceeds the budget. Returns entries evicted; *bytes = what is left. */
+static int cache_trim(api_world *a, const char *cache, uint64_t *bytes) {
+    cu_error err = {0};
+    cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = cache, .max_bytes = a->desc.cache_budget_bytes,
+                                                                 .format = CU_BAKE_FORMAT_VERSION, .quiet = true},
+                                           &err);
+    if (!dc) {
+        CU_WARN("API", "view cache not trimmed: %s", err.msg);
+        return 0;
     }
-    closedir(dh);
+    uint64_t before = cu_disk_cache_query_stats(dc).evictions;
+    cu_disk_cache_gc(dc, a->desc.cache_budget_bytes);
+    cu_disk_cache_stats st = cu_disk_cache_query_stats(dc);
+    cu_disk_cache_close(dc);
+    *bytes = st.bytes;
+    int n = (int)(st.evictions - before);
+    if (n > 0)
+        CU_INFO("API", "view cache trimmed: %d entr%s evicted, %.2f MiB left (budget %.2f MiB)", n, n == 1 ? "y" : "ies",
+                (double)st.bytes / (1 << 20), (double)a->desc.cache_budget_bytes / (1 << 20));
     return n;
-}
-
-static int entry_older(const void *x, const void *y) {
-    const cache_entry *a = x, *b = y;
-    if (a->mtime.tv_sec != b->mtime.tv_sec) return a->mtime.tv_sec < b->mtime.tv_sec ? -1 : 1;
-    return a->mtime.tv_nsec < b->mtime.tv_nsec ? -1 : a->mtime.tv_nsec > b->mtime.tv_nsec;
-}
-
-/* Keep the view cache within cache_budget_bytes: remove the least recently written entries,
- * never one the current scene uses (those are the hashes of its clouds). Returns entries removed. */
-static int cache_trim(api_world *a, const char *cache, const cu_bake_desc *bd) {
-    DIR *dh = opendir(cache);
-    if (!dh) return 0;
-    int n = 0, cap = 64;
-    cache_entry *v = malloc(sizeof *v * (size_t)cap);
-    uint64_t total = 0;
-    struct dirent *e;
-    char p[1400];
-    while (v && (e = readdir(dh))) {
-        if (!is_hex16(e->d_name)) continue;
-        if (n == cap) {
-            cache_entry *nv = realloc(v, sizeof *v * (size_t)(cap *= 2));
-            if (!nv) break;
-            v = nv;
-        }
-        cache_entry *c = &v[n];
-        memset(c, 0, sizeof *c);
-        snprintf(c->name, sizeof c->name, "%s", e->d_name);
-        snprintf(p, sizeof p, "%s/%s", cache, e->d_name);
-        c->bytes = entry_bytes(p);
-        struct stat st;
-        if (stat(p, &st) == 0) c->mtime = st.st_mtim;
-        for (int i = 0; i < a->scene.cloud_count && !c->keep; i++) {
-            cu_bake_settings bs = cu_bake_settings_for(bd, i);
-            char hex[17];
-            snprintf(hex, sizeof hex, "%016" PRIx64, cu_bake_hash(&a->scene.clouds[i], &bs, &a->scene.sun));
-            c->keep = strcmp(hex, c->name) == 0;
-        }
-        total += c->bytes;
-        n++;
-    }
-    closedir(dh);
-    int removed = 0;
-    if (v && total > a->desc.cache_budget_bytes) {
-        qsort(v, (size_t)n, sizeof *v, entry_older);
-        for (int i = 0; i < n && total > a->desc.cache_budget_bytes; i++) {
-            if (v[i].keep) continue;
-            snprintf(p, sizeof p, "%s/%s", cache, v[i].name);
-            DIR *d2 = opendir(p);
-            if (d2) {
-                char f[1500];
-                while ((e = readdir(d2))) {
-                    if (!strcmp(e->d_name, ".") || !strcmp(e->d_name, "..")) continue;
-                    snprintf(f, sizeof f, "%.1200s/%.255s", p, e->d_name);
-                    unlink(f);
-                }
-                closedir(d2);
-            }
-            if (rmdir(p) == 0) {
-                total -= v[i].bytes;
-                removed++;
-            }
-        }
-        CU_INFO("API", "view cache trimmed: %d entr%s removed, %.1f MiB left (budget %.1f MiB)", removed,
-                removed == 1 ? "y" : "ies", (double)total / (1 << 20), (double)a->desc.cache_budget_bytes / (1 << 20));
-    }
-    free(v);
-    return removed;
 }
 
 cumulus_result cumulus_bake(cumulus_world world, const cumulus_bake_desc *desc, cumulus_bake_result *result) {
@@ -786,7 +709,8 @@ cumulus_result cumulus_bake(cumulus_world world, const cumulus_bake_desc *desc, 
         api_error(a, "%s", err.msg);
         return (cumulus_result)st;
     }
-    int trimmed = cache_trim(a, cache, &bd);
+    uint64_t cache_bytes = 0;
+    int trimmed = cache_trim(a, cache, &cache_bytes);
     snprintf(a->bake_dir, sizeof a->bake_dir, "%s", out);
     int loaded = 0;
     if (a->m && cu_clouds_load_manifest(a->m, out, &loaded, &err)) {
@@ -796,6 +720,7 @@ cumulus_result cumulus_bake(cumulus_world world, const cumulus_bake_desc *desc, 
     if (result) {
         *result = (cumulus_bake_result){.clouds = r.clouds, .images = r.images, .cache_hits = r.cache_hits,
                                         .cache_misses = r.cache_misses, .cache_trimmed = trimmed,
+                                        .cache_bytes = cache_bytes,
                                         .seconds = cu_now() - t0};
         snprintf(result->out_dir, sizeof result->out_dir, "%.1023s", out);
     }

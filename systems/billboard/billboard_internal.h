@@ -6,6 +6,8 @@
 
 #include "billboard/cloud_runtime.h"
 #include "cloud_bake/bake.h"
+#include "assets/events.h"
+#include "assets/watch.h"
 #include "jobs/jobs.h"
 #include "terrain/terrain.h"
 
@@ -14,6 +16,9 @@ enum { PREP_NONE = 0, PREP_QUEUED, PREP_READY, PREP_FAILED };
 
 typedef struct cu_view_slot {
     int state;
+    int level;        /* what is shown: 0 nothing, 1 the low-resolution preview, 2 full (issue 7) */
+    bool busy;        /* a full-resolution job for this slot is in flight */
+    uint64_t file_sig;/* size/mtime of the bake-folder PNG it came from (hot reload), 0 = none */
     uint32_t tex;     /* GPU layer (ring, under); 0 = none */
     cu_image img;     /* CPU copy (under and transmittance always, ring views when kept) */
 } cu_view_slot;
@@ -37,6 +42,13 @@ typedef struct cu_view_set {
     bool has_sm;
     uint64_t version;          /* bumped when the under view or the transmittance map changes */
     uint64_t seen_frame;
+    /* issue 7: generations, progressive bake */
+    uint32_t gen;              /* bumped by every edit; job keys carry it, stale results are dropped */
+    int cv_users;              /* in-flight jobs of this generation that read cv */
+    int preview;               /* 0 none, 1 queued, 2 arrived (or not wanted) */
+    cu_sun sun;                /* the sun this generation bakes under */
+    double t_edit;             /* cu_now() of the last edit (bench: edit → preview / full) */
+    double t_preview, t_full;  /* cu_now() when the preview / full state was reached, 0 = not yet */
 } cu_view_set;
 
 struct cu_clouds {
@@ -58,6 +70,18 @@ struct cu_clouds {
     double cone_cos, cone_sin; /* half-angle of the cone around the view's diagonal */
     int inflight_cap;
     bool destroying;
+    /* issue 7: staleness, hot reload */
+    int stale_inflight;        /* jobs of older generations not delivered yet */
+    struct cu_retired_volume { cu_cloud_volume *cv; int refs; } *retired;
+    int retired_count, retired_cap;
+    cu_scene *owned_scene;     /* after a reload: the module's own copy (m->scene points to it) */
+    struct cu_watch *watch;
+    uint32_t scene_item, bake_items[64];
+    uint64_t bake_dirs_seen[64];  /* hashes of the watched bake folders (index as bake_items) */
+    int bake_item_count;
+    char *scene_path, *bake_dir;
+    bool in_edit;
+    cu_clouds_stats stats;
     /* quads */
     cu_cloud_quad *quads;
     struct quad_item {
@@ -91,5 +115,13 @@ bool cu_clouds_caster_footprint(const cu_clouds *m, const cu_view_set *vs, const
 /* Store a finished image into slot k of set vs (main thread): texture, CPU copy, state. */
 void cu_clouds_slot_store(cu_clouds *m, cu_view_set *vs, int k, cu_image *img);
 void cu_clouds_set_refresh(cu_view_set *vs);
+
+/* cloud_manifest.c (issue 7 hot reload) */
+/* Re-read the PNGs of matching clouds whose size/mtime changed since they were loaded (views
+ * that came from this folder, or any view of a matching cloud not baked in this run); *swapped =
+ * views re-uploaded. */
+cu_status cu_clouds_manifest_refresh(cu_clouds *m, const char *dir, int *swapped, cu_error *err);
+/* Add watches for the folders of the manifest's files (one level below dir). */
+cu_status cu_clouds_manifest_watch_subdirs(cu_clouds *m, const char *dir, cu_error *err);
 
 #endif

@@ -8,9 +8,11 @@
  */
 #include <cjson/cJSON.h>
 #include <inttypes.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #include "billboard/billboard_internal.h"
 #include "core/util.h"
@@ -20,6 +22,15 @@ static const char *str_of(const cJSON *o, const char *key) {
     return cJSON_IsString(v) ? v->valuestring : NULL;
 }
 
+/* Size and mtime of a file (0 when it cannot be read): what tells an edited PNG (hot reload). */
+static uint64_t file_sig(const char *path) {
+    struct stat st;
+    if (stat(path, &st) != 0) return 0;
+    uint64_t h = cu_fnv1a64(&st.st_size, sizeof st.st_size, 1469598103934665603ull);
+    h = cu_fnv1a64(&st.st_mtim, sizeof st.st_mtim, h);
+    return h ? h : 1;
+}
+
 static bool load_slot(cu_clouds *m, cu_view_set *vs, int k, const char *dir, const char *file, cu_error *err) {
     if (!file) return false;
     char path[2048];
@@ -27,6 +38,7 @@ static bool load_slot(cu_clouds *m, cu_view_set *vs, int k, const char *dir, con
     cu_image img = {0};
     if (cu_image_read_png(&img, path, err)) return false;
     cu_clouds_slot_store(m, vs, k, &img);
+    vs->slots[k].file_sig = file_sig(path);
     return true;
 }
 
@@ -75,8 +87,109 @@ cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu
                 continue;
             }
             if (loaded) (*loaded)++;
+            CU_EVENT(CU_EV_CACHE_HIT, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_HASH("hash", vs->hash),
+                     CU_EVF_STR("dir", dir));
+        }
+    }
+    cJSON_Delete(root);
+    for (int i = 0; i < m->set_count; i++) /* issue 7: what the bake folder could not give */
+        if (m->sets[i].state != CU_VIEWS_FULL)
+            CU_EVENT(CU_EV_CACHE_MISS, CU_EVF_STR("cloud", m->sets[i].desc.name), CU_EVF_HASH("hash", m->sets[i].hash),
+                     CU_EVF_STR("dir", dir));
+    return 0;
+}
+
+/* ---- hot reload (issue 7) ----------------------------------------------------------------------- */
+
+enum { WALK_REFRESH, WALK_WATCH };
+
+/* Visit the view files of the manifest's clouds that match a set of this run. */
+static cu_status walk(cu_clouds *m, const char *dir, int mode, int *count, cu_error *err) {
+    char path[2048];
+    snprintf(path, sizeof path, "%s/manifest.json", dir);
+    size_t len = 0;
+    char *text = cu_read_file(path, &len, 64u << 20, err);
+    if (!text) return CU_EXIT_IO;
+    cJSON *root = cJSON_ParseWithLength(text, len);
+    free(text);
+    const cJSON *clouds = root ? cJSON_GetObjectItemCaseSensitive(root, "clouds") : NULL;
+    if (!cJSON_IsArray(clouds)) {
+        cJSON_Delete(root);
+        cu_error_set(err, CU_EXIT_INPUT, "%s: not a bake manifest (no \"clouds\" array)", path);
+        return CU_EXIT_INPUT; /* e.g. half written: the next change is looked at again */
+    }
+    const cJSON *c;
+    cJSON_ArrayForEach(c, clouds) {
+        const char *hash = str_of(c, "hash");
+        if (!hash) continue;
+        for (int i = 0; i < m->set_count; i++) {
+            cu_view_set *vs = &m->sets[i];
+            char hex[17];
+            snprintf(hex, sizeof hex, "%016" PRIx64, vs->hash);
+            if (strcmp(hex, hash) != 0) continue;
+            const cJSON *views = cJSON_GetObjectItemCaseSensitive(c, "views");
+            int total = cJSON_IsArray(views) ? cJSON_GetArraySize(views) : 0;
+            if (total != vs->n) continue;
+            for (int q = 0; q < vs->n + 2; q++) {
+                const cJSON *v = q < vs->n ? cJSON_GetArrayItem(views, q)
+                                           : cJSON_GetObjectItemCaseSensitive(c, q == vs->n ? "under" : "transmittance");
+                const cJSON *idx = q < vs->n ? cJSON_GetObjectItemCaseSensitive(v, "index") : NULL;
+                int k = q < vs->n ? (cJSON_IsNumber(idx) ? idx->valueint : -1) : q;
+                const char *file = v ? str_of(v, "file") : NULL;
+                if (k < 0 || k >= vs->n + 2 || !file) continue;
+                char fp[2048];
+                snprintf(fp, sizeof fp, "%s/%s", dir, file);
+                cu_view_slot *sl = &vs->slots[k];
+                uint64_t sig = file_sig(fp);
+                if (mode == WALK_WATCH) {
+                    /* a baseline for views baked in this run; and the file's folder is watched */
+                    if (sl->file_sig == 0 && sig) sl->file_sig = sig;
+                    char sub[2048];
+                    snprintf(sub, sizeof sub, "%s", fp);
+                    char *slash = strrchr(sub, '/');
+                    if (slash && slash - sub > (ptrdiff_t)strlen(dir)) {
+                        *slash = 0;
+                        bool seen = false;
+                        for (int b = 0; b < m->bake_item_count; b++) seen |= m->bake_dirs_seen[b] == cu_fnv1a64(sub, strlen(sub), 7);
+                        if (!seen && m->bake_item_count < (int)(sizeof m->bake_items / sizeof *m->bake_items)) {
+                            cu_error e2 = {0};
+                            cu_watch_item it = cu_watch_add(m->watch, sub, NULL, &e2);
+                            if (it.id) {
+                                m->bake_dirs_seen[m->bake_item_count] = cu_fnv1a64(sub, strlen(sub), 7);
+                                m->bake_items[m->bake_item_count++] = it.id;
+                            }
+                        }
+                    }
+                    continue;
+                }
+                if (!sig || sig == sl->file_sig || sl->busy || sl->state == SLOT_QUEUED) continue;
+                cu_image img = {0};
+                cu_error e2 = {0};
+                if (cu_image_read_png(&img, fp, &e2)) {
+                    /* still being written (or broken): keep what is shown, look again next change */
+                    CU_WARN("RELOAD", "%s: %s (keeping the view shown)", fp, e2.msg);
+                    continue;
+                }
+                cu_clouds_slot_store(m, vs, k, &img);
+                sl->file_sig = sig;
+                cu_clouds_set_refresh(vs);
+                CU_EVENT(CU_EV_TEXTURE_SWAPPED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("slot", k),
+                         CU_EVF_STR("level", "full"), CU_EVF_STR("file", fp), CU_EVF_INT("generation", vs->gen));
+                if (count) (*count)++;
+            }
         }
     }
     cJSON_Delete(root);
     return 0;
+}
+
+cu_status cu_clouds_manifest_refresh(cu_clouds *m, const char *dir, int *swapped, cu_error *err) {
+    if (swapped) *swapped = 0;
+    return walk(m, dir, WALK_REFRESH, swapped, err);
+}
+
+cu_status cu_clouds_manifest_watch_subdirs(cu_clouds *m, const char *dir, cu_error *err) {
+    if (!m->watch) return 0;
+    cu_status st = walk(m, dir, WALK_WATCH, NULL, err);
+    return st == CU_EXIT_IO ? 0 : st; /* no manifest yet: the folder itself is watched */
 }

@@ -16,7 +16,10 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "assets/events.h"
+#include "assets/watch.h"
 #include "billboard/billboard_internal.h"
+#include "plan/plan.h"
 #include "cloud_model/cloud_model.h"
 #include "core/util.h"
 
@@ -78,6 +81,50 @@ const cu_type cu_type_shadow_caster_c = {"ShadowCaster", sizeof(cu_shadow_caster
 
 /* ---- view cache ----------------------------------------------------------------------------- */
 
+/* ---- issue 11: the plan (cu_clouds_desc.plan) ------------------------------------------------ */
+
+/* The products the plan wants of scene cloud i (CU_PLAN_* bits; every product without a plan).
+ * A cloud that shares another's set in the plan still needs its products here: the runtime
+ * bakes a set per scene cloud. */
+static unsigned planned(const cu_clouds *m, int i) {
+    const cu_plan *p = m->d.plan;
+    if (!p) return CU_PLAN_ALL;
+    return i >= 0 && i < p->cloud_count ? p->clouds[i].products & CU_PLAN_ALL : 0;
+}
+
+/* Whether slot k (0..n-1 ring, n under, n+1 transmittance) of set si is planned. */
+static bool slot_planned(const cu_clouds *m, const cu_view_set *vs, int k) {
+    unsigned pr = planned(m, vs->scene_index);
+    return k < vs->n ? (pr & CU_PLAN_RING) != 0 : k == vs->n ? (pr & CU_PLAN_UNDER) != 0 : (pr & CU_PLAN_TRANS) != 0;
+}
+
+/* cu_clouds_set_refresh asks for every product; with a plan a set is full once its planned
+ * products are (a set with none is full from the start: nothing to wait for). */
+static void plan_refresh(const cu_clouds *m, cu_view_set *vs) {
+    if (!m->d.plan || !vs->slots || vs->prep == PREP_FAILED) return;
+    for (int k = 0; k < vs->n + 2; k++)
+        if (slot_planned(m, vs, k) && !(vs->slots[k].state == SLOT_READY && vs->slots[k].level >= 2)) return;
+    vs->state = CU_VIEWS_FULL;
+    double now = cu_now();
+    if (vs->t_preview == 0) vs->t_preview = now;
+    if (vs->t_full == 0) vs->t_full = now;
+}
+
+cu_clouds_textures cu_clouds_query_textures(const cu_clouds *m) {
+    cu_clouds_textures t = {0};
+    if (!m) return t;
+    for (int i = 0; i < m->set_count; i++) {
+        const cu_view_set *vs = &m->sets[i];
+        for (int k = 0; vs->slots && k < vs->n + 2; k++) {
+            t.layers += vs->slots[k].tex != 0;
+            t.images += vs->slots[k].img.rgba != NULL;
+        }
+    }
+    t.shadow_maps = m->shadow_tex != 0;
+    t.layers_made = m->stats.textures_made;
+    return t;
+}
+
 static cu_view_set *set_of(const cu_clouds *m, uint32_t set) {
     return set >= 1 && (int)set <= m->set_count ? &m->sets[set - 1] : NULL;
 }
@@ -85,12 +132,32 @@ static cu_view_set *set_of(const cu_clouds *m, uint32_t set) {
 void cu_clouds_set_refresh(cu_view_set *vs) {
     int ready = 0;
     bool failed = vs->prep == PREP_FAILED;
-    for (int k = 0; k < vs->n; k++) ready += vs->slots[k].state == SLOT_READY;
+    int full = 0;
+    for (int k = 0; k < vs->n; k++) {
+        ready += vs->slots[k].state == SLOT_READY;
+        full += vs->slots[k].state == SLOT_READY && vs->slots[k].level >= 2;
+    }
     vs->ready_ring = ready;
     bool rest = vs->slots[vs->n].state == SLOT_READY && vs->slots[vs->n + 1].state == SLOT_READY;
     if (ready == 0) vs->state = failed ? CU_VIEWS_FAILED : CU_VIEWS_PENDING;
-    else if (ready == vs->n && rest) vs->state = CU_VIEWS_FULL;
+    else if (full == vs->n && rest) vs->state = CU_VIEWS_FULL;
     else vs->state = CU_VIEWS_PREVIEW;
+    double now = 0;
+    if (vs->state >= CU_VIEWS_PREVIEW && vs->state != CU_VIEWS_FAILED && vs->t_preview == 0) vs->t_preview = now = cu_now();
+    if (vs->state == CU_VIEWS_FULL && vs->t_full == 0) vs->t_full = now > 0 ? now : cu_now();
+}
+
+/* Store img into slot k at a level (1 preview, 2 full): the texture is swapped in here, on the
+ * main thread, so it shows from the next frame on. */
+static void slot_store_level(cu_clouds *m, cu_view_set *vs, int k, cu_image *img, int level) {
+    cu_clouds_slot_store(m, vs, k, img);
+    vs->slots[k].level = level;
+    if (level < 2) m->stats.previews++;
+    else m->stats.fulls++;
+    cu_clouds_set_refresh(vs);
+    CU_EVENT(CU_EV_TEXTURE_SWAPPED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("slot", k),
+             CU_EVF_STR("level", level < 2 ? "preview" : "full"), CU_EVF_INT("generation", vs->gen),
+             CU_EVF_STR("state", vs->state == CU_VIEWS_FULL ? "full" : "preview"));
 }
 
 void cu_clouds_slot_store(cu_clouds *m, cu_view_set *vs, int k, cu_image *img) {
@@ -100,6 +167,7 @@ void cu_clouds_slot_store(cu_clouds *m, cu_view_set *vs, int k, cu_image *img) {
     cu_image_free(&sl->img);
     bool layer = k <= vs->n; /* ring views and the under view are drawn */
     if (layer && m->d.gpu.layer_make) sl->tex = m->d.gpu.layer_make(m->d.gpu.user, img);
+    if (sl->tex) m->stats.textures_made++;
     bool keep = k >= vs->n || m->d.keep_images || !m->d.gpu.layer_make;
     if (keep) {
         sl->img = *img;
@@ -108,16 +176,21 @@ void cu_clouds_slot_store(cu_clouds *m, cu_view_set *vs, int k, cu_image *img) {
     }
     memset(img, 0, sizeof *img);
     sl->state = SLOT_READY;
+    sl->level = 2;
     if (k >= vs->n) vs->version++;
     cu_clouds_set_refresh(vs);
+    plan_refresh(m, vs);
 }
 
 /* Free the volume once nothing in flight can read it. */
 static void maybe_unload(cu_view_set *vs) {
     if (vs->inflight > 0 || !vs->cv) return;
     bool all = true;
-    for (int k = 0; k < vs->n + 2; k++)
-        if (vs->slots[k].state == SLOT_EMPTY || vs->slots[k].state == SLOT_QUEUED) all = false;
+    for (int k = 0; k < vs->n + 2; k++) {
+        const cu_view_slot *sl = &vs->slots[k];
+        if (sl->state == SLOT_EMPTY || sl->state == SLOT_QUEUED || sl->busy || (sl->state == SLOT_READY && sl->level < 2))
+            all = false;
+    }
     if (!all && vs->prep == PREP_READY) return;
     cu_cloud_volume_unload(vs->cv);
     free(vs->cv);
@@ -130,29 +203,51 @@ static void maybe_unload(cu_view_set *vs) {
 typedef struct bake_job {
     cu_clouds *m;
     int set;        /* index into m->sets */
-    int slot;       /* -1: prepare; 0..n-1 ring; n under; n+1 transmittance */
+    int slot;       /* -1: prepare; -2: preview; 0..n-1 ring; n under; n+1 transmittance */
+    uint32_t gen;   /* the set's generation at submit: a result of an older one is dropped */
+    double t_submit;
     /* worker inputs (copied at submit) */
-    const cu_cloud_desc *desc;
+    cu_cloud_desc desc; /* deep copy (prepare, preview): an edit may replace the set's meanwhile */
+    bool has_desc;
     cu_bake_settings s;
     cu_sun sun;
     int threads;
-    const cu_cloud_volume *cv;
+    cu_cloud_volume *cv;   /* the set's volume (view jobs; kept alive by cv_users / retired) */
     cu_bake_view view;
     cu_bake_shadow_map sm;
+    int pslots[3], pcount; /* preview: ring slots and their cameras */
+    cu_bake_view pview[3];
     /* worker outputs */
     cu_cloud_volume *cv_out;
     cu_image img;
+    cu_image pimg[3];
 } bake_job;
+
+static uint64_t set_key(const cu_clouds *m, const cu_view_set *vs) {
+    return m->key_base | (uint64_t)(vs->gen & 0xfffu) << 20 | (uint64_t)(vs - m->sets);
+}
 
 static cu_status job_run(cu_job_ctx *ctx, void *data) {
     bake_job *j = data;
+    if (j->slot == -2) {
+        /* the preview: a coarse volume and the front views at low resolution, one job, so it
+         * arrives long before the full-resolution prepare step is through */
+        cu_cloud_volume cv = {0};
+        cu_status st = cu_cloud_volume_load(&cv, &j->desc, &j->s, &j->sun, j->threads, NULL, &ctx->err);
+        for (int i = 0; i < j->pcount && !st; i++) {
+            if (cu_job_cancelled(ctx)) { st = CU_EXIT_IO; break; }
+            st = cu_volume_render(&cv.volume, &j->pview[i].camera, cv.irradiance, j->threads, &j->pimg[i], NULL, &ctx->err);
+        }
+        cu_cloud_volume_unload(&cv);
+        return st;
+    }
     if (j->slot < 0) {
         j->cv_out = calloc(1, sizeof *j->cv_out);
         if (!j->cv_out) {
             cu_error_set(&ctx->err, CU_EXIT_IO, "CLOUDS: out of memory");
             return CU_EXIT_IO;
         }
-        return cu_cloud_volume_load(j->cv_out, j->desc, &j->s, &j->sun, j->threads, NULL, &ctx->err);
+        return cu_cloud_volume_load(j->cv_out, &j->desc, &j->s, &j->sun, j->threads, NULL, &ctx->err);
     }
     if (cu_job_cancelled(ctx)) return CU_EXIT_IO;
     if (j->slot == j->s.views + 1)
@@ -168,17 +263,71 @@ static void job_free(bake_job *j) {
         free(j->cv_out);
     }
     cu_image_free(&j->img);
+    for (int i = 0; i < 3; i++) cu_image_free(&j->pimg[i]);
+    if (j->has_desc) cu_reflect_free(&cu_type_cloud, &j->desc);
     free(j);
+}
+
+static const char *job_kind(const bake_job *j) {
+    if (j->slot == -2) return "preview";
+    if (j->slot == -1) return "prepare";
+    return "view";
+}
+
+/* A volume of an older generation that jobs still read: freed when the last of them is delivered. */
+static void retired_release(cu_clouds *m, cu_cloud_volume *cv) {
+    for (int i = 0; i < m->retired_count; i++) {
+        if (m->retired[i].cv != cv) continue;
+        if (--m->retired[i].refs <= 0) {
+            cu_cloud_volume_unload(cv);
+            free(cv);
+            m->retired[i] = m->retired[--m->retired_count];
+        }
+        return;
+    }
+}
+
+/* The delivery of a job of an older generation: never shown, counted. */
+static bool deliver_stale(cu_clouds *m, bake_job *j, const char *why) {
+    cu_view_set *vs = &m->sets[j->set];
+    if (j->gen == vs->gen) return false;
+    m->stale_inflight--;
+    m->stats.stale_dropped++;
+    m->jobs_moved++;
+    if (j->cv) retired_release(m, j->cv);
+    CU_EVENT(CU_EV_BAKE_CANCELLED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
+             CU_EVF_INT("slot", j->slot), CU_EVF_INT("generation", j->gen), CU_EVF_INT("current", vs->gen),
+             CU_EVF_STR("why", why));
+    job_free(j);
+    return true;
 }
 
 static void job_done(cu_job job, cu_job_state state, void *data, const cu_error *err) {
     (void)job;
     bake_job *j = data;
     cu_clouds *m = j->m;
+    if (deliver_stale(m, j, "stale")) return;
     cu_view_set *vs = &m->sets[j->set];
     vs->inflight--;
+    if (j->cv) vs->cv_users--;
     m->jobs_moved++;
-    if (j->slot < 0) {
+    CU_EVENT(CU_EV_BAKE_DONE, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
+             CU_EVF_INT("slot", j->slot), CU_EVF_INT("generation", j->gen),
+             CU_EVF_BOOL("ok", state == CU_JOB_DONE), CU_EVF_NUM("ms", 1000 * (cu_now() - j->t_submit)));
+    if (j->slot == -2) {
+        vs->preview = 2;
+        if (state == CU_JOB_DONE && !m->destroying) {
+            for (int i = 0; i < j->pcount; i++) {
+                cu_view_slot *sl = &vs->slots[j->pslots[i]];
+                if (sl->state == SLOT_READY && sl->level >= 2) continue; /* full came first */
+                bool busy = sl->busy;
+                slot_store_level(m, vs, j->pslots[i], &j->pimg[i], 1);
+                sl->busy = busy;
+            }
+        } else if (state != CU_JOB_DONE) {
+            CU_WARN("CLOUDS", "cloud '%s': preview failed: %s", vs->desc.name, err && err->msg[0] ? err->msg : "?");
+        }
+    } else if (j->slot < 0) {
         if (state == CU_JOB_DONE && !m->destroying) {
             vs->cv = j->cv_out;
             j->cv_out = NULL;
@@ -192,9 +341,12 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
                 CU_ERROR("CLOUDS", "cloud '%s': bake failed: %s", vs->desc.name, err && err->msg[0] ? err->msg : "?");
         }
     } else if (state == CU_JOB_DONE && !m->destroying) {
-        cu_clouds_slot_store(m, vs, j->slot, &j->img);
+        vs->slots[j->slot].busy = false;
+        slot_store_level(m, vs, j->slot, &j->img, 2);
     } else {
-        vs->slots[j->slot].state = SLOT_FAILED;
+        vs->slots[j->slot].busy = false;
+        if (vs->slots[j->slot].state != SLOT_READY) vs->slots[j->slot].state = SLOT_FAILED;
+        else vs->slots[j->slot].level = 2; /* keep the preview, bake no further */
         CU_ERROR("CLOUDS", "cloud '%s': view %d failed: %s", vs->desc.name, j->slot, err && err->msg[0] ? err->msg : "?");
     }
     cu_clouds_set_refresh(vs);
@@ -205,14 +357,24 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
 static void job_drop(cu_job job, void *data) {
     (void)job;
     bake_job *j = data;
+    if (deliver_stale(j->m, j, "cancelled")) return;
     cu_view_set *vs = &j->m->sets[j->set];
     vs->inflight--;
+    if (j->cv) vs->cv_users--;
     j->m->jobs_moved++;
-    if (j->slot < 0) vs->prep = PREP_NONE;
-    else if (vs->slots[j->slot].state == SLOT_QUEUED) vs->slots[j->slot].state = SLOT_EMPTY;
+    CU_EVENT(CU_EV_BAKE_CANCELLED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
+             CU_EVF_INT("slot", j->slot), CU_EVF_INT("generation", j->gen), CU_EVF_STR("why", "cancelled"));
+    if (j->slot == -2) vs->preview = 0;
+    else if (j->slot < 0) vs->prep = PREP_NONE;
+    else {
+        vs->slots[j->slot].busy = false;
+        if (vs->slots[j->slot].state == SLOT_QUEUED) vs->slots[j->slot].state = SLOT_EMPTY;
+    }
     maybe_unload(vs);
     job_free(j);
 }
+
+static int preview_res(const cu_clouds *m) { return m->d.preview_resolution > 0 ? m->d.preview_resolution : 64; }
 
 static bool submit(cu_clouds *m, int set, int slot, int priority) {
     cu_view_set *vs = &m->sets[set];
@@ -221,12 +383,46 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     j->m = m;
     j->set = set;
     j->slot = slot;
-    j->desc = &vs->desc;
+    j->gen = vs->gen;
+    j->t_submit = cu_now();
     j->s = vs->s;
-    j->sun = m->scene->sun;
+    j->sun = vs->sun;
     j->threads = m->d.bake_threads > 0 ? m->d.bake_threads : 1;
-    j->cv = vs->cv;
-    if (slot >= 0 && slot < vs->n) {
+    if (slot < 0) {
+        if (!cu_reflect_copy(&cu_type_cloud, &j->desc, &vs->desc)) {
+            free(j);
+            return false;
+        }
+        j->has_desc = true;
+    } else {
+        j->cv = vs->cv;
+    }
+    if (slot == -2) {
+        /* the front view and its neighbours for the current observer, at preview resolution */
+        j->s.resolution = preview_res(m);
+        int pv = m->d.preview_voxels > 0 ? m->d.preview_voxels : 32;
+        if (j->s.voxels > pv) j->s.voxels = pv;
+        double dx = m->eye.x - vs->desc.position[0], dz = m->eye.z - vs->desc.position[2];
+        double phi = (dx == 0 && dz == 0) ? 0 : atan2(dz, dx) / CU_DEG;
+        if (!isfinite(phi)) phi = 0;
+        double f = phi / (360.0 / vs->n);
+        int i0 = ((int)lround(f) % vs->n + vs->n) % vs->n;
+        int side = f - lround(f) >= 0 ? 1 : -1;
+        int cand[3] = {i0, ((i0 + side) % vs->n + vs->n) % vs->n, ((i0 - side) % vs->n + vs->n) % vs->n};
+        for (int c = 0; c < 3 && c < vs->n; c++) {
+            bool dup = false;
+            for (int q = 0; q < j->pcount; q++) dup |= j->pslots[q] == cand[c];
+            if (dup) continue;
+            cu_error e = {0};
+            if (cu_bake_ring_view(&vs->desc, vs->radius, &j->s, cand[c], &j->pview[j->pcount], &e)) continue;
+            j->pslots[j->pcount++] = cand[c];
+        }
+        if (j->pcount == 0) {
+            job_free(j);
+            vs->preview = 2;
+            return false;
+        }
+    } else if (slot >= 0 && slot < vs->n) {
         cu_error e = {0};
         if (cu_bake_ring_view(&vs->desc, vs->radius, &vs->s, slot, &j->view, &e)) {
             CU_ERROR("CLOUDS", "cloud '%s': %s", vs->desc.name, e.msg);
@@ -246,23 +442,43 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
         j->sm = vs->sm;
     }
     cu_job h = cu_jobs_submit(&(cu_job_desc){.run = job_run, .done = job_done, .drop = job_drop, .data = j,
-                                             .priority = priority, .key = m->key_base | (uint64_t)set,
-                                             .name = slot < 0 ? "cloud_prepare" : "cloud_view"});
+                                             .priority = priority, .key = set_key(m, vs),
+                                             .name = slot == -2 ? "cloud_preview" : slot < 0 ? "cloud_prepare" : "cloud_view"});
     if (!h.id) {
-        free(j);
+        job_free(j);
         return false;
     }
     vs->inflight++;
+    if (j->cv) vs->cv_users++;
     m->jobs_moved++;
-    if (slot < 0) vs->prep = PREP_QUEUED;
-    else vs->slots[slot].state = SLOT_QUEUED;
+    if (slot == -2) vs->preview = 1;
+    else if (slot < 0) vs->prep = PREP_QUEUED;
+    else {
+        vs->slots[slot].busy = true;
+        if (vs->slots[slot].state == SLOT_EMPTY) vs->slots[slot].state = SLOT_QUEUED;
+    }
+    CU_EVENT(CU_EV_BAKE_QUEUED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
+             CU_EVF_INT("slot", slot), CU_EVF_INT("generation", vs->gen), CU_EVF_INT("priority", priority),
+             CU_EVF_INT("resolution", j->s.resolution));
     return true;
+}
+
+/* Whether slot k still needs its full-resolution bake. */
+static bool needs_full(const cu_view_slot *sl) {
+    return !sl->busy && (sl->state == SLOT_EMPTY || (sl->state == SLOT_READY && sl->level < 2));
 }
 
 /* Submit what set vs misses, nearest to the observer first. */
 static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c) {
     cu_view_set *vs = &m->sets[si];
+    plan_refresh(m, vs);
     if (vs->state == CU_VIEWS_FULL || vs->prep == PREP_FAILED) return;
+    if (vs->preview == 0) {
+        if (m->d.progressive && vs->s.resolution > preview_res(m) && vs->ready_ring == 0 &&
+            (planned(m, si) & CU_PLAN_RING))
+            submit(m, si, -2, 3500);
+        else vs->preview = 2;
+    }
     if (vs->prep == PREP_NONE) {
         submit(m, si, -1, 3000);
         return;
@@ -279,14 +495,14 @@ static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c) {
     for (int stage = 0; stage < 3 && budget > 0; stage++) {
         if (stage == 1) {
             for (int k = vs->n; k < vs->n + 2 && budget > 0; k++)
-                if (vs->slots[k].state == SLOT_EMPTY && submit(m, si, k, 2500)) budget--;
+                if (needs_full(&vs->slots[k]) && slot_planned(m, vs, k) && submit(m, si, k, 2500)) budget--;
             continue;
         }
         for (int rank = 0; budget > 0; rank++) {
             int best = -1;
             double bd = 1e300;
             for (int k = 0; k < vs->n; k++) {
-                if (vs->slots[k].state != SLOT_EMPTY) continue;
+                if (!needs_full(&vs->slots[k]) || !slot_planned(m, vs, k)) continue;
                 double d = fmod(fabs(k - f), (double)vs->n);
                 if (vs->n - d < d) d = vs->n - d;
                 if (d < bd) { bd = d; best = k; }
@@ -406,6 +622,22 @@ static void weights_run(cu_iter *it) {
 
 static uint64_t g_module_serial;
 
+/* The bake settings of scene cloud i under this module's overrides. */
+static cu_bake_settings settings_for(const cu_clouds *m, const cu_scene *sc, int i) {
+    const cu_clouds_desc *d = &m->d;
+    cu_bake_settings s = cu_scene_cloud_bake(sc, i);
+    if (d->views > 0) s.views = d->views;
+    if (d->resolution > 0) s.resolution = d->resolution;
+    if (d->voxels > 0) s.voxels = d->voxels;
+    if (d->orders > 0) s.orders = d->orders;
+    if (!(s.ray_step > 0)) s.ray_step = 0.5;
+    if (s.views < 1) s.views = 1;
+    if (s.views > CU_MAX_VIEWS) s.views = CU_MAX_VIEWS;
+    return s;
+}
+
+static void observe_cloud(cu_world *w, cu_entity e, cu_component c, uint32_t event, const void *value, void *user);
+
 cu_clouds *cu_clouds_import(cu_world *w, const cu_clouds_desc *d) {
     if (!w || !d || !d->scene) {
         CU_ERROR("CLOUDS", "import: no world or scene");
@@ -417,6 +649,11 @@ cu_clouds *cu_clouds_import(cu_world *w, const cu_clouds_desc *d) {
     m->scene = d->scene;
     m->d = *d;
     m->shadows = d->shadows >= 1 && d->shadows <= CU_SHADOWS_OFF + 1 ? d->shadows - 1 : d->scene->shadows;
+    if (d->plan) { /* issue 11: no shadow system when the plan has no cloud casting a visible shadow */
+        bool any = false;
+        for (int i = 0; i < d->plan->cloud_count; i++) any |= d->plan->clouds[i].casts_shadow;
+        if (!any) m->shadows = CU_SHADOWS_OFF;
+    }
     m->key_base = (0xC10Dull << 48) | ((++g_module_serial & 0xffffull) << 32);
     int threads = cu_jobs_valid() ? cu_jobs_threads() : 1;
     m->inflight_cap = d->inflight_per_cloud > 0 ? d->inflight_per_cloud : (2 * threads < 2 ? 2 : 2 * threads);
@@ -427,14 +664,8 @@ cu_clouds *cu_clouds_import(cu_world *w, const cu_clouds_desc *d) {
         cu_view_set *vs = &m->sets[i];
         vs->scene_index = i;
         vs->seen_frame = UINT64_MAX; /* no entity has shown it yet */
-        vs->s = cu_scene_cloud_bake(d->scene, i);
-        if (d->views > 0) vs->s.views = d->views;
-        if (d->resolution > 0) vs->s.resolution = d->resolution;
-        if (d->voxels > 0) vs->s.voxels = d->voxels;
-        if (d->orders > 0) vs->s.orders = d->orders;
-        if (!(vs->s.ray_step > 0)) vs->s.ray_step = 0.5;
-        if (vs->s.views < 1) vs->s.views = 1;
-        if (vs->s.views > CU_MAX_VIEWS) vs->s.views = CU_MAX_VIEWS;
+        vs->s = settings_for(m, d->scene, i);
+        vs->sun = d->scene->sun;
         vs->n = vs->s.views;
         vs->slots = calloc((size_t)vs->n + 2, sizeof *vs->slots);
         if (!vs->slots || !cu_reflect_copy(&cu_type_cloud, &vs->desc, &d->scene->clouds[i])) goto fail;
@@ -442,6 +673,7 @@ cu_clouds *cu_clouds_import(cu_world *w, const cu_clouds_desc *d) {
         vs->hash = cu_bake_hash(&vs->desc, &vs->s, &d->scene->sun);
         cu_bake_shadow_map_place(&vs->desc, vs->radius, cu_v3_from(d->scene->sun.direction), vs->s.resolution, &vs->sm);
         vs->has_sm = true;
+        plan_refresh(m, vs);
     }
     m->c.cloud = cu_component_register(w, &(cu_component_desc){.name = "Cloud", .size = sizeof(cu_cloud_c), .type = &cu_type_cloud_c});
     m->c.billboard = cu_component_register(w, &(cu_component_desc){.name = "Billboard", .size = sizeof(cu_billboard_c), .type = &cu_type_billboard_c});
@@ -455,6 +687,10 @@ cu_clouds *cu_clouds_import(cu_world *w, const cu_clouds_desc *d) {
                                                            .query = {.with = {m->c.cloud, m->c.blend, m->c.billboard}},
                                                            .fn = weights_run, .user = m, .pack = true});
     if (!m->c.dispatch.id || !m->c.weights.id) goto fail;
+    /* issue 7: a change of a Cloud component may be an edit (its height: the ring's elevation) */
+    if (!cu_observer_register(w, &(cu_observer_desc){.component = m->c.cloud, .events = CU_EVENT_CHANGED,
+                                                     .fn = observe_cloud, .user = m}).id)
+        goto fail;
     if (m->shadows != CU_SHADOWS_OFF) {
         m->c.shadow = cu_component_register(w, &(cu_component_desc){.name = "ShadowCaster", .size = sizeof(cu_shadow_caster_c),
                                                                     .type = &cu_type_shadow_caster_c});
@@ -477,16 +713,16 @@ fail:
 void cu_clouds_destroy(cu_clouds *m) {
     if (!m) return;
     m->destroying = true;
-    bool any = false;
+    bool any = m->stale_inflight > 0;
     for (int i = 0; i < m->set_count; i++)
         if (m->sets[i].inflight > 0) {
-            cu_jobs_cancel_key(m->key_base | (uint64_t)i);
+            cu_jobs_cancel_key(set_key(m, &m->sets[i]));
             any = true;
         }
     if (any) {
         /* deliver the drops (a running job finishes first: it reads the set's volume) */
         for (double t0 = cu_now(); cu_now() - t0 < 600;) {
-            bool left = false;
+            bool left = m->stale_inflight > 0;
             for (int i = 0; i < m->set_count; i++) left |= m->sets[i].inflight > 0;
             if (!left || !cu_jobs_valid()) break;
             cu_jobs_flush(0.05);
@@ -507,7 +743,21 @@ void cu_clouds_destroy(cu_clouds *m) {
         cu_reflect_free(&cu_type_cloud, &vs->desc);
     }
     free(m->sets);
+    if (m->stale_inflight == 0) {
+        for (int i = 0; i < m->retired_count; i++) {
+            cu_cloud_volume_unload(m->retired[i].cv);
+            free(m->retired[i].cv);
+        }
+        free(m->retired);
+    }
+    if (m->watch) cu_watch_destroy(m->watch);
+    free(m->scene_path);
+    free(m->bake_dir);
     cu_clouds_shadow_free(m);
+    if (m->owned_scene) {
+        cu_scene_free(m->owned_scene);
+        free(m->owned_scene);
+    }
     free(m->quads);
     free(m->items);
     free(m->items_tmp);
@@ -558,7 +808,8 @@ cu_entity cu_clouds_spawn_one(cu_clouds *m, int i, const double center[3]) {
 
 int cu_clouds_spawn(cu_clouds *m) {
     int n = 0;
-    for (int i = 0; i < m->set_count; i++) n += cu_clouds_spawn_one(m, i, NULL).id != 0;
+    for (int i = 0; i < m->set_count; i++)
+        if (planned(m, i)) n += cu_clouds_spawn_one(m, i, NULL).id != 0; /* no products: no entity */
     return n;
 }
 
@@ -587,7 +838,7 @@ bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s) {
             if (vs->prep != PREP_FAILED && vs->state != CU_VIEWS_FULL && vs->state != CU_VIEWS_FAILED) {
                 /* a set with a failed slot and nothing in flight is as done as it gets */
                 bool open = vs->inflight > 0 || vs->prep != PREP_READY;
-                for (int k = 0; k < vs->n + 2 && !open; k++) open = vs->slots[k].state == SLOT_EMPTY;
+                for (int k = 0; k < vs->n + 2 && !open; k++) open = needs_full(&vs->slots[k]);
                 busy |= open;
             }
         }
@@ -734,4 +985,287 @@ uint32_t cu_clouds_view_texture(const cu_clouds *m, cu_entity e, int slot) {
     const cu_view_set *vs = entity_set(m, e);
     if (!vs || slot < 0 || slot >= vs->n + 2 || vs->slots[slot].state != SLOT_READY) return 0;
     return vs->slots[slot].tex;
+}
+
+/* ---- edits, staleness, hot reload (issue 7) ----------------------------------------------------- */
+
+static char *dup_str(const char *t) {
+    size_t n = strlen(t) + 1;
+    char *r = malloc(n);
+    if (r) memcpy(r, t, n);
+    return r;
+}
+
+/* Bump set si's generation: cancel its jobs by key, drop its views (never show a stale image),
+ * bake again from the set's current desc/settings/sun. */
+static void set_invalidate(cu_clouds *m, int si, const char *why) {
+    cu_view_set *vs = &m->sets[si];
+    int cancelled = vs->inflight > 0 && cu_jobs_valid() ? cu_jobs_cancel_key(set_key(m, vs)) : 0;
+    m->stale_inflight += vs->inflight;
+    vs->inflight = 0;
+    if (vs->cv) {
+        if (vs->cv_users > 0) {
+            if (m->retired_count == m->retired_cap) {
+                int cap = m->retired_cap ? 2 * m->retired_cap : 8;
+                void *nr = realloc(m->retired, (size_t)cap * sizeof *m->retired);
+                if (nr) {
+                    m->retired = nr;
+                    m->retired_cap = cap;
+                }
+            }
+            /* out of memory: the volume leaks rather than being freed under a worker */
+            if (m->retired_count < m->retired_cap) m->retired[m->retired_count++] = (struct cu_retired_volume){vs->cv, vs->cv_users};
+        } else {
+            cu_cloud_volume_unload(vs->cv);
+            free(vs->cv);
+        }
+        vs->cv = NULL;
+    }
+    vs->cv_users = 0;
+    vs->gen++;
+    for (int k = 0; k < vs->n + 2; k++) {
+        if (vs->slots[k].tex && m->d.gpu.destroy) m->d.gpu.destroy(m->d.gpu.user, vs->slots[k].tex);
+        cu_image_free(&vs->slots[k].img);
+        memset(&vs->slots[k], 0, sizeof vs->slots[k]);
+    }
+    if (vs->s.views != vs->n) {
+        cu_view_slot *ns = calloc((size_t)vs->s.views + 2, sizeof *ns);
+        if (ns) {
+            free(vs->slots);
+            vs->slots = ns;
+            vs->n = vs->s.views;
+        } else {
+            vs->s.views = vs->n; /* out of memory: keep the ring size */
+        }
+    }
+    vs->prep = PREP_NONE;
+    vs->preview = 0;
+    vs->radius = fmax(cu_cloud_bounding_radius(&vs->desc), 1.0);
+    vs->hash = cu_bake_hash(&vs->desc, &vs->s, &vs->sun);
+    cu_bake_shadow_map_place(&vs->desc, vs->radius, cu_v3_from(vs->sun.direction), vs->s.resolution, &vs->sm);
+    vs->has_sm = true;
+    vs->version++;
+    vs->t_edit = cu_now();
+    vs->t_preview = vs->t_full = 0;
+    cu_clouds_set_refresh(vs);
+    m->dispatch_idle = false;
+    m->stats.edits++;
+    m->stats.cancelled += (uint64_t)cancelled;
+    CU_EVENT("cloud-edited", CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("generation", vs->gen),
+             CU_EVF_INT("cancelled", cancelled), CU_EVF_STR("why", why), CU_EVF_HASH("hash", vs->hash));
+}
+
+/* Entities showing set si follow its desc: radius, ring size, and the centre where it was the old
+ * position (instances placed elsewhere stay). A change notification goes out for each. */
+static void sync_entities(cu_clouds *m, int si, const double old_pos[3]) {
+    cu_view_set *vs = &m->sets[si];
+    m->in_edit = true;
+    cu_iter it = cu_query_iter(m->world, &(cu_query_desc){.with = {m->c.cloud, m->c.views}});
+    while (cu_iter_next(&it)) {
+        cu_cloud_c *c = cu_iter_column(&it, 0);
+        cu_cloud_views_c *v = cu_iter_column(&it, 1);
+        for (int i = 0; i < it.count; i++) {
+            if (c[i].scene_index != si) continue;
+            if (old_pos && c[i].center[0] == old_pos[0] && c[i].center[1] == old_pos[1] && c[i].center[2] == old_pos[2])
+                for (int k = 0; k < 3; k++) c[i].center[k] = vs->desc.position[k];
+            c[i].radius = vs->radius;
+            c[i].views = vs->n;
+            c[i].view_distance = vs->s.view_distance > 0 ? vs->s.view_distance : CU_BLEND_DEFAULT_VIEW_DISTANCE;
+            c[i].bake_elevation = cu_blend_bake_elevation(c[i].center[1], 0.0, c[i].view_distance);
+            v[i].state = vs->state;
+            v[i].ready = vs->ready_ring;
+            v[i].total = vs->n;
+            cu_modified(m->world, it.entities[i], m->c.cloud);
+        }
+    }
+    m->in_edit = false;
+}
+
+/* A Cloud component changed: a new height is an edit of the baked images (SPEC §4: the ring
+ * observers stand on the ground, so the elevation they see the cloud at changes); a horizontal
+ * move only moves the billboard. */
+static void observe_cloud(cu_world *w, cu_entity e, cu_component c, uint32_t event, const void *value, void *user) {
+    (void)w; (void)e; (void)c;
+    cu_clouds *m = user;
+    const cu_cloud_c *cc = value;
+    if (m->in_edit || m->destroying || !cc || (event & CU_EVENT_ADDED)) return;
+    if (cc->scene_index < 0 || cc->scene_index >= m->set_count) return;
+    cu_view_set *vs = &m->sets[cc->scene_index];
+    if (!isfinite(cc->center[1]) || fabs(cc->center[1] - vs->desc.position[1]) <= 1e-6) return;
+    for (int k = 0; k < 3; k++) vs->desc.position[k] = cc->center[k];
+    set_invalidate(m, cc->scene_index, "moved");
+}
+
+cu_status cu_clouds_edit(cu_clouds *m, int i, const cu_cloud_desc *desc) {
+    if (!m || !desc || i < 0 || i >= m->set_count) {
+        CU_ERROR("CLOUDS", "edit: no cloud %d", i);
+        return CU_EXIT_INPUT;
+    }
+    cu_view_set *vs = &m->sets[i];
+    cu_cloud_desc nd;
+    if (!cu_reflect_copy(&cu_type_cloud, &nd, desc)) return CU_EXIT_IO;
+    double old[3] = {vs->desc.position[0], vs->desc.position[1], vs->desc.position[2]};
+    cu_reflect_free(&cu_type_cloud, &vs->desc);
+    vs->desc = nd;
+    set_invalidate(m, i, "edited");
+    sync_entities(m, i, old);
+    return 0;
+}
+
+cu_status cu_clouds_reload_scene(cu_clouds *m, const cu_scene *sc, int *changed, cu_error *err) {
+    if (changed) *changed = 0;
+    if (!m || !sc) return CU_EXIT_INPUT;
+    if (sc->cloud_count != m->set_count) {
+        cu_error_set(err, CU_EXIT_INPUT, "the scene has %d clouds, the running one %d: adding or removing clouds needs a restart",
+                     sc->cloud_count, m->set_count);
+        return CU_EXIT_INPUT;
+    }
+    cu_scene *own = calloc(1, sizeof *own);
+    if (!own || !cu_reflect_copy(&cu_type_scene, own, sc)) {
+        free(own);
+        cu_error_set(err, CU_EXIT_IO, "out of memory");
+        return CU_EXIT_IO;
+    }
+    int n = 0;
+    for (int i = 0; i < m->set_count; i++) {
+        cu_view_set *vs = &m->sets[i];
+        cu_bake_settings s = settings_for(m, own, i);
+        uint64_t h = cu_bake_hash(&own->clouds[i], &s, &own->sun);
+        const double *np = own->clouds[i].position;
+        bool moved = np[0] != vs->desc.position[0] || np[1] != vs->desc.position[1] || np[2] != vs->desc.position[2];
+        bool same_name = strcmp(own->clouds[i].name, vs->desc.name) == 0;
+        if (h == vs->hash && s.views == vs->n && !moved && same_name) continue;
+        double old[3] = {vs->desc.position[0], vs->desc.position[1], vs->desc.position[2]};
+        cu_cloud_desc nd;
+        if (!cu_reflect_copy(&cu_type_cloud, &nd, &own->clouds[i])) continue;
+        cu_reflect_free(&cu_type_cloud, &vs->desc);
+        vs->desc = nd;
+        if (h != vs->hash || s.views != vs->n) {
+            vs->s = s;
+            vs->sun = own->sun;
+            set_invalidate(m, i, "reloaded");
+            n++;
+        }
+        sync_entities(m, i, old);
+    }
+    if (m->owned_scene) {
+        cu_scene_free(m->owned_scene);
+        free(m->owned_scene);
+    }
+    m->owned_scene = own;
+    m->scene = own;
+    m->dispatch_idle = false;
+    if (changed) *changed = n;
+    return 0;
+}
+
+static cu_watch *watcher(cu_clouds *m, cu_error *err) {
+    if (!m->watch) m->watch = cu_watch_make(&(cu_watch_desc){0}, err);
+    return m->watch;
+}
+
+cu_status cu_clouds_watch_scene(cu_clouds *m, const char *path, cu_error *err) {
+    if (!m || !path || !watcher(m, err)) return CU_EXIT_IO;
+    cu_watch_item it = cu_watch_add(m->watch, path, NULL, err);
+    if (!it.id) return CU_EXIT_IO;
+    if (m->scene_item) cu_watch_remove(m->watch, (cu_watch_item){m->scene_item});
+    m->scene_item = it.id;
+    free(m->scene_path);
+    m->scene_path = dup_str(path);
+    return 0;
+}
+
+cu_status cu_clouds_watch_bake_dir(cu_clouds *m, const char *dir, cu_error *err) {
+    if (!m || !dir || !watcher(m, err)) return CU_EXIT_IO;
+    if (m->bake_item_count >= (int)(sizeof m->bake_items / sizeof *m->bake_items)) {
+        cu_error_set(err, CU_EXIT_IO, "too many watched bake folders");
+        return CU_EXIT_IO;
+    }
+    /* the folder itself (manifest.json) and, as the watch is not recursive, every folder below it
+     * one level deep (the per-cloud folders of the PNGs) */
+    cu_watch_item it = cu_watch_add(m->watch, dir, NULL, err);
+    if (!it.id) return CU_EXIT_IO;
+    m->bake_items[m->bake_item_count++] = it.id;
+    free(m->bake_dir);
+    m->bake_dir = dup_str(dir);
+    return cu_clouds_manifest_watch_subdirs(m, dir, err);
+}
+
+static void reload_scene_file(cu_clouds *m, const cu_watch_event *ev) {
+    cu_scene ns;
+    memset(&ns, 0, sizeof ns);
+    cu_error e = {0};
+    if (cu_scene_load_file(&ns, ev->path, &e)) {
+        /* a malformed (or half-written) edit: the last good scene keeps running */
+        m->stats.reload_failed++;
+        CU_ERROR("RELOAD", "%s (keeping the last good scene)", e.msg);
+        CU_EVENT(CU_EV_RELOAD_FAILED, CU_EVF_STR("file", ev->path), CU_EVF_STR("error", e.msg));
+        cu_watch_retry(m->watch, ev->item);
+        cu_scene_free(&ns);
+        return;
+    }
+    int changed = 0;
+    double t0 = cu_now();
+    if (cu_clouds_reload_scene(m, &ns, &changed, &e)) {
+        m->stats.reload_failed++;
+        CU_ERROR("RELOAD", "%s: %s (keeping the last good scene)", ev->path, e.msg);
+        CU_EVENT(CU_EV_RELOAD_FAILED, CU_EVF_STR("file", ev->path), CU_EVF_STR("error", e.msg));
+    } else {
+        m->stats.reloads++;
+        CU_INFO("RELOAD", "%s: %d of %d cloud(s) changed", ev->path, changed, m->set_count);
+        CU_EVENT(CU_EV_RELOAD, CU_EVF_STR("file", ev->path), CU_EVF_INT("version", ev->version),
+                 CU_EVF_INT("clouds", m->set_count), CU_EVF_INT("changed", changed), CU_EVF_NUM("ms", 1000 * (cu_now() - t0)));
+    }
+    cu_scene_free(&ns);
+}
+
+int cu_clouds_update(cu_clouds *m) {
+    if (!m || !m->watch) return 0;
+    cu_watch_event ev[16];
+    int n = cu_watch_poll(m->watch, ev, 16), applied = 0;
+    bool bake_changed = false;
+    for (int i = 0; i < n; i++) {
+        bool is_scene = ev[i].item.id == m->scene_item;
+        if (ev[i].kind == CU_WATCH_RETRY) {
+            CU_DEBUG("RELOAD", "%s: still being written, retried", ev[i].path);
+            CU_EVENT(CU_EV_RELOAD_RETRY, CU_EVF_STR("file", ev[i].path));
+            continue;
+        }
+        if (is_scene) {
+            reload_scene_file(m, &ev[i]);
+            applied++;
+        } else {
+            bake_changed = true;
+        }
+    }
+    if (bake_changed && m->bake_dir) {
+        int swapped = 0;
+        cu_error e = {0};
+        if (cu_clouds_manifest_refresh(m, m->bake_dir, &swapped, &e)) {
+            CU_WARN("RELOAD", "%s: %s (keeping the views shown)", m->bake_dir, e.msg);
+        } else if (swapped > 0) {
+            m->stats.files_swapped += (uint64_t)swapped;
+            CU_INFO("RELOAD", "%s: %d view(s) re-read", m->bake_dir, swapped);
+            CU_EVENT(CU_EV_RELOAD, CU_EVF_STR("file", m->bake_dir), CU_EVF_INT("views", swapped));
+            applied++;
+        }
+        cu_clouds_manifest_watch_subdirs(m, m->bake_dir, &e);
+    }
+    return applied;
+}
+
+cu_clouds_stats cu_clouds_query_stats(const cu_clouds *m) { return m ? m->stats : (cu_clouds_stats){0}; }
+
+cu_clouds_set_info cu_clouds_query_set(const cu_clouds *m, int i) {
+    cu_clouds_set_info r = {0};
+    if (!m || i < 0 || i >= m->set_count) return r;
+    const cu_view_set *vs = &m->sets[i];
+    r.generation = vs->gen;
+    r.state = vs->state;
+    r.ready = vs->ready_ring;
+    for (int k = 0; k < vs->n; k++) r.previews += vs->slots[k].state == SLOT_READY && vs->slots[k].level < 2;
+    r.t_edit = vs->t_edit;
+    r.t_preview = vs->t_preview;
+    r.t_full = vs->t_full;
+    return r;
 }

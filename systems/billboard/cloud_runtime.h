@@ -127,6 +127,16 @@ typedef struct cu_clouds_desc {
     int bake_threads;       /* threads inside one job (the prepare step); 0 = 1 */
     bool keep_images;       /* keep CPU copies of ring views (tests); under/transmittance always kept */
     bool no_bake;           /* never submit bakes (bench, manifest-only) */
+    /* issue 7, progressive bake: first a low-resolution preview of the views nearest the camera
+     * (preview_resolution², from a coarse volume of at most preview_voxels), then full resolution */
+    bool progressive;
+    int preview_resolution; /* 0 = 64 (a preview is only made when the bake's resolution is larger) */
+    int preview_voxels;     /* 0 = 32 */
+    /* issue 11: follow a plan (cu_plan_make of this scene, systems/plan; it must outlive the
+     * module). cu_clouds_spawn makes no entity for a cloud with no products, the dispatch bakes
+     * only the planned products (a set is full when they are), and there is no cloud_shadow
+     * system when no cloud casts a visible shadow. NULL: every product of every cloud. */
+    const struct cu_plan *plan;
 } cu_clouds_desc;
 
 typedef struct cu_clouds cu_clouds;
@@ -174,6 +184,63 @@ int cu_clouds_quads(cu_clouds *m, const cu_cloud_quad **quads);
  * NULL when not baked or not kept. */
 const cu_image *cu_clouds_view_image(const cu_clouds *m, cu_entity e, int slot);
 uint32_t cu_clouds_view_texture(const cu_clouds *m, cu_entity e, int slot);
+
+/* ---- edits, staleness, hot reload (issue 7) --------------------------------------------------
+ * Every view set has a generation. An edit bumps it, cancels the set's undelivered jobs by key
+ * (cu_jobs_cancel_key: the key carries the generation), drops the set's views (a stale image is
+ * never shown: the cloud is pending until the new generation's first view arrives) and lets the
+ * dispatch bake it again. Edits come from:
+ *   - cu_clouds_edit (shape, parameters, position of one scene cloud);
+ *   - a change notification on the Cloud component (cu_set / cu_modified) whose centre height
+ *     differs from the baked one (the ring's elevation changes the images; a horizontal move only
+ *     moves the billboard, SPEC §4);
+ *   - cu_clouds_reload_scene / the scene watcher: only clouds whose bake hash changed.
+ * Results of older generations that still arrive are dropped and counted (stats.stale_dropped). */
+
+/* Replace scene cloud i's description (deep copy). Entities showing it whose centre was the old
+ * position follow the new one. Returns 0 or CU_EXIT_INPUT (bad index) / CU_EXIT_IO (OOM). */
+cu_status cu_clouds_edit(cu_clouds *m, int scene_index, const cu_cloud_desc *desc);
+/* Diff a newly loaded scene against the running one: clouds whose bake hash (model, settings,
+ * sun) changed are rebaked, the others keep their views; positions follow. The module keeps its
+ * own copy of s from then on. A different cloud count is refused (CU_EXIT_INPUT, logged): the
+ * last good scene stays. *changed (may be NULL) = clouds rebaked. */
+cu_status cu_clouds_reload_scene(cu_clouds *m, const cu_scene *s, int *changed, cu_error *err);
+/* Watch a scene file / a bake folder (manifest.json + PNGs of `cumulus bake`, or the runtime's
+ * cache) for changes; cu_clouds_update applies them. Returns 0 or CU_EXIT_IO. */
+cu_status cu_clouds_watch_scene(cu_clouds *m, const char *path, cu_error *err);
+cu_status cu_clouds_watch_bake_dir(cu_clouds *m, const char *dir, cu_error *err);
+/* Once per frame on the main thread, before cu_world_progress: polls the watchers. A scene that
+ * changed is loaded and reloaded (cu_clouds_reload_scene); a malformed one keeps the last good
+ * scene and logs "RELOAD: file:line:col: ..." (retried when it changes again); a file still being
+ * written is retried. A changed bake folder re-reads the PNGs whose size/mtime changed into the
+ * views of matching clouds (re-uploaded). Returns how many changes were applied. */
+int cu_clouds_update(cu_clouds *m);
+
+typedef struct cu_clouds_stats {
+    uint64_t edits;          /* generations bumped */
+    uint64_t cancelled;      /* jobs cancelled by edits (cu_jobs_cancel_key) */
+    uint64_t stale_dropped;  /* results of an older generation dropped (never shown) */
+    uint64_t previews, fulls;/* preview / full-resolution views swapped in */
+    uint64_t reloads, reload_failed, files_swapped;
+    uint64_t textures_made;  /* layer textures made by gpu.layer_make (issue 11: counted) */
+} cu_clouds_stats;
+cu_clouds_stats cu_clouds_query_stats(const cu_clouds *m);
+/* What the module holds now (issue 11: a terrain-only scene holds nothing): live layer textures
+ * (ring and under views), the ground shadow map texture (0 or 1), CPU images kept, and the layer
+ * textures made so far (stats.textures_made). */
+typedef struct cu_clouds_textures {
+    int layers, shadow_maps, images;
+    uint64_t layers_made;
+} cu_clouds_textures;
+cu_clouds_textures cu_clouds_query_textures(const cu_clouds *m);
+/* Generation and timing of scene cloud i's set (tests, bench): t_edit = cu_now() of its last edit
+ * (0 = never), t_preview / t_full = when it first reached preview / full since then (0 = not yet). */
+typedef struct cu_clouds_set_info {
+    uint32_t generation;
+    int state, ready, previews;  /* previews: ring slots showing the low-resolution preview */
+    double t_edit, t_preview, t_full;
+} cu_clouds_set_info;
+cu_clouds_set_info cu_clouds_query_set(const cu_clouds *m, int scene_index);
 
 /* ---- shadows (paper §6.4, SPEC §5) ------------------------------------------------------------ */
 

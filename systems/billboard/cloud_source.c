@@ -36,6 +36,12 @@ void cu_clouds_source_set_async(bool async) {
     g_async_set = true;
 }
 
+static char g_watch[4096];
+
+void cu_clouds_source_set_watch(const char *scene_path) {
+    snprintf(g_watch, sizeof g_watch, "%s", scene_path ? scene_path : "");
+}
+
 static bool source_async(void) {
     if (g_async_set) return g_async;
     const char *e = getenv("CUMULUS_CLOUDS_ASYNC");
@@ -121,6 +127,8 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
         cd.keep_images = d->keep_images;
         cd.shadows = d->shadows;
     }
+    /* issue 7: in the background mode the preview (64², front views) comes first */
+    cd.progressive = d ? d->async : source_async();
     s->m = s->w ? cu_clouds_import(s->w, &cd) : NULL;
     if (!s->m) {
         source_destroy(s);
@@ -180,6 +188,13 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
                     sm.extent[0], sm.extent[1], lo);
         }
     }
+    const char *watch = d && d->watch_scene ? d->watch_scene : g_watch;
+    if (watch && *watch) {
+        cu_error e = {0};
+        if (cu_clouds_watch_scene(s->m, watch, &e)) CU_WARN("RELOAD", "%s: not watched: %s", watch, e.msg);
+        else CU_INFO("RELOAD", "watching %s", watch);
+        if (dir && *dir && cu_clouds_watch_bake_dir(s->m, dir, &e)) CU_WARN("RELOAD", "%s: not watched: %s", dir, e.msg);
+    }
     s->t_last = cu_now();
     *user = s;
     return 0;
@@ -197,6 +212,7 @@ static int source_frame(void *user, const cu_view_desc *v, const cu_cloud_quad *
     s->t_last = now;
     /* cull to the view's cone; the target's aspect is not in the view desc: 2.4 covers 21:9 */
     cu_clouds_set_view(s->m, cu_v3_from(v->eye), cu_v3_from(v->look), v->fov > 0 ? v->fov : 60, 2.4);
+    cu_clouds_update(s->m); /* issue 7: hot reload, at the frame boundary */
     cu_world_progress(s->w, dt);
     cu_jobs_dowork(0, 0.002);
     return cu_clouds_quads(s->m, quads);

@@ -27,6 +27,7 @@ typedef struct cu_clouds_source_desc {
     int shadows;            /* cu_clouds_desc.shadows */
     int threads;            /* workers when the source starts engine/jobs itself; 0 = cores − 1 */
     bool keep_images;
+    const char *watch_scene; /* issue 7: hot-reload this scene file; NULL: cu_clouds_source_set_watch's */
 } cu_clouds_source_desc;
 
 /* The make of the source with explicit settings (tests); the registered make passes NULL
@@ -36,6 +37,9 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
 cu_clouds *cu_clouds_source_module(void *user);
 cu_world *cu_clouds_source_world(void *user);
 void cu_clouds_source_set_async(bool async);
+/* issue 7: sources made from now on watch this scene file (and the bake folder they load) and
+ * hot-reload the clouds that changed at the next frame (`cumulus view SCENE`). NULL: none. */
+void cu_clouds_source_set_watch(const char *scene_path);
 
 /* The source itself (make = cu_clouds_source_make with defaults and the environment). */
 extern const cu_cloud_source cu_clouds_gfx_source;

@@ -7,9 +7,11 @@ add_library(cu_billboard OBJECT
   systems/billboard/shadow.c)
 target_link_libraries(cu_billboard PUBLIC PkgConfig::CJSON m)
 set(CU_RUNTIME_LIBS cu_billboard cu_cloud_blend cu_cloud_bake cu_cloud_light cu_cloud_model cu_terrain
-    cu_scene cu_ecs cu_jobs PkgConfig::CJSON)
+    cu_scene cu_ecs cu_jobs cu_assets PkgConfig::CJSON)
 list(APPEND CU_APP_SOURCES app/bench_clouds.c)
 cu_add_test(test_runtime SOURCES tests/unit/test_runtime.c LIBS ${CU_RUNTIME_LIBS} TIMEOUT 120)
+# issue 7 wired into the run-time: staleness, progressive bake, hot reload, JSON events (threaded: tsan)
+cu_add_test(test_runtime_reload SOURCES tests/unit/test_runtime_reload.c LIBS ${CU_RUNTIME_LIBS} LABELS tsan TIMEOUT 120)
 if(CUMULUS_GL)
   # The renderer's cloud source (engine/gfx textures, app/gfx_scene.h's hook) and its
   # registration: compiled into the executable (and the GPU tests), not into cu_billboard, so the

@@ -112,6 +112,9 @@ typedef struct cu_bake_select {
     unsigned products;           /* CU_BAKE_* bits; 0: nothing (the manifest still lists the cloud) */
     int resolution;              /* ring and under views */
     int trans_resolution;        /* transmittance map */
+    int source;                  /* 0: its own set; k + 1: it shows cloud k's set (a plan's sharing):
+                                    nothing of its own is made, the manifest names cloud k */
+    double ring_phi0;            /* with source: world φ of cloud k's view 0 for this instance */
 } cu_bake_select;
 
 /* cu_bake_hash extended by the products and both resolutions (each 0 = s->resolution). The full

@@ -6,16 +6,17 @@
  * map with the world mapping the shadow pass needs. It is written last, atomically, so a reader
  * never sees a manifest naming files that are not there yet.
  *
- * The cache stores what a bake produced under DIR/<hash>/ with an entry.json of every file's
- * size and FNV-1a checksum; an entry is reused only when it holds every file this bake needs and
- * each one still has its recorded size and checksum (a truncated or edited file is a miss). New
- * entries are written in a temporary folder and renamed into place, so a crash never leaves a
- * half entry under a valid name. Images do not depend on the cloud's x/z position or name (views
+ * The cache is the general disk cache (engine/assets/disk_cache.h, docs/caches.md): one entry
+ * per cloud hash at the full level, whose record holds every file's size and FNV-1a checksum; an
+ * entry is reused only when it holds every file this bake needs and each one still verifies (a
+ * truncated or edited file is a miss and the entry is removed, so it is rebaked). A put writes a
+ * fresh data folder and commits by renaming the record, so a crash never leaves a half entry
+ * under a valid name. A selection (cu_bake_desc.select, a plan's products and resolutions) is
+ * part of the hash, so a pruned bake never reuses a fuller one's entry or the reverse. Images do not depend on the cloud's x/z position or name (views
  * are relative to the centre), so moved or renamed copies of a cloud hit the same entry; the
  * manifest, which does depend on them, is always regenerated.
  */
 #include <cjson/cJSON.h>
-#include <dirent.h>
 #include <inttypes.h>
 #include <math.h>
 #include <stdarg.h>
@@ -24,11 +25,11 @@
 #include <string.h>
 #include <unistd.h>
 
+#include "assets/disk_cache.h"
 #include "cloud_bake/bake.h"
 #include "core/util.h"
 
 #define PATH_CAP 2048
-#define MAX_FILE_BYTES (512u << 20)
 
 /* Paths are built with this one helper; a path longer than PATH_CAP is cut (and then simply
  * fails to open), which is the worst that can happen with an absurd --out. */
@@ -141,13 +142,45 @@ static void fused_job(void *vctx, int i, int thread) {
     j->write_s = cu_now() - t1;
 }
 
-/* The file names (relative to the cloud folder) a complete bake of this cloud has. */
-static int cloud_files(int views, bool with_float, char (*names)[32], int cap) {
-    int n = 0;
-    for (int i = 0; i < views + 2 && n + 3 <= cap; i++) {
+/* The selection of cloud i with every resolution resolved (NULL select: everything). */
+static cu_bake_select select_for(const cu_bake_desc *d, int i, const cu_bake_settings *s) {
+    cu_bake_select sel = {.products = CU_BAKE_ALL, .resolution = s->resolution, .trans_resolution = s->resolution};
+    if (d->select) {
+        sel = d->select[i];
+        sel.products &= CU_BAKE_ALL;
+        if (sel.resolution <= 0) sel.resolution = s->resolution;
+        if (sel.trans_resolution <= 0) sel.trans_resolution = s->resolution;
+    }
+    return sel;
+}
+
+/* Images of a selection: ring views, then the under view, then the transmittance map. */
+static int select_images(const cu_bake_select *sel, int views) {
+    return ((sel->products & CU_BAKE_RING) ? views : 0) + ((sel->products & CU_BAKE_UNDER) ? 1 : 0) +
+           ((sel->products & CU_BAKE_TRANS) ? 1 : 0);
+}
+
+/* Stem (relative to the cloud folder) and kind of image k of a selection. */
+static int select_item(const cu_bake_select *sel, int views, int k, char *stem, size_t cap) {
+    int nr = (sel->products & CU_BAKE_RING) ? views : 0;
+    if (k < nr) {
+        fmt_path(stem, cap, "view_%03d", k);
+        return JOB_RING;
+    }
+    if (k == nr && (sel->products & CU_BAKE_UNDER)) {
+        fmt_path(stem, cap, "under");
+        return JOB_UNDER;
+    }
+    fmt_path(stem, cap, "transmittance");
+    return JOB_TRANS;
+}
+
+/* The file names (relative to the cloud folder) a complete bake of this selection has. */
+static int cloud_files(int views, const cu_bake_select *sel, bool with_float, char (*names)[32], int cap) {
+    int n = 0, total = select_images(sel, views);
+    for (int i = 0; i < total && n + 3 <= cap; i++) {
         char stem[24];
-        if (i < views) fmt_path(stem, sizeof stem, "view_%03d", i);
-        else fmt_path(stem, sizeof stem, "%s", i == views ? "under" : "transmittance");
+        select_item(sel, views, i, stem, sizeof stem);
         fmt_path(names[n++], 32, "%s.png", stem);
         if (with_float) {
             fmt_path(names[n++], 32, "%s.pfm", stem);
@@ -157,21 +190,41 @@ static int cloud_files(int views, bool with_float, char (*names)[32], int cap) {
     return n;
 }
 
+/* Remove the files of products this selection leaves out (left by an earlier, fuller bake into
+ * the same folder), so the folder holds only what the manifest names. */
+static void remove_unselected(const char *folder, const cu_bake_select *sel) {
+    static const char *const sfx[] = {".png", ".pfm", "_alpha.pfm"};
+    char p[PATH_CAP];
+    for (int k = 0; k < 3; k++) {
+        if (!(sel->products & CU_BAKE_UNDER)) {
+            fmt_path(p, sizeof p, "%s/under%s", folder, sfx[k]);
+            unlink(p);
+        }
+        if (!(sel->products & CU_BAKE_TRANS)) {
+            fmt_path(p, sizeof p, "%s/transmittance%s", folder, sfx[k]);
+            unlink(p);
+        }
+    }
+}
+
 typedef struct progress_state {
     const cu_bake_desc *d;
     int done, total;
 } progress_state;
 
-static cu_status bake_cloud(const cu_bake_desc *d, int ci, const cu_bake_settings *s, const char *folder,
-                            int threads, cu_bake_timings *t, progress_state *ps, cu_error *err) {
+static cu_status bake_cloud(const cu_bake_desc *d, int ci, const cu_bake_settings *s, const cu_bake_select *sel,
+                            const char *folder, int threads, cu_bake_timings *t, progress_state *ps, cu_error *err) {
     const cu_cloud_desc *c = &d->scene->clouds[ci];
+    int total = select_images(sel, s->views);
+    if (total == 0) return 0; /* nothing selected: not even voxelised */
     cu_cloud_volume cv;
     cu_status st = cu_cloud_volume_load(&cv, c, s, &d->scene->sun, threads, t, err);
     if (st) return st;
     cu_bake_shadow_map sm;
-    cu_bake_shadow_map_place(c, cv.radius, cv.sun_world, s->resolution, &sm);
+    cu_bake_shadow_map_place(c, cv.radius, cv.sun_world, sel->trans_resolution, &sm);
+    cu_bake_settings sv = *s; /* the ring views' camera at the selected resolution */
+    sv.resolution = sel->resolution;
 
-    int total = s->views + 2;
     /* Batches only pace the progress bar (and, in the per-row mode, bound the images held). */
     int batch = 8 * threads;
     if (batch < 16) batch = 16;
@@ -190,18 +243,9 @@ static cu_status bake_cloud(const cu_bake_desc *d, int ci, const cu_bake_setting
             memset(j, 0, sizeof *j);
             int i = first + k;
             char stem[32];
-            if (i < s->views) {
-                j->kind = JOB_RING;
-                st = cu_bake_ring_view(c, cv.radius, s, i, &j->view, err);
-                fmt_path(stem, sizeof stem, "view_%03d", i);
-            } else if (i == s->views) {
-                j->kind = JOB_UNDER;
-                st = cu_bake_under_view(c, cv.radius, s->resolution, &j->view, err);
-                fmt_path(stem, sizeof stem, "under");
-            } else {
-                j->kind = JOB_TRANS;
-                fmt_path(stem, sizeof stem, "transmittance");
-            }
+            j->kind = select_item(sel, s->views, i, stem, sizeof stem);
+            if (j->kind == JOB_RING) st = cu_bake_ring_view(c, cv.radius, &sv, i, &j->view, err);
+            else if (j->kind == JOB_UNDER) st = cu_bake_under_view(c, cv.radius, sel->resolution, &j->view, err);
             if (st) break;
             fmt_path(j->stem, sizeof j->stem, "%s/%s", folder, stem);
         }
@@ -243,122 +287,53 @@ static cu_status bake_cloud(const cu_bake_desc *d, int ci, const cu_bake_setting
     return st;
 }
 
-/* ---- cache ------------------------------------------------------------------------------------ */
+/* ---- cache (engine/assets/disk_cache.h) -------------------------------------------------------- */
 
-static void remove_tree(const char *dir) {
-    DIR *dh = opendir(dir);
-    if (!dh) return;
-    struct dirent *e;
-    char p[PATH_CAP];
-    while ((e = readdir(dh))) {
-        if (!strcmp(e->d_name, ".") || !strcmp(e->d_name, "..")) continue;
-        fmt_path(p, sizeof p, "%s/%s", dir, e->d_name);
-        unlink(p);
-    }
-    closedir(dh);
-    rmdir(dir);
-}
-
-/* Reuse DIR/<hash>/ when it holds every needed file with its recorded size and checksum; the
- * files are copied into the cloud folder. Returns true on a hit. */
-static bool cache_try(const char *entry_dir, char (*names)[32], int nnames, const char *folder) {
-    char p[PATH_CAP];
-    fmt_path(p, sizeof p, "%s/entry.json", entry_dir);
-    if (!cu_file_exists(p)) return false;
-    size_t len;
-    char *text = cu_read_file(p, &len, 1u << 24, NULL);
-    if (!text) return false;
-    cJSON *root = cJSON_Parse(text);
-    free(text);
-    bool ok = root != NULL;
-    const cJSON *files = ok ? cJSON_GetObjectItemCaseSensitive(root, "files") : NULL;
-    const cJSON *fmt = ok ? cJSON_GetObjectItemCaseSensitive(root, "format") : NULL;
-    if (!cJSON_IsArray(files) || !cJSON_IsNumber(fmt) || fmt->valuedouble != CU_BAKE_FORMAT_VERSION) ok = false;
+/* Reuse the verified entry (hash, full level) when it holds every file this bake needs; the
+ * files are copied into the cloud folder, each re-checked against the record as it is read
+ * (cu_cache_entry_read), so a file damaged after the lookup is refused too. True on a hit. */
+static bool cache_try(cu_disk_cache *dc, uint64_t hash, char (*names)[32], int nnames, const char *folder) {
+    cu_cache_entry e;
+    if (cu_disk_cache_get(dc, hash, CU_CACHE_FULL, &e) != CU_CACHE_HIT) return false;
+    bool ok = true;
     for (int i = 0; ok && i < nnames; i++) {
-        const cJSON *f = NULL, *it;
-        cJSON_ArrayForEach(it, files) {
-            const cJSON *nm = cJSON_GetObjectItemCaseSensitive(it, "name");
-            if (cJSON_IsString(nm) && !strcmp(nm->valuestring, names[i])) f = it;
-        }
-        const cJSON *sz = f ? cJSON_GetObjectItemCaseSensitive(f, "size") : NULL;
-        const cJSON *ck = f ? cJSON_GetObjectItemCaseSensitive(f, "fnv1a64") : NULL;
-        if (!cJSON_IsNumber(sz) || !cJSON_IsString(ck)) {
-            ok = false;
-            break;
-        }
-        fmt_path(p, sizeof p, "%s/%s", entry_dir, names[i]);
+        void *data = NULL;
         size_t n = 0;
-        char *data = cu_read_file(p, &n, MAX_FILE_BYTES, NULL);
-        char hex[17];
-        if (data) fmt_path(hex, sizeof hex, "%016" PRIx64, cu_fnv1a64(data, n, CU_FNV_OFFSET));
-        if (!data || (double)n != sz->valuedouble || strcmp(hex, ck->valuestring) != 0) {
-            free(data);
-            ok = false;
+        cu_error er = {0};
+        if (cu_cache_entry_read(&e, names[i], &data, &n, &er)) {
+            ok = false; /* not in this entry (e.g. --float asked of a PNG-only entry) or damaged */
             break;
         }
+        char p[PATH_CAP];
         fmt_path(p, sizeof p, "%s/%s", folder, names[i]);
         if (cu_write_file_atomic(p, data, n, NULL)) ok = false;
         free(data);
     }
-    cJSON_Delete(root);
+    cu_cache_entry_free(&e);
     return ok;
 }
 
-/* Store the cloud folder's files as DIR/<hash>/ (temporary folder + rename). */
-static cu_status cache_store(const char *cache_dir, const char *hex, char (*names)[32], int nnames, const char *folder,
+/* Store the cloud folder's files as the entry (hash, full level); the cache copies them into a
+ * fresh data folder and commits with an atomic record rename. */
+static cu_status cache_store(cu_disk_cache *dc, uint64_t hash, char (*names)[32], int nnames, const char *folder,
                              cu_error *err) {
-    char tmp[PATH_CAP], final[PATH_CAP], old[PATH_CAP], p[PATH_CAP];
-    fmt_path(tmp, sizeof tmp, "%s/%s.tmp.%ld", cache_dir, hex, (long)getpid());
-    fmt_path(final, sizeof final, "%s/%s", cache_dir, hex);
-    fmt_path(old, sizeof old, "%s/%s.old.%ld", cache_dir, hex, (long)getpid());
-    remove_tree(tmp);
-    cu_status st = cu_mkdirs(tmp, err);
-    if (st) return st;
-    cJSON *root = cJSON_CreateObject();
-    cJSON_AddNumberToObject(root, "format", CU_BAKE_FORMAT_VERSION);
-    cJSON_AddStringToObject(root, "hash", hex);
-    cJSON *files = cJSON_AddArrayToObject(root, "files");
-    for (int i = 0; i < nnames && !st; i++) {
-        fmt_path(p, sizeof p, "%s/%s", folder, names[i]);
-        size_t n = 0;
-        char *data = cu_read_file(p, &n, MAX_FILE_BYTES, err);
-        if (!data) {
-            st = CU_EXIT_IO;
-            break;
+    if (nnames == 0) return 0;
+    cu_cache_file *files = calloc((size_t)nnames, sizeof *files);
+    char(*paths)[PATH_CAP] = malloc((size_t)nnames * sizeof *paths);
+    cu_status st = 0;
+    if (!files || !paths) {
+        cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory");
+        st = CU_EXIT_IO;
+    } else {
+        for (int i = 0; i < nnames; i++) {
+            fmt_path(paths[i], PATH_CAP, "%s/%s", folder, names[i]);
+            files[i].name = names[i];
+            files[i].path = paths[i];
         }
-        fmt_path(p, sizeof p, "%s/%s", tmp, names[i]);
-        st = cu_write_file_atomic(p, data, n, err);
-        char hx[17];
-        fmt_path(hx, sizeof hx, "%016" PRIx64, cu_fnv1a64(data, n, CU_FNV_OFFSET));
-        free(data);
-        cJSON *f = cJSON_CreateObject();
-        cJSON_AddStringToObject(f, "name", names[i]);
-        cJSON_AddNumberToObject(f, "size", (double)n);
-        cJSON_AddStringToObject(f, "fnv1a64", hx);
-        cJSON_AddItemToArray(files, f);
+        st = cu_disk_cache_put(dc, hash, CU_CACHE_FULL, files, nnames, err);
     }
-    if (!st) {
-        char *text = cJSON_Print(root);
-        fmt_path(p, sizeof p, "%s/entry.json", tmp);
-        st = text ? cu_write_file_atomic(p, text, strlen(text), err) : CU_EXIT_IO;
-        free(text);
-    }
-    cJSON_Delete(root);
-    if (!st) {
-        if (cu_file_exists(final) && rename(final, old) != 0) st = CU_EXIT_IO;
-        if (!st && rename(tmp, final) != 0) {
-            /* Another bake stored the same hash between our two renames: its entry is as good. */
-            if (cu_file_exists(final)) {
-                remove_tree(tmp);
-                remove_tree(old);
-                return 0;
-            }
-            st = CU_EXIT_IO;
-        }
-        if (st) cu_error_set(err, CU_EXIT_IO, "%s: cannot move the cache entry into place", final);
-        remove_tree(old);
-    }
-    if (st) remove_tree(tmp);
+    free(files);
+    free(paths);
     return st;
 }
 
@@ -379,7 +354,7 @@ static void add_float_names(cJSON *o, const char *rel_stem, bool with_float) {
 }
 
 static cu_status manifest_cloud(cJSON *clouds, const cu_bake_desc *d, int ci, const cu_bake_settings *s,
-                                const char *folder_rel, const char *hex, cu_error *err) {
+                                const cu_bake_select *sel, const char *folder_rel, const char *hex, cu_error *err) {
     const cu_cloud_desc *c = &d->scene->clouds[ci];
     double radius = fmax(cu_cloud_bounding_radius(c), 1.0);
     cJSON *o = cJSON_CreateObject();
@@ -389,13 +364,21 @@ static cu_status manifest_cloud(cJSON *clouds, const cu_bake_desc *d, int ci, co
     cJSON_AddItemToObject(o, "position", vec3(cu_v3_from(c->position)));
     cJSON_AddNumberToObject(o, "yaw", c->yaw);
     cJSON_AddNumberToObject(o, "radius", radius);
-    cJSON_AddNumberToObject(o, "resolution", s->resolution);
+    cJSON_AddNumberToObject(o, "resolution", sel->resolution);
     cJSON_AddNumberToObject(o, "view_distance", s->view_distance);
+    cJSON_AddNumberToObject(o, "products", sel->products);
+    cJSON_AddNumberToObject(o, "ring_count", s->views); /* the ring's n, also when no view was made */
+    if (sel->source > 0 && sel->source <= d->scene->cloud_count) {
+        cJSON *sh = cJSON_AddObjectToObject(o, "shared");
+        cJSON_AddNumberToObject(sh, "cloud", sel->source - 1);
+        cJSON_AddStringToObject(sh, "name", d->scene->clouds[sel->source - 1].name);
+        cJSON_AddNumberToObject(sh, "ring_phi0", sel->ring_phi0);
+    }
     cu_v3 sun = cu_v3_norm(cu_v3_from(d->scene->sun.direction));
     cJSON_AddBoolToObject(o, "sun_visible", sun.y >= 0);
     cJSON *views = cJSON_AddArrayToObject(o, "views");
     char rel[PATH_CAP], stem[PATH_CAP];
-    for (int i = 0; i < s->views; i++) {
+    for (int i = 0; (sel->products & CU_BAKE_RING) && i < s->views; i++) {
         cu_bake_view v;
         cu_status st = cu_bake_ring_view(c, radius, s, i, &v, err);
         if (st) return st;
@@ -411,8 +394,10 @@ static cu_status manifest_cloud(cJSON *clouds, const cu_bake_desc *d, int ci, co
         add_float_names(e, stem, d->write_float);
         cJSON_AddItemToArray(views, e);
     }
+    if (!(sel->products & CU_BAKE_UNDER)) cJSON_AddNullToObject(o, "under");
+    else {
     cu_bake_view uv;
-    cu_status st = cu_bake_under_view(c, radius, s->resolution, &uv, err);
+    cu_status st = cu_bake_under_view(c, radius, sel->resolution, &uv, err);
     if (st) return st;
     cJSON *u = cJSON_AddObjectToObject(o, "under");
     fmt_path(stem, sizeof stem, "%s/under", folder_rel);
@@ -423,9 +408,14 @@ static cu_status manifest_cloud(cJSON *clouds, const cu_bake_desc *d, int ci, co
     cJSON_AddNumberToObject(u, "plane_size", 2.0 * radius);
     cJSON_AddItemToObject(u, "image_up", vec3(cu_v3_make(0, 0, 1)));
     add_float_names(u, stem, d->write_float);
+    }
 
+    if (!(sel->products & CU_BAKE_TRANS)) {
+        cJSON_AddNullToObject(o, "transmittance");
+        return 0;
+    }
     cu_bake_shadow_map sm;
-    cu_bake_shadow_map_place(c, radius, cu_v3_from(d->scene->sun.direction), s->resolution, &sm);
+    cu_bake_shadow_map_place(c, radius, cu_v3_from(d->scene->sun.direction), sel->trans_resolution, &sm);
     cJSON *t = cJSON_AddObjectToObject(o, "transmittance");
     fmt_path(stem, sizeof stem, "%s/transmittance", folder_rel);
     fmt_path(rel, sizeof rel, "%s.png", stem);
@@ -468,7 +458,17 @@ cu_status cu_bake_scene(const cu_bake_desc *d, cu_bake_report *r, cu_error *err)
     for (int i = 0; i < sc->cloud_count; i++) {
         cu_bake_settings s = cu_bake_settings_for(d, i);
         if ((st = check_settings(&sc->clouds[i], &s, err))) return st;
-        ps.total += s.views + 2;
+        cu_bake_select sel = select_for(d, i, &s);
+        if (sel.resolution > CU_MAX_RESOLUTION || sel.trans_resolution > CU_MAX_RESOLUTION) {
+            cu_error_set(err, CU_EXIT_INPUT, "cloud '%s': selected resolution is out of range", sc->clouds[i].name);
+            return CU_EXIT_INPUT;
+        }
+        ps.total += select_images(&sel, s.views);
+    }
+    cu_disk_cache *dc = NULL;
+    if (d->cache_dir) {
+        dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = d->cache_dir, .format = CU_BAKE_FORMAT_VERSION}, err);
+        if (!dc) return err && err->status ? err->status : CU_EXIT_IO;
     }
 
     cJSON *root = cJSON_CreateObject();
@@ -477,28 +477,30 @@ cu_status cu_bake_scene(const cu_bake_desc *d, cu_bake_report *r, cu_error *err)
     for (int i = 0; i < sc->cloud_count && !st; i++) {
         const cu_cloud_desc *c = &sc->clouds[i];
         cu_bake_settings s = cu_bake_settings_for(d, i);
+        cu_bake_select sel = select_for(d, i, &s);
+        int nimg = select_images(&sel, s.views);
         char folder_rel[128], folder[PATH_CAP], hex[17];
         cloud_folder(i, c->name, folder_rel, sizeof folder_rel);
         fmt_path(folder, sizeof folder, "%s/%s", d->out_dir, folder_rel);
-        fmt_path(hex, sizeof hex, "%016" PRIx64, cu_bake_hash(c, &s, &sc->sun));
+        uint64_t hash = cu_bake_hash_select(c, &s, &sc->sun, d->select ? &sel : NULL);
+        fmt_path(hex, sizeof hex, "%016" PRIx64, hash);
         if ((st = cu_mkdirs(folder, err))) break;
-        int cap = 3 * (s.views + 2);
+        remove_unselected(folder, &sel);
+        int cap = 3 * (nimg + 1);
         char(*names)[32] = malloc((size_t)cap * sizeof *names);
         if (!names) {
             st = CU_EXIT_IO;
             cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory");
             break;
         }
-        int nn = cloud_files(s.views, d->write_float, names, cap);
-        bool hit = false;
-        if (d->cache_dir) {
-            char entry[PATH_CAP];
-            fmt_path(entry, sizeof entry, "%s/%s", d->cache_dir, hex);
+        int nn = cloud_files(s.views, &sel, d->write_float, names, cap);
+        bool hit = false, cached = dc && nimg > 0; /* nothing selected: nothing to cache */
+        if (cached) {
             double t0 = cu_now();
-            hit = cache_try(entry, names, nn, folder);
+            hit = cache_try(dc, hash, names, nn, folder);
             if (hit) {
                 r->t.io += cu_now() - t0;
-                ps.done += s.views + 2;
+                ps.done += nimg;
                 if (d->progress) d->progress(d->progress_user, ps.done, ps.total);
             }
         }
@@ -506,18 +508,22 @@ cu_status cu_bake_scene(const cu_bake_desc *d, cu_bake_report *r, cu_error *err)
             r->cache_hits++;
             CU_INFO("BAKE", "cloud '%s': cache hit %s", c->name, hex);
         } else {
-            if (d->cache_dir) r->cache_misses++;
-            st = bake_cloud(d, i, &s, folder, threads, &r->t, &ps, err);
-            if (!st && d->cache_dir) {
+            if (cached) r->cache_misses++;
+            st = bake_cloud(d, i, &s, &sel, folder, threads, &r->t, &ps, err);
+            if (!st && cached) {
                 double t0 = cu_now();
-                st = cache_store(d->cache_dir, hex, names, nn, folder, err);
+                st = cache_store(dc, hash, names, nn, folder, err);
                 r->t.io += cu_now() - t0;
             }
         }
         free(names);
-        if (!st) st = manifest_cloud(clouds, d, i, &s, folder_rel, hex, err);
-        r->images += s.views + 2;
+        if (!st) st = manifest_cloud(clouds, d, i, &s, &sel, folder_rel, hex, err);
+        r->images += nimg;
+        if (sel.products & CU_BAKE_RING) r->ring_views += s.views;
+        if (sel.products & CU_BAKE_UNDER) r->under_views++;
+        if (sel.products & CU_BAKE_TRANS) r->transmittance_maps++;
     }
+    cu_disk_cache_close(dc);
     if (!st) {
         char *text = cJSON_Print(root);
         char path[PATH_CAP];

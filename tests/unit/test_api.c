@@ -127,12 +127,13 @@ TEST(api, bad_scene_names_line_and_keeps_old) {
 
 TEST(api, clouds_add_move_remove) {
     cumulus_world w = make_loaded(true, 4);
-    cumulus_cloud c = cumulus_cloud_add(w, &(cumulus_cloud_desc){.template_name = "a", .position = {2000, 1600, 500}});
+    /* at the template's height: it shares the template's baked views */
+    cumulus_cloud c = cumulus_cloud_add(w, &(cumulus_cloud_desc){.template_name = "a", .position = {2000, 1500, 500}});
     CHECK(c.id != 0);
     CHECK_EQ_INT(cumulus_query_cloud_count(w), 3);
     CHECK(cumulus_cloud_add(w, &(cumulus_cloud_desc){.template_name = "nope"}).id == 0);
     CHECK(strstr(cumulus_last_error(w), "nope") != NULL);
-    cumulus_update(w, 0.016, &(cumulus_camera){.eye = {2000, 0, 500}, .look = {2000, 1600, 500}});
+    cumulus_update(w, 0.016, &(cumulus_camera){.eye = {2000, 0, 500}, .look = {2000, 1500, 500}});
     cumulus_cloud_info info;
     CHECK(cumulus_query_cloud(w, c, &info));
     CHECK_STR(info.name, "a");
@@ -140,8 +141,8 @@ TEST(api, clouds_add_move_remove) {
     CHECK_NEAR(info.position[0], 2000, 0);
     /* straight below: the under view takes all the weight (paper mode, e = 90°) */
     CHECK_NEAR(info.under_weight, 1.0, 1e-9);
-    CHECK(cumulus_cloud_move(w, c, (double[3]){5000, 1600, 500}));
-    cumulus_update(w, 0.016, &(cumulus_camera){.eye = {2000, 0, 500}, .look = {5000, 1600, 500}});
+    CHECK(cumulus_cloud_move(w, c, (double[3]){5000, 1500, 500}));
+    cumulus_update(w, 0.016, &(cumulus_camera){.eye = {2000, 0, 500}, .look = {5000, 1500, 500}});
     CHECK(cumulus_query_cloud(w, c, &info));
     CHECK_NEAR(info.position[0], 5000, 0);
     CHECK_NEAR(info.r, 3000, 1e-6); /* distance in the ground plane from the moved centre */
@@ -329,48 +330,73 @@ TEST(api, frames_1000) {
     cumulus_world_destroy(w);
 }
 
-static int count_entries(const char *dir) {
-    char cmd[1200];
-    snprintf(cmd, sizeof cmd, "ls '%s' | grep -cE '^[0-9a-f]{16}$'", dir);
-    FILE *p = popen(cmd, "r");
-    int n = -1;
-    if (p) {
-        if (fscanf(p, "%d", &n) != 1) n = -1;
-        pclose(p);
-    }
-    return n;
+static void set_extinctions(char *text, const char *e1, const char *e2) {
+    char *p = strstr(text, "\"extinction\": 0.01");
+    CHECK(p != NULL);
+    if (p) memcpy(p + 14, e1, 4);
+    p = strstr(text, "\"extinction\": 0.02");
+    CHECK(p != NULL);
+    if (p) memcpy(p + 14, e2, 4);
 }
 
 TEST(api, bake_cache_stays_within_budget) {
-    char cache[1024], views[1100], cmd[1200];
+    char cache[1024], cmd[1200];
     snprintf(cache, sizeof cache, "%s/api_cache_budget", cu_test_tmpdir());
-    snprintf(views, sizeof views, "%s/views", cache);
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", cache);
     CHECK(system(cmd) == 0);
-    /* a 1-byte budget: only the entries of the current scene may stay */
-    cumulus_world w = cumulus_world_make(&(cumulus_world_desc){.threads = 2, .cache_dir = cache, .cache_budget_bytes = 1});
-    const char *t = scene_text(4);
-    CHECK(cumulus_load_memory(w, t, strlen(t), "test") == CUMULUS_OK);
+    const char *a = scene_text(4);
+    char b[4096];
+    snprintf(b, sizeof b, "%s", a);
+    set_extinctions(b, "0.03", "0.04"); /* other clouds: other hashes */
+    /* scene A alone: its size */
+    cumulus_world w = cumulus_world_make(&(cumulus_world_desc){.threads = 2, .cache_dir = cache});
+    CHECK(cumulus_load_memory(w, a, strlen(a), "a") == CUMULUS_OK);
     cumulus_bake_result r;
     CHECK(cumulus_bake(w, NULL, &r) == CUMULUS_OK);
     CHECK_EQ_INT(r.cache_trimmed, 0);
-    CHECK_EQ_INT(count_entries(views), 2);
-    /* other clouds (other extinction → other hashes): the first scene's two entries go */
-    char text[4096];
-    snprintf(text, sizeof text, "%s", t);
-    char *p = strstr(text, "\"extinction\": 0.01");
-    CHECK(p != NULL);
-    if (p) memcpy(p, "\"extinction\": 0.03", 18);
-    p = strstr(text, "\"extinction\": 0.02");
-    CHECK(p != NULL);
-    if (p) memcpy(p, "\"extinction\": 0.04", 18);
-    CHECK(cumulus_load_memory(w, text, strlen(text), "test2") == CUMULUS_OK);
+    uint64_t size_a = r.cache_bytes;
+    CHECK(size_a > 0);
+    cumulus_world_destroy(w);
+    /* a budget of 1.5 × A: baking B must evict (some of) A, and keep B */
+    size_t budget = (size_t)(size_a * 3 / 2);
+    w = cumulus_world_make(&(cumulus_world_desc){.threads = 2, .cache_dir = cache, .cache_budget_bytes = budget});
+    CHECK(cumulus_load_memory(w, b, strlen(b), "b") == CUMULUS_OK);
     CHECK(cumulus_bake(w, NULL, &r) == CUMULUS_OK);
     CHECK_EQ_INT(r.cache_misses, 2);
-    CHECK_EQ_INT(r.cache_trimmed, 2);
-    CHECK_EQ_INT(count_entries(views), 2);
-    CHECK(cumulus_bake(w, NULL, &r) == CUMULUS_OK); /* the kept entries still hit */
+    CHECK(r.cache_trimmed >= 1);
+    CHECK_MSG(r.cache_bytes <= budget, "%llu > %zu", (unsigned long long)r.cache_bytes, budget);
+    CHECK(cumulus_bake(w, NULL, &r) == CUMULUS_OK); /* B is the most recent: still there */
     CHECK_EQ_INT(r.cache_hits, 2);
     CHECK_EQ_INT(r.cache_trimmed, 0);
+    CHECK(cumulus_load_memory(w, a, strlen(a), "a") == CUMULUS_OK);
+    CHECK(cumulus_bake(w, NULL, &r) == CUMULUS_OK); /* A was (partly) evicted */
+    CHECK(r.cache_misses >= 1);
+    CHECK(r.cache_bytes <= budget);
+    cumulus_world_destroy(w);
+}
+
+TEST(api, add_at_other_height_bakes_in_background) {
+    cumulus_world w = make_loaded(true, 4);
+    cumulus_cloud c = cumulus_cloud_add(w, &(cumulus_cloud_desc){.template_name = "a", .position = {2000, 1900, 500}});
+    CHECK(c.id != 0);
+    int done = 0;
+    cumulus_cloud_info info = {0};
+    for (int f = 0; f < 20000 && !done; f++) {
+        cumulus_update(w, 0.001, &(cumulus_camera){.eye = {-3000, 50, 0}, .look = {0, 1500, 0}});
+        cumulus_event ev;
+        while (cumulus_poll_event(w, &ev)) done |= ev.type == CUMULUS_EVENT_BAKE_DONE && ev.cloud.id == c.id;
+        struct timespec ts = {0, 1000000};
+        if (!done) nanosleep(&ts, NULL);
+    }
+    CHECK(done);
+    CHECK(cumulus_query_cloud(w, c, &info));
+    CHECK(info.state == CUMULUS_CLOUD_READY);
+    CHECK_NEAR(info.position[1], 1900, 0);
+    cumulus_cloud all[3];
+    CHECK_EQ_INT(cumulus_query_clouds(w, all, 3), 3);
+    for (int i = 0; i < 3; i++) {
+        CHECK(cumulus_query_cloud(w, all[i], &info));
+        CHECK_MSG(info.state == CUMULUS_CLOUD_READY, "cloud %d state %d", i, (int)info.state);
+    }
     cumulus_world_destroy(w);
 }

@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "assets/disk_cache.h"
 #include "cloud_bake/bake.h"
 #include "core/util.h"
 #include "tests/test.h"
@@ -259,10 +260,17 @@ TEST(bake, cache_hits_on_second_run_and_misses_on_damage) {
     free(a);
     free(b);
     /* damage the entry: a miss, and the entry is rebuilt */
-    char hex[17], p[1024];
+    char p[1024];
     cu_bake_settings s = cu_scene_cloud_bake(&f.scene, 0);
-    snprintf(hex, sizeof hex, "%016llx", (unsigned long long)cu_bake_hash(&f.cloud[0], &s, &f.scene.sun));
-    snprintf(p, sizeof p, "%s/%s/view_002.png", cache, hex);
+    uint64_t hash = cu_bake_hash(&f.cloud[0], &s, &f.scene.sun);
+    cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = cache, .format = CU_BAKE_FORMAT_VERSION}, NULL);
+    CHECK(dc != NULL);
+    cu_cache_entry e;
+    CHECK_EQ_INT(cu_disk_cache_get(dc, hash, CU_CACHE_FULL, &e), CU_CACHE_HIT);
+    CHECK_EQ_INT(e.file_count, 4 + 2); /* the fixture's 4 views, under, transmittance */
+    cu_cache_entry_path(&e, "view_002.png", p, sizeof p);
+    cu_cache_entry_free(&e);
+    cu_disk_cache_close(dc);
     CHECK_EQ_INT(cu_write_file_atomic(p, "junk", 4, NULL), 0);
     CHECK_EQ_INT(bake(&f, o3, 2, false, cache, &r), 0);
     CHECK_EQ_INT(r.cache_misses, 1);

@@ -101,8 +101,8 @@ typedef struct cumulus_world_desc {
     size_t upload_budget_bytes;  /* texture bytes uploaded to GL per cumulus_render; 0 = 16 MiB.
                                     GL state is shared: the first .gl world decides */
     size_t cache_budget_bytes;   /* view cache size kept by cumulus_bake: after each bake the least
-                                    recently written entries the scene does not use are removed
-                                    until the cache fits; 0 = 2 GiB */
+                                    recently used entries are evicted until the cache fits (the
+                                    scene just baked is the most recent); 0 = 2 GiB */
     const char *cache_dir;       /* disk cache of baked views (cumulus_bake); NULL = the default
                                     ($XDG_CACHE_HOME/cumulus or ~/.cache/cumulus) */
     const char *assets_dir;      /* folder holding shaders/ (GL only); NULL = $CUMULUS_ASSETS, else
@@ -139,7 +139,9 @@ const char *cumulus_last_error(cumulus_world world);
 
 /* ---- scenes ----------------------------------------------------------------------------------- */
 
-/* Load a scene (the JSON format of SPEC §7) and replace the world's current one: every cloud of
+/* Load a scene (the JSON format of SPEC §7) and replace the world's current one (a load or hot
+ * reload rebuilds the cloud runtime, so every cloud's views are baked again unless cumulus_bake
+ * put them in the view cache folder used by this world): every cloud of
  * the scene gets a handle (cumulus_query_clouds lists them), clouds added by the game are
  * re-created from their template when the new scene still has it. Bakes of missing views start
  * (or, with .sync_bake, finish before the call returns). On failure the world keeps its previous
@@ -157,10 +159,13 @@ typedef struct cumulus_cloud_desc {
     double position[3];          /* the new cloud's centre, world metres */
 } cumulus_cloud_desc;
 
-/* A new cloud: an instance of a scene cloud at another place (it shares the template's views, so
- * it costs no bake). Invalid handle when no scene is loaded, the template is unknown or the pool
- * is full. */
+/* A new cloud: an instance of a scene cloud at another place. At the template's height it shares
+ * the template's baked views (no bake); at another height the ring views are seen from another
+ * elevation, so its views are baked in the background (BAKE_* events follow). Invalid handle when
+ * no scene is loaded, the template is unknown or the pool is full. */
 cumulus_cloud cumulus_cloud_add(cumulus_world world, const cumulus_cloud_desc *desc);
+/* A horizontal move only moves the billboard; a change of height changes the elevation the ring
+ * views were baked from, so the cloud's views are re-baked (in the background; SPEC §4). */
 bool cumulus_cloud_move(cumulus_world world, cumulus_cloud cloud, const double position[3]);
 bool cumulus_cloud_remove(cumulus_world world, cumulus_cloud cloud);
 bool cumulus_cloud_valid(cumulus_world world, cumulus_cloud cloud);
@@ -252,7 +257,8 @@ typedef struct cumulus_bake_desc {
 
 typedef struct cumulus_bake_result {
     int clouds, images, cache_hits, cache_misses;
-    int cache_trimmed;           /* old cache entries removed to stay within cache_budget_bytes */
+    int cache_trimmed;           /* cache entries evicted to stay within cache_budget_bytes */
+    uint64_t cache_bytes;        /* size of the view cache after the bake */
     double seconds;
     char out_dir[1024];
 } cumulus_bake_result;

@@ -1,0 +1,43 @@
+/* input_script.h — `cumulus edit --script FILE`: frame-stamped input events (issue 9), JSON:
+ *
+ *   {"events": [
+ *     {"frame": 5,  "type": "mouse_move", "x": 640, "y": 360},
+ *     {"frame": 6,  "type": "mouse_down", "x": 640, "y": 360, "button": "left", "mods": "shift"},
+ *     {"frame": 12, "type": "mouse_up",   "x": 740, "y": 360},
+ *     {"frame": 13, "type": "key", "key": "Z", "mods": "ctrl"},      // down + up
+ *     {"frame": 14, "type": "key_down", "key": "alt"}, {"frame": 15, "type": "key_up", "key": "alt"},
+ *     {"frame": 16, "type": "scroll", "y": -2},
+ *     {"frame": 17, "type": "wait_bakes"},                            // hold frames until baked
+ *     {"frame": 18, "type": "screenshot", "file": "shot.png"}]}
+ *
+ * Frames count from 0; events of one frame apply in file order before it is drawn. Buttons:
+ * left/right/middle; mods: "shift", "ctrl", "alt" joined by '+'. Keys: one letter or digit,
+ * escape, delete, tab, enter, shift, ctrl, alt, space. Errors name file and event index.
+ */
+#ifndef CU_EDITOR_INPUT_SCRIPT_H
+#define CU_EDITOR_INPUT_SCRIPT_H
+
+#include "core/log.h"
+#include "editor/controller.h"
+
+enum { CU_SCRIPT_EVENT = 0, CU_SCRIPT_WAIT_BAKES = 1, CU_SCRIPT_SCREENSHOT = 2 };
+
+typedef struct cu_ed_script_item {
+    int frame;
+    int kind;          /* CU_SCRIPT_* */
+    cu_ed_event ev;
+    char file[512];    /* screenshot */
+} cu_ed_script_item;
+
+typedef struct cu_ed_script {
+    cu_ed_script_item *items;
+    int count;
+    int last_frame;
+} cu_ed_script;
+
+cu_status cu_ed_script_load(cu_ed_script *s, const char *path, cu_error *err);
+cu_status cu_ed_script_parse(cu_ed_script *s, const char *text, const char *name, cu_error *err);
+void cu_ed_script_free(cu_ed_script *s);
+int cu_ed_key_from_name(const char *name); /* -1 if unknown */
+
+#endif

@@ -1,0 +1,319 @@
+/* test_editor.c — the editor core headless (issue 9): every edit command's undo restores the
+ * scene byte for byte (cu_scene_to_json) and redo restores the edited one; picking against yawed
+ * ellipsoids; save/dirty; hot reload keeps the history of clouds unchanged on disk. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "editor/editor.h"
+#include "tests/test.h"
+
+static const char *k_scene =
+    "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]},"
+    " \"bake\": {\"views\": 8, \"resolution\": 64, \"voxels\": 32},"
+    " \"clouds\": ["
+    "  {\"name\": \"a\", \"position\": [0, 1500, 0], \"ellipsoids\": ["
+    "     {\"center\": [0, 0, 0], \"radii\": [400, 250, 300], \"density_center\": 1, \"density_surface\": 0.2}]},"
+    "  {\"name\": \"b\", \"position\": [3000, 1800, 500], \"yaw\": 90, \"ellipsoids\": ["
+    "     {\"center\": [500, 0, 0], \"radii\": [300, 200, 100], \"density_center\": 1, \"density_surface\": 0.2},"
+    "     {\"center\": [0, 100, 0], \"radii\": [200, 200, 200], \"density_center\": 1, \"density_surface\": 0.2}]}"
+    " ],"
+    " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0], \"fov\": 60, \"near\": 1, \"far\": 100000}}";
+
+static void open_doc(cu_edoc *d) {
+    cu_scene s;
+    cu_error err = {0};
+    cu_status st = cu_scene_load_memory(&s, k_scene, strlen(k_scene), "test", &err);
+    CHECK_MSG(st == 0, "load: %s", err.msg);
+    cu_edoc_init(d, &s, NULL);
+}
+
+typedef bool (*op_fn)(cu_edoc *d);
+
+static bool op_translate(cu_edoc *d) { return cu_edoc_translate(d, 250, 0, -125.5); }
+static bool op_height(cu_edoc *d) { return cu_edoc_set_height(d, 2222); }
+static bool op_rotate(cu_edoc *d) { return cu_edoc_rotate(d, 30); }
+static bool op_scale(cu_edoc *d) { return cu_edoc_scale(d, 1.5); }
+static bool op_dup(cu_edoc *d) { return cu_edoc_duplicate(d, (double[3]){500, 0, 0}); }
+static bool op_delete(cu_edoc *d) { return cu_edoc_delete(d); }
+static bool op_add(cu_edoc *d) { return cu_edoc_add(d, NULL, (double[3]){-2000, 1600, 0}); }
+static bool op_ell_add(cu_edoc *d) {
+    return cu_edoc_ellipsoid_add(d, 0, &(cu_ellipsoid){{100, 50, 0}, {150, 120, 130}, 1, 0.2});
+}
+static bool op_ell_remove(cu_edoc *d) { return cu_edoc_ellipsoid_remove(d, 1, 0); }
+static bool op_ell_set(cu_edoc *d) {
+    return cu_edoc_ellipsoid_set(d, 1, 1, (double[3]){10, 20, 30}, (double[3]){250, 260, 270});
+}
+static bool op_extinction(cu_edoc *d) { return cu_edoc_set_field(d, 0, "extinction", 0, 0.02); }
+static bool op_albedo(cu_edoc *d) { return cu_edoc_set_field(d, 1, "albedo", 0, 0.9); }
+static bool op_phase_g(cu_edoc *d) { return cu_edoc_set_field(d, 0, "phase.g", 0, 0.5); }
+static bool op_cloud_bake(cu_edoc *d) { return cu_edoc_set_field(d, 1, "bake.views", 0, 16); }
+static bool op_scene_bake(cu_edoc *d) { return cu_edoc_set_field(d, -1, "bake.resolution", 0, 96); }
+static bool op_sun(cu_edoc *d) { return cu_edoc_set_sun(d, (double[3]){0, 1, 1}); }
+static bool op_shadows(cu_edoc *d) { return cu_edoc_set_field(d, -1, "shadows", 0, 2); }
+
+TEST(editor, every_op_undo_redo_round_trip_is_byte_identical) {
+    struct { const char *name; op_fn fn; int select; } ops[] = {
+        {"translate", op_translate, 3}, {"height", op_height, 1}, {"rotate", op_rotate, 3},
+        {"scale", op_scale, 2},         {"duplicate", op_dup, 3}, {"delete", op_delete, 1},
+        {"delete_both", op_delete, 3},  {"add", op_add, 0},       {"ellipsoid_add", op_ell_add, 0},
+        {"ellipsoid_remove", op_ell_remove, 0}, {"ellipsoid_set", op_ell_set, 0},
+        {"extinction", op_extinction, 0}, {"albedo", op_albedo, 0}, {"phase_g", op_phase_g, 0},
+        {"cloud_bake", op_cloud_bake, 0}, {"scene_bake", op_scene_bake, 0}, {"sun", op_sun, 0},
+        {"shadows", op_shadows, 0},
+    };
+    for (size_t k = 0; k < sizeof ops / sizeof ops[0]; k++) {
+        cu_edoc d;
+        open_doc(&d);
+        if (ops[k].select & 1) cu_edoc_select(&d, 0, true);
+        if (ops[k].select & 2) cu_edoc_select(&d, 1, true);
+        char *orig = cu_scene_to_json(&d.scene);
+        CHECK(!d.dirty);
+        bool ok = ops[k].fn(&d);
+        CHECK_MSG(ok, "%s: op refused", ops[k].name);
+        char *edited = cu_scene_to_json(&d.scene);
+        CHECK_MSG(strcmp(orig, edited) != 0, "%s: op changed nothing", ops[k].name);
+        CHECK_MSG(d.dirty, "%s: not dirty", ops[k].name);
+        CHECK(cu_edoc_undo(&d));
+        char *undone = cu_scene_to_json(&d.scene);
+        CHECK_MSG(!strcmp(orig, undone), "%s: undo differs from the original", ops[k].name);
+        CHECK_MSG(!d.dirty, "%s: dirty after undo", ops[k].name);
+        CHECK(cu_edoc_redo(&d));
+        char *redone = cu_scene_to_json(&d.scene);
+        CHECK_MSG(!strcmp(edited, redone), "%s: redo differs from the edit", ops[k].name);
+        CHECK(!cu_edoc_redo(&d));
+        /* the saved scene loads back and equals the edit */
+        cu_scene back;
+        cu_error err = {0};
+        CHECK_MSG(cu_scene_load_memory(&back, redone, strlen(redone), "redo", &err) == 0, "%s: %s", ops[k].name,
+                  err.msg);
+        char *again = cu_scene_to_json(&back);
+        CHECK_MSG(!strcmp(again, redone), "%s: reload of the edit differs", ops[k].name);
+        free(again);
+        cu_scene_free(&back);
+        free(orig);
+        free(edited);
+        free(undone);
+        free(redone);
+        cu_edoc_free(&d);
+    }
+}
+
+TEST(editor, op_values) {
+    cu_edoc d;
+    open_doc(&d);
+    cu_edoc_select(&d, 0, false);
+    CHECK(cu_edoc_translate(&d, 100, 0, 50));
+    CHECK_NEAR(d.scene.clouds[0].position[0], 100, 1e-12);
+    CHECK_NEAR(d.scene.clouds[0].position[1], 1500, 1e-12);
+    CHECK_NEAR(d.scene.clouds[0].position[2], 50, 1e-12);
+    CHECK(cu_edoc_scale(&d, 2));
+    CHECK_NEAR(d.scene.clouds[0].ellipsoids[0].radii[0], 800, 1e-9);
+    CHECK(cu_edoc_rotate(&d, 45));
+    CHECK_NEAR(d.scene.clouds[0].yaw, 45, 1e-12);
+    CHECK(cu_edoc_duplicate(&d, (double[3]){0, 0, 1000}));
+    CHECK_EQ_INT(d.scene.cloud_count, 3);
+    CHECK_STR(d.scene.clouds[2].name, "a_1");
+    CHECK(cu_edoc_is_selected(&d, "a_1") && !cu_edoc_is_selected(&d, "a"));
+    CHECK(cu_edoc_duplicate(&d, NULL));
+    CHECK_STR(d.scene.clouds[3].name, "a_2");
+    /* out of range: refused, no command */
+    int n = d.cmd_count;
+    CHECK(!cu_edoc_set_field(&d, 0, "albedo", 0, 2.0));
+    CHECK(!cu_edoc_set_field(&d, 0, "no_such", 0, 1.0));
+    CHECK(!cu_edoc_ellipsoid_remove(&d, 0, 0)); /* the last one */
+    CHECK_EQ_INT(d.cmd_count, n);
+    /* a cloud's bake override starts from the scene's */
+    CHECK(!d.scene.clouds[1].has_bake);
+    CHECK(cu_edoc_set_field(&d, 1, "bake.views", 0, 16));
+    CHECK(d.scene.clouds[1].has_bake);
+    CHECK_EQ_INT(d.scene.clouds[1].bake.resolution, 64);
+    CHECK_EQ_INT(d.scene.clouds[1].bake.views, 16);
+    double v;
+    CHECK(cu_edoc_get_field(&d, 1, "bake.views", 0, &v) && v == 16);
+    /* the sun is normalised */
+    CHECK(cu_edoc_set_sun(&d, (double[3]){0, 3, 4}));
+    CHECK_NEAR(d.scene.sun.direction[2], 0.8, 1e-12);
+    /* undo everything back to the original */
+    while (cu_edoc_undo(&d)) {}
+    CHECK(!d.dirty);
+    CHECK_EQ_INT(d.scene.cloud_count, 2);
+    cu_edoc_free(&d);
+}
+
+TEST(editor, drag_transaction_is_one_command) {
+    cu_edoc d;
+    open_doc(&d);
+    cu_edoc_select(&d, 1, false);
+    CHECK(cu_edoc_begin(&d));
+    for (int k = 1; k <= 10; k++) cu_edoc_live_translate(&d, 10.0 * k, 0, 0);
+    CHECK_NEAR(d.scene.clouds[1].position[0], 3100, 1e-9);
+    CHECK(cu_edoc_commit(&d, "drag"));
+    CHECK_EQ_INT(d.cmd_count, 1);
+    /* an empty gesture makes no command */
+    CHECK(cu_edoc_begin(&d));
+    CHECK(!cu_edoc_commit(&d, "nothing"));
+    CHECK_EQ_INT(d.cmd_count, 1);
+    /* cancel restores */
+    CHECK(cu_edoc_begin(&d));
+    cu_edoc_live_rotate(&d, 20);
+    cu_edoc_cancel(&d);
+    CHECK_NEAR(d.scene.clouds[1].yaw, 90, 1e-12);
+    CHECK(cu_edoc_undo(&d));
+    CHECK_NEAR(d.scene.clouds[1].position[0], 3000, 1e-9);
+    /* change notes: a move does not ask for a rebake, a scale does */
+    cu_edoc_change ch[8];
+    bool g, s;
+    cu_edoc_drain_changes(&d, ch, 8, &g, &s);
+    CHECK(cu_edoc_translate(&d, 1, 0, 0));
+    int n = cu_edoc_drain_changes(&d, ch, 8, &g, &s);
+    CHECK_EQ_INT(n, 1);
+    CHECK(!ch[0].rebake && !g);
+    CHECK(cu_edoc_scale(&d, 1.1));
+    n = cu_edoc_drain_changes(&d, ch, 8, &g, &s);
+    CHECK(n == 1 && ch[0].rebake);
+    cu_edoc_free(&d);
+}
+
+TEST(editor, pick_nearest_yawed_ellipsoid) {
+    cu_edoc d;
+    open_doc(&d);
+    /* a horizontal ray along +x at y = 1500 through a: hits a at x = -400 from x = -5000 */
+    double t;
+    int i = cu_edoc_pick(&d, (double[3]){-5000, 1500, 0}, (double[3]){1, 0, 0}, &t);
+    CHECK_EQ_INT(i, 0);
+    CHECK_NEAR(t, 4600, 1e-6);
+    /* b is yawed 90°: its ellipsoid at object (500, 0, 0) sits at world (3000, 1800, 1000) with
+     * radii (300, 200, 100) along object x → world z. A ray straight down at (3000, *, 1000 + 250)
+     * hits it (world z half-axis 300); at x offset 150 it misses (world x half-axis 100). */
+    i = cu_edoc_pick(&d, (double[3]){3000, 5000, 1250}, (double[3]){0, -1, 0}, &t);
+    CHECK_EQ_INT(i, 1);
+    i = cu_edoc_pick(&d, (double[3]){3150, 5000, 1000}, (double[3]){0, -1, 0}, &t);
+    CHECK_EQ_INT(i, -1);
+    /* nearest of two along one ray: from the far side of b toward a */
+    i = cu_edoc_pick(&d, (double[3]){9000, 1500, 0}, (double[3]){-1, 0, 0}, &t);
+    CHECK_EQ_INT(i, 0);
+    i = cu_edoc_pick(&d, (double[3]){3000, 1900, 9000}, (double[3]){0, 0, -1}, &t);
+    CHECK_EQ_INT(i, 1);
+    /* the first ellipsoid (world z half-axis 300, 100 m above its centre of half-axis 200) is hit at
+     * z = 1000 + 300·sqrt(0.75) before the second (sphere r 200 at z 500: z = 700) */
+    CHECK_NEAR(t, 9000 - 1000 - 300 * sqrt(0.75), 1e-6);
+    /* shift: multi-select toggles */
+    cu_edoc_select(&d, 0, false);
+    cu_edoc_select_toggle(&d, 1);
+    CHECK_EQ_INT(d.sel_count, 2);
+    cu_edoc_select_toggle(&d, 0);
+    CHECK(d.sel_count == 1 && cu_edoc_is_selected(&d, "b"));
+    CHECK_NEAR(cu_ray_plane_y((double[3]){0, 100, 0}, (double[3]){1, -1, 0}, 0), 100, 1e-12);
+    cu_edoc_free(&d);
+}
+
+TEST(editor, save_is_atomic_schema_and_clears_dirty) {
+    cu_edoc d;
+    open_doc(&d);
+    char path[1200];
+    snprintf(path, sizeof path, "%s/edit_save.json", cu_test_tmpdir());
+    cu_error err = {0};
+    CHECK(cu_edoc_save(&d, NULL, &err) == CU_EXIT_INPUT); /* no path yet */
+    cu_edoc_select(&d, 0, false);
+    cu_edoc_translate(&d, 10, 0, 0);
+    CHECK(d.dirty);
+    CHECK_MSG(cu_edoc_save(&d, path, &err) == 0, "%s", err.msg);
+    CHECK(!d.dirty);
+    cu_scene s;
+    CHECK_MSG(cu_scene_load_file(&s, path, &err) == 0, "%s", err.msg);
+    CHECK_NEAR(s.clouds[0].position[0], 10, 1e-12);
+    cu_scene_free(&s);
+    /* undo after save: dirty again; redo: clean */
+    cu_edoc_undo(&d);
+    CHECK(d.dirty);
+    cu_edoc_redo(&d);
+    CHECK(!d.dirty);
+    cu_edoc_free(&d);
+}
+
+TEST(editor, reload_keeps_history_of_unaffected_clouds) {
+    cu_edoc d;
+    open_doc(&d);
+    char path[1200];
+    snprintf(path, sizeof path, "%s/edit_reload.json", cu_test_tmpdir());
+    cu_error err = {0};
+    CHECK(cu_edoc_save(&d, path, &err) == 0);
+    /* edits in the editor: move a, move b, scale a (unsaved) */
+    cu_edoc_select(&d, 0, false);
+    cu_edoc_translate(&d, 100, 0, 0);
+    cu_edoc_select(&d, 1, false);
+    cu_edoc_translate(&d, 0, 0, 200);
+    cu_edoc_select(&d, 0, false);
+    cu_edoc_scale(&d, 2);
+    CHECK_EQ_INT(d.cmd_count, 3);
+    /* someone else changes b's albedo in the file */
+    cu_scene other;
+    CHECK(cu_scene_load_file(&other, path, &err) == 0);
+    other.clouds[1].albedo = 0.5;
+    CHECK(cu_scene_save_file(&other, path, &err) == 0);
+    cu_scene_free(&other);
+    int changed = -1, dropped = -1;
+    CHECK_MSG(cu_edoc_reload(&d, &changed, &dropped, &err) == 0, "%s", err.msg);
+    CHECK_EQ_INT(changed, 1);
+    CHECK_EQ_INT(dropped, 1);
+    CHECK_EQ_INT(d.cmd_count, 2);
+    /* b took the file's version (albedo 0.5, z back to 500); a kept the editor's edits */
+    int b = cu_edoc_find(&d, "b"), a = cu_edoc_find(&d, "a");
+    CHECK_NEAR(d.scene.clouds[b].albedo, 0.5, 1e-12);
+    CHECK_NEAR(d.scene.clouds[b].position[2], 500, 1e-12);
+    CHECK_NEAR(d.scene.clouds[a].position[0], 100, 1e-12);
+    CHECK_NEAR(d.scene.clouds[a].ellipsoids[0].radii[0], 800, 1e-9);
+    CHECK(d.dirty);
+    /* a's history still undoes to the file state */
+    CHECK(cu_edoc_undo(&d));
+    CHECK(cu_edoc_undo(&d));
+    CHECK(!cu_edoc_undo(&d));
+    CHECK(!d.dirty);
+    char *now = cu_scene_to_json(&d.scene);
+    cu_scene disk;
+    CHECK(cu_scene_load_file(&disk, path, &err) == 0);
+    char *file = cu_scene_to_json(&disk);
+    CHECK(!strcmp(now, file));
+    free(now);
+    free(file);
+    cu_scene_free(&disk);
+    /* a malformed file leaves everything as it was */
+    FILE *f = fopen(path, "w");
+    fputs("{ not json", f);
+    fclose(f);
+    CHECK(cu_edoc_redo(&d));
+    CHECK(cu_edoc_reload(&d, &changed, &dropped, &err) == CU_EXIT_INPUT);
+    CHECK(cu_edoc_can_redo(&d) && cu_edoc_can_undo(&d));
+    cu_edoc_free(&d);
+}
+
+TEST(editor, reload_removed_and_added_clouds) {
+    cu_edoc d;
+    open_doc(&d);
+    char path[1200];
+    snprintf(path, sizeof path, "%s/edit_reload2.json", cu_test_tmpdir());
+    cu_error err = {0};
+    CHECK(cu_edoc_save(&d, path, &err) == 0);
+    cu_edoc_select(&d, 1, false);
+    cu_edoc_translate(&d, 5, 0, 0);
+    cu_edoc_select(&d, 0, false);
+    cu_edoc_translate(&d, 7, 0, 0);
+    /* the file loses a and gains c */
+    cu_scene o;
+    CHECK(cu_scene_load_file(&o, path, &err) == 0);
+    snprintf(o.clouds[0].name, sizeof o.clouds[0].name, "c");
+    CHECK(cu_scene_save_file(&o, path, &err) == 0);
+    cu_scene_free(&o);
+    int changed, dropped;
+    CHECK(cu_edoc_reload(&d, &changed, &dropped, &err) == 0);
+    CHECK_EQ_INT(changed, 2);
+    CHECK_EQ_INT(dropped, 1);
+    CHECK(cu_edoc_find(&d, "a") < 0 && cu_edoc_find(&d, "c") >= 0);
+    CHECK_EQ_INT(d.sel_count, 0); /* a was selected */
+    CHECK_NEAR(d.scene.clouds[cu_edoc_find(&d, "b")].position[0], 3005, 1e-12);
+    CHECK(cu_edoc_undo(&d));
+    CHECK_NEAR(d.scene.clouds[cu_edoc_find(&d, "b")].position[0], 3000, 1e-12);
+    cu_edoc_free(&d);
+}
