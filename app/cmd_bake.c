@@ -12,6 +12,8 @@
 
 #include "app/cli.h"
 #include "cloud_bake/bake.h"
+#include "cloud_model/cloud_model.h"
+#include "core/util.h"
 #include "cloud_bake/bake_plan.h"
 #include "playthrough/script.h"
 #include "scene/scene.h"
@@ -117,19 +119,65 @@ done:
     return st;
 }
 
+/* --memory-limit (issue 13): the memory a bake needs is estimated before anything is allocated and
+ * the bake is refused (exit 2) past the budget; without the flag the budget is the machine's
+ * physical memory. Added by the "fuzz" engineer (tests/unit/test_limits.c); the estimate belongs
+ * with the bake (a cu_bake_memory_estimate in bake.h) once the bake owns it. */
+static bool parse_bytes(const char *v, double *out) {
+    char *end;
+    double x = strtod(v, &end);
+    if (end == v || !(x > 0) || x > 1e18) return false;
+    double m = 1;
+    switch (*end) {
+    case 'k': case 'K': m = 1024.0; end++; break;
+    case 'm': case 'M': m = 1024.0 * 1024.0; end++; break;
+    case 'g': case 'G': m = 1024.0 * 1024.0 * 1024.0; end++; break;
+    case 't': case 'T': m = 1024.0 * 1024.0 * 1024.0 * 1024.0; end++; break;
+    default: break;
+    }
+    if (*end == 'i' && m > 1) end++;
+    if (*end == 'B' || *end == 'b') end++;
+    if (*end) return false;
+    *out = x * m;
+    return true;
+}
+
+/* "12.3 MiB", "512 KiB": sizes in messages. */
+static void fmt_size(double b, char *buf, size_t cap) {
+    if (b >= 1073741824.0) snprintf(buf, cap, "%.1f GiB", b / 1073741824.0);
+    else if (b >= 1048576.0) snprintf(buf, cap, "%.1f MiB", b / 1048576.0);
+    else snprintf(buf, cap, "%.0f KiB", b / 1024.0);
+}
+
+/* Peak bytes of baking cloud i (clouds are baked one after another): the density grid and the
+ * light fields on it (density, direct, multiple scattering, the scattering source, byte-sized
+ * occupancy: about 5 float grids) plus the images a batch holds (up to max(16, 8 x threads) float
+ * RGBA images before they are written, and an 8-bit copy per thread while encoding). */
+static double bake_bytes_needed(const cu_bake_desc *d, int i, int threads) {
+    cu_bake_settings s = cu_bake_settings_for(d, i);
+    double grid = (double)cu_cloud_grid_bytes(&d->scene->clouds[i], s.voxels);
+    double px = (double)s.resolution * (double)s.resolution;
+    int images = s.views + 2, batch = 8 * threads < 16 ? 16 : 8 * threads;
+    if (images > batch) images = batch;
+    return 5.0 * grid + (double)images * px * 16.0 + (double)threads * px * 8.0;
+}
+
 CU_COMMAND(cmd_bake, "bake",
            "SCENE --out DIR [--views N] [--resolution PX] [--voxels N] [--orders M] [--threads T]\n"
-           "       [--cache DIR] [--float] [--json] [--plan [--script SCRIPT]]\n"
+           "       [--cache DIR] [--float] [--json] [--plan [--script SCRIPT]] [--memory-limit SIZE]\n"
            "  SCENE may be '-' or 'default' for the embedded default scene; --threads 0 = all cores;\n"
-           "  --plan bakes only what `cumulus plan` keeps (--script: the plan's camera is the script's path)",
+           "  --plan bakes only what `cumulus plan` keeps (--script: the plan's camera is the script's path);\n"
+           "  --memory-limit: refuse a bake estimated to need more (bytes, or N with K, M, G, T; default:\n"
+           "  the physical memory)",
            "bake every cloud's views, under view and sun transmittance map (writes DIR/manifest.json)") {
-    const char *scene_path = NULL, *out = NULL, *cache = NULL, *script_path = NULL;
+    const char *scene_path = NULL, *out = NULL, *cache = NULL, *script_path = NULL, *mem_limit = NULL;
     int views = 0, resolution = 0, voxels = 0, orders = 0, threads = 0;
     bool flt = false, json = false, plan = false;
     int r;
     for (int i = 1; i < argc; i++) {
         if ((r = cu_flag_str(argc, argv, &i, "--out", &out))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_str(argc, argv, &i, "--cache", &cache))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_str(argc, argv, &i, "--memory-limit", &mem_limit))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--views", 1, CU_MAX_VIEWS, &views))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--resolution", 1, CU_MAX_RESOLUTION, &resolution))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--voxels", 1, CU_MAX_VOXELS, &voxels))) { if (r < 0) return 2; continue; }
@@ -165,6 +213,11 @@ CU_COMMAND(cmd_bake, "bake",
         cu_cli_error("bake", "--cache: empty folder name");
         return 2;
     }
+    double budget = (double)sysconf(_SC_PHYS_PAGES) * (double)sysconf(_SC_PAGESIZE);
+    if (mem_limit && !parse_bytes(mem_limit, &budget)) {
+        cu_cli_error("bake", "--memory-limit: '%s' is not a size (bytes, or a number with K, M, G or T)", mem_limit);
+        return 2;
+    }
     cu_scene scene;
     cu_error err = {0};
     cu_status st;
@@ -184,6 +237,21 @@ CU_COMMAND(cmd_bake, "bake",
                       .voxels = voxels,
                       .orders = orders,
                       .progress = isatty(2) ? progress_bar : NULL};
+    int nthreads = threads > 0 ? threads : cu_cpu_count();
+    for (int c = 0; c < scene.cloud_count && budget > 0; c++) {
+        double need = bake_bytes_needed(&d, c, nthreads);
+        if (need > budget) {
+            cu_bake_settings bs = cu_bake_settings_for(&d, c);
+            char need_s[32], budget_s[32];
+            fmt_size(need, need_s, sizeof need_s);
+            fmt_size(budget, budget_s, sizeof budget_s);
+            cu_cli_error("bake", "--memory-limit: cloud '%s' needs about %s (%d voxels per side, %d views of %d px, "
+                         "%d threads), more than the budget of %s", scene.clouds[c].name, need_s, bs.voxels, bs.views,
+                         bs.resolution, nthreads, budget_s);
+            cu_scene_free(&scene);
+            return 2;
+        }
+    }
     cu_bake_report rep;
     if (plan) st = bake_planned(&d, script_path, &rep, &err);
     else st = cu_bake_scene(&d, &rep, &err);

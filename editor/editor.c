@@ -265,7 +265,7 @@ cu_status cu_edoc_reload_scene(cu_edoc *d, cu_scene *fresh, int *changed_out, in
         }
     for (int j = 0; j < n; j++) cu_edoc__note(d, names[j], true);
     if (gchanged) d->chg_global = true;
-    d->chg_structure = true;
+    if (n) d->chg_structure = true;
     /* selection: drop names that no longer exist */
     for (int k = d->sel_count - 1; k >= 0; k--)
         if (cu_edoc_find(d, d->sel[k]) < 0) {

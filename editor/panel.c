@@ -54,7 +54,7 @@ static void walk(cu_panel *p, const cu_type *t, const void *obj, const char *pre
             bool inherited = (f->flags & CU_FIELD_PRESENCE) && f->present_offset &&
                              !*(const bool *)((const char *)obj + f->present_offset);
             char pre[64];
-            snprintf(pre, sizeof pre, "%s.", path);
+            snprintf(pre, sizeof pre, "%.60s.", path);
             char h[80];
             snprintf(h, sizeof h, "%s%s", path, inherited ? " (inherited)" : "");
             header(p, "%s", h);

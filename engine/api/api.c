@@ -224,7 +224,34 @@ static void file_mtime(const char *path, struct timespec *out) {
     if (path[0] && stat(path, &st) == 0) *out = st.st_mtim;
 }
 
-/* Replace the scene with s (taken over) and rebuild; on failure the old scene is restored. */
+static bool same_clouds(const cu_scene *x, const cu_scene *y) {
+    if (x->cloud_count != y->cloud_count) return false;
+    for (int i = 0; i < x->cloud_count; i++)
+        if (strcmp(x->clouds[i].name, y->clouds[i].name) != 0) return false;
+    return true;
+}
+
+/* The same clouds (names, order) as the running module: let the runtime diff the scenes
+ * (cu_clouds_reload_scene): only clouds whose bake hash changed are baked again, the others keep
+ * their views. Scene-cloud handles follow the new positions; added clouds stay where they are. */
+static bool module_reload(api_world *a, const cu_scene *old, cu_error *err) {
+    if (!a->m || !same_clouds(old, &a->scene)) return false;
+    int changed = 0;
+    if (cu_clouds_reload_scene(a->m, &a->scene, &changed, err)) return false;
+    for (int i = 0; i < a->max_clouds; i++) {
+        api_cloud *p = &a->clouds[i];
+        if (!p->alive) continue;
+        int si = scene_find(&a->scene, p->name);
+        if (p->from_scene && si >= 0) memcpy(p->pos, a->scene.clouds[si].position, sizeof p->pos);
+    }
+    CU_INFO("API", "scene reloaded in place: %d cloud(s) to bake again", changed);
+    if (a->gl && api_gl_scene(a, err)) return false;
+    if (a->desc.sync_bake && !cu_clouds_bake_all(a->m, a->w, 0))
+        CU_WARN("API", "%d cloud(s) could not be baked completely", cu_clouds_incomplete(a->m));
+    return true;
+}
+
+/* Replace the scene with s (taken over) and reload or rebuild; on failure the old scene is restored. */
 static cumulus_result scene_replace(api_world *a, cu_scene *s, const char *path) {
     cu_scene old = a->scene;
     bool had = a->has_scene;
@@ -232,7 +259,9 @@ static cumulus_result scene_replace(api_world *a, cu_scene *s, const char *path)
     a->has_scene = true;
     memset(s, 0, sizeof *s);
     cu_error err = {0};
-    if (module_build(a, &err)) {
+    if (had && module_reload(a, &old, &err)) {
+        /* done in place */
+    } else if (module_build(a, &err)) {
         cu_scene_free(&a->scene);
         a->scene = old;
         a->has_scene = had;
@@ -553,7 +582,8 @@ cumulus_result cumulus_update(cumulus_world world, double dt, const cumulus_came
     if (a->sun_dirty) {
         cu_error err = {0};
         a->sun_dirty = false;
-        if (module_build(a, &err)) {
+        /* the runtime re-bakes every cloud (the sun is in every bake hash) without a rebuild */
+        if (!module_reload(a, &a->scene, &err) && module_build(a, &err)) {
             api_error(a, "%s", err.msg);
             return (cumulus_result)err.status;
         }

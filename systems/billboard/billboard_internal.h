@@ -81,6 +81,8 @@ struct cu_clouds {
     int bake_item_count;
     char *scene_path, *bake_dir;
     bool in_edit;
+    uint64_t added_id;         /* observer: the entity whose Cloud was just added (not an edit) */
+    int added_stage;
     cu_clouds_stats stats;
     /* quads */
     cu_cloud_quad *quads;

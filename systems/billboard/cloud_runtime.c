@@ -688,7 +688,8 @@ cu_clouds *cu_clouds_import(cu_world *w, const cu_clouds_desc *d) {
                                                            .fn = weights_run, .user = m, .pack = true});
     if (!m->c.dispatch.id || !m->c.weights.id) goto fail;
     /* issue 7: a change of a Cloud component may be an edit (its height: the ring's elevation) */
-    if (!cu_observer_register(w, &(cu_observer_desc){.component = m->c.cloud, .events = CU_EVENT_CHANGED,
+    if (!cu_observer_register(w, &(cu_observer_desc){.component = m->c.cloud,
+                                                     .events = CU_EVENT_ADDED | CU_EVENT_SET | CU_EVENT_CHANGED,
                                                      .fn = observe_cloud, .user = m}).id)
         goto fail;
     if (m->shadows != CU_SHADOWS_OFF) {
@@ -1085,10 +1086,26 @@ static void sync_entities(cu_clouds *m, int si, const double old_pos[3]) {
  * observers stand on the ground, so the elevation they see the cloud at changes); a horizontal
  * move only moves the billboard. */
 static void observe_cloud(cu_world *w, cu_entity e, cu_component c, uint32_t event, const void *value, void *user) {
-    (void)w; (void)e; (void)c;
+    (void)w; (void)c;
     cu_clouds *m = user;
     const cu_cloud_c *cc = value;
-    if (m->in_edit || m->destroying || !cc || (event & CU_EVENT_ADDED)) return;
+    /* a cu_set that adds the component emits ADDED, SET, CHANGED: an entity spawned anywhere
+     * (an instance at its own height) is not an edit */
+    if (event & CU_EVENT_ADDED) {
+        m->added_id = e.id;
+        m->added_stage = 1;
+        return;
+    }
+    if (event & CU_EVENT_SET) {
+        if (m->added_id == e.id && m->added_stage == 1) m->added_stage = 2;
+        else m->added_id = 0;
+        return;
+    }
+    if (m->added_id == e.id && m->added_stage == 2) {
+        m->added_id = 0;
+        return;
+    }
+    if (m->in_edit || m->destroying || !cc) return;
     if (cc->scene_index < 0 || cc->scene_index >= m->set_count) return;
     cu_view_set *vs = &m->sets[cc->scene_index];
     if (!isfinite(cc->center[1]) || fabs(cc->center[1] - vs->desc.position[1]) <= 1e-6) return;

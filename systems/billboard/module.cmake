@@ -8,7 +8,7 @@ add_library(cu_billboard OBJECT
 target_link_libraries(cu_billboard PUBLIC PkgConfig::CJSON m)
 set(CU_RUNTIME_LIBS cu_billboard cu_cloud_blend cu_cloud_bake cu_cloud_light cu_cloud_model cu_terrain
     cu_scene cu_ecs cu_jobs cu_assets PkgConfig::CJSON)
-list(APPEND CU_APP_SOURCES app/bench_clouds.c)
+list(APPEND CU_APP_SOURCES app/bench_clouds.c app/bench_reload.c)
 cu_add_test(test_runtime SOURCES tests/unit/test_runtime.c LIBS ${CU_RUNTIME_LIBS} TIMEOUT 120)
 # issue 7 wired into the run-time: staleness, progressive bake, hot reload, JSON events (threaded: tsan)
 cu_add_test(test_runtime_reload SOURCES tests/unit/test_runtime_reload.c LIBS ${CU_RUNTIME_LIBS} LABELS tsan TIMEOUT 120)
@@ -20,4 +20,10 @@ if(CUMULUS_GL)
   cu_add_test(test_runtime_gpu SOURCES tests/unit/test_runtime_gpu.c app/gfx_scene.c systems/billboard/cloud_source.c
               LIBS ${CU_RUNTIME_LIBS} cu_gfx cu_platform PkgConfig::EPOXY PkgConfig::EGL PkgConfig::GLFW PkgConfig::STB
               LABELS gfx TIMEOUT 300)
+  # issue 7: --log-json of the run-time through `cumulus render` (EGL headless)
+  cu_add_test(test_runtime_cli SOURCES tests/unit/test_runtime_cli.c LIBS PkgConfig::CJSON LABELS gfx TIMEOUT 120)
+  if(CUMULUS_TESTS)
+    add_dependencies(test_runtime_cli cumulus)
+    set_tests_properties(test_runtime_cli PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>")
+  endif()
 endif()

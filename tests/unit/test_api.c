@@ -201,6 +201,7 @@ TEST(api, hot_reload_good_and_broken) {
     cumulus_world w = cumulus_world_make(&(cumulus_world_desc){.threads = 2, .sync_bake = true, .hot_reload = true});
     CHECK(cumulus_load_file(w, path) == CUMULUS_OK);
     cumulus_cloud keep = cumulus_cloud_add(w, &(cumulus_cloud_desc){.template_name = "b", .position = {0, 1400, 0}});
+    cumulus_update(w, 0.0, NULL); /* the initial bakes' events */
     cumulus_event ev;
     while (cumulus_poll_event(w, &ev)) {}
     /* the file changes: cloud "a" moves */
@@ -212,9 +213,15 @@ TEST(api, hot_reload_good_and_broken) {
     write_text(path, text);
     bump_mtime(path, 5);
     cumulus_update(w, 1.0, NULL);
-    int reloaded = 0;
-    while (cumulus_poll_event(w, &ev)) reloaded += ev.type == CUMULUS_EVENT_SCENE_LOADED && ev.scene_version == 2;
+    int reloaded = 0, rebaked = 0;
+    while (cumulus_poll_event(w, &ev)) {
+        reloaded += ev.type == CUMULUS_EVENT_SCENE_LOADED && ev.scene_version == 2;
+        rebaked += ev.type == CUMULUS_EVENT_BAKE_DONE || ev.type == CUMULUS_EVENT_BAKE_PROGRESS;
+    }
     CHECK_EQ_INT(reloaded, 1);
+    /* a horizontal move changes no bake hash: reloaded in place, nothing baked again */
+    CHECK_EQ_INT(rebaked, 0);
+    CHECK_EQ_INT(cumulus_query_bakes_pending(w), 0);
     CHECK(cumulus_cloud_valid(w, keep)); /* game clouds survive a reload */
     cumulus_cloud all[4];
     CHECK_EQ_INT(cumulus_query_clouds(w, all, 4), 3);

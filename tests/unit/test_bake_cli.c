@@ -262,3 +262,61 @@ TEST(bake_cli, volume_frame_at_a_baked_observer_reproduces_the_view) {
         free(d2);
     }
 }
+
+/* `bake --plan [--script S]` (issue 11): the products of the plan, counted in --json. */
+static const cJSON *products_of(const cJSON *j, const char *key) {
+    return cJSON_GetObjectItemCaseSensitive(cJSON_GetObjectItemCaseSensitive(j, "products"), key);
+}
+
+TEST(bake_cli, plan_bakes_what_the_plan_keeps) {
+    char a[4096], *out = NULL, p[1024];
+    const char *t = cu_test_tmpdir(), *src = CUMULUS_SOURCE_DIR;
+    const char *small = "--views 8 --resolution 32 --voxels 24 --orders 2 --threads 2 --json";
+    /* terrain only: nothing at all */
+    snprintf(a, sizeof a, "bake %s/assets/scenes/terrain_only.json --out %s/pt --plan %s", src, t, small);
+    CHECK_EQ_INT(run(a, &out, NULL), 0);
+    cJSON *j = out ? cJSON_Parse(out) : NULL;
+    CHECK_MSG(j != NULL, "not JSON: %s", out ? out : "(none)");
+    CHECK_EQ_INT(cJSON_GetObjectItemCaseSensitive(j, "images")->valuedouble, 0);
+    CHECK(cJSON_GetObjectItemCaseSensitive(j, "samples")->valuedouble == 0);
+    cJSON_Delete(j);
+    free(out);
+    /* shadows off: no transmittance map, no file */
+    snprintf(a, sizeof a, "bake %s/assets/scenes/shadows_off.json --out %s/ps --plan %s", src, t, small);
+    CHECK_EQ_INT(run(a, &out, NULL), 0);
+    j = out ? cJSON_Parse(out) : NULL;
+    CHECK(j != NULL);
+    CHECK_EQ_INT(products_of(j, "transmittance_maps")->valuedouble, 0);
+    CHECK(products_of(j, "ring_views")->valuedouble > 0);
+    cJSON_Delete(j);
+    free(out);
+    snprintf(p, sizeof p, "%s/ps/cloud_0_castle/transmittance.png", t);
+    CHECK(!cu_file_exists(p));
+    snprintf(p, sizeof p, "%s/ps/cloud_0_castle/view_000.png", t);
+    CHECK(cu_file_exists(p));
+    /* a script whose path never looks up at the cloud: no under view (and one without --script has it) */
+    for (int pass = 0; pass < 2; pass++) {
+        snprintf(a, sizeof a, "bake %s/assets/scenes/single_cloud.json --out %s/pv%d --plan %s%s%s", src, t, pass, small,
+                 pass ? " --script " : "", pass ? src : "");
+        if (pass) strncat(a, "/assets/scripts/valley.json", sizeof a - strlen(a) - 1);
+        CHECK_EQ_INT(run(a, &out, NULL), 0);
+        j = out ? cJSON_Parse(out) : NULL;
+        CHECK_MSG(j != NULL, "%s: not JSON", a);
+        CHECK_EQ_INT(products_of(j, "under_views")->valuedouble, pass ? 0 : 1);
+        CHECK_EQ_INT(products_of(j, "ring_views")->valuedouble, 8);
+        cJSON_Delete(j);
+        free(out);
+        snprintf(p, sizeof p, "%s/pv%d/manifest.json", t, pass);
+        char *m = cu_read_file(p, NULL, 0, NULL);
+        cJSON *mj = m ? cJSON_Parse(m) : NULL;
+        const cJSON *c0 = cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(mj, "clouds"), 0);
+        const cJSON *u = cJSON_GetObjectItemCaseSensitive(c0, "under");
+        CHECK_MSG(u && (pass ? cJSON_IsNull(u) : cJSON_IsObject(u)), "pass %d: under", pass);
+        cJSON_Delete(mj);
+        free(m);
+    }
+    /* --script needs --plan */
+    snprintf(a, sizeof a, "bake %s/assets/scenes/single_cloud.json --out %s/px --script %s/assets/scripts/valley.json", src,
+             t, src);
+    expect_exit(a, 2, "--script");
+}

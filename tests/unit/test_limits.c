@@ -509,3 +509,35 @@ TEST(paths_cli, hostile_render_out) {
     CHECK_EQ_INT(count_temporaries(cu_test_tmpdir()), 0);
 #undef RENDER_TO
 }
+
+/* ---- the memory budget of a bake (--memory-limit) ---------------------------------------------- */
+
+TEST(limits_cli, bake_memory_limit) {
+    const char *scene = tmp_path("mem.json");
+    char *s = make_scene(NULL, NULL);
+    write_text(scene, s);
+    free(s);
+    const char *out = tmp_path("mem-out");
+    expect(run_cli("bake", scene, "--out", out, "--memory-limit", "1K", NULL), 2, "--memory-limit: cloud 'c' needs about",
+           "--memory-limit 1K");
+    struct stat sb;
+    CHECK_MSG(stat(out, &sb) != 0, "a bake refused for memory created %s", out);
+    expect(run_cli("bake", scene, "--out", out, "--memory-limit", "lots", NULL), 2, "--memory-limit: 'lots' is not a size",
+           "--memory-limit lots");
+    expect(run_cli("bake", scene, "--out", out, "--memory-limit", "0", NULL), 2, "--memory-limit", "--memory-limit 0");
+    expect(run_cli("bake", scene, "--out", out, "--memory-limit", "-5M", NULL), 2, "--memory-limit", "--memory-limit -5M");
+    expect(run_cli("bake", scene, "--out", out, "--memory-limit", NULL), 2, "--memory-limit", "--memory-limit (no value)");
+    int rc = run_cli("bake", scene, "--out", out, "--memory-limit", "1G", NULL);
+    CHECK_MSG(rc == 0, "--memory-limit 1G: exit %d: %s", rc, g_err);
+    /* The largest settings are refused from the estimate alone, at once and before allocating. */
+    const char *big = tmp_path("mem-big.json");
+    s = make_scene("\"voxels\": 512", NULL);
+    write_text(big, s);
+    free(s);
+    double t0 = cu_now();
+    expect(run_cli("bake", big, "--out", tmp_path("mem-big-out"), "--resolution", "4096", "--views", "1024",
+                   "--memory-limit", "512M", NULL),
+           2, "more than the budget of 512.0 MiB", "max settings, 512M");
+    CHECK_MSG(cu_now() - t0 < 20.0, "the refusal took %.1f s (it must come before the work)", cu_now() - t0);
+    CHECK_MSG(stat(tmp_path("mem-big-out"), &sb) != 0, "a refused bake created its output folder");
+}

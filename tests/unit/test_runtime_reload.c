@@ -164,6 +164,11 @@ TEST(runtime_reload, cloud_component_height_change_is_an_edit) {
     cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = &s0, .keep_images = true});
     cu_entity e = cu_clouds_spawn_one(m, 0, NULL);
     CHECK(cu_clouds_bake_all(m, w, 60));
+    /* an instance spawned at another height shares the set: not an edit */
+    cu_entity inst = cu_clouds_spawn_one(m, 0, (double[3]){5000, 2500, 0});
+    CHECK(inst.id != 0);
+    cu_world_progress(w, 0);
+    CHECK_EQ_INT((int)cu_clouds_query_set(m, 0).generation, 0);
     cu_component cc = cu_clouds_query_components(m).cloud;
     cu_cloud_c c = *(const cu_cloud_c *)cu_get(w, e, cc);
     c.center[0] += 500;

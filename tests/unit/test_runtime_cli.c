@@ -1,0 +1,105 @@
+/* test_runtime_cli.c — `--log-json` of the cloud run-time through the executable (issue 7):
+ * `cumulus render SCENE ... --mode billboard --log-json` prints one JSON object per stderr line;
+ * the bake of the run-time shows as bake-queued → bake-done → texture-swapped per view, and a run
+ * on a matching `cumulus bake` folder ($CUMULUS_BAKE_DIR) shows cache-hit and queues no bake.
+ * Needs $CUMULUS_BIN and a GL (EGL headless) build.
+ */
+#include <cjson/cJSON.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "tests/test.h"
+
+static const char *k_scene =
+    "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]}, \"shadows\": \"off\","
+    " \"bake\": {\"views\": 8, \"resolution\": 32, \"voxels\": 16, \"orders\": 2, \"pattern_radius\": 2},"
+    " \"clouds\": [{\"name\": \"solo\", \"position\": [0, 1500, 0], \"extinction\": 0.02,"
+    "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300], \"density_center\": 1, \"density_surface\": 0.2}]}],"
+    " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0]}}";
+
+typedef struct counts { int lines, bad, queued, done, swapped, hit, miss, full_swaps; } counts;
+
+static counts read_events(const char *path) {
+    counts c = {0};
+    FILE *f = fopen(path, "rb");
+    CHECK_MSG(f != NULL, "%s", path);
+    if (!f) return c;
+    char line[8192];
+    while (fgets(line, sizeof line, f)) {
+        if (line[0] != '{') continue; /* not ours (e.g. a driver's message) */
+        c.lines++;
+        cJSON *o = cJSON_Parse(line);
+        if (!cJSON_IsObject(o)) {
+            c.bad++;
+            cJSON_Delete(o);
+            continue;
+        }
+        const cJSON *ev = cJSON_GetObjectItemCaseSensitive(o, "event");
+        const cJSON *cl = cJSON_GetObjectItemCaseSensitive(o, "cloud");
+        if (cJSON_IsString(ev) && cJSON_IsString(cl) && !strcmp(cl->valuestring, "solo")) {
+            const char *e = ev->valuestring;
+            c.queued += !strcmp(e, "bake-queued");
+            c.done += !strcmp(e, "bake-done");
+            c.hit += !strcmp(e, "cache-hit");
+            c.miss += !strcmp(e, "cache-miss");
+            if (!strcmp(e, "texture-swapped")) {
+                c.swapped++;
+                const cJSON *st = cJSON_GetObjectItemCaseSensitive(o, "state");
+                c.full_swaps += cJSON_IsString(st) && !strcmp(st->valuestring, "full");
+            }
+        }
+        cJSON_Delete(o);
+    }
+    fclose(f);
+    return c;
+}
+
+TEST(runtime_cli, render_log_json_follows_the_bake) {
+    const char *bin = getenv("CUMULUS_BIN");
+    CHECK_MSG(bin && *bin, "CUMULUS_BIN is not set");
+    if (!bin || !*bin) return;
+    const char *tmp = cu_test_tmpdir();
+    char scene[1024], cmd[8192], ev1[1024], ev2[1024], ev3[1024], bake[1024];
+    snprintf(scene, sizeof scene, "%s/cli_scene.json", tmp);
+    FILE *f = fopen(scene, "wb");
+    CHECK(f != NULL);
+    if (!f) return;
+    fputs(k_scene, f);
+    fclose(f);
+    snprintf(ev1, sizeof ev1, "%s/ev_render.jsonl", tmp);
+    snprintf(cmd, sizeof cmd,
+             "env -u CUMULUS_BAKE_DIR -u CUMULUS_CLOUD_CACHE -u CUMULUS_CLOUDS_ASYNC '%s' render '%s' --eye -3000,50,0 "
+             "--look 0,1500,0 --size 64x36 --mode billboard --out '%s/cli.png' --log-json 2> '%s'",
+             bin, scene, tmp, ev1);
+    int rc = system(cmd);
+    CHECK_MSG(rc == 0, "%s -> %d", cmd, rc);
+    counts c = read_events(ev1);
+    CHECK(c.lines > 0);
+    CHECK_EQ_INT(c.bad, 0);
+    /* one prepare job and 10 views (8 ring, under, transmittance) */
+    CHECK_EQ_INT(c.queued, 11);
+    CHECK_EQ_INT(c.done, 11);
+    CHECK_EQ_INT(c.swapped, 10);
+    CHECK_EQ_INT(c.full_swaps, 1); /* the last swap completes the set */
+
+    /* the same scene baked to a folder: the run-time takes it from there (cache hit, no bake) */
+    snprintf(bake, sizeof bake, "%s/cli_bake", tmp);
+    snprintf(ev2, sizeof ev2, "%s/ev_bake.jsonl", tmp);
+    snprintf(cmd, sizeof cmd, "'%s' bake '%s' --out '%s' --log-json 2> '%s' > /dev/null", bin, scene, bake, ev2);
+    rc = system(cmd);
+    CHECK_MSG(rc == 0, "%s -> %d", cmd, rc);
+    snprintf(ev3, sizeof ev3, "%s/ev_cached.jsonl", tmp);
+    snprintf(cmd, sizeof cmd,
+             "env -u CUMULUS_CLOUD_CACHE -u CUMULUS_CLOUDS_ASYNC CUMULUS_BAKE_DIR='%s' '%s' render '%s' "
+             "--eye -3000,50,0 --look 0,1500,0 --size 64x36 --mode billboard --out '%s/cli2.png' --log-json 2> '%s'",
+             bake, bin, scene, tmp, ev3);
+    rc = system(cmd);
+    CHECK_MSG(rc == 0, "%s -> %d", cmd, rc);
+    counts d = read_events(ev3);
+    CHECK_EQ_INT(d.bad, 0);
+    CHECK_EQ_INT(d.hit, 1);
+    CHECK_EQ_INT(d.miss, 0);
+    CHECK_EQ_INT(d.queued, 0);
+    CHECK_EQ_INT(d.swapped, 10);
+}
