@@ -3,6 +3,7 @@
 #include "core/image.h"
 
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -96,7 +97,19 @@ static void membuf_write(void *ctx, void *data, int size) {
     m->len += (size_t)size;
 }
 
+/* The encoder's settings, set once (they are globals of libstb; no thread writes them after).
+ * stb's default tries all five PNG filters per row and searches zlib matches at level 8; a fixed
+ * "sub" filter at level 3 encodes a baked 256² view in about 55% of the CPU time for files about
+ * 8% larger (docs/performance.md, measured on 34 views of the paper configuration). The pixels
+ * are the same; only the compressed bytes differ. */
+static pthread_once_t g_png_once = PTHREAD_ONCE_INIT;
+static void png_settings(void) {
+    stbi_write_png_compression_level = 3;
+    stbi_write_force_png_filter = 1;
+}
+
 cu_status cu_png_write_rgba8(const char *path, int w, int h, int channels, const uint8_t *px, cu_error *err) {
+    pthread_once(&g_png_once, png_settings);
     membuf m = {0};
     int ok = stbi_write_png_to_func(membuf_write, &m, w, h, channels, px, w * channels);
     if (!ok || m.failed) {

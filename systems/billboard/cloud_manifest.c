@@ -39,6 +39,9 @@ static bool load_slot(cu_clouds *m, cu_view_set *vs, int k, const char *dir, con
     if (cu_image_read_png(&img, path, err)) return false;
     cu_clouds_slot_store(m, vs, k, &img);
     vs->slots[k].file_sig = file_sig(path);
+    CU_EVENT(CU_EV_TEXTURE_SWAPPED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("slot", k), CU_EVF_STR("level", "full"),
+             CU_EVF_STR("file", path), CU_EVF_INT("generation", vs->gen),
+             CU_EVF_STR("state", vs->state == CU_VIEWS_FULL ? "full" : "preview"));
     return true;
 }
 

@@ -317,3 +317,176 @@ TEST(editor, reload_removed_and_added_clouds) {
     CHECK_NEAR(d.scene.clouds[cu_edoc_find(&d, "b")].position[0], 3000, 1e-12);
     cu_edoc_free(&d);
 }
+
+/* ---- controller, panel, input scripts (no GL) ---- */
+#include "editor/controller.h"
+#include "editor/input_script.h"
+
+static void project_center(const cu_edapp *a, const double p[3], double *x, double *y) {
+    /* inverse of cu_edapp_ray for a point: pixel of the direction eye → p */
+    double eye[3], look[3], f[3], r[3], u[3];
+    cu_edapp_view(a, eye, look);
+    for (int k = 0; k < 3; k++) f[k] = look[k] - eye[k];
+    double l = sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
+    for (int k = 0; k < 3; k++) f[k] /= l;
+    r[0] = -f[2]; r[1] = 0; r[2] = f[0]; /* f × (0,1,0) */
+    l = sqrt(r[0] * r[0] + r[2] * r[2]);
+    r[0] /= l; r[2] /= l;
+    u[0] = r[1] * f[2] - r[2] * f[1]; u[1] = r[2] * f[0] - r[0] * f[2]; u[2] = r[0] * f[1] - r[1] * f[0];
+    double d[3] = {p[0] - eye[0], p[1] - eye[1], p[2] - eye[2]};
+    double zf = d[0] * f[0] + d[1] * f[1] + d[2] * f[2];
+    double th = tan(a->fov * M_PI / 360), asp = (double)a->width / a->height;
+    double nx = (d[0] * r[0] + d[1] * r[1] + d[2] * r[2]) / zf / (th * asp);
+    double ny = (d[0] * u[0] + d[1] * u[1] + d[2] * u[2]) / zf / th;
+    *x = (nx + 1) * a->width / 2;
+    *y = (1 - ny) * a->height / 2;
+}
+
+static void ev(cu_edapp *a, int type, double x, double y, int key, int mods) {
+    cu_edapp_event(a, &(cu_ed_event){.type = type, .x = x, .y = y, .key = key, .mods = mods});
+}
+
+TEST(editor_app, click_selects_drag_moves_keys_undo_redo) {
+    cu_edoc d;
+    open_doc(&d);
+    cu_edapp a;
+    cu_edapp_init(&a, &d, 1280, 720);
+    /* look at b from above and the side */
+    a.target[0] = 3000; a.target[1] = 1800; a.target[2] = 500;
+    a.dist = 6000; a.yaw = 0.3; a.pitch = -0.5;
+    double x, y, o[3], dir[3];
+    project_center(&a, d.scene.clouds[1].position, &x, &y);
+    cu_edapp_ray(&a, x, y, o, dir); /* the ray through that pixel passes the centre */
+    double t = (d.scene.clouds[1].position[0] - o[0]) / dir[0];
+    CHECK_NEAR(o[1] + t * dir[1], 1800, 1e-6);
+    a.panel.row_count = 0; /* no panel rows: clicks reach the view */
+    ev(&a, CU_ED_MOUSE_DOWN, x, y, 0, 0);
+    CHECK(cu_edoc_is_selected(&d, "b") && d.sel_count == 1);
+    CHECK_EQ_INT(a.tool, CU_TOOL_MOVE);
+    ev(&a, CU_ED_MOUSE_MOVE, x + 100, y, 0, 0);
+    ev(&a, CU_ED_MOUSE_UP, x + 100, y, 0, 0);
+    CHECK_EQ_INT(d.cmd_count, 1);
+    CHECK_NEAR(d.scene.clouds[1].position[1], 1800, 1e-9); /* ground plane: height kept */
+    double moved = hypot(d.scene.clouds[1].position[0] - 3000, d.scene.clouds[1].position[2] - 500);
+    CHECK_MSG(moved > 10, "moved %.3f m", moved);
+    /* height with Alt: dragging up raises */
+    project_center(&a, d.scene.clouds[1].position, &x, &y);
+    ev(&a, CU_ED_MOUSE_DOWN, x, y, 0, CU_ED_MOD_ALT);
+    CHECK_EQ_INT(a.tool, CU_TOOL_HEIGHT);
+    ev(&a, CU_ED_MOUSE_MOVE, x, y - 50, 0, CU_ED_MOD_ALT);
+    ev(&a, CU_ED_MOUSE_UP, x, y - 50, 0, CU_ED_MOD_ALT);
+    CHECK(d.scene.clouds[1].position[1] > 1800);
+    /* R: rotate by mouse x, Enter confirms; S then Esc cancels */
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, 'R', 0);
+    ev(&a, CU_ED_MOUSE_MOVE, a.mx + 60, a.my, 0, 0);
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, CU_ED_KEY_ENTER, 0);
+    CHECK_NEAR(d.scene.clouds[1].yaw, 120, 1e-9);
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, 'S', 0);
+    ev(&a, CU_ED_MOUSE_MOVE, a.mx + 100, a.my, 0, 0);
+    CHECK(d.scene.clouds[1].ellipsoids[0].radii[0] > 300);
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, CU_ED_KEY_ESCAPE, 0);
+    CHECK_NEAR(d.scene.clouds[1].ellipsoids[0].radii[0], 300, 1e-12);
+    CHECK_EQ_INT(d.cmd_count, 3);
+    CHECK(!a.quit);
+    /* Ctrl+D, Delete, Ctrl+Z ×2 */
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, 'D', CU_ED_MOD_CTRL);
+    CHECK_EQ_INT(d.scene.cloud_count, 3);
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, CU_ED_KEY_DELETE, 0);
+    CHECK_EQ_INT(d.scene.cloud_count, 2);
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, 'Z', CU_ED_MOD_CTRL);
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, 'Z', CU_ED_MOD_CTRL);
+    CHECK_EQ_INT(d.scene.cloud_count, 2);
+    CHECK_EQ_INT(d.cmd_top, 3);
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, 'Z', CU_ED_MOD_CTRL | CU_ED_MOD_SHIFT);
+    CHECK_EQ_INT(d.scene.cloud_count, 3);
+    /* click on empty sky clears the selection; shift keeps it */
+    CHECK_EQ_INT(d.sel_count, 0); /* delete cleared it, undo/redo do not restore it */
+    cu_edoc_select(&d, 1, false);
+    ev(&a, CU_ED_MOUSE_DOWN, 1270, 5, 0, CU_ED_MOD_SHIFT);
+    ev(&a, CU_ED_MOUSE_UP, 1270, 5, 0, CU_ED_MOD_SHIFT);
+    CHECK_EQ_INT(d.sel_count, 1);
+    ev(&a, CU_ED_MOUSE_DOWN, 1270, 5, 0, 0);
+    ev(&a, CU_ED_MOUSE_UP, 1270, 5, 0, 0);
+    CHECK_EQ_INT(d.sel_count, 0);
+    /* quit with unsaved changes asks first */
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, CU_ED_KEY_ESCAPE, 0);
+    CHECK(!a.quit && a.quit_armed_at > 0);
+    CHECK(strstr(a.status, "UNSAVED") != NULL);
+    cu_edapp_update(&a, 0.5);
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, CU_ED_KEY_ESCAPE, 0);
+    CHECK(a.quit);
+    /* F frames the selection: the target is its centre */
+    cu_edoc_select(&d, 0, false);
+    cu_edapp_frame_selection(&a);
+    CHECK_NEAR(a.target[0], d.scene.clouds[0].position[0], 1e-9);
+    cu_edoc_free(&d);
+}
+
+TEST(editor_app, panel_rows_come_from_reflection_and_buttons_edit) {
+    cu_edoc d;
+    open_doc(&d);
+    cu_panel p;
+    cu_edoc_select(&d, 0, false);
+    cu_panel_build(&p, &d);
+    /* every shown numeric field of cu_type_cloud is a row: find extinction and bake.views */
+    int ext = -1, views = -1, g = -1;
+    for (int r = 0; r < p.row_count; r++) {
+        if (!strcmp(p.rows[r].path, "extinction")) ext = r;
+        if (!strcmp(p.rows[r].path, "bake.views")) views = r;
+        if (!strcmp(p.rows[r].path, "phase.g")) g = r;
+    }
+    CHECK(ext >= 0 && views >= 0 && g >= 0);
+    float bx, by, bw, bh;
+    CHECK(cu_panel_button(&p, ext, 1, &bx, &by, &bw, &bh));
+    CHECK(cu_panel_contains(&p, bx + 1, by + 1));
+    CHECK(cu_panel_click(&p, &d, bx + 1, by + 1));
+    CHECK_NEAR(d.scene.clouds[0].extinction, 0.011, 1e-12);
+    CHECK(cu_panel_button(&p, views, 0, &bx, &by, &bw, &bh));
+    CHECK(cu_panel_click(&p, &d, bx + 1, by + 1));
+    CHECK(d.scene.clouds[0].has_bake);
+    CHECK_EQ_INT(d.scene.clouds[0].bake.views, 6); /* 8 − max(1, 8/4) */
+    CHECK(cu_edoc_undo(&d) && cu_edoc_undo(&d));
+    CHECK(!d.dirty);
+    /* nothing selected: scene rows, the sun's azimuth button turns the sun */
+    cu_edoc_select_clear(&d);
+    cu_panel_build(&p, &d);
+    CHECK_EQ_INT(p.rows[1].action, CU_PA_SUN_AZIMUTH);
+    double before = atan2(d.scene.sun.direction[2], d.scene.sun.direction[0]);
+    CHECK(cu_panel_button(&p, 1, 1, &bx, &by, &bw, &bh));
+    CHECK(cu_panel_click(&p, &d, bx + 1, by + 1));
+    CHECK_NEAR(atan2(d.scene.sun.direction[2], d.scene.sun.direction[0]) - before, 5 * M_PI / 180, 1e-9);
+    cu_ovl o = {0};
+    cu_panel_draw(&p, &o);
+    CHECK(o.n > 100 && o.n % 3 == 0);
+    cu_ovl_free(&o);
+    cu_edoc_free(&d);
+}
+
+TEST(editor_app, input_script_parse_and_errors) {
+    cu_ed_script s;
+    cu_error err = {0};
+    const char *ok = "{\"events\": [{\"frame\": 1, \"type\": \"mouse_down\", \"x\": 3, \"y\": 4, \"button\": \"right\","
+                     " \"mods\": \"ctrl+shift\"}, {\"frame\": 2, \"type\": \"key\", \"key\": \"z\"},"
+                     " {\"frame\": 3, \"type\": \"wait_bakes\"}, {\"frame\": 4, \"type\": \"screenshot\", \"file\": \"a.png\"}]}";
+    CHECK_MSG(cu_ed_script_parse(&s, ok, "t", &err) == 0, "%s", err.msg);
+    CHECK_EQ_INT(s.count, 6); /* move + down, key down + up, wait, screenshot */
+    CHECK_EQ_INT(s.items[1].ev.type, CU_ED_MOUSE_DOWN);
+    CHECK_EQ_INT(s.items[1].ev.button, 1);
+    CHECK_EQ_INT(s.items[1].ev.mods, CU_ED_MOD_CTRL | CU_ED_MOD_SHIFT);
+    CHECK_EQ_INT(s.items[2].ev.key, 'Z');
+    CHECK_EQ_INT(s.items[4].kind, CU_SCRIPT_WAIT_BAKES);
+    CHECK_STR(s.items[5].file, "a.png");
+    CHECK_EQ_INT(s.last_frame, 4);
+    cu_ed_script_free(&s);
+    const char *bad[] = {"[]", "{\"events\": [{\"type\": \"key\"}]}",
+                         "{\"events\": [{\"frame\": 1, \"type\": \"key\", \"key\": \"nope\"}]}",
+                         "{\"events\": [{\"frame\": 2, \"type\": \"close\"}, {\"frame\": 1, \"type\": \"close\"}]}",
+                         "{\"events\": [{\"frame\": 1, \"type\": \"teleport\"}]}"};
+    const char *want[] = {"\"events\" array", "needs \"frame\"", "unknown key \"nope\"", "must not decrease",
+                          "unknown type \"teleport\""};
+    for (int k = 0; k < 5; k++) {
+        memset(&err, 0, sizeof err);
+        CHECK(cu_ed_script_parse(&s, bad[k], "t", &err) == CU_EXIT_INPUT);
+        CHECK_MSG(strstr(err.msg, want[k]) != NULL, "%d: %s", k, err.msg);
+    }
+}

@@ -139,9 +139,10 @@ const char *cumulus_last_error(cumulus_world world);
 
 /* ---- scenes ----------------------------------------------------------------------------------- */
 
-/* Load a scene (the JSON format of SPEC §7) and replace the world's current one (a load or hot
- * reload rebuilds the cloud runtime, so every cloud's views are baked again unless cumulus_bake
- * put them in the view cache folder used by this world): every cloud of
+/* Load a scene (the JSON format of SPEC §7) and replace the world's current one. A scene with the
+ * same clouds (names, order) as the current one is applied in place: only clouds whose bake
+ * inputs (shape, settings, sun, height) changed are baked again. Otherwise the cloud runtime is
+ * rebuilt and every cloud not found in the folder of the last cumulus_bake is baked. Every cloud of
  * the scene gets a handle (cumulus_query_clouds lists them), clouds added by the game are
  * re-created from their template when the new scene still has it. Bakes of missing views start
  * (or, with .sync_bake, finish before the call returns). On failure the world keeps its previous
