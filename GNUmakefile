@@ -1,6 +1,7 @@
 # GNUmakefile — the two commands of the README, over CMake (the way neovim wraps its build).
 #   make demo   install what is missing, build, run the main job on the embedded default scene
-#   make test   install what is missing, build a normal tree, run the thread tests under TSan,
+#   make test   install what is missing, build a normal tree, run the thread tests under TSan and
+#               a 60-second fuzz smoke run,
 #               build an ASan+UBSan tree and run every test there (the output ends with ctest's summary)
 # Other targets: make build, make deps, make tsan, make clean.
 
@@ -38,7 +39,7 @@ build: deps
 demo: build
 	./$(BUILD)/cumulus
 
-test: build tsan
+test: build tsan fuzz-smoke
 	cmake -S . -B $(ASAN_BUILD) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCUMULUS_SANITIZE=ON $(CMAKE_FLAGS)
 	cmake --build $(ASAN_BUILD) -j $(JOBS)
 	cd $(ASAN_BUILD) && ASAN_OPTIONS=detect_leaks=1:abort_on_error=0 \
@@ -52,7 +53,7 @@ tsan: deps
 	cd $(TSAN_BUILD) && TSAN_OPTIONS=halt_on_error=1 ctest --output-on-failure -L tsan
 
 clean:
-	rm -rf $(BUILD) $(ASAN_BUILD) $(TSAN_BUILD)
+	rm -rf $(BUILD) $(ASAN_BUILD) $(TSAN_BUILD) $(FUZZ_BUILD)
 
 # ---- fuzzing (issue 13; tests/fuzz/, written by the "fuzz" engineer) -------------------------
 # make fuzz         build the libFuzzer targets (clang, ASan+UBSan, no GL) and run each for

@@ -273,7 +273,7 @@ CU_COMMAND(cmd_edit, "edit",
     cu_edapp_init(&app, &doc, w, h);
     cu_ovl ovl = {0};
     ed_stats stats = {0};
-    bool want_full = false, want_rebuild = false;
+    bool want_full = false, want_rebuild = false, was_in_tx = false, tx_rebake = false;
     double last_preview = 0, t_prev = cu_now(), t_title = 0;
     int script_pos = 0, rc = 0;
     uint64_t shown_revision = doc.revision;
@@ -353,8 +353,15 @@ CU_COMMAND(cmd_edit, "edit",
         }
         if (rebake) {
             want_rebuild = true;
-            if (!doc.in_tx) stats.release_at = now;
+            if (doc.in_tx) tx_rebake = true;
+            else stats.release_at = now;
         }
+        if (was_in_tx && !doc.in_tx && tx_rebake) { /* released: the full bake starts now */
+            stats.release_at = now;
+            want_rebuild = true;
+            tx_rebake = false;
+        }
+        was_in_tx = doc.in_tx;
         if (want_rebuild && !doc.in_tx) want_full = true;
         if (want_rebuild) {
             bool preview = doc.in_tx;

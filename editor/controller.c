@@ -288,6 +288,7 @@ static void mouse_move(cu_edapp *a, const cu_ed_event *e) {
     case CU_TOOL_MOVE: {
         double p[3];
         if (fabs(e->x - a->press_x) + fabs(e->y - a->press_y) > 2) a->dragged = true;
+        if (!a->dragged) break; /* a click is not a move */
         if (plane_point(a, e->x, e->y, a->plane_y, p)) cu_edoc_live_translate(a->doc, p[0] - a->grab[0], 0, p[2] - a->grab[2]);
         break;
     }

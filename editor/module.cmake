@@ -27,6 +27,11 @@ if(CUMULUS_TESTS)
                      $<TARGET_FILE:cumulus> ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test-tmp/editor_script
              WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
     set_tests_properties(test_editor_script_xvfb PROPERTIES LABELS "gfx;editor" TIMEOUT 180)
+    add_test(NAME test_editor_rebake_xvfb
+             COMMAND ${CU_XVFB_RUN} -a -s "-screen 0 1280x800x24" sh ${CMAKE_SOURCE_DIR}/tests/editor/run_rebake.sh
+                     $<TARGET_FILE:cumulus> ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test-tmp/editor_rebake
+             WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
+    set_tests_properties(test_editor_rebake_xvfb PROPERTIES LABELS "gfx;editor" TIMEOUT 180)
     if(CU_XDOTOOL)
       add_test(NAME test_editor_xdotool_xvfb
                COMMAND ${CU_XVFB_RUN} -a -s "-screen 0 1280x800x24" sh ${CMAKE_SOURCE_DIR}/tests/editor/xdotool_drag.sh

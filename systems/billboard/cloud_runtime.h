@@ -7,6 +7,7 @@
  *     cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = &scene, .gpu = gpu});
  *     cu_clouds_spawn(m);                            // one entity per scene cloud
  *     each frame: cu_clouds_set_observer(m, eye, look);
+ *                 cu_clouds_update(m);               // hot reload (watched scene / bake folder)
  *                 cu_world_progress(w, dt);          // dispatch bakes, blend, billboard, shadows
  *                 cu_jobs_dowork(0, 0.002);          // finished views become textures here
  *                 n = cu_clouds_quads(m, &quads);    // what the renderer draws, back to front

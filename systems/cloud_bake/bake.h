@@ -18,9 +18,14 @@
  * Files: DIR/manifest.json (SPEC §6 shape plus placement keys) and per cloud a folder
  * cloud_<i>_<name>/ with view_<k>.png, under.png, transmittance.png (+ .pfm/_alpha.pfm with
  * --float). Every file is written atomically. The cloud's hash is a 64-bit FNV-1a over everything
- * that changes its images (see cu_bake_hash); a cache keeps one folder per hash with the files and
- * an entry.json of their sizes and checksums, and a bake reuses an entry only when all of them
- * match.
+ * that changes its images (see cu_bake_hash, and cu_bake_hash_select with a selection); --cache is
+ * the general disk cache (engine/assets/disk_cache.h): one entry per hash whose record holds every
+ * file's size and checksum, reused only when every file this bake needs is there and verifies.
+ *
+ * Selection (issue 11): cu_bake_desc.select says per cloud which products to make (ring views,
+ * under view, transmittance map) and at which resolutions — what a plan keeps (bake_plan.h fills
+ * it from cu_plan_make). A product left out is neither cast nor written; its manifest key is null
+ * ("under": null, "transmittance": null, "views": []), so the SPEC §6 keys are always present.
  */
 #ifndef CU_BAKE_H
 #define CU_BAKE_H

@@ -374,3 +374,47 @@ TEST(bake, empty_one_voxel_and_bad_settings) {
     CHECK_EQ_INT(cu_bake_scene(&d, &r, &err), CU_EXIT_INPUT);
     CHECK(strstr(err.msg, "views") != NULL);
 }
+
+TEST(bake, select_makes_only_the_chosen_products) {
+    fixture f;
+    make_fixture(&f);
+    const char *out = dir_for("sel");
+    cu_bake_select sel = {.products = CU_BAKE_TRANS, .trans_resolution = 16};
+    cu_bake_desc d = {.scene = &f.scene, .out_dir = out, .threads = 2, .select = &sel};
+    cu_bake_report r;
+    cu_error err = {0};
+    CHECK_EQ_INT(cu_bake_scene(&d, &r, &err), 0);
+    CHECK_EQ_INT(r.ring_views, 0);
+    CHECK_EQ_INT(r.under_views, 0);
+    CHECK_EQ_INT(r.transmittance_maps, 1);
+    CHECK_EQ_INT(r.images, 1);
+    CHECK_EQ_INT(r.t.images, 1);
+    CHECK(r.t.samples == 0); /* the transmittance map counts no radiance samples */
+    char p[1024];
+    snprintf(p, sizeof p, "%s/cloud_0_one/transmittance.png", out);
+    cu_image img = {0};
+    CHECK_EQ_INT(cu_image_read_png(&img, p, NULL), 0);
+    CHECK_EQ_INT(img.width, 16);
+    cu_image_free(&img);
+    snprintf(p, sizeof p, "%s/cloud_0_one/view_000.png", out);
+    CHECK(!cu_file_exists(p));
+    size_t n = 0;
+    char *text = slurp(out, "manifest.json", &n);
+    cJSON *m = text ? cJSON_Parse(text) : NULL;
+    free(text);
+    const cJSON *c = cJSON_GetArrayItem(cJSON_GetObjectItemCaseSensitive(m, "clouds"), 0);
+    CHECK_EQ_INT(cJSON_GetArraySize(cJSON_GetObjectItemCaseSensitive(c, "views")), 0);
+    CHECK(cJSON_IsNull(cJSON_GetObjectItemCaseSensitive(c, "under")));
+    const cJSON *t = cJSON_GetObjectItemCaseSensitive(c, "transmittance");
+    CHECK(cJSON_IsObject(t) && cJSON_GetObjectItemCaseSensitive(t, "resolution")->valuedouble == 16);
+    CHECK_EQ_INT(cJSON_GetObjectItemCaseSensitive(c, "ring_count")->valuedouble, 4);
+    cJSON_Delete(m);
+    /* nothing selected: no work at all, the cloud still listed */
+    sel.products = 0;
+    CHECK_EQ_INT(cu_bake_scene(&d, &r, &err), 0);
+    CHECK_EQ_INT(r.images + r.t.images + r.t.ellipsoids, 0);
+    CHECK(r.t.samples == 0);
+    CHECK(!cu_file_exists(p));
+    snprintf(p, sizeof p, "%s/cloud_0_one/transmittance.png", out);
+    CHECK(!cu_file_exists(p)); /* the earlier map is removed: the folder holds what the manifest names */
+}
