@@ -123,3 +123,16 @@ endif()
 
 # Fuzz targets (libFuzzer; configure with CC=clang -DCUMULUS_FUZZ=ON).
 include(${CMAKE_SOURCE_DIR}/tests/fuzz/fuzz.cmake OPTIONAL)
+
+# Tests that open a GL context (EGL/llvmpipe, GLX under Xvfb) run with LeakSanitizer off: Mesa's
+# driver sometimes leaves an allocation that LSan can only attribute to an unloaded module, which no
+# suppression can match (tests/lsan.supp covers the rest). ASan and UBSan stay on for them; every
+# other test keeps leak detection.
+if(CUMULUS_TESTS AND CUMULUS_SANITIZE)
+  get_property(_cu_all_tests DIRECTORY PROPERTY TESTS)
+  foreach(_t ${_cu_all_tests})
+    if(_t MATCHES "^(test_gfx|test_runtime_gpu|test_api_gl|test_embed|play_|test_play_cli|test_editor_x|test_editor_gui|test_demo)")
+      set_property(TEST ${_t} APPEND PROPERTY ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")
+    endif()
+  endforeach()
+endif()
