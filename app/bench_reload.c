@@ -77,7 +77,7 @@ static char *many_clouds_scene(int n, int views, int res, int voxels, int orders
 
 #ifdef CUMULUS_HAVE_GL
 static int frames_gl(const cu_scene *sc, int W, int H, int idle_frames, double *busy_ms, double *idle_ms, int *busy_n,
-                     double *bake_s) {
+                     double *bake_s, double *busy_same_ms, int *busy_same_n) {
     cu_error err = {0};
     cu_gfx_session s;
     if (cu_gfx_session_begin_headless(&s, NULL, &err)) {
@@ -106,7 +106,8 @@ static int frames_gl(const cu_scene *sc, int W, int H, int idle_frames, double *
         v.look[c] = sc->camera.look[c];
     }
     double t_baked = 0;
-    for (int k = 0; busy && idle && ni < idle_frames; k++) {
+    int *busy_clouds = malloc(sizeof(int) * (size_t)cap), idle_clouds = 0;
+    for (int k = 0; busy && idle && busy_clouds && ni < idle_frames; k++) {
         int pending = src && src->pending ? src->pending(gs.clouds_user) : 0;
         cu_gfx_frame_begin();
         double f0 = cu_now();
@@ -115,13 +116,26 @@ static int frames_gl(const cu_scene *sc, int W, int H, int idle_frames, double *
         cu_renderer_draw(t, 0, 0, &f, &err);
         cu_gfx_finish();
         double dt = cu_now() - f0;
-        if (pending > 0 && nb < cap) busy[nb++] = dt;
-        else if (pending == 0) {
+        if (pending > 0 && nb < cap) {
+            busy_clouds[nb] = f.cloud_count;
+            busy[nb++] = dt;
+        } else if (pending == 0) {
             if (t_baked == 0) t_baked = cu_now() - t0;
+            idle_clouds = f.cloud_count;
             idle[ni++] = dt;
         }
         if (cu_now() - t0 > 600) break;
     }
+    /* the busy frames that drew the same sky as the idle ones (every cloud, some at preview):
+     * llvmpipe's fill cost grows with the clouds drawn, so this is the fair comparison */
+    double *same = malloc(sizeof(double) * (size_t)(nb > 0 ? nb : 1));
+    int ns = 0;
+    for (int k = 0; same && k < nb; k++)
+        if (busy_clouds[k] >= idle_clouds) same[ns++] = busy[k];
+    *busy_same_ms = ns ? 1e3 * median(same, ns) : NAN;
+    *busy_same_n = ns;
+    free(same);
+    free(busy_clouds);
     *busy_ms = 1e3 * median(busy, nb);
     *idle_ms = 1e3 * median(idle, ni);
     *busy_n = nb;
@@ -287,10 +301,10 @@ CU_BENCH(bench_reload, "reload",
             return CU_EXIT_IO;
         }
         free(text);
-        double busy = NAN, idle = NAN, bake_s = 0;
-        int nb = 0, r = 1;
+        double busy = NAN, idle = NAN, bake_s = 0, same = NAN;
+        int nb = 0, r = 1, ns = 0;
 #ifdef CUMULUS_HAVE_GL
-        if (!cpu_only) r = frames_gl(&sc, W, H, idle_frames, &busy, &idle, &nb, &bake_s);
+        if (!cpu_only) r = frames_gl(&sc, W, H, idle_frames, &busy, &idle, &nb, &bake_s, &same, &ns);
 #endif
         const char *kind = "GL frame (scene + clouds + draw + finish), wall";
         if (r > 0) {
@@ -306,6 +320,9 @@ CU_BENCH(bench_reload, "reload",
                "baking, %.3f ms idle (%d frames): %.2fx (target <= 2x: %s); everything baked after %.2f s\n",
                clouds, sky_views, sky_res, sky_voxels, kind, W, H, busy, nb, idle, idle_frames, ratio,
                met ? "met" : "MISSED", bake_s);
+        if (ns > 0)
+            printf("  of those, the %d frames that drew every cloud (as idle): median %.3f ms = %.2fx idle\n", ns, same,
+                   same / idle);
     }
     if (!skip_edit) {
         double p = NAN, f = NAN;

@@ -109,6 +109,22 @@ static int source_pending(const ed_source *s) {
     return src->pending(s->user);
 }
 
+/* Every cloud of the source has some view baked (none is still PENDING): it can be drawn. */
+static bool source_drawable(const ed_source *s) {
+    if (!s->user) return false;
+    cu_clouds *m = cu_clouds_source_module(s->user);
+    cu_world *w = cu_clouds_source_world(s->user);
+    if (!m || !w) return false;
+    cu_clouds_components cc = cu_clouds_query_components(m);
+    cu_iter it = cu_query_iter(w, &(cu_query_desc){.with = {cc.views}});
+    while (cu_iter_next(&it)) {
+        const cu_cloud_views_c *v = cu_iter_column(&it, 0);
+        for (int k = 0; k < it.count; k++)
+            if (v[k].state == CU_VIEWS_PENDING) return false;
+    }
+    return true;
+}
+
 /* ---- overlay: selection outline ---- */
 
 /* m is the renderer's projection × rotation: geometry is relative to the eye (renderer.h). */
@@ -153,8 +169,10 @@ typedef struct ed_stats {
     double *idle, *baking;
     int n_idle, n_baking, cap_idle, cap_baking;
     double release_at;          /* commit time of the last gesture that needs a bake */
-    double full_after[64];      /* release → full-res on screen, seconds */
-    int n_full;
+    double full_after[64];      /* release → every full-res view on screen, seconds */
+    double first_after[64];     /* release → the new full-res bake drawn (front views in) */
+    int n_full, n_first;
+    double complete_from;       /* release time of the bake now drawn but not complete */
 } ed_stats;
 
 static void stat_push(double **a, int *n, int *cap, double v) {
@@ -385,21 +403,32 @@ CU_COMMAND(cmd_edit, "edit",
         if (back.user && src && src->frame) {
             const cu_cloud_quad *q;
             src->frame(back.user, &v, &q); /* progresses its bakes */
-            if (source_pending(&back) == 0) {
+            /* swap as soon as every cloud of the new bake can be drawn (its front views are in;
+             * the rest of the ring fills in on screen, nearest baked view standing in) */
+            if (source_pending(&back) == 0 || source_drawable(&back)) {
                 bool was_preview = back.preview;
                 source_free(&front);
                 front = back;
                 memset(&back, 0, sizeof back);
                 f.cloud_count = src->frame(front.user, &v, &f.clouds);
                 if (!was_preview && stats.release_at > 0) {
-                    if (stats.n_full < 64) stats.full_after[stats.n_full++] = now - stats.release_at;
+                    if (stats.n_first < 64) stats.first_after[stats.n_first++] = now - stats.release_at;
                     if (bench)
-                        fprintf(stderr, "EDIT: full-resolution billboards on screen %.3f s after release\n",
+                        fprintf(stderr, "EDIT: first full-resolution views on screen %.3f s after release\n",
                                 now - stats.release_at);
+                    stats.complete_from = stats.release_at;
                     stats.release_at = 0;
                 }
                 if (was_preview && !doc.in_tx) want_rebuild = true; /* the full bake follows */
             }
+        }
+        if (back.user) stats.complete_from = 0; /* superseded by a newer bake */
+        if (stats.complete_from > 0 && source_pending(&front) == 0) {
+            if (stats.n_full < 64) stats.full_after[stats.n_full++] = now - stats.complete_from;
+            if (bench)
+                fprintf(stderr, "EDIT: full-resolution billboards (every view) on screen %.3f s after release\n",
+                        now - stats.complete_from);
+            stats.complete_from = 0;
         }
         if (want_full && !back.user) want_rebuild = true;
         if ((st = cu_renderer_draw((cu_target){0}, app.width, app.height, &f, &err))) {
@@ -479,6 +508,8 @@ CU_COMMAND(cmd_edit, "edit",
     if (bench) {
         stat_print("idle", stats.idle, stats.n_idle);
         stat_print("while a bake runs", stats.baking, stats.n_baking);
+        for (int k = 0; k < stats.n_first; k++)
+            fprintf(stderr, "EDIT: release -> first full-res views #%d: %.3f s\n", k, stats.first_after[k]);
         for (int k = 0; k < stats.n_full; k++) fprintf(stderr, "EDIT: release -> full-res #%d: %.3f s\n", k, stats.full_after[k]);
     }
     fprintf(stderr, "EDIT: %d frames, %d commands, %s\n", frame + 1, doc.cmd_count, doc.dirty ? "unsaved changes" : "saved");
