@@ -117,12 +117,13 @@ static bool source_drawable(const ed_source *s) {
     if (!m || !w) return false;
     cu_clouds_components cc = cu_clouds_query_components(m);
     cu_iter it = cu_query_iter(w, &(cu_query_desc){.with = {cc.views}});
+    int seen = 0;
     while (cu_iter_next(&it)) {
         const cu_cloud_views_c *v = cu_iter_column(&it, 0);
-        for (int k = 0; k < it.count; k++)
-            if (v[k].state == CU_VIEWS_PENDING) return false;
+        for (int k = 0; k < it.count; k++, seen++)
+            if (v[k].state == CU_VIEWS_PENDING || v[k].ready == 0) return false;
     }
-    return true;
+    return seen >= s->count; /* every cloud's entity is there (none missing from the count) */
 }
 
 /* ---- overlay: selection outline ---- */
@@ -407,6 +408,18 @@ CU_COMMAND(cmd_edit, "edit",
              * the rest of the ring fills in on screen, nearest baked view standing in) */
             if (source_pending(&back) == 0 || source_drawable(&back)) {
                 bool was_preview = back.preview;
+                if (bench && getenv("CUMULUS_EDIT_DEBUG")) {
+                    cu_clouds *bm = cu_clouds_source_module(back.user);
+                    cu_clouds_components bc = cu_clouds_query_components(bm);
+                    cu_iter bi = cu_query_iter(cu_clouds_source_world(back.user), &(cu_query_desc){.with = {bc.views}});
+                    while (cu_iter_next(&bi))
+                        for (int k = 0; k < bi.count; k++) {
+                            const cu_cloud_views_c *bv = cu_iter_column(&bi, 0);
+                            fprintf(stderr, "EDIT: swap %s bake %.3f s after make: state %d, %d/%d ring views\n",
+                                    was_preview ? "preview" : "full", now - back.t_made, bv[k].state, bv[k].ready,
+                                    bv[k].total);
+                        }
+                }
                 source_free(&front);
                 front = back;
                 memset(&back, 0, sizeof back);
