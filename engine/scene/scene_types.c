@@ -72,7 +72,7 @@ static const cu_field bake_fields[] = {
         "radius of the ring of observers around the cloud centre"),
     ENUM(cu_bake_settings, "absorption", absorption, absorption_modes, CU_ABSORB_UPSTREAM,
          "upstream = the paper's recursive absorption, exact = per-voxel march (reference)"),
-    NUM(cu_bake_settings, "ray_step", CU_F_F64, ray_step, 1, 0.5, 0.01, 16, "voxels", 0,
+    NUM(cu_bake_settings, "ray_step", CU_F_F64, ray_step, 1, 1.0, 0.01, 16, "voxels", 0,
         "ray-cast step length"),
     SUB(cu_bake_settings, "phase", phase, cu_type_phase, 0, 0, "phase function used by the bake"),
 };
