@@ -306,6 +306,7 @@ CU_BENCH(bench_reload, "reload",
 #ifdef CUMULUS_HAVE_GL
         if (!cpu_only) r = frames_gl(&sc, W, H, idle_frames, &busy, &idle, &nb, &bake_s, &same, &ns);
 #endif
+        (void)cpu_only; /* without GL every run is CPU-only */
         const char *kind = "GL frame (scene + clouds + draw + finish), wall";
         if (r > 0) {
             kind = "main-thread frame (update + systems + deliveries + quads), wall, 60 Hz pacing";

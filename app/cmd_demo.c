@@ -66,6 +66,7 @@ typedef struct sheet {
     uint8_t *px; /* (cols·tw) × (rows·th) RGBA */
 } sheet;
 
+__attribute__((unused)) /* unused in a build without GL */
 static void on_frame(void *user, int k, int n, double t, const cu_play_frame *f) {
     (void)t;
     sheet *s = user;
