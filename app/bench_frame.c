@@ -23,7 +23,7 @@ static cu_texture disc_layer(int n, double squash) {
             double dx = (x + 0.5) / n * 2 - 1, dy = ((y + 0.5) / n * 2 - 1) / squash;
             double r2 = dx * dx + dy * dy;
             float a = r2 >= 1 ? 0.0f : (float)((1 - r2) * (1 - r2));
-            float *p = img.rgba + 4 * ((size_t)y * n + x);
+            float *p = img.rgba + 4 * ((size_t)y * (size_t)n + (size_t)x);
             float shade = (float)(0.75 + 0.25 * (1 - (y + 0.5) / n)); /* lit from above */
             p[0] = p[1] = p[2] = a * shade;
             p[3] = a;

@@ -83,11 +83,11 @@ static void on_frame(void *user, int k, int n, double t, const cu_play_frame *f)
             unsigned sum[4] = {0, 0, 0, 0}, cnt = 0;
             for (int yy = y0; yy < y1; yy++)
                 for (int xx = x0; xx < x1; xx++) {
-                    const uint8_t *p = f->rgba8 + 4 * ((size_t)yy * f->width + xx);
+                    const uint8_t *p = f->rgba8 + 4 * ((size_t)yy * (size_t)f->width + (size_t)xx);
                     for (int c = 0; c < 4; c++) sum[c] += p[c];
                     cnt++;
                 }
-            uint8_t *o = s->px + 4 * ((size_t)(oy + y) * W + ox + x);
+            uint8_t *o = s->px + 4 * ((size_t)(oy + y) * (size_t)W + (size_t)ox + (size_t)x);
             for (int c = 0; c < 4; c++) o[c] = (uint8_t)((sum[c] + cnt / 2) / cnt);
         }
 }
@@ -352,7 +352,7 @@ CU_COMMAND(cmd_demo, "demo", "[--out DIR] [--threads T] [--cache DIR] [--views N
     if (sh.cols < 1) sh.cols = 1;
     sh.rows = (script.frames + sh.cols - 1) / sh.cols;
     sh.th = sh.tw * H / W;
-    sh.px = calloc((size_t)sh.cols * sh.tw * (size_t)sh.rows * sh.th, 4);
+    sh.px = calloc((size_t)sh.cols * (size_t)sh.tw * (size_t)sh.rows * (size_t)sh.th, 4);
 #ifdef CUMULUS_HAVE_GL
     /* the cloud source loads matching clouds from a bake folder named by CUMULUS_BAKE_DIR
      * (systems/billboard/cloud_source.h) instead of baking them a second time */

@@ -109,7 +109,7 @@ bool cu_ovl_gl_screenshot(const char *path, int w, int h) {
     glReadPixels(0, 0, w, h, GL_RGBA, GL_UNSIGNED_BYTE, px);
     for (int y = 0; y < h; y++)
         for (int x = 0; x < w * 4; x++)
-            flip[(size_t)y * w * 4 + x] = (x & 3) == 3 ? 255 : px[(size_t)(h - 1 - y) * w * 4 + x];
+            flip[(size_t)y * (size_t)w * 4 + (size_t)x] = (x & 3) == 3 ? 255 : px[(size_t)(h - 1 - y) * (size_t)w * 4 + (size_t)x];
     cu_error err = {0};
     bool ok = cu_png_write_rgba8(path, w, h, 4, flip, &err) == 0;
     free(px);

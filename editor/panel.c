@@ -141,7 +141,7 @@ void cu_panel_build(cu_panel *p, const cu_edoc *d) {
 }
 
 bool cu_panel_contains(const cu_panel *p, double x, double y) {
-    return x >= p->x && x < p->x + p->width && y >= p->y && y < p->y + p->row_h * p->row_count + 6;
+    return x >= p->x && x < p->x + p->width && y >= p->y && y < p->y + p->row_h * (float)p->row_count + 6;
 }
 
 bool cu_panel_button(const cu_panel *p, int r, int k, float *x, float *y, float *w, float *h) {
@@ -152,7 +152,7 @@ bool cu_panel_button(const cu_panel *p, int r, int k, float *x, float *y, float 
     *w = 18;
     *h = p->row_h - 3;
     *x = p->x + p->width - (k == 0 ? 44 : 22);
-    *y = p->y + 3 + p->row_h * r;
+    *y = p->y + 3 + p->row_h * (float)r;
     return true;
 }
 
@@ -260,10 +260,10 @@ bool cu_panel_click(cu_panel *p, cu_edoc *d, double x, double y) {
 void cu_panel_draw(const cu_panel *p, cu_ovl *o) {
     static const float bg[4] = {0.05f, 0.06f, 0.09f, 0.78f}, fg[4] = {0.92f, 0.94f, 0.97f, 1},
                        hd[4] = {1.0f, 0.85f, 0.3f, 1}, btn[4] = {0.25f, 0.3f, 0.4f, 0.95f}, bt[4] = {1, 1, 1, 1};
-    cu_ovl_rect(o, p->x, p->y, p->width, p->row_h * p->row_count + 6, bg);
+    cu_ovl_rect(o, p->x, p->y, p->width, p->row_h * (float)p->row_count + 6, bg);
     for (int r = 0; r < p->row_count; r++) {
         const cu_panel_row *row = &p->rows[r];
-        float ty = p->y + 5 + p->row_h * r;
+        float ty = p->y + 5 + p->row_h * (float)r;
         cu_ovl_text(o, p->x + 6, ty, p->scale, row->text, row->action == CU_PA_HEADER ? hd : fg);
         for (int k = 0; k < 2; k++) {
             float bx, by, bw, bh;

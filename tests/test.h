@@ -42,6 +42,13 @@ void cu_test_capture_begin(void);
 const char *cu_test_capture_text(void); /* valid until the next begin/end */
 void cu_test_capture_end(void);
 
+/* The cumulus binary under test: $CUMULUS_BIN, else ./cumulus (ctest runs in the build tree). */
+const char *cu_test_cumulus_bin(void);
+/* Run `cumulus ARGS` through the shell with stdout and stderr captured into the scratch
+ * directory; *out / *err (either may be NULL) get malloc'd copies. Returns the exit status, or
+ * -1 when the process ended on a signal (SPEC §6: never a signal). */
+int cu_test_run_cumulus(const char *args, char **out, char **err);
+
 /* Path of a scratch directory for this test executable (created on first use). */
 const char *cu_test_tmpdir(void);
 

@@ -4,6 +4,7 @@
 #include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include "core/log.h"
@@ -64,6 +65,25 @@ const char *cu_test_tmpdir(void) {
         cu_mkdirs(dir, NULL);
     }
     return dir;
+}
+
+const char *cu_test_cumulus_bin(void) {
+    const char *b = getenv("CUMULUS_BIN");
+    return b && *b ? b : "./cumulus";
+}
+
+int cu_test_run_cumulus(const char *args, char **out, char **err) {
+    static int seq;
+    char cmd[8192], fo[600], fe[600];
+    seq++;
+    snprintf(fo, sizeof fo, "%s/run%d_stdout.txt", cu_test_tmpdir(), seq);
+    snprintf(fe, sizeof fe, "%s/run%d_stderr.txt", cu_test_tmpdir(), seq);
+    snprintf(cmd, sizeof cmd, "%s %s >%s 2>%s", cu_test_cumulus_bin(), args, fo, fe);
+    int st = system(cmd);
+    if (out) *out = cu_read_file(fo, NULL, 0, NULL);
+    if (err) *err = cu_read_file(fe, NULL, 0, NULL);
+    if (st == -1 || !WIFEXITED(st)) return -1;
+    return WEXITSTATUS(st);
 }
 
 int main(int argc, char **argv) {

@@ -58,7 +58,7 @@ void cu_image_to_rgba8(const cu_image *img, uint8_t *out) {
         if (a > 1.0f) a = 1.0f;
         for (int c = 0; c < 3; c++) {
             float straight = a > 1e-6f ? p[c] / a : 0.0f;
-            out[4 * i + c] = to_u8(cu_srgb_encode(straight));
+            out[4 * i + (size_t)c] = to_u8(cu_srgb_encode(straight));
         }
         out[4 * i + 3] = to_u8(a);
     }
@@ -68,7 +68,7 @@ void cu_image_from_rgba8(cu_image *img, const uint8_t *in) {
     size_t n = (size_t)img->width * (size_t)img->height;
     for (size_t i = 0; i < n; i++) {
         float a = in[4 * i + 3] / 255.0f;
-        for (int c = 0; c < 3; c++) img->rgba[4 * i + c] = cu_srgb_decode(in[4 * i + c] / 255.0f) * a;
+        for (int c = 0; c < 3; c++) img->rgba[4 * i + (size_t)c] = cu_srgb_decode(in[4 * i + (size_t)c] / 255.0f) * a;
         img->rgba[4 * i + 3] = a;
     }
 }
@@ -181,7 +181,7 @@ cu_status cu_image_write_pfm_pair(const cu_image *img, const char *prefix, cu_er
         return CU_EXIT_IO;
     }
     for (size_t i = 0; i < n; i++) {
-        for (int c = 0; c < 3; c++) rgb[3 * i + c] = img->rgba[4 * i + c];
+        for (int c = 0; c < 3; c++) rgb[3 * i + (size_t)c] = img->rgba[4 * i + (size_t)c];
         a[i] = img->rgba[4 * i + 3];
     }
     char path[4096];

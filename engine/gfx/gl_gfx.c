@@ -359,10 +359,10 @@ static bool build_chunks(mesh_slot *m, const cu_mesh_desc *d, uint32_t **idx_out
     size_t cap = (size_t)d->index_count;
     for (int l = 0; l < CU_GL_LODS; l++) {
         int q = CU_GL_CHUNK >> l;
-        cap += (size_t)nc * nc * ((size_t)q * q * 6 + 4 * (size_t)q * 6);
+        cap += (size_t)nc * (size_t)nc * ((size_t)q * (size_t)q * 6 + 4 * (size_t)q * 6);
     }
     uint32_t *idx = malloc(cap * sizeof(uint32_t)), *p = idx;
-    m->chunks = calloc((size_t)nc * nc, sizeof *m->chunks);
+    m->chunks = calloc((size_t)nc * (size_t)nc, sizeof *m->chunks);
     if (!idx || !m->chunks) { free(idx); free(m->chunks); m->chunks = NULL; return false; }
     m->chunk_n = nc;
     for (int cz = 0; cz < nc; cz++)

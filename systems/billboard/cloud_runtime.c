@@ -407,7 +407,7 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
         if (!isfinite(phi)) phi = 0;
         double f = phi / (360.0 / vs->n);
         int i0 = ((int)lround(f) % vs->n + vs->n) % vs->n;
-        int side = f - lround(f) >= 0 ? 1 : -1;
+        int side = f - (double)lround(f) >= 0 ? 1 : -1;
         int cand[3] = {i0, ((i0 + side) % vs->n + vs->n) % vs->n, ((i0 - side) % vs->n + vs->n) % vs->n};
         for (int c = 0; c < 3 && c < vs->n; c++) {
             bool dup = false;
@@ -520,7 +520,7 @@ static uint64_t sets_epoch(const cu_clouds *m) {
     uint64_t h = 0;
     for (int i = 0; i < m->set_count; i++) {
         const cu_view_set *vs = &m->sets[i];
-        h = (h ^ ((uint64_t)vs->state | (uint64_t)vs->ready_ring << 3 | vs->version << 24)) * 0x100000001b3ull;
+        h = (h ^ ((uint64_t)vs->state | (uint64_t)vs->ready_ring << 3 | vs->version << 24)) * (uint64_t)0x100000001b3ull;
     }
     return h;
 }

@@ -63,10 +63,10 @@ static uint32_t gpu_layer(void *user, const cu_image *img) {
     if (unit) return cu_gfx_texture_make_layer(img).id;
     cu_image tmp = {0};
     if (cu_image_alloc(&tmp, img->width, img->height)) return 0;
-    size_t n = (size_t)img->width * img->height;
+    size_t n = (size_t)img->width * (size_t)img->height;
     for (size_t p = 0; p < n; p++) {
         for (int c = 0; c < 3; c++)
-            tmp.rgba[4 * p + c] = s->irradiance[c] > 0 ? (float)(img->rgba[4 * p + c] / s->irradiance[c]) : 0.0f;
+            tmp.rgba[4 * p + (size_t)c] = s->irradiance[c] > 0 ? (float)(img->rgba[4 * p + (size_t)c] / s->irradiance[c]) : 0.0f;
         tmp.rgba[4 * p + 3] = img->rgba[4 * p + 3];
     }
     uint32_t id = cu_gfx_texture_make_layer(&tmp).id;

@@ -31,8 +31,8 @@ static double sample(const cu_image *img, double u, double v, const double w[3])
     int x0 = (int)x, y0 = (int)y;
     int x1 = x0 + 1 < img->width ? x0 + 1 : x0, y1 = y0 + 1 < img->height ? y0 + 1 : y0;
     double fx = x - x0, fy = y - y0;
-    const float *p00 = img->rgba + 4 * ((size_t)y0 * img->width + x0), *p10 = img->rgba + 4 * ((size_t)y0 * img->width + x1);
-    const float *p01 = img->rgba + 4 * ((size_t)y1 * img->width + x0), *p11 = img->rgba + 4 * ((size_t)y1 * img->width + x1);
+    const float *p00 = img->rgba + 4 * ((size_t)y0 * (size_t)img->width + (size_t)x0), *p10 = img->rgba + 4 * ((size_t)y0 * (size_t)img->width + (size_t)x1);
+    const float *p01 = img->rgba + 4 * ((size_t)y1 * (size_t)img->width + (size_t)x0), *p11 = img->rgba + 4 * ((size_t)y1 * (size_t)img->width + (size_t)x1);
     double s = 0;
     for (int c = 0; c < 3; c++) {
         double a = p00[c] + (p10[c] - p00[c]) * fx, b = p01[c] + (p11[c] - p01[c]) * fx;
@@ -181,7 +181,7 @@ static void rebuild(cu_clouds *m, const double u[4], int casters) {
                 for (int ii = i0; ii < i1; ii++) {
                     double x = m->lit_origin[0] + (ii + 0.5) * texel;
                     cu_v3 p = cu_v3_make(x, cu_clouds_ground_height(m, x, z), z);
-                    m->lit[(size_t)j * w + ii] *= (float)cu_clouds_caster_factor(m, vs, &c[i], p);
+                    m->lit[(size_t)j * (size_t)w + (size_t)ii] *= (float)cu_clouds_caster_factor(m, vs, &c[i], p);
                 }
             }
         }

@@ -14,7 +14,7 @@ double cu_play_image_mae(const uint8_t *a, const uint8_t *b, int w, int h) {
     double s = 0;
     size_t n = (size_t)w * (size_t)h;
     for (size_t i = 0; i < n; i++)
-        for (int c = 0; c < 3; c++) s += abs((int)a[4 * i + c] - (int)b[4 * i + c]);
+        for (int c = 0; c < 3; c++) s += abs((int)a[4 * i + (size_t)c] - (int)b[4 * i + (size_t)c]);
     return n ? s / (255.0 * 3.0 * (double)n) : 0;
 }
 
@@ -23,7 +23,7 @@ double cu_play_image_psnr(const uint8_t *a, const uint8_t *b, int w, int h) {
     size_t n = (size_t)w * (size_t)h;
     for (size_t i = 0; i < n; i++)
         for (int c = 0; c < 3; c++) {
-            double d = ((int)a[4 * i + c] - (int)b[4 * i + c]) / 255.0;
+            double d = ((int)a[4 * i + (size_t)c] - (int)b[4 * i + (size_t)c]) / 255.0;
             s += d * d;
         }
     double mse = n ? s / (3.0 * (double)n) : 0;

@@ -63,7 +63,7 @@ void cu_report_compare(const cu_image *test, const float *ref_rad, const float *
             se2 += d * d;
             mt += ov;
             mr += r[k];
-            if (ref_se) noise += (double)ref_se[3 * (size_t)i + k] * ref_se[3 * (size_t)i + k];
+            if (ref_se) noise += (double)ref_se[3 * (size_t)i + (size_t)k] * ref_se[3 * (size_t)i + (size_t)k];
         }
         double da = (isfinite(o[3]) ? o[3] : 0) - ref_alpha[i];
         sa2 += da * da;

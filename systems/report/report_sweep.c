@@ -308,7 +308,7 @@ static void sample(const cu_image *img, double x, double y, float out[4]) {
             int xi = x0 + i, yj = y0 + j;
             if (xi < 0 || yj < 0 || xi >= img->width || yj >= img->height) continue;
             double w = (i ? fx : 1 - fx) * (j ? fy : 1 - fy);
-            const float *p = img->rgba + 4 * ((size_t)yj * img->width + xi);
+            const float *p = img->rgba + 4 * ((size_t)yj * (size_t)img->width + (size_t)xi);
             for (int k = 0; k < 4; k++) out[k] += (float)(w * p[k]);
         }
 }
@@ -330,7 +330,7 @@ static cu_status composite(const baked *b, const cu_blend_result *br, const cu_c
     double sp = sin(br->phi * CU_DEG), cp = cos(br->phi * CU_DEG), hs = br->half_size > 0 ? br->half_size : 1;
     for (int y = 0; y < cam->height; y++)
         for (int x = 0; x < res; x++) {
-            float *o = out->rgba + 4 * ((size_t)y * res + x);
+            float *o = out->rgba + 4 * ((size_t)y * (size_t)res + (size_t)x);
             cu_v3 d = cu_camera_ray(cam, x + 0.5, y + 0.5);
             double den = cu_v3_dot(d, br->normal);
             if (!(fabs(den) > 1e-12)) continue;
@@ -545,12 +545,12 @@ static cu_status volume_sweep(ctx *c, const char *sweep, param what, const doubl
     if (!st) {
         for (int i = 0; i < nv; i++) {
             double sr = 0, ss = 0;
-            int k = 0, finest = i;
+            int k = 0, ref_pt = i;
             for (int j = 0; j < nv; j++)
-                if (strcmp(pts[j].r.series, pts[i].r.series) == 0) finest = j; /* the series' last point */
-            for (int j = 0; j < pts[i].nimg && j < pts[finest].nimg; j++, k++) {
+                if (strcmp(pts[j].r.series, pts[i].r.series) == 0) ref_pt = j; /* the series' last point */
+            for (int j = 0; j < pts[i].nimg && j < pts[ref_pt].nimg; j++, k++) {
                 cu_report_metrics m;
-                compare_images(&pts[i].img[j], &pts[finest].img[j], &m);
+                compare_images(&pts[i].img[j], &pts[ref_pt].img[j], &m);
                 sr += m.rel_rmse;
                 ss += m.ssim;
             }

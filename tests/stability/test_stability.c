@@ -122,7 +122,7 @@ TEST(stability, light_matrix) {
                         if (ok) lit_free(&a);
                         continue;
                     }
-                    size_t nv = (size_t)a.grid.nx * a.grid.ny * a.grid.nz;
+                    size_t nv = (size_t)a.grid.nx * (size_t)a.grid.ny * (size_t)a.grid.nz;
                     double h = a.grid.voxel, rmax = 0, rmin_nz = INFINITY, removed = 0;
                     bool finite = all_finite(a.light.direct, nv) && all_finite(a.light.ms, nv), range = true, mono = true;
                     for (size_t v = 0; v < nv; v++) {
@@ -160,7 +160,7 @@ TEST(stability, light_matrix) {
                             cu_image_free(&ib);
                             continue;
                         }
-                        size_t np = (size_t)ia.width * ia.height;
+                        size_t np = (size_t)ia.width * (size_t)ia.height;
                         CHECK_MSG(all_finite(ia.rgba, 4 * np), "tau %g g %g sun %s eye %d: image not finite", taus[ti], gs[gi], sun_names[si], e);
                         for (size_t p = 0; p < np; p++) {
                             float al = ia.rgba[4 * p + 3], rad = ia.rgba[4 * p];
@@ -203,7 +203,7 @@ TEST(stability, generator_matrix) {
             cu_status st = cu_cloud_voxelize(&c, voxels[vi], 1, &g, &err);
             CHECK_MSG(st == 0, "%s voxels %d: %s", shapes[si].name, voxels[vi], err.msg);
             if (st) continue;
-            size_t n = (size_t)g.nx * g.ny * g.nz;
+            size_t n = (size_t)g.nx * (size_t)g.ny * (size_t)g.nz;
             CHECK(g.nx >= 1 && g.ny >= 1 && g.nz >= 1 && g.voxel > 0 && isfinite(g.voxel));
             int longest = g.nx > g.ny ? (g.nx > g.nz ? g.nx : g.nz) : (g.ny > g.nz ? g.ny : g.nz);
             CHECK_MSG(longest == voxels[vi], "%s voxels %d: longest side %d", shapes[si].name, voxels[vi], longest);
@@ -234,7 +234,7 @@ TEST(stability, generator_matrix) {
             continue;
         }
         CHECK(g2.nx == g3.nx && g2.ny == g3.ny && g2.nz == g3.nz);
-        size_t n = (size_t)g2.nx * g2.ny * g2.nz;
+        size_t n = (size_t)g2.nx * (size_t)g2.ny * (size_t)g2.nz;
         bool mono = true;
         for (size_t i = 0; i < n && g2.nx == g3.nx; i++) mono &= g3.density[i] >= g2.density[i];
         CHECK_MSG(mono, "voxels %d: density decreased when an ellipsoid was added", voxels[vi]);
@@ -396,7 +396,7 @@ TEST(stability, render_observers) {
             g_cases++;
             cu_image img = {0};
             CHECK(render_small(&l.vol, eyes[ei], 9, &img) == 0);
-            size_t np = (size_t)img.width * img.height;
+            size_t np = (size_t)img.width * (size_t)img.height;
             bool ok = img.rgba && all_finite(img.rgba, 4 * np);
             for (size_t p = 0; p < np && ok; p++) ok &= img.rgba[4 * p + 3] >= 0 && img.rgba[4 * p + 3] <= 1 && img.rgba[4 * p] >= 0;
             CHECK_MSG(ok, "tau %g eye %d: non-finite or alpha outside [0,1]", taus[ti], ei);

@@ -11,23 +11,8 @@
 #include "core/util.h"
 #include "tests/test.h"
 
-static const char *bin(void) {
-    const char *b = getenv("CUMULUS_BIN");
-    return b && *b ? b : "./cumulus";
-}
 
-/* Run `cumulus ARGS`, stdout and stderr to files; returns the exit status (or -1 on a signal). */
-static int run(const char *args, char **out, char **err) {
-    char cmd[4096], fo[512], fe[512];
-    snprintf(fo, sizeof fo, "%s/stdout.txt", cu_test_tmpdir());
-    snprintf(fe, sizeof fe, "%s/stderr.txt", cu_test_tmpdir());
-    snprintf(cmd, sizeof cmd, "%s %s >%s 2>%s", bin(), args, fo, fe);
-    int st = system(cmd);
-    if (out) *out = cu_read_file(fo, NULL, 0, NULL);
-    if (err) *err = cu_read_file(fe, NULL, 0, NULL);
-    if (st == -1 || !WIFEXITED(st)) return -1;
-    return WEXITSTATUS(st);
-}
+static int run(const char *args, char **out, char **err) { return cu_test_run_cumulus(args, out, err); }
 
 static const char *SCENE =
     "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]},\n"

@@ -24,10 +24,7 @@
 
 #include "core/util.h"
 
-static const char *bin(void) {
-    const char *b = getenv("CUMULUS_BIN");
-    return b && *b ? b : "./cumulus";
-}
+static const char *bin(void) { return cu_test_cumulus_bin(); }
 
 static const char *SCENE =
     "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, %.3f]},\n"
@@ -48,18 +45,7 @@ static void sleep_ms(double ms) {
     }
 }
 
-/* Run cumulus with args; stdout/stderr captured. Returns the exit status, -1 on a signal. */
-static int run(const char *args, char **out, char **err) {
-    char cmd[4096], fo[512], fe[512];
-    snprintf(fo, sizeof fo, "%s/bk_stdout.txt", cu_test_tmpdir());
-    snprintf(fe, sizeof fe, "%s/bk_stderr.txt", cu_test_tmpdir());
-    snprintf(cmd, sizeof cmd, "%s %s >%s 2>%s", bin(), args, fo, fe);
-    int st = system(cmd);
-    if (out) *out = cu_read_file(fo, NULL, 0, NULL);
-    if (err) *err = cu_read_file(fe, NULL, 0, NULL);
-    if (st == -1 || !WIFEXITED(st)) return -1;
-    return WEXITSTATUS(st);
-}
+static int run(const char *args, char **out, char **err) { return cu_test_run_cumulus(args, out, err); }
 
 /* Files of ref missing or different in out (one folder level below the root, like a bake). */
 static int compare_trees(const char *ref, const char *out, int depth, char *first_bad, size_t cap) {

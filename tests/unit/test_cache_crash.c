@@ -52,7 +52,7 @@ static int verify_all(const char *dir, int run) {
     int verified = 0;
     bool ok = true;
     for (int hi = 0; hi < CW_HASHES; hi++) {
-        uint64_t hash = CW_HASH_BASE + (uint64_t)hi;
+        uint64_t hash = (uint64_t)CW_HASH_BASE + (uint64_t)hi;
         for (int level = 0; level < 2; level++) {
             if (!(cu_disk_cache_levels(dc, hash) & (1u << level))) continue;
             cu_cache_entry e;

@@ -68,7 +68,7 @@ TEST(cloud_model, layout_longest_side_gets_voxels) {
             CHECK(g.density[cu_grid_index(&g, 0, y, z)] == 0.0f);
             CHECK(g.density[cu_grid_index(&g, g.nx - 1, y, z)] == 0.0f);
         }
-    CHECK_EQ_INT(cu_cloud_grid_bytes(&c, 50), (size_t)g.nx * g.ny * g.nz * sizeof(float));
+    CHECK_EQ_INT(cu_cloud_grid_bytes(&c, 50), (size_t)g.nx * (size_t)g.ny * (size_t)g.nz * sizeof(float));
     cu_grid_free(&g);
 }
 
@@ -105,7 +105,7 @@ TEST(cloud_model, identical_bytes_with_1_and_2_threads) {
     CHECK_EQ_INT(cu_cloud_voxelize(&c, 64, 1, &a, NULL), 0);
     CHECK_EQ_INT(cu_cloud_voxelize(&c, 64, 2, &b, NULL), 0);
     CHECK(a.nx == b.nx && a.ny == b.ny && a.nz == b.nz);
-    CHECK(memcmp(a.density, b.density, (size_t)a.nx * a.ny * a.nz * sizeof(float)) == 0);
+    CHECK(memcmp(a.density, b.density, (size_t)a.nx * (size_t)a.ny * (size_t)a.nz * sizeof(float)) == 0);
     cu_grid_free(&a);
     cu_grid_free(&b);
 }

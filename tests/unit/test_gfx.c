@@ -34,7 +34,7 @@ static bool begin(cu_gfx_session *s, const cu_gfx_desc *d) {
 }
 
 static cu_texture uniform_layer(int w, int h, float r, float g, float b, float a) {
-    float *px = malloc((size_t)w * h * 4 * sizeof(float));
+    float *px = malloc((size_t)w * (size_t)h * 4 * sizeof(float));
     for (int i = 0; i < w * h; i++) {
         px[4 * i + 0] = r; px[4 * i + 1] = g; px[4 * i + 2] = b; px[4 * i + 3] = a;
     }
@@ -53,7 +53,7 @@ static cu_texture soft_disc(int n) {
             double dx = (x + 0.5) / n * 2 - 1, dy = (y + 0.5) / n * 2 - 1;
             double r = sqrt(dx * dx + dy * dy);
             float a = r >= 1 ? 0.0f : (float)(1 - r * r) * (float)(1 - r * r);
-            float *p = img.rgba + 4 * ((size_t)y * n + x);
+            float *p = img.rgba + 4 * ((size_t)y * (size_t)n + (size_t)x);
             p[0] = p[1] = p[2] = p[3] = a;
         }
     cu_texture t = cu_gfx_texture_make_layer(&img);
@@ -76,7 +76,7 @@ static cu_frame_desc flat_frame(const float bg[4]) {
     return f;
 }
 
-static const float *px_at(const cu_image *img, int x, int y) { return img->rgba + 4 * ((size_t)y * img->width + x); }
+static const float *px_at(const cu_image *img, int x, int y) { return img->rgba + 4 * ((size_t)y * (size_t)img->width + (size_t)x); }
 
 TEST(gfx, headless_context_without_display) {
     unsetenv("DISPLAY");
@@ -361,7 +361,7 @@ TEST(gfx, terrain_only_frame_matches_golden) {
     CHECK_MSG(cu_gfx_scene_make(&gs, &sc, &err) == 0, "%s", err.msg);
     const int W = 320, H = 180;
     cu_target t = cu_gfx_target_make(W, H);
-    uint8_t *px = malloc((size_t)W * H * 4);
+    uint8_t *px = malloc((size_t)W * (size_t)H * 4);
     cu_view_desc views[2] = {
         {.fov = sc.camera.fov, .near_plane = sc.camera.near_plane, .far_plane = sc.camera.far_plane},
         {.eye = {-4500, 900, -3500}, .look = {0, 0, 0}, .fov = 60},
@@ -374,7 +374,7 @@ TEST(gfx, terrain_only_frame_matches_golden) {
         CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
         CHECK(cu_gfx_target_read_rgba8(t, px, &err) == 0);
         /* row 0 is the top: sky (blue above red) at the top, terrain (green above blue) at the bottom */
-        const uint8_t *top = px + 4 * (W / 2), *bot = px + 4 * ((size_t)(H - 1) * W + W / 2);
+        const uint8_t *top = px + 4 * (W / 2), *bot = px + 4 * ((size_t)(H - 1) * (size_t)W + (size_t)(W / 2));
         CHECK_MSG(top[2] > top[0], "%s: top pixel %d,%d,%d is not sky", names[k], top[0], top[1], top[2]);
         CHECK_MSG(bot[1] > bot[2], "%s: bottom pixel %d,%d,%d is not terrain", names[k], bot[0], bot[1], bot[2]);
         check_golden(names[k], px, W, H);

@@ -32,7 +32,7 @@ TEST(gfx_window, opens_draws_and_screenshots) {
     CHECK(w > 0 && h > 0);
     cu_view_desc v = {.eye = {-4500, 900, -3500}, .look = {0, 0, 0}, .fov = 60};
     cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
-    uint8_t *win = malloc((size_t)w * h * 4), *off = malloc((size_t)w * h * 4);
+    uint8_t *win = malloc((size_t)w * (size_t)h * 4), *off = malloc((size_t)w * (size_t)h * 4);
     for (int frame = 0; frame < 3; frame++) {
         cu_input in;
         cu_window_poll(s.win, &in);
@@ -63,7 +63,7 @@ TEST(gfx_window, opens_draws_and_screenshots) {
         int diff = 0;
         for (int i = 0; i < w * h * 4; i++) diff += abs((int)win[i] - (int)off[i]) > 1;
         CHECK_MSG(diff == 0, "%d window values differ from the offscreen frame", diff);
-        const uint8_t *top = win + 4 * (w / 2), *bot = win + 4 * ((size_t)(h - 1) * w + w / 2);
+        const uint8_t *top = win + 4 * (w / 2), *bot = win + 4 * ((size_t)(h - 1) * (size_t)w + (size_t)(w / 2));
         CHECK_MSG(top[2] > top[0], "top %d,%d,%d is not sky", top[0], top[1], top[2]);
         CHECK_MSG(bot[1] > bot[2], "bottom %d,%d,%d is not terrain", bot[0], bot[1], bot[2]);
     }

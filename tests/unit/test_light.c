@@ -51,7 +51,7 @@ static cu_light_params params(cu_v3 sun, double beta, const cu_phase *ph, int or
     return p;
 }
 
-static size_t cells(const cu_grid *g) { return (size_t)g->nx * g->ny * g->nz; }
+static size_t cells(const cu_grid *g) { return (size_t)g->nx * (size_t)g->ny * (size_t)g->nz; }
 
 static const cu_v3 AXES[6] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
 
@@ -151,11 +151,11 @@ TEST(light, upstream_vs_exact) {
                 sum2 += d * d;
                 cnt++;
             }
-            rms[ip] = sqrt(sum2 / cnt);
+            rms[ip] = sqrt(sum2 / (double)cnt);
             printf("light: upstream (%s) vs exact, %-9s: max |dT| %.4f, mean %.5f, rms %.5f (%zu cells)\n",
-                   ip ? "bilinear" : "cubic", names[i], maxd, sumd / cnt, rms[ip], cnt);
+                   ip ? "bilinear" : "cubic", names[i], maxd, sumd / (double)cnt, rms[ip], cnt);
             CHECK_MSG(maxd < max_bound[ip], "%s/%d: max |direct_up - direct_exact| = %g", names[i], ip, maxd);
-            CHECK_MSG(sumd / cnt < mean_bound[ip], "%s/%d: mean |direct_up - direct_exact| = %g", names[i], ip, sumd / cnt);
+            CHECK_MSG(sumd / (double)cnt < mean_bound[ip], "%s/%d: mean |direct_up - direct_exact| = %g", names[i], ip, sumd / (double)cnt);
             if (i < 2) CHECK_MSG(maxd < 1e-5, "%s: upstream point on a voxel centre, the modes must agree (%g)", names[i], maxd);
             cu_light_field_free(&fu);
         }
@@ -317,7 +317,7 @@ TEST(light, identical_bytes_with_1_and_2_threads) {
     cu_ellipsoid flat = {{0, 0, 0}, {700, 60, 700}, 1.0, 0.3};
     cu_cloud_desc cf = make_cloud(&flat, 1);
     CHECK_EQ_INT(cu_cloud_voxelize(&cf, 140, 2, &g, NULL), 0);
-    CHECK((size_t)g.nx * g.nz >= 16384);
+    CHECK((size_t)g.nx * (size_t)g.nz >= 16384);
     cu_light_params q1 = params(cu_v3_make(0.3, 0.9, 0.2), 0.01, &ph, 2, CU_ABSORB_UPSTREAM, 1);
     cu_light_params q2 = q1;
     q2.threads = 2;

@@ -57,7 +57,7 @@ static cu_status f_render(void *u, const cu_play_view *v, cu_play_frame *fr, cu_
     f->clouds_drawn = 0;
     for (int y = 0; y < v->height; y++)
         for (int x = 0; x < v->width; x++) {
-            uint8_t *p = fr->rgba8 + 4 * ((size_t)y * v->width + x);
+            uint8_t *p = fr->rgba8 + 4 * ((size_t)y * (size_t)v->width + (size_t)x);
             p[0] = (uint8_t)(60 + 100 * sky);
             p[1] = (uint8_t)(90 + 100 * sky);
             p[2] = (uint8_t)(140 + 100 * sky);
@@ -82,10 +82,10 @@ static cu_status f_render(void *u, const cu_play_view *v, cu_play_frame *fr, cu_
                 double q = hypot(x + 0.5 - sx, y + 0.5 - sy) / sr;
                 if (q >= 1) continue;
                 double a = dens * (1 - q * q);
-                uint8_t *p = fr->rgba8 + 4 * ((size_t)y * v->width + x);
+                uint8_t *p = fr->rgba8 + 4 * ((size_t)y * (size_t)v->width + (size_t)x);
                 for (int k = 0; k < 3; k++) p[k] = (uint8_t)lround(p[k] * (1 - a) + 250 * a);
                 if (fr->want_clouds) {
-                    float *o = fr->clouds.rgba + 4 * ((size_t)y * v->width + x);
+                    float *o = fr->clouds.rgba + 4 * ((size_t)y * (size_t)v->width + (size_t)x);
                     for (int k = 0; k < 3; k++) o[k] = (float)(o[k] * (1 - a) + a);
                     o[3] = (float)(o[3] * (1 - a) + a);
                 }

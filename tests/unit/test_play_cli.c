@@ -10,23 +10,8 @@
 #include "core/util.h"
 #include "tests/test.h"
 
-static const char *bin(void) {
-    const char *b = getenv("CUMULUS_BIN");
-    return b && *b ? b : "./cumulus";
-}
 
-/* Run `cumulus ARGS`; stdout and stderr captured; returns the exit status (-1 on a signal). */
-static int run(const char *args, char **out, char **err) {
-    char cmd[8192], fo[512], fe[512];
-    snprintf(fo, sizeof fo, "%s/stdout.txt", cu_test_tmpdir());
-    snprintf(fe, sizeof fe, "%s/stderr.txt", cu_test_tmpdir());
-    snprintf(cmd, sizeof cmd, "%s %s >%s 2>%s", bin(), args, fo, fe);
-    int st = system(cmd);
-    if (out) *out = cu_read_file(fo, NULL, 0, NULL);
-    if (err) *err = cu_read_file(fe, NULL, 0, NULL);
-    if (st == -1 || !WIFEXITED(st)) return -1;
-    return WEXITSTATUS(st);
-}
+static int run(const char *args, char **out, char **err) { return cu_test_run_cumulus(args, out, err); }
 
 static const char *write_tmp(const char *name, const char *text) {
     static char p[8][600];

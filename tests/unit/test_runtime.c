@@ -249,7 +249,7 @@ TEST(runtime, job_bake_equals_bake_scene) {
                 CHECK(x && y);
                 if (!x || !y || x->width != y->width) continue;
                 /* the files are 8-bit straight sRGB: compare both in that encoding */
-                size_t nb = (size_t)x->width * x->height * 4;
+                size_t nb = (size_t)x->width * (size_t)x->height * 4;
                 uint8_t *bx = malloc(nb), *by = malloc(nb);
                 if (bx && by) {
                     cu_image_to_rgba8(x, bx);
@@ -286,7 +286,7 @@ static double bilinear(const cu_image *img, double u, double v, int ch) {
     int x0 = (int)floor(x), y0 = (int)floor(y);
     int x1 = x0 + 1 < img->width ? x0 + 1 : x0, y1 = y0 + 1 < img->height ? y0 + 1 : y0;
     double fx = x - x0, fy = y - y0;
-#define PX(xx, yy) img->rgba[4 * ((size_t)(yy) * img->width + (xx)) + ch]
+#define PX(xx, yy) img->rgba[4 * ((size_t)(yy) * (size_t)img->width + (size_t)(xx)) + (size_t)ch]
     return (PX(x0, y0) * (1 - fx) + PX(x1, y0) * fx) * (1 - fy) + (PX(x0, y1) * (1 - fx) + PX(x1, y1) * fx) * fy;
 #undef PX
 }
@@ -340,7 +340,7 @@ TEST(runtime, shadow_physical_is_the_map_transmittance) {
             for (int i = 0; i < gm.width; i += 7) {
                 double x = gm.origin[0] + (i + 0.5) * tx, z = gm.origin[1] + (j + 0.5) * tz;
                 cu_v3 p = cu_v3_make(x, cu_clouds_ground_height(f.m, x, z), z);
-                wmap = fmax(wmap, fabs(gm.lit[(size_t)j * gm.width + i] - cu_clouds_shadow_at(f.m, p)));
+                wmap = fmax(wmap, fabs(gm.lit[(size_t)j * (size_t)gm.width + (size_t)i] - cu_clouds_shadow_at(f.m, p)));
                 n++;
             }
         CHECK_MSG(wmap < 1e-5, "ground map vs shadow_at: worst %.3g over %d texels", wmap, n);

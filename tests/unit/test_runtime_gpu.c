@@ -116,7 +116,7 @@ static void baked_positions(const char *under, bool assert_equal) {
             cu_image_free(&img);
             continue;
         }
-        size_t nb = (size_t)R * R * 4;
+        size_t nb = (size_t)R * (size_t)R * 4;
         uint8_t *a = malloc(nb), *b = malloc(nb);
         cu_image_to_rgba8(&img, a);
         cu_image_to_rgba8(baked, b);
@@ -124,7 +124,7 @@ static void baked_positions(const char *under, bool assert_equal) {
             worst_a = fmax(worst_a, abs((int)a[p + 3] - (int)b[p + 3]));
             if (b[p + 3] < 1) continue;
             pixels++;
-            for (int c = 0; c < 3; c++) worst_rgb = fmax(worst_rgb, abs((int)a[p + c] - (int)b[p + c]));
+            for (int c = 0; c < 3; c++) worst_rgb = fmax(worst_rgb, abs((int)a[p + (size_t)c] - (int)b[p + (size_t)c]));
         }
         free(a);
         free(b);
@@ -192,14 +192,14 @@ TEST(runtime_gpu, frame_below_equals_under_view_from_any_side) {
         cu_image img = {0};
         CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_image(t, &img, &err) == 0);
         if (!img.rgba) continue;
-        size_t nb = (size_t)R * R * 4;
+        size_t nb = (size_t)R * (size_t)R * 4;
         uint8_t *x = malloc(nb), *y = malloc(nb);
         cu_image_to_rgba8(&img, x);
         cu_image_to_rgba8(under, y);
         for (size_t p = 0; p < nb; p += 4) {
             worst_a = fmax(worst_a, abs((int)x[p + 3] - (int)y[p + 3]));
             if (y[p + 3] < 8) continue; /* the under layer's weight is 1 − 1e-6-ish, not exactly 1 */
-            for (int c = 0; c < 3; c++) worst = fmax(worst, abs((int)x[p + c] - (int)y[p + c]));
+            for (int c = 0; c < 3; c++) worst = fmax(worst, abs((int)x[p + (size_t)c] - (int)y[p + (size_t)c]));
         }
         free(x);
         free(y);
@@ -229,7 +229,7 @@ TEST(runtime_gpu, no_popping_across_tebs) {
     upload_all();
     const int W = 96, H = 96;
     cu_target t = cu_gfx_target_make(W, H);
-    uint8_t *a = malloc((size_t)W * H * 4), *b = malloc((size_t)W * H * 4);
+    uint8_t *a = malloc((size_t)W * (size_t)H * 4), *b = malloc((size_t)W * (size_t)H * 4);
     int worst_teb = 0, worst_mid = 0;
     for (int k = 0; k < 8; k++)
         for (int teb = 0; teb < 2; teb++) {
@@ -268,9 +268,9 @@ static bool centre_pixel(cu_target t, const cu_frame_desc *f, uint8_t out[4]) {
     cu_error err = {0};
     int W = 0, H = 0;
     cu_gfx_target_size(t, &W, &H);
-    uint8_t *px = malloc((size_t)W * H * 4);
+    uint8_t *px = malloc((size_t)W * (size_t)H * 4);
     bool ok = px && cu_renderer_draw(t, 0, 0, f, &err) == 0 && cu_gfx_target_read_rgba8(t, px, &err) == 0;
-    if (ok) memcpy(out, px + 4 * ((size_t)(H / 2) * W + W / 2), 4);
+    if (ok) memcpy(out, px + 4 * ((size_t)(H / 2) * (size_t)W + (size_t)(W / 2)), 4);
     free(px);
     return ok;
 }
@@ -463,7 +463,7 @@ TEST(runtime_gpu, default_scene_frame_matches_golden) {
         cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
         f.cloud_count = cu_clouds_gfx_source.frame(gs.clouds_user, &v, &f.clouds);
         CHECK_EQ_INT(f.cloud_count, sc.cloud_count);
-        uint8_t *px = malloc((size_t)W * H * 4);
+        uint8_t *px = malloc((size_t)W * (size_t)H * 4);
         CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, px, &err) == 0);
         check_golden("clouds_default_320x180.png", px, W, H);
         free(px);

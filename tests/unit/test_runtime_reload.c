@@ -59,7 +59,7 @@ static bool write_text(const char *path, const char *text, size_t n) {
 
 static bool same_image(const cu_image *a, const cu_image *b) {
     return a && b && a->width == b->width && a->height == b->height &&
-           memcmp(a->rgba, b->rgba, (size_t)a->width * a->height * 4 * sizeof(float)) == 0;
+           memcmp(a->rgba, b->rgba, (size_t)a->width * (size_t)a->height * 4 * sizeof(float)) == 0;
 }
 
 /* One frame of the run-time: watchers, systems, deliveries. */
@@ -82,7 +82,7 @@ static bool bake_reference(const cu_scene *sc, int cloud, ref_set *r) {
     for (int k = 0; ok && k < 10; k++) {
         const cu_image *im = cu_clouds_view_image(m, e, k);
         ok = im && cu_image_alloc(&r->img[k], im->width, im->height) == 0;
-        if (ok) memcpy(r->img[k].rgba, im->rgba, (size_t)im->width * im->height * 4 * sizeof(float));
+        if (ok) memcpy(r->img[k].rgba, im->rgba, (size_t)im->width * (size_t)im->height * 4 * sizeof(float));
     }
     cu_clouds_destroy(m);
     cu_world_destroy(w);
@@ -320,7 +320,7 @@ TEST(runtime_reload, scene_file_reload_rebakes_only_changed) {
     const cu_image *a_before = cu_clouds_view_image(m, ea, 0);
     ref_set a_keep = {0};
     if (a_before && !cu_image_alloc(&a_keep.img[0], a_before->width, a_before->height))
-        memcpy(a_keep.img[0].rgba, a_before->rgba, (size_t)a_before->width * a_before->height * 4 * sizeof(float));
+        memcpy(a_keep.img[0].rgba, a_before->rgba, (size_t)a_before->width * (size_t)a_before->height * 4 * sizeof(float));
     int bad = 0;
     int queued_a0 = count_events(&log, "bake-queued", "a", &bad);
     CHECK(queued_a0 > 0 && count_events(&log, "bake-done", "a", &bad) > 0 &&
