@@ -22,7 +22,7 @@ TEST(report, metrics_identical_and_known) {
     const int w = 16, h = 16, n = w * h;
     cu_image t;
     fill(&t, w, h, 0.5f, 0.8f);
-    float *rad = malloc(sizeof(float) * 3 * n), *al = malloc(sizeof(float) * n), *se = calloc(3 * (size_t)n, sizeof(float));
+    float *rad = malloc(sizeof(float) * 3 * (size_t)n), *al = malloc(sizeof(float) * (size_t)n), *se = calloc(3 * (size_t)n, sizeof(float));
     for (int i = 0; i < n; i++) {
         for (int k = 0; k < 3; k++) rad[3 * i + k] = t.rgba[4 * i + k];
         al[i] = 0.8f;
@@ -60,7 +60,7 @@ TEST(report, metrics_identical_and_known) {
 
 TEST(report, ssim_structure) {
     const int w = 32, h = 32;
-    float *a = malloc(sizeof(float) * w * h), *b = malloc(sizeof(float) * w * h), *c = malloc(sizeof(float) * w * h);
+    float *a = malloc(sizeof(float) * (size_t)w * (size_t)h), *b = malloc(sizeof(float) * (size_t)w * (size_t)h), *c = malloc(sizeof(float) * (size_t)w * (size_t)h);
     for (int y = 0; y < h; y++)
         for (int x = 0; x < w; x++) {
             a[y * w + x] = (x / 4 + y / 4) % 2 ? 1.0f : 0.0f; /* checkerboard */
