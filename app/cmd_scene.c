@@ -20,30 +20,42 @@ static cu_status load_arg(const char *arg, cu_scene *s, cu_error *err) {
     return cu_scene_load_file(s, arg, err);
 }
 
-static int scene_check(int argc, char **argv) {
-    const char *path = NULL;
+/* Parse "SCENE [--out FILE]" (--out only where `out` is non-NULL) and load the scene. Returns 0,
+ * or the exit code after printing why (a flag, a second scene, no scene, or the loader's
+ * file:line:col message). */
+static int scene_args(const char *cmd, int argc, char **argv, const char **out, const char **path, cu_scene *s) {
+    *path = NULL;
     for (int i = 1; i < argc; i++) {
+        int r;
+        if (out && (r = cu_flag_str(argc, argv, &i, "--out", out))) {
+            if (r < 0) return CU_EXIT_INPUT;
+            continue;
+        }
         if (argv[i][0] == '-' && argv[i][1]) {
-            cu_cli_error("scene check", "%s: unknown flag", argv[i]);
+            cu_cli_error(cmd, "%s: unknown flag", argv[i]);
             return CU_EXIT_INPUT;
         }
-        if (path) {
-            cu_cli_error("scene check", "%s: only one scene may be given", argv[i]);
+        if (*path) {
+            cu_cli_error(cmd, "%s: only one scene may be given", argv[i]);
             return CU_EXIT_INPUT;
         }
-        path = argv[i];
+        *path = argv[i];
     }
-    if (!path) {
-        cu_cli_error("scene check", "SCENE: missing (a scene file, or 'default')");
+    if (!*path) {
+        cu_cli_error(cmd, "SCENE: missing (a scene file, or 'default')");
         return CU_EXIT_INPUT;
     }
-    cu_scene s;
     cu_error err = {0};
-    cu_status st = load_arg(path, &s, &err);
-    if (st) {
-        fprintf(stderr, "%s\n", err.msg);
-        return st;
-    }
+    cu_status st = load_arg(*path, s, &err);
+    if (st) fprintf(stderr, "%s\n", err.msg);
+    return st;
+}
+
+static int scene_check(int argc, char **argv) {
+    const char *path;
+    cu_scene s;
+    cu_status st = scene_args("scene check", argc, argv, NULL, &path, &s);
+    if (st) return st;
     int ell = 0;
     for (int i = 0; i < s.cloud_count; i++) ell += s.clouds[i].ellipsoid_count;
     printf("%s: ok: %d clouds, %d ellipsoids, terrain %s, shadows %s\n", path, s.cloud_count, ell,
@@ -54,34 +66,11 @@ static int scene_check(int argc, char **argv) {
 }
 
 static int scene_format(int argc, char **argv) {
-    const char *path = NULL, *out = NULL;
-    for (int i = 1; i < argc; i++) {
-        int r;
-        if ((r = cu_flag_str(argc, argv, &i, "--out", &out))) {
-            if (r < 0) return CU_EXIT_INPUT;
-            continue;
-        }
-        if (argv[i][0] == '-' && argv[i][1]) {
-            cu_cli_error("scene format", "%s: unknown flag", argv[i]);
-            return CU_EXIT_INPUT;
-        }
-        if (path) {
-            cu_cli_error("scene format", "%s: only one scene may be given", argv[i]);
-            return CU_EXIT_INPUT;
-        }
-        path = argv[i];
-    }
-    if (!path) {
-        cu_cli_error("scene format", "SCENE: missing (a scene file, or 'default')");
-        return CU_EXIT_INPUT;
-    }
+    const char *path, *out = NULL;
     cu_scene s;
     cu_error err = {0};
-    cu_status st = load_arg(path, &s, &err);
-    if (st) {
-        fprintf(stderr, "%s\n", err.msg);
-        return st;
-    }
+    cu_status st = scene_args("scene format", argc, argv, &out, &path, &s);
+    if (st) return st;
     if (out) {
         st = cu_scene_save_file(&s, out, &err);
         if (st) fprintf(stderr, "%s\n", err.msg);

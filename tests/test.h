@@ -49,6 +49,13 @@ const char *cu_test_cumulus_bin(void);
  * -1 when the process ended on a signal (SPEC §6: never a signal). */
 int cu_test_run_cumulus(const char *args, char **out, char **err);
 
+/* Compare an 8-bit RGBA frame with assets/goldens/NAME: passes when the mean |diff| over RGB is
+ * ≤ 1/255 and at most 0.5 % of the values differ by more than 8/255 (room for other drivers'
+ * edge pixels and pow/exp rounding; llvmpipe here reproduces its goldens exactly). The frame is
+ * also written to the scratch directory. With CUMULUS_UPDATE_GOLDENS=1 the golden is rewritten
+ * instead and the check fails, so an update is never silent. */
+void cu_test_check_golden(const char *name, const unsigned char *px, int w, int h);
+
 /* Path of a scratch directory for this test executable (created on first use). */
 const char *cu_test_tmpdir(void);
 

@@ -13,6 +13,7 @@
 
 #include "api/api_internal.h"
 #include "app/gfx_scene.h"
+#include "billboard/cloud_gpu_gl.h"
 #include "gfx/gl_internal.h"
 
 typedef struct api_gl {
@@ -217,44 +218,10 @@ void api_gl_end(api_world *a) {
     }
 }
 
-/* ---- textures of the baked layers (cloud_runtime.h cu_clouds_gpu) ------------------------------ */
-
-/* Baked images hold I0·L and the cloud shader multiplies by u_irradiance again: divide here so it
- * is applied once (as systems/billboard/cloud_source.c does). */
-static uint32_t gpu_layer(void *user, const cu_image *img) {
-    const api_world *a = user;
-    const double *ir = a->scene.sun.irradiance;
-    if (ir[0] == 1 && ir[1] == 1 && ir[2] == 1) return cu_gfx_texture_make_layer(img).id;
-    cu_image tmp = {0};
-    if (cu_image_alloc(&tmp, img->width, img->height)) return 0;
-    size_t n = (size_t)img->width * (size_t)img->height;
-    for (size_t p = 0; p < n; p++) {
-        for (size_t c = 0; c < 3; c++)
-            tmp.rgba[4 * p + c] = ir[c] > 0 ? (float)(img->rgba[4 * p + c] / ir[c]) : 0.0f;
-        tmp.rgba[4 * p + 3] = img->rgba[4 * p + 3];
-    }
-    uint32_t id = cu_gfx_texture_make_layer(&tmp).id;
-    cu_image_free(&tmp);
-    return id;
-}
-
-static uint32_t gpu_shadow(void *user, const float *lit, int w, int h) {
-    (void)user;
-    return cu_gfx_texture_make(&(cu_texture_desc){.width = w, .height = h, .format = CU_PIXEL_R32F, .data = lit}).id;
-}
-
-static bool gpu_shadow_update(void *user, uint32_t id, const float *lit) {
-    (void)user;
-    return cu_gfx_texture_update((cu_texture){id}, lit);
-}
-
-static void gpu_destroy(void *user, uint32_t id) {
-    (void)user;
-    cu_gfx_texture_destroy((cu_texture){id});
-}
+/* ---- textures of the baked layers: the run-time's shared GL table (billboard/cloud_gpu_gl.h) --- */
 
 cu_clouds_gpu api_gl_gpu(api_world *a) {
-    return (cu_clouds_gpu){gpu_layer, gpu_shadow, gpu_shadow_update, gpu_destroy, a};
+    return cu_clouds_gpu_gl(a->scene.sun.irradiance);
 }
 
 cu_status api_gl_scene(api_world *a, cu_error *err) {

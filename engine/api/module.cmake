@@ -7,7 +7,7 @@
 # the shaders, a CMake package (find_package(cumulus) → cumulus::cumulus) and cumulus.pc.
 set(CU_API_SOURCES engine/api/api.c)
 if(CUMULUS_GL)
-  list(APPEND CU_API_SOURCES engine/api/gl_api.c app/gfx_scene.c)
+  list(APPEND CU_API_SOURCES engine/api/gl_api.c app/gfx_scene.c systems/billboard/cloud_gpu_gl.c)
 endif()
 add_library(cu_api OBJECT ${CU_API_SOURCES})
 target_link_libraries(cu_api PUBLIC PkgConfig::CJSON m)

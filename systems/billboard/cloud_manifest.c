@@ -45,21 +45,36 @@ static bool load_slot(cu_clouds *m, cu_view_set *vs, int k, const char *dir, con
     return true;
 }
 
-cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu_error *err) {
-    if (loaded) *loaded = 0;
-    char path[2048];
-    snprintf(path, sizeof path, "%s/manifest.json", dir);
+/* Read DIR/manifest.json into *root (caller cJSON_Delete) and its "clouds" array; `path` gets the
+ * manifest's path for messages. A missing file is CU_EXIT_IO, anything that is not a bake manifest
+ * (e.g. half written during a hot reload: the next change is looked at again) CU_EXIT_INPUT. */
+static cu_status read_manifest(const char *dir, char *path, size_t cap, cJSON **root, const cJSON **clouds,
+                               cu_error *err) {
+    snprintf(path, cap, "%s/manifest.json", dir);
     size_t len = 0;
     char *text = cu_read_file(path, &len, 64u << 20, err);
+    *root = NULL;
+    *clouds = NULL;
     if (!text) return CU_EXIT_IO;
-    cJSON *root = cJSON_ParseWithLength(text, len);
+    *root = cJSON_ParseWithLength(text, len);
     free(text);
-    const cJSON *clouds = root ? cJSON_GetObjectItemCaseSensitive(root, "clouds") : NULL;
-    if (!cJSON_IsArray(clouds)) {
-        cJSON_Delete(root);
+    *clouds = *root ? cJSON_GetObjectItemCaseSensitive(*root, "clouds") : NULL;
+    if (!cJSON_IsArray(*clouds)) {
+        cJSON_Delete(*root);
+        *root = NULL;
         cu_error_set(err, CU_EXIT_INPUT, "%s: not a bake manifest (no \"clouds\" array)", path);
         return CU_EXIT_INPUT;
     }
+    return 0;
+}
+
+cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu_error *err) {
+    if (loaded) *loaded = 0;
+    char path[2048];
+    cJSON *root;
+    const cJSON *clouds;
+    cu_status rst = read_manifest(dir, path, sizeof path, &root, &clouds, err);
+    if (rst) return rst;
     const cJSON *c;
     cJSON_ArrayForEach(c, clouds) {
         const char *hash = str_of(c, "hash");
@@ -109,18 +124,10 @@ enum { WALK_REFRESH, WALK_WATCH };
 /* Visit the view files of the manifest's clouds that match a set of this run. */
 static cu_status walk(cu_clouds *m, const char *dir, int mode, int *count, cu_error *err) {
     char path[2048];
-    snprintf(path, sizeof path, "%s/manifest.json", dir);
-    size_t len = 0;
-    char *text = cu_read_file(path, &len, 64u << 20, err);
-    if (!text) return CU_EXIT_IO;
-    cJSON *root = cJSON_ParseWithLength(text, len);
-    free(text);
-    const cJSON *clouds = root ? cJSON_GetObjectItemCaseSensitive(root, "clouds") : NULL;
-    if (!cJSON_IsArray(clouds)) {
-        cJSON_Delete(root);
-        cu_error_set(err, CU_EXIT_INPUT, "%s: not a bake manifest (no \"clouds\" array)", path);
-        return CU_EXIT_INPUT; /* e.g. half written: the next change is looked at again */
-    }
+    cJSON *root;
+    const cJSON *clouds;
+    cu_status rst = read_manifest(dir, path, sizeof path, &root, &clouds, err);
+    if (rst) return rst;
     const cJSON *c;
     cJSON_ArrayForEach(c, clouds) {
         const char *hash = str_of(c, "hash");

@@ -25,6 +25,7 @@
 
 #include "app/gfx_scene.h"
 #include "billboard/cloud_source.h"
+#include "billboard/cloud_gpu_gl.h"
 #include "billboard/billboard_internal.h"
 #include "core/util.h"
 
@@ -57,38 +58,6 @@ typedef struct source_state {
     double t_last;
 } source_state;
 
-static uint32_t gpu_layer(void *user, const cu_image *img) {
-    const source_state *s = user;
-    bool unit = s->irradiance[0] == 1 && s->irradiance[1] == 1 && s->irradiance[2] == 1;
-    if (unit) return cu_gfx_texture_make_layer(img).id;
-    cu_image tmp = {0};
-    if (cu_image_alloc(&tmp, img->width, img->height)) return 0;
-    size_t n = (size_t)img->width * (size_t)img->height;
-    for (size_t p = 0; p < n; p++) {
-        for (int c = 0; c < 3; c++)
-            tmp.rgba[4 * p + (size_t)c] = s->irradiance[c] > 0 ? (float)(img->rgba[4 * p + (size_t)c] / s->irradiance[c]) : 0.0f;
-        tmp.rgba[4 * p + 3] = img->rgba[4 * p + 3];
-    }
-    uint32_t id = cu_gfx_texture_make_layer(&tmp).id;
-    cu_image_free(&tmp);
-    return id;
-}
-
-static uint32_t gpu_shadow(void *user, const float *lit, int w, int h) {
-    (void)user;
-    return cu_gfx_texture_make(&(cu_texture_desc){.width = w, .height = h, .format = CU_PIXEL_R32F, .data = lit}).id;
-}
-
-static bool gpu_shadow_update(void *user, uint32_t id, const float *lit) {
-    (void)user;
-    return cu_gfx_texture_update((cu_texture){id}, lit);
-}
-
-static void gpu_destroy(void *user, uint32_t id) {
-    (void)user;
-    cu_gfx_texture_destroy((cu_texture){id});
-}
-
 static void source_destroy(void *user) {
     source_state *s = user;
     if (!s) return;
@@ -118,7 +87,7 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
     }
     s->w = cu_world_make(&(cu_world_desc){.name = "clouds"});
     cu_clouds_desc cd = {.scene = &s->scene,
-                         .gpu = {gpu_layer, gpu_shadow, gpu_shadow_update, gpu_destroy, s}};
+                         .gpu = cu_clouds_gpu_gl(s->irradiance)};
     if (d) {
         cd.views = d->views;
         cd.resolution = d->resolution;

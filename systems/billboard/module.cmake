@@ -16,8 +16,8 @@ if(CUMULUS_GL)
   # The renderer's cloud source (engine/gfx textures, app/gfx_scene.h's hook) and its
   # registration: compiled into the executable (and the GPU tests), not into cu_billboard, so the
   # module's own tests need no GL.
-  list(APPEND CU_APP_SOURCES systems/billboard/cloud_source.c app/cmd_clouds.c)
-  cu_add_test(test_runtime_gpu SOURCES tests/unit/test_runtime_gpu.c app/gfx_scene.c systems/billboard/cloud_source.c
+  list(APPEND CU_APP_SOURCES systems/billboard/cloud_source.c systems/billboard/cloud_gpu_gl.c app/cmd_clouds.c)
+  cu_add_test(test_runtime_gpu SOURCES tests/unit/test_runtime_gpu.c app/gfx_scene.c systems/billboard/cloud_source.c systems/billboard/cloud_gpu_gl.c
               LIBS ${CU_RUNTIME_LIBS} cu_gfx cu_platform PkgConfig::EPOXY PkgConfig::EGL PkgConfig::GLFW PkgConfig::STB
               LABELS gfx TIMEOUT 300)
   # issue 7: --log-json of the run-time through `cumulus render` (EGL headless)

@@ -307,42 +307,6 @@ TEST(gfx, shader_reload_keeps_last_good_program) {
 
 /* Compare an 8-bit frame with assets/goldens/NAME (tolerance in the file comment); with
  * CUMULUS_UPDATE_GOLDENS=1 rewrite it instead (and fail, so an update is never silent). */
-static void check_golden(const char *name, const uint8_t *px, int W, int H) {
-    char out[600], golden[600];
-    cu_error err = {0};
-    snprintf(out, sizeof out, "%s/%s", cu_test_tmpdir(), name);
-    cu_png_write_rgba8(out, W, H, 4, px, &err);
-    snprintf(golden, sizeof golden, "%s/assets/goldens/%s", CUMULUS_SOURCE_DIR, name);
-    const char *upd = getenv("CUMULUS_UPDATE_GOLDENS");
-    if (upd && *upd == '1') {
-        CHECK(cu_png_write_rgba8(golden, W, H, 4, px, &err) == 0);
-        CHECK_MSG(false, "golden rewritten: %s (unset CUMULUS_UPDATE_GOLDENS to compare)", golden);
-        return;
-    }
-    int gw = 0, gh = 0, gn = 0;
-    uint8_t *gp = stbi_load(golden, &gw, &gh, &gn, 4);
-    CHECK_MSG(gp != NULL, "golden %s: %s", golden, gp ? "" : stbi_failure_reason());
-    if (!gp) return;
-    if (gw != W || gh != H) {
-        CHECK_MSG(false, "golden %s is %dx%d, expected %dx%d", golden, gw, gh, W, H);
-    } else {
-        double sum = 0;
-        int over = 0, maxd = 0;
-        for (int i = 0; i < W * H * 4; i++) {
-            if (i % 4 == 3) continue;
-            int d = abs((int)px[i] - (int)gp[i]);
-            sum += d;
-            if (d > 8) over++;
-            if (d > maxd) maxd = d;
-        }
-        double mean = sum / (W * H * 3);
-        printf("golden %s: mean |diff| %.4f/255, max %d/255, %d values > 8/255 (frame: %s)\n", name, mean, maxd,
-               over, out);
-        CHECK_MSG(mean <= 1.0, "%s: mean |diff| %.3f/255 > 1/255 (frame written to %s)", name, mean, out);
-        CHECK_MSG(over <= W * H * 3 / 200, "%s: %d channel values differ by > 8/255 (frame: %s)", name, over, out);
-    }
-    stbi_image_free(gp);
-}
 
 /* assets/scenes/terrain_only.json (the terrain system's scene, sky and sun), from its own camera
  * and from above the valley rim, at 320×180. */
@@ -377,7 +341,7 @@ TEST(gfx, terrain_only_frame_matches_golden) {
         const uint8_t *top = px + 4 * (W / 2), *bot = px + 4 * ((size_t)(H - 1) * (size_t)W + (size_t)(W / 2));
         CHECK_MSG(top[2] > top[0], "%s: top pixel %d,%d,%d is not sky", names[k], top[0], top[1], top[2]);
         CHECK_MSG(bot[1] > bot[2], "%s: bottom pixel %d,%d,%d is not terrain", names[k], bot[0], bot[1], bot[2]);
-        check_golden(names[k], px, W, H);
+        cu_test_check_golden(names[k], px, W, H);
     }
     free(px);
     cu_gfx_target_destroy(t);

@@ -406,41 +406,6 @@ end:
     cu_scene_free(&sc);
 }
 
-static void check_golden(const char *name, const uint8_t *px, int W, int H) {
-    char out[600], golden[600];
-    cu_error err = {0};
-    snprintf(out, sizeof out, "%s/%s", cu_test_tmpdir(), name);
-    cu_png_write_rgba8(out, W, H, 4, px, &err);
-    snprintf(golden, sizeof golden, "%s/assets/goldens/%s", CUMULUS_SOURCE_DIR, name);
-    const char *upd = getenv("CUMULUS_UPDATE_GOLDENS");
-    if (upd && *upd == '1') {
-        CHECK(cu_png_write_rgba8(golden, W, H, 4, px, &err) == 0);
-        CHECK_MSG(false, "golden rewritten: %s (unset CUMULUS_UPDATE_GOLDENS to compare)", golden);
-        return;
-    }
-    int gw = 0, gh = 0, gn = 0;
-    uint8_t *gp = stbi_load(golden, &gw, &gh, &gn, 4);
-    CHECK_MSG(gp != NULL, "golden %s: %s", golden, gp ? "" : stbi_failure_reason());
-    if (!gp) return;
-    if (gw != W || gh != H) {
-        CHECK_MSG(false, "golden %s is %dx%d, expected %dx%d", golden, gw, gh, W, H);
-    } else {
-        double sum = 0;
-        int over = 0, maxd = 0;
-        for (int i = 0; i < W * H * 4; i++) {
-            if (i % 4 == 3) continue;
-            int d = abs((int)px[i] - (int)gp[i]);
-            sum += d;
-            if (d > 8) over++;
-            if (d > maxd) maxd = d;
-        }
-        double mean = sum / (W * H * 3);
-        printf("golden %s: mean |diff| %.4f/255, max %d/255, %d values > 8/255 (frame: %s)\n", name, mean, maxd, over, out);
-        CHECK_MSG(mean <= 1.0, "%s: mean |diff| %.3f/255 > 1/255 (frame: %s)", name, mean, out);
-        CHECK_MSG(over <= W * H * 3 / 200, "%s: %d channel values differ by > 8/255 (frame: %s)", name, over, out);
-    }
-    stbi_image_free(gp);
-}
 
 /* The default scene from its own camera with the full default bake (32 views, 256 px). */
 TEST(runtime_gpu, default_scene_frame_matches_golden) {
@@ -465,7 +430,7 @@ TEST(runtime_gpu, default_scene_frame_matches_golden) {
         CHECK_EQ_INT(f.cloud_count, sc.cloud_count);
         uint8_t *px = malloc((size_t)W * (size_t)H * 4);
         CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, px, &err) == 0);
-        check_golden("clouds_default_320x180.png", px, W, H);
+        cu_test_check_golden("clouds_default_320x180.png", px, W, H);
         free(px);
         cu_gfx_target_destroy(t);
         cu_gfx_scene_destroy(&gs);
