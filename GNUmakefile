@@ -58,11 +58,11 @@ clean:
 # ---- fuzzing (issue 13; tests/fuzz/, written by the "fuzz" engineer) -------------------------
 # make fuzz         build the libFuzzer targets (clang, ASan+UBSan, no GL) and run each for
 #                   FUZZ_SECONDS (default 300 s); the grown corpus stays in $(FUZZ_BUILD)/fuzz-work
-# make fuzz-smoke   the same for FUZZ_SMOKE_SECONDS per target (12 s x 5 targets = 60 s), for
+# make fuzz-smoke   the same for FUZZ_SMOKE_SECONDS per target (10 s x 6 targets = 60 s), for
 #                   `make test`; exit 1 and the crash file's name when a target crashes
 FUZZ_BUILD ?= build-fuzz
 FUZZ_SECONDS ?= 300
-FUZZ_SMOKE_SECONDS ?= 12
+FUZZ_SMOKE_SECONDS ?= 10
 
 .PHONY: fuzz fuzz-build fuzz-smoke
 

@@ -9,6 +9,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "app/bench.h"
 #include "app/cli.h"
@@ -38,12 +39,24 @@ static int cmp_double(const void *a, const void *b) {
     return (x > y) - (x < y);
 }
 
-/* Median and mean ms of `frames` frames (each ended by glFinish). */
-static void time_frames(cu_target t, const cu_frame_desc *f, int frames, double *median_ms, double *mean_ms) {
+static double cpu_now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+typedef struct frame_times { double median_ms, mean_ms, cpu_ms; } frame_times;
+
+/* Median and mean wall ms of `frames` frames (each ended by glFinish), and the process CPU time per
+ * frame (all of llvmpipe's threads; less sensitive than wall time to other work on the machine). */
+static frame_times time_frames(cu_target t, const cu_frame_desc *f, int frames) {
     double *ms = malloc((size_t)frames * sizeof(double)), sum = 0;
+    frame_times o = {0};
+    if (!ms) return o;
     cu_error err = {0};
     for (int i = 0; i < 3; i++) cu_renderer_draw(t, 0, 0, f, &err); /* warm-up */
     cu_gfx_finish();
+    double c0 = cpu_now();
     for (int i = 0; i < frames; i++) {
         double t0 = cu_now();
         cu_gfx_frame_begin();
@@ -52,10 +65,17 @@ static void time_frames(cu_target t, const cu_frame_desc *f, int frames, double 
         ms[i] = (cu_now() - t0) * 1000.0;
         sum += ms[i];
     }
+    o.cpu_ms = (cpu_now() - c0) * 1000.0 / frames;
     qsort(ms, (size_t)frames, sizeof *ms, cmp_double);
-    *median_ms = ms[frames / 2];
-    *mean_ms = sum / frames;
+    o.median_ms = ms[frames / 2];
+    o.mean_ms = sum / frames;
     free(ms);
+    return o;
+}
+
+static void print_line(const char *what, frame_times ft) {
+    printf("  %-44s median %7.2f ms (%5.1f fps)  mean %7.2f ms  cpu %7.2f ms/frame\n", what, ft.median_ms,
+           1000.0 / ft.median_ms, ft.mean_ms, ft.cpu_ms);
 }
 
 CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (headless) and terrain CPU time") {
@@ -136,31 +156,33 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
         for (int k = 0; k < 4; k++) q[i].layers[k] = layers[k];
         q[i].weights[0] = 0.5f; q[i].weights[1] = 0.3f; q[i].weights[2] = 0.2f; q[i].weights[3] = 0.0f;
     }
-    double med_t, mean_t, med_c, mean_c, med_p, mean_p, med_s, mean_s, med_g, mean_g;
-    cu_frame_desc fp = f; /* present only: flat background, no terrain */
+    cu_frame_desc fp = f; /* the HDR path's fixed cost: clear + present over a flat background */
     fp.use_background = true;
     fp.no_terrain = true;
-    time_frames(t, &fp, frames, &med_p, &mean_p);
-    cu_frame_desc fs = f; /* sky + present */
+    frame_times t_present = time_frames(t, &fp, frames);
+    cu_frame_desc fs = f; /* sky alone */
     fs.no_terrain = true;
-    time_frames(t, &fs, frames, &med_s, &mean_s);
-    cu_frame_desc fg = f; /* terrain + present */
-    fg.use_background = true;
-    time_frames(t, &fg, frames, &med_g, &mean_g);
-    time_frames(t, &f, frames, &med_t, &mean_t);
+    frame_times t_sky = time_frames(t, &fs, frames);
+    frame_times t_st = time_frames(t, &f, frames); /* sky + terrain */
+    int chunks = 0;
+    long tris = 0;
+    cu_renderer_last_terrain(&chunks, &tris);
     f.clouds = q;
     f.cloud_count = NCLOUD;
-    time_frames(t, &f, frames, &med_c, &mean_c);
+    frame_times t_c = time_frames(t, &f, frames);
+    cu_frame_desc fh = f; /* the same through the RGBA16F target + present pass */
+    fh.hdr = true;
+    frame_times t_ch = time_frames(t, &fh, frames);
     /* the registered cloud source (issue 6: baked billboards), when there is one */
     const cu_cloud_source *src = cu_gfx_cloud_source();
-    double med_r = 0, mean_r = 0;
+    frame_times t_r = {0};
     int real_n = 0;
     if (src && src->frame) {
         cu_frame_desc fr = cu_gfx_scene_frame(&gs, &v);
         for (int i = 0; i < 100 && cu_gfx_query_stats().pending_uploads; i++) cu_gfx_frame_begin();
         real_n = src->frame(gs.clouds_user, &v, &fr.clouds);
         fr.cloud_count = real_n;
-        time_frames(t, &fr, frames, &med_r, &mean_r);
+        t_r = time_frames(t, &fr, frames);
     }
     char shot[64];
     snprintf(shot, sizeof shot, "bench_frame.png");
@@ -169,23 +191,35 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
     cu_renderer_draw(t, 0, 0, &f, &err);
     cu_gfx_screenshot_png(t, 0, 0, shot, &err);
 
-    printf("bench frame: %dx%d, %d frames each, headless EGL on %s (%s depth)\n", w, h, frames,
-           cu_gfx_query_renderer(), cu_gfx_query_reversed_z() ? "reversed-Z" : "conventional");
-    printf("  terrain system CPU: generate %.2f ms + mesh %.2f ms (best of 3, %d×%d samples)\n", gen_best * 1e3,
-           mesh_best * 1e3, gs.has_terrain ? gs.hf.n : 0, gs.has_terrain ? gs.hf.n : 0);
-    printf("  present only:             median %.2f ms\n", med_p);
-    printf("  sky + present:            median %.2f ms\n", med_s);
-    printf("  terrain + present:        median %.2f ms\n", med_g);
-    printf("  sky + terrain:            median %.2f ms (%.1f fps), mean %.2f ms\n", med_t, 1000.0 / med_t, mean_t);
-    printf("  sky + terrain + 8 clouds: median %.2f ms (%.1f fps), mean %.2f ms   [clouds: SYNTHETIC soft discs, "
-           "4 × 256² RGBA16F layers each]\n",
-           med_c, 1000.0 / med_c, mean_c);
-    if (src && src->frame)
-        printf("  sky + terrain + %d baked clouds (registered cloud source; scene set-up incl. bakes %.2f s): "
-               "median %.2f ms (%.1f fps), mean %.2f ms\n",
-               real_n, scene_make_s, med_r, 1000.0 / med_r, mean_r);
-    bool met = 1000.0 / med_c >= 60.0;
-    printf("  target >= 60 fps (terrain + 8 clouds): %s\n", met ? "met" : "MISSED");
+    double load[3] = {0, 0, 0};
+    FILE *la = fopen("/proc/loadavg", "r");
+    if (la) {
+        if (fscanf(la, "%lf %lf %lf", &load[0], &load[1], &load[2]) != 3) load[0] = load[1] = load[2] = 0;
+        fclose(la);
+    }
+    const char *lpt = getenv("LP_NUM_THREADS");
+    printf("bench frame: %dx%d, %d frames each, headless EGL on %s (%s depth), LP_NUM_THREADS=%s, load average "
+           "%.2f %.2f %.2f\n",
+           w, h, frames, cu_gfx_query_renderer(), cu_gfx_query_reversed_z() ? "reversed-Z" : "conventional",
+           lpt ? lpt : "(unset: one per core)", load[0], load[1], load[2]);
+    printf("  terrain system CPU: generate %.2f ms + mesh %.2f ms (best of 3, %d×%d samples); drawn: %d chunk "
+           "draws, %ld triangles\n",
+           gen_best * 1e3, mesh_best * 1e3, gs.has_terrain ? gs.hf.n : 0, gs.has_terrain ? gs.hf.n : 0, chunks, tris);
+    print_line("HDR path fixed cost (clear + present):", t_present);
+    print_line("sky:", t_sky);
+    print_line("sky + terrain:", t_st);
+    print_line("sky + terrain + 8 clouds:", t_c);
+    printf("    [clouds: SYNTHETIC soft discs, 4 x 256^2 RGBA16F layers each, 700 m half size]\n");
+    print_line("  the same through the HDR target + present:", t_ch);
+    if (src && src->frame) {
+        char what[96];
+        snprintf(what, sizeof what, "sky + terrain + %d baked clouds:", real_n);
+        print_line(what, t_r);
+        printf("    [registered cloud source; scene set-up incl. bakes %.2f s]\n", scene_make_s);
+    }
+    bool met = 1000.0 / t_c.median_ms >= 60.0;
+    printf("  target >= 60 fps (sky + terrain + 8 clouds): %s (%.1f fps)\n", met ? "met" : "MISSED",
+           1000.0 / t_c.median_ms);
     printf("  last frame: %s\n", shot);
     cu_bench_print_machine();
     for (int k = 0; k < 4; k++) cu_gfx_texture_destroy(layers[k]);

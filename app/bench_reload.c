@@ -9,8 +9,11 @@
  * 2. Edit → screen for a paper-sized cloud (default 100³ voxels, 256², 32 views, orders 3): the
  *    cloud is baked, then edited (cu_clouds_edit: its radii grow by 10 %); frames run at 60 Hz and
  *    we record the end of the frame at which the edit's preview (64², front views) is swapped in
- *    (target ≤ 100 ms) and the one at which every view is at full resolution (target ≤ 1 s).
- *    Median over --edits edits (default 3).
+ *    (target ≤ 100 ms), the frame whose quads draw only full-resolution layers (every view the
+ *    current blend draws, and the cloud's ground shadow map when one is drawn:
+ *    cu_clouds_set_info.t_onscreen_full) and the one at which the whole set — every ring view, the
+ *    under view, the transmittance map — is at full resolution; the 1 s target is checked against
+ *    both and each is reported as met or missed. Median over --edits edits (default 3).
  * Times are wall clock on a machine that may be shared: the figures say which machine
  * (cu_bench_print_machine) and how many bake workers ran.
  */
@@ -190,7 +193,8 @@ static int frames_cpu(const cu_scene *sc, int idle_frames, double *busy_ms, doub
 
 /* ---- 2. edit → preview / full ------------------------------------------------------------------ */
 
-static int edit_latency(int voxels, int res, int views, int orders, int edits, double *prev_ms, double *full_ms) {
+static int edit_latency(int voxels, int res, int views, int orders, int edits, int job_threads, double *prev_ms,
+                        double *screen_ms, double *full_ms) {
     char text[2048];
     snprintf(text, sizeof text,
              "{\"version\": 1, \"sun\": {\"direction\": [-0.89, 0.42, -0.16]}, \"shadows\": \"physical\","
@@ -208,7 +212,7 @@ static int edit_latency(int voxels, int res, int views, int orders, int edits, d
         return -1;
     }
     cu_world *w = cu_world_make(NULL);
-    cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = &sc, .progressive = true});
+    cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = &sc, .progressive = true, .bake_threads = job_threads});
     if (!m) return -1;
     cu_clouds_spawn(m);
     cu_clouds_set_view(m, cu_v3_from(sc.camera.eye), cu_v3_from(sc.camera.look), 60, 16.0 / 9);
@@ -217,15 +221,16 @@ static int edit_latency(int voxels, int res, int views, int orders, int edits, d
     printf("paper-sized cloud (%d^3 voxels, %d^2, %d views, orders %d): first bake %.2f s\n", voxels, res, views, orders,
            cu_now() - t0);
     double *tp = calloc((size_t)edits, sizeof *tp), *tf = calloc((size_t)edits, sizeof *tf);
+    double *ts = calloc((size_t)edits, sizeof *ts);
     cu_cloud_desc d;
-    for (int e = 0; e < edits && tp && tf; e++) {
+    for (int e = 0; e < edits && tp && tf && ts; e++) {
         if (!cu_reflect_copy(&cu_type_cloud, &d, &sc.clouds[0])) break;
         for (int k = 0; k < d.ellipsoid_count; k++)
             for (int c = 0; c < 3; c++) d.ellipsoids[k].radii[c] *= 1.0 + 0.1 * (e + 1);
         double te = cu_now();
         cu_clouds_edit(m, 0, &d);
         cu_reflect_free(&cu_type_cloud, &d);
-        double seen_preview = 0, seen_full = 0;
+        double seen_preview = 0, seen_full = 0, seen_screen = 0;
         while (cu_now() - te < 120) {
             double f0 = cu_now();
             cu_clouds_update(m);
@@ -236,6 +241,7 @@ static int edit_latency(int voxels, int res, int views, int orders, int edits, d
             cu_clouds_set_info si = cu_clouds_query_set(m, 0);
             double now = cu_now();
             if (!seen_preview && nq > 0 && si.state >= CU_VIEWS_PREVIEW) seen_preview = now - te;
+            if (!seen_screen && nq > 0 && si.t_onscreen_full > 0) seen_screen = now - te;
             if (si.state == CU_VIEWS_FULL) {
                 seen_full = now - te;
                 break;
@@ -243,12 +249,16 @@ static int edit_latency(int voxels, int res, int views, int orders, int edits, d
             sleep_s(1.0 / 60 - (cu_now() - f0));
         }
         tp[e] = 1e3 * seen_preview;
+        ts[e] = 1e3 * seen_screen;
         tf[e] = 1e3 * seen_full;
-        printf("  edit %d: preview on screen after %.1f ms, full resolution after %.1f ms\n", e + 1, tp[e], tf[e]);
+        printf("  edit %d: preview on screen after %.1f ms, on-screen views at full resolution after %.1f ms, "
+               "whole set at full resolution after %.1f ms\n", e + 1, tp[e], ts[e], tf[e]);
     }
     *prev_ms = median(tp, edits);
+    *screen_ms = median(ts, edits);
     *full_ms = median(tf, edits);
     free(tp);
+    free(ts);
     free(tf);
     cu_clouds_destroy(m);
     cu_world_destroy(w);
@@ -258,7 +268,7 @@ static int edit_latency(int voxels, int res, int views, int orders, int edits, d
 
 CU_BENCH(bench_reload, "reload",
          "frame time while 50 clouds bake vs idle (target <= 2x); edit -> preview (<= 100 ms) / full (<= 1 s)") {
-    int W = 640, H = 360, clouds = 50, idle_frames = 60, edits = 3, threads = 0;
+    int W = 640, H = 360, clouds = 50, idle_frames = 60, edits = 3, threads = 0, job_threads = 0;
     int voxels = 100, res = 256, views = 32, orders = 3;
     int sky_views = 16, sky_res = 64, sky_voxels = 24;
     bool cpu_only = false, skip_frames = false, skip_edit = false;
@@ -269,6 +279,7 @@ CU_BENCH(bench_reload, "reload",
         if ((r = cu_flag_int(argc, argv, &i, "--idle-frames", 1, 100000, &idle_frames))) { if (r < 0) return CU_EXIT_INPUT; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--edits", 1, 100, &edits))) { if (r < 0) return CU_EXIT_INPUT; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--threads", 0, 64, &threads))) { if (r < 0) return CU_EXIT_INPUT; continue; }
+        if ((r = cu_flag_int(argc, argv, &i, "--job-threads", 0, 64, &job_threads))) { if (r < 0) return CU_EXIT_INPUT; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--voxels", 8, 400, &voxels))) { if (r < 0) return CU_EXIT_INPUT; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--resolution", 16, 2048, &res))) { if (r < 0) return CU_EXIT_INPUT; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--views", 1, 256, &views))) { if (r < 0) return CU_EXIT_INPUT; continue; }
@@ -281,7 +292,7 @@ CU_BENCH(bench_reload, "reload",
         if (!strcmp(argv[i], "--no-edit")) { skip_edit = true; continue; }
         if (!strcmp(argv[i], "--strict")) continue;
         cu_cli_error("bench reload", "%s: unknown flag (--size WxH, --clouds N, --idle-frames N, --edits N, --threads T, "
-                                     "--voxels N, --resolution PX, --views N, --orders M, --sky-views N, "
+                                     "--job-threads T, --voxels N, --resolution PX, --views N, --orders M, --sky-views N, "
                                      "--sky-resolution PX, --sky-voxels N, --cpu, --no-frames, --no-edit, --strict)",
                      argv[i]);
         return CU_EXIT_INPUT;
@@ -326,13 +337,15 @@ CU_BENCH(bench_reload, "reload",
                    same / idle);
     }
     if (!skip_edit) {
-        double p = NAN, f = NAN;
-        if (edit_latency(voxels, res, views, orders, edits, &p, &f)) return CU_EXIT_IO;
-        bool pm = p <= 100, fm = f <= 1000;
-        ok &= pm && fm;
-        printf("edit -> preview on screen: median %.1f ms (target <= 100 ms: %s); -> full resolution: median %.1f ms "
-               "(target <= 1 s: %s); %d edits, %d bake worker(s)\n",
-               p, pm ? "met" : "MISSED", f, fm ? "met" : "MISSED", edits, cu_jobs_threads());
+        double p = NAN, sc = NAN, f = NAN;
+        if (edit_latency(voxels, res, views, orders, edits, job_threads, &p, &sc, &f)) return CU_EXIT_IO;
+        bool pm = p <= 100, sm = sc > 0 && sc <= 1000, fm = f > 0 && f <= 1000;
+        ok &= pm && sm && fm;
+        printf("edit -> preview on screen: median %.1f ms (target <= 100 ms: %s)\n", p, pm ? "met" : "MISSED");
+        printf("edit -> on-screen views at full resolution: median %.1f ms (target <= 1 s: %s)\n", sc,
+               sm ? "met" : "MISSED");
+        printf("edit -> whole set at full resolution: median %.1f ms (target <= 1 s: %s); %d edits, %d bake worker(s)\n",
+               f, fm ? "met" : "MISSED", edits, cu_jobs_threads());
     }
     if (own) cu_jobs_shutdown();
     return (strict && !ok) ? CU_EXIT_CHECK : 0;

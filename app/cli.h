@@ -39,4 +39,13 @@ int cu_flag_size(int argc, char **argv, int *i, const char *name, int *w, int *h
 /* A bare switch such as --json. */
 int cu_flag_bool(char **argv, int *i, const char *name, bool *out);
 
+/* Issue 13: an output path given on the command line is checked before any work, so a bad one is
+ * bad input (exit 2 naming the flag and the path), not an I/O failure after a long bake or render.
+ * kind CU_OUT_FILE: a file to write (its folder must exist and take new files; the path must not
+ * be a folder). CU_OUT_FOLDER: a folder that exists, or can be created below its nearest existing
+ * ancestor. The check creates and removes a probe (path.tmp.<pid>, as cu_write_file_atomic would).
+ * Returns 0, or prints "cumulus CMD: FLAG: PATH: why" and returns CU_EXIT_INPUT (2). */
+enum { CU_OUT_FILE = 0, CU_OUT_FOLDER = 1 };
+int cu_cli_check_out(const char *cmd, const char *flag, const char *path, int kind);
+
 #endif

@@ -5,9 +5,11 @@
  * seconds in the SPEC §6 shape for scripts. The progress bar goes to stderr and only when stderr
  * is a terminal, so logs and pipes stay clean.
  */
+#include <dirent.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include "app/cli.h"
@@ -162,6 +164,48 @@ static double bake_bytes_needed(const cu_bake_desc *d, int i, int threads) {
     return 5.0 * grid + (double)images * px * 16.0 + (double)threads * px * 8.0;
 }
 
+/* Issue 13: a bake refused after it started (a cloud's settings are checked as it comes up) must
+ * not leave empty folders behind. Removes the empty cloud_* folders of out, then each level of out
+ * that did not exist before the bake (created_from: the first such level, NULL: none), deepest
+ * first. rmdir removes empty folders only, so finished views of earlier clouds are kept. */
+static void remove_empty_folders(const char *out, const char *created_from) {
+    DIR *d = opendir(out);
+    struct dirent *de;
+    while (d && (de = readdir(d))) {
+        if (strncmp(de->d_name, "cloud_", 6) != 0) continue;
+        char p[4200];
+        snprintf(p, sizeof p, "%s/%s", out, de->d_name);
+        rmdir(p);
+    }
+    if (d) closedir(d);
+    if (!created_from) return;
+    char p[4096];
+    snprintf(p, sizeof p, "%s", out);
+    size_t stop = strlen(created_from);
+    for (;;) {
+        size_t l = strlen(p);
+        while (l > 1 && p[l - 1] == '/') p[--l] = 0;
+        if (l < stop || rmdir(p) != 0) return;
+        char *slash = strrchr(p, '/');
+        if (!slash || l == stop) return;
+        *slash = 0;
+    }
+}
+
+/* The first level of path that does not exist yet ("" when all do) into first[cap]. */
+static void first_missing_level(const char *path, char *first, size_t cap) {
+    first[0] = 0;
+    char p[4096];
+    snprintf(p, sizeof p, "%s", path);
+    struct stat st;
+    while (p[0] && stat(p, &st) != 0) {
+        snprintf(first, cap, "%s", p);
+        char *slash = strrchr(p, '/');
+        if (!slash) break;
+        *slash = 0;
+    }
+}
+
 CU_COMMAND(cmd_bake, "bake",
            "SCENE --out DIR [--views N] [--resolution PX] [--voxels N] [--orders M] [--threads T]\n"
            "       [--cache DIR] [--float] [--json] [--plan [--script SCRIPT]] [--memory-limit SIZE]\n"
@@ -205,6 +249,7 @@ CU_COMMAND(cmd_bake, "bake",
         cu_cli_error("bake", "--out: missing (the folder to write)");
         return 2;
     }
+    if (cu_cli_check_out("bake", "--out", out, CU_OUT_FOLDER)) return 2;
     if (script_path && !plan) {
         cu_cli_error("bake", "--script: only with --plan (the script's camera path feeds the plan)");
         return 2;
@@ -253,11 +298,14 @@ CU_COMMAND(cmd_bake, "bake",
         }
     }
     cu_bake_report rep;
+    char created[4096];
+    first_missing_level(out, created, sizeof created);
     if (plan) st = bake_planned(&d, script_path, &rep, &err);
     else st = cu_bake_scene(&d, &rep, &err);
     cu_scene_free(&scene);
     if (st) {
         cu_cli_error("bake", "%s", err.msg);
+        remove_empty_folders(out, created[0] ? created : NULL);
         return st;
     }
     if (json) print_json(&rep);

@@ -297,6 +297,8 @@ CU_COMMAND(cmd_demo, "demo", "[--out DIR] [--threads T] [--cache DIR] [--views N
         cu_cli_error("demo", "--out: path too long");
         return CU_EXIT_INPUT;
     }
+    if (cu_cli_check_out("demo", "--out", out, CU_OUT_FOLDER)) return CU_EXIT_INPUT; /* issue 13 */
+    if (cache && cu_cli_check_out("demo", "--cache", cache, CU_OUT_FOLDER)) return CU_EXIT_INPUT;
     snprintf(dir, sizeof dir, "%s", out);
     snprintf(bake_dir, sizeof bake_dir, "%s/bake", out);
     snprintf(frames_dir, sizeof frames_dir, "%s/frames", out);

@@ -9,9 +9,8 @@
  * frames identical); --max-height the top of an unbounded camera; --calibrate
  * measures the per-sample costs on this machine with a small bake first, --calibrate-scene with a
  * bake of SCENE itself (into --calibrate-dir DIR, default ./cumulus-plan-calibration). --bake DIR
- * then bakes what the plan keeps (cu_plan_scene + cu_bake_scene: cloud selection and resolution;
- * every kept cloud still gets all three products until bake.h takes a products mask) and prints
- * the measured time next to the estimate.
+ * then bakes what the plan keeps (cu_bake_scene_planned: the same inputs, so the same plan; per
+ * cloud its products, resolutions and sharing) and prints the measured time next to the estimate.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -19,6 +18,7 @@
 
 #include "app/cli.h"
 #include "cloud_bake/bake.h"
+#include "cloud_bake/bake_plan.h"
 #include "core/util.h"
 #include "plan/plan.h"
 #include "playthrough/script.h"
@@ -167,19 +167,16 @@ CU_COMMAND(cmd_plan, "plan",
         cu_plan_print(&p, &s, stdout);
     }
     if (bake_dir) {
-        cu_scene pruned;
-        st = cu_plan_scene(&p, &s, &pruned, NULL, &err);
-        if (!st) {
-            cu_bake_report r;
-            st = cu_bake_scene(&(cu_bake_desc){.scene = &pruned, .out_dir = bake_dir}, &r, &err);
-            if (st) fprintf(stderr, "cumulus plan: --bake: %s\n", err.msg);
-            else
-                fprintf(json ? stderr : stdout,
-                        "baked following the plan into %s: %d clouds, %d images, %.2f s measured (estimate %.2f s with "
-                        "today's bake), %d threads\n",
-                        bake_dir, r.clouds, r.t.images, r.t.total, p.today.seconds, r.threads);
-            cu_plan_scene_release(&pruned);
-        }
+        cu_bake_report r;
+        cu_plan pb;
+        st = cu_bake_scene_planned(&(cu_bake_desc){.scene = &s, .out_dir = bake_dir}, &in, &pb, &r, &err);
+        if (st) fprintf(stderr, "cumulus plan: --bake: %s\n", err.msg);
+        else
+            fprintf(json ? stderr : stdout,
+                    "baked following the plan into %s: %d baked sets, %d images, %.2f s measured (estimate %.2f s), "
+                    "%d threads\n",
+                    bake_dir, pb.baked_sets, r.t.images, r.t.total, p.plan.seconds, r.threads);
+        cu_plan_free(&pb);
     }
     cu_plan_free(&p);
 done:

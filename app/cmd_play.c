@@ -46,6 +46,9 @@ CU_COMMAND(cmd_play, "play", "SCRIPT [--out DIR] [--threads T] [--update-goldens
         cu_cli_error("play", "SCRIPT: missing (usage: cumulus play SCRIPT [--out DIR])");
         return CU_EXIT_INPUT;
     }
+    /* issue 13: bad output paths are bad input, found before the run */
+    if (out && cu_cli_check_out("play", "--out", out, CU_OUT_FOLDER)) return CU_EXIT_INPUT;
+    if (junit && cu_cli_check_out("play", "--junit", junit, CU_OUT_FILE)) return CU_EXIT_INPUT;
     cu_error err = {0};
     cu_play_script s;
     cu_status st = cu_play_script_load_file(&s, script_path, &err);

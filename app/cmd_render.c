@@ -64,6 +64,9 @@ CU_COMMAND(cmd_render, "render",
         cu_cli_error("render", "--out: missing (the PNG to write)");
         return 2;
     }
+    /* issue 13: a bad output path is bad input, found before the frame is rendered */
+    if (cu_cli_check_out("render", "--out", a.out, CU_OUT_FILE)) return 2;
+    if (a.float_prefix && cu_cli_check_out("render", "--float", a.float_prefix, CU_OUT_FILE)) return 2;
     render_mode *m = NULL;
     for (int i = 0; i < g_nmodes; i++)
         if (!strcmp(g_modes[i].name, mode)) m = &g_modes[i];

@@ -42,6 +42,7 @@ CU_COMMAND(cmd_report, "report", "[SCENE] --out DIR [--quick] [--cloud I] [--res
         cu_cli_error("report", "--out: missing (the output folder)");
         return CU_EXIT_INPUT;
     }
+    if (cu_cli_check_out("report", "--out", out, CU_OUT_FOLDER)) return CU_EXIT_INPUT; /* issue 13 */
     d.seed = (unsigned long long)seed;
     cu_scene s;
     cu_error err = {0};

@@ -108,57 +108,76 @@ static void ground_albedo(double x, double y, double z, double ny, double height
     }
 }
 
-/* The height field ends at its square; beyond it a skirt continues the ground to the far distance
- * (one ring of quads from the border vertices out to CU_SKIRT_M at height 0), so the horizon is
- * land, not the sky's below-horizon colour. Vertex (ix, iz) of the terrain mesh is ix + n·iz. */
+/* The height field ends at its square; beyond it a skirt continues the ground to the far distance,
+ * so the horizon is land, not the sky's below-horizon colour. It is one ring of quads from a
+ * copy of the border vertices out to CU_SKIRT_M, where the ground is flat at the border's mean
+ * height; the whole ring has the border's mean albedo and an upward normal (the border's own
+ * colours and normals, carried out to 60 km, fanned into radial stripes). The inner copy sits CU_SKIRT_TUCK_M below the border: the renderer draws border
+ * chunks at coarser strides than the full-resolution border, and its chunk skirts (hanging
+ * below each chunk edge) then cover the step instead of letting the sky show through T-junction
+ * cracks. Vertex (ix, iz) of the terrain mesh is ix + n·iz. */
 #define CU_SKIRT_M 60000.0
+#define CU_SKIRT_TUCK_M 40.0
 
 static cu_status add_skirt(const cu_heightfield *hf, const cu_terrain_mesh *m, double height, float **pos,
                            float **nrm, float **col, uint32_t **idx, int *nv, int *ni) {
     int n = hf->n, per = 4 * (n - 1);
     if (m->vertex_count != n * n) return CU_EXIT_IO;
-    *nv = m->vertex_count + per;
+    *nv = m->vertex_count + 2 * per;
     *ni = m->index_count + per * 6;
     *pos = malloc((size_t)*nv * 3 * sizeof(float));
     *col = malloc((size_t)*nv * 3 * sizeof(float));
     *nrm = malloc((size_t)*nv * 3 * sizeof(float));
     *idx = malloc((size_t)*ni * sizeof(uint32_t));
-    if (!*pos || !*nrm || !*idx || !*col) {
-        free(*pos); free(*nrm); free(*idx); free(*col);
+    uint32_t *ring = malloc((size_t)per * sizeof(uint32_t));
+    if (!*pos || !*nrm || !*idx || !*col || !ring) {
+        free(*pos); free(*nrm); free(*idx); free(*col); free(ring);
         return CU_EXIT_IO;
     }
     memcpy(*pos, m->positions, (size_t)m->vertex_count * 3 * sizeof(float));
     memcpy(*nrm, m->normals, (size_t)m->vertex_count * 3 * sizeof(float));
     memcpy(*idx, m->indices, (size_t)m->index_count * sizeof(uint32_t));
+    for (int i = 0; i < m->vertex_count; i++) {
+        const float *p = *pos + 3 * (size_t)i;
+        ground_albedo(p[0], p[1], p[2], (*nrm)[3 * (size_t)i + 1], height, *col + 3 * (size_t)i);
+    }
     /* the border, counter-clockwise seen from above: bottom row, right column, top row, left column */
-    uint32_t *ring = malloc((size_t)per * sizeof(uint32_t));
-    if (!ring) return CU_EXIT_IO;
     int k = 0;
     for (int i = 0; i < n - 1; i++) ring[k++] = (uint32_t)i;
     for (int i = 0; i < n - 1; i++) ring[k++] = (uint32_t)((n - 1) + n * i);
     for (int i = n - 1; i > 0; i--) ring[k++] = (uint32_t)(i + n * (n - 1));
     for (int i = n - 1; i > 0; i--) ring[k++] = (uint32_t)(n * i);
-    double scale = (CU_SKIRT_M + hf->size * 0.5) / (hf->size * 0.5);
+    double mean_y = 0, mean_c[3] = {0, 0, 0};
     for (int i = 0; i < per; i++) {
-        float *p = *pos + 3 * (size_t)(m->vertex_count + i), *q = *nrm + 3 * (size_t)(m->vertex_count + i);
+        mean_y += m->positions[3 * (size_t)ring[i] + 1];
+        for (int c = 0; c < 3; c++) mean_c[c] += (*col)[3 * (size_t)ring[i] + (size_t)c];
+    }
+    mean_y /= per;
+    double scale = (CU_SKIRT_M + hf->size * 0.5) / (hf->size * 0.5);
+    uint32_t in0 = (uint32_t)m->vertex_count, out0 = (uint32_t)(m->vertex_count + per);
+    for (int i = 0; i < per; i++) {
         const float *b = m->positions + 3 * (size_t)ring[i];
-        p[0] = (float)(b[0] * scale);
-        p[1] = 0.0f;
-        p[2] = (float)(b[2] * scale);
-        q[0] = 0; q[1] = 1; q[2] = 0;
+        float *pi = *pos + 3 * (size_t)(in0 + (uint32_t)i), *po = *pos + 3 * (size_t)(out0 + (uint32_t)i);
+        pi[0] = b[0];
+        pi[1] = (float)(b[1] - CU_SKIRT_TUCK_M);
+        pi[2] = b[2];
+        po[0] = (float)(b[0] * scale);
+        po[1] = (float)mean_y;
+        po[2] = (float)(b[2] * scale);
+        for (uint32_t v = in0 + (uint32_t)i; v <= out0 + (uint32_t)i; v += (uint32_t)per) {
+            float *q = *nrm + 3 * (size_t)v, *qc = *col + 3 * (size_t)v;
+            q[0] = 0; q[1] = 1; q[2] = 0;
+            for (int c = 0; c < 3; c++) qc[c] = (float)(mean_c[c] / per);
+        }
     }
     uint32_t *t = *idx + m->index_count;
     for (int i = 0; i < per; i++) {
-        uint32_t b0 = ring[i], b1 = ring[(i + 1) % per];
-        uint32_t o0 = (uint32_t)(m->vertex_count + i), o1 = (uint32_t)(m->vertex_count + (i + 1) % per);
+        uint32_t j = (uint32_t)((i + 1) % per);
+        uint32_t b0 = in0 + (uint32_t)i, b1 = in0 + j, o0 = out0 + (uint32_t)i, o1 = out0 + j;
         *t++ = b0; *t++ = o0; *t++ = b1;
         *t++ = b1; *t++ = o0; *t++ = o1;
     }
     free(ring);
-    for (int i = 0; i < *nv; i++) {
-        const float *p = *pos + 3 * (size_t)i;
-        ground_albedo(p[0], p[1], p[2], (*nrm)[3 * (size_t)i + 1], height, *col + 3 * (size_t)i);
-    }
     return 0;
 }
 

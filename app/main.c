@@ -1,14 +1,18 @@
 /* main.c — `cumulus`: dispatches to the registered subcommands (SPEC §6).
  * With no arguments it runs the main job (the `demo` command) on the embedded default scene. */
 #include <errno.h>
+#include <fcntl.h>
 #include <limits.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "app/cli.h"
 #include "core/log.h"
+#include "core/util.h"
 
 typedef struct command {
     const char *name, *usage, *summary;
@@ -41,6 +45,8 @@ static void usage(FILE *f) {
                "write cumulus-out/index.html).\n\ncommands:\n");
     for (int i = 0; i < g_ncmds; i++) fprintf(f, "  %-10s %s\n", g_cmds[i].name, g_cmds[i].summary);
     fprintf(f, "\n'cumulus COMMAND --help' shows a command's flags.\n"
+               "global flags: --log-json (one JSON object per log line), --allow-any-path (accept absolute\n"
+               "and climbing file names inside scripts and bake manifests)\n"
                "exit codes: 0 ok, 1 a check failed, 2 bad input, 3 internal or I/O failure\n");
 }
 
@@ -130,12 +136,102 @@ int cu_flag_bool(char **argv, int *i, const char *name, bool *out) {
     return 1;
 }
 
+/* Can a new entry be made in the existing folder dir? A probe named after `path` is created and
+ * removed; false with errno set when the OS refuses (read-only, /proc, no permission). */
+static bool folder_takes_new(const char *dir, const char *path, bool as_dir) {
+    char probe[4200];
+    const char *slash = strrchr(path, '/');
+    snprintf(probe, sizeof probe, "%s/%s.tmp.%ld", dir, slash ? slash + 1 : path, (long)getpid());
+    if (as_dir) {
+        if (mkdir(probe, 0755) != 0) return false;
+        rmdir(probe);
+        return true;
+    }
+    int fd = open(probe, O_WRONLY | O_CREAT | O_EXCL, 0644);
+    if (fd < 0) return false;
+    close(fd);
+    unlink(probe);
+    return true;
+}
+
+int cu_cli_check_out(const char *cmd, const char *flag, const char *path, int kind) {
+    struct stat st;
+    if (!path || !path[0]) {
+        cu_cli_error(cmd, "%s: empty path", flag);
+        return CU_EXIT_INPUT;
+    }
+    if (strlen(path) > 3000) {
+        cu_cli_error(cmd, "%s: path longer than 3000 bytes", flag);
+        return CU_EXIT_INPUT;
+    }
+    bool exists = stat(path, &st) == 0;
+    if (kind == CU_OUT_FILE) {
+        if (exists && S_ISDIR(st.st_mode)) {
+            cu_cli_error(cmd, "%s: %s: is a folder, not a file", flag, path);
+            return CU_EXIT_INPUT;
+        }
+        char dir[4096];
+        cu_path_folder(path, dir, sizeof dir);
+        if (stat(dir, &st) != 0) {
+            cu_cli_error(cmd, "%s: %s: the folder %s does not exist", flag, path, dir);
+            return CU_EXIT_INPUT;
+        }
+        if (!S_ISDIR(st.st_mode)) {
+            cu_cli_error(cmd, "%s: %s: %s is not a folder", flag, path, dir);
+            return CU_EXIT_INPUT;
+        }
+        if (!folder_takes_new(dir, path, false)) {
+            cu_cli_error(cmd, "%s: %s: cannot create a file in %s: %s", flag, path, dir, strerror(errno));
+            return CU_EXIT_INPUT;
+        }
+        return 0;
+    }
+    if (exists) {
+        if (!S_ISDIR(st.st_mode)) {
+            cu_cli_error(cmd, "%s: %s: exists and is not a folder", flag, path);
+            return CU_EXIT_INPUT;
+        }
+        if (!folder_takes_new(path, "probe", false)) {
+            cu_cli_error(cmd, "%s: %s: cannot create files in this folder: %s", flag, path, strerror(errno));
+            return CU_EXIT_INPUT;
+        }
+        return 0;
+    }
+    /* Not there yet: the nearest existing ancestor must be a folder that takes a new one. */
+    char up[4096];
+    snprintf(up, sizeof up, "%s", path);
+    for (;;) {
+        char parent[4096];
+        size_t l = strlen(up);
+        while (l > 1 && up[l - 1] == '/') up[--l] = 0; /* "a/b/" is "a/b" */
+        cu_path_folder(up, parent, sizeof parent);
+        if (stat(parent, &st) == 0) {
+            if (!S_ISDIR(st.st_mode)) {
+                cu_cli_error(cmd, "%s: %s: %s is a file, not a folder", flag, path, parent);
+                return CU_EXIT_INPUT;
+            }
+            if (!folder_takes_new(parent, up, true)) {
+                cu_cli_error(cmd, "%s: %s: cannot create a folder in %s: %s", flag, path, parent, strerror(errno));
+                return CU_EXIT_INPUT;
+            }
+            return 0;
+        }
+        if (!strcmp(parent, up) || !strcmp(parent, ".") || !strcmp(parent, "/")) return 0; /* mkdirs reports */
+        snprintf(up, sizeof up, "%s", parent);
+    }
+}
+
 int main(int argc, char **argv) {
     qsort(g_cmds, (size_t)g_ncmds, sizeof g_cmds[0], cmp_cmd);
+    /* issue 13: file names written inside input files (scripts, manifests) stay inside the
+     * naming file's folder (core/util.h, cu_path_resolve) unless --allow-any-path is given
+     * anywhere. Names given on this command line are the user's own and are never checked. */
+    cu_paths_contained = true;
     /* issue 7: --log-json anywhere = one JSON object per log line / event (engine/assets/events.h) */
     for (int i = 1; i < argc;) {
-        if (!strcmp(argv[i], "--log-json")) {
-            cu_log_set_json(true);
+        if (!strcmp(argv[i], "--log-json") || !strcmp(argv[i], "--allow-any-path")) {
+            if (argv[i][2] == 'l') cu_log_set_json(true);
+            else cu_paths_contained = false;
             memmove(&argv[i], &argv[i + 1], (size_t)(argc - i) * sizeof *argv); /* argv[argc] is NULL */
             argc--;
         } else {

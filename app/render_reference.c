@@ -98,7 +98,8 @@ CU_RENDER_MODE(render_reference, "reference") {
         cd[i].phase = b.phase;
     }
     double t_vox = cu_now() - t0;
-    cu_ref_desc d = {.clouds = cd, .cloud_count = n, .max_order = a->max_order};
+    cu_ref_desc d = {.clouds = cd, .cloud_count = n, .max_order = a->max_order,
+                     .ambient_sky = sc->sun.ambient[0], .ambient_ground = sc->sun.ambient[1]};
     memcpy(d.sun_dir, sc->sun.direction, sizeof d.sun_dir);
     memcpy(d.irradiance, sc->sun.irradiance, sizeof d.irradiance);
     cu_status st = cu_ref_scene_make(&rs, &d, &err);

@@ -149,6 +149,14 @@ static void end_gesture(cu_edapp *a, bool commit) {
 static void key_down(cu_edapp *a, int key, int mods) {
     cu_edoc *d = a->doc;
     bool ctrl = mods & CU_ED_MOD_CTRL, shift = mods & CU_ED_MOD_SHIFT;
+    if (a->panel.editing) {
+        /* typing into a panel field: the text arrives as CU_ED_CHAR; of the keys only these act
+         * (so '3' or 'e' typed never reach the bindings: no 'S' scale, no 'X' delete) */
+        if (key == CU_ED_KEY_ENTER) cu_panel_commit(&a->panel, d);
+        else if (key == CU_ED_KEY_ESCAPE) cu_panel_cancel(&a->panel);
+        else if (key == CU_ED_KEY_DELETE) cu_panel_backspace(&a->panel);
+        return;
+    }
     if (a->tool == CU_TOOL_ROTATE || a->tool == CU_TOOL_SCALE) {
         if (key == CU_ED_KEY_ESCAPE) { end_gesture(a, false); return; }
         if (key == CU_ED_KEY_ENTER) { end_gesture(a, true); return; }
@@ -251,6 +259,7 @@ static void mouse_down(cu_edapp *a, const cu_ed_event *e) {
         cu_panel_click(&a->panel, d, e->x, e->y);
         return;
     }
+    if (a->panel.editing) cu_panel_commit(&a->panel, d); /* a click in the view ends the typing */
     double o[3], dir[3], t;
     cu_edapp_ray(a, e->x, e->y, o, dir);
     int i = cu_edoc_pick(d, o, dir, &t);
@@ -346,11 +355,21 @@ void cu_edapp_event(cu_edapp *a, const cu_ed_event *e) {
         mouse_move(a, e);
         break;
     case CU_ED_SCROLL:
-        a->dist = fmax(10, a->dist * pow(0.85, e->y));
+        /* over the panel the wheel scrolls its rows (3 per step), elsewhere it zooms */
+        if (cu_panel_contains(&a->panel, a->mx, a->my)) cu_panel_scroll(&a->panel, (int)lround(-3 * e->y));
+        else a->dist = fmax(10, a->dist * pow(0.85, e->y));
+        break;
+    case CU_ED_CHAR:
+        cu_panel_char(&a->panel, (unsigned)e->key);
         break;
     case CU_ED_CLOSE:
+        if (a->panel.editing) cu_panel_cancel(&a->panel);
         key_down(a, CU_ED_KEY_ESCAPE, 0);
         break;
+    }
+    if (a->panel.msg_serial != a->panel_msg_seen) {
+        a->panel_msg_seen = a->panel.msg_serial;
+        cu_edapp_status(a, "%s", a->panel.msg);
     }
 }
 

@@ -10,14 +10,16 @@
  *                         click or Enter confirms, right click or Esc cancels
  *   right drag            orbit around the selection (orbit mode) / look around (fly mode);
  *                         WASD (+Q/E down/up, Shift fast) fly while the right button is held
- *   wheel                 zoom (orbit distance)
+ *   wheel                 zoom (orbit distance); over the panel: scroll its rows
  *   Tab                   orbit ↔ free-fly
  *   F                     frame the selection
  *   Ctrl+D duplicate, Delete/X delete, Shift+A add a cloud (template) under the cursor
  *   Ctrl+Z undo, Ctrl+Shift+Z or Ctrl+Y redo, Ctrl+S save
  *   Esc (or the window's close button) quits; with unsaved changes the first press only asks
  *   (the title says so) and a second press within 3 s quits without saving
- *   Panel (left column): [-]/[+] buttons change a field, generated from the reflection tables.
+ *   Panel (left column): [-]/[+] buttons change a field, generated from the reflection tables;
+ *                         a click on a number's text types a new value (Enter sets, Esc cancels;
+ *                         while typing, keys go to the field, not to the bindings above)
  */
 #ifndef CU_EDITOR_CONTROLLER_H
 #define CU_EDITOR_CONTROLLER_H
@@ -36,7 +38,8 @@ enum {
 };
 
 typedef enum cu_ed_event_type {
-    CU_ED_KEY_DOWN = 1, CU_ED_KEY_UP, CU_ED_MOUSE_DOWN, CU_ED_MOUSE_UP, CU_ED_MOUSE_MOVE, CU_ED_SCROLL, CU_ED_CLOSE
+    CU_ED_KEY_DOWN = 1, CU_ED_KEY_UP, CU_ED_MOUSE_DOWN, CU_ED_MOUSE_UP, CU_ED_MOUSE_MOVE, CU_ED_SCROLL, CU_ED_CLOSE,
+    CU_ED_CHAR /* text typed: key = the Unicode code point (GLFW's char callback) */
 } cu_ed_event_type;
 
 typedef struct cu_ed_event {
@@ -76,6 +79,7 @@ typedef struct cu_edapp {
     double status_at;
     cu_panel panel;
     int gestures;            /* committed gestures (tests) */
+    unsigned panel_msg_seen; /* the panel's message serial last copied to the status line */
 } cu_edapp;
 
 void cu_edapp_init(cu_edapp *a, cu_edoc *doc, int width, int height);

@@ -496,6 +496,28 @@ bool cu_edoc_ellipsoid_set(cu_edoc *d, int i, int k, const double center[3], con
     return cu_edoc_commit(d, "ellipsoid");
 }
 
+/* One scalar of ellipsoid k of cloud i by its reflected field name ("center", "radii",
+ * "density_center", ...): the panel's typed values. The field's range is the scene schema's. */
+bool cu_edoc_ellipsoid_set_field(cu_edoc *d, int i, int k, const char *name, int elem, double value) {
+    if (i < 0 || i >= d->scene.cloud_count || k < 0 || k >= d->scene.clouds[i].ellipsoid_count) return false;
+    const cu_field *f = cu_reflect_field(&cu_type_ellipsoid, name);
+    double old;
+    if (!f || f->type == CU_F_ARRAY || f->type == CU_F_STRUCT || f->type == CU_F_STR || elem < 0 || elem >= f->count ||
+        isnan(value) || !cu_reflect_in_range(f, value) ||
+        !cu_reflect_get_number(f, &d->scene.clouds[i].ellipsoids[k], elem, &old)) {
+        cu_log(CU_LOG_WARN, "EDIT", "%s: cannot set ellipsoid %d %s[%d] = %g (unknown field or out of range)",
+               d->scene.clouds[i].name, k, name, elem, value);
+        return false;
+    }
+    if (old == value) return false; /* no change, no command */
+    if (!cloud_begin(d, i)) return false;
+    cu_cloud_desc *c = &d->scene.clouds[i];
+    cu_reflect_set_number(f, &c->ellipsoids[k], elem, value);
+    cu_edoc__note(d, c->name, true);
+    d->revision++;
+    return cu_edoc_commit(d, "ellipsoid");
+}
+
 /* Resolve "a.b.c" to a field and the object holding it. *presence: the bool to set when the path
  * went through an optional section (a cloud's "bake"/"phase"), and the section's field. */
 static const cu_field *resolve(const cu_type *t, void *obj, const char *path, void **holder, bool **presence,

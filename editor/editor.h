@@ -126,6 +126,9 @@ const cu_cloud_desc *cu_edoc_template(void);
 bool cu_edoc_ellipsoid_add(cu_edoc *d, int i, const cu_ellipsoid *e);
 bool cu_edoc_ellipsoid_remove(cu_edoc *d, int i, int k);  /* refuses to remove the last one */
 bool cu_edoc_ellipsoid_set(cu_edoc *d, int i, int k, const double center[3], const double radii[3]);
+/* One scalar of ellipsoid k by its cu_type_ellipsoid field name ("center", "radii", ...), range
+ * checked (false + logged EDIT when refused; false without a command when unchanged). */
+bool cu_edoc_ellipsoid_set_field(cu_edoc *d, int i, int k, const char *name, int elem, double value);
 /* Any reflected numeric/bool/enum field by dotted path: cloud i ("extinction", "albedo",
  * "phase.g", "bake.views", "yaw", "position") or, with i = -1, the scene ("sun.direction",
  * "bake.resolution", "shadows", ...). Values outside the field's range are refused (false, logged

@@ -73,6 +73,12 @@ static void on_scroll(GLFWwindow *w, double dx, double dy) {
     push(&(cu_ed_event){.type = CU_ED_SCROLL, .y = dy, .mods = cur_mods(w)});
 }
 
+/* Text for the panel's number fields (the key callback cannot tell '-' on a German keyboard). */
+static void on_char(GLFWwindow *w, unsigned int codepoint) {
+    (void)w;
+    push(&(cu_ed_event){.type = CU_ED_CHAR, .key = (int)codepoint});
+}
+
 static void on_close(GLFWwindow *w) {
     glfwSetWindowShouldClose(w, GLFW_FALSE); /* the controller asks first when there are unsaved changes */
     push(&(cu_ed_event){.type = CU_ED_CLOSE});
@@ -85,6 +91,7 @@ bool cu_ed_glfw_attach(void) {
     glfwSetMouseButtonCallback(g_win, on_button);
     glfwSetCursorPosCallback(g_win, on_cursor);
     glfwSetScrollCallback(g_win, on_scroll);
+    glfwSetCharCallback(g_win, on_char);
     glfwSetWindowCloseCallback(g_win, on_close);
     g_n = 0;
     return true;

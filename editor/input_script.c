@@ -6,6 +6,7 @@
 
 #include <cjson/cJSON.h>
 
+#include "core/util.h"
 #include "editor/input_script.h"
 
 int cu_ed_key_from_name(const char *n) {
@@ -110,8 +111,34 @@ cu_status cu_ed_script_parse(cu_ed_script *s, const char *text, const char *name
                 cu_error_set(err, CU_EXIT_INPUT, "%s: events[%d]: screenshot needs \"file\"", name, idx);
                 goto fail;
             }
+            /* issue 13: a screenshot is an output, written where the editor runs (the current
+             * folder, as --screenshot), and a script may not aim it anywhere else. */
+            cu_error pe = {0};
+            if (cu_path_resolve(NULL, f, "script", !cu_paths_contained, it.file, sizeof it.file, &pe)) {
+                int line = 0, col = 0;
+                if (cu_json_string_pos(text, strlen(text), f, &line, &col))
+                    cu_error_set(err, CU_EXIT_INPUT, "%s:%d:%d: events[%d]: screenshot \"file\": %s", name, line, col,
+                                 idx, pe.msg);
+                else
+                    cu_error_set(err, CU_EXIT_INPUT, "%s: events[%d]: screenshot \"file\": %s", name, idx, pe.msg);
+                goto fail;
+            }
             it.kind = CU_SCRIPT_SCREENSHOT;
-            snprintf(it.file, sizeof it.file, "%s", f);
+            ok = push(s, &it);
+        } else if (!strcmp(type, "text")) {
+            /* typed text: one CU_ED_CHAR per byte (the panel takes ASCII digits and signs) */
+            const char *t = cJSON_GetStringValue(cJSON_GetObjectItemCaseSensitive(e, "text"));
+            if (!t || !*t) {
+                cu_error_set(err, CU_EXIT_INPUT, "%s: events[%d]: text needs \"text\"", name, idx);
+                goto fail;
+            }
+            it.ev.type = CU_ED_CHAR;
+            for (const char *c = t; *c && ok; c++) {
+                it.ev.key = (unsigned char)*c;
+                ok = push(s, &it);
+            }
+        } else if (!strcmp(type, "wait_reload")) {
+            it.kind = CU_SCRIPT_WAIT_RELOAD;
             ok = push(s, &it);
         } else if (!strcmp(type, "close")) {
             it.ev.type = CU_ED_CLOSE;

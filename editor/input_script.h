@@ -8,7 +8,10 @@
  *     {"frame": 14, "type": "key_down", "key": "alt"}, {"frame": 15, "type": "key_up", "key": "alt"},
  *     {"frame": 16, "type": "scroll", "y": -2},
  *     {"frame": 17, "type": "wait_bakes"},                            // hold frames until baked
- *     {"frame": 18, "type": "screenshot", "file": "shot.png"}]}
+ *     {"frame": 18, "type": "screenshot", "file": "shot.png"},
+ *     {"frame": 19, "type": "text", "text": "1200"},                 // typed (panel field)
+ *     {"frame": 20, "type": "wait_reload"}]}                          // hold until the scene file
+ *                                                                     // changed on disk and was reloaded
  *
  * Frames count from 0; events of one frame apply in file order before it is drawn. Buttons:
  * left/right/middle; mods: "shift", "ctrl", "alt" joined by '+'. Keys: one letter or digit,
@@ -20,7 +23,7 @@
 #include "core/log.h"
 #include "editor/controller.h"
 
-enum { CU_SCRIPT_EVENT = 0, CU_SCRIPT_WAIT_BAKES = 1, CU_SCRIPT_SCREENSHOT = 2 };
+enum { CU_SCRIPT_EVENT = 0, CU_SCRIPT_WAIT_BAKES = 1, CU_SCRIPT_SCREENSHOT = 2, CU_SCRIPT_WAIT_RELOAD = 3 };
 
 typedef struct cu_ed_script_item {
     int frame;

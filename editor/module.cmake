@@ -18,6 +18,7 @@ cu_add_test(test_editor SOURCES tests/unit/test_editor.c $<TARGET_OBJECTS:cu_edi
 if(CUMULUS_TESTS)
   # The window under Xvfb: a scripted select → drag → undo → redo → Ctrl+S, and the same drag
   # through real X events (xdotool); tests/editor/check_drag.py recomputes where the cloud must be.
+  # The rebake test's gestures re-bake the edited cloud in place (cmd_edit.c source_apply).
   find_program(CU_XVFB_RUN xvfb-run)
   find_program(CU_XDOTOOL xdotool)
   find_program(CU_PYTHON3 python3)
@@ -32,6 +33,18 @@ if(CUMULUS_TESTS)
                      $<TARGET_FILE:cumulus> ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test-tmp/editor_rebake
              WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
     set_tests_properties(test_editor_rebake_xvfb PROPERTIES LABELS "gfx;editor" TIMEOUT 180)
+    # Typing values into the panel (and scrolling it) in the window; the scene file rewritten from
+    # outside while the editor runs (hot reload keeps the undo history of the other cloud).
+    add_test(NAME test_editor_panel_type_xvfb
+             COMMAND ${CU_XVFB_RUN} -a -s "-screen 0 1280x800x24" sh ${CMAKE_SOURCE_DIR}/tests/editor/run_panel_type.sh
+                     $<TARGET_FILE:cumulus> ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test-tmp/editor_panel_type
+             WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
+    set_tests_properties(test_editor_panel_type_xvfb PROPERTIES LABELS "gfx;editor" TIMEOUT 180)
+    add_test(NAME test_editor_reload_xvfb
+             COMMAND ${CU_XVFB_RUN} -a -s "-screen 0 1280x800x24" sh ${CMAKE_SOURCE_DIR}/tests/editor/run_reload.sh
+                     $<TARGET_FILE:cumulus> ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test-tmp/editor_reload
+             WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
+    set_tests_properties(test_editor_reload_xvfb PROPERTIES LABELS "gfx;editor" TIMEOUT 240)
     if(CU_XDOTOOL)
       add_test(NAME test_editor_xdotool_xvfb
                COMMAND ${CU_XVFB_RUN} -a -s "-screen 0 1280x800x24" sh ${CMAKE_SOURCE_DIR}/tests/editor/xdotool_drag.sh

@@ -1,10 +1,14 @@
 /* panel.c — the property panel generated from the reflection tables (panel.h). Rows are plain
  * text with [-]/[+] buttons drawn with the overlay's quads and stb_easy_font; the choice over
  * Dear ImGui is explained in docs/editor.md (no C++ in the build, no package to add, every row
- * still comes from cu_type_* so a new field appears without editor code).
+ * still comes from cu_type_* so a new field appears without editor code). Typing a number and
+ * scrolling are here too: the rows are rebuilt every frame, so the row being typed into is kept by
+ * identity (action, path, cloud, ellipsoid, element) rather than by index.
  */
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "editor/panel.h"
@@ -34,6 +38,24 @@ static void value_text(const cu_field *f, double v, char *out, size_t n) {
     } else {
         snprintf(out, n, "%.0f", v);
     }
+}
+
+static void compose(cu_panel_row *r) {
+    char t[sizeof r->text];
+    snprintf(t, sizeof t, "%s = %s%s%s", r->label, r->value, r->units[0] ? " " : "", r->units);
+    memcpy(r->text, t, sizeof t);
+}
+
+/* A row showing field f's value v; numbers (not enums or bools) can be typed, within f's range. */
+static void number_row(cu_panel_row *r, const cu_field *f, double v, const char *label) {
+    snprintf(r->label, sizeof r->label, "%s", label);
+    value_text(f, v, r->value, sizeof r->value);
+    snprintf(r->units, sizeof r->units, "%s", f->units ? f->units : "");
+    compose(r);
+    r->editable = f->type != CU_F_ENUM && f->type != CU_F_BOOL;
+    r->integer = f->type != CU_F_F64 && f->type != CU_F_F32;
+    r->min = f->min;
+    r->max = f->max;
 }
 
 /* Rows for the numeric fields of type t at `obj`, paths prefixed. read: the object the values are
@@ -66,17 +88,39 @@ static void walk(cu_panel *p, const cu_type *t, const void *obj, const char *pre
             cu_reflect_get_number(f, obj, e, &v);
             cu_panel_row *r = add_row(p);
             if (!r) return;
-            char val[48];
-            value_text(f, v, val, sizeof val);
-            const char *axis = f->count == 3 ? (e == 0 ? ".x" : e == 1 ? ".y" : ".z") : "";
-            snprintf(r->text, sizeof r->text, "%*s%s%s = %s %s", 2 * depth, "", f->name, axis, val,
-                     f->units ? f->units : "");
+            /* a 3-vector's scalars are .x/.y/.z, any other vector's [k] */
+            char axis[16] = "";
+            if (f->count == 3) snprintf(axis, sizeof axis, ".%c", "xyz"[e]);
+            else if (f->count > 1) snprintf(axis, sizeof axis, "[%d]", e);
+            char label[64];
+            snprintf(label, sizeof label, "%*s%s%s", 2 * depth, "", f->name, axis);
+            number_row(r, f, v, label);
             r->action = CU_PA_FIELD;
             snprintf(r->path, sizeof r->path, "%s", path);
             r->cloud = cloud;
             r->elem = e;
         }
     }
+}
+
+static bool same_target(const cu_panel_row *a, const cu_panel_row *b) {
+    return a->action == b->action && a->cloud == b->cloud && a->elem == b->elem && a->ell == b->ell &&
+           !strcmp(a->path, b->path);
+}
+
+static int find_edit(const cu_panel *p) {
+    for (int r = 0; p->editing && r < p->row_count; r++)
+        if (same_target(&p->rows[r], &p->edit)) return r;
+    return -1;
+}
+
+static void say(cu_panel *p, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void say(cu_panel *p, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(p->msg, sizeof p->msg, fmt, ap);
+    va_end(ap);
+    p->msg_serial++;
 }
 
 void cu_panel_build(cu_panel *p, const cu_edoc *d) {
@@ -96,19 +140,46 @@ void cu_panel_build(cu_panel *p, const cu_edoc *d) {
         if (!c->has_phase) shown.phase = c->has_bake ? c->bake.phase : d->scene.bake.phase;
         walk(p, &cu_type_cloud, &shown, "", sel, 0);
         for (int k = 0; k < c->ellipsoid_count; k++) {
+            /* keep two rows for the "not shown" note and "add ellipsoid" */
+            if (p->row_count + 10 + 2 > CU_PANEL_MAX_ROWS) { /* an ellipsoid takes at most 10 rows */
+                char h[64];
+                snprintf(h, sizeof h, "%d more ellipsoids (not shown)", c->ellipsoid_count - k);
+                header(p, "%s", h);
+                break;
+            }
             cu_panel_row *r = add_row(p);
             if (!r) break;
             const cu_ellipsoid *e = &c->ellipsoids[k];
-            snprintf(r->text, sizeof r->text, "ell %d (%.0f %.0f %.0f) r %.0f %.0f %.0f", k, e->center[0], e->center[1],
-                     e->center[2], e->radii[0], e->radii[1], e->radii[2]);
+            /* the ellipsoid's header row scales its radii; below it, one row per scalar of
+             * cu_type_ellipsoid (centre, radii, densities), typed or stepped */
+            snprintf(r->text, sizeof r->text, "ellipsoid %d (radii x1.1)", k);
             r->action = CU_PA_ELL_RADIUS;
             r->cloud = sel;
-            r->elem = k;
+            r->ell = k;
+            for (int fi = 0; fi < cu_type_ellipsoid.field_count; fi++) {
+                const cu_field *f = &cu_type_ellipsoid.fields[fi];
+                if (f->flags & (CU_FIELD_HIDDEN | CU_FIELD_NOSAVE) || f->type == CU_F_ARRAY || f->type == CU_F_STRUCT ||
+                    f->type == CU_F_STR)
+                    continue;
+                for (int a = 0; a < f->count; a++) {
+                    double v = 0;
+                    cu_reflect_get_number(f, e, a, &v);
+                    if (!(r = add_row(p))) break;
+                    char label[64];
+                    snprintf(label, sizeof label, "  %s%s", f->name, f->count == 3 ? (a == 0 ? ".x" : a == 1 ? ".y" : ".z") : "");
+                    number_row(r, f, v, label);
+                    r->action = CU_PA_ELL_FIELD;
+                    snprintf(r->path, sizeof r->path, "%s", f->name);
+                    r->cloud = sel;
+                    r->ell = k;
+                    r->elem = a;
+                }
+            }
             if (c->ellipsoid_count > 1 && (r = add_row(p))) {
                 snprintf(r->text, sizeof r->text, "  remove ellipsoid %d", k);
                 r->action = CU_PA_ELL_REMOVE;
                 r->cloud = sel;
-                r->elem = k;
+                r->ell = k;
                 r->one_button = true;
             }
         }
@@ -125,23 +196,54 @@ void cu_panel_build(cu_panel *p, const cu_edoc *d) {
         header(p, "scene (%s)", d->sel_count ? h : "nothing selected");
         const double *s = d->scene.sun.direction;
         double az = atan2(s[2], s[0]) * 180 / M_PI, el = asin(fmax(-1, fmin(1, s[1]))) * 180 / M_PI;
-        cu_panel_row *r = add_row(p);
-        if (r) {
-            snprintf(r->text, sizeof r->text, "sun azimuth = %.1f deg", az);
-            r->action = CU_PA_SUN_AZIMUTH;
+        for (int k = 0; k < 2; k++) {
+            cu_panel_row *r = add_row(p);
+            if (!r) break;
+            snprintf(r->label, sizeof r->label, "sun %s", k ? "elevation" : "azimuth");
+            snprintf(r->value, sizeof r->value, "%.1f", k ? el : az);
+            snprintf(r->units, sizeof r->units, "deg");
+            compose(r);
+            r->action = k ? CU_PA_SUN_ELEVATION : CU_PA_SUN_AZIMUTH;
             r->cloud = -1;
-        }
-        if ((r = add_row(p))) {
-            snprintf(r->text, sizeof r->text, "sun elevation = %.1f deg", el);
-            r->action = CU_PA_SUN_ELEVATION;
-            r->cloud = -1;
+            r->editable = true;
+            r->min = k ? -89 : -360;
+            r->max = k ? 89 : 360;
         }
         walk(p, &cu_type_scene, &d->scene, "", -1, 0);
     }
+    /* the row being typed into is gone (the selection changed, the ellipsoid was removed): the
+     * typing ends without an edit */
+    if (p->editing && find_edit(p) < 0) p->editing = false;
+    int vis = cu_panel_visible_rows(p), top = p->row_count - vis;
+    if (p->scroll > top) p->scroll = top;
+    if (p->scroll < 0) p->scroll = 0;
+}
+
+int cu_panel_visible_rows(const cu_panel *p) {
+    if (!(p->view_h > 0)) return p->row_count;
+    int n = (int)((p->view_h - 6) / p->row_h);
+    if (n < 1) n = 1;
+    return n < p->row_count ? n : p->row_count;
+}
+
+bool cu_panel_scroll(cu_panel *p, int rows) {
+    int top = p->row_count - cu_panel_visible_rows(p), s = p->scroll + rows;
+    if (s > top) s = top;
+    if (s < 0) s = 0;
+    bool moved = s != p->scroll;
+    p->scroll = s;
+    return moved;
+}
+
+bool cu_panel_row_y(const cu_panel *p, int r, float *y) {
+    if (r < p->scroll || r >= p->scroll + cu_panel_visible_rows(p) || r >= p->row_count) return false;
+    *y = p->y + 3 + p->row_h * (float)(r - p->scroll);
+    return true;
 }
 
 bool cu_panel_contains(const cu_panel *p, double x, double y) {
-    return x >= p->x && x < p->x + p->width && y >= p->y && y < p->y + p->row_h * (float)p->row_count + 6;
+    return x >= p->x && x < p->x + p->width && y >= p->y &&
+           y < p->y + p->row_h * (float)cu_panel_visible_rows(p) + 6;
 }
 
 bool cu_panel_button(const cu_panel *p, int r, int k, float *x, float *y, float *w, float *h) {
@@ -149,10 +251,10 @@ bool cu_panel_button(const cu_panel *p, int r, int k, float *x, float *y, float 
     const cu_panel_row *row = &p->rows[r];
     if (row->action == CU_PA_HEADER || row->action == CU_PA_NONE) return false;
     if (row->one_button && k == 0) return false;
+    if (!cu_panel_row_y(p, r, y)) return false;
     *w = 18;
     *h = p->row_h - 3;
     *x = p->x + p->width - (k == 0 ? 44 : 22);
-    *y = p->y + 3 + p->row_h * (float)r;
     return true;
 }
 
@@ -215,12 +317,18 @@ static bool apply(const cu_panel_row *r, cu_edoc *d, int dir) {
         return cu_edoc_set_field(d, r->cloud, r->path, r->elem, step_value(f, v, dir));
     }
     case CU_PA_ELL_RADIUS: {
-        const cu_ellipsoid *e = &d->scene.clouds[r->cloud].ellipsoids[r->elem];
+        const cu_ellipsoid *e = &d->scene.clouds[r->cloud].ellipsoids[r->ell];
         double f = pow(1.1, dir), rad[3] = {e->radii[0] * f, e->radii[1] * f, e->radii[2] * f};
-        return cu_edoc_ellipsoid_set(d, r->cloud, r->elem, NULL, rad);
+        return cu_edoc_ellipsoid_set(d, r->cloud, r->ell, NULL, rad);
+    }
+    case CU_PA_ELL_FIELD: {
+        const cu_field *f = cu_reflect_field(&cu_type_ellipsoid, r->path);
+        double v = 0;
+        if (!f || !cu_reflect_get_number(f, &d->scene.clouds[r->cloud].ellipsoids[r->ell], r->elem, &v)) return false;
+        return cu_edoc_ellipsoid_set_field(d, r->cloud, r->ell, r->path, r->elem, step_value(f, v, dir));
     }
     case CU_PA_ELL_REMOVE:
-        return cu_edoc_ellipsoid_remove(d, r->cloud, r->elem);
+        return cu_edoc_ellipsoid_remove(d, r->cloud, r->ell);
     case CU_PA_ELL_ADD: {
         const cu_cloud_desc *c = &d->scene.clouds[r->cloud];
         const cu_ellipsoid *last = &c->ellipsoids[c->ellipsoid_count - 1];
@@ -244,27 +352,135 @@ static bool apply(const cu_panel_row *r, cu_edoc *d, int dir) {
     }
 }
 
+/* Set row r's target to v (typed): one command, as a step would be. */
+static bool set_value(const cu_panel_row *r, cu_edoc *d, double v) {
+    switch (r->action) {
+    case CU_PA_FIELD: {
+        if (r->cloud >= 0 && !strcmp(r->path, "position")) {
+            double cur = d->scene.clouds[r->cloud].position[r->elem], dv[3] = {0, 0, 0};
+            dv[r->elem] = v - cur;
+            cu_edoc_select(d, r->cloud, false);
+            return cu_edoc_translate(d, dv[0], dv[1], dv[2]);
+        }
+        return cu_edoc_set_field(d, r->cloud, r->path, r->elem, v);
+    }
+    case CU_PA_ELL_FIELD:
+        return cu_edoc_ellipsoid_set_field(d, r->cloud, r->ell, r->path, r->elem, v);
+    case CU_PA_SUN_AZIMUTH:
+    case CU_PA_SUN_ELEVATION: {
+        const double *s = d->scene.sun.direction;
+        double az = atan2(s[2], s[0]), el = asin(fmax(-1, fmin(1, s[1])));
+        if (r->action == CU_PA_SUN_AZIMUTH) az = v * M_PI / 180;
+        else el = v * M_PI / 180;
+        double nd[3] = {cos(el) * cos(az), sin(el), cos(el) * sin(az)};
+        return cu_edoc_set_sun(d, nd);
+    }
+    default:
+        return false;
+    }
+}
+
+bool cu_panel_begin_edit(cu_panel *p, int r) {
+    if (r < 0 || r >= p->row_count || !p->rows[r].editable) return false;
+    p->editing = true;
+    p->edit = p->rows[r];
+    p->buf[0] = 0; /* typing replaces the value (Backspace on an empty field does nothing) */
+    say(p, "%s: type a value, Enter sets it, Esc cancels", p->rows[r].label + strspn(p->rows[r].label, " "));
+    return true;
+}
+
+bool cu_panel_char(cu_panel *p, unsigned c) {
+    if (!p->editing || !strchr("0123456789.-+eE", (int)c) || c == 0) return false;
+    size_t n = strlen(p->buf);
+    if (n + 1 >= sizeof p->buf) return false;
+    p->buf[n] = (char)c;
+    p->buf[n + 1] = 0;
+    return true;
+}
+
+void cu_panel_backspace(cu_panel *p) {
+    size_t n = strlen(p->buf);
+    if (p->editing && n) p->buf[n - 1] = 0;
+}
+
+void cu_panel_cancel(cu_panel *p) {
+    if (p->editing) say(p, "%s: not changed", p->edit.label + strspn(p->edit.label, " "));
+    p->editing = false;
+}
+
+bool cu_panel_commit(cu_panel *p, cu_edoc *d) {
+    if (!p->editing) return false;
+    const cu_panel_row *r = &p->edit;
+    const char *name = r->label + strspn(r->label, " ");
+    char *end = NULL;
+    double v = p->buf[0] ? strtod(p->buf, &end) : NAN;
+    if (!p->buf[0] || *end || !isfinite(v)) {
+        say(p, "%s: \"%s\" is not a number (Esc cancels)", name, p->buf);
+        return false;
+    }
+    if (r->integer && v != floor(v)) {
+        say(p, "%s: %s refused: a whole number is needed", name, p->buf);
+        return false;
+    }
+    if (r->min < r->max && (v < r->min || v > r->max)) {
+        say(p, "%s: %s refused: outside [%g, %g]", name, p->buf, r->min, r->max);
+        return false;
+    }
+    cu_panel_row target = *r;
+    p->editing = false;
+    if (!set_value(&target, d, v)) {
+        say(p, "%s: %s not applied (unchanged or refused, see the log)", name, p->buf);
+        return false;
+    }
+    say(p, "%s = %s", name, p->buf);
+    return true;
+}
+
 bool cu_panel_click(cu_panel *p, cu_edoc *d, double x, double y) {
+    if (p->editing) cu_panel_commit(p, d); /* a click elsewhere ends the typing as Enter would */
     for (int r = 0; r < p->row_count; r++)
         for (int k = 0; k < 2; k++) {
             float bx, by, bw, bh;
             if (!cu_panel_button(p, r, k, &bx, &by, &bw, &bh)) continue;
             if (x >= bx && x < bx + bw && y >= by && y < by + bh) {
+                p->editing = false;
                 apply(&p->rows[r], d, k == 0 ? -1 : 1);
                 return true;
             }
         }
+    /* a click on an editable row's text (left of its buttons) opens it for typing */
+    for (int r = 0; r < p->row_count; r++) {
+        float ry;
+        if (!cu_panel_row_y(p, r, &ry) || !p->rows[r].editable) continue;
+        if (x >= p->x && x < p->x + p->width - 48 && y >= ry && y < ry + p->row_h) return cu_panel_begin_edit(p, r);
+    }
     return false;
 }
 
 void cu_panel_draw(const cu_panel *p, cu_ovl *o) {
     static const float bg[4] = {0.05f, 0.06f, 0.09f, 0.78f}, fg[4] = {0.92f, 0.94f, 0.97f, 1},
-                       hd[4] = {1.0f, 0.85f, 0.3f, 1}, btn[4] = {0.25f, 0.3f, 0.4f, 0.95f}, bt[4] = {1, 1, 1, 1};
-    cu_ovl_rect(o, p->x, p->y, p->width, p->row_h * (float)p->row_count + 6, bg);
-    for (int r = 0; r < p->row_count; r++) {
+                       hd[4] = {1.0f, 0.85f, 0.3f, 1}, btn[4] = {0.25f, 0.3f, 0.4f, 0.95f}, bt[4] = {1, 1, 1, 1},
+                       ebg[4] = {0.95f, 0.95f, 0.85f, 1}, efg[4] = {0.05f, 0.05f, 0.1f, 1},
+                       sb[4] = {0.5f, 0.55f, 0.65f, 0.9f};
+    int vis = cu_panel_visible_rows(p);
+    cu_ovl_rect(o, p->x, p->y, p->width, p->row_h * (float)vis + 6, bg);
+    int er = find_edit(p);
+    for (int r = p->scroll; r < p->scroll + vis && r < p->row_count; r++) {
         const cu_panel_row *row = &p->rows[r];
-        float ty = p->y + 5 + p->row_h * (float)r;
-        cu_ovl_text(o, p->x + 6, ty, p->scale, row->text, row->action == CU_PA_HEADER ? hd : fg);
+        float ty = p->y + 5 + p->row_h * (float)(r - p->scroll);
+        if (r == er) {
+            /* the label, then the text being typed in a light box with a caret */
+            char lab[80];
+            snprintf(lab, sizeof lab, "%s = ", row->label);
+            float lx = p->x + 6 + cu_ovl_text(o, p->x + 6, ty, p->scale, lab, fg);
+            char shown[40];
+            snprintf(shown, sizeof shown, "%s_", p->buf);
+            float w = cu_ovl_text_width(shown, p->scale) + 6;
+            cu_ovl_rect(o, lx - 3, ty - 3, w < 60 ? 60 : w, p->row_h - 2, ebg);
+            cu_ovl_text(o, lx, ty, p->scale, shown, efg);
+        } else {
+            cu_ovl_text(o, p->x + 6, ty, p->scale, row->text, row->action == CU_PA_HEADER ? hd : fg);
+        }
         for (int k = 0; k < 2; k++) {
             float bx, by, bw, bh;
             if (!cu_panel_button(p, r, k, &bx, &by, &bw, &bh)) continue;
@@ -272,5 +488,10 @@ void cu_panel_draw(const cu_panel *p, cu_ovl *o) {
             const char *s = k == 0 ? "-" : row->action == CU_PA_ELL_REMOVE ? "x" : "+";
             cu_ovl_text(o, bx + 5, by + 2, p->scale, s, bt);
         }
+    }
+    if (vis < p->row_count) {
+        /* a scroll bar at the panel's right edge: where the shown rows are among all */
+        float th = p->row_h * (float)vis, y0 = p->y + 3 + th * (float)p->scroll / (float)p->row_count;
+        cu_ovl_rect(o, p->x + p->width - 4, y0, 3, th * (float)vis / (float)p->row_count, sb);
     }
 }

@@ -10,9 +10,10 @@ uniform sampler2D u_layer1;
 uniform sampler2D u_layer2;
 uniform sampler2D u_layer3;
 uniform vec3 u_irradiance;
+uniform float u_exposure; // the display exposure on a direct frame (linear sRGB blending), else 1
 out vec4 o_color;
 void main() {
     vec4 c = v_weights.x * texture(u_layer0, v_uv) + v_weights.y * texture(u_layer1, v_uv)
            + v_weights.z * texture(u_layer2, v_uv) + v_weights.w * texture(u_layer3, v_uv_under);
-    o_color = vec4(c.rgb * u_irradiance, c.a);
+    o_color = vec4(c.rgb * (u_irradiance * u_exposure), c.a);
 }

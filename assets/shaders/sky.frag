@@ -1,14 +1,5 @@
 #version 330 core
-// Sky pass: the view ray through the pixel, looked up in the sky LUT (assets/shaders/sky.glsl).
-// Drawn first, depth untouched.
-#include "sky.glsl"
-in vec2 v_ndc;
-uniform vec3 u_cam_right; // right · tan(fov/2) · aspect
-uniform vec3 u_cam_up;    // up · tan(fov/2)
-uniform vec3 u_cam_fwd;
-uniform vec3 u_irradiance;
+// Sky pass: the radiance interpolated from the grid vertices (sky.vert), times the exposure.
+in vec3 v_color;
 out vec4 o_color;
-void main() {
-    vec3 dir = normalize(u_cam_fwd + v_ndc.x * u_cam_right + v_ndc.y * u_cam_up);
-    o_color = vec4(cu_sky_fast(dir) * u_irradiance, 1.0);
-}
+void main() { o_color = vec4(v_color, 1.0); }

@@ -51,15 +51,8 @@ uint64_t cu_cache_fnv1a64(const void *data, size_t n, uint64_t h) {
     return h;
 }
 
-/* The same countdown as cu_write_file_atomic, for the steps this file does itself. */
-static bool fault_hit(void) {
-    if (cu_fault_io_countdown <= 0) return false;
-    if (--cu_fault_io_countdown == 0) {
-        errno = EIO;
-        return true;
-    }
-    return false;
-}
+/* The same countdown (and errno) as cu_write_file_atomic, for the steps this file does itself. */
+static bool fault_hit(void) { return cu_fault_io_hit(); }
 
 static bool fmt_ok(char *dst, size_t cap, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 static bool fmt_ok(char *dst, size_t cap, const char *fmt, ...) {
@@ -420,6 +413,7 @@ static cu_status put_locked(cu_disk_cache *c, uint64_t hash, int level, const cu
                             uint64_t *new_bytes, uint64_t *old_bytes, bool *replaced, cu_error *err) {
     char data[128], dpath[CU_CACHE_PATH_MAX + 128], p[CU_CACHE_PATH_MAX + 256];
     bool made = false;
+    fmt_ok(dpath, sizeof dpath, "%s", c->dir); /* what an injected mkdir failure names */
     if (fault_hit()) goto mkdir_failed;
     /* A fresh name: the sequence number is per process (two cache objects of one process may share
      * a folder), and an existing folder is never reused (it may be another object's entry). */

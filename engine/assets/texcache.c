@@ -443,9 +443,15 @@ static bool gpu_make_room(cu_gpu_cache *c, uint64_t need, int keep) {
             if (best < 0 || s->tick < c->slots[best].tick) best = i;
         }
         if (best < 0) return false;
-        km_del(&c->index, c->slots[best].key);
+        cu_view_key key = c->slots[best].key;
+        uint64_t bytes = c->slots[best].bytes;
+        km_del(&c->index, key);
         gpu_slot_release(c, &c->slots[best]);
         c->st.evictions++;
+        if (c->desc.evicted) c->desc.evicted(c->desc.user, key, bytes);
+        else
+            CU_EVENT("texture-evicted", CU_EVF_HASH("hash", key.hash), CU_EVF_INT("view", key.view),
+                     CU_EVF_INT("level", key.level), CU_EVF_INT("bytes", bytes));
     }
     return true;
 }
@@ -523,6 +529,14 @@ uint32_t cu_gpu_cache_upload(cu_gpu_cache *c, cu_view_key key, const cu_image *i
     }
     if (c->st.bytes > c->desc.budget_bytes) c->st.over_budget++;
     return tex;
+}
+
+bool cu_gpu_cache_evict(cu_gpu_cache *c, cu_view_key key) {
+    int slot = km_find(&c->index, key);
+    if (slot < 0) return false;
+    km_del(&c->index, key);
+    gpu_slot_release(c, &c->slots[slot]);
+    return true;
 }
 
 int cu_gpu_cache_evict_hash(cu_gpu_cache *c, uint64_t hash) {

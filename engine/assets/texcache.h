@@ -82,12 +82,16 @@ typedef struct cu_gpu_cache cu_gpu_cache;
 
 typedef uint32_t (*cu_gpu_upload_fn)(void *user, const cu_image *img); /* texture id, 0 = failed */
 typedef void (*cu_gpu_release_fn)(void *user, uint32_t tex);
+/* Told after the budget made the cache release key's texture (not for swaps, cu_gpu_cache_evict or
+ * cu_gpu_cache_evict_hash, which the caller asked for). */
+typedef void (*cu_gpu_evicted_fn)(void *user, cu_view_key key, uint64_t bytes);
 
 typedef struct cu_gpu_cache_desc {
     uint64_t budget_bytes;     /* 0: 256 MiB */
     int bytes_per_texel;       /* 0: 4 (RGBA8) */
     cu_gpu_upload_fn upload;   /* required */
     cu_gpu_release_fn release; /* required */
+    cu_gpu_evicted_fn evicted; /* optional; NULL: the cache emits a "texture-evicted" event itself */
     void *user;
 } cu_gpu_cache_desc;
 
@@ -114,6 +118,9 @@ uint32_t cu_gpu_cache_find_best(cu_gpu_cache *c, uint64_t hash, int view, int *l
  * entries as needed. Returns the texture or 0 (refused: no room for an unpinned entry, or the
  * upload failed). */
 uint32_t cu_gpu_cache_upload(cu_gpu_cache *c, cu_view_key key, const cu_image *img);
+/* Release key's texture when resident (a CPU image replaced it and the upload was refused: the
+ * old one must not be shown); returns whether one was. */
+bool cu_gpu_cache_evict(cu_gpu_cache *c, cu_view_key key);
 /* Release every texture of a hash; returns how many. */
 int cu_gpu_cache_evict_hash(cu_gpu_cache *c, uint64_t hash);
 bool cu_gpu_cache_is_pinned(cu_gpu_cache *c, cu_view_key key);

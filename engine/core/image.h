@@ -33,8 +33,25 @@ void cu_image_from_rgba8(cu_image *img, const uint8_t *in);
 cu_status cu_image_write_png(const cu_image *img, const char *path, cu_error *err);
 /* Write raw 8-bit RGBA (or RGB when channels = 3) as PNG, atomically. */
 cu_status cu_png_write_rgba8(const char *path, int w, int h, int channels, const uint8_t *px, cu_error *err);
-/* Read a PNG into premultiplied linear floats. */
+/* Read a PNG into premultiplied linear floats. The file is checked before the decoder sees it
+ * (cu_png_check): a hostile file is refused with CU_EXIT_INPUT and a message naming it. */
 cu_status cu_image_read_png(cu_image *img, const char *path, cu_error *err);
+
+/* Limits of cu_image_read_png (issue 13): a side, the pixel count (8192², 1 GiB of floats). */
+#define CU_PNG_MAX_SIDE 16384
+#define CU_PNG_MAX_PIXELS ((uint64_t)8192 * 8192)
+/* Check a PNG file's structure before decoding, so the decoder (stb_image) never allocates more
+ * than the image needs: the signature, an IHDR within the limits above, every chunk inside the
+ * file, an IEND, compressed image data (IDAT) no larger than the unfiltered image plus 1/8 and
+ * 4 kB (what any encoder produces: stored deflate blocks cost 5 bytes per 64 kB), and IDAT data
+ * that inflates to no more than the unfiltered image plus 4 kB (counted, not kept). stb grows its
+ * IDAT buffer to what chunk headers claim and inflates without a limit, so a 60-byte file could
+ * make it reserve 2 GiB; after this check it holds about the file and the unfiltered image.
+ * Returns 0, or CU_EXIT_INPUT with the reason in why[cap]; *w, *h get the IHDR size. *raw (may be
+ * NULL) gets the unfiltered size; the largest file a caller needs to read for it is
+ * cu_png_max_file_bytes(raw). */
+cu_status cu_png_check(const uint8_t *data, size_t size, int *w, int *h, uint64_t *raw, char *why, size_t cap);
+uint64_t cu_png_max_file_bytes(uint64_t raw);
 
 /* PFM: `prefix`.pfm (RGB radiance, premultiplied) and `prefix`_alpha.pfm (alpha). */
 cu_status cu_image_write_pfm_pair(const cu_image *img, const char *prefix, cu_error *err);

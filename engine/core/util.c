@@ -1,9 +1,12 @@
 /* util.c — see util.h. */
 #include "core/util.h"
 
+#include <dirent.h>
 #include <errno.h>
 #include <fcntl.h>
+#include <limits.h>
 #include <pthread.h>
+#include <signal.h>
 #include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -13,15 +16,19 @@
 #include <unistd.h>
 
 int cu_fault_io_countdown;
+int cu_fault_io_errno;
+bool cu_paths_contained;
 
-static bool fault_hit(void) {
+bool cu_fault_io_hit(void) {
     if (cu_fault_io_countdown <= 0) return false;
     if (--cu_fault_io_countdown == 0) {
-        errno = EIO;
+        errno = cu_fault_io_errno ? cu_fault_io_errno : EIO;
         return true;
     }
     return false;
 }
+
+static bool fault_hit(void) { return cu_fault_io_hit(); }
 
 char *cu_read_file(const char *path, size_t *size_out, size_t max_size, cu_error *err) {
     FILE *f = fopen(path, "rb");
@@ -84,7 +91,7 @@ cu_status cu_write_file_atomic(const char *path, const void *data, size_t size, 
     }
     int fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC, 0644);
     if (fd < 0) {
-        cu_error_set(err, CU_EXIT_IO, "%s: cannot create: %s", tmp, strerror(errno));
+        cu_error_set(err, CU_EXIT_IO, "%s: cannot create: %s", path, strerror(errno)); /* the user's name, not tmp */
         return CU_EXIT_IO;
     }
     const char *p = data;
@@ -93,7 +100,7 @@ cu_status cu_write_file_atomic(const char *path, const void *data, size_t size, 
         ssize_t w = fault_hit() ? -1 : write(fd, p, left);
         if (w < 0) {
             if (errno == EINTR) continue;
-            cu_error_set(err, CU_EXIT_IO, "%s: write failed: %s", tmp, strerror(errno));
+            cu_error_set(err, CU_EXIT_IO, "%s: write failed: %s", path, strerror(errno));
             close(fd);
             unlink(tmp);
             return CU_EXIT_IO;
@@ -102,18 +109,52 @@ cu_status cu_write_file_atomic(const char *path, const void *data, size_t size, 
         left -= (size_t)w;
     }
     if (fault_hit() || fsync(fd) != 0) {
-        cu_error_set(err, CU_EXIT_IO, "%s: fsync failed: %s", tmp, strerror(errno));
+        cu_error_set(err, CU_EXIT_IO, "%s: fsync failed: %s", path, strerror(errno));
         close(fd);
         unlink(tmp);
         return CU_EXIT_IO;
     }
-    close(fd);
+    if (close(fd) != 0) { /* some file systems (NFS) report a full disk only here */
+        cu_error_set(err, CU_EXIT_IO, "%s: close failed: %s", path, strerror(errno));
+        unlink(tmp);
+        return CU_EXIT_IO;
+    }
     if (fault_hit() || rename(tmp, path) != 0) {
         cu_error_set(err, CU_EXIT_IO, "%s: rename failed: %s", path, strerror(errno));
         unlink(tmp);
         return CU_EXIT_IO;
     }
     return 0;
+}
+
+int cu_remove_stale_temps(const char *path) {
+    char dir[4096];
+    cu_path_folder(path, dir, sizeof dir);
+    const char *slash = strrchr(path, '/');
+    const char *base = slash ? slash + 1 : path;
+    size_t bl = strlen(base);
+    DIR *d = opendir(dir);
+    if (!d || !bl) {
+        if (d) closedir(d);
+        return 0;
+    }
+    int removed = 0;
+    struct dirent *de;
+    while ((de = readdir(d))) {
+        const char *nm = de->d_name;
+        if (strncmp(nm, base, bl) != 0 || strncmp(nm + bl, ".tmp.", 5) != 0) continue;
+        char *end;
+        errno = 0;
+        long pid = strtol(nm + bl + 5, &end, 10);
+        if (errno || *end || end == nm + bl + 5 || pid <= 0) continue;
+        /* ESRCH: no such process. EPERM means it runs (as another user): keep its file. */
+        if (pid == (long)getpid() || kill((pid_t)pid, 0) == 0 || errno != ESRCH) continue;
+        char p[8192];
+        snprintf(p, sizeof p, "%s/%s", dir, nm);
+        if (unlink(p) == 0) removed++;
+    }
+    closedir(d);
+    return removed;
 }
 
 cu_status cu_mkdirs(const char *path, cu_error *err) {
@@ -151,6 +192,138 @@ bool cu_file_exists(const char *path) {
 void cu_path_join(char *dst, size_t cap, const char *dir, const char *name) {
     if (!dir || !*dir || name[0] == '/') snprintf(dst, cap, "%s", name);
     else snprintf(dst, cap, "%s%s%s", dir, dir[strlen(dir) - 1] == '/' ? "" : "/", name);
+}
+
+void cu_path_folder(const char *file, char *out, size_t cap) {
+    if (!cap) return;
+    const char *p = file ? file : "";
+    const char *slash = strrchr(p, '/');
+    if (!slash) snprintf(out, cap, ".");
+    else if (slash == p) snprintf(out, cap, "/");
+    else snprintf(out, cap, "%.*s", (int)(slash - p), p);
+}
+
+/* How many folders `folder` lies below the shipped assets tree (0 when it is not inside it):
+ * the number of ".." a name written there may climb without leaving the asset root. Compared on
+ * real paths, so "build/../assets/scripts" and a relative folder count the same. */
+static int asset_root_depth(const char *folder) {
+    char rf[PATH_MAX], rr[PATH_MAX], root[PATH_MAX];
+    const char *env = getenv("CUMULUS_ASSETS");
+    if (env && *env) snprintf(root, sizeof root, "%s", env);
+    else snprintf(root, sizeof root, "%s/assets", CUMULUS_SOURCE_DIR);
+    if (!realpath(folder, rf) || !realpath(root, rr)) return 0;
+    size_t n = strlen(rr);
+    if (strncmp(rf, rr, n) != 0 || (rf[n] != '/' && rf[n] != 0) || !strcmp(rr, "/")) return 0;
+    int depth = 0;
+    for (const char *p = rf + n; *p; p++)
+        if (*p == '/' && p[1] && p[1] != '/') depth++;
+    return depth;
+}
+
+cu_status cu_path_resolve(const char *folder, const char *name, const char *kind, bool allow_any, char *out,
+                          size_t cap, cu_error *err) {
+    if (cap) out[0] = 0;
+    if (!kind) kind = "file";
+    if (!name || !name[0]) {
+        cu_error_set(err, CU_EXIT_INPUT, "path: empty file name");
+        return CU_EXIT_INPUT;
+    }
+    bool absolute = name[0] == '/';
+    if (absolute && !allow_any) {
+        cu_error_set(err, CU_EXIT_INPUT, "%s: absolute paths are refused in a %s (use --allow-any-path)", name, kind);
+        return CU_EXIT_INPUT;
+    }
+    size_t nlen = strlen(name);
+    char norm[4096];
+    if (nlen >= sizeof norm) {
+        cu_error_set(err, CU_EXIT_INPUT, "%.64s...: path longer than %zu bytes", name, sizeof norm - 1);
+        return CU_EXIT_INPUT;
+    }
+    const char *dir = folder && folder[0] ? folder : ".";
+    /* ".." that may climb above the folder, staying in the asset root; looked up only when a
+     * name needs it (realpath costs a few system calls). */
+    int climb = -1;
+    size_t len = 0;
+    int depth = 0, ups = 0; /* real segments kept; leading ".." kept */
+    const char *p = name;
+    while (*p) {
+        while (*p == '/') p++;
+        if (!*p) break;
+        const char *q = p;
+        while (*q && *q != '/') q++;
+        size_t sl = (size_t)(q - p);
+        if (sl == 1 && p[0] == '.') {
+            /* "." changes nothing */
+        } else if (sl == 2 && p[0] == '.' && p[1] == '.') {
+            if (depth > 0) {
+                while (len > 0 && norm[len - 1] != '/') len--; /* pop the last real segment */
+                if (len > 0) len--;
+                depth--;
+            } else if (absolute) {
+                /* "/.." is "/" */
+            } else {
+                if (climb < 0) climb = allow_any ? 1 << 30 : asset_root_depth(dir);
+                if (ups >= climb) {
+                    if (climb > 0)
+                        cu_error_set(err, CU_EXIT_INPUT, "%s: path leaves the asset root (use --allow-any-path)", name);
+                    else if (!folder || !folder[0])
+                        cu_error_set(err, CU_EXIT_INPUT, "%s: path leaves the current folder (use --allow-any-path)", name);
+                    else
+                        cu_error_set(err, CU_EXIT_INPUT, "%s: path leaves the %s's folder (use --allow-any-path)", name,
+                                     kind);
+                    return CU_EXIT_INPUT;
+                }
+                if (len) norm[len++] = '/';
+                memcpy(norm + len, "..", 2);
+                len += 2;
+                ups++;
+            }
+        } else {
+            if (len) norm[len++] = '/';
+            memcpy(norm + len, p, sl);
+            len += sl;
+            depth++;
+        }
+        p = q;
+    }
+    norm[len] = 0;
+    if (depth == 0) {
+        cu_error_set(err, CU_EXIT_INPUT, "%s: names a folder, not a file", name);
+        return CU_EXIT_INPUT;
+    }
+    int n;
+    if (absolute) n = snprintf(out, cap, "/%s", norm);
+    else if (!strcmp(dir, ".")) n = snprintf(out, cap, "%s", norm);
+    else if (!strcmp(dir, "/")) n = snprintf(out, cap, "/%s", norm);
+    else n = snprintf(out, cap, "%s/%s", dir, norm);
+    if (n < 0 || (size_t)n >= cap) {
+        if (cap) out[0] = 0;
+        cu_error_set(err, CU_EXIT_INPUT, "%s: resolved path does not fit in %zu bytes", name, cap);
+        return CU_EXIT_INPUT;
+    }
+    return 0;
+}
+
+bool cu_json_string_pos(const char *text, size_t len, const char *value, int *line, int *col) {
+    size_t vl = strlen(value);
+    if (!text || vl + 2 > len) return false;
+    for (size_t i = 0; i + vl + 2 <= len; i++) {
+        if (text[i] != '"' || memcmp(text + i + 1, value, vl) != 0 || text[i + 1 + vl] != '"') continue;
+        if (i > 0 && text[i - 1] == '\\') continue; /* an escaped quote inside another string */
+        int l = 1, c = 1;
+        for (size_t k = 0; k < i; k++) {
+            if (text[k] == '\n') {
+                l++;
+                c = 1;
+            } else {
+                c++;
+            }
+        }
+        *line = l;
+        *col = c;
+        return true;
+    }
+    return false;
 }
 
 double cu_now(void) {

@@ -18,6 +18,11 @@
 char *cu_read_file(const char *path, size_t *size_out, size_t max_size, cu_error *err);
 /* Write atomically: path.tmp.<pid> → fsync → rename. Returns 0 or CU_EXIT_IO + err. */
 cu_status cu_write_file_atomic(const char *path, const void *data, size_t size, cu_error *err);
+/* Remove path.tmp.<pid> files that cu_write_file_atomic left for `path` when a process died
+ * mid-write (kill -9, power loss): those whose pid is not running. Temporaries of a live process
+ * are kept (it may be writing). Returns how many were removed. One folder scan: call it where a
+ * file is saved repeatedly (a scene, Ctrl+S), not per file of a bake. */
+int cu_remove_stale_temps(const char *path);
 /* mkdir -p. */
 cu_status cu_mkdirs(const char *path, cu_error *err);
 bool cu_file_exists(const char *path);
@@ -36,7 +41,38 @@ typedef void (*cu_parallel_fn)(void *ctx, int item, int thread);
 void cu_parallel_for(int n, int threads, cu_parallel_fn fn, void *ctx);
 
 /* Fault injection hook for I/O tests (issue 13): when > 0, the n-th write/rename/fsync in
- * cu_write_file_atomic fails with EIO. 0 disables. */
+ * cu_write_file_atomic (and the extra steps of the disk cache) fails, with errno set to
+ * cu_fault_io_errno (EIO when 0; tests use EIO and ENOSPC). 0 disables. Not thread-safe: tests
+ * set it around single-threaded writes. */
 extern int cu_fault_io_countdown;
+extern int cu_fault_io_errno;
+/* Counts one fault point; true (errno set) when it is the one that must fail. */
+bool cu_fault_io_hit(void);
+
+/* File names written inside input files (issue 13, docs/reliability.md "Paths").
+ *
+ * A name is relative to the folder of the file that names it (`folder`; NULL: the current
+ * folder). Unless allow_any, absolute names are refused, and so are ".." segments that climb out
+ * of the asset root: the folder itself, or, for a file inside the shipped assets tree
+ * ($CUMULUS_ASSETS, else CUMULUS_SOURCE_DIR/assets), that tree (so assets/scripts/x.json may
+ * name ../scenes/y.json). The check is on the text: "a/../b" is "b", symbolic links are trusted
+ * like the folder holding them. Empty names and names of a folder ("a/..") are refused even with
+ * allow_any. `kind` names the naming file in messages ("scene", "script", "manifest"). out gets
+ * the folder joined with the normalised name; refusal is CU_EXIT_INPUT with a message naming
+ * the name, and out[0] = 0. */
+cu_status cu_path_resolve(const char *folder, const char *name, const char *kind, bool allow_any, char *out,
+                          size_t cap, cu_error *err);
+/* The folder part of a file path into out ("." when it has none, "/" for a file in the root). */
+void cu_path_folder(const char *file, char *out, size_t cap);
+/* Process-wide policy of the readers that apply cu_path_resolve to names in files (playthrough
+ * scripts, editor scripts, bake manifests): false (the library default: an embedding program
+ * names its own files) accepts any name; the `cumulus` program sets it true unless
+ * --allow-any-path is given. Set once before any reader runs. */
+extern bool cu_paths_contained;
+
+/* Line and column (1-based) of the first occurrence of the JSON string literal "value" in
+ * text[len], for messages of readers whose JSON parser keeps no positions (cJSON). False when
+ * the literal is not found as written (e.g. the file spells it with escapes). */
+bool cu_json_string_pos(const char *text, size_t len, const char *value, int *line, int *col);
 
 #endif

@@ -55,6 +55,7 @@ typedef struct shader_slot {
 typedef struct target_slot {
     uint16_t gen;
     bool used;
+    bool hdr_valid; /* the HDR colour holds the last frame drawn into this target */
     cu_gl_target_info t;
 } target_slot;
 
@@ -64,6 +65,7 @@ typedef struct gfx_state {
     char assets[1024];
     char renderer[256];
     bool reversed_z;
+    bool srgb_direct; /* texture views + immutable storage: 8-bit targets can be sRGB (direct frames) */
     tex_slot *tex;
     mesh_slot mesh[MAX_MESHES];
     shader_slot shader[MAX_SHADERS];
@@ -139,6 +141,11 @@ cu_status cu_gfx_setup(const cu_gfx_desc *desc, cu_error *err) {
     const char *r = (const char *)glGetString(GL_RENDERER);
     snprintf(g.renderer, sizeof g.renderer, "%s", r ? r : "unknown");
     g.reversed_z = epoxy_gl_version() >= 45 || epoxy_has_gl_extension("GL_ARB_clip_control");
+    /* CUMULUS_GFX_DIRECT=0 forces the HDR + present path everywhere (for comparisons). */
+    const char *dir_env = getenv("CUMULUS_GFX_DIRECT");
+    g.srgb_direct = (epoxy_gl_version() >= 43 || (epoxy_has_gl_extension("GL_ARB_texture_view") &&
+                                                  epoxy_has_gl_extension("GL_ARB_texture_storage"))) &&
+                    !(dir_env && !strcmp(dir_env, "0"));
     g.live = true;
     CU_DEBUG(TAG, "OpenGL %d.%d on %s, %s depth, upload budget %zu bytes/frame, assets %s", epoxy_gl_version() / 10,
             epoxy_gl_version() % 10, g.renderer, g.reversed_z ? "reversed-Z" : "conventional", d.upload_budget, g.assets);
@@ -388,18 +395,20 @@ static bool build_chunks(mesh_slot *m, const cu_mesh_desc *d, uint32_t **idx_out
                         push_tri(&p, V(x, z), V(x, z + st), V(x + st, z));
                         push_tri(&p, V(x + st, z), V(x, z + st), V(x + st, z + st));
                     }
-                for (int e = 0; e < CU_GL_CHUNK; e += st) { /* skirts: four edges */
-                    uint32_t a[4][2] = {{V(x0 + e, z0), V(x0 + e + st, z0)},
-                                        {V(x0 + e, z0 + CU_GL_CHUNK), V(x0 + e + st, z0 + CU_GL_CHUNK)},
-                                        {V(x0, z0 + e), V(x0, z0 + e + st)},
-                                        {V(x0 + CU_GL_CHUNK, z0 + e), V(x0 + CU_GL_CHUNK, z0 + e + st)}};
-                    for (int k = 0; k < 4; k++) {
+                c->count[l] = (GLsizei)(p - idx) - c->first[l];
+                for (int k = 0; k < 4; k++) { /* skirts: four edges, each its own range */
+                    c->skirt_first[l][k] = (GLsizei)(p - idx);
+                    for (int e = 0; e < CU_GL_CHUNK; e += st) {
+                        uint32_t a[4][2] = {{V(x0 + e, z0), V(x0 + e + st, z0)},
+                                            {V(x0 + e, z0 + CU_GL_CHUNK), V(x0 + e + st, z0 + CU_GL_CHUNK)},
+                                            {V(x0, z0 + e), V(x0, z0 + e + st)},
+                                            {V(x0 + CU_GL_CHUNK, z0 + e), V(x0 + CU_GL_CHUNK, z0 + e + st)}};
                         push_tri(&p, a[k][0], a[k][1], lowered + a[k][0]);
                         push_tri(&p, a[k][1], lowered + a[k][1], lowered + a[k][0]);
                     }
+                    c->skirt_count[l][k] = (GLsizei)(p - idx) - c->skirt_first[l][k];
                 }
 #undef V
-                c->count[l] = (GLsizei)(p - idx) - c->first[l];
             }
         }
     /* the triangles after the grid's (grid_index_count) are drawn as given, always */
@@ -748,7 +757,29 @@ cu_target cu_gfx_target_make(int w, int h) {
     t.height = h;
     t.hdr_color = make_tex2d(GL_RGBA16F, GL_RGBA, GL_FLOAT, w, h);
     t.depth = make_tex2d(GL_DEPTH_COMPONENT32F, GL_DEPTH_COMPONENT, GL_FLOAT, w, h);
-    t.ldr_color = make_tex2d(GL_RGBA8, GL_RGBA, GL_UNSIGNED_BYTE, w, h);
+    /* The 8-bit copy holds sRGB-encoded bytes. As SRGB8_ALPHA8 storage the renderer can draw an
+     * opaque frame straight into it (GL_FRAMEBUFFER_SRGB: linear blending, encoding on write)
+     * without the HDR target and the present pass. Whoever samples it (the embedding API's
+     * composite, with texelFetch) must get the bytes undecoded, hence the RGBA8 view; the present
+     * pass and read-back work on the raw bytes with GL_FRAMEBUFFER_SRGB off. */
+    t.direct = g.srgb_direct;
+    if (t.direct) {
+        glGenTextures(1, &t.ldr_srgb);
+        glBindTexture(GL_TEXTURE_2D, t.ldr_srgb);
+        glTexStorage2D(GL_TEXTURE_2D, 1, GL_SRGB8_ALPHA8, w, h);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+        glGenTextures(1, &t.ldr_color);
+        glTextureView(t.ldr_color, GL_TEXTURE_2D, t.ldr_srgb, GL_RGBA8, 0, 1, 0, 1);
+        glBindTexture(GL_TEXTURE_2D, t.ldr_color);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+        glBindTexture(GL_TEXTURE_2D, 0);
+    } else {
+        t.ldr_color = make_tex2d(GL_RGBA8, GL_RGBA, GL_UNSIGNED_BYTE, w, h);
+    }
     glGenFramebuffers(1, &t.hdr_fbo);
     glBindFramebuffer(GL_FRAMEBUFFER, t.hdr_fbo);
     glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, t.hdr_color, 0);
@@ -756,7 +787,8 @@ cu_target cu_gfx_target_make(int w, int h) {
     GLenum st1 = glCheckFramebufferStatus(GL_FRAMEBUFFER);
     glGenFramebuffers(1, &t.ldr_fbo);
     glBindFramebuffer(GL_FRAMEBUFFER, t.ldr_fbo);
-    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, t.ldr_color, 0);
+    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, t.direct ? t.ldr_srgb : t.ldr_color, 0);
+    if (t.direct) glFramebufferTexture2D(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_TEXTURE_2D, t.depth, 0);
     GLenum st2 = glCheckFramebufferStatus(GL_FRAMEBUFFER);
     glBindFramebuffer(GL_FRAMEBUFFER, 0);
     target_slot *ts = &g.target[s];
@@ -764,6 +796,7 @@ cu_target cu_gfx_target_make(int w, int h) {
     memset(ts, 0, sizeof *ts);
     ts->gen = gen;
     ts->used = true;
+    ts->hdr_valid = true; /* as before any frame: read_image reads what the texture holds */
     ts->t = t;
     cu_target h_ = {make_id(gen, s)};
     if (st1 != GL_FRAMEBUFFER_COMPLETE || st2 != GL_FRAMEBUFFER_COMPLETE) {
@@ -780,11 +813,16 @@ void cu_gfx_target_destroy(cu_target h) {
     cu_gl_target_info *t = &g.target[s].t;
     glDeleteFramebuffers(1, &t->hdr_fbo);
     glDeleteFramebuffers(1, &t->ldr_fbo);
-    GLuint tex[3] = {t->hdr_color, t->ldr_color, t->depth};
-    glDeleteTextures(3, tex);
+    GLuint tex[4] = {t->hdr_color, t->ldr_color, t->depth, t->ldr_srgb}; /* the view first, then its storage */
+    glDeleteTextures(t->ldr_srgb ? 4 : 3, tex);
     uint16_t gen = g.target[s].gen;
     memset(&g.target[s], 0, sizeof g.target[s]);
     g.target[s].gen = next_gen(gen);
+}
+
+void cu_gl_target_set_hdr_valid(cu_target h, bool valid) {
+    int s = TARGET_SLOT(h.id);
+    if (s >= 0) g.target[s].hdr_valid = valid;
 }
 
 bool cu_gl_target(cu_target h, cu_gl_target_info *out) {
@@ -822,6 +860,7 @@ cu_status cu_gfx_target_read_rgba8(cu_target h, uint8_t *out, cu_error *err) {
     }
     glBindFramebuffer(GL_READ_FRAMEBUFFER, t.ldr_fbo);
     glReadBuffer(GL_COLOR_ATTACHMENT0);
+    glDisable(GL_FRAMEBUFFER_SRGB); /* the stored sRGB bytes, not decoded */
     read_flipped(t.width, t.height, GL_UNSIGNED_BYTE, 4, out);
     glBindFramebuffer(GL_READ_FRAMEBUFFER, 0);
     return 0;
@@ -831,6 +870,12 @@ cu_status cu_gfx_target_read_image(cu_target h, cu_image *img, cu_error *err) {
     cu_gl_target_info t;
     if (!cu_gl_target(h, &t)) {
         cu_error_set(err, CU_EXIT_IO, "GFX: read_image: invalid target");
+        return CU_EXIT_IO;
+    }
+    if (!g.target[TARGET_SLOT(h.id)].hdr_valid) {
+        cu_error_set(err, CU_EXIT_IO,
+                     "GFX: read_image: the last frame was drawn straight into the 8-bit target (an opaque frame "
+                     "with sky); draw with no_sky or use_background to get float colour");
         return CU_EXIT_IO;
     }
     if (cu_image_alloc(img, t.width, t.height)) {

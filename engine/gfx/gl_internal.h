@@ -13,7 +13,10 @@ GLuint cu_gl_program(cu_shader s);   /* 0 unless VALID */
 #define CU_GL_LODS 5   /* strides 1, 2, 4, 8, 16 */
 typedef struct cu_gl_chunk {
     float lo[3], hi[3];                             /* bounds (skirt included) */
-    GLsizei first[CU_GL_LODS], count[CU_GL_LODS];   /* index ranges per stride */
+    GLsizei first[CU_GL_LODS], count[CU_GL_LODS];   /* index ranges per stride: the cells */
+    /* the skirt below each edge (0: −z, 1: +z, 2: −x, 3: +x), per stride; drawn only where the
+     * neighbour across the edge is drawn at another stride, is culled, or is missing */
+    GLsizei skirt_first[CU_GL_LODS][4], skirt_count[CU_GL_LODS][4];
 } cu_gl_chunk;
 typedef struct cu_gl_mesh {
     GLuint vao;
@@ -24,8 +27,20 @@ typedef struct cu_gl_mesh {
     GLsizei extra_first, extra_count;
 } cu_gl_mesh_info;
 bool cu_gl_mesh(cu_mesh m, cu_gl_mesh_info *out);
-typedef struct cu_gl_target { GLuint hdr_fbo, ldr_fbo, hdr_color, ldr_color, depth; int width, height; } cu_gl_target_info;
+/* hdr_*: RGBA16F premultiplied linear colour (+ depth); ldr_*: the 8-bit copy, sRGB-encoded
+ * bytes, which ldr_color samples raw (the embedding API composites them with texelFetch). With
+ * `direct`, the storage is SRGB8_ALPHA8 (ldr_srgb, attached to ldr_fbo with the depth) and
+ * ldr_color is an RGBA8 view of it (ARB_texture_view: no copy, no decoding), so an opaque frame
+ * can be drawn straight into it with GL_FRAMEBUFFER_SRGB (gl_renderer.c); otherwise ldr_color is
+ * a plain RGBA8 texture written only by the present pass and ldr_srgb is 0. */
+typedef struct cu_gl_target {
+    GLuint hdr_fbo, ldr_fbo, hdr_color, ldr_color, ldr_srgb, depth;
+    int width, height;
+    bool direct;
+} cu_gl_target_info;
 bool cu_gl_target(cu_target t, cu_gl_target_info *out);
+/* Whether the HDR colour holds the last frame (false after a direct frame): read_image checks it. */
+void cu_gl_target_set_hdr_valid(cu_target t, bool valid);
 void cu_gl_count_draw(int n); /* draw-call statistics */
 void cu_gl_frame_draws_reset(void);
 

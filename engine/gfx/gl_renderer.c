@@ -20,6 +20,7 @@ typedef struct renderer_state {
     cu_sky_params lut_sky;     /* what the LUT holds */
     float lut_sun[3];
     GLuint empty_vao;          /* for full-screen triangles */
+    GLuint sky_vao, sky_ebo;   /* the sky grid's triangles (vertices come from gl_VertexID) */
     GLuint quad_vao, quad_vbo, inst_vbo;
     size_t inst_cap;           /* instances the buffer holds */
     GLuint white, clear;       /* 1×1 fallback textures: all-lit shadow, transparent layer */
@@ -30,7 +31,11 @@ typedef struct renderer_state {
     GLsizei *md_count;         /* glMultiDrawElements arrays */
     const void **md_first;
     size_t md_cap, md_cap2;
+    signed char *chunk_lod;    /* per chunk this frame: stride index, −1 culled */
+    struct sort_item *vis;     /* visible chunks, sorted near to far */
+    size_t lod_cap, vis_cap;
     int chunks_drawn;
+    long tris_drawn;
     size_t order_cap;
 } renderer_state;
 
@@ -40,6 +45,8 @@ static renderer_state r;
 #define LUT_W 256 /* sky LUT: 1.4° per texel in azimuth */
 #define LUT_H 128
 #define LUT_UNIT 3 /* centre 3, half w/h + yaw + tilt 4, weights 4 */
+#define SKY_GX 64 /* sky grid cells: 20 px at 1280×720 */
+#define SKY_GY 36
 
 static GLuint tex1x1(const uint8_t rgba[4]) {
     GLuint t;
@@ -67,6 +74,24 @@ cu_status cu_renderer_setup(cu_error *err) {
         }
     }
     glGenVertexArrays(1, &r.empty_vao);
+    /* the sky grid: (SKY_GX+1)·(SKY_GY+1) vertices, indexed so each is shaded about once */
+    {
+        static uint16_t sky_idx[SKY_GX * SKY_GY * 6];
+        int k = 0;
+        for (int y = 0; y < SKY_GY; y++)
+            for (int x = 0; x < SKY_GX; x++) {
+                uint16_t a = (uint16_t)(x + (SKY_GX + 1) * y), b = (uint16_t)(a + 1);
+                uint16_t c = (uint16_t)(a + SKY_GX + 1), d = (uint16_t)(c + 1);
+                sky_idx[k++] = a; sky_idx[k++] = b; sky_idx[k++] = c;
+                sky_idx[k++] = b; sky_idx[k++] = d; sky_idx[k++] = c;
+            }
+        glGenVertexArrays(1, &r.sky_vao);
+        glBindVertexArray(r.sky_vao);
+        glGenBuffers(1, &r.sky_ebo);
+        glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, r.sky_ebo);
+        glBufferData(GL_ELEMENT_ARRAY_BUFFER, sizeof sky_idx, sky_idx, GL_STATIC_DRAW);
+        glBindVertexArray(0);
+    }
     static const float corners[8] = {-1, -1, 1, -1, -1, 1, 1, 1};
     glGenVertexArrays(1, &r.quad_vao);
     glBindVertexArray(r.quad_vao);
@@ -127,6 +152,8 @@ void cu_renderer_shutdown(void) {
     glDeleteTextures(1, &r.lut_tex);
     cu_gfx_target_destroy(r.window_target);
     glDeleteVertexArrays(1, &r.empty_vao);
+    glDeleteVertexArrays(1, &r.sky_vao);
+    glDeleteBuffers(1, &r.sky_ebo);
     glDeleteVertexArrays(1, &r.quad_vao);
     glDeleteBuffers(1, &r.quad_vbo);
     glDeleteBuffers(1, &r.inst_vbo);
@@ -136,6 +163,8 @@ void cu_renderer_shutdown(void) {
     free(r.order);
     free(r.md_count);
     free(r.md_first);
+    free(r.chunk_lod);
+    free(r.vis);
     memset(&r, 0, sizeof r);
 }
 
@@ -175,6 +204,11 @@ static void basis_view_proj(const view_basis *b, bool reversed_z, float out[16])
             for (int k = 0; k < 4; k++) s += P[k * 4 + row] * V[col * 4 + k];
             out[col * 4 + row] = (float)s;
         }
+}
+
+void cu_renderer_last_terrain(int *chunks, long *triangles) {
+    if (chunks) *chunks = r.chunks_drawn;
+    if (triangles) *triangles = r.tris_drawn;
 }
 
 void cu_renderer_view_proj(const cu_view_desc *v, int w, int h, bool reversed_z, float out[16]) {
@@ -229,17 +263,41 @@ static void bind_sky_lut(GLuint p) {
 
 static bool grow(void **p, size_t *cap, size_t need, size_t elem);
 
+/* Level of detail: stride 1 up to CHUNK_LOD_NEAR chunk sizes from the eye, doubling with every
+ * doubling of the distance, at most CHUNK_LOD_MAX_STRIDE. llvmpipe's vertex stage (single
+ * threaded, ~0.3 µs per triangle here whatever the shader) makes triangles the terrain's cost,
+ * so the near range is 2 chunk sizes (a cell then spans at most ~1/32 rad, 20 px at 1280×720,
+ * 60°). The cap keeps far hills (the rim of the field, 8 km out on the default scene) at
+ * stride 4 instead of 8–16, whose 0.5–1 km facets showed on their silhouettes; it costs little,
+ * because few chunks are that far inside the frustum. */
+#define CHUNK_LOD_NEAR 2.0
+#define CHUNK_LOD_MAX 2 /* stride index: stride 4 */
+
+static int cmp_near_first(const void *a, const void *b) {
+    float da = ((const struct sort_item *)a)->d2, db = ((const struct sort_item *)b)->d2;
+    if (da != db) return da < db ? -1 : 1;
+    int ia = ((const struct sort_item *)a)->i, ib = ((const struct sort_item *)b)->i;
+    return (ia > ib) - (ia < ib);
+}
+
 /* Grid meshes: cull chunks whose bounds lie outside one side plane of the frustum (or wholly
- * behind the eye), and draw each visible chunk at a stride that doubles with every doubling of
- * its distance beyond three chunk sizes, up to 8 (stride 16 facets show on far hills). One glMultiDrawElements call. */
+ * behind the eye), pick each visible chunk's stride by distance, and draw them near to far (so
+ * early depth rejection spares the fragments of hidden hills) in one glMultiDrawElements. A
+ * chunk's edge skirt, which hides the crack to a neighbour of another stride, is drawn only
+ * where the neighbour has another stride, is culled or is missing (the field's border, where the
+ * far skirt meets full-resolution vertices). */
 static void draw_chunks(const cu_gl_mesh_info *m, const view_basis *b, const float *vp) {
-    int nch = m->chunk_n * m->chunk_n;
-    if (!grow((void **)&r.md_count, &r.md_cap, (size_t)nch + 1, sizeof *r.md_count) ||
-        !grow((void **)&r.md_first, &r.md_cap2, (size_t)nch + 1, sizeof *r.md_first))
+    int nc = m->chunk_n, nch = nc * nc;
+    size_t most = (size_t)nch * 5 + 1;
+    if (!grow((void **)&r.md_count, &r.md_cap, most, sizeof *r.md_count) ||
+        !grow((void **)&r.md_first, &r.md_cap2, most, sizeof *r.md_first) ||
+        !grow((void **)&r.chunk_lod, &r.lod_cap, (size_t)nch, sizeof *r.chunk_lod) ||
+        !grow((void **)&r.vis, &r.vis_cap, (size_t)nch, sizeof *r.vis))
         return;
-    int k = 0;
+    int nvis = 0;
     for (int i = 0; i < nch; i++) {
         const cu_gl_chunk *c = &m->chunks[i];
+        r.chunk_lod[i] = -1;
         int out[5] = {0, 0, 0, 0, 0};
         for (int j = 0; j < 8; j++) {
             float x = (float)((j & 1 ? c->hi[0] : c->lo[0]) - b->eye.x);
@@ -260,17 +318,35 @@ static void draw_chunks(const cu_gl_mesh_info *m, const view_basis *b, const flo
         double dz = b->eye.z < c->lo[2] ? c->lo[2] - b->eye.z : (b->eye.z > c->hi[2] ? b->eye.z - c->hi[2] : 0);
         double d = sqrt(dx * dx + dy * dy + dz * dz), size = c->hi[0] - c->lo[0];
         int lod = 0;
-        for (double lim = 3.0 * size; d > lim && lod < CU_GL_LODS - 2; lim *= 2) lod++; /* strides 1..8 */
+        for (double lim = CHUNK_LOD_NEAR * size; d > lim && lod < CHUNK_LOD_MAX; lim *= 2) lod++;
+        r.chunk_lod[i] = (signed char)lod;
+        r.vis[nvis++] = (struct sort_item){(float)d, i};
+    }
+    qsort(r.vis, (size_t)nvis, sizeof *r.vis, cmp_near_first);
+    int k = 0;
+    for (int v = 0; v < nvis; v++) {
+        int i = r.vis[v].i, cx = i % nc, cz = i / nc, lod = r.chunk_lod[i];
+        const cu_gl_chunk *c = &m->chunks[i];
         r.md_count[k] = c->count[lod];
         r.md_first[k] = (const void *)((size_t)c->first[lod] * sizeof(uint32_t));
         k++;
+        const int nb[4] = {cz > 0 ? i - nc : -1, cz < nc - 1 ? i + nc : -1, cx > 0 ? i - 1 : -1,
+                           cx < nc - 1 ? i + 1 : -1};
+        for (int e = 0; e < 4; e++) {
+            if (nb[e] >= 0 && r.chunk_lod[nb[e]] == lod) continue;
+            r.md_count[k] = c->skirt_count[lod][e];
+            r.md_first[k] = (const void *)((size_t)c->skirt_first[lod][e] * sizeof(uint32_t));
+            k++;
+        }
     }
     if (m->extra_count > 0) {
         r.md_count[k] = m->extra_count;
         r.md_first[k] = (const void *)((size_t)m->extra_first * sizeof(uint32_t));
         k++;
     }
-    r.chunks_drawn = k;
+    r.chunks_drawn = nvis + (m->extra_count > 0);
+    r.tris_drawn = 0;
+    for (int q = 0; q < k; q++) r.tris_drawn += r.md_count[q] / 3;
     if (k) glMultiDrawElements(GL_TRIANGLES, r.md_count, GL_UNSIGNED_INT, r.md_first, k);
 }
 
@@ -298,7 +374,7 @@ static bool grow(void **p, size_t *cap, size_t need, size_t elem) {
     return true;
 }
 
-static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float *vp, cu_v3 irr) {
+static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float *vp, cu_v3 irr, float exposure) {
     int n = f->cloud_count;
     if (n <= 0 || !f->clouds) return;
     if (!grow((void **)&r.order, &r.order_cap, (size_t)n, sizeof *r.order) ||
@@ -335,6 +411,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     glUniformMatrix4fv(glGetUniformLocation(p, "u_view_proj"), 1, GL_FALSE, vp);
     set3(p, "u_eye", b->eye.x, b->eye.y, b->eye.z);
     set3(p, "u_irradiance", irr.x, irr.y, irr.z);
+    glUniform1f(glGetUniformLocation(p, "u_exposure"), exposure);
     static const char *samplers[CU_CLOUD_LAYERS] = {"u_layer0", "u_layer1", "u_layer2", "u_layer3"};
     for (int k = 0; k < CU_CLOUD_LAYERS; k++) glUniform1i(glGetUniformLocation(p, samplers[k]), k);
     glEnable(GL_BLEND);
@@ -396,10 +473,24 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
     if (cu_v3_len(sun) == 0) sun = cu_v3_make(0, 1, 0);
     cu_v3 irr = cu_v3_from(f->sun_irradiance);
     if (irr.x == 0 && irr.y == 0 && irr.z == 0) irr = cu_v3_make(1, 1, 1);
+    float exposure = (float)(f->exposure > 0 ? f->exposure : 1.0);
+    /* A direct frame: opaque (the sky fills what the terrain leaves), so the 8-bit target can be
+     * drawn straight: each shader multiplies by the exposure, GL_FRAMEBUFFER_SRGB encodes on write
+     * and blends the clouds in linear colour. That saves the RGBA16F target (twice the bytes per
+     * pixel to clear and write) and the full-screen present pass, which cost llvmpipe as much as
+     * the sky. Frames with transparent parts (no sky) or a flat background (tests reading the
+     * float colour) take the HDR path, whose present pass un-premultiplies. */
+    bool direct = t.direct && !f->no_sky && !f->use_background && !f->hdr;
+    float shade_exposure = direct ? exposure : 1.0f;
 
     cu_gl_frame_draws_reset();
+    r.chunks_drawn = 0;
+    r.tris_drawn = 0;
     update_sky_lut(&f->sky, sun);
-    glBindFramebuffer(GL_FRAMEBUFFER, t.hdr_fbo);
+    glBindFramebuffer(GL_FRAMEBUFFER, direct ? t.ldr_fbo : t.hdr_fbo);
+    cu_gl_target_set_hdr_valid(target, !direct);
+    if (direct) glEnable(GL_FRAMEBUFFER_SRGB);
+    else glDisable(GL_FRAMEBUFFER_SRGB);
     glViewport(0, 0, w, h);
     glDisable(GL_BLEND);
     glDisable(GL_CULL_FACE);
@@ -410,7 +501,9 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
         glClearColor(0, 0, 0, 0);
     glClearDepth(rz ? 0.0 : 1.0);
     glDepthMask(GL_TRUE);
-    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+    /* a direct frame writes every pixel (terrain, then the sky wherever the terrain left the far
+     * depth), so only the depth needs clearing: one full-screen write fewer */
+    glClear(direct ? GL_DEPTH_BUFFER_BIT : GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
 
     glEnable(GL_DEPTH_TEST);
     glDepthFunc(rz ? GL_GREATER : GL_LESS);
@@ -423,6 +516,7 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
         set3(p, "u_eye", b.eye.x, b.eye.y, b.eye.z);
         set3(p, "u_sun", sun.x, sun.y, sun.z);
         set3(p, "u_irradiance", irr.x, irr.y, irr.z);
+        glUniform1f(glGetUniformLocation(p, "u_exposure"), shade_exposure);
         set_sky(p, &f->sky);
         bind_sky_lut(p);
         if (!m.has_colors) glVertexAttrib3f(2, 0.18f, 0.18f, 0.18f);
@@ -438,8 +532,11 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
         glBindVertexArray(m.vao);
         if (m.chunks)
             draw_chunks(&m, &b, vp);
-        else
+        else {
             glDrawElements(GL_TRIANGLES, m.index_count, GL_UNSIGNED_INT, NULL);
+            r.chunks_drawn = 1;
+            r.tris_drawn = m.index_count / 3;
+        }
         cu_gl_count_draw(1);
         glBindVertexArray(0);
     }
@@ -450,6 +547,10 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
         GLuint p = cu_gl_program(r.sky);
         glUseProgram(p);
         glUniform1f(glGetUniformLocation(p, "u_far_z"), rz ? 0.0f : 1.0f);
+        glUniform1f(glGetUniformLocation(p, "u_exposure"), shade_exposure);
+        glUniform2i(glGetUniformLocation(p, "u_grid"), SKY_GX, SKY_GY);
+        glUniform1i(glGetUniformLocation(p, "u_encode"), direct ? 1 : 0);
+        if (direct) glDisable(GL_FRAMEBUFFER_SRGB); /* encoded per vertex (sky.vert) */
         cu_v3 cr = cu_v3_scale(b.right, b.tan_half * b.aspect), cu = cu_v3_scale(b.up, b.tan_half);
         set3(p, "u_cam_right", cr.x, cr.y, cr.z);
         set3(p, "u_cam_up", cu.x, cu.y, cu.z);
@@ -457,32 +558,35 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
         set3(p, "u_sun", sun.x, sun.y, sun.z);
         set3(p, "u_irradiance", irr.x, irr.y, irr.z);
         bind_sky_lut(p);
-        glBindVertexArray(r.empty_vao);
-        glDrawArrays(GL_TRIANGLES, 0, 3);
+        glBindVertexArray(r.sky_vao);
+        glDrawElements(GL_TRIANGLES, SKY_GX * SKY_GY * 6, GL_UNSIGNED_SHORT, NULL);
         cu_gl_count_draw(1);
+        if (direct) glEnable(GL_FRAMEBUFFER_SRGB);
         glDepthMask(GL_TRUE);
         glDepthFunc(rz ? GL_GREATER : GL_LESS);
     }
 
-    draw_clouds(f, &b, vp, irr); /* 3. clouds */
+    draw_clouds(f, &b, vp, irr, shade_exposure); /* 3. clouds */
 
-    /* 4. present into the 8-bit copy (and the window) */
     glDisable(GL_DEPTH_TEST);
+    glDisable(GL_FRAMEBUFFER_SRGB);
     if (rz) glClipControl(GL_LOWER_LEFT, GL_NEGATIVE_ONE_TO_ONE);
-    glBindFramebuffer(GL_FRAMEBUFFER, t.ldr_fbo);
-    glViewport(0, 0, w, h);
-    GLuint p = cu_gl_program(r.present);
-    glUseProgram(p);
-    glActiveTexture(GL_TEXTURE0);
-    glBindTexture(GL_TEXTURE_2D, t.hdr_color);
-    glUniform1i(glGetUniformLocation(p, "u_hdr"), 0);
-    glUniform1f(glGetUniformLocation(p, "u_exposure"), (float)(f->exposure > 0 ? f->exposure : 1.0));
-    glBindVertexArray(r.empty_vao);
-    glDrawArrays(GL_TRIANGLES, 0, 3);
-    cu_gl_count_draw(1);
+    if (!direct) { /* 4. present into the 8-bit copy: raw bytes (GL_FRAMEBUFFER_SRGB off) */
+        glBindFramebuffer(GL_FRAMEBUFFER, t.ldr_fbo);
+        glViewport(0, 0, w, h);
+        GLuint p = cu_gl_program(r.present);
+        glUseProgram(p);
+        glActiveTexture(GL_TEXTURE0);
+        glBindTexture(GL_TEXTURE_2D, t.hdr_color);
+        glUniform1i(glGetUniformLocation(p, "u_hdr"), 0);
+        glUniform1f(glGetUniformLocation(p, "u_exposure"), exposure);
+        glBindVertexArray(r.empty_vao);
+        glDrawArrays(GL_TRIANGLES, 0, 3);
+        cu_gl_count_draw(1);
+    }
     glBindVertexArray(0);
     glUseProgram(0);
-    if (window) {
+    if (window) { /* raw copy of the stored sRGB bytes (GL_FRAMEBUFFER_SRGB off) */
         glBindFramebuffer(GL_READ_FRAMEBUFFER, t.ldr_fbo);
         glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
         glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL_COLOR_BUFFER_BIT, GL_NEAREST);

@@ -84,6 +84,8 @@ typedef struct cu_frame_desc {
     bool use_background;      /* a flat background instead of the sky (tests, editor) */
     float background[4];      /* premultiplied linear RGBA */
     double exposure;          /* multiplies radiance before encoding; 0: 1 */
+    bool hdr;                 /* draw through the HDR target + present pass even when the frame is opaque
+                                 (so cu_gfx_target_read_image can read it); see "direct frames" above */
 } cu_frame_desc;
 
 /* Loads the shaders and makes the fixed buffers. Needs cu_gfx_setup first. */
@@ -92,6 +94,9 @@ void cu_renderer_shutdown(void);
 /* Draw a frame into target (HDR + its sRGB copy). With a 0 target, draw into an internal target of
  * size w×h and present into the default framebuffer (a window). */
 cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *frame, cu_error *err);
+/* What the last cu_renderer_draw drew of the terrain: chunk draws (the far skirt counts as one)
+ * and triangles (skirts included). For benchmarks. */
+void cu_renderer_last_terrain(int *chunks, long *triangles);
 /* Column-major 4×4 matrices of the view (for tests and for picking). */
 void cu_renderer_view_proj(const cu_view_desc *v, int w, int h, bool reversed_z, float out[16]);
 

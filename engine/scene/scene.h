@@ -31,6 +31,9 @@ typedef enum cu_shadow_mode { CU_SHADOWS_PHYSICAL = 0, CU_SHADOWS_PAPER = 1, CU_
 typedef enum cu_blend_mode { CU_BLEND_PAPER = 0, CU_BLEND_LINEAR = 1 } cu_blend_mode;
 typedef enum cu_under_mode { CU_UNDER_PAPER = 0, CU_UNDER_CALIBRATED = 1 } cu_under_mode;
 typedef enum cu_absorption_mode { CU_ABSORB_UPSTREAM = 0, CU_ABSORB_EXACT = 1 } cu_absorption_mode;
+/* How the ray caster weights multiply scattered light: SPEC §3's isotropic, or its angular shape
+ * (Henyey–Greenstein lobes per order, cloud_light's cu_light_ms_phase). */
+typedef enum cu_ms_phase_mode { CU_MS_ISOTROPIC = 0, CU_MS_LOBES = 1 } cu_ms_phase_mode;
 
 typedef struct cu_phase_desc {
     int model;        /* cu_phase_model; default cornette-shanks */
@@ -48,11 +51,19 @@ typedef struct cu_bake_settings {
     int absorption;       /* cu_absorption_mode, default upstream */
     double ray_step;      /* ray-cast step in voxels, default 0.5 */
     cu_phase_desc phase;
+    /* Beyond SPEC §3 (opt-in; 0 = the SPEC/paper model). docs/light.md §3 and §7 measure both. */
+    int pattern_far_radius; /* 0 = off; > pattern_radius: multiple scattering also from offsets up to
+                               this radius, on blocks of voxels (the pattern's far field) */
+    int ms_phase;         /* cu_ms_phase_mode: isotropic (SPEC) or lobes (ms keeps its forward peak) */
+    int ms_voxels;        /* 0 = off; else orders 2..M on a coarser grid of about this many cells a side */
 } cu_bake_settings;
 
 typedef struct cu_sun {
     double direction[3];  /* toward the sun, normalised on load */
     double irradiance[3]; /* RGB, default 1,1,1 */
+    /* Beyond SPEC §7 (default 0, 0 = none): uniform ambient radiance per unit I0 of the sky
+     * hemisphere and of the ground hemisphere lighting the clouds (bake and reference alike). */
+    double ambient[2];
 } cu_sun;
 
 typedef struct cu_terrain_desc {

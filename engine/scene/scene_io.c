@@ -843,6 +843,25 @@ static void emit_value(emitter *e, const cu_scene *s, const cu_type *t, const cu
     puts_(e, "]");
 }
 
+/* Every element of a numeric or enum field equals the field's default. */
+static bool at_default(const cu_field *f, const void *obj) {
+    const char *p = (const char *)obj + f->offset;
+    for (int i = 0; i < f->count; i++) {
+        double v;
+        if (f->type == CU_F_I32 || f->type == CU_F_ENUM) {
+            int x;
+            memcpy(&x, p + (size_t)i * sizeof x, sizeof x);
+            v = x;
+        } else if (f->type == CU_F_F64) {
+            memcpy(&v, p + (size_t)i * sizeof v, sizeof v);
+        } else {
+            return false;
+        }
+        if (v != f->def) return false;
+    }
+    return true;
+}
+
 static bool field_saved(const cu_scene *s, const cu_type *t, const cu_field *f, const void *obj, const void *base) {
     (void)s;
     (void)t;
@@ -853,6 +872,7 @@ static bool field_saved(const cu_scene *s, const cu_type *t, const cu_field *f, 
         if (!present) return false;
     }
     if (base && f->type != CU_F_ARRAY && field_equal(f, obj, base)) return false;
+    if ((f->flags & CU_FIELD_SKIP_DEFAULT) && at_default(f, obj)) return false;
     return true;
 }
 
@@ -903,6 +923,7 @@ cu_status cu_scene_save_file(const cu_scene *s, const char *path, cu_error *err)
         cu_error_set(err, CU_EXIT_IO, "%s: out of memory while writing the scene", path);
         return CU_EXIT_IO;
     }
+    cu_remove_stale_temps(path); /* issue 13: what a killed earlier save left */
     cu_status rc = cu_write_file_atomic(path, text, strlen(text), err);
     free(text);
     return rc;

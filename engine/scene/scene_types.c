@@ -46,6 +46,7 @@ static const cu_enum_item shadow_modes[] = {
 static const cu_enum_item blend_modes[] = {{"paper", CU_BLEND_PAPER}, {"linear", CU_BLEND_LINEAR}, {NULL, 0}};
 static const cu_enum_item under_modes[] = {{"paper", CU_UNDER_PAPER}, {"calibrated", CU_UNDER_CALIBRATED}, {NULL, 0}};
 static const cu_enum_item absorption_modes[] = {{"upstream", CU_ABSORB_UPSTREAM}, {"exact", CU_ABSORB_EXACT}, {NULL, 0}};
+static const cu_enum_item ms_phase_modes[] = {{"isotropic", CU_MS_ISOTROPIC}, {"lobes", CU_MS_LOBES}, {NULL, 0}};
 
 static const cu_field phase_fields[] = {
     ENUM(cu_phase_desc, "model", model, phase_models, CU_PHASE_CORNETTE_SHANKS,
@@ -75,6 +76,13 @@ static const cu_field bake_fields[] = {
     NUM(cu_bake_settings, "ray_step", CU_F_F64, ray_step, 1, 1.0, 0.01, 16, "voxels", 0,
         "ray-cast step length"),
     SUB(cu_bake_settings, "phase", phase, cu_type_phase, 0, 0, "phase function used by the bake"),
+    NUM(cu_bake_settings, "pattern_far_radius", CU_F_I32, pattern_far_radius, 1, 0, 0, 16, "voxels", CU_FIELD_SKIP_DEFAULT,
+        "0 = off (SPEC); else multiple scattering also from up to this radius, on blocks of voxels"),
+    {.name = "ms_phase", .type = CU_F_ENUM, .offset = offsetof(cu_bake_settings, ms_phase), .count = 1,
+     .def = CU_MS_ISOTROPIC, .min = 1, .max = 0, .enums = ms_phase_modes, .flags = CU_FIELD_SKIP_DEFAULT,
+     .doc = "isotropic = SPEC §3's multiple scattering; lobes = its forward-peaked angular shape"},
+    NUM(cu_bake_settings, "ms_voxels", CU_F_I32, ms_voxels, 1, 0, 0, CU_MAX_VOXELS, "voxels", CU_FIELD_SKIP_DEFAULT,
+        "0 = off (SPEC); else multiple scattering on a coarser grid of this many cells a side (reaches farther)"),
 };
 TYPE(cu_type_bake, cu_bake_settings, "bake", bake_fields);
 
@@ -83,6 +91,8 @@ static const cu_field sun_fields[] = {
         "vector from the scene toward the sun (y > 0 is day; must not be zero)"),
     NUM(cu_sun, "irradiance", CU_F_F64, irradiance, 3, 1, 0, 1e6, "", 0,
         "RGB irradiance I0 on a plane perpendicular to the sun"),
+    NUM(cu_sun, "ambient", CU_F_F64, ambient, 2, 0, 0, 10, "1/sr", CU_FIELD_SKIP_DEFAULT,
+        "sky and ground radiance (per unit I0) lighting the clouds besides the sun; 0 = none (SPEC)"),
 };
 TYPE(cu_type_sun, cu_sun, "sun", sun_fields);
 

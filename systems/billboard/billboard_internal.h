@@ -7,6 +7,7 @@
 #include "billboard/cloud_runtime.h"
 #include "cloud_bake/bake.h"
 #include "assets/events.h"
+#include "assets/texcache.h"
 #include "assets/watch.h"
 #include "jobs/jobs.h"
 #include "terrain/terrain.h"
@@ -19,14 +20,24 @@ typedef struct cu_view_slot {
     int level;        /* what is shown: 0 nothing, 1 the low-resolution preview, 2 full (issue 7) */
     bool busy;        /* a full-resolution job for this slot is in flight */
     uint64_t file_sig;/* size/mtime of the bake-folder PNG it came from (hot reload), 0 = none */
-    uint32_t tex;     /* GPU layer (ring, under); 0 = none */
-    cu_image img;     /* CPU copy (under and transmittance always, ring views when kept) */
+    cu_image img;     /* CPU copy (under and transmittance always; ring views when kept, and
+                         always under a finite GPU budget: what an evicted layer is re-uploaded
+                         from) */
+    /* the GPU layer (ring, under) lives in the module's GPU cache under layer_key(set, slot) */
+    bool uploaded;    /* this image was made resident once (a later upload is a re-upload) */
+    uint64_t pin_frame, res_frame; /* cu_clouds_quads call that pinned / resolved it */
+    uint32_t res_tex; /* the texture resolved in res_frame (0: not resident) */
+    bool res_ready;   /* ... and whether it can be drawn yet (gpu.layer_ready) */
 } cu_view_slot;
 
 /* One scene cloud's baked views. Slots 0..n-1 ring views, n the under view, n+1 the sun
  * transmittance map. */
 typedef struct cu_view_set {
     int scene_index;
+    uint32_t uid;              /* stable across reloads that reorder/add/remove sets: job keys and
+                                  deliveries name the set by it, not by its index */
+    int plan_index;            /* its cloud in d.plan (the scene the plan was made for), -1 = added
+                                  by a reload: every product */
     int n;
     cu_view_slot *slots;
     int ready_ring;
@@ -49,6 +60,12 @@ typedef struct cu_view_set {
     cu_sun sun;                /* the sun this generation bakes under */
     double t_edit;             /* cu_now() of the last edit (bench: edit → preview / full) */
     double t_preview, t_full;  /* cu_now() when the preview / full state was reached, 0 = not yet */
+    double t_onscreen_full;    /* cu_now() of the first cu_clouds_quads since the edit in which every
+                                  layer its quads draw (weight > 0; the transmittance map when it
+                                  shadows the ground) was at full resolution, 0 = not yet */
+    uint64_t dispatch_entity;  /* cu_entity id the dispatch last baked it for (its Blend, centre) */
+    uint64_t quad_frame;       /* cu_clouds_quads call that last drew it */
+    bool quad_partial;         /* ... and whether one of its quads drew a preview or a substitute */
 } cu_view_set;
 
 struct cu_clouds {
@@ -59,7 +76,8 @@ struct cu_clouds {
     int shadows;               /* resolved cu_shadow_mode */
     cu_view_set *sets;         /* scene->cloud_count */
     int set_count;
-    uint64_t key_base;         /* job keys: key_base | set index */
+    uint64_t key_base;         /* job keys: key_base | generation << 20 | set uid */
+    uint32_t next_uid;         /* next cu_view_set.uid */
     uint64_t frame;
     uint64_t jobs_moved;       /* jobs submitted + delivered (stall detection) */
     uint64_t dispatch_epoch;   /* sets' states when the dispatch last found nothing to do */
@@ -93,6 +111,12 @@ struct cu_clouds {
         const cu_view_set *vs;
     } *items, *items_tmp;
     int quad_cap;
+    uint64_t quad_frame;       /* cu_clouds_quads calls */
+    /* GPU cache of the layer textures (engine/assets/texcache.h): NULL without gpu.layer_make */
+    cu_gpu_cache *gcache;
+    uint64_t gpu_max_bytes;    /* most bytes resident after an upload */
+    bool gbounded;             /* a finite budget (d.gpu_budget_bytes): ring images are kept on
+                                  the CPU so evicted layers can be uploaded again */
     /* shadows */
     bool has_ground;
     cu_heightfield hf;

@@ -35,6 +35,12 @@ static void gpu_destroy(void *user, uint32_t id) {
     cu_gfx_texture_destroy((cu_texture){id});
 }
 
+/* A layer is drawn once engine/gfx has uploaded it (cu_gfx_frame_begin, under its byte budget). */
+static bool gpu_layer_ready(void *user, uint32_t id) {
+    (void)user;
+    return cu_gfx_texture_state((cu_texture){id}) == CU_RES_VALID;
+}
+
 cu_clouds_gpu cu_clouds_gpu_gl(const double *irradiance) {
-    return (cu_clouds_gpu){gpu_layer, gpu_shadow, gpu_shadow_update, gpu_destroy, (void *)irradiance};
+    return (cu_clouds_gpu){gpu_layer, gpu_shadow, gpu_shadow_update, gpu_destroy, (void *)irradiance, gpu_layer_ready};
 }

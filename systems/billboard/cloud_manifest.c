@@ -16,6 +16,7 @@
 
 #include "billboard/billboard_internal.h"
 #include "core/util.h"
+#include "plan/plan.h"
 
 static const char *str_of(const cJSON *o, const char *key) {
     const cJSON *v = cJSON_GetObjectItemCaseSensitive(o, key);
@@ -45,9 +46,44 @@ static bool load_slot(cu_clouds *m, cu_view_set *vs, int k, const char *dir, con
     return true;
 }
 
+/* Issue 13: every file a manifest names is relative to its folder and stays inside it (a manifest
+ * from elsewhere must not make the program read ../../etc/passwd), unless --allow-any-path.
+ * Checked for the whole manifest before anything is loaded, so a refused manifest loads nothing;
+ * the message names manifest.json:LINE:COL and the key. */
+static cu_status check_names(const char *dir, const char *mpath, const char *text, size_t len, const cJSON *clouds,
+                             cu_error *err) {
+    if (!cu_paths_contained) return 0;
+    int ci = 0;
+    const cJSON *c;
+    cJSON_ArrayForEach(c, clouds) {
+        const cJSON *views = cJSON_GetObjectItemCaseSensitive(c, "views");
+        int nv = cJSON_IsArray(views) ? cJSON_GetArraySize(views) : 0;
+        for (int q = 0; q < nv + 2; q++) {
+            const cJSON *v = q < nv ? cJSON_GetArrayItem(views, q)
+                                    : cJSON_GetObjectItemCaseSensitive(c, q == nv ? "under" : "transmittance");
+            const char *file = v ? str_of(v, "file") : NULL;
+            if (!file) continue;
+            char out[2048], key[96];
+            cu_error pe = {0};
+            if (!cu_path_resolve(dir, file, "manifest", false, out, sizeof out, &pe)) continue;
+            if (q < nv) snprintf(key, sizeof key, "clouds[%d].views[%d].file", ci, q);
+            else snprintf(key, sizeof key, "clouds[%d].%s.file", ci, q == nv ? "under" : "transmittance");
+            int line = 0, col = 0;
+            if (cu_json_string_pos(text, len, file, &line, &col))
+                cu_error_set(err, CU_EXIT_INPUT, "%s:%d:%d: %s: %s", mpath, line, col, key, pe.msg);
+            else
+                cu_error_set(err, CU_EXIT_INPUT, "%s: %s: %s", mpath, key, pe.msg);
+            return CU_EXIT_INPUT;
+        }
+        ci++;
+    }
+    return 0;
+}
+
 /* Read DIR/manifest.json into *root (caller cJSON_Delete) and its "clouds" array; `path` gets the
  * manifest's path for messages. A missing file is CU_EXIT_IO, anything that is not a bake manifest
- * (e.g. half written during a hot reload: the next change is looked at again) CU_EXIT_INPUT. */
+ * (e.g. half written during a hot reload: the next change is looked at again) CU_EXIT_INPUT, and so is
+ * a manifest naming a file outside its folder (check_names). */
 static cu_status read_manifest(const char *dir, char *path, size_t cap, cJSON **root, const cJSON **clouds,
                                cu_error *err) {
     snprintf(path, cap, "%s/manifest.json", dir);
@@ -57,15 +93,38 @@ static cu_status read_manifest(const char *dir, char *path, size_t cap, cJSON **
     *clouds = NULL;
     if (!text) return CU_EXIT_IO;
     *root = cJSON_ParseWithLength(text, len);
-    free(text);
     *clouds = *root ? cJSON_GetObjectItemCaseSensitive(*root, "clouds") : NULL;
     if (!cJSON_IsArray(*clouds)) {
+        free(text);
         cJSON_Delete(*root);
         *root = NULL;
         cu_error_set(err, CU_EXIT_INPUT, "%s: not a bake manifest (no \"clouds\" array)", path);
         return CU_EXIT_INPUT;
     }
-    return 0;
+    cu_status st = check_names(dir, path, text, len, *clouds, err);
+    free(text);
+    if (st) {
+        cJSON_Delete(*root);
+        *root = NULL;
+        *clouds = NULL;
+    }
+    return st;
+}
+
+/* Issue 11: the hash set vs has in a bake folder, and what the folder holds of it (*products). A
+ * bake that follows a plan (`cumulus bake --plan`, cu_bake_scene_planned) folds the plan's
+ * selection (products, resolutions) into the hash (cu_bake_hash_select), so a run following the
+ * same plan finds its sets there, and a run without a plan (vs->hash: the full set) never takes
+ * a pruned set for a full one. */
+static uint64_t folder_hash(const cu_clouds *m, const cu_view_set *vs, unsigned *products) {
+    *products = CU_BAKE_ALL;
+    const cu_plan *p = m->d.plan;
+    if (!p || vs->plan_index < 0 || vs->plan_index >= p->cloud_count) return vs->hash;
+    const cu_plan_cloud *pc = &p->clouds[vs->plan_index];
+    cu_bake_select sel = {.products = pc->products & CU_BAKE_ALL, .resolution = pc->resolution,
+                          .trans_resolution = pc->trans_resolution};
+    *products = sel.products;
+    return cu_bake_hash_select(&vs->desc, &vs->s, &vs->sun, &sel);
 }
 
 cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu_error *err) {
@@ -82,10 +141,11 @@ cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu
         for (int i = 0; i < m->set_count; i++) {
             cu_view_set *vs = &m->sets[i];
             char hex[17];
-            snprintf(hex, sizeof hex, "%016" PRIx64, vs->hash);
+            unsigned pr;
+            snprintf(hex, sizeof hex, "%016" PRIx64, folder_hash(m, vs, &pr));
             if (strcmp(hex, hash) != 0 || vs->state == CU_VIEWS_FULL || vs->inflight > 0) continue;
             const cJSON *views = cJSON_GetObjectItemCaseSensitive(c, "views"), *v;
-            if (!cJSON_IsArray(views) || cJSON_GetArraySize(views) != vs->n) continue;
+            if (!cJSON_IsArray(views) || cJSON_GetArraySize(views) != ((pr & CU_BAKE_RING) ? vs->n : 0)) continue;
             bool ok = true;
             cJSON_ArrayForEach(v, views) {
                 const cJSON *idx = cJSON_GetObjectItemCaseSensitive(v, "index");
@@ -94,8 +154,9 @@ cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu
             }
             const cJSON *u = cJSON_GetObjectItemCaseSensitive(c, "under");
             const cJSON *t = cJSON_GetObjectItemCaseSensitive(c, "transmittance");
-            if (u && !load_slot(m, vs, vs->n, dir, str_of(u, "file"), err)) ok = false;
-            if (t && !load_slot(m, vs, vs->n + 1, dir, str_of(t, "file"), err)) ok = false;
+            /* a product the selection leaves out is null there and not wanted here */
+            if ((pr & CU_BAKE_UNDER) && u && !load_slot(m, vs, vs->n, dir, str_of(u, "file"), err)) ok = false;
+            if ((pr & CU_BAKE_TRANS) && t && !load_slot(m, vs, vs->n + 1, dir, str_of(t, "file"), err)) ok = false;
             if (!ok) {
                 CU_WARN("CLOUDS", "%s: cloud '%s': incomplete bake (%s); missing views are baked", path, vs->desc.name,
                         err && err->msg[0] ? err->msg : "?");
@@ -135,11 +196,12 @@ static cu_status walk(cu_clouds *m, const char *dir, int mode, int *count, cu_er
         for (int i = 0; i < m->set_count; i++) {
             cu_view_set *vs = &m->sets[i];
             char hex[17];
-            snprintf(hex, sizeof hex, "%016" PRIx64, vs->hash);
+            unsigned pr;
+            snprintf(hex, sizeof hex, "%016" PRIx64, folder_hash(m, vs, &pr));
             if (strcmp(hex, hash) != 0) continue;
             const cJSON *views = cJSON_GetObjectItemCaseSensitive(c, "views");
             int total = cJSON_IsArray(views) ? cJSON_GetArraySize(views) : 0;
-            if (total != vs->n) continue;
+            if (total != ((pr & CU_BAKE_RING) ? vs->n : 0)) continue;
             for (int q = 0; q < vs->n + 2; q++) {
                 const cJSON *v = q < vs->n ? cJSON_GetArrayItem(views, q)
                                            : cJSON_GetObjectItemCaseSensitive(c, q == vs->n ? "under" : "transmittance");

@@ -13,6 +13,7 @@
  */
 #include <math.h>
 #include <stddef.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -83,13 +84,61 @@ const cu_type cu_type_shadow_caster_c = {"ShadowCaster", sizeof(cu_shadow_caster
 
 /* ---- issue 11: the plan (cu_clouds_desc.plan) ------------------------------------------------ */
 
-/* The products the plan wants of scene cloud i (CU_PLAN_* bits; every product without a plan).
- * A cloud that shares another's set in the plan still needs its products here: the runtime
- * bakes a set per scene cloud. */
-static unsigned planned(const cu_clouds *m, int i) {
+/* The plan's entry of set vs (NULL: no plan, or a cloud added since the plan was made). */
+static const cu_plan_cloud *plan_entry_of(const cu_clouds *m, const cu_view_set *vs) {
     const cu_plan *p = m->d.plan;
-    if (!p) return CU_PLAN_ALL;
-    return i >= 0 && i < p->cloud_count ? p->clouds[i].products & CU_PLAN_ALL : 0;
+    int pi = vs->plan_index;
+    return p && pi >= 0 && pi < p->cloud_count ? &p->clouds[pi] : NULL;
+}
+
+static const cu_plan_cloud *plan_entry(const cu_clouds *m, int i) {
+    return i >= 0 && i < m->set_count ? plan_entry_of(m, &m->sets[i]) : NULL;
+}
+
+/* Whether the plan shows cloud i with another cloud's set: the same images (content hash) with
+ * ring_phi0 = 0, i.e. an instance moved in x/z only. A share with a rotated ring (Δyaw ≠ 0 under
+ * a zenith sun) would need the ring, the under view and the map rotated per instance, which the
+ * Cloud component cannot say: such a cloud bakes its own set here. */
+static bool plan_follows_share(const cu_plan_cloud *pc, int self) {
+    return pc && pc->source >= 0 && pc->source != self && fmod(pc->ring_phi0, 360.0) == 0;
+}
+
+/* The products the plan wants of set i (CU_PLAN_* bits; every product without a plan): 0 for a
+ * cloud that is not drawn and casts no visible shadow, and for one shown with another's set. */
+static unsigned planned(const cu_clouds *m, int i) {
+    if (!m->d.plan) return CU_PLAN_ALL;
+    /* a reload may reorder, add or remove clouds: the plan names the clouds of the scene it was
+     * made for (plan_index); a cloud added since has no plan entry and gets every product */
+    if (i < 0 || i >= m->set_count || m->sets[i].plan_index < 0) return CU_PLAN_ALL;
+    const cu_plan_cloud *pc = plan_entry(m, i);
+    if (!pc || plan_follows_share(pc, m->sets[i].plan_index)) return 0;
+    return pc->products & CU_PLAN_ALL;
+}
+
+/* The set whose entity shows cloud i (i itself, or the plan's source of a shared set), -1: none. */
+static int plan_shown_by(const cu_clouds *m, int i) {
+    const cu_plan_cloud *pc = plan_entry(m, i);
+    if (plan_follows_share(pc, m->sets[i].plan_index)) {
+        for (int k = 0; k < m->set_count; k++)
+            if (m->sets[k].plan_index == pc->source) return planned(m, k) ? k : -1;
+        return -1;
+    }
+    return planned(m, i) ? i : -1;
+}
+
+/* Pixels per side of set vs's ring and under views: the plan's (reduced) resolution, never above
+ * the settings'. The views are still cast on the settings' grid and box-averaged
+ * (cu_bake_view_reduce), so a reduced view is a mip level of the full one (docs/plan.md). */
+static int plan_view_res(const cu_clouds *m, const cu_view_set *vs) {
+    const cu_plan_cloud *pc = plan_entry_of(m, vs);
+    int r = vs->s.resolution;
+    return pc && pc->resolution > 0 && pc->resolution < r ? pc->resolution : r;
+}
+
+/* Pixels per side of set vs's transmittance map (the plan's own resolution for it). */
+static int plan_trans_res(const cu_clouds *m, const cu_view_set *vs) {
+    const cu_plan_cloud *pc = plan_entry_of(m, vs);
+    return pc && pc->trans_resolution > 0 ? pc->trans_resolution : vs->s.resolution;
 }
 
 /* Whether slot k (0..n-1 ring, n under, n+1 transmittance) of set si is planned. */
@@ -110,16 +159,104 @@ static void plan_refresh(const cu_clouds *m, cu_view_set *vs) {
     if (vs->t_full == 0) vs->t_full = now;
 }
 
+/* ---- layer textures: the GPU cache (issue 7; engine/assets/texcache.h) -----------------------
+ * Every ring and under view is uploaded through the module's cu_gpu_cache, keyed by the set's uid
+ * and generation (an edit's new images never meet the old keys) and the slot; level 0 is whatever
+ * the slot shows (a full-resolution image replaces the preview under the same key). */
+
+static cu_view_key layer_key(const cu_view_set *vs, int k) {
+    return (cu_view_key){(uint64_t)vs->uid << 32 | vs->gen, k < vs->n ? k : CU_VIEW_UNDER, 0};
+}
+
+static uint32_t cache_upload(void *user, const cu_image *img) {
+    cu_clouds *m = user;
+    uint32_t id = m->d.gpu.layer_make(m->d.gpu.user, img);
+    if (id) m->stats.textures_made++;
+    return id;
+}
+
+static void cache_release(void *user, uint32_t id) {
+    cu_clouds *m = user;
+    if (m->d.gpu.destroy) m->d.gpu.destroy(m->d.gpu.user, id);
+}
+
+static void cache_evicted(void *user, cu_view_key key, uint64_t bytes) {
+    cu_clouds *m = user;
+    m->stats.evictions++;
+    const cu_view_set *vs = NULL;
+    for (int i = 0; i < m->set_count && !vs; i++)
+        if (m->sets[i].uid == (uint32_t)(key.hash >> 32)) vs = &m->sets[i];
+    int slot = vs ? (key.view == CU_VIEW_UNDER ? vs->n : key.view) : key.view;
+    CU_EVENT("texture-evicted", CU_EVF_STR("cloud", vs ? vs->desc.name : ""), CU_EVF_INT("slot", slot),
+             CU_EVF_INT("generation", (uint32_t)key.hash), CU_EVF_INT("bytes", bytes));
+}
+
+static void gpu_note_peak(cu_clouds *m) {
+    uint64_t b = cu_gpu_cache_query_stats(m->gcache).bytes;
+    if (b > m->gpu_max_bytes) m->gpu_max_bytes = b;
+}
+
+/* The texture of slot k for this frame (cu_clouds_quads call qf): pinned, found, or uploaded again
+ * from the CPU copy when the budget had evicted it; 0 when it cannot be (not baked, no copy, the
+ * upload failed). Resolved once per frame per slot. */
+static uint32_t layer_tex(cu_clouds *m, cu_view_set *vs, int k, uint64_t qf, bool *ready) {
+    cu_view_slot *sl = &vs->slots[k];
+    *ready = false;
+    if (!m->gcache || sl->state != SLOT_READY) return 0;
+    if (sl->res_frame == qf) {
+        *ready = sl->res_ready;
+        return sl->res_tex;
+    }
+    cu_view_key key = layer_key(vs, k);
+    if (sl->pin_frame != qf) {
+        cu_gpu_cache_pin(m->gcache, key); /* pinned before use: nothing later this frame evicts it */
+        sl->pin_frame = qf;
+    }
+    uint32_t id = cu_gpu_cache_find(m->gcache, key);
+    if (!id && sl->img.rgba) {
+        id = cu_gpu_cache_upload(m->gcache, key, &sl->img);
+        if (id) {
+            if (sl->uploaded) {
+                m->stats.reuploads++;
+                CU_EVENT("texture-reuploaded", CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("slot", k),
+                         CU_EVF_INT("generation", vs->gen));
+            }
+            sl->uploaded = true;
+            gpu_note_peak(m);
+        }
+    }
+    sl->res_frame = qf;
+    sl->res_tex = id;
+    sl->res_ready = id && (!m->d.gpu.layer_ready || m->d.gpu.layer_ready(m->d.gpu.user, id));
+    *ready = sl->res_ready;
+    return id;
+}
+
+cu_clouds_gpu_stats cu_clouds_query_gpu(const cu_clouds *m) {
+    cu_clouds_gpu_stats r = {0};
+    if (!m || !m->gcache) return r;
+    cu_gpu_cache_stats s = cu_gpu_cache_query_stats(m->gcache);
+    r.bytes = s.bytes;
+    r.pinned_bytes = s.pinned_bytes;
+    r.budget_bytes = m->gbounded ? s.budget_bytes : 0;
+    r.max_bytes = m->gpu_max_bytes;
+    r.resident = s.count;
+    r.pinned = s.pinned;
+    r.uploads = s.uploads;
+    r.evictions = s.evictions;
+    r.reuploads = m->stats.reuploads;
+    r.over_budget = s.over_budget;
+    return r;
+}
+
 cu_clouds_textures cu_clouds_query_textures(const cu_clouds *m) {
     cu_clouds_textures t = {0};
     if (!m) return t;
     for (int i = 0; i < m->set_count; i++) {
         const cu_view_set *vs = &m->sets[i];
-        for (int k = 0; vs->slots && k < vs->n + 2; k++) {
-            t.layers += vs->slots[k].tex != 0;
-            t.images += vs->slots[k].img.rgba != NULL;
-        }
+        for (int k = 0; vs->slots && k < vs->n + 2; k++) t.images += vs->slots[k].img.rgba != NULL;
     }
+    t.layers = m->gcache ? cu_gpu_cache_query_stats(m->gcache).count : 0;
     t.shadow_maps = m->shadow_tex != 0;
     t.layers_made = m->stats.textures_made;
     return t;
@@ -162,13 +299,19 @@ static void slot_store_level(cu_clouds *m, cu_view_set *vs, int k, cu_image *img
 
 void cu_clouds_slot_store(cu_clouds *m, cu_view_set *vs, int k, cu_image *img) {
     cu_view_slot *sl = &vs->slots[k];
-    if (sl->tex && m->d.gpu.destroy) m->d.gpu.destroy(m->d.gpu.user, sl->tex);
-    sl->tex = 0;
     cu_image_free(&sl->img);
     bool layer = k <= vs->n; /* ring views and the under view are drawn */
-    if (layer && m->d.gpu.layer_make) sl->tex = m->d.gpu.layer_make(m->d.gpu.user, img);
-    if (sl->tex) m->stats.textures_made++;
-    bool keep = k >= vs->n || m->d.keep_images || !m->d.gpu.layer_make;
+    sl->uploaded = false;
+    sl->res_frame = 0; /* resolved again at the next quads */
+    if (layer && m->gcache) {
+        /* uploaded now (swapping a preview behind the same key) when the budget has room; else
+         * at the first frame that needs it. A refused upload must not leave the old image up. */
+        cu_view_key key = layer_key(vs, k);
+        sl->uploaded = cu_gpu_cache_upload(m->gcache, key, img) != 0;
+        if (!sl->uploaded) cu_gpu_cache_evict(m->gcache, key);
+        else gpu_note_peak(m);
+    }
+    bool keep = k >= vs->n || m->d.keep_images || !m->gcache || m->gbounded;
     if (keep) {
         sl->img = *img;
     } else {
@@ -202,7 +345,9 @@ static void maybe_unload(cu_view_set *vs) {
 
 typedef struct bake_job {
     cu_clouds *m;
-    int set;        /* index into m->sets */
+    int set;        /* index into m->sets at submit (a hint: a reload may move or remove the set) */
+    uint32_t uid;   /* the set's uid: what delivery looks it up by */
+    char cloud[CU_NAME_MAX]; /* its name, for the events of a set removed meanwhile */
     int slot;       /* -1: prepare; -2: preview; 0..n-1 ring; n under; n+1 transmittance */
     uint32_t gen;   /* the set's generation at submit: a result of an older one is dropped */
     double t_submit;
@@ -224,7 +369,15 @@ typedef struct bake_job {
 } bake_job;
 
 static uint64_t set_key(const cu_clouds *m, const cu_view_set *vs) {
-    return m->key_base | (uint64_t)(vs->gen & 0xfffu) << 20 | (uint64_t)(vs - m->sets);
+    return m->key_base | (uint64_t)(vs->gen & 0xfffu) << 20 | (uint64_t)(vs->uid & 0xfffffu);
+}
+
+/* The set a job was submitted for, NULL when a reload removed it. */
+static cu_view_set *job_set(cu_clouds *m, const bake_job *j) {
+    if (j->set >= 0 && j->set < m->set_count && m->sets[j->set].uid == j->uid) return &m->sets[j->set];
+    for (int i = 0; i < m->set_count; i++)
+        if (m->sets[i].uid == j->uid) return &m->sets[i];
+    return NULL;
 }
 
 static cu_status job_run(cu_job_ctx *ctx, void *data) {
@@ -254,7 +407,7 @@ static cu_status job_run(cu_job_ctx *ctx, void *data) {
         return cu_volume_render_transmittance(&j->cv->volume, cu_v3_make(0, 0, 0), j->sm.right_obj, j->sm.up_obj,
                                               j->sm.dir_obj, j->sm.size, j->sm.resolution, j->threads, &j->img,
                                               &ctx->err);
-    return cu_volume_render(&j->cv->volume, &j->view.camera, j->cv->irradiance, j->threads, &j->img, NULL, &ctx->err);
+    return cu_bake_view_render(j->cv, &j->view, j->threads, &j->img, NULL, &ctx->err); /* issue 11: maybe reduced */
 }
 
 static void job_free(bake_job *j) {
@@ -289,18 +442,23 @@ static void retired_release(cu_clouds *m, cu_cloud_volume *cv) {
 
 /* The delivery of a job of an older generation: never shown, counted. */
 static bool deliver_stale(cu_clouds *m, bake_job *j, const char *why) {
-    cu_view_set *vs = &m->sets[j->set];
-    if (j->gen == vs->gen) return false;
+    cu_view_set *vs = job_set(m, j);
+    if (vs && j->gen == vs->gen) {
+        j->set = (int)(vs - m->sets);
+        return false;
+    }
     m->stale_inflight--;
     m->stats.stale_dropped++;
     m->jobs_moved++;
     if (j->cv) retired_release(m, j->cv);
-    CU_EVENT(CU_EV_BAKE_CANCELLED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
-             CU_EVF_INT("slot", j->slot), CU_EVF_INT("generation", j->gen), CU_EVF_INT("current", vs->gen),
-             CU_EVF_STR("why", why));
+    CU_EVENT(CU_EV_BAKE_CANCELLED, CU_EVF_STR("cloud", j->cloud), CU_EVF_STR("job", job_kind(j)),
+             CU_EVF_INT("slot", j->slot), CU_EVF_INT("generation", j->gen), CU_EVF_INT("current", vs ? (int)vs->gen : -1),
+             CU_EVF_STR("why", vs ? why : "removed"));
     job_free(j);
     return true;
 }
+
+static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c, cu_entity e);
 
 static void job_done(cu_job job, cu_job_state state, void *data, const cu_error *err) {
     (void)job;
@@ -332,9 +490,14 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
             vs->cv = j->cv_out;
             j->cv_out = NULL;
             vs->radius = vs->cv->radius;
-            cu_bake_shadow_map_place(&vs->desc, vs->cv->radius, vs->cv->sun_world, vs->s.resolution, &vs->sm);
+            cu_bake_shadow_map_place(&vs->desc, vs->cv->radius, vs->cv->sun_world, plan_trans_res(m, vs), &vs->sm);
             vs->has_sm = true;
             vs->prep = PREP_READY;
+            /* the views go out now rather than at the next frame's dispatch: the worker would sit
+             * idle until then (up to a frame, on the path edit → on-screen full resolution) */
+            cu_entity de = {vs->dispatch_entity};
+            const cu_cloud_c *dc = de.id && cu_entity_alive(m->world, de) ? cu_get(m->world, de, m->c.cloud) : NULL;
+            if (dc && !m->d.no_bake && cu_jobs_valid()) dispatch_set(m, j->set, dc, de);
         } else {
             vs->prep = PREP_FAILED;
             if (state != CU_JOB_DONE)
@@ -382,6 +545,8 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     if (!j) return false;
     j->m = m;
     j->set = set;
+    j->uid = vs->uid;
+    snprintf(j->cloud, sizeof j->cloud, "%s", vs->desc.name);
     j->slot = slot;
     j->gen = vs->gen;
     j->t_submit = cu_now();
@@ -430,6 +595,7 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
             vs->slots[slot].state = SLOT_FAILED;
             return false;
         }
+        cu_bake_view_reduce(&j->view, plan_view_res(m, vs)); /* issue 11: the plan's resolution */
     } else if (slot == vs->n) {
         cu_error e = {0};
         if (cu_bake_under_view(&vs->desc, vs->radius, vs->s.resolution, &j->view, &e)) {
@@ -438,6 +604,7 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
             vs->slots[slot].state = SLOT_FAILED;
             return false;
         }
+        cu_bake_view_reduce(&j->view, plan_view_res(m, vs)); /* issue 11: the plan's resolution */
     } else if (slot == vs->n + 1) {
         j->sm = vs->sm;
     }
@@ -459,7 +626,8 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     }
     CU_EVENT(CU_EV_BAKE_QUEUED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
              CU_EVF_INT("slot", slot), CU_EVF_INT("generation", vs->gen), CU_EVF_INT("priority", priority),
-             CU_EVF_INT("resolution", j->s.resolution));
+             CU_EVF_INT("resolution", slot >= 0 && slot <= vs->n ? cu_bake_view_resolution(&j->view) /* the plan's */
+                                      : slot == vs->n + 1 ? j->sm.resolution : j->s.resolution));
     return true;
 }
 
@@ -468,13 +636,16 @@ static bool needs_full(const cu_view_slot *sl) {
     return !sl->busy && (sl->state == SLOT_EMPTY || (sl->state == SLOT_READY && sl->level < 2));
 }
 
+static int shadow_slot(const cu_clouds *m, const cu_view_set *vs);
+
 /* Submit what set vs misses, nearest to the observer first. */
-static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c) {
+static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c, cu_entity e) {
     cu_view_set *vs = &m->sets[si];
+    vs->dispatch_entity = e.id;
     plan_refresh(m, vs);
     if (vs->state == CU_VIEWS_FULL || vs->prep == PREP_FAILED) return;
     if (vs->preview == 0) {
-        if (m->d.progressive && vs->s.resolution > preview_res(m) && vs->ready_ring == 0 &&
+        if (m->d.progressive && plan_view_res(m, vs) > preview_res(m) && vs->ready_ring == 0 &&
             (planned(m, si) & CU_PLAN_RING))
             submit(m, si, -2, 3500);
         else vs->preview = 2;
@@ -485,9 +656,28 @@ static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c) {
     }
     if (vs->prep != PREP_READY) return;
     int budget = m->inflight_cap - vs->inflight;
-    /* ring views by angular distance from the observer's φ (in view steps): first the front
-     * view and its two neighbours (what a preview shows), then the under view and the
-     * transmittance map (the under layer, shadows), then the rest of the ring */
+    /* first what the current frame draws (the entity's last Blend): its ring views of weight > 0
+     * (front, near, far), the under view when its weight is > 0, the map of the cloud's ground
+     * shadow when one is drawn — so the billboard on screen is at full resolution after the
+     * prepare step and a handful of views, not after the whole ring */
+    const cu_blend_c *b = cu_get(m->world, e, m->c.blend);
+    if (b && b->visible) {
+        for (int k = 0; k < 3 && budget > 0; k++) {
+            int v = b->view[k];
+            if (b->weight[k] > 0 && v >= 0 && v < vs->n && needs_full(&vs->slots[v]) && slot_planned(m, vs, v) &&
+                submit(m, si, v, 2700 - k))
+                budget--;
+        }
+        if (budget > 0 && b->under_weight > 0 && needs_full(&vs->slots[vs->n]) && slot_planned(m, vs, vs->n) &&
+            submit(m, si, vs->n, 2650))
+            budget--;
+        int sk = shadow_slot(m, vs);
+        if (budget > 0 && sk >= 0 && needs_full(&vs->slots[sk]) && slot_planned(m, vs, sk) && submit(m, si, sk, 2640))
+            budget--;
+    }
+    /* then ring views by angular distance from the observer's φ (in view steps): the front view
+     * and its two neighbours (what a preview shows), then the under view and the transmittance
+     * map (the under layer, shadows), then the rest of the ring */
     double dx = m->eye.x - c->center[0], dz = m->eye.z - c->center[2];
     double phi = (dx == 0 && dz == 0) ? 0 : atan2(dz, dx) / CU_DEG;
     if (!isfinite(phi)) phi = 0;
@@ -540,7 +730,7 @@ static void dispatch_run(cu_iter *it) {
             if (!vs) continue;
             if (vs->seen_frame != m->frame) {
                 vs->seen_frame = m->frame;
-                if (can_bake) dispatch_set(m, (int)(vs - m->sets), &c[i]);
+                if (can_bake) dispatch_set(m, (int)(vs - m->sets), &c[i], it->entities[i]);
             }
             v[i].state = vs->state;
             v[i].ready = vs->ready_ring;
@@ -638,6 +828,25 @@ static cu_bake_settings settings_for(const cu_clouds *m, const cu_scene *sc, int
 
 static void observe_cloud(cu_world *w, cu_entity e, cu_component c, uint32_t event, const void *value, void *user);
 
+/* A fresh set for cloud i of scene sc (nothing baked). plan_index is the caller's. */
+static bool set_init(cu_clouds *m, cu_view_set *vs, const cu_scene *sc, int i) {
+    vs->scene_index = i;
+    vs->uid = ++m->next_uid;
+    vs->seen_frame = UINT64_MAX; /* no entity has shown it yet */
+    vs->s = settings_for(m, sc, i);
+    vs->sun = sc->sun;
+    vs->n = vs->s.views;
+    vs->slots = calloc((size_t)vs->n + 2, sizeof *vs->slots);
+    if (!vs->slots || !cu_reflect_copy(&cu_type_cloud, &vs->desc, &sc->clouds[i])) return false;
+    vs->radius = fmax(cu_cloud_bounding_radius(&vs->desc), 1.0);
+    vs->hash = cu_bake_hash(&vs->desc, &vs->s, &sc->sun);
+    /* a set made by a reload is not in m->sets yet, and has no plan entry (plan_index -1) */
+    int tres = vs->plan_index >= 0 ? plan_trans_res(m, vs) : vs->s.resolution;
+    cu_bake_shadow_map_place(&vs->desc, vs->radius, cu_v3_from(sc->sun.direction), tres, &vs->sm);
+    vs->has_sm = true;
+    return true;
+}
+
 cu_clouds *cu_clouds_import(cu_world *w, const cu_clouds_desc *d) {
     if (!w || !d || !d->scene) {
         CU_ERROR("CLOUDS", "import: no world or scene");
@@ -657,23 +866,22 @@ cu_clouds *cu_clouds_import(cu_world *w, const cu_clouds_desc *d) {
     m->key_base = (0xC10Dull << 48) | ((++g_module_serial & 0xffffull) << 32);
     int threads = cu_jobs_valid() ? cu_jobs_threads() : 1;
     m->inflight_cap = d->inflight_per_cloud > 0 ? d->inflight_per_cloud : (2 * threads < 2 ? 2 : 2 * threads);
+    if (d->gpu.layer_make) {
+        /* every layer through the GPU cache; no budget = no limit (the default: nothing evicts) */
+        m->gbounded = d->gpu_budget_bytes > 0;
+        m->gcache = cu_gpu_cache_make(&(cu_gpu_cache_desc){
+            .budget_bytes = m->gbounded ? d->gpu_budget_bytes : UINT64_MAX / 4,
+            .bytes_per_texel = 11, /* RGBA16F (8) + mip chain (a third), rounded up */
+            .upload = cache_upload, .release = cache_release, .evicted = cache_evicted, .user = m});
+        if (!m->gcache) goto fail;
+    }
     m->set_count = d->scene->cloud_count;
     m->sets = calloc((size_t)(m->set_count > 0 ? m->set_count : 1), sizeof *m->sets);
     if (!m->sets) goto fail;
     for (int i = 0; i < m->set_count; i++) {
-        cu_view_set *vs = &m->sets[i];
-        vs->scene_index = i;
-        vs->seen_frame = UINT64_MAX; /* no entity has shown it yet */
-        vs->s = settings_for(m, d->scene, i);
-        vs->sun = d->scene->sun;
-        vs->n = vs->s.views;
-        vs->slots = calloc((size_t)vs->n + 2, sizeof *vs->slots);
-        if (!vs->slots || !cu_reflect_copy(&cu_type_cloud, &vs->desc, &d->scene->clouds[i])) goto fail;
-        vs->radius = fmax(cu_cloud_bounding_radius(&vs->desc), 1.0);
-        vs->hash = cu_bake_hash(&vs->desc, &vs->s, &d->scene->sun);
-        cu_bake_shadow_map_place(&vs->desc, vs->radius, cu_v3_from(d->scene->sun.direction), vs->s.resolution, &vs->sm);
-        vs->has_sm = true;
-        plan_refresh(m, vs);
+        m->sets[i].plan_index = i;
+        if (!set_init(m, &m->sets[i], d->scene, i)) goto fail;
+        plan_refresh(m, &m->sets[i]);
     }
     m->c.cloud = cu_component_register(w, &(cu_component_desc){.name = "Cloud", .size = sizeof(cu_cloud_c), .type = &cu_type_cloud_c});
     m->c.billboard = cu_component_register(w, &(cu_component_desc){.name = "Billboard", .size = sizeof(cu_billboard_c), .type = &cu_type_billboard_c});
@@ -736,14 +944,13 @@ void cu_clouds_destroy(cu_clouds *m) {
             cu_cloud_volume_unload(vs->cv);
             free(vs->cv);
         }
-        for (int k = 0; vs->slots && k < vs->n + 2; k++) {
-            if (vs->slots[k].tex && m->d.gpu.destroy) m->d.gpu.destroy(m->d.gpu.user, vs->slots[k].tex);
-            cu_image_free(&vs->slots[k].img);
-        }
+        for (int k = 0; vs->slots && k < vs->n + 2; k++) cu_image_free(&vs->slots[k].img);
         free(vs->slots);
         cu_reflect_free(&cu_type_cloud, &vs->desc);
     }
     free(m->sets);
+    cu_gpu_cache_destroy(m->gcache); /* releases every layer texture */
+    m->gcache = NULL;
     if (m->stale_inflight == 0) {
         for (int i = 0; i < m->retired_count; i++) {
             cu_cloud_volume_unload(m->retired[i].cv);
@@ -809,8 +1016,10 @@ cu_entity cu_clouds_spawn_one(cu_clouds *m, int i, const double center[3]) {
 
 int cu_clouds_spawn(cu_clouds *m) {
     int n = 0;
-    for (int i = 0; i < m->set_count; i++)
-        if (planned(m, i)) n += cu_clouds_spawn_one(m, i, NULL).id != 0; /* no products: no entity */
+    for (int i = 0; i < m->set_count; i++) { /* no products: no entity; a shared set: its source's */
+        int k = plan_shown_by(m, i);
+        if (k >= 0) n += cu_clouds_spawn_one(m, k, k == i ? NULL : m->sets[i].desc.position).id != 0;
+    }
     return n;
 }
 
@@ -867,15 +1076,48 @@ bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s) {
 
 /* ---- quads ------------------------------------------------------------------------------------ */
 
-/* Texture of ring view k, or of the nearest baked ring view. */
-static uint32_t ring_tex(const cu_view_set *vs, int k) {
-    if (k >= 0 && k < vs->n && vs->slots[k].state == SLOT_READY) return vs->slots[k].tex;
-    for (int d = 1; d <= vs->n / 2; d++) {
+/* Slot k holds its own full-resolution image (not a preview, not missing). */
+static bool slot_full(const cu_view_set *vs, int k) {
+    return k >= 0 && k < vs->n + 2 && vs->slots[k].state == SLOT_READY && vs->slots[k].level >= 2;
+}
+
+/* The slot the ground shadow map is made of when it is on screen (a terrain to fall on): the
+ * transmittance map (physical) or the under view (paper); -1 when no shadow is drawn. */
+static int shadow_slot(const cu_clouds *m, const cu_view_set *vs) {
+    if (!m->has_ground || !m->c.shadow.id) return -1;
+    return m->shadows == CU_SHADOWS_PHYSICAL ? vs->n + 1 : m->shadows == CU_SHADOWS_PAPER ? vs->n : -1;
+}
+
+/* Texture of ring view k, or of the nearest ring view whose texture can be drawn now (k not baked
+ * yet, evicted and uploaded again this frame, or an upload that failed: never an undefined
+ * texture). With none drawable, the first one that exists (the renderer skips it while it is
+ * pending). 0 without GPU callbacks. */
+static uint32_t ring_tex(cu_clouds *m, cu_view_set *vs, int k, uint64_t qf) {
+    if (!m->gcache) return 0;
+    bool ready = false;
+    uint32_t id = k >= 0 && k < vs->n ? layer_tex(m, vs, k, qf, &ready) : 0, first = id;
+    for (int d = 1; !ready && d <= vs->n / 2; d++) {
         int a = ((k + d) % vs->n + vs->n) % vs->n, b = ((k - d) % vs->n + vs->n) % vs->n;
-        if (vs->slots[b].state == SLOT_READY) return vs->slots[b].tex;
-        if (vs->slots[a].state == SLOT_READY) return vs->slots[a].tex;
+        id = layer_tex(m, vs, b, qf, &ready);
+        if (!first) first = id;
+        if (!ready) id = layer_tex(m, vs, a, qf, &ready);
+        if (!first) first = id;
     }
-    return 0;
+    return ready ? id : first;
+}
+
+/* Slot k is drawn from its own full-resolution image this frame (resolved by layer_tex). */
+static bool drawn_full(const cu_clouds *m, const cu_view_set *vs, int k, uint64_t qf) {
+    if (!slot_full(vs, k)) return false;
+    return !m->gcache || (vs->slots[k].res_frame == qf && vs->slots[k].res_ready);
+}
+
+/* Keep slot k resident this frame (the GPU cache's pin; once per frame per slot). */
+static void pin_slot(cu_clouds *m, cu_view_set *vs, int k, uint64_t qf) {
+    cu_view_slot *sl = &vs->slots[k];
+    if (sl->pin_frame == qf) return;
+    sl->pin_frame = qf;
+    cu_gpu_cache_pin(m->gcache, layer_key(vs, k));
 }
 
 static bool quads_reserve(cu_clouds *m, int need) {
@@ -943,10 +1185,32 @@ int cu_clouds_quads(cu_clouds *m, const cu_cloud_quad **out) {
         }
     }
     if (n > 1) radix_far_first(m->items, m->items_tmp, n);
+    const uint64_t qf = ++m->quad_frame;
+    if (m->gcache) {
+        /* first pin everything this frame draws and the ring neighbours (front ±2: near and far
+         * and the views the camera reaches next) and the under view, so that no upload below
+         * evicts a layer another quad of this frame uses; then make them resident (a neighbour
+         * evicted earlier is uploaded again now, a frame before the camera reaches it) */
+        cu_gpu_cache_begin_frame(m->gcache);
+        for (int pass = 0; pass < 2; pass++)
+            for (int j = 0; j < n; j++) {
+                cu_view_set *vs = &m->sets[m->items[j].vs - m->sets];
+                int f = m->items[j].b->view[0];
+                bool ready;
+                for (int d = -2; d <= 2; d++) {
+                    int k = ((f + d) % vs->n + vs->n) % vs->n;
+                    if (pass == 0) pin_slot(m, vs, k, qf);
+                    else layer_tex(m, vs, k, qf, &ready); /* resident now (uploaded again if evicted) */
+                }
+                if (pass == 0) pin_slot(m, vs, vs->n, qf);
+                else layer_tex(m, vs, vs->n, qf, &ready);
+            }
+    }
+    int nout = 0;
     for (int j = 0; j < n; j++) {
         const struct quad_item *t = &m->items[j];
-        const cu_view_set *vs = t->vs;
-        cu_cloud_quad *o = &m->quads[j];
+        cu_view_set *vs = &m->sets[t->vs - m->sets];
+        cu_cloud_quad *o = &m->quads[nout];
         for (int k = 0; k < 3; k++) o->center[k] = (float)t->q->center[k];
         o->half_size[0] = o->half_size[1] = (float)t->q->half_size;
         o->yaw = (float)(t->q->yaw * CU_DEG);
@@ -955,17 +1219,44 @@ int cu_clouds_quads(cu_clouds *m, const cu_cloud_quad **out) {
          * (blend.h: (u, v) = (uq·sin φ + vq·cos φ, −uq·cos φ + vq·sin φ), a rotation by φ − 90°) */
         o->under_rotation = (float)((t->q->yaw - 90.0) * CU_DEG);
         for (int k = 0; k < 3; k++) {
-            o->layers[k].id = ring_tex(vs, t->b->view[k]);
+            o->layers[k].id = ring_tex(m, vs, t->b->view[k], qf);
             o->weights[k] = (float)t->b->weight[k];
         }
-        if (vs->slots[vs->n].state == SLOT_READY) {
-            o->layers[3].id = vs->slots[vs->n].tex;
+        bool under_ready = false;
+        uint32_t under = m->gcache ? layer_tex(m, vs, vs->n, qf, &under_ready) : 0;
+        if (vs->slots[vs->n].state == SLOT_READY && (under_ready || !m->gcache)) {
+            o->layers[3].id = under;
             o->weights[3] = (float)t->b->under_weight;
         } else {
             o->layers[3].id = 0;
             o->weights[3] = 0;
             o->weights[0] += (float)t->b->under_weight;
         }
+        /* edit → on-screen full resolution (cu_clouds_set_info.t_onscreen_full): what this quad
+         * draws, not the whole set: each layer of weight > 0 is its own slot's full-resolution
+         * image, and with GPU callbacks its texture is drawable (not a stand-in) */
+        int sk = shadow_slot(m, vs);
+        bool full = sk < 0 || !slot_planned(m, vs, sk) || slot_full(vs, sk);
+        for (int k = 0; k < 3 && full; k++)
+            if (t->b->weight[k] > 0) full = drawn_full(m, vs, t->b->view[k], qf);
+        if (full && t->b->under_weight > 0) full = drawn_full(m, vs, vs->n, qf);
+        if (vs->quad_frame != qf) {
+            vs->quad_frame = qf;
+            vs->quad_partial = !full;
+        } else if (!full) {
+            vs->quad_partial = true;
+        }
+        /* with GPU callbacks and not one layer up (every upload failed): not drawn, rather than
+         * drawn from texture 0 */
+        if (m->gcache && !o->layers[0].id) continue;
+        nout++;
+    }
+    n = nout;
+    double now = 0;
+    for (int i = 0; i < m->set_count; i++) {
+        cu_view_set *vs = &m->sets[i];
+        if (vs->quad_frame == qf && !vs->quad_partial && vs->t_onscreen_full == 0)
+            vs->t_onscreen_full = now > 0 ? now : (now = cu_now());
     }
     return n;
 }
@@ -984,8 +1275,8 @@ const cu_image *cu_clouds_view_image(const cu_clouds *m, cu_entity e, int slot) 
 
 uint32_t cu_clouds_view_texture(const cu_clouds *m, cu_entity e, int slot) {
     const cu_view_set *vs = entity_set(m, e);
-    if (!vs || slot < 0 || slot >= vs->n + 2 || vs->slots[slot].state != SLOT_READY) return 0;
-    return vs->slots[slot].tex;
+    if (!vs || !m->gcache || slot < 0 || slot > vs->n || vs->slots[slot].state != SLOT_READY) return 0;
+    return cu_gpu_cache_find(m->gcache, layer_key(vs, slot));
 }
 
 /* ---- edits, staleness, hot reload (issue 7) ----------------------------------------------------- */
@@ -999,11 +1290,8 @@ static char *dup_str(const char *t) {
 
 /* Bump set si's generation: cancel its jobs by key, drop its views (never show a stale image),
  * bake again from the set's current desc/settings/sun. */
-static void set_invalidate(cu_clouds *m, int si, const char *why) {
-    cu_view_set *vs = &m->sets[si];
-    int cancelled = vs->inflight > 0 && cu_jobs_valid() ? cu_jobs_cancel_key(set_key(m, vs)) : 0;
-    m->stale_inflight += vs->inflight;
-    vs->inflight = 0;
+/* The set's volume leaves it: freed now, or retired until the jobs still reading it are delivered. */
+static void retire_volume(cu_clouds *m, cu_view_set *vs) {
     if (vs->cv) {
         if (vs->cv_users > 0) {
             if (m->retired_count == m->retired_cap) {
@@ -1023,9 +1311,17 @@ static void set_invalidate(cu_clouds *m, int si, const char *why) {
         vs->cv = NULL;
     }
     vs->cv_users = 0;
+}
+
+static void set_invalidate(cu_clouds *m, int si, const char *why) {
+    cu_view_set *vs = &m->sets[si];
+    int cancelled = vs->inflight > 0 && cu_jobs_valid() ? cu_jobs_cancel_key(set_key(m, vs)) : 0;
+    m->stale_inflight += vs->inflight;
+    vs->inflight = 0;
+    retire_volume(m, vs);
+    if (m->gcache) cu_gpu_cache_evict_hash(m->gcache, layer_key(vs, 0).hash);
     vs->gen++;
     for (int k = 0; k < vs->n + 2; k++) {
-        if (vs->slots[k].tex && m->d.gpu.destroy) m->d.gpu.destroy(m->d.gpu.user, vs->slots[k].tex);
         cu_image_free(&vs->slots[k].img);
         memset(&vs->slots[k], 0, sizeof vs->slots[k]);
     }
@@ -1043,11 +1339,11 @@ static void set_invalidate(cu_clouds *m, int si, const char *why) {
     vs->preview = 0;
     vs->radius = fmax(cu_cloud_bounding_radius(&vs->desc), 1.0);
     vs->hash = cu_bake_hash(&vs->desc, &vs->s, &vs->sun);
-    cu_bake_shadow_map_place(&vs->desc, vs->radius, cu_v3_from(vs->sun.direction), vs->s.resolution, &vs->sm);
+    cu_bake_shadow_map_place(&vs->desc, vs->radius, cu_v3_from(vs->sun.direction), plan_trans_res(m, vs), &vs->sm);
     vs->has_sm = true;
     vs->version++;
     vs->t_edit = cu_now();
-    vs->t_preview = vs->t_full = 0;
+    vs->t_preview = vs->t_full = vs->t_onscreen_full = 0;
     cu_clouds_set_refresh(vs);
     m->dispatch_idle = false;
     m->stats.edits++;
@@ -1129,22 +1425,138 @@ cu_status cu_clouds_edit(cu_clouds *m, int i, const cu_cloud_desc *desc) {
     return 0;
 }
 
+/* The set of a cloud a reload removed: its undelivered jobs are cancelled and count as stale
+ * (deliveries find no set with their uid and are dropped), the volume they read is retired, its
+ * textures and images are freed at once. */
+static void set_release(cu_clouds *m, cu_view_set *vs) {
+    int cancelled = vs->inflight > 0 && cu_jobs_valid() ? cu_jobs_cancel_key(set_key(m, vs)) : 0;
+    m->stats.cancelled += (uint64_t)cancelled;
+    m->stale_inflight += vs->inflight;
+    vs->inflight = 0;
+    retire_volume(m, vs);
+    CU_EVENT("cloud-edited", CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("generation", vs->gen),
+             CU_EVF_INT("cancelled", cancelled), CU_EVF_STR("why", "removed"), CU_EVF_HASH("hash", vs->hash));
+    if (m->gcache) cu_gpu_cache_evict_hash(m->gcache, layer_key(vs, 0).hash);
+    for (int k = 0; vs->slots && k < vs->n + 2; k++) cu_image_free(&vs->slots[k].img);
+    free(vs->slots);
+    cu_reflect_free(&cu_type_cloud, &vs->desc);
+    memset(vs, 0, sizeof *vs);
+}
+
+/* Entities of removed sets are destroyed, the others follow their set's new index. */
+static bool remap_entities(cu_clouds *m, const int *remap, int old_count) {
+    cu_entity *gone = NULL;
+    int ng = 0, cap = 0;
+    bool ok = true;
+    m->in_edit = true;
+    cu_iter it = cu_query_iter(m->world, &(cu_query_desc){.with = {m->c.cloud, m->c.views}});
+    while (cu_iter_next(&it)) {
+        cu_cloud_c *c = cu_iter_column(&it, 0);
+        cu_cloud_views_c *v = cu_iter_column(&it, 1);
+        for (int i = 0; i < it.count; i++) {
+            int si = c[i].scene_index;
+            if (si < 0 || si >= old_count) continue;
+            int ni = remap[si];
+            if (ni < 0) {
+                if (ng == cap) {
+                    cap = cap ? 2 * cap : 16;
+                    cu_entity *t = realloc(gone, (size_t)cap * sizeof *t);
+                    if (!t) { ok = false; continue; }
+                    gone = t;
+                }
+                gone[ng++] = it.entities[i];
+            } else if (ni != si) {
+                c[i].scene_index = ni;
+                v[i].set = (uint32_t)(ni + 1);
+                cu_modified(m->world, it.entities[i], m->c.cloud);
+            }
+        }
+    }
+    for (int i = 0; i < ng; i++) cu_entity_destroy(m->world, gone[i]);
+    free(gone);
+    m->in_edit = false;
+    return ok;
+}
+
 cu_status cu_clouds_reload_scene(cu_clouds *m, const cu_scene *sc, int *changed, cu_error *err) {
     if (changed) *changed = 0;
     if (!m || !sc) return CU_EXIT_INPUT;
-    if (sc->cloud_count != m->set_count) {
-        cu_error_set(err, CU_EXIT_INPUT, "the scene has %d clouds, the running one %d: adding or removing clouds needs a restart",
-                     sc->cloud_count, m->set_count);
-        return CU_EXIT_INPUT;
-    }
+    const int nn = sc->cloud_count, no = m->set_count;
     cu_scene *own = calloc(1, sizeof *own);
-    if (!own || !cu_reflect_copy(&cu_type_scene, own, sc)) {
+    int *match = malloc((size_t)(nn > 0 ? nn : 1) * sizeof *match);  /* new cloud → old set, -1 added */
+    int *remap = malloc((size_t)(no > 0 ? no : 1) * sizeof *remap);  /* old set → new index, -1 removed */
+    cu_view_set *ns = calloc((size_t)(nn > 0 ? nn : 1), sizeof *ns);
+    bool copied = own && cu_reflect_copy(&cu_type_scene, own, sc);
+    if (!copied || !match || !remap || !ns) {
+        if (copied) cu_scene_free(own);
         free(own);
+        free(match);
+        free(remap);
+        free(ns);
         cu_error_set(err, CU_EXIT_IO, "out of memory");
         return CU_EXIT_IO;
     }
-    int n = 0;
-    for (int i = 0; i < m->set_count; i++) {
+    /* Which running set each new cloud continues: the same name first (the editor's identity of a
+     * cloud); then, among the rest, a set baked with the same hash (a renamed cloud keeps its
+     * views); then the set at the same index (renamed and edited in place: rebaked, but its
+     * entities stay). What is left over is added (new set, entity, bake) or removed. */
+    for (int o = 0; o < no; o++) remap[o] = -1;
+    for (int i = 0; i < nn; i++) {
+        match[i] = -1;
+        for (int o = 0; o < no && match[i] < 0; o++)
+            if (remap[o] < 0 && strcmp(own->clouds[i].name, m->sets[o].desc.name) == 0) match[i] = o, remap[o] = i;
+    }
+    for (int i = 0; i < nn; i++) {
+        if (match[i] >= 0) continue;
+        cu_bake_settings s = settings_for(m, own, i);
+        uint64_t h = cu_bake_hash(&own->clouds[i], &s, &own->sun);
+        for (int o = 0; o < no && match[i] < 0; o++)
+            if (remap[o] < 0 && m->sets[o].hash == h && m->sets[o].n == s.views) match[i] = o, remap[o] = i;
+    }
+    for (int i = 0; i < nn && i < no; i++)
+        if (match[i] < 0 && remap[i] < 0) match[i] = i, remap[i] = i;
+    bool ok = true;
+    for (int i = 0; i < nn && ok; i++) {
+        if (match[i] >= 0) continue;
+        ns[i].plan_index = -1;
+        ok = set_init(m, &ns[i], own, i);
+    }
+    if (!ok) { /* out of memory before anything changed: the running scene stays */
+        for (int i = 0; i < nn; i++) {
+            if (match[i] >= 0) continue;
+            free(ns[i].slots);
+            cu_reflect_free(&cu_type_cloud, &ns[i].desc);
+        }
+        cu_scene_free(own);
+        free(own);
+        free(match);
+        free(remap);
+        free(ns);
+        cu_error_set(err, CU_EXIT_IO, "out of memory");
+        return CU_EXIT_IO;
+    }
+    int n = 0, added = 0, removed = 0;
+    bool structural = nn != no;
+    for (int o = 0; o < no; o++) structural |= remap[o] != o;
+    if (structural) {
+        if (!remap_entities(m, remap, no)) CU_WARN("CLOUDS", "reload: out of memory: entities of removed clouds kept");
+        for (int o = 0; o < no; o++)
+            if (remap[o] < 0) {
+                set_release(m, &m->sets[o]);
+                removed++;
+            }
+        for (int i = 0; i < nn; i++)
+            if (match[i] >= 0) {
+                ns[i] = m->sets[match[i]];
+                ns[i].scene_index = i;
+            }
+        free(m->sets);
+        m->sets = ns;
+        m->set_count = nn;
+        ns = NULL;
+    }
+    for (int i = 0; i < nn; i++) {
+        if (match[i] < 0) continue;
         cu_view_set *vs = &m->sets[i];
         cu_bake_settings s = settings_for(m, own, i);
         uint64_t h = cu_bake_hash(&own->clouds[i], &s, &own->sun);
@@ -1165,6 +1577,22 @@ cu_status cu_clouds_reload_scene(cu_clouds *m, const cu_scene *sc, int *changed,
         }
         sync_entities(m, i, old);
     }
+    /* added clouds: bake from scratch, one entity each at the scene position */
+    for (int i = 0; i < nn; i++) {
+        if (match[i] >= 0) continue;
+        cu_view_set *vs = &m->sets[i];
+        vs->t_edit = cu_now();
+        CU_EVENT("cloud-edited", CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("generation", vs->gen),
+                 CU_EVF_INT("cancelled", 0), CU_EVF_STR("why", "added"), CU_EVF_HASH("hash", vs->hash));
+        plan_refresh(m, vs);
+        if (planned(m, i)) cu_clouds_spawn_one(m, i, NULL);
+        added++;
+        n++;
+    }
+    if (structural) m->shadow_key = 0; /* casters came and went: the ground map is recomputed */
+    free(ns);
+    free(match);
+    free(remap);
     if (m->owned_scene) {
         cu_scene_free(m->owned_scene);
         free(m->owned_scene);
@@ -1172,6 +1600,9 @@ cu_status cu_clouds_reload_scene(cu_clouds *m, const cu_scene *sc, int *changed,
     m->owned_scene = own;
     m->scene = own;
     m->dispatch_idle = false;
+    m->stats.clouds_added += (uint64_t)added;
+    m->stats.clouds_removed += (uint64_t)removed;
+    if (added || removed) CU_INFO("CLOUDS", "reload: %d cloud(s) added, %d removed", added, removed);
     if (changed) *changed = n;
     return 0;
 }
@@ -1284,5 +1715,6 @@ cu_clouds_set_info cu_clouds_query_set(const cu_clouds *m, int i) {
     r.t_edit = vs->t_edit;
     r.t_preview = vs->t_preview;
     r.t_full = vs->t_full;
+    r.t_onscreen_full = vs->t_onscreen_full;
     return r;
 }

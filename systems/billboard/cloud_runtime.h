@@ -25,9 +25,11 @@
  * Systems, by phase (registration order inside a phase):
  *   CU_ON_BAKE_DISPATCH "cloud_bake_dispatch"  submits bakes of missing views to engine/jobs:
  *        first one "prepare" job per cloud (voxelise + light, cloud_bake's cu_cloud_volume_load),
- *        then the under view and the sun transmittance map, then ring views in order of angular
- *        distance from the current observer (front, near, far, ...), a few in flight per cloud
- *        so the order follows the camera. Workers only fill their own job data; the main thread
+ *        then what the entity's last Blend draws (its ring views of weight > 0, the under view
+ *        when its weight is > 0, the map of its ground shadow when one is drawn), then the front
+ *        view and its neighbours, the under view and the sun transmittance map, then the rest of
+ *        the ring by angular distance from the current observer, a few in flight per cloud so
+ *        the order follows the camera. Workers only fill their own job data; the main thread
  *        turns images into textures when cu_jobs_dowork delivers them.
  *   CU_ON_BLEND "cloud_blend_weights"  cu_blend_compute (systems/cloud_blend) per cloud: the
  *        formulas live there only; this writes Blend and the Billboard angles.
@@ -38,6 +40,11 @@
  * Missing views (state preview): a ring slot whose view is not baked yet shows the nearest baked
  * ring view; a missing under view gives its weight to the front slot; a cloud with no ring view
  * yet is not drawn. Weights therefore always sum to 1.
+ *
+ * GPU cache (issue 7): every layer texture goes through a cu_gpu_cache (engine/assets/texcache.h)
+ * with the budget cu_clouds_desc.gpu_budget_bytes; cu_clouds_quads pins what the frame draws and
+ * the ring neighbours, evicted layers are uploaded again from the CPU copy, and a layer that is
+ * not resident or not uploaded yet (gpu.layer_ready) is replaced by the nearest one that is.
  *
  * Compositing: layers are premultiplied linear colour (cu_image), uploaded as RGBA16F with
  * mipmaps by the GPU callback (engine/gfx cu_gfx_texture_make_layer): filtering premultiplied
@@ -114,6 +121,10 @@ typedef struct cu_clouds_gpu {
     bool (*shadow_update)(void *user, uint32_t id, const float *lit);   /* same size */
     void (*destroy)(void *user, uint32_t id);
     void *user;
+    /* optional (issue 7): whether a layer made by layer_make can be drawn yet (engine/gfx uploads
+     * under a per-frame budget: a texture is pending until a later frame begins). A quad never
+     * draws a layer that is not ready while a ready ring view can stand in for it. NULL: always. */
+    bool (*layer_ready)(void *user, uint32_t id);
 } cu_clouds_gpu;
 
 enum { CU_CLOUDS_SHADOWS_SCENE = 0, CU_CLOUDS_SHADOWS_PHYSICAL, CU_CLOUDS_SHADOWS_PAPER, CU_CLOUDS_SHADOWS_OFF };
@@ -138,6 +149,13 @@ typedef struct cu_clouds_desc {
      * only the planned products (a set is full when they are), and there is no cloud_shadow
      * system when no cloud casts a visible shadow. NULL: every product of every cloud. */
     const struct cu_plan *plan;
+    /* issue 7, GPU cache: the layer textures (ring and under views) are resident under this many
+     * bytes (engine/assets/texcache.h cu_gpu_cache; counted as w·h·11: RGBA16F plus its mip chain,
+     * rounded up). Each cu_clouds_quads pins what its quads draw and the ring neighbours (front ±2,
+     * under view); the rest goes least recently used first and is uploaded again from the CPU copy
+     * (kept for every view under a finite budget) when a frame needs it. 0 = no limit (nothing is
+     * ever evicted, and ring images are not kept on the CPU: the default). */
+    uint64_t gpu_budget_bytes;
 } cu_clouds_desc;
 
 typedef struct cu_clouds cu_clouds;
@@ -184,6 +202,8 @@ int cu_clouds_quads(cu_clouds *m, const cu_cloud_quad **quads);
 /* The baked image of one view of an entity's set (slot 0..n-1 ring, n under, n+1 transmittance),
  * NULL when not baked or not kept. */
 const cu_image *cu_clouds_view_image(const cu_clouds *m, cu_entity e, int slot);
+/* Its layer texture when resident in the GPU cache now (slots 0..n), else 0 (not baked, evicted,
+ * no GPU callbacks). Counts as a use for the cache's LRU order. */
 uint32_t cu_clouds_view_texture(const cu_clouds *m, cu_entity e, int slot);
 
 /* ---- edits, staleness, hot reload (issue 7) --------------------------------------------------
@@ -201,10 +221,24 @@ uint32_t cu_clouds_view_texture(const cu_clouds *m, cu_entity e, int slot);
 /* Replace scene cloud i's description (deep copy). Entities showing it whose centre was the old
  * position follow the new one. Returns 0 or CU_EXIT_INPUT (bad index) / CU_EXIT_IO (OOM). */
 cu_status cu_clouds_edit(cu_clouds *m, int scene_index, const cu_cloud_desc *desc);
-/* Diff a newly loaded scene against the running one: clouds whose bake hash (model, settings,
- * sun) changed are rebaked, the others keep their views; positions follow. The module keeps its
- * own copy of s from then on. A different cloud count is refused (CU_EXIT_INPUT, logged): the
- * last good scene stays. *changed (may be NULL) = clouds rebaked. */
+/* Diff a newly loaded (or edited: the editor calls this after every committed edit) scene against
+ * the running one, without rebuilding the module. The cloud count may differ. Each new cloud
+ * continues a running one matched by, in this order: the same name; else (a rename) a running
+ * cloud baked with the same bake hash; else the one at the same index (renamed and edited in
+ * place). Then:
+ *   - matched, same bake hash (model, settings, sun; the height is part of it): keeps its views
+ *     and textures (same ids); a horizontal move only moves its entities (those that stood at the
+ *     old position);
+ *   - matched, other hash: rebaked (new generation, its jobs cancelled, cloud-edited "reloaded");
+ *   - new cloud: a new view set, one entity at its position, baked (cloud-edited "added");
+ *   - running cloud with no match: its entities are destroyed, its jobs cancelled, its textures
+ *     and images freed (cloud-edited "removed").
+ * Scene indices follow s: Cloud.scene_index / CloudViews.set of kept entities are renumbered
+ * (entity ids stay), so scene index i names s->clouds[i] afterwards. The shadow map is
+ * recomputed when casters come or go. The module keeps its own copy of s from then on (s may be
+ * freed). Returns 0, CU_EXIT_INPUT (NULL) or CU_EXIT_IO (out of memory: the running scene
+ * stays). *changed (may be NULL) = clouds that will bake (rebaked + added);
+ * stats.clouds_added / clouds_removed count the others. */
 cu_status cu_clouds_reload_scene(cu_clouds *m, const cu_scene *s, int *changed, cu_error *err);
 /* Watch a scene file / a bake folder (manifest.json + PNGs of `cumulus bake`, or the runtime's
  * cache) for changes; cu_clouds_update applies them. Returns 0 or CU_EXIT_IO. */
@@ -224,6 +258,8 @@ typedef struct cu_clouds_stats {
     uint64_t previews, fulls;/* preview / full-resolution views swapped in */
     uint64_t reloads, reload_failed, files_swapped;
     uint64_t textures_made;  /* layer textures made by gpu.layer_make (issue 11: counted) */
+    uint64_t clouds_added, clouds_removed; /* by cu_clouds_reload_scene */
+    uint64_t evictions, reuploads;         /* GPU cache: layers evicted by the budget / uploaded again */
 } cu_clouds_stats;
 cu_clouds_stats cu_clouds_query_stats(const cu_clouds *m);
 /* What the module holds now (issue 11: a terrain-only scene holds nothing): live layer textures
@@ -234,12 +270,25 @@ typedef struct cu_clouds_textures {
     uint64_t layers_made;
 } cu_clouds_textures;
 cu_clouds_textures cu_clouds_query_textures(const cu_clouds *m);
-/* Generation and timing of scene cloud i's set (tests, bench): t_edit = cu_now() of its last edit
- * (0 = never), t_preview / t_full = when it first reached preview / full since then (0 = not yet). */
+/* The GPU cache of the layer textures (zero without GPU callbacks): resident and pinned bytes of
+ * the last cu_clouds_quads, the budget, textures resident, evictions, re-uploads, uploads that
+ * went over the budget because a frame needed them. */
+typedef struct cu_clouds_gpu_stats {
+    uint64_t bytes, pinned_bytes, budget_bytes, max_bytes; /* max_bytes: most resident after any quads call */
+    int resident, pinned;
+    uint64_t uploads, evictions, reuploads, over_budget;
+} cu_clouds_gpu_stats;
+cu_clouds_gpu_stats cu_clouds_query_gpu(const cu_clouds *m);
+/* Generation and timing of scene cloud i's set (tests, bench, editor): t_edit = cu_now() of its
+ * last edit (0 = never; a cloud added by a reload counts as edited then), t_preview / t_full =
+ * when it first reached preview / full (every view) since then, t_onscreen_full = the first
+ * cu_clouds_quads since then in which every layer its quads draw (front/near/far with weight > 0,
+ * the under view when its weight > 0, and the map of its ground shadow when one is drawn) was at
+ * full resolution (0 = not yet). */
 typedef struct cu_clouds_set_info {
     uint32_t generation;
     int state, ready, previews;  /* previews: ring slots showing the low-resolution preview */
-    double t_edit, t_preview, t_full;
+    double t_edit, t_preview, t_full, t_onscreen_full;
 } cu_clouds_set_info;
 cu_clouds_set_info cu_clouds_query_set(const cu_clouds *m, int scene_index);
 

@@ -16,6 +16,11 @@
  * shadows), completed bakes delivered within 2 ms, the quads back to front.
  * shadow: the ground map of the "cloud_shadow" system as the frame's shadow hook.
  *
+ * GPU budget: cu_clouds_source_desc.gpu_budget_bytes, or for the registered source
+ * $CUMULUS_GPU_BUDGET_MB (the cloud module's GPU cache of layer textures; unset = no limit).
+ * cu_clouds_source_reload hands an edited scene to a running source (the editor's per-cloud
+ * rebake: only the clouds that changed or were added bake).
+ *
  * Irradiance: baked images already hold I0·L (cloud_bake/raycast.h), and cloud.frag multiplies
  * each layer by u_irradiance again; the layers are divided by I0 here so it is applied once.
  */
@@ -95,6 +100,18 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
         cd.orders = d->orders;
         cd.keep_images = d->keep_images;
         cd.shadows = d->shadows;
+        cd.gpu_budget_bytes = d->gpu_budget_bytes;
+    } else {
+        /* the registered source: render / view / play / bench frame take the budget from here */
+        const char *b = getenv("CUMULUS_GPU_BUDGET_MB");
+        char *end = NULL;
+        double mb = b && *b ? strtod(b, &end) : 0;
+        if (b && *b && (!end || *end || !(mb >= 0) || mb > 1e7)) {
+            cu_error_set(err, CU_EXIT_INPUT, "CUMULUS_GPU_BUDGET_MB=%s: not a number of MiB in [0, 1e7]", b);
+            source_destroy(s);
+            return CU_EXIT_INPUT;
+        }
+        if (mb > 0) cd.gpu_budget_bytes = (uint64_t)(mb * 1048576.0);
     }
     /* issue 7: in the background mode the preview (64², front views) comes first */
     cd.progressive = d ? d->async : source_async();
@@ -205,6 +222,21 @@ static int source_pending(void *user) {
 
 cu_clouds *cu_clouds_source_module(void *user) { return user ? ((source_state *)user)->m : NULL; }
 cu_world *cu_clouds_source_world(void *user) { return user ? ((source_state *)user)->w : NULL; }
+
+cu_status cu_clouds_source_reload(void *user, const cu_scene *scene, int *changed, cu_error *err) {
+    source_state *s = user;
+    if (changed) *changed = 0;
+    if (!s || !scene) {
+        cu_error_set(err, CU_EXIT_INPUT, "CLOUDS: reload: no source or scene");
+        return CU_EXIT_INPUT;
+    }
+    double keep[3];
+    memcpy(keep, s->irradiance, sizeof keep);
+    for (int c = 0; c < 3; c++) s->irradiance[c] = scene->sun.irradiance[c];
+    cu_status st = cu_clouds_reload_scene(s->m, scene, changed, err);
+    if (st) memcpy(s->irradiance, keep, sizeof keep); /* the running scene stays, with its sun */
+    return st;
+}
 
 const cu_cloud_source cu_clouds_gfx_source = {
     .make = source_make,

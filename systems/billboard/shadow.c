@@ -236,6 +236,17 @@ static void shadow_run(cu_iter *it) {
                 memset(&f[i], 0, sizeof f[i]);
                 continue;
             }
+            if (m->has_ground) {
+                /* issue 11: only the terrain shows the map; a footprint off it must not stretch
+                 * (and coarsen) the map, or frames would depend on clouds whose shadow no one sees */
+                double hs = 0.5 * m->hf.size;
+                o[0] = fmax(o[0], -hs); o[1] = fmax(o[1], -hs);
+                o[2] = fmin(o[2], hs); o[3] = fmin(o[3], hs);
+                if (!(o[2] > o[0] && o[3] > o[1])) {
+                    memset(&f[i], 0, sizeof f[i]);
+                    continue;
+                }
+            }
             f[i].min[0] = o[0]; f[i].min[1] = o[1];
             f[i].max[0] = o[2]; f[i].max[1] = o[3];
             for (int k = 0; k < 2; k++) {

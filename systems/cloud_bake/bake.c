@@ -83,6 +83,17 @@ uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const c
     h = hash_f64(h, lo.z);
     h = hash_i(h, l.y >= 0);
     for (int k = 0; k < 3; k++) h = hash_f64(h, sun->irradiance[k]);
+    if (sun->ambient[0] > 0 || sun->ambient[1] > 0) { /* beyond SPEC; absent: old hashes stay */
+        h = cu_fnv1a64("ambient", 7, h);
+        h = hash_f64(h, sun->ambient[0]);
+        h = hash_f64(h, sun->ambient[1]);
+    }
+    if (s->pattern_far_radius > s->pattern_radius || s->ms_phase || s->ms_voxels) { /* beyond SPEC */
+        h = cu_fnv1a64("light", 5, h);
+        h = hash_i(h, s->pattern_far_radius > s->pattern_radius ? s->pattern_far_radius : 0);
+        h = hash_i(h, s->ms_phase);
+        h = hash_i(h, s->ms_voxels);
+    }
     return h;
 }
 
@@ -141,6 +152,10 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
                           .orders = s->orders,
                           .pattern_radius = s->pattern_radius,
                           .absorption = s->absorption,
+                          .pattern_far_radius = s->pattern_far_radius > s->pattern_radius ? s->pattern_far_radius : 0,
+                          .ambient_sky = sun->ambient[0],
+                          .ambient_ground = sun->ambient[1],
+                          .ms_voxels = s->ms_voxels,
                           .threads = threads};
     cu_light_timings lt = {0};
     st = cu_light_compute(&cv->grid, &lp, &cv->light, &lt, err);
@@ -156,6 +171,7 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
                          .phase = &cv->phase,
                          .sun_dir = cv->sun_object,
                          .step = s->ray_step,
+                         .ms_lobes = s->ms_phase == CU_MS_LOBES,
                          .threads = threads};
     st = cu_volume_init(&cv->volume, &vd, err);
     if (st) {
@@ -203,6 +219,7 @@ static cu_status square_view(const cu_cloud_desc *c, double radius, cu_v3 eye, i
         return CU_EXIT_INPUT;
     }
     v->eye = eye;
+    v->supersample = 1;
     v->fov = 2.0 * atan(radius / d) / CU_DEG;
     cu_camera w = cu_camera_look(eye, centre, v->fov, res, res);
     w.tan_half_fov = radius / d; /* exact, not through degrees */
@@ -229,6 +246,28 @@ cu_status cu_bake_under_view(const cu_cloud_desc *c, double radius, int resoluti
         return CU_EXIT_INPUT;
     }
     return square_view(c, radius, cu_v3_make(c->position[0], 0.0, c->position[2]), resolution, v, "under", err);
+}
+
+void cu_bake_view_reduce(cu_bake_view *v, int resolution) {
+    int full = v->camera.width;
+    if (resolution <= 0 || resolution >= full) return;
+    if (full % resolution == 0 && v->camera.height == full) {
+        v->supersample = full / resolution;
+        return;
+    }
+    /* not a divisor: the same frustum, fewer pixels */
+    v->camera.width = v->camera.height = resolution;
+    v->supersample = 1;
+}
+
+int cu_bake_view_resolution(const cu_bake_view *v) {
+    return v->camera.width / (v->supersample > 1 ? v->supersample : 1);
+}
+
+cu_status cu_bake_view_render(const cu_cloud_volume *cv, const cu_bake_view *v, int threads, cu_image *img,
+                              uint64_t *samples, cu_error *err) {
+    return cu_volume_render_supersampled(&cv->volume, &v->camera, cv->irradiance, v->supersample > 1 ? v->supersample : 1,
+                                         threads, img, samples, err);
 }
 
 void cu_bake_shadow_map_place(const cu_cloud_desc *c, double radius, cu_v3 sun_world, int resolution,

@@ -80,7 +80,9 @@ typedef struct cu_bake_view {
     double phi;            /* degrees in [0, 360) */
     cu_v3 eye;             /* world */
     double fov;            /* vertical degrees */
-    cu_camera camera;      /* object space */
+    cu_camera camera;      /* object space, at the settings' (full) resolution */
+    int supersample;       /* 0 or 1: one ray per pixel; k > 1 (issue 11, a reduced view): the
+                              image is camera.width/k pixels wide, each the mean of k×k rays */
 } cu_bake_view;
 
 /* Ring view i of n (SPEC §4). Fails with CU_EXIT_INPUT when the observer sits on the centre. */
@@ -88,6 +90,19 @@ cu_status cu_bake_ring_view(const cu_cloud_desc *c, double radius, const cu_bake
                             cu_bake_view *v, cu_error *err);
 /* The under view; fails with CU_EXIT_INPUT when the centre is not above the ground. */
 cu_status cu_bake_under_view(const cu_cloud_desc *c, double radius, int resolution, cu_bake_view *v, cu_error *err);
+
+/* Reduce view v to `resolution` pixels per side (issue 11: a plan's smaller view of a cloud that
+ * is never large on screen). When the camera's resolution is a multiple k of it, the camera is
+ * kept and the view is supersampled (k×k rays per pixel on the full-resolution grid, averaged):
+ * its image equals the full view box-filtered by k, which is what a mipmapped GPU sample of the
+ * full view shows once it is minified by k or more (docs/plan.md). Otherwise (not a divisor) the
+ * camera is rebuilt at `resolution`, one ray per pixel. A resolution >= the camera's leaves v as it is. */
+void cu_bake_view_reduce(cu_bake_view *v, int resolution);
+/* Pixels per side of v's image. */
+int cu_bake_view_resolution(const cu_bake_view *v);
+/* Cast v through the cloud (cu_volume_render, or cu_volume_render_supersampled for a reduced view). */
+cu_status cu_bake_view_render(const cu_cloud_volume *cv, const cu_bake_view *v, int threads, cu_image *img,
+                              uint64_t *samples, cu_error *err);
 
 /* The sun transmittance map's placement: texel (x, y) covers the world point
  * center + ((x+½)/res·2−1)·(size/2)·right + (1−(y+½)/res·2)·(size/2)·up, along dir = −L. */

@@ -71,6 +71,10 @@ cu_status cu_bake_scene_planned(const cu_bake_desc *d, const cu_plan_inputs *in,
         st = CU_EXIT_IO;
     } else {
         cu_bake_select_from_plan(&p, sel, n);
+        /* a set shared by clouds with different bake resolutions is cast on the group's largest
+         * grid (the plan's settings); for every other cloud this is its own resolution */
+        for (int i = 0; i < n; i++)
+            if (sel[i].products && p.clouds[i].settings.resolution > 0) rs.clouds[i].bake.resolution = p.clouds[i].settings.resolution;
         cu_bake_desc dd = *d;
         dd.scene = &rs;
         dd.views = dd.resolution = dd.voxels = dd.orders = 0; /* already in rs */

@@ -61,6 +61,9 @@ static cu_status check_settings(const cu_cloud_desc *c, const cu_bake_settings *
     else if (s->pattern_radius < 1 || s->pattern_radius > 64) bad = "pattern_radius";
     else if (!isfinite(s->view_distance) || s->view_distance < 0) bad = "view_distance";
     else if (!isfinite(s->ray_step) || s->ray_step > 64) bad = "ray_step";
+    else if (s->pattern_far_radius < 0 || s->pattern_far_radius > 16) bad = "pattern_far_radius";
+    else if (s->ms_phase != CU_MS_ISOTROPIC && s->ms_phase != CU_MS_LOBES) bad = "ms_phase";
+    else if (s->ms_voxels < 0 || s->ms_voxels > CU_MAX_VOXELS) bad = "ms_voxels";
     if (bad) {
         cu_error_set(err, CU_EXIT_INPUT, "cloud '%s': bake.%s is out of range", c->name, bad);
         return CU_EXIT_INPUT;
@@ -113,8 +116,7 @@ static void render_job(void *vctx, int i, int thread) {
                                                c->sm->dir_obj, c->sm->size, c->sm->resolution, c->inner_threads,
                                                &j->img, &j->err);
     else
-        j->st = cu_volume_render(&c->cv->volume, &j->view.camera, c->cv->irradiance, c->inner_threads, &j->img,
-                                 &j->samples, &j->err);
+        j->st = cu_bake_view_render(c->cv, &j->view, c->inner_threads, &j->img, &j->samples, &j->err);
 }
 
 static void write_job(void *vctx, int i, int thread) {
@@ -150,6 +152,8 @@ static cu_bake_select select_for(const cu_bake_desc *d, int i, const cu_bake_set
         sel.products &= CU_BAKE_ALL;
         if (sel.resolution <= 0) sel.resolution = s->resolution;
         if (sel.trans_resolution <= 0) sel.trans_resolution = s->resolution;
+        /* views are reduced from the settings' resolution, never enlarged beyond it */
+        if (sel.resolution > s->resolution) sel.resolution = s->resolution;
     }
     return sel;
 }
@@ -222,8 +226,6 @@ static cu_status bake_cloud(const cu_bake_desc *d, int ci, const cu_bake_setting
     if (st) return st;
     cu_bake_shadow_map sm;
     cu_bake_shadow_map_place(c, cv.radius, cv.sun_world, sel->trans_resolution, &sm);
-    cu_bake_settings sv = *s; /* the ring views' camera at the selected resolution */
-    sv.resolution = sel->resolution;
 
     /* Batches only pace the progress bar (and, in the per-row mode, bound the images held). */
     int batch = 8 * threads;
@@ -244,9 +246,13 @@ static cu_status bake_cloud(const cu_bake_desc *d, int ci, const cu_bake_setting
             int i = first + k;
             char stem[32];
             j->kind = select_item(sel, s->views, i, stem, sizeof stem);
-            if (j->kind == JOB_RING) st = cu_bake_ring_view(c, cv.radius, &sv, i, &j->view, err);
-            else if (j->kind == JOB_UNDER) st = cu_bake_under_view(c, cv.radius, sel->resolution, &j->view, err);
+            /* views at a selected (smaller) resolution keep the full-resolution camera and are
+             * supersampled on its pixel grid (cu_bake_view_reduce): the image is the full view
+             * box-filtered, what the GPU's mip chain of the full view would show */
+            if (j->kind == JOB_RING) st = cu_bake_ring_view(c, cv.radius, s, i, &j->view, err);
+            else if (j->kind == JOB_UNDER) st = cu_bake_under_view(c, cv.radius, s->resolution, &j->view, err);
             if (st) break;
+            if (j->kind != JOB_TRANS) cu_bake_view_reduce(&j->view, sel->resolution);
             fmt_path(j->stem, sizeof j->stem, "%s/%s", folder, stem);
         }
         if (st) break;

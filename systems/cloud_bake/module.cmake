@@ -30,6 +30,6 @@ if(CUMULUS_TESTS)
 endif()
 # The run time following a plan (cu_clouds_desc.plan, issue 11): entities, products, shadow system
 # and the texture counters of systems/billboard.
-cu_add_test(test_bake_plan_runtime SOURCES tests/unit/test_bake_plan_runtime.c
+cu_add_test(test_bake_plan_runtime SOURCES tests/unit/test_bake_plan_runtime.c systems/cloud_bake/bake_plan.c
   LIBS cu_billboard cu_plan cu_cloud_blend cu_cloud_bake cu_cloud_light cu_cloud_model cu_terrain cu_scene cu_ecs
        cu_jobs cu_assets PkgConfig::CJSON TIMEOUT 120)

@@ -55,8 +55,19 @@ static void init_pack(void *vctx, int z, int thread) {
             v->cells[di + 0] = rho;
             if (c->lf) {
                 float a = c->lf->direct[si], b = c->lf->ms[si];
+                float e = c->lf->ambient ? c->lf->ambient[si] : 0.0f;
+                if (!(e > 0)) e = 0;
                 v->cells[di + 1] = a > 0 ? a : 0;
-                v->cells[di + 2] = b > 0 ? b * v->omega : 0; /* ω·ms: saves a multiply per sample */
+                /* ω·ms: saves a multiply per sample. Ambient light is isotropic like the SPEC's ms,
+                 * so it shares ms's channel — unless ms has an angular shape (ms_lobes), which
+                 * ambient light must not take: then it has the fourth channel to itself. */
+                if (v->ms_shape.ms_lobes > 0) {
+                    v->cells[di + 2] = b > 0 ? b * v->omega : 0;
+                    v->cells[di + 3] = e * v->omega;
+                } else {
+                    float m = (b > 0 ? b : 0.0f) + e;
+                    v->cells[di + 2] = m > 0 ? m * v->omega : 0;
+                }
             }
         }
 }
@@ -139,6 +150,13 @@ cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err) {
     v->phase = d->phase;
     v->sun_dir = cu_v3_norm(d->sun_dir);
     v->simd = pick_simd();
+    memset(&v->ms_shape, 0, sizeof v->ms_shape);
+    v->has_ambient = lf && lf->ambient;
+    if (lf && d->ms_lobes && lf->ms_lobes > 0 && lf->ms_lobes <= CU_LIGHT_MS_LOBES) {
+        v->ms_shape.ms_lobes = lf->ms_lobes;
+        memcpy(v->ms_shape.ms_lobe_g, lf->ms_lobe_g, sizeof lf->ms_lobe_g);
+        memcpy(v->ms_shape.ms_lobe_w, lf->ms_lobe_w, sizeof lf->ms_lobe_w);
+    }
 
     size_t ncell = (size_t)v->px * (size_t)v->py * (size_t)v->pz;
     v->cells = aligned_alloc(64, (ncell * 4 * sizeof(float) + 63) / 64 * 64);
@@ -235,12 +253,12 @@ static bool pick_simd(void) {
 #endif
 }
 
-static int run_march(const cu_volume *v, const march *m, int k0, bool lit, float P, float *L_io, float *T_io,
-                     float *tau_io, int *samples_io) {
+static int run_march(const cu_volume *v, const march *m, int k0, bool lit, float P, float A, float *L_io,
+                     float *T_io, float *tau_io, int *samples_io) {
 #ifdef CU_MARCH_V3
-    if (v->simd) return run_march_v3(v, m, k0, lit, P, L_io, T_io, tau_io, samples_io);
+    if (v->simd) return run_march_v3(v, m, k0, lit, P, A, L_io, T_io, tau_io, samples_io);
 #endif
-    return run_march_generic(v, m, k0, lit, P, L_io, T_io, tau_io, samples_io);
+    return run_march_generic(v, m, k0, lit, P, A, L_io, T_io, tau_io, samples_io);
 }
 
 /* Set up the march for the line U0 + t·d over [t0, t1] (U-space, voxels). */
@@ -266,10 +284,21 @@ static void to_U(const cu_volume *v, cu_v3 p, double U[3]) {
     U[2] = (p.z - v->origin[2]) / v->voxel + 0.5;
 }
 
-/* p(μ)/(4π) for a ray with direction d: μ = (−L)·(−d) = L·d. */
-static float ray_phase(const cu_volume *v, cu_v3 d) {
+/* p(μ)/(4π) for a ray with direction d: μ = (−L)·(−d) = L·d. With an angular shape of ms (lobes),
+ * *q = cu_light_ms_phase(μ) and the value returned is p(μ)/(4π)/q: the march then sums
+ * T·σs·(direct·p/(4π)/q + ω·ms) and the caller multiplies the radiance by q, so the inner loop is
+ * the same for both models (and with q = 1, the isotropic SPEC model, bit for bit unchanged). */
+static float ray_phase(const cu_volume *v, cu_v3 d, float *q) {
     double mu = cu_clamp(cu_v3_dot(v->sun_dir, d), -1.0, 1.0);
     double p = v->phase ? cu_phase_eval(v->phase, mu) : 1.0;
+    *q = 1.0f;
+    if (v->ms_shape.ms_lobes > 0) {
+        double qq = cu_light_ms_phase(&v->ms_shape, mu);
+        if (qq > 1e-20 && isfinite(qq)) { /* HG lobes with |g| < 1 are positive everywhere */
+            *q = (float)qq;
+            return (float)(p / (4.0 * CU_PI) / qq);
+        }
+    }
     return (float)(p / (4.0 * CU_PI));
 }
 
@@ -282,9 +311,13 @@ void cu_volume_trace(const cu_volume *v, cu_v3 o, cu_v3 d, cu_ray_result *r) {
     if (!setup_march(v, U0, dd, 0.0, INFINITY, &m)) return;
     float L = 0, T = 1, tau = 0;
     int samples = 0;
-    float P = v->lit ? ray_phase(v, d) : 0.0f;
-    int k = run_march(v, &m, 0, v->lit, P * v->omega, &L, &T, &tau, &samples);
-    if (v->exact_alpha && k < m.nsteps) run_march(v, &m, k, false, 0, &L, &T, &tau, &samples);
+    float q = 1.0f;
+    float P = v->lit ? ray_phase(v, d, &q) : 0.0f;
+    /* with an ms shape the march sums T·σs·(direct·p/(4π)/q + ω·ms + ω·ambient/q), then × q */
+    float A = v->lit && v->ms_shape.ms_lobes > 0 && v->has_ambient ? 1.0f / q : 0.0f;
+    int k = run_march(v, &m, 0, v->lit, P * v->omega, A, &L, &T, &tau, &samples);
+    if (v->exact_alpha && k < m.nsteps) run_march(v, &m, k, false, 0, 0, &L, &T, &tau, &samples);
+    if (q != 1.0f) L *= q;
     r->radiance = L;
     r->tau = tau;
     r->alpha = (float)-expm1(-(double)tau);
@@ -299,7 +332,7 @@ double cu_volume_line_depth(const cu_volume *v, cu_v3 p, cu_v3 d) {
     if (!setup_march(v, U0, dd, -INFINITY, INFINITY, &m)) return 0.0;
     float L = 0, T = 1, tau = 0;
     int samples = 0;
-    run_march(v, &m, 0, false, 0, &L, &T, &tau, &samples);
+    run_march(v, &m, 0, false, 0, 0, &L, &T, &tau, &samples);
     return tau;
 }
 
@@ -309,6 +342,7 @@ typedef struct render_ctx {
     float I0[3];
     cu_image *img;
     uint64_t *row_samples;
+    int k; /* supersampling: output pixel = mean of k×k rays of the camera's grid */
 } render_ctx;
 
 static void render_row(void *vctx, int y, int thread) {
@@ -330,29 +364,74 @@ static void render_row(void *vctx, int y, int thread) {
     c->row_samples[y] = n;
 }
 
-cu_status cu_volume_render(const cu_volume *v, const cu_camera *cam, const double irradiance[3], int threads,
-                           cu_image *img, uint64_t *samples, cu_error *err) {
-    if (cu_image_alloc(img, cam->width, cam->height)) {
-        cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory for a %dx%d image", cam->width, cam->height);
+/* Output row y of a supersampled render: every output pixel is the mean of the k×k rays of the
+ * camera's own (full-resolution) pixel grid that it covers, i.e. exactly the k×k box filter a
+ * mip chain applies to the full-resolution image (up to float rounding). Each pixel sums its rays
+ * in one fixed order, so the bytes do not depend on the thread count. */
+static void render_row_ss(void *vctx, int y, int thread) {
+    (void)thread;
+    render_ctx *c = vctx;
+    const cu_camera *cam = c->cam;
+    const int k = c->k, w = cam->width / k;
+    const double inv = 1.0 / ((double)k * (double)k);
+    uint64_t n = 0;
+    for (int x = 0; x < w; x++) {
+        double L = 0, A = 0;
+        for (int j = 0; j < k; j++)
+            for (int i = 0; i < k; i++) {
+                cu_v3 d = cu_camera_ray(cam, x * k + i + 0.5, y * k + j + 0.5);
+                cu_ray_result r;
+                cu_volume_trace(c->v, cam->eye, d, &r);
+                L += r.radiance;
+                A += r.alpha;
+                n += (uint64_t)r.samples;
+            }
+        float *px = c->img->rgba + ((size_t)y * (size_t)w + (size_t)x) * 4;
+        /* the mean of the full-resolution pixels r·I0, which is I0 times the mean radiance */
+        float Lm = (float)(L * inv);
+        px[0] = Lm * c->I0[0];
+        px[1] = Lm * c->I0[1];
+        px[2] = Lm * c->I0[2];
+        px[3] = (float)(A * inv);
+    }
+    c->row_samples[y] = n;
+}
+
+cu_status cu_volume_render_supersampled(const cu_volume *v, const cu_camera *cam, const double irradiance[3], int k,
+                                        int threads, cu_image *img, uint64_t *samples, cu_error *err) {
+    if (k < 1) k = 1;
+    if (cam->width % k || cam->height % k) {
+        cu_error_set(err, CU_EXIT_INPUT, "BAKE: a %dx%d camera cannot be supersampled by %d", cam->width, cam->height, k);
+        return CU_EXIT_INPUT;
+    }
+    int w = cam->width / k, h = cam->height / k;
+    if (cu_image_alloc(img, w, h)) {
+        cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory for a %dx%d image", w, h);
         return CU_EXIT_IO;
     }
-    uint64_t *rows = calloc((size_t)cam->height, sizeof *rows);
+    uint64_t *rows = calloc((size_t)h, sizeof *rows);
     if (!rows) {
         cu_image_free(img);
         cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory");
         return CU_EXIT_IO;
     }
-    render_ctx c = {v, cam, {1, 1, 1}, img, rows};
+    render_ctx c = {v, cam, {1, 1, 1}, img, rows, k};
     if (irradiance)
-        for (int k = 0; k < 3; k++) c.I0[k] = (float)irradiance[k];
-    cu_parallel_for(cam->height, threads, render_row, &c);
+        for (int q = 0; q < 3; q++) c.I0[q] = (float)irradiance[q];
+    /* k = 1 keeps the one-ray loop: full-resolution images stay byte for byte what they were */
+    cu_parallel_for(h, threads, k == 1 ? render_row : render_row_ss, &c);
     if (samples) {
         uint64_t s = 0;
-        for (int y = 0; y < cam->height; y++) s += rows[y];
+        for (int y = 0; y < h; y++) s += rows[y];
         *samples = s;
     }
     free(rows);
     return 0;
+}
+
+cu_status cu_volume_render(const cu_volume *v, const cu_camera *cam, const double irradiance[3], int threads,
+                           cu_image *img, uint64_t *samples, cu_error *err) {
+    return cu_volume_render_supersampled(v, cam, irradiance, 1, threads, img, samples, err);
 }
 
 typedef struct trans_ctx {

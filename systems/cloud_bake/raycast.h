@@ -55,9 +55,13 @@ typedef struct cu_volume_desc {
     double t_min;                 /* early termination threshold; 0 = 1e-4, < 0 = never */
     bool exact_alpha;             /* keep integrating σt after termination (alpha exact) */
     int threads;                  /* preparing the volume; <= 0: all cores */
+    /* Beyond SPEC §3 (opt-in, bake.ms_phase "lobes"): weight ω·ms by the light field's angular
+     * shape cu_light_ms_phase(light, μ) instead of treating it as isotropic. false: SPEC. */
+    bool ms_lobes;
 } cu_volume_desc;
 
-/* A prepared volume: padded, interleaved (ρ, direct, ω·ms, 0) cells and the brick grid. */
+/* A prepared volume: padded, interleaved (ρ, direct, ω·ms, ω·ambient or 0) cells and the brick grid.
+ * Ambient light shares ms's channel unless ms has an angular shape (then the fourth). */
 typedef struct cu_volume {
     int nx, ny, nz;               /* cells of the source grid */
     int px, py, pz;               /* padded: n + 2 (a ring of zero cells, no bounds checks) */
@@ -75,6 +79,10 @@ typedef struct cu_volume {
     const cu_phase *phase;
     cu_v3 sun_dir;
     bool simd;                    /* the AVX2 + FMA inner loop (raycast_march.inc) */
+    /* The angular shape of ms (cu_volume_desc.ms_lobes): only the lobe fields are used; ms_lobes
+     * = 0 is the SPEC's isotropic ms. */
+    cu_light_field ms_shape;
+    bool has_ambient;             /* the light field has ambient light (cu_light_params.ambient_*) */
 } cu_volume;
 
 /* Build the padded sample volume and its brick grid. Returns CU_EXIT_INPUT for a missing or
@@ -102,6 +110,14 @@ double cu_volume_line_depth(const cu_volume *v, cu_v3 p, cu_v3 d);
  * receives the number of samples taken. */
 cu_status cu_volume_render(const cu_volume *v, const cu_camera *cam, const double irradiance[3], int threads,
                            cu_image *img, uint64_t *samples, cu_error *err);
+
+/* The same camera seen at 1/k of its resolution (issue 11, reduced views): output pixel (x, y) is
+ * the mean of the k×k rays through the camera's pixels (k·x + i, k·y + j), so the image equals
+ * the camera's full-resolution image box-filtered by k — level log2 k of its mip chain for a
+ * power of two k — up to float rounding; it casts as many rays as the full image. The camera's
+ * width and height must be multiples of k (else CU_EXIT_INPUT); k = 1 is cu_volume_render. */
+cu_status cu_volume_render_supersampled(const cu_volume *v, const cu_camera *cam, const double irradiance[3], int k,
+                                        int threads, cu_image *img, uint64_t *samples, cu_error *err);
 
 /* An orthographic map along `dir` (unit, object space) over a square of side `size` centred on
  * `center`, with image axes `right` and `up` (unit, perpendicular to dir): each texel stores

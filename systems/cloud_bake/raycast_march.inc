@@ -48,11 +48,12 @@ static inline float MARCH_NAME(one_minus_exp_neg)(float x) {
 }
 
 /* Run the march from sample k0 on. `lit`: accumulate radiance with the per-ray phase value P
- * (= p(μ)/4π) until T < t_min; otherwise optical depth only. Returns the sample index where it
+ * (= p(μ)/4π) and ambient weight A (0: no ambient channel) until T < t_min; otherwise optical
+ * depth only. Returns the sample index where it
  * stopped (nsteps when it ran through). Positions need no clamping: setup_march clipped the line
  * to U ∈ [0.5, n + 0.5], half a cell inside the zero padding on either side. */
-static int MARCH_NAME(run_march)(const cu_volume *v, const march *m, int k0, bool lit, float P, float *L_io, float *T_io,
-                     float *tau_io, int *samples_io) {
+static int MARCH_NAME(run_march)(const cu_volume *v, const march *m, int k0, bool lit, float P, float A, float *L_io,
+                     float *T_io, float *tau_io, int *samples_io) {
     const v4f *cells = (const v4f *)v->cells;
     const uint8_t *occ = v->cell_occupied;
     const size_t px = (size_t)v->px, pxy = (size_t)v->px * (size_t)v->py;
@@ -102,7 +103,9 @@ static int MARCH_NAME(run_march)(const cu_volume *v, const march *m, int k0, boo
                 /* T·(1 − e^{−x})·ω·J, with ω folded into P and the stored ms (cu_volume_init) */
                 float a = MARCH_NAME(one_minus_exp_neg)(x);
                 float Ta = T * a;
-                L += Ta * (s[1] * P + s[2]);
+                float J = s[1] * P + s[2];
+                if (A != 0.0f) J += s[3] * A; /* the ambient channel, only with an ms shape (cu_volume) */
+                L += Ta * J;
                 T -= Ta;
                 if (T < tmin) {
                     samples -= kend - k - 1;

@@ -654,6 +654,85 @@ oom:
     return CU_EXIT_IO;
 }
 
+/* ---- multiple scattering on a coarse grid (beyond SPEC §3, opt-in) ----------------------------
+ * Cells of f³ voxels (the grid's origin, ceil(n/f) cells a side). The coarse density is the
+ * block mean of ρ and the coarse `direct` is chosen so that σs·ρc·direct_c is the block mean of the
+ * fine source σs·ρ·direct: the power singly scattered in a block is kept exactly. The pattern and
+ * the convolution then run on the coarse cells (voxel size f·h), and ms at every fine voxel centre
+ * is the trilinear interpolation of the coarse ms (ms is the smooth, diffuse part of the light). */
+static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v3 L, int f, cu_light_field *out,
+                                cu_light_timings *tm, cu_error *err) {
+    cu_grid gc = {.nx = (g->nx + f - 1) / f, .ny = (g->ny + f - 1) / f, .nz = (g->nz + f - 1) / f,
+                  .voxel = g->voxel * f};
+    memcpy(gc.origin, g->origin, sizeof gc.origin);
+    const size_t nc = (size_t)gc.nx * (size_t)gc.ny * (size_t)gc.nz;
+    cu_light_field oc = {.nx = gc.nx, .ny = gc.ny, .nz = gc.nz};
+    gc.density = calloc(nc, sizeof(float));
+    oc.direct = calloc(nc, sizeof(float));
+    oc.ms = calloc(nc, sizeof(float));
+    double *sr = calloc(nc, sizeof(double)), *ss = calloc(nc, sizeof(double));
+    cu_status st = 0;
+    if (!gc.density || !oc.direct || !oc.ms || !sr || !ss) {
+        cu_error_set(err, CU_EXIT_IO, "light: out of memory for the coarse scattering grid");
+        st = CU_EXIT_IO;
+        goto done;
+    }
+    for (int z = 0; z < g->nz; z++)
+        for (int y = 0; y < g->ny; y++)
+            for (int x = 0; x < g->nx; x++) {
+                size_t i = cu_grid_index(g, x, y, z);
+                float r = g->density[i] > 0 ? g->density[i] : 0.0f;
+                size_t c = cu_grid_index(&gc, x / f, y / f, z / f);
+                sr[c] += r;
+                ss[c] += (double)r * out->direct[i];
+            }
+    const double inv = 1.0 / ((double)f * f * f);
+    for (size_t c = 0; c < nc; c++) {
+        gc.density[c] = (float)(sr[c] * inv);
+        oc.direct[c] = sr[c] > 0 ? (float)(ss[c] / sr[c]) : 0.0f;
+    }
+    st = scatter(&gc, p, L, p->phase, &oc, tm, err);
+    if (st) goto done;
+    out->ms_lobes = oc.ms_lobes;
+    memcpy(out->ms_lobe_g, oc.ms_lobe_g, sizeof oc.ms_lobe_g);
+    memcpy(out->ms_lobe_w, oc.ms_lobe_w, sizeof oc.ms_lobe_w);
+    double t0 = cu_now();
+    for (int z = 0; z < g->nz; z++) {
+        double uz = (z + 0.5) / f - 0.5;
+        int z0 = (int)floor(uz);
+        double fz = uz - z0;
+        int za = z0 < 0 ? 0 : z0, zb = z0 + 1 >= gc.nz ? gc.nz - 1 : z0 + 1;
+        for (int y = 0; y < g->ny; y++) {
+            double uy = (y + 0.5) / f - 0.5;
+            int y0 = (int)floor(uy);
+            double fy = uy - y0;
+            int ya = y0 < 0 ? 0 : y0, yb = y0 + 1 >= gc.ny ? gc.ny - 1 : y0 + 1;
+            for (int x = 0; x < g->nx; x++) {
+                double ux = (x + 0.5) / f - 0.5;
+                int x0 = (int)floor(ux);
+                double fx = ux - x0;
+                int xa = x0 < 0 ? 0 : x0, xb = x0 + 1 >= gc.nx ? gc.nx - 1 : x0 + 1;
+                const float *m = oc.ms;
+#define MSC(X, Y, Z) (double)m[cu_grid_index(&gc, X, Y, Z)]
+                double v0 = (MSC(xa, ya, za) * (1 - fx) + MSC(xb, ya, za) * fx) * (1 - fy) +
+                            (MSC(xa, yb, za) * (1 - fx) + MSC(xb, yb, za) * fx) * fy;
+                double v1 = (MSC(xa, ya, zb) * (1 - fx) + MSC(xb, ya, zb) * fx) * (1 - fy) +
+                            (MSC(xa, yb, zb) * (1 - fx) + MSC(xb, yb, zb) * fx) * fy;
+#undef MSC
+                float v = (float)(v0 * (1 - fz) + v1 * fz);
+                out->ms[cu_grid_index(g, x, y, z)] = v < LIGHT_TINY ? 0.0f : v;
+            }
+        }
+    }
+    if (tm) tm->scattering += cu_now() - t0;
+done:
+    free(sr);
+    free(ss);
+    free(gc.density);
+    cu_light_field_free(&oc);
+    return st;
+}
+
 /* ---- the entry point ----------------------------------------------------------------- */
 
 static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *err) {
@@ -697,6 +776,11 @@ static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *
         return CU_EXIT_INPUT;
     }
     double sl = cu_v3_len(p->sun_dir);
+    if (!(p->ambient_sky >= 0) || !(p->ambient_ground >= 0) || !isfinite(p->ambient_sky) ||
+        !isfinite(p->ambient_ground)) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: ambient radiances must be finite and >= 0");
+        return CU_EXIT_INPUT;
+    }
     if (p->sun_visible && (!(sl > 0) || !isfinite(sl))) {
         cu_error_set(err, CU_EXIT_INPUT, "light: sun direction must be a finite non-zero vector");
         return CU_EXIT_INPUT;
@@ -704,8 +788,53 @@ static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *
     return 0;
 }
 
+/* ---- ambient light (beyond SPEC §3, opt-in) ------------------------------------------------
+ * J_amb(x) = (1/4π)∫ L_env(ω)·T(x, ω) dω, the isotropic single scattering of a uniform sky (above)
+ * and ground (below) radiance, by a 6-point quadrature: the ± axis directions, each standing for
+ * 4π/6 of the sphere, the horizontal four seeing half sky and half ground. Along an axis the
+ * upstream sweep's lateral offset is 0, so each τ is exact (Simpson on the trilinear field). */
+static cu_status ambient_light(const cu_grid *g, const cu_light_params *p, float *amb) {
+    static const double dirs[6][3] = {{0, 1, 0}, {0, -1, 0}, {1, 0, 0}, {-1, 0, 0}, {0, 0, 1}, {0, 0, -1}};
+    const size_t n = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+    float *tau = malloc(n * sizeof(float));
+    if (!tau) return CU_EXIT_IO;
+    for (int k = 0; k < 6; k++) {
+        double Lk = k == 0 ? p->ambient_sky : k == 1 ? p->ambient_ground : 0.5 * (p->ambient_sky + p->ambient_ground);
+        if (!(Lk > 0)) continue;
+        if (absorb_upstream(g, cu_v3_make(dirs[k][0], dirs[k][1], dirs[k][2]), p->extinction, 1, p->threads, tau)) {
+            free(tau);
+            return CU_EXIT_IO;
+        }
+        const float w = (float)(Lk / 6.0);
+        for (size_t i = 0; i < n; i++) amb[i] += w * flush_exp(tau[i]);
+    }
+    for (size_t i = 0; i < n; i++)
+        if (amb[i] < LIGHT_TINY) amb[i] = 0.0f; /* no subnormals downstream (as direct and ms) */
+    free(tau);
+    return 0;
+}
+
+static cu_status light_compute_sun(const cu_grid *g, const cu_light_params *p, cu_light_field *out,
+                                   cu_light_timings *timings, cu_error *err);
+
 cu_status cu_light_compute(const cu_grid *g, const cu_light_params *p, cu_light_field *out,
                            cu_light_timings *timings, cu_error *err) {
+    cu_status st = light_compute_sun(g, p, out, timings, err);
+    if (st || !(p->ambient_sky > 0 || p->ambient_ground > 0) || !(p->extinction > 0)) return st;
+    double t0 = cu_now();
+    const size_t n = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+    out->ambient = calloc(n, sizeof(float));
+    if (!out->ambient || ambient_light(g, p, out->ambient)) {
+        cu_light_field_free(out);
+        cu_error_set(err, CU_EXIT_IO, "light: out of memory for the ambient light");
+        return CU_EXIT_IO;
+    }
+    if (timings) timings->absorption += cu_now() - t0;
+    return 0;
+}
+
+static cu_status light_compute_sun(const cu_grid *g, const cu_light_params *p, cu_light_field *out,
+                                   cu_light_timings *timings, cu_error *err) {
     memset(out, 0, sizeof *out);
     if (timings) memset(timings, 0, sizeof *timings);
     cu_status st = validate(g, p, err);
@@ -743,6 +872,12 @@ cu_status cu_light_compute(const cu_grid *g, const cu_light_params *p, cu_light_
     if (timings) timings->absorption = cu_now() - t0;
 
     if (p->orders < 2 || p->albedo <= 0 || p->extinction <= 0) return 0;
+    int nmax = g->nx > g->ny ? (g->nx > g->nz ? g->nx : g->nz) : (g->ny > g->nz ? g->ny : g->nz);
+    if (p->ms_voxels > 0 && p->ms_voxels < nmax) {
+        st = scatter_coarse(g, p, L, (nmax + p->ms_voxels - 1) / p->ms_voxels, out, timings, err);
+        if (st) cu_light_field_free(out);
+        return st;
+    }
     st = scatter(g, p, L, p->phase, out, timings, err);
     if (st) {
         cu_light_field_free(out);
@@ -763,8 +898,10 @@ void cu_light_field_free(cu_light_field *f) {
     if (!f) return;
     free(f->direct);
     free(f->ms);
+    free(f->ambient);
     f->direct = NULL;
     f->ms = NULL;
+    f->ambient = NULL;
     f->nx = f->ny = f->nz = 0;
     f->ms_lobes = 0;
 }

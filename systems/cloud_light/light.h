@@ -37,6 +37,15 @@ typedef struct cu_light_params {
     int upstream_interp;    /* cu_upstream_interp: how the upstream mode interpolates τ (default clamped cubic) */
     int pattern_far_radius; /* 0 = off (the paper); > R: the pattern also covers R < |d| <= this, applied on
                                blocks of voxels (docs/light.md §3) — multiple scattering beyond R cheaply */
+    /* Ambient light, beyond SPEC §3 (0 = none, the SPEC): a uniform radiance (per unit I0) of the
+     * sky hemisphere (y > 0) and of the ground hemisphere (y < 0, the light the ground reflects),
+     * singly scattered (docs/light.md §8). Object space = world space for y, so yaw does not
+     * matter. Computed also when the sun is below the horizon. */
+    double ambient_sky, ambient_ground;
+    /* Multiple scattering on a coarser grid, beyond SPEC §3 (0 = off: the voxel grid's own): orders
+     * 2..M are computed on cells of f×f×f voxels (f = ceil(longest side / ms_voxels)) — so a
+     * pattern radius of R cells reaches f·R voxels — and interpolated back (docs/light.md §8). */
+    int ms_voxels;
 } cu_light_params;
 
 /* Upstream mode's interpolation of τ in the previous slice: clamped Catmull-Rom (less sideways
@@ -56,6 +65,8 @@ typedef struct cu_light_field {
      * cu_light_ms_phase(field, μ) (4π-average 1, so energy is unchanged). 0 lobes: isotropic. */
     int ms_lobes;
     double ms_lobe_g[CU_LIGHT_MS_LOBES], ms_lobe_w[CU_LIGHT_MS_LOBES];
+    /* Isotropic in-scattered ambient radiance per unit I0 (owned), NULL without ambient light. */
+    float *ambient;
 } cu_light_field;
 
 typedef struct cu_light_timings {

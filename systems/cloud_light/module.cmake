@@ -9,3 +9,9 @@ cu_add_test(test_light_pattern SOURCES tests/unit/test_light_pattern.c LIBS cu_c
 # Against the reference path tracer (issue 4's module): a few seconds at the default size.
 cu_add_test(test_light_vs_reference SOURCES tests/unit/test_light_vs_reference.c
   LIBS cu_cloud_light cu_cloud_model cu_reference TIMEOUT 120)
+# The light options beyond SPEC §3 against the reference, through the CLI (docs/light.md §8).
+cu_add_test(test_light_beyond SOURCES tests/unit/test_light_beyond.c TIMEOUT 300)
+if(CUMULUS_TESTS)
+  add_dependencies(test_light_beyond cumulus)
+  set_tests_properties(test_light_beyond PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>")
+endif()

@@ -9,3 +9,14 @@ if(CUMULUS_TESTS)
   add_dependencies(test_plan cumulus)
   set_tests_properties(test_plan PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>")
 endif()
+if(CUMULUS_GL)
+  # Pruned frames against unpruned ones on the GPU (EGL headless): the run time following a plan
+  # draws what the run time baking everything draws, within 1/255 (docs/plan.md).
+  cu_add_test(test_plan_gpu SOURCES tests/unit/test_plan_gpu.c app/gfx_scene.c systems/billboard/cloud_gpu_gl.c
+              LIBS cu_plan ${CU_RUNTIME_LIBS} cu_gfx cu_platform PkgConfig::EPOXY PkgConfig::EGL PkgConfig::GLFW PkgConfig::STB
+              LABELS gfx TIMEOUT 300)
+  if(CUMULUS_TESTS AND CUMULUS_SANITIZE)
+    # as the other GL tests (top-level CMakeLists.txt): Mesa's unattributable leaks, ASan/UBSan stay on
+    set_property(TEST test_plan_gpu APPEND PROPERTY ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")
+  endif()
+endif()

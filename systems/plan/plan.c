@@ -92,9 +92,12 @@ static double screen_pixels(double R, double d, double theta, double fov, int h)
     return (double)h * tan(alpha / DEG) / tan(0.5 * fov / DEG) / (c * c);
 }
 
-static int pow2_at_least(double p) {
-    int r = 1;
-    while (r < p && r < (1 << 20)) r <<= 1;
+/* The smallest full / 2^j (j >= 0, full divisible by 2^j) that is at least p and at least
+ * CU_PLAN_MIN_RESOLUTION: a reduced view is the full view box-filtered by 2^j, i.e. level j of
+ * the full view's mip chain (docs/plan.md, "Resolution"). */
+static int reduced_resolution(int full, double p) {
+    int r = full;
+    while (r % 2 == 0 && r / 2 >= p && r / 2 >= CU_PLAN_MIN_RESOLUTION) r /= 2;
     return r;
 }
 
@@ -126,7 +129,7 @@ static double wrap360(double a) {
 /* ---- estimates -------------------------------------------------------------------------------- */
 
 cu_plan_estimate cu_plan_estimate_cloud(const cu_cloud_desc *c, const cu_bake_settings *st, unsigned products,
-                                        int trans_resolution, const cu_plan_costs *k) {
+                                        int view_resolution, int trans_resolution, const cu_plan_costs *k) {
     cu_plan_estimate e;
     memset(&e, 0, sizeof e);
     if (!products) return e;
@@ -135,8 +138,13 @@ cu_plan_estimate cu_plan_estimate_cloud(const cu_cloud_desc *c, const cu_bake_se
     int images = views + trans;
     double vox = (double)cu_cloud_grid_bytes(c, st->voxels) / sizeof(float);
     int tr = trans_resolution > 0 ? trans_resolution : st->resolution;
-    double pxv = (double)st->resolution * (double)st->resolution, pxt = (double)tr * (double)tr;
+    int vr = view_resolution > 0 && view_resolution < st->resolution ? view_resolution : st->resolution;
+    /* a reduced view is supersampled on the full-resolution grid: its rays are the full view's,
+     * only its pixels (PNG, upload, texture) are fewer */
+    double rays_v = (double)st->resolution * (double)st->resolution;
+    double pxv = (double)vr * (double)vr, pxt = (double)tr * (double)tr;
     double px_all = pxv * views + pxt * trans;
+    double rays_all = rays_v * views + pxt * trans;
     double px = fmax(pxv, pxt);
     double steps = (double)st->voxels / (st->ray_step > 0 ? st->ray_step : 0.5);
     /* the light stage scales with the kernel taps (2R+1)³ of the multiple-scattering pass,
@@ -147,7 +155,8 @@ cu_plan_estimate cu_plan_estimate_cloud(const cu_cloud_desc *c, const cu_bake_se
     e.pixels = px_all;
     e.images = images;
     e.sets = 1;
-    e.seconds = k->generator * vox * (double)c->ellipsoid_count + light * vox + k->raycast * px_all * steps +
+    e.rays = rays_all;
+    e.seconds = k->generator * vox * (double)c->ellipsoid_count + light * vox + k->raycast * rays_all * steps +
                 k->io * px_all;
     /* grid (ρ) + direct + ms + padded interleaved cells (4 floats) + occupancy byte, and the
      * images held as float RGBA: one per worker when whole images go to workers (images >= 2 ×
@@ -166,6 +175,7 @@ static void est_add(cu_plan_estimate *a, const cu_plan_estimate *b) {
     a->texture_bytes += b->texture_bytes;
     a->voxels += b->voxels;
     a->pixels += b->pixels;
+    a->rays += b->rays;
     a->images += b->images;
     a->sets += b->sets;
 }
@@ -207,43 +217,62 @@ static bool is_edited(const cu_plan_inputs *in, int i) {
     return false;
 }
 
-/* Can the shadow of cloud c fall on terrain within the far plane of an allowed eye? */
-static bool shadow_visible(const cu_scene *s, const cam *k, cu_v3 C, double R, char *why, size_t cap) {
+/* Can the shadow of cloud c show on the terrain? The footprint is the run time's own
+ * (systems/billboard/shadow.c, cu_clouds_caster_footprint): physical shadows, the corners of the
+ * transmittance map's square (side 2R, perpendicular to L) projected along −L onto heights 0 and
+ * terrain.height; paper shadows, the square C ± R. The ground map covers the union of those
+ * footprints clipped to the terrain, so a cloud is left out only when its footprint misses the
+ * terrain square: then the map (its extent and texels) is the same with and without it. The far
+ * plane prunes shadows only when the whole terrain is beyond it. */
+static bool shadow_visible(const cu_scene *s, const cam *k, const cu_cloud_desc *c, double R, char *why, size_t cap) {
     cu_v3 L = cu_v3_norm(cu_v3_from(s->sun.direction));
     double half = 0.5 * s->terrain.size, H = s->terrain.height;
-    if (!(L.y > 1e-3)) {
-        snprintf(why, cap, "sun at or below the horizon: the shadow is unbounded, kept");
-        return true;
-    }
+    cu_v3 C = cu_v3_from(c->position);
     double lo[3] = {INFINITY, 0, INFINITY}, hi[3] = {-INFINITY, H, -INFINITY};
-    double hs[2] = {0, H};
-    for (int j = 0; j < 2; j++) {
-        double t = (C.y - hs[j]) / L.y;
-        double x = C.x - L.x * t, z = C.z - L.z * t;
-        lo[0] = fmin(lo[0], x); hi[0] = fmax(hi[0], x);
-        lo[2] = fmin(lo[2], z); hi[2] = fmax(hi[2], z);
+    if (s->shadows == CU_SHADOWS_PAPER) {
+        lo[0] = C.x - R; lo[2] = C.z - R;
+        hi[0] = C.x + R; hi[2] = C.z + R;
+    } else {
+        if (!(L.y > 0.02)) {
+            /* the run time draws no ground shadow with the sun this low (dir.y >= −0.02) */
+            snprintf(why, cap, "sun at or below the horizon: no ground shadow");
+            return false;
+        }
+        cu_bake_shadow_map sm;
+        cu_bake_shadow_map_place(c, R, L, 1, &sm);
+        for (int q = 0; q < 8; q++) {
+            double su = (q & 1) ? 0.5 : -0.5, sv = (q & 2) ? 0.5 : -0.5, h = (q & 4) ? H : 0.0;
+            cu_v3 X = cu_v3_add(sm.center, cu_v3_add(cu_v3_scale(sm.right, su * sm.size), cu_v3_scale(sm.up, sv * sm.size)));
+            double t = (h - X.y) / sm.dir.y;
+            double x = X.x + t * sm.dir.x, z = X.z + t * sm.dir.z;
+            lo[0] = fmin(lo[0], x); hi[0] = fmax(hi[0], x);
+            lo[2] = fmin(lo[2], z); hi[2] = fmax(hi[2], z);
+        }
     }
-    double ext = R / L.y; /* semi-major axis of the sphere's shadow on a horizontal plane */
-    lo[0] -= ext; lo[2] -= ext; hi[0] += ext; hi[2] += ext;
     lo[0] = fmax(lo[0], -half); lo[2] = fmax(lo[2], -half);
     hi[0] = fmin(hi[0], half); hi[2] = fmin(hi[2], half);
-    if (lo[0] > hi[0] || lo[2] > hi[2]) {
+    if (!(hi[0] > lo[0]) || !(hi[2] > lo[2])) {
         snprintf(why, cap, "its shadow falls outside the terrain square");
         return false;
     }
-    double dmin = INFINITY;
+    double tlo[3] = {-half, 0, -half}, thi[3] = {half, H, half};
+    double dmin = INFINITY, dfoot = INFINITY;
     if (k->script)
-        for (int f = 0; f < k->frames; f++) dmin = fmin(dmin, dist_point_box(k->eye[f], lo, hi));
-    else
-        dmin = dist_box_box(k->lo, k->hi, lo, hi);
+        for (int f = 0; f < k->frames; f++) {
+            dmin = fmin(dmin, dist_point_box(k->eye[f], tlo, thi));
+            dfoot = fmin(dfoot, dist_point_box(k->eye[f], lo, hi));
+        }
+    else {
+        dmin = dist_box_box(k->lo, k->hi, tlo, thi);
+        dfoot = dist_box_box(k->lo, k->hi, lo, hi);
+    }
     /* depth z = distance·cos θ with θ up to the half diagonal: beyond the far plane for sure only
      * when distance·cos(θd) > far */
     if (dmin * cos(k->hd / DEG) > k->far_plane) {
-        snprintf(why, cap, "its shadow on the terrain is %.0f m away, beyond the far plane (%.0f m) at any angle", dmin,
-                 k->far_plane);
+        snprintf(why, cap, "the terrain is %.0f m away, beyond the far plane (%.0f m) at any angle", dmin, k->far_plane);
         return false;
     }
-    snprintf(why, cap, "its shadow reaches the terrain %.0f m from the camera", dmin);
+    snprintf(why, cap, "its shadow reaches the terrain %.0f m from the camera", dfoot);
     return true;
 }
 
@@ -401,7 +430,7 @@ cu_status cu_plan_make(const cu_scene *s, const cu_plan_inputs *in0, cu_plan *p,
         pc->visible = seen || edited;
 
         char swhy[160] = "";
-        pc->casts_shadow = shadows_on && (edited || in->script_edits_sun || shadow_visible(s, &k, C, R, swhy, sizeof swhy));
+        pc->casts_shadow = shadows_on && (edited || in->script_edits_sun || shadow_visible(s, &k, c, R, swhy, sizeof swhy));
         if (shadows_on && (edited || in->script_edits_sun))
             snprintf(swhy, sizeof swhy, "the script %s", edited ? "edits this cloud" : "moves the sun");
 
@@ -468,11 +497,11 @@ cu_status cu_plan_make(const cu_scene *s, const cu_plan_inputs *in0, cu_plan *p,
         } else if (!isfinite(pmax)) {
             snprintf(pc->why_resolution, sizeof pc->why_resolution, "kept at %d: unbounded on-screen size (the eye may enter the bounding sphere, or it spans 90° off axis)", res);
         } else {
-            int want = pow2_at_least(ceil(pmax));
-            if (want < CU_PLAN_MIN_RESOLUTION) want = CU_PLAN_MIN_RESOLUTION;
+            int want = reduced_resolution(res, ceil(pmax));
             if (want < res) {
-                snprintf(pc->why_resolution, sizeof pc->why_resolution, "%d: at most %.0f px on screen (%.0f m away at closest)", want,
-                         pmax, dmin);
+                snprintf(pc->why_resolution, sizeof pc->why_resolution,
+                         "%d: at most %.0f px on screen (%.0f m away at closest); %d×%d rays per pixel", want, pmax, dmin,
+                         res / want, res / want);
                 res = want;
             } else {
                 snprintf(pc->why_resolution, sizeof pc->why_resolution, "kept at %d: up to %.0f px on screen", res, pmax);
@@ -483,10 +512,7 @@ cu_status cu_plan_make(const cu_scene *s, const cu_plan_inputs *in0, cu_plan *p,
         pc->resolution = res;
         pc->trans_resolution = (prod & CU_PLAN_TRANS) ? st.resolution : 0;
         pc->views = (prod & CU_PLAN_RING) ? st.views : 0;
-        /* today's bake has one resolution per cloud: the larger of the two */
-        if (pc->trans_resolution > res) res = pc->trans_resolution;
-        st.resolution = res;
-        pc->settings = st;
+        pc->settings = st; /* the full resolution: reduced views are supersampled on its grid */
         pc->share_key = share_key(c, &st, &s->sun);
     }
 
@@ -526,6 +552,8 @@ cu_status cu_plan_make(const cu_scene *s, const cu_plan_inputs *in0, cu_plan *p,
             if (pj->views < pc->views) pj->views = pc->views;
             snprintf(pc->why_shared, sizeof pc->why_shared, "same model, settings, height and object-space sun as '%s'%s",
                      s->clouds[j].name, pc->ring_phi0 != 0 ? " (rotated: ring_phi0 = Δyaw)" : "");
+            /* members with other bake resolutions: a reduced view must still divide the grid */
+            if (pj->resolution > 0 && pj->settings.resolution % pj->resolution != 0) pj->resolution = pj->settings.resolution;
         }
         free(items);
     }
@@ -535,15 +563,11 @@ cu_status cu_plan_make(const cu_scene *s, const cu_plan_inputs *in0, cu_plan *p,
         cu_plan_cloud *pc = &p->clouds[i];
         cu_bake_settings full = cu_scene_cloud_bake(s, i);
         if (!(full.ray_step > 0)) full.ray_step = 0.5;
-        cu_plan_estimate ef = cu_plan_estimate_cloud(&s->clouds[i], &full, CU_PLAN_ALL, full.resolution, &p->costs);
+        cu_plan_estimate ef = cu_plan_estimate_cloud(&s->clouds[i], &full, CU_PLAN_ALL, 0, 0, &p->costs);
         est_add(&p->everything, &ef);
         if (pc->source == -1 && pc->products) {
-            cu_bake_settings vs = pc->settings;
-            vs.resolution = pc->resolution;
-            pc->est = cu_plan_estimate_cloud(&s->clouds[i], &vs, pc->products, pc->trans_resolution, &p->costs);
-            cu_plan_estimate eb = cu_plan_estimate_cloud(&s->clouds[i], &pc->settings, pc->products, pc->settings.resolution,
-                                                         &p->costs);
-            est_add(&p->today, &eb);
+            pc->est = cu_plan_estimate_cloud(&s->clouds[i], &pc->settings, pc->products, pc->resolution,
+                                             pc->trans_resolution, &p->costs);
             est_add(&p->plan, &pc->est);
             p->baked_sets++;
             if (pc->products & CU_PLAN_RING) p->ring_views += pc->settings.views;
@@ -693,6 +717,7 @@ static void add_est(cJSON *o, const char *key, const cu_plan_estimate *e) {
     cJSON_AddNumberToObject(x, "texture_bytes", e->texture_bytes);
     cJSON_AddNumberToObject(x, "voxels", e->voxels);
     cJSON_AddNumberToObject(x, "pixels", e->pixels);
+    cJSON_AddNumberToObject(x, "rays", e->rays);
     cJSON_AddNumberToObject(x, "images", e->images);
     cJSON_AddNumberToObject(x, "sets", e->sets);
 }
@@ -748,7 +773,7 @@ char *cu_plan_to_json(const cu_plan *p, const cu_scene *s) {
         cJSON_AddStringToObject(t, "why", c->why_trans);
         cJSON_AddNumberToObject(o, "resolution", c->resolution);
         cJSON_AddNumberToObject(t, "resolution", c->trans_resolution);
-        cJSON_AddNumberToObject(o, "bake_resolution", c->settings.resolution);
+        cJSON_AddNumberToObject(o, "bake_resolution", c->settings.resolution); /* the rays' grid */
         cJSON_AddStringToObject(o, "why_resolution", c->why_resolution);
         cJSON *left = cJSON_AddArrayToObject(o, "left_out");
         if (!(c->products & CU_PLAN_RING)) cJSON_AddItemToArray(left, cJSON_CreateString("ring"));
@@ -769,7 +794,6 @@ char *cu_plan_to_json(const cu_plan *p, const cu_scene *s) {
     cJSON_AddNumberToObject(tot, "baked_sets", p->baked_sets);
     add_est(tot, "plan", &p->plan);
     add_est(tot, "everything", &p->everything);
-    add_est(tot, "today", &p->today);
     cJSON *sv = cJSON_AddObjectToObject(tot, "saving");
     double ts = p->everything.seconds - p->plan.seconds, tb = p->everything.texture_bytes - p->plan.texture_bytes;
     cJSON_AddNumberToObject(sv, "seconds", ts);
@@ -777,8 +801,6 @@ char *cu_plan_to_json(const cu_plan *p, const cu_scene *s) {
     cJSON_AddNumberToObject(sv, "bake_bytes", p->everything.bake_bytes - p->plan.bake_bytes);
     cJSON_AddNumberToObject(sv, "time_fraction", p->everything.seconds > 0 ? ts / p->everything.seconds : 0);
     cJSON_AddNumberToObject(sv, "texture_fraction", p->everything.texture_bytes > 0 ? tb / p->everything.texture_bytes : 0);
-    cJSON_AddNumberToObject(sv, "today_seconds", p->everything.seconds - p->today.seconds);
-    cJSON_AddNumberToObject(sv, "today_texture_bytes", p->everything.texture_bytes - p->today.texture_bytes);
     cJSON *k = cJSON_AddObjectToObject(root, "calibration");
     cJSON_AddNumberToObject(k, "generator_s_per_voxel_ellipsoid", p->costs.generator);
     cJSON_AddNumberToObject(k, "light_s_per_voxel", p->costs.light);
@@ -808,9 +830,8 @@ void cu_plan_print(const cu_plan *p, const cu_scene *s, void *file) {
         fprintf(f, "  %s", s->clouds[i].name);
         if (c->source >= 0) fprintf(f, ": shares the set of '%s' (%s)\n", s->clouds[c->source].name, c->why_shared);
         else if (!c->products) fprintf(f, ": not baked\n");
-        else if (c->settings.resolution != c->resolution)
-            fprintf(f, ": baked, views at %d px (today's bake, one resolution per cloud: %d px)\n", c->resolution,
-                    c->settings.resolution);
+        else if (c->resolution && c->settings.resolution != c->resolution)
+            fprintf(f, ": baked, views at %d px (supersampled on the %d-px grid)\n", c->resolution, c->settings.resolution);
         else fprintf(f, ": baked at %d px\n", c->resolution);
         fprintf(f, "    ring views    %3d  %s\n", c->views, c->why_ring);
         fprintf(f, "    under view    %3s  %s\n", yes(c->products & CU_PLAN_UNDER), c->why_under);
@@ -833,14 +854,13 @@ void cu_plan_print(const cu_plan *p, const cu_scene *s, void *file) {
             p->under_views, p->transmittance_maps);
     fprintf(f, "  plan:       %.2f s, %d images, textures %s, bake peak %s\n", p->plan.seconds, p->plan.images, a, c2);
     fprintf(f, "  everything: %.2f s, %d images, textures %s, bake peak %s\n", p->everything.seconds, p->everything.images, b, d);
-    mib(a, sizeof a, p->today.texture_bytes);
-    fprintf(f, "  today's bake following the plan (one resolution per cloud): %.2f s, textures %s\n", p->today.seconds, a);
     double ts = p->everything.seconds - p->plan.seconds;
     double tb = p->everything.texture_bytes - p->plan.texture_bytes;
     char tbs[32];
     mib(tbs, sizeof tbs, tb);
-    fprintf(f, "  saving:     %.2f s (%.0f%%), textures %s (%.0f%%)\n", ts,
+    fprintf(f, "  saving:     %.2f s (%.0f%%), textures %s (%.0f%%), %d images, %.1f Mpixels written\n", ts,
             p->everything.seconds > 0 ? 100.0 * ts / p->everything.seconds : 0.0, tbs,
-            p->everything.texture_bytes > 0 ? 100.0 * tb / p->everything.texture_bytes : 0.0);
+            p->everything.texture_bytes > 0 ? 100.0 * tb / p->everything.texture_bytes : 0.0,
+            p->everything.images - p->plan.images, (p->everything.pixels - p->plan.pixels) / 1e6);
     fprintf(f, "estimates: %s (%d threads)\n", p->costs.source ? p->costs.source : "", p->costs.threads);
 }

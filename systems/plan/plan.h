@@ -5,9 +5,11 @@
  *     cu_plan p;
  *     cu_plan_make(&scene, &(cu_plan_inputs){0}, &p, &err);   // zero means default
  *     for each cloud i: p.clouds[i].products (CU_PLAN_RING | CU_PLAN_UNDER | CU_PLAN_TRANS),
- *                       p.clouds[i].settings (the bake settings to use), .source (shared set)
- *     cu_scene pruned; cu_plan_scene(&p, &scene, &pruned);     // what cu_bake_scene should bake
- *     ...; cu_plan_scene_release(&pruned); cu_plan_free(&p);
+ *                       .resolution / .trans_resolution, .settings (the bake settings: the grid
+ *                       reduced views are supersampled on), .source / .ring_phi0 (shared set)
+ *     the bake:     cu_bake_scene_planned (cloud_bake/bake_plan.h) fills cu_bake_desc.select;
+ *     the run time: cu_clouds_desc.plan = &p (systems/billboard);
+ *     cu_plan_free(&p);
  *
  * The allowed camera: `camera.bounds` of the scene when present; else the terrain square
  * (x, z in ±size/2) or, without terrain, the square ±(largest |x|,|z| + radius of any cloud +
@@ -30,8 +32,10 @@
  *               cloud); calibrated mode OB = 0 while the centre's elevation e <= eb (the ring's);
  *               a left-out under view therefore has weight exactly 0 in every allowed frame;
  *   resolution  the largest on-screen size P of the bounding sphere (2R/d/tan(fov/2)·H/2 pixels,
- *               times 1/cos²θ for a centre θ off axis, θ up to the frame's half diagonal), rounded
- *               up to a power of two, never above the cloud's bake resolution, at least 8;
+ *               times 1/cos²θ for a centre θ off axis, θ up to the frame's half diagonal): the views
+ *               get the smallest R/2^j >= max(P, 8) (R the bake resolution, 2^j dividing it) and
+ *               are supersampled on R's pixel grid (2^j × 2^j rays per pixel, averaged), so a
+ *               reduced view is level j of the full view's mip chain;
  *   sharing     clouds with the same model, bake settings, centre height and sun in object space
  *               (yaw may differ only where the object-space sun agrees, to 1e-9) share one baked
  *               set: the first is baked, the others point at it (source) with ring_phi0 = Δyaw;
@@ -88,8 +92,9 @@ typedef struct cu_plan_inputs {
     int script_edited_count;
     bool script_edits_sun;      /* a sun action: no sharing, shadows of every cloud kept */
     bool script_edits_bake;     /* a bake_setting action: no resolution reduction */
-    bool exact;                 /* no resolution reduction: every pruning leaves frames identical
-                                   (a reduced view differs by up to 2.8/255 at cloud edges) */
+    bool exact;                 /* no resolution reduction: every view at the bake's resolution
+                                   (a reduced view equals a mip level of the full one, so frames
+                                   differ only by the GPU's float16 rounding; docs/plan.md) */
     const cu_plan_costs *costs; /* NULL: the built-in calibration */
 } cu_plan_inputs;
 
@@ -97,7 +102,8 @@ typedef struct cu_plan_estimate {
     double seconds;             /* bake time */
     double bake_bytes;          /* peak bake memory of the largest cloud (voxel grids + images in flight) */
     double texture_bytes;       /* run-time textures (RGBA16F + mipmaps) of everything baked */
-    double voxels, pixels;
+    double voxels, pixels;      /* pixels: of the images written (PNG, upload, textures) */
+    double rays;                /* rays cast (a reduced view casts as many as the full one) */
     int images, sets;           /* images made, baked sets (clouds voxelised and lit) */
 } cu_plan_estimate;
 
@@ -106,8 +112,9 @@ typedef struct cu_plan_cloud {
     int views;                  /* ring views made (0 when no CU_PLAN_RING) */
     int resolution;             /* planned pixels per side of the ring and under views */
     int trans_resolution;       /* of the transmittance map (0: none): the bake's, never reduced */
-    cu_bake_settings settings;  /* what today's bake (one resolution per cloud) bakes it with:
-                                   resolution = max(resolution, trans_resolution) */
+    cu_bake_settings settings;  /* the bake settings; resolution = the full grid the views are cast
+                                   on (with sharing the group's largest), a multiple 2^j of
+                                   `resolution`: the views are supersampled 2^j × 2^j */
     int source;                 /* -1: baked itself; else index of the cloud whose set it shares */
     double ring_phi0;           /* degrees: world φ of view 0 of the shared set for this instance */
     uint64_t share_key;         /* content hash of model + settings + height + object-space sun */
@@ -139,7 +146,6 @@ typedef struct cu_plan {
     bool exact;                 /* made with inputs.exact */
     cu_plan_system systems[CU_PLAN_SYSTEMS]; /* terrain, clouds, blend, shadows, gl, editor */
     cu_plan_estimate plan;       /* following the plan (views and transmittance at their own resolutions) */
-    cu_plan_estimate today;      /* following it with today's bake: one resolution per cloud */
     cu_plan_estimate everything; /* every cloud, every product, the scene's resolution */
     int ring_views, under_views, transmittance_maps, baked_sets;
     cu_plan_costs costs;
@@ -160,16 +166,19 @@ unsigned cu_plan_products(const cu_plan *p, int i);
 cu_bake_settings cu_plan_settings(const cu_plan *p, int i);
 
 /* A shallow copy of the scene holding only the clouds that are baked themselves (source -1 and
- * products != 0), each with its planned settings as a bake override: what cu_bake_scene bakes
- * when it follows the plan. index_out (may be NULL, cloud_count entries) maps scene cloud → copy
+ * products != 0), each with its planned settings as a bake override: the plan's cloud selection
+ * and sharing for a plain cu_bake_scene (every product at the full resolution; the products and
+ * resolutions go through cu_bake_desc.select, which cu_bake_scene_planned fills). index_out (may be NULL, cloud_count entries) maps scene cloud → copy
  * index (-1 if absent). Release with cu_plan_scene_release. */
 cu_status cu_plan_scene(const cu_plan *p, const cu_scene *s, cu_scene *out, int *index_out, cu_error *err);
 void cu_plan_scene_release(cu_scene *out);
 
-/* Estimated seconds and bytes of baking cloud c with settings st (st->resolution: the views')
- * and these products, the transmittance map at trans_resolution (0: st->resolution). */
+/* Estimated seconds and bytes of baking cloud c with settings st and these products: the views
+ * at view_resolution (0: st->resolution; a smaller one is supersampled on st->resolution's grid,
+ * so it costs the same rays and fewer written pixels), the transmittance map at trans_resolution
+ * (0: st->resolution). */
 cu_plan_estimate cu_plan_estimate_cloud(const cu_cloud_desc *c, const cu_bake_settings *st, unsigned products,
-                                        int trans_resolution, const cu_plan_costs *k);
+                                        int view_resolution, int trans_resolution, const cu_plan_costs *k);
 
 /* Measure the costs with a bake into tmp_dir: of `scene` (NULL: one built-in two-ellipsoid cloud,
  * 8 views), with the voxels/res overrides (0 = the scene's). */

@@ -50,7 +50,11 @@ struct cu_ref_scene {
     int max_order;
     double guide;            /* ε: fraction of continuations drawn toward the sun lobe (0 = off) */
     bool two_sample;         /* the extra sun-lobe direction per vertex (MIS) */
+    double amb_sky, amb_ground; /* cu_ref_desc.ambient_* */
 };
+
+/* The ambient radiance a path escaping along d sees (0 without ambient light). */
+static double ambient_seen(const cu_ref_scene *s, cu_v3 d) { return d.y > 0 ? s->amb_sky : s->amb_ground; }
 
 /* ---------------------------------------------------------------- density */
 
@@ -321,10 +325,17 @@ static void trace(const cu_ref_scene *s, cu_v3 o, cu_v3 d, cu_rng *rng, flight *
     double m_prev = 1, pb_prev = 0;
     const double inv4pi = 1.0 / (4.0 * CU_PI);
     const double eps = s->guide;
+    const bool amb = s->amb_sky > 0 || s->amb_ground > 0;
     for (;;) {
         double t;
         int k = free_flight(s, o, d, rng, f, &t);
-        if (k < 0) break;
+        if (k < 0) {
+            /* escaped: after a scattering it carries the ambient radiance of where it goes; the
+             * direction was drawn from the phase (weight w includes any guiding ratio pa/m), so
+             * this is the unbiased estimate of ∫p·L_env·T, no MIS needed for a smooth light */
+            if (amb && order > 0) L += w * ambient_seen(s, d);
+            break;
+        }
         const ref_vol *v = &s->vols[k];
         cu_v3 x = cu_v3_add(o, cu_v3_scale(d, t));
         order++;
@@ -336,7 +347,16 @@ static void trace(const cu_ref_scene *s, cu_v3 o, cu_v3 d, cu_rng *rng, flight *
             double T = transmittance(s, x, s->sun, rng);
             L += w * T * p * inv4pi * mis;
         }
-        if (s->max_order > 0 && order >= s->max_order) break;
+        if (s->max_order > 0 && order >= s->max_order) {
+            /* the last allowed scattering still sees the ambient light: one more flight, counted
+             * only if it escapes (a collision would be one order too many) */
+            if (amb) {
+                cu_v3 de = cu_phase_sample(&v->phase, d, rng);
+                double te;
+                if (free_flight(s, x, de, rng, f, &te) < 0) L += w * ambient_seen(s, de);
+            }
+            break;
+        }
         /* Roulette: keep the weight near 1 (analog absorption when ω < 1); very long ω = 1 walks
          * also pay a small survival toll, divided back out. */
         double q = w < 1.0 ? w : 1.0;
@@ -516,6 +536,13 @@ cu_status cu_ref_scene_make(cu_ref_scene **out, const cu_ref_desc *d, cu_error *
     s->sun_visible = s->sun.y > 0;
     memcpy(s->irradiance, d->irradiance, sizeof s->irradiance);
     s->max_order = d->max_order;
+    if (!(d->ambient_sky >= 0 && d->ambient_ground >= 0) || !isfinite(d->ambient_sky) || !isfinite(d->ambient_ground)) {
+        free(s);
+        cu_error_set(err, CU_EXIT_INPUT, "reference: ambient radiances must be finite and >= 0");
+        return CU_EXIT_INPUT;
+    }
+    s->amb_sky = d->ambient_sky;
+    s->amb_ground = d->ambient_ground;
     if (d->estimator < 0 || d->estimator > CU_REF_ESTIMATOR_GUIDED_MIS) {
         free(s);
         cu_error_set(err, CU_EXIT_INPUT, "reference: estimator: %d is unknown", d->estimator);

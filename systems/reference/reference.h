@@ -69,6 +69,10 @@ typedef struct cu_ref_desc {
     int block;             /* majorant block side in voxels; 0 = 8 (docs/reference.md) */
     int estimator;         /* cu_ref_estimator */
     double guide;          /* guided estimators: fraction of sun-lobe continuations; 0 = 0.25 */
+    /* Beyond SPEC: uniform ambient radiance per unit I0 of the sky (directions with y > 0) and the
+     * ground (y <= 0) seen by a path that escapes after at least one scattering (scene sun.ambient;
+     * 0 = none). The camera ray itself never picks it up: images show the clouds alone. */
+    double ambient_sky, ambient_ground;
 } cu_ref_desc;
 
 typedef struct cu_ref_scene cu_ref_scene;

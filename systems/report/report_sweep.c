@@ -131,7 +131,8 @@ static obs *get_ref(ctx *c, cu_v3 eye, double extinction, double g, int max_orde
                             .albedo = c->cloud.albedo, .phase = c->base.phase};
     rc.phase.g = g;
     for (int k = 0; k < 3; k++) rc.position[k] = c->cloud.position[k];
-    cu_ref_desc rd = {.clouds = &rc, .cloud_count = 1, .max_order = max_order};
+    cu_ref_desc rd = {.clouds = &rc, .cloud_count = 1, .max_order = max_order,
+                      .ambient_sky = c->sun.ambient[0], .ambient_ground = c->sun.ambient[1]};
     for (int k = 0; k < 3; k++) {
         rd.sun_dir[k] = c->sun.direction[k];
         rd.irradiance[k] = c->sun.irradiance[k];

@@ -9,7 +9,8 @@ cp "$src/tests/editor/scene.json" scene.json
 "$exe" edit scene.json --script "$src/tests/editor/scale_rebake.json" --screenshot edit_rebake.png \
     --save-to out.json --bench 2> log.txt || { cat log.txt; exit 1; }
 cat log.txt
-test "$(grep -c 'release -> full-res' log.txt)" -eq 2
+test "$(grep -c 'release -> whole ring full-res #' log.txt)" -eq 2
+test "$(grep -c 'release -> every drawn view full-res #' log.txt)" -eq 2
 test -s edit_scale_preview.png
 python3 - <<'PY'
 import json, math

@@ -1,13 +1,14 @@
 #!/bin/sh
 # xdotool_drag.sh CUMULUS SRCDIR WORKDIR — drives `cumulus edit` with real X events (xdotool)
 # instead of a script: click the cloud at the window centre, drag it 120 px right and 30 px down
-# through the X server, Ctrl+S, Esc. The saved scene must have the cloud where check_drag.py says.
+# through the X server, type 0.05 into the panel's extinction field, Ctrl+S, Esc. The saved scene
+# must have the cloud where check_drag.py says and the typed extinction.
 # Run inside xvfb-run (needs a window manager-free X server: coordinates are window-relative).
 set -e
 exe=$1; src=$2; work=$3
 mkdir -p "$work"; rm -f "$work/scene.json"
 cp "$src/tests/editor/scene.json" "$work/scene.json"
-"$exe" edit "$work/scene.json" --size 1280x720 --bench > "$work/xdotool.log" 2>&1 &
+"$exe" edit "$work/scene.json" --size 1280x720 > "$work/xdotool.log" 2>&1 &
 pid=$!
 cleanup() { kill "$pid" 2>/dev/null || true; }
 trap cleanup EXIT
@@ -24,6 +25,15 @@ done
 sleep 0.5
 xdotool mouseup 1
 sleep 0.5
+# the panel's extinction value (row 5), typed through the X keyboard (GLFW's char callback)
+xdotool mousemove --window "$wid" 60 104
+sleep 0.3
+xdotool click 1
+sleep 0.5
+xdotool type --delay 80 "0.05"
+sleep 0.3
+xdotool key --window "$wid" Return
+sleep 0.5
 xdotool key --window "$wid" ctrl+s
 sleep 1
 xdotool key --window "$wid" Escape
@@ -33,3 +43,9 @@ trap - EXIT
 wait "$pid"
 cat "$work/xdotool.log"
 python3 "$src/tests/editor/check_drag.py" "$src/tests/editor/scene.json" "$work/scene.json" 1280 720 640 360 760 390
+python3 - "$work/scene.json" <<'PY'
+import json, sys
+e = json.load(open(sys.argv[1]))["clouds"][0]["extinction"]
+print("xdotool_drag: typed extinction saved as %s" % e)
+raise SystemExit(0 if e == 0.05 else 1)
+PY

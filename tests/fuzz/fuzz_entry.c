@@ -8,6 +8,7 @@
 #include "assets/disk_cache.h"
 #include "core/image.h"
 #include "core/log.h"
+#include "editor/input_script.h"
 #include "scene/scene.h"
 
 #ifdef CU_FUZZ_HAVE_SCRIPT
@@ -144,32 +145,17 @@ int cu_fuzz_script(const uint8_t *data, size_t size) {
 #define png_free stbi_image_free
 #endif
 
-/* True when every PNG chunk's length fits in the bytes that are left. stb_image 2.27 grows its
- * IDAT buffer to the length a chunk header claims before it reads the chunk, so a 60-byte file
- * claiming a 2 GiB IDAT makes it allocate (and the kernel zero) up to 2 GiB; the fuzzer spent
- * 90 % of its time there at ~100 inputs a second. The runtime's cu_image_read_png has the same
- * exposure (see docs/reliability.md); the harness checks the chunk table first, the way the
- * runtime should. */
-static int png_chunks_fit(const uint8_t *d, size_t n) {
-    static const uint8_t sig[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
-    if (n < 8 || memcmp(d, sig, 8) != 0) return 1; /* not a PNG: stb rejects it cheaply */
-    size_t pos = 8;
-    while (n - pos >= 8) {
-        size_t len = ((size_t)d[pos] << 24) | ((size_t)d[pos + 1] << 16) | ((size_t)d[pos + 2] << 8) | d[pos + 3];
-        if (len > n - pos - 8) return 0; /* data + CRC must follow (CRC may be cut: stb ignores it) */
-        if (!memcmp(d + pos + 4, "IEND", 4)) return 1;
-        pos += 12 + len;
-        if (pos > n) return 1;
-    }
-    return 1;
-}
-
+/* The runtime's own guard (core/image.h, cu_png_check) runs first, as in cu_image_read_png, so
+ * the fuzzer exercises it too: stb_image 2.27 grows its IDAT buffer to what a chunk header claims
+ * and inflates without a limit (a 60-byte file claiming a 2 GiB chunk, or a 261 kB one inflating
+ * to 256 MiB for an 8x2 image, tests/fuzz/regressions/png/). */
 int cu_fuzz_png(const uint8_t *data, size_t size) {
     if (size > (size_t)INT32_MAX) return 0;
-    if (!png_chunks_fit(data, size)) return CU_EXIT_INPUT;
+    int w, h, n;
+    char why[256];
+    if (cu_png_check(data, size, &w, &h, NULL, why, sizeof why)) return CU_EXIT_INPUT;
     uint8_t *buf = (uint8_t *)exact_copy(data, size);
     if (!buf) return 0;
-    int w, h, n;
     int st = CU_EXIT_INPUT;
     if (png_info(buf, (int)size, &w, &h, &n) && w > 0 && h > 0 &&
         (size_t)w * (size_t)h <= CU_FUZZ_PNG_MAX_PIXELS) {
@@ -189,5 +175,32 @@ int cu_fuzz_png(const uint8_t *data, size_t size) {
         }
     }
     free(buf);
+    return st;
+}
+
+/* Editor input script (editor/input_script.c, what `cumulus edit --script` reads): the parser takes
+ * NUL-terminated text, so the input gets a NUL after an exact-size copy of its bytes. An accepted
+ * script must hold what the editor relies on: frames in order, known kinds, named screenshots. */
+int cu_fuzz_edit_script(const uint8_t *data, size_t size) {
+    char *text = malloc(size + 1);
+    if (!text) return 0;
+    memcpy(text, data, size);
+    text[size] = 0;
+    cu_ed_script s;
+    cu_error err = {0};
+    int st = cu_ed_script_parse(&s, text, "fuzz-edit.json", &err);
+    if (st == 0) {
+        for (int i = 0; i < s.count; i++) {
+            const cu_ed_script_item *it = &s.items[i];
+            if (it->frame < 0 || (i > 0 && it->frame < s.items[i - 1].frame) || it->frame > s.last_frame ||
+                it->kind < CU_SCRIPT_EVENT ||
+                (it->kind == CU_SCRIPT_SCREENSHOT && !it->file[0]))
+                abort();
+        }
+        cu_ed_script_free(&s);
+    } else if (!err.msg[0]) {
+        abort(); /* a refusal always says why */
+    }
+    free(text);
     return st;
 }

@@ -18,7 +18,7 @@ WORK=${3:-$BUILD/fuzz-work}
 mkdir -p "$WORK/crashes"
 status=0
 total=0
-for t in scene pfm png cache_record script; do
+for t in scene pfm png cache_record script edit_script; do
   bin="$BUILD/fuzz_$t"
   if [ ! -x "$bin" ]; then
     echo "fuzz $t: not built (skipped)"

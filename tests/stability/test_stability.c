@@ -181,6 +181,83 @@ TEST(stability, light_matrix) {
                 }
 }
 
+/* ---- the light options beyond SPEC §3 (docs/light.md §8) over the same extremes ----------------
+ * Coarse ms grid (off, 4 cells, 1 cell), ambient light (none, sky + ground), ms shape (isotropic,
+ * lobes) × optical depth × g → ±1 × sun (zenith, horizon, below): the light field and a small
+ * image stay finite and non-negative, ambient J ≤ (sky + ground)/2, alpha in [0, 1], and with the
+ * sun below the horizon a pixel holds only the ambient light: radiance ≤ ω·alpha·max J. */
+TEST(stability, light_matrix_beyond_spec) {
+    const double taus[] = {1e-6, 1, 1e4};
+    const double gs[] = {-0.999, 0.85, 0.999};
+    const cu_v3 suns[] = {cu_v3_make(0, 1, 0), cu_v3_make(1, 0, 0), cu_v3_norm(cu_v3_make(0.3, -0.8, 0.2))};
+    const int coarse[] = {0, 4, 1};
+    cu_cloud_desc c = sphere_cloud();
+    for (int ti = 0; ti < 3; ti++)
+        for (int gi = 0; gi < 3; gi++)
+            for (int si = 0; si < 3; si++)
+                for (int ci = 0; ci < 3; ci++)
+                    for (int opt = 0; opt < 4; opt++) {
+                        g_cases++;
+                        const bool amb = opt & 1, lobes = opt & 2;
+                        const double sky = amb ? 0.04 : 0, ground = amb ? 0.02 : 0;
+                        double beta = taus[ti] / (100.0 * 1.5);
+                        lit l;
+                        memset(&l, 0, sizeof l);
+                        cu_error err = {0};
+                        cu_phase_desc pd = {.model = CU_PHASE_CORNETTE_SHANKS, .g = gs[gi]};
+                        bool ok = !cu_cloud_voxelize(&c, 10, 1, &l.grid, &err) && !cu_phase_init(&l.phase, &pd, &err);
+                        cu_light_params lp = {.sun_dir = suns[si], .sun_visible = suns[si].y >= 0, .extinction = beta,
+                                              .albedo = 1, .phase = &l.phase, .orders = 4, .pattern_radius = 2,
+                                              .absorption = CU_ABSORB_UPSTREAM, .threads = 1, .pattern_photons = 512,
+                                              .ambient_sky = sky, .ambient_ground = ground, .ms_voxels = coarse[ci]};
+                        ok = ok && !cu_light_compute(&l.grid, &lp, &l.light, NULL, &err);
+                        cu_volume_desc vd = {.grid = &l.grid, .light = &l.light, .extinction = beta, .albedo = 1,
+                                             .phase = &l.phase, .sun_dir = suns[si], .exact_alpha = true, .threads = 1,
+                                             .ms_lobes = lobes};
+                        ok = ok && !cu_volume_init(&l.vol, &vd, &err);
+                        CHECK_MSG(ok, "tau %g g %g sun %d coarse %d opt %d: %s", taus[ti], gs[gi], si, coarse[ci], opt, err.msg);
+                        if (!ok) {
+                            lit_free(&l);
+                            continue;
+                        }
+                        size_t nv = (size_t)l.grid.nx * (size_t)l.grid.ny * (size_t)l.grid.nz;
+                        bool good = all_finite(l.light.direct, nv) && all_finite(l.light.ms, nv);
+                        double jmax = 0;
+                        for (size_t v = 0; v < nv; v++) {
+                            good &= l.light.ms[v] >= 0;
+                            if (l.light.ambient) {
+                                good &= isfinite(l.light.ambient[v]) && l.light.ambient[v] >= 0;
+                                jmax = fmax(jmax, l.light.ambient[v]);
+                            }
+                        }
+                        CHECK_MSG(good, "tau %g g %g sun %d coarse %d opt %d: light field", taus[ti], gs[gi], si, coarse[ci], opt);
+                        CHECK_MSG(jmax <= 0.5 * (sky + ground) * (1 + 1e-5), "ambient J %g", jmax);
+                        CHECK_MSG(amb == (l.light.ambient != NULL), "ambient field present: %d", l.light.ambient != NULL);
+                        const cu_v3 eyes[] = {cu_v3_make(1500, -1500, 0), cu_v3_make(0, 0, 0)};
+                        for (int e = 0; e < 2; e++) {
+                            cu_image im = {0};
+                            if (render_small(&l.vol, eyes[e], 8, &im)) {
+                                CHECK_MSG(0, "render failed");
+                                continue;
+                            }
+                            size_t np = (size_t)im.width * (size_t)im.height;
+                            CHECK_MSG(all_finite(im.rgba, 4 * np), "image not finite");
+                            for (size_t p = 0; p < np; p++) {
+                                float al = im.rgba[4 * p + 3], rad = im.rgba[4 * p];
+                                bool bad = !(al >= 0 && al <= 1) || !(rad >= 0) ||
+                                           (suns[si].y < 0 && rad > al * jmax * (1 + 1e-3) + 1e-9);
+                                if (bad) {
+                                    CHECK_MSG(0, "tau %g g %g sun %d coarse %d opt %d eye %d px %zu: alpha %g radiance %g J %g",
+                                              taus[ti], gs[gi], si, coarse[ci], opt, e, p, al, rad, jmax);
+                                    break;
+                                }
+                            }
+                            cu_image_free(&im);
+                        }
+                        lit_free(&l);
+                    }
+}
+
 /* ---- generator: voxels 1 … 400, radii down to a voxel and beyond, overlaps ------------------ */
 
 TEST(stability, generator_matrix) {
@@ -456,7 +533,7 @@ static double bake_time(double tau) {
     c.extinction = tau / 150.0;
     cu_bake_settings bs = {.views = 1, .resolution = 48, .voxels = 40, .orders = 3, .pattern_radius = 2,
                            .view_distance = 3000, .ray_step = 0.5, .phase = {.model = CU_PHASE_CORNETTE_SHANKS, .g = 0.85}};
-    cu_sun sun = {{0.4364, 0.8729, 0.2182}, {1, 1, 1}};
+    cu_sun sun = {{0.4364, 0.8729, 0.2182}, {1, 1, 1}, {0, 0}};
     double best = INFINITY;
     for (int rep = 0; rep < 3; rep++) {
         cu_cloud_volume cv;

@@ -9,6 +9,7 @@
 
 #include <cjson/cJSON.h>
 #include <dirent.h>
+#include <errno.h>
 #include <inttypes.h>
 #include <stdlib.h>
 #include <string.h>
@@ -453,6 +454,9 @@ static int fault_sweep(const char *dir, int nfiles, bool with_old, int *points) 
             failures++;
             CHECK_MSG(st == CU_EXIT_IO, "n=%d: status %d", n, st);
             CHECK_MSG(err.msg[0] != 0, "n=%d: no message", n);
+            /* the message says why (the injected errno) and names a file of the cache folder */
+            CHECK_MSG(strstr(err.msg, strerror(cu_fault_io_errno)) != NULL, "n=%d: %s", n, err.msg);
+            CHECK_MSG(strstr(err.msg, dir) != NULL, "n=%d: message names no file: %s", n, err.msg);
             CHECK_MSG(strstr(cu_test_capture_text(), "failed") != NULL, "n=%d: not logged", n);
             CHECK_MSG(held == cur, "n=%d: after a failed put holds %d, want the old %d", n, held, cur);
             /* Nothing half-written is left behind: one record + one data folder, or nothing. */
@@ -472,22 +476,27 @@ TEST(cache, fault_injection_every_step) {
      * version and into an empty cache. */
     char dir[1024];
     int total = 0;
-    for (int with_old = 1; with_old >= 0; with_old--) {
-        for (int k = 1; k <= 6; k += (k == 1 ? 2 : 3)) { /* 1, 3, 6 files */
-            char name[32];
-            snprintf(name, sizeof name, "fault_%d_%d", with_old, k);
-            scratch(dir, sizeof dir, name);
-            int points = 0;
-            int failures = fault_sweep(dir, k, with_old != 0, &points);
-            CHECK_EQ_INT(points, 3 * k + 5);
-            CHECK_EQ_INT(failures, 3 * k + 5);
-            total += points;
+    static const int errnos[] = {EIO, ENOSPC}; /* a failing disk, a full disk (issue 13) */
+    for (int e = 0; e < 2; e++) {
+        cu_fault_io_errno = errnos[e];
+        for (int with_old = 1; with_old >= 0; with_old--) {
+            for (int k = 1; k <= 6; k += (k == 1 ? 2 : 3)) { /* 1, 3, 6 files */
+                char name[32];
+                snprintf(name, sizeof name, "fault_%d_%d_%d", e, with_old, k);
+                scratch(dir, sizeof dir, name);
+                int points = 0;
+                int failures = fault_sweep(dir, k, with_old != 0, &points);
+                CHECK_EQ_INT(points, 3 * k + 5);
+                CHECK_EQ_INT(failures, 3 * k + 5);
+                total += points;
+            }
         }
     }
-    printf("cache_fault_injection: %d fault points tried (1, 3 and 6 files, with and without an old version), "
-           "every one left the old version or the new one and reported status 3\n",
+    cu_fault_io_errno = 0;
+    printf("cache_fault_injection: %d fault points tried (1, 3 and 6 files, with and without an old version, "
+           "EIO and ENOSPC), every one left the old version or the new one and reported status 3\n",
            total);
-    CHECK_EQ_INT(total, 90);
+    CHECK_EQ_INT(total, 180);
 }
 
 TEST(cache, events_are_json_lines) {

@@ -211,6 +211,48 @@ TEST(gpu_cache, lru_and_pinning) {
     cu_image_free(&img);
 }
 
+/* The evicted hook is told of budget evictions only (not of a swap, a single-key evict or an
+ * evict_hash the caller asked for); cu_gpu_cache_evict releases one key. */
+typedef struct evict_log { cu_view_key keys[16]; uint64_t bytes[16]; int n; } evict_log;
+static evict_log g_evlog;
+static void on_evicted(void *user, cu_view_key key, uint64_t bytes) {
+    (void)user;
+    if (g_evlog.n < 16) g_evlog.keys[g_evlog.n] = key, g_evlog.bytes[g_evlog.n] = bytes;
+    g_evlog.n++;
+}
+static uint32_t hook_upload(void *user, const cu_image *img) { return fake_upload(((void **)user)[0], img); }
+static void hook_release(void *user, uint32_t tex) { fake_release(((void **)user)[0], tex); }
+
+TEST(gpu_cache, evicted_hook_and_single_evict) {
+    fake_gpu g = {0};
+    void *user[1] = {&g};
+    memset(&g_evlog, 0, sizeof g_evlog);
+    cu_gpu_cache *c = cu_gpu_cache_make(&(cu_gpu_cache_desc){.budget_bytes = 3072, .upload = hook_upload,
+                                                             .release = hook_release, .evicted = on_evicted, .user = user});
+    cu_image img = make_img(16, 16, 0.5f); /* 1024 bytes */
+    const uint64_t h = 5;
+    cu_gpu_cache_begin_frame(c);
+    for (int v = 0; v < 3; v++) CHECK(cu_gpu_cache_upload(c, K(h, v, 0), &img) != 0);
+    CHECK(cu_gpu_cache_upload(c, K(h, 0, 0), &img) != 0); /* a swap: no eviction */
+    CHECK_EQ_INT(g_evlog.n, 0);
+    cu_gpu_cache_find(c, K(h, 0, 0)); /* 1 is now least recently used */
+    CHECK(cu_gpu_cache_upload(c, K(h, 3, 0), &img) != 0);
+    CHECK_EQ_INT(g_evlog.n, 1);
+    CHECK(g_evlog.keys[0].hash == h && g_evlog.keys[0].view == 1 && g_evlog.keys[0].level == 0);
+    CHECK(g_evlog.bytes[0] == 1024);
+    CHECK(cu_gpu_cache_evict(c, K(h, 2, 0)));
+    CHECK(!cu_gpu_cache_evict(c, K(h, 2, 0)));
+    CHECK(cu_gpu_cache_find(c, K(h, 2, 0)) == 0);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).count, 2);
+    CHECK(cu_gpu_cache_query_stats(c).bytes == 2048);
+    CHECK_EQ_INT(cu_gpu_cache_evict_hash(c, h), 2);
+    CHECK_EQ_INT(g_evlog.n, 1);
+    CHECK_EQ_INT((int)cu_gpu_cache_query_stats(c).evictions, 1);
+    CHECK_EQ_INT(g.live, 0);
+    cu_gpu_cache_destroy(c);
+    cu_image_free(&img);
+}
+
 TEST(gpu_cache, pinned_go_over_budget_and_swaps) {
     fake_gpu g = {0};
     cu_gpu_cache *c = cu_gpu_cache_make(&(cu_gpu_cache_desc){

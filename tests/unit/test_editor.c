@@ -45,6 +45,7 @@ static bool op_ell_remove(cu_edoc *d) { return cu_edoc_ellipsoid_remove(d, 1, 0)
 static bool op_ell_set(cu_edoc *d) {
     return cu_edoc_ellipsoid_set(d, 1, 1, (double[3]){10, 20, 30}, (double[3]){250, 260, 270});
 }
+static bool op_ell_field(cu_edoc *d) { return cu_edoc_ellipsoid_set_field(d, 1, 0, "center", 2, -75.5); }
 static bool op_extinction(cu_edoc *d) { return cu_edoc_set_field(d, 0, "extinction", 0, 0.02); }
 static bool op_albedo(cu_edoc *d) { return cu_edoc_set_field(d, 1, "albedo", 0, 0.9); }
 static bool op_phase_g(cu_edoc *d) { return cu_edoc_set_field(d, 0, "phase.g", 0, 0.5); }
@@ -58,7 +59,7 @@ TEST(editor, every_op_undo_redo_round_trip_is_byte_identical) {
         {"translate", op_translate, 3}, {"height", op_height, 1}, {"rotate", op_rotate, 3},
         {"scale", op_scale, 2},         {"duplicate", op_dup, 3}, {"delete", op_delete, 1},
         {"delete_both", op_delete, 3},  {"add", op_add, 0},       {"ellipsoid_add", op_ell_add, 0},
-        {"ellipsoid_remove", op_ell_remove, 0}, {"ellipsoid_set", op_ell_set, 0},
+        {"ellipsoid_remove", op_ell_remove, 0}, {"ellipsoid_set", op_ell_set, 0}, {"ellipsoid_field", op_ell_field, 0},
         {"extinction", op_extinction, 0}, {"albedo", op_albedo, 0}, {"phase_g", op_phase_g, 0},
         {"cloud_bake", op_cloud_bake, 0}, {"scene_bake", op_scene_bake, 0}, {"sun", op_sun, 0},
         {"shadows", op_shadows, 0},
@@ -462,6 +463,163 @@ TEST(editor_app, panel_rows_come_from_reflection_and_buttons_edit) {
     cu_edoc_free(&d);
 }
 
+static int find_row(const cu_panel *p, int action, const char *path, int ell, int elem) {
+    for (int r = 0; r < p->row_count; r++)
+        if (p->rows[r].action == action && !strcmp(p->rows[r].path, path) && p->rows[r].ell == ell && p->rows[r].elem == elem)
+            return r;
+    return -1;
+}
+
+/* Scroll row r into view (the wheel, through the controller) and click its text. */
+static void click_row_text(cu_edapp *a, int r) {
+    float y;
+    a->mx = a->panel.x + 20;
+    a->my = a->panel.y + 20;
+    for (int k = 0; k < 100 && !cu_panel_row_y(&a->panel, r, &y); k++) {
+        cu_edapp_event(a, &(cu_ed_event){.type = CU_ED_SCROLL, .y = r < a->panel.scroll ? 1 : -1});
+        cu_panel_build(&a->panel, a->doc);
+    }
+    CHECK(cu_panel_row_y(&a->panel, r, &y));
+    ev(a, CU_ED_MOUSE_DOWN, a->panel.x + 30, y + 4, 0, 0);
+    ev(a, CU_ED_MOUSE_UP, a->panel.x + 30, y + 4, 0, 0);
+}
+
+static void type_text(cu_edapp *a, const char *t) {
+    for (; *t; t++) {
+        /* the window sends the key and the character: the key must not reach the bindings */
+        int key = *t >= 'a' && *t <= 'z' ? *t - 32 : *t;
+        if ((key >= 'A' && key <= 'Z') || (key >= '0' && key <= '9')) ev(a, CU_ED_KEY_DOWN, 0, 0, key, 0);
+        cu_edapp_event(a, &(cu_ed_event){.type = CU_ED_CHAR, .key = (unsigned char)*t});
+        if ((key >= 'A' && key <= 'Z') || (key >= '0' && key <= '9')) ev(a, CU_ED_KEY_UP, 0, 0, key, 0);
+    }
+}
+
+TEST(editor_app, panel_typed_values_ellipsoid_rows_and_scrolling) {
+    cu_edoc d;
+    open_doc(&d);
+    cu_edapp a;
+    cu_edapp_init(&a, &d, 1280, 720);
+    cu_edoc_select(&d, 1, false);
+    a.panel.view_h = 300; /* fewer rows fit than cloud b has (its fields, two ellipsoids) */
+    cu_panel_build(&a.panel, &d);
+    int vis = cu_panel_visible_rows(&a.panel);
+    CHECK(vis > 5 && vis < a.panel.row_count);
+    /* ellipsoid rows come from cu_type_ellipsoid: centre and radii, three scalars each */
+    int cz = find_row(&a.panel, CU_PA_ELL_FIELD, "center", 1, 2), rx = find_row(&a.panel, CU_PA_ELL_FIELD, "radii", 0, 0);
+    CHECK(cz >= 0 && rx >= 0 && find_row(&a.panel, CU_PA_ELL_FIELD, "density_surface", 1, 0) >= 0);
+    CHECK(cz >= vis); /* below the fold at first */
+    /* the wheel over the panel scrolls it (clamped); elsewhere it zooms */
+    double dist = a.dist;
+    a.mx = 20; a.my = 20;
+    cu_edapp_event(&a, &(cu_ed_event){.type = CU_ED_SCROLL, .y = -100});
+    CHECK_EQ_INT(a.panel.scroll, a.panel.row_count - vis);
+    CHECK_NEAR(a.dist, dist, 0);
+    cu_edapp_event(&a, &(cu_ed_event){.type = CU_ED_SCROLL, .y = 100});
+    CHECK_EQ_INT(a.panel.scroll, 0);
+    a.mx = 900; a.my = 400;
+    cu_edapp_event(&a, &(cu_ed_event){.type = CU_ED_SCROLL, .y = 1});
+    CHECK(a.dist < dist);
+    float y;
+    CHECK(!cu_panel_row_y(&a.panel, cz, &y));
+    /* type ellipsoid 1's centre z: letters other than 'e' are dropped and reach no binding ('x'
+     * would delete, 's' scale); Enter commits one undoable command */
+    char *orig = cu_scene_to_json(&d.scene);
+    click_row_text(&a, cz);
+    CHECK(a.panel.editing);
+    type_text(&a, "-3x2s5");
+    CHECK_STR(a.panel.buf, "-325");
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, CU_ED_KEY_DELETE, 0); /* Backspace */
+    type_text(&a, "0.5");
+    CHECK_STR(a.panel.buf, "-320.5");
+    CHECK_EQ_INT(d.scene.cloud_count, 2);
+    CHECK_EQ_INT(a.tool, CU_TOOL_NONE);
+    CHECK_EQ_INT(d.cmd_count, 0);
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, CU_ED_KEY_ENTER, 0);
+    CHECK(!a.panel.editing);
+    CHECK_EQ_INT(d.cmd_count, 1);
+    CHECK_NEAR(d.scene.clouds[1].ellipsoids[1].center[2], -320.5, 0);
+    CHECK(strstr(a.status, "center.z = -320.5") != NULL);
+    cu_panel_build(&a.panel, &d);
+    CHECK(strstr(a.panel.rows[cz].text, "-320.5") != NULL);
+    char *edited = cu_scene_to_json(&d.scene);
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, 'Z', CU_ED_MOD_CTRL);
+    char *undone = cu_scene_to_json(&d.scene);
+    CHECK(!strcmp(undone, orig));
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, 'Z', CU_ED_MOD_CTRL | CU_ED_MOD_SHIFT);
+    char *redone = cu_scene_to_json(&d.scene);
+    CHECK(!strcmp(redone, edited));
+    char path[1200];
+    snprintf(path, sizeof path, "%s/edit_typed.json", cu_test_tmpdir());
+    cu_error err = {0};
+    CHECK_MSG(cu_edoc_save(&d, path, &err) == 0, "%s", err.msg);
+    cu_scene back;
+    CHECK_MSG(cu_scene_load_file(&back, path, &err) == 0, "%s", err.msg);
+    CHECK_NEAR(back.clouds[1].ellipsoids[1].center[2], -320.5, 0);
+    cu_scene_free(&back);
+    free(orig);
+    free(edited);
+    free(undone);
+    free(redone);
+    /* refusals: the status line says why, the value stays, typing goes on (Esc then cancels) */
+    int n0 = d.cmd_count;
+    click_row_text(&a, rx);
+    type_text(&a, "0");
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, CU_ED_KEY_ENTER, 0);
+    CHECK(a.panel.editing && strstr(a.status, "outside [0.001,") != NULL);
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, CU_ED_KEY_DELETE, 0);
+    type_text(&a, "1e-");
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, CU_ED_KEY_ENTER, 0);
+    CHECK(a.panel.editing && strstr(a.status, "not a number") != NULL);
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, CU_ED_KEY_ESCAPE, 0);
+    CHECK(!a.panel.editing && !a.quit && a.quit_armed_at == 0); /* Esc ended the typing only */
+    CHECK(strstr(a.status, "not changed") != NULL);
+    CHECK_NEAR(d.scene.clouds[1].ellipsoids[0].radii[0], 300, 0);
+    int views = find_row(&a.panel, CU_PA_FIELD, "bake.views", 0, 0);
+    CHECK(views >= 0);
+    click_row_text(&a, views);
+    type_text(&a, "2.5");
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, CU_ED_KEY_ENTER, 0);
+    CHECK(strstr(a.status, "whole number") != NULL);
+    /* a click on the view commits what was typed, as Enter would */
+    cu_panel_backspace(&a.panel);
+    cu_panel_backspace(&a.panel);
+    type_text(&a, "6");
+    CHECK_STR(a.panel.buf, "26");
+    a.panel.row_count = 0;
+    ev(&a, CU_ED_MOUSE_DOWN, 1000, 100, 0, CU_ED_MOD_SHIFT);
+    ev(&a, CU_ED_MOUSE_UP, 1000, 100, 0, CU_ED_MOD_SHIFT);
+    CHECK(!a.panel.editing && d.scene.clouds[1].has_bake && d.scene.clouds[1].bake.views == 26);
+    CHECK_EQ_INT(d.cmd_count, n0 + 1);
+    cu_edoc_select(&d, 1, false);
+    /* an enum is stepped, not typed; a vanished row ends the typing without an edit */
+    cu_panel_build(&a.panel, &d);
+    CHECK(!cu_panel_begin_edit(&a.panel, find_row(&a.panel, CU_PA_FIELD, "bake.absorption", 0, 0)));
+    CHECK(cu_panel_begin_edit(&a.panel, find_row(&a.panel, CU_PA_FIELD, "extinction", 0, 0)));
+    cu_edoc_select(&d, 0, false);
+    cu_panel_build(&a.panel, &d);
+    CHECK(!a.panel.editing);
+    /* the sun: typed elevation, range-checked */
+    cu_edoc_select_clear(&d);
+    cu_panel_build(&a.panel, &d);
+    CHECK(cu_panel_begin_edit(&a.panel, 2) && a.panel.edit.action == CU_PA_SUN_ELEVATION);
+    for (const char *c = "95"; *c; c++) cu_panel_char(&a.panel, (unsigned char)*c);
+    CHECK(!cu_panel_commit(&a.panel, &d) && strstr(a.panel.msg, "outside [-89, 89]"));
+    cu_panel_backspace(&a.panel);
+    cu_panel_backspace(&a.panel);
+    for (const char *c = "30"; *c; c++) cu_panel_char(&a.panel, (unsigned char)*c);
+    CHECK(cu_panel_commit(&a.panel, &d));
+    CHECK_NEAR(asin(d.scene.sun.direction[1]) * 180 / M_PI, 30, 1e-9);
+    /* a cloud with more ellipsoids than rows: a note says how many are not shown, and the
+     * "add ellipsoid" row is still there */
+    for (int k = 0; k < 80; k++) CHECK(cu_edoc_ellipsoid_add(&d, 0, &(cu_ellipsoid){{k * 10.0, 0, 0}, {50, 50, 50}, 1, 0.2}));
+    cu_edoc_select(&d, 0, false);
+    cu_panel_build(&a.panel, &d);
+    CHECK_EQ_INT(a.panel.rows[a.panel.row_count - 1].action, CU_PA_ELL_ADD);
+    CHECK(strstr(a.panel.rows[a.panel.row_count - 2].text, "more ellipsoids (not shown)") != NULL);
+    CHECK(a.panel.row_count <= CU_PANEL_MAX_ROWS);
+    cu_edoc_free(&d);
+}
+
 TEST(editor_app, input_script_parse_and_errors) {
     cu_ed_script s;
     cu_error err = {0};
@@ -478,13 +636,24 @@ TEST(editor_app, input_script_parse_and_errors) {
     CHECK_STR(s.items[5].file, "a.png");
     CHECK_EQ_INT(s.last_frame, 4);
     cu_ed_script_free(&s);
+    /* typed text: one character event per byte; wait_reload */
+    const char *typed = "{\"events\": [{\"frame\": 2, \"type\": \"text\", \"text\": \"-1.5e3\"},"
+                        " {\"frame\": 3, \"type\": \"wait_reload\"}]}";
+    CHECK_MSG(cu_ed_script_parse(&s, typed, "t", &err) == 0, "%s", err.msg);
+    CHECK_EQ_INT(s.count, 7);
+    CHECK_EQ_INT(s.items[0].ev.type, CU_ED_CHAR);
+    CHECK_EQ_INT(s.items[0].ev.key, '-');
+    CHECK_EQ_INT(s.items[5].ev.key, '3');
+    CHECK_EQ_INT(s.items[6].kind, CU_SCRIPT_WAIT_RELOAD);
+    cu_ed_script_free(&s);
     const char *bad[] = {"[]", "{\"events\": [{\"type\": \"key\"}]}",
                          "{\"events\": [{\"frame\": 1, \"type\": \"key\", \"key\": \"nope\"}]}",
                          "{\"events\": [{\"frame\": 2, \"type\": \"close\"}, {\"frame\": 1, \"type\": \"close\"}]}",
-                         "{\"events\": [{\"frame\": 1, \"type\": \"teleport\"}]}"};
+                         "{\"events\": [{\"frame\": 1, \"type\": \"teleport\"}]}",
+                         "{\"events\": [{\"frame\": 1, \"type\": \"text\"}]}"};
     const char *want[] = {"\"events\" array", "needs \"frame\"", "unknown key \"nope\"", "must not decrease",
-                          "unknown type \"teleport\""};
-    for (int k = 0; k < 5; k++) {
+                          "unknown type \"teleport\"", "text needs \"text\""};
+    for (int k = 0; k < 6; k++) {
         memset(&err, 0, sizeof err);
         CHECK(cu_ed_script_parse(&s, bad[k], "t", &err) == CU_EXIT_INPUT);
         CHECK_MSG(strstr(err.msg, want[k]) != NULL, "%d: %s", k, err.msg);

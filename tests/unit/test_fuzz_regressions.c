@@ -13,6 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/image.h"
 #include "core/log.h"
 #include "core/util.h"
 #include "scene/scene.h"
@@ -131,4 +132,73 @@ TEST(fuzz_regressions, deep_nesting_is_refused_by_every_json_reader) {
     CHECK_EQ_INT(cu_fuzz_script(buf, 2 * n), CU_EXIT_INPUT);
 #endif
     free(buf);
+}
+
+/* The runtime's PNG reader refuses the hostile PNGs of tests/fuzz/regressions/png/ before
+ * stb_image decodes them (core/image.h, cu_png_check), with a message naming the file, and keeps
+ * reading ordinary ones (every seed of the corpus decodes). Without the check stb reserved what an
+ * IDAT header claims (idat_claims_2gib.png) and inflated the 261 kB zlib bomb to 256 MiB for an
+ * 8x2 image (measured: 264 MB peak RSS, 2.7 s, docs/reliability.md). */
+TEST(fuzz_regressions, png_reader_refuses_hostile_files_before_decoding) {
+    static const struct { const char *file, *why; } bad[] = {
+        {"idat_claims_2gib.png", "claims 2147483632 bytes, more than the file holds"},
+        {"zlib_bomb_8x2_inflates_to_256mib.png", "for a 8x2 image of 66 bytes unfiltered: more than any encoder writes"},
+        {"crash-06253b6c63675247d69a1c4c854b1c7b4b095949.png", "the file ends inside a chunk header (no IEND)"},
+        {"zlib_bomb_512x512_inflates_to_64mib.png",
+         "the image data inflates to more than 1053184 bytes, for a 512x512 image of 1049088 bytes unfiltered"},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        char path[1024];
+        snprintf(path, sizeof path, "%s/tests/fuzz/regressions/png/%s", CUMULUS_SOURCE_DIR, bad[i].file);
+        cu_image img = {0};
+        cu_error err = {0};
+        CHECK_EQ_INT(cu_image_read_png(&img, path, &err), CU_EXIT_INPUT);
+        CHECK_MSG(strstr(err.msg, path) == err.msg && strstr(err.msg, "refused PNG") && strstr(err.msg, bad[i].why),
+                  "%s: %s", bad[i].file, err.msg);
+        CHECK(img.rgba == NULL);
+    }
+    /* limits of the header */
+    static const uint8_t big[] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n', 0, 0, 0, 13, 'I', 'H', 'D', 'R',
+                                  0, 0, 0x40, 0x01, 0, 0, 0, 1, 8, 6, 0, 0, 0, 0, 0, 0, 0};
+    int w, h;
+    char why[256];
+    CHECK_EQ_INT(cu_png_check(big, sizeof big, &w, &h, NULL, why, sizeof why), CU_EXIT_INPUT);
+    CHECK_MSG(strstr(why, "16385x1 pixels: each side must be in [1, 16384]"), "%s", why);
+    uint8_t many[sizeof big];
+    memcpy(many, big, sizeof big);
+    many[18] = 0x30; /* 12288 x 12288 */
+    many[19] = 0;
+    many[22] = 0x30;
+    many[23] = 0;
+    CHECK_EQ_INT(cu_png_check(many, sizeof many, &w, &h, NULL, why, sizeof why), CU_EXIT_INPUT);
+    CHECK_MSG(strstr(why, "12288x12288 is more than the limit of 67108864 pixels"), "%s", why);
+    /* every seed and every golden image still reads (stb's encoder, Python's zlib with stored,
+     * fixed and dynamic blocks, Adam7, palettes, 1 to 16 bits) */
+    int read_ok = 0;
+    for (int pass = 0; pass < 2; pass++) {
+    char dir[1024];
+    snprintf(dir, sizeof dir, "%s/%s", CUMULUS_SOURCE_DIR, pass ? "assets/goldens" : "tests/fuzz/corpus/png");
+    DIR *d = opendir(dir);
+    struct dirent *de;
+    while (d && (de = readdir(d))) {
+        size_t nl = strlen(de->d_name);
+        if (de->d_name[0] == '.' || nl < 4 || strcmp(de->d_name + nl - 4, ".png") != 0) continue;
+        char path[2048];
+        snprintf(path, sizeof path, "%s/%s", dir, de->d_name);
+        cu_image img = {0};
+        cu_error err = {0};
+        cu_status st = cu_image_read_png(&img, path, &err);
+        CHECK_MSG(st == 0, "seed %s: %s", de->d_name, err.msg);
+        if (!st) read_ok++;
+        cu_image_free(&img);
+    }
+    if (d) closedir(d);
+    }
+    CHECK_MSG(read_ok >= 14, "%d seeds and goldens read", read_ok);
+}
+
+TEST(fuzz_regressions, edit_script) {
+    int ok = 0;
+    CHECK(replay_target("edit_script", cu_fuzz_edit_script, &ok) > 0);
+    CHECK(ok >= 4); /* the editor's own test scripts */
 }

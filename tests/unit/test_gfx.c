@@ -328,7 +328,7 @@ TEST(gfx, terrain_only_frame_matches_golden) {
     uint8_t *px = malloc((size_t)W * (size_t)H * 4);
     cu_view_desc views[2] = {
         {.fov = sc.camera.fov, .near_plane = sc.camera.near_plane, .far_plane = sc.camera.far_plane},
-        {.eye = {-4500, 900, -3500}, .look = {0, 0, 0}, .fov = 60},
+        {.eye = {-6500, 2800, -5000}, .look = {0, 0, 0}, .fov = 60}, /* 1.9 km above the rim */
     };
     memcpy(views[0].eye, sc.camera.eye, sizeof views[0].eye);
     memcpy(views[0].look, sc.camera.look, sizeof views[0].look);

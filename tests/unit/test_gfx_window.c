@@ -30,7 +30,7 @@ TEST(gfx_window, opens_draws_and_screenshots) {
     int w = 0, h = 0;
     cu_window_framebuffer_size(s.win, &w, &h);
     CHECK(w > 0 && h > 0);
-    cu_view_desc v = {.eye = {-4500, 900, -3500}, .look = {0, 0, 0}, .fov = 60};
+    cu_view_desc v = {.eye = {-6500, 2800, -5000}, .look = {0, 0, 0}, .fov = 60}; /* above the rim */
     cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
     uint8_t *win = malloc((size_t)w * (size_t)h * 4), *off = malloc((size_t)w * (size_t)h * 4);
     for (int frame = 0; frame < 3; frame++) {

@@ -698,3 +698,96 @@ TEST(light, ms_lobes_conserve_energy) {
     cu_phase_fini(&ph);
     cu_grid_free(&g);
 }
+
+/* Ambient light (beyond SPEC §3): one voxel of density 1 sees half a cell of ramp along each of
+ * the six quadrature directions, so J = (1/6)·(sky + ground + 4·(sky + ground)/2)·e^{−βhρ/2},
+ * with or without a sun; none without ambient (the pointer stays NULL: no memory, no work). */
+TEST(light, ambient_one_voxel_is_exact) {
+    cu_ellipsoid e = {{0, 0, 0}, {50, 50, 50}, 1.0, 1.0};
+    cu_cloud_desc c1 = make_cloud(&e, 1);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c1, 1, 1, &g, NULL), 0);
+    for (int sun = 0; sun < 2; sun++) {
+        cu_light_params p = params(cu_v3_make(0, 1, 0), 0.01, NULL, 3, CU_ABSORB_UPSTREAM, 1);
+        p.sun_visible = sun == 1;
+        p.ambient_sky = 0.05;
+        p.ambient_ground = 0.02;
+        cu_light_field f;
+        CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+        CHECK(f.ambient != NULL);
+        if (f.ambient) CHECK_NEAR(f.ambient[0], 0.5 * (0.05 + 0.02) * exp(-0.01 * 100 * 0.5), 1e-7);
+        if (!sun) CHECK(f.direct[0] == 0.0f && f.ms[0] == 0.0f);
+        cu_light_field_free(&f);
+        CHECK(f.ambient == NULL);
+    }
+    cu_light_params p = params(cu_v3_make(0, 1, 0), 0.01, NULL, 3, CU_ABSORB_UPSTREAM, 1);
+    cu_light_field f;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
+    CHECK(f.ambient == NULL);
+    cu_light_field_free(&f);
+    p.ambient_sky = -1;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), CU_EXIT_INPUT);
+    p.ambient_sky = NAN;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), CU_EXIT_INPUT);
+    cu_grid_free(&g);
+}
+
+/* The coarse multiple-scattering grid (beyond SPEC §3): a coarse grid at least as fine as the
+ * voxels is the voxels' own computation, byte for byte; coarser ones keep the singly scattered
+ * power (the source) and give finite, non-negative ms that is the same with 1 and 2 threads; the
+ * extremes (one coarse cell, a huge optical depth) stay finite with no subnormal value. */
+TEST(light, coarse_ms_grid) {
+    cu_ellipsoid e[6];
+    random_ellipsoids(e, 6, 7);
+    cu_cloud_desc c = make_cloud(e, 6);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, 36, 2, &g, NULL), 0);
+    cu_phase ph;
+    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
+    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    cu_light_params p = params(cu_v3_make(0.4, 0.8, 0.2), 0.02, &ph, 4, CU_ABSORB_UPSTREAM, 2);
+    cu_light_field a, b;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &a, NULL, NULL), 0);
+    p.ms_voxels = 36;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &b, NULL, NULL), 0);
+    CHECK(memcmp(a.ms, b.ms, cells(&g) * sizeof(float)) == 0);
+    cu_light_field_free(&b);
+    const int sizes[4] = {18, 12, 5, 1};
+    for (int k = 0; k < 4; k++) {
+        p.ms_voxels = sizes[k];
+        p.threads = 2;
+        CHECK_EQ_INT(cu_light_compute(&g, &p, &b, NULL, NULL), 0);
+        cu_light_field b1;
+        p.threads = 1;
+        CHECK_EQ_INT(cu_light_compute(&g, &p, &b1, NULL, NULL), 0);
+        CHECK(memcmp(b.ms, b1.ms, cells(&g) * sizeof(float)) == 0);
+        CHECK(memcmp(b.direct, a.direct, cells(&g) * sizeof(float)) == 0); /* direct stays on the voxels */
+        double sum = 0;
+        int bad = 0;
+        for (size_t v = 0; v < cells(&g); v++) {
+            float m = b.ms[v];
+            if (!isfinite(m) || m < 0 || (m != 0 && fabsf(m) < 1e-30f)) bad++;
+            if (g.density[v] > 0) sum += m;
+        }
+        CHECK_MSG(bad == 0, "ms_voxels %d: %d bad ms values", sizes[k], bad);
+        CHECK_MSG(sizes[k] == 1 || sum > 0, "ms_voxels %d: no multiple scattering", sizes[k]);
+        cu_light_field_free(&b);
+        cu_light_field_free(&b1);
+    }
+    /* huge optical depth: τ ≈ 1e4 through the cloud */
+    p.extinction = 20;
+    p.ms_voxels = 12;
+    p.ambient_sky = 0.04;
+    p.ambient_ground = 0.02;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &b, NULL, NULL), 0);
+    int bad = 0;
+    for (size_t v = 0; v < cells(&g); v++) {
+        float m = b.ms[v], d = b.direct[v], q = b.ambient[v];
+        if (!isfinite(m) || !isfinite(d) || !isfinite(q) || (m != 0 && m < 1e-30f) || (q != 0 && q < 1e-30f)) bad++;
+    }
+    CHECK_MSG(bad == 0, "huge optical depth: %d bad values", bad);
+    cu_light_field_free(&b);
+    cu_light_field_free(&a);
+    cu_phase_fini(&ph);
+    cu_grid_free(&g);
+}

@@ -435,31 +435,39 @@ static int count_temporaries(const char *dir) {
     return n;
 }
 
-static void expect_io_refusal(int rc, const char *what) {
-    CHECK_MSG(rc < 1000, "%s: killed by signal %d", what, rc - 1000);
-    CHECK_MSG(rc == 2 || rc == 3, "%s: exit %d, expected 2 or 3; stderr: %s", what, rc, g_err);
-    CHECK_MSG(g_err[0] != 0, "%s: no message", what);
+/* Issue 13: a bad output path is bad input: exit 2 and "cumulus CMD: FLAG: PATH: why" on stderr,
+ * found before any work (app/main.c, cu_cli_check_out). */
+static void expect_out_refused(int rc, const char *cmd, const char *flag, const char *path, const char *why) {
+    char want[1400];
+    snprintf(want, sizeof want, "cumulus %s: %s: %s: %s", cmd, flag, path, why);
+    CHECK_MSG(rc < 1000, "%s %s %s: killed by signal %d", cmd, flag, path, rc - 1000);
+    CHECK_MSG(rc == 2, "%s %s %s: exit %d, expected 2; stderr: %s", cmd, flag, path, rc, g_err);
+    CHECK_MSG(strstr(g_err, want) != NULL, "%s %s %s: stderr lacks '%s': %s", cmd, flag, path, want, g_err);
 }
 
 TEST(paths_cli, hostile_bake_out) {
-    const char *scene = tmp_path("out-scene.json");
+    char scene[900];
+    snprintf(scene, sizeof scene, "%s", tmp_path("out-scene.json"));
     char *s = make_scene(NULL, NULL);
     write_text(scene, s);
     free(s);
     /* a file where the folder should be */
     const char *file = tmp_path("a-file");
     write_text(file, "keep me");
-    expect_io_refusal(run_cli("bake", scene, "--out", file, NULL), "bake --out FILE");
+    expect_out_refused(run_cli("bake", scene, "--out", file, NULL), "bake", "--out", file, "exists and is not a folder");
     char *back = cu_read_file(file, NULL, 0, NULL);
     CHECK_MSG(back && !strcmp(back, "keep me"), "bake --out FILE changed the file");
     free(back);
     /* a folder below a file */
-    char below[800];
+    char below[800], why[900];
     snprintf(below, sizeof below, "%s/sub", file);
-    expect_io_refusal(run_cli("bake", scene, "--out", below, NULL), "bake --out FILE/sub");
+    snprintf(why, sizeof why, "%s is a file, not a folder", file);
+    expect_out_refused(run_cli("bake", scene, "--out", below, NULL), "bake", "--out", below, why);
     /* /proc does not take new folders */
-    expect_io_refusal(run_cli("bake", scene, "--out", "/proc/cumulus-bake-out", NULL), "bake --out /proc/...");
-    expect_io_refusal(run_cli("bake", scene, "--out", "/proc/self/status", NULL), "bake --out /proc/self/status");
+    expect_out_refused(run_cli("bake", scene, "--out", "/proc/cumulus-bake-out", NULL), "bake", "--out",
+                       "/proc/cumulus-bake-out", "cannot create a folder in /proc: No such file or directory");
+    expect_out_refused(run_cli("bake", scene, "--out", "/proc/self/status", NULL), "bake", "--out",
+                       "/proc/self/status", "exists and is not a folder");
     /* a folder that does not exist yet (nested): created, the bake succeeds */
     const char *nested = tmp_path("new/nested/out");
     int rc = run_cli("bake", scene, "--out", nested, NULL);
@@ -475,14 +483,43 @@ TEST(paths_cli, hostile_bake_out) {
         chmod(ro, 0555);
         char in[900];
         snprintf(in, sizeof in, "%s/out", ro);
-        expect_io_refusal(run_cli("bake", scene, "--out", in, NULL), "bake --out read-only/out");
+        expect_out_refused(run_cli("bake", scene, "--out", in, NULL), "bake", "--out", in, "cannot create a folder in");
         chmod(ro, 0755);
     }
     CHECK_EQ_INT(count_temporaries(cu_test_tmpdir()), 0);
 }
 
+/* A bake refused after it started (a cloud's settings are checked as the cloud comes up) leaves no
+ * empty folder: neither the cloud's nor the output folder it created (app/cmd_bake.c). */
+TEST(paths_cli, refused_bake_leaves_no_empty_folder) {
+    char *s = make_scene(NULL, NULL);
+    char *at = strstr(s, "\"position\": [0, 1500, 0]");
+    CHECK(at != NULL);
+    if (!at) return;
+    memcpy(at, "\"position\": [0,   -5, 0]", strlen("\"position\": [0, 1500, 0]"));
+    char scene[900];
+    snprintf(scene, sizeof scene, "%s", tmp_path("below-ground.json"));
+    write_text(scene, s);
+    free(s);
+    const char *fresh = tmp_path("refused/nested/out");
+    int rc = run_cli("bake", scene, "--out", fresh, NULL);
+    CHECK_MSG(rc == 2 && strstr(g_err, "the under view needs the centre above the ground"), "exit %d: %s", rc, g_err);
+    struct stat sb;
+    CHECK_MSG(stat(tmp_path("refused"), &sb) != 0, "a refused bake left %s", tmp_path("refused"));
+    const char *existing = tmp_path("refused-existing");
+    cu_mkdirs(existing, NULL);
+    write_text(tmp_path("refused-existing/keep.txt"), "mine");
+    rc = run_cli("bake", scene, "--out", existing, NULL);
+    CHECK_EQ_INT(rc, 2);
+    char cloud[900];
+    snprintf(cloud, sizeof cloud, "%s/cloud_0_c", existing);
+    CHECK_MSG(stat(cloud, &sb) != 0, "a refused bake left the empty %s", cloud);
+    CHECK_MSG(stat(tmp_path("refused-existing/keep.txt"), &sb) == 0, "the bake removed a file it did not write");
+}
+
 TEST(paths_cli, hostile_render_out) {
-    const char *scene = tmp_path("render-scene.json");
+    char scene[900]; /* tmp_path's buffers are reused */
+    snprintf(scene, sizeof scene, "%s", tmp_path("render-scene.json"));
     char *s = make_scene(NULL, NULL);
     write_text(scene, s);
     free(s);
@@ -490,24 +527,59 @@ TEST(paths_cli, hostile_render_out) {
                                 "--mode", "volume", "--out", (path), NULL)
     const char *dir = tmp_path("render-dir");
     cu_mkdirs(dir, NULL);
-    expect_io_refusal(RENDER_TO(dir), "render --out DIR");
-    expect_io_refusal(RENDER_TO(tmp_path("no/such/dir/frame.png")), "render --out missing/dir/frame.png");
-    expect_io_refusal(RENDER_TO("/proc/cumulus-frame.png"), "render --out /proc/x.png");
+    expect_out_refused(RENDER_TO(dir), "render", "--out", dir, "is a folder, not a file");
+    char why[900];
+    snprintf(why, sizeof why, "the folder %s does not exist", tmp_path("no/such/dir"));
+    expect_out_refused(RENDER_TO(tmp_path("no/such/dir/frame.png")), "render", "--out", tmp_path("no/such/dir/frame.png"),
+                       why);
+    expect_out_refused(RENDER_TO("/proc/cumulus-frame.png"), "render", "--out", "/proc/cumulus-frame.png",
+                       "cannot create a file in /proc: No such file or directory");
     const char *file = tmp_path("plain-file");
     write_text(file, "keep me");
     char below[800];
     snprintf(below, sizeof below, "%s/frame.png", file);
-    expect_io_refusal(RENDER_TO(below), "render --out FILE/frame.png");
+    snprintf(why, sizeof why, "%s is not a folder", file);
+    expect_out_refused(RENDER_TO(below), "render", "--out", below, why);
     char *back = cu_read_file(file, NULL, 0, NULL);
     CHECK_MSG(back && !strcmp(back, "keep me"), "render changed the file");
     free(back);
     struct stat sb;
     CHECK_MSG(stat(tmp_path("no/such/dir/frame.png"), &sb) != 0, "a half-written frame exists");
+    /* --float is checked too, before the PNG is written */
+    int rc = run_cli("render", scene, "--eye", "-3000,50,0", "--look", "0,1500,0", "--size", "8x6", "--mode", "volume",
+                     "--out", tmp_path("f.png"), "--float", tmp_path("no/such/p"), NULL);
+    snprintf(why, sizeof why, "the folder %s does not exist", tmp_path("no/such"));
+    expect_out_refused(rc, "render", "--float", tmp_path("no/such/p"), why);
+    CHECK_MSG(stat(tmp_path("f.png"), &sb) != 0, "render wrote --out although --float was refused");
     /* and a good one works */
-    int rc = RENDER_TO(tmp_path("frame.png"));
+    rc = RENDER_TO(tmp_path("frame.png"));
     CHECK_MSG(rc == 0, "render --out frame.png: exit %d: %s", rc, g_err);
     CHECK_EQ_INT(count_temporaries(cu_test_tmpdir()), 0);
 #undef RENDER_TO
+}
+
+/* The other commands that write: play --out / --junit, report --out, demo --out / --cache. */
+TEST(paths_cli, hostile_out_of_play_report_demo) {
+    char file[900];
+    snprintf(file, sizeof file, "%s", tmp_path("out-file"));
+    write_text(file, "keep me");
+    char script[1024], below[1000], why[1100];
+    snprintf(script, sizeof script, "%s/assets/scripts/valley.json", CUMULUS_SOURCE_DIR);
+    snprintf(below, sizeof below, "%s/x", file);
+    snprintf(why, sizeof why, "%s is a file, not a folder", file);
+    expect_out_refused(run_cli("play", script, "--out", file, NULL), "play", "--out", file, "exists and is not a folder");
+    snprintf(why, sizeof why, "the folder %s does not exist", tmp_path("no/such"));
+    expect_out_refused(run_cli("play", script, "--junit", tmp_path("no/such/j.xml"), NULL), "play", "--junit",
+                       tmp_path("no/such/j.xml"), why);
+    expect_out_refused(run_cli("report", "--out", file, "--quick", NULL), "report", "--out", file,
+                       "exists and is not a folder");
+    snprintf(why, sizeof why, "%s is a file, not a folder", file);
+    expect_out_refused(run_cli("demo", "--out", below, NULL), "demo", "--out", below, why);
+    expect_out_refused(run_cli("demo", "--out", tmp_path("demo-ok"), "--cache", file, NULL), "demo", "--cache", file,
+                       "exists and is not a folder");
+    char *back = cu_read_file(file, NULL, 0, NULL);
+    CHECK_MSG(back && !strcmp(back, "keep me"), "a refused command changed the file");
+    free(back);
 }
 
 /* ---- the memory budget of a bake (--memory-limit) ---------------------------------------------- */

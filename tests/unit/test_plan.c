@@ -169,7 +169,7 @@ TEST(plan, low_camera_bounds_leave_out_under_views_in_calibrated_mode) {
     CHECK_EQ_INT(cu_plan_products(&p, a), CU_PLAN_RING);
     CHECK_EQ_INT(p.clouds[a].resolution, 256);
     CHECK_EQ_INT(p.clouds[b].resolution, 128); /* 15 km away: at most 96 px on screen */
-    CHECK_EQ_INT(cu_plan_settings(&p, b).resolution, 128);
+    CHECK_EQ_INT(cu_plan_settings(&p, b).resolution, 256); /* the grid its 128-px views are supersampled on */
     CHECK(p.clouds[a].max_under_weight == 0 && p.clouds[b].max_under_weight == 0);
     cu_plan_free(&p);
     /* the same bounds in paper mode: looking up at the cloud gives the under view weight */
@@ -187,6 +187,45 @@ TEST(plan, low_camera_bounds_leave_out_under_views_in_calibrated_mode) {
     p = plan_of(&s, &(cu_plan_inputs){.width = 320, .height = 180, .exact = true});
     CHECK_EQ_INT(p.clouds[b].resolution, 256);
     CHECK_EQ_INT(p.under_views, 0);
+    cu_plan_free(&p);
+    cu_scene_free(&s);
+}
+
+/* Bounded camera in the middle of the terrain, clouds 2.5 to 27 km away, physical shadows,
+ * calibrated under mode: every rule at once. */
+TEST(plan, distant_clouds_get_fewer_pixels_and_shadows_off_the_terrain_are_left_out) {
+    cu_scene s = load("plan_distant.json");
+    cu_plan p = plan_of(&s, &(cu_plan_inputs){.width = 640, .height = 360});
+    int near = find(&s, "near"), copy = find(&s, "near_copy"), mid = find(&s, "mid"), far = find(&s, "far"),
+        vfar = find(&s, "very_far");
+    CHECK_EQ_INT(p.baked_sets, 3);
+    /* a moved copy and a far copy at the same height share near's set, which bakes their union */
+    CHECK_EQ_INT(p.clouds[copy].source, near);
+    CHECK_EQ_INT(p.clouds[vfar].source, near);
+    CHECK_EQ_INT(cu_plan_products(&p, near), CU_PLAN_ALL);
+    CHECK_EQ_INT(p.clouds[copy].products, CU_PLAN_RING | CU_PLAN_TRANS); /* its shadow is on the terrain */
+    CHECK_EQ_INT(p.clouds[vfar].products, CU_PLAN_RING);                 /* its shadow is not */
+    /* shadows falling outside the terrain square need no map; under views only where e > e_b */
+    CHECK_EQ_INT(cu_plan_products(&p, mid), CU_PLAN_RING);
+    CHECK_EQ_INT(cu_plan_products(&p, far), CU_PLAN_RING);
+    CHECK(p.clouds[near].max_elevation > cu_blend_bake_elevation(1500, 0, 3000));
+    /* resolution: the bake's 256 divided by powers of two, never below the on-screen size */
+    CHECK_EQ_INT(p.clouds[near].resolution, 256);
+    CHECK_EQ_INT(p.clouds[mid].resolution, 256);
+    CHECK_EQ_INT(p.clouds[far].resolution, 128);
+    CHECK_EQ_INT(p.clouds[vfar].resolution, 32);
+    for (int i = 0; i < s.cloud_count; i++) {
+        const cu_plan_cloud *c = &p.clouds[i];
+        if (!c->products) continue;
+        CHECK(c->resolution >= c->max_pixels || c->resolution == c->settings.resolution);
+        CHECK_EQ_INT(c->settings.resolution % c->resolution, 0);
+        /* and the smallest such: half of it would be below the on-screen size (or the minimum) */
+        CHECK(c->resolution == c->settings.resolution || c->resolution / 2 < c->max_pixels ||
+              c->resolution / 2 < CU_PLAN_MIN_RESOLUTION);
+    }
+    /* the estimate: reduced views cost their rays (supersampled), save pixels */
+    CHECK(p.plan.texture_bytes < 0.5 * p.everything.texture_bytes);
+    CHECK(p.plan.rays < p.everything.rays);
     cu_plan_free(&p);
     cu_scene_free(&s);
 }
@@ -300,8 +339,8 @@ static int check_pruning(const cu_scene *s, const cu_plan *p, int w, int h) {
 }
 
 TEST(plan, pruned_products_are_unused_from_every_sampled_allowed_camera) {
-    const char *names[] = {"plan_low.json", "plan_far.json", "shadows_off.json"};
-    for (int n = 0; n < 3; n++) {
+    const char *names[] = {"plan_low.json", "plan_far.json", "shadows_off.json", "plan_distant.json"};
+    for (int n = 0; n < 4; n++) {
         cu_scene s = load(names[n]);
         cu_plan p = plan_of(&s, &(cu_plan_inputs){.width = 640, .height = 360});
         int checked = check_pruning(&s, &p, 640, 360);
@@ -378,7 +417,7 @@ TEST(plan, bake_follows_the_plan) {
     CHECK(cu_bake_scene(&(cu_bake_desc){.scene = &s, .out_dir = dir, .threads = 1}, &r2, &err) == 0);
     CHECK_EQ_INT(r2.t.images, 4 * (4 + 2));
     /* the plan's time estimate for these tiny bakes is in the right range (loose: shared CPUs) */
-    CHECK(p.today.images == r.t.images);
+    CHECK_EQ_INT(p.plan.images, r.t.images);
     cu_plan_scene_release(&pruned);
     cu_plan_free(&p);
     cu_scene_free(&s);
@@ -388,16 +427,22 @@ TEST(plan, estimates_scale_with_pixels_and_products) {
     cu_scene s = load("single_cloud.json");
     cu_bake_settings st = cu_scene_cloud_bake(&s, 0);
     cu_plan_costs k = cu_plan_default_costs();
-    cu_plan_estimate all = cu_plan_estimate_cloud(&s.clouds[0], &st, CU_PLAN_ALL, 0, &k);
-    cu_plan_estimate ring = cu_plan_estimate_cloud(&s.clouds[0], &st, CU_PLAN_RING, 0, &k);
+    cu_plan_estimate all = cu_plan_estimate_cloud(&s.clouds[0], &st, CU_PLAN_ALL, 0, 0, &k);
+    cu_plan_estimate ring = cu_plan_estimate_cloud(&s.clouds[0], &st, CU_PLAN_RING, 0, 0, &k);
+    /* views reduced to 64 px: supersampled on the 256-px grid, so the same rays, fewer pixels */
+    cu_plan_estimate reduced = cu_plan_estimate_cloud(&s.clouds[0], &st, CU_PLAN_RING, 64, 0, &k);
+    CHECK_NEAR(reduced.rays, ring.rays, 0);
+    CHECK_NEAR(reduced.pixels, ring.pixels / 16, 0);
+    CHECK_NEAR(reduced.texture_bytes, ring.texture_bytes / 16, 1);
+    CHECK(reduced.seconds < ring.seconds && reduced.seconds > 0.5 * ring.seconds);
     st.resolution = 128;
-    cu_plan_estimate half = cu_plan_estimate_cloud(&s.clouds[0], &st, CU_PLAN_ALL, 0, &k);
+    cu_plan_estimate half = cu_plan_estimate_cloud(&s.clouds[0], &st, CU_PLAN_ALL, 0, 0, &k);
     CHECK_EQ_INT(all.images, 34);
     CHECK_EQ_INT(ring.images, 32);
     CHECK(ring.seconds < all.seconds && half.seconds < all.seconds);
     CHECK_NEAR(half.texture_bytes, 0.25 * all.texture_bytes, 1);
     CHECK_NEAR(all.texture_bytes, 34.0 * 256 * 256 * 8 * 4 / 3, 1);
-    CHECK_EQ_INT(cu_plan_estimate_cloud(&s.clouds[0], &st, 0, 0, &k).images, 0);
+    CHECK_EQ_INT(cu_plan_estimate_cloud(&s.clouds[0], &st, 0, 0, 0, &k).images, 0);
     cu_scene_free(&s);
 }
 
@@ -543,61 +588,94 @@ TEST(plan, build_features_come_from_the_compile_definitions) {
     cu_scene_free(&s);
 }
 
-/* What a reduced resolution changes: a view baked at r/2 against the same view baked at r and
- * box-filtered to r/2 (what a mipmapped GPU sample of the full view gives at ≤ r/2 pixels on
- * screen). Measured and printed; the bound is loose (docs/plan.md gives the numbers). */
-TEST(plan, reduced_resolution_view_against_the_minified_full_view) {
+/* What a reduced resolution changes: a reduced view (cu_bake_view_reduce: supersampled k×k on
+ * the full-resolution grid) against the full view box-filtered by k — what a mipmapped GPU
+ * sample of the full view gives at <= 1/k of its size on screen. They agree to float rounding
+ * (k = 2 and 4). For comparison, a view simply cast at the lower resolution (one ray per pixel,
+ * the rule before supersampling) is measured and printed: it is what made the reduction inexact
+ * at cloud edges (docs/plan.md). */
+static double box_diff(const cu_image *big, const cu_image *small, int k, double *mean) {
+    double worst = 0, sum = 0;
+    long n = 0;
+    int w = small->width;
+    for (int y = 0; y < w; y++)
+        for (int x = 0; x < w; x++)
+            for (int c = 0; c < 4; c++) {
+                double b = 0;
+                for (int j = 0; j < k; j++)
+                    for (int i = 0; i < k; i++)
+                        b += big->rgba[4 * ((size_t)(k * y + j) * (size_t)big->width + (size_t)(k * x + i)) + (size_t)c];
+                double d = fabs(b / (k * k) - small->rgba[4 * ((size_t)y * (size_t)w + (size_t)x) + (size_t)c]);
+                worst = fmax(worst, d);
+                sum += d;
+                n++;
+            }
+    if (mean) *mean = n ? sum / (double)n : 0;
+    return worst;
+}
+
+TEST(plan, reduced_resolution_view_equals_the_minified_full_view) {
     cu_scene s = load("single_cloud.json");
     cu_bake_settings st = cu_scene_cloud_bake(&s, 0);
     st.voxels = 48;
     st.orders = 2;
     st.pattern_radius = 2;
+    st.resolution = 128;
     cu_cloud_volume cv;
     cu_error err = {0};
     CHECK_MSG(cu_cloud_volume_load(&cv, &s.clouds[0], &st, &s.sun, 0, NULL, &err) == 0, "%s", err.msg);
-    double worst = 0, sum = 0, worst2 = 0;
-    long n = 0;
+    double worst_ss = 0, worst_point = 0, mean_point = 0;
+    int checked = 0;
     for (int view = 0; view < 2; view++) {
-        cu_image big = {0}, small = {0};
-        cu_bake_view vb, vs;
-        st.resolution = 128;
+        cu_bake_view vb;
         CHECK(cu_bake_ring_view(&s.clouds[0], cv.radius, &st, view * 8, &vb, &err) == 0);
-        st.resolution = 64;
-        CHECK(cu_bake_ring_view(&s.clouds[0], cv.radius, &st, view * 8, &vs, &err) == 0);
-        uint64_t smp;
-        CHECK(cu_volume_render(&cv.volume, &vb.camera, cv.irradiance, 0, &big, &smp, &err) == 0);
-        CHECK(cu_volume_render(&cv.volume, &vs.camera, cv.irradiance, 0, &small, &smp, &err) == 0);
-        for (int y = 0; y < 64 && big.rgba && small.rgba; y++)
-            for (int x = 0; x < 64; x++)
-                for (int c = 0; c < 4; c++) {
-                    double b = 0;
-                    for (int k = 0; k < 4; k++)
-                        b += big.rgba[4 * ((size_t)(2 * y + (k >> 1)) * 128 + (size_t)(2 * x + (k & 1))) + (size_t)c];
-                    double d = fabs(0.25 * b - small.rgba[4 * ((size_t)y * 64 + (size_t)x) + (size_t)c]);
-                    worst = fmax(worst, d);
-                    sum += d;
-                    n++;
-                }
-        /* one mip level of margin: both seen at 32 px (128 box-filtered ×4, 64 box-filtered ×2) */
-        for (int y = 0; y < 32 && big.rgba && small.rgba; y++)
-            for (int x = 0; x < 32; x++)
-                for (int c = 0; c < 4; c++) {
-                    double b = 0, sm = 0;
-                    for (int k = 0; k < 16; k++)
-                        b += big.rgba[4 * ((size_t)(4 * y + (k >> 2)) * 128 + (size_t)(4 * x + (k & 3))) + (size_t)c];
-                    for (int k = 0; k < 4; k++)
-                        sm += small.rgba[4 * ((size_t)(2 * y + (k >> 1)) * 64 + (size_t)(2 * x + (k & 1))) + (size_t)c];
-                    worst2 = fmax(worst2, fabs(b / 16 - sm / 4));
-                }
+        cu_image big = {0};
+        CHECK(cu_bake_view_render(&cv, &vb, 0, &big, NULL, &err) == 0);
+        for (int k = 2; k <= 4 && big.rgba; k *= 2) {
+            cu_bake_view vr = vb;
+            cu_bake_view_reduce(&vr, 128 / k);
+            CHECK_EQ_INT(vr.supersample, k);
+            CHECK_EQ_INT(cu_bake_view_resolution(&vr), 128 / k);
+            cu_image red = {0};
+            uint64_t rays = 0, full_rays = 0;
+            CHECK(cu_bake_view_render(&cv, &vr, 2, &red, &rays, &err) == 0);
+            if (!red.rgba) continue;
+            CHECK_EQ_INT(red.width, 128 / k);
+            worst_ss = fmax(worst_ss, box_diff(&big, &red, k, NULL));
+            checked++;
+            /* the same rays as the full view: the samples taken agree */
+            cu_image again = {0};
+            CHECK(cu_bake_view_render(&cv, &vb, 1, &again, &full_rays, &err) == 0);
+            CHECK(rays == full_rays);
+            cu_image_free(&again);
+            /* the same bytes with 1 thread as with 2 */
+            CHECK(cu_bake_view_render(&cv, &vr, 1, &again, NULL, &err) == 0);
+            CHECK(again.rgba && memcmp(again.rgba, red.rgba, (size_t)red.width * (size_t)red.height * 4 * sizeof(float)) == 0);
+            cu_image_free(&again);
+            cu_image_free(&red);
+            if (k == 2) {
+                /* one ray per pixel at 64 px, for comparison */
+                cu_bake_settings s64 = st;
+                s64.resolution = 64;
+                cu_bake_view vp;
+                CHECK(cu_bake_ring_view(&s.clouds[0], cv.radius, &s64, view * 8, &vp, &err) == 0);
+                cu_image pt = {0};
+                CHECK(cu_bake_view_render(&cv, &vp, 0, &pt, NULL, &err) == 0);
+                double m = 0;
+                if (pt.rgba) worst_point = fmax(worst_point, box_diff(&big, &pt, 2, &m));
+                mean_point = fmax(mean_point, m);
+                cu_image_free(&pt);
+            }
+        }
         cu_image_free(&big);
-        cu_image_free(&small);
     }
-    double mean = n ? sum / (double)n : 1;
-    printf("    reduced resolution: 64-px bake vs 128-px bake box-filtered to 64: max |d| %.5f (%.2f/255), mean %.6f (%.3f/255)\n",
-           worst, worst * 255, mean, mean * 255);
-    printf("    with one mip level of margin (both at 32 px): max |d| %.5f (%.2f/255)\n", worst2, worst2 * 255);
-    CHECK(n == 2L * 64 * 64 * 4);
-    CHECK(mean < 1.0 / 255);
+    printf("    supersampled reduced views (64 and 32 px from 128) vs the 128-px view box-filtered: max |d| %.2e (%.5f/255)\n",
+           worst_ss, worst_ss * 255);
+    printf("    one ray per pixel at 64 px instead: max |d| %.5f (%.2f/255), mean %.6f (%.3f/255)\n", worst_point,
+           worst_point * 255, mean_point, mean_point * 255);
+    CHECK_EQ_INT(checked, 4);
+    CHECK_MSG(worst_ss < 1e-5, "supersampled view differs from the box-filtered full view by %g", worst_ss);
+    CHECK(worst_point > 10 * worst_ss); /* the comparison can tell them apart */
     cu_cloud_volume_unload(&cv);
     cu_scene_free(&s);
 }

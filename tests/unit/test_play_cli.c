@@ -62,9 +62,9 @@ TEST(play_cli, broken_golden_exits_1_naming_the_step) {
              "  {\"t\": 0.25, \"name\": \"valley_golden\", \"assert\": \"image\", \"golden\": \"valley_golden.png\", \"max\": 0.002}]}\n",
              TERRAIN);
     const char *p = write_tmp("golden.json", script);
-    snprintf(a, sizeof a, "play %s --out %s/golden-out --update-goldens", p, cu_test_tmpdir());
+    snprintf(a, sizeof a, "--allow-any-path play %s --out %s/golden-out --update-goldens", p, cu_test_tmpdir());
     expect(a, 0, NULL, NULL);
-    snprintf(a, sizeof a, "play %s --out %s/golden-out", p, cu_test_tmpdir());
+    snprintf(a, sizeof a, "--allow-any-path play %s --out %s/golden-out", p, cu_test_tmpdir());
     expect(a, 0, NULL, NULL); /* the same frames again */
     /* break the golden: paint a black bar across it */
     char g[600];
@@ -88,19 +88,22 @@ TEST(play_cli, broken_golden_exits_1_naming_the_step) {
 }
 
 TEST(play_cli, forced_pop_exits_1_naming_the_step) {
-    /* a camera cut between t = 1.0 and 1.1 (two keys 0.1 s apart, 2 km apart) in a smooth pan */
+    /* a camera cut between t = 1.0 and 1.1 (two keys 0.1 s apart, 2 km apart) in a smooth pan; after
+     * the cut the camera looks up at the sky, so the cut stands out against the pan over the
+     * textured hills of terrain_only.json (a cut between two views of the hills alone changed the
+     * frame only ~3x the pan's median) */
     char script[2048], a[2048];
     snprintf(script, sizeof script,
              "{\"version\": 1, \"name\": \"cut\", \"scene\": \"%s\", \"step\": 0.1, \"size\": [96, 54],\n"
              " \"camera\": {\"keys\": [{\"t\": 0, \"eye\": [-3000, 700, 0], \"look\": [0, 500, 0]},\n"
              "   {\"t\": 1, \"eye\": [-2950, 700, 100], \"look\": [0, 500, 0]},\n"
-             "   {\"t\": 1.1, \"eye\": [1000, 900, 2500], \"look\": [0, 500, 0]},\n"
-             "   {\"t\": 2, \"eye\": [1050, 900, 2550], \"look\": [0, 500, 0]}]},\n"
+             "   {\"t\": 1.1, \"eye\": [1000, 900, 2500], \"look\": [0, 2500, 0]},\n"
+             "   {\"t\": 2, \"eye\": [1050, 900, 2550], \"look\": [0, 2500, 0]}]},\n"
              " \"steps\": [\n"
              "  {\"t\": 0, \"name\": \"no_cut\", \"assert\": \"no_popping\", \"pixels\": \"frame\", \"max_ratio\": 4}]}\n",
              TERRAIN);
     const char *p = write_tmp("cut.json", script);
-    snprintf(a, sizeof a, "play %s --out %s/cut-out", p, cu_test_tmpdir());
+    snprintf(a, sizeof a, "--allow-any-path play %s --out %s/cut-out", p, cu_test_tmpdir());
     expect(a, 1, "step 'no_cut' (no_popping) at ", "between t=1.000 and t=1.100 s");
     /* the control: the shipped valley flight is smooth */
     snprintf(a, sizeof a, "play %s/assets/scripts/valley.json --out %s/valley-out", CUMULUS_SOURCE_DIR, cu_test_tmpdir());
@@ -116,7 +119,7 @@ TEST(play_cli, forced_pop_exits_1_naming_the_step) {
              "  {\"t\": 1.5, \"do\": \"edit_cloud\", \"cloud\": \"a\", \"set\": {\"extinction\": 0.002}}]}\n",
              SINGLE);
     p = write_tmp("cloudpop.json", script);
-    snprintf(a, sizeof a, "play %s --out %s/cloudpop-out", p, cu_test_tmpdir());
+    snprintf(a, sizeof a, "--allow-any-path play %s --out %s/cloudpop-out", p, cu_test_tmpdir());
     char *out = NULL, *err = NULL;
     int rc = run(a, &out, &err);
     CHECK_MSG(rc == 1, "cloudpop: exit %d, stderr %s", rc, err ? err : "");

@@ -28,6 +28,7 @@ static cu_cloud_desc one_ellipsoid(cu_ellipsoid *e) {
 /* A hand-made light field over a grid: direct and ms constant. */
 static cu_light_field const_light(const cu_grid *g, float direct, float ms) {
     cu_light_field f;
+    memset(&f, 0, sizeof f); /* no ms lobes, no ambient light */
     f.nx = g->nx;
     f.ny = g->ny;
     f.nz = g->nz;

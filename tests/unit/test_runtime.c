@@ -213,6 +213,52 @@ TEST(runtime, bakes_front_and_neighbours_first) {
     cu_jobs_shutdown();
 }
 
+/* After the prepare step, what the current frame draws comes first (issue 7, edit → on-screen
+ * full resolution): the ring views the entity's Blend gives weight > 0 (front, near, far), the under
+ * view when its weight is > 0, then the transmittance map (physical shadows on a terrain: the
+ * ground shadow is on screen); only then the rest. One worker, one job in flight, so the order of
+ * arrival is the order of submission. */
+TEST(runtime, bakes_what_the_blend_draws_first) {
+    if (cu_jobs_setup(&(cu_jobs_desc){.threads = 1})) { CHECK(0); return; }
+    fixture f;
+    if (!fx_begin(&f, "physical", &(cu_clouds_desc){.inflight_per_cloud = 1})) { cu_jobs_shutdown(); return; }
+    cu_entity e = cu_clouds_spawn_one(f.m, 0, NULL);
+    /* from below, on baked direction 2 (φ = 90°): the blend draws view 2 alone (near and far get
+     * no weight) and the under view; the angular order would bake 3 and 1 next */
+    cu_v3 C = cu_v3_make(200, 1500, -100);
+    cu_v3 eye = cu_v3_make(C.x, 0, C.z + 2000);
+    cu_clouds_set_observer(f.m, eye, C);
+    cu_world_progress(f.w, 0.016); /* the prepare job is queued, the Blend computed */
+    const cu_blend_c *b = cu_get(f.w, e, cu_clouds_query_components(f.m).blend);
+    CHECK(b != NULL);
+    if (!b) { fx_end(&f); cu_jobs_shutdown(); return; }
+    int want[6], nw = 0;
+    for (int k = 0; k < 3; k++) {
+        bool dup = false;
+        for (int j = 0; j < nw; j++) dup |= want[j] == b->view[k];
+        if (b->weight[k] > 0 && !dup) want[nw++] = b->view[k];
+    }
+    if (b->under_weight > 0) want[nw++] = 8;
+    want[nw++] = 9; /* shadows physical over a terrain */
+    printf("blend: views %d %d %d weights %.3f %.3f %.3f under %.3f\n", b->view[0], b->view[1], b->view[2], b->weight[0], b->weight[1], b->weight[2], b->under_weight);
+    CHECK_MSG(nw >= 2, "blend draws %d views (weights %.3f %.3f %.3f, under %.3f)", nw, b->weight[0], b->weight[1],
+              b->weight[2], b->under_weight);
+    int order[10], got = 0;
+    for (int guard = 0; guard < 20000 && got < 10; guard++) {
+        cu_world_progress(f.w, 0.016);
+        cu_jobs_flush(0.01);
+        for (int k = 0; k < 10; k++) {
+            bool seen = false;
+            for (int j = 0; j < got; j++) seen |= order[j] == k;
+            if (!seen && cu_clouds_view_image(f.m, e, k)) order[got++] = k;
+        }
+    }
+    CHECK_EQ_INT(got, 10);
+    for (int j = 0; j < nw && j < got; j++) CHECK_MSG(order[j] == want[j], "arrival %d: slot %d, want %d", j, order[j], want[j]);
+    fx_end(&f);
+    cu_jobs_shutdown();
+}
+
 /* The baked images equal what cloud_bake renders for the same view (same inputs, same code). */
 TEST(runtime, job_bake_equals_bake_scene) {
     if (cu_jobs_setup(&(cu_jobs_desc){.threads = 2})) { CHECK(0); return; }

@@ -1,14 +1,18 @@
 /* test_runtime_cli.c — `--log-json` of the cloud run-time through the executable (issue 7):
  * `cumulus render SCENE ... --mode billboard --log-json` prints one JSON object per stderr line;
  * the bake of the run-time shows as bake-queued → bake-done → texture-swapped per view, and a run
- * on a matching `cumulus bake` folder ($CUMULUS_BAKE_DIR) shows cache-hit and queues no bake.
+ * on a matching `cumulus bake` folder ($CUMULUS_BAKE_DIR) shows cache-hit and queues no bake;
+ * $CUMULUS_GPU_BUDGET_MB bounds the layers' GPU memory (evictions show as texture-evicted) and a
+ * bad value is an input error (exit 2) naming the variable.
  * Needs $CUMULUS_BIN and a GL (EGL headless) build.
  */
 #include <cjson/cJSON.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/wait.h>
 
+#include "core/util.h"
 #include "tests/test.h"
 
 static const char *k_scene =
@@ -18,7 +22,7 @@ static const char *k_scene =
     "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300], \"density_center\": 1, \"density_surface\": 0.2}]}],"
     " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0]}}";
 
-typedef struct counts { int lines, bad, queued, done, swapped, hit, miss, full_swaps; } counts;
+typedef struct counts { int lines, bad, queued, done, swapped, hit, miss, full_swaps, evicted; } counts;
 
 static counts read_events(const char *path) {
     counts c = {0};
@@ -43,6 +47,7 @@ static counts read_events(const char *path) {
             c.done += !strcmp(e, "bake-done");
             c.hit += !strcmp(e, "cache-hit");
             c.miss += !strcmp(e, "cache-miss");
+            c.evicted += !strcmp(e, "texture-evicted");
             if (!strcmp(e, "texture-swapped")) {
                 c.swapped++;
                 const cJSON *st = cJSON_GetObjectItemCaseSensitive(o, "state");
@@ -69,7 +74,7 @@ TEST(runtime_cli, render_log_json_follows_the_bake) {
     fclose(f);
     snprintf(ev1, sizeof ev1, "%s/ev_render.jsonl", tmp);
     snprintf(cmd, sizeof cmd,
-             "env -u CUMULUS_BAKE_DIR -u CUMULUS_CLOUD_CACHE -u CUMULUS_CLOUDS_ASYNC '%s' render '%s' --eye -3000,50,0 "
+             "env -u CUMULUS_BAKE_DIR -u CUMULUS_CLOUD_CACHE -u CUMULUS_CLOUDS_ASYNC -u CUMULUS_GPU_BUDGET_MB '%s' render '%s' --eye -3000,50,0 "
              "--look 0,1500,0 --size 64x36 --mode billboard --out '%s/cli.png' --log-json 2> '%s'",
              bin, scene, tmp, ev1);
     int rc = system(cmd);
@@ -82,6 +87,7 @@ TEST(runtime_cli, render_log_json_follows_the_bake) {
     CHECK_EQ_INT(c.done, 11);
     CHECK_EQ_INT(c.swapped, 10);
     CHECK_EQ_INT(c.full_swaps, 1); /* the last swap completes the set */
+    CHECK_EQ_INT(c.evicted, 0);    /* no budget: nothing is evicted */
 
     /* the same scene baked to a folder: the run-time takes it from there (cache hit, no bake) */
     snprintf(bake, sizeof bake, "%s/cli_bake", tmp);
@@ -91,7 +97,7 @@ TEST(runtime_cli, render_log_json_follows_the_bake) {
     CHECK_MSG(rc == 0, "%s -> %d", cmd, rc);
     snprintf(ev3, sizeof ev3, "%s/ev_cached.jsonl", tmp);
     snprintf(cmd, sizeof cmd,
-             "env -u CUMULUS_CLOUD_CACHE -u CUMULUS_CLOUDS_ASYNC CUMULUS_BAKE_DIR='%s' '%s' render '%s' "
+             "env -u CUMULUS_CLOUD_CACHE -u CUMULUS_CLOUDS_ASYNC -u CUMULUS_GPU_BUDGET_MB CUMULUS_BAKE_DIR='%s' '%s' render '%s' "
              "--eye -3000,50,0 --look 0,1500,0 --size 64x36 --mode billboard --out '%s/cli2.png' --log-json 2> '%s'",
              bake, bin, scene, tmp, ev3);
     rc = system(cmd);
@@ -102,4 +108,43 @@ TEST(runtime_cli, render_log_json_follows_the_bake) {
     CHECK_EQ_INT(d.miss, 0);
     CHECK_EQ_INT(d.queued, 0);
     CHECK_EQ_INT(d.swapped, 10);
+}
+
+/* The GPU budget of the registered cloud source: 0.05 MiB holds about 4 of the 9 layers of 32²
+ * (11 bytes per texel), so the bake's uploads evict; a value that is not a number is refused. */
+TEST(runtime_cli, gpu_budget_from_the_environment) {
+    const char *bin = cu_test_cumulus_bin();
+    CHECK_MSG(bin && *bin, "CUMULUS_BIN is not set");
+    if (!bin || !*bin) return;
+    const char *tmp = cu_test_tmpdir();
+    char scene[1024], cmd[8192], ev[1024], err[1024];
+    snprintf(scene, sizeof scene, "%s/cli_budget.json", tmp);
+    FILE *f = fopen(scene, "wb");
+    CHECK(f != NULL);
+    if (!f) return;
+    fputs(k_scene, f);
+    fclose(f);
+    snprintf(ev, sizeof ev, "%s/ev_budget.jsonl", tmp);
+    snprintf(cmd, sizeof cmd,
+             "env -u CUMULUS_BAKE_DIR -u CUMULUS_CLOUD_CACHE -u CUMULUS_CLOUDS_ASYNC CUMULUS_GPU_BUDGET_MB=0.05 '%s' render "
+             "'%s' --eye -3000,50,0 --look 0,1500,0 --size 64x36 --mode billboard --out '%s/cli_b.png' --log-json 2> '%s'",
+             bin, scene, tmp, ev);
+    int rc = system(cmd);
+    CHECK_MSG(rc == 0, "%s -> %d", cmd, rc);
+    counts c = read_events(ev);
+    CHECK_EQ_INT(c.bad, 0);
+    CHECK_EQ_INT(c.swapped, 10);
+    CHECK_MSG(c.evicted >= 1, "texture-evicted: %d", c.evicted);
+    snprintf(err, sizeof err, "%s/err_budget.txt", tmp);
+    snprintf(cmd, sizeof cmd,
+             "env -u CUMULUS_BAKE_DIR -u CUMULUS_CLOUD_CACHE -u CUMULUS_CLOUDS_ASYNC CUMULUS_GPU_BUDGET_MB=lots '%s' render "
+             "'%s' --size 64x36 --mode billboard --out '%s/cli_c.png' 2> '%s'",
+             bin, scene, tmp, err);
+    rc = system(cmd);
+    CHECK_MSG(WIFEXITED(rc) && WEXITSTATUS(rc) == 2, "%s -> %d", cmd, rc);
+    size_t n = 0;
+    cu_error e = {0};
+    char *text = cu_read_file(err, &n, 1 << 20, &e);
+    CHECK_MSG(text && strstr(text, "CUMULUS_GPU_BUDGET_MB=lots"), "stderr: %s", text ? text : "(none)");
+    free(text);
 }

@@ -151,6 +151,201 @@ end:
 TEST(runtime_gpu, frame_equals_baked_view_at_baked_positions) { baked_positions("calibrated", true); }
 TEST(runtime_gpu, paper_under_mode_at_baked_positions_measured) { baked_positions("paper", false); }
 
+/* The GPU cache under a small budget (issue 7): 8 ring views + the under view of 65² each, a budget
+ * of 7 layers while a frame pins 6 (front ±2, under). The camera circles the cloud twice through
+ * every baked position and the midpoints between them. Every frame: resident bytes (and the peak)
+ * within the budget, each pinned view resident, every quad layer a resident texture. At the baked
+ * positions the frame equals the baked view within 1/255 (so a re-uploaded layer is the right
+ * image); engine/gfx uploads a texture at the next cu_gfx_frame_begin, so that is one frame
+ * later, and in the frame of the re-upload every drawn layer is an uploaded (VALID) texture: a
+ * stand-in, never an undefined one (the jumps to the opposite side at the end need views that
+ * are not resident in the frame of the jump). Evictions and re-uploads happen, are counted, and each
+ * eviction (after the bake) is a "texture-evicted" event. */
+static int g_evicted_events;
+static void evict_sink(cu_log_level level, const char *tag, const char *msg, void *user) {
+    (void)level; (void)user;
+    if (!strcmp(tag, "EVENT") && strstr(msg, "\"texture-evicted\"")) g_evicted_events++;
+}
+
+TEST(runtime_gpu, small_gpu_budget_circling_camera) {
+    const int R = 65;
+    cu_scene sc;
+    if (!scene_text(&sc, "calibrated", R)) return;
+    cu_gfx_session s;
+    if (!begin(&s)) { cu_scene_free(&sc); return; }
+    cu_error err = {0};
+    const uint64_t layer = (uint64_t)R * (uint64_t)R * 11, budget = 7 * layer;
+    void *src = NULL;
+    cu_status st = cu_clouds_source_make(&sc, &(cu_clouds_source_desc){.threads = 2, .gpu_budget_bytes = budget}, &src, &err);
+    CHECK_MSG(st == 0, "source: %s", err.msg);
+    if (st) goto end;
+    cu_clouds *m = cu_clouds_source_module(src);
+    cu_world *w = cu_clouds_source_world(src);
+    cu_clouds_components cc = cu_clouds_query_components(m);
+    cu_iter it = cu_query_iter(w, &(cu_query_desc){.with = {cc.cloud}});
+    cu_entity e = {0};
+    while (cu_iter_next(&it)) e = it.entities[0];
+    CHECK(e.id != 0);
+    upload_all();
+    g_evicted_events = 0;
+    uint64_t evictions0 = cu_clouds_query_gpu(m).evictions; /* the bake's own uploads may evict */
+    cu_log_set_json(true);
+    cu_log_set_sink(evict_sink, NULL);
+    cu_target t = cu_gfx_target_make(R, R);
+    double R0 = fmax(cu_cloud_bounding_radius(&sc.clouds[0]), 1.0);
+    double worst_rgb = 0, worst_a = 0;
+    int pixels = 0, compared = 0, frames = 0, bad_bytes = 0, bad_pin = 0, bad_layer = 0;
+    for (int step = 0; step < 2 * 2 * 8 + 4; step++) {
+        /* twice round through the baked positions and the midpoints, then four jumps to the
+         * opposite side (views evicted long ago are needed at once: the frame of the jump shows
+         * stand-ins while they upload) */
+        int k = step < 32 ? (step / 2) % 8 : (step % 2 ? 0 : 4);
+        bool mid = step < 32 && step % 2 == 1;
+        cu_bake_view a, b;
+        CHECK(cu_bake_ring_view(&sc.clouds[0], R0, &(cu_bake_settings){.views = 8, .resolution = R, .view_distance = 3000},
+                                k, &a, &err) == 0);
+        CHECK(cu_bake_ring_view(&sc.clouds[0], R0, &(cu_bake_settings){.views = 8, .resolution = R, .view_distance = 3000},
+                                (k + 1) % 8, &b, &err) == 0);
+        cu_view_desc v = {.fov = a.fov, .near_plane = 1, .far_plane = 100000};
+        const double *P = sc.clouds[0].position;
+        if (mid) { /* halfway round to the next view, same ground distance and height */
+            double ax = a.eye.x - P[0], az = a.eye.z - P[2], bx = b.eye.x - P[0], bz = b.eye.z - P[2];
+            double r = hypot(ax, az), mx = ax + bx, mz = az + bz, l = hypot(mx, mz);
+            v.eye[0] = P[0] + r * mx / l; v.eye[1] = a.eye.y; v.eye[2] = P[2] + r * mz / l;
+        } else {
+            v.eye[0] = a.eye.x; v.eye[1] = a.eye.y; v.eye[2] = a.eye.z;
+        }
+        for (int c = 0; c < 3; c++) v.look[c] = P[c];
+        cu_frame_desc f = {0};
+        f.view = v;
+        memcpy(f.sun_direction, sc.sun.direction, sizeof f.sun_direction);
+        f.no_sky = f.no_terrain = true;
+        cu_gfx_frame_begin();
+        f.cloud_count = cu_clouds_gfx_source.frame(src, &v, &f.clouds);
+        CHECK_EQ_INT(f.cloud_count, 1);
+        frames++;
+        for (int q = 0; q < f.cloud_count; q++)
+            for (int l = 0; l < 4; l++)
+                if (f.clouds[q].weights[l] > 0 && cu_gfx_texture_state(f.clouds[q].layers[l]) != CU_RES_VALID) bad_layer++;
+        cu_clouds_gpu_stats g = cu_clouds_query_gpu(m);
+        if (g.bytes > budget || g.max_bytes > budget) bad_bytes++;
+        const cu_blend_c *bl = cu_get(w, e, cc.blend);
+        for (int d = -2; bl && d <= 2; d++)
+            if (!cu_clouds_view_texture(m, e, ((bl->view[0] + d) % 8 + 8) % 8)) bad_pin++;
+        if (!cu_clouds_view_texture(m, e, 8)) bad_pin++;
+        if (mid || f.cloud_count != 1) continue;
+        /* the next frame at the same place: layers re-uploaded above are up now */
+        cu_gfx_frame_begin();
+        f.cloud_count = cu_clouds_gfx_source.frame(src, &v, &f.clouds);
+        CHECK_EQ_INT(f.cloud_count, 1);
+        if (f.cloud_count != 1) continue;
+        /* at the baked position: the frame is the baked view (its CPU copy, which is what a
+         * re-upload is made from, so compare with a fresh bake instead: the view of a module
+         * that keeps its images) */
+        cu_image img = {0};
+        CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
+        CHECK(cu_gfx_target_read_image(t, &img, &err) == 0);
+        const cu_image *baked = cu_clouds_view_image(m, e, k);
+        CHECK(baked != NULL);
+        if (baked && img.rgba && img.width == baked->width && img.height == baked->height) {
+            size_t nb = (size_t)R * (size_t)R * 4;
+            uint8_t *pa = malloc(nb), *pb = malloc(nb);
+            cu_image_to_rgba8(&img, pa);
+            cu_image_to_rgba8(baked, pb);
+            for (size_t p = 0; p < nb; p += 4) {
+                worst_a = fmax(worst_a, abs((int)pa[p + 3] - (int)pb[p + 3]));
+                if (pb[p + 3] < 1) continue;
+                pixels++;
+                for (int c = 0; c < 3; c++) worst_rgb = fmax(worst_rgb, abs((int)pa[p + (size_t)c] - (int)pb[p + (size_t)c]));
+            }
+            free(pa);
+            free(pb);
+            compared++;
+        }
+        cu_image_free(&img);
+    }
+    cu_log_set_sink(NULL, NULL);
+    cu_log_set_json(false);
+    cu_clouds_gpu_stats g = cu_clouds_query_gpu(m);
+    cu_clouds_stats cs = cu_clouds_query_stats(m);
+    printf("gpu budget %llu bytes (7 layers of 65^2): %d frames circling twice, peak %llu bytes resident, %llu "
+           "evictions (%llu while baking), %llu re-uploads, %llu over budget; %d baked positions: rgb %.0f/255 "
+           "alpha %.0f/255\n",
+           (unsigned long long)budget, frames, (unsigned long long)g.max_bytes, (unsigned long long)g.evictions,
+           (unsigned long long)evictions0,
+           (unsigned long long)g.reuploads, (unsigned long long)g.over_budget, compared, worst_rgb, worst_a);
+    CHECK_EQ_INT(bad_bytes, 0);
+    CHECK_EQ_INT(bad_pin, 0);
+    CHECK_EQ_INT(bad_layer, 0);
+    CHECK(g.max_bytes <= budget && g.budget_bytes == budget);
+    CHECK_EQ_INT((int)g.over_budget, 0);
+    CHECK(g.evictions > 0 && g.reuploads > 0);
+    CHECK_EQ_INT((int)cs.evictions, (int)g.evictions);
+    CHECK_EQ_INT(g_evicted_events, (int)(g.evictions - evictions0));
+    CHECK(g_evicted_events > 0);
+    CHECK_EQ_INT(compared, 20);
+    CHECK(pixels > 20 * 200);
+    CHECK_MSG(worst_rgb <= 1 && worst_a <= 1, "frame vs baked view: rgb %.0f/255, alpha %.0f/255", worst_rgb, worst_a);
+    cu_gfx_target_destroy(t);
+    cu_clouds_gfx_source.destroy(src);
+end:
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+}
+
+/* The editor's entry point (cu_clouds_source_reload): a running source takes an edited scene with
+ * one more cloud; only the new cloud bakes, the old one keeps its layer textures, and the next
+ * frames draw both. */
+TEST(runtime_gpu, source_reload_adds_a_cloud) {
+    const int R = 33;
+    cu_scene sc, s2;
+    if (!scene_text(&sc, "calibrated", R)) return;
+    if (!scene_text(&s2, "calibrated", R)) { cu_scene_free(&sc); return; }
+    /* s2 = sc + a copy of its cloud, renamed and moved (another height: its own bake) */
+    cu_cloud_desc *nc = realloc(s2.clouds, 2 * sizeof *nc);
+    CHECK(nc != NULL);
+    if (!nc) { cu_scene_free(&sc); cu_scene_free(&s2); return; }
+    s2.clouds = nc;
+    CHECK(cu_reflect_copy(&cu_type_cloud, &s2.clouds[1], &s2.clouds[0]));
+    s2.cloud_count = 2;
+    snprintf(s2.clouds[1].name, sizeof s2.clouds[1].name, "b");
+    s2.clouds[1].position[0] += 1500;
+    s2.clouds[1].position[1] += 300;
+    cu_gfx_session s;
+    if (!begin(&s)) { cu_scene_free(&sc); cu_scene_free(&s2); return; }
+    cu_error err = {0};
+    void *src = NULL;
+    cu_status st = cu_clouds_source_make(&sc, &(cu_clouds_source_desc){.threads = 2}, &src, &err);
+    CHECK_MSG(st == 0, "source: %s", err.msg);
+    if (st) goto end;
+    cu_clouds *m = cu_clouds_source_module(src);
+    cu_world *w = cu_clouds_source_world(src);
+    cu_view_desc v = {.fov = 60, .near_plane = 1, .far_plane = 100000, .eye = {-4000, 600, 0}, .look = {700, 1600, -100}};
+    const cu_cloud_quad *q = NULL;
+    upload_all();
+    CHECK_EQ_INT(cu_clouds_gfx_source.frame(src, &v, &q), 1);
+    cu_clouds_textures t0 = cu_clouds_query_textures(m);
+    int changed = -1;
+    CHECK_EQ_INT(cu_clouds_source_reload(src, &s2, &changed, &err), 0);
+    CHECK_EQ_INT(changed, 1);
+    CHECK_EQ_INT(cu_clouds_query_set(m, 0).state, CU_VIEWS_FULL); /* a keeps its views */
+    CHECK(cu_clouds_bake_all(m, w, 60));
+    upload_all();
+    int n = cu_clouds_gfx_source.frame(src, &v, &q);
+    CHECK_EQ_INT(n, 2);
+    for (int i = 0; i < n; i++)
+        for (int l = 0; l < 4; l++)
+            if (q[i].weights[l] > 0) CHECK(cu_gfx_texture_state(q[i].layers[l]) == CU_RES_VALID);
+    cu_clouds_textures t1 = cu_clouds_query_textures(m);
+    CHECK_EQ_INT(t1.layers, 2 * t0.layers);
+    CHECK_EQ_INT((int)(t1.layers_made - t0.layers_made), t0.layers); /* only b's layers were made */
+    cu_clouds_gfx_source.destroy(src);
+end:
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+    cu_scene_free(&s2);
+}
+
 /* Straight below the centre (looking up, paper under mode: OB = 1) the frame is the under view,
  * whichever side the observer came from: the under layer stays world-fixed on the yawed quad. */
 TEST(runtime_gpu, frame_below_equals_under_view_from_any_side) {

@@ -3,8 +3,9 @@
  * dropped and counted), a height move through the ECS is an edit and a horizontal one is not, the
  * progressive bake (pending → preview 64² → full), hot reload of the scene file (only the changed
  * cloud is rebaked; a malformed or half-written edit keeps the last good scene and logs
- * file:line:col), an edited PNG in a watched bake folder is re-read and shown, and the --log-json
- * events of all of it. The run-time's update function (cu_clouds_update) is driven directly.
+ * file:line:col), an edited PNG in a watched bake folder is re-read and shown, a reload whose cloud
+ * count differs adds and removes clouds (only edited and added clouds bake, the others keep their
+ * texture ids), and the --log-json events of all of it. The run-time's update function (cu_clouds_update) is driven directly.
  * Clouds are tiny (views 8, resolution ≤ 128, voxels ≤ 32) so each case takes well under a second.
  */
 #include <cjson/cJSON.h>
@@ -468,5 +469,185 @@ TEST(runtime_reload, destroy_with_stale_jobs_in_flight) {
     cu_world_destroy(w);
     cu_scene_free(&s0);
     cu_scene_free(&s1);
+    cu_jobs_shutdown();
+}
+
+/* ---- a reload whose cloud count differs (the editor's per-cloud rebake) -------------------------- */
+
+/* A GPU that hands out ids and records which were destroyed (no GL needed). */
+typedef struct fake_gpu { uint32_t next; uint32_t destroyed[4096]; int ndestroyed; } fake_gpu;
+static uint32_t fake_layer(void *user, const cu_image *img) {
+    (void)img;
+    return ++((fake_gpu *)user)->next;
+}
+static uint32_t fake_shadow(void *user, const float *lit, int w, int h) {
+    (void)lit; (void)w; (void)h;
+    return ++((fake_gpu *)user)->next;
+}
+static bool fake_shadow_update(void *user, uint32_t id, const float *lit) {
+    (void)user; (void)id; (void)lit;
+    return true;
+}
+static void fake_destroy(void *user, uint32_t id) {
+    fake_gpu *g = user;
+    if (g->ndestroyed < 4096) g->destroyed[g->ndestroyed++] = id;
+}
+static bool fake_was_destroyed(const fake_gpu *g, uint32_t id) {
+    for (int i = 0; i < g->ndestroyed; i++)
+        if (g->destroyed[i] == id) return true;
+    return false;
+}
+
+/* A scene of the named clouds; cloud k of the list has extinction ext[k] and sits at x = 900·k. */
+static bool load_named(cu_scene *s, int n, const char *const *names, const double *ext) {
+    char text[8192];
+    int len = snprintf(text, sizeof text,
+                       "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]}, \"shadows\": \"physical\","
+                       " \"terrain\": {\"seed\": 3, \"size\": 8000, \"resolution\": 65, \"height\": 200},"
+                       " \"bake\": {\"views\": 8, \"resolution\": 24, \"voxels\": 16, \"orders\": 2, \"pattern_radius\": 2},"
+                       " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0]}, \"clouds\": [");
+    for (int k = 0; k < n; k++)
+        len += snprintf(text + len, sizeof text - (size_t)len,
+                        "%s{\"name\": \"%s\", \"position\": [%d, 1500, 0], \"extinction\": %g, \"ellipsoids\": [{\"center\": [0, 0, 0],"
+                        " \"radii\": [300, 200, 250], \"density_center\": 1, \"density_surface\": 0.3}]}",
+                        k ? ", " : "", names[k], 900 * k, ext[k]);
+    snprintf(text + len, sizeof text - (size_t)len, "]}");
+    cu_error err = {0};
+    cu_status st = cu_scene_load_memory(s, text, strlen(text), "test", &err);
+    CHECK_MSG(st == 0, "scene: %s", err.msg);
+    return st == 0;
+}
+
+/* The entity showing scene cloud i (the one at its scene position). */
+static cu_entity entity_of(cu_clouds *m, cu_world *w, int i) {
+    cu_clouds_components c = cu_clouds_query_components(m);
+    cu_iter it = cu_query_iter(w, &(cu_query_desc){.with = {c.cloud}});
+    cu_entity r = {0};
+    while (cu_iter_next(&it)) {
+        const cu_cloud_c *cc = cu_iter_column(&it, 0);
+        for (int k = 0; k < it.count; k++)
+            if (cc[k].scene_index == i) r = it.entities[k];
+    }
+    return r;
+}
+
+/* a, b, c running; the new scene removes b, edits c, adds d: only c and d bake (bake-queued
+ * events), a keeps its textures (same ids) and its entity, b's entity and textures go, c's
+ * entity is renumbered; a rename with the same hash keeps the views; a cloud removed while its
+ * bake is in flight is dropped cleanly. */
+TEST(runtime_reload, different_cloud_count_adds_and_removes_clouds) {
+    if (cu_jobs_setup(&(cu_jobs_desc){.threads = 2})) { CHECK(0); return; }
+    static fake_gpu gpu;
+    memset(&gpu, 0, sizeof gpu);
+    const char *n0[] = {"a", "b", "c"}, *n1[] = {"a", "c", "d"}, *n2[] = {"a2", "c", "d"}, *n3[] = {"a2", "c", "d", "e"};
+    const double e0[] = {0.01, 0.02, 0.03}, e1[] = {0.01, 0.05, 0.045}, e3[] = {0.01, 0.05, 0.045, 0.04};
+    cu_scene s0, s1, s2, s3;
+    if (!load_named(&s0, 3, n0, e0) || !load_named(&s1, 3, n1, e1) || !load_named(&s2, 3, n2, e1) ||
+        !load_named(&s3, 4, n3, e3)) { cu_jobs_shutdown(); return; }
+    ev_log log = {0};
+    cu_log_set_json(true);
+    cu_log_set_sink(ev_sink, &log);
+    cu_world *w = cu_world_make(NULL);
+    cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = &s0, .gpu = {fake_layer, fake_shadow, fake_shadow_update,
+                                                                                fake_destroy, &gpu}});
+    CHECK_EQ_INT(cu_clouds_spawn(m), 3);
+    CHECK(cu_clouds_bake_all(m, w, 60));
+    cu_entity ea = entity_of(m, w, 0), eb = entity_of(m, w, 1), ec = entity_of(m, w, 2);
+    uint32_t ta[9], tb[9];
+    for (int k = 0; k < 9; k++) {
+        ta[k] = cu_clouds_view_texture(m, ea, k);
+        tb[k] = cu_clouds_view_texture(m, eb, k);
+        CHECK(ta[k] != 0 && tb[k] != 0);
+    }
+    uint64_t shadow_v0 = cu_clouds_query_shadow(m).version;
+    int bad = 0;
+    int qa = count_events(&log, "bake-queued", "a", &bad), qb = count_events(&log, "bake-queued", "b", &bad);
+    int qc = count_events(&log, "bake-queued", "c", &bad);
+    CHECK(qa > 0 && qb > 0 && qc > 0);
+
+    /* 1. b removed, c edited, d added */
+    int changed = -1;
+    cu_error err = {0};
+    CHECK_EQ_INT(cu_clouds_reload_scene(m, &s1, &changed, &err), 0);
+    CHECK_EQ_INT(changed, 2);
+    cu_clouds_stats st = cu_clouds_query_stats(m);
+    CHECK_EQ_INT((int)st.clouds_added, 1);
+    CHECK_EQ_INT((int)st.clouds_removed, 1);
+    CHECK(cu_entity_alive(w, ea) && !cu_entity_alive(w, eb) && cu_entity_alive(w, ec));
+    CHECK_EQ_INT(cu_component_count(w, cu_clouds_query_components(m).views), 3);
+    const cu_cloud_c *cc = cu_get(w, ec, cu_clouds_query_components(m).cloud);
+    CHECK(cc && cc->scene_index == 1); /* c is scene cloud 1 now */
+    for (int k = 0; k < 9; k++) {
+        CHECK_EQ_INT((int)cu_clouds_view_texture(m, ea, k), (int)ta[k]);
+        CHECK(fake_was_destroyed(&gpu, tb[k]));
+        CHECK(!fake_was_destroyed(&gpu, ta[k]));
+    }
+    CHECK_EQ_INT((int)cu_clouds_query_set(m, 0).generation, 0);
+    CHECK_EQ_INT(cu_clouds_query_set(m, 0).state, CU_VIEWS_FULL);
+    CHECK_EQ_INT((int)cu_clouds_query_set(m, 1).generation, 1);
+    CHECK_EQ_INT(cu_clouds_query_set(m, 2).state, CU_VIEWS_PENDING);
+    CHECK(cu_clouds_query_set(m, 2).t_edit > 0);
+    CHECK(cu_clouds_bake_all(m, w, 60));
+    cu_entity ed = entity_of(m, w, 2);
+    CHECK(ed.id != 0 && cu_clouds_view_texture(m, ed, 0) != 0);
+    CHECK_EQ_INT(count_events(&log, "bake-queued", "a", &bad), qa); /* a: nothing baked */
+    CHECK_EQ_INT(count_events(&log, "bake-queued", "b", &bad), qb);
+    CHECK(count_events(&log, "bake-queued", "c", &bad) > qc);
+    int qd = count_events(&log, "bake-queued", "d", &bad);
+    CHECK(qd > 0);
+    CHECK(cu_clouds_query_shadow(m).version > shadow_v0); /* the casters changed */
+    cu_clouds_textures tx = cu_clouds_query_textures(m);
+    CHECK_EQ_INT(tx.layers, 3 * 9);
+
+    /* 2. a renamed, nothing else: its views stay, nothing bakes */
+    CHECK_EQ_INT(cu_clouds_reload_scene(m, &s2, &changed, &err), 0);
+    CHECK_EQ_INT(changed, 0);
+    CHECK(cu_entity_alive(w, ea));
+    for (int k = 0; k < 9; k++) CHECK_EQ_INT((int)cu_clouds_view_texture(m, ea, k), (int)ta[k]);
+    CHECK(cu_clouds_bake_all(m, w, 60));
+    CHECK_EQ_INT(count_events(&log, "bake-queued", "a2", &bad), 0);
+
+    /* 3. e added, its bake started, then removed again while jobs are in flight */
+    CHECK_EQ_INT(cu_clouds_reload_scene(m, &s3, &changed, &err), 0);
+    CHECK_EQ_INT(changed, 1);
+    cu_world_progress(w, 0.016); /* dispatch (prepare submitted), nothing delivered yet */
+    CHECK(cu_jobs_outstanding() > 0);
+    CHECK_EQ_INT(cu_clouds_reload_scene(m, &s2, &changed, &err), 0);
+    CHECK_EQ_INT(changed, 0);
+    CHECK(cu_clouds_bake_all(m, w, 60));
+    cu_jobs_flush(10);
+    for (int i = 0; i < 3; i++) frame(m, w);
+    CHECK_EQ_INT(cu_jobs_outstanding(), 0);
+    CHECK_EQ_INT(cu_component_count(w, cu_clouds_query_components(m).views), 3);
+    CHECK_EQ_INT(cu_clouds_query_textures(m).layers, 3 * 9);
+    CHECK(count_events(&log, "cloud-edited", "e", &bad) == 2); /* added, removed */
+
+    /* 4. every cloud removed, then all added again: nothing left over, then a full sky again */
+    cu_scene s4;
+    if (load_named(&s4, 0, n0, e0)) {
+        CHECK_EQ_INT(cu_clouds_reload_scene(m, &s4, &changed, &err), 0);
+        CHECK_EQ_INT(changed, 0);
+        CHECK_EQ_INT(cu_component_count(w, cu_clouds_query_components(m).views), 0);
+        CHECK_EQ_INT(cu_clouds_query_textures(m).layers, 0);
+        for (int i = 0; i < 3; i++) frame(m, w);
+        const cu_cloud_quad *q;
+        CHECK_EQ_INT(cu_clouds_quads(m, &q), 0);
+        CHECK_EQ_INT(cu_clouds_reload_scene(m, &s1, &changed, &err), 0);
+        CHECK_EQ_INT(changed, 3);
+        CHECK(cu_clouds_bake_all(m, w, 60));
+        CHECK_EQ_INT(cu_component_count(w, cu_clouds_query_components(m).views), 3);
+        CHECK_EQ_INT(cu_clouds_query_textures(m).layers, 3 * 9);
+        cu_scene_free(&s4);
+    }
+    CHECK_EQ_INT(bad, 0);
+    cu_log_set_sink(NULL, NULL);
+    cu_log_set_json(false);
+    free(log.text);
+    cu_clouds_destroy(m);
+    cu_world_destroy(w);
+    cu_scene_free(&s0);
+    cu_scene_free(&s1);
+    cu_scene_free(&s2);
+    cu_scene_free(&s3);
     cu_jobs_shutdown();
 }

@@ -5,6 +5,11 @@
  * x86-64) and checked identical under gcc -O0, -O3 -march=native -ffp-contract=fast, -m32 and
  * clang -O0/-O3; they are pinned as regression constants so any float drift or change of the
  * algorithm fails here.
+ *
+ * Regenerated (12:50 UTC, issue 5) because the generator itself changed: the ridge fold
+ * v → −|v − mean| between diamond-square and the valley (terrain.c, fold_ridges), which gives the
+ * default scene its crests and twice the slopes at the same height. New values checked identical
+ * under gcc -O0, -O2, -O3 -march=native -ffp-contract=fast and clang -O3.
  */
 #include <stdint.h>
 #include <string.h>
@@ -36,12 +41,12 @@ TEST(terrain, reference_heights_seed1) {
     cu_error e;
     CHECK_EQ_INT(cu_terrain_generate(&d, &hf, &e), 0);
     CHECK_EQ_INT(hf.n, 257);
-    CHECK_EQ_INT(bits(hf.h[0]), 0x42399580u);
-    CHECK_EQ_INT(bits(hf.h[256]), 0x433ec247u);
-    CHECK_EQ_INT(bits(hf.h[33024]), 0x40ac70c5u);
-    CHECK_EQ_INT(bits(hf.h[66048]), 0x43879dbfu);
-    CHECK_EQ_INT(bits(hf.h[778]), 0x4280af8bu);
-    CHECK_MSG(fnv_heights(&hf) == 0xcd482d00fd175efaull, "heights hash 0x%016llx", (unsigned long long)fnv_heights(&hf));
+    CHECK_EQ_INT(bits(hf.h[0]), 0x42a964a5u);
+    CHECK_EQ_INT(bits(hf.h[256]), 0x43ae1dd8u);
+    CHECK_EQ_INT(bits(hf.h[33024]), 0x411d6576u);
+    CHECK_EQ_INT(bits(hf.h[66048]), 0x43988d42u);
+    CHECK_EQ_INT(bits(hf.h[778]), 0x42eaeaecu);
+    CHECK_MSG(fnv_heights(&hf) == 0xa2f2d3d118b14b3bull, "heights hash 0x%016llx", (unsigned long long)fnv_heights(&hf));
     cu_heightfield_free(&hf);
 }
 
@@ -51,22 +56,22 @@ TEST(terrain, reference_heights_other_params) {
     cu_error e;
     CHECK_EQ_INT(cu_terrain_generate(&d, &hf, &e), 0);
     CHECK_EQ_INT(hf.n, 129);
-    CHECK_EQ_INT(bits(hf.h[0]), 0x43d25d5cu);
-    CHECK_EQ_INT(bits(hf.h[128]), 0x44258d80u);
-    CHECK_EQ_INT(bits(hf.h[8320]), 0x43084f16u);
-    CHECK_EQ_INT(bits(hf.h[16640]), 0x4421ce6du);
-    CHECK_EQ_INT(bits(hf.h[394]), 0x43c8d191u);
-    CHECK_MSG(fnv_heights(&hf) == 0x9226ed71213feac3ull, "heights hash 0x%016llx", (unsigned long long)fnv_heights(&hf));
+    CHECK_EQ_INT(bits(hf.h[0]), 0x44392d01u);
+    CHECK_EQ_INT(bits(hf.h[128]), 0x4450a8c2u);
+    CHECK_EQ_INT(bits(hf.h[8320]), 0x436ff98fu);
+    CHECK_EQ_INT(bits(hf.h[16640]), 0x4457413bu);
+    CHECK_EQ_INT(bits(hf.h[394]), 0x4430c5d4u);
+    CHECK_MSG(fnv_heights(&hf) == 0xdbf488e161b8ec69ull, "heights hash 0x%016llx", (unsigned long long)fnv_heights(&hf));
     cu_heightfield_free(&hf);
     d = desc(7, 100, 2, 10, 1.0);
     CHECK_EQ_INT(cu_terrain_generate(&d, &hf, &e), 0);
     CHECK_EQ_INT(hf.n, 2);
-    CHECK_MSG(fnv_heights(&hf) == 0x8bfe36124ef9cbc8ull, "n=2 hash 0x%016llx", (unsigned long long)fnv_heights(&hf));
+    CHECK_MSG(fnv_heights(&hf) == 0xfd73d2b408fb1223ull, "n=2 hash 0x%016llx", (unsigned long long)fnv_heights(&hf));
     cu_heightfield_free(&hf);
     d = desc(3, 100, 3, 10, 0.25);
     CHECK_EQ_INT(cu_terrain_generate(&d, &hf, &e), 0);
     CHECK_EQ_INT(hf.n, 3);
-    CHECK_MSG(fnv_heights(&hf) == 0xfe7930804990a280ull, "n=3 hash 0x%016llx", (unsigned long long)fnv_heights(&hf));
+    CHECK_MSG(fnv_heights(&hf) == 0x39a0104026167a34ull, "n=3 hash 0x%016llx", (unsigned long long)fnv_heights(&hf));
     cu_heightfield_free(&hf);
 }
 

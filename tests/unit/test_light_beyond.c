@@ -1,0 +1,181 @@
+/* test_light_beyond.c — the light options beyond SPEC §3 (docs/light.md §8), through the CLI:
+ * `cumulus render --mode volume` (the bake's own ray caster and light field) against
+ * `--mode reference` (the path tracer), both writing --float PFMs of the cloud alone.
+ *   - ambient light (sun.ambient): with the sun below the horizon the only light is the sky and
+ *     ground radiance; in a thin cloud its single scattering (reference --max-order 1) is what the
+ *     bake's 6-direction quadrature computes, so the two agree closely;
+ *   - the coarse multiple-scattering grid (bake.ms_voxels) brings the thick default-scene cloud's
+ *     side views much closer to the all-orders reference than the fine grid with the same options;
+ *   - the options default to off: a scene without them bakes the SPEC model, byte for byte the
+ *     same as one that spells out their zero values. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/image.h"
+#include "core/util.h"
+#include "tests/test.h"
+
+static void write_text(const char *path, const char *text) {
+    FILE *f = fopen(path, "wb");
+    CHECK(f != NULL);
+    if (!f) return;
+    fputs(text, f);
+    fclose(f);
+}
+
+/* Mean radiance per covered pixel, Σ L / Σ alpha, of PREFIX.pfm / PREFIX_alpha.pfm. */
+static double radiance_per_alpha(const char *prefix) { /* prefix shorter than 1024 */
+    char p[1100];
+    int w, h, c, wa, ha, ca;
+    float *rad = NULL, *alpha = NULL;
+    snprintf(p, sizeof p, "%s.pfm", prefix);
+    if (cu_pfm_read(p, &w, &h, &c, &rad, NULL)) return -1;
+    snprintf(p, sizeof p, "%s_alpha.pfm", prefix);
+    if (cu_pfm_read(p, &wa, &ha, &ca, &alpha, NULL) || wa != w || ha != h) {
+        free(rad);
+        free(alpha);
+        return -1;
+    }
+    double sl = 0, sa = 0;
+    for (int i = 0; i < w * h; i++) {
+        sl += rad[(size_t)i * (size_t)c];
+        sa += alpha[i];
+    }
+    free(rad);
+    free(alpha);
+    return sa > 0 ? sl / sa : -1;
+}
+
+static double render(const char *scene, const char *mode, const char *eye, const char *look, const char *extra,
+                     const char *tag) {
+    char prefix[1024], cmd[4096];
+    snprintf(prefix, sizeof prefix, "%s/%s", cu_test_tmpdir(), tag);
+    snprintf(cmd, sizeof cmd,
+             "render %s --mode %s --eye %s --look %s --fov 24 --size 64x64 %s --out %s.png --float %s", scene, mode,
+             eye, look, extra, prefix, prefix);
+    char *err = NULL;
+    int rc = cu_test_run_cumulus(cmd, NULL, &err);
+    CHECK_MSG(rc == 0, "cumulus %s -> %d: %s", cmd, rc, err ? err : "");
+    free(err);
+    return rc == 0 ? radiance_per_alpha(prefix) : -1;
+}
+
+/* A thin cloud (optical depth about 0.4 through the centre) under a sun below the horizon. */
+static const char *THIN =
+    "{\"version\": 1, \"sun\": {\"direction\": [0.3, -0.5, 0.2], \"ambient\": [0.05, 0.02]},\n"
+    " \"shadows\": \"off\", \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0], \"fov\": 60},\n"
+    " \"bake\": {\"views\": 4, \"resolution\": 32, \"voxels\": 40, \"orders\": 1, \"ray_step\": 0.5,\n"
+    "          \"phase\": {\"model\": \"isotropic\"}},\n"
+    " \"clouds\": [{\"name\": \"thin\", \"position\": [0, 1500, 0], \"extinction\": 0.0005,\n"
+    "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300], \"density_center\": 1, "
+    "\"density_surface\": 0.2}]}]}\n";
+
+TEST(light_beyond, ambient_single_scattering_matches_the_reference) {
+    char scene[1024];
+    snprintf(scene, sizeof scene, "%s/thin.json", cu_test_tmpdir());
+    write_text(scene, THIN);
+    /* from the side and from straight below (where the ground-facing half would show a wrong split) */
+    const char *eyes[2] = {"-2500,1500,0", "0,0,0.1"};
+    for (int k = 0; k < 2; k++) {
+        char t1[32], t2[32];
+        snprintf(t1, sizeof t1, "thin_vol_%d", k);
+        snprintf(t2, sizeof t2, "thin_ref_%d", k);
+        double v = render(scene, "volume", eyes[k], "0,1500,0", "", t1);
+        double r = render(scene, "reference", eyes[k], "0,1500,0", "--spp 256 --max-order 1 --seed 3", t2);
+        printf("light_beyond: ambient, thin cloud, eye %s: volume %.6f, reference %.6f (%+.1f%%)\n", eyes[k], v, r,
+               100.0 * (v / r - 1));
+        CHECK(v > 0 && r > 0);
+        /* measured within 2 % here; the bound leaves room for the reference's noise */
+        CHECK_MSG(fabs(v / r - 1) < 0.05, "eye %s: volume %g vs reference %g", eyes[k], v, r);
+    }
+}
+
+/* One ellipsoid of the default scene's thickness (optical diameter about 20), the sun and ambient
+ * light of the default scene, seen from three sides. */
+static void thick_scene(char *path, size_t cap, const char *name, const char *bake_extra) {
+    char text[4096];
+    snprintf(text, sizeof text,
+             "{\"version\": 1, \"sun\": {\"direction\": [-0.8925, 0.4226, -0.1574], \"ambient\": [0.04, 0.02]},\n"
+             " \"shadows\": \"off\", \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0], \"fov\": 60},\n"
+             " \"bake\": {\"views\": 4, \"resolution\": 32, \"voxels\": 64, \"ray_step\": 1 %s},\n"
+             " \"clouds\": [{\"name\": \"thick\", \"position\": [0, 1600, 0], \"extinction\": 0.02,\n"
+             "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [500, 300, 420], \"density_center\": 0.9, "
+             "\"density_surface\": 0.2}]}]}\n",
+             bake_extra);
+    snprintf(path, cap, "%s/%s.json", cu_test_tmpdir(), name);
+    write_text(path, text);
+}
+
+TEST(light_beyond, coarse_multiple_scattering_is_closer_to_the_reference) {
+    char fine[1024], coarse[1024];
+    thick_scene(fine, sizeof fine, "thick_fine", ", \"orders\": 8, \"pattern_radius\": 8");
+    thick_scene(coarse, sizeof coarse, "thick_coarse", ", \"orders\": 8, \"pattern_radius\": 16, \"ms_voxels\": 24");
+    /* the sun's side (from below), 90° from it, and against it (through the cloud toward the sun) */
+    const char *eyes[3] = {"-3000,0,-500", "0,0,3000", "3000,0,500"};
+    double err_fine = 0, err_coarse = 0;
+    for (int k = 0; k < 3; k++) {
+        char t[32];
+        snprintf(t, sizeof t, "thick_ref_%d", k);
+        double r = render(coarse, "reference", eyes[k], "0,1600,0", "--spp 64 --seed 5", t);
+        snprintf(t, sizeof t, "thick_fine_%d", k);
+        double f = render(fine, "volume", eyes[k], "0,1600,0", "", t);
+        snprintf(t, sizeof t, "thick_coarse_%d", k);
+        double c = render(coarse, "volume", eyes[k], "0,1600,0", "", t);
+        printf("light_beyond: thick cloud, eye %s: reference %.4f, fine grid %.4f (x%.2f), coarse ms grid %.4f "
+               "(x%.2f)\n",
+               eyes[k], r, f, f / r, c, c / r);
+        CHECK(r > 0 && f > 0 && c > 0);
+        err_fine += fabs(log(f / r));
+        err_coarse += fabs(log(c / r));
+    }
+    err_fine /= 3;
+    err_coarse /= 3;
+    printf("light_beyond: mean |log(bake/reference)|: fine %.3f, coarse %.3f\n", err_fine, err_coarse);
+    CHECK_MSG(err_coarse < err_fine, "coarse %g not better than fine %g", err_coarse, err_fine);
+    CHECK_MSG(err_coarse < 0.6, "coarse ms grid mean |log ratio| %g", err_coarse); /* a factor of 1.8 */
+}
+
+TEST(light_beyond, options_off_by_default_bake_the_spec_model) {
+    char a[1024], b[1024];
+    snprintf(a, sizeof a, "%s/off_a.json", cu_test_tmpdir());
+    write_text(a, "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]},\n"
+                  " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0], \"fov\": 60},\n \"bake\": {\"views\": 2, \"resolution\": 24, \"voxels\": 24},\n"
+                  " \"clouds\": [{\"name\": \"a\", \"position\": [0, 1500, 0], \"extinction\": 0.01,\n"
+                  "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300]}]}]}\n");
+    snprintf(b, sizeof b, "%s/off_b.json", cu_test_tmpdir());
+    write_text(b, "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2], \"ambient\": [0, 0]},\n"
+                  " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0], \"fov\": 60},\n \"bake\": {\"views\": 2, \"resolution\": 24, \"voxels\": 24, \"ms_voxels\": 0,\n"
+                  "          \"pattern_far_radius\": 0, \"ms_phase\": \"isotropic\"},\n"
+                  " \"clouds\": [{\"name\": \"a\", \"position\": [0, 1500, 0], \"extinction\": 0.01,\n"
+                  "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300]}]}]}\n");
+    char cmd[4096], *out_a = NULL, *out_b = NULL;
+    snprintf(cmd, sizeof cmd, "bake %s --out %s/bake_a --json", a, cu_test_tmpdir());
+    CHECK_EQ_INT(cu_test_run_cumulus(cmd, &out_a, NULL), 0);
+    snprintf(cmd, sizeof cmd, "bake %s --out %s/bake_b --json", b, cu_test_tmpdir());
+    CHECK_EQ_INT(cu_test_run_cumulus(cmd, &out_b, NULL), 0);
+    free(out_a);
+    free(out_b);
+    const char *files[] = {"view_000.png", "view_001.png", "under.png", "transmittance.png"};
+    for (int i = 0; i < 4; i++) {
+        char pa[1200], pb[1200];
+        snprintf(pa, sizeof pa, "%s/bake_a/cloud_0_a/%s", cu_test_tmpdir(), files[i]);
+        snprintf(pb, sizeof pb, "%s/bake_b/cloud_0_a/%s", cu_test_tmpdir(), files[i]);
+        size_t na = 0, nb = 0;
+        char *da = cu_read_file(pa, &na, 0, NULL), *db = cu_read_file(pb, &nb, 0, NULL);
+        CHECK_MSG(da && db && na == nb && memcmp(da, db, na) == 0, "%s differs", files[i]);
+        free(da);
+        free(db);
+    }
+    /* out of range is bad input (exit 2, naming the key) */
+    char bad[1024];
+    snprintf(bad, sizeof bad, "%s/bad.json", cu_test_tmpdir());
+    write_text(bad, "{\"version\": 1, \"sun\": {\"direction\": [0, 1, 0], \"ambient\": [-1, 0]},\n"
+                    " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0], \"fov\": 60},\n \"clouds\": []}\n");
+    char *err = NULL;
+    snprintf(cmd, sizeof cmd, "bake %s --out %s/bake_bad", bad, cu_test_tmpdir());
+    CHECK_EQ_INT(cu_test_run_cumulus(cmd, NULL, &err), 2);
+    CHECK_MSG(err && strstr(err, "ambient"), "message: %s", err ? err : "");
+    free(err);
+}
