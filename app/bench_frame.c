@@ -42,7 +42,7 @@ static int cmp_double(const void *a, const void *b) {
 static double cpu_now(void) {
     struct timespec ts;
     clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-    return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
+    return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
 }
 
 typedef struct frame_times { double median_ms, mean_ms, cpu_ms; } frame_times;

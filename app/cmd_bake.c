@@ -65,7 +65,8 @@ static void print_json(const cu_bake_report *r) {
            r->ring_views, r->under_views, r->transmittance_maps);
 }
 
-/* --plan [--script S]: the plan's inputs from the script's camera path (as `cumulus plan`). */
+/* The bake following the plan (the default; --script S: the plan's inputs from the script's camera
+ * path, as `cumulus plan`). */
 static cu_status bake_planned(const cu_bake_desc *d, const char *script_path, cu_bake_report *rep, cu_error *err) {
     cu_plan_inputs in = {0};
     cu_play_script sc;
@@ -208,15 +209,16 @@ static void first_missing_level(const char *path, char *first, size_t cap) {
 
 CU_COMMAND(cmd_bake, "bake",
            "SCENE --out DIR [--views N] [--resolution PX] [--voxels N] [--orders M] [--threads T]\n"
-           "       [--cache DIR] [--float] [--json] [--plan [--script SCRIPT]] [--memory-limit SIZE]\n"
+           "       [--cache DIR] [--float] [--json] [--no-plan | [--plan] [--script SCRIPT]] [--memory-limit SIZE]\n"
            "  SCENE may be '-' or 'default' for the embedded default scene; --threads 0 = all cores;\n"
-           "  --plan bakes only what `cumulus plan` keeps (--script: the plan's camera is the script's path);\n"
+           "  bakes only what `cumulus plan` keeps (the default; --plan is accepted and changes nothing;\n"
+           "  --script: the plan's camera is the script's path); --no-plan bakes every product of every cloud;\n"
            "  --memory-limit: refuse a bake estimated to need more (bytes, or N with K, M, G, T; default:\n"
            "  the physical memory)",
-           "bake every cloud's views, under view and sun transmittance map (writes DIR/manifest.json)") {
+           "bake what the plan keeps of every cloud's views, under view and sun map (writes DIR/manifest.json)") {
     const char *scene_path = NULL, *out = NULL, *cache = NULL, *script_path = NULL, *mem_limit = NULL;
     int views = 0, resolution = 0, voxels = 0, orders = 0, threads = 0;
-    bool flt = false, json = false, plan = false;
+    bool flt = false, json = false, plan = false, no_plan = false;
     int r;
     for (int i = 1; i < argc; i++) {
         if ((r = cu_flag_str(argc, argv, &i, "--out", &out))) { if (r < 0) return 2; continue; }
@@ -229,7 +231,8 @@ CU_COMMAND(cmd_bake, "bake",
         if ((r = cu_flag_int(argc, argv, &i, "--threads", 0, 256, &threads))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_bool(argv, &i, "--float", &flt))) continue;
         if ((r = cu_flag_bool(argv, &i, "--json", &json))) continue;
-        if ((r = cu_flag_bool(argv, &i, "--plan", &plan))) continue;
+        if ((r = cu_flag_bool(argv, &i, "--plan", &plan))) continue; /* issue 11: the default now */
+        if ((r = cu_flag_bool(argv, &i, "--no-plan", &no_plan))) continue;
         if ((r = cu_flag_str(argc, argv, &i, "--script", &script_path))) { if (r < 0) return 2; continue; }
         if (argv[i][0] == '-' && argv[i][1] != 0) {
             cu_cli_error("bake", "%s: unknown flag", argv[i]);
@@ -250,8 +253,12 @@ CU_COMMAND(cmd_bake, "bake",
         return 2;
     }
     if (cu_cli_check_out("bake", "--out", out, CU_OUT_FOLDER)) return 2;
-    if (script_path && !plan) {
-        cu_cli_error("bake", "--script: only with --plan (the script's camera path feeds the plan)");
+    if (plan && no_plan) {
+        cu_cli_error("bake", "--no-plan: not with --plan (following the plan is the default; --no-plan bakes everything)");
+        return 2;
+    }
+    if (script_path && no_plan) {
+        cu_cli_error("bake", "--script: not with --no-plan (the script's camera path feeds the plan)");
         return 2;
     }
     if (cache && !*cache) {
@@ -300,7 +307,7 @@ CU_COMMAND(cmd_bake, "bake",
     cu_bake_report rep;
     char created[4096];
     first_missing_level(out, created, sizeof created);
-    if (plan) st = bake_planned(&d, script_path, &rep, &err);
+    if (!no_plan) st = bake_planned(&d, script_path, &rep, &err); /* issue 11: the plan is the default */
     else st = cu_bake_scene(&d, &rep, &err);
     cu_scene_free(&scene);
     if (st) {

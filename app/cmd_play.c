@@ -5,6 +5,9 @@
  * available); 2 bad script or flag (file:line:col or the flag); 3 no GL context or an I/O failure.
  * Writes DIR/junit.xml (one test case per assertion), the screenshots, and with --frames every
  * frame under DIR/frames/. Prints each failure on stderr and one summary line on stdout.
+ * Issue 11: the clouds follow the bake plan made for the script's camera path (as `cumulus plan
+ * --script SCRIPT`: its frames, frame size and fov; clouds the script moves, edits or removes kept
+ * in full); --no-plan bakes every product of every cloud.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -15,20 +18,71 @@
 #include "playthrough/play.h"
 #include "playthrough/script.h"
 #ifdef CUMULUS_HAVE_GL
+#include "billboard/cloud_source.h"
 #include "playthrough/play_host_gl.h"
+
+/* issue 11: the plan inputs of the cloud source (cu_clouds_plan_inputs_fn): the script's camera
+ * path over `scene` (the scene as the script has edited it so far), as `cumulus plan --script`. */
+typedef struct play_plan {
+    const cu_play_script *sc;
+    const char *path;
+    double (*eye)[3], (*look)[3];
+    int *edited;
+} play_plan;
+
+static cu_status play_plan_inputs(void *user, const cu_scene *scene, cu_plan_inputs *in, cu_error *err) {
+    play_plan *pp = user;
+    const cu_play_script *sc = pp->sc;
+    int n = sc->frames > 0 ? sc->frames : 1;
+    if (!pp->eye) {
+        pp->eye = malloc((size_t)n * sizeof *pp->eye);
+        pp->look = malloc((size_t)n * sizeof *pp->look);
+        pp->edited = malloc((size_t)(sc->step_count + 1) * sizeof *pp->edited);
+        if (!pp->eye || !pp->look || !pp->edited) {
+            cu_error_set(err, CU_EXIT_IO, "play: out of memory");
+            return CU_EXIT_IO;
+        }
+    }
+    for (int f = 0; f < n; f++) cu_play_camera_at(sc, scene, f * sc->step, pp->eye[f], pp->look[f]);
+    int ne = 0;
+    for (int k = 0; k < sc->step_count; k++) {
+        const cu_play_step *ps = &sc->steps[k];
+        if (ps->kind == CU_PLAY_MOVE_CLOUD || ps->kind == CU_PLAY_EDIT_CLOUD || ps->kind == CU_PLAY_REMOVE_CLOUD) {
+            int ci = cu_play_find_cloud(scene, ps->cloud);
+            if (ci >= 0) pp->edited[ne++] = ci;
+        } else if (ps->kind == CU_PLAY_SUN) {
+            in->script_edits_sun = true;
+        } else if (ps->kind == CU_PLAY_BAKE_SETTING) {
+            in->script_edits_bake = true;
+        }
+    }
+    in->script_eye = (const double(*)[3])pp->eye;
+    in->script_look = (const double(*)[3])pp->look;
+    in->script_frames = n;
+    in->script_name = pp->path;
+    in->script_edited = pp->edited;
+    in->script_edited_count = ne;
+    in->width = sc->width;
+    in->height = sc->height;
+    if (sc->fov > 0) in->fov = sc->fov;
+    return 0;
+}
 #endif
 
-CU_COMMAND(cmd_play, "play", "SCRIPT [--out DIR] [--threads T] [--update-goldens] [--frames] [--junit FILE]",
+CU_COMMAND(cmd_play, "play", "SCRIPT [--out DIR] [--threads T] [--update-goldens] [--frames] [--junit FILE] [--no-plan]\n"
+           "  the clouds follow the bake plan made for the script's camera path (`cumulus plan --script`);\n"
+           "  --no-plan bakes every product of every cloud",
            "run a playthrough script headless; exit 0 only when every assertion holds; writes JUnit XML") {
     const char *script_path = NULL, *out = NULL, *junit = NULL;
     int threads = 0;
-    bool update = false, frames = false;
+    bool update = false, frames = false, no_plan = false;
     for (int i = 1; i < argc; i++) {
         int r;
         if ((r = cu_flag_str(argc, argv, &i, "--out", &out)) ||
             (r = cu_flag_int(argc, argv, &i, "--threads", 1, 64, &threads)) ||
             (r = cu_flag_str(argc, argv, &i, "--junit", &junit)) ||
-            (r = cu_flag_bool(argv, &i, "--update-goldens", &update)) || (r = cu_flag_bool(argv, &i, "--frames", &frames))) {
+            (r = cu_flag_bool(argv, &i, "--update-goldens", &update)) || (r = cu_flag_bool(argv, &i, "--frames", &frames)) ||
+            (r = cu_flag_bool(argv, &i, "--no-plan", &no_plan))) {
             if (r < 0) return CU_EXIT_INPUT;
             continue;
         }
@@ -70,11 +124,19 @@ CU_COMMAND(cmd_play, "play", "SCRIPT [--out DIR] [--threads T] [--update-goldens
         cu_play_script_free(&s);
         return CU_EXIT_IO;
     }
+    /* issue 11: the registered cloud source plans for the script's camera path, or follows no plan */
+    play_plan pp = {.sc = &s, .path = script_path};
+    cu_clouds_source_set_plan(!no_plan);
+    cu_clouds_source_set_plan_inputs(no_plan ? NULL : play_plan_inputs, &pp);
     cu_play_report r;
     cu_play_desc d = {.script = &s, .host = &host, .out_dir = out_dir, .frames_dir = frames ? frames_dir : NULL,
                       .update_goldens = update};
     st = cu_play_run(&d, &r, &err);
     cu_play_gl_destroy(gl);
+    cu_clouds_source_set_plan_inputs(NULL, NULL);
+    free(pp.eye);
+    free(pp.look);
+    free(pp.edited);
     int rc;
     if (st) {
         fprintf(stderr, "%s\n", err.msg);
@@ -98,6 +160,7 @@ CU_COMMAND(cmd_play, "play", "SCRIPT [--out DIR] [--threads T] [--update-goldens
     (void)threads;
     (void)update;
     (void)frames;
+    (void)no_plan;
     cu_cli_error("play", "this build has no renderer (CUMULUS_GL=OFF); playthroughs need it");
     cu_play_script_free(&s);
     return CU_EXIT_IO;

@@ -6,6 +6,9 @@
 #include "app/cli.h"
 #include "app/render.h"
 #include "scene/scene.h"
+#ifdef CUMULUS_HAVE_GL
+#include "billboard/cloud_source.h"
+#endif
 
 typedef struct render_mode { const char *name; cu_render_mode_fn fn; } render_mode;
 static render_mode g_modes[8];
@@ -18,8 +21,10 @@ void cu_render_mode_register(const char *name, cu_render_mode_fn fn) {
 CU_COMMAND(cmd_render, "render",
            "SCENE --eye X,Y,Z --look X,Y,Z [--fov DEG] [--size WxH] [--mode billboard|volume|reference] [--spp N]\n"
            "       [--seed S] [--max-order K] [--target-error E] [--threads T] [--orders M] [--voxels N]\n"
-           "       [--cache DIR] [--json] --out FILE.png [--float PREFIX]\n"
-           "  SCENE may be '-' or 'default' for the embedded default scene",
+           "       [--cache DIR] [--json] [--no-plan] --out FILE.png [--float PREFIX]\n"
+           "  SCENE may be '-' or 'default' for the embedded default scene; billboards follow the bake\n"
+           "  plan of the scene (`cumulus plan`: only what a frame from the allowed camera can show is baked);\n"
+           "  --no-plan bakes every product of every cloud (comparisons)",
            "render one frame (billboards, ray-cast volume, or the reference path tracer)") {
     cu_render_args a;
     memset(&a, 0, sizeof a);
@@ -29,6 +34,7 @@ CU_COMMAND(cmd_render, "render",
     a.spp = 64;
     a.seed = 1;
     const char *mode = "billboard";
+    bool no_plan = false;
     int r;
     for (int i = 1; i < argc; i++) {
         const char *s;
@@ -47,6 +53,7 @@ CU_COMMAND(cmd_render, "render",
         if ((r = cu_flag_str(argc, argv, &i, "--float", &a.float_prefix))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_str(argc, argv, &i, "--cache", &a.cache_dir))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_bool(argv, &i, "--json", &a.json))) continue;
+        if ((r = cu_flag_bool(argv, &i, "--no-plan", &no_plan))) continue; /* issue 11 */
         int seed_i;
         if ((r = cu_flag_int(argc, argv, &i, "--seed", 0, 2147483647, &seed_i))) { if (r < 0) return 2; a.seed = (unsigned)seed_i; continue; }
         if (argv[i][0] == '-' && argv[i][1] != 0) {
@@ -95,6 +102,11 @@ CU_COMMAND(cmd_render, "render",
         return 2;
     }
     a.scene = &scene;
+#ifdef CUMULUS_HAVE_GL
+    cu_clouds_source_set_plan(!no_plan); /* issue 11: the billboards' cloud source */
+#else
+    (void)no_plan; /* no cloud source in this build */
+#endif
     int rc = m->fn(&a);
     cu_scene_free(&scene);
     return rc;

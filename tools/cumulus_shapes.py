@@ -3,9 +3,10 @@
 #     python3 tools/cumulus_shapes.py IN.json OUT.json && cumulus scene format OUT.json > SCENE.json
 #
 # For every cloud of IN it keeps the name, position, yaw and extinction and the box its ellipsoids
-# spanned, and replaces the ellipsoids by a cumulus built in that box: a flat base of four wide,
-# low ellipsoids, a body of bulbs stacked in three narrowing levels, and up to 28 small
-# "cauliflower" bulbs on the upper halves of the body bulbs; nothing hangs below the base.
+# spanned, and replaces the ellipsoids by a cumulus built in that box: a flat base of three wide,
+# low ellipsoids, a body of six bulbs stacked in three narrowing levels (3, 2, 1), and three small
+# "cauliflower" bulbs on the upper halves of the body bulbs; nothing hangs below the base. Twelve
+# ellipsoids a cloud: the default scene's contract allows 4–12 (issue 2).
 # Seeded per cloud (1000 + index), so the same IN gives the same OUT. A designer's starting point,
 # not part of the build: the editor edits the result like any other scene.
 import json, random, math, sys
@@ -29,7 +30,7 @@ for ci, c in enumerate(d['clouds']):
         out.append({"center": [r3(cxx-0), r3(cyy), r3(czz)], "radii": [r3(rx), r3(ry), r3(rz)],
                     "density_center": round(rc, 2), "density_surface": round(rs, 2)})
     # 1. a flat, wide base layer
-    nb = 4
+    nb = 3
     for k in range(nb):
         a = 2*math.pi*k/nb + rng.uniform(-0.4, 0.4)
         px = cx + 0.18*W*math.cos(a); pz = cz + 0.18*D*math.sin(a)
@@ -40,7 +41,7 @@ for ci, c in enumerate(d['clouds']):
     levels = 3
     for L in range(levels):
         f = 1.0 - 0.25*L
-        n = 4 - L
+        n = 3 - L if L < 2 else 1
         for k in range(n):
             a = rng.uniform(0, 2*math.pi)
             rad = 0.18*W*f*rng.uniform(0.3, 1.0)
@@ -52,12 +53,12 @@ for ci, c in enumerate(d['clouds']):
             add(px, py, pz, r*rng.uniform(0.95, 1.15), ry, r*rng.uniform(0.95, 1.1), 1.0, 0.4)
             big.append(out[-1])
     # 3. cauliflower detail: small bulbs on the upper half of the body bulbs
-    for k in range(28):
+    for k in range(3):
         b = rng.choice(big)
         (bx, by, bz), (rx, ry, rz) = b['center'], b['radii']
         th = rng.uniform(0, 2*math.pi); ph = rng.uniform(0.15, 1.25)  # from the top, not the bottom
         nx, ny, nz = math.sin(ph)*math.cos(th), math.cos(ph), math.sin(ph)*math.sin(th)
-        s = rng.uniform(0.3, 0.55)
+        s = rng.uniform(0.4, 0.6)
         r = s*min(rx, rz)
         px, py, pz = bx + nx*rx*0.95, by + ny*ry*0.95, bz + nz*rz*0.95
         if py + r*0.9 > base + H*1.02: continue

@@ -131,13 +131,15 @@ uint32_t cu_gfx_shader_version(cu_shader s); /* 0 for an invalid handle */
 const char *cu_gfx_assets_dir(void);
 
 /* ---- render targets: HDR colour (RGBA16F, premultiplied linear) + float depth, and an sRGB 8-bit
- * copy for screenshots (written by cu_renderer's present pass) ---- */
+ * copy for screenshots (drawn directly by cu_renderer for opaque frames, else written by its
+ * present pass; renderer.h) ---- */
 cu_target cu_gfx_target_make(int width, int height);
 void cu_gfx_target_destroy(cu_target t);
 bool cu_gfx_target_size(cu_target t, int *width, int *height);
 /* Read back the 8-bit sRGB image (straight RGBA, row 0 on top): w*h*4 bytes. */
 cu_status cu_gfx_target_read_rgba8(cu_target t, uint8_t *out, cu_error *err);
-/* Read back the HDR colour (premultiplied linear RGBA floats, row 0 on top) into img (allocated). */
+/* Read back the HDR colour (premultiplied linear RGBA floats, row 0 on top) into img (allocated).
+ * CU_EXIT_IO when the last frame was a direct one (renderer.h), which did not draw the HDR colour. */
 cu_status cu_gfx_target_read_image(cu_target t, cu_image *img, cu_error *err);
 /* Screenshot as PNG: of a target (its sRGB copy), or, with a 0 target, of the window's back buffer
  * (call before swapping) of size w×h. */

@@ -1,20 +1,26 @@
 /* renderer.h — one frame of the run-time picture: sky, sunlit terrain, cloud billboards.
  *
- * Passes (gl_renderer.c), all into the HDR target (premultiplied linear RGBA16F + float depth):
+ * Passes (gl_renderer.c). A frame with a sky (and no flat background, no `hdr`) is *direct*: drawn
+ * straight into the target's 8-bit sRGB copy with GL_FRAMEBUFFER_SRGB (linear blending, encoding
+ * on write), each shader applying the exposure; other frames go into the HDR target
+ * (premultiplied linear RGBA16F + float depth) and through the present pass.
  *   0. sky LUT the analytic sky (assets/shaders/sky.glsl, mirroring systems/terrain/sky.h) into a
  *              256×128 lat-long texture, only when the sky or the sun changed;
  *   1. terrain Lambert sun term × cloud-shadow factor + ambient sky term (sky.h's convention
- *              ρ/π·(I0·max(0,n·L)·shadow + ambient)), aerial perspective toward the horizon sky;
- *              grid meshes drawn in chunks with frustum culling and distance level of detail;
- *   2. sky     full-screen triangle at the far plane, depth-tested, so only pixels the terrain
- *              left are shaded: the view ray looked up in the sky LUT;
+ *              ρ/π·(I0·max(0,n·L)·shadow + ambient)), aerial perspective toward the horizon sky,
+ *              all per vertex but the shadow; grid meshes drawn in chunks near to far with
+ *              frustum culling and distance level of detail (strides 1, 2, 4);
+ *   2. sky     a screen grid at the far plane, depth-tested, so only pixels the terrain left are
+ *              shaded: the view ray looked up in the sky LUT per grid vertex (and sRGB-encoded
+ *              there on a direct frame);
  *   3. clouds  one quad per cloud (paper §6.2–6.3, SPEC §5), sorted back to front by distance of
  *              its centre from the eye, drawn as instanced quads (consecutive clouds sharing the
  *              same four layer textures go in one draw) with premultiplied "over"
  *              (glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA)); the fragment shader forms the convex
  *              combination Σ w_k·layer_k of the premultiplied layers. Depth-tested, not written.
- *   4. present clamp, un-premultiply, sRGB-encode (the formula of core/image.h) into the target's
- *              8-bit copy and, for a window, blit it into the default framebuffer.
+ *   4. present (HDR frames) clamp, un-premultiply, sRGB-encode (the formula of core/image.h) into
+ *              the target's 8-bit copy. For a window the 8-bit copy is then blitted into the
+ *              default framebuffer.
  *
  * Depth: reversed-Z (glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE), 32-bit float depth, clear 0,
  * GL_GREATER): float precision is densest near 0, which reversed-Z maps to the far plane, so the
@@ -91,8 +97,9 @@ typedef struct cu_frame_desc {
 /* Loads the shaders and makes the fixed buffers. Needs cu_gfx_setup first. */
 cu_status cu_renderer_setup(cu_error *err);
 void cu_renderer_shutdown(void);
-/* Draw a frame into target (HDR + its sRGB copy). With a 0 target, draw into an internal target of
- * size w×h and present into the default framebuffer (a window). */
+/* Draw a frame into target (its sRGB 8-bit copy, and the HDR colour unless the frame is direct). With
+ * a 0 target, draw into an internal target of size w×h and blit it into the default framebuffer
+ * (a window). */
 cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *frame, cu_error *err);
 /* What the last cu_renderer_draw drew of the terrain: chunk draws (the far skirt counts as one)
  * and triangles (skirts included). For benchmarks. */

@@ -9,6 +9,21 @@
  * drawn (default: make waits until every view is baked — the synchronous mode of headless
  * renders and tests); CUMULUS_GPU_BUDGET_MB = the GPU memory budget of the cloud layers in MiB
  * (cu_clouds_desc.gpu_budget_bytes; unset or 0 = no limit).
+ *
+ * Issue 11, the bake plan: by default the source makes the plan of its scene (systems/plan
+ * cu_plan_make; the allowed camera is the scene's camera.bounds, else the terrain square or the
+ * clouds' square, the frame 1280×720 with the scene's fov — the inputs `cumulus bake` uses, so a
+ * folder of `cumulus bake SCENE` loads in full) and the module follows it (cu_clouds_desc.plan):
+ * clouds that cannot be seen get no entity, products no allowed frame uses are not baked, views
+ * are baked at the plan's (supersampled) resolution. cu_clouds_source_desc.no_plan /
+ * cu_clouds_source_set_plan(false) (`--no-plan` of render, view, play) bake everything instead;
+ * cu_clouds_source_set_plan_inputs gives the plan a script's camera path (`cumulus play`).
+ * The plan is for a 1280×720 frame (or the script's): a larger frame may show a reduced view a
+ * little softer than the full one would be.
+ * Reloads: an edited scene (cu_clouds_source_reload or the scene watcher) is planned again; when
+ * the new plan keeps for every continuing cloud what the old one kept (and an added cloud in
+ * full), the module reloads in place; otherwise the module is made again from the edited scene
+ * (every cloud baked or loaded again; cu_clouds_source_module then returns the new module).
  */
 #ifndef CU_CLOUD_SOURCE_H
 #define CU_CLOUD_SOURCE_H
@@ -18,7 +33,13 @@
 #include "app/gfx_scene.h"
 #include "billboard/cloud_runtime.h"
 #include "core/log.h"
+#include "plan/plan.h"
 #include "scene/scene.h"
+
+/* Fills *in (zeroed by the caller) with the plan inputs for `scene` (the scene the source is made
+ * of: cloud indices of in->script_edited are its). The arrays *in points to must stay valid until
+ * the next call (the source reads them only inside cu_plan_make). Returns 0 or a cu_status. */
+typedef cu_status (*cu_clouds_plan_inputs_fn)(void *user, const cu_scene *scene, cu_plan_inputs *in, cu_error *err);
 
 typedef struct cu_clouds_source_desc {
     bool async;             /* bake in the background (frames show what has arrived) */
@@ -30,6 +51,9 @@ typedef struct cu_clouds_source_desc {
     bool keep_images;
     const char *watch_scene; /* issue 7: hot-reload this scene file; NULL: cu_clouds_source_set_watch's */
     uint64_t gpu_budget_bytes; /* issue 7: cu_clouds_desc.gpu_budget_bytes (0 = no limit) */
+    bool no_plan;           /* issue 11: bake every product of every cloud (no cu_clouds_desc.plan) */
+    cu_clouds_plan_inputs_fn plan_inputs; /* issue 11: the plan inputs (NULL: the defaults) */
+    void *plan_inputs_user;
 } cu_clouds_source_desc;
 
 /* The make of the source with explicit settings (tests); the registered make passes NULL
@@ -45,6 +69,14 @@ cu_world *cu_clouds_source_world(void *user);
  * (a changed irradiance changes every bake hash, so every cloud is re-uploaded with it). Returns
  * cu_clouds_reload_scene's status; *changed as there. */
 cu_status cu_clouds_source_reload(void *user, const cu_scene *scene, int *changed, cu_error *err);
+/* issue 11: the plan the source follows (NULL: none, no_plan). Valid until the next reload/frame. */
+const cu_plan *cu_clouds_source_plan(void *user);
+/* issue 11: sources made from now on with defaults (the registered make) follow the plan (true,
+ * the default) or bake everything (false: `--no-plan`). */
+void cu_clouds_source_set_plan(bool follow);
+/* issue 11: the plan inputs of sources made from now on with defaults (`cumulus play`: the
+ * script's camera path). NULL: the defaults. */
+void cu_clouds_source_set_plan_inputs(cu_clouds_plan_inputs_fn fn, void *user);
 void cu_clouds_source_set_async(bool async);
 /* issue 7: sources made from now on watch this scene file (and the bake folder they load) and
  * hot-reload the clouds that changed at the next frame (`cumulus view SCENE`). NULL: none. */

@@ -17,8 +17,10 @@ if(CUMULUS_GL)
   # registration: compiled into the executable (and the GPU tests), not into cu_billboard, so the
   # module's own tests need no GL.
   list(APPEND CU_APP_SOURCES systems/billboard/cloud_source.c systems/billboard/cloud_gpu_gl.c app/cmd_clouds.c)
+  # (the source follows the bake plan, issue 11: systems/plan and the bake's plan bridge)
   cu_add_test(test_runtime_gpu SOURCES tests/unit/test_runtime_gpu.c app/gfx_scene.c systems/billboard/cloud_source.c systems/billboard/cloud_gpu_gl.c
-              LIBS ${CU_RUNTIME_LIBS} cu_gfx cu_platform PkgConfig::EPOXY PkgConfig::EGL PkgConfig::GLFW PkgConfig::STB
+              systems/cloud_bake/bake_plan.c
+              LIBS cu_plan ${CU_RUNTIME_LIBS} cu_gfx cu_platform PkgConfig::EPOXY PkgConfig::EGL PkgConfig::GLFW PkgConfig::STB
               LABELS gfx TIMEOUT 300)
   # issue 7: --log-json of the run-time through `cumulus render` (EGL headless)
   cu_add_test(test_runtime_cli SOURCES tests/unit/test_runtime_cli.c LIBS PkgConfig::CJSON LABELS gfx TIMEOUT 120)

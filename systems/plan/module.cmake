@@ -10,6 +10,19 @@ if(CUMULUS_TESTS)
   set_tests_properties(test_plan PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>")
 endif()
 if(CUMULUS_GL)
+  # The commands follow the plan by default (render, bake; --no-plan bakes everything): through
+  # the built executable, EGL headless for the render cases (docs/plan.md).
+  cu_add_test(test_plan_cli SOURCES tests/unit/test_plan_cli.c LIBS PkgConfig::CJSON PkgConfig::STB LABELS gfx TIMEOUT 300)
+  if(CUMULUS_TESTS)
+    add_dependencies(test_plan_cli cumulus)
+    set_tests_properties(test_plan_cli PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>")
+    if(CUMULUS_SANITIZE)
+      # as the other GL tests: Mesa's unattributable leaks in the rendering child processes
+      set_property(TEST test_plan_cli APPEND PROPERTY ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")
+    endif()
+  endif()
+endif()
+if(CUMULUS_GL)
   # Pruned frames against unpruned ones on the GPU (EGL headless): the run time following a plan
   # draws what the run time baking everything draws, within 1/255 (docs/plan.md).
   cu_add_test(test_plan_gpu SOURCES tests/unit/test_plan_gpu.c app/gfx_scene.c systems/billboard/cloud_gpu_gl.c

@@ -5,7 +5,9 @@
 #  * always (when CUMULUS_TESTS): test_fuzz_regressions replays tests/fuzz/regressions/<target>/*
 #    and tests/fuzz/corpus/<target>/* through the same entry points as the fuzzers
 #    (tests/fuzz/fuzz_entry.c), so under the ASan build every crash once found stays fixed;
-#    test_limits checks the limits and path rules through the library and the CLI.
+#    test_limits checks the limits and output paths through the library and the CLI; test_paths
+#    the names written inside scripts and manifests (--allow-any-path); test_save_crash a scene
+#    save under injected I/O faults (EIO, ENOSPC) and under kill -9 (docs/reliability.md).
 #  * CUMULUS_FUZZ=ON (configure with CC=clang -DCUMULUS_SANITIZE=ON -DCUMULUS_GL=OFF): the
 #    libFuzzer executables fuzz_<target>, all built by the `fuzz_targets` target. The engine's
 #    object libraries get coverage instrumentation (-fsanitize=fuzzer-no-link) on top of ASan+UBSan.
