@@ -129,6 +129,19 @@ static int source_apply(ed_source *s, const cu_edoc *d) {
         if (!cu_reflect_equal(&cu_type_bake, &sa, &sb) || ne == CU_EDOC_MAX_SELECT) reload = true;
         else edits[ne++] = i;
     }
+    /* a cloud that had the same shape and optics as another (a fresh duplicate) shares one baked
+     * set with it in the runtime's plan; cu_clouds_edit of one of them does not complete there
+     * (reported to systems/billboard), so such an edit goes through the reload, which re-plans */
+    for (int k = 0; k < ne && !reload; k++) {
+        const cu_cloud_desc *a = &o->clouds[edits[k]];
+        for (int j = 0; j < o->cloud_count && !reload; j++) {
+            if (j == edits[k]) continue;
+            cu_cloud_desc t = o->clouds[j];
+            memcpy(t.name, a->name, sizeof t.name);
+            memcpy(t.position, a->position, sizeof t.position);
+            reload = cu_reflect_equal(&cu_type_cloud, a, &t);
+        }
+    }
     int changed = 0;
     if (reload) {
         cu_error e = {0};
@@ -240,6 +253,8 @@ typedef struct ed_stats {
     double preview_after[64];   /* its final bake's start → its low-resolution preview is in (the
                                    time the re-baked cloud is not drawn) */
     bool preview_done;
+    const cu_clouds *module;    /* the front's module at the release */
+    double full_seen_at;        /* its ring was complete (t_full, or the first frame seen so) */
     int n_shown, n_ring, n_preview;
 } ed_stats;
 
@@ -272,10 +287,12 @@ static void bench_check(ed_stats *st, const ed_source *front, bool stale, double
         return;
     }
     cu_clouds_set_info inf = cu_clouds_query_set(m, si);
-    if (st->bake_from < 0 || inf.t_edit < st->bake_from) return; /* its final bake has not started yet */
+    /* its final bake has not started yet (unless the source made its module again since the
+     * release: then every set of it is baked after the release) */
+    if (st->bake_from < 0 || (m == st->module && inf.t_edit < st->bake_from)) return;
     if (!st->preview_done && (inf.t_preview > 0 || inf.t_full > 0)) {
         st->preview_done = true;
-        double t = (inf.t_preview > 0 ? inf.t_preview : inf.t_full) - inf.t_edit;
+        double t = (inf.t_preview > 0 ? inf.t_preview : inf.t_full) - (inf.t_edit > 0 ? inf.t_edit : st->release_at);
         if (st->n_preview < 64) st->preview_after[st->n_preview++] = t;
         if (print) fprintf(stderr, "EDIT: re-bake -> first views (preview) in: %.3f s\n", t);
     }
@@ -287,10 +304,16 @@ static void bench_check(ed_stats *st, const ed_source *front, bool stale, double
         if (st->n_shown < 64) st->shown_after[st->n_shown++] = t;
         if (print) fprintf(stderr, "EDIT: release -> every drawn view full resolution: %.3f s\n", t);
     }
-    bool unseen = inf.state == CU_VIEWS_FULL && !st->shown_full_done && inf.t_full > 0 && now - inf.t_full > 2;
+    if (getenv("CUMULUS_EDIT_DEBUG") && print)
+        fprintf(stderr, "EDIT: bench: state %d t_edit %.3f t_full %.3f t_onscreen_full %.3f (from release) same module %d\n",
+                inf.state, inf.t_edit - st->release_at, inf.t_full - st->release_at, inf.t_onscreen_full - st->release_at,
+                m == st->module);
+    if (inf.state == CU_VIEWS_FULL && !(st->full_seen_at > 0)) st->full_seen_at = now;
+    if (inf.t_full > 0) st->full_seen_at = inf.t_full;
+    bool unseen = inf.state == CU_VIEWS_FULL && !st->shown_full_done && now - st->full_seen_at > 2;
     if (unseen && print) fprintf(stderr, "EDIT: release -> the cloud was not on screen (culled): no on-screen time\n");
     if (inf.state == CU_VIEWS_FULL && (st->shown_full_done || unseen)) {
-        double t = (inf.t_full > 0 ? inf.t_full : now) - st->release_at;
+        double t = st->full_seen_at - st->release_at;
         if (st->n_ring < 64) st->ring_after[st->n_ring++] = t;
         if (print) fprintf(stderr, "EDIT: release -> whole ring full resolution: %.3f s\n", t);
         st->release_at = 0;
@@ -476,6 +499,7 @@ CU_COMMAND(cmd_edit, "edit",
     uint64_t shown_revision = doc.revision;
     int frame = 0;
     double wait_since = -1;
+    bool wait_said = false;
     for (;; frame++) {
         double now = cu_now(), dt = now - t_prev;
         t_prev = now;
@@ -491,9 +515,18 @@ CU_COMMAND(cmd_edit, "edit",
                 if (wait_since < 0) wait_since = now;
                 if ((back.user || source_pending(&front) > 0 || want_rebuild || front_stale || stats.release_at > 0) &&
                     now - wait_since < 120) {
+                    if (now - wait_since > 20 && !wait_said) {
+                        /* a test stuck here says on what */
+                        wait_said = true;
+                        fprintf(stderr, "EDIT: wait_bakes: still waiting after 20 s: back source %s, %d cloud(s) incomplete, "
+                                        "rebuild %d, edits not applied %d, bench measurement %d\n",
+                                back.user ? "baking" : "none", source_pending(&front), want_rebuild, front_stale,
+                                stats.release_at > 0);
+                    }
                     waiting = true;
                     break;
                 }
+                wait_said = false;
                 wait_since = -1;
             } else if (it->kind == CU_SCRIPT_WAIT_RELOAD) {
                 /* the k-th wait_reload holds the clock until the k-th reload of the file happened
@@ -579,6 +612,8 @@ CU_COMMAND(cmd_edit, "edit",
                  * gesture's last preview edit was already final) the last one made */
                 stats.bake_from = front_stale ? -1 : last_rebake;
                 stats.shown_full_done = stats.preview_done = false;
+                stats.module = cu_clouds_source_module(front.user);
+                stats.full_seen_at = 0;
                 snprintf(stats.cloud, sizeof stats.cloud, "%s", doc.scene.clouds[si].name);
             }
         }

@@ -18,9 +18,9 @@ for ci, c in enumerate(d['clouds']):
     x0 = min(q['center'][0]-q['radii'][0] for q in e); x1 = max(q['center'][0]+q['radii'][0] for q in e)
     y0 = min(q['center'][1]-q['radii'][1] for q in e); y1 = max(q['center'][1]+q['radii'][1] for q in e)
     z0 = min(q['center'][2]-q['radii'][2] for q in e); z1 = max(q['center'][2]+q['radii'][2] for q in e)
-    W, H, D = (x1-x0)*0.92, (y1-y0), (z1-z0)*0.92
+    W, H, D = (x1-x0), (y1-y0), (z1-z0)
     cx, cz = (x0+x1)/2, (z0+z1)/2
-    base = y0 + 0.04*H
+    base = y0 + 0.02*H
     rng = random.Random(1000 + ci)
     out = []
     def add(cxx, cyy, czz, rx, ry, rz, rc, rs):

@@ -875,7 +875,7 @@ cu_status cu_gfx_target_read_image(cu_target h, cu_image *img, cu_error *err) {
     if (!g.target[TARGET_SLOT(h.id)].hdr_valid) {
         cu_error_set(err, CU_EXIT_IO,
                      "GFX: read_image: the last frame was drawn straight into the 8-bit target (an opaque frame "
-                     "with sky); draw with no_sky or use_background to get float colour");
+                     "with sky); draw it with hdr (or no_sky, use_background) to get float colour");
         return CU_EXIT_IO;
     }
     if (cu_image_alloc(img, t.width, t.height)) {

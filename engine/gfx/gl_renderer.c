@@ -264,12 +264,12 @@ static void bind_sky_lut(GLuint p) {
 static bool grow(void **p, size_t *cap, size_t need, size_t elem);
 
 /* Level of detail: stride 1 up to CHUNK_LOD_NEAR chunk sizes from the eye, doubling with every
- * doubling of the distance, at most CHUNK_LOD_MAX_STRIDE. llvmpipe's vertex stage (single
+ * doubling of the distance, at most stride 4 (CHUNK_LOD_MAX). llvmpipe's vertex stage (single
  * threaded, ~0.3 µs per triangle here whatever the shader) makes triangles the terrain's cost,
  * so the near range is 2 chunk sizes (a cell then spans at most ~1/32 rad, 20 px at 1280×720,
  * 60°). The cap keeps far hills (the rim of the field, 8 km out on the default scene) at
- * stride 4 instead of 8–16, whose 0.5–1 km facets showed on their silhouettes; it costs little,
- * because few chunks are that far inside the frustum. */
+ * stride 4 instead of 8 (500 m cells, whose facets showed on far silhouettes); on the default
+ * view it costs 13 104 triangles instead of 11 432 with a cap at 8. */
 #define CHUNK_LOD_NEAR 2.0
 #define CHUNK_LOD_MAX 2 /* stride index: stride 4 */
 

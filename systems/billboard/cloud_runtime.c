@@ -292,6 +292,7 @@ static void slot_store_level(cu_clouds *m, cu_view_set *vs, int k, cu_image *img
     if (level < 2) m->stats.previews++;
     else m->stats.fulls++;
     cu_clouds_set_refresh(vs);
+    plan_refresh(m, vs); /* issue 11: with a plan the set is full once its planned products are */
     CU_EVENT(CU_EV_TEXTURE_SWAPPED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("slot", k),
              CU_EVF_STR("level", level < 2 ? "preview" : "full"), CU_EVF_INT("generation", vs->gen),
              CU_EVF_STR("state", vs->state == CU_VIEWS_FULL ? "full" : "preview"));

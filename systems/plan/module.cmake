@@ -11,13 +11,16 @@ if(CUMULUS_TESTS)
 endif()
 if(CUMULUS_GL)
   # The commands follow the plan by default (render, bake; --no-plan bakes everything): through
-  # the built executable, EGL headless for the render cases (docs/plan.md).
-  cu_add_test(test_plan_cli SOURCES tests/unit/test_plan_cli.c LIBS PkgConfig::CJSON PkgConfig::STB LABELS gfx TIMEOUT 300)
+  # the built executable, and the cloud source in-process (reloads re-plan), EGL headless.
+  cu_add_test(test_plan_cli SOURCES tests/unit/test_plan_cli.c app/gfx_scene.c systems/billboard/cloud_source.c
+              systems/billboard/cloud_gpu_gl.c systems/cloud_bake/bake_plan.c
+              LIBS cu_plan ${CU_RUNTIME_LIBS} cu_gfx cu_platform PkgConfig::EPOXY PkgConfig::EGL PkgConfig::GLFW PkgConfig::STB
+              LABELS gfx TIMEOUT 300)
   if(CUMULUS_TESTS)
     add_dependencies(test_plan_cli cumulus)
     set_tests_properties(test_plan_cli PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>")
     if(CUMULUS_SANITIZE)
-      # as the other GL tests: Mesa's unattributable leaks in the rendering child processes
+      # as the other GL tests: Mesa's unattributable leaks (in-process and in the child processes)
       set_property(TEST test_plan_cli APPEND PROPERTY ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")
     endif()
   endif()

@@ -74,7 +74,9 @@ TEST(bake_cli, json_shape_cache_and_threads) {
     char a[2048], *out = NULL;
     const char *s = scene_file(), *t = cu_test_tmpdir();
     for (int pass = 0; pass < 2; pass++) {
-        snprintf(a, sizeof a, "bake %s --out %s/j%d --cache %s/cache --threads %d --json --float", s, t, pass, t, pass + 1);
+        /* --no-plan: every product (the scene has no terrain, so the plan would leave out the map) */
+        snprintf(a, sizeof a, "bake %s --out %s/j%d --cache %s/cache --threads %d --json --float --no-plan", s, t, pass, t,
+                 pass + 1);
         CHECK_EQ_INT(run(a, &out, NULL), 0);
         cJSON *j = out ? cJSON_Parse(out) : NULL;
         CHECK_MSG(j != NULL, "not JSON: %s", out ? out : "(none)");
@@ -91,7 +93,7 @@ TEST(bake_cli, json_shape_cache_and_threads) {
         out = NULL;
     }
     /* a fresh bake with 2 threads (no cache) writes the same bytes as the 1-thread one */
-    snprintf(a, sizeof a, "bake %s --out %s/j2 --threads 2 --float", s, t);
+    snprintf(a, sizeof a, "bake %s --out %s/j2 --threads 2 --float --no-plan", s, t);
     CHECK_EQ_INT(run(a, &out, NULL), 0);
     CHECK(out && strstr(out, "ray casting") && strstr(out, "334")); /* the Table 1 comparison */
     free(out);
@@ -248,7 +250,8 @@ TEST(bake_cli, volume_frame_at_a_baked_observer_reproduces_the_view) {
     }
 }
 
-/* `bake --plan [--script S]` (issue 11): the products of the plan, counted in --json. */
+/* `bake [--plan] [--script S]` (issue 11): the products of the plan, counted in --json; the plan
+ * is the default (--plan changes nothing), --no-plan bakes every product. */
 static const cJSON *products_of(const cJSON *j, const char *key) {
     return cJSON_GetObjectItemCaseSensitive(cJSON_GetObjectItemCaseSensitive(j, "products"), key);
 }
@@ -300,8 +303,38 @@ TEST(bake_cli, plan_bakes_what_the_plan_keeps) {
         cJSON_Delete(mj);
         free(m);
     }
-    /* --script needs --plan */
-    snprintf(a, sizeof a, "bake %s/assets/scenes/single_cloud.json --out %s/px --script %s/assets/scripts/valley.json", src,
-             t, src);
+    /* the plan is the default: --script alone plans for the script (no under view), and without
+     * --plan the products are the same as with it */
+    snprintf(a, sizeof a, "bake %s/assets/scenes/single_cloud.json --out %s/px %s --script %s/assets/scripts/valley.json",
+             src, t, small, src);
+    CHECK_EQ_INT(run(a, &out, NULL), 0);
+    j = out ? cJSON_Parse(out) : NULL;
+    CHECK_MSG(j != NULL, "%s: not JSON", a);
+    CHECK_EQ_INT(products_of(j, "under_views")->valuedouble, 0);
+    cJSON_Delete(j);
+    free(out);
+    snprintf(a, sizeof a, "bake %s/assets/scenes/shadows_off.json --out %s/pd %s", src, t, small);
+    CHECK_EQ_INT(run(a, &out, NULL), 0);
+    j = out ? cJSON_Parse(out) : NULL;
+    CHECK(j != NULL);
+    CHECK_EQ_INT(products_of(j, "transmittance_maps")->valuedouble, 0);
+    cJSON_Delete(j);
+    free(out);
+    /* --no-plan: every product of every cloud (3 clouds of shadows_off: 3 maps) */
+    snprintf(a, sizeof a, "bake %s/assets/scenes/shadows_off.json --out %s/pn %s --no-plan", src, t, small);
+    CHECK_EQ_INT(run(a, &out, NULL), 0);
+    j = out ? cJSON_Parse(out) : NULL;
+    CHECK(j != NULL);
+    CHECK_EQ_INT(products_of(j, "transmittance_maps")->valuedouble, 3);
+    CHECK_EQ_INT(products_of(j, "under_views")->valuedouble, 3);
+    cJSON_Delete(j);
+    free(out);
+    snprintf(p, sizeof p, "%s/pn/cloud_0_castle/transmittance.png", t);
+    CHECK(cu_file_exists(p));
+    /* --script feeds the plan: not with --no-plan; --plan and --no-plan contradict */
+    snprintf(a, sizeof a, "bake %s/assets/scenes/single_cloud.json --out %s/px2 --no-plan --script %s/assets/scripts/valley.json",
+             src, t, src);
     expect_exit(a, 2, "--script");
+    snprintf(a, sizeof a, "bake %s/assets/scenes/single_cloud.json --out %s/px3 --plan --no-plan", src, t);
+    expect_exit(a, 2, "--no-plan");
 }

@@ -22,6 +22,7 @@
 #include <stb_image.h>
 
 #include "app/gfx_scene.h"
+#include "gfx/gl_internal.h" /* cu_gl_target: whether the context allows direct frames */
 #include "core/image.h"
 #include "core/util.h"
 #include "tests/test.h"
@@ -344,6 +345,73 @@ TEST(gfx, terrain_only_frame_matches_golden) {
         cu_test_check_golden(names[k], px, W, H);
     }
     free(px);
+    cu_gfx_target_destroy(t);
+    cu_gfx_scene_destroy(&gs);
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+}
+
+/* Direct frames (renderer.h): an opaque frame drawn straight into the 8-bit sRGB target equals the
+ * same frame through the HDR target + present pass within 1/255 per channel (they round
+ * differently: once on write vs half floats then once in the present pass; a cloud's blend
+ * decodes and re-encodes the 8-bit background). terrain_only.json's camera with one soft cloud
+ * quad in front of it, so the sky, the terrain and the linear blend are all compared. After a
+ * direct frame there is no float colour to read, and read_image says so. */
+TEST(gfx, direct_frame_equals_hdr_frame) {
+    cu_scene sc;
+    cu_error err = {0};
+    char path[600];
+    snprintf(path, sizeof path, "%s/assets/scenes/terrain_only.json", CUMULUS_SOURCE_DIR);
+    if (cu_scene_load_file(&sc, path, &err)) {
+        CHECK_MSG(false, "%s", err.msg);
+        return;
+    }
+    cu_gfx_session s;
+    if (!begin(&s, NULL)) { cu_scene_free(&sc); return; }
+    cu_gfx_scene gs;
+    CHECK_MSG(cu_gfx_scene_make(&gs, &sc, &err) == 0, "%s", err.msg);
+    cu_texture disc = soft_disc(64);
+    upload_all();
+    const int W = 160, H = 90;
+    cu_target t = cu_gfx_target_make(W, H);
+    uint8_t *a = malloc((size_t)W * (size_t)H * 4), *b = malloc((size_t)W * (size_t)H * 4),
+            *c = malloc((size_t)W * (size_t)H * 4);
+    cu_view_desc v = {.fov = sc.camera.fov, .near_plane = sc.camera.near_plane, .far_plane = sc.camera.far_plane};
+    memcpy(v.eye, sc.camera.eye, sizeof v.eye);
+    memcpy(v.look, sc.camera.look, sizeof v.look);
+    cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
+    CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, c, &err) == 0); /* no cloud */
+    cu_cloud_quad q = {.center = {-1500, 800, 0}, .half_size = {500, 500}, .yaw = 3.14159265f, .layers = {disc},
+                       .weights = {1}};
+    f.clouds = &q;
+    f.cloud_count = 1;
+    CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, a, &err) == 0);
+    cu_gl_target_info ti;
+    CHECK(cu_gl_target(t, &ti));
+    cu_image img = {0};
+    if (ti.direct) {
+        cu_error e2 = {0};
+        CHECK_EQ_INT(cu_gfx_target_read_image(t, &img, &e2), CU_EXIT_IO);
+        CHECK_MSG(strstr(e2.msg, "8-bit target") != NULL, "%s", e2.msg);
+    } else {
+        printf("NOTE: direct frames are off (no texture views, or CUMULUS_GFX_DIRECT=0): all frames are HDR\n");
+    }
+    f.hdr = true;
+    CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, b, &err) == 0);
+    CHECK(cu_gfx_target_read_image(t, &img, &err) == 0);
+    cu_image_free(&img);
+    int worst = 0, cloud_px = 0;
+    for (int i = 0; i < W * H; i++) {
+        for (int k = 0; k < 4; k++) worst = abs(a[4 * i + k] - b[4 * i + k]) > worst ? abs(a[4 * i + k] - b[4 * i + k]) : worst;
+        cloud_px += abs(a[4 * i] - c[4 * i]) > 8;
+    }
+    printf("direct vs HDR frame: largest difference %d/255; %d pixels show the cloud\n", worst, cloud_px);
+    CHECK_MSG(worst <= 1, "direct and HDR frames differ by %d/255", worst);
+    CHECK_MSG(cloud_px > 100, "the cloud covers only %d pixels", cloud_px);
+    free(a);
+    free(b);
+    free(c);
+    cu_gfx_texture_destroy(disc);
     cu_gfx_target_destroy(t);
     cu_gfx_scene_destroy(&gs);
     cu_gfx_session_end(&s);

@@ -151,9 +151,10 @@ TEST(light_beyond, options_off_by_default_bake_the_spec_model) {
                   " \"clouds\": [{\"name\": \"a\", \"position\": [0, 1500, 0], \"extinction\": 0.01,\n"
                   "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300]}]}]}\n");
     char cmd[4096], *out_a = NULL, *out_b = NULL;
-    snprintf(cmd, sizeof cmd, "bake %s --out %s/bake_a --json", a, cu_test_tmpdir());
+    /* --no-plan: every product (no terrain: the plan would leave out the transmittance map) */
+    snprintf(cmd, sizeof cmd, "bake %s --out %s/bake_a --json --no-plan", a, cu_test_tmpdir());
     CHECK_EQ_INT(cu_test_run_cumulus(cmd, &out_a, NULL), 0);
-    snprintf(cmd, sizeof cmd, "bake %s --out %s/bake_b --json", b, cu_test_tmpdir());
+    snprintf(cmd, sizeof cmd, "bake %s --out %s/bake_b --json --no-plan", b, cu_test_tmpdir());
     CHECK_EQ_INT(cu_test_run_cumulus(cmd, &out_b, NULL), 0);
     free(out_a);
     free(out_b);

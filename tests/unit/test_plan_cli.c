@@ -10,8 +10,15 @@
  *     bakes every product;
  *   - the default scene's plan keeps everything: its bake has the same manifest hashes with and
  *     without the plan (small overrides here; docs/plan.md has the full-size run);
- *   - flag errors: --plan with --no-plan, --script with --no-plan (exit 2 naming the flag).
- * Needs a GL (EGL headless) build for the render cases.
+ *   - `cumulus play` plans for the script's camera path: a path that never looks up at the cloud
+ *     queues no under view (slot n), --no-plan queues it;
+ *   - flag errors: --plan with --no-plan, --script with --no-plan (exit 2 naming the flag);
+ *   - the cloud source itself (cu_clouds_source_make, in-process): it follows the plan of its
+ *     scene (no entity for the far cloud; .no_plan: both), and after an edit
+ *     (cu_clouds_source_reload, or the scene watcher of `cumulus view`) it follows the edited
+ *     scene's plan — in place while the plan keeps what it kept, with a new module when the
+ *     plan changed (the far cloud moved into view).
+ * Needs a GL (EGL headless) build.
  */
 #include <cjson/cJSON.h>
 #include <stb_image.h>
@@ -20,6 +27,10 @@
 #include <string.h>
 #include <sys/wait.h>
 
+#include <unistd.h>
+
+#include "app/gfx_scene.h"
+#include "billboard/cloud_source.h"
 #include "core/util.h"
 #include "tests/test.h"
 
@@ -27,11 +38,11 @@
 #define SHADOWS_OFF CUMULUS_SOURCE_DIR "/assets/scenes/shadows_off.json"
 
 /* bake-queued events of --log-json (stderr) per cloud name; -1 when the log cannot be read. */
-typedef struct queued { int near, far_away, other, bad, hits; } queued;
+typedef struct queued { int near, far_away, other, bad, hits, near_full; } queued;
 
 static queued count_queued(const char *err_text) {
     queued q = {0};
-    if (!err_text) return (queued){-1, -1, -1, -1, -1};
+    if (!err_text) return (queued){-1, -1, -1, -1, -1, -1};
     const char *p = err_text;
     while (*p) {
         const char *e = strchr(p, '\n');
@@ -46,6 +57,11 @@ static queued count_queued(const char *err_text) {
                 const cJSON *cl = cJSON_GetObjectItemCaseSensitive(o, "cloud");
                 if (!cJSON_IsObject(o)) q.bad++;
                 else if (cJSON_IsString(ev) && !strcmp(ev->valuestring, "cache-hit")) q.hits++;
+                else if (cJSON_IsString(ev) && !strcmp(ev->valuestring, "texture-swapped")) {
+                    const cJSON *st = cJSON_GetObjectItemCaseSensitive(o, "state");
+                    q.near_full += cJSON_IsString(cl) && !strcmp(cl->valuestring, "near") && cJSON_IsString(st) &&
+                                   !strcmp(st->valuestring, "full");
+                }
                 else if (cJSON_IsString(ev) && !strcmp(ev->valuestring, "bake-queued")) {
                     const char *c = cJSON_IsString(cl) ? cl->valuestring : "";
                     if (!strcmp(c, "near")) q.near++;
@@ -115,6 +131,9 @@ TEST(plan_cli, render_bakes_only_the_visible_cloud_and_no_plan_bakes_both_with_e
     CHECK_EQ_INT(b.near, 35);
     CHECK_EQ_INT(b.far_away, 35);  /* --no-plan: every product of every cloud */
     CHECK_EQ_INT(a.other + b.other, 0);
+    /* the swap of the last planned view completes the set (a full set is its planned products) */
+    CHECK_EQ_INT(a.near_full, 1);
+    CHECK_EQ_INT(b.near_full, 1);
     int w1 = 0, h1 = 0, w2 = 0, h2 = 0;
     unsigned char *p1 = load_png("far_plan", &w1, &h1), *p2 = load_png("far_all", &w2, &h2);
     if (p1 && p2) {
@@ -293,4 +312,198 @@ TEST(plan_cli, plan_flags_are_checked) {
     CHECK_EQ_INT(run("", args, NULL, &err), 2);
     CHECK_MSG(err && strstr(err, "--script"), "%s", err ? err : "(no stderr)");
     free(err);
+}
+
+/* bake-queued events in slot `slot` (-1: any, the prepare jobs included) of a --log-json stderr text. */
+static int queued_slot(const char *err_text, int slot) {
+    int n = 0;
+    char key[64];
+    snprintf(key, sizeof key, "\"slot\":%d,", slot);
+    for (const char *p = err_text; p && (p = strstr(p, "\"event\":\"bake-queued\"")); p++) {
+        const char *e = strchr(p, '\n');
+        size_t len = e ? (size_t)(e - p) : strlen(p);
+        const char *k = slot < 0 ? p : strstr(p, key);
+        n += k && (size_t)(k - p) < len;
+    }
+    return n;
+}
+
+TEST(plan_cli, play_plans_for_the_script_camera_path) {
+    const char *tmp = cu_test_tmpdir();
+    char scene[1024], script[1024], args[4096];
+    snprintf(scene, sizeof scene, "%s/single_cloud.json", tmp);
+    size_t n = 0;
+    char *text = cu_read_file(CUMULUS_SOURCE_DIR "/assets/scenes/single_cloud.json", &n, 0, NULL);
+    CHECK(text != NULL);
+    if (!text) return;
+    CHECK(cu_write_file_atomic(scene, text, n, NULL) == 0);
+    free(text);
+    /* valley.json's path (eyes 700-900 m high, looking at 500 m): never up at the 1500-m cloud */
+    const char *js =
+        "{\"version\": 1, \"name\": \"plan_path\", \"scene\": \"single_cloud.json\", \"step\": 0.5, \"size\": [160, 90],"
+        " \"fov\": 60, \"camera\": {\"keys\": [{\"t\": 0, \"eye\": [-3000, 700, -500], \"look\": [0, 500, 0]},"
+        " {\"t\": 2, \"eye\": [-1500, 800, 1500], \"look\": [0, 500, 0]}, {\"t\": 4, \"eye\": [500, 900, 2500], \"look\": [0, 500, 0]}]},"
+        " \"steps\": []}";
+    snprintf(script, sizeof script, "%s/plan_path.json", tmp);
+    CHECK(cu_write_file_atomic(script, js, strlen(js), NULL) == 0);
+    char *e1 = NULL, *e2 = NULL;
+    snprintf(args, sizeof args, "play '%s' --out '%s/play_plan' --log-json", script, tmp);
+    CHECK_EQ_INT(run("", args, NULL, &e1), 0);
+    snprintf(args, sizeof args, "play '%s' --out '%s/play_all' --no-plan --log-json", script, tmp);
+    CHECK_EQ_INT(run("", args, NULL, &e2), 0);
+    /* single_cloud: 32 ring views (slots 0-31), the under view 32, the map 33, the prepare job -1 */
+    CHECK_EQ_INT(queued_slot(e1, 32), 0);
+    CHECK_EQ_INT(queued_slot(e2, 32), 1);
+    CHECK_EQ_INT(queued_slot(e1, 33), 1);
+    CHECK_EQ_INT(queued_slot(e1, -1), 34);
+    CHECK_EQ_INT(queued_slot(e2, -1), 35);
+    CHECK_MSG(e1 && strstr(e1, "(script camera)"), "the play's plan is not the script's");
+    free(e1);
+    free(e2);
+}
+
+/* ---- the cloud source, in-process ------------------------------------------------------------ */
+
+static const char *k_far =
+    "{\"version\": 1, \"sun\": {\"direction\": [0.4364, 0.8729, 0.2182]},"
+    " \"terrain\": {\"seed\": 3, \"size\": 8000, \"resolution\": 33, \"height\": 300},"
+    " \"shadows\": \"physical\","
+    " \"bake\": {\"views\": 4, \"resolution\": 16, \"voxels\": 12, \"orders\": 1, \"pattern_radius\": 1},"
+    " \"clouds\": [{\"name\": \"near\", \"position\": [0, 1500, 0], \"extinction\": %g,"
+    "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300], \"density_center\": 1, \"density_surface\": 0.2}]},"
+    "  {\"name\": \"far_away\", \"position\": [%g, 1500, 0], \"extinction\": 0.01,"
+    "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300], \"density_center\": 1, \"density_surface\": 0.2}]}%s],"
+    " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0], \"far\": 100000}}";
+
+static const char *k_added =
+    ", {\"name\": \"added\", \"position\": [1500, 1800, 500], \"extinction\": 0.01,"
+    "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [300, 200, 250], \"density_center\": 1, \"density_surface\": 0.2}]}";
+
+static bool far_text(char *buf, size_t cap, double ext, double far_x, bool added) {
+    snprintf(buf, cap, k_far, ext, far_x, added ? k_added : "");
+    return true;
+}
+
+static bool far_scene(cu_scene *s, double ext, double far_x, bool added) {
+    char text[4096];
+    far_text(text, sizeof text, ext, far_x, added);
+    cu_error err = {0};
+    cu_status st = cu_scene_load_memory(s, text, strlen(text), "far", &err);
+    CHECK_MSG(st == 0, "scene: %s", err.msg);
+    return st == 0;
+}
+
+static int entities(void *src) {
+    cu_clouds *m = cu_clouds_source_module(src);
+    if (!m) return -1;
+    int n = 0;
+    cu_iter it = cu_query_iter(cu_clouds_source_world(src), &(cu_query_desc){.with = {cu_clouds_query_components(m).cloud}});
+    while (cu_iter_next(&it)) n += it.count;
+    return n;
+}
+
+static unsigned products(void *src, int i) {
+    const cu_plan *p = cu_clouds_source_plan(src);
+    return p && i < p->cloud_count ? p->clouds[i].products : 0xffu;
+}
+
+TEST(plan_cli, source_follows_the_plan_and_replans_after_edits) {
+    cu_scene s1, s2, s3, s4;
+    if (!far_scene(&s1, 0.01, 250000, false)) return;
+    far_scene(&s2, 0.012, 250000, false);       /* an edit the plan does not see */
+    far_scene(&s3, 0.012, 250000, true);        /* + a visible cloud: kept in full */
+    far_scene(&s4, 0.012, 3000, true);          /* the far cloud moves into view: the plan changes */
+    cu_gfx_session sess;
+    cu_error err = {0};
+    if (cu_gfx_session_begin_headless(&sess, NULL, &err)) {
+        CHECK_MSG(0, "headless session: %s", err.msg);
+        goto done;
+    }
+    void *src = NULL, *all = NULL;
+    CHECK_EQ_INT(cu_clouds_source_make(&s1, &(cu_clouds_source_desc){.threads = 2}, &src, &err), 0);
+    CHECK_EQ_INT(cu_clouds_source_make(&s1, &(cu_clouds_source_desc){.threads = 2, .no_plan = true}, &all, &err), 0);
+    if (!src || !all) goto end;
+    CHECK(cu_clouds_source_plan(all) == NULL);
+    CHECK_EQ_INT(entities(all), 2);
+    CHECK(cu_clouds_source_plan(src) != NULL);
+    CHECK_EQ_INT((int)products(src, 0), CU_PLAN_ALL);
+    CHECK_EQ_INT((int)products(src, 1), 0);
+    CHECK_EQ_INT(entities(src), 1);
+    CHECK_EQ_INT(cu_clouds_incomplete(cu_clouds_source_module(src)), 0);
+    /* (a module made again starts with zero stats: edits and clouds_added tell the two paths
+     * apart — a module pointer may be reused by the allocator) */
+    /* the same plan: reloaded in place, only the edited cloud bakes */
+    int changed = -1;
+    CHECK_EQ_INT(cu_clouds_source_reload(src, &s2, &changed, &err), 0);
+    CHECK_EQ_INT(changed, 1);
+    CHECK(cu_clouds_query_stats(cu_clouds_source_module(src)).edits >= 1); /* the same module, its set rebaked */
+    CHECK_EQ_INT((int)products(src, 1), 0);
+    CHECK_EQ_INT(entities(src), 1);
+    /* an added cloud the new plan keeps in full: in place too, the plan is the new scene's */
+    CHECK_EQ_INT(cu_clouds_source_reload(src, &s3, &changed, &err), 0);
+    CHECK_EQ_INT(changed, 1);
+    CHECK_EQ_INT((int)cu_clouds_query_stats(cu_clouds_source_module(src)).clouds_added, 1);
+    const cu_plan *p3 = cu_clouds_source_plan(src);
+    CHECK(p3 && p3->cloud_count == 3);
+    CHECK_EQ_INT((int)products(src, 2), CU_PLAN_ALL);
+    CHECK(cu_clouds_bake_all(cu_clouds_source_module(src), cu_clouds_source_world(src), 60));
+    CHECK_EQ_INT(entities(src), 2);
+    /* the far cloud comes into view: the plan changed, so the module is made again from s4 */
+    CHECK_EQ_INT(cu_clouds_source_reload(src, &s4, &changed, &err), 0);
+    CHECK_EQ_INT(changed, 3);
+    CHECK_EQ_INT((int)cu_clouds_query_stats(cu_clouds_source_module(src)).clouds_added, 0); /* a new module */
+    CHECK_EQ_INT((int)cu_clouds_query_stats(cu_clouds_source_module(src)).edits, 0);
+    CHECK_EQ_INT((int)products(src, 1), CU_PLAN_ALL);
+    CHECK_EQ_INT(entities(src), 3);
+    CHECK_EQ_INT(cu_clouds_incomplete(cu_clouds_source_module(src)), 0); /* synchronous: baked in the reload */
+end:
+    if (src) cu_clouds_gfx_source.destroy(src);
+    if (all) cu_clouds_gfx_source.destroy(all);
+    cu_gfx_session_end(&sess);
+done:
+    cu_scene_free(&s1);
+    cu_scene_free(&s2);
+    cu_scene_free(&s3);
+    cu_scene_free(&s4);
+}
+
+/* The scene watcher (`cumulus view SCENE`): the module reloads the edited file itself; the source
+ * sees the reload at the next frame and follows the edited scene's plan. */
+TEST(plan_cli, source_replans_after_the_watched_scene_changes) {
+    char path[1024], text[4096];
+    snprintf(path, sizeof path, "%s/watched_far.json", cu_test_tmpdir());
+    far_text(text, sizeof text, 0.01, 250000, false);
+    CHECK(cu_write_file_atomic(path, text, strlen(text), NULL) == 0);
+    cu_scene s1;
+    if (!far_scene(&s1, 0.01, 250000, false)) return;
+    cu_gfx_session sess;
+    cu_error err = {0};
+    if (cu_gfx_session_begin_headless(&sess, NULL, &err)) {
+        CHECK_MSG(0, "headless session: %s", err.msg);
+        cu_scene_free(&s1);
+        return;
+    }
+    void *src = NULL;
+    CHECK_EQ_INT(cu_clouds_source_make(&s1, &(cu_clouds_source_desc){.threads = 2, .watch_scene = path}, &src, &err), 0);
+    if (!src) goto end;
+    CHECK_EQ_INT(entities(src), 1);
+    usleep(50 * 1000);
+    far_text(text, sizeof text, 0.01, 3000.5, false); /* the far cloud comes into view */
+    CHECK(cu_write_file_atomic(path, text, strlen(text), NULL) == 0);
+    cu_view_desc v = {.fov = 60, .near_plane = 1, .far_plane = 100000, .eye = {-3000, 50, 0}, .look = {0, 1500, 0}};
+    const cu_cloud_quad *q = NULL;
+    double t0 = cu_now();
+    while (products(src, 1) != CU_PLAN_ALL && cu_now() - t0 < 20) {
+        cu_clouds_gfx_source.frame(src, &v, &q);
+        usleep(20 * 1000);
+    }
+    CHECK_MSG(products(src, 1) == CU_PLAN_ALL, "the edited scene was not planned again");
+    /* made again: the watcher's own reload counted in the old module, not in this one */
+    CHECK_EQ_INT((int)cu_clouds_query_stats(cu_clouds_source_module(src)).reloads, 0);
+    CHECK_EQ_INT(cu_clouds_incomplete(cu_clouds_source_module(src)), 0);
+    CHECK_EQ_INT(entities(src), 2);
+    cu_clouds_gfx_source.destroy(src);
+end:
+    cu_gfx_session_end(&sess);
+    cu_scene_free(&s1);
 }

@@ -4,6 +4,8 @@
  * on a matching `cumulus bake` folder ($CUMULUS_BAKE_DIR) shows cache-hit and queues no bake;
  * $CUMULUS_GPU_BUDGET_MB bounds the layers' GPU memory (evictions show as texture-evicted) and a
  * bad value is an input error (exit 2) naming the variable.
+ * --no-plan throughout: the counts are those of every product (the scene has no terrain, so its
+ * plan leaves out the transmittance map; tests/unit/test_plan_cli.c checks the plan's counts).
  * Needs $CUMULUS_BIN and a GL (EGL headless) build.
  */
 #include <cjson/cJSON.h>
@@ -75,7 +77,7 @@ TEST(runtime_cli, render_log_json_follows_the_bake) {
     snprintf(ev1, sizeof ev1, "%s/ev_render.jsonl", tmp);
     snprintf(cmd, sizeof cmd,
              "env -u CUMULUS_BAKE_DIR -u CUMULUS_CLOUD_CACHE -u CUMULUS_CLOUDS_ASYNC -u CUMULUS_GPU_BUDGET_MB '%s' render '%s' --eye -3000,50,0 "
-             "--look 0,1500,0 --size 64x36 --mode billboard --out '%s/cli.png' --log-json 2> '%s'",
+             "--look 0,1500,0 --size 64x36 --mode billboard --no-plan --out '%s/cli.png' --log-json 2> '%s'",
              bin, scene, tmp, ev1);
     int rc = system(cmd);
     CHECK_MSG(rc == 0, "%s -> %d", cmd, rc);
@@ -92,13 +94,13 @@ TEST(runtime_cli, render_log_json_follows_the_bake) {
     /* the same scene baked to a folder: the run-time takes it from there (cache hit, no bake) */
     snprintf(bake, sizeof bake, "%s/cli_bake", tmp);
     snprintf(ev2, sizeof ev2, "%s/ev_bake.jsonl", tmp);
-    snprintf(cmd, sizeof cmd, "'%s' bake '%s' --out '%s' --log-json 2> '%s' > /dev/null", bin, scene, bake, ev2);
+    snprintf(cmd, sizeof cmd, "'%s' bake '%s' --out '%s' --no-plan --log-json 2> '%s' > /dev/null", bin, scene, bake, ev2);
     rc = system(cmd);
     CHECK_MSG(rc == 0, "%s -> %d", cmd, rc);
     snprintf(ev3, sizeof ev3, "%s/ev_cached.jsonl", tmp);
     snprintf(cmd, sizeof cmd,
              "env -u CUMULUS_CLOUD_CACHE -u CUMULUS_CLOUDS_ASYNC -u CUMULUS_GPU_BUDGET_MB CUMULUS_BAKE_DIR='%s' '%s' render '%s' "
-             "--eye -3000,50,0 --look 0,1500,0 --size 64x36 --mode billboard --out '%s/cli2.png' --log-json 2> '%s'",
+             "--eye -3000,50,0 --look 0,1500,0 --size 64x36 --mode billboard --no-plan --out '%s/cli2.png' --log-json 2> '%s'",
              bake, bin, scene, tmp, ev3);
     rc = system(cmd);
     CHECK_MSG(rc == 0, "%s -> %d", cmd, rc);
@@ -127,7 +129,7 @@ TEST(runtime_cli, gpu_budget_from_the_environment) {
     snprintf(ev, sizeof ev, "%s/ev_budget.jsonl", tmp);
     snprintf(cmd, sizeof cmd,
              "env -u CUMULUS_BAKE_DIR -u CUMULUS_CLOUD_CACHE -u CUMULUS_CLOUDS_ASYNC CUMULUS_GPU_BUDGET_MB=0.05 '%s' render "
-             "'%s' --eye -3000,50,0 --look 0,1500,0 --size 64x36 --mode billboard --out '%s/cli_b.png' --log-json 2> '%s'",
+             "'%s' --eye -3000,50,0 --look 0,1500,0 --size 64x36 --mode billboard --no-plan --out '%s/cli_b.png' --log-json 2> '%s'",
              bin, scene, tmp, ev);
     int rc = system(cmd);
     CHECK_MSG(rc == 0, "%s -> %d", cmd, rc);
@@ -138,7 +140,7 @@ TEST(runtime_cli, gpu_budget_from_the_environment) {
     snprintf(err, sizeof err, "%s/err_budget.txt", tmp);
     snprintf(cmd, sizeof cmd,
              "env -u CUMULUS_BAKE_DIR -u CUMULUS_CLOUD_CACHE -u CUMULUS_CLOUDS_ASYNC CUMULUS_GPU_BUDGET_MB=lots '%s' render "
-             "'%s' --size 64x36 --mode billboard --out '%s/cli_c.png' 2> '%s'",
+             "'%s' --size 64x36 --mode billboard --no-plan --out '%s/cli_c.png' 2> '%s'",
              bin, scene, tmp, err);
     rc = system(cmd);
     CHECK_MSG(WIFEXITED(rc) && WEXITSTATUS(rc) == 2, "%s -> %d", cmd, rc);

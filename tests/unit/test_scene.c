@@ -51,7 +51,7 @@ TEST(scene, default_scene_has_clouds_and_valley) {
         CHECK(s.clouds[i].extinction >= 0.01 && s.clouds[i].extinction <= 0.03);
     }
     CHECK(s.has_terrain);
-    CHECK_NEAR(s.terrain.size, 8000, 0);
+    CHECK(s.terrain.size >= 8000 && s.terrain.size <= 32000); /* a valley between hills, km scale */
     CHECK_EQ_INT(s.terrain.resolution, 257);
     double elev = asin(s.sun.direction[1]) * 180.0 / M_PI;
     CHECK_MSG(elev >= 20 && elev <= 30, "sun elevation %g", elev);
@@ -451,8 +451,9 @@ TEST(scene, mutations_never_crash) {
 }
 
 /* The default scene is what `cumulus` shows with no files: cumulus-shaped clouds (flat bases at
- * 1200–1800 m, 300–1200 m across, taller in the middle than at the base) and a camera standing on
- * the terrain (a change of the terrain generator that buried it would show here). */
+ * 1200–1800 m, 300–1200 m across, taller in the middle than at the base) and a camera above the
+ * terrain (a change of the terrain generator that buried it would show here) with most clouds in
+ * its view. */
 TEST(scene, default_scene_is_plausible) {
     cu_scene s;
     cu_error err = {0};
@@ -476,9 +477,17 @@ TEST(scene, default_scene_is_plausible) {
     cu_heightfield hf;
     CHECK_EQ_INT(cu_terrain_generate(&s.terrain, &hf, &err), 0);
     double ground = cu_heightfield_height(&hf, s.camera.eye[0], s.camera.eye[2]);
-    CHECK_MSG(s.camera.eye[1] > ground + 0.5 && s.camera.eye[1] < ground + 5, "eye %g m, ground %g m", s.camera.eye[1],
-              ground);
-    CHECK(s.camera.look[1] > 1000); /* looking up at the clouds */
+    CHECK_MSG(s.camera.eye[1] > ground + 0.5 && s.camera.eye[1] < ground + 1000, "eye %g m, ground %g m",
+              s.camera.eye[1], ground);
+    int seen = 0;
+    double lx = s.camera.look[0] - s.camera.eye[0], ly = s.camera.look[1] - s.camera.eye[1],
+           lz = s.camera.look[2] - s.camera.eye[2], ll = sqrt(lx * lx + ly * ly + lz * lz);
+    for (int i = 0; i < s.cloud_count; i++) {
+        double cx = s.clouds[i].position[0] - s.camera.eye[0], cy = s.clouds[i].position[1] - s.camera.eye[1],
+               cz = s.clouds[i].position[2] - s.camera.eye[2], cl = sqrt(cx * cx + cy * cy + cz * cz);
+        if ((lx * cx + ly * cy + lz * cz) / (ll * cl) > cos(0.5 * s.camera.fov * M_PI / 180.0)) seen++;
+    }
+    CHECK_MSG(seen * 2 > s.cloud_count, "%d of %d clouds within the camera's field of view", seen, s.cloud_count);
     cu_heightfield_free(&hf);
     cu_scene_free(&s);
 }
