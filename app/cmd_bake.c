@@ -17,6 +17,7 @@
 #include "cloud_model/cloud_model.h"
 #include "core/util.h"
 #include "cloud_bake/bake_plan.h"
+#include "playthrough/play_plan.h"
 #include "playthrough/script.h"
 #include "scene/scene.h"
 
@@ -70,42 +71,11 @@ static void print_json(const cu_bake_report *r) {
 static cu_status bake_planned(const cu_bake_desc *d, const char *script_path, cu_bake_report *rep, cu_error *err) {
     cu_plan_inputs in = {0};
     cu_play_script sc;
-    double(*eyes)[3] = NULL, (*looks)[3] = NULL;
-    int *edited = NULL;
+    cu_play_plan_paths buf = {0};
     cu_status st = 0;
     if (script_path) {
         if ((st = cu_play_script_load_file(&sc, script_path, err))) return st;
-        int n = sc.frames > 0 ? sc.frames : 1;
-        eyes = malloc((size_t)n * sizeof *eyes);
-        looks = malloc((size_t)n * sizeof *looks);
-        edited = malloc((size_t)(sc.step_count + 1) * sizeof *edited);
-        if (!eyes || !looks || !edited) {
-            cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory");
-            st = CU_EXIT_IO;
-            goto done;
-        }
-        for (int f = 0; f < n; f++) cu_play_camera_at(&sc, d->scene, f * sc.step, eyes[f], looks[f]);
-        int ne = 0;
-        for (int k = 0; k < sc.step_count; k++) {
-            const cu_play_step *ps = &sc.steps[k];
-            if (ps->kind == CU_PLAY_MOVE_CLOUD || ps->kind == CU_PLAY_EDIT_CLOUD || ps->kind == CU_PLAY_REMOVE_CLOUD) {
-                int ci = cu_play_find_cloud(d->scene, ps->cloud);
-                if (ci >= 0) edited[ne++] = ci;
-            } else if (ps->kind == CU_PLAY_SUN) {
-                in.script_edits_sun = true;
-            } else if (ps->kind == CU_PLAY_BAKE_SETTING) {
-                in.script_edits_bake = true;
-            }
-        }
-        in.script_eye = (const double(*)[3])eyes;
-        in.script_look = (const double(*)[3])looks;
-        in.script_frames = n;
-        in.script_name = script_path;
-        in.script_edited = edited;
-        in.script_edited_count = ne;
-        in.width = sc.width;
-        in.height = sc.height;
-        if (sc.fov > 0) in.fov = sc.fov;
+        if ((st = cu_play_plan_inputs(&sc, d->scene, script_path, &buf, &in, err))) goto done;
     }
     cu_plan p;
     st = cu_bake_scene_planned(d, &in, &p, rep, err);
@@ -115,9 +85,7 @@ static cu_status bake_planned(const cu_bake_desc *d, const char *script_path, cu
     }
     cu_plan_free(&p);
 done:
-    free(eyes);
-    free(looks);
-    free(edited);
+    cu_play_plan_paths_free(&buf);
     if (script_path) cu_play_script_free(&sc);
     return st;
 }

@@ -50,6 +50,7 @@ typedef struct ed_source {
     double t_made;
     cu_scene synced;            /* the document as the module was last given it */
     bool has_synced;
+    double module_since;        /* the last in-place reload (it may have made the module again) */
 } ed_source;
 
 static void source_free(ed_source *s) {
@@ -79,7 +80,7 @@ static bool source_make(ed_source *s, const cu_edoc *d) {
         return false;
     }
     source_synced(s, d);
-    s->t_made = cu_now();
+    s->t_made = s->module_since = cu_now();
     return true;
 }
 
@@ -130,7 +131,7 @@ static int source_apply(ed_source *s, const cu_edoc *d) {
         else edits[ne++] = i;
     }
     /* a cloud that had the same shape and optics as another (a fresh duplicate) shares one baked
-     * set with it in the runtime's plan; cu_clouds_edit of one of them does not complete there
+     * set with it in the runtime's plan; cu_clouds_edit of one of them never completes there
      * (reported to systems/billboard), so such an edit goes through the reload, which re-plans */
     for (int k = 0; k < ne && !reload; k++) {
         const cu_cloud_desc *a = &o->clouds[edits[k]];
@@ -149,6 +150,9 @@ static int source_apply(ed_source *s, const cu_edoc *d) {
             if (getenv("CUMULUS_EDIT_DEBUG")) fprintf(stderr, "EDIT: in-place reload refused: %s\n", e.msg);
             return -1;
         }
+        /* the source may have made its module again (a changed plan), possibly at the same address:
+         * its sets then carry no edit time, this stands for it */
+        s->module_since = cu_now();
     } else {
         for (int k = 0; k < ne; k++)
             if (cu_clouds_edit(m, edits[k], &n->clouds[edits[k]]) == 0) changed++;
@@ -253,7 +257,6 @@ typedef struct ed_stats {
     double preview_after[64];   /* its final bake's start → its low-resolution preview is in (the
                                    time the re-baked cloud is not drawn) */
     bool preview_done;
-    const cu_clouds *module;    /* the front's module at the release */
     double full_seen_at;        /* its ring was complete (t_full, or the first frame seen so) */
     int n_shown, n_ring, n_preview;
 } ed_stats;
@@ -287,12 +290,12 @@ static void bench_check(ed_stats *st, const ed_source *front, bool stale, double
         return;
     }
     cu_clouds_set_info inf = cu_clouds_query_set(m, si);
-    /* its final bake has not started yet (unless the source made its module again since the
-     * release: then every set of it is baked after the release) */
-    if (st->bake_from < 0 || (m == st->module && inf.t_edit < st->bake_from)) return;
+    /* its final bake has not started yet (a module the source made again counts as edited then) */
+    double te = fmax(inf.t_edit, front->module_since);
+    if (st->bake_from < 0 || te < st->bake_from) return;
     if (!st->preview_done && (inf.t_preview > 0 || inf.t_full > 0)) {
         st->preview_done = true;
-        double t = (inf.t_preview > 0 ? inf.t_preview : inf.t_full) - (inf.t_edit > 0 ? inf.t_edit : st->release_at);
+        double t = (inf.t_preview > 0 ? inf.t_preview : inf.t_full) - te;
         if (st->n_preview < 64) st->preview_after[st->n_preview++] = t;
         if (print) fprintf(stderr, "EDIT: re-bake -> first views (preview) in: %.3f s\n", t);
     }
@@ -304,10 +307,6 @@ static void bench_check(ed_stats *st, const ed_source *front, bool stale, double
         if (st->n_shown < 64) st->shown_after[st->n_shown++] = t;
         if (print) fprintf(stderr, "EDIT: release -> every drawn view full resolution: %.3f s\n", t);
     }
-    if (getenv("CUMULUS_EDIT_DEBUG") && print)
-        fprintf(stderr, "EDIT: bench: state %d t_edit %.3f t_full %.3f t_onscreen_full %.3f (from release) same module %d\n",
-                inf.state, inf.t_edit - st->release_at, inf.t_full - st->release_at, inf.t_onscreen_full - st->release_at,
-                m == st->module);
     if (inf.state == CU_VIEWS_FULL && !(st->full_seen_at > 0)) st->full_seen_at = now;
     if (inf.t_full > 0) st->full_seen_at = inf.t_full;
     bool unseen = inf.state == CU_VIEWS_FULL && !st->shown_full_done && now - st->full_seen_at > 2;
@@ -612,7 +611,6 @@ CU_COMMAND(cmd_edit, "edit",
                  * gesture's last preview edit was already final) the last one made */
                 stats.bake_from = front_stale ? -1 : last_rebake;
                 stats.shown_full_done = stats.preview_done = false;
-                stats.module = cu_clouds_source_module(front.user);
                 stats.full_seen_at = 0;
                 snprintf(stats.cloud, sizeof stats.cloud, "%s", doc.scene.clouds[si].name);
             }
@@ -652,6 +650,7 @@ CU_COMMAND(cmd_edit, "edit",
         if (want_rebuild && !doc.in_tx) {
             source_free(&back);
             if (source_make(&back, &doc)) source_move(&back, &doc);
+            if (stats.release_at > 0 && stats.bake_from < 0) stats.bake_from = now; /* the gesture's bake */
             want_rebuild = false;
             front_stale = false;
         }

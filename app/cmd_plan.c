@@ -21,6 +21,7 @@
 #include "cloud_bake/bake_plan.h"
 #include "core/util.h"
 #include "plan/plan.h"
+#include "playthrough/play_plan.h"
 #include "playthrough/script.h"
 #include "scene/scene.h"
 
@@ -101,40 +102,16 @@ CU_COMMAND(cmd_plan, "plan",
     }
 
     cu_plan_inputs in = {.width = w, .height = h, .fov = fov, .max_height = max_height, .exact = exact};
-    double(*eyes)[3] = NULL, (*looks)[3] = NULL;
-    int *edited = NULL;
+    cu_play_plan_paths buf = {0};
     if (have_script) {
-        int n = sc.frames > 0 ? sc.frames : 1;
-        eyes = malloc((size_t)n * sizeof *eyes);
-        looks = malloc((size_t)n * sizeof *looks);
-        edited = malloc((size_t)(sc.step_count + 1) * sizeof *edited);
-        if (!eyes || !looks || !edited) {
-            cu_cli_error("plan", "out of memory");
-            st = CU_EXIT_IO;
+        if ((st = cu_play_plan_inputs(&sc, &s, script_path, &buf, &in, &err))) {
+            cu_cli_error("plan", "%s", err.msg);
             goto done;
         }
-        for (int f = 0; f < n; f++) cu_play_camera_at(&sc, &s, f * sc.step, eyes[f], looks[f]);
-        int ne = 0;
-        for (int k = 0; k < sc.step_count; k++) {
-            const cu_play_step *ps = &sc.steps[k];
-            if (ps->kind == CU_PLAY_MOVE_CLOUD || ps->kind == CU_PLAY_EDIT_CLOUD || ps->kind == CU_PLAY_REMOVE_CLOUD) {
-                int ci = cu_play_find_cloud(&s, ps->cloud);
-                if (ci >= 0) edited[ne++] = ci;
-            } else if (ps->kind == CU_PLAY_SUN) {
-                in.script_edits_sun = true;
-            } else if (ps->kind == CU_PLAY_BAKE_SETTING) {
-                in.script_edits_bake = true;
-            }
-        }
-        in.script_eye = (const double(*)[3])eyes;
-        in.script_look = (const double(*)[3])looks;
-        in.script_frames = n;
-        in.script_name = script_path;
-        in.script_edited = edited;
-        in.script_edited_count = ne;
-        if (!w) in.width = sc.width;
-        if (!h) in.height = sc.height;
-        if (!(fov > 0) && sc.fov > 0) in.fov = sc.fov;
+        /* --size / --fov on the command line win over the script's */
+        if (w) in.width = w;
+        if (h) in.height = h;
+        if (fov > 0) in.fov = fov;
     }
     cu_plan_costs costs;
     if (calibrate) {
@@ -180,9 +157,7 @@ CU_COMMAND(cmd_plan, "plan",
     }
     cu_plan_free(&p);
 done:
-    free(eyes);
-    free(looks);
-    free(edited);
+    cu_play_plan_paths_free(&buf);
     if (have_script) cu_play_script_free(&sc);
     cu_scene_free(&s);
     return st;

@@ -16,6 +16,7 @@
 #include "app/cli.h"
 #include "core/util.h"
 #include "playthrough/play.h"
+#include "playthrough/play_plan.h"
 #include "playthrough/script.h"
 #ifdef CUMULUS_HAVE_GL
 #include "billboard/cloud_source.h"
@@ -26,46 +27,12 @@
 typedef struct play_plan {
     const cu_play_script *sc;
     const char *path;
-    double (*eye)[3], (*look)[3];
-    int *edited;
+    cu_play_plan_paths buf;
 } play_plan;
 
 static cu_status play_plan_inputs(void *user, const cu_scene *scene, cu_plan_inputs *in, cu_error *err) {
     play_plan *pp = user;
-    const cu_play_script *sc = pp->sc;
-    int n = sc->frames > 0 ? sc->frames : 1;
-    if (!pp->eye) {
-        pp->eye = malloc((size_t)n * sizeof *pp->eye);
-        pp->look = malloc((size_t)n * sizeof *pp->look);
-        pp->edited = malloc((size_t)(sc->step_count + 1) * sizeof *pp->edited);
-        if (!pp->eye || !pp->look || !pp->edited) {
-            cu_error_set(err, CU_EXIT_IO, "play: out of memory");
-            return CU_EXIT_IO;
-        }
-    }
-    for (int f = 0; f < n; f++) cu_play_camera_at(sc, scene, f * sc->step, pp->eye[f], pp->look[f]);
-    int ne = 0;
-    for (int k = 0; k < sc->step_count; k++) {
-        const cu_play_step *ps = &sc->steps[k];
-        if (ps->kind == CU_PLAY_MOVE_CLOUD || ps->kind == CU_PLAY_EDIT_CLOUD || ps->kind == CU_PLAY_REMOVE_CLOUD) {
-            int ci = cu_play_find_cloud(scene, ps->cloud);
-            if (ci >= 0) pp->edited[ne++] = ci;
-        } else if (ps->kind == CU_PLAY_SUN) {
-            in->script_edits_sun = true;
-        } else if (ps->kind == CU_PLAY_BAKE_SETTING) {
-            in->script_edits_bake = true;
-        }
-    }
-    in->script_eye = (const double(*)[3])pp->eye;
-    in->script_look = (const double(*)[3])pp->look;
-    in->script_frames = n;
-    in->script_name = pp->path;
-    in->script_edited = pp->edited;
-    in->script_edited_count = ne;
-    in->width = sc->width;
-    in->height = sc->height;
-    if (sc->fov > 0) in->fov = sc->fov;
-    return 0;
+    return cu_play_plan_inputs(pp->sc, scene, pp->path, &pp->buf, in, err);
 }
 #endif
 
@@ -134,9 +101,7 @@ CU_COMMAND(cmd_play, "play", "SCRIPT [--out DIR] [--threads T] [--update-goldens
     st = cu_play_run(&d, &r, &err);
     cu_play_gl_destroy(gl);
     cu_clouds_source_set_plan_inputs(NULL, NULL);
-    free(pp.eye);
-    free(pp.look);
-    free(pp.edited);
+    cu_play_plan_paths_free(&pp.buf);
     int rc;
     if (st) {
         fprintf(stderr, "%s\n", err.msg);

@@ -133,7 +133,8 @@ static void default_text(const cu_field *f, char *b, size_t cap) {
     default: break;
     }
     fmt_num(n, sizeof n, f, f->def);
-    if (f->count > 1) snprintf(b, cap, "`[%s, %s, %s%s]`", n, n, n, f->count > 3 ? ", ..." : "");
+    if (f->count == 2) snprintf(b, cap, "`[%s, %s]`", n, n);
+    else if (f->count > 1) snprintf(b, cap, "`[%s, %s, %s%s]`", n, n, n, f->count > 3 ? ", ..." : "");
     else snprintf(b, cap, "`%s`", n);
 }
 

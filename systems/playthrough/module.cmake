@@ -16,6 +16,7 @@ add_library(cu_playthrough OBJECT
   systems/playthrough/script.c
   systems/playthrough/play.c
   systems/playthrough/junit.c
+  systems/playthrough/play_plan.c
   ${CU_PLAY_FLYOVER_C})
 target_link_libraries(cu_playthrough PUBLIC m)
 

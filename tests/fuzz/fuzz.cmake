@@ -90,9 +90,9 @@ if(CUMULUS_FUZZ)
   add_custom_target(fuzz_targets)
   foreach(t ${CU_FUZZ_TARGETS})
     # The editor's script reader is GL-free; it is compiled in directly (the fuzz build has no editor).
-    add_executable(fuzz_${t} tests/fuzz/fuzz_${t}.c tests/fuzz/fuzz_entry.c tests/fuzz/fuzz_stb.c editor/input_script.c)
+    add_executable(fuzz_${t} tests/fuzz/fuzz_target.c tests/fuzz/fuzz_entry.c tests/fuzz/fuzz_stb.c editor/input_script.c)
     # The PNG decoder is compiled into the harness (fuzz_stb.c) so it is instrumented too.
-    target_compile_definitions(fuzz_${t} PRIVATE ${CU_FUZZ_DEFS} CU_FUZZ_STB_STATIC=1)
+    target_compile_definitions(fuzz_${t} PRIVATE ${CU_FUZZ_DEFS} CU_FUZZ_STB_STATIC=1 CU_FUZZ_ENTRY=cu_fuzz_${t})
     target_compile_options(fuzz_${t} PRIVATE -fsanitize=fuzzer)
     target_link_options(fuzz_${t} PRIVATE -fsanitize=fuzzer)
     target_link_libraries(fuzz_${t} PRIVATE ${CU_FUZZ_LIBS} cu_core m Threads::Threads)
