@@ -75,7 +75,10 @@ static void source_synced(ed_source *s, const cu_edoc *d) {
 static bool source_make(ed_source *s, const cu_edoc *d) {
     memset(s, 0, sizeof *s);
     cu_error err = {0};
-    if (cu_clouds_source_make(&d->scene, &(cu_clouds_source_desc){.async = true}, &s->user, &err)) {
+    /* no plan: the designer's camera goes anywhere and every cloud is edited on its own — a plan's
+     * sharing (identical clouds drawn with one baked set) would tie a fresh duplicate to its
+     * original, and its camera-bounds pruning would hide clouds the free camera can reach */
+    if (cu_clouds_source_make(&d->scene, &(cu_clouds_source_desc){.async = true, .no_plan = true}, &s->user, &err)) {
         fprintf(stderr, "cumulus edit: bake: %s\n", err.msg);
         return false;
     }
@@ -129,19 +132,6 @@ static int source_apply(ed_source *s, const cu_edoc *d) {
         cu_bake_settings sa = cu_scene_cloud_bake(o, i), sb = cu_scene_cloud_bake(n, i);
         if (!cu_reflect_equal(&cu_type_bake, &sa, &sb) || ne == CU_EDOC_MAX_SELECT) reload = true;
         else edits[ne++] = i;
-    }
-    /* a cloud that had the same shape and optics as another (a fresh duplicate) shares one baked
-     * set with it in the runtime's plan; cu_clouds_edit of one of them never completes there
-     * (reported to systems/billboard), so such an edit goes through the reload, which re-plans */
-    for (int k = 0; k < ne && !reload; k++) {
-        const cu_cloud_desc *a = &o->clouds[edits[k]];
-        for (int j = 0; j < o->cloud_count && !reload; j++) {
-            if (j == edits[k]) continue;
-            cu_cloud_desc t = o->clouds[j];
-            memcpy(t.name, a->name, sizeof t.name);
-            memcpy(t.position, a->position, sizeof t.position);
-            reload = cu_reflect_equal(&cu_type_cloud, a, &t);
-        }
     }
     int changed = 0;
     if (reload) {
@@ -456,6 +446,7 @@ CU_COMMAND(cmd_edit, "edit",
     }
     cu_ed_glfw_attach();
     cu_clouds_source_set_async(true);
+    cu_clouds_source_set_plan(false); /* every source of the editor bakes without a plan (source_make) */
     cu_gfx_scene gs;
     if ((st = cu_gfx_scene_make(&gs, &doc.scene, &err))) {
         cu_cli_error("edit", "%s", err.msg);
