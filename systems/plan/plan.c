@@ -150,6 +150,12 @@ cu_plan_estimate cu_plan_estimate_cloud(const cu_cloud_desc *c, const cu_bake_se
     /* the light stage scales with the kernel taps (2R+1)³ of the multiple-scattering pass,
      * calibrated at the default R = 4 (729 taps) and M = 3 */
     double taps = pow(2.0 * st->pattern_radius + 1.0, 3.0) / 729.0;
+    /* the coarse multiple-scattering grid (bake.ms_voxels, docs/light.md §8) convolves f³ times
+     * fewer cells, f = ceil(voxels / ms_voxels) */
+    if (st->ms_voxels > 0 && st->ms_voxels < st->voxels) {
+        double f = ceil((double)st->voxels / st->ms_voxels);
+        taps /= f * f * f;
+    }
     double light = st->orders > 1 ? k->light * (0.25 + 0.75 * taps) : k->light * 0.25;
     e.voxels = vox;
     e.pixels = px_all;

@@ -651,3 +651,111 @@ TEST(runtime_reload, different_cloud_count_adds_and_removes_clouds) {
     cu_scene_free(&s3);
     cu_jobs_shutdown();
 }
+
+/* ---- a duplicate added by a reload, then an in-place edit of the copy or of the original -------- */
+
+/* The quad drawn at world x (within 1 m), NULL when none is. */
+static const cu_cloud_quad *quad_at(const cu_cloud_quad *q, int n, double x) {
+    for (int i = 0; i < n; i++)
+        if (fabs(q[i].center[0] - x) < 1) return &q[i];
+    return NULL;
+}
+
+/* The editor's Ctrl+D, R path (app/cmd_edit.c source_apply): "a" running and baked; a reload adds
+ * "a_1", an identical copy (same content, hence the same bake hash but for nothing) 900 m away;
+ * once baked, cu_clouds_edit turns the copy by 30°, and later the original. After each bake both
+ * clouds must be drawn, each from layer textures of its own set: an edit of one of them must
+ * neither leave the copy without an entity, set or texture (ready_ring 0, Blend not visible, layer
+ * id 0: no quad) nor make it show the other's images. */
+TEST(runtime_reload, duplicate_then_edit_keeps_both_drawn) {
+    if (cu_jobs_setup(&(cu_jobs_desc){.threads = 2})) { CHECK(0); return; }
+    static fake_gpu gpu;
+    memset(&gpu, 0, sizeof gpu);
+    const char *n0[] = {"a"}, *n1[] = {"a", "a_1"};
+    const double ext[] = {0.01, 0.01};
+    cu_scene s0, s1;
+    if (!load_named(&s0, 1, n0, ext) || !load_named(&s1, 2, n1, ext)) { cu_jobs_shutdown(); return; }
+    cu_world *w = cu_world_make(NULL);
+    cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = &s0, .gpu = {fake_layer, fake_shadow, fake_shadow_update,
+                                                                                fake_destroy, &gpu}});
+    CHECK(m != NULL);
+    if (!m) { cu_world_destroy(w); cu_scene_free(&s0); cu_scene_free(&s1); cu_jobs_shutdown(); return; }
+    cu_clouds_set_observer(m, cu_v3_make(-3000, 50, 0), cu_v3_make(450, 1500, 0));
+    CHECK_EQ_INT(cu_clouds_spawn(m), 1);
+    CHECK(cu_clouds_bake_all(m, w, 60));
+
+    /* 1. the duplicate arrives by reload (a cloud added by name) and is baked as its own set */
+    int changed = -1;
+    cu_error err = {0};
+    CHECK_EQ_INT(cu_clouds_reload_scene(m, &s1, &changed, &err), 0);
+    CHECK_EQ_INT(changed, 1);
+    CHECK(cu_clouds_bake_all(m, w, 60));
+    frame(m, w);
+    const cu_cloud_quad *q;
+    int n = cu_clouds_quads(m, &q);
+    CHECK_EQ_INT(n, 2);
+    CHECK(quad_at(q, n, 0) && quad_at(q, n, 900));
+
+    /* 2. the copy turned in place: generation 1 of set 1, drawn from its new textures */
+    cu_cloud_desc d;
+    CHECK(cu_reflect_copy(&cu_type_cloud, &d, &s1.clouds[1]));
+    d.yaw = 30;
+    CHECK_EQ_INT(cu_clouds_edit(m, 1, &d), 0);
+    cu_reflect_free(&cu_type_cloud, &d);
+    CHECK(cu_clouds_bake_all(m, w, 60));
+    frame(m, w);
+    CHECK_EQ_INT((int)cu_clouds_query_set(m, 1).generation, 1);
+    CHECK_EQ_INT(cu_clouds_query_set(m, 1).state, CU_VIEWS_FULL);
+    CHECK_EQ_INT(cu_clouds_incomplete(m), 0);
+    cu_entity ea = entity_of(m, w, 0), ec = entity_of(m, w, 1);
+    CHECK(ea.id && ec.id && ea.id != ec.id);
+    cu_clouds_components cc = cu_clouds_query_components(m);
+    const cu_blend_c *bc = ec.id ? cu_get(w, ec, cc.blend) : NULL;
+    const cu_cloud_c *ccopy = ec.id ? cu_get(w, ec, cc.cloud) : NULL;
+    CHECK(bc && bc->visible);
+    CHECK(ccopy && ccopy->center[0] == 900 && ccopy->center[1] == 1500);
+    uint32_t tc[9];
+    for (int k = 0; k < 9; k++) {
+        tc[k] = cu_clouds_view_texture(m, ec, k);
+        CHECK(tc[k] != 0);
+        CHECK(tc[k] != cu_clouds_view_texture(m, ea, k)); /* its own images, not the original's */
+    }
+    n = cu_clouds_quads(m, &q);
+    CHECK_EQ_INT(n, 2);
+    const cu_cloud_quad *qa = quad_at(q, n, 0), *qc = quad_at(q, n, 900);
+    CHECK(qa && qc);
+    for (int k = 0; qc && k < 3; k++) {
+        CHECK(qc->layers[k].id != 0);
+        bool own = false; /* a ring view of the copy's set (generation 1) */
+        for (int s = 0; s < 8; s++) own |= qc->layers[k].id == tc[s];
+        CHECK(own);
+    }
+
+    /* 3. then the original edited: the copy keeps its entity, place and textures, both drawn */
+    CHECK(cu_reflect_copy(&cu_type_cloud, &d, &s1.clouds[0]));
+    d.yaw = 45;
+    CHECK_EQ_INT(cu_clouds_edit(m, 0, &d), 0);
+    cu_reflect_free(&cu_type_cloud, &d);
+    CHECK(cu_clouds_bake_all(m, w, 60));
+    frame(m, w);
+    CHECK_EQ_INT((int)cu_clouds_query_set(m, 0).generation, 1);
+    CHECK_EQ_INT((int)cu_clouds_query_set(m, 1).generation, 1);
+    CHECK_EQ_INT(cu_clouds_incomplete(m), 0);
+    CHECK(cu_entity_alive(w, ec) && entity_of(m, w, 1).id == ec.id);
+    ccopy = cu_get(w, ec, cc.cloud);
+    CHECK(ccopy && ccopy->center[0] == 900);
+    for (int k = 0; k < 9; k++) {
+        CHECK_EQ_INT((int)cu_clouds_view_texture(m, ec, k), (int)tc[k]);
+        CHECK(!fake_was_destroyed(&gpu, tc[k]));
+    }
+    n = cu_clouds_quads(m, &q);
+    CHECK_EQ_INT(n, 2);
+    qa = quad_at(q, n, 0);
+    qc = quad_at(q, n, 900);
+    CHECK(qa && qc && qa->layers[0].id != 0 && qc->layers[0].id != 0);
+    cu_clouds_destroy(m);
+    cu_world_destroy(w);
+    cu_scene_free(&s0);
+    cu_scene_free(&s1);
+    cu_jobs_shutdown();
+}
