@@ -45,6 +45,14 @@ if(CUMULUS_TESTS)
                      $<TARGET_FILE:cumulus> ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test-tmp/editor_reload
              WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
     set_tests_properties(test_editor_reload_xvfb PROPERTIES LABELS "gfx;editor" TIMEOUT 240)
+    # Ctrl+D then R on the copy, in place (reload adds it, cu_clouds_edit turns it): the copy must
+    # be drawn where the saved scene puts it (tests/editor/check_drawn.py against a screenshot
+    # taken before the duplicate existed).
+    add_test(NAME test_editor_dup_rotate_xvfb
+             COMMAND ${CU_XVFB_RUN} -a -s "-screen 0 1280x800x24" sh ${CMAKE_SOURCE_DIR}/tests/editor/run_dup_rotate.sh
+                     $<TARGET_FILE:cumulus> ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test-tmp/editor_dup_rotate
+             WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
+    set_tests_properties(test_editor_dup_rotate_xvfb PROPERTIES LABELS "gfx;editor" TIMEOUT 180)
     if(CU_XDOTOOL)
       add_test(NAME test_editor_xdotool_xvfb
                COMMAND ${CU_XVFB_RUN} -a -s "-screen 0 1280x800x24" sh ${CMAKE_SOURCE_DIR}/tests/editor/xdotool_drag.sh

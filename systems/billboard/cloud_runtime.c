@@ -1410,11 +1410,62 @@ static void observe_cloud(cu_world *w, cu_entity e, cu_component c, uint32_t eve
     set_invalidate(m, cc->scene_index, "moved");
 }
 
+/* Set j stops following its plan share (the plan showed it with set k's images, cu_clouds_spawn
+ * gave it an entity of set k at its own position): it leaves the plan (plan_index -1: every
+ * product, like a cloud added since) and that entity shows set j again. Why: after an edit of j or
+ * of k the two are no longer the same images, and a set without an entity is never dispatched —
+ * the edit of a shared copy stayed pending for ever and the copy kept the original's picture, an
+ * edit of the original changed the copy's too. */
+static void plan_unshare(cu_clouds *m, int j, int k) {
+    cu_view_set *vs = &m->sets[j];
+    vs->plan_index = -1;
+    m->in_edit = true;
+    cu_iter it = cu_query_iter(m->world, &(cu_query_desc){.with = {m->c.cloud, m->c.views}});
+    while (cu_iter_next(&it)) {
+        cu_cloud_c *c = cu_iter_column(&it, 0);
+        cu_cloud_views_c *v = cu_iter_column(&it, 1);
+        for (int e = 0; e < it.count; e++) {
+            if (c[e].scene_index != k || c[e].center[0] != vs->desc.position[0] || c[e].center[2] != vs->desc.position[2])
+                continue;
+            c[e].scene_index = j;
+            v[e].set = (uint32_t)(j + 1);
+            cu_modified(m->world, it.entities[e], m->c.cloud);
+        }
+    }
+    m->in_edit = false;
+}
+
+/* Before set i is edited: end every plan share it takes part in (plan_unshare). When its images
+ * change (content), a copy that followed i is baked on its own from now on (it keeps the old
+ * content, i gets the new); a mere move of i leaves its copies as they are (their entities stand
+ * at their own positions, which sync_entities does not touch). */
+static void plan_unshare_all(cu_clouds *m, int i, bool content) {
+    if (!m->d.plan) return;
+    const cu_plan_cloud *pc = plan_entry(m, i);
+    if (plan_follows_share(pc, m->sets[i].plan_index)) {
+        int k = plan_shown_by(m, i);
+        if (k >= 0 && k != i) plan_unshare(m, i, k);
+        else m->sets[i].plan_index = -1;
+        /* nothing was planned, so it was FULL from the start: PENDING now, dispatch bakes it */
+        cu_clouds_set_refresh(&m->sets[i]);
+    }
+    int pi = m->sets[i].plan_index;
+    if (pi < 0 || !content) return;
+    for (int j = 0; j < m->set_count; j++) {
+        if (j == i) continue;
+        const cu_plan_cloud *pj = plan_entry(m, j);
+        if (!plan_follows_share(pj, m->sets[j].plan_index) || pj->source != pi) continue;
+        plan_unshare(m, j, i);
+        set_invalidate(m, j, "unshared"); /* never baked (no products): now it is */
+    }
+}
+
 cu_status cu_clouds_edit(cu_clouds *m, int i, const cu_cloud_desc *desc) {
     if (!m || !desc || i < 0 || i >= m->set_count) {
         CU_ERROR("CLOUDS", "edit: no cloud %d", i);
         return CU_EXIT_INPUT;
     }
+    plan_unshare_all(m, i, true);
     cu_view_set *vs = &m->sets[i];
     cu_cloud_desc nd;
     if (!cu_reflect_copy(&cu_type_cloud, &nd, desc)) return CU_EXIT_IO;
@@ -1565,6 +1616,9 @@ cu_status cu_clouds_reload_scene(cu_clouds *m, const cu_scene *sc, int *changed,
         bool moved = np[0] != vs->desc.position[0] || np[1] != vs->desc.position[1] || np[2] != vs->desc.position[2];
         bool same_name = strcmp(own->clouds[i].name, vs->desc.name) == 0;
         if (h == vs->hash && s.views == vs->n && !moved && same_name) continue;
+        /* a changed or moved cloud of a plan share: the copy's entity is set k's, so neither the
+         * bake below nor sync_entities would reach it */
+        if (h != vs->hash || s.views != vs->n || moved) plan_unshare_all(m, i, h != vs->hash || s.views != vs->n);
         double old[3] = {vs->desc.position[0], vs->desc.position[1], vs->desc.position[2]};
         cu_cloud_desc nd;
         if (!cu_reflect_copy(&cu_type_cloud, &nd, &own->clouds[i])) continue;

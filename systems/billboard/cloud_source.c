@@ -95,6 +95,7 @@ typedef struct source_state {
     bool has_plan;
     char (*plan_names)[CU_NAME_MAX]; /* the planned scene's cloud names (plan.cloud_count) */
     uint64_t reloads_seen;     /* module stats.reloads handled (the scene watcher's) */
+    uint64_t remakes;     /* modules made again by module_remake (a new module may reuse the old address) */
 } source_state;
 
 static void module_teardown(source_state *s) {
@@ -377,6 +378,7 @@ static cu_status module_remake(source_state *s, const cu_scene *sc, cu_plan *np,
         cu_error_set(err, CU_EXIT_IO, "CLOUDS: out of memory");
         return CU_EXIT_IO;
     }
+    s->remakes++;
     module_teardown(s); /* sc may be the module's own scene: copied above */
     plan_release(s);
     cu_reflect_free(&cu_type_scene, &s->scene);
@@ -474,9 +476,9 @@ cu_status cu_clouds_source_reload(void *user, const cu_scene *scene, int *change
         return st;
     }
     /* issue 11: the edited scene's plan; a module made again bakes (or loads) every cloud */
-    cu_clouds *before = s->m;
+    uint64_t before = s->remakes; /* not the module pointer: the allocator may hand the new one the same address */
     st = replan(s, scene, err);
-    if (!st && s->m != before && changed) *changed = scene->cloud_count;
+    if (!st && s->remakes != before && changed) *changed = scene->cloud_count;
     return st;
 }
 

@@ -5,7 +5,9 @@
  * cloud is rebaked; a malformed or half-written edit keeps the last good scene and logs
  * file:line:col), an edited PNG in a watched bake folder is re-read and shown, a reload whose cloud
  * count differs adds and removes clouds (only edited and added clouds bake, the others keep their
- * texture ids), and the --log-json events of all of it. The run-time's update function (cu_clouds_update) is driven directly.
+ * texture ids), a duplicate added by reload and then edited in place (the copy or the original;
+ * with and without a plan that shows the copy with the original's set) stays drawn from its own
+ * set, and the --log-json events of all of it. The run-time's update function (cu_clouds_update) is driven directly.
  * Clouds are tiny (views 8, resolution ≤ 128, voxels ≤ 32) so each case takes well under a second.
  */
 #include <cjson/cJSON.h>
@@ -21,6 +23,7 @@
 #include "cloud_bake/bake.h"
 #include "core/util.h"
 #include "jobs/jobs.h"
+#include "plan/plan.h"
 #include "tests/test.h"
 
 static const char *k_scene =
@@ -757,5 +760,90 @@ TEST(runtime_reload, duplicate_then_edit_keeps_both_drawn) {
     cu_world_destroy(w);
     cu_scene_free(&s0);
     cu_scene_free(&s1);
+    cu_jobs_shutdown();
+}
+
+/* The same two clouds under a plan that shows the copy with the original's set (plan source 0,
+ * ring_phi0 0: cu_clouds_spawn gives the copy an entity of set 0 at its own position): an in-place
+ * edit of either one (cu_clouds_edit), or a reload that turns or moves the copy, ends the share —
+ * the copy must be drawn from its own, baked set where the scene puts it, the edit must complete
+ * (not a set without entity left pending), and an edit of the original must not change the copy's
+ * picture. */
+TEST(runtime_reload, plan_shared_duplicate_edit_unshares) {
+    if (cu_jobs_setup(&(cu_jobs_desc){.threads = 2})) { CHECK(0); return; }
+    static fake_gpu gpu;
+    memset(&gpu, 0, sizeof gpu);
+    const char *n1[] = {"a", "a_1"};
+    const double ext[] = {0.01, 0.01};
+    cu_scene s1;
+    if (!load_named(&s1, 2, n1, ext)) { cu_jobs_shutdown(); return; }
+    cu_plan_cloud pc[2];
+    memset(pc, 0, sizeof pc);
+    for (int i = 0; i < 2; i++) {
+        pc[i].products = i == 0 ? CU_PLAN_ALL : 0;
+        pc[i].source = i == 0 ? -1 : 0;
+        pc[i].visible = pc[i].casts_shadow = true;
+    }
+    cu_plan plan;
+    memset(&plan, 0, sizeof plan);
+    plan.cloud_count = 2;
+    plan.clouds = pc;
+    cu_scene s2, s3; /* the copy turned by 30°; the copy moved to x = 1300 */
+    if (!cu_reflect_copy(&cu_type_scene, &s2, &s1)) { CHECK(0); cu_scene_free(&s1); cu_jobs_shutdown(); return; }
+    if (!cu_reflect_copy(&cu_type_scene, &s3, &s1)) { CHECK(0); cu_scene_free(&s1); cu_scene_free(&s2); cu_jobs_shutdown(); return; }
+    s2.clouds[1].yaw = 30;
+    s3.clouds[1].position[0] = 1300;
+    /* 0: cu_clouds_edit of the copy; 1: of the original; 2: reload turning the copy; 3: moving it */
+    for (int pass = 0; pass < 4; pass++) {
+        memset(&gpu, 0, sizeof gpu);
+        cu_world *w = cu_world_make(NULL);
+        cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = &s1, .plan = &plan,
+                                                              .gpu = {fake_layer, fake_shadow, fake_shadow_update, fake_destroy, &gpu}});
+        CHECK(m != NULL);
+        if (!m) { cu_world_destroy(w); break; }
+        cu_clouds_set_observer(m, cu_v3_make(-3000, 50, 0), cu_v3_make(450, 1500, 0));
+        CHECK_EQ_INT(cu_clouds_spawn(m), 2);
+        CHECK(cu_clouds_bake_all(m, w, 60));
+        frame(m, w);
+        const cu_cloud_quad *q;
+        int n = cu_clouds_quads(m, &q);
+        CHECK_EQ_INT(n, 2);
+        const cu_cloud_quad *qc = quad_at(q, n, 900);
+        uint32_t before = qc ? qc->layers[0].id : 0;
+        CHECK(before != 0);
+        if (pass < 2) {
+            int ei = pass == 0 ? 1 : 0;
+            cu_cloud_desc d;
+            CHECK(cu_reflect_copy(&cu_type_cloud, &d, &s1.clouds[ei]));
+            d.yaw = 30;
+            CHECK_EQ_INT(cu_clouds_edit(m, ei, &d), 0);
+            cu_reflect_free(&cu_type_cloud, &d);
+        } else {
+            int changed = -1;
+            cu_error err = {0};
+            CHECK_EQ_INT(cu_clouds_reload_scene(m, pass == 2 ? &s2 : &s3, &changed, &err), 0);
+        }
+        const double xc = pass == 3 ? 1300 : 900;
+        CHECK(cu_clouds_bake_all(m, w, 60));
+        for (int i = 0; i < 3; i++) frame(m, w);
+        CHECK_EQ_INT(cu_clouds_incomplete(m), 0);
+        n = cu_clouds_quads(m, &q);
+        CHECK_EQ_INT(n, 2);
+        const cu_cloud_quad *qa = quad_at(q, n, 0);
+        qc = quad_at(q, n, xc);
+        CHECK_MSG(qa && qc && qa->layers[0].id != 0 && qc->layers[0].id != 0, "pass %d", pass);
+        if (qa && qc) {
+            CHECK(qa->layers[0].id != qc->layers[0].id); /* no longer one set */
+            if (pass == 1) CHECK(qa->layers[0].id != before); /* the original shows its edit */
+            else CHECK(qc->layers[0].id != before);           /* the copy shows its own set */
+        }
+        cu_entity ec = entity_of(m, w, 1);
+        CHECK(ec.id != 0 && cu_clouds_view_texture(m, ec, 0) != 0);
+        cu_clouds_destroy(m);
+        cu_world_destroy(w);
+    }
+    cu_scene_free(&s1);
+    cu_scene_free(&s2);
+    cu_scene_free(&s3);
     cu_jobs_shutdown();
 }
