@@ -22,43 +22,27 @@ if(CUMULUS_TESTS)
   find_program(CU_XVFB_RUN xvfb-run)
   find_program(CU_XDOTOOL xdotool)
   find_program(CU_PYTHON3 python3)
+  # One window test: `sh tests/editor/SCRIPT cumulus SRCDIR WORKDIR` under Xvfb.
+  function(cu_editor_xvfb_test name script timeout)
+    add_test(NAME ${name}
+             COMMAND ${CU_XVFB_RUN} -a -s "-screen 0 1280x800x24" sh ${CMAKE_SOURCE_DIR}/tests/editor/${script}
+                     $<TARGET_FILE:cumulus> ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test-tmp/${name}
+             WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
+    set_tests_properties(${name} PROPERTIES LABELS "gfx;editor" TIMEOUT ${timeout})
+  endfunction()
   if(CU_XVFB_RUN AND CU_PYTHON3)
-    add_test(NAME test_editor_script_xvfb
-             COMMAND ${CU_XVFB_RUN} -a -s "-screen 0 1280x800x24" sh ${CMAKE_SOURCE_DIR}/tests/editor/run_script.sh
-                     $<TARGET_FILE:cumulus> ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test-tmp/editor_script
-             WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
-    set_tests_properties(test_editor_script_xvfb PROPERTIES LABELS "gfx;editor" TIMEOUT 180)
-    add_test(NAME test_editor_rebake_xvfb
-             COMMAND ${CU_XVFB_RUN} -a -s "-screen 0 1280x800x24" sh ${CMAKE_SOURCE_DIR}/tests/editor/run_rebake.sh
-                     $<TARGET_FILE:cumulus> ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test-tmp/editor_rebake
-             WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
-    set_tests_properties(test_editor_rebake_xvfb PROPERTIES LABELS "gfx;editor" TIMEOUT 180)
+    cu_editor_xvfb_test(test_editor_script_xvfb run_script.sh 180)
+    cu_editor_xvfb_test(test_editor_rebake_xvfb run_rebake.sh 180)
     # Typing values into the panel (and scrolling it) in the window; the scene file rewritten from
     # outside while the editor runs (hot reload keeps the undo history of the other cloud).
-    add_test(NAME test_editor_panel_type_xvfb
-             COMMAND ${CU_XVFB_RUN} -a -s "-screen 0 1280x800x24" sh ${CMAKE_SOURCE_DIR}/tests/editor/run_panel_type.sh
-                     $<TARGET_FILE:cumulus> ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test-tmp/editor_panel_type
-             WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
-    set_tests_properties(test_editor_panel_type_xvfb PROPERTIES LABELS "gfx;editor" TIMEOUT 180)
-    add_test(NAME test_editor_reload_xvfb
-             COMMAND ${CU_XVFB_RUN} -a -s "-screen 0 1280x800x24" sh ${CMAKE_SOURCE_DIR}/tests/editor/run_reload.sh
-                     $<TARGET_FILE:cumulus> ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test-tmp/editor_reload
-             WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
-    set_tests_properties(test_editor_reload_xvfb PROPERTIES LABELS "gfx;editor" TIMEOUT 240)
+    cu_editor_xvfb_test(test_editor_panel_type_xvfb run_panel_type.sh 180)
+    cu_editor_xvfb_test(test_editor_reload_xvfb run_reload.sh 240)
     # Ctrl+D then R on the copy, in place (reload adds it, cu_clouds_edit turns it): the copy must
     # be drawn where the saved scene puts it (tests/editor/check_drawn.py against a screenshot
     # taken before the duplicate existed).
-    add_test(NAME test_editor_dup_rotate_xvfb
-             COMMAND ${CU_XVFB_RUN} -a -s "-screen 0 1280x800x24" sh ${CMAKE_SOURCE_DIR}/tests/editor/run_dup_rotate.sh
-                     $<TARGET_FILE:cumulus> ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test-tmp/editor_dup_rotate
-             WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
-    set_tests_properties(test_editor_dup_rotate_xvfb PROPERTIES LABELS "gfx;editor" TIMEOUT 180)
+    cu_editor_xvfb_test(test_editor_dup_rotate_xvfb run_dup_rotate.sh 180)
     if(CU_XDOTOOL)
-      add_test(NAME test_editor_xdotool_xvfb
-               COMMAND ${CU_XVFB_RUN} -a -s "-screen 0 1280x800x24" sh ${CMAKE_SOURCE_DIR}/tests/editor/xdotool_drag.sh
-                       $<TARGET_FILE:cumulus> ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test-tmp/editor_xdotool
-               WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
-      set_tests_properties(test_editor_xdotool_xvfb PROPERTIES LABELS "gfx;editor" TIMEOUT 180)
+      cu_editor_xvfb_test(test_editor_xdotool_xvfb xdotool_drag.sh 180)
     endif()
   endif()
 endif()
