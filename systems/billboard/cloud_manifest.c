@@ -127,6 +127,25 @@ static uint64_t folder_hash(const cu_clouds *m, const cu_view_set *vs, unsigned 
     return cu_bake_hash_select(&vs->desc, &vs->s, &vs->sun, &sel);
 }
 
+/* The next set from *i on whose folder hash (the plan's selection included) is manifest cloud c's
+ * and whose ring-view count is what that selection holds; *i moves past it, *pr gets the products.
+ * NULL when no set is left. The one matching rule of loading and of watching a bake folder. */
+static cu_view_set *next_match(cu_clouds *m, const cJSON *c, int *i, unsigned *pr) {
+    const char *hash = str_of(c, "hash");
+    if (!hash) return NULL;
+    const cJSON *views = cJSON_GetObjectItemCaseSensitive(c, "views");
+    int total = cJSON_IsArray(views) ? cJSON_GetArraySize(views) : -1;
+    for (; *i < m->set_count; (*i)++) {
+        cu_view_set *vs = &m->sets[*i];
+        char hex[17];
+        snprintf(hex, sizeof hex, "%016" PRIx64, folder_hash(m, vs, pr));
+        if (strcmp(hex, hash) != 0 || total != ((*pr & CU_BAKE_RING) ? vs->n : 0)) continue;
+        (*i)++;
+        return vs;
+    }
+    return NULL;
+}
+
 cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu_error *err) {
     if (loaded) *loaded = 0;
     char path[2048];
@@ -136,16 +155,11 @@ cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu
     if (rst) return rst;
     const cJSON *c;
     cJSON_ArrayForEach(c, clouds) {
-        const char *hash = str_of(c, "hash");
-        if (!hash) continue;
-        for (int i = 0; i < m->set_count; i++) {
-            cu_view_set *vs = &m->sets[i];
-            char hex[17];
-            unsigned pr;
-            snprintf(hex, sizeof hex, "%016" PRIx64, folder_hash(m, vs, &pr));
-            if (strcmp(hex, hash) != 0 || vs->state == CU_VIEWS_FULL || vs->inflight > 0) continue;
+        unsigned pr;
+        cu_view_set *vs;
+        for (int i = 0; (vs = next_match(m, c, &i, &pr));) {
+            if (vs->state == CU_VIEWS_FULL || vs->inflight > 0) continue;
             const cJSON *views = cJSON_GetObjectItemCaseSensitive(c, "views"), *v;
-            if (!cJSON_IsArray(views) || cJSON_GetArraySize(views) != ((pr & CU_BAKE_RING) ? vs->n : 0)) continue;
             bool ok = true;
             cJSON_ArrayForEach(v, views) {
                 const cJSON *idx = cJSON_GetObjectItemCaseSensitive(v, "index");
@@ -191,17 +205,10 @@ static cu_status walk(cu_clouds *m, const char *dir, int mode, int *count, cu_er
     if (rst) return rst;
     const cJSON *c;
     cJSON_ArrayForEach(c, clouds) {
-        const char *hash = str_of(c, "hash");
-        if (!hash) continue;
-        for (int i = 0; i < m->set_count; i++) {
-            cu_view_set *vs = &m->sets[i];
-            char hex[17];
-            unsigned pr;
-            snprintf(hex, sizeof hex, "%016" PRIx64, folder_hash(m, vs, &pr));
-            if (strcmp(hex, hash) != 0) continue;
+        unsigned pr;
+        cu_view_set *vs;
+        for (int i = 0; (vs = next_match(m, c, &i, &pr));) {
             const cJSON *views = cJSON_GetObjectItemCaseSensitive(c, "views");
-            int total = cJSON_IsArray(views) ? cJSON_GetArraySize(views) : 0;
-            if (total != ((pr & CU_BAKE_RING) ? vs->n : 0)) continue;
             for (int q = 0; q < vs->n + 2; q++) {
                 const cJSON *v = q < vs->n ? cJSON_GetArrayItem(views, q)
                                            : cJSON_GetObjectItemCaseSensitive(c, q == vs->n ? "under" : "transmittance");
