@@ -59,4 +59,10 @@ void cu_test_check_golden(const char *name, const unsigned char *px, int w, int 
 /* Path of a scratch directory for this test executable (created on first use). */
 const char *cu_test_tmpdir(void);
 
+/* Sleep ms milliseconds (resumed after signals). */
+void cu_test_sleep_ms(double ms);
+/* The path of a helper executable: $ENV when set, else NAME beside this test executable (ctest sets
+ * the variable; a test run by hand finds the helper in the same build folder). */
+void cu_test_helper_path(const char *env, const char *name, char *dst, size_t cap);
+
 #endif

@@ -1,10 +1,13 @@
 /* test_main.c — runner for tests/test.h. */
 #include "tests/test.h"
 
+#include <errno.h>
+#include <libgen.h>
 #include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <stb_image.h>
@@ -144,4 +147,22 @@ int main(int argc, char **argv) {
     fprintf(stderr, "%d/%d cases passed\n", ran - failed, ran);
     free(g_cap);
     return failed ? 1 : 0;
+}
+
+void cu_test_sleep_ms(double ms) {
+    struct timespec ts = {(time_t)(ms / 1000), (long)(((long long)(ms * 1e6)) % 1000000000LL)};
+    while (nanosleep(&ts, &ts) != 0 && errno == EINTR) {
+    }
+}
+
+void cu_test_helper_path(const char *env, const char *name, char *dst, size_t cap) {
+    const char *v = env ? getenv(env) : NULL;
+    if (v && *v) {
+        snprintf(dst, cap, "%s", v);
+        return;
+    }
+    char self[2048];
+    ssize_t n = readlink("/proc/self/exe", self, sizeof self - 1);
+    self[n > 0 ? n : 0] = 0;
+    snprintf(dst, cap, "%s/%s", dirname(self), name);
 }

@@ -12,7 +12,6 @@
 
 #include <cjson/cJSON.h>
 #include <dirent.h>
-#include <errno.h>
 #include <fcntl.h>
 #include <signal.h>
 #include <stdlib.h>
@@ -38,12 +37,6 @@ static const char *SCENE =
     "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [500, 250, 350], \"density_center\": 0.8, \"density_surface\": 0.2}]}],\n"
     " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0], \"fov\": 60}}\n";
 #define CLOUDS 3
-
-static void sleep_ms(double ms) {
-    struct timespec ts = {(time_t)(ms / 1000), (long)(((long long)(ms * 1e6)) % 1000000000LL)};
-    while (nanosleep(&ts, &ts) != 0 && errno == EINTR) {
-    }
-}
 
 static int run(const char *args, char **out, char **err) { return cu_test_run_cumulus(args, out, err); }
 
@@ -142,7 +135,7 @@ TEST(cache_bake_crash, kill9_during_bake_50_times) {
         }
         CHECK(pid > 0);
         if (pid <= 0) return;
-        sleep_ms((double)(rand() % 1000) / 1000.0 * whole * 1e3);
+        cu_test_sleep_ms((double)(rand() % 1000) / 1000.0 * whole * 1e3);
         kill(pid, SIGKILL);
         int status = 0;
         waitpid(pid, &status, 0);

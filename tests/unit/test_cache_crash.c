@@ -8,9 +8,7 @@
 #include "tests/test.h"
 
 #include <dirent.h>
-#include <errno.h>
 #include <inttypes.h>
-#include <libgen.h>
 #include <signal.h>
 #include <stdlib.h>
 #include <string.h>
@@ -22,24 +20,6 @@
 #include "assets/disk_cache.h"
 #include "core/util.h"
 #include "tests/crash/cache_writer.h"
-
-static void writer_path(char *dst, size_t cap) {
-    const char *env = getenv("CU_CACHE_WRITER");
-    if (env && *env) {
-        snprintf(dst, cap, "%s", env);
-        return;
-    }
-    char self[2048];
-    ssize_t n = readlink("/proc/self/exe", self, sizeof self - 1);
-    self[n > 0 ? n : 0] = 0;
-    snprintf(dst, cap, "%s/cu_cache_writer", dirname(self));
-}
-
-static void sleep_ms(double ms) {
-    struct timespec ts = {(time_t)(ms / 1000), (long)(((long long)(ms * 1e6)) % 1000000000LL)};
-    while (nanosleep(&ts, &ts) != 0 && errno == EINTR) {
-    }
-}
 
 /* Verify every entry of the folder; returns the number verified, -1 on a failure (reported). */
 static int verify_all(const char *dir, int run) {
@@ -112,7 +92,7 @@ static int verify_all(const char *dir, int run) {
 
 TEST(cache_crash, kill9_50_times) {
     char exe[2048], dir[1024];
-    writer_path(exe, sizeof exe);
+    cu_test_helper_path("CU_CACHE_WRITER", "cu_cache_writer", exe, sizeof exe);
     CHECK_MSG(access(exe, X_OK) == 0, "no writer at %s", exe);
     if (access(exe, X_OK) != 0) return;
     snprintf(dir, sizeof dir, "%s/crash", cu_test_tmpdir());
@@ -142,7 +122,7 @@ TEST(cache_crash, kill9_50_times) {
         char ready = 0;
         CHECK(read(fds[0], &ready, 1) == 1 && ready == 'R');
         close(fds[0]);
-        sleep_ms(1 + rand() % 40 + (run == 0 ? 30 : 0));
+        cu_test_sleep_ms(1 + rand() % 40 + (run == 0 ? 30 : 0));
         kill(pid, SIGKILL);
         int status = 0;
         waitpid(pid, &status, 0);

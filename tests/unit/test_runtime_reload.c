@@ -16,7 +16,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "assets/events.h"
 #include "billboard/cloud_runtime.h"
@@ -47,11 +46,6 @@ static bool load_scene(cu_scene *s, int res, int vox, double ext_a, double ext_b
     cu_status st = cu_scene_load_memory(s, text, strlen(text), "test", &err);
     CHECK_MSG(st == 0, "scene: %s", err.msg);
     return st == 0;
-}
-
-static void sleep_ms(int ms) {
-    struct timespec ts = {ms / 1000, (long)(ms % 1000) * 1000000L};
-    nanosleep(&ts, NULL);
 }
 
 static bool write_text(const char *path, const char *text, size_t n) {
@@ -250,7 +244,7 @@ static bool poll_until(cu_clouds *m, cu_world *w, bool (*pred)(cu_clouds *), int
     for (int t = 0; t < max_ms; t += 5) {
         frame(m, w);
         if (pred(m)) return true;
-        sleep_ms(5);
+        cu_test_sleep_ms(5);
     }
     return false;
 }
@@ -331,7 +325,7 @@ TEST(runtime_reload, scene_file_reload_rebakes_only_changed) {
           count_events(&log, "texture-swapped", "b", &bad) > 0);
 
     /* 1. edit cloud b only */
-    sleep_ms(20);
+    cu_test_sleep_ms(20);
     n = scene_text(text, sizeof text, 24, 16, 0.01, 0.05);
     CHECK(write_text(path, text, (size_t)n));
     CHECK(poll_until(m, w, reloaded, 3000));
@@ -345,7 +339,7 @@ TEST(runtime_reload, scene_file_reload_rebakes_only_changed) {
     CHECK_EQ_INT(count_events(&log, "reload", NULL, &bad), 1);
 
     /* 2. a malformed edit: the last good scene stays, the error names file:line:col */
-    sleep_ms(20);
+    cu_test_sleep_ms(20);
     const char *broken = "{\"version\": 1,\n  \"clouds\": [ {\"name\": \"a\", ]\n}\n";
     CHECK(write_text(path, broken, strlen(broken)));
     cu_test_capture_begin();
@@ -369,9 +363,9 @@ TEST(runtime_reload, scene_file_reload_rebakes_only_changed) {
     /* 3. a file still being written (half of it), then complete: retried, then taken */
     n = scene_text(text, sizeof text, 24, 16, 0.04, 0.05);
     CHECK(write_text(path, text, (size_t)n / 2));
-    for (int i = 0; i < 10; i++) { frame(m, w); sleep_ms(5); }
+    for (int i = 0; i < 10; i++) { frame(m, w); cu_test_sleep_ms(5); }
     CHECK_EQ_INT((int)cu_clouds_query_stats(m).reloads, 1);
-    sleep_ms(20);
+    cu_test_sleep_ms(20);
     CHECK(write_text(path, text, (size_t)n));
     CHECK(poll_until(m, w, reloaded2, 3000));
     CHECK_EQ_INT((int)cu_clouds_query_set(m, 0).generation, 1); /* a changed this time */
@@ -407,7 +401,7 @@ TEST(runtime_reload, edited_png_in_bake_dir_is_shown) {
     CHECK_EQ_INT(cu_clouds_load_manifest(m, dir, &loaded, &err), 0);
     CHECK_EQ_INT(loaded, 2);
     CHECK_EQ_INT(cu_clouds_watch_bake_dir(m, dir, &err), 0);
-    for (int i = 0; i < 5; i++) { frame(m, w); sleep_ms(5); }
+    for (int i = 0; i < 5; i++) { frame(m, w); cu_test_sleep_ms(5); }
     /* find view 3's file in the manifest and overwrite it with a solid colour */
     char mpath[1200];
     snprintf(mpath, sizeof mpath, "%s/manifest.json", dir);
@@ -431,7 +425,7 @@ TEST(runtime_reload, edited_png_in_bake_dir_is_shown) {
         for (int p = 0; p < W * H; p++) {
             img.rgba[4 * p + 0] = 0.5f; img.rgba[4 * p + 1] = 0; img.rgba[4 * p + 2] = 0; img.rgba[4 * p + 3] = 1;
         }
-        sleep_ms(20);
+        cu_test_sleep_ms(20);
         CHECK(cu_image_write_png(&img, fp, &err) == 0);
         cu_image_free(&img);
         CHECK(poll_until(m, w, file_swapped, 3000));

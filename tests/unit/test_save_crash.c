@@ -16,7 +16,6 @@
 
 #include <dirent.h>
 #include <errno.h>
-#include <libgen.h>
 #include <signal.h>
 #include <stdlib.h>
 #include <string.h>
@@ -137,27 +136,9 @@ TEST(save_faults, every_step_fails_with_eio_and_enospc) {
 
 /* ---- kill -9 --------------------------------------------------------------------------------- */
 
-static void writer_path(char *dst, size_t cap) {
-    const char *env = getenv("CU_SCENE_WRITER");
-    if (env && *env) {
-        snprintf(dst, cap, "%s", env);
-        return;
-    }
-    char self[2048];
-    ssize_t n = readlink("/proc/self/exe", self, sizeof self - 1);
-    self[n > 0 ? n : 0] = 0;
-    snprintf(dst, cap, "%s/cu_scene_writer", dirname(self));
-}
-
-static void sleep_ms(double ms) {
-    struct timespec ts = {(time_t)(ms / 1000), (long)(((long long)(ms * 1e6)) % 1000000000LL)};
-    while (nanosleep(&ts, &ts) != 0 && errno == EINTR) {
-    }
-}
-
 TEST(save_crash, kill9_during_save_50_times) {
     char exe[2048], dir[1024], path[1200];
-    writer_path(exe, sizeof exe);
+    cu_test_helper_path("CU_SCENE_WRITER", "cu_scene_writer", exe, sizeof exe);
     CHECK_MSG(access(exe, X_OK) == 0, "no writer at %s", exe);
     if (access(exe, X_OK) != 0) return;
     fresh_dir(dir, sizeof dir, "save_crash");
@@ -187,7 +168,7 @@ TEST(save_crash, kill9_during_save_50_times) {
         long v0 = -1;
         CHECK_MSG(read(fds[0], &v0, sizeof v0) == (ssize_t)sizeof v0 && v0 == first, "run %d: the writer did not start",
                   run);
-        sleep_ms(1 + rand() % 40);
+        cu_test_sleep_ms(1 + rand() % 40);
         kill(pid, SIGKILL);
         int status = 0;
         waitpid(pid, &status, 0);

@@ -15,11 +15,6 @@
 #include "assets/watch.h"
 #include "core/util.h"
 
-static void sleep_ms(int ms) {
-    struct timespec ts = {ms / 1000, (long)(ms % 1000) * 1000000L};
-    nanosleep(&ts, NULL);
-}
-
 typedef struct seen {
     int changed, retry, changed_retry;
     uint32_t last_version;
@@ -42,7 +37,7 @@ static seen poll_for(cu_watch *w, cu_watch_item it, int timeout_ms, bool stop_on
             s.last_version = ev[i].version;
         }
         if (stop_on_change && s.changed) break;
-        sleep_ms(5);
+        cu_test_sleep_ms(5);
     }
     return s;
 }
@@ -126,7 +121,7 @@ static void case_being_written(bool polling) {
             if (ev[k].kind == CU_WATCH_CHANGED) changed++;
             else retry++;
         }
-        sleep_ms(2);
+        cu_test_sleep_ms(2);
     }
     CHECK_EQ_INT(changed, 0); /* never reported while growing */
     CHECK_MSG(retry >= 10, "retry reported %d times", retry);
@@ -254,7 +249,7 @@ static void case_latency(bool polling) {
             int n = cu_watch_poll(w, ev, 4);
             for (int k = 0; k < n; k++)
                 if (ev[k].kind == CU_WATCH_CHANGED) t = cu_now() - t0;
-            if (t < 0) sleep_ms(1);
+            if (t < 0) cu_test_sleep_ms(1);
         }
         CHECK_MSG(t >= 0, "%s: edit %d not seen in 2 s", mode, r);
         if (t > worst) worst = t;
