@@ -35,6 +35,17 @@ static void random_ellipsoids(cu_ellipsoid *e, int n, uint64_t seed) {
     }
 }
 
+/* n random ellipsoids (seed) voxelised on `voxels` cells, and the CS g = 0.85 phase function: the
+ * lumpy test cloud of most cases below. */
+static void random_cloud(int n, uint64_t seed, int voxels, cu_grid *g, cu_phase *ph) {
+    cu_ellipsoid e[16];
+    random_ellipsoids(e, n, seed);
+    cu_cloud_desc c = make_cloud(e, n);
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, voxels, 2, g, NULL), 0);
+    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
+    CHECK_EQ_INT(cu_phase_init(ph, &pd, NULL), 0);
+}
+
 static cu_light_params params(cu_v3 sun, double beta, const cu_phase *ph, int orders, int mode, int threads) {
     cu_light_params p;
     memset(&p, 0, sizeof p);
@@ -209,14 +220,9 @@ TEST(light, sun_directions_are_finite) {
  * flushed). Monotone: every voxel's direct light and ms can only drop when β grows... ms is not
  * monotone (more scatterers), only bounded; so monotonicity is asserted on direct. */
 TEST(light, huge_optical_depth) {
-    cu_ellipsoid e[12];
-    random_ellipsoids(e, 12, 4);
-    cu_cloud_desc c = make_cloud(e, 12);
     cu_grid g;
-    CHECK_EQ_INT(cu_cloud_voxelize(&c, 40, 2, &g, NULL), 0);
     cu_phase ph;
-    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
-    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    random_cloud(12, 4, 40, &g, &ph);
     /* β such that the cloud's diameter (~1000 m, ρ ~ 0.5) is τ ≈ 10 ... 1e4. */
     const double betas[] = {0.02, 0.2, 2.0, 20.0};
     float *prev = NULL;
@@ -285,14 +291,9 @@ TEST(light, no_scattered_light_without_albedo_or_orders) {
 }
 
 TEST(light, identical_bytes_with_1_and_2_threads) {
-    cu_ellipsoid e[12];
-    random_ellipsoids(e, 12, 8);
-    cu_cloud_desc c = make_cloud(e, 12);
     cu_grid g;
-    CHECK_EQ_INT(cu_cloud_voxelize(&c, 40, 2, &g, NULL), 0);
     cu_phase ph;
-    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
-    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    random_cloud(12, 8, 40, &g, &ph);
     for (int mode = 0; mode < 2; mode++) {
         cu_light_params p1 = params(cu_v3_make(0.4, 0.8, 0.2), 0.01, &ph, 4, mode, 1);
         cu_light_field a;
@@ -593,14 +594,9 @@ TEST(light, order2_matches_brute_force_sum) {
  * convolution with R = 8 (the same Monte Carlo pattern: same radius, photons, seed), so the
  * difference is the block approximation alone. Also thread independence and input checks. */
 TEST(light, far_field_matches_direct_convolution) {
-    cu_ellipsoid e[12];
-    random_ellipsoids(e, 12, 1);
-    cu_cloud_desc c = make_cloud(e, 12);
     cu_grid g;
-    CHECK_EQ_INT(cu_cloud_voxelize(&c, 40, 2, &g, NULL), 0);
     cu_phase ph;
-    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
-    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    random_cloud(12, 1, 40, &g, &ph);
     cu_light_params p = params(cu_v3_make(0.4, 0.8, 0.2), 0.02, &ph, 3, CU_ABSORB_UPSTREAM, 2);
     p.pattern_radius = 8;
     cu_light_field a, b, b1, n4;
@@ -737,14 +733,9 @@ TEST(light, ambient_one_voxel_is_exact) {
  * power (the source) and give finite, non-negative ms that is the same with 1 and 2 threads; the
  * extremes (one coarse cell, a huge optical depth) stay finite with no subnormal value. */
 TEST(light, coarse_ms_grid) {
-    cu_ellipsoid e[6];
-    random_ellipsoids(e, 6, 7);
-    cu_cloud_desc c = make_cloud(e, 6);
     cu_grid g;
-    CHECK_EQ_INT(cu_cloud_voxelize(&c, 36, 2, &g, NULL), 0);
     cu_phase ph;
-    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
-    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    random_cloud(6, 7, 36, &g, &ph);
     cu_light_params p = params(cu_v3_make(0.4, 0.8, 0.2), 0.02, &ph, 4, CU_ABSORB_UPSTREAM, 2);
     cu_light_field a, b;
     CHECK_EQ_INT(cu_light_compute(&g, &p, &a, NULL, NULL), 0);
