@@ -34,6 +34,29 @@
 #include "core/util.h"
 #include "tests/test.h"
 
+/* Worst 8-bit difference between two images of the same size (frame vs reference): alpha over
+ * every pixel, colour over the pixels whose reference alpha is at least alpha_min/255 (counted in
+ * *pixels, may be NULL). The running maxima are updated, not reset. */
+static void compare8(const cu_image *frame, const cu_image *ref, int alpha_min, double *worst_rgb, double *worst_a,
+                     int *pixels) {
+    size_t nb = (size_t)ref->width * (size_t)ref->height * 4;
+    uint8_t *a = malloc(nb), *b = malloc(nb);
+    if (!a || !b) {
+        CHECK_MSG(false, "out of memory");
+    } else {
+        cu_image_to_rgba8(frame, a);
+        cu_image_to_rgba8(ref, b);
+        for (size_t p = 0; p < nb; p += 4) {
+            *worst_a = fmax(*worst_a, abs((int)a[p + 3] - (int)b[p + 3]));
+            if (b[p + 3] < alpha_min) continue;
+            if (pixels) (*pixels)++;
+            for (int c = 0; c < 3; c++) *worst_rgb = fmax(*worst_rgb, abs((int)a[p + (size_t)c] - (int)b[p + (size_t)c]));
+        }
+    }
+    free(a);
+    free(b);
+}
+
 static const char *k_scene =
     "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]},"
     " \"terrain\": {\"seed\": 3, \"size\": 8000, \"resolution\": 129, \"height\": 300},"
@@ -116,18 +139,7 @@ static void baked_positions(const char *under, bool assert_equal) {
             cu_image_free(&img);
             continue;
         }
-        size_t nb = (size_t)R * (size_t)R * 4;
-        uint8_t *a = malloc(nb), *b = malloc(nb);
-        cu_image_to_rgba8(&img, a);
-        cu_image_to_rgba8(baked, b);
-        for (size_t p = 0; p < nb; p += 4) {
-            worst_a = fmax(worst_a, abs((int)a[p + 3] - (int)b[p + 3]));
-            if (b[p + 3] < 1) continue;
-            pixels++;
-            for (int c = 0; c < 3; c++) worst_rgb = fmax(worst_rgb, abs((int)a[p + (size_t)c] - (int)b[p + (size_t)c]));
-        }
-        free(a);
-        free(b);
+        compare8(&img, baked, 1, &worst_rgb, &worst_a, &pixels);
         if (k == 0 && getenv("RT_DUMP")) {
             char pth[700];
             snprintf(pth, sizeof pth, "%s/baked_%s_0.png", cu_test_tmpdir(), under);
@@ -248,18 +260,7 @@ TEST(runtime_gpu, small_gpu_budget_circling_camera) {
         const cu_image *baked = cu_clouds_view_image(m, e, k);
         CHECK(baked != NULL);
         if (baked && img.rgba && img.width == baked->width && img.height == baked->height) {
-            size_t nb = (size_t)R * (size_t)R * 4;
-            uint8_t *pa = malloc(nb), *pb = malloc(nb);
-            cu_image_to_rgba8(&img, pa);
-            cu_image_to_rgba8(baked, pb);
-            for (size_t p = 0; p < nb; p += 4) {
-                worst_a = fmax(worst_a, abs((int)pa[p + 3] - (int)pb[p + 3]));
-                if (pb[p + 3] < 1) continue;
-                pixels++;
-                for (int c = 0; c < 3; c++) worst_rgb = fmax(worst_rgb, abs((int)pa[p + (size_t)c] - (int)pb[p + (size_t)c]));
-            }
-            free(pa);
-            free(pb);
+            compare8(&img, baked, 1, &worst_rgb, &worst_a, &pixels);
             compared++;
         }
         cu_image_free(&img);
@@ -387,17 +388,9 @@ TEST(runtime_gpu, frame_below_equals_under_view_from_any_side) {
         cu_image img = {0};
         CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_image(t, &img, &err) == 0);
         if (!img.rgba) continue;
-        size_t nb = (size_t)R * (size_t)R * 4;
-        uint8_t *x = malloc(nb), *y = malloc(nb);
-        cu_image_to_rgba8(&img, x);
-        cu_image_to_rgba8(under, y);
-        for (size_t p = 0; p < nb; p += 4) {
-            worst_a = fmax(worst_a, abs((int)x[p + 3] - (int)y[p + 3]));
-            if (y[p + 3] < 8) continue; /* the under layer's weight is 1 − 1e-6-ish, not exactly 1 */
-            for (int c = 0; c < 3; c++) worst = fmax(worst, abs((int)x[p + (size_t)c] - (int)y[p + (size_t)c]));
-        }
-        free(x);
-        free(y);
+        /* colour compared where the under view's alpha is >= 8/255: the under layer's weight is
+         * 1 − 1e-6-ish, not exactly 1 */
+        compare8(&img, under, 8, &worst, &worst_a, NULL);
         cu_image_free(&img);
     }
     printf("below the cloud from 5 sides: worst |frame - under view| rgb %.0f/255, alpha %.0f/255\n", worst, worst_a);
