@@ -78,6 +78,12 @@ static void print_line(const char *what, frame_times ft) {
            1000.0 / ft.median_ms, ft.mean_ms, ft.cpu_ms);
 }
 
+static void print_clouds(cu_renderer_cloud_stats s) {
+    printf("    [cloud pass: %d quads, %d drawn with 3 fetches (no under view), %d at level 0 only (magnified), "
+           "%d scissored to their content, %d skipped (empty); %.0f %% of the quads' screen boxes shaded]\n",
+           s.quads, s.three_fetch, s.magnified, s.scissored, s.empty, 100.0 * s.area_fraction);
+}
+
 CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (headless) and terrain CPU time") {
     int w = 1280, h = 720, frames = 60, r;
     const char *scene_path = NULL;
@@ -167,15 +173,18 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
     int chunks = 0;
     long tris = 0;
     cu_renderer_last_terrain(&chunks, &tris);
+    int lit_chunks = cu_renderer_last_lit_chunks();
     f.clouds = q;
     f.cloud_count = NCLOUD;
     frame_times t_c = time_frames(t, &f, frames);
+    cu_renderer_cloud_stats cs_c = cu_renderer_last_clouds();
     cu_frame_desc fh = f; /* the same through the RGBA16F target + present pass */
     fh.hdr = true;
     frame_times t_ch = time_frames(t, &fh, frames);
     /* the registered cloud source (issue 6: baked billboards), when there is one */
     const cu_cloud_source *src = cu_gfx_cloud_source();
     frame_times t_r = {0};
+    cu_renderer_cloud_stats cs_r = {0};
     int real_n = 0;
     if (src && src->frame) {
         cu_frame_desc fr = cu_gfx_scene_frame(&gs, &v);
@@ -183,6 +192,7 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
         real_n = src->frame(gs.clouds_user, &v, &fr.clouds);
         fr.cloud_count = real_n;
         t_r = time_frames(t, &fr, frames);
+        cs_r = cu_renderer_last_clouds();
     }
     char shot[64];
     snprintf(shot, sizeof shot, "bench_frame.png");
@@ -203,19 +213,22 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
            w, h, frames, cu_gfx_query_renderer(), cu_gfx_query_reversed_z() ? "reversed-Z" : "conventional",
            lpt ? lpt : "(unset: one per core)", load[0], load[1], load[2]);
     printf("  terrain system CPU: generate %.2f ms + mesh %.2f ms (best of 3, %d×%d samples); drawn: %d chunk "
-           "draws, %ld triangles\n",
-           gen_best * 1e3, mesh_best * 1e3, gs.has_terrain ? gs.hf.n : 0, gs.has_terrain ? gs.hf.n : 0, chunks, tris);
+           "draws (%d of them wholly lit: no shadow fetch), %ld triangles\n",
+           gen_best * 1e3, mesh_best * 1e3, gs.has_terrain ? gs.hf.n : 0, gs.has_terrain ? gs.hf.n : 0, chunks,
+           lit_chunks, tris);
     print_line("HDR path fixed cost (clear + present):", t_present);
     print_line("sky:", t_sky);
     print_line("sky + terrain:", t_st);
     print_line("sky + terrain + 8 clouds:", t_c);
     printf("    [clouds: SYNTHETIC soft discs, 4 x 256^2 RGBA16F layers each, 700 m half size]\n");
+    print_clouds(cs_c);
     print_line("  the same through the HDR target + present:", t_ch);
     if (src && src->frame) {
         char what[96];
         snprintf(what, sizeof what, "sky + terrain + %d baked clouds:", real_n);
         print_line(what, t_r);
         printf("    [registered cloud source; scene set-up incl. bakes %.2f s]\n", scene_make_s);
+        print_clouds(cs_r);
     }
     bool met = 1000.0 / t_c.median_ms >= 60.0;
     printf("  target >= 60 fps (sky + terrain + 8 clouds): %s (%.1f fps)\n", met ? "met" : "MISSED",

@@ -14,6 +14,9 @@ uniform float u_exposure; // the display exposure on a direct frame (linear sRGB
 out vec4 o_color;
 void main() {
     vec4 c = v_weights.x * texture(u_layer0, v_uv) + v_weights.y * texture(u_layer1, v_uv)
-           + v_weights.z * texture(u_layer2, v_uv) + v_weights.w * texture(u_layer3, v_uv_under);
+           + v_weights.z * texture(u_layer2, v_uv);
+#ifdef CU_UNDER_VIEW // the renderer's variant for quads whose under-view weight is non-zero
+    c += v_weights.w * texture(u_layer3, v_uv_under);
+#endif
     o_color = vec4(c.rgb * (u_irradiance * u_exposure), c.a);
 }

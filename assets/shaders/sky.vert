@@ -14,6 +14,7 @@ uniform vec3 u_irradiance;
 uniform float u_exposure;
 uniform float u_far_z;
 uniform ivec2 u_grid;     // cells across, down
+uniform float u_horizon_y; // NDC y of the horizon (dir.y = 0); outside [-1, 1] when not on screen
 uniform int u_encode;     // 1: output sRGB-encoded colour (direct frames, GL_FRAMEBUFFER_SRGB off)
 out vec3 v_color;
 // cu_srgb_encode of engine/core/image.c, clamped
@@ -24,6 +25,10 @@ float cu_enc(float c) {
 void main() {
     int nx = u_grid.x + 1;
     vec2 p = vec2(float(gl_VertexID % nx), float(gl_VertexID / nx)) / vec2(u_grid) * 2.0 - 1.0;
+    // The row nearest the horizon (u_horizon_y: its NDC y, the same across the screen without
+    // roll) is moved onto it, so no cell straddles the steep change of the sky at the horizon.
+    float cell = 2.0 / float(u_grid.y);
+    if (abs(p.y - u_horizon_y) <= 0.5 * cell && abs(p.y) < 1.0) p.y = u_horizon_y;
     vec3 dir = normalize(u_cam_fwd + p.x * u_cam_right + p.y * u_cam_up);
     v_color = cu_sky_fast(dir) * u_irradiance * u_exposure;
     // On a direct frame the sky is encoded here, per vertex, and written raw: the encoding of

@@ -9,4 +9,10 @@ in vec3 v_shadowed;
 in vec3 v_rest;
 uniform sampler2D u_shadow;
 out vec4 o_color;
-void main() { o_color = vec4(v_shadowed * texture(u_shadow, v_shadow_uv).r + v_rest, 1.0); }
+void main() {
+#ifdef CU_NO_SHADOW // the renderer's variant when nothing is shadowed (the same colour: × 1.0)
+    o_color = vec4(v_shadowed + v_rest, 1.0);
+#else
+    o_color = vec4(v_shadowed * texture(u_shadow, v_shadow_uv).r + v_rest, 1.0);
+#endif
+}

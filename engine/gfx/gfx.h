@@ -123,6 +123,9 @@ size_t cu_gfx_texture_bytes(cu_texture t); /* upload size, 0 for an invalid hand
 
 /* ---- shaders: NAME.vert + NAME.frag from ASSETS/shaders; `#include "x.glsl"` lines are expanded ---- */
 cu_shader cu_gfx_shader_load(const char *name, cu_error *err);
+/* A variant of the same file pair: `#define D 1` for each space-separated name D in `defines`
+ * (letters, digits, '_') follows the #version line of both stages; reloads keep the defines. */
+cu_shader cu_gfx_shader_load_variant(const char *name, const char *defines, cu_error *err);
 void cu_gfx_shader_destroy(cu_shader s);
 /* Re-read and recompile every shader; a shader that fails keeps its last good program (the error
  * is logged). Returns how many were replaced; each replaced shader's version is bumped. */

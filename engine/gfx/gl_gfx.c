@@ -29,6 +29,9 @@ typedef struct tex_slot {
     size_t bytes;
     void *pending;        /* pixels waiting for upload (owned) */
     uint64_t pending_seq; /* FIFO order */
+    int box[4], pending_box[4]; /* texels (x0, y0, x1, y1 inclusive) outside which every texel is
+                                   zero, of the pixels shown / queued; x0 > x1: all zero */
+    unsigned char *ones, *pending_ones; /* R32F: per CU_GL_ONES_TILE² tile, 1 = every texel is 1.0 */
 } tex_slot;
 
 typedef struct mesh_slot {
@@ -47,6 +50,7 @@ typedef struct shader_slot {
     uint16_t gen;
     bool used;
     char name[64];
+    char defines[128]; /* macro names defined after the #version line (variants of one file pair) */
     GLuint program;
     uint32_t version;
     char *source_vs, *source_fs; /* last good sources, to detect changes on reload */
@@ -215,10 +219,57 @@ static bool format_info(cu_pixel_format f, fmt_info *o) {
     return false;
 }
 
+/* The smallest texel box outside which every texel of `data` is all-zero bits (any channel
+ * non-zero, even −0.0, counts as content). Formats with other than 4 channels: the whole image. */
+static void content_box(const tex_slot *t, const void *data, int box[4]) {
+    int w = t->desc.width, h = t->desc.height;
+    fmt_info fi;
+    format_info(t->desc.format, &fi);
+    box[0] = 0; box[1] = 0; box[2] = w - 1; box[3] = h - 1;
+    if (fi.format != GL_RGBA) return;
+    box[0] = w; box[1] = h; box[2] = -1; box[3] = -1;
+    if (!data) return;
+    const unsigned char *px = data;
+    for (int y = 0; y < h; y++) {
+        const unsigned char *row = px + (size_t)y * (size_t)w * fi.texel;
+        int first = -1, last = -1;
+        for (int x = 0; x < w; x++) {
+            const unsigned char *tx = row + (size_t)x * fi.texel;
+            bool any = false;
+            for (size_t b = 0; b < fi.texel && !any; b++) any = tx[b] != 0;
+            if (any) { if (first < 0) first = x; last = x; }
+        }
+        if (first < 0) continue;
+        if (first < box[0]) box[0] = first;
+        if (last > box[2]) box[2] = last;
+        if (y < box[1]) box[1] = y;
+        box[3] = y;
+    }
+}
+
+/* R32F textures (cloud-shadow maps): which CU_GL_ONES_TILE² tiles hold only 1.0 (NULL for other
+ * formats, or without memory: then no tile counts as all ones). */
+static unsigned char *ones_tiles(const tex_slot *t, const float *data) {
+    if (t->desc.format != CU_PIXEL_R32F || !data) return NULL;
+    int w = t->desc.width, h = t->desc.height, tw = (w + CU_GL_ONES_TILE - 1) / CU_GL_ONES_TILE;
+    int th = (h + CU_GL_ONES_TILE - 1) / CU_GL_ONES_TILE;
+    unsigned char *m = malloc((size_t)tw * (size_t)th);
+    if (!m) return NULL;
+    memset(m, 1, (size_t)tw * (size_t)th);
+    for (int y = 0; y < h; y++)
+        for (int x = 0; x < w; x++)
+            if (data[(size_t)y * (size_t)w + (size_t)x] != 1.0f)
+                m[(size_t)(y / CU_GL_ONES_TILE) * (size_t)tw + (size_t)(x / CU_GL_ONES_TILE)] = 0;
+    return m;
+}
+
 static bool queue_pixels(tex_slot *t, const void *data) {
     void *copy = calloc(1, t->bytes);
     if (!copy) return false;
     if (data) memcpy(copy, data, t->bytes);
+    content_box(t, copy, t->pending_box);
+    free(t->pending_ones);
+    t->pending_ones = ones_tiles(t, copy);
     free(t->pending);
     t->pending = copy;
     t->pending_seq = ++g.seq;
@@ -274,6 +325,8 @@ void cu_gfx_texture_destroy(cu_texture h) {
     tex_slot *t = &g.tex[s];
     if (t->gl) glDeleteTextures(1, &t->gl);
     free(t->pending);
+    free(t->ones);
+    free(t->pending_ones);
     uint16_t gen = t->gen;
     memset(t, 0, sizeof *t);
     t->gen = next_gen(gen); /* the old handle can never match again */
@@ -292,6 +345,18 @@ size_t cu_gfx_texture_bytes(cu_texture h) {
 GLuint cu_gl_texture(cu_texture h) {
     int s = TEX_SLOT(h.id);
     return (s >= 0 && g.tex[s].state == CU_RES_VALID) ? g.tex[s].gl : 0;
+}
+
+GLuint cu_gl_texture_info(cu_texture h, cu_gl_texture_info_t *out) {
+    int s = TEX_SLOT(h.id);
+    if (s < 0 || g.tex[s].state != CU_RES_VALID) return 0;
+    const tex_slot *t = &g.tex[s];
+    out->width = t->desc.width;
+    out->height = t->desc.height;
+    out->mipmaps = t->desc.mipmaps;
+    memcpy(out->box, t->box, sizeof out->box);
+    out->ones = t->ones;
+    return t->gl;
 }
 
 static void upload(tex_slot *t) {
@@ -319,6 +384,10 @@ static void upload(tex_slot *t) {
     GLenum e = glGetError();
     free(t->pending);
     t->pending = NULL;
+    memcpy(t->box, t->pending_box, sizeof t->box);
+    free(t->ones);
+    t->ones = t->pending_ones;
+    t->pending_ones = NULL;
     if (e != GL_NO_ERROR) {
         CU_WARN(TAG, "texture upload %dx%d failed: GL error 0x%x", t->desc.width, t->desc.height, (unsigned)e);
         t->state = CU_RES_FAILED;
@@ -588,6 +657,38 @@ static char *read_shader(const char *file, int depth, cu_error *err) {
     return out;
 }
 
+/* NAME.EXT with `#define D 1` for every name in `defines` (space-separated) inserted after the
+ * first line (the #version line). */
+static char *read_stage(const char *name, const char *ext, const char *defines, cu_error *err) {
+    char f[128];
+    snprintf(f, sizeof f, "%s.%s", name, ext);
+    char *src = read_shader(f, 0, err);
+    if (!src || !defines || !defines[0]) return src;
+    char *nl = strchr(src, '\n');
+    size_t head = nl ? (size_t)(nl - src + 1) : strlen(src);
+    size_t extra = 0;
+    for (const char *d = defines; *d;) {
+        while (*d == ' ') d++;
+        size_t l = strcspn(d, " ");
+        if (l) extra += l + 12;
+        d += l;
+    }
+    char *out = malloc(strlen(src) + extra + 2);
+    if (!out) { free(src); cu_error_set(err, CU_EXIT_IO, "out of memory"); return NULL; }
+    memcpy(out, src, head);
+    size_t len = head;
+    if (!nl) out[len++] = '\n';
+    for (const char *d = defines; *d;) {
+        while (*d == ' ') d++;
+        size_t l = strcspn(d, " ");
+        if (l) len += (size_t)sprintf(out + len, "#define %.*s 1\n", (int)l, d);
+        d += l;
+    }
+    strcpy(out + len, src + head);
+    free(src);
+    return out;
+}
+
 static GLuint compile(GLenum type, const char *src, const char *what, cu_error *err) {
     GLuint sh = glCreateShader(type);
     glShaderSource(sh, 1, &src, NULL);
@@ -604,13 +705,10 @@ static GLuint compile(GLenum type, const char *src, const char *what, cu_error *
     return sh;
 }
 
-static GLuint build_program(const char *name, char **vs_out, char **fs_out, cu_error *err) {
-    char f[128];
-    snprintf(f, sizeof f, "%s.vert", name);
-    char *vs = read_shader(f, 0, err);
+static GLuint build_program(const char *name, const char *defines, char **vs_out, char **fs_out, cu_error *err) {
+    char *vs = read_stage(name, "vert", defines, err);
     if (!vs) return 0;
-    snprintf(f, sizeof f, "%s.frag", name);
-    char *fs = read_shader(f, 0, err);
+    char *fs = read_stage(name, "frag", defines, err);
     if (!fs) { free(vs); return 0; }
     char what[160];
     snprintf(what, sizeof what, "%s.vert", name);
@@ -645,10 +743,20 @@ static GLuint build_program(const char *name, char **vs_out, char **fs_out, cu_e
     return prog;
 }
 
-cu_shader cu_gfx_shader_load(const char *name, cu_error *err) {
+cu_shader cu_gfx_shader_load(const char *name, cu_error *err) { return cu_gfx_shader_load_variant(name, NULL, err); }
+
+cu_shader cu_gfx_shader_load_variant(const char *name, const char *defines, cu_error *err) {
     cu_shader none = {0};
     if (!g.live || !name || strlen(name) >= 64) {
         cu_error_set(err, CU_EXIT_IO, "GFX: shader_load: not set up or bad name");
+        return none;
+    }
+    if (!defines) defines = "";
+    bool ok_defs = strlen(defines) < 128;
+    for (const char *d = defines; *d && ok_defs; d++)
+        ok_defs = *d == ' ' || *d == '_' || (*d >= 'A' && *d <= 'Z') || (*d >= 'a' && *d <= 'z') || (*d >= '0' && *d <= '9');
+    if (!ok_defs) {
+        cu_error_set(err, CU_EXIT_IO, "GFX: shader_load %s: bad defines \"%s\"", name, defines);
         return none;
     }
     int s = -1;
@@ -659,7 +767,7 @@ cu_shader cu_gfx_shader_load(const char *name, cu_error *err) {
         return none;
     }
     char *vs = NULL, *fs = NULL;
-    GLuint prog = build_program(name, &vs, &fs, err);
+    GLuint prog = build_program(name, defines, &vs, &fs, err);
     if (!prog) return none;
     shader_slot *sh = &g.shader[s];
     uint16_t gen = next_gen(sh->gen);
@@ -667,6 +775,7 @@ cu_shader cu_gfx_shader_load(const char *name, cu_error *err) {
     sh->gen = gen;
     sh->used = true;
     snprintf(sh->name, sizeof sh->name, "%s", name);
+    snprintf(sh->defines, sizeof sh->defines, "%s", defines);
     sh->program = prog;
     sh->version = 1;
     sh->source_vs = vs;
@@ -692,17 +801,14 @@ int cu_gfx_shader_reload_all(void) {
         shader_slot *sh = &g.shader[i];
         if (!sh->used) continue;
         cu_error err = {0};
-        char f[128];
-        snprintf(f, sizeof f, "%s.vert", sh->name);
-        char *vs = read_shader(f, 0, &err);
-        snprintf(f, sizeof f, "%s.frag", sh->name);
-        char *fs = vs ? read_shader(f, 0, &err) : NULL;
+        char *vs = read_stage(sh->name, "vert", sh->defines, &err);
+        char *fs = vs ? read_stage(sh->name, "frag", sh->defines, &err) : NULL;
         bool same = vs && fs && !strcmp(vs, sh->source_vs) && !strcmp(fs, sh->source_fs);
         free(vs);
         free(fs);
         if (same) continue;
         char *nvs = NULL, *nfs = NULL;
-        GLuint prog = err.msg[0] ? 0 : build_program(sh->name, &nvs, &nfs, &err);
+        GLuint prog = err.msg[0] ? 0 : build_program(sh->name, sh->defines, &nvs, &nfs, &err);
         if (!prog) {
             CU_WARN(TAG, "reload %s: keeping the last good program: %s", sh->name, err.msg);
             continue;

@@ -9,6 +9,19 @@
 
 GLuint cu_gl_texture(cu_texture t);  /* 0 unless VALID */
 GLuint cu_gl_program(cu_shader s);   /* 0 unless VALID */
+/* Size, mipmaps and the content box of a VALID texture: the texels (x0, y0, x1, y1 inclusive;
+ * row 0 = the top row) outside which every texel of level 0 is zero (x0 > x1: all zero; formats
+ * other than RGBA: the whole image); for R32F, `ones` marks the CU_GL_ONES_TILE² tiles (row-major,
+ * ceil(width / tile) per row) whose texels are all exactly 1.0 (NULL: none known). Returns the GL
+ * name, 0 (and *out untouched) unless VALID. */
+#define CU_GL_ONES_TILE 16
+typedef struct cu_gl_texture_info_t {
+    int width, height;
+    bool mipmaps;
+    int box[4];
+    const unsigned char *ones;
+} cu_gl_texture_info_t;
+GLuint cu_gl_texture_info(cu_texture t, cu_gl_texture_info_t *out);
 #define CU_GL_CHUNK 16 /* cells per chunk side */
 #define CU_GL_LODS 5   /* strides 1, 2, 4, 8, 16 */
 typedef struct cu_gl_chunk {

@@ -15,6 +15,9 @@
 typedef struct renderer_state {
     bool live;
     cu_shader sky, terrain, cloud, present, sky_lut;
+    cu_shader cloud_under, terrain_lit; /* variants: + the under view's fetch; no shadow fetch */
+    GLuint bilinear;           /* sampler object: level 0 only, for wholly magnified quads */
+    bool exact_only;           /* cu_renderer_set_shortcuts(false) */
     GLuint lut_tex, lut_fbo;   /* the sky LUT (sky.glsl) */
     bool lut_ok;
     cu_sky_params lut_sky;     /* what the LUT holds */
@@ -34,9 +37,13 @@ typedef struct renderer_state {
     signed char *chunk_lod;    /* per chunk this frame: stride index, −1 culled */
     struct sort_item *vis;     /* visible chunks, sorted near to far */
     size_t lod_cap, vis_cap;
-    int chunks_drawn;
+    int chunks_drawn, lit_chunks;
     long tris_drawn;
     size_t order_cap;
+    unsigned char *quad_flags; /* per sorted quad this frame: QUAD_* */
+    int (*quad_box)[4];        /* per sorted quad with QUAD_SCISSOR: x, y, w, h in pixels */
+    size_t flags_cap, box_cap;
+    cu_renderer_cloud_stats cstats;
 } renderer_state;
 
 static renderer_state r;
@@ -64,10 +71,11 @@ static GLuint tex1x1(const uint8_t rgba[4]) {
 cu_status cu_renderer_setup(cu_error *err) {
     if (r.live) return 0;
     memset(&r, 0, sizeof r);
-    const char *names[5] = {"sky", "terrain", "cloud", "present", "sky_lut"};
-    cu_shader *slots[5] = {&r.sky, &r.terrain, &r.cloud, &r.present, &r.sky_lut};
-    for (int i = 0; i < 5; i++) {
-        *slots[i] = cu_gfx_shader_load(names[i], err);
+    const char *names[7] = {"sky", "terrain", "cloud", "present", "sky_lut", "cloud", "terrain"};
+    const char *defines[7] = {NULL, NULL, NULL, NULL, NULL, "CU_UNDER_VIEW", "CU_NO_SHADOW"};
+    cu_shader *slots[7] = {&r.sky, &r.terrain, &r.cloud, &r.present, &r.sky_lut, &r.cloud_under, &r.terrain_lit};
+    for (int i = 0; i < 7; i++) {
+        *slots[i] = cu_gfx_shader_load_variant(names[i], defines[i], err);
         if (!slots[i]->id) {
             for (int k = 0; k < i; k++) cu_gfx_shader_destroy(*slots[k]);
             return err->status ? err->status : CU_EXIT_IO;
@@ -116,6 +124,11 @@ cu_status cu_renderer_setup(cu_error *err) {
     glVertexAttribPointer(4, 1, GL_FLOAT, GL_FALSE, stride, (void *)(11 * sizeof(float)));
     glVertexAttribDivisor(4, 1);
     glBindVertexArray(0);
+    glGenSamplers(1, &r.bilinear);
+    glSamplerParameteri(r.bilinear, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+    glSamplerParameteri(r.bilinear, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+    glSamplerParameteri(r.bilinear, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glSamplerParameteri(r.bilinear, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
     glGenTextures(1, &r.lut_tex);
     glBindTexture(GL_TEXTURE_2D, r.lut_tex);
     glTexImage2D(GL_TEXTURE_2D, 0, GL_RGBA16F, LUT_W, LUT_H, 0, GL_RGBA, GL_FLOAT, NULL);
@@ -146,6 +159,9 @@ void cu_renderer_shutdown(void) {
     cu_gfx_shader_destroy(r.sky);
     cu_gfx_shader_destroy(r.terrain);
     cu_gfx_shader_destroy(r.cloud);
+    cu_gfx_shader_destroy(r.cloud_under);
+    cu_gfx_shader_destroy(r.terrain_lit);
+    glDeleteSamplers(1, &r.bilinear);
     cu_gfx_shader_destroy(r.present);
     cu_gfx_shader_destroy(r.sky_lut);
     glDeleteFramebuffers(1, &r.lut_fbo);
@@ -165,6 +181,8 @@ void cu_renderer_shutdown(void) {
     free(r.md_first);
     free(r.chunk_lod);
     free(r.vis);
+    free(r.quad_flags);
+    free(r.quad_box);
     memset(&r, 0, sizeof r);
 }
 
@@ -210,6 +228,8 @@ void cu_renderer_last_terrain(int *chunks, long *triangles) {
     if (chunks) *chunks = r.chunks_drawn;
     if (triangles) *triangles = r.tris_drawn;
 }
+
+int cu_renderer_last_lit_chunks(void) { return r.lit_chunks; }
 
 void cu_renderer_view_proj(const cu_view_desc *v, int w, int h, bool reversed_z, float out[16]) {
     view_basis b = make_basis(v, w, h);
@@ -286,7 +306,39 @@ static int cmp_near_first(const void *a, const void *b) {
  * chunk's edge skirt, which hides the crack to a neighbour of another stride, is drawn only
  * where the neighbour has another stride, is culled or is missing (the field's border, where the
  * far skirt meets full-resolution vertices). */
-static void draw_chunks(const cu_gl_mesh_info *m, const view_basis *b, const float *vp) {
+/* What the terrain needs to know of the cloud-shadow map to skip its fetch where it is all ones. */
+typedef struct shadow_lookup {
+    bool all_lit;              /* no map: every chunk takes the program without the fetch */
+    double origin[2], extent[2];
+    cu_gl_texture_info_t tex;  /* tex.ones: the map's all-ones tiles (NULL: fetch everywhere) */
+} shadow_lookup;
+
+/* Whether every shadow-map texel the chunk's pixels can filter from is exactly 1.0: its (x, z)
+ * bounds mapped to texels as terrain.vert does (uv = (xz − origin) / extent), one texel more on
+ * each side for the bilinear footprint and rounding, clamped like the sampler (clamp to edge). */
+static bool lit_chunk(const cu_gl_chunk *c, const shadow_lookup *sl) {
+    if (sl->all_lit) return true;
+    const cu_gl_texture_info_t *t = &sl->tex;
+    if (!t->ones) return false;
+    double lo[2] = {c->lo[0], c->lo[2]}, hi[2] = {c->hi[0], c->hi[2]};
+    int size[2] = {t->width, t->height}, a[2], z[2];
+    for (int k = 0; k < 2; k++) {
+        double t0 = (lo[k] - sl->origin[k]) / sl->extent[k] * size[k] - 0.5;
+        double t1 = (hi[k] - sl->origin[k]) / sl->extent[k] * size[k] - 0.5;
+        a[k] = (int)fmax(fmin(floor(t0) - 1, size[k] - 1), 0);
+        z[k] = (int)fmax(fmin(floor(t1) + 2, size[k] - 1), 0);
+    }
+    int tw = (t->width + CU_GL_ONES_TILE - 1) / CU_GL_ONES_TILE;
+    for (int ty = a[1] / CU_GL_ONES_TILE; ty <= z[1] / CU_GL_ONES_TILE; ty++)
+        for (int tx = a[0] / CU_GL_ONES_TILE; tx <= z[0] / CU_GL_ONES_TILE; tx++)
+            if (!t->ones[(size_t)ty * (size_t)tw + (size_t)tx]) return false;
+    return true;
+}
+
+/* Visible chunks near to far, in two multi-draws: those the shadow may darken (progs[0], with
+ * the far skirt), then the wholly lit ones (progs[1], no shadow fetch). */
+static void draw_chunks(const cu_gl_mesh_info *m, const view_basis *b, const float *vp, const GLuint progs[2],
+                        const shadow_lookup *sl) {
     int nc = m->chunk_n, nch = nc * nc;
     size_t most = (size_t)nch * 5 + 1;
     if (!grow((void **)&r.md_count, &r.md_cap, most, sizeof *r.md_count) ||
@@ -323,31 +375,46 @@ static void draw_chunks(const cu_gl_mesh_info *m, const view_basis *b, const flo
         r.vis[nvis++] = (struct sort_item){(float)d, i};
     }
     qsort(r.vis, (size_t)nvis, sizeof *r.vis, cmp_near_first);
-    int k = 0;
-    for (int v = 0; v < nvis; v++) {
-        int i = r.vis[v].i, cx = i % nc, cz = i / nc, lod = r.chunk_lod[i];
-        const cu_gl_chunk *c = &m->chunks[i];
-        r.md_count[k] = c->count[lod];
-        r.md_first[k] = (const void *)((size_t)c->first[lod] * sizeof(uint32_t));
-        k++;
-        const int nb[4] = {cz > 0 ? i - nc : -1, cz < nc - 1 ? i + nc : -1, cx > 0 ? i - 1 : -1,
-                           cx < nc - 1 ? i + 1 : -1};
-        for (int e = 0; e < 4; e++) {
-            if (nb[e] >= 0 && r.chunk_lod[nb[e]] == lod) continue;
-            r.md_count[k] = c->skirt_count[lod][e];
-            r.md_first[k] = (const void *)((size_t)c->skirt_first[lod][e] * sizeof(uint32_t));
+    int k = 0, split = 0, lit_n = 0;
+    for (int pass = 0; pass < 2; pass++) {
+        for (int v = 0; v < nvis; v++) {
+            int i = r.vis[v].i, cx = i % nc, cz = i / nc, lod = r.chunk_lod[i];
+            const cu_gl_chunk *c = &m->chunks[i];
+            if (lit_chunk(c, sl) != (pass == 1)) continue;
+            lit_n += pass;
+            r.md_count[k] = c->count[lod];
+            r.md_first[k] = (const void *)((size_t)c->first[lod] * sizeof(uint32_t));
             k++;
+            const int nb[4] = {cz > 0 ? i - nc : -1, cz < nc - 1 ? i + nc : -1, cx > 0 ? i - 1 : -1,
+                               cx < nc - 1 ? i + 1 : -1};
+            for (int e = 0; e < 4; e++) {
+                if (nb[e] >= 0 && r.chunk_lod[nb[e]] == lod) continue;
+                r.md_count[k] = c->skirt_count[lod][e];
+                r.md_first[k] = (const void *)((size_t)c->skirt_first[lod][e] * sizeof(uint32_t));
+                k++;
+            }
+        }
+        if (pass == 0) {
+            if (m->extra_count > 0) {
+                r.md_count[k] = m->extra_count;
+                r.md_first[k] = (const void *)((size_t)m->extra_first * sizeof(uint32_t));
+                k++;
+            }
+            split = k;
         }
     }
-    if (m->extra_count > 0) {
-        r.md_count[k] = m->extra_count;
-        r.md_first[k] = (const void *)((size_t)m->extra_first * sizeof(uint32_t));
-        k++;
-    }
     r.chunks_drawn = nvis + (m->extra_count > 0);
+    r.lit_chunks = lit_n;
     r.tris_drawn = 0;
     for (int q = 0; q < k; q++) r.tris_drawn += r.md_count[q] / 3;
-    if (k) glMultiDrawElements(GL_TRIANGLES, r.md_count, GL_UNSIGNED_INT, r.md_first, k);
+    if (split) {
+        glUseProgram(progs[0]);
+        glMultiDrawElements(GL_TRIANGLES, r.md_count, GL_UNSIGNED_INT, r.md_first, split);
+    }
+    if (k > split) {
+        glUseProgram(progs[1]);
+        glMultiDrawElements(GL_TRIANGLES, r.md_count + split, GL_UNSIGNED_INT, r.md_first + split, k - split);
+    }
 }
 
 static int cmp_far_first(const void *a, const void *b) {
@@ -374,11 +441,122 @@ static bool grow(void **p, size_t *cap, size_t need, size_t elem) {
     return true;
 }
 
-static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float *vp, cu_v3 irr, float exposure) {
+enum { QUAD_UNDER = 1, QUAD_MAGNIFIED = 2, QUAD_EMPTY = 4, QUAD_SCISSOR = 8 };
+
+/* Shortcuts that leave every pixel as it was (renderer.h, cu_renderer_set_shortcuts):
+ * - the under view is fetched only where its weight is non-zero (the 3-fetch program otherwise);
+ * - a quad's pixels are shaded only inside the screen box of the part of it where some layer in
+ *   use can be non-zero: the union of the layers' content boxes, grown by the filter footprint
+ *   of the coarsest mip level that can be sampled there (outside it every fetch returns zero,
+ *   and "over" with zero keeps the pixel). The box is a scissor rectangle, so the quad's
+ *   geometry and interpolation are untouched; an all-zero quad is not drawn;
+ * - a quad that is magnified everywhere (every pixel smaller than 0.7 texels of every layer in
+ *   use) samples level 0 bilinearly, which is what the mip-mapped filter does for magnification,
+ *   without llvmpipe's per-pixel level selection.
+ * The level of detail is bounded from above analytically: a pixel at distance d from the eye
+ * seeing the quad's plane (perpendicular distance D) covers at most d²/D · 2 tan(fov/2) / height
+ * metres of it (a pixel off the view axis subtends less, not more), and d is largest at a
+ * corner. Writes rect (x0, y0, x1, y1 in the quad's ±1 corner coordinates) and returns QUAD_*. */
+static int plan_quad(const cu_cloud_quad *q, const float w[CU_CLOUD_LAYERS], const view_basis *b, int vp_h,
+                     float rect[4]) {
+    rect[0] = -1; rect[1] = -1; rect[2] = 1; rect[3] = 1;
+    bool under = w[3] != 0.0f;
+    if (r.exact_only) return QUAD_UNDER;
+    int flags = under ? QUAD_UNDER : 0;
+    double cy = cos(q->yaw), sy = sin(q->yaw), ct = cos(q->tilt), st = sin(q->tilt);
+    cu_v3 n = cu_v3_make(ct * cy, -st, ct * sy), up = cu_v3_make(st * cy, ct, st * sy);
+    cu_v3 right = cu_v3_cross(up, n);
+    cu_v3 c = cu_v3_make(q->center[0], q->center[1], q->center[2]);
+    cu_v3 rel = cu_v3_sub(c, b->eye);
+    double D = fabs(cu_v3_dot(n, rel)), d2max = 0;
+    for (int k = 0; k < 4; k++) {
+        cu_v3 p = cu_v3_add(rel, cu_v3_add(cu_v3_scale(right, (k & 1 ? 1 : -1) * q->half_size[0]),
+                                           cu_v3_scale(up, (k & 2 ? 1 : -1) * q->half_size[1])));
+        double d2 = cu_v3_dot(p, p);
+        if (d2 > d2max) d2max = d2;
+    }
+    /* metres of the quad under one pixel, at most; infinite when the eye is (nearly) in its plane */
+    double rho = D > 1e-6 * sqrt(d2max) ? d2max / D * 2.0 * b->tan_half / (vp_h > 0 ? vp_h : 1) : INFINITY;
+    double lod_max = -INFINITY;
+    bool any = false, magnified = true;
+    double u0 = 1, v0 = 1, u1 = 0, v1 = 0; /* union of the ring layers' boxes, uv */
+    for (int k = 0; k < 3; k++) {
+        cu_gl_texture_info_t ti;
+        if (w[k] == 0.0f || !cu_gl_texture_info(q->layers[k], &ti)) continue;
+        double tex_m = fmin(2.0 * q->half_size[0] / ti.width, 2.0 * q->half_size[1] / ti.height);
+        double lod = tex_m > 0 ? log2(rho / tex_m) : INFINITY;
+        if (!(lod <= -0.5) && ti.mipmaps) magnified = false;
+        if (!ti.mipmaps) lod = fmin(lod, 0.0);
+        if (lod > lod_max) lod_max = lod;
+        if (ti.box[0] > ti.box[2]) continue; /* all zero */
+        /* coarsest level sampled: floor(lod) + 1 for trilinear (lod is an upper bound); the box
+         * filters of the chain and its bilinear footprint reach less than 2^(L+2) level-0 texels */
+        int levels = 1;
+        while ((ti.width >> levels) > 0 || (ti.height >> levels) > 0) levels++;
+        double L = lod <= 0 ? 0 : fmin(floor(lod) + 1, levels);
+        double m = ldexp(1.0, (int)L + 2);
+        if (!isfinite(lod)) m = 1e9;
+        u0 = fmin(u0, (ti.box[0] - m) / ti.width);
+        u1 = fmax(u1, (ti.box[2] + 1 + m) / ti.width);
+        v0 = fmin(v0, (ti.box[1] - m) / ti.height);
+        v1 = fmax(v1, (ti.box[3] + 1 + m) / ti.height);
+        any = true;
+    }
+    if (magnified) flags |= QUAD_MAGNIFIED;
+    if (under) {
+        /* the under view's uv is rotated on the quad: draw all of it */
+        cu_gl_texture_info_t ti;
+        if (cu_gl_texture_info(q->layers[3], &ti) && ti.mipmaps) {
+            double tex_m = fmin(2.0 * q->half_size[0] / ti.width, 2.0 * q->half_size[1] / ti.height);
+            if (!(tex_m > 0 && log2(rho / tex_m) <= -0.5)) flags &= ~QUAD_MAGNIFIED;
+        }
+        return flags;
+    }
+    if (!any) return flags | QUAD_EMPTY;
+    u0 = fmax(u0, 0.0); v0 = fmax(v0, 0.0); u1 = fmin(u1, 1.0); v1 = fmin(v1, 1.0);
+    if (u0 >= u1 || v0 >= v1) return flags | QUAD_EMPTY;
+    rect[0] = (float)(2 * u0 - 1); /* corner x = 2u − 1, corner y = 1 − 2v (t = 0 is the top row) */
+    rect[2] = (float)(2 * u1 - 1);
+    rect[1] = (float)(1 - 2 * v1);
+    rect[3] = (float)(1 - 2 * v0);
+    return flags;
+}
+
+/* The pixel box (x, y, w, h; GL's lower-left origin) that holds the projection of the quad's
+ * corner-coordinate rectangle, one pixel wider on every side; false when a corner is behind the
+ * eye (then no box). vp maps eye-relative positions to clip space (column-major). */
+static bool screen_box(const cu_cloud_quad *q, const float rect[4], const view_basis *b, const float *vp, int w, int h,
+                       int box[4]) {
+    double cy = cos(q->yaw), sy = sin(q->yaw), ct = cos(q->tilt), st = sin(q->tilt);
+    cu_v3 n = cu_v3_make(ct * cy, -st, ct * sy), up = cu_v3_make(st * cy, ct, st * sy);
+    cu_v3 right = cu_v3_cross(up, n);
+    cu_v3 rel = cu_v3_sub(cu_v3_make(q->center[0], q->center[1], q->center[2]), b->eye);
+    double x0 = 1e30, y0 = 1e30, x1 = -1e30, y1 = -1e30;
+    for (int k = 0; k < 4; k++) {
+        cu_v3 p = cu_v3_add(rel, cu_v3_add(cu_v3_scale(right, rect[k & 1 ? 2 : 0] * q->half_size[0]),
+                                           cu_v3_scale(up, rect[k & 2 ? 3 : 1] * q->half_size[1])));
+        double c[4];
+        for (int i = 0; i < 4; i++) c[i] = vp[i] * p.x + vp[4 + i] * p.y + vp[8 + i] * p.z + vp[12 + i];
+        if (!(c[3] > 1e-6)) return false;
+        double sx = (c[0] / c[3] * 0.5 + 0.5) * w, syy = (c[1] / c[3] * 0.5 + 0.5) * h;
+        x0 = fmin(x0, sx); x1 = fmax(x1, sx); y0 = fmin(y0, syy); y1 = fmax(y1, syy);
+    }
+    double bx0 = fmax(floor(x0) - 1, 0), by0 = fmax(floor(y0) - 1, 0);
+    double bx1 = fmin(ceil(x1) + 1, w), by1 = fmin(ceil(y1) + 1, h);
+    if (bx1 <= bx0 || by1 <= by0) { box[0] = box[1] = box[2] = box[3] = 0; return true; }
+    box[0] = (int)bx0; box[1] = (int)by0; box[2] = (int)(bx1 - bx0); box[3] = (int)(by1 - by0);
+    return true;
+}
+
+static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float *vp, int vp_w, int vp_h, cu_v3 irr,
+                        float exposure) {
     int n = f->cloud_count;
+    memset(&r.cstats, 0, sizeof r.cstats);
     if (n <= 0 || !f->clouds) return;
     if (!grow((void **)&r.order, &r.order_cap, (size_t)n, sizeof *r.order) ||
-        !grow((void **)&r.inst, &r.inst_host_cap, (size_t)n * INST_FLOATS, sizeof(float)))
+        !grow((void **)&r.inst, &r.inst_host_cap, (size_t)n * INST_FLOATS, sizeof(float)) ||
+        !grow((void **)&r.quad_flags, &r.flags_cap, (size_t)n, 1) ||
+        !grow((void **)&r.quad_box, &r.box_cap, (size_t)n, sizeof *r.quad_box))
         return;
     for (int i = 0; i < n; i++) {
         const cu_cloud_quad *q = &f->clouds[i];
@@ -386,6 +564,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         r.order[i] = (struct sort_item){(float)(dx * dx + dy * dy + dz * dz), i};
     }
     qsort(r.order, (size_t)n, sizeof *r.order, cmp_far_first);
+    double full_area = 0, drawn_area = 0;
     for (int j = 0; j < n; j++) {
         const cu_cloud_quad *q = &f->clouds[r.order[j].i];
         float *o = r.inst + (size_t)j * INST_FLOATS;
@@ -396,37 +575,70 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         o[6] = q->tilt;
         for (int k = 0; k < CU_CLOUD_LAYERS; k++) o[7 + k] = cu_gl_texture(q->layers[k]) ? q->weights[k] : 0.0f;
         o[11] = q->under_rotation;
+        float rect[4];
+        int fl = plan_quad(q, o + 7, b, vp_h, rect);
+        /* a scissor box where it spares at least a tenth of the quad's own box */
+        int full[4], *bx = r.quad_box[j];
+        static const float whole[4] = {-1, -1, 1, 1};
+        if (!(fl & (QUAD_EMPTY | QUAD_UNDER)) && screen_box(q, whole, b, vp, vp_w, vp_h, full) &&
+            screen_box(q, rect, b, vp, vp_w, vp_h, bx)) {
+            double fa = (double)full[2] * full[3], ta = (double)bx[2] * bx[3];
+            if (ta <= 0) fl |= QUAD_EMPTY;
+            else if (ta < 0.9 * fa) fl |= QUAD_SCISSOR;
+            full_area += fa;
+            drawn_area += (fl & QUAD_EMPTY) ? 0 : (fl & QUAD_SCISSOR) ? ta : fa;
+        }
+        r.quad_flags[j] = (unsigned char)fl;
+        r.cstats.quads++;
+        r.cstats.empty += (fl & QUAD_EMPTY) != 0;
+        r.cstats.three_fetch += !(fl & QUAD_UNDER);
+        r.cstats.magnified += (fl & (QUAD_MAGNIFIED | QUAD_EMPTY)) == QUAD_MAGNIFIED;
+        r.cstats.scissored += (fl & (QUAD_SCISSOR | QUAD_EMPTY)) == QUAD_SCISSOR;
     }
+    r.cstats.area_fraction = full_area > 0 ? drawn_area / full_area : 1;
     glBindVertexArray(r.quad_vao);
     glBindBuffer(GL_ARRAY_BUFFER, r.inst_vbo);
-    if ((size_t)n > r.inst_cap) {
-        r.inst_cap = (size_t)n;
-        glBufferData(GL_ARRAY_BUFFER, (GLsizeiptr)(r.inst_cap * INST_FLOATS * sizeof(float)), NULL, GL_STREAM_DRAW);
-    } else {
-        glBufferData(GL_ARRAY_BUFFER, (GLsizeiptr)(r.inst_cap * INST_FLOATS * sizeof(float)), NULL, GL_STREAM_DRAW);
-    }
+    if ((size_t)n > r.inst_cap) r.inst_cap = (size_t)n;
+    glBufferData(GL_ARRAY_BUFFER, (GLsizeiptr)(r.inst_cap * INST_FLOATS * sizeof(float)), NULL, GL_STREAM_DRAW);
     glBufferSubData(GL_ARRAY_BUFFER, 0, (GLsizeiptr)((size_t)n * INST_FLOATS * sizeof(float)), r.inst);
-    GLuint p = cu_gl_program(r.cloud);
-    glUseProgram(p);
-    glUniformMatrix4fv(glGetUniformLocation(p, "u_view_proj"), 1, GL_FALSE, vp);
-    set3(p, "u_eye", b->eye.x, b->eye.y, b->eye.z);
-    set3(p, "u_irradiance", irr.x, irr.y, irr.z);
-    glUniform1f(glGetUniformLocation(p, "u_exposure"), exposure);
     static const char *samplers[CU_CLOUD_LAYERS] = {"u_layer0", "u_layer1", "u_layer2", "u_layer3"};
-    for (int k = 0; k < CU_CLOUD_LAYERS; k++) glUniform1i(glGetUniformLocation(p, samplers[k]), k);
+    GLuint progs[2] = {cu_gl_program(r.cloud), cu_gl_program(r.cloud_under)};
+    for (int v = 0; v < 2; v++) {
+        glUseProgram(progs[v]);
+        glUniformMatrix4fv(glGetUniformLocation(progs[v], "u_view_proj"), 1, GL_FALSE, vp);
+        set3(progs[v], "u_eye", b->eye.x, b->eye.y, b->eye.z);
+        set3(progs[v], "u_irradiance", irr.x, irr.y, irr.z);
+        glUniform1f(glGetUniformLocation(progs[v], "u_exposure"), exposure);
+        for (int k = 0; k < CU_CLOUD_LAYERS; k++) glUniform1i(glGetUniformLocation(progs[v], samplers[k]), k);
+    }
     glEnable(GL_BLEND);
     glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA); /* premultiplied "over" */
     glDepthMask(GL_FALSE);
+    GLuint bound_prog = 0, bound_sampler = 0;
     int start = 0;
     while (start < n) {
         const cu_cloud_quad *first = &f->clouds[r.order[start].i];
+        int fl = r.quad_flags[start] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY);
         int end = start + 1;
-        while (end < n && same_layers(first, &f->clouds[r.order[end].i])) end++;
+        bool scissor = (r.quad_flags[start] & QUAD_SCISSOR) != 0;
+        while (!scissor && end < n && same_layers(first, &f->clouds[r.order[end].i]) &&
+               (r.quad_flags[end] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_SCISSOR)) == fl)
+            end++;
+        if (fl & QUAD_EMPTY) { start = end; continue; }
+        if (scissor) {
+            glEnable(GL_SCISSOR_TEST);
+            glScissor(r.quad_box[start][0], r.quad_box[start][1], r.quad_box[start][2], r.quad_box[start][3]);
+        }
+        GLuint prog = progs[(fl & QUAD_UNDER) ? 1 : 0];
+        if (prog != bound_prog) { glUseProgram(prog); bound_prog = prog; }
+        GLuint smp = (fl & QUAD_MAGNIFIED) ? r.bilinear : 0;
         for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
             GLuint t = cu_gl_texture(first->layers[k]);
             glActiveTexture(GL_TEXTURE0 + (GLenum)k);
             glBindTexture(GL_TEXTURE_2D, t ? t : r.clear);
+            if (smp != bound_sampler) glBindSampler((GLuint)k, smp);
         }
+        bound_sampler = smp;
         /* baseInstance needs GL 4.2, so offset the instance attributes instead */
         GLsizei stride = INST_FLOATS * sizeof(float);
         size_t off = (size_t)start * (size_t)stride;
@@ -436,13 +648,23 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         glVertexAttribPointer(4, 1, GL_FLOAT, GL_FALSE, stride, (void *)(off + 11 * sizeof(float)));
         glDrawArraysInstanced(GL_TRIANGLE_STRIP, 0, 4, end - start);
         cu_gl_count_draw(1);
+        if (scissor) glDisable(GL_SCISSOR_TEST);
         start = end;
     }
+    for (int k = 0; k < CU_CLOUD_LAYERS && bound_sampler; k++) glBindSampler((GLuint)k, 0);
     glDepthMask(GL_TRUE);
     glDisable(GL_BLEND);
     glActiveTexture(GL_TEXTURE0);
     glBindVertexArray(0);
 }
+
+bool cu_renderer_set_shortcuts(bool on) {
+    bool was = !r.exact_only;
+    r.exact_only = !on;
+    return was;
+}
+
+cu_renderer_cloud_stats cu_renderer_last_clouds(void) { return r.cstats; }
 
 cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *f, cu_error *err) {
     if (!r.live) {
@@ -510,29 +732,39 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
 
     cu_gl_mesh_info m;
     if (!f->no_terrain && cu_gl_mesh(f->terrain, &m)) { /* 1. terrain */
-        GLuint p = cu_gl_program(r.terrain);
-        glUseProgram(p);
-        glUniformMatrix4fv(glGetUniformLocation(p, "u_view_proj"), 1, GL_FALSE, vp);
-        set3(p, "u_eye", b.eye.x, b.eye.y, b.eye.z);
-        set3(p, "u_sun", sun.x, sun.y, sun.z);
-        set3(p, "u_irradiance", irr.x, irr.y, irr.z);
-        glUniform1f(glGetUniformLocation(p, "u_exposure"), shade_exposure);
-        set_sky(p, &f->sky);
-        bind_sky_lut(p);
-        if (!m.has_colors) glVertexAttrib3f(2, 0.18f, 0.18f, 0.18f);
-        glUniform1f(glGetUniformLocation(p, "u_height"), (float)(f->terrain_height > 0 ? f->terrain_height : 400.0));
         GLuint sh = cu_gl_texture(f->shadow);
         double ex = f->shadow_extent[0], ez = f->shadow_extent[1];
         if (!sh || !(ex > 0) || !(ez > 0)) { sh = r.white; ex = ez = 1; }
+        /* Two programs: with the shadow fetch, and without it (the same colours: shade × 1.0 +
+         * rest) for whatever the shadow map leaves wholly lit (draw_chunks, lit_chunk) */
+        GLuint progs[2] = {cu_gl_program(r.terrain), cu_gl_program(r.terrain_lit)};
+        for (int v = 0; v < 2; v++) {
+            GLuint p = progs[v];
+            glUseProgram(p);
+            glUniformMatrix4fv(glGetUniformLocation(p, "u_view_proj"), 1, GL_FALSE, vp);
+            set3(p, "u_eye", b.eye.x, b.eye.y, b.eye.z);
+            set3(p, "u_sun", sun.x, sun.y, sun.z);
+            set3(p, "u_irradiance", irr.x, irr.y, irr.z);
+            glUniform1f(glGetUniformLocation(p, "u_exposure"), shade_exposure);
+            set_sky(p, &f->sky);
+            bind_sky_lut(p);
+            glUniform1f(glGetUniformLocation(p, "u_height"), (float)(f->terrain_height > 0 ? f->terrain_height : 400.0));
+            glUniform1i(glGetUniformLocation(p, "u_shadow"), 0);
+            glUniform2f(glGetUniformLocation(p, "u_shadow_origin"), (float)f->shadow_origin[0], (float)f->shadow_origin[1]);
+            glUniform2f(glGetUniformLocation(p, "u_shadow_extent"), (float)ex, (float)ez);
+        }
+        if (!m.has_colors) glVertexAttrib3f(2, 0.18f, 0.18f, 0.18f);
         glActiveTexture(GL_TEXTURE0);
         glBindTexture(GL_TEXTURE_2D, sh);
-        glUniform1i(glGetUniformLocation(p, "u_shadow"), 0);
-        glUniform2f(glGetUniformLocation(p, "u_shadow_origin"), (float)f->shadow_origin[0], (float)f->shadow_origin[1]);
-        glUniform2f(glGetUniformLocation(p, "u_shadow_extent"), (float)ex, (float)ez);
+        shadow_lookup sl = {.all_lit = sh == r.white, .origin = {f->shadow_origin[0], f->shadow_origin[1]},
+                            .extent = {ex, ez}};
+        if (!sl.all_lit && !cu_gl_texture_info(f->shadow, &sl.tex)) sl.tex.ones = NULL;
+        if (r.exact_only) { sl.all_lit = false; sl.tex.ones = NULL; }
         glBindVertexArray(m.vao);
         if (m.chunks)
-            draw_chunks(&m, &b, vp);
+            draw_chunks(&m, &b, vp, progs, &sl);
         else {
+            glUseProgram(progs[sl.all_lit ? 1 : 0]);
             glDrawElements(GL_TRIANGLES, m.index_count, GL_UNSIGNED_INT, NULL);
             r.chunks_drawn = 1;
             r.tris_drawn = m.index_count / 3;
@@ -549,6 +781,9 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
         glUniform1f(glGetUniformLocation(p, "u_far_z"), rz ? 0.0f : 1.0f);
         glUniform1f(glGetUniformLocation(p, "u_exposure"), shade_exposure);
         glUniform2i(glGetUniformLocation(p, "u_grid"), SKY_GX, SKY_GY);
+        /* the horizon's row on screen: fwd.y + v·tan(fov/2)·up.y = 0 (no roll: right.y = 0) */
+        double hv = fabs(b.up.y) > 1e-9 ? -b.fwd.y / (b.tan_half * b.up.y) : 10.0;
+        glUniform1f(glGetUniformLocation(p, "u_horizon_y"), (float)(fabs(hv) < 10.0 ? hv : 10.0));
         glUniform1i(glGetUniformLocation(p, "u_encode"), direct ? 1 : 0);
         if (direct) glDisable(GL_FRAMEBUFFER_SRGB); /* encoded per vertex (sky.vert) */
         cu_v3 cr = cu_v3_scale(b.right, b.tan_half * b.aspect), cu = cu_v3_scale(b.up, b.tan_half);
@@ -566,7 +801,7 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
         glDepthFunc(rz ? GL_GREATER : GL_LESS);
     }
 
-    draw_clouds(f, &b, vp, irr, shade_exposure); /* 3. clouds */
+    draw_clouds(f, &b, vp, w, h, irr, shade_exposure); /* 3. clouds */
 
     glDisable(GL_DEPTH_TEST);
     glDisable(GL_FRAMEBUFFER_SRGB);

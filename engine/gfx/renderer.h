@@ -104,6 +104,22 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
 /* What the last cu_renderer_draw drew of the terrain: chunk draws (the far skirt counts as one)
  * and triangles (skirts included). For benchmarks. */
 void cu_renderer_last_terrain(int *chunks, long *triangles);
+/* How many of them the shadow map left wholly lit (drawn without the shadow fetch). */
+int cu_renderer_last_lit_chunks(void);
+/* What the last frame's cloud pass did (gl_renderer.c, plan_quad): quads given, quads skipped as
+ * all-zero, quads drawn with three fetches (no under view), quads sampled at level 0 only, quads
+ * cut by a scissor box to their content, and the fraction of the quads' screen boxes shaded. */
+typedef struct cu_renderer_cloud_stats {
+    int quads, empty, three_fetch, magnified, scissored;
+    double area_fraction;
+} cu_renderer_cloud_stats;
+cu_renderer_cloud_stats cu_renderer_last_clouds(void);
+/* The renderer's pixel-preserving shortcuts (on by default): the 3-fetch cloud program where the
+ * under view's weight is 0, quads scissored to their layers' content, level-0 sampling of wholly
+ * magnified quads, the terrain program without the shadow fetch on chunks whose shadow-map
+ * texels are all 1.0. Off: every quad
+ * and terrain pixel takes the general path (tests compare the two). Returns the previous setting. */
+bool cu_renderer_set_shortcuts(bool on);
 /* Column-major 4×4 matrices of the view (for tests and for picking). */
 void cu_renderer_view_proj(const cu_view_desc *v, int w, int h, bool reversed_z, float out[16]);
 

@@ -13,6 +13,7 @@
  * CUMULUS_UPDATE_GOLDENS=1 rewrites the golden instead of comparing (and the case fails, so an
  * update is never silent).
  */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -24,7 +25,10 @@
 #include "app/gfx_scene.h"
 #include "gfx/gl_internal.h" /* cu_gl_target: whether the context allows direct frames */
 #include "core/image.h"
+#include "core/cmath.h"
+#include "core/rng.h"
 #include "core/util.h"
+#include "terrain/sky.h"
 #include "tests/test.h"
 
 static bool begin(cu_gfx_session *s, const cu_gfx_desc *d) {
@@ -60,6 +64,26 @@ static cu_texture soft_disc(int n) {
     cu_texture t = cu_gfx_texture_make_layer(&img);
     cu_image_free(&img);
     return t;
+}
+
+/* assets/scenes/terrain_only.json loaded, a headless session begun and its GPU side made; false
+ * (after a failed CHECK, with nothing left to free) when any step fails. */
+static bool open_terrain_only(cu_scene *sc, cu_gfx_session *s, cu_gfx_scene *gs) {
+    cu_error err = {0};
+    char path[600];
+    snprintf(path, sizeof path, "%s/assets/scenes/terrain_only.json", CUMULUS_SOURCE_DIR);
+    if (cu_scene_load_file(sc, path, &err)) {
+        CHECK_MSG(false, "%s", err.msg);
+        return false;
+    }
+    if (!begin(s, NULL)) { cu_scene_free(sc); return false; }
+    if (cu_gfx_scene_make(gs, sc, &err)) {
+        CHECK_MSG(false, "%s", err.msg);
+        cu_gfx_session_end(s);
+        cu_scene_free(sc);
+        return false;
+    }
+    return true;
 }
 
 static void upload_all(void) {
@@ -314,16 +338,9 @@ TEST(gfx, shader_reload_keeps_last_good_program) {
 TEST(gfx, terrain_only_frame_matches_golden) {
     cu_scene sc;
     cu_error err = {0};
-    char path[600];
-    snprintf(path, sizeof path, "%s/assets/scenes/terrain_only.json", CUMULUS_SOURCE_DIR);
-    if (cu_scene_load_file(&sc, path, &err)) {
-        CHECK_MSG(false, "%s", err.msg);
-        return;
-    }
     cu_gfx_session s;
-    if (!begin(&s, NULL)) { cu_scene_free(&sc); return; }
     cu_gfx_scene gs;
-    CHECK_MSG(cu_gfx_scene_make(&gs, &sc, &err) == 0, "%s", err.msg);
+    if (!open_terrain_only(&sc, &s, &gs)) return;
     const int W = 320, H = 180;
     cu_target t = cu_gfx_target_make(W, H);
     uint8_t *px = malloc((size_t)W * (size_t)H * 4);
@@ -360,16 +377,9 @@ TEST(gfx, terrain_only_frame_matches_golden) {
 TEST(gfx, direct_frame_equals_hdr_frame) {
     cu_scene sc;
     cu_error err = {0};
-    char path[600];
-    snprintf(path, sizeof path, "%s/assets/scenes/terrain_only.json", CUMULUS_SOURCE_DIR);
-    if (cu_scene_load_file(&sc, path, &err)) {
-        CHECK_MSG(false, "%s", err.msg);
-        return;
-    }
     cu_gfx_session s;
-    if (!begin(&s, NULL)) { cu_scene_free(&sc); return; }
     cu_gfx_scene gs;
-    CHECK_MSG(cu_gfx_scene_make(&gs, &sc, &err) == 0, "%s", err.msg);
+    if (!open_terrain_only(&sc, &s, &gs)) return;
     cu_texture disc = soft_disc(64);
     upload_all();
     const int W = 160, H = 90;
@@ -467,4 +477,237 @@ TEST(gfx, reversed_z_separates_planes_one_metre_apart_at_20_km) {
     CHECK_MSG(wrong == 0, "%d values of the two-plane frame differ from the near plane's", wrong);
     CHECK_MSG(differ > 128 * 72, "the near and far planes are not told apart (%d values differ)", differ);
     cu_gfx_session_end(&s);
+}
+
+/* The sky's stated error: the frame's sky (the LUT looked up per vertex of the screen grid and
+ * interpolated, sky.vert) against the exact CPU sky (sky.h's cu_sky_radiance for the pixel's own
+ * ray, encoded with cu_srgb_encode), over every pixel of sky-only frames: four sun elevations
+ * (60°, 15°, 2°, −3°) × four views (toward the sun's azimuth, away from it, 40° up, the zenith).
+ * Only rays above the horizon count (the terrain covers the rest in a frame). Measured on llvmpipe
+ * (64×36 cells of 1.7°, the horizon row snapped): largest 6/255, next to a sun 2° high (the
+ * circumsolar peak is sharper than a cell), mean ≤ 0.076/255; without the snapped row 12/255 at
+ * 0.2° above the horizon, and with 32×18 cells 18/255. Bounds: largest ≤ 8/255, mean ≤ 0.12/255. */
+TEST(gfx, sky_grid_matches_exact_sky) {
+    cu_gfx_session s;
+    if (!begin(&s, NULL)) return;
+    const int W = 320, H = 180;
+    cu_target t = cu_gfx_target_make(W, H);
+    uint8_t *px = malloc((size_t)W * (size_t)H * 4);
+    const double elev[4] = {60, 15, 2, -3};
+    int worst_all = 0;
+    double mean_all = 0;
+    for (int e = 0; e < 4; e++) {
+        double el = elev[e] * CU_DEG, az = 0.7;
+        cu_v3 sun = cu_v3_make(cos(el) * cos(az), sin(el), cos(el) * sin(az));
+        cu_sky sky;
+        cu_sky_setup(&sky, NULL, sun);
+        cu_frame_desc f;
+        memset(&f, 0, sizeof f);
+        f.sun_direction[0] = sun.x; f.sun_direction[1] = sun.y; f.sun_direction[2] = sun.z;
+        f.sun_irradiance[0] = f.sun_irradiance[1] = f.sun_irradiance[2] = 1;
+        cu_gfx_sky_params(sun, &f.sky);
+        cu_sky_desc sd = cu_sky_desc_resolve(NULL);
+        f.exposure = sd.exposure / CU_SKY_PHYSICAL_SCALE;
+        f.no_terrain = true;
+        double looks[4][3] = {{cos(az), 0.02, sin(az)}, {-cos(az), 0.02, -sin(az)},
+                              {cos(az + 1), 0.84, sin(az + 1)}, {0, 1, 0}};
+        for (int v = 0; v < 4; v++) {
+            f.view = (cu_view_desc){.eye = {0, 300, 0}, .fov = 60};
+            for (int k = 0; k < 3; k++) f.view.look[k] = f.view.eye[k] + 1000 * looks[v][k];
+            cu_error err = {0};
+            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, px, &err) == 0);
+            cu_camera cam = cu_camera_look(cu_v3_from(f.view.eye), cu_v3_from(f.view.look), 60, W, H);
+            int worst = 0;
+            double sum = 0, n_px = 0, worst_el = 0;
+            for (int y = 0; y < H; y++)
+                for (int x = 0; x < W; x++) {
+                    double rgb[3];
+                    cu_v3 dir = cu_camera_ray(&cam, x + 0.5, y + 0.5);
+                    if (dir.y < 0) continue; /* below the horizon: the terrain's (see above) */
+                    n_px++;
+                    cu_sky_radiance(&sky, dir, rgb);
+                    for (int c = 0; c < 3; c++) {
+                        int want = (int)lrint(255.0 * cu_srgb_encode((float)rgb[c]));
+                        int d = abs(px[4 * ((size_t)y * W + (size_t)x) + (size_t)c] - want);
+                        if (d > worst) { worst = d; worst_el = asin(dir.y) / CU_DEG; }
+                        sum += d;
+                    }
+                }
+            double mean = n_px > 0 ? sum / (3.0 * n_px) : 0;
+            printf("sky: sun %+5.1f°, view %d: largest %d/255 (at elevation %.2f°), mean %.3f/255\n", elev[e], v, worst,
+                   worst_el, mean);
+            if (worst > worst_all) worst_all = worst;
+            if (mean > mean_all) mean_all = mean;
+        }
+    }
+    printf("sky grid vs exact sky over 16 frames: largest %d/255, worst mean %.3f/255\n", worst_all, mean_all);
+    CHECK_MSG(worst_all <= 8, "the sky is %d/255 off the exact sky", worst_all);
+    CHECK_MSG(mean_all <= 0.12, "the sky is %.3f/255 off the exact sky on average", mean_all);
+    free(px);
+    cu_gfx_target_destroy(t);
+    cu_gfx_session_end(&s);
+}
+
+/* A layer whose content fills only part of the image: a premultiplied soft ellipse centred at
+ * (cx, cy) (fractions of the size) with radii (rx, ry); everything outside is exactly zero. */
+static cu_texture partial_layer(int w, int h, double cx, double cy, double rx, double ry, float shade) {
+    cu_image img;
+    cu_image_alloc(&img, w, h);
+    for (int y = 0; y < h; y++)
+        for (int x = 0; x < w; x++) {
+            double dx = ((x + 0.5) / w - cx) / rx, dy = ((y + 0.5) / h - cy) / ry;
+            double r2 = dx * dx + dy * dy;
+            float a = r2 >= 1 ? 0.0f : (float)((1 - r2) * (1 - r2));
+            float *p = img.rgba + 4 * ((size_t)y * (size_t)w + (size_t)x);
+            p[0] = a * shade; p[1] = a * shade * 0.95f; p[2] = a * shade * 0.9f; p[3] = a;
+        }
+    cu_texture t = cu_gfx_texture_make_layer(&img);
+    cu_image_free(&img);
+    return t;
+}
+
+/* The renderer's shortcuts (renderer.h, cu_renderer_set_shortcuts) leave every pixel as the
+ * general path draws it: 60 random frames of 7 quads each (near ones magnified, far ones several
+ * mip levels down, seen face-on to 80° obliquely, from below with the under view, layers of
+ * 32²…256² including non-powers of two, partial content, all-zero layers and zero weights), as
+ * a direct 8-bit frame over sky + terrain, the same with a cloud-shadow map (1.0 but for three
+ * dark blobs: chunks over all-ones tiles skip the fetch) and as a float frame over a flat
+ * background. On llvmpipe the bytes and floats must be identical; elsewhere within 1/255 (a
+ * driver whose level-of-detail estimate runs far above ours could blend in level 1 where the
+ * shortcut samples level 0). The shortcuts must also have been taken. */
+TEST(gfx, cloud_shortcuts_leave_pixels_unchanged) {
+    cu_scene sc;
+    cu_error err = {0};
+    cu_gfx_session s;
+    cu_gfx_scene gs;
+    if (!open_terrain_only(&sc, &s, &gs)) return;
+    enum { NT = 9 };
+    cu_texture tex[NT] = {
+        soft_disc(256), soft_disc(64), partial_layer(256, 256, 0.5, 0.7, 0.45, 0.25, 0.9f),
+        partial_layer(96, 96, 0.3, 0.6, 0.2, 0.3, 0.7f), partial_layer(200, 120, 0.5, 0.5, 0.5, 0.5, 1.0f),
+        partial_layer(32, 32, 0.8, 0.2, 0.15, 0.15, 0.6f), partial_layer(128, 128, 2.0, 2.0, 0.1, 0.1, 1.0f), /* all zero */
+        uniform_layer(16, 16, 0.3f, 0.3f, 0.3f, 0.5f), partial_layer(256, 256, 0.5, 0.95, 0.5, 0.04, 1.0f)};
+    /* a cloud-shadow map: 1.0 (all lit) but for three soft dark blobs */
+    enum { SW = 300, SH = 200 };
+    float *lit = malloc(sizeof(float) * SW * SH);
+    for (int y = 0; y < SH; y++)
+        for (int x = 0; x < SW; x++) {
+            float v = 1.0f;
+            const double blob[3][3] = {{60, 50, 20}, {200, 120, 35}, {150, 30, 12}};
+            for (int k = 0; k < 3; k++) {
+                double d2 = ((x - blob[k][0]) * (x - blob[k][0]) + (y - blob[k][1]) * (y - blob[k][1])) / (blob[k][2] * blob[k][2]);
+                if (d2 < 1) v *= (float)(0.2 + 0.8 * d2);
+            }
+            lit[y * SW + x] = v;
+        }
+    cu_texture shadow = cu_gfx_texture_make(&(cu_texture_desc){.width = SW, .height = SH, .format = CU_PIXEL_R32F, .data = lit});
+    free(lit);
+    upload_all();
+    bool llvmpipe = strstr(cu_gfx_query_renderer(), "llvmpipe") != NULL;
+    const int W = 480, H = 270;
+    int lit_chunks = 0, chunks_all = 0;
+    cu_target t = cu_gfx_target_make(W, H);
+    uint8_t *a = malloc((size_t)W * (size_t)H * 4), *b = malloc((size_t)W * (size_t)H * 4);
+    uint8_t *unshadowed = malloc((size_t)W * (size_t)H * 4);
+    long shadowed_px = 0;
+    cu_rng rng = cu_rng_seed(20261212, 5);
+    int worst = 0, worst_frame = -1;
+    double worst_f = 0;
+    cu_renderer_cloud_stats tot = {0};
+    double area = 0;
+    for (int fr = 0; fr < 60; fr++) {
+        cu_view_desc v = {.eye = {-3000 + 6000 * cu_rng_f64(&rng), 300 + 2500 * cu_rng_f64(&rng), -3000 + 6000 * cu_rng_f64(&rng)},
+                          .fov = 40 + 40 * cu_rng_f64(&rng)};
+        double yaw0 = 6.2831853 * cu_rng_f64(&rng);
+        v.look[0] = v.eye[0] + 1000 * cos(yaw0);
+        v.look[1] = v.eye[1] + 600 * (cu_rng_f64(&rng) - 0.3);
+        v.look[2] = v.eye[2] + 1000 * sin(yaw0);
+        cu_cloud_quad q[7];
+        memset(q, 0, sizeof q);
+        for (int i = 0; i < 7; i++) {
+            double d = 150 * pow(80.0, cu_rng_f64(&rng)); /* 150 m … 12 km ahead */
+            double side = (cu_rng_f64(&rng) - 0.5) * 0.9 * d, up = (cu_rng_f64(&rng) - 0.4) * 0.5 * d;
+            double p[3] = {v.eye[0] + d * cos(yaw0) - side * sin(yaw0), v.eye[1] + up, v.eye[2] + d * sin(yaw0) + side * cos(yaw0)};
+            for (int k = 0; k < 3; k++) q[i].center[k] = (float)p[k];
+            q[i].half_size[0] = (float)(100 + 900 * cu_rng_f64(&rng));
+            q[i].half_size[1] = (float)(q[i].half_size[0] * (0.4 + 0.8 * cu_rng_f64(&rng)));
+            double face = atan2(v.eye[2] - p[2], v.eye[0] - p[0]);
+            q[i].yaw = (float)(face + (cu_rng_f64(&rng) - 0.5) * 2.8); /* up to ±80° off facing */
+            q[i].tilt = (float)(cu_rng_f64(&rng) < 0.3 ? 1.2 * cu_rng_f64(&rng) : 0);
+            double wsum = 0, w[4];
+            for (int k = 0; k < 4; k++) {
+                q[i].layers[k] = tex[cu_rng_u32(&rng) % NT];
+                w[k] = cu_rng_f64(&rng) < 0.2 ? 0 : cu_rng_f64(&rng);
+            }
+            if (cu_rng_f64(&rng) < 0.6) w[3] = 0; /* most quads have no under view */
+            for (int k = 0; k < 4; k++) wsum += w[k];
+            for (int k = 0; k < 4; k++) q[i].weights[k] = wsum > 0 ? (float)(w[k] / wsum) : 0.0f;
+            q[i].under_rotation = (float)(6.2831853 * cu_rng_f64(&rng));
+        }
+        for (int mode = 0; mode < 3; mode++) {
+            cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
+            if (mode == 2) { /* over the terrain with cloud shadows */
+                f.shadow = shadow;
+                f.shadow_origin[0] = -6000; f.shadow_origin[1] = -4000;
+                f.shadow_extent[0] = 9000; f.shadow_extent[1] = 6000;
+            }
+            if (mode == 1) {
+                f.use_background = true;
+                f.background[0] = 0.2f; f.background[1] = 0.3f; f.background[2] = 0.5f; f.background[3] = 1.0f;
+            }
+            f.clouds = q;
+            f.cloud_count = 7;
+            cu_image ia = {0}, ib = {0};
+            cu_renderer_set_shortcuts(true);
+            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, a, &err) == 0);
+            if (mode == 1) CHECK(cu_gfx_target_read_image(t, &ia, &err) == 0);
+            cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
+            if (mode == 2) {
+                int ch = 0;
+                cu_renderer_last_terrain(&ch, NULL);
+                chunks_all += ch;
+                lit_chunks += cu_renderer_last_lit_chunks();
+            }
+            tot.quads += cs.quads; tot.empty += cs.empty; tot.three_fetch += cs.three_fetch; tot.magnified += cs.magnified;
+            tot.scissored += cs.scissored;
+            area += cs.area_fraction;
+            cu_renderer_set_shortcuts(false);
+            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, b, &err) == 0);
+            if (mode == 1) CHECK(cu_gfx_target_read_image(t, &ib, &err) == 0);
+            cu_renderer_set_shortcuts(true);
+            if (mode == 0) memcpy(unshadowed, a, (size_t)W * H * 4);
+            for (size_t i = 0; mode == 2 && i < (size_t)W * H * 4; i += 4) shadowed_px += a[i + 1] + 4 < unshadowed[i + 1];
+            for (size_t i = 0; i < (size_t)W * H * 4; i++) {
+                int d = abs(a[i] - b[i]);
+                if (d > worst) { worst = d; worst_frame = fr; }
+            }
+            for (size_t i = 0; ia.rgba && ib.rgba && i < (size_t)W * H * 4; i++) {
+                double d = fabs((double)ia.rgba[i] - (double)ib.rgba[i]);
+                if (d > worst_f) worst_f = d;
+            }
+            cu_image_free(&ia);
+            cu_image_free(&ib);
+        }
+    }
+    printf("shortcuts vs general path (%s): 180 frames (%d of %d terrain chunks drawn without the shadow fetch), largest difference %d/255 (frame %d), float %.3g; "
+           "quads %d: %d with 3 fetches, %d magnified, %d scissored, %d skipped empty, mean shaded area %.0f %%\n",
+           cu_gfx_query_renderer(), lit_chunks, chunks_all, worst, worst_frame, worst_f, tot.quads, tot.three_fetch, tot.magnified, tot.scissored,
+           tot.empty, 100 * area / 180);
+    CHECK_MSG(worst <= (llvmpipe ? 0 : 1), "the shortcuts change a pixel by %d/255 (frame %d)", worst, worst_frame);
+    CHECK_MSG(!llvmpipe || worst_f == 0, "the shortcuts change a float pixel by %g", worst_f);
+    CHECK_MSG(lit_chunks > 0 && lit_chunks < chunks_all, "%d of %d chunks drawn lit", lit_chunks, chunks_all);
+    CHECK_MSG(shadowed_px > 1000, "the shadow map darkens only %ld pixels", shadowed_px);
+    CHECK_MSG(tot.three_fetch > 0 && tot.magnified > 0 && tot.empty > 0 && tot.scissored > 0 && area / 180 < 0.95,
+              "the shortcuts were not all taken (3-fetch %d, magnified %d, scissored %d, empty %d, area %.2f)",
+              tot.three_fetch, tot.magnified, tot.scissored, tot.empty, area / 180);
+    printf("shadowed pixels over the 60 frames with the map: %ld\n", shadowed_px);
+    free(a);
+    free(b);
+    free(unshadowed);
+    for (int k = 0; k < NT; k++) cu_gfx_texture_destroy(tex[k]);
+    cu_gfx_texture_destroy(shadow);
+    cu_gfx_target_destroy(t);
+    cu_gfx_scene_destroy(&gs);
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
 }
