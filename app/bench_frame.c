@@ -1,10 +1,12 @@
-/* bench_frame.c — `cumulus bench frame [--size WxH] [--frames N] [SCENE]`: frame time of the
- * run-time renderer, headless (EGL; llvmpipe on the development machine), and the CPU time of
- * the terrain system (height field + mesh). Issue 5's target: >= 60 frames per second for terrain
- * + 8 clouds at 1280×720. Until baked view textures are wired (issue 6), the 8 clouds are
- * synthetic: soft discs, 256² RGBA16F premultiplied layers, 4 layers per quad with weights — the
- * same shader work as baked billboards. The output says so.
- */
+/* bench_frame.c — `cumulus bench frame [--size WxH] [--frames N] [--no-shortcuts] [--strict] [SCENE]`:
+ * frame time of the run-time renderer, headless (EGL; llvmpipe on the development machine), and
+ * the CPU time of the terrain system (height field + mesh). Issue 5's target: >= 60 frames per
+ * second for terrain + 8 clouds at 1280×720, judged on the scene's own baked clouds drawn by the
+ * registered cloud source (a scene with fewer than 8 gets copies, printed). A stress line draws 8
+ * synthetic quads instead (soft discs, 256² RGBA16F premultiplied layers, 700 m half size, several
+ * mip levels down: more screen and more filtering than the baked clouds). --no-shortcuts turns
+ * the renderer's pixel-preserving shortcuts off (cu_renderer_set_shortcuts) to show what they save;
+ * --strict exits 1 when the target is missed. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -14,7 +16,10 @@
 #include "app/bench.h"
 #include "app/cli.h"
 #include "app/gfx_scene.h"
+#include "core/cmath.h"
 #include "core/util.h"
+#include "ecs/reflect.h"
+#include "scene/scene.h"
 
 static cu_texture disc_layer(int n, double squash) {
     cu_image img;
@@ -32,6 +37,39 @@ static cu_texture disc_layer(int n, double squash) {
     cu_texture t = cu_gfx_texture_make_layer(&img);
     cu_image_free(&img);
     return t;
+}
+
+/* Issue 5's target counts 8 clouds: a scene with fewer gets copies of its clouds (cycling, named
+ * "<name>-bench<j>") until it has 8, placed in the view 6 km ahead and 2.5 km + 0.9 km·j to the
+ * left, at the height of the cloud copied; the bench prints what it added. Returns how many. */
+static int add_bench_clouds(cu_scene *s) {
+    int have = s->cloud_count, added = 0;
+    if (have <= 0 || have >= 8) return 0;
+    cu_v3 eye = cu_v3_from(s->camera.eye), look = cu_v3_from(s->camera.look);
+    cu_v3 fwd = cu_v3_sub(look, eye);
+    fwd.y = 0;
+    if (cu_v3_len(fwd) < 1e-9) fwd = cu_v3_make(1, 0, 0);
+    fwd = cu_v3_norm(fwd);
+    cu_v3 left = cu_v3_make(fwd.z, 0, -fwd.x);
+    for (int j = 0; s->cloud_count < 8; j++) {
+        cu_cloud_desc *n = realloc(s->clouds, sizeof *n * (size_t)(s->cloud_count + 1));
+        if (!n) break;
+        s->clouds = n;
+        const cu_cloud_desc *src = &n[j % have];
+        cu_cloud_desc *c = &n[s->cloud_count];
+        if (!cu_reflect_copy(&cu_type_cloud, c, src)) break;
+        char base[41];
+        snprintf(base, sizeof base, "%.40s", src->name);
+        snprintf(c->name, sizeof c->name, "%s-bench%d", base, j);
+        cu_v3 p = cu_v3_add(eye, cu_v3_add(cu_v3_scale(fwd, 6000), cu_v3_scale(left, 2500 + 900.0 * j)));
+        c->position[0] = p.x;
+        c->position[2] = p.z; /* position[1]: the copied cloud's height */
+        printf("bench frame: added cloud %s (a copy of %s) at %.0f, %.0f, %.0f so the scene has 8\n", c->name,
+               base, c->position[0], c->position[1], c->position[2]);
+        s->cloud_count++;
+        added++;
+    }
+    return added;
 }
 
 static int cmp_double(const void *a, const void *b) {
@@ -87,8 +125,10 @@ static void print_clouds(cu_renderer_cloud_stats s) {
 CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (headless) and terrain CPU time") {
     int w = 1280, h = 720, frames = 60, r;
     const char *scene_path = NULL;
+    bool shortcuts = true;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--strict")) continue;
+        if (!strcmp(argv[i], "--no-shortcuts")) { shortcuts = false; continue; }
         if ((r = cu_flag_size(argc, argv, &i, "--size", &w, &h))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--frames", 1, 100000, &frames))) { if (r < 0) return 2; continue; }
         if (argv[i][0] == '-') {
@@ -104,6 +144,7 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
         fprintf(stderr, "%s\n", err.msg);
         return st;
     }
+    int added = add_bench_clouds(&scene);
     cu_gfx_session sess;
     if ((st = cu_gfx_session_begin_headless(&sess, NULL, &err))) {
         cu_cli_error("bench", "frame: %s", err.msg);
@@ -124,6 +165,7 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
         if (t1 - t0 < gen_best) gen_best = t1 - t0;
         if (t2 - t1 < mesh_best) mesh_best = t2 - t1;
     }
+    cu_renderer_set_shortcuts(shortcuts);
     cu_gfx_scene gs;
     double tm0 = cu_now();
     if ((st = cu_gfx_scene_make(&gs, &scene, &err))) {
@@ -186,8 +228,9 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
     frame_times t_r = {0};
     cu_renderer_cloud_stats cs_r = {0};
     int real_n = 0;
+    cu_frame_desc fr = f;
     if (src && src->frame) {
-        cu_frame_desc fr = cu_gfx_scene_frame(&gs, &v);
+        fr = cu_gfx_scene_frame(&gs, &v);
         for (int i = 0; i < 100 && cu_gfx_query_stats().pending_uploads; i++) cu_gfx_frame_begin();
         real_n = src->frame(gs.clouds_user, &v, &fr.clouds);
         fr.cloud_count = real_n;
@@ -196,9 +239,7 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
     }
     char shot[64];
     snprintf(shot, sizeof shot, "bench_frame.png");
-    f.clouds = q; /* the screenshot shows the synthetic-cloud frame */
-    f.cloud_count = NCLOUD;
-    cu_renderer_draw(t, 0, 0, &f, &err);
+    cu_renderer_draw(t, 0, 0, &fr, &err); /* the target's frame (the synthetic one without a source) */
     cu_gfx_screenshot_png(t, 0, 0, shot, &err);
 
     double load[3] = {0, 0, 0};
@@ -219,20 +260,25 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
     print_line("HDR path fixed cost (clear + present):", t_present);
     print_line("sky:", t_sky);
     print_line("sky + terrain:", t_st);
-    print_line("sky + terrain + 8 clouds:", t_c);
-    printf("    [clouds: SYNTHETIC soft discs, 4 x 256^2 RGBA16F layers each, 700 m half size]\n");
+    print_line("sky + terrain + 8 synthetic clouds:", t_c);
+    printf("    [stress case: soft discs, 4 x 256^2 RGBA16F layers each (weights .5 .3 .2 0), 700 m half size]\n");
     print_clouds(cs_c);
     print_line("  the same through the HDR target + present:", t_ch);
     if (src && src->frame) {
         char what[96];
         snprintf(what, sizeof what, "sky + terrain + %d baked clouds:", real_n);
         print_line(what, t_r);
-        printf("    [registered cloud source; scene set-up incl. bakes %.2f s]\n", scene_make_s);
+        printf("    [the scene's clouds%s through the registered cloud source; scene set-up incl. bakes %.2f s]\n",
+               added ? " and the copies above" : "", scene_make_s);
         print_clouds(cs_r);
     }
-    bool met = 1000.0 / t_c.median_ms >= 60.0;
-    printf("  target >= 60 fps (sky + terrain + 8 clouds): %s (%.1f fps)\n", met ? "met" : "MISSED",
-           1000.0 / t_c.median_ms);
+    /* the target: the scene's own baked clouds (8 of them) when there is a cloud source, else the
+     * synthetic stand-ins */
+    bool baked8 = src && src->frame && real_n >= 8;
+    frame_times tt = baked8 ? t_r : t_c;
+    bool met = 1000.0 / tt.median_ms >= 60.0;
+    printf("  target >= 60 fps (sky + terrain + 8 clouds, %s): %s (%.1f fps)%s\n", baked8 ? "baked" : "synthetic",
+           met ? "met" : "MISSED", 1000.0 / tt.median_ms, shortcuts ? "" : " [--no-shortcuts]");
     printf("  last frame: %s\n", shot);
     cu_bench_print_machine();
     for (int k = 0; k < 4; k++) cu_gfx_texture_destroy(layers[k]);

@@ -45,6 +45,23 @@ if(NOT LAST_ERR MATCHES "no display")
   message(FATAL_ERROR "view without a display: message does not say why: ${LAST_ERR}")
 endif()
 
+# bench frame: a one-cloud scene gets 7 copies (printed) so the target line counts 8 baked clouds;
+# it runs headless and writes its last frame where it runs (numbers are not checked: a benchmark)
+execute_process(COMMAND ${NODISP} ${CUMULUS} bench frame ${SRC}/assets/scenes/single_cloud.json --size 160x90 --frames 2
+                WORKING_DIRECTORY ${TMP} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err TIMEOUT 300)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "bench frame: exit ${rc}\n${out}\n${err}")
+endif()
+foreach(want "added cloud" "sky \\+ terrain \\+ 8 baked clouds:" "target >= 60 fps \\(sky \\+ terrain \\+ 8 clouds, baked\\)"
+        "cloud pass: 8 quads" "machine: ")
+  if(NOT out MATCHES "${want}")
+    message(FATAL_ERROR "bench frame: no \"${want}\" in\n${out}")
+  endif()
+endforeach()
+expect_png(${TMP}/bench_frame.png)
+message(STATUS "ok: bench frame (8 baked clouds, headless)")
+expect(2 "bench frame --bogus" ${NODISP} ${CUMULUS} bench frame --bogus)
+
 # bad input → exit 2 naming the flag
 expect(2 "view --frames 0" ${NODISP} ${CUMULUS} view ${SCENE} --frames 0)
 if(NOT LAST_ERR MATCHES "--frames")
