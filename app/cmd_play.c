@@ -37,19 +37,23 @@ static cu_status play_plan_inputs(void *user, const cu_scene *scene, cu_plan_inp
 #endif
 
 CU_COMMAND(cmd_play, "play", "SCRIPT [--out DIR] [--threads T] [--update-goldens] [--frames] [--junit FILE] [--no-plan]\n"
+           "       [--gpu-budget MIB]\n"
            "  the clouds follow the bake plan made for the script's camera path (`cumulus plan --script`);\n"
-           "  --no-plan bakes every product of every cloud",
+           "  --no-plan bakes every product of every cloud; --gpu-budget bounds the cloud layers' GPU memory\n"
+           "  (MiB, 0 = no limit; default $CUMULUS_GPU_BUDGET_MB)",
            "run a playthrough script headless; exit 0 only when every assertion holds; writes JUnit XML") {
     const char *script_path = NULL, *out = NULL, *junit = NULL;
     int threads = 0;
     bool update = false, frames = false, no_plan = false;
+    double gpu_budget = -1; /* --gpu-budget MiB; < 0: $CUMULUS_GPU_BUDGET_MB */
     for (int i = 1; i < argc; i++) {
         int r;
         if ((r = cu_flag_str(argc, argv, &i, "--out", &out)) ||
             (r = cu_flag_int(argc, argv, &i, "--threads", 1, 64, &threads)) ||
             (r = cu_flag_str(argc, argv, &i, "--junit", &junit)) ||
             (r = cu_flag_bool(argv, &i, "--update-goldens", &update)) || (r = cu_flag_bool(argv, &i, "--frames", &frames)) ||
-            (r = cu_flag_bool(argv, &i, "--no-plan", &no_plan))) {
+            (r = cu_flag_bool(argv, &i, "--no-plan", &no_plan)) ||
+            (r = cu_flag_double(argc, argv, &i, "--gpu-budget", 0, 1e7, &gpu_budget))) {
             if (r < 0) return CU_EXIT_INPUT;
             continue;
         }
@@ -94,6 +98,7 @@ CU_COMMAND(cmd_play, "play", "SCRIPT [--out DIR] [--threads T] [--update-goldens
     /* issue 11: the registered cloud source plans for the script's camera path, or follows no plan */
     play_plan pp = {.sc = &s, .path = script_path};
     cu_clouds_source_set_plan(!no_plan);
+    cu_clouds_source_set_gpu_budget(gpu_budget); /* issue 7 (< 0: $CUMULUS_GPU_BUDGET_MB) */
     cu_clouds_source_set_plan_inputs(no_plan ? NULL : play_plan_inputs, &pp);
     cu_play_report r;
     cu_play_desc d = {.script = &s, .host = &host, .out_dir = out_dir, .frames_dir = frames ? frames_dir : NULL,

@@ -21,10 +21,11 @@ void cu_render_mode_register(const char *name, cu_render_mode_fn fn) {
 CU_COMMAND(cmd_render, "render",
            "SCENE --eye X,Y,Z --look X,Y,Z [--fov DEG] [--size WxH] [--mode billboard|volume|reference] [--spp N]\n"
            "       [--seed S] [--max-order K] [--target-error E] [--threads T] [--orders M] [--voxels N]\n"
-           "       [--cache DIR] [--json] [--no-plan] --out FILE.png [--float PREFIX]\n"
+           "       [--cache DIR] [--json] [--no-plan] [--gpu-budget MIB] --out FILE.png [--float PREFIX]\n"
            "  SCENE may be '-' or 'default' for the embedded default scene; billboards follow the bake\n"
            "  plan of the scene (`cumulus plan`: only what a frame from the allowed camera can show is baked);\n"
-           "  --no-plan bakes every product of every cloud (comparisons)",
+           "  --no-plan bakes every product of every cloud (comparisons); --gpu-budget bounds the cloud\n"
+           "  layers' GPU memory (MiB, 0 = no limit; default $CUMULUS_GPU_BUDGET_MB)",
            "render one frame (billboards, ray-cast volume, or the reference path tracer)") {
     cu_render_args a;
     memset(&a, 0, sizeof a);
@@ -35,6 +36,7 @@ CU_COMMAND(cmd_render, "render",
     a.seed = 1;
     const char *mode = "billboard";
     bool no_plan = false;
+    double gpu_budget = -1; /* --gpu-budget MiB; < 0: $CUMULUS_GPU_BUDGET_MB */
     int r;
     for (int i = 1; i < argc; i++) {
         const char *s;
@@ -54,6 +56,7 @@ CU_COMMAND(cmd_render, "render",
         if ((r = cu_flag_str(argc, argv, &i, "--cache", &a.cache_dir))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_bool(argv, &i, "--json", &a.json))) continue;
         if ((r = cu_flag_bool(argv, &i, "--no-plan", &no_plan))) continue; /* issue 11 */
+        if ((r = cu_flag_double(argc, argv, &i, "--gpu-budget", 0, 1e7, &gpu_budget))) { if (r < 0) return 2; continue; }
         int seed_i;
         if ((r = cu_flag_int(argc, argv, &i, "--seed", 0, 2147483647, &seed_i))) { if (r < 0) return 2; a.seed = (unsigned)seed_i; continue; }
         if (argv[i][0] == '-' && argv[i][1] != 0) {
@@ -104,6 +107,7 @@ CU_COMMAND(cmd_render, "render",
     a.scene = &scene;
 #ifdef CUMULUS_HAVE_GL
     cu_clouds_source_set_plan(!no_plan); /* issue 11: the billboards' cloud source */
+    cu_clouds_source_set_gpu_budget(gpu_budget); /* issue 7 (< 0: $CUMULUS_GPU_BUDGET_MB) */
 #else
     (void)no_plan; /* no cloud source in this build */
 #endif

@@ -49,14 +49,16 @@ static cu_view_desc fly_view(const fly_camera *c, const cu_scene *s, double fov)
 
 CU_COMMAND(cmd_view, "view",
            "[SCENE] [--size WxH] [--eye X,Y,Z] [--look X,Y,Z] [--fov DEG] [--frames N] [--screenshot FILE.png] [--vsync]\n"
-           "       [--no-plan]\n"
+           "       [--no-plan] [--gpu-budget MIB]\n"
            "  mouse: left click toggles mouse look; WASD move, Q/E down/up, Shift fast, ESC quits;\n"
-           "  the clouds follow the bake plan of the scene (`cumulus plan`); --no-plan bakes every product",
+           "  the clouds follow the bake plan of the scene (`cumulus plan`); --no-plan bakes every product;\n"
+           "  --gpu-budget bounds the cloud layers' GPU memory (MiB, 0 = no limit; default $CUMULUS_GPU_BUDGET_MB)",
            "open a window on a scene with a free-fly camera") {
     const char *scene_path = NULL, *shot = NULL;
     int w = 1280, h = 720, frames = 0, r;
     double eye[3], look[3], fov = -1;
     bool has_eye = false, has_look = false, vsync = false, no_plan = false;
+    double gpu_budget = -1; /* --gpu-budget MiB; < 0: $CUMULUS_GPU_BUDGET_MB */
     for (int i = 1; i < argc; i++) {
         if ((r = cu_flag_size(argc, argv, &i, "--size", &w, &h))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_vec3(argc, argv, &i, "--eye", eye))) { if (r < 0) return 2; has_eye = true; continue; }
@@ -66,6 +68,7 @@ CU_COMMAND(cmd_view, "view",
         if ((r = cu_flag_str(argc, argv, &i, "--screenshot", &shot))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_bool(argv, &i, "--vsync", &vsync))) continue;
         if ((r = cu_flag_bool(argv, &i, "--no-plan", &no_plan))) continue; /* issue 11 */
+        if ((r = cu_flag_double(argc, argv, &i, "--gpu-budget", 0, 1e7, &gpu_budget))) { if (r < 0) return 2; continue; }
         if (argv[i][0] == '-' && argv[i][1]) {
             cu_cli_error("view", "%s: unknown flag", argv[i]);
             return 2;
@@ -121,6 +124,7 @@ CU_COMMAND(cmd_view, "view",
     /* issue 6: in a window, clouds bake in the background (previews first); headless frames wait */
     if (!headless) cu_clouds_source_set_async(true);
     cu_clouds_source_set_plan(!no_plan); /* issue 11: the bake plan, unless --no-plan */
+    cu_clouds_source_set_gpu_budget(gpu_budget); /* issue 7 (< 0: $CUMULUS_GPU_BUDGET_MB) */
     /* issue 7: hot reload of the scene file's clouds (and of $CUMULUS_BAKE_DIR's PNGs) */
     if (scene_path && strcmp(scene_path, "-") && strcmp(scene_path, "default")) cu_clouds_source_set_watch(scene_path);
     if ((st = cu_gfx_scene_make(&gs, &scene, &err))) {

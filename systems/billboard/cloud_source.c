@@ -59,6 +59,9 @@ void cu_clouds_source_set_async(bool async) {
 
 void cu_clouds_source_set_plan(bool follow) { g_plan_off = !follow; }
 
+static double g_gpu_budget_mib = -1; /* cu_clouds_source_set_gpu_budget; < 0: the environment's */
+void cu_clouds_source_set_gpu_budget(double mib) { g_gpu_budget_mib = mib; }
+
 void cu_clouds_source_set_plan_inputs(cu_clouds_plan_inputs_fn fn, void *user) {
     g_plan_fn = fn;
     g_plan_user = user;
@@ -283,9 +286,9 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
         cd->gpu_budget_bytes = d->gpu_budget_bytes;
     } else {
         /* the registered source: render / view / play / bench frame take the budget from here */
-        const char *b = getenv("CUMULUS_GPU_BUDGET_MB");
+        const char *b = g_gpu_budget_mib >= 0 ? NULL : getenv("CUMULUS_GPU_BUDGET_MB");
         char *end = NULL;
-        double mb = b && *b ? strtod(b, &end) : 0;
+        double mb = b && *b ? strtod(b, &end) : g_gpu_budget_mib > 0 ? g_gpu_budget_mib : 0;
         if (b && *b && (!end || *end || !(mb >= 0) || mb > 1e7)) {
             cu_error_set(err, CU_EXIT_INPUT, "CUMULUS_GPU_BUDGET_MB=%s: not a number of MiB in [0, 1e7]", b);
             source_destroy(s);

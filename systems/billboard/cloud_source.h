@@ -74,6 +74,9 @@ const cu_plan *cu_clouds_source_plan(void *user);
 /* issue 11: sources made from now on with defaults (the registered make) follow the plan (true,
  * the default) or bake everything (false: `--no-plan`). */
 void cu_clouds_source_set_plan(bool follow);
+/* The registered source's GPU budget for the cloud layers in MiB (`--gpu-budget` of render, view
+ * and play); it overrides $CUMULUS_GPU_BUDGET_MB; 0 = no limit, < 0 = back to the environment. */
+void cu_clouds_source_set_gpu_budget(double mib);
 /* issue 11: the plan inputs of sources made from now on with defaults (`cumulus play`: the
  * script's camera path). NULL: the defaults. */
 void cu_clouds_source_set_plan_inputs(cu_clouds_plan_inputs_fn fn, void *user);

@@ -150,3 +150,45 @@ TEST(runtime_cli, gpu_budget_from_the_environment) {
     CHECK_MSG(text && strstr(text, "CUMULUS_GPU_BUDGET_MB=lots"), "stderr: %s", text ? text : "(none)");
     free(text);
 }
+
+/* --gpu-budget MIB does what the environment does and overrides it: 0.05 MiB evicts, 0 (no
+ * limit) wins over CUMULUS_GPU_BUDGET_MB=0.05 (nothing evicted), a non-number exits 2 naming the flag. */
+TEST(runtime_cli, gpu_budget_flag) {
+    const char *bin = cu_test_cumulus_bin();
+    CHECK_MSG(bin && *bin, "CUMULUS_BIN is not set");
+    if (!bin || !*bin) return;
+    const char *tmp = cu_test_tmpdir();
+    char scene[1024], cmd[8192], ev[1024], err[1024];
+    snprintf(scene, sizeof scene, "%s/cli_budget_flag.json", tmp);
+    FILE *f = fopen(scene, "wb");
+    CHECK(f != NULL);
+    if (!f) return;
+    fputs(k_scene, f);
+    fclose(f);
+    const char *envs[2] = {"-u CUMULUS_GPU_BUDGET_MB", "CUMULUS_GPU_BUDGET_MB=0.05"};
+    const char *flags[2] = {"--gpu-budget 0.05", "--gpu-budget 0"};
+    for (int k = 0; k < 2; k++) {
+        snprintf(ev, sizeof ev, "%s/ev_budget_flag%d.jsonl", tmp, k);
+        snprintf(cmd, sizeof cmd,
+                 "env -u CUMULUS_BAKE_DIR -u CUMULUS_CLOUD_CACHE -u CUMULUS_CLOUDS_ASYNC %s '%s' render '%s' --eye -3000,50,0 "
+                 "--look 0,1500,0 --size 64x36 --mode billboard --no-plan %s --out '%s/cli_bf%d.png' --log-json 2> '%s'",
+                 envs[k], bin, scene, flags[k], tmp, k, ev);
+        int rc = system(cmd);
+        CHECK_MSG(rc == 0, "%s -> %d", cmd, rc);
+        counts c = read_events(ev);
+        CHECK_EQ_INT(c.bad, 0);
+        CHECK_EQ_INT(c.swapped, 10);
+        if (k == 0) CHECK_MSG(c.evicted >= 1, "%s: texture-evicted %d", flags[k], c.evicted);
+        else CHECK_MSG(c.evicted == 0, "%s over %s: texture-evicted %d", flags[k], envs[k], c.evicted);
+    }
+    snprintf(err, sizeof err, "%s/err_budget_flag.txt", tmp);
+    snprintf(cmd, sizeof cmd, "'%s' render '%s' --size 64x36 --mode billboard --gpu-budget lots --out '%s/cli_bfx.png' 2> '%s'",
+             bin, scene, tmp, err);
+    int rc = system(cmd);
+    CHECK_MSG(WIFEXITED(rc) && WEXITSTATUS(rc) == 2, "%s -> %d", cmd, rc);
+    size_t n = 0;
+    cu_error e = {0};
+    char *text = cu_read_file(err, &n, 1 << 20, &e);
+    CHECK_MSG(text && strstr(text, "--gpu-budget"), "stderr: %s", text ? text : "(none)");
+    free(text);
+}
