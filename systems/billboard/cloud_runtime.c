@@ -1591,6 +1591,11 @@ cu_status cu_clouds_reload_scene(cu_clouds *m, const cu_scene *sc, int *changed,
     bool structural = nn != no;
     for (int o = 0; o < no; o++) structural |= remap[o] != o;
     if (structural) {
+        /* plan shares with a removed cloud end first: a copy that showed the removed original's
+         * set gets its entity back and bakes on its own; a removed copy's entity (an entity of
+         * its original's set standing at the copy's place) becomes its own, so it goes with it */
+        for (int o = 0; o < no; o++)
+            if (remap[o] < 0) plan_unshare_all(m, o, true);
         if (!remap_entities(m, remap, no)) CU_WARN("CLOUDS", "reload: out of memory: entities of removed clouds kept");
         for (int o = 0; o < no; o++)
             if (remap[o] < 0) {

@@ -5,7 +5,8 @@
  * hands out ids, so a texture that is made would be seen by both. The views are baked at the
  * plan's resolutions and a reduced one is the full view box-filtered (a mip level of it); a bake
  * folder of `cumulus bake --plan` is loaded by a run with the same plan and refused by one without
- * (and the other way round); a moved copy is drawn with the set it shares. Small bakes (views 8,
+ * (and the other way round); a moved copy is drawn with the set it shares, and survives the
+ * removal of its original (a removed copy leaves no entity behind). Small bakes (views 8,
  * resolution 32 or 64, voxels 24). */
 #include "cloud_bake/bake_plan.h"
 #include <math.h>
@@ -327,6 +328,69 @@ TEST(bake_plan_runtime, a_moved_copy_is_shown_with_the_set_it_shares) {
     run_begin(&r, &s, NULL);
     CHECK_EQ_INT(cu_clouds_query_textures(r.m).layers_made, 4 * per_set);
     run_end(&r);
+    cu_plan_free(&p);
+    cu_scene_free(&s);
+    cu_jobs_shutdown();
+}
+
+static int count_entities(const run *r) {
+    cu_clouds_components cc = cu_clouds_query_components(r->m);
+    cu_iter it = cu_query_iter(r->w, &(cu_query_desc){.with = {cc.cloud}});
+    int n = 0;
+    while (cu_iter_next(&it)) n += it.count;
+    return n;
+}
+
+/* A scene without cloud `name` (a copy of s, every other cloud as it was). */
+static cu_scene without(const cu_scene *s, const char *name) {
+    cu_scene o;
+    CHECK(cu_reflect_copy(&cu_type_scene, &o, s));
+    int w = 0;
+    for (int i = 0; i < o.cloud_count; i++) {
+        if (strcmp(o.clouds[i].name, name) == 0) {
+            cu_reflect_free(&cu_type_cloud, &o.clouds[i]);
+            continue;
+        }
+        o.clouds[w++] = o.clouds[i];
+    }
+    o.cloud_count = w;
+    return o;
+}
+
+/* Under a plan a copy is drawn with its original's set (above). Removing the original from the
+ * scene (a reload, the editor's delete) must leave the copy drawn — its entity then shows its own
+ * set, which is baked — and removing the copy must leave no entity at its place (it was an entity
+ * of the original's set, standing elsewhere). */
+TEST(bake_plan_runtime, removing_the_original_or_the_copy_of_a_share) {
+    if (cu_jobs_setup(&(cu_jobs_desc){.threads = 2})) { CHECK(0); return; }
+    cu_scene s = load("plan_duplicates.json");
+    small(&s);
+    cu_plan p;
+    cu_error err = {0};
+    CHECK_EQ_INT(cu_plan_make(&s, &(cu_plan_inputs){0}, &p, &err), 0);
+    for (int pass = 0; pass < 2; pass++) {
+        const char *gone = pass == 0 ? "a" : "a_moved";
+        run r;
+        run_begin(&r, &s, &p);
+        CHECK(r.baked);
+        CHECK_EQ_INT(count_entities(&r), 4);
+        cu_scene t = without(&s, gone);
+        int changed = 0;
+        CHECK_EQ_INT(cu_clouds_reload_scene(r.m, &t, &changed, &err), 0);
+        CHECK_MSG(cu_clouds_bake_all(r.m, r.w, 60), "removing %s: the rest does not bake", gone);
+        CHECK_MSG(count_entities(&r) == 3, "removing %s: %d entities left", gone, count_entities(&r));
+        for (int i = 0; i < t.cloud_count; i++) {
+            cu_entity e = entity_at(&r, &t, i);
+            CHECK_MSG(e.id != 0, "removing %s: no entity for %s", gone, t.clouds[i].name);
+            if (e.id) CHECK_MSG(cu_clouds_view_texture(r.m, e, 0) != 0, "removing %s: %s is not drawn", gone, t.clouds[i].name);
+        }
+        int si_gone = -1;
+        for (int i = 0; i < s.cloud_count; i++)
+            if (strcmp(s.clouds[i].name, gone) == 0) si_gone = i;
+        CHECK_MSG(si_gone >= 0 && entity_at(&r, &s, si_gone).id == 0, "removing %s: an entity is left at its place", gone);
+        cu_scene_free(&t);
+        run_end(&r);
+    }
     cu_plan_free(&p);
     cu_scene_free(&s);
     cu_jobs_shutdown();
