@@ -569,7 +569,9 @@ static cu_texture partial_layer(int w, int h, double cx, double cy, double rx, d
 /* The renderer's shortcuts (renderer.h, cu_renderer_set_shortcuts) leave every pixel as the
  * general path draws it: 60 random frames of 7 quads each (near ones magnified, far ones several
  * mip levels down, seen face-on to 80° obliquely, from below with the under view, layers of
- * 32²…256² including non-powers of two, partial content, all-zero layers and zero weights), as
+ * 32²…256² including non-powers of two, partial content, all-zero layers and zero weights; every
+ * sixth view also an edge-on quad with the eye in its plane, one behind the eye, one 5 m ahead
+ * filling the screen, one across the near plane, one 1 m wide at 10 km), as
  * a direct 8-bit frame over sky + terrain, the same with a cloud-shadow map (1.0 but for three
  * dark blobs: chunks over all-ones tiles skip the fetch) and as a float frame over a flat
  * background. On llvmpipe the bytes and floats must be identical; elsewhere within 1/255 (a
@@ -643,6 +645,18 @@ TEST(gfx, cloud_shortcuts_leave_pixels_unchanged) {
             for (int k = 0; k < 4; k++) wsum += w[k];
             for (int k = 0; k < 4; k++) q[i].weights[k] = wsum > 0 ? (float)(w[k] / wsum) : 0.0f;
             q[i].under_rotation = (float)(6.2831853 * cu_rng_f64(&rng));
+        }
+        if (fr % 6 == 5) { /* extreme quads: the eye in the quad's plane, behind the eye, 5 m ahead
+                              filling the screen, across the near plane, 1 m wide at 10 km */
+            const double ahead[5] = {900, -800, 5, 0.3, 10000};
+            for (int i = 0; i < 5; i++) {
+                double p[3] = {v.eye[0] + ahead[i] * cos(yaw0), v.eye[1] + (i == 0 ? 0 : 20), v.eye[2] + ahead[i] * sin(yaw0)};
+                for (int k = 0; k < 3; k++) q[i].center[k] = (float)p[k];
+                double face = atan2(v.eye[2] - p[2], v.eye[0] - p[0]);
+                q[i].yaw = (float)(i == 0 ? face + 1.5707963 : face);
+                q[i].tilt = i == 3 ? 0.7f : 0.0f;
+                q[i].half_size[0] = q[i].half_size[1] = i == 4 ? 0.5f : 500.0f;
+            }
         }
         for (int mode = 0; mode < 3; mode++) {
             cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
