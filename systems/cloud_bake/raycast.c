@@ -226,6 +226,7 @@ typedef struct march {
 } march;
 
 /* The inner loop, twice (see raycast_march.inc): generic, and AVX2 + FMA where available. */
+#define MARCH_RAYS 4 /* rays traced side by side by trace_group */
 #define MARCH_NAME(x) x##_generic
 #include "cloud_bake/raycast_march.inc"
 #undef MARCH_NAME
@@ -236,7 +237,9 @@ typedef struct march {
 #pragma GCC target("avx2,fma")
 #pragma GCC optimize("fp-contract=fast")
 #define MARCH_NAME(x) x##_v3
+#define MARCH_GROUP 1 /* and the march of MARCH_RAYS rays side by side (trace_group) */
 #include "cloud_bake/raycast_march.inc"
+#undef MARCH_GROUP
 #undef MARCH_NAME
 #pragma GCC pop_options
 #endif
@@ -302,6 +305,18 @@ static float ray_phase(const cu_volume *v, cu_v3 d, float *q) {
     return (float)(p / (4.0 * CU_PI));
 }
 
+/* A lit march stopped at sample k: with exact alpha the rest of the line adds its optical depth;
+ * the radiance gets the ms shape's factor q back (ray_phase). */
+static void finish_ray(const cu_volume *v, const march *m, int k, float L, float T, float tau, int samples, float q,
+                       cu_ray_result *r) {
+    if (v->exact_alpha && k < m->nsteps) run_march(v, m, k, false, 0, 0, &L, &T, &tau, &samples);
+    if (q != 1.0f) L *= q;
+    r->radiance = L;
+    r->tau = tau;
+    r->alpha = (float)-expm1(-(double)tau);
+    r->samples = samples;
+}
+
 void cu_volume_trace(const cu_volume *v, cu_v3 o, cu_v3 d, cu_ray_result *r) {
     memset(r, 0, sizeof *r);
     d = cu_v3_norm(d);
@@ -316,12 +331,40 @@ void cu_volume_trace(const cu_volume *v, cu_v3 o, cu_v3 d, cu_ray_result *r) {
     /* with an ms shape the march sums T·σs·(direct·p/(4π)/q + ω·ms + ω·ambient/q), then × q */
     float A = v->lit && v->ms_shape.ms_lobes > 0 && v->has_ambient ? 1.0f / q : 0.0f;
     int k = run_march(v, &m, 0, v->lit, P * v->omega, A, &L, &T, &tau, &samples);
-    if (v->exact_alpha && k < m.nsteps) run_march(v, &m, k, false, 0, 0, &L, &T, &tau, &samples);
-    if (q != 1.0f) L *= q;
-    r->radiance = L;
-    r->tau = tau;
-    r->alpha = (float)-expm1(-(double)tau);
-    r->samples = samples;
+    finish_ray(v, &m, k, L, T, tau, samples, q, r);
+}
+
+/* MARCH_RAYS rays from o at once: exactly cu_volume_trace for each (the AVX2 loop marches them
+ * side by side, run_march_pair; the generic one one after the other). */
+static void trace_group(const cu_volume *v, cu_v3 o, const cu_v3 *dirs, cu_ray_result *r) {
+#ifdef CU_MARCH_V3
+    if (v->simd && v->lit) {
+        march m[MARCH_RAYS];
+        ray2_v3 ray[MARCH_RAYS];
+        float P[MARCH_RAYS], A[MARCH_RAYS], q[MARCH_RAYS];
+        bool hit[MARCH_RAYS];
+        for (int i = 0; i < MARCH_RAYS; i++) {
+            cu_v3 d = cu_v3_norm(dirs[i]);
+            memset(&r[i], 0, sizeof r[i]);
+            memset(&ray[i], 0, sizeof ray[i]);
+            double U0[3], dd[3] = {d.x, d.y, d.z};
+            to_U(v, o, U0);
+            q[i] = 1.0f;
+            P[i] = A[i] = 0.0f;
+            hit[i] = setup_march(v, U0, dd, 0.0, INFINITY, &m[i]);
+            if (!hit[i]) continue;
+            P[i] = ray_phase(v, d, &q[i]) * v->omega;
+            A[i] = v->ms_shape.ms_lobes > 0 && v->has_ambient ? 1.0f / q[i] : 0.0f;
+            ray[i] = (ray2_v3){.m = &m[i], .T = 1.0f, .live = true,
+                               .sx = m[i].d[0] * m[i].dt, .sy = m[i].d[1] * m[i].dt, .sz = m[i].d[2] * m[i].dt};
+        }
+        run_march_pair_v3(v, ray, P, A);
+        for (int i = 0; i < MARCH_RAYS; i++)
+            if (hit[i]) finish_ray(v, &m[i], ray[i].k, ray[i].L, ray[i].T, ray[i].tau, ray[i].samples, q[i], &r[i]);
+        return;
+    }
+#endif
+    for (int i = 0; i < MARCH_RAYS; i++) cu_volume_trace(v, o, dirs[i], &r[i]);
 }
 
 double cu_volume_line_depth(const cu_volume *v, cu_v3 p, cu_v3 d) {
@@ -350,16 +393,24 @@ static void render_row(void *vctx, int y, int thread) {
     render_ctx *c = vctx;
     const cu_camera *cam = c->cam;
     uint64_t n = 0;
-    for (int x = 0; x < cam->width; x++) {
-        cu_v3 d = cu_camera_ray(cam, x + 0.5, y + 0.5);
-        cu_ray_result r;
-        cu_volume_trace(c->v, cam->eye, d, &r);
-        float *px = c->img->rgba + ((size_t)y * (size_t)cam->width + (size_t)x) * 4;
-        px[0] = r.radiance * c->I0[0];
-        px[1] = r.radiance * c->I0[1];
-        px[2] = r.radiance * c->I0[2];
-        px[3] = r.alpha;
-        n += (uint64_t)r.samples;
+    for (int x = 0; x < cam->width; x += MARCH_RAYS) {
+        cu_ray_result r[MARCH_RAYS];
+        int nr = x + MARCH_RAYS <= cam->width ? MARCH_RAYS : cam->width - x;
+        if (nr == MARCH_RAYS) {
+            cu_v3 d[MARCH_RAYS];
+            for (int i = 0; i < MARCH_RAYS; i++) d[i] = cu_camera_ray(cam, x + i + 0.5, y + 0.5);
+            trace_group(c->v, cam->eye, d, r);
+        } else {
+            for (int i = 0; i < nr; i++) cu_volume_trace(c->v, cam->eye, cu_camera_ray(cam, x + i + 0.5, y + 0.5), &r[i]);
+        }
+        for (int i = 0; i < nr; i++) {
+            float *px = c->img->rgba + ((size_t)y * (size_t)cam->width + (size_t)(x + i)) * 4;
+            px[0] = r[i].radiance * c->I0[0];
+            px[1] = r[i].radiance * c->I0[1];
+            px[2] = r[i].radiance * c->I0[2];
+            px[3] = r[i].alpha;
+            n += (uint64_t)r[i].samples;
+        }
     }
     c->row_samples[y] = n;
 }
@@ -377,15 +428,22 @@ static void render_row_ss(void *vctx, int y, int thread) {
     uint64_t n = 0;
     for (int x = 0; x < w; x++) {
         double L = 0, A = 0;
-        for (int j = 0; j < k; j++)
-            for (int i = 0; i < k; i++) {
-                cu_v3 d = cu_camera_ray(cam, x * k + i + 0.5, y * k + j + 0.5);
-                cu_ray_result r;
-                cu_volume_trace(c->v, cam->eye, d, &r);
-                L += r.radiance;
-                A += r.alpha;
-                n += (uint64_t)r.samples;
+        /* the k×k rays in row-major order, MARCH_RAYS at a time, summed in that order */
+        for (int s0 = 0; s0 < k * k; s0 += MARCH_RAYS) {
+            int nr = k * k - s0 < MARCH_RAYS ? k * k - s0 : MARCH_RAYS;
+            cu_v3 d[MARCH_RAYS];
+            cu_ray_result r[MARCH_RAYS];
+            for (int q = 0; q < nr; q++)
+                d[q] = cu_camera_ray(cam, x * k + (s0 + q) % k + 0.5, y * k + (s0 + q) / k + 0.5);
+            if (nr == MARCH_RAYS) trace_group(c->v, cam->eye, d, r);
+            else
+                for (int q = 0; q < nr; q++) cu_volume_trace(c->v, cam->eye, d[q], &r[q]);
+            for (int q = 0; q < nr; q++) {
+                L += r[q].radiance;
+                A += r[q].alpha;
+                n += (uint64_t)r[q].samples;
             }
+        }
         float *px = c->img->rgba + ((size_t)y * (size_t)w + (size_t)x) * 4;
         /* the mean of the full-resolution pixels r·I0, which is I0 times the mean radiance */
         float Lm = (float)(L * inv);

@@ -25,6 +25,20 @@ static cu_cloud_desc one_ellipsoid(cu_ellipsoid *e) {
     return c;
 }
 
+/* one_ellipsoid plus two smaller ones off its centre (a lumpier cloud, several bricks). */
+static cu_cloud_desc three_ellipsoids(cu_ellipsoid es[3]) {
+    cu_cloud_desc c = one_ellipsoid(&es[0]);
+    es[1] = es[0];
+    es[1].center[0] = 350;
+    es[1].radii[0] = 150;
+    es[2] = es[0];
+    es[2].center[1] = 200;
+    es[2].radii[1] = 120;
+    c.ellipsoid_count = 3;
+    c.ellipsoids = es;
+    return c;
+}
+
 /* A hand-made light field over a grid: direct and ms constant. */
 static cu_light_field const_light(const cu_grid *g, float direct, float ms) {
     cu_light_field f;
@@ -258,15 +272,7 @@ static void render_view(const cu_grid *g, const cu_light_field *lf, const cu_pha
 
 TEST(raycast, threads_and_brick_skipping_change_no_bit) {
     cu_ellipsoid es[3];
-    cu_cloud_desc c = one_ellipsoid(&es[0]);
-    es[1] = es[0];
-    es[1].center[0] = 350;
-    es[1].radii[0] = 150;
-    es[2] = es[0];
-    es[2].center[1] = 200;
-    es[2].radii[1] = 120;
-    c.ellipsoid_count = 3;
-    c.ellipsoids = es;
+    cu_cloud_desc c = three_ellipsoids(es);
     cu_grid g;
     CHECK_EQ_INT(cu_cloud_voxelize(&c, 48, 2, &g, NULL), 0);
     /* a light field that varies in space so any misplaced sample shows */
@@ -405,6 +411,74 @@ TEST(raycast, simd_and_generic_loops_agree) {
     cu_image_free(&b);
     v.simd = had;
     cu_volume_fini(&v);
+    free_light(&lf);
+    cu_grid_free(&g);
+}
+
+/* cu_volume_render traces the rays of a row MARCH_RAYS at a time (the AVX2 loop marches them side
+ * by side, raycast.c trace_group), supersampled rows too; each must equal cu_volume_trace of its
+ * own ray bit for bit: plain light, ms lobes with the ambient channel, exact alpha, and early
+ * termination at a high t_min (rays of a group stop at different samples). Odd widths leave
+ * rays outside the groups; k = 3 leaves one ray of each pixel's 9 outside. */
+TEST(raycast, grouped_rays_equal_single_rays) {
+    cu_ellipsoid es[3];
+    cu_cloud_desc c = three_ellipsoids(es);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, 40, 1, &g, NULL), 0);
+    cu_light_field lf = const_light(&g, 0, 0);
+    size_t n = (size_t)g.nx * (size_t)g.ny * (size_t)g.nz;
+    lf.ambient = malloc(n * sizeof(float));
+    for (size_t i = 0; i < n; i++) {
+        lf.direct[i] = (float)(((unsigned)i * 7919u) % 1000u) / 1000.0f;
+        lf.ms[i] = (float)(((unsigned)i * 104729u) % 1000u) / 4000.0f;
+        lf.ambient[i] = 0.01f + (float)(i % 7) * 0.002f;
+    }
+    cu_phase ph;
+    cu_phase_desc pd = {CU_PHASE_HENYEY_GREENSTEIN, 0.7, 0};
+    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    int checked = 0, differ = 0, stopped = 0;
+    bool simd = false;
+    for (int variant = 0; variant < 4; variant++) {
+        lf.ms_lobes = variant == 1 ? 2 : 0;
+        lf.ms_lobe_g[0] = 0.7; lf.ms_lobe_w[0] = 0.6;
+        lf.ms_lobe_g[1] = 0.49; lf.ms_lobe_w[1] = 0.4;
+        cu_volume v;
+        cu_volume_desc d = {.grid = &g, .light = &lf, .extinction = variant == 3 ? 0.05 : 0.01, .albedo = 0.9,
+                            .phase = &ph, .sun_dir = cu_v3_make(0.4, 0.8, 0.2), .ms_lobes = variant == 1,
+                            .exact_alpha = variant == 2, .t_min = variant == 3 ? 0.3 : 0};
+        CHECK_EQ_INT(cu_volume_init(&v, &d, NULL), 0);
+        simd = v.simd;
+        for (int k = 1; k <= 3; k++) {
+            cu_camera cam = cu_camera_look(cu_v3_make(-2500, -1200, 400), cu_v3_make(0, 0, 0), 22, 39 * k, 33 * k);
+            cu_image img;
+            CHECK_EQ_INT(cu_volume_render_supersampled(&v, &cam, NULL, k, 2, &img, NULL, NULL), 0);
+            for (int y = 0; y < 33; y++)
+                for (int x = 0; x < 39; x++) {
+                    double L = 0, A = 0;
+                    for (int s = 0; s < k * k; s++) {
+                        cu_ray_result r;
+                        cu_volume_trace(&v, cam.eye, cu_camera_ray(&cam, x * k + s % k + 0.5, y * k + s / k + 0.5), &r);
+                        L += r.radiance;
+                        A += r.alpha;
+                        stopped += r.alpha > 0.69f && variant == 3; /* T fell below t_min = 0.3 */
+                    }
+                    const float *px = img.rgba + 4 * ((size_t)y * 39 + (size_t)x);
+                    const double inv = 1.0 / ((double)k * (double)k); /* as render_row_ss */
+                    float want_l = k == 1 ? (float)L : (float)(L * inv), want_a = k == 1 ? (float)A : (float)(A * inv);
+                    if (memcmp(&px[0], &want_l, sizeof want_l) || memcmp(&px[3], &want_a, sizeof want_a)) differ++;
+                    checked++;
+                }
+            cu_image_free(&img);
+        }
+        cu_volume_fini(&v);
+    }
+    printf("grouped vs single rays (%s loop): %d pixels over 4 light variants and k = 1..3, %d differ; %d early stops\n",
+           simd ? "AVX2, rays side by side" : "generic, one ray at a time", checked, differ, stopped);
+    CHECK_EQ_INT(differ, 0);
+    CHECK(stopped > 100);
+    cu_phase_fini(&ph);
+    free(lf.ambient);
+    lf.ambient = NULL;
     free_light(&lf);
     cu_grid_free(&g);
 }
