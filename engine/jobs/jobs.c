@@ -20,6 +20,11 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#ifdef __linux__
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+#endif
 
 #include "core/util.h"
 
@@ -48,6 +53,7 @@ static struct {
     bool valid, stopping;
     pthread_t threads[CU_JOBS_MAX_THREADS];
     int nthreads;
+    int nice; /* cu_jobs_desc.nice, set before the workers start */
     jslot *pages[NPAGES];
     uint32_t fresh; /* slots never used: fresh .. max */
     uint32_t *freeq, free_head, free_count; /* ring of released slot indices */
@@ -195,6 +201,16 @@ static bool cancel_locked(uint32_t idx) {
 
 static void *worker_main(void *arg) {
     int worker = (int)(intptr_t)arg;
+#ifdef __linux__
+    /* per thread on Linux: only this worker (and threads it starts) drop in priority */
+    if (J.nice > 0) {
+        id_t tid = (id_t)syscall(SYS_gettid);
+        errno = 0;
+        int cur = getpriority(PRIO_PROCESS, tid);
+        if (errno == 0 && setpriority(PRIO_PROCESS, tid, cur + J.nice > 19 ? 19 : cur + J.nice) != 0)
+            CU_WARN(TAG, "worker %d: cannot lower its priority (%s)", worker, strerror(errno));
+    }
+#endif
     pthread_mutex_lock(&J.mu);
     for (;;) {
         while (!J.stopping && J.heap_n == 0) pthread_cond_wait(&J.work_cv, &J.mu);
@@ -239,6 +255,8 @@ cu_jobs_desc cu_jobs_desc_defaults(const cu_jobs_desc *desc) {
     if (d.threads <= 0) d.threads = cu_cpu_count() - 1;
     if (d.threads < 1) d.threads = 1;
     if (d.threads > CU_JOBS_MAX_THREADS) d.threads = CU_JOBS_MAX_THREADS;
+    if (d.nice == 0) d.nice = CU_JOBS_NICE;
+    if (d.nice > 19) d.nice = 19;
     return d;
 }
 
@@ -280,6 +298,7 @@ cu_status cu_jobs_setup(const cu_jobs_desc *desc) {
     J.valid = true;
     J.session++;
     J.nthreads = 0;
+    J.nice = d.nice;
     pthread_mutex_unlock(&J.mu);
     for (int i = 0; i < d.threads; i++) {
         int rc = pthread_create(&J.threads[i], NULL, worker_main, (void *)(intptr_t)i);

@@ -77,7 +77,13 @@ typedef struct cu_job_desc {
 
 typedef struct cu_jobs_desc {
     int threads;           /* 0 = cores - 1 (at least 1); capped at CU_JOBS_MAX_THREADS */
+    /* How much lower than the caller the workers run, in nice steps (Linux; elsewhere ignored):
+     * 0 = CU_JOBS_NICE, < 0 = the caller's priority. Background bakes then take the CPU the
+     * frame leaves and yield it when the frame (and the GL driver's threads) want it. */
+    int nice;
 } cu_jobs_desc;
+
+#define CU_JOBS_NICE 10
 
 #define CU_JOBS_MAX_THREADS 64
 #define CU_JOBS_MAX_IN_FLIGHT 65536 /* submitted and not yet delivered, plus recently finished */

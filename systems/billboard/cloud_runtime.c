@@ -866,7 +866,11 @@ cu_clouds *cu_clouds_import(cu_world *w, const cu_clouds_desc *d) {
     }
     m->key_base = (0xC10Dull << 48) | ((++g_module_serial & 0xffffull) << 32);
     int threads = cu_jobs_valid() ? cu_jobs_threads() : 1;
-    m->inflight_cap = d->inflight_per_cloud > 0 ? d->inflight_per_cloud : (2 * threads < 2 ? 2 : 2 * threads);
+    /* In flight counts a job until the main thread delivers it, at the next frame: with 2 per
+     * worker, a view finished early in a frame left its worker idle until then (one 20 ms view
+     * per 33 ms, the frame's 16.7 ms quantum twice). Two more keep the workers fed: the paper
+     * cloud's whole set after an edit went from 0.98 to 0.86–0.91 s on one worker. */
+    m->inflight_cap = d->inflight_per_cloud > 0 ? d->inflight_per_cloud : 2 * threads + 2;
     if (d->gpu.layer_make) {
         /* every layer through the GPU cache; no budget = no limit (the default: nothing evicts) */
         m->gbounded = d->gpu_budget_bytes > 0;

@@ -135,7 +135,8 @@ typedef struct cu_clouds_desc {
     int views, resolution, voxels, orders; /* bake overrides, 0 = the scene's */
     int shadows;            /* 0: the scene's; else cu_shadow_mode + 1 (CU_CLOUDS_SHADOWS_*) */
     int shadow_resolution;  /* texels on the long side of the ground map; 0 = 1024 */
-    int inflight_per_cloud; /* view jobs in flight per cloud; 0 = 2·threads (at least 2) */
+    int inflight_per_cloud; /* view jobs in flight (queued, running or awaiting delivery) per
+                               cloud; 0 = 2·threads + 2 */
     int bake_threads;       /* threads inside one job (the prepare step); 0 = 1 */
     bool keep_images;       /* keep CPU copies of ring views (tests); under/transmittance always kept */
     bool no_bake;           /* never submit bakes (bench, manifest-only) */

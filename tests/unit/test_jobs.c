@@ -426,3 +426,42 @@ TEST(jobs, submit_from_run_and_done) {
     CHECK_EQ_INT(cu_jobs_outstanding(), 0);
     cu_jobs_shutdown();
 }
+
+/* ---- workers run below the caller's priority (Linux) ------------------------------------- */
+
+#ifdef __linux__
+#include <errno.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
+static atomic_int g_worker_nice;
+static cu_status nice_run(cu_job_ctx *ctx, void *data) {
+    (void)ctx, (void)data;
+    errno = 0;
+    int p = getpriority(PRIO_PROCESS, (id_t)syscall(SYS_gettid));
+    atomic_store(&g_worker_nice, errno ? 1000 : p);
+    return 0;
+}
+
+static int worker_nice(int nice) {
+    atomic_store(&g_worker_nice, -1000);
+    if (cu_jobs_setup(&(cu_jobs_desc){.threads = 1, .nice = nice})) return -2000;
+    cu_jobs_submit(&(cu_job_desc){.run = nice_run});
+    bool ok = cu_jobs_flush(10.0);
+    cu_jobs_shutdown();
+    return ok ? atomic_load(&g_worker_nice) : -3000;
+}
+
+TEST(jobs, workers_yield_to_the_caller) {
+    errno = 0;
+    int caller = getpriority(PRIO_PROCESS, (id_t)syscall(SYS_gettid));
+    CHECK_EQ_INT(errno, 0);
+    int want = caller + CU_JOBS_NICE > 19 ? 19 : caller + CU_JOBS_NICE;
+    CHECK_EQ_INT(worker_nice(0), want);  /* the default: CU_JOBS_NICE steps lower */
+    CHECK_EQ_INT(worker_nice(3), caller + 3 > 19 ? 19 : caller + 3);
+    CHECK_EQ_INT(worker_nice(-1), caller); /* < 0: the caller's own priority */
+    errno = 0;
+    CHECK_EQ_INT(getpriority(PRIO_PROCESS, (id_t)syscall(SYS_gettid)), caller); /* the caller is untouched */
+}
+#endif

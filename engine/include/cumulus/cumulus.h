@@ -97,7 +97,9 @@ typedef struct cumulus_allocator {
 
 typedef struct cumulus_world_desc {
     int threads;                 /* bake workers; 0 = cores − 1 (at least 1). Shared by all worlds:
-                                    the first world to start them decides. */
+                                    the first world to start them decides. On Linux they run 10
+                                    nice steps below the thread that starts them, so bakes take
+                                    the CPU the game leaves. */
     size_t upload_budget_bytes;  /* texture bytes uploaded to GL per cumulus_render; 0 = 16 MiB.
                                     GL state is shared: the first .gl world decides */
     size_t cache_budget_bytes;   /* view cache size kept by cumulus_bake: after each bake the least
