@@ -195,7 +195,7 @@ CU_COMMAND(cmd_bake, "bake",
         if ((r = cu_flag_int(argc, argv, &i, "--views", 1, CU_MAX_VIEWS, &views))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--resolution", 1, CU_MAX_RESOLUTION, &resolution))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--voxels", 1, CU_MAX_VOXELS, &voxels))) { if (r < 0) return 2; continue; }
-        if ((r = cu_flag_int(argc, argv, &i, "--orders", 1, 16, &orders))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_int(argc, argv, &i, "--orders", 1, 64, &orders))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--threads", 0, 256, &threads))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_bool(argv, &i, "--float", &flt))) continue;
         if ((r = cu_flag_bool(argv, &i, "--json", &json))) continue;

@@ -49,7 +49,7 @@ CU_COMMAND(cmd_render, "render",
         if ((r = cu_flag_int(argc, argv, &i, "--max-order", 0, 1000, &a.max_order))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_double(argc, argv, &i, "--target-error", 0.0, 1.0, &a.target_error))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--threads", 0, 256, &a.threads))) { if (r < 0) return 2; continue; }
-        if ((r = cu_flag_int(argc, argv, &i, "--orders", 1, 16, &a.orders))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_int(argc, argv, &i, "--orders", 1, 64, &a.orders))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--voxels", 1, CU_MAX_VOXELS, &a.voxels))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_str(argc, argv, &i, "--out", &a.out))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_str(argc, argv, &i, "--float", &a.float_prefix))) { if (r < 0) return 2; continue; }

@@ -56,6 +56,8 @@ typedef struct cu_bake_settings {
                                this radius, on blocks of voxels (the pattern's far field) */
     int ms_phase;         /* cu_ms_phase_mode: isotropic (SPEC) or lobes (ms keeps its forward peak) */
     int ms_voxels;        /* 0 = off; else orders 2..M on a coarser grid of about this many cells a side */
+    int ms_photons;       /* 0 = the reference pattern; else orders 2..M by tracing this many photons
+                             through the cloud (on the ms_voxels grid when set; docs/light.md §9) */
 } cu_bake_settings;
 
 typedef struct cu_sun {

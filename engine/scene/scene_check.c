@@ -157,6 +157,12 @@ void cu_scene_validate(const cu_scene_check_ctx *c, const cu_type *t, void *obj)
         if (cl->ellipsoid_count < 1)
             cu_scene_check_fail(c, cu_scene_check_child(c, "ellipsoids"), "ellipsoids",
                                 "a cloud needs at least one ellipsoid");
+    } else if (t == &cu_type_bake) {
+        /* the reference pattern goes to 16 orders; photon tracing (ms_photons) to the table's 64 */
+        cu_bake_settings *b = obj;
+        if (b->orders > 16 && b->ms_photons == 0)
+            cu_scene_check_fail(c, cu_scene_check_child(c, "orders"), "orders",
+                                "orders %d: the reference pattern goes to 16 (more needs bake.ms_photons)", b->orders);
     } else if (t == &cu_type_scene) {
         check_unique_names(c, obj);
     }

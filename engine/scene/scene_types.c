@@ -65,8 +65,8 @@ static const cu_field bake_fields[] = {
         "pixels per side of every baked view"),
     NUM(cu_bake_settings, "voxels", CU_F_I32, voxels, 1, 100, 1, CU_MAX_VOXELS, "voxels", 0,
         "cells on the longest side of the cloud's bounding box (SPEC §2)"),
-    NUM(cu_bake_settings, "orders", CU_F_I32, orders, 1, 3, 1, 16, "", 0,
-        "scattering orders M (1 = single scattering only)"),
+    NUM(cu_bake_settings, "orders", CU_F_I32, orders, 1, 3, 1, 64, "", 0,
+        "scattering orders M (1 = single scattering only; at most 16 with the reference pattern, 64 with ms_photons)"),
     NUM(cu_bake_settings, "pattern_radius", CU_F_I32, pattern_radius, 1, 4, 0, 32, "voxels", 0,
         "radius R of the reference-pattern kernel (SPEC §3)"),
     NUM(cu_bake_settings, "view_distance", CU_F_F64, view_distance, 1, 3000, 1, BIG, "m", 0,
@@ -83,6 +83,8 @@ static const cu_field bake_fields[] = {
      .doc = "isotropic = SPEC §3's multiple scattering; lobes = its forward-peaked angular shape"},
     NUM(cu_bake_settings, "ms_voxels", CU_F_I32, ms_voxels, 1, 0, 0, CU_MAX_VOXELS, "voxels", CU_FIELD_SKIP_DEFAULT,
         "0 = off (SPEC); else multiple scattering on a coarser grid of this many cells a side (reaches farther)"),
+    NUM(cu_bake_settings, "ms_photons", CU_F_I32, ms_photons, 1, 0, 0, 100000000, "", CU_FIELD_SKIP_DEFAULT,
+        "0 = the reference pattern (SPEC); else multiple scattering by tracing this many photons through the cloud"),
 };
 TYPE(cu_type_bake, cu_bake_settings, "bake", bake_fields);
 

@@ -94,6 +94,10 @@ uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const c
         h = hash_i(h, s->ms_phase);
         h = hash_i(h, s->ms_voxels);
     }
+    if (s->ms_photons) { /* beyond SPEC; absent: old hashes stay */
+        h = cu_fnv1a64("photons", 7, h);
+        h = hash_i(h, s->ms_photons);
+    }
     return h;
 }
 
@@ -156,6 +160,7 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
                           .ambient_sky = sun->ambient[0],
                           .ambient_ground = sun->ambient[1],
                           .ms_voxels = s->ms_voxels,
+                          .ms_photons = s->ms_photons,
                           .threads = threads};
     cu_light_timings lt = {0};
     st = cu_light_compute(&cv->grid, &lp, &cv->light, &lt, err);

@@ -32,6 +32,7 @@
 #include <string.h>
 
 #include "cloud_light/pattern.h"
+#include "cloud_light/photons.h"
 #include "core/util.h"
 
 #define LIGHT_TINY 1e-30f
@@ -654,14 +655,47 @@ oom:
     return CU_EXIT_IO;
 }
 
+/* ---- multiple scattering by photon tracing (beyond SPEC §3, opt-in; photons.h) ------------
+ * On the grid g (the coarse one from scatter_coarse, or a copy of the voxels), whose `direct` is
+ * in out. The orders' powers give the ms lobes' weights as the pattern's energies do in scatter. */
+static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_v3 L, bool ambient,
+                                 cu_light_field *out, cu_light_timings *tm, cu_error *err) {
+    double t0 = cu_now();
+    int M = p->orders;
+    double power[CU_PHOTONS_MAX_ORDERS];
+    cu_photons_desc pd = {.grid = g, .direct = out->direct, .sun_dir = L, .phase = p->phase,
+                          .isotropic_birth = ambient, .extinction = p->extinction, .albedo = p->albedo,
+                          .orders = M, .photons = p->ms_photons, .threads = p->threads, .seed = ambient ? 0xA4B1u : 0};
+    cu_status st = cu_photons_ms(&pd, out->ms, power, err);
+    if (st || ambient) {
+        if (tm) tm->scattering += cu_now() - t0;
+        return st;
+    }
+    double wsum = 0, mc = p->phase ? cu_phase_mean_cosine(p->phase->model, p->phase->g) : 0.0;
+    int nl = M - 1 < CU_LIGHT_MS_LOBES ? M - 1 : CU_LIGHT_MS_LOBES;
+    memset(out->ms_lobe_w, 0, sizeof out->ms_lobe_w);
+    for (int j = 1; j <= M - 1; j++) { /* order j + 1; orders past the last lobe join it (g^n ≈ 0) */
+        int l = j <= nl ? j : nl;
+        out->ms_lobe_w[l - 1] += power[j - 1];
+        out->ms_lobe_g[l - 1] = pow(mc, (double)(l + 1));
+        wsum += power[j - 1];
+    }
+    if (wsum > 0) {
+        for (int j = 0; j < nl; j++) out->ms_lobe_w[j] /= wsum;
+        out->ms_lobes = nl;
+    }
+    if (tm) tm->scattering += cu_now() - t0;
+    return 0;
+}
+
 /* ---- multiple scattering on a coarse grid (beyond SPEC §3, opt-in) ----------------------------
  * Cells of f³ voxels (the grid's origin, ceil(n/f) cells a side). The coarse density is the
  * block mean of ρ and the coarse `direct` is chosen so that σs·ρc·direct_c is the block mean of the
  * fine source σs·ρ·direct: the power singly scattered in a block is kept exactly. The pattern and
  * the convolution then run on the coarse cells (voxel size f·h), and ms at every fine voxel centre
  * is the trilinear interpolation of the coarse ms (ms is the smooth, diffuse part of the light). */
-static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v3 L, int f, cu_light_field *out,
-                                cu_light_timings *tm, cu_error *err) {
+static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v3 L, int f, const float *src,
+                                bool ambient, float *dst, cu_light_field *out, cu_light_timings *tm, cu_error *err) {
     cu_grid gc = {.nx = (g->nx + f - 1) / f, .ny = (g->ny + f - 1) / f, .nz = (g->nz + f - 1) / f,
                   .voxel = g->voxel * f};
     memcpy(gc.origin, g->origin, sizeof gc.origin);
@@ -684,18 +718,21 @@ static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v
                 float r = g->density[i] > 0 ? g->density[i] : 0.0f;
                 size_t c = cu_grid_index(&gc, x / f, y / f, z / f);
                 sr[c] += r;
-                ss[c] += (double)r * out->direct[i];
+                ss[c] += (double)r * src[i];
             }
     const double inv = 1.0 / ((double)f * f * f);
     for (size_t c = 0; c < nc; c++) {
         gc.density[c] = (float)(sr[c] * inv);
         oc.direct[c] = sr[c] > 0 ? (float)(ss[c] / sr[c]) : 0.0f;
     }
-    st = scatter(&gc, p, L, p->phase, &oc, tm, err);
+    if (p->ms_photons > 0) st = scatter_photons(&gc, p, L, ambient, &oc, tm, err);
+    else st = scatter(&gc, p, L, p->phase, &oc, tm, err);
     if (st) goto done;
-    out->ms_lobes = oc.ms_lobes;
-    memcpy(out->ms_lobe_g, oc.ms_lobe_g, sizeof oc.ms_lobe_g);
-    memcpy(out->ms_lobe_w, oc.ms_lobe_w, sizeof oc.ms_lobe_w);
+    if (!ambient) {
+        out->ms_lobes = oc.ms_lobes;
+        memcpy(out->ms_lobe_g, oc.ms_lobe_g, sizeof oc.ms_lobe_g);
+        memcpy(out->ms_lobe_w, oc.ms_lobe_w, sizeof oc.ms_lobe_w);
+    }
     double t0 = cu_now();
     for (int z = 0; z < g->nz; z++) {
         double uz = (z + 0.5) / f - 0.5;
@@ -720,7 +757,7 @@ static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v
                             (MSC(xa, yb, zb) * (1 - fx) + MSC(xb, yb, zb) * fx) * fy;
 #undef MSC
                 float v = (float)(v0 * (1 - fz) + v1 * fz);
-                out->ms[cu_grid_index(g, x, y, z)] = v < LIGHT_TINY ? 0.0f : v;
+                dst[cu_grid_index(g, x, y, z)] += v < LIGHT_TINY ? 0.0f : v;
             }
         }
     }
@@ -752,8 +789,10 @@ static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *
         cu_error_set(err, CU_EXIT_INPUT, "light: albedo %g must lie in [0, 1]", p->albedo);
         return CU_EXIT_INPUT;
     }
-    if (p->orders < 1 || p->orders > CU_PATTERN_MAX_ORDERS) {
-        cu_error_set(err, CU_EXIT_INPUT, "light: orders %d must lie in 1..%d", p->orders, CU_PATTERN_MAX_ORDERS);
+    int max_orders = p->ms_photons > 0 ? CU_PHOTONS_MAX_ORDERS : CU_PATTERN_MAX_ORDERS;
+    if (p->orders < 1 || p->orders > max_orders) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: orders %d must lie in 1..%d%s", p->orders, max_orders,
+                     p->ms_photons > 0 ? "" : " (up to 64 with bake.ms_photons)");
         return CU_EXIT_INPUT;
     }
     if (p->orders > 1 && (p->pattern_radius < 1 || p->pattern_radius > CU_PATTERN_MAX_RADIUS)) {
@@ -783,6 +822,10 @@ static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *
     }
     if (p->sun_visible && (!(sl > 0) || !isfinite(sl))) {
         cu_error_set(err, CU_EXIT_INPUT, "light: sun direction must be a finite non-zero vector");
+        return CU_EXIT_INPUT;
+    }
+    if (p->ms_photons < 0 || p->ms_photons > CU_PHOTONS_MAX) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: ms_photons %d must lie in 0..%d", p->ms_photons, CU_PHOTONS_MAX);
         return CU_EXIT_INPUT;
     }
     return 0;
@@ -830,7 +873,23 @@ cu_status cu_light_compute(const cu_grid *g, const cu_light_params *p, cu_light_
         return CU_EXIT_IO;
     }
     if (timings) timings->absorption += cu_now() - t0;
-    return 0;
+    /* With photons, the ambient light's further orders too (the pattern has none for it): the
+     * singly scattered ambient radiance J is a source of power σs·4π·J, sent off isotropically. */
+    if (p->ms_photons > 0 && p->orders >= 2 && p->albedo > 0) {
+        float *src = malloc(n * sizeof(float));
+        if (!src) {
+            cu_light_field_free(out);
+            cu_error_set(err, CU_EXIT_IO, "light: out of memory for the ambient light");
+            return CU_EXIT_IO;
+        }
+        for (size_t i = 0; i < n; i++) src[i] = (float)(4.0 * CU_PI) * out->ambient[i];
+        int nmax = g->nx > g->ny ? (g->nx > g->nz ? g->nx : g->nz) : (g->ny > g->nz ? g->ny : g->nz);
+        int f = p->ms_voxels > 0 && p->ms_voxels < nmax ? (nmax + p->ms_voxels - 1) / p->ms_voxels : 1;
+        st = scatter_coarse(g, p, cu_v3_make(0, 1, 0), f, src, true, out->ambient, out, timings, err);
+        free(src);
+        if (st) cu_light_field_free(out);
+    }
+    return st;
 }
 
 static cu_status light_compute_sun(const cu_grid *g, const cu_light_params *p, cu_light_field *out,
@@ -873,8 +932,9 @@ static cu_status light_compute_sun(const cu_grid *g, const cu_light_params *p, c
 
     if (p->orders < 2 || p->albedo <= 0 || p->extinction <= 0) return 0;
     int nmax = g->nx > g->ny ? (g->nx > g->nz ? g->nx : g->nz) : (g->ny > g->nz ? g->ny : g->nz);
-    if (p->ms_voxels > 0 && p->ms_voxels < nmax) {
-        st = scatter_coarse(g, p, L, (nmax + p->ms_voxels - 1) / p->ms_voxels, out, timings, err);
+    if ((p->ms_voxels > 0 && p->ms_voxels < nmax) || p->ms_photons > 0) {
+        int f = p->ms_voxels > 0 && p->ms_voxels < nmax ? (nmax + p->ms_voxels - 1) / p->ms_voxels : 1;
+        st = scatter_coarse(g, p, L, f, out->direct, false, out->ms, out, timings, err);
         if (st) cu_light_field_free(out);
         return st;
     }

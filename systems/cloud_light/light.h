@@ -46,6 +46,10 @@ typedef struct cu_light_params {
      * 2..M are computed on cells of f×f×f voxels (f = ceil(longest side / ms_voxels)) — so a
      * pattern radius of R cells reaches f·R voxels — and interpolated back (docs/light.md §8). */
     int ms_voxels;
+    /* Multiple scattering by photon tracing through the cloud's own density instead of the
+     * reference pattern, beyond SPEC §3 (0 = off: the pattern): this many photons, on the ms_voxels
+     * grid when one is set, else on the voxels (photons.h, docs/light.md §9). */
+    int ms_photons;
 } cu_light_params;
 
 /* Upstream mode's interpolation of τ in the previous slice: clamped Catmull-Rom (less sideways

@@ -1,11 +1,13 @@
 add_library(cu_cloud_light OBJECT
   systems/cloud_light/phase.c
   systems/cloud_light/pattern.c
+  systems/cloud_light/photons.c
   systems/cloud_light/light.c)
 target_link_libraries(cu_cloud_light PUBLIC m)
 cu_add_test(test_phase SOURCES tests/unit/test_phase.c LIBS cu_cloud_light)
 cu_add_test(test_light SOURCES tests/unit/test_light.c LIBS cu_cloud_light cu_cloud_model)
 cu_add_test(test_light_pattern SOURCES tests/unit/test_light_pattern.c LIBS cu_cloud_light)
+cu_add_test(test_light_photons SOURCES tests/unit/test_light_photons.c LIBS cu_cloud_light)
 # Against the reference path tracer (issue 4's module): a few seconds at the default size.
 cu_add_test(test_light_vs_reference SOURCES tests/unit/test_light_vs_reference.c
   LIBS cu_cloud_light cu_cloud_model cu_reference TIMEOUT 120)

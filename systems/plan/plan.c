@@ -157,13 +157,21 @@ cu_plan_estimate cu_plan_estimate_cloud(const cu_cloud_desc *c, const cu_bake_se
         taps /= f * f * f;
     }
     double light = st->orders > 1 ? k->light * (0.25 + 0.75 * taps) : k->light * 0.25;
+    /* photon tracing instead of the pattern (bake.ms_photons, docs/light.md §9) costs per photon
+     * and order, not per voxel: about 1e-7 s of CPU per photon-order for the sun's and the ambient
+     * light's passes together (the default scene's 7 clouds, 2e5 photons, M = 32: 2.2 s on 2 threads) */
+    double photon_s = 0;
+    if (st->orders > 1 && st->ms_photons > 0) {
+        light = k->light * 0.25;
+        photon_s = 1e-7 * (double)st->ms_photons * (double)st->orders / (k->threads > 0 ? k->threads : 1);
+    }
     e.voxels = vox;
     e.pixels = px_all;
     e.images = images;
     e.sets = 1;
     e.rays = rays_all;
-    e.seconds = k->generator * vox * (double)c->ellipsoid_count + light * vox + k->raycast * rays_all * steps +
-                k->io * px_all;
+    e.seconds = k->generator * vox * (double)c->ellipsoid_count + light * vox + photon_s +
+                k->raycast * rays_all * steps + k->io * px_all;
     /* grid (ρ) + direct + ms + padded interleaved cells (4 floats) + occupancy byte, and the
      * images held as float RGBA: one per worker when whole images go to workers (images >= 2 ×
      * threads, cast and written at once), else every image of the cloud (rows spread) */

@@ -17,6 +17,9 @@
 #include "core/util.h"
 #include "tests/test.h"
 
+/* photons_are_closer…: measured 0.42 (pattern 0.81); 0.5 is a factor of 1.65 */
+#define PHOTON_BOUND 0.5
+
 static void write_text(const char *path, const char *text) {
     FILE *f = fopen(path, "wb");
     CHECK(f != NULL);
@@ -94,47 +97,70 @@ TEST(light_beyond, ambient_single_scattering_matches_the_reference) {
 
 /* One ellipsoid of the default scene's thickness (optical diameter about 20), the sun and ambient
  * light of the default scene, seen from three sides. */
-static void thick_scene(char *path, size_t cap, const char *name, const char *bake_extra) {
+static void thick_scene_beta(char *path, size_t cap, const char *name, const char *bake_extra, double beta) {
     char text[4096];
     snprintf(text, sizeof text,
              "{\"version\": 1, \"sun\": {\"direction\": [-0.8925, 0.4226, -0.1574], \"ambient\": [0.04, 0.02]},\n"
              " \"shadows\": \"off\", \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0], \"fov\": 60},\n"
              " \"bake\": {\"views\": 4, \"resolution\": 32, \"voxels\": 64, \"ray_step\": 1 %s},\n"
-             " \"clouds\": [{\"name\": \"thick\", \"position\": [0, 1600, 0], \"extinction\": 0.02,\n"
+             " \"clouds\": [{\"name\": \"thick\", \"position\": [0, 1600, 0], \"extinction\": %g,\n"
              "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [500, 300, 420], \"density_center\": 0.9, "
              "\"density_surface\": 0.2}]}]}\n",
-             bake_extra);
+             bake_extra, beta);
     snprintf(path, cap, "%s/%s.json", cu_test_tmpdir(), name);
     write_text(path, text);
+}
+static void thick_scene(char *path, size_t cap, const char *name, const char *bake_extra) {
+    thick_scene_beta(path, cap, name, bake_extra, 0.02);
+}
+
+/* The three views of the thick cloud — the sun's side (from below), 90° from it, and against it
+ * (through the cloud toward the sun) — rendered by the reference (from scene_b, which has the same
+ * cloud and light as scene_a) and by the bake's ray caster with scene_a and scene_b: each one's mean
+ * |log(bake/reference)| over the views. */
+static void three_views(const char *what, const char *tag, const char *scene_a, const char *name_a,
+                        const char *scene_b, const char *name_b, double *err_a, double *err_b) {
+    const char *eyes[3] = {"-3000,0,-500", "0,0,3000", "3000,0,500"};
+    *err_a = *err_b = 0;
+    for (int k = 0; k < 3; k++) {
+        char t[64];
+        snprintf(t, sizeof t, "%s_ref_%d", tag, k);
+        double r = render(scene_b, "reference", eyes[k], "0,1600,0", "--spp 64 --seed 5", t);
+        snprintf(t, sizeof t, "%s_a_%d", tag, k);
+        double a = render(scene_a, "volume", eyes[k], "0,1600,0", "", t);
+        snprintf(t, sizeof t, "%s_b_%d", tag, k);
+        double b = render(scene_b, "volume", eyes[k], "0,1600,0", "", t);
+        printf("light_beyond: %s, eye %s: reference %.4f, %s %.4f (x%.2f), %s %.4f (x%.2f)\n", what, eyes[k], r,
+               name_a, a, a / r, name_b, b, b / r);
+        CHECK(r > 0 && a > 0 && b > 0);
+        *err_a += fabs(log(a / r)) / 3;
+        *err_b += fabs(log(b / r)) / 3;
+    }
+    printf("light_beyond: %s, mean |log(bake/reference)|: %s %.3f, %s %.3f\n", what, name_a, *err_a, name_b, *err_b);
 }
 
 TEST(light_beyond, coarse_multiple_scattering_is_closer_to_the_reference) {
     char fine[1024], coarse[1024];
     thick_scene(fine, sizeof fine, "thick_fine", ", \"orders\": 8, \"pattern_radius\": 8");
     thick_scene(coarse, sizeof coarse, "thick_coarse", ", \"orders\": 8, \"pattern_radius\": 16, \"ms_voxels\": 24");
-    /* the sun's side (from below), 90° from it, and against it (through the cloud toward the sun) */
-    const char *eyes[3] = {"-3000,0,-500", "0,0,3000", "3000,0,500"};
-    double err_fine = 0, err_coarse = 0;
-    for (int k = 0; k < 3; k++) {
-        char t[32];
-        snprintf(t, sizeof t, "thick_ref_%d", k);
-        double r = render(coarse, "reference", eyes[k], "0,1600,0", "--spp 64 --seed 5", t);
-        snprintf(t, sizeof t, "thick_fine_%d", k);
-        double f = render(fine, "volume", eyes[k], "0,1600,0", "", t);
-        snprintf(t, sizeof t, "thick_coarse_%d", k);
-        double c = render(coarse, "volume", eyes[k], "0,1600,0", "", t);
-        printf("light_beyond: thick cloud, eye %s: reference %.4f, fine grid %.4f (x%.2f), coarse ms grid %.4f "
-               "(x%.2f)\n",
-               eyes[k], r, f, f / r, c, c / r);
-        CHECK(r > 0 && f > 0 && c > 0);
-        err_fine += fabs(log(f / r));
-        err_coarse += fabs(log(c / r));
-    }
-    err_fine /= 3;
-    err_coarse /= 3;
-    printf("light_beyond: mean |log(bake/reference)|: fine %.3f, coarse %.3f\n", err_fine, err_coarse);
+    double err_fine, err_coarse;
+    three_views("thick cloud", "thick", fine, "fine grid", coarse, "coarse ms grid", &err_fine, &err_coarse);
     CHECK_MSG(err_coarse < err_fine, "coarse %g not better than fine %g", err_coarse, err_fine);
     CHECK_MSG(err_coarse < 0.6, "coarse ms grid mean |log ratio| %g", err_coarse); /* a factor of 1.8 */
+}
+
+/* bake.ms_photons (docs/light.md §9): in a cloud three times as thick (optical diameter about 60,
+ * a real cumulus's) the pattern, even on the coarse grid, loses most of the light that scattered
+ * many times and far, and has no multiple scattering of the ambient light; photons traced through
+ * the cloud itself keep both. */
+TEST(light_beyond, photons_are_closer_to_the_reference_in_a_thick_cloud) {
+    char pat[1024], ph[1024];
+    thick_scene_beta(pat, sizeof pat, "thick3_pattern", ", \"orders\": 8, \"pattern_radius\": 16, \"ms_voxels\": 24", 0.06);
+    thick_scene_beta(ph, sizeof ph, "thick3_photons", ", \"orders\": 32, \"ms_voxels\": 24, \"ms_photons\": 100000", 0.06);
+    double err_pat, err_ph;
+    three_views("3x thick cloud", "thick3", pat, "pattern", ph, "photons", &err_pat, &err_ph);
+    CHECK_MSG(err_ph < err_pat, "photons %g not better than the pattern %g", err_ph, err_pat);
+    CHECK_MSG(err_ph < PHOTON_BOUND, "photons mean |log ratio| %g", err_ph);
 }
 
 TEST(light_beyond, options_off_by_default_bake_the_spec_model) {
@@ -147,7 +173,7 @@ TEST(light_beyond, options_off_by_default_bake_the_spec_model) {
     snprintf(b, sizeof b, "%s/off_b.json", cu_test_tmpdir());
     write_text(b, "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2], \"ambient\": [0, 0]},\n"
                   " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0], \"fov\": 60},\n \"bake\": {\"views\": 2, \"resolution\": 24, \"voxels\": 24, \"ms_voxels\": 0,\n"
-                  "          \"pattern_far_radius\": 0, \"ms_phase\": \"isotropic\"},\n"
+                  "          \"ms_photons\": 0, \"pattern_far_radius\": 0, \"ms_phase\": \"isotropic\"},\n"
                   " \"clouds\": [{\"name\": \"a\", \"position\": [0, 1500, 0], \"extinction\": 0.01,\n"
                   "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300]}]}]}\n");
     char cmd[4096], *out_a = NULL, *out_b = NULL;

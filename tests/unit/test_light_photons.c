@@ -1,0 +1,162 @@
+/* test_light_photons.c — multiple scattering by photon tracing (systems/cloud_light/photons.h,
+ * bake.ms_photons): exact expectations where they exist, determinism, and stiff cases.
+ *   - A point source deep inside a uniform medium: every flight ends in a collision, so order n
+ *     scatters P·ω^(n−1) and the track-length tally integrates to P·Σ ω^j / σt (the mean free path
+ *     per flight), checked within 2 % (the Monte Carlo noise is about 0.3 % here).
+ *   - An optically thin medium: almost every photon escapes; the order-2 power lies between the
+ *     bounds set by the shortest and longest ways out of the cube.
+ *   - The same bytes for 1, 2 and 3 threads; nothing (and no error) for a cloud without light;
+ *     finite values at σt·h = 10^4 and g = 0.999; bad counts are refused with CU_EXIT_INPUT. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cloud_light/photons.h"
+#include "tests/test.h"
+
+enum { N3 = 31 };
+
+typedef struct world {
+    cu_grid g;
+    float *direct;
+    float *ms;
+} world;
+
+static world make_world(double rho, bool sphere) {
+    world w = {{.nx = N3, .ny = N3, .nz = N3, .voxel = 10.0}, NULL, NULL};
+    size_t n = (size_t)N3 * N3 * N3;
+    w.g.density = calloc(n, sizeof(float));
+    w.direct = calloc(n, sizeof(float));
+    w.ms = calloc(n, sizeof(float));
+    for (int z = 0; z < N3; z++)
+        for (int y = 0; y < N3; y++)
+            for (int x = 0; x < N3; x++) {
+                size_t i = cu_grid_index(&w.g, x, y, z);
+                double r = sqrt((x - 15.0) * (x - 15.0) + (y - 15.0) * (y - 15.0) + (z - 15.0) * (z - 15.0));
+                w.g.density[i] = sphere ? (r < 13 ? (float)(rho * (1.0 - r / 14.0)) : 0.0f) : (float)rho;
+                w.direct[i] = sphere ? (float)exp(-0.2 * (30 - y)) : 0.0f; /* lit from +y */
+            }
+    if (!sphere) w.direct[cu_grid_index(&w.g, 15, 15, 15)] = 1.0f; /* a point source at the centre */
+    return w;
+}
+
+static void free_world(world *w) {
+    free(w->g.density);
+    free(w->direct);
+    free(w->ms);
+}
+
+static cu_status run(world *w, const cu_phase *ph, double beta, double albedo, int M, int photons, int threads,
+                     double *power) {
+    cu_photons_desc d = {.grid = &w->g, .direct = w->direct, .sun_dir = cu_v3_make(0, 1, 0), .phase = ph,
+                         .extinction = beta, .albedo = albedo, .orders = M, .photons = photons, .threads = threads};
+    cu_error err = {0};
+    cu_status st = cu_photons_ms(&d, w->ms, power, &err);
+    if (st) printf("photons: %s\n", err.msg);
+    return st;
+}
+
+TEST(light_photons, deep_point_source_conserves_power_and_track_length) {
+    cu_phase cs;
+    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
+    CHECK_EQ_INT(cu_phase_init(&cs, &pd, NULL), 0);
+    const cu_phase *phases[2] = {NULL, &cs};
+    const double albedos[2] = {1.0, 0.7};
+    for (int a = 0; a < 2; a++)
+        for (int k = 0; k < 2; k++) {
+            world w = make_world(1.0, false);
+            const double beta = 0.2, h = w.g.voxel; /* σt·h = 2: the walls are 30 optical depths away */
+            const int M = 4;
+            double power[3];
+            CHECK_EQ_INT(run(&w, phases[k], beta, albedos[a], M, 50000, 2, power), 0);
+            const double om = albedos[a], P = beta * om * h * h * h;
+            double flights = 0;
+            for (int j = 0; j < M - 1; j++) {
+                double want = P * pow(om, j + 1); /* order j + 2 */
+                printf("photons: albedo %.1f, %s: order %d power %.4f, expected %.4f (%+.2f%%)\n", om,
+                       k ? "CS 0.85" : "isotropic", j + 2, power[j], want, 100 * (power[j] / want - 1));
+                CHECK_NEAR(power[j] / want, 1.0, 0.02);
+                flights += pow(om, j);
+            }
+            double track = 0; /* Σ ms·V·4π = Σ w·ℓ */
+            for (size_t i = 0; i < (size_t)N3 * N3 * N3; i++) track += (double)w.ms[i] * h * h * h * 4 * CU_PI;
+            double want = P * flights / beta;
+            printf("photons: track length %.2f, expected %.2f (%+.2f%%)\n", track, want, 100 * (track / want - 1));
+            CHECK_NEAR(track / want, 1.0, 0.02);
+            free_world(&w);
+        }
+    cu_phase_fini(&cs);
+}
+
+TEST(light_photons, thin_medium_lets_the_photons_escape) {
+    world w = make_world(1.0, false);
+    const double beta = 1e-5, h = w.g.voxel; /* σt·h = 1e-4 */
+    double power[1];
+    CHECK_EQ_INT(run(&w, NULL, beta, 1.0, 2, 50000, 2, power), 0);
+    const double P = beta * h * h * h;
+    /* from the centre cell the way out is 15–16 cells along an axis, at most 16·√3 on a diagonal */
+    double lo = beta * h * 14.5, hi = beta * h * 16 * sqrt(3.0);
+    printf("photons: thin medium, order-2 power / P = %.3e (bounds %.3e .. %.3e)\n", power[0] / P, lo, hi);
+    CHECK(power[0] / P > lo && power[0] / P < hi);
+    free_world(&w);
+}
+
+TEST(light_photons, same_bytes_for_any_thread_count) {
+    cu_phase cs;
+    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
+    CHECK_EQ_INT(cu_phase_init(&cs, &pd, NULL), 0);
+    world w = make_world(1.0, true);
+    size_t n = (size_t)N3 * N3 * N3;
+    float *first = malloc(n * sizeof(float));
+    double p1[7], pk[7];
+    CHECK_EQ_INT(run(&w, &cs, 0.02, 1.0, 8, 20000, 1, p1), 0);
+    memcpy(first, w.ms, n * sizeof(float));
+    double sum = 0;
+    for (size_t i = 0; i < n; i++) sum += w.ms[i];
+    CHECK(sum > 0);
+    for (int t = 2; t <= 3; t++) {
+        CHECK_EQ_INT(run(&w, &cs, 0.02, 1.0, 8, 20000, t, pk), 0);
+        CHECK_MSG(memcmp(first, w.ms, n * sizeof(float)) == 0, "ms differs with %d threads", t);
+        CHECK_MSG(memcmp(p1, pk, sizeof p1) == 0, "order powers differ with %d threads", t);
+    }
+    free(first);
+    free_world(&w);
+    cu_phase_fini(&cs);
+}
+
+TEST(light_photons, stiff_and_degenerate_cases) {
+    size_t n = (size_t)N3 * N3 * N3;
+    /* no light at all: nothing, and no error */
+    world w = make_world(1.0, true);
+    memset(w.direct, 0, n * sizeof(float));
+    double p[3];
+    CHECK_EQ_INT(run(&w, NULL, 0.02, 1.0, 4, 1000, 2, p), 0);
+    for (size_t i = 0; i < n; i++) CHECK(w.ms[i] == 0.0f);
+    CHECK(p[0] == 0 && p[1] == 0 && p[2] == 0);
+    free_world(&w);
+    /* huge optical depth (σt·h = 1e4) and a nearly singular phase function: finite, >= 0 */
+    cu_phase sharp;
+    cu_phase_desc pd = {CU_PHASE_HENYEY_GREENSTEIN, 0.999, 0};
+    CHECK_EQ_INT(cu_phase_init(&sharp, &pd, NULL), 0);
+    const double betas[2] = {1e3, 0.02};
+    for (int k = 0; k < 2; k++) {
+        world s = make_world(1.0, true);
+        CHECK_EQ_INT(run(&s, &sharp, betas[k], 1.0, 16, 5000, 2, NULL), 0);
+        int bad = 0;
+        double sum = 0;
+        for (size_t i = 0; i < n; i++) {
+            if (!isfinite(s.ms[i]) || s.ms[i] < 0) bad++;
+            sum += s.ms[i];
+        }
+        CHECK_EQ_INT(bad, 0);
+        CHECK(sum > 0);
+        free_world(&s);
+    }
+    cu_phase_fini(&sharp);
+    /* refused: no photons, too many orders */
+    world b = make_world(1.0, true);
+    CHECK_EQ_INT(run(&b, NULL, 0.02, 1.0, 4, 0, 1, NULL), CU_EXIT_INPUT);
+    CHECK_EQ_INT(run(&b, NULL, 0.02, 1.0, CU_PHOTONS_MAX_ORDERS + 1, 100, 1, NULL), CU_EXIT_INPUT);
+    CHECK_EQ_INT(run(&b, NULL, 0.02, 1.0, 1, 100, 1, NULL), CU_EXIT_INPUT);
+    free_world(&b);
+}
