@@ -106,6 +106,7 @@ CU_RENDER_MODE(render_volume, "volume") {
     }
     double t1 = cu_now();
     cu_camera cam = cu_camera_look(cu_v3_from(a->eye), cu_v3_from(a->look), a->fov, a->width, a->height);
+    for (int i = 0; i < n; i++) cu_cloud_volume_aim(&cv[i], cam.eye, cam.fwd, a->threads); /* bake.ms_phase flux */
     g_sort_cv = cv;
     g_sort_eye = cam.eye;
     qsort(order, (size_t)n, sizeof *order, by_distance);

@@ -33,7 +33,7 @@ typedef enum cu_under_mode { CU_UNDER_PAPER = 0, CU_UNDER_CALIBRATED = 1 } cu_un
 typedef enum cu_absorption_mode { CU_ABSORB_UPSTREAM = 0, CU_ABSORB_EXACT = 1 } cu_absorption_mode;
 /* How the ray caster weights multiply scattered light: SPEC §3's isotropic, or its angular shape
  * (Henyey–Greenstein lobes per order, cloud_light's cu_light_ms_phase). */
-typedef enum cu_ms_phase_mode { CU_MS_ISOTROPIC = 0, CU_MS_LOBES = 1 } cu_ms_phase_mode;
+typedef enum cu_ms_phase_mode { CU_MS_ISOTROPIC = 0, CU_MS_LOBES = 1, CU_MS_FLUX = 2 } cu_ms_phase_mode;
 
 typedef struct cu_phase_desc {
     int model;        /* cu_phase_model; default cornette-shanks */

@@ -163,6 +163,9 @@ void cu_scene_validate(const cu_scene_check_ctx *c, const cu_type *t, void *obj)
         if (b->orders > 16 && b->ms_photons == 0)
             cu_scene_check_fail(c, cu_scene_check_child(c, "orders"), "orders",
                                 "orders %d: the reference pattern goes to 16 (more needs bake.ms_photons)", b->orders);
+        else if (b->ms_phase == CU_MS_FLUX && b->ms_photons == 0)
+            cu_scene_check_fail(c, cu_scene_check_child(c, "ms_phase"), "ms_phase",
+                                "ms_phase \"flux\" needs bake.ms_photons > 0 (the flux comes from the photons)");
     } else if (t == &cu_type_scene) {
         check_unique_names(c, obj);
     }

@@ -46,7 +46,8 @@ static const cu_enum_item shadow_modes[] = {
 static const cu_enum_item blend_modes[] = {{"paper", CU_BLEND_PAPER}, {"linear", CU_BLEND_LINEAR}, {NULL, 0}};
 static const cu_enum_item under_modes[] = {{"paper", CU_UNDER_PAPER}, {"calibrated", CU_UNDER_CALIBRATED}, {NULL, 0}};
 static const cu_enum_item absorption_modes[] = {{"upstream", CU_ABSORB_UPSTREAM}, {"exact", CU_ABSORB_EXACT}, {NULL, 0}};
-static const cu_enum_item ms_phase_modes[] = {{"isotropic", CU_MS_ISOTROPIC}, {"lobes", CU_MS_LOBES}, {NULL, 0}};
+static const cu_enum_item ms_phase_modes[] = {
+    {"isotropic", CU_MS_ISOTROPIC}, {"lobes", CU_MS_LOBES}, {"flux", CU_MS_FLUX}, {NULL, 0}};
 
 static const cu_field phase_fields[] = {
     ENUM(cu_phase_desc, "model", model, phase_models, CU_PHASE_CORNETTE_SHANKS,
@@ -80,7 +81,8 @@ static const cu_field bake_fields[] = {
         "0 = off (SPEC); else multiple scattering also from up to this radius, on blocks of voxels"),
     {.name = "ms_phase", .type = CU_F_ENUM, .offset = offsetof(cu_bake_settings, ms_phase), .count = 1,
      .def = CU_MS_ISOTROPIC, .min = 1, .max = 0, .enums = ms_phase_modes, .flags = CU_FIELD_SKIP_DEFAULT,
-     .doc = "isotropic = SPEC §3's multiple scattering; lobes = its forward-peaked angular shape"},
+     .doc = "isotropic = SPEC §3's multiple scattering; lobes = its forward-peaked angular shape; flux = its "
+            "first-order angular shape from the photons' net flux per cell (needs ms_photons)"},
     NUM(cu_bake_settings, "ms_voxels", CU_F_I32, ms_voxels, 1, 0, 0, CU_MAX_VOXELS, "voxels", CU_FIELD_SKIP_DEFAULT,
         "0 = off (SPEC); else multiple scattering on a coarser grid of this many cells a side (reaches farther)"),
     NUM(cu_bake_settings, "ms_photons", CU_F_I32, ms_photons, 1, 0, 0, 100000000, "", CU_FIELD_SKIP_DEFAULT,

@@ -161,6 +161,7 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
                           .ambient_ground = sun->ambient[1],
                           .ms_voxels = s->ms_voxels,
                           .ms_photons = s->ms_photons,
+                          .ms_flux = s->ms_phase == CU_MS_FLUX && s->ms_photons > 0,
                           .threads = threads};
     cu_light_timings lt = {0};
     st = cu_light_compute(&cv->grid, &lp, &cv->light, &lt, err);
@@ -196,6 +197,11 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
         t->ellipsoids += c->ellipsoid_count;
     }
     return 0;
+}
+
+void cu_cloud_volume_aim(cu_cloud_volume *cv, cu_v3 eye, cu_v3 fwd, int threads) {
+    cu_volume_aim(&cv->volume, cu_yaw_to_object(cu_v3_sub(eye, cv->position), cv->yaw), cu_yaw_to_object(fwd, cv->yaw),
+                  threads);
 }
 
 void cu_cloud_volume_trace(const cu_cloud_volume *cv, cu_v3 eye, cu_v3 dir, cu_ray_result *r) {

@@ -72,6 +72,8 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
                                const cu_sun *sun, int threads, cu_bake_timings *t, cu_error *err);
 void cu_cloud_volume_unload(cu_cloud_volume *cv);
 /* Trace a world-space ray through the cloud. */
+/* bake.ms_phase "flux": aim the cloud's ms channel at a world eye (cu_volume_aim) before tracing. */
+void cu_cloud_volume_aim(cu_cloud_volume *cv, cu_v3 eye, cu_v3 fwd, int threads);
 void cu_cloud_volume_trace(const cu_cloud_volume *cv, cu_v3 eye, cu_v3 dir, cu_ray_result *r);
 
 /* One baked view: where it was taken from (world) and its camera in object space. */

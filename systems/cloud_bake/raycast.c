@@ -152,6 +152,7 @@ cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err) {
     v->simd = pick_simd();
     memset(&v->ms_shape, 0, sizeof v->ms_shape);
     v->has_ambient = lf && lf->ambient;
+    v->dir_light = lf && lf->ms_dir && !(d->ms_lobes && lf->ms_lobes > 0) ? lf : NULL;
     if (lf && d->ms_lobes && lf->ms_lobes > 0 && lf->ms_lobes <= CU_LIGHT_MS_LOBES) {
         v->ms_shape.ms_lobes = lf->ms_lobes;
         memcpy(v->ms_shape.ms_lobe_g, lf->ms_lobe_g, sizeof lf->ms_lobe_g);
@@ -455,9 +456,71 @@ static void render_row_ss(void *vctx, int y, int thread) {
     c->row_samples[y] = n;
 }
 
+/* The flux term of ms (light.h, ms_dir) for one image: a copy of the cells whose ms channel holds
+ * ω·(max(0, ms + ms_dir·ω_o) + ambient), ω_o the unit direction from the cloud's centre (the object
+ * origin) toward the eye, or against the view direction for an eye at the centre. One direction
+ * per image: across a baked view (3 km away, ±6°) the cosine changes by under 1 %. */
+typedef struct dir_ctx {
+    const cu_volume *v;
+    float *cells;
+    cu_v3 o;
+} dir_ctx;
+
+static void dir_pack(void *vctx, int z, int thread) {
+    (void)thread;
+    dir_ctx *c = vctx;
+    const cu_volume *v = c->v;
+    const cu_light_field *lf = v->dir_light;
+    const size_t n = (size_t)lf->nx * (size_t)lf->ny * (size_t)lf->nz;
+    const float ox = (float)c->o.x, oy = (float)c->o.y, oz = (float)c->o.z;
+    for (int y = 0; y < lf->ny; y++)
+        for (int x = 0; x < lf->nx; x++) {
+            size_t si = (size_t)x + (size_t)lf->nx * ((size_t)y + (size_t)lf->ny * (size_t)z);
+            size_t di = ((size_t)(x + 1) + (size_t)v->px * ((size_t)(y + 1) + (size_t)v->py * (size_t)(z + 1))) * 4;
+            float b = lf->ms[si];
+            float e = lf->ambient ? lf->ambient[si] : 0.0f;
+            if (!(e > 0)) e = 0;
+            if (!(b > 0)) b = 0;
+            else b += lf->ms_dir[si] * ox + lf->ms_dir[n + si] * oy + lf->ms_dir[2 * n + si] * oz;
+            float m = (b > 0 ? b : 0.0f) + e;
+            c->cells[di + 2] = m > 0 ? m * v->omega : 0;
+        }
+}
+
+static void dir_repack(const cu_volume *v, float *cells, cu_v3 eye, cu_v3 fwd, int threads) {
+    double r = cu_v3_len(eye);
+    dir_ctx c = {v, cells, r > 1e-9 ? cu_v3_scale(eye, 1.0 / r) : cu_v3_scale(cu_v3_norm(fwd), -1.0)};
+    cu_parallel_for(v->dir_light->nz, threads, dir_pack, &c);
+}
+
+static float *dir_cells(const cu_volume *v, const cu_camera *cam, int threads) {
+    size_t bytes = (size_t)v->px * (size_t)v->py * (size_t)v->pz * 4 * sizeof(float);
+    float *cells = aligned_alloc(64, (bytes + 63) / 64 * 64);
+    if (!cells) return NULL;
+    memcpy(cells, v->cells, bytes);
+    dir_repack(v, cells, cam->eye, cam->fwd, threads);
+    return cells;
+}
+
+void cu_volume_aim(cu_volume *v, cu_v3 eye, cu_v3 fwd, int threads) {
+    if (v->dir_light && v->lit && v->cells) dir_repack(v, v->cells, eye, fwd, threads);
+}
+
 cu_status cu_volume_render_supersampled(const cu_volume *v, const cu_camera *cam, const double irradiance[3], int k,
                                         int threads, cu_image *img, uint64_t *samples, cu_error *err) {
     if (k < 1) k = 1;
+    cu_volume view; /* with the flux term: this image's own ms channel */
+    if (v->dir_light && v->lit) {
+        view = *v;
+        if (!(view.cells = dir_cells(v, cam, threads))) {
+            cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory for a view's sample volume");
+            return CU_EXIT_IO;
+        }
+        view.dir_light = NULL;
+        cu_status st = cu_volume_render_supersampled(&view, cam, irradiance, k, threads, img, samples, err);
+        free(view.cells);
+        return st;
+    }
     if (cam->width % k || cam->height % k) {
         cu_error_set(err, CU_EXIT_INPUT, "BAKE: a %dx%d camera cannot be supersampled by %d", cam->width, cam->height, k);
         return CU_EXIT_INPUT;

@@ -83,11 +83,20 @@ typedef struct cu_volume {
      * = 0 is the SPEC's isotropic ms. */
     cu_light_field ms_shape;
     bool has_ambient;             /* the light field has ambient light (cu_light_params.ambient_*) */
+    /* The light field when it has the flux term ms_dir (borrowed): cu_volume_render* then repacks
+     * the ms channel for the camera's direction from the cloud (ms + ms_dir·ω_o) into a copy of the
+     * cells for that image; cu_volume_trace and the transmittance map use ms alone. */
+    const cu_light_field *dir_light;
 } cu_volume;
 
 /* Build the padded sample volume and its brick grid. Returns CU_EXIT_INPUT for a missing or
  * mismatched grid/light field, CU_EXIT_IO when out of memory. Release with cu_volume_fini. */
 cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err);
+/* With the flux term (dir_light): set the ms channel of v's own cells for an eye at `eye` (object
+ * space; `fwd` is used when the eye is at the centre), so cu_volume_trace sees it too. For a
+ * renderer that traces single rays from one eye (`cumulus render --mode volume`); not thread-safe
+ * with renders of v in flight. Without the flux term it does nothing. */
+void cu_volume_aim(cu_volume *v, cu_v3 eye, cu_v3 fwd, int threads);
 void cu_volume_fini(cu_volume *v);
 
 /* What one ray gathered: grey radiance per unit I0 (premultiplied), alpha = 1 − T, the optical

@@ -28,6 +28,7 @@
  */
 #include "cloud_light/light.h"
 
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -666,7 +667,27 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
     cu_photons_desc pd = {.grid = g, .direct = out->direct, .sun_dir = L, .phase = p->phase,
                           .isotropic_birth = ambient, .extinction = p->extinction, .albedo = p->albedo,
                           .orders = M, .photons = p->ms_photons, .threads = p->threads, .seed = ambient ? 0xA4B1u : 0};
-    cu_status st = cu_photons_ms(&pd, out->ms, power, err);
+    const size_t ncell = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+    float *fl = !ambient && out->ms_dir ? malloc(3 * ncell * sizeof(float)) : NULL;
+    if (!ambient && out->ms_dir && !fl) {
+        cu_error_set(err, CU_EXIT_IO, "light: out of memory for the flux tallies");
+        return CU_EXIT_IO;
+    }
+    cu_status st = cu_photons_ms(&pd, out->ms, fl, power, err);
+    if (fl && !st) {
+        /* P1: L(ω) = (φ + 3F·ω)/(4π), clamped to 3|F| <= φ (L >= 0 everywhere); in-scattered toward
+         * ω_o it is (φ + 3<μ>F·ω_o)/(4π) = ms + ms_dir·ω_o. Stored one component after another. */
+        double g1 = p->phase ? cu_phase_mean_cosine(p->phase->model, p->phase->g) : 0.0;
+        for (size_t i = 0; i < ncell; i++) {
+            double a = out->ms[i], fx = fl[3 * i], fy = fl[3 * i + 1], fz = fl[3 * i + 2];
+            double fm = sqrt(fx * fx + fy * fy + fz * fz), k = 3.0 * g1;
+            if (3.0 * fm > a) k = fm > 0 ? g1 * a / fm : 0.0;
+            out->ms_dir[i] = (float)(k * fx);
+            out->ms_dir[ncell + i] = (float)(k * fy);
+            out->ms_dir[2 * ncell + i] = (float)(k * fz);
+        }
+    }
+    free(fl);
     if (st || ambient) {
         if (tm) tm->scattering += cu_now() - t0;
         return st;
@@ -694,6 +715,38 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
  * fine source σs·ρ·direct: the power singly scattered in a block is kept exactly. The pattern and
  * the convolution then run on the coarse cells (voxel size f·h), and ms at every fine voxel centre
  * is the trilinear interpolation of the coarse ms (ms is the smooth, diffuse part of the light). */
+/* dst[v] += the trilinear interpolation of the coarse cells' values at fine voxel centre v (cells
+ * of f³ voxels; clamped at the grid's faces). */
+static void upsample_add(const cu_grid *gc, const float *coarse, const cu_grid *g, int f, float *dst) {
+    for (int z = 0; z < g->nz; z++) {
+        double uz = (z + 0.5) / f - 0.5;
+        int z0 = (int)floor(uz);
+        double fz = uz - z0;
+        int za = z0 < 0 ? 0 : z0, zb = z0 + 1 >= gc->nz ? gc->nz - 1 : z0 + 1;
+        for (int y = 0; y < g->ny; y++) {
+            double uy = (y + 0.5) / f - 0.5;
+            int y0 = (int)floor(uy);
+            double fy = uy - y0;
+            int ya = y0 < 0 ? 0 : y0, yb = y0 + 1 >= gc->ny ? gc->ny - 1 : y0 + 1;
+            for (int x = 0; x < g->nx; x++) {
+                double ux = (x + 0.5) / f - 0.5;
+                int x0 = (int)floor(ux);
+                double fx = ux - x0;
+                int xa = x0 < 0 ? 0 : x0, xb = x0 + 1 >= gc->nx ? gc->nx - 1 : x0 + 1;
+                const float *m = coarse;
+#define MSC(X, Y, Z) (double)m[cu_grid_index(gc, X, Y, Z)]
+                double v0 = (MSC(xa, ya, za) * (1 - fx) + MSC(xb, ya, za) * fx) * (1 - fy) +
+                            (MSC(xa, yb, za) * (1 - fx) + MSC(xb, yb, za) * fx) * fy;
+                double v1 = (MSC(xa, ya, zb) * (1 - fx) + MSC(xb, ya, zb) * fx) * (1 - fy) +
+                            (MSC(xa, yb, zb) * (1 - fx) + MSC(xb, yb, zb) * fx) * fy;
+#undef MSC
+                float v = (float)(v0 * (1 - fz) + v1 * fz);
+                dst[cu_grid_index(g, x, y, z)] += fabsf(v) < LIGHT_TINY ? 0.0f : v; /* ms_dir may be < 0 */
+            }
+        }
+    }
+}
+
 static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v3 L, int f, const float *src,
                                 bool ambient, float *dst, cu_light_field *out, cu_light_timings *tm, cu_error *err) {
     cu_grid gc = {.nx = (g->nx + f - 1) / f, .ny = (g->ny + f - 1) / f, .nz = (g->nz + f - 1) / f,
@@ -704,9 +757,15 @@ static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v
     gc.density = calloc(nc, sizeof(float));
     oc.direct = calloc(nc, sizeof(float));
     oc.ms = calloc(nc, sizeof(float));
+    const bool dir = !ambient && p->ms_flux && p->ms_photons > 0;
+    const size_t nf = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+    if (dir) {
+        oc.ms_dir = calloc(3 * nc, sizeof(float));
+        if (!out->ms_dir) out->ms_dir = calloc(3 * nf, sizeof(float));
+    }
     double *sr = calloc(nc, sizeof(double)), *ss = calloc(nc, sizeof(double));
     cu_status st = 0;
-    if (!gc.density || !oc.direct || !oc.ms || !sr || !ss) {
+    if (!gc.density || !oc.direct || !oc.ms || !sr || !ss || (dir && (!oc.ms_dir || !out->ms_dir))) {
         cu_error_set(err, CU_EXIT_IO, "light: out of memory for the coarse scattering grid");
         st = CU_EXIT_IO;
         goto done;
@@ -734,33 +793,9 @@ static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v
         memcpy(out->ms_lobe_w, oc.ms_lobe_w, sizeof oc.ms_lobe_w);
     }
     double t0 = cu_now();
-    for (int z = 0; z < g->nz; z++) {
-        double uz = (z + 0.5) / f - 0.5;
-        int z0 = (int)floor(uz);
-        double fz = uz - z0;
-        int za = z0 < 0 ? 0 : z0, zb = z0 + 1 >= gc.nz ? gc.nz - 1 : z0 + 1;
-        for (int y = 0; y < g->ny; y++) {
-            double uy = (y + 0.5) / f - 0.5;
-            int y0 = (int)floor(uy);
-            double fy = uy - y0;
-            int ya = y0 < 0 ? 0 : y0, yb = y0 + 1 >= gc.ny ? gc.ny - 1 : y0 + 1;
-            for (int x = 0; x < g->nx; x++) {
-                double ux = (x + 0.5) / f - 0.5;
-                int x0 = (int)floor(ux);
-                double fx = ux - x0;
-                int xa = x0 < 0 ? 0 : x0, xb = x0 + 1 >= gc.nx ? gc.nx - 1 : x0 + 1;
-                const float *m = oc.ms;
-#define MSC(X, Y, Z) (double)m[cu_grid_index(&gc, X, Y, Z)]
-                double v0 = (MSC(xa, ya, za) * (1 - fx) + MSC(xb, ya, za) * fx) * (1 - fy) +
-                            (MSC(xa, yb, za) * (1 - fx) + MSC(xb, yb, za) * fx) * fy;
-                double v1 = (MSC(xa, ya, zb) * (1 - fx) + MSC(xb, ya, zb) * fx) * (1 - fy) +
-                            (MSC(xa, yb, zb) * (1 - fx) + MSC(xb, yb, zb) * fx) * fy;
-#undef MSC
-                float v = (float)(v0 * (1 - fz) + v1 * fz);
-                dst[cu_grid_index(g, x, y, z)] += v < LIGHT_TINY ? 0.0f : v;
-            }
-        }
-    }
+    upsample_add(&gc, oc.ms, g, f, dst);
+    if (dir)
+        for (int k = 0; k < 3; k++) upsample_add(&gc, oc.ms_dir + (size_t)k * nc, g, f, out->ms_dir + (size_t)k * nf);
     if (tm) tm->scattering += cu_now() - t0;
 done:
     free(sr);
@@ -822,6 +857,10 @@ static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *
     }
     if (p->sun_visible && (!(sl > 0) || !isfinite(sl))) {
         cu_error_set(err, CU_EXIT_INPUT, "light: sun direction must be a finite non-zero vector");
+        return CU_EXIT_INPUT;
+    }
+    if (p->ms_flux && p->ms_photons <= 0) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: the flux term of ms needs ms_photons > 0");
         return CU_EXIT_INPUT;
     }
     if (p->ms_photons < 0 || p->ms_photons > CU_PHOTONS_MAX) {
@@ -959,6 +998,8 @@ void cu_light_field_free(cu_light_field *f) {
     free(f->direct);
     free(f->ms);
     free(f->ambient);
+    free(f->ms_dir);
+    f->ms_dir = NULL;
     f->direct = NULL;
     f->ms = NULL;
     f->ambient = NULL;

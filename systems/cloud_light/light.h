@@ -50,6 +50,9 @@ typedef struct cu_light_params {
      * reference pattern, beyond SPEC §3 (0 = off: the pattern): this many photons, on the ms_voxels
      * grid when one is set, else on the voxels (photons.h, docs/light.md §9). */
     int ms_photons;
+    /* With ms_photons: also each cell's net flux of the scattered light, so ms gets a first-order
+     * angular term (cu_light_field.ms_dir; bake.ms_phase "flux", docs/light.md §9). */
+    bool ms_flux;
 } cu_light_params;
 
 /* Upstream mode's interpolation of τ in the previous slice: clamped Catmull-Rom (less sideways
@@ -71,6 +74,13 @@ typedef struct cu_light_field {
     double ms_lobe_g[CU_LIGHT_MS_LOBES], ms_lobe_w[CU_LIGHT_MS_LOBES];
     /* Isotropic in-scattered ambient radiance per unit I0 (owned), NULL without ambient light. */
     float *ambient;
+    /* First-order angular term of ms (cu_light_params.ms_flux; owned, NULL without): 3 arrays of
+     * nx·ny·nz floats (x, y, z components, one after another), so that the in-scattered radiance
+     * toward an observer in direction ω_o (unit, from the point toward the observer) is
+     * ms + ms_dir·ω_o. From the P1 radiance L(ω) = (φ + 3F·ω)/(4π) of the photons' fluence φ and
+     * net flux F, convolved with the phase function: ms_dir = 3<μ>F/(4π), <μ> its mean cosine,
+     * with F clamped to 3|F| <= φ (L >= 0 in every direction), so ms + ms_dir·ω_o >= (1 − <μ>)·ms. */
+    float *ms_dir;
 } cu_light_field;
 
 typedef struct cu_light_timings {

@@ -20,6 +20,7 @@ typedef struct ph_ctx {
     double w0;           /* P / N */
     int chunks;
     double **tally;      /* per chunk: Σ w·ℓ (in cells) per cell */
+    double **ftally;     /* per chunk: Σ w·ℓ·dir per cell (3 per cell), or NULL */
     double *opow;        /* per chunk: (M − 1) order powers */
 } ph_ctx;
 
@@ -48,6 +49,7 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
     const int nx = c->nx, ny = c->ny, nz = c->nz;
     const double albedo = d->albedo;
     double *tally = c->tally[chunk];
+    double *ft = c->ftally ? c->ftally[chunk] : NULL;
     double *opow = c->opow + (size_t)chunk * (size_t)(M - 1);
     const long long N = d->photons;
     long long k0 = N * chunk / c->chunks, k1 = N * (chunk + 1) / c->chunks;
@@ -86,6 +88,7 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
                 if (s * t >= tau) { /* collision inside this cell */
                     double l = tau / s;
                     tally[ci] += w * l;
+                    if (ft) ft[3 * ci] += w * l * dir.x, ft[3 * ci + 1] += w * l * dir.y, ft[3 * ci + 2] += w * l * dir.z;
                     opow[m - 1] += w * l * s * albedo;
                     px += dir.x * l;
                     py += dir.y * l;
@@ -93,6 +96,7 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
                     break;
                 }
                 tally[ci] += w * t;
+                if (ft) ft[3 * ci] += w * t * dir.x, ft[3 * ci + 1] += w * t * dir.y, ft[3 * ci + 2] += w * t * dir.z;
                 opow[m - 1] += w * t * s * albedo;
                 tau -= s * t;
                 px += dir.x * t;
@@ -119,7 +123,7 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
     }
 }
 
-cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, double *order_power, cu_error *err) {
+cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double *order_power, cu_error *err) {
     const cu_grid *g = d->grid;
     const size_t n = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
     if (d->orders < 2 || d->orders > CU_PHOTONS_MAX_ORDERS || d->photons < 1 || d->photons > CU_PHOTONS_MAX) {
@@ -128,6 +132,7 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, double *order_power
         return CU_EXIT_INPUT;
     }
     memset(ms, 0, n * sizeof(float));
+    if (flux) memset(flux, 0, 3 * n * sizeof(float));
     if (order_power) memset(order_power, 0, (size_t)(d->orders - 1) * sizeof(double));
     const double h = g->voxel, vol = h * h * h, ss = d->extinction * d->albedo;
     double *cdf = malloc((n + 1) * sizeof(double));
@@ -150,7 +155,7 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, double *order_power
     for (size_t i = 1; i <= n; i++) cdf[i] /= P;
     cdf[n] = 1.0;
     /* Chunks from the cell count alone (never the thread count): the same bytes for any threads. */
-    size_t per = n * sizeof(double);
+    size_t per = n * sizeof(double) * (flux ? 4 : 1);
     int chunks = (int)(PH_TALLY_BUDGET / (per ? per : 1));
     if (chunks > PH_MAX_CHUNKS) chunks = PH_MAX_CHUNKS;
     if (chunks > d->photons) chunks = d->photons;
@@ -158,10 +163,12 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, double *order_power
     ph_ctx c = {.d = d, .nx = g->nx, .ny = g->ny, .nz = g->nz, .ncell = n, .cdf = cdf, .sig = sig,
                 .w0 = P / (double)d->photons, .chunks = chunks};
     c.tally = calloc((size_t)chunks, sizeof(double *));
+    if (flux && !(c.ftally = calloc((size_t)chunks, sizeof(double *)))) goto oom;
     c.opow = calloc((size_t)chunks * (size_t)(d->orders - 1), sizeof(double));
     if (!c.tally || !c.opow) goto oom;
     for (int k = 0; k < chunks; k++)
-        if (!(c.tally[k] = calloc(n, sizeof(double)))) goto oom;
+        if (!(c.tally[k] = calloc(n, sizeof(double))) || (flux && !(c.ftally[k] = calloc(3 * n, sizeof(double)))))
+            goto oom;
     cu_parallel_for(chunks, d->threads, ph_chunk, &c);
     /* Σ w·ℓ is in cell units: ·h for metres, / V for the fluence, / 4π for the radiance. */
     const double scale = h / vol / (4.0 * CU_PI);
@@ -170,20 +177,33 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, double *order_power
         for (int k = 0; k < chunks; k++) s += c.tally[k][i];
         float v = (float)(s * scale);
         ms[i] = v < 1e-30f ? 0.0f : v;
+        if (flux && v > 0)
+            for (int a = 0; a < 3; a++) {
+                double fs = 0;
+                for (int k = 0; k < chunks; k++) fs += c.ftally[k][3 * i + (size_t)a];
+                flux[3 * i + (size_t)a] = (float)(fs * scale);
+            }
     }
     if (order_power)
         for (int k = 0; k < chunks; k++)
             for (int j = 0; j < d->orders - 1; j++) order_power[j] += c.opow[(size_t)k * (size_t)(d->orders - 1) + (size_t)j];
-    for (int k = 0; k < chunks; k++) free(c.tally[k]);
+    for (int k = 0; k < chunks; k++) {
+        free(c.tally[k]);
+        if (c.ftally) free(c.ftally[k]);
+    }
     free(c.tally);
+    free(c.ftally);
     free(c.opow);
     free(cdf);
     free(sig);
     return 0;
 oom:
-    if (c.tally)
-        for (int k = 0; k < chunks; k++) free(c.tally[k]);
+    for (int k = 0; k < chunks; k++) {
+        if (c.tally) free(c.tally[k]);
+        if (c.ftally) free(c.ftally[k]);
+    }
     free(c.tally);
+    free(c.ftally);
     free(c.opow);
 oom_early:
     free(cdf);

@@ -53,6 +53,6 @@ typedef struct cu_photons_desc {
 
 /* ms: one float per cell (overwritten). order_power (optional, M − 1 entries): the power per unit I0
  * scattered in order n = 2..M at [n − 2], so a caller can weight the orders' angular lobes. */
-cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, double *order_power, cu_error *err);
+cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux3, double *order_power, cu_error *err);
 
 #endif

@@ -19,6 +19,8 @@
 
 /* photons_are_closer…: measured 0.42 (pattern 0.81); 0.5 is a factor of 1.65 */
 #define PHOTON_BOUND 0.5
+/* flux_term_is_closer…: measured 0.30 (isotropic photons 0.42); 0.36 is a factor of 1.43 */
+#define FLUX_BOUND 0.36
 
 static void write_text(const char *path, const char *text) {
     FILE *f = fopen(path, "wb");
@@ -161,6 +163,20 @@ TEST(light_beyond, photons_are_closer_to_the_reference_in_a_thick_cloud) {
     three_views("3x thick cloud", "thick3", pat, "pattern", ph, "photons", &err_pat, &err_ph);
     CHECK_MSG(err_ph < err_pat, "photons %g not better than the pattern %g", err_ph, err_pat);
     CHECK_MSG(err_ph < PHOTON_BOUND, "photons mean |log ratio| %g", err_ph);
+}
+
+/* bake.ms_phase "flux" (docs/light.md §9): the photons' net flux per cell gives ms a first-order
+ * angular shape (P1), per baked view; in the thick cloud it is closer to the reference than the
+ * photons' isotropic ms. */
+TEST(light_beyond, flux_term_is_closer_than_isotropic_photons) {
+    char iso[1024], fx[1024];
+    thick_scene_beta(iso, sizeof iso, "thick3_iso", ", \"orders\": 32, \"ms_voxels\": 24, \"ms_photons\": 100000", 0.06);
+    thick_scene_beta(fx, sizeof fx, "thick3_flux",
+                     ", \"orders\": 32, \"ms_voxels\": 24, \"ms_photons\": 100000, \"ms_phase\": \"flux\"", 0.06);
+    double err_iso, err_fx;
+    three_views("3x thick cloud", "thick3f", iso, "isotropic photons", fx, "flux", &err_iso, &err_fx);
+    CHECK_MSG(err_fx < err_iso, "flux %g not better than isotropic photons %g", err_fx, err_iso);
+    CHECK_MSG(err_fx < FLUX_BOUND, "flux mean |log ratio| %g", err_fx);
 }
 
 TEST(light_beyond, options_off_by_default_bake_the_spec_model) {

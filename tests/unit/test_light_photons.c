@@ -11,6 +11,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "cloud_light/light.h"
 #include "cloud_light/photons.h"
 #include "tests/test.h"
 
@@ -40,26 +41,37 @@ static world make_world(double rho, bool sphere) {
     return w;
 }
 
+/* The default scene's phase function: Cornette–Shanks, g = 0.85. */
+static cu_phase cs085(void) {
+    cu_phase ph;
+    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
+    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    return ph;
+}
+
 static void free_world(world *w) {
     free(w->g.density);
     free(w->direct);
     free(w->ms);
 }
 
-static cu_status run(world *w, const cu_phase *ph, double beta, double albedo, int M, int photons, int threads,
-                     double *power) {
+static cu_status run_flux(world *w, const cu_phase *ph, double beta, double albedo, int M, int photons, int threads,
+                          float *flux, double *power) {
     cu_photons_desc d = {.grid = &w->g, .direct = w->direct, .sun_dir = cu_v3_make(0, 1, 0), .phase = ph,
                          .extinction = beta, .albedo = albedo, .orders = M, .photons = photons, .threads = threads};
     cu_error err = {0};
-    cu_status st = cu_photons_ms(&d, w->ms, power, &err);
+    cu_status st = cu_photons_ms(&d, w->ms, flux, power, &err);
     if (st) printf("photons: %s\n", err.msg);
     return st;
 }
 
+static cu_status run(world *w, const cu_phase *ph, double beta, double albedo, int M, int photons, int threads,
+                     double *power) {
+    return run_flux(w, ph, beta, albedo, M, photons, threads, NULL, power);
+}
+
 TEST(light_photons, deep_point_source_conserves_power_and_track_length) {
-    cu_phase cs;
-    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
-    CHECK_EQ_INT(cu_phase_init(&cs, &pd, NULL), 0);
+    cu_phase cs = cs085();
     const cu_phase *phases[2] = {NULL, &cs};
     const double albedos[2] = {1.0, 0.7};
     for (int a = 0; a < 2; a++)
@@ -102,9 +114,7 @@ TEST(light_photons, thin_medium_lets_the_photons_escape) {
 }
 
 TEST(light_photons, same_bytes_for_any_thread_count) {
-    cu_phase cs;
-    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
-    CHECK_EQ_INT(cu_phase_init(&cs, &pd, NULL), 0);
+    cu_phase cs = cs085();
     world w = make_world(1.0, true);
     size_t n = (size_t)N3 * N3 * N3;
     float *first = malloc(n * sizeof(float));
@@ -119,9 +129,44 @@ TEST(light_photons, same_bytes_for_any_thread_count) {
         CHECK_MSG(memcmp(first, w.ms, n * sizeof(float)) == 0, "ms differs with %d threads", t);
         CHECK_MSG(memcmp(p1, pk, sizeof p1) == 0, "order powers differ with %d threads", t);
     }
+    /* the flux tallies too */
+    float *f1 = malloc(3 * n * sizeof(float)), *fk = malloc(3 * n * sizeof(float));
+    CHECK_EQ_INT(run_flux(&w, &cs, 0.02, 1.0, 8, 20000, 1, f1, NULL), 0);
+    CHECK_EQ_INT(run_flux(&w, &cs, 0.02, 1.0, 8, 20000, 2, fk, NULL), 0);
+    CHECK(memcmp(f1, fk, 3 * n * sizeof(float)) == 0);
+    CHECK(memcmp(first, w.ms, n * sizeof(float)) == 0); /* asking for the flux leaves ms as it was */
+    free(f1);
+    free(fk);
     free(first);
     free_world(&w);
     cu_phase_fini(&cs);
+}
+
+/* The net flux of light spreading from a point source points away from it, and |F| <= φ (here
+ * ms·4π = φ and the flux tally is F/(4π), so |flux| <= ms). */
+TEST(light_photons, flux_points_away_from_a_point_source) {
+    world w = make_world(1.0, false);
+    size_t n = (size_t)N3 * N3 * N3;
+    float *fl = malloc(3 * n * sizeof(float));
+    CHECK_EQ_INT(run_flux(&w, NULL, 0.05, 1.0, 8, 50000, 2, fl, NULL), 0); /* σt·h = 0.5 */
+    int outward = 0, tested = 0, over = 0;
+    for (int z = 0; z < N3; z++)
+        for (int y = 0; y < N3; y++)
+            for (int x = 0; x < N3; x++) {
+                size_t i = cu_grid_index(&w.g, x, y, z);
+                double rx = x - 15, ry = y - 15, rz = z - 15, r = sqrt(rx * rx + ry * ry + rz * rz);
+                double fx = fl[3 * i], fy = fl[3 * i + 1], fz = fl[3 * i + 2];
+                if (sqrt(fx * fx + fy * fy + fz * fz) > w.ms[i] * (1 + 1e-5)) over++;
+                if (r < 2 || r > 8) continue;
+                tested++;
+                if (fx * rx + fy * ry + fz * rz > 0) outward++;
+            }
+    printf("photons: %d of %d cells 2..8 cells from the source have outward flux; %d with |F| > phi\n", outward,
+           tested, over);
+    CHECK(tested > 1000 && outward == tested);
+    CHECK_EQ_INT(over, 0);
+    free(fl);
+    free_world(&w);
 }
 
 TEST(light_photons, stiff_and_degenerate_cases) {
@@ -159,4 +204,37 @@ TEST(light_photons, stiff_and_degenerate_cases) {
     CHECK_EQ_INT(run(&b, NULL, 0.02, 1.0, CU_PHOTONS_MAX_ORDERS + 1, 100, 1, NULL), CU_EXIT_INPUT);
     CHECK_EQ_INT(run(&b, NULL, 0.02, 1.0, 1, 100, 1, NULL), CU_EXIT_INPUT);
     free_world(&b);
+}
+
+/* cu_light_compute with the flux term: ms + ms_dir·ω >= (1 − <μ>)·ms for every direction, i.e.
+ * |ms_dir| <= <μ>·ms (the P1 clamp); the term is not trivial; without photons it is refused. */
+TEST(light_photons, flux_term_is_clamped_and_needs_photons) {
+    cu_phase cs = cs085();
+    world w = make_world(1.0, true);
+    size_t n = (size_t)N3 * N3 * N3;
+    cu_light_params lp = {.sun_dir = cu_v3_make(0.4, 0.8, 0.2), .sun_visible = true, .extinction = 0.02,
+                          .albedo = 1.0, .phase = &cs, .orders = 16, .pattern_radius = 4, .threads = 2,
+                          .ms_voxels = 16, .ms_photons = 20000, .ms_flux = true};
+    cu_light_field f;
+    cu_error err = {0};
+    CHECK_EQ_INT(cu_light_compute(&w.g, &lp, &f, NULL, &err), 0);
+    CHECK(f.ms_dir != NULL);
+    double g1 = cu_phase_mean_cosine(CU_PHASE_CORNETTE_SHANKS, 0.85);
+    int over = 0, strong = 0, lit = 0;
+    for (size_t i = 0; f.ms_dir && i < n; i++) {
+        double dx = f.ms_dir[i], dy = f.ms_dir[n + i], dz = f.ms_dir[2 * n + i], m = f.ms[i];
+        double d = sqrt(dx * dx + dy * dy + dz * dz);
+        if (d > g1 * m * (1 + 1e-4) + 1e-30) over++;
+        if (m > 0) lit++;
+        if (m > 0 && d > 0.3 * g1 * m) strong++;
+    }
+    printf("photons: flux term: %d of %d voxels with ms > 0 have |ms_dir| > 0.3<mu>ms, %d above the clamp\n", strong,
+           lit, over);
+    CHECK_EQ_INT(over, 0);
+    CHECK(lit > 1000 && strong > lit / 10);
+    cu_light_field_free(&f);
+    lp.ms_photons = 0;
+    CHECK_EQ_INT(cu_light_compute(&w.g, &lp, &f, NULL, &err), CU_EXIT_INPUT);
+    free_world(&w);
+    cu_phase_fini(&cs);
 }
