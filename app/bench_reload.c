@@ -193,18 +193,22 @@ static int frames_cpu(const cu_scene *sc, int idle_frames, double *busy_ms, doub
 
 /* ---- 2. edit → preview / full ------------------------------------------------------------------ */
 
-static int edit_latency(int voxels, int res, int views, int orders, int edits, int job_threads, double *prev_ms,
-                        double *screen_ms, double *full_ms) {
+/* --default-light: the default scene's light model (docs/light.md §9) instead of the paper's */
+#define DEFAULT_LIGHT_BAKE ", \"ms_voxels\": 32, \"ms_photons\": 100000, \"ms_phase\": \"flux\""
+#define DEFAULT_LIGHT_SUN ", \"ambient\": [0.04, 0.02]"
+
+static int edit_latency(int voxels, int res, int views, int orders, bool default_light, int edits, int job_threads,
+                        double *prev_ms, double *screen_ms, double *full_ms) {
     char text[2048];
     snprintf(text, sizeof text,
-             "{\"version\": 1, \"sun\": {\"direction\": [-0.89, 0.42, -0.16]}, \"shadows\": \"physical\","
-             " \"bake\": {\"views\": %d, \"resolution\": %d, \"voxels\": %d, \"orders\": %d},"
+             "{\"version\": 1, \"sun\": {\"direction\": [-0.89, 0.42, -0.16]%s}, \"shadows\": \"physical\","
+             " \"bake\": {\"views\": %d, \"resolution\": %d, \"voxels\": %d, \"orders\": %d%s},"
              " \"camera\": {\"eye\": [0, 200, 4000], \"look\": [0, 1500, 0]},"
              " \"clouds\": [{\"name\": \"paper\", \"position\": [0, 1500, 0], \"extinction\": 0.02,"
              "  \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [500, 250, 400], \"density_center\": 1, \"density_surface\": 0.2},"
              "   {\"center\": [150, 180, 60], \"radii\": [300, 220, 280], \"density_center\": 0.95, \"density_surface\": 0.2},"
              "   {\"center\": [-200, 120, -80], \"radii\": [280, 200, 260], \"density_center\": 0.9, \"density_surface\": 0.2}]}]}",
-             views, res, voxels, orders);
+             default_light ? DEFAULT_LIGHT_SUN : "", views, res, voxels, orders, default_light ? DEFAULT_LIGHT_BAKE : "");
     cu_scene sc;
     cu_error err = {0};
     if (cu_scene_load_memory(&sc, text, strlen(text), "bench", &err)) {
@@ -218,8 +222,8 @@ static int edit_latency(int voxels, int res, int views, int orders, int edits, i
     cu_clouds_set_view(m, cu_v3_from(sc.camera.eye), cu_v3_from(sc.camera.look), 60, 16.0 / 9);
     double t0 = cu_now();
     cu_clouds_bake_all(m, w, 600);
-    printf("paper-sized cloud (%d^3 voxels, %d^2, %d views, orders %d): first bake %.2f s\n", voxels, res, views, orders,
-           cu_now() - t0);
+    printf("paper-sized cloud (%d^3 voxels, %d^2, %d views, orders %d%s): first bake %.2f s\n", voxels, res, views,
+           orders, default_light ? ", the default scene's light: photons 1e5 + flux, ambient" : "", cu_now() - t0);
     double *tp = calloc((size_t)edits, sizeof *tp), *tf = calloc((size_t)edits, sizeof *tf);
     double *ts = calloc((size_t)edits, sizeof *ts);
     cu_cloud_desc d;
@@ -271,7 +275,7 @@ CU_BENCH(bench_reload, "reload",
     int W = 640, H = 360, clouds = 50, idle_frames = 60, edits = 3, threads = 0, job_threads = 0;
     int voxels = 100, res = 256, views = 32, orders = 3;
     int sky_views = 16, sky_res = 64, sky_voxels = 24;
-    bool cpu_only = false, skip_frames = false, skip_edit = false;
+    bool cpu_only = false, skip_frames = false, skip_edit = false, default_light = false;
     for (int i = 1; i < argc; i++) {
         int r;
         if ((r = cu_flag_size(argc, argv, &i, "--size", &W, &H))) { if (r < 0) return CU_EXIT_INPUT; continue; }
@@ -288,12 +292,14 @@ CU_BENCH(bench_reload, "reload",
         if ((r = cu_flag_int(argc, argv, &i, "--sky-resolution", 16, 1024, &sky_res))) { if (r < 0) return CU_EXIT_INPUT; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--sky-voxels", 8, 200, &sky_voxels))) { if (r < 0) return CU_EXIT_INPUT; continue; }
         if (!strcmp(argv[i], "--cpu")) { cpu_only = true; continue; }
+        if (!strcmp(argv[i], "--default-light")) { default_light = true, orders = 32; continue; }
         if (!strcmp(argv[i], "--no-frames")) { skip_frames = true; continue; }
         if (!strcmp(argv[i], "--no-edit")) { skip_edit = true; continue; }
         if (!strcmp(argv[i], "--strict")) continue;
         cu_cli_error("bench reload", "%s: unknown flag (--size WxH, --clouds N, --idle-frames N, --edits N, --threads T, "
                                      "--job-threads T, --voxels N, --resolution PX, --views N, --orders M, --sky-views N, "
-                                     "--sky-resolution PX, --sky-voxels N, --cpu, --no-frames, --no-edit, --strict)",
+                                     "--sky-resolution PX, --sky-voxels N, --cpu, --no-frames, --no-edit, --default-light, "
+                                     "--strict)",
                      argv[i]);
         return CU_EXIT_INPUT;
     }
@@ -338,7 +344,7 @@ CU_BENCH(bench_reload, "reload",
     }
     if (!skip_edit) {
         double p = NAN, sc = NAN, f = NAN;
-        if (edit_latency(voxels, res, views, orders, edits, job_threads, &p, &sc, &f)) return CU_EXIT_IO;
+        if (edit_latency(voxels, res, views, orders, default_light, edits, job_threads, &p, &sc, &f)) return CU_EXIT_IO;
         bool pm = p <= 100, sm = sc > 0 && sc <= 1000, fm = f > 0 && f <= 1000;
         ok &= pm && sm && fm;
         printf("edit -> preview on screen: median %.1f ms (target <= 100 ms: %s)\n", p, pm ? "met" : "MISSED");

@@ -538,6 +538,8 @@ static void job_drop(cu_job job, void *data) {
     job_free(j);
 }
 
+#define CU_PREVIEW_PHOTONS 10000
+
 static int preview_res(const cu_clouds *m) { return m->d.preview_resolution > 0 ? m->d.preview_resolution : 64; }
 
 static bool submit(cu_clouds *m, int set, int slot, int priority) {
@@ -568,6 +570,9 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
         j->s.resolution = preview_res(m);
         int pv = m->d.preview_voxels > 0 ? m->d.preview_voxels : 32;
         if (j->s.voxels > pv) j->s.voxels = pv;
+        /* photon multiple scattering (docs/light.md §9) at a preview's size: at most 10⁴ photons
+         * (a few per cent of noise on a 64² image that the full views replace) */
+        if (j->s.ms_photons > CU_PREVIEW_PHOTONS) j->s.ms_photons = CU_PREVIEW_PHOTONS;
         double dx = m->eye.x - vs->desc.position[0], dz = m->eye.z - vs->desc.position[2];
         double phi = (dx == 0 && dz == 0) ? 0 : atan2(dz, dx) / CU_DEG;
         if (!isfinite(phi)) phi = 0;

@@ -9,6 +9,7 @@
 
 #define PH_DEFAULT_SEED 0x9E3779B9u
 #define PH_MAX_CHUNKS 64
+#define PH_CHUNK_PHOTONS 2048
 #define PH_TALLY_BUDGET ((size_t)64 << 20) /* bytes of per-chunk tallies at most */
 
 typedef struct ph_ctx {
@@ -158,7 +159,8 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
     size_t per = n * sizeof(double) * (flux ? 4 : 1);
     int chunks = (int)(PH_TALLY_BUDGET / (per ? per : 1));
     if (chunks > PH_MAX_CHUNKS) chunks = PH_MAX_CHUNKS;
-    if (chunks > d->photons) chunks = d->photons;
+    /* at least PH_CHUNK_PHOTONS photons per chunk: each chunk zeroes and sums a whole tally */
+    if (chunks > d->photons / PH_CHUNK_PHOTONS) chunks = d->photons / PH_CHUNK_PHOTONS;
     if (chunks < 1) chunks = 1;
     ph_ctx c = {.d = d, .nx = g->nx, .ny = g->ny, .nz = g->nz, .ncell = n, .cdf = cdf, .sig = sig,
                 .w0 = P / (double)d->photons, .chunks = chunks};
