@@ -665,7 +665,8 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
     int M = p->orders;
     double power[CU_PHOTONS_MAX_ORDERS];
     cu_photons_desc pd = {.grid = g, .direct = out->direct, .sun_dir = L, .phase = p->phase,
-                          .isotropic_birth = ambient, .extinction = p->extinction, .albedo = p->albedo,
+                          .birth = ambient ? CU_PHOTONS_FROM_SKY : CU_PHOTONS_FROM_SUN, .sky = p->ambient_sky,
+                          .ground = p->ambient_ground, .extinction = p->extinction, .albedo = p->albedo,
                           .orders = M, .photons = p->ms_photons, .threads = p->threads, .seed = ambient ? 0xA4B1u : 0};
     const size_t ncell = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
     float *fl = !ambient && out->ms_dir ? malloc(3 * ncell * sizeof(float)) : NULL;
@@ -912,20 +913,12 @@ cu_status cu_light_compute(const cu_grid *g, const cu_light_params *p, cu_light_
         return CU_EXIT_IO;
     }
     if (timings) timings->absorption += cu_now() - t0;
-    /* With photons, the ambient light's further orders too (the pattern has none for it): the
-     * singly scattered ambient radiance J is a source of power σs·4π·J, sent off isotropically. */
+    /* With photons, the ambient light's further orders too (the pattern has none for it): photons
+     * from the sky and ground hemispheres (CU_PHOTONS_FROM_SKY; they need no source field). */
     if (p->ms_photons > 0 && p->orders >= 2 && p->albedo > 0) {
-        float *src = malloc(n * sizeof(float));
-        if (!src) {
-            cu_light_field_free(out);
-            cu_error_set(err, CU_EXIT_IO, "light: out of memory for the ambient light");
-            return CU_EXIT_IO;
-        }
-        for (size_t i = 0; i < n; i++) src[i] = (float)(4.0 * CU_PI) * out->ambient[i];
         int nmax = g->nx > g->ny ? (g->nx > g->nz ? g->nx : g->nz) : (g->ny > g->nz ? g->ny : g->nz);
         int f = p->ms_voxels > 0 && p->ms_voxels < nmax ? (nmax + p->ms_voxels - 1) / p->ms_voxels : 1;
-        st = scatter_coarse(g, p, cu_v3_make(0, 1, 0), f, src, true, out->ambient, out, timings, err);
-        free(src);
+        st = scatter_coarse(g, p, cu_v3_make(0, 1, 0), f, out->ambient, true, out->ambient, out, timings, err);
         if (st) cu_light_field_free(out);
     }
     return st;

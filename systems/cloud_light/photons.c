@@ -18,7 +18,8 @@ typedef struct ph_ctx {
     size_t ncell;
     const double *cdf;   /* ncell + 1 entries, cdf[0] = 0, cdf[ncell] = 1 */
     const float *sig;    /* σt·h per cell (optical depth of one cell side) */
-    double w0;           /* P / N */
+    double w0;           /* P / N: power per photon (field: already scattered; outside: entering) */
+    double p_sky;        /* CU_PHOTONS_FROM_SKY: the share of the photons from the sky hemisphere */
     int chunks;
     double **tally;      /* per chunk: Σ w·ℓ (in cells) per cell */
     double **ftally;     /* per chunk: Σ w·ℓ·dir per cell (3 per cell), or NULL */
@@ -42,6 +43,69 @@ static double to_boundary(double u, double d, int i) {
     return INFINITY;
 }
 
+/* One free flight from (p, idx) along dir until optical depth tau is used up (true: a collision,
+ * p and idx are its point and cell) or the photon leaves the grid (false). With a tally, a photon
+ * that has scattered m times adds w·ℓ (and its moments) per cell crossed, and its order m + 1's
+ * scattered power. */
+typedef struct ph_tally {
+    double *ms, *flux, *opow;
+} ph_tally;
+
+static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau, double w, int m, const ph_tally *t) {
+    const double dv[3] = {dir.x, dir.y, dir.z};
+    const int n[3] = {c->nx, c->ny, c->nz};
+    for (;;) {
+        double best = INFINITY;
+        int axis = 0;
+        for (int a = 0; a < 3; a++) {
+            double ta = to_boundary(p[a], dv[a], idx[a]);
+            if (ta < 0) ta = 0;
+            if (ta < best) best = ta, axis = a;
+        }
+        size_t ci = (size_t)idx[0] + (size_t)c->nx * ((size_t)idx[1] + (size_t)c->ny * (size_t)idx[2]);
+        double s = c->sig[ci];
+        bool hit = s * best >= tau;
+        double l = hit ? tau / s : best;
+        if (t) {
+            t->ms[ci] += w * l;
+            if (t->flux) t->flux[3 * ci] += w * l * dir.x, t->flux[3 * ci + 1] += w * l * dir.y, t->flux[3 * ci + 2] += w * l * dir.z;
+            t->opow[m - 1] += w * l * s * c->d->albedo;
+        }
+        for (int a = 0; a < 3; a++) p[a] += dv[a] * l;
+        if (hit) return true;
+        tau -= s * l;
+        idx[axis] += dv[axis] > 0 ? 1 : -1;
+        if (idx[axis] < 0 || idx[axis] >= n[axis] || !isfinite(l)) return false;
+    }
+}
+
+/* Where a straight line from s along d enters the box [0, n]³ (cell units): false if it misses. */
+static bool enter_box(const ph_ctx *c, const double s[3], cu_v3 dir, double p[3], int idx[3]) {
+    const double dv[3] = {dir.x, dir.y, dir.z};
+    const int n[3] = {c->nx, c->ny, c->nz};
+    double t0 = 0, t1 = INFINITY;
+    for (int a = 0; a < 3; a++) {
+        if (dv[a] == 0) {
+            if (s[a] < 0 || s[a] > n[a]) return false;
+            continue;
+        }
+        double ta = (0 - s[a]) / dv[a], tb = (n[a] - s[a]) / dv[a];
+        if (ta > tb) {
+            double x = ta;
+            ta = tb, tb = x;
+        }
+        if (ta > t0) t0 = ta;
+        if (tb < t1) t1 = tb;
+    }
+    if (!(t0 < t1)) return false;
+    for (int a = 0; a < 3; a++) {
+        p[a] = s[a] + dv[a] * t0;
+        int i = (int)floor(p[a]);
+        idx[a] = i < 0 ? 0 : (i >= n[a] ? n[a] - 1 : i);
+    }
+    return true;
+}
+
 static void ph_chunk(void *vctx, int chunk, int thread) {
     (void)thread;
     ph_ctx *c = vctx;
@@ -49,74 +113,64 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
     const int M = d->orders;
     const int nx = c->nx, ny = c->ny, nz = c->nz;
     const double albedo = d->albedo;
-    double *tally = c->tally[chunk];
-    double *ft = c->ftally ? c->ftally[chunk] : NULL;
-    double *opow = c->opow + (size_t)chunk * (size_t)(M - 1);
+    ph_tally tally = {c->tally[chunk], c->ftally ? c->ftally[chunk] : NULL, c->opow + (size_t)chunk * (size_t)(M - 1)};
     const long long N = d->photons;
     long long k0 = N * chunk / c->chunks, k1 = N * (chunk + 1) / c->chunks;
     const unsigned seed = d->seed ? d->seed : PH_DEFAULT_SEED;
     const cu_v3 down = cu_v3_scale(d->sun_dir, -1.0); /* the sunlight's propagation direction */
+    const double ctr[3] = {0.5 * nx, 0.5 * ny, 0.5 * nz};
+    const double Rb = 0.5 * sqrt((double)nx * nx + (double)ny * ny + (double)nz * nz) + 1e-9;
     for (long long k = k0; k < k1; k++) {
         cu_rng rng = cu_rng_seed(cu_hash3(seed, 0x5054u, (uint64_t)k), (uint64_t)k);
-        /* birth cell: stratified over k, then binary search of the power CDF */
-        double u = ((double)k + cu_rng_f64(&rng)) / (double)N;
-        size_t lo = 0, hi = c->ncell; /* cdf[lo] <= u < cdf[hi] */
-        while (hi - lo > 1) {
-            size_t mid = lo + (hi - lo) / 2;
-            if (c->cdf[mid] <= u) lo = mid;
-            else hi = mid;
-        }
-        if (!(c->sig[lo] > 0)) continue; /* only a zero-power cell at the CDF's end: no photon */
-        int ix = (int)(lo % (size_t)nx), iy = (int)((lo / (size_t)nx) % (size_t)ny), iz = (int)(lo / ((size_t)nx * ny));
-        double px = ix + cu_rng_f64(&rng), py = iy + cu_rng_f64(&rng), pz = iz + cu_rng_f64(&rng);
-        cu_v3 dir = d->isotropic_birth ? iso_dir(&rng) : scatter_dir(d->phase, down, &rng);
+        double p[3];
+        int idx[3];
+        cu_v3 dir;
         double w = c->w0;
-        int m = 1; /* scatterings so far: the flight feeds order m + 1 */
-        for (;;) {
-            double tau = -log(1.0 - cu_rng_f64(&rng));
-            bool escaped = false;
-            for (;;) {
-                double tx = to_boundary(px, dir.x, ix), ty = to_boundary(py, dir.y, iy), tz = to_boundary(pz, dir.z, iz);
-                if (tx < 0) tx = 0;
-                if (ty < 0) ty = 0;
-                if (tz < 0) tz = 0;
-                double t = tx;
-                int axis = 0;
-                if (ty < t) t = ty, axis = 1;
-                if (tz < t) t = tz, axis = 2;
-                size_t ci = (size_t)ix + (size_t)nx * ((size_t)iy + (size_t)ny * (size_t)iz);
-                double s = c->sig[ci];
-                if (s * t >= tau) { /* collision inside this cell */
-                    double l = tau / s;
-                    tally[ci] += w * l;
-                    if (ft) ft[3 * ci] += w * l * dir.x, ft[3 * ci + 1] += w * l * dir.y, ft[3 * ci + 2] += w * l * dir.z;
-                    opow[m - 1] += w * l * s * albedo;
-                    px += dir.x * l;
-                    py += dir.y * l;
-                    pz += dir.z * l;
-                    break;
-                }
-                tally[ci] += w * t;
-                if (ft) ft[3 * ci] += w * t * dir.x, ft[3 * ci + 1] += w * t * dir.y, ft[3 * ci + 2] += w * t * dir.z;
-                opow[m - 1] += w * t * s * albedo;
-                tau -= s * t;
-                px += dir.x * t;
-                py += dir.y * t;
-                pz += dir.z * t;
-                if (axis == 0) {
-                    ix += dir.x > 0 ? 1 : -1;
-                    if (ix < 0 || ix >= nx) escaped = true;
-                } else if (axis == 1) {
-                    iy += dir.y > 0 ? 1 : -1;
-                    if (iy < 0 || iy >= ny) escaped = true;
-                } else {
-                    iz += dir.z > 0 ? 1 : -1;
-                    if (iz < 0 || iz >= nz) escaped = true;
-                }
-                if (escaped || !isfinite(t)) break;
+        if (d->birth == CU_PHOTONS_FROM_FIELD) {
+            /* birth cell: stratified over k, then binary search of the power CDF */
+            double u = ((double)k + cu_rng_f64(&rng)) / (double)N;
+            size_t lo = 0, hi = c->ncell; /* cdf[lo] <= u < cdf[hi] */
+            while (hi - lo > 1) {
+                size_t mid = lo + (hi - lo) / 2;
+                if (c->cdf[mid] <= u) lo = mid;
+                else hi = mid;
             }
-            if (escaped) break;
-            if (++m >= M) break; /* the next flight would feed order m + 1 > M */
+            if (!(c->sig[lo] > 0)) continue; /* only a zero-power cell at the CDF's end: no photon */
+            idx[0] = (int)(lo % (size_t)nx), idx[1] = (int)((lo / (size_t)nx) % (size_t)ny);
+            idx[2] = (int)(lo / ((size_t)nx * ny));
+            for (int a = 0; a < 3; a++) p[a] = idx[a] + cu_rng_f64(&rng);
+            dir = d->isotropic_birth ? iso_dir(&rng) : scatter_dir(d->phase, down, &rng);
+        } else {
+            /* from outside: the sun's beam, or sky/ground radiance from a random direction, through a
+             * disk of the bounding sphere's radius across the grid (stratified over k for the sun) */
+            cu_v3 prop = down;
+            if (d->birth == CU_PHOTONS_FROM_SKY) {
+                bool sky = cu_rng_f64(&rng) < c->p_sky;
+                double z = cu_rng_f64(&rng), ph = 2.0 * CU_PI * cu_rng_f64(&rng), r = sqrt(fmax(0.0, 1.0 - z * z));
+                prop = cu_v3_make(r * cos(ph), sky ? -z : z, r * sin(ph)); /* light from the sky travels down */
+            }
+            cu_v3 t, b;
+            cu_frame(prop, &t, &b);
+            double u1, u2;
+            if (d->birth == CU_PHOTONS_FROM_SUN) { /* the R2 sequence: low discrepancy over the disk */
+                u1 = fmod(0.5 + 0.7548776662466927 * (double)k + 1e-3 * cu_rng_f64(&rng), 1.0);
+                u2 = fmod(0.5 + 0.5698402909980532 * (double)k + 1e-3 * cu_rng_f64(&rng), 1.0);
+            } else {
+                u1 = cu_rng_f64(&rng), u2 = cu_rng_f64(&rng);
+            }
+            double rr = Rb * sqrt(u1), aa = 2.0 * CU_PI * u2;
+            double s0[3];
+            const double pv[3] = {prop.x, prop.y, prop.z}, tv[3] = {t.x, t.y, t.z}, bv[3] = {b.x, b.y, b.z};
+            for (int a = 0; a < 3; a++) s0[a] = ctr[a] - 2.0 * Rb * pv[a] + rr * (cos(aa) * tv[a] + sin(aa) * bv[a]);
+            if (!enter_box(c, s0, prop, p, idx)) continue;
+            /* the first flight is the unscattered light (single scattering is the ray caster's) */
+            if (!fly(c, p, idx, prop, -log(1.0 - cu_rng_f64(&rng)), 0, 1, NULL)) continue;
+            w *= albedo;
+            dir = scatter_dir(d->phase, prop, &rng);
+        }
+        for (int m = 1;; m++) { /* scatterings so far: the flight feeds order m + 1 */
+            if (!fly(c, p, idx, dir, -log(1.0 - cu_rng_f64(&rng)), w, m, &tally)) break;
+            if (m + 1 >= M) break; /* the next flight would feed order m + 2 > M */
             w *= albedo;
             if (!(w > 0)) break;
             dir = scatter_dir(d->phase, dir, &rng);
@@ -148,6 +202,11 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
         P += pc > 0 ? pc : 0;
         cdf[i + 1] = P;
     }
+    if (d->birth != CU_PHOTONS_FROM_FIELD) { /* power entering the bounding sphere's disk, per unit I0 */
+        double Rb = 0.5 * h * sqrt((double)g->nx * g->nx + (double)g->ny * g->ny + (double)g->nz * g->nz);
+        double A = CU_PI * Rb * Rb;
+        P = d->birth == CU_PHOTONS_FROM_SUN ? A : 2.0 * CU_PI * (fmax(d->sky, 0) + fmax(d->ground, 0)) * A;
+    }
     if (!(P > 0) || !(d->albedo > 0)) {
         free(cdf);
         free(sig);
@@ -163,7 +222,8 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
     if (chunks > d->photons / PH_CHUNK_PHOTONS) chunks = d->photons / PH_CHUNK_PHOTONS;
     if (chunks < 1) chunks = 1;
     ph_ctx c = {.d = d, .nx = g->nx, .ny = g->ny, .nz = g->nz, .ncell = n, .cdf = cdf, .sig = sig,
-                .w0 = P / (double)d->photons, .chunks = chunks};
+                .w0 = P / (double)d->photons, .chunks = chunks,
+                .p_sky = d->sky + d->ground > 0 ? fmax(d->sky, 0) / (fmax(d->sky, 0) + fmax(d->ground, 0)) : 1.0};
     c.tally = calloc((size_t)chunks, sizeof(double *));
     if (flux && !(c.ftally = calloc((size_t)chunks, sizeof(double *)))) goto oom;
     c.opow = calloc((size_t)chunks * (size_t)(d->orders - 1), sizeof(double));

@@ -4,19 +4,24 @@
  * The reference pattern (pattern.h) transports light through a homogeneous medium of the cloud's
  * mean density and stops at R voxels; in a thick cloud most of the light that leaves it has
  * scattered many times and far, and the pattern loses it (docs/light.md §7–8). This estimator
- * follows the singly scattered light through the actual density instead:
- *   - N photons are born where the sun's light scatters the first time: a cell is picked with
- *     probability ∝ its power P_c = σs,c·direct_c·V_c (stratified over the photon index), the
- *     position uniformly in the cell, the direction from the phase function about −L; each carries
- *     P/N, P = Σ P_c (per unit I0).
+ * follows the light through the actual density instead:
+ *   - N photons enter from outside (CU_PHOTONS_FROM_SUN: the sun's beam across a disk of the grid's
+ *     bounding sphere, low-discrepancy over the photon index; CU_PHOTONS_FROM_SKY: uniform sky and
+ *     ground radiance, a random direction per photon), each carrying the power that enters divided
+ *     by N, and their first collision is found by the same free flights (below), so the first
+ *     scattering lies where it does even in optically thick cells; that collision scatters a new
+ *     direction from the phase function and the photon goes on. (CU_PHOTONS_FROM_FIELD, for tests
+ *     and callers with their own source: born already scattered, a cell picked ∝ σs·direct·V,
+ *     stratified, the position uniform in it.)
  *   - Free flights through the grid's cells, each of constant density (σt = β·ρ_c), exactly: the
  *     optical depth to the next collision is −ln u and the flight walks cell by cell (3-D DDA).
  *     At a collision the weight is multiplied by ω and a new direction is drawn from the phase
  *     function about the old one. A photon leaves when it exits the grid (outside is empty, and a
  *     straight line that leaves the box never re-enters it) or after its M-th scattering.
- *   - Track-length tally: a photon that has scattered m times adds w·ℓ to its cell for every piece
- *     ℓ of its flight; Σ w·ℓ / V_c is the fluence φ_c of orders 2..M's in-scattered light, and
- *     ms_c = φ_c / (4π) is the isotropic in-scattered radiance per unit I0 (light.h).
+ *   - Track-length tally: a photon that has scattered m >= 1 times adds w·ℓ to its cell for every
+ *     piece ℓ of its flight; Σ w·ℓ / V_c is the fluence φ_c of orders 2..M's in-scattered light,
+ *     and ms_c = φ_c / (4π) is the isotropic in-scattered radiance per unit I0 (light.h). The first
+ *     flight (unscattered light) is not tallied: single scattering is the ray caster's.
  * Unbiased for the piecewise-constant medium up to order M (every order, every boundary, every
  * density variation), with noise ∝ 1/√N per cell. Deterministic: the photons are split into a
  * fixed number of chunks (from the cell count, never the thread count), photon k draws from the
@@ -36,12 +41,22 @@
 #define CU_PHOTONS_MAX 100000000
 #define CU_PHOTONS_MAX_ORDERS 64
 
+/* FIELD: born scattered, in proportion to `direct` (as the header describes); SUN: the sun's beam
+ * enters from outside (irradiance 1 across the grid) and each photon's first collision is found by
+ * the same free flights, so the first scattering lies where it does in the piecewise-constant
+ * medium even when a cell is optically thick (then `direct` is not used); SKY: the same for a
+ * uniform radiance from the sky and ground hemispheres (the ambient light). The first flight is not
+ * tallied: single scattering is the ray caster's. */
+typedef enum cu_photons_birth { CU_PHOTONS_FROM_FIELD = 0, CU_PHOTONS_FROM_SUN = 1, CU_PHOTONS_FROM_SKY = 2 } cu_photons_birth;
+
 typedef struct cu_photons_desc {
     const cu_grid *grid;   /* cells of constant density (the coarse ms grid, or the voxels) */
     const float *direct;   /* the first scattering's source per cell: power σs·direct·V per unit I0
                               (exp(−τ) for the sun; 4π·J for ambient light, J its singly scattered radiance) */
     cu_v3 sun_dir;         /* unit, toward the sun, grid space */
     bool isotropic_birth;  /* first directions isotropic (ambient light) instead of the phase about −L */
+    int birth;             /* cu_photons_birth: where the photons start */
+    double sky, ground;    /* CU_PHOTONS_FROM_SKY: uniform radiance (per unit I0) from y > 0 and y < 0 */
     const cu_phase *phase; /* NULL: isotropic */
     double extinction;     /* β, 1/m */
     double albedo;         /* ω */

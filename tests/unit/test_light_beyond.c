@@ -17,10 +17,10 @@
 #include "core/util.h"
 #include "tests/test.h"
 
-/* photons_are_closer…: measured 0.42 (pattern 0.81); 0.5 is a factor of 1.65 */
-#define PHOTON_BOUND 0.5
-/* flux_term_is_closer…: measured 0.30 (isotropic photons 0.42); 0.36 is a factor of 1.43 */
-#define FLUX_BOUND 0.36
+/* photons_are_closer…: measured 0.40 (pattern 0.81); 0.46 is a factor of 1.58 */
+#define PHOTON_BOUND 0.46
+/* flux_term_is_closer…: measured 0.21 (isotropic photons 0.40); 0.26 is a factor of 1.30 */
+#define FLUX_BOUND 0.26
 
 static void write_text(const char *path, const char *text) {
     FILE *f = fopen(path, "wb");

@@ -238,3 +238,83 @@ TEST(light_photons, flux_term_is_clamped_and_needs_photons) {
     free_world(&w);
     cu_phase_fini(&cs);
 }
+
+/* Photons from outside (CU_PHOTONS_FROM_SUN / _SKY). With cells thin enough that a uniform birth
+ * position within a cell is as good as the exact one, the sun's beam entering from outside gives the
+ * same order powers as photons born in proportion to the exact cell-mean `direct` (FIELD); and a
+ * uniform sky is the sum of suns over the hemisphere (a 16×16 quadrature in cos θ and φ). The
+ * density grows with height, so a sky that came from below would show. */
+static void layered_world(world *w, double beta, double *tau_cell) {
+    for (int z = 0; z < N3; z++)
+        for (int y = 0; y < N3; y++)
+            for (int x = 0; x < N3; x++) w->g.density[cu_grid_index(&w->g, x, y, z)] = (float)((y + 1.0) / N3);
+    /* exact mean of exp(−τ) over each cell, the sun straight above (+y) */
+    for (int y = N3 - 1; y >= 0; y--) {
+        double above = 0;
+        for (int q = y + 1; q < N3; q++) above += beta * w->g.voxel * (q + 1.0) / N3;
+        double t = beta * w->g.voxel * (y + 1.0) / N3, mean = t > 0 ? (1 - exp(-t)) / t * exp(-above) : exp(-above);
+        for (int z = 0; z < N3; z++)
+            for (int x = 0; x < N3; x++) w->direct[cu_grid_index(&w->g, x, y, z)] = (float)mean;
+    }
+    *tau_cell = beta * w->g.voxel;
+}
+
+static void powers(world *w, int birth, cu_v3 sun, double sky, double beta, int photons, unsigned seed, double out[3]) {
+    cu_phase cs = cs085();
+    cu_photons_desc d = {.grid = &w->g, .direct = w->direct, .sun_dir = sun, .phase = &cs, .birth = birth,
+                         .sky = sky, .extinction = beta, .albedo = 0.9, .orders = 4, .photons = photons,
+                         .threads = 2, .seed = seed};
+    cu_error err = {0};
+    CHECK_EQ_INT(cu_photons_ms(&d, w->ms, NULL, out, &err), 0);
+    cu_phase_fini(&cs);
+}
+
+TEST(light_photons, photons_from_outside_agree_with_born_ones) {
+    world w = make_world(1.0, false);
+    const double beta = 0.004; /* σt·h <= 0.04: the cube is about 0.6 deep */
+    double tc;
+    layered_world(&w, beta, &tc);
+    double field[3], sun[3];
+    powers(&w, CU_PHOTONS_FROM_FIELD, cu_v3_make(0, 1, 0), 0, beta, 200000, 0, field);
+    powers(&w, CU_PHOTONS_FROM_SUN, cu_v3_make(0, 1, 0), 0, beta, 200000, 0, sun);
+    for (int j = 0; j < 3; j++) {
+        printf("photons: sun from outside vs born from direct, order %d: %.4f vs %.4f (%+.2f%%)\n", j + 2, sun[j],
+               field[j], 100 * (sun[j] / field[j] - 1));
+        CHECK_NEAR(sun[j] / field[j], 1.0, 0.03);
+    }
+    /* the sky: L = 0.05 over the upper hemisphere = Σ suns of irradiance L·Δω */
+    const int nq = 16;
+    double quad[3] = {0, 0, 0}, skyp[3], gnd[3];
+    for (int i = 0; i < nq; i++)
+        for (int k = 0; k < nq; k++) {
+            double mu = (i + 0.5) / nq, ph = 2 * CU_PI * (k + 0.5) / nq, sn = sqrt(1 - mu * mu), p[3];
+            /* a stream of its own per direction, so the directions' noise averages out */
+            powers(&w, CU_PHOTONS_FROM_SUN, cu_v3_make(sn * cos(ph), mu, sn * sin(ph)), 0, beta, 4000,
+                   (unsigned)(1 + i * nq + k), p);
+            for (int j = 0; j < 3; j++) quad[j] += p[j] * 0.05 * 2 * CU_PI / (nq * nq);
+        }
+    powers(&w, CU_PHOTONS_FROM_SKY, cu_v3_make(0, 1, 0), 0.05, beta, 1000000, 0, skyp);
+    for (int j = 0; j < 3; j++) {
+        printf("photons: sky from outside vs a quadrature of suns, order %d: %.4f vs %.4f (%+.2f%%)\n", j + 2, skyp[j],
+               quad[j], 100 * (skyp[j] / quad[j] - 1));
+        CHECK_NEAR(skyp[j] / quad[j], 1.0, 0.03);
+    }
+    /* light from the sky travels down, from the ground up: the scattered light's net flux says so */
+    size_t n = (size_t)N3 * N3 * N3;
+    float *fl = malloc(3 * n * sizeof(float));
+    cu_phase cs = cs085();
+    for (int from_ground = 0; from_ground < 2; from_ground++) {
+        cu_photons_desc d = {.grid = &w.g, .direct = w.direct, .sun_dir = cu_v3_make(0, 1, 0), .phase = &cs,
+                             .birth = CU_PHOTONS_FROM_SKY, .sky = from_ground ? 0 : 0.05, .ground = from_ground ? 0.05 : 0,
+                             .extinction = beta, .albedo = 0.9, .orders = 4, .photons = 100000, .threads = 2};
+        cu_error err = {0};
+        CHECK_EQ_INT(cu_photons_ms(&d, w.ms, fl, gnd, &err), 0);
+        double fy = 0, phi = 0;
+        for (size_t i = 0; i < n; i++) fy += fl[3 * i + 1], phi += w.ms[i];
+        printf("photons: from the %s: net flux along y / fluence = %+.3f\n", from_ground ? "ground" : "sky", fy / phi);
+        CHECK(from_ground ? fy > 0.2 * phi : fy < -0.2 * phi);
+    }
+    cu_phase_fini(&cs);
+    free(fl);
+    free_world(&w);
+}
