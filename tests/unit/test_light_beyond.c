@@ -179,6 +179,30 @@ TEST(light_beyond, flux_term_is_closer_than_isotropic_photons) {
     CHECK_MSG(err_fx < FLUX_BOUND, "flux mean |log ratio| %g", err_fx);
 }
 
+/* Photons, the flux term and ambient light bake the same bytes with 1 and 2 threads (the bake's
+ * workers and the photons' chunks), ring views and under view alike. */
+TEST(light_beyond, photons_bake_the_same_bytes_for_any_thread_count) {
+    char scene[1024];
+    thick_scene_beta(scene, sizeof scene, "photons_threads",
+                     ", \"orders\": 24, \"ms_voxels\": 16, \"ms_photons\": 6000, \"ms_phase\": \"flux\"", 0.03);
+    char cmd[2048];
+    for (int t = 1; t <= 2; t++) {
+        snprintf(cmd, sizeof cmd, "bake %s --out %s/ph_threads_%d --threads %d --no-plan", scene, cu_test_tmpdir(), t, t);
+        CHECK_EQ_INT(cu_test_run_cumulus(cmd, NULL, NULL), 0);
+    }
+    const char *files[] = {"view_000.png", "view_001.png", "view_002.png", "view_003.png", "under.png"};
+    for (int i = 0; i < 5; i++) {
+        char pa[1200], pb[1200];
+        snprintf(pa, sizeof pa, "%s/ph_threads_1/cloud_0_thick/%s", cu_test_tmpdir(), files[i]);
+        snprintf(pb, sizeof pb, "%s/ph_threads_2/cloud_0_thick/%s", cu_test_tmpdir(), files[i]);
+        size_t na = 0, nb = 0;
+        char *da = cu_read_file(pa, &na, 0, NULL), *db = cu_read_file(pb, &nb, 0, NULL);
+        CHECK_MSG(da && db && na == nb && memcmp(da, db, na) == 0, "%s differs between 1 and 2 threads", files[i]);
+        free(da);
+        free(db);
+    }
+}
+
 TEST(light_beyond, options_off_by_default_bake_the_spec_model) {
     char a[1024], b[1024];
     snprintf(a, sizeof a, "%s/off_a.json", cu_test_tmpdir());
