@@ -179,6 +179,21 @@ TEST(light_beyond, flux_term_is_closer_than_isotropic_photons) {
     CHECK_MSG(err_fx < FLUX_BOUND, "flux mean |log ratio| %g", err_fx);
 }
 
+/* Each file of two bake folders (under the scratch directory) has the same bytes. */
+static void same_files(const char *dir_a, const char *dir_b, const char *const *files, int n) {
+    for (int i = 0; i < n; i++) {
+        char pa[1200], pb[1200];
+        snprintf(pa, sizeof pa, "%s/%s/%s", cu_test_tmpdir(), dir_a, files[i]);
+        snprintf(pb, sizeof pb, "%s/%s/%s", cu_test_tmpdir(), dir_b, files[i]);
+        size_t na = 0, nb = 0;
+        char *da = cu_read_file(pa, &na, 0, NULL), *db = cu_read_file(pb, &nb, 0, NULL);
+        CHECK_MSG(da && db && na == nb && memcmp(da, db, na) == 0, "%s differs between %s and %s", files[i], dir_a,
+                  dir_b);
+        free(da);
+        free(db);
+    }
+}
+
 /* Photons, the flux term and ambient light bake the same bytes with 1 and 2 threads (the bake's
  * workers and the photons' chunks), ring views and under view alike. */
 TEST(light_beyond, photons_bake_the_same_bytes_for_any_thread_count) {
@@ -191,16 +206,7 @@ TEST(light_beyond, photons_bake_the_same_bytes_for_any_thread_count) {
         CHECK_EQ_INT(cu_test_run_cumulus(cmd, NULL, NULL), 0);
     }
     const char *files[] = {"view_000.png", "view_001.png", "view_002.png", "view_003.png", "under.png"};
-    for (int i = 0; i < 5; i++) {
-        char pa[1200], pb[1200];
-        snprintf(pa, sizeof pa, "%s/ph_threads_1/cloud_0_thick/%s", cu_test_tmpdir(), files[i]);
-        snprintf(pb, sizeof pb, "%s/ph_threads_2/cloud_0_thick/%s", cu_test_tmpdir(), files[i]);
-        size_t na = 0, nb = 0;
-        char *da = cu_read_file(pa, &na, 0, NULL), *db = cu_read_file(pb, &nb, 0, NULL);
-        CHECK_MSG(da && db && na == nb && memcmp(da, db, na) == 0, "%s differs between 1 and 2 threads", files[i]);
-        free(da);
-        free(db);
-    }
+    same_files("ph_threads_1/cloud_0_thick", "ph_threads_2/cloud_0_thick", files, 5);
 }
 
 TEST(light_beyond, options_off_by_default_bake_the_spec_model) {
@@ -225,16 +231,7 @@ TEST(light_beyond, options_off_by_default_bake_the_spec_model) {
     free(out_a);
     free(out_b);
     const char *files[] = {"view_000.png", "view_001.png", "under.png", "transmittance.png"};
-    for (int i = 0; i < 4; i++) {
-        char pa[1200], pb[1200];
-        snprintf(pa, sizeof pa, "%s/bake_a/cloud_0_a/%s", cu_test_tmpdir(), files[i]);
-        snprintf(pb, sizeof pb, "%s/bake_b/cloud_0_a/%s", cu_test_tmpdir(), files[i]);
-        size_t na = 0, nb = 0;
-        char *da = cu_read_file(pa, &na, 0, NULL), *db = cu_read_file(pb, &nb, 0, NULL);
-        CHECK_MSG(da && db && na == nb && memcmp(da, db, na) == 0, "%s differs", files[i]);
-        free(da);
-        free(db);
-    }
+    same_files("bake_a/cloud_0_a", "bake_b/cloud_0_a", files, 4);
     /* out of range is bad input (exit 2, naming the key) */
     char bad[1024];
     snprintf(bad, sizeof bad, "%s/bad.json", cu_test_tmpdir());
