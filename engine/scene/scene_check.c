@@ -163,6 +163,11 @@ void cu_scene_validate(const cu_scene_check_ctx *c, const cu_type *t, void *obj)
         if (b->orders > 16 && b->ms_photons == 0)
             cu_scene_check_fail(c, cu_scene_check_child(c, "orders"), "orders",
                                 "orders %d: the reference pattern goes to 16 (more needs bake.ms_photons)", b->orders);
+        else if (b->ms_photons > 0 && (b->ms_voxels > 0 && b->ms_voxels < b->voxels ? b->ms_voxels : b->voxels) > 160)
+            /* the photons' tallies are per cell of their grid: 160³ cells already take about 200 MB */
+            cu_scene_check_fail(c, cu_scene_check_child(c, "ms_voxels"), "ms_voxels",
+                                "ms_photons traces on a grid of %d cells a side; at most 160 (set bake.ms_voxels)",
+                                b->ms_voxels > 0 && b->ms_voxels < b->voxels ? b->ms_voxels : b->voxels);
         else if (b->ms_phase == CU_MS_FLUX && b->ms_photons == 0)
             cu_scene_check_fail(c, cu_scene_check_child(c, "ms_phase"), "ms_phase",
                                 "ms_phase \"flux\" needs bake.ms_photons > 0 (the flux comes from the photons)");

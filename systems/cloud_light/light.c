@@ -808,6 +808,16 @@ done:
 
 /* ---- the entry point ----------------------------------------------------------------- */
 
+static int longest_side(const cu_grid *g) {
+    return g->nx > g->ny ? (g->nx > g->nz ? g->nx : g->nz) : (g->ny > g->nz ? g->ny : g->nz);
+}
+
+/* f of the coarse multiple-scattering grid (cells of f³ voxels; 1 = the voxels themselves) */
+static int ms_factor(const cu_grid *g, const cu_light_params *p) {
+    int nmax = longest_side(g);
+    return p->ms_voxels > 0 && p->ms_voxels < nmax ? (nmax + p->ms_voxels - 1) / p->ms_voxels : 1;
+}
+
 static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *err) {
     if (!g || !g->density || g->nx < 1 || g->ny < 1 || g->nz < 1 || !(g->voxel > 0) || !isfinite(g->voxel)) {
         cu_error_set(err, CU_EXIT_INPUT, "light: no density grid");
@@ -864,6 +874,13 @@ static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *
         cu_error_set(err, CU_EXIT_INPUT, "light: the flux term of ms needs ms_photons > 0");
         return CU_EXIT_INPUT;
     }
+    if (p->ms_photons > 0) {
+        int f = ms_factor(g, p), side = (longest_side(g) + f - 1) / f;
+        if (side > 160) {
+            cu_error_set(err, CU_EXIT_INPUT, "light: ms_photons traces on a grid of %d cells a side; at most 160 (ms_voxels)", side);
+            return CU_EXIT_INPUT;
+        }
+    }
     if (p->ms_photons < 0 || p->ms_photons > CU_PHOTONS_MAX) {
         cu_error_set(err, CU_EXIT_INPUT, "light: ms_photons %d must lie in 0..%d", p->ms_photons, CU_PHOTONS_MAX);
         return CU_EXIT_INPUT;
@@ -916,9 +933,7 @@ cu_status cu_light_compute(const cu_grid *g, const cu_light_params *p, cu_light_
     /* With photons, the ambient light's further orders too (the pattern has none for it): photons
      * from the sky and ground hemispheres (CU_PHOTONS_FROM_SKY; they need no source field). */
     if (p->ms_photons > 0 && p->orders >= 2 && p->albedo > 0) {
-        int nmax = g->nx > g->ny ? (g->nx > g->nz ? g->nx : g->nz) : (g->ny > g->nz ? g->ny : g->nz);
-        int f = p->ms_voxels > 0 && p->ms_voxels < nmax ? (nmax + p->ms_voxels - 1) / p->ms_voxels : 1;
-        st = scatter_coarse(g, p, cu_v3_make(0, 1, 0), f, out->ambient, true, out->ambient, out, timings, err);
+        st = scatter_coarse(g, p, cu_v3_make(0, 1, 0), ms_factor(g, p), out->ambient, true, out->ambient, out, timings, err);
         if (st) cu_light_field_free(out);
     }
     return st;
@@ -963,9 +978,8 @@ static cu_status light_compute_sun(const cu_grid *g, const cu_light_params *p, c
     if (timings) timings->absorption = cu_now() - t0;
 
     if (p->orders < 2 || p->albedo <= 0 || p->extinction <= 0) return 0;
-    int nmax = g->nx > g->ny ? (g->nx > g->nz ? g->nx : g->nz) : (g->ny > g->nz ? g->ny : g->nz);
-    if ((p->ms_voxels > 0 && p->ms_voxels < nmax) || p->ms_photons > 0) {
-        int f = p->ms_voxels > 0 && p->ms_voxels < nmax ? (nmax + p->ms_voxels - 1) / p->ms_voxels : 1;
+    int f = ms_factor(g, p);
+    if (f > 1 || p->ms_photons > 0) {
         st = scatter_coarse(g, p, L, f, out->direct, false, out->ms, out, timings, err);
         if (st) cu_light_field_free(out);
         return st;

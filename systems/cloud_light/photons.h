@@ -38,7 +38,7 @@
 #include "core/cmath.h"
 #include "core/log.h"
 
-#define CU_PHOTONS_MAX 100000000
+#define CU_PHOTONS_MAX 10000000 /* about 64 s of one core per cloud at M = 64 */
 #define CU_PHOTONS_MAX_ORDERS 64
 
 /* FIELD: born scattered, in proportion to `direct` (as the header describes); SUN: the sun's beam
