@@ -39,6 +39,12 @@ typedef struct init_ctx {
     const cu_light_field *lf;
 } init_ctx;
 
+/* The isotropic ms channel: ω·(ms + ambient), negative parts clamped (e >= 0 already). */
+static inline float ms_channel(float b, float e, float omega) {
+    float m = (b > 0 ? b : 0.0f) + e;
+    return m > 0 ? m * omega : 0;
+}
+
 /* Interleave one source slice; negative or NaN densities (the formula allows ρs < 0) would mean
  * negative extinction, which no medium has: they are clamped to 0 here. */
 static void init_pack(void *vctx, int z, int thread) {
@@ -65,8 +71,7 @@ static void init_pack(void *vctx, int z, int thread) {
                     v->cells[di + 2] = b > 0 ? b * v->omega : 0;
                     v->cells[di + 3] = e * v->omega;
                 } else {
-                    float m = (b > 0 ? b : 0.0f) + e;
-                    v->cells[di + 2] = m > 0 ? m * v->omega : 0;
+                    v->cells[di + 2] = ms_channel(b, e, v->omega);
                 }
             }
         }
@@ -482,8 +487,7 @@ static void dir_pack(void *vctx, int z, int thread) {
             if (!(e > 0)) e = 0;
             if (!(b > 0)) b = 0;
             else b += lf->ms_dir[si] * ox + lf->ms_dir[n + si] * oy + lf->ms_dir[2 * n + si] * oz;
-            float m = (b > 0 ? b : 0.0f) + e;
-            c->cells[di + 2] = m > 0 ? m * v->omega : 0;
+            c->cells[di + 2] = ms_channel(b, e, v->omega);
         }
 }
 

@@ -186,23 +186,29 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
                      d->orders, CU_PHOTONS_MAX, CU_PHOTONS_MAX_ORDERS);
         return CU_EXIT_INPUT;
     }
+    if (d->birth == CU_PHOTONS_FROM_FIELD && !d->direct) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: photons born from a source field need the field (direct)");
+        return CU_EXIT_INPUT;
+    }
     memset(ms, 0, n * sizeof(float));
     if (flux) memset(flux, 0, 3 * n * sizeof(float));
     if (order_power) memset(order_power, 0, (size_t)(d->orders - 1) * sizeof(double));
     const double h = g->voxel, vol = h * h * h, ss = d->extinction * d->albedo;
-    double *cdf = malloc((n + 1) * sizeof(double));
+    const bool field = d->birth == CU_PHOTONS_FROM_FIELD;
+    double *cdf = field ? malloc((n + 1) * sizeof(double)) : NULL; /* only born-scattered photons need it */
     float *sig = malloc(n * sizeof(float));
-    if (!cdf || !sig) goto oom_early;
+    if ((field && !cdf) || !sig) goto oom_early;
     double P = 0;
-    cdf[0] = 0;
+    if (field) cdf[0] = 0;
     for (size_t i = 0; i < n; i++) {
         float r = g->density[i] > 0 ? g->density[i] : 0.0f;
         sig[i] = (float)(d->extinction * r * h);
+        if (!field) continue;
         double pc = ss * r * (double)d->direct[i] * vol;
         P += pc > 0 ? pc : 0;
         cdf[i + 1] = P;
     }
-    if (d->birth != CU_PHOTONS_FROM_FIELD) { /* power entering the bounding sphere's disk, per unit I0 */
+    if (!field) { /* power entering the bounding sphere's disk, per unit I0 */
         double Rb = 0.5 * h * sqrt((double)g->nx * g->nx + (double)g->ny * g->ny + (double)g->nz * g->nz);
         double A = CU_PI * Rb * Rb;
         P = d->birth == CU_PHOTONS_FROM_SUN ? A : 2.0 * CU_PI * (fmax(d->sky, 0) + fmax(d->ground, 0)) * A;
@@ -212,8 +218,10 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
         free(sig);
         return 0;
     }
-    for (size_t i = 1; i <= n; i++) cdf[i] /= P;
-    cdf[n] = 1.0;
+    if (field) {
+        for (size_t i = 1; i <= n; i++) cdf[i] /= P;
+        cdf[n] = 1.0;
+    }
     /* Chunks from the cell count alone (never the thread count): the same bytes for any threads. */
     size_t per = n * sizeof(double) * (flux ? 4 : 1);
     int chunks = (int)(PH_TALLY_BUDGET / (per ? per : 1));

@@ -203,6 +203,11 @@ TEST(light_photons, stiff_and_degenerate_cases) {
     CHECK_EQ_INT(run(&b, NULL, 0.02, 1.0, 4, 0, 1, NULL), CU_EXIT_INPUT);
     CHECK_EQ_INT(run(&b, NULL, 0.02, 1.0, CU_PHOTONS_MAX_ORDERS + 1, 100, 1, NULL), CU_EXIT_INPUT);
     CHECK_EQ_INT(run(&b, NULL, 0.02, 1.0, 1, 100, 1, NULL), CU_EXIT_INPUT);
+    cu_photons_desc nd = {.grid = &b.g, .direct = NULL, .sun_dir = cu_v3_make(0, 1, 0), .extinction = 0.02,
+                          .albedo = 1.0, .orders = 4, .photons = 100};
+    CHECK_EQ_INT(cu_photons_ms(&nd, b.ms, NULL, NULL, NULL), CU_EXIT_INPUT); /* born from a field that is missing */
+    nd.birth = CU_PHOTONS_FROM_SUN; /* from outside, no field is needed */
+    CHECK_EQ_INT(cu_photons_ms(&nd, b.ms, NULL, NULL, NULL), 0);
     free_world(&b);
 }
 
