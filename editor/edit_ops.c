@@ -591,6 +591,16 @@ bool cu_edoc_set_field(cu_edoc *d, int i, const char *path, int elem, double val
         (void)sobj;
     }
     cu_reflect_set_number(f, holder, elem, value);
+    cu_bake_settings *bs = holder == (void *)&d->scene.bake ? &d->scene.bake
+                           : !global && holder == (void *)&d->scene.clouds[i].bake ? &d->scene.clouds[i].bake : NULL;
+    char why[200];
+    const char *bad = bs ? cu_bake_settings_problem(bs, why, sizeof why) : NULL;
+    if (bad) { /* a value the scene check would refuse on the next load: not applied */
+        cu_reflect_set_number(f, holder, elem, old);
+        cu_log(CU_LOG_WARN, "EDIT", "%s: %s = %g refused: %s", global ? "scene" : d->scene.clouds[i].name, path, value, why);
+        if (!global) cu_edoc_cancel(d);
+        return false;
+    }
     if (f->flags & CU_FIELD_UNIT) {
         double *v = cu_reflect_ptr(f, holder), l = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
         if (l > 0)

@@ -60,6 +60,12 @@ typedef struct cu_bake_settings {
                              through the cloud (on the ms_voxels grid when set; docs/light.md §9) */
 } cu_bake_settings;
 
+/* The bake rules that span fields (what one field's min/max cannot say: orders > 16 needs
+ * ms_photons, ms_phase "flux" needs ms_photons, a photon grid of at most 160 cells a side): NULL
+ * when b is fine, else the key to blame, with the message in msg. The scene check and the editor's
+ * field edits both use it. */
+const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_t cap);
+
 typedef struct cu_sun {
     double direction[3];  /* toward the sun, normalised on load */
     double irradiance[3]; /* RGB, default 1,1,1 */

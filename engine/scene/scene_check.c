@@ -119,6 +119,24 @@ static void check_unique_names(const cu_scene_check_ctx *c, const cu_scene *s) {
     cu_scene_check_fail(c, nm, key, "duplicate cloud name \"%s\" (also clouds[%d])", s->clouds[dup].name, first);
 }
 
+const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_t cap) {
+    /* the reference pattern goes to 16 orders; photon tracing (ms_photons) to the table's 64 */
+    if (b->orders > 16 && b->ms_photons == 0) {
+        snprintf(msg, cap, "orders %d: the reference pattern goes to 16 (more needs bake.ms_photons)", b->orders);
+        return "orders";
+    }
+    int side = b->ms_voxels > 0 && b->ms_voxels < b->voxels ? b->ms_voxels : b->voxels;
+    if (b->ms_photons > 0 && side > 160) { /* the photons' tallies: 160³ cells already take about 200 MB */
+        snprintf(msg, cap, "ms_photons traces on a grid of %d cells a side; at most 160 (set bake.ms_voxels)", side);
+        return "ms_voxels";
+    }
+    if (b->ms_phase == CU_MS_FLUX && b->ms_photons == 0) {
+        snprintf(msg, cap, "ms_phase \"flux\" needs bake.ms_photons > 0 (the flux comes from the photons)");
+        return "ms_phase";
+    }
+    return NULL;
+}
+
 void cu_scene_validate(const cu_scene_check_ctx *c, const cu_type *t, void *obj) {
     if (t == &cu_type_sun) {
         cu_sun *sun = obj;
@@ -158,19 +176,9 @@ void cu_scene_validate(const cu_scene_check_ctx *c, const cu_type *t, void *obj)
             cu_scene_check_fail(c, cu_scene_check_child(c, "ellipsoids"), "ellipsoids",
                                 "a cloud needs at least one ellipsoid");
     } else if (t == &cu_type_bake) {
-        /* the reference pattern goes to 16 orders; photon tracing (ms_photons) to the table's 64 */
-        cu_bake_settings *b = obj;
-        if (b->orders > 16 && b->ms_photons == 0)
-            cu_scene_check_fail(c, cu_scene_check_child(c, "orders"), "orders",
-                                "orders %d: the reference pattern goes to 16 (more needs bake.ms_photons)", b->orders);
-        else if (b->ms_photons > 0 && (b->ms_voxels > 0 && b->ms_voxels < b->voxels ? b->ms_voxels : b->voxels) > 160)
-            /* the photons' tallies are per cell of their grid: 160³ cells already take about 200 MB */
-            cu_scene_check_fail(c, cu_scene_check_child(c, "ms_voxels"), "ms_voxels",
-                                "ms_photons traces on a grid of %d cells a side; at most 160 (set bake.ms_voxels)",
-                                b->ms_voxels > 0 && b->ms_voxels < b->voxels ? b->ms_voxels : b->voxels);
-        else if (b->ms_phase == CU_MS_FLUX && b->ms_photons == 0)
-            cu_scene_check_fail(c, cu_scene_check_child(c, "ms_phase"), "ms_phase",
-                                "ms_phase \"flux\" needs bake.ms_photons > 0 (the flux comes from the photons)");
+        char msg[200];
+        const char *key = cu_bake_settings_problem(obj, msg, sizeof msg);
+        if (key) cu_scene_check_fail(c, cu_scene_check_child(c, key), key, "%s", msg);
     } else if (t == &cu_type_scene) {
         check_unique_names(c, obj);
     }

@@ -125,6 +125,21 @@ TEST(editor, op_values) {
     CHECK(!cu_edoc_set_field(&d, 0, "no_such", 0, 1.0));
     CHECK(!cu_edoc_ellipsoid_remove(&d, 0, 0)); /* the last one */
     CHECK_EQ_INT(d.cmd_count, n);
+    /* in range but against a rule across fields (cu_bake_settings_problem): refused, no command, the
+     * cloud keeps inheriting; with ms_photons the same value is fine, and then photons cannot go */
+    CHECK(!cu_edoc_set_field(&d, 0, "bake.orders", 0, 30));
+    CHECK(!d.scene.clouds[0].has_bake);
+    CHECK(!cu_edoc_set_field(&d, -1, "bake.orders", 0, 20));
+    CHECK_EQ_INT(d.scene.bake.orders, 3);
+    CHECK_EQ_INT(d.cmd_count, n);
+    CHECK(cu_edoc_set_field(&d, -1, "bake.ms_photons", 0, 1000));
+    CHECK(cu_edoc_set_field(&d, -1, "bake.orders", 0, 20));
+    CHECK(!cu_edoc_set_field(&d, -1, "bake.ms_photons", 0, 0));
+    CHECK_EQ_INT(d.scene.bake.ms_photons, 1000);
+    CHECK(cu_edoc_undo(&d) && cu_edoc_undo(&d));
+    CHECK_EQ_INT(d.scene.bake.orders, 3);
+    CHECK_EQ_INT(d.scene.bake.ms_photons, 0);
+    CHECK_EQ_INT(d.cmd_count, n + 2);
     /* a cloud's bake override starts from the scene's */
     CHECK(!d.scene.clouds[1].has_bake);
     CHECK(cu_edoc_set_field(&d, 1, "bake.views", 0, 16));
