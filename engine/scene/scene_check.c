@@ -126,7 +126,7 @@ const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_
         return "orders";
     }
     int side = b->ms_voxels > 0 && b->ms_voxels < b->voxels ? b->ms_voxels : b->voxels;
-    if (b->ms_photons > 0 && side > 160) { /* the photons' tallies: 160³ cells already take about 200 MB */
+    if (b->ms_photons > 0 && side > 160) { /* CU_PHOTONS_MAX_SIDE (cloud_light/photons.h, a layer above) */
         snprintf(msg, cap, "ms_photons traces on a grid of %d cells a side; at most 160 (set bake.ms_voxels)", side);
         return "ms_voxels";
     }

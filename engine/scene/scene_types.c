@@ -85,6 +85,7 @@ static const cu_field bake_fields[] = {
             "first-order angular shape from the photons' net flux per cell (needs ms_photons)"},
     NUM(cu_bake_settings, "ms_voxels", CU_F_I32, ms_voxels, 1, 0, 0, CU_MAX_VOXELS, "voxels", CU_FIELD_SKIP_DEFAULT,
         "0 = off (SPEC); else multiple scattering on a coarser grid of this many cells a side (reaches farther)"),
+    /* max = CU_PHOTONS_MAX (cloud_light/photons.h, a layer above) */
     NUM(cu_bake_settings, "ms_photons", CU_F_I32, ms_photons, 1, 0, 0, 10000000, "", CU_FIELD_SKIP_DEFAULT,
         "0 = the reference pattern (SPEC); else multiple scattering by tracing this many photons through the cloud"),
 };

@@ -27,6 +27,7 @@
 
 #include "assets/disk_cache.h"
 #include "cloud_bake/bake.h"
+#include "cloud_light/photons.h"
 #include "core/util.h"
 
 #define PATH_CAP 2048
@@ -64,7 +65,7 @@ static cu_status check_settings(const cu_cloud_desc *c, const cu_bake_settings *
     else if (s->pattern_far_radius < 0 || s->pattern_far_radius > 16) bad = "pattern_far_radius";
     else if (s->ms_phase != CU_MS_ISOTROPIC && s->ms_phase != CU_MS_LOBES && s->ms_phase != CU_MS_FLUX) bad = "ms_phase";
     else if (s->ms_voxels < 0 || s->ms_voxels > CU_MAX_VOXELS) bad = "ms_voxels";
-    else if (s->ms_photons < 0 || s->ms_photons > 10000000) bad = "ms_photons";
+    else if (s->ms_photons < 0 || s->ms_photons > CU_PHOTONS_MAX) bad = "ms_photons";
     if (bad) {
         cu_error_set(err, CU_EXIT_INPUT, "cloud '%s': bake.%s is out of range", c->name, bad);
         return CU_EXIT_INPUT;

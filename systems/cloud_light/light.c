@@ -28,7 +28,6 @@
  */
 #include "cloud_light/light.h"
 
-#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -557,6 +556,26 @@ static cu_status far_field(const cu_grid *g, const cu_pattern *pat, int R, const
     return 0;
 }
 
+/* The optional angular shape of ms (light.h): order n = j + 1 arrives after j flights, each
+ * scattering narrows the spread about −L by one factor of the mean cosine (the HG composition
+ * rule), so its lobe is HG(<μ>^n); its weight is its share of the energy (energy[j − 1], j = 1..M−1,
+ * from the pattern or the photons). Orders past the last lobe join it (<μ>^n ≈ 0 there). */
+static void set_lobes(cu_light_field *out, const cu_phase *phase, const double *energy, int M) {
+    double wsum = 0, mc = phase ? cu_phase_mean_cosine(phase->model, phase->g) : 0.0;
+    int nl = M - 1 < CU_LIGHT_MS_LOBES ? M - 1 : CU_LIGHT_MS_LOBES;
+    memset(out->ms_lobe_w, 0, sizeof out->ms_lobe_w);
+    for (int j = 1; j <= M - 1; j++) {
+        int l = j <= nl ? j : nl;
+        out->ms_lobe_w[l - 1] += energy[j - 1];
+        out->ms_lobe_g[l - 1] = pow(mc, (double)(l + 1));
+        wsum += energy[j - 1];
+    }
+    if (wsum > 0) {
+        for (int j = 0; j < nl; j++) out->ms_lobe_w[j] /= wsum;
+        out->ms_lobes = nl;
+    }
+}
+
 static cu_status scatter(const cu_grid *g, const cu_light_params *p, cu_v3 L, const cu_phase *phase,
                          cu_light_field *out, cu_light_timings *tm, cu_error *err) {
     const size_t n = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
@@ -583,21 +602,10 @@ static cu_status scatter(const cu_grid *g, const cu_light_params *p, cu_v3 L, co
     if (st) return st;
     double t1 = cu_now();
     if (tm) tm->pattern = t1 - t0;
-    /* The optional angular shape of ms (light.h): order n = j + 1 arrives after j flights, each
-     * scattering narrows the spread about −L by one factor of the mean cosine (the HG composition
-     * rule), so its lobe is HG(<μ>^n); its weight is its share of the pattern's energy. */
     {
-        double wsum = 0, mc = phase ? cu_phase_mean_cosine(phase->model, phase->g) : 0.0;
-        int nl = pat.orders - 1 < CU_LIGHT_MS_LOBES ? pat.orders - 1 : CU_LIGHT_MS_LOBES;
-        for (int j = 1; j <= nl; j++) {
-            out->ms_lobe_w[j - 1] = cu_pattern_order_sum(&pat, j);
-            out->ms_lobe_g[j - 1] = pow(mc, (double)(j + 1));
-            wsum += out->ms_lobe_w[j - 1];
-        }
-        if (wsum > 0) {
-            for (int j = 0; j < nl; j++) out->ms_lobe_w[j] /= wsum;
-            out->ms_lobes = nl;
-        }
+        double energy[CU_PATTERN_MAX_ORDERS];
+        for (int j = 1; j < pat.orders; j++) energy[j - 1] = cu_pattern_order_sum(&pat, j);
+        set_lobes(out, phase, energy, pat.orders);
     }
 
     float *S = malloc(n * sizeof(float));
@@ -693,19 +701,7 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
         if (tm) tm->scattering += cu_now() - t0;
         return st;
     }
-    double wsum = 0, mc = p->phase ? cu_phase_mean_cosine(p->phase->model, p->phase->g) : 0.0;
-    int nl = M - 1 < CU_LIGHT_MS_LOBES ? M - 1 : CU_LIGHT_MS_LOBES;
-    memset(out->ms_lobe_w, 0, sizeof out->ms_lobe_w);
-    for (int j = 1; j <= M - 1; j++) { /* order j + 1; orders past the last lobe join it (g^n ≈ 0) */
-        int l = j <= nl ? j : nl;
-        out->ms_lobe_w[l - 1] += power[j - 1];
-        out->ms_lobe_g[l - 1] = pow(mc, (double)(l + 1));
-        wsum += power[j - 1];
-    }
-    if (wsum > 0) {
-        for (int j = 0; j < nl; j++) out->ms_lobe_w[j] /= wsum;
-        out->ms_lobes = nl;
-    }
+    set_lobes(out, p->phase, power, M);
     if (tm) tm->scattering += cu_now() - t0;
     return 0;
 }
@@ -876,8 +872,9 @@ static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *
     }
     if (p->ms_photons > 0) {
         int f = ms_factor(g, p), side = (longest_side(g) + f - 1) / f;
-        if (side > 160) {
-            cu_error_set(err, CU_EXIT_INPUT, "light: ms_photons traces on a grid of %d cells a side; at most 160 (ms_voxels)", side);
+        if (side > CU_PHOTONS_MAX_SIDE) {
+            cu_error_set(err, CU_EXIT_INPUT, "light: ms_photons traces on a grid of %d cells a side; at most %d (ms_voxels)",
+                         side, CU_PHOTONS_MAX_SIDE);
             return CU_EXIT_INPUT;
         }
     }

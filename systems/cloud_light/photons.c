@@ -139,7 +139,7 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
             idx[0] = (int)(lo % (size_t)nx), idx[1] = (int)((lo / (size_t)nx) % (size_t)ny);
             idx[2] = (int)(lo / ((size_t)nx * ny));
             for (int a = 0; a < 3; a++) p[a] = idx[a] + cu_rng_f64(&rng);
-            dir = d->isotropic_birth ? iso_dir(&rng) : scatter_dir(d->phase, down, &rng);
+            dir = scatter_dir(d->phase, down, &rng);
         } else {
             /* from outside: the sun's beam, or sky/ground radiance from a random direction, through a
              * disk of the bounding sphere's radius across the grid (stratified over k for the sun) */

@@ -40,6 +40,8 @@
 
 #define CU_PHOTONS_MAX 10000000 /* about 64 s of one core per cloud at M = 64 */
 #define CU_PHOTONS_MAX_ORDERS 64
+/* cells a side of the photons' grid at most: 160³ cells of tallies already take about 200 MB */
+#define CU_PHOTONS_MAX_SIDE 160
 
 /* FIELD: born scattered, in proportion to `direct` (as the header describes); SUN: the sun's beam
  * enters from outside (irradiance 1 across the grid) and each photon's first collision is found by
@@ -54,7 +56,6 @@ typedef struct cu_photons_desc {
     const float *direct;   /* the first scattering's source per cell: power σs·direct·V per unit I0
                               (exp(−τ) for the sun; 4π·J for ambient light, J its singly scattered radiance) */
     cu_v3 sun_dir;         /* unit, toward the sun, grid space */
-    bool isotropic_birth;  /* first directions isotropic (ambient light) instead of the phase about −L */
     int birth;             /* cu_photons_birth: where the photons start */
     double sky, ground;    /* CU_PHOTONS_FROM_SKY: uniform radiance (per unit I0) from y > 0 and y < 0 */
     const cu_phase *phase; /* NULL: isotropic */
