@@ -193,26 +193,48 @@ static int frames_cpu(const cu_scene *sc, int idle_frames, double *busy_ms, doub
 
 /* ---- 2. edit → preview / full ------------------------------------------------------------------ */
 
-/* --default-light: the default scene's light model (docs/light.md §9) instead of the paper's */
-#define DEFAULT_LIGHT_BAKE ", \"ms_voxels\": 32, \"ms_photons\": 100000, \"ms_phase\": \"flux\""
-#define DEFAULT_LIGHT_SUN ", \"ambient\": [0.04, 0.02]"
+/* --default-light: the embedded default scene's light model (docs/light.md §9) instead of the
+ * paper's: its multiple-scattering settings, orders and ambient light, read from the scene itself. */
+static int take_default_light(cu_scene *sc) {
+    const char *text = cu_scene_default_text();
+    cu_scene d;
+    cu_error err = {0};
+    if (cu_scene_load_memory(&d, text, strlen(text), "default", &err)) {
+        printf("reload bench: %s\n", err.msg);
+        return -1;
+    }
+    sc->bake.orders = d.bake.orders;
+    sc->bake.pattern_radius = d.bake.pattern_radius;
+    sc->bake.pattern_far_radius = d.bake.pattern_far_radius;
+    sc->bake.ms_phase = d.bake.ms_phase;
+    sc->bake.ms_voxels = d.bake.ms_voxels;
+    sc->bake.ms_photons = d.bake.ms_photons;
+    sc->sun.ambient[0] = d.sun.ambient[0];
+    sc->sun.ambient[1] = d.sun.ambient[1];
+    cu_scene_free(&d);
+    return 0;
+}
 
 static int edit_latency(int voxels, int res, int views, int orders, bool default_light, int edits, int job_threads,
                         double *prev_ms, double *screen_ms, double *full_ms) {
     char text[2048];
     snprintf(text, sizeof text,
-             "{\"version\": 1, \"sun\": {\"direction\": [-0.89, 0.42, -0.16]%s}, \"shadows\": \"physical\","
-             " \"bake\": {\"views\": %d, \"resolution\": %d, \"voxels\": %d, \"orders\": %d%s},"
+             "{\"version\": 1, \"sun\": {\"direction\": [-0.89, 0.42, -0.16]}, \"shadows\": \"physical\","
+             " \"bake\": {\"views\": %d, \"resolution\": %d, \"voxels\": %d, \"orders\": %d},"
              " \"camera\": {\"eye\": [0, 200, 4000], \"look\": [0, 1500, 0]},"
              " \"clouds\": [{\"name\": \"paper\", \"position\": [0, 1500, 0], \"extinction\": 0.02,"
              "  \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [500, 250, 400], \"density_center\": 1, \"density_surface\": 0.2},"
              "   {\"center\": [150, 180, 60], \"radii\": [300, 220, 280], \"density_center\": 0.95, \"density_surface\": 0.2},"
              "   {\"center\": [-200, 120, -80], \"radii\": [280, 200, 260], \"density_center\": 0.9, \"density_surface\": 0.2}]}]}",
-             default_light ? DEFAULT_LIGHT_SUN : "", views, res, voxels, orders, default_light ? DEFAULT_LIGHT_BAKE : "");
+             views, res, voxels, orders);
     cu_scene sc;
     cu_error err = {0};
     if (cu_scene_load_memory(&sc, text, strlen(text), "bench", &err)) {
         printf("reload bench: %s\n", err.msg);
+        return -1;
+    }
+    if (default_light && take_default_light(&sc)) {
+        cu_scene_free(&sc);
         return -1;
     }
     cu_world *w = cu_world_make(NULL);
@@ -222,8 +244,12 @@ static int edit_latency(int voxels, int res, int views, int orders, bool default
     cu_clouds_set_view(m, cu_v3_from(sc.camera.eye), cu_v3_from(sc.camera.look), 60, 16.0 / 9);
     double t0 = cu_now();
     cu_clouds_bake_all(m, w, 600);
-    printf("paper-sized cloud (%d^3 voxels, %d^2, %d views, orders %d%s): first bake %.2f s\n", voxels, res, views,
-           orders, default_light ? ", the default scene's light: photons 1e5 + flux, ambient" : "", cu_now() - t0);
+    printf("paper-sized cloud (%d^3 voxels, %d^2, %d views, orders %d", voxels, res, views, sc.bake.orders);
+    if (default_light)
+        printf(", the default scene's light: ms_photons %d, ms_voxels %d, ms_phase %s, ambient %g/%g", sc.bake.ms_photons,
+               sc.bake.ms_voxels, sc.bake.ms_phase == CU_MS_FLUX ? "flux" : sc.bake.ms_phase == CU_MS_LOBES ? "lobes" : "isotropic",
+               sc.sun.ambient[0], sc.sun.ambient[1]);
+    printf("): first bake %.2f s\n", cu_now() - t0);
     double *tp = calloc((size_t)edits, sizeof *tp), *tf = calloc((size_t)edits, sizeof *tf);
     double *ts = calloc((size_t)edits, sizeof *ts);
     cu_cloud_desc d;
@@ -292,7 +318,7 @@ CU_BENCH(bench_reload, "reload",
         if ((r = cu_flag_int(argc, argv, &i, "--sky-resolution", 16, 1024, &sky_res))) { if (r < 0) return CU_EXIT_INPUT; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--sky-voxels", 8, 200, &sky_voxels))) { if (r < 0) return CU_EXIT_INPUT; continue; }
         if (!strcmp(argv[i], "--cpu")) { cpu_only = true; continue; }
-        if (!strcmp(argv[i], "--default-light")) { default_light = true, orders = 32; continue; }
+        if (!strcmp(argv[i], "--default-light")) { default_light = true; continue; }
         if (!strcmp(argv[i], "--no-frames")) { skip_frames = true; continue; }
         if (!strcmp(argv[i], "--no-edit")) { skip_edit = true; continue; }
         if (!strcmp(argv[i], "--strict")) continue;
