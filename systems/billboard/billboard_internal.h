@@ -137,10 +137,59 @@ double cu_clouds_caster_factor(const cu_clouds *m, const cu_view_set *vs, const 
 /* Its ground footprint, (min x, min z, max x, max z); false when it casts nothing yet. */
 bool cu_clouds_caster_footprint(const cu_clouds *m, const cu_view_set *vs, const cu_cloud_c *c, double out[4]);
 
-/* cloud_runtime.c */
+/* cloud_module.c */
+/* The bake settings of scene cloud i of sc under the module's overrides. */
+cu_bake_settings cu_clouds_settings_for(const cu_clouds *m, const cu_scene *sc, int i);
+/* A fresh set for cloud i of sc (nothing baked); the caller sets vs->plan_index first. */
+bool cu_clouds_set_init(cu_clouds *m, cu_view_set *vs, const cu_scene *sc, int i);
+/* The set of a CloudViews handle (index + 1), NULL when there is none. */
+cu_view_set *cu_clouds_set_of(const cu_clouds *m, uint32_t set);
+/* The set's state (and preview/full times) from its slots. */
+void cu_clouds_set_refresh(cu_view_set *vs);
+
+/* cloud_plan.c */
+/* The products (CU_PLAN_* bits) the plan wants of set i; every product without a plan. */
+unsigned cu_clouds_planned(const cu_clouds *m, int i);
+/* The set whose entity shows cloud i (i, or the source of a plan share), -1: none. */
+int cu_clouds_plan_shown_by(const cu_clouds *m, int i);
+/* Pixels per side of set vs's ring and under views / of its transmittance map under the plan. */
+int cu_clouds_plan_view_res(const cu_clouds *m, const cu_view_set *vs);
+int cu_clouds_plan_trans_res(const cu_clouds *m, const cu_view_set *vs);
+/* Whether slot k (0..n-1 ring, n under, n+1 transmittance) of set vs is planned. */
+bool cu_clouds_slot_planned(const cu_clouds *m, const cu_view_set *vs, int k);
+/* With a plan, the set is full once its planned products are. */
+void cu_clouds_plan_refresh(const cu_clouds *m, cu_view_set *vs);
+/* Before set i is edited: end every plan share it takes part in. */
+void cu_clouds_plan_unshare_all(cu_clouds *m, int i, bool content);
+
+/* cloud_gpu_cache.c */
+/* The GPU cache key of slot k of set vs. */
+cu_view_key cu_clouds_layer_key(const cu_view_set *vs, int k);
+/* Make m->gcache from m->d (gpu callbacks, budget); false when it cannot be made. */
+bool cu_clouds_gpu_cache_make(cu_clouds *m);
+/* The texture of slot k for the cu_clouds_quads call qf (0: none); *ready: drawable now. */
+uint32_t cu_clouds_layer_tex(cu_clouds *m, cu_view_set *vs, int k, uint64_t qf, bool *ready);
 /* Store a finished image into slot k of set vs (main thread): texture, CPU copy, state. */
 void cu_clouds_slot_store(cu_clouds *m, cu_view_set *vs, int k, cu_image *img);
-void cu_clouds_set_refresh(cu_view_set *vs);
+
+/* cloud_bake_jobs.c */
+/* The job key of set vs's current generation (cu_jobs_cancel_key). */
+uint64_t cu_clouds_set_key(const cu_clouds *m, const cu_view_set *vs);
+/* The bake-dispatch system (CU_ON_BAKE_DISPATCH). */
+void cu_clouds_dispatch_run(cu_iter *it);
+
+/* cloud_blend_weights.c: the blend system (CU_ON_BLEND). */
+void cu_clouds_weights_run(cu_iter *it);
+
+/* cloud_quads.c */
+/* The slot the ground shadow map is made of when one is drawn, -1: none. */
+int cu_clouds_shadow_slot(const cu_clouds *m, const cu_view_set *vs);
+
+/* cloud_reload.c */
+/* Bump set si's generation: its jobs cancelled, its views dropped, baked again. */
+void cu_clouds_set_invalidate(cu_clouds *m, int si, const char *why);
+/* The observer of the Cloud component: a new height is an edit. */
+void cu_clouds_observe_cloud(cu_world *w, cu_entity e, cu_component c, uint32_t event, const void *value, void *user);
 
 /* cloud_manifest.c (issue 7 hot reload) */
 /* Re-read the PNGs of matching clouds whose size/mtime changed since they were loaded (views

@@ -2,7 +2,14 @@
 # CloudViews, Blend and ShadowCaster components, the bake-dispatch / blend / shadow systems
 # (cu_clouds_import) and, with GL, the renderer's cloud source (cloud_source.c).
 add_library(cu_billboard OBJECT
-  systems/billboard/cloud_runtime.c
+  systems/billboard/cloud_module.c
+  systems/billboard/cloud_components.c
+  systems/billboard/cloud_plan.c
+  systems/billboard/cloud_gpu_cache.c
+  systems/billboard/cloud_bake_jobs.c
+  systems/billboard/cloud_blend_weights.c
+  systems/billboard/cloud_quads.c
+  systems/billboard/cloud_reload.c
   systems/billboard/cloud_manifest.c
   systems/billboard/shadow.c)
 target_link_libraries(cu_billboard PUBLIC PkgConfig::CJSON m)

@@ -1,0 +1,499 @@
+/* cloud_bake_jobs.c — the bakes of the view cache: the bake jobs (engine/jobs), their delivery,
+ * and the bake-dispatch system that submits them (phase CU_ON_BAKE_DISPATCH).
+ *
+ * A set is prepared by one job (voxelise + light), then each view is one job; with progressive
+ * bakes a preview job (a coarse volume and the front views at low resolution) goes first. Workers
+ * write only their job's data (image, status); done()/drop() run in cu_jobs_dowork on the main
+ * thread, where the image becomes a texture and the set's state advances. A job carries its
+ * set's uid and generation: a result of an older generation, or of a set a reload removed, is
+ * dropped and counted, never shown.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+#include "billboard/billboard_internal.h"
+#include "plan/plan.h"
+#include "core/util.h"
+
+typedef struct bake_job {
+    cu_clouds *m;
+    int set;        /* index into m->sets at submit (a hint: a reload may move or remove the set) */
+    uint32_t uid;   /* the set's uid: what delivery looks it up by */
+    char cloud[CU_NAME_MAX]; /* its name, for the events of a set removed meanwhile */
+    int slot;       /* -1: prepare; -2: preview; 0..n-1 ring; n under; n+1 transmittance */
+    uint32_t gen;   /* the set's generation at submit: a result of an older one is dropped */
+    double t_submit;
+    /* worker inputs (copied at submit) */
+    cu_cloud_desc desc; /* deep copy (prepare, preview): an edit may replace the set's meanwhile */
+    bool has_desc;
+    cu_bake_settings s;
+    cu_sun sun;
+    int threads;
+    cu_cloud_volume *cv;   /* the set's volume (view jobs; kept alive by cv_users / retired) */
+    cu_bake_view view;
+    cu_bake_shadow_map sm;
+    int pslots[3], pcount; /* preview: ring slots and their cameras */
+    cu_bake_view pview[3];
+    /* worker outputs */
+    cu_cloud_volume *cv_out;
+    cu_image img;
+    cu_image pimg[3];
+} bake_job;
+
+uint64_t cu_clouds_set_key(const cu_clouds *m, const cu_view_set *vs) {
+    return m->key_base | (uint64_t)(vs->gen & 0xfffu) << 20 | (uint64_t)(vs->uid & 0xfffffu);
+}
+
+/* The set a job was submitted for, NULL when a reload removed it. */
+static cu_view_set *job_set(cu_clouds *m, const bake_job *j) {
+    if (j->set >= 0 && j->set < m->set_count && m->sets[j->set].uid == j->uid) return &m->sets[j->set];
+    for (int i = 0; i < m->set_count; i++)
+        if (m->sets[i].uid == j->uid) return &m->sets[i];
+    return NULL;
+}
+
+static cu_status job_run(cu_job_ctx *ctx, void *data) {
+    bake_job *j = data;
+    if (j->slot == -2) {
+        /* the preview: a coarse volume and the front views at low resolution, one job, so it
+         * arrives long before the full-resolution prepare step is through */
+        cu_cloud_volume cv = {0};
+        cu_status st = cu_cloud_volume_load(&cv, &j->desc, &j->s, &j->sun, j->threads, NULL, &ctx->err);
+        for (int i = 0; i < j->pcount && !st; i++) {
+            if (cu_job_cancelled(ctx)) { st = CU_EXIT_IO; break; }
+            st = cu_volume_render(&cv.volume, &j->pview[i].camera, cv.irradiance, j->threads, &j->pimg[i], NULL, &ctx->err);
+        }
+        cu_cloud_volume_unload(&cv);
+        return st;
+    }
+    if (j->slot < 0) {
+        j->cv_out = calloc(1, sizeof *j->cv_out);
+        if (!j->cv_out) {
+            cu_error_set(&ctx->err, CU_EXIT_IO, "CLOUDS: out of memory");
+            return CU_EXIT_IO;
+        }
+        return cu_cloud_volume_load(j->cv_out, &j->desc, &j->s, &j->sun, j->threads, NULL, &ctx->err);
+    }
+    if (cu_job_cancelled(ctx)) return CU_EXIT_IO;
+    if (j->slot == j->s.views + 1)
+        return cu_volume_render_transmittance(&j->cv->volume, cu_v3_make(0, 0, 0), j->sm.right_obj, j->sm.up_obj,
+                                              j->sm.dir_obj, j->sm.size, j->sm.resolution, j->threads, &j->img,
+                                              &ctx->err);
+    return cu_bake_view_render(j->cv, &j->view, j->threads, &j->img, NULL, &ctx->err); /* issue 11: maybe reduced */
+}
+
+static void job_free(bake_job *j) {
+    if (j->cv_out) {
+        cu_cloud_volume_unload(j->cv_out);
+        free(j->cv_out);
+    }
+    cu_image_free(&j->img);
+    for (int i = 0; i < 3; i++) cu_image_free(&j->pimg[i]);
+    if (j->has_desc) cu_reflect_free(&cu_type_cloud, &j->desc);
+    free(j);
+}
+
+static const char *job_kind(const bake_job *j) {
+    if (j->slot == -2) return "preview";
+    if (j->slot == -1) return "prepare";
+    return "view";
+}
+
+/* A volume of an older generation that jobs still read: freed when the last of them is delivered. */
+static void retired_release(cu_clouds *m, cu_cloud_volume *cv) {
+    for (int i = 0; i < m->retired_count; i++) {
+        if (m->retired[i].cv != cv) continue;
+        if (--m->retired[i].refs <= 0) {
+            cu_cloud_volume_unload(cv);
+            free(cv);
+            m->retired[i] = m->retired[--m->retired_count];
+        }
+        return;
+    }
+}
+
+/* The delivery of a job of an older generation: never shown, counted. */
+static bool deliver_stale(cu_clouds *m, bake_job *j, const char *why) {
+    cu_view_set *vs = job_set(m, j);
+    if (vs && j->gen == vs->gen) {
+        j->set = (int)(vs - m->sets);
+        return false;
+    }
+    m->stale_inflight--;
+    m->stats.stale_dropped++;
+    m->jobs_moved++;
+    if (j->cv) retired_release(m, j->cv);
+    CU_EVENT(CU_EV_BAKE_CANCELLED, CU_EVF_STR("cloud", j->cloud), CU_EVF_STR("job", job_kind(j)),
+             CU_EVF_INT("slot", j->slot), CU_EVF_INT("generation", j->gen), CU_EVF_INT("current", vs ? (int)vs->gen : -1),
+             CU_EVF_STR("why", vs ? why : "removed"));
+    job_free(j);
+    return true;
+}
+
+static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c, cu_entity e);
+
+/* Store img into slot k at a level (1 preview, 2 full): the texture is swapped in here, on the
+ * main thread, so it shows from the next frame on. */
+static void slot_store_level(cu_clouds *m, cu_view_set *vs, int k, cu_image *img, int level) {
+    cu_clouds_slot_store(m, vs, k, img);
+    vs->slots[k].level = level;
+    if (level < 2) m->stats.previews++;
+    else m->stats.fulls++;
+    cu_clouds_set_refresh(vs);
+    cu_clouds_plan_refresh(m, vs); /* issue 11: with a plan the set is full once its planned products are */
+    CU_EVENT(CU_EV_TEXTURE_SWAPPED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("slot", k),
+             CU_EVF_STR("level", level < 2 ? "preview" : "full"), CU_EVF_INT("generation", vs->gen),
+             CU_EVF_STR("state", vs->state == CU_VIEWS_FULL ? "full" : "preview"));
+}
+
+/* Free the volume once nothing in flight can read it. */
+static void maybe_unload(cu_view_set *vs) {
+    if (vs->inflight > 0 || !vs->cv) return;
+    bool all = true;
+    for (int k = 0; k < vs->n + 2; k++) {
+        const cu_view_slot *sl = &vs->slots[k];
+        if (sl->state == SLOT_EMPTY || sl->state == SLOT_QUEUED || sl->busy || (sl->state == SLOT_READY && sl->level < 2))
+            all = false;
+    }
+    if (!all && vs->prep == PREP_READY) return;
+    cu_cloud_volume_unload(vs->cv);
+    free(vs->cv);
+    vs->cv = NULL;
+    if (vs->prep == PREP_READY && !all) vs->prep = PREP_NONE;
+}
+
+static void job_done(cu_job job, cu_job_state state, void *data, const cu_error *err) {
+    (void)job;
+    bake_job *j = data;
+    cu_clouds *m = j->m;
+    if (deliver_stale(m, j, "stale")) return;
+    cu_view_set *vs = &m->sets[j->set];
+    vs->inflight--;
+    if (j->cv) vs->cv_users--;
+    m->jobs_moved++;
+    CU_EVENT(CU_EV_BAKE_DONE, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
+             CU_EVF_INT("slot", j->slot), CU_EVF_INT("generation", j->gen),
+             CU_EVF_BOOL("ok", state == CU_JOB_DONE), CU_EVF_NUM("ms", 1000 * (cu_now() - j->t_submit)));
+    if (j->slot == -2) {
+        vs->preview = 2;
+        if (state == CU_JOB_DONE && !m->destroying) {
+            for (int i = 0; i < j->pcount; i++) {
+                cu_view_slot *sl = &vs->slots[j->pslots[i]];
+                if (sl->state == SLOT_READY && sl->level >= 2) continue; /* full came first */
+                bool busy = sl->busy;
+                slot_store_level(m, vs, j->pslots[i], &j->pimg[i], 1);
+                sl->busy = busy;
+            }
+        } else if (state != CU_JOB_DONE) {
+            CU_WARN("CLOUDS", "cloud '%s': preview failed: %s", vs->desc.name, err && err->msg[0] ? err->msg : "?");
+        }
+    } else if (j->slot < 0) {
+        if (state == CU_JOB_DONE && !m->destroying) {
+            vs->cv = j->cv_out;
+            j->cv_out = NULL;
+            vs->radius = vs->cv->radius;
+            cu_bake_shadow_map_place(&vs->desc, vs->cv->radius, vs->cv->sun_world, cu_clouds_plan_trans_res(m, vs), &vs->sm);
+            vs->has_sm = true;
+            vs->prep = PREP_READY;
+            /* the views go out now rather than at the next frame's dispatch: the worker would sit
+             * idle until then (up to a frame, on the path edit → on-screen full resolution) */
+            cu_entity de = {vs->dispatch_entity};
+            const cu_cloud_c *dc = de.id && cu_entity_alive(m->world, de) ? cu_get(m->world, de, m->c.cloud) : NULL;
+            if (dc && !m->d.no_bake && cu_jobs_valid()) dispatch_set(m, j->set, dc, de);
+        } else {
+            vs->prep = PREP_FAILED;
+            if (state != CU_JOB_DONE)
+                CU_ERROR("CLOUDS", "cloud '%s': bake failed: %s", vs->desc.name, err && err->msg[0] ? err->msg : "?");
+        }
+    } else if (state == CU_JOB_DONE && !m->destroying) {
+        vs->slots[j->slot].busy = false;
+        slot_store_level(m, vs, j->slot, &j->img, 2);
+    } else {
+        vs->slots[j->slot].busy = false;
+        if (vs->slots[j->slot].state != SLOT_READY) vs->slots[j->slot].state = SLOT_FAILED;
+        else vs->slots[j->slot].level = 2; /* keep the preview, bake no further */
+        CU_ERROR("CLOUDS", "cloud '%s': view %d failed: %s", vs->desc.name, j->slot, err && err->msg[0] ? err->msg : "?");
+    }
+    cu_clouds_set_refresh(vs);
+    maybe_unload(vs);
+    job_free(j);
+}
+
+static void job_drop(cu_job job, void *data) {
+    (void)job;
+    bake_job *j = data;
+    if (deliver_stale(j->m, j, "cancelled")) return;
+    cu_view_set *vs = &j->m->sets[j->set];
+    vs->inflight--;
+    if (j->cv) vs->cv_users--;
+    j->m->jobs_moved++;
+    CU_EVENT(CU_EV_BAKE_CANCELLED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
+             CU_EVF_INT("slot", j->slot), CU_EVF_INT("generation", j->gen), CU_EVF_STR("why", "cancelled"));
+    if (j->slot == -2) vs->preview = 0;
+    else if (j->slot < 0) vs->prep = PREP_NONE;
+    else {
+        vs->slots[j->slot].busy = false;
+        if (vs->slots[j->slot].state == SLOT_QUEUED) vs->slots[j->slot].state = SLOT_EMPTY;
+    }
+    maybe_unload(vs);
+    job_free(j);
+}
+
+#define CU_PREVIEW_PHOTONS 10000
+
+static int preview_res(const cu_clouds *m) { return m->d.preview_resolution > 0 ? m->d.preview_resolution : 64; }
+
+static bool submit(cu_clouds *m, int set, int slot, int priority) {
+    cu_view_set *vs = &m->sets[set];
+    bake_job *j = calloc(1, sizeof *j);
+    if (!j) return false;
+    j->m = m;
+    j->set = set;
+    j->uid = vs->uid;
+    snprintf(j->cloud, sizeof j->cloud, "%s", vs->desc.name);
+    j->slot = slot;
+    j->gen = vs->gen;
+    j->t_submit = cu_now();
+    j->s = vs->s;
+    j->sun = vs->sun;
+    j->threads = m->d.bake_threads > 0 ? m->d.bake_threads : 1;
+    if (slot < 0) {
+        if (!cu_reflect_copy(&cu_type_cloud, &j->desc, &vs->desc)) {
+            free(j);
+            return false;
+        }
+        j->has_desc = true;
+    } else {
+        j->cv = vs->cv;
+    }
+    if (slot == -2) {
+        /* the front view and its neighbours for the current observer, at preview resolution */
+        j->s.resolution = preview_res(m);
+        int pv = m->d.preview_voxels > 0 ? m->d.preview_voxels : 32;
+        if (j->s.voxels > pv) j->s.voxels = pv;
+        /* photon multiple scattering (docs/light.md §9) at a preview's size: at most 10⁴ photons
+         * (a few per cent of noise on a 64² image that the full views replace) */
+        if (j->s.ms_photons > CU_PREVIEW_PHOTONS) j->s.ms_photons = CU_PREVIEW_PHOTONS;
+        double dx = m->eye.x - vs->desc.position[0], dz = m->eye.z - vs->desc.position[2];
+        double phi = (dx == 0 && dz == 0) ? 0 : atan2(dz, dx) / CU_DEG;
+        if (!isfinite(phi)) phi = 0;
+        double f = phi / (360.0 / vs->n);
+        int i0 = ((int)lround(f) % vs->n + vs->n) % vs->n;
+        int side = f - (double)lround(f) >= 0 ? 1 : -1;
+        int cand[3] = {i0, ((i0 + side) % vs->n + vs->n) % vs->n, ((i0 - side) % vs->n + vs->n) % vs->n};
+        for (int c = 0; c < 3 && c < vs->n; c++) {
+            bool dup = false;
+            for (int q = 0; q < j->pcount; q++) dup |= j->pslots[q] == cand[c];
+            if (dup) continue;
+            cu_error e = {0};
+            if (cu_bake_ring_view(&vs->desc, vs->radius, &j->s, cand[c], &j->pview[j->pcount], &e)) continue;
+            j->pslots[j->pcount++] = cand[c];
+        }
+        if (j->pcount == 0) {
+            job_free(j);
+            vs->preview = 2;
+            return false;
+        }
+    } else if (slot >= 0 && slot < vs->n) {
+        cu_error e = {0};
+        if (cu_bake_ring_view(&vs->desc, vs->radius, &vs->s, slot, &j->view, &e)) {
+            CU_ERROR("CLOUDS", "cloud '%s': %s", vs->desc.name, e.msg);
+            free(j);
+            vs->slots[slot].state = SLOT_FAILED;
+            return false;
+        }
+        cu_bake_view_reduce(&j->view, cu_clouds_plan_view_res(m, vs)); /* issue 11: the plan's resolution */
+    } else if (slot == vs->n) {
+        cu_error e = {0};
+        if (cu_bake_under_view(&vs->desc, vs->radius, vs->s.resolution, &j->view, &e)) {
+            CU_WARN("CLOUDS", "cloud '%s': no under view: %s", vs->desc.name, e.msg);
+            free(j);
+            vs->slots[slot].state = SLOT_FAILED;
+            return false;
+        }
+        cu_bake_view_reduce(&j->view, cu_clouds_plan_view_res(m, vs)); /* issue 11: the plan's resolution */
+    } else if (slot == vs->n + 1) {
+        j->sm = vs->sm;
+    }
+    cu_job h = cu_jobs_submit(&(cu_job_desc){.run = job_run, .done = job_done, .drop = job_drop, .data = j,
+                                             .priority = priority, .key = cu_clouds_set_key(m, vs),
+                                             .name = slot == -2 ? "cloud_preview" : slot < 0 ? "cloud_prepare" : "cloud_view"});
+    if (!h.id) {
+        job_free(j);
+        return false;
+    }
+    vs->inflight++;
+    if (j->cv) vs->cv_users++;
+    m->jobs_moved++;
+    if (slot == -2) vs->preview = 1;
+    else if (slot < 0) vs->prep = PREP_QUEUED;
+    else {
+        vs->slots[slot].busy = true;
+        if (vs->slots[slot].state == SLOT_EMPTY) vs->slots[slot].state = SLOT_QUEUED;
+    }
+    CU_EVENT(CU_EV_BAKE_QUEUED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
+             CU_EVF_INT("slot", slot), CU_EVF_INT("generation", vs->gen), CU_EVF_INT("priority", priority),
+             CU_EVF_INT("resolution", slot >= 0 && slot <= vs->n ? cu_bake_view_resolution(&j->view) /* the plan's */
+                                      : slot == vs->n + 1 ? j->sm.resolution : j->s.resolution));
+    return true;
+}
+
+/* Whether slot k still needs its full-resolution bake. */
+static bool needs_full(const cu_view_slot *sl) {
+    return !sl->busy && (sl->state == SLOT_EMPTY || (sl->state == SLOT_READY && sl->level < 2));
+}
+
+/* Submit what set vs misses, nearest to the observer first. */
+static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c, cu_entity e) {
+    cu_view_set *vs = &m->sets[si];
+    vs->dispatch_entity = e.id;
+    cu_clouds_plan_refresh(m, vs);
+    if (vs->state == CU_VIEWS_FULL || vs->prep == PREP_FAILED) return;
+    if (vs->preview == 0) {
+        if (m->d.progressive && cu_clouds_plan_view_res(m, vs) > preview_res(m) && vs->ready_ring == 0 &&
+            (cu_clouds_planned(m, si) & CU_PLAN_RING))
+            submit(m, si, -2, 3500);
+        else vs->preview = 2;
+    }
+    if (vs->prep == PREP_NONE) {
+        submit(m, si, -1, 3000);
+        return;
+    }
+    if (vs->prep != PREP_READY) return;
+    int budget = m->inflight_cap - vs->inflight;
+    /* first what the current frame draws (the entity's last Blend): its ring views of weight > 0
+     * (front, near, far), the under view when its weight is > 0, the map of the cloud's ground
+     * shadow when one is drawn — so the billboard on screen is at full resolution after the
+     * prepare step and a handful of views, not after the whole ring */
+    const cu_blend_c *b = cu_get(m->world, e, m->c.blend);
+    if (b && b->visible) {
+        for (int k = 0; k < 3 && budget > 0; k++) {
+            int v = b->view[k];
+            if (b->weight[k] > 0 && v >= 0 && v < vs->n && needs_full(&vs->slots[v]) && cu_clouds_slot_planned(m, vs, v) &&
+                submit(m, si, v, 2700 - k))
+                budget--;
+        }
+        if (budget > 0 && b->under_weight > 0 && needs_full(&vs->slots[vs->n]) && cu_clouds_slot_planned(m, vs, vs->n) &&
+            submit(m, si, vs->n, 2650))
+            budget--;
+        int sk = cu_clouds_shadow_slot(m, vs);
+        if (budget > 0 && sk >= 0 && needs_full(&vs->slots[sk]) && cu_clouds_slot_planned(m, vs, sk) && submit(m, si, sk, 2640))
+            budget--;
+    }
+    /* then ring views by angular distance from the observer's φ (in view steps): the front view
+     * and its two neighbours (what a preview shows), then the under view and the transmittance
+     * map (the under layer, shadows), then the rest of the ring */
+    double dx = m->eye.x - c->center[0], dz = m->eye.z - c->center[2];
+    double phi = (dx == 0 && dz == 0) ? 0 : atan2(dz, dx) / CU_DEG;
+    if (!isfinite(phi)) phi = 0;
+    double f = phi / (360.0 / vs->n);
+    for (int stage = 0; stage < 3 && budget > 0; stage++) {
+        if (stage == 1) {
+            for (int k = vs->n; k < vs->n + 2 && budget > 0; k++)
+                if (needs_full(&vs->slots[k]) && cu_clouds_slot_planned(m, vs, k) && submit(m, si, k, 2500)) budget--;
+            continue;
+        }
+        for (int rank = 0; budget > 0; rank++) {
+            int best = -1;
+            double bd = 1e300;
+            for (int k = 0; k < vs->n; k++) {
+                if (!needs_full(&vs->slots[k]) || !cu_clouds_slot_planned(m, vs, k)) continue;
+                double d = fmod(fabs(k - f), (double)vs->n);
+                if (vs->n - d < d) d = vs->n - d;
+                if (d < bd) { bd = d; best = k; }
+            }
+            if (best < 0 || (stage == 0 && bd > 1.5)) break;
+            if (!submit(m, si, best, stage == 0 ? 2600 - (int)(bd * 10) : 2000 - (int)fmin(bd * 10, 1000))) break;
+            budget--;
+        }
+    }
+}
+
+/* What the CloudViews columns copy, summed over the sets: unchanged + nothing left to submit
+ * means the per-entity pass can be skipped (a static, fully baked sky costs nothing here). */
+static uint64_t sets_epoch(const cu_clouds *m) {
+    uint64_t h = 0;
+    for (int i = 0; i < m->set_count; i++) {
+        const cu_view_set *vs = &m->sets[i];
+        h = (h ^ ((uint64_t)vs->state | (uint64_t)vs->ready_ring << 3 | vs->version << 24)) * (uint64_t)0x100000001b3ull;
+    }
+    return h;
+}
+
+void cu_clouds_dispatch_run(cu_iter *it) {
+    cu_clouds *m = it->user;
+    bool can_bake = !m->d.no_bake && cu_jobs_valid() && !m->destroying;
+    uint64_t epoch = sets_epoch(m);
+    int count = cu_component_count(it->world, m->c.views);
+    if (m->dispatch_idle && epoch == m->dispatch_epoch && count == m->dispatch_count) return;
+    m->frame++;
+    while (cu_iter_next(it)) {
+        const cu_cloud_c *c = cu_iter_column(it, 0);
+        cu_cloud_views_c *v = cu_iter_column(it, 1);
+        for (int i = 0; i < it->count; i++) {
+            cu_view_set *vs = cu_clouds_set_of(m, v[i].set);
+            if (!vs) continue;
+            if (vs->seen_frame != m->frame) {
+                vs->seen_frame = m->frame;
+                if (can_bake) dispatch_set(m, (int)(vs - m->sets), &c[i], it->entities[i]);
+            }
+            v[i].state = vs->state;
+            v[i].ready = vs->ready_ring;
+            v[i].total = vs->n;
+        }
+    }
+    /* idle when every set shown is final (full, failed, or nothing left it could submit) */
+    bool idle = true;
+    for (int i = 0; i < m->set_count && idle; i++) {
+        const cu_view_set *vs = &m->sets[i];
+        if (vs->seen_frame != m->frame) continue;
+        if (vs->inflight > 0) idle = false;
+        else if (can_bake && vs->state != CU_VIEWS_FULL && vs->prep != PREP_FAILED) idle = false;
+    }
+    m->dispatch_idle = idle;
+    m->dispatch_epoch = sets_epoch(m);
+    m->dispatch_count = count;
+}
+
+bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s) {
+    double t0 = cu_now();
+    int stalled = 0;
+    uint64_t last_moved = m->jobs_moved;
+    for (;;) {
+        cu_world_progress(w, 0);
+        cu_jobs_dowork(0, 0);
+        bool busy = false, flying = false;
+        for (int i = 0; i < m->set_count; i++) {
+            const cu_view_set *vs = &m->sets[i];
+            busy |= vs->inflight > 0;
+            flying |= vs->inflight > 0;
+            if (vs->seen_frame != m->frame) continue; /* no entity shows this cloud */
+            if (vs->prep != PREP_FAILED && vs->state != CU_VIEWS_FULL && vs->state != CU_VIEWS_FAILED) {
+                /* a set with a failed slot and nothing in flight is as done as it gets */
+                bool open = vs->inflight > 0 || vs->prep != PREP_READY;
+                for (int k = 0; k < vs->n + 2 && !open; k++) open = needs_full(&vs->slots[k]);
+                busy |= open;
+            }
+        }
+        if (!busy) break;
+        if (!cu_jobs_valid() || m->d.no_bake) return false;
+        /* open views, nothing in flight and nothing submitted or delivered since the last pass:
+         * the job system refused them */
+        uint64_t moved = m->jobs_moved;
+        stalled = (flying || moved != last_moved) ? 0 : stalled + 1;
+        last_moved = moved;
+        if (stalled > 3) {
+            CU_ERROR("CLOUDS", "bake stalled: views could not be submitted");
+            return false;
+        }
+        if (timeout_s > 0 && cu_now() - t0 > timeout_s) return false;
+        cu_jobs_flush(0.02);
+    }
+    cu_world_progress(w, 0); /* copy the final states into CloudViews */
+    for (int i = 0; i < m->set_count; i++) {
+        int s = m->sets[i].state;
+        if (m->sets[i].seen_frame == m->frame && (s == CU_VIEWS_PENDING || s == CU_VIEWS_PREVIEW)) return false;
+    }
+    return true;
+}

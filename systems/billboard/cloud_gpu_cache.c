@@ -1,0 +1,148 @@
+/* cloud_gpu_cache.c — the layer textures: the module's GPU cache (engine/assets/texcache.h) and
+ * the slots' images behind it.
+ *
+ * Every ring and under view is uploaded through the module's cu_gpu_cache, keyed by the set's uid
+ * and generation (an edit's new images never meet the old keys) and the slot; level 0 is whatever
+ * the slot shows (a full-resolution image replaces the preview under the same key). Under a finite
+ * budget the CPU copy of every layer is kept, so an evicted layer is uploaded again from it.
+ */
+#include <stdint.h>
+#include <string.h>
+
+#include "billboard/billboard_internal.h"
+
+cu_view_key cu_clouds_layer_key(const cu_view_set *vs, int k) {
+    return (cu_view_key){(uint64_t)vs->uid << 32 | vs->gen, k < vs->n ? k : CU_VIEW_UNDER, 0};
+}
+
+static uint32_t cache_upload(void *user, const cu_image *img) {
+    cu_clouds *m = user;
+    uint32_t id = m->d.gpu.layer_make(m->d.gpu.user, img);
+    if (id) m->stats.textures_made++;
+    return id;
+}
+
+static void cache_release(void *user, uint32_t id) {
+    cu_clouds *m = user;
+    if (m->d.gpu.destroy) m->d.gpu.destroy(m->d.gpu.user, id);
+}
+
+static void cache_evicted(void *user, cu_view_key key, uint64_t bytes) {
+    cu_clouds *m = user;
+    m->stats.evictions++;
+    const cu_view_set *vs = NULL;
+    for (int i = 0; i < m->set_count && !vs; i++)
+        if (m->sets[i].uid == (uint32_t)(key.hash >> 32)) vs = &m->sets[i];
+    int slot = vs ? (key.view == CU_VIEW_UNDER ? vs->n : key.view) : key.view;
+    CU_EVENT("texture-evicted", CU_EVF_STR("cloud", vs ? vs->desc.name : ""), CU_EVF_INT("slot", slot),
+             CU_EVF_INT("generation", (uint32_t)key.hash), CU_EVF_INT("bytes", bytes));
+}
+
+/* Every layer through the GPU cache; no budget = no limit (the default: nothing evicts). */
+bool cu_clouds_gpu_cache_make(cu_clouds *m) {
+    m->gbounded = m->d.gpu_budget_bytes > 0;
+    m->gcache = cu_gpu_cache_make(&(cu_gpu_cache_desc){
+        .budget_bytes = m->gbounded ? m->d.gpu_budget_bytes : UINT64_MAX / 4,
+        .bytes_per_texel = 11, /* RGBA16F (8) + mip chain (a third), rounded up */
+        .upload = cache_upload, .release = cache_release, .evicted = cache_evicted, .user = m});
+    return m->gcache != NULL;
+}
+
+static void gpu_note_peak(cu_clouds *m) {
+    uint64_t b = cu_gpu_cache_query_stats(m->gcache).bytes;
+    if (b > m->gpu_max_bytes) m->gpu_max_bytes = b;
+}
+
+/* The texture of slot k for this frame (cu_clouds_quads call qf): pinned, found, or uploaded again
+ * from the CPU copy when the budget had evicted it; 0 when it cannot be (not baked, no copy, the
+ * upload failed). Resolved once per frame per slot. */
+uint32_t cu_clouds_layer_tex(cu_clouds *m, cu_view_set *vs, int k, uint64_t qf, bool *ready) {
+    cu_view_slot *sl = &vs->slots[k];
+    *ready = false;
+    if (!m->gcache || sl->state != SLOT_READY) return 0;
+    if (sl->res_frame == qf) {
+        *ready = sl->res_ready;
+        return sl->res_tex;
+    }
+    cu_view_key key = cu_clouds_layer_key(vs, k);
+    if (sl->pin_frame != qf) {
+        cu_gpu_cache_pin(m->gcache, key); /* pinned before use: nothing later this frame evicts it */
+        sl->pin_frame = qf;
+    }
+    uint32_t id = cu_gpu_cache_find(m->gcache, key);
+    if (!id && sl->img.rgba) {
+        id = cu_gpu_cache_upload(m->gcache, key, &sl->img);
+        if (id) {
+            if (sl->uploaded) {
+                m->stats.reuploads++;
+                CU_EVENT("texture-reuploaded", CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("slot", k),
+                         CU_EVF_INT("generation", vs->gen));
+            }
+            sl->uploaded = true;
+            gpu_note_peak(m);
+        }
+    }
+    sl->res_frame = qf;
+    sl->res_tex = id;
+    sl->res_ready = id && (!m->d.gpu.layer_ready || m->d.gpu.layer_ready(m->d.gpu.user, id));
+    *ready = sl->res_ready;
+    return id;
+}
+
+void cu_clouds_slot_store(cu_clouds *m, cu_view_set *vs, int k, cu_image *img) {
+    cu_view_slot *sl = &vs->slots[k];
+    cu_image_free(&sl->img);
+    bool layer = k <= vs->n; /* ring views and the under view are drawn */
+    sl->uploaded = false;
+    sl->res_frame = 0; /* resolved again at the next quads */
+    if (layer && m->gcache) {
+        /* uploaded now (swapping a preview behind the same key) when the budget has room; else
+         * at the first frame that needs it. A refused upload must not leave the old image up. */
+        cu_view_key key = cu_clouds_layer_key(vs, k);
+        sl->uploaded = cu_gpu_cache_upload(m->gcache, key, img) != 0;
+        if (!sl->uploaded) cu_gpu_cache_evict(m->gcache, key);
+        else gpu_note_peak(m);
+    }
+    bool keep = k >= vs->n || m->d.keep_images || !m->gcache || m->gbounded;
+    if (keep) {
+        sl->img = *img;
+    } else {
+        cu_image_free(img);
+    }
+    memset(img, 0, sizeof *img);
+    sl->state = SLOT_READY;
+    sl->level = 2;
+    if (k >= vs->n) vs->version++;
+    cu_clouds_set_refresh(vs);
+    cu_clouds_plan_refresh(m, vs);
+}
+
+cu_clouds_gpu_stats cu_clouds_query_gpu(const cu_clouds *m) {
+    cu_clouds_gpu_stats r = {0};
+    if (!m || !m->gcache) return r;
+    cu_gpu_cache_stats s = cu_gpu_cache_query_stats(m->gcache);
+    r.bytes = s.bytes;
+    r.pinned_bytes = s.pinned_bytes;
+    r.budget_bytes = m->gbounded ? s.budget_bytes : 0;
+    r.max_bytes = m->gpu_max_bytes;
+    r.resident = s.count;
+    r.pinned = s.pinned;
+    r.uploads = s.uploads;
+    r.evictions = s.evictions;
+    r.reuploads = m->stats.reuploads;
+    r.over_budget = s.over_budget;
+    return r;
+}
+
+cu_clouds_textures cu_clouds_query_textures(const cu_clouds *m) {
+    cu_clouds_textures t = {0};
+    if (!m) return t;
+    for (int i = 0; i < m->set_count; i++) {
+        const cu_view_set *vs = &m->sets[i];
+        for (int k = 0; vs->slots && k < vs->n + 2; k++) t.images += vs->slots[k].img.rgba != NULL;
+    }
+    t.layers = m->gcache ? cu_gpu_cache_query_stats(m->gcache).count : 0;
+    t.shadow_maps = m->shadow_tex != 0;
+    t.layers_made = m->stats.textures_made;
+    return t;
+}

@@ -1,0 +1,213 @@
+/* cloud_quads.c — what the renderer draws (cu_clouds_quads): one quad per visible cloud entity,
+ * farthest first, its three ring layers and the under layer resolved for this frame through the
+ * GPU cache (a missing view shows its nearest baked neighbour), and the per-entity view queries.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "billboard/billboard_internal.h"
+#include "core/util.h"
+
+/* Slot k holds its own full-resolution image (not a preview, not missing). */
+static bool slot_full(const cu_view_set *vs, int k) {
+    return k >= 0 && k < vs->n + 2 && vs->slots[k].state == SLOT_READY && vs->slots[k].level >= 2;
+}
+
+/* The slot the ground shadow map is made of when it is on screen (a terrain to fall on): the
+ * transmittance map (physical) or the under view (paper); -1 when no shadow is drawn. */
+int cu_clouds_shadow_slot(const cu_clouds *m, const cu_view_set *vs) {
+    if (!m->has_ground || !m->c.shadow.id) return -1;
+    return m->shadows == CU_SHADOWS_PHYSICAL ? vs->n + 1 : m->shadows == CU_SHADOWS_PAPER ? vs->n : -1;
+}
+
+/* Texture of ring view k, or of the nearest ring view whose texture can be drawn now (k not baked
+ * yet, evicted and uploaded again this frame, or an upload that failed: never an undefined
+ * texture). With none drawable, the first one that exists (the renderer skips it while it is
+ * pending). 0 without GPU callbacks. */
+static uint32_t ring_tex(cu_clouds *m, cu_view_set *vs, int k, uint64_t qf) {
+    if (!m->gcache) return 0;
+    bool ready = false;
+    uint32_t id = k >= 0 && k < vs->n ? cu_clouds_layer_tex(m, vs, k, qf, &ready) : 0, first = id;
+    for (int d = 1; !ready && d <= vs->n / 2; d++) {
+        int a = ((k + d) % vs->n + vs->n) % vs->n, b = ((k - d) % vs->n + vs->n) % vs->n;
+        id = cu_clouds_layer_tex(m, vs, b, qf, &ready);
+        if (!first) first = id;
+        if (!ready) id = cu_clouds_layer_tex(m, vs, a, qf, &ready);
+        if (!first) first = id;
+    }
+    return ready ? id : first;
+}
+
+/* Slot k is drawn from its own full-resolution image this frame (resolved by cu_clouds_layer_tex). */
+static bool drawn_full(const cu_clouds *m, const cu_view_set *vs, int k, uint64_t qf) {
+    if (!slot_full(vs, k)) return false;
+    return !m->gcache || (vs->slots[k].res_frame == qf && vs->slots[k].res_ready);
+}
+
+/* Keep slot k resident this frame (the GPU cache's pin; once per frame per slot). */
+static void pin_slot(cu_clouds *m, cu_view_set *vs, int k, uint64_t qf) {
+    cu_view_slot *sl = &vs->slots[k];
+    if (sl->pin_frame == qf) return;
+    sl->pin_frame = qf;
+    cu_gpu_cache_pin(m->gcache, cu_clouds_layer_key(vs, k));
+}
+
+static bool quads_reserve(cu_clouds *m, int need) {
+    if (need <= m->quad_cap) return true;
+    int cap = m->quad_cap ? m->quad_cap : 64;
+    while (cap < need) cap *= 2;
+    cu_cloud_quad *nq = realloc(m->quads, (size_t)cap * sizeof *nq);
+    if (nq) m->quads = nq;
+    struct quad_item *ni = realloc(m->items, (size_t)cap * sizeof *ni);
+    if (ni) m->items = ni;
+    struct quad_item *nt = realloc(m->items_tmp, (size_t)cap * sizeof *nt);
+    if (nt) m->items_tmp = nt;
+    if (!nq || !ni || !nt) return false;
+    m->quad_cap = cap;
+    return true;
+}
+
+/* Why a radix sort: at 10^4 clouds a comparison sort is most of the frame's CPU budget. The key
+ * is the squared distance's float bits inverted (non-negative floats order like their bits), so
+ * an ascending LSD radix sort over 3 digits of 11 bits puts the farthest first; it is stable, so
+ * equal distances keep declaration order. */
+static void radix_far_first(struct quad_item *a, struct quad_item *tmp, int n) {
+    int count[2048];
+    for (int pass = 0; pass < 3; pass++) {
+        int shift = 11 * pass;
+        memset(count, 0, sizeof count);
+        for (int i = 0; i < n; i++) count[(a[i].key >> shift) & 2047]++;
+        int sum = 0;
+        for (int d = 0; d < 2048; d++) {
+            int c = count[d];
+            count[d] = sum;
+            sum += c;
+        }
+        for (int i = 0; i < n; i++) tmp[count[(a[i].key >> shift) & 2047]++] = a[i];
+        struct quad_item *t = a;
+        a = tmp;
+        tmp = t;
+    }
+    /* three passes: the result is in the second buffer; copy back */
+    memcpy(tmp, a, (size_t)n * sizeof *a);
+}
+
+int cu_clouds_quads(cu_clouds *m, const cu_cloud_quad **out) {
+    int n = 0;
+    int total = cu_component_count(m->world, m->c.views);
+    bool room = quads_reserve(m, total > 0 ? total : 1);
+    *out = m->quads;
+    if (!room) return 0;
+    const double ex = m->eye.x, ey = m->eye.y, ez = m->eye.z;
+    cu_iter it = cu_query_iter(m->world, &(cu_query_desc){.with = {m->c.cloud, m->c.blend, m->c.billboard, m->c.views}});
+    while (cu_iter_next(&it)) {
+        const cu_blend_c *b = cu_iter_column(&it, 1);
+        const cu_billboard_c *q = cu_iter_column(&it, 2);
+        const cu_cloud_views_c *v = cu_iter_column(&it, 3);
+        for (int i = 0; i < it.count && n < m->quad_cap; i++) {
+            const cu_view_set *vs = cu_clouds_set_of(m, v[i].set);
+            if (!vs || vs->ready_ring == 0 || !b[i].visible) continue;
+            double dx = q[i].center[0] - ex, dy = q[i].center[1] - ey, dz = q[i].center[2] - ez;
+            float d2 = (float)(dx * dx + dy * dy + dz * dz);
+            uint32_t bits;
+            memcpy(&bits, &d2, sizeof bits);
+            if (!(d2 >= 0) || !isfinite(d2)) bits = 0x7f800000u; /* NaN/inf sort as farthest */
+            m->items[n] = (struct quad_item){~bits, &b[i], &q[i], vs};
+            n++;
+        }
+    }
+    if (n > 1) radix_far_first(m->items, m->items_tmp, n);
+    const uint64_t qf = ++m->quad_frame;
+    if (m->gcache) {
+        /* first pin everything this frame draws and the ring neighbours (front ±2: near and far
+         * and the views the camera reaches next) and the under view, so that no upload below
+         * evicts a layer another quad of this frame uses; then make them resident (a neighbour
+         * evicted earlier is uploaded again now, a frame before the camera reaches it) */
+        cu_gpu_cache_begin_frame(m->gcache);
+        for (int pass = 0; pass < 2; pass++)
+            for (int j = 0; j < n; j++) {
+                cu_view_set *vs = &m->sets[m->items[j].vs - m->sets];
+                int f = m->items[j].b->view[0];
+                bool ready;
+                for (int d = -2; d <= 2; d++) {
+                    int k = ((f + d) % vs->n + vs->n) % vs->n;
+                    if (pass == 0) pin_slot(m, vs, k, qf);
+                    else cu_clouds_layer_tex(m, vs, k, qf, &ready); /* resident now (uploaded again if evicted) */
+                }
+                if (pass == 0) pin_slot(m, vs, vs->n, qf);
+                else cu_clouds_layer_tex(m, vs, vs->n, qf, &ready);
+            }
+    }
+    int nout = 0;
+    for (int j = 0; j < n; j++) {
+        const struct quad_item *t = &m->items[j];
+        cu_view_set *vs = &m->sets[t->vs - m->sets];
+        cu_cloud_quad *o = &m->quads[nout];
+        for (int k = 0; k < 3; k++) o->center[k] = (float)t->q->center[k];
+        o->half_size[0] = o->half_size[1] = (float)t->q->half_size;
+        o->yaw = (float)(t->q->yaw * CU_DEG);
+        o->tilt = (float)(t->q->tilt * CU_DEG);
+        /* the under view is world-fixed (right +x, up +z): rotate it on the yawed quad
+         * (blend.h: (u, v) = (uq·sin φ + vq·cos φ, −uq·cos φ + vq·sin φ), a rotation by φ − 90°) */
+        o->under_rotation = (float)((t->q->yaw - 90.0) * CU_DEG);
+        for (int k = 0; k < 3; k++) {
+            o->layers[k].id = ring_tex(m, vs, t->b->view[k], qf);
+            o->weights[k] = (float)t->b->weight[k];
+        }
+        bool under_ready = false;
+        uint32_t under = m->gcache ? cu_clouds_layer_tex(m, vs, vs->n, qf, &under_ready) : 0;
+        if (vs->slots[vs->n].state == SLOT_READY && (under_ready || !m->gcache)) {
+            o->layers[3].id = under;
+            o->weights[3] = (float)t->b->under_weight;
+        } else {
+            o->layers[3].id = 0;
+            o->weights[3] = 0;
+            o->weights[0] += (float)t->b->under_weight;
+        }
+        /* edit → on-screen full resolution (cu_clouds_set_info.t_onscreen_full): what this quad
+         * draws, not the whole set: each layer of weight > 0 is its own slot's full-resolution
+         * image, and with GPU callbacks its texture is drawable (not a stand-in) */
+        int sk = cu_clouds_shadow_slot(m, vs);
+        bool full = sk < 0 || !cu_clouds_slot_planned(m, vs, sk) || slot_full(vs, sk);
+        for (int k = 0; k < 3 && full; k++)
+            if (t->b->weight[k] > 0) full = drawn_full(m, vs, t->b->view[k], qf);
+        if (full && t->b->under_weight > 0) full = drawn_full(m, vs, vs->n, qf);
+        if (vs->quad_frame != qf) {
+            vs->quad_frame = qf;
+            vs->quad_partial = !full;
+        } else if (!full) {
+            vs->quad_partial = true;
+        }
+        /* with GPU callbacks and not one layer up (every upload failed): not drawn, rather than
+         * drawn from texture 0 */
+        if (m->gcache && !o->layers[0].id) continue;
+        nout++;
+    }
+    n = nout;
+    double now = 0;
+    for (int i = 0; i < m->set_count; i++) {
+        cu_view_set *vs = &m->sets[i];
+        if (vs->quad_frame == qf && !vs->quad_partial && vs->t_onscreen_full == 0)
+            vs->t_onscreen_full = now > 0 ? now : (now = cu_now());
+    }
+    return n;
+}
+
+static const cu_view_set *entity_set(const cu_clouds *m, cu_entity e) {
+    const cu_cloud_views_c *v = cu_get(m->world, e, m->c.views);
+    return v ? cu_clouds_set_of(m, v->set) : NULL;
+}
+
+const cu_image *cu_clouds_view_image(const cu_clouds *m, cu_entity e, int slot) {
+    const cu_view_set *vs = entity_set(m, e);
+    if (!vs || slot < 0 || slot >= vs->n + 2 || vs->slots[slot].state != SLOT_READY || !vs->slots[slot].img.rgba)
+        return NULL;
+    return &vs->slots[slot].img;
+}
+
+uint32_t cu_clouds_view_texture(const cu_clouds *m, cu_entity e, int slot) {
+    const cu_view_set *vs = entity_set(m, e);
+    if (!vs || !m->gcache || slot < 0 || slot > vs->n || vs->slots[slot].state != SLOT_READY) return 0;
+    return cu_gpu_cache_find(m->gcache, cu_clouds_layer_key(vs, slot));
+}
