@@ -349,6 +349,277 @@ static void camera_region(const cu_scene *s, const cu_plan_inputs *in, cam *k, c
     memcpy(p->cam_max, k->hi, sizeof p->cam_max);
 }
 
+/* What the allowed camera can make of one cloud: its closest distance, the highest elevation of
+ * its centre, the largest under weight and on-screen size, and whether it is on screen at all. */
+typedef struct reach {
+    double dmin, emax, obmax, pmax;
+    bool seen;
+} reach;
+
+/* ... along a script's camera path: frame by frame, each value where the cloud is on screen. */
+static reach reach_script(const cu_scene *s, const cam *k, int i, cu_v3 C, double R) {
+    reach a = {.dmin = INFINITY, .emax = -90, .obmax = 0, .pmax = 0, .seen = false};
+    for (int f = 0; f < k->frames; f++) {
+        double th, d;
+        a.dmin = fmin(a.dmin, cu_v3_len(cu_v3_sub(C, cu_v3_from(k->eye[f]))));
+        if (!frame_sees(k, f, C, R, &th, &d)) continue;
+        a.seen = true;
+        cu_blend_input bi = cu_blend_input_for_cloud(s, i, cu_v3_from(k->eye[f]), cu_v3_from(k->look[f]));
+        cu_blend_result br;
+        cu_blend_compute(&bi, &br);
+        a.obmax = fmax(a.obmax, br.under_weight);
+        double r = hypot(C.x - k->eye[f][0], C.z - k->eye[f][2]);
+        a.emax = fmax(a.emax, atan2(C.y - k->eye[f][1], r) * DEG);
+        a.pmax = fmax(a.pmax, screen_pixels(R, d, fmin(th, k->hd), k->fov, k->h));
+    }
+    return a;
+}
+
+/* ... from anywhere in the camera region, looking anywhere: bounds of each value. */
+static reach reach_region(const cu_scene *s, const cam *k, cu_v3 C, double R, const cu_bake_settings *st) {
+    reach a;
+    double cp[3] = {C.x, C.y, C.z};
+    a.dmin = dist_point_box(cp, k->lo, k->hi);
+    a.seen = (a.dmin - R * M_SQRT2) * cos(k->hd / DEG) <= k->far_plane;
+    /* ground distance range from the eye rectangle to the centre's ground projection */
+    double dx = C.x < k->lo[0] ? k->lo[0] - C.x : C.x > k->hi[0] ? C.x - k->hi[0] : 0;
+    double dz = C.z < k->lo[2] ? k->lo[2] - C.z : C.z > k->hi[2] ? C.z - k->hi[2] : 0;
+    double rmin = hypot(dx, dz);
+    double fx = fmax(fabs(C.x - k->lo[0]), fabs(C.x - k->hi[0])), fz = fmax(fabs(C.z - k->lo[2]), fabs(C.z - k->hi[2]));
+    double rmax = hypot(fx, fz);
+    double hmax = C.y - k->lo[1];
+    if (hmax > 0) a.emax = rmin > 0 ? atan2(hmax, rmin) * DEG : 90.0;
+    else a.emax = rmax > 0 ? atan2(hmax, rmax) * DEG : -90.0;
+    if (s->runtime.under == CU_UNDER_CALIBRATED) {
+        double eb = cu_blend_bake_elevation(C.y, 0.0, st->view_distance);
+        a.obmax = clampd((a.emax - eb) / (90.0 - eb), 0, 1);
+    } else {
+        /* paper: OB = view elevation / 90; with the cloud on screen the view direction
+         * can be raised up to e + α + the half diagonal */
+        double alpha = a.dmin > R ? asin(R / a.dmin) * DEG : 90.0;
+        a.obmax = clampd((a.emax + alpha + k->hd) / 90.0, 0, 1);
+    }
+    a.pmax = screen_pixels(R, a.dmin, k->hd, k->fov, k->h);
+    return a;
+}
+
+/* Ring views: made when the cloud is on screen (pc->visible). */
+static unsigned plan_ring(cu_plan_cloud *pc, const cam *k, bool edited, double R) {
+    if (pc->visible) {
+        if (edited) snprintf(pc->why_ring, sizeof pc->why_ring, "the script edits this cloud: kept in full");
+        else
+            snprintf(pc->why_ring, sizeof pc->why_ring, "visible: %.0f m from the closest allowed eye (far plane %.0f m)",
+                     fmax(pc->min_distance - R, 0), k->far_plane);
+        return CU_PLAN_RING;
+    }
+    snprintf(pc->why_ring, sizeof pc->why_ring,
+             k->script ? "never on screen within the far plane (%.0f m) in any script frame"
+                       : "beyond the far plane (%.0f m, eye-space depth) from every allowed position",
+             k->far_plane);
+    return 0;
+}
+
+/* The under view: made when it is drawn with a weight > 0, or projected as a paper shadow. swhy:
+ * why the cloud's shadow shows or not. */
+static unsigned plan_under(const cu_scene *s, cu_plan_cloud *pc, const cam *k, bool edited, double cy,
+                           const cu_bake_settings *st, const char *swhy) {
+    double obmax = pc->max_under_weight, emax = pc->max_elevation;
+    bool under_draw = pc->visible && (obmax > 0 || edited);
+    bool under_shadow = pc->casts_shadow && s->shadows == CU_SHADOWS_PAPER;
+    if (under_draw || under_shadow) {
+        if (edited) snprintf(pc->why_under, sizeof pc->why_under, "the script edits this cloud: kept in full");
+        else if (under_draw)
+            snprintf(pc->why_under, sizeof pc->why_under, "under weight reaches %.3f (%s mode, centre up to %.1f° high)",
+                     obmax, s->runtime.under == CU_UNDER_CALIBRATED ? "calibrated" : "paper", emax);
+        else snprintf(pc->why_under, sizeof pc->why_under, "paper shadows project it (%s)", swhy);
+        return CU_PLAN_UNDER;
+    }
+    if (!pc->visible) {
+        snprintf(pc->why_under, sizeof pc->why_under, "not visible");
+    } else if (s->runtime.under == CU_UNDER_CALIBRATED) {
+        snprintf(pc->why_under, sizeof pc->why_under,
+                 "calibrated under weight is 0 below e_b = %.1f°; the centre is at most %.1f° high",
+                 cu_blend_bake_elevation(cy, 0.0, st->view_distance), emax);
+    } else {
+        snprintf(pc->why_under, sizeof pc->why_under,
+                 k->script ? "paper under weight (view elevation/90°) is 0 in every frame that shows the cloud"
+                           : "paper under weight is 0: the cloud stays below the horizon by more than the half diagonal");
+    }
+    return 0;
+}
+
+/* The transmittance map: made for a physical shadow that shows. */
+static unsigned plan_trans(const cu_scene *s, cu_plan_cloud *pc, const char *swhy) {
+    if (pc->casts_shadow && s->shadows == CU_SHADOWS_PHYSICAL) {
+        snprintf(pc->why_trans, sizeof pc->why_trans, "physical shadows: %s", swhy);
+        return CU_PLAN_TRANS;
+    }
+    if (s->shadows == CU_SHADOWS_OFF) {
+        snprintf(pc->why_trans, sizeof pc->why_trans, "shadows are off");
+    } else if (!s->has_terrain) {
+        snprintf(pc->why_trans, sizeof pc->why_trans, "no terrain to cast shadows on");
+    } else if (s->shadows == CU_SHADOWS_PAPER) {
+        snprintf(pc->why_trans, sizeof pc->why_trans, "paper shadows use the under view");
+    } else {
+        snprintf(pc->why_trans, sizeof pc->why_trans, "no visible shadow: %s", swhy);
+    }
+    return 0;
+}
+
+/* Pixels per side of the ring and under views (products prod): the bake's resolution res, or a
+ * reduced one when the cloud never covers that many pixels on screen (docs/plan.md, "Resolution"). */
+static int plan_resolution(const cu_scene *s, const cu_plan_inputs *in, cu_plan_cloud *pc, unsigned prod, bool edited,
+                           int res) {
+    double pmax = pc->max_pixels, dmin = pc->min_distance;
+    bool under_shadow = pc->casts_shadow && s->shadows == CU_SHADOWS_PAPER;
+    if (!(prod & (CU_PLAN_RING | CU_PLAN_UNDER))) {
+        snprintf(pc->why_resolution, sizeof pc->why_resolution, "%s", prod ? "shadow map only: the bake's resolution" : "nothing baked");
+    } else if (under_shadow) {
+        snprintf(pc->why_resolution, sizeof pc->why_resolution,
+                 "kept at %d: paper shadows project the under view onto the terrain", res);
+    } else if (in->exact) {
+        snprintf(pc->why_resolution, sizeof pc->why_resolution, "kept at %d: exact plan (no resolution reduction)", res);
+    } else if (edited || in->script_edits_bake) {
+        snprintf(pc->why_resolution, sizeof pc->why_resolution, "kept at %d: the script edits %s", res,
+                 edited ? "this cloud" : "the bake settings");
+    } else if (!isfinite(pmax)) {
+        snprintf(pc->why_resolution, sizeof pc->why_resolution, "kept at %d: unbounded on-screen size (the eye may enter the bounding sphere, or it spans 90° off axis)", res);
+    } else {
+        int want = reduced_resolution(res, ceil(pmax));
+        if (want < res) {
+            snprintf(pc->why_resolution, sizeof pc->why_resolution,
+                     "%d: at most %.0f px on screen (%.0f m away at closest); %d×%d rays per pixel", want, pmax, dmin,
+                     res / want, res / want);
+            res = want;
+        } else {
+            snprintf(pc->why_resolution, sizeof pc->why_resolution, "kept at %d: up to %.0f px on screen", res, pmax);
+        }
+    }
+    return prod ? res : 0;
+}
+
+/* The plan of cloud i alone (sharing comes after): what the camera can see of it, its products
+ * and their resolution, each decision with its reason. */
+static void plan_cloud(const cu_scene *s, const cu_plan_inputs *in, const cam *k, bool shadows_on, int i,
+                       cu_plan_cloud *pc) {
+    const cu_cloud_desc *c = &s->clouds[i];
+    cu_bake_settings st = cu_scene_cloud_bake(s, i);
+    if (!(st.ray_step > 0)) st.ray_step = 0.5;
+    cu_v3 C = cu_v3_from(c->position);
+    double R = fmax(cu_cloud_bounding_radius(c), 1.0);
+    bool edited = is_edited(in, i);
+    pc->source = -1;
+
+    /* distances, elevation, on-screen size, under weight */
+    reach a = k->script ? reach_script(s, k, i, C, R) : reach_region(s, k, C, R, &st);
+    pc->min_distance = a.dmin;
+    pc->max_elevation = a.emax;
+    pc->max_under_weight = a.obmax;
+    pc->max_pixels = a.pmax;
+    pc->visible = a.seen || edited;
+
+    char swhy[160] = "";
+    pc->casts_shadow = shadows_on && (edited || in->script_edits_sun || shadow_visible(s, k, c, R, swhy, sizeof swhy));
+    if (shadows_on && (edited || in->script_edits_sun))
+        snprintf(swhy, sizeof swhy, "the script %s", edited ? "edits this cloud" : "moves the sun");
+
+    unsigned prod = plan_ring(pc, k, edited, R);
+    prod |= plan_under(s, pc, k, edited, C.y, &st, swhy);
+    prod |= plan_trans(s, pc, swhy);
+    pc->products = prod;
+    pc->resolution = plan_resolution(s, in, pc, prod, edited, st.resolution);
+    pc->trans_resolution = (prod & CU_PLAN_TRANS) ? st.resolution : 0;
+    pc->views = (prod & CU_PLAN_RING) ? st.views : 0;
+    pc->settings = st; /* the full resolution: reduced views are supersampled on its grid */
+    pc->share_key = share_key(c, &st, &s->sun);
+}
+
+/* Sharing: among clouds with the same key (resolution left out: the group takes the largest),
+ * the first in scene order bakes and the others point at it. Sorted, so 100000 clouds are
+ * grouped in n log n. False: out of memory. */
+static bool plan_shares(const cu_scene *s, const cu_plan_inputs *in, cu_plan *p) {
+    share_item *items = malloc((size_t)s->cloud_count * sizeof *items);
+    if (!items) return false;
+    int n = 0;
+    for (int i = 0; i < s->cloud_count; i++) {
+        cu_plan_cloud *pc = &p->clouds[i];
+        if (!pc->products || is_edited(in, i)) continue;
+        cu_bake_settings a = pc->settings;
+        a.resolution = 1;
+        items[n++] = (share_item){share_key(&s->clouds[i], &a, &s->sun), i};
+    }
+    qsort(items, (size_t)n, sizeof *items, cmp_share);
+    int run = 0; /* first item of the current run of equal keys: its cloud bakes */
+    for (int q = 1; q < n; q++) {
+        if (items[q].key != items[run].key) {
+            run = q;
+            continue;
+        }
+        int i = items[q].index, j = items[run].index;
+        cu_plan_cloud *pc = &p->clouds[i], *pj = &p->clouds[j];
+        pc->source = j;
+        pc->ring_phi0 = wrap360(s->clouds[i].yaw - s->clouds[j].yaw);
+        pj->products |= pc->products;
+        if (pc->resolution > pj->resolution) pj->resolution = pc->resolution;
+        if (pc->trans_resolution > pj->trans_resolution) pj->trans_resolution = pc->trans_resolution;
+        if (pc->settings.resolution > pj->settings.resolution) pj->settings.resolution = pc->settings.resolution;
+        if (pj->views < pc->views) pj->views = pc->views;
+        snprintf(pc->why_shared, sizeof pc->why_shared, "same model, settings, height and object-space sun as '%s'%s",
+                 s->clouds[j].name, pc->ring_phi0 != 0 ? " (rotated: ring_phi0 = Δyaw)" : "");
+        /* members with other bake resolutions: a reduced view must still divide the grid */
+        if (pj->resolution > 0 && pj->settings.resolution % pj->resolution != 0) pj->resolution = pj->settings.resolution;
+    }
+    free(items);
+    return true;
+}
+
+/* Estimates and totals: of everything, and of what the plan bakes. */
+static void plan_totals(const cu_scene *s, cu_plan *p) {
+    for (int i = 0; i < s->cloud_count; i++) {
+        cu_plan_cloud *pc = &p->clouds[i];
+        cu_bake_settings full = cu_scene_cloud_bake(s, i);
+        if (!(full.ray_step > 0)) full.ray_step = 0.5;
+        cu_plan_estimate ef = cu_plan_estimate_cloud(&s->clouds[i], &full, CU_PLAN_ALL, 0, 0, &p->costs);
+        est_add(&p->everything, &ef);
+        if (pc->source == -1 && pc->products) {
+            pc->est = cu_plan_estimate_cloud(&s->clouds[i], &pc->settings, pc->products, pc->resolution,
+                                             pc->trans_resolution, &p->costs);
+            est_add(&p->plan, &pc->est);
+            p->baked_sets++;
+            if (pc->products & CU_PLAN_RING) p->ring_views += pc->settings.views;
+            if (pc->products & CU_PLAN_UNDER) p->under_views++;
+            if (pc->products & CU_PLAN_TRANS) p->transmittance_maps++;
+        }
+    }
+}
+
+/* The systems the plan schedules, each with its reason. */
+static void plan_systems(const cu_scene *s, cu_plan *p) {
+    bool any_drawn = false, any_shadow = false;
+    for (int i = 0; i < s->cloud_count; i++) {
+        any_drawn |= (p->clouds[i].products & (CU_PLAN_RING)) != 0;
+        any_shadow |= p->clouds[i].casts_shadow;
+    }
+    cu_plan_build_features(&p->systems[4].scheduled, &p->systems[5].scheduled);
+    p->systems[0] = (cu_plan_system){.name = "terrain", .scheduled = s->has_terrain};
+    snprintf(p->systems[0].why, sizeof p->systems[0].why, "%s", s->has_terrain ? "the scene has a terrain" : "no terrain");
+    p->systems[1] = (cu_plan_system){.name = "cloud_bake_dispatch", .scheduled = p->baked_sets > 0};
+    if (p->baked_sets > 0) snprintf(p->systems[1].why, sizeof p->systems[1].why, "%d baked sets", p->baked_sets);
+    else snprintf(p->systems[1].why, sizeof p->systems[1].why, "nothing to bake");
+    p->systems[2] = (cu_plan_system){.name = "cloud_blend_weights", .scheduled = any_drawn};
+    snprintf(p->systems[2].why, sizeof p->systems[2].why, "%s", any_drawn ? "clouds are drawn" : "no cloud is drawn");
+    p->systems[3] = (cu_plan_system){.name = "cloud_shadow", .scheduled = any_shadow};
+    snprintf(p->systems[3].why, sizeof p->systems[3].why, "%s",
+             any_shadow ? "a cloud casts a visible shadow"
+                        : s->shadows == CU_SHADOWS_OFF ? "shadows are off"
+                                                       : !s->has_terrain ? "no terrain" : "no visible shadow");
+    bool gl = p->systems[4].scheduled, ed = p->systems[5].scheduled;
+    p->systems[4].name = "renderer_gl";
+    snprintf(p->systems[4].why, sizeof p->systems[4].why, "%s", gl ? "built with CUMULUS_HAVE_GL" : "built without GL: left out");
+    p->systems[5].name = "editor";
+    snprintf(p->systems[5].why, sizeof p->systems[5].why, "%s", ed ? "built with CUMULUS_HAVE_EDITOR" : "built without the editor: left out");
+}
+
 cu_status cu_plan_make(const cu_scene *s, const cu_plan_inputs *in0, cu_plan *p, cu_error *err) {
     cu_plan_inputs in0z;
     memset(&in0z, 0, sizeof in0z);
@@ -385,235 +656,14 @@ cu_status cu_plan_make(const cu_scene *s, const cu_plan_inputs *in0, cu_plan *p,
         }
     }
     bool shadows_on = s->shadows != CU_SHADOWS_OFF && s->has_terrain;
-
-    for (int i = 0; i < s->cloud_count; i++) {
-        const cu_cloud_desc *c = &s->clouds[i];
-        cu_plan_cloud *pc = &p->clouds[i];
-        cu_bake_settings st = cu_scene_cloud_bake(s, i);
-        if (!(st.ray_step > 0)) st.ray_step = 0.5;
-        cu_v3 C = cu_v3_from(c->position);
-        double R = fmax(cu_cloud_bounding_radius(c), 1.0);
-        bool edited = is_edited(in, i);
-        pc->source = -1;
-
-        /* distances, elevation, on-screen size, under weight */
-        double dmin = INFINITY, emax = -90, obmax = 0, pmax = 0;
-        bool seen = false;
-        if (k.script) {
-            for (int f = 0; f < k.frames; f++) {
-                double th, d;
-                dmin = fmin(dmin, cu_v3_len(cu_v3_sub(C, cu_v3_from(k.eye[f]))));
-                if (!frame_sees(&k, f, C, R, &th, &d)) continue;
-                seen = true;
-                cu_blend_input bi = cu_blend_input_for_cloud(s, i, cu_v3_from(k.eye[f]), cu_v3_from(k.look[f]));
-                cu_blend_result br;
-                cu_blend_compute(&bi, &br);
-                obmax = fmax(obmax, br.under_weight);
-                double r = hypot(C.x - k.eye[f][0], C.z - k.eye[f][2]);
-                emax = fmax(emax, atan2(C.y - k.eye[f][1], r) * DEG);
-                pmax = fmax(pmax, screen_pixels(R, d, fmin(th, k.hd), k.fov, k.h));
-            }
-        } else {
-            double cp[3] = {C.x, C.y, C.z};
-            dmin = dist_point_box(cp, k.lo, k.hi);
-            seen = (dmin - R * M_SQRT2) * cos(k.hd / DEG) <= k.far_plane;
-            /* ground distance range from the eye rectangle to the centre's ground projection */
-            double dx = C.x < k.lo[0] ? k.lo[0] - C.x : C.x > k.hi[0] ? C.x - k.hi[0] : 0;
-            double dz = C.z < k.lo[2] ? k.lo[2] - C.z : C.z > k.hi[2] ? C.z - k.hi[2] : 0;
-            double rmin = hypot(dx, dz);
-            double fx = fmax(fabs(C.x - k.lo[0]), fabs(C.x - k.hi[0])), fz = fmax(fabs(C.z - k.lo[2]), fabs(C.z - k.hi[2]));
-            double rmax = hypot(fx, fz);
-            double hmax = C.y - k.lo[1];
-            if (hmax > 0) emax = rmin > 0 ? atan2(hmax, rmin) * DEG : 90.0;
-            else emax = rmax > 0 ? atan2(hmax, rmax) * DEG : -90.0;
-            if (s->runtime.under == CU_UNDER_CALIBRATED) {
-                double eb = cu_blend_bake_elevation(C.y, 0.0, st.view_distance);
-                obmax = clampd((emax - eb) / (90.0 - eb), 0, 1);
-            } else {
-                /* paper: OB = view elevation / 90; with the cloud on screen the view direction
-                 * can be raised up to e + α + the half diagonal */
-                double alpha = dmin > R ? asin(R / dmin) * DEG : 90.0;
-                obmax = clampd((emax + alpha + k.hd) / 90.0, 0, 1);
-            }
-            pmax = screen_pixels(R, dmin, k.hd, k.fov, k.h);
-        }
-        pc->min_distance = dmin;
-        pc->max_elevation = emax;
-        pc->max_under_weight = obmax;
-        pc->max_pixels = pmax;
-        pc->visible = seen || edited;
-
-        char swhy[160] = "";
-        pc->casts_shadow = shadows_on && (edited || in->script_edits_sun || shadow_visible(s, &k, c, R, swhy, sizeof swhy));
-        if (shadows_on && (edited || in->script_edits_sun))
-            snprintf(swhy, sizeof swhy, "the script %s", edited ? "edits this cloud" : "moves the sun");
-
-        unsigned prod = 0;
-        /* ring views */
-        if (pc->visible) {
-            prod |= CU_PLAN_RING;
-            if (edited) snprintf(pc->why_ring, sizeof pc->why_ring, "the script edits this cloud: kept in full");
-            else
-                snprintf(pc->why_ring, sizeof pc->why_ring, "visible: %.0f m from the closest allowed eye (far plane %.0f m)",
-                         fmax(dmin - R, 0), k.far_plane);
-        } else {
-            snprintf(pc->why_ring, sizeof pc->why_ring,
-                     k.script ? "never on screen within the far plane (%.0f m) in any script frame"
-                              : "beyond the far plane (%.0f m, eye-space depth) from every allowed position",
-                     k.far_plane);
-        }
-        /* under view */
-        bool under_draw = pc->visible && (obmax > 0 || edited);
-        bool under_shadow = pc->casts_shadow && s->shadows == CU_SHADOWS_PAPER;
-        if (under_draw || under_shadow) {
-            prod |= CU_PLAN_UNDER;
-            if (edited) snprintf(pc->why_under, sizeof pc->why_under, "the script edits this cloud: kept in full");
-            else if (under_draw)
-                snprintf(pc->why_under, sizeof pc->why_under, "under weight reaches %.3f (%s mode, centre up to %.1f° high)",
-                         obmax, s->runtime.under == CU_UNDER_CALIBRATED ? "calibrated" : "paper", emax);
-            else snprintf(pc->why_under, sizeof pc->why_under, "paper shadows project it (%s)", swhy);
-        } else if (!pc->visible) {
-            snprintf(pc->why_under, sizeof pc->why_under, "not visible");
-        } else if (s->runtime.under == CU_UNDER_CALIBRATED) {
-            snprintf(pc->why_under, sizeof pc->why_under,
-                     "calibrated under weight is 0 below e_b = %.1f°; the centre is at most %.1f° high",
-                     cu_blend_bake_elevation(C.y, 0.0, st.view_distance), emax);
-        } else {
-            snprintf(pc->why_under, sizeof pc->why_under,
-                     k.script ? "paper under weight (view elevation/90°) is 0 in every frame that shows the cloud"
-                              : "paper under weight is 0: the cloud stays below the horizon by more than the half diagonal");
-        }
-        /* transmittance map */
-        if (pc->casts_shadow && s->shadows == CU_SHADOWS_PHYSICAL) {
-            prod |= CU_PLAN_TRANS;
-            snprintf(pc->why_trans, sizeof pc->why_trans, "physical shadows: %s", swhy);
-        } else if (s->shadows == CU_SHADOWS_OFF) {
-            snprintf(pc->why_trans, sizeof pc->why_trans, "shadows are off");
-        } else if (!s->has_terrain) {
-            snprintf(pc->why_trans, sizeof pc->why_trans, "no terrain to cast shadows on");
-        } else if (s->shadows == CU_SHADOWS_PAPER) {
-            snprintf(pc->why_trans, sizeof pc->why_trans, "paper shadows use the under view");
-        } else {
-            snprintf(pc->why_trans, sizeof pc->why_trans, "no visible shadow: %s", swhy);
-        }
-        /* resolution */
-        int res = st.resolution;
-        if (!(prod & (CU_PLAN_RING | CU_PLAN_UNDER))) {
-            snprintf(pc->why_resolution, sizeof pc->why_resolution, "%s", prod ? "shadow map only: the bake's resolution" : "nothing baked");
-        } else if (under_shadow) {
-            snprintf(pc->why_resolution, sizeof pc->why_resolution,
-                     "kept at %d: paper shadows project the under view onto the terrain", res);
-        } else if (in->exact) {
-            snprintf(pc->why_resolution, sizeof pc->why_resolution, "kept at %d: exact plan (no resolution reduction)", res);
-        } else if (edited || in->script_edits_bake) {
-            snprintf(pc->why_resolution, sizeof pc->why_resolution, "kept at %d: the script edits %s", res,
-                     edited ? "this cloud" : "the bake settings");
-        } else if (!isfinite(pmax)) {
-            snprintf(pc->why_resolution, sizeof pc->why_resolution, "kept at %d: unbounded on-screen size (the eye may enter the bounding sphere, or it spans 90° off axis)", res);
-        } else {
-            int want = reduced_resolution(res, ceil(pmax));
-            if (want < res) {
-                snprintf(pc->why_resolution, sizeof pc->why_resolution,
-                         "%d: at most %.0f px on screen (%.0f m away at closest); %d×%d rays per pixel", want, pmax, dmin,
-                         res / want, res / want);
-                res = want;
-            } else {
-                snprintf(pc->why_resolution, sizeof pc->why_resolution, "kept at %d: up to %.0f px on screen", res, pmax);
-            }
-        }
-        if (!prod) res = 0;
-        pc->products = prod;
-        pc->resolution = res;
-        pc->trans_resolution = (prod & CU_PLAN_TRANS) ? st.resolution : 0;
-        pc->views = (prod & CU_PLAN_RING) ? st.views : 0;
-        pc->settings = st; /* the full resolution: reduced views are supersampled on its grid */
-        pc->share_key = share_key(c, &st, &s->sun);
+    for (int i = 0; i < s->cloud_count; i++) plan_cloud(s, in, &k, shadows_on, i, &p->clouds[i]);
+    if (s->cloud_count > 1 && !in->script_edits_sun && !plan_shares(s, in, p)) {
+        cu_plan_free(p);
+        cu_error_set(err, CU_EXIT_IO, "PLAN: out of memory");
+        return CU_EXIT_IO;
     }
-
-    /* sharing: among clouds with the same key (resolution left out: the group takes the largest),
-     * the first in scene order bakes and the others point at it. Sorted, so 100000 clouds are
-     * grouped in n log n. */
-    if (s->cloud_count > 1 && !in->script_edits_sun) {
-        share_item *items = malloc((size_t)s->cloud_count * sizeof *items);
-        if (!items) {
-            cu_plan_free(p);
-            cu_error_set(err, CU_EXIT_IO, "PLAN: out of memory");
-            return CU_EXIT_IO;
-        }
-        int n = 0;
-        for (int i = 0; i < s->cloud_count; i++) {
-            cu_plan_cloud *pc = &p->clouds[i];
-            if (!pc->products || is_edited(in, i)) continue;
-            cu_bake_settings a = pc->settings;
-            a.resolution = 1;
-            items[n++] = (share_item){share_key(&s->clouds[i], &a, &s->sun), i};
-        }
-        qsort(items, (size_t)n, sizeof *items, cmp_share);
-        int run = 0; /* first item of the current run of equal keys: its cloud bakes */
-        for (int q = 1; q < n; q++) {
-            if (items[q].key != items[run].key) {
-                run = q;
-                continue;
-            }
-            int i = items[q].index, j = items[run].index;
-            cu_plan_cloud *pc = &p->clouds[i], *pj = &p->clouds[j];
-            pc->source = j;
-            pc->ring_phi0 = wrap360(s->clouds[i].yaw - s->clouds[j].yaw);
-            pj->products |= pc->products;
-            if (pc->resolution > pj->resolution) pj->resolution = pc->resolution;
-            if (pc->trans_resolution > pj->trans_resolution) pj->trans_resolution = pc->trans_resolution;
-            if (pc->settings.resolution > pj->settings.resolution) pj->settings.resolution = pc->settings.resolution;
-            if (pj->views < pc->views) pj->views = pc->views;
-            snprintf(pc->why_shared, sizeof pc->why_shared, "same model, settings, height and object-space sun as '%s'%s",
-                     s->clouds[j].name, pc->ring_phi0 != 0 ? " (rotated: ring_phi0 = Δyaw)" : "");
-            /* members with other bake resolutions: a reduced view must still divide the grid */
-            if (pj->resolution > 0 && pj->settings.resolution % pj->resolution != 0) pj->resolution = pj->settings.resolution;
-        }
-        free(items);
-    }
-
-    /* estimates and totals */
-    for (int i = 0; i < s->cloud_count; i++) {
-        cu_plan_cloud *pc = &p->clouds[i];
-        cu_bake_settings full = cu_scene_cloud_bake(s, i);
-        if (!(full.ray_step > 0)) full.ray_step = 0.5;
-        cu_plan_estimate ef = cu_plan_estimate_cloud(&s->clouds[i], &full, CU_PLAN_ALL, 0, 0, &p->costs);
-        est_add(&p->everything, &ef);
-        if (pc->source == -1 && pc->products) {
-            pc->est = cu_plan_estimate_cloud(&s->clouds[i], &pc->settings, pc->products, pc->resolution,
-                                             pc->trans_resolution, &p->costs);
-            est_add(&p->plan, &pc->est);
-            p->baked_sets++;
-            if (pc->products & CU_PLAN_RING) p->ring_views += pc->settings.views;
-            if (pc->products & CU_PLAN_UNDER) p->under_views++;
-            if (pc->products & CU_PLAN_TRANS) p->transmittance_maps++;
-        }
-    }
-
-    /* systems */
-    bool any_drawn = false, any_shadow = false;
-    for (int i = 0; i < s->cloud_count; i++) {
-        any_drawn |= (p->clouds[i].products & (CU_PLAN_RING)) != 0;
-        any_shadow |= p->clouds[i].casts_shadow;
-    }
-    cu_plan_build_features(&p->systems[4].scheduled, &p->systems[5].scheduled);
-    p->systems[0] = (cu_plan_system){.name = "terrain", .scheduled = s->has_terrain};
-    snprintf(p->systems[0].why, sizeof p->systems[0].why, "%s", s->has_terrain ? "the scene has a terrain" : "no terrain");
-    p->systems[1] = (cu_plan_system){.name = "cloud_bake_dispatch", .scheduled = p->baked_sets > 0};
-    if (p->baked_sets > 0) snprintf(p->systems[1].why, sizeof p->systems[1].why, "%d baked sets", p->baked_sets);
-    else snprintf(p->systems[1].why, sizeof p->systems[1].why, "nothing to bake");
-    p->systems[2] = (cu_plan_system){.name = "cloud_blend_weights", .scheduled = any_drawn};
-    snprintf(p->systems[2].why, sizeof p->systems[2].why, "%s", any_drawn ? "clouds are drawn" : "no cloud is drawn");
-    p->systems[3] = (cu_plan_system){.name = "cloud_shadow", .scheduled = any_shadow};
-    snprintf(p->systems[3].why, sizeof p->systems[3].why, "%s",
-             any_shadow ? "a cloud casts a visible shadow"
-                        : s->shadows == CU_SHADOWS_OFF ? "shadows are off"
-                                                       : !s->has_terrain ? "no terrain" : "no visible shadow");
-    bool gl = p->systems[4].scheduled, ed = p->systems[5].scheduled;
-    p->systems[4].name = "renderer_gl";
-    snprintf(p->systems[4].why, sizeof p->systems[4].why, "%s", gl ? "built with CUMULUS_HAVE_GL" : "built without GL: left out");
-    p->systems[5].name = "editor";
-    snprintf(p->systems[5].why, sizeof p->systems[5].why, "%s", ed ? "built with CUMULUS_HAVE_EDITOR" : "built without the editor: left out");
+    plan_totals(s, p);
+    plan_systems(s, p);
     return 0;
 }
 
