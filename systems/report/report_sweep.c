@@ -678,13 +678,43 @@ static cu_status write_index(const ctx *c, cu_error *err) {
     return st;
 }
 
-cu_status cu_report_run(const cu_report_desc *d, cu_error *err) {
-    if (!d || !d->scene || !d->out_dir || d->cloud < 0 || d->cloud >= d->scene->cloud_count) {
-        cu_error_set(err, CU_EXIT_INPUT, "report: --cloud: no such cloud (the scene has %d)", d && d->scene ? d->scene->cloud_count : 0);
-        return CU_EXIT_INPUT;
-    }
-    ctx *c = calloc(1, sizeof *c);
-    if (!c) return CU_EXIT_IO;
+/* ---- the report ------------------------------------------------------------------------------- */
+
+/* The values of every sweep: the full report's or the quick one's. */
+typedef struct sweeps {
+    const int *n, *orders;
+    const double *M, *R, *V, *T, *S, *E, *D, *tau;
+    int nn, nM, nR, nV, nT, nS, nE, nD, ntau, nord;
+    int neyes, nveyes; /* held-out observers of the billboard and of the volume sweeps */
+} sweeps;
+
+static sweeps sweeps_for(bool q) {
+    static const int n_full[] = {4, 8, 16, 32, 64, 128}, n_quick[] = {4, 8, 32};
+    static const double M_full[] = {1, 2, 3, 4, 6}, M_quick[] = {1, 3};
+    static const double R_full[] = {1, 2, 4, 6, 8, 12, 16}, R_quick[] = {2, 4};
+    static const double V_full[] = {25, 50, 100, 200}, V_quick[] = {25, 50};
+    static const double T_full[] = {19, 91, 181, 1801, 18001, 0}, T_quick[] = {181, 0};
+    static const double S_full[] = {2, 1, 0.5, 0.25}, S_quick[] = {1, 0.5};
+    static const double E_full[] = {0, 15, 30, 45, 60, 75, 90}, E_quick[] = {0, 45, 90};
+    static const double D_full[] = {0.25, 0.5, 1, 2, 4}, D_quick[] = {0.5, 1, 2};
+    static const double tau_full[] = {1, 10, 50}, tau_quick[] = {1};
+    static const int ord_full[] = {1, 2, 3, 0}, ord_quick[] = {1, 0};
+    return (sweeps){.n = q ? n_quick : n_full, .nn = q ? 3 : 6,
+                    .M = q ? M_quick : M_full, .nM = q ? 2 : 5,
+                    .R = q ? R_quick : R_full, .nR = q ? 2 : 7,
+                    .V = q ? V_quick : V_full, .nV = q ? 2 : 4,
+                    .T = q ? T_quick : T_full, .nT = q ? 2 : 6,
+                    .S = q ? S_quick : S_full, .nS = q ? 2 : 4,
+                    .E = q ? E_quick : E_full, .nE = q ? 3 : 7,
+                    .D = q ? D_quick : D_full, .nD = q ? 3 : 5,
+                    .tau = q ? tau_quick : tau_full, .ntau = q ? 1 : 3,
+                    .orders = q ? ord_quick : ord_full, .nord = q ? 2 : 4,
+                    .neyes = q ? 1 : 4, .nveyes = q ? 1 : 2};
+}
+
+/* The context of a report of cloud d->cloud: settings, output folder, the reference's grid, the
+ * summary file's header. */
+static cu_status report_setup(ctx *c, const cu_report_desc *d, cu_error *err) {
     c->d = d;
     c->cloud = d->scene->clouds[d->cloud];
     c->base = cu_scene_cloud_bake(d->scene, d->cloud);
@@ -698,14 +728,13 @@ cu_status cu_report_run(const cu_report_desc *d, cu_error *err) {
     c->centre = cu_v3_from(c->cloud.position);
     c->radius = fmax(cu_cloud_bounding_radius(&c->cloud), 1.0);
     cu_status st = cu_mkdirs(d->out_dir, err);
-    if (st) goto out;
+    if (st) return st;
     if (!(c->cloud.position[1] > 0)) {
         cu_error_set(err, CU_EXIT_INPUT, "report: cloud '%s' must be above the ground", c->cloud.name);
-        st = CU_EXIT_INPUT;
-        goto out;
+        return CU_EXIT_INPUT;
     }
     st = cu_cloud_voxelize(&c->cloud, c->ref_voxels, c->threads, &c->ref_grid, err);
-    if (st) goto out;
+    if (st) return st;
     char spath[1100];
     cu_path_join(spath, sizeof spath, d->out_dir, "summary.txt");
     c->summary = fopen(spath, "w");
@@ -714,27 +743,192 @@ cu_status cu_report_run(const cu_report_desc *d, cu_error *err) {
                             "bake voxels %d, n %d, M %d, R %d, %s\n\n",
                 c->cloud.name, c->cloud.ellipsoid_count, c->cloud.extinction, c->cloud.albedo, c->res, c->res, c->spp,
                 c->ref_voxels, c->base.voxels, c->base.views, c->base.orders, c->base.pattern_radius, d->quick ? "quick" : "full");
+    return 0;
+}
 
-    /* sweep values */
-    static const int n_full[] = {4, 8, 16, 32, 64, 128}, n_quick[] = {4, 8, 32};
-    static const double M_full[] = {1, 2, 3, 4, 6}, M_quick[] = {1, 3};
-    static const double R_full[] = {1, 2, 4, 6, 8, 12, 16}, R_quick[] = {2, 4};
-    static const double V_full[] = {25, 50, 100, 200}, V_quick[] = {25, 50};
-    static const double T_full[] = {19, 91, 181, 1801, 18001, 0}, T_quick[] = {181, 0};
-    static const double S_full[] = {2, 1, 0.5, 0.25}, S_quick[] = {1, 0.5};
+/* Ring views n (paper and linear blend) and the blend sweep (n = 8, 32); *def: the view set at
+ * the default n, kept for the sweeps that follow. */
+static cu_status sweep_n(ctx *c, const cu_cloud_volume *cv, double load_s, const sweeps *v, const cu_v3 *eyes,
+                         baked *def, cu_error *err) {
+    const bool q = c->d->quick;
+    row rows[MAX_ROWS], brows[MAX_ROWS];
+    int nrow = 0, nbrow = 0;
+    cu_status st = 0;
+    for (int i = 0; i < v->nn && !st; i++) {
+        baked b;
+        st = bake_views(c, cv, load_s, v->n[i], &b, err);
+        for (int mode = 0; mode < 2 && !st; mode++) {
+            row *r = &rows[nrow++];
+            memset(r, 0, sizeof *r);
+            snprintf(r->series, sizeof r->series, "%s", mode ? "linear" : "paper");
+            snprintf(r->value, sizeof r->value, "%d", v->n[i]);
+            r->xval = v->n[i];
+            r->load_s = load_s;
+            st = eval_billboard(c, cv, &b, mode, CU_UNDER_CALIBRATED, eyes, v->neyes, r, err);
+            if (!st && (v->n[i] == 8 || v->n[i] == 32)) brows[nbrow++] = *r;
+        }
+        char w[32];
+        snprintf(w, sizeof w, "n=%d", v->n[i]);
+        progress(c, w);
+        if (!st && v->n[i] == (q ? 32 : c->base.views)) *def = b;
+        else baked_free(&b);
+    }
+    if (!st) st = write_csv(c, "n", rows, nrow, err);
+    if (!st) st = plot_rows(c, "n.svg", "ring views n: billboard vs path tracer", "bake time (s, wall)", "relative RMSE of radiance", rows, nrow, 1, 0, err);
+    if (!st) st = plot_rows(c, "n_vs_volume.svg", "ring views n: billboard vs volume render (same position)", "bake time (s, wall)",
+                            "relative RMSE vs volume render", rows, nrow, 1, 1, err);
+    if (!st) summary_rows(c, "n", rows, nrow);
+    if (!st) st = write_csv(c, "blend", brows, nbrow, err);
+    if (!st) st = plot_rows(c, "blend.svg", "blend paper vs linear (n = 8, 32)", "frame time, CPU (ms)", "relative RMSE vs volume render", brows, nbrow, 2, 1, err);
+    if (!st) summary_rows(c, "blend", brows, nbrow);
+    return st;
+}
+
+/* Self-check of the whole billboard path (blend weights, quad frame, compositing): at a baked
+ * position (ring view 0, the ring's own elevation, calibrated under: OB = 0) the frame must
+ * reproduce the baked view (SPEC §5), i.e. equal the volume render from there. */
+static cu_status check_baked_position(ctx *c, const cu_cloud_volume *cv, const baked *def, cu_error *err) {
+    if (!def->views) {
+        cu_error_set(err, CU_EXIT_IO, "report: default view set missing");
+        return CU_EXIT_IO;
+    }
+    row chk;
+    memset(&chk, 0, sizeof chk);
+    cu_v3 e0 = ring_eye(c, 0.0, 1.0, -1);
+    cu_status st = eval_billboard(c, cv, def, CU_BLEND_PAPER, CU_UNDER_CALIBRATED, &e0, 1, &chk, err);
+    if (c->summary && !st)
+        fprintf(c->summary, "baked-position check (phi = 0, n = %d): billboard vs volume render rel RMSE %.3g, alpha RMSE vs path tracer %.4f\n\n",
+                def->n, chk.rel_rmse_self, chk.m.rmse_alpha);
+    if (!st && !(chk.rel_rmse_self < 1e-3)) {
+        cu_error_set(err, CU_EXIT_CHECK, "report: at a baked position the billboard differs from the baked view by %g "
+                                         "(relative RMSE; SPEC §5 asks it to reproduce it)", chk.rel_rmse_self);
+        st = CU_EXIT_CHECK;
+    }
+    return st;
+}
+
+/* Observer elevation and the under mode (paper, calibrated), with the default view set. */
+static cu_status sweep_elevation(ctx *c, const cu_cloud_volume *cv, const baked *def, double load_s, const sweeps *v,
+                                 cu_error *err) {
+    row rows[MAX_ROWS], brows[MAX_ROWS];
+    int nrow = 0, nbrow = 0;
+    cu_status st = 0;
+    for (int i = 0; i < v->nE && !st; i++)
+        for (int mode = 0; mode < 2 && !st; mode++) {
+            row *r = &rows[nrow++];
+            memset(r, 0, sizeof *r);
+            snprintf(r->series, sizeof r->series, "%s", mode ? "calibrated" : "paper");
+            snprintf(r->value, sizeof r->value, "%g", v->E[i]);
+            cu_v3 e = ring_eye(c, k_ring_phi[0], 1.0, v->E[i]);
+            r->load_s = load_s;
+            st = eval_billboard(c, cv, def, c->d->scene->runtime.blend, mode, &e, 1, r, err);
+            if (!st && mode == CU_UNDER_CALIBRATED) brows[nbrow++] = *r;
+            progress(c, "elevation");
+        }
+    if (!st) st = write_csv(c, "under", rows, nrow, err);
+    if (!st) st = plot_rows(c, "under.svg", "under layer paper vs calibrated over elevation", "frame time, CPU (ms)", "relative RMSE vs path tracer", rows, nrow, 2, 0, err);
+    if (!st) summary_rows(c, "under", rows, nrow);
+    if (!st) st = write_csv(c, "elevation", brows, nbrow, err);
+    if (!st) st = plot_rows(c, "elevation.svg", "observer elevation (centre seen from the eye)", "frame time, CPU (ms)", "relative RMSE vs path tracer", brows, nbrow, 2, 0, err);
+    return st;
+}
+
+/* Observer distance (a multiple of the bake's view distance), with the default view set. */
+static cu_status sweep_distance(ctx *c, const cu_cloud_volume *cv, const baked *def, double load_s, const sweeps *v,
+                                cu_error *err) {
+    row rows[MAX_ROWS];
+    int nrow = 0;
+    cu_status st = 0;
+    for (int i = 0; i < v->nD && !st; i++) {
+        row *r = &rows[nrow++];
+        memset(r, 0, sizeof *r);
+        double k = v->D[i];
+        snprintf(r->series, sizeof r->series, "distance");
+        snprintf(r->value, sizeof r->value, "%gx", k);
+        cu_v3 e = ring_eye(c, k_ring_phi[0], k, -1);
+        r->load_s = load_s;
+        st = eval_billboard(c, cv, def, c->d->scene->runtime.blend, CU_UNDER_CALIBRATED, &e, 1, r, err);
+        progress(c, "distance");
+    }
+    if (!st) st = write_csv(c, "distance", rows, nrow, err);
+    if (!st) st = plot_rows(c, "distance.svg", "observer distance / bake view distance", "frame time, CPU (ms)", "relative RMSE vs path tracer", rows, nrow, 2, 0, err);
+    if (!st) summary_rows(c, "distance", rows, nrow);
+    return st;
+}
+
+/* The billboard sweeps, on one light field cv at the scene settings (loaded in load_s). */
+static cu_status billboard_sweeps(ctx *c, const cu_cloud_volume *cv, double load_s, const sweeps *v, const cu_v3 *eyes,
+                                  cu_error *err) {
+    baked def = {0};
+    cu_status st = sweep_n(c, cv, load_s, v, eyes, &def, err);
+    if (!st) st = check_baked_position(c, cv, &def, err);
+    if (!st) st = sweep_elevation(c, cv, &def, load_s, v, err);
+    if (!st) st = sweep_distance(c, cv, &def, load_s, v, err);
+    baked_free(&def);
+    return st;
+}
+
+/* The volume sweeps (the light model); their points are appended to all. */
+static cu_status volume_sweeps(ctx *c, const sweeps *v, const cu_v3 *eyes, row *all, int *nall, cu_error *err) {
     static const double A_all[] = {0, 1};
-    static const double E_full[] = {0, 15, 30, 45, 60, 75, 90}, E_quick[] = {0, 45, 90};
-    static const double D_full[] = {0.25, 0.5, 1, 2, 4}, D_quick[] = {0.5, 1, 2};
-    static const double tau_full[] = {1, 10, 50}, tau_quick[] = {1};
-    static const int ord_full[] = {1, 2, 3, 0}, ord_quick[] = {1, 0};
-    const bool q = d->quick;
-    const int *nv = q ? n_quick : n_full;
-    int nn = q ? 3 : 6, nM = q ? 2 : 5, nR = q ? 2 : 7, nV = q ? 2 : 4, nT = q ? 2 : 6, nS = q ? 2 : 4, nE = q ? 3 : 7,
-        nD = q ? 3 : 5, ntau = q ? 1 : 3, nord = q ? 2 : 4;
-    int neyes = q ? 1 : 4, nveyes = q ? 1 : 2;
+    cu_status st = volume_sweep(c, "M", P_M, v->M, v->nM, v->nM - 1, eyes, v->nveyes, all, nall, err);
+    if (!st) st = volume_sweep(c, "radius", P_RADIUS, v->R, v->nR, v->nR - 1, eyes, v->nveyes, all, nall, err);
+    if (!st) st = volume_sweep(c, "voxels", P_VOXELS, v->V, v->nV, v->nV - 1, eyes, v->nveyes, all, nall, err);
+    /* the cosine table matters only near the forward peak: its sweep also looks at the cloud from
+     * the anti-sun side (eye = centre − slant·L, looking toward the sun through the cloud) */
+    cu_v3 teyes[2];
+    {
+        cu_v3 L = cu_v3_norm(cu_v3_from(c->sun.direction));
+        double slant = cu_v3_len(cu_v3_sub(eyes[0], c->centre));
+        teyes[0] = cu_v3_sub(c->centre, cu_v3_scale(L, slant));
+        teyes[1] = eyes[0];
+    }
+    if (!st) st = volume_sweep(c, "table", P_TABLE, v->T, v->nT, v->nT - 1, teyes, c->d->quick ? 1 : 2, all, nall, err);
+    if (!st) st = volume_sweep(c, "step", P_STEP, v->S, v->nS, v->nS - 1, eyes, v->nveyes, all, nall, err);
+    if (!st) st = volume_sweep(c, "absorption", P_ABSORB, A_all, 2, 1, eyes, v->nveyes, all, nall, err);
+    return st;
+}
+
+/* Pareto over every bake setting of the volume sweeps: series = sweep. */
+static cu_status pareto_all(ctx *c, row *all, int nall, cu_error *err) {
+    for (int i = 0; i < nall; i++) {
+        char v[32], lab[80];
+        memcpy(v, all[i].value, sizeof v);
+        snprintf(lab, sizeof lab, "%s=%s", all[i].series, v);
+        snprintf(all[i].value, sizeof all[i].value, "%.31s", lab);
+    }
+    cu_status st = plot_rows(c, "pareto.svg", "every bake setting: error vs cost", "bake cost: light + one view (s, wall)",
+                             "relative RMSE of radiance", all, nall, 0, 0, err);
+    if (!st)
+        st = plot_rows(c, "pareto_self.svg", "every bake setting: error of the setting alone (vs that sweep's finest point)",
+                       "bake cost: light + one view (s, wall)", "relative RMSE vs the finest setting", all, nall, 0, 1, err);
+    if (!st && c->summary) {
+        double xs[256], ys[256];
+        bool on[256];
+        for (int i = 0; i < nall; i++) { xs[i] = all[i].load_s + all[i].view_s; ys[i] = fabs(all[i].m.rel_rmse); }
+        cu_report_pareto(xs, ys, nall, on);
+        fprintf(c->summary, "## Pareto front over the bake settings (cost = light + one view, s; rel_rmse vs path tracer)\n");
+        for (int i = 0; i < nall; i++)
+            if (on[i]) fprintf(c->summary, "%-20s cost %.3f s  rel_rmse %.4f  ssim %.4f\n", all[i].value, xs[i], ys[i], all[i].m.ssim);
+        fprintf(c->summary, "\n");
+    }
+    return st;
+}
+
+cu_status cu_report_run(const cu_report_desc *d, cu_error *err) {
+    if (!d || !d->scene || !d->out_dir || d->cloud < 0 || d->cloud >= d->scene->cloud_count) {
+        cu_error_set(err, CU_EXIT_INPUT, "report: --cloud: no such cloud (the scene has %d)", d && d->scene ? d->scene->cloud_count : 0);
+        return CU_EXIT_INPUT;
+    }
+    ctx *c = calloc(1, sizeof *c);
+    if (!c) return CU_EXIT_IO;
+    cu_status st = report_setup(c, d, err);
+    if (st) goto out;
+
+    const sweeps v = sweeps_for(d->quick);
     cu_v3 eyes[4];
     for (int i = 0; i < 4; i++) eyes[i] = ring_eye(c, k_ring_phi[i], 1.0, -1);
-    c->total = nn + nM + nR + 2 * nV + 2 * nT + nS + 2 + nE * 2 + nD + ntau * nord + 1;
+    c->total = v.nn + v.nM + v.nR + 2 * v.nV + 2 * v.nT + v.nS + 2 + v.nE * 2 + v.nD + v.ntau * v.nord + 1;
 
     row *all = calloc(256, sizeof *all);
     int nall = 0;
@@ -749,137 +943,12 @@ cu_status cu_report_run(const cu_report_desc *d, cu_error *err) {
     if (st) { free(all); goto out; }
     double load_s = cu_now() - t0;
     progress(c, "light field");
-    row rows[MAX_ROWS], brows[MAX_ROWS];
-    int nrow = 0, nbrow = 0;
-    baked def = {0};
-    for (int i = 0; i < nn && !st; i++) {
-        baked b;
-        st = bake_views(c, &cv, load_s, nv[i], &b, err);
-        for (int mode = 0; mode < 2 && !st; mode++) {
-            row *r = &rows[nrow++];
-            memset(r, 0, sizeof *r);
-            snprintf(r->series, sizeof r->series, "%s", mode ? "linear" : "paper");
-            snprintf(r->value, sizeof r->value, "%d", nv[i]);
-            r->xval = nv[i];
-            r->load_s = load_s;
-            st = eval_billboard(c, &cv, &b, mode, CU_UNDER_CALIBRATED, eyes, neyes, r, err);
-            if (!st && (nv[i] == 8 || nv[i] == 32)) brows[nbrow++] = *r;
-        }
-        char w[32];
-        snprintf(w, sizeof w, "n=%d", nv[i]);
-        progress(c, w);
-        if (!st && nv[i] == (q ? 32 : c->base.views)) def = b;
-        else baked_free(&b);
-    }
-    if (!st) st = write_csv(c, "n", rows, nrow, err);
-    if (!st) st = plot_rows(c, "n.svg", "ring views n: billboard vs path tracer", "bake time (s, wall)", "relative RMSE of radiance", rows, nrow, 1, 0, err);
-    if (!st) st = plot_rows(c, "n_vs_volume.svg", "ring views n: billboard vs volume render (same position)", "bake time (s, wall)",
-                            "relative RMSE vs volume render", rows, nrow, 1, 1, err);
-    if (!st) summary_rows(c, "n", rows, nrow);
-    if (!st) st = write_csv(c, "blend", brows, nbrow, err);
-    if (!st) st = plot_rows(c, "blend.svg", "blend paper vs linear (n = 8, 32)", "frame time, CPU (ms)", "relative RMSE vs volume render", brows, nbrow, 2, 1, err);
-    if (!st) summary_rows(c, "blend", brows, nbrow);
-    if (!st && !def.views) {
-        cu_error_set(err, CU_EXIT_IO, "report: default view set missing");
-        st = CU_EXIT_IO;
-    }
-    /* Self-check of the whole billboard path (blend weights, quad frame, compositing): at a baked
-     * position (ring view 0, the ring's own elevation, calibrated under: OB = 0) the frame must
-     * reproduce the baked view (SPEC §5), i.e. equal the volume render from there. */
-    if (!st) {
-        row chk;
-        memset(&chk, 0, sizeof chk);
-        cu_v3 e0 = ring_eye(c, 0.0, 1.0, -1);
-        st = eval_billboard(c, &cv, &def, CU_BLEND_PAPER, CU_UNDER_CALIBRATED, &e0, 1, &chk, err);
-        if (c->summary && !st)
-            fprintf(c->summary, "baked-position check (phi = 0, n = %d): billboard vs volume render rel RMSE %.3g, alpha RMSE vs path tracer %.4f\n\n",
-                    def.n, chk.rel_rmse_self, chk.m.rmse_alpha);
-        if (!st && !(chk.rel_rmse_self < 1e-3)) {
-            cu_error_set(err, CU_EXIT_CHECK, "report: at a baked position the billboard differs from the baked view by %g "
-                                             "(relative RMSE; SPEC §5 asks it to reproduce it)", chk.rel_rmse_self);
-            st = CU_EXIT_CHECK;
-        }
-    }
-    /* elevation and under mode */
-    nrow = 0;
-    nbrow = 0;
-    for (int i = 0; i < nE && !st; i++)
-        for (int mode = 0; mode < 2 && !st; mode++) {
-            row *r = &rows[nrow++];
-            memset(r, 0, sizeof *r);
-            snprintf(r->series, sizeof r->series, "%s", mode ? "calibrated" : "paper");
-            snprintf(r->value, sizeof r->value, "%g", q ? E_quick[i] : E_full[i]);
-            cu_v3 e = ring_eye(c, k_ring_phi[0], 1.0, q ? E_quick[i] : E_full[i]);
-            r->load_s = load_s;
-            st = eval_billboard(c, &cv, &def, c->d->scene->runtime.blend, mode, &e, 1, r, err);
-            if (!st && mode == CU_UNDER_CALIBRATED) brows[nbrow++] = *r;
-            progress(c, "elevation");
-        }
-    if (!st) st = write_csv(c, "under", rows, nrow, err);
-    if (!st) st = plot_rows(c, "under.svg", "under layer paper vs calibrated over elevation", "frame time, CPU (ms)", "relative RMSE vs path tracer", rows, nrow, 2, 0, err);
-    if (!st) summary_rows(c, "under", rows, nrow);
-    if (!st) st = write_csv(c, "elevation", brows, nbrow, err);
-    if (!st) st = plot_rows(c, "elevation.svg", "observer elevation (centre seen from the eye)", "frame time, CPU (ms)", "relative RMSE vs path tracer", brows, nbrow, 2, 0, err);
-    /* distance */
-    nrow = 0;
-    for (int i = 0; i < nD && !st; i++) {
-        row *r = &rows[nrow++];
-        memset(r, 0, sizeof *r);
-        double k = q ? D_quick[i] : D_full[i];
-        snprintf(r->series, sizeof r->series, "distance");
-        snprintf(r->value, sizeof r->value, "%gx", k);
-        cu_v3 e = ring_eye(c, k_ring_phi[0], k, -1);
-        r->load_s = load_s;
-        st = eval_billboard(c, &cv, &def, c->d->scene->runtime.blend, CU_UNDER_CALIBRATED, &e, 1, r, err);
-        progress(c, "distance");
-    }
-    if (!st) st = write_csv(c, "distance", rows, nrow, err);
-    if (!st) st = plot_rows(c, "distance.svg", "observer distance / bake view distance", "frame time, CPU (ms)", "relative RMSE vs path tracer", rows, nrow, 2, 0, err);
-    if (!st) summary_rows(c, "distance", rows, nrow);
-    baked_free(&def);
+    st = billboard_sweeps(c, &cv, load_s, &v, eyes, err);
     cu_cloud_volume_unload(&cv);
 
-    /* volume sweeps: the light model */
-    if (!st) st = volume_sweep(c, "M", P_M, q ? M_quick : M_full, nM, nM - 1, eyes, nveyes, all, &nall, err);
-    if (!st) st = volume_sweep(c, "radius", P_RADIUS, q ? R_quick : R_full, nR, nR - 1, eyes, nveyes, all, &nall, err);
-    if (!st) st = volume_sweep(c, "voxels", P_VOXELS, q ? V_quick : V_full, nV, nV - 1, eyes, nveyes, all, &nall, err);
-    /* the cosine table matters only near the forward peak: its sweep also looks at the cloud from
-     * the anti-sun side (eye = centre − slant·L, looking toward the sun through the cloud) */
-    cu_v3 teyes[2];
-    {
-        cu_v3 L = cu_v3_norm(cu_v3_from(c->sun.direction));
-        double slant = cu_v3_len(cu_v3_sub(eyes[0], c->centre));
-        teyes[0] = cu_v3_sub(c->centre, cu_v3_scale(L, slant));
-        teyes[1] = eyes[0];
-    }
-    if (!st) st = volume_sweep(c, "table", P_TABLE, q ? T_quick : T_full, nT, nT - 1, teyes, q ? 1 : 2, all, &nall, err);
-    if (!st) st = volume_sweep(c, "step", P_STEP, q ? S_quick : S_full, nS, nS - 1, eyes, nveyes, all, &nall, err);
-    if (!st) st = volume_sweep(c, "absorption", P_ABSORB, A_all, 2, 1, eyes, nveyes, all, &nall, err);
-    if (!st) {
-        /* Pareto over every bake setting: series = sweep */
-        for (int i = 0; i < nall; i++) {
-            char v[32], lab[80];
-            memcpy(v, all[i].value, sizeof v);
-            snprintf(lab, sizeof lab, "%s=%s", all[i].series, v);
-            snprintf(all[i].value, sizeof all[i].value, "%.31s", lab);
-        }
-        st = plot_rows(c, "pareto.svg", "every bake setting: error vs cost", "bake cost: light + one view (s, wall)",
-                       "relative RMSE of radiance", all, nall, 0, 0, err);
-        if (!st)
-            st = plot_rows(c, "pareto_self.svg", "every bake setting: error of the setting alone (vs that sweep's finest point)",
-                           "bake cost: light + one view (s, wall)", "relative RMSE vs the finest setting", all, nall, 0, 1, err);
-        if (!st && c->summary) {
-            double xs[256], ys[256];
-            bool on[256];
-            for (int i = 0; i < nall; i++) { xs[i] = all[i].load_s + all[i].view_s; ys[i] = fabs(all[i].m.rel_rmse); }
-            cu_report_pareto(xs, ys, nall, on);
-            fprintf(c->summary, "## Pareto front over the bake settings (cost = light + one view, s; rel_rmse vs path tracer)\n");
-            for (int i = 0; i < nall; i++)
-                if (on[i]) fprintf(c->summary, "%-20s cost %.3f s  rel_rmse %.4f  ssim %.4f\n", all[i].value, xs[i], ys[i], all[i].m.ssim);
-            fprintf(c->summary, "\n");
-        }
-    }
-    if (!st) st = orders_tau_sweep(c, q ? tau_quick : tau_full, ntau, q ? ord_quick : ord_full, nord, eyes[0], err);
+    if (!st) st = volume_sweeps(c, &v, eyes, all, &nall, err);
+    if (!st) st = pareto_all(c, all, nall, err);
+    if (!st) st = orders_tau_sweep(c, v.tau, v.ntau, v.orders, v.nord, eyes[0], err);
     if (!st) st = write_index(c, err);
     if (!st && c->summary)
         fprintf(c->summary, "reference: %d images, %.1f s, mean rel_rms (per-pixel noise / mean) %.3f\n", c->ref_count,
