@@ -420,6 +420,184 @@ static bool script_adds_clouds(const cu_play_script *s) {
     return false;
 }
 
+/* Start the steps due at time t, in order (*next: the first step not started yet): actions change
+ * the world before this frame is drawn, a wait for bakes waits here. Point assertions and
+ * screenshots look at the frame once it is drawn (point_steps). */
+static cu_status start_due_steps(runner *R, double t, int *next) {
+    const cu_play_script *s = R->s;
+    const cu_play_host *h = R->h;
+    cu_status rc;
+    while (*next < s->step_count && s->steps[*next].t <= t + 1e-9) {
+        const cu_play_step *st = &s->steps[*next];
+        if (st->kind <= CU_PLAY_BAKE_SETTING) {
+            if ((rc = cu_play_apply_action(&R->scene, s, st, R->err))) return rc;
+            if ((rc = h->apply(h->user, s, st, R->err))) return rc;
+        } else if (st->kind == CU_PLAY_WAIT_BAKES) {
+            cu_play_item it;
+            bool have = false;
+            if ((rc = wait_bakes(R, st, &it, &have, t))) return rc;
+            if (have && (rc = push_item(R->r, &it))) return rc;
+        }
+        (*next)++;
+    }
+    return 0;
+}
+
+/* Advance the host to frame k and draw it into R->cur, seen from the script's camera at time t
+ * (*v); *cpu_ms, *wall_ms: what the step and the drawing cost. Steps first_due..next-1 are due at
+ * this frame. */
+static cu_status draw_frame(runner *R, int k, double t, int first_due, int next, cu_play_view *v, double *cpu_ms,
+                            double *wall_ms) {
+    const cu_play_script *s = R->s;
+    const cu_play_host *h = R->h;
+    cu_status rc;
+    double c0 = cpu_now(), w0 = cu_now();
+    if ((rc = h->step(h->user, k ? s->step : 0, R->err))) return rc;
+    *v = (cu_play_view){.fov = s->fov > 0 ? s->fov : (R->scene.camera.fov > 0 ? R->scene.camera.fov : 60),
+                        .width = s->width, .height = s->height};
+    cu_play_camera_at(s, &R->scene, t, v->eye, v->look);
+    R->cur.want_clouds = needs_clouds_layer(R, t);
+    for (int i = first_due; i < next; i++) /* metrics may be measured on the clouds alone */
+        if (s->steps[i].kind == CU_PLAY_ASSERT_METRIC) R->cur.want_clouds = true;
+    if (R->cur.want_clouds) memset(R->cur.clouds.rgba, 0, (size_t)s->width * (size_t)s->height * 4 * sizeof(float));
+    if ((rc = h->render(h->user, v, &R->cur, R->err))) return rc;
+    *cpu_ms = (cpu_now() - c0) * 1e3;
+    *wall_ms = (cu_now() - w0) * 1e3;
+    return 0;
+}
+
+/* Feed the frame at time t to the interval assertions open at t: its cost (frame time), its
+ * change from the previous frame (no pop; moved: the camera moved since). */
+static cu_status track_intervals(runner *R, double t, bool moved, double cpu_ms, double wall_ms) {
+    const cu_play_script *s = R->s;
+    cu_status rc;
+    for (int i = 0; i < s->step_count; i++) {
+        const cu_play_step *st = &s->steps[i];
+        track *tk = &R->tracks[i];
+        if (tk->done || t < st->t - 1e-9 || t > st->until + 1e-9) continue;
+        if (st->kind == CU_PLAY_ASSERT_FRAME) {
+            double ms = st->wall ? wall_ms : cpu_ms;
+            tk->sum += ms;
+            tk->n++;
+            if (ms > tk->max) {
+                tk->max = ms;
+                tk->max_t_frame = t;
+            }
+        } else if (st->kind == CU_PLAY_ASSERT_NO_POP) {
+            char why[300];
+            if (!st->whole_frame && R->scene_has_clouds && clouds_missing(R, why, sizeof why)) {
+                tk->unavailable = true;
+                snprintf(tk->why, sizeof tk->why, "%.250s", why);
+                continue;
+            }
+            /* a pair counts when both frames lie in the interval and the camera moved */
+            if (R->have_prev && moved && t - s->step >= st->t - 1e-9) {
+                double ch;
+                long px = 0;
+                if (st->whole_frame) {
+                    ch = cu_play_image_mae(R->cur.rgba8, R->prev.rgba8, s->width, s->height);
+                    px = (long)s->width * s->height;
+                } else {
+                    ch = cu_play_cloud_change(&R->cur.clouds, &R->prev.clouds, &px);
+                }
+                tk->cloud_pixels_seen += px;
+                if ((rc = track_push(tk, ch, t))) {
+                    cu_error_set(R->err, CU_EXIT_IO, "play: out of memory");
+                    return rc;
+                }
+                if (ch > tk->max_change || tk->nchanges == 1) {
+                    tk->max_change = ch;
+                    tk->max_t = t;
+                }
+            }
+        }
+    }
+    return 0;
+}
+
+/* The point steps due at this frame (first_due..next-1): screenshots and point assertions. */
+static cu_status point_steps(runner *R, int first_due, int next, double t) {
+    const cu_play_desc *d = R->d;
+    cu_play_report *r = R->r;
+    cu_status rc;
+    for (int i = first_due; i < next; i++) {
+        const cu_play_step *st = &R->s->steps[i];
+        if (st->kind == CU_PLAY_SCREENSHOT && d->out_dir) {
+            char name[300];
+            snprintf(name, sizeof name, "%s.png", st->file);
+            if ((rc = write_png(d->out_dir, name, &R->cur, R->err))) return rc;
+            if (r->screenshots < 64) snprintf(r->screenshot_files[r->screenshots], 128, "%.120s", name);
+            r->screenshots++;
+        } else if (st->kind == CU_PLAY_ASSERT_IMAGE || st->kind == CU_PLAY_ASSERT_BAKES || st->kind == CU_PLAY_ASSERT_METRIC) {
+            cu_play_item it;
+            item_init(&it, st);
+            double m0 = cu_now();
+            check_point(R, st, &it, t);
+            it.seconds = cu_now() - m0;
+            if ((rc = push_item(r, &it))) return rc;
+        }
+    }
+    return 0;
+}
+
+/* The verdicts of the intervals that end at frame k (time t); the last frame ends every one. */
+static cu_status end_intervals(runner *R, cu_play_item *pending, int k, double t) {
+    const cu_play_script *s = R->s;
+    cu_status rc;
+    for (int i = 0; i < s->step_count; i++) {
+        const cu_play_step *st = &s->steps[i];
+        if ((st->kind != CU_PLAY_ASSERT_NO_POP && st->kind != CU_PLAY_ASSERT_FRAME) || R->tracks[i].done) continue;
+        if (st->until <= t + 1e-9 || k == s->frames - 1) {
+            if (st->t > t + 1e-9) continue;
+            item_init(&pending[i], st);
+            finish_interval(R, st, &R->tracks[i], &pending[i]);
+            R->tracks[i].done = true;
+            if ((rc = push_item(R->r, &pending[i]))) return rc;
+        }
+    }
+    return 0;
+}
+
+/* Frame k's row of frames.csv (the header first): camera, cost, change from the previous frame. */
+static void frame_csv_row(runner *R, int k, double t, const cu_play_view *v, double cpu_ms, double wall_ms) {
+    const cu_play_script *s = R->s;
+    double fch = R->have_prev ? cu_play_image_mae(R->cur.rgba8, R->prev.rgba8, s->width, s->height) : 0;
+    long cpx = 0;
+    double cch = R->have_prev && R->cur.want_clouds && R->prev_had_clouds ? cu_play_cloud_change(&R->cur.clouds, &R->prev.clouds, &cpx) : NAN;
+    if (k == 0) csv_row(R, "frame,t,eye_x,eye_y,eye_z,look_x,look_y,look_z,cpu_ms,wall_ms,frame_change,cloud_change,cloud_pixels\n");
+    csv_row(R, "%d,%.6f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.6f,%.6f,%ld\n", k, t, v->eye[0], v->eye[1], v->eye[2],
+            v->look[0], v->look[1], v->look[2], cpu_ms, wall_ms, fch, cch, cpx);
+}
+
+/* The frame just drawn becomes the previous one (the next frame draws into the other buffer). */
+static void frame_advance(runner *R, const cu_play_view *v) {
+    cu_play_frame tmp = R->prev;
+    R->prev = R->cur;
+    R->cur = tmp;
+    R->have_prev = true;
+    R->prev_had_clouds = R->prev.want_clouds;
+    memcpy(R->prev_eye, v->eye, sizeof v->eye);
+    memcpy(R->prev_look, v->look, sizeof v->look);
+}
+
+/* Anything not reached fails (cannot happen after validation, but never drop an assertion);
+ * next: the first step never started. */
+static cu_status fail_unreached(runner *R, int next) {
+    const cu_play_script *s = R->s;
+    cu_status rc;
+    for (int i = 0; i < s->step_count; i++) {
+        const cu_play_step *st = &s->steps[i];
+        bool interval = st->kind == CU_PLAY_ASSERT_NO_POP || st->kind == CU_PLAY_ASSERT_FRAME;
+        if ((interval && !R->tracks[i].done) || (!interval && cu_play_step_is_assertion(st->kind) && i >= next)) {
+            cu_play_item it;
+            item_init(&it, st);
+            verdict(&it, CU_PLAY_FAILED, NAN, 0, st->t, "never evaluated (the run ended at %g s)", (s->frames - 1) * s->step);
+            if ((rc = push_item(R->r, &it))) return rc;
+        }
+    }
+    return 0;
+}
+
 cu_status cu_play_run(const cu_play_desc *d, cu_play_report *r, cu_error *err) {
     memset(r, 0, sizeof *r);
     const cu_play_script *s = d->script;
@@ -447,33 +625,11 @@ cu_status cu_play_run(const cu_play_desc *d, cu_play_report *r, cu_error *err) {
     double cpu_sum = 0, wall_sum = 0;
     for (int k = 0; k < s->frames; k++) {
         double t = k * s->step;
-        /* steps due now, in order: actions change the world before this frame is drawn; point
-         * assertions and screenshots look at this frame (after it is drawn, below). */
         int first_due = next;
-        while (next < s->step_count && s->steps[next].t <= t + 1e-9) {
-            const cu_play_step *st = &s->steps[next];
-            if (st->kind <= CU_PLAY_BAKE_SETTING) {
-                if ((rc = cu_play_apply_action(&R.scene, s, st, err))) goto done;
-                if ((rc = h->apply(h->user, s, st, err))) goto done;
-            } else if (st->kind == CU_PLAY_WAIT_BAKES) {
-                cu_play_item it;
-                bool have = false;
-                if ((rc = wait_bakes(&R, st, &it, &have, t))) goto done;
-                if (have && (rc = push_item(r, &it))) goto done;
-            }
-            next++;
-        }
-        double c0 = cpu_now(), w0 = cu_now();
-        if ((rc = h->step(h->user, k ? s->step : 0, err))) goto done;
-        cu_play_view v = {.fov = s->fov > 0 ? s->fov : (R.scene.camera.fov > 0 ? R.scene.camera.fov : 60),
-                          .width = s->width, .height = s->height};
-        cu_play_camera_at(s, &R.scene, t, v.eye, v.look);
-        R.cur.want_clouds = needs_clouds_layer(&R, t);
-        for (int i = first_due; i < next; i++) /* metrics may be measured on the clouds alone */
-            if (s->steps[i].kind == CU_PLAY_ASSERT_METRIC) R.cur.want_clouds = true;
-        if (R.cur.want_clouds) memset(R.cur.clouds.rgba, 0, (size_t)s->width * (size_t)s->height * 4 * sizeof(float));
-        if ((rc = h->render(h->user, &v, &R.cur, err))) goto done;
-        double cpu_ms = (cpu_now() - c0) * 1e3, wall_ms = (cu_now() - w0) * 1e3;
+        if ((rc = start_due_steps(&R, t, &next))) goto done;
+        cu_play_view v;
+        double cpu_ms, wall_ms;
+        if ((rc = draw_frame(&R, k, t, first_due, next, &v, &cpu_ms, &wall_ms))) goto done;
         cpu_sum += cpu_ms;
         wall_sum += wall_ms;
         if (cpu_ms > r->frame_cpu_ms_max) r->frame_cpu_ms_max = cpu_ms;
@@ -482,112 +638,19 @@ cu_status cu_play_run(const cu_play_desc *d, cu_play_report *r, cu_error *err) {
         bool moved = false;
         for (int c = 0; c < 3; c++)
             if (fabs(v.eye[c] - R.prev_eye[c]) > 1e-9 || fabs(v.look[c] - R.prev_look[c]) > 1e-9) moved = true;
-
-        /* interval assertions */
-        for (int i = 0; i < s->step_count; i++) {
-            const cu_play_step *st = &s->steps[i];
-            track *tk = &R.tracks[i];
-            if (tk->done || t < st->t - 1e-9 || t > st->until + 1e-9) continue;
-            if (st->kind == CU_PLAY_ASSERT_FRAME) {
-                double ms = st->wall ? wall_ms : cpu_ms;
-                tk->sum += ms;
-                tk->n++;
-                if (ms > tk->max) {
-                    tk->max = ms;
-                    tk->max_t_frame = t;
-                }
-            } else if (st->kind == CU_PLAY_ASSERT_NO_POP) {
-                char why[300];
-                if (!st->whole_frame && R.scene_has_clouds && clouds_missing(&R, why, sizeof why)) {
-                    tk->unavailable = true;
-                    snprintf(tk->why, sizeof tk->why, "%.250s", why);
-                    continue;
-                }
-                /* a pair counts when both frames lie in the interval and the camera moved */
-                if (R.have_prev && moved && t - s->step >= st->t - 1e-9) {
-                    double ch;
-                    long px = 0;
-                    if (st->whole_frame) {
-                        ch = cu_play_image_mae(R.cur.rgba8, R.prev.rgba8, s->width, s->height);
-                        px = (long)s->width * s->height;
-                    } else {
-                        ch = cu_play_cloud_change(&R.cur.clouds, &R.prev.clouds, &px);
-                    }
-                    tk->cloud_pixels_seen += px;
-                    if ((rc = track_push(tk, ch, t))) {
-                        cu_error_set(err, CU_EXIT_IO, "play: out of memory");
-                        goto done;
-                    }
-                    if (ch > tk->max_change || tk->nchanges == 1) {
-                        tk->max_change = ch;
-                        tk->max_t = t;
-                    }
-                }
-            }
-        }
-        /* point steps due at this frame */
-        for (int i = first_due; i < next; i++) {
-            const cu_play_step *st = &s->steps[i];
-            if (st->kind == CU_PLAY_SCREENSHOT && d->out_dir) {
-                char name[300];
-                snprintf(name, sizeof name, "%s.png", st->file);
-                if ((rc = write_png(d->out_dir, name, &R.cur, err))) goto done;
-                if (r->screenshots < 64) snprintf(r->screenshot_files[r->screenshots], 128, "%.120s", name);
-                r->screenshots++;
-            } else if (st->kind == CU_PLAY_ASSERT_IMAGE || st->kind == CU_PLAY_ASSERT_BAKES || st->kind == CU_PLAY_ASSERT_METRIC) {
-                cu_play_item it;
-                item_init(&it, st);
-                double m0 = cu_now();
-                check_point(&R, st, &it, t);
-                it.seconds = cu_now() - m0;
-                if ((rc = push_item(r, &it))) goto done;
-            }
-        }
-        /* intervals that ended at this frame */
-        for (int i = 0; i < s->step_count; i++) {
-            const cu_play_step *st = &s->steps[i];
-            if ((st->kind != CU_PLAY_ASSERT_NO_POP && st->kind != CU_PLAY_ASSERT_FRAME) || R.tracks[i].done) continue;
-            if (st->until <= t + 1e-9 || k == s->frames - 1) {
-                if (st->t > t + 1e-9) continue;
-                item_init(&pending[i], st);
-                finish_interval(&R, st, &R.tracks[i], &pending[i]);
-                R.tracks[i].done = true;
-                if ((rc = push_item(r, &pending[i]))) goto done;
-            }
-        }
-        {
-            double fch = R.have_prev ? cu_play_image_mae(R.cur.rgba8, R.prev.rgba8, s->width, s->height) : 0;
-            long cpx = 0;
-            double cch = R.have_prev && R.cur.want_clouds && R.prev_had_clouds ? cu_play_cloud_change(&R.cur.clouds, &R.prev.clouds, &cpx) : NAN;
-            if (k == 0) csv_row(&R, "frame,t,eye_x,eye_y,eye_z,look_x,look_y,look_z,cpu_ms,wall_ms,frame_change,cloud_change,cloud_pixels\n");
-            csv_row(&R, "%d,%.6f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.6f,%.6f,%ld\n", k, t, v.eye[0], v.eye[1], v.eye[2],
-                    v.look[0], v.look[1], v.look[2], cpu_ms, wall_ms, fch, cch, cpx);
-        }
+        if ((rc = track_intervals(&R, t, moved, cpu_ms, wall_ms))) goto done;
+        if ((rc = point_steps(&R, first_due, next, t))) goto done;
+        if ((rc = end_intervals(&R, pending, k, t))) goto done;
+        frame_csv_row(&R, k, t, &v, cpu_ms, wall_ms);
         if (d->frames_dir) {
             char name[64];
             snprintf(name, sizeof name, "frame_%05d.png", k);
             if ((rc = write_png(d->frames_dir, name, &R.cur, err))) goto done;
         }
         if (d->on_frame) d->on_frame(d->on_frame_user, k, s->frames, t, &R.cur);
-        cu_play_frame tmp = R.prev;
-        R.prev = R.cur;
-        R.cur = tmp;
-        R.have_prev = true;
-        R.prev_had_clouds = R.prev.want_clouds;
-        memcpy(R.prev_eye, v.eye, sizeof v.eye);
-        memcpy(R.prev_look, v.look, sizeof v.look);
+        frame_advance(&R, &v);
     }
-    /* anything not reached (cannot happen after validation, but never drop an assertion) */
-    for (int i = 0; i < s->step_count; i++) {
-        const cu_play_step *st = &s->steps[i];
-        bool interval = st->kind == CU_PLAY_ASSERT_NO_POP || st->kind == CU_PLAY_ASSERT_FRAME;
-        if ((interval && !R.tracks[i].done) || (!interval && cu_play_step_is_assertion(st->kind) && i >= next)) {
-            cu_play_item it;
-            item_init(&it, st);
-            verdict(&it, CU_PLAY_FAILED, NAN, 0, st->t, "never evaluated (the run ended at %g s)", (s->frames - 1) * s->step);
-            if ((rc = push_item(r, &it))) goto done;
-        }
-    }
+    if ((rc = fail_unreached(&R, next))) goto done;
     if (d->out_dir && R.csv) {
         char path[1100];
         cu_path_join(path, sizeof path, d->out_dir, "frames.csv");
