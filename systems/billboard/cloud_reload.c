@@ -211,28 +211,13 @@ static bool remap_entities(cu_clouds *m, const int *remap, int old_count) {
     return ok;
 }
 
-cu_status cu_clouds_reload_scene(cu_clouds *m, const cu_scene *sc, int *changed, cu_error *err) {
-    if (changed) *changed = 0;
-    if (!m || !sc) return CU_EXIT_INPUT;
-    const int nn = sc->cloud_count, no = m->set_count;
-    cu_scene *own = calloc(1, sizeof *own);
-    int *match = malloc((size_t)(nn > 0 ? nn : 1) * sizeof *match);  /* new cloud → old set, -1 added */
-    int *remap = malloc((size_t)(no > 0 ? no : 1) * sizeof *remap);  /* old set → new index, -1 removed */
-    cu_view_set *ns = calloc((size_t)(nn > 0 ? nn : 1), sizeof *ns);
-    bool copied = own && cu_reflect_copy(&cu_type_scene, own, sc);
-    if (!copied || !match || !remap || !ns) {
-        if (copied) cu_scene_free(own);
-        free(own);
-        free(match);
-        free(remap);
-        free(ns);
-        cu_error_set(err, CU_EXIT_IO, "out of memory");
-        return CU_EXIT_IO;
-    }
-    /* Which running set each new cloud continues: the same name first (the editor's identity of a
-     * cloud); then, among the rest, a set baked with the same hash (a renamed cloud keeps its
-     * views); then the set at the same index (renamed and edited in place: rebaked, but its
-     * entities stay). What is left over is added (new set, entity, bake) or removed. */
+/* Which running set each of the nn clouds of own continues (match: new cloud → old set, -1 added;
+ * remap: old set → new index, -1 removed): the same name first (the editor's identity of a
+ * cloud); then, among the rest, a set baked with the same hash (a renamed cloud keeps its
+ * views); then the set at the same index (renamed and edited in place: rebaked, but its
+ * entities stay). What is left over is added (new set, entity, bake) or removed. */
+static void match_sets(cu_clouds *m, const cu_scene *own, int nn, int *match, int *remap) {
+    const int no = m->set_count;
     for (int o = 0; o < no; o++) remap[o] = -1;
     for (int i = 0; i < nn; i++) {
         match[i] = -1;
@@ -248,51 +233,40 @@ cu_status cu_clouds_reload_scene(cu_clouds *m, const cu_scene *sc, int *changed,
     }
     for (int i = 0; i < nn && i < no; i++)
         if (match[i] < 0 && remap[i] < 0) match[i] = i, remap[i] = i;
-    bool ok = true;
-    for (int i = 0; i < nn && ok; i++) {
-        if (match[i] >= 0) continue;
-        ns[i].plan_index = -1;
-        ok = cu_clouds_set_init(m, &ns[i], own, i);
-    }
-    if (!ok) { /* out of memory before anything changed: the running scene stays */
-        for (int i = 0; i < nn; i++) {
-            if (match[i] >= 0) continue;
-            free(ns[i].slots);
-            cu_reflect_free(&cu_type_cloud, &ns[i].desc);
+}
+
+/* The sets change places (clouds added, removed or reordered): removed sets are released with
+ * their entities, kept ones move into ns (where the added ones are already made), which
+ * becomes m->sets. Returns how many were removed. */
+static int restructure_sets(cu_clouds *m, int nn, const int *match, const int *remap, cu_view_set *ns) {
+    const int no = m->set_count;
+    int removed = 0;
+    /* plan shares with a removed cloud end first: a copy that showed the removed original's
+     * set gets its entity back and bakes on its own; a removed copy's entity (an entity of
+     * its original's set standing at the copy's place) becomes its own, so it goes with it */
+    for (int o = 0; o < no; o++)
+        if (remap[o] < 0) cu_clouds_plan_unshare_all(m, o, true);
+    if (!remap_entities(m, remap, no)) CU_WARN("CLOUDS", "reload: out of memory: entities of removed clouds kept");
+    for (int o = 0; o < no; o++)
+        if (remap[o] < 0) {
+            set_release(m, &m->sets[o]);
+            removed++;
         }
-        cu_scene_free(own);
-        free(own);
-        free(match);
-        free(remap);
-        free(ns);
-        cu_error_set(err, CU_EXIT_IO, "out of memory");
-        return CU_EXIT_IO;
-    }
-    int n = 0, added = 0, removed = 0;
-    bool structural = nn != no;
-    for (int o = 0; o < no; o++) structural |= remap[o] != o;
-    if (structural) {
-        /* plan shares with a removed cloud end first: a copy that showed the removed original's
-         * set gets its entity back and bakes on its own; a removed copy's entity (an entity of
-         * its original's set standing at the copy's place) becomes its own, so it goes with it */
-        for (int o = 0; o < no; o++)
-            if (remap[o] < 0) cu_clouds_plan_unshare_all(m, o, true);
-        if (!remap_entities(m, remap, no)) CU_WARN("CLOUDS", "reload: out of memory: entities of removed clouds kept");
-        for (int o = 0; o < no; o++)
-            if (remap[o] < 0) {
-                set_release(m, &m->sets[o]);
-                removed++;
-            }
-        for (int i = 0; i < nn; i++)
-            if (match[i] >= 0) {
-                ns[i] = m->sets[match[i]];
-                ns[i].scene_index = i;
-            }
-        free(m->sets);
-        m->sets = ns;
-        m->set_count = nn;
-        ns = NULL;
-    }
+    for (int i = 0; i < nn; i++)
+        if (match[i] >= 0) {
+            ns[i] = m->sets[match[i]];
+            ns[i].scene_index = i;
+        }
+    free(m->sets);
+    m->sets = ns;
+    m->set_count = nn;
+    return removed;
+}
+
+/* The kept clouds follow own: a changed one is baked again, a moved or renamed one only takes the
+ * new desc; their entities follow. Returns how many were baked again. */
+static int update_kept(cu_clouds *m, const cu_scene *own, int nn, const int *match) {
+    int n = 0;
     for (int i = 0; i < nn; i++) {
         if (match[i] < 0) continue;
         cu_view_set *vs = &m->sets[i];
@@ -318,7 +292,12 @@ cu_status cu_clouds_reload_scene(cu_clouds *m, const cu_scene *sc, int *changed,
         }
         sync_entities(m, i, old);
     }
-    /* added clouds: bake from scratch, one entity each at the scene position */
+    return n;
+}
+
+/* Added clouds: bake from scratch, one entity each at the scene position. Returns how many. */
+static int start_added(cu_clouds *m, int nn, const int *match) {
+    int added = 0;
     for (int i = 0; i < nn; i++) {
         if (match[i] >= 0) continue;
         cu_view_set *vs = &m->sets[i];
@@ -328,8 +307,59 @@ cu_status cu_clouds_reload_scene(cu_clouds *m, const cu_scene *sc, int *changed,
         cu_clouds_plan_refresh(m, vs);
         if (cu_clouds_planned(m, i)) cu_clouds_spawn_one(m, i, NULL);
         added++;
-        n++;
     }
+    return added;
+}
+
+cu_status cu_clouds_reload_scene(cu_clouds *m, const cu_scene *sc, int *changed, cu_error *err) {
+    if (changed) *changed = 0;
+    if (!m || !sc) return CU_EXIT_INPUT;
+    const int nn = sc->cloud_count, no = m->set_count;
+    cu_scene *own = calloc(1, sizeof *own);
+    int *match = malloc((size_t)(nn > 0 ? nn : 1) * sizeof *match);  /* new cloud → old set, -1 added */
+    int *remap = malloc((size_t)(no > 0 ? no : 1) * sizeof *remap);  /* old set → new index, -1 removed */
+    cu_view_set *ns = calloc((size_t)(nn > 0 ? nn : 1), sizeof *ns);
+    bool copied = own && cu_reflect_copy(&cu_type_scene, own, sc);
+    if (!copied || !match || !remap || !ns) {
+        if (copied) cu_scene_free(own);
+        free(own);
+        free(match);
+        free(remap);
+        free(ns);
+        cu_error_set(err, CU_EXIT_IO, "out of memory");
+        return CU_EXIT_IO;
+    }
+    match_sets(m, own, nn, match, remap);
+    bool ok = true;
+    for (int i = 0; i < nn && ok; i++) {
+        if (match[i] >= 0) continue;
+        ns[i].plan_index = -1;
+        ok = cu_clouds_set_init(m, &ns[i], own, i);
+    }
+    if (!ok) { /* out of memory before anything changed: the running scene stays */
+        for (int i = 0; i < nn; i++) {
+            if (match[i] >= 0) continue;
+            free(ns[i].slots);
+            cu_reflect_free(&cu_type_cloud, &ns[i].desc);
+        }
+        cu_scene_free(own);
+        free(own);
+        free(match);
+        free(remap);
+        free(ns);
+        cu_error_set(err, CU_EXIT_IO, "out of memory");
+        return CU_EXIT_IO;
+    }
+    int removed = 0;
+    bool structural = nn != no;
+    for (int o = 0; o < no; o++) structural |= remap[o] != o;
+    if (structural) {
+        removed = restructure_sets(m, nn, match, remap, ns);
+        ns = NULL;
+    }
+    int n = update_kept(m, own, nn, match);
+    int added = start_added(m, nn, match);
+    n += added;
     if (structural) m->shadow_key = 0; /* casters came and went: the ground map is recomputed */
     free(ns);
     free(match);
