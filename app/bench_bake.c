@@ -11,7 +11,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 #include <unistd.h>
 
 #include "app/bench.h"
@@ -63,14 +62,6 @@ static void remove_out(const char *dir) {
 
 static const char *verdict(double v, double target) { return v <= target ? "ok" : "MISSED"; }
 
-/* Process CPU seconds: on a shared machine wall time measures the neighbours too; CPU time
- * divided by the threads is what the stage would take on two free cores (if it scales). */
-static double cpu_now(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-    return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
-}
-
 CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views + under + transmittance, 2 threads") {
     int threads = 2, repeat = 3;
     for (int i = 1; i < argc; i++) {
@@ -106,13 +97,15 @@ CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views
     double gen = 1e9, gen_cpu = 1e9;
     cu_grid g;
     for (int k = 0; k < repeat; k++) {
-        double c0 = cpu_now();
+        /* process CPU: on a shared machine wall time measures the neighbours too; CPU time divided by
+         * the threads is what the stage would take on two free cores (if it scales) */
+        double c0 = cu_process_cpu_seconds();
         double t0 = cu_now();
         if (cu_cloud_voxelize(&cloud, s.voxels, T, &g, &err)) {
             fprintf(stderr, "%s\n", err.msg);
             return 3;
         }
-        double t = cu_now() - t0, c = cpu_now() - c0;
+        double t = cu_now() - t0, c = cu_process_cpu_seconds() - c0;
         if (t < gen) gen = t;
         if (c < gen_cpu) gen_cpu = c;
         if (k + 1 < repeat) cu_grid_free(&g);
@@ -146,10 +139,10 @@ CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views
     cu_bake_shadow_map_place(&cloud, cv.radius, cv.sun_world, s.resolution, &sm);
     for (int k = 0; k < repeat; k++) {
         cu_image img;
-        double c0 = cpu_now();
+        double c0 = cu_process_cpu_seconds();
         double t0 = cu_now();
         cu_volume_render(&cv.volume, &v.camera, cv.irradiance, T, &img, &samples, NULL);
-        double t = cu_now() - t0, c = cpu_now() - c0;
+        double t = cu_now() - t0, c = cu_process_cpu_seconds() - c0;
         if (t < view_best) view_best = t;
         if (c < view_cpu) view_cpu = c;
         cu_image_free(&img);
@@ -174,13 +167,13 @@ CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views
     for (int k = 0; k < repeat; k++) {
         cu_bake_desc d = {.scene = &scene, .out_dir = dir, .threads = T};
         cu_bake_report r;
-        double c0 = cpu_now();
+        double c0 = cu_process_cpu_seconds();
         if (cu_bake_scene(&d, &r, &err)) {
             fprintf(stderr, "%s\n", err.msg);
             remove_out(dir);
             return 3;
         }
-        double c = cpu_now() - c0;
+        double c = cu_process_cpu_seconds() - c0;
         if (c < whole_cpu) whole_cpu = c;
         if (r.t.total < best.t.total) best = r;
     }

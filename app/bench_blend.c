@@ -14,7 +14,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "app/bench.h"
 #include "app/cli.h"
@@ -22,14 +21,6 @@
 #include "cloud_blend/blend_system.h"
 #include "core/rng.h"
 #include "core/util.h"
-
-/* CPU time of this thread: what the frame costs on its core, without the time other processes
- * on a shared machine took the core away (wall time is reported beside it). */
-static double thread_cpu_now(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 static int cmp_double(const void *a, const void *b) {
     double x = *(const double *)a, y = *(const double *)b;
@@ -90,9 +81,9 @@ CU_BENCH(bench_blend, "blend", "CPU blend + billboard system for 10 .. 100000 cl
             cu_v3 eye = cu_v3_make(-3000 + samples * 0.37, 50, samples * 0.11);
             cu_v3 fwd = cu_v3_make(1, 0.3, 0.001 * (samples % 7));
             for (int i = 0; i < n; i++) in[i].eye = eye, in[i].view_dir = fwd;
-            double t0 = cu_now(), c0 = thread_cpu_now();
+            double t0 = cu_now(), c0 = cu_thread_cpu_seconds();
             for (int f = 0; f < reps; f++) cu_blend_compute_batch(in, n, out);
-            cpu[samples] = (thread_cpu_now() - c0) / reps;
+            cpu[samples] = (cu_thread_cpu_seconds() - c0) / reps;
             times[samples++] = (cu_now() - t0) / reps;
             sink += out[samples % n].weight[0];
         }
@@ -116,9 +107,9 @@ CU_BENCH(bench_blend, "blend", "CPU blend + billboard system for 10 .. 100000 cl
             while (es < MAX_SAMPLES && (es < 5 || cu_now() - start < min_time)) {
                 m.observer.eye = cu_v3_make(-3000 + es * 0.37, 50, es * 0.11);
                 m.observer.view_dir = cu_v3_make(1, 0.3, 0.001 * (es % 7));
-                double c0 = thread_cpu_now();
+                double c0 = cu_thread_cpu_seconds();
                 for (int f = 0; f < reps; f++) cu_world_progress(w, 1.0 / 60);
-                cpu[es++] = (thread_cpu_now() - c0) / reps;
+                cpu[es++] = (cu_thread_cpu_seconds() - c0) / reps;
             }
             qsort(cpu, (size_t)es, sizeof *cpu, cmp_double);
             ecs_med = cpu[es / 2];

@@ -16,7 +16,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "app/bench.h"
 #include "app/cli.h"
@@ -27,12 +26,6 @@
 #ifdef CUMULUS_HAVE_GL
 #include "app/gfx_scene.h"
 #endif
-
-static double cpu_now(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 static int cmp_double(const void *a, const void *b) {
     double x = *(const double *)a, y = *(const double *)b;
@@ -125,12 +118,12 @@ static void measure(cu_clouds *m, cu_world *w, int n, double min_time, bool cull
             cu_v3 eye = cu_v3_make(3000 * cos(ang), 300 + 50 * sin(ang), 3000 * sin(ang)), look = cu_v3_make(0, 1500, 0);
             if (cull) cu_clouds_set_view(m, eye, look, 60, 16.0 / 9.0);
             else cu_clouds_set_observer(m, eye, look);
-            double c0 = cpu_now();
+            double c0 = cu_thread_cpu_seconds();
             cu_world_progress(w, 1.0 / 60);
-            double c1 = cpu_now();
+            double c1 = cu_thread_cpu_seconds();
             const cu_cloud_quad *q;
             nq = cu_clouds_quads(m, &q);
-            double c2 = cpu_now();
+            double c2 = cu_thread_cpu_seconds();
             a += c1 - c0;
             b += c2 - c1;
         }
@@ -219,9 +212,9 @@ CU_BENCH(bench_clouds, "clouds", "cloud systems per frame for 10 .. 100000 cloud
                 cu_cloud_c *c = cu_get(w, it.entities[0], cc.cloud);
                 if (c) c->center[0] += 10;
             }
-            double r0 = cpu_now();
+            double r0 = cu_thread_cpu_seconds();
             cu_world_progress(w, 1.0 / 60);
-            rebuild = cpu_now() - r0 - ms / 1e3;
+            rebuild = cu_thread_cpu_seconds() - r0 - ms / 1e3;
         }
         printf("%8d %8d %11.4f %10.4f %10.4f %10.4f %12.4f %10.4f %14.2f\n", n, visible, ms, mq, ms + mq, mw,
                ms_all, mq_all, 1e3 * rebuild);

@@ -11,7 +11,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "app/bench.h"
 #include "app/cli.h"
@@ -77,12 +76,6 @@ static int cmp_double(const void *a, const void *b) {
     return (x > y) - (x < y);
 }
 
-static double cpu_now(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-    return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
-}
-
 typedef struct frame_times { double median_ms, mean_ms, cpu_ms; } frame_times;
 
 /* Median and mean wall ms of `frames` frames (each ended by glFinish), and the process CPU time per
@@ -94,7 +87,7 @@ static frame_times time_frames(cu_target t, const cu_frame_desc *f, int frames) 
     cu_error err = {0};
     for (int i = 0; i < 3; i++) cu_renderer_draw(t, 0, 0, f, &err); /* warm-up */
     cu_gfx_finish();
-    double c0 = cpu_now();
+    double c0 = cu_process_cpu_seconds();
     for (int i = 0; i < frames; i++) {
         double t0 = cu_now();
         cu_gfx_frame_begin();
@@ -103,7 +96,7 @@ static frame_times time_frames(cu_target t, const cu_frame_desc *f, int frames) 
         ms[i] = (cu_now() - t0) * 1000.0;
         sum += ms[i];
     }
-    o.cpu_ms = (cpu_now() - c0) * 1000.0 / frames;
+    o.cpu_ms = (cu_process_cpu_seconds() - c0) * 1000.0 / frames;
     qsort(ms, (size_t)frames, sizeof *ms, cmp_double);
     o.median_ms = ms[frames / 2];
     o.mean_ms = sum / frames;

@@ -1,22 +1,19 @@
 /* overlay.c — the 2-D draw list of overlay.h (no GL): rectangles, thick lines and
  * stb_easy_font text (Debian libstb-dev, header only: its quads become two triangles each). */
+#include <limits.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include <stb/stb_easy_font.h>
 
+#include "core/util.h"
 #include "editor/overlay.h"
 
 static float *grow(cu_ovl *o, int verts) {
-    if (o->n + verts > o->cap) {
-        int cap = o->cap ? o->cap : 1024;
-        while (cap < o->n + verts) cap *= 2;
-        float *v = realloc(o->v, sizeof *v * 6 * (size_t)cap);
-        if (!v) return NULL;
-        o->v = v;
-        o->cap = cap;
-    }
+    size_t cap = (size_t)o->cap;
+    if (!cu_grow((void **)&o->v, &cap, (size_t)(o->n + verts), 6 * sizeof *o->v, 1024, INT_MAX)) return NULL;
+    o->cap = (int)cap;
     float *p = o->v + 6 * o->n;
     o->n += verts;
     return p;

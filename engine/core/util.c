@@ -326,10 +326,31 @@ bool cu_json_string_pos(const char *text, size_t len, const char *value, int *li
     return false;
 }
 
-double cu_now(void) {
+static double clock_seconds(clockid_t id) {
     struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
+    clock_gettime(id, &ts);
     return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
+}
+
+double cu_now(void) { return clock_seconds(CLOCK_MONOTONIC); }
+double cu_process_cpu_seconds(void) { return clock_seconds(CLOCK_PROCESS_CPUTIME_ID); }
+double cu_thread_cpu_seconds(void) { return clock_seconds(CLOCK_THREAD_CPUTIME_ID); }
+
+bool cu_grow(void **p, size_t *cap, size_t need, size_t elem, size_t first, size_t max) {
+    if (need <= *cap) return true;
+    if (max && need > max) return false;
+    size_t nc = *cap ? *cap : first ? first : 1;
+    while (nc < need) {
+        if (nc > SIZE_MAX / 2) return false;
+        nc *= 2;
+    }
+    if (max && nc > max) nc = max;
+    if (elem && nc > SIZE_MAX / elem) return false;
+    void *np = realloc(*p, nc * elem);
+    if (!np) return false;
+    *p = np;
+    *cap = nc;
+    return true;
 }
 
 int cu_cpu_count(void) {

@@ -29,8 +29,18 @@ bool cu_file_exists(const char *path);
 /* dst = dir + "/" + name (bounded). */
 void cu_path_join(char *dst, size_t cap, const char *dir, const char *name);
 
-/* Monotonic seconds. */
+/* Clocks, in seconds. cu_now is the wall clock (monotonic: differences are elapsed time);
+ * cu_process_cpu_seconds is the CPU time of every thread of the process (what a parallel bake
+ * costs), cu_thread_cpu_seconds that of the calling thread only (what one frame costs the thread
+ * that drew it, not the workers beside it). */
 double cu_now(void);
+double cu_process_cpu_seconds(void);
+double cu_thread_cpu_seconds(void);
+
+/* Growth of a malloc'd array: *p holds *cap items of elem bytes; make room for at least need
+ * items, doubling from *cap (or from first when the array is empty) and stopping at max (0 = no
+ * bound). On failure (out of memory, need > max, size overflow) *p and *cap are kept. */
+bool cu_grow(void **p, size_t *cap, size_t need, size_t elem, size_t first, size_t max);
 
 /* Number of online cores (at least 1). */
 int cu_cpu_count(void);

@@ -17,6 +17,7 @@
 #include <string.h>
 
 #include "core/log.h"
+#include "core/util.h"
 
 #define TAG "ECS"
 #define PAGE_BITS 12u
@@ -89,17 +90,13 @@ struct cu_world {
     uint64_t frame, applied;
 };
 
-/* Grow *p (of elem-sized items, capacity *cap) to hold at least need items. */
+/* Grow *p (of elem-sized items, capacity *cap) to hold at least need items (cu_grow, with the
+ * world's 32-bit counts). */
 static bool grow(void **p, uint32_t *cap, uint64_t need, size_t elem) {
-    if (need <= *cap) return true;
-    uint64_t nc = *cap ? *cap : 16;
-    while (nc < need) nc *= 2;
-    if (nc > UINT32_MAX) nc = UINT32_MAX;
-    if (nc < need) return false;
-    void *np = realloc(*p, (size_t)nc * elem);
-    if (!np) return false;
-    *p = np;
-    *cap = (uint32_t)nc;
+    if (need > UINT32_MAX) return false;
+    size_t c = *cap;
+    if (!cu_grow(p, &c, (size_t)need, elem, 16, UINT32_MAX)) return false;
+    *cap = (uint32_t)c;
     return true;
 }
 

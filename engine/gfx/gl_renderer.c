@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "core/cmath.h"
+#include "core/util.h"
 #include "gfx/gl_internal.h"
 #include "gfx/renderer.h"
 
@@ -281,8 +282,6 @@ static void bind_sky_lut(GLuint p) {
     glUniform1i(glGetUniformLocation(p, "u_sky_lut"), LUT_UNIT);
 }
 
-static bool grow(void **p, size_t *cap, size_t need, size_t elem);
-
 /* Level of detail: stride 1 up to CHUNK_LOD_NEAR chunk sizes from the eye, doubling with every
  * doubling of the distance, at most stride 4 (CHUNK_LOD_MAX). llvmpipe's vertex stage (single
  * threaded, ~0.3 µs per triangle here whatever the shader) makes triangles the terrain's cost,
@@ -341,10 +340,10 @@ static void draw_chunks(const cu_gl_mesh_info *m, const view_basis *b, const flo
                         const shadow_lookup *sl) {
     int nc = m->chunk_n, nch = nc * nc;
     size_t most = (size_t)nch * 5 + 1;
-    if (!grow((void **)&r.md_count, &r.md_cap, most, sizeof *r.md_count) ||
-        !grow((void **)&r.md_first, &r.md_cap2, most, sizeof *r.md_first) ||
-        !grow((void **)&r.chunk_lod, &r.lod_cap, (size_t)nch, sizeof *r.chunk_lod) ||
-        !grow((void **)&r.vis, &r.vis_cap, (size_t)nch, sizeof *r.vis))
+    if (!cu_grow((void **)&r.md_count, &r.md_cap, most, sizeof *r.md_count, 64, 0) ||
+        !cu_grow((void **)&r.md_first, &r.md_cap2, most, sizeof *r.md_first, 64, 0) ||
+        !cu_grow((void **)&r.chunk_lod, &r.lod_cap, (size_t)nch, sizeof *r.chunk_lod, 64, 0) ||
+        !cu_grow((void **)&r.vis, &r.vis_cap, (size_t)nch, sizeof *r.vis, 64, 0))
         return;
     int nvis = 0;
     for (int i = 0; i < nch; i++) {
@@ -427,17 +426,6 @@ static int cmp_far_first(const void *a, const void *b) {
 static bool same_layers(const cu_cloud_quad *a, const cu_cloud_quad *b) {
     for (int k = 0; k < CU_CLOUD_LAYERS; k++)
         if (a->layers[k].id != b->layers[k].id) return false;
-    return true;
-}
-
-static bool grow(void **p, size_t *cap, size_t need, size_t elem) {
-    if (need <= *cap) return true;
-    size_t nc = *cap ? *cap : 64;
-    while (nc < need) nc *= 2;
-    void *q = realloc(*p, nc * elem);
-    if (!q) return false;
-    *p = q;
-    *cap = nc;
     return true;
 }
 
@@ -553,10 +541,10 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     int n = f->cloud_count;
     memset(&r.cstats, 0, sizeof r.cstats);
     if (n <= 0 || !f->clouds) return;
-    if (!grow((void **)&r.order, &r.order_cap, (size_t)n, sizeof *r.order) ||
-        !grow((void **)&r.inst, &r.inst_host_cap, (size_t)n * INST_FLOATS, sizeof(float)) ||
-        !grow((void **)&r.quad_flags, &r.flags_cap, (size_t)n, 1) ||
-        !grow((void **)&r.quad_box, &r.box_cap, (size_t)n, sizeof *r.quad_box))
+    if (!cu_grow((void **)&r.order, &r.order_cap, (size_t)n, sizeof *r.order, 64, 0) ||
+        !cu_grow((void **)&r.inst, &r.inst_host_cap, (size_t)n * INST_FLOATS, sizeof(float), 64, 0) ||
+        !cu_grow((void **)&r.quad_flags, &r.flags_cap, (size_t)n, 1, 64, 0) ||
+        !cu_grow((void **)&r.quad_box, &r.box_cap, (size_t)n, sizeof *r.quad_box, 64, 0))
         return;
     for (int i = 0; i < n; i++) {
         const cu_cloud_quad *q = &f->clouds[i];

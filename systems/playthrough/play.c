@@ -54,12 +54,6 @@ double cu_play_cloud_change(const cu_image *a, const cu_image *b, long *pixels) 
     return n && den > 0 ? s / den : 0;
 }
 
-static double cpu_now(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
 static int cmp_double(const void *a, const void *b) {
     double x = *(const double *)a, y = *(const double *)b;
     return x < y ? -1 : x > y;
@@ -463,7 +457,7 @@ cu_status cu_play_run(const cu_play_desc *d, cu_play_report *r, cu_error *err) {
             }
             next++;
         }
-        double c0 = cpu_now(), w0 = cu_now();
+        double c0 = cu_thread_cpu_seconds(), w0 = cu_now();
         if ((rc = h->step(h->user, k ? s->step : 0, err))) goto done;
         cu_play_view v = {.fov = s->fov > 0 ? s->fov : (R.scene.camera.fov > 0 ? R.scene.camera.fov : 60),
                           .width = s->width, .height = s->height};
@@ -473,7 +467,7 @@ cu_status cu_play_run(const cu_play_desc *d, cu_play_report *r, cu_error *err) {
             if (s->steps[i].kind == CU_PLAY_ASSERT_METRIC) R.cur.want_clouds = true;
         if (R.cur.want_clouds) memset(R.cur.clouds.rgba, 0, (size_t)s->width * (size_t)s->height * 4 * sizeof(float));
         if ((rc = h->render(h->user, &v, &R.cur, err))) goto done;
-        double cpu_ms = (cpu_now() - c0) * 1e3, wall_ms = (cu_now() - w0) * 1e3;
+        double cpu_ms = (cu_thread_cpu_seconds() - c0) * 1e3, wall_ms = (cu_now() - w0) * 1e3;
         cpu_sum += cpu_ms;
         wall_sum += wall_ms;
         if (cpu_ms > r->frame_cpu_ms_max) r->frame_cpu_ms_max = cpu_ms;
