@@ -78,7 +78,7 @@ function(cu_add_test name)
 endfunction()
 
 # Engine modules (the core first: everything links it).
-set(CU_ENGINE_MODULES core ecs scene jobs assets gfx platform)
+set(CU_ENGINE_MODULES core ecs doc scene jobs assets gfx platform)
 set(CU_LATE_MODULES api)
 set(CU_SYSTEM_MODULES cloud_model cloud_light cloud_bake reference terrain cloud_blend billboard playthrough report plan)
 foreach(m ${CU_ENGINE_MODULES})

@@ -13,6 +13,7 @@
 #include <string.h>
 
 #include "app/cli.h"
+#include "doc/doc.h"
 #include "scene/scene.h"
 
 static cu_status load_arg(const char *arg, cu_scene *s, cu_error *err) {
@@ -88,102 +89,6 @@ static int scene_format(int argc, char **argv) {
 
 /* ---- schema ---------------------------------------------------------------------------- */
 
-static void fmt_num(char *b, size_t cap, const cu_field *f, double v) {
-    if (f->type == CU_F_F64 || f->type == CU_F_F32) snprintf(b, cap, "%.10g", v);
-    else snprintf(b, cap, "%.0f", v);
-}
-
-static void type_text(const cu_field *f, char *b, size_t cap) {
-    const char *base = "?";
-    switch (f->type) {
-    case CU_F_BOOL: base = "boolean"; break;
-    case CU_F_I32:
-    case CU_F_U32:
-    case CU_F_U64: base = "integer"; break;
-    case CU_F_F32:
-    case CU_F_F64: base = "number"; break;
-    case CU_F_STR: snprintf(b, cap, "string"); return;
-    case CU_F_ENUM: {
-        size_t o = (size_t)snprintf(b, cap, "one of ");
-        for (const cu_enum_item *e = f->enums; e && e->name && o < cap; e++)
-            o += (size_t)snprintf(b + o, cap - o, "%s`\"%s\"`", e == f->enums ? "" : ", ", e->name);
-        return;
-    }
-    case CU_F_STRUCT: snprintf(b, cap, "object (%s)", f->sub->name); return;
-    case CU_F_ARRAY: snprintf(b, cap, "array of %s", f->sub->name); return;
-    }
-    if (f->count > 1) snprintf(b, cap, "[%s × %d]", base, f->count);
-    else snprintf(b, cap, "%s", base);
-}
-
-static void default_text(const cu_field *f, char *b, size_t cap) {
-    char n[40];
-    if (f->flags & CU_FIELD_REQUIRED) {
-        snprintf(b, cap, "**required**");
-        return;
-    }
-    switch (f->type) {
-    case CU_F_STRUCT:
-        snprintf(b, cap, (f->flags & CU_FIELD_PRESENCE) ? "absent" : "all defaults");
-        return;
-    case CU_F_ARRAY: snprintf(b, cap, "`[]`"); return;
-    case CU_F_STR: snprintf(b, cap, "`\"\"`"); return;
-    case CU_F_ENUM: snprintf(b, cap, "`\"%s\"`", cu_reflect_enum_name(f->enums, (int)f->def)); return;
-    case CU_F_BOOL: snprintf(b, cap, f->def != 0 ? "`true`" : "`false`"); return;
-    default: break;
-    }
-    fmt_num(n, sizeof n, f, f->def);
-    if (f->count == 2) snprintf(b, cap, "`[%s, %s]`", n, n);
-    else if (f->count > 1) snprintf(b, cap, "`[%s, %s, %s%s]`", n, n, n, f->count > 3 ? ", ..." : "");
-    else snprintf(b, cap, "`%s`", n);
-}
-
-static void range_text(const cu_field *f, char *b, size_t cap) {
-    b[0] = 0;
-    if (f->type == CU_F_ARRAY) {
-        if (f->max_count > 0) snprintf(b, cap, "at most %d elements", f->max_count);
-        return;
-    }
-    if (f->type == CU_F_STR) {
-        snprintf(b, cap, "at most %d bytes", f->count - 1);
-        return;
-    }
-    if (f->min > f->max || f->type == CU_F_ENUM || f->type == CU_F_STRUCT) return;
-    char lo[40], hi[40];
-    fmt_num(lo, sizeof lo, f, f->min);
-    fmt_num(hi, sizeof hi, f, f->max);
-    snprintf(b, cap, "%s … %s", lo, hi);
-}
-
-static void print_type(const cu_type *t, const char *path, const cu_type **seen, int *nseen) {
-    for (int i = 0; i < *nseen; i++)
-        if (seen[i] == t) return;
-    seen[(*nseen)++] = t;
-    printf("### `%s` (%s)\n\n", path, t->name);
-    printf("| key | type | default | range | units | meaning |\n|---|---|---|---|---|---|\n");
-    for (int k = 0; k < t->field_count; k++) {
-        const cu_field *f = &t->fields[k];
-        if (f->flags & CU_FIELD_NOSAVE) continue;
-        char ty[256], def[160], rg[160];
-        type_text(f, ty, sizeof ty);
-        default_text(f, def, sizeof def);
-        range_text(f, rg, sizeof rg);
-        printf("| `%s` | %s | %s | %s | %s | %s%s |\n", f->name, ty, def, rg, f->units ? f->units : "",
-               f->doc ? f->doc : "", (f->flags & CU_FIELD_UNIT) ? " (normalised to unit length)" : "");
-    }
-    printf("\n");
-    for (int k = 0; k < t->field_count; k++) {
-        const cu_field *f = &t->fields[k];
-        if (f->type != CU_F_STRUCT && f->type != CU_F_ARRAY) continue;
-        char sub[256];
-        if (!path[0] || !strcmp(path, "(top level)"))
-            snprintf(sub, sizeof sub, "%s%s", f->name, f->type == CU_F_ARRAY ? "[]" : "");
-        else
-            snprintf(sub, sizeof sub, "%s.%s%s", path, f->name, f->type == CU_F_ARRAY ? "[]" : "");
-        print_type(f->sub, sub, seen, nseen);
-    }
-}
-
 static int scene_schema(int argc, char **argv) {
     if (argc > 1) {
         cu_cli_error("scene schema", "%s: takes no arguments", argv[1]);
@@ -194,9 +99,7 @@ static int scene_schema(int argc, char **argv) {
            "when its object is. Objects marked \"absent\" are optional sections: leaving them out means "
            "the feature is off (no terrain) or inherited (a cloud's bake). A type shown once is not "
            "repeated where it appears again.\n\n");
-    const cu_type *seen[32];
-    int nseen = 0;
-    print_type(&cu_type_scene, "(top level)", seen, &nseen);
+    cu_doc_print_schema(stdout, &cu_type_scene, "(top level)");
     return 0;
 }
 

@@ -15,7 +15,7 @@ if(CUMULUS_GL)
   target_link_libraries(cu_api PUBLIC PkgConfig::EPOXY)
 endif()
 
-set(CU_API_MODULES core ecs scene jobs assets gfx platform
+set(CU_API_MODULES core ecs doc scene jobs assets gfx platform
                    cloud_model cloud_light cloud_bake terrain cloud_blend billboard)
 set(CU_API_OBJS $<TARGET_OBJECTS:cu_api>)
 foreach(m ${CU_API_MODULES})

@@ -16,7 +16,8 @@ add_library(cu_scene OBJECT
   engine/scene/scene_check.c
   engine/scene/scene_path.c
   ${CU_SCENE_DEFAULT_C})
-target_link_libraries(cu_scene PUBLIC PkgConfig::CJSON Threads::Threads m)
+# The document reader's objects travel with the scene's (tests link cu_scene alone).
+target_link_libraries(cu_scene PUBLIC cu_doc $<TARGET_OBJECTS:cu_doc> Threads::Threads m)
 
 cu_add_test(test_scene SOURCES tests/unit/test_scene.c LIBS cu_scene cu_ecs cu_terrain LABELS scene TIMEOUT 120)
 

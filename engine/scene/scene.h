@@ -1,7 +1,8 @@
 /* scene.h — the scene description (SPEC §7): what a scene file holds, as plain C structs.
  *
  * Every struct here has a reflection table (cu_type_* in scene_types.c) that drives JSON load,
- * save and validation (scene_io.c) and the editor's panels. Units: metres, degrees in files.
+ * save and validation (engine/doc, through scene_io.c) and the editor's panels. Units: metres,
+ * degrees in files.
  * A scene is loaded into a cu_scene, instantiated into the ECS world by the systems, and saved
  * back from it. cu_scene_free releases what cu_scene_load allocated.
  */

@@ -1,6 +1,6 @@
 /* scene_check.c — the scene rules a field's min/max cannot say, and the inheritance rules.
  *
- * The generic walker (scene_io.c) checks types and ranges from the tables; what is left is here:
+ * The generic walker (engine/doc, called by scene_io.c) checks types and ranges from the tables; what is left is here:
  * a sun direction that is not zero (then normalised), an eye that differs from the look-at point,
  * near < far, camera bounds with min <= max, cloud names that are unique and safe to use as file
  * names (a bake writes files named after clouds: "../x" must not reach outside its folder), and
@@ -12,9 +12,9 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "doc/doc.h"
 #include "scene/scene.h"
 #include "scene/scene_internal.h"
-
 
 const char *cu_scene_default_text(void) { return cu_scene_default_json; }
 
@@ -90,11 +90,11 @@ static int cmp_name(const void *a, const void *b) {
     return (x->idx > y->idx) - (x->idx < y->idx);
 }
 
-static void check_unique_names(const cu_scene_check_ctx *c, const cu_scene *s) {
+static void check_unique_names(const cu_doc_check *c, const cu_scene *s) {
     if (s->cloud_count < 2) return;
     name_sort *v = malloc((size_t)s->cloud_count * sizeof *v);
     if (!v) {
-        cu_scene_check_fail(c, NULL, "clouds", "out of memory");
+        cu_doc_check_fail(c, NULL, "clouds", "out of memory");
         return;
     }
     for (int i = 0; i < s->cloud_count; i++) v[i] = (name_sort){s->clouds, i};
@@ -110,13 +110,13 @@ static void check_unique_names(const cu_scene_check_ctx *c, const cu_scene *s) {
         }
     free(v);
     if (dup < 0) return;
-    const void *arr = cu_scene_check_child(c, "clouds");
-    const void *el = arr ? cu_scene_check_element(arr, dup) : NULL;
-    cu_scene_check_ctx ec = {c->loader, el};
-    const void *nm = el ? cu_scene_check_child(&ec, "name") : NULL;
+    const cu_doc_node *arr = cu_doc_check_child(c, "clouds");
+    const cu_doc_node *el = arr ? cu_doc_element(arr, dup) : NULL;
+    cu_doc_check ec = {c->loader, el};
+    const cu_doc_node *nm = el ? cu_doc_check_child(&ec, "name") : NULL;
     char key[64];
     snprintf(key, sizeof key, "clouds[%d].name", dup);
-    cu_scene_check_fail(c, nm, key, "duplicate cloud name \"%s\" (also clouds[%d])", s->clouds[dup].name, first);
+    cu_doc_check_fail(c, nm, key, "duplicate cloud name \"%s\" (also clouds[%d])", s->clouds[dup].name, first);
 }
 
 const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_t cap) {
@@ -137,13 +137,13 @@ const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_
     return NULL;
 }
 
-void cu_scene_validate(const cu_scene_check_ctx *c, const cu_type *t, void *obj) {
+void cu_scene_validate(const cu_doc_check *c, const cu_type *t, void *obj) {
     if (t == &cu_type_sun) {
         cu_sun *sun = obj;
         double *d = sun->direction;
         double l = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
         if (!(l > 1e-12) || !isfinite(l)) {
-            cu_scene_check_fail(c, cu_scene_check_child(c, "direction"), "direction", "sun direction must not be zero");
+            cu_doc_check_fail(c, cu_doc_check_child(c, "direction"), "direction", "sun direction must not be zero");
             return;
         }
         /* Already unit (as in a saved file): leave the bits alone so load → save is a fixed point. */
@@ -152,33 +152,33 @@ void cu_scene_validate(const cu_scene_check_ctx *c, const cu_type *t, void *obj)
     } else if (t == &cu_type_camera) {
         cu_camera_desc *cam = obj;
         if (cam->eye[0] == cam->look[0] && cam->eye[1] == cam->look[1] && cam->eye[2] == cam->look[2])
-            cu_scene_check_fail(c, cu_scene_check_child(c, "look"), "look", "look must differ from eye");
+            cu_doc_check_fail(c, cu_doc_check_child(c, "look"), "look", "look must differ from eye");
         else if (!(cam->near_plane < cam->far_plane))
-            cu_scene_check_fail(c, cu_scene_check_child(c, "far"), "far", "far (%g) must be greater than near (%g)",
+            cu_doc_check_fail(c, cu_doc_check_child(c, "far"), "far", "far (%g) must be greater than near (%g)",
                                 cam->far_plane, cam->near_plane);
     } else if (t == &cu_type_camera_bounds) {
         cu_camera_bounds *b = obj;
         for (int i = 0; i < 3; i++)
             if (!(b->min[i] <= b->max[i])) {
-                cu_scene_check_fail(c, cu_scene_check_child(c, "max"), "max",
+                cu_doc_check_fail(c, cu_doc_check_child(c, "max"), "max",
                                     "bounds max[%d] (%g) is below min[%d] (%g)", i, b->max[i], i, b->min[i]);
                 return;
             }
     } else if (t == &cu_type_cloud) {
         cu_cloud_desc *cl = obj;
         if (!name_ok(cl->name)) {
-            cu_scene_check_fail(c, cu_scene_check_child(c, "name"), "name",
+            cu_doc_check_fail(c, cu_doc_check_child(c, "name"), "name",
                                 "cloud name \"%s\" must be 1-63 characters from A-Z a-z 0-9 _ - . and not start with '.'",
                                 cl->name);
             return;
         }
         if (cl->ellipsoid_count < 1)
-            cu_scene_check_fail(c, cu_scene_check_child(c, "ellipsoids"), "ellipsoids",
+            cu_doc_check_fail(c, cu_doc_check_child(c, "ellipsoids"), "ellipsoids",
                                 "a cloud needs at least one ellipsoid");
     } else if (t == &cu_type_bake) {
         char msg[200];
         const char *key = cu_bake_settings_problem(obj, msg, sizeof msg);
-        if (key) cu_scene_check_fail(c, cu_scene_check_child(c, key), key, "%s", msg);
+        if (key) cu_doc_check_fail(c, cu_doc_check_child(c, key), key, "%s", msg);
     } else if (t == &cu_type_scene) {
         check_unique_names(c, obj);
     }

@@ -1,7 +1,7 @@
 /* scene_types.c — the reflection tables of the scene structs (SPEC §7, limits of issue 13).
  *
  * Every key of a scene file is declared here exactly once: its JSON name, C type, offset, count,
- * default, accepted range, units and a one-line doc. scene_io.c walks these tables to load,
+ * default, accepted range, units and a one-line doc. engine/doc walks these tables to load,
  * validate and save scenes, `cumulus scene schema` prints them (docs/scene.md), and the editor
  * builds its property panels from them, so the three never drift apart.
  *

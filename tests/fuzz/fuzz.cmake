@@ -75,7 +75,7 @@ if(CUMULUS_FUZZ)
     message(FATAL_ERROR "CUMULUS_FUZZ needs CUMULUS_SANITIZE=ON (libFuzzer runs under ASan+UBSan)")
   endif()
   # Coverage feedback inside the parsers, not only in the harness.
-  foreach(lib cu_core cu_scene cu_ecs cu_assets cu_playthrough cu_cloud_model cu_terrain)
+  foreach(lib cu_core cu_doc cu_scene cu_ecs cu_assets cu_playthrough cu_cloud_model cu_terrain)
     if(TARGET ${lib})
       target_compile_options(${lib} PRIVATE -fsanitize=fuzzer-no-link)
     endif()
