@@ -78,6 +78,7 @@ typedef struct cu_doc_problem {
     cu_doc_problem_kind kind;
     size_t off;
     bool truncated;           /* CU_DOC_SYNTAX: the text ends inside a string, array or object */
+    bool wants_key;           /* CU_DOC_SYNTAX: off is where an object needs a "key" (after '{' or ',') */
 } cu_doc_problem;
 
 /* Parse text[len] (need not end in NUL; a UTF-8 byte order mark is skipped). Returns 0, or

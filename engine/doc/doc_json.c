@@ -73,6 +73,34 @@ static bool ends_open(const char *t, size_t len) {
     return in_str || depth > 0;
 }
 
+/* Whether offset off lies directly inside an object, after its '{' or a ',' (where a key must come). */
+static bool wants_key(const char *t, size_t len, size_t off) {
+    char stack[256];
+    long depth = 0;
+    bool in_str = false;
+    char last = 0; /* last byte outside strings and white space */
+    if (off > len) off = len;
+    for (size_t i = 0; i < off; i++) {
+        char c = t[i];
+        if (in_str) {
+            if (c == '\\') i++;
+            else if (c == '"') in_str = false;
+            continue;
+        }
+        if ((unsigned char)c <= 32) continue;
+        last = c;
+        if (c == '"') in_str = true;
+        else if (c == '[' || c == '{') {
+            if (depth < (long)sizeof stack) stack[depth] = c;
+            depth++;
+        } else if ((c == ']' || c == '}') && depth > 0) {
+            depth--;
+        }
+    }
+    if (in_str || depth <= 0 || depth > (long)sizeof stack || stack[depth - 1] != '{') return false;
+    return last == '{' || last == ',';
+}
+
 static size_t skip_ws(const char *t, size_t len, size_t i) {
     while (i < len && (unsigned char)t[i] <= 32) i++;
     return i;
@@ -231,6 +259,7 @@ cu_status cu_doc_parse(cu_doc *doc, const char *text, size_t len, const char *na
         problem->kind = CU_DOC_SYNTAX;
         problem->off = end && end >= t && end <= t + len ? (size_t)(end - t) : 0;
         problem->truncated = ends_open(t, len);
+        problem->wants_key = wants_key(t, len, problem->off);
         return CU_EXIT_INPUT;
     }
     doc->parsed = root;

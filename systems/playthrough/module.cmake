@@ -12,7 +12,6 @@ add_custom_command(
   VERBATIM)
 
 add_library(cu_playthrough OBJECT
-  systems/playthrough/pjson.c
   systems/playthrough/script.c
   systems/playthrough/play.c
   systems/playthrough/junit.c

@@ -49,13 +49,13 @@ bool cu_play_cmp_holds(cu_play_cmp c, double m, double v, double tol) {
 /* Readers: each marks what it consumed; check_unknown reports the rest.                        */
 
 typedef struct rd {
-    cu_pj_doc *doc;
+    cu_doc *doc;
     cu_error *err;
     bool failed;
 } rd;
 
-static bool fail(rd *r, const cu_pj *n, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
-static bool fail(rd *r, const cu_pj *n, const char *fmt, ...) {
+static bool fail(rd *r, const cu_doc_node *n, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+static bool fail(rd *r, const cu_doc_node *n, const char *fmt, ...) {
     if (r->failed) return false;
     r->failed = true;
     char what[400];
@@ -63,66 +63,66 @@ static bool fail(rd *r, const cu_pj *n, const char *fmt, ...) {
     va_start(ap, fmt);
     vsnprintf(what, sizeof what, fmt, ap);
     va_end(ap);
-    cu_pj_fail(r->doc, n, r->err, "%s", what);
+    cu_doc_fail(r->doc, n, r->err, "%s", what);
     return false;
 }
 
-static bool want_kind(rd *r, const cu_pj *n, cu_pj_kind k, const char *key) {
+static bool want_kind(rd *r, const cu_doc_node *n, cu_doc_kind k, const char *key) {
     if (n->kind == k) return true;
-    return fail(r, n, "\"%s\" must be %s, not %s", key, cu_pj_kind_name(k), cu_pj_kind_name(n->kind));
+    return fail(r, n, "\"%s\" must be %s, not %s", key, cu_doc_kind_name(k), cu_doc_kind_name(n->kind));
 }
 
 /* Optional number in [lo, hi]; returns false only on error. */
-static bool get_num(rd *r, cu_pj *obj, const char *key, double lo, double hi, double *out, bool required) {
-    cu_pj *n = cu_pj_get(obj, key);
+static bool get_num(rd *r, cu_doc_node *obj, const char *key, double lo, double hi, double *out, bool required) {
+    cu_doc_node *n = cu_doc_get(obj, key);
     if (!n) {
         if (required) return fail(r, obj, "missing \"%s\"", key);
         return true;
     }
-    if (!want_kind(r, n, CU_PJ_NUMBER, key)) return false;
+    if (!want_kind(r, n, CU_DOC_NUMBER, key)) return false;
     if (!(n->num >= lo && n->num <= hi)) return fail(r, n, "\"%s\" = %g is outside [%g, %g]", key, n->num, lo, hi);
     *out = n->num;
     return true;
 }
 
-static bool get_vec(rd *r, cu_pj *obj, const char *key, int count, double lim, double *out, bool required,
+static bool get_vec(rd *r, cu_doc_node *obj, const char *key, int count, double lim, double *out, bool required,
                     bool *present) {
-    cu_pj *n = cu_pj_get(obj, key);
+    cu_doc_node *n = cu_doc_get(obj, key);
     if (present) *present = n != NULL;
     if (!n) {
         if (required) return fail(r, obj, "missing \"%s\"", key);
         return true;
     }
-    if (n->kind != CU_PJ_ARRAY || n->count != count)
+    if (n->kind != CU_DOC_ARRAY || n->count != count)
         return fail(r, n, "\"%s\" must be an array of %d numbers", key, count);
     int i = 0;
-    for (cu_pj *e = n->child; e; e = e->next, i++) {
-        if (e->kind != CU_PJ_NUMBER) return fail(r, e, "\"%s\"[%d] must be a number", key, i);
+    for (cu_doc_node *e = n->child; e; e = e->next, i++) {
+        if (e->kind != CU_DOC_NUMBER) return fail(r, e, "\"%s\"[%d] must be a number", key, i);
         if (!(fabs(e->num) <= lim)) return fail(r, e, "\"%s\"[%d] = %g is outside [%g, %g]", key, i, e->num, -lim, lim);
         out[i] = e->num;
     }
     return true;
 }
 
-static bool get_str(rd *r, cu_pj *obj, const char *key, char *out, size_t cap, bool required) {
-    cu_pj *n = cu_pj_get(obj, key);
+static bool get_str(rd *r, cu_doc_node *obj, const char *key, char *out, size_t cap, bool required) {
+    cu_doc_node *n = cu_doc_get(obj, key);
     if (!n) {
         if (required) return fail(r, obj, "missing \"%s\"", key);
         return true;
     }
-    if (!want_kind(r, n, CU_PJ_STRING, key)) return false;
+    if (!want_kind(r, n, CU_DOC_STRING, key)) return false;
     if (strlen(n->str) >= cap) return fail(r, n, "\"%s\" is longer than %zu bytes", key, cap - 1);
     if (required && !n->str[0]) return fail(r, n, "\"%s\" must not be empty", key);
     snprintf(out, cap, "%s", n->str);
     return true;
 }
 
-static bool check_unknown(rd *r, const cu_pj *obj, const char *what) {
-    if (r->failed || !obj || obj->kind != CU_PJ_OBJECT) return !r->failed;
-    for (const cu_pj *m = obj->child; m; m = m->next)
+static bool check_unknown(rd *r, const cu_doc_node *obj, const char *what) {
+    if (r->failed || !obj || obj->kind != CU_DOC_OBJECT) return !r->failed;
+    for (const cu_doc_node *m = obj->child; m; m = m->next)
         if (!m->used) {
             char where[600];
-            cu_pj_where(r->doc, m, true, where, sizeof where);
+            cu_doc_where(r->doc, m, true, where, sizeof where);
             r->failed = true;
             cu_error_set(r->err, CU_EXIT_INPUT, "%s: unknown key \"%s\" in %s", where, m->key, what);
             return false;
@@ -135,14 +135,14 @@ static bool check_unknown(rd *r, const cu_pj *obj, const char *what) {
 
 static bool set_scalar(const cu_field *f, void *obj, int i, double v) { return cu_reflect_set_number(f, obj, i, v); }
 
-cu_status cu_play_apply_set(const cu_pj_doc *doc, const cu_pj *set, const cu_type *t, void *obj, cu_error *err) {
+cu_status cu_play_apply_set(const cu_doc *doc, const cu_doc_node *set, const cu_type *t, void *obj, cu_error *err) {
     if (!set) return 0;
-    if (set->kind != CU_PJ_OBJECT) return cu_pj_fail(doc, set, err, "\"set\" must be an object");
-    for (const cu_pj *m = set->child; m; m = m->next) {
+    if (set->kind != CU_DOC_OBJECT) return cu_doc_fail(doc, set, err, "\"set\" must be an object");
+    for (const cu_doc_node *m = set->child; m; m = m->next) {
         const cu_field *f = cu_reflect_field(t, m->key);
         if (!f || (f->flags & CU_FIELD_NOSAVE)) {
             char where[600];
-            cu_pj_where(doc, m, true, where, sizeof where);
+            cu_doc_where(doc, m, true, where, sizeof where);
             cu_error_set(err, CU_EXIT_INPUT, "%s: %s has no key \"%s\"", where, t->name, m->key);
             return CU_EXIT_INPUT;
         }
@@ -153,59 +153,59 @@ cu_status cu_play_apply_set(const cu_pj_doc *doc, const cu_pj *set, const cu_typ
                 *(bool *)((char *)obj + f->present_offset) = true;
             break;
         case CU_F_ENUM: {
-            if (m->kind != CU_PJ_STRING) return cu_pj_fail(doc, m, err, "\"%s\" must be a string", m->key);
+            if (m->kind != CU_DOC_STRING) return cu_doc_fail(doc, m, err, "\"%s\" must be a string", m->key);
             int v = cu_reflect_enum_value(f->enums, m->str);
-            if (v < 0) return cu_pj_fail(doc, m, err, "\"%s\": unknown value \"%s\"", m->key, m->str);
+            if (v < 0) return cu_doc_fail(doc, m, err, "\"%s\": unknown value \"%s\"", m->key, m->str);
             *(int *)cu_reflect_ptr(f, obj) = v;
             break;
         }
         case CU_F_BOOL:
-            if (m->kind != CU_PJ_BOOL) return cu_pj_fail(doc, m, err, "\"%s\" must be true or false", m->key);
+            if (m->kind != CU_DOC_BOOL) return cu_doc_fail(doc, m, err, "\"%s\" must be true or false", m->key);
             *(bool *)cu_reflect_ptr(f, obj) = m->boolean;
             break;
         case CU_F_I32: case CU_F_U32: case CU_F_U64: case CU_F_F32: case CU_F_F64: {
             double v[16];
             int n = f->count;
-            if (n > 16) return cu_pj_fail(doc, m, err, "\"%s\" cannot be set from a script", m->key);
+            if (n > 16) return cu_doc_fail(doc, m, err, "\"%s\" cannot be set from a script", m->key);
             if (n == 1) {
-                if (m->kind != CU_PJ_NUMBER) return cu_pj_fail(doc, m, err, "\"%s\" must be a number", m->key);
+                if (m->kind != CU_DOC_NUMBER) return cu_doc_fail(doc, m, err, "\"%s\" must be a number", m->key);
                 v[0] = m->num;
             } else {
-                if (m->kind != CU_PJ_ARRAY || m->count != n)
-                    return cu_pj_fail(doc, m, err, "\"%s\" must be an array of %d numbers", m->key, n);
+                if (m->kind != CU_DOC_ARRAY || m->count != n)
+                    return cu_doc_fail(doc, m, err, "\"%s\" must be an array of %d numbers", m->key, n);
                 int i = 0;
-                for (const cu_pj *e = m->child; e; e = e->next, i++) {
-                    if (e->kind != CU_PJ_NUMBER) return cu_pj_fail(doc, e, err, "\"%s\"[%d] must be a number", m->key, i);
+                for (const cu_doc_node *e = m->child; e; e = e->next, i++) {
+                    if (e->kind != CU_DOC_NUMBER) return cu_doc_fail(doc, e, err, "\"%s\"[%d] must be a number", m->key, i);
                     v[i] = e->num;
                 }
             }
             bool integer = f->type == CU_F_I32 || f->type == CU_F_U32 || f->type == CU_F_U64;
             for (int i = 0; i < n; i++) {
                 if (integer && v[i] != floor(v[i]))
-                    return cu_pj_fail(doc, m, err, "\"%s\" must be an integer", m->key);
+                    return cu_doc_fail(doc, m, err, "\"%s\" must be an integer", m->key);
                 if (!cu_reflect_in_range(f, v[i]))
-                    return cu_pj_fail(doc, m, err, "\"%s\" = %g is outside [%g, %g]", m->key, v[i], f->min, f->max);
+                    return cu_doc_fail(doc, m, err, "\"%s\" = %g is outside [%g, %g]", m->key, v[i], f->min, f->max);
             }
             if (f->flags & CU_FIELD_UNIT) {
                 double l = 0;
                 for (int i = 0; i < n; i++) l += v[i] * v[i];
                 l = sqrt(l);
-                if (!(l > 1e-12)) return cu_pj_fail(doc, m, err, "\"%s\" must not be the zero vector", m->key);
+                if (!(l > 1e-12)) return cu_doc_fail(doc, m, err, "\"%s\" must not be the zero vector", m->key);
                 for (int i = 0; i < n; i++) v[i] /= l;
             }
             for (int i = 0; i < n; i++)
-                if (!set_scalar(f, obj, i, v[i])) return cu_pj_fail(doc, m, err, "\"%s\" cannot be set", m->key);
+                if (!set_scalar(f, obj, i, v[i])) return cu_doc_fail(doc, m, err, "\"%s\" cannot be set", m->key);
             break;
         }
         default:
-            return cu_pj_fail(doc, m, err, "\"%s\" cannot be set from a script (use the step made for it)", m->key);
+            return cu_doc_fail(doc, m, err, "\"%s\" cannot be set from a script (use the step made for it)", m->key);
         }
     }
     return 0;
 }
 
 /* Try a set on a scratch struct of type t (defaults), so bad keys fail at load. */
-static bool dry_set(rd *r, const cu_pj *set, const cu_type *t) {
+static bool dry_set(rd *r, const cu_doc_node *set, const cu_type *t) {
     if (!set) return true;
     void *tmp = calloc(1, t->size);
     if (!tmp) return fail(r, set, "out of memory");
@@ -217,7 +217,7 @@ static bool dry_set(rd *r, const cu_pj *set, const cu_type *t) {
     return !st;
 }
 
-static void mark_all_used(cu_pj *n) {
+static void mark_all_used(cu_doc_node *n) {
     for (; n; n = n->next) {
         n->used = true;
         mark_all_used(n->child);
@@ -228,8 +228,8 @@ static void mark_all_used(cu_pj *n) {
  * messages as a scene file): a copy of the script with every byte outside the object blanked
  * (newlines kept, so line and column stay those of the script) and a scene wrapper written into
  * blank positions before and after it. */
-static bool parse_cloud(rd *r, const cu_pj *obj, cu_cloud_desc *out) {
-    if (obj->kind != CU_PJ_OBJECT) return fail(r, obj, "\"cloud\" must be an object (a scene-file cloud)");
+static bool parse_cloud(rd *r, const cu_doc_node *obj, cu_cloud_desc *out) {
+    if (obj->kind != CU_DOC_OBJECT) return fail(r, obj, "\"cloud\" must be an object (a scene-file cloud)");
     static const char *pre[] = {"{", "\"version\"", ":", "1", ",", "\"sun\"", ":", "{", "\"direction\"", ":", "[", "0",
                                 ",", "1", ",", "0", "]", "}", ",", "\"camera\"", ":", "{", "\"eye\"", ":", "[", "0", ",",
                                 "0", ",", "0", "]", ",", "\"look\"", ":", "[", "1", ",", "0", ",", "0", "]", "}", ",",
@@ -290,14 +290,14 @@ static int kind_of(const char *s, bool assertion) {
     return -1;
 }
 
-static bool parse_step(rd *r, cu_play_script *s, cu_pj *o, cu_play_step *st) {
-    if (o->kind != CU_PJ_OBJECT) return fail(r, o, "a step must be an object");
-    cu_pj_where(r->doc, o, false, st->where, sizeof st->where);
+static bool parse_step(rd *r, cu_play_script *s, cu_doc_node *o, cu_play_step *st) {
+    if (o->kind != CU_DOC_OBJECT) return fail(r, o, "a step must be an object");
+    cu_doc_where(r->doc, o, false, st->where, sizeof st->where);
     st->ellipsoid = -1;
-    cu_pj *dn = cu_pj_get(o, "do"), *an = cu_pj_get(o, "assert");
+    cu_doc_node *dn = cu_doc_get(o, "do"), *an = cu_doc_get(o, "assert");
     if (!!dn == !!an) return fail(r, o, "a step has exactly one of \"do\" (an action) and \"assert\" (an assertion)");
-    cu_pj *kn = dn ? dn : an;
-    if (!want_kind(r, kn, CU_PJ_STRING, dn ? "do" : "assert")) return false;
+    cu_doc_node *kn = dn ? dn : an;
+    if (!want_kind(r, kn, CU_DOC_STRING, dn ? "do" : "assert")) return false;
     int k = kind_of(kn->str, an != NULL);
     if (k < 0)
         return fail(r, kn, dn ? "unknown action \"%s\" (sun, move_cloud, add_cloud, remove_cloud, edit_cloud, "
@@ -312,9 +312,9 @@ static bool parse_step(rd *r, cu_play_script *s, cu_pj *o, cu_play_step *st) {
     bool interval = st->kind == CU_PLAY_ASSERT_NO_POP || st->kind == CU_PLAY_ASSERT_FRAME;
     if (interval) {
         st->until = s->duration > 0 ? s->duration : 1e6;
-        cu_pj *un = cu_pj_get(o, "until");
+        cu_doc_node *un = cu_doc_get(o, "until");
         if (un) {
-            if (!want_kind(r, un, CU_PJ_NUMBER, "until")) return false;
+            if (!want_kind(r, un, CU_DOC_NUMBER, "until")) return false;
             if (!(un->num >= st->t && un->num <= 1e6)) return fail(r, un, "\"until\" must be >= \"t\" (%g)", st->t);
             st->until = un->num;
         } else {
@@ -325,7 +325,7 @@ static bool parse_step(rd *r, cu_play_script *s, cu_pj *o, cu_play_step *st) {
     case CU_PLAY_SUN: {
         if (!get_vec(r, o, "direction", 3, 1e6, st->direction, false, &st->has_direction)) return false;
         double az = 0, el = 0;
-        bool has_az = cu_pj_get(o, "azimuth") != NULL, has_el = cu_pj_get(o, "elevation") != NULL;
+        bool has_az = cu_doc_get(o, "azimuth") != NULL, has_el = cu_doc_get(o, "elevation") != NULL;
         if (!get_num(r, o, "azimuth", -360, 720, &az, false) || !get_num(r, o, "elevation", -90, 90, &el, false))
             return false;
         if (has_az != has_el) return fail(r, o, "\"azimuth\" and \"elevation\" go together");
@@ -345,7 +345,7 @@ static bool parse_step(rd *r, cu_play_script *s, cu_pj *o, cu_play_step *st) {
         if (!get_vec(r, o, "irradiance", 3, 1e6, st->irradiance, false, &st->has_irradiance)) return false;
         if (st->has_irradiance)
             for (int i = 0; i < 3; i++)
-                if (st->irradiance[i] < 0) return fail(r, cu_pj_get(o, "irradiance"), "irradiance must be >= 0");
+                if (st->irradiance[i] < 0) return fail(r, cu_doc_get(o, "irradiance"), "irradiance must be >= 0");
         if (!st->has_direction && !st->has_irradiance) return fail(r, o, "\"sun\" needs \"direction\", \"azimuth\"/\"elevation\" or \"irradiance\"");
         break;
     }
@@ -359,7 +359,7 @@ static bool parse_step(rd *r, cu_play_script *s, cu_pj *o, cu_play_step *st) {
         break;
     }
     case CU_PLAY_ADD_CLOUD: {
-        cu_pj *c = cu_pj_get(o, "cloud");
+        cu_doc_node *c = cu_doc_get(o, "cloud");
         if (!c) return fail(r, o, "missing \"cloud\" (a scene-file cloud object)");
         mark_all_used(c->child);
         if (!parse_cloud(r, c, &st->add)) return false;
@@ -373,16 +373,16 @@ static bool parse_step(rd *r, cu_play_script *s, cu_pj *o, cu_play_step *st) {
         break;
     case CU_PLAY_EDIT_CLOUD: {
         if (!get_str(r, o, "cloud", st->cloud, sizeof st->cloud, true)) return false;
-        cu_pj *set = cu_pj_get(o, "set"), *es = cu_pj_get(o, "ellipsoid_set");
+        cu_doc_node *set = cu_doc_get(o, "set"), *es = cu_doc_get(o, "ellipsoid_set");
         if (set) {
             mark_all_used(set->child);
             if (!dry_set(r, set, &cu_type_cloud)) return false;
-            for (const cu_pj *m = set->child; m; m = m->next)
+            for (const cu_doc_node *m = set->child; m; m = m->next)
                 if (!strcmp(m->key, "name")) return fail(r, m, "a cloud's name cannot be edited");
         }
         double ei = -1;
         if (!get_num(r, o, "ellipsoid", 0, CU_MAX_ELLIPSOIDS - 1, &ei, es != NULL)) return false;
-        if (ei != floor(ei)) return fail(r, cu_pj_get(o, "ellipsoid"), "\"ellipsoid\" must be an integer index");
+        if (ei != floor(ei)) return fail(r, cu_doc_get(o, "ellipsoid"), "\"ellipsoid\" must be an integer index");
         st->ellipsoid = (int)ei;
         if (es) {
             mark_all_used(es->child);
@@ -397,7 +397,7 @@ static bool parse_step(rd *r, cu_play_script *s, cu_pj *o, cu_play_step *st) {
     }
     case CU_PLAY_BAKE_SETTING: {
         if (!get_str(r, o, "cloud", st->cloud, sizeof st->cloud, false)) return false;
-        cu_pj *set = cu_pj_get(o, "set");
+        cu_doc_node *set = cu_doc_get(o, "set");
         if (!set) return fail(r, o, "missing \"set\" (bake keys, as in a scene's \"bake\")");
         mark_all_used(set->child);
         if (!dry_set(r, set, &cu_type_bake)) return false;
@@ -413,7 +413,7 @@ static bool parse_step(rd *r, cu_play_script *s, cu_pj *o, cu_play_step *st) {
         for (const char *c = st->file; *c; c++)
             if (!((*c >= 'a' && *c <= 'z') || (*c >= 'A' && *c <= 'Z') || (*c >= '0' && *c <= '9') || *c == '_' ||
                   *c == '-' || *c == '.'))
-                return fail(r, cu_pj_get(o, "file"), "\"file\" is a plain name ([A-Za-z0-9_.-], no folders)");
+                return fail(r, cu_doc_get(o, "file"), "\"file\" is a plain name ([A-Za-z0-9_.-], no folders)");
         break;
     }
     case CU_PLAY_ASSERT_IMAGE: {
@@ -421,11 +421,11 @@ static bool parse_step(rd *r, cu_play_script *s, cu_pj *o, cu_play_step *st) {
         cu_error pe = {0}; /* issue 13: relative to the script's folder, inside the asset root */
         if (cu_path_resolve(s->dir[0] ? s->dir : NULL, st->file, "script", !cu_paths_contained, st->golden,
                             sizeof st->golden, &pe))
-            return fail(r, cu_pj_get(o, "golden"), "\"golden\": %s", pe.msg);
+            return fail(r, cu_doc_get(o, "golden"), "\"golden\": %s", pe.msg);
         snprintf(st->metric, sizeof st->metric, "mae");
         if (!get_str(r, o, "metric", st->metric, sizeof st->metric, false)) return false;
         if (strcmp(st->metric, "mae") && strcmp(st->metric, "psnr"))
-            return fail(r, cu_pj_get(o, "metric"), "\"metric\" is \"mae\" (mean absolute difference) or \"psnr\"");
+            return fail(r, cu_doc_get(o, "metric"), "\"metric\" is \"mae\" (mean absolute difference) or \"psnr\"");
         bool psnr = !strcmp(st->metric, "psnr");
         if (!get_num(r, o, psnr ? "min" : "max", 0, psnr ? 1000 : 1, &st->tolerance, true)) return false;
         break;
@@ -437,7 +437,7 @@ static bool parse_step(rd *r, cu_play_script *s, cu_pj *o, cu_play_step *st) {
         char px[16] = "clouds";
         if (!get_str(r, o, "pixels", px, sizeof px, false)) return false;
         if (strcmp(px, "clouds") && strcmp(px, "frame"))
-            return fail(r, cu_pj_get(o, "pixels"), "\"pixels\" is \"clouds\" or \"frame\"");
+            return fail(r, cu_doc_get(o, "pixels"), "\"pixels\" is \"clouds\" or \"frame\"");
         st->whole_frame = !strcmp(px, "frame");
         break;
     }
@@ -448,8 +448,8 @@ static bool parse_step(rd *r, cu_play_script *s, cu_pj *o, cu_play_step *st) {
         char clk[16] = "cpu", stat[16] = "max";
         if (!get_str(r, o, "clock", clk, sizeof clk, false) || !get_str(r, o, "stat", stat, sizeof stat, false))
             return false;
-        if (strcmp(clk, "cpu") && strcmp(clk, "wall")) return fail(r, cu_pj_get(o, "clock"), "\"clock\" is \"cpu\" or \"wall\"");
-        if (strcmp(stat, "max") && strcmp(stat, "mean")) return fail(r, cu_pj_get(o, "stat"), "\"stat\" is \"max\" or \"mean\"");
+        if (strcmp(clk, "cpu") && strcmp(clk, "wall")) return fail(r, cu_doc_get(o, "clock"), "\"clock\" is \"cpu\" or \"wall\"");
+        if (strcmp(stat, "max") && strcmp(stat, "mean")) return fail(r, cu_doc_get(o, "stat"), "\"stat\" is \"max\" or \"mean\"");
         st->wall = !strcmp(clk, "wall");
         st->mean = !strcmp(stat, "mean");
         break;
@@ -462,7 +462,7 @@ static bool parse_step(rd *r, cu_play_script *s, cu_pj *o, cu_play_step *st) {
         int oi = -1;
         for (int i = 0; i < 5; i++)
             if (!strcmp(op, ops[i])) oi = i;
-        if (oi < 0) return fail(r, cu_pj_get(o, "op"), "\"op\" is one of <, <=, >, >=, ==");
+        if (oi < 0) return fail(r, cu_doc_get(o, "op"), "\"op\" is one of <, <=, >, >=, ==");
         st->cmp = (cu_play_cmp)oi;
         if (!get_num(r, o, "value", -1e300, 1e300, &st->tolerance, true)) return false;
         st->eq_tol = 1e-9;
@@ -478,24 +478,24 @@ static bool parse_step(rd *r, cu_play_script *s, cu_pj *o, cu_play_step *st) {
 /* ------------------------------------------------------------------------------------------ */
 /* The script                                                                                  */
 
-static bool parse_camera(rd *r, cu_play_script *s, cu_pj *c) {
-    if (!want_kind(r, c, CU_PJ_OBJECT, "camera")) return false;
-    cu_pj *keys = cu_pj_get(c, "keys"), *orbit = cu_pj_get(c, "orbit");
+static bool parse_camera(rd *r, cu_play_script *s, cu_doc_node *c) {
+    if (!want_kind(r, c, CU_DOC_OBJECT, "camera")) return false;
+    cu_doc_node *keys = cu_doc_get(c, "keys"), *orbit = cu_doc_get(c, "orbit");
     if (!!keys == !!orbit) return fail(r, c, "\"camera\" has exactly one of \"keys\" and \"orbit\"");
     if (keys) {
-        if (!want_kind(r, keys, CU_PJ_ARRAY, "keys")) return false;
+        if (!want_kind(r, keys, CU_DOC_ARRAY, "keys")) return false;
         if (keys->count < 1) return fail(r, keys, "\"keys\" needs at least one keyframe");
         s->keys = calloc((size_t)keys->count, sizeof *s->keys);
         if (!s->keys) return fail(r, keys, "out of memory");
         s->camera = CU_PLAY_CAMERA_KEYS;
-        for (cu_pj *k = keys->child; k; k = k->next) {
-            if (!want_kind(r, k, CU_PJ_OBJECT, "keys[]")) return false;
+        for (cu_doc_node *k = keys->child; k; k = k->next) {
+            if (!want_kind(r, k, CU_DOC_OBJECT, "keys[]")) return false;
             cu_play_key *K = &s->keys[s->key_count];
             if (!get_num(r, k, "t", 0, 1e6, &K->t, true) || !get_vec(r, k, "eye", 3, 1e7, K->eye, true, NULL) ||
                 !get_vec(r, k, "look", 3, 1e7, K->look, true, NULL) || !check_unknown(r, k, "a camera key"))
                 return false;
             if (s->key_count > 0 && !(K->t > s->keys[s->key_count - 1].t))
-                return fail(r, cu_pj_get(k, "t"), "keyframe times must increase (%g after %g)", K->t,
+                return fail(r, cu_doc_get(k, "t"), "keyframe times must increase (%g after %g)", K->t,
                             s->keys[s->key_count - 1].t);
             double d = 0;
             for (int i = 0; i < 3; i++) d += (K->look[i] - K->eye[i]) * (K->look[i] - K->eye[i]);
@@ -503,7 +503,7 @@ static bool parse_camera(rd *r, cu_play_script *s, cu_pj *c) {
             s->key_count++;
         }
     } else {
-        if (!want_kind(r, orbit, CU_PJ_OBJECT, "orbit")) return false;
+        if (!want_kind(r, orbit, CU_DOC_OBJECT, "orbit")) return false;
         cu_play_orbit *o = &s->orbit;
         s->camera = CU_PLAY_CAMERA_ORBIT;
         bool has_center = false;
@@ -526,26 +526,26 @@ static bool parse_camera(rd *r, cu_play_script *s, cu_pj *c) {
 
 static cu_status parse(cu_play_script *s, cu_error *err) {
     rd r = {.doc = &s->doc, .err = err};
-    cu_pj *root = s->doc.root;
-    if (root->kind != CU_PJ_OBJECT) return cu_pj_fail(&s->doc, root, err, "a script is a JSON object");
+    cu_doc_node *root = s->doc.root;
+    if (root->kind != CU_DOC_OBJECT) return cu_doc_fail(&s->doc, root, err, "a script is a JSON object");
     double version = 0;
     if (!get_num(&r, root, "version", 1, 1e6, &version, true)) return CU_EXIT_INPUT;
     if (version != CU_PLAY_SCRIPT_VERSION)
-        return cu_pj_fail(&s->doc, cu_pj_get(root, "version"), err, "script version %g is not supported (this build reads %d)",
+        return cu_doc_fail(&s->doc, cu_doc_get(root, "version"), err, "script version %g is not supported (this build reads %d)",
                           version, CU_PLAY_SCRIPT_VERSION);
     s->version = (int)version;
     if (!get_str(&r, root, "name", s->name, sizeof s->name, false)) return CU_EXIT_INPUT;
     for (const char *ch = s->name; *ch; ch++) /* it names the default output folder */
         if (!((*ch >= 'a' && *ch <= 'z') || (*ch >= 'A' && *ch <= 'Z') || (*ch >= '0' && *ch <= '9') || *ch == '_' ||
               *ch == '-' || (*ch == '.' && ch != s->name)))
-            return cu_pj_fail(&s->doc, cu_pj_get(root, "name"), err, "\"name\" is a plain name ([A-Za-z0-9_.-], not starting with '.')");
+            return cu_doc_fail(&s->doc, cu_doc_get(root, "name"), err, "\"name\" is a plain name ([A-Za-z0-9_.-], not starting with '.')");
     char scene[1024] = "";
     if (!get_str(&r, root, "scene", scene, sizeof scene, true)) return CU_EXIT_INPUT;
     cu_error pe = {0}; /* issue 13: relative to the script's folder, inside the asset root */
     if (!strcmp(scene, "default")) snprintf(s->scene, sizeof s->scene, "default");
     else if (cu_path_resolve(s->dir[0] ? s->dir : NULL, scene, "script", !cu_paths_contained, s->scene,
                              sizeof s->scene, &pe))
-        return cu_pj_fail(&s->doc, cu_pj_get(root, "scene"), err, "\"scene\": %s", pe.msg);
+        return cu_doc_fail(&s->doc, cu_doc_get(root, "scene"), err, "\"scene\": %s", pe.msg);
     s->step = 1.0 / 30.0;
     if (!get_num(&r, root, "step", 1e-4, 3600, &s->step, false)) return CU_EXIT_INPUT;
     s->duration = -1;
@@ -553,26 +553,26 @@ static cu_status parse(cu_play_script *s, cu_error *err) {
     double size[2] = {320, 180};
     if (!get_vec(&r, root, "size", 2, 16384, size, false, NULL)) return CU_EXIT_INPUT;
     if (size[0] < 8 || size[1] < 8 || size[0] != floor(size[0]) || size[1] != floor(size[1]))
-        return cu_pj_fail(&s->doc, cu_pj_get(root, "size"), err, "\"size\" is [width, height], integers in [8, 16384]");
+        return cu_doc_fail(&s->doc, cu_doc_get(root, "size"), err, "\"size\" is [width, height], integers in [8, 16384]");
     s->width = (int)size[0];
     s->height = (int)size[1];
     if (!get_num(&r, root, "fov", 1, 179, &s->fov, false)) return CU_EXIT_INPUT;
-    cu_pj *cam = cu_pj_get(root, "camera");
+    cu_doc_node *cam = cu_doc_get(root, "camera");
     s->camera = CU_PLAY_CAMERA_SCENE;
     if (cam && !parse_camera(&r, s, cam)) return CU_EXIT_INPUT;
-    cu_pj *steps = cu_pj_get(root, "steps");
-    if (!steps) return cu_pj_fail(&s->doc, root, err, "missing \"steps\"");
-    if (steps->kind != CU_PJ_ARRAY) return cu_pj_fail(&s->doc, steps, err, "\"steps\" must be an array");
+    cu_doc_node *steps = cu_doc_get(root, "steps");
+    if (!steps) return cu_doc_fail(&s->doc, root, err, "missing \"steps\"");
+    if (steps->kind != CU_DOC_ARRAY) return cu_doc_fail(&s->doc, steps, err, "\"steps\" must be an array");
     s->steps = calloc((size_t)(steps->count ? steps->count : 1), sizeof *s->steps);
-    if (!s->steps) return cu_pj_fail(&s->doc, steps, err, "out of memory");
+    if (!s->steps) return cu_doc_fail(&s->doc, steps, err, "out of memory");
     double last = 0;
-    for (cu_pj *o = steps->child; o; o = o->next) {
+    for (cu_doc_node *o = steps->child; o; o = o->next) {
         cu_play_step *st = &s->steps[s->step_count];
         st->index = s->step_count;
         s->step_count++; /* counted before parsing, so cu_play_script_free sees a partial add */
         if (!parse_step(&r, s, o, st)) return CU_EXIT_INPUT;
         if (s->step_count > 1 && st->t < s->steps[s->step_count - 2].t)
-            return cu_pj_fail(&s->doc, o, err, "steps must be in time order (t = %g after %g)", st->t,
+            return cu_doc_fail(&s->doc, o, err, "steps must be in time order (t = %g after %g)", st->t,
                               s->steps[s->step_count - 2].t);
         if (st->t > last) last = st->t;
         if (st->until > last) last = st->until;
@@ -586,15 +586,63 @@ static cu_status parse(cu_play_script *s, cu_error *err) {
         cu_play_step *st = &s->steps[i];
         if (st->until < 0) st->until = s->duration;
         if (st->t > s->duration + 1e-9 || st->until > s->duration + 1e-9)
-            return cu_pj_fail(&s->doc, NULL, err, "step \"%s\" at %s is past the duration %g s", st->name, st->where,
+            return cu_doc_fail(&s->doc, NULL, err, "step \"%s\" at %s is past the duration %g s", st->name, st->where,
                               s->duration);
     }
     if (s->camera == CU_PLAY_CAMERA_ORBIT && s->orbit.t1 < 0) s->orbit.t1 = s->duration > s->orbit.t0 ? s->duration : s->orbit.t0 + 1;
     double nf = floor(s->duration / s->step + 1e-9) + 1;
     if (nf > CU_PLAY_MAX_FRAMES)
-        return cu_pj_fail(&s->doc, cu_pj_get(root, "step"), err, "%g frames (duration / step + 1) is more than %d", nf,
+        return cu_doc_fail(&s->doc, cu_doc_get(root, "step"), err, "%g frames (duration / step + 1) is more than %d", nf,
                           CU_PLAY_MAX_FRAMES);
     s->frames = (int)nf;
+    return 0;
+}
+
+/* The script as a positioned document (engine/doc's reader), in the words scripts always used:
+ * besides what the reader refuses, a NUL byte, a key given twice and a number past the range of
+ * a double are errors. */
+static cu_status parse_doc(cu_doc *doc, const char *text, size_t len, const char *name, cu_error *err) {
+    const char *nm = name ? name : "<memory>";
+    const char *nul = memchr(text, 0, len);
+    if (nul) {
+        memset(doc, 0, sizeof *doc);
+        int l, c;
+        cu_doc_line_col(text, len, (size_t)(nul - text), &l, &c);
+        cu_error_set(err, CU_EXIT_INPUT, "%s:%d:%d: NUL byte in file", nm, l, c);
+        return CU_EXIT_INPUT;
+    }
+    cu_doc_problem pe;
+    cu_status st = cu_doc_parse(doc, text, len, nm, CU_PLAY_MAX_DEPTH, &pe);
+    if (st) {
+        char where[600];
+        cu_doc_where_off(doc, pe.kind == CU_DOC_SYNTAX && pe.truncated ? len : pe.off, where, sizeof where);
+        switch (pe.kind) {
+        case CU_DOC_TOO_DEEP: cu_error_set(err, st, "%s: nesting deeper than %d", where, CU_PLAY_MAX_DEPTH); break;
+        case CU_DOC_TRAILING: cu_error_set(err, st, "%s: trailing characters after the JSON value", where); break;
+        case CU_DOC_SYNTAX:
+            if (pe.truncated)
+                cu_error_set(err, st, "%s: unexpected end of file", where);
+            else if (pe.wants_key)
+                cu_error_set(err, st, "%s: expected a \"key\"", where);
+            else
+                cu_error_set(err, st, "%s: JSON syntax error near '%.*s'", where,
+                             (int)(len - pe.off < 12 ? len - pe.off : 12), doc->text + pe.off);
+            break;
+        default: cu_error_set(err, CU_EXIT_IO, "%s: out of memory", nm); break;
+        }
+        return st;
+    }
+    const cu_doc_node *bad = NULL;
+    for (size_t i = 0; i < doc->node_count && !bad; i++)
+        if (doc->nodes[i].kind == CU_DOC_NUMBER && !isfinite(doc->nodes[i].num)) bad = &doc->nodes[i];
+    const cu_doc_node *dup = cu_doc_first_duplicate_key(doc->root);
+    if (dup && (!bad || dup->key_off < bad->off)) {
+        char where[600];
+        cu_doc_where(doc, dup, true, where, sizeof where);
+        cu_error_set(err, CU_EXIT_INPUT, "%s: duplicate key \"%s\"", where, dup->key);
+        return CU_EXIT_INPUT;
+    }
+    if (bad) return cu_doc_fail(doc, bad, err, "number out of range");
     return 0;
 }
 
@@ -602,7 +650,7 @@ cu_status cu_play_script_load_memory(cu_play_script *s, const char *text, size_t
                                      const char *dir, cu_error *err) {
     memset(s, 0, sizeof *s);
     snprintf(s->dir, sizeof s->dir, "%s", dir ? dir : "");
-    cu_status st = cu_pj_parse(&s->doc, text, len, name, err);
+    cu_status st = parse_doc(&s->doc, text, len, name, err);
     if (!st) st = parse(s, err);
     if (st) {
         char keep_path[1024];
@@ -638,7 +686,7 @@ void cu_play_script_free(cu_play_script *s) {
         if (s->steps[i].has_add) cu_reflect_free(&cu_type_cloud, &s->steps[i].add);
     free(s->steps);
     free(s->keys);
-    cu_pj_doc_free(&s->doc);
+    cu_doc_free(&s->doc);
     memset(s, 0, sizeof *s);
 }
 

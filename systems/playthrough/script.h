@@ -21,11 +21,12 @@
 #include <stddef.h>
 
 #include "core/log.h"
-#include "playthrough/pjson.h"
+#include "doc/doc.h"
 #include "scene/scene.h"
 
 #define CU_PLAY_SCRIPT_VERSION 1
 #define CU_PLAY_MAX_FRAMES 100000
+#define CU_PLAY_MAX_DEPTH 64 /* JSON nesting a script may use */
 
 typedef enum cu_play_step_kind {
     /* actions */
@@ -56,7 +57,7 @@ bool cu_play_cmp_holds(cu_play_cmp c, double measured, double threshold, double 
 /* A set of reflected keys to write into a struct: stored as the JSON object itself (the
  * script's document stays alive with the script) and applied with cu_play_apply_set. */
 typedef struct cu_play_set {
-    const cu_pj *obj;       /* NULL: nothing */
+    const cu_doc_node *obj;       /* NULL: nothing */
 } cu_play_set;
 
 typedef struct cu_play_step {
@@ -135,7 +136,7 @@ typedef struct cu_play_script {
     cu_play_orbit orbit;
     cu_play_step *steps;
     int step_count;
-    cu_pj_doc doc;          /* kept: cu_play_set nodes point into it */
+    cu_doc doc;          /* kept: cu_play_set nodes point into it */
 } cu_play_script;
 
 /* Parse and validate. Bad input: CU_EXIT_INPUT and err = "file:line:col: what". */
@@ -158,7 +159,7 @@ cu_status cu_play_apply_action(cu_scene *scene, const cu_play_script *s, const c
 
 /* Write the keys of a JSON object into obj through the reflection table t (numbers, vectors,
  * enums by name, bools, nested structs). Validates ranges; normalises unit vectors. */
-cu_status cu_play_apply_set(const cu_pj_doc *doc, const cu_pj *set, const cu_type *t, void *obj, cu_error *err);
+cu_status cu_play_apply_set(const cu_doc *doc, const cu_doc_node *set, const cu_type *t, void *obj, cu_error *err);
 
 /* Index of the cloud named `name`, -1 if none. */
 int cu_play_find_cloud(const cu_scene *scene, const char *name);
