@@ -27,6 +27,14 @@
 #define CU_MAX_SCENE_BYTES (64u << 20)
 #define CU_MAX_JSON_DEPTH 64
 
+/* What the light models can do, as the bake settings accept it (the only definition: cloud_light's
+ * CU_PATTERN_MAX_ORDERS, CU_PHOTONS_MAX_ORDERS, CU_PHOTONS_MAX_SIDE and CU_PHOTONS_MAX are these). */
+#define CU_BAKE_MAX_PATTERN_ORDERS 16   /* orders of the reference pattern */
+#define CU_BAKE_MAX_PHOTON_ORDERS 64    /* orders with ms_photons */
+/* cells a side of the photons' grid at most: 160³ cells of tallies already take about 200 MB */
+#define CU_BAKE_MAX_PHOTON_SIDE 160
+#define CU_BAKE_MAX_PHOTONS 10000000    /* about 64 s of one core per cloud at M = 64 */
+
 typedef enum cu_phase_model { CU_PHASE_CORNETTE_SHANKS = 0, CU_PHASE_HENYEY_GREENSTEIN = 1, CU_PHASE_ISOTROPIC = 2 } cu_phase_model;
 typedef enum cu_shadow_mode { CU_SHADOWS_PHYSICAL = 0, CU_SHADOWS_PAPER = 1, CU_SHADOWS_OFF = 2 } cu_shadow_mode;
 typedef enum cu_blend_mode { CU_BLEND_PAPER = 0, CU_BLEND_LINEAR = 1 } cu_blend_mode;
@@ -61,8 +69,9 @@ typedef struct cu_bake_settings {
                              through the cloud (on the ms_voxels grid when set; docs/light.md §9) */
 } cu_bake_settings;
 
-/* The bake rules that span fields (what one field's min/max cannot say: orders > 16 needs
- * ms_photons, ms_phase "flux" needs ms_photons, a photon grid of at most 160 cells a side): NULL
+/* The bake rules that span fields (what one field's min/max cannot say: orders past
+ * CU_BAKE_MAX_PATTERN_ORDERS need ms_photons, ms_phase "flux" needs ms_photons, a photon grid of
+ * at most CU_BAKE_MAX_PHOTON_SIDE cells a side): NULL
  * when b is fine, else the key to blame, with the message in msg. The scene check and the editor's
  * field edits both use it. */
 const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_t cap);

@@ -120,14 +120,16 @@ static void check_unique_names(const cu_doc_check *c, const cu_scene *s) {
 }
 
 const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_t cap) {
-    /* the reference pattern goes to 16 orders; photon tracing (ms_photons) to the table's 64 */
-    if (b->orders > 16 && b->ms_photons == 0) {
-        snprintf(msg, cap, "orders %d: the reference pattern goes to 16 (more needs bake.ms_photons)", b->orders);
+    /* the reference pattern goes to CU_BAKE_MAX_PATTERN_ORDERS; photon tracing to the table's max */
+    if (b->orders > CU_BAKE_MAX_PATTERN_ORDERS && b->ms_photons == 0) {
+        snprintf(msg, cap, "orders %d: the reference pattern goes to %d (more needs bake.ms_photons)", b->orders,
+                 CU_BAKE_MAX_PATTERN_ORDERS);
         return "orders";
     }
     int side = b->ms_voxels > 0 && b->ms_voxels < b->voxels ? b->ms_voxels : b->voxels;
-    if (b->ms_photons > 0 && side > 160) { /* CU_PHOTONS_MAX_SIDE (cloud_light/photons.h, a layer above) */
-        snprintf(msg, cap, "ms_photons traces on a grid of %d cells a side; at most 160 (set bake.ms_voxels)", side);
+    if (b->ms_photons > 0 && side > CU_BAKE_MAX_PHOTON_SIDE) {
+        snprintf(msg, cap, "ms_photons traces on a grid of %d cells a side; at most %d (set bake.ms_voxels)", side,
+                 CU_BAKE_MAX_PHOTON_SIDE);
         return "ms_voxels";
     }
     if (b->ms_phase == CU_MS_FLUX && b->ms_photons == 0) {

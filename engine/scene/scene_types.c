@@ -66,7 +66,7 @@ static const cu_field bake_fields[] = {
         "pixels per side of every baked view"),
     NUM(cu_bake_settings, "voxels", CU_F_I32, voxels, 1, 100, 1, CU_MAX_VOXELS, "voxels", 0,
         "cells on the longest side of the cloud's bounding box (SPEC §2)"),
-    NUM(cu_bake_settings, "orders", CU_F_I32, orders, 1, 3, 1, 64, "", 0,
+    NUM(cu_bake_settings, "orders", CU_F_I32, orders, 1, 3, 1, CU_BAKE_MAX_PHOTON_ORDERS, "", 0,
         "scattering orders M (1 = single scattering only; at most 16 with the reference pattern, 64 with ms_photons)"),
     NUM(cu_bake_settings, "pattern_radius", CU_F_I32, pattern_radius, 1, 4, 0, 32, "voxels", 0,
         "radius R of the reference-pattern kernel (SPEC §3)"),
@@ -85,8 +85,7 @@ static const cu_field bake_fields[] = {
             "first-order angular shape from the photons' net flux per cell (needs ms_photons)"},
     NUM(cu_bake_settings, "ms_voxels", CU_F_I32, ms_voxels, 1, 0, 0, CU_MAX_VOXELS, "voxels", CU_FIELD_SKIP_DEFAULT,
         "0 = off (SPEC); else multiple scattering on a coarser grid of this many cells a side (reaches farther)"),
-    /* max = CU_PHOTONS_MAX (cloud_light/photons.h, a layer above) */
-    NUM(cu_bake_settings, "ms_photons", CU_F_I32, ms_photons, 1, 0, 0, 10000000, "", CU_FIELD_SKIP_DEFAULT,
+    NUM(cu_bake_settings, "ms_photons", CU_F_I32, ms_photons, 1, 0, 0, CU_BAKE_MAX_PHOTONS, "", CU_FIELD_SKIP_DEFAULT,
         "0 = the reference pattern (SPEC); else multiple scattering by tracing this many photons through the cloud"),
 };
 TYPE(cu_type_bake, cu_bake_settings, "bake", bake_fields);

@@ -28,6 +28,7 @@
  */
 #include "cloud_light/light.h"
 
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -833,8 +834,9 @@ static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *
     }
     int max_orders = p->ms_photons > 0 ? CU_PHOTONS_MAX_ORDERS : CU_PATTERN_MAX_ORDERS;
     if (p->orders < 1 || p->orders > max_orders) {
-        cu_error_set(err, CU_EXIT_INPUT, "light: orders %d must lie in 1..%d%s", p->orders, max_orders,
-                     p->ms_photons > 0 ? "" : " (up to 64 with bake.ms_photons)");
+        char more[48] = "";
+        if (p->ms_photons <= 0) snprintf(more, sizeof more, " (up to %d with bake.ms_photons)", CU_PHOTONS_MAX_ORDERS);
+        cu_error_set(err, CU_EXIT_INPUT, "light: orders %d must lie in 1..%d%s", p->orders, max_orders, more);
         return CU_EXIT_INPUT;
     }
     if (p->orders > 1 && (p->pattern_radius < 1 || p->pattern_radius > CU_PATTERN_MAX_RADIUS)) {

@@ -20,9 +20,10 @@
 #include "cloud_light/phase.h"
 #include "core/cmath.h"
 #include "core/log.h"
+#include "scene/scene.h"
 
 #define CU_PATTERN_MAX_RADIUS 16
-#define CU_PATTERN_MAX_ORDERS 16
+#define CU_PATTERN_MAX_ORDERS CU_BAKE_MAX_PATTERN_ORDERS /* scene/scene.h */
 #define CU_PATTERN_DEFAULT_PHOTONS 16384
 
 typedef struct cu_pattern_desc {

@@ -37,11 +37,12 @@
 #include "cloud_model/cloud_model.h"
 #include "core/cmath.h"
 #include "core/log.h"
+#include "scene/scene.h"
 
-#define CU_PHOTONS_MAX 10000000 /* about 64 s of one core per cloud at M = 64 */
-#define CU_PHOTONS_MAX_ORDERS 64
-/* cells a side of the photons' grid at most: 160³ cells of tallies already take about 200 MB */
-#define CU_PHOTONS_MAX_SIDE 160
+/* The limits the bake settings accept (scene/scene.h holds their one definition and the why). */
+#define CU_PHOTONS_MAX CU_BAKE_MAX_PHOTONS
+#define CU_PHOTONS_MAX_ORDERS CU_BAKE_MAX_PHOTON_ORDERS
+#define CU_PHOTONS_MAX_SIDE CU_BAKE_MAX_PHOTON_SIDE
 
 /* FIELD: born scattered, in proportion to `direct` (as the header describes); SUN: the sun's beam
  * enters from outside (irradiance 1 across the grid) and each photon's first collision is found by
