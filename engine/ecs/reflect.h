@@ -107,8 +107,27 @@ bool cu_reflect_array_resize(const cu_field *f, void *obj, int n);
  * Presence bools are never compared. */
 bool cu_reflect_equal_except(const cu_type *t, const void *a, const void *b, uint32_t skip_flags);
 
-/* Field declaration helpers (designated initialisers: unspecified members are zero). */
-#define CU_FIELD_F64(T, m, n, d, lo, hi, u) \
-    {.name = #m, .type = CU_F_F64, .offset = offsetof(T, m), .count = (n), .def = (d), .min = (lo), .max = (hi), .units = (u)}
+/* Table declaration helpers, one line per key (designated initialisers: unspecified members are
+ * zero). T is the struct, key the JSON name, m the member; fl are CU_FIELD_* flags, text the
+ * one-line doc. Numbers: ft a numeric or bool cu_ftype, n scalars, default d, range [lo, hi]
+ * (lo > hi: none), units u. CU_TYPE defines `const cu_type var` over a static table. */
+#define CU_FIELD_NUM(T, key, ft, m, n, d, lo, hi, u, fl, text) \
+    {.name = key, .type = ft, .offset = offsetof(T, m), .count = (n), .def = (d), .min = (lo), \
+     .max = (hi), .units = (u), .doc = (text), .flags = (fl)}
+#define CU_FIELD_STR(T, key, m, n, fl, text) \
+    {.name = key, .type = CU_F_STR, .offset = offsetof(T, m), .count = (n), .min = 1, .max = 0, \
+     .doc = (text), .flags = (fl)}
+#define CU_FIELD_ENUM(T, key, m, items, d, fl, text) \
+    {.name = key, .type = CU_F_ENUM, .offset = offsetof(T, m), .count = 1, .def = (d), .min = 1, \
+     .max = 0, .doc = (text), .flags = (fl), .enums = (items)}
+#define CU_FIELD_SUB(T, key, m, st, fl, pres, text) \
+    {.name = key, .type = CU_F_STRUCT, .offset = offsetof(T, m), .count = 1, .min = 1, .max = 0, \
+     .doc = (text), .flags = (fl), .sub = &(st), .present_offset = (pres)}
+#define CU_FIELD_ARRAY(T, key, m, cnt, st, maxn, fl, text) \
+    {.name = key, .type = CU_F_ARRAY, .offset = offsetof(T, m), .count = 1, .min = 1, .max = 0, \
+     .doc = (text), .flags = (fl), .sub = &(st), .count_offset = offsetof(T, cnt), .max_count = (maxn)}
+#define CU_TYPE(var, T, label, table) \
+    const cu_type var = {.name = label, .size = sizeof(T), .fields = table, \
+                         .field_count = (int)(sizeof table / sizeof table[0])}
 
 #endif

@@ -15,23 +15,6 @@
 #include "scene/scene.h"
 #include "scene/scene_internal.h"
 
-/* Local declaration helpers: one line per key. */
-#define NUM(T, key, ft, m, n, d, lo, hi, u, fl, text) \
-    {.name = key, .type = ft, .offset = offsetof(T, m), .count = (n), .def = (d), .min = (lo), \
-     .max = (hi), .units = (u), .doc = (text), .flags = (fl)}
-#define ENUM(T, key, m, items, d, text) \
-    {.name = key, .type = CU_F_ENUM, .offset = offsetof(T, m), .count = 1, .def = (d), .min = 1, \
-     .max = 0, .doc = (text), .enums = (items)}
-#define SUB(T, key, m, st, fl, pres, text) \
-    {.name = key, .type = CU_F_STRUCT, .offset = offsetof(T, m), .count = 1, .min = 1, .max = 0, \
-     .doc = (text), .flags = (fl), .sub = &(st), .present_offset = (pres)}
-#define ARR(T, key, m, cnt, st, maxn, fl, text) \
-    {.name = key, .type = CU_F_ARRAY, .offset = offsetof(T, m), .count = 1, .min = 1, .max = 0, \
-     .doc = (text), .flags = (fl), .sub = &(st), .count_offset = offsetof(T, cnt), .max_count = (maxn)}
-#define TYPE(var, T, label, table) \
-    const cu_type var = {.name = label, .size = sizeof(T), .fields = table, \
-                         .field_count = (int)(sizeof table / sizeof table[0])}
-
 /* Coordinates and lengths: finite and within a planet-sized box, so squares never overflow. */
 #define BIG 1e7
 
@@ -50,141 +33,139 @@ static const cu_enum_item ms_phase_modes[] = {
     {"isotropic", CU_MS_ISOTROPIC}, {"lobes", CU_MS_LOBES}, {"flux", CU_MS_FLUX}, {NULL, 0}};
 
 static const cu_field phase_fields[] = {
-    ENUM(cu_phase_desc, "model", model, phase_models, CU_PHASE_CORNETTE_SHANKS,
+    CU_FIELD_ENUM(cu_phase_desc, "model", model, phase_models, CU_PHASE_CORNETTE_SHANKS, 0,
          "phase function (SPEC §3; Cornette–Shanks is the paper's)"),
-    NUM(cu_phase_desc, "g", CU_F_F64, g, 1, 0.85, -0.999, 0.999, "", 0,
+    CU_FIELD_NUM(cu_phase_desc, "g", CU_F_F64, g, 1, 0.85, -0.999, 0.999, "", 0,
         "asymmetry parameter (ignored by isotropic)"),
-    NUM(cu_phase_desc, "table_size", CU_F_I32, table_size, 1, 0, 0, 65536, "entries", 0,
+    CU_FIELD_NUM(cu_phase_desc, "table_size", CU_F_I32, table_size, 1, 0, 0, 65536, "entries", 0,
         "0 = exact evaluation, else entries of the paper's cosine lookup table over 0–180°"),
 };
-TYPE(cu_type_phase, cu_phase_desc, "phase", phase_fields);
+CU_TYPE(cu_type_phase, cu_phase_desc, "phase", phase_fields);
 
 static const cu_field bake_fields[] = {
-    NUM(cu_bake_settings, "views", CU_F_I32, views, 1, 32, 1, CU_MAX_VIEWS, "views", 0,
+    CU_FIELD_NUM(cu_bake_settings, "views", CU_F_I32, views, 1, 32, 1, CU_MAX_VIEWS, "views", 0,
         "ring views n around the cloud (SPEC §4)"),
-    NUM(cu_bake_settings, "resolution", CU_F_I32, resolution, 1, 256, 1, CU_MAX_RESOLUTION, "px", 0,
+    CU_FIELD_NUM(cu_bake_settings, "resolution", CU_F_I32, resolution, 1, 256, 1, CU_MAX_RESOLUTION, "px", 0,
         "pixels per side of every baked view"),
-    NUM(cu_bake_settings, "voxels", CU_F_I32, voxels, 1, 100, 1, CU_MAX_VOXELS, "voxels", 0,
+    CU_FIELD_NUM(cu_bake_settings, "voxels", CU_F_I32, voxels, 1, 100, 1, CU_MAX_VOXELS, "voxels", 0,
         "cells on the longest side of the cloud's bounding box (SPEC §2)"),
-    NUM(cu_bake_settings, "orders", CU_F_I32, orders, 1, 3, 1, CU_BAKE_MAX_PHOTON_ORDERS, "", 0,
+    CU_FIELD_NUM(cu_bake_settings, "orders", CU_F_I32, orders, 1, 3, 1, CU_BAKE_MAX_PHOTON_ORDERS, "", 0,
         "scattering orders M (1 = single scattering only; at most 16 with the reference pattern, 64 with ms_photons)"),
-    NUM(cu_bake_settings, "pattern_radius", CU_F_I32, pattern_radius, 1, 4, 0, 32, "voxels", 0,
+    CU_FIELD_NUM(cu_bake_settings, "pattern_radius", CU_F_I32, pattern_radius, 1, 4, 0, 32, "voxels", 0,
         "radius R of the reference-pattern kernel (SPEC §3)"),
-    NUM(cu_bake_settings, "view_distance", CU_F_F64, view_distance, 1, 3000, 1, BIG, "m", 0,
+    CU_FIELD_NUM(cu_bake_settings, "view_distance", CU_F_F64, view_distance, 1, 3000, 1, BIG, "m", 0,
         "radius of the ring of observers around the cloud centre"),
-    ENUM(cu_bake_settings, "absorption", absorption, absorption_modes, CU_ABSORB_UPSTREAM,
+    CU_FIELD_ENUM(cu_bake_settings, "absorption", absorption, absorption_modes, CU_ABSORB_UPSTREAM, 0,
          "upstream = the paper's recursive absorption, exact = per-voxel march (reference)"),
-    NUM(cu_bake_settings, "ray_step", CU_F_F64, ray_step, 1, 1.0, 0.01, 16, "voxels", 0,
+    CU_FIELD_NUM(cu_bake_settings, "ray_step", CU_F_F64, ray_step, 1, 1.0, 0.01, 16, "voxels", 0,
         "ray-cast step length"),
-    SUB(cu_bake_settings, "phase", phase, cu_type_phase, 0, 0, "phase function used by the bake"),
-    NUM(cu_bake_settings, "pattern_far_radius", CU_F_I32, pattern_far_radius, 1, 0, 0, 16, "voxels", CU_FIELD_SKIP_DEFAULT,
+    CU_FIELD_SUB(cu_bake_settings, "phase", phase, cu_type_phase, 0, 0, "phase function used by the bake"),
+    CU_FIELD_NUM(cu_bake_settings, "pattern_far_radius", CU_F_I32, pattern_far_radius, 1, 0, 0, 16, "voxels", CU_FIELD_SKIP_DEFAULT,
         "0 = off (SPEC); else multiple scattering also from up to this radius, on blocks of voxels"),
-    {.name = "ms_phase", .type = CU_F_ENUM, .offset = offsetof(cu_bake_settings, ms_phase), .count = 1,
-     .def = CU_MS_ISOTROPIC, .min = 1, .max = 0, .enums = ms_phase_modes, .flags = CU_FIELD_SKIP_DEFAULT,
-     .doc = "isotropic = SPEC §3's multiple scattering; lobes = its forward-peaked angular shape; flux = its "
-            "first-order angular shape from the photons' net flux per cell (needs ms_photons)"},
-    NUM(cu_bake_settings, "ms_voxels", CU_F_I32, ms_voxels, 1, 0, 0, CU_MAX_VOXELS, "voxels", CU_FIELD_SKIP_DEFAULT,
+    CU_FIELD_ENUM(cu_bake_settings, "ms_phase", ms_phase, ms_phase_modes, CU_MS_ISOTROPIC, CU_FIELD_SKIP_DEFAULT,
+                  "isotropic = SPEC §3's multiple scattering; lobes = its forward-peaked angular shape; flux = its "
+                  "first-order angular shape from the photons' net flux per cell (needs ms_photons)"),
+    CU_FIELD_NUM(cu_bake_settings, "ms_voxels", CU_F_I32, ms_voxels, 1, 0, 0, CU_MAX_VOXELS, "voxels", CU_FIELD_SKIP_DEFAULT,
         "0 = off (SPEC); else multiple scattering on a coarser grid of this many cells a side (reaches farther)"),
-    NUM(cu_bake_settings, "ms_photons", CU_F_I32, ms_photons, 1, 0, 0, CU_BAKE_MAX_PHOTONS, "", CU_FIELD_SKIP_DEFAULT,
+    CU_FIELD_NUM(cu_bake_settings, "ms_photons", CU_F_I32, ms_photons, 1, 0, 0, CU_BAKE_MAX_PHOTONS, "", CU_FIELD_SKIP_DEFAULT,
         "0 = the reference pattern (SPEC); else multiple scattering by tracing this many photons through the cloud"),
 };
-TYPE(cu_type_bake, cu_bake_settings, "bake", bake_fields);
+CU_TYPE(cu_type_bake, cu_bake_settings, "bake", bake_fields);
 
 static const cu_field sun_fields[] = {
-    NUM(cu_sun, "direction", CU_F_F64, direction, 3, 0, -BIG, BIG, "", CU_FIELD_REQUIRED | CU_FIELD_UNIT,
+    CU_FIELD_NUM(cu_sun, "direction", CU_F_F64, direction, 3, 0, -BIG, BIG, "", CU_FIELD_REQUIRED | CU_FIELD_UNIT,
         "vector from the scene toward the sun (y > 0 is day; must not be zero)"),
-    NUM(cu_sun, "irradiance", CU_F_F64, irradiance, 3, 1, 0, 1e6, "", 0,
+    CU_FIELD_NUM(cu_sun, "irradiance", CU_F_F64, irradiance, 3, 1, 0, 1e6, "", 0,
         "RGB irradiance I0 on a plane perpendicular to the sun"),
-    NUM(cu_sun, "ambient", CU_F_F64, ambient, 2, 0, 0, 10, "1/sr", CU_FIELD_SKIP_DEFAULT,
+    CU_FIELD_NUM(cu_sun, "ambient", CU_F_F64, ambient, 2, 0, 0, 10, "1/sr", CU_FIELD_SKIP_DEFAULT,
         "sky and ground radiance (per unit I0) lighting the clouds besides the sun; 0 = none (SPEC)"),
 };
-TYPE(cu_type_sun, cu_sun, "sun", sun_fields);
+CU_TYPE(cu_type_sun, cu_sun, "sun", sun_fields);
 
 static const cu_field terrain_fields[] = {
-    NUM(cu_terrain_desc, "seed", CU_F_U32, seed, 1, 1, 0, 4294967295.0, "", 0,
+    CU_FIELD_NUM(cu_terrain_desc, "seed", CU_F_U32, seed, 1, 1, 0, 4294967295.0, "", 0,
         "height-field seed (same heights on every machine)"),
-    NUM(cu_terrain_desc, "size", CU_F_F64, size, 1, 8000, 1, BIG, "m", 0,
+    CU_FIELD_NUM(cu_terrain_desc, "size", CU_F_F64, size, 1, 8000, 1, BIG, "m", 0,
         "side of the square terrain, centred on the origin"),
-    NUM(cu_terrain_desc, "resolution", CU_F_I32, resolution, 1, 257, 2, CU_MAX_RESOLUTION + 1, "samples", 0,
+    CU_FIELD_NUM(cu_terrain_desc, "resolution", CU_F_I32, resolution, 1, 257, 2, CU_MAX_RESOLUTION + 1, "samples", 0,
         "samples per side (rounded up to 2^k+1 by the terrain)"),
-    NUM(cu_terrain_desc, "height", CU_F_F64, height, 1, 400, 0, 1e5, "m", 0,
+    CU_FIELD_NUM(cu_terrain_desc, "height", CU_F_F64, height, 1, 400, 0, 1e5, "m", 0,
         "height range: heights span 0 … height"),
-    NUM(cu_terrain_desc, "roughness", CU_F_F64, roughness, 1, 0.5, 0.001, 1, "", 0,
+    CU_FIELD_NUM(cu_terrain_desc, "roughness", CU_F_F64, roughness, 1, 0.5, 0.001, 1, "", 0,
         "diamond-square amplitude factor per level, in (0, 1]"),
 };
-TYPE(cu_type_terrain, cu_terrain_desc, "terrain", terrain_fields);
+CU_TYPE(cu_type_terrain, cu_terrain_desc, "terrain", terrain_fields);
 
 static const cu_field ellipsoid_fields[] = {
-    NUM(cu_ellipsoid, "center", CU_F_F64, center, 3, 0, -BIG, BIG, "m", 0,
+    CU_FIELD_NUM(cu_ellipsoid, "center", CU_F_F64, center, 3, 0, -BIG, BIG, "m", 0,
         "centre relative to the cloud's position"),
-    NUM(cu_ellipsoid, "radii", CU_F_F64, radii, 3, 0, 0.001, BIG, "m", CU_FIELD_REQUIRED,
+    CU_FIELD_NUM(cu_ellipsoid, "radii", CU_F_F64, radii, 3, 0, 0.001, BIG, "m", CU_FIELD_REQUIRED,
         "half-axes along x, y, z (> 0)"),
-    NUM(cu_ellipsoid, "density_center", CU_F_F64, density_center, 1, 1, 0, 1000, "", 0,
+    CU_FIELD_NUM(cu_ellipsoid, "density_center", CU_F_F64, density_center, 1, 1, 0, 1000, "", 0,
         "density ρc at the centre (SPEC §2)"),
-    NUM(cu_ellipsoid, "density_surface", CU_F_F64, density_surface, 1, 0.2, 0, 1000, "", 0,
+    CU_FIELD_NUM(cu_ellipsoid, "density_surface", CU_F_F64, density_surface, 1, 0.2, 0, 1000, "", 0,
         "density ρs on the surface (linear in between)"),
 };
-TYPE(cu_type_ellipsoid, cu_ellipsoid, "ellipsoid", ellipsoid_fields);
+CU_TYPE(cu_type_ellipsoid, cu_ellipsoid, "ellipsoid", ellipsoid_fields);
 
 static const cu_field cloud_fields[] = {
-    {.name = "name", .type = CU_F_STR, .offset = offsetof(cu_cloud_desc, name), .count = CU_NAME_MAX,
-     .min = 1, .max = 0, .flags = CU_FIELD_REQUIRED,
-     .doc = "unique name, 1–63 characters from A–Z a–z 0–9 _ - . (not starting with '.'); names output files"},
-    NUM(cu_cloud_desc, "position", CU_F_F64, position, 3, 0, -BIG, BIG, "m", CU_FIELD_REQUIRED,
+    CU_FIELD_STR(cu_cloud_desc, "name", name, CU_NAME_MAX, CU_FIELD_REQUIRED,
+                 "unique name, 1–63 characters from A–Z a–z 0–9 _ - . (not starting with '.'); names output files"),
+    CU_FIELD_NUM(cu_cloud_desc, "position", CU_F_F64, position, 3, 0, -BIG, BIG, "m", CU_FIELD_REQUIRED,
         "the cloud centre in world space (views, billboard and polar coordinates use it)"),
-    NUM(cu_cloud_desc, "yaw", CU_F_F64, yaw, 1, 0, -360, 360, "deg", 0, "rotation about y toward increasing phi (object +x to world +z at 90)"),
-    NUM(cu_cloud_desc, "extinction", CU_F_F64, extinction, 1, 0.01, 0, 1000, "1/m", 0,
+    CU_FIELD_NUM(cu_cloud_desc, "yaw", CU_F_F64, yaw, 1, 0, -360, 360, "deg", 0, "rotation about y toward increasing phi (object +x to world +z at 90)"),
+    CU_FIELD_NUM(cu_cloud_desc, "extinction", CU_F_F64, extinction, 1, 0.01, 0, 1000, "1/m", 0,
         "extinction coefficient β (σt = β·ρ)"),
-    NUM(cu_cloud_desc, "albedo", CU_F_F64, albedo, 1, 1, 0, 1, "", 0, "single-scattering albedo ω"),
-    ARR(cu_cloud_desc, "ellipsoids", ellipsoids, ellipsoid_count, cu_type_ellipsoid, CU_MAX_ELLIPSOIDS,
+    CU_FIELD_NUM(cu_cloud_desc, "albedo", CU_F_F64, albedo, 1, 1, 0, 1, "", 0, "single-scattering albedo ω"),
+    CU_FIELD_ARRAY(cu_cloud_desc, "ellipsoids", ellipsoids, ellipsoid_count, cu_type_ellipsoid, CU_MAX_ELLIPSOIDS,
         CU_FIELD_REQUIRED, "the cloud's ellipsoids (1 … 4096)"),
-    SUB(cu_cloud_desc, "bake", bake, cu_type_bake, CU_FIELD_PRESENCE, offsetof(cu_cloud_desc, has_bake),
+    CU_FIELD_SUB(cu_cloud_desc, "bake", bake, cu_type_bake, CU_FIELD_PRESENCE, offsetof(cu_cloud_desc, has_bake),
         "optional override of the scene's bake settings; keys not given inherit the scene's"),
-    SUB(cu_cloud_desc, "phase", phase, cu_type_phase, CU_FIELD_PRESENCE, offsetof(cu_cloud_desc, has_phase),
+    CU_FIELD_SUB(cu_cloud_desc, "phase", phase, cu_type_phase, CU_FIELD_PRESENCE, offsetof(cu_cloud_desc, has_phase),
         "optional override of the phase function; keys not given inherit the cloud's bake phase"),
 };
-TYPE(cu_type_cloud, cu_cloud_desc, "cloud", cloud_fields);
+CU_TYPE(cu_type_cloud, cu_cloud_desc, "cloud", cloud_fields);
 
 static const cu_field bounds_fields[] = {
-    NUM(cu_camera_bounds, "min", CU_F_F64, min, 3, 0, -BIG, BIG, "m", CU_FIELD_REQUIRED, "lowest corner"),
-    NUM(cu_camera_bounds, "max", CU_F_F64, max, 3, 0, -BIG, BIG, "m", CU_FIELD_REQUIRED,
+    CU_FIELD_NUM(cu_camera_bounds, "min", CU_F_F64, min, 3, 0, -BIG, BIG, "m", CU_FIELD_REQUIRED, "lowest corner"),
+    CU_FIELD_NUM(cu_camera_bounds, "max", CU_F_F64, max, 3, 0, -BIG, BIG, "m", CU_FIELD_REQUIRED,
         "highest corner (each component >= min)"),
 };
-TYPE(cu_type_camera_bounds, cu_camera_bounds, "bounds", bounds_fields);
+CU_TYPE(cu_type_camera_bounds, cu_camera_bounds, "bounds", bounds_fields);
 
 static const cu_field camera_fields[] = {
-    NUM(cu_camera_desc, "eye", CU_F_F64, eye, 3, 0, -BIG, BIG, "m", CU_FIELD_REQUIRED, "observer position"),
-    NUM(cu_camera_desc, "look", CU_F_F64, look, 3, 0, -BIG, BIG, "m", CU_FIELD_REQUIRED,
+    CU_FIELD_NUM(cu_camera_desc, "eye", CU_F_F64, eye, 3, 0, -BIG, BIG, "m", CU_FIELD_REQUIRED, "observer position"),
+    CU_FIELD_NUM(cu_camera_desc, "look", CU_F_F64, look, 3, 0, -BIG, BIG, "m", CU_FIELD_REQUIRED,
         "point looked at (differs from eye)"),
-    NUM(cu_camera_desc, "fov", CU_F_F64, fov, 1, 60, 0.01, 179, "deg", 0, "vertical field of view"),
-    NUM(cu_camera_desc, "near", CU_F_F64, near_plane, 1, 1, 0.0001, 1e6, "m", 0, "near clipping distance"),
-    NUM(cu_camera_desc, "far", CU_F_F64, far_plane, 1, 100000, 0.001, 1e8, "m", 0,
+    CU_FIELD_NUM(cu_camera_desc, "fov", CU_F_F64, fov, 1, 60, 0.01, 179, "deg", 0, "vertical field of view"),
+    CU_FIELD_NUM(cu_camera_desc, "near", CU_F_F64, near_plane, 1, 1, 0.0001, 1e6, "m", 0, "near clipping distance"),
+    CU_FIELD_NUM(cu_camera_desc, "far", CU_F_F64, far_plane, 1, 100000, 0.001, 1e8, "m", 0,
         "far clipping distance (> near)"),
-    SUB(cu_camera_desc, "bounds", bounds, cu_type_camera_bounds, CU_FIELD_PRESENCE,
+    CU_FIELD_SUB(cu_camera_desc, "bounds", bounds, cu_type_camera_bounds, CU_FIELD_PRESENCE,
         offsetof(cu_camera_desc, has_bounds), "optional box the eye is kept in (editor, playthroughs)"),
 };
-TYPE(cu_type_camera, cu_camera_desc, "camera", camera_fields);
+CU_TYPE(cu_type_camera, cu_camera_desc, "camera", camera_fields);
 
 static const cu_field runtime_fields[] = {
-    ENUM(cu_runtime_desc, "blend", blend, blend_modes, CU_BLEND_PAPER,
+    CU_FIELD_ENUM(cu_runtime_desc, "blend", blend, blend_modes, CU_BLEND_PAPER, 0,
          "ring-view blend: paper = triple-layer weights of §6.3, linear = two nearest views"),
-    ENUM(cu_runtime_desc, "under", under, under_modes, CU_UNDER_PAPER,
+    CU_FIELD_ENUM(cu_runtime_desc, "under", under, under_modes, CU_UNDER_PAPER, 0,
          "under-view weight: paper = e/90° of the view direction, calibrated = from the cloud's elevation"),
 };
-TYPE(cu_type_runtime, cu_runtime_desc, "runtime", runtime_fields);
+CU_TYPE(cu_type_runtime, cu_runtime_desc, "runtime", runtime_fields);
 
 static const cu_field scene_fields[] = {
-    NUM(cu_scene, "version", CU_F_I32, version, 1, CU_SCENE_VERSION, CU_SCENE_VERSION, CU_SCENE_VERSION, "",
+    CU_FIELD_NUM(cu_scene, "version", CU_F_I32, version, 1, CU_SCENE_VERSION, CU_SCENE_VERSION, CU_SCENE_VERSION, "",
         CU_FIELD_REQUIRED, "scene file format version (this build reads 1)"),
-    SUB(cu_scene, "sun", sun, cu_type_sun, CU_FIELD_REQUIRED, 0, "the sun"),
-    SUB(cu_scene, "terrain", terrain, cu_type_terrain, CU_FIELD_PRESENCE, offsetof(cu_scene, has_terrain),
+    CU_FIELD_SUB(cu_scene, "sun", sun, cu_type_sun, CU_FIELD_REQUIRED, 0, "the sun"),
+    CU_FIELD_SUB(cu_scene, "terrain", terrain, cu_type_terrain, CU_FIELD_PRESENCE, offsetof(cu_scene, has_terrain),
         "the height-field terrain; absent means no terrain"),
-    ENUM(cu_scene, "shadows", shadows, shadow_modes, CU_SHADOWS_PHYSICAL,
+    CU_FIELD_ENUM(cu_scene, "shadows", shadows, shadow_modes, CU_SHADOWS_PHYSICAL, 0,
          "cloud shadows on the terrain: physical = sun transmittance map, paper = inverted under view, off"),
-    SUB(cu_scene, "bake", bake, cu_type_bake, 0, 0, "bake settings of every cloud (a cloud may override them)"),
-    SUB(cu_scene, "runtime", runtime, cu_type_runtime, 0, 0, "run-time blending modes"),
-    ARR(cu_scene, "clouds", clouds, cloud_count, cu_type_cloud, CU_MAX_CLOUDS, 0,
+    CU_FIELD_SUB(cu_scene, "bake", bake, cu_type_bake, 0, 0, "bake settings of every cloud (a cloud may override them)"),
+    CU_FIELD_SUB(cu_scene, "runtime", runtime, cu_type_runtime, 0, 0, "run-time blending modes"),
+    CU_FIELD_ARRAY(cu_scene, "clouds", clouds, cloud_count, cu_type_cloud, CU_MAX_CLOUDS, 0,
         "the clouds (names unique)"),
-    SUB(cu_scene, "camera", camera, cu_type_camera, CU_FIELD_REQUIRED, 0, "the initial camera"),
+    CU_FIELD_SUB(cu_scene, "camera", camera, cu_type_camera, CU_FIELD_REQUIRED, 0, "the initial camera"),
 };
-TYPE(cu_type_scene, cu_scene, "scene", scene_fields);
+CU_TYPE(cu_type_scene, cu_scene, "scene", scene_fields);

@@ -27,7 +27,7 @@ typedef struct node {
 } node;
 
 static const cu_field node_fields[] = {
-    CU_FIELD_F64(node, pos, 3, 1.5, -10, 10, "m"),
+    CU_FIELD_NUM(node, "pos", CU_F_F64, pos, 3, 1.5, -10, 10, "m", 0, NULL),
     {.name = "leaves_fixed", .type = CU_F_STRUCT, .offset = offsetof(node, leaves_fixed), .count = 2, .sub = &leaf_type},
     {.name = "kids", .type = CU_F_ARRAY, .offset = offsetof(node, kids), .count_offset = offsetof(node, nkids), .sub = &leaf_type, .max_count = 100},
 };
