@@ -54,12 +54,6 @@ double cu_play_cloud_change(const cu_image *a, const cu_image *b, long *pixels) 
     return n && den > 0 ? s / den : 0;
 }
 
-static double cpu_now(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
 static int cmp_double(const void *a, const void *b) {
     double x = *(const double *)a, y = *(const double *)b;
     return x < y ? -1 : x > y;
@@ -451,7 +445,7 @@ static cu_status draw_frame(runner *R, int k, double t, int first_due, int next,
     const cu_play_script *s = R->s;
     const cu_play_host *h = R->h;
     cu_status rc;
-    double c0 = cpu_now(), w0 = cu_now();
+    double c0 = cu_thread_cpu_seconds(), w0 = cu_now();
     if ((rc = h->step(h->user, k ? s->step : 0, R->err))) return rc;
     *v = (cu_play_view){.fov = s->fov > 0 ? s->fov : (R->scene.camera.fov > 0 ? R->scene.camera.fov : 60),
                         .width = s->width, .height = s->height};
@@ -461,7 +455,7 @@ static cu_status draw_frame(runner *R, int k, double t, int first_due, int next,
         if (s->steps[i].kind == CU_PLAY_ASSERT_METRIC) R->cur.want_clouds = true;
     if (R->cur.want_clouds) memset(R->cur.clouds.rgba, 0, (size_t)s->width * (size_t)s->height * 4 * sizeof(float));
     if ((rc = h->render(h->user, v, &R->cur, R->err))) return rc;
-    *cpu_ms = (cpu_now() - c0) * 1e3;
+    *cpu_ms = (cu_thread_cpu_seconds() - c0) * 1e3;
     *wall_ms = (cu_now() - w0) * 1e3;
     return 0;
 }
