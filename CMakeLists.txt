@@ -62,7 +62,11 @@ if(CUMULUS_TESTS)
   enable_testing()
 endif()
 
-# cu_add_test(NAME SOURCES src... LIBS lib... [LABELS l...] [TIMEOUT s])
+# cu_add_test(NAME SOURCES src... LIBS lib... [LABELS l...] [TIMEOUT s] [ARGS filter])
+# A test executable exits CU_TEST_SKIP_STATUS when every case it ran skipped (tests/test.h):
+# ctest reports that entry as skipped. add_test() entries that run a test executable directly
+# declare the same SKIP_RETURN_CODE.
+set(CU_TEST_SKIP_STATUS 77)
 function(cu_add_test name)
   cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS;LABELS;ARGS" ${ARGN})
   if(NOT CUMULUS_TESTS)
@@ -75,6 +79,7 @@ function(cu_add_test name)
     set(T_TIMEOUT 300)
   endif()
   set_tests_properties(${name} PROPERTIES TIMEOUT ${T_TIMEOUT} LABELS "${T_LABELS}")
+  set_tests_properties(${name} PROPERTIES SKIP_RETURN_CODE ${CU_TEST_SKIP_STATUS})
 endfunction()
 
 # Engine modules (the core first: everything links it).

@@ -1,9 +1,13 @@
-/* test.h — a tiny test harness: TEST(suite, case) registers a case; CHECK* record failures.
+/* test.h — a tiny test harness: TEST(suite, case) registers a case; CHECK* record failures;
+ * SKIP(...) ends a case that cannot run here (no CUMULUS_BIN, no display) as skipped.
  *
  * Each test executable links tests/test_main.c, which runs every registered case (or those
- * whose "suite_case" name contains argv[1]) and exits 1 when any check failed. Each case owns
- * whatever world it builds. cu_test_capture_* hooks the engine log so tests can assert on exact
- * messages.
+ * whose "suite_case" name contains argv[1]). Exit status: 1 when any check failed; 2 when the
+ * filter matches no case (a renamed case must not leave a ctest entry running nothing);
+ * CU_TEST_SKIP_STATUS when every selected case skipped (cu_add_test declares it as ctest's
+ * SKIP_RETURN_CODE, so ctest reports "Skipped", never "Passed"); else 0. A case that fails a
+ * check before or after skipping counts as failed. Each case owns whatever world it builds.
+ * cu_test_capture_* hooks the engine log so tests can assert on exact messages.
  */
 #ifndef CU_TEST_H
 #define CU_TEST_H
@@ -14,7 +18,12 @@
 typedef void (*cu_test_fn)(void);
 void cu_test_register(const char *suite, const char *name, cu_test_fn fn);
 void cu_test_fail(const char *file, int line, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+void cu_test_skip(const char *file, int line, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 extern int cu_test_failures_in_case;
+
+/* The exit status of a test executable whose selected cases all skipped (the automake value;
+ * CMakeLists.txt sets the same number as CU_TEST_SKIP_STATUS). */
+#define CU_TEST_SKIP_STATUS 77
 
 #define TEST(suite, name)                                                              \
     static void suite##_##name(void);                                                  \
@@ -22,6 +31,10 @@ extern int cu_test_failures_in_case;
         cu_test_register(#suite, #name, suite##_##name);                               \
     }                                                                                  \
     static void suite##_##name(void)
+
+/* Record why the current case cannot run here and leave it. */
+#define SKIP(...)                                                                      \
+    do { cu_test_skip(__FILE__, __LINE__, __VA_ARGS__); return; } while (0)
 
 #define CHECK(cond)                                                                    \
     do { if (!(cond)) cu_test_fail(__FILE__, __LINE__, "CHECK(%s)", #cond); } while (0)

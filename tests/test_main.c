@@ -17,13 +17,25 @@
 #include "core/util.h"
 
 typedef struct test_case { const char *suite, *name; cu_test_fn fn; } test_case;
-static test_case g_cases[1024];
-static int g_ncases;
+static test_case *g_cases; /* grows: every registered case runs, however many a binary holds */
+static int g_ncases, g_cap_cases;
 int cu_test_failures_in_case;
+static int g_skipped_in_case;
 static const char *g_current;
 
+/* Called from constructors, before main: a failure here can only stop the executable. */
 void cu_test_register(const char *suite, const char *name, cu_test_fn fn) {
-    if (g_ncases < 1024) g_cases[g_ncases++] = (test_case){suite, name, fn};
+    if (g_ncases == g_cap_cases) {
+        int cap = g_cap_cases ? 2 * g_cap_cases : 256;
+        test_case *c = realloc(g_cases, (size_t)cap * sizeof *c);
+        if (!c) {
+            fprintf(stderr, "test harness: out of memory registering case %s_%s\n", suite, name);
+            exit(1);
+        }
+        g_cases = c;
+        g_cap_cases = cap;
+    }
+    g_cases[g_ncases++] = (test_case){suite, name, fn};
 }
 
 void cu_test_fail(const char *file, int line, const char *fmt, ...) {
@@ -34,6 +46,16 @@ void cu_test_fail(const char *file, int line, const char *fmt, ...) {
     fputc('\n', stderr);
     va_end(ap);
     cu_test_failures_in_case++;
+}
+
+void cu_test_skip(const char *file, int line, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    fprintf(stderr, "%s:%d: [%s] SKIP: ", file, line, g_current ? g_current : "?");
+    vfprintf(stderr, fmt, ap);
+    fputc('\n', stderr);
+    va_end(ap);
+    g_skipped_in_case = 1;
 }
 
 static char *g_cap;
@@ -131,22 +153,40 @@ void cu_test_check_golden(const char *name, const unsigned char *px, int W, int 
 
 int main(int argc, char **argv) {
     const char *filter = argc > 1 ? argv[1] : NULL;
-    int failed = 0, ran = 0;
+    int failed = 0, skipped = 0, ran = 0;
     char full[256];
     for (int i = 0; i < g_ncases; i++) {
         snprintf(full, sizeof full, "%s_%s", g_cases[i].suite, g_cases[i].name);
         if (filter && !strstr(full, filter)) continue;
         g_current = full;
         cu_test_failures_in_case = 0;
+        g_skipped_in_case = 0;
         double t0 = cu_now();
         g_cases[i].fn();
         ran++;
-        if (cu_test_failures_in_case) failed++;
-        fprintf(stderr, "%s %s (%.2fs)\n", cu_test_failures_in_case ? "FAIL" : "ok  ", full, cu_now() - t0);
+        const char *verdict = "ok  ";
+        if (cu_test_failures_in_case) {
+            failed++;
+            verdict = "FAIL";
+        } else if (g_skipped_in_case) {
+            skipped++;
+            verdict = "skip";
+        }
+        fprintf(stderr, "%s %s (%.2fs)\n", verdict, full, cu_now() - t0);
     }
-    fprintf(stderr, "%d/%d cases passed\n", ran - failed, ran);
+    g_current = NULL;
     free(g_cap);
-    return failed ? 1 : 0;
+    free(g_cases);
+    if (!ran) {
+        if (filter)
+            fprintf(stderr, "no case matches the filter \"%s\": 0 cases run\n", filter);
+        else
+            fprintf(stderr, "no case registered: 0 cases run\n");
+        return 2;
+    }
+    fprintf(stderr, "%d/%d cases passed, %d skipped\n", ran - failed - skipped, ran, skipped);
+    if (failed) return 1;
+    return skipped == ran ? CU_TEST_SKIP_STATUS : 0;
 }
 
 void cu_test_sleep_ms(double ms) {

@@ -28,6 +28,7 @@ if(CUMULUS_GL)
                COMMAND ${CU_XVFB_RUN} -a -s "-screen 0 1024x768x24" $<TARGET_FILE:test_gfx_window>
                WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
       set_tests_properties(test_gfx_window_xvfb PROPERTIES LABELS gfx TIMEOUT 120)
+      set_tests_properties(test_gfx_window_xvfb PROPERTIES SKIP_RETURN_CODE ${CU_TEST_SKIP_STATUS})
     endif()
     # The commands as scripts call them: headless render with no display, the window under Xvfb,
     # bad flags → exit 2.

@@ -19,4 +19,5 @@ if(CUMULUS_TESTS)
   # The same executable, only its inspect_cli case, with the cumulus binary to run.
   add_test(NAME test_inspect_cli COMMAND test_blend inspect_cli WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
   set_tests_properties(test_inspect_cli PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>" TIMEOUT 60)
+  set_tests_properties(test_inspect_cli PROPERTIES SKIP_RETURN_CODE ${CU_TEST_SKIP_STATUS})
 endif()

@@ -172,9 +172,8 @@ TEST(bake_cli, single_scattering_matches_reference_renderer) {
              scene, view, t, t);
     int rc = run(a, NULL, &err);
     if (rc == 2 && err && strstr(err, "--mode")) {
-        fprintf(stderr, "no reference mode in this build: skipped\n");
         free(err);
-        return;
+        SKIP("no reference mode in this build");
     }
     CHECK_MSG(rc == 0, "reference: %s", err ? err : "");
     free(err);

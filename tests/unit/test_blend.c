@@ -439,10 +439,7 @@ static int run_status(const char *cmd) {
 
 TEST(blend, inspect_cli) {
     const char *bin = getenv("CUMULUS_BIN");
-    if (!bin) {
-        printf("     (skipped: CUMULUS_BIN not set)\n");
-        return;
-    }
+    if (!bin) SKIP("CUMULUS_BIN not set");
     char cmd[2048];
     snprintf(cmd, sizeof cmd, "'%s' inspect default --eye -2500,40,300 --look 0,1500,0 --under calibrated", bin);
     FILE *p = popen(cmd, "r");

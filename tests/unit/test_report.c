@@ -120,10 +120,7 @@ TEST(report, svg_and_csv_check) {
 /* End to end: the binary, --quick, then the CSVs and plots checked here independently. */
 TEST(report, quick_cli) {
     const char *bin = getenv("CUMULUS_BIN");
-    if (!bin) {
-        printf("report_quick_cli: CUMULUS_BIN not set, skipped\n");
-        return;
-    }
+    if (!bin) SKIP("CUMULUS_BIN not set");
     char out[512], cmd[2048];
     cu_path_join(out, sizeof out, cu_test_tmpdir(), "quick");
     /* the embedded scene (no SCENE argument): its cloud 0 is lumpy and yawed, so a mirrored or
