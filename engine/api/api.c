@@ -118,7 +118,8 @@ static void event_push(api_world *a, cumulus_event ev, const char *msg) {
     int at = (a->ev_head + a->ev_count) % cap;
     ev.message = NULL;
     a->ev[at] = ev;
-    snprintf(a->ev_msg[at], sizeof a->ev_msg[at], "%s", msg ? msg : "");
+    int keep = (int)sizeof a->ev_msg[at] - 1; /* a longer message is cut to its slot */
+    snprintf(a->ev_msg[at], sizeof a->ev_msg[at], "%.*s", keep, msg ? msg : "");
     a->ev_count++;
 }
 

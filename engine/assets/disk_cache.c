@@ -279,9 +279,11 @@ cu_status cu_disk_cache_parse_record(const char *text, size_t len, cu_cache_entr
     return 0;
 }
 
-/* Read and parse the record of (hash, level). Returns 0 (ok), 1 (no record), 2 (bad record). */
+/* Read and parse the record of (hash, level). Returns 0 (ok), 1 (no record), 2 (bad record); *e is
+ * empty (nothing to free) unless 0 is returned. */
 static int load_record(const cu_disk_cache *c, const char *rpath, cu_cache_entry *e, char *data_name, size_t cap,
                        char **text_out, cu_error *why) {
+    memset(e, 0, sizeof *e);
     size_t len = 0;
     cu_error rerr;
     char *text = cu_read_file(rpath, &len, RECORD_MAX_BYTES, &rerr);

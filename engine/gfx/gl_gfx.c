@@ -223,10 +223,9 @@ static bool format_info(cu_pixel_format f, fmt_info *o) {
  * non-zero, even −0.0, counts as content). Formats with other than 4 channels: the whole image. */
 static void content_box(const tex_slot *t, const void *data, int box[4]) {
     int w = t->desc.width, h = t->desc.height;
-    fmt_info fi;
-    format_info(t->desc.format, &fi);
     box[0] = 0; box[1] = 0; box[2] = w - 1; box[3] = h - 1;
-    if (fi.format != GL_RGBA) return;
+    fmt_info fi;
+    if (!format_info(t->desc.format, &fi) || fi.format != GL_RGBA) return;
     box[0] = w; box[1] = h; box[2] = -1; box[3] = -1;
     if (!data) return;
     const unsigned char *px = data;
@@ -608,10 +607,12 @@ bool cu_gl_mesh(cu_mesh h, cu_gl_mesh_info *out) {
 
 /* ---------------------------------------------------------------- shaders */
 
+enum { SHADER_NAME_MAX = 256 }; /* an #include name, with its NUL; longer names are cut */
+
 /* Read ASSETS/shaders/file with `#include "x"` lines expanded (one level deep is all we use;
  * deeper nesting works up to 4 levels). Returns malloc'd text or NULL + err. */
 static char *read_shader(const char *file, int depth, cu_error *err) {
-    char path[1200];
+    char path[sizeof g.assets + sizeof "/shaders/" + SHADER_NAME_MAX]; /* cannot truncate */
     snprintf(path, sizeof path, "%s/shaders/%s", g.assets, file);
     size_t n;
     char *src = cu_read_file(path, &n, 1u << 20, err);
@@ -633,7 +634,7 @@ static char *read_shader(const char *file, int depth, cu_error *err) {
                 free(src); free(out);
                 return NULL;
             }
-            char name[256];
+            char name[SHADER_NAME_MAX];
             snprintf(name, sizeof name, "%.*s", (int)(q - (p + 10)), p + 10);
             inc = read_shader(name, depth + 1, err);
             if (!inc) { free(src); free(out); return NULL; }

@@ -153,7 +153,7 @@ TEST(blend, matches_spec_formulas_at_random_observers) {
 /* Largest change of any view's weight between φ and φ + 0.01° over the full circle. */
 static double max_step_change(int n, int mode, double *where) {
     double worst = 0;
-    cu_blend_result prev, cur;
+    cu_blend_result prev = {0}, cur; /* prev is read from the second step on */
     const double R = 3000;
     for (int j = 0; j <= 36000; j++) {
         double p = (j % 36000) * 0.01 * CU_PI / 180.0;

@@ -156,7 +156,9 @@ TEST(plan_cli, render_bakes_only_the_visible_cloud_and_no_plan_bakes_both_with_e
 /* The manifest's clouds; NULL when it cannot be read. */
 static cJSON *manifest(const char *dir) {
     char path[2048];
-    snprintf(path, sizeof path, "%s/manifest.json", dir);
+    int n = snprintf(path, sizeof path, "%s/manifest.json", dir);
+    CHECK_MSG(n >= 0 && (size_t)n < sizeof path, "%s: path too long", dir);
+    if (n < 0 || (size_t)n >= sizeof path) return NULL;
     char *text = cu_read_file(path, NULL, 0, NULL);
     CHECK_MSG(text != NULL, "%s: cannot read", path);
     if (!text) return NULL;
