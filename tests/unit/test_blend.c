@@ -153,7 +153,7 @@ TEST(blend, matches_spec_formulas_at_random_observers) {
 /* Largest change of any view's weight between φ and φ + 0.01° over the full circle. */
 static double max_step_change(int n, int mode, double *where) {
     double worst = 0;
-    cu_blend_result prev, cur;
+    cu_blend_result prev = {0}, cur; /* prev is read from the second step on */
     const double R = 3000;
     for (int j = 0; j <= 36000; j++) {
         double p = (j % 36000) * 0.01 * CU_PI / 180.0;
@@ -439,10 +439,7 @@ static int run_status(const char *cmd) {
 
 TEST(blend, inspect_cli) {
     const char *bin = getenv("CUMULUS_BIN");
-    if (!bin) {
-        printf("     (skipped: CUMULUS_BIN not set)\n");
-        return;
-    }
+    if (!bin) SKIP("CUMULUS_BIN not set");
     char cmd[2048];
     snprintf(cmd, sizeof cmd, "'%s' inspect default --eye -2500,40,300 --look 0,1500,0 --under calibrated", bin);
     FILE *p = popen(cmd, "r");
