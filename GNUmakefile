@@ -55,7 +55,7 @@ tsan: deps
 clean:
 	rm -rf $(BUILD) $(ASAN_BUILD) $(TSAN_BUILD) $(FUZZ_BUILD)
 
-# ---- fuzzing (issue 13; tests/fuzz/, written by the "fuzz" engineer) -------------------------
+# ---- fuzzing (tests/fuzz/, written by the "fuzz" engineer) -----------------------------------
 # make fuzz         build the libFuzzer targets (clang, ASan+UBSan, no GL) and run each for
 #                   FUZZ_SECONDS (default 300 s); the grown corpus stays in $(FUZZ_BUILD)/fuzz-work
 # make fuzz-smoke   the same for FUZZ_SMOKE_SECONDS per target (10 s x 6 targets = 60 s), for

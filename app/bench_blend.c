@@ -1,6 +1,6 @@
 /* bench_blend.c — `cumulus bench blend`: CPU time per frame of the run-time blend system
- * (view selection, blend weights, under layer, billboard frame; SPEC §5) for 10, 1 000, 10 000
- * and 100 000 clouds on one core. Target (issue 6): ≤ 1 ms per frame at 10 000 clouds.
+ * (view selection, blend weights, under layer, billboard frame; docs/contract.md §5) for 10, 1 000, 10 000
+ * and 100 000 clouds on one core. Target (docs/runtime_systems.md): ≤ 1 ms per frame at 10 000 clouds.
  *
  * Why this shape: a frame runs cu_blend_compute_batch once over every cloud, so that is what is
  * timed, on inputs spread like a real sky (clouds over ±20 km; the camera moves between samples).

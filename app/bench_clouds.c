@@ -1,4 +1,4 @@
-/* bench_clouds.c — `cumulus bench clouds`: CPU time per frame of the cloud systems of issue 6
+/* bench_clouds.c — `cumulus bench clouds`: CPU time per frame of the cloud systems
  * (cu_clouds_import: bake dispatch, blend weights + billboard, shadow check) plus the renderer's
  * quad array (cu_clouds_quads: layers, weights, back-to-front sort) for 10, 1 000, 10 000 and
  * 100 000 cloud entities on one core (target ≤ 1 ms at 10 000), and the frame time of the default

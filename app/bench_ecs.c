@@ -1,5 +1,5 @@
 /* bench_ecs.c — `cumulus bench ecs [--entities N] [--passes N] [--unaligned] [--pack]`, the ECS
- * iteration benchmark of issue 2. 100k entities with a position and a velocity; one pass is a
+ * iteration benchmark (docs/ecs.md "Figures"). 100k entities with a position and a velocity; one pass is a
  * system in the update phase doing position += velocity * dt over a two-component query, run
  * through cu_world_progress so the figure includes the scheduler, the skip check and the sync
  * point. Prints the median ms per pass over many passes and whether the <= 0.5 ms target is met.

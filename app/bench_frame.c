@@ -1,6 +1,6 @@
 /* bench_frame.c — `cumulus bench frame [--size WxH] [--frames N] [--no-shortcuts] [--strict] [SCENE]`:
  * frame time of the run-time renderer, headless (EGL; llvmpipe on the development machine), and
- * the CPU time of the terrain system (height field + mesh). Issue 5's target: >= 60 frames per
+ * the CPU time of the terrain system (height field + mesh). The target (docs/renderer.md): >= 60 frames per
  * second for terrain + 8 clouds at 1280×720, judged on the scene's own baked clouds drawn by the
  * registered cloud source (a scene with fewer than 8 gets copies, printed). A stress line draws 8
  * synthetic quads instead (soft discs, 256² RGBA16F premultiplied layers, 700 m half size, several
@@ -39,7 +39,7 @@ static cu_texture disc_layer(int n, double squash) {
     return t;
 }
 
-/* Issue 5's target counts 8 clouds: a scene with fewer gets copies of its clouds (cycling, named
+/* The target counts 8 clouds: a scene with fewer gets copies of its clouds (cycling, named
  * "<name>-bench<j>") until it has 8, placed in the view 6 km ahead and 2.5 km + 0.9 km·j to the
  * left, at the height of the cloud copied; the bench prints what it added. Returns how many. */
 static int add_bench_clouds(cu_scene *s) {
@@ -223,7 +223,7 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
     cu_frame_desc fh = f; /* the same through the RGBA16F target + present pass */
     fh.hdr = true;
     frame_times t_ch = time_frames(t, &fh, frames);
-    /* the registered cloud source (issue 6: baked billboards), when there is one */
+    /* the registered cloud source (baked billboards), when there is one */
     const cu_cloud_source *src = cu_gfx_cloud_source();
     frame_times t_r = {0};
     cu_renderer_cloud_stats cs_r = {0};

@@ -1,4 +1,4 @@
-/* bench_reload.c — `cumulus bench reload`: the background bakes of issue 7 seen from the frame.
+/* bench_reload.c — `cumulus bench reload`: the background bakes (docs/runtime_systems.md) seen from the frame.
  *
  * 1. Frame time while N clouds (default 50) bake in the background versus the idle frame time of
  *    the same sky once everything is baked (target: ≤ 2×). With GL (headless EGL here): the real

@@ -1,8 +1,8 @@
-/* cli.h — the `cumulus` command registry and shared flag parsing (SPEC §6).
+/* cli.h — the `cumulus` command registry and shared flag parsing (docs/contract.md §6).
  *
  * Each subcommand lives in its own file (app/cmd_<name>.c, listed by its module's module.cmake
  * in CU_APP_SOURCES) and registers itself with CU_COMMAND. A command returns an exit code of
- * SPEC §6: 0 ok, 1 check failed, 2 bad input (message names the flag or file:line:col),
+ * docs/contract.md §6.3: 0 ok, 1 check failed, 2 bad input (message names the flag or file:line:col),
  * 3 internal or I/O failure.
  *
  * Flag parsing: cu_flag_* consume "--name VALUE" at argv[*i] and report errors as
@@ -39,7 +39,7 @@ int cu_flag_size(int argc, char **argv, int *i, const char *name, int *w, int *h
 /* A bare switch such as --json. */
 int cu_flag_bool(char **argv, int *i, const char *name, bool *out);
 
-/* Issue 13: an output path given on the command line is checked before any work, so a bad one is
+/* An output path given on the command line is checked before any work, so a bad one is
  * bad input (exit 2 naming the flag and the path), not an I/O failure after a long bake or render.
  * kind CU_OUT_FILE: a file to write (its folder must exist and take new files; the path must not
  * be a folder). CU_OUT_FOLDER: a folder that exists, or can be created below its nearest existing

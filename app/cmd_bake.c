@@ -1,8 +1,8 @@
-/* cmd_bake.c — `cumulus bake SCENE --out DIR [...]` (SPEC §6): the paper's pre-processing step
+/* cmd_bake.c — `cumulus bake SCENE --out DIR [...]` (docs/contract.md §6): the paper's pre-processing step
  * (§6.1) for every cloud of a scene, with its timings beside the paper's Table 1 (§7.1).
  *
  * Plain output compares each stage with the paper's K6-II figures; --json prints the stage
- * seconds in the SPEC §6 shape for scripts. The progress bar goes to stderr and only when stderr
+ * seconds in the docs/contract.md §6.6 shape for scripts. The progress bar goes to stderr and only when stderr
  * is a terminal, so logs and pipes stay clean.
  */
 #include <dirent.h>
@@ -90,7 +90,7 @@ done:
     return st;
 }
 
-/* --memory-limit (issue 13): the memory a bake needs is estimated before anything is allocated and
+/* --memory-limit: the memory a bake needs is estimated before anything is allocated and
  * the bake is refused (exit 2) past the budget; without the flag the budget is the machine's
  * physical memory. Added by the "fuzz" engineer (tests/unit/test_limits.c); the estimate belongs
  * with the bake (a cu_bake_memory_estimate in bake.h) once the bake owns it. */
@@ -133,7 +133,7 @@ static double bake_bytes_needed(const cu_bake_desc *d, int i, int threads) {
     return 5.0 * grid + (double)images * px * 16.0 + (double)threads * px * 8.0;
 }
 
-/* Issue 13: a bake refused after it started (a cloud's settings are checked as it comes up) must
+/* A bake refused after it started (a cloud's settings are checked as it comes up) must
  * not leave empty folders behind. Removes the empty cloud_* folders of out, then each level of out
  * that did not exist before the bake (created_from: the first such level, NULL: none), deepest
  * first. rmdir removes empty folders only, so finished views of earlier clouds are kept. */
@@ -199,7 +199,7 @@ CU_COMMAND(cmd_bake, "bake",
         if ((r = cu_flag_int(argc, argv, &i, "--threads", 0, 256, &threads))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_bool(argv, &i, "--float", &flt))) continue;
         if ((r = cu_flag_bool(argv, &i, "--json", &json))) continue;
-        if ((r = cu_flag_bool(argv, &i, "--plan", &plan))) continue; /* issue 11: the default now */
+        if ((r = cu_flag_bool(argv, &i, "--plan", &plan))) continue; /* the default now */
         if ((r = cu_flag_bool(argv, &i, "--no-plan", &no_plan))) continue;
         if ((r = cu_flag_str(argc, argv, &i, "--script", &script_path))) { if (r < 0) return 2; continue; }
         if (argv[i][0] == '-' && argv[i][1] != 0) {
@@ -275,7 +275,7 @@ CU_COMMAND(cmd_bake, "bake",
     cu_bake_report rep;
     char created[4096];
     first_missing_level(out, created, sizeof created);
-    if (!no_plan) st = bake_planned(&d, script_path, &rep, &err); /* issue 11: the plan is the default */
+    if (!no_plan) st = bake_planned(&d, script_path, &rep, &err); /* the plan is the default */
     else st = cu_bake_scene(&d, &rep, &err);
     cu_scene_free(&scene);
     if (st) {

@@ -1,6 +1,6 @@
 /* cmd_demo.c — the main job: `cumulus` with no arguments (= `cumulus demo`, `make demo`).
  *
- * What a newcomer's first command shows (issue 8): the embedded default scene (a valley with
+ * What a newcomer's first command shows (docs/playthrough.md): the embedded default scene (a valley with
  * cumulus clouds) is baked as the paper's pre-processing step (cu_bake_scene, with a progress bar),
  * then the default flyover script (assets/scripts/flyover.json, embedded at build time) is played
  * headless through the run-time renderer, and OUT (default cumulus-out/) receives:
@@ -297,7 +297,7 @@ CU_COMMAND(cmd_demo, "demo", "[--out DIR] [--threads T] [--cache DIR] [--views N
         cu_cli_error("demo", "--out: path too long");
         return CU_EXIT_INPUT;
     }
-    if (cu_cli_check_out("demo", "--out", out, CU_OUT_FOLDER)) return CU_EXIT_INPUT; /* issue 13 */
+    if (cu_cli_check_out("demo", "--out", out, CU_OUT_FOLDER)) return CU_EXIT_INPUT;
     if (cache && cu_cli_check_out("demo", "--cache", cache, CU_OUT_FOLDER)) return CU_EXIT_INPUT;
     snprintf(dir, sizeof dir, "%s", out);
     snprintf(bake_dir, sizeof bake_dir, "%s/bake", out);

@@ -1,4 +1,4 @@
-/* cmd_edit.c — `cumulus edit [SCENE]`: the cloud editor's window (issue 9, SPEC §6).
+/* cmd_edit.c — `cumulus edit [SCENE]`: the cloud editor's window (docs/editor.md).
  *
  * The run-time renderer (app/gfx_scene.h session + the cloud runtime as the cloud source) draws
  * the scene; the editor core (editor/) owns the document, commands and input handling; the
@@ -100,7 +100,7 @@ static int source_index(const ed_source *s, const char *name) {
 }
 
 /* The document's changes since the last sync, applied to the drawn source's module in place
- * (issue 9 per-cloud rebake): a cloud whose shape or optics changed is re-baked alone
+ * (the per-cloud rebake, docs/editor.md): a cloud whose shape or optics changed is re-baked alone
  * (cu_clouds_edit: its generation is bumped, the other clouds keep their views); a change the
  * runtime hashes scene-wide (the sun, scene bake settings, the blend modes, a cloud's own bake
  * override) and a changed cloud list (added, deleted, duplicated clouds: matched by name) go

@@ -1,5 +1,5 @@
-/* cmd_inspect.c — `cumulus inspect SCENE --eye X,Y,Z --look X,Y,Z` (SPEC §6): prints, as JSON,
- * what the run-time systems decide for every cloud seen from one camera (SPEC §5, paper
+/* cmd_inspect.c — `cumulus inspect SCENE --eye X,Y,Z --look X,Y,Z` (docs/contract.md §6): prints, as JSON,
+ * what the run-time systems decide for every cloud seen from one camera (docs/contract.md §5, paper
  * §6.2–6.3): polar coordinates, the front/near/far views and their weights (the (1 − OB) factor
  * included, so the three weights and under_weight sum to 1), the under weight and the billboard
  * angles, all in degrees. The numbers come from cu_blend_compute, the same function the renderer

@@ -1,4 +1,4 @@
-/* cmd_plan.c — `cumulus plan SCENE [--script SCRIPT] [--json]` (SPEC §6, issue 11): what will be
+/* cmd_plan.c — `cumulus plan SCENE [--script SCRIPT] [--json]` (docs/contract.md §6): what will be
  * baked and scheduled for a scene, what is left out and why, the estimated time and memory and
  * the saving against baking everything. The decisions are cu_plan_make's (systems/plan).
  *

@@ -1,11 +1,11 @@
 /* cmd_play.c — `cumulus play SCRIPT [--out DIR] [--threads T] [--update-goldens] [--frames]
- * [--junit FILE]` (SPEC §6, issue 8): run a playthrough script headless and check it.
+ * [--junit FILE]` (docs/contract.md §6): run a playthrough script headless and check it.
  *
  * Exit codes: 0 every assertion held; 1 one failed or could not be measured (e.g. clouds not
  * available); 2 bad script or flag (file:line:col or the flag); 3 no GL context or an I/O failure.
  * Writes DIR/junit.xml (one test case per assertion), the screenshots, and with --frames every
  * frame under DIR/frames/. Prints each failure on stderr and one summary line on stdout.
- * Issue 11: the clouds follow the bake plan made for the script's camera path (as `cumulus plan
+ * The clouds follow the bake plan made for the script's camera path (as `cumulus plan
  * --script SCRIPT`: its frames, frame size and fov; clouds the script moves, edits or removes kept
  * in full); --no-plan bakes every product of every cloud.
  */
@@ -22,7 +22,7 @@
 #include "billboard/cloud_source.h"
 #include "playthrough/play_host_gl.h"
 
-/* issue 11: the plan inputs of the cloud source (cu_clouds_plan_inputs_fn): the script's camera
+/* the plan inputs of the cloud source (cu_clouds_plan_inputs_fn): the script's camera
  * path over `scene` (the scene as the script has edited it so far), as `cumulus plan --script`. */
 typedef struct play_plan {
     const cu_play_script *sc;
@@ -71,7 +71,7 @@ CU_COMMAND(cmd_play, "play", "SCRIPT [--out DIR] [--threads T] [--update-goldens
         cu_cli_error("play", "SCRIPT: missing (usage: cumulus play SCRIPT [--out DIR])");
         return CU_EXIT_INPUT;
     }
-    /* issue 13: bad output paths are bad input, found before the run */
+    /* bad output paths are bad input, found before the run */
     if (out && cu_cli_check_out("play", "--out", out, CU_OUT_FOLDER)) return CU_EXIT_INPUT;
     if (junit && cu_cli_check_out("play", "--junit", junit, CU_OUT_FILE)) return CU_EXIT_INPUT;
     cu_error err = {0};
@@ -95,10 +95,10 @@ CU_COMMAND(cmd_play, "play", "SCRIPT [--out DIR] [--threads T] [--update-goldens
         cu_play_script_free(&s);
         return CU_EXIT_IO;
     }
-    /* issue 11: the registered cloud source plans for the script's camera path, or follows no plan */
+    /* the registered cloud source plans for the script's camera path, or follows no plan */
     play_plan pp = {.sc = &s, .path = script_path};
     cu_clouds_source_set_plan(!no_plan);
-    cu_clouds_source_set_gpu_budget(gpu_budget); /* issue 7 (< 0: $CUMULUS_GPU_BUDGET_MB) */
+    cu_clouds_source_set_gpu_budget(gpu_budget); /* < 0: $CUMULUS_GPU_BUDGET_MB */
     cu_clouds_source_set_plan_inputs(no_plan ? NULL : play_plan_inputs, &pp);
     cu_play_report r;
     cu_play_desc d = {.script = &s, .host = &host, .out_dir = out_dir, .frames_dir = frames ? frames_dir : NULL,

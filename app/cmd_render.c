@@ -1,4 +1,4 @@
-/* cmd_render.c — `cumulus render SCENE --eye X,Y,Z --look X,Y,Z [...] --out FILE.png` (SPEC §6).
+/* cmd_render.c — `cumulus render SCENE --eye X,Y,Z --look X,Y,Z [...] --out FILE.png` (docs/contract.md §6).
  * Parses the shared flags and hands over to the registered mode (volume, reference, billboard). */
 #include <stdio.h>
 #include <string.h>
@@ -55,7 +55,7 @@ CU_COMMAND(cmd_render, "render",
         if ((r = cu_flag_str(argc, argv, &i, "--float", &a.float_prefix))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_str(argc, argv, &i, "--cache", &a.cache_dir))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_bool(argv, &i, "--json", &a.json))) continue;
-        if ((r = cu_flag_bool(argv, &i, "--no-plan", &no_plan))) continue; /* issue 11 */
+        if ((r = cu_flag_bool(argv, &i, "--no-plan", &no_plan))) continue;
         if ((r = cu_flag_double(argc, argv, &i, "--gpu-budget", 0, 1e7, &gpu_budget))) { if (r < 0) return 2; continue; }
         int seed_i;
         if ((r = cu_flag_int(argc, argv, &i, "--seed", 0, 2147483647, &seed_i))) { if (r < 0) return 2; a.seed = (unsigned)seed_i; continue; }
@@ -74,7 +74,7 @@ CU_COMMAND(cmd_render, "render",
         cu_cli_error("render", "--out: missing (the PNG to write)");
         return 2;
     }
-    /* issue 13: a bad output path is bad input, found before the frame is rendered */
+    /* a bad output path is bad input, found before the frame is rendered */
     if (cu_cli_check_out("render", "--out", a.out, CU_OUT_FILE)) return 2;
     if (a.float_prefix && cu_cli_check_out("render", "--float", a.float_prefix, CU_OUT_FILE)) return 2;
     render_mode *m = NULL;
@@ -106,8 +106,8 @@ CU_COMMAND(cmd_render, "render",
     }
     a.scene = &scene;
 #ifdef CUMULUS_HAVE_GL
-    cu_clouds_source_set_plan(!no_plan); /* issue 11: the billboards' cloud source */
-    cu_clouds_source_set_gpu_budget(gpu_budget); /* issue 7 (< 0: $CUMULUS_GPU_BUDGET_MB) */
+    cu_clouds_source_set_plan(!no_plan); /* the billboards' cloud source */
+    cu_clouds_source_set_gpu_budget(gpu_budget); /* < 0: $CUMULUS_GPU_BUDGET_MB */
 #else
     (void)no_plan; /* no cloud source in this build */
 #endif

@@ -1,4 +1,4 @@
-/* cmd_report.c — `cumulus report [SCENE] --out DIR [--quick]` (SPEC §6, issue 10): the sweeps of
+/* cmd_report.c — `cumulus report [SCENE] --out DIR [--quick]` (docs/contract.md §6): the sweeps of
  * error against run time (systems/report/report.h). SCENE defaults to the embedded scene ("default"
  * or "-" name it too); one cloud is measured (--cloud I, default 0). After the run, every CSV is
  * checked for shape and the plots for existence, so `--quick` in ctest fails when they are not.
@@ -42,7 +42,7 @@ CU_COMMAND(cmd_report, "report", "[SCENE] --out DIR [--quick] [--cloud I] [--res
         cu_cli_error("report", "--out: missing (the output folder)");
         return CU_EXIT_INPUT;
     }
-    if (cu_cli_check_out("report", "--out", out, CU_OUT_FOLDER)) return CU_EXIT_INPUT; /* issue 13 */
+    if (cu_cli_check_out("report", "--out", out, CU_OUT_FOLDER)) return CU_EXIT_INPUT;
     d.seed = (unsigned long long)seed;
     cu_scene s;
     cu_error err = {0};

@@ -1,4 +1,4 @@
-/* cmd_scene.c — `cumulus scene check|format|schema`: scene files from the command line (SPEC §7).
+/* cmd_scene.c — `cumulus scene check|format|schema`: scene files from the command line (docs/contract.md §7).
  *
  * check   loads a scene and reports the first error as "file:line:col: what (key path)" (exit 2)
  *         or a one-line summary (exit 0); unknown keys are warnings on stderr.

@@ -1,4 +1,4 @@
-/* cmd_slab.c — `cumulus slab`: the reference renderer's homogeneous-slab validation (issue 4).
+/* cmd_slab.c — `cumulus slab`: the reference renderer's homogeneous-slab validation (docs/reference.md).
  * Prints total reflectance R and transmittance T (including the unscattered exp(−τ)) of a
  * plane-parallel slab at normal incidence, with standard errors, so anyone can compare the
  * transport against van de Hulst's tables or another code. Exit 2 names a bad flag. */

@@ -1,4 +1,4 @@
-/* cmd_view.c — `cumulus view [SCENE]`: the interactive window (issue 5).
+/* cmd_view.c — `cumulus view [SCENE]`: the interactive window (docs/renderer.md).
  *
  * A free-fly camera over the scene: left click captures the mouse for mouse look, WASD moves,
  * Q/E (or Ctrl/Space) go down/up, Shift is ten times faster; ESC or the close button quits. The
@@ -67,7 +67,7 @@ CU_COMMAND(cmd_view, "view",
         if ((r = cu_flag_int(argc, argv, &i, "--frames", 1, 1000000, &frames))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_str(argc, argv, &i, "--screenshot", &shot))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_bool(argv, &i, "--vsync", &vsync))) continue;
-        if ((r = cu_flag_bool(argv, &i, "--no-plan", &no_plan))) continue; /* issue 11 */
+        if ((r = cu_flag_bool(argv, &i, "--no-plan", &no_plan))) continue;
         if ((r = cu_flag_double(argc, argv, &i, "--gpu-budget", 0, 1e7, &gpu_budget))) { if (r < 0) return 2; continue; }
         if (argv[i][0] == '-' && argv[i][1]) {
             cu_cli_error("view", "%s: unknown flag", argv[i]);
@@ -121,11 +121,11 @@ CU_COMMAND(cmd_view, "view",
     }
     cu_gfx_scene gs;
     int rc = 0;
-    /* issue 6: in a window, clouds bake in the background (previews first); headless frames wait */
+    /* in a window, clouds bake in the background (previews first); headless frames wait */
     if (!headless) cu_clouds_source_set_async(true);
-    cu_clouds_source_set_plan(!no_plan); /* issue 11: the bake plan, unless --no-plan */
-    cu_clouds_source_set_gpu_budget(gpu_budget); /* issue 7 (< 0: $CUMULUS_GPU_BUDGET_MB) */
-    /* issue 7: hot reload of the scene file's clouds (and of $CUMULUS_BAKE_DIR's PNGs) */
+    cu_clouds_source_set_plan(!no_plan); /* the bake plan, unless --no-plan */
+    cu_clouds_source_set_gpu_budget(gpu_budget); /* < 0: $CUMULUS_GPU_BUDGET_MB */
+    /* hot reload of the scene file's clouds (and of $CUMULUS_BAKE_DIR's PNGs) */
     if (scene_path && strcmp(scene_path, "-") && strcmp(scene_path, "default")) cu_clouds_source_set_watch(scene_path);
     if ((st = cu_gfx_scene_make(&gs, &scene, &err))) {
         cu_cli_error("view", "%s", err.msg);

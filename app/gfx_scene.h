@@ -4,8 +4,8 @@
  * A session is the context + gfx + renderer stack (headless: EGL; or the GLFW window); a
  * cu_gfx_scene holds what the renderer needs from a scene: the terrain height field and its
  * GPU mesh, the sun and the sky parameters (systems/terrain/sky.h's cu_sky copied into
- * cu_sky_params). Clouds come from a registered cloud source (issue 6 registers its billboard
- * system with cu_gfx_set_cloud_source); without one no clouds are drawn — nothing is faked.
+ * cu_sky_params). Clouds come from a registered cloud source (the billboard
+ * system registers itself with cu_gfx_set_cloud_source); without one no clouds are drawn — nothing is faked.
  */
 #ifndef CU_APP_GFX_SCENE_H
 #define CU_APP_GFX_SCENE_H
@@ -48,16 +48,16 @@ cu_frame_desc cu_gfx_scene_frame(const cu_gfx_scene *gs, const cu_view_desc *v);
 /* cu_sky → cu_sky_params for a sun direction (Preetham defaults of sky.h). */
 void cu_gfx_sky_params(cu_v3 sun, cu_sky_params *out);
 
-/* Cloud source hook for issue 6: fills *quads (owned by the source, valid until the next call)
+/* Cloud source hook (docs/renderer.md): fills *quads (owned by the source, valid until the next call)
  * for the view; returns the count. `make` prepares per-scene state; `destroy` frees it. */
 typedef struct cu_cloud_source {
     cu_status (*make)(const cu_scene *s, void **user, cu_error *err);
     int (*frame)(void *user, const cu_view_desc *v, const cu_cloud_quad **quads);
     void (*destroy)(void *user);
-    /* Added for issue 8 (playthroughs' wait_bakes / bakes_done): bakes the source still waits for,
+    /* For playthroughs' wait_bakes / bakes_done: bakes the source still waits for,
      * 0 when every cloud it draws is final (cu_clouds_incomplete); NULL: it cannot tell. */
     int (*pending)(void *user);
-    /* Added for issue 6: the cloud-shadow texture for the frame's shadow hook (renderer.h
+    /* The cloud-shadow texture for the frame's shadow hook (renderer.h
      * cu_frame_desc.shadow); false: none. cu_gfx_scene_frame calls it. NULL: no shadows. */
     bool (*shadow)(void *user, cu_texture *tex, double origin[2], double extent[2]);
 } cu_cloud_source;

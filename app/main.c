@@ -1,4 +1,4 @@
-/* main.c — `cumulus`: dispatches to the registered subcommands (SPEC §6).
+/* main.c — `cumulus`: dispatches to the registered subcommands (docs/contract.md §6).
  * With no arguments it runs the main job (the `demo` command) on the embedded default scene. */
 #include <errno.h>
 #include <fcntl.h>
@@ -223,11 +223,11 @@ int cu_cli_check_out(const char *cmd, const char *flag, const char *path, int ki
 
 int main(int argc, char **argv) {
     qsort(g_cmds, (size_t)g_ncmds, sizeof g_cmds[0], cmp_cmd);
-    /* issue 13: file names written inside input files (scripts, manifests) stay inside the
+    /* file names written inside input files (scripts, manifests) stay inside the
      * naming file's folder (core/util.h, cu_path_resolve) unless --allow-any-path is given
      * anywhere. Names given on this command line are the user's own and are never checked. */
     cu_paths_contained = true;
-    /* issue 7: --log-json anywhere = one JSON object per log line / event (engine/assets/events.h) */
+    /* --log-json anywhere = one JSON object per log line / event (engine/assets/events.h) */
     for (int i = 1; i < argc;) {
         if (!strcmp(argv[i], "--log-json") || !strcmp(argv[i], "--allow-any-path")) {
             if (argv[i][2] == 'l') cu_log_set_json(true);

@@ -1,4 +1,4 @@
-/* render.h — `cumulus render` (SPEC §6): shared arguments and the registry of render modes.
+/* render.h — `cumulus render` (docs/contract.md §6): shared arguments and the registry of render modes.
  *
  * app/cmd_render.c parses the flags into cu_render_args and calls the mode's function; each mode
  * (volume, reference, billboard) lives in its own file and registers with CU_RENDER_MODE. A mode

@@ -1,8 +1,8 @@
 /* render_billboard.c — `cumulus render SCENE --mode billboard`: one frame of the run-time
  * renderer (paper §6), drawn headless through EGL into a framebuffer object: sky, the sunlit
- * terrain and, when a cloud source is registered (issue 6: baked view textures), the cloud
+ * terrain and, when a cloud source is registered (baked view textures), the cloud
  * billboards. No clouds are invented here. --float PREFIX writes the clouds alone (premultiplied
- * linear radiance and alpha over a transparent background, SPEC §6).
+ * linear radiance and alpha over a transparent background, docs/contract.md §6.4).
  */
 #include <stdio.h>
 #include <stdlib.h>

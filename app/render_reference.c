@@ -1,5 +1,5 @@
-/* render_reference.c — `cumulus render SCENE --mode reference`: the ground-truth frame (SPEC §3,
- * issue 4) from the path tracer of systems/reference.
+/* render_reference.c — `cumulus render SCENE --mode reference`: the ground-truth frame (docs/contract.md §3.7,
+ * docs/reference.md) from the path tracer of systems/reference.
  *
  * Each cloud is voxelised exactly as the bake does (cu_cloud_voxelize at the cloud's `voxels`, or
  * --voxels), placed at its position with its yaw, with its own β, ω and phase (exact evaluation:

@@ -1,4 +1,4 @@
-/* render_volume.c — `cumulus render --mode volume` (SPEC §6): one frame ray cast through every
+/* render_volume.c — `cumulus render --mode volume` (docs/contract.md §6.2): one frame ray cast through every
  * cloud's voxel volume from any camera (paper §5.3's projection, but from the game camera
  * instead of the baked observers). It is the exact picture the billboards approximate.
  *

@@ -1,4 +1,4 @@
-/* controller.h — the editor's input handling without GL (issue 9): window events (from GLFW,
+/* controller.h — the editor's input handling without GL (docs/editor.md): window events (from GLFW,
  * from an input script, or from a test) → camera, selection, gestures and document commands.
  *
  * Bindings (docs/editor.md):

@@ -1,4 +1,4 @@
-/* edit_ops.c — the editor's undoable commands (issue 9): every edit of the document is a
+/* edit_ops.c — the editor's undoable commands (docs/editor.md): every edit of the document is a
  * cu_edcmd holding whole before/after copies of the clouds it touches (by name) or of the scene's
  * global part, pushed on a linear undo stack (a new command drops what could be redone).
  * Copies are deep (cu_reflect_copy of cu_type_cloud), so undo restores ellipsoid arrays exactly

@@ -1,4 +1,4 @@
-/* editor.c — the editor document (issue 9): scene + selection + baseline, save, hot reload by
+/* editor.c — the editor document (docs/editor.md): scene + selection + baseline, save, hot reload by
  * cloud name, change notes for the renderer. See editor.h for the model; commands: edit_ops.c.
  */
 #include <math.h>

@@ -1,4 +1,4 @@
-/* editor.h — the cloud editor's core (issue 9): a document, undoable edit commands, picking,
+/* editor.h — the cloud editor's core (docs/editor.md): a document, undoable edit commands, picking,
  * save and hot reload. No GL here: everything in this header runs headless and is what the tests
  * drive; app/cmd_edit.c puts a GLFW window, the run-time renderer and a panel around it.
  *
@@ -7,7 +7,7 @@
  * from the baseline (reflection equality), so undoing back to the saved state is clean again.
  *
  * Commands (edit_ops.c) store whole before/after copies of the clouds they touch, addressed by
- * *name* (names are unique in a scene, SPEC §7), plus the index for structural changes (delete
+ * *name* (names are unique in a scene, docs/scene.md "Rules"), plus the index for structural changes (delete
  * remembers where the cloud was, so undo restores the exact order and cu_scene_to_json is byte
  * for byte the original). Scene-wide edits (sun, scene bake settings, any scene field) store the
  * scene's global part (everything except the clouds). Because commands address clouds by name,

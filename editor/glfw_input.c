@@ -1,4 +1,4 @@
-/* glfw_input.c — the editor's window events from GLFW (issue 9). engine/platform's cu_input is
+/* glfw_input.c — the editor's window events from GLFW (docs/editor.md). engine/platform's cu_input is
  * the free-fly viewer's (a few held keys, mouse look); the editor needs every press with its
  * modifiers, the cursor and the buttons, so this file installs its own callbacks on the window
  * whose context is current (the one cu_gfx_session_begin_window made) and queues

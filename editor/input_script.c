@@ -111,7 +111,7 @@ cu_status cu_ed_script_parse(cu_ed_script *s, const char *text, const char *name
                 cu_error_set(err, CU_EXIT_INPUT, "%s: events[%d]: screenshot needs \"file\"", name, idx);
                 goto fail;
             }
-            /* issue 13: a screenshot is an output, written where the editor runs (the current
+            /* a screenshot is an output, written where the editor runs (the current
              * folder, as --screenshot), and a script may not aim it anywhere else. */
             cu_error pe = {0};
             if (cu_path_resolve(NULL, f, "script", !cu_paths_contained, it.file, sizeof it.file, &pe)) {

@@ -1,4 +1,4 @@
-/* input_script.h — `cumulus edit --script FILE`: frame-stamped input events (issue 9), JSON:
+/* input_script.h — `cumulus edit --script FILE`: frame-stamped input events (docs/editor.md), JSON:
  *
  *   {"events": [
  *     {"frame": 5,  "type": "mouse_move", "x": 640, "y": 360},

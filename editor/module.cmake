@@ -1,4 +1,4 @@
-# editor — the cloud editor (issue 9). cu_editor is the GL-free core: the document, undoable
+# editor — the cloud editor (docs/editor.md). cu_editor is the GL-free core: the document, undoable
 # commands, picking, hot reload by cloud name, the input controller, the reflection-generated
 # panel, the overlay draw list and the input-script parser — all tested headless. The window
 # (app/cmd_edit.c) and the two files that touch GL/GLFW (gl_overlay.c, glfw_input.c) go into the

@@ -1,4 +1,4 @@
-/* overlay.h — the editor's 2-D overlay as a draw list (issue 9): filled rectangles, lines and
+/* overlay.h — the editor's 2-D overlay as a draw list (docs/editor.md): filled rectangles, lines and
  * stb_easy_font text in window pixels (origin top left), built without GL (panel.c, the
  * selection outline in app/cmd_edit.c) and drawn by gl_overlay.c after the renderer's frame.
  * Vertices: x, y, r, g, b, a (floats, straight alpha), three per triangle.

@@ -1,4 +1,4 @@
-/* panel.h — the property panel (issue 9), generated from the reflection tables: with one cloud
+/* panel.h — the property panel (docs/editor.md), generated from the reflection tables: with one cloud
  * selected, every numeric/bool/enum field of cu_type_cloud (nested "bake" and "phase" sections
  * included, as dotted paths) is a row with [-] and [+] buttons, and each ellipsoid a row with
  * radius [-]/[+] scaling, a row per scalar of cu_type_ellipsoid (centre, radii, densities) and

@@ -1,4 +1,4 @@
-/* pick.c — click selection (issue 9): a view ray against every cloud's ellipsoids, nearest hit.
+/* pick.c — click selection (docs/editor.md): a view ray against every cloud's ellipsoids, nearest hit.
  *
  * An ellipsoid's centre is relative to the cloud position in *object* space; the cloud's yaw
  * rotates object space about y (systems/cloud_bake/raycast.h: object +x goes to world +z at 90°),

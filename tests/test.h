@@ -46,7 +46,7 @@ void cu_test_capture_end(void);
 const char *cu_test_cumulus_bin(void);
 /* Run `cumulus ARGS` through the shell with stdout and stderr captured into the scratch
  * directory; *out / *err (either may be NULL) get malloc'd copies. Returns the exit status, or
- * -1 when the process ended on a signal (SPEC §6: never a signal). */
+ * -1 when the process ended on a signal (docs/contract.md §6.3: never a signal). */
 int cu_test_run_cumulus(const char *args, char **out, char **err);
 
 /* Compare an 8-bit RGBA frame with assets/goldens/NAME: passes when the mean |diff| over RGB is

@@ -6,7 +6,7 @@
 # spanned, and replaces the ellipsoids by a cumulus built in that box: a flat base of three wide,
 # low ellipsoids, a body of six bulbs stacked in three narrowing levels (3, 2, 1), and three small
 # "cauliflower" bulbs on the upper halves of the body bulbs; nothing hangs below the base. Twelve
-# ellipsoids a cloud: the default scene's contract allows 4–12 (issue 2).
+# ellipsoids a cloud: the default scene's contract allows 4–12.
 # Seeded per cloud (1000 + index), so the same IN gives the same OUT. A designer's starting point,
 # not part of the build: the editor edits the result like any other scene.
 import json, random, math, sys

@@ -1,9 +1,9 @@
 #version 330 core
-// The blended billboard (SPEC §5): the convex combination of up to four premultiplied linear
+// The blended billboard (docs/contract.md §5.4): the convex combination of up to four premultiplied linear
 // layers (three ring views + the under view). Output stays premultiplied; the pipeline blends
 // with glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA) ("over").
 in vec2 v_uv;
-in vec2 v_uv_under; // layer 3, the world-fixed under view (issue 6)
+in vec2 v_uv_under; // layer 3, the world-fixed under view
 flat in vec4 v_weights;
 uniform sampler2D u_layer0;
 uniform sampler2D u_layer1;

@@ -1,12 +1,12 @@
 #version 330 core
-// Cloud billboards (paper §6.2, SPEC §5): one instanced unit quad per cloud, oriented by yaw
+// Cloud billboards (paper §6.2, docs/contract.md §5.5): one instanced unit quad per cloud, oriented by yaw
 // (ground-plane angle of the centre→observer direction) and tilt (toward an observer below).
 // n = (cos t cos y, −sin t, cos t sin y), up = (sin t cos y, cos t, sin t sin y), right = up × n.
 layout(location = 0) in vec2 a_corner;       // (±1, ±1)
 layout(location = 1) in vec3 i_center;
 layout(location = 2) in vec4 i_size_yaw_tilt; // half width, half height, yaw, tilt
 layout(location = 3) in vec4 i_weights;
-layout(location = 4) in float i_under_rot;  // issue 6: the under view's rotation on the quad
+layout(location = 4) in float i_under_rot;  // the under view's rotation on the quad
 uniform mat4 u_view_proj;
 uniform vec3 u_eye;
 out vec2 v_uv;

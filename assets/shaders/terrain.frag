@@ -1,5 +1,5 @@
 #version 330 core
-// Terrain shading (SPEC §5), sky.h's convention: ρ/π · (I0·max(0, n·L)·shadow + ambient), then
+// Terrain shading (docs/contract.md §5.7), sky.h's convention: ρ/π · (I0·max(0, n·L)·shadow + ambient), then
 // aerial perspective toward the horizon sky; everything but the shadow comes per vertex
 // (terrain.vert), already weighted by the haze and the exposure. u_shadow is the cloud-shadow
 // hook: the fraction of sunlight reaching the ground over [origin, origin+extent] in (x, z) (a

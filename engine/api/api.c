@@ -1,4 +1,4 @@
-/* api.c — the public embedding API (cumulus/cumulus.h, issue 12): worlds and clouds behind typed
+/* api.c — the public embedding API (cumulus/cumulus.h): worlds and clouds behind typed
  * handles, scene load / hot reload, the event queue, queries and the headless bake.
  *
  * A cumulus_world owns a copy of the scene, an ECS world with the cloud runtime module of

@@ -1,4 +1,4 @@
-/* gl_api.c — the GL side of the embedding API (cumulus/cumulus.h, issue 12): the baked layers as
+/* gl_api.c — the GL side of the embedding API (cumulus/cumulus.h): the baked layers as
  * engine/gfx textures, the scene's sky (and optional terrain) through app/gfx_scene.h, and
  * cumulus_render: the run-time frame of engine/gfx's renderer (paper §6.2–6.4) drawn into
  * cumulus' own target, then composited into the game's framebuffer with one full-screen

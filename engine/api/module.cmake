@@ -1,4 +1,4 @@
-# api — the public embedding API (issue 12): engine/include/cumulus/cumulus.h, implemented by
+# api — the public embedding API (docs/embedding.md): engine/include/cumulus/cumulus.h, implemented by
 # engine/api/api.c (+ gl_api.c and the scene→renderer glue app/gfx_scene.c with GL). Included after
 # the engine and systems modules (CU_LATE_MODULES), so every cu_<module> target exists here.
 #

@@ -1,4 +1,4 @@
-# test_embed.cmake — issue 12's "done when": the example game in tests/embed builds against the
+# test_embed.cmake — the example game in tests/embed builds against the
 # INSTALLED package from a separate CMake project and its sky pixels match `cumulus render`.
 #   cmake -DBUILD=<build dir> -DSRC=<source dir> -DCUMULUS=<cumulus exe> -DTMP=<dir> -P test_embed.cmake
 # Steps: install the "cumulus" component into TMP/prefix; configure + build tests/embed with

@@ -1,5 +1,5 @@
 /* disk_cache.c — see disk_cache.h. The record file is the commit point: everything before its
- * rename is invisible, everything after it is complete. Fault injection (issue 13) goes through
+ * rename is invisible, everything after it is complete. Fault injection (docs/reliability.md) goes through
  * core/util's cu_fault_io_countdown: the data files and the record are written with
  * cu_write_file_atomic (its write/fsync/rename points), and this file adds the folder fsync and
  * mkdir as further points, so a test can fail every step of a put in turn. */

@@ -1,4 +1,4 @@
-/* disk_cache.h — the content-addressed disk cache of baked images (issue 7, issue 13).
+/* disk_cache.h — the content-addressed disk cache of baked images (docs/caches.md, docs/reliability.md).
  *
  * A bake is expensive (paper §5, Table 1) and its images depend only on what the caller hashes
  * (cloud model, bake settings, phase, sun direction, format version: see cu_bake_hash), so the

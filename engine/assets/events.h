@@ -1,4 +1,4 @@
-/* events.h — structured events for --log-json (issue 7): one JSON object per line.
+/* events.h — structured events for --log-json (docs/caches.md): one JSON object per line.
  *
  * The runtime, the bake and the caches report what happens (reload, bake-queued, bake-done,
  * bake-cancelled, texture-swapped, cache-hit, cache-miss, ...) through cu_event, so tests and
@@ -15,7 +15,7 @@
 
 #include <stdint.h>
 
-/* The event names tools rely on (issue 7). */
+/* The event names tools rely on. */
 #define CU_EV_RELOAD "reload"
 #define CU_EV_RELOAD_RETRY "reload-retry"
 #define CU_EV_RELOAD_FAILED "reload-failed"

@@ -1,7 +1,7 @@
-/* texcache.h — the CPU cache of decoded views and the GPU residency policy (issue 7, paper §6.3).
+/* texcache.h — the CPU cache of decoded views and the GPU residency policy (docs/caches.md §2, paper §6.3).
  *
  * At run time the blend of paper §6.3 needs, per cloud, the front view, its two neighbours and the
- * under view (SPEC §5); the camera moves, so the next ring views are needed soon. Decoding a PNG
+ * under view (docs/contract.md §5.3); the camera moves, so the next ring views are needed soon. Decoding a PNG
  * and uploading a texture cost milliseconds, so both stages are cached:
  *
  *   disk cache (disk_cache.h) → CPU cache of decoded cu_images → GPU cache of textures

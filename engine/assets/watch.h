@@ -1,4 +1,4 @@
-/* watch.h — the hot-reload watcher: files and folders, inotify with a polling fallback (issue 7).
+/* watch.h — the hot-reload watcher: files and folders, inotify with a polling fallback (docs/caches.md).
  *
  * The runtime watches the scene file, cloud files, shaders and the cache folder. Changes are
  * reported on the caller's thread, once per cu_watch_poll call (once per frame), the way cr's host

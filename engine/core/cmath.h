@@ -1,5 +1,5 @@
 /* cmath.h — small double-precision vector math used by every module (header only).
- * Right-handed, y up (SPEC §1). Named cmath to avoid clashing with <math.h>. */
+ * Right-handed, y up (docs/contract.md §1.1). Named cmath to avoid clashing with <math.h>. */
 #ifndef CU_CMATH_H
 #define CU_CMATH_H
 
@@ -29,7 +29,7 @@ static inline cu_v3 cu_v3_norm(cu_v3 a) {
 static inline double cu_clamp(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
 
 /* A pinhole camera: eye, orthonormal basis (right, up, forward), vertical fov, aspect.
- * Pixel centres sit at half-integer positions (SPEC §6): pixel (px, py) with row 0 on top maps to
+ * Pixel centres sit at half-integer positions (docs/contract.md §1.5): pixel (px, py) with row 0 on top maps to
  * the ray through ((px+0.5)/w*2-1, 1-(py+0.5)/h*2) on the image plane at distance 1. */
 typedef struct cu_camera {
     cu_v3 eye, right, up, fwd;

@@ -155,7 +155,7 @@ static uint64_t png_raw_bytes(uint64_t w, uint64_t h, uint64_t bits, bool interl
     return total;
 }
 
-/* ---- how many bytes a zlib stream inflates to (issue 13) -------------------------------------------
+/* ---- how many bytes a zlib stream inflates to ------------------------------------------------------
  * A deflate decoder (RFC 1950/1951) that only counts: literals and match lengths are added up and
  * distances are skipped, so no window and no output buffer are needed. It stops as soon as the
  * count passes a limit, which is what lets cu_png_check refuse a zlib bomb before stb inflates it.

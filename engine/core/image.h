@@ -1,4 +1,4 @@
-/* image.h — float images and their files (SPEC §1).
+/* image.h — float images and their files (docs/contract.md §1.4).
  *
  * In memory: cu_image holds premultiplied linear RGBA floats, row 0 on top.
  * PNG on disk: straight (non-premultiplied) sRGB-encoded colour and linear alpha, 8 bits.
@@ -37,7 +37,7 @@ cu_status cu_png_write_rgba8(const char *path, int w, int h, int channels, const
  * (cu_png_check): a hostile file is refused with CU_EXIT_INPUT and a message naming it. */
 cu_status cu_image_read_png(cu_image *img, const char *path, cu_error *err);
 
-/* Limits of cu_image_read_png (issue 13): a side, the pixel count (8192², 1 GiB of floats). */
+/* Limits of cu_image_read_png: a side, the pixel count (8192², 1 GiB of floats). */
 #define CU_PNG_MAX_SIDE 16384
 #define CU_PNG_MAX_PIXELS ((uint64_t)8192 * 8192)
 /* Check a PNG file's structure before decoding, so the decoder (stb_image) never allocates more

@@ -21,7 +21,7 @@ typedef enum cu_log_level {
     CU_LOG_ERROR = 3,
 } cu_log_level;
 
-/* Exit codes of SPEC §6. */
+/* Exit codes of docs/contract.md §6.3. */
 enum {
     CU_EXIT_OK = 0,
     CU_EXIT_CHECK = 1,  /* a check or assertion failed */

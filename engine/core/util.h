@@ -40,7 +40,7 @@ typedef void (*cu_parallel_fn)(void *ctx, int item, int thread);
  * from a shared atomic counter; returns when all are done. */
 void cu_parallel_for(int n, int threads, cu_parallel_fn fn, void *ctx);
 
-/* Fault injection hook for I/O tests (issue 13): when > 0, the n-th write/rename/fsync in
+/* Fault injection hook for I/O tests: when > 0, the n-th write/rename/fsync in
  * cu_write_file_atomic (and the extra steps of the disk cache) fails, with errno set to
  * cu_fault_io_errno (EIO when 0; tests use EIO and ENOSPC). 0 disables. Not thread-safe: tests
  * set it around single-threaded writes. */
@@ -49,7 +49,7 @@ extern int cu_fault_io_errno;
 /* Counts one fault point; true (errno set) when it is the one that must fail. */
 bool cu_fault_io_hit(void);
 
-/* File names written inside input files (issue 13, docs/reliability.md "Paths").
+/* File names written inside input files (docs/reliability.md "Paths").
  *
  * A name is relative to the folder of the file that names it (`folder`; NULL: the current
  * folder). Unless allow_any, absolute names are refused, and so are ".." segments that climb out

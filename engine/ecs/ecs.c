@@ -1,5 +1,5 @@
 /* ecs.c — the world: entity slots with generations, one sparse set per component, run-yielding
- * queries, phased systems, the deferred command buffer and change notification (issue 2).
+ * queries, phased systems, the deferred command buffer and change notification (docs/ecs.md).
  *
  * Why sparse sets (docs/ecs.md has the long form): cumulus has few component kinds and adds or
  * removes them per cloud when a bake starts or finishes; a sparse set makes add/remove O(1)

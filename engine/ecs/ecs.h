@@ -1,5 +1,5 @@
 /* ecs.h — the entity-component-system world: entities, components, queries, systems, deferred
- * structural changes and change notification (issue 2; not a paper section: this is the runtime
+ * structural changes and change notification (not a paper section: this is the runtime
  * every paper system — bake, blend, render — is registered into).
  *
  * Usage:

@@ -3,7 +3,7 @@
  * Every consumer of a reflected struct (scene load/save, the ECS's generic component access, the
  * editor's panels) goes through these few walkers, so the rules of reflect.h (what a count means
  * for each type, how dynamic arrays own their elements) live in exactly one place. Not a paper
- * section: this is engine plumbing (issue 2, "field reflection").
+ * section: this is engine plumbing (docs/ecs.md "Components and reflection").
  *
  * Ownership: the only memory a reflected object owns is the element block of each CU_F_ARRAY
  * field (recursively). cu_reflect_free releases it; cu_reflect_copy duplicates it.

@@ -42,7 +42,7 @@ enum {
     CU_FIELD_UNIT = 1u << 3,     /* a vec3 normalised on load (directions) */
     CU_FIELD_HIDDEN = 1u << 4,   /* not shown in editor panels */
     CU_FIELD_SKIP_DEFAULT = 1u << 5, /* saved only when it differs from its default (options beyond
-                                        SPEC §7: files that do not use them keep their old text) */
+                                        docs/contract.md §7: files that do not use them keep their old text) */
 };
 
 typedef struct cu_enum_item {

@@ -13,7 +13,7 @@
  * uploaded nothing else (otherwise it could never go). The renderer skips textures that are not
  * VALID yet, so a frame never stalls on a large bake.
  *
- * Cloud layers are premultiplied linear colour (SPEC §1: PNGs are straight sRGB; the runtime
+ * Cloud layers are premultiplied linear colour (docs/contract.md §1.4: PNGs are straight sRGB; the runtime
  * converts): cu_gfx_texture_make_layer takes a cu_image (already premultiplied linear floats)
  * and stores RGBA16F, so bilinear filtering and mipmaps average premultiplied values and cannot
  * make dark or bright halos at cloud edges; 16-bit floats keep the dark end of linear colour

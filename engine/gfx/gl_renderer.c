@@ -1,5 +1,5 @@
 /* gl_renderer.c — the frame (renderer.h): sky, sunlit terrain with its cloud-shadow hook, the
- * cloud billboards of paper §6.2–6.3 (SPEC §5) composited back to front with premultiplied
+ * cloud billboards of paper §6.2–6.3 (docs/contract.md §5) composited back to front with premultiplied
  * "over", and the present pass. The same code draws in the GLFW window and in EGL headless.
  */
 #include <math.h>
@@ -48,7 +48,7 @@ typedef struct renderer_state {
 
 static renderer_state r;
 
-#define INST_FLOATS 12 /* + under_rotation (issue 6) */
+#define INST_FLOATS 12 /* + under_rotation */
 #define LUT_W 256 /* sky LUT: 1.4° per texel in azimuth */
 #define LUT_H 128
 #define LUT_UNIT 3 /* centre 3, half w/h + yaw + tilt 4, weights 4 */

@@ -13,7 +13,7 @@
  *   2. sky     a screen grid at the far plane, depth-tested, so only pixels the terrain left are
  *              shaded: the view ray looked up in the sky LUT per grid vertex (and sRGB-encoded
  *              there on a direct frame);
- *   3. clouds  one quad per cloud (paper §6.2–6.3, SPEC §5), sorted back to front by distance of
+ *   3. clouds  one quad per cloud (paper §6.2–6.3, docs/contract.md §5), sorted back to front by distance of
  *              its centre from the eye, drawn as instanced quads (consecutive clouds sharing the
  *              same four layer textures go in one draw) with premultiplied "over"
  *              (glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA)); the fragment shader forms the convex
@@ -27,7 +27,7 @@
  * near 0.5 m … far 200 km range of a kilometre-scale landscape has no z-fighting. Without
  * glClipControl (GL < 4.5 and no ARB_clip_control) a conventional depth range is used.
  *
- * Quad orientation (yaw, tilt, SPEC §5): the quad's normal is
+ * Quad orientation (yaw, tilt, docs/contract.md §5.5): the quad's normal is
  *   n = (cos tilt·cos yaw, −sin tilt, cos tilt·sin yaw),
  * i.e. yaw is the ground-plane angle φ = atan2(z, x) of the centre→observer direction and tilt
  * turns the quad to face an observer below; image up is u = (sin tilt·cos yaw, cos tilt,
@@ -47,7 +47,7 @@ typedef struct cu_cloud_quad {
     float yaw, tilt;    /* radians, see above */
     cu_texture layers[CU_CLOUD_LAYERS]; /* 0 or not VALID: that layer contributes nothing */
     float weights[CU_CLOUD_LAYERS];     /* convex weights (sum 1) */
-    float under_rotation; /* added by issue 6: layer 3 (the world-fixed under view) is sampled at the
+    float under_rotation; /* layer 3 (the world-fixed under view) is sampled at the
                              quad coordinates rotated by this angle (radians) about the centre;
                              0 = the same uv as the other layers */
 } cu_cloud_quad;

@@ -1,4 +1,4 @@
-/* jobs.c — worker pool, priority heap, cancellation and the completion queue (jobs.h; issue 7).
+/* jobs.c — worker pool, priority heap, cancellation and the completion queue (jobs.h).
  *
  * One mutex guards all shared state; workers hold it only to take a job and to post its result,
  * never while run() executes, so contention stays at two short critical sections per job. Slots

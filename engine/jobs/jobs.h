@@ -1,6 +1,6 @@
 /* jobs.h — the background job system: a fixed pool of worker threads, a priority queue,
  * cancellation by handle or by key, and a completion queue the main thread drains once per frame
- * (issue 7; it carries the bakes of paper §5 off the frame).
+ * (it carries the bakes of paper §5 off the frame).
  *
  * Usage:
  *     cu_jobs_setup(&(cu_jobs_desc){0});                 // threads = cores - 1, at least 1

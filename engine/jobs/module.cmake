@@ -1,4 +1,4 @@
-# Job system (issue 7): worker pool, priority queue, cancellation, completion queue.
+# Job system (docs/jobs.md): worker pool, priority queue, cancellation, completion queue.
 add_library(cu_jobs OBJECT
   engine/jobs/jobs.c)
 target_link_libraries(cu_jobs PUBLIC Threads::Threads)

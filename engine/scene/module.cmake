@@ -1,4 +1,4 @@
-# Scene files (issue 2 "Scene files", issue 13 limits and paths): reflection tables, JSON load and
+# Scene files (docs/scene.md: format, limits, paths): reflection tables, JSON load and
 # save with positions, the embedded default scene, path resolution, `cumulus scene`.
 set(CU_SCENE_DEFAULT_JSON ${CMAKE_SOURCE_DIR}/assets/scenes/default.json)
 set(CU_SCENE_DEFAULT_C ${CMAKE_BINARY_DIR}/generated/scene_default_json.c)

@@ -1,4 +1,4 @@
-/* scene.h — the scene description (SPEC §7): what a scene file holds, as plain C structs.
+/* scene.h — the scene description (docs/contract.md §7): what a scene file holds, as plain C structs.
  *
  * Every struct here has a reflection table (cu_type_* in scene_types.c) that drives JSON load,
  * save and validation (scene_io.c) and the editor's panels. Units: metres, degrees in files.
@@ -17,7 +17,7 @@
 #define CU_SCENE_VERSION 1
 #define CU_NAME_MAX 64
 
-/* Limits (issue 13); loader rejects values past them with exit 2. */
+/* Limits; loader rejects values past them with exit 2. */
 #define CU_MAX_VOXELS 512
 #define CU_MAX_VIEWS 1024
 #define CU_MAX_RESOLUTION 4096
@@ -31,7 +31,7 @@ typedef enum cu_shadow_mode { CU_SHADOWS_PHYSICAL = 0, CU_SHADOWS_PAPER = 1, CU_
 typedef enum cu_blend_mode { CU_BLEND_PAPER = 0, CU_BLEND_LINEAR = 1 } cu_blend_mode;
 typedef enum cu_under_mode { CU_UNDER_PAPER = 0, CU_UNDER_CALIBRATED = 1 } cu_under_mode;
 typedef enum cu_absorption_mode { CU_ABSORB_UPSTREAM = 0, CU_ABSORB_EXACT = 1 } cu_absorption_mode;
-/* How the ray caster weights multiply scattered light: SPEC §3's isotropic, or its angular shape
+/* How the ray caster weights multiply scattered light: isotropic (docs/contract.md §3.4), or its angular shape
  * (Henyey–Greenstein lobes per order, cloud_light's cu_light_ms_phase). */
 typedef enum cu_ms_phase_mode { CU_MS_ISOTROPIC = 0, CU_MS_LOBES = 1, CU_MS_FLUX = 2 } cu_ms_phase_mode;
 
@@ -51,10 +51,10 @@ typedef struct cu_bake_settings {
     int absorption;       /* cu_absorption_mode, default upstream */
     double ray_step;      /* ray-cast step in voxels, default 0.5 */
     cu_phase_desc phase;
-    /* Beyond SPEC §3 (opt-in; 0 = the SPEC/paper model). docs/light.md §3 and §7 measure both. */
+    /* Beyond the paper, docs/contract.md §3.8 (opt-in; 0 = the paper's model). docs/light.md §3 and §7 measure both. */
     int pattern_far_radius; /* 0 = off; > pattern_radius: multiple scattering also from offsets up to
                                this radius, on blocks of voxels (the pattern's far field) */
-    int ms_phase;         /* cu_ms_phase_mode: isotropic (SPEC) or lobes (ms keeps its forward peak) */
+    int ms_phase;         /* cu_ms_phase_mode: isotropic (the paper's) or lobes (ms keeps its forward peak) */
     int ms_voxels;        /* 0 = off; else orders 2..M on a coarser grid of about this many cells a side */
     int ms_photons;       /* 0 = the reference pattern; else orders 2..M by tracing this many photons
                              through the cloud (on the ms_voxels grid when set; docs/light.md §9) */
@@ -69,7 +69,7 @@ const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_
 typedef struct cu_sun {
     double direction[3];  /* toward the sun, normalised on load */
     double irradiance[3]; /* RGB, default 1,1,1 */
-    /* Beyond SPEC §7 (default 0, 0 = none): uniform ambient radiance per unit I0 of the sky
+    /* Beyond the paper, docs/contract.md §3.8 (default 0, 0 = none): uniform ambient radiance per unit I0 of the sky
      * hemisphere and of the ground hemisphere lighting the clouds (bake and reference alike). */
     double ambient[2];
 } cu_sun;
@@ -91,7 +91,7 @@ typedef struct cu_ellipsoid {
 
 typedef struct cu_cloud_desc {
     char name[CU_NAME_MAX];
-    double position[3];   /* the cloud centre (SPEC §2) */
+    double position[3];   /* the cloud centre (docs/contract.md §2.3) */
     double yaw;           /* rotation about y in degrees (instances of one model) */
     double extinction;    /* β in 1/m, default 0.01 */
     double albedo;        /* ω, default 1 */

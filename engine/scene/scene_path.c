@@ -1,4 +1,4 @@
-/* scene_path.c — file names inside a scene resolve against the scene's folder (issue 13).
+/* scene_path.c — file names inside a scene resolve against the scene's folder (docs/scene.md).
  *
  * The rule itself (lexical normalisation, absolute and climbing names refused) is
  * cu_path_resolve in core/util, shared with the other readers of names in files (playthrough and

@@ -1,4 +1,4 @@
-/* scene_path.h — resolving file names written inside a scene (issue 13, "Paths").
+/* scene_path.h — resolving file names written inside a scene (docs/scene.md "Paths").
  *
  * A scene may name other files (textures, scripts, caches). They are relative to the scene file's
  * folder, so a scene folder can be moved or shared as a whole, and a scene from elsewhere cannot

@@ -1,4 +1,4 @@
-/* scene_types.c — the reflection tables of the scene structs (SPEC §7, limits of issue 13).
+/* scene_types.c — the reflection tables of the scene structs (docs/contract.md §7; limits: docs/scene.md "Limits").
  *
  * Every key of a scene file is declared here exactly once: its JSON name, C type, offset, count,
  * default, accepted range, units and a one-line doc. scene_io.c walks these tables to load,

@@ -17,7 +17,7 @@ enum { PREP_NONE = 0, PREP_QUEUED, PREP_READY, PREP_FAILED };
 
 typedef struct cu_view_slot {
     int state;
-    int level;        /* what is shown: 0 nothing, 1 the low-resolution preview, 2 full (issue 7) */
+    int level;        /* what is shown: 0 nothing, 1 the low-resolution preview, 2 full */
     bool busy;        /* a full-resolution job for this slot is in flight */
     uint64_t file_sig;/* size/mtime of the bake-folder PNG it came from (hot reload), 0 = none */
     cu_image img;     /* CPU copy (under and transmittance always; ring views when kept, and
@@ -53,7 +53,7 @@ typedef struct cu_view_set {
     bool has_sm;
     uint64_t version;          /* bumped when the under view or the transmittance map changes */
     uint64_t seen_frame;
-    /* issue 7: generations, progressive bake */
+    /* generations, progressive bake */
     uint32_t gen;              /* bumped by every edit; job keys carry it, stale results are dropped */
     int cv_users;              /* in-flight jobs of this generation that read cv */
     int preview;               /* 0 none, 1 queued, 2 arrived (or not wanted) */
@@ -88,7 +88,7 @@ struct cu_clouds {
     double cone_cos, cone_sin; /* half-angle of the cone around the view's diagonal */
     int inflight_cap;
     bool destroying;
-    /* issue 7: staleness, hot reload */
+    /* staleness, hot reload */
     int stale_inflight;        /* jobs of older generations not delivered yet */
     struct cu_retired_volume { cu_cloud_volume *cv; int refs; } *retired;
     int retired_count, retired_cap;
@@ -142,7 +142,7 @@ bool cu_clouds_caster_footprint(const cu_clouds *m, const cu_view_set *vs, const
 void cu_clouds_slot_store(cu_clouds *m, cu_view_set *vs, int k, cu_image *img);
 void cu_clouds_set_refresh(cu_view_set *vs);
 
-/* cloud_manifest.c (issue 7 hot reload) */
+/* cloud_manifest.c (hot reload) */
 /* Re-read the PNGs of matching clouds whose size/mtime changed since they were loaded (views
  * that came from this folder, or any view of a matching cloud not baked in this run); *swapped =
  * views re-uploaded. */

@@ -1,4 +1,4 @@
-/* cloud_manifest.c — filling the view cache from a bake folder (manifest.json of SPEC §6, written
+/* cloud_manifest.c — filling the view cache from a bake folder (manifest.json of docs/contract.md §6.5, written
  * by cloud_bake/manifest.c), so a run can show clouds baked earlier by `cumulus bake` instead of
  * baking them again (paper §6.1: the images are made in a pre-processing step).
  *
@@ -46,7 +46,7 @@ static bool load_slot(cu_clouds *m, cu_view_set *vs, int k, const char *dir, con
     return true;
 }
 
-/* Issue 13: every file a manifest names is relative to its folder and stays inside it (a manifest
+/* Every file a manifest names is relative to its folder and stays inside it (a manifest
  * from elsewhere must not make the program read ../../etc/passwd), unless --allow-any-path.
  * Checked for the whole manifest before anything is loaded, so a refused manifest loads nothing;
  * the message names manifest.json:LINE:COL and the key. */
@@ -111,7 +111,7 @@ static cu_status read_manifest(const char *dir, char *path, size_t cap, cJSON **
     return st;
 }
 
-/* Issue 11: the hash set vs has in a bake folder, and what the folder holds of it (*products). A
+/* The hash set vs has in a bake folder, and what the folder holds of it (*products). A
  * bake that follows a plan (`cumulus bake --plan`, cu_bake_scene_planned) folds the plan's
  * selection (products, resolutions) into the hash (cu_bake_hash_select), so a run following the
  * same plan finds its sets there, and a run without a plan (vs->hash: the full set) never takes
@@ -185,14 +185,14 @@ cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu
         }
     }
     cJSON_Delete(root);
-    for (int i = 0; i < m->set_count; i++) /* issue 7: what the bake folder could not give */
+    for (int i = 0; i < m->set_count; i++) /* what the bake folder could not give */
         if (m->sets[i].state != CU_VIEWS_FULL)
             CU_EVENT(CU_EV_CACHE_MISS, CU_EVF_STR("cloud", m->sets[i].desc.name), CU_EVF_HASH("hash", m->sets[i].hash),
                      CU_EVF_STR("dir", dir));
     return 0;
 }
 
-/* ---- hot reload (issue 7) ----------------------------------------------------------------------- */
+/* ---- hot reload --------------------------------------------------------------------------------- */
 
 enum { WALK_REFRESH, WALK_WATCH };
 

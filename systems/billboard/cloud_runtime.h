@@ -1,6 +1,6 @@
 /* cloud_runtime.h — cloud entities at run time: billboards, the triple-layer blend, the under
- * layer, asynchronous bakes and cloud shadows as one ECS feature module (issue 6; paper §6.2–6.4,
- * SPEC §5).
+ * layer, asynchronous bakes and cloud shadows as one ECS feature module (paper §6.2–6.4,
+ * docs/contract.md §5).
  *
  * Usage:
  *     cu_world *w = cu_world_make(NULL);
@@ -41,7 +41,7 @@
  * ring view; a missing under view gives its weight to the front slot; a cloud with no ring view
  * yet is not drawn. Weights therefore always sum to 1.
  *
- * GPU cache (issue 7): every layer texture goes through a cu_gpu_cache (engine/assets/texcache.h)
+ * GPU cache: every layer texture goes through a cu_gpu_cache (engine/assets/texcache.h)
  * with the budget cu_clouds_desc.gpu_budget_bytes; cu_clouds_quads pins what the frame draws and
  * the ring neighbours, evicted layers are uploaded again from the CPU copy, and a layer that is
  * not resident or not uploaded yet (gpu.layer_ready) is replaced by the nearest one that is.
@@ -121,7 +121,7 @@ typedef struct cu_clouds_gpu {
     bool (*shadow_update)(void *user, uint32_t id, const float *lit);   /* same size */
     void (*destroy)(void *user, uint32_t id);
     void *user;
-    /* optional (issue 7): whether a layer made by layer_make can be drawn yet (engine/gfx uploads
+    /* optional: whether a layer made by layer_make can be drawn yet (engine/gfx uploads
      * under a per-frame budget: a texture is pending until a later frame begins). A quad never
      * draws a layer that is not ready while a ready ring view can stand in for it. NULL: always. */
     bool (*layer_ready)(void *user, uint32_t id);
@@ -140,17 +140,17 @@ typedef struct cu_clouds_desc {
     int bake_threads;       /* threads inside one job (the prepare step); 0 = 1 */
     bool keep_images;       /* keep CPU copies of ring views (tests); under/transmittance always kept */
     bool no_bake;           /* never submit bakes (bench, manifest-only) */
-    /* issue 7, progressive bake: first a low-resolution preview of the views nearest the camera
+    /* progressive bake: first a low-resolution preview of the views nearest the camera
      * (preview_resolution², from a coarse volume of at most preview_voxels), then full resolution */
     bool progressive;
     int preview_resolution; /* 0 = 64 (a preview is only made when the bake's resolution is larger) */
     int preview_voxels;     /* 0 = 32 */
-    /* issue 11: follow a plan (cu_plan_make of this scene, systems/plan; it must outlive the
+    /* follow a plan (cu_plan_make of this scene, systems/plan; it must outlive the
      * module). cu_clouds_spawn makes no entity for a cloud with no products, the dispatch bakes
      * only the planned products (a set is full when they are), and there is no cloud_shadow
      * system when no cloud casts a visible shadow. NULL: every product of every cloud. */
     const struct cu_plan *plan;
-    /* issue 7, GPU cache: the layer textures (ring and under views) are resident under this many
+    /* GPU cache: the layer textures (ring and under views) are resident under this many
      * bytes (engine/assets/texcache.h cu_gpu_cache; counted as w·h·11: RGBA16F plus its mip chain,
      * rounded up). Each cu_clouds_quads pins what its quads draw and the ring neighbours (front ±2,
      * under view); the rest goes least recently used first and is uploaded again from the CPU copy
@@ -207,7 +207,7 @@ const cu_image *cu_clouds_view_image(const cu_clouds *m, cu_entity e, int slot);
  * no GPU callbacks). Counts as a use for the cache's LRU order. */
 uint32_t cu_clouds_view_texture(const cu_clouds *m, cu_entity e, int slot);
 
-/* ---- edits, staleness, hot reload (issue 7) --------------------------------------------------
+/* ---- edits, staleness, hot reload ------------------------------------------------------------
  * Every view set has a generation. An edit bumps it, cancels the set's undelivered jobs by key
  * (cu_jobs_cancel_key: the key carries the generation), drops the set's views (a stale image is
  * never shown: the cloud is pending until the new generation's first view arrives) and lets the
@@ -215,7 +215,7 @@ uint32_t cu_clouds_view_texture(const cu_clouds *m, cu_entity e, int slot);
  *   - cu_clouds_edit (shape, parameters, position of one scene cloud);
  *   - a change notification on the Cloud component (cu_set / cu_modified) whose centre height
  *     differs from the baked one (the ring's elevation changes the images; a horizontal move only
- *     moves the billboard, SPEC §4);
+ *     moves the billboard, docs/contract.md §4);
  *   - cu_clouds_reload_scene / the scene watcher: only clouds whose bake hash changed.
  * Results of older generations that still arrive are dropped and counted (stats.stale_dropped). */
 
@@ -258,12 +258,12 @@ typedef struct cu_clouds_stats {
     uint64_t stale_dropped;  /* results of an older generation dropped (never shown) */
     uint64_t previews, fulls;/* preview / full-resolution views swapped in */
     uint64_t reloads, reload_failed, files_swapped;
-    uint64_t textures_made;  /* layer textures made by gpu.layer_make (issue 11: counted) */
+    uint64_t textures_made;  /* layer textures made by gpu.layer_make (counted) */
     uint64_t clouds_added, clouds_removed; /* by cu_clouds_reload_scene */
     uint64_t evictions, reuploads;         /* GPU cache: layers evicted by the budget / uploaded again */
 } cu_clouds_stats;
 cu_clouds_stats cu_clouds_query_stats(const cu_clouds *m);
-/* What the module holds now (issue 11: a terrain-only scene holds nothing): live layer textures
+/* What the module holds now (a terrain-only scene holds nothing): live layer textures
  * (ring and under views), the ground shadow map texture (0 or 1), CPU images kept, and the layer
  * textures made so far (stats.textures_made). */
 typedef struct cu_clouds_textures {
@@ -293,7 +293,7 @@ typedef struct cu_clouds_set_info {
 } cu_clouds_set_info;
 cu_clouds_set_info cu_clouds_query_set(const cu_clouds *m, int scene_index);
 
-/* ---- shadows (paper §6.4, SPEC §5) ------------------------------------------------------------ */
+/* ---- shadows (paper §6.4, docs/contract.md §5.6) ---------------------------------------------- */
 
 /* The fraction of sunlight reaching ground point p: the product over every caster of its
  * factor (physical: the transmittance map sampled bilinearly where the line from p toward the sun

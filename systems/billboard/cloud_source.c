@@ -1,6 +1,6 @@
 /* cloud_source.c — the renderer's cloud source (app/gfx_scene.h cu_cloud_source) built on the
  * cloud module: real baked clouds for `cumulus render --mode billboard`, `cumulus view` and
- * `cumulus bench frame` (issue 6; paper §6.2–6.4, SPEC §5). GL-dependent: engine/gfx textures.
+ * `cumulus bench frame` (paper §6.2–6.4, docs/contract.md §5). GL-dependent: engine/gfx textures.
  *
  * make: copies the scene, sets up engine/jobs when nobody has, makes a world with
  * cu_clouds_import, spawns one entity per cloud, fills the view cache from a bake folder
@@ -21,7 +21,7 @@
  * cu_clouds_source_reload hands an edited scene to a running source (the editor's per-cloud
  * rebake: only the clouds that changed or were added bake).
  *
- * Plan (issue 11): the source makes the plan of its scene (cu_plan_make of the scene with the
+ * Plan: the source makes the plan of its scene (cu_plan_make of the scene with the
  * bake overrides and the shadow override applied, so it plans what the module bakes; the inputs
  * are the defaults or the plan-inputs hook's: `cumulus play` gives the script's camera path) and
  * the module follows it (cu_clouds_desc.plan, owned here: it outlives the module). A runtime
@@ -90,7 +90,7 @@ typedef struct source_state {
     cu_clouds_desc base;       /* overrides, shadows, budget, progressive (no scene, gpu, plan) */
     bool async;
     char bake_dir[4096], cache_dir[4096], watch[4096];
-    /* issue 11: the plan the module follows */
+    /* the plan the module follows */
     bool follow;
     cu_clouds_plan_inputs_fn plan_fn;
     void *plan_user;
@@ -297,7 +297,7 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
         if (mb > 0) cd->gpu_budget_bytes = (uint64_t)(mb * 1048576.0);
     }
     s->async = d ? d->async : source_async();
-    /* issue 7: in the background mode the preview (64², front views) comes first */
+    /* in the background mode the preview (64², front views) comes first */
     cd->progressive = s->async;
     const char *dir = d && d->bake_dir ? d->bake_dir : getenv("CUMULUS_BAKE_DIR");
     const char *cache = d && d->cache_dir ? d->cache_dir : getenv("CUMULUS_CLOUD_CACHE");
@@ -305,7 +305,7 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
     snprintf(s->bake_dir, sizeof s->bake_dir, "%s", dir ? dir : "");
     snprintf(s->cache_dir, sizeof s->cache_dir, "%s", cache ? cache : "");
     snprintf(s->watch, sizeof s->watch, "%s", watch ? watch : "");
-    /* issue 11: follow the plan of the scene unless told not to */
+    /* follow the plan of the scene unless told not to */
     s->follow = d ? !d->no_plan : !g_plan_off;
     s->plan_fn = d ? d->plan_inputs : g_plan_fn;
     s->plan_user = d ? d->plan_inputs_user : g_plan_user;
@@ -425,7 +425,7 @@ static int source_frame(void *user, const cu_view_desc *v, const cu_cloud_quad *
     if (!s || !s->m) return 0;
     double now = cu_now(), dt = now - s->t_last;
     s->t_last = now;
-    cu_clouds_update(s->m); /* issue 7: hot reload, at the frame boundary */
+    cu_clouds_update(s->m); /* hot reload, at the frame boundary */
     uint64_t reloads = cu_clouds_query_stats(s->m).reloads;
     if (reloads != s->reloads_seen) { /* the watcher gave the module an edited scene: plan it again */
         s->reloads_seen = reloads;
@@ -478,7 +478,7 @@ cu_status cu_clouds_source_reload(void *user, const cu_scene *scene, int *change
         memcpy(s->irradiance, keep, sizeof keep); /* the running scene stays, with its sun */
         return st;
     }
-    /* issue 11: the edited scene's plan; a module made again bakes (or loads) every cloud */
+    /* the edited scene's plan; a module made again bakes (or loads) every cloud */
     uint64_t before = s->remakes; /* not the module pointer: the allocator may hand the new one the same address */
     st = replan(s, scene, err);
     if (!st && s->remakes != before && changed) *changed = scene->cloud_count;

@@ -1,5 +1,5 @@
 /* cloud_source.h — the cloud module as the renderer's cloud source (app/gfx_scene.h
- * cu_cloud_source; issue 6, paper §6.2–6.4). GL builds only (cloud_source.c uses engine/gfx).
+ * cu_cloud_source; paper §6.2–6.4, docs/runtime_systems.md). GL builds only (cloud_source.c uses engine/gfx).
  *
  * cu_clouds_source_register() makes `cumulus render --mode billboard`, `cumulus view` and
  * `cumulus bench frame` draw the scene's baked clouds (app/cmd_clouds.c calls it at start-up).
@@ -10,7 +10,7 @@
  * renders and tests); CUMULUS_GPU_BUDGET_MB = the GPU memory budget of the cloud layers in MiB
  * (cu_clouds_desc.gpu_budget_bytes; unset or 0 = no limit).
  *
- * Issue 11, the bake plan: by default the source makes the plan of its scene (systems/plan
+ * The bake plan: by default the source makes the plan of its scene (systems/plan
  * cu_plan_make; the allowed camera is the scene's camera.bounds, else the terrain square or the
  * clouds' square, the frame 1280×720 with the scene's fov — the inputs `cumulus bake` uses, so a
  * folder of `cumulus bake SCENE` loads in full) and the module follows it (cu_clouds_desc.plan):
@@ -49,10 +49,10 @@ typedef struct cu_clouds_source_desc {
     int shadows;            /* cu_clouds_desc.shadows */
     int threads;            /* workers when the source starts engine/jobs itself; 0 = cores − 1 */
     bool keep_images;
-    const char *watch_scene; /* issue 7: hot-reload this scene file; NULL: cu_clouds_source_set_watch's */
-    uint64_t gpu_budget_bytes; /* issue 7: cu_clouds_desc.gpu_budget_bytes (0 = no limit) */
-    bool no_plan;           /* issue 11: bake every product of every cloud (no cu_clouds_desc.plan) */
-    cu_clouds_plan_inputs_fn plan_inputs; /* issue 11: the plan inputs (NULL: the defaults) */
+    const char *watch_scene; /* hot-reload this scene file; NULL: cu_clouds_source_set_watch's */
+    uint64_t gpu_budget_bytes; /* cu_clouds_desc.gpu_budget_bytes (0 = no limit) */
+    bool no_plan;           /* bake every product of every cloud (no cu_clouds_desc.plan) */
+    cu_clouds_plan_inputs_fn plan_inputs; /* the plan inputs (NULL: the defaults) */
     void *plan_inputs_user;
 } cu_clouds_source_desc;
 
@@ -62,26 +62,26 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
 /* The module and world behind a source state (tests, inspect). */
 cu_clouds *cu_clouds_source_module(void *user);
 cu_world *cu_clouds_source_world(void *user);
-/* issue 7 (the editor's per-cloud rebake): give the running source an edited scene without
+/* The editor's per-cloud rebake: give the running source an edited scene without
  * rebuilding it: cu_clouds_reload_scene on its module (clouds matched by name; added ones spawn
  * and bake, removed ones go, only clouds whose bake hash changed bake again, the rest keep their
  * textures), and the layers uploaded from then on are divided by the new scene's sun irradiance
  * (a changed irradiance changes every bake hash, so every cloud is re-uploaded with it). Returns
  * cu_clouds_reload_scene's status; *changed as there. */
 cu_status cu_clouds_source_reload(void *user, const cu_scene *scene, int *changed, cu_error *err);
-/* issue 11: the plan the source follows (NULL: none, no_plan). Valid until the next reload/frame. */
+/* the plan the source follows (NULL: none, no_plan). Valid until the next reload/frame. */
 const cu_plan *cu_clouds_source_plan(void *user);
-/* issue 11: sources made from now on with defaults (the registered make) follow the plan (true,
+/* sources made from now on with defaults (the registered make) follow the plan (true,
  * the default) or bake everything (false: `--no-plan`). */
 void cu_clouds_source_set_plan(bool follow);
 /* The registered source's GPU budget for the cloud layers in MiB (`--gpu-budget` of render, view
  * and play); it overrides $CUMULUS_GPU_BUDGET_MB; 0 = no limit, < 0 = back to the environment. */
 void cu_clouds_source_set_gpu_budget(double mib);
-/* issue 11: the plan inputs of sources made from now on with defaults (`cumulus play`: the
+/* the plan inputs of sources made from now on with defaults (`cumulus play`: the
  * script's camera path). NULL: the defaults. */
 void cu_clouds_source_set_plan_inputs(cu_clouds_plan_inputs_fn fn, void *user);
 void cu_clouds_source_set_async(bool async);
-/* issue 7: sources made from now on watch this scene file (and the bake folder they load) and
+/* sources made from now on watch this scene file (and the bake folder they load) and
  * hot-reload the clouds that changed at the next frame (`cumulus view SCENE`). NULL: none. */
 void cu_clouds_source_set_watch(const char *scene_path);
 

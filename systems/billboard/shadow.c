@@ -1,4 +1,4 @@
-/* shadow.c — cloud shadows on the terrain (paper §6.4, SPEC §5): the "cloud_shadow" system and
+/* shadow.c — cloud shadows on the terrain (paper §6.4, docs/contract.md §5.6): the "cloud_shadow" system and
  * the CPU function it evaluates.
  *
  * Two modes. Paper: the under view (observer straight below, image right = +x, up = +z, side 2R
@@ -237,7 +237,7 @@ static void shadow_run(cu_iter *it) {
                 continue;
             }
             if (m->has_ground) {
-                /* issue 11: only the terrain shows the map; a footprint off it must not stretch
+                /* only the terrain shows the map; a footprint off it must not stretch
                  * (and coarsen) the map, or frames would depend on clouds whose shadow no one sees */
                 double hs = 0.5 * m->hf.size;
                 o[0] = fmax(o[0], -hs); o[1] = fmax(o[1], -hs);

@@ -1,4 +1,4 @@
-/* bake.c — one cloud from ellipsoids to images (paper §4–§6.1, SPEC §2–4), the views of §6.1
+/* bake.c — one cloud from ellipsoids to images (paper §4–§6.1, docs/contract.md §2–4), the views of §6.1
  * and the content hash; the scene loop, manifest and cache are in manifest.c.
  *
  * Why the work is split this way: the light field does not depend on the observer, so it is
@@ -83,18 +83,18 @@ uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const c
     h = hash_f64(h, lo.z);
     h = hash_i(h, l.y >= 0);
     for (int k = 0; k < 3; k++) h = hash_f64(h, sun->irradiance[k]);
-    if (sun->ambient[0] > 0 || sun->ambient[1] > 0) { /* beyond SPEC; absent: old hashes stay */
+    if (sun->ambient[0] > 0 || sun->ambient[1] > 0) { /* beyond the paper; absent: old hashes stay */
         h = cu_fnv1a64("ambient", 7, h);
         h = hash_f64(h, sun->ambient[0]);
         h = hash_f64(h, sun->ambient[1]);
     }
-    if (s->pattern_far_radius > s->pattern_radius || s->ms_phase || s->ms_voxels) { /* beyond SPEC */
+    if (s->pattern_far_radius > s->pattern_radius || s->ms_phase || s->ms_voxels) { /* beyond the paper */
         h = cu_fnv1a64("light", 5, h);
         h = hash_i(h, s->pattern_far_radius > s->pattern_radius ? s->pattern_far_radius : 0);
         h = hash_i(h, s->ms_phase);
         h = hash_i(h, s->ms_voxels);
     }
-    if (s->ms_photons) { /* beyond SPEC; absent: old hashes stay */
+    if (s->ms_photons) { /* beyond the paper; absent: old hashes stay */
         h = cu_fnv1a64("photons", 7, h);
         h = hash_i(h, s->ms_photons);
     }

@@ -1,4 +1,4 @@
-/* bake.h — the cloud bake: views, images, manifest and cache (paper §6.1, SPEC §4 and §6).
+/* bake.h — the cloud bake: views, images, manifest and cache (paper §6.1, docs/contract.md §4 and §6).
  *
  * The paper renders each cloud once per observer position in a pre-processing step and maps the
  * images onto billboards at run time. A bake of one cloud is: the generator (cloud_model), the
@@ -15,17 +15,17 @@
  * The cloud's yaw rotates object space about y (raycast.h: cu_yaw_to_object); observers and the
  * sun are rotated into object space, so the baked images are in world orientation.
  *
- * Files: DIR/manifest.json (SPEC §6 shape plus placement keys) and per cloud a folder
+ * Files: DIR/manifest.json (docs/contract.md §6.5 shape plus placement keys) and per cloud a folder
  * cloud_<i>_<name>/ with view_<k>.png, under.png, transmittance.png (+ .pfm/_alpha.pfm with
  * --float). Every file is written atomically. The cloud's hash is a 64-bit FNV-1a over everything
  * that changes its images (see cu_bake_hash, and cu_bake_hash_select with a selection); --cache is
  * the general disk cache (engine/assets/disk_cache.h): one entry per hash whose record holds every
  * file's size and checksum, reused only when every file this bake needs is there and verifies.
  *
- * Selection (issue 11): cu_bake_desc.select says per cloud which products to make (ring views,
+ * Selection: cu_bake_desc.select says per cloud which products to make (ring views,
  * under view, transmittance map) and at which resolutions — what a plan keeps (bake_plan.h fills
  * it from cu_plan_make). A product left out is neither cast nor written; its manifest key is null
- * ("under": null, "transmittance": null, "views": []), so the SPEC §6 keys are always present.
+ * ("under": null, "transmittance": null, "views": []), so the docs/contract.md §6.5 keys are always present.
  */
 #ifndef CU_BAKE_H
 #define CU_BAKE_H
@@ -83,17 +83,17 @@ typedef struct cu_bake_view {
     cu_v3 eye;             /* world */
     double fov;            /* vertical degrees */
     cu_camera camera;      /* object space, at the settings' (full) resolution */
-    int supersample;       /* 0 or 1: one ray per pixel; k > 1 (issue 11, a reduced view): the
+    int supersample;       /* 0 or 1: one ray per pixel; k > 1 (a reduced view): the
                               image is camera.width/k pixels wide, each the mean of k×k rays */
 } cu_bake_view;
 
-/* Ring view i of n (SPEC §4). Fails with CU_EXIT_INPUT when the observer sits on the centre. */
+/* Ring view i of n (docs/contract.md §4.1). Fails with CU_EXIT_INPUT when the observer sits on the centre. */
 cu_status cu_bake_ring_view(const cu_cloud_desc *c, double radius, const cu_bake_settings *s, int i,
                             cu_bake_view *v, cu_error *err);
 /* The under view; fails with CU_EXIT_INPUT when the centre is not above the ground. */
 cu_status cu_bake_under_view(const cu_cloud_desc *c, double radius, int resolution, cu_bake_view *v, cu_error *err);
 
-/* Reduce view v to `resolution` pixels per side (issue 11: a plan's smaller view of a cloud that
+/* Reduce view v to `resolution` pixels per side (a plan's smaller view of a cloud that
  * is never large on screen). When the camera's resolution is a multiple k of it, the camera is
  * kept and the view is supersampled (k×k rays per pixel on the full-resolution grid, averaged):
  * its image equals the full view box-filtered by k, which is what a mipmapped GPU sample of the

@@ -1,4 +1,4 @@
-/* bake_plan.h — baking what a plan keeps (issue 11): the bridge between systems/plan and
+/* bake_plan.h — baking what a plan keeps (docs/plan.md): the bridge between systems/plan and
  * cu_bake_scene. The bake itself knows nothing of plans; it takes a per-cloud selection
  * (cu_bake_desc.select: products and resolutions), and this file fills it from cu_plan_make.
  *

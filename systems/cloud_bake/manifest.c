@@ -1,5 +1,5 @@
 /* manifest.c — baking a whole scene: per-cloud images, the content-addressed cache and
- * manifest.json (paper §6.1, SPEC §4 and §6).
+ * manifest.json (paper §6.1, docs/contract.md §4 and §6).
  *
  * The manifest is the contract with the run time (billboards, blending, shadows): per cloud its
  * hash, the ring views with their angle and observer, the under view and the sun transmittance

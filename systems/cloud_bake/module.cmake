@@ -1,4 +1,4 @@
-# cloud_bake — projection (ray casting), views, manifest and cache of paper §5.3/§6.1 (SPEC §3–4, §6),
+# cloud_bake — projection (ray casting), views, manifest and cache of paper §5.3/§6.1 (docs/contract.md §3–4, §6),
 # and the commands built on them: `cumulus bake`, `cumulus render --mode volume`, `cumulus bench bake`.
 add_library(cu_cloud_bake OBJECT
   systems/cloud_bake/raycast.c
@@ -22,13 +22,13 @@ list(APPEND CU_APP_SOURCES app/cmd_bake.c app/render_volume.c app/bench_bake.c s
 # The bake following a plan (systems/plan): bake_plan.c is compiled here, not into cu_cloud_bake.
 cu_add_test(test_bake_plan SOURCES tests/unit/test_bake_plan.c systems/cloud_bake/bake_plan.c
   LIBS cu_cloud_bake cu_plan cu_cloud_blend cu_cloud_model cu_cloud_light cu_scene cu_ecs PkgConfig::CJSON TIMEOUT 120)
-# The CLI tests run the built binary (SPEC §6 exit codes, --json shape, cache, threads).
+# The CLI tests run the built binary (docs/contract.md §6 exit codes, --json shape, cache, threads).
 cu_add_test(test_bake_cli SOURCES tests/unit/test_bake_cli.c LIBS PkgConfig::CJSON TIMEOUT 120)
 if(CUMULUS_TESTS)
   add_dependencies(test_bake_cli cumulus)
   set_tests_properties(test_bake_cli PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>")
 endif()
-# The run time following a plan (cu_clouds_desc.plan, issue 11): entities, products, shadow system
+# The run time following a plan (cu_clouds_desc.plan): entities, products, shadow system
 # and the texture counters of systems/billboard.
 cu_add_test(test_bake_plan_runtime SOURCES tests/unit/test_bake_plan_runtime.c systems/cloud_bake/bake_plan.c
   LIBS cu_billboard cu_plan cu_cloud_blend cu_cloud_bake cu_cloud_light cu_cloud_model cu_terrain cu_scene cu_ecs

@@ -1,4 +1,4 @@
-/* raycast.c — the ray caster of paper §5.3 (SPEC §3 "Projection"); see raycast.h for the model.
+/* raycast.c — the ray caster of paper §5.3 (docs/contract.md §3.6); see raycast.h for the model.
  *
  * Why it looks the way it does: a bake casts ~2 million rays (34 images of 256²) through a 100³
  * grid, so the inner loop is what the bake's speed is. The three sampled fields are interleaved
@@ -64,7 +64,7 @@ static void init_pack(void *vctx, int z, int thread) {
                 float e = c->lf->ambient ? c->lf->ambient[si] : 0.0f;
                 if (!(e > 0)) e = 0;
                 v->cells[di + 1] = a > 0 ? a : 0;
-                /* ω·ms: saves a multiply per sample. Ambient light is isotropic like the SPEC's ms,
+                /* ω·ms: saves a multiply per sample. Ambient light is isotropic like the paper's ms,
                  * so it shares ms's channel — unless ms has an angular shape (ms_lobes), which
                  * ambient light must not take: then it has the fourth channel to itself. */
                 if (v->ms_shape.ms_lobes > 0) {
@@ -296,7 +296,7 @@ static void to_U(const cu_volume *v, cu_v3 p, double U[3]) {
 /* p(μ)/(4π) for a ray with direction d: μ = (−L)·(−d) = L·d. With an angular shape of ms (lobes),
  * *q = cu_light_ms_phase(μ) and the value returned is p(μ)/(4π)/q: the march then sums
  * T·σs·(direct·p/(4π)/q + ω·ms) and the caller multiplies the radiance by q, so the inner loop is
- * the same for both models (and with q = 1, the isotropic SPEC model, bit for bit unchanged). */
+ * the same for both models (and with q = 1, the paper's isotropic model, bit for bit unchanged). */
 static float ray_phase(const cu_volume *v, cu_v3 d, float *q) {
     double mu = cu_clamp(cu_v3_dot(v->sun_dir, d), -1.0, 1.0);
     double p = v->phase ? cu_phase_eval(v->phase, mu) : 1.0;

@@ -1,4 +1,4 @@
-/* raycast.h — projection of a lit voxel cloud onto an image (paper §5.3, SPEC §3).
+/* raycast.h — projection of a lit voxel cloud onto an image (paper §5.3, docs/contract.md §3.6).
  *
  * The paper's third rendering step: for every pixel of the projection plane a ray is sent from
  * the observer through the cloud volume and the light along it is accumulated,
@@ -55,8 +55,8 @@ typedef struct cu_volume_desc {
     double t_min;                 /* early termination threshold; 0 = 1e-4, < 0 = never */
     bool exact_alpha;             /* keep integrating σt after termination (alpha exact) */
     int threads;                  /* preparing the volume; <= 0: all cores */
-    /* Beyond SPEC §3 (opt-in, bake.ms_phase "lobes"): weight ω·ms by the light field's angular
-     * shape cu_light_ms_phase(light, μ) instead of treating it as isotropic. false: SPEC. */
+    /* Beyond the paper, docs/contract.md §3.8 (opt-in, bake.ms_phase "lobes"): weight ω·ms by the light field's angular
+     * shape cu_light_ms_phase(light, μ) instead of treating it as isotropic. false: the paper's. */
     bool ms_lobes;
 } cu_volume_desc;
 
@@ -80,7 +80,7 @@ typedef struct cu_volume {
     cu_v3 sun_dir;
     bool simd;                    /* the AVX2 + FMA inner loop (raycast_march.inc) */
     /* The angular shape of ms (cu_volume_desc.ms_lobes): only the lobe fields are used; ms_lobes
-     * = 0 is the SPEC's isotropic ms. */
+     * = 0 is the paper's isotropic ms. */
     cu_light_field ms_shape;
     bool has_ambient;             /* the light field has ambient light (cu_light_params.ambient_*) */
     /* The light field when it has the flux term ms_dir (borrowed): cu_volume_render* then repacks
@@ -120,7 +120,7 @@ double cu_volume_line_depth(const cu_volume *v, cu_v3 p, cu_v3 d);
 cu_status cu_volume_render(const cu_volume *v, const cu_camera *cam, const double irradiance[3], int threads,
                            cu_image *img, uint64_t *samples, cu_error *err);
 
-/* The same camera seen at 1/k of its resolution (issue 11, reduced views): output pixel (x, y) is
+/* The same camera seen at 1/k of its resolution (reduced views): output pixel (x, y) is
  * the mean of the k×k rays through the camera's pixels (k·x + i, k·y + j), so the image equals
  * the camera's full-resolution image box-filtered by k — level log2 k of its mip chain for a
  * power of two k — up to float rounding; it casts as many rays as the full image. The camera's

@@ -1,5 +1,5 @@
 /* blend.c — view selection, triple-layer blend, under layer and billboard adjustment
- * (paper §6.2 "Billboard Adjustment", §6.3 "Texture Exchange and Blending", SPEC §5).
+ * (paper §6.2 "Billboard Adjustment", §6.3 "Texture Exchange and Blending", docs/contract.md §5).
  *
  * Why a pure function on a plain struct: the same numbers drive the GL renderer, the CPU
  * billboard renderer, `cumulus inspect` and the tests, so they cannot disagree. The per-frame

@@ -1,5 +1,5 @@
 /* blend.h — view selection, the triple-layer blend, the under layer and the billboard
- * adjustment at run time (paper §6.2–6.3, SPEC §5).
+ * adjustment at run time (paper §6.2–6.3, docs/contract.md §5).
  *
  * A pure function of one observer and one cloud: cu_blend_compute fills a plain result that the
  * renderer (gfx), the CPU billboard renderer and `cumulus inspect` all read. No GL, no world.
@@ -35,7 +35,7 @@
  *   Quad frame (world, unit): normal = (cos φ cos τ, −sin τ, sin φ cos τ) toward the observer,
  *   right = (sin φ, 0, −cos φ), up = right × (−normal) — the same right/up as cu_camera_look
  *   gives a camera at the observer looking at the centre, i.e. as the ring views were baked.
- *   half_size = the cloud's bounding radius (the projection plane's half side, SPEC §4).
+ *   half_size = the cloud's bounding radius (the projection plane's half side, docs/contract.md §4.1).
  *   The under view was baked with image right = +x, up = +z; to keep it world-fixed on the quad,
  *   sample it at (u, v) = (uq·sin φ + vq·cos φ, −uq·cos φ + vq·sin φ) for quad coordinates
  *   (uq, vq) along (right, up) (exact when τ = 90°).
@@ -58,7 +58,7 @@
 typedef struct cu_blend_input {
     cu_v3 eye;            /* observer position, world */
     cu_v3 view_dir;       /* observer's view direction (camera forward; need not be unit) */
-    cu_v3 center;         /* cloud centre, world (the cloud's position, SPEC §2) */
+    cu_v3 center;         /* cloud centre, world (the cloud's position, docs/contract.md §2.3) */
     double radius;        /* bounding-sphere radius about the centre, metres (half_size) */
     int views;            /* ring views n; 0 = 32; < 0 counts as 1 */
     int blend;            /* cu_blend_mode: CU_BLEND_PAPER (0) or CU_BLEND_LINEAR */
@@ -87,7 +87,7 @@ typedef struct cu_blend_result {
     bool inside;          /* the eye is inside the bounding sphere */
 } cu_blend_result;
 
-/* The pure function of SPEC §5 for one cloud. */
+/* The pure function of docs/contract.md §5 for one cloud. */
 void cu_blend_compute(const cu_blend_input *in, cu_blend_result *out);
 /* The same for `count` clouds (in[i] → out[i]); what the per-frame system runs. */
 void cu_blend_compute_batch(const cu_blend_input *in, int count, cu_blend_result *out);

@@ -1,4 +1,4 @@
-/* blend_scene.c — the blend's inputs from a scene (SPEC §5, §7): what `cumulus inspect` and the
+/* blend_scene.c — the blend's inputs from a scene (docs/contract.md §5, §7): what `cumulus inspect` and the
  * per-frame cloud system hand to cu_blend_compute for each cloud of a cu_scene.
  *
  * Kept apart from blend.c so the pure blend has no dependency on the scene loader or the cloud

@@ -1,4 +1,4 @@
-/* blend_system.c — the CU_ON_BLEND system of the cloud blend (see blend_system.h; SPEC §5).
+/* blend_system.c — the CU_ON_BLEND system of the cloud blend (see blend_system.h; docs/contract.md §5).
  *
  * Why a column loop over cu_blend_compute: the system must cost no more than the plain batch
  * (≤ 1 ms for 10^4 clouds), so it walks the query's runs and writes results in place; the view

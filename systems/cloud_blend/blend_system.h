@@ -1,4 +1,4 @@
-/* blend_system.h — the blend as an ECS feature module (issue 6; SPEC §5, paper §6.2–6.3).
+/* blend_system.h — the blend as an ECS feature module (docs/contract.md §5, paper §6.2–6.3).
  *
  * cu_cloud_blend_import registers two components and one system in the CU_ON_BLEND phase:
  *   "cloud_blend_input"  cu_blend_cloud   what a cloud gives the blend (centre, radius, ring);

@@ -1,4 +1,4 @@
-# Run-time view selection, triple-layer blend, under layer, billboard adjustment (SPEC §5,
+# Run-time view selection, triple-layer blend, under layer, billboard adjustment (docs/contract.md §5,
 # paper §6.2–6.3), `cumulus inspect` and `cumulus bench blend`.
 add_library(cu_cloud_blend OBJECT
   systems/cloud_blend/blend.c

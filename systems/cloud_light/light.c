@@ -1,5 +1,5 @@
 /* light.c — light transport inside a voxel cloud: absorption and multiple scattering
- * (paper §5.1 absorption, §5.2 scattering; SPEC §3; the contract is light.h).
+ * (paper §5.1 absorption, §5.2 scattering; docs/contract.md §3; the contract is light.h).
  *
  * Absorption, fast mode (the paper's recursion): sweep the grid slice by slice along the sun's
  * dominant axis a, starting on the sun's side. The point one slice upstream of a voxel centre,
@@ -664,7 +664,7 @@ oom:
     return CU_EXIT_IO;
 }
 
-/* ---- multiple scattering by photon tracing (beyond SPEC §3, opt-in; photons.h) ------------
+/* ---- multiple scattering by photon tracing (beyond the paper, docs/contract.md §3.8, opt-in; photons.h) ----
  * On the grid g (the coarse one from scatter_coarse, or a copy of the voxels), whose `direct` is
  * in out. The orders' powers give the ms lobes' weights as the pattern's energies do in scatter. */
 static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_v3 L, bool ambient,
@@ -706,7 +706,7 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
     return 0;
 }
 
-/* ---- multiple scattering on a coarse grid (beyond SPEC §3, opt-in) ----------------------------
+/* ---- multiple scattering on a coarse grid (beyond the paper, docs/contract.md §3.8, opt-in) ----
  * Cells of f³ voxels (the grid's origin, ceil(n/f) cells a side). The coarse density is the
  * block mean of ρ and the coarse `direct` is chosen so that σs·ρc·direct_c is the block mean of the
  * fine source σs·ρ·direct: the power singly scattered in a block is kept exactly. The pattern and
@@ -885,7 +885,7 @@ static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *
     return 0;
 }
 
-/* ---- ambient light (beyond SPEC §3, opt-in) ------------------------------------------------
+/* ---- ambient light (beyond the paper, docs/contract.md §3.8, opt-in) -----------------------
  * J_amb(x) = (1/4π)∫ L_env(ω)·T(x, ω) dω, the isotropic single scattering of a uniform sky (above)
  * and ground (below) radiance, by a 6-point quadrature: the ± axis directions, each standing for
  * 4π/6 of the sphere, the horizontal four seeing half sky and half ground. Along an axis the

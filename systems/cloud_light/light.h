@@ -1,4 +1,4 @@
-/* light.h — light transport inside a voxel cloud (paper §5.1–5.2, SPEC §3).
+/* light.h — light transport inside a voxel cloud (paper §5.1–5.2, docs/contract.md §3).
  *
  * Given a density grid, the sun direction in object space and the cloud's optical parameters,
  * cu_light_compute fills a cu_light_field:
@@ -37,17 +37,17 @@ typedef struct cu_light_params {
     int upstream_interp;    /* cu_upstream_interp: how the upstream mode interpolates τ (default clamped cubic) */
     int pattern_far_radius; /* 0 = off (the paper); > R: the pattern also covers R < |d| <= this, applied on
                                blocks of voxels (docs/light.md §3) — multiple scattering beyond R cheaply */
-    /* Ambient light, beyond SPEC §3 (0 = none, the SPEC): a uniform radiance (per unit I0) of the
+    /* Ambient light, beyond the paper, docs/contract.md §3.8 (0 = none, the paper's): a uniform radiance (per unit I0) of the
      * sky hemisphere (y > 0) and of the ground hemisphere (y < 0, the light the ground reflects),
      * singly scattered (docs/light.md §8). Object space = world space for y, so yaw does not
      * matter. Computed also when the sun is below the horizon. */
     double ambient_sky, ambient_ground;
-    /* Multiple scattering on a coarser grid, beyond SPEC §3 (0 = off: the voxel grid's own): orders
+    /* Multiple scattering on a coarser grid, beyond the paper, docs/contract.md §3.8 (0 = off: the voxel grid's own): orders
      * 2..M are computed on cells of f×f×f voxels (f = ceil(longest side / ms_voxels)) — so a
      * pattern radius of R cells reaches f·R voxels — and interpolated back (docs/light.md §8). */
     int ms_voxels;
     /* Multiple scattering by photon tracing through the cloud's own density instead of the
-     * reference pattern, beyond SPEC §3 (0 = off: the pattern): this many photons, on the ms_voxels
+     * reference pattern, beyond the paper, docs/contract.md §3.8 (0 = off: the pattern): this many photons, on the ms_voxels
      * grid when one is set, else on the voxels (photons.h, docs/light.md §9). */
     int ms_photons;
     /* With ms_photons: also each cell's net flux of the scattered light, so ms gets a first-order
@@ -65,7 +65,7 @@ typedef struct cu_light_field {
     int nx, ny, nz;
     float *direct;        /* owned */
     float *ms;            /* owned */
-    /* Added by cloud_light, optional and beyond SPEC §3 (which treats ms as isotropic): the angular
+    /* Added by cloud_light, optional and beyond the paper's isotropic ms (docs/contract.md §3.8): the angular
      * shape of the multiply scattered light, a mixture of Henyey–Greenstein lobes about −L, one per
      * order n = 2..M with g_n = <μ>^n (<μ> the phase function's mean cosine) and weight = that
      * order's share of the pattern's energy. A ray caster that wants it multiplies ms by

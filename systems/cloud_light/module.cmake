@@ -8,10 +8,10 @@ cu_add_test(test_phase SOURCES tests/unit/test_phase.c LIBS cu_cloud_light)
 cu_add_test(test_light SOURCES tests/unit/test_light.c LIBS cu_cloud_light cu_cloud_model)
 cu_add_test(test_light_pattern SOURCES tests/unit/test_light_pattern.c LIBS cu_cloud_light)
 cu_add_test(test_light_photons SOURCES tests/unit/test_light_photons.c LIBS cu_cloud_light)
-# Against the reference path tracer (issue 4's module): a few seconds at the default size.
+# Against the reference path tracer (systems/reference): a few seconds at the default size.
 cu_add_test(test_light_vs_reference SOURCES tests/unit/test_light_vs_reference.c
   LIBS cu_cloud_light cu_cloud_model cu_reference TIMEOUT 120)
-# The light options beyond SPEC §3 against the reference, through the CLI (docs/light.md §8).
+# The light options beyond the paper, docs/contract.md §3.8 against the reference, through the CLI (docs/light.md §8).
 cu_add_test(test_light_beyond SOURCES tests/unit/test_light_beyond.c TIMEOUT 300)
 if(CUMULUS_TESTS)
   add_dependencies(test_light_beyond cumulus)

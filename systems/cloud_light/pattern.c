@@ -1,4 +1,4 @@
-/* pattern.c — the reference pattern of multiple scattering (paper §5.2, SPEC §3).
+/* pattern.c — the reference pattern of multiple scattering (paper §5.2, docs/contract.md §3.4).
  *
  * Why Monte Carlo, and why this kind: the paper's pattern is "the fraction of light a voxel gets
  * from each neighbour through further scatterings". Order 2 alone has a closed form for distant

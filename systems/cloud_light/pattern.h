@@ -1,4 +1,4 @@
-/* pattern.h — the reference pattern of multiple scattering (paper §5.2, SPEC §3).
+/* pattern.h — the reference pattern of multiple scattering (paper §5.2, docs/contract.md §3.4).
  *
  * The paper precomputes, once per light direction, how much of the light singly scattered in a
  * voxel reaches each neighbour through further scatterings, and applies that "reference pattern"

@@ -1,4 +1,4 @@
-/* phase.h — phase functions (SPEC §3, paper §5.2: Cornette–Shanks [Corne92]).
+/* phase.h — phase functions (docs/contract.md §3.3, paper §5.2: Cornette–Shanks [Corne92]).
  *
  * All are normalised so that (1/4π)∫ p dΩ = 1, i.e. p(μ)/(4π) is a density over solid angle.
  * μ is the cosine between the incident propagation direction (−L for sunlight) and the

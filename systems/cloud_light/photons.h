@@ -1,4 +1,4 @@
-/* photons.h — multiple scattering by photon tracing through the cloud itself (beyond SPEC §3,
+/* photons.h — multiple scattering by photon tracing through the cloud itself (beyond the paper, docs/contract.md §3.8,
  * opt-in: bake.ms_photons > 0; docs/light.md §9).
  *
  * The reference pattern (pattern.h) transports light through a homogeneous medium of the cloud's

@@ -1,4 +1,4 @@
-/* cloud_model.c — the voxel generator of the cloud model (paper §4, SPEC §2).
+/* cloud_model.c — the voxel generator of the cloud model (paper §4, docs/contract.md §2).
  *
  * The paper models a cumulus as a union of ellipsoids whose density falls off linearly from the
  * centre (ρc) to the surface (ρs) and samples it on a cubic grid; this file is that generator.
@@ -233,7 +233,7 @@ float cu_grid_sample(const cu_grid *g, double x, double y, double z) {
     return (float)acc;
 }
 
-/* The billboard's size comes from this sphere (SPEC §2), so it must never be too small: per
+/* The billboard's size comes from this sphere (docs/contract.md §2.3), so it must never be too small: per
  * ellipsoid we take the smaller of two upper bounds on its farthest point from the origin —
  * |c| + max radius, and the farthest corner of its bounding box — which is exact for an
  * ellipsoid centred at the origin and for a sphere anywhere. */

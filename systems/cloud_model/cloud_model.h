@@ -1,4 +1,4 @@
-/* cloud_model.h — the voxel cloud model (paper §4, SPEC §2).
+/* cloud_model.h — the voxel cloud model (paper §4, docs/contract.md §2).
  *
  * A cloud is a set of ellipsoids in object space (relative to the cloud's position). The
  * generator samples ρ(p) = min(1, Σ ρ_i(p)) with ρ_i = ρc + (ρs − ρc)·r_i (r_i ≤ 1) at voxel

@@ -1,4 +1,4 @@
-# plan — the bake plan (issue 11): what a scene needs baked and scheduled, what is left out and
+# plan — the bake plan (docs/plan.md): what a scene needs baked and scheduled, what is left out and
 # why, estimates and the saving (docs/plan.md); the command `cumulus plan`.
 add_library(cu_plan OBJECT systems/plan/plan.c)
 target_link_libraries(cu_plan PUBLIC PkgConfig::CJSON m)

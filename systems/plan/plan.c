@@ -1,5 +1,5 @@
-/* plan.c — the bake plan (issue 11): which products each cloud needs, from the allowed camera,
- * the blend's under weight (paper §6.3, SPEC §5), the shadow mode and the build; estimates from
+/* plan.c — the bake plan (docs/plan.md): which products each cloud needs, from the allowed camera,
+ * the blend's under weight (paper §6.3, docs/contract.md §5.3), the shadow mode and the build; estimates from
  * voxel and pixel counts. The rules and their derivations are in plan.h and docs/plan.md.
  *
  * Why a plan rather than ifs in the bake and the runtime: every decision ("no under view: the

@@ -1,5 +1,5 @@
 /* plan.h — the bake plan: what a scene needs baked and scheduled, what is left out and why
- * (issue 11; paper §6.1 decides *what* a bake makes, this decides *which of it a scene uses*).
+ * (paper §6.1 decides *what* a bake makes, this decides *which of it a scene uses*).
  *
  * Usage:
  *     cu_plan p;

@@ -1,4 +1,4 @@
-# playthrough — scripted, headless, deterministic playthroughs (issue 8): the script format
+# playthrough — scripted, headless, deterministic playthroughs (docs/playthrough.md): the script format
 # (docs/playthrough.md), the runner over a small host interface, JUnit output, and the commands
 # `cumulus play` and `cumulus demo` (the main job). The default flyover script is embedded into
 # the binary (like the default scene) so `cumulus` alone needs no files.

@@ -1,5 +1,5 @@
 /* play.h — the playthrough runner: a script (script.h) played against a host, frame by frame on a
- * fixed time step, with its assertions checked and reported (issue 8, SPEC §6 `cumulus play`).
+ * fixed time step, with its assertions checked and reported (docs/contract.md §6 `cumulus play`).
  *
  * The runner knows nothing about GL or the ECS. It talks to a small host interface: load a scene,
  * apply an action, step the world by dt, render a frame (the presented 8-bit image and, when asked,
@@ -119,7 +119,7 @@ typedef struct cu_play_desc {
  * cu_play_report_free. */
 cu_status cu_play_run(const cu_play_desc *d, cu_play_report *r, cu_error *err);
 void cu_play_report_free(cu_play_report *r);
-/* SPEC §6: 0 when every assertion passed, else 1. */
+/* docs/contract.md §6.3: 0 when every assertion passed, else 1. */
 int cu_play_exit_code(const cu_play_report *r);
 /* "play: NAME: P passed, F failed, U unavailable, N frames in S s" (+ the reason for U). */
 void cu_play_summary(const cu_play_report *r, char *buf, size_t cap);

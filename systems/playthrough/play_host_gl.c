@@ -59,7 +59,7 @@ static cu_status gl_apply(void *u, const cu_play_script *s, const cu_play_step *
         memcpy(g->gs.sun, g->scene.sun.direction, sizeof g->gs.sun);
         memcpy(g->gs.irradiance, g->scene.sun.irradiance, sizeof g->gs.irradiance);
         cu_gfx_sky_params(cu_v3_from(g->scene.sun.direction), &g->gs.sky);
-        /* the baked images depend on the light direction (SPEC §3): the clouds follow it */
+        /* the baked images depend on the light direction (docs/contract.md §3): the clouds follow it */
         if (g->scene.cloud_count) return remake_clouds(g, err);
         return 0;
     }

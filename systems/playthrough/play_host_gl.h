@@ -1,9 +1,9 @@
-/* play_host_gl.h — the real playthrough host: the run-time renderer, headless (issue 8).
+/* play_host_gl.h — the real playthrough host: the run-time renderer, headless (docs/playthrough.md).
  *
  * An EGL headless session (app/gfx_scene.h) draws each frame — sky, sunlit terrain and the cloud
- * billboards of the registered cloud source (issue 6) — into an off-screen target and reads back
+ * billboards of the registered cloud source — into an off-screen target and reads back
  * the presented 8-bit image and, when the runner asks, the clouds alone (no sky, no terrain; the
- * --float picture of SPEC §6). Actions edit the host's scene copy (cu_play_apply_action) and then
+ * --float picture of docs/contract.md §6.4). Actions edit the host's scene copy (cu_play_apply_action) and then
  * reach the renderer: a new sun updates the sky and terrain lighting; a cloud or bake change hands
  * the edited scene to the cloud source again (destroy + make: what it rebakes, and whether in the
  * background, is the source's business). Bakes pending = the source's own count (its `pending`

@@ -1,4 +1,4 @@
-/* play_plan.h — a playthrough script as inputs of the bake plan (issue 11): the camera path the
+/* play_plan.h — a playthrough script as inputs of the bake plan (docs/plan.md): the camera path the
  * script flies over a scene and what it edits, in the form cu_plan_make takes (systems/plan).
  * One function for `cumulus plan --script`, `cumulus bake --script` and `cumulus play`.
  *

@@ -418,7 +418,7 @@ static bool parse_step(rd *r, cu_play_script *s, cu_pj *o, cu_play_step *st) {
     }
     case CU_PLAY_ASSERT_IMAGE: {
         if (!get_str(r, o, "golden", st->file, sizeof st->file, true)) return false;
-        cu_error pe = {0}; /* issue 13: relative to the script's folder, inside the asset root */
+        cu_error pe = {0}; /* relative to the script's folder, inside the asset root */
         if (cu_path_resolve(s->dir[0] ? s->dir : NULL, st->file, "script", !cu_paths_contained, st->golden,
                             sizeof st->golden, &pe))
             return fail(r, cu_pj_get(o, "golden"), "\"golden\": %s", pe.msg);
@@ -541,7 +541,7 @@ static cu_status parse(cu_play_script *s, cu_error *err) {
             return cu_pj_fail(&s->doc, cu_pj_get(root, "name"), err, "\"name\" is a plain name ([A-Za-z0-9_.-], not starting with '.')");
     char scene[1024] = "";
     if (!get_str(&r, root, "scene", scene, sizeof scene, true)) return CU_EXIT_INPUT;
-    cu_error pe = {0}; /* issue 13: relative to the script's folder, inside the asset root */
+    cu_error pe = {0}; /* relative to the script's folder, inside the asset root */
     if (!strcmp(scene, "default")) snprintf(s->scene, sizeof s->scene, "default");
     else if (cu_path_resolve(s->dir[0] ? s->dir : NULL, scene, "script", !cu_paths_contained, s->scene,
                              sizeof s->scene, &pe))

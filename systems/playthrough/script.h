@@ -1,5 +1,5 @@
 /* script.h — playthrough scripts: the versioned JSON format of docs/playthrough.md, parsed and
- * validated into plain structs (issue 8).
+ * validated into plain structs (docs/playthrough.md).
  *
  * A script names a scene, a fixed time step, a camera path (keyframes interpolated by a cubic
  * Hermite spline with Catmull–Rom tangents, or an exact orbit) and a list of timed steps:

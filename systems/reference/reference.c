@@ -1,4 +1,4 @@
-/* reference.c — the reference path tracer (SPEC §3 "Reference renderer", issue 4).
+/* reference.c — the reference path tracer (docs/contract.md §3.7).
  *
  * The pieces, in the order a path meets them:
  *   - world → grid: each cloud's ray is expressed in its grid's voxel coordinates u (voxel centres

@@ -1,5 +1,5 @@
-/* reference.h — the reference renderer: an unbiased Monte Carlo volumetric path tracer (SPEC §3,
- * issue 4). Every error figure of the project is measured against it.
+/* reference.h — the reference renderer: an unbiased Monte Carlo volumetric path tracer (docs/contract.md §3.7,
+ * docs/reference.md). Every error figure of the project is measured against it.
  *
  * What it computes: the radiance of the clouds alone (premultiplied, background 0) lit by a
  * directional sun of irradiance I0 from direction L (toward the sun), over the same voxel density
@@ -15,7 +15,7 @@
  * one medium: each cloud keeps its own tentative-collision stream and the nearest one wins
  * (superposition of Poisson processes), and transmittance is the product over clouds.
  *
- * World space (SPEC §1, §2): a cloud's object frame has its centre at `position` and is rotated
+ * World space (docs/contract.md §1, §2): a cloud's object frame has its centre at `position` and is rotated
  * about +y by `yaw` degrees: world = position + R_y(yaw)·object with the right-handed
  * R_y(θ) = [[cosθ, 0, sinθ], [0, 1, 0], [−sinθ, 0, cosθ]]; the grid's min corner sits at
  * grid->origin in object space.
@@ -69,7 +69,7 @@ typedef struct cu_ref_desc {
     int block;             /* majorant block side in voxels; 0 = 8 (docs/reference.md) */
     int estimator;         /* cu_ref_estimator */
     double guide;          /* guided estimators: fraction of sun-lobe continuations; 0 = 0.25 */
-    /* Beyond SPEC: uniform ambient radiance per unit I0 of the sky (directions with y > 0) and the
+    /* Beyond the paper (docs/contract.md §3.8): uniform ambient radiance per unit I0 of the sky (directions with y > 0) and the
      * ground (y <= 0) seen by a path that escapes after at least one scattering (scene sun.ambient;
      * 0 = none). The camera ray itself never picks it up: images show the clouds alone. */
     double ambient_sky, ambient_ground;

@@ -1,4 +1,4 @@
-/* slab.c — the homogeneous-slab mode of the reference renderer (issue 4: physical validation).
+/* slab.c — the homogeneous-slab mode of the reference renderer (physical validation, docs/reference.md).
  *
  * A plane-parallel slab 0 <= z <= τ in optical units (σt = 1), index-matched, lit at normal
  * incidence: the classic problem of van de Hulst's "Multiple Light Scattering" tables. Photons are

@@ -1,4 +1,4 @@
-# report — error against run time (issue 10): metrics, sweeps, CSV/SVG/HTML writers, `cumulus report`,
+# report — error against run time (docs/accuracy.md): metrics, sweeps, CSV/SVG/HTML writers, `cumulus report`,
 # and the numerical stability matrix (tests/stability).
 add_library(cu_report OBJECT
   systems/report/report_metrics.c

@@ -1,4 +1,4 @@
-/* report.h — error against run time (issue 10): image metrics, the sweeps of `cumulus report`,
+/* report.h — error against run time (docs/accuracy.md): image metrics, the sweeps of `cumulus report`,
  * and their CSV / SVG / HTML writers.
  *
  * Metrics (cu_report_compare) compare a test image (premultiplied linear RGBA, cu_image) with a

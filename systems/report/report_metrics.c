@@ -1,4 +1,4 @@
-/* report_metrics.c — the error metrics of the report (issue 10; definitions in report.h), the
+/* report_metrics.c — the error metrics of the report (definitions in report.h), the
  * Pareto front and the CSV well-formedness check. Pure functions of their inputs.
  */
 #include <errno.h>

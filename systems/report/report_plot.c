@@ -1,4 +1,4 @@
-/* report_plot.c — log–log SVG scatter plots with the Pareto front marked (issue 10).
+/* report_plot.c — log–log SVG scatter plots with the Pareto front marked (docs/accuracy.md).
  *
  * Hand-written SVG (no dependency): axes with decade ticks, one colour per series, a label per
  * point, the non-dominated points (min x, min y over all series) joined by a dashed staircase and

@@ -1,4 +1,4 @@
-/* terrain.c — the random height-field terrain of the interactive scene (paper §6, SPEC §5).
+/* terrain.c — the random height-field terrain of the interactive scene (paper §6, docs/contract.md §5.7).
  *
  * Why integers: the heights must be bit-identical for a seed on every machine and compiler
  * (tests pin them). The whole random part — diamond-square midpoint displacement, the valley

@@ -1,4 +1,4 @@
-/* terrain.h — the random height-field terrain (paper §6, SPEC §5).
+/* terrain.h — the random height-field terrain (paper §6, docs/contract.md §5.7).
  *
  * Heights come from a seeded diamond-square on an integer hash (cu_rng.h), so a seed gives the
  * same heights on every machine and compiler. The field is n×n samples (n = resolution, rounded

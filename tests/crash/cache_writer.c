@@ -1,4 +1,4 @@
-/* cache_writer.c — the victim of the kill -9 test (tests/unit/test_cache_crash.c, issue 13).
+/* cache_writer.c — the victim of the kill -9 test (tests/unit/test_cache_crash.c).
  *
  * Usage: cu_cache_writer DIR SEED   (writes one byte "R" to stdout once the cache is open)
  * Writes disk-cache entries in an endless loop — 6 hashes × 2 levels, 1..6 files of 1 B..48 kB,

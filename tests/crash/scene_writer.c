@@ -1,5 +1,5 @@
 /* scene_writer.c — the victim of the editor-save kill -9 test (tests/unit/test_save_crash.c,
- * issue 13).
+ * docs/reliability.md).
  *
  * Usage: cu_scene_writer PATH FIRST
  * Saves versions FIRST, FIRST+1, ... of a scene (tests/crash/scene_writer.h) to PATH in an endless

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""check_drag.py SCENE_IN SAVED W H X0 Y0 X1 Y1 — the editor test's independent check (issue 9).
+"""check_drag.py SCENE_IN SAVED W H X0 Y0 X1 Y1 — the editor test's independent check (docs/editor.md).
 
 Recomputes where a ground-plane drag from pixel (X0, Y0) to (X1, Y1) must put the first cloud:
 the view ray of the scene camera (look-at, world up +y, vertical fov, aspect W/H) hits the

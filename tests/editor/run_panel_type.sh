@@ -1,5 +1,5 @@
 #!/bin/sh
-# run_panel_type.sh CUMULUS SRCDIR WORKDIR — typing values into the panel in a window (issue 9):
+# run_panel_type.sh CUMULUS SRCDIR WORKDIR — typing values into the panel in a window (docs/editor.md):
 # select the cloud, click the extinction value, type 0.02, Enter; the window is 480 px high so
 # the ellipsoid rows are below the fold: the wheel over the panel scrolls to them; radii.y = 0 is
 # refused (the status line says why, Esc cancels: the editor stays open); ellipsoid 0's centre.y

@@ -1,5 +1,5 @@
 #!/bin/sh
-# run_reload.sh CUMULUS SRCDIR WORKDIR — in-window hot reload (issue 9). The editor opens a
+# run_reload.sh CUMULUS SRCDIR WORKDIR — in-window hot reload (docs/editor.md). The editor opens a
 # two-cloud scene and drags cloud "a" (unsaved); then this script rewrites the scene file from
 # outside, atomically (temporary file + rename), changing only cloud "b". The editor must reload
 # it, take b from the file, keep its own unsaved move of a and that move's undo entry: the

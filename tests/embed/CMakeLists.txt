@@ -1,4 +1,4 @@
-# The example game of issue 12: a separate CMake project that finds the installed cumulus package
+# The example game (docs/embedding.md): a separate CMake project that finds the installed cumulus package
 # (find_package(cumulus) → cumulus::cumulus) and uses only <cumulus/cumulus.h> and system libraries.
 # Configured, built and run by the ctest test_embed (engine/api/test_embed.cmake) against an install
 # into a temporary prefix:

@@ -1,4 +1,4 @@
-/* main.c — the example game of issue 12: a separate program that uses only the installed public
+/* main.c — the example game (docs/embedding.md): a separate program that uses only the installed public
  * header <cumulus/cumulus.h> and system libraries (EGL, epoxy, stb_image for the check).
  *
  * It opens its own headless GL 3.3 core context through EGL, makes its own framebuffer

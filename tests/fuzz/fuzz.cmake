@@ -1,4 +1,4 @@
-# tests/fuzz/fuzz.cmake — issue 13: fuzz targets, their regression replay, limits and path tests.
+# tests/fuzz/fuzz.cmake — fuzz targets (docs/reliability.md), their regression replay, limits and path tests.
 #
 # Included from the top-level CMakeLists.txt (after the modules and the app, so every cu_* target
 # and `cumulus` exist). Two parts:

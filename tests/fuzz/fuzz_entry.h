@@ -1,4 +1,4 @@
-/* fuzz_entry.h — the entry points the fuzz targets drive (issue 13, "Fuzz targets").
+/* fuzz_entry.h — the entry points the fuzz targets drive (docs/reliability.md "Fuzz targets").
  *
  * Each cu_fuzz_<target>() feeds one input to one parser exactly the way the program would, then
  * releases what the parser returned. The libFuzzer targets (tests/fuzz/fuzz_<target>.c) and the

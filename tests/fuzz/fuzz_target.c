@@ -1,4 +1,4 @@
-/* fuzz_target.c — the libFuzzer target of every fuzzer (issue 13): one input through the entry
+/* fuzz_target.c — the libFuzzer target of every fuzzer (docs/reliability.md): one input through the entry
  * point CU_FUZZ_ENTRY of fuzz_entry.h, compiled once per target by fuzz.cmake
  * (-DCU_FUZZ_ENTRY=cu_fuzz_<target>), so the fuzzers and test_fuzz_regressions share their entry
  * points and nothing else is repeated per target. */

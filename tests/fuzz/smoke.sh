@@ -1,5 +1,5 @@
 #!/bin/sh
-# tests/fuzz/smoke.sh — run every libFuzzer target for a fixed time (issue 13).
+# tests/fuzz/smoke.sh — run every libFuzzer target for a fixed time (docs/reliability.md).
 #
 #   tests/fuzz/smoke.sh BUILD_DIR [SECONDS_PER_TARGET] [WORK_DIR]
 #

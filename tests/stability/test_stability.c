@@ -1,8 +1,8 @@
-/* test_stability.c — the numerical stability matrix (issue 10).
+/* test_stability.c — the numerical stability matrix (docs/accuracy.md).
  *
  * Cases are generated combinatorially; every case asserts the invariants that must hold however
  * stiff the input: no NaN/Inf in images, weights, light fields or ECS state; alpha in [0, 1];
- * weights sum to 1; no energy created; monotone in density; continuous where SPEC §5 promises.
+ * weights sum to 1; no energy created; monotone in density; continuous where docs/contract.md §5.2 promises.
  *
  * The energy bounds, per unit irradiance I0 (derivation in docs/accuracy.md §stability):
  *  (1) beam: power removed from the sun's beam, Σ_v σt(v)·direct(v)·h³, cannot exceed the beam
@@ -181,7 +181,7 @@ TEST(stability, light_matrix) {
                 }
 }
 
-/* ---- the light options beyond SPEC §3 (docs/light.md §8) over the same extremes ----------------
+/* ---- the light options beyond the paper, docs/contract.md §3.8 (docs/light.md §8) over the same extremes ----
  * Coarse ms grid (off, 4 cells, 1 cell), ambient light (none, sky + ground), ms shape (isotropic,
  * lobes) × optical depth × g → ±1 × sun (zenith, horizon, below): the light field and a small
  * image stay finite and non-negative, ambient J ≤ (sky + ground)/2, alpha in [0, 1], and with the
@@ -409,7 +409,7 @@ TEST(stability, blend_observers) {
 }
 
 TEST(stability, blend_continuity) {
-    /* SPEC §5: continuous in φ (no popping, also at TEBs and the 0/360 wrap), and the under weight
+    /* docs/contract.md §5.2: continuous in φ (no popping, also at TEBs and the 0/360 wrap), and the under weight
      * continuous in elevation. Lipschitz bound: |dO_k/dφ| <= (1/2 + 2t)/d <= 1.5/d per view. */
     const int ns[] = {1, 2, 3, 32, 1024};
     const cu_v3 c = cu_v3_make(0, 1500, 0);

@@ -1,4 +1,4 @@
-/* test_api.c — the public embedding API without GL (issue 12): world desc defaults, scene load
+/* test_api.c — the public embedding API without GL (docs/embedding.md): world desc defaults, scene load
  * from memory and file with the error naming line and column, bakes and their events, cloud
  * handles (add / move / remove, stale handles), the blend weights the API reports, hot reload
  * (good and broken file), the headless bake through the disk cache, the log hook, and 1000

@@ -1,4 +1,4 @@
-/* test_api_gl.c — cumulus_render of the embedding API (issue 12) in a headless EGL context: every
+/* test_api_gl.c — cumulus_render of the embedding API (docs/embedding.md) in a headless EGL context: every
  * piece of GL state the header lists is the same after the call as before (set to unusual values
  * first), the game's geometry stays in front (depth-tested composite), the clouds-only mode leaves
  * transparent pixels where there is no cloud, and a world driven for 200 frames with moving clouds,

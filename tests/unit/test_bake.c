@@ -1,4 +1,4 @@
-/* test_bake.c — the bake of paper §6.1 (SPEC §4, §6): view geometry, yaw, manifest shape, hash,
+/* test_bake.c — the bake of paper §6.1 (docs/contract.md §4, §6): view geometry, yaw, manifest shape, hash,
  * thread independence of every byte, cache hit/miss, sun below the horizon, ω = 0. Small grids
  * and images keep it to seconds. */
 #include <cjson/cJSON.h>

@@ -1,5 +1,5 @@
 /* test_bake_cli.c — `cumulus bake` and `cumulus render --mode volume` as a user calls them
- * (SPEC §6): exit codes for bad flags and files, the --json shape, the cache through the CLI,
+ * (docs/contract.md §6): exit codes for bad flags and files, the --json shape, the cache through the CLI,
  * thread independence of the written files, the volume frame and its --float dumps.
  * The binary comes from the CUMULUS_BIN environment variable (set by module.cmake). */
 #include <cjson/cJSON.h>
@@ -155,7 +155,7 @@ static double pfm_mean(const char *path, int *n_out) {
     return s / (w * h * ch);
 }
 
-/* Single scattering of the ray caster against the Monte Carlo reference renderer (SPEC §3:
+/* Single scattering of the ray caster against the Monte Carlo reference renderer (docs/contract.md §3:
  * every error is measured against it), both limited to order 1 so the light field's multiple
  * scattering is out of the comparison: the mean radiance and alpha of the cloud must agree. */
 TEST(bake_cli, single_scattering_matches_reference_renderer) {
@@ -250,7 +250,7 @@ TEST(bake_cli, volume_frame_at_a_baked_observer_reproduces_the_view) {
     }
 }
 
-/* `bake [--plan] [--script S]` (issue 11): the products of the plan, counted in --json; the plan
+/* `bake [--plan] [--script S]`: the products of the plan, counted in --json; the plan
  * is the default (--plan changes nothing), --no-plan bakes every product. */
 static const cJSON *products_of(const cJSON *j, const char *key) {
     return cJSON_GetObjectItemCaseSensitive(cJSON_GetObjectItemCaseSensitive(j, "products"), key);

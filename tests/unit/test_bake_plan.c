@@ -1,4 +1,4 @@
-/* test_bake_plan.c — the bake following a plan (issue 11, bake_plan.h): cu_bake_desc.select and
+/* test_bake_plan.c — the bake following a plan (bake_plan.h): cu_bake_desc.select and
  * cu_bake_scene_planned. A `shadows: off` scene makes no transmittance map (counted in the report,
  * no file on disk, null in the manifest); a terrain-only scene does no bake work at all; a plan
  * that drops under views writes "under": null and no under.png; the selection is in the hash.

@@ -1,4 +1,4 @@
-/* test_bake_plan_runtime.c — the run time following a plan (issue 11, cu_clouds_desc.plan): no
+/* test_bake_plan_runtime.c — the run time following a plan (cu_clouds_desc.plan): no
  * entity for a cloud with no products, only the planned products are baked, no cloud_shadow
  * system when no cloud casts a visible shadow, and a terrain-only scene allocates no cloud
  * textures — counted by the runtime itself (cu_clouds_query_textures) and by a fake GPU that

@@ -1,4 +1,4 @@
-/* test_blend.c — view selection, triple-layer blend, under layer, billboard adjustment (SPEC §5).
+/* test_blend.c — view selection, triple-layer blend, under layer, billboard adjustment (docs/contract.md §5).
  *
  * Expected values are computed here independently of blend.c: φ from acos instead of atan2,
  * the front view by searching all n views for the one whose validity range holds φ, weights

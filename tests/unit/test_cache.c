@@ -3,7 +3,7 @@
  * Round trip, detection of every kind of damage (truncated file, flipped byte, missing record,
  * missing file, malformed record, a record naming files outside its folder), progressive levels,
  * LRU garbage collection under a byte budget, stale-temporary cleaning, and fault injection
- * (issue 13): for every n the n-th write/rename/fsync/mkdir of a put fails, and the cache holds
+ * (docs/reliability.md): for every n the n-th write/rename/fsync/mkdir of a put fails, and the cache holds
  * the old version or the new one, never a mix, with status 3 reported. */
 #include "tests/test.h"
 
@@ -424,7 +424,7 @@ TEST(cache, stale_temporaries_are_cleaned) {
     cu_disk_cache_close(dc);
 }
 
-/* Issue 13: the n-th I/O step of a put fails, for every n until a put gets through. */
+/* The n-th I/O step of a put fails, for every n until a put gets through. */
 static int fault_sweep(const char *dir, int nfiles, bool with_old, int *points) {
     cu_error err;
     cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
@@ -476,7 +476,7 @@ TEST(cache, fault_injection_every_step) {
      * version and into an empty cache. */
     char dir[1024];
     int total = 0;
-    static const int errnos[] = {EIO, ENOSPC}; /* a failing disk, a full disk (issue 13) */
+    static const int errnos[] = {EIO, ENOSPC}; /* a failing disk, a full disk */
     for (int e = 0; e < 2; e++) {
         cu_fault_io_errno = errnos[e];
         for (int with_old = 1; with_old >= 0; with_old--) {

@@ -1,5 +1,5 @@
-/* test_cache_bake_crash.c — kill -9 in the middle of `cumulus bake --cache` (issue 7 "Done when",
- * issue 13 crash safety), through the CLI whatever cache layout the bake uses.
+/* test_cache_bake_crash.c — kill -9 in the middle of `cumulus bake --cache` (docs/caches.md §5,
+ * docs/reliability.md "kill -9"), through the CLI whatever cache layout the bake uses.
  *
  * N times (50; CU_BAKE_KILLS overrides), each with a new sun direction so every cloud must be
  * baked: a reference bake without cache gives the expected files; start `cumulus bake SCENE --out

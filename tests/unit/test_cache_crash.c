@@ -1,4 +1,4 @@
-/* test_cache_crash.c — kill -9 at random moments while a process writes the disk cache (issue 13).
+/* test_cache_crash.c — kill -9 at random moments while a process writes the disk cache (docs/reliability.md).
  *
  * 50 times: start tests/crash/cache_writer (fork + exec), wait for it to open the cache, let it run 1–40 ms (puts, replacements,
  * GC, removals), SIGKILL it, then open the cache as the next run would. Every record present must

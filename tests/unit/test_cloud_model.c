@@ -1,4 +1,4 @@
-/* test_cloud_model.c — the voxel generator against the SPEC §2 formula (paper §4): layout,
+/* test_cloud_model.c — the voxel generator against the formula of docs/contract.md §2.1 (paper §4): layout,
  * density at voxel centres, trilinear sampling, thread independence, edge cases, bad input. */
 #include <stdlib.h>
 #include <string.h>
@@ -8,7 +8,7 @@
 #include "core/util.h"
 #include "tests/test.h"
 
-/* The SPEC formula written independently of the generator (double precision). */
+/* The formula of docs/contract.md §2.1 written independently of the generator (double precision). */
 static double spec_density(const cu_cloud_desc *c, double x, double y, double z) {
     double sum = 0;
     for (int i = 0; i < c->ellipsoid_count; i++) {

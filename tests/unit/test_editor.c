@@ -1,4 +1,4 @@
-/* test_editor.c — the editor core headless (issue 9): every edit command's undo restores the
+/* test_editor.c — the editor core headless (docs/editor.md): every edit command's undo restores the
  * scene byte for byte (cu_scene_to_json) and redo restores the edited one; picking against yawed
  * ellipsoids; save/dirty; hot reload keeps the history of clouds unchanged on disk. */
 #include <math.h>

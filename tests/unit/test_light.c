@@ -1,4 +1,4 @@
-/* test_light.c — light transport (paper §5.1–5.2, SPEC §3): absorption against analytic values
+/* test_light.c — light transport (paper §5.1–5.2, docs/contract.md §3): absorption against analytic values
  * in both modes, upstream vs exact, sun directions, huge optical depths, the scattering
  * convolution against a naive sum, thread independence, edge cases and bad input.
  * Set CUMULUS_BENCH=1 to time the paper configuration (100³) as well. */
@@ -695,7 +695,7 @@ TEST(light, ms_lobes_conserve_energy) {
     cu_grid_free(&g);
 }
 
-/* Ambient light (beyond SPEC §3): one voxel of density 1 sees half a cell of ramp along each of
+/* Ambient light (beyond the paper, docs/contract.md §3.8): one voxel of density 1 sees half a cell of ramp along each of
  * the six quadrature directions, so J = (1/6)·(sky + ground + 4·(sky + ground)/2)·e^{−βhρ/2},
  * with or without a sun; none without ambient (the pointer stays NULL: no memory, no work). */
 TEST(light, ambient_one_voxel_is_exact) {
@@ -728,7 +728,7 @@ TEST(light, ambient_one_voxel_is_exact) {
     cu_grid_free(&g);
 }
 
-/* The coarse multiple-scattering grid (beyond SPEC §3): a coarse grid at least as fine as the
+/* The coarse multiple-scattering grid (beyond the paper, docs/contract.md §3.8): a coarse grid at least as fine as the
  * voxels is the voxels' own computation, byte for byte; coarser ones keep the singly scattered
  * power (the source) and give finite, non-negative ms that is the same with 1 and 2 threads; the
  * extremes (one coarse cell, a huge optical depth) stay finite with no subnormal value. */

@@ -1,4 +1,4 @@
-/* test_light_beyond.c — the light options beyond SPEC §3 (docs/light.md §8), through the CLI:
+/* test_light_beyond.c — the light options beyond the paper, docs/contract.md §3.8 (docs/light.md §8), through the CLI:
  * `cumulus render --mode volume` (the bake's own ray caster and light field) against
  * `--mode reference` (the path tracer), both writing --float PFMs of the cloud alone.
  *   - ambient light (sun.ambient): with the sun below the horizon the only light is the sky and
@@ -6,7 +6,7 @@
  *     bake's 6-direction quadrature computes, so the two agree closely;
  *   - the coarse multiple-scattering grid (bake.ms_voxels) brings the thick default-scene cloud's
  *     side views much closer to the all-orders reference than the fine grid with the same options;
- *   - the options default to off: a scene without them bakes the SPEC model, byte for byte the
+ *   - the options default to off: a scene without them bakes the paper's model, byte for byte the
  *     same as one that spells out their zero values. */
 #include <math.h>
 #include <stdio.h>

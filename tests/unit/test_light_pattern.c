@@ -1,4 +1,4 @@
-/* test_light_pattern.c — the reference pattern of multiple scattering (paper §5.2, SPEC §3):
+/* test_light_pattern.c — the reference pattern of multiple scattering (paper §5.2, docs/contract.md §3.4):
  * energy is never created, thin- and thick-medium limits, forward scattering, determinism. */
 #include <stdlib.h>
 #include <string.h>

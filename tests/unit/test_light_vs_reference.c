@@ -1,7 +1,7 @@
 /* test_light_vs_reference.c — the light field (paper §5.1–5.2) against the project's reference
- * path tracer (systems/reference, SPEC §3), through a small ray marcher of its own (so the test does
+ * path tracer (systems/reference, docs/contract.md §3), through a small ray marcher of its own (so the test does
  * not depend on the bake's ray caster): L = ∫ T·σs·[direct·p(μ)/(4π) + ms·q(μ)] ds per unit I0,
- * q = 1 (SPEC: isotropic ms) or q = cu_light_ms_phase (the optional lobes).
+ * q = 1 (the paper's isotropic ms) or q = cu_light_ms_phase (the optional lobes).
  *
  * Asserted: single scattering (M = 1) matches the reference limited to one scattering, per view
  * (6%); order 2 alone carries the right energy (sum over the six axis views, 15%). Printed: the mean radiance of every view
@@ -100,7 +100,7 @@ TEST(light_vs_reference, single_and_double_scattering_and_the_table) {
     const int bench = getenv("CUMULUS_BENCH") != NULL;
     const int vox = bench ? 64 : 32, W = bench ? 48 : 20;
     const double target = bench ? 0.01 : 0.02, beta = 0.01, fov = 25;
-    cu_ellipsoid e = {{0, 0, 0}, {400, 250, 300}, 1.0, 0.2}; /* the SPEC's example cloud */
+    cu_ellipsoid e = {{0, 0, 0}, {400, 250, 300}, 1.0, 0.2}; /* the example cloud of docs/contract.md §7.1 */
     cu_cloud_desc c;
     memset(&c, 0, sizeof c);
     c.ellipsoids = &e;

@@ -1,4 +1,4 @@
-/* test_limits.c — the limits and path rules of issue 13, through the library and the CLI.
+/* test_limits.c — the limits and path rules (docs/reliability.md), through the library and the CLI.
  *
  * Limits: voxels per side ≤ 512, views ≤ 1024, resolution ≤ 4096, ellipsoids per cloud ≤ 4096,
  * scene file ≤ 64 MiB, JSON nesting ≤ 64 levels. Each is checked at the limit (accepted) and one
@@ -35,7 +35,7 @@ static const char *bin(void) {
 static char g_err[8192];
 
 /* Run cumulus with the given arguments (NULL-terminated), no shell; stderr into g_err. Returns the
- * exit status, or 1000 + signal number when it died of a signal (SPEC §6: "never a signal"). */
+ * exit status, or 1000 + signal number when it died of a signal (docs/contract.md §6.3: "never a signal"). */
 static int run_cli(const char *first, ...) {
     const char *argv[64];
     int n = 0;
@@ -435,7 +435,7 @@ static int count_temporaries(const char *dir) {
     return n;
 }
 
-/* Issue 13: a bad output path is bad input: exit 2 and "cumulus CMD: FLAG: PATH: why" on stderr,
+/* A bad output path is bad input: exit 2 and "cumulus CMD: FLAG: PATH: why" on stderr,
  * found before any work (app/main.c, cu_cli_check_out). */
 static void expect_out_refused(int rc, const char *cmd, const char *flag, const char *path, const char *why) {
     char want[1400];

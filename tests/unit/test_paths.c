@@ -1,5 +1,5 @@
 /* test_paths.c — file names written inside input files stay inside the naming file's folder
- * (issue 13, "Paths"; core/util.h cu_path_resolve, docs/reliability.md).
+ * (docs/reliability.md "Paths"; core/util.h cu_path_resolve).
  *
  * Where names are read: playthrough scripts ("scene", "golden"; screenshots are plain names),
  * editor input scripts (screenshot "file", an output: relative to the current folder), bake

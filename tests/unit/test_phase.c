@@ -1,4 +1,4 @@
-/* test_phase.c — phase functions: normalisation, mean cosine, sampling, table error (SPEC §3). */
+/* test_phase.c — phase functions: normalisation, mean cosine, sampling, table error (docs/contract.md §3.3, §3.5). */
 #include "cloud_light/phase.h"
 #include "tests/test.h"
 

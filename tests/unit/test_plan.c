@@ -1,4 +1,4 @@
-/* test_plan.c — the bake plan (issue 11): plans of the asset scenes match what the rules say,
+/* test_plan.c — the bake plan (docs/plan.md): plans of the asset scenes match what the rules say,
  * the bake follows a plan (counted through cu_bake_report), a left-out under view has blend
  * weight 0 and a left-out cloud is beyond the far plane from every sampled allowed camera (the
  * CPU half of "pruned frames equal unpruned ones"), a reduced resolution is never below the

@@ -1,5 +1,5 @@
-/* test_plan_cli.c — the commands follow the bake plan by default (issue 11: "the runtime and the
- * bake follow this plan and nothing else"), through the built executable ($CUMULUS_BIN):
+/* test_plan_cli.c — the commands follow the bake plan by default (docs/plan.md: the run time and the
+ * bake follow the plan and nothing else), through the built executable ($CUMULUS_BIN):
  *   - `cumulus render assets/scenes/plan_far.json --mode billboard` bakes only the visible cloud
  *     (bake-queued events of --log-json, per cloud), `--no-plan` bakes both, and the two 160×90
  *     frames agree within 1/255 per channel;

@@ -1,4 +1,4 @@
-/* test_plan_gpu.c — the Done-when point of issue 11 on the GPU: frames of a pruned scene equal
+/* test_plan_gpu.c — the bake plan on the GPU: frames of a pruned scene equal
  * the unpruned ones from every allowed position, within 1/255 (max over every channel of the
  * 8-bit sRGB frame), on an EGL headless context (llvmpipe here).
  *

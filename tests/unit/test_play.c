@@ -1,4 +1,4 @@
-/* test_play.c — the playthrough runner and its script format (issue 8), driven by a CPU test
+/* test_play.c — the playthrough runner and its script format (docs/playthrough.md), driven by a CPU test
  * double of the host interface (play.h): the double "renders" each cloud as a soft disc where a
  * pinhole camera projects its bounding sphere, and counts a pending bake per cloud after every
  * change, finishing one per step. That is enough to make every assertion pass and fail for a

@@ -1,4 +1,4 @@
-/* test_play_cli.c — `cumulus play` and `cumulus demo` as CI calls them (issue 8, SPEC §6):
+/* test_play_cli.c — `cumulus play` and `cumulus demo` as CI calls them (docs/contract.md §6):
  * exit 2 for bad flags and scripts (file:line:col), exit 1 naming the step for a deliberately
  * broken golden and for a forced pop, byte-identical frames with 1 and 2 worker threads, JUnit
  * output, and the main job's cumulus-out/ contents. The binary comes from CUMULUS_BIN. */

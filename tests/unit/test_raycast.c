@@ -1,4 +1,4 @@
-/* test_raycast.c — the ray caster of paper §5.3 (SPEC §3 "Projection") against analytic values:
+/* test_raycast.c — the ray caster of paper §5.3 (docs/contract.md §3.6) against analytic values:
  * alpha through an ellipsoid's centre, the lit integral of a uniform medium, the phase direction,
  * ω = 0, huge optical depths, empty / one-voxel / cut-off grids, brick skipping and threads. */
 #include <stdlib.h>

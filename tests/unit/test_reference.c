@@ -1,5 +1,5 @@
 /* test_reference.c — the reference path tracer against published values, quadratures and
- * conservation laws (issue 4). Every comparison allows 3 standard errors of the Monte Carlo value
+ * conservation laws (docs/reference.md). Every comparison allows 3 standard errors of the Monte Carlo value
  * (plus a stated absolute floor for the quadrature's own error), never a hard-coded result.
  *   slab_*      van de Hulst's tables (normal incidence, index-matched), energy balance, threads
  *   grid_*      the trilinear density equals cu_grid_sample; yaw and position put the grid right

@@ -1,4 +1,4 @@
-/* test_report.c — the report's metrics, Pareto front, writers (issue 10), and `cumulus report
+/* test_report.c — the report's metrics, Pareto front, writers (docs/accuracy.md), and `cumulus report
  * --quick` end to end (case report_quick_cli, run by ctest as test_report_quick with CUMULUS_BIN).
  */
 #include <math.h>

@@ -1,4 +1,4 @@
-/* test_runtime.c — cloud entities at run time without a GPU (issue 6; SPEC §5, paper §6.2–6.4):
+/* test_runtime.c — cloud entities at run time without a GPU (docs/contract.md §5, paper §6.2–6.4):
  * components and systems of cu_clouds_import, bakes through engine/jobs (front views first),
  * the blend the systems store against cu_blend_compute, finite state for edge observers, the
  * quads handed to the renderer, shadows against the maps sampled here independently, and the
@@ -213,7 +213,7 @@ TEST(runtime, bakes_front_and_neighbours_first) {
     cu_jobs_shutdown();
 }
 
-/* After the prepare step, what the current frame draws comes first (issue 7, edit → on-screen
+/* After the prepare step, what the current frame draws comes first (edit → on-screen
  * full resolution): the ring views the entity's Blend gives weight > 0 (front, near, far), the under
  * view when its weight is > 0, then the transmittance map (physical shadows on a terrain: the
  * ground shadow is on screen); only then the rest. One worker, one job in flight, so the order of

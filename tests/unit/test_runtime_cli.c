@@ -1,4 +1,4 @@
-/* test_runtime_cli.c — `--log-json` of the cloud run-time through the executable (issue 7):
+/* test_runtime_cli.c — `--log-json` of the cloud run-time through the executable (docs/runtime_systems.md):
  * `cumulus render SCENE ... --mode billboard --log-json` prints one JSON object per stderr line;
  * the bake of the run-time shows as bake-queued → bake-done → texture-swapped per view, and a run
  * on a matching `cumulus bake` folder ($CUMULUS_BAKE_DIR) shows cache-hit and queues no bake;

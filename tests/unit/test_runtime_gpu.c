@@ -1,4 +1,4 @@
-/* test_runtime_gpu.c — cloud entities drawn by the renderer (issue 6; SPEC §5, paper §6.2–6.4),
+/* test_runtime_gpu.c — cloud entities drawn by the renderer (docs/contract.md §5, paper §6.2–6.4),
  * on an EGL headless context (llvmpipe here; no display needed).
  *
  * - At every baked observer position the billboard frame (clouds alone, camera = the ring view's
@@ -163,7 +163,7 @@ end:
 TEST(runtime_gpu, frame_equals_baked_view_at_baked_positions) { baked_positions("calibrated", true); }
 TEST(runtime_gpu, paper_under_mode_at_baked_positions_measured) { baked_positions("paper", false); }
 
-/* The GPU cache under a small budget (issue 7): 8 ring views + the under view of 65² each, a budget
+/* The GPU cache under a small budget: 8 ring views + the under view of 65² each, a budget
  * of 7 layers while a frame pins 6 (front ±2, under). The camera circles the cloud twice through
  * every baked position and the midpoints between them. Every frame: resident bytes (and the peak)
  * within the budget, each pinned view resident, every quad layer a resident texture. At the baked

@@ -1,4 +1,4 @@
-/* test_runtime_reload.c — issue 7 wired into the cloud run-time, headless (no window, no GPU): an
+/* test_runtime_reload.c — staleness, progressive bake and hot reload in the cloud run-time, headless (no window, no GPU): an
  * edit during a bake never shows the stale image (generations, cancellation by key, stale results
  * dropped and counted), a height move through the ECS is an edit and a horizontal one is not, the
  * progressive bake (pending → preview 64² → full), hot reload of the scene file (only the changed

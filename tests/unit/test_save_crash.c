@@ -1,4 +1,4 @@
-/* test_save_crash.c — a scene save never leaves a mix of two versions (issue 13).
+/* test_save_crash.c — a scene save never leaves a mix of two versions (docs/reliability.md).
  *
  * save_faults: the n-th write, fsync or rename of cu_scene_save_file (what the editor's Ctrl+S
  * and `cumulus scene --out` call) fails with EIO, then with ENOSPC, for every n until a save gets

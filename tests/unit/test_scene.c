@@ -1,4 +1,4 @@
-/* test_scene.c — scene files (issue 2 "Scene files", issue 13 limits and paths).
+/* test_scene.c — scene files (docs/scene.md: format, limits, paths).
  *
  * Every class of malformed scene has its own case that asserts exit status 2 and the exact
  * "file:line:col:" prefix, counted by hand from the files in tests/data/scenes. The round-trip
@@ -295,7 +295,7 @@ TEST(scene, error_too_large) {
 }
 
 TEST(scene, error_limits_from_tables) {
-    /* Issue 13 limits come from the tables: one value past each is refused. */
+    /* The limits come from the tables: one value past each is refused. */
     const char *cases[][2] = {
         {"\"bake\": {\"voxels\": 513}", "bake.voxels"},
         {"\"bake\": {\"views\": 1025}", "bake.views"},
@@ -392,7 +392,7 @@ static bool has_position_prefix(const char *msg, const char *name) {
 
 /* Deterministic mutations of real scenes (byte changes, truncation, inserted structure and
  * special numbers): every load ends in success or status 2 with a position, never a crash, and
- * whatever loads round-trips byte-identically. Complements the libFuzzer target of issue 13. */
+ * whatever loads round-trips byte-identically. Complements the libFuzzer target (docs/reliability.md). */
 TEST(scene, mutations_never_crash) {
     static const char *inserts[] = {"1e999", "-1e999", "[", "{", "]", "}", "\"", "\\", ",", ":", "null", "-0",
                                     "\"x\": 1,", "1e308", "0.5", "\"version\": 2,", "4097", "\xff"};

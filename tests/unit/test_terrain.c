@@ -1,4 +1,4 @@
-/* test_terrain.c — the seeded height field (paper §6, SPEC §5): exact reproducibility, ranges,
+/* test_terrain.c — the seeded height field (paper §6, docs/contract.md §5.7): exact reproducibility, ranges,
  * normals, bilinear lookup, mesh and input validation.
  *
  * The reference constants below were generated once by this implementation (gcc 12 -O2 on
@@ -6,7 +6,7 @@
  * clang -O0/-O3; they are pinned as regression constants so any float drift or change of the
  * algorithm fails here.
  *
- * Regenerated (12:50 UTC, issue 5) because the generator itself changed: the ridge fold
+ * Regenerated (12:50 UTC) because the generator itself changed: the ridge fold
  * v → −|v − mean| between diamond-square and the valley (terrain.c, fold_ridges), which gives the
  * default scene its crests and twice the slopes at the same height. New values checked identical
  * under gcc -O0, -O2, -O3 -march=native -ffp-contract=fast and clang -O3.

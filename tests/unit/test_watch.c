@@ -258,7 +258,7 @@ static void case_latency(bool polling) {
     CHECK_EQ_INT(cu_watch_version(w, it), 5);
     printf("watch_latency (%s, polling every 1 ms): mean %.1f ms, worst %.1f ms from the rename to CHANGED\n", mode,
            sum / 5 * 1e3, worst * 1e3);
-    CHECK(worst < 0.2); /* well inside the 100 ms preview budget of issue 7 for inotify; polling settles 20 ms */
+    CHECK(worst < 0.2); /* well inside the 100 ms preview budget for inotify; polling settles 20 ms */
     cu_watch_destroy(w);
 }
 

@@ -1,4 +1,4 @@
-/* cumulus.h — the in-game sky system: the public C API for embedding cumulus in a game (issue 12).
+/* cumulus.h — the in-game sky system: the public C API for embedding cumulus in a game (docs/embedding.md).
  *
  * cumulus renders cumulus clouds the way Heinzleiter, Kurka and Volkert (WSCG 2002) do: every
  * cloud is baked once into a ring of views plus an under view (paper §6.1), and at run time each
@@ -141,7 +141,7 @@ const char *cumulus_last_error(cumulus_world world);
 
 /* ---- scenes ----------------------------------------------------------------------------------- */
 
-/* Load a scene (the JSON format of SPEC §7) and replace the world's current one. A scene with the
+/* Load a scene (the JSON format of docs/contract.md §7) and replace the world's current one. A scene with the
  * same clouds (names, order) as the current one is applied in place: only clouds whose bake
  * inputs (shape, settings, sun, height) changed are baked again. Otherwise the cloud runtime is
  * rebuilt and every cloud not found in the folder of the last cumulus_bake is baked. Every cloud of
@@ -168,7 +168,7 @@ typedef struct cumulus_cloud_desc {
  * no scene is loaded, the template is unknown or the pool is full. */
 cumulus_cloud cumulus_cloud_add(cumulus_world world, const cumulus_cloud_desc *desc);
 /* A horizontal move only moves the billboard; a change of height changes the elevation the ring
- * views were baked from, so the cloud's views are re-baked (in the background; SPEC §4). */
+ * views were baked from, so the cloud's views are re-baked (in the background; docs/contract.md §4). */
 bool cumulus_cloud_move(cumulus_world world, cumulus_cloud cloud, const double position[3]);
 bool cumulus_cloud_remove(cumulus_world world, cumulus_cloud cloud);
 bool cumulus_cloud_valid(cumulus_world world, cumulus_cloud cloud);
@@ -240,7 +240,7 @@ typedef struct cumulus_cloud_info {
     double radius;               /* bounding radius, metres */
     int views_ready, views_total;
     bool visible;                /* inside the camera's cone at the last update */
-    /* The blend of the last update (paper §6.2, SPEC §5): front, near, far ring views and their
+    /* The blend of the last update (paper §6.2, docs/contract.md §5): front, near, far ring views and their
      * weights (the (1 − OB) factor included), the under-view weight; they sum to 1. */
     int view[3];
     double weight[3];
