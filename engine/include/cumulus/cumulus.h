@@ -87,7 +87,9 @@ typedef void (*cumulus_log_fn)(cumulus_log_level level, const char *tag, const c
 
 /* Allocator hook for the API layer's own memory (world state, handle pools, event queue, copies of
  * strings). The engine and systems below allocate with malloc/free; their memory is bounded by the
- * budgets below and released by cumulus_world_destroy. All three NULL: malloc/realloc/free. */
+ * budgets below and released by cumulus_world_destroy. Set alloc and free together (one without
+ * the other makes cumulus_world_make fail); both NULL: malloc/free. The API never resizes a
+ * block, so realloc is never called: it is reserved and may be left NULL. */
 typedef struct cumulus_allocator {
     void *(*alloc)(size_t size, void *user);
     void *(*realloc)(void *ptr, size_t size, void *user);
