@@ -1,11 +1,11 @@
-/* report_sweep.c — the sweeps of `cumulus report` (issue 10): error against run time.
+/* report_sweep.c — the sweeps of `cumulus report` (docs/accuracy.md): error against run time.
  *
  * One cloud of the scene is measured alone, lit by the scene's sun. Observers are held out: ring
  * observers at φ = 17.3°, 101.9°, 200.6°, 285.7° (none is a multiple of 360°/128, so no n of the
  * sweep has baked there), elevated and moved observers derived from them. For every observer the
  * camera looks at the cloud centre with tan(fov/2) = R/d, so its image spans the bounding sphere
  * exactly as a baked view does, and the billboard quad (perpendicular to the line of sight for an
- * eye at or below the centre, SPEC §5) maps pixel for pixel onto the image.
+ * eye at or below the centre, docs/contract.md §5.5) maps pixel for pixel onto the image.
  *
  * Truth: the reference path tracer (systems/reference) on a grid of `ref_voxels`, all orders,
  * `ref_spp` samples per pixel; its per-pixel standard error is taken out of squared errors
@@ -15,7 +15,7 @@
  *             model. Cost: load_s (generator + pattern + absorption + scattering + volume) plus
  *             view_s (one view's ray cast); bake_s estimates a whole bake, load_s + (n+1)·view_s.
  *   billboard n ring views and the under view baked at the scene settings, blended on the CPU at
- *             the held-out position as the SPEC §5 convex combination of the premultiplied
+ *             the held-out position as the convex combination (docs/contract.md §5.4) of the premultiplied
  *             layers (paper or linear blend, paper or calibrated under layer), compared with the
  *             reference and with the volume render from the same position (the latter isolates
  *             the view interpolation). Cost: bake_s measured (load + every view), frame_ms = CPU
@@ -314,7 +314,7 @@ static void sample(const cu_image *img, double x, double y, float out[4]) {
         }
 }
 
-/* The SPEC §5 convex combination of the premultiplied layers, drawn on the held-out camera as the
+/* The convex combination (docs/contract.md §5.4) of the premultiplied layers, drawn on the held-out camera as the
  * GPU draws the billboard: each pixel's ray meets the quad (centre, normal/right/up and half size
  * from the blend result), the quad coordinates (uq, vq) pick the texel of every ring layer, and the
  * under layer is sampled at (uq·sin φ + vq·cos φ, −uq·cos φ + vq·sin φ) (blend.h); bilinear,
@@ -522,7 +522,7 @@ static cu_status volume_sweep(ctx *c, const char *sweep, param what, const doubl
             }
             break;
         case P_TABLE:
-            /* second series: the paper's table at a peaked phase function (SPEC §3: a 1° table is far
+            /* second series: the paper's table at a peaked phase function (docs/contract.md §3.5: a 1° table is far
              * too coarse for g >= 0.95) */
             s.phase.table_size = (int)vals[i];
             if (scaled) s.phase.g = 0.99;
@@ -785,7 +785,7 @@ cu_status cu_report_run(const cu_report_desc *d, cu_error *err) {
     }
     /* Self-check of the whole billboard path (blend weights, quad frame, compositing): at a baked
      * position (ring view 0, the ring's own elevation, calibrated under: OB = 0) the frame must
-     * reproduce the baked view (SPEC §5), i.e. equal the volume render from there. */
+     * reproduce the baked view (docs/contract.md §5.4), i.e. equal the volume render from there. */
     if (!st) {
         row chk;
         memset(&chk, 0, sizeof chk);
@@ -796,7 +796,7 @@ cu_status cu_report_run(const cu_report_desc *d, cu_error *err) {
                     def.n, chk.rel_rmse_self, chk.m.rmse_alpha);
         if (!st && !(chk.rel_rmse_self < 1e-3)) {
             cu_error_set(err, CU_EXIT_CHECK, "report: at a baked position the billboard differs from the baked view by %g "
-                                             "(relative RMSE; SPEC §5 asks it to reproduce it)", chk.rel_rmse_self);
+                                             "(relative RMSE; docs/contract.md §5.4 asks it to reproduce it)", chk.rel_rmse_self);
             st = CU_EXIT_CHECK;
         }
     }

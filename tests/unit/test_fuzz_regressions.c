@@ -1,6 +1,6 @@
 /* test_fuzz_regressions.c — every fuzz input worth keeping, replayed under the ordinary test build.
  *
- * Issue 13: "every crash becomes a regression test". The fuzzers (tests/fuzz/fuzz_<target>.c)
+ * "Every crash becomes a regression test" (docs/reliability.md). The fuzzers (tests/fuzz/fuzz_<target>.c)
  * and this test call the same entry points (tests/fuzz/fuzz_entry.c), so a file the fuzzer saved
  * as a crash reproduces here, under ASan+UBSan in `make test`, without libFuzzer or clang. Each
  * case replays tests/fuzz/regressions/<target>/ (crashes found and fixed) and
@@ -48,7 +48,7 @@ static int replay_dir(const char *dir, entry_fn fn, int *accepted) {
         CHECK_MSG(buf != NULL, "%s: unreadable: %s", path, err.msg);
         if (buf) {
             int st = fn((const uint8_t *)buf, len);
-            CHECK_MSG(st >= 0 && st <= 3, "%s: status %d is not an exit code of SPEC §6", path, st);
+            CHECK_MSG(st >= 0 && st <= 3, "%s: status %d is not an exit code of docs/contract.md §6.3", path, st);
             if (accepted && st == 0) (*accepted)++;
             free(buf);
             ran++;
