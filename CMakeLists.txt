@@ -1,9 +1,11 @@
 # cumulus — real-time cumulus clouds over a terrain (Heinzleiter et al., WSCG 2002, and beyond).
 #
-# Layout: every module lives in its own folder with a `module.cmake` that declares one OBJECT
-# library (explicit source list) and its tests. The two static libraries the design card asks for,
-# cumulus_engine and cumulus_systems, are assembled from those objects here, so a module can be
-# built and tested on its own while it is being written.
+# Layout: every module is one folder with a `module.cmake` that declares one target (a static
+# library, cu_<folder>) with its explicit source list, the modules it uses (target_link_libraries,
+# PUBLIC when its headers expose them) and its tests. The layers, bottom to top: engine/ (core,
+# ecs, jobs, assets, gfx, platform) → systems/ (the scene schema and every feature module) → the
+# public API (systems/api) → editor/ → app/. A module sees the headers of the modules it links
+# and of no other (cu_module_include below); tests/layering.cmake checks the layer order.
 cmake_minimum_required(VERSION 3.20)
 project(cumulus VERSION 0.1.0 LANGUAGES C)
 
@@ -55,8 +57,61 @@ if(CUMULUS_EDITOR)
   add_compile_definitions(CUMULUS_HAVE_EDITOR=1)
 endif()
 
-include_directories(${CMAKE_SOURCE_DIR}/engine/include ${CMAKE_SOURCE_DIR}/engine ${CMAKE_SOURCE_DIR}/systems ${CMAKE_SOURCE_DIR})
 add_compile_definitions(CUMULUS_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+
+# cu_module_include(TARGET DIR): `#include "NAME/x.h"` (NAME = DIR's last component) for TARGET and
+# for every target that links it, and for no other. There is no project-wide include path: the
+# folder ${CMAKE_BINARY_DIR}/inc/NAME holds one link, NAME → DIR, and is TARGET's public include
+# directory, so a file that includes a header of a module its target does not link fails to compile.
+function(cu_module_include target dir)
+  get_filename_component(name ${dir} NAME)
+  set(inc ${CMAKE_BINARY_DIR}/inc/${name})
+  set(link ${inc}/${name})
+  set(have "")
+  if(IS_SYMLINK ${link})
+    file(READ_SYMLINK ${link} have)
+  endif()
+  if(NOT have STREQUAL "${CMAKE_SOURCE_DIR}/${dir}")
+    file(REMOVE ${link})
+    file(MAKE_DIRECTORY ${inc})
+    file(CREATE_LINK ${CMAKE_SOURCE_DIR}/${dir} ${link} SYMBOLIC)
+  endif()
+  get_target_property(type ${target} TYPE)
+  if(type STREQUAL "INTERFACE_LIBRARY")
+    target_include_directories(${target} INTERFACE ${inc})
+  else()
+    target_include_directories(${target} PUBLIC ${inc})
+  endif()
+endfunction()
+
+# cu_link_closure(TARGET OUT): the cu_* library targets TARGET links, directly or through others
+# (TARGET itself first), for the archives that gather a layer's objects.
+function(cu_link_closure target out)
+  set(seen ${target})
+  set(todo ${target})
+  while(todo)
+    list(POP_FRONT todo t)
+    get_target_property(libs ${t} LINK_LIBRARIES)
+    get_target_property(ilibs ${t} INTERFACE_LINK_LIBRARIES)
+    foreach(l ${libs} ${ilibs})
+      string(REGEX REPLACE "^\\$<LINK_ONLY:(.*)>$" "\\1" l "${l}")
+      if(l MATCHES "^cu_" AND TARGET ${l} AND NOT l IN_LIST seen)
+        list(APPEND seen ${l})
+        list(APPEND todo ${l})
+      endif()
+    endforeach()
+  endwhile()
+  set(${out} ${seen} PARENT_SCOPE)
+endfunction()
+
+# The tests' own headers ("tests/test.h", "tests/fuzz/...", "tests/crash/...") and, built once,
+# the harness every test executable links (tests/test_main.c: main, the case table, CHECK*).
+add_library(cu_test_support INTERFACE)
+cu_module_include(cu_test_support tests)
+if(CUMULUS_TESTS)
+  add_library(cu_test_main STATIC tests/test_main.c)
+  target_link_libraries(cu_test_main PUBLIC cu_test_support cu_core m Threads::Threads)
+endif()
 
 if(CUMULUS_TESTS)
   enable_testing()
@@ -68,8 +123,8 @@ function(cu_add_test name)
   if(NOT CUMULUS_TESTS)
     return()
   endif()
-  add_executable(${name} ${T_SOURCES} ${CMAKE_SOURCE_DIR}/tests/test_main.c)
-  target_link_libraries(${name} PRIVATE ${T_LIBS} cu_core m Threads::Threads)
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} cu_test_main)
   add_test(NAME ${name} COMMAND ${name} ${T_ARGS} WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
   if(NOT T_TIMEOUT)
     set(T_TIMEOUT 300)
@@ -77,48 +132,52 @@ function(cu_add_test name)
   set_tests_properties(${name} PROPERTIES TIMEOUT ${T_TIMEOUT} LABELS "${T_LABELS}")
 endfunction()
 
-# Engine modules (the core first: everything links it).
-set(CU_ENGINE_MODULES core ecs scene jobs assets gfx platform)
-set(CU_LATE_MODULES api)
-set(CU_SYSTEM_MODULES cloud_model cloud_light cloud_bake reference terrain cloud_blend billboard playthrough report plan)
+# The modules, layer by layer (a module's folder is engine/NAME or systems/NAME, its target cu_NAME).
+set(CU_ENGINE_MODULES core ecs jobs assets gfx platform)
+set(CU_SYSTEM_MODULES scene cloud_model cloud_light cloud_bake reference terrain cloud_blend plan billboard
+    playthrough report frame billboard_gl playthrough_gl)
 foreach(m ${CU_ENGINE_MODULES})
-  include(${CMAKE_SOURCE_DIR}/engine/${m}/module.cmake OPTIONAL)
+  include(${CMAKE_SOURCE_DIR}/engine/${m}/module.cmake)
 endforeach()
 foreach(m ${CU_SYSTEM_MODULES})
-  include(${CMAKE_SOURCE_DIR}/systems/${m}/module.cmake OPTIONAL)
+  include(${CMAKE_SOURCE_DIR}/systems/${m}/module.cmake)
 endforeach()
-# Modules that build on both engine and systems (the public embedding API) come last.
-foreach(m ${CU_LATE_MODULES})
-  include(${CMAKE_SOURCE_DIR}/engine/${m}/module.cmake OPTIONAL)
-endforeach()
+# The public embedding API (cumulus.h, libcumulus): the top of systems/, linked by nothing there.
+include(${CMAKE_SOURCE_DIR}/systems/api/module.cmake)
 
-set(CU_ENGINE_OBJS)
-foreach(m ${CU_ENGINE_MODULES})
-  if(TARGET cu_${m})
-    list(APPEND CU_ENGINE_OBJS $<TARGET_OBJECTS:cu_${m}>)
-  endif()
-endforeach()
-add_library(cumulus_engine STATIC ${CU_ENGINE_OBJS})
+# The two archives of the layers (every engine module; every system module), from the modules'
+# objects: each source is still compiled once.
+# cu_layer_archive(NAME MODULES...): the archive NAME of those modules' objects, with their include folders.
+function(cu_layer_archive name)
+  set(objs)
+  set(incs)
+  foreach(m ${ARGN})
+    if(TARGET cu_${m})
+      get_target_property(type cu_${m} TYPE)
+      if(NOT type STREQUAL "INTERFACE_LIBRARY")
+        list(APPEND objs $<TARGET_OBJECTS:cu_${m}>)
+      endif()
+      list(APPEND incs ${CMAKE_BINARY_DIR}/inc/${m})
+    endif()
+  endforeach()
+  add_library(${name} STATIC ${objs})
+  target_include_directories(${name} INTERFACE ${incs})
+endfunction()
+cu_layer_archive(cumulus_engine ${CU_ENGINE_MODULES})
 target_link_libraries(cumulus_engine PUBLIC PkgConfig::CJSON PkgConfig::STB Threads::Threads m)
 if(CUMULUS_GL)
   target_link_libraries(cumulus_engine PUBLIC PkgConfig::GLFW PkgConfig::EPOXY PkgConfig::EGL)
 endif()
 
-set(CU_SYSTEM_OBJS)
-foreach(m ${CU_SYSTEM_MODULES})
-  if(TARGET cu_${m})
-    list(APPEND CU_SYSTEM_OBJS $<TARGET_OBJECTS:cu_${m}>)
-  endif()
-endforeach()
-add_library(cumulus_systems STATIC ${CU_SYSTEM_OBJS})
+cu_layer_archive(cumulus_systems ${CU_SYSTEM_MODULES})
 target_link_libraries(cumulus_systems PUBLIC cumulus_engine)
 
-if(CUMULUS_EDITOR)
-  include(${CMAKE_SOURCE_DIR}/editor/module.cmake OPTIONAL)
-endif()
+# The editor's GL-free core is always built (the fuzz and path tests read its input scripts); its
+# window half and the `edit` command only with CUMULUS_EDITOR.
+include(${CMAKE_SOURCE_DIR}/editor/module.cmake)
 include(${CMAKE_SOURCE_DIR}/app/module.cmake)
 if(CUMULUS_TESTS)
-  include(${CMAKE_SOURCE_DIR}/tests/tests.cmake OPTIONAL)
+  include(${CMAKE_SOURCE_DIR}/tests/tests.cmake)
 endif()
 
 # Fuzz targets (libFuzzer; configure with CC=clang -DCUMULUS_FUZZ=ON).

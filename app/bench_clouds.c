@@ -25,7 +25,7 @@
 #include "core/util.h"
 #include "jobs/jobs.h"
 #ifdef CUMULUS_HAVE_GL
-#include "app/gfx_scene.h"
+#include "frame/gfx_scene.h"
 #endif
 
 static double cpu_now(void) {

@@ -15,7 +15,7 @@
 
 #include "app/bench.h"
 #include "app/cli.h"
-#include "app/gfx_scene.h"
+#include "frame/gfx_scene.h"
 #include "core/cmath.h"
 #include "core/util.h"
 #include "ecs/reflect.h"

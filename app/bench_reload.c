@@ -29,8 +29,8 @@
 #include "core/util.h"
 #include "jobs/jobs.h"
 #ifdef CUMULUS_HAVE_GL
-#include "app/gfx_scene.h"
-#include "billboard/cloud_source.h"
+#include "frame/gfx_scene.h"
+#include "billboard_gl/cloud_source.h"
 #endif
 
 static int cmp_double(const void *a, const void *b) {

@@ -16,7 +16,7 @@
 #include "cloud_bake/bake.h"
 #include "cloud_model/cloud_model.h"
 #include "core/util.h"
-#include "cloud_bake/bake_plan.h"
+#include "plan/bake_plan.h"
 #include "playthrough/play_plan.h"
 #include "playthrough/script.h"
 #include "scene/scene.h"

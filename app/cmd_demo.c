@@ -27,7 +27,7 @@
 #include "playthrough/script.h"
 #ifdef CUMULUS_HAVE_GL
 #include "platform/platform.h"
-#include "playthrough/play_host_gl.h"
+#include "playthrough_gl/play_host_gl.h"
 #endif
 
 extern const char cu_play_flyover_json[]; /* generated from assets/scripts/flyover.json */
@@ -357,7 +357,7 @@ CU_COMMAND(cmd_demo, "demo", "[--out DIR] [--threads T] [--cache DIR] [--views N
     sh.px = calloc((size_t)sh.cols * (size_t)sh.tw * (size_t)sh.rows * (size_t)sh.th, 4);
 #ifdef CUMULUS_HAVE_GL
     /* the cloud source loads matching clouds from a bake folder named by CUMULUS_BAKE_DIR
-     * (systems/billboard/cloud_source.h) instead of baking them a second time */
+     * (systems/billboard_gl/cloud_source.h) instead of baking them a second time */
     if (info.bake_ok && !getenv("CUMULUS_BAKE_DIR")) setenv("CUMULUS_BAKE_DIR", bake_dir, 1);
     bar pb = {.label = "frames", .t0 = cu_now(), .last_pct = -1, .tty = isatty(2)};
     sh.bar = &pb;

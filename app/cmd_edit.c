@@ -1,6 +1,6 @@
 /* cmd_edit.c — `cumulus edit [SCENE]`: the cloud editor's window (issue 9, SPEC §6).
  *
- * The run-time renderer (app/gfx_scene.h session + the cloud runtime as the cloud source) draws
+ * The run-time renderer (frame/gfx_scene.h session + the cloud runtime as the cloud source) draws
  * the scene; the editor core (editor/) owns the document, commands and input handling; the
  * overlay (editor/overlay.h, drawn by editor/gl_overlay.c after the frame) shows the property
  * panel, the selection outline (the selected clouds' ellipsoids projected with the renderer's
@@ -31,9 +31,9 @@
 #include <string.h>
 
 #include "app/cli.h"
-#include "app/gfx_scene.h"
+#include "frame/gfx_scene.h"
 #include "assets/watch.h"
-#include "billboard/cloud_source.h"
+#include "billboard_gl/cloud_source.h"
 #include "core/util.h"
 #include "editor/controller.h"
 #include "editor/editor.h"

@@ -18,7 +18,7 @@
 
 #include "app/cli.h"
 #include "cloud_bake/bake.h"
-#include "cloud_bake/bake_plan.h"
+#include "plan/bake_plan.h"
 #include "core/util.h"
 #include "plan/plan.h"
 #include "playthrough/play_plan.h"

@@ -19,8 +19,8 @@
 #include "playthrough/play_plan.h"
 #include "playthrough/script.h"
 #ifdef CUMULUS_HAVE_GL
-#include "billboard/cloud_source.h"
-#include "playthrough/play_host_gl.h"
+#include "billboard_gl/cloud_source.h"
+#include "playthrough_gl/play_host_gl.h"
 
 /* issue 11: the plan inputs of the cloud source (cu_clouds_plan_inputs_fn): the script's camera
  * path over `scene` (the scene as the script has edited it so far), as `cumulus plan --script`. */

@@ -7,7 +7,7 @@
 #include "app/render.h"
 #include "scene/scene.h"
 #ifdef CUMULUS_HAVE_GL
-#include "billboard/cloud_source.h"
+#include "billboard_gl/cloud_source.h"
 #endif
 
 typedef struct render_mode { const char *name; cu_render_mode_fn fn; } render_mode;

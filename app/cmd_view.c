@@ -13,8 +13,8 @@
 #include <string.h>
 
 #include "app/cli.h"
-#include "app/gfx_scene.h"
-#include "billboard/cloud_source.h"
+#include "frame/gfx_scene.h"
+#include "billboard_gl/cloud_source.h"
 #include "core/util.h"
 
 typedef struct fly_camera { cu_v3 eye; double yaw, pitch; } fly_camera; /* radians; yaw = atan2(z, x) */

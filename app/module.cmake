@@ -1,8 +1,21 @@
-# The cumulus executable: main.c, the shared commands, and the command files each module appends
-# to CU_APP_SOURCES in its own module.cmake.
-add_executable(cumulus app/main.c app/cmd_render.c app/cmd_bench.c ${CU_APP_SOURCES})
-target_link_libraries(cumulus PRIVATE cumulus_systems cumulus_engine m Threads::Threads)
-# The editor sits above the systems: only the executable links it (nothing else reaches editor/).
-if(TARGET cu_editor)
-  target_link_libraries(cumulus PRIVATE cu_editor)
+# The cumulus executable: main.c and the commands (each command file registers itself at
+# start-up). The top layer: it links every module it drives and is the only code, besides the
+# public API's CUMULUS_ASSETS fallback, that reads CUMULUS_* environment variables.
+set(CU_APP_SOURCES
+  app/main.c app/cmd_render.c app/cmd_bench.c app/cmd_scene.c app/cmd_bake.c app/cmd_plan.c
+  app/cmd_inspect.c app/cmd_slab.c app/cmd_report.c app/cmd_play.c app/cmd_demo.c
+  app/render_volume.c app/render_reference.c
+  app/bench_ecs.c app/bench_bake.c app/bench_blend.c app/bench_clouds.c app/bench_reload.c)
+set(CU_APP_LIBS cu_report cu_reference cu_playthrough cu_billboard cu_plan cu_cloud_bake cu_cloud_blend cu_cloud_light
+    cu_cloud_model cu_terrain cu_scene cu_assets cu_jobs cu_ecs cu_core PkgConfig::CJSON)
+if(CUMULUS_GL)
+  list(APPEND CU_APP_SOURCES app/cmd_clouds.c app/cmd_view.c app/render_billboard.c app/bench_frame.c)
+  list(APPEND CU_APP_LIBS cu_playthrough_gl cu_billboard_gl cu_frame cu_gfx cu_platform)
 endif()
+if(CUMULUS_EDITOR)
+  list(APPEND CU_APP_SOURCES app/cmd_edit.c)
+  list(APPEND CU_APP_LIBS cu_editor_gl cu_editor)
+endif()
+add_executable(cumulus ${CU_APP_SOURCES})
+cu_module_include(cumulus app)
+target_link_libraries(cumulus PRIVATE ${CU_APP_LIBS} m Threads::Threads)

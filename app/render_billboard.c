@@ -8,7 +8,7 @@
 #include <stdlib.h>
 
 #include "app/cli.h"
-#include "app/gfx_scene.h"
+#include "frame/gfx_scene.h"
 #include "app/render.h"
 #include "core/image.h"
 #include "core/util.h"

@@ -1,9 +1,10 @@
 # editor — the cloud editor (issue 9). cu_editor is the GL-free core: the document, undoable
 # commands, picking, hot reload by cloud name, the input controller, the reflection-generated
-# panel, the overlay draw list and the input-script parser — all tested headless. The window
-# (app/cmd_edit.c) and the two files that touch GL/GLFW (gl_overlay.c, glfw_input.c) go into the
-# executable. Only the executable links cu_editor (nothing below reaches editor/).
-add_library(cu_editor OBJECT
+# panel, the overlay draw list and the input-script parser — all tested headless, and built in
+# every configuration. cu_editor_gl (CUMULUS_EDITOR) is the two files that touch GL/GLFW
+# (gl_overlay.c, glfw_input.c); the window itself is app/cmd_edit.c. Only the executable links
+# them (nothing below reaches editor/).
+add_library(cu_editor STATIC
   editor/editor.c
   editor/edit_ops.c
   editor/pick.c
@@ -11,10 +12,16 @@ add_library(cu_editor OBJECT
   editor/controller.c
   editor/overlay.c
   editor/input_script.c)
-target_link_libraries(cu_editor PUBLIC PkgConfig::CJSON PkgConfig::STB m)
-list(APPEND CU_APP_SOURCES app/cmd_edit.c editor/gl_overlay.c editor/glfw_input.c)
-cu_add_test(test_editor SOURCES tests/unit/test_editor.c $<TARGET_OBJECTS:cu_editor>
-            LIBS cu_scene cu_ecs PkgConfig::CJSON PkgConfig::STB TIMEOUT 60)
+cu_module_include(cu_editor editor)
+target_link_libraries(cu_editor PUBLIC cu_scene cu_core m PRIVATE PkgConfig::CJSON PkgConfig::STB)
+if(NOT CUMULUS_EDITOR)
+  return()
+endif()
+add_library(cu_editor_gl STATIC
+  editor/gl_overlay.c
+  editor/glfw_input.c)
+target_link_libraries(cu_editor_gl PUBLIC cu_editor PkgConfig::GLFW PRIVATE cu_core PkgConfig::EPOXY)
+cu_add_test(test_editor SOURCES tests/unit/test_editor.c LIBS cu_editor PkgConfig::CJSON PkgConfig::STB TIMEOUT 60)
 if(CUMULUS_TESTS)
   # The window under Xvfb: a scripted select → drag → undo → redo → Ctrl+S, and the same drag
   # through real X events (xdotool); tests/editor/check_drag.py recomputes where the cloud must be.

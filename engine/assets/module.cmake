@@ -1,16 +1,17 @@
 # assets — the disk cache, the CPU/GPU texture caches, the hot-reload watcher and the --log-json
 # events of issue 7, with the fault and crash safety of issue 13 (docs/caches.md).
-add_library(cu_assets OBJECT
+add_library(cu_assets STATIC
   engine/assets/events.c
   engine/assets/disk_cache.c
   engine/assets/texcache.c
   engine/assets/watch.c)
-target_link_libraries(cu_assets PUBLIC PkgConfig::CJSON Threads::Threads)
+cu_module_include(cu_assets engine/assets)
+target_link_libraries(cu_assets PUBLIC cu_core Threads::Threads PRIVATE PkgConfig::CJSON)
 cu_add_test(test_cache SOURCES tests/unit/test_cache.c LIBS cu_assets PkgConfig::CJSON TIMEOUT 60)
 # kill -9 test: a victim process that writes entries until it is killed (tests/crash/).
 if(CUMULUS_TESTS)
   add_executable(cu_cache_writer tests/crash/cache_writer.c)
-  target_link_libraries(cu_cache_writer PRIVATE cu_assets cu_core PkgConfig::CJSON Threads::Threads m)
+  target_link_libraries(cu_cache_writer PRIVATE cu_assets cu_test_support PkgConfig::CJSON Threads::Threads m)
 endif()
 cu_add_test(test_cache_crash SOURCES tests/unit/test_cache_crash.c LIBS cu_assets PkgConfig::CJSON TIMEOUT 120)
 if(CUMULUS_TESTS)

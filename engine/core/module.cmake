@@ -1,5 +1,6 @@
-add_library(cu_core OBJECT
+add_library(cu_core STATIC
   engine/core/log.c
   engine/core/util.c
   engine/core/image.c)
+cu_module_include(cu_core engine/core)
 target_link_libraries(cu_core PUBLIC PkgConfig::STB Threads::Threads m)

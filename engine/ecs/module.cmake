@@ -1,8 +1,8 @@
 # ECS core and field reflection (issue 2).
-add_library(cu_ecs OBJECT
+add_library(cu_ecs STATIC
   engine/ecs/ecs.c
   engine/ecs/reflect.c)
-target_link_libraries(cu_ecs PUBLIC m)
+cu_module_include(cu_ecs engine/ecs)
+target_link_libraries(cu_ecs PUBLIC m PRIVATE cu_core)
 cu_add_test(test_reflect SOURCES tests/unit/test_reflect.c LIBS cu_ecs)
 cu_add_test(test_ecs SOURCES tests/unit/test_ecs.c LIBS cu_ecs)
-list(APPEND CU_APP_SOURCES app/bench_ecs.c)

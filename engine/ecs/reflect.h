@@ -1,7 +1,7 @@
 /* reflect.h — field reflection: each field of a component or scene struct is declared once.
  *
  * A cu_type lists its fields (name, type, offset, count, default, min, max, units). Scene JSON
- * load/save (engine/scene) and the editor's property panels walk these tables, so adding a field
+ * load/save (systems/scene) and the editor's property panels walk these tables, so adding a field
  * to a struct and its table is all that is needed for it to be loaded, saved, validated and shown.
  *
  * Conventions:

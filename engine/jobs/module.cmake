@@ -1,5 +1,6 @@
 # Job system (issue 7): worker pool, priority queue, cancellation, completion queue.
-add_library(cu_jobs OBJECT
+add_library(cu_jobs STATIC
   engine/jobs/jobs.c)
-target_link_libraries(cu_jobs PUBLIC Threads::Threads)
+cu_module_include(cu_jobs engine/jobs)
+target_link_libraries(cu_jobs PUBLIC cu_core Threads::Threads)
 cu_add_test(test_jobs SOURCES tests/unit/test_jobs.c LIBS cu_jobs LABELS tsan TIMEOUT 120)

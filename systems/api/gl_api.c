@@ -1,5 +1,5 @@
 /* gl_api.c — the GL side of the embedding API (cumulus/cumulus.h, issue 12): the baked layers as
- * engine/gfx textures, the scene's sky (and optional terrain) through app/gfx_scene.h, and
+ * engine/gfx textures, the scene's sky (and optional terrain) through frame/gfx_scene.h, and
  * cumulus_render: the run-time frame of engine/gfx's renderer (paper §6.2–6.4) drawn into
  * cumulus' own target, then composited into the game's framebuffer with one full-screen
  * triangle. The composite copies the target's sRGB 8-bit image (the very bytes `cumulus render`
@@ -12,8 +12,8 @@
 #include <string.h>
 
 #include "api/api_internal.h"
-#include "app/gfx_scene.h"
-#include "billboard/cloud_gpu_gl.h"
+#include "frame/gfx_scene.h"
+#include "billboard_gl/cloud_gpu_gl.h"
 #include "gfx/gl_internal.h"
 
 typedef struct api_gl {
@@ -218,7 +218,7 @@ void api_gl_end(api_world *a) {
     }
 }
 
-/* ---- textures of the baked layers: the run-time's shared GL table (billboard/cloud_gpu_gl.h) --- */
+/* ---- textures of the baked layers: the run-time's shared GL table (billboard_gl/cloud_gpu_gl.h) --- */
 
 cu_clouds_gpu api_gl_gpu(api_world *a) {
     return cu_clouds_gpu_gl(a->scene.sun.irradiance);

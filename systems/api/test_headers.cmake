@@ -1,9 +1,9 @@
-# test_headers.cmake — every public header (engine/include/cumulus/*.h) compiles alone as C99, C11
+# test_headers.cmake — every public header (systems/api/include/cumulus/*.h) compiles alone as C99, C11
 # and C++11 with -pedantic -Wall -Wextra -Werror (issue 12). Run by ctest:
 #   cmake -DSRC=<source dir> -DCC=<C compiler> -DCXX=<C++ compiler or ""> -DTMP=<dir> -P test_headers.cmake
-file(GLOB headers "${SRC}/engine/include/cumulus/*.h")
+file(GLOB headers "${SRC}/systems/api/include/cumulus/*.h")
 if(NOT headers)
-  message(FATAL_ERROR "no public headers found under ${SRC}/engine/include/cumulus")
+  message(FATAL_ERROR "no public headers found under ${SRC}/systems/api/include/cumulus")
 endif()
 file(MAKE_DIRECTORY "${TMP}")
 set(failed 0)

@@ -1,5 +1,5 @@
 /* cloud_gpu_gl.c — see cloud_gpu_gl.h. */
-#include "billboard/cloud_gpu_gl.h"
+#include "billboard_gl/cloud_gpu_gl.h"
 
 #include "core/image.h"
 #include "gfx/gfx.h"

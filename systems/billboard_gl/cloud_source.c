@@ -1,4 +1,4 @@
-/* cloud_source.c — the renderer's cloud source (app/gfx_scene.h cu_cloud_source) built on the
+/* cloud_source.c — the renderer's cloud source (frame/gfx_scene.h cu_cloud_source) built on the
  * cloud module: real baked clouds for `cumulus render --mode billboard`, `cumulus view` and
  * `cumulus bench frame` (issue 6; paper §6.2–6.4, SPEC §5). GL-dependent: engine/gfx textures.
  *
@@ -39,11 +39,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "app/gfx_scene.h"
-#include "billboard/cloud_source.h"
-#include "billboard/cloud_gpu_gl.h"
+#include "frame/gfx_scene.h"
+#include "billboard_gl/cloud_source.h"
+#include "billboard_gl/cloud_gpu_gl.h"
 #include "billboard/billboard_internal.h"
-#include "cloud_bake/bake_plan.h"
+#include "plan/bake_plan.h"
 #include "core/util.h"
 
 static bool g_async;

@@ -1,4 +1,4 @@
-/* cloud_source.h — the cloud module as the renderer's cloud source (app/gfx_scene.h
+/* cloud_source.h — the cloud module as the renderer's cloud source (frame/gfx_scene.h
  * cu_cloud_source; issue 6, paper §6.2–6.4). GL builds only (cloud_source.c uses engine/gfx).
  *
  * cu_clouds_source_register() makes `cumulus render --mode billboard`, `cumulus view` and
@@ -30,7 +30,7 @@
 
 #include <stdbool.h>
 
-#include "app/gfx_scene.h"
+#include "frame/gfx_scene.h"
 #include "billboard/cloud_runtime.h"
 #include "core/log.h"
 #include "plan/plan.h"

@@ -1,9 +1,10 @@
-add_library(cu_cloud_light OBJECT
+add_library(cu_cloud_light STATIC
   systems/cloud_light/phase.c
   systems/cloud_light/pattern.c
   systems/cloud_light/photons.c
   systems/cloud_light/light.c)
-target_link_libraries(cu_cloud_light PUBLIC m)
+cu_module_include(cu_cloud_light systems/cloud_light)
+target_link_libraries(cu_cloud_light PUBLIC cu_cloud_model cu_scene cu_core m)
 cu_add_test(test_phase SOURCES tests/unit/test_phase.c LIBS cu_cloud_light)
 cu_add_test(test_light SOURCES tests/unit/test_light.c LIBS cu_cloud_light cu_cloud_model)
 cu_add_test(test_light_pattern SOURCES tests/unit/test_light_pattern.c LIBS cu_cloud_light)

@@ -1,5 +1,5 @@
 /* gfx_scene.c — scene → renderer glue (see gfx_scene.h): sessions, terrain mesh, sky uniforms. */
-#include "app/gfx_scene.h"
+#include "frame/gfx_scene.h"
 
 #include <stdlib.h>
 #include <string.h>

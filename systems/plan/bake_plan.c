@@ -1,5 +1,5 @@
 /* bake_plan.c — see bake_plan.h: baking what cu_plan_make keeps (issue 11). */
-#include "cloud_bake/bake_plan.h"
+#include "plan/bake_plan.h"
 
 #include <stdlib.h>
 #include <string.h>

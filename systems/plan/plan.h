@@ -7,7 +7,7 @@
  *     for each cloud i: p.clouds[i].products (CU_PLAN_RING | CU_PLAN_UNDER | CU_PLAN_TRANS),
  *                       .resolution / .trans_resolution, .settings (the bake settings: the grid
  *                       reduced views are supersampled on), .source / .ring_phi0 (shared set)
- *     the bake:     cu_bake_scene_planned (cloud_bake/bake_plan.h) fills cu_bake_desc.select;
+ *     the bake:     cu_bake_scene_planned (plan/bake_plan.h) fills cu_bake_desc.select;
  *     the run time: cu_clouds_desc.plan = &p (systems/billboard);
  *     cu_plan_free(&p);
  *

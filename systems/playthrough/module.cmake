@@ -6,28 +6,23 @@ set(CU_PLAY_FLYOVER_C ${CMAKE_BINARY_DIR}/generated/play_flyover_json.c)
 add_custom_command(
   OUTPUT ${CU_PLAY_FLYOVER_C}
   COMMAND ${CMAKE_COMMAND} -DIN=${CMAKE_SOURCE_DIR}/assets/scripts/flyover.json -DOUT=${CU_PLAY_FLYOVER_C}
-          -DSYMBOL=cu_play_flyover_json -P ${CMAKE_SOURCE_DIR}/engine/scene/embed_scene.cmake
-  DEPENDS ${CMAKE_SOURCE_DIR}/assets/scripts/flyover.json ${CMAKE_SOURCE_DIR}/engine/scene/embed_scene.cmake
+          -DSYMBOL=cu_play_flyover_json -P ${CMAKE_SOURCE_DIR}/systems/scene/embed_scene.cmake
+  DEPENDS ${CMAKE_SOURCE_DIR}/assets/scripts/flyover.json ${CMAKE_SOURCE_DIR}/systems/scene/embed_scene.cmake
   COMMENT "Embedding assets/scripts/flyover.json"
   VERBATIM)
 
-add_library(cu_playthrough OBJECT
+add_library(cu_playthrough STATIC
   systems/playthrough/pjson.c
   systems/playthrough/script.c
   systems/playthrough/play.c
   systems/playthrough/junit.c
   systems/playthrough/play_plan.c
   ${CU_PLAY_FLYOVER_C})
-target_link_libraries(cu_playthrough PUBLIC m)
-
-list(APPEND CU_APP_SOURCES app/cmd_play.c app/cmd_demo.c)
-if(CUMULUS_GL)
-  # The real host draws through app/gfx_scene.c (itself in CU_APP_SOURCES), so it lives with the app.
-  list(APPEND CU_APP_SOURCES systems/playthrough/play_host_gl.c)
-endif()
+cu_module_include(cu_playthrough systems/playthrough)
+target_link_libraries(cu_playthrough PUBLIC cu_plan cu_scene cu_core m)
 
 cu_add_test(test_play SOURCES tests/unit/test_play.c
-  LIBS cu_playthrough cu_scene cu_ecs cu_cloud_model PkgConfig::CJSON LABELS play TIMEOUT 120)
+  LIBS cu_playthrough cu_cloud_model PkgConfig::CJSON LABELS play TIMEOUT 120)
 
 # The command line as CI calls it, and every shipped script. A script whose only failures are
 # assertions that need clouds, in a build where no cloud is drawn (the issue-6 runtime not wired),

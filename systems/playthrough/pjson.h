@@ -1,7 +1,7 @@
 /* pjson.h — a small JSON reader that remembers where every value is (playthrough scripts).
  *
  * Scripts must fail with "file:line:column: what" (SPEC §6, exit 2), and the scene loader's
- * position scanner is private to engine/scene, so the playthrough module parses its own files
+ * position scanner is private to systems/scene, so the playthrough module parses its own files
  * with this strict recursive-descent reader (RFC 8259: no comments, no trailing commas, no NaN).
  * Every node keeps the byte offset of its value and, for object members, of its key; a `used`
  * flag lets the script validator report keys it did not understand. Depth is limited to

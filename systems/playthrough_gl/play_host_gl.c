@@ -1,12 +1,12 @@
 /* play_host_gl.c — the playthrough host over the headless renderer (play_host_gl.h). */
-#include "playthrough/play_host_gl.h"
+#include "playthrough_gl/play_host_gl.h"
 
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "app/gfx_scene.h"
+#include "frame/gfx_scene.h"
 #include "core/util.h"
 #include "jobs/jobs.h"
 

@@ -1,6 +1,6 @@
 /* play_host_gl.h — the real playthrough host: the run-time renderer, headless (issue 8).
  *
- * An EGL headless session (app/gfx_scene.h) draws each frame — sky, sunlit terrain and the cloud
+ * An EGL headless session (frame/gfx_scene.h) draws each frame — sky, sunlit terrain and the cloud
  * billboards of the registered cloud source (issue 6) — into an off-screen target and reads back
  * the presented 8-bit image and, when the runner asks, the clouds alone (no sky, no terrain; the
  * --float picture of SPEC §6). Actions edit the host's scene copy (cu_play_apply_action) and then

@@ -1,7 +1,7 @@
 # The reference renderer (issue 4): path tracer, slab validation, and their commands.
-add_library(cu_reference OBJECT
+add_library(cu_reference STATIC
   systems/reference/reference.c
   systems/reference/slab.c)
-target_link_libraries(cu_reference PUBLIC m)
+cu_module_include(cu_reference systems/reference)
+target_link_libraries(cu_reference PUBLIC cu_cloud_model cu_scene cu_core m PRIVATE cu_cloud_light)
 cu_add_test(test_reference SOURCES tests/unit/test_reference.c LIBS cu_reference cu_cloud_light cu_cloud_model TIMEOUT 120)
-list(APPEND CU_APP_SOURCES app/render_reference.c app/cmd_slab.c)

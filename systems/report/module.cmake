@@ -1,11 +1,11 @@
 # report — error against run time (issue 10): metrics, sweeps, CSV/SVG/HTML writers, `cumulus report`,
 # and the numerical stability matrix (tests/stability).
-add_library(cu_report OBJECT
+add_library(cu_report STATIC
   systems/report/report_metrics.c
   systems/report/report_plot.c
   systems/report/report_sweep.c)
-target_link_libraries(cu_report PUBLIC m)
-list(APPEND CU_APP_SOURCES app/cmd_report.c)
+cu_module_include(cu_report systems/report)
+target_link_libraries(cu_report PUBLIC cu_scene cu_core m PRIVATE cu_reference cu_cloud_bake cu_cloud_blend cu_cloud_model)
 cu_add_test(test_stability SOURCES tests/stability/test_stability.c
   LIBS cu_billboard cu_cloud_blend cu_cloud_bake cu_cloud_light cu_cloud_model cu_terrain cu_scene cu_ecs cu_jobs PkgConfig::CJSON
   LABELS stability TIMEOUT 300)

@@ -1,5 +1,5 @@
 /* scene_internal.h — what scene_io.c (the generic JSON walker) and scene_check.c (the rules no
- * single field's range can express) share. Not a public header: nothing outside engine/scene
+ * single field's range can express) share. Not a public header: nothing outside systems/scene
  * includes it.
  *
  * The walker calls three hooks while loading (element defaults, before a field, after a struct)

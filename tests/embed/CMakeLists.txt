@@ -1,6 +1,6 @@
 # The example game of issue 12: a separate CMake project that finds the installed cumulus package
 # (find_package(cumulus) → cumulus::cumulus) and uses only <cumulus/cumulus.h> and system libraries.
-# Configured, built and run by the ctest test_embed (engine/api/test_embed.cmake) against an install
+# Configured, built and run by the ctest test_embed (systems/api/test_embed.cmake) against an install
 # into a temporary prefix:
 #   cmake -S tests/embed -B build-embed -DCMAKE_PREFIX_PATH=<prefix> && cmake --build build-embed
 cmake_minimum_required(VERSION 3.20)

@@ -7,7 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cloud_bake/bake_plan.h"
+#include "plan/bake_plan.h"
 #include "core/util.h"
 #include "tests/test.h"
 

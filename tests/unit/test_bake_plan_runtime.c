@@ -8,7 +8,7 @@
  * (and the other way round); a moved copy is drawn with the set it shares, and survives the
  * removal of its original (a removed copy leaves no entity behind). Small bakes (views 8,
  * resolution 32 or 64, voxels 24). */
-#include "cloud_bake/bake_plan.h"
+#include "plan/bake_plan.h"
 #include <math.h>
 #include <stdio.h>
 #include <string.h>

@@ -10,6 +10,7 @@
 #include <string.h>
 #include <sys/wait.h>
 
+#include "cloud_bake/bake.h"
 #include "cloud_blend/blend.h"
 #include "cloud_blend/blend_system.h"
 #include "core/rng.h"
@@ -496,11 +497,7 @@ TEST(blend, inspect_cli) {
     }
 }
 
-#ifdef CU_BLEND_TEST_BAKE
-/* Built only into test_blend_bake (it links cloud_bake and cloud_light), so test_blend itself
- * does not depend on those modules. */
-#include "cloud_bake/bake.h"
-
+/* The blend against cloud_bake's own view placement (ctest test_blend_bake runs only this case). */
 TEST(blend, reproduces_the_baked_ring_and_under_views) {
     /* At every baked observer position (cloud_bake's own placement) the front view is that view
      * with the whole ring weight, the calibrated under weight is 0, and the quad frame equals the
@@ -540,7 +537,6 @@ TEST(blend, reproduces_the_baked_ring_and_under_views) {
     }
     cu_scene_free(&s);
 }
-#endif
 
 TEST(blend, under_view_sampling_rotation) {
     /* blend.h: under-view coordinates (u, v) along the baked (+x, +z) for quad coordinates

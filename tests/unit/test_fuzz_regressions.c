@@ -105,7 +105,7 @@ TEST(fuzz_regressions, script) {
 
 /* Found by fuzz_scene in its first seconds (2026-12-12): a syntax error within 12 bytes of the end
  * of a buffer that has no terminating NUL made the message's "near '%.12s'" read past the end
- * (engine/scene/scene_io.c, load_text). The text must be quoted only up to the end. */
+ * (systems/scene/scene_io.c, load_text). The text must be quoted only up to the end. */
 TEST(fuzz_regressions, scene_syntax_error_at_end_quotes_inside_buffer) {
     const char src[] = "{\"version\": 1, \"camera\": {\"look\": [100, 10, 0b}}";
     size_t len = sizeof src - 1;

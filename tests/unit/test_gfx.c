@@ -22,7 +22,7 @@
 
 #include <stb_image.h>
 
-#include "app/gfx_scene.h"
+#include "frame/gfx_scene.h"
 #include "gfx/gl_internal.h" /* cu_gl_target: whether the context allows direct frames */
 #include "core/image.h"
 #include "core/cmath.h"

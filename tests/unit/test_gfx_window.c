@@ -9,7 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "app/gfx_scene.h"
+#include "frame/gfx_scene.h"
 #include "core/image.h"
 #include "tests/test.h"
 

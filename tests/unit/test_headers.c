@@ -1,4 +1,4 @@
-/* test_headers.c — compiled alone as C99 and C11 (-pedantic -Werror) by engine/api/test_headers.cmake:
+/* test_headers.c — compiled alone as C99 and C11 (-pedantic -Werror) by systems/api/test_headers.cmake:
  * the public header must stand alone and use only what the language version has. */
 #include CU_HEADER
 

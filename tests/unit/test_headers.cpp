@@ -1,5 +1,5 @@
 // test_headers.cpp — the public header compiled as C++ (-pedantic -Werror) by
-// engine/api/test_headers.cmake: extern "C", no C-only constructs in the declarations.
+// systems/api/test_headers.cmake: extern "C", no C-only constructs in the declarations.
 #include CU_HEADER
 
 int cu_headers_probe();

@@ -29,8 +29,8 @@
 
 #include <unistd.h>
 
-#include "app/gfx_scene.h"
-#include "billboard/cloud_source.h"
+#include "frame/gfx_scene.h"
+#include "billboard_gl/cloud_source.h"
 #include "core/util.h"
 #include "tests/test.h"
 

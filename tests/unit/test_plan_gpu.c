@@ -15,9 +15,9 @@
  * from the same frame drawn without clouds) and must be many, and so are frames drawing a
  * reduced view.
  *
- * The cloud source here is the test's own (cu_cloud_source of app/gfx_scene.h over
+ * The cloud source here is the test's own (cu_cloud_source of frame/gfx_scene.h over
  * cu_clouds_import), so the plan can be handed to the run-time; the shipped source
- * (systems/billboard/cloud_source.c) does the same without a plan.
+ * (systems/billboard_gl/cloud_source.c) does the same without a plan.
  */
 #include <math.h>
 #include <stdint.h>
@@ -25,8 +25,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "app/gfx_scene.h"
-#include "billboard/cloud_gpu_gl.h"
+#include "frame/gfx_scene.h"
+#include "billboard_gl/cloud_gpu_gl.h"
 #include "billboard/cloud_runtime.h"
 #include "core/util.h"
 #include "jobs/jobs.h"

@@ -27,8 +27,8 @@
 
 #include <stb_image.h>
 
-#include "app/gfx_scene.h"
-#include "billboard/cloud_source.h"
+#include "frame/gfx_scene.h"
+#include "billboard_gl/cloud_source.h"
 #include "cloud_bake/bake.h"
 #include "core/image.h"
 #include "core/util.h"
