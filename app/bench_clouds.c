@@ -25,7 +25,7 @@
 #include "core/util.h"
 #include "jobs/jobs.h"
 #ifdef CUMULUS_HAVE_GL
-#include "frame/gfx_scene.h"
+#include "app/clouds.h"
 #endif
 
 static double cpu_now(void) {
@@ -49,13 +49,13 @@ static double median(double *v, int n) {
 static int frame_time(const cu_scene *sc, int w, int h, int frames) {
     cu_error err = {0};
     cu_gfx_session s;
-    if (cu_gfx_session_begin_headless(&s, NULL, &err)) {
+    if (cu_gfx_session_begin_headless(&s, cu_app_gfx_desc(), &err)) {
         printf("frame: no GL (%s)\n", err.msg);
         return 0;
     }
     double t0 = cu_now();
     cu_gfx_scene gs;
-    if (cu_gfx_scene_make(&gs, sc, &err)) {
+    if (cu_gfx_scene_make(&gs, sc, cu_app_clouds(), &err)) {
         printf("frame: %s\n", err.msg);
         cu_gfx_session_end(&s);
         return CU_EXIT_IO;
@@ -66,7 +66,7 @@ static int frame_time(const cu_scene *sc, int w, int h, int frames) {
         if (cu_gfx_query_stats().pending_uploads == 0) break;
     }
     cu_target t = cu_gfx_target_make(w, h);
-    const cu_cloud_source *src = cu_gfx_cloud_source();
+    const cu_cloud_source *src = cu_app_clouds();
     double *with = malloc(sizeof(double) * (size_t)frames), *without = malloc(sizeof(double) * (size_t)frames);
     int clouds = 0;
     for (int k = 0; k < frames && with && without; k++) {

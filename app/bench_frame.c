@@ -15,7 +15,7 @@
 
 #include "app/bench.h"
 #include "app/cli.h"
-#include "frame/gfx_scene.h"
+#include "app/clouds.h"
 #include "core/cmath.h"
 #include "core/util.h"
 #include "ecs/reflect.h"
@@ -146,7 +146,7 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
     }
     int added = add_bench_clouds(&scene);
     cu_gfx_session sess;
-    if ((st = cu_gfx_session_begin_headless(&sess, NULL, &err))) {
+    if ((st = cu_gfx_session_begin_headless(&sess, cu_app_gfx_desc(), &err))) {
         cu_cli_error("bench", "frame: %s", err.msg);
         cu_scene_free(&scene);
         return CU_EXIT_IO;
@@ -168,7 +168,7 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
     cu_renderer_set_shortcuts(shortcuts);
     cu_gfx_scene gs;
     double tm0 = cu_now();
-    if ((st = cu_gfx_scene_make(&gs, &scene, &err))) {
+    if ((st = cu_gfx_scene_make(&gs, &scene, cu_app_clouds(), &err))) {
         cu_cli_error("bench", "frame: %s", err.msg);
         cu_gfx_session_end(&sess);
         cu_scene_free(&scene);
@@ -224,7 +224,7 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
     fh.hdr = true;
     frame_times t_ch = time_frames(t, &fh, frames);
     /* the registered cloud source (issue 6: baked billboards), when there is one */
-    const cu_cloud_source *src = cu_gfx_cloud_source();
+    const cu_cloud_source *src = cu_app_clouds();
     frame_times t_r = {0};
     cu_renderer_cloud_stats cs_r = {0};
     int real_n = 0;

@@ -29,8 +29,7 @@
 #include "core/util.h"
 #include "jobs/jobs.h"
 #ifdef CUMULUS_HAVE_GL
-#include "frame/gfx_scene.h"
-#include "billboard_gl/cloud_source.h"
+#include "app/clouds.h"
 #endif
 
 static int cmp_double(const void *a, const void *b) {
@@ -83,14 +82,14 @@ static int frames_gl(const cu_scene *sc, int W, int H, int idle_frames, double *
                      double *bake_s, double *busy_same_ms, int *busy_same_n) {
     cu_error err = {0};
     cu_gfx_session s;
-    if (cu_gfx_session_begin_headless(&s, NULL, &err)) {
+    if (cu_gfx_session_begin_headless(&s, cu_app_gfx_desc(), &err)) {
         printf("reload bench: no GL (%s): CPU frames only\n", err.msg);
         return 1;
     }
-    cu_clouds_source_set_async(true);
+    cu_app_clouds_set_async(true);
     cu_gfx_scene gs;
     double t0 = cu_now();
-    if (cu_gfx_scene_make(&gs, sc, &err)) {
+    if (cu_gfx_scene_make(&gs, sc, cu_app_clouds(), &err)) {
         printf("reload bench: %s\n", err.msg);
         cu_gfx_session_end(&s);
         return -1;
@@ -100,7 +99,7 @@ static int frames_gl(const cu_scene *sc, int W, int H, int idle_frames, double *
         if (cu_gfx_query_stats().pending_uploads == 0) break;
     }
     cu_target t = cu_gfx_target_make(W, H);
-    const cu_cloud_source *src = cu_gfx_cloud_source();
+    const cu_cloud_source *src = cu_app_clouds();
     int cap = 1 << 16, nb = 0, ni = 0;
     double *busy = malloc(sizeof(double) * (size_t)cap), *idle = malloc(sizeof(double) * (size_t)idle_frames);
     cu_view_desc v = {.fov = sc->camera.fov, .near_plane = sc->camera.near_plane, .far_plane = sc->camera.far_plane};
@@ -149,7 +148,7 @@ static int frames_gl(const cu_scene *sc, int W, int H, int idle_frames, double *
     cu_gfx_target_destroy(t);
     cu_gfx_scene_destroy(&gs);
     cu_gfx_session_end(&s);
-    cu_clouds_source_set_async(false);
+    cu_app_clouds_set_async(false);
     return 0;
 }
 #endif

@@ -26,6 +26,7 @@
 #include "playthrough/play.h"
 #include "playthrough/script.h"
 #ifdef CUMULUS_HAVE_GL
+#include "app/clouds.h"
 #include "platform/platform.h"
 #include "playthrough_gl/play_host_gl.h"
 #endif
@@ -363,7 +364,8 @@ CU_COMMAND(cmd_demo, "demo", "[--out DIR] [--threads T] [--cache DIR] [--views N
     sh.bar = &pb;
     cu_play_host host;
     cu_play_gl *gl = NULL;
-    if (cu_play_gl_make(&(cu_play_gl_desc){.threads = threads}, &host, &gl, &err)) {
+    cu_play_gl_desc gd = {.threads = threads, .clouds = cu_app_clouds(), .gfx = cu_app_gfx_desc()};
+    if (cu_play_gl_make(&gd, &host, &gl, &err)) {
         cu_cli_error("demo", "%s", err.msg);
         rc = CU_EXIT_IO;
     } else {

@@ -31,9 +31,8 @@
 #include <string.h>
 
 #include "app/cli.h"
-#include "frame/gfx_scene.h"
+#include "app/clouds.h"
 #include "assets/watch.h"
-#include "billboard_gl/cloud_source.h"
 #include "core/util.h"
 #include "editor/controller.h"
 #include "editor/editor.h"
@@ -54,7 +53,7 @@ typedef struct ed_source {
 } ed_source;
 
 static void source_free(ed_source *s) {
-    const cu_cloud_source *src = cu_gfx_cloud_source();
+    const cu_cloud_source *src = cu_app_clouds();
     if (s->user && src && src->destroy) src->destroy(s->user);
     free(s->names);
     if (s->has_synced) cu_scene_free(&s->synced);
@@ -78,7 +77,9 @@ static bool source_make(ed_source *s, const cu_edoc *d) {
     /* no plan: the designer's camera goes anywhere and every cloud is edited on its own — a plan's
      * sharing (identical clouds drawn with one baked set) would tie a fresh duplicate to its
      * original, and its camera-bounds pruning would hide clouds the free camera can reach */
-    if (cu_clouds_source_make(&d->scene, &(cu_clouds_source_desc){.async = true, .no_plan = true}, &s->user, &err)) {
+    cu_clouds_source_desc sd = {.async = true, .no_plan = true, .bake_dir = getenv("CUMULUS_BAKE_DIR"),
+                                .cache_dir = getenv("CUMULUS_CLOUD_CACHE")};
+    if (cu_clouds_source_make(&d->scene, &sd, &s->user, &err)) {
         fprintf(stderr, "cumulus edit: bake: %s\n", err.msg);
         return false;
     }
@@ -172,7 +173,7 @@ static void source_move(ed_source *s, const cu_edoc *d) {
 }
 
 static int source_pending(const ed_source *s) {
-    const cu_cloud_source *src = cu_gfx_cloud_source();
+    const cu_cloud_source *src = cu_app_clouds();
     if (!s->user || !src || !src->pending) return 0;
     return src->pending(s->user);
 }
@@ -435,8 +436,8 @@ CU_COMMAND(cmd_edit, "edit",
         own_jobs = true;
     }
     cu_gfx_session sess;
-    st = cu_gfx_session_begin_window(&sess, &(cu_window_desc){.width = w, .height = h, .title = "cumulus edit"}, NULL,
-                                     &err);
+    st = cu_gfx_session_begin_window(&sess, &(cu_window_desc){.width = w, .height = h, .title = "cumulus edit"},
+                                     cu_app_gfx_desc(), &err);
     if (st) {
         cu_cli_error("edit", "%s", err.msg);
         if (own_jobs) cu_jobs_shutdown();
@@ -445,10 +446,10 @@ CU_COMMAND(cmd_edit, "edit",
         return CU_EXIT_IO;
     }
     cu_ed_glfw_attach();
-    cu_clouds_source_set_async(true);
-    cu_clouds_source_set_plan(false); /* every source of the editor bakes without a plan (source_make) */
+    cu_app_clouds_set_async(true);
+    cu_app_clouds_set_plan(false); /* every source of the editor bakes without a plan (source_make) */
     cu_gfx_scene gs;
-    if ((st = cu_gfx_scene_make(&gs, &doc.scene, &err))) {
+    if ((st = cu_gfx_scene_make(&gs, &doc.scene, cu_app_clouds(), &err))) {
         cu_cli_error("edit", "%s", err.msg);
         cu_gfx_session_end(&sess);
         if (own_jobs) cu_jobs_shutdown();
@@ -456,7 +457,7 @@ CU_COMMAND(cmd_edit, "edit",
         cu_ed_script_free(&script);
         return st;
     }
-    const cu_cloud_source *src = cu_gfx_cloud_source();
+    const cu_cloud_source *src = cu_app_clouds();
     ed_source front = {0}, back = {0};
     source_adopt(&front, gs.clouds_user, &doc);
     gs.clouds_user = NULL; /* the editor owns its sources */

@@ -19,7 +19,7 @@
 #include "playthrough/play_plan.h"
 #include "playthrough/script.h"
 #ifdef CUMULUS_HAVE_GL
-#include "billboard_gl/cloud_source.h"
+#include "app/clouds.h"
 #include "playthrough_gl/play_host_gl.h"
 
 /* issue 11: the plan inputs of the cloud source (cu_clouds_plan_inputs_fn): the script's camera
@@ -90,22 +90,23 @@ CU_COMMAND(cmd_play, "play", "SCRIPT [--out DIR] [--threads T] [--update-goldens
 #ifdef CUMULUS_HAVE_GL
     cu_play_host host;
     cu_play_gl *gl = NULL;
-    if ((st = cu_play_gl_make(&(cu_play_gl_desc){.threads = threads}, &host, &gl, &err))) {
+    cu_play_gl_desc gd = {.threads = threads, .clouds = cu_app_clouds(), .gfx = cu_app_gfx_desc()};
+    if ((st = cu_play_gl_make(&gd, &host, &gl, &err))) {
         cu_cli_error("play", "%s", err.msg);
         cu_play_script_free(&s);
         return CU_EXIT_IO;
     }
     /* issue 11: the registered cloud source plans for the script's camera path, or follows no plan */
     play_plan pp = {.sc = &s, .path = script_path};
-    cu_clouds_source_set_plan(!no_plan);
-    cu_clouds_source_set_gpu_budget(gpu_budget); /* issue 7 (< 0: $CUMULUS_GPU_BUDGET_MB) */
-    cu_clouds_source_set_plan_inputs(no_plan ? NULL : play_plan_inputs, &pp);
+    cu_app_clouds_set_plan(!no_plan);
+    cu_app_clouds_set_gpu_budget(gpu_budget); /* issue 7 (< 0: $CUMULUS_GPU_BUDGET_MB) */
+    cu_app_clouds_set_plan_inputs(no_plan ? NULL : play_plan_inputs, &pp);
     cu_play_report r;
     cu_play_desc d = {.script = &s, .host = &host, .out_dir = out_dir, .frames_dir = frames ? frames_dir : NULL,
                       .update_goldens = update};
     st = cu_play_run(&d, &r, &err);
     cu_play_gl_destroy(gl);
-    cu_clouds_source_set_plan_inputs(NULL, NULL);
+    cu_app_clouds_set_plan_inputs(NULL, NULL);
     cu_play_plan_paths_free(&pp.buf);
     int rc;
     if (st) {

@@ -7,7 +7,7 @@
 #include "app/render.h"
 #include "scene/scene.h"
 #ifdef CUMULUS_HAVE_GL
-#include "billboard_gl/cloud_source.h"
+#include "app/clouds.h"
 #endif
 
 typedef struct render_mode { const char *name; cu_render_mode_fn fn; } render_mode;
@@ -106,8 +106,8 @@ CU_COMMAND(cmd_render, "render",
     }
     a.scene = &scene;
 #ifdef CUMULUS_HAVE_GL
-    cu_clouds_source_set_plan(!no_plan); /* issue 11: the billboards' cloud source */
-    cu_clouds_source_set_gpu_budget(gpu_budget); /* issue 7 (< 0: $CUMULUS_GPU_BUDGET_MB) */
+    cu_app_clouds_set_plan(!no_plan); /* issue 11: the billboards' cloud source */
+    cu_app_clouds_set_gpu_budget(gpu_budget); /* issue 7 (< 0: $CUMULUS_GPU_BUDGET_MB) */
 #else
     (void)no_plan; /* no cloud source in this build */
 #endif

@@ -13,8 +13,7 @@
 #include <string.h>
 
 #include "app/cli.h"
-#include "frame/gfx_scene.h"
-#include "billboard_gl/cloud_source.h"
+#include "app/clouds.h"
 #include "core/util.h"
 
 typedef struct fly_camera { cu_v3 eye; double yaw, pitch; } fly_camera; /* radians; yaw = atan2(z, x) */
@@ -110,10 +109,10 @@ CU_COMMAND(cmd_view, "view",
     }
     if (headless) fprintf(stderr, "cumulus view: no display: drawing %d frame(s) headless (EGL)\n", frames);
     cu_gfx_session sess;
-    st = headless ? cu_gfx_session_begin_headless(&sess, NULL, &err)
+    st = headless ? cu_gfx_session_begin_headless(&sess, cu_app_gfx_desc(), &err)
                   : cu_gfx_session_begin_window(&sess, &(cu_window_desc){.width = w, .height = h, .vsync = vsync,
                                                                          .title = "cumulus view"},
-                                                NULL, &err);
+                                                cu_app_gfx_desc(), &err);
     if (st) {
         cu_cli_error("view", "%s", err.msg);
         cu_scene_free(&scene);
@@ -122,19 +121,19 @@ CU_COMMAND(cmd_view, "view",
     cu_gfx_scene gs;
     int rc = 0;
     /* issue 6: in a window, clouds bake in the background (previews first); headless frames wait */
-    if (!headless) cu_clouds_source_set_async(true);
-    cu_clouds_source_set_plan(!no_plan); /* issue 11: the bake plan, unless --no-plan */
-    cu_clouds_source_set_gpu_budget(gpu_budget); /* issue 7 (< 0: $CUMULUS_GPU_BUDGET_MB) */
+    if (!headless) cu_app_clouds_set_async(true);
+    cu_app_clouds_set_plan(!no_plan); /* issue 11: the bake plan, unless --no-plan */
+    cu_app_clouds_set_gpu_budget(gpu_budget); /* issue 7 (< 0: $CUMULUS_GPU_BUDGET_MB) */
     /* issue 7: hot reload of the scene file's clouds (and of $CUMULUS_BAKE_DIR's PNGs) */
-    if (scene_path && strcmp(scene_path, "-") && strcmp(scene_path, "default")) cu_clouds_source_set_watch(scene_path);
-    if ((st = cu_gfx_scene_make(&gs, &scene, &err))) {
+    if (scene_path && strcmp(scene_path, "-") && strcmp(scene_path, "default")) cu_app_clouds_set_watch(scene_path);
+    if ((st = cu_gfx_scene_make(&gs, &scene, cu_app_clouds(), &err))) {
         cu_cli_error("view", "%s", err.msg);
         cu_gfx_session_end(&sess);
         cu_scene_free(&scene);
         return st;
     }
     cu_target target = headless ? cu_gfx_target_make(w, h) : (cu_target){0};
-    const cu_cloud_source *src = cu_gfx_cloud_source();
+    const cu_cloud_source *src = cu_app_clouds();
     double t_prev = cu_now(), t_title = t_prev, t_reload = t_prev, acc = 0;
     int acc_n = 0;
     for (int frame = 0; frames == 0 || frame < frames; frame++) {

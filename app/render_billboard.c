@@ -8,7 +8,7 @@
 #include <stdlib.h>
 
 #include "app/cli.h"
-#include "frame/gfx_scene.h"
+#include "app/clouds.h"
 #include "app/render.h"
 #include "core/image.h"
 #include "core/util.h"
@@ -16,13 +16,13 @@
 CU_RENDER_MODE(render_billboard, "billboard") {
     cu_error err = {0};
     cu_gfx_session sess;
-    if (cu_gfx_session_begin_headless(&sess, NULL, &err)) {
+    if (cu_gfx_session_begin_headless(&sess, cu_app_gfx_desc(), &err)) {
         cu_cli_error("render", "billboard: %s", err.msg);
         return CU_EXIT_IO;
     }
     int rc = 0;
     cu_gfx_scene gs;
-    cu_status st = cu_gfx_scene_make(&gs, a->scene, &err);
+    cu_status st = cu_gfx_scene_make(&gs, a->scene, cu_app_clouds(), &err);
     if (st) {
         cu_cli_error("render", "billboard: %s", err.msg);
         cu_gfx_session_end(&sess);
@@ -38,7 +38,7 @@ CU_RENDER_MODE(render_billboard, "billboard") {
                       .far_plane = a->scene->camera.far_plane};
     for (int k = 0; k < 3; k++) { v.eye[k] = a->eye[k]; v.look[k] = a->look[k]; }
     cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
-    const cu_cloud_source *src = cu_gfx_cloud_source();
+    const cu_cloud_source *src = cu_app_clouds();
     /* Textures made by the cloud source are queued; upload everything before the one frame. */
     for (int i = 0; i < 1000; i++) {
         cu_gfx_frame_begin();

@@ -18,6 +18,11 @@
 int cu_fault_io_countdown;
 int cu_fault_io_errno;
 bool cu_paths_contained;
+const char *cu_assets_root;
+
+const char *cu_assets_dir(void) {
+    return cu_assets_root && *cu_assets_root ? cu_assets_root : CUMULUS_SOURCE_DIR "/assets";
+}
 
 bool cu_fault_io_hit(void) {
     if (cu_fault_io_countdown <= 0) return false;
@@ -208,9 +213,7 @@ void cu_path_folder(const char *file, char *out, size_t cap) {
  * real paths, so "build/../assets/scripts" and a relative folder count the same. */
 static int asset_root_depth(const char *folder) {
     char rf[PATH_MAX], rr[PATH_MAX], root[PATH_MAX];
-    const char *env = getenv("CUMULUS_ASSETS");
-    if (env && *env) snprintf(root, sizeof root, "%s", env);
-    else snprintf(root, sizeof root, "%s/assets", CUMULUS_SOURCE_DIR);
+    snprintf(root, sizeof root, "%s", cu_assets_dir());
     if (!realpath(folder, rf) || !realpath(root, rr)) return 0;
     size_t n = strlen(rr);
     if (strncmp(rf, rr, n) != 0 || (rf[n] != '/' && rf[n] != 0) || !strcmp(rr, "/")) return 0;

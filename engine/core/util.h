@@ -54,7 +54,7 @@ bool cu_fault_io_hit(void);
  * A name is relative to the folder of the file that names it (`folder`; NULL: the current
  * folder). Unless allow_any, absolute names are refused, and so are ".." segments that climb out
  * of the asset root: the folder itself, or, for a file inside the shipped assets tree
- * ($CUMULUS_ASSETS, else CUMULUS_SOURCE_DIR/assets), that tree (so assets/scripts/x.json may
+ * (cu_assets_root), that tree (so assets/scripts/x.json may
  * name ../scenes/y.json). The check is on the text: "a/../b" is "b", symbolic links are trusted
  * like the folder holding them. Empty names and names of a folder ("a/..") are refused even with
  * allow_any. `kind` names the naming file in messages ("scene", "script", "manifest"). out gets
@@ -69,6 +69,12 @@ void cu_path_folder(const char *file, char *out, size_t cap);
  * names its own files) accepts any name; the `cumulus` program sets it true unless
  * --allow-any-path is given. Set once before any reader runs. */
 extern bool cu_paths_contained;
+/* Process-wide: the shipped assets tree (shaders/, scenes/, scripts/) where no reader names one;
+ * NULL or "" (the library default) is CUMULUS_SOURCE_DIR "/assets". The `cumulus` program sets
+ * it from $CUMULUS_ASSETS. Set once before any reader runs. */
+extern const char *cu_assets_root;
+/* cu_assets_root, or the default when it is unset. */
+const char *cu_assets_dir(void);
 
 /* Line and column (1-based) of the first occurrence of the JSON string literal "value" in
  * text[len], for messages of readers whose JSON parser keeps no positions (cJSON). False when

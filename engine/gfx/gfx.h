@@ -45,8 +45,10 @@ typedef enum cu_res_state {
 
 typedef struct cu_gfx_desc {
     size_t upload_budget;   /* texture bytes uploaded per frame; 0: 16 MiB */
-    const char *assets_dir; /* NULL: $CUMULUS_ASSETS, else CUMULUS_SOURCE_DIR "/assets" */
+    const char *assets_dir; /* NULL: core/util.h cu_assets_dir() */
     int max_textures;       /* 0: 4096 (pool size) */
+    bool hdr_always;        /* the HDR + present path even where direct sRGB frames are possible
+                             * (for comparisons; `cumulus` sets it for CUMULUS_GFX_DIRECT=0) */
 } cu_gfx_desc;
 
 /* Needs a current GL context of version >= 3.3 core. Fails (CU_EXIT_IO) with a message otherwise. */

@@ -133,23 +133,16 @@ cu_status cu_gfx_setup(const cu_gfx_desc *desc, cu_error *err) {
         cu_error_set(err, CU_EXIT_IO, "GFX: out of memory");
         return CU_EXIT_IO;
     }
-    const char *env = getenv("CUMULUS_ASSETS");
-    if (d.assets_dir && *d.assets_dir)
-        snprintf(g.assets, sizeof g.assets, "%s", d.assets_dir);
-    else if (env && *env)
-        snprintf(g.assets, sizeof g.assets, "%s", env);
-    else
-        snprintf(g.assets, sizeof g.assets, "%s/assets", CUMULUS_SOURCE_DIR);
+    snprintf(g.assets, sizeof g.assets, "%s", d.assets_dir && *d.assets_dir ? d.assets_dir : cu_assets_dir());
     d.assets_dir = g.assets;
     g.desc = d;
     const char *r = (const char *)glGetString(GL_RENDERER);
     snprintf(g.renderer, sizeof g.renderer, "%s", r ? r : "unknown");
     g.reversed_z = epoxy_gl_version() >= 45 || epoxy_has_gl_extension("GL_ARB_clip_control");
-    /* CUMULUS_GFX_DIRECT=0 forces the HDR + present path everywhere (for comparisons). */
-    const char *dir_env = getenv("CUMULUS_GFX_DIRECT");
+    /* hdr_always forces the HDR + present path everywhere (for comparisons). */
     g.srgb_direct = (epoxy_gl_version() >= 43 || (epoxy_has_gl_extension("GL_ARB_texture_view") &&
                                                   epoxy_has_gl_extension("GL_ARB_texture_storage"))) &&
-                    !(dir_env && !strcmp(dir_env, "0"));
+                    !d.hdr_always;
     g.live = true;
     CU_DEBUG(TAG, "OpenGL %d.%d on %s, %s depth, upload budget %zu bytes/frame, assets %s", epoxy_gl_version() / 10,
             epoxy_gl_version() % 10, g.renderer, g.reversed_z ? "reversed-Z" : "conventional", d.upload_budget, g.assets);

@@ -157,7 +157,9 @@ cu_status api_gl_begin(api_world *a, cu_error *err) {
     if (g_refs == 0) {
         gl_saved s;
         state_save(&s);
-        cu_gfx_desc gd = {.upload_budget = a->desc.upload_budget_bytes, .assets_dir = a->desc.assets_dir};
+        /* the documented fallback of cumulus_world_desc.assets_dir: $CUMULUS_ASSETS */
+        const char *assets = a->desc.assets_dir ? a->desc.assets_dir : getenv("CUMULUS_ASSETS");
+        cu_gfx_desc gd = {.upload_budget = a->desc.upload_budget_bytes, .assets_dir = assets};
         cu_status st = cu_gfx_setup(&gd, err);
         if (!st && (st = cu_renderer_setup(err))) cu_gfx_shutdown();
         if (!st) {
@@ -227,7 +229,7 @@ cu_clouds_gpu api_gl_gpu(api_world *a) {
 cu_status api_gl_scene(api_world *a, cu_error *err) {
     api_gl *g = a->gl;
     api_gl_scene_release(a);
-    cu_status st = cu_gfx_scene_make(&g->gs, &a->scene, err);
+    cu_status st = cu_gfx_scene_make(&g->gs, &a->scene, NULL, err); /* the API draws its clouds itself */
     g->has_gs = st == 0;
     return st;
 }

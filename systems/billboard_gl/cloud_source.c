@@ -4,11 +4,11 @@
  *
  * make: copies the scene, sets up engine/jobs when nobody has, makes a world with
  * cu_clouds_import, spawns one entity per cloud, fills the view cache from a bake folder
- * ($CUMULUS_BAKE_DIR, manifest.json of `cumulus bake`) and bakes whatever is still missing —
+ * (desc.bake_dir, manifest.json of `cumulus bake`) and bakes whatever is still missing —
  * synchronously by default (headless frames and tests see every view), or in the background
- * with $CUMULUS_CLOUDS_ASYNC=1 (cu_clouds_source_set_async), drawing each cloud as soon as a
- * first view has arrived (front views of the current camera first).
- * $CUMULUS_CLOUD_CACHE = a folder the runtime keeps itself in synchronous mode: loaded when its
+ * (desc.async), drawing each cloud as soon as a first view has arrived (front views of the
+ * current camera first).
+ * desc.cache_dir = a folder the runtime keeps itself in synchronous mode: loaded when its
  * manifest matches, else the scene is baked into it with cu_bake_scene (whose per-cloud cache
  * under DIR/entries keeps unchanged clouds), so repeated headless renders skip the bake. Its
  * images are 8-bit PNGs: within about 1/255 of a fresh in-memory bake.
@@ -16,8 +16,8 @@
  * shadows), completed bakes delivered within 2 ms, the quads back to front.
  * shadow: the ground map of the "cloud_shadow" system as the frame's shadow hook.
  *
- * GPU budget: cu_clouds_source_desc.gpu_budget_bytes, or for the registered source
- * $CUMULUS_GPU_BUDGET_MB (the cloud module's GPU cache of layer textures; unset = no limit).
+ * GPU budget: cu_clouds_source_desc.gpu_budget_bytes (the cloud module's GPU cache of layer
+ * textures; 0 = no limit).
  * cu_clouds_source_reload hands an edited scene to a running source (the editor's per-cloud
  * rebake: only the clouds that changed or were added bake).
  *
@@ -25,7 +25,7 @@
  * bake overrides and the shadow override applied, so it plans what the module bakes; the inputs
  * are the defaults or the plan-inputs hook's: `cumulus play` gives the script's camera path) and
  * the module follows it (cu_clouds_desc.plan, owned here: it outlives the module). A runtime
- * cache ($CUMULUS_CLOUD_CACHE) is baked with cu_bake_scene_planned and the same inputs, so its
+ * cache (desc.cache_dir) is baked with cu_bake_scene_planned and the same inputs, so its
  * hashes are the ones the module looks for. After a reload (cu_clouds_source_reload or the
  * module's scene watcher) the scene is planned again: plan_continues() checks that the running
  * module already follows the new plan (same products, resolutions, sharing for every continuing
@@ -45,39 +45,6 @@
 #include "billboard/billboard_internal.h"
 #include "plan/bake_plan.h"
 #include "core/util.h"
-
-static bool g_async;
-static bool g_async_set;
-static bool g_plan_off;                /* cu_clouds_source_set_plan(false) */
-static cu_clouds_plan_inputs_fn g_plan_fn;
-static void *g_plan_user;
-
-void cu_clouds_source_set_async(bool async) {
-    g_async = async;
-    g_async_set = true;
-}
-
-void cu_clouds_source_set_plan(bool follow) { g_plan_off = !follow; }
-
-static double g_gpu_budget_mib = -1; /* cu_clouds_source_set_gpu_budget; < 0: the environment's */
-void cu_clouds_source_set_gpu_budget(double mib) { g_gpu_budget_mib = mib; }
-
-void cu_clouds_source_set_plan_inputs(cu_clouds_plan_inputs_fn fn, void *user) {
-    g_plan_fn = fn;
-    g_plan_user = user;
-}
-
-static char g_watch[4096];
-
-void cu_clouds_source_set_watch(const char *scene_path) {
-    snprintf(g_watch, sizeof g_watch, "%s", scene_path ? scene_path : "");
-}
-
-static bool source_async(void) {
-    if (g_async_set) return g_async;
-    const char *e = getenv("CUMULUS_CLOUDS_ASYNC");
-    return e && *e && strcmp(e, "0") != 0;
-}
 
 typedef struct source_state {
     cu_scene scene;
@@ -275,40 +242,26 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
         }
         s->own_jobs = true;
     }
+    const cu_clouds_source_desc none = {0};
+    if (!d) d = &none;
     cu_clouds_desc *cd = &s->base;
-    if (d) {
-        cd->views = d->views;
-        cd->resolution = d->resolution;
-        cd->voxels = d->voxels;
-        cd->orders = d->orders;
-        cd->keep_images = d->keep_images;
-        cd->shadows = d->shadows;
-        cd->gpu_budget_bytes = d->gpu_budget_bytes;
-    } else {
-        /* the registered source: render / view / play / bench frame take the budget from here */
-        const char *b = g_gpu_budget_mib >= 0 ? NULL : getenv("CUMULUS_GPU_BUDGET_MB");
-        char *end = NULL;
-        double mb = b && *b ? strtod(b, &end) : g_gpu_budget_mib > 0 ? g_gpu_budget_mib : 0;
-        if (b && *b && (!end || *end || !(mb >= 0) || mb > 1e7)) {
-            cu_error_set(err, CU_EXIT_INPUT, "CUMULUS_GPU_BUDGET_MB=%s: not a number of MiB in [0, 1e7]", b);
-            source_destroy(s);
-            return CU_EXIT_INPUT;
-        }
-        if (mb > 0) cd->gpu_budget_bytes = (uint64_t)(mb * 1048576.0);
-    }
-    s->async = d ? d->async : source_async();
+    cd->views = d->views;
+    cd->resolution = d->resolution;
+    cd->voxels = d->voxels;
+    cd->orders = d->orders;
+    cd->keep_images = d->keep_images;
+    cd->shadows = d->shadows;
+    cd->gpu_budget_bytes = d->gpu_budget_bytes;
+    s->async = d->async;
     /* issue 7: in the background mode the preview (64², front views) comes first */
     cd->progressive = s->async;
-    const char *dir = d && d->bake_dir ? d->bake_dir : getenv("CUMULUS_BAKE_DIR");
-    const char *cache = d && d->cache_dir ? d->cache_dir : getenv("CUMULUS_CLOUD_CACHE");
-    const char *watch = d && d->watch_scene ? d->watch_scene : g_watch;
-    snprintf(s->bake_dir, sizeof s->bake_dir, "%s", dir ? dir : "");
-    snprintf(s->cache_dir, sizeof s->cache_dir, "%s", cache ? cache : "");
-    snprintf(s->watch, sizeof s->watch, "%s", watch ? watch : "");
+    snprintf(s->bake_dir, sizeof s->bake_dir, "%s", d->bake_dir ? d->bake_dir : "");
+    snprintf(s->cache_dir, sizeof s->cache_dir, "%s", d->cache_dir ? d->cache_dir : "");
+    snprintf(s->watch, sizeof s->watch, "%s", d->watch_scene ? d->watch_scene : "");
     /* issue 11: follow the plan of the scene unless told not to */
-    s->follow = d ? !d->no_plan : !g_plan_off;
-    s->plan_fn = d ? d->plan_inputs : g_plan_fn;
-    s->plan_user = d ? d->plan_inputs_user : g_plan_user;
+    s->follow = !d->no_plan;
+    s->plan_fn = d->plan_inputs;
+    s->plan_user = d->plan_inputs_user;
     cu_status st;
     if (s->follow) {
         cu_plan p;
@@ -333,8 +286,8 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
     return 0;
 }
 
-static cu_status source_make(const cu_scene *scene, void **user, cu_error *err) {
-    return cu_clouds_source_make(scene, NULL, user, err);
+static cu_status source_make(void *ctx, const cu_scene *scene, void **user, cu_error *err) {
+    return cu_clouds_source_make(scene, ctx, user, err);
 }
 
 /* Whether the running module, after an in-place reload to scene sc, already follows plan np (made
@@ -493,4 +446,8 @@ const cu_cloud_source cu_clouds_gfx_source = {
     .shadow = source_shadow,
 };
 
-void cu_clouds_source_register(void) { cu_gfx_set_cloud_source(&cu_clouds_gfx_source); }
+cu_cloud_source cu_clouds_source(const cu_clouds_source_desc *d) {
+    cu_cloud_source src = cu_clouds_gfx_source;
+    src.ctx = (void *)d;
+    return src;
+}

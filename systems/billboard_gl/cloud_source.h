@@ -1,23 +1,23 @@
 /* cloud_source.h — the cloud module as the renderer's cloud source (frame/gfx_scene.h
  * cu_cloud_source; issue 6, paper §6.2–6.4). GL builds only (cloud_source.c uses engine/gfx).
  *
- * cu_clouds_source_register() makes `cumulus render --mode billboard`, `cumulus view` and
- * `cumulus bench frame` draw the scene's baked clouds (app/cmd_clouds.c calls it at start-up).
- * Environment: CUMULUS_BAKE_DIR = a folder written by `cumulus bake` whose matching clouds are
- * loaded instead of baked; CUMULUS_CLOUD_CACHE = a folder the runtime keeps as such a bake itself
- * (synchronous mode); CUMULUS_CLOUDS_ASYNC=1 = bake in the background while frames are
- * drawn (default: make waits until every view is baked — the synchronous mode of headless
- * renders and tests); CUMULUS_GPU_BUDGET_MB = the GPU memory budget of the cloud layers in MiB
- * (cu_clouds_desc.gpu_budget_bytes; unset or 0 = no limit).
+ * cu_clouds_source(&desc) is the source a frame draws the scene's baked clouds with
+ * (cu_gfx_scene_make's `clouds`: `cumulus render --mode billboard`, `view`, `play`, `bench frame`;
+ * app/clouds.c fills the desc from the command line and the environment). Settings
+ * (cu_clouds_source_desc): bake_dir = a folder written by `cumulus bake` whose matching clouds are
+ * loaded instead of baked; cache_dir = a folder the runtime keeps as such a bake itself
+ * (synchronous mode); async = bake in the background while frames are drawn (default: make
+ * waits until every view is baked — the synchronous mode of headless renders and tests);
+ * gpu_budget_bytes = the GPU memory budget of the cloud layers (0 = no limit).
  *
  * Issue 11, the bake plan: by default the source makes the plan of its scene (systems/plan
  * cu_plan_make; the allowed camera is the scene's camera.bounds, else the terrain square or the
  * clouds' square, the frame 1280×720 with the scene's fov — the inputs `cumulus bake` uses, so a
  * folder of `cumulus bake SCENE` loads in full) and the module follows it (cu_clouds_desc.plan):
  * clouds that cannot be seen get no entity, products no allowed frame uses are not baked, views
- * are baked at the plan's (supersampled) resolution. cu_clouds_source_desc.no_plan /
- * cu_clouds_source_set_plan(false) (`--no-plan` of render, view, play) bake everything instead;
- * cu_clouds_source_set_plan_inputs gives the plan a script's camera path (`cumulus play`).
+ * are baked at the plan's (supersampled) resolution. cu_clouds_source_desc.no_plan (`--no-plan`
+ * of render, view, play) bakes everything instead; plan_inputs gives the plan a script's camera
+ * path (`cumulus play`).
  * The plan is for a 1280×720 frame (or the script's): a larger frame may show a reduced view a
  * little softer than the full one would be.
  * Reloads: an edited scene (cu_clouds_source_reload or the scene watcher) is planned again; when
@@ -43,21 +43,20 @@ typedef cu_status (*cu_clouds_plan_inputs_fn)(void *user, const cu_scene *scene,
 
 typedef struct cu_clouds_source_desc {
     bool async;             /* bake in the background (frames show what has arrived) */
-    const char *bake_dir;   /* NULL: $CUMULUS_BAKE_DIR (read only) */
-    const char *cache_dir;  /* NULL: $CUMULUS_CLOUD_CACHE (read, and re-baked when stale; sync mode) */
+    const char *bake_dir;   /* a `cumulus bake` folder to load from (read only); NULL: none */
+    const char *cache_dir;  /* a folder kept as such a bake (read, re-baked when stale; sync mode); NULL: none */
     int views, resolution, voxels, orders; /* bake overrides, 0 = the scene's */
     int shadows;            /* cu_clouds_desc.shadows */
     int threads;            /* workers when the source starts engine/jobs itself; 0 = cores − 1 */
     bool keep_images;
-    const char *watch_scene; /* issue 7: hot-reload this scene file; NULL: cu_clouds_source_set_watch's */
+    const char *watch_scene; /* issue 7: hot-reload this scene file (and the bake folder); NULL: none */
     uint64_t gpu_budget_bytes; /* issue 7: cu_clouds_desc.gpu_budget_bytes (0 = no limit) */
     bool no_plan;           /* issue 11: bake every product of every cloud (no cu_clouds_desc.plan) */
     cu_clouds_plan_inputs_fn plan_inputs; /* issue 11: the plan inputs (NULL: the defaults) */
     void *plan_inputs_user;
 } cu_clouds_source_desc;
 
-/* The make of the source with explicit settings (tests); the registered make passes NULL
- * (defaults + environment). The state is released by the source's destroy. */
+/* The make of the source (d NULL: every setting 0). The state is released by the source's destroy. */
 cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_desc *d, void **user, cu_error *err);
 /* The module and world behind a source state (tests, inspect). */
 cu_clouds *cu_clouds_source_module(void *user);
@@ -71,22 +70,12 @@ cu_world *cu_clouds_source_world(void *user);
 cu_status cu_clouds_source_reload(void *user, const cu_scene *scene, int *changed, cu_error *err);
 /* issue 11: the plan the source follows (NULL: none, no_plan). Valid until the next reload/frame. */
 const cu_plan *cu_clouds_source_plan(void *user);
-/* issue 11: sources made from now on with defaults (the registered make) follow the plan (true,
- * the default) or bake everything (false: `--no-plan`). */
-void cu_clouds_source_set_plan(bool follow);
-/* The registered source's GPU budget for the cloud layers in MiB (`--gpu-budget` of render, view
- * and play); it overrides $CUMULUS_GPU_BUDGET_MB; 0 = no limit, < 0 = back to the environment. */
-void cu_clouds_source_set_gpu_budget(double mib);
-/* issue 11: the plan inputs of sources made from now on with defaults (`cumulus play`: the
- * script's camera path). NULL: the defaults. */
-void cu_clouds_source_set_plan_inputs(cu_clouds_plan_inputs_fn fn, void *user);
-void cu_clouds_source_set_async(bool async);
-/* issue 7: sources made from now on watch this scene file (and the bake folder they load) and
- * hot-reload the clouds that changed at the next frame (`cumulus view SCENE`). NULL: none. */
-void cu_clouds_source_set_watch(const char *scene_path);
 
-/* The source itself (make = cu_clouds_source_make with defaults and the environment). */
+/* The source with settings d (its ctx; borrowed: d must outlive every state made from it; NULL:
+ * every setting 0), for cu_gfx_scene_make. */
+cu_cloud_source cu_clouds_source(const cu_clouds_source_desc *d);
+/* The same with no settings (ctx NULL): its frame, destroy, ... hooks for states made by
+ * cu_clouds_source_make. */
 extern const cu_cloud_source cu_clouds_gfx_source;
-void cu_clouds_source_register(void);
 
 #endif

@@ -250,13 +250,14 @@ typedef struct march {
 #pragma GCC pop_options
 #endif
 
-/* Whether this process uses the AVX2 + FMA loop (CUMULUS_NO_SIMD=1 in the environment forces the
- * generic one, e.g. to compare them). */
+bool cu_raycast_simd = true;
+
+/* Whether this process uses the AVX2 + FMA loop (cu_raycast_simd = false forces the generic one,
+ * e.g. to compare them). */
 static bool pick_simd(void) {
 #ifdef CU_MARCH_V3
-    const char *no = getenv("CUMULUS_NO_SIMD");
     __builtin_cpu_init();
-    return !(no && *no && *no != '0') && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+    return cu_raycast_simd && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
 #else
     return false;
 #endif

@@ -20,7 +20,7 @@
  * T < t_min (default 1e-4); alpha then misses at most t_min: `exact_alpha` keeps marching
  * density alone past that point so alpha (and τ) stay exact to the quadrature error.
  * The inner loop (raycast_march.inc) exists twice, generic and AVX2+FMA, picked once per process
- * (CUMULUS_NO_SIMD=1 forces the generic one); they agree to rounding, not bit for bit.
+ * (cu_raycast_simd = false forces the generic one); they agree to rounding, not bit for bit.
  *
  * Everything here is in the cloud's object space (grid frame, metres). Radiance is grey per unit
  * I0; images multiply by the RGB irradiance, giving premultiplied linear RGB + alpha. Results
@@ -88,6 +88,10 @@ typedef struct cu_volume {
      * cells for that image; cu_volume_trace and the transmittance map use ms alone. */
     const cu_light_field *dir_light;
 } cu_volume;
+
+/* Process-wide: whether volumes made from now on may use the AVX2 + FMA inner loop where the CPU
+ * has it (default true; `cumulus` clears it for CUMULUS_NO_SIMD=1). Set before any bake runs. */
+extern bool cu_raycast_simd;
 
 /* Build the padded sample volume and its brick grid. Returns CU_EXIT_INPUT for a missing or
  * mismatched grid/light field, CU_EXIT_IO when out of memory. Release with cu_volume_fini. */

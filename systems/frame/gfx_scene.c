@@ -8,14 +8,7 @@
 #include "core/util.h"
 #include "terrain/sky.h"
 
-static cu_cloud_source g_cloud_source;
-static bool g_has_cloud_source;
-
-void cu_gfx_set_cloud_source(const cu_cloud_source *src) {
-    g_has_cloud_source = src != NULL;
-    if (src) g_cloud_source = *src;
-}
-const cu_cloud_source *cu_gfx_cloud_source(void) { return g_has_cloud_source ? &g_cloud_source : NULL; }
+const cu_cloud_source *cu_gfx_scene_clouds(const cu_gfx_scene *gs) { return gs->has_clouds ? &gs->clouds : NULL; }
 
 static cu_status finish_setup(cu_gfx_session *s, const cu_gfx_desc *gd, cu_error *err) {
     cu_status st = cu_gfx_setup(gd, err);
@@ -181,7 +174,7 @@ static cu_status add_skirt(const cu_heightfield *hf, const cu_terrain_mesh *m, d
     return 0;
 }
 
-cu_status cu_gfx_scene_make(cu_gfx_scene *gs, const cu_scene *s, cu_error *err) {
+cu_status cu_gfx_scene_make(cu_gfx_scene *gs, const cu_scene *s, const cu_cloud_source *clouds, cu_error *err) {
     memset(gs, 0, sizeof *gs);
     memcpy(gs->sun, s->sun.direction, sizeof gs->sun);
     memcpy(gs->irradiance, s->sun.irradiance, sizeof gs->irradiance);
@@ -222,9 +215,13 @@ cu_status cu_gfx_scene_make(cu_gfx_scene *gs, const cu_scene *s, cu_error *err) 
         gs->has_terrain = true;
         gs->terrain_height = s->terrain.height;
     }
-    const cu_cloud_source *src = cu_gfx_cloud_source();
+    if (clouds) {
+        gs->has_clouds = true;
+        gs->clouds = *clouds;
+    }
+    const cu_cloud_source *src = cu_gfx_scene_clouds(gs);
     if (src && src->make) {
-        cu_status st = src->make(s, &gs->clouds_user, err);
+        cu_status st = src->make(src->ctx, s, &gs->clouds_user, err);
         if (st) {
             cu_gfx_scene_destroy(gs);
             return st;
@@ -234,7 +231,7 @@ cu_status cu_gfx_scene_make(cu_gfx_scene *gs, const cu_scene *s, cu_error *err) 
 }
 
 void cu_gfx_scene_destroy(cu_gfx_scene *gs) {
-    const cu_cloud_source *src = cu_gfx_cloud_source();
+    const cu_cloud_source *src = cu_gfx_scene_clouds(gs);
     if (src && src->destroy && gs->clouds_user) src->destroy(gs->clouds_user);
     if (gs->has_terrain) {
         cu_gfx_mesh_destroy(gs->terrain);
@@ -254,7 +251,7 @@ cu_frame_desc cu_gfx_scene_frame(const cu_gfx_scene *gs, const cu_view_desc *v) 
     f.terrain_height = gs->terrain_height;
     cu_sky_desc sd = cu_sky_desc_resolve(NULL);
     f.exposure = sd.exposure / CU_SKY_PHYSICAL_SCALE; /* = CU_SKY_DISPLAY_EXPOSURE, see sky.h */
-    const cu_cloud_source *src = cu_gfx_cloud_source(); /* cloud shadows (issue 6) */
+    const cu_cloud_source *src = cu_gfx_scene_clouds(gs); /* cloud shadows (issue 6) */
     if (src && src->shadow && gs->clouds_user && gs->has_terrain)
         src->shadow(gs->clouds_user, &f.shadow, f.shadow_origin, f.shadow_extent);
     return f;

@@ -4,11 +4,11 @@
  * A session is the context + gfx + renderer stack (headless: EGL; or the GLFW window); a
  * cu_gfx_scene holds what the renderer needs from a scene: the terrain height field and its
  * GPU mesh, the sun and the sky parameters (systems/terrain/sky.h's cu_sky copied into
- * cu_sky_params). Clouds come from a registered cloud source (issue 6 registers its billboard
- * system with cu_gfx_set_cloud_source); without one no clouds are drawn — nothing is faked.
+ * cu_sky_params). Clouds come from the cloud source the caller passes to cu_gfx_scene_make
+ * (systems/billboard_gl's cu_clouds_source); without one no clouds are drawn — nothing is faked.
  */
-#ifndef CU_APP_GFX_SCENE_H
-#define CU_APP_GFX_SCENE_H
+#ifndef CU_FRAME_GFX_SCENE_H
+#define CU_FRAME_GFX_SCENE_H
 
 #include "core/cmath.h"
 #include "gfx/renderer.h"
@@ -29,29 +29,12 @@ cu_status cu_gfx_session_begin_window(cu_gfx_session *s, const cu_window_desc *w
                                       cu_error *err);
 void cu_gfx_session_end(cu_gfx_session *s);
 
-typedef struct cu_gfx_scene {
-    bool has_terrain;
-    cu_heightfield hf;
-    cu_mesh terrain;
-    double terrain_height;
-    double sun[3], irradiance[3];
-    cu_sky_params sky;
-    double terrain_generate_s, terrain_mesh_s; /* CPU seconds of the terrain system */
-    void *clouds_user;                          /* the cloud source's state */
-} cu_gfx_scene;
-
-/* Build the scene's GPU side (needs a session). Release with cu_gfx_scene_destroy. */
-cu_status cu_gfx_scene_make(cu_gfx_scene *gs, const cu_scene *s, cu_error *err);
-void cu_gfx_scene_destroy(cu_gfx_scene *gs);
-/* The frame for a view (no clouds: the caller sets clouds/cloud_count). */
-cu_frame_desc cu_gfx_scene_frame(const cu_gfx_scene *gs, const cu_view_desc *v);
-/* cu_sky → cu_sky_params for a sun direction (Preetham defaults of sky.h). */
-void cu_gfx_sky_params(cu_v3 sun, cu_sky_params *out);
-
-/* Cloud source hook for issue 6: fills *quads (owned by the source, valid until the next call)
- * for the view; returns the count. `make` prepares per-scene state; `destroy` frees it. */
+/* A cloud source: fills *quads (owned by the source, valid until the next call) for the view;
+ * returns the count. `make` prepares per-scene state from the source's settings `ctx` (borrowed:
+ * it must outlive every state made from it); `destroy` frees it. */
 typedef struct cu_cloud_source {
-    cu_status (*make)(const cu_scene *s, void **user, cu_error *err);
+    void *ctx;
+    cu_status (*make)(void *ctx, const cu_scene *s, void **user, cu_error *err);
     int (*frame)(void *user, const cu_view_desc *v, const cu_cloud_quad **quads);
     void (*destroy)(void *user);
     /* Added for issue 8 (playthroughs' wait_bakes / bakes_done): bakes the source still waits for,
@@ -61,7 +44,29 @@ typedef struct cu_cloud_source {
      * cu_frame_desc.shadow); false: none. cu_gfx_scene_frame calls it. NULL: no shadows. */
     bool (*shadow)(void *user, cu_texture *tex, double origin[2], double extent[2]);
 } cu_cloud_source;
-void cu_gfx_set_cloud_source(const cu_cloud_source *src);
-const cu_cloud_source *cu_gfx_cloud_source(void); /* NULL when none is registered */
+
+typedef struct cu_gfx_scene {
+    bool has_terrain;
+    cu_heightfield hf;
+    cu_mesh terrain;
+    double terrain_height;
+    double sun[3], irradiance[3];
+    cu_sky_params sky;
+    double terrain_generate_s, terrain_mesh_s; /* CPU seconds of the terrain system */
+    bool has_clouds;                            /* a cloud source was given */
+    cu_cloud_source clouds;                     /* its copy */
+    void *clouds_user;                          /* the cloud source's state */
+} cu_gfx_scene;
+
+/* Build the scene's GPU side (needs a session) and, when `clouds` is not NULL, that cloud
+ * source's state for the scene (clouds->make). Release with cu_gfx_scene_destroy. */
+cu_status cu_gfx_scene_make(cu_gfx_scene *gs, const cu_scene *s, const cu_cloud_source *clouds, cu_error *err);
+void cu_gfx_scene_destroy(cu_gfx_scene *gs);
+/* The cloud source gs was made with; NULL: none (no clouds are drawn). */
+const cu_cloud_source *cu_gfx_scene_clouds(const cu_gfx_scene *gs);
+/* The frame for a view (no clouds: the caller sets clouds/cloud_count). */
+cu_frame_desc cu_gfx_scene_frame(const cu_gfx_scene *gs, const cu_view_desc *v);
+/* cu_sky → cu_sky_params for a sun direction (Preetham defaults of sky.h). */
+void cu_gfx_sky_params(cu_v3 sun, cu_sky_params *out);
 
 #endif

@@ -25,9 +25,12 @@ struct cu_play_gl {
     bool have_clouds_layer;
     cu_view_desc last_view;
     bool have_view;
+    bool has_clouds;        /* cu_play_gl_desc.clouds was given */
+    cu_cloud_source clouds; /* its copy */
+    cu_gfx_desc gfx;
 };
 
-static const cu_cloud_source *source(void) { return cu_gfx_cloud_source(); }
+static const cu_cloud_source *source(const cu_play_gl *g) { return g->has_clouds ? &g->clouds : NULL; }
 
 static cu_status gl_load(void *u, const cu_scene *s, cu_error *err) {
     cu_play_gl *g = u;
@@ -36,18 +39,18 @@ static cu_status gl_load(void *u, const cu_scene *s, cu_error *err) {
         return CU_EXIT_IO;
     }
     g->scene_up = true;
-    cu_status st = cu_gfx_scene_make(&g->gs, &g->scene, err);
+    cu_status st = cu_gfx_scene_make(&g->gs, &g->scene, source(g), err);
     if (st) return st;
     g->gs_up = true;
     return 0;
 }
 
 static cu_status remake_clouds(cu_play_gl *g, cu_error *err) {
-    const cu_cloud_source *src = source();
+    const cu_cloud_source *src = source(g);
     if (!src) return 0;
     if (src->destroy && g->gs.clouds_user) src->destroy(g->gs.clouds_user);
     g->gs.clouds_user = NULL;
-    if (src->make) return src->make(&g->scene, &g->gs.clouds_user, err);
+    if (src->make) return src->make(src->ctx, &g->scene, &g->gs.clouds_user, err);
     return 0;
 }
 
@@ -76,7 +79,7 @@ static cu_status gl_step(void *u, double dt, cu_error *err) {
 }
 
 static int count_quads(cu_play_gl *g, const cu_view_desc *v, const cu_cloud_quad **quads) {
-    const cu_cloud_source *src = source();
+    const cu_cloud_source *src = source(g);
     *quads = NULL;
     if (!src || !src->frame) return 0;
     int n = src->frame(g->gs.clouds_user, v, quads);
@@ -155,7 +158,7 @@ static cu_status gl_render(void *u, const cu_play_view *pv, cu_play_frame *f, cu
 
 static int gl_pending(void *u) {
     cu_play_gl *g = u;
-    const cu_cloud_source *src = source();
+    const cu_cloud_source *src = source(g);
     if (!src) return -1;
     int n = cu_gfx_query_stats().pending_uploads;
     if (g->have_view) { /* also lets the source progress (dispatch the next bakes) */
@@ -170,7 +173,7 @@ static int gl_pending(void *u) {
 
 static int gl_metric(void *u, const char *name, double *v) {
     cu_play_gl *g = u;
-    bool clouds = source() != NULL;
+    bool clouds = source(g) != NULL;
     cu_gfx_stats gst = cu_gfx_query_stats();
     if (!strcmp(name, "clouds_drawn")) {
         if (!clouds) return CU_PLAY_METRIC_UNAVAILABLE;
@@ -208,10 +211,10 @@ static int gl_metric(void *u, const char *name, double *v) {
 }
 
 static bool gl_avail(void *u, char *why, size_t cap) {
-    (void)u;
-    if (source()) return true;
-    snprintf(why, cap, "no cloud source is registered with the renderer (cu_gfx_set_cloud_source: the issue-6 "
-                       "cloud runtime is not wired into this build), so no cloud is drawn");
+    const cu_play_gl *g = u;
+    if (source(g)) return true;
+    snprintf(why, cap, "no cloud source was given to the host (cu_play_gl_desc.clouds: the cloud runtime "
+                       "is not wired into this build), so no cloud is drawn");
     return false;
 }
 
@@ -241,7 +244,12 @@ cu_status cu_play_gl_make(const cu_play_gl_desc *d, cu_play_host *host, cu_play_
         }
         g->jobs_mine = true;
     }
-    cu_status st = cu_gfx_session_begin_headless(&g->sess, NULL, err);
+    if (d && d->clouds) {
+        g->has_clouds = true;
+        g->clouds = *d->clouds;
+    }
+    if (d && d->gfx) g->gfx = *d->gfx;
+    cu_status st = cu_gfx_session_begin_headless(&g->sess, &g->gfx, err);
     if (st) {
         if (g->jobs_mine) cu_jobs_shutdown();
         free(g);

@@ -77,7 +77,7 @@ static bool open_terrain_only(cu_scene *sc, cu_gfx_session *s, cu_gfx_scene *gs)
         return false;
     }
     if (!begin(s, NULL)) { cu_scene_free(sc); return false; }
-    if (cu_gfx_scene_make(gs, sc, &err)) {
+    if (cu_gfx_scene_make(gs, sc, NULL, &err)) {
         CHECK_MSG(false, "%s", err.msg);
         cu_gfx_session_end(s);
         cu_scene_free(sc);

@@ -26,7 +26,7 @@ TEST(gfx_window, opens_draws_and_screenshots) {
     snprintf(path, sizeof path, "%s/assets/scenes/terrain_only.json", CUMULUS_SOURCE_DIR);
     CHECK_MSG(cu_scene_load_file(&sc, path, &err) == 0, "%s", err.msg);
     cu_gfx_scene gs;
-    CHECK_MSG(cu_gfx_scene_make(&gs, &sc, &err) == 0, "%s", err.msg);
+    CHECK_MSG(cu_gfx_scene_make(&gs, &sc, NULL, &err) == 0, "%s", err.msg);
     int w = 0, h = 0;
     cu_window_framebuffer_size(s.win, &w, &h);
     CHECK(w > 0 && h > 0);

@@ -54,7 +54,8 @@ static void src_destroy(void *user) {
     free(s);
 }
 
-static cu_status src_make(const cu_scene *scene, void **user, cu_error *err) {
+static cu_status src_make(void *ctx, const cu_scene *scene, void **user, cu_error *err) {
+    (void)ctx;
     src_state *s = calloc(1, sizeof *s);
     *user = NULL;
     if (!s) return CU_EXIT_IO;
@@ -173,10 +174,10 @@ static void compare_scene(const char *name, tally *t) {
     }
     cu_gfx_scene pruned, full;
     g_plan = &p;
-    cu_status st = cu_gfx_scene_make(&pruned, &s, &err);
+    cu_status st = cu_gfx_scene_make(&pruned, &s, &k_source, &err);
     CHECK_MSG(st == 0, "%s: pruned: %s", name, err.msg);
     g_plan = NULL;
-    cu_status st2 = cu_gfx_scene_make(&full, &s, &err);
+    cu_status st2 = cu_gfx_scene_make(&full, &s, &k_source, &err);
     CHECK_MSG(st2 == 0, "%s: full: %s", name, err.msg);
     if (st || st2) {
         if (!st) cu_gfx_scene_destroy(&pruned);
@@ -283,7 +284,6 @@ TEST(plan_gpu, pruned_frames_equal_unpruned_ones_from_every_allowed_position) {
         cu_gfx_session_end(&sess);
         return;
     }
-    cu_gfx_set_cloud_source(&k_source);
     const char *scenes[] = {"plan_low.json",    "plan_distant.json", "plan_far.json", "plan_duplicates.json",
                             "plan_zenith.json", "shadows_off.json",  "default.json"};
     tally t = {0};
@@ -295,7 +295,6 @@ TEST(plan_gpu, pruned_frames_equal_unpruned_ones_from_every_allowed_position) {
     CHECK(t.cloud_frames > 100);
     CHECK(t.reduced_frames > 10);
     CHECK(t.worst <= 1);
-    cu_gfx_set_cloud_source(NULL);
     cu_jobs_shutdown();
     cu_gfx_session_end(&sess);
 }

@@ -98,7 +98,6 @@ static void baked_positions(const char *under, bool assert_equal) {
     cu_gfx_session s;
     if (!begin(&s)) { cu_scene_free(&sc); return; }
     cu_error err = {0};
-    cu_clouds_source_register();
     void *src = NULL;
     cu_status st = cu_clouds_source_make(&sc, &(cu_clouds_source_desc){.keep_images = true, .threads = 2}, &src, &err);
     CHECK_MSG(st == 0, "source: %s", err.msg);
@@ -469,9 +468,8 @@ TEST(runtime_gpu, terrain_under_cloud_darkened_by_map_transmittance) {
     cu_gfx_session s;
     if (!begin(&s)) { cu_scene_free(&sc); return; }
     cu_error err = {0};
-    cu_clouds_source_register();
     cu_gfx_scene gs;
-    cu_status st = cu_gfx_scene_make(&gs, &sc, &err);
+    cu_status st = cu_gfx_scene_make(&gs, &sc, &cu_clouds_gfx_source, &err);
     CHECK_MSG(st == 0, "scene: %s", err.msg);
     if (st) goto end;
     cu_clouds *m = cu_clouds_source_module(gs.clouds_user);
@@ -602,9 +600,8 @@ TEST(runtime_gpu, default_scene_frame_matches_golden) {
     if (cu_scene_load_default(&sc, &err)) { CHECK_MSG(false, "%s", err.msg); return; }
     cu_gfx_session s;
     if (!begin(&s)) { cu_scene_free(&sc); return; }
-    cu_clouds_source_register();
     cu_gfx_scene gs;
-    cu_status st = cu_gfx_scene_make(&gs, &sc, &err);
+    cu_status st = cu_gfx_scene_make(&gs, &sc, &cu_clouds_gfx_source, &err);
     CHECK_MSG(st == 0, "%s", err.msg);
     if (!st) {
         upload_all();
