@@ -20,6 +20,8 @@ if(NOT CUMULUS_GL)
   set(CUMULUS_EDITOR OFF)
 endif()
 
+# compile_commands.json: for tools, and for test_layering (every source compiled once).
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 set(CMAKE_C_STANDARD 11)
 set(CMAKE_C_STANDARD_REQUIRED ON)
 set(CMAKE_C_EXTENSIONS OFF)
