@@ -1,16 +1,12 @@
 /* fuzz_target.c — the libFuzzer target of every fuzzer (issue 13): one input through the entry
- * point CU_FUZZ_ENTRY of fuzz_entry.h, compiled once per target by fuzz.cmake
- * (-DCU_FUZZ_ENTRY=cu_fuzz_<target>), so the fuzzers and test_fuzz_regressions share their entry
- * points and nothing else is repeated per target. */
+ * point cu_fuzz_target_entry, one function of fuzz_entry.h named by the one-line file fuzz.cmake
+ * writes for each target, so the fuzzers and test_fuzz_regressions share their entry points and
+ * nothing else is repeated (or compiled) per target. */
 #include <stddef.h>
 #include <stdint.h>
 
 #include "core/log.h"
 #include "tests/fuzz/fuzz_entry.h"
-
-#ifndef CU_FUZZ_ENTRY
-#error "CU_FUZZ_ENTRY must name the fuzz_entry.h function of this target"
-#endif
 
 int LLVMFuzzerInitialize(int *argc, char ***argv);
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
@@ -23,6 +19,6 @@ int LLVMFuzzerInitialize(int *argc, char ***argv) {
 }
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
-    CU_FUZZ_ENTRY(data, size);
+    cu_fuzz_target_entry(data, size);
     return 0;
 }
