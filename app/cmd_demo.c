@@ -26,8 +26,9 @@
 #include "playthrough/play.h"
 #include "playthrough/script.h"
 #ifdef CUMULUS_HAVE_GL
+#include "app/clouds.h"
 #include "platform/platform.h"
-#include "playthrough/play_host_gl.h"
+#include "playthrough_gl/play_host_gl.h"
 #endif
 
 extern const char cu_play_flyover_json[]; /* generated from assets/scripts/flyover.json */
@@ -357,13 +358,14 @@ CU_COMMAND(cmd_demo, "demo", "[--out DIR] [--threads T] [--cache DIR] [--views N
     sh.px = calloc((size_t)sh.cols * (size_t)sh.tw * (size_t)sh.rows * (size_t)sh.th, 4);
 #ifdef CUMULUS_HAVE_GL
     /* the cloud source loads matching clouds from a bake folder named by CUMULUS_BAKE_DIR
-     * (systems/billboard/cloud_source.h) instead of baking them a second time */
+     * (systems/billboard_gl/cloud_source.h) instead of baking them a second time */
     if (info.bake_ok && !getenv("CUMULUS_BAKE_DIR")) setenv("CUMULUS_BAKE_DIR", bake_dir, 1);
     bar pb = {.label = "frames", .t0 = cu_now(), .last_pct = -1, .tty = isatty(2)};
     sh.bar = &pb;
     cu_play_host host;
     cu_play_gl *gl = NULL;
-    if (cu_play_gl_make(&(cu_play_gl_desc){.threads = threads}, &host, &gl, &err)) {
+    cu_play_gl_desc gd = {.threads = threads, .clouds = cu_app_clouds(), .gfx = cu_app_gfx_desc()};
+    if (cu_play_gl_make(&gd, &host, &gl, &err)) {
         cu_cli_error("demo", "%s", err.msg);
         rc = CU_EXIT_IO;
     } else {

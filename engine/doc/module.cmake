@@ -1,6 +1,7 @@
-# Positioned JSON documents and reflection-driven load/save (knows no scene): the reader every
+# doc — positioned JSON documents and reflection-driven load/save (knows no scene): the reader every
 # hand-written file goes through (scenes, playthrough scripts), canonical save, schema print.
-add_library(cu_doc OBJECT
+add_library(cu_doc STATIC
   engine/doc/doc_json.c
   engine/doc/doc_reflect.c)
-target_link_libraries(cu_doc PUBLIC PkgConfig::CJSON Threads::Threads m)
+cu_module_include(cu_doc engine/doc)
+target_link_libraries(cu_doc PUBLIC cu_ecs cu_core m PRIVATE PkgConfig::CJSON)

@@ -15,7 +15,8 @@
 option(CUMULUS_FUZZ "Build the libFuzzer targets (clang, with CUMULUS_SANITIZE=ON)" OFF)
 
 # Libraries the parsers need (the scene loader, the disk cache, the playthrough script reader).
-set(CU_FUZZ_LIBS cu_scene cu_ecs cu_assets PkgConfig::CJSON PkgConfig::STB)
+# (the editor's GL-free core for its input scripts)
+set(CU_FUZZ_LIBS cu_editor cu_scene cu_ecs cu_assets PkgConfig::CJSON PkgConfig::STB)
 set(CU_FUZZ_DEFS)
 if(TARGET cu_playthrough AND EXISTS ${CMAKE_SOURCE_DIR}/systems/playthrough/script.h)
   list(APPEND CU_FUZZ_LIBS cu_playthrough)
@@ -27,10 +28,16 @@ foreach(dep cu_cloud_model cu_terrain)
   endif()
 endforeach()
 
+if(CUMULUS_TESTS OR CUMULUS_FUZZ)
+  # The entry points (compiled once: the regression replay and, in the fuzz build, every fuzzer).
+  add_library(cu_fuzz_entry STATIC tests/fuzz/fuzz_entry.c)
+  target_link_libraries(cu_fuzz_entry PUBLIC ${CU_FUZZ_LIBS} cu_core cu_test_support m Threads::Threads)
+  target_compile_definitions(cu_fuzz_entry PUBLIC ${CU_FUZZ_DEFS})
+endif()
+
 if(CUMULUS_TESTS)
-  cu_add_test(test_fuzz_regressions SOURCES tests/unit/test_fuzz_regressions.c tests/fuzz/fuzz_entry.c
-              editor/input_script.c LIBS ${CU_FUZZ_LIBS} LABELS fuzz TIMEOUT 120)
-  target_compile_definitions(test_fuzz_regressions PRIVATE ${CU_FUZZ_DEFS})
+  cu_add_test(test_fuzz_regressions SOURCES tests/unit/test_fuzz_regressions.c
+              LIBS cu_fuzz_entry LABELS fuzz TIMEOUT 120)
 
   cu_add_test(test_limits SOURCES tests/unit/test_limits.c LIBS ${CU_FUZZ_LIBS} LABELS limits TIMEOUT 300)
   add_dependencies(test_limits cumulus)
@@ -39,9 +46,8 @@ if(CUMULUS_TESTS)
   # Paths named inside input files (scripts, manifests): library and CLI (--allow-any-path).
   set(CU_PATHS_SOURCES tests/unit/test_paths.c)
   set(CU_PATHS_DEFS)
-  if(TARGET cu_editor)
-    list(APPEND CU_PATHS_SOURCES $<TARGET_OBJECTS:cu_editor>)
-    list(APPEND CU_PATHS_DEFS CU_TEST_EDITOR=1)
+  if(CUMULUS_EDITOR)
+    list(APPEND CU_PATHS_DEFS CU_TEST_EDITOR=1) # (its cases run `cumulus edit`)
   endif()
   if(CU_RUNTIME_LIBS)
     list(APPEND CU_PATHS_DEFS CU_TEST_RUNTIME=1)
@@ -53,13 +59,9 @@ if(CUMULUS_TESTS)
 
   # A scene save under injected I/O faults and under kill -9 (tests/crash/scene_writer.c saves
   # through the editor's Ctrl+S when the editor core is built).
-  set(CU_SW_SOURCES tests/crash/scene_writer.c)
-  if(TARGET cu_editor)
-    list(APPEND CU_SW_SOURCES $<TARGET_OBJECTS:cu_editor>)
-  endif()
-  add_executable(cu_scene_writer ${CU_SW_SOURCES})
-  target_link_libraries(cu_scene_writer PRIVATE ${CU_FUZZ_LIBS} cu_core m Threads::Threads)
-  if(TARGET cu_editor)
+  add_executable(cu_scene_writer tests/crash/scene_writer.c)
+  target_link_libraries(cu_scene_writer PRIVATE ${CU_FUZZ_LIBS} cu_core cu_test_support m Threads::Threads)
+  if(CUMULUS_EDITOR)
     target_compile_definitions(cu_scene_writer PRIVATE CU_SW_EDITOR=1)
   endif()
   cu_add_test(test_save_crash SOURCES tests/unit/test_save_crash.c LIBS ${CU_FUZZ_LIBS} LABELS limits TIMEOUT 300)
@@ -75,7 +77,7 @@ if(CUMULUS_FUZZ)
     message(FATAL_ERROR "CUMULUS_FUZZ needs CUMULUS_SANITIZE=ON (libFuzzer runs under ASan+UBSan)")
   endif()
   # Coverage feedback inside the parsers, not only in the harness.
-  foreach(lib cu_core cu_doc cu_scene cu_ecs cu_assets cu_playthrough cu_cloud_model cu_terrain)
+  foreach(lib cu_core cu_doc cu_scene cu_ecs cu_assets cu_playthrough cu_cloud_model cu_terrain cu_editor)
     if(TARGET ${lib})
       target_compile_options(${lib} PRIVATE -fsanitize=fuzzer-no-link)
     endif()
@@ -87,15 +89,25 @@ if(CUMULUS_FUZZ)
   # stb 2.27 computes NULL + 0 and memcpy(NULL, src, 0) for an empty first IDAT: undefined but
   # harmless, and not our code (docs/reliability.md). -w: stb is not held to our warning flags.
   set_source_files_properties(tests/fuzz/fuzz_stb.c PROPERTIES COMPILE_OPTIONS "-fno-sanitize=pointer-overflow,nonnull-attribute;-w")
+  # The PNG decoder is compiled into the harness (fuzz_stb.c) so it is instrumented too.
+  target_sources(cu_fuzz_entry PRIVATE tests/fuzz/fuzz_stb.c)
+  target_compile_definitions(cu_fuzz_entry PUBLIC CU_FUZZ_STB_STATIC=1)
+  target_compile_options(cu_fuzz_entry PRIVATE -fsanitize=fuzzer-no-link)
+  # The libFuzzer wrapper (fuzz_target.c), compiled once; each target adds the one line that
+  # names its entry point.
+  add_library(cu_fuzz_target STATIC tests/fuzz/fuzz_target.c)
+  target_compile_options(cu_fuzz_target PRIVATE -fsanitize=fuzzer)
+  target_link_libraries(cu_fuzz_target PUBLIC cu_fuzz_entry)
   add_custom_target(fuzz_targets)
   foreach(t ${CU_FUZZ_TARGETS})
-    # The editor's script reader is GL-free; it is compiled in directly (the fuzz build has no editor).
-    add_executable(fuzz_${t} tests/fuzz/fuzz_target.c tests/fuzz/fuzz_entry.c tests/fuzz/fuzz_stb.c editor/input_script.c)
-    # The PNG decoder is compiled into the harness (fuzz_stb.c) so it is instrumented too.
-    target_compile_definitions(fuzz_${t} PRIVATE ${CU_FUZZ_DEFS} CU_FUZZ_STB_STATIC=1 CU_FUZZ_ENTRY=cu_fuzz_${t})
-    target_compile_options(fuzz_${t} PRIVATE -fsanitize=fuzzer)
+    set(main ${CMAKE_BINARY_DIR}/fuzz/fuzz_${t}.c)
+    file(CONFIGURE OUTPUT ${main} CONTENT "/* generated by tests/fuzz/fuzz.cmake: the entry point of fuzz_${t} */
+#include \"tests/fuzz/fuzz_entry.h\"
+int (*const cu_fuzz_target_entry)(const uint8_t *data, size_t size) = cu_fuzz_${t};
+")
+    add_executable(fuzz_${t} ${main})
     target_link_options(fuzz_${t} PRIVATE -fsanitize=fuzzer)
-    target_link_libraries(fuzz_${t} PRIVATE ${CU_FUZZ_LIBS} cu_core m Threads::Threads)
+    target_link_libraries(fuzz_${t} PRIVATE cu_fuzz_target)
     add_dependencies(fuzz_targets fuzz_${t})
   endforeach()
 endif()

@@ -15,9 +15,9 @@
  * from the same frame drawn without clouds) and must be many, and so are frames drawing a
  * reduced view.
  *
- * The cloud source here is the test's own (cu_cloud_source of app/gfx_scene.h over
+ * The cloud source here is the test's own (cu_cloud_source of frame/gfx_scene.h over
  * cu_clouds_import), so the plan can be handed to the run-time; the shipped source
- * (systems/billboard/cloud_source.c) does the same without a plan.
+ * (systems/billboard_gl/cloud_source.c) does the same without a plan.
  */
 #include <math.h>
 #include <stdint.h>
@@ -25,8 +25,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "app/gfx_scene.h"
-#include "billboard/cloud_gpu_gl.h"
+#include "frame/gfx_scene.h"
+#include "billboard_gl/cloud_gpu_gl.h"
 #include "billboard/cloud_runtime.h"
 #include "core/util.h"
 #include "jobs/jobs.h"
@@ -54,7 +54,8 @@ static void src_destroy(void *user) {
     free(s);
 }
 
-static cu_status src_make(const cu_scene *scene, void **user, cu_error *err) {
+static cu_status src_make(void *ctx, const cu_scene *scene, void **user, cu_error *err) {
+    (void)ctx;
     src_state *s = calloc(1, sizeof *s);
     *user = NULL;
     if (!s) return CU_EXIT_IO;
@@ -173,10 +174,10 @@ static void compare_scene(const char *name, tally *t) {
     }
     cu_gfx_scene pruned, full;
     g_plan = &p;
-    cu_status st = cu_gfx_scene_make(&pruned, &s, &err);
+    cu_status st = cu_gfx_scene_make(&pruned, &s, &k_source, &err);
     CHECK_MSG(st == 0, "%s: pruned: %s", name, err.msg);
     g_plan = NULL;
-    cu_status st2 = cu_gfx_scene_make(&full, &s, &err);
+    cu_status st2 = cu_gfx_scene_make(&full, &s, &k_source, &err);
     CHECK_MSG(st2 == 0, "%s: full: %s", name, err.msg);
     if (st || st2) {
         if (!st) cu_gfx_scene_destroy(&pruned);
@@ -283,7 +284,6 @@ TEST(plan_gpu, pruned_frames_equal_unpruned_ones_from_every_allowed_position) {
         cu_gfx_session_end(&sess);
         return;
     }
-    cu_gfx_set_cloud_source(&k_source);
     const char *scenes[] = {"plan_low.json",    "plan_distant.json", "plan_far.json", "plan_duplicates.json",
                             "plan_zenith.json", "shadows_off.json",  "default.json"};
     tally t = {0};
@@ -295,7 +295,6 @@ TEST(plan_gpu, pruned_frames_equal_unpruned_ones_from_every_allowed_position) {
     CHECK(t.cloud_frames > 100);
     CHECK(t.reduced_frames > 10);
     CHECK(t.worst <= 1);
-    cu_gfx_set_cloud_source(NULL);
     cu_jobs_shutdown();
     cu_gfx_session_end(&sess);
 }
