@@ -216,7 +216,7 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
     cu_frame_desc fh = f; /* the same through the RGBA16F target + present pass */
     fh.hdr = true;
     frame_times t_ch = time_frames(t, &fh, frames);
-    /* the registered cloud source (issue 6: baked billboards), when there is one */
+    /* the registered cloud source (baked billboards), when there is one */
     const cu_cloud_source *src = cu_app_clouds();
     frame_times t_r = {0};
     cu_renderer_cloud_stats cs_r = {0};

@@ -99,7 +99,7 @@ CU_COMMAND(cmd_play, "play", "SCRIPT [--out DIR] [--threads T] [--update-goldens
     /* the registered cloud source plans for the script's camera path, or follows no plan */
     play_plan pp = {.sc = &s, .path = script_path};
     cu_app_clouds_set_plan(!no_plan);
-    cu_app_clouds_set_gpu_budget(gpu_budget); /* issue 7 (< 0: $CUMULUS_GPU_BUDGET_MB) */
+    cu_app_clouds_set_gpu_budget(gpu_budget); /* < 0: $CUMULUS_GPU_BUDGET_MB (docs/caches.md) */
     cu_app_clouds_set_plan_inputs(no_plan ? NULL : play_plan_inputs, &pp);
     cu_play_report r;
     cu_play_desc d = {.script = &s, .host = &host, .out_dir = out_dir, .frames_dir = frames ? frames_dir : NULL,

@@ -106,8 +106,8 @@ CU_COMMAND(cmd_render, "render",
     }
     a.scene = &scene;
 #ifdef CUMULUS_HAVE_GL
-    cu_app_clouds_set_plan(!no_plan); /* issue 11: the billboards' cloud source */
-    cu_app_clouds_set_gpu_budget(gpu_budget); /* issue 7 (< 0: $CUMULUS_GPU_BUDGET_MB) */
+    cu_app_clouds_set_plan(!no_plan); /* the billboards' cloud source follows the plan (docs/plan.md) */
+    cu_app_clouds_set_gpu_budget(gpu_budget); /* < 0: $CUMULUS_GPU_BUDGET_MB (docs/caches.md) */
 #else
     (void)no_plan; /* no cloud source in this build */
 #endif

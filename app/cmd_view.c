@@ -120,11 +120,11 @@ CU_COMMAND(cmd_view, "view",
     }
     cu_gfx_scene gs;
     int rc = 0;
-    /* issue 6: in a window, clouds bake in the background (previews first); headless frames wait */
+    /* in a window, clouds bake in the background (previews first); headless frames wait */
     if (!headless) cu_app_clouds_set_async(true);
-    cu_app_clouds_set_plan(!no_plan); /* issue 11: the bake plan, unless --no-plan */
-    cu_app_clouds_set_gpu_budget(gpu_budget); /* issue 7 (< 0: $CUMULUS_GPU_BUDGET_MB) */
-    /* issue 7: hot reload of the scene file's clouds (and of $CUMULUS_BAKE_DIR's PNGs) */
+    cu_app_clouds_set_plan(!no_plan); /* the bake plan, unless --no-plan (docs/plan.md) */
+    cu_app_clouds_set_gpu_budget(gpu_budget); /* < 0: $CUMULUS_GPU_BUDGET_MB (docs/caches.md) */
+    /* hot reload of the scene file's clouds (and of $CUMULUS_BAKE_DIR's PNGs) */
     if (scene_path && strcmp(scene_path, "-") && strcmp(scene_path, "default")) cu_app_clouds_set_watch(scene_path);
     if ((st = cu_gfx_scene_make(&gs, &scene, cu_app_clouds(), &err))) {
         cu_cli_error("view", "%s", err.msg);

@@ -1,5 +1,5 @@
 # assets — the disk cache, the CPU/GPU texture caches, the hot-reload watcher and the --log-json
-# events of issue 7, with the fault and crash safety of issue 13 (docs/caches.md).
+# events, with their fault and crash safety (docs/caches.md, docs/reliability.md).
 add_library(cu_assets STATIC
   engine/assets/events.c
   engine/assets/disk_cache.c

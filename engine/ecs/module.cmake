@@ -1,4 +1,4 @@
-# ECS core and field reflection (issue 2).
+# ECS core and field reflection (docs/ecs.md).
 add_library(cu_ecs STATIC
   engine/ecs/ecs.c
   engine/ecs/reflect.c)

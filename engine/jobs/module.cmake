@@ -1,4 +1,4 @@
-# Job system (issue 7): worker pool, priority queue, cancellation, completion queue.
+# Job system (docs/jobs.md): worker pool, priority queue, cancellation, completion queue.
 add_library(cu_jobs STATIC
   engine/jobs/jobs.c)
 cu_module_include(cu_jobs engine/jobs)

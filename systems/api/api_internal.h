@@ -1,5 +1,5 @@
 /* api_internal.h — private state of the public embedding API (systems/api/include/cumulus/cumulus.h,
- * issue 12) shared by api.c (headless: scene, clouds, events, queries, bake) and gl_api.c
+ * docs/embedding.md) shared by api.c (headless: scene, clouds, events, queries, bake) and gl_api.c
  * (GL: textures of the baked views, the sky and the composite into the game's framebuffer).
  */
 #ifndef CU_API_INTERNAL_H

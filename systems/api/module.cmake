@@ -1,4 +1,4 @@
-# api — the public embedding API (issue 12): systems/api/include/cumulus/cumulus.h, implemented by
+# api — the public embedding API (docs/embedding.md): systems/api/include/cumulus/cumulus.h, implemented by
 # systems/api/api.c (+ gl_api.c with GL). The top of systems/: it composes the cloud run time (and,
 # with GL, the frame and the billboards' GL half); nothing in systems/ links it.
 #

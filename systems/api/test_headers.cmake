@@ -1,5 +1,5 @@
 # test_headers.cmake — every public header (systems/api/include/cumulus/*.h) compiles alone as C99, C11
-# and C++11 with -pedantic -Wall -Wextra -Werror (issue 12). Run by ctest:
+# and C++11 with -pedantic -Wall -Wextra -Werror (docs/embedding.md). Run by ctest:
 #   cmake -DSRC=<source dir> -DCC=<C compiler> -DCXX=<C++ compiler or ""> -DTMP=<dir> -P test_headers.cmake
 file(GLOB headers "${SRC}/systems/api/include/cumulus/*.h")
 if(NOT headers)

@@ -80,7 +80,7 @@ static cu_status job_run(cu_job_ctx *ctx, void *data) {
         return cu_volume_render_transmittance(&j->cv->volume, cu_v3_make(0, 0, 0), j->sm.right_obj, j->sm.up_obj,
                                               j->sm.dir_obj, j->sm.size, j->sm.resolution, j->threads, &j->img,
                                               &ctx->err);
-    return cu_bake_view_render(j->cv, &j->view, j->threads, &j->img, NULL, &ctx->err); /* issue 11: maybe reduced */
+    return cu_bake_view_render(j->cv, &j->view, j->threads, &j->img, NULL, &ctx->err); /* maybe reduced by the plan */
 }
 
 static void job_free(bake_job *j) {
@@ -141,7 +141,7 @@ static void slot_store_level(cu_clouds *m, cu_view_set *vs, int k, cu_image *img
     if (level < 2) m->stats.previews++;
     else m->stats.fulls++;
     cu_clouds_set_refresh(vs);
-    cu_clouds_plan_refresh(m, vs); /* issue 11: with a plan the set is full once its planned products are */
+    cu_clouds_plan_refresh(m, vs); /* with a plan the set is full once its planned products are */
     CU_EVENT(CU_EV_TEXTURE_SWAPPED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("slot", k),
              CU_EVF_STR("level", level < 2 ? "preview" : "full"), CU_EVF_INT("generation", vs->gen),
              CU_EVF_STR("state", vs->state == CU_VIEWS_FULL ? "full" : "preview"));
@@ -303,7 +303,7 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
             vs->slots[slot].state = SLOT_FAILED;
             return false;
         }
-        cu_bake_view_reduce(&j->view, cu_clouds_plan_view_res(m, vs)); /* issue 11: the plan's resolution */
+        cu_bake_view_reduce(&j->view, cu_clouds_plan_view_res(m, vs)); /* the plan's resolution */
     } else if (slot == vs->n) {
         cu_error e = {0};
         if (cu_bake_under_view(&vs->desc, vs->radius, vs->s.resolution, &j->view, &e)) {
@@ -312,7 +312,7 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
             vs->slots[slot].state = SLOT_FAILED;
             return false;
         }
-        cu_bake_view_reduce(&j->view, cu_clouds_plan_view_res(m, vs)); /* issue 11: the plan's resolution */
+        cu_bake_view_reduce(&j->view, cu_clouds_plan_view_res(m, vs)); /* the plan's resolution */
     } else if (slot == vs->n + 1) {
         j->sm = vs->sm;
     }

@@ -71,7 +71,7 @@ cu_clouds *cu_clouds_import(cu_world *w, const cu_clouds_desc *d) {
     m->scene = d->scene;
     m->d = *d;
     m->shadows = d->shadows >= 1 && d->shadows <= CU_SHADOWS_OFF + 1 ? d->shadows - 1 : d->scene->shadows;
-    if (d->plan) { /* issue 11: no shadow system when the plan has no cloud casting a visible shadow */
+    if (d->plan) { /* docs/plan.md: no shadow system when the plan has no cloud casting a visible shadow */
         bool any = false;
         for (int i = 0; i < d->plan->cloud_count; i++) any |= d->plan->clouds[i].casts_shadow;
         if (!any) m->shadows = CU_SHADOWS_OFF;
@@ -104,7 +104,7 @@ cu_clouds *cu_clouds_import(cu_world *w, const cu_clouds_desc *d) {
                                                            .query = {.with = {m->c.cloud, m->c.blend, m->c.billboard}},
                                                            .fn = cu_clouds_weights_run, .user = m, .pack = true});
     if (!m->c.dispatch.id || !m->c.weights.id) goto fail;
-    /* issue 7: a change of a Cloud component may be an edit (its height: the ring's elevation) */
+    /* a change of a Cloud component may be an edit (its height: the ring's elevation) */
     if (!cu_observer_register(w, &(cu_observer_desc){.component = m->c.cloud,
                                                      .events = CU_EVENT_ADDED | CU_EVENT_SET | CU_EVENT_CHANGED,
                                                      .fn = cu_clouds_observe_cloud, .user = m}).id)

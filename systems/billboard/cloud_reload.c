@@ -110,7 +110,7 @@ static void sync_entities(cu_clouds *m, int si, const double old_pos[3]) {
     m->in_edit = false;
 }
 
-/* A Cloud component changed: a new height is an edit of the baked images (SPEC §4: the ring
+/* A Cloud component changed: a new height is an edit of the baked images (docs/contract.md §4.1: the ring
  * observers stand on the ground, so the elevation they see the cloud at changes); a horizontal
  * move only moves the billboard. */
 void cu_clouds_observe_cloud(cu_world *w, cu_entity e, cu_component c, uint32_t event, const void *value, void *user) {

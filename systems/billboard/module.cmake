@@ -1,4 +1,4 @@
-# billboard — cloud entities at run time (issue 6; paper §6.2–6.4, SPEC §5): the Cloud, Billboard,
+# billboard — cloud entities at run time (docs/runtime_systems.md; paper §6.2–6.4, docs/contract.md §5): the Cloud, Billboard,
 # CloudViews, Blend and ShadowCaster components and the bake-dispatch / blend / shadow systems
 # (cu_clouds_import). GL-free: the GL half (the renderer's cloud source) is systems/billboard_gl.
 add_library(cu_billboard STATIC
@@ -18,13 +18,13 @@ target_link_libraries(cu_billboard PUBLIC cu_cloud_bake cu_cloud_blend cu_terrai
 # The libraries of a test of the run time (also read by tests/fuzz/fuzz.cmake).
 set(CU_RUNTIME_LIBS cu_billboard PkgConfig::CJSON)
 cu_add_test(test_runtime SOURCES tests/unit/test_runtime.c LIBS ${CU_RUNTIME_LIBS} TIMEOUT 120)
-# issue 7 wired into the run-time: staleness, progressive bake, hot reload, JSON events (threaded: tsan)
+# The run time's staleness, progressive bake, hot reload, JSON events (threaded: tsan)
 cu_add_test(test_runtime_reload SOURCES tests/unit/test_runtime_reload.c LIBS ${CU_RUNTIME_LIBS} cu_plan LABELS tsan TIMEOUT 120)
-# The run time following a plan (cu_clouds_desc.plan, issue 11): entities, products, shadow system
+# The run time following a plan (cu_clouds_desc.plan, docs/plan.md): entities, products, shadow system
 # and the texture counters.
 cu_add_test(test_bake_plan_runtime SOURCES tests/unit/test_bake_plan_runtime.c LIBS ${CU_RUNTIME_LIBS} cu_plan TIMEOUT 120)
 if(CUMULUS_GL)
-  # issue 7: --log-json of the run-time through `cumulus render` (EGL headless)
+  # --log-json of the run-time through `cumulus render` (EGL headless)
   cu_add_test(test_runtime_cli SOURCES tests/unit/test_runtime_cli.c LIBS PkgConfig::CJSON LABELS gfx TIMEOUT 120)
   if(CUMULUS_TESTS)
     add_dependencies(test_runtime_cli cumulus)

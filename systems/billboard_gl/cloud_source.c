@@ -253,12 +253,12 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
     cd->shadows = d->shadows;
     cd->gpu_budget_bytes = d->gpu_budget_bytes;
     s->async = d->async;
-    /* issue 7: in the background mode the preview (64², front views) comes first */
+    /* in the background mode the preview (64², front views) comes first */
     cd->progressive = s->async;
     snprintf(s->bake_dir, sizeof s->bake_dir, "%s", d->bake_dir ? d->bake_dir : "");
     snprintf(s->cache_dir, sizeof s->cache_dir, "%s", d->cache_dir ? d->cache_dir : "");
     snprintf(s->watch, sizeof s->watch, "%s", d->watch_scene ? d->watch_scene : "");
-    /* issue 11: follow the plan of the scene unless told not to */
+    /* follow the plan of the scene unless told not to */
     s->follow = !d->no_plan;
     s->plan_fn = d->plan_inputs;
     s->plan_user = d->plan_inputs_user;

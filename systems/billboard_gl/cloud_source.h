@@ -1,5 +1,5 @@
 /* cloud_source.h — the cloud module as the renderer's cloud source (frame/gfx_scene.h
- * cu_cloud_source; issue 6, paper §6.2–6.4). GL builds only (cloud_source.c uses engine/gfx).
+ * cu_cloud_source; docs/runtime_systems.md, paper §6.2–6.4). GL builds only (cloud_source.c uses engine/gfx).
  *
  * cu_clouds_source(&desc) is the source a frame draws the scene's baked clouds with
  * (cu_gfx_scene_make's `clouds`: `cumulus render --mode billboard`, `view`, `play`, `bench frame`;
@@ -49,10 +49,10 @@ typedef struct cu_clouds_source_desc {
     int shadows;            /* cu_clouds_desc.shadows */
     int threads;            /* workers when the source starts engine/jobs itself; 0 = cores − 1 */
     bool keep_images;
-    const char *watch_scene; /* issue 7: hot-reload this scene file (and the bake folder); NULL: none */
-    uint64_t gpu_budget_bytes; /* issue 7: cu_clouds_desc.gpu_budget_bytes (0 = no limit) */
-    bool no_plan;           /* issue 11: bake every product of every cloud (no cu_clouds_desc.plan) */
-    cu_clouds_plan_inputs_fn plan_inputs; /* issue 11: the plan inputs (NULL: the defaults) */
+    const char *watch_scene; /* hot-reload this scene file (and the bake folder); NULL: none */
+    uint64_t gpu_budget_bytes; /* cu_clouds_desc.gpu_budget_bytes (0 = no limit) */
+    bool no_plan;           /* bake every product of every cloud (no cu_clouds_desc.plan) */
+    cu_clouds_plan_inputs_fn plan_inputs; /* the plan inputs (NULL: the defaults) */
     void *plan_inputs_user;
 } cu_clouds_source_desc;
 

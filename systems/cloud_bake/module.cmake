@@ -11,7 +11,7 @@ target_link_libraries(cu_cloud_bake PUBLIC cu_cloud_light cu_cloud_model cu_scen
                       PRIVATE cu_assets PkgConfig::CJSON)
 cu_add_test(test_raycast SOURCES tests/unit/test_raycast.c LIBS cu_cloud_bake TIMEOUT 60)
 cu_add_test(test_bake SOURCES tests/unit/test_bake.c LIBS cu_cloud_bake cu_assets TIMEOUT 120)
-# The CLI tests run the built binary (SPEC §6 exit codes, --json shape, cache, threads).
+# The CLI tests run the built binary (docs/contract.md §6.3 exit codes, --json shape, cache, threads).
 cu_add_test(test_bake_cli SOURCES tests/unit/test_bake_cli.c LIBS PkgConfig::CJSON TIMEOUT 120)
 if(CUMULUS_TESTS)
   add_dependencies(test_bake_cli cumulus)

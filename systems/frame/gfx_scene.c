@@ -251,7 +251,7 @@ cu_frame_desc cu_gfx_scene_frame(const cu_gfx_scene *gs, const cu_view_desc *v) 
     f.terrain_height = gs->terrain_height;
     cu_sky_desc sd = cu_sky_desc_resolve(NULL);
     f.exposure = sd.exposure / CU_SKY_PHYSICAL_SCALE; /* = CU_SKY_DISPLAY_EXPOSURE, see sky.h */
-    const cu_cloud_source *src = cu_gfx_scene_clouds(gs); /* cloud shadows (issue 6) */
+    const cu_cloud_source *src = cu_gfx_scene_clouds(gs); /* cloud shadows */
     if (src && src->shadow && gs->clouds_user && gs->has_terrain)
         src->shadow(gs->clouds_user, &f.shadow, f.shadow_origin, f.shadow_extent);
     return f;

@@ -1,4 +1,4 @@
-/* bake_plan.c — see bake_plan.h: baking what cu_plan_make keeps (issue 11). */
+/* bake_plan.c — see bake_plan.h: baking what cu_plan_make keeps (docs/plan.md). */
 #include "plan/bake_plan.h"
 
 #include <stdlib.h>

@@ -1,4 +1,4 @@
-# plan — the bake plan (issue 11): what a scene needs baked and scheduled, what is left out and
+# plan — the bake plan (docs/plan.md): what a scene needs baked and scheduled, what is left out and
 # why, estimates and the saving (docs/plan.md); the command `cumulus plan`. bake_plan.c is the
 # bake following a plan (cu_bake_scene_planned): it builds on cloud_bake, which knows no plan.
 add_library(cu_plan STATIC

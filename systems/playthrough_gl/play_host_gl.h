@@ -1,7 +1,7 @@
 /* play_host_gl.h — the real playthrough host: the run-time renderer, headless (docs/playthrough.md).
  *
  * An EGL headless session (frame/gfx_scene.h) draws each frame — sky, sunlit terrain and the cloud
- * billboards of the cloud source its desc names (issue 6) — into an off-screen target and reads back
+ * billboards of the cloud source its desc names — into an off-screen target and reads back
  * the presented 8-bit image and, when the runner asks, the clouds alone (no sky, no terrain; the
  * --float picture of docs/contract.md §6.4). Actions edit the host's scene copy (cu_play_apply_action) and then
  * reach the renderer: a new sun updates the sky and terrain lighting; a cloud or bake change hands

@@ -1,4 +1,4 @@
-# The reference renderer (issue 4): path tracer, slab validation, and their commands.
+# The reference renderer (docs/reference.md): path tracer, slab validation, and their commands.
 add_library(cu_reference STATIC
   systems/reference/reference.c
   systems/reference/slab.c)

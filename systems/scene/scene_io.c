@@ -1,4 +1,4 @@
-/* scene_io.c — scene files: load, validation and canonical save (SPEC §7), through engine/doc.
+/* scene_io.c — scene files: load, validation and canonical save (docs/contract.md §7, docs/scene.md), through engine/doc.
  *
  * The generic work (positions, the reflection-driven walk, unknown-key warnings, canonical save)
  * is engine/doc's; what is the scene's is here and in scene_check.c: the size limit, the version
@@ -157,7 +157,7 @@ cu_status cu_scene_save_file(const cu_scene *s, const char *path, cu_error *err)
         cu_error_set(err, CU_EXIT_IO, "%s: out of memory while writing the scene", path);
         return CU_EXIT_IO;
     }
-    cu_remove_stale_temps(path); /* issue 13: what a killed earlier save left */
+    cu_remove_stale_temps(path); /* what a killed earlier save left (docs/reliability.md) */
     cu_status rc = cu_write_file_atomic(path, text, strlen(text), err);
     free(text);
     return rc;

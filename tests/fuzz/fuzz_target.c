@@ -1,4 +1,4 @@
-/* fuzz_target.c — the libFuzzer target of every fuzzer (issue 13): one input through the entry
+/* fuzz_target.c — the libFuzzer target of every fuzzer (docs/reliability.md): one input through the entry
  * point cu_fuzz_target_entry, one function of fuzz_entry.h named by the one-line file fuzz.cmake
  * writes for each target, so the fuzzers and test_fuzz_regressions share their entry points and
  * nothing else is repeated (or compiled) per target. */
