@@ -1,13 +1,16 @@
-/* input_script.c — parses the editor's input-event scripts (input_script.h) with cJSON. */
+/* input_script.c — parses the editor's input-event scripts (input_script.h) through engine/doc's
+ * positioned reader, so every error names FILE:LINE:COL of the value it is about. */
 #include <ctype.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include <cjson/cJSON.h>
-
 #include "core/util.h"
+#include "doc/doc.h"
 #include "editor/input_script.h"
+
+#define SCRIPT_MAX_DEPTH 64 /* JSON nesting a script may use */
 
 int cu_ed_key_from_name(const char *n) {
     if (!n) return -1;
@@ -40,46 +43,75 @@ static bool push(cu_ed_script *s, const cu_ed_script_item *it) {
     return true;
 }
 
+/* Member key of o as a string (NULL when absent or of another kind). */
+static const char *str_of(const cu_doc_node *o, const char *key) {
+    const cu_doc_node *v = cu_doc_find(o, key);
+    return v && v->kind == CU_DOC_STRING ? v->str : NULL;
+}
+
+/* Fill err with "FILE:LINE:COL: events[idx]: what" at node n (the event itself when n is NULL). */
+static void fail_at(const cu_doc *doc, const cu_doc_node *n, const cu_doc_node *ev, int idx, cu_error *err,
+                    const char *fmt, ...) __attribute__((format(printf, 6, 7)));
+static void fail_at(const cu_doc *doc, const cu_doc_node *n, const cu_doc_node *ev, int idx, cu_error *err,
+                    const char *fmt, ...) {
+    char where[600], what[1100];
+    cu_doc_where(doc, n ? n : ev, false, where, sizeof where);
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(what, sizeof what, fmt, ap);
+    va_end(ap);
+    cu_error_set(err, CU_EXIT_INPUT, "%s: events[%d]: %s", where, idx, what);
+}
+
 cu_status cu_ed_script_parse(cu_ed_script *s, const char *text, const char *name, cu_error *err) {
     memset(s, 0, sizeof *s);
-    cJSON *root = cJSON_Parse(text);
-    cJSON *evs = root ? cJSON_GetObjectItemCaseSensitive(root, "events") : NULL;
-    if (!cJSON_IsArray(evs)) {
-        cu_error_set(err, CU_EXIT_INPUT, "%s: not a JSON object with an \"events\" array", name);
-        cJSON_Delete(root);
+    cu_doc doc;
+    cu_doc_problem pe;
+    cu_status st = cu_doc_parse(&doc, text, strlen(text), name, SCRIPT_MAX_DEPTH, &pe);
+    if (st == CU_EXIT_IO) {
+        cu_error_set(err, CU_EXIT_IO, "%s: out of memory", name);
+        cu_doc_free(&doc);
+        return CU_EXIT_IO;
+    }
+    const cu_doc_node *evs = st ? NULL : cu_doc_find(doc.root, "events");
+    if (!evs || evs->kind != CU_DOC_ARRAY) {
+        char where[600];
+        if (st) cu_doc_where_off(&doc, pe.off, where, sizeof where);
+        else cu_doc_where(&doc, evs ? evs : doc.root, false, where, sizeof where);
+        cu_error_set(err, CU_EXIT_INPUT, "%s: not a JSON object with an \"events\" array", where);
+        cu_doc_free(&doc);
         return CU_EXIT_INPUT;
     }
     int idx = 0, prev = 0;
-    const cJSON *e;
-    cJSON_ArrayForEach(e, evs) {
-        const cJSON *fr = cJSON_GetObjectItemCaseSensitive(e, "frame");
-        const char *type = cJSON_GetStringValue(cJSON_GetObjectItemCaseSensitive(e, "type"));
+    for (const cu_doc_node *e = evs->child; e; e = e->next, idx++) {
+        const cu_doc_node *fr = cu_doc_find(e, "frame"), *tn = cu_doc_find(e, "type");
+        const char *type = str_of(e, "type");
         cu_ed_script_item it;
         memset(&it, 0, sizeof it);
-        if (!cJSON_IsNumber(fr) || fr->valuedouble < 0 || fr->valuedouble > 1e7 || !type) {
-            cu_error_set(err, CU_EXIT_INPUT, "%s: events[%d]: needs \"frame\" (>= 0) and \"type\"", name, idx);
+        if (!fr || fr->kind != CU_DOC_NUMBER || fr->num < 0 || fr->num > 1e7 || !type) {
+            fail_at(&doc, NULL, e, idx, err, "needs \"frame\" (>= 0) and \"type\"");
             goto fail;
         }
-        it.frame = (int)fr->valuedouble;
+        it.frame = (int)fr->num;
         if (it.frame < prev) {
-            cu_error_set(err, CU_EXIT_INPUT, "%s: events[%d]: frames must not decrease", name, idx);
+            fail_at(&doc, fr, e, idx, err, "frames must not decrease");
             goto fail;
         }
         prev = it.frame;
-        const cJSON *x = cJSON_GetObjectItemCaseSensitive(e, "x"), *y = cJSON_GetObjectItemCaseSensitive(e, "y");
-        it.ev.x = cJSON_IsNumber(x) ? x->valuedouble : 0;
-        it.ev.y = cJSON_IsNumber(y) ? y->valuedouble : 0;
-        it.ev.mods = parse_mods(cJSON_GetStringValue(cJSON_GetObjectItemCaseSensitive(e, "mods")));
-        const char *b = cJSON_GetStringValue(cJSON_GetObjectItemCaseSensitive(e, "button"));
+        const cu_doc_node *x = cu_doc_find(e, "x"), *y = cu_doc_find(e, "y");
+        it.ev.x = x && x->kind == CU_DOC_NUMBER ? x->num : 0;
+        it.ev.y = y && y->kind == CU_DOC_NUMBER ? y->num : 0;
+        it.ev.mods = parse_mods(str_of(e, "mods"));
+        const char *b = str_of(e, "button");
         it.ev.button = !b || !strcmp(b, "left") ? 0 : !strcmp(b, "right") ? 1 : !strcmp(b, "middle") ? 2 : -1;
         if (it.ev.button < 0) {
-            cu_error_set(err, CU_EXIT_INPUT, "%s: events[%d]: button \"%s\" (left, right, middle)", name, idx, b);
+            fail_at(&doc, cu_doc_find(e, "button"), e, idx, err, "button \"%s\" (left, right, middle)", b);
             goto fail;
         }
-        const char *kn = cJSON_GetStringValue(cJSON_GetObjectItemCaseSensitive(e, "key"));
+        const char *kn = str_of(e, "key");
         bool keyed = !strcmp(type, "key") || !strcmp(type, "key_down") || !strcmp(type, "key_up");
         if (keyed && (it.ev.key = cu_ed_key_from_name(kn)) < 0) {
-            cu_error_set(err, CU_EXIT_INPUT, "%s: events[%d]: unknown key \"%s\"", name, idx, kn ? kn : "(none)");
+            fail_at(&doc, cu_doc_find(e, "key"), e, idx, err, "unknown key \"%s\"", kn ? kn : "(none)");
             goto fail;
         }
         bool ok = true;
@@ -106,30 +138,25 @@ cu_status cu_ed_script_parse(cu_ed_script *s, const char *text, const char *name
             it.kind = CU_SCRIPT_WAIT_BAKES;
             ok = push(s, &it);
         } else if (!strcmp(type, "screenshot")) {
-            const char *f = cJSON_GetStringValue(cJSON_GetObjectItemCaseSensitive(e, "file"));
+            const char *f = str_of(e, "file");
             if (!f || !*f) {
-                cu_error_set(err, CU_EXIT_INPUT, "%s: events[%d]: screenshot needs \"file\"", name, idx);
+                fail_at(&doc, cu_doc_find(e, "file"), e, idx, err, "screenshot needs \"file\"");
                 goto fail;
             }
             /* a screenshot is an output, written where the editor runs (the current
              * folder, as --screenshot), and a script may not aim it anywhere else. */
             cu_error pe = {0};
             if (cu_path_resolve(NULL, f, "script", !cu_paths_contained, it.file, sizeof it.file, &pe)) {
-                int line = 0, col = 0;
-                if (cu_json_string_pos(text, strlen(text), f, &line, &col))
-                    cu_error_set(err, CU_EXIT_INPUT, "%s:%d:%d: events[%d]: screenshot \"file\": %s", name, line, col,
-                                 idx, pe.msg);
-                else
-                    cu_error_set(err, CU_EXIT_INPUT, "%s: events[%d]: screenshot \"file\": %s", name, idx, pe.msg);
+                fail_at(&doc, cu_doc_find(e, "file"), e, idx, err, "screenshot \"file\": %s", pe.msg);
                 goto fail;
             }
             it.kind = CU_SCRIPT_SCREENSHOT;
             ok = push(s, &it);
         } else if (!strcmp(type, "text")) {
             /* typed text: one CU_ED_CHAR per byte (the panel takes ASCII digits and signs) */
-            const char *t = cJSON_GetStringValue(cJSON_GetObjectItemCaseSensitive(e, "text"));
+            const char *t = str_of(e, "text");
             if (!t || !*t) {
-                cu_error_set(err, CU_EXIT_INPUT, "%s: events[%d]: text needs \"text\"", name, idx);
+                fail_at(&doc, cu_doc_find(e, "text"), e, idx, err, "text needs \"text\"");
                 goto fail;
             }
             it.ev.type = CU_ED_CHAR;
@@ -144,19 +171,18 @@ cu_status cu_ed_script_parse(cu_ed_script *s, const char *text, const char *name
             it.ev.type = CU_ED_CLOSE;
             ok = push(s, &it);
         } else {
-            cu_error_set(err, CU_EXIT_INPUT, "%s: events[%d]: unknown type \"%s\"", name, idx, type);
+            fail_at(&doc, tn, e, idx, err, "unknown type \"%s\"", type);
             goto fail;
         }
         if (!ok) {
             cu_error_set(err, CU_EXIT_IO, "%s: out of memory", name);
             goto fail;
         }
-        idx++;
     }
-    cJSON_Delete(root);
+    cu_doc_free(&doc);
     return 0;
 fail:
-    cJSON_Delete(root);
+    cu_doc_free(&doc);
     cu_ed_script_free(s);
     return err->status;
 }

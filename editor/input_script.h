@@ -15,7 +15,8 @@
  *
  * Frames count from 0; events of one frame apply in file order before it is drawn. Buttons:
  * left/right/middle; mods: "shift", "ctrl", "alt" joined by '+'. Keys: one letter or digit,
- * escape, delete, tab, enter, shift, ctrl, alt, space. Errors name file and event index.
+ * escape, delete, tab, enter, shift, ctrl, alt, space. Errors name FILE:LINE:COL of the value they
+ * are about and the event index.
  */
 #ifndef CU_EDITOR_INPUT_SCRIPT_H
 #define CU_EDITOR_INPUT_SCRIPT_H

@@ -13,7 +13,7 @@ add_library(cu_editor STATIC
   editor/overlay.c
   editor/input_script.c)
 cu_module_include(cu_editor editor)
-target_link_libraries(cu_editor PUBLIC cu_scene cu_core m PRIVATE PkgConfig::CJSON PkgConfig::STB)
+target_link_libraries(cu_editor PUBLIC cu_scene cu_core m PRIVATE cu_doc PkgConfig::STB)
 if(NOT CUMULUS_EDITOR)
   return()
 endif()

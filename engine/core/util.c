@@ -307,28 +307,6 @@ cu_status cu_path_resolve(const char *folder, const char *name, const char *kind
     return 0;
 }
 
-bool cu_json_string_pos(const char *text, size_t len, const char *value, int *line, int *col) {
-    size_t vl = strlen(value);
-    if (!text || vl + 2 > len) return false;
-    for (size_t i = 0; i + vl + 2 <= len; i++) {
-        if (text[i] != '"' || memcmp(text + i + 1, value, vl) != 0 || text[i + 1 + vl] != '"') continue;
-        if (i > 0 && text[i - 1] == '\\') continue; /* an escaped quote inside another string */
-        int l = 1, c = 1;
-        for (size_t k = 0; k < i; k++) {
-            if (text[k] == '\n') {
-                l++;
-                c = 1;
-            } else {
-                c++;
-            }
-        }
-        *line = l;
-        *col = c;
-        return true;
-    }
-    return false;
-}
-
 static double clock_seconds(clockid_t id) {
     struct timespec ts;
     clock_gettime(id, &ts);

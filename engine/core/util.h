@@ -86,9 +86,4 @@ extern const char *cu_assets_root;
 /* cu_assets_root, or the default when it is unset. */
 const char *cu_assets_dir(void);
 
-/* Line and column (1-based) of the first occurrence of the JSON string literal "value" in
- * text[len], for messages of readers whose JSON parser keeps no positions (cJSON). False when
- * the literal is not found as written (e.g. the file spells it with escapes). */
-bool cu_json_string_pos(const char *text, size_t len, const char *value, int *line, int *col);
-
 #endif

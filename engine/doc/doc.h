@@ -1,7 +1,7 @@
 /* doc.h — JSON documents that remember where every value is, and structs loaded from them.
  *
- * Every file a person writes (scenes, playthrough scripts) is read through this module, so all of
- * them report errors the same way: "FILE:LINE:COL: what", LINE and COL counted from 1, COL in
+ * Every JSON file the project reads (scenes, playthrough scripts, editor input scripts, bake
+ * manifests) is read through this module, so all of them report errors the same way: "FILE:LINE:COL: what", LINE and COL counted from 1, COL in
  * bytes. It knows JSON and the reflection tables of ecs/reflect.h, nothing of what the documents
  * describe: what a kind of document adds (inheritance between its structs, rules across fields)
  * comes in through a cu_doc_hooks given by its owner.

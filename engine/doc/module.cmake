@@ -1,5 +1,5 @@
 # doc — positioned JSON documents and reflection-driven load/save (knows no scene): the reader every
-# hand-written file goes through (scenes, playthrough scripts), canonical save, schema print.
+# JSON file goes through (scenes, scripts, editor scripts, manifests), canonical save, schema print.
 add_library(cu_doc STATIC
   engine/doc/doc_json.c
   engine/doc/doc_reflect.c)

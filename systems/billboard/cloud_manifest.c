@@ -4,10 +4,12 @@
  *
  * A manifest cloud is used only when its hash equals the hash this run would bake under
  * (cu_bake_hash of the scene cloud with the run's settings): a stale folder is ignored cloud by
- * cloud, never shown. PNGs hold straight sRGB; cu_image_read_png gives premultiplied linear.
+ * cloud, never shown. PNGs hold straight sRGB; cu_image_read_png gives premultiplied linear. The
+ * manifest is read through engine/doc's positioned reader, so a refused name is reported at the
+ * line and column of its value.
  */
-#include <cjson/cJSON.h>
 #include <inttypes.h>
+#include <limits.h>
 #include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -16,12 +18,30 @@
 
 #include "billboard/billboard_internal.h"
 #include "core/util.h"
+#include "doc/doc.h"
 #include "plan/plan.h"
 
-static const char *str_of(const cJSON *o, const char *key) {
-    const cJSON *v = cJSON_GetObjectItemCaseSensitive(o, key);
-    return cJSON_IsString(v) ? v->valuestring : NULL;
+#define MANIFEST_MAX_DEPTH 64 /* JSON nesting a manifest may use (cloud_bake/manifest.c writes 5) */
+
+/* Member key of o as a node of that kind, else NULL. */
+static const cu_doc_node *member(const cu_doc_node *o, const char *key, cu_doc_kind kind) {
+    const cu_doc_node *v = cu_doc_find(o, key);
+    return v && v->kind == kind ? v : NULL;
 }
+
+static const char *str_of(const cu_doc_node *o, const char *key) {
+    const cu_doc_node *v = member(o, key, CU_DOC_STRING);
+    return v ? v->str : NULL;
+}
+
+/* A view's "index" (-1 when it is no number or out of int range). */
+static int index_of(const cu_doc_node *v) {
+    const cu_doc_node *idx = member(v, "index", CU_DOC_NUMBER);
+    return idx && idx->num > INT_MIN && idx->num < INT_MAX ? (int)idx->num : -1;
+}
+
+/* Elements of an array node (0 when it is none). */
+static int count_of(const cu_doc_node *arr) { return arr && arr->kind == CU_DOC_ARRAY ? arr->count : 0; }
 
 /* Size and mtime of a file (0 when it cannot be read): what tells an edited PNG (hot reload). */
 static uint64_t file_sig(const char *path) {
@@ -50,65 +70,58 @@ static bool load_slot(cu_clouds *m, cu_view_set *vs, int k, const char *dir, con
  * from elsewhere must not make the program read ../../etc/passwd), unless --allow-any-path.
  * Checked for the whole manifest before anything is loaded, so a refused manifest loads nothing;
  * the message names manifest.json:LINE:COL and the key. */
-static cu_status check_names(const char *dir, const char *mpath, const char *text, size_t len, const cJSON *clouds,
-                             cu_error *err) {
+static cu_status check_names(const char *dir, const cu_doc *doc, const cu_doc_node *clouds, cu_error *err) {
     if (!cu_paths_contained) return 0;
     int ci = 0;
-    const cJSON *c;
-    cJSON_ArrayForEach(c, clouds) {
-        const cJSON *views = cJSON_GetObjectItemCaseSensitive(c, "views");
-        int nv = cJSON_IsArray(views) ? cJSON_GetArraySize(views) : 0;
+    for (const cu_doc_node *c = clouds->child; c; c = c->next, ci++) {
+        const cu_doc_node *views = cu_doc_find(c, "views");
+        int nv = count_of(views);
         for (int q = 0; q < nv + 2; q++) {
-            const cJSON *v = q < nv ? cJSON_GetArrayItem(views, q)
-                                    : cJSON_GetObjectItemCaseSensitive(c, q == nv ? "under" : "transmittance");
-            const char *file = v ? str_of(v, "file") : NULL;
+            const cu_doc_node *v = q < nv ? cu_doc_element(views, q) : cu_doc_find(c, q == nv ? "under" : "transmittance");
+            const cu_doc_node *file = member(v, "file", CU_DOC_STRING);
             if (!file) continue;
-            char out[2048], key[96];
+            char out[2048], key[96], where[2100];
             cu_error pe = {0};
-            if (!cu_path_resolve(dir, file, "manifest", false, out, sizeof out, &pe)) continue;
+            if (!cu_path_resolve(dir, file->str, "manifest", false, out, sizeof out, &pe)) continue;
             if (q < nv) snprintf(key, sizeof key, "clouds[%d].views[%d].file", ci, q);
             else snprintf(key, sizeof key, "clouds[%d].%s.file", ci, q == nv ? "under" : "transmittance");
-            int line = 0, col = 0;
-            if (cu_json_string_pos(text, len, file, &line, &col))
-                cu_error_set(err, CU_EXIT_INPUT, "%s:%d:%d: %s: %s", mpath, line, col, key, pe.msg);
-            else
-                cu_error_set(err, CU_EXIT_INPUT, "%s: %s: %s", mpath, key, pe.msg);
+            cu_doc_where(doc, file, false, where, sizeof where);
+            cu_error_set(err, CU_EXIT_INPUT, "%s: %s: %s", where, key, pe.msg);
             return CU_EXIT_INPUT;
         }
-        ci++;
     }
     return 0;
 }
 
-/* Read DIR/manifest.json into *root (caller cJSON_Delete) and its "clouds" array; `path` gets the
- * manifest's path for messages. A missing file is CU_EXIT_IO, anything that is not a bake manifest
- * (e.g. half written during a hot reload: the next change is looked at again) CU_EXIT_INPUT, and so is
- * a manifest naming a file outside its folder (check_names). */
-static cu_status read_manifest(const char *dir, char *path, size_t cap, cJSON **root, const cJSON **clouds,
+/* Read DIR/manifest.json into *doc (caller cu_doc_free, also after a failure) and its "clouds"
+ * array; `path` gets the manifest's path for messages. A missing file is CU_EXIT_IO, anything that
+ * is not a bake manifest (e.g. half written during a hot reload: the next change is looked at
+ * again) CU_EXIT_INPUT, and so is a manifest naming a file outside its folder (check_names). */
+static cu_status read_manifest(const char *dir, char *path, size_t cap, cu_doc *doc, const cu_doc_node **clouds,
                                cu_error *err) {
     snprintf(path, cap, "%s/manifest.json", dir);
+    memset(doc, 0, sizeof *doc);
+    *clouds = NULL;
     size_t len = 0;
     char *text = cu_read_file(path, &len, 64u << 20, err);
-    *root = NULL;
-    *clouds = NULL;
     if (!text) return CU_EXIT_IO;
-    *root = cJSON_ParseWithLength(text, len);
-    *clouds = *root ? cJSON_GetObjectItemCaseSensitive(*root, "clouds") : NULL;
-    if (!cJSON_IsArray(*clouds)) {
-        free(text);
-        cJSON_Delete(*root);
-        *root = NULL;
-        cu_error_set(err, CU_EXIT_INPUT, "%s: not a bake manifest (no \"clouds\" array)", path);
+    cu_doc_problem pe;
+    cu_status st = cu_doc_parse(doc, text, len, path, MANIFEST_MAX_DEPTH, &pe);
+    free(text);
+    if (st == CU_EXIT_IO) {
+        cu_error_set(err, CU_EXIT_IO, "%s: out of memory", path);
+        return st;
+    }
+    const cu_doc_node *arr = st ? NULL : member(doc->root, "clouds", CU_DOC_ARRAY);
+    if (!arr) {
+        char where[2100];
+        cu_doc_where_off(doc, st ? pe.off : 0, where, sizeof where);
+        cu_error_set(err, CU_EXIT_INPUT, "%s: not a bake manifest (no \"clouds\" array)", where);
         return CU_EXIT_INPUT;
     }
-    cu_status st = check_names(dir, path, text, len, *clouds, err);
-    free(text);
-    if (st) {
-        cJSON_Delete(*root);
-        *root = NULL;
-        *clouds = NULL;
-    }
-    return st;
+    if ((st = check_names(dir, doc, arr, err))) return st;
+    *clouds = arr;
+    return 0;
 }
 
 /* The hash set vs has in a bake folder, and what the folder holds of it (*products). A
@@ -130,11 +143,11 @@ static uint64_t folder_hash(const cu_clouds *m, const cu_view_set *vs, unsigned 
 /* The next set from *i on whose folder hash (the plan's selection included) is manifest cloud c's
  * and whose ring-view count is what that selection holds; *i moves past it, *pr gets the products.
  * NULL when no set is left. The one matching rule of loading and of watching a bake folder. */
-static cu_view_set *next_match(cu_clouds *m, const cJSON *c, int *i, unsigned *pr) {
+static cu_view_set *next_match(cu_clouds *m, const cu_doc_node *c, int *i, unsigned *pr) {
     const char *hash = str_of(c, "hash");
     if (!hash) return NULL;
-    const cJSON *views = cJSON_GetObjectItemCaseSensitive(c, "views");
-    int total = cJSON_IsArray(views) ? cJSON_GetArraySize(views) : -1;
+    const cu_doc_node *views = member(c, "views", CU_DOC_ARRAY);
+    int total = views ? views->count : -1;
     for (; *i < m->set_count; (*i)++) {
         cu_view_set *vs = &m->sets[*i];
         char hex[17];
@@ -149,25 +162,25 @@ static cu_view_set *next_match(cu_clouds *m, const cJSON *c, int *i, unsigned *p
 cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu_error *err) {
     if (loaded) *loaded = 0;
     char path[2048];
-    cJSON *root;
-    const cJSON *clouds;
-    cu_status rst = read_manifest(dir, path, sizeof path, &root, &clouds, err);
-    if (rst) return rst;
-    const cJSON *c;
-    cJSON_ArrayForEach(c, clouds) {
+    cu_doc doc;
+    const cu_doc_node *clouds;
+    cu_status rst = read_manifest(dir, path, sizeof path, &doc, &clouds, err);
+    if (rst) {
+        cu_doc_free(&doc);
+        return rst;
+    }
+    for (const cu_doc_node *c = clouds->child; c; c = c->next) {
         unsigned pr;
         cu_view_set *vs;
         for (int i = 0; (vs = next_match(m, c, &i, &pr));) {
             if (vs->state == CU_VIEWS_FULL || vs->inflight > 0) continue;
-            const cJSON *views = cJSON_GetObjectItemCaseSensitive(c, "views"), *v;
             bool ok = true;
-            cJSON_ArrayForEach(v, views) {
-                const cJSON *idx = cJSON_GetObjectItemCaseSensitive(v, "index");
-                int k = cJSON_IsNumber(idx) ? idx->valueint : -1;
+            for (const cu_doc_node *v = member(c, "views", CU_DOC_ARRAY)->child; v; v = v->next) {
+                int k = index_of(v);
                 if (k < 0 || k >= vs->n || !load_slot(m, vs, k, dir, str_of(v, "file"), err)) ok = false;
             }
-            const cJSON *u = cJSON_GetObjectItemCaseSensitive(c, "under");
-            const cJSON *t = cJSON_GetObjectItemCaseSensitive(c, "transmittance");
+            const cu_doc_node *u = cu_doc_find(c, "under");
+            const cu_doc_node *t = cu_doc_find(c, "transmittance");
             /* a product the selection leaves out is null there and not wanted here */
             if ((pr & CU_BAKE_UNDER) && u && !load_slot(m, vs, vs->n, dir, str_of(u, "file"), err)) ok = false;
             if ((pr & CU_BAKE_TRANS) && t && !load_slot(m, vs, vs->n + 1, dir, str_of(t, "file"), err)) ok = false;
@@ -184,7 +197,7 @@ cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu
                      CU_EVF_STR("dir", dir));
         }
     }
-    cJSON_Delete(root);
+    cu_doc_free(&doc);
     for (int i = 0; i < m->set_count; i++) /* what the bake folder could not give */
         if (m->sets[i].state != CU_VIEWS_FULL)
             CU_EVENT(CU_EV_CACHE_MISS, CU_EVF_STR("cloud", m->sets[i].desc.name), CU_EVF_HASH("hash", m->sets[i].hash),
@@ -199,21 +212,22 @@ enum { WALK_REFRESH, WALK_WATCH };
 /* Visit the view files of the manifest's clouds that match a set of this run. */
 static cu_status walk(cu_clouds *m, const char *dir, int mode, int *count, cu_error *err) {
     char path[2048];
-    cJSON *root;
-    const cJSON *clouds;
-    cu_status rst = read_manifest(dir, path, sizeof path, &root, &clouds, err);
-    if (rst) return rst;
-    const cJSON *c;
-    cJSON_ArrayForEach(c, clouds) {
+    cu_doc doc;
+    const cu_doc_node *clouds;
+    cu_status rst = read_manifest(dir, path, sizeof path, &doc, &clouds, err);
+    if (rst) {
+        cu_doc_free(&doc);
+        return rst;
+    }
+    for (const cu_doc_node *c = clouds->child; c; c = c->next) {
         unsigned pr;
         cu_view_set *vs;
         for (int i = 0; (vs = next_match(m, c, &i, &pr));) {
-            const cJSON *views = cJSON_GetObjectItemCaseSensitive(c, "views");
+            const cu_doc_node *views = cu_doc_find(c, "views");
             for (int q = 0; q < vs->n + 2; q++) {
-                const cJSON *v = q < vs->n ? cJSON_GetArrayItem(views, q)
-                                           : cJSON_GetObjectItemCaseSensitive(c, q == vs->n ? "under" : "transmittance");
-                const cJSON *idx = q < vs->n ? cJSON_GetObjectItemCaseSensitive(v, "index") : NULL;
-                int k = q < vs->n ? (cJSON_IsNumber(idx) ? idx->valueint : -1) : q;
+                const cu_doc_node *v = q < vs->n ? cu_doc_element(views, q)
+                                                 : cu_doc_find(c, q == vs->n ? "under" : "transmittance");
+                int k = q < vs->n ? index_of(v) : q;
                 const char *file = v ? str_of(v, "file") : NULL;
                 if (k < 0 || k >= vs->n + 2 || !file) continue;
                 char fp[2048];
@@ -258,7 +272,7 @@ static cu_status walk(cu_clouds *m, const char *dir, int mode, int *count, cu_er
             }
         }
     }
-    cJSON_Delete(root);
+    cu_doc_free(&doc);
     return 0;
 }
 

@@ -14,7 +14,7 @@ add_library(cu_billboard STATIC
   systems/billboard/shadow.c)
 cu_module_include(cu_billboard systems/billboard)
 target_link_libraries(cu_billboard PUBLIC cu_cloud_bake cu_cloud_blend cu_terrain cu_assets cu_jobs cu_gfx cu_ecs cu_scene
-                      cu_core m PRIVATE cu_plan cu_cloud_model PkgConfig::CJSON)
+                      cu_core m PRIVATE cu_plan cu_cloud_model cu_doc)
 # The libraries of a test of the run time (also read by tests/fuzz/fuzz.cmake).
 set(CU_RUNTIME_LIBS cu_billboard PkgConfig::CJSON)
 cu_add_test(test_runtime SOURCES tests/unit/test_runtime.c LIBS ${CU_RUNTIME_LIBS} TIMEOUT 120)

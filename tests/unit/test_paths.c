@@ -72,15 +72,6 @@ TEST(paths_rule, relative_absolute_climbing_and_the_asset_root) {
     CHECK_EQ_INT(cu_path_resolve(assets, "../scenes/../../x", "script", false, out, sizeof out, &err), CU_EXIT_INPUT);
 }
 
-TEST(paths_rule, json_positions) {
-    const char *t = "{\n  \"a\": \"x\",\n  \"file\": \"../y\"}";
-    int l = 0, c = 0;
-    CHECK(cu_json_string_pos(t, strlen(t), "../y", &l, &c));
-    CHECK_EQ_INT(l, 3);
-    CHECK_EQ_INT(c, 11);
-    CHECK(!cu_json_string_pos(t, strlen(t), "zz", &l, &c));
-}
-
 /* ---- playthrough scripts ----------------------------------------------------------------------- */
 
 static cu_status load_script(const char *text, cu_play_script *s, cu_error *err) {
@@ -187,6 +178,30 @@ TEST(paths_editor, screenshot_names) {
     cu_ed_script_free(&s);
 }
 
+/* The position is the refused value's own, from the parse: not an earlier string that happens to
+ * spell the same name, and also for a name written with escapes. */
+TEST(paths_editor, positions_from_the_parse) {
+    cu_paths_contained = true;
+    cu_ed_script s;
+    cu_error err = {0};
+    const char *t1 = "{\"events\": [\n  {\"frame\": 1, \"type\": \"text\", \"text\": \"../y\"},\n"
+                     "  {\"frame\": 2, \"type\": \"screenshot\", \"file\": \"../y\"}]}";
+    CHECK_EQ_INT(cu_ed_script_parse(&s, t1, "e.json", &err), CU_EXIT_INPUT);
+    CHECK_STR(err.msg, "e.json:3:46: events[1]: screenshot \"file\": ../y: path leaves the current folder "
+                       "(use --allow-any-path)");
+    const char *t2 = "{\"events\": [{\"frame\": 1, \"type\": \"screenshot\",\n \"file\": \"..\\/..\\/x.png\"}]}";
+    CHECK_EQ_INT(cu_ed_script_parse(&s, t2, "e.json", &err), CU_EXIT_INPUT);
+    CHECK_STR(err.msg, "e.json:2:10: events[0]: screenshot \"file\": ../../x.png: path leaves the current folder "
+                       "(use --allow-any-path)");
+    /* the other errors of a script are placed too: at the value they are about */
+    const char *t3 = "{\"events\": [{\"frame\": 3, \"type\": \"close\"},\n  {\"frame\": 1, \"type\": \"close\"}]}";
+    CHECK_EQ_INT(cu_ed_script_parse(&s, t3, "e.json", &err), CU_EXIT_INPUT);
+    CHECK_STR(err.msg, "e.json:2:13: events[1]: frames must not decrease");
+    CHECK_EQ_INT(cu_ed_script_parse(&s, "{\"events\":\n  [1, 2", "e.json", &err), CU_EXIT_INPUT);
+    CHECK_MSG(strstr(err.msg, "e.json:2:") == err.msg && strstr(err.msg, "\"events\" array"), "%s", err.msg);
+    cu_paths_contained = false;
+}
+
 TEST(paths_cli, edit_refuses_hostile_scripts) {
     const char *h = tmp("hostile_edit.json");
     write_text(h, "{\"events\": [{\"frame\": 1, \"type\": \"screenshot\", \"file\": \"/tmp/cumulus-x.png\"}]}");
@@ -269,9 +284,24 @@ TEST(paths_manifest, view_files_stay_inside_the_bake_folder) {
     loaded = -1;
     CHECK_EQ_INT(load_into_fresh(&sc, evil, &loaded, &err), CU_EXIT_INPUT);
     CHECK_EQ_INT(loaded, 0);
-    char want[1400];
-    snprintf(want, sizeof want, "%s/manifest.json:", evil);
-    CHECK_MSG(strstr(err.msg, want) == err.msg, "%s", err.msg);
+    /* at the line and column of the first view's "file" value, counted here from the text */
+    char want[1400], mp[1300];
+    snprintf(mp, sizeof mp, "%s/manifest.json", evil);
+    char *mt = cu_read_file(mp, NULL, 0, NULL);
+    const char *fv = mt ? strstr(mt, "\"file\":\t\"") : NULL;
+    CHECK(fv != NULL);
+    int line = 1, col = 1;
+    for (const char *p = mt; fv && p < fv + strlen("\"file\":\t"); p++) {
+        if (*p == '\n') {
+            line++;
+            col = 1;
+        } else {
+            col++;
+        }
+    }
+    free(mt);
+    snprintf(want, sizeof want, "%s:%d:%d: clouds[0].views[0].file: ", mp, line, col);
+    CHECK_MSG(strstr(err.msg, want) == err.msg, "%s (want %s)", err.msg, want);
     CHECK_MSG(strstr(err.msg, ": clouds[0].views[0].file: ../bake/cloud_0_a/view_000.png: path leaves the manifest's "
                               "folder (use --allow-any-path)"),
               "%s", err.msg);
