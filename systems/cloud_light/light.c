@@ -35,6 +35,7 @@
 #include "cloud_light/pattern.h"
 #include "cloud_light/photons.h"
 #include "core/util.h"
+#include "scene/scene.h"
 
 #define LIGHT_TINY 1e-30f
 #define LIGHT_EXACT_TAU_STOP 200.0
@@ -832,11 +833,9 @@ static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *
         cu_error_set(err, CU_EXIT_INPUT, "light: albedo %g must lie in [0, 1]", p->albedo);
         return CU_EXIT_INPUT;
     }
-    int max_orders = p->ms_photons > 0 ? CU_PHOTONS_MAX_ORDERS : CU_PATTERN_MAX_ORDERS;
-    if (p->orders < 1 || p->orders > max_orders) {
-        char more[48] = "";
-        if (p->ms_photons <= 0) snprintf(more, sizeof more, " (up to %d with bake.ms_photons)", CU_PHOTONS_MAX_ORDERS);
-        cu_error_set(err, CU_EXIT_INPUT, "light: orders %d must lie in 1..%d%s", p->orders, max_orders, more);
+    /* the pattern's smaller limit without photons is a rule across fields, below */
+    if (p->orders < 1 || p->orders > CU_PHOTONS_MAX_ORDERS) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: orders %d must lie in 1..%d", p->orders, CU_PHOTONS_MAX_ORDERS);
         return CU_EXIT_INPUT;
     }
     if (p->orders > 1 && (p->pattern_radius < 1 || p->pattern_radius > CU_PATTERN_MAX_RADIUS)) {
@@ -868,20 +867,16 @@ static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *
         cu_error_set(err, CU_EXIT_INPUT, "light: sun direction must be a finite non-zero vector");
         return CU_EXIT_INPUT;
     }
-    if (p->ms_flux && p->ms_photons <= 0) {
-        cu_error_set(err, CU_EXIT_INPUT, "light: the flux term of ms needs ms_photons > 0");
-        return CU_EXIT_INPUT;
-    }
-    if (p->ms_photons > 0) {
-        int f = ms_factor(g, p), side = (longest_side(g) + f - 1) / f;
-        if (side > CU_PHOTONS_MAX_SIDE) {
-            cu_error_set(err, CU_EXIT_INPUT, "light: ms_photons traces on a grid of %d cells a side; at most %d (ms_voxels)",
-                         side, CU_PHOTONS_MAX_SIDE);
-            return CU_EXIT_INPUT;
-        }
-    }
     if (p->ms_photons < 0 || p->ms_photons > CU_PHOTONS_MAX) {
         cu_error_set(err, CU_EXIT_INPUT, "light: ms_photons %d must lie in 0..%d", p->ms_photons, CU_PHOTONS_MAX);
+        return CU_EXIT_INPUT;
+    }
+    /* the bake's rules across orders, photons, the flux term and the photons' grid (scene/scene.h),
+     * on the grid this light is computed on */
+    int f = ms_factor(g, p), side = (longest_side(g) + f - 1) / f;
+    char why[200];
+    if (cu_bake_rules_problem(p->orders, p->ms_photons, p->ms_flux, side, why, sizeof why)) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: %s", why);
         return CU_EXIT_INPUT;
     }
     return 0;

@@ -71,9 +71,14 @@ typedef struct cu_bake_settings {
 
 /* The bake rules that span fields (what one field's min/max cannot say: orders past
  * CU_BAKE_MAX_PATTERN_ORDERS need ms_photons, ms_phase "flux" needs ms_photons, a photon grid of
- * at most CU_BAKE_MAX_PHOTON_SIDE cells a side): NULL
- * when b is fine, else the key to blame, with the message in msg. The scene check and the editor's
- * field edits both use it. */
+ * at most CU_BAKE_MAX_PHOTON_SIDE cells a side), the only place they are written: NULL when the
+ * values are fine, else the key to blame ("orders", "ms_voxels", "ms_phase"), with the message in
+ * msg. photon_side is the number of cells a side of the grid the photons are traced on (looked at
+ * only when ms_photons > 0); each caller knows it its own way: the settings from voxels and
+ * ms_voxels (cu_bake_settings_problem), cloud_light from the grid it was given. */
+const char *cu_bake_rules_problem(int orders, int ms_photons, bool ms_flux, int photon_side, char *msg, size_t cap);
+/* cu_bake_rules_problem of settings b (photon side: ms_voxels when set and below voxels, else
+ * voxels). The scene check and the editor's field edits both use it. */
 const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_t cap);
 
 typedef struct cu_sun {

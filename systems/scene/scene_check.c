@@ -119,24 +119,28 @@ static void check_unique_names(const cu_doc_check *c, const cu_scene *s) {
     cu_doc_check_fail(c, nm, key, "duplicate cloud name \"%s\" (also clouds[%d])", s->clouds[dup].name, first);
 }
 
-const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_t cap) {
+const char *cu_bake_rules_problem(int orders, int ms_photons, bool ms_flux, int photon_side, char *msg, size_t cap) {
     /* the reference pattern goes to CU_BAKE_MAX_PATTERN_ORDERS; photon tracing to the table's max */
-    if (b->orders > CU_BAKE_MAX_PATTERN_ORDERS && b->ms_photons == 0) {
-        snprintf(msg, cap, "orders %d: the reference pattern goes to %d (more needs bake.ms_photons)", b->orders,
+    if (orders > CU_BAKE_MAX_PATTERN_ORDERS && ms_photons <= 0) {
+        snprintf(msg, cap, "orders %d: the reference pattern goes to %d (more needs bake.ms_photons)", orders,
                  CU_BAKE_MAX_PATTERN_ORDERS);
         return "orders";
     }
-    int side = b->ms_voxels > 0 && b->ms_voxels < b->voxels ? b->ms_voxels : b->voxels;
-    if (b->ms_photons > 0 && side > CU_BAKE_MAX_PHOTON_SIDE) {
-        snprintf(msg, cap, "ms_photons traces on a grid of %d cells a side; at most %d (set bake.ms_voxels)", side,
-                 CU_BAKE_MAX_PHOTON_SIDE);
+    if (ms_photons > 0 && photon_side > CU_BAKE_MAX_PHOTON_SIDE) {
+        snprintf(msg, cap, "ms_photons traces on a grid of %d cells a side; at most %d (set bake.ms_voxels)",
+                 photon_side, CU_BAKE_MAX_PHOTON_SIDE);
         return "ms_voxels";
     }
-    if (b->ms_phase == CU_MS_FLUX && b->ms_photons == 0) {
+    if (ms_flux && ms_photons <= 0) {
         snprintf(msg, cap, "ms_phase \"flux\" needs bake.ms_photons > 0 (the flux comes from the photons)");
         return "ms_phase";
     }
     return NULL;
+}
+
+const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_t cap) {
+    int side = b->ms_voxels > 0 && b->ms_voxels < b->voxels ? b->ms_voxels : b->voxels;
+    return cu_bake_rules_problem(b->orders, b->ms_photons, b->ms_phase == CU_MS_FLUX, side, msg, cap);
 }
 
 void cu_scene_validate(const cu_doc_check *c, const cu_type *t, void *obj) {

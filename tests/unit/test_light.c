@@ -460,6 +460,15 @@ TEST(light, bad_input_is_an_input_error) {
     p = good;
     p.orders = 0;
     CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, &err), CU_EXIT_INPUT);
+    /* the bake's rules across fields, the same function the scene check uses (cu_bake_rules_problem) */
+    p = good;
+    p.orders = CU_BAKE_MAX_PATTERN_ORDERS + 1;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, &err), CU_EXIT_INPUT);
+    CHECK_STR(err.msg, "light: orders 17: the reference pattern goes to 16 (more needs bake.ms_photons)");
+    p = good;
+    p.ms_flux = true;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, &err), CU_EXIT_INPUT);
+    CHECK(strstr(err.msg, "light: ms_phase \"flux\" needs bake.ms_photons > 0") == err.msg);
     p = good;
     p.pattern_radius = 0;
     CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, &err), CU_EXIT_INPUT);
