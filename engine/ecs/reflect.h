@@ -8,7 +8,7 @@
  * - CU_F_F64/F32/I32/U32/U64/BOOL: `count` scalars at `offset` (count 1 = scalar, 3 = vec3...).
  * - CU_F_STR: a char[count] buffer at `offset` (NUL-terminated, count includes the NUL).
  * - CU_F_ENUM: an int at `offset`, named by `enums` (terminated by a {NULL, 0} item).
- * - CU_F_STRUCT: a nested struct of type `sub` at `offset`.
+ * - CU_F_STRUCT: a nested struct of type `sub` at `offset` (`count` of them in a row).
  * - CU_F_ARRAY: a dynamic array: a `void *` at `offset` pointing to elements of type `sub`, and
  *   an int count at `count_offset`. Elements are malloc'd by the loader; cu_reflect_free frees.
  * - `present_offset`: when nonzero + flag CU_FIELD_PRESENCE, a bool at that offset is set when
@@ -123,6 +123,10 @@ bool cu_reflect_equal_except(const cu_type *t, const void *a, const void *b, uin
 #define CU_FIELD_SUB(T, key, m, st, fl, pres, text) \
     {.name = key, .type = CU_F_STRUCT, .offset = offsetof(T, m), .count = 1, .min = 1, .max = 0, \
      .doc = (text), .flags = (fl), .sub = &(st), .present_offset = (pres)}
+/* n structs of type st in a row (T's member m is an array of n of them; no presence bool). */
+#define CU_FIELD_SUBS(T, key, m, n, st, fl, text) \
+    {.name = key, .type = CU_F_STRUCT, .offset = offsetof(T, m), .count = (n), .min = 1, .max = 0, \
+     .doc = (text), .flags = (fl), .sub = &(st)}
 #define CU_FIELD_ARRAY(T, key, m, cnt, st, maxn, fl, text) \
     {.name = key, .type = CU_F_ARRAY, .offset = offsetof(T, m), .count = 1, .min = 1, .max = 0, \
      .doc = (text), .flags = (fl), .sub = &(st), .count_offset = offsetof(T, cnt), .max_count = (maxn)}

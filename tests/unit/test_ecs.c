@@ -12,11 +12,11 @@
 typedef struct vec3 { double x, y, z; } vec3;
 
 static const cu_field vec3_fields[] = {
-    {.name = "x", .type = CU_F_F64, .offset = offsetof(vec3, x), .count = 1, .def = 1, .min = -100, .max = 100, .units = "m"},
-    {.name = "y", .type = CU_F_F64, .offset = offsetof(vec3, y), .count = 1, .def = 2, .min = 1, .max = 0},
-    {.name = "z", .type = CU_F_F64, .offset = offsetof(vec3, z), .count = 1, .def = 3, .min = 1, .max = 0},
+    CU_FIELD_NUM(vec3, "x", CU_F_F64, x, 1, 1, -100, 100, "m", 0, NULL),
+    CU_FIELD_NUM(vec3, "y", CU_F_F64, y, 1, 2, 1, 0, NULL, 0, NULL),
+    CU_FIELD_NUM(vec3, "z", CU_F_F64, z, 1, 3, 1, 0, NULL, 0, NULL),
 };
-static const cu_type vec3_type = {"vec3", sizeof(vec3), vec3_fields, 3};
+static CU_TYPE(vec3_type, vec3, "vec3", vec3_fields);
 
 TEST(ecs, handle_generations_and_reuse) {
     cu_world *w = cu_world_make(NULL);
@@ -373,11 +373,11 @@ TEST(ecs, system_skipping) {
 /* A component with a dynamic array: reflection drives deep copy and free. */
 typedef struct blob { double radius; vec3 *pts; int npts; char label[8]; } blob;
 static const cu_field blob_fields[] = {
-    {.name = "radius", .type = CU_F_F64, .offset = offsetof(blob, radius), .count = 1, .def = 10, .min = 0, .max = 1000, .units = "m"},
-    {.name = "pts", .type = CU_F_ARRAY, .offset = offsetof(blob, pts), .count_offset = offsetof(blob, npts), .sub = &vec3_type},
-    {.name = "label", .type = CU_F_STR, .offset = offsetof(blob, label), .count = 8},
+    CU_FIELD_NUM(blob, "radius", CU_F_F64, radius, 1, 10, 0, 1000, "m", 0, NULL),
+    CU_FIELD_ARRAY(blob, "pts", pts, npts, vec3_type, 0, 0, NULL),
+    CU_FIELD_STR(blob, "label", label, 8, 0, NULL),
 };
-static const cu_type blob_type = {"blob", sizeof(blob), blob_fields, 3};
+static CU_TYPE(blob_type, blob, "blob", blob_fields);
 
 TEST(ecs, reflection_field_access) {
     cu_world *w = cu_world_make(NULL);

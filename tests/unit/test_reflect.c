@@ -14,10 +14,10 @@ typedef struct leaf {
 } leaf;
 
 static const cu_field leaf_fields[] = {
-    {.name = "w", .type = CU_F_F32, .offset = offsetof(leaf, w), .count = 1, .def = 0.25, .min = 0, .max = 1},
-    {.name = "k", .type = CU_F_I32, .offset = offsetof(leaf, k), .count = 1, .def = -7, .min = 1, .max = 0},
+    CU_FIELD_NUM(leaf, "w", CU_F_F32, w, 1, 0.25, 0, 1, NULL, 0, NULL),
+    CU_FIELD_NUM(leaf, "k", CU_F_I32, k, 1, -7, 1, 0, NULL, 0, NULL),
 };
-static const cu_type leaf_type = {"leaf", sizeof(leaf), leaf_fields, 2};
+static CU_TYPE(leaf_type, leaf, "leaf", leaf_fields);
 
 typedef struct node {
     double pos[3];
@@ -28,10 +28,10 @@ typedef struct node {
 
 static const cu_field node_fields[] = {
     CU_FIELD_NUM(node, "pos", CU_F_F64, pos, 3, 1.5, -10, 10, "m", 0, NULL),
-    {.name = "leaves_fixed", .type = CU_F_STRUCT, .offset = offsetof(node, leaves_fixed), .count = 2, .sub = &leaf_type},
-    {.name = "kids", .type = CU_F_ARRAY, .offset = offsetof(node, kids), .count_offset = offsetof(node, nkids), .sub = &leaf_type, .max_count = 100},
+    CU_FIELD_SUBS(node, "leaves_fixed", leaves_fixed, 2, leaf_type, 0, NULL),
+    CU_FIELD_ARRAY(node, "kids", kids, nkids, leaf_type, 100, 0, NULL),
 };
-static const cu_type node_type = {"node", sizeof(node), node_fields, 3};
+static CU_TYPE(node_type, node, "node", node_fields);
 
 static const cu_enum_item colour_items[] = {{"red", 0}, {"green", 1}, {"blue", 5}, {NULL, 0}};
 
@@ -49,17 +49,16 @@ typedef struct root {
 } root;
 
 static const cu_field root_fields[] = {
-    {.name = "on", .type = CU_F_BOOL, .offset = offsetof(root, on), .count = 1, .def = 1},
-    {.name = "seed", .type = CU_F_U32, .offset = offsetof(root, seed), .count = 1, .def = 42, .min = 1, .max = 1000},
-    {.name = "big", .type = CU_F_U64, .offset = offsetof(root, big), .count = 1, .def = 9},
-    {.name = "name", .type = CU_F_STR, .offset = offsetof(root, name), .count = 16},
-    {.name = "colour", .type = CU_F_ENUM, .offset = offsetof(root, colour), .count = 1, .def = 5, .enums = colour_items},
-    {.name = "main", .type = CU_F_STRUCT, .offset = offsetof(root, main), .count = 1, .sub = &node_type,
-     .flags = CU_FIELD_PRESENCE, .present_offset = offsetof(root, main_present)},
-    {.name = "nodes", .type = CU_F_ARRAY, .offset = offsetof(root, nodes), .count_offset = offsetof(root, nnodes), .sub = &node_type},
-    {.name = "runtime", .type = CU_F_I32, .offset = offsetof(root, runtime), .count = 1, .def = 3, .flags = CU_FIELD_NOSAVE},
+    CU_FIELD_NUM(root, "on", CU_F_BOOL, on, 1, 1, 0, 0, NULL, 0, NULL),
+    CU_FIELD_NUM(root, "seed", CU_F_U32, seed, 1, 42, 1, 1000, NULL, 0, NULL),
+    CU_FIELD_NUM(root, "big", CU_F_U64, big, 1, 9, 0, 0, NULL, 0, NULL),
+    CU_FIELD_STR(root, "name", name, 16, 0, NULL),
+    CU_FIELD_ENUM(root, "colour", colour, colour_items, 5, 0, NULL),
+    CU_FIELD_SUB(root, "main", main, node_type, CU_FIELD_PRESENCE, offsetof(root, main_present), NULL),
+    CU_FIELD_ARRAY(root, "nodes", nodes, nnodes, node_type, 0, 0, NULL),
+    CU_FIELD_NUM(root, "runtime", CU_F_I32, runtime, 1, 3, 0, 0, NULL, CU_FIELD_NOSAVE, NULL),
 };
-static const cu_type root_type = {"root", sizeof(root), root_fields, 8};
+static CU_TYPE(root_type, root, "root", root_fields);
 
 /* A root with two nodes, the second with three kids: exercises arrays inside arrays. */
 static void make_filled(root *r) {
