@@ -34,7 +34,7 @@ static const cu_enum_item ms_phase_modes[] = {
 
 static const cu_field phase_fields[] = {
     CU_FIELD_ENUM(cu_phase_desc, "model", model, phase_models, CU_PHASE_CORNETTE_SHANKS, 0,
-         "phase function (SPEC §3; Cornette–Shanks is the paper's)"),
+         "phase function (docs/contract.md §3.3; Cornette–Shanks is the paper's)"),
     CU_FIELD_NUM(cu_phase_desc, "g", CU_F_F64, g, 1, 0.85, -0.999, 0.999, "", 0,
         "asymmetry parameter (ignored by isotropic)"),
     CU_FIELD_NUM(cu_phase_desc, "table_size", CU_F_I32, table_size, 1, 0, 0, 65536, "entries", 0,
@@ -44,15 +44,15 @@ CU_TYPE(cu_type_phase, cu_phase_desc, "phase", phase_fields);
 
 static const cu_field bake_fields[] = {
     CU_FIELD_NUM(cu_bake_settings, "views", CU_F_I32, views, 1, 32, 1, CU_MAX_VIEWS, "views", 0,
-        "ring views n around the cloud (SPEC §4)"),
+        "ring views n around the cloud (docs/contract.md §4.1)"),
     CU_FIELD_NUM(cu_bake_settings, "resolution", CU_F_I32, resolution, 1, 256, 1, CU_MAX_RESOLUTION, "px", 0,
         "pixels per side of every baked view"),
     CU_FIELD_NUM(cu_bake_settings, "voxels", CU_F_I32, voxels, 1, 100, 1, CU_MAX_VOXELS, "voxels", 0,
-        "cells on the longest side of the cloud's bounding box (SPEC §2)"),
+        "cells on the longest side of the cloud's bounding box (docs/contract.md §2.2)"),
     CU_FIELD_NUM(cu_bake_settings, "orders", CU_F_I32, orders, 1, 3, 1, CU_BAKE_MAX_PHOTON_ORDERS, "", 0,
         "scattering orders M (1 = single scattering only; at most 16 with the reference pattern, 64 with ms_photons)"),
     CU_FIELD_NUM(cu_bake_settings, "pattern_radius", CU_F_I32, pattern_radius, 1, 4, 0, 32, "voxels", 0,
-        "radius R of the reference-pattern kernel (SPEC §3)"),
+        "radius R of the reference-pattern kernel (docs/contract.md §3.4)"),
     CU_FIELD_NUM(cu_bake_settings, "view_distance", CU_F_F64, view_distance, 1, 3000, 1, BIG, "m", 0,
         "radius of the ring of observers around the cloud centre"),
     CU_FIELD_ENUM(cu_bake_settings, "absorption", absorption, absorption_modes, CU_ABSORB_UPSTREAM, 0,
@@ -61,14 +61,17 @@ static const cu_field bake_fields[] = {
         "ray-cast step length"),
     CU_FIELD_SUB(cu_bake_settings, "phase", phase, cu_type_phase, 0, 0, "phase function used by the bake"),
     CU_FIELD_NUM(cu_bake_settings, "pattern_far_radius", CU_F_I32, pattern_far_radius, 1, 0, 0, 16, "voxels", CU_FIELD_SKIP_DEFAULT,
-        "0 = off (SPEC); else multiple scattering also from up to this radius, on blocks of voxels"),
+        "0 = off (docs/contract.md §3.4); else multiple scattering also from up to this radius, on blocks of "
+        "voxels"),
     CU_FIELD_ENUM(cu_bake_settings, "ms_phase", ms_phase, ms_phase_modes, CU_MS_ISOTROPIC, CU_FIELD_SKIP_DEFAULT,
-                  "isotropic = SPEC §3's multiple scattering; lobes = its forward-peaked angular shape; flux = its "
-                  "first-order angular shape from the photons' net flux per cell (needs ms_photons)"),
+                  "isotropic = the multiple scattering of docs/contract.md §3.4; lobes = its forward-peaked angular "
+                  "shape; flux = its first-order angular shape from the photons' net flux per cell (needs ms_photons)"),
     CU_FIELD_NUM(cu_bake_settings, "ms_voxels", CU_F_I32, ms_voxels, 1, 0, 0, CU_MAX_VOXELS, "voxels", CU_FIELD_SKIP_DEFAULT,
-        "0 = off (SPEC); else multiple scattering on a coarser grid of this many cells a side (reaches farther)"),
+        "0 = off (docs/contract.md §3.4); else multiple scattering on a coarser grid of this many cells a side "
+        "(reaches farther)"),
     CU_FIELD_NUM(cu_bake_settings, "ms_photons", CU_F_I32, ms_photons, 1, 0, 0, CU_BAKE_MAX_PHOTONS, "", CU_FIELD_SKIP_DEFAULT,
-        "0 = the reference pattern (SPEC); else multiple scattering by tracing this many photons through the cloud"),
+        "0 = the reference pattern (docs/contract.md §3.4); else multiple scattering by tracing this many photons "
+        "through the cloud"),
 };
 CU_TYPE(cu_type_bake, cu_bake_settings, "bake", bake_fields);
 
@@ -78,7 +81,7 @@ static const cu_field sun_fields[] = {
     CU_FIELD_NUM(cu_sun, "irradiance", CU_F_F64, irradiance, 3, 1, 0, 1e6, "", 0,
         "RGB irradiance I0 on a plane perpendicular to the sun"),
     CU_FIELD_NUM(cu_sun, "ambient", CU_F_F64, ambient, 2, 0, 0, 10, "1/sr", CU_FIELD_SKIP_DEFAULT,
-        "sky and ground radiance (per unit I0) lighting the clouds besides the sun; 0 = none (SPEC)"),
+        "sky and ground radiance (per unit I0) lighting the clouds besides the sun; 0 = none (docs/contract.md §3.8)"),
 };
 CU_TYPE(cu_type_sun, cu_sun, "sun", sun_fields);
 
@@ -102,7 +105,7 @@ static const cu_field ellipsoid_fields[] = {
     CU_FIELD_NUM(cu_ellipsoid, "radii", CU_F_F64, radii, 3, 0, 0.001, BIG, "m", CU_FIELD_REQUIRED,
         "half-axes along x, y, z (> 0)"),
     CU_FIELD_NUM(cu_ellipsoid, "density_center", CU_F_F64, density_center, 1, 1, 0, 1000, "", 0,
-        "density ρc at the centre (SPEC §2)"),
+        "density ρc at the centre (docs/contract.md §2.1)"),
     CU_FIELD_NUM(cu_ellipsoid, "density_surface", CU_F_F64, density_surface, 1, 0.2, 0, 1000, "", 0,
         "density ρs on the surface (linear in between)"),
 };
