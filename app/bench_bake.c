@@ -120,7 +120,7 @@ CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views
     for (int k = 0; k < repeat; k++) {
         memset(&lt, 0, sizeof lt);
         double t0 = cu_now();
-        if (cu_cloud_volume_load(&cv, &cloud, &s, &scene.sun, T, &lt, &err)) {
+        if (cu_cloud_volume_load(&cv, &cloud, &s, &scene.sun, T, cu_app.generic_loop, &lt, &err)) {
             fprintf(stderr, "%s\n", err.msg);
             return 3;
         }
@@ -165,7 +165,7 @@ CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views
     best.t.total = 1e9;
     double whole_cpu = 1e9;
     for (int k = 0; k < repeat; k++) {
-        cu_bake_desc d = {.scene = &scene, .out_dir = dir, .threads = T};
+        cu_bake_desc d = {.scene = &scene, .out_dir = dir, .threads = T, .generic_loop = cu_app.generic_loop};
         cu_bake_report r;
         double c0 = cu_process_cpu_seconds();
         if (cu_bake_scene(&d, &r, &err)) {

@@ -181,7 +181,7 @@ CU_BENCH(bench_clouds, "clouds", "cloud systems per frame for 10 .. 100000 cloud
         int n = sizes[k];
         cu_world *w = cu_world_make(&(cu_world_desc){.entity_capacity = n + 16});
         cu_clouds *m = w ? cu_clouds_import(w, &(cu_clouds_desc){.scene = &sc, .views = 32, .resolution = 8, .voxels = 16,
-                                                                  .orders = 2})
+                                                                  .orders = 2, .generic_loop = cu_app.generic_loop})
                          : NULL;
         if (!m) {
             rc = CU_EXIT_IO;

@@ -156,7 +156,8 @@ static int frames_gl(const cu_scene *sc, int W, int H, int idle_frames, double *
 /* Without GL: the main thread's side of a frame (the CPU a renderer would add is not here). */
 static int frames_cpu(const cu_scene *sc, int idle_frames, double *busy_ms, double *idle_ms, int *busy_n, double *bake_s) {
     cu_world *w = cu_world_make(NULL);
-    cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = sc, .progressive = true});
+    cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = sc, .progressive = true,
+                                                          .generic_loop = cu_app.generic_loop});
     if (!m) return -1;
     cu_clouds_spawn(m);
     int cap = 1 << 16, nb = 0, ni = 0;
@@ -237,7 +238,8 @@ static int edit_latency(int voxels, int res, int views, int orders, bool default
         return -1;
     }
     cu_world *w = cu_world_make(NULL);
-    cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = &sc, .progressive = true, .bake_threads = job_threads});
+    cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = &sc, .progressive = true, .bake_threads = job_threads,
+                                                          .generic_loop = cu_app.generic_loop});
     if (!m) return -1;
     cu_clouds_spawn(m);
     cu_clouds_set_view(m, cu_v3_from(sc.camera.eye), cu_v3_from(sc.camera.look), 60, 16.0 / 9);

@@ -24,6 +24,15 @@ void cu_command_register(const char *name, const char *usage, const char *summar
     }                                                                                  \
     static int ident(int argc, char **argv)
 
+/* The settings main reads once, before any command runs, from the environment; the commands pass
+ * them down in the descs of the libraries (docs/contract.md §6). */
+typedef struct cu_app_settings {
+    const char *assets_dir; /* $CUMULUS_ASSETS: the shipped assets tree (shaders, and the root a
+                             * name in a shipped script may climb to); NULL: the libraries' default */
+    bool generic_loop;      /* $CUMULUS_NO_SIMD=1: the bake's generic inner loop (cloud_bake/raycast.h) */
+} cu_app_settings;
+extern cu_app_settings cu_app;
+
 /* Print "cumulus <cmd>: <message>" to stderr. */
 void cu_cli_error(const char *cmd, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 

@@ -5,6 +5,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "app/cli.h"
+
 static struct {
     bool async, async_set;
     bool plan_off;
@@ -55,6 +57,7 @@ static cu_status app_desc(cu_clouds_source_desc *d, cu_error *err) {
     d->no_plan = g_set.plan_off;
     d->plan_inputs = g_set.plan_fn;
     d->plan_inputs_user = g_set.plan_user;
+    d->generic_loop = cu_app.generic_loop;
     return 0;
 }
 
@@ -79,5 +82,6 @@ const cu_gfx_desc *cu_app_gfx_desc(void) {
     static cu_gfx_desc gd;
     const char *direct = getenv("CUMULUS_GFX_DIRECT");
     gd.hdr_always = direct && !strcmp(direct, "0");
+    gd.assets_dir = cu_app.assets_dir;
     return &gd;
 }

@@ -74,7 +74,7 @@ static cu_status bake_planned(const cu_bake_desc *d, const char *script_path, cu
     cu_play_plan_paths buf = {0};
     cu_status st = 0;
     if (script_path) {
-        if ((st = cu_play_script_load_file(&sc, script_path, err))) return st;
+        if ((st = cu_play_script_load_file(&sc, script_path, cu_app.assets_dir, err))) return st;
         if ((st = cu_play_plan_inputs(&sc, d->scene, script_path, &buf, &in, err))) goto done;
     }
     cu_plan p;
@@ -256,7 +256,8 @@ CU_COMMAND(cmd_bake, "bake",
                       .resolution = resolution,
                       .voxels = voxels,
                       .orders = orders,
-                      .progress = isatty(2) ? progress_bar : NULL};
+                      .progress = isatty(2) ? progress_bar : NULL,
+                      .generic_loop = cu_app.generic_loop};
     int nthreads = threads > 0 ? threads : cu_cpu_count();
     for (int c = 0; c < scene.cloud_count && budget > 0; c++) {
         double need = bake_bytes_needed(&d, c, nthreads);

@@ -316,7 +316,7 @@ CU_COMMAND(cmd_demo, "demo", "[--out DIR] [--threads T] [--cache DIR] [--views N
     }
     cu_play_script script;
     const char *text = cu_play_flyover_json;
-    if (cu_play_script_load_memory(&script, text, strlen(text), "<flyover script>", "", &err)) {
+    if (cu_play_script_load_memory(&script, text, strlen(text), "<flyover script>", "", cu_app.assets_dir, &err)) {
         cu_cli_error("demo", "%s", err.msg);
         cu_scene_free(&scene);
         return CU_EXIT_IO;
@@ -326,7 +326,8 @@ CU_COMMAND(cmd_demo, "demo", "[--out DIR] [--threads T] [--cache DIR] [--views N
     /* 1. bake (paper §5–6.1) */
     bar bb = {.label = "bake", .t0 = cu_now(), .last_pct = -1, .tty = isatty(2)};
     cu_bake_desc bd = {.scene = &scene, .out_dir = bake_dir, .cache_dir = cache_dir, .threads = threads, .views = views,
-                       .resolution = res, .voxels = voxels, .progress = bake_progress, .progress_user = &bb};
+                       .resolution = res, .voxels = voxels, .progress = bake_progress, .progress_user = &bb,
+                       .generic_loop = cu_app.generic_loop};
     cu_bake_report br;
     memset(&br, 0, sizeof br);
     demo_info info = {.scene = &scene, .bake = &br, .script = &script, .renderer = "none"};

@@ -78,7 +78,7 @@ static bool source_make(ed_source *s, const cu_edoc *d) {
      * sharing (identical clouds drawn with one baked set) would tie a fresh duplicate to its
      * original, and its camera-bounds pruning would hide clouds the free camera can reach */
     cu_clouds_source_desc sd = {.async = true, .no_plan = true, .bake_dir = getenv("CUMULUS_BAKE_DIR"),
-                                .cache_dir = getenv("CUMULUS_CLOUD_CACHE")};
+                                .cache_dir = getenv("CUMULUS_CLOUD_CACHE"), .generic_loop = cu_app.generic_loop};
     if (cu_clouds_source_make(&d->scene, &sd, &s->user, &err)) {
         fprintf(stderr, "cumulus edit: bake: %s\n", err.msg);
         return false;

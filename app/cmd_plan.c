@@ -85,7 +85,7 @@ CU_COMMAND(cmd_plan, "plan",
     cu_play_script sc;
     bool have_script = false;
     if (script_path) {
-        st = cu_play_script_load_file(&sc, script_path, &err);
+        st = cu_play_script_load_file(&sc, script_path, cu_app.assets_dir, &err);
         if (st) {
             fprintf(stderr, "%s\n", err.msg);
             return st;
@@ -117,7 +117,8 @@ CU_COMMAND(cmd_plan, "plan",
     if (calibrate) {
         char dir[1024];
         snprintf(dir, sizeof dir, "%s", cal_dir ? cal_dir : "cumulus-plan-calibration");
-        st = cu_plan_calibrate(calibrate_scene ? &s : NULL, dir, 0, calibrate_scene ? 0 : 128, 0, &costs, &err);
+        st = cu_plan_calibrate(calibrate_scene ? &s : NULL, dir, 0, calibrate_scene ? 0 : 128, 0, cu_app.generic_loop,
+                               &costs, &err);
         if (st) {
             fprintf(stderr, "cumulus plan: --calibrate: %s\n", err.msg);
             goto done;
@@ -146,7 +147,8 @@ CU_COMMAND(cmd_plan, "plan",
     if (bake_dir) {
         cu_bake_report r;
         cu_plan pb;
-        st = cu_bake_scene_planned(&(cu_bake_desc){.scene = &s, .out_dir = bake_dir}, &in, &pb, &r, &err);
+        cu_bake_desc bd = {.scene = &s, .out_dir = bake_dir, .generic_loop = cu_app.generic_loop};
+        st = cu_bake_scene_planned(&bd, &in, &pb, &r, &err);
         if (st) fprintf(stderr, "cumulus plan: --bake: %s\n", err.msg);
         else
             fprintf(json ? stderr : stdout,

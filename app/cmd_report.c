@@ -14,7 +14,7 @@
 CU_COMMAND(cmd_report, "report", "[SCENE] --out DIR [--quick] [--cloud I] [--resolution PX] [--spp N] [--ref-voxels N] [--threads T] [--seed S] [--no-progress]",
            "error-against-run-time sweeps: CSV, SVG plots, index.html") {
     const char *path = NULL, *out = NULL;
-    cu_report_desc d = {.progress = true, .seed = 1};
+    cu_report_desc d = {.progress = true, .seed = 1, .generic_loop = cu_app.generic_loop};
     int seed = 1;
     for (int i = 1; i < argc; i++) {
         int r;

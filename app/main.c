@@ -11,7 +11,6 @@
 #include <unistd.h>
 
 #include "app/cli.h"
-#include "cloud_bake/raycast.h"
 #include "core/log.h"
 #include "core/util.h"
 
@@ -19,6 +18,8 @@ typedef struct command {
     const char *name, *usage, *summary;
     cu_command_fn fn;
 } command;
+
+cu_app_settings cu_app;
 
 static command g_cmds[64];
 static int g_ncmds;
@@ -228,12 +229,11 @@ int main(int argc, char **argv) {
      * naming file's folder (core/util.h, cu_path_resolve) unless --allow-any-path is given
      * anywhere. Names given on this command line are the user's own and are never checked. */
     cu_paths_contained = true;
-    /* The environment of the libraries' process-wide settings (the commands read the rest:
-     * app/clouds.h): CUMULUS_ASSETS = the shipped assets tree (shaders, and the root a name in a
-     * shipped script may climb to); CUMULUS_NO_SIMD=1 = the bake's generic inner loop. */
-    cu_assets_root = getenv("CUMULUS_ASSETS");
+    /* The environment every command passes down (cli.h cu_app; the commands read the rest:
+     * app/clouds.h). */
+    cu_app.assets_dir = getenv("CUMULUS_ASSETS");
     const char *no_simd = getenv("CUMULUS_NO_SIMD");
-    cu_raycast_simd = !(no_simd && *no_simd && *no_simd != '0');
+    cu_app.generic_loop = no_simd && *no_simd && *no_simd != '0';
     /* issue 7: --log-json anywhere = one JSON object per log line / event (engine/assets/events.h) */
     for (int i = 1; i < argc;) {
         if (!strcmp(argv[i], "--log-json") || !strcmp(argv[i], "--allow-any-path")) {

@@ -97,7 +97,7 @@ CU_RENDER_MODE(render_volume, "volume") {
         if (a->voxels > 0) s.voxels = a->voxels;
         if (a->orders > 0) s.orders = a->orders;
         if (!(s.ray_step > 0)) s.ray_step = 0.5;
-        st = cu_cloud_volume_load(&cv[i], &sc->clouds[i], &s, &sc->sun, a->threads, &tim, &err);
+        st = cu_cloud_volume_load(&cv[i], &sc->clouds[i], &s, &sc->sun, a->threads, cu_app.generic_loop, &tim, &err);
         if (st) {
             cu_cli_error("render", "%s", err.msg);
             goto done;

@@ -18,11 +18,8 @@
 int cu_fault_io_countdown;
 int cu_fault_io_errno;
 bool cu_paths_contained;
-const char *cu_assets_root;
 
-const char *cu_assets_dir(void) {
-    return cu_assets_root && *cu_assets_root ? cu_assets_root : CUMULUS_SOURCE_DIR "/assets";
-}
+const char *cu_assets_dir(const char *dir) { return dir && *dir ? dir : CUMULUS_SOURCE_DIR "/assets"; }
 
 bool cu_fault_io_hit(void) {
     if (cu_fault_io_countdown <= 0) return false;
@@ -208,12 +205,12 @@ void cu_path_folder(const char *file, char *out, size_t cap) {
     else snprintf(out, cap, "%.*s", (int)(slash - p), p);
 }
 
-/* How many folders `folder` lies below the shipped assets tree (0 when it is not inside it):
+/* How many folders `folder` lies below the shipped assets tree `assets` (0 when it is not inside it):
  * the number of ".." a name written there may climb without leaving the asset root. Compared on
  * real paths, so "build/../assets/scripts" and a relative folder count the same. */
-static int asset_root_depth(const char *folder) {
+static int asset_root_depth(const char *assets, const char *folder) {
     char rf[PATH_MAX], rr[PATH_MAX], root[PATH_MAX];
-    snprintf(root, sizeof root, "%s", cu_assets_dir());
+    snprintf(root, sizeof root, "%s", cu_assets_dir(assets));
     if (!realpath(folder, rf) || !realpath(root, rr)) return 0;
     size_t n = strlen(rr);
     if (strncmp(rf, rr, n) != 0 || (rf[n] != '/' && rf[n] != 0) || !strcmp(rr, "/")) return 0;
@@ -225,6 +222,11 @@ static int asset_root_depth(const char *folder) {
 
 cu_status cu_path_resolve(const char *folder, const char *name, const char *kind, bool allow_any, char *out,
                           size_t cap, cu_error *err) {
+    return cu_path_resolve_in(NULL, folder, name, kind, allow_any, out, cap, err);
+}
+
+cu_status cu_path_resolve_in(const char *assets_dir, const char *folder, const char *name, const char *kind,
+                             bool allow_any, char *out, size_t cap, cu_error *err) {
     if (cap) out[0] = 0;
     if (!kind) kind = "file";
     if (!name || !name[0]) {
@@ -265,7 +267,7 @@ cu_status cu_path_resolve(const char *folder, const char *name, const char *kind
             } else if (absolute) {
                 /* "/.." is "/" */
             } else {
-                if (climb < 0) climb = allow_any ? 1 << 30 : asset_root_depth(dir);
+                if (climb < 0) climb = allow_any ? 1 << 30 : asset_root_depth(assets_dir, dir);
                 if (ups >= climb) {
                     if (climb > 0)
                         cu_error_set(err, CU_EXIT_INPUT, "%s: path leaves the asset root (use --allow-any-path)", name);

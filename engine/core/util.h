@@ -64,12 +64,15 @@ bool cu_fault_io_hit(void);
  * A name is relative to the folder of the file that names it (`folder`; NULL: the current
  * folder). Unless allow_any, absolute names are refused, and so are ".." segments that climb out
  * of the asset root: the folder itself, or, for a file inside the shipped assets tree
- * (cu_assets_root), that tree (so assets/scripts/x.json may
+ * (`assets_dir`, cu_assets_dir), that tree (so assets/scripts/x.json may
  * name ../scenes/y.json). The check is on the text: "a/../b" is "b", symbolic links are trusted
  * like the folder holding them. Empty names and names of a folder ("a/..") are refused even with
  * allow_any. `kind` names the naming file in messages ("scene", "script", "manifest"). out gets
  * the folder joined with the normalised name; refusal is CU_EXIT_INPUT with a message naming
  * the name, and out[0] = 0. */
+cu_status cu_path_resolve_in(const char *assets_dir, const char *folder, const char *name, const char *kind,
+                             bool allow_any, char *out, size_t cap, cu_error *err);
+/* cu_path_resolve_in with the default assets tree (assets_dir NULL). */
 cu_status cu_path_resolve(const char *folder, const char *name, const char *kind, bool allow_any, char *out,
                           size_t cap, cu_error *err);
 /* The folder part of a file path into out ("." when it has none, "/" for a file in the root). */
@@ -79,12 +82,9 @@ void cu_path_folder(const char *file, char *out, size_t cap);
  * names its own files) accepts any name; the `cumulus` program sets it true unless
  * --allow-any-path is given. Set once before any reader runs. */
 extern bool cu_paths_contained;
-/* Process-wide: the shipped assets tree (shaders/, scenes/, scripts/) where no reader names one;
- * NULL or "" (the library default) is CUMULUS_SOURCE_DIR "/assets". The `cumulus` program sets
- * it from $CUMULUS_ASSETS. Set once before any reader runs. */
-extern const char *cu_assets_root;
-/* cu_assets_root, or the default when it is unset. */
-const char *cu_assets_dir(void);
+/* The shipped assets tree (shaders/, scenes/, scripts/): `dir`, or CUMULUS_SOURCE_DIR "/assets"
+ * when dir is NULL or "" (the default of every desc's assets_dir). */
+const char *cu_assets_dir(const char *dir);
 
 /* Line and column (1-based) of the first occurrence of the JSON string literal "value" in
  * text[len], for messages of readers whose JSON parser keeps no positions (cJSON). False when

@@ -45,7 +45,7 @@ typedef enum cu_res_state {
 
 typedef struct cu_gfx_desc {
     size_t upload_budget;   /* texture bytes uploaded per frame; 0: 16 MiB */
-    const char *assets_dir; /* NULL: core/util.h cu_assets_dir() */
+    const char *assets_dir; /* the folder holding shaders/; NULL: core/util.h cu_assets_dir's default */
     int max_textures;       /* 0: 4096 (pool size) */
     bool hdr_always;        /* the HDR + present path even where direct sRGB frames are possible
                              * (for comparisons; `cumulus` sets it for CUMULUS_GFX_DIRECT=0) */

@@ -133,7 +133,7 @@ cu_status cu_gfx_setup(const cu_gfx_desc *desc, cu_error *err) {
         cu_error_set(err, CU_EXIT_IO, "GFX: out of memory");
         return CU_EXIT_IO;
     }
-    snprintf(g.assets, sizeof g.assets, "%s", d.assets_dir && *d.assets_dir ? d.assets_dir : cu_assets_dir());
+    snprintf(g.assets, sizeof g.assets, "%s", cu_assets_dir(d.assets_dir));
     d.assets_dir = g.assets;
     g.desc = d;
     const char *r = (const char *)glGetString(GL_RENDERER);

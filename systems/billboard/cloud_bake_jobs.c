@@ -30,6 +30,7 @@ typedef struct bake_job {
     cu_bake_settings s;
     cu_sun sun;
     int threads;
+    bool generic_loop;
     cu_cloud_volume *cv;   /* the set's volume (view jobs; kept alive by cv_users / retired) */
     cu_bake_view view;
     cu_bake_shadow_map sm;
@@ -59,7 +60,7 @@ static cu_status job_run(cu_job_ctx *ctx, void *data) {
         /* the preview: a coarse volume and the front views at low resolution, one job, so it
          * arrives long before the full-resolution prepare step is through */
         cu_cloud_volume cv = {0};
-        cu_status st = cu_cloud_volume_load(&cv, &j->desc, &j->s, &j->sun, j->threads, NULL, &ctx->err);
+        cu_status st = cu_cloud_volume_load(&cv, &j->desc, &j->s, &j->sun, j->threads, j->generic_loop, NULL, &ctx->err);
         for (int i = 0; i < j->pcount && !st; i++) {
             if (cu_job_cancelled(ctx)) { st = CU_EXIT_IO; break; }
             st = cu_volume_render(&cv.volume, &j->pview[i].camera, cv.irradiance, j->threads, &j->pimg[i], NULL, &ctx->err);
@@ -73,7 +74,8 @@ static cu_status job_run(cu_job_ctx *ctx, void *data) {
             cu_error_set(&ctx->err, CU_EXIT_IO, "CLOUDS: out of memory");
             return CU_EXIT_IO;
         }
-        return cu_cloud_volume_load(j->cv_out, &j->desc, &j->s, &j->sun, j->threads, NULL, &ctx->err);
+        return cu_cloud_volume_load(j->cv_out, &j->desc, &j->s, &j->sun, j->threads, j->generic_loop, NULL,
+                                    &ctx->err);
     }
     if (cu_job_cancelled(ctx)) return CU_EXIT_IO;
     if (j->slot == j->s.views + 1)
@@ -258,6 +260,7 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     j->s = vs->s;
     j->sun = vs->sun;
     j->threads = m->d.bake_threads > 0 ? m->d.bake_threads : 1;
+    j->generic_loop = m->d.generic_loop;
     if (slot < 0) {
         if (!cu_reflect_copy(&cu_type_cloud, &j->desc, &vs->desc)) {
             free(j);

@@ -138,6 +138,7 @@ typedef struct cu_clouds_desc {
     int inflight_per_cloud; /* view jobs in flight (queued, running or awaiting delivery) per
                                cloud; 0 = 2·threads + 2 */
     int bake_threads;       /* threads inside one job (the prepare step); 0 = 1 */
+    bool generic_loop;      /* the ray caster's generic inner loop (cloud_bake/raycast.h) */
     bool keep_images;       /* keep CPU copies of ring views (tests); under/transmittance always kept */
     bool no_bake;           /* never submit bakes (bench, manifest-only) */
     /* progressive bake: first a low-resolution preview of the views nearest the camera

@@ -184,7 +184,8 @@ static cu_status module_build(source_state *s, cu_error *err) {
             cu_bake_report rep;
             cu_scene sh = shadowed(s, &s->scene);
             cu_bake_desc bd = {.scene = &sh, .out_dir = cache, .cache_dir = entries, .views = s->base.views,
-                               .resolution = s->base.resolution, .voxels = s->base.voxels, .orders = s->base.orders};
+                               .resolution = s->base.resolution, .voxels = s->base.voxels, .orders = s->base.orders,
+                               .generic_loop = s->base.generic_loop};
             memset(&e, 0, sizeof e);
             cu_status bst;
             if (s->has_plan) {
@@ -252,6 +253,7 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
     cd->keep_images = d->keep_images;
     cd->shadows = d->shadows;
     cd->gpu_budget_bytes = d->gpu_budget_bytes;
+    cd->generic_loop = d->generic_loop;
     s->async = d->async;
     /* issue 7: in the background mode the preview (64², front views) comes first */
     cd->progressive = s->async;

@@ -54,6 +54,7 @@ typedef struct cu_clouds_source_desc {
     bool no_plan;           /* issue 11: bake every product of every cloud (no cu_clouds_desc.plan) */
     cu_clouds_plan_inputs_fn plan_inputs; /* issue 11: the plan inputs (NULL: the defaults) */
     void *plan_inputs_user;
+    bool generic_loop;      /* cu_clouds_desc.generic_loop (its bakes and those of cache_dir) */
 } cu_clouds_source_desc;
 
 /* The make of the source (d NULL: every setting 0). The state is released by the source's destroy. */

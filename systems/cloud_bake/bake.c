@@ -125,7 +125,8 @@ void cu_cloud_volume_unload(cu_cloud_volume *cv) {
 }
 
 cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
-                               const cu_sun *sun, int threads, cu_bake_timings *t, cu_error *err) {
+                               const cu_sun *sun, int threads, bool generic_loop, cu_bake_timings *t,
+                               cu_error *err) {
     memset(cv, 0, sizeof *cv);
     if (!isfinite(c->extinction) || c->extinction < 0 || !isfinite(c->albedo) || c->albedo < 0 || c->albedo > 1) {
         cu_error_set(err, CU_EXIT_INPUT, "cloud '%s': extinction must be >= 0 and albedo in [0, 1]", c->name);
@@ -178,6 +179,7 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
                          .sun_dir = cv->sun_object,
                          .step = s->ray_step,
                          .ms_lobes = s->ms_phase == CU_MS_LOBES,
+                         .generic_loop = generic_loop,
                          .threads = threads};
     st = cu_volume_init(&cv->volume, &vd, err);
     if (st) {

@@ -66,10 +66,12 @@ typedef struct cu_cloud_volume {
     double irradiance[3];
 } cu_cloud_volume;
 
-/* Voxelise, light and prepare one cloud (timings are added to *t when not NULL). Release with
- * cu_cloud_volume_unload. */
+/* Voxelise, light and prepare one cloud (timings are added to *t when not NULL) on `threads`
+ * threads (<= 0: all cores); generic_loop: the ray caster's generic inner loop
+ * (cu_volume_desc.generic_loop). Release with cu_cloud_volume_unload. */
 cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
-                               const cu_sun *sun, int threads, cu_bake_timings *t, cu_error *err);
+                               const cu_sun *sun, int threads, bool generic_loop, cu_bake_timings *t,
+                               cu_error *err);
 void cu_cloud_volume_unload(cu_cloud_volume *cv);
 /* Trace a world-space ray through the cloud. */
 /* bake.ms_phase "flux": aim the cloud's ms channel at a world eye (cu_volume_aim) before tracing. */
@@ -165,6 +167,7 @@ typedef struct cu_bake_desc {
      * settings' resolution (as before). A product left out is not cast, not written, and its
      * manifest key ("under", "transmittance") is null; no ring views give "views": []. */
     const cu_bake_select *select;
+    bool generic_loop;           /* the ray caster's generic inner loop (cu_volume_desc.generic_loop) */
 } cu_bake_desc;
 
 typedef struct cu_bake_report {

@@ -224,7 +224,7 @@ static cu_status bake_cloud(const cu_bake_desc *d, int ci, const cu_bake_setting
     int total = select_images(sel, s->views);
     if (total == 0) return 0; /* nothing selected: not even voxelised */
     cu_cloud_volume cv;
-    cu_status st = cu_cloud_volume_load(&cv, c, s, &d->scene->sun, threads, t, err);
+    cu_status st = cu_cloud_volume_load(&cv, c, s, &d->scene->sun, threads, d->generic_loop, t, err);
     if (st) return st;
     cu_bake_shadow_map sm;
     cu_bake_shadow_map_place(c, cv.radius, cv.sun_world, sel->trans_resolution, &sm);

@@ -21,7 +21,7 @@
 
 typedef float v4f __attribute__((vector_size(16)));
 
-static bool pick_simd(void);
+static bool pick_simd(bool generic_loop);
 
 cu_v3 cu_yaw_to_world(cu_v3 o, double yaw_deg) {
     double c = cos(yaw_deg * CU_DEG), s = sin(yaw_deg * CU_DEG);
@@ -154,7 +154,7 @@ cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err) {
     v->lit = lf != NULL;
     v->phase = d->phase;
     v->sun_dir = cu_v3_norm(d->sun_dir);
-    v->simd = pick_simd();
+    v->simd = pick_simd(d->generic_loop);
     memset(&v->ms_shape, 0, sizeof v->ms_shape);
     v->has_ambient = lf && lf->ambient;
     v->dir_light = lf && lf->ms_dir && !(d->ms_lobes && lf->ms_lobes > 0) ? lf : NULL;
@@ -250,15 +250,14 @@ typedef struct march {
 #pragma GCC pop_options
 #endif
 
-bool cu_raycast_simd = true;
-
-/* Whether this process uses the AVX2 + FMA loop (cu_raycast_simd = false forces the generic one,
- * e.g. to compare them). */
-static bool pick_simd(void) {
+/* Whether a volume uses the AVX2 + FMA loop: where the CPU has it, unless the desc asks for the
+ * generic one (cu_volume_desc.generic_loop, e.g. to compare them). */
+static bool pick_simd(bool generic_loop) {
 #ifdef CU_MARCH_V3
     __builtin_cpu_init();
-    return cu_raycast_simd && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+    return !generic_loop && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
 #else
+    (void)generic_loop;
     return false;
 #endif
 }

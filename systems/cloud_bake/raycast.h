@@ -19,8 +19,8 @@
  * 8 trilinear corners non-zero) skips the fetch of a zero sample. The march stops when
  * T < t_min (default 1e-4); alpha then misses at most t_min: `exact_alpha` keeps marching
  * density alone past that point so alpha (and τ) stay exact to the quadrature error.
- * The inner loop (raycast_march.inc) exists twice, generic and AVX2+FMA, picked once per process
- * (cu_raycast_simd = false forces the generic one); they agree to rounding, not bit for bit.
+ * The inner loop (raycast_march.inc) exists twice, generic and AVX2+FMA, picked once per volume
+ * (cu_volume_desc.generic_loop forces the generic one); they agree to rounding, not bit for bit.
  *
  * Everything here is in the cloud's object space (grid frame, metres). Radiance is grey per unit
  * I0; images multiply by the RGB irradiance, giving premultiplied linear RGB + alpha. Results
@@ -58,6 +58,9 @@ typedef struct cu_volume_desc {
     /* Beyond the paper, docs/contract.md §3.8 (opt-in, bake.ms_phase "lobes"): weight ω·ms by the light field's angular
      * shape cu_light_ms_phase(light, μ) instead of treating it as isotropic. false: the paper's. */
     bool ms_lobes;
+    /* The generic inner loop even where the CPU has AVX2 + FMA (false: the fastest the CPU runs;
+     * `cumulus` sets it for CUMULUS_NO_SIMD=1, to compare the two). */
+    bool generic_loop;
 } cu_volume_desc;
 
 /* A prepared volume: padded, interleaved (ρ, direct, ω·ms, ω·ambient or 0) cells and the brick grid.
@@ -88,10 +91,6 @@ typedef struct cu_volume {
      * cells for that image; cu_volume_trace and the transmittance map use ms alone. */
     const cu_light_field *dir_light;
 } cu_volume;
-
-/* Process-wide: whether volumes made from now on may use the AVX2 + FMA inner loop where the CPU
- * has it (default true; `cumulus` clears it for CUMULUS_NO_SIMD=1). Set before any bake runs. */
-extern bool cu_raycast_simd;
 
 /* Build the padded sample volume and its brick grid. Returns CU_EXIT_INPUT for a missing or
  * mismatched grid/light field, CU_EXIT_IO when out of memory. Release with cu_volume_fini. */

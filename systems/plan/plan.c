@@ -724,7 +724,7 @@ void cu_plan_scene_release(cu_scene *out) {
 /* ---- calibration ------------------------------------------------------------------------------ */
 
 cu_status cu_plan_calibrate(const cu_scene *scene, const char *tmp_dir, int voxels, int res, int threads,
-                            cu_plan_costs *out, cu_error *err) {
+                            bool generic_loop, cu_plan_costs *out, cu_error *err) {
     static const char *text =
         "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]},\n"
         " \"bake\": {\"views\": 8},\n"
@@ -739,7 +739,8 @@ cu_status cu_plan_calibrate(const cu_scene *scene, const char *tmp_dir, int voxe
         if (st) return st;
         scene = &own;
     }
-    cu_bake_desc d = {.scene = scene, .out_dir = tmp_dir, .threads = threads, .voxels = voxels, .resolution = res};
+    cu_bake_desc d = {.scene = scene, .out_dir = tmp_dir, .threads = threads, .voxels = voxels, .resolution = res,
+                      .generic_loop = generic_loop};
     cu_bake_report r;
     cu_status st = cu_bake_scene(&d, &r, err);
     if (!st) {

@@ -181,9 +181,9 @@ cu_plan_estimate cu_plan_estimate_cloud(const cu_cloud_desc *c, const cu_bake_se
                                         int view_resolution, int trans_resolution, const cu_plan_costs *k);
 
 /* Measure the costs with a bake into tmp_dir: of `scene` (NULL: one built-in two-ellipsoid cloud,
- * 8 views), with the voxels/res overrides (0 = the scene's). */
+ * 8 views), with the voxels/res overrides (0 = the scene's); generic_loop: cu_bake_desc's. */
 cu_status cu_plan_calibrate(const cu_scene *scene, const char *tmp_dir, int voxels, int res, int threads,
-                            cu_plan_costs *out, cu_error *err);
+                            bool generic_loop, cu_plan_costs *out, cu_error *err);
 
 /* JSON text of the plan (malloc'd; caller frees) and a human-readable report to f. */
 char *cu_plan_to_json(const cu_plan *p, const cu_scene *s);

@@ -76,6 +76,7 @@ typedef struct cu_report_desc {
     int ref_voxels;         /* the reference's grid; 0 = 50 (quick) / 100 */
     bool progress;          /* progress bar on stderr */
     unsigned long long seed;
+    bool generic_loop;      /* the ray caster's generic inner loop (cloud_bake/raycast.h) */
 } cu_report_desc;
 
 /* Runs every sweep, writes DIR/<sweep>.csv, DIR/<sweep>.svg, DIR/pareto.svg, DIR/index.html and

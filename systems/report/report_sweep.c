@@ -217,12 +217,12 @@ static cu_status eval_volume(ctx *c, const cu_cloud_desc *cloud, const cu_bake_s
     cu_bake_timings t = {0};
     /* best of two loads: the machine is shared, the minimum is the least disturbed figure */
     double t0 = cu_now();
-    cu_status st = cu_cloud_volume_load(&cv, cloud, s, &c->sun, c->threads, &t, err);
+    cu_status st = cu_cloud_volume_load(&cv, cloud, s, &c->sun, c->threads, c->d->generic_loop, &t, err);
     if (st) return st;
     p->r.load_s = cu_now() - t0;
     cu_cloud_volume_unload(&cv);
     t0 = cu_now();
-    st = cu_cloud_volume_load(&cv, cloud, s, &c->sun, c->threads, &t, err);
+    st = cu_cloud_volume_load(&cv, cloud, s, &c->sun, c->threads, c->d->generic_loop, &t, err);
     if (st) return st;
     p->r.load_s = fmin(p->r.load_s, cu_now() - t0);
     p->r.mem_bytes = volume_bytes(&cv);
@@ -605,7 +605,7 @@ static cu_status orders_tau_sweep(ctx *c, const double *taus, int ntau, const in
             bM[k] = s.orders;
             cu_cloud_volume cv;
             double t0 = cu_now();
-            st = cu_cloud_volume_load(&cv, &cl, &s, &c->sun, c->threads, NULL, err);
+            st = cu_cloud_volume_load(&cv, &cl, &s, &c->sun, c->threads, c->d->generic_loop, NULL, err);
             if (st) break;
             ls[k] = cu_now() - t0;
             cu_camera cam = held_out_camera(c, eye, res);
@@ -939,7 +939,7 @@ cu_status cu_report_run(const cu_report_desc *d, cu_error *err) {
     cu_bake_settings bs = c->base;
     bs.resolution = c->res;
     double t0 = cu_now();
-    st = cu_cloud_volume_load(&cv, &c->cloud, &bs, &c->sun, c->threads, NULL, err);
+    st = cu_cloud_volume_load(&cv, &c->cloud, &bs, &c->sun, c->threads, c->d->generic_loop, NULL, err);
     if (st) { free(all); goto out; }
     double load_s = cu_now() - t0;
     progress(c, "light field");

@@ -100,7 +100,7 @@ int cu_fuzz_script(const uint8_t *data, size_t size) {
     if (!text) return 0;
     cu_play_script s;
     cu_error err = {0};
-    int st = cu_play_script_load_memory(&s, text, size, "fuzz-script.json", ".", &err);
+    int st = cu_play_script_load_memory(&s, text, size, "fuzz-script.json", ".", NULL, &err);
     if (st == 0) {
         /* What `cumulus play` does next without a renderer: apply every action to the default
          * scene and evaluate the camera path, so the validated values are also used. */

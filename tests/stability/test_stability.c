@@ -539,7 +539,7 @@ static double bake_time(double tau) {
         cu_cloud_volume cv;
         cu_error err = {0};
         double t0 = cu_now();
-        if (cu_cloud_volume_load(&cv, &c, &bs, &sun, 1, NULL, &err)) return NAN;
+        if (cu_cloud_volume_load(&cv, &c, &bs, &sun, 1, false, NULL, &err)) return NAN;
         cu_bake_view v;
         cu_image img = {0};
         for (int i = 0; i < 4; i++) {

@@ -112,7 +112,7 @@ TEST(bake, yaw_rotates_observers_and_sun_into_object_space) {
     f.scene.sun.direction[2] = 0.52915;
     cu_bake_settings s = cu_scene_cloud_bake(&f.scene, 0);
     cu_cloud_volume a, b;
-    CHECK_EQ_INT(cu_cloud_volume_load(&a, &f.cloud[0], &s, &f.scene.sun, 2, NULL, NULL), 0);
+    CHECK_EQ_INT(cu_cloud_volume_load(&a, &f.cloud[0], &s, &f.scene.sun, 2, false, NULL, NULL), 0);
     cu_cloud_desc yawed = f.cloud[0];
     yawed.yaw = 90;
     cu_sun sun2 = f.scene.sun;
@@ -120,7 +120,7 @@ TEST(bake, yaw_rotates_observers_and_sun_into_object_space) {
     sun2.direction[0] = l.x;
     sun2.direction[1] = l.y;
     sun2.direction[2] = l.z;
-    CHECK_EQ_INT(cu_cloud_volume_load(&b, &yawed, &s, &sun2, 2, NULL, NULL), 0);
+    CHECK_EQ_INT(cu_cloud_volume_load(&b, &yawed, &s, &sun2, 2, false, NULL, NULL), 0);
     CHECK_NEAR(a.sun_object.x, b.sun_object.x, 1e-12);
     CHECK_NEAR(a.sun_object.z, b.sun_object.z, 1e-12);
     cu_bake_view va, vb;

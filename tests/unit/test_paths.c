@@ -63,13 +63,22 @@ TEST(paths_rule, relative_absolute_climbing_and_the_asset_root) {
     /* Inside the shipped assets tree a name may climb to the tree's top, not above it. */
     char assets[1024];
     snprintf(assets, sizeof assets, "%s/assets/scripts", CUMULUS_SOURCE_DIR);
-    unsetenv("CUMULUS_ASSETS");
     CHECK_EQ_INT(cu_path_resolve(assets, "../scenes/single_cloud.json", "script", false, out, sizeof out, &err), 0);
     CHECK(strstr(out, "/assets/scripts/../scenes/single_cloud.json") != NULL);
     CHECK_EQ_INT(cu_path_resolve(assets, "../../CMakeLists.txt", "script", false, out, sizeof out, &err),
                  CU_EXIT_INPUT);
     CHECK_STR(err.msg, "../../CMakeLists.txt: path leaves the asset root (use --allow-any-path)");
     CHECK_EQ_INT(cu_path_resolve(assets, "../scenes/../../x", "script", false, out, sizeof out, &err), CU_EXIT_INPUT);
+    /* Another tree given by the caller (cumulus: $CUMULUS_ASSETS) is the root of its own files, and
+     * the default tree is then an ordinary folder. */
+    const char *pack = tmp("pack_assets"), *scripts = tmp("pack_assets/scripts");
+    CHECK_EQ_INT(cu_mkdirs(scripts, NULL), 0);
+    CHECK_EQ_INT(cu_path_resolve_in(pack, scripts, "../scenes/a.json", "script", false, out, sizeof out, &err), 0);
+    CHECK(strstr(out, "/scripts/../scenes/a.json") != NULL);
+    CHECK_EQ_INT(cu_path_resolve(scripts, "../scenes/a.json", "script", false, out, sizeof out, &err), CU_EXIT_INPUT);
+    CHECK_EQ_INT(cu_path_resolve_in(pack, assets, "../scenes/single_cloud.json", "script", false, out, sizeof out, &err),
+                 CU_EXIT_INPUT);
+    CHECK_STR(err.msg, "../scenes/single_cloud.json: path leaves the script's folder (use --allow-any-path)");
 }
 
 TEST(paths_rule, json_positions) {
@@ -84,7 +93,7 @@ TEST(paths_rule, json_positions) {
 /* ---- playthrough scripts ----------------------------------------------------------------------- */
 
 static cu_status load_script(const char *text, cu_play_script *s, cu_error *err) {
-    return cu_play_script_load_memory(s, text, strlen(text), "h.json", "pack", err);
+    return cu_play_script_load_memory(s, text, strlen(text), "h.json", "pack", NULL, err);
 }
 
 TEST(paths_script, hostile_names_refused_with_position) {
@@ -124,7 +133,7 @@ TEST(paths_script, hostile_names_refused_with_position) {
     cu_paths_contained = true;
     char p[1024];
     snprintf(p, sizeof p, "%s/assets/scripts/circle.json", CUMULUS_SOURCE_DIR);
-    CHECK_MSG(cu_play_script_load_file(&s, p, &err) == 0, "%s", err.msg);
+    CHECK_MSG(cu_play_script_load_file(&s, p, NULL, &err) == 0, "%s", err.msg);
     CHECK(strstr(s.scene, "assets/scripts/../scenes/single_cloud.json") != NULL);
     cu_play_script_free(&s);
     cu_paths_contained = false;

@@ -623,7 +623,7 @@ TEST(plan, reduced_resolution_view_equals_the_minified_full_view) {
     st.resolution = 128;
     cu_cloud_volume cv;
     cu_error err = {0};
-    CHECK_MSG(cu_cloud_volume_load(&cv, &s.clouds[0], &st, &s.sun, 0, NULL, &err) == 0, "%s", err.msg);
+    CHECK_MSG(cu_cloud_volume_load(&cv, &s.clouds[0], &st, &s.sun, 0, false, NULL, &err) == 0, "%s", err.msg);
     double worst_ss = 0, worst_point = 0, mean_point = 0;
     int checked = 0;
     for (int view = 0; view < 2; view++) {

@@ -125,7 +125,7 @@ static cu_play_host fake_host(fake *f) {
 #define SCENE CUMULUS_SOURCE_DIR "/assets/scenes/single_cloud.json"
 
 static cu_status load(cu_play_script *s, const char *text, cu_error *err) {
-    return cu_play_script_load_memory(s, text, strlen(text), "t.json", cu_test_tmpdir(), err);
+    return cu_play_script_load_memory(s, text, strlen(text), "t.json", cu_test_tmpdir(), NULL, err);
 }
 
 /* Run text against a fake host; returns the exit code of cumulus play. */
@@ -540,7 +540,7 @@ TEST(play_script, survives_mutations) {
         }
         cu_play_script s;
         cu_error err = {0};
-        cu_status st = cu_play_script_load_memory(&s, m, len, "t.json", cu_test_tmpdir(), &err);
+        cu_status st = cu_play_script_load_memory(&s, m, len, "t.json", cu_test_tmpdir(), NULL, &err);
         if (st == 0) {
             ok++;
             cu_play_script_free(&s);

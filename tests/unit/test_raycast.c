@@ -411,6 +411,11 @@ TEST(raycast, simd_and_generic_loops_agree) {
     cu_image_free(&b);
     v.simd = had;
     cu_volume_fini(&v);
+    /* the desc picks the generic loop for one volume, whatever the CPU has */
+    d.generic_loop = true;
+    CHECK_EQ_INT(cu_volume_init(&v, &d, NULL), 0);
+    CHECK(!v.simd);
+    cu_volume_fini(&v);
     free_light(&lf);
     cu_grid_free(&g);
 }
