@@ -518,7 +518,9 @@ static void plan_cloud(const cu_scene *s, const cu_plan_inputs *in, const cam *k
     pc->max_pixels = a.pmax;
     pc->visible = a.seen || edited;
 
-    char swhy[160] = "";
+    /* why the shadow shows or not: quoted in why_under and why_trans after a prefix of at most 27
+     * bytes, so 128 (127 characters) always fits their 160 */
+    char swhy[128] = "";
     pc->casts_shadow = shadows_on && (edited || in->script_edits_sun || shadow_visible(s, k, c, R, swhy, sizeof swhy));
     if (shadows_on && (edited || in->script_edits_sun))
         snprintf(swhy, sizeof swhy, "the script %s", edited ? "edits this cloud" : "moves the sun");

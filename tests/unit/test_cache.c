@@ -63,7 +63,7 @@ static int held_version(cu_disk_cache *dc, uint64_t hash, int level, int nfiles,
         for (int k = 0; all && k < nfiles; k++) {
             unsigned char want[4096];
             size_t wn = make_content(want, sizeof want, v, k);
-            char p[2048], name[16];
+            char p[2048], name[32]; /* "view_%d.png" of any int */
             snprintf(name, sizeof name, "view_%d.png", k);
             cu_cache_entry_path(&e, name, p, sizeof p);
             size_t n = 0;
