@@ -24,8 +24,8 @@ void cu_command_register(const char *name, const char *usage, const char *summar
     }                                                                                  \
     static int ident(int argc, char **argv)
 
-/* The settings main reads once, before any command runs, from the environment; the commands pass
- * them down in the descs of the libraries (docs/contract.md §6). */
+/* The settings main reads once from the environment, before any command runs; the commands pass
+ * them down in the libraries' descs (no library reads CUMULUS_* itself). */
 typedef struct cu_app_settings {
     const char *assets_dir; /* $CUMULUS_ASSETS: the shipped assets tree (shaders, and the root a
                              * name in a shipped script may climb to); NULL: the libraries' default */

@@ -31,7 +31,8 @@ void cu_app_clouds_set_plan_inputs(cu_clouds_plan_inputs_fn fn, void *user);
 void cu_app_clouds_set_watch(const char *scene_path);
 
 /* The gfx settings of every GL session of the commands: CUMULUS_GFX_DIRECT=0 = the HDR + present
- * path everywhere (cu_gfx_desc.hdr_always, for comparisons). */
+ * path everywhere (cu_gfx_desc.hdr_always, for comparisons); the shaders from cu_app.assets_dir
+ * ($CUMULUS_ASSETS, cli.h). */
 const cu_gfx_desc *cu_app_gfx_desc(void);
 
 #endif

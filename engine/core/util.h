@@ -64,7 +64,7 @@ bool cu_fault_io_hit(void);
  * A name is relative to the folder of the file that names it (`folder`; NULL: the current
  * folder). Unless allow_any, absolute names are refused, and so are ".." segments that climb out
  * of the asset root: the folder itself, or, for a file inside the shipped assets tree
- * (`assets_dir`, cu_assets_dir), that tree (so assets/scripts/x.json may
+ * (`assets_dir`; NULL: the default of cu_assets_dir), that tree (so assets/scripts/x.json may
  * name ../scenes/y.json). The check is on the text: "a/../b" is "b", symbolic links are trusted
  * like the folder holding them. Empty names and names of a folder ("a/..") are refused even with
  * allow_any. `kind` names the naming file in messages ("scene", "script", "manifest"). out gets
