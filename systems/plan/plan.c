@@ -518,7 +518,9 @@ static void plan_cloud(const cu_scene *s, const cu_plan_inputs *in, const cam *k
     pc->max_pixels = a.pmax;
     pc->visible = a.seen || edited;
 
-    char swhy[160] = "";
+    /* why the shadow shows or not: quoted in why_under and why_trans after a prefix of at most 27
+     * bytes, so 128 (127 characters) always fits their 160 */
+    char swhy[128] = "";
     pc->casts_shadow = shadows_on && (edited || in->script_edits_sun || shadow_visible(s, k, c, R, swhy, sizeof swhy));
     if (shadows_on && (edited || in->script_edits_sun))
         snprintf(swhy, sizeof swhy, "the script %s", edited ? "edits this cloud" : "moves the sun");
@@ -724,7 +726,7 @@ void cu_plan_scene_release(cu_scene *out) {
 /* ---- calibration ------------------------------------------------------------------------------ */
 
 cu_status cu_plan_calibrate(const cu_scene *scene, const char *tmp_dir, int voxels, int res, int threads,
-                            cu_plan_costs *out, cu_error *err) {
+                            bool generic_loop, cu_plan_costs *out, cu_error *err) {
     static const char *text =
         "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]},\n"
         " \"bake\": {\"views\": 8},\n"
@@ -739,7 +741,8 @@ cu_status cu_plan_calibrate(const cu_scene *scene, const char *tmp_dir, int voxe
         if (st) return st;
         scene = &own;
     }
-    cu_bake_desc d = {.scene = scene, .out_dir = tmp_dir, .threads = threads, .voxels = voxels, .resolution = res};
+    cu_bake_desc d = {.scene = scene, .out_dir = tmp_dir, .threads = threads, .voxels = voxels, .resolution = res,
+                      .generic_loop = generic_loop};
     cu_bake_report r;
     cu_status st = cu_bake_scene(&d, &r, err);
     if (!st) {
