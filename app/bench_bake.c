@@ -100,12 +100,12 @@ CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views
         /* process CPU: on a shared machine wall time measures the neighbours too; CPU time divided by
          * the threads is what the stage would take on two free cores (if it scales) */
         double c0 = cu_process_cpu_seconds();
-        double t0 = cu_now();
+        double t0 = cu_wall_seconds();
         if (cu_cloud_voxelize(&cloud, s.voxels, T, &g, &err)) {
             fprintf(stderr, "%s\n", err.msg);
             return 3;
         }
-        double t = cu_now() - t0, c = cu_process_cpu_seconds() - c0;
+        double t = cu_wall_seconds() - t0, c = cu_process_cpu_seconds() - c0;
         if (t < gen) gen = t;
         if (c < gen_cpu) gen_cpu = c;
         if (k + 1 < repeat) cu_grid_free(&g);
@@ -119,12 +119,12 @@ CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views
     cu_cloud_volume cv;
     for (int k = 0; k < repeat; k++) {
         memset(&lt, 0, sizeof lt);
-        double t0 = cu_now();
+        double t0 = cu_wall_seconds();
         if (cu_cloud_volume_load(&cv, &cloud, &s, &scene.sun, T, cu_app.generic_loop, &lt, &err)) {
             fprintf(stderr, "%s\n", err.msg);
             return 3;
         }
-        double t = cu_now() - t0;
+        double t = cu_wall_seconds() - t0;
         if (t < light_best) {
             light_best = t;
             best_lt = lt;
@@ -140,16 +140,16 @@ CU_BENCH(bench_bake, "bake", "paper configuration: 100^3 voxels, 256^2, 32 views
     for (int k = 0; k < repeat; k++) {
         cu_image img;
         double c0 = cu_process_cpu_seconds();
-        double t0 = cu_now();
+        double t0 = cu_wall_seconds();
         cu_volume_render(&cv.volume, &v.camera, cv.irradiance, T, &img, &samples, NULL);
-        double t = cu_now() - t0, c = cu_process_cpu_seconds() - c0;
+        double t = cu_wall_seconds() - t0, c = cu_process_cpu_seconds() - c0;
         if (t < view_best) view_best = t;
         if (c < view_cpu) view_cpu = c;
         cu_image_free(&img);
-        t0 = cu_now();
+        t0 = cu_wall_seconds();
         cu_volume_render_transmittance(&cv.volume, cu_v3_make(0, 0, 0), sm.right_obj, sm.up_obj, sm.dir_obj, sm.size,
                                        sm.resolution, T, &img, NULL);
-        t = cu_now() - t0;
+        t = cu_wall_seconds() - t0;
         if (t < trans_best) trans_best = t;
         cu_image_free(&img);
     }

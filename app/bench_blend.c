@@ -76,15 +76,15 @@ CU_BENCH(bench_blend, "blend", "CPU blend + billboard system for 10 .. 100000 cl
         const int reps = n < 10000 ? 10000 / n : 1;
         double *times = malloc(sizeof(double) * MAX_SAMPLES), *cpu = malloc(sizeof(double) * MAX_SAMPLES);
         int samples = 0;
-        double start = cu_now();
-        while (samples < MAX_SAMPLES && (samples < 5 || cu_now() - start < min_time)) {
+        double start = cu_wall_seconds();
+        while (samples < MAX_SAMPLES && (samples < 5 || cu_wall_seconds() - start < min_time)) {
             cu_v3 eye = cu_v3_make(-3000 + samples * 0.37, 50, samples * 0.11);
             cu_v3 fwd = cu_v3_make(1, 0.3, 0.001 * (samples % 7));
             for (int i = 0; i < n; i++) in[i].eye = eye, in[i].view_dir = fwd;
-            double t0 = cu_now(), c0 = cu_thread_cpu_seconds();
+            double t0 = cu_wall_seconds(), c0 = cu_thread_cpu_seconds();
             for (int f = 0; f < reps; f++) cu_blend_compute_batch(in, n, out);
             cpu[samples] = (cu_thread_cpu_seconds() - c0) / reps;
-            times[samples++] = (cu_now() - t0) / reps;
+            times[samples++] = (cu_wall_seconds() - t0) / reps;
             sink += out[samples % n].weight[0];
         }
         qsort(times, (size_t)samples, sizeof *times, cmp_double);
@@ -103,8 +103,8 @@ CU_BENCH(bench_blend, "blend", "CPU blend + billboard system for 10 .. 100000 cl
                 cu_blend_attach(w, &m, cu_entity_create(w), &c);
             }
             int es = 0;
-            start = cu_now();
-            while (es < MAX_SAMPLES && (es < 5 || cu_now() - start < min_time)) {
+            start = cu_wall_seconds();
+            while (es < MAX_SAMPLES && (es < 5 || cu_wall_seconds() - start < min_time)) {
                 m.observer.eye = cu_v3_make(-3000 + es * 0.37, 50, es * 0.11);
                 m.observer.view_dir = cu_v3_make(1, 0.3, 0.001 * (es % 7));
                 double c0 = cu_thread_cpu_seconds();

@@ -46,14 +46,14 @@ static int frame_time(const cu_scene *sc, int w, int h, int frames) {
         printf("frame: no GL (%s)\n", err.msg);
         return 0;
     }
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     cu_gfx_scene gs;
     if (cu_gfx_scene_make(&gs, sc, cu_app_clouds(), &err)) {
         printf("frame: %s\n", err.msg);
         cu_gfx_session_end(&s);
         return CU_EXIT_IO;
     }
-    double t_make = cu_now() - t0;
+    double t_make = cu_wall_seconds() - t0;
     for (int i = 0; i < 1000; i++) {
         cu_gfx_frame_begin();
         if (cu_gfx_query_stats().pending_uploads == 0) break;
@@ -73,13 +73,13 @@ static int frame_time(const cu_scene *sc, int w, int h, int frames) {
         v.eye[2] += 200 * cos(a);
         for (int pass = 0; pass < 2; pass++) {
             cu_gfx_frame_begin();
-            double f0 = cu_now();
+            double f0 = cu_wall_seconds();
             cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
             if (pass == 0 && src && src->frame) clouds = f.cloud_count = src->frame(gs.clouds_user, &v, &f.clouds);
             if (pass == 1) f.shadow.id = 0;
             cu_renderer_draw(t, 0, 0, &f, &err);
             cu_gfx_finish();
-            (pass == 0 ? with : without)[k] = cu_now() - f0;
+            (pass == 0 ? with : without)[k] = cu_wall_seconds() - f0;
         }
     }
     if (with && without)
@@ -101,8 +101,8 @@ static void measure(cu_clouds *m, cu_world *w, int n, double min_time, bool cull
                     int *frames_out, int *visible) {
     double *ts = NULL, *tq = NULL, *tw = NULL;
     int cap = 0, samples = 0, per = n >= 10000 ? 1 : 10000 / n, frame = 0, nq = 0;
-    double t_start = cu_now();
-    while (cu_now() - t_start < min_time || samples < 5) {
+    double t_start = cu_wall_seconds();
+    while (cu_wall_seconds() - t_start < min_time || samples < 5) {
         if (samples == cap) {
             cap = cap ? 2 * cap : 64;
             double *a1 = realloc(ts, sizeof *ts * (size_t)cap), *a2 = realloc(tq, sizeof *tq * (size_t)cap),
@@ -112,7 +112,7 @@ static void measure(cu_clouds *m, cu_world *w, int n, double min_time, bool cull
             if (a3) tw = a3;
             if (!a1 || !a2 || !a3) break;
         }
-        double a = 0, b = 0, w0 = cu_now();
+        double a = 0, b = 0, w0 = cu_wall_seconds();
         for (int f = 0; f < per; f++, frame++) {
             double ang = 0.001 * frame;
             cu_v3 eye = cu_v3_make(3000 * cos(ang), 300 + 50 * sin(ang), 3000 * sin(ang)), look = cu_v3_make(0, 1500, 0);
@@ -129,7 +129,7 @@ static void measure(cu_clouds *m, cu_world *w, int n, double min_time, bool cull
         }
         ts[samples] = a / per;
         tq[samples] = b / per;
-        tw[samples] = (cu_now() - w0) / per;
+        tw[samples] = (cu_wall_seconds() - w0) / per;
         samples++;
     }
     *ms = 1e3 * median(ts, samples);

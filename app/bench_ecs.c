@@ -78,9 +78,9 @@ CU_BENCH(bench_ecs, "ecs", "iterate 100k entities with two components (target <=
     const double dt = 1.0 / 64.0; /* exact in binary: the check below is exact */
     for (int k = 0; k < 20; k++) cu_world_progress(w, dt); /* warm caches */
     for (int k = 0; k < passes; k++) {
-        double t0 = cu_now();
+        double t0 = cu_wall_seconds();
         cu_world_progress(w, dt);
-        ms[k] = (cu_now() - t0) * 1e3;
+        ms[k] = (cu_wall_seconds() - t0) * 1e3;
     }
     /* The passes did the work: every position moved by (20 + passes) steps. */
     int total = 20 + passes, wrong = 0;

@@ -89,11 +89,11 @@ static frame_times time_frames(cu_target t, const cu_frame_desc *f, int frames) 
     cu_gfx_finish();
     double c0 = cu_process_cpu_seconds();
     for (int i = 0; i < frames; i++) {
-        double t0 = cu_now();
+        double t0 = cu_wall_seconds();
         cu_gfx_frame_begin();
         cu_renderer_draw(t, 0, 0, f, &err);
         cu_gfx_finish();
-        ms[i] = (cu_now() - t0) * 1000.0;
+        ms[i] = (cu_wall_seconds() - t0) * 1000.0;
         sum += ms[i];
     }
     o.cpu_ms = (cu_process_cpu_seconds() - c0) * 1000.0 / frames;
@@ -149,25 +149,25 @@ CU_BENCH(bench_frame, "frame", "frame time of the default scene at 1280x720 (hea
     for (int k = 0; k < 3 && scene.has_terrain; k++) {
         cu_heightfield hf;
         cu_terrain_mesh tm;
-        double t0 = cu_now();
+        double t0 = cu_wall_seconds();
         if (cu_terrain_generate(&scene.terrain, &hf, &err)) break;
-        double t1 = cu_now();
+        double t1 = cu_wall_seconds();
         if (cu_terrain_build_mesh(&hf, &tm, &err) == 0) cu_terrain_mesh_free(&tm);
-        double t2 = cu_now();
+        double t2 = cu_wall_seconds();
         cu_heightfield_free(&hf);
         if (t1 - t0 < gen_best) gen_best = t1 - t0;
         if (t2 - t1 < mesh_best) mesh_best = t2 - t1;
     }
     cu_renderer_set_shortcuts(shortcuts);
     cu_gfx_scene gs;
-    double tm0 = cu_now();
+    double tm0 = cu_wall_seconds();
     if ((st = cu_gfx_scene_make(&gs, &scene, cu_app_clouds(), &err))) {
         cu_cli_error("bench", "frame: %s", err.msg);
         cu_gfx_session_end(&sess);
         cu_scene_free(&scene);
         return st;
     }
-    double scene_make_s = cu_now() - tm0;
+    double scene_make_s = cu_wall_seconds() - tm0;
     cu_target t = cu_gfx_target_make(w, h);
     cu_view_desc v = {.fov = scene.camera.fov, .near_plane = scene.camera.near_plane,
                       .far_plane = scene.camera.far_plane};

@@ -88,7 +88,7 @@ static int frames_gl(const cu_scene *sc, int W, int H, int idle_frames, double *
     }
     cu_app_clouds_set_async(true);
     cu_gfx_scene gs;
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     if (cu_gfx_scene_make(&gs, sc, cu_app_clouds(), &err)) {
         printf("reload bench: %s\n", err.msg);
         cu_gfx_session_end(&s);
@@ -112,21 +112,21 @@ static int frames_gl(const cu_scene *sc, int W, int H, int idle_frames, double *
     for (int k = 0; busy && idle && busy_clouds && ni < idle_frames; k++) {
         int pending = src && src->pending ? src->pending(gs.clouds_user) : 0;
         cu_gfx_frame_begin();
-        double f0 = cu_now();
+        double f0 = cu_wall_seconds();
         cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
         if (src && src->frame) f.cloud_count = src->frame(gs.clouds_user, &v, &f.clouds);
         cu_renderer_draw(t, 0, 0, &f, &err);
         cu_gfx_finish();
-        double dt = cu_now() - f0;
+        double dt = cu_wall_seconds() - f0;
         if (pending > 0 && nb < cap) {
             busy_clouds[nb] = f.cloud_count;
             busy[nb++] = dt;
         } else if (pending == 0) {
-            if (t_baked == 0) t_baked = cu_now() - t0;
+            if (t_baked == 0) t_baked = cu_wall_seconds() - t0;
             idle_clouds = f.cloud_count;
             idle[ni++] = dt;
         }
-        if (cu_now() - t0 > 600) break;
+        if (cu_wall_seconds() - t0 > 600) break;
     }
     /* the busy frames that drew the same sky as the idle ones (every cloud, some at preview):
      * llvmpipe's fill cost grows with the clouds drawn, so this is the fair comparison */
@@ -162,20 +162,20 @@ static int frames_cpu(const cu_scene *sc, int idle_frames, double *busy_ms, doub
     cu_clouds_spawn(m);
     int cap = 1 << 16, nb = 0, ni = 0;
     double *busy = malloc(sizeof(double) * (size_t)cap), *idle = malloc(sizeof(double) * (size_t)idle_frames);
-    double t0 = cu_now(), t_baked = 0;
-    while (busy && idle && ni < idle_frames && cu_now() - t0 < 600) {
+    double t0 = cu_wall_seconds(), t_baked = 0;
+    while (busy && idle && ni < idle_frames && cu_wall_seconds() - t0 < 600) {
         int pending = cu_clouds_incomplete(m);
-        double f0 = cu_now();
+        double f0 = cu_wall_seconds();
         cu_clouds_set_view(m, cu_v3_from(sc->camera.eye), cu_v3_from(sc->camera.look), 60, 16.0 / 9);
         cu_clouds_update(m);
         cu_world_progress(w, 1.0 / 60);
         cu_jobs_dowork(0, 0.002);
         const cu_cloud_quad *q;
         cu_clouds_quads(m, &q);
-        double dt = cu_now() - f0;
+        double dt = cu_wall_seconds() - f0;
         if (pending > 0 && nb < cap) busy[nb++] = dt;
         else if (pending == 0) {
-            if (t_baked == 0) t_baked = cu_now() - t0;
+            if (t_baked == 0) t_baked = cu_wall_seconds() - t0;
             idle[ni++] = dt;
         }
         sleep_s(1.0 / 60 - dt);
@@ -243,14 +243,14 @@ static int edit_latency(int voxels, int res, int views, int orders, bool default
     if (!m) return -1;
     cu_clouds_spawn(m);
     cu_clouds_set_view(m, cu_v3_from(sc.camera.eye), cu_v3_from(sc.camera.look), 60, 16.0 / 9);
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     cu_clouds_bake_all(m, w, 600);
     printf("paper-sized cloud (%d^3 voxels, %d^2, %d views, orders %d", voxels, res, views, sc.bake.orders);
     if (default_light)
         printf(", the default scene's light: ms_photons %d, ms_voxels %d, ms_phase %s, ambient %g/%g", sc.bake.ms_photons,
                sc.bake.ms_voxels, sc.bake.ms_phase == CU_MS_FLUX ? "flux" : sc.bake.ms_phase == CU_MS_LOBES ? "lobes" : "isotropic",
                sc.sun.ambient[0], sc.sun.ambient[1]);
-    printf("): first bake %.2f s\n", cu_now() - t0);
+    printf("): first bake %.2f s\n", cu_wall_seconds() - t0);
     double *tp = calloc((size_t)edits, sizeof *tp), *tf = calloc((size_t)edits, sizeof *tf);
     double *ts = calloc((size_t)edits, sizeof *ts);
     cu_cloud_desc d;
@@ -258,26 +258,26 @@ static int edit_latency(int voxels, int res, int views, int orders, bool default
         if (!cu_reflect_copy(&cu_type_cloud, &d, &sc.clouds[0])) break;
         for (int k = 0; k < d.ellipsoid_count; k++)
             for (int c = 0; c < 3; c++) d.ellipsoids[k].radii[c] *= 1.0 + 0.1 * (e + 1);
-        double te = cu_now();
+        double te = cu_wall_seconds();
         cu_clouds_edit(m, 0, &d);
         cu_reflect_free(&cu_type_cloud, &d);
         double seen_preview = 0, seen_full = 0, seen_screen = 0;
-        while (cu_now() - te < 120) {
-            double f0 = cu_now();
+        while (cu_wall_seconds() - te < 120) {
+            double f0 = cu_wall_seconds();
             cu_clouds_update(m);
             cu_world_progress(w, 1.0 / 60);
             cu_jobs_dowork(0, 0.002);
             const cu_cloud_quad *q;
             int nq = cu_clouds_quads(m, &q);
             cu_clouds_set_info si = cu_clouds_query_set(m, 0);
-            double now = cu_now();
+            double now = cu_wall_seconds();
             if (!seen_preview && nq > 0 && si.state >= CU_VIEWS_PREVIEW) seen_preview = now - te;
             if (!seen_screen && nq > 0 && si.t_onscreen_full > 0) seen_screen = now - te;
             if (si.state == CU_VIEWS_FULL) {
                 seen_full = now - te;
                 break;
             }
-            sleep_s(1.0 / 60 - (cu_now() - f0));
+            sleep_s(1.0 / 60 - (cu_wall_seconds() - f0));
         }
         tp[e] = 1e3 * seen_preview;
         ts[e] = 1e3 * seen_screen;

@@ -53,7 +53,7 @@ static void bar_draw(bar *b, int done, int total) {
     for (int i = 0; i < 30; i++) cells[i] = i < fill ? '#' : '.';
     cells[30] = 0;
     fprintf(stderr, "%s%-6s [%s] %3d%%  %d/%d  %.1f s%s", b->tty ? "\r" : "", b->label, cells, pct, done, total,
-            cu_now() - b->t0, b->tty && done != total ? "" : "\n");
+            cu_wall_seconds() - b->t0, b->tty && done != total ? "" : "\n");
     fflush(stderr);
 }
 
@@ -324,7 +324,7 @@ CU_COMMAND(cmd_demo, "demo", "[--out DIR] [--threads T] [--cache DIR] [--views N
     fprintf(stderr, "cumulus: the main job — bake the default scene (%d clouds), fly over it, write %s/index.html\n",
             scene.cloud_count, dir);
     /* 1. bake (paper §5–6.1) */
-    bar bb = {.label = "bake", .t0 = cu_now(), .last_pct = -1, .tty = isatty(2)};
+    bar bb = {.label = "bake", .t0 = cu_wall_seconds(), .last_pct = -1, .tty = isatty(2)};
     cu_bake_desc bd = {.scene = &scene, .out_dir = bake_dir, .cache_dir = cache_dir, .threads = threads, .views = views,
                        .resolution = res, .voxels = voxels, .progress = bake_progress, .progress_user = &bb,
                        .generic_loop = cu_app.generic_loop};
@@ -333,10 +333,10 @@ CU_COMMAND(cmd_demo, "demo", "[--out DIR] [--threads T] [--cache DIR] [--views N
     demo_info info = {.scene = &scene, .bake = &br, .script = &script, .renderer = "none"};
     cu_bake_settings bs = cu_bake_settings_for(&bd, 0);
     info.bs = &bs;
-    double b0 = cu_now();
+    double b0 = cu_wall_seconds();
     cu_error berr = {0};
     info.bake_ok = cu_bake_scene(&bd, &br, &berr) == 0;
-    info.bake_wall = cu_now() - b0;
+    info.bake_wall = cu_wall_seconds() - b0;
     if (!info.bake_ok) {
         snprintf(info.bake_msg, sizeof info.bake_msg, "%s", berr.msg);
         cu_cli_error("demo", "bake: %s", berr.msg);
@@ -361,7 +361,7 @@ CU_COMMAND(cmd_demo, "demo", "[--out DIR] [--threads T] [--cache DIR] [--views N
     /* the cloud source loads matching clouds from a bake folder named by CUMULUS_BAKE_DIR
      * (systems/billboard_gl/cloud_source.h) instead of baking them a second time */
     if (info.bake_ok && !getenv("CUMULUS_BAKE_DIR")) setenv("CUMULUS_BAKE_DIR", bake_dir, 1);
-    bar pb = {.label = "frames", .t0 = cu_now(), .last_pct = -1, .tty = isatty(2)};
+    bar pb = {.label = "frames", .t0 = cu_wall_seconds(), .last_pct = -1, .tty = isatty(2)};
     sh.bar = &pb;
     cu_play_host host;
     cu_play_gl *gl = NULL;

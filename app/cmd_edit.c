@@ -84,7 +84,7 @@ static bool source_make(ed_source *s, const cu_edoc *d) {
         return false;
     }
     source_synced(s, d);
-    s->t_made = s->module_since = cu_now();
+    s->t_made = s->module_since = cu_wall_seconds();
     return true;
 }
 
@@ -143,7 +143,7 @@ static int source_apply(ed_source *s, const cu_edoc *d) {
         }
         /* the source may have made its module again (a changed plan), possibly at the same address:
          * its sets then carry no edit time, this stands for it */
-        s->module_since = cu_now();
+        s->module_since = cu_wall_seconds();
     } else {
         for (int k = 0; k < ne; k++)
             if (cu_clouds_edit(m, edits[k], &n->clouds[edits[k]]) == 0) changed++;
@@ -471,7 +471,7 @@ CU_COMMAND(cmd_edit, "edit",
     cu_ovl ovl = {0};
     ed_stats stats = {0};
     bool want_rebuild = false, was_in_tx = false, tx_rebake = false, front_stale = false;
-    double last_apply = 0, last_rebake = 0, last_live = 0, t_prev = cu_now(), t_title = 0;
+    double last_apply = 0, last_rebake = 0, last_live = 0, t_prev = cu_wall_seconds(), t_title = 0;
     int script_pos = 0, rc = 0, reloads = 0, reload_waits = 0;
     bool scripted = script_path != NULL;
     if (bench && !script_path && doc.scene.cloud_count > 0) {
@@ -492,7 +492,7 @@ CU_COMMAND(cmd_edit, "edit",
     double wait_since = -1;
     bool wait_said = false;
     for (;; frame++) {
-        double now = cu_now(), dt = now - t_prev;
+        double now = cu_wall_seconds(), dt = now - t_prev;
         t_prev = now;
         if (dt > 0.25) dt = 0.25;
         cu_ed_event evs[256];
@@ -722,19 +722,19 @@ CU_COMMAND(cmd_edit, "edit",
             rc = CU_EXIT_IO;
         }
         cu_window_swap(sess.win);
-        bench_check(&stats, &front, front_stale || back.user != NULL, cu_now(), bench);
-        double ft = cu_now() - now;
+        bench_check(&stats, &front, front_stale || back.user != NULL, cu_wall_seconds(), bench);
+        double ft = cu_wall_seconds() - now;
         if (back.user || pend)
             stat_push(&stats.baking, &stats.n_baking, &stats.cap_baking, ft);
         else
             stat_push(&stats.idle, &stats.n_idle, &stats.cap_idle, ft);
-        if (cu_now() - t_title > 0.25 || doc.revision != shown_revision) {
+        if (cu_wall_seconds() - t_title > 0.25 || doc.revision != shown_revision) {
             char title[400];
             snprintf(title, sizeof title, "cumulus edit — %.150s%s — %s%.1f ms%s%s",
                      doc.path[0] ? doc.path : "default scene", doc.dirty ? " (unsaved)" : "",
                      back.user ? "baking — " : "", 1e3 * ft, app.status[0] ? " — " : "", app.status);
             cu_window_set_title(sess.win, title);
-            t_title = cu_now();
+            t_title = cu_wall_seconds();
             shown_revision = doc.revision;
         }
         if (last) break;

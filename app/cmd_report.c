@@ -59,7 +59,7 @@ CU_COMMAND(cmd_report, "report", "[SCENE] --out DIR [--quick] [--cloud I] [--res
     }
     d.scene = &s;
     d.out_dir = out;
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     st = cu_report_run(&d, &err);
     if (st) {
         cu_cli_error("report", "%s", err.msg);
@@ -85,7 +85,7 @@ CU_COMMAND(cmd_report, "report", "[SCENE] --out DIR [--quick] [--cloud I] [--res
         }
     }
     if (st) cu_cli_error("report", "check: %s", err.msg);
-    else printf("report: %s/index.html (%.1f s)\n", out, cu_now() - t0);
+    else printf("report: %s/index.html (%.1f s)\n", out, cu_wall_seconds() - t0);
     cu_scene_free(&s);
     return st;
 }

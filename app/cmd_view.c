@@ -134,7 +134,7 @@ CU_COMMAND(cmd_view, "view",
     }
     cu_target target = headless ? cu_gfx_target_make(w, h) : (cu_target){0};
     const cu_cloud_source *src = cu_app_clouds();
-    double t_prev = cu_now(), t_title = t_prev, t_reload = t_prev, acc = 0;
+    double t_prev = cu_wall_seconds(), t_title = t_prev, t_reload = t_prev, acc = 0;
     int acc_n = 0;
     for (int frame = 0; frames == 0 || frame < frames; frame++) {
         cu_input in;
@@ -143,7 +143,7 @@ CU_COMMAND(cmd_view, "view",
             cu_window_poll(sess.win, &in);
             if (in.close_requested || in.down[CU_KEY_ESCAPE]) break;
         }
-        double now = cu_now(), dt = now - t_prev;
+        double now = cu_wall_seconds(), dt = now - t_prev;
         t_prev = now;
         if (dt > 0.25) dt = 0.25;
         fly_update(&cam, &in, dt);
@@ -172,14 +172,14 @@ CU_COMMAND(cmd_view, "view",
             }
         }
         if (!headless) cu_window_swap(sess.win);
-        acc += cu_now() - now;
+        acc += cu_wall_seconds() - now;
         acc_n++;
-        if (!headless && cu_now() - t_title > 0.5) {
+        if (!headless && cu_wall_seconds() - t_title > 0.5) {
             char title[160];
             snprintf(title, sizeof title, "cumulus view — %.2f ms/frame (%.0f fps) — eye %.0f, %.0f, %.0f",
                      1000.0 * acc / acc_n, acc_n / acc, cam.eye.x, cam.eye.y, cam.eye.z);
             cu_window_set_title(sess.win, title);
-            t_title = cu_now();
+            t_title = cu_wall_seconds();
             acc = 0;
             acc_n = 0;
         }

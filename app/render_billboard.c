@@ -45,7 +45,7 @@ CU_RENDER_MODE(render_billboard, "billboard") {
         if (cu_gfx_query_stats().pending_uploads == 0) break;
     }
     if (src && src->frame) f.cloud_count = src->frame(gs.clouds_user, &v, &f.clouds);
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     if ((st = cu_renderer_draw(t, 0, 0, &f, &err)) || (st = cu_gfx_screenshot_png(t, 0, 0, a->out, &err))) {
         cu_cli_error("render", "billboard: %s", err.msg);
         rc = st;
@@ -66,7 +66,7 @@ CU_RENDER_MODE(render_billboard, "billboard") {
         printf("{\"mode\": \"billboard\", \"width\": %d, \"height\": %d, \"clouds\": %d, \"renderer\": \"%s\", "
                "\"terrain_cpu_s\": %.6f, \"frame_s\": %.6f}\n",
                a->width, a->height, f.cloud_count, cu_gfx_query_renderer(),
-               gs.terrain_generate_s + gs.terrain_mesh_s, cu_now() - t0);
+               gs.terrain_generate_s + gs.terrain_mesh_s, cu_wall_seconds() - t0);
 done:
     cu_gfx_target_destroy(t);
     cu_gfx_scene_destroy(&gs);

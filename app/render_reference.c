@@ -79,7 +79,7 @@ CU_RENDER_MODE(render_reference, "reference") {
         rc = CU_EXIT_IO;
         goto done;
     }
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     for (int i = 0; i < n; i++) {
         const cu_cloud_desc *c = &sc->clouds[i];
         cu_bake_settings b = cu_scene_cloud_bake(sc, i);
@@ -97,7 +97,7 @@ CU_RENDER_MODE(render_reference, "reference") {
         cd[i].albedo = c->albedo;
         cd[i].phase = b.phase;
     }
-    double t_vox = cu_now() - t0;
+    double t_vox = cu_wall_seconds() - t0;
     cu_ref_desc d = {.clouds = cd, .cloud_count = n, .max_order = a->max_order,
                      .ambient_sky = sc->sun.ambient[0], .ambient_ground = sc->sun.ambient[1]};
     memcpy(d.sun_dir, sc->sun.direction, sizeof d.sun_dir);

@@ -78,7 +78,7 @@ static int by_distance(const void *pa, const void *pb) {
 
 CU_RENDER_MODE(render_volume, "volume") {
     cu_scene *sc = a->scene;
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     int n = sc->cloud_count;
     cu_cloud_volume *cv = calloc((size_t)(n > 0 ? n : 1), sizeof *cv);
     int *order = calloc((size_t)(n > 0 ? n : 1), sizeof *order);
@@ -104,7 +104,7 @@ CU_RENDER_MODE(render_volume, "volume") {
         }
         order[i] = i;
     }
-    double t1 = cu_now();
+    double t1 = cu_wall_seconds();
     cu_camera cam = cu_camera_look(cu_v3_from(a->eye), cu_v3_from(a->look), a->fov, a->width, a->height);
     for (int i = 0; i < n; i++) cu_cloud_volume_aim(&cv[i], cam.eye, cam.fwd, a->threads); /* bake.ms_phase flux */
     g_sort_cv = cv;
@@ -119,7 +119,7 @@ CU_RENDER_MODE(render_volume, "volume") {
     }
     vol_ctx ctx = {cv, order, n, &cam, &sky, &clouds, &frame};
     cu_parallel_for(a->height, a->threads, vol_row, &ctx);
-    double t2 = cu_now();
+    double t2 = cu_wall_seconds();
     st = cu_image_write_png(&frame, a->out, &err);
     if (!st && a->float_prefix) st = cu_image_write_pfm_pair(&clouds, a->float_prefix, &err);
     if (st) {
@@ -131,7 +131,7 @@ CU_RENDER_MODE(render_volume, "volume") {
                "\"generator\": %.6f, \"pattern\": %.6f, \"absorption\": %.6f, \"scattering\": %.6f, \"raycast\": %.6f, "
                "\"total\": %.6f}}\n",
                n, a->width, a->height, t1 - t0, tim.generator, tim.pattern, tim.absorption, tim.scattering, t2 - t1,
-               cu_now() - t0);
+               cu_wall_seconds() - t0);
 done:
     for (int i = 0; i < loaded; i++) cu_cloud_volume_unload(&cv[i]);
     free(cv);

@@ -161,7 +161,7 @@ int main(int argc, char **argv) {
         g_current = full;
         cu_test_failures_in_case = 0;
         g_skipped_in_case = 0;
-        double t0 = cu_now();
+        double t0 = cu_wall_seconds();
         g_cases[i].fn();
         ran++;
         const char *verdict = "ok  ";
@@ -172,7 +172,7 @@ int main(int argc, char **argv) {
             skipped++;
             verdict = "skip";
         }
-        fprintf(stderr, "%s %s (%.2fs)\n", verdict, full, cu_now() - t0);
+        fprintf(stderr, "%s %s (%.2fs)\n", verdict, full, cu_wall_seconds() - t0);
     }
     g_current = NULL;
     free(g_cap);

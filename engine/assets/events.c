@@ -100,13 +100,13 @@ static int format_text(char *dst, int cap, const char *name, const cu_event_fiel
 
 static pthread_once_t g_once = PTHREAD_ONCE_INIT;
 static double g_t0;
-static void init_t0(void) { g_t0 = cu_now(); }
+static void init_t0(void) { g_t0 = cu_wall_seconds(); }
 
 void cu_event(const char *name, const cu_event_field *fields, int n) {
     pthread_once(&g_once, init_t0);
     if (!fields) n = 0;
     char json[2048], text[2048];
-    cu_event_format_json(json, sizeof json, name, cu_now() - g_t0, fields, n);
+    cu_event_format_json(json, sizeof json, name, cu_wall_seconds() - g_t0, fields, n);
     format_text(text, sizeof text, name, fields, n);
     cu_log_event(cu_log_json_enabled() ? CU_LOG_INFO : CU_LOG_DEBUG, "EVENT", json, text);
 }

@@ -256,7 +256,7 @@ cu_watch_item cu_watch_add(cu_watch *w, const char *path, void *user, cu_error *
     }
     free(tmp);
     it->reported = it->seen = take_sig(path);
-    it->seen_t = cu_now();
+    it->seen_t = cu_wall_seconds();
     it->complete = true;
     attach_inotify(w, it);
     return (cu_watch_item){(uint32_t)it->gen << 16 | (uint32_t)(slot + 1)};
@@ -272,7 +272,7 @@ void cu_watch_retry(cu_watch *w, cu_watch_item h) {
     if (!it) return;
     if (it->retries_left > 0) {
         it->retries_left--;
-        it->retry_at = cu_now() + w->desc.retry_ms * 1e-3;
+        it->retry_at = cu_wall_seconds() + w->desc.retry_ms * 1e-3;
     } else {
         it->retry_at = 0; /* give up until the file changes again */
     }
@@ -323,7 +323,7 @@ static void drain_inotify(cu_watch *w) {
 
 int cu_watch_poll(cu_watch *w, cu_watch_event *out, int cap) {
     drain_inotify(w);
-    double now = cu_now();
+    double now = cu_wall_seconds();
     double settle = w->desc.settle_ms * 1e-3;
     int n = 0;
     for (int i = 0; i < w->nitems && n < cap; i++) {

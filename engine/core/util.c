@@ -315,7 +315,7 @@ static double clock_seconds(clockid_t id) {
     return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
 }
 
-double cu_now(void) { return clock_seconds(CLOCK_MONOTONIC); }
+double cu_wall_seconds(void) { return clock_seconds(CLOCK_MONOTONIC); }
 double cu_process_cpu_seconds(void) { return clock_seconds(CLOCK_PROCESS_CPUTIME_ID); }
 double cu_thread_cpu_seconds(void) { return clock_seconds(CLOCK_THREAD_CPUTIME_ID); }
 

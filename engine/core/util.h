@@ -29,11 +29,11 @@ bool cu_file_exists(const char *path);
 /* dst = dir + "/" + name (bounded). */
 void cu_path_join(char *dst, size_t cap, const char *dir, const char *name);
 
-/* Clocks, in seconds. cu_now is the wall clock (monotonic: differences are elapsed time);
+/* Clocks, in seconds. cu_wall_seconds is the wall clock (monotonic: differences are elapsed time);
  * cu_process_cpu_seconds is the CPU time of every thread of the process (what a parallel bake
  * costs), cu_thread_cpu_seconds that of the calling thread only (what one frame costs the thread
  * that drew it, not the workers beside it). */
-double cu_now(void);
+double cu_wall_seconds(void);
 double cu_process_cpu_seconds(void);
 double cu_thread_cpu_seconds(void);
 

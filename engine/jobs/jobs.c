@@ -452,12 +452,12 @@ cu_job_state cu_jobs_state(cu_job job) {
 /* ---- delivery ------------------------------------------------------------------------------- */
 
 int cu_jobs_dowork(int max_items, double budget_s) {
-    double t0 = budget_s > 0 ? cu_now() : 0;
+    double t0 = budget_s > 0 ? cu_wall_seconds() : 0;
     int n = 0;
     pthread_mutex_lock(&J.mu);
     while (J.valid && J.done_count) {
         if (max_items > 0 && n >= max_items) break;
-        if (budget_s > 0 && n > 0 && cu_now() - t0 >= budget_s) break;
+        if (budget_s > 0 && n > 0 && cu_wall_seconds() - t0 >= budget_s) break;
         uint32_t idx = J.doneq[J.done_head];
         J.done_head = (J.done_head + 1) % CU_JOBS_MAX_IN_FLIGHT;
         J.done_count--;
@@ -485,7 +485,7 @@ int cu_jobs_dowork(int max_items, double budget_s) {
 }
 
 bool cu_jobs_flush(double timeout_s) {
-    double end = cu_now() + timeout_s;
+    double end = cu_wall_seconds() + timeout_s;
     for (;;) {
         cu_jobs_dowork(0, 0);
         pthread_mutex_lock(&J.mu);
@@ -493,7 +493,7 @@ bool cu_jobs_flush(double timeout_s) {
             pthread_mutex_unlock(&J.mu);
             return true;
         }
-        double left = end - cu_now();
+        double left = end - cu_wall_seconds();
         if (left <= 0) {
             pthread_mutex_unlock(&J.mu);
             return false;

@@ -734,7 +734,7 @@ cumulus_result cumulus_bake(cumulus_world world, const cumulus_bake_desc *desc, 
                        .threads = a->desc.threads, .views = a->desc.views, .resolution = a->desc.resolution,
                        .voxels = a->desc.voxels, .orders = a->desc.orders};
     cu_bake_report r = {0};
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     cu_status st = cu_bake_scene(&bd, &r, &err);
     if (st) {
         api_error(a, "%s", err.msg);
@@ -752,7 +752,7 @@ cumulus_result cumulus_bake(cumulus_world world, const cumulus_bake_desc *desc, 
         *result = (cumulus_bake_result){.clouds = r.clouds, .images = r.images, .cache_hits = r.cache_hits,
                                         .cache_misses = r.cache_misses, .cache_trimmed = trimmed,
                                         .cache_bytes = cache_bytes,
-                                        .seconds = cu_now() - t0};
+                                        .seconds = cu_wall_seconds() - t0};
         snprintf(result->out_dir, sizeof result->out_dir, "%.1023s", out);
     }
     return CUMULUS_OK;

@@ -58,9 +58,9 @@ typedef struct cu_view_set {
     int cv_users;              /* in-flight jobs of this generation that read cv */
     int preview;               /* 0 none, 1 queued, 2 arrived (or not wanted) */
     cu_sun sun;                /* the sun this generation bakes under */
-    double t_edit;             /* cu_now() of the last edit (bench: edit → preview / full) */
-    double t_preview, t_full;  /* cu_now() when the preview / full state was reached, 0 = not yet */
-    double t_onscreen_full;    /* cu_now() of the first cu_clouds_quads since the edit in which every
+    double t_edit;             /* cu_wall_seconds() of the last edit (bench: edit → preview / full) */
+    double t_preview, t_full;  /* cu_wall_seconds() when the preview / full state was reached, 0 = not yet */
+    double t_onscreen_full;    /* cu_wall_seconds() of the first cu_clouds_quads since the edit in which every
                                   layer its quads draw (weight > 0; the transmittance map when it
                                   shadows the ground) was at full resolution, 0 = not yet */
     uint64_t dispatch_entity;  /* cu_entity id the dispatch last baked it for (its Blend, centre) */

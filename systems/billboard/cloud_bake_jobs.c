@@ -176,7 +176,7 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
     m->jobs_moved++;
     CU_EVENT(CU_EV_BAKE_DONE, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
              CU_EVF_INT("slot", j->slot), CU_EVF_INT("generation", j->gen),
-             CU_EVF_BOOL("ok", state == CU_JOB_DONE), CU_EVF_NUM("ms", 1000 * (cu_now() - j->t_submit)));
+             CU_EVF_BOOL("ok", state == CU_JOB_DONE), CU_EVF_NUM("ms", 1000 * (cu_wall_seconds() - j->t_submit)));
     if (j->slot == -2) {
         vs->preview = 2;
         if (state == CU_JOB_DONE && !m->destroying) {
@@ -256,7 +256,7 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     snprintf(j->cloud, sizeof j->cloud, "%s", vs->desc.name);
     j->slot = slot;
     j->gen = vs->gen;
-    j->t_submit = cu_now();
+    j->t_submit = cu_wall_seconds();
     j->s = vs->s;
     j->sun = vs->sun;
     j->threads = m->d.bake_threads > 0 ? m->d.bake_threads : 1;
@@ -460,7 +460,7 @@ void cu_clouds_dispatch_run(cu_iter *it) {
 }
 
 bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s) {
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     int stalled = 0;
     uint64_t last_moved = m->jobs_moved;
     for (;;) {
@@ -490,7 +490,7 @@ bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s) {
             CU_ERROR("CLOUDS", "bake stalled: views could not be submitted");
             return false;
         }
-        if (timeout_s > 0 && cu_now() - t0 > timeout_s) return false;
+        if (timeout_s > 0 && cu_wall_seconds() - t0 > timeout_s) return false;
         cu_jobs_flush(0.02);
     }
     cu_world_progress(w, 0); /* copy the final states into CloudViews */

@@ -139,7 +139,7 @@ void cu_clouds_destroy(cu_clouds *m) {
         }
     if (any) {
         /* deliver the drops (a running job finishes first: it reads the set's volume) */
-        for (double t0 = cu_now(); cu_now() - t0 < 600;) {
+        for (double t0 = cu_wall_seconds(); cu_wall_seconds() - t0 < 600;) {
             bool left = m->stale_inflight > 0;
             for (int i = 0; i < m->set_count; i++) left |= m->sets[i].inflight > 0;
             if (!left || !cu_jobs_valid()) break;
@@ -263,8 +263,8 @@ void cu_clouds_set_refresh(cu_view_set *vs) {
     else if (full == vs->n && rest) vs->state = CU_VIEWS_FULL;
     else vs->state = CU_VIEWS_PREVIEW;
     double now = 0;
-    if (vs->state >= CU_VIEWS_PREVIEW && vs->state != CU_VIEWS_FAILED && vs->t_preview == 0) vs->t_preview = now = cu_now();
-    if (vs->state == CU_VIEWS_FULL && vs->t_full == 0) vs->t_full = now > 0 ? now : cu_now();
+    if (vs->state >= CU_VIEWS_PREVIEW && vs->state != CU_VIEWS_FAILED && vs->t_preview == 0) vs->t_preview = now = cu_wall_seconds();
+    if (vs->state == CU_VIEWS_FULL && vs->t_full == 0) vs->t_full = now > 0 ? now : cu_wall_seconds();
 }
 
 cu_clouds_set_info cu_clouds_query_set(const cu_clouds *m, int i) {

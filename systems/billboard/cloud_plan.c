@@ -80,7 +80,7 @@ void cu_clouds_plan_refresh(const cu_clouds *m, cu_view_set *vs) {
     for (int k = 0; k < vs->n + 2; k++)
         if (cu_clouds_slot_planned(m, vs, k) && !(vs->slots[k].state == SLOT_READY && vs->slots[k].level >= 2)) return;
     vs->state = CU_VIEWS_FULL;
-    double now = cu_now();
+    double now = cu_wall_seconds();
     if (vs->t_preview == 0) vs->t_preview = now;
     if (vs->t_full == 0) vs->t_full = now;
 }

@@ -189,7 +189,7 @@ int cu_clouds_quads(cu_clouds *m, const cu_cloud_quad **out) {
     for (int i = 0; i < m->set_count; i++) {
         cu_view_set *vs = &m->sets[i];
         if (vs->quad_frame == qf && !vs->quad_partial && vs->t_onscreen_full == 0)
-            vs->t_onscreen_full = now > 0 ? now : (now = cu_now());
+            vs->t_onscreen_full = now > 0 ? now : (now = cu_wall_seconds());
     }
     return n;
 }

@@ -74,7 +74,7 @@ void cu_clouds_set_invalidate(cu_clouds *m, int si, const char *why) {
     cu_bake_shadow_map_place(&vs->desc, vs->radius, cu_v3_from(vs->sun.direction), cu_clouds_plan_trans_res(m, vs), &vs->sm);
     vs->has_sm = true;
     vs->version++;
-    vs->t_edit = cu_now();
+    vs->t_edit = cu_wall_seconds();
     vs->t_preview = vs->t_full = vs->t_onscreen_full = 0;
     cu_clouds_set_refresh(vs);
     m->dispatch_idle = false;
@@ -301,7 +301,7 @@ static int start_added(cu_clouds *m, int nn, const int *match) {
     for (int i = 0; i < nn; i++) {
         if (match[i] >= 0) continue;
         cu_view_set *vs = &m->sets[i];
-        vs->t_edit = cu_now();
+        vs->t_edit = cu_wall_seconds();
         CU_EVENT("cloud-edited", CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("generation", vs->gen),
                  CU_EVF_INT("cancelled", 0), CU_EVF_STR("why", "added"), CU_EVF_HASH("hash", vs->hash));
         cu_clouds_plan_refresh(m, vs);
@@ -424,7 +424,7 @@ static void reload_scene_file(cu_clouds *m, const cu_watch_event *ev) {
         return;
     }
     int changed = 0;
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     if (cu_clouds_reload_scene(m, &ns, &changed, &e)) {
         m->stats.reload_failed++;
         CU_ERROR("RELOAD", "%s: %s (keeping the last good scene)", ev->path, e.msg);
@@ -433,7 +433,7 @@ static void reload_scene_file(cu_clouds *m, const cu_watch_event *ev) {
         m->stats.reloads++;
         CU_INFO("RELOAD", "%s: %d of %d cloud(s) changed", ev->path, changed, m->set_count);
         CU_EVENT(CU_EV_RELOAD, CU_EVF_STR("file", ev->path), CU_EVF_INT("version", ev->version),
-                 CU_EVF_INT("clouds", m->set_count), CU_EVF_INT("changed", changed), CU_EVF_NUM("ms", 1000 * (cu_now() - t0)));
+                 CU_EVF_INT("clouds", m->set_count), CU_EVF_INT("changed", changed), CU_EVF_NUM("ms", 1000 * (cu_wall_seconds() - t0)));
     }
     cu_scene_free(&ns);
 }

@@ -281,7 +281,7 @@ typedef struct cu_clouds_gpu_stats {
     uint64_t uploads, evictions, reuploads, over_budget;
 } cu_clouds_gpu_stats;
 cu_clouds_gpu_stats cu_clouds_query_gpu(const cu_clouds *m);
-/* Generation and timing of scene cloud i's set (tests, bench, editor): t_edit = cu_now() of its
+/* Generation and timing of scene cloud i's set (tests, bench, editor): t_edit = cu_wall_seconds() of its
  * last edit (0 = never; a cloud added by a reload counts as edited then), t_preview / t_full =
  * when it first reached preview / full (every view) since then, t_onscreen_full = the first
  * cu_clouds_quads since then in which every layer its quads draw (front/near/far with weight > 0,

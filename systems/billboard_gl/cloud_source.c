@@ -205,10 +205,10 @@ static cu_status module_build(source_state *s, cu_error *err) {
         }
     }
     if (!s->async) {
-        double t0 = cu_now();
+        double t0 = cu_wall_seconds();
         if (!cu_clouds_bake_all(s->m, s->w, 0))
             CU_WARN("CLOUDS", "%d cloud(s) could not be baked completely", cu_clouds_incomplete(s->m));
-        CU_INFO("CLOUDS", "views of %d cloud(s) ready in %.2f s", scene->cloud_count, cu_now() - t0);
+        CU_INFO("CLOUDS", "views of %d cloud(s) ready in %.2f s", scene->cloud_count, cu_wall_seconds() - t0);
         cu_clouds_shadow_map sm = cu_clouds_query_shadow(s->m);
         if (sm.lit) {
             float lo = 1;
@@ -283,7 +283,7 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
         source_destroy(s);
         return st;
     }
-    s->t_last = cu_now();
+    s->t_last = cu_wall_seconds();
     *user = s;
     return 0;
 }
@@ -378,7 +378,7 @@ static int source_frame(void *user, const cu_view_desc *v, const cu_cloud_quad *
     source_state *s = user;
     *quads = NULL;
     if (!s || !s->m) return 0;
-    double now = cu_now(), dt = now - s->t_last;
+    double now = cu_wall_seconds(), dt = now - s->t_last;
     s->t_last = now;
     cu_clouds_update(s->m); /* hot reload, at the frame boundary */
     uint64_t reloads = cu_clouds_query_stats(s->m).reloads;

@@ -140,10 +140,10 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
     cv->sun_visible = cv->sun_world.y >= 0;
     for (int k = 0; k < 3; k++) cv->irradiance[k] = sun->irradiance[k];
 
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     cu_status st = cu_cloud_voxelize(c, s->voxels, threads, &cv->grid, err);
     if (st) return st;
-    double t1 = cu_now();
+    double t1 = cu_wall_seconds();
     st = cu_phase_init(&cv->phase, &s->phase, err);
     if (st) {
         cu_cloud_volume_unload(cv);
@@ -170,7 +170,7 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
         cu_cloud_volume_unload(cv);
         return st;
     }
-    double t2 = cu_now();
+    double t2 = cu_wall_seconds();
     cu_volume_desc vd = {.grid = &cv->grid,
                          .light = &cv->light,
                          .extinction = c->extinction,
@@ -186,7 +186,7 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
         cu_cloud_volume_unload(cv);
         return st;
     }
-    double t3 = cu_now();
+    double t3 = cu_wall_seconds();
     if (t) {
         t->generator += t1 - t0;
         t->pattern += lt.pattern;

@@ -138,12 +138,12 @@ static void write_job(void *vctx, int i, int thread) {
 static void fused_job(void *vctx, int i, int thread) {
     jobs_ctx *c = vctx;
     job *j = &c->jobs[i];
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     render_job(vctx, i, thread);
-    double t1 = cu_now();
+    double t1 = cu_wall_seconds();
     write_job(vctx, i, thread);
     j->cast_s = t1 - t0;
-    j->write_s = cu_now() - t1;
+    j->write_s = cu_wall_seconds() - t1;
 }
 
 /* The selection of cloud i with every resolution resolved (NULL select: everything). */
@@ -258,12 +258,12 @@ static cu_status bake_cloud(const cu_bake_desc *d, int ci, const cu_bake_setting
             fmt_path(j->stem, sizeof j->stem, "%s/%s", folder, stem);
         }
         if (st) break;
-        double t0 = cu_now();
+        double t0 = cu_wall_seconds();
         if (per_image) {
             /* Casting and writing interleave on the workers; the batch's wall time is split
              * between the two stages in proportion to the time the items spent in each. */
             cu_parallel_for(n, threads, fused_job, &ctx);
-            double wall = cu_now() - t0, cs = 0, ws = 0;
+            double wall = cu_wall_seconds() - t0, cs = 0, ws = 0;
             for (int k = 0; k < n; k++) {
                 cs += jobs[k].cast_s;
                 ws += jobs[k].write_s;
@@ -273,10 +273,10 @@ static cu_status bake_cloud(const cu_bake_desc *d, int ci, const cu_bake_setting
             t->io += wall * (1.0 - f);
         } else {
             for (int k = 0; k < n; k++) render_job(&ctx, k, 0);
-            double t1 = cu_now();
+            double t1 = cu_wall_seconds();
             cu_parallel_for(n, threads, write_job, &ctx);
             t->raycast += t1 - t0;
-            t->io += cu_now() - t1;
+            t->io += cu_wall_seconds() - t1;
         }
         for (int k = 0; k < n; k++) {
             t->samples += jobs[k].samples;
@@ -448,7 +448,7 @@ static cu_status manifest_cloud(cJSON *clouds, const cu_bake_desc *d, int ci, co
 }
 
 cu_status cu_bake_scene(const cu_bake_desc *d, cu_bake_report *r, cu_error *err) {
-    double t_start = cu_now();
+    double t_start = cu_wall_seconds();
     memset(r, 0, sizeof *r);
     if (!d || !d->scene || !d->out_dir || !*d->out_dir) {
         cu_error_set(err, CU_EXIT_INPUT, "BAKE: no scene or output folder");
@@ -504,10 +504,10 @@ cu_status cu_bake_scene(const cu_bake_desc *d, cu_bake_report *r, cu_error *err)
         int nn = cloud_files(s.views, &sel, d->write_float, names, cap);
         bool hit = false, cached = dc && nimg > 0; /* nothing selected: nothing to cache */
         if (cached) {
-            double t0 = cu_now();
+            double t0 = cu_wall_seconds();
             hit = cache_try(dc, hash, names, nn, folder);
             if (hit) {
-                r->t.io += cu_now() - t0;
+                r->t.io += cu_wall_seconds() - t0;
                 ps.done += nimg;
                 if (d->progress) d->progress(d->progress_user, ps.done, ps.total);
             }
@@ -519,9 +519,9 @@ cu_status cu_bake_scene(const cu_bake_desc *d, cu_bake_report *r, cu_error *err)
             if (cached) r->cache_misses++;
             st = bake_cloud(d, i, &s, &sel, folder, threads, &r->t, &ps, err);
             if (!st && cached) {
-                double t0 = cu_now();
+                double t0 = cu_wall_seconds();
                 st = cache_store(dc, hash, names, nn, folder, err);
-                r->t.io += cu_now() - t0;
+                r->t.io += cu_wall_seconds() - t0;
             }
         }
         free(names);
@@ -545,6 +545,6 @@ cu_status cu_bake_scene(const cu_bake_desc *d, cu_bake_report *r, cu_error *err)
         free(text);
     }
     cJSON_Delete(root);
-    r->t.total = cu_now() - t_start;
+    r->t.total = cu_wall_seconds() - t_start;
     return st;
 }

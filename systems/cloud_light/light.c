@@ -594,7 +594,7 @@ static cu_status scatter(const cu_grid *g, const cu_light_params *p, cu_v3 L, co
         rho_bar = cnt ? sum / (double)cnt : 0.0;
     }
     if (!(rho_bar > 0)) return 0; /* empty cloud: no scattering */
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     cu_pattern pat;
     const int R = p->pattern_radius;
     const int far = p->pattern_far_radius > R ? p->pattern_far_radius : 0;
@@ -602,7 +602,7 @@ static cu_status scatter(const cu_grid *g, const cu_light_params *p, cu_v3 L, co
                           p->pattern_photons, p->threads, 0};
     cu_status st = cu_pattern_make(&pd, &pat, err);
     if (st) return st;
-    double t1 = cu_now();
+    double t1 = cu_wall_seconds();
     if (tm) tm->pattern = t1 - t0;
     {
         double energy[CU_PATTERN_MAX_ORDERS];
@@ -649,7 +649,7 @@ static cu_status scatter(const cu_grid *g, const cu_light_params *p, cu_v3 L, co
     conv_ctx cc = {g, &pat, S, ext, ext + rows, ext + 2 * rows, ext + 3 * rows, grp, ngrp, out->ms,
                    farv, fB, {fc[0], fc[1], fc[2]}};
     cu_parallel_for(g->nz, p->threads, conv_slice, &cc);
-    if (tm) tm->scattering = cu_now() - t1;
+    if (tm) tm->scattering = cu_wall_seconds() - t1;
     free(S);
     free(ext);
     free(grp);
@@ -671,7 +671,7 @@ oom:
  * in out. The orders' powers give the ms lobes' weights as the pattern's energies do in scatter. */
 static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_v3 L, bool ambient,
                                  cu_light_field *out, cu_light_timings *tm, cu_error *err) {
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     int M = p->orders;
     double power[CU_PHOTONS_MAX_ORDERS];
     cu_photons_desc pd = {.grid = g, .direct = out->direct, .sun_dir = L, .phase = p->phase,
@@ -700,11 +700,11 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
     }
     free(fl);
     if (st || ambient) {
-        if (tm) tm->scattering += cu_now() - t0;
+        if (tm) tm->scattering += cu_wall_seconds() - t0;
         return st;
     }
     set_lobes(out, p->phase, power, M);
-    if (tm) tm->scattering += cu_now() - t0;
+    if (tm) tm->scattering += cu_wall_seconds() - t0;
     return 0;
 }
 
@@ -791,11 +791,11 @@ static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v
         memcpy(out->ms_lobe_g, oc.ms_lobe_g, sizeof oc.ms_lobe_g);
         memcpy(out->ms_lobe_w, oc.ms_lobe_w, sizeof oc.ms_lobe_w);
     }
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     upsample_add(&gc, oc.ms, g, f, dst);
     if (dir)
         for (int k = 0; k < 3; k++) upsample_add(&gc, oc.ms_dir + (size_t)k * nc, g, f, out->ms_dir + (size_t)k * nf);
-    if (tm) tm->scattering += cu_now() - t0;
+    if (tm) tm->scattering += cu_wall_seconds() - t0;
 done:
     free(sr);
     free(ss);
@@ -915,7 +915,7 @@ cu_status cu_light_compute(const cu_grid *g, const cu_light_params *p, cu_light_
                            cu_light_timings *timings, cu_error *err) {
     cu_status st = light_compute_sun(g, p, out, timings, err);
     if (st || !(p->ambient_sky > 0 || p->ambient_ground > 0) || !(p->extinction > 0)) return st;
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     const size_t n = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
     out->ambient = calloc(n, sizeof(float));
     if (!out->ambient || ambient_light(g, p, out->ambient)) {
@@ -923,7 +923,7 @@ cu_status cu_light_compute(const cu_grid *g, const cu_light_params *p, cu_light_
         cu_error_set(err, CU_EXIT_IO, "light: out of memory for the ambient light");
         return CU_EXIT_IO;
     }
-    if (timings) timings->absorption += cu_now() - t0;
+    if (timings) timings->absorption += cu_wall_seconds() - t0;
     /* With photons, the ambient light's further orders too (the pattern has none for it): photons
      * from the sky and ground hemispheres (CU_PHOTONS_FROM_SKY; they need no source field). */
     if (p->ms_photons > 0 && p->orders >= 2 && p->albedo > 0) {
@@ -953,7 +953,7 @@ static cu_status light_compute_sun(const cu_grid *g, const cu_light_params *p, c
     if (!p->sun_visible) return 0; /* no direct light, no scattered light */
 
     cu_v3 L = cu_v3_norm(p->sun_dir);
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     /* τ goes into `direct` first, then becomes exp(−τ) in place. */
     if (p->absorption == CU_ABSORB_EXACT) {
         if (absorb_exact(g, L, p->extinction, p->threads, out->direct)) {
@@ -969,7 +969,7 @@ static cu_status light_compute_sun(const cu_grid *g, const cu_light_params *p, c
     }
     exp_ctx ec = {out->direct, n, 65536};
     cu_parallel_for((int)((n + ec.per - 1) / ec.per), p->threads, exp_chunk, &ec);
-    if (timings) timings->absorption = cu_now() - t0;
+    if (timings) timings->absorption = cu_wall_seconds() - t0;
 
     if (p->orders < 2 || p->albedo <= 0 || p->extinction <= 0) return 0;
     int f = ms_factor(g, p);

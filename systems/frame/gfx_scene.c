@@ -180,10 +180,10 @@ cu_status cu_gfx_scene_make(cu_gfx_scene *gs, const cu_scene *s, const cu_cloud_
     memcpy(gs->irradiance, s->sun.irradiance, sizeof gs->irradiance);
     cu_gfx_sky_params(cu_v3_from(s->sun.direction), &gs->sky);
     if (s->has_terrain) {
-        double t0 = cu_now();
+        double t0 = cu_wall_seconds();
         cu_status st = cu_terrain_generate(&s->terrain, &gs->hf, err);
         if (st) return st;
-        double t1 = cu_now();
+        double t1 = cu_wall_seconds();
         cu_terrain_mesh m;
         st = cu_terrain_build_mesh(&gs->hf, &m, err);
         if (st) {
@@ -191,7 +191,7 @@ cu_status cu_gfx_scene_make(cu_gfx_scene *gs, const cu_scene *s, const cu_cloud_
             return st;
         }
         gs->terrain_generate_s = t1 - t0;
-        gs->terrain_mesh_s = cu_now() - t1;
+        gs->terrain_mesh_s = cu_wall_seconds() - t1;
         float *pos = NULL, *nrm = NULL, *col = NULL;
         uint32_t *idx = NULL;
         int nv = 0, ni = 0;

@@ -383,10 +383,10 @@ static cu_status wait_bakes(runner *R, const cu_play_step *st, cu_play_item *it,
                 R->r->clouds_available ? "the host cannot count its bakes" : why);
         return 0;
     }
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     int p;
     while ((p = R->h->bakes_pending(R->h->user)) > 0) {
-        if (cu_now() - t0 > st->timeout) {
+        if (cu_wall_seconds() - t0 > st->timeout) {
             item_init(it, st);
             *have_item = true;
             verdict(it, CU_PLAY_FAILED, p, st->timeout, t, "expected every bake done within %.1f s, %d still pending", st->timeout, p);
@@ -445,7 +445,7 @@ static cu_status draw_frame(runner *R, int k, double t, int first_due, int next,
     const cu_play_script *s = R->s;
     const cu_play_host *h = R->h;
     cu_status rc;
-    double c0 = cu_thread_cpu_seconds(), w0 = cu_now();
+    double c0 = cu_thread_cpu_seconds(), w0 = cu_wall_seconds();
     if ((rc = h->step(h->user, k ? s->step : 0, R->err))) return rc;
     *v = (cu_play_view){.fov = s->fov > 0 ? s->fov : (R->scene.camera.fov > 0 ? R->scene.camera.fov : 60),
                         .width = s->width, .height = s->height};
@@ -456,7 +456,7 @@ static cu_status draw_frame(runner *R, int k, double t, int first_due, int next,
     if (R->cur.want_clouds) memset(R->cur.clouds.rgba, 0, (size_t)s->width * (size_t)s->height * 4 * sizeof(float));
     if ((rc = h->render(h->user, v, &R->cur, R->err))) return rc;
     *cpu_ms = (cu_thread_cpu_seconds() - c0) * 1e3;
-    *wall_ms = (cu_now() - w0) * 1e3;
+    *wall_ms = (cu_wall_seconds() - w0) * 1e3;
     return 0;
 }
 
@@ -525,9 +525,9 @@ static cu_status point_steps(runner *R, int first_due, int next, double t) {
         } else if (st->kind == CU_PLAY_ASSERT_IMAGE || st->kind == CU_PLAY_ASSERT_BAKES || st->kind == CU_PLAY_ASSERT_METRIC) {
             cu_play_item it;
             item_init(&it, st);
-            double m0 = cu_now();
+            double m0 = cu_wall_seconds();
             check_point(R, st, &it, t);
-            it.seconds = cu_now() - m0;
+            it.seconds = cu_wall_seconds() - m0;
             if ((rc = push_item(r, &it))) return rc;
         }
     }
@@ -598,7 +598,7 @@ cu_status cu_play_run(const cu_play_desc *d, cu_play_report *r, cu_error *err) {
     const cu_play_host *h = d->host;
     snprintf(r->script, sizeof r->script, "%s", s->name[0] ? s->name : "playthrough");
     runner R = {.d = d, .s = s, .h = h, .r = r, .err = err};
-    double wall0 = cu_now();
+    double wall0 = cu_wall_seconds();
     cu_status rc = cu_play_script_load_scene(s, &R.scene, err);
     if (rc) return rc;
     R.tracks = calloc((size_t)(s->step_count ? s->step_count : 1), sizeof *R.tracks);
@@ -661,7 +661,7 @@ done:
         else if (r->items[i].outcome == CU_PLAY_FAILED) r->failed++;
         else r->unavailable++;
     }
-    r->wall_s = cu_now() - wall0;
+    r->wall_s = cu_wall_seconds() - wall0;
     if (R.tracks)
         for (int i = 0; i < s->step_count; i++) {
             free(R.tracks[i].changes);

@@ -763,7 +763,7 @@ cu_status cu_ref_render(const cu_ref_scene *s, const cu_ref_render_desc *d, cu_r
     out->width = d->width;
     out->height = d->height;
     int min_spp = d->min_spp > 0 ? d->min_spp : 16;
-    double t_start = cu_now();
+    double t_start = cu_wall_seconds();
     int taken = 0;
     for (;;) {
         int pass;
@@ -784,7 +784,7 @@ cu_status cu_ref_render(const cu_ref_scene *s, const cu_ref_render_desc *d, cu_r
         taken += pass;
         out->passes++;
         measure(&c, np, taken, out, c.scratch);
-        double el = cu_now() - t_start;
+        double el = cu_wall_seconds() - t_start;
         if (!d->quiet)
             CU_INFO("REFERENCE", "pass %d: %d spp, rel_mean %.5f, rel_rms %.4f, rel_median %.4f, %.1f s", out->passes,
                     taken, out->rel_mean, out->rel_rms, out->rel_median, el);
@@ -792,7 +792,7 @@ cu_status cu_ref_render(const cu_ref_scene *s, const cu_ref_render_desc *d, cu_r
         double e = d->target_metric == CU_REF_TARGET_RMS ? out->rel_rms : out->rel_mean;
         if (taken >= min_spp && e <= d->target_error) break;
     }
-    out->seconds = cu_now() - t_start;
+    out->seconds = cu_wall_seconds() - t_start;
     out->spp = taken;
     out->samples = (long long)taken * (long long)np;
     out->samples_per_second = out->seconds > 0 ? (double)out->samples / out->seconds : 0;

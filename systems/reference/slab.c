@@ -106,7 +106,7 @@ cu_status cu_slab_run(const cu_slab_desc *d, cu_slab_result *r, cu_error *err) {
         cu_error_set(err, CU_EXIT_IO, "slab: out of memory");
         return CU_EXIT_IO;
     }
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     cu_parallel_for((int)nb, d->threads, slab_batch, &c);
     double s[6] = {0};
     for (long long b = 0; b < nb; b++)
@@ -116,7 +116,7 @@ cu_status cu_slab_run(const cu_slab_desc *d, cu_slab_result *r, cu_error *err) {
     r->A = mean_se(s[4], s[5], n, &r->A_se);
     r->T_direct = exp(-d->tau);
     r->samples = n;
-    r->seconds = cu_now() - t0;
+    r->seconds = cu_wall_seconds() - t0;
     free(c.acc);
     cu_phase_fini(&c.phase);
     return 0;

@@ -216,15 +216,15 @@ static cu_status eval_volume(ctx *c, const cu_cloud_desc *cloud, const cu_bake_s
     cu_cloud_volume cv;
     cu_bake_timings t = {0};
     /* best of two loads: the machine is shared, the minimum is the least disturbed figure */
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     cu_status st = cu_cloud_volume_load(&cv, cloud, s, &c->sun, c->threads, c->d->generic_loop, &t, err);
     if (st) return st;
-    p->r.load_s = cu_now() - t0;
+    p->r.load_s = cu_wall_seconds() - t0;
     cu_cloud_volume_unload(&cv);
-    t0 = cu_now();
+    t0 = cu_wall_seconds();
     st = cu_cloud_volume_load(&cv, cloud, s, &c->sun, c->threads, c->d->generic_loop, &t, err);
     if (st) return st;
-    p->r.load_s = fmin(p->r.load_s, cu_now() - t0);
+    p->r.load_s = fmin(p->r.load_s, cu_wall_seconds() - t0);
     p->r.mem_bytes = volume_bytes(&cv);
     cu_report_metrics acc = {.finite = true};
     double noise = 0, vs = 0;
@@ -233,9 +233,9 @@ static cu_status eval_volume(ctx *c, const cu_cloud_desc *cloud, const cu_bake_s
         obs *o = get_ref(c, eyes[i], c->cloud.extinction, s->phase.g, 0, c->res, c->spp, err);
         if (!o) { st = err->status ? err->status : CU_EXIT_IO; break; }
         cu_camera cam = held_out_camera(c, eyes[i], c->res);
-        double t1 = cu_now();
+        double t1 = cu_wall_seconds();
         st = cu_volume_render(&cv.volume, &cam, cv.irradiance, c->threads, &p->img[i], NULL, err);
-        vs += cu_now() - t1;
+        vs += cu_wall_seconds() - t1;
         if (st) break;
         p->nimg++;
         cu_report_metrics m;
@@ -283,7 +283,7 @@ static cu_status bake_views(ctx *c, const cu_cloud_volume *cv, double load_s, in
     cu_bake_settings s = c->base;
     s.views = n;
     s.resolution = c->res;
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     for (int i = 0; i < n; i++) {
         cu_bake_view v;
         cu_status st = cu_bake_ring_view(&c->cloud, cv->radius, &s, i, &v, err);
@@ -293,7 +293,7 @@ static cu_status bake_views(ctx *c, const cu_cloud_volume *cv, double load_s, in
     cu_bake_view u;
     cu_status st = cu_bake_under_view(&c->cloud, cv->radius, c->res, &u, err);
     if (!st) st = cu_volume_render(&cv->volume, &u.camera, cv->irradiance, c->threads, &b->under, NULL, err);
-    b->bake_s = load_s + (cu_now() - t0);
+    b->bake_s = load_s + (cu_wall_seconds() - t0);
     return st;
 }
 
@@ -374,13 +374,13 @@ static cu_status eval_billboard(ctx *c, const cu_cloud_volume *cv, const baked *
         obs *o = get_ref(c, eyes[i], c->cloud.extinction, c->base.phase.g, 0, c->res, c->spp, err);
         if (!o) return err->status ? err->status : CU_EXIT_IO;
         cu_image bb = {0}, vol = {0};
-        double t0 = cu_now();
+        double t0 = cu_wall_seconds();
         cu_blend_input in = blend_input(c, eyes[i], b->n, blend, under);
         cu_blend_result br;
         cu_blend_compute(&in, &br);
         cu_camera wcam = held_out_world_camera(c, eyes[i], c->res);
         cu_status st = composite(b, &br, &wcam, c->centre, &bb, err);
-        fms += (cu_now() - t0) * 1e3;
+        fms += (cu_wall_seconds() - t0) * 1e3;
         if (st) return st;
         cu_camera cam = held_out_camera(c, eyes[i], c->res);
         st = cu_volume_render(&cv->volume, &cam, cv->irradiance, c->threads, &vol, NULL, err);
@@ -604,10 +604,10 @@ static cu_status orders_tau_sweep(ctx *c, const double *taus, int ntau, const in
             s.orders = orders[k] == 0 ? 6 : orders[k];
             bM[k] = s.orders;
             cu_cloud_volume cv;
-            double t0 = cu_now();
+            double t0 = cu_wall_seconds();
             st = cu_cloud_volume_load(&cv, &cl, &s, &c->sun, c->threads, c->d->generic_loop, NULL, err);
             if (st) break;
-            ls[k] = cu_now() - t0;
+            ls[k] = cu_wall_seconds() - t0;
             cu_camera cam = held_out_camera(c, eye, res);
             cu_image img = {0};
             st = cu_volume_render(&cv.volume, &cam, cv.irradiance, c->threads, &img, NULL, err);
@@ -938,10 +938,10 @@ cu_status cu_report_run(const cu_report_desc *d, cu_error *err) {
     cu_cloud_volume cv;
     cu_bake_settings bs = c->base;
     bs.resolution = c->res;
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     st = cu_cloud_volume_load(&cv, &c->cloud, &bs, &c->sun, c->threads, c->d->generic_loop, NULL, err);
     if (st) { free(all); goto out; }
-    double load_s = cu_now() - t0;
+    double load_s = cu_wall_seconds() - t0;
     progress(c, "light field");
     st = billboard_sweeps(c, &cv, load_s, &v, eyes, err);
     cu_cloud_volume_unload(&cv);

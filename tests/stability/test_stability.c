@@ -538,7 +538,7 @@ static double bake_time(double tau) {
     for (int rep = 0; rep < 3; rep++) {
         cu_cloud_volume cv;
         cu_error err = {0};
-        double t0 = cu_now();
+        double t0 = cu_wall_seconds();
         if (cu_cloud_volume_load(&cv, &c, &bs, &sun, 1, false, NULL, &err)) return NAN;
         cu_bake_view v;
         cu_image img = {0};
@@ -547,7 +547,7 @@ static double bake_time(double tau) {
             cu_volume_render(&cv.volume, &v.camera, cv.irradiance, 1, &img, NULL, &err);
             cu_image_free(&img);
         }
-        best = fmin(best, cu_now() - t0);
+        best = fmin(best, cu_wall_seconds() - t0);
         cu_cloud_volume_unload(&cv);
     }
     return best;

@@ -564,12 +564,12 @@ TEST(cache, paper_sized_entry_timing) {
         snprintf(names[k], sizeof names[k], "view_%d.png", k);
         files[k] = (cu_cache_file){.name = names[k], .data = buf + (size_t)k * SZ, .size = SZ};
     }
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     CHECK_EQ_INT(cu_disk_cache_put(dc, 0xabc, 0, files, N, &err), 0);
-    double t1 = cu_now();
+    double t1 = cu_wall_seconds();
     cu_cache_entry e;
     CHECK_EQ_INT(cu_disk_cache_get(dc, 0xabc, 0, &e), CU_CACHE_HIT);
-    double t2 = cu_now();
+    double t2 = cu_wall_seconds();
     CHECK_EQ_INT(e.file_count, N);
     cu_cache_entry_free(&e);
     printf("cache_paper_entry: %d files, %.1f MB: put %.1f ms, verified get %.1f ms\n", N, N * SZ / 1e6,

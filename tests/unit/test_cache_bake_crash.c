@@ -114,11 +114,11 @@ TEST(cache_bake_crash, kill9_during_bake_50_times) {
         snprintf(text, sizeof text, SCENE, 0.2 + 0.01 * k);
         CHECK(cu_write_file_atomic(scene, text, strlen(text), NULL) == 0);
         rm_rf(ref);
-        double t0 = cu_now();
+        double t0 = cu_wall_seconds();
         snprintf(args, sizeof args, "bake %s --out %s --threads 1", scene, ref);
         char *err = NULL;
         int rc = run(args, NULL, &err);
-        double whole = cu_now() - t0;
+        double whole = cu_wall_seconds() - t0;
         whole_sum += whole;
         CHECK_MSG(rc == 0, "reference bake %d: exit %d: %s", k, rc, err ? err : "");
         free(err);

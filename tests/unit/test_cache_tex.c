@@ -377,7 +377,7 @@ TEST(gpu_cache, frame_cost_50_clouds) {
         for (int v = -1; v < 32; v++)
             for (int l = 0; l < 2; l++) cu_gpu_cache_upload(c, K(1000 + (uint64_t)cl, v, l), &img);
     const int frames = 2000;
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     int found = 0;
     for (int f = 0; f < frames; f++) {
         cu_gpu_cache_begin_frame(c);
@@ -388,7 +388,7 @@ TEST(gpu_cache, frame_cost_50_clouds) {
             found += cu_gpu_cache_find(c, K(1000 + (uint64_t)cl, CU_VIEW_UNDER, 0)) != 0;
         }
     }
-    double us = (cu_now() - t0) / frames * 1e6;
+    double us = (cu_wall_seconds() - t0) / frames * 1e6;
     CHECK_EQ_INT(found, frames * 50 * 4);
     CHECK_EQ_INT(cu_gpu_cache_query_stats(c).pinned, 200);
     printf("gpu_cache_frame_cost: 3300 resident, 50 clouds × 4 pins + 4 finds: %.1f us per frame\n", us);

@@ -231,9 +231,9 @@ TEST(cloud_model, speed_12_ellipsoids_100) {
     double best = 1e9;
     for (int rep = 0; rep < 5; rep++) {
         cu_grid g;
-        double t0 = cu_now();
+        double t0 = cu_wall_seconds();
         CHECK_EQ_INT(cu_cloud_voxelize(&c, 100, 2, &g, NULL), 0);
-        double t = cu_now() - t0;
+        double t = cu_wall_seconds() - t0;
         if (t < best) best = t;
         cu_grid_free(&g);
     }

@@ -54,19 +54,19 @@ TEST(ecs, one_million_entities) {
     cu_world *w = cu_world_make(&(cu_world_desc){.entity_capacity = 16});
     cu_component tag = cu_component_register(w, &(cu_component_desc){.name = "tag"});
     cu_entity *es = malloc(N * sizeof *es);
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     for (int i = 0; i < N; i++) {
         es[i] = cu_entity_create(w);
         if (i % 2 == 0) cu_set(w, es[i], tag, NULL);
     }
-    double t1 = cu_now();
+    double t1 = cu_wall_seconds();
     CHECK_EQ_INT(cu_entity_count(w), N);
     CHECK_EQ_INT(cu_component_count(w, tag), N / 2);
     int bad = 0;
     for (int i = 0; i < N; i++) bad += !cu_entity_alive(w, es[i]) || cu_entity_index(es[i]) != (uint32_t)i;
     CHECK_EQ_INT(bad, 0);
     for (int i = 0; i < N; i++) cu_entity_destroy(w, es[i]);
-    double t2 = cu_now();
+    double t2 = cu_wall_seconds();
     CHECK_EQ_INT(cu_entity_count(w), 0);
     CHECK_EQ_INT(cu_component_count(w, tag), 0);
     /* Recreate: every slot is reused, no new handle equals an old one. */

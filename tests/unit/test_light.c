@@ -232,9 +232,9 @@ TEST(light, huge_optical_depth) {
         cu_light_field f;
         double best = 1e9;
         for (int rep = 0; rep < 3; rep++) {
-            double t0 = cu_now();
+            double t0 = cu_wall_seconds();
             CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
-            double t = cu_now() - t0;
+            double t = cu_wall_seconds() - t0;
             if (t < best) best = t;
             if (rep < 2) cu_light_field_free(&f);
         }
@@ -493,9 +493,9 @@ static void time_stages(int voxels, int reps, int with_exact) {
     double gen = 1e9, pat = 1e9, ab = 1e9, sc = 1e9, ex = 0, farp = 0, fars = 0;
     cu_grid g;
     for (int r = 0; r < reps; r++) {
-        double t0 = cu_now();
+        double t0 = cu_wall_seconds();
         CHECK_EQ_INT(cu_cloud_voxelize(&c, voxels, 2, &g, NULL), 0);
-        gen = fmin(gen, cu_now() - t0);
+        gen = fmin(gen, cu_wall_seconds() - t0);
         cu_light_params p = params(cu_v3_make(0.4, 0.8, 0.2), 0.01, &ph, 3, CU_ABSORB_UPSTREAM, 2);
         p.pattern_radius = 4;
         p.pattern_photons = 0;

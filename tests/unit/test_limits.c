@@ -606,10 +606,10 @@ TEST(limits_cli, bake_memory_limit) {
     s = make_scene("\"voxels\": 512", NULL);
     write_text(big, s);
     free(s);
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     expect(run_cli("bake", big, "--out", tmp_path("mem-big-out"), "--resolution", "4096", "--views", "1024",
                    "--memory-limit", "512M", NULL),
            2, "more than the budget of 512.0 MiB", "max settings, 512M");
-    CHECK_MSG(cu_now() - t0 < 20.0, "the refusal took %.1f s (it must come before the work)", cu_now() - t0);
+    CHECK_MSG(cu_wall_seconds() - t0 < 20.0, "the refusal took %.1f s (it must come before the work)", cu_wall_seconds() - t0);
     CHECK_MSG(stat(tmp_path("mem-big-out"), &sb) != 0, "a refused bake created its output folder");
 }

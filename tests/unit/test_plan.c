@@ -555,9 +555,9 @@ TEST(plan, many_identical_clouds_group_quickly) {
     }
     s.clouds = many;
     s.cloud_count = n;
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     cu_plan p = plan_of(&s, NULL);
-    double dt = cu_now() - t0;
+    double dt = cu_wall_seconds() - t0;
     CHECK_EQ_INT(p.baked_sets, 2);
     CHECK_EQ_INT(p.clouds[0].source, -1);
     CHECK_EQ_INT(p.clouds[1].source, -1);

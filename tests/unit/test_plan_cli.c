@@ -494,8 +494,8 @@ TEST(plan_cli, source_replans_after_the_watched_scene_changes) {
     CHECK(cu_write_file_atomic(path, text, strlen(text), NULL) == 0);
     cu_view_desc v = {.fov = 60, .near_plane = 1, .far_plane = 100000, .eye = {-3000, 50, 0}, .look = {0, 1500, 0}};
     const cu_cloud_quad *q = NULL;
-    double t0 = cu_now();
-    while (products(src, 1) != CU_PLAN_ALL && cu_now() - t0 < 20) {
+    double t0 = cu_wall_seconds();
+    while (products(src, 1) != CU_PLAN_ALL && cu_wall_seconds() - t0 < 20) {
         cu_clouds_gfx_source.frame(src, &v, &q);
         usleep(20 * 1000);
     }

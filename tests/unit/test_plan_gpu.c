@@ -287,10 +287,10 @@ TEST(plan_gpu, pruned_frames_equal_unpruned_ones_from_every_allowed_position) {
     const char *scenes[] = {"plan_low.json",    "plan_distant.json", "plan_far.json", "plan_duplicates.json",
                             "plan_zenith.json", "shadows_off.json",  "default.json"};
     tally t = {0};
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     for (size_t i = 0; i < sizeof scenes / sizeof *scenes; i++) compare_scene(scenes[i], &t);
     printf("    %d frame pairs (%d with clouds on screen, %ld cloud pixels, %d drawing a reduced view) in %.1f s: worst %d/255\n",
-           t.frames, t.cloud_frames, t.cloud_pixels, t.reduced_frames, cu_now() - t0, t.worst);
+           t.frames, t.cloud_frames, t.cloud_pixels, t.reduced_frames, cu_wall_seconds() - t0, t.worst);
     CHECK(t.frames > 300);
     CHECK(t.cloud_frames > 100);
     CHECK(t.reduced_frames > 10);

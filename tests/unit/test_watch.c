@@ -243,12 +243,12 @@ static void case_latency(bool polling) {
         char text[64];
         snprintf(text, sizeof text, "{\"edit\": %d%*s}", r, r, "");
         write_text(p, text); /* temp + fsync + rename: the new version appears at the rename */
-        double t0 = cu_now(), t = -1;
-        while (cu_now() - t0 < 2.0 && t < 0) {
+        double t0 = cu_wall_seconds(), t = -1;
+        while (cu_wall_seconds() - t0 < 2.0 && t < 0) {
             cu_watch_event ev[4];
             int n = cu_watch_poll(w, ev, 4);
             for (int k = 0; k < n; k++)
-                if (ev[k].kind == CU_WATCH_CHANGED) t = cu_now() - t0;
+                if (ev[k].kind == CU_WATCH_CHANGED) t = cu_wall_seconds() - t0;
             if (t < 0) cu_test_sleep_ms(1);
         }
         CHECK_MSG(t >= 0, "%s: edit %d not seen in 2 s", mode, r);
@@ -275,11 +275,11 @@ TEST(watch, polling_interval) {
     cu_watch_event ev[4];
     cu_watch_poll(w, ev, 4); /* the first look; the next is due in 300 ms */
     write_text(p, "{\"x\": 1}");
-    double t0 = cu_now();
+    double t0 = cu_wall_seconds();
     seen s = poll_for(w, it, 100, false);
     CHECK_EQ_INT(s.changed, 0); /* not looked at yet */
     s = poll_for(w, it, 3000, true);
-    double dt = cu_now() - t0;
+    double dt = cu_wall_seconds() - t0;
     CHECK_EQ_INT(s.changed, 1);
     CHECK_MSG(dt >= 0.29, "seen after %.3f s, before the interval", dt);
     cu_watch_destroy(w);
