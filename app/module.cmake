@@ -9,7 +9,11 @@ set(CU_APP_SOURCES
 set(CU_APP_LIBS cu_report cu_reference cu_playthrough cu_billboard cu_plan cu_cloud_bake cu_cloud_blend cu_cloud_light
     cu_cloud_model cu_terrain cu_scene cu_assets cu_jobs cu_ecs cu_core PkgConfig::CJSON)
 if(CUMULUS_GL)
-  list(APPEND CU_APP_SOURCES app/clouds.c app/cmd_view.c app/render_billboard.c app/bench_frame.c)
+  list(APPEND CU_APP_SOURCES app/clouds.c app/cmd_view.c app/render_billboard.c)
+  # `bench list` shows the benches in registration (= source) order: frame right after ecs.
+  list(FIND CU_APP_SOURCES app/bench_ecs.c _cu_ecs_at)
+  math(EXPR _cu_ecs_at "${_cu_ecs_at} + 1")
+  list(INSERT CU_APP_SOURCES ${_cu_ecs_at} app/bench_frame.c)
   list(APPEND CU_APP_LIBS cu_playthrough_gl cu_billboard_gl cu_frame cu_gfx cu_platform)
 endif()
 if(CUMULUS_EDITOR)
