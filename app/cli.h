@@ -13,6 +13,8 @@
 
 #include <stdbool.h>
 
+#include "core/util.h"
+
 typedef int (*cu_command_fn)(int argc, char **argv); /* argv[0] is the command name */
 
 void cu_command_register(const char *name, const char *usage, const char *summary, cu_command_fn fn);
@@ -30,8 +32,13 @@ typedef struct cu_app_settings {
     const char *assets_dir; /* $CUMULUS_ASSETS: the shipped assets tree (shaders, and the root a
                              * name in a shipped script may climb to); NULL: the libraries' default */
     bool generic_loop;      /* $CUMULUS_NO_SIMD=1: the bake's generic inner loop (cloud_bake/raycast.h) */
+    bool paths_contained;   /* names inside scripts and manifests stay inside the asset root (true
+                             * unless --allow-any-path, docs/reliability.md "Paths") */
 } cu_app_settings;
 extern cu_app_settings cu_app;
+/* The path policy the commands give the readers of scripts and manifests: cu_app's assets_dir and
+ * paths_contained. */
+cu_path_policy cu_app_paths(void);
 
 /* Print "cumulus <cmd>: <message>" to stderr. */
 void cu_cli_error(const char *cmd, const char *fmt, ...) __attribute__((format(printf, 2, 3)));

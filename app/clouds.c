@@ -58,6 +58,7 @@ static cu_status app_desc(cu_clouds_source_desc *d, cu_error *err) {
     d->plan_inputs = g_set.plan_fn;
     d->plan_inputs_user = g_set.plan_user;
     d->generic_loop = cu_app.generic_loop;
+    d->paths = cu_app_paths();
     return 0;
 }
 

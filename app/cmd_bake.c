@@ -74,7 +74,8 @@ static cu_status bake_planned(const cu_bake_desc *d, const char *script_path, cu
     cu_play_plan_paths buf = {0};
     cu_status st = 0;
     if (script_path) {
-        if ((st = cu_play_script_load_file(&sc, script_path, cu_app.assets_dir, err))) return st;
+        cu_path_policy paths = cu_app_paths();
+        if ((st = cu_play_script_load_file(&sc, script_path, &paths, err))) return st;
         if ((st = cu_play_plan_inputs(&sc, d->scene, script_path, &buf, &in, err))) goto done;
     }
     cu_plan p;

@@ -316,7 +316,8 @@ CU_COMMAND(cmd_demo, "demo", "[--out DIR] [--threads T] [--cache DIR] [--views N
     }
     cu_play_script script;
     const char *text = cu_play_flyover_json;
-    if (cu_play_script_load_memory(&script, text, strlen(text), "<flyover script>", "", cu_app.assets_dir, &err)) {
+    cu_path_policy paths = cu_app_paths();
+    if (cu_play_script_load_memory(&script, text, strlen(text), "<flyover script>", "", &paths, &err)) {
         cu_cli_error("demo", "%s", err.msg);
         cu_scene_free(&scene);
         return CU_EXIT_IO;

@@ -78,7 +78,8 @@ static bool source_make(ed_source *s, const cu_edoc *d) {
      * sharing (identical clouds drawn with one baked set) would tie a fresh duplicate to its
      * original, and its camera-bounds pruning would hide clouds the free camera can reach */
     cu_clouds_source_desc sd = {.async = true, .no_plan = true, .bake_dir = getenv("CUMULUS_BAKE_DIR"),
-                                .cache_dir = getenv("CUMULUS_CLOUD_CACHE"), .generic_loop = cu_app.generic_loop};
+                                .cache_dir = getenv("CUMULUS_CLOUD_CACHE"), .generic_loop = cu_app.generic_loop,
+                                .paths = cu_app_paths()};
     if (cu_clouds_source_make(&d->scene, &sd, &s->user, &err)) {
         fprintf(stderr, "cumulus edit: bake: %s\n", err.msg);
         return false;
@@ -407,7 +408,8 @@ CU_COMMAND(cmd_edit, "edit",
     }
     cu_error err = {0};
     cu_ed_script script = {0};
-    if (script_path && cu_ed_script_load(&script, script_path, &err)) {
+    cu_path_policy paths = cu_app_paths();
+    if (script_path && cu_ed_script_load(&script, script_path, &paths, &err)) {
         cu_cli_error("edit", "--script: %s", err.msg);
         return 2;
     }

@@ -85,7 +85,8 @@ CU_COMMAND(cmd_plan, "plan",
     cu_play_script sc;
     bool have_script = false;
     if (script_path) {
-        st = cu_play_script_load_file(&sc, script_path, cu_app.assets_dir, &err);
+        cu_path_policy paths = cu_app_paths();
+        st = cu_play_script_load_file(&sc, script_path, &paths, &err);
         if (st) {
             fprintf(stderr, "%s\n", err.msg);
             return st;

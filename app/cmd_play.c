@@ -76,7 +76,8 @@ CU_COMMAND(cmd_play, "play", "SCRIPT [--out DIR] [--threads T] [--update-goldens
     if (junit && cu_cli_check_out("play", "--junit", junit, CU_OUT_FILE)) return CU_EXIT_INPUT;
     cu_error err = {0};
     cu_play_script s;
-    cu_status st = cu_play_script_load_file(&s, script_path, cu_app.assets_dir, &err);
+    cu_path_policy paths = cu_app_paths();
+    cu_status st = cu_play_script_load_file(&s, script_path, &paths, &err);
     if (st) {
         fprintf(stderr, "%s\n", err.msg);
         return st;

@@ -21,6 +21,10 @@ typedef struct command {
 
 cu_app_settings cu_app;
 
+cu_path_policy cu_app_paths(void) {
+    return (cu_path_policy){.assets_dir = cu_app.assets_dir, .contained = cu_app.paths_contained};
+}
+
 static command g_cmds[64];
 static int g_ncmds;
 
@@ -226,9 +230,10 @@ int cu_cli_check_out(const char *cmd, const char *flag, const char *path, int ki
 int main(int argc, char **argv) {
     qsort(g_cmds, (size_t)g_ncmds, sizeof g_cmds[0], cmp_cmd);
     /* file names written inside input files (scripts, manifests) stay inside the
-     * naming file's folder (core/util.h, cu_path_resolve) unless --allow-any-path is given
-     * anywhere. Names given on this command line are the user's own and are never checked. */
-    cu_paths_contained = true;
+     * naming file's folder (core/util.h cu_path_policy, handed to each reader by cu_app_paths)
+     * unless --allow-any-path is given anywhere. Names given on this command line are the
+     * user's own and are never checked. */
+    cu_app.paths_contained = true;
     /* The environment every command passes down (cli.h cu_app; the commands read the rest:
      * app/clouds.h). */
     cu_app.assets_dir = getenv("CUMULUS_ASSETS");
@@ -238,7 +243,7 @@ int main(int argc, char **argv) {
     for (int i = 1; i < argc;) {
         if (!strcmp(argv[i], "--log-json") || !strcmp(argv[i], "--allow-any-path")) {
             if (argv[i][2] == 'l') cu_log_set_json(true);
-            else cu_paths_contained = false;
+            else cu_app.paths_contained = false;
             memmove(&argv[i], &argv[i + 1], (size_t)(argc - i) * sizeof *argv); /* argv[argc] is NULL */
             argc--;
         } else {

@@ -63,8 +63,10 @@ static void fail_at(const cu_doc *doc, const cu_doc_node *n, const cu_doc_node *
     cu_error_set(err, CU_EXIT_INPUT, "%s: events[%d]: %s", where, idx, what);
 }
 
-cu_status cu_ed_script_parse(cu_ed_script *s, const char *text, const char *name, cu_error *err) {
+cu_status cu_ed_script_parse(cu_ed_script *s, const char *text, const char *name, const cu_path_policy *paths,
+                             cu_error *err) {
     memset(s, 0, sizeof *s);
+    cu_path_policy pp = paths ? *paths : (cu_path_policy){0};
     cu_doc doc;
     cu_doc_problem pe;
     cu_status st = cu_doc_parse(&doc, text, strlen(text), name, SCRIPT_MAX_DEPTH, &pe);
@@ -146,7 +148,7 @@ cu_status cu_ed_script_parse(cu_ed_script *s, const char *text, const char *name
             /* a screenshot is an output, written where the editor runs (the current
              * folder, as --screenshot), and a script may not aim it anywhere else. */
             cu_error pe = {0};
-            if (cu_path_resolve(NULL, f, "script", !cu_paths_contained, it.file, sizeof it.file, &pe)) {
+            if (cu_path_resolve_in(pp.assets_dir, NULL, f, "script", !pp.contained, it.file, sizeof it.file, &pe)) {
                 fail_at(&doc, cu_doc_find(e, "file"), e, idx, err, "screenshot \"file\": %s", pe.msg);
                 goto fail;
             }
@@ -187,7 +189,7 @@ fail:
     return err->status;
 }
 
-cu_status cu_ed_script_load(cu_ed_script *s, const char *path, cu_error *err) {
+cu_status cu_ed_script_load(cu_ed_script *s, const char *path, const cu_path_policy *paths, cu_error *err) {
     FILE *f = fopen(path, "rb");
     if (!f) {
         cu_error_set(err, CU_EXIT_INPUT, "%s: cannot open", path);
@@ -210,7 +212,7 @@ cu_status cu_ed_script_load(cu_ed_script *s, const char *path, cu_error *err) {
     }
     fclose(f);
     t[n] = 0;
-    cu_status st = cu_ed_script_parse(s, t, path, err);
+    cu_status st = cu_ed_script_parse(s, t, path, paths, err);
     free(t);
     return st;
 }

@@ -22,6 +22,7 @@
 #define CU_EDITOR_INPUT_SCRIPT_H
 
 #include "core/log.h"
+#include "core/util.h"
 #include "editor/controller.h"
 
 enum { CU_SCRIPT_EVENT = 0, CU_SCRIPT_WAIT_BAKES = 1, CU_SCRIPT_SCREENSHOT = 2, CU_SCRIPT_WAIT_RELOAD = 3 };
@@ -39,8 +40,11 @@ typedef struct cu_ed_script {
     int last_frame;
 } cu_ed_script;
 
-cu_status cu_ed_script_load(cu_ed_script *s, const char *path, cu_error *err);
-cu_status cu_ed_script_parse(cu_ed_script *s, const char *text, const char *name, cu_error *err);
+/* paths: where a screenshot "file" may lead (core/util.h cu_path_policy; relative to the current
+ * folder; NULL: the zero policy, any name). */
+cu_status cu_ed_script_load(cu_ed_script *s, const char *path, const cu_path_policy *paths, cu_error *err);
+cu_status cu_ed_script_parse(cu_ed_script *s, const char *text, const char *name, const cu_path_policy *paths,
+                             cu_error *err);
 void cu_ed_script_free(cu_ed_script *s);
 int cu_ed_key_from_name(const char *name); /* -1 if unknown */
 

@@ -17,7 +17,6 @@
 
 int cu_fault_io_countdown;
 int cu_fault_io_errno;
-bool cu_paths_contained;
 
 const char *cu_assets_dir(const char *dir) { return dir && *dir ? dir : CUMULUS_SOURCE_DIR "/assets"; }
 

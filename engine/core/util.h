@@ -77,11 +77,15 @@ cu_status cu_path_resolve(const char *folder, const char *name, const char *kind
                           size_t cap, cu_error *err);
 /* The folder part of a file path into out ("." when it has none, "/" for a file in the root). */
 void cu_path_folder(const char *file, char *out, size_t cap);
-/* Process-wide policy of the readers that apply cu_path_resolve to names in files (playthrough
- * scripts, editor scripts, bake manifests): false (the library default: an embedding program
- * names its own files) accepts any name; the `cumulus` program sets it true unless
- * --allow-any-path is given. Set once before any reader runs. */
-extern bool cu_paths_contained;
+/* What the readers of names in files (playthrough scripts, editor scripts, bake manifests) pass
+ * to cu_path_resolve_in, given to each in its load call or desc. Zero (and a NULL pointer where
+ * one is taken) is the library default: the default assets tree, and any name accepted (an
+ * embedding program names its own files). The `cumulus` program sets contained unless
+ * --allow-any-path is given, and assets_dir from $CUMULUS_ASSETS. */
+typedef struct cu_path_policy {
+    const char *assets_dir; /* the shipped assets tree (cu_assets_dir); NULL: the default */
+    bool contained;         /* names stay inside the asset root (allow_any false); false: any name */
+} cu_path_policy;
 /* The shipped assets tree (shaders/, scenes/, scripts/): `dir`, or CUMULUS_SOURCE_DIR "/assets"
  * when dir is NULL or "" (the default of every desc's assets_dir). */
 const char *cu_assets_dir(const char *dir);

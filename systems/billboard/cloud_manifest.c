@@ -66,12 +66,14 @@ static bool load_slot(cu_clouds *m, cu_view_set *vs, int k, const char *dir, con
     return true;
 }
 
-/* Every file a manifest names is relative to its folder and stays inside it (a manifest
- * from elsewhere must not make the program read ../../etc/passwd), unless --allow-any-path.
- * Checked for the whole manifest before anything is loaded, so a refused manifest loads nothing;
- * the message names manifest.json:LINE:COL and the key. */
-static cu_status check_names(const char *dir, const cu_doc *doc, const cu_doc_node *clouds, cu_error *err) {
-    if (!cu_paths_contained) return 0;
+/* Every file a manifest names is relative to its folder and, under a contained policy
+ * (cu_clouds_desc.paths; `cumulus` unless --allow-any-path), stays inside it: a manifest from
+ * elsewhere must not make the program read ../../etc/passwd. Checked for the whole manifest
+ * before anything is loaded, so a refused manifest loads nothing; the message names
+ * manifest.json:LINE:COL and the key. */
+static cu_status check_names(const cu_path_policy *paths, const char *dir, const cu_doc *doc,
+                             const cu_doc_node *clouds, cu_error *err) {
+    if (!paths->contained) return 0;
     int ci = 0;
     for (const cu_doc_node *c = clouds->child; c; c = c->next, ci++) {
         const cu_doc_node *views = cu_doc_find(c, "views");
@@ -82,7 +84,7 @@ static cu_status check_names(const char *dir, const cu_doc *doc, const cu_doc_no
             if (!file) continue;
             char out[2048], key[96], where[2100];
             cu_error pe = {0};
-            if (!cu_path_resolve(dir, file->str, "manifest", false, out, sizeof out, &pe)) continue;
+            if (!cu_path_resolve_in(paths->assets_dir, dir, file->str, "manifest", false, out, sizeof out, &pe)) continue;
             if (q < nv) snprintf(key, sizeof key, "clouds[%d].views[%d].file", ci, q);
             else snprintf(key, sizeof key, "clouds[%d].%s.file", ci, q == nv ? "under" : "transmittance");
             cu_doc_where(doc, file, false, where, sizeof where);
@@ -97,8 +99,8 @@ static cu_status check_names(const char *dir, const cu_doc *doc, const cu_doc_no
  * array; `path` gets the manifest's path for messages. A missing file is CU_EXIT_IO, anything that
  * is not a bake manifest (e.g. half written during a hot reload: the next change is looked at
  * again) CU_EXIT_INPUT, and so is a manifest naming a file outside its folder (check_names). */
-static cu_status read_manifest(const char *dir, char *path, size_t cap, cu_doc *doc, const cu_doc_node **clouds,
-                               cu_error *err) {
+static cu_status read_manifest(const cu_clouds *m, const char *dir, char *path, size_t cap, cu_doc *doc,
+                               const cu_doc_node **clouds, cu_error *err) {
     snprintf(path, cap, "%s/manifest.json", dir);
     memset(doc, 0, sizeof *doc);
     *clouds = NULL;
@@ -119,7 +121,7 @@ static cu_status read_manifest(const char *dir, char *path, size_t cap, cu_doc *
         cu_error_set(err, CU_EXIT_INPUT, "%s: not a bake manifest (no \"clouds\" array)", where);
         return CU_EXIT_INPUT;
     }
-    if ((st = check_names(dir, doc, arr, err))) return st;
+    if ((st = check_names(&m->d.paths, dir, doc, arr, err))) return st;
     *clouds = arr;
     return 0;
 }
@@ -164,7 +166,7 @@ cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu
     char path[2048];
     cu_doc doc;
     const cu_doc_node *clouds;
-    cu_status rst = read_manifest(dir, path, sizeof path, &doc, &clouds, err);
+    cu_status rst = read_manifest(m, dir, path, sizeof path, &doc, &clouds, err);
     if (rst) {
         cu_doc_free(&doc);
         return rst;
@@ -214,7 +216,7 @@ static cu_status walk(cu_clouds *m, const char *dir, int mode, int *count, cu_er
     char path[2048];
     cu_doc doc;
     const cu_doc_node *clouds;
-    cu_status rst = read_manifest(dir, path, sizeof path, &doc, &clouds, err);
+    cu_status rst = read_manifest(m, dir, path, sizeof path, &doc, &clouds, err);
     if (rst) {
         cu_doc_free(&doc);
         return rst;

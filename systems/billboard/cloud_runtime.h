@@ -60,6 +60,7 @@
 #include "cloud_blend/blend.h"
 #include "core/cmath.h"
 #include "core/image.h"
+#include "core/util.h"
 #include "ecs/ecs.h"
 #include "gfx/renderer.h" /* cu_cloud_quad (types only: no GL here) */
 #include "scene/scene.h"
@@ -158,6 +159,11 @@ typedef struct cu_clouds_desc {
      * (kept for every view under a finite budget) when a frame needs it. 0 = no limit (nothing is
      * ever evicted, and ring images are not kept on the CPU: the default). */
     uint64_t gpu_budget_bytes;
+    /* the names a bake folder's manifest.json gives its files (cu_clouds_load_manifest, hot
+     * reload): with paths.contained each stays inside the manifest's folder (asset root of
+     * core/util.h cu_path_resolve_in, paths.assets_dir borrowed for the module's life), checked
+     * before anything is loaded. Zero: any name (the library default). */
+    cu_path_policy paths;
 } cu_clouds_desc;
 
 typedef struct cu_clouds cu_clouds;

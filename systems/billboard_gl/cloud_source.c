@@ -57,6 +57,7 @@ typedef struct source_state {
     cu_clouds_desc base;       /* overrides, shadows, budget, progressive (no scene, gpu, plan) */
     bool async;
     char bake_dir[4096], cache_dir[4096], watch[4096];
+    char assets_dir[4096];     /* base.paths.assets_dir ("": the default tree) */
     /* the plan the module follows */
     bool follow;
     cu_clouds_plan_inputs_fn plan_fn;
@@ -254,6 +255,8 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
     cd->shadows = d->shadows;
     cd->gpu_budget_bytes = d->gpu_budget_bytes;
     cd->generic_loop = d->generic_loop;
+    snprintf(s->assets_dir, sizeof s->assets_dir, "%s", d->paths.assets_dir ? d->paths.assets_dir : "");
+    cd->paths = (cu_path_policy){.assets_dir = s->assets_dir, .contained = d->paths.contained};
     s->async = d->async;
     /* in the background mode the preview (64², front views) comes first */
     cd->progressive = s->async;

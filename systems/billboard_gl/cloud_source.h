@@ -55,6 +55,8 @@ typedef struct cu_clouds_source_desc {
     cu_clouds_plan_inputs_fn plan_inputs; /* the plan inputs (NULL: the defaults) */
     void *plan_inputs_user;
     bool generic_loop;      /* cu_clouds_desc.generic_loop (its bakes and those of cache_dir) */
+    cu_path_policy paths;   /* cu_clouds_desc.paths, for the manifests of bake_dir and cache_dir
+                             * (copied; zero: any name) */
 } cu_clouds_source_desc;
 
 /* The make of the source (d NULL: every setting 0). The state is released by the source's destroy. */

@@ -52,7 +52,7 @@ typedef struct rd {
     cu_doc *doc;
     cu_error *err;
     bool failed;
-    const char *assets_dir; /* cu_path_resolve_in's */
+    cu_path_policy paths;   /* of the "scene" and "golden" names */
 } rd;
 
 static bool fail(rd *r, const cu_doc_node *n, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
@@ -420,7 +420,7 @@ static bool parse_step(rd *r, cu_play_script *s, cu_doc_node *o, cu_play_step *s
     case CU_PLAY_ASSERT_IMAGE: {
         if (!get_str(r, o, "golden", st->file, sizeof st->file, true)) return false;
         cu_error pe = {0}; /* relative to the script's folder, inside the asset root */
-        if (cu_path_resolve_in(r->assets_dir, s->dir[0] ? s->dir : NULL, st->file, "script", !cu_paths_contained,
+        if (cu_path_resolve_in(r->paths.assets_dir, s->dir[0] ? s->dir : NULL, st->file, "script", !r->paths.contained,
                                st->golden, sizeof st->golden, &pe))
             return fail(r, cu_doc_get(o, "golden"), "\"golden\": %s", pe.msg);
         snprintf(st->metric, sizeof st->metric, "mae");
@@ -525,8 +525,8 @@ static bool parse_camera(rd *r, cu_play_script *s, cu_doc_node *c) {
     return check_unknown(r, c, "\"camera\"");
 }
 
-static cu_status parse(cu_play_script *s, const char *assets_dir, cu_error *err) {
-    rd r = {.doc = &s->doc, .err = err, .assets_dir = assets_dir};
+static cu_status parse(cu_play_script *s, const cu_path_policy *paths, cu_error *err) {
+    rd r = {.doc = &s->doc, .err = err, .paths = paths ? *paths : (cu_path_policy){0}};
     cu_doc_node *root = s->doc.root;
     if (root->kind != CU_DOC_OBJECT) return cu_doc_fail(&s->doc, root, err, "a script is a JSON object");
     double version = 0;
@@ -544,7 +544,7 @@ static cu_status parse(cu_play_script *s, const char *assets_dir, cu_error *err)
     if (!get_str(&r, root, "scene", scene, sizeof scene, true)) return CU_EXIT_INPUT;
     cu_error pe = {0}; /* relative to the script's folder, inside the asset root */
     if (!strcmp(scene, "default")) snprintf(s->scene, sizeof s->scene, "default");
-    else if (cu_path_resolve_in(assets_dir, s->dir[0] ? s->dir : NULL, scene, "script", !cu_paths_contained,
+    else if (cu_path_resolve_in(r.paths.assets_dir, s->dir[0] ? s->dir : NULL, scene, "script", !r.paths.contained,
                                 s->scene, sizeof s->scene, &pe))
         return cu_doc_fail(&s->doc, cu_doc_get(root, "scene"), err, "\"scene\": %s", pe.msg);
     s->step = 1.0 / 30.0;
@@ -648,11 +648,11 @@ static cu_status parse_doc(cu_doc *doc, const char *text, size_t len, const char
 }
 
 cu_status cu_play_script_load_memory(cu_play_script *s, const char *text, size_t len, const char *name,
-                                     const char *dir, const char *assets_dir, cu_error *err) {
+                                     const char *dir, const cu_path_policy *paths, cu_error *err) {
     memset(s, 0, sizeof *s);
     snprintf(s->dir, sizeof s->dir, "%s", dir ? dir : "");
     cu_status st = parse_doc(&s->doc, text, len, name, err);
-    if (!st) st = parse(s, assets_dir, err);
+    if (!st) st = parse(s, paths, err);
     if (st) {
         char keep_path[1024];
         snprintf(keep_path, sizeof keep_path, "%s", s->path);
@@ -662,7 +662,7 @@ cu_status cu_play_script_load_memory(cu_play_script *s, const char *text, size_t
     return st;
 }
 
-cu_status cu_play_script_load_file(cu_play_script *s, const char *path, const char *assets_dir, cu_error *err) {
+cu_status cu_play_script_load_file(cu_play_script *s, const char *path, const cu_path_policy *paths, cu_error *err) {
     size_t n = 0;
     cu_error e = {0};
     char *text = cu_read_file(path, &n, 16u << 20, &e);
@@ -676,7 +676,7 @@ cu_status cu_play_script_load_file(cu_play_script *s, const char *path, const ch
     char *slash = strrchr(dir, '/');
     if (slash) *slash = 0;
     else snprintf(dir, sizeof dir, ".");
-    cu_status st = cu_play_script_load_memory(s, text, n, path, dir, assets_dir, err);
+    cu_status st = cu_play_script_load_memory(s, text, n, path, dir, paths, err);
     free(text);
     snprintf(s->path, sizeof s->path, "%s", path);
     return st;

@@ -21,6 +21,7 @@
 #include <stddef.h>
 
 #include "core/log.h"
+#include "core/util.h"
 #include "doc/doc.h"
 #include "scene/scene.h"
 
@@ -139,12 +140,13 @@ typedef struct cu_play_script {
     cu_doc doc;          /* kept: cu_play_set nodes point into it */
 } cu_play_script;
 
-/* Parse and validate. Bad input: CU_EXIT_INPUT and err = "file:line:col: what". assets_dir: the
- * shipped assets tree whose scripts may name files up to its top (core/util.h cu_path_resolve_in;
- * NULL: the default tree). */
-cu_status cu_play_script_load_file(cu_play_script *s, const char *path, const char *assets_dir, cu_error *err);
+/* Parse and validate. Bad input: CU_EXIT_INPUT and err = "file:line:col: what". paths: where the
+ * "scene" and "golden" names may lead (core/util.h cu_path_policy: whether they stay inside the
+ * asset root, and the shipped assets tree whose scripts may name files up to its top; NULL: the
+ * zero policy, any name). */
+cu_status cu_play_script_load_file(cu_play_script *s, const char *path, const cu_path_policy *paths, cu_error *err);
 cu_status cu_play_script_load_memory(cu_play_script *s, const char *text, size_t len, const char *name,
-                                     const char *dir, const char *assets_dir, cu_error *err);
+                                     const char *dir, const cu_path_policy *paths, cu_error *err);
 void cu_play_script_free(cu_play_script *s);
 
 /* Load the scene the script names ("default": the embedded one). */

@@ -188,7 +188,7 @@ int cu_fuzz_edit_script(const uint8_t *data, size_t size) {
     text[size] = 0;
     cu_ed_script s;
     cu_error err = {0};
-    int st = cu_ed_script_parse(&s, text, "fuzz-edit.json", &err);
+    int st = cu_ed_script_parse(&s, text, "fuzz-edit.json", NULL, &err);
     if (st == 0) {
         for (int i = 0; i < s.count; i++) {
             const cu_ed_script_item *it = &s.items[i];

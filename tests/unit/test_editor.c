@@ -641,7 +641,7 @@ TEST(editor_app, input_script_parse_and_errors) {
     const char *ok = "{\"events\": [{\"frame\": 1, \"type\": \"mouse_down\", \"x\": 3, \"y\": 4, \"button\": \"right\","
                      " \"mods\": \"ctrl+shift\"}, {\"frame\": 2, \"type\": \"key\", \"key\": \"z\"},"
                      " {\"frame\": 3, \"type\": \"wait_bakes\"}, {\"frame\": 4, \"type\": \"screenshot\", \"file\": \"a.png\"}]}";
-    CHECK_MSG(cu_ed_script_parse(&s, ok, "t", &err) == 0, "%s", err.msg);
+    CHECK_MSG(cu_ed_script_parse(&s, ok, "t", NULL, &err) == 0, "%s", err.msg);
     CHECK_EQ_INT(s.count, 6); /* move + down, key down + up, wait, screenshot */
     CHECK_EQ_INT(s.items[1].ev.type, CU_ED_MOUSE_DOWN);
     CHECK_EQ_INT(s.items[1].ev.button, 1);
@@ -654,7 +654,7 @@ TEST(editor_app, input_script_parse_and_errors) {
     /* typed text: one character event per byte; wait_reload */
     const char *typed = "{\"events\": [{\"frame\": 2, \"type\": \"text\", \"text\": \"-1.5e3\"},"
                         " {\"frame\": 3, \"type\": \"wait_reload\"}]}";
-    CHECK_MSG(cu_ed_script_parse(&s, typed, "t", &err) == 0, "%s", err.msg);
+    CHECK_MSG(cu_ed_script_parse(&s, typed, "t", NULL, &err) == 0, "%s", err.msg);
     CHECK_EQ_INT(s.count, 7);
     CHECK_EQ_INT(s.items[0].ev.type, CU_ED_CHAR);
     CHECK_EQ_INT(s.items[0].ev.key, '-');
@@ -670,7 +670,7 @@ TEST(editor_app, input_script_parse_and_errors) {
                           "unknown type \"teleport\"", "text needs \"text\""};
     for (int k = 0; k < 6; k++) {
         memset(&err, 0, sizeof err);
-        CHECK(cu_ed_script_parse(&s, bad[k], "t", &err) == CU_EXIT_INPUT);
+        CHECK(cu_ed_script_parse(&s, bad[k], "t", NULL, &err) == CU_EXIT_INPUT);
         CHECK_MSG(strstr(err.msg, want[k]) != NULL, "%d: %s", k, err.msg);
     }
 }

@@ -5,8 +5,9 @@
  * editor input scripts (screenshot "file", an output: relative to the current folder), bake
  * manifests (every view "file", relative to the manifest's folder). For each: a normal relative
  * name and "a/../b" work, absolute and climbing names are refused with exit 2 and a message
- * naming file:line:col, and the process-wide switch --allow-any-path (cu_paths_contained = false)
- * lets them through. Through the `cumulus` binary for play and edit --script. */
+ * naming file:line:col under a contained policy (core/util.h cu_path_policy, what `cumulus` passes
+ * unless --allow-any-path), and the zero policy (the library default, and --allow-any-path) lets
+ * them through. Through the `cumulus` binary for play and edit --script. */
 #include "tests/test.h"
 
 #include <stdio.h>
@@ -83,51 +84,49 @@ TEST(paths_rule, relative_absolute_climbing_and_the_asset_root) {
 
 /* ---- playthrough scripts ----------------------------------------------------------------------- */
 
-static cu_status load_script(const char *text, cu_play_script *s, cu_error *err) {
-    return cu_play_script_load_memory(s, text, strlen(text), "h.json", "pack", NULL, err);
+static cu_status load_script(const char *text, const cu_path_policy *paths, cu_play_script *s, cu_error *err) {
+    return cu_play_script_load_memory(s, text, strlen(text), "h.json", "pack", paths, err);
 }
 
 TEST(paths_script, hostile_names_refused_with_position) {
-    cu_paths_contained = true;
+    const cu_path_policy in = {.contained = true};
     cu_play_script s;
     cu_error err = {0};
-    CHECK_EQ_INT(load_script("{\"version\": 1, \"scene\": \"/etc/passwd\", \"steps\": []}", &s, &err), CU_EXIT_INPUT);
+    CHECK_EQ_INT(load_script("{\"version\": 1, \"scene\": \"/etc/passwd\", \"steps\": []}", &in, &s, &err),
+                 CU_EXIT_INPUT);
     CHECK_STR(err.msg, "h.json:1:25: \"scene\": /etc/passwd: absolute paths are refused in a script (use "
                        "--allow-any-path)");
-    CHECK_EQ_INT(load_script("{\"version\": 1,\n \"scene\": \"../../etc/passwd\", \"steps\": []}", &s, &err),
+    CHECK_EQ_INT(load_script("{\"version\": 1,\n \"scene\": \"../../etc/passwd\", \"steps\": []}", &in, &s, &err),
                  CU_EXIT_INPUT);
     CHECK_STR(err.msg, "h.json:2:11: \"scene\": ../../etc/passwd: path leaves the script's folder (use "
                        "--allow-any-path)");
     CHECK_EQ_INT(load_script("{\"version\": 1, \"scene\": \"default\", \"steps\": [\n"
                              "  {\"t\": 0, \"assert\": \"image\", \"golden\": \"../g.png\", \"max\": 1}]}",
-                             &s, &err),
+                             &in, &s, &err),
                  CU_EXIT_INPUT);
     CHECK_STR(err.msg, "h.json:2:41: \"golden\": ../g.png: path leaves the script's folder (use --allow-any-path)");
     /* normal names, and "a/../b" inside the folder */
     CHECK_EQ_INT(load_script("{\"version\": 1, \"scene\": \"sub/../scene.json\", \"steps\": [\n"
                              "  {\"t\": 0, \"assert\": \"image\", \"golden\": \"goldens/g.png\", \"max\": 1}]}",
-                             &s, &err),
+                             &in, &s, &err),
                  0);
     CHECK_STR(s.scene, "pack/scene.json");
     CHECK_STR(s.steps[0].golden, "pack/goldens/g.png");
     cu_play_script_free(&s);
-    /* --allow-any-path */
-    cu_paths_contained = false;
+    /* the zero policy (NULL; --allow-any-path) */
     CHECK_EQ_INT(load_script("{\"version\": 1, \"scene\": \"/etc/passwd\", \"steps\": [\n"
                              "  {\"t\": 0, \"assert\": \"image\", \"golden\": \"../g.png\", \"max\": 1}]}",
-                             &s, &err),
+                             NULL, &s, &err),
                  0);
     CHECK_STR(s.scene, "/etc/passwd");
     CHECK_STR(s.steps[0].golden, "pack/../g.png");
     cu_play_script_free(&s);
     /* The shipped scripts name ../scenes/...: inside the assets tree, accepted. */
-    cu_paths_contained = true;
     char p[1024];
     snprintf(p, sizeof p, "%s/assets/scripts/circle.json", CUMULUS_SOURCE_DIR);
-    CHECK_MSG(cu_play_script_load_file(&s, p, NULL, &err) == 0, "%s", err.msg);
+    CHECK_MSG(cu_play_script_load_file(&s, p, &in, &err) == 0, "%s", err.msg);
     CHECK(strstr(s.scene, "assets/scripts/../scenes/single_cloud.json") != NULL);
     cu_play_script_free(&s);
-    cu_paths_contained = false;
 }
 
 static int run(const char *args, char **err) {
@@ -166,23 +165,22 @@ TEST(paths_cli, play_refuses_hostile_scripts_unless_allowed) {
 
 #ifdef CU_TEST_EDITOR
 TEST(paths_editor, screenshot_names) {
-    cu_paths_contained = true;
+    const cu_path_policy in = {.contained = true};
     cu_ed_script s;
     cu_error err = {0};
     const char *t1 = "{\"events\": [\n  {\"frame\": 1, \"type\": \"screenshot\", \"file\": \"../../x.png\"}]}";
-    CHECK_EQ_INT(cu_ed_script_parse(&s, t1, "e.json", &err), CU_EXIT_INPUT);
+    CHECK_EQ_INT(cu_ed_script_parse(&s, t1, "e.json", &in, &err), CU_EXIT_INPUT);
     CHECK_STR(err.msg, "e.json:2:46: events[0]: screenshot \"file\": ../../x.png: path leaves the current folder "
                        "(use --allow-any-path)");
     const char *t2 = "{\"events\": [{\"frame\": 1, \"type\": \"screenshot\", \"file\": \"/tmp/x.png\"}]}";
-    CHECK_EQ_INT(cu_ed_script_parse(&s, t2, "e.json", &err), CU_EXIT_INPUT);
+    CHECK_EQ_INT(cu_ed_script_parse(&s, t2, "e.json", &in, &err), CU_EXIT_INPUT);
     CHECK(strstr(err.msg, "e.json:1:") == err.msg && strstr(err.msg, "absolute paths are refused"));
     const char *t3 = "{\"events\": [{\"frame\": 1, \"type\": \"screenshot\", \"file\": \"shots/../a.png\"}]}";
-    CHECK_EQ_INT(cu_ed_script_parse(&s, t3, "e.json", &err), 0);
+    CHECK_EQ_INT(cu_ed_script_parse(&s, t3, "e.json", &in, &err), 0);
     CHECK_EQ_INT(s.count, 1);
     if (s.count == 1) CHECK_STR(s.items[0].file, "a.png");
     cu_ed_script_free(&s);
-    cu_paths_contained = false;
-    CHECK_EQ_INT(cu_ed_script_parse(&s, t2, "e.json", &err), 0);
+    CHECK_EQ_INT(cu_ed_script_parse(&s, t2, "e.json", NULL, &err), 0); /* the zero policy */
     if (s.count == 1) CHECK_STR(s.items[0].file, "/tmp/x.png");
     cu_ed_script_free(&s);
 }
@@ -190,25 +188,24 @@ TEST(paths_editor, screenshot_names) {
 /* The position is the refused value's own, from the parse: not an earlier string that happens to
  * spell the same name, and also for a name written with escapes. */
 TEST(paths_editor, positions_from_the_parse) {
-    cu_paths_contained = true;
+    const cu_path_policy in = {.contained = true};
     cu_ed_script s;
     cu_error err = {0};
     const char *t1 = "{\"events\": [\n  {\"frame\": 1, \"type\": \"text\", \"text\": \"../y\"},\n"
                      "  {\"frame\": 2, \"type\": \"screenshot\", \"file\": \"../y\"}]}";
-    CHECK_EQ_INT(cu_ed_script_parse(&s, t1, "e.json", &err), CU_EXIT_INPUT);
+    CHECK_EQ_INT(cu_ed_script_parse(&s, t1, "e.json", &in, &err), CU_EXIT_INPUT);
     CHECK_STR(err.msg, "e.json:3:46: events[1]: screenshot \"file\": ../y: path leaves the current folder "
                        "(use --allow-any-path)");
     const char *t2 = "{\"events\": [{\"frame\": 1, \"type\": \"screenshot\",\n \"file\": \"..\\/..\\/x.png\"}]}";
-    CHECK_EQ_INT(cu_ed_script_parse(&s, t2, "e.json", &err), CU_EXIT_INPUT);
+    CHECK_EQ_INT(cu_ed_script_parse(&s, t2, "e.json", &in, &err), CU_EXIT_INPUT);
     CHECK_STR(err.msg, "e.json:2:10: events[0]: screenshot \"file\": ../../x.png: path leaves the current folder "
                        "(use --allow-any-path)");
     /* the other errors of a script are placed too: at the value they are about */
     const char *t3 = "{\"events\": [{\"frame\": 3, \"type\": \"close\"},\n  {\"frame\": 1, \"type\": \"close\"}]}";
-    CHECK_EQ_INT(cu_ed_script_parse(&s, t3, "e.json", &err), CU_EXIT_INPUT);
+    CHECK_EQ_INT(cu_ed_script_parse(&s, t3, "e.json", &in, &err), CU_EXIT_INPUT);
     CHECK_STR(err.msg, "e.json:2:13: events[1]: frames must not decrease");
-    CHECK_EQ_INT(cu_ed_script_parse(&s, "{\"events\":\n  [1, 2", "e.json", &err), CU_EXIT_INPUT);
+    CHECK_EQ_INT(cu_ed_script_parse(&s, "{\"events\":\n  [1, 2", "e.json", &in, &err), CU_EXIT_INPUT);
     CHECK_MSG(strstr(err.msg, "e.json:2:") == err.msg && strstr(err.msg, "\"events\" array"), "%s", err.msg);
-    cu_paths_contained = false;
 }
 
 TEST(paths_cli, edit_refuses_hostile_scripts) {
@@ -235,10 +232,13 @@ static const char *k_small =
     " \"density_surface\": 0.2}]}],"
     " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0]}}";
 
-/* Load DIR's manifest into a fresh module of the scene; returns the status, *loaded the clouds. */
-static cu_status load_into_fresh(const cu_scene *sc, const char *dir, int *loaded, cu_error *err) {
+/* Load DIR's manifest into a fresh module of the scene under the policy `paths`; returns the
+ * status, *loaded the clouds. */
+static cu_status load_into_fresh(const cu_scene *sc, const cu_path_policy *paths, const char *dir, int *loaded,
+                                 cu_error *err) {
     cu_world *w = cu_world_make(NULL);
-    cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = sc, .no_bake = true, .keep_images = true});
+    cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = sc, .no_bake = true, .keep_images = true,
+                                                          .paths = *paths});
     cu_clouds_spawn(m);
     cu_status st = cu_clouds_load_manifest(m, dir, loaded, err);
     cu_clouds_destroy(m);
@@ -283,15 +283,15 @@ TEST(paths_manifest, view_files_stay_inside_the_bake_folder) {
     cu_bake_report rep;
     CHECK_MSG(cu_bake_scene(&(cu_bake_desc){.scene = &sc, .out_dir = bake, .threads = 2}, &rep, &err) == 0, "bake: %s",
               err.msg);
-    cu_paths_contained = true;
+    const cu_path_policy in = {.contained = true};
     int loaded = -1;
-    CHECK_MSG(load_into_fresh(&sc, bake, &loaded, &err) == 0, "%s", err.msg);
+    CHECK_MSG(load_into_fresh(&sc, &in, bake, &loaded, &err) == 0, "%s", err.msg);
     CHECK_EQ_INT(loaded, 1); /* the bake's own relative names */
     /* The same files, named from a sibling folder through "..": refused, nothing loaded. */
     hostile_manifest(root, "evil", "../bake/");
     snprintf(evil, sizeof evil, "%s/evil", root);
     loaded = -1;
-    CHECK_EQ_INT(load_into_fresh(&sc, evil, &loaded, &err), CU_EXIT_INPUT);
+    CHECK_EQ_INT(load_into_fresh(&sc, &in, evil, &loaded, &err), CU_EXIT_INPUT);
     CHECK_EQ_INT(loaded, 0);
     /* at the line and column of the first view's "file" value, counted here from the text */
     char want[1400], mp[1300];
@@ -316,7 +316,7 @@ TEST(paths_manifest, view_files_stay_inside_the_bake_folder) {
               "%s", err.msg);
     hostile_manifest(root, "abs", "/");
     snprintf(evil, sizeof evil, "%s/abs", root);
-    CHECK_EQ_INT(load_into_fresh(&sc, evil, &loaded, &err), CU_EXIT_INPUT);
+    CHECK_EQ_INT(load_into_fresh(&sc, &in, evil, &loaded, &err), CU_EXIT_INPUT);
     CHECK_MSG(strstr(err.msg, "absolute paths are refused in a manifest"), "%s", err.msg);
     /* "x/../b" inside the folder is fine (x exists: the OS resolves the name as written) */
     hostile_manifest(root, "bake", "x/../");
@@ -324,13 +324,17 @@ TEST(paths_manifest, view_files_stay_inside_the_bake_folder) {
     snprintf(x, sizeof x, "%s/x", bake);
     CHECK(cu_mkdirs(x, NULL) == 0);
     loaded = -1;
-    CHECK_MSG(load_into_fresh(&sc, bake, &loaded, &err) == 0, "x/..: %s", err.msg);
+    CHECK_MSG(load_into_fresh(&sc, &in, bake, &loaded, &err) == 0, "x/..: %s", err.msg);
     CHECK_EQ_INT(loaded, 1);
-    /* --allow-any-path: the sibling folder's names are followed and the views load. */
-    cu_paths_contained = false;
+    /* The zero policy (--allow-any-path): the sibling folder's names are followed and the views load. */
     snprintf(evil, sizeof evil, "%s/evil", root);
     loaded = -1;
-    CHECK_MSG(load_into_fresh(&sc, evil, &loaded, &err) == 0, "%s", err.msg);
+    CHECK_MSG(load_into_fresh(&sc, &(cu_path_policy){0}, evil, &loaded, &err) == 0, "%s", err.msg);
+    CHECK_EQ_INT(loaded, 1);
+    /* Contained, with the caller's assets tree holding both folders: "../bake/" stays inside it. */
+    loaded = -1;
+    CHECK_MSG(load_into_fresh(&sc, &(cu_path_policy){.assets_dir = root, .contained = true}, evil, &loaded, &err) == 0,
+              "%s", err.msg);
     CHECK_EQ_INT(loaded, 1);
     cu_scene_free(&sc);
 }
