@@ -141,7 +141,7 @@ endfunction()
 
 # The modules, layer by layer (a module's folder is engine/NAME or systems/NAME, its target cu_NAME).
 set(CU_ENGINE_MODULES core ecs doc jobs assets gfx platform)
-set(CU_SYSTEM_MODULES scene cloud_model cloud_light cloud_bake reference terrain cloud_blend plan billboard
+set(CU_SYSTEM_MODULES solar scene cloud_model cloud_light cloud_bake reference terrain cloud_blend plan billboard
     playthrough report frame billboard_gl playthrough_gl)
 foreach(m ${CU_ENGINE_MODULES})
   include(${CMAKE_SOURCE_DIR}/engine/${m}/module.cmake)

@@ -394,10 +394,12 @@ static void put_scalar(emitter *e, const cu_field *f, const void *obj, int i) {
     puts_(e, tmp);
 }
 
-/* Leaf types (no nested objects or arrays of objects) are written on one line. */
+/* Leaf types (no nested objects or arrays of objects, but for CU_FIELD_INLINE objects) are written on one line. */
 static bool type_is_leaf(const cu_type *t) {
     for (int k = 0; k < t->field_count; k++)
-        if (t->fields[k].type == CU_F_STRUCT || t->fields[k].type == CU_F_ARRAY) return false;
+        if ((t->fields[k].type == CU_F_STRUCT && !(t->fields[k].flags & CU_FIELD_INLINE)) ||
+            t->fields[k].type == CU_F_ARRAY)
+            return false;
     return true;
 }
 

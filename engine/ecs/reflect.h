@@ -43,6 +43,8 @@ enum {
     CU_FIELD_HIDDEN = 1u << 4,   /* not shown in editor panels */
     CU_FIELD_SKIP_DEFAULT = 1u << 5, /* saved only when it differs from its default (options beyond
                                         docs/contract.md §7: files that do not use them keep their old text) */
+    CU_FIELD_INLINE = 1u << 6,   /* a nested object of scalars that stays on its parent's line when saved
+                                    (the parent is still written on one line if it is otherwise a leaf) */
 };
 
 typedef struct cu_enum_item {

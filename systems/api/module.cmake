@@ -5,14 +5,14 @@
 # Outputs: the module cu_api and one self-contained static library `cumulus` (libcumulus.a: the
 # objects of the API and of every module it links, directly or not), installed with the header,
 # the shaders, a CMake package (find_package(cumulus) → cumulus::cumulus) and cumulus.pc.
-set(CU_API_SOURCES systems/api/api.c)
+set(CU_API_SOURCES systems/api/api.c systems/api/sun_api.c)
 if(CUMULUS_GL)
   list(APPEND CU_API_SOURCES systems/api/gl_api.c)
 endif()
 add_library(cu_api STATIC ${CU_API_SOURCES})
 cu_module_include(cu_api systems/api)
 target_include_directories(cu_api PUBLIC ${CMAKE_SOURCE_DIR}/systems/api/include)
-target_link_libraries(cu_api PRIVATE cu_billboard cu_cloud_bake cu_assets cu_jobs cu_ecs cu_scene cu_core
+target_link_libraries(cu_api PRIVATE cu_billboard cu_cloud_bake cu_assets cu_jobs cu_ecs cu_scene cu_solar cu_core
                       PkgConfig::CJSON m)
 if(CUMULUS_GL)
   target_link_libraries(cu_api PRIVATE cu_billboard_gl cu_frame cu_gfx PkgConfig::EPOXY)

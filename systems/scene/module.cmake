@@ -17,7 +17,7 @@ add_library(cu_scene STATIC
   systems/scene/scene_path.c
   ${CU_SCENE_DEFAULT_C})
 cu_module_include(cu_scene systems/scene)
-target_link_libraries(cu_scene PUBLIC cu_doc cu_ecs cu_core Threads::Threads m PRIVATE PkgConfig::CJSON)
+target_link_libraries(cu_scene PUBLIC cu_solar cu_doc cu_ecs cu_core Threads::Threads m PRIVATE PkgConfig::CJSON)
 
 cu_add_test(test_scene SOURCES tests/unit/test_scene.c LIBS cu_scene cu_terrain LABELS scene TIMEOUT 120)
 

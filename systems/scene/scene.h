@@ -76,12 +76,22 @@ typedef struct cu_bake_settings {
  * field edits both use it. */
 const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_t cap);
 
+typedef struct cu_sun_time {
+    double hours;    /* local mean solar time 0 … 24 (clock time on the zone's central meridian) */
+    double latitude; /* degrees, north positive */
+    int day;         /* day of the year 1 … 366 */
+} cu_sun_time;
+
 typedef struct cu_sun {
     double direction[3];  /* toward the sun, normalised on load */
     double irradiance[3]; /* RGB, default 1,1,1 */
     /* Beyond the paper, docs/contract.md §3.8 (default 0, 0 = none): uniform ambient radiance per unit I0 of the sky
      * hemisphere and of the ground hemisphere lighting the clouds (bake and reference alike). */
     double ambient[2];
+    /* Optional (docs/scene.md "sun.time"): a time of day that, when present, sets `direction` on load
+     * (systems/solar: NOAA/Spencer; +x east, −z north). Absent: direction is as given. */
+    bool has_time;
+    cu_sun_time time;
 } cu_sun;
 
 typedef struct cu_terrain_desc {
@@ -146,7 +156,7 @@ typedef struct cu_scene {
 } cu_scene;
 
 /* Reflection tables (scene_types.c). */
-extern const cu_type cu_type_scene, cu_type_sun, cu_type_terrain, cu_type_bake, cu_type_phase,
+extern const cu_type cu_type_scene, cu_type_sun, cu_type_sun_time, cu_type_terrain, cu_type_bake, cu_type_phase,
     cu_type_cloud, cu_type_ellipsoid, cu_type_camera, cu_type_runtime;
 
 /* Load from a file / from memory (name is used in messages). On failure returns CU_EXIT_INPUT

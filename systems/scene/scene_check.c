@@ -15,6 +15,7 @@
 #include "doc/doc.h"
 #include "scene/scene.h"
 #include "scene/scene_internal.h"
+#include "solar/solar.h"
 
 const char *cu_scene_default_text(void) { return cu_scene_default_json; }
 
@@ -143,7 +144,22 @@ void cu_scene_validate(const cu_doc_check *c, const cu_type *t, void *obj) {
     if (t == &cu_type_sun) {
         cu_sun *sun = obj;
         double *d = sun->direction;
+        if (sun->has_time) {
+            /* The time of day sets the direction (docs/scene.md "sun.time"); a direction beside it
+             * (as in a saved file) is the same one, recomputed. */
+            cu_solar at;
+            if (!cu_solar_at(sun->time.hours, sun->time.latitude, sun->time.day, &at)) {
+                cu_doc_check_fail(c, cu_doc_check_child(c, "time"), "time", "sun time out of range");
+                return;
+            }
+            for (int i = 0; i < 3; i++) d[i] = at.direction[i];
+            return;
+        }
         double l = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        if (!cu_doc_check_child(c, "direction")) {
+            cu_doc_check_fail(c, NULL, "direction", "the sun needs a direction (or a time)");
+            return;
+        }
         if (!(l > 1e-12) || !isfinite(l)) {
             cu_doc_check_fail(c, cu_doc_check_child(c, "direction"), "direction", "sun direction must not be zero");
             return;

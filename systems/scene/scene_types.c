@@ -72,13 +72,23 @@ static const cu_field bake_fields[] = {
 };
 CU_TYPE(cu_type_bake, cu_bake_settings, "bake", bake_fields);
 
+static const cu_field sun_time_fields[] = {
+    CU_FIELD_NUM(cu_sun_time, "hours", CU_F_F64, hours, 1, 12, 0, 24, "h", 0,
+        "local mean solar time (clock time on the time zone's central meridian)"),
+    CU_FIELD_NUM(cu_sun_time, "latitude", CU_F_F64, latitude, 1, 45, -90, 90, "deg", 0, "latitude, north positive"),
+    CU_FIELD_NUM(cu_sun_time, "day", CU_F_I32, day, 1, 172, 1, 366, "", 0, "day of the year (1 = January 1)"),
+};
+CU_TYPE(cu_type_sun_time, cu_sun_time, "time", sun_time_fields);
+
 static const cu_field sun_fields[] = {
-    CU_FIELD_NUM(cu_sun, "direction", CU_F_F64, direction, 3, 0, -BIG, BIG, "", CU_FIELD_REQUIRED | CU_FIELD_UNIT,
-        "vector from the scene toward the sun (y > 0 is day; must not be zero)"),
+    CU_FIELD_NUM(cu_sun, "direction", CU_F_F64, direction, 3, 0, -BIG, BIG, "", CU_FIELD_UNIT,
+        "vector from the scene toward the sun (y > 0 is day; must not be zero); required unless time is given"),
     CU_FIELD_NUM(cu_sun, "irradiance", CU_F_F64, irradiance, 3, 1, 0, 1e6, "", 0,
         "RGB irradiance I0 on a plane perpendicular to the sun"),
     CU_FIELD_NUM(cu_sun, "ambient", CU_F_F64, ambient, 2, 0, 0, 10, "1/sr", CU_FIELD_SKIP_DEFAULT,
         "sky and ground radiance (per unit I0) lighting the clouds besides the sun; 0 = none (SPEC)"),
+    CU_FIELD_SUB(cu_sun, "time", time, cu_type_sun_time, CU_FIELD_PRESENCE | CU_FIELD_INLINE, offsetof(cu_sun, has_time),
+        "optional time of day: sets direction on load (NOAA solar position; +x east, -z north)"),
 };
 CU_TYPE(cu_type_sun, cu_sun, "sun", sun_fields);
 

@@ -533,7 +533,7 @@ static double bake_time(double tau) {
     c.extinction = tau / 150.0;
     cu_bake_settings bs = {.views = 1, .resolution = 48, .voxels = 40, .orders = 3, .pattern_radius = 2,
                            .view_distance = 3000, .ray_step = 0.5, .phase = {.model = CU_PHASE_CORNETTE_SHANKS, .g = 0.85}};
-    cu_sun sun = {{0.4364, 0.8729, 0.2182}, {1, 1, 1}, {0, 0}};
+    cu_sun sun = {.direction = {0.4364, 0.8729, 0.2182}, .irradiance = {1, 1, 1}};
     double best = INFINITY;
     for (int rep = 0; rep < 3; rep++) {
         cu_cloud_volume cv;

@@ -407,3 +407,31 @@ TEST(api, add_at_other_height_bakes_in_background) {
     }
     cumulus_world_destroy(w);
 }
+
+/* cumulus_sun_at (docs/time_of_day.md): NOAA's solar position through the public header. At 0° on
+ * the March equinox (day 80) at true solar noon (12:00 minus the equation of time, −7.6 min) the sun
+ * is within 1° of the zenith; at 51.48 N on June 21 at noon it is 61.96° up (90 − 51.48 + 23.44) in
+ * the south (+z); at midnight it is below the horizon (y < 0); bad arguments leave out untouched. */
+TEST(api, sun_at_time_of_day) {
+    double d[3];
+    CHECK(cumulus_sun_at(12.0 + 7.6 / 60.0, 0.0, 80, d));
+    CHECK_MSG(d[1] > cos(1.0 * 3.14159265358979 / 180), "equinox noon sun y = %g", d[1]);
+    CHECK(cumulus_sun_at(12.0, 51.48, 172, d));
+    CHECK_NEAR(asin(d[1]) * 180 / 3.14159265358979, 61.96, 0.15);
+    CHECK(d[2] > 0.4);
+    CHECK_NEAR(d[0] * d[0] + d[1] * d[1] + d[2] * d[2], 1.0, 1e-12);
+    CHECK(cumulus_sun_at(0.0, 51.48, 172, d));
+    CHECK(d[1] < 0 && isfinite(d[0]) && isfinite(d[2]));
+    double keep[3] = {7, 8, 9};
+    CHECK(!cumulus_sun_at(25, 0, 1, keep));
+    CHECK(!cumulus_sun_at(12, 91, 1, keep));
+    CHECK(!cumulus_sun_at(12, 0, 0, keep));
+    CHECK(!cumulus_sun_at(NAN, 0, 1, keep));
+    CHECK(!cumulus_sun_at(12, 0, 1, NULL));
+    CHECK(keep[0] == 7 && keep[1] == 8 && keep[2] == 9);
+    /* the result is a sun cumulus_set_sun takes */
+    cumulus_world w = make_loaded(true, 4);
+    CHECK(cumulus_sun_at(9.0, 45.0, 172, d));
+    CHECK(cumulus_set_sun(w, d, NULL));
+    cumulus_world_destroy(w);
+}

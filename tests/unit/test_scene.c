@@ -16,6 +16,7 @@
 #include "core/util.h"
 #include "scene/scene.h"
 #include "scene/scene_path.h"
+#include "solar/solar.h"
 #include "terrain/terrain.h"
 #include "tests/test.h"
 
@@ -161,6 +162,55 @@ TEST(scene, sun_direction_normalised) {
     CHECK_NEAR(s.sun.direction[0], 0.6, 1e-15);
     CHECK_NEAR(s.sun.direction[1], 0.8, 1e-15);
     CHECK_NEAR(s.sun.direction[2], 0.0, 0);
+    cu_scene_free(&s);
+}
+
+/* sun.time (docs/scene.md "sun.time"): sets the direction on load from systems/solar, saves and
+ * reloads to the same bits, replaces a direction given beside it, and is absent by default. */
+TEST(scene, sun_time_sets_direction) {
+    const char *text = "{\"version\": 1, \"sun\": {\"time\": {\"hours\": 9.5, \"latitude\": 47, \"day\": 200}},"
+                       " \"camera\": {\"eye\": [0, 10, 0], \"look\": [1, 10, 0]}}";
+    cu_scene s, r;
+    cu_error err = {0};
+    CHECK_MSG(cu_scene_load_memory(&s, text, strlen(text), "t.json", &err) == 0, "%s", err.msg);
+    cu_solar at;
+    CHECK(cu_solar_at(9.5, 47, 200, &at));
+    CHECK(s.sun.has_time);
+    CHECK(memcmp(s.sun.direction, at.direction, sizeof at.direction) == 0);
+    CHECK(s.sun.direction[0] > 0 && s.sun.direction[1] > 0); /* a summer morning: east, above the horizon */
+    char *t = cu_scene_to_json(&s);
+    CHECK(strstr(t, "\"time\": {\"hours\": 9.5, \"latitude\": 47, \"day\": 200}") != NULL);
+    CHECK_MSG(cu_scene_load_memory(&r, t, strlen(t), "saved", &err) == 0, "%s", err.msg);
+    CHECK(cu_reflect_equal(&cu_type_scene, &s, &r));
+    char *t2 = cu_scene_to_json(&r);
+    CHECK_STR(t, t2); /* load → save is a fixed point */
+    free(t);
+    free(t2);
+    cu_scene_free(&r);
+    /* time beside a direction: the time wins; a night time gives y < 0 */
+    const char *both = "{\"version\": 1, \"sun\": {\"direction\": [0, 1, 0], \"time\": {\"hours\": 0, \"latitude\": 60, \"day\": 355}},"
+                       " \"camera\": {\"eye\": [0, 10, 0], \"look\": [1, 10, 0]}}";
+    CHECK_MSG(cu_scene_load_memory(&r, both, strlen(both), "b.json", &err) == 0, "%s", err.msg);
+    CHECK(r.sun.direction[1] < -0.5 && isfinite(r.sun.direction[0]));
+    cu_scene_free(&r);
+    cu_scene_free(&s);
+    /* out of range and missing both */
+    const char *bad = "{\"version\": 1, \"sun\": {\"time\": {\"day\": 367}}, \"camera\": {\"eye\": [0, 10, 0], \"look\": [1, 10, 0]}}";
+    cu_test_capture_begin();
+    CHECK_EQ_INT(cu_scene_load_memory(&r, bad, strlen(bad), "bad.json", &err), CU_EXIT_INPUT);
+    cu_test_capture_end();
+    CHECK_MSG(strstr(err.msg, "bad.json:1:") == err.msg && strstr(err.msg, "sun.time.day") != NULL, "%s", err.msg);
+    const char *none = "{\"version\": 1, \"sun\": {}, \"camera\": {\"eye\": [0, 10, 0], \"look\": [1, 10, 0]}}";
+    cu_test_capture_begin();
+    CHECK_EQ_INT(cu_scene_load_memory(&r, none, strlen(none), "none.json", &err), CU_EXIT_INPUT);
+    cu_test_capture_end();
+    CHECK_MSG(strstr(err.msg, "none.json:1:") == err.msg && strstr(err.msg, "needs a direction") != NULL, "%s", err.msg);
+    /* absent by default: the default scene has no time and saves none */
+    CHECK_EQ_INT(cu_scene_load_default(&s, &err), 0);
+    CHECK(!s.sun.has_time);
+    t = cu_scene_to_json(&s);
+    CHECK(strstr(t, "\"time\"") == NULL);
+    free(t);
     cu_scene_free(&s);
 }
 

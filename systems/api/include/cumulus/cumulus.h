@@ -180,6 +180,15 @@ bool cumulus_cloud_valid(cumulus_world world, cumulus_cloud cloud);
  * .sync_bake) and is applied at the next cumulus_update. */
 bool cumulus_set_sun(cumulus_world world, const double direction[3], const double irradiance[3]);
 
+/* The sun from a time of day (NOAA's solar position, Spencer's declination and equation of time;
+ * docs/time_of_day.md): hours of local mean solar time 0 … 24 (the clock time on the central
+ * meridian of the time zone; elsewhere add (longitude − 15°·zone)/15° h), latitude −90 … 90 degrees
+ * (north positive), day of the year 1 … 366. Writes the unit vector toward the sun in the world
+ * frame (y up, +x east, −z north; y < 0 when the sun is below the horizon) to out_dir. False, and
+ * out_dir untouched, for an argument out of range or not finite. Needs no world: pass the result
+ * to cumulus_set_sun. */
+bool cumulus_sun_at(double hours, double latitude_deg, int day_of_year, double out_dir[3]);
+
 /* ---- frame ------------------------------------------------------------------------------------ */
 
 typedef struct cumulus_camera {
