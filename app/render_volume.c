@@ -28,6 +28,7 @@ typedef struct vol_ctx {
     const cu_camera *cam;
     const cu_sky *sky;
     cu_image *clouds, *frame;
+    const double *irradiance; /* the sun's I0: the cloud volumes trace per unit I0 */
 } vol_ctx;
 
 /* Does the ray eye + t·d (t > 0) come within r of c? */
@@ -51,7 +52,7 @@ static void vol_row(void *vctx, int y, int thread) {
             if (!ray_hits_sphere(cam->eye, d, cv->position, cv->radius + 2.0 * cv->grid.voxel)) continue;
             cu_ray_result r;
             cu_cloud_volume_trace(cv, cam->eye, d, &r);
-            for (int ch = 0; ch < 3; ch++) rgb[ch] += (1.0 - a) * r.radiance * cv->irradiance[ch];
+            for (int ch = 0; ch < 3; ch++) rgb[ch] += (1.0 - a) * r.radiance * c->irradiance[ch];
             a += (1.0 - a) * r.alpha;
         }
         size_t i = ((size_t)y * (size_t)cam->width + (size_t)x) * 4;
@@ -117,7 +118,7 @@ CU_RENDER_MODE(render_volume, "volume") {
         st = CU_EXIT_IO;
         goto done;
     }
-    vol_ctx ctx = {cv, order, n, &cam, &sky, &clouds, &frame};
+    vol_ctx ctx = {cv, order, n, &cam, &sky, &clouds, &frame, sc->sun.irradiance};
     cu_parallel_for(a->height, a->threads, vol_row, &ctx);
     double t2 = cu_now();
     st = cu_image_write_png(&frame, a->out, &err);

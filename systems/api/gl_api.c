@@ -223,7 +223,8 @@ void api_gl_end(api_world *a) {
 /* ---- textures of the baked layers: the run-time's shared GL table (billboard_gl/cloud_gpu_gl.h) --- */
 
 cu_clouds_gpu api_gl_gpu(api_world *a) {
-    return cu_clouds_gpu_gl(a->scene.sun.irradiance);
+    (void)a;
+    return cu_clouds_gpu_gl();
 }
 
 cu_status api_gl_scene(api_world *a, cu_error *err) {
@@ -273,6 +274,9 @@ cumulus_result api_gl_render(api_world *a, const cumulus_render_desc *d) {
         v.near_plane = c->near_plane;
         v.far_plane = c->far_plane;
     }
+    /* sky, terrain light and the clouds' I0 follow the true sun in this very frame (a tint or a
+     * dimmer sun is only this: the layers are per unit I0; docs/time_of_day.md) */
+    cu_gfx_scene_set_sun(&g->gs, a->scene.sun.direction, a->scene.sun.irradiance);
     cu_frame_desc f = cu_gfx_scene_frame(&g->gs, &v);
     f.cloud_count = cu_clouds_quads(a->m, &f.clouds);
     cu_clouds_shadow_map sm = cu_clouds_query_shadow(a->m);

@@ -32,8 +32,8 @@
  * cloud, an added cloud kept in full, the same shadow system); then the new plan replaces the old
  * one in place (plan indices renumbered to the new scene's), else the module is made again.
  *
- * Irradiance: baked images already hold I0·L (cloud_bake/raycast.h), and cloud.frag multiplies
- * each layer by u_irradiance again; the layers are divided by I0 here so it is applied once.
+ * Irradiance: baked images are per unit I0 (cloud_bake/bake.h) and cloud.frag multiplies each layer
+ * by the frame's u_irradiance (frame/gfx_scene.h cu_gfx_scene_set_sun), so layers are uploaded as baked.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -51,7 +51,6 @@ typedef struct source_state {
     cu_world *w;
     cu_clouds *m;
     bool own_jobs;
-    double irradiance[3];
     double t_last;
     /* how the module is made (again, when a reload changes the plan) */
     cu_clouds_desc base;       /* overrides, shadows, budget, progressive (no scene, gpu, plan) */
@@ -150,7 +149,7 @@ static cu_status module_build(source_state *s, cu_error *err) {
     s->w = cu_world_make(&(cu_world_desc){.name = "clouds"});
     cu_clouds_desc cd = s->base;
     cd.scene = &s->scene;
-    cd.gpu = cu_clouds_gpu_gl(s->irradiance);
+    cd.gpu = cu_clouds_gpu_gl();
     cd.plan = s->has_plan ? &s->plan : NULL;
     s->m = s->w ? cu_clouds_import(s->w, &cd) : NULL;
     if (!s->m) {
@@ -233,7 +232,6 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
         cu_error_set(err, CU_EXIT_IO, "CLOUDS: out of memory");
         return CU_EXIT_IO;
     }
-    for (int c = 0; c < 3; c++) s->irradiance[c] = scene->sun.irradiance[c];
     if (!cu_jobs_valid()) {
         if (cu_jobs_setup(&(cu_jobs_desc){.threads = d ? d->threads : 0})) {
             source_destroy(s);
@@ -339,7 +337,6 @@ static cu_status module_remake(source_state *s, const cu_scene *sc, cu_plan *np,
     plan_release(s);
     cu_reflect_free(&cu_type_scene, &s->scene);
     s->scene = copy;
-    for (int c = 0; c < 3; c++) s->irradiance[c] = s->scene.sun.irradiance[c];
     if (np && !plan_take(s, np, &s->scene)) {
         cu_error_set(err, CU_EXIT_IO, "CLOUDS: out of memory");
         return CU_EXIT_IO;
@@ -356,7 +353,6 @@ static cu_status module_remake(source_state *s, const cu_scene *sc, cu_plan *np,
 /* After the module took scene sc in place (reload or watcher): plan it again and either keep the
  * module (the new plan replaces the old, its indices are the new scene's) or make it again. */
 static cu_status replan(source_state *s, const cu_scene *sc, cu_error *err) {
-    for (int c = 0; c < 3; c++) s->irradiance[c] = sc->sun.irradiance[c];
     if (!s->follow) return 0;
     cu_plan np;
     cu_status st = make_plan(s, sc, &np, err);
@@ -423,14 +419,8 @@ cu_status cu_clouds_source_reload(void *user, const cu_scene *scene, int *change
         cu_error_set(err, CU_EXIT_INPUT, "CLOUDS: reload: no source or scene");
         return CU_EXIT_INPUT;
     }
-    double keep[3];
-    memcpy(keep, s->irradiance, sizeof keep);
-    for (int c = 0; c < 3; c++) s->irradiance[c] = scene->sun.irradiance[c];
     cu_status st = cu_clouds_reload_scene(s->m, scene, changed, err);
-    if (st) {
-        memcpy(s->irradiance, keep, sizeof keep); /* the running scene stays, with its sun */
-        return st;
-    }
+    if (st) return st; /* the running scene stays, with its sun */
     /* the edited scene's plan; a module made again bakes (or loads) every cloud */
     uint64_t before = s->remakes; /* not the module pointer: the allocator may hand the new one the same address */
     st = replan(s, scene, err);

@@ -64,8 +64,8 @@ cu_world *cu_clouds_source_world(void *user);
 /* The editor's per-cloud rebake: give the running source an edited scene without
  * rebuilding it: cu_clouds_reload_scene on its module (clouds matched by name; added ones spawn
  * and bake, removed ones go, only clouds whose bake hash changed bake again, the rest keep their
- * textures), and the layers uploaded from then on are divided by the new scene's sun irradiance
- * (a changed irradiance changes every bake hash, so every cloud is re-uploaded with it). Returns
+ * textures; layers are per unit I0, so a change of the sun's irradiance alone bakes nothing: the
+ * frame's cu_gfx_scene_set_sun applies it). Returns
  * cu_clouds_reload_scene's status; *changed as there. */
 cu_status cu_clouds_source_reload(void *user, const cu_scene *scene, int *changed, cu_error *err);
 /* the plan the source follows (NULL: none, no_plan). Valid until the next reload/frame. */

@@ -82,7 +82,10 @@ uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const c
     h = hash_f64(h, lo.y);
     h = hash_f64(h, lo.z);
     h = hash_i(h, l.y >= 0);
-    for (int k = 0; k < 3; k++) h = hash_f64(h, sun->irradiance[k]);
+    /* The views are baked per unit I0 (docs/contract.md §1.3): the sun's colour and intensity apply
+     * at draw time and change no byte. The unit irradiance is still hashed so that the hashes (and
+     * bytes) of views baked under the white sun are those of earlier builds. */
+    for (int k = 0; k < 3; k++) h = hash_f64(h, 1.0);
     if (sun->ambient[0] > 0 || sun->ambient[1] > 0) { /* beyond the paper; absent: old hashes stay */
         h = cu_fnv1a64("ambient", 7, h);
         h = hash_f64(h, sun->ambient[0]);
@@ -137,7 +140,7 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
     cv->sun_world = sun_unit(sun);
     cv->sun_object = cu_yaw_to_object(cv->sun_world, c->yaw);
     cv->sun_visible = cv->sun_world.y >= 0;
-    for (int k = 0; k < 3; k++) cv->irradiance[k] = sun->irradiance[k];
+    for (int k = 0; k < 3; k++) cv->irradiance[k] = 1.0; /* per unit I0: see cu_bake_hash */
 
     double t0 = cu_now();
     cu_status st = cu_cloud_voxelize(c, s->voxels, threads, &cv->grid, err);

@@ -63,7 +63,8 @@ typedef struct cu_cloud_volume {
     double radius;         /* bounding sphere about the centre, >= 1 m */
     cu_v3 sun_world, sun_object;
     bool sun_visible;      /* sun.y >= 0 */
-    double irradiance[3];
+    double irradiance[3];  /* what its images are rendered at: always 1, 1, 1 (views are per unit I0,
+                              the sun's RGB irradiance multiplies them at draw time) */
 } cu_cloud_volume;
 
 /* Voxelise, light and prepare one cloud (timings are added to *t when not NULL). Release with
@@ -119,7 +120,7 @@ void cu_bake_shadow_map_place(const cu_cloud_desc *c, double radius, cu_v3 sun_w
                               cu_bake_shadow_map *m);
 
 /* 64-bit content hash of everything that changes the cloud's images: format version, ellipsoids,
- * extinction, albedo, bake settings and phase, sun direction in object space and irradiance, the
+ * extinction, albedo, bake settings and phase, sun direction in object space (not its irradiance: views are per unit I0), the
  * centre's height above the ground and the yaw (they place the observers in object space). The
  * cloud's x/z position and name do not change the images and are not hashed. */
 uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const cu_sun *sun);

@@ -1,6 +1,7 @@
 /* gfx_scene.c — scene → renderer glue (see gfx_scene.h): sessions, terrain mesh, sky uniforms. */
 #include "frame/gfx_scene.h"
 
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -228,6 +229,27 @@ cu_status cu_gfx_scene_make(cu_gfx_scene *gs, const cu_scene *s, const cu_cloud_
         }
     }
     return 0;
+}
+
+bool cu_gfx_scene_set_sun(cu_gfx_scene *gs, const double direction[3], const double irradiance[3]) {
+    bool changed = false;
+    if (direction) {
+        double n = sqrt(direction[0] * direction[0] + direction[1] * direction[1] + direction[2] * direction[2]);
+        if (n > 0 && isfinite(n)) {
+            double d[3] = {direction[0] / n, direction[1] / n, direction[2] / n};
+            if (d[0] != gs->sun[0] || d[1] != gs->sun[1] || d[2] != gs->sun[2]) {
+                memcpy(gs->sun, d, sizeof gs->sun);
+                cu_gfx_sky_params(cu_v3_from(gs->sun), &gs->sky);
+                changed = true;
+            }
+        }
+    }
+    if (irradiance)
+        for (int c = 0; c < 3; c++) {
+            double v = irradiance[c] >= 0 && isfinite(irradiance[c]) ? irradiance[c] : 0;
+            if (v != gs->irradiance[c]) gs->irradiance[c] = v, changed = true;
+        }
+    return changed;
 }
 
 void cu_gfx_scene_destroy(cu_gfx_scene *gs) {

@@ -66,6 +66,12 @@ void cu_gfx_scene_destroy(cu_gfx_scene *gs);
 const cu_cloud_source *cu_gfx_scene_clouds(const cu_gfx_scene *gs);
 /* The frame for a view (no clouds: the caller sets clouds/cloud_count). */
 cu_frame_desc cu_gfx_scene_frame(const cu_gfx_scene *gs, const cu_view_desc *v);
+/* A new sun for the frames from now on (docs/time_of_day.md "Sky, terrain and shadows"): the sky
+ * parameters, the terrain's sun term and the clouds' u_irradiance follow `direction` (toward the
+ * sun, normalised here; zero or not finite: unchanged) and `irradiance` (RGB I0; NULL: unchanged)
+ * in the very next cu_gfx_scene_frame. The clouds' baked light is the cloud source's (it may lag
+ * the true sun by a relight); this function bakes nothing. False when nothing changed. */
+bool cu_gfx_scene_set_sun(cu_gfx_scene *gs, const double direction[3], const double irradiance[3]);
 /* cu_sky → cu_sky_params for a sun direction (Preetham defaults of sky.h). */
 void cu_gfx_sky_params(cu_v3 sun, cu_sky_params *out);
 

@@ -135,7 +135,7 @@ static obs *get_ref(ctx *c, cu_v3 eye, double extinction, double g, int max_orde
                       .ambient_sky = c->sun.ambient[0], .ambient_ground = c->sun.ambient[1]};
     for (int k = 0; k < 3; k++) {
         rd.sun_dir[k] = c->sun.direction[k];
-        rd.irradiance[k] = c->sun.irradiance[k];
+        rd.irradiance[k] = 1.0; /* per unit I0, as the baked views it is compared with (cu_bake_hash) */
     }
     cu_ref_scene *rs = NULL;
     cu_status st = cu_ref_scene_make(&rs, &rd, err);

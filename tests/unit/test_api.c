@@ -435,3 +435,35 @@ TEST(api, sun_at_time_of_day) {
     CHECK(cumulus_set_sun(w, d, NULL));
     cumulus_world_destroy(w);
 }
+
+/* A tint or a dimmer sun through cumulus_set_sun (same direction) bakes nothing: the baked views are
+ * per unit I0 (docs/time_of_day.md "Colour and intensity"), so no bake is pending and no bake event
+ * comes in the frames after it, while the new irradiance is the scene's. */
+TEST(api, tint_change_bakes_nothing) {
+    cumulus_world w = make_loaded(false, 4);
+    for (int i = 0; i < 2000 && cumulus_query_bakes_pending(w) > 0; i++) {
+        cumulus_update(w, 0.016, NULL);
+        struct timespec ts = {0, 2000000};
+        nanosleep(&ts, NULL);
+    }
+    CHECK_EQ_INT(cumulus_query_bakes_pending(w), 0);
+    cumulus_update(w, 0.016, NULL);
+    cumulus_event ev;
+    while (cumulus_poll_event(w, &ev)) {}
+    const double dir[3] = {0.4, 0.8, 0.2}, sunset[3] = {1.0, 0.45, 0.15}, dim[3] = {0.2, 0.2, 0.2};
+    int pending = 0, bake_events = 0;
+    for (int k = 0; k < 2; k++) {
+        CHECK(cumulus_set_sun(w, dir, k == 0 ? sunset : dim));
+        for (int i = 0; i < 20; i++) {
+            CHECK(cumulus_update(w, 0.016, NULL) == CUMULUS_OK);
+            pending += cumulus_query_bakes_pending(w);
+            while (cumulus_poll_event(w, &ev))
+                bake_events += ev.type == CUMULUS_EVENT_BAKE_PROGRESS || ev.type == CUMULUS_EVENT_BAKE_DONE ||
+                               ev.type == CUMULUS_EVENT_BAKE_FAILED;
+        }
+    }
+    CHECK_EQ_INT(pending, 0);
+    CHECK_EQ_INT(bake_events, 0);
+    CHECK_NEAR(cumulus_query_bake_progress(w), 1.0, 0);
+    cumulus_world_destroy(w);
+}

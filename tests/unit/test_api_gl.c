@@ -227,3 +227,63 @@ TEST(api_gl, render_needs_gl_world) {
     CHECK(strstr(cumulus_last_error(w), ".gl = true") != NULL);
     cumulus_world_destroy(w);
 }
+
+/* A sunset tint through cumulus_set_sun changes the drawn clouds' colour in the next frame, per
+ * channel, without a bake (the layers are per unit I0; docs/time_of_day.md "Colour and intensity"):
+ * clouds alone over transparent black, read back as straight sRGB, decoded to linear: red stays,
+ * green is × 0.5 and blue × 0.25 within the 8-bit rounding, alpha is unchanged. */
+static double srgb_dec(unsigned char v) {
+    double c = v / 255.0;
+    return c <= 0.04045 ? c / 12.92 : pow((c + 0.055) / 1.055, 2.4);
+}
+
+TEST(api_gl, tint_recolours_clouds_without_a_bake) {
+    fx f;
+    if (!fx_begin(&f, 64, 48, true)) return;
+    cumulus_camera cam = {.eye = {-3000, 50, 0}, .look = {0, 1500, 0}, .fov = 60};
+    cumulus_update(f.sky, 0.016, &cam);
+    size_t n = (size_t)f.w * (size_t)f.h * 4;
+    unsigned char *a = malloc(n), *b = malloc(n);
+    glPixelStorei(GL_PACK_ALIGNMENT, 1);
+    for (int pass = 0; pass < 2; pass++) {
+        if (pass == 1) {
+            CHECK(cumulus_set_sun(f.sky, (double[3]){0.4, 0.8, 0.2}, (double[3]){1.0, 0.5, 0.25}));
+            CHECK(cumulus_update(f.sky, 0.016, &cam) == CUMULUS_OK);
+            CHECK_EQ_INT(cumulus_query_bakes_pending(f.sky), 0);
+        }
+        glBindFramebuffer(GL_FRAMEBUFFER, f.fbo);
+        glViewport(0, 0, f.w, f.h);
+        glClearColor(0, 0, 0, 0);
+        glClearDepth(1.0);
+        glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+        CHECK(cumulus_render(f.sky, &(cumulus_render_desc){.framebuffer = f.fbo, .width = f.w, .height = f.h,
+                                                           .no_sky = true, .over_everything = true}) == CUMULUS_OK);
+        glReadPixels(0, 0, f.w, f.h, GL_RGBA, GL_UNSIGNED_BYTE, pass ? b : a);
+    }
+    int used = 0, alpha_bad = 0, red_bad = 0;
+    double g_ratio = 0, b_ratio = 0;
+    for (size_t i = 0; i < n; i += 4) {
+        if (a[i + 3] != b[i + 3]) alpha_bad++;
+        if (a[i + 3] < 128) continue; /* thin edges: premultiplied rounding dominates */
+        double ra = srgb_dec(a[i]), ga = srgb_dec(a[i + 1]), ba = srgb_dec(a[i + 2]);
+        if (!(ga > 0.1 && ba > 0.1) || a[i] == 255) continue;
+        used++;
+        if (abs((int)a[i] - (int)b[i]) > 1) red_bad++;
+        (void)ra;
+        g_ratio += srgb_dec(b[i + 1]) / ga;
+        b_ratio += srgb_dec(b[i + 2]) / ba;
+    }
+    CHECK_MSG(used > 20, "cloud pixels compared: %d", used);
+    if (used > 0) {
+        g_ratio /= used;
+        b_ratio /= used;
+    }
+    fprintf(stderr, "tint: %d pixels, green ratio %.4f, blue ratio %.4f\n", used, g_ratio, b_ratio);
+    CHECK_EQ_INT(alpha_bad, 0);
+    CHECK_EQ_INT(red_bad, 0);
+    CHECK_MSG(fabs(g_ratio - 0.5) < 0.03, "green ratio %.4f over %d pixels", g_ratio, used);
+    CHECK_MSG(fabs(b_ratio - 0.25) < 0.03, "blue ratio %.4f over %d pixels", b_ratio, used);
+    free(a);
+    free(b);
+    fx_end(&f);
+}

@@ -310,6 +310,48 @@ TEST(bake, hash_tracks_what_changes_the_images) {
     CHECK(cu_bake_hash(&f.cloud[0], &s2, &f.scene.sun) != h0);
 }
 
+/* Colour and intensity at run time (docs/time_of_day.md "Colour and intensity"): the views are baked
+ * per unit I0, so a sunset tint or a dimmer sun changes neither the hash nor any byte of the bake
+ * (with ambient light too, which is per unit I0), while a change of direction or of the ambient
+ * level does change the hash. */
+TEST(bake, tint_and_intensity_change_no_byte) {
+    fixture f;
+    make_fixture(&f);
+    f.scene.bake.views = 3;
+    f.scene.sun.ambient[0] = 0.04;
+    f.scene.sun.ambient[1] = 0.02;
+    cu_bake_settings s = cu_scene_cloud_bake(&f.scene, 0);
+    uint64_t h0 = cu_bake_hash(&f.cloud[0], &s, &f.scene.sun);
+    const char *o1 = dir_for("tint_white"), *o2 = dir_for("tint_sunset");
+    cu_bake_report r;
+    CHECK_EQ_INT(bake(&f, o1, 2, true, NULL, &r), 0);
+    f.scene.sun.irradiance[0] = 1.0;
+    f.scene.sun.irradiance[1] = 0.55;
+    f.scene.sun.irradiance[2] = 0.2;
+    CHECK(cu_bake_hash(&f.cloud[0], &s, &f.scene.sun) == h0);
+    f.scene.sun.irradiance[0] = f.scene.sun.irradiance[1] = f.scene.sun.irradiance[2] = 0.1; /* dim */
+    CHECK(cu_bake_hash(&f.cloud[0], &s, &f.scene.sun) == h0);
+    f.scene.sun.irradiance[1] = 0.03;
+    CHECK_EQ_INT(bake(&f, o2, 2, true, NULL, &r), 0);
+    const char *files[] = {"cloud_0_one/view_000.png", "cloud_0_one/view_002.png", "cloud_0_one/under.png",
+                           "cloud_0_one/transmittance.png", "cloud_0_one/view_001.pfm", "cloud_0_one/under.pfm",
+                           "manifest.json"};
+    for (size_t i = 0; i < sizeof files / sizeof files[0]; i++) {
+        size_t n1 = 0, n2 = 0;
+        char *a = slurp(o1, files[i], &n1), *b = slurp(o2, files[i], &n2);
+        CHECK_MSG(a && b && n1 == n2 && !memcmp(a, b, n1), "%s differs between a white and a tinted sun", files[i]);
+        free(a);
+        free(b);
+    }
+    /* what does relight or rebake: the direction, the ambient level */
+    cu_sun sun = f.scene.sun;
+    sun.direction[1] += 0.05;
+    CHECK(cu_bake_hash(&f.cloud[0], &s, &sun) != h0);
+    sun = f.scene.sun;
+    sun.ambient[0] = 0.03;
+    CHECK(cu_bake_hash(&f.cloud[0], &s, &sun) != h0);
+}
+
 static bool pfm_all(const char *dir, const char *name, bool (*pred)(float), int *count) {
     char p[1024];
     snprintf(p, sizeof p, "%s/%s", dir, name);

@@ -62,7 +62,7 @@ static cu_status src_make(void *ctx, const cu_scene *scene, void **user, cu_erro
     for (int c = 0; c < 3; c++) s->irradiance[c] = scene->sun.irradiance[c];
     s->w = cu_world_make(NULL);
     s->m = s->w ? cu_clouds_import(s->w, &(cu_clouds_desc){.scene = scene, .plan = g_plan,
-                                                           .gpu = cu_clouds_gpu_gl(s->irradiance)})
+                                                           .gpu = cu_clouds_gpu_gl()})
                 : NULL;
     if (!s->m) {
         src_destroy(s);
