@@ -584,8 +584,8 @@ CU_COMMAND(cmd_edit, "edit",
             source_move(&back, &doc);
         }
         if (gchg) {
-            for (int a = 0; a < 3; a++) gs.sun[a] = doc.scene.sun.direction[a];
-            cu_gfx_sky_params(cu_v3_from(doc.scene.sun.direction), &gs.sky);
+            /* sky, terrain light and the clouds' I0 follow the edited sun in this frame */
+            cu_gfx_scene_set_sun(&gs, doc.scene.sun.direction, doc.scene.sun.irradiance);
         }
         if (rebake) {
             front_stale = true;

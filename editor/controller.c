@@ -195,6 +195,16 @@ static void key_down(cu_edapp *a, int key, int mods) {
     case 'F':
         cu_edapp_frame_selection(a);
         break;
+    case '[':
+    case ']': { /* the time of day, ±15 min (Shift: ±1 h); docs/time_of_day.md */
+        double m = (key == '[' ? -1 : 1) * (shift ? 60.0 : 15.0);
+        if (cu_edoc_step_sun_time(d, m)) {
+            cu_sun_time t = cu_edoc_sun_time(d);
+            int mm = (int)lround(t.hours * 60.0) % (24 * 60);
+            cu_edapp_status(a, "time of day %02d:%02d (%.0f N, day %d)", mm / 60, mm % 60, t.latitude, t.day);
+        }
+        break;
+    }
     case CU_ED_KEY_TAB:
         if (!a->fly) {
             double look[3];

@@ -10,6 +10,7 @@
 #include <string.h>
 
 #include "editor/editor.h"
+#include "solar/solar.h"
 
 /* ---- cloud array helpers ---- */
 
@@ -629,9 +630,40 @@ bool cu_edoc_set_sun(cu_edoc *d, const double dir[3]) {
     snprintf(c.label, sizeof c.label, "sun");
     globals_of(&d->scene, &c.gbefore);
     for (int a = 0; a < 3; a++) d->scene.sun.direction[a] = dir[a] / l;
+    d->scene.sun.has_time = false; /* a direction of its own: the time would set another on load */
     globals_of(&d->scene, &c.gafter);
     d->chg_global = true;
     d->revision++;
     cu_edoc__update_dirty(d);
     return cmd_push(d, &c);
+}
+
+bool cu_edoc_set_sun_time(cu_edoc *d, double hours, double latitude, int day) {
+    cu_solar at;
+    double h = cu_solar_wrap_hours(hours);
+    if (!cu_solar_at(h, latitude, day, &at)) return false;
+    cu_edcmd c = {.kind = CU_EDCMD_GLOBAL};
+    snprintf(c.label, sizeof c.label, "time of day");
+    globals_of(&d->scene, &c.gbefore);
+    d->scene.sun.has_time = true;
+    d->scene.sun.time = (cu_sun_time){h, latitude, day};
+    for (int a = 0; a < 3; a++) d->scene.sun.direction[a] = at.direction[a];
+    globals_of(&d->scene, &c.gafter);
+    d->chg_global = true;
+    d->revision++;
+    cu_edoc__update_dirty(d);
+    return cmd_push(d, &c);
+}
+
+cu_sun_time cu_edoc_sun_time(const cu_edoc *d) {
+    if (d->scene.sun.has_time) return d->scene.sun.time;
+    cu_sun_time t;
+    cu_reflect_defaults(&cu_type_sun_time, &t);
+    t.hours = cu_solar_nearest_hours(d->scene.sun.direction, t.latitude, t.day);
+    return t;
+}
+
+bool cu_edoc_step_sun_time(cu_edoc *d, double minutes) {
+    cu_sun_time t = cu_edoc_sun_time(d);
+    return cu_edoc_set_sun_time(d, t.hours + minutes / 60.0, t.latitude, t.day);
 }

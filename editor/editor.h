@@ -139,6 +139,15 @@ bool cu_edoc_get_field(const cu_edoc *d, int i, const char *path, int elem, doub
 /* Sun direction (normalised; refuses zero or below-horizon-by-more-than-90° nonsense: any
  * nonzero vector is accepted). */
 bool cu_edoc_set_sun(cu_edoc *d, const double dir[3]);
+/* The time of day (docs/time_of_day.md): the scene's sun.time becomes {hours wrapped into [0, 24),
+ * latitude, day} and the direction follows it (systems/solar), one undoable command. A direction set
+ * with cu_edoc_set_sun drops the time. False for a latitude or day out of range. */
+bool cu_edoc_set_sun_time(cu_edoc *d, double hours, double latitude, int day);
+/* The scene's time of day, or where a time control starts when it has none: the default latitude
+ * and day of sun.time (45°, 172) at the minute whose sun is nearest the scene's direction. */
+cu_sun_time cu_edoc_sun_time(const cu_edoc *d);
+/* ± minutes on the time of day (the [ and ] keys, the panel's time row). */
+bool cu_edoc_step_sun_time(cu_edoc *d, double minutes);
 
 /* ---- transactions (drags) ---- */
 bool cu_edoc_begin(cu_edoc *d);                    /* snapshot the selection */

@@ -36,6 +36,8 @@ static int key_of(int k) {
     case GLFW_KEY_LEFT_CONTROL: case GLFW_KEY_RIGHT_CONTROL: return CU_ED_KEY_CTRL;
     case GLFW_KEY_LEFT_ALT: case GLFW_KEY_RIGHT_ALT: return CU_ED_KEY_ALT;
     case GLFW_KEY_SPACE: return CU_ED_KEY_SPACE;
+    case GLFW_KEY_LEFT_BRACKET: return '[';
+    case GLFW_KEY_RIGHT_BRACKET: return ']';
     default: return -1;
     }
 }

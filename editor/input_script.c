@@ -12,6 +12,7 @@
 int cu_ed_key_from_name(const char *n) {
     if (!n) return -1;
     if (n[0] && !n[1] && isalnum((unsigned char)n[0])) return toupper((unsigned char)n[0]);
+    if (n[0] && !n[1] && (n[0] == '[' || n[0] == ']')) return n[0]; /* the time of day */
     static const struct { const char *name; int key; } k[] = {
         {"escape", CU_ED_KEY_ESCAPE}, {"delete", CU_ED_KEY_DELETE}, {"tab", CU_ED_KEY_TAB},
         {"enter", CU_ED_KEY_ENTER},   {"shift", CU_ED_KEY_SHIFT},   {"ctrl", CU_ED_KEY_CTRL},

@@ -66,7 +66,7 @@ static void walk(cu_panel *p, const cu_type *t, const void *obj, const char *pre
         if (f->flags & (CU_FIELD_HIDDEN | CU_FIELD_NOSAVE)) continue;
         char path[64];
         snprintf(path, sizeof path, "%s%s", prefix, f->name);
-        if (cloud < 0 && (!strcmp(path, "version") || !strcmp(path, "sun.direction") || !strcmp(path, "camera") ||
+        if (cloud < 0 && (!strcmp(path, "version") || !strcmp(path, "sun.direction") || !strcmp(path, "sun.time") || !strcmp(path, "camera") ||
                           !strcmp(path, "terrain")))
             continue;
         if (f->type == CU_F_ARRAY || f->type == CU_F_STR) continue;
@@ -209,6 +209,20 @@ void cu_panel_build(cu_panel *p, const cu_edoc *d) {
             r->min = k ? -89 : -360;
             r->max = k ? 89 : 360;
         }
+        cu_panel_row *tr = add_row(p); /* the time of day ([ and ] step it too) */
+        if (tr) {
+            cu_sun_time t = cu_edoc_sun_time(d);
+            int m = (int)lround(t.hours * 60.0) % (24 * 60);
+            snprintf(tr->label, sizeof tr->label, "time of day%s", d->scene.sun.has_time ? "" : " (from direction)");
+            snprintf(tr->value, sizeof tr->value, "%02d:%02d", m / 60, m % 60);
+            snprintf(tr->units, sizeof tr->units, "%.0fN d%d", t.latitude, t.day);
+            compose(tr);
+            tr->action = CU_PA_SUN_TIME;
+            tr->cloud = -1;
+            tr->editable = true;
+            tr->min = 0;
+            tr->max = 24;
+        }
         walk(p, &cu_type_scene, &d->scene, "", -1, 0);
     }
     /* the row being typed into is gone (the selection changed, the ellipsoid was removed): the
@@ -347,6 +361,8 @@ static bool apply(const cu_panel_row *r, cu_edoc *d, int dir) {
         double nd[3] = {cos(el) * cos(az), sin(el), cos(el) * sin(az)};
         return cu_edoc_set_sun(d, nd);
     }
+    case CU_PA_SUN_TIME:
+        return cu_edoc_step_sun_time(d, dir * 15.0);
     default:
         return false;
     }
@@ -374,6 +390,10 @@ static bool set_value(const cu_panel_row *r, cu_edoc *d, double v) {
         else el = v * M_PI / 180;
         double nd[3] = {cos(el) * cos(az), sin(el), cos(el) * sin(az)};
         return cu_edoc_set_sun(d, nd);
+    }
+    case CU_PA_SUN_TIME: {
+        cu_sun_time t = cu_edoc_sun_time(d);
+        return cu_edoc_set_sun_time(d, v, t.latitude, t.day);
     }
     default:
         return false;

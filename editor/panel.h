@@ -28,6 +28,7 @@ typedef enum cu_panel_action {
     CU_PA_ELL_ADD,
     CU_PA_SUN_AZIMUTH, /* ±5° */
     CU_PA_SUN_ELEVATION,
+    CU_PA_SUN_TIME,    /* the time of day: ±15 min (docs/time_of_day.md); typed: hours */
     CU_PA_HEADER,
     CU_PA_ELL_FIELD,   /* field `path` (of cu_type_ellipsoid), scalar `elem`, of ellipsoid `ell` */
 } cu_panel_action;

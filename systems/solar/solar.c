@@ -67,3 +67,23 @@ bool cu_solar_at(double hours, double latitude_deg, int day_of_year, cu_solar *o
     out->direction[2] = -north;
     return true;
 }
+
+double cu_solar_wrap_hours(double hours) {
+    if (!isfinite(hours)) return 12.0;
+    double h = fmod(hours, 24.0);
+    if (h < 0) h += 24.0;
+    return h >= 24.0 ? 0.0 : h;
+}
+
+double cu_solar_nearest_hours(const double direction[3], double latitude_deg, int day_of_year) {
+    double best = 12.0, best_dot = -2.0;
+    double l = direction ? sqrt(direction[0] * direction[0] + direction[1] * direction[1] + direction[2] * direction[2]) : 0;
+    if (!(l > 0) || !isfinite(l)) return best;
+    for (int m = 0; m < 24 * 60; m++) {
+        cu_solar s;
+        if (!cu_solar_at(m / 60.0, latitude_deg, day_of_year, &s)) return 12.0;
+        double d = (s.direction[0] * direction[0] + s.direction[1] * direction[1] + s.direction[2] * direction[2]) / l;
+        if (d > best_dot) best_dot = d, best = m / 60.0;
+    }
+    return best;
+}

@@ -34,4 +34,11 @@ double cu_solar_equation_of_time(double gamma);
  * argument is out of range or not finite. */
 bool cu_solar_at(double hours, double latitude_deg, int day_of_year, cu_solar *out);
 
+/* Stepping the time of day (the view's and the editor's keys): hours + delta wrapped into [0, 24). */
+double cu_solar_wrap_hours(double hours);
+/* The time of day (to the minute, 0 … 23:59) at which the sun at that latitude and day comes
+ * nearest to `direction` (toward the sun; need not be unit): where a time-of-day control starts
+ * when a scene gives only a direction. 12 when direction is zero or an argument is out of range. */
+double cu_solar_nearest_hours(const double direction[3], double latitude_deg, int day_of_year);
+
 #endif

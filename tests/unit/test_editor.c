@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "editor/editor.h"
+#include "solar/solar.h"
 #include "tests/test.h"
 
 static const char *k_scene =
@@ -52,6 +53,7 @@ static bool op_phase_g(cu_edoc *d) { return cu_edoc_set_field(d, 0, "phase.g", 0
 static bool op_cloud_bake(cu_edoc *d) { return cu_edoc_set_field(d, 1, "bake.views", 0, 16); }
 static bool op_scene_bake(cu_edoc *d) { return cu_edoc_set_field(d, -1, "bake.resolution", 0, 96); }
 static bool op_sun(cu_edoc *d) { return cu_edoc_set_sun(d, (double[3]){0, 1, 1}); }
+static bool op_sun_time(cu_edoc *d) { return cu_edoc_set_sun_time(d, 17.25, 52, 100); }
 static bool op_shadows(cu_edoc *d) { return cu_edoc_set_field(d, -1, "shadows", 0, 2); }
 
 TEST(editor, every_op_undo_redo_round_trip_is_byte_identical) {
@@ -62,7 +64,7 @@ TEST(editor, every_op_undo_redo_round_trip_is_byte_identical) {
         {"ellipsoid_remove", op_ell_remove, 0}, {"ellipsoid_set", op_ell_set, 0}, {"ellipsoid_field", op_ell_field, 0},
         {"extinction", op_extinction, 0}, {"albedo", op_albedo, 0}, {"phase_g", op_phase_g, 0},
         {"cloud_bake", op_cloud_bake, 0}, {"scene_bake", op_scene_bake, 0}, {"sun", op_sun, 0},
-        {"shadows", op_shadows, 0},
+        {"shadows", op_shadows, 0},     {"sun_time", op_sun_time, 0},
     };
     for (size_t k = 0; k < sizeof ops / sizeof ops[0]; k++) {
         cu_edoc d;
@@ -673,4 +675,69 @@ TEST(editor_app, input_script_parse_and_errors) {
         CHECK(cu_ed_script_parse(&s, bad[k], "t", &err) == CU_EXIT_INPUT);
         CHECK_MSG(strstr(err.msg, want[k]) != NULL, "%d: %s", k, err.msg);
     }
+}
+
+/* The time of day in the editor (docs/time_of_day.md): ] and [ move it by 15 min (Shift: 1 h), the
+ * sun follows systems/solar, the panel's time row shows it and steps it, undo brings back the
+ * direction-only sun, and a direction set afterwards drops the time. */
+TEST(editor_app, time_of_day_keys_and_panel_row) {
+    cu_edoc d;
+    open_doc(&d);
+    cu_edapp a;
+    cu_edapp_init(&a, &d, 1280, 720);
+    CHECK(!d.scene.sun.has_time);
+    double dir0[3];
+    memcpy(dir0, d.scene.sun.direction, sizeof dir0);
+    cu_sun_time t0 = cu_edoc_sun_time(&d); /* where the control starts: the minute nearest the direction */
+    CHECK_NEAR(t0.latitude, 45, 0);
+    CHECK_EQ_INT(t0.day, 172);
+    for (int k = 0; k < 4; k++) {
+        ev(&a, CU_ED_KEY_DOWN, 0, 0, ']', 0);
+        ev(&a, CU_ED_KEY_UP, 0, 0, ']', 0);
+    }
+    CHECK(d.scene.sun.has_time);
+    CHECK_NEAR(d.scene.sun.time.hours, cu_solar_wrap_hours(t0.hours + 1.0), 1e-9);
+    cu_solar s;
+    CHECK(cu_solar_at(d.scene.sun.time.hours, 45, 172, &s));
+    CHECK(memcmp(d.scene.sun.direction, s.direction, sizeof s.direction) == 0);
+    CHECK_MSG(strstr(a.status, "time of day") != NULL, "status \"%s\"", a.status);
+    ev(&a, CU_ED_KEY_DOWN, 0, 0, '[', CU_ED_MOD_SHIFT);
+    CHECK_NEAR(d.scene.sun.time.hours, cu_solar_wrap_hours(t0.hours), 1e-9);
+    /* the panel row (nothing selected) */
+    cu_panel p;
+    cu_edoc_select_clear(&d);
+    cu_panel_build(&p, &d);
+    int tr = -1;
+    for (int r = 0; r < p.row_count; r++)
+        if (p.rows[r].action == CU_PA_SUN_TIME) tr = r;
+    CHECK(tr >= 0);
+    for (int r = 0; r < p.row_count; r++) CHECK(strncmp(p.rows[r].path, "sun.time", 8) != 0); /* no raw rows */
+    int m = (int)lround(d.scene.sun.time.hours * 60) % 1440;
+    char want[8];
+    snprintf(want, sizeof want, "%02d:%02d", m / 60, m % 60);
+    if (tr >= 0) {
+        CHECK_STR(p.rows[tr].value, want);
+        float bx, by, bw, bh;
+        CHECK(cu_panel_button(&p, tr, 1, &bx, &by, &bw, &bh));
+        CHECK(cu_panel_click(&p, &d, bx + 1, by + 1));
+        CHECK_NEAR(d.scene.sun.time.hours, cu_solar_wrap_hours(t0.hours + 0.25), 1e-9);
+    }
+    /* saved and loaded back: the same sun */
+    char *text = cu_scene_to_json(&d.scene);
+    cu_scene r;
+    cu_error err = {0};
+    CHECK_MSG(cu_scene_load_memory(&r, text, strlen(text), "saved", &err) == 0, "%s", err.msg);
+    CHECK(memcmp(r.sun.direction, d.scene.sun.direction, sizeof r.sun.direction) == 0);
+    cu_scene_free(&r);
+    free(text);
+    /* undo all the way: the direction-only sun of the file */
+    while (cu_edoc_undo(&d)) {}
+    CHECK(!d.scene.sun.has_time);
+    CHECK(memcmp(d.scene.sun.direction, dir0, sizeof dir0) == 0);
+    /* a direction of its own drops the time */
+    CHECK(cu_edoc_set_sun_time(&d, 8, 45, 172));
+    CHECK(cu_edoc_set_sun(&d, (double[3]){0, 1, 1}));
+    CHECK(!d.scene.sun.has_time);
+    CHECK(!cu_edoc_set_sun_time(&d, 8, 91, 172));
+    cu_edoc_free(&d);
 }

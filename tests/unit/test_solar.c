@@ -181,3 +181,17 @@ TEST(solar, refuses_out_of_range) {
     CHECK(!cu_solar_at(12, 0, 1, NULL));
     CHECK_NEAR(s.elevation_deg, 7, 0); /* untouched */
 }
+
+TEST(solar, wrap_and_nearest_hours) {
+    CHECK_NEAR(cu_solar_wrap_hours(23.75 + 0.25), 0.0, 0);
+    CHECK_NEAR(cu_solar_wrap_hours(-0.25), 23.75, 1e-12);
+    CHECK_NEAR(cu_solar_wrap_hours(9.5), 9.5, 0);
+    /* the sun of 9:37 at 45 N on day 172 is found back to the minute */
+    cu_solar s;
+    CHECK(cu_solar_at(9.0 + 37 / 60.0, 45, 172, &s));
+    CHECK_NEAR(cu_solar_nearest_hours(s.direction, 45, 172), 9.0 + 37 / 60.0, 1e-9);
+    double west[3] = {-1, 0.3, 0}; /* a low western sun: the evening */
+    double h = cu_solar_nearest_hours(west, 45, 172);
+    CHECK(h > 16 && h < 21);
+    CHECK_NEAR(cu_solar_nearest_hours((double[3]){0, 0, 0}, 45, 172), 12, 0);
+}
