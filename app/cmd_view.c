@@ -1,8 +1,10 @@
 /* cmd_view.c — `cumulus view [SCENE]`: the interactive window (docs/renderer.md).
  *
  * A free-fly camera over the scene: left click captures the mouse for mouse look, WASD moves,
- * Q/E (or Ctrl/Space) go down/up, Shift is ten times faster; ESC or the close button quits. The
- * title shows the frame time. Shaders are re-read once a second (hot reload: edit
+ * Q/E (or Ctrl/Space) go down/up, Shift is ten times faster; ESC or the close button quits; [ and ]
+ * move the time of day by 15 min (Shift: 1 h; docs/time_of_day.md): the sky, the terrain light and
+ * the shadows' sun follow at once, the clouds are lit again in the background. The title shows the
+ * frame time and the time of day. Shaders are re-read once a second (hot reload: edit
  * assets/shaders/NAME.frag and watch). For tests: --frames N quits after N frames and --screenshot
  * FILE writes the last one (read back from the window's back buffer). Without a display the same
  * frames are drawn headless through EGL when --frames or --screenshot is given (the window is
@@ -15,6 +17,7 @@
 #include "app/cli.h"
 #include "app/clouds.h"
 #include "core/util.h"
+#include "solar/solar.h"
 
 typedef struct fly_camera { cu_v3 eye; double yaw, pitch; } fly_camera; /* radians; yaw = atan2(z, x) */
 
@@ -38,6 +41,16 @@ static void fly_update(fly_camera *c, const cu_input *in, double dt) {
     c->eye = cu_v3_add(c->eye, cu_v3_scale(m, speed));
 }
 
+/* The scene's sun at time of day t (sun.time set, direction from systems/solar). */
+static bool sun_to_time(cu_scene *s, const cu_sun_time *t) {
+    cu_solar at;
+    if (!cu_solar_at(t->hours, t->latitude, t->day, &at)) return false;
+    s->sun.has_time = true;
+    s->sun.time = *t;
+    memcpy(s->sun.direction, at.direction, sizeof at.direction);
+    return true;
+}
+
 static cu_view_desc fly_view(const fly_camera *c, const cu_scene *s, double fov) {
     cu_view_desc v = {.fov = fov, .near_plane = s->camera.near_plane, .far_plane = s->camera.far_plane};
     cu_v3 look = cu_v3_add(c->eye, cu_v3_scale(fly_forward(c), 1000.0));
@@ -48,8 +61,10 @@ static cu_view_desc fly_view(const fly_camera *c, const cu_scene *s, double fov)
 
 CU_COMMAND(cmd_view, "view",
            "[SCENE] [--size WxH] [--eye X,Y,Z] [--look X,Y,Z] [--fov DEG] [--frames N] [--screenshot FILE.png] [--vsync]\n"
-           "       [--no-plan] [--gpu-budget MIB]\n"
+           "       [--no-plan] [--gpu-budget MIB] [--time HOURS] [--latitude DEG] [--day N]\n"
            "  mouse: left click toggles mouse look; WASD move, Q/E down/up, Shift fast, ESC quits;\n"
+           "  [ and ] move the time of day by 15 min (Shift: 1 h); --time/--latitude/--day set the sun from a\n"
+           "  time of day at the start (local mean solar time; default: the scene's sun.time, else 45 N, day 172)\n"
            "  the clouds follow the bake plan of the scene (`cumulus plan`); --no-plan bakes every product;\n"
            "  --gpu-budget bounds the cloud layers' GPU memory (MiB, 0 = no limit; default $CUMULUS_GPU_BUDGET_MB)",
            "open a window on a scene with a free-fly camera") {
@@ -58,6 +73,7 @@ CU_COMMAND(cmd_view, "view",
     double eye[3], look[3], fov = -1;
     bool has_eye = false, has_look = false, vsync = false, no_plan = false;
     double gpu_budget = -1; /* --gpu-budget MiB; < 0: $CUMULUS_GPU_BUDGET_MB */
+    double t_hours = -1, t_lat = -100, t_day = -1; /* --time, --latitude, --day (unset: < range) */
     for (int i = 1; i < argc; i++) {
         if ((r = cu_flag_size(argc, argv, &i, "--size", &w, &h))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_vec3(argc, argv, &i, "--eye", eye))) { if (r < 0) return 2; has_eye = true; continue; }
@@ -68,6 +84,9 @@ CU_COMMAND(cmd_view, "view",
         if ((r = cu_flag_bool(argv, &i, "--vsync", &vsync))) continue;
         if ((r = cu_flag_bool(argv, &i, "--no-plan", &no_plan))) continue;
         if ((r = cu_flag_double(argc, argv, &i, "--gpu-budget", 0, 1e7, &gpu_budget))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_double(argc, argv, &i, "--time", 0, 24, &t_hours))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_double(argc, argv, &i, "--latitude", -90, 90, &t_lat))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_double(argc, argv, &i, "--day", 1, CU_SOLAR_MAX_DAY, &t_day))) { if (r < 0) return 2; continue; }
         if (argv[i][0] == '-' && argv[i][1]) {
             cu_cli_error("view", "%s: unknown flag", argv[i]);
             return 2;
@@ -98,6 +117,18 @@ CU_COMMAND(cmd_view, "view",
         return 2;
     }
     d = cu_v3_norm(d);
+    /* the time of day the [ ] keys move: the scene's, else the minute whose sun is nearest its direction */
+    cu_sun_time tod = scene.sun.time;
+    if (!scene.sun.has_time) cu_reflect_defaults(&cu_type_sun_time, &tod);
+    if (t_lat >= -90) tod.latitude = t_lat;
+    if (t_day >= 1) tod.day = (int)t_day;
+    if (!scene.sun.has_time) tod.hours = cu_solar_nearest_hours(scene.sun.direction, tod.latitude, tod.day);
+    if (t_hours >= 0) tod.hours = cu_solar_wrap_hours(t_hours);
+    if ((t_hours >= 0 || t_lat >= -90 || t_day >= 1) && !sun_to_time(&scene, &tod)) {
+        cu_cli_error("view", "--time/--latitude/--day: out of range");
+        cu_scene_free(&scene);
+        return 2;
+    }
     fly_camera cam = {cu_v3_from(eye), atan2(d.z, d.x), asin(cu_clamp(d.y, -1, 1))};
 
     bool headless = !cu_platform_has_display();
@@ -147,6 +178,18 @@ CU_COMMAND(cmd_view, "view",
         t_prev = now;
         if (dt > 0.25) dt = 0.25;
         fly_update(&cam, &in, dt);
+        int tsteps = (int)in.pressed[CU_KEY_RIGHT_BRACKET] - (int)in.pressed[CU_KEY_LEFT_BRACKET];
+        if (tsteps) {
+            tod.hours = cu_solar_wrap_hours(tod.hours + tsteps * (in.down[CU_KEY_SHIFT] ? 1.0 : 0.25));
+            if (sun_to_time(&scene, &tod)) {
+                /* sky, terrain light and the shadows' sun in this frame; the clouds relight behind */
+                cu_gfx_scene_set_sun(&gs, scene.sun.direction, scene.sun.irradiance);
+                int changed = 0;
+                if (src == cu_app_clouds() && gs.clouds_user &&
+                    cu_clouds_source_reload(gs.clouds_user, &scene, &changed, &err))
+                    CU_WARN("VIEW", "clouds keep their light: %s", err.msg);
+            }
+        }
         if (now - t_reload > 1.0) {
             cu_gfx_shader_reload_all();
             t_reload = now;
@@ -175,9 +218,11 @@ CU_COMMAND(cmd_view, "view",
         acc += cu_now() - now;
         acc_n++;
         if (!headless && cu_now() - t_title > 0.5) {
-            char title[160];
-            snprintf(title, sizeof title, "cumulus view — %.2f ms/frame (%.0f fps) — eye %.0f, %.0f, %.0f",
-                     1000.0 * acc / acc_n, acc_n / acc, cam.eye.x, cam.eye.y, cam.eye.z);
+            char title[200];
+            int tm = (int)lround(tod.hours * 60.0) % (24 * 60);
+            snprintf(title, sizeof title, "cumulus view — %.2f ms/frame (%.0f fps) — eye %.0f, %.0f, %.0f — time %02d:%02d (%.0f%c, day %d)",
+                     1000.0 * acc / acc_n, acc_n / acc, cam.eye.x, cam.eye.y, cam.eye.z, tm / 60, tm % 60,
+                     fabs(tod.latitude), tod.latitude < 0 ? 'S' : 'N', tod.day);
             cu_window_set_title(sess.win, title);
             t_title = cu_now();
             acc = 0;

@@ -51,12 +51,13 @@ typedef struct cu_window_desc {
 
 enum cu_key {
     CU_KEY_W, CU_KEY_A, CU_KEY_S, CU_KEY_D, CU_KEY_Q, CU_KEY_E,
-    CU_KEY_SHIFT, CU_KEY_CTRL, CU_KEY_SPACE, CU_KEY_ESCAPE, CU_KEY_COUNT
+    CU_KEY_SHIFT, CU_KEY_CTRL, CU_KEY_SPACE, CU_KEY_ESCAPE, CU_KEY_LEFT_BRACKET, CU_KEY_RIGHT_BRACKET, CU_KEY_COUNT
 };
 
 /* What happened since the previous poll. */
 typedef struct cu_input {
     bool down[CU_KEY_COUNT];   /* held now, or pressed since the previous poll */
+    bool pressed[CU_KEY_COUNT];/* pressed (or auto-repeated) since the previous poll: one step per press */
     double mouse_dx, mouse_dy; /* pixels moved while the mouse is captured */
     bool captured;             /* mouse look active (left button toggles it) */
     bool close_requested;      /* window close button */

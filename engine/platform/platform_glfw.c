@@ -21,6 +21,7 @@ typedef struct glfw_state {
     double last_x, last_y;
     char last_error[256];
     bool tapped[CU_KEY_COUNT]; /* pressed since the last poll (a press and release within one poll) */
+    bool repeated[CU_KEY_COUNT]; /* pressed or auto-repeated since the last poll */
 } glfw_state;
 
 static glfw_state g_glfw;
@@ -32,13 +33,17 @@ static void on_error(int code, const char *msg) {
 
 static const int g_keymap[CU_KEY_COUNT] = {GLFW_KEY_W, GLFW_KEY_A, GLFW_KEY_S, GLFW_KEY_D, GLFW_KEY_Q,
                                            GLFW_KEY_E, GLFW_KEY_LEFT_SHIFT, GLFW_KEY_LEFT_CONTROL,
-                                           GLFW_KEY_SPACE, GLFW_KEY_ESCAPE};
+                                           GLFW_KEY_SPACE, GLFW_KEY_ESCAPE, GLFW_KEY_LEFT_BRACKET,
+                                           GLFW_KEY_RIGHT_BRACKET};
 
 static void on_key(GLFWwindow *win, int key, int scancode, int action, int mods) {
     (void)win; (void)scancode; (void)mods;
-    if (action != GLFW_PRESS) return;
+    if (action != GLFW_PRESS && action != GLFW_REPEAT) return;
     for (int k = 0; k < CU_KEY_COUNT; k++)
-        if (g_keymap[k] == key) g_glfw.tapped[k] = true;
+        if (g_keymap[k] == key) {
+            if (action == GLFW_PRESS) g_glfw.tapped[k] = true;
+            g_glfw.repeated[k] = true;
+        }
 }
 
 static bool win_live(cu_window w) {
@@ -87,6 +92,7 @@ cu_window cu_window_make(const cu_window_desc *desc, cu_error *err) {
     glfwMakeContextCurrent(g_glfw.win);
     glfwSetKeyCallback(g_glfw.win, on_key);
     memset(g_glfw.tapped, 0, sizeof g_glfw.tapped);
+    memset(g_glfw.repeated, 0, sizeof g_glfw.repeated);
     glfwSwapInterval(d.vsync ? 1 : 0);
     g_glfw.generation = (g_glfw.generation + 1) & 0xffffu;
     if (!g_glfw.generation) g_glfw.generation = 1;
@@ -115,7 +121,9 @@ void cu_window_poll(cu_window w, cu_input *in) {
     GLFWwindow *win = g_glfw.win;
     for (int k = 0; k < CU_KEY_COUNT; k++) {
         in->down[k] = glfwGetKey(win, g_keymap[k]) == GLFW_PRESS || g_glfw.tapped[k];
+        in->pressed[k] = g_glfw.repeated[k];
         g_glfw.tapped[k] = false;
+        g_glfw.repeated[k] = false;
     }
     if (glfwGetKey(win, GLFW_KEY_RIGHT_SHIFT) == GLFW_PRESS) in->down[CU_KEY_SHIFT] = true;
     bool mouse = glfwGetMouseButton(win, GLFW_MOUSE_BUTTON_LEFT) == GLFW_PRESS;
