@@ -48,6 +48,8 @@ if(CUMULUS_TESTS)
     # be drawn where the saved scene puts it (tests/editor/check_drawn.py against a screenshot
     # taken before the duplicate existed).
     cu_editor_xvfb_test(test_editor_dup_rotate_xvfb run_dup_rotate.sh 180)
+    # [ and ] move the time of day; Ctrl+S saves it as sun.time (docs/time_of_day.md)
+    cu_editor_xvfb_test(test_editor_time_xvfb run_time_of_day.sh 180)
     if(CU_XDOTOOL)
       cu_editor_xvfb_test(test_editor_xdotool_xvfb xdotool_drag.sh 180)
     endif()

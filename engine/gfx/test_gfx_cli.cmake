@@ -69,6 +69,8 @@ if(NOT LAST_ERR MATCHES "--frames")
 endif()
 expect(2 "view --size 0x5" ${NODISP} ${CUMULUS} view ${SCENE} --size 0x5 --frames 1)
 expect(2 "view --bogus" ${NODISP} ${CUMULUS} view --bogus)
+expect(2 "view --time 25" ${NODISP} ${CUMULUS} view ${SCENE} --time 25 --frames 1)
+expect(2 "view --day 0" ${NODISP} ${CUMULUS} view ${SCENE} --day 0 --frames 1)
 expect(2 "render --size 10" ${NODISP} ${CUMULUS} render ${SCENE} --mode billboard --size 10 --out ${TMP}/x.png)
 
 # the window under Xvfb
@@ -82,6 +84,8 @@ endif()
 find_program(XDOTOOL xdotool)
 if(XVFB_RUN AND XDOTOOL)
   expect(0 "view quits on ESC" ${XVFB_RUN} -a sh ${SRC}/engine/gfx/test_view_escape.sh ${CUMULUS} ${SCENE})
+  # [ and ] move the time of day (docs/time_of_day.md); the title shows it
+  expect(0 "view time of day keys" ${XVFB_RUN} -a sh ${SRC}/engine/gfx/test_view_time.sh ${CUMULUS} ${SCENE})
 endif()
 
 # no GL context at all (glvnd finds no EGL vendor): exit 3 with the reason, no crash
