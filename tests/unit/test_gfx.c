@@ -725,3 +725,59 @@ TEST(gfx, cloud_shortcuts_leave_pixels_unchanged) {
     cu_gfx_session_end(&s);
     cu_scene_free(&sc);
 }
+
+/* A sun change in a running scene (docs/time_of_day.md "Sky, terrain and shadows"): after
+ * cu_gfx_scene_set_sun the very next frame is the frame of a scene made afresh with that sun —
+ * the same sky parameters, sun, irradiance and every pixel (sky LUT and terrain light included) —
+ * and differs from the frame before the change. A zero direction changes nothing. */
+TEST(gfx, sun_change_reaches_the_next_frame) {
+    cu_scene sc;
+    cu_error err = {0};
+    cu_gfx_session s;
+    cu_gfx_scene gs;
+    if (!open_terrain_only(&sc, &s, &gs)) return;
+    const int W = 160, H = 90;
+    cu_target t = cu_gfx_target_make(W, H);
+    size_t n = (size_t)W * (size_t)H * 4;
+    uint8_t *before = malloc(n), *after = malloc(n), *fresh = malloc(n);
+    cu_view_desc v = {.fov = sc.camera.fov, .near_plane = sc.camera.near_plane, .far_plane = sc.camera.far_plane};
+    memcpy(v.eye, sc.camera.eye, sizeof v.eye);
+    memcpy(v.look, sc.camera.look, sizeof v.look);
+    cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
+    CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
+    CHECK(cu_gfx_target_read_rgba8(t, before, &err) == 0);
+    const double dusk[3] = {-0.9, 0.12, 0.3}, tint[3] = {1.0, 0.6, 0.35};
+    CHECK(!cu_gfx_scene_set_sun(&gs, (double[3]){0, 0, 0}, NULL));
+    CHECK(cu_gfx_scene_set_sun(&gs, dusk, tint));
+    CHECK(!cu_gfx_scene_set_sun(&gs, dusk, tint)); /* the same again: nothing changed */
+    f = cu_gfx_scene_frame(&gs, &v);
+    CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
+    CHECK(cu_gfx_target_read_rgba8(t, after, &err) == 0);
+    /* the scene made afresh with that sun */
+    cu_scene s2 = sc;
+    double l = sqrt(dusk[0] * dusk[0] + dusk[1] * dusk[1] + dusk[2] * dusk[2]);
+    for (int k = 0; k < 3; k++) s2.sun.direction[k] = dusk[k] / l, s2.sun.irradiance[k] = tint[k];
+    cu_gfx_scene g2;
+    CHECK(cu_gfx_scene_make(&g2, &s2, NULL, &err) == 0);
+    cu_frame_desc f2 = cu_gfx_scene_frame(&g2, &v);
+    CHECK(memcmp(&f2.sky, &f.sky, sizeof f.sky) == 0);
+    CHECK(memcmp(f2.sun_direction, f.sun_direction, sizeof f.sun_direction) == 0);
+    CHECK(memcmp(f2.sun_irradiance, f.sun_irradiance, sizeof f.sun_irradiance) == 0);
+    CHECK(cu_renderer_draw(t, 0, 0, &f2, &err) == 0);
+    CHECK(cu_gfx_target_read_rgba8(t, fresh, &err) == 0);
+    int differ = 0, changed = 0;
+    for (size_t i = 0; i < n; i++) {
+        differ += after[i] != fresh[i];
+        changed += abs((int)after[i] - (int)before[i]) > 8;
+    }
+    CHECK_EQ_INT(differ, 0);
+    CHECK_MSG(changed > (int)(n / 4), "only %d of %zu channels changed with the sun", changed, n);
+    cu_gfx_scene_destroy(&g2);
+    free(before);
+    free(after);
+    free(fresh);
+    cu_gfx_target_destroy(t);
+    cu_gfx_scene_destroy(&gs);
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+}
