@@ -118,7 +118,8 @@ void cu_volume_trace(const cu_volume *v, cu_v3 o, cu_v3 d, cu_ray_result *r);
  * termination): the sun transmittance map stores exp(−this). */
 double cu_volume_line_depth(const cu_volume *v, cu_v3 p, cu_v3 d);
 
-/* Render a perspective camera given in object space: premultiplied linear RGB = I0·L, alpha.
+/* Render a perspective camera given in object space: premultiplied linear RGB = I0·L, alpha (the bake
+ * passes I0 = 1, 1, 1: cu_cloud_volume.irradiance).
  * `img` is allocated to the camera's size (free with cu_image_free). `samples` (may be NULL)
  * receives the number of samples taken. */
 cu_status cu_volume_render(const cu_volume *v, const cu_camera *cam, const double irradiance[3], int threads,
