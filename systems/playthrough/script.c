@@ -775,6 +775,7 @@ cu_status cu_play_apply_action(cu_scene *sc, const cu_play_script *s, const cu_p
     switch (st->kind) {
     case CU_PLAY_SUN:
         if (st->has_direction) memcpy(sc->sun.direction, st->direction, sizeof st->direction);
+        if (st->has_direction) sc->sun.has_time = false; /* a direction of its own (docs/scene.md sun.time) */
         if (st->has_irradiance) memcpy(sc->sun.irradiance, st->irradiance, sizeof st->irradiance);
         return 0;
     case CU_PLAY_MOVE_CLOUD:
