@@ -178,9 +178,12 @@ CU_COMMAND(cmd_view, "view",
         t_prev = now;
         if (dt > 0.25) dt = 0.25;
         fly_update(&cam, &in, dt);
-        int tsteps = (int)in.pressed[CU_KEY_RIGHT_BRACKET] - (int)in.pressed[CU_KEY_LEFT_BRACKET];
-        if (tsteps) {
-            tod.hours = cu_solar_wrap_hours(tod.hours + tsteps * (in.down[CU_KEY_SHIFT] ? 1.0 : 0.25));
+        /* hours: 15 min a press, 1 h with Shift held at the press */
+        const int R = CU_KEY_RIGHT_BRACKET, L = CU_KEY_LEFT_BRACKET;
+        double tstep = 0.25 * (in.presses[R] - in.presses_shift[R]) + 1.0 * in.presses_shift[R] -
+                       0.25 * (in.presses[L] - in.presses_shift[L]) - 1.0 * in.presses_shift[L];
+        if (tstep != 0) {
+            tod.hours = cu_solar_wrap_hours(tod.hours + tstep);
             if (sun_to_time(&scene, &tod)) {
                 /* sky, terrain light and the shadows' sun in this frame; the clouds relight behind */
                 cu_gfx_scene_set_sun(&gs, scene.sun.direction, scene.sun.irradiance);

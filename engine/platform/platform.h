@@ -57,7 +57,8 @@ enum cu_key {
 /* What happened since the previous poll. */
 typedef struct cu_input {
     bool down[CU_KEY_COUNT];   /* held now, or pressed since the previous poll */
-    bool pressed[CU_KEY_COUNT];/* pressed (or auto-repeated) since the previous poll: one step per press */
+    int presses[CU_KEY_COUNT]; /* presses (and auto-repeats) since the previous poll: one step each */
+    int presses_shift[CU_KEY_COUNT]; /* those of them with Shift held at the press (not at the poll) */
     double mouse_dx, mouse_dy; /* pixels moved while the mouse is captured */
     bool captured;             /* mouse look active (left button toggles it) */
     bool close_requested;      /* window close button */

@@ -21,7 +21,8 @@ typedef struct glfw_state {
     double last_x, last_y;
     char last_error[256];
     bool tapped[CU_KEY_COUNT]; /* pressed since the last poll (a press and release within one poll) */
-    bool repeated[CU_KEY_COUNT]; /* pressed or auto-repeated since the last poll */
+    int presses[CU_KEY_COUNT];  /* presses and auto-repeats since the last poll */
+    int presses_shift[CU_KEY_COUNT]; /* those with Shift held then */
 } glfw_state;
 
 static glfw_state g_glfw;
@@ -37,12 +38,13 @@ static const int g_keymap[CU_KEY_COUNT] = {GLFW_KEY_W, GLFW_KEY_A, GLFW_KEY_S, G
                                            GLFW_KEY_RIGHT_BRACKET};
 
 static void on_key(GLFWwindow *win, int key, int scancode, int action, int mods) {
-    (void)win; (void)scancode; (void)mods;
+    (void)win; (void)scancode;
     if (action != GLFW_PRESS && action != GLFW_REPEAT) return;
     for (int k = 0; k < CU_KEY_COUNT; k++)
         if (g_keymap[k] == key) {
             if (action == GLFW_PRESS) g_glfw.tapped[k] = true;
-            g_glfw.repeated[k] = true;
+            g_glfw.presses[k]++;
+            if (mods & GLFW_MOD_SHIFT) g_glfw.presses_shift[k]++;
         }
 }
 
@@ -92,7 +94,8 @@ cu_window cu_window_make(const cu_window_desc *desc, cu_error *err) {
     glfwMakeContextCurrent(g_glfw.win);
     glfwSetKeyCallback(g_glfw.win, on_key);
     memset(g_glfw.tapped, 0, sizeof g_glfw.tapped);
-    memset(g_glfw.repeated, 0, sizeof g_glfw.repeated);
+    memset(g_glfw.presses, 0, sizeof g_glfw.presses);
+    memset(g_glfw.presses_shift, 0, sizeof g_glfw.presses_shift);
     glfwSwapInterval(d.vsync ? 1 : 0);
     g_glfw.generation = (g_glfw.generation + 1) & 0xffffu;
     if (!g_glfw.generation) g_glfw.generation = 1;
@@ -121,9 +124,11 @@ void cu_window_poll(cu_window w, cu_input *in) {
     GLFWwindow *win = g_glfw.win;
     for (int k = 0; k < CU_KEY_COUNT; k++) {
         in->down[k] = glfwGetKey(win, g_keymap[k]) == GLFW_PRESS || g_glfw.tapped[k];
-        in->pressed[k] = g_glfw.repeated[k];
+        in->presses[k] = g_glfw.presses[k];
+        in->presses_shift[k] = g_glfw.presses_shift[k];
+        g_glfw.presses_shift[k] = 0;
         g_glfw.tapped[k] = false;
-        g_glfw.repeated[k] = false;
+        g_glfw.presses[k] = 0;
     }
     if (glfwGetKey(win, GLFW_KEY_RIGHT_SHIFT) == GLFW_PRESS) in->down[CU_KEY_SHIFT] = true;
     bool mouse = glfwGetMouseButton(win, GLFW_MOUSE_BUTTON_LEFT) == GLFW_PRESS;
