@@ -51,12 +51,14 @@ typedef struct cu_window_desc {
 
 enum cu_key {
     CU_KEY_W, CU_KEY_A, CU_KEY_S, CU_KEY_D, CU_KEY_Q, CU_KEY_E,
-    CU_KEY_SHIFT, CU_KEY_CTRL, CU_KEY_SPACE, CU_KEY_ESCAPE, CU_KEY_COUNT
+    CU_KEY_SHIFT, CU_KEY_CTRL, CU_KEY_SPACE, CU_KEY_ESCAPE, CU_KEY_LEFT_BRACKET, CU_KEY_RIGHT_BRACKET, CU_KEY_COUNT
 };
 
 /* What happened since the previous poll. */
 typedef struct cu_input {
     bool down[CU_KEY_COUNT];   /* held now, or pressed since the previous poll */
+    int presses[CU_KEY_COUNT]; /* presses (and auto-repeats) since the previous poll: one step each */
+    int presses_shift[CU_KEY_COUNT]; /* those of them with Shift held at the press (not at the poll) */
     double mouse_dx, mouse_dy; /* pixels moved while the mouse is captured */
     bool captured;             /* mouse look active (left button toggles it) */
     bool close_requested;      /* window close button */
