@@ -17,6 +17,7 @@ typedef struct renderer_state {
     bool live;
     cu_shader sky, terrain, cloud, present, sky_lut;
     cu_shader cloud_under, terrain_lit; /* variants: + the under view's fetch; no shadow fetch */
+    cu_shader cloud_fade;               /* variant: a cross-fade of every layer (renderer.h) */
     GLuint bilinear;           /* sampler object: level 0 only, for wholly magnified quads */
     bool exact_only;           /* cu_renderer_set_shortcuts(false) */
     GLuint lut_tex, lut_fbo;   /* the sky LUT (sky.glsl) */
@@ -49,7 +50,7 @@ typedef struct renderer_state {
 
 static renderer_state r;
 
-#define INST_FLOATS 12 /* + under_rotation */
+#define INST_FLOATS 16 /* + under_rotation, the layers' cross-fade */
 #define LUT_W 256 /* sky LUT: 1.4° per texel in azimuth */
 #define LUT_H 128
 #define LUT_UNIT 3 /* centre 3, half w/h + yaw + tilt 4, weights 4 */
@@ -72,10 +73,11 @@ static GLuint tex1x1(const uint8_t rgba[4]) {
 cu_status cu_renderer_setup(cu_error *err) {
     if (r.live) return 0;
     memset(&r, 0, sizeof r);
-    const char *names[7] = {"sky", "terrain", "cloud", "present", "sky_lut", "cloud", "terrain"};
-    const char *defines[7] = {NULL, NULL, NULL, NULL, NULL, "CU_UNDER_VIEW", "CU_NO_SHADOW"};
-    cu_shader *slots[7] = {&r.sky, &r.terrain, &r.cloud, &r.present, &r.sky_lut, &r.cloud_under, &r.terrain_lit};
-    for (int i = 0; i < 7; i++) {
+    const char *names[8] = {"sky", "terrain", "cloud", "present", "sky_lut", "cloud", "terrain", "cloud"};
+    const char *defines[8] = {NULL, NULL, NULL, NULL, NULL, "CU_UNDER_VIEW", "CU_NO_SHADOW", "CU_FADE"};
+    cu_shader *slots[8] = {&r.sky, &r.terrain, &r.cloud, &r.present, &r.sky_lut, &r.cloud_under, &r.terrain_lit,
+                           &r.cloud_fade};
+    for (int i = 0; i < 8; i++) {
         *slots[i] = cu_gfx_shader_load_variant(names[i], defines[i], err);
         if (!slots[i]->id) {
             for (int k = 0; k < i; k++) cu_gfx_shader_destroy(*slots[k]);
@@ -124,6 +126,9 @@ cu_status cu_renderer_setup(cu_error *err) {
     glEnableVertexAttribArray(4);
     glVertexAttribPointer(4, 1, GL_FLOAT, GL_FALSE, stride, (void *)(11 * sizeof(float)));
     glVertexAttribDivisor(4, 1);
+    glEnableVertexAttribArray(5);
+    glVertexAttribPointer(5, 4, GL_FLOAT, GL_FALSE, stride, (void *)(12 * sizeof(float)));
+    glVertexAttribDivisor(5, 1);
     glBindVertexArray(0);
     glGenSamplers(1, &r.bilinear);
     glSamplerParameteri(r.bilinear, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
@@ -161,6 +166,7 @@ void cu_renderer_shutdown(void) {
     cu_gfx_shader_destroy(r.terrain);
     cu_gfx_shader_destroy(r.cloud);
     cu_gfx_shader_destroy(r.cloud_under);
+    cu_gfx_shader_destroy(r.cloud_fade);
     cu_gfx_shader_destroy(r.terrain_lit);
     glDeleteSamplers(1, &r.bilinear);
     cu_gfx_shader_destroy(r.present);
@@ -425,11 +431,11 @@ static int cmp_far_first(const void *a, const void *b) {
 
 static bool same_layers(const cu_cloud_quad *a, const cu_cloud_quad *b) {
     for (int k = 0; k < CU_CLOUD_LAYERS; k++)
-        if (a->layers[k].id != b->layers[k].id) return false;
+        if (a->layers[k].id != b->layers[k].id || a->prev[k].id != b->prev[k].id) return false;
     return true;
 }
 
-enum { QUAD_UNDER = 1, QUAD_MAGNIFIED = 2, QUAD_EMPTY = 4, QUAD_SCISSOR = 8 };
+enum { QUAD_UNDER = 1, QUAD_MAGNIFIED = 2, QUAD_EMPTY = 4, QUAD_SCISSOR = 8, QUAD_FADE = 16 };
 
 /* Shortcuts that leave every pixel as it was (renderer.h, cu_renderer_set_shortcuts):
  * - the under view is fetched only where its weight is non-zero (the 3-fetch program otherwise);
@@ -563,12 +569,19 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         o[6] = q->tilt;
         for (int k = 0; k < CU_CLOUD_LAYERS; k++) o[7 + k] = cu_gl_texture(q->layers[k]) ? q->weights[k] : 0.0f;
         o[11] = q->under_rotation;
+        bool fading = false;
+        for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+            float fk = q->fade[k] > 0 && o[7 + k] != 0.0f && cu_gl_texture(q->prev[k]) ? fminf(q->fade[k], 1.0f) : 0.0f;
+            o[12 + k] = fk;
+            fading |= fk > 0;
+        }
         float rect[4];
-        int fl = plan_quad(q, o + 7, b, vp_h, rect);
+        /* a cross-fading quad draws all of itself with every fetch (a short while, a few quads) */
+        int fl = fading ? QUAD_FADE : plan_quad(q, o + 7, b, vp_h, rect);
         /* a scissor box where it spares at least a tenth of the quad's own box */
         int full[4], *bx = r.quad_box[j];
         static const float whole[4] = {-1, -1, 1, 1};
-        if (!(fl & (QUAD_EMPTY | QUAD_UNDER)) && screen_box(q, whole, b, vp, vp_w, vp_h, full) &&
+        if (!(fl & (QUAD_EMPTY | QUAD_UNDER | QUAD_FADE)) && screen_box(q, whole, b, vp, vp_w, vp_h, full) &&
             screen_box(q, rect, b, vp, vp_w, vp_h, bx)) {
             double fa = (double)full[2] * full[3], ta = (double)bx[2] * bx[3];
             if (ta <= 0) fl |= QUAD_EMPTY;
@@ -579,7 +592,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         r.quad_flags[j] = (unsigned char)fl;
         r.cstats.quads++;
         r.cstats.empty += (fl & QUAD_EMPTY) != 0;
-        r.cstats.three_fetch += !(fl & QUAD_UNDER);
+        r.cstats.three_fetch += !(fl & (QUAD_UNDER | QUAD_FADE));
         r.cstats.magnified += (fl & (QUAD_MAGNIFIED | QUAD_EMPTY)) == QUAD_MAGNIFIED;
         r.cstats.scissored += (fl & (QUAD_SCISSOR | QUAD_EMPTY)) == QUAD_SCISSOR;
     }
@@ -590,8 +603,13 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     glBufferData(GL_ARRAY_BUFFER, (GLsizeiptr)(r.inst_cap * INST_FLOATS * sizeof(float)), NULL, GL_STREAM_DRAW);
     glBufferSubData(GL_ARRAY_BUFFER, 0, (GLsizeiptr)((size_t)n * INST_FLOATS * sizeof(float)), r.inst);
     static const char *samplers[CU_CLOUD_LAYERS] = {"u_layer0", "u_layer1", "u_layer2", "u_layer3"};
-    GLuint progs[2] = {cu_gl_program(r.cloud), cu_gl_program(r.cloud_under)};
-    for (int v = 0; v < 2; v++) {
+    static const char *prev_samplers[CU_CLOUD_LAYERS] = {"u_prev0", "u_prev1", "u_prev2", "u_prev3"};
+    GLuint progs[3] = {cu_gl_program(r.cloud), cu_gl_program(r.cloud_under), cu_gl_program(r.cloud_fade)};
+    for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+        glUseProgram(progs[2]);
+        glUniform1i(glGetUniformLocation(progs[2], prev_samplers[k]), CU_CLOUD_LAYERS + k);
+    }
+    for (int v = 0; v < 3; v++) {
         glUseProgram(progs[v]);
         glUniformMatrix4fv(glGetUniformLocation(progs[v], "u_view_proj"), 1, GL_FALSE, vp);
         set3(progs[v], "u_eye", b->eye.x, b->eye.y, b->eye.z);
@@ -606,18 +624,18 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     int start = 0;
     while (start < n) {
         const cu_cloud_quad *first = &f->clouds[r.order[start].i];
-        int fl = r.quad_flags[start] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY);
+        int fl = r.quad_flags[start] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_FADE);
         int end = start + 1;
         bool scissor = (r.quad_flags[start] & QUAD_SCISSOR) != 0;
         while (!scissor && end < n && same_layers(first, &f->clouds[r.order[end].i]) &&
-               (r.quad_flags[end] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_SCISSOR)) == fl)
+               (r.quad_flags[end] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_SCISSOR | QUAD_FADE)) == fl)
             end++;
         if (fl & QUAD_EMPTY) { start = end; continue; }
         if (scissor) {
             glEnable(GL_SCISSOR_TEST);
             glScissor(r.quad_box[start][0], r.quad_box[start][1], r.quad_box[start][2], r.quad_box[start][3]);
         }
-        GLuint prog = progs[(fl & QUAD_UNDER) ? 1 : 0];
+        GLuint prog = progs[(fl & QUAD_FADE) ? 2 : (fl & QUAD_UNDER) ? 1 : 0];
         if (prog != bound_prog) { glUseProgram(prog); bound_prog = prog; }
         GLuint smp = (fl & QUAD_MAGNIFIED) ? r.bilinear : 0;
         for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
@@ -627,6 +645,12 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
             if (smp != bound_sampler) glBindSampler((GLuint)k, smp);
         }
         bound_sampler = smp;
+        if (fl & QUAD_FADE)
+            for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+                GLuint t = cu_gl_texture(first->prev[k]);
+                glActiveTexture(GL_TEXTURE0 + (GLenum)(CU_CLOUD_LAYERS + k));
+                glBindTexture(GL_TEXTURE_2D, t ? t : r.clear);
+            }
         /* baseInstance needs GL 4.2, so offset the instance attributes instead */
         GLsizei stride = INST_FLOATS * sizeof(float);
         size_t off = (size_t)start * (size_t)stride;
@@ -634,6 +658,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         glVertexAttribPointer(2, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 3 * sizeof(float)));
         glVertexAttribPointer(3, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 7 * sizeof(float)));
         glVertexAttribPointer(4, 1, GL_FLOAT, GL_FALSE, stride, (void *)(off + 11 * sizeof(float)));
+        glVertexAttribPointer(5, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 12 * sizeof(float)));
         glDrawArraysInstanced(GL_TRIANGLE_STRIP, 0, 4, end - start);
         cu_gl_count_draw(1);
         if (scissor) glDisable(GL_SCISSOR_TEST);

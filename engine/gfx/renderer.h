@@ -50,6 +50,10 @@ typedef struct cu_cloud_quad {
     float under_rotation; /* layer 3 (the world-fixed under view) is sampled at the
                              quad coordinates rotated by this angle (radians) about the centre;
                              0 = the same uv as the other layers */
+    /* cross-fade (a relit layer replacing an older one, docs/time_of_day.md): layer k draws
+     * (1 − fade[k])·layers[k] + fade[k]·prev[k] with its weight; fade 0 (or no prev): none */
+    cu_texture prev[CU_CLOUD_LAYERS];
+    float fade[CU_CLOUD_LAYERS];
 } cu_cloud_quad;
 
 /* The view-independent part of the analytic sky (systems/terrain/sky.h's cu_sky, copied by the

@@ -517,10 +517,20 @@ bool cumulus_set_sun(cumulus_world world, const double direction[3], const doubl
     double n = sqrt(direction[0] * direction[0] + direction[1] * direction[1] + direction[2] * direction[2]);
     if (!(n > 0) || !isfinite(n)) return false;
     for (int k = 0; k < 3; k++) a->scene.sun.direction[k] = direction[k] / n;
+    bool tint = false;
     if (irradiance)
-        for (int k = 0; k < 3; k++) a->scene.sun.irradiance[k] = irradiance[k] >= 0 ? irradiance[k] : 0;
-    a->sun_dirty = true;
-    a->bake_dir[0] = 0; /* baked views of the old sun no longer match */
+        for (int k = 0; k < 3; k++) {
+            double v = irradiance[k] >= 0 ? irradiance[k] : 0;
+            tint |= v != a->scene.sun.irradiance[k];
+            a->scene.sun.irradiance[k] = v;
+        }
+    /* a new direction is a change of light: the runtime relights from the kept grids and keeps
+     * every drawn cloud on screen meanwhile (docs/time_of_day.md); no reload, no log, no allocation */
+    if (a->m) cu_clouds_set_sun(a->m, a->scene.sun.direction);
+    if (tint) {
+        a->sun_dirty = true;
+        a->bake_dir[0] = 0; /* baked views of the old irradiance no longer match */
+    }
     return true;
 }
 
@@ -583,7 +593,7 @@ cumulus_result cumulus_update(cumulus_world world, double dt, const cumulus_came
     if (a->sun_dirty) {
         cu_error err = {0};
         a->sun_dirty = false;
-        /* the runtime re-bakes every cloud (the sun is in every bake hash) without a rebuild */
+        /* the irradiance changed: the runtime re-bakes the clouds whose hash has it, without a rebuild */
         if (!module_reload(a, &a->scene, &err) && module_build(a, &err)) {
             api_error(a, "%s", err.msg);
             return (cumulus_result)err.status;
@@ -652,6 +662,7 @@ bool cumulus_query_cloud(cumulus_world world, cumulus_cloud cloud, cumulus_cloud
     const cu_cloud_views_c *v = cu_get(a->w, p->e, a->comp.views);
     const cu_blend_c *b = cu_get(a->w, p->e, a->comp.blend);
     if (c) info->radius = c->radius;
+    if (a->m) cu_clouds_lit_sun(a->m, p->e, info->lit_sun);
     if (v) {
         static const cumulus_cloud_state map[] = {CUMULUS_CLOUD_PENDING, CUMULUS_CLOUD_PREVIEW, CUMULUS_CLOUD_READY,
                                                   CUMULUS_CLOUD_FAILED};

@@ -273,6 +273,11 @@ cumulus_result api_gl_render(api_world *a, const cumulus_render_desc *d) {
         v.near_plane = c->near_plane;
         v.far_plane = c->far_plane;
     }
+    if (memcmp(g->gs.sun, a->scene.sun.direction, sizeof g->gs.sun) != 0) {
+        /* cumulus_set_sun: sky and terrain light follow the sun at once (the clouds relight) */
+        memcpy(g->gs.sun, a->scene.sun.direction, sizeof g->gs.sun);
+        cu_gfx_sky_params(cu_v3_from(a->scene.sun.direction), &g->gs.sky);
+    }
     cu_frame_desc f = cu_gfx_scene_frame(&g->gs, &v);
     f.cloud_count = cu_clouds_quads(a->m, &f.clouds);
     cu_clouds_shadow_map sm = cu_clouds_query_shadow(a->m);

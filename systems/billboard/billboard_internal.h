@@ -28,6 +28,16 @@ typedef struct cu_view_slot {
     uint64_t pin_frame, res_frame; /* cu_clouds_quads call that pinned / resolved it */
     uint32_t res_tex; /* the texture resolved in res_frame (0: not resident) */
     bool res_ready;   /* ... and whether it can be drawn yet (gpu.layer_ready) */
+    /* time of day (docs/time_of_day.md) */
+    cu_v3 lit;        /* the sun direction the shown image was lit with */
+    int lpar;         /* GPU cache key parity of the shown image: a relit image goes to the other
+                         one, so the old layer stays resident while it fades out */
+    bool fading;      /* the image of parity lpar ^ 1 (lit with prev_lit) is fading out */
+    double fade_t0;   /* module clock (cu_clouds.time) when the relit image arrived */
+    cu_v3 prev_lit;
+    cu_job job;       /* the relight job in flight for this slot (busy), to supersede while queued */
+    uint64_t prev_res_frame; /* cu_clouds_quads call that resolved the fading layer */
+    uint32_t prev_tex;
 } cu_view_slot;
 
 /* One scene cloud's baked views. Slots 0..n-1 ring views, n the under view, n+1 the sun
@@ -44,7 +54,13 @@ typedef struct cu_view_set {
     int state;                 /* cu_views_state */
     int prep;                  /* PREP_* */
     int inflight;              /* jobs submitted and not yet delivered */
-    cu_cloud_volume *cv;       /* while baking; read by workers, owned here */
+    cu_cloud_volume *cv;       /* while baking; read by workers, owned here. Once the set is full
+                                  its light is freed and its grid kept (cv_lit false): a new sun
+                                  relights from it (docs/time_of_day.md) */
+    bool cv_lit;               /* cv has a light field, for the sun cv_sun */
+    cu_v3 cv_sun;
+    int relight;               /* a relight job (new light field from cv's grid) is in flight */
+    cu_v3 relight_sun;
     cu_cloud_desc desc;        /* deep copy the workers read */
     cu_bake_settings s;
     double radius;
@@ -79,6 +95,14 @@ struct cu_clouds {
     uint64_t key_base;         /* job keys: key_base | generation << 20 | set uid */
     uint32_t next_uid;         /* next cu_view_set.uid */
     uint64_t frame;
+    /* time of day (docs/time_of_day.md) */
+    cu_v3 sun;                 /* the true sun (cu_clouds_set_sun; the scene's until then) */
+    double relight_cos;        /* relight when a drawn layer's sun is farther than this from sun */
+    double fade_time;          /* seconds of a cross-fade */
+    double time;               /* module clock: the dt of every progress, summed */
+    cu_v3 sun_idle;            /* the sun when the dispatch last went idle */
+    double idle_cos;           /* cos of a quarter of the relight angle */
+    bool fades;                /* some slot is cross-fading */
     uint64_t jobs_moved;       /* jobs submitted + delivered (stall detection) */
     uint64_t dispatch_epoch;   /* sets' states when the dispatch last found nothing to do */
     int dispatch_count;        /* CloudViews count then */
@@ -163,14 +187,20 @@ void cu_clouds_plan_refresh(const cu_clouds *m, cu_view_set *vs);
 void cu_clouds_plan_unshare_all(cu_clouds *m, int i, bool content);
 
 /* cloud_gpu_cache.c */
-/* The GPU cache key of slot k of set vs. */
+/* The GPU cache key of slot k of set vs (its shown image: parity lpar; lpar ^ 1 the fading one). */
 cu_view_key cu_clouds_layer_key(const cu_view_set *vs, int k);
+cu_view_key cu_clouds_layer_key_parity(const cu_view_set *vs, int k, int parity);
 /* Make m->gcache from m->d (gpu callbacks, budget); false when it cannot be made. */
 bool cu_clouds_gpu_cache_make(cu_clouds *m);
 /* The texture of slot k for the cu_clouds_quads call qf (0: none); *ready: drawable now. */
 uint32_t cu_clouds_layer_tex(cu_clouds *m, cu_view_set *vs, int k, uint64_t qf, bool *ready);
 /* Store a finished image into slot k of set vs (main thread): texture, CPU copy, state. */
 void cu_clouds_slot_store(cu_clouds *m, cu_view_set *vs, int k, cu_image *img);
+/* The same for a relit image of a slot already shown: the old layer stays and fades out over
+ * m->fade_time (cu_clouds_quads draws both); lit = the new image's sun. */
+void cu_clouds_slot_store_relit(cu_clouds *m, cu_view_set *vs, int k, cu_image *img, cu_v3 lit);
+/* End slot k's cross-fade: the old layer is released. */
+void cu_clouds_slot_fade_end(cu_clouds *m, cu_view_set *vs, int k);
 
 /* cloud_bake_jobs.c */
 /* The job key of set vs's current generation (cu_jobs_cancel_key). */
@@ -186,6 +216,8 @@ void cu_clouds_weights_run(cu_iter *it);
 int cu_clouds_shadow_slot(const cu_clouds *m, const cu_view_set *vs);
 
 /* cloud_reload.c */
+/* The set's volume leaves it: freed now, or retired until the jobs still reading it are delivered. */
+void cu_clouds_retire_volume(cu_clouds *m, cu_view_set *vs);
 /* Bump set si's generation: its jobs cancelled, its views dropped, baked again. */
 void cu_clouds_set_invalidate(cu_clouds *m, int si, const char *why);
 /* The observer of the Cloud component: a new height is an edit. */

@@ -21,7 +21,9 @@ typedef struct bake_job {
     int set;        /* index into m->sets at submit (a hint: a reload may move or remove the set) */
     uint32_t uid;   /* the set's uid: what delivery looks it up by */
     char cloud[CU_NAME_MAX]; /* its name, for the events of a set removed meanwhile */
-    int slot;       /* -1: prepare; -2: preview; 0..n-1 ring; n under; n+1 transmittance */
+    int slot;       /* -1: prepare; -2: preview; -3: relight; 0..n-1 ring; n under; n+1 transmittance */
+    bool relit;     /* a view of a new light field for a slot already shown (cross-fades in) */
+    cu_v3 lit;      /* the sun direction of its light (views: cv's; prepare, relight: j->sun's) */
     uint32_t gen;   /* the set's generation at submit: a result of an older one is dropped */
     double t_submit;
     /* worker inputs (copied at submit) */
@@ -67,6 +69,15 @@ static cu_status job_run(cu_job_ctx *ctx, void *data) {
         cu_cloud_volume_unload(&cv);
         return st;
     }
+    if (j->slot == -3) {
+        /* a new sun: a new light field for the kept voxel grid (docs/time_of_day.md) */
+        j->cv_out = calloc(1, sizeof *j->cv_out);
+        if (!j->cv_out) {
+            cu_error_set(&ctx->err, CU_EXIT_IO, "CLOUDS: out of memory");
+            return CU_EXIT_IO;
+        }
+        return cu_cloud_volume_relight(j->cv_out, j->cv, &j->desc, &j->s, &j->sun, j->threads, NULL, &ctx->err);
+    }
     if (j->slot < 0) {
         j->cv_out = calloc(1, sizeof *j->cv_out);
         if (!j->cv_out) {
@@ -95,6 +106,7 @@ static void job_free(bake_job *j) {
 }
 
 static const char *job_kind(const bake_job *j) {
+    if (j->slot == -3) return "relight";
     if (j->slot == -2) return "preview";
     if (j->slot == -1) return "prepare";
     return "view";
@@ -133,6 +145,14 @@ static bool deliver_stale(cu_clouds *m, bake_job *j, const char *why) {
 
 static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c, cu_entity e);
 
+/* A delivered job no longer reads its volume: the set's current one, or a retired one (a relight
+ * replaced it, or an edit) freed with its last reader. */
+static void release_cv(cu_clouds *m, cu_view_set *vs, const bake_job *j) {
+    if (!j->cv) return;
+    if (j->cv == vs->cv) vs->cv_users--;
+    else retired_release(m, j->cv);
+}
+
 /* Store img into slot k at a level (1 preview, 2 full): the texture is swapped in here, on the
  * main thread, so it shows from the next frame on. */
 static void slot_store_level(cu_clouds *m, cu_view_set *vs, int k, cu_image *img, int level) {
@@ -147,8 +167,11 @@ static void slot_store_level(cu_clouds *m, cu_view_set *vs, int k, cu_image *img
              CU_EVF_STR("state", vs->state == CU_VIEWS_FULL ? "full" : "preview"));
 }
 
-/* Free the volume once nothing in flight can read it. */
-static void maybe_unload(cu_view_set *vs) {
+static bool stale_light(const cu_clouds *m, const cu_view_set *vs, int k, cu_v3 sun);
+
+/* Free the volume once nothing in flight can read it (its light only, while slots still wait to
+ * be relit through it: docs/time_of_day.md). */
+static void maybe_unload(cu_clouds *m, cu_view_set *vs) {
     if (vs->inflight > 0 || !vs->cv) return;
     bool all = true;
     for (int k = 0; k < vs->n + 2; k++) {
@@ -157,10 +180,46 @@ static void maybe_unload(cu_view_set *vs) {
             all = false;
     }
     if (!all && vs->prep == PREP_READY) return;
+    if (all && vs->prep == PREP_READY && vs->cv_lit) {
+        cu_v3 sun = cu_v3_norm(m->sun);
+        if (cu_v3_dot(vs->cv_sun, sun) >= m->relight_cos)
+            for (int k = 0; k < vs->n + 2; k++)
+                if (stale_light(m, vs, k, sun)) return; /* the next views are cast through it */
+    }
+    if (all && vs->prep == PREP_READY) {
+        /* every view is baked: the light goes, the grid stays for a new sun (docs/time_of_day.md) */
+        cu_cloud_volume_unlight(vs->cv);
+        vs->cv_lit = false;
+        return;
+    }
     cu_cloud_volume_unload(vs->cv);
     free(vs->cv);
     vs->cv = NULL;
+    vs->cv_lit = false;
     if (vs->prep == PREP_READY && !all) vs->prep = PREP_NONE;
+}
+
+/* The entity the dispatch last baked set vs for, with its Cloud, or NULL. */
+static const cu_cloud_c *dispatch_cloud(cu_clouds *m, const cu_view_set *vs, cu_entity *e) {
+    e->id = vs->dispatch_entity;
+    return e->id && cu_entity_alive(m->world, *e) ? cu_get(m->world, *e, m->c.cloud) : NULL;
+}
+
+/* A relight job delivered: its light field replaces the set's (the old one is retired while view
+ * jobs still read it); view jobs still queued for an older light are superseded (cancelled and
+ * submitted again for this one), then the views go out. */
+static void relight_done(cu_clouds *m, cu_view_set *vs, bake_job *j) {
+    cu_clouds_retire_volume(m, vs);
+    vs->cv = j->cv_out;
+    j->cv_out = NULL;
+    vs->cv_lit = true;
+    vs->cv_sun = j->lit;
+    m->stats.relights++;
+    for (int k = 0; k < vs->n + 2; k++) {
+        cu_view_slot *sl = &vs->slots[k];
+        if (sl->busy && sl->job.id && cu_jobs_state(sl->job) == CU_JOB_PENDING && cu_jobs_cancel(sl->job))
+            m->stats.superseded++; /* its drop frees the slot for the dispatch below */
+    }
 }
 
 static void job_done(cu_job job, cu_job_state state, void *data, const cu_error *err) {
@@ -170,12 +229,22 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
     if (deliver_stale(m, j, "stale")) return;
     cu_view_set *vs = &m->sets[j->set];
     vs->inflight--;
-    if (j->cv) vs->cv_users--;
+    release_cv(m, vs, j);
     m->jobs_moved++;
     CU_EVENT(CU_EV_BAKE_DONE, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
              CU_EVF_INT("slot", j->slot), CU_EVF_INT("generation", j->gen),
              CU_EVF_BOOL("ok", state == CU_JOB_DONE), CU_EVF_NUM("ms", 1000 * (cu_now() - j->t_submit)));
-    if (j->slot == -2) {
+    if (j->slot == -3) {
+        vs->relight = 0;
+        if (state == CU_JOB_DONE && !m->destroying) {
+            relight_done(m, vs, j);
+            cu_entity de;
+            const cu_cloud_c *dc = dispatch_cloud(m, vs, &de);
+            if (dc && !m->d.no_bake && cu_jobs_valid()) dispatch_set(m, j->set, dc, de);
+        } else if (state != CU_JOB_DONE) {
+            CU_WARN("CLOUDS", "cloud '%s': relight failed: %s", vs->desc.name, err && err->msg[0] ? err->msg : "?");
+        }
+    } else if (j->slot == -2) {
         vs->preview = 2;
         if (state == CU_JOB_DONE && !m->destroying) {
             for (int i = 0; i < j->pcount; i++) {
@@ -184,6 +253,7 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
                 bool busy = sl->busy;
                 slot_store_level(m, vs, j->pslots[i], &j->pimg[i], 1);
                 sl->busy = busy;
+                sl->lit = j->lit;
             }
         } else if (state != CU_JOB_DONE) {
             CU_WARN("CLOUDS", "cloud '%s': preview failed: %s", vs->desc.name, err && err->msg[0] ? err->msg : "?");
@@ -192,8 +262,12 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
         if (state == CU_JOB_DONE && !m->destroying) {
             vs->cv = j->cv_out;
             j->cv_out = NULL;
+            vs->cv_lit = true;
+            vs->cv_sun = j->lit;
+            m->stats.voxelisations++;
             vs->radius = vs->cv->radius;
-            cu_bake_shadow_map_place(&vs->desc, vs->cv->radius, vs->cv->sun_world, cu_clouds_plan_trans_res(m, vs), &vs->sm);
+            if (vs->slots[vs->n + 1].state != SLOT_READY) /* else: the shown map's until a new one comes */
+                cu_bake_shadow_map_place(&vs->desc, vs->cv->radius, vs->cv->sun_world, cu_clouds_plan_trans_res(m, vs), &vs->sm);
             vs->has_sm = true;
             vs->prep = PREP_READY;
             /* the views go out now rather than at the next frame's dispatch: the worker would sit
@@ -207,16 +281,27 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
                 CU_ERROR("CLOUDS", "cloud '%s': bake failed: %s", vs->desc.name, err && err->msg[0] ? err->msg : "?");
         }
     } else if (state == CU_JOB_DONE && !m->destroying) {
-        vs->slots[j->slot].busy = false;
-        slot_store_level(m, vs, j->slot, &j->img, 2);
+        cu_view_slot *sl = &vs->slots[j->slot];
+        sl->busy = false;
+        sl->job = (cu_job){0};
+        if (j->slot == vs->n + 1) vs->sm = j->sm; /* the map and its placement change together */
+        if (j->relit && sl->state == SLOT_READY && sl->level >= 2) {
+            cu_clouds_slot_store_relit(m, vs, j->slot, &j->img, j->lit);
+            m->stats.relit_views++;
+            cu_clouds_set_refresh(vs);
+        } else {
+            slot_store_level(m, vs, j->slot, &j->img, 2);
+            sl->lit = j->lit;
+        }
     } else {
         vs->slots[j->slot].busy = false;
+        vs->slots[j->slot].job = (cu_job){0};
         if (vs->slots[j->slot].state != SLOT_READY) vs->slots[j->slot].state = SLOT_FAILED;
         else vs->slots[j->slot].level = 2; /* keep the preview, bake no further */
         CU_ERROR("CLOUDS", "cloud '%s': view %d failed: %s", vs->desc.name, j->slot, err && err->msg[0] ? err->msg : "?");
     }
     cu_clouds_set_refresh(vs);
-    maybe_unload(vs);
+    maybe_unload(m, vs);
     job_free(j);
 }
 
@@ -226,17 +311,19 @@ static void job_drop(cu_job job, void *data) {
     if (deliver_stale(j->m, j, "cancelled")) return;
     cu_view_set *vs = &j->m->sets[j->set];
     vs->inflight--;
-    if (j->cv) vs->cv_users--;
+    release_cv(j->m, vs, j);
     j->m->jobs_moved++;
     CU_EVENT(CU_EV_BAKE_CANCELLED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
              CU_EVF_INT("slot", j->slot), CU_EVF_INT("generation", j->gen), CU_EVF_STR("why", "cancelled"));
-    if (j->slot == -2) vs->preview = 0;
+    if (j->slot == -3) vs->relight = 0;
+    else if (j->slot == -2) vs->preview = 0;
     else if (j->slot < 0) vs->prep = PREP_NONE;
     else {
         vs->slots[j->slot].busy = false;
+        vs->slots[j->slot].job = (cu_job){0};
         if (vs->slots[j->slot].state == SLOT_QUEUED) vs->slots[j->slot].state = SLOT_EMPTY;
     }
-    maybe_unload(vs);
+    maybe_unload(j->m, vs);
     job_free(j);
 }
 
@@ -264,8 +351,16 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
             return false;
         }
         j->has_desc = true;
+        /* a new light field is made for the true sun (docs/time_of_day.md) */
+        j->sun.direction[0] = m->sun.x;
+        j->sun.direction[1] = m->sun.y;
+        j->sun.direction[2] = m->sun.z;
+        j->lit = cu_v3_norm(m->sun);
+        if (slot == -3) j->cv = vs->cv; /* the relight reads its grid */
     } else {
         j->cv = vs->cv;
+        j->lit = vs->cv_sun;
+        j->relit = vs->slots[slot].state == SLOT_READY && vs->slots[slot].level >= 2;
     }
     if (slot == -2) {
         /* the front view and its neighbours for the current observer, at preview resolution */
@@ -314,11 +409,13 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
         }
         cu_bake_view_reduce(&j->view, cu_clouds_plan_view_res(m, vs)); /* the plan's resolution */
     } else if (slot == vs->n + 1) {
-        j->sm = vs->sm;
+        /* placed for the sun of the light it is cast through; it replaces vs->sm with the map */
+        cu_bake_shadow_map_place(&vs->desc, vs->radius, vs->cv->sun_world, cu_clouds_plan_trans_res(m, vs), &j->sm);
     }
     cu_job h = cu_jobs_submit(&(cu_job_desc){.run = job_run, .done = job_done, .drop = job_drop, .data = j,
                                              .priority = priority, .key = cu_clouds_set_key(m, vs),
-                                             .name = slot == -2 ? "cloud_preview" : slot < 0 ? "cloud_prepare" : "cloud_view"});
+                                             .name = slot == -3 ? "cloud_relight" : slot == -2 ? "cloud_preview"
+                                                     : slot < 0 ? "cloud_prepare" : "cloud_view"});
     if (!h.id) {
         job_free(j);
         return false;
@@ -326,10 +423,14 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     vs->inflight++;
     if (j->cv) vs->cv_users++;
     m->jobs_moved++;
-    if (slot == -2) vs->preview = 1;
+    if (slot == -3) {
+        vs->relight = 1;
+        vs->relight_sun = j->lit;
+    } else if (slot == -2) vs->preview = 1;
     else if (slot < 0) vs->prep = PREP_QUEUED;
     else {
         vs->slots[slot].busy = true;
+        vs->slots[slot].job = h;
         if (vs->slots[slot].state == SLOT_EMPTY) vs->slots[slot].state = SLOT_QUEUED;
     }
     CU_EVENT(CU_EV_BAKE_QUEUED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
@@ -344,11 +445,83 @@ static bool needs_full(const cu_view_slot *sl) {
     return !sl->busy && (sl->state == SLOT_EMPTY || (sl->state == SLOT_READY && sl->level < 2));
 }
 
+/* Slot k is shown and lit for a sun more than the relight angle from the true one. */
+static bool stale_light(const cu_clouds *m, const cu_view_set *vs, int k, cu_v3 sun) {
+    const cu_view_slot *sl = &vs->slots[k];
+    return sl->state == SLOT_READY && sl->level >= 2 && cu_v3_dot(sl->lit, sun) < m->relight_cos &&
+           cu_clouds_slot_planned(m, vs, k);
+}
+
+/* ... and can be relit now (no job in flight for it, not cross-fading). */
+static bool needs_relight(const cu_clouds *m, const cu_view_set *vs, int k, cu_v3 sun) {
+    return !vs->slots[k].busy && !vs->slots[k].fading && stale_light(m, vs, k, sun);
+}
+
+/* Time of day (docs/time_of_day.md): relight what set vs shows when the sun has moved on. One
+ * relight job makes a light field for the true sun from the kept grid (never while one is in
+ * flight: a sun that moves on meanwhile is taken by the next one), then the slots are cast through
+ * it: first what the entity's Blend draws, then the front's neighbours, the under view and the
+ * transmittance map, then the rest of the ring; priorities grow with the cloud's angular size
+ * (near and large first) and stay below a first bake's views. */
+static void dispatch_relight(cu_clouds *m, int si, const cu_cloud_c *c, cu_entity e) {
+    cu_view_set *vs = &m->sets[si];
+    cu_v3 sun = cu_v3_norm(m->sun);
+    bool need = false;
+    for (int k = 0; k < vs->n + 2 && !need; k++) need = needs_relight(m, vs, k, sun);
+    if (!need) return;
+    if (!vs->cv) { /* views from a bake folder: voxelise first (the prepare job lights for this sun) */
+        if (vs->prep == PREP_NONE) submit(m, si, -1, 2300);
+        return;
+    }
+    if (vs->prep != PREP_READY) return;
+    double dist = cu_v3_len(cu_v3_sub(cu_v3_from(c->center), m->eye));
+    int size = dist > 0 ? (int)fmin(99, 100 * c->radius / dist) : 99;
+    const cu_blend_c *b = cu_get(m->world, e, m->c.blend);
+    bool shown = b && b->visible;
+    if (!vs->cv_lit || cu_v3_dot(vs->cv_sun, sun) < m->relight_cos) {
+        if (!vs->relight && vs->inflight < m->inflight_cap) submit(m, si, -3, (shown ? 2300 : 1500) + size);
+        return;
+    }
+    int budget = m->inflight_cap - vs->inflight;
+    if (shown) {
+        for (int k = 0; k < 3 && budget > 0; k++) {
+            int v = b->view[k];
+            if (b->weight[k] > 0 && v >= 0 && v < vs->n && needs_relight(m, vs, v, sun) && submit(m, si, v, 2250 + size))
+                budget--;
+        }
+        if (budget > 0 && b->under_weight > 0 && needs_relight(m, vs, vs->n, sun) && submit(m, si, vs->n, 2250 + size))
+            budget--;
+        int sk = cu_clouds_shadow_slot(m, vs);
+        if (budget > 0 && sk >= 0 && needs_relight(m, vs, sk, sun) && submit(m, si, sk, 2240 + size)) budget--;
+    }
+    double dx = m->eye.x - c->center[0], dz = m->eye.z - c->center[2];
+    double phi = (dx == 0 && dz == 0) ? 0 : atan2(dz, dx) / CU_DEG;
+    if (!isfinite(phi)) phi = 0;
+    double f = phi / (360.0 / vs->n);
+    for (int k = vs->n; k < vs->n + 2 && budget > 0; k++)
+        if (needs_relight(m, vs, k, sun) && submit(m, si, k, (shown ? 2000 : 1000) + size)) budget--;
+    while (budget > 0) {
+        int best = -1;
+        double bd = 1e300;
+        for (int k = 0; k < vs->n; k++) {
+            if (!needs_relight(m, vs, k, sun)) continue;
+            double d = fmod(fabs(k - f), (double)vs->n);
+            if (vs->n - d < d) d = vs->n - d;
+            if (d < bd) { bd = d; best = k; }
+        }
+        if (best < 0) break;
+        int pr = shown && bd <= 2.5 ? 2000 + size : (shown ? 1200 : 1000) + size - (int)fmin(bd, 99);
+        if (!submit(m, si, best, pr)) break;
+        budget--;
+    }
+}
+
 /* Submit what set vs misses, nearest to the observer first. */
 static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c, cu_entity e) {
     cu_view_set *vs = &m->sets[si];
     vs->dispatch_entity = e.id;
     cu_clouds_plan_refresh(m, vs);
+    if (vs->prep != PREP_FAILED) dispatch_relight(m, si, c, e);
     if (vs->state == CU_VIEWS_FULL || vs->prep == PREP_FAILED) return;
     if (vs->preview == 0) {
         if (m->d.progressive && cu_clouds_plan_view_res(m, vs) > preview_res(m) && vs->ready_ring == 0 &&
@@ -421,9 +594,30 @@ static uint64_t sets_epoch(const cu_clouds *m) {
     return h;
 }
 
+/* Cross-fades whose time is up end (their old layer is released), drawn or not. */
+static void end_fades(cu_clouds *m) {
+    bool any = false;
+    for (int i = 0; i < m->set_count; i++) {
+        cu_view_set *vs = &m->sets[i];
+        for (int k = 0; vs->slots && k <= vs->n && k < vs->n + 2; k++) {
+            cu_view_slot *sl = &vs->slots[k];
+            if (!sl->fading) continue;
+            if (m->time - sl->fade_t0 >= m->fade_time) {
+                cu_clouds_slot_fade_end(m, vs, k);
+                m->dispatch_idle = false; /* the slot may be relit again */
+            } else {
+                any = true;
+            }
+        }
+    }
+    m->fades = any;
+}
+
 void cu_clouds_dispatch_run(cu_iter *it) {
     cu_clouds *m = it->user;
     bool can_bake = !m->d.no_bake && cu_jobs_valid() && !m->destroying;
+    if (isfinite(it->dt) && it->dt > 0) m->time += it->dt;
+    if (m->fades) end_fades(m);
     uint64_t epoch = sets_epoch(m);
     int count = cu_component_count(it->world, m->c.views);
     if (m->dispatch_idle && epoch == m->dispatch_epoch && count == m->dispatch_count) return;
@@ -454,6 +648,48 @@ void cu_clouds_dispatch_run(cu_iter *it) {
     m->dispatch_idle = idle;
     m->dispatch_epoch = sets_epoch(m);
     m->dispatch_count = count;
+    if (idle) m->sun_idle = m->sun;
+}
+
+void cu_clouds_set_sun(cu_clouds *m, const double dir[3]) {
+    if (!m || !dir) return;
+    cu_v3 d = cu_v3_make(dir[0], dir[1], dir[2]);
+    double n = cu_v3_len(d);
+    if (!(n > 0) || !isfinite(n)) return;
+    m->sun = d;
+    /* the idle dispatch looks again once the sun has moved a quarter of the relight angle */
+    if (cu_v3_dot(cu_v3_scale(d, 1.0 / n), cu_v3_norm(m->sun_idle)) < m->idle_cos) m->dispatch_idle = false;
+}
+
+bool cu_clouds_lit_sun(const cu_clouds *m, cu_entity e, double dir[3]) {
+    if (!m) return false;
+    const cu_cloud_views_c *v = cu_get(m->world, e, m->c.views);
+    const cu_blend_c *b = cu_get(m->world, e, m->c.blend);
+    const cu_view_set *vs = v ? cu_clouds_set_of(m, v->set) : NULL;
+    if (!vs || !b || vs->ready_ring == 0) return false;
+    cu_v3 sun = cu_v3_norm(m->sun), worst = sun;
+    double wd = 2;
+    bool any = false;
+    for (int k = 0; k < 4; k++) {
+        int slot = k < 3 ? b->view[k] : vs->n;
+        double w = k < 3 ? b->weight[k] : b->under_weight;
+        if (!(w > 0) || slot < 0 || slot > vs->n || vs->slots[slot].state != SLOT_READY) continue;
+        double d = cu_v3_dot(vs->slots[slot].lit, sun);
+        if (d < wd) { wd = d; worst = vs->slots[slot].lit; }
+        any = true;
+    }
+    if (!any) { /* a substitute stands in for the drawn slots: the nearest ready ring view's */
+        for (int d = 0; d <= vs->n / 2 && !any; d++)
+            for (int sgn = -1; sgn <= 1 && !any; sgn += 2) {
+                int k = ((b->view[0] + sgn * d) % vs->n + vs->n) % vs->n;
+                if (vs->slots[k].state == SLOT_READY) { worst = vs->slots[k].lit; any = true; }
+            }
+    }
+    if (!any) return false;
+    dir[0] = worst.x;
+    dir[1] = worst.y;
+    dir[2] = worst.z;
+    return true;
 }
 
 bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s) {

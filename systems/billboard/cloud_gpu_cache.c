@@ -11,8 +11,12 @@
 
 #include "billboard/billboard_internal.h"
 
+cu_view_key cu_clouds_layer_key_parity(const cu_view_set *vs, int k, int parity) {
+    return (cu_view_key){(uint64_t)vs->uid << 32 | vs->gen, k < vs->n ? k : CU_VIEW_UNDER, parity & 1};
+}
+
 cu_view_key cu_clouds_layer_key(const cu_view_set *vs, int k) {
-    return (cu_view_key){(uint64_t)vs->uid << 32 | vs->gen, k < vs->n ? k : CU_VIEW_UNDER, 0};
+    return cu_clouds_layer_key_parity(vs, k, k < vs->n + 2 ? vs->slots[k].lpar : 0);
 }
 
 static uint32_t cache_upload(void *user, const cu_image *img) {
@@ -110,11 +114,45 @@ void cu_clouds_slot_store(cu_clouds *m, cu_view_set *vs, int k, cu_image *img) {
         cu_image_free(img);
     }
     memset(img, 0, sizeof *img);
+    sl->lit = cu_v3_norm(cu_v3_from(vs->sun.direction)); /* a job's store sets its own light's */
     sl->state = SLOT_READY;
     sl->level = 2;
     if (k >= vs->n) vs->version++;
     cu_clouds_set_refresh(vs);
     cu_clouds_plan_refresh(m, vs);
+}
+
+void cu_clouds_slot_fade_end(cu_clouds *m, cu_view_set *vs, int k) {
+    cu_view_slot *sl = &vs->slots[k];
+    if (!sl->fading) return;
+    sl->fading = false;
+    sl->prev_tex = 0;
+    sl->prev_res_frame = 0;
+    if (m->gcache) cu_gpu_cache_evict(m->gcache, cu_clouds_layer_key_parity(vs, k, sl->lpar ^ 1));
+}
+
+void cu_clouds_slot_store_relit(cu_clouds *m, cu_view_set *vs, int k, cu_image *img, cu_v3 lit) {
+    cu_view_slot *sl = &vs->slots[k];
+    bool layer = k <= vs->n;
+    /* a fade still running ends here (the dispatch does not relight a fading slot, so this is a
+     * relit image that was already in flight): its old layer goes, the shown one fades out */
+    cu_clouds_slot_fade_end(m, vs, k);
+    bool shown = sl->state == SLOT_READY && sl->level >= 2;
+    bool fade = layer && shown && m->fade_time > 0;
+    if (fade && m->gcache) fade = cu_gpu_cache_find(m->gcache, cu_clouds_layer_key(vs, k)) != 0;
+    if (fade) {
+        sl->prev_lit = sl->lit;
+        sl->lpar ^= 1; /* the old layer stays resident under the other parity */
+    } else if (m->gcache && layer) {
+        cu_gpu_cache_evict(m->gcache, cu_clouds_layer_key(vs, k));
+    }
+    cu_clouds_slot_store(m, vs, k, img);
+    sl->lit = lit;
+    if (fade) {
+        sl->fading = true;
+        sl->fade_t0 = m->time;
+        m->fades = true;
+    }
 }
 
 cu_clouds_gpu_stats cu_clouds_query_gpu(const cu_clouds *m) {

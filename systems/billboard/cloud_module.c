@@ -83,6 +83,14 @@ cu_clouds *cu_clouds_import(cu_world *w, const cu_clouds_desc *d) {
      * per 33 ms, the frame's 16.7 ms quantum twice). Two more keep the workers fed: the paper
      * cloud's whole set after an edit went from 0.98 to 0.86–0.91 s on one worker. */
     m->inflight_cap = d->inflight_per_cloud > 0 ? d->inflight_per_cloud : 2 * threads + 2;
+    /* time of day (docs/time_of_day.md): the scene's sun until cu_clouds_set_sun */
+    m->sun = cu_v3_from(d->scene->sun.direction);
+    if (!(cu_v3_len(m->sun) > 0) || !isfinite(cu_v3_len(m->sun))) m->sun = cu_v3_make(0, 1, 0);
+    m->sun_idle = m->sun;
+    double qa = d->relight_angle > 0 && d->relight_angle < 90 ? d->relight_angle : CU_CLOUDS_RELIGHT_ANGLE;
+    m->relight_cos = cos(qa * CU_DEG);
+    m->idle_cos = cos(0.25 * qa * CU_DEG);
+    m->fade_time = d->fade_time > 0 ? d->fade_time : d->fade_time < 0 ? 0 : CU_CLOUDS_FADE_TIME;
     if (d->gpu.layer_make && !cu_clouds_gpu_cache_make(m)) goto fail;
     m->set_count = d->scene->cloud_count;
     m->sets = calloc((size_t)(m->set_count > 0 ? m->set_count : 1), sizeof *m->sets);

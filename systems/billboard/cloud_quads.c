@@ -53,6 +53,27 @@ static void pin_slot(cu_clouds *m, cu_view_set *vs, int k, uint64_t qf) {
     cu_gpu_cache_pin(m->gcache, cu_clouds_layer_key(vs, k));
 }
 
+/* The cross-fade of slot k for this frame when the quad draws its own texture tex: the old
+ * layer's texture (*prev) and its share; 0 when none (no fade, or the old layer is gone). */
+static float slot_fade(cu_clouds *m, cu_view_set *vs, int k, uint32_t tex, uint64_t qf, uint32_t *prev) {
+    *prev = 0;
+    cu_view_slot *sl = &vs->slots[k];
+    if (!sl->fading || !m->gcache || !tex || sl->res_frame != qf || sl->res_tex != tex) return 0;
+    double f = m->fade_time > 0 ? 1.0 - (m->time - sl->fade_t0) / m->fade_time : 0;
+    if (sl->prev_res_frame != qf) {
+        cu_view_key key = cu_clouds_layer_key_parity(vs, k, sl->lpar ^ 1);
+        cu_gpu_cache_pin(m->gcache, key);
+        sl->prev_tex = cu_gpu_cache_find(m->gcache, key);
+        sl->prev_res_frame = qf;
+    }
+    if (!(f > 0) || !sl->prev_tex) {
+        cu_clouds_slot_fade_end(m, vs, k);
+        return 0;
+    }
+    *prev = sl->prev_tex;
+    return (float)fmin(f, 1.0);
+}
+
 static bool quads_reserve(cu_clouds *m, int need) {
     if (need <= m->quad_cap) return true;
     int cap = m->quad_cap ? m->quad_cap : 64;
@@ -152,14 +173,20 @@ int cu_clouds_quads(cu_clouds *m, const cu_cloud_quad **out) {
          * (blend.h: (u, v) = (uq·sin φ + vq·cos φ, −uq·cos φ + vq·sin φ), a rotation by φ − 90°) */
         o->under_rotation = (float)((t->q->yaw - 90.0) * CU_DEG);
         for (int k = 0; k < 3; k++) {
-            o->layers[k].id = ring_tex(m, vs, t->b->view[k], qf);
+            int v = t->b->view[k];
+            o->layers[k].id = ring_tex(m, vs, v, qf);
             o->weights[k] = (float)t->b->weight[k];
+            o->fade[k] = v >= 0 && v < vs->n && t->b->weight[k] > 0 ? slot_fade(m, vs, v, o->layers[k].id, qf, &o->prev[k].id) : 0;
+            if (o->fade[k] == 0) o->prev[k].id = 0;
         }
+        o->prev[3].id = 0;
+        o->fade[3] = 0;
         bool under_ready = false;
         uint32_t under = m->gcache ? cu_clouds_layer_tex(m, vs, vs->n, qf, &under_ready) : 0;
         if (vs->slots[vs->n].state == SLOT_READY && (under_ready || !m->gcache)) {
             o->layers[3].id = under;
             o->weights[3] = (float)t->b->under_weight;
+            if (o->weights[3] > 0) o->fade[3] = slot_fade(m, vs, vs->n, under, qf, &o->prev[3].id);
         } else {
             o->layers[3].id = 0;
             o->weights[3] = 0;

@@ -13,6 +13,14 @@
 #include "cloud_model/cloud_model.h"
 #include "core/util.h"
 
+/* The scene's sun with the direction set vs was baked under: a change of the sun's direction is
+ * a change of light (cu_clouds_set_sun relights), not an edit (docs/time_of_day.md). */
+static cu_sun sun_of_set(const cu_sun *scene_sun, const cu_view_set *vs) {
+    cu_sun s = *scene_sun;
+    for (int k = 0; k < 3; k++) s.direction[k] = vs->sun.direction[k];
+    return s;
+}
+
 static char *dup_str(const char *t) {
     size_t n = strlen(t) + 1;
     char *r = malloc(n);
@@ -20,8 +28,7 @@ static char *dup_str(const char *t) {
     return r;
 }
 
-/* The set's volume leaves it: freed now, or retired until the jobs still reading it are delivered. */
-static void retire_volume(cu_clouds *m, cu_view_set *vs) {
+void cu_clouds_retire_volume(cu_clouds *m, cu_view_set *vs) {
     if (vs->cv) {
         if (vs->cv_users > 0) {
             if (m->retired_count == m->retired_cap) {
@@ -41,6 +48,7 @@ static void retire_volume(cu_clouds *m, cu_view_set *vs) {
         vs->cv = NULL;
     }
     vs->cv_users = 0;
+    vs->cv_lit = false;
 }
 
 /* Bump set si's generation: cancel its jobs by key, drop its views (never show a stale image),
@@ -50,7 +58,7 @@ void cu_clouds_set_invalidate(cu_clouds *m, int si, const char *why) {
     int cancelled = vs->inflight > 0 && cu_jobs_valid() ? cu_jobs_cancel_key(cu_clouds_set_key(m, vs)) : 0;
     m->stale_inflight += vs->inflight;
     vs->inflight = 0;
-    retire_volume(m, vs);
+    cu_clouds_retire_volume(m, vs);
     if (m->gcache) cu_gpu_cache_evict_hash(m->gcache, cu_clouds_layer_key(vs, 0).hash);
     vs->gen++;
     for (int k = 0; k < vs->n + 2; k++) {
@@ -69,6 +77,7 @@ void cu_clouds_set_invalidate(cu_clouds *m, int si, const char *why) {
     }
     vs->prep = PREP_NONE;
     vs->preview = 0;
+    vs->relight = 0;
     vs->radius = fmax(cu_cloud_bounding_radius(&vs->desc), 1.0);
     vs->hash = cu_bake_hash(&vs->desc, &vs->s, &vs->sun);
     cu_bake_shadow_map_place(&vs->desc, vs->radius, cu_v3_from(vs->sun.direction), cu_clouds_plan_trans_res(m, vs), &vs->sm);
@@ -166,7 +175,7 @@ static void set_release(cu_clouds *m, cu_view_set *vs) {
     m->stats.cancelled += (uint64_t)cancelled;
     m->stale_inflight += vs->inflight;
     vs->inflight = 0;
-    retire_volume(m, vs);
+    cu_clouds_retire_volume(m, vs);
     CU_EVENT("cloud-edited", CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("generation", vs->gen),
              CU_EVF_INT("cancelled", cancelled), CU_EVF_STR("why", "removed"), CU_EVF_HASH("hash", vs->hash));
     if (m->gcache) cu_gpu_cache_evict_hash(m->gcache, cu_clouds_layer_key(vs, 0).hash);
@@ -227,9 +236,11 @@ static void match_sets(cu_clouds *m, const cu_scene *own, int nn, int *match, in
     for (int i = 0; i < nn; i++) {
         if (match[i] >= 0) continue;
         cu_bake_settings s = cu_clouds_settings_for(m, own, i);
-        uint64_t h = cu_bake_hash(&own->clouds[i], &s, &own->sun);
-        for (int o = 0; o < no && match[i] < 0; o++)
-            if (remap[o] < 0 && m->sets[o].hash == h && m->sets[o].n == s.views) match[i] = o, remap[o] = i;
+        for (int o = 0; o < no && match[i] < 0; o++) {
+            if (remap[o] >= 0) continue;
+            cu_sun sun = sun_of_set(&own->sun, &m->sets[o]);
+            if (m->sets[o].hash == cu_bake_hash(&own->clouds[i], &s, &sun) && m->sets[o].n == s.views) match[i] = o, remap[o] = i;
+        }
     }
     for (int i = 0; i < nn && i < no; i++)
         if (match[i] < 0 && remap[i] < 0) match[i] = i, remap[i] = i;
@@ -271,7 +282,8 @@ static int update_kept(cu_clouds *m, const cu_scene *own, int nn, const int *mat
         if (match[i] < 0) continue;
         cu_view_set *vs = &m->sets[i];
         cu_bake_settings s = cu_clouds_settings_for(m, own, i);
-        uint64_t h = cu_bake_hash(&own->clouds[i], &s, &own->sun);
+        cu_sun sun = sun_of_set(&own->sun, vs);
+        uint64_t h = cu_bake_hash(&own->clouds[i], &s, &sun);
         const double *np = own->clouds[i].position;
         bool moved = np[0] != vs->desc.position[0] || np[1] != vs->desc.position[1] || np[2] != vs->desc.position[2];
         bool same_name = strcmp(own->clouds[i].name, vs->desc.name) == 0;
@@ -286,7 +298,7 @@ static int update_kept(cu_clouds *m, const cu_scene *own, int nn, const int *mat
         vs->desc = nd;
         if (h != vs->hash || s.views != vs->n) {
             vs->s = s;
-            vs->sun = own->sun;
+            vs->sun = sun;
             cu_clouds_set_invalidate(m, i, "reloaded");
             n++;
         }
@@ -371,6 +383,7 @@ cu_status cu_clouds_reload_scene(cu_clouds *m, const cu_scene *sc, int *changed,
     m->owned_scene = own;
     m->scene = own;
     m->dispatch_idle = false;
+    cu_clouds_set_sun(m, own->sun.direction); /* its direction relights, never rebakes */
     m->stats.clouds_added += (uint64_t)added;
     m->stats.clouds_removed += (uint64_t)removed;
     if (added || removed) CU_INFO("CLOUDS", "reload: %d cloud(s) added, %d removed", added, removed);

@@ -157,9 +157,21 @@ typedef struct cu_clouds_desc {
      * (kept for every view under a finite budget) when a frame needs it. 0 = no limit (nothing is
      * ever evicted, and ring images are not kept on the CPU: the default). */
     uint64_t gpu_budget_bytes;
+    /* time of day (docs/time_of_day.md): a change of the sun's direction (cu_clouds_set_sun) is a
+     * change of light, not of shape. Views are relit from the kept voxel grid, drawn ones first;
+     * a drawn cloud keeps its last lit views until the relit ones arrive, which cross-fade in over
+     * fade_time seconds of progress dt (0 = 0.5 s; < 0: no fade). A slot is relit when its
+     * lighting's sun is more than relight_angle degrees from the true sun (0 = 1°). */
+    double fade_time;
+    double relight_angle;
 } cu_clouds_desc;
 
 typedef struct cu_clouds cu_clouds;
+
+/* The defaults of cu_clouds_desc.relight_angle (degrees) and fade_time (seconds); the angle's
+ * measured error is in docs/time_of_day.md. */
+#define CU_CLOUDS_RELIGHT_ANGLE 1.0
+#define CU_CLOUDS_FADE_TIME 0.5
 
 /* Register the components and systems into w (needs engine/jobs set up to bake). Returns NULL
  * (logged) on bad input or OOM. Release with cu_clouds_destroy before cu_world_destroy. */
@@ -261,6 +273,11 @@ typedef struct cu_clouds_stats {
     uint64_t textures_made;  /* layer textures made by gpu.layer_make (counted) */
     uint64_t clouds_added, clouds_removed; /* by cu_clouds_reload_scene */
     uint64_t evictions, reuploads;         /* GPU cache: layers evicted by the budget / uploaded again */
+    /* time of day (docs/time_of_day.md) */
+    uint64_t voxelisations;  /* prepare jobs delivered (voxelise + light) */
+    uint64_t relights;       /* relight jobs delivered (a new light field from the kept grid) */
+    uint64_t relit_views;    /* relit views swapped in (each cross-fades) */
+    uint64_t superseded;     /* queued relight view jobs cancelled: a newer light field came */
 } cu_clouds_stats;
 cu_clouds_stats cu_clouds_query_stats(const cu_clouds *m);
 /* What the module holds now (a terrain-only scene holds nothing): live layer textures
@@ -292,6 +309,16 @@ typedef struct cu_clouds_set_info {
     double t_edit, t_preview, t_full, t_onscreen_full;
 } cu_clouds_set_info;
 cu_clouds_set_info cu_clouds_query_set(const cu_clouds *m, int scene_index);
+
+/* ---- time of day (docs/time_of_day.md) ----------------------------------------------------------
+ * The true sun direction (toward the sun; normalised here; a zero or non-finite one is ignored).
+ * Cheap every frame: no allocation, no log, no generation. The views are relit in the background
+ * (cu_clouds_desc.relight_angle, fade_time); a drawn cloud never becomes undrawn by it. The
+ * sun's colour and intensity are not this call's business (they do not change the view sets). */
+void cu_clouds_set_sun(cu_clouds *m, const double dir[3]);
+/* The sun of the lighting an entity's quad draws (the newer one of a cross-fade): of its drawn
+ * layers (weight > 0), the one farthest from the true sun. false when it draws nothing. */
+bool cu_clouds_lit_sun(const cu_clouds *m, cu_entity e, double dir[3]);
 
 /* ---- shadows (paper §6.4, docs/contract.md §5.6) ---------------------------------------------- */
 

@@ -124,8 +124,9 @@ void cu_cloud_volume_unload(cu_cloud_volume *cv) {
     cu_grid_free(&cv->grid);
 }
 
-cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
-                               const cu_sun *sun, int threads, cu_bake_timings *t, cu_error *err) {
+/* Everything of a volume that does not depend on the sun: placement and the voxel grid. */
+static cu_status volume_shape(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s, int threads,
+                              cu_error *err) {
     memset(cv, 0, sizeof *cv);
     if (!isfinite(c->extinction) || c->extinction < 0 || !isfinite(c->albedo) || c->albedo < 0 || c->albedo > 1) {
         cu_error_set(err, CU_EXIT_INPUT, "cloud '%s': extinction must be >= 0 and albedo in [0, 1]", c->name);
@@ -134,16 +135,18 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
     cv->position = cu_v3_from(c->position);
     cv->yaw = c->yaw;
     cv->radius = fmax(cu_cloud_bounding_radius(c), 1.0);
+    return cu_cloud_voxelize(c, s->voxels, threads, &cv->grid, err);
+}
+
+/* Light cv's grid for sun: phase, light field, sample volume (what depends on the sun). */
+static cu_status volume_light(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
+                              const cu_sun *sun, int threads, cu_bake_timings *t, cu_error *err) {
     cv->sun_world = sun_unit(sun);
     cv->sun_object = cu_yaw_to_object(cv->sun_world, c->yaw);
     cv->sun_visible = cv->sun_world.y >= 0;
     for (int k = 0; k < 3; k++) cv->irradiance[k] = sun->irradiance[k];
-
-    double t0 = cu_now();
-    cu_status st = cu_cloud_voxelize(c, s->voxels, threads, &cv->grid, err);
-    if (st) return st;
     double t1 = cu_now();
-    st = cu_phase_init(&cv->phase, &s->phase, err);
+    cu_status st = cu_phase_init(&cv->phase, &s->phase, err);
     if (st) {
         cu_cloud_volume_unload(cv);
         return st;
@@ -186,7 +189,6 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
     }
     double t3 = cu_now();
     if (t) {
-        t->generator += t1 - t0;
         t->pattern += lt.pattern;
         t->absorption += lt.absorption;
         t->scattering += lt.scattering;
@@ -194,9 +196,47 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
         double rest = (t2 - t1) - (lt.pattern + lt.absorption + lt.scattering);
         if (rest > 0) t->absorption += rest;
         t->raycast += t3 - t2; /* building the sample volume is part of the projection */
-        t->ellipsoids += c->ellipsoid_count;
     }
     return 0;
+}
+
+cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
+                               const cu_sun *sun, int threads, cu_bake_timings *t, cu_error *err) {
+    double t0 = cu_now();
+    cu_status st = volume_shape(cv, c, s, threads, err);
+    if (st) return st;
+    double t1 = cu_now();
+    if (t) {
+        t->generator += t1 - t0;
+        t->ellipsoids += c->ellipsoid_count;
+    }
+    return volume_light(cv, c, s, sun, threads, t, err);
+}
+
+cu_status cu_cloud_volume_relight(cu_cloud_volume *cv, const cu_cloud_volume *shape, const cu_cloud_desc *c,
+                                  const cu_bake_settings *s, const cu_sun *sun, int threads, cu_bake_timings *t,
+                                  cu_error *err) {
+    memset(cv, 0, sizeof *cv);
+    const cu_grid *g = &shape->grid;
+    if (!g->density || cu_grid_alloc(&cv->grid, g->nx, g->ny, g->nz, g->voxel, g->origin) != 0) {
+        cu_error_set(err, CU_EXIT_IO, "cloud '%s': relight: no voxel grid (out of memory)", c->name);
+        return CU_EXIT_IO;
+    }
+    memcpy(cv->grid.density, g->density, (size_t)g->nx * (size_t)g->ny * (size_t)g->nz * sizeof *g->density);
+    cv->position = shape->position;
+    cv->yaw = shape->yaw;
+    cv->radius = shape->radius;
+    return volume_light(cv, c, s, sun, threads, t, err);
+}
+
+void cu_cloud_volume_unlight(cu_cloud_volume *cv) {
+    if (!cv) return;
+    cu_volume_fini(&cv->volume);
+    cu_light_field_free(&cv->light);
+    cu_phase_fini(&cv->phase);
+    memset(&cv->volume, 0, sizeof cv->volume);
+    memset(&cv->light, 0, sizeof cv->light);
+    memset(&cv->phase, 0, sizeof cv->phase);
 }
 
 void cu_cloud_volume_aim(cu_cloud_volume *cv, cu_v3 eye, cu_v3 fwd, int threads) {

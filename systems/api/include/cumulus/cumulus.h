@@ -176,8 +176,9 @@ bool cumulus_cloud_remove(cumulus_world world, cumulus_cloud cloud);
 bool cumulus_cloud_valid(cumulus_world world, cumulus_cloud cloud);
 
 /* direction: toward the sun (normalised here; y > 0 is day). irradiance: RGB, NULL = unchanged.
- * The baked views depend on the sun, so changing it re-bakes every cloud (in the background unless
- * .sync_bake) and is applied at the next cumulus_update. */
+ * A new direction relights the clouds in the background from their kept voxel grids; every drawn
+ * cloud stays drawn with its last lit views until the relit ones cross-fade in (cumulus_cloud_info
+ * .lit_sun; docs/time_of_day.md). Cheap every frame. Applied at the next cumulus_update. */
 bool cumulus_set_sun(cumulus_world world, const double direction[3], const double irradiance[3]);
 
 /* ---- frame ------------------------------------------------------------------------------------ */
@@ -249,6 +250,10 @@ typedef struct cumulus_cloud_info {
     double under_weight;
     double phi, r, a, e;         /* observer polar angle, distance, offset from the front view,
                                     elevation (degrees / metres) */
+    /* The unit sun direction of the lighting drawn at the last update (the newer one during a
+     * cross-fade; of the drawn views, the one farthest from the sun): after cumulus_set_sun the
+     * views are relit in the background (docs/time_of_day.md). 0,0,0 when nothing is drawn. */
+    double lit_sun[3];
 } cumulus_cloud_info;
 bool cumulus_query_cloud(cumulus_world world, cumulus_cloud cloud, cumulus_cloud_info *info);
 
