@@ -5,7 +5,7 @@ set(CU_APP_SOURCES
   app/main.c app/cmd_render.c app/cmd_bench.c app/cmd_scene.c app/cmd_bake.c app/cmd_plan.c
   app/cmd_inspect.c app/cmd_slab.c app/cmd_report.c app/cmd_play.c app/cmd_demo.c
   app/render_volume.c app/render_reference.c
-  app/bench_ecs.c app/bench_bake.c app/bench_blend.c app/bench_clouds.c app/bench_reload.c)
+  app/bench_ecs.c app/bench_bake.c app/bench_blend.c app/bench_clouds.c app/bench_reload.c app/bench_day.c)
 set(CU_APP_LIBS cu_report cu_reference cu_playthrough cu_billboard cu_plan cu_cloud_bake cu_cloud_blend cu_cloud_light
     cu_cloud_model cu_terrain cu_scene cu_assets cu_jobs cu_ecs cu_core PkgConfig::CJSON)
 if(CUMULUS_GL)

@@ -457,17 +457,24 @@ static bool needs_relight(const cu_clouds *m, const cu_view_set *vs, int k, cu_v
     return !vs->slots[k].busy && !vs->slots[k].fading && stale_light(m, vs, k, sun);
 }
 
-/* Time of day (docs/time_of_day.md): relight what set vs shows when the sun has moved on. One
- * relight job makes a light field for the true sun from the kept grid (never while one is in
- * flight: a sun that moves on meanwhile is taken by the next one), then the slots are cast through
- * it: first what the entity's Blend draws, then the front's neighbours, the under view and the
- * transmittance map, then the rest of the ring; priorities grow with the cloud's angular size
- * (near and large first) and stay below a first bake's views. */
+/* The angle in degrees between two unit vectors. */
+static double angle_between(cu_v3 a, cu_v3 b) { return acos(fmax(-1.0, fmin(1.0, cu_v3_dot(a, b)))) / CU_DEG; }
+
+/* Time of day (docs/time_of_day.md): relight what set vs shows when the sun has moved on. A
+ * relight job makes a light field for the true sun from the kept grid whenever the set's light
+ * field is more than the relight angle off and none is in flight (a sun that moves on meanwhile is
+ * taken by the next one); meanwhile the slots whose lighting is off are cast through the newest
+ * light field there is when it is nearer the sun than theirs (by half the relight angle or more),
+ * so relight and views overlap. Order: what the entity's Blend draws (above the next relight of
+ * the same cloud, which would otherwise overtake them for ever while the sun keeps moving), then
+ * the front's neighbours, the under view and the transmittance map, then the rest of the ring;
+ * priorities grow with the cloud's angular size (near and large first) and stay below a first
+ * bake's views. */
 static void dispatch_relight(cu_clouds *m, int si, const cu_cloud_c *c, cu_entity e) {
     cu_view_set *vs = &m->sets[si];
     cu_v3 sun = cu_v3_norm(m->sun);
     bool need = false;
-    for (int k = 0; k < vs->n + 2 && !need; k++) need = needs_relight(m, vs, k, sun);
+    for (int k = 0; k < vs->n + 2 && !need; k++) need = stale_light(m, vs, k, sun);
     if (!need) return;
     if (!vs->cv) { /* views from a bake folder: voxelise first (the prepare job lights for this sun) */
         if (vs->prep == PREP_NONE) submit(m, si, -1, 2300);
@@ -478,33 +485,33 @@ static void dispatch_relight(cu_clouds *m, int si, const cu_cloud_c *c, cu_entit
     int size = dist > 0 ? (int)fmin(99, 100 * c->radius / dist) : 99;
     const cu_blend_c *b = cu_get(m->world, e, m->c.blend);
     bool shown = b && b->visible;
-    if (!vs->cv_lit || cu_v3_dot(vs->cv_sun, sun) < m->relight_cos) {
-        if (!vs->relight && vs->inflight < m->inflight_cap) submit(m, si, -3, (shown ? 2300 : 1500) + size);
-        return;
-    }
+    if ((!vs->cv_lit || cu_v3_dot(vs->cv_sun, sun) < m->relight_cos) && !vs->relight && vs->inflight < m->inflight_cap)
+        submit(m, si, -3, (shown ? 2300 : 1500) + size);
+    if (!vs->cv_lit) return;
+    /* a slot is cast through cv when cv's light is nearer the sun than the slot's by half the angle */
+    double cv_off = angle_between(vs->cv_sun, sun), gain = 0.5 * acos(m->relight_cos) / CU_DEG;
+#define RELIGHT_OK(k) (needs_relight(m, vs, (k), sun) && angle_between(vs->slots[(k)].lit, sun) - cv_off >= gain)
     int budget = m->inflight_cap - vs->inflight;
     if (shown) {
         for (int k = 0; k < 3 && budget > 0; k++) {
             int v = b->view[k];
-            if (b->weight[k] > 0 && v >= 0 && v < vs->n && needs_relight(m, vs, v, sun) && submit(m, si, v, 2250 + size))
-                budget--;
+            if (b->weight[k] > 0 && v >= 0 && v < vs->n && RELIGHT_OK(v) && submit(m, si, v, 2350 + size)) budget--;
         }
-        if (budget > 0 && b->under_weight > 0 && needs_relight(m, vs, vs->n, sun) && submit(m, si, vs->n, 2250 + size))
-            budget--;
+        if (budget > 0 && b->under_weight > 0 && RELIGHT_OK(vs->n) && submit(m, si, vs->n, 2350 + size)) budget--;
         int sk = cu_clouds_shadow_slot(m, vs);
-        if (budget > 0 && sk >= 0 && needs_relight(m, vs, sk, sun) && submit(m, si, sk, 2240 + size)) budget--;
+        if (budget > 0 && sk >= 0 && RELIGHT_OK(sk) && submit(m, si, sk, 2340 + size)) budget--;
     }
     double dx = m->eye.x - c->center[0], dz = m->eye.z - c->center[2];
     double phi = (dx == 0 && dz == 0) ? 0 : atan2(dz, dx) / CU_DEG;
     if (!isfinite(phi)) phi = 0;
     double f = phi / (360.0 / vs->n);
     for (int k = vs->n; k < vs->n + 2 && budget > 0; k++)
-        if (needs_relight(m, vs, k, sun) && submit(m, si, k, (shown ? 2000 : 1000) + size)) budget--;
+        if (RELIGHT_OK(k) && submit(m, si, k, (shown ? 2000 : 1000) + size)) budget--;
     while (budget > 0) {
         int best = -1;
         double bd = 1e300;
         for (int k = 0; k < vs->n; k++) {
-            if (!needs_relight(m, vs, k, sun)) continue;
+            if (!RELIGHT_OK(k)) continue;
             double d = fmod(fabs(k - f), (double)vs->n);
             if (vs->n - d < d) d = vs->n - d;
             if (d < bd) { bd = d; best = k; }
@@ -514,6 +521,7 @@ static void dispatch_relight(cu_clouds *m, int si, const cu_cloud_c *c, cu_entit
         if (!submit(m, si, best, pr)) break;
         budget--;
     }
+#undef RELIGHT_OK
 }
 
 /* Submit what set vs misses, nearest to the observer first. */
