@@ -1,6 +1,7 @@
 /* bench_day.c — `cumulus bench day [--seconds S] [--rate DEG_PER_S] [--fps F] [--frames N]
- * [--size WxH] [--relight-angle DEG] [--fade S] [--no-gl] [--strict] [SCENE]`: the sun moving over
- * a scene (default: the embedded default scene), docs/time_of_day.md.
+ * [--size WxH] [--relight-angle DEG] [--fade S] [--no-gl] [--error-table] [--strict] [SCENE]`: the
+ * sun moving over a scene (default: the embedded default scene), docs/time_of_day.md.
+ * --error-table only measures the error of views lit for a lagging sun (0. below) and exits.
  *
  * 1. Run time (no drawing, what a game's update does): the cloud module with the scene's plan,
  *    first bake (cu_clouds_bake_all), then S seconds (default 30) of frames paced by the wall
@@ -28,6 +29,7 @@
 #include "app/bench.h"
 #include "app/cli.h"
 #include "billboard/cloud_runtime.h"
+#include "cloud_bake/bake.h"
 #include "core/util.h"
 #include "jobs/jobs.h"
 #include "plan/plan.h"
@@ -86,8 +88,75 @@ static double angle_deg(const double a[3], const double b[3]) {
 typedef struct day_opts {
     double seconds, rate, fps, relight_angle, fade;
     int frames, W, H;
-    bool no_gl;
+    bool no_gl, error_table;
 } day_opts;
+
+/* ---- 0. the error of a lagging sun (--error-table) --------------------------------------------
+ * For every cloud of the scene: its views (every 4th ring view and the under view, at the scene's
+ * settings) lit for the scene's sun S, against the same views lit for S turned by δ = 0.5, 1, 2, 4,
+ * 8° along the bench's path (relit from the same grid: cu_cloud_volume_relight). Per δ: the mean
+ * over the clouds' views of mean |Δ| of the 8-bit sRGB values of the premultiplied colour (in
+ * 1/255), the largest such mean of one view, and the largest |Δ| of one pixel channel (1/255). */
+static int error_table(const cu_scene *sc) {
+    static const double lags[] = {0.5, 1, 2, 4, 8};
+    enum { NL = 5 };
+    double mean[NL] = {0}, worst_view[NL] = {0}, worst_px[NL] = {0};
+    int views = 0, threads = cu_cpu_count();
+    cu_v3 s0 = cu_v3_norm(cu_v3_from(sc->sun.direction));
+    double t0 = cu_now();
+    for (int ci = 0; ci < sc->cloud_count; ci++) {
+        const cu_cloud_desc *c = &sc->clouds[ci];
+        cu_bake_settings s = cu_scene_cloud_bake(sc, ci);
+        cu_cloud_volume ref;
+        cu_error err = {0};
+        if (cu_cloud_volume_load(&ref, c, &s, &sc->sun, threads, NULL, &err)) {
+            printf("error table: cloud '%s': %s\n", c->name, err.msg);
+            return -1;
+        }
+        int nv = 0;
+        cu_bake_view v[64];
+        for (int i = 0; i < s.views && nv < 63; i += 4)
+            if (cu_bake_ring_view(c, ref.radius, &s, i, &v[nv], &err) == 0) nv++;
+        if (cu_bake_under_view(c, ref.radius, s.resolution, &v[nv], &err) == 0) nv++;
+        cu_image *base = calloc((size_t)nv, sizeof *base);
+        for (int k = 0; base && k < nv; k++) cu_bake_view_render(&ref, &v[k], threads, &base[k], NULL, &err);
+        for (int l = 0; base && l < NL; l++) {
+            cu_sun sun = sc->sun;
+            sun_path(s0, lags[l], 1.0, sun.direction);
+            cu_cloud_volume cv;
+            if (cu_cloud_volume_relight(&cv, &ref, c, &s, &sun, threads, NULL, &err)) continue;
+            for (int k = 0; k < nv; k++) {
+                cu_image img = {0};
+                if (cu_bake_view_render(&cv, &v[k], threads, &img, NULL, &err)) continue;
+                double sum = 0;
+                size_t n = (size_t)img.width * (size_t)img.height;
+                for (size_t p = 0; p < n; p++)
+                    for (int ch = 0; ch < 3; ch++) {
+                        float a = base[k].rgba[4 * p + ch], b = img.rgba[4 * p + ch];
+                        double d = 255.0 * fabs(cu_srgb_encode(fminf(fmaxf(a, 0), 1)) - cu_srgb_encode(fminf(fmaxf(b, 0), 1)));
+                        sum += d;
+                        if (d > worst_px[l]) worst_px[l] = d;
+                    }
+                double vm = sum / (3.0 * (double)n);
+                mean[l] += vm;
+                if (vm > worst_view[l]) worst_view[l] = vm;
+                cu_image_free(&img);
+            }
+            cu_cloud_volume_unload(&cv);
+        }
+        views += nv;
+        for (int k = 0; base && k < nv; k++) cu_image_free(&base[k]);
+        free(base);
+        cu_cloud_volume_unload(&ref);
+    }
+    printf("error of views lit for a sun lagging the true one (%d clouds, %d views: every 4th ring view + the under "
+           "view of each; 8-bit sRGB of the premultiplied colour; %.1f s):\n", sc->cloud_count, views, cu_now() - t0);
+    printf("  | lag | mean |Δ| (1/255) | worst view's mean |Δ| (1/255) | worst pixel |Δ| (1/255) |\n");
+    printf("  |---:|---:|---:|---:|\n");
+    for (int l = 0; l < NL; l++)
+        printf("  | %.1f° | %.3f | %.3f | %.0f |\n", lags[l], views ? mean[l] / views : NAN, worst_view[l], worst_px[l]);
+    return 0;
+}
 
 /* ---- 1. run time ------------------------------------------------------------------------------ */
 
@@ -111,7 +180,7 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
     cu_clouds_stats st0 = cu_clouds_query_stats(m);
     cu_v3 s0 = cu_v3_norm(cu_v3_from(sc->sun.direction));
     int nf = (int)ceil(o->seconds * o->fps) + 1;
-    double *upd = malloc(sizeof(double) * (size_t)nf);
+    double *upd = malloc(sizeof(double) * (size_t)nf), worst_cpu = 0;
     if (!upd) return -1;
     cu_clouds_components c = cu_clouds_query_components(m);
     int undrawn_frames = 0, frames = 0;
@@ -123,7 +192,7 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
         double t = cu_now() - start;
         double sun[3];
         sun_path(s0, o->rate, t, sun);
-        double u0 = cu_now();
+        double u0 = cu_now(), c0 = cu_thread_cpu_seconds();
         cu_clouds_set_sun(m, sun);
         cu_clouds_set_view(m, eye, look, fov, 16.0 / 9.0);
         cu_world_progress(w, t - t_prev);
@@ -131,6 +200,7 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
         const cu_cloud_quad *q;
         cu_clouds_quads(m, &q);
         upd[frames++] = 1e3 * (cu_now() - u0);
+        worst_cpu = fmax(worst_cpu, 1e3 * (cu_thread_cpu_seconds() - c0));
         t_prev = t;
         bool undrawn = false;
         cu_iter it = cu_query_iter(w, &(cu_query_desc){.with = {c.views, c.blend}});
@@ -169,8 +239,9 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
     printf("  lighting lag of the visible clouds: mean %.2f°, max %.2f° (target ≤ 3°: %s; goal 1.5°: %s); "
            "all clouds, culled included: max %.2f°\n",
            mean, lag_max, m2 ? "met" : "MISSED", lag_max <= 1.5 ? "met" : "missed", lag_all_max);
-    printf("  update (set_sun + set_view + progress + deliveries + quads): median %.3f ms, worst %.3f ms (target < 8 ms: %s)\n",
-           med, worst, m3 ? "met" : "MISSED");
+    printf("  update (set_sun + set_view + progress + deliveries + quads): median %.3f ms, worst %.3f ms wall (target < 8 ms: "
+           "%s), worst %.3f ms of the thread's CPU time (what preemption by other work does not inflate)\n",
+           med, worst, m3 ? "met" : "MISSED", worst_cpu);
     printf("  work: %llu relights (light fields from the kept grids), %llu relit views, %llu superseded, "
            "%llu voxelisations after the first bake, %llu edits\n",
            (unsigned long long)(st.relights - st0.relights), (unsigned long long)(st.relit_views - st0.relit_views),
@@ -273,6 +344,7 @@ CU_BENCH(bench_day, "day", "the sun moving 1°/s over the default scene: undrawn
         const char *a = argv[i];
         if (!strcmp(a, "--strict")) continue;
         if (!strcmp(a, "--no-gl")) { o.no_gl = true; continue; }
+        if (!strcmp(a, "--error-table")) { o.error_table = true; continue; }
         bool has = i + 1 < argc;
         double *dst = !strcmp(a, "--seconds") ? &o.seconds : !strcmp(a, "--rate") ? &o.rate : !strcmp(a, "--fps") ? &o.fps
                       : !strcmp(a, "--relight-angle") ? &o.relight_angle : !strcmp(a, "--fade") ? &o.fade : NULL;
@@ -323,6 +395,12 @@ CU_BENCH(bench_day, "day", "the sun moving 1°/s over the default scene: undrawn
     cu_bench_print_machine();
     print_load("at the start");
     printf("scene: %s (%d clouds)\n", scene_path ? scene_path : "the embedded default scene", sc.cloud_count);
+    if (o.error_table) {
+        int e = error_table(&sc);
+        print_load("at the end");
+        cu_scene_free(&sc);
+        return e ? CU_EXIT_IO : 0;
+    }
     bool own = !cu_jobs_valid();
     if (own && cu_jobs_setup(NULL)) {
         cu_scene_free(&sc);

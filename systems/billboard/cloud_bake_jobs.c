@@ -482,7 +482,12 @@ static void dispatch_relight(cu_clouds *m, int si, const cu_cloud_c *c, cu_entit
     }
     if (vs->prep != PREP_READY) return;
     double dist = cu_v3_len(cu_v3_sub(cu_v3_from(c->center), m->eye));
-    int size = dist > 0 ? (int)fmin(99, 100 * c->radius / dist) : 99;
+    /* near and large first, and the longer a cloud lags the sooner it comes: 10 per degree of its
+     * worst slot, so a small far cloud is not starved by a large near one while the sun moves */
+    double lag = 0;
+    for (int k = 0; k < vs->n + 2; k++)
+        if (stale_light(m, vs, k, sun)) lag = fmax(lag, angle_between(vs->slots[k].lit, sun));
+    int size = (dist > 0 ? (int)fmin(99, 100 * c->radius / dist) : 99) + (int)fmin(300, 10 * lag);
     const cu_blend_c *b = cu_get(m->world, e, m->c.blend);
     bool shown = b && b->visible;
     if ((!vs->cv_lit || cu_v3_dot(vs->cv_sun, sun) < m->relight_cos) && !vs->relight && vs->inflight < m->inflight_cap)
@@ -506,7 +511,7 @@ static void dispatch_relight(cu_clouds *m, int si, const cu_cloud_c *c, cu_entit
     if (!isfinite(phi)) phi = 0;
     double f = phi / (360.0 / vs->n);
     for (int k = vs->n; k < vs->n + 2 && budget > 0; k++)
-        if (RELIGHT_OK(k) && submit(m, si, k, (shown ? 2000 : 1000) + size)) budget--;
+        if (RELIGHT_OK(k) && submit(m, si, k, (shown ? 1900 : 1000) + size)) budget--;
     while (budget > 0) {
         int best = -1;
         double bd = 1e300;
@@ -517,7 +522,7 @@ static void dispatch_relight(cu_clouds *m, int si, const cu_cloud_c *c, cu_entit
             if (d < bd) { bd = d; best = k; }
         }
         if (best < 0) break;
-        int pr = shown && bd <= 2.5 ? 2000 + size : (shown ? 1200 : 1000) + size - (int)fmin(bd, 99);
+        int pr = shown && bd <= 2.5 ? 1900 + size : (shown ? 1200 : 1000) + size - (int)fmin(bd, 99);
         if (!submit(m, si, best, pr)) break;
         budget--;
     }

@@ -35,6 +35,7 @@
  * Irradiance: baked images already hold I0·L (cloud_bake/raycast.h), and cloud.frag multiplies
  * each layer by u_irradiance again; the layers are divided by I0 here so it is applied once.
  */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -409,6 +410,40 @@ static int source_pending(void *user) {
     return s && s->m ? cu_clouds_incomplete(s->m) : 0;
 }
 
+static void source_set_sun(void *user, const double dir[3]) {
+    source_state *s = user;
+    if (!s) return;
+    double n = sqrt(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]);
+    if (!(n > 0) || !isfinite(n)) return;
+    for (int k = 0; k < 3; k++) s->scene.sun.direction[k] = dir[k]; /* a module made again starts there */
+    if (s->m) cu_clouds_set_sun(s->m, dir);
+}
+
+static bool source_lighting(void *user, int *undrawn, double *lag_deg) {
+    source_state *s = user;
+    *undrawn = 0;
+    *lag_deg = 0;
+    if (!s || !s->m) return false;
+    cu_clouds_components c = cu_clouds_query_components(s->m);
+    cu_iter it = cu_query_iter(s->w, &(cu_query_desc){.with = {c.views, c.blend}});
+    while (cu_iter_next(&it)) {
+        const cu_cloud_views_c *v = cu_iter_column(&it, 0);
+        const cu_blend_c *b = cu_iter_column(&it, 1);
+        for (int i = 0; i < it.count; i++) {
+            double lit[3];
+            if ((v[i].state != CU_VIEWS_PREVIEW && v[i].state != CU_VIEWS_FULL) || !cu_clouds_lit_sun(s->m, it.entities[i], lit)) {
+                (*undrawn)++;
+                continue;
+            }
+            if (!b[i].visible) continue;
+            cu_v3 a = cu_v3_norm(cu_v3_from(lit)), t = cu_v3_norm(s->m->sun);
+            double deg = acos(fmax(-1.0, fmin(1.0, cu_v3_dot(a, t)))) / CU_DEG;
+            if (deg > *lag_deg) *lag_deg = deg;
+        }
+    }
+    return true;
+}
+
 cu_clouds *cu_clouds_source_module(void *user) { return user ? ((source_state *)user)->m : NULL; }
 cu_world *cu_clouds_source_world(void *user) { return user ? ((source_state *)user)->w : NULL; }
 const cu_plan *cu_clouds_source_plan(void *user) {
@@ -444,6 +479,8 @@ const cu_cloud_source cu_clouds_gfx_source = {
     .destroy = source_destroy,
     .pending = source_pending,
     .shadow = source_shadow,
+    .set_sun = source_set_sun,
+    .lighting = source_lighting,
 };
 
 cu_cloud_source cu_clouds_source(const cu_clouds_source_desc *d) {

@@ -43,6 +43,13 @@ typedef struct cu_cloud_source {
     /* The cloud-shadow texture for the frame's shadow hook (renderer.h
      * cu_frame_desc.shadow); false: none. cu_gfx_scene_frame calls it. NULL: no shadows. */
     bool (*shadow)(void *user, cu_texture *tex, double origin[2], double extent[2]);
+    /* Time of day (docs/time_of_day.md): the sun's direction changed; the source relights its
+     * clouds (never undrawing one). NULL: the caller makes the state again. */
+    void (*set_sun)(void *user, const double dir[3]);
+    /* How the clouds are lit now: *undrawn = clouds with nothing to draw (pending or failed),
+     * *lag_deg = the largest angle between a visible cloud's drawn lighting and the sun. false:
+     * it cannot tell. NULL: neither. */
+    bool (*lighting)(void *user, int *undrawn, double *lag_deg);
 } cu_cloud_source;
 
 typedef struct cu_gfx_scene {

@@ -32,7 +32,7 @@ endif()
 if(CUMULUS_TESTS AND CUMULUS_GL)
   add_dependencies(test_play_cli cumulus)
   set_tests_properties(test_play_cli PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>")
-  foreach(s circle under sun edit valley flyover)
+  foreach(s circle under sun edit valley flyover day)
     add_test(NAME play_${s}
              COMMAND cumulus play ${CMAKE_SOURCE_DIR}/assets/scripts/${s}.json --out ${CMAKE_BINARY_DIR}/play-out/${s}
              WORKING_DIRECTORY ${CMAKE_BINARY_DIR})

@@ -8,6 +8,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "core/cmath.h"
 #include "core/util.h"
 
 double cu_play_image_mae(const uint8_t *a, const uint8_t *b, int w, int h) {
@@ -70,6 +71,10 @@ typedef struct track {
     /* frame_time */
     double sum, max, max_t_frame;
     int n;
+    /* a metric in every frame: frames measured, frames where it did not hold, the worst value */
+    int mframes, mfails;
+    double mworst, mworst_t, mfirst_fail_t;
+    bool munknown;
     bool unavailable;
     char why[256];
 } track;
@@ -141,6 +146,7 @@ static bool needs_clouds_layer(const runner *R, double t) {
         const cu_play_step *st = &R->s->steps[i];
         if (st->kind == CU_PLAY_ASSERT_NO_POP && !st->whole_frame && t >= st->t - 1e-9 && t <= st->until + R->s->step + 1e-9)
             return true;
+        if (st->kind == CU_PLAY_ASSERT_METRIC && st->every_frame && t >= st->t - 1e-9 && t <= st->until + 1e-9) return true;
     }
     return false;
 }
@@ -293,6 +299,27 @@ static double spike_ratio(const track *k, int i) {
 }
 
 static void finish_interval(runner *R, const cu_play_step *st, track *k, cu_play_item *it) {
+    if (st->kind == CU_PLAY_ASSERT_METRIC) { /* in every frame of [t, until] */
+        if (k->munknown) {
+            verdict(it, CU_PLAY_FAILED, NAN, st->tolerance, st->t, "the host (%s) has no metric \"%s\"",
+                    R->h->name ? R->h->name : "?", st->metric);
+        } else if (k->unavailable) {
+            verdict(it, CU_PLAY_UNAVAILABLE, NAN, st->tolerance, st->t, "expected %s %s %g in every frame of [%g, %g] s; %s",
+                    st->metric, cu_play_cmp_name(st->cmp), st->tolerance, st->t, st->until, k->why);
+        } else if (k->mframes == 0) {
+            verdict(it, CU_PLAY_FAILED, NAN, st->tolerance, st->t, "no frame fell in [%g, %g] s", st->t, st->until);
+        } else if (k->mfails) {
+            verdict(it, CU_PLAY_FAILED, k->mworst, st->tolerance, k->mfirst_fail_t,
+                    "expected %s %s %g in every frame of [%g, %g] s: %d of %d frames did not hold (first at %g s), the "
+                    "worst %.6g at %g s", st->metric, cu_play_cmp_name(st->cmp), st->tolerance, st->t, st->until, k->mfails,
+                    k->mframes, k->mfirst_fail_t, k->mworst, k->mworst_t);
+        } else {
+            verdict(it, CU_PLAY_PASSED, k->mworst, st->tolerance, k->mworst_t,
+                    "expected %s %s %g in every frame of [%g, %g] s: held in all %d, the worst %.6g at %g s", st->metric,
+                    cu_play_cmp_name(st->cmp), st->tolerance, st->t, st->until, k->mframes, k->mworst, k->mworst_t);
+        }
+        return;
+    }
     if (st->kind == CU_PLAY_ASSERT_FRAME) {
         double v = k->n ? (st->mean ? k->sum / k->n : k->max) : NAN;
         if (!k->n) {
@@ -437,6 +464,28 @@ static cu_status start_due_steps(runner *R, double t, int *next) {
     return 0;
 }
 
+/* Sun paths (a "sun" step with "until"): in every frame of (t, until] the sun at the time's
+ * azimuth and elevation, linear between the step's and its "to_" ones. */
+static cu_status sun_paths(runner *R, double t, int next) {
+    const cu_play_script *s = R->s;
+    cu_status rc;
+    for (int i = 0; i < next; i++) {
+        const cu_play_step *st = &s->steps[i];
+        if (st->kind != CU_PLAY_SUN || !st->sun_path || t <= st->t + 1e-9 || t > st->until + 1e-9) continue;
+        cu_play_step now = *st;
+        double f = (t - st->t) / (st->until - st->t);
+        double az = (st->azimuth[0] + f * (st->azimuth[1] - st->azimuth[0])) * CU_DEG;
+        double el = (st->elevation[0] + f * (st->elevation[1] - st->elevation[0])) * CU_DEG;
+        now.direction[0] = cos(el) * cos(az);
+        now.direction[1] = sin(el);
+        now.direction[2] = cos(el) * sin(az);
+        now.has_direction = true;
+        if ((rc = cu_play_apply_action(&R->scene, s, &now, R->err))) return rc;
+        if ((rc = R->h->apply(R->h->user, s, &now, R->err))) return rc;
+    }
+    return 0;
+}
+
 /* Advance the host to frame k and draw it into R->cur, seen from the script's camera at time t
  * (*v); *cpu_ms, *wall_ms: what the step and the drawing cost. Steps first_due..next-1 are due at
  * this frame. */
@@ -469,6 +518,31 @@ static cu_status track_intervals(runner *R, double t, bool moved, double cpu_ms,
         const cu_play_step *st = &s->steps[i];
         track *tk = &R->tracks[i];
         if (tk->done || t < st->t - 1e-9 || t > st->until + 1e-9) continue;
+        if (st->kind == CU_PLAY_ASSERT_METRIC && st->every_frame) {
+            double v = NAN;
+            int q = R->h->metric ? R->h->metric(R->h->user, st->metric, &v) : CU_PLAY_METRIC_UNKNOWN;
+            if (q == CU_PLAY_METRIC_UNKNOWN) {
+                tk->munknown = true;
+            } else if (q == CU_PLAY_METRIC_UNAVAILABLE) {
+                char why[300];
+                if (!clouds_missing(R, why, sizeof why)) snprintf(why, sizeof why, "the host cannot measure it now");
+                tk->unavailable = true;
+                snprintf(tk->why, sizeof tk->why, "%.250s", why);
+            } else {
+                bool ok = cu_play_cmp_holds(st->cmp, v, st->tolerance, st->eq_tol);
+                /* the worst: farthest on the failing side of the threshold */
+                bool lower = st->cmp == CU_CMP_LT || st->cmp == CU_CMP_LE;
+                double bad = st->cmp == CU_CMP_EQ ? fabs(v - st->tolerance) : lower ? v : -v;
+                double was = st->cmp == CU_CMP_EQ ? fabs(tk->mworst - st->tolerance) : lower ? tk->mworst : -tk->mworst;
+                if (tk->mframes == 0 || bad > was || !isfinite(v)) {
+                    tk->mworst = v;
+                    tk->mworst_t = t;
+                }
+                if (!ok && tk->mfails++ == 0) tk->mfirst_fail_t = t;
+                tk->mframes++;
+            }
+            continue;
+        }
         if (st->kind == CU_PLAY_ASSERT_FRAME) {
             double ms = st->wall ? wall_ms : cpu_ms;
             tk->sum += ms;
@@ -522,7 +596,8 @@ static cu_status point_steps(runner *R, int first_due, int next, double t) {
             if ((rc = write_png(d->out_dir, name, &R->cur, R->err))) return rc;
             if (r->screenshots < 64) snprintf(r->screenshot_files[r->screenshots], 128, "%.120s", name);
             r->screenshots++;
-        } else if (st->kind == CU_PLAY_ASSERT_IMAGE || st->kind == CU_PLAY_ASSERT_BAKES || st->kind == CU_PLAY_ASSERT_METRIC) {
+        } else if (st->kind == CU_PLAY_ASSERT_IMAGE || st->kind == CU_PLAY_ASSERT_BAKES ||
+                   (st->kind == CU_PLAY_ASSERT_METRIC && !st->every_frame)) {
             cu_play_item it;
             item_init(&it, st);
             double m0 = cu_now();
@@ -540,7 +615,9 @@ static cu_status end_intervals(runner *R, cu_play_item *pending, int k, double t
     cu_status rc;
     for (int i = 0; i < s->step_count; i++) {
         const cu_play_step *st = &s->steps[i];
-        if ((st->kind != CU_PLAY_ASSERT_NO_POP && st->kind != CU_PLAY_ASSERT_FRAME) || R->tracks[i].done) continue;
+        bool interval = st->kind == CU_PLAY_ASSERT_NO_POP || st->kind == CU_PLAY_ASSERT_FRAME ||
+                        (st->kind == CU_PLAY_ASSERT_METRIC && st->every_frame);
+        if (!interval || R->tracks[i].done) continue;
         if (st->until <= t + 1e-9 || k == s->frames - 1) {
             if (st->t > t + 1e-9) continue;
             item_init(&pending[i], st);
@@ -581,7 +658,8 @@ static cu_status fail_unreached(runner *R, int next) {
     cu_status rc;
     for (int i = 0; i < s->step_count; i++) {
         const cu_play_step *st = &s->steps[i];
-        bool interval = st->kind == CU_PLAY_ASSERT_NO_POP || st->kind == CU_PLAY_ASSERT_FRAME;
+        bool interval = st->kind == CU_PLAY_ASSERT_NO_POP || st->kind == CU_PLAY_ASSERT_FRAME ||
+                        (st->kind == CU_PLAY_ASSERT_METRIC && st->every_frame);
         if ((interval && !R->tracks[i].done) || (!interval && cu_play_step_is_assertion(st->kind) && i >= next)) {
             cu_play_item it;
             item_init(&it, st);
@@ -601,6 +679,10 @@ cu_status cu_play_run(const cu_play_desc *d, cu_play_report *r, cu_error *err) {
     double wall0 = cu_now();
     cu_status rc = cu_play_script_load_scene(s, &R.scene, err);
     if (rc) return rc;
+    /* the sun of t = 0 is the sun the host's scene is made under (its clouds are first baked for
+     * it, not relit at the first frame; the step is applied again there and changes nothing) */
+    for (int i = 0; i < s->step_count && s->steps[i].t <= 1e-9; i++)
+        if (s->steps[i].kind == CU_PLAY_SUN && (rc = cu_play_apply_action(&R.scene, s, &s->steps[i], err))) return rc;
     R.tracks = calloc((size_t)(s->step_count ? s->step_count : 1), sizeof *R.tracks);
     cu_play_item *pending = calloc((size_t)(s->step_count ? s->step_count : 1), sizeof *pending);
     if (!R.tracks || !pending || frame_alloc(&R.cur, s->width, s->height) || frame_alloc(&R.prev, s->width, s->height)) {
@@ -617,10 +699,18 @@ cu_status cu_play_run(const cu_play_desc *d, cu_play_report *r, cu_error *err) {
 
     int next = 0; /* next step to start */
     double cpu_sum = 0, wall_sum = 0;
+    double run0 = cu_now();
     for (int k = 0; k < s->frames; k++) {
         double t = k * s->step;
+        if (s->realtime) /* script time never ahead of the wall clock */
+            for (double wait = run0 + t - cu_now(); wait > 0; wait = run0 + t - cu_now()) {
+                double w = fmin(wait, 0.05);
+                struct timespec ts = {(time_t)w, (long)((w - floor(w)) * 1e9)};
+                nanosleep(&ts, NULL);
+            }
         int first_due = next;
         if ((rc = start_due_steps(&R, t, &next))) goto done;
+        if ((rc = sun_paths(&R, t, next))) goto done;
         cu_play_view v;
         double cpu_ms, wall_ms;
         if ((rc = draw_frame(&R, k, t, first_due, next, &v, &cpu_ms, &wall_ms))) goto done;

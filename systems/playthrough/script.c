@@ -309,7 +309,8 @@ static bool parse_step(rd *r, cu_play_script *s, cu_doc_node *o, cu_play_step *s
     if (!get_str(r, o, "name", st->name, sizeof st->name, false)) return false;
     if (!get_num(r, o, "t", 0, 1e6, &st->t, true)) return false;
     st->until = st->t;
-    bool interval = st->kind == CU_PLAY_ASSERT_NO_POP || st->kind == CU_PLAY_ASSERT_FRAME;
+    bool interval = st->kind == CU_PLAY_ASSERT_NO_POP || st->kind == CU_PLAY_ASSERT_FRAME ||
+                    (st->kind == CU_PLAY_ASSERT_METRIC && cu_doc_get(o, "until"));
     if (interval) {
         st->until = s->duration > 0 ? s->duration : 1e6;
         cu_doc_node *un = cu_doc_get(o, "until");
@@ -330,6 +331,21 @@ static bool parse_step(rd *r, cu_play_script *s, cu_doc_node *o, cu_play_step *s
             return false;
         if (has_az != has_el) return fail(r, o, "\"azimuth\" and \"elevation\" go together");
         if (has_az && st->has_direction) return fail(r, o, "give \"direction\" or \"azimuth\"/\"elevation\", not both");
+        cu_doc_node *un = cu_doc_get(o, "until");
+        if (un) { /* a sun path: azimuth/elevation to to_azimuth/to_elevation over [t, until] */
+            double az1 = 0, el1 = 0;
+            if (!has_az) return fail(r, un, "a sun path (\"until\") needs \"azimuth\" and \"elevation\"");
+            if (!want_kind(r, un, CU_DOC_NUMBER, "until")) return false;
+            if (!(un->num > st->t && un->num <= 1e6)) return fail(r, un, "\"until\" must be > \"t\" (%g)", st->t);
+            if (!get_num(r, o, "to_azimuth", -360, 720, &az1, true) || !get_num(r, o, "to_elevation", -90, 90, &el1, true))
+                return false;
+            st->until = un->num;
+            st->sun_path = true;
+            st->azimuth[0] = az;
+            st->azimuth[1] = az1;
+            st->elevation[0] = el;
+            st->elevation[1] = el1;
+        }
         if (has_az) {
             st->direction[0] = cos(el * CU_DEG) * cos(az * CU_DEG);
             st->direction[1] = sin(el * CU_DEG);
@@ -467,6 +483,7 @@ static bool parse_step(rd *r, cu_play_script *s, cu_doc_node *o, cu_play_step *s
         if (!get_num(r, o, "value", -1e300, 1e300, &st->tolerance, true)) return false;
         st->eq_tol = 1e-9;
         if (!get_num(r, o, "tolerance", 0, 1e300, &st->eq_tol, false)) return false;
+        st->every_frame = interval;
         break;
     }
     default:
@@ -557,6 +574,9 @@ static cu_status parse(cu_play_script *s, cu_error *err) {
     s->width = (int)size[0];
     s->height = (int)size[1];
     if (!get_num(&r, root, "fov", 1, 179, &s->fov, false)) return CU_EXIT_INPUT;
+    cu_doc_node *rt = cu_doc_get(root, "realtime");
+    if (rt && !want_kind(&r, rt, CU_DOC_BOOL, "realtime")) return CU_EXIT_INPUT;
+    s->realtime = rt && rt->boolean;
     cu_doc_node *cam = cu_doc_get(root, "camera");
     s->camera = CU_PLAY_CAMERA_SCENE;
     if (cam && !parse_camera(&r, s, cam)) return CU_EXIT_INPUT;

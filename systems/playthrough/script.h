@@ -66,13 +66,17 @@ typedef struct cu_play_step {
     char name[96];          /* "name" or "<kind>#<index>" */
     char where[600];        /* "script.json:LINE:COL" of the step object */
     double t;               /* when (seconds of script time) */
-    double until;           /* interval end (no_popping, frame_time); = t otherwise */
+    double until;           /* interval end (no_popping, frame_time, a metric's every frame, a sun
+                               path); = t otherwise */
 
     /* targets */
     char cloud[CU_NAME_MAX];
     /* sun */
     bool has_direction, has_irradiance;
     double direction[3], irradiance[3];
+    bool sun_path;          /* "until" + "to_azimuth"/"to_elevation": the sun moves every frame in
+                               (t, until], azimuth and elevation linear in time (docs/time_of_day.md) */
+    double azimuth[2], elevation[2];
     /* move_cloud */
     bool relative;          /* "by" instead of "to" */
     double vec[3];
@@ -92,6 +96,7 @@ typedef struct cu_play_step {
     double tolerance;       /* image: mae <= tol, psnr >= tol; metric: threshold */
     cu_play_cmp cmp;        /* metric */
     double eq_tol;          /* metric with "==" */
+    bool every_frame;       /* metric with "until": it must hold in every frame of [t, until] */
     /* no_popping */
     double max_change;      /* mean |Δ| of cloud pixels per frame pair (0..1), <= 0: unchecked */
     double max_ratio;       /* largest change / median change, <= 0: unchecked */
@@ -130,6 +135,8 @@ typedef struct cu_play_script {
     int frames;             /* duration/step + 1 */
     int width, height;
     double fov;             /* 0: the scene camera's */
+    bool realtime;          /* "realtime": script time never runs ahead of the wall clock (the runner
+                               waits; background work such as relighting sees time pass) */
     cu_play_camera_kind camera;
     cu_play_key *keys;
     int key_count;

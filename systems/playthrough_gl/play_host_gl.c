@@ -56,15 +56,24 @@ static cu_status remake_clouds(cu_play_gl *g, cu_error *err) {
 
 static cu_status gl_apply(void *u, const cu_play_script *s, const cu_play_step *st, cu_error *err) {
     cu_play_gl *g = u;
+    double irr[3];
+    memcpy(irr, g->scene.sun.irradiance, sizeof irr);
     cu_status rc = cu_play_apply_action(&g->scene, s, st, err);
     if (rc) return rc;
     if (st->kind == CU_PLAY_SUN) {
         memcpy(g->gs.sun, g->scene.sun.direction, sizeof g->gs.sun);
         memcpy(g->gs.irradiance, g->scene.sun.irradiance, sizeof g->gs.irradiance);
         cu_gfx_sky_params(cu_v3_from(g->scene.sun.direction), &g->gs.sky);
-        /* the baked images depend on the light direction (docs/contract.md §3): the clouds follow it */
-        if (g->scene.cloud_count) return remake_clouds(g, err);
-        return 0;
+        if (!g->scene.cloud_count) return 0;
+        /* a new direction relights the running clouds (docs/time_of_day.md); a new irradiance
+         * changes the baked images (docs/contract.md §3): the clouds are made again */
+        const cu_cloud_source *src = source(g);
+        bool same_irr = memcmp(irr, g->scene.sun.irradiance, sizeof irr) == 0;
+        if (same_irr && src && src->set_sun && g->gs.clouds_user) {
+            src->set_sun(g->gs.clouds_user, g->scene.sun.direction);
+            return 0;
+        }
+        return remake_clouds(g, err);
     }
     return remake_clouds(g, err);
 }
@@ -178,6 +187,15 @@ static int gl_metric(void *u, const char *name, double *v) {
     if (!strcmp(name, "clouds_drawn")) {
         if (!clouds) return CU_PLAY_METRIC_UNAVAILABLE;
         *v = g->clouds_drawn;
+    } else if (!strcmp(name, "clouds_undrawn") || !strcmp(name, "lighting_lag")) {
+        /* docs/time_of_day.md: clouds with nothing to draw; the largest angle (degrees) between a
+         * visible cloud's drawn lighting and the sun */
+        const cu_cloud_source *src = source(g);
+        int undrawn = 0;
+        double lag = 0;
+        if (!src || !src->lighting || !g->gs.clouds_user || !src->lighting(g->gs.clouds_user, &undrawn, &lag))
+            return CU_PLAY_METRIC_UNAVAILABLE;
+        *v = name[0] == 'c' ? undrawn : lag;
     } else if (!strcmp(name, "cloud_count")) {
         *v = g->scene.cloud_count;
     } else if (!strcmp(name, "bakes_pending")) {
