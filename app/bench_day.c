@@ -225,6 +225,23 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
         }
         undrawn_frames += undrawn;
     }
+    /* per cloud at the end: its lag and whether it is in view */
+    {
+        double sun[3];
+        sun_path(s0, o->rate, t_prev, sun);
+        cu_iter it = cu_query_iter(w, &(cu_query_desc){.with = {c.cloud, c.blend}});
+        printf("  at the end:");
+        while (cu_iter_next(&it)) {
+            const cu_cloud_c *cc = cu_iter_column(&it, 0);
+            const cu_blend_c *b = cu_iter_column(&it, 1);
+            for (int i = 0; i < it.count; i++) {
+                double lit[3];
+                bool ok = cu_clouds_lit_sun(m, it.entities[i], lit);
+                printf(" %s %.1f°%s", sc->clouds[cc[i].scene_index].name, ok ? angle_deg(lit, sun) : NAN, b[i].visible ? "" : " (culled)");
+            }
+        }
+        printf("\n");
+    }
     double worst = 0;
     for (int i = 0; i < frames; i++) worst = fmax(worst, upd[i]);
     double med = median(upd, frames);

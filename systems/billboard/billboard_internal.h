@@ -103,6 +103,7 @@ struct cu_clouds {
     cu_v3 sun_idle;            /* the sun when the dispatch last went idle */
     double idle_cos;           /* cos of a quarter of the relight angle */
     bool fades;                /* some slot is cross-fading */
+    int relight_inflight;      /* relight jobs and relit views in flight (the relight scheduler) */
     uint64_t jobs_moved;       /* jobs submitted + delivered (stall detection) */
     uint64_t dispatch_epoch;   /* sets' states when the dispatch last found nothing to do */
     int dispatch_count;        /* CloudViews count then */

@@ -23,6 +23,7 @@ typedef struct bake_job {
     char cloud[CU_NAME_MAX]; /* its name, for the events of a set removed meanwhile */
     int slot;       /* -1: prepare; -2: preview; -3: relight; 0..n-1 ring; n under; n+1 transmittance */
     bool relit;     /* a view of a new light field for a slot already shown (cross-fades in) */
+    bool relight_work; /* counted in m->relight_inflight until delivered */
     cu_v3 lit;      /* the sun direction of its light (views: cv's; prepare, relight: j->sun's) */
     uint32_t gen;   /* the set's generation at submit: a result of an older one is dropped */
     double t_submit;
@@ -95,6 +96,7 @@ static cu_status job_run(cu_job_ctx *ctx, void *data) {
 }
 
 static void job_free(bake_job *j) {
+    if (j->relight_work) j->m->relight_inflight--;
     if (j->cv_out) {
         cu_cloud_volume_unload(j->cv_out);
         free(j->cv_out);
@@ -144,6 +146,7 @@ static bool deliver_stale(cu_clouds *m, bake_job *j, const char *why) {
 }
 
 static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c, cu_entity e);
+static void relight_pass(cu_clouds *m);
 
 /* A delivered job no longer reads its volume: the set's current one, or a retired one (a relight
  * replaced it, or an edit) freed with its last reader. */
@@ -181,10 +184,12 @@ static void maybe_unload(cu_clouds *m, cu_view_set *vs) {
     }
     if (!all && vs->prep == PREP_READY) return;
     if (all && vs->prep == PREP_READY && vs->cv_lit) {
+        /* while some slot's lighting is off, the light field stays: the next views are cast through
+         * it (freed at once, a relight that took longer than the sun needs to move the relight
+         * angle was never used, and the set relit for ever without casting a view) */
         cu_v3 sun = cu_v3_norm(m->sun);
-        if (cu_v3_dot(vs->cv_sun, sun) >= m->relight_cos)
-            for (int k = 0; k < vs->n + 2; k++)
-                if (stale_light(m, vs, k, sun)) return; /* the next views are cast through it */
+        for (int k = 0; k < vs->n + 2; k++)
+            if (stale_light(m, vs, k, sun)) return;
     }
     if (all && vs->prep == PREP_READY) {
         /* every view is baked: the light goes, the grid stays for a new sun (docs/time_of_day.md) */
@@ -302,7 +307,9 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
     }
     cu_clouds_set_refresh(vs);
     maybe_unload(m, vs);
+    bool rw = j->relight_work;
     job_free(j);
+    if (rw) relight_pass(m); /* keep the relight pipeline full (not a frame later) */
 }
 
 static void job_drop(cu_job job, void *data) {
@@ -345,6 +352,10 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     j->s = vs->s;
     j->sun = vs->sun;
     j->threads = m->d.bake_threads > 0 ? m->d.bake_threads : 1;
+    /* relight work (docs/time_of_day.md) is what a moving sun waits for: it takes every core
+     * unless bake_threads says otherwise (the same bytes for any count) */
+    if (m->d.bake_threads <= 0 && (slot == -3 || (slot >= 0 && vs->slots[slot].state == SLOT_READY && vs->slots[slot].level >= 2)))
+        j->threads = cu_cpu_count();
     if (slot < 0) {
         if (!cu_reflect_copy(&cu_type_cloud, &j->desc, &vs->desc)) {
             free(j);
@@ -423,6 +434,11 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     vs->inflight++;
     if (j->cv) vs->cv_users++;
     m->jobs_moved++;
+    if (slot == -3 || j->relit || (slot == -1 && vs->ready_ring > 0)) {
+        j->relight_work = true; /* counted by the relight scheduler */
+        m->relight_inflight++;
+    }
+
     if (slot == -3) {
         vs->relight = 1;
         vs->relight_sun = j->lit;
@@ -460,73 +476,102 @@ static bool needs_relight(const cu_clouds *m, const cu_view_set *vs, int k, cu_v
 /* The angle in degrees between two unit vectors. */
 static double angle_between(cu_v3 a, cu_v3 b) { return acos(fmax(-1.0, fmin(1.0, cu_v3_dot(a, b)))) / CU_DEG; }
 
-/* Time of day (docs/time_of_day.md): relight what set vs shows when the sun has moved on. A
- * relight job makes a light field for the true sun from the kept grid whenever the set's light
- * field is more than the relight angle off and none is in flight (a sun that moves on meanwhile is
- * taken by the next one); meanwhile the slots whose lighting is off are cast through the newest
- * light field there is when it is nearer the sun than theirs (by half the relight angle or more),
- * so relight and views overlap. Order: what the entity's Blend draws (above the next relight of
- * the same cloud, which would otherwise overtake them for ever while the sun keeps moving), then
- * the front's neighbours, the under view and the transmittance map, then the rest of the ring;
- * priorities grow with the cloud's angular size (near and large first) and stay below a first
- * bake's views. */
-static void dispatch_relight(cu_clouds *m, int si, const cu_cloud_c *c, cu_entity e) {
-    cu_view_set *vs = &m->sets[si];
+/* Time of day (docs/time_of_day.md): what set vs would relight next, and how much it matters.
+ * Its next item: a drawn layer (what the entity's Blend draws) whose lighting is off, cast through
+ * the newest light field when that is nearer the sun than the layer's own by half the relight
+ * angle or more; else a relight job (a light field for the true sun from the kept grid) when its
+ * light field is more than the relight angle off and none is in flight; else, the same way as the
+ * drawn layers, the under view and the transmittance map, then the ring by angular distance from
+ * the front (so a relight and the views of the previous one overlap). *slot = -3 (relight), a slot, or -4 (nothing to submit now).
+ * The score: the lag (degrees) of its worst stale drawn layer (a quarter of its worst stale slot's
+ * when none is drawn), times 1 + 0.05·its angular size (100·radius/distance, at most 99) for a
+ * visible cloud, 0.1 for a culled one: the scheduler takes the largest, so the lag decides and near
+ * and large clouds go first among those that lag alike (by size alone a large near cloud, relit
+ * again and again, starved the small far ones: docs/time_of_day.md). */
+static double relight_next(const cu_clouds *m, int si, int *slot, int *priority) {
+    const cu_view_set *vs = &m->sets[si];
+    *slot = -4;
+    *priority = 0;
+    cu_entity e = {vs->dispatch_entity};
+    if (!e.id || vs->seen_frame != m->frame || vs->prep == PREP_FAILED || !vs->slots) return 0;
+    const cu_cloud_c *c = cu_entity_alive(m->world, e) ? cu_get(m->world, e, m->c.cloud) : NULL;
+    const cu_blend_c *b = c ? cu_get(m->world, e, m->c.blend) : NULL;
+    if (!c) return 0;
     cu_v3 sun = cu_v3_norm(m->sun);
-    bool need = false;
-    for (int k = 0; k < vs->n + 2 && !need; k++) need = stale_light(m, vs, k, sun);
-    if (!need) return;
-    if (!vs->cv) { /* views from a bake folder: voxelise first (the prepare job lights for this sun) */
-        if (vs->prep == PREP_NONE) submit(m, si, -1, 2300);
-        return;
-    }
-    if (vs->prep != PREP_READY) return;
-    double dist = cu_v3_len(cu_v3_sub(cu_v3_from(c->center), m->eye));
-    /* near and large first, and the longer a cloud lags the sooner it comes: 10 per degree of its
-     * worst slot, so a small far cloud is not starved by a large near one while the sun moves */
-    double lag = 0;
-    for (int k = 0; k < vs->n + 2; k++)
-        if (stale_light(m, vs, k, sun)) lag = fmax(lag, angle_between(vs->slots[k].lit, sun));
-    int size = (dist > 0 ? (int)fmin(99, 100 * c->radius / dist) : 99) + (int)fmin(300, 10 * lag);
-    const cu_blend_c *b = cu_get(m->world, e, m->c.blend);
     bool shown = b && b->visible;
-    if ((!vs->cv_lit || cu_v3_dot(vs->cv_sun, sun) < m->relight_cos) && !vs->relight && vs->inflight < m->inflight_cap)
-        submit(m, si, -3, (shown ? 2300 : 1500) + size);
-    if (!vs->cv_lit) return;
-    /* a slot is cast through cv when cv's light is nearer the sun than the slot's by half the angle */
-    double cv_off = angle_between(vs->cv_sun, sun), gain = 0.5 * acos(m->relight_cos) / CU_DEG;
-#define RELIGHT_OK(k) (needs_relight(m, vs, (k), sun) && angle_between(vs->slots[(k)].lit, sun) - cv_off >= gain)
-    int budget = m->inflight_cap - vs->inflight;
+    int drawn[5], nd = 0;
     if (shown) {
-        for (int k = 0; k < 3 && budget > 0; k++) {
-            int v = b->view[k];
-            if (b->weight[k] > 0 && v >= 0 && v < vs->n && RELIGHT_OK(v) && submit(m, si, v, 2350 + size)) budget--;
-        }
-        if (budget > 0 && b->under_weight > 0 && RELIGHT_OK(vs->n) && submit(m, si, vs->n, 2350 + size)) budget--;
+        for (int k = 0; k < 3; k++)
+            if (b->weight[k] > 0 && b->view[k] >= 0 && b->view[k] < vs->n) drawn[nd++] = b->view[k];
+        if (b->under_weight > 0) drawn[nd++] = vs->n;
         int sk = cu_clouds_shadow_slot(m, vs);
-        if (budget > 0 && sk >= 0 && RELIGHT_OK(sk) && submit(m, si, sk, 2340 + size)) budget--;
+        if (sk >= 0) drawn[nd++] = sk;
     }
+    double lag_drawn = 0, lag_any = 0;
+    for (int k = 0; k < vs->n + 2; k++) {
+        if (!stale_light(m, vs, k, sun)) continue;
+        double a = angle_between(vs->slots[k].lit, sun);
+        lag_any = fmax(lag_any, a);
+        for (int q = 0; q < nd; q++)
+            if (drawn[q] == k) lag_drawn = fmax(lag_drawn, a);
+    }
+    if (lag_any == 0) return 0;
+    double dist = cu_v3_len(cu_v3_sub(cu_v3_from(c->center), m->eye));
+    double size = dist > 0 ? fmin(99, 100 * c->radius / dist) : 99;
+    double score = (lag_drawn > 0 ? lag_drawn : 0.25 * lag_any) * (shown ? 1 + 0.05 * size : 0.1);
+    int base = (shown ? 2300 : 1500) + (int)size;
+    if (!vs->cv) { /* views from a bake folder: voxelise first (the prepare job lights for this sun) */
+        if (vs->prep == PREP_NONE) { *slot = -1; *priority = base; }
+        return score;
+    }
+    if (vs->prep != PREP_READY || vs->inflight >= m->inflight_cap) return score;
+    double cv_off = vs->cv_lit ? angle_between(vs->cv_sun, sun) : 180, gain = 0.5 * acos(m->relight_cos) / CU_DEG;
+#define RELIGHT_OK(k) (vs->cv_lit && needs_relight(m, vs, (k), sun) && angle_between(vs->slots[(k)].lit, sun) - cv_off >= gain)
+    /* the drawn layers through the light field there is (when it brings them nearer), then the
+     * next light field: with a sun that moves during a relight the newest field is always a little
+     * off, and relighting first would never cast a view */
+    for (int q = 0; q < nd; q++)
+        if (RELIGHT_OK(drawn[q])) { *slot = drawn[q]; *priority = base + 50; return score; }
+    if ((!vs->cv_lit || cu_v3_dot(vs->cv_sun, sun) < m->relight_cos) && !vs->relight) {
+        *slot = -3;
+        *priority = base;
+        return score;
+    }
+    if (!vs->cv_lit) return score;
+    for (int k = vs->n; k < vs->n + 2; k++)
+        if (RELIGHT_OK(k)) { *slot = k; *priority = base - 100; return score; }
     double dx = m->eye.x - c->center[0], dz = m->eye.z - c->center[2];
     double phi = (dx == 0 && dz == 0) ? 0 : atan2(dz, dx) / CU_DEG;
     if (!isfinite(phi)) phi = 0;
-    double f = phi / (360.0 / vs->n);
-    for (int k = vs->n; k < vs->n + 2 && budget > 0; k++)
-        if (RELIGHT_OK(k) && submit(m, si, k, (shown ? 1900 : 1000) + size)) budget--;
-    while (budget > 0) {
-        int best = -1;
-        double bd = 1e300;
-        for (int k = 0; k < vs->n; k++) {
-            if (!RELIGHT_OK(k)) continue;
-            double d = fmod(fabs(k - f), (double)vs->n);
-            if (vs->n - d < d) d = vs->n - d;
-            if (d < bd) { bd = d; best = k; }
-        }
-        if (best < 0) break;
-        int pr = shown && bd <= 2.5 ? 1900 + size : (shown ? 1200 : 1000) + size - (int)fmin(bd, 99);
-        if (!submit(m, si, best, pr)) break;
-        budget--;
+    double f = phi / (360.0 / vs->n), bd = 1e300;
+    for (int k = 0; k < vs->n; k++) {
+        if (!RELIGHT_OK(k)) continue;
+        double d = fmod(fabs(k - f), (double)vs->n);
+        if (vs->n - d < d) d = vs->n - d;
+        if (d < bd) { bd = d; *slot = k; }
     }
 #undef RELIGHT_OK
+    if (*slot >= 0) *priority = base - 200 - (int)fmin(bd, 99);
+    return score;
+}
+
+/* The relight scheduler: while fewer than threads + 1 relight jobs and relit views are in flight,
+ * submit the next item of the set with the largest score (relight_next). Jobs are submitted only
+ * when a worker is about to be free, so the choice follows the lag as it grows (a queued job's
+ * priority could not). Runs after each dispatch and each relight delivery. */
+static void relight_pass(cu_clouds *m) {
+    if (m->d.no_bake || !cu_jobs_valid() || m->destroying) return;
+    int cap = cu_jobs_threads() + 1;
+    for (int guard = 0; m->relight_inflight < cap && guard < 64; guard++) {
+        int best = -1, bslot = -4, bprio = 0;
+        double bscore = 0;
+        for (int i = 0; i < m->set_count; i++) {
+            int slot, prio;
+            double sc = relight_next(m, i, &slot, &prio);
+            if (slot != -4 && sc > bscore) { bscore = sc; best = i; bslot = slot; bprio = prio; }
+        }
+        if (best < 0 || !submit(m, best, bslot, bprio)) break;
+    }
 }
 
 /* Submit what set vs misses, nearest to the observer first. */
@@ -534,7 +579,6 @@ static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c, cu_entity e)
     cu_view_set *vs = &m->sets[si];
     vs->dispatch_entity = e.id;
     cu_clouds_plan_refresh(m, vs);
-    if (vs->prep != PREP_FAILED) dispatch_relight(m, si, c, e);
     if (vs->state == CU_VIEWS_FULL || vs->prep == PREP_FAILED) return;
     if (vs->preview == 0) {
         if (m->d.progressive && cu_clouds_plan_view_res(m, vs) > preview_res(m) && vs->ready_ring == 0 &&
@@ -658,6 +702,9 @@ void cu_clouds_dispatch_run(cu_iter *it) {
         if (vs->inflight > 0) idle = false;
         else if (can_bake && vs->state != CU_VIEWS_FULL && vs->prep != PREP_FAILED) idle = false;
     }
+    if (can_bake) relight_pass(m);
+    for (int i = 0; i < m->set_count && idle; i++)
+        if (m->sets[i].seen_frame == m->frame && m->sets[i].inflight > 0) idle = false;
     m->dispatch_idle = idle;
     m->dispatch_epoch = sets_epoch(m);
     m->dispatch_count = count;

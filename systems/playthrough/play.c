@@ -118,6 +118,7 @@ typedef struct runner {
     cu_error *err;
     char *csv;          /* frames.csv: one row per frame (diagnosis of a pop) */
     size_t csv_len, csv_cap;
+    int preloaded;      /* steps 0..preloaded-1 (sun, bake_setting at t = 0) are in the loaded scene */
 } runner;
 
 static void csv_row(runner *R, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
@@ -450,6 +451,10 @@ static cu_status start_due_steps(runner *R, double t, int *next) {
     cu_status rc;
     while (*next < s->step_count && s->steps[*next].t <= t + 1e-9) {
         const cu_play_step *st = &s->steps[*next];
+        if (*next < R->preloaded) { /* already in the scene the host was made with */
+            (*next)++;
+            continue;
+        }
         if (st->kind <= CU_PLAY_BAKE_SETTING) {
             if ((rc = cu_play_apply_action(&R->scene, s, st, R->err))) return rc;
             if ((rc = h->apply(h->user, s, st, R->err))) return rc;
@@ -679,10 +684,14 @@ cu_status cu_play_run(const cu_play_desc *d, cu_play_report *r, cu_error *err) {
     double wall0 = cu_now();
     cu_status rc = cu_play_script_load_scene(s, &R.scene, err);
     if (rc) return rc;
-    /* the sun of t = 0 is the sun the host's scene is made under (its clouds are first baked for
-     * it, not relit at the first frame; the step is applied again there and changes nothing) */
-    for (int i = 0; i < s->step_count && s->steps[i].t <= 1e-9; i++)
-        if (s->steps[i].kind == CU_PLAY_SUN && (rc = cu_play_apply_action(&R.scene, s, &s->steps[i], err))) return rc;
+    /* the sun and bake settings of the steps that open the script at t = 0 are the scene the host
+     * is made with (its clouds are first baked for them, not baked and then relit or rebaked at
+     * the first frame) */
+    while (R.preloaded < s->step_count && s->steps[R.preloaded].t <= 1e-9 &&
+           (s->steps[R.preloaded].kind == CU_PLAY_SUN || s->steps[R.preloaded].kind == CU_PLAY_BAKE_SETTING)) {
+        if ((rc = cu_play_apply_action(&R.scene, s, &s->steps[R.preloaded], err))) return rc;
+        R.preloaded++;
+    }
     R.tracks = calloc((size_t)(s->step_count ? s->step_count : 1), sizeof *R.tracks);
     cu_play_item *pending = calloc((size_t)(s->step_count ? s->step_count : 1), sizeof *pending);
     if (!R.tracks || !pending || frame_alloc(&R.cur, s->width, s->height) || frame_alloc(&R.prev, s->width, s->height)) {

@@ -182,40 +182,40 @@ TEST(time_of_day, relit_views_equal_a_fresh_bake_for_that_sun) {
     cu_scene_free(&sc1);
 }
 
-/* Many relit views queued behind one worker, then the sun moves on: the next light field arrives
- * before they run and they are cancelled and submitted again for it; in the end every view is lit
- * for the last sun. */
-TEST(time_of_day, queued_relights_are_superseded) {
+/* The sun moves on through ten positions while the first relight runs: no work is done for the
+ * suns in between (the next relight takes the newest sun), the work in flight never exceeds the
+ * scheduler's threads + 1, and in the end every view is lit for the last sun. */
+TEST(time_of_day, suns_in_between_are_superseded) {
     if (cu_jobs_setup(&(cu_jobs_desc){.threads = 1})) { CHECK(0); return; }
-    double s0[3], s1[3], s2[3];
+    double s0[3], s1[3];
     sun_at(30, 0, s0);
-    sun_at(35, 20, s1);
-    sun_at(40, 40, s2);
     cu_scene sc;
-    /* views of 192² take a few ms each, the relight of 24³ voxels less: it overtakes them */
+    /* views of 192² take a few ms each: the suns below are all set while the first relight runs */
     if (!load_scene_res(&sc, s0, 0.01, 192)) { cu_jobs_shutdown(); return; }
     cu_world *w = cu_world_make(NULL);
-    cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = &sc, .inflight_per_cloud = 12, .keep_images = true});
+    cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = &sc, .keep_images = true});
     cu_entity e = cu_clouds_spawn_one(m, 0, NULL);
     cu_clouds_set_observer(m, cu_v3_make(-3000, 50, 0), cu_v3_make(200, 1500, -100));
     CHECK(cu_clouds_bake_all(m, w, 120));
-    cu_clouds_set_sun(m, s1);
-    /* until S1's light field is in and its views are queued */
-    for (int guard = 0; guard < 20000 && cu_clouds_query_stats(m).relights < 1; guard++) {
+    int most = 0;
+    for (int i = 1; i <= 10; i++) {
+        sun_at(30 + 2 * i, 3 * i, s1);
+        cu_clouds_set_sun(m, s1);
         frame(m, w, 0.02);
-        if (cu_clouds_query_stats(m).relights < 1) cu_jobs_flush(0.001);
+        if (cu_jobs_outstanding() > most) most = cu_jobs_outstanding();
     }
-    CHECK_EQ_INT((int)cu_clouds_query_stats(m).relights, 1);
-    CHECK(cu_jobs_outstanding() >= 4);
-    cu_clouds_set_sun(m, s2); /* at once: the next frame submits S2's relight above the queued views */
-    CHECK(settle(m, w, &e, 1, s2, 1e-9));
+    CHECK(settle(m, w, &e, 1, s1, 1e-9));
     cu_clouds_stats st = cu_clouds_query_stats(m);
-    CHECK_MSG(st.superseded >= 1, "superseded %llu", (unsigned long long)st.superseded);
-    CHECK_EQ_INT((int)st.relights, 2);
+    CHECK_MSG(st.relights <= 3, "relights %llu for 10 suns", (unsigned long long)st.relights);
+    CHECK_MSG(st.relit_views <= 3 * 10, "relit views %llu", (unsigned long long)st.relit_views);
+    CHECK(most <= 2); /* threads + 1 */
     CHECK_EQ_INT((int)st.voxelisations, 1);
     CHECK_EQ_INT((int)st.edits, 0);
-    printf("  superseded %llu of %llu relit views\n", (unsigned long long)st.superseded,
-           (unsigned long long)(st.relit_views + st.superseded));
+    int lit_last = 0;
+    for (int k = 0; k < 10; k++) lit_last += cu_clouds_view_image(m, e, k) != NULL;
+    CHECK_EQ_INT(lit_last, 10);
+    printf("  10 suns in a row: %llu relights, %llu relit views, %llu superseded, at most %d jobs in flight\n",
+           (unsigned long long)st.relights, (unsigned long long)st.relit_views, (unsigned long long)st.superseded, most);
     cu_clouds_destroy(m);
     cu_world_destroy(w);
     cu_scene_free(&sc);
