@@ -727,15 +727,16 @@ bool cu_clouds_lit_sun(const cu_clouds *m, cu_entity e, double dir[3]) {
     const cu_blend_c *b = cu_get(m->world, e, m->c.blend);
     const cu_view_set *vs = v ? cu_clouds_set_of(m, v->set) : NULL;
     if (!vs || !b || vs->ready_ring == 0) return false;
-    cu_v3 sun = cu_v3_norm(m->sun), worst = sun;
-    double wd = 2;
+    /* the layer of the largest weight (the front view, or the under view from below) */
+    cu_v3 worst = cu_v3_norm(m->sun);
+    double wmax = 0;
     bool any = false;
     for (int k = 0; k < 4; k++) {
         int slot = k < 3 ? b->view[k] : vs->n;
         double w = k < 3 ? b->weight[k] : b->under_weight;
-        if (!(w > 0) || slot < 0 || slot > vs->n || vs->slots[slot].state != SLOT_READY) continue;
-        double d = cu_v3_dot(vs->slots[slot].lit, sun);
-        if (d < wd) { wd = d; worst = vs->slots[slot].lit; }
+        if (!(w > wmax) || slot < 0 || slot > vs->n || vs->slots[slot].state != SLOT_READY) continue;
+        wmax = w;
+        worst = vs->slots[slot].lit;
         any = true;
     }
     if (!any) { /* a substitute stands in for the drawn slots: the nearest ready ring view's */

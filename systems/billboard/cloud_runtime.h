@@ -316,8 +316,9 @@ cu_clouds_set_info cu_clouds_query_set(const cu_clouds *m, int scene_index);
  * (cu_clouds_desc.relight_angle, fade_time); a drawn cloud never becomes undrawn by it. The
  * sun's colour and intensity are not this call's business (they do not change the view sets). */
 void cu_clouds_set_sun(cu_clouds *m, const double dir[3]);
-/* The sun of the lighting an entity's quad draws (the newer one of a cross-fade): of its drawn
- * layers (weight > 0), the one farthest from the true sun. false when it draws nothing. */
+/* The sun of the lighting an entity's quad draws (the newer one of a cross-fade): that of its
+ * layer of the largest weight (a missing view: the nearest ring view standing in). false when it
+ * draws nothing. */
 bool cu_clouds_lit_sun(const cu_clouds *m, cu_entity e, double dir[3]);
 
 /* ---- shadows (paper §6.4, docs/contract.md §5.6) ---------------------------------------------- */

@@ -251,7 +251,7 @@ typedef struct cumulus_cloud_info {
     double phi, r, a, e;         /* observer polar angle, distance, offset from the front view,
                                     elevation (degrees / metres) */
     /* The unit sun direction of the lighting drawn at the last update (the newer one during a
-     * cross-fade; of the drawn views, the one farthest from the sun): after cumulus_set_sun the
+     * cross-fade; of the drawn views, the one of the largest weight): after cumulus_set_sun the
      * views are relit in the background (docs/time_of_day.md). 0,0,0 when nothing is drawn. */
     double lit_sun[3];
 } cumulus_cloud_info;
