@@ -1,7 +1,8 @@
 /* bench_day.c — `cumulus bench day [--seconds S] [--rate DEG_PER_S] [--fps F] [--frames N]
- * [--size WxH] [--relight-angle DEG] [--fade S] [--no-gl] [--error-table] [--strict] [SCENE]`: the
+ * [--size WxH] [--relight-angle DEG] [--fade S] [--no-gl] [--no-shadows] [--error-table] [--strict] [SCENE]`: the
  * sun moving over a scene (default: the embedded default scene), docs/time_of_day.md.
- * --error-table only measures the error of views lit for a lagging sun (0. below) and exits.
+ * --error-table only measures the error of views lit for a lagging sun (0. below) and exits;
+ * --no-shadows runs part 1 without the ground shadow system (what its map rebuilds cost).
  *
  * 1. Run time (no drawing, what a game's update does): the cloud module with the scene's plan,
  *    first bake (cu_clouds_bake_all), then S seconds (default 30) of frames paced by the wall
@@ -14,7 +15,7 @@
  *    median update time. Targets (docs/time_of_day.md): 0 undrawn frames, lag ≤ 3° (goal 1.5°),
  *    update < 8 ms worst.
  * 2. GL frame time (headless EGL), at WxH (default 1280x720): the registered cloud source in the
- *    same scene, blocks of N frames (default 15) with a fixed sun and with the sun moving at
+ *    same scene, blocks of N frames (default 60) with a fixed sun and with the sun moving at
  *    DEG_PER_S of wall time (sky parameters and the module's sun set every frame), alternating
  *    fixed, moving, fixed, moving; median frame time (begin + scene frame + clouds + draw + finish)
  *    of each. Target: moving / fixed ≤ 1.35.
@@ -88,7 +89,7 @@ static double angle_deg(const double a[3], const double b[3]) {
 typedef struct day_opts {
     double seconds, rate, fps, relight_angle, fade;
     int frames, W, H;
-    bool no_gl, error_table;
+    bool no_gl, error_table, no_shadows;
 } day_opts;
 
 /* ---- 0. the error of a lagging sun (--error-table) --------------------------------------------
@@ -167,7 +168,8 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
     if (!have_plan) printf("day bench: no plan (%s): every product\n", err.msg);
     cu_world *w = cu_world_make(NULL);
     cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = sc, .plan = have_plan ? &plan : NULL,
-                                                          .relight_angle = o->relight_angle, .fade_time = o->fade});
+                                                          .relight_angle = o->relight_angle, .fade_time = o->fade,
+                                                          .shadows = o->no_shadows ? CU_CLOUDS_SHADOWS_OFF : 0});
     if (!m) return -1;
     int clouds = cu_clouds_spawn(m);
     cu_v3 eye = cu_v3_from(sc->camera.eye), look = cu_v3_from(sc->camera.look);
@@ -355,13 +357,14 @@ static int gl_frames(const cu_scene *sc, const day_opts *o, bool *met) {
 #endif
 
 CU_BENCH(bench_day, "day", "the sun moving 1°/s over the default scene: undrawn frames, lighting lag, update and frame time") {
-    day_opts o = {.seconds = 30, .rate = 1, .fps = 30, .frames = 15, .W = 1280, .H = 720};
+    day_opts o = {.seconds = 30, .rate = 1, .fps = 30, .frames = 60, .W = 1280, .H = 720};
     const char *scene_path = NULL;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         if (!strcmp(a, "--strict")) continue;
         if (!strcmp(a, "--no-gl")) { o.no_gl = true; continue; }
         if (!strcmp(a, "--error-table")) { o.error_table = true; continue; }
+        if (!strcmp(a, "--no-shadows")) { o.no_shadows = true; continue; }
         bool has = i + 1 < argc;
         double *dst = !strcmp(a, "--seconds") ? &o.seconds : !strcmp(a, "--rate") ? &o.rate : !strcmp(a, "--fps") ? &o.fps
                       : !strcmp(a, "--relight-angle") ? &o.relight_angle : !strcmp(a, "--fade") ? &o.fade : NULL;
