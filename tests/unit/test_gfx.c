@@ -232,6 +232,38 @@ TEST(gfx, cloud_pass_composites_premultiplied_over) {
     cu_gfx_session_end(&s);
 }
 
+/* The cross-fade of a relit layer (renderer.h cu_cloud_quad.prev/fade, docs/time_of_day.md): layer
+ * k draws (1 − fade)·layers[k] + fade·prev[k] inside the convex blend; fade 0 is the plain quad. */
+TEST(gfx, cloud_layer_cross_fade_is_linear) {
+    cu_gfx_session s;
+    if (!begin(&s, NULL)) return;
+    cu_target t = cu_gfx_target_make(64, 64);
+    float bg[4] = {0.2f, 0.4f, 0.6f, 1};
+    cu_texture la = uniform_layer(8, 8, 0.25f, 0.25f, 0.25f, 0.5f);
+    cu_texture lb = uniform_layer(8, 8, 0.0f, 0.3f, 0.0f, 0.3f);
+    cu_texture pa = uniform_layer(8, 8, 0.5f, 0.1f, 0.0f, 0.5f); /* the old image of layer 0 */
+    upload_all();
+    cu_error err = {0};
+    cu_frame_desc f = flat_frame(bg);
+    for (int pass = 0; pass < 3; pass++) {
+        float fade = pass == 0 ? 0.0f : pass == 1 ? 0.4f : 1.0f;
+        cu_cloud_quad q = {.half_size = {2000, 2000}, .layers = {la, lb}, .weights = {0.25f, 0.75f},
+                           .prev = {pa}, .fade = {fade}};
+        f.clouds = &q;
+        f.cloud_count = 1;
+        cu_image img = {0};
+        CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
+        CHECK(cu_gfx_target_read_image(t, &img, &err) == 0);
+        const float a[4] = {0.25f, 0.25f, 0.25f, 0.5f}, p0[4] = {0.5f, 0.1f, 0.0f, 0.5f}, b[4] = {0.0f, 0.3f, 0.0f, 0.3f};
+        double c[4];
+        for (int k = 0; k < 4; k++) c[k] = 0.25 * ((1 - fade) * a[k] + fade * p0[k]) + 0.75 * b[k];
+        for (int k = 0; k < 3; k++) CHECK_NEAR(px_at(&img, 32, 32)[k], c[k] + (1 - c[3]) * bg[k], 2e-3);
+        cu_image_free(&img);
+    }
+    cu_gfx_target_destroy(t);
+    cu_gfx_session_end(&s);
+}
+
 TEST(gfx, white_over_white_has_no_dark_fringe) {
     cu_gfx_session s;
     if (!begin(&s, NULL)) return;
