@@ -220,7 +220,7 @@ CU_COMMAND(cmd_view, "view",
         if (!headless) cu_window_swap(sess.win);
         acc += cu_wall_seconds() - now;
         acc_n++;
-        if (!headless && cu_now() - t_title > 0.5) {
+        if (!headless && cu_wall_seconds() - t_title > 0.5) {
             char title[200];
             int tm = (int)lround(tod.hours * 60.0) % (24 * 60);
             snprintf(title, sizeof title, "cumulus view — %.2f ms/frame (%.0f fps) — eye %.0f, %.0f, %.0f — time %02d:%02d (%.0f%c, day %d)",

@@ -277,7 +277,6 @@ static cumulus_result scene_replace(api_world *a, cu_scene *s, const char *path)
     snprintf(a->scene_path, sizeof a->scene_path, "%s", path ? path : "");
     file_mtime(a->scene_path, &a->mtime);
     a->scene_version++;
-    a->sun_dirty = false;
     event_push(a, (cumulus_event){.type = CUMULUS_EVENT_SCENE_LOADED, .scene_version = a->scene_version},
                path ? path : "(memory)");
     return CUMULUS_OK;
@@ -517,10 +516,13 @@ bool cumulus_set_sun(cumulus_world world, const double direction[3], const doubl
     double n = sqrt(direction[0] * direction[0] + direction[1] * direction[1] + direction[2] * direction[2]);
     if (!(n > 0) || !isfinite(n)) return false;
     for (int k = 0; k < 3; k++) a->scene.sun.direction[k] = direction[k] / n;
+    a->scene.sun.has_time = false; /* the direction given wins over a scene's time of day */
+    /* colour and intensity are applied at draw time (views are baked per unit I0): no bake */
     if (irradiance)
         for (int k = 0; k < 3; k++) a->scene.sun.irradiance[k] = irradiance[k] >= 0 ? irradiance[k] : 0;
-    a->sun_dirty = true;
-    a->bake_dir[0] = 0; /* baked views of the old sun no longer match */
+    /* a new direction is a change of light: the runtime relights from the kept grids and keeps
+     * every drawn cloud on screen meanwhile (docs/time_of_day.md); no reload, no log, no allocation */
+    if (a->m) cu_clouds_set_sun(a->m, a->scene.sun.direction);
     return true;
 }
 
@@ -580,15 +582,6 @@ cumulus_result cumulus_update(cumulus_world world, double dt, const cumulus_came
     }
     hot_reload_check(a, dt);
     if (!a->has_scene || !a->m) return CUMULUS_OK;
-    if (a->sun_dirty) {
-        cu_error err = {0};
-        a->sun_dirty = false;
-        /* the runtime re-bakes every cloud (the sun is in every bake hash) without a rebuild */
-        if (!module_reload(a, &a->scene, &err) && module_build(a, &err)) {
-            api_error(a, "%s", err.msg);
-            return (cumulus_result)err.status;
-        }
-    }
     cumulus_camera c = a->has_cam ? a->cam : (cumulus_camera){.fov = a->scene.camera.fov};
     if (!a->has_cam) {
         memcpy(c.eye, a->scene.camera.eye, sizeof c.eye);
@@ -652,6 +645,7 @@ bool cumulus_query_cloud(cumulus_world world, cumulus_cloud cloud, cumulus_cloud
     const cu_cloud_views_c *v = cu_get(a->w, p->e, a->comp.views);
     const cu_blend_c *b = cu_get(a->w, p->e, a->comp.blend);
     if (c) info->radius = c->radius;
+    if (a->m) cu_clouds_lit_sun(a->m, p->e, info->lit_sun);
     if (v) {
         static const cumulus_cloud_state map[] = {CUMULUS_CLOUD_PENDING, CUMULUS_CLOUD_PREVIEW, CUMULUS_CLOUD_READY,
                                                   CUMULUS_CLOUD_FAILED};

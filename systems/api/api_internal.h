@@ -34,7 +34,6 @@ typedef struct api_world {
     struct timespec mtime;
     double reload_wait;        /* seconds until the next mtime check */
     char bake_dir[1100];       /* the last cumulus_bake output, reloaded on rebuilds */
-    bool sun_dirty;
 
     cu_world *w;
     cu_clouds *m;

@@ -21,7 +21,10 @@ typedef struct bake_job {
     int set;        /* index into m->sets at submit (a hint: a reload may move or remove the set) */
     uint32_t uid;   /* the set's uid: what delivery looks it up by */
     char cloud[CU_NAME_MAX]; /* its name, for the events of a set removed meanwhile */
-    int slot;       /* -1: prepare; -2: preview; 0..n-1 ring; n under; n+1 transmittance */
+    int slot;       /* -1: prepare; -2: preview; -3: relight; 0..n-1 ring; n under; n+1 transmittance */
+    bool relit;     /* a view of a new light field for a slot already shown (cross-fades in) */
+    bool relight_work; /* counted in m->relight_inflight until delivered */
+    cu_v3 lit;      /* the sun direction of its light (views: cv's; prepare, relight: j->sun's) */
     uint32_t gen;   /* the set's generation at submit: a result of an older one is dropped */
     double t_submit;
     /* worker inputs (copied at submit) */
@@ -68,6 +71,15 @@ static cu_status job_run(cu_job_ctx *ctx, void *data) {
         cu_cloud_volume_unload(&cv);
         return st;
     }
+    if (j->slot == -3) {
+        /* a new sun: a new light field for the kept voxel grid (docs/time_of_day.md) */
+        j->cv_out = calloc(1, sizeof *j->cv_out);
+        if (!j->cv_out) {
+            cu_error_set(&ctx->err, CU_EXIT_IO, "CLOUDS: out of memory");
+            return CU_EXIT_IO;
+        }
+        return cu_cloud_volume_relight(j->cv_out, j->cv, &j->desc, &j->s, &j->sun, j->threads, j->generic_loop, NULL, &ctx->err);
+    }
     if (j->slot < 0) {
         j->cv_out = calloc(1, sizeof *j->cv_out);
         if (!j->cv_out) {
@@ -86,6 +98,7 @@ static cu_status job_run(cu_job_ctx *ctx, void *data) {
 }
 
 static void job_free(bake_job *j) {
+    if (j->relight_work) j->m->relight_inflight--;
     if (j->cv_out) {
         cu_cloud_volume_unload(j->cv_out);
         free(j->cv_out);
@@ -97,6 +110,7 @@ static void job_free(bake_job *j) {
 }
 
 static const char *job_kind(const bake_job *j) {
+    if (j->slot == -3) return "relight";
     if (j->slot == -2) return "preview";
     if (j->slot == -1) return "prepare";
     return "view";
@@ -134,6 +148,15 @@ static bool deliver_stale(cu_clouds *m, bake_job *j, const char *why) {
 }
 
 static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c, cu_entity e);
+static void relight_pass(cu_clouds *m);
+
+/* A delivered job no longer reads its volume: the set's current one, or a retired one (a relight
+ * replaced it, or an edit) freed with its last reader. */
+static void release_cv(cu_clouds *m, cu_view_set *vs, const bake_job *j) {
+    if (!j->cv) return;
+    if (j->cv == vs->cv) vs->cv_users--;
+    else retired_release(m, j->cv);
+}
 
 /* Store img into slot k at a level (1 preview, 2 full): the texture is swapped in here, on the
  * main thread, so it shows from the next frame on. */
@@ -149,8 +172,11 @@ static void slot_store_level(cu_clouds *m, cu_view_set *vs, int k, cu_image *img
              CU_EVF_STR("state", vs->state == CU_VIEWS_FULL ? "full" : "preview"));
 }
 
-/* Free the volume once nothing in flight can read it. */
-static void maybe_unload(cu_view_set *vs) {
+static bool stale_light(const cu_clouds *m, const cu_view_set *vs, int k, cu_v3 sun);
+
+/* Free the volume once nothing in flight can read it (its light only, while slots still wait to
+ * be relit through it: docs/time_of_day.md). */
+static void maybe_unload(cu_clouds *m, cu_view_set *vs) {
     if (vs->inflight > 0 || !vs->cv) return;
     bool all = true;
     for (int k = 0; k < vs->n + 2; k++) {
@@ -159,10 +185,48 @@ static void maybe_unload(cu_view_set *vs) {
             all = false;
     }
     if (!all && vs->prep == PREP_READY) return;
+    if (all && vs->prep == PREP_READY && vs->cv_lit) {
+        /* while some slot's lighting is off, the light field stays: the next views are cast through
+         * it (freed at once, a relight that took longer than the sun needs to move the relight
+         * angle was never used, and the set relit for ever without casting a view) */
+        cu_v3 sun = cu_v3_norm(m->sun);
+        for (int k = 0; k < vs->n + 2; k++)
+            if (stale_light(m, vs, k, sun)) return;
+    }
+    if (all && vs->prep == PREP_READY) {
+        /* every view is baked: the light goes, the grid stays for a new sun (docs/time_of_day.md) */
+        cu_cloud_volume_unlight(vs->cv);
+        vs->cv_lit = false;
+        return;
+    }
     cu_cloud_volume_unload(vs->cv);
     free(vs->cv);
     vs->cv = NULL;
+    vs->cv_lit = false;
     if (vs->prep == PREP_READY && !all) vs->prep = PREP_NONE;
+}
+
+/* The entity the dispatch last baked set vs for, with its Cloud, or NULL. */
+static const cu_cloud_c *dispatch_cloud(cu_clouds *m, const cu_view_set *vs, cu_entity *e) {
+    e->id = vs->dispatch_entity;
+    return e->id && cu_entity_alive(m->world, *e) ? cu_get(m->world, *e, m->c.cloud) : NULL;
+}
+
+/* A relight job delivered: its light field replaces the set's (the old one is retired while view
+ * jobs still read it); view jobs still queued for an older light are superseded (cancelled and
+ * submitted again for this one), then the views go out. */
+static void relight_done(cu_clouds *m, cu_view_set *vs, bake_job *j) {
+    cu_clouds_retire_volume(m, vs);
+    vs->cv = j->cv_out;
+    j->cv_out = NULL;
+    vs->cv_lit = true;
+    vs->cv_sun = j->lit;
+    m->stats.relights++;
+    for (int k = 0; k < vs->n + 2; k++) {
+        cu_view_slot *sl = &vs->slots[k];
+        if (sl->busy && sl->job.id && cu_jobs_state(sl->job) == CU_JOB_PENDING && cu_jobs_cancel(sl->job))
+            m->stats.superseded++; /* its drop frees the slot for the dispatch below */
+    }
 }
 
 static void job_done(cu_job job, cu_job_state state, void *data, const cu_error *err) {
@@ -172,12 +236,22 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
     if (deliver_stale(m, j, "stale")) return;
     cu_view_set *vs = &m->sets[j->set];
     vs->inflight--;
-    if (j->cv) vs->cv_users--;
+    release_cv(m, vs, j);
     m->jobs_moved++;
     CU_EVENT(CU_EV_BAKE_DONE, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
              CU_EVF_INT("slot", j->slot), CU_EVF_INT("generation", j->gen),
              CU_EVF_BOOL("ok", state == CU_JOB_DONE), CU_EVF_NUM("ms", 1000 * (cu_wall_seconds() - j->t_submit)));
-    if (j->slot == -2) {
+    if (j->slot == -3) {
+        vs->relight = 0;
+        if (state == CU_JOB_DONE && !m->destroying) {
+            relight_done(m, vs, j);
+            cu_entity de;
+            const cu_cloud_c *dc = dispatch_cloud(m, vs, &de);
+            if (dc && !m->d.no_bake && cu_jobs_valid()) dispatch_set(m, j->set, dc, de);
+        } else if (state != CU_JOB_DONE) {
+            CU_WARN("CLOUDS", "cloud '%s': relight failed: %s", vs->desc.name, err && err->msg[0] ? err->msg : "?");
+        }
+    } else if (j->slot == -2) {
         vs->preview = 2;
         if (state == CU_JOB_DONE && !m->destroying) {
             for (int i = 0; i < j->pcount; i++) {
@@ -186,6 +260,7 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
                 bool busy = sl->busy;
                 slot_store_level(m, vs, j->pslots[i], &j->pimg[i], 1);
                 sl->busy = busy;
+                sl->lit = j->lit;
             }
         } else if (state != CU_JOB_DONE) {
             CU_WARN("CLOUDS", "cloud '%s': preview failed: %s", vs->desc.name, err && err->msg[0] ? err->msg : "?");
@@ -194,8 +269,12 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
         if (state == CU_JOB_DONE && !m->destroying) {
             vs->cv = j->cv_out;
             j->cv_out = NULL;
+            vs->cv_lit = true;
+            vs->cv_sun = j->lit;
+            m->stats.voxelisations++;
             vs->radius = vs->cv->radius;
-            cu_bake_shadow_map_place(&vs->desc, vs->cv->radius, vs->cv->sun_world, cu_clouds_plan_trans_res(m, vs), &vs->sm);
+            if (vs->slots[vs->n + 1].state != SLOT_READY) /* else: the shown map's until a new one comes */
+                cu_bake_shadow_map_place(&vs->desc, vs->cv->radius, vs->cv->sun_world, cu_clouds_plan_trans_res(m, vs), &vs->sm);
             vs->has_sm = true;
             vs->prep = PREP_READY;
             /* the views go out now rather than at the next frame's dispatch: the worker would sit
@@ -209,17 +288,30 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
                 CU_ERROR("CLOUDS", "cloud '%s': bake failed: %s", vs->desc.name, err && err->msg[0] ? err->msg : "?");
         }
     } else if (state == CU_JOB_DONE && !m->destroying) {
-        vs->slots[j->slot].busy = false;
-        slot_store_level(m, vs, j->slot, &j->img, 2);
+        cu_view_slot *sl = &vs->slots[j->slot];
+        sl->busy = false;
+        sl->job = (cu_job){0};
+        if (j->slot == vs->n + 1) vs->sm = j->sm; /* the map and its placement change together */
+        if (j->relit && sl->state == SLOT_READY && sl->level >= 2) {
+            cu_clouds_slot_store_relit(m, vs, j->slot, &j->img, j->lit);
+            m->stats.relit_views++;
+            cu_clouds_set_refresh(vs);
+        } else {
+            slot_store_level(m, vs, j->slot, &j->img, 2);
+            sl->lit = j->lit;
+        }
     } else {
         vs->slots[j->slot].busy = false;
+        vs->slots[j->slot].job = (cu_job){0};
         if (vs->slots[j->slot].state != SLOT_READY) vs->slots[j->slot].state = SLOT_FAILED;
         else vs->slots[j->slot].level = 2; /* keep the preview, bake no further */
         CU_ERROR("CLOUDS", "cloud '%s': view %d failed: %s", vs->desc.name, j->slot, err && err->msg[0] ? err->msg : "?");
     }
     cu_clouds_set_refresh(vs);
-    maybe_unload(vs);
+    maybe_unload(m, vs);
+    bool rw = j->relight_work;
     job_free(j);
+    if (rw) relight_pass(m); /* keep the relight pipeline full (not a frame later) */
 }
 
 static void job_drop(cu_job job, void *data) {
@@ -228,17 +320,19 @@ static void job_drop(cu_job job, void *data) {
     if (deliver_stale(j->m, j, "cancelled")) return;
     cu_view_set *vs = &j->m->sets[j->set];
     vs->inflight--;
-    if (j->cv) vs->cv_users--;
+    release_cv(j->m, vs, j);
     j->m->jobs_moved++;
     CU_EVENT(CU_EV_BAKE_CANCELLED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
              CU_EVF_INT("slot", j->slot), CU_EVF_INT("generation", j->gen), CU_EVF_STR("why", "cancelled"));
-    if (j->slot == -2) vs->preview = 0;
+    if (j->slot == -3) vs->relight = 0;
+    else if (j->slot == -2) vs->preview = 0;
     else if (j->slot < 0) vs->prep = PREP_NONE;
     else {
         vs->slots[j->slot].busy = false;
+        vs->slots[j->slot].job = (cu_job){0};
         if (vs->slots[j->slot].state == SLOT_QUEUED) vs->slots[j->slot].state = SLOT_EMPTY;
     }
-    maybe_unload(vs);
+    maybe_unload(j->m, vs);
     job_free(j);
 }
 
@@ -261,14 +355,26 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     j->sun = vs->sun;
     j->threads = m->d.bake_threads > 0 ? m->d.bake_threads : 1;
     j->generic_loop = m->d.generic_loop;
+    /* relight work (docs/time_of_day.md) is what a moving sun waits for: it takes every core
+     * unless bake_threads says otherwise (the same bytes for any count) */
+    if (m->d.bake_threads <= 0 && (slot == -3 || (slot >= 0 && vs->slots[slot].state == SLOT_READY && vs->slots[slot].level >= 2)))
+        j->threads = cu_cpu_count();
     if (slot < 0) {
         if (!cu_reflect_copy(&cu_type_cloud, &j->desc, &vs->desc)) {
             free(j);
             return false;
         }
         j->has_desc = true;
+        /* a new light field is made for the true sun (docs/time_of_day.md) */
+        j->sun.direction[0] = m->sun.x;
+        j->sun.direction[1] = m->sun.y;
+        j->sun.direction[2] = m->sun.z;
+        j->lit = cu_v3_norm(m->sun);
+        if (slot == -3) j->cv = vs->cv; /* the relight reads its grid */
     } else {
         j->cv = vs->cv;
+        j->lit = vs->cv_sun;
+        j->relit = vs->slots[slot].state == SLOT_READY && vs->slots[slot].level >= 2;
     }
     if (slot == -2) {
         /* the front view and its neighbours for the current observer, at preview resolution */
@@ -317,11 +423,13 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
         }
         cu_bake_view_reduce(&j->view, cu_clouds_plan_view_res(m, vs)); /* the plan's resolution */
     } else if (slot == vs->n + 1) {
-        j->sm = vs->sm;
+        /* placed for the sun of the light it is cast through; it replaces vs->sm with the map */
+        cu_bake_shadow_map_place(&vs->desc, vs->radius, vs->cv->sun_world, cu_clouds_plan_trans_res(m, vs), &j->sm);
     }
     cu_job h = cu_jobs_submit(&(cu_job_desc){.run = job_run, .done = job_done, .drop = job_drop, .data = j,
                                              .priority = priority, .key = cu_clouds_set_key(m, vs),
-                                             .name = slot == -2 ? "cloud_preview" : slot < 0 ? "cloud_prepare" : "cloud_view"});
+                                             .name = slot == -3 ? "cloud_relight" : slot == -2 ? "cloud_preview"
+                                                     : slot < 0 ? "cloud_prepare" : "cloud_view"});
     if (!h.id) {
         job_free(j);
         return false;
@@ -329,10 +437,19 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     vs->inflight++;
     if (j->cv) vs->cv_users++;
     m->jobs_moved++;
-    if (slot == -2) vs->preview = 1;
+    if (slot == -3 || j->relit || (slot == -1 && vs->ready_ring > 0)) {
+        j->relight_work = true; /* counted by the relight scheduler */
+        m->relight_inflight++;
+    }
+
+    if (slot == -3) {
+        vs->relight = 1;
+        vs->relight_sun = j->lit;
+    } else if (slot == -2) vs->preview = 1;
     else if (slot < 0) vs->prep = PREP_QUEUED;
     else {
         vs->slots[slot].busy = true;
+        vs->slots[slot].job = h;
         if (vs->slots[slot].state == SLOT_EMPTY) vs->slots[slot].state = SLOT_QUEUED;
     }
     CU_EVENT(CU_EV_BAKE_QUEUED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
@@ -345,6 +462,119 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
 /* Whether slot k still needs its full-resolution bake. */
 static bool needs_full(const cu_view_slot *sl) {
     return !sl->busy && (sl->state == SLOT_EMPTY || (sl->state == SLOT_READY && sl->level < 2));
+}
+
+/* Slot k is shown and lit for a sun more than the relight angle from the true one. */
+static bool stale_light(const cu_clouds *m, const cu_view_set *vs, int k, cu_v3 sun) {
+    const cu_view_slot *sl = &vs->slots[k];
+    return sl->state == SLOT_READY && sl->level >= 2 && cu_v3_dot(sl->lit, sun) < m->relight_cos &&
+           cu_clouds_slot_planned(m, vs, k);
+}
+
+/* ... and can be relit now (no job in flight for it, not cross-fading). */
+static bool needs_relight(const cu_clouds *m, const cu_view_set *vs, int k, cu_v3 sun) {
+    return !vs->slots[k].busy && !vs->slots[k].fading && stale_light(m, vs, k, sun);
+}
+
+/* The angle in degrees between two unit vectors. */
+static double angle_between(cu_v3 a, cu_v3 b) { return acos(fmax(-1.0, fmin(1.0, cu_v3_dot(a, b)))) / CU_DEG; }
+
+/* Time of day (docs/time_of_day.md): what set vs would relight next, and how much it matters.
+ * Its next item: a drawn layer (what the entity's Blend draws) whose lighting is off, cast through
+ * the newest light field when that is nearer the sun than the layer's own by half the relight
+ * angle or more; else a relight job (a light field for the true sun from the kept grid) when its
+ * light field is more than the relight angle off and none is in flight; else, the same way as the
+ * drawn layers, the under view and the transmittance map, then the ring by angular distance from
+ * the front (so a relight and the views of the previous one overlap). *slot = -3 (relight), a slot, or -4 (nothing to submit now).
+ * The score: the lag (degrees) of its worst stale drawn layer (a quarter of its worst stale slot's
+ * when none is drawn), times 1 + 0.05·its angular size (100·radius/distance, at most 99) for a
+ * visible cloud, 0.1 for a culled one: the scheduler takes the largest, so the lag decides and near
+ * and large clouds go first among those that lag alike (by size alone a large near cloud, relit
+ * again and again, starved the small far ones: docs/time_of_day.md). */
+static double relight_next(const cu_clouds *m, int si, int *slot, int *priority) {
+    const cu_view_set *vs = &m->sets[si];
+    *slot = -4;
+    *priority = 0;
+    cu_entity e = {vs->dispatch_entity};
+    if (!e.id || vs->seen_frame != m->frame || vs->prep == PREP_FAILED || !vs->slots) return 0;
+    const cu_cloud_c *c = cu_entity_alive(m->world, e) ? cu_get(m->world, e, m->c.cloud) : NULL;
+    const cu_blend_c *b = c ? cu_get(m->world, e, m->c.blend) : NULL;
+    if (!c) return 0;
+    cu_v3 sun = cu_v3_norm(m->sun);
+    bool shown = b && b->visible;
+    int drawn[5], nd = 0;
+    if (shown) {
+        for (int k = 0; k < 3; k++)
+            if (b->weight[k] > 0 && b->view[k] >= 0 && b->view[k] < vs->n) drawn[nd++] = b->view[k];
+        if (b->under_weight > 0) drawn[nd++] = vs->n;
+        int sk = cu_clouds_shadow_slot(m, vs);
+        if (sk >= 0) drawn[nd++] = sk;
+    }
+    double lag_drawn = 0, lag_any = 0;
+    for (int k = 0; k < vs->n + 2; k++) {
+        if (!stale_light(m, vs, k, sun)) continue;
+        double a = angle_between(vs->slots[k].lit, sun);
+        lag_any = fmax(lag_any, a);
+        for (int q = 0; q < nd; q++)
+            if (drawn[q] == k) lag_drawn = fmax(lag_drawn, a);
+    }
+    if (lag_any == 0) return 0;
+    double dist = cu_v3_len(cu_v3_sub(cu_v3_from(c->center), m->eye));
+    double size = dist > 0 ? fmin(99, 100 * c->radius / dist) : 99;
+    double score = (lag_drawn > 0 ? lag_drawn : 0.25 * lag_any) * (shown ? 1 + 0.05 * size : 0.1);
+    int base = (shown ? 2300 : 1500) + (int)size;
+    if (!vs->cv) { /* views from a bake folder: voxelise first (the prepare job lights for this sun) */
+        if (vs->prep == PREP_NONE) { *slot = -1; *priority = base; }
+        return score;
+    }
+    if (vs->prep != PREP_READY || vs->inflight >= m->inflight_cap) return score;
+    double cv_off = vs->cv_lit ? angle_between(vs->cv_sun, sun) : 180, gain = 0.5 * acos(m->relight_cos) / CU_DEG;
+#define RELIGHT_OK(k) (vs->cv_lit && needs_relight(m, vs, (k), sun) && angle_between(vs->slots[(k)].lit, sun) - cv_off >= gain)
+    /* the drawn layers through the light field there is (when it brings them nearer), then the
+     * next light field: with a sun that moves during a relight the newest field is always a little
+     * off, and relighting first would never cast a view */
+    for (int q = 0; q < nd; q++)
+        if (RELIGHT_OK(drawn[q])) { *slot = drawn[q]; *priority = base + 50; return score; }
+    if ((!vs->cv_lit || cu_v3_dot(vs->cv_sun, sun) < m->relight_cos) && !vs->relight) {
+        *slot = -3;
+        *priority = base;
+        return score;
+    }
+    if (!vs->cv_lit) return score;
+    for (int k = vs->n; k < vs->n + 2; k++)
+        if (RELIGHT_OK(k)) { *slot = k; *priority = base - 100; return score; }
+    double dx = m->eye.x - c->center[0], dz = m->eye.z - c->center[2];
+    double phi = (dx == 0 && dz == 0) ? 0 : atan2(dz, dx) / CU_DEG;
+    if (!isfinite(phi)) phi = 0;
+    double f = phi / (360.0 / vs->n), bd = 1e300;
+    for (int k = 0; k < vs->n; k++) {
+        if (!RELIGHT_OK(k)) continue;
+        double d = fmod(fabs(k - f), (double)vs->n);
+        if (vs->n - d < d) d = vs->n - d;
+        if (d < bd) { bd = d; *slot = k; }
+    }
+#undef RELIGHT_OK
+    if (*slot >= 0) *priority = base - 200 - (int)fmin(bd, 99);
+    return score;
+}
+
+/* The relight scheduler: while fewer than threads + 1 relight jobs and relit views are in flight,
+ * submit the next item of the set with the largest score (relight_next). Jobs are submitted only
+ * when a worker is about to be free, so the choice follows the lag as it grows (a queued job's
+ * priority could not). Runs after each dispatch and each relight delivery. */
+static void relight_pass(cu_clouds *m) {
+    if (m->d.no_bake || !cu_jobs_valid() || m->destroying) return;
+    int cap = cu_jobs_threads() + 1;
+    for (int guard = 0; m->relight_inflight < cap && guard < 64; guard++) {
+        int best = -1, bslot = -4, bprio = 0;
+        double bscore = 0;
+        for (int i = 0; i < m->set_count; i++) {
+            int slot, prio;
+            double sc = relight_next(m, i, &slot, &prio);
+            if (slot != -4 && sc > bscore) { bscore = sc; best = i; bslot = slot; bprio = prio; }
+        }
+        if (best < 0 || !submit(m, best, bslot, bprio)) break;
+    }
 }
 
 /* Submit what set vs misses, nearest to the observer first. */
@@ -424,9 +654,30 @@ static uint64_t sets_epoch(const cu_clouds *m) {
     return h;
 }
 
+/* Cross-fades whose time is up end (their old layer is released), drawn or not. */
+static void end_fades(cu_clouds *m) {
+    bool any = false;
+    for (int i = 0; i < m->set_count; i++) {
+        cu_view_set *vs = &m->sets[i];
+        for (int k = 0; vs->slots && k <= vs->n && k < vs->n + 2; k++) {
+            cu_view_slot *sl = &vs->slots[k];
+            if (!sl->fading) continue;
+            if (m->time - sl->fade_t0 >= m->fade_time) {
+                cu_clouds_slot_fade_end(m, vs, k);
+                m->dispatch_idle = false; /* the slot may be relit again */
+            } else {
+                any = true;
+            }
+        }
+    }
+    m->fades = any;
+}
+
 void cu_clouds_dispatch_run(cu_iter *it) {
     cu_clouds *m = it->user;
     bool can_bake = !m->d.no_bake && cu_jobs_valid() && !m->destroying;
+    if (isfinite(it->dt) && it->dt > 0) m->time += it->dt;
+    if (m->fades) end_fades(m);
     uint64_t epoch = sets_epoch(m);
     int count = cu_component_count(it->world, m->c.views);
     if (m->dispatch_idle && epoch == m->dispatch_epoch && count == m->dispatch_count) return;
@@ -454,9 +705,55 @@ void cu_clouds_dispatch_run(cu_iter *it) {
         if (vs->inflight > 0) idle = false;
         else if (can_bake && vs->state != CU_VIEWS_FULL && vs->prep != PREP_FAILED) idle = false;
     }
+    if (can_bake) relight_pass(m);
+    for (int i = 0; i < m->set_count && idle; i++)
+        if (m->sets[i].seen_frame == m->frame && m->sets[i].inflight > 0) idle = false;
     m->dispatch_idle = idle;
     m->dispatch_epoch = sets_epoch(m);
     m->dispatch_count = count;
+    if (idle) m->sun_idle = m->sun;
+}
+
+void cu_clouds_set_sun(cu_clouds *m, const double dir[3]) {
+    if (!m || !dir) return;
+    cu_v3 d = cu_v3_make(dir[0], dir[1], dir[2]);
+    double n = cu_v3_len(d);
+    if (!(n > 0) || !isfinite(n)) return;
+    m->sun = d;
+    /* the idle dispatch looks again once the sun has moved a quarter of the relight angle */
+    if (cu_v3_dot(cu_v3_scale(d, 1.0 / n), cu_v3_norm(m->sun_idle)) < m->idle_cos) m->dispatch_idle = false;
+}
+
+bool cu_clouds_lit_sun(const cu_clouds *m, cu_entity e, double dir[3]) {
+    if (!m) return false;
+    const cu_cloud_views_c *v = cu_get(m->world, e, m->c.views);
+    const cu_blend_c *b = cu_get(m->world, e, m->c.blend);
+    const cu_view_set *vs = v ? cu_clouds_set_of(m, v->set) : NULL;
+    if (!vs || !b || vs->ready_ring == 0) return false;
+    /* the layer of the largest weight (the front view, or the under view from below) */
+    cu_v3 worst = cu_v3_norm(m->sun);
+    double wmax = 0;
+    bool any = false;
+    for (int k = 0; k < 4; k++) {
+        int slot = k < 3 ? b->view[k] : vs->n;
+        double w = k < 3 ? b->weight[k] : b->under_weight;
+        if (!(w > wmax) || slot < 0 || slot > vs->n || vs->slots[slot].state != SLOT_READY) continue;
+        wmax = w;
+        worst = vs->slots[slot].lit;
+        any = true;
+    }
+    if (!any) { /* a substitute stands in for the drawn slots: the nearest ready ring view's */
+        for (int d = 0; d <= vs->n / 2 && !any; d++)
+            for (int sgn = -1; sgn <= 1 && !any; sgn += 2) {
+                int k = ((b->view[0] + sgn * d) % vs->n + vs->n) % vs->n;
+                if (vs->slots[k].state == SLOT_READY) { worst = vs->slots[k].lit; any = true; }
+            }
+    }
+    if (!any) return false;
+    dir[0] = worst.x;
+    dir[1] = worst.y;
+    dir[2] = worst.z;
+    return true;
 }
 
 bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s) {
