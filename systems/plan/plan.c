@@ -772,6 +772,42 @@ cu_status cu_plan_calibrate(const cu_scene *scene, const char *tmp_dir, int voxe
 
 static const char *yes(bool b) { return b ? "yes" : "no"; }
 
+/* ---- shares and fields (docs/plan.md "Shares and cloud fields") ------------------------------- */
+
+/* The baked set cloud i is drawn with: its own or its source's; -1 when it has none. */
+static int set_of(const cu_plan *p, int i) {
+    const cu_plan_cloud *c = &p->clouds[i];
+    int r = c->source >= 0 ? c->source : i;
+    return p->clouds[r].products ? r : -1;
+}
+
+/* Per field: its clouds, the sets they are drawn with, the clouds that draw another's set; and
+ * what the variations cost (each height level, each yaw step: one set per template). */
+typedef struct field_sum { int clouds, sets, shared, templates, bound; char cost[200]; } field_sum;
+
+static field_sum field_summary(const cu_plan *p, const cu_scene *s, int k, int *mark) {
+    field_sum o = {0};
+    const cu_cloud_field *f = &s->fields[k];
+    for (int i = 0; i < s->cloud_count; i++) mark[i] = 0;
+    for (int i = 0; i < s->cloud_count; i++) {
+        if (s->clouds[i].field != k + 1) continue;
+        o.clouds++;
+        int r = set_of(p, i);
+        if (r < 0) continue;
+        if (r != i) o.shared++;
+        if (!mark[r]) o.sets++;
+        mark[r] = 1;
+    }
+    o.templates = f->template_count + f->cloud_count;
+    double l = hypot(s->sun.direction[0], s->sun.direction[2]);
+    bool zenith = l < 1e-9;
+    o.bound = o.templates * f->heights * (zenith ? 1 : f->yaws);
+    snprintf(o.cost, sizeof o.cost,
+             "%d templates x %d heights x %d yaws: each height is one set per template%s", o.templates, f->heights,
+             f->yaws, zenith ? "; yaw steps share the set under a zenith sun" : ", each yaw step too (the sun is not at the zenith)");
+    return o;
+}
+
 static cJSON *arr3(const double v[3]) { return cJSON_CreateDoubleArray(v, 3); }
 
 static void add_est(cJSON *o, const char *key, const cu_plan_estimate *e) {
@@ -851,6 +887,36 @@ char *cu_plan_to_json(const cu_plan *p, const cu_scene *s) {
         add_est(o, "estimate", &c->est);
         cJSON_AddItemToArray(cl, o);
     }
+    /* shares: every baked set drawn by more than one cloud, with how many draw it */
+    int *uses = calloc((size_t)(p->cloud_count ? p->cloud_count : 1), sizeof *uses);
+    cJSON *sh = cJSON_AddArrayToObject(root, "shares");
+    if (uses) {
+        for (int i = 0; i < p->cloud_count; i++) {
+            int r = set_of(p, i);
+            if (r >= 0) uses[r]++;
+        }
+        for (int i = 0; i < p->cloud_count; i++)
+            if (uses[i] > 1) {
+                cJSON *o = cJSON_CreateObject();
+                cJSON_AddStringToObject(o, "set", s->clouds[i].name);
+                cJSON_AddNumberToObject(o, "clouds", uses[i]);
+                cJSON_AddItemToArray(sh, o);
+            }
+        cJSON *fl = cJSON_AddArrayToObject(root, "fields");
+        for (int k = 0; k < s->field_count; k++) {
+            field_sum fs = field_summary(p, s, k, uses);
+            cJSON *o = cJSON_CreateObject();
+            cJSON_AddStringToObject(o, "name", s->fields[k].name);
+            cJSON_AddNumberToObject(o, "clouds", fs.clouds);
+            cJSON_AddNumberToObject(o, "templates", fs.templates);
+            cJSON_AddNumberToObject(o, "sets", fs.sets);
+            cJSON_AddNumberToObject(o, "shared", fs.shared);
+            cJSON_AddNumberToObject(o, "sets_at_most", fs.bound);
+            cJSON_AddStringToObject(o, "cost", fs.cost);
+            cJSON_AddItemToArray(fl, o);
+        }
+        free(uses);
+    }
     cJSON *tot = cJSON_AddObjectToObject(root, "totals");
     cJSON_AddNumberToObject(tot, "ring_views", p->ring_views);
     cJSON_AddNumberToObject(tot, "under_views", p->under_views);
@@ -926,5 +992,32 @@ void cu_plan_print(const cu_plan *p, const cu_scene *s, void *file) {
             p->everything.seconds > 0 ? 100.0 * ts / p->everything.seconds : 0.0, tbs,
             p->everything.texture_bytes > 0 ? 100.0 * tb / p->everything.texture_bytes : 0.0,
             p->everything.images - p->plan.images, (p->everything.pixels - p->plan.pixels) / 1e6);
+    int *uses = calloc((size_t)(p->cloud_count ? p->cloud_count : 1), sizeof *uses);
+    if (uses) {
+        int nsh = 0, ndraw = 0;
+        for (int i = 0; i < p->cloud_count; i++) {
+            int r = set_of(p, i);
+            if (r >= 0) uses[r]++;
+        }
+        for (int i = 0; i < p->cloud_count; i++)
+            if (uses[i] > 1) {
+                nsh++;
+                ndraw += uses[i];
+            }
+        if (nsh) {
+            fprintf(f, "shares: %d baked sets are drawn by %d clouds:", nsh, ndraw);
+            int shown = 0;
+            for (int i = 0; i < p->cloud_count && shown < 16; i++)
+                if (uses[i] > 1) fprintf(f, "%s %s x%d", shown++ ? "," : "", s->clouds[i].name, uses[i]);
+            fprintf(f, "%s\n", nsh > 16 ? ", ..." : "");
+        }
+        for (int k = 0; k < s->field_count; k++) {
+            field_sum fs = field_summary(p, s, k, uses);
+            fprintf(f, "field %s: %d clouds from %d templates drawn with %d baked sets (at most %d: %s); %d clouds draw "
+                       "another's set\n",
+                    s->fields[k].name, fs.clouds, fs.templates, fs.sets, fs.bound, fs.cost, fs.shared);
+        }
+        free(uses);
+    }
     fprintf(f, "estimates: %s (%d threads)\n", p->costs.source ? p->costs.source : "", p->costs.threads);
 }

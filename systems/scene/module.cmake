@@ -15,6 +15,7 @@ add_library(cu_scene STATIC
   systems/scene/scene_io.c
   systems/scene/scene_check.c
   systems/scene/scene_path.c
+  systems/scene/scene_fields.c
   ${CU_SCENE_DEFAULT_C})
 cu_module_include(cu_scene systems/scene)
 target_link_libraries(cu_scene PUBLIC cu_doc cu_ecs cu_core Threads::Threads m PRIVATE PkgConfig::CJSON)

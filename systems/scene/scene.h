@@ -111,7 +111,36 @@ typedef struct cu_cloud_desc {
     cu_bake_settings bake;
     bool has_phase;       /* the cloud overrides "phase" */
     cu_phase_desc phase;
+    int field;            /* not a key: 0 = written in the file, k + 1 = made by fields[k] (never saved) */
 } cu_cloud_desc;
+
+/* Cloud fields (docs/scene.md "Cloud fields"): many clouds scattered from a few templates. */
+#define CU_FIELD_MAX_CLOUDS 10000   /* clouds one field makes at most */
+#define CU_FIELD_MAX_TEMPLATES 64
+#define CU_FIELD_MAX_HEIGHTS 64
+
+typedef struct cu_field_template {
+    char cloud[CU_NAME_MAX];  /* name of a cloud of the scene */
+} cu_field_template;
+
+typedef struct cu_field_area {
+    double min[2], max[2];    /* x, z of the corners */
+} cu_field_area;
+
+typedef struct cu_cloud_field {
+    char name[CU_NAME_MAX];   /* its clouds are named NAME-0000, NAME-0001, ... */
+    cu_field_template *templates; /* scene clouds used as templates (they stay in the scene) */
+    int template_count;
+    cu_cloud_desc *clouds;    /* templates given inline (not drawn themselves) */
+    int cloud_count;
+    unsigned seed;            /* same seed, same clouds on every machine */
+    int count;                /* clouds to make (0: by coverage) */
+    double coverage;          /* else: fraction of the area covered by the clouds' footprints */
+    cu_field_area area;       /* where the centres lie (x, z) */
+    double altitude[2];       /* band of the centres' heights */
+    int heights;              /* shared heights per template in the band (default 1: its middle) */
+    int yaws;                 /* yaw steps of 360°/yaws (default 1: the template's yaw) */
+} cu_cloud_field;
 
 typedef struct cu_camera_bounds {
     double min[3], max[3]; /* allowed eye positions */
@@ -139,15 +168,17 @@ typedef struct cu_scene {
     int shadows;           /* cu_shadow_mode */
     cu_bake_settings bake;
     cu_runtime_desc runtime;
-    cu_cloud_desc *clouds;
+    cu_cloud_desc *clouds;    /* the file's clouds, then those the fields make (cloud.field > 0) */
     int cloud_count;
+    cu_cloud_field *fields;
+    int field_count;
     cu_camera_desc camera;
     char path[1024];       /* file it was loaded from ("" = embedded/memory); not saved */
 } cu_scene;
 
 /* Reflection tables (scene_types.c). */
 extern const cu_type cu_type_scene, cu_type_sun, cu_type_terrain, cu_type_bake, cu_type_phase,
-    cu_type_cloud, cu_type_ellipsoid, cu_type_camera, cu_type_runtime;
+    cu_type_cloud, cu_type_ellipsoid, cu_type_camera, cu_type_runtime, cu_type_cloud_field;
 
 /* Load from a file / from memory (name is used in messages). On failure returns CU_EXIT_INPUT
  * (or CU_EXIT_IO) and err->msg is "file:line:col: what is wrong". Unknown keys are warnings
@@ -161,6 +192,18 @@ const char *cu_scene_default_text(void);
 char *cu_scene_to_json(const cu_scene *s); /* malloc'd; caller frees */
 cu_status cu_scene_save_file(const cu_scene *s, const char *path, cu_error *err); /* atomic */
 void cu_scene_free(cu_scene *s);
+/* Cloud fields (scene_fields.c, the one place fields become clouds). cu_scene_fields_expand
+ * drops the clouds fields made before (cloud.field > 0) and makes them again from s->fields, after
+ * the file's clouds; loading calls it. NULL when fine, else the key to blame (of fields[*bad],
+ * "" for the field itself; "templates" with *sub the template's index) with the message in msg. */
+const char *cu_scene_fields_expand(cu_scene *s, int *bad, int *sub, char *msg, size_t cap);
+/* Horizontal area of a cloud's footprint (the union of its ellipsoids' xz ellipses), m². */
+double cu_cloud_footprint_area(const cu_cloud_desc *c);
+/* The template clouds of field f in order: named ones (scene clouds), then inline ones; NULL for
+ * an index past them or a name that is not in the scene. */
+const cu_cloud_desc *cu_field_template_cloud(const cu_scene *s, const cu_cloud_field *f, int t);
+/* Clouds the file itself holds (cloud.field == 0). */
+int cu_scene_authored_clouds(const cu_scene *s);
 /* The bake settings that apply to cloud i (the cloud's override or the scene's). */
 cu_bake_settings cu_scene_cloud_bake(const cu_scene *s, int i);
 /* Default values (resolved through reflection). */

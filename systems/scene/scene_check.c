@@ -119,6 +119,31 @@ static void check_unique_names(const cu_doc_check *c, const cu_scene *s) {
     cu_doc_check_fail(c, nm, key, "duplicate cloud name \"%s\" (also clouds[%d])", s->clouds[dup].name, first);
 }
 
+/* The fields become clouds (scene_fields.c); a problem is reported at the key it names. */
+static void expand_fields(const cu_doc_check *c, cu_scene *s) {
+    char msg[300];
+    int bad, sub;
+    const char *key = cu_scene_fields_expand(s, &bad, &sub, msg, sizeof msg);
+    if (!key) return;
+    const cu_doc_node *arr = cu_doc_check_child(c, "fields");
+    const cu_doc_node *el = arr ? cu_doc_element(arr, bad) : NULL;
+    cu_doc_check ec = {c->loader, el};
+    const cu_doc_node *at = el;
+    char path[96];
+    if (strcmp(key, "templates") == 0) {
+        const cu_doc_node *ta = el ? cu_doc_check_child(&ec, "templates") : NULL;
+        const cu_doc_node *te = ta ? cu_doc_element(ta, sub) : NULL;
+        cu_doc_check tc = {c->loader, te};
+        at = te ? cu_doc_check_child(&tc, "cloud") : NULL;
+        snprintf(path, sizeof path, "fields[%d].templates[%d].cloud", bad, sub);
+    } else {
+        if (key[0] && el) at = cu_doc_check_child(&ec, key);
+        if (!at) at = el;
+        snprintf(path, sizeof path, "fields[%d]%s%s", bad, key[0] ? "." : "", key);
+    }
+    cu_doc_check_fail(c, at, path, "%s", msg);
+}
+
 const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_t cap) {
     /* the reference pattern goes to CU_BAKE_MAX_PATTERN_ORDERS; photon tracing to the table's max */
     if (b->orders > CU_BAKE_MAX_PATTERN_ORDERS && b->ms_photons == 0) {
@@ -183,5 +208,6 @@ void cu_scene_validate(const cu_doc_check *c, const cu_type *t, void *obj) {
         if (key) cu_doc_check_fail(c, cu_doc_check_child(c, key), key, "%s", msg);
     } else if (t == &cu_type_scene) {
         check_unique_names(c, obj);
+        expand_fields(c, obj);
     }
 }

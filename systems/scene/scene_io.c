@@ -146,9 +146,22 @@ void cu_scene_free(cu_scene *s) {
 /* ------------------------------------------------------------------------------------------ */
 /* Canonical save                                                                              */
 
+/* The file keeps its fields, not the clouds they make: those are left out of the copy written. */
 char *cu_scene_to_json(const cu_scene *s) {
-    cu_doc_hooks h = scene_hooks(s);
-    return cu_doc_to_json(&cu_type_scene, s, &h);
+    cu_scene w = *s;
+    cu_cloud_desc *own = NULL;
+    if (s->field_count > 0 && s->cloud_count > 0) {
+        own = malloc(sizeof *own * (size_t)s->cloud_count);
+        if (!own) return NULL;
+        w.cloud_count = 0;
+        for (int i = 0; i < s->cloud_count; i++)
+            if (!s->clouds[i].field) own[w.cloud_count++] = s->clouds[i];
+        w.clouds = own;
+    }
+    cu_doc_hooks h = scene_hooks(&w);
+    char *text = cu_doc_to_json(&cu_type_scene, &w, &h);
+    free(own);
+    return text;
 }
 
 cu_status cu_scene_save_file(const cu_scene *s, const char *path, cu_error *err) {

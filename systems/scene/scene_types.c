@@ -154,6 +154,31 @@ static const cu_field runtime_fields[] = {
 };
 CU_TYPE(cu_type_runtime, cu_runtime_desc, "runtime", runtime_fields);
 
+static const cu_field field_template_fields[] = {
+    CU_FIELD_STR(cu_field_template, "cloud", cloud, CU_NAME_MAX, CU_FIELD_REQUIRED, "name of a cloud of the scene used as a template"),
+};
+CU_TYPE(cu_type_field_template, cu_field_template, "field template", field_template_fields);
+
+static const cu_field field_area_fields[] = {
+    CU_FIELD_NUM(cu_field_area, "min", CU_F_F64, min, 2, 0, -BIG, BIG, "m", CU_FIELD_REQUIRED, "corner x, z with the smallest coordinates"),
+    CU_FIELD_NUM(cu_field_area, "max", CU_F_F64, max, 2, 0, -BIG, BIG, "m", CU_FIELD_REQUIRED, "corner x, z with the largest (each > min)"),
+};
+CU_TYPE(cu_type_field_area, cu_field_area, "field area", field_area_fields);
+
+static const cu_field cloud_field_fields[] = {
+    CU_FIELD_STR(cu_cloud_field, "name", name, CU_NAME_MAX - 8, CU_FIELD_REQUIRED, "unique field name; its clouds are named NAME-0000, NAME-0001, ..."),
+    CU_FIELD_ARRAY(cu_cloud_field, "templates", templates, template_count, cu_type_field_template, CU_FIELD_MAX_TEMPLATES, 0, "scene clouds to scatter (they stay in the scene)"),
+    CU_FIELD_ARRAY(cu_cloud_field, "clouds", clouds, cloud_count, cu_type_cloud, CU_FIELD_MAX_TEMPLATES, 0, "templates given inline (not drawn themselves; their position is ignored)"),
+    CU_FIELD_NUM(cu_cloud_field, "seed", CU_F_U32, seed, 1, 1, 0, 4294967295.0, "", 0, "placement seed (same clouds on every machine)"),
+    CU_FIELD_NUM(cu_cloud_field, "count", CU_F_I32, count, 1, 0, 0, CU_FIELD_MAX_CLOUDS, "clouds", CU_FIELD_SKIP_DEFAULT, "clouds to make (give count or coverage)"),
+    CU_FIELD_NUM(cu_cloud_field, "coverage", CU_F_F64, coverage, 1, 0, 0, 1, "", CU_FIELD_SKIP_DEFAULT, "fraction of the area covered by the clouds' footprints (give count or coverage)"),
+    CU_FIELD_SUB(cu_cloud_field, "area", area, cu_type_field_area, CU_FIELD_REQUIRED, 0, "rectangle of the clouds' centres (x, z)"),
+    CU_FIELD_NUM(cu_cloud_field, "altitude", CU_F_F64, altitude, 2, 0, -BIG, BIG, "m", CU_FIELD_REQUIRED, "lowest and highest centre height (lo <= hi)"),
+    CU_FIELD_NUM(cu_cloud_field, "heights", CU_F_I32, heights, 1, 1, 1, CU_FIELD_MAX_HEIGHTS, "", 0, "shared heights per template in the band (each one more bake per template; 1 = the band's middle)"),
+    CU_FIELD_NUM(cu_cloud_field, "yaws", CU_F_I32, yaws, 1, 1, 1, 360, "", 0, "yaw steps of 360°/yaws added to the template's (each one more bake unless the sun is at the zenith)"),
+};
+CU_TYPE(cu_type_cloud_field, cu_cloud_field, "cloud field", cloud_field_fields);
+
 static const cu_field scene_fields[] = {
     CU_FIELD_NUM(cu_scene, "version", CU_F_I32, version, 1, CU_SCENE_VERSION, CU_SCENE_VERSION, CU_SCENE_VERSION, "",
         CU_FIELD_REQUIRED, "scene file format version (this build reads 1)"),
@@ -166,6 +191,8 @@ static const cu_field scene_fields[] = {
     CU_FIELD_SUB(cu_scene, "runtime", runtime, cu_type_runtime, 0, 0, "run-time blending modes"),
     CU_FIELD_ARRAY(cu_scene, "clouds", clouds, cloud_count, cu_type_cloud, CU_MAX_CLOUDS, 0,
         "the clouds (names unique)"),
+    CU_FIELD_ARRAY(cu_scene, "fields", fields, field_count, cu_type_cloud_field, 256, 0,
+        "cloud fields: many clouds scattered from a few templates (saved as fields, not as clouds)"),
     CU_FIELD_SUB(cu_scene, "camera", camera, cu_type_camera, CU_FIELD_REQUIRED, 0, "the initial camera"),
 };
 CU_TYPE(cu_type_scene, cu_scene, "scene", scene_fields);
