@@ -477,6 +477,11 @@ static void emit_value(emitter *e, const cu_type *t, const cu_field *f, const vo
 /* Every element of a numeric or enum field equals the field's default. */
 static bool at_default(const cu_field *f, const void *obj) {
     const char *p = (const char *)obj + f->offset;
+    if (f->type == CU_F_ARRAY) { /* an array's default is empty */
+        int n;
+        memcpy(&n, (const char *)obj + f->count_offset, sizeof n);
+        return n == 0;
+    }
     for (int i = 0; i < f->count; i++) {
         double v;
         if (f->type == CU_F_I32 || f->type == CU_F_ENUM) {

@@ -8,6 +8,7 @@ cu_module_include(cu_plan systems/plan)
 target_link_libraries(cu_plan PUBLIC cu_cloud_bake cu_scene cu_core m
                       PRIVATE cu_cloud_blend cu_cloud_model PkgConfig::CJSON)
 cu_add_test(test_plan SOURCES tests/unit/test_plan.c LIBS cu_plan cu_cloud_blend PkgConfig::CJSON TIMEOUT 120)
+cu_add_test(test_fields SOURCES tests/unit/test_fields.c LIBS cu_plan LABELS scene TIMEOUT 120)
 cu_add_test(test_bake_plan SOURCES tests/unit/test_bake_plan.c LIBS cu_plan PkgConfig::CJSON TIMEOUT 120)
 if(CUMULUS_TESTS)
   add_dependencies(test_plan cumulus)

@@ -167,8 +167,8 @@ CU_TYPE(cu_type_field_area, cu_field_area, "field area", field_area_fields);
 
 static const cu_field cloud_field_fields[] = {
     CU_FIELD_STR(cu_cloud_field, "name", name, CU_NAME_MAX - 8, CU_FIELD_REQUIRED, "unique field name; its clouds are named NAME-0000, NAME-0001, ..."),
-    CU_FIELD_ARRAY(cu_cloud_field, "templates", templates, template_count, cu_type_field_template, CU_FIELD_MAX_TEMPLATES, 0, "scene clouds to scatter (they stay in the scene)"),
-    CU_FIELD_ARRAY(cu_cloud_field, "clouds", clouds, cloud_count, cu_type_cloud, CU_FIELD_MAX_TEMPLATES, 0, "templates given inline (not drawn themselves; their position is ignored)"),
+    CU_FIELD_ARRAY(cu_cloud_field, "templates", templates, template_count, cu_type_field_template, CU_FIELD_MAX_TEMPLATES, CU_FIELD_SKIP_DEFAULT, "scene clouds to scatter (they stay in the scene)"),
+    CU_FIELD_ARRAY(cu_cloud_field, "clouds", clouds, cloud_count, cu_type_cloud, CU_FIELD_MAX_TEMPLATES, CU_FIELD_SKIP_DEFAULT, "templates given inline (not drawn themselves; their position is ignored)"),
     CU_FIELD_NUM(cu_cloud_field, "seed", CU_F_U32, seed, 1, 1, 0, 4294967295.0, "", 0, "placement seed (same clouds on every machine)"),
     CU_FIELD_NUM(cu_cloud_field, "count", CU_F_I32, count, 1, 0, 0, CU_FIELD_MAX_CLOUDS, "clouds", CU_FIELD_SKIP_DEFAULT, "clouds to make (give count or coverage)"),
     CU_FIELD_NUM(cu_cloud_field, "coverage", CU_F_F64, coverage, 1, 0, 0, 1, "", CU_FIELD_SKIP_DEFAULT, "fraction of the area covered by the clouds' footprints (give count or coverage)"),
@@ -191,7 +191,7 @@ static const cu_field scene_fields[] = {
     CU_FIELD_SUB(cu_scene, "runtime", runtime, cu_type_runtime, 0, 0, "run-time blending modes"),
     CU_FIELD_ARRAY(cu_scene, "clouds", clouds, cloud_count, cu_type_cloud, CU_MAX_CLOUDS, 0,
         "the clouds (names unique)"),
-    CU_FIELD_ARRAY(cu_scene, "fields", fields, field_count, cu_type_cloud_field, 256, 0,
+    CU_FIELD_ARRAY(cu_scene, "fields", fields, field_count, cu_type_cloud_field, 256, CU_FIELD_SKIP_DEFAULT,
         "cloud fields: many clouds scattered from a few templates (saved as fields, not as clouds)"),
     CU_FIELD_SUB(cu_scene, "camera", camera, cu_type_camera, CU_FIELD_REQUIRED, 0, "the initial camera"),
 };

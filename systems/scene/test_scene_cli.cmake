@@ -22,7 +22,7 @@ endfunction()
 foreach(pair
     "syntax_error.json=4:3" "wrong_type.json=4:34" "missing_key.json=6:48" "out_of_range.json=5:15"
     "not_finite.json=5:59" "bad_version.json=2:14" "duplicate_names.json=7:14" "duplicate_key.json=6:3"
-    "zero_sun.json=3:24" "bad_enum.json=4:14")
+    "zero_sun.json=3:24" "bad_enum.json=4:14" "field_unknown_template.json=6:45")
   string(REPLACE "=" ";" kv "${pair}")
   list(GET kv 0 file)
   list(GET kv 1 where)
