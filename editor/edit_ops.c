@@ -51,17 +51,32 @@ static void globals_of(const cu_scene *s, cu_scene *g) {
     *g = *s;
     g->clouds = NULL;
     g->cloud_count = 0;
+    g->fields = NULL; /* fields are edited by SCENE commands (field_ops.c) */
+    g->field_count = 0;
 }
 
 static void globals_apply(cu_scene *s, const cu_scene *g) {
     cu_cloud_desc *c = s->clouds;
     int n = s->cloud_count;
+    cu_cloud_field *fl = s->fields;
+    int nf = s->field_count;
     char path[sizeof s->path];
     memcpy(path, s->path, sizeof path);
     *s = *g;
     s->clouds = c;
     s->cloud_count = n;
+    s->fields = fl;
+    s->field_count = nf;
     memcpy(s->path, path, sizeof path);
+}
+
+/* The whole scene replaced by a deep copy of g (SCENE commands), its path kept. */
+static void scene_apply(cu_scene *s, const cu_scene *g) {
+    cu_scene n;
+    if (!cu_reflect_copy(&cu_type_scene, &n, g)) return;
+    memcpy(n.path, s->path, sizeof n.path);
+    cu_scene_free(s);
+    *s = n;
 }
 
 /* ---- commands ---- */
@@ -74,6 +89,10 @@ static void cmd_free(cu_edcmd *c) {
     free(c->before);
     free(c->after);
     free(c->index);
+    if (c->kind == CU_EDCMD_SCENE) {
+        cu_scene_free(&c->gbefore);
+        cu_scene_free(&c->gafter);
+    }
     memset(c, 0, sizeof *c);
 }
 
@@ -148,9 +167,27 @@ static void cmd_apply(cu_edoc *d, const cu_edcmd *c, bool forward) {
         globals_apply(s, forward ? &c->gafter : &c->gbefore);
         d->chg_global = true;
         break;
+    case CU_EDCMD_SCENE:
+        scene_apply(s, forward ? &c->gafter : &c->gbefore);
+        d->chg_structure = true;
+        for (int i = 0; i < s->cloud_count; i++) cu_edoc__note(d, s->clouds[i].name, true);
+        break;
     }
     d->revision++;
     cu_edoc__update_dirty(d);
+}
+
+bool cu_edoc__push_scene(cu_edoc *d, const char *label, cu_scene *before) {
+    cu_edcmd c = {.kind = CU_EDCMD_SCENE};
+    snprintf(c.label, sizeof c.label, "%s", label);
+    c.gbefore = *before;
+    if (!cu_reflect_copy(&cu_type_scene, &c.gafter, &d->scene)) {
+        cu_scene_free(&c.gbefore);
+        return false;
+    }
+    d->revision++;
+    d->chg_structure = true;
+    return cmd_push(d, &c);
 }
 
 bool cu_edoc_undo(cu_edoc *d) {

@@ -40,6 +40,7 @@ typedef enum cu_edcmd_kind {
     CU_EDCMD_INSERT,     /* clouds appended (duplicate, add) */
     CU_EDCMD_DELETE,     /* clouds removed (indices ascending) */
     CU_EDCMD_GLOBAL,     /* the scene outside the clouds (sun, bake, terrain, ...) */
+    CU_EDCMD_SCENE,      /* the whole scene (cloud fields: gbefore/gafter are deep copies) */
 } cu_edcmd_kind;
 
 typedef struct cu_edcmd {
@@ -50,7 +51,7 @@ typedef struct cu_edcmd {
     int *index;              /* DELETE: original indices (ascending) */
     cu_cloud_desc *before;   /* MODIFY, DELETE */
     cu_cloud_desc *after;    /* MODIFY, INSERT */
-    cu_scene gbefore, gafter;/* GLOBAL: clouds = NULL, cloud_count = 0 */
+    cu_scene gbefore, gafter;/* GLOBAL: clouds = NULL, cloud_count = 0, fields = NULL; SCENE: deep copies */
 } cu_edcmd;
 
 typedef struct cu_edoc {
@@ -77,6 +78,21 @@ typedef struct cu_edoc {
     bool chg_global;         /* sun/bake settings changed: everything rebakes */
     bool chg_structure;      /* clouds added/removed/reordered */
 } cu_edoc;
+
+/* Cloud fields (field_ops.c; docs/editor.md "Cloud fields"): a field is one item, edited as a
+ * whole; every edit re-expands it (cu_scene_fields_expand) and is one undoable command.
+ * cu_edoc_field_set sets a numeric key of fields[k] ("count", "seed", "heights", "yaws",
+ * "coverage", "altitude", "area.min", ...; elem = its scalar) and is refused (false, the scene
+ * unchanged) when the field would not expand; cu_edoc_field_move moves its area by dx, dz;
+ * cu_edoc_field_break replaces the field by the clouds it made (they become the file's clouds, the
+ * field and its inline templates go). */
+int cu_edoc_field_find(const cu_edoc *d, const char *name); /* index or -1 */
+int cu_edoc_field_of(const cu_edoc *d, int cloud);           /* field index of a cloud, or -1 */
+bool cu_edoc_field_set(cu_edoc *d, int k, const char *path, int elem, double value);
+bool cu_edoc_field_move(cu_edoc *d, int k, double dx, double dz);
+bool cu_edoc_field_break(cu_edoc *d, int k);
+/* edit_ops.c: push a SCENE command: *before (a deep copy the command takes) → the scene now. */
+bool cu_edoc__push_scene(cu_edoc *d, const char *label, cu_scene *before);
 
 /* Open a document on a loaded scene (the document takes ownership of *s: do not free it).
  * path may be NULL. Release with cu_edoc_free. */

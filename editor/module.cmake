@@ -7,6 +7,7 @@
 add_library(cu_editor STATIC
   editor/editor.c
   editor/edit_ops.c
+  editor/field_ops.c
   editor/pick.c
   editor/panel.c
   editor/controller.c

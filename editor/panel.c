@@ -123,6 +123,52 @@ static void say(cu_panel *p, const char *fmt, ...) {
     p->msg_serial++;
 }
 
+/* Each cloud field as one item (docs/editor.md "Cloud fields"): its keys, a move, a break-up. */
+static void field_rows(cu_panel *p, const cu_edoc *d) {
+    static const char *keys[] = {"count", "coverage", "seed", "heights", "yaws", "altitude"};
+    for (int k = 0; k < d->scene.field_count; k++) {
+        const cu_cloud_field *fl = &d->scene.fields[k];
+        int n = 0;
+        for (int i = 0; i < d->scene.cloud_count; i++) n += d->scene.clouds[i].field == k + 1;
+        char h[120];
+        snprintf(h, sizeof h, "%.40s: %d clouds from %d templates", fl->name, n, fl->template_count + fl->cloud_count);
+        header(p, "field %s", h);
+        for (size_t q = 0; q < sizeof keys / sizeof keys[0]; q++) {
+            const cu_field *f = cu_reflect_field(&cu_type_cloud_field, keys[q]);
+            for (int e = 0; f && e < f->count; e++) {
+                cu_panel_row *r = add_row(p);
+                if (!r) return;
+                double v = 0;
+                cu_reflect_get_number(f, fl, e, &v);
+                char label[64];
+                snprintf(label, sizeof label, "  %s%s", f->name, f->count > 1 ? (e ? "[1]" : "[0]") : "");
+                number_row(r, f, v, label);
+                r->action = CU_PA_CFIELD;
+                snprintf(r->path, sizeof r->path, "%s", f->name);
+                r->cloud = -1;
+                r->ell = k;
+                r->elem = e;
+            }
+        }
+        for (int e = 0; e < 2; e++) {
+            cu_panel_row *r = add_row(p);
+            if (!r) return;
+            snprintf(r->text, sizeof r->text, "  move %s (area %.0f .. %.0f m)", e ? "z" : "x", fl->area.min[e], fl->area.max[e]);
+            r->action = CU_PA_CFIELD_MOVE;
+            r->cloud = -1;
+            r->ell = k;
+            r->elem = e;
+        }
+        cu_panel_row *r = add_row(p);
+        if (!r) return;
+        snprintf(r->text, sizeof r->text, "  break up into %d clouds", n);
+        r->action = CU_PA_CFIELD_BREAK;
+        r->cloud = -1;
+        r->ell = k;
+        r->one_button = true;
+    }
+}
+
 void cu_panel_build(cu_panel *p, const cu_edoc *d) {
     p->x = 8;
     p->y = 8;
@@ -210,6 +256,7 @@ void cu_panel_build(cu_panel *p, const cu_edoc *d) {
             r->max = k ? 89 : 360;
         }
         walk(p, &cu_type_scene, &d->scene, "", -1, 0);
+        field_rows(p, d);
     }
     /* the row being typed into is gone (the selection changed, the ellipsoid was removed): the
      * typing ends without an edit */
@@ -329,6 +376,17 @@ static bool apply(const cu_panel_row *r, cu_edoc *d, int dir) {
     }
     case CU_PA_ELL_REMOVE:
         return cu_edoc_ellipsoid_remove(d, r->cloud, r->ell);
+    case CU_PA_CFIELD: {
+        const cu_field *f = cu_reflect_field(&cu_type_cloud_field, r->path);
+        double v = 0;
+        if (!f || r->ell >= d->scene.field_count || !cu_reflect_get_number(f, &d->scene.fields[r->ell], r->elem, &v))
+            return false;
+        return cu_edoc_field_set(d, r->ell, r->path, r->elem, step_value(f, v, dir));
+    }
+    case CU_PA_CFIELD_MOVE:
+        return cu_edoc_field_move(d, r->ell, r->elem ? 0 : dir * 500.0, r->elem ? dir * 500.0 : 0);
+    case CU_PA_CFIELD_BREAK:
+        return cu_edoc_field_break(d, r->ell);
     case CU_PA_ELL_ADD: {
         const cu_cloud_desc *c = &d->scene.clouds[r->cloud];
         const cu_ellipsoid *last = &c->ellipsoids[c->ellipsoid_count - 1];
@@ -366,6 +424,8 @@ static bool set_value(const cu_panel_row *r, cu_edoc *d, double v) {
     }
     case CU_PA_ELL_FIELD:
         return cu_edoc_ellipsoid_set_field(d, r->cloud, r->ell, r->path, r->elem, v);
+    case CU_PA_CFIELD:
+        return cu_edoc_field_set(d, r->ell, r->path, r->elem, v);
     case CU_PA_SUN_AZIMUTH:
     case CU_PA_SUN_ELEVATION: {
         const double *s = d->scene.sun.direction;

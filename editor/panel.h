@@ -30,6 +30,9 @@ typedef enum cu_panel_action {
     CU_PA_SUN_ELEVATION,
     CU_PA_HEADER,
     CU_PA_ELL_FIELD,   /* field `path` (of cu_type_ellipsoid), scalar `elem`, of ellipsoid `ell` */
+    CU_PA_CFIELD,      /* key `path` (of cu_type_cloud_field), scalar `elem`, of cloud field `ell` */
+    CU_PA_CFIELD_MOVE, /* cloud field `ell`: its area moved ±500 m along x (elem 0) or z (elem 1) */
+    CU_PA_CFIELD_BREAK,/* cloud field `ell` replaced by its clouds */
 } cu_panel_action;
 
 typedef struct cu_panel_row {
