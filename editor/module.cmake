@@ -23,6 +23,7 @@ add_library(cu_editor_gl STATIC
   editor/glfw_input.c)
 target_link_libraries(cu_editor_gl PUBLIC cu_editor PkgConfig::GLFW PRIVATE cu_core PkgConfig::EPOXY)
 cu_add_test(test_editor SOURCES tests/unit/test_editor.c LIBS cu_editor PkgConfig::CJSON PkgConfig::STB TIMEOUT 60)
+cu_add_test(test_editor_fields SOURCES tests/unit/test_editor_fields.c LIBS cu_editor TIMEOUT 60)
 if(CUMULUS_TESTS)
   # The window under Xvfb: a scripted select → drag → undo → redo → Ctrl+S, and the same drag
   # through real X events (xdotool); tests/editor/check_drag.py recomputes where the cloud must be.
