@@ -9,7 +9,7 @@ set(CU_APP_SOURCES
 set(CU_APP_LIBS cu_report cu_reference cu_playthrough cu_billboard cu_plan cu_cloud_bake cu_cloud_blend cu_cloud_light
     cu_cloud_model cu_terrain cu_scene cu_assets cu_jobs cu_ecs cu_core PkgConfig::CJSON)
 if(CUMULUS_GL)
-  list(APPEND CU_APP_SOURCES app/clouds.c app/cmd_view.c app/render_billboard.c app/bench_frame.c)
+  list(APPEND CU_APP_SOURCES app/clouds.c app/cmd_view.c app/render_billboard.c app/bench_frame.c app/bench_sky.c)
   list(APPEND CU_APP_LIBS cu_playthrough_gl cu_billboard_gl cu_frame cu_gfx cu_platform)
 endif()
 if(CUMULUS_EDITOR)

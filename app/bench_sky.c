@@ -1,0 +1,248 @@
+/* bench_sky.c — `cumulus bench sky [--clouds N] [--json] [--frames F] [--size WxH] [--seed S]
+ * [--small-bake] [--no-templates] [--strict]`: a sky at game scale (docs/sky_scale.md).
+ *
+ * The default scene's clouds become the templates of one cloud field (docs/scene.md "Cloud
+ * fields") of N clouds over the terrain (centres over 90 % of the terrain square, one shared
+ * height: the middle of the default clouds' heights), drawn headless (EGL) at 1280×720 from the
+ * scene's camera. Printed: the median frame with the clouds and without them (the same scene with
+ * no clouds, same run), fps, the GPU bytes of the cloud textures (the billboard module's GPU
+ * stats, the most resident after any frame), the bake time of the field (the cloud source's make:
+ * plan + bake + upload, less the make of the cloudless scene), the shares (sets baked, clouds
+ * drawing another's set), and the bake of the templates alone at the same height in the same run
+ * (--no-templates skips it). A frame is what a game pays per frame: the source's frame call
+ * (cull, blend weights, quads sorted back to front; "cpu") and the draw (glFinish'ed).
+ * --small-bake bakes with small settings (8 views, 64 px, 32 voxels, single scattering) for smoke
+ * tests: its frames are not the default scene's. Targets (docs/sky_scale.md): 200 clouds >= 60
+ * fps, <= 1.6x the cloudless frame, <= 512 MiB of cloud textures; reported, and with --strict a
+ * miss exits 1. --json prints one object (keys: clouds, templates, sets, shared, empty_ms, sky_ms,
+ * fps, ratio, cpu_ms, draw_ms, quads, gpu_bytes, bake_s, templates_bake_s, width, height, frames). */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "app/bench.h"
+#include "app/cli.h"
+#include "app/clouds.h"
+#include "core/util.h"
+#include "ecs/reflect.h"
+#include "scene/scene.h"
+
+static int cmp_double(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+typedef struct sky_times { double median_ms, cpu_ms, draw_ms; int quads; } sky_times;
+
+/* Median wall ms of `frames` whole frames: the source's frame call (when src) and the draw. */
+static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_desc *v, int frames) {
+    sky_times o = {0};
+    double *ms = malloc((size_t)frames * sizeof *ms), *cpu = malloc((size_t)frames * sizeof *cpu);
+    if (!ms || !cpu) {
+        free(ms);
+        free(cpu);
+        return o;
+    }
+    const cu_cloud_source *src = cu_gfx_scene_clouds(gs);
+    cu_error err = {0};
+    for (int i = -3; i < frames; i++) { /* 3 warm-up frames */
+        double t0 = cu_now();
+        cu_gfx_frame_begin();
+        cu_frame_desc f = cu_gfx_scene_frame(gs, v);
+        if (src && src->frame) f.cloud_count = src->frame(gs->clouds_user, v, &f.clouds);
+        double t1 = cu_now();
+        cu_renderer_draw(t, 0, 0, &f, &err);
+        cu_gfx_finish();
+        double t2 = cu_now();
+        if (i < 0) continue;
+        ms[i] = (t2 - t0) * 1000.0;
+        cpu[i] = (t1 - t0) * 1000.0;
+        o.quads = f.cloud_count;
+    }
+    qsort(ms, (size_t)frames, sizeof *ms, cmp_double);
+    qsort(cpu, (size_t)frames, sizeof *cpu, cmp_double);
+    o.median_ms = ms[frames / 2];
+    o.cpu_ms = cpu[frames / 2];
+    o.draw_ms = o.median_ms - o.cpu_ms;
+    free(ms);
+    free(cpu);
+    return o;
+}
+
+static void small_bake(cu_bake_settings *b) {
+    b->views = 8;
+    b->resolution = 64;
+    b->voxels = 32;
+    b->orders = 1;
+    b->ms_photons = 0;
+    b->ms_voxels = 0;
+    b->ms_phase = CU_MS_ISOTROPIC;
+    b->pattern_far_radius = 0;
+    b->pattern_radius = 4;
+}
+
+/* Make a scene's GPU side with a source that bakes everything itself (no bake folder, no cache)
+ * and return its wall seconds. */
+static cu_status make_timed(cu_gfx_scene *gs, const cu_scene *s, const cu_cloud_source *src, double *secs, cu_error *err) {
+    double t0 = cu_now();
+    cu_status st = cu_gfx_scene_make(gs, s, src, err);
+    *secs = cu_now() - t0;
+    return st;
+}
+
+CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: frame with and without clouds, GPU bytes, bake") {
+    int n = 200, w = 1280, h = 720, frames = 30, seed = 1, r;
+    bool json = false, small = false, templates = true;
+    for (int i = 1; i < argc; i++) {
+        if (!strcmp(argv[i], "--strict")) continue;
+        if (!strcmp(argv[i], "--json")) { json = true; continue; }
+        if (!strcmp(argv[i], "--small-bake")) { small = true; continue; }
+        if (!strcmp(argv[i], "--no-templates")) { templates = false; continue; }
+        if ((r = cu_flag_int(argc, argv, &i, "--clouds", 1, CU_FIELD_MAX_CLOUDS, &n))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_int(argc, argv, &i, "--frames", 1, 100000, &frames))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_int(argc, argv, &i, "--seed", 0, 2147483647, &seed))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_size(argc, argv, &i, "--size", &w, &h))) { if (r < 0) return 2; continue; }
+        cu_cli_error("bench", "sky: %s: unknown flag", argv[i]);
+        return 2;
+    }
+    cu_error err = {0};
+    cu_scene base;
+    cu_status st = cu_scene_load_default(&base, &err);
+    if (st) {
+        fprintf(stderr, "%s\n", err.msg);
+        return st;
+    }
+    if (small) small_bake(&base.bake);
+    /* the shared height: the middle of the templates' heights */
+    double lo = INFINITY, hi = -INFINITY;
+    for (int i = 0; i < base.cloud_count; i++) {
+        lo = fmin(lo, base.clouds[i].position[1]);
+        hi = fmax(hi, base.clouds[i].position[1]);
+    }
+    double height = round(0.5 * (lo + hi));
+    double half = 0.45 * (base.has_terrain ? base.terrain.size : 16000);
+
+    /* the cloudless scene, the templates alone at the field's height, the field */
+    cu_scene empty, tpl, sky;
+    if (!cu_reflect_copy(&cu_type_scene, &empty, &base) || !cu_reflect_copy(&cu_type_scene, &tpl, &base) ||
+        !cu_reflect_copy(&cu_type_scene, &sky, &base)) {
+        cu_cli_error("bench", "sky: out of memory");
+        return CU_EXIT_IO;
+    }
+    cu_reflect_array_resize(cu_reflect_field(&cu_type_scene, "clouds"), &empty, 0);
+    for (int i = 0; i < tpl.cloud_count; i++) tpl.clouds[i].position[1] = height;
+    cu_cloud_field *fl = calloc(1, sizeof *fl);
+    if (!fl) return CU_EXIT_IO;
+    cu_reflect_defaults(&cu_type_cloud_field, fl);
+    snprintf(fl->name, sizeof fl->name, "sky");
+    fl->clouds = sky.clouds; /* the default clouds become the field's inline templates */
+    fl->cloud_count = sky.cloud_count;
+    sky.clouds = NULL;
+    sky.cloud_count = 0;
+    fl->seed = (unsigned)seed;
+    fl->count = n;
+    fl->area = (cu_field_area){{-half, -half}, {half, half}};
+    fl->altitude[0] = fl->altitude[1] = height;
+    sky.fields = fl;
+    sky.field_count = 1;
+    int bad, sub;
+    char msg[300];
+    if (cu_scene_fields_expand(&sky, &bad, &sub, msg, sizeof msg)) {
+        cu_cli_error("bench", "sky: the field: %s", msg);
+        return 2;
+    }
+
+    cu_gfx_session sess;
+    if ((st = cu_gfx_session_begin_headless(&sess, cu_app_gfx_desc(), &err))) {
+        cu_cli_error("bench", "sky: %s", err.msg);
+        return CU_EXIT_IO;
+    }
+    /* every set baked in this run: no bake folder, no disk cache, synchronous */
+    static cu_clouds_source_desc desc;
+    memset(&desc, 0, sizeof desc);
+    cu_cloud_source src = cu_clouds_source(&desc);
+    cu_gfx_scene g_empty, g_sky;
+    double t_empty = 0, t_sky = 0, t_tpl = 0;
+    if ((st = make_timed(&g_empty, &empty, &src, &t_empty, &err))) goto fail;
+    if (templates) {
+        cu_gfx_scene g_tpl;
+        if ((st = make_timed(&g_tpl, &tpl, &src, &t_tpl, &err))) goto fail;
+        cu_gfx_scene_destroy(&g_tpl);
+    }
+    if ((st = make_timed(&g_sky, &sky, &src, &t_sky, &err))) goto fail;
+
+    const cu_plan *plan = cu_clouds_source_plan(g_sky.clouds_user);
+    int sets = 0, shared = 0;
+    for (int i = 0; plan && i < plan->cloud_count; i++) {
+        if (plan->clouds[i].source >= 0) shared++;
+        else if (plan->clouds[i].products) sets++;
+    }
+    cu_target t = cu_gfx_target_make(w, h);
+    cu_view_desc v = {.fov = base.camera.fov, .near_plane = base.camera.near_plane, .far_plane = base.camera.far_plane};
+    memcpy(v.eye, base.camera.eye, sizeof v.eye);
+    memcpy(v.look, base.camera.look, sizeof v.look);
+    for (int i = 0; i < 200 && cu_gfx_query_stats().pending_uploads; i++) cu_gfx_frame_begin();
+    sky_times te = time_sky(t, &g_empty, &v, frames);
+    sky_times ts = time_sky(t, &g_sky, &v, frames);
+    cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
+    cu_clouds_gpu_stats gpu = cu_clouds_query_gpu(cu_clouds_source_module(g_sky.clouds_user));
+    {
+        cu_frame_desc f = cu_gfx_scene_frame(&g_sky, &v);
+        f.cloud_count = src.frame(g_sky.clouds_user, &v, &f.clouds);
+        cu_renderer_draw(t, 0, 0, &f, &err);
+        cu_gfx_screenshot_png(t, 0, 0, "bench_sky.png", &err);
+    }
+    double bake_s = t_sky - t_empty, tpl_s = templates ? t_tpl - t_empty : 0;
+    double fps = 1000.0 / ts.median_ms, ratio = ts.median_ms / te.median_ms;
+    double mib = gpu.max_bytes / 1048576.0;
+    bool met = n != 200 || (fps >= 60 && ratio <= 1.6 && mib <= 512);
+    if (json) {
+        printf("{\"clouds\": %d, \"templates\": %d, \"sets\": %d, \"shared\": %d, \"empty_ms\": %.3f, \"sky_ms\": %.3f, "
+               "\"fps\": %.2f, \"ratio\": %.3f, \"cpu_ms\": %.3f, \"draw_ms\": %.3f, \"quads\": %d, \"gpu_bytes\": %llu, "
+               "\"bake_s\": %.3f, \"templates_bake_s\": %.3f, \"small_bake\": %s, \"width\": %d, \"height\": %d, "
+               "\"frames\": %d, \"renderer\": \"%s\"}\n",
+               n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, ts.quads,
+               (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
+               cu_gfx_query_renderer());
+    } else {
+        double load[3] = {0, 0, 0};
+        FILE *la = fopen("/proc/loadavg", "r");
+        if (la) {
+            if (fscanf(la, "%lf %lf %lf", &load[0], &load[1], &load[2]) != 3) load[0] = 0;
+            fclose(la);
+        }
+        printf("bench sky: %d clouds from %d templates (field over x, z in ±%.0f m at %.0f m, seed %d)%s, %dx%d, %d "
+               "frames, headless EGL on %s, load average %.2f %.2f %.2f\n",
+               n, fl->cloud_count, half, height, seed, small ? " [--small-bake]" : "", w, h, frames,
+               cu_gfx_query_renderer(), load[0], load[1], load[2]);
+        printf("  without clouds   median %7.2f ms (%6.1f fps)\n", te.median_ms, 1000.0 / te.median_ms);
+        printf("  with clouds      median %7.2f ms (%6.1f fps), %.2fx the cloudless frame; source frame (cull, blend, "
+               "sort) %.2f ms, draw %.2f ms, %d quads\n",
+               ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, ts.quads);
+        printf("    [cloud pass: %d quads, %d with 3 fetches, %d magnified, %d scissored, %d empty; %.0f %% of their "
+               "boxes shaded]\n",
+               cs.quads, cs.three_fetch, cs.magnified, cs.scissored, cs.empty, 100.0 * cs.area_fraction);
+        printf("  cloud textures   %.1f MiB on the GPU (most resident), %d textures\n", mib, gpu.resident);
+        printf("  bake             field %.2f s (%d sets, %d clouds drawing another's set)", bake_s, sets, shared);
+        if (templates) printf("; the %d templates alone %.2f s (%.2fx)", fl->cloud_count, tpl_s, tpl_s > 0 ? bake_s / tpl_s : 0);
+        printf("\n");
+        if (n == 200)
+            printf("  targets (200 clouds: >= 60 fps, <= 1.6x cloudless, <= 512 MiB): %s\n", met ? "met" : "MISSED");
+        printf("  last frame: bench_sky.png\n");
+        cu_bench_print_machine();
+    }
+    cu_gfx_target_destroy(t);
+    cu_gfx_scene_destroy(&g_sky);
+    cu_gfx_scene_destroy(&g_empty);
+    cu_gfx_session_end(&sess);
+    cu_scene_free(&sky);
+    cu_scene_free(&tpl);
+    cu_scene_free(&empty);
+    cu_scene_free(&base);
+    return (!met && strict) ? 1 : 0;
+fail:
+    cu_cli_error("bench", "sky: %s", err.msg);
+    cu_gfx_session_end(&sess);
+    return st;
+}
