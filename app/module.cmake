@@ -19,3 +19,10 @@ endif()
 add_executable(cumulus ${CU_APP_SOURCES})
 cu_module_include(cumulus app)
 target_link_libraries(cumulus PRIVATE ${CU_APP_LIBS} m Threads::Threads)
+if(CUMULUS_GL AND CUMULUS_TESTS)
+  # `cumulus bench sky --json`: the object's keys and their agreement, small N (docs/sky_scale.md).
+  add_test(NAME test_bench_sky
+           COMMAND ${CMAKE_COMMAND} -DCUMULUS=$<TARGET_FILE:cumulus> -DTMP=${CMAKE_BINARY_DIR}/test-tmp/bench-sky
+                   -P ${CMAKE_SOURCE_DIR}/app/test_bench_sky.cmake)
+  set_tests_properties(test_bench_sky PROPERTIES LABELS gfx TIMEOUT 180)
+endif()
