@@ -105,11 +105,13 @@ static void sel_add(cu_edoc *d, const char *name) {
 
 void cu_edoc_select(cu_edoc *d, int index, bool add) {
     if (!add) d->sel_count = 0;
-    if (index >= 0 && index < d->scene.cloud_count) sel_add(d, d->scene.clouds[index].name);
+    /* a field's clouds are edited through their field (field_ops.c), never one by one */
+    if (index >= 0 && index < d->scene.cloud_count && !d->scene.clouds[index].field)
+        sel_add(d, d->scene.clouds[index].name);
 }
 
 void cu_edoc_select_toggle(cu_edoc *d, int index) {
-    if (index < 0 || index >= d->scene.cloud_count) return;
+    if (index < 0 || index >= d->scene.cloud_count || d->scene.clouds[index].field) return;
     const char *name = d->scene.clouds[index].name;
     for (int k = 0; k < d->sel_count; k++)
         if (!strcmp(d->sel[k], name)) {
@@ -121,7 +123,8 @@ void cu_edoc_select_toggle(cu_edoc *d, int index) {
 }
 
 void cu_edoc_select_all(cu_edoc *d) {
-    for (int i = 0; i < d->scene.cloud_count; i++) sel_add(d, d->scene.clouds[i].name);
+    for (int i = 0; i < d->scene.cloud_count; i++)
+        if (!d->scene.clouds[i].field) sel_add(d, d->scene.clouds[i].name);
 }
 
 /* ---- dirty + change notes ---- */

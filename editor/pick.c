@@ -45,6 +45,7 @@ int cu_edoc_pick(const cu_edoc *d, const double o[3], const double dir[3], doubl
     double bt = INFINITY;
     for (int i = 0; i < d->scene.cloud_count; i++) {
         const cu_cloud_desc *c = &d->scene.clouds[i];
+        if (c->field) continue; /* a field's clouds are picked through their field's panel rows */
         for (int k = 0; k < c->ellipsoid_count; k++) {
             double t = cu_edoc_ray_ellipsoid(c, k, o, dir);
             if (t >= 0 && t < bt) {

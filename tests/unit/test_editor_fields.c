@@ -40,6 +40,16 @@ TEST(editor_fields, edit_as_a_whole_and_undo) {
     CHECK_EQ_INT(cu_edoc_field_find(&d, "sky"), 0);
     CHECK_EQ_INT(cu_edoc_field_of(&d, 5), 0);
     CHECK_EQ_INT(cu_edoc_field_of(&d, 0), -1);
+    /* its clouds are not selected one by one (an edit of one would not survive the save) */
+    cu_edoc_select_all(&d);
+    CHECK_EQ_INT(d.sel_count, 1);
+    cu_edoc_select(&d, 5, false);
+    CHECK_EQ_INT(d.sel_count, 0);
+    {
+        const double *p5 = d.scene.clouds[5].position;
+        double o[3] = {p5[0], p5[1] + 5000, p5[2]}, dir[3] = {0, -1, 0};
+        CHECK(cu_edoc_pick(&d, o, dir, NULL) != 5);
+    }
     /* count */
     CHECK(cu_edoc_field_set(&d, 0, "count", 0, 50));
     CHECK_EQ_INT(made(&d), 50);
