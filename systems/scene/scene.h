@@ -118,6 +118,7 @@ typedef struct cu_cloud_desc {
 #define CU_FIELD_MAX_CLOUDS 10000   /* clouds one field makes at most */
 #define CU_FIELD_MAX_TEMPLATES 64
 #define CU_FIELD_MAX_HEIGHTS 64
+#define CU_FIELD_MAX_ELLIPSOIDS 4000000 /* ellipsoids of all the clouds fields make (about 256 MB) */
 
 typedef struct cu_field_template {
     char cloud[CU_NAME_MAX];  /* name of a cloud of the scene */

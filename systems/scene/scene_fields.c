@@ -133,8 +133,8 @@ static bool overlaps(const grid *g, double x, double z, double r) {
 }
 
 /* Make the clouds of field k into out[0..*made) (deep copies of templates). */
-static const char *expand_one(const cu_scene *s, int k, cu_cloud_desc **out, int *made, int *sub, char *msg,
-                              size_t cap) {
+static const char *expand_one(const cu_scene *s, int k, cu_cloud_desc **out, int *made, int *sub, long *ellipsoids,
+                              char *msg, size_t cap) {
     const cu_cloud_field *f = &s->fields[k];
     *out = NULL;
     *made = 0;
@@ -206,6 +206,12 @@ static const char *expand_one(const cu_scene *s, int k, cu_cloud_desc **out, int
             if (!overlaps(&g, x, z, rh[t])) break;
         }
         const cu_cloud_desc *tc = cu_field_template_cloud(s, f, t);
+        *ellipsoids += tc->ellipsoid_count;
+        if (*ellipsoids > CU_FIELD_MAX_ELLIPSOIDS) {
+            bad = fail(msg, cap, f->count > 0 ? "count" : "coverage",
+                       "the fields' clouds would hold more than %d ellipsoids in all (the limit)", CU_FIELD_MAX_ELLIPSOIDS);
+            goto done;
+        }
         cu_cloud_desc *c = &v[n];
         if (!cu_reflect_copy(&cu_type_cloud, c, tc)) {
             bad = fail(msg, cap, "", "out of memory for the clouds of field \"%s\"", f->name);
@@ -279,10 +285,11 @@ const char *cu_scene_fields_expand(cu_scene *s, int *bad, int *sub, char *msg, s
             }
         }
     }
+    long ellipsoids = 0;
     for (int k = 0; k < s->field_count; k++) {
         cu_cloud_desc *v;
         int n;
-        const char *key = expand_one(s, k, &v, &n, sub, msg, cap);
+        const char *key = expand_one(s, k, &v, &n, sub, &ellipsoids, msg, cap);
         if (key) {
             *bad = k;
             return key;

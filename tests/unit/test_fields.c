@@ -195,6 +195,16 @@ TEST(fields, bad_fields_fail_at_file_line_col) {
     expect_bad("{\"name\": \"sky\", \"templates\": [{\"cloud\": \"a\"}], \"count\": 2, \"area\": {\"min\": [0, 0], "
                "\"max\": [10, 10]}, \"altitude\": [3, 2]}",
                "[3, 2]", "altitude [3, 2]: the first (lowest) must not exceed the second (fields[0].altitude)");
+    /* more ellipsoids than the fields may make: 10000 copies of a 401-ellipsoid template */
+    {
+        char *fat = malloc(40000);
+        int o = snprintf(fat, 40000, "{\"name\": \"sky\", \"count\": 10000, \"clouds\": [{\"name\": \"t\", \"position\": [0, 0, 0], "
+                                     "\"ellipsoids\": [{\"radii\": [1, 1, 1]}");
+        for (int e = 0; e < 400; e++) o += snprintf(fat + o, (size_t)(40000 - o), ", {\"radii\": [1, 1, 1]}");
+        snprintf(fat + o, (size_t)(40000 - o), "]}], \"area\": {\"min\": [0, 0], \"max\": [10, 10]}, \"altitude\": [1, 2]}");
+        expect_bad(fat, "10000", "more than 4000000 ellipsoids in all (the limit) (fields[0].count)");
+        free(fat);
+    }
     /* a coverage the cloud limit cannot reach */
     expect_bad("{\"name\": \"sky\", \"templates\": [{\"cloud\": \"a\"}], \"coverage\": 1, \"area\": {\"min\": [-1e6, -1e6], "
                "\"max\": [1e6, 1e6]}, \"altitude\": [1, 2]}",
