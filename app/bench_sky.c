@@ -15,7 +15,8 @@
  * tests: its frames are not the default scene's. Targets (docs/sky_scale.md): 200 clouds >= 60
  * fps, <= 1.6x the cloudless frame, <= 512 MiB of cloud textures; reported, and with --strict a
  * miss exits 1. --json prints one object (keys: clouds, templates, sets, shared, empty_ms, sky_ms,
- * fps, ratio, cpu_ms, draw_ms, quads, gpu_bytes, bake_s, templates_bake_s, width, height, frames). */
+ * fps, ratio, cpu_ms, draw_ms, shadows_ms (the field's frame with its shadows on the terrain but
+ * no quad drawn), quads, gpu_bytes, bake_s, templates_bake_s, width, height, frames). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -35,8 +36,9 @@ static int cmp_double(const void *a, const void *b) {
 
 typedef struct sky_times { double median_ms, cpu_ms, draw_ms; int quads; } sky_times;
 
-/* Median wall ms of `frames` whole frames: the source's frame call (when src) and the draw. */
-static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_desc *v, int frames) {
+/* Median wall ms of `frames` whole frames: the source's frame call (when src) and the draw;
+ * quads false: the source's frame runs but no quad is drawn (the terrain keeps the clouds' shadows). */
+static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_desc *v, int frames, bool quads) {
     sky_times o = {0};
     double *ms = malloc((size_t)frames * sizeof *ms), *cpu = malloc((size_t)frames * sizeof *cpu);
     if (!ms || !cpu) {
@@ -51,6 +53,7 @@ static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_des
         cu_gfx_frame_begin();
         cu_frame_desc f = cu_gfx_scene_frame(gs, v);
         if (src && src->frame) f.cloud_count = src->frame(gs->clouds_user, v, &f.clouds);
+        if (!quads) f.cloud_count = 0;
         double t1 = cu_now();
         cu_renderer_draw(t, 0, 0, &f, &err);
         cu_gfx_finish();
@@ -183,8 +186,9 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     memcpy(v.eye, base.camera.eye, sizeof v.eye);
     memcpy(v.look, base.camera.look, sizeof v.look);
     for (int i = 0; i < 200 && cu_gfx_query_stats().pending_uploads; i++) cu_gfx_frame_begin();
-    sky_times te = time_sky(t, &g_empty, &v, frames);
-    sky_times ts = time_sky(t, &g_sky, &v, frames);
+    sky_times te = time_sky(t, &g_empty, &v, frames, true);
+    sky_times tsh = time_sky(t, &g_sky, &v, frames, false);
+    sky_times ts = time_sky(t, &g_sky, &v, frames, true);
     cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
     cu_clouds_gpu_stats gpu = cu_clouds_query_gpu(cu_clouds_source_module(g_sky.clouds_user));
     {
@@ -199,10 +203,10 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     bool met = n != 200 || (fps >= 60 && ratio <= 1.6 && mib <= 512);
     if (json) {
         printf("{\"clouds\": %d, \"templates\": %d, \"sets\": %d, \"shared\": %d, \"empty_ms\": %.3f, \"sky_ms\": %.3f, "
-               "\"fps\": %.2f, \"ratio\": %.3f, \"cpu_ms\": %.3f, \"draw_ms\": %.3f, \"quads\": %d, \"gpu_bytes\": %llu, "
+               "\"fps\": %.2f, \"ratio\": %.3f, \"cpu_ms\": %.3f, \"draw_ms\": %.3f, \"shadows_ms\": %.3f, \"quads\": %d, \"gpu_bytes\": %llu, "
                "\"bake_s\": %.3f, \"templates_bake_s\": %.3f, \"small_bake\": %s, \"width\": %d, \"height\": %d, "
                "\"frames\": %d, \"renderer\": \"%s\"}\n",
-               n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, ts.quads,
+               n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
                cu_gfx_query_renderer());
     } else {
@@ -217,6 +221,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                n, fl->cloud_count, half, height, seed, small ? " [--small-bake]" : "", w, h, frames,
                cu_gfx_query_renderer(), load[0], load[1], load[2]);
         printf("  without clouds   median %7.2f ms (%6.1f fps)\n", te.median_ms, 1000.0 / te.median_ms);
+        printf("  shadows only     median %7.2f ms: the field's shadows on the terrain, no quad drawn\n", tsh.median_ms);
         printf("  with clouds      median %7.2f ms (%6.1f fps), %.2fx the cloudless frame; source frame (cull, blend, "
                "sort) %.2f ms, draw %.2f ms, %d quads\n",
                ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, ts.quads);

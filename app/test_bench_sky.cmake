@@ -9,7 +9,7 @@ if(NOT rc EQUAL 0)
   message(FATAL_ERROR "bench sky --json: exit ${rc}\n${err}")
 endif()
 string(STRIP "${out}" out)
-foreach(key clouds templates sets shared empty_ms sky_ms fps ratio cpu_ms draw_ms quads gpu_bytes bake_s
+foreach(key clouds templates sets shared empty_ms sky_ms fps ratio cpu_ms draw_ms shadows_ms quads gpu_bytes bake_s
             templates_bake_s width height frames)
   string(JSON v ERROR_VARIABLE e GET "${out}" ${key})
   if(e)
