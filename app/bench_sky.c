@@ -13,10 +13,11 @@
  * (cull, blend weights, quads sorted back to front; "cpu") and the draw (glFinish'ed).
  * --small-bake bakes with small settings (8 views, 64 px, 32 voxels, single scattering) for smoke
  * tests: its frames are not the default scene's. Targets (docs/sky_scale.md): 200 clouds >= 60
- * fps, <= 1.6x the cloudless frame, <= 512 MiB of cloud textures; reported, and with --strict a
- * miss exits 1. --json prints one object (keys: clouds, templates, sets, shared, empty_ms, sky_ms,
- * fps, ratio, cpu_ms, draw_ms, shadows_ms (the field's frame with its shadows on the terrain but
- * no quad drawn), quads, gpu_bytes, bake_s, templates_bake_s, width, height, frames). */
+ * fps, <= 1.6x the cloudless frame, <= 512 MiB of cloud textures, and the field's bake <= 2x its
+ * templates'; reported (targets_met), and with --strict a miss exits 1. --json prints one object
+ * (keys: clouds, templates, sets, shared, empty_ms, sky_ms, fps, ratio, cpu_ms, draw_ms,
+ * shadows_ms (the field's frame with its shadows on the terrain but no quad drawn), quads,
+ * gpu_bytes, bake_s, templates_bake_s, small_bake, width, height, frames, targets_met, renderer). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -200,15 +201,17 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     double bake_s = t_sky - t_empty, tpl_s = templates ? t_tpl - t_empty : 0;
     double fps = 1000.0 / ts.median_ms, ratio = ts.median_ms / te.median_ms;
     double mib = gpu.max_bytes / 1048576.0;
-    bool met = n != 200 || (fps >= 60 && ratio <= 1.6 && mib <= 512);
+    /* the targets of docs/sky_scale.md: the frame and memory at 200 clouds, the field's bake
+     * within 2x its templates' (when measured) */
+    bool met = (n != 200 || (fps >= 60 && ratio <= 1.6 && mib <= 512)) && (!templates || bake_s <= 2 * tpl_s);
     if (json) {
         printf("{\"clouds\": %d, \"templates\": %d, \"sets\": %d, \"shared\": %d, \"empty_ms\": %.3f, \"sky_ms\": %.3f, "
                "\"fps\": %.2f, \"ratio\": %.3f, \"cpu_ms\": %.3f, \"draw_ms\": %.3f, \"shadows_ms\": %.3f, \"quads\": %d, \"gpu_bytes\": %llu, "
                "\"bake_s\": %.3f, \"templates_bake_s\": %.3f, \"small_bake\": %s, \"width\": %d, \"height\": %d, "
-               "\"frames\": %d, \"renderer\": \"%s\"}\n",
+               "\"frames\": %d, \"targets_met\": %s, \"renderer\": \"%s\"}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
-               cu_gfx_query_renderer());
+               met ? "true" : "false", cu_gfx_query_renderer());
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -230,7 +233,9 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                cs.quads, cs.three_fetch, cs.magnified, cs.scissored, cs.empty, 100.0 * cs.area_fraction);
         printf("  cloud textures   %.1f MiB on the GPU (most resident), %d textures\n", mib, gpu.resident);
         printf("  bake             field %.2f s (%d sets, %d clouds drawing another's set)", bake_s, sets, shared);
-        if (templates) printf("; the %d templates alone %.2f s (%.2fx)", fl->cloud_count, tpl_s, tpl_s > 0 ? bake_s / tpl_s : 0);
+        if (templates)
+            printf("; the %d templates alone %.2f s (%.2fx, target <= 2x: %s)", fl->cloud_count, tpl_s,
+                   tpl_s > 0 ? bake_s / tpl_s : 0, bake_s <= 2 * tpl_s ? "met" : "MISSED");
         printf("\n");
         if (n == 200)
             printf("  targets (200 clouds: >= 60 fps, <= 1.6x cloudless, <= 512 MiB): %s\n", met ? "met" : "MISSED");
