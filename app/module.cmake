@@ -14,6 +14,7 @@ if(CUMULUS_GL)
   list(FIND CU_APP_SOURCES app/bench_ecs.c _cu_ecs_at)
   math(EXPR _cu_ecs_at "${_cu_ecs_at} + 1")
   list(INSERT CU_APP_SOURCES ${_cu_ecs_at} app/bench_frame.c)
+  list(APPEND CU_APP_SOURCES app/bench_sky.c)
   list(APPEND CU_APP_LIBS cu_playthrough_gl cu_billboard_gl cu_frame cu_gfx cu_platform)
 endif()
 if(CUMULUS_EDITOR)
@@ -23,3 +24,10 @@ endif()
 add_executable(cumulus ${CU_APP_SOURCES})
 cu_module_include(cumulus app)
 target_link_libraries(cumulus PRIVATE ${CU_APP_LIBS} m Threads::Threads)
+if(CUMULUS_GL AND CUMULUS_TESTS)
+  # `cumulus bench sky --json`: the object's keys and their agreement, small N (docs/sky_scale.md).
+  add_test(NAME test_bench_sky
+           COMMAND ${CMAKE_COMMAND} -DCUMULUS=$<TARGET_FILE:cumulus> -DTMP=${CMAKE_BINARY_DIR}/test-tmp/bench-sky
+                   -P ${CMAKE_SOURCE_DIR}/app/test_bench_sky.cmake)
+  set_tests_properties(test_bench_sky PROPERTIES LABELS gfx TIMEOUT 180)
+endif()
