@@ -9,14 +9,19 @@ uniform sampler2D u_layer0;
 uniform sampler2D u_layer1;
 uniform sampler2D u_layer2;
 uniform sampler2D u_layer3;
+uniform vec4 u_decode[4]; // per layer (docs/sky_scale.md §1): colour multiplier; w = 1: luminance + alpha in r, g
 uniform vec3 u_irradiance;
 uniform float u_exposure; // the display exposure on a direct frame (linear sRGB blending), else 1
 out vec4 o_color;
+vec4 layer(vec4 t, vec4 d) { // rgba16f layers: d = (1, 1, 1, 0), t exactly as sampled
+    return d.w > 0.5 ? vec4(t.r * d.xyz, t.g) : vec4(t.rgb * d.xyz, t.a);
+}
 void main() {
-    vec4 c = v_weights.x * texture(u_layer0, v_uv) + v_weights.y * texture(u_layer1, v_uv)
-           + v_weights.z * texture(u_layer2, v_uv);
+    vec4 c = v_weights.x * layer(texture(u_layer0, v_uv), u_decode[0])
+           + v_weights.y * layer(texture(u_layer1, v_uv), u_decode[1])
+           + v_weights.z * layer(texture(u_layer2, v_uv), u_decode[2]);
 #ifdef CU_UNDER_VIEW // the renderer's variant for quads whose under-view weight is non-zero
-    c += v_weights.w * texture(u_layer3, v_uv_under);
+    c += v_weights.w * layer(texture(u_layer3, v_uv_under), u_decode[3]);
 #endif
     o_color = vec4(c.rgb * (u_irradiance * u_exposure), c.a);
 }

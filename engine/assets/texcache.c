@@ -458,7 +458,8 @@ static bool gpu_make_room(cu_gpu_cache *c, uint64_t need, int keep) {
 
 uint32_t cu_gpu_cache_upload(cu_gpu_cache *c, cu_view_key key, const cu_image *img) {
     if (!img || img->width <= 0 || img->height <= 0) return 0;
-    uint64_t bytes = (uint64_t)img->width * (uint64_t)img->height * (uint64_t)c->desc.bytes_per_texel;
+    uint64_t bytes = c->desc.bytes ? c->desc.bytes(c->desc.user, img)
+                                   : (uint64_t)img->width * (uint64_t)img->height * (uint64_t)c->desc.bytes_per_texel;
     bool pinned = km_find(&c->pins, key) >= 0;
     int old = km_find(&c->index, key);
     uint64_t freed_by_swap = old >= 0 ? c->slots[old].bytes : 0;

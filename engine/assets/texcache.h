@@ -89,6 +89,9 @@ typedef void (*cu_gpu_evicted_fn)(void *user, cu_view_key key, uint64_t bytes);
 typedef struct cu_gpu_cache_desc {
     uint64_t budget_bytes;     /* 0: 256 MiB */
     int bytes_per_texel;       /* 0: 4 (RGBA8) */
+    /* optional: the exact bytes of img's texture (compact layers, mip chains); NULL:
+     * width · height · bytes_per_texel */
+    uint64_t (*bytes)(void *user, const cu_image *img);
     cu_gpu_upload_fn upload;   /* required */
     cu_gpu_release_fn release; /* required */
     cu_gpu_evicted_fn evicted; /* optional; NULL: the cache emits a "texture-evicted" event itself */

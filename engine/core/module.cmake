@@ -1,6 +1,7 @@
 add_library(cu_core STATIC
   engine/core/log.c
   engine/core/util.c
-  engine/core/image.c)
+  engine/core/image.c
+  engine/core/texenc.c)
 cu_module_include(cu_core engine/core)
 target_link_libraries(cu_core PUBLIC PkgConfig::STB Threads::Threads m)

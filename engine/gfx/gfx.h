@@ -30,6 +30,7 @@
 
 #include "core/image.h"
 #include "core/log.h"
+#include "core/texenc.h"
 
 typedef struct cu_mesh { uint32_t id; } cu_mesh;
 typedef struct cu_texture { uint32_t id; } cu_texture;
@@ -117,6 +118,10 @@ typedef struct cu_texture_desc {
 cu_texture cu_gfx_texture_make(const cu_texture_desc *desc);
 /* A premultiplied linear cloud layer from a cu_image (RGBA16F, mipmapped, clamped). */
 cu_texture cu_gfx_texture_make_layer(const cu_image *img);
+/* A compact cloud layer (core/texenc.h, docs/sky_scale.md §1): levels first .. of e, so the
+ * texture's level 0 is e's level `first` (a distant cloud keeps only the levels it samples). Its
+ * decode goes to cloud.frag with the texture. Bytes: those levels, exactly. Not updatable. */
+cu_texture cu_gfx_texture_make_encoded(const cu_texenc *e, int first);
 /* Replace the pixels (same size and format): queued like a make; the old pixels stay until then. */
 bool cu_gfx_texture_update(cu_texture t, const void *data);
 void cu_gfx_texture_destroy(cu_texture t); /* invalidates the handle; a queued upload is dropped */

@@ -32,6 +32,10 @@ typedef struct tex_slot {
     int box[4], pending_box[4]; /* texels (x0, y0, x1, y1 inclusive) outside which every texel is
                                    zero, of the pixels shown / queued; x0 > x1: all zero */
     unsigned char *ones, *pending_ones; /* R32F: per CU_GL_ONES_TILE² tile, 1 = every texel is 1.0 */
+    int enc;              /* 0, or a compact layer's CU_TEXENC_* format (its levels in pending) */
+    int enc_levels;
+    size_t enc_size[CU_TEXENC_MAX_LEVELS];
+    float decode[4];      /* the layer's decode (texenc.h); (1, 1, 1, 0) for other textures */
 } tex_slot;
 
 typedef struct mesh_slot {
@@ -296,7 +300,43 @@ cu_texture cu_gfx_texture_make(const cu_texture_desc *desc) {
     }
     t->used = true;
     t->state = CU_RES_PENDING;
+    t->decode[0] = t->decode[1] = t->decode[2] = 1.0f;
     return (cu_texture){make_id(gen, s)};
+}
+
+cu_texture cu_gfx_texture_make_encoded(const cu_texenc *e, int first) {
+    if (!e || !e->data || first < 0 || first >= e->levels) return (cu_texture){0};
+    int w = (e->width >> first) > 0 ? e->width >> first : 1, h = (e->height >> first) > 0 ? e->height >> first : 1;
+    /* a zero-sized RGBA8 slot of the right size, then the encoded levels as its pending pixels */
+    cu_texture tx = cu_gfx_texture_make(&(cu_texture_desc){.width = 1, .height = 1, .mipmaps = true});
+    int s = TEX_SLOT(tx.id);
+    if (s < 0) return (cu_texture){0};
+    tex_slot *t = &g.tex[s];
+    size_t bytes = 0;
+    for (int l = first; l < e->levels; l++) bytes += e->size[l];
+    void *copy = malloc(bytes);
+    if (!copy) {
+        cu_gfx_texture_destroy(tx);
+        return (cu_texture){0};
+    }
+    memcpy(copy, e->data + e->offset[first], bytes);
+    free(t->pending);
+    t->pending = copy;
+    t->desc.width = w;
+    t->desc.height = h;
+    t->bytes = bytes;
+    t->enc = e->format;
+    t->enc_levels = e->levels - first;
+    for (int l = first; l < e->levels; l++) t->enc_size[l - first] = e->size[l];
+    memcpy(t->decode, e->decode, sizeof t->decode);
+    /* the content box at this level: texels that cover any non-zero level-0 texel */
+    if (e->box[0] > e->box[2]) {
+        t->pending_box[0] = w; t->pending_box[1] = h; t->pending_box[2] = -1; t->pending_box[3] = -1;
+    } else {
+        t->pending_box[0] = e->box[0] >> first; t->pending_box[1] = e->box[1] >> first;
+        t->pending_box[2] = e->box[2] >> first; t->pending_box[3] = e->box[3] >> first;
+    }
+    return tx;
 }
 
 cu_texture cu_gfx_texture_make_layer(const cu_image *img) {
@@ -307,7 +347,7 @@ cu_texture cu_gfx_texture_make_layer(const cu_image *img) {
 
 bool cu_gfx_texture_update(cu_texture h, const void *data) {
     int s = TEX_SLOT(h.id);
-    if (s < 0 || !data) return false;
+    if (s < 0 || !data || g.tex[s].enc) return false;
     return queue_pixels(&g.tex[s], data);
 }
 
@@ -348,30 +388,53 @@ GLuint cu_gl_texture_info(cu_texture h, cu_gl_texture_info_t *out) {
     out->mipmaps = t->desc.mipmaps;
     memcpy(out->box, t->box, sizeof out->box);
     out->ones = t->ones;
+    memcpy(out->decode, t->decode, sizeof out->decode);
     return t->gl;
+}
+
+/* A compact layer: every level as it was encoded (no glGenerateMipmap). */
+static void upload_encoded(tex_slot *t) {
+    GLenum internal = t->enc == CU_TEXENC_LA_RGTC ? GL_COMPRESSED_RG_RGTC2 : GL_COMPRESSED_RGBA_S3TC_DXT5_EXT;
+    if (!t->gl) glGenTextures(1, &t->gl);
+    glBindTexture(GL_TEXTURE_2D, t->gl);
+    const unsigned char *p = t->pending;
+    for (int l = 0; l < t->enc_levels; l++) {
+        int w = (t->desc.width >> l) > 0 ? t->desc.width >> l : 1, h = (t->desc.height >> l) > 0 ? t->desc.height >> l : 1;
+        glCompressedTexImage2D(GL_TEXTURE_2D, l, internal, w, h, 0, (GLsizei)t->enc_size[l], p);
+        p += t->enc_size[l];
+    }
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAX_LEVEL, t->enc_levels - 1);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR_MIPMAP_LINEAR);
 }
 
 static void upload(tex_slot *t) {
     fmt_info fi;
     format_info(t->desc.format, &fi);
     while (glGetError() != GL_NO_ERROR) {}
-    bool fresh = t->gl == 0;
-    if (fresh) glGenTextures(1, &t->gl);
-    glBindTexture(GL_TEXTURE_2D, t->gl);
-    glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-    if (fresh) {
-        glTexImage2D(GL_TEXTURE_2D, 0, fi.internal, t->desc.width, t->desc.height, 0, fi.format, fi.type, t->pending);
-        GLint wrap = t->desc.repeat ? GL_REPEAT : GL_CLAMP_TO_EDGE;
-        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, wrap);
-        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, wrap);
-        GLint mag = t->desc.nearest ? GL_NEAREST : GL_LINEAR;
-        GLint min = t->desc.mipmaps ? (t->desc.nearest ? GL_NEAREST_MIPMAP_NEAREST : GL_LINEAR_MIPMAP_LINEAR) : mag;
-        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, mag);
-        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, min);
+    if (t->enc) {
+        upload_encoded(t);
     } else {
-        glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, t->desc.width, t->desc.height, fi.format, fi.type, t->pending);
+        bool fresh = t->gl == 0;
+        if (fresh) glGenTextures(1, &t->gl);
+        glBindTexture(GL_TEXTURE_2D, t->gl);
+        glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+        if (fresh) {
+            glTexImage2D(GL_TEXTURE_2D, 0, fi.internal, t->desc.width, t->desc.height, 0, fi.format, fi.type, t->pending);
+            GLint wrap = t->desc.repeat ? GL_REPEAT : GL_CLAMP_TO_EDGE;
+            glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, wrap);
+            glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, wrap);
+            GLint mag = t->desc.nearest ? GL_NEAREST : GL_LINEAR;
+            GLint min = t->desc.mipmaps ? (t->desc.nearest ? GL_NEAREST_MIPMAP_NEAREST : GL_LINEAR_MIPMAP_LINEAR) : mag;
+            glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, mag);
+            glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, min);
+        } else {
+            glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, t->desc.width, t->desc.height, fi.format, fi.type, t->pending);
+        }
+        if (t->desc.mipmaps) glGenerateMipmap(GL_TEXTURE_2D);
     }
-    if (t->desc.mipmaps) glGenerateMipmap(GL_TEXTURE_2D);
     glBindTexture(GL_TEXTURE_2D, 0);
     GLenum e = glGetError();
     free(t->pending);

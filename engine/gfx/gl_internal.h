@@ -20,6 +20,7 @@ typedef struct cu_gl_texture_info_t {
     bool mipmaps;
     int box[4];
     const unsigned char *ones;
+    float decode[4]; /* a compact layer's decode (core/texenc.h); (1, 1, 1, 0) otherwise */
 } cu_gl_texture_info_t;
 GLuint cu_gl_texture_info(cu_texture t, cu_gl_texture_info_t *out);
 #define CU_GL_CHUNK 16 /* cells per chunk side */

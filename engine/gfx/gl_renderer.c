@@ -591,8 +591,10 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     glBufferSubData(GL_ARRAY_BUFFER, 0, (GLsizeiptr)((size_t)n * INST_FLOATS * sizeof(float)), r.inst);
     static const char *samplers[CU_CLOUD_LAYERS] = {"u_layer0", "u_layer1", "u_layer2", "u_layer3"};
     GLuint progs[2] = {cu_gl_program(r.cloud), cu_gl_program(r.cloud_under)};
+    GLint dec_loc[2];
     for (int v = 0; v < 2; v++) {
         glUseProgram(progs[v]);
+        dec_loc[v] = glGetUniformLocation(progs[v], "u_decode");
         glUniformMatrix4fv(glGetUniformLocation(progs[v], "u_view_proj"), 1, GL_FALSE, vp);
         set3(progs[v], "u_eye", b->eye.x, b->eye.y, b->eye.z);
         set3(progs[v], "u_irradiance", irr.x, irr.y, irr.z);
@@ -620,6 +622,13 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         GLuint prog = progs[(fl & QUAD_UNDER) ? 1 : 0];
         if (prog != bound_prog) { glUseProgram(prog); bound_prog = prog; }
         GLuint smp = (fl & QUAD_MAGNIFIED) ? r.bilinear : 0;
+        float dec[4 * CU_CLOUD_LAYERS]; /* each layer's decode (compact layers, core/texenc.h) */
+        for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+            cu_gl_texture_info_t ti;
+            static const float plain[4] = {1, 1, 1, 0};
+            memcpy(dec + 4 * k, cu_gl_texture_info(first->layers[k], &ti) ? ti.decode : plain, sizeof plain);
+        }
+        glUniform4fv(dec_loc[(fl & QUAD_UNDER) ? 1 : 0], CU_CLOUD_LAYERS, dec);
         for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
             GLuint t = cu_gl_texture(first->layers[k]);
             glActiveTexture(GL_TEXTURE0 + (GLenum)k);

@@ -21,6 +21,7 @@ typedef struct api_gl {
     bool has_gs;
     cu_target target;
     int tw, th;
+    cu_clouds_gl_layers layers; /* the layers' GPU form (the scene's runtime.texture_format) */
 } api_gl;
 
 static int g_refs;
@@ -223,7 +224,8 @@ void api_gl_end(api_world *a) {
 /* ---- textures of the baked layers: the run-time's shared GL table (billboard_gl/cloud_gpu_gl.h) --- */
 
 cu_clouds_gpu api_gl_gpu(api_world *a) {
-    return cu_clouds_gpu_gl(a->scene.sun.irradiance);
+    a->gl->layers = (cu_clouds_gl_layers){a->scene.sun.irradiance, a->scene.runtime.texture_format};
+    return cu_clouds_gpu_gl_layers(&a->gl->layers);
 }
 
 cu_status api_gl_scene(api_world *a, cu_error *err) {

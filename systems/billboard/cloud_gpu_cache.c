@@ -22,6 +22,11 @@ static uint32_t cache_upload(void *user, const cu_image *img) {
     return id;
 }
 
+static uint64_t cache_bytes(void *user, const cu_image *img) {
+    cu_clouds *m = user;
+    return m->d.gpu.layer_bytes(m->d.gpu.user, img);
+}
+
 static void cache_release(void *user, uint32_t id) {
     cu_clouds *m = user;
     if (m->d.gpu.destroy) m->d.gpu.destroy(m->d.gpu.user, id);
@@ -44,6 +49,7 @@ bool cu_clouds_gpu_cache_make(cu_clouds *m) {
     m->gcache = cu_gpu_cache_make(&(cu_gpu_cache_desc){
         .budget_bytes = m->gbounded ? m->d.gpu_budget_bytes : UINT64_MAX / 4,
         .bytes_per_texel = 11, /* RGBA16F (8) + mip chain (a third), rounded up */
+        .bytes = m->d.gpu.layer_bytes ? cache_bytes : NULL,
         .upload = cache_upload, .release = cache_release, .evicted = cache_evicted, .user = m});
     return m->gcache != NULL;
 }

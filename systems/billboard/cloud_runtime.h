@@ -125,6 +125,9 @@ typedef struct cu_clouds_gpu {
      * under a per-frame budget: a texture is pending until a later frame begins). A quad never
      * draws a layer that is not ready while a ready ring view can stand in for it. NULL: always. */
     bool (*layer_ready)(void *user, uint32_t id);
+    /* optional: the GPU bytes of the texture layer_make makes of img (the budget counts them);
+     * NULL: RGBA16F with mips, w·h·11 */
+    uint64_t (*layer_bytes)(void *user, const cu_image *img);
 } cu_clouds_gpu;
 
 enum { CU_CLOUDS_SHADOWS_SCENE = 0, CU_CLOUDS_SHADOWS_PHYSICAL, CU_CLOUDS_SHADOWS_PAPER, CU_CLOUDS_SHADOWS_OFF };

@@ -2,22 +2,56 @@
 #include "billboard_gl/cloud_gpu_gl.h"
 
 #include "core/image.h"
+#include "core/texenc.h"
 #include "gfx/gfx.h"
 
-static uint32_t gpu_layer(void *user, const cu_image *img) {
-    const double *ir = user;
-    if (ir[0] == 1 && ir[1] == 1 && ir[2] == 1) return cu_gfx_texture_make_layer(img).id;
+int cu_clouds_texenc_format(int texture_format) {
+    return texture_format == CU_TEXTURE_LA_RGTC ? CU_TEXENC_LA_RGTC : texture_format == CU_TEXTURE_BC3 ? CU_TEXENC_BC3 : 0;
+}
+
+uint64_t cu_clouds_layer_gpu_bytes(int texture_format, int w, int h) {
+    int f = cu_clouds_texenc_format(texture_format);
+    if (f) return cu_texenc_bytes(f, w, h, 0);
+    return (uint64_t)w * (uint64_t)h * 11u; /* RGBA16F (8) + mip chain (a third), rounded up */
+}
+
+/* The layer as texture_format (0: RGBA16F): the image itself or divided by the irradiance. */
+static uint32_t make_layer(const double *ir, int texture_format, const cu_image *img) {
+    int f = cu_clouds_texenc_format(texture_format);
     cu_image tmp = {0};
-    if (cu_image_alloc(&tmp, img->width, img->height)) return 0;
-    size_t n = (size_t)img->width * (size_t)img->height;
-    for (size_t p = 0; p < n; p++) {
-        for (size_t c = 0; c < 3; c++)
-            tmp.rgba[4 * p + c] = ir[c] > 0 ? (float)(img->rgba[4 * p + c] / ir[c]) : 0.0f;
-        tmp.rgba[4 * p + 3] = img->rgba[4 * p + 3];
+    if (!(ir[0] == 1 && ir[1] == 1 && ir[2] == 1)) {
+        if (cu_image_alloc(&tmp, img->width, img->height)) return 0;
+        size_t n = (size_t)img->width * (size_t)img->height;
+        for (size_t p = 0; p < n; p++) {
+            for (size_t c = 0; c < 3; c++)
+                tmp.rgba[4 * p + c] = ir[c] > 0 ? (float)(img->rgba[4 * p + c] / ir[c]) : 0.0f;
+            tmp.rgba[4 * p + 3] = img->rgba[4 * p + 3];
+        }
     }
-    uint32_t id = cu_gfx_texture_make_layer(&tmp).id;
+    const cu_image *src = tmp.rgba ? &tmp : img;
+    uint32_t id = 0;
+    if (!f) {
+        id = cu_gfx_texture_make_layer(src).id;
+    } else {
+        cu_texenc e;
+        cu_error err = {0};
+        if (cu_texenc_encode(src, f, &e, &err) == 0) id = cu_gfx_texture_make_encoded(&e, 0).id;
+        cu_texenc_free(&e);
+    }
     cu_image_free(&tmp);
     return id;
+}
+
+static uint32_t gpu_layer(void *user, const cu_image *img) { return make_layer(user, CU_TEXTURE_RGBA16F, img); }
+
+static uint32_t gpu_layer_fmt(void *user, const cu_image *img) {
+    const cu_clouds_gl_layers *cfg = user;
+    return make_layer(cfg->irradiance, cfg->format, img);
+}
+
+static uint64_t gpu_layer_bytes(void *user, const cu_image *img) {
+    const cu_clouds_gl_layers *cfg = user;
+    return cu_clouds_layer_gpu_bytes(cfg->format, img->width, img->height);
 }
 
 static uint32_t gpu_shadow(void *user, const float *lit, int w, int h) {
@@ -42,5 +76,10 @@ static bool gpu_layer_ready(void *user, uint32_t id) {
 }
 
 cu_clouds_gpu cu_clouds_gpu_gl(const double *irradiance) {
-    return (cu_clouds_gpu){gpu_layer, gpu_shadow, gpu_shadow_update, gpu_destroy, (void *)irradiance, gpu_layer_ready};
+    return (cu_clouds_gpu){gpu_layer, gpu_shadow, gpu_shadow_update, gpu_destroy, (void *)irradiance, gpu_layer_ready, NULL};
+}
+
+cu_clouds_gpu cu_clouds_gpu_gl_layers(const cu_clouds_gl_layers *cfg) {
+    return (cu_clouds_gpu){gpu_layer_fmt, gpu_shadow, gpu_shadow_update, gpu_destroy, (void *)cfg, gpu_layer_ready,
+                           gpu_layer_bytes};
 }

@@ -1,6 +1,7 @@
 /* cloud_gpu_gl.h — the cloud run-time's texture callbacks (cloud_runtime.h cu_clouds_gpu) over
- * engine/gfx: premultiplied RGBA16F layers with mipmaps, R32F shadow maps. GL builds only; shared by
- * the renderer's cloud source (cloud_source.c) and the embedding API (systems/api/gl_api.c).
+ * engine/gfx: premultiplied layers with mipmaps (RGBA16F, or a compact block-compressed form,
+ * docs/sky_scale.md §1), R32F shadow maps. GL builds only; shared by the renderer's cloud source
+ * (cloud_source.c) and the embedding API (systems/api/gl_api.c).
  *
  * Baked images hold I0·L while the cloud shader multiplies the layers by the sun's irradiance
  * again, so layers are uploaded divided by `irradiance` (RGB, ≥ 0; a zero channel uploads 0).
@@ -10,6 +11,18 @@
 
 #include "billboard/cloud_runtime.h"
 
+/* RGBA16F layers (cu_gfx_texture_make_layer). */
 cu_clouds_gpu cu_clouds_gpu_gl(const double *irradiance);
+
+/* Layers in the scene's runtime.texture_format (cu_texture_format); cfg must outlive the module. */
+typedef struct cu_clouds_gl_layers {
+    const double *irradiance;
+    int format; /* cu_texture_format */
+} cu_clouds_gl_layers;
+cu_clouds_gpu cu_clouds_gpu_gl_layers(const cu_clouds_gl_layers *cfg);
+/* The texenc format (core/texenc.h) of a cu_texture_format; 0 for RGBA16F. */
+int cu_clouds_texenc_format(int texture_format);
+/* GPU bytes of one layer of w × h texels in format (with its mip chain). */
+uint64_t cu_clouds_layer_gpu_bytes(int texture_format, int w, int h);
 
 #endif

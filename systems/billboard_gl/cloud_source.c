@@ -52,6 +52,7 @@ typedef struct source_state {
     cu_clouds *m;
     bool own_jobs;
     double irradiance[3];
+    cu_clouds_gl_layers layers; /* the layers' GPU form: irradiance + the scene's texture_format */
     double t_last;
     /* how the module is made (again, when a reload changes the plan) */
     cu_clouds_desc base;       /* overrides, shadows, budget, progressive (no scene, gpu, plan) */
@@ -150,7 +151,8 @@ static cu_status module_build(source_state *s, cu_error *err) {
     s->w = cu_world_make(&(cu_world_desc){.name = "clouds"});
     cu_clouds_desc cd = s->base;
     cd.scene = &s->scene;
-    cd.gpu = cu_clouds_gpu_gl(s->irradiance);
+    s->layers = (cu_clouds_gl_layers){s->irradiance, s->scene.runtime.texture_format};
+    cd.gpu = cu_clouds_gpu_gl_layers(&s->layers);
     cd.plan = s->has_plan ? &s->plan : NULL;
     s->m = s->w ? cu_clouds_import(s->w, &cd) : NULL;
     if (!s->m) {

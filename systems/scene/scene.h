@@ -39,6 +39,9 @@ typedef enum cu_phase_model { CU_PHASE_CORNETTE_SHANKS = 0, CU_PHASE_HENYEY_GREE
 typedef enum cu_shadow_mode { CU_SHADOWS_PHYSICAL = 0, CU_SHADOWS_PAPER = 1, CU_SHADOWS_OFF = 2 } cu_shadow_mode;
 typedef enum cu_blend_mode { CU_BLEND_PAPER = 0, CU_BLEND_LINEAR = 1 } cu_blend_mode;
 typedef enum cu_under_mode { CU_UNDER_PAPER = 0, CU_UNDER_CALIBRATED = 1 } cu_under_mode;
+/* GPU form of the view layers (docs/sky_scale.md §1): compact luminance + alpha (BC5), BC3, or
+ * today's RGBA16F */
+typedef enum cu_texture_format { CU_TEXTURE_LA_RGTC = 0, CU_TEXTURE_BC3 = 1, CU_TEXTURE_RGBA16F = 2 } cu_texture_format;
 typedef enum cu_absorption_mode { CU_ABSORB_UPSTREAM = 0, CU_ABSORB_EXACT = 1 } cu_absorption_mode;
 /* How the ray caster weights multiply scattered light: isotropic (docs/contract.md §3.4), or its angular shape
  * (Henyey–Greenstein lobes per order, cloud_light's cu_light_ms_phase). */
@@ -129,6 +132,7 @@ typedef struct cu_camera_desc {
 typedef struct cu_runtime_desc {
     int blend;             /* cu_blend_mode */
     int under;             /* cu_under_mode */
+    int texture_format;    /* cu_texture_format */
 } cu_runtime_desc;
 
 typedef struct cu_scene {

@@ -28,6 +28,8 @@ static const cu_enum_item shadow_modes[] = {
     {"physical", CU_SHADOWS_PHYSICAL}, {"paper", CU_SHADOWS_PAPER}, {"off", CU_SHADOWS_OFF}, {NULL, 0}};
 static const cu_enum_item blend_modes[] = {{"paper", CU_BLEND_PAPER}, {"linear", CU_BLEND_LINEAR}, {NULL, 0}};
 static const cu_enum_item under_modes[] = {{"paper", CU_UNDER_PAPER}, {"calibrated", CU_UNDER_CALIBRATED}, {NULL, 0}};
+static const cu_enum_item texture_formats[] = {
+    {"la-rgtc", CU_TEXTURE_LA_RGTC}, {"bc3", CU_TEXTURE_BC3}, {"rgba16f", CU_TEXTURE_RGBA16F}, {NULL, 0}};
 static const cu_enum_item absorption_modes[] = {{"upstream", CU_ABSORB_UPSTREAM}, {"exact", CU_ABSORB_EXACT}, {NULL, 0}};
 static const cu_enum_item ms_phase_modes[] = {
     {"isotropic", CU_MS_ISOTROPIC}, {"lobes", CU_MS_LOBES}, {"flux", CU_MS_FLUX}, {NULL, 0}};
@@ -151,6 +153,8 @@ static const cu_field runtime_fields[] = {
          "ring-view blend: paper = triple-layer weights of §6.3, linear = two nearest views"),
     CU_FIELD_ENUM(cu_runtime_desc, "under", under, under_modes, CU_UNDER_PAPER, 0,
          "under-view weight: paper = e/90° of the view direction, calibrated = from the cloud's elevation"),
+    CU_FIELD_ENUM(cu_runtime_desc, "texture_format", texture_format, texture_formats, CU_TEXTURE_LA_RGTC, 0,
+         "GPU form of the view layers: la-rgtc = luminance + alpha BC5 (1 B/texel), bc3 = BC1 colour + BC4 alpha (1 B/texel), rgba16f = half floats (8 B/texel)"),
 };
 CU_TYPE(cu_type_runtime, cu_runtime_desc, "runtime", runtime_fields);
 
