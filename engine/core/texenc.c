@@ -203,6 +203,44 @@ static void bc1_decode(const unsigned char in[8], int rgb[16][3]) {
         for (int ch = 0; ch < 3; ch++) rgb[i][ch] = c[(bits >> (2 * i)) & 3][ch];
 }
 
+static unsigned rgb565(const int c[3]) {
+    return (unsigned)(c[0] * 31 + 127) / 255 << 11 | (unsigned)(c[1] * 63 + 127) / 255 << 5 | (unsigned)(c[2] * 31 + 127) / 255;
+}
+
+/* BC1 colour where a texel of zero colour must stay zero (premultiplied: no glow outside the
+ * cloud): when stb_dxt's block gives such a texel colour, the endpoints become the block's
+ * largest colour and black, and each texel takes the nearest of the four. */
+static void bc1_keep_zeros(const unsigned char rgba[64], unsigned char blk[8]) {
+    int dec[16][3], mx[3] = {0, 0, 0};
+    bc1_decode(blk, dec);
+    bool bleeds = false;
+    for (int i = 0; i < 16; i++) {
+        bool zero = !rgba[4 * i] && !rgba[4 * i + 1] && !rgba[4 * i + 2];
+        bleeds |= zero && (dec[i][0] || dec[i][1] || dec[i][2]);
+        for (int c = 0; c < 3; c++) if (rgba[4 * i + c] > mx[c]) mx[c] = rgba[4 * i + c];
+    }
+    if (!bleeds) return;
+    unsigned c0 = rgb565(mx);
+    if (c0 == 0) { memset(blk, 0, 8); return; } /* every texel rounds to black */
+    blk[0] = (unsigned char)(c0 & 255); blk[1] = (unsigned char)(c0 >> 8);
+    blk[2] = 0; blk[3] = 0;
+    int pal[4][3];
+    int r = (int)(c0 >> 11) & 31, g = (int)(c0 >> 5) & 63, b = (int)c0 & 31;
+    pal[0][0] = r << 3 | r >> 2; pal[0][1] = g << 2 | g >> 4; pal[0][2] = b << 3 | b >> 2;
+    for (int c = 0; c < 3; c++) { pal[1][c] = 0; pal[2][c] = 2 * pal[0][c] / 3; pal[3][c] = pal[0][c] / 3; }
+    uint32_t bits = 0;
+    for (int i = 0; i < 16; i++) {
+        int best = 1, bd = 1 << 30;
+        for (int k = 0; k < 4; k++) {
+            int d = 0;
+            for (int c = 0; c < 3; c++) d += (rgba[4 * i + c] - pal[k][c]) * (rgba[4 * i + c] - pal[k][c]);
+            if (d < bd) { bd = d; best = k; }
+        }
+        bits |= (uint32_t)best << (2 * i);
+    }
+    for (int k = 0; k < 4; k++) blk[4 + k] = (unsigned char)(bits >> (8 * k));
+}
+
 /* ---- the layer ---- */
 
 static void encode_level(const cu_image *lv, int format, const float inv[3], bool grey, unsigned char *out) {
@@ -237,6 +275,7 @@ static void encode_level(const cu_image *lv, int format, const float inv[3], boo
             } else {
                 stb_compress_dxt_block(blk, rgba, 1, STB_DXT_HIGHQUAL);
                 bc4_block(alpha, blk); /* the alpha block with exact 0 and 1 */
+                bc1_keep_zeros(rgba, blk + 8);
             }
         }
 }

@@ -224,8 +224,9 @@ void api_gl_end(api_world *a) {
 /* ---- textures of the baked layers: the run-time's shared GL table (billboard_gl/cloud_gpu_gl.h) --- */
 
 cu_clouds_gpu api_gl_gpu(api_world *a) {
-    a->gl->layers = (cu_clouds_gl_layers){a->scene.sun.irradiance, a->scene.runtime.texture_format};
-    return cu_clouds_gpu_gl_layers(&a->gl->layers);
+    api_gl *g = a->gl;
+    g->layers = (cu_clouds_gl_layers){a->scene.sun.irradiance, a->scene.runtime.texture_format};
+    return cu_clouds_gpu_gl_layers(&g->layers);
 }
 
 cu_status api_gl_scene(api_world *a, cu_error *err) {

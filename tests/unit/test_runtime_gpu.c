@@ -60,7 +60,7 @@ static void compare8(const cu_image *frame, const cu_image *ref, int alpha_min, 
 static const char *k_scene =
     "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]},"
     " \"terrain\": {\"seed\": 3, \"size\": 8000, \"resolution\": 129, \"height\": 300},"
-    " \"shadows\": \"physical\", \"runtime\": {\"under\": \"%s\"},"
+    " \"shadows\": \"physical\", \"runtime\": {\"under\": \"%s\", \"texture_format\": \"rgba16f\"},"
     " \"bake\": {\"views\": 8, \"resolution\": %d, \"voxels\": 32, \"orders\": 2, \"pattern_radius\": 2},"
     " \"clouds\": [{\"name\": \"a\", \"position\": [200, 1500, -100], \"extinction\": 0.01, \"yaw\": 20,"
     "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300], \"density_center\": 1, \"density_surface\": 0.2},"
@@ -544,46 +544,60 @@ TEST(runtime_gpu, white_cloud_over_white_sky_has_no_fringe) {
     cu_image_alloc(&white, baked->width, baked->height);
     for (int p = 0; p < baked->width * baked->height; p++)
         for (int c = 0; c < 4; c++) white.rgba[4 * p + c] = baked->rgba[4 * p + 3];
-    cu_texture layer = cu_gfx_texture_make_layer(&white);
-    upload_all();
-    const int W = 96, H = 96;
-    cu_target t = cu_gfx_target_make(W, H);
-    double worst_white = 0, worst_black = 0;
-    double dist[] = {300, 1100, 2600, 7000, 20000}; /* magnified .. minified 1:16 */
-    for (int di = 0; di < 5; di++)
-        for (int off = 0; off < 3; off++) {
-            cu_cloud_quad q = {.center = {0, 0, 0}, .half_size = {100, 100}, .yaw = 0.3f, .tilt = 0.1f,
-                               .layers = {layer}, .weights = {1, 0, 0, 0}};
-            q.center[2] = (float)(off * 0.37);
-            cu_frame_desc f = {0};
-            f.view = (cu_view_desc){.eye = {dist[di], 30, 7}, .look = {0, 0, 0}, .fov = 20, .near_plane = 1, .far_plane = 1e5};
-            f.sun_direction[1] = 1;
-            f.clouds = &q;
-            f.cloud_count = 1;
-            f.no_terrain = true;
-            f.use_background = true;
-            for (int bg = 0; bg < 2; bg++) {
-                for (int c = 0; c < 4; c++) f.background[c] = bg == 0 ? 1.0f : 0.0f; /* white sky; transparent */
-                cu_image img = {0};
-                CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_image(t, &img, &err) == 0);
-                if (!img.rgba) continue;
-                double cover = 0;
-                for (int p = 0; p < W * H; p++) {
-                    const float *v = img.rgba + 4 * p;
-                    for (int c = 0; c < 3; c++) {
-                        if (bg == 0) worst_white = fmax(worst_white, fabs(v[c] - 1.0));
-                        else cover += v[c] / 3, worst_black = fmax(worst_black, fabs(v[c] - v[3])); /* white: rgb = alpha */
-                    }
-                }
-                if (bg == 1) CHECK(cover > 1); /* the cloud is on screen */
-                cu_image_free(&img);
-            }
+    /* the RGBA16F layer, then the compact ones (core/texenc.h) of the same image */
+    for (int form = 0; form < 3; form++) {
+        cu_texture layer = {0};
+        if (form == 0) {
+            layer = cu_gfx_texture_make_layer(&white);
+        } else {
+            cu_texenc enc;
+            CHECK(cu_texenc_encode(&white, form == 1 ? CU_TEXENC_LA_RGTC : CU_TEXENC_BC3, &enc, &err) == 0);
+            layer = cu_gfx_texture_make_encoded(&enc, 0);
+            cu_texenc_free(&enc);
         }
-    printf("white over white: worst |frame - 1| %.5f (linear); over transparent: worst |rgb - alpha| %.5f (linear)\n", worst_white, worst_black);
-    CHECK_MSG(worst_white <= 1.0 / 255, "white over white: a fringe of %.4f", worst_white);
-    CHECK_MSG(worst_black <= 1.0 / 255, "white over transparent: |rgb - alpha| %.4f", worst_black);
-    cu_gfx_target_destroy(t);
-    cu_gfx_texture_destroy(layer);
+        upload_all();
+        CHECK(cu_gfx_texture_state(layer) == CU_RES_VALID);
+        const int W = 96, H = 96;
+        cu_target t = cu_gfx_target_make(W, H);
+        double worst_white = 0, worst_black = 0;
+        double dist[] = {300, 1100, 2600, 7000, 20000}; /* magnified .. minified 1:16 */
+        for (int di = 0; di < 5; di++)
+            for (int off = 0; off < 3; off++) {
+                cu_cloud_quad q = {.center = {0, 0, 0}, .half_size = {100, 100}, .yaw = 0.3f, .tilt = 0.1f,
+                                   .layers = {layer}, .weights = {1, 0, 0, 0}};
+                q.center[2] = (float)(off * 0.37);
+                cu_frame_desc f = {0};
+                f.view = (cu_view_desc){.eye = {dist[di], 30, 7}, .look = {0, 0, 0}, .fov = 20, .near_plane = 1, .far_plane = 1e5};
+                f.sun_direction[1] = 1;
+                f.clouds = &q;
+                f.cloud_count = 1;
+                f.no_terrain = true;
+                f.use_background = true;
+                for (int bg = 0; bg < 2; bg++) {
+                    for (int c = 0; c < 4; c++) f.background[c] = bg == 0 ? 1.0f : 0.0f; /* white sky; transparent */
+                    cu_image img = {0};
+                    CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_image(t, &img, &err) == 0);
+                    if (!img.rgba) continue;
+                    double cover = 0;
+                    for (int p = 0; p < W * H; p++) {
+                        const float *v = img.rgba + 4 * p;
+                        for (int c = 0; c < 3; c++) {
+                            if (bg == 0) worst_white = fmax(worst_white, fabs(v[c] - 1.0));
+                            else cover += v[c] / 3, worst_black = fmax(worst_black, fabs(v[c] - v[3])); /* white: rgb = alpha */
+                        }
+                    }
+                    if (bg == 1) CHECK(cover > 1); /* the cloud is on screen */
+                    cu_image_free(&img);
+                }
+            }
+        static const char *forms[3] = {"rgba16f", "la-rgtc", "bc3"};
+        printf("%s: white over white: worst |frame - 1| %.5f (linear); over transparent: worst |rgb - alpha| %.5f (linear)\n",
+               forms[form], worst_white, worst_black);
+        CHECK_MSG(worst_white <= 1.0 / 255, "%s white over white: a fringe of %.4f", forms[form], worst_white);
+        CHECK_MSG(worst_black <= 1.0 / 255, "%s white over transparent: |rgb - alpha| %.4f", forms[form], worst_black);
+        cu_gfx_target_destroy(t);
+        cu_gfx_texture_destroy(layer);
+    }
     cu_image_free(&white);
 src_end:
     cu_clouds_gfx_source.destroy(src);
