@@ -28,6 +28,7 @@
 #include <stb_image.h>
 
 #include "frame/gfx_scene.h"
+#include "billboard_gl/cloud_gpu_gl.h"
 #include "billboard_gl/cloud_source.h"
 #include "cloud_bake/bake.h"
 #include "core/image.h"
@@ -634,6 +635,117 @@ TEST(runtime_gpu, default_scene_frame_matches_golden) {
         cu_gfx_target_destroy(t);
         cu_gfx_scene_destroy(&gs);
     }
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+}
+
+/* Compact layers (docs/sky_scale.md §1): frames of the default scene (its camera and three more
+ * over the terrain, 640×360) with each compact runtime.texture_format against the same frames with
+ * "rgba16f" layers, per 8-bit sRGB channel value: the mean and the 99th percentile of |diff| over
+ * the pixels that show a cloud (the rgba16f frame differs from the cloudless one) and over all;
+ * and the GPU bytes of one 256² cloud's layers (32 ring views + the under view; the transmittance
+ * map stays on the CPU, the ground's shadow map is one shared texture). The default format must
+ * stay within 1.5/255 mean and 6/255 at the 99th percentile, and 3 MiB per cloud. */
+TEST(runtime_gpu, compact_layers_against_rgba16f_frames) {
+    cu_scene sc;
+    cu_error err = {0};
+    if (cu_scene_load_default(&sc, &err)) { CHECK_MSG(false, "%s", err.msg); return; }
+    CHECK_EQ_INT(sc.runtime.texture_format, CU_TEXTURE_LA_RGTC); /* the default */
+    cu_gfx_session s;
+    if (!begin(&s)) { cu_scene_free(&sc); return; }
+    cu_gfx_scene gs;
+    if (cu_gfx_scene_make(&gs, &sc, NULL, &err)) { CHECK_MSG(false, "%s", err.msg); cu_gfx_session_end(&s); cu_scene_free(&sc); return; }
+    enum { W = 640, H = 360, NV = 4 };
+    static const double eyes[NV][3] = {{-4200, 1000, -1800}, {-2500, 2300, 3500}, {3000, 2100, -2500}, {-300, 1150, 150}};
+    static const double looks[NV][3] = {{600, 800, 800}, {0, 1600, 500}, {0, 1600, 500}, {-200, 1800, 450}};
+    static const int formats[3] = {CU_TEXTURE_RGBA16F, CU_TEXTURE_LA_RGTC, CU_TEXTURE_BC3};
+    static const char *names[3] = {"rgba16f", "la-rgtc", "bc3"};
+    char cache[700];
+    snprintf(cache, sizeof cache, "%s/compact-cache", cu_test_tmpdir());
+    size_t frame_bytes = (size_t)W * H * 4;
+    uint8_t *frames[3][NV] = {{0}}, *empty[NV] = {0};
+    cu_target t = cu_gfx_target_make(W, H);
+    for (int fi = 0; fi < 3; fi++) {
+        sc.runtime.texture_format = formats[fi];
+        void *src = NULL;
+        cu_status st = cu_clouds_source_make(&sc, &(cu_clouds_source_desc){.cache_dir = cache, .threads = 2}, &src, &err);
+        CHECK_MSG(st == 0, "%s", err.msg);
+        if (st) continue;
+        upload_all();
+        cu_clouds *m = cu_clouds_source_module(src);
+        for (int k = 0; k < NV; k++) {
+            cu_view_desc v = {.fov = sc.camera.fov, .near_plane = sc.camera.near_plane, .far_plane = sc.camera.far_plane};
+            memcpy(v.eye, eyes[k], sizeof v.eye);
+            memcpy(v.look, looks[k], sizeof v.look);
+            cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
+            f.cloud_count = cu_clouds_gfx_source.frame(src, &v, &f.clouds);
+            upload_all();
+            f.cloud_count = cu_clouds_gfx_source.frame(src, &v, &f.clouds); /* every layer uploaded */
+            frames[fi][k] = malloc(frame_bytes);
+            CHECK(frames[fi][k] && cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, frames[fi][k], &err) == 0);
+            if (getenv("RT_DUMP") && frames[fi][k]) {
+                char pth[800];
+                snprintf(pth, sizeof pth, "%s/compact_%s_%d.png", cu_test_tmpdir(), names[fi], k);
+                cu_png_write_rgba8(pth, W, H, 4, frames[fi][k], &err);
+            }
+            if (fi == 0) {
+                f.cloud_count = 0;
+                empty[k] = malloc(frame_bytes);
+                CHECK(empty[k] && cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, empty[k], &err) == 0);
+            }
+        }
+        /* the layers of one full cloud (32 ring views + under view at 256²) in this format */
+        uint64_t per_cloud = 33 * cu_clouds_layer_gpu_bytes(formats[fi], 256, 256);
+        cu_clouds_gpu_stats g = cu_clouds_query_gpu(m);
+        printf("%s: %llu bytes (%.2f MiB) of layers per 256² cloud; this run: %llu bytes in %d layers\n", names[fi],
+               (unsigned long long)per_cloud, per_cloud / 1048576.0, (unsigned long long)g.bytes, g.resident);
+        if (formats[fi] == CU_TEXTURE_LA_RGTC) CHECK(per_cloud <= 3u * 1048576u);
+        cu_clouds_gfx_source.destroy(src);
+    }
+    for (int fi = 1; fi < 3; fi++) {
+        if (!frames[0][0] || !frames[fi][0]) continue;
+        uint64_t hist[2][256] = {{0}}, n[2] = {0};
+        double sum[2] = {0};
+        for (int k = 0; k < NV; k++) {
+            if (!frames[fi][k] || !frames[0][k] || !empty[k]) continue;
+            for (size_t p = 0; p < frame_bytes; p += 4) {
+                bool cloud = memcmp(frames[0][k] + p, empty[k] + p, 3) != 0;
+                for (int c = 0; c < 3; c++) {
+                    int d = abs((int)frames[fi][k][p + (size_t)c] - (int)frames[0][k][p + (size_t)c]);
+                    for (int a = 0; a < 2; a++) {
+                        if (a == 1 && !cloud) continue;
+                        hist[a][d]++; n[a]++; sum[a] += d;
+                    }
+                }
+            }
+        }
+        double mean[2], p99[2];
+        int maxd[2];
+        for (int a = 0; a < 2; a++) {
+            mean[a] = n[a] ? sum[a] / (double)n[a] : 0;
+            uint64_t acc = 0;
+            p99[a] = 0;
+            maxd[a] = 0;
+            for (int d = 0; d < 256; d++) {
+                if (hist[a][d]) maxd[a] = d;
+                if (acc < (uint64_t)(0.99 * (double)n[a]) && acc + hist[a][d] >= (uint64_t)(0.99 * (double)n[a])) p99[a] = d;
+                acc += hist[a][d];
+            }
+        }
+        printf("%s against rgba16f, %d frames %dx%d: cloud pixels (%.1f %%): mean %.3f/255, p99 %.0f/255, max %d/255; "
+               "all pixels: mean %.3f/255, p99 %.0f/255\n", names[fi], NV, W, H, n[0] ? 100.0 * (double)n[1] / (double)n[0] : 0,
+               mean[1], p99[1], maxd[1], mean[0], p99[0]);
+        CHECK(n[1] > 0);
+        if (formats[fi] == CU_TEXTURE_LA_RGTC) {
+            CHECK_MSG(mean[1] <= 1.5 && p99[1] <= 6, "%s: mean %.3f/255, p99 %.0f/255 over cloud pixels", names[fi], mean[1], p99[1]);
+        }
+    }
+    for (int k = 0; k < NV; k++) {
+        for (int fi = 0; fi < 3; fi++) free(frames[fi][k]);
+        free(empty[k]);
+    }
+    cu_gfx_target_destroy(t);
+    cu_gfx_scene_destroy(&gs);
     cu_gfx_session_end(&s);
     cu_scene_free(&sc);
 }
