@@ -392,3 +392,97 @@ void cu_texenc_free(cu_texenc *e) {
     free(e->data);
     memset(e, 0, sizeof *e);
 }
+
+/* ---- stored form ---- */
+
+#define PACK_HEADER (8 + 4 * 4 + 4 * 4 + 4 * 4)
+
+static void put32(unsigned char *p, uint32_t v) { for (int k = 0; k < 4; k++) p[k] = (unsigned char)(v >> (8 * k)); }
+static uint32_t get32(const unsigned char *p) {
+    return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+}
+
+cu_status cu_texenc_pack(const cu_texenc *e, unsigned char **bytes, size_t *n, cu_error *err) {
+    *bytes = NULL;
+    *n = 0;
+    size_t total = PACK_HEADER + e->bytes;
+    unsigned char *b = malloc(total);
+    if (!b) {
+        cu_error_set(err, CU_EXIT_IO, "texenc: out of memory");
+        return CU_EXIT_IO;
+    }
+    memcpy(b, "CUTEX", 5);
+    b[5] = CU_TEXENC_VERSION;
+    b[6] = (unsigned char)e->format;
+    b[7] = 0;
+    unsigned char *p = b + 8;
+    put32(p, (uint32_t)e->width); put32(p + 4, (uint32_t)e->height); put32(p + 8, (uint32_t)e->levels);
+    put32(p + 12, (uint32_t)e->bytes);
+    p += 16;
+    for (int k = 0; k < 4; k++) {
+        uint32_t v;
+        memcpy(&v, &e->decode[k], 4);
+        put32(p + 4 * k, v);
+    }
+    p += 16;
+    for (int k = 0; k < 4; k++) put32(p + 4 * k, (uint32_t)e->box[k]);
+    p += 16;
+    memcpy(p, e->data, e->bytes);
+    *bytes = b;
+    *n = total;
+    return 0;
+}
+
+cu_status cu_texenc_unpack(const unsigned char *bytes, size_t n, cu_texenc *out, cu_error *err) {
+    memset(out, 0, sizeof *out);
+    const char *why = NULL;
+    if (!bytes || n < PACK_HEADER || memcmp(bytes, "CUTEX", 5) != 0) why = "not a stored layer";
+    else if (bytes[5] != CU_TEXENC_VERSION) why = "another encoder version";
+    else if (bytes[6] != CU_TEXENC_LA_RGTC && bytes[6] != CU_TEXENC_BC3) why = "unknown format";
+    if (!why) {
+        const unsigned char *p = bytes + 8;
+        int w = (int)get32(p), h = (int)get32(p + 4), levels = (int)get32(p + 8);
+        size_t data = get32(p + 12);
+        if (w <= 0 || h <= 0 || w > 16384 || h > 16384) why = "bad size";
+        else if (levels != cu_texenc_levels(w, h)) why = "bad level count";
+        else if (data != cu_texenc_bytes(bytes[6], w, h, 0) || data != n - PACK_HEADER) why = "bad data size";
+        if (!why) {
+            out->format = bytes[6];
+            out->width = w;
+            out->height = h;
+            out->levels = levels;
+            out->bytes = data;
+            p += 16;
+            for (int k = 0; k < 4; k++) {
+                uint32_t v = get32(p + 4 * k);
+                memcpy(&out->decode[k], &v, 4);
+                if (!isfinite(out->decode[k]) || out->decode[k] < 0) why = "bad decode";
+            }
+            p += 16;
+            for (int k = 0; k < 4; k++) out->box[k] = (int)get32(p + 4 * k);
+            const int *bx = out->box;
+            if (bx[0] <= bx[2] && (bx[0] < 0 || bx[2] >= w || bx[1] < 0 || bx[1] > bx[3] || bx[3] >= h)) why = "bad box";
+            size_t off = 0;
+            for (int l = 0; l < levels; l++) {
+                out->offset[l] = off;
+                out->size[l] = cu_texenc_level_bytes(out->format, w, h, l);
+                off += out->size[l];
+            }
+            if (!why) {
+                out->data = malloc(data);
+                if (!out->data) {
+                    cu_error_set(err, CU_EXIT_IO, "texenc: out of memory");
+                    memset(out, 0, sizeof *out);
+                    return CU_EXIT_IO;
+                }
+                memcpy(out->data, bytes + PACK_HEADER, data);
+            }
+        }
+    }
+    if (why) {
+        memset(out, 0, sizeof *out);
+        cu_error_set(err, CU_EXIT_INPUT, "texenc: %s", why);
+        return CU_EXIT_INPUT;
+    }
+    return 0;
+}

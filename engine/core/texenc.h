@@ -56,6 +56,16 @@ cu_status cu_texenc_decode(const cu_texenc *e, int level, cu_image *out, cu_erro
 /* The float mip level `level` of img (the box filter the encoder uses) into out (allocated). */
 cu_status cu_texenc_mip(const cu_image *img, int level, cu_image *out, cu_error *err);
 void cu_texenc_free(cu_texenc *e);
+
+/* The stored form (docs/sky_scale.md §3): "CUTEX" + version, format, size, levels, decode, box,
+ * then the blocks; little-endian. Bump CU_TEXENC_VERSION whenever the encoder's output changes
+ * (stored entries of another version are not used). */
+#define CU_TEXENC_VERSION 1
+/* Serialise e into *bytes (malloc'd) of *n bytes; CU_EXIT_IO when out of memory. */
+cu_status cu_texenc_pack(const cu_texenc *e, unsigned char **bytes, size_t *n, cu_error *err);
+/* Parse what pack wrote (checked: magic, version, format, sizes; any other input is
+ * CU_EXIT_INPUT with a reason, never a crash). */
+cu_status cu_texenc_unpack(const unsigned char *bytes, size_t n, cu_texenc *out, cu_error *err);
 /* Format by name ("la-rgtc", "bc3"); 0 for an unknown name. */
 int cu_texenc_format_named(const char *name);
 

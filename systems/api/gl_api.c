@@ -225,7 +225,7 @@ void api_gl_end(api_world *a) {
 
 cu_clouds_gpu api_gl_gpu(api_world *a) {
     api_gl *g = a->gl;
-    g->layers = (cu_clouds_gl_layers){a->scene.sun.irradiance, a->scene.runtime.texture_format};
+    g->layers = (cu_clouds_gl_layers){.irradiance = a->scene.sun.irradiance, .format = a->scene.runtime.texture_format};
     return cu_clouds_gpu_gl_layers(&g->layers);
 }
 

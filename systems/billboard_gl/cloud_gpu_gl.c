@@ -1,6 +1,10 @@
 /* cloud_gpu_gl.c — see cloud_gpu_gl.h. */
 #include "billboard_gl/cloud_gpu_gl.h"
 
+#include <stdlib.h>
+
+#include "assets/disk_cache.h"
+
 #include "core/image.h"
 #include "core/texenc.h"
 #include "gfx/gfx.h"
@@ -15,8 +19,43 @@ uint64_t cu_clouds_layer_gpu_bytes(int texture_format, int w, int h) {
     return (uint64_t)w * (uint64_t)h * 11u; /* RGBA16F (8) + mip chain (a third), rounded up */
 }
 
+/* The encoded layer of src: from the cache when it holds one (verified by the disk cache's
+ * checksum, then parsed), else encoded now and stored. */
+static cu_status encode_cached(cu_clouds_gl_layers *cfg, const cu_image *src, int f, cu_texenc *e) {
+    cu_error err = {0};
+    if (!cfg || !cfg->cache) return cu_texenc_encode(src, f, e, &err);
+    uint64_t key = cu_cache_fnv1a64(src->rgba, (size_t)src->width * (size_t)src->height * 4 * sizeof(float),
+                                    CU_CACHE_FNV_OFFSET);
+    int head[3] = {f, src->width, src->height};
+    key = cu_cache_fnv1a64(head, sizeof head, key);
+    cu_cache_entry ce;
+    if (cu_disk_cache_get(cfg->cache, key, CU_CACHE_FULL, &ce) == CU_CACHE_HIT) {
+        void *data = NULL;
+        size_t n = 0;
+        bool ok = cu_cache_entry_read(&ce, "layer.ctex", &data, &n, &err) == 0 &&
+                  cu_texenc_unpack(data, n, e, &err) == 0;
+        free(data);
+        cu_cache_entry_free(&ce);
+        if (ok && e->format == f && e->width == src->width && e->height == src->height) {
+            cfg->cache_hits++;
+            return 0;
+        }
+        if (ok) cu_texenc_free(e);
+    }
+    cu_status st = cu_texenc_encode(src, f, e, &err);
+    if (st) return st;
+    cfg->encoded++;
+    unsigned char *bytes = NULL;
+    size_t n = 0;
+    if (cu_texenc_pack(e, &bytes, &n, &err) == 0 &&
+        cu_disk_cache_put(cfg->cache, key, CU_CACHE_FULL, (cu_cache_file[]){{"layer.ctex", bytes, n, NULL}}, 1, &err))
+        CU_WARN("CLOUDS", "encoded layer not stored: %s", err.msg);
+    free(bytes);
+    return 0;
+}
+
 /* The layer as texture_format (0: RGBA16F): the image itself or divided by the irradiance. */
-static uint32_t make_layer(const double *ir, int texture_format, const cu_image *img) {
+static uint32_t make_layer(cu_clouds_gl_layers *cfg, const double *ir, int texture_format, const cu_image *img) {
     int f = cu_clouds_texenc_format(texture_format);
     cu_image tmp = {0};
     if (!(ir[0] == 1 && ir[1] == 1 && ir[2] == 1)) {
@@ -34,19 +73,18 @@ static uint32_t make_layer(const double *ir, int texture_format, const cu_image 
         id = cu_gfx_texture_make_layer(src).id;
     } else {
         cu_texenc e;
-        cu_error err = {0};
-        if (cu_texenc_encode(src, f, &e, &err) == 0) id = cu_gfx_texture_make_encoded(&e, 0).id;
+        if (encode_cached(cfg, src, f, &e) == 0) id = cu_gfx_texture_make_encoded(&e, 0).id;
         cu_texenc_free(&e);
     }
     cu_image_free(&tmp);
     return id;
 }
 
-static uint32_t gpu_layer(void *user, const cu_image *img) { return make_layer(user, CU_TEXTURE_RGBA16F, img); }
+static uint32_t gpu_layer(void *user, const cu_image *img) { return make_layer(NULL, user, CU_TEXTURE_RGBA16F, img); }
 
 static uint32_t gpu_layer_fmt(void *user, const cu_image *img) {
-    const cu_clouds_gl_layers *cfg = user;
-    return make_layer(cfg->irradiance, cfg->format, img);
+    cu_clouds_gl_layers *cfg = user;
+    return make_layer(cfg, cfg->irradiance, cfg->format, img);
 }
 
 static uint64_t gpu_layer_bytes(void *user, const cu_image *img) {

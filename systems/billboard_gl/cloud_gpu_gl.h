@@ -14,10 +14,15 @@
 /* RGBA16F layers (cu_gfx_texture_make_layer). */
 cu_clouds_gpu cu_clouds_gpu_gl(const double *irradiance);
 
-/* Layers in the scene's runtime.texture_format (cu_texture_format); cfg must outlive the module. */
+/* Layers in the scene's runtime.texture_format (cu_texture_format); cfg must outlive the module.
+ * With `cache`, compact layers are stored encoded in that disk cache, keyed by the content of
+ * the layer (the image as uploaded, its format and CU_TEXENC_VERSION), so a later run uploads
+ * them without encoding (docs/sky_scale.md §3). */
 typedef struct cu_clouds_gl_layers {
     const double *irradiance;
-    int format; /* cu_texture_format */
+    int format;                  /* cu_texture_format */
+    struct cu_disk_cache *cache; /* optional: encoded layers (assets/disk_cache.h) */
+    uint64_t encoded, cache_hits; /* layers encoded here, layers taken from the cache */
 } cu_clouds_gl_layers;
 cu_clouds_gpu cu_clouds_gpu_gl_layers(const cu_clouds_gl_layers *cfg);
 /* The texenc format (core/texenc.h) of a cu_texture_format; 0 for RGBA16F. */

@@ -41,6 +41,7 @@
 
 #include "frame/gfx_scene.h"
 #include "billboard_gl/cloud_source.h"
+#include "assets/disk_cache.h"
 #include "billboard_gl/cloud_gpu_gl.h"
 #include "billboard/billboard_internal.h"
 #include "plan/bake_plan.h"
@@ -83,11 +84,17 @@ static void plan_release(source_state *s) {
     s->plan_names = NULL;
 }
 
+const cu_clouds_gl_layers *cu_clouds_source_layers(void *user) {
+    const source_state *s = user;
+    return s ? &s->layers : NULL;
+}
+
 static void source_destroy(void *user) {
     source_state *s = user;
     if (!s) return;
     module_teardown(s);
     plan_release(s); /* after the module: it reads the plan until it is gone */
+    cu_disk_cache_close(s->layers.cache);
     if (s->own_jobs) cu_jobs_shutdown();
     cu_reflect_free(&cu_type_scene, &s->scene);
     free(s);
@@ -151,7 +158,8 @@ static cu_status module_build(source_state *s, cu_error *err) {
     s->w = cu_world_make(&(cu_world_desc){.name = "clouds"});
     cu_clouds_desc cd = s->base;
     cd.scene = &s->scene;
-    s->layers = (cu_clouds_gl_layers){s->irradiance, s->scene.runtime.texture_format};
+    s->layers.irradiance = s->irradiance;
+    s->layers.format = s->scene.runtime.texture_format;
     cd.gpu = cu_clouds_gpu_gl_layers(&s->layers);
     cd.plan = s->has_plan ? &s->plan : NULL;
     s->m = s->w ? cu_clouds_import(s->w, &cd) : NULL;
@@ -260,6 +268,14 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
     snprintf(s->bake_dir, sizeof s->bake_dir, "%s", d->bake_dir ? d->bake_dir : "");
     snprintf(s->cache_dir, sizeof s->cache_dir, "%s", d->cache_dir ? d->cache_dir : "");
     snprintf(s->watch, sizeof s->watch, "%s", d->watch_scene ? d->watch_scene : "");
+    if (*s->cache_dir) {
+        /* the encoded compact layers, by content (docs/sky_scale.md §3); without it they are encoded */
+        char layers[4200];
+        snprintf(layers, sizeof layers, "%s/layers", s->cache_dir);
+        cu_error e = {0};
+        s->layers.cache = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = layers, .format = CU_TEXENC_VERSION, .quiet = true}, &e);
+        if (!s->layers.cache) CU_WARN("CLOUDS", "encoded layers not cached: %s", e.msg);
+    }
     /* follow the plan of the scene unless told not to */
     s->follow = !d->no_plan;
     s->plan_fn = d->plan_inputs;

@@ -70,6 +70,9 @@ cu_world *cu_clouds_source_world(void *user);
 cu_status cu_clouds_source_reload(void *user, const cu_scene *scene, int *changed, cu_error *err);
 /* the plan the source follows (NULL: none, no_plan). Valid until the next reload/frame. */
 const cu_plan *cu_clouds_source_plan(void *user);
+/* How the source makes its layers: format, cache of encoded layers and its counts (cloud_gpu_gl.h). */
+struct cu_clouds_gl_layers;
+const struct cu_clouds_gl_layers *cu_clouds_source_layers(void *user);
 
 /* The source with settings d (its ctx; borrowed: d must outlive every state made from it; NULL:
  * every setting 0), for cu_gfx_scene_make. */

@@ -658,14 +658,15 @@ TEST(runtime_gpu, compact_layers_against_rgba16f_frames) {
     enum { W = 640, H = 360, NV = 4 };
     static const double eyes[NV][3] = {{-4200, 1000, -1800}, {-2500, 2300, 3500}, {3000, 2100, -2500}, {-300, 1150, 150}};
     static const double looks[NV][3] = {{600, 800, 800}, {0, 1600, 500}, {0, 1600, 500}, {-200, 1800, 450}};
-    static const int formats[3] = {CU_TEXTURE_RGBA16F, CU_TEXTURE_LA_RGTC, CU_TEXTURE_BC3};
-    static const char *names[3] = {"rgba16f", "la-rgtc", "bc3"};
+    /* the last run takes the la-rgtc layers from the encoded-layer cache the second one filled */
+    static const int formats[4] = {CU_TEXTURE_RGBA16F, CU_TEXTURE_LA_RGTC, CU_TEXTURE_BC3, CU_TEXTURE_LA_RGTC};
+    static const char *names[4] = {"rgba16f", "la-rgtc", "bc3", "la-rgtc (cached)"};
     char cache[700];
     snprintf(cache, sizeof cache, "%s/compact-cache", cu_test_tmpdir());
     size_t frame_bytes = (size_t)W * H * 4;
-    uint8_t *frames[3][NV] = {{0}}, *empty[NV] = {0};
+    uint8_t *frames[4][NV] = {{0}}, *empty[NV] = {0};
     cu_target t = cu_gfx_target_make(W, H);
-    for (int fi = 0; fi < 3; fi++) {
+    for (int fi = 0; fi < 4; fi++) {
         sc.runtime.texture_format = formats[fi];
         void *src = NULL;
         cu_status st = cu_clouds_source_make(&sc, &(cu_clouds_source_desc){.cache_dir = cache, .threads = 2}, &src, &err);
@@ -700,8 +701,29 @@ TEST(runtime_gpu, compact_layers_against_rgba16f_frames) {
         printf("%s: %llu bytes (%.2f MiB) of layers per 256² cloud; this run: %llu bytes in %d layers\n", names[fi],
                (unsigned long long)per_cloud, per_cloud / 1048576.0, (unsigned long long)g.bytes, g.resident);
         if (formats[fi] == CU_TEXTURE_LA_RGTC) CHECK(per_cloud <= 3u * 1048576u);
+        /* the GPU cache counts exactly the bytes of the textures it holds (engine/gfx's sizes) */
+        uint64_t exact = 0;
+        int textures = 0;
+        cu_iter it = cu_query_iter(cu_clouds_source_world(src), &(cu_query_desc){.with = {cu_clouds_query_components(m).cloud}});
+        while (cu_iter_next(&it))
+            for (int i = 0; i < it.count; i++)
+                for (int k = 0; k <= 64; k++) {
+                    uint32_t id = cu_clouds_view_texture(m, it.entities[i], k);
+                    if (id) exact += cu_gfx_texture_bytes((cu_texture){id}), textures++;
+                }
+        cu_clouds_gpu_stats g2 = cu_clouds_query_gpu(m);
+        CHECK_EQ_INT(textures, g2.resident);
+        if (formats[fi] != CU_TEXTURE_RGBA16F) /* rgba16f: the cache's estimate w·h·11 (half floats + mips) */
+            CHECK_MSG(exact == g2.bytes, "%s: the cache counts %llu bytes, the textures hold %llu", names[fi],
+                  (unsigned long long)g2.bytes, (unsigned long long)exact);
+        const cu_clouds_gl_layers *ly = cu_clouds_source_layers(src);
+        printf("  layers encoded %llu, from the encoded-layer cache %llu\n", (unsigned long long)ly->encoded,
+               (unsigned long long)ly->cache_hits);
+        if (fi == 3) CHECK(ly->cache_hits > 0 && ly->encoded == 0);
         cu_clouds_gfx_source.destroy(src);
     }
+    for (int k = 0; k < NV; k++) /* layers from the cache draw the same frames */
+        CHECK(frames[1][k] && frames[3][k] && memcmp(frames[1][k], frames[3][k], frame_bytes) == 0);
     for (int fi = 1; fi < 3; fi++) {
         if (!frames[0][0] || !frames[fi][0]) continue;
         uint64_t hist[2][256] = {{0}}, n[2] = {0};
@@ -741,7 +763,7 @@ TEST(runtime_gpu, compact_layers_against_rgba16f_frames) {
         }
     }
     for (int k = 0; k < NV; k++) {
-        for (int fi = 0; fi < 3; fi++) free(frames[fi][k]);
+        for (int fi = 0; fi < 4; fi++) free(frames[fi][k]);
         free(empty[k]);
     }
     cu_gfx_target_destroy(t);
