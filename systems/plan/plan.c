@@ -18,6 +18,7 @@
 #include "cloud_blend/blend.h"
 #include "cloud_model/cloud_model.h"
 #include "core/cmath.h"
+#include "core/texenc.h"
 #include "core/util.h"
 
 #define DEG (180.0 / M_PI)
@@ -573,6 +574,24 @@ static bool plan_shares(const cu_scene *s, const cu_plan_inputs *in, cu_plan *p)
     return true;
 }
 
+/* Run-time texture bytes in the scene's runtime.texture_format (docs/sky_scale.md §1): the
+ * compact formats hold the ring and under views at 1 byte per texel with their mip chains
+ * (exactly: 4×4 blocks of 16 bytes), the GPU bytes the cloud module's cache counts; the
+ * transmittance map is no GPU texture (it stays on the CPU, where the ground's one shadow map
+ * is made of every cloud's), so it is not counted. RGBA16F keeps the estimate as it was. */
+static void est_format(cu_plan_estimate *e, const cu_bake_settings *st, unsigned products, int view_resolution,
+                       int trans_resolution, int fmt) {
+    if (fmt == CU_TEXTURE_RGBA16F || !products) return;
+    if (products & CU_PLAN_TRANS) {
+        int tr = trans_resolution > 0 ? trans_resolution : st->resolution;
+        e->texture_bytes -= (double)tr * tr * 8.0 * 4.0 / 3.0;
+    }
+    int views = ((products & CU_PLAN_RING) ? st->views : 0) + ((products & CU_PLAN_UNDER) ? 1 : 0);
+    int vr = view_resolution > 0 && view_resolution < st->resolution ? view_resolution : st->resolution;
+    int f = fmt == CU_TEXTURE_BC3 ? CU_TEXENC_BC3 : CU_TEXENC_LA_RGTC;
+    e->texture_bytes += views * ((double)cu_texenc_bytes(f, vr, vr, 0) - (double)vr * vr * 8.0 * 4.0 / 3.0);
+}
+
 /* Estimates and totals: of everything, and of what the plan bakes. */
 static void plan_totals(const cu_scene *s, cu_plan *p) {
     for (int i = 0; i < s->cloud_count; i++) {
@@ -580,10 +599,13 @@ static void plan_totals(const cu_scene *s, cu_plan *p) {
         cu_bake_settings full = cu_scene_cloud_bake(s, i);
         if (!(full.ray_step > 0)) full.ray_step = 0.5;
         cu_plan_estimate ef = cu_plan_estimate_cloud(&s->clouds[i], &full, CU_PLAN_ALL, 0, 0, &p->costs);
+        est_format(&ef, &full, CU_PLAN_ALL, 0, 0, s->runtime.texture_format);
         est_add(&p->everything, &ef);
         if (pc->source == -1 && pc->products) {
             pc->est = cu_plan_estimate_cloud(&s->clouds[i], &pc->settings, pc->products, pc->resolution,
                                              pc->trans_resolution, &p->costs);
+            est_format(&pc->est, &pc->settings, pc->products, pc->resolution, pc->trans_resolution,
+                       s->runtime.texture_format);
             est_add(&p->plan, &pc->est);
             p->baked_sets++;
             if (pc->products & CU_PLAN_RING) p->ring_views += pc->settings.views;

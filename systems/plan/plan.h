@@ -101,7 +101,8 @@ typedef struct cu_plan_inputs {
 typedef struct cu_plan_estimate {
     double seconds;             /* bake time */
     double bake_bytes;          /* peak bake memory of the largest cloud (voxel grids + images in flight) */
-    double texture_bytes;       /* run-time textures (RGBA16F + mipmaps) of everything baked */
+    double texture_bytes;       /* run-time textures with mipmaps of everything baked: RGBA16F from
+                                   cu_plan_estimate_cloud; a plan's in the scene's texture_format */
     double voxels, pixels;      /* pixels: of the images written (PNG, upload, textures) */
     double rays;                /* rays cast (a reduced view casts as many as the full one) */
     int images, sets;           /* images made, baked sets (clouds voxelised and lit) */
