@@ -9,6 +9,7 @@
 
 #include "assets/disk_cache.h"
 #include "assets/texcache.h"
+#include "core/texenc.h"
 #include "core/util.h"
 
 static cu_image make_img(int w, int h, float v) {
@@ -222,6 +223,39 @@ static void on_evicted(void *user, cu_view_key key, uint64_t bytes) {
 }
 static uint32_t hook_upload(void *user, const cu_image *img) { return fake_upload(((void **)user)[0], img); }
 static void hook_release(void *user, uint32_t tex) { fake_release(((void **)user)[0], tex); }
+
+/* Compact layers (docs/sky_scale.md §1): the budget counts what the bytes callback says a
+ * texture holds (a 256² la-rgtc layer with its mips: 87 424 bytes), so 3 fit in 3 such layers'
+ * bytes and a 4th evicts; at w·h·11 (the RGBA16F estimate) one would not fit. */
+static uint64_t compact_bytes(void *user, const cu_image *img) {
+    (void)user;
+    return cu_texenc_bytes(CU_TEXENC_LA_RGTC, img->width, img->height, 0);
+}
+
+TEST(gpu_cache, budget_counts_compact_bytes_exactly) {
+    fake_gpu g = {0};
+    const uint64_t layer = 16 * (4096 + 1024 + 256 + 64 + 16 + 4 + 1 + 1 + 1);
+    CHECK_EQ_INT(compact_bytes(NULL, &(cu_image){256, 256, NULL}), layer);
+    cu_gpu_cache *c = cu_gpu_cache_make(&(cu_gpu_cache_desc){
+        .budget_bytes = 3 * layer, .upload = fake_upload, .release = fake_release, .user = &g, .bytes = compact_bytes});
+    cu_image img = make_img(256, 256, 0.25f);
+    for (int v = 0; v < 3; v++) CHECK(cu_gpu_cache_upload(c, K(5, v, 0), &img) != 0);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).bytes, 3 * layer);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).evictions, 0);
+    CHECK(cu_gpu_cache_upload(c, K(5, 3, 0), &img) != 0); /* the least recently used goes */
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).evictions, 1);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).bytes, 3 * layer);
+    CHECK_EQ_INT(g.live, 3);
+    cu_gpu_cache_destroy(c);
+    cu_image_free(&img);
+    fake_gpu g2 = {0};
+    cu_gpu_cache *c2 = cu_gpu_cache_make(&(cu_gpu_cache_desc){
+        .budget_bytes = 3 * layer, .bytes_per_texel = 11, .upload = fake_upload, .release = fake_release, .user = &g2});
+    cu_image one = make_img(256, 256, 0.25f);
+    CHECK(cu_gpu_cache_upload(c2, K(5, 0, 0), &one) == 0); /* 720 896 bytes: over the budget, refused */
+    cu_gpu_cache_destroy(c2);
+    cu_image_free(&one);
+}
 
 TEST(gpu_cache, evicted_hook_and_single_evict) {
     fake_gpu g = {0};

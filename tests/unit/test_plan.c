@@ -13,6 +13,7 @@
 #include "cloud_bake/bake.h"
 #include "cloud_blend/blend.h"
 #include "cloud_model/cloud_model.h"
+#include "core/texenc.h"
 #include "core/util.h"
 #include "plan/plan.h"
 #include "tests/test.h"
@@ -62,7 +63,9 @@ TEST(plan, default_scene_bakes_everything_it_can_see) {
     for (int i = 0; i < p.cloud_count; i++) CHECK_EQ_INT(cu_plan_products(&p, i), CU_PLAN_ALL);
     /* nothing to save with an unbounded camera: the estimates agree */
     CHECK_NEAR(p.plan.seconds, p.everything.seconds, 1e-9);
-    CHECK(p.everything.seconds > 1 && p.everything.texture_bytes > 100e6);
+    CHECK(p.everything.seconds > 1);
+    /* the default la-rgtc layers (docs/sky_scale.md §1): 33 per cloud, 1 byte per texel with mips */
+    CHECK_NEAR(p.everything.texture_bytes, 7.0 * 33 * (double)cu_texenc_bytes(CU_TEXENC_LA_RGTC, 256, 256, 0), 0.5);
     cu_plan_free(&p);
     cu_scene_free(&s);
 }
@@ -101,7 +104,15 @@ TEST(plan, shadows_off_makes_no_transmittance_map) {
         CHECK(!p.clouds[i].casts_shadow);
         CHECK_STR(p.clouds[i].why_trans, "shadows are off");
     }
+    /* fewer pixels baked; the same GPU bytes, as the transmittance map is no GPU texture (with
+     * rgba16f layers the estimate counts it, so the plan's is smaller) */
+    CHECK(p.plan.pixels < p.everything.pixels);
+    CHECK_NEAR(p.plan.texture_bytes, p.everything.texture_bytes, 0.5);
+    s.runtime.texture_format = CU_TEXTURE_RGBA16F;
+    cu_plan_free(&p);
+    p = plan_of(&s, NULL);
     CHECK(p.plan.texture_bytes < p.everything.texture_bytes);
+    s.runtime.texture_format = CU_TEXTURE_LA_RGTC;
     cu_plan_free(&p);
     /* and a scene with physical shadows but no terrain: none either */
     s.has_terrain = false;

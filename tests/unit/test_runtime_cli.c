@@ -112,8 +112,9 @@ TEST(runtime_cli, render_log_json_follows_the_bake) {
     CHECK_EQ_INT(d.swapped, 10);
 }
 
-/* The GPU budget of the registered cloud source: 0.05 MiB holds about 4 of the 9 layers of 32²
- * (11 bytes per texel), so the bake's uploads evict; a value that is not a number is refused. */
+/* The GPU budget of the registered cloud source: 0.005 MiB holds 3 of the 9 layers of 32² (the
+ * default la-rgtc layers: 1 392 bytes each with their mips, docs/sky_scale.md §1), so the bake's
+ * uploads evict; a value that is not a number is refused. */
 TEST(runtime_cli, gpu_budget_from_the_environment) {
     const char *bin = cu_test_cumulus_bin();
     CHECK_MSG(bin && *bin, "CUMULUS_BIN is not set");
@@ -128,7 +129,7 @@ TEST(runtime_cli, gpu_budget_from_the_environment) {
     fclose(f);
     snprintf(ev, sizeof ev, "%s/ev_budget.jsonl", tmp);
     snprintf(cmd, sizeof cmd,
-             "env -u CUMULUS_BAKE_DIR -u CUMULUS_CLOUD_CACHE -u CUMULUS_CLOUDS_ASYNC CUMULUS_GPU_BUDGET_MB=0.05 '%s' render "
+             "env -u CUMULUS_BAKE_DIR -u CUMULUS_CLOUD_CACHE -u CUMULUS_CLOUDS_ASYNC CUMULUS_GPU_BUDGET_MB=0.005 '%s' render "
              "'%s' --eye -3000,50,0 --look 0,1500,0 --size 64x36 --mode billboard --no-plan --out '%s/cli_b.png' --log-json 2> '%s'",
              bin, scene, tmp, ev);
     int rc = system(cmd);
@@ -151,8 +152,8 @@ TEST(runtime_cli, gpu_budget_from_the_environment) {
     free(text);
 }
 
-/* --gpu-budget MIB does what the environment does and overrides it: 0.05 MiB evicts, 0 (no
- * limit) wins over CUMULUS_GPU_BUDGET_MB=0.05 (nothing evicted), a non-number exits 2 naming the flag. */
+/* --gpu-budget MIB does what the environment does and overrides it: 0.005 MiB evicts, 0 (no
+ * limit) wins over CUMULUS_GPU_BUDGET_MB=0.005 (nothing evicted), a non-number exits 2 naming the flag. */
 TEST(runtime_cli, gpu_budget_flag) {
     const char *bin = cu_test_cumulus_bin();
     CHECK_MSG(bin && *bin, "CUMULUS_BIN is not set");
@@ -165,8 +166,8 @@ TEST(runtime_cli, gpu_budget_flag) {
     if (!f) return;
     fputs(k_scene, f);
     fclose(f);
-    const char *envs[2] = {"-u CUMULUS_GPU_BUDGET_MB", "CUMULUS_GPU_BUDGET_MB=0.05"};
-    const char *flags[2] = {"--gpu-budget 0.05", "--gpu-budget 0"};
+    const char *envs[2] = {"-u CUMULUS_GPU_BUDGET_MB", "CUMULUS_GPU_BUDGET_MB=0.005"};
+    const char *flags[2] = {"--gpu-budget 0.005", "--gpu-budget 0"};
     for (int k = 0; k < 2; k++) {
         snprintf(ev, sizeof ev, "%s/ev_budget_flag%d.jsonl", tmp, k);
         snprintf(cmd, sizeof cmd,

@@ -224,3 +224,38 @@ TEST(texenc, odd_sizes) {
             cu_image_free(&img);
         }
 }
+
+/* The stored form: pack → unpack gives the same layer; truncated, flipped or foreign bytes are
+ * refused with a reason (never a crash). */
+TEST(texenc, pack_unpack) {
+    cu_image img = blob(130, 66, 2, 0.05f);
+    cu_texenc e, back;
+    cu_error err = {0};
+    CHECK(cu_texenc_encode(&img, CU_TEXENC_LA_RGTC, &e, &err) == 0);
+    unsigned char *b = NULL;
+    size_t n = 0;
+    CHECK(cu_texenc_pack(&e, &b, &n, &err) == 0);
+    CHECK(cu_texenc_unpack(b, n, &back, &err) == 0);
+    CHECK(back.format == e.format && back.width == e.width && back.height == e.height && back.levels == e.levels);
+    CHECK(back.bytes == e.bytes && memcmp(back.data, e.data, e.bytes) == 0);
+    CHECK(memcmp(back.decode, e.decode, sizeof e.decode) == 0 && memcmp(back.box, e.box, sizeof e.box) == 0);
+    for (int l = 0; l < e.levels; l++) CHECK(back.offset[l] == e.offset[l] && back.size[l] == e.size[l]);
+    cu_texenc_free(&back);
+    CHECK(cu_texenc_unpack(b, n - 1, &back, &err) == CU_EXIT_INPUT); /* truncated */
+    CHECK(back.data == NULL);
+    unsigned char *c = malloc(n);
+    memcpy(c, b, n);
+    c[5]++; /* another version */
+    CHECK(cu_texenc_unpack(c, n, &back, &err) == CU_EXIT_INPUT);
+    memcpy(c, b, n);
+    c[8] = 0xff, c[9] = 0xff, c[10] = 0xff, c[11] = 0x7f; /* width */
+    CHECK(cu_texenc_unpack(c, n, &back, &err) == CU_EXIT_INPUT);
+    memcpy(c, b, n);
+    c[8 + 32] = 0xf0, c[8 + 33] = 0xff, c[8 + 34] = 0xff, c[8 + 35] = 0xff; /* box x0 = -16 */
+    CHECK(cu_texenc_unpack(c, n, &back, &err) == CU_EXIT_INPUT);
+    CHECK(cu_texenc_unpack((const unsigned char *)"CUTEX", 5, &back, &err) == CU_EXIT_INPUT);
+    free(c);
+    free(b);
+    cu_texenc_free(&e);
+    cu_image_free(&img);
+}
