@@ -8,5 +8,5 @@ if(CUMULUS_GL)
   cu_module_include(cu_billboard_gl systems/billboard_gl)
   target_link_libraries(cu_billboard_gl PUBLIC cu_billboard cu_frame cu_plan cu_scene cu_core PRIVATE cu_gfx)
   cu_add_test(test_runtime_gpu SOURCES tests/unit/test_runtime_gpu.c LIBS cu_billboard_gl PkgConfig::CJSON
-              LABELS gfx TIMEOUT 300)
+              LABELS gfx TIMEOUT 600)
 endif()

@@ -612,17 +612,22 @@ end:
 }
 
 
-/* The default scene from its own camera with the full default bake (32 views, 256 px). */
+/* The default scene from its own camera with the full default bake (32 views, 256 px): with its
+ * default compact layers, and with "rgba16f" layers against the golden made before the compact
+ * formats existed (the rgba16f path keeps those frames bit for bit on llvmpipe). */
 TEST(runtime_gpu, default_scene_frame_matches_golden) {
     cu_scene sc;
     cu_error err = {0};
     if (cu_scene_load_default(&sc, &err)) { CHECK_MSG(false, "%s", err.msg); return; }
     cu_gfx_session s;
     if (!begin(&s)) { cu_scene_free(&sc); return; }
-    cu_gfx_scene gs;
-    cu_status st = cu_gfx_scene_make(&gs, &sc, &cu_clouds_gfx_source, &err);
-    CHECK_MSG(st == 0, "%s", err.msg);
-    if (!st) {
+    static const char *goldens[2] = {"clouds_default_320x180.png", "clouds_default_rgba16f_320x180.png"};
+    for (int g = 0; g < 2; g++) {
+        if (g == 1) sc.runtime.texture_format = CU_TEXTURE_RGBA16F;
+        cu_gfx_scene gs;
+        cu_status st = cu_gfx_scene_make(&gs, &sc, &cu_clouds_gfx_source, &err);
+        CHECK_MSG(st == 0, "%s", err.msg);
+        if (st) continue;
         upload_all();
         const int W = 320, H = 180;
         cu_target t = cu_gfx_target_make(W, H);
@@ -634,7 +639,7 @@ TEST(runtime_gpu, default_scene_frame_matches_golden) {
         CHECK_EQ_INT(f.cloud_count, sc.cloud_count);
         uint8_t *px = malloc((size_t)W * (size_t)H * 4);
         CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, px, &err) == 0);
-        cu_test_check_golden("clouds_default_320x180.png", px, W, H);
+        cu_test_check_golden(goldens[g], px, W, H);
         free(px);
         cu_gfx_target_destroy(t);
         cu_gfx_scene_destroy(&gs);
