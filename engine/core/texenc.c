@@ -161,11 +161,18 @@ static double bc4_mode6(const float t[16], int *e0, int *e1, int code[16]) {
 }
 
 static void bc4_block(const float t[16], unsigned char out[8]) {
-    bool zero = false, one = false;
-    for (int i = 0; i < 16; i++) { zero |= t[i] == 0; one |= t[i] == 255; }
-    int a0, a1, ac[16], b0, b1, bcode[16];
+    bool zero = false, one = false, same = true;
+    for (int i = 0; i < 16; i++) { zero |= t[i] == 0; one |= t[i] == 255; same &= t[i] == t[0]; }
+    if (same && (t[0] == 0 || t[0] == 255)) {
+        /* all zero (most of a layer lies outside its cloud) or all one: e0 = e1, code 0 */
+        memset(out, 0, 8);
+        out[0] = out[1] = (unsigned char)t[0];
+        return;
+    }
+    int a0, a1, ac[16], b0 = 0, b1 = 0, bcode[16];
     double sa = bc4_mode8(t, zero, one, &a0, &a1, ac);
-    double sb = bc4_mode6(t, &b0, &b1, bcode);
+    /* the 6-value mode only pays where exact 0 or 255 are in the block (or mode 8 cannot be used) */
+    double sb = zero || one || sa >= 1e30 ? bc4_mode6(t, &b0, &b1, bcode) : 1e30;
     bool use8 = sa < sb;
     int e0 = use8 ? a0 : b0, e1 = use8 ? a1 : b1;
     const int *code = use8 ? ac : bcode;

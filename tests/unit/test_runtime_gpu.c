@@ -678,10 +678,12 @@ TEST(runtime_gpu, compact_layers_against_rgba16f_frames) {
     for (int fi = 0; fi < 4; fi++) {
         sc.runtime.texture_format = formats[fi];
         void *src = NULL;
+        double t0 = cu_now();
         cu_status st = cu_clouds_source_make(&sc, &(cu_clouds_source_desc){.cache_dir = cache, .threads = 2}, &src, &err);
         CHECK_MSG(st == 0, "%s", err.msg);
         if (st) continue;
         upload_all();
+        double t_make = cu_now() - t0; /* bake or load, encode or take from the cache, upload */
         cu_clouds *m = cu_clouds_source_module(src);
         for (int k = 0; k < NV; k++) {
             cu_view_desc v = {.fov = sc.camera.fov, .near_plane = sc.camera.near_plane, .far_plane = sc.camera.far_plane};
@@ -726,8 +728,8 @@ TEST(runtime_gpu, compact_layers_against_rgba16f_frames) {
             CHECK_MSG(exact == g2.bytes, "%s: the cache counts %llu bytes, the textures hold %llu", names[fi],
                   (unsigned long long)g2.bytes, (unsigned long long)exact);
         const cu_clouds_gl_layers *ly = cu_clouds_source_layers(src);
-        printf("  layers encoded %llu, from the encoded-layer cache %llu\n", (unsigned long long)ly->encoded,
-               (unsigned long long)ly->cache_hits);
+        printf("  layers encoded %llu, from the encoded-layer cache %llu; source made and uploaded in %.2f s%s\n",
+               (unsigned long long)ly->encoded, (unsigned long long)ly->cache_hits, t_make, fi == 0 ? " (the bake)" : "");
         if (fi == 3) CHECK(ly->cache_hits > 0 && ly->encoded == 0);
         cu_clouds_gfx_source.destroy(src);
     }
