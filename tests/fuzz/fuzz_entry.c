@@ -8,6 +8,7 @@
 #include "assets/disk_cache.h"
 #include "core/image.h"
 #include "core/log.h"
+#include "core/texenc.h"
 #include "editor/input_script.h"
 #include "scene/scene.h"
 
@@ -91,6 +92,21 @@ int cu_fuzz_cache_record(const uint8_t *data, size_t size) {
         cu_cache_entry_free(&e);
     }
     free(text);
+    return st;
+}
+
+int cu_fuzz_texenc(const uint8_t *data, size_t size) {
+    cu_texenc e;
+    cu_error err = {0};
+    int st = cu_texenc_unpack(data, size, &e, &err);
+    if (st == 0) { /* every level must be inside the data and decode */
+        for (int l = 0; l < e.levels; l++) {
+            if (e.offset[l] + e.size[l] > e.bytes) abort();
+            cu_image img;
+            if (cu_texenc_decode(&e, l, &img, &err) == 0) cu_image_free(&img);
+        }
+        cu_texenc_free(&e);
+    }
     return st;
 }
 

@@ -17,6 +17,7 @@ int cu_fuzz_scene(const uint8_t *data, size_t size);        /* cu_scene_load_mem
 int cu_fuzz_pfm(const uint8_t *data, size_t size);          /* cu_pfm_parse */
 int cu_fuzz_png(const uint8_t *data, size_t size);          /* stbi_load_from_memory + cu_image_from_rgba8 */
 int cu_fuzz_cache_record(const uint8_t *data, size_t size); /* cu_disk_cache_parse_record */
+int cu_fuzz_texenc(const uint8_t *data, size_t size);       /* cu_texenc_unpack (a stored layer) */
 int cu_fuzz_script(const uint8_t *data, size_t size);       /* cu_play_script_load_memory */
 int cu_fuzz_edit_script(const uint8_t *data, size_t size);  /* cu_ed_script_parse (editor input script) */
 

@@ -89,6 +89,14 @@ TEST(fuzz_regressions, png) {
     CHECK(ok >= 5);
 }
 
+/* Stored compact layers (core/texenc.h): the seeds are packed layers (1×1, 5×3, 64×64 of both
+ * formats), which must parse; anything else is refused, never a crash. */
+TEST(fuzz_regressions, texenc) {
+    int ok = 0;
+    CHECK(replay_target("texenc", cu_fuzz_texenc, &ok) >= 6);
+    CHECK(ok >= 6);
+}
+
 TEST(fuzz_regressions, cache_record) {
     int ok = 0;
     CHECK(replay_target("cache_record", cu_fuzz_cache_record, &ok) > 0);
