@@ -609,8 +609,11 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         glUseProgram(progs[2]);
         glUniform1i(glGetUniformLocation(progs[2], prev_samplers[k]), CU_CLOUD_LAYERS + k);
     }
+    GLint dec_loc[3];
+    GLint prev_dec_loc = glGetUniformLocation(progs[2], "u_prev_decode");
     for (int v = 0; v < 3; v++) {
         glUseProgram(progs[v]);
+        dec_loc[v] = glGetUniformLocation(progs[v], "u_decode");
         glUniformMatrix4fv(glGetUniformLocation(progs[v], "u_view_proj"), 1, GL_FALSE, vp);
         set3(progs[v], "u_eye", b->eye.x, b->eye.y, b->eye.z);
         set3(progs[v], "u_irradiance", irr.x, irr.y, irr.z);
@@ -638,6 +641,21 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         GLuint prog = progs[(fl & QUAD_FADE) ? 2 : (fl & QUAD_UNDER) ? 1 : 0];
         if (prog != bound_prog) { glUseProgram(prog); bound_prog = prog; }
         GLuint smp = (fl & QUAD_MAGNIFIED) ? r.bilinear : 0;
+        float dec[4 * CU_CLOUD_LAYERS]; /* each layer's decode (compact layers, core/texenc.h) */
+        int pv = (fl & QUAD_FADE) ? 2 : (fl & QUAD_UNDER) ? 1 : 0;
+        static const float plain[4] = {1, 1, 1, 0};
+        for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+            cu_gl_texture_info_t ti;
+            memcpy(dec + 4 * k, cu_gl_texture_info(first->layers[k], &ti) ? ti.decode : plain, sizeof plain);
+        }
+        glUniform4fv(dec_loc[pv], CU_CLOUD_LAYERS, dec);
+        if (fl & QUAD_FADE) { /* the decode of the layers faded out (they may differ in scale) */
+            for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+                cu_gl_texture_info_t ti;
+                memcpy(dec + 4 * k, cu_gl_texture_info(first->prev[k], &ti) ? ti.decode : plain, sizeof plain);
+            }
+            glUniform4fv(prev_dec_loc, CU_CLOUD_LAYERS, dec);
+        }
         for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
             GLuint t = cu_gl_texture(first->layers[k]);
             glActiveTexture(GL_TEXTURE0 + (GLenum)k);

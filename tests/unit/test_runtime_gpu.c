@@ -28,6 +28,7 @@
 #include <stb_image.h>
 
 #include "frame/gfx_scene.h"
+#include "billboard_gl/cloud_gpu_gl.h"
 #include "billboard_gl/cloud_source.h"
 #include "cloud_bake/bake.h"
 #include "core/image.h"
@@ -60,7 +61,7 @@ static void compare8(const cu_image *frame, const cu_image *ref, int alpha_min, 
 static const char *k_scene =
     "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]},"
     " \"terrain\": {\"seed\": 3, \"size\": 8000, \"resolution\": 129, \"height\": 300},"
-    " \"shadows\": \"physical\", \"runtime\": {\"under\": \"%s\"},"
+    " \"shadows\": \"physical\", \"runtime\": {\"under\": \"%s\", \"texture_format\": \"rgba16f\"},"
     " \"bake\": {\"views\": 8, \"resolution\": %d, \"voxels\": 32, \"orders\": 2, \"pattern_radius\": 2},"
     " \"clouds\": [{\"name\": \"a\", \"position\": [200, 1500, -100], \"extinction\": 0.01, \"yaw\": 20,"
     "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300], \"density_center\": 1, \"density_surface\": 0.2},"
@@ -544,46 +545,64 @@ TEST(runtime_gpu, white_cloud_over_white_sky_has_no_fringe) {
     cu_image_alloc(&white, baked->width, baked->height);
     for (int p = 0; p < baked->width * baked->height; p++)
         for (int c = 0; c < 4; c++) white.rgba[4 * p + c] = baked->rgba[4 * p + 3];
-    cu_texture layer = cu_gfx_texture_make_layer(&white);
-    upload_all();
-    const int W = 96, H = 96;
-    cu_target t = cu_gfx_target_make(W, H);
-    double worst_white = 0, worst_black = 0;
-    double dist[] = {300, 1100, 2600, 7000, 20000}; /* magnified .. minified 1:16 */
-    for (int di = 0; di < 5; di++)
-        for (int off = 0; off < 3; off++) {
-            cu_cloud_quad q = {.center = {0, 0, 0}, .half_size = {100, 100}, .yaw = 0.3f, .tilt = 0.1f,
-                               .layers = {layer}, .weights = {1, 0, 0, 0}};
-            q.center[2] = (float)(off * 0.37);
-            cu_frame_desc f = {0};
-            f.view = (cu_view_desc){.eye = {dist[di], 30, 7}, .look = {0, 0, 0}, .fov = 20, .near_plane = 1, .far_plane = 1e5};
-            f.sun_direction[1] = 1;
-            f.clouds = &q;
-            f.cloud_count = 1;
-            f.no_terrain = true;
-            f.use_background = true;
-            for (int bg = 0; bg < 2; bg++) {
-                for (int c = 0; c < 4; c++) f.background[c] = bg == 0 ? 1.0f : 0.0f; /* white sky; transparent */
-                cu_image img = {0};
-                CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_image(t, &img, &err) == 0);
-                if (!img.rgba) continue;
-                double cover = 0;
-                for (int p = 0; p < W * H; p++) {
-                    const float *v = img.rgba + 4 * p;
-                    for (int c = 0; c < 3; c++) {
-                        if (bg == 0) worst_white = fmax(worst_white, fabs(v[c] - 1.0));
-                        else cover += v[c] / 3, worst_black = fmax(worst_black, fabs(v[c] - v[3])); /* white: rgb = alpha */
-                    }
-                }
-                if (bg == 1) CHECK(cover > 1); /* the cloud is on screen */
-                cu_image_free(&img);
-            }
+    /* the RGBA16F layer, then the compact ones (core/texenc.h) of the same image */
+    for (int form = 0; form < 3; form++) {
+        cu_texture layer = {0};
+        if (form == 0) {
+            layer = cu_gfx_texture_make_layer(&white);
+        } else {
+            cu_texenc enc;
+            CHECK(cu_texenc_encode(&white, form == 1 ? CU_TEXENC_LA_RGTC : CU_TEXENC_BC3, &enc, &err) == 0);
+            layer = cu_gfx_texture_make_encoded(&enc, 0);
+            cu_texenc_free(&enc);
         }
-    printf("white over white: worst |frame - 1| %.5f (linear); over transparent: worst |rgb - alpha| %.5f (linear)\n", worst_white, worst_black);
-    CHECK_MSG(worst_white <= 1.0 / 255, "white over white: a fringe of %.4f", worst_white);
-    CHECK_MSG(worst_black <= 1.0 / 255, "white over transparent: |rgb - alpha| %.4f", worst_black);
-    cu_gfx_target_destroy(t);
-    cu_gfx_texture_destroy(layer);
+        upload_all();
+        CHECK(cu_gfx_texture_state(layer) == CU_RES_VALID);
+        const int W = 96, H = 96;
+        cu_target t = cu_gfx_target_make(W, H);
+        double worst_white = 0, worst_black = 0;
+        double dist[] = {300, 1100, 2600, 7000, 20000}; /* magnified .. minified 1:16 */
+        for (int di = 0; di < 5; di++)
+            for (int off = 0; off < 3; off++) {
+                cu_cloud_quad q = {.center = {0, 0, 0}, .half_size = {100, 100}, .yaw = 0.3f, .tilt = 0.1f,
+                                   .layers = {layer}, .weights = {1, 0, 0, 0}};
+                q.center[2] = (float)(off * 0.37);
+                cu_frame_desc f = {0};
+                f.view = (cu_view_desc){.eye = {dist[di], 30, 7}, .look = {0, 0, 0}, .fov = 20, .near_plane = 1, .far_plane = 1e5};
+                f.sun_direction[1] = 1;
+                f.clouds = &q;
+                f.cloud_count = 1;
+                f.no_terrain = true;
+                f.use_background = true;
+                for (int bg = 0; bg < 2; bg++) {
+                    for (int c = 0; c < 4; c++) f.background[c] = bg == 0 ? 1.0f : 0.0f; /* white sky; transparent */
+                    cu_image img = {0};
+                    CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_image(t, &img, &err) == 0);
+                    if (!img.rgba) continue;
+                    double cover = 0;
+                    for (int p = 0; p < W * H; p++) {
+                        const float *v = img.rgba + 4 * p;
+                        for (int c = 0; c < 3; c++) {
+                            if (bg == 0) worst_white = fmax(worst_white, fabs(v[c] - 1.0));
+                            else cover += v[c] / 3, worst_black = fmax(worst_black, fabs(v[c] - v[3])); /* white: rgb = alpha */
+                        }
+                    }
+                    if (bg == 1) CHECK(cover > 1); /* the cloud is on screen */
+                    cu_image_free(&img);
+                }
+            }
+        static const char *forms[3] = {"rgba16f", "la-rgtc", "bc3"};
+        printf("%s: white over white: worst |frame - 1| %.5f (linear); over transparent: worst |rgb - alpha| %.5f (linear)\n",
+               forms[form], worst_white, worst_black);
+        /* bc3 is measured, not asserted: its colour (BC1, 5:6:5 endpoints, 4 steps) and its alpha
+         * (BC4) round apart, which is a fringe (docs/sky_scale.md §1: why it is not the default) */
+        if (form != 2) {
+            CHECK_MSG(worst_white <= 1.0 / 255, "%s white over white: a fringe of %.4f", forms[form], worst_white);
+            CHECK_MSG(worst_black <= 1.0 / 255, "%s white over transparent: |rgb - alpha| %.4f", forms[form], worst_black);
+        }
+        cu_gfx_target_destroy(t);
+        cu_gfx_texture_destroy(layer);
+    }
     cu_image_free(&white);
 src_end:
     cu_clouds_gfx_source.destroy(src);
@@ -593,17 +612,22 @@ end:
 }
 
 
-/* The default scene from its own camera with the full default bake (32 views, 256 px). */
+/* The default scene from its own camera with the full default bake (32 views, 256 px): with its
+ * default compact layers, and with "rgba16f" layers against the golden made before the compact
+ * formats existed (the rgba16f path keeps those frames bit for bit on llvmpipe). */
 TEST(runtime_gpu, default_scene_frame_matches_golden) {
     cu_scene sc;
     cu_error err = {0};
     if (cu_scene_load_default(&sc, &err)) { CHECK_MSG(false, "%s", err.msg); return; }
     cu_gfx_session s;
     if (!begin(&s)) { cu_scene_free(&sc); return; }
-    cu_gfx_scene gs;
-    cu_status st = cu_gfx_scene_make(&gs, &sc, &cu_clouds_gfx_source, &err);
-    CHECK_MSG(st == 0, "%s", err.msg);
-    if (!st) {
+    static const char *goldens[2] = {"clouds_default_320x180.png", "clouds_default_rgba16f_320x180.png"};
+    for (int g = 0; g < 2; g++) {
+        if (g == 1) sc.runtime.texture_format = CU_TEXTURE_RGBA16F;
+        cu_gfx_scene gs;
+        cu_status st = cu_gfx_scene_make(&gs, &sc, &cu_clouds_gfx_source, &err);
+        CHECK_MSG(st == 0, "%s", err.msg);
+        if (st) continue;
         upload_all();
         const int W = 320, H = 180;
         cu_target t = cu_gfx_target_make(W, H);
@@ -615,11 +639,146 @@ TEST(runtime_gpu, default_scene_frame_matches_golden) {
         CHECK_EQ_INT(f.cloud_count, sc.cloud_count);
         uint8_t *px = malloc((size_t)W * (size_t)H * 4);
         CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, px, &err) == 0);
-        cu_test_check_golden("clouds_default_320x180.png", px, W, H);
+        cu_test_check_golden(goldens[g], px, W, H);
         free(px);
         cu_gfx_target_destroy(t);
         cu_gfx_scene_destroy(&gs);
     }
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+}
+
+/* Compact layers (docs/sky_scale.md §1): frames of the default scene (its camera and three more
+ * over the terrain, 640×360) with each compact runtime.texture_format against the same frames with
+ * "rgba16f" layers, per 8-bit sRGB channel value: the mean and the 99th percentile of |diff| over
+ * the pixels that show a cloud (the rgba16f frame differs from the cloudless one) and over all;
+ * and the GPU bytes of one 256² cloud's layers (32 ring views + the under view; the transmittance
+ * map stays on the CPU, the ground's shadow map is one shared texture). The default format must
+ * stay within 1.5/255 mean and 6/255 at the 99th percentile, and 3 MiB per cloud. */
+TEST(runtime_gpu, compact_layers_against_rgba16f_frames) {
+    cu_scene sc;
+    cu_error err = {0};
+    if (cu_scene_load_default(&sc, &err)) { CHECK_MSG(false, "%s", err.msg); return; }
+    CHECK_EQ_INT(sc.runtime.texture_format, CU_TEXTURE_LA_RGTC); /* the default */
+    cu_gfx_session s;
+    if (!begin(&s)) { cu_scene_free(&sc); return; }
+    cu_gfx_scene gs;
+    if (cu_gfx_scene_make(&gs, &sc, NULL, &err)) { CHECK_MSG(false, "%s", err.msg); cu_gfx_session_end(&s); cu_scene_free(&sc); return; }
+    enum { W = 640, H = 360, NV = 4 };
+    static const double eyes[NV][3] = {{-4200, 1000, -1800}, {-2500, 2300, 3500}, {3000, 2100, -2500}, {-300, 1150, 150}};
+    static const double looks[NV][3] = {{600, 800, 800}, {0, 1600, 500}, {0, 1600, 500}, {-200, 1800, 450}};
+    /* the last run takes the la-rgtc layers from the encoded-layer cache the second one filled */
+    static const int formats[4] = {CU_TEXTURE_RGBA16F, CU_TEXTURE_LA_RGTC, CU_TEXTURE_BC3, CU_TEXTURE_LA_RGTC};
+    static const char *names[4] = {"rgba16f", "la-rgtc", "bc3", "la-rgtc (cached)"};
+    char cache[700];
+    snprintf(cache, sizeof cache, "%s/compact-cache", cu_test_tmpdir());
+    size_t frame_bytes = (size_t)W * H * 4;
+    uint8_t *frames[4][NV] = {{0}}, *empty[NV] = {0};
+    cu_target t = cu_gfx_target_make(W, H);
+    for (int fi = 0; fi < 4; fi++) {
+        sc.runtime.texture_format = formats[fi];
+        void *src = NULL;
+        double t0 = cu_wall_seconds();
+        cu_status st = cu_clouds_source_make(&sc, &(cu_clouds_source_desc){.cache_dir = cache, .threads = 2}, &src, &err);
+        CHECK_MSG(st == 0, "%s", err.msg);
+        if (st) continue;
+        upload_all();
+        double t_make = cu_wall_seconds() - t0; /* bake or load, encode or take from the cache, upload */
+        cu_clouds *m = cu_clouds_source_module(src);
+        for (int k = 0; k < NV; k++) {
+            cu_view_desc v = {.fov = sc.camera.fov, .near_plane = sc.camera.near_plane, .far_plane = sc.camera.far_plane};
+            memcpy(v.eye, eyes[k], sizeof v.eye);
+            memcpy(v.look, looks[k], sizeof v.look);
+            cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
+            f.cloud_count = cu_clouds_gfx_source.frame(src, &v, &f.clouds);
+            upload_all();
+            f.cloud_count = cu_clouds_gfx_source.frame(src, &v, &f.clouds); /* every layer uploaded */
+            frames[fi][k] = malloc(frame_bytes);
+            CHECK(frames[fi][k] && cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, frames[fi][k], &err) == 0);
+            if (getenv("RT_DUMP") && frames[fi][k]) {
+                char pth[800];
+                snprintf(pth, sizeof pth, "%s/compact_%s_%d.png", cu_test_tmpdir(), names[fi], k);
+                cu_png_write_rgba8(pth, W, H, 4, frames[fi][k], &err);
+            }
+            if (fi == 0) {
+                f.cloud_count = 0;
+                empty[k] = malloc(frame_bytes);
+                CHECK(empty[k] && cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, empty[k], &err) == 0);
+            }
+        }
+        /* the layers of one full cloud (32 ring views + under view at 256²) in this format */
+        uint64_t per_cloud = 33 * cu_clouds_layer_gpu_bytes(formats[fi], 256, 256);
+        cu_clouds_gpu_stats g = cu_clouds_query_gpu(m);
+        printf("%s: %llu bytes (%.2f MiB) of layers per 256² cloud; this run: %llu bytes in %d layers\n", names[fi],
+               (unsigned long long)per_cloud, per_cloud / 1048576.0, (unsigned long long)g.bytes, g.resident);
+        if (formats[fi] == CU_TEXTURE_LA_RGTC) CHECK(per_cloud <= 3u * 1048576u);
+        /* the GPU cache counts exactly the bytes of the textures it holds (engine/gfx's sizes) */
+        uint64_t exact = 0;
+        int textures = 0;
+        cu_iter it = cu_query_iter(cu_clouds_source_world(src), &(cu_query_desc){.with = {cu_clouds_query_components(m).cloud}});
+        while (cu_iter_next(&it))
+            for (int i = 0; i < it.count; i++)
+                for (int k = 0; k <= 64; k++) {
+                    uint32_t id = cu_clouds_view_texture(m, it.entities[i], k);
+                    if (id) exact += cu_gfx_texture_bytes((cu_texture){id}), textures++;
+                }
+        cu_clouds_gpu_stats g2 = cu_clouds_query_gpu(m);
+        CHECK_EQ_INT(textures, g2.resident);
+        if (formats[fi] != CU_TEXTURE_RGBA16F) /* rgba16f: the cache's estimate w·h·11 (half floats + mips) */
+            CHECK_MSG(exact == g2.bytes, "%s: the cache counts %llu bytes, the textures hold %llu", names[fi],
+                  (unsigned long long)g2.bytes, (unsigned long long)exact);
+        const cu_clouds_gl_layers *ly = cu_clouds_source_layers(src);
+        printf("  layers encoded %llu, from the encoded-layer cache %llu; source made and uploaded in %.2f s%s\n",
+               (unsigned long long)ly->encoded, (unsigned long long)ly->cache_hits, t_make, fi == 0 ? " (the bake)" : "");
+        if (fi == 3) CHECK(ly->cache_hits > 0 && ly->encoded == 0);
+        cu_clouds_gfx_source.destroy(src);
+    }
+    for (int k = 0; k < NV; k++) /* layers from the cache draw the same frames */
+        CHECK(frames[1][k] && frames[3][k] && memcmp(frames[1][k], frames[3][k], frame_bytes) == 0);
+    for (int fi = 1; fi < 3; fi++) {
+        if (!frames[0][0] || !frames[fi][0]) continue;
+        uint64_t hist[2][256] = {{0}}, n[2] = {0};
+        double sum[2] = {0};
+        for (int k = 0; k < NV; k++) {
+            if (!frames[fi][k] || !frames[0][k] || !empty[k]) continue;
+            for (size_t p = 0; p < frame_bytes; p += 4) {
+                bool cloud = memcmp(frames[0][k] + p, empty[k] + p, 3) != 0;
+                for (int c = 0; c < 3; c++) {
+                    int d = abs((int)frames[fi][k][p + (size_t)c] - (int)frames[0][k][p + (size_t)c]);
+                    for (int a = 0; a < 2; a++) {
+                        if (a == 1 && !cloud) continue;
+                        hist[a][d]++; n[a]++; sum[a] += d;
+                    }
+                }
+            }
+        }
+        double mean[2], p99[2];
+        int maxd[2];
+        for (int a = 0; a < 2; a++) {
+            mean[a] = n[a] ? sum[a] / (double)n[a] : 0;
+            uint64_t acc = 0;
+            p99[a] = 0;
+            maxd[a] = 0;
+            for (int d = 0; d < 256; d++) {
+                if (hist[a][d]) maxd[a] = d;
+                if (acc < (uint64_t)(0.99 * (double)n[a]) && acc + hist[a][d] >= (uint64_t)(0.99 * (double)n[a])) p99[a] = d;
+                acc += hist[a][d];
+            }
+        }
+        printf("%s against rgba16f, %d frames %dx%d: cloud pixels (%.1f %%): mean %.3f/255, p99 %.0f/255, max %d/255; "
+               "all pixels: mean %.3f/255, p99 %.0f/255\n", names[fi], NV, W, H, n[0] ? 100.0 * (double)n[1] / (double)n[0] : 0,
+               mean[1], p99[1], maxd[1], mean[0], p99[0]);
+        CHECK(n[1] > 0);
+        if (formats[fi] == CU_TEXTURE_LA_RGTC) {
+            CHECK_MSG(mean[1] <= 1.5 && p99[1] <= 6, "%s: mean %.3f/255, p99 %.0f/255 over cloud pixels", names[fi], mean[1], p99[1]);
+        }
+    }
+    for (int k = 0; k < NV; k++) {
+        for (int fi = 0; fi < 4; fi++) free(frames[fi][k]);
+        free(empty[k]);
+    }
+    cu_gfx_target_destroy(t);
+    cu_gfx_scene_destroy(&gs);
     cu_gfx_session_end(&s);
     cu_scene_free(&sc);
 }
