@@ -98,6 +98,11 @@ uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const c
         h = cu_fnv1a64("photons", 7, h);
         h = hash_i(h, s->ms_photons);
     }
+    if (s->ms_peak) { /* beyond the paper; absent: old hashes stay */
+        h = cu_fnv1a64("peak", 4, h);
+        h = hash_i(h, s->ms_peak);
+        if (s->ms_peak == CU_MS_PEAK_TRUNCATED) h = hash_f64(h, s->ms_peak_angle);
+    }
     return h;
 }
 
@@ -162,6 +167,10 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
                           .ms_voxels = s->ms_voxels,
                           .ms_photons = s->ms_photons,
                           .ms_flux = s->ms_phase == CU_MS_FLUX && s->ms_photons > 0,
+                          .ms_peak = s->ms_peak == CU_MS_PEAK_DELTA_M && s->ms_photons > 0
+                                         ? cu_phase_peak_fraction(cv->phase.model, cv->phase.g)
+                                         : 0.0,
+                          .ms_peak_angle = s->ms_peak == CU_MS_PEAK_TRUNCATED && s->ms_photons > 0 ? s->ms_peak_angle : 0.0,
                           .threads = threads};
     cu_light_timings lt = {0};
     st = cu_light_compute(&cv->grid, &lp, &cv->light, &lt, err);

@@ -157,7 +157,7 @@ cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err) {
     v->simd = pick_simd();
     memset(&v->ms_shape, 0, sizeof v->ms_shape);
     v->has_ambient = lf && lf->ambient;
-    v->dir_light = lf && lf->ms_dir && !(d->ms_lobes && lf->ms_lobes > 0) ? lf : NULL;
+    v->dir_light = lf && (lf->ms_dir || lf->ms_peak) && !(d->ms_lobes && lf->ms_lobes > 0) ? lf : NULL;
     if (lf && d->ms_lobes && lf->ms_lobes > 0 && lf->ms_lobes <= CU_LIGHT_MS_LOBES) {
         v->ms_shape.ms_lobes = lf->ms_lobes;
         memcpy(v->ms_shape.ms_lobe_g, lf->ms_lobe_g, sizeof lf->ms_lobe_g);
@@ -470,6 +470,7 @@ typedef struct dir_ctx {
     const cu_volume *v;
     float *cells;
     cu_v3 o;
+    float peak; /* delta-M's peak light toward o: p_HG(ms_peak_g, (−L)·o)/(4π) */
 } dir_ctx;
 
 static void dir_pack(void *vctx, int z, int thread) {
@@ -487,14 +488,19 @@ static void dir_pack(void *vctx, int z, int thread) {
             float e = lf->ambient ? lf->ambient[si] : 0.0f;
             if (!(e > 0)) e = 0;
             if (!(b > 0)) b = 0;
-            else b += lf->ms_dir[si] * ox + lf->ms_dir[n + si] * oy + lf->ms_dir[2 * n + si] * oz;
+            else if (lf->ms_dir) b += lf->ms_dir[si] * ox + lf->ms_dir[n + si] * oy + lf->ms_dir[2 * n + si] * oz;
+            if (lf->ms_peak) b = (b > 0 ? b : 0.0f) + lf->ms_peak[si] * c->peak;
             c->cells[di + 2] = ms_channel(b, e, v->omega);
         }
 }
 
 static void dir_repack(const cu_volume *v, float *cells, cu_v3 eye, cu_v3 fwd, int threads) {
     double r = cu_v3_len(eye);
-    dir_ctx c = {v, cells, r > 1e-9 ? cu_v3_scale(eye, 1.0 / r) : cu_v3_scale(cu_v3_norm(fwd), -1.0)};
+    dir_ctx c = {v, cells, r > 1e-9 ? cu_v3_scale(eye, 1.0 / r) : cu_v3_scale(cu_v3_norm(fwd), -1.0), 0.0f};
+    if (v->dir_light->ms_peak) {
+        double mu = cu_clamp(-cu_v3_dot(v->sun_dir, c.o), -1.0, 1.0);
+        c.peak = (float)(cu_phase_eval_exact(CU_PHASE_HENYEY_GREENSTEIN, v->dir_light->ms_peak_g, mu) / (4.0 * CU_PI));
+    }
     cu_parallel_for(v->dir_light->nz, threads, dir_pack, &c);
 }
 

@@ -39,6 +39,21 @@
 #define LIGHT_TINY 1e-30f
 #define LIGHT_EXACT_TAU_STOP 200.0
 
+/* The share f of the scattering that travels with the direct light (light.h ms_peak, ms_peak_angle)
+ * and the mean cosine *pcos of that peak light about −L: by truncation, the truncated peak's own
+ * mean cosine; delta-M's peak is a delta in the scaled transport, but the light it stands for
+ * (scattered forward a few times) is spread: <μ>² is what the sweep of docs/light.md §10 chose. */
+static double peak_fraction(const cu_light_params *p, double *pcos) {
+    double g1 = p->phase ? cu_phase_mean_cosine(p->phase->model, p->phase->g) : 0.0, rc;
+    *pcos = 1.0;
+    if (!p->phase || !(g1 > 0)) return 0.0;
+    if (p->ms_peak_angle > 0) return cu_phase_truncation(p->phase->model, p->phase->g, cos(p->ms_peak_angle * CU_PI / 180.0), pcos, &rc);
+    if (!(p->ms_peak > 0)) return 0.0;
+    *pcos = g1 * g1;
+    double fm = g1 < 0.999 ? g1 : 0.999; /* as cu_light_delta_m clamps it */
+    return p->ms_peak < fm ? p->ms_peak : fm;
+}
+
 static float flush_exp(float tau) {
     if (!(tau < 69.0f)) return 0.0f; /* exp(−69) ≈ 1e-30; also catches NaN */
     float e = expf(-tau);
@@ -296,6 +311,8 @@ static cu_status absorb_exact(const cu_grid *g, cu_v3 L, double beta, int thread
 typedef struct exp_ctx {
     float *v;
     size_t n, per;
+    float k;     /* delta-M: 1 − ω·f, and peak[i] = exp(−k·τ) − exp(−τ); 1: no peak */
+    float *peak;
 } exp_ctx;
 
 static void exp_chunk(void *vctx, int item, int thread) {
@@ -303,7 +320,28 @@ static void exp_chunk(void *vctx, int item, int thread) {
     const exp_ctx *c = vctx;
     size_t i0 = (size_t)item * c->per, i1 = i0 + c->per;
     if (i1 > c->n) i1 = c->n;
-    for (size_t i = i0; i < i1; i++) c->v[i] = flush_exp(c->v[i]);
+    if (!c->peak)
+        for (size_t i = i0; i < i1; i++) c->v[i] = flush_exp(c->v[i]);
+    else
+        for (size_t i = i0; i < i1; i++) {
+            float d = flush_exp(c->v[i]), e = flush_exp(c->k * c->v[i]) - d;
+            c->peak[i] = e < LIGHT_TINY ? 0.0f : e;
+            c->v[i] = d;
+        }
+}
+
+void cu_light_delta_m(double f, double sigma, double omega, double g1, double *sigma_s, double *omega_s, double *g_s) {
+    double fm = g1 < 0.999 ? g1 : 0.999;
+    if (f > fm) f = fm;
+    if (!(f > 0)) {
+        *sigma_s = sigma, *omega_s = omega, *g_s = g1;
+        return;
+    }
+    double k = 1.0 - omega * f; /* >= 1 − f > 0 */
+    double gs = (g1 - f) / (1.0 - f);
+    *sigma_s = sigma * k;
+    *omega_s = omega * (1.0 - f) / k;
+    *g_s = gs < 0 ? 0.0 : (gs > 0.999 ? 0.999 : gs);
 }
 
 /* ---- scattering: the pattern convolution --------------------------------------------------- */
@@ -677,6 +715,17 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
                           .birth = ambient ? CU_PHOTONS_FROM_SKY : CU_PHOTONS_FROM_SUN, .sky = p->ambient_sky,
                           .ground = p->ambient_ground, .extinction = p->extinction, .albedo = p->albedo,
                           .orders = M, .photons = p->ms_photons, .threads = p->threads, .seed = ambient ? 0xA4B1u : 0};
+    /* delta-M (light.h ms_peak): the sun's photons cross the scaled medium; their first flight is the
+     * scaled unscattered light, which `direct` already holds (light_compute_sun) */
+    cu_phase scaled = {.model = CU_PHASE_HENYEY_GREENSTEIN};
+    double f, pcos, g1 = p->phase ? cu_phase_mean_cosine(p->phase->model, p->phase->g) : 0.0;
+    if (!ambient && (f = peak_fraction(p, &pcos)) > 0) {
+        double gs;
+        cu_light_delta_m(f, p->extinction, p->albedo, p->ms_peak_angle > 0 ? 1.0 : g1, &pd.extinction, &pd.albedo, &gs);
+        scaled.g = gs;
+        if (p->ms_peak_angle > 0) pd.cut = cos(p->ms_peak_angle * CU_PI / 180.0); /* the rest is p itself below the cut */
+        else pd.phase = &scaled;
+    }
     const size_t ncell = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
     float *fl = !ambient && out->ms_dir ? malloc(3 * ncell * sizeof(float)) : NULL;
     if (!ambient && out->ms_dir && !fl) {
@@ -872,6 +921,22 @@ static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *
         cu_error_set(err, CU_EXIT_INPUT, "light: the flux term of ms needs ms_photons > 0");
         return CU_EXIT_INPUT;
     }
+    if (!(p->ms_peak >= 0 && p->ms_peak < 1)) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: ms_peak %g must lie in [0, 1)", p->ms_peak);
+        return CU_EXIT_INPUT;
+    }
+    if (!(p->ms_peak_angle >= 0 && p->ms_peak_angle <= 90)) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: ms_peak_angle %g must lie in [0, 90] degrees", p->ms_peak_angle);
+        return CU_EXIT_INPUT;
+    }
+    if ((p->ms_peak > 0 || p->ms_peak_angle > 0) && p->ms_photons <= 0) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: delta-M scaling (ms_peak, ms_peak_angle) needs ms_photons > 0");
+        return CU_EXIT_INPUT;
+    }
+    if (p->ms_peak > 0 && p->ms_peak_angle > 0) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: ms_peak and ms_peak_angle are two ways of the same scaling: one at most");
+        return CU_EXIT_INPUT;
+    }
     if (p->ms_photons > 0) {
         int f = ms_factor(g, p), side = (longest_side(g) + f - 1) / f;
         if (side > CU_PHOTONS_MAX_SIDE) {
@@ -972,7 +1037,23 @@ static cu_status light_compute_sun(const cu_grid *g, const cu_light_params *p, c
         cu_error_set(err, CU_EXIT_IO, "light: out of memory for the absorption sweep");
         return CU_EXIT_IO;
     }
-    exp_ctx ec = {out->direct, n, 65536};
+    /* delta-M (light.h ms_peak): the peak's share of the scattering travels with the direct light */
+    float kd = 1.0f;
+    if ((p->ms_peak > 0 || p->ms_peak_angle > 0) && p->ms_photons > 0 && p->orders >= 2 && p->albedo > 0 &&
+        p->extinction > 0) {
+        double pcos, f = peak_fraction(p, &pcos), g1 = p->phase ? cu_phase_mean_cosine(p->phase->model, p->phase->g) : 0.0;
+        double se = 1.0 - p->albedo * f;
+        if (f > 0 && se < 1.0) {
+            kd = (float)se;
+            if (!(out->ms_peak = calloc(n, sizeof(float)))) {
+                cu_light_field_free(out);
+                cu_error_set(err, CU_EXIT_IO, "light: out of memory for the forward peak");
+                return CU_EXIT_IO;
+            }
+            out->ms_peak_g = g1 * pcos;
+        }
+    }
+    exp_ctx ec = {out->direct, n, 65536, kd, out->ms_peak};
     cu_parallel_for((int)((n + ec.per - 1) / ec.per), p->threads, exp_chunk, &ec);
     if (timings) timings->absorption = cu_now() - t0;
 
@@ -1006,6 +1087,9 @@ void cu_light_field_free(cu_light_field *f) {
     free(f->ambient);
     free(f->ms_dir);
     f->ms_dir = NULL;
+    free(f->ms_peak);
+    f->ms_peak = NULL;
+    f->ms_peak_g = 0;
     f->direct = NULL;
     f->ms = NULL;
     f->ambient = NULL;

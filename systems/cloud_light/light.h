@@ -53,7 +53,26 @@ typedef struct cu_light_params {
     /* With ms_photons: also each cell's net flux of the scattered light, so ms gets a first-order
      * angular term (cu_light_field.ms_dir; bake.ms_phase "flux", docs/light.md §9). */
     bool ms_flux;
+    /* With ms_photons: delta-M scaling (docs/light.md §10; 0 = off, the photons scatter with the
+     * phase function itself). The fraction f in [0, 1) of the phase function's forward peak is
+     * treated as unscattered: `direct` is exp(−(1 − ω·f)·τ) (sunlight that went straight on or
+     * scattered only into the peak, seen through the exact phase function by the ray caster), and
+     * the photons carry the rest through the scaled medium of cu_light_delta_m. The bake sets
+     * f = cu_phase_peak_fraction (bake.ms_peak "delta-m"). */
+    double ms_peak;
+    /* With ms_photons, instead of ms_peak: delta-M by truncation (docs/light.md §10; 0 = off): the
+     * peak above this angle from the forward direction (degrees, (0, 90]), p − p(angle), is what
+     * travels with the direct light (f = cu_phase_truncation); the photons scatter with the rest,
+     * min(p, p(angle)), which is the phase function itself at every larger angle. */
+    double ms_peak_angle;
 } cu_light_params;
+
+/* The similarity (delta-M) scaling of a medium of extinction sigma, albedo omega and a phase
+ * function of mean cosine g1 whose forward peak fraction f is taken out: σ' = σ(1 − ωf),
+ * ω' = ω(1 − f)/(1 − ωf), g' = (g1 − f)/(1 − f) (clamped to [0, 0.999]; f is clamped to
+ * [0, min(g1, 0.999)], f <= 0 returns the medium unchanged). Absorption σ(1 − ω) and the transport
+ * extinction σ(1 − ωg1) are kept. */
+void cu_light_delta_m(double f, double sigma, double omega, double g1, double *sigma_s, double *omega_s, double *g_s);
 
 /* Upstream mode's interpolation of τ in the previous slice: clamped Catmull-Rom (less sideways
  * blur of shadow edges, the default) or the paper's bilinear. docs/light.md has both errors. */
@@ -81,6 +100,12 @@ typedef struct cu_light_field {
      * net flux F, convolved with the phase function: ms_dir = 3<μ>F/(4π), <μ> its mean cosine,
      * with F clamped to 3|F| <= φ (L >= 0 in every direction), so ms + ms_dir·ω_o >= (1 − <μ>)·ms. */
     float *ms_dir;
+    /* delta-M (cu_light_params.ms_peak; owned, NULL without): per cell the sunlight that scattered
+     * only into the phase function's forward peak, E = exp(−(1 − ω·f)·τ) − exp(−τ) (`direct` stays
+     * exp(−τ)), in-scattered toward ω_o as E·p_HG(ms_peak_g, μ)/(4π), μ = (−L)·ω_o, with
+     * ms_peak_g = <μ>·c: the peak light is spread about −L with mean cosine c (docs/light.md §10). */
+    float *ms_peak;
+    double ms_peak_g;
 } cu_light_field;
 
 typedef struct cu_light_timings {

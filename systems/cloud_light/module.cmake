@@ -9,6 +9,7 @@ cu_add_test(test_phase SOURCES tests/unit/test_phase.c LIBS cu_cloud_light)
 cu_add_test(test_light SOURCES tests/unit/test_light.c LIBS cu_cloud_light cu_cloud_model)
 cu_add_test(test_light_pattern SOURCES tests/unit/test_light_pattern.c LIBS cu_cloud_light)
 cu_add_test(test_light_photons SOURCES tests/unit/test_light_photons.c LIBS cu_cloud_light)
+cu_add_test(test_light_peak SOURCES tests/unit/test_light_peak.c LIBS cu_cloud_light)
 # Against the reference path tracer (systems/reference): a few seconds at the default size.
 cu_add_test(test_light_vs_reference SOURCES tests/unit/test_light_vs_reference.c
   LIBS cu_cloud_light cu_cloud_model cu_reference TIMEOUT 120)

@@ -30,6 +30,40 @@ double cu_phase_mean_cosine(int model, double g) {
     }
 }
 
+double cu_phase_peak_fraction(int model, double g) {
+    double g1 = cu_phase_mean_cosine(model, g), f;
+    if (!(g1 > 0)) return 0.0;
+    switch (model) {
+    case CU_PHASE_HENYEY_GREENSTEIN: f = g * g; break;
+    case CU_PHASE_CORNETTE_SHANKS: {
+        double g2 = g * g;
+        f = ((18.0 / 35.0) * g2 * g2 + (16.0 / 7.0) * g2 + 0.2) / (2.0 + g2);
+        break;
+    }
+    default: return 0.0;
+    }
+    return f < g1 ? f : g1;
+}
+
+double cu_phase_truncation(int model, double g, double cut, double *peak_cos, double *rest_cos) {
+    double g1 = cu_phase_mean_cosine(model, g);
+    *peak_cos = 1.0;
+    *rest_cos = g1;
+    if (model == CU_PHASE_ISOTROPIC || !(cut > -1.0 && cut < 1.0)) return 0.0;
+    const int n = 20000;
+    const double pc = cu_phase_eval_exact(model, g, cut);
+    double f = 0, fm = 0;
+    for (int i = 0; i < n; i++) {
+        double th = CU_PI * (i + 0.5) / n, mu = cos(th), w = 0.5 * sin(th) * CU_PI / n;
+        if (mu <= cut) continue;
+        double e = cu_phase_eval_exact(model, g, mu) - pc;
+        if (e > 0) f += w * e, fm += w * e * mu;
+    }
+    if (f > 0) *peak_cos = fm / f;
+    if (f < 1) *rest_cos = (g1 - fm) / (1.0 - f);
+    return f;
+}
+
 cu_status cu_phase_init(cu_phase *p, const cu_phase_desc *d, cu_error *err) {
     p->model = d->model;
     p->g = d->model == CU_PHASE_ISOTROPIC ? 0.0 : d->g;

@@ -34,6 +34,16 @@ double cu_phase_eval_exact(int model, double g, double mu);
 double cu_phase_eval(const cu_phase *p, double mu);
 /* Closed-form mean cosine <μ>: CS 3g(4+g²)/(5(2+g²)), HG g, isotropic 0. */
 double cu_phase_mean_cosine(int model, double g);
+/* The forward-peak fraction for delta-M scaling (docs/light.md §10): the phase function's second
+ * Legendre moment χ2 = (1/2)∫ p(μ)·P2(μ) dμ when its mean cosine is > 0, else 0. HG g², CS
+ * ((18/35)g⁴ + (16/7)g² + 1/5)/(2 + g²) (CS = (3/(2(2+g²)))(1+μ²)·HG and HG's moments are g^l),
+ * isotropic 0. Clamped to the mean cosine, so the scaled g' = (<μ> − f)/(1 − f) is >= 0. */
+double cu_phase_peak_fraction(int model, double g);
+/* Truncation of the forward peak at cosine cut (docs/light.md §10): the peak p − p(cut) above the
+ * cut, its share f = (1/2)∫_cut^1 (p(μ) − p(cut)) dμ of the scattering and its mean cosine *peak_cos;
+ * the rest, p_c = min(p, p(cut)) above the cut, has mean cosine *rest_cos (of p_c/(1 − f)).
+ * By the midpoint rule on θ (20000 steps). Isotropic or cut outside (−1, 1): f = 0. */
+double cu_phase_truncation(int model, double g, double cut, double *peak_cos, double *rest_cos);
 /* Sample an outgoing direction given the incident propagation direction `in` (unit), exactly
  * distributed as p/(4π) (CS by rejection from HG, acceptance (1+μ²)/2 ≥ 1/2). */
 cu_v3 cu_phase_sample(const cu_phase *p, cu_v3 in, cu_rng *rng);

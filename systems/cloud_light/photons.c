@@ -36,6 +36,18 @@ static cu_v3 scatter_dir(const cu_phase *ph, cu_v3 in, cu_rng *r) {
     return ph ? cu_phase_sample(ph, in, r) : iso_dir(r);
 }
 
+/* With a truncation (desc.cut): rejection from p above the cut, accepted with p(cut)/p(μ), so the
+ * directions follow p_c exactly; the share rejected is the peak's f < 1, so this ends. */
+static cu_v3 scatter_cut(const cu_photons_desc *d, double pc, cu_v3 in, cu_rng *r) {
+    for (;;) {
+        cu_v3 o = scatter_dir(d->phase, in, r);
+        double mu = cu_v3_dot(o, in);
+        if (mu <= d->cut) return o;
+        double pm = cu_phase_eval_exact(d->phase->model, d->phase->g, mu);
+        if (cu_rng_f64(r) * pm <= pc) return o;
+    }
+}
+
 /* Distance (in cell units) from u along d to the next boundary of cell i on one axis. */
 static double to_boundary(double u, double d, int i) {
     if (d > 0) return ((double)(i + 1) - u) / d;
@@ -118,6 +130,9 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
     long long k0 = N * chunk / c->chunks, k1 = N * (chunk + 1) / c->chunks;
     const unsigned seed = d->seed ? d->seed : PH_DEFAULT_SEED;
     const cu_v3 down = cu_v3_scale(d->sun_dir, -1.0); /* the sunlight's propagation direction */
+    const bool cut = d->phase && d->cut > -1.0 && d->cut < 1.0 && d->cut != 0.0;
+    const double pc = cut ? cu_phase_eval_exact(d->phase->model, d->phase->g, d->cut) : 0.0;
+#define SCATTER(in) (cut ? scatter_cut(d, pc, (in), &rng) : scatter_dir(d->phase, (in), &rng))
     const double ctr[3] = {0.5 * nx, 0.5 * ny, 0.5 * nz};
     const double Rb = 0.5 * sqrt((double)nx * nx + (double)ny * ny + (double)nz * nz) + 1e-9;
     for (long long k = k0; k < k1; k++) {
@@ -139,7 +154,7 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
             idx[0] = (int)(lo % (size_t)nx), idx[1] = (int)((lo / (size_t)nx) % (size_t)ny);
             idx[2] = (int)(lo / ((size_t)nx * ny));
             for (int a = 0; a < 3; a++) p[a] = idx[a] + cu_rng_f64(&rng);
-            dir = scatter_dir(d->phase, down, &rng);
+            dir = SCATTER(down);
         } else {
             /* from outside: the sun's beam, or sky/ground radiance from a random direction, through a
              * disk of the bounding sphere's radius across the grid (stratified over k for the sun) */
@@ -166,17 +181,19 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
             /* the first flight is the unscattered light (single scattering is the ray caster's) */
             if (!fly(c, p, idx, prop, -log(1.0 - cu_rng_f64(&rng)), 0, 1, NULL)) continue;
             w *= albedo;
-            dir = scatter_dir(d->phase, prop, &rng);
+            dir = SCATTER(prop);
         }
         for (int m = 1;; m++) { /* scatterings so far: the flight feeds order m + 1 */
             if (!fly(c, p, idx, dir, -log(1.0 - cu_rng_f64(&rng)), w, m, &tally)) break;
             if (m + 1 >= M) break; /* the next flight would feed order m + 2 > M */
             w *= albedo;
             if (!(w > 0)) break;
-            dir = scatter_dir(d->phase, dir, &rng);
+            dir = SCATTER(dir);
         }
     }
 }
+
+#undef SCATTER
 
 cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double *order_power, cu_error *err) {
     const cu_grid *g = d->grid;

@@ -66,6 +66,11 @@ typedef struct cu_photons_desc {
     int photons;           /* N, 1..CU_PHOTONS_MAX */
     int threads;           /* <= 0: all cores; the result does not depend on it */
     unsigned seed;         /* 0: the fixed default */
+    /* > −1: scatter with the phase function truncated at this cosine, p_c(μ) = min(p(μ), p(cut))
+     * for μ >= cut (renormalised; by rejection from p), the peak above it being carried by the
+     * caller as unscattered light (delta-M by truncation, docs/light.md §10). 0 = off (so is any
+     * value <= −1 or >= 1; a zero desc is off). Ignored without a phase function. */
+    double cut;
 } cu_photons_desc;
 
 /* ms: one float per cell (overwritten). order_power (optional, M − 1 entries): the power per unit I0

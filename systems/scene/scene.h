@@ -43,6 +43,10 @@ typedef enum cu_absorption_mode { CU_ABSORB_UPSTREAM = 0, CU_ABSORB_EXACT = 1 } 
 /* How the ray caster weights multiply scattered light: isotropic (docs/contract.md §3.4), or its angular shape
  * (Henyey–Greenstein lobes per order, cloud_light's cu_light_ms_phase). */
 typedef enum cu_ms_phase_mode { CU_MS_ISOTROPIC = 0, CU_MS_LOBES = 1, CU_MS_FLUX = 2 } cu_ms_phase_mode;
+/* bake.ms_peak: none (the photons scatter with the phase function itself) or delta-m (its forward
+ * peak carried with the unscattered light, docs/light.md §10) or truncated (the peak above
+ * bake.ms_peak_angle) */
+typedef enum cu_ms_peak_mode { CU_MS_PEAK_NONE = 0, CU_MS_PEAK_DELTA_M = 1, CU_MS_PEAK_TRUNCATED = 2 } cu_ms_peak_mode;
 
 typedef struct cu_phase_desc {
     int model;        /* cu_phase_model; default cornette-shanks */
@@ -67,10 +71,12 @@ typedef struct cu_bake_settings {
     int ms_voxels;        /* 0 = off; else orders 2..M on a coarser grid of about this many cells a side */
     int ms_photons;       /* 0 = the reference pattern; else orders 2..M by tracing this many photons
                              through the cloud (on the ms_voxels grid when set; docs/light.md §9) */
+    int ms_peak;          /* cu_ms_peak_mode: none, delta-m or truncated (need ms_photons; docs/light.md §10) */
+    double ms_peak_angle; /* truncated: the peak's half-angle, degrees (default 20) */
 } cu_bake_settings;
 
 /* The bake rules that span fields (what one field's min/max cannot say: orders past
- * CU_BAKE_MAX_PATTERN_ORDERS need ms_photons, ms_phase "flux" needs ms_photons, a photon grid of
+ * CU_BAKE_MAX_PATTERN_ORDERS need ms_photons, ms_phase "flux" and ms_peak "delta-m" need ms_photons, a photon grid of
  * at most CU_BAKE_MAX_PHOTON_SIDE cells a side): NULL
  * when b is fine, else the key to blame, with the message in msg. The scene check and the editor's
  * field edits both use it. */

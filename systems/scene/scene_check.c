@@ -136,6 +136,10 @@ const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_
         snprintf(msg, cap, "ms_phase \"flux\" needs bake.ms_photons > 0 (the flux comes from the photons)");
         return "ms_phase";
     }
+    if (b->ms_peak != CU_MS_PEAK_NONE && b->ms_photons == 0) {
+        snprintf(msg, cap, "ms_peak needs bake.ms_photons > 0 (the photons carry the scaled medium)");
+        return "ms_peak";
+    }
     return NULL;
 }
 

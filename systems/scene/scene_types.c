@@ -31,6 +31,8 @@ static const cu_enum_item under_modes[] = {{"paper", CU_UNDER_PAPER}, {"calibrat
 static const cu_enum_item absorption_modes[] = {{"upstream", CU_ABSORB_UPSTREAM}, {"exact", CU_ABSORB_EXACT}, {NULL, 0}};
 static const cu_enum_item ms_phase_modes[] = {
     {"isotropic", CU_MS_ISOTROPIC}, {"lobes", CU_MS_LOBES}, {"flux", CU_MS_FLUX}, {NULL, 0}};
+static const cu_enum_item ms_peak_modes[] = {
+    {"none", CU_MS_PEAK_NONE}, {"delta-m", CU_MS_PEAK_DELTA_M}, {"truncated", CU_MS_PEAK_TRUNCATED}, {NULL, 0}};
 
 static const cu_field phase_fields[] = {
     CU_FIELD_ENUM(cu_phase_desc, "model", model, phase_models, CU_PHASE_CORNETTE_SHANKS, 0,
@@ -69,6 +71,11 @@ static const cu_field bake_fields[] = {
         "0 = off (SPEC); else multiple scattering on a coarser grid of this many cells a side (reaches farther)"),
     CU_FIELD_NUM(cu_bake_settings, "ms_photons", CU_F_I32, ms_photons, 1, 0, 0, CU_BAKE_MAX_PHOTONS, "", CU_FIELD_SKIP_DEFAULT,
         "0 = the reference pattern (SPEC); else multiple scattering by tracing this many photons through the cloud"),
+    CU_FIELD_ENUM(cu_bake_settings, "ms_peak", ms_peak, ms_peak_modes, CU_MS_PEAK_NONE, CU_FIELD_SKIP_DEFAULT,
+                  "none; delta-m = the phase function's forward peak travels with the unscattered light; truncated = "
+                  "the peak within ms_peak_angle does (need ms_photons)"),
+    CU_FIELD_NUM(cu_bake_settings, "ms_peak_angle", CU_F_F64, ms_peak_angle, 1, 20, 1, 90, "deg", CU_FIELD_SKIP_DEFAULT,
+        "ms_peak truncated: the forward peak's half-angle"),
 };
 CU_TYPE(cu_type_bake, cu_bake_settings, "bake", bake_fields);
 
