@@ -97,7 +97,8 @@ CU_RENDER_MODE(render_volume, "volume") {
         if (a->voxels > 0) s.voxels = a->voxels;
         if (a->orders > 0) s.orders = a->orders;
         if (!(s.ray_step > 0)) s.ray_step = 0.5;
-        st = cu_cloud_volume_load(&cv[i], &sc->clouds[i], &s, &sc->sun, a->threads, &tim, &err);
+        cu_v3 eye = cu_v3_from(a->eye); /* bake.ms_phase views: tallied toward this camera */
+        st = cu_cloud_volume_load_toward(&cv[i], &sc->clouds[i], &s, &sc->sun, &eye, 1, a->threads, &tim, &err);
         if (st) {
             cu_cli_error("render", "%s", err.msg);
             goto done;

@@ -42,6 +42,7 @@ MODELS = {
     "deltam": {"orders": 32, "pattern_radius": 16, "ms_phase": "flux", "ms_voxels": 32, "ms_photons": 100000,
                "ms_peak": "delta-m"},
 }
+MODELS["views"] = dict(MODELS["flux"], ms_phase="views")
 for _a in (10, 20, 30, 45):  # the truncated peak of §10, by its half-angle
     MODELS["trunc%d" % _a] = dict(MODELS["flux"], ms_peak="truncated", ms_peak_angle=_a)
 PHASES = {"cs": {"model": "cornette-shanks", "g": 0.85}, "hg": {"model": "henyey-greenstein", "g": 0.85},

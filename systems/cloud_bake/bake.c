@@ -131,7 +131,37 @@ void cu_cloud_volume_unload(cu_cloud_volume *cv) {
 
 cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
                                const cu_sun *sun, int threads, cu_bake_timings *t, cu_error *err) {
+    return cu_cloud_volume_load_toward(cv, c, s, sun, NULL, 0, threads, t, err);
+}
+
+cu_status cu_cloud_volume_load_toward(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
+                                      const cu_sun *sun, const cu_v3 *eyes, int neyes, int threads, cu_bake_timings *t,
+                                      cu_error *err) {
     memset(cv, 0, sizeof *cv);
+    /* bake.ms_phase views: the directions of the tallies, object space (the ring views and the under
+     * view, as cu_bake_ring_view and cu_bake_under_view place them, unless the caller names eyes) */
+    cu_v3 tdir[CU_BAKE_MAX_VIEW_TALLIES];
+    int ntd = 0;
+    if (s->ms_phase == CU_MS_VIEWS && s->ms_photons > 0) {
+        int n = eyes ? neyes : (s->views > 0 ? s->views : 1) + 1;
+        if (n > CU_BAKE_MAX_VIEW_TALLIES || n < 0) {
+            cu_error_set(err, CU_EXIT_INPUT, "cloud '%s': bake.ms_phase views: %d views, at most %d tallies", c->name, n,
+                         CU_BAKE_MAX_VIEW_TALLIES);
+            return CU_EXIT_INPUT;
+        }
+        cu_v3 centre = cu_v3_from(c->position);
+        for (int i = 0; i < n; i++) {
+            cu_v3 e;
+            if (eyes) e = eyes[i];
+            else if (i < n - 1) {
+                double a = 360.0 * (double)i / (double)(n - 1) * CU_DEG;
+                e = cu_v3_make(c->position[0] + s->view_distance * cos(a), 0.0, c->position[2] + s->view_distance * sin(a));
+            } else e = cu_v3_make(c->position[0], 0.0, c->position[2]);
+            cu_v3 o = cu_yaw_to_object(cu_v3_sub(e, centre), c->yaw);
+            double l = cu_v3_len(o);
+            if (l > 0) tdir[ntd++] = cu_v3_scale(o, 1.0 / l);
+        }
+    }
     if (!isfinite(c->extinction) || c->extinction < 0 || !isfinite(c->albedo) || c->albedo < 0 || c->albedo > 1) {
         cu_error_set(err, CU_EXIT_INPUT, "cloud '%s': extinction must be >= 0 and albedo in [0, 1]", c->name);
         return CU_EXIT_INPUT;
@@ -166,11 +196,13 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
                           .ambient_ground = sun->ambient[1],
                           .ms_voxels = s->ms_voxels,
                           .ms_photons = s->ms_photons,
-                          .ms_flux = s->ms_phase == CU_MS_FLUX && s->ms_photons > 0,
+                          .ms_flux = (s->ms_phase == CU_MS_FLUX || s->ms_phase == CU_MS_VIEWS) && s->ms_photons > 0,
                           .ms_peak = s->ms_peak == CU_MS_PEAK_DELTA_M && s->ms_photons > 0
                                          ? cu_phase_peak_fraction(cv->phase.model, cv->phase.g)
                                          : 0.0,
                           .ms_peak_angle = s->ms_peak == CU_MS_PEAK_TRUNCATED && s->ms_photons > 0 ? s->ms_peak_angle : 0.0,
+                          .ms_views = ntd ? tdir : NULL,
+                          .ms_view_count = ntd,
                           .threads = threads};
     cu_light_timings lt = {0};
     st = cu_light_compute(&cv->grid, &lp, &cv->light, &lt, err);

@@ -70,6 +70,11 @@ typedef struct cu_cloud_volume {
  * cu_cloud_volume_unload. */
 cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
                                const cu_sun *sun, int threads, cu_bake_timings *t, cu_error *err);
+/* The same, with the per-view tallies of bake.ms_phase "views" toward these world-space eyes
+ * (neyes at most CU_BAKE_MAX_VIEW_TALLIES) instead of the bake's ring and under views. */
+cu_status cu_cloud_volume_load_toward(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
+                                      const cu_sun *sun, const cu_v3 *eyes, int neyes, int threads, cu_bake_timings *t,
+                                      cu_error *err);
 void cu_cloud_volume_unload(cu_cloud_volume *cv);
 /* Trace a world-space ray through the cloud. */
 /* bake.ms_phase "flux": aim the cloud's ms channel at a world eye (cu_volume_aim) before tracing. */

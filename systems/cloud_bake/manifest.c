@@ -63,7 +63,9 @@ static cu_status check_settings(const cu_cloud_desc *c, const cu_bake_settings *
     else if (!isfinite(s->view_distance) || s->view_distance < 0) bad = "view_distance";
     else if (!isfinite(s->ray_step) || s->ray_step > 64) bad = "ray_step";
     else if (s->pattern_far_radius < 0 || s->pattern_far_radius > 16) bad = "pattern_far_radius";
-    else if (s->ms_phase != CU_MS_ISOTROPIC && s->ms_phase != CU_MS_LOBES && s->ms_phase != CU_MS_FLUX) bad = "ms_phase";
+    else if (s->ms_phase != CU_MS_ISOTROPIC && s->ms_phase != CU_MS_LOBES && s->ms_phase != CU_MS_FLUX &&
+             s->ms_phase != CU_MS_VIEWS)
+        bad = "ms_phase";
     else if (s->ms_voxels < 0 || s->ms_voxels > CU_MAX_VOXELS) bad = "ms_voxels";
     else if (s->ms_photons < 0 || s->ms_photons > CU_PHOTONS_MAX) bad = "ms_photons";
     else if (s->ms_peak < CU_MS_PEAK_NONE || s->ms_peak > CU_MS_PEAK_TRUNCATED) bad = "ms_peak";

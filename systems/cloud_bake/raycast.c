@@ -157,7 +157,7 @@ cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err) {
     v->simd = pick_simd();
     memset(&v->ms_shape, 0, sizeof v->ms_shape);
     v->has_ambient = lf && lf->ambient;
-    v->dir_light = lf && (lf->ms_dir || lf->ms_peak) && !(d->ms_lobes && lf->ms_lobes > 0) ? lf : NULL;
+    v->dir_light = lf && (lf->ms_dir || lf->ms_peak || lf->ms_view) && !(d->ms_lobes && lf->ms_lobes > 0) ? lf : NULL;
     if (lf && d->ms_lobes && lf->ms_lobes > 0 && lf->ms_lobes <= CU_LIGHT_MS_LOBES) {
         v->ms_shape.ms_lobes = lf->ms_lobes;
         memcpy(v->ms_shape.ms_lobe_g, lf->ms_lobe_g, sizeof lf->ms_lobe_g);
@@ -471,6 +471,7 @@ typedef struct dir_ctx {
     float *cells;
     cu_v3 o;
     float peak; /* delta-M's peak light toward o: p_HG(ms_peak_g, (−L)·o)/(4π) */
+    const float *vms; /* the per-view tally toward o on the voxels, or NULL (then ms + ms_dir·o) */
 } dir_ctx;
 
 static void dir_pack(void *vctx, int z, int thread) {
@@ -487,7 +488,8 @@ static void dir_pack(void *vctx, int z, int thread) {
             float b = lf->ms[si];
             float e = lf->ambient ? lf->ambient[si] : 0.0f;
             if (!(e > 0)) e = 0;
-            if (!(b > 0)) b = 0;
+            if (c->vms) b = lf->ms[si] > 0 && c->vms[si] > 0 ? c->vms[si] : 0.0f;
+            else if (!(b > 0)) b = 0;
             else if (lf->ms_dir) b += lf->ms_dir[si] * ox + lf->ms_dir[n + si] * oy + lf->ms_dir[2 * n + si] * oz;
             if (lf->ms_peak) b = (b > 0 ? b : 0.0f) + lf->ms_peak[si] * c->peak;
             c->cells[di + 2] = ms_channel(b, e, v->omega);
@@ -496,12 +498,19 @@ static void dir_pack(void *vctx, int z, int thread) {
 
 static void dir_repack(const cu_volume *v, float *cells, cu_v3 eye, cu_v3 fwd, int threads) {
     double r = cu_v3_len(eye);
-    dir_ctx c = {v, cells, r > 1e-9 ? cu_v3_scale(eye, 1.0 / r) : cu_v3_scale(cu_v3_norm(fwd), -1.0), 0.0f};
+    dir_ctx c = {v, cells, r > 1e-9 ? cu_v3_scale(eye, 1.0 / r) : cu_v3_scale(cu_v3_norm(fwd), -1.0), 0.0f, NULL};
+    float *vms = NULL;
+    int k = cu_light_view_find(v->dir_light, c.o);
+    if (k >= 0 && (vms = malloc((size_t)v->nx * (size_t)v->ny * (size_t)v->nz * sizeof(float)))) {
+        cu_light_view_ms(v->dir_light, k, vms);
+        c.vms = vms;
+    } /* no tally toward o (or no memory for it): the flux term */
     if (v->dir_light->ms_peak) {
         double mu = cu_clamp(-cu_v3_dot(v->sun_dir, c.o), -1.0, 1.0);
         c.peak = (float)(cu_phase_eval_exact(CU_PHASE_HENYEY_GREENSTEIN, v->dir_light->ms_peak_g, mu) / (4.0 * CU_PI));
     }
     cu_parallel_for(v->dir_light->nz, threads, dir_pack, &c);
+    free(vms);
 }
 
 static float *dir_cells(const cu_volume *v, const cu_camera *cam, int threads) {

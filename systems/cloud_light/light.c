@@ -727,6 +727,17 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
         else pd.phase = &scaled;
     }
     const size_t ncell = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+    if (!ambient && p->ms_view_count > 0) {
+        if (!(out->ms_view = malloc((size_t)p->ms_view_count * ncell * sizeof(float))) ||
+            !(out->ms_view_dir = malloc((size_t)p->ms_view_count * sizeof(cu_v3)))) {
+            cu_error_set(err, CU_EXIT_IO, "light: out of memory for the per-view tallies");
+            return CU_EXIT_IO;
+        }
+        for (int k = 0; k < p->ms_view_count; k++) out->ms_view_dir[k] = cu_v3_norm(p->ms_views[k]);
+        out->ms_view_count = p->ms_view_count;
+        out->ms_view_nx = g->nx, out->ms_view_ny = g->ny, out->ms_view_nz = g->nz, out->ms_view_f = 1;
+        pd.views = out->ms_view_dir, pd.nviews = p->ms_view_count, pd.view_ms = out->ms_view;
+    }
     float *fl = !ambient && out->ms_dir ? malloc(3 * ncell * sizeof(float)) : NULL;
     if (!ambient && out->ms_dir && !fl) {
         cu_error_set(err, CU_EXIT_IO, "light: out of memory for the flux tallies");
@@ -834,6 +845,11 @@ static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v
     if (p->ms_photons > 0) st = scatter_photons(&gc, p, L, ambient, &oc, tm, err);
     else st = scatter(&gc, p, L, p->phase, &oc, tm, err);
     if (st) goto done;
+    if (!ambient && oc.ms_view) { /* the per-view tallies stay on the coarse cells (cu_light_view_ms) */
+        out->ms_view = oc.ms_view, out->ms_view_dir = oc.ms_view_dir, out->ms_view_count = oc.ms_view_count;
+        out->ms_view_nx = gc.nx, out->ms_view_ny = gc.ny, out->ms_view_nz = gc.nz, out->ms_view_f = f;
+        oc.ms_view = NULL, oc.ms_view_dir = NULL, oc.ms_view_count = 0;
+    }
     if (!ambient) {
         out->ms_lobes = oc.ms_lobes;
         memcpy(out->ms_lobe_g, oc.ms_lobe_g, sizeof oc.ms_lobe_g);
@@ -935,6 +951,15 @@ static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *
     }
     if (p->ms_peak > 0 && p->ms_peak_angle > 0) {
         cu_error_set(err, CU_EXIT_INPUT, "light: ms_peak and ms_peak_angle are two ways of the same scaling: one at most");
+        return CU_EXIT_INPUT;
+    }
+    if (p->ms_view_count < 0 || p->ms_view_count > CU_LIGHT_MAX_VIEWS || (p->ms_view_count > 0 && !p->ms_views)) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: %d per-view tallies: 0..%d, with their directions", p->ms_view_count,
+                     CU_LIGHT_MAX_VIEWS);
+        return CU_EXIT_INPUT;
+    }
+    if (p->ms_view_count > 0 && (p->ms_photons <= 0 || p->ms_peak > 0 || p->ms_peak_angle > 0)) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: per-view tallies need ms_photons > 0 and no forward-peak scaling");
         return CU_EXIT_INPUT;
     }
     if (p->ms_photons > 0) {
@@ -1080,8 +1105,37 @@ double cu_light_ms_phase(const cu_light_field *f, double mu) {
     return v;
 }
 
+int cu_light_view_find(const cu_light_field *f, cu_v3 o) {
+    int best = -1;
+    double bd = cos(1.5 * CU_PI / 180.0);
+    for (int k = 0; f && f->ms_view && k < f->ms_view_count; k++) {
+        double d = cu_v3_dot(f->ms_view_dir[k], o);
+        if (d >= bd) bd = d, best = k;
+    }
+    return best;
+}
+
+void cu_light_view_ms(const cu_light_field *f, int k, float *dst) {
+    const size_t n = (size_t)f->nx * (size_t)f->ny * (size_t)f->nz;
+    memset(dst, 0, n * sizeof(float));
+    const size_t nc = (size_t)f->ms_view_nx * (size_t)f->ms_view_ny * (size_t)f->ms_view_nz;
+    const float *src = f->ms_view + (size_t)k * nc;
+    if (f->ms_view_f <= 1) {
+        memcpy(dst, src, n * sizeof(float));
+        return;
+    }
+    cu_grid gc = {.nx = f->ms_view_nx, .ny = f->ms_view_ny, .nz = f->ms_view_nz};
+    cu_grid g = {.nx = f->nx, .ny = f->ny, .nz = f->nz};
+    upsample_add(&gc, src, &g, f->ms_view_f, dst);
+}
+
 void cu_light_field_free(cu_light_field *f) {
     if (!f) return;
+    free(f->ms_view);
+    free(f->ms_view_dir);
+    f->ms_view = NULL;
+    f->ms_view_dir = NULL;
+    f->ms_view_count = 0;
     free(f->direct);
     free(f->ms);
     free(f->ambient);

@@ -65,7 +65,15 @@ typedef struct cu_light_params {
      * travels with the direct light (f = cu_phase_truncation); the photons scatter with the rest,
      * min(p, p(angle)), which is the phase function itself at every larger angle. */
     double ms_peak_angle;
+    /* With ms_photons: per-view tallies (docs/light.md §10; 0 = none): for each of these unit
+     * directions (object space, from the cloud toward an observer; at most CU_LIGHT_MAX_VIEWS) the
+     * photons also tally the in-scattered radiance of orders 2..M toward it, weighted by the phase
+     * function toward that view (cu_light_field.ms_view). Not with ms_peak / ms_peak_angle. */
+    const cu_v3 *ms_views;
+    int ms_view_count;
 } cu_light_params;
+
+#define CU_LIGHT_MAX_VIEWS 72
 
 /* The similarity (delta-M) scaling of a medium of extinction sigma, albedo omega and a phase
  * function of mean cosine g1 whose forward peak fraction f is taken out: σ' = σ(1 − ωf),
@@ -106,6 +114,13 @@ typedef struct cu_light_field {
      * ms_peak_g = <μ>·c: the peak light is spread about −L with mean cosine c (docs/light.md §10). */
     float *ms_peak;
     double ms_peak_g;
+    /* Per-view tallies (cu_light_params.ms_views; owned, NULL without): ms_view_count arrays of the
+     * multiple-scattering grid's cells (ms_view_nx·ny·nz, cells of ms_view_f³ voxels), the
+     * in-scattered radiance of orders 2..M toward ms_view_dir[k]; cu_light_view_ms puts view k
+     * on the voxels (in place of ms + ms_dir·ω_o for that view). */
+    float *ms_view;
+    cu_v3 *ms_view_dir;
+    int ms_view_count, ms_view_nx, ms_view_ny, ms_view_nz, ms_view_f;
 } cu_light_field;
 
 typedef struct cu_light_timings {
@@ -118,5 +133,9 @@ void cu_light_field_free(cu_light_field *f);
 /* Σ_k w_k·p_HG(g_k, μ) over the field's ms lobes (1 when it has none), μ the cosine between −L and
  * the direction toward the observer, as for single scattering. Optional: see cu_light_field. */
 double cu_light_ms_phase(const cu_light_field *f, double mu);
+/* The index of the per-view tally whose direction is within 1.5° of o (unit), or −1. */
+int cu_light_view_find(const cu_light_field *f, cu_v3 o);
+/* View k's tally interpolated to every voxel centre (trilinear, as ms is): dst has nx·ny·nz floats. */
+void cu_light_view_ms(const cu_light_field *f, int k, float *dst);
 
 #endif

@@ -24,7 +24,11 @@ typedef struct ph_ctx {
     double **tally;      /* per chunk: Σ w·ℓ (in cells) per cell */
     double **ftally;     /* per chunk: Σ w·ℓ·dir per cell (3 per cell), or NULL */
     double *opow;        /* per chunk: (M − 1) order powers */
+    double **vtally;     /* per chunk: Σ w·ℓ·p(μ_k) per cell and view ([cell·nviews + k]), or NULL */
+    const double *ptab;  /* p over μ ∈ [−1, 1], PH_PTAB + 1 entries, linear (per-view tallies) */
 } ph_ctx;
+
+#define PH_PTAB 8192
 
 static cu_v3 iso_dir(cu_rng *r) {
     double z = 1.0 - 2.0 * cu_rng_f64(r), phi = 2.0 * CU_PI * cu_rng_f64(r);
@@ -60,7 +64,8 @@ static double to_boundary(double u, double d, int i) {
  * that has scattered m times adds w·ℓ (and its moments) per cell crossed, and its order m + 1's
  * scattered power. */
 typedef struct ph_tally {
-    double *ms, *flux, *opow;
+    double *ms, *flux, *opow, *views;
+    double pk[CU_PHOTONS_MAX_VIEWS]; /* this flight's p(dir·view_k) */
 } ph_tally;
 
 static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau, double w, int m, const ph_tally *t) {
@@ -82,6 +87,10 @@ static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau,
             t->ms[ci] += w * l;
             if (t->flux) t->flux[3 * ci] += w * l * dir.x, t->flux[3 * ci + 1] += w * l * dir.y, t->flux[3 * ci + 2] += w * l * dir.z;
             t->opow[m - 1] += w * l * s * c->d->albedo;
+            if (t->views) {
+                double *tv = t->views + ci * (size_t)c->d->nviews, wl = w * l;
+                for (int k = 0; k < c->d->nviews; k++) tv[k] += wl * t->pk[k];
+            }
         }
         for (int a = 0; a < 3; a++) p[a] += dv[a] * l;
         if (hit) return true;
@@ -125,7 +134,8 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
     const int M = d->orders;
     const int nx = c->nx, ny = c->ny, nz = c->nz;
     const double albedo = d->albedo;
-    ph_tally tally = {c->tally[chunk], c->ftally ? c->ftally[chunk] : NULL, c->opow + (size_t)chunk * (size_t)(M - 1)};
+    ph_tally tally = {c->tally[chunk], c->ftally ? c->ftally[chunk] : NULL, c->opow + (size_t)chunk * (size_t)(M - 1),
+                      c->vtally ? c->vtally[chunk] : NULL, {0}};
     const long long N = d->photons;
     long long k0 = N * chunk / c->chunks, k1 = N * (chunk + 1) / c->chunks;
     const unsigned seed = d->seed ? d->seed : PH_DEFAULT_SEED;
@@ -184,6 +194,14 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
             dir = SCATTER(prop);
         }
         for (int m = 1;; m++) { /* scatterings so far: the flight feeds order m + 1 */
+            if (tally.views)
+                for (int v = 0; v < d->nviews; v++) {
+                    double u = (cu_v3_dot(dir, d->views[v]) + 1.0) * 0.5 * PH_PTAB;
+                    int j = (int)u;
+                    j = j < 0 ? 0 : (j >= PH_PTAB ? PH_PTAB - 1 : j);
+                    double fr = u - j;
+                    tally.pk[v] = c->ptab[j] + (c->ptab[j + 1] - c->ptab[j]) * (fr < 0 ? 0 : (fr > 1 ? 1 : fr));
+                }
             if (!fly(c, p, idx, dir, -log(1.0 - cu_rng_f64(&rng)), w, m, &tally)) break;
             if (m + 1 >= M) break; /* the next flight would feed order m + 2 > M */
             w *= albedo;
@@ -207,8 +225,15 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
         cu_error_set(err, CU_EXIT_INPUT, "light: photons born from a source field need the field (direct)");
         return CU_EXIT_INPUT;
     }
+    if (d->nviews < 0 || d->nviews > CU_PHOTONS_MAX_VIEWS || (d->nviews > 0 && (!d->views || !d->view_ms))) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: %d per-view tallies (0..%d, with their directions and output)", d->nviews,
+                     CU_PHOTONS_MAX_VIEWS);
+        return CU_EXIT_INPUT;
+    }
+    const int nv = d->nviews;
     memset(ms, 0, n * sizeof(float));
     if (flux) memset(flux, 0, 3 * n * sizeof(float));
+    if (nv) memset(d->view_ms, 0, (size_t)nv * n * sizeof(float));
     if (order_power) memset(order_power, 0, (size_t)(d->orders - 1) * sizeof(double));
     const double h = g->voxel, vol = h * h * h, ss = d->extinction * d->albedo;
     const bool field = d->birth == CU_PHOTONS_FROM_FIELD;
@@ -240,7 +265,7 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
         cdf[n] = 1.0;
     }
     /* Chunks from the cell count alone (never the thread count): the same bytes for any threads. */
-    size_t per = n * sizeof(double) * (flux ? 4 : 1);
+    size_t per = n * sizeof(double) * ((flux ? 4 : 1) + (size_t)nv);
     int chunks = (int)(PH_TALLY_BUDGET / (per ? per : 1));
     if (chunks > PH_MAX_CHUNKS) chunks = PH_MAX_CHUNKS;
     /* at least PH_CHUNK_PHOTONS photons per chunk: each chunk zeroes and sums a whole tally */
@@ -249,6 +274,20 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
     ph_ctx c = {.d = d, .nx = g->nx, .ny = g->ny, .nz = g->nz, .ncell = n, .cdf = cdf, .sig = sig,
                 .w0 = P / (double)d->photons, .chunks = chunks,
                 .p_sky = d->sky + d->ground > 0 ? fmax(d->sky, 0) / (fmax(d->sky, 0) + fmax(d->ground, 0)) : 1.0};
+    double *ptab = NULL;
+    if (nv) {
+        if (!(ptab = malloc((PH_PTAB + 1) * sizeof(double))) || !(c.vtally = calloc((size_t)chunks, sizeof(double *)))) {
+            free(ptab);
+            goto oom_early;
+        }
+        for (int j = 0; j <= PH_PTAB; j++) {
+            double mu = -1.0 + 2.0 * j / PH_PTAB;
+            ptab[j] = d->phase ? cu_phase_eval_exact(d->phase->model, d->phase->g, mu) : 1.0;
+        }
+        c.ptab = ptab;
+        for (int k = 0; k < chunks; k++)
+            if (!(c.vtally[k] = calloc(n * (size_t)nv, sizeof(double)))) goto oom;
+    }
     c.tally = calloc((size_t)chunks, sizeof(double *));
     if (flux && !(c.ftally = calloc((size_t)chunks, sizeof(double *)))) goto oom;
     c.opow = calloc((size_t)chunks * (size_t)(d->orders - 1), sizeof(double));
@@ -271,6 +310,13 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
                 flux[3 * i + (size_t)a] = (float)(fs * scale);
             }
     }
+    for (size_t i = 0; nv && i < n; i++)
+        for (int v = 0; v < nv; v++) {
+            double vs = 0;
+            for (int k = 0; k < chunks; k++) vs += c.vtally[k][i * (size_t)nv + (size_t)v];
+            float x = (float)(vs * scale);
+            d->view_ms[(size_t)v * n + i] = x < 1e-30f ? 0.0f : x;
+        }
     if (order_power)
         for (int k = 0; k < chunks; k++)
             for (int j = 0; j < d->orders - 1; j++) order_power[j] += c.opow[(size_t)k * (size_t)(d->orders - 1) + (size_t)j];
@@ -281,6 +327,9 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
     free(c.tally);
     free(c.ftally);
     free(c.opow);
+    for (int k = 0; nv && k < chunks; k++) free(c.vtally[k]);
+    free(c.vtally);
+    free(ptab);
     free(cdf);
     free(sig);
     return 0;
@@ -292,6 +341,9 @@ oom:
     free(c.tally);
     free(c.ftally);
     free(c.opow);
+    for (int k = 0; c.vtally && k < chunks; k++) free(c.vtally[k]);
+    free(c.vtally);
+    free(ptab);
 oom_early:
     free(cdf);
     free(sig);

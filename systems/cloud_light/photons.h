@@ -71,7 +71,16 @@ typedef struct cu_photons_desc {
      * caller as unscattered light (delta-M by truncation, docs/light.md §10). 0 = off (so is any
      * value <= −1 or >= 1; a zero desc is off). Ignored without a phase function. */
     double cut;
+    /* Per-view tallies (docs/light.md §10; 0 views = none): for each unit direction views[k] (from
+     * the cloud toward an observer), the in-scattered radiance of orders 2..M toward it,
+     * (1/V)·Σ w·ℓ·p(dir·views[k])/(4π) per cell (the track-length estimator with the phase function
+     * toward that view), written to view_ms[k·cells + cell]. At most CU_PHOTONS_MAX_VIEWS. */
+    const cu_v3 *views;
+    int nviews;
+    float *view_ms;
 } cu_photons_desc;
+
+#define CU_PHOTONS_MAX_VIEWS 72
 
 /* ms: one float per cell (overwritten). order_power (optional, M − 1 entries): the power per unit I0
  * scattered in order n = 2..M at [n − 2], so a caller can weight the orders' angular lobes. */

@@ -31,6 +31,7 @@
  * CU_PATTERN_MAX_ORDERS, CU_PHOTONS_MAX_ORDERS, CU_PHOTONS_MAX_SIDE and CU_PHOTONS_MAX are these). */
 #define CU_BAKE_MAX_PATTERN_ORDERS 16   /* orders of the reference pattern */
 #define CU_BAKE_MAX_PHOTON_ORDERS 64    /* orders with ms_photons */
+#define CU_BAKE_MAX_VIEW_TALLIES 72     /* ms_phase views: ring views + the under view */
 /* cells a side of the photons' grid at most: 160³ cells of tallies already take about 200 MB */
 #define CU_BAKE_MAX_PHOTON_SIDE 160
 #define CU_BAKE_MAX_PHOTONS 10000000    /* about 64 s of one core per cloud at M = 64 */
@@ -42,7 +43,7 @@ typedef enum cu_under_mode { CU_UNDER_PAPER = 0, CU_UNDER_CALIBRATED = 1 } cu_un
 typedef enum cu_absorption_mode { CU_ABSORB_UPSTREAM = 0, CU_ABSORB_EXACT = 1 } cu_absorption_mode;
 /* How the ray caster weights multiply scattered light: isotropic (docs/contract.md §3.4), or its angular shape
  * (Henyey–Greenstein lobes per order, cloud_light's cu_light_ms_phase). */
-typedef enum cu_ms_phase_mode { CU_MS_ISOTROPIC = 0, CU_MS_LOBES = 1, CU_MS_FLUX = 2 } cu_ms_phase_mode;
+typedef enum cu_ms_phase_mode { CU_MS_ISOTROPIC = 0, CU_MS_LOBES = 1, CU_MS_FLUX = 2, CU_MS_VIEWS = 3 } cu_ms_phase_mode;
 /* bake.ms_peak: none (the photons scatter with the phase function itself) or delta-m (its forward
  * peak carried with the unscattered light, docs/light.md §10) or truncated (the peak above
  * bake.ms_peak_angle) */

@@ -136,6 +136,19 @@ const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_
         snprintf(msg, cap, "ms_phase \"flux\" needs bake.ms_photons > 0 (the flux comes from the photons)");
         return "ms_phase";
     }
+    if (b->ms_phase == CU_MS_VIEWS && b->ms_photons == 0) {
+        snprintf(msg, cap, "ms_phase \"views\" needs bake.ms_photons > 0 (the tallies come from the photons)");
+        return "ms_phase";
+    }
+    if (b->ms_phase == CU_MS_VIEWS && b->views + 1 > CU_BAKE_MAX_VIEW_TALLIES) {
+        snprintf(msg, cap, "ms_phase \"views\" tallies every ring view and the under view: at most %d views",
+                 CU_BAKE_MAX_VIEW_TALLIES - 1);
+        return "views";
+    }
+    if (b->ms_phase == CU_MS_VIEWS && b->ms_peak != CU_MS_PEAK_NONE) {
+        snprintf(msg, cap, "ms_peak: the per-view tallies (ms_phase \"views\") keep the whole peak already");
+        return "ms_peak";
+    }
     if (b->ms_peak != CU_MS_PEAK_NONE && b->ms_photons == 0) {
         snprintf(msg, cap, "ms_peak needs bake.ms_photons > 0 (the photons carry the scaled medium)");
         return "ms_peak";

@@ -30,7 +30,7 @@ static const cu_enum_item blend_modes[] = {{"paper", CU_BLEND_PAPER}, {"linear",
 static const cu_enum_item under_modes[] = {{"paper", CU_UNDER_PAPER}, {"calibrated", CU_UNDER_CALIBRATED}, {NULL, 0}};
 static const cu_enum_item absorption_modes[] = {{"upstream", CU_ABSORB_UPSTREAM}, {"exact", CU_ABSORB_EXACT}, {NULL, 0}};
 static const cu_enum_item ms_phase_modes[] = {
-    {"isotropic", CU_MS_ISOTROPIC}, {"lobes", CU_MS_LOBES}, {"flux", CU_MS_FLUX}, {NULL, 0}};
+    {"isotropic", CU_MS_ISOTROPIC}, {"lobes", CU_MS_LOBES}, {"flux", CU_MS_FLUX}, {"views", CU_MS_VIEWS}, {NULL, 0}};
 static const cu_enum_item ms_peak_modes[] = {
     {"none", CU_MS_PEAK_NONE}, {"delta-m", CU_MS_PEAK_DELTA_M}, {"truncated", CU_MS_PEAK_TRUNCATED}, {NULL, 0}};
 
@@ -66,7 +66,8 @@ static const cu_field bake_fields[] = {
         "0 = off (SPEC); else multiple scattering also from up to this radius, on blocks of voxels"),
     CU_FIELD_ENUM(cu_bake_settings, "ms_phase", ms_phase, ms_phase_modes, CU_MS_ISOTROPIC, CU_FIELD_SKIP_DEFAULT,
                   "isotropic = SPEC §3's multiple scattering; lobes = its forward-peaked angular shape; flux = its "
-                  "first-order angular shape from the photons' net flux per cell (needs ms_photons)"),
+                  "first-order angular shape from the photons' net flux per cell; views = tallied per baked view with the "
+                  "phase function toward it (both need ms_photons)"),
     CU_FIELD_NUM(cu_bake_settings, "ms_voxels", CU_F_I32, ms_voxels, 1, 0, 0, CU_MAX_VOXELS, "voxels", CU_FIELD_SKIP_DEFAULT,
         "0 = off (SPEC); else multiple scattering on a coarser grid of this many cells a side (reaches farther)"),
     CU_FIELD_NUM(cu_bake_settings, "ms_photons", CU_F_I32, ms_photons, 1, 0, 0, CU_BAKE_MAX_PHOTONS, "", CU_FIELD_SKIP_DEFAULT,
