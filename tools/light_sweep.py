@@ -102,10 +102,11 @@ def metrics(ref, vol):
     w, h, n, r = read_pfm(ref + ".pfm")
     _, _, _, a = read_pfm(ref + "_alpha.pfm")
     _, _, _, v = read_pfm(vol + ".pfm")
+    se_img = read_pfm(ref + "_stderr.pfm")[3] if os.path.exists(ref + "_stderr.pfm") else None
     mask = [i for i, x in enumerate(a) if x > 0.5]
     mr = sum(r[n * i + 1] for i in mask) / max(len(mask), 1)
     mv = sum(v[n * i + 1] for i in mask) / max(len(mask), 1)
-    se, nb = 0.0, 0
+    se, nb, fl = 0.0, 0, 0.0
     for by in range(0, h - 3, 4):
         for bx in range(0, w - 3, 4):
             px = [(by + j) * w + bx + i for j in range(4) for i in range(4)]
@@ -115,8 +116,18 @@ def metrics(ref, vol):
             bv = sum(v[n * p + 1] for p in px) / 16
             se += (bv - br) ** 2
             nb += 1
+            if se_img:  # the reference's own standard error of this block's mean
+                ns = len(se_img) // (w * h)
+                fl += sum(se_img[ns * p + (1 if ns == 3 else 0)] ** 2 for p in px) / 256.0
     rmse = math.sqrt(se / nb) / mr if nb and mr > 0 else float("nan")
-    return mr, mv, rmse, len(mask)
+    floor = math.sqrt(fl / nb) / mr if nb and mr > 0 and se_img else float("nan")
+    return mr, mv, rmse, len(mask), floor
+
+
+def net(r):
+    """the block RMSE less the reference's own noise (independent of the bake's error)"""
+    f = r["ref_noise"] if r["ref_noise"] == r["ref_noise"] else 0.0
+    return math.sqrt(max(0.0, r["rmse"] ** 2 - f * f))
 
 
 def run(cmd, nice=False):
@@ -190,22 +201,23 @@ def main():
                           "--json", "--out", vol + ".png", "--float", vol] + common)
                 wall = time.time() - t0
                 prep = json.loads(js.strip().splitlines()[-1])["seconds"]["prepare"]
-                mr, mv, rmse, npx = metrics(ref, vol)
+                mr, mv, rmse, npx, floor = metrics(ref, vol)
                 ratio = mv / mr if mr > 0 else float("nan")
                 rows.append({"cloud": cname, "phase": pname, "view": vname, "model": model, "ref": mr, "bake": mv,
                              "ratio": ratio, "abslog": abs(math.log(ratio)) if ratio > 0 else float("inf"),
-                             "rmse": rmse, "prepare_s": prep, "wall_s": wall, "px": npx})
+                             "rmse": rmse, "ref_noise": floor, "prepare_s": prep, "wall_s": wall, "px": npx})
                 r = rows[-1]
-                print("%-6s %-3s %-5s %-6s ref %.5f bake %.5f ratio %.3f |log| %.3f block-rmse %.3f prepare %.2fs" %
-                      (cname, pname, vname, model, mr, mv, ratio, r["abslog"], rmse, prep), flush=True)
+                print("%-6s %-3s %-5s %-6s ref %.5f bake %.5f ratio %.3f |log| %.3f block-rmse %.3f (reference noise %.3f) prepare %.2fs" %
+                      (cname, pname, vname, model, mr, mv, ratio, r["abslog"], rmse, floor, prep), flush=True)
     if csv:
         with open(csv, "w") as f:
             keys = list(rows[0].keys())
             f.write(",".join(keys) + "\n")
             for r in rows:
                 f.write(",".join(str(r[k]) for k in keys) + "\n")
-    print("\nper model (all views and cases): mean |log|, max |log|, mean block RMSE, max block RMSE, "
-          "views within both targets (|log| <= 0.08, RMSE <= 0.15), mean prepare s")
+    print("\nper model (all views and cases): mean |log|, max |log|, mean block RMSE, max block RMSE, the same "
+          "less the reference's noise (mean, max), views within both targets (|log| <= 0.08, net RMSE <= 0.15), "
+          "mean prepare s")
     summary = []
     for m in models:
         rs = [r for r in rows if r["model"] == m]
@@ -213,21 +225,33 @@ def main():
         mx = max(r["abslog"] for r in rs)
         me = sum(r["rmse"] for r in rs) / len(rs)
         mxe = max(r["rmse"] for r in rs)
-        ok = sum(1 for r in rs if r["abslog"] <= 0.08 and r["rmse"] <= 0.15)
+        ne = sum(net(r) for r in rs) / len(rs)
+        nxe = max(net(r) for r in rs)
+        ok = sum(1 for r in rs if r["abslog"] <= 0.08 and net(r) <= 0.15)
         tp = sum(r["prepare_s"] for r in rs) / len(rs)
-        summary.append((m, ml, mx, me, mxe, ok, len(rs), tp))
-    front = pareto([(s[7], s[1]) for s in summary])
+        summary.append((m, ml, mx, me, mxe, ne, nxe, ok, len(rs), tp))
+    fl = [r["ref_noise"] for r in rows if r["ref_noise"] == r["ref_noise"]]
+    if fl:
+        print("reference noise in the block RMSE (its standard error per block): mean %.3f, max %.3f" %
+              (sum(fl) / len(fl), max(fl)))
+    front = pareto([(s[9], s[1]) for s in summary])
     for k, s in enumerate(summary):
-        print("%-7s %.3f %.3f %.3f %.3f %d/%d %.3f%s" % (s + (" (Pareto front)" if k in front else "",)))
-    print("\nper model and view (mean over cases): ratio | block RMSE")
+        print("%-7s %.3f %.3f %.3f %.3f %.3f %.3f %d/%d %.3f%s" % (s + (" (Pareto front)" if k in front else "",)))
+    print("\nper model and view (mean over cases): ratio | block RMSE less the reference's noise")
     views = ["%d" % a for a in ANGLES] + ["below"]
     print("%-7s " % "" + " ".join("%13s" % v for v in views))
     for m in models:
         cells = []
         for v in views:
             rs = [r for r in rows if r["model"] == m and r["view"] == v]
-            cells.append("%5.2f | %5.2f" % (sum(r["ratio"] for r in rs) / len(rs), sum(r["rmse"] for r in rs) / len(rs)))
+            cells.append("%5.2f | %5.2f" % (sum(r["ratio"] for r in rs) / len(rs), sum(net(r) for r in rs) / len(rs)))
         print("%-7s " % m + " ".join("%13s" % c for c in cells))
+    print("\nper case (cloud, phase): worst |log| and worst net block RMSE over the eight views, per model")
+    for cname, pname in cases:
+        print("%-6s %-3s " % (cname, pname) + "  ".join(
+            "%s %.3f/%.3f" % (m, max(r["abslog"] for r in rows if r["model"] == m and r["cloud"] == cname and r["phase"] == pname),
+                              max(net(r) for r in rows if r["model"] == m and r["cloud"] == cname and r["phase"] == pname))
+            for m in models))
     return 0
 
 

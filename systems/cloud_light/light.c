@@ -703,6 +703,58 @@ oom:
     return CU_EXIT_IO;
 }
 
+/* ---- per-view tallies: the angular shape smoothed, the amplitude kept ------------------------
+ * The tally toward a view is noisy where the phase function toward it is large (looking toward
+ * the sun: p up to ~90 for CS 0.85), and the noise shows as blotches of a cell's size. The
+ * isotropic fluence ms of the same photons is far less noisy, and the angular factor view/ms
+ * varies slowly in space; so each view becomes ms·B(view)/B(ms), B a binomial blur of
+ * LIGHT_VIEW_SMOOTH passes of [1 2 1]/4 per axis on the cells (docs/light.md §10 measured it).
+ * Cells where B(ms) = 0 keep their tally. */
+#define LIGHT_VIEW_SMOOTH 2
+
+static void blur121(const cu_grid *g, float *v, float *tmp) {
+    const int n[3] = {g->nx, g->ny, g->nz};
+    const size_t st[3] = {1, (size_t)g->nx, (size_t)g->nx * (size_t)g->ny};
+    const size_t nc = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+    for (int a = 0; a < 3; a++) {
+        if (n[a] < 2) continue;
+        for (size_t i = 0; i < nc; i++) {
+            int c = (int)((i / st[a]) % (size_t)n[a]);
+            float l = c > 0 ? v[i - st[a]] : 0.0f, r = c + 1 < n[a] ? v[i + st[a]] : 0.0f;
+            tmp[i] = 0.25f * l + 0.5f * v[i] + 0.25f * r;
+        }
+        memcpy(v, tmp, nc * sizeof(float));
+    }
+}
+
+static cu_status smooth_views(const cu_grid *g, const float *ms, float *views, int nv, cu_error *err) {
+    const size_t nc = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+    float *bm = malloc(nc * sizeof(float)), *bv = malloc(nc * sizeof(float)), *tmp = malloc(nc * sizeof(float));
+    if (!bm || !bv || !tmp) {
+        free(bm);
+        free(bv);
+        free(tmp);
+        cu_error_set(err, CU_EXIT_IO, "light: out of memory for smoothing the per-view tallies");
+        return CU_EXIT_IO;
+    }
+    memcpy(bm, ms, nc * sizeof(float));
+    for (int k = 0; k < LIGHT_VIEW_SMOOTH; k++) blur121(g, bm, tmp);
+    for (int v = 0; v < nv; v++) {
+        float *x = views + (size_t)v * nc;
+        memcpy(bv, x, nc * sizeof(float));
+        for (int k = 0; k < LIGHT_VIEW_SMOOTH; k++) blur121(g, bv, tmp);
+        for (size_t i = 0; i < nc; i++)
+            if (bm[i] > 0) {
+                float y = ms[i] * (bv[i] / bm[i]);
+                x[i] = y < LIGHT_TINY ? 0.0f : y;
+            }
+    }
+    free(bm);
+    free(bv);
+    free(tmp);
+    return 0;
+}
+
 /* ---- multiple scattering by photon tracing (beyond the paper, docs/contract.md §3.8, opt-in; photons.h) ----
  * On the grid g (the coarse one from scatter_coarse, or a copy of the voxels), whose `direct` is
  * in out. The orders' powers give the ms lobes' weights as the pattern's energies do in scatter. */
@@ -758,6 +810,7 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
         }
     }
     free(fl);
+    if (!st && out->ms_view) st = smooth_views(g, out->ms, out->ms_view, out->ms_view_count, err);
     if (st || ambient) {
         if (tm) tm->scattering += cu_now() - t0;
         return st;

@@ -1,5 +1,6 @@
-/* test_light_peak.c — the forward peak carried with the direct light (docs/light.md §10,
- * bake.ms_peak; cu_light_params.ms_peak, ms_peak_angle):
+/* test_light_peak.c — the angular shape of multiple scattering toward the sun (docs/light.md §10):
+ * the forward peak carried with the direct light (bake.ms_peak; cu_light_params.ms_peak,
+ * ms_peak_angle) and the per-view tallies (bake.ms_phase views; cu_light_params.ms_views):
  *   - cu_phase_peak_fraction is the phase function's second Legendre moment (against a quadrature)
  *     and cu_phase_truncation's parts add up to the phase function (mass and mean cosine);
  *   - the similarity scaling keeps the absorption σ(1 − ω) and the transport extinction σ(1 − ωg);
@@ -7,6 +8,9 @@
  *   - cu_light_compute: f = 0 (asked for with an isotropic phase function, whose peak is 0) is the
  *     same bytes as no scaling; with f > 0, `direct` stays exp(−τ) and direct + peak =
  *     exp(−(1 − ωf)·τ) in every cell (the energy the scaling moves is all there);
+ *   - per-view tallies: with an isotropic phase function every view's tally is ms, bit for bit;
+ *     averaged over many directions they are ms (the phase function's mean over the sphere is 1);
+ *     the view looking toward the sun gets more than the one looking away;
  *   - the same bytes for 1 and 2 threads; stiff cases (g = 0.99, τ of 50 per voxel, the sun at the
  *     horizon and below) finite and >= 0; bad values refused. */
 #include <math.h>
@@ -159,15 +163,21 @@ TEST(light_peak, same_bytes_for_one_and_two_threads) {
     cu_phase_desc dc = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
     CHECK_EQ_INT(cu_phase_init(&cs, &dc, NULL), 0);
     double f = cu_phase_peak_fraction(cs.model, cs.g);
-    for (int mode = 0; mode < 2; mode++) { /* delta-M, truncation */
+    const cu_v3 dirs[3] = {cu_v3_make(0, -1, 0), cu_v3_make(1, 0, 0), cu_v3_make(-0.4, 0.8, 0.2)};
+    for (int mode = 0; mode < 3; mode++) { /* delta-M, truncation, per-view tallies */
         cu_light_field a, b;
         cu_light_params p1 = params(&cs, 0.03, mode ? 0 : f, 1), p2 = params(&cs, 0.03, mode ? 0 : f, 2);
-        if (mode) p1.ms_peak_angle = p2.ms_peak_angle = 20;
+        if (mode == 1) p1.ms_peak_angle = p2.ms_peak_angle = 20;
+        if (mode == 2) p1.ms_views = p2.ms_views = dirs, p1.ms_view_count = p2.ms_view_count = 3;
         CHECK_EQ_INT(cu_light_compute(&g, &p1, &a, NULL, NULL), 0);
         CHECK_EQ_INT(cu_light_compute(&g, &p2, &b, NULL, NULL), 0);
         CHECK(same(a.direct, b.direct, n) && same(a.ms, b.ms, n) && same(a.ms_dir, b.ms_dir, 3 * n) &&
               same(a.ms_peak, b.ms_peak, n));
-        CHECK(a.ms_peak != NULL && a.ms_peak_g == b.ms_peak_g);
+        CHECK(mode == 2 || (a.ms_peak != NULL && a.ms_peak_g == b.ms_peak_g));
+        if (mode == 2) {
+            size_t nc = (size_t)a.ms_view_nx * a.ms_view_ny * a.ms_view_nz;
+            CHECK(a.ms_view && b.ms_view && a.ms_view_count == 3 && same(a.ms_view, b.ms_view, 3 * nc));
+        }
         cu_light_field_free(&a);
         cu_light_field_free(&b);
     }
@@ -201,15 +211,19 @@ TEST(light_peak, stiff_cases_stay_finite) {
     for (int a = 0; a < 2; a++)
         for (int b = 0; b < 2; b++)
             for (int s = 0; s < 3; s++)
-                for (int mode = 0; mode < 2; mode++) {
+                for (int mode = 0; mode < 3; mode++) { /* delta-M, truncation, per-view tallies */
                     cu_light_params p = params(phases[a], betas[b], mode ? 0 : cu_phase_peak_fraction(phases[a]->model, phases[a]->g), 2);
-                    if (mode) p.ms_peak_angle = 20;
+                    if (mode == 1) p.ms_peak_angle = 20;
+                    if (mode == 2) p.ms_views = suns, p.ms_view_count = 3;
                     p.sun_dir = suns[s];
                     p.sun_visible = suns[s].y >= 0;
                     p.ambient_sky = 0.04, p.ambient_ground = 0.02;
                     cu_light_field lf;
                     CHECK_EQ_INT(cu_light_compute(&g, &p, &lf, NULL, NULL), 0);
                     CHECK_MSG(bad_cells(&lf, n) == 0, "g %g beta %g sun %d mode %d", phases[a]->g, betas[b], s, mode);
+                    size_t nc = (size_t)lf.ms_view_nx * lf.ms_view_ny * lf.ms_view_nz;
+                    for (size_t i = 0; lf.ms_view && i < (size_t)lf.ms_view_count * nc; i++)
+                        CHECK(isfinite(lf.ms_view[i]) && lf.ms_view[i] >= 0);
                     double sum = 0;
                     for (size_t i = 0; i < n; i++) sum += lf.ms[i] + (lf.ambient ? lf.ambient[i] : 0);
                     CHECK(sum > 0);
@@ -231,6 +245,82 @@ TEST(light_peak, stiff_cases_stay_finite) {
     p.ms_photons = 0, p.ms_flux = false;
     CHECK_EQ_INT(cu_light_compute(&g, &p, &lf, NULL, NULL), CU_EXIT_INPUT);
     cu_phase_fini(&sharp);
+    cu_phase_fini(&cs);
+    free(g.density);
+}
+
+/* K directions spread over the sphere (Fibonacci), unit */
+static void fibonacci(cu_v3 *d, int K) {
+    for (int k = 0; k < K; k++) {
+        double z = 1.0 - (2.0 * k + 1.0) / K, r = sqrt(fmax(0.0, 1.0 - z * z)), a = k * CU_PI * (3.0 - sqrt(5.0));
+        d[k] = cu_v3_make(r * cos(a), z, r * sin(a));
+    }
+}
+
+TEST(light_peak, view_tallies_are_the_phase_weighted_fluence) {
+    cu_grid g = sphere(1.0);
+    cu_phase iso, hg, cs;
+    cu_phase_desc di = {CU_PHASE_ISOTROPIC, 0, 0}, dh = {CU_PHASE_HENYEY_GREENSTEIN, 0.5, 0},
+                  dc = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
+    CHECK_EQ_INT(cu_phase_init(&iso, &di, NULL), 0);
+    CHECK_EQ_INT(cu_phase_init(&hg, &dh, NULL), 0);
+    CHECK_EQ_INT(cu_phase_init(&cs, &dc, NULL), 0);
+    enum { K = CU_LIGHT_MAX_VIEWS };
+    cu_v3 dirs[K];
+    fibonacci(dirs, K);
+    /* isotropic: every view is ms, bit for bit (on the cells the tallies live on) */
+    cu_light_params p = params(&iso, 0.02, 0, 2);
+    p.ms_views = dirs, p.ms_view_count = 4;
+    cu_light_field lf;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &lf, NULL, NULL), 0);
+    const size_t n = (size_t)N * N * N;
+    float *fine = malloc(n * sizeof(float));
+    for (int k = 0; k < 4; k++) {
+        cu_light_view_ms(&lf, k, fine);
+        CHECK_MSG(same(fine, lf.ms, n), "isotropic view %d differs from ms", k);
+    }
+    CHECK(cu_light_view_find(&lf, dirs[2]) == 2);
+    CHECK(cu_light_view_find(&lf, cu_v3_norm(cu_v3_add(dirs[0], cu_v3_make(0.2, 0, 0)))) == -1);
+    cu_light_field_free(&lf);
+    /* HG 0.5: the mean over K directions of the sphere is ms (within the quadrature's error) */
+    p = params(&hg, 0.02, 0, 2);
+    p.ms_views = dirs, p.ms_view_count = K;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &lf, NULL, NULL), 0);
+    double sm = 0, sv = 0;
+    for (size_t i = 0; i < n; i++) sm += lf.ms[i];
+    for (int k = 0; k < K; k++) {
+        cu_light_view_ms(&lf, k, fine);
+        for (size_t i = 0; i < n; i++) sv += fine[i] / K;
+    }
+    printf("light_peak: HG 0.5, %d views: mean view tally / ms = %.4f\n", K, sv / sm);
+    CHECK_MSG(fabs(sv / sm - 1) < 0.03, "mean over views %g of ms", sv / sm);
+    cu_light_field_free(&lf);
+    /* CS 0.85, sun (0.4, 0.8, 0.2): looking toward the sun (the observer on the far side) sees far
+     * more multiply scattered light than looking away from it */
+    const cu_v3 two[2] = {cu_v3_norm(cu_v3_make(-0.4, -0.8, -0.2)), cu_v3_norm(cu_v3_make(0.4, 0.8, 0.2))};
+    p = params(&cs, 0.02, 0, 2);
+    p.ms_views = two, p.ms_view_count = 2;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &lf, NULL, NULL), 0);
+    double s0 = 0, s1 = 0;
+    cu_light_view_ms(&lf, 0, fine);
+    for (size_t i = 0; i < n; i++) s0 += fine[i];
+    cu_light_view_ms(&lf, 1, fine);
+    for (size_t i = 0; i < n; i++) s1 += fine[i];
+    printf("light_peak: CS 0.85: toward the sun %.4g, away %.4g, isotropic ms %.4g\n", s0, s1, sm);
+    CHECK(s0 > 3 * s1);
+    cu_light_field_free(&lf);
+    /* refused: with the peak scaling, too many views, no directions */
+    p = params(&cs, 0.02, 0.5, 1);
+    p.ms_views = dirs, p.ms_view_count = 2;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &lf, NULL, NULL), CU_EXIT_INPUT);
+    p = params(&cs, 0.02, 0, 1);
+    p.ms_views = dirs, p.ms_view_count = K + 1;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &lf, NULL, NULL), CU_EXIT_INPUT);
+    p.ms_views = NULL, p.ms_view_count = 2;
+    CHECK_EQ_INT(cu_light_compute(&g, &p, &lf, NULL, NULL), CU_EXIT_INPUT);
+    free(fine);
+    cu_phase_fini(&iso);
+    cu_phase_fini(&hg);
     cu_phase_fini(&cs);
     free(g.density);
 }
