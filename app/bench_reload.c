@@ -208,6 +208,8 @@ static int take_default_light(cu_scene *sc) {
     sc->bake.ms_phase = d.bake.ms_phase;
     sc->bake.ms_voxels = d.bake.ms_voxels;
     sc->bake.ms_photons = d.bake.ms_photons;
+    sc->bake.ms_peak = d.bake.ms_peak;
+    sc->bake.ms_peak_angle = d.bake.ms_peak_angle;
     sc->sun.ambient[0] = d.sun.ambient[0];
     sc->sun.ambient[1] = d.sun.ambient[1];
     cu_scene_free(&d);
@@ -246,7 +248,7 @@ static int edit_latency(int voxels, int res, int views, int orders, bool default
     printf("paper-sized cloud (%d^3 voxels, %d^2, %d views, orders %d", voxels, res, views, sc.bake.orders);
     if (default_light)
         printf(", the default scene's light: ms_photons %d, ms_voxels %d, ms_phase %s, ambient %g/%g", sc.bake.ms_photons,
-               sc.bake.ms_voxels, sc.bake.ms_phase == CU_MS_FLUX ? "flux" : sc.bake.ms_phase == CU_MS_LOBES ? "lobes" : "isotropic",
+               sc.bake.ms_voxels, sc.bake.ms_phase == CU_MS_VIEWS ? "views" : sc.bake.ms_phase == CU_MS_FLUX ? "flux" : sc.bake.ms_phase == CU_MS_LOBES ? "lobes" : "isotropic",
                sc.sun.ambient[0], sc.sun.ambient[1]);
     printf("): first bake %.2f s\n", cu_now() - t0);
     double *tp = calloc((size_t)edits, sizeof *tp), *tf = calloc((size_t)edits, sizeof *tf);

@@ -19,7 +19,8 @@ mean radiance (green) over the pixels the reference covers (alpha > 0.5), |log| 
 relative RMSE of 4×4-pixel block means over the blocks the reference covers fully (normalised by
 the reference's mean). Bake time: the light's `prepare` seconds of the volume render (--json).
 
-usage: tools/light_sweep.py CUMULUS [--quick | --heavy] [--models a,b,..] [--out DIR] [--csv FILE]
+usage: tools/light_sweep.py CUMULUS [--quick | --heavy] [--beta5] [--models a,b,..] [--out DIR] [--csv FILE]
+  --beta5: only the stiff case, the castle at β = 5/m with CS 0.85 (the target there is ±25 %)
   --quick: castle and the thick cloud, CS 0.85, 64x48 px, reference 32 spp (a few minutes)
   default: all clouds and phase functions, 96x72 px, 64 spp;  --heavy: 160x120 px, 256 spp
 Reference images are kept in --out (default ./light_sweep) and reused when present.
@@ -55,7 +56,7 @@ def clouds():
     with open(os.path.join(ROOT, "assets/scenes/single_cloud.json")) as f:
         single = json.load(f)["clouds"][0]
     thick = dict(single, name="thick", extinction=3 * single["extinction"])
-    return {"castle": castle, "single": single, "thick": thick}
+    return {"castle": castle, "single": single, "thick": thick, "castle5": dict(castle, name="castle5", extinction=5.0)}
 
 
 def read_pfm(path):
@@ -152,11 +153,13 @@ def main():
         print(__doc__)
         return 2
     exe = os.path.abspath(argv[0])
-    mode, models, out, csv = "default", ["paper", "flux", "deltam"], "light_sweep", None
+    mode, models, out, csv, beta5 = "default", ["paper", "flux", "views"], "light_sweep", None, False
     i = 1
     while i < len(argv):
         if argv[i] in ("--quick", "--heavy"):
             mode = argv[i][2:]
+        elif argv[i] == "--beta5":
+            beta5 = True
         elif argv[i] == "--models":
             i += 1
             models = argv[i].split(",")
@@ -179,6 +182,8 @@ def main():
     cases = [(c, p) for c in ("castle", "single", "thick") for p in ("cs", "hg", "iso")]
     if mode == "quick":
         cases = [("castle", "cs"), ("thick", "cs")]
+    if beta5:  # the stiff case: the castle at β = 5/m (optical diameter in the thousands), CS 0.85 only
+        cases = [("castle5", "cs")]
     os.makedirs(out, exist_ok=True)
     rows = []
     centre = (0, 1500, 0)
@@ -187,7 +192,7 @@ def main():
             path = os.path.join(out, "%s_%s_%s.json" % (cname, pname, model))
             with open(path, "w") as f:
                 json.dump(scene(cl[cname], PHASES[pname], model), f)
-        dist = 3000 if cname == "castle" else 2500
+        dist = 3000 if cname.startswith("castle") else 2500
         for vname, eye in eyes(centre, dist).items():
             common = ["--eye", "%.3f,%.3f,%.3f" % eye, "--look", "0,1500,0", "--fov", "40", "--size", size, "--threads", "2"]
             ref = os.path.join(out, "ref_%s_%s_%s_%s" % (cname, pname, vname, size))

@@ -21,6 +21,8 @@
 #define PHOTON_BOUND 0.46
 /* flux_term_is_closer…: measured 0.21 (isotropic photons 0.40); 0.26 is a factor of 1.30 */
 #define FLUX_BOUND 0.26
+/* view_tallies_and_delta_m…: measured 0.088 (delta-M 0.073, flux 0.209); 0.12 is a factor of 1.36 */
+#define VIEWS_BOUND 0.12
 
 static void write_text(const char *path, const char *text) {
     FILE *f = fopen(path, "wb");
@@ -179,6 +181,26 @@ TEST(light_beyond, flux_term_is_closer_than_isotropic_photons) {
     CHECK_MSG(err_fx < FLUX_BOUND, "flux mean |log ratio| %g", err_fx);
 }
 
+/* bake.ms_phase "views" and bake.ms_peak "delta-m" (docs/light.md §10): the angular shape toward
+ * each view (per-view tallies) or the forward peak carried with the direct light; in the thick
+ * cloud both are closer to the reference than the flux term, the tallies closest. */
+TEST(light_beyond, view_tallies_and_delta_m_are_closer_than_the_flux_term) {
+    char fx[1024], vw[1024], dm[1024];
+    thick_scene_beta(fx, sizeof fx, "thick3_flux2",
+                     ", \"orders\": 32, \"ms_voxels\": 24, \"ms_photons\": 100000, \"ms_phase\": \"flux\"", 0.06);
+    thick_scene_beta(vw, sizeof vw, "thick3_views",
+                     ", \"orders\": 32, \"ms_voxels\": 24, \"ms_photons\": 100000, \"ms_phase\": \"views\"", 0.06);
+    thick_scene_beta(dm, sizeof dm, "thick3_deltam",
+                     ", \"orders\": 32, \"ms_voxels\": 24, \"ms_photons\": 100000, \"ms_phase\": \"flux\", "
+                     "\"ms_peak\": \"delta-m\"", 0.06);
+    double err_fx, err_vw, err_fx2, err_dm;
+    three_views("3x thick cloud", "thick3v", fx, "flux", vw, "views", &err_fx, &err_vw);
+    three_views("3x thick cloud", "thick3d", fx, "flux", dm, "delta-m", &err_fx2, &err_dm);
+    CHECK_MSG(err_vw < err_fx, "views %g not better than flux %g", err_vw, err_fx);
+    CHECK_MSG(err_dm < err_fx2, "delta-m %g not better than flux %g", err_dm, err_fx2);
+    CHECK_MSG(err_vw < VIEWS_BOUND, "views mean |log ratio| %g", err_vw);
+}
+
 /* Each file of two bake folders (under the scratch directory) has the same bytes. */
 static void same_files(const char *dir_a, const char *dir_b, const char *const *files, int n) {
     for (int i = 0; i < n; i++) {
@@ -207,6 +229,20 @@ TEST(light_beyond, photons_bake_the_same_bytes_for_any_thread_count) {
     }
     const char *files[] = {"view_000.png", "view_001.png", "view_002.png", "view_003.png", "under.png"};
     same_files("ph_threads_1/cloud_0_thick", "ph_threads_2/cloud_0_thick", files, 5);
+    /* the per-view tallies and delta-M too */
+    const char *extra[2] = {", \"ms_phase\": \"views\"", ", \"ms_phase\": \"flux\", \"ms_peak\": \"delta-m\""};
+    for (int m = 0; m < 2; m++) {
+        char bake[256];
+        snprintf(bake, sizeof bake, ", \"orders\": 24, \"ms_voxels\": 16, \"ms_photons\": 6000%s", extra[m]);
+        thick_scene_beta(scene, sizeof scene, m ? "peak_threads" : "views_threads", bake, 0.03);
+        for (int t = 1; t <= 2; t++) {
+            snprintf(cmd, sizeof cmd, "bake %s --out %s/%s_%d --threads %d --no-plan", scene, cu_test_tmpdir(),
+                     m ? "pk_threads" : "vw_threads", t, t);
+            CHECK_EQ_INT(cu_test_run_cumulus(cmd, NULL, NULL), 0);
+        }
+        same_files(m ? "pk_threads_1/cloud_0_thick" : "vw_threads_1/cloud_0_thick",
+                   m ? "pk_threads_2/cloud_0_thick" : "vw_threads_2/cloud_0_thick", files, 5);
+    }
 }
 
 TEST(light_beyond, options_off_by_default_bake_the_spec_model) {
