@@ -196,7 +196,7 @@ cu_status cu_cloud_volume_load_toward(cu_cloud_volume *cv, const cu_cloud_desc *
                           .ambient_ground = sun->ambient[1],
                           .ms_voxels = s->ms_voxels,
                           .ms_photons = s->ms_photons,
-                          .ms_flux = (s->ms_phase == CU_MS_FLUX || s->ms_phase == CU_MS_VIEWS) && s->ms_photons > 0,
+                          .ms_flux = s->ms_phase == CU_MS_FLUX && s->ms_photons > 0,
                           .ms_peak = s->ms_peak == CU_MS_PEAK_DELTA_M && s->ms_photons > 0
                                          ? cu_phase_peak_fraction(cv->phase.model, cv->phase.g)
                                          : 0.0,

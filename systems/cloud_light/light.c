@@ -706,10 +706,10 @@ oom:
 /* ---- per-view tallies: the angular shape smoothed, the amplitude kept ------------------------
  * The tally toward a view is noisy where the phase function toward it is large (looking toward
  * the sun: p up to ~90 for CS 0.85), and the noise shows as blotches of a cell's size. The
- * isotropic fluence ms of the same photons is far less noisy, and the angular factor view/ms
- * varies slowly in space; so each view becomes ms·B(view)/B(ms), B a binomial blur of
- * LIGHT_VIEW_SMOOTH passes of [1 2 1]/4 per axis on the cells (docs/light.md §10 measured it).
- * Cells where B(ms) = 0 keep their tally. */
+ * track-length fluence ms of the same photons is far less noisy, and the angular factor
+ * view/norm (both collision estimates, photons.h) varies slowly in space; so each view becomes
+ * ms·B(view)/B(norm), B a binomial blur of LIGHT_VIEW_SMOOTH passes of [1 2 1]/4 per axis on the
+ * cells (docs/light.md §10 measured it). Where B(norm) = 0 (no collision near) the view gets ms. */
 #define LIGHT_VIEW_SMOOTH 2
 
 static void blur121(const cu_grid *g, float *v, float *tmp) {
@@ -727,7 +727,7 @@ static void blur121(const cu_grid *g, float *v, float *tmp) {
     }
 }
 
-static cu_status smooth_views(const cu_grid *g, const float *ms, float *views, int nv, cu_error *err) {
+static cu_status smooth_views(const cu_grid *g, const float *ms, const float *norm, float *views, int nv, cu_error *err) {
     const size_t nc = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
     float *bm = malloc(nc * sizeof(float)), *bv = malloc(nc * sizeof(float)), *tmp = malloc(nc * sizeof(float));
     if (!bm || !bv || !tmp) {
@@ -737,17 +737,16 @@ static cu_status smooth_views(const cu_grid *g, const float *ms, float *views, i
         cu_error_set(err, CU_EXIT_IO, "light: out of memory for smoothing the per-view tallies");
         return CU_EXIT_IO;
     }
-    memcpy(bm, ms, nc * sizeof(float));
+    memcpy(bm, norm, nc * sizeof(float));
     for (int k = 0; k < LIGHT_VIEW_SMOOTH; k++) blur121(g, bm, tmp);
     for (int v = 0; v < nv; v++) {
         float *x = views + (size_t)v * nc;
         memcpy(bv, x, nc * sizeof(float));
         for (int k = 0; k < LIGHT_VIEW_SMOOTH; k++) blur121(g, bv, tmp);
-        for (size_t i = 0; i < nc; i++)
-            if (bm[i] > 0) {
-                float y = ms[i] * (bv[i] / bm[i]);
-                x[i] = y < LIGHT_TINY ? 0.0f : y;
-            }
+        for (size_t i = 0; i < nc; i++) {
+            float y = bm[i] > 0 ? ms[i] * (bv[i] / bm[i]) : ms[i]; /* no collision near: no shape, isotropic */
+            x[i] = y < LIGHT_TINY ? 0.0f : y;
+        }
     }
     free(bm);
     free(bv);
@@ -789,6 +788,10 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
         out->ms_view_count = p->ms_view_count;
         out->ms_view_nx = g->nx, out->ms_view_ny = g->ny, out->ms_view_nz = g->nz, out->ms_view_f = 1;
         pd.views = out->ms_view_dir, pd.nviews = p->ms_view_count, pd.view_ms = out->ms_view;
+        if (!(pd.view_norm = malloc(ncell * sizeof(float)))) {
+            cu_error_set(err, CU_EXIT_IO, "light: out of memory for the per-view tallies");
+            return CU_EXIT_IO;
+        }
     }
     float *fl = !ambient && out->ms_dir ? malloc(3 * ncell * sizeof(float)) : NULL;
     if (!ambient && out->ms_dir && !fl) {
@@ -810,7 +813,8 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
         }
     }
     free(fl);
-    if (!st && out->ms_view) st = smooth_views(g, out->ms, out->ms_view, out->ms_view_count, err);
+    if (!st && out->ms_view) st = smooth_views(g, out->ms, pd.view_norm, out->ms_view, out->ms_view_count, err);
+    free(pd.view_norm);
     if (st || ambient) {
         if (tm) tm->scattering += cu_now() - t0;
         return st;
@@ -1168,18 +1172,68 @@ int cu_light_view_find(const cu_light_field *f, cu_v3 o) {
     return best;
 }
 
+/* One axis of the trilinear interpolation from cells of f voxels: per voxel i the two cells and the
+ * weight of the second, as upsample_add computes them. */
+static void view_axis(int n, int nc, int f, int *a, int *b, double *w) {
+    for (int i = 0; i < n; i++) {
+        double u = (i + 0.5) / f - 0.5;
+        int i0 = (int)floor(u);
+        w[i] = u - i0;
+        a[i] = i0 < 0 ? 0 : i0;
+        b[i] = i0 + 1 >= nc ? nc - 1 : i0 + 1;
+    }
+}
+
 void cu_light_view_ms(const cu_light_field *f, int k, float *dst) {
     const size_t n = (size_t)f->nx * (size_t)f->ny * (size_t)f->nz;
-    memset(dst, 0, n * sizeof(float));
     const size_t nc = (size_t)f->ms_view_nx * (size_t)f->ms_view_ny * (size_t)f->ms_view_nz;
     const float *src = f->ms_view + (size_t)k * nc;
     if (f->ms_view_f <= 1) {
         memcpy(dst, src, n * sizeof(float));
         return;
     }
-    cu_grid gc = {.nx = f->ms_view_nx, .ny = f->ms_view_ny, .nz = f->ms_view_nz};
-    cu_grid g = {.nx = f->nx, .ny = f->ny, .nz = f->nz};
-    upsample_add(&gc, src, &g, f->ms_view_f, dst);
+    /* the same arithmetic as upsample_add, only where ms is not 0 (elsewhere every tally is 0 too:
+     * a cell with a view's light has had photons, so it has ms) */
+    const int F = f->ms_view_f, sx = f->ms_view_nx, sxy = f->ms_view_nx * f->ms_view_ny;
+    int *ia = malloc(sizeof(int) * (size_t)(f->nx + f->ny + f->nz) * 2);
+    double *wt = malloc(sizeof(double) * (size_t)(f->nx + f->ny + f->nz));
+    if (!ia || !wt) { /* no room for the tables: the plain upsampling */
+        free(ia);
+        free(wt);
+        memset(dst, 0, n * sizeof(float));
+        cu_grid gc = {.nx = f->ms_view_nx, .ny = f->ms_view_ny, .nz = f->ms_view_nz};
+        cu_grid g = {.nx = f->nx, .ny = f->ny, .nz = f->nz};
+        upsample_add(&gc, src, &g, F, dst);
+        return;
+    }
+    int *xa = ia, *xb = xa + f->nx, *ya = xb + f->nx, *yb = ya + f->ny, *za = yb + f->ny, *zb = za + f->nz;
+    double *wx = wt, *wy = wx + f->nx, *wz = wy + f->ny;
+    view_axis(f->nx, f->ms_view_nx, F, xa, xb, wx);
+    view_axis(f->ny, f->ms_view_ny, F, ya, yb, wy);
+    view_axis(f->nz, f->ms_view_nz, F, za, zb, wz);
+    for (int z = 0; z < f->nz; z++)
+        for (int y = 0; y < f->ny; y++) {
+            size_t row = (size_t)f->nx * ((size_t)y + (size_t)f->ny * (size_t)z);
+            const double fy = wy[y], fz = wz[z];
+            const float *s00 = src + (size_t)ya[y] * sx + (size_t)za[z] * sxy, *s10 = src + (size_t)yb[y] * sx + (size_t)za[z] * sxy;
+            const float *s01 = src + (size_t)ya[y] * sx + (size_t)zb[z] * sxy, *s11 = src + (size_t)yb[y] * sx + (size_t)zb[z] * sxy;
+            for (int x = 0; x < f->nx; x++) {
+                if (!(f->ms[row + (size_t)x] != 0.0f)) {
+                    dst[row + (size_t)x] = 0.0f;
+                    continue;
+                }
+                const double fx = wx[x];
+                const int a = xa[x], b = xb[x];
+                double v0 = ((double)s00[a] * (1 - fx) + (double)s00[b] * fx) * (1 - fy) +
+                            ((double)s10[a] * (1 - fx) + (double)s10[b] * fx) * fy;
+                double v1 = ((double)s01[a] * (1 - fx) + (double)s01[b] * fx) * (1 - fy) +
+                            ((double)s11[a] * (1 - fx) + (double)s11[b] * fx) * fy;
+                float v = (float)(v0 * (1 - fz) + v1 * fz);
+                dst[row + (size_t)x] = 0.0f + (fabsf(v) < LIGHT_TINY ? 0.0f : v);
+            }
+        }
+    free(ia);
+    free(wt);
 }
 
 void cu_light_field_free(cu_light_field *f) {

@@ -24,11 +24,14 @@ typedef struct ph_ctx {
     double **tally;      /* per chunk: Σ w·ℓ (in cells) per cell */
     double **ftally;     /* per chunk: Σ w·ℓ·dir per cell (3 per cell), or NULL */
     double *opow;        /* per chunk: (M − 1) order powers */
-    double **vtally;     /* per chunk: Σ w·ℓ·p(μ_k) per cell and view ([cell·nviews + k]), or NULL */
-    const double *ptab;  /* p over μ ∈ [−1, 1], PH_PTAB + 1 entries, linear (per-view tallies) */
+    float **vtally;      /* per chunk: Σ (w/σ)·p(μ_k) per cell and view at the collisions ([cell·(nviews + 1) + k],
+                            k = nviews: p = 1), or NULL */
+    const float *ptab;   /* p over μ ∈ [−1, 1] at PH_PTAB + 1 points, nearest entry (per-view tallies) */
+    const float *vdir;   /* the views' directions, x[nviews] y[nviews] z[nviews] */
 } ph_ctx;
 
 #define PH_PTAB 8192
+#define PH_VIEW_CHUNKS 4 /* chunks at most with per-view tallies */
 
 static cu_v3 iso_dir(cu_rng *r) {
     double z = 1.0 - 2.0 * cu_rng_f64(r), phi = 2.0 * CU_PI * cu_rng_f64(r);
@@ -64,8 +67,9 @@ static double to_boundary(double u, double d, int i) {
  * that has scattered m times adds w·ℓ (and its moments) per cell crossed, and its order m + 1's
  * scattered power. */
 typedef struct ph_tally {
-    double *ms, *flux, *opow, *views;
-    double pk[CU_PHOTONS_MAX_VIEWS]; /* this flight's p(dir·view_k) */
+    double *ms, *flux, *opow;
+    float *views;
+    float pk[CU_PHOTONS_MAX_VIEWS]; /* this flight's p(dir·view_k) */
 } ph_tally;
 
 static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau, double w, int m, const ph_tally *t) {
@@ -87,9 +91,11 @@ static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau,
             t->ms[ci] += w * l;
             if (t->flux) t->flux[3 * ci] += w * l * dir.x, t->flux[3 * ci + 1] += w * l * dir.y, t->flux[3 * ci + 2] += w * l * dir.z;
             t->opow[m - 1] += w * l * s * c->d->albedo;
-            if (t->views) {
-                double *tv = t->views + ci * (size_t)c->d->nviews, wl = w * l;
-                for (int k = 0; k < c->d->nviews; k++) tv[k] += wl * t->pk[k];
+            if (t->views && hit) { /* the collision estimator: E[w/σ per collision] = E[w·ℓ] */
+                const int nv = c->d->nviews;
+                float *tv = t->views + ci * (size_t)(nv + 1), q = (float)(w / s);
+                for (int k = 0; k < nv; k++) tv[k] += q * t->pk[k];
+                tv[nv] += q;
             }
         }
         for (int a = 0; a < 3; a++) p[a] += dv[a] * l;
@@ -194,14 +200,15 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
             dir = SCATTER(prop);
         }
         for (int m = 1;; m++) { /* scatterings so far: the flight feeds order m + 1 */
-            if (tally.views)
-                for (int v = 0; v < d->nviews; v++) {
-                    double u = (cu_v3_dot(dir, d->views[v]) + 1.0) * 0.5 * PH_PTAB;
-                    int j = (int)u;
-                    j = j < 0 ? 0 : (j >= PH_PTAB ? PH_PTAB - 1 : j);
-                    double fr = u - j;
-                    tally.pk[v] = c->ptab[j] + (c->ptab[j + 1] - c->ptab[j]) * (fr < 0 ? 0 : (fr > 1 ? 1 : fr));
+            if (tally.views) {
+                const int nv = d->nviews;
+                const float dx = (float)dir.x, dy = (float)dir.y, dz = (float)dir.z, hs = 0.5f * PH_PTAB;
+                for (int v = 0; v < nv; v++) {
+                    float mu = dx * c->vdir[v] + dy * c->vdir[nv + v] + dz * c->vdir[2 * nv + v];
+                    int j = (int)((mu + 1.0f) * hs + 0.5f);
+                    tally.pk[v] = c->ptab[j < 0 ? 0 : (j > PH_PTAB ? PH_PTAB : j)];
                 }
+            }
             if (!fly(c, p, idx, dir, -log(1.0 - cu_rng_f64(&rng)), w, m, &tally)) break;
             if (m + 1 >= M) break; /* the next flight would feed order m + 2 > M */
             w *= albedo;
@@ -225,7 +232,7 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
         cu_error_set(err, CU_EXIT_INPUT, "light: photons born from a source field need the field (direct)");
         return CU_EXIT_INPUT;
     }
-    if (d->nviews < 0 || d->nviews > CU_PHOTONS_MAX_VIEWS || (d->nviews > 0 && (!d->views || !d->view_ms))) {
+    if (d->nviews < 0 || d->nviews > CU_PHOTONS_MAX_VIEWS || (d->nviews > 0 && (!d->views || !d->view_ms || !d->view_norm))) {
         cu_error_set(err, CU_EXIT_INPUT, "light: %d per-view tallies (0..%d, with their directions and output)", d->nviews,
                      CU_PHOTONS_MAX_VIEWS);
         return CU_EXIT_INPUT;
@@ -233,7 +240,7 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
     const int nv = d->nviews;
     memset(ms, 0, n * sizeof(float));
     if (flux) memset(flux, 0, 3 * n * sizeof(float));
-    if (nv) memset(d->view_ms, 0, (size_t)nv * n * sizeof(float));
+    if (nv) memset(d->view_ms, 0, (size_t)nv * n * sizeof(float)), memset(d->view_norm, 0, n * sizeof(float));
     if (order_power) memset(order_power, 0, (size_t)(d->orders - 1) * sizeof(double));
     const double h = g->voxel, vol = h * h * h, ss = d->extinction * d->albedo;
     const bool field = d->birth == CU_PHOTONS_FROM_FIELD;
@@ -265,28 +272,34 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
         cdf[n] = 1.0;
     }
     /* Chunks from the cell count alone (never the thread count): the same bytes for any threads. */
-    size_t per = n * sizeof(double) * ((flux ? 4 : 1) + (size_t)nv);
+    size_t per = n * (sizeof(double) * (flux ? 4 : 1) + sizeof(float) * (nv ? (size_t)nv + 1 : 0));
     int chunks = (int)(PH_TALLY_BUDGET / (per ? per : 1));
     if (chunks > PH_MAX_CHUNKS) chunks = PH_MAX_CHUNKS;
+    if (nv && chunks > PH_VIEW_CHUNKS) chunks = PH_VIEW_CHUNKS; /* each chunk zeroes and sums (nviews + 1) per cell */
     /* at least PH_CHUNK_PHOTONS photons per chunk: each chunk zeroes and sums a whole tally */
     if (chunks > d->photons / PH_CHUNK_PHOTONS) chunks = d->photons / PH_CHUNK_PHOTONS;
     if (chunks < 1) chunks = 1;
     ph_ctx c = {.d = d, .nx = g->nx, .ny = g->ny, .nz = g->nz, .ncell = n, .cdf = cdf, .sig = sig,
                 .w0 = P / (double)d->photons, .chunks = chunks,
                 .p_sky = d->sky + d->ground > 0 ? fmax(d->sky, 0) / (fmax(d->sky, 0) + fmax(d->ground, 0)) : 1.0};
-    double *ptab = NULL;
+    float *ptab = NULL;
     if (nv) {
-        if (!(ptab = malloc((PH_PTAB + 1) * sizeof(double))) || !(c.vtally = calloc((size_t)chunks, sizeof(double *)))) {
+        if (!(ptab = malloc((PH_PTAB + 1 + 3 * (size_t)nv) * sizeof(float))) ||
+            !(c.vtally = calloc((size_t)chunks, sizeof(float *)))) {
             free(ptab);
             goto oom_early;
         }
         for (int j = 0; j <= PH_PTAB; j++) {
             double mu = -1.0 + 2.0 * j / PH_PTAB;
-            ptab[j] = d->phase ? cu_phase_eval_exact(d->phase->model, d->phase->g, mu) : 1.0;
+            ptab[j] = (float)(d->phase ? cu_phase_eval_exact(d->phase->model, d->phase->g, mu) : 1.0);
         }
+        float *vd = ptab + PH_PTAB + 1;
+        for (int v = 0; v < nv; v++)
+            vd[v] = (float)d->views[v].x, vd[nv + v] = (float)d->views[v].y, vd[2 * nv + v] = (float)d->views[v].z;
         c.ptab = ptab;
+        c.vdir = vd;
         for (int k = 0; k < chunks; k++)
-            if (!(c.vtally[k] = calloc(n * (size_t)nv, sizeof(double)))) goto oom;
+            if (!(c.vtally[k] = calloc(n * (size_t)(nv + 1), sizeof(float)))) goto oom;
     }
     c.tally = calloc((size_t)chunks, sizeof(double *));
     if (flux && !(c.ftally = calloc((size_t)chunks, sizeof(double *)))) goto oom;
@@ -310,13 +323,19 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
                 flux[3 * i + (size_t)a] = (float)(fs * scale);
             }
     }
-    for (size_t i = 0; nv && i < n; i++)
-        for (int v = 0; v < nv; v++) {
-            double vs = 0;
-            for (int k = 0; k < chunks; k++) vs += c.vtally[k][i * (size_t)nv + (size_t)v];
-            float x = (float)(vs * scale);
-            d->view_ms[(size_t)v * n + i] = x < 1e-30f ? 0.0f : x;
-        }
+    if (nv) { /* chunk by chunk in order (the same sums as per cell), streaming through memory */
+        const size_t nt = n * (size_t)(nv + 1);
+        double *acc = calloc(nt, sizeof(double));
+        if (!acc) goto oom;
+        for (int k = 0; k < chunks; k++)
+            for (size_t j = 0; j < nt; j++) acc[j] += c.vtally[k][j];
+        for (size_t i = 0; i < n; i++)
+            for (int v = 0; v <= nv; v++) {
+                float x = (float)(acc[i * (size_t)(nv + 1) + (size_t)v] * scale);
+                (v < nv ? d->view_ms + (size_t)v * n : d->view_norm)[i] = x < 1e-30f ? 0.0f : x;
+            }
+        free(acc);
+    }
     if (order_power)
         for (int k = 0; k < chunks; k++)
             for (int j = 0; j < d->orders - 1; j++) order_power[j] += c.opow[(size_t)k * (size_t)(d->orders - 1) + (size_t)j];
