@@ -706,8 +706,8 @@ oom:
 /* ---- per-view tallies: the angular shape smoothed, the amplitude kept ------------------------
  * The tally toward a view is noisy where the phase function toward it is large (looking toward
  * the sun: p up to ~90 for CS 0.85), and the noise shows as blotches of a cell's size. The
- * track-length fluence ms of the same photons is far less noisy, and the angular factor
- * view/norm (both collision estimates, photons.h) varies slowly in space; so each view becomes
+ * fluence ms of the same photons is far less noisy, and the angular factor view/norm (norm: the
+ * same tally with p = 1, photons.h) varies slowly in space; so each view becomes
  * ms·B(view)/B(norm), B a binomial blur of LIGHT_VIEW_SMOOTH passes of [1 2 1]/4 per axis on the
  * cells (docs/light.md §10 measured it). Where B(norm) = 0 (no collision near) the view gets ms. */
 #define LIGHT_VIEW_SMOOTH 2

@@ -24,8 +24,8 @@ typedef struct ph_ctx {
     double **tally;      /* per chunk: Σ w·ℓ (in cells) per cell */
     double **ftally;     /* per chunk: Σ w·ℓ·dir per cell (3 per cell), or NULL */
     double *opow;        /* per chunk: (M − 1) order powers */
-    float **vtally;      /* per chunk: Σ (w/σ)·p(μ_k) per cell and view at the collisions ([cell·(nviews + 1) + k],
-                            k = nviews: p = 1), or NULL */
+    float **vtally;      /* per chunk: Σ w·ℓ·p(μ_k) per cell and view ([cell·(nviews + 1) + k], k = nviews: p = 1),
+                            or NULL */
     const float *ptab;   /* p over μ ∈ [−1, 1] at PH_PTAB + 1 points, nearest entry (per-view tallies) */
     const float *vdir;   /* the views' directions, x[nviews] y[nviews] z[nviews] */
 } ph_ctx;
@@ -91,9 +91,9 @@ static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau,
             t->ms[ci] += w * l;
             if (t->flux) t->flux[3 * ci] += w * l * dir.x, t->flux[3 * ci + 1] += w * l * dir.y, t->flux[3 * ci + 2] += w * l * dir.z;
             t->opow[m - 1] += w * l * s * c->d->albedo;
-            if (t->views && hit) { /* the collision estimator: E[w/σ per collision] = E[w·ℓ] */
+            if (t->views) { /* track length, weighted by p toward each view; [nv]: p = 1 */
                 const int nv = c->d->nviews;
-                float *tv = t->views + ci * (size_t)(nv + 1), q = (float)(w / s);
+                float *tv = t->views + ci * (size_t)(nv + 1), q = (float)(w * l);
                 for (int k = 0; k < nv; k++) tv[k] += q * t->pk[k];
                 tv[nv] += q;
             }

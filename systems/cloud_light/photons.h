@@ -72,12 +72,12 @@ typedef struct cu_photons_desc {
      * value <= −1 or >= 1; a zero desc is off). Ignored without a phase function. */
     double cut;
     /* Per-view tallies (docs/light.md §10; 0 views = none): for each unit direction views[k] (from
-     * the cloud toward an observer), the in-scattered radiance of orders 2..M toward it, by the
-     * collision estimator (1/V)·Σ (w/σt)·p(dir·views[k])/(4π) over the collisions in a cell
-     * (one tally per flight, not per cell crossed: a quarter of the memory traffic), written to
-     * view_ms[k·cells + cell]; and the same with p = 1 (the collision estimate of ms) in
-     * view_norm, so that view_ms/view_norm is the angular factor with the estimator's noise in
-     * w/σt cancelled. At most CU_PHOTONS_MAX_VIEWS. */
+     * the cloud toward an observer), the in-scattered radiance of orders 2..M toward it,
+     * (1/V)·Σ w·ℓ·p(dir·views[k])/(4π) per cell (the track-length estimator with the phase
+     * function toward that view, accumulated in float per chunk), written to
+     * view_ms[k·cells + cell]; and the same with p = 1 in view_norm (ms, in the same arithmetic),
+     * so that view_ms/view_norm is the angular factor. At most CU_PHOTONS_MAX_VIEWS. (A collision
+     * estimator, one tally per flight, was measured noisier and no faster: docs/light.md §10.) */
     const cu_v3 *views;
     int nviews;
     float *view_ms, *view_norm;
