@@ -9,15 +9,22 @@ eye), and from straight below. Clouds: the default scene's `castle` (β 0.02/m),
 cloud (assets/scenes/single_cloud.json, β 0.01/m) and the same cloud three times thicker (β 0.03/m).
 Phase functions: Cornette–Shanks 0.85, Henyey–Greenstein 0.85, isotropic. Models: `paper` (the
 SPEC's: pattern, M 3, R 4, isotropic ms), `flux` (the default scene's before docs/light.md §10:
-photons 10⁵, M 32, ms_voxels 32, the P1 flux term), `deltam` (the same with bake.ms_peak
-"delta-m", §10). The sun is the default scene's (25° above the horizon); no ambient light (the
-sweep measures the sun's multiple scattering).
+photons 10⁵, M 32, ms_voxels 32, the P1 flux term), `views` (the same photons with per-view
+tallies, bake.ms_phase "views": the default scene's now), `deltam` (flux with bake.ms_peak
+"delta-m"), `trunc10` … `trunc45` (flux with ms_peak "truncated" at that half-angle). The sun is
+the default scene's (25° above the horizon); no ambient light (the sweep measures the sun's
+multiple scattering).
 
 Each view is rendered by `cumulus render --mode reference` (nice -n 10) and `--mode volume` (the
 bake's light field and ray caster) as float PFMs of the clouds alone. Per view: the ratio of the
 mean radiance (green) over the pixels the reference covers (alpha > 0.5), |log| of it, and the
 relative RMSE of 4×4-pixel block means over the blocks the reference covers fully (normalised by
-the reference's mean). Bake time: the light's `prepare` seconds of the volume render (--json).
+the reference's mean), also less the reference's own noise (its per-pixel standard error, summed
+over the block: sqrt(RMSE² − noise²)). Bake time: the light's `prepare` seconds of the volume
+render (--json; with `views` that is one tally, toward the camera, where a bake has 33).
+Summary: per model the mean and worst |log| and block RMSE, how many views meet both targets of
+docs/light.md §10 (|log| <= 0.08, net RMSE <= 0.15), the Pareto front of mean |log| against
+prepare time; per view direction; per case.
 
 usage: tools/light_sweep.py CUMULUS [--quick | --heavy] [--beta5] [--models a,b,..] [--out DIR] [--csv FILE]
   --beta5: only the stiff case, the castle at β = 5/m with CS 0.85 (the target there is ±25 %)
