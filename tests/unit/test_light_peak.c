@@ -324,3 +324,25 @@ TEST(light_peak, view_tallies_are_the_phase_weighted_fluence) {
     cu_phase_fini(&cs);
     free(g.density);
 }
+
+/* The scene rules across fields (scene_check.c): each new setting names the key to blame. */
+TEST(light_peak, scene_rules_name_the_key) {
+    char msg[256];
+    cu_bake_settings b = {.views = 32, .voxels = 100, .orders = 32, .ms_voxels = 32, .ms_photons = 100000,
+                          .ms_phase = CU_MS_VIEWS};
+    CHECK(cu_bake_settings_problem(&b, msg, sizeof msg) == NULL); /* the default scene's */
+    b.ms_peak = CU_MS_PEAK_DELTA_M;
+    CHECK_STR(cu_bake_settings_problem(&b, msg, sizeof msg), "ms_peak"); /* not both */
+    b.ms_phase = CU_MS_FLUX;
+    CHECK(cu_bake_settings_problem(&b, msg, sizeof msg) == NULL);
+    b.ms_photons = 0, b.orders = 8;
+    CHECK_STR(cu_bake_settings_problem(&b, msg, sizeof msg), "ms_phase"); /* flux needs photons */
+    b.ms_phase = CU_MS_ISOTROPIC;
+    CHECK_STR(cu_bake_settings_problem(&b, msg, sizeof msg), "ms_peak"); /* delta-m needs photons */
+    b.ms_peak = CU_MS_PEAK_NONE, b.ms_phase = CU_MS_VIEWS;
+    CHECK_STR(cu_bake_settings_problem(&b, msg, sizeof msg), "ms_phase"); /* views need photons */
+    b.ms_photons = 1000, b.views = CU_BAKE_MAX_VIEW_TALLIES;
+    CHECK_STR(cu_bake_settings_problem(&b, msg, sizeof msg), "views"); /* a tally per view and the under view */
+    b.views = CU_BAKE_MAX_VIEW_TALLIES - 1;
+    CHECK(cu_bake_settings_problem(&b, msg, sizeof msg) == NULL);
+}
