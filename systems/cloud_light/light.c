@@ -710,7 +710,7 @@ oom:
  * same tally with p = 1, photons.h) varies slowly in space; so each view becomes
  * ms·B(view)/B(norm), B a binomial blur of LIGHT_VIEW_SMOOTH passes of [1 2 1]/4 per axis on the
  * cells (docs/light.md §10 measured it). Where B(norm) = 0 (no collision near) the view gets ms. */
-#define LIGHT_VIEW_SMOOTH 2
+#define LIGHT_VIEW_SMOOTH 4
 
 static void blur121(const cu_grid *g, float *v, float *tmp) {
     const int n[3] = {g->nx, g->ny, g->nz};
