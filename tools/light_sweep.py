@@ -27,6 +27,9 @@ docs/light.md §10 (|log| <= 0.08, net RMSE <= 0.15), the Pareto front of mean |
 prepare time; per view direction; per case.
 
 usage: tools/light_sweep.py CUMULUS [--quick | --heavy] [--beta5] [--models a,b,..] [--out DIR] [--csv FILE]
+                           [--check MODEL=BOUND[,MODEL=BOUND..]] [--beats A,B]
+  --check: exit 1 unless each MODEL's mean |log| is at most BOUND; --beats: unless A's mean |log|
+  and mean net block RMSE are both below B's (ctest test_light_sweep_quick)
   --beta5: only the stiff case, the castle at β = 5/m with CS 0.85 (the target there is ±25 %)
   --quick: castle and the thick cloud, CS 0.85, 64x48 px, reference 32 spp (a few minutes)
   default: all clouds and phase functions, 96x72 px, 64 spp;  --heavy: 160x120 px, 256 spp
@@ -161,10 +164,26 @@ def main():
         return 2
     exe = os.path.abspath(argv[0])
     mode, models, out, csv, beta5 = "default", ["paper", "flux", "views"], "light_sweep", None, False
+    checks, beats = {}, None
     i = 1
     while i < len(argv):
         if argv[i] in ("--quick", "--heavy"):
             mode = argv[i][2:]
+        elif argv[i] == "--check":
+            i += 1
+            try:
+                for kv in argv[i].split(","):
+                    k, v = kv.split("=")
+                    checks[k] = float(v)
+            except ValueError:
+                print("light_sweep.py: --check %s: MODEL=BOUND[,MODEL=BOUND..]" % argv[i], file=sys.stderr)
+                return 2
+        elif argv[i] == "--beats":
+            i += 1
+            beats = argv[i].split(",")
+            if len(beats) != 2:
+                print("light_sweep.py: --beats %s: A,B" % argv[i], file=sys.stderr)
+                return 2
         elif argv[i] == "--beta5":
             beta5 = True
         elif argv[i] == "--models":
@@ -180,9 +199,9 @@ def main():
             print("light_sweep.py: %s: unknown flag" % argv[i], file=sys.stderr)
             return 2
         i += 1
-    for m in models:
-        if m not in MODELS:
-            print("light_sweep.py: --models: unknown model %s" % m, file=sys.stderr)
+    for m in models + list(checks) + (beats or []):
+        if m not in MODELS or m not in models:
+            print("light_sweep.py: model %s: unknown, or not in --models" % m, file=sys.stderr)
             return 2
     size, spp = {"quick": ("64x48", 32), "default": ("96x72", 64), "heavy": ("160x120", 256)}[mode]
     cl = clouds()
@@ -264,7 +283,19 @@ def main():
             "%s %.3f/%.3f" % (m, max(r["abslog"] for r in rows if r["model"] == m and r["cloud"] == cname and r["phase"] == pname),
                               max(net(r) for r in rows if r["model"] == m and r["cloud"] == cname and r["phase"] == pname))
             for m in models))
-    return 0
+    fails = 0
+    by = {s[0]: s for s in summary}
+    for m, bound in checks.items():
+        ok = by[m][1] <= bound
+        fails += not ok
+        print("check: %s mean |log| %.3f %s %.3f" % (m, by[m][1], "<=" if ok else "> (FAILED)", bound))
+    if beats:
+        a, b = by[beats[0]], by[beats[1]]
+        ok = a[1] < b[1] and a[5] < b[5]
+        fails += not ok
+        print("check: %s (|log| %.3f, net RMSE %.3f) %s %s (%.3f, %.3f)" %
+              (beats[0], a[1], a[5], "beats" if ok else "does not beat (FAILED)", beats[1], b[1], b[5]))
+    return 1 if fails else 0
 
 
 if __name__ == "__main__":
