@@ -73,7 +73,7 @@ typedef struct cu_light_params {
     int ms_view_count;
 } cu_light_params;
 
-#define CU_LIGHT_MAX_VIEWS 72
+#define CU_LIGHT_MAX_VIEWS CU_BAKE_MAX_VIEW_TALLIES
 
 /* The similarity (delta-M) scaling of a medium of extinction sigma, albedo omega and a phase
  * function of mean cosine g1 whose forward peak fraction f is taken out: σ' = σ(1 − ωf),

@@ -83,7 +83,7 @@ typedef struct cu_photons_desc {
     float *view_ms, *view_norm;
 } cu_photons_desc;
 
-#define CU_PHOTONS_MAX_VIEWS 72
+#define CU_PHOTONS_MAX_VIEWS CU_BAKE_MAX_VIEW_TALLIES
 
 /* ms: one float per cell (overwritten). order_power (optional, M − 1 entries): the power per unit I0
  * scattered in order n = 2..M at [n − 2], so a caller can weight the orders' angular lobes. */
