@@ -101,6 +101,11 @@ uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const c
         h = cu_fnv1a64("photons", 7, h);
         h = hash_i(h, s->ms_photons);
     }
+    if (s->ms_peak) { /* beyond the paper; absent: old hashes stay */
+        h = cu_fnv1a64("peak", 4, h);
+        h = hash_i(h, s->ms_peak);
+        if (s->ms_peak == CU_MS_PEAK_TRUNCATED) h = hash_f64(h, s->ms_peak_angle);
+    }
     return h;
 }
 
@@ -143,8 +148,33 @@ static cu_status volume_shape(cu_cloud_volume *cv, const cu_cloud_desc *c, const
 
 /* Light cv's grid for sun: phase, light field, sample volume (what depends on the sun). */
 static cu_status volume_light(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
-                              const cu_sun *sun, int threads, bool generic_loop, cu_bake_timings *t,
-                              cu_error *err) {
+                              const cu_sun *sun, const cu_v3 *eyes, int neyes, int threads, bool generic_loop,
+                              cu_bake_timings *t, cu_error *err) {
+    /* bake.ms_phase views: the directions of the tallies, object space (the ring views and the under
+     * view, as cu_bake_ring_view and cu_bake_under_view place them, unless the caller names eyes) */
+    cu_v3 tdir[CU_BAKE_MAX_VIEW_TALLIES];
+    int ntd = 0;
+    if (s->ms_phase == CU_MS_VIEWS && s->ms_photons > 0) {
+        int n = eyes ? neyes : (s->views > 0 ? s->views : 1) + 1;
+        if (n > CU_BAKE_MAX_VIEW_TALLIES || n < 0) {
+            cu_error_set(err, CU_EXIT_INPUT, "cloud '%s': bake.ms_phase views: %d views, at most %d tallies", c->name, n,
+                         CU_BAKE_MAX_VIEW_TALLIES);
+            cu_cloud_volume_unload(cv);
+            return CU_EXIT_INPUT;
+        }
+        cu_v3 centre = cu_v3_from(c->position);
+        for (int i = 0; i < n; i++) {
+            cu_v3 e;
+            if (eyes) e = eyes[i];
+            else if (i < n - 1) {
+                double a = 360.0 * (double)i / (double)(n - 1) * CU_DEG;
+                e = cu_v3_make(c->position[0] + s->view_distance * cos(a), 0.0, c->position[2] + s->view_distance * sin(a));
+            } else e = cu_v3_make(c->position[0], 0.0, c->position[2]);
+            cu_v3 o = cu_yaw_to_object(cu_v3_sub(e, centre), c->yaw);
+            double l = cu_v3_len(o);
+            if (l > 0) tdir[ntd++] = cu_v3_scale(o, 1.0 / l);
+        }
+    }
     cv->sun_world = sun_unit(sun);
     cv->sun_object = cu_yaw_to_object(cv->sun_world, c->yaw);
     cv->sun_visible = cv->sun_world.y >= 0;
@@ -169,6 +199,12 @@ static cu_status volume_light(cu_cloud_volume *cv, const cu_cloud_desc *c, const
                           .ms_voxels = s->ms_voxels,
                           .ms_photons = s->ms_photons,
                           .ms_flux = s->ms_phase == CU_MS_FLUX && s->ms_photons > 0,
+                          .ms_peak = s->ms_peak == CU_MS_PEAK_DELTA_M && s->ms_photons > 0
+                                         ? cu_phase_peak_fraction(cv->phase.model, cv->phase.g)
+                                         : 0.0,
+                          .ms_peak_angle = s->ms_peak == CU_MS_PEAK_TRUNCATED && s->ms_photons > 0 ? s->ms_peak_angle : 0.0,
+                          .ms_views = ntd ? tdir : NULL,
+                          .ms_view_count = ntd,
                           .threads = threads};
     cu_light_timings lt = {0};
     st = cu_light_compute(&cv->grid, &lp, &cv->light, &lt, err);
@@ -208,6 +244,12 @@ static cu_status volume_light(cu_cloud_volume *cv, const cu_cloud_desc *c, const
 cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
                                const cu_sun *sun, int threads, bool generic_loop, cu_bake_timings *t,
                                cu_error *err) {
+    return cu_cloud_volume_load_toward(cv, c, s, sun, NULL, 0, threads, generic_loop, t, err);
+}
+
+cu_status cu_cloud_volume_load_toward(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
+                                      const cu_sun *sun, const cu_v3 *eyes, int neyes, int threads, bool generic_loop,
+                                      cu_bake_timings *t, cu_error *err) {
     double t0 = cu_wall_seconds();
     cu_status st = volume_shape(cv, c, s, threads, err);
     if (st) return st;
@@ -216,7 +258,7 @@ cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, cons
         t->generator += t1 - t0;
         t->ellipsoids += c->ellipsoid_count;
     }
-    return volume_light(cv, c, s, sun, threads, generic_loop, t, err);
+    return volume_light(cv, c, s, sun, eyes, neyes, threads, generic_loop, t, err);
 }
 
 cu_status cu_cloud_volume_relight(cu_cloud_volume *cv, const cu_cloud_volume *shape, const cu_cloud_desc *c,
@@ -232,7 +274,7 @@ cu_status cu_cloud_volume_relight(cu_cloud_volume *cv, const cu_cloud_volume *sh
     cv->position = shape->position;
     cv->yaw = shape->yaw;
     cv->radius = shape->radius;
-    return volume_light(cv, c, s, sun, threads, generic_loop, t, err);
+    return volume_light(cv, c, s, sun, NULL, 0, threads, generic_loop, t, err);
 }
 
 void cu_cloud_volume_unlight(cu_cloud_volume *cv) {

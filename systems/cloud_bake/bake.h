@@ -73,6 +73,11 @@ typedef struct cu_cloud_volume {
 cu_status cu_cloud_volume_load(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
                                const cu_sun *sun, int threads, bool generic_loop, cu_bake_timings *t,
                                cu_error *err);
+/* The same, with the per-view tallies of bake.ms_phase "views" toward these world-space eyes
+ * (neyes at most CU_BAKE_MAX_VIEW_TALLIES) instead of the bake's ring and under views. */
+cu_status cu_cloud_volume_load_toward(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
+                                      const cu_sun *sun, const cu_v3 *eyes, int neyes, int threads, bool generic_loop,
+                                      cu_bake_timings *t, cu_error *err);
 void cu_cloud_volume_unload(cu_cloud_volume *cv);
 /* Relight: a volume for `sun` whose voxel grid is a copy of shape's (voxelised for the same
  * cloud and settings; only its grid and placement are read, so shape may be unlit), lit as

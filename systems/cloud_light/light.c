@@ -40,6 +40,21 @@
 #define LIGHT_TINY 1e-30f
 #define LIGHT_EXACT_TAU_STOP 200.0
 
+/* The share f of the scattering that travels with the direct light (light.h ms_peak, ms_peak_angle)
+ * and the mean cosine *pcos of that peak light about −L: by truncation, the truncated peak's own
+ * mean cosine; delta-M's peak is a delta in the scaled transport, but the light it stands for
+ * (scattered forward a few times) is spread: <μ>² is what the sweep of docs/light.md §10 chose. */
+static double peak_fraction(const cu_light_params *p, double *pcos) {
+    double g1 = p->phase ? cu_phase_mean_cosine(p->phase->model, p->phase->g) : 0.0, rc;
+    *pcos = 1.0;
+    if (!p->phase || !(g1 > 0)) return 0.0;
+    if (p->ms_peak_angle > 0) return cu_phase_truncation(p->phase->model, p->phase->g, cos(p->ms_peak_angle * CU_PI / 180.0), pcos, &rc);
+    if (!(p->ms_peak > 0)) return 0.0;
+    *pcos = g1 * g1;
+    double fm = g1 < 0.999 ? g1 : 0.999; /* as cu_light_delta_m clamps it */
+    return p->ms_peak < fm ? p->ms_peak : fm;
+}
+
 static float flush_exp(float tau) {
     if (!(tau < 69.0f)) return 0.0f; /* exp(−69) ≈ 1e-30; also catches NaN */
     float e = expf(-tau);
@@ -297,6 +312,8 @@ static cu_status absorb_exact(const cu_grid *g, cu_v3 L, double beta, int thread
 typedef struct exp_ctx {
     float *v;
     size_t n, per;
+    float k;     /* delta-M: 1 − ω·f, and peak[i] = exp(−k·τ) − exp(−τ); 1: no peak */
+    float *peak;
 } exp_ctx;
 
 static void exp_chunk(void *vctx, int item, int thread) {
@@ -304,7 +321,28 @@ static void exp_chunk(void *vctx, int item, int thread) {
     const exp_ctx *c = vctx;
     size_t i0 = (size_t)item * c->per, i1 = i0 + c->per;
     if (i1 > c->n) i1 = c->n;
-    for (size_t i = i0; i < i1; i++) c->v[i] = flush_exp(c->v[i]);
+    if (!c->peak)
+        for (size_t i = i0; i < i1; i++) c->v[i] = flush_exp(c->v[i]);
+    else
+        for (size_t i = i0; i < i1; i++) {
+            float d = flush_exp(c->v[i]), e = flush_exp(c->k * c->v[i]) - d;
+            c->peak[i] = e < LIGHT_TINY ? 0.0f : e;
+            c->v[i] = d;
+        }
+}
+
+void cu_light_delta_m(double f, double sigma, double omega, double g1, double *sigma_s, double *omega_s, double *g_s) {
+    double fm = g1 < 0.999 ? g1 : 0.999;
+    if (f > fm) f = fm;
+    if (!(f > 0)) {
+        *sigma_s = sigma, *omega_s = omega, *g_s = g1;
+        return;
+    }
+    double k = 1.0 - omega * f; /* >= 1 − f > 0 */
+    double gs = (g1 - f) / (1.0 - f);
+    *sigma_s = sigma * k;
+    *omega_s = omega * (1.0 - f) / k;
+    *g_s = gs < 0 ? 0.0 : (gs > 0.999 ? 0.999 : gs);
 }
 
 /* ---- scattering: the pattern convolution --------------------------------------------------- */
@@ -666,6 +704,57 @@ oom:
     return CU_EXIT_IO;
 }
 
+/* ---- per-view tallies: the angular shape smoothed, the amplitude kept ------------------------
+ * The tally toward a view is noisy where the phase function toward it is large (looking toward
+ * the sun: p up to ~90 for CS 0.85), and the noise shows as blotches of a cell's size. The
+ * fluence ms of the same photons is far less noisy, and the angular factor view/norm (norm: the
+ * same tally with p = 1, photons.h) varies slowly in space; so each view becomes
+ * ms·B(view)/B(norm), B a binomial blur of LIGHT_VIEW_SMOOTH passes of [1 2 1]/4 per axis on the
+ * cells (docs/light.md §10 measured it). Where B(norm) = 0 (no collision near) the view gets ms. */
+#define LIGHT_VIEW_SMOOTH 4
+
+static void blur121(const cu_grid *g, float *v, float *tmp) {
+    const int n[3] = {g->nx, g->ny, g->nz};
+    const size_t st[3] = {1, (size_t)g->nx, (size_t)g->nx * (size_t)g->ny};
+    const size_t nc = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+    for (int a = 0; a < 3; a++) {
+        if (n[a] < 2) continue;
+        for (size_t i = 0; i < nc; i++) {
+            int c = (int)((i / st[a]) % (size_t)n[a]);
+            float l = c > 0 ? v[i - st[a]] : 0.0f, r = c + 1 < n[a] ? v[i + st[a]] : 0.0f;
+            tmp[i] = 0.25f * l + 0.5f * v[i] + 0.25f * r;
+        }
+        memcpy(v, tmp, nc * sizeof(float));
+    }
+}
+
+static cu_status smooth_views(const cu_grid *g, const float *ms, const float *norm, float *views, int nv, cu_error *err) {
+    const size_t nc = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+    float *bm = malloc(nc * sizeof(float)), *bv = malloc(nc * sizeof(float)), *tmp = malloc(nc * sizeof(float));
+    if (!bm || !bv || !tmp) {
+        free(bm);
+        free(bv);
+        free(tmp);
+        cu_error_set(err, CU_EXIT_IO, "light: out of memory for smoothing the per-view tallies");
+        return CU_EXIT_IO;
+    }
+    memcpy(bm, norm, nc * sizeof(float));
+    for (int k = 0; k < LIGHT_VIEW_SMOOTH; k++) blur121(g, bm, tmp);
+    for (int v = 0; v < nv; v++) {
+        float *x = views + (size_t)v * nc;
+        memcpy(bv, x, nc * sizeof(float));
+        for (int k = 0; k < LIGHT_VIEW_SMOOTH; k++) blur121(g, bv, tmp);
+        for (size_t i = 0; i < nc; i++) {
+            float y = bm[i] > 0 ? ms[i] * (bv[i] / bm[i]) : ms[i]; /* no collision near: no shape, isotropic */
+            x[i] = y < LIGHT_TINY ? 0.0f : y;
+        }
+    }
+    free(bm);
+    free(bv);
+    free(tmp);
+    return 0;
+}
+
 /* ---- multiple scattering by photon tracing (beyond the paper, docs/contract.md §3.8, opt-in; photons.h) ----
  * On the grid g (the coarse one from scatter_coarse, or a copy of the voxels), whose `direct` is
  * in out. The orders' powers give the ms lobes' weights as the pattern's energies do in scatter. */
@@ -678,7 +767,33 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
                           .birth = ambient ? CU_PHOTONS_FROM_SKY : CU_PHOTONS_FROM_SUN, .sky = p->ambient_sky,
                           .ground = p->ambient_ground, .extinction = p->extinction, .albedo = p->albedo,
                           .orders = M, .photons = p->ms_photons, .threads = p->threads, .seed = ambient ? 0xA4B1u : 0};
+    /* delta-M (light.h ms_peak): the sun's photons cross the scaled medium; their first flight is the
+     * scaled unscattered light, which `direct` already holds (light_compute_sun) */
+    cu_phase scaled = {.model = CU_PHASE_HENYEY_GREENSTEIN};
+    double f, pcos, g1 = p->phase ? cu_phase_mean_cosine(p->phase->model, p->phase->g) : 0.0;
+    if (!ambient && (f = peak_fraction(p, &pcos)) > 0) {
+        double gs;
+        cu_light_delta_m(f, p->extinction, p->albedo, p->ms_peak_angle > 0 ? 1.0 : g1, &pd.extinction, &pd.albedo, &gs);
+        scaled.g = gs;
+        if (p->ms_peak_angle > 0) pd.cut = cos(p->ms_peak_angle * CU_PI / 180.0); /* the rest is p itself below the cut */
+        else pd.phase = &scaled;
+    }
     const size_t ncell = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+    if (!ambient && p->ms_view_count > 0) {
+        if (!(out->ms_view = malloc((size_t)p->ms_view_count * ncell * sizeof(float))) ||
+            !(out->ms_view_dir = malloc((size_t)p->ms_view_count * sizeof(cu_v3)))) {
+            cu_error_set(err, CU_EXIT_IO, "light: out of memory for the per-view tallies");
+            return CU_EXIT_IO;
+        }
+        for (int k = 0; k < p->ms_view_count; k++) out->ms_view_dir[k] = cu_v3_norm(p->ms_views[k]);
+        out->ms_view_count = p->ms_view_count;
+        out->ms_view_nx = g->nx, out->ms_view_ny = g->ny, out->ms_view_nz = g->nz, out->ms_view_f = 1;
+        pd.views = out->ms_view_dir, pd.nviews = p->ms_view_count, pd.view_ms = out->ms_view;
+        if (!(pd.view_norm = malloc(ncell * sizeof(float)))) {
+            cu_error_set(err, CU_EXIT_IO, "light: out of memory for the per-view tallies");
+            return CU_EXIT_IO;
+        }
+    }
     float *fl = !ambient && out->ms_dir ? malloc(3 * ncell * sizeof(float)) : NULL;
     if (!ambient && out->ms_dir && !fl) {
         cu_error_set(err, CU_EXIT_IO, "light: out of memory for the flux tallies");
@@ -699,6 +814,8 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
         }
     }
     free(fl);
+    if (!st && out->ms_view) st = smooth_views(g, out->ms, pd.view_norm, out->ms_view, out->ms_view_count, err);
+    free(pd.view_norm);
     if (st || ambient) {
         if (tm) tm->scattering += cu_wall_seconds() - t0;
         return st;
@@ -786,6 +903,11 @@ static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v
     if (p->ms_photons > 0) st = scatter_photons(&gc, p, L, ambient, &oc, tm, err);
     else st = scatter(&gc, p, L, p->phase, &oc, tm, err);
     if (st) goto done;
+    if (!ambient && oc.ms_view) { /* the per-view tallies stay on the coarse cells (cu_light_view_ms) */
+        out->ms_view = oc.ms_view, out->ms_view_dir = oc.ms_view_dir, out->ms_view_count = oc.ms_view_count;
+        out->ms_view_nx = gc.nx, out->ms_view_ny = gc.ny, out->ms_view_nz = gc.nz, out->ms_view_f = f;
+        oc.ms_view = NULL, oc.ms_view_dir = NULL, oc.ms_view_count = 0;
+    }
     if (!ambient) {
         out->ms_lobes = oc.ms_lobes;
         memcpy(out->ms_lobe_g, oc.ms_lobe_g, sizeof oc.ms_lobe_g);
@@ -865,6 +987,31 @@ static cu_status validate(const cu_grid *g, const cu_light_params *p, cu_error *
     }
     if (p->sun_visible && (!(sl > 0) || !isfinite(sl))) {
         cu_error_set(err, CU_EXIT_INPUT, "light: sun direction must be a finite non-zero vector");
+        return CU_EXIT_INPUT;
+    }
+    if (!(p->ms_peak >= 0 && p->ms_peak < 1)) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: ms_peak %g must lie in [0, 1)", p->ms_peak);
+        return CU_EXIT_INPUT;
+    }
+    if (!(p->ms_peak_angle >= 0 && p->ms_peak_angle <= 90)) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: ms_peak_angle %g must lie in [0, 90] degrees", p->ms_peak_angle);
+        return CU_EXIT_INPUT;
+    }
+    if ((p->ms_peak > 0 || p->ms_peak_angle > 0) && p->ms_photons <= 0) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: delta-M scaling (ms_peak, ms_peak_angle) needs ms_photons > 0");
+        return CU_EXIT_INPUT;
+    }
+    if (p->ms_peak > 0 && p->ms_peak_angle > 0) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: ms_peak and ms_peak_angle are two ways of the same scaling: one at most");
+        return CU_EXIT_INPUT;
+    }
+    if (p->ms_view_count < 0 || p->ms_view_count > CU_LIGHT_MAX_VIEWS || (p->ms_view_count > 0 && !p->ms_views)) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: %d per-view tallies: 0..%d, with their directions", p->ms_view_count,
+                     CU_LIGHT_MAX_VIEWS);
+        return CU_EXIT_INPUT;
+    }
+    if (p->ms_view_count > 0 && (p->ms_photons <= 0 || p->ms_peak > 0 || p->ms_peak_angle > 0)) {
+        cu_error_set(err, CU_EXIT_INPUT, "light: per-view tallies need ms_photons > 0 and no forward-peak scaling");
         return CU_EXIT_INPUT;
     }
     if (p->ms_photons < 0 || p->ms_photons > CU_PHOTONS_MAX) {
@@ -967,7 +1114,23 @@ static cu_status light_compute_sun(const cu_grid *g, const cu_light_params *p, c
         cu_error_set(err, CU_EXIT_IO, "light: out of memory for the absorption sweep");
         return CU_EXIT_IO;
     }
-    exp_ctx ec = {out->direct, n, 65536};
+    /* delta-M (light.h ms_peak): the peak's share of the scattering travels with the direct light */
+    float kd = 1.0f;
+    if ((p->ms_peak > 0 || p->ms_peak_angle > 0) && p->ms_photons > 0 && p->orders >= 2 && p->albedo > 0 &&
+        p->extinction > 0) {
+        double pcos, f = peak_fraction(p, &pcos), g1 = p->phase ? cu_phase_mean_cosine(p->phase->model, p->phase->g) : 0.0;
+        double se = 1.0 - p->albedo * f;
+        if (f > 0 && se < 1.0) {
+            kd = (float)se;
+            if (!(out->ms_peak = calloc(n, sizeof(float)))) {
+                cu_light_field_free(out);
+                cu_error_set(err, CU_EXIT_IO, "light: out of memory for the forward peak");
+                return CU_EXIT_IO;
+            }
+            out->ms_peak_g = g1 * pcos;
+        }
+    }
+    exp_ctx ec = {out->direct, n, 65536, kd, out->ms_peak};
     cu_parallel_for((int)((n + ec.per - 1) / ec.per), p->threads, exp_chunk, &ec);
     if (timings) timings->absorption = cu_wall_seconds() - t0;
 
@@ -994,13 +1157,95 @@ double cu_light_ms_phase(const cu_light_field *f, double mu) {
     return v;
 }
 
+int cu_light_view_find(const cu_light_field *f, cu_v3 o) {
+    int best = -1;
+    double bd = cos(1.5 * CU_PI / 180.0);
+    for (int k = 0; f && f->ms_view && k < f->ms_view_count; k++) {
+        double d = cu_v3_dot(f->ms_view_dir[k], o);
+        if (d >= bd) bd = d, best = k;
+    }
+    return best;
+}
+
+/* One axis of the trilinear interpolation from cells of f voxels: per voxel i the two cells and the
+ * weight of the second, as upsample_add computes them. */
+static void view_axis(int n, int nc, int f, int *a, int *b, double *w) {
+    for (int i = 0; i < n; i++) {
+        double u = (i + 0.5) / f - 0.5;
+        int i0 = (int)floor(u);
+        w[i] = u - i0;
+        a[i] = i0 < 0 ? 0 : i0;
+        b[i] = i0 + 1 >= nc ? nc - 1 : i0 + 1;
+    }
+}
+
+void cu_light_view_ms(const cu_light_field *f, int k, float *dst) {
+    const size_t n = (size_t)f->nx * (size_t)f->ny * (size_t)f->nz;
+    const size_t nc = (size_t)f->ms_view_nx * (size_t)f->ms_view_ny * (size_t)f->ms_view_nz;
+    const float *src = f->ms_view + (size_t)k * nc;
+    if (f->ms_view_f <= 1) {
+        memcpy(dst, src, n * sizeof(float));
+        return;
+    }
+    /* the same arithmetic as upsample_add, only where ms is not 0 (elsewhere every tally is 0 too:
+     * a cell with a view's light has had photons, so it has ms) */
+    const int F = f->ms_view_f, sx = f->ms_view_nx, sxy = f->ms_view_nx * f->ms_view_ny;
+    int *ia = malloc(sizeof(int) * (size_t)(f->nx + f->ny + f->nz) * 2);
+    double *wt = malloc(sizeof(double) * (size_t)(f->nx + f->ny + f->nz));
+    if (!ia || !wt) { /* no room for the tables: the plain upsampling */
+        free(ia);
+        free(wt);
+        memset(dst, 0, n * sizeof(float));
+        cu_grid gc = {.nx = f->ms_view_nx, .ny = f->ms_view_ny, .nz = f->ms_view_nz};
+        cu_grid g = {.nx = f->nx, .ny = f->ny, .nz = f->nz};
+        upsample_add(&gc, src, &g, F, dst);
+        return;
+    }
+    int *xa = ia, *xb = xa + f->nx, *ya = xb + f->nx, *yb = ya + f->ny, *za = yb + f->ny, *zb = za + f->nz;
+    double *wx = wt, *wy = wx + f->nx, *wz = wy + f->ny;
+    view_axis(f->nx, f->ms_view_nx, F, xa, xb, wx);
+    view_axis(f->ny, f->ms_view_ny, F, ya, yb, wy);
+    view_axis(f->nz, f->ms_view_nz, F, za, zb, wz);
+    for (int z = 0; z < f->nz; z++)
+        for (int y = 0; y < f->ny; y++) {
+            size_t row = (size_t)f->nx * ((size_t)y + (size_t)f->ny * (size_t)z);
+            const double fy = wy[y], fz = wz[z];
+            const float *s00 = src + (size_t)ya[y] * sx + (size_t)za[z] * sxy, *s10 = src + (size_t)yb[y] * sx + (size_t)za[z] * sxy;
+            const float *s01 = src + (size_t)ya[y] * sx + (size_t)zb[z] * sxy, *s11 = src + (size_t)yb[y] * sx + (size_t)zb[z] * sxy;
+            for (int x = 0; x < f->nx; x++) {
+                if (!(f->ms[row + (size_t)x] != 0.0f)) {
+                    dst[row + (size_t)x] = 0.0f;
+                    continue;
+                }
+                const double fx = wx[x];
+                const int a = xa[x], b = xb[x];
+                double v0 = ((double)s00[a] * (1 - fx) + (double)s00[b] * fx) * (1 - fy) +
+                            ((double)s10[a] * (1 - fx) + (double)s10[b] * fx) * fy;
+                double v1 = ((double)s01[a] * (1 - fx) + (double)s01[b] * fx) * (1 - fy) +
+                            ((double)s11[a] * (1 - fx) + (double)s11[b] * fx) * fy;
+                float v = (float)(v0 * (1 - fz) + v1 * fz);
+                dst[row + (size_t)x] = 0.0f + (fabsf(v) < LIGHT_TINY ? 0.0f : v);
+            }
+        }
+    free(ia);
+    free(wt);
+}
+
 void cu_light_field_free(cu_light_field *f) {
     if (!f) return;
+    free(f->ms_view);
+    free(f->ms_view_dir);
+    f->ms_view = NULL;
+    f->ms_view_dir = NULL;
+    f->ms_view_count = 0;
     free(f->direct);
     free(f->ms);
     free(f->ambient);
     free(f->ms_dir);
     f->ms_dir = NULL;
+    free(f->ms_peak);
+    f->ms_peak = NULL;
+    f->ms_peak_g = 0;
     f->direct = NULL;
     f->ms = NULL;
     f->ambient = NULL;

@@ -66,7 +66,24 @@ typedef struct cu_photons_desc {
     int photons;           /* N, 1..CU_PHOTONS_MAX */
     int threads;           /* <= 0: all cores; the result does not depend on it */
     unsigned seed;         /* 0: the fixed default */
+    /* > −1: scatter with the phase function truncated at this cosine, p_c(μ) = min(p(μ), p(cut))
+     * for μ >= cut (renormalised; by rejection from p), the peak above it being carried by the
+     * caller as unscattered light (delta-M by truncation, docs/light.md §10). 0 = off (so is any
+     * value <= −1 or >= 1; a zero desc is off). Ignored without a phase function. */
+    double cut;
+    /* Per-view tallies (docs/light.md §10; 0 views = none): for each unit direction views[k] (from
+     * the cloud toward an observer), the in-scattered radiance of orders 2..M toward it,
+     * (1/V)·Σ w·ℓ·p(dir·views[k])/(4π) per cell (the track-length estimator with the phase
+     * function toward that view, accumulated in float per chunk), written to
+     * view_ms[k·cells + cell]; and the same with p = 1 in view_norm (ms, in the same arithmetic),
+     * so that view_ms/view_norm is the angular factor. At most CU_PHOTONS_MAX_VIEWS. (A collision
+     * estimator, one tally per flight, was measured noisier and no faster: docs/light.md §10.) */
+    const cu_v3 *views;
+    int nviews;
+    float *view_ms, *view_norm;
 } cu_photons_desc;
+
+#define CU_PHOTONS_MAX_VIEWS CU_BAKE_MAX_VIEW_TALLIES
 
 /* ms: one float per cell (overwritten). order_power (optional, M − 1 entries): the power per unit I0
  * scattered in order n = 2..M at [n − 2], so a caller can weight the orders' angular lobes. */

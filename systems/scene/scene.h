@@ -31,6 +31,7 @@
  * CU_PATTERN_MAX_ORDERS, CU_PHOTONS_MAX_ORDERS, CU_PHOTONS_MAX_SIDE and CU_PHOTONS_MAX are these). */
 #define CU_BAKE_MAX_PATTERN_ORDERS 16   /* orders of the reference pattern */
 #define CU_BAKE_MAX_PHOTON_ORDERS 64    /* orders with ms_photons */
+#define CU_BAKE_MAX_VIEW_TALLIES 72     /* ms_phase views: ring views + the under view */
 /* cells a side of the photons' grid at most: 160³ cells of tallies already take about 200 MB */
 #define CU_BAKE_MAX_PHOTON_SIDE 160
 #define CU_BAKE_MAX_PHOTONS 10000000    /* about 64 s of one core per cloud at M = 64 */
@@ -45,7 +46,11 @@ typedef enum cu_texture_format { CU_TEXTURE_LA_RGTC = 0, CU_TEXTURE_BC3 = 1, CU_
 typedef enum cu_absorption_mode { CU_ABSORB_UPSTREAM = 0, CU_ABSORB_EXACT = 1 } cu_absorption_mode;
 /* How the ray caster weights multiply scattered light: isotropic (docs/contract.md §3.4), or its angular shape
  * (Henyey–Greenstein lobes per order, cloud_light's cu_light_ms_phase). */
-typedef enum cu_ms_phase_mode { CU_MS_ISOTROPIC = 0, CU_MS_LOBES = 1, CU_MS_FLUX = 2 } cu_ms_phase_mode;
+typedef enum cu_ms_phase_mode { CU_MS_ISOTROPIC = 0, CU_MS_LOBES = 1, CU_MS_FLUX = 2, CU_MS_VIEWS = 3 } cu_ms_phase_mode;
+/* bake.ms_peak: none (the photons scatter with the phase function itself) or delta-m (its forward
+ * peak carried with the unscattered light, docs/light.md §10) or truncated (the peak above
+ * bake.ms_peak_angle) */
+typedef enum cu_ms_peak_mode { CU_MS_PEAK_NONE = 0, CU_MS_PEAK_DELTA_M = 1, CU_MS_PEAK_TRUNCATED = 2 } cu_ms_peak_mode;
 
 typedef struct cu_phase_desc {
     int model;        /* cu_phase_model; default cornette-shanks */
@@ -70,6 +75,8 @@ typedef struct cu_bake_settings {
     int ms_voxels;        /* 0 = off; else orders 2..M on a coarser grid of about this many cells a side */
     int ms_photons;       /* 0 = the reference pattern; else orders 2..M by tracing this many photons
                              through the cloud (on the ms_voxels grid when set; docs/light.md §9) */
+    int ms_peak;          /* cu_ms_peak_mode: none, delta-m or truncated (need ms_photons; docs/light.md §10) */
+    double ms_peak_angle; /* truncated: the peak's half-angle, degrees (default 20) */
 } cu_bake_settings;
 
 /* The bake rules that span fields (what one field's min/max cannot say: orders past
@@ -81,7 +88,9 @@ typedef struct cu_bake_settings {
  * ms_voxels (cu_bake_settings_problem), cloud_light from the grid it was given. */
 const char *cu_bake_rules_problem(int orders, int ms_photons, bool ms_flux, int photon_side, char *msg, size_t cap);
 /* cu_bake_rules_problem of settings b (photon side: ms_voxels when set and below voxels, else
- * voxels). The scene check and the editor's field edits both use it. */
+ * voxels), then the rules of the per-view tallies and the forward-peak scaling (ms_phase "views"
+ * and ms_peak need ms_photons; views tally at most CU_BAKE_MAX_VIEW_TALLIES; not both). The scene
+ * check and the editor's field edits both use it. */
 const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_t cap);
 
 typedef struct cu_sun_time {

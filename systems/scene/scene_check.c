@@ -167,7 +167,26 @@ const char *cu_bake_rules_problem(int orders, int ms_photons, bool ms_flux, int 
 
 const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_t cap) {
     int side = b->ms_voxels > 0 && b->ms_voxels < b->voxels ? b->ms_voxels : b->voxels;
-    return cu_bake_rules_problem(b->orders, b->ms_photons, b->ms_phase == CU_MS_FLUX, side, msg, cap);
+    const char *key = cu_bake_rules_problem(b->orders, b->ms_photons, b->ms_phase == CU_MS_FLUX, side, msg, cap);
+    if (key) return key;
+    if (b->ms_phase == CU_MS_VIEWS && b->ms_photons == 0) {
+        snprintf(msg, cap, "ms_phase \"views\" needs bake.ms_photons > 0 (the tallies come from the photons)");
+        return "ms_phase";
+    }
+    if (b->ms_phase == CU_MS_VIEWS && b->views + 1 > CU_BAKE_MAX_VIEW_TALLIES) {
+        snprintf(msg, cap, "ms_phase \"views\" tallies every ring view and the under view: at most %d views",
+                 CU_BAKE_MAX_VIEW_TALLIES - 1);
+        return "views";
+    }
+    if (b->ms_phase == CU_MS_VIEWS && b->ms_peak != CU_MS_PEAK_NONE) {
+        snprintf(msg, cap, "ms_peak: the per-view tallies (ms_phase \"views\") keep the whole peak already");
+        return "ms_peak";
+    }
+    if (b->ms_peak != CU_MS_PEAK_NONE && b->ms_photons == 0) {
+        snprintf(msg, cap, "ms_peak needs bake.ms_photons > 0 (the photons carry the scaled medium)");
+        return "ms_peak";
+    }
+    return NULL;
 }
 
 void cu_scene_validate(const cu_doc_check *c, const cu_type *t, void *obj) {

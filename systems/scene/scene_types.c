@@ -32,7 +32,9 @@ static const cu_enum_item texture_formats[] = {
     {"la-rgtc", CU_TEXTURE_LA_RGTC}, {"bc3", CU_TEXTURE_BC3}, {"rgba16f", CU_TEXTURE_RGBA16F}, {NULL, 0}};
 static const cu_enum_item absorption_modes[] = {{"upstream", CU_ABSORB_UPSTREAM}, {"exact", CU_ABSORB_EXACT}, {NULL, 0}};
 static const cu_enum_item ms_phase_modes[] = {
-    {"isotropic", CU_MS_ISOTROPIC}, {"lobes", CU_MS_LOBES}, {"flux", CU_MS_FLUX}, {NULL, 0}};
+    {"isotropic", CU_MS_ISOTROPIC}, {"lobes", CU_MS_LOBES}, {"flux", CU_MS_FLUX}, {"views", CU_MS_VIEWS}, {NULL, 0}};
+static const cu_enum_item ms_peak_modes[] = {
+    {"none", CU_MS_PEAK_NONE}, {"delta-m", CU_MS_PEAK_DELTA_M}, {"truncated", CU_MS_PEAK_TRUNCATED}, {NULL, 0}};
 
 static const cu_field phase_fields[] = {
     CU_FIELD_ENUM(cu_phase_desc, "model", model, phase_models, CU_PHASE_CORNETTE_SHANKS, 0,
@@ -66,14 +68,19 @@ static const cu_field bake_fields[] = {
         "0 = off (docs/contract.md §3.4); else multiple scattering also from up to this radius, on blocks of "
         "voxels"),
     CU_FIELD_ENUM(cu_bake_settings, "ms_phase", ms_phase, ms_phase_modes, CU_MS_ISOTROPIC, CU_FIELD_SKIP_DEFAULT,
-                  "isotropic = the multiple scattering of docs/contract.md §3.4; lobes = its forward-peaked angular "
-                  "shape; flux = its first-order angular shape from the photons' net flux per cell (needs ms_photons)"),
+                  "isotropic = the multiple scattering of docs/contract.md §3.4; lobes = its forward-peaked angular shape; flux = its "
+                  "first-order angular shape from the photons' net flux per cell; views = tallied per baked view with the "
+                  "phase function toward it (both need ms_photons)"),
     CU_FIELD_NUM(cu_bake_settings, "ms_voxels", CU_F_I32, ms_voxels, 1, 0, 0, CU_MAX_VOXELS, "voxels", CU_FIELD_SKIP_DEFAULT,
         "0 = off (docs/contract.md §3.4); else multiple scattering on a coarser grid of this many cells a side "
         "(reaches farther)"),
     CU_FIELD_NUM(cu_bake_settings, "ms_photons", CU_F_I32, ms_photons, 1, 0, 0, CU_BAKE_MAX_PHOTONS, "", CU_FIELD_SKIP_DEFAULT,
-        "0 = the reference pattern (docs/contract.md §3.4); else multiple scattering by tracing this many photons "
-        "through the cloud"),
+        "0 = the reference pattern (docs/contract.md §3.4); else multiple scattering by tracing this many photons through the cloud"),
+    CU_FIELD_ENUM(cu_bake_settings, "ms_peak", ms_peak, ms_peak_modes, CU_MS_PEAK_NONE, CU_FIELD_SKIP_DEFAULT,
+                  "none; delta-m = the phase function's forward peak travels with the unscattered light; truncated = "
+                  "the peak within ms_peak_angle does (need ms_photons)"),
+    CU_FIELD_NUM(cu_bake_settings, "ms_peak_angle", CU_F_F64, ms_peak_angle, 1, 20, 1, 90, "deg", CU_FIELD_SKIP_DEFAULT,
+        "ms_peak truncated: the forward peak's half-angle"),
 };
 CU_TYPE(cu_type_bake, cu_bake_settings, "bake", bake_fields);
 
