@@ -9,6 +9,11 @@
 typedef int (*cu_bench_fn)(int argc, char **argv, bool strict);
 void cu_bench_register(const char *name, const char *summary, cu_bench_fn fn);
 void cu_bench_print_machine(void); /* CPU model, cores, OS: one line */
+/* Helpers every bench shares: qsort order of doubles, the median of v[0..n) (sorts v; the mean
+ * of the two middle values when n is even; NAN when n <= 0), sleeping s seconds of wall time. */
+int cu_bench_cmp_double(const void *a, const void *b);
+double cu_bench_median(double *v, int n);
+void cu_bench_sleep(double s);
 
 #define CU_BENCH(ident, name, summary)                                                 \
     static int ident(int argc, char **argv, bool strict);                              \

@@ -22,11 +22,6 @@
 #include "core/rng.h"
 #include "core/util.h"
 
-static int cmp_double(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return x < y ? -1 : x > y;
-}
-
 CU_BENCH(bench_blend, "blend", "CPU blend + billboard system for 10 .. 100000 clouds (target <= 1 ms at 10000)") {
     double min_time = 0.2;
     int under = CU_UNDER_PAPER;
@@ -87,8 +82,8 @@ CU_BENCH(bench_blend, "blend", "CPU blend + billboard system for 10 .. 100000 cl
             times[samples++] = (cu_wall_seconds() - t0) / reps;
             sink += out[samples % n].weight[0];
         }
-        qsort(times, (size_t)samples, sizeof *times, cmp_double);
-        qsort(cpu, (size_t)samples, sizeof *cpu, cmp_double);
+        qsort(times, (size_t)samples, sizeof *times, cu_bench_cmp_double);
+        qsort(cpu, (size_t)samples, sizeof *cpu, cu_bench_cmp_double);
         double med = times[samples / 2], best = times[0], cpu_med = cpu[samples / 2];
         /* The same clouds through the ECS system. */
         double ecs_med = -1;
@@ -111,7 +106,7 @@ CU_BENCH(bench_blend, "blend", "CPU blend + billboard system for 10 .. 100000 cl
                 for (int f = 0; f < reps; f++) cu_world_progress(w, 1.0 / 60);
                 cpu[es++] = (cu_thread_cpu_seconds() - c0) / reps;
             }
-            qsort(cpu, (size_t)es, sizeof *cpu, cmp_double);
+            qsort(cpu, (size_t)es, sizeof *cpu, cu_bench_cmp_double);
             ecs_med = cpu[es / 2];
         }
         if (w) cu_world_destroy(w);

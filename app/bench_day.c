@@ -39,23 +39,6 @@
 #include "app/clouds.h"
 #endif
 
-static int cmp_double(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return x < y ? -1 : x > y;
-}
-
-static double median(double *v, int n) {
-    if (n <= 0) return NAN;
-    qsort(v, (size_t)n, sizeof *v, cmp_double);
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-static void sleep_s(double s) {
-    if (!(s > 0)) return;
-    struct timespec ts = {(time_t)s, (long)((s - floor(s)) * 1e9)};
-    nanosleep(&ts, NULL);
-}
-
 static void print_load(const char *when) {
     FILE *f = fopen("/proc/loadavg", "r");
     double l1 = 0;
@@ -190,7 +173,7 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
     long lag_n = 0;
     double start = cu_wall_seconds(), t_prev = 0;
     for (int f = 0; f < nf; f++) {
-        sleep_s(start + f / o->fps - cu_wall_seconds()); /* paced by the wall clock */
+        cu_bench_sleep(start + f / o->fps - cu_wall_seconds()); /* paced by the wall clock */
         double t = cu_wall_seconds() - start;
         double sun[3];
         sun_path(s0, o->rate, t, sun);
@@ -246,7 +229,7 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
     }
     double worst = 0;
     for (int i = 0; i < frames; i++) worst = fmax(worst, upd[i]);
-    double med = median(upd, frames);
+    double med = cu_bench_median(upd, frames);
     cu_clouds_stats st = cu_clouds_query_stats(m);
     double mean = lag_n ? lag_sum / (double)lag_n : NAN;
     printf("sun at %.2f°/s for %.1f s of wall time, %d frames paced at %.0f/s (set_sun every frame), relight angle %.2f°, "
@@ -338,7 +321,7 @@ static int gl_frames(const cu_scene *sc, const day_opts *o, bool *met) {
             }
         }
     }
-    double mf = median(fixed, nfix), mm = median(moving, nmov);
+    double mf = cu_bench_median(fixed, nfix), mm = cu_bench_median(moving, nmov);
     bool ok = mm <= 1.35 * mf;
     printf("GL frames at %dx%d (headless), alternating blocks of %d: fixed sun median %.2f ms (%d frames, %.1f clouds "
            "per frame), moving sun (%.2f°/s of wall time, %.1f° in all) median %.2f ms (%d frames, %.1f clouds per "

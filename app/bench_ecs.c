@@ -29,11 +29,6 @@ static void bench_move(cu_iter *it) {
     }
 }
 
-static int cmp_double(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
 CU_BENCH(bench_ecs, "ecs", "iterate 100k entities with two components (target <= 0.5 ms per pass)") {
     int n = 100000, passes = 501;
     bool unaligned = false, pack = false;
@@ -93,7 +88,7 @@ CU_BENCH(bench_ecs, "ecs", "iterate 100k entities with two components (target <=
             if (p[i].y < want * 0.999f || p[i].y > want * 1.001f) wrong++;
         }
     }
-    qsort(ms, (size_t)passes, sizeof *ms, cmp_double);
+    qsort(ms, (size_t)passes, sizeof *ms, cu_bench_cmp_double);
     double med = ms[passes / 2], lo = ms[0], p90 = ms[(int)(passes * 0.9)];
     cu_bench_print_machine();
     printf("ecs: %d entities, 2 components (position += velocity * dt), %d passes through cu_world_progress%s\n", n, passes,

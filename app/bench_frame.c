@@ -71,11 +71,6 @@ static int add_bench_clouds(cu_scene *s) {
     return added;
 }
 
-static int cmp_double(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
 typedef struct frame_times { double median_ms, mean_ms, cpu_ms; } frame_times;
 
 /* Median and mean wall ms of `frames` frames (each ended by glFinish), and the process CPU time per
@@ -97,7 +92,7 @@ static frame_times time_frames(cu_target t, const cu_frame_desc *f, int frames) 
         sum += ms[i];
     }
     o.cpu_ms = (cu_process_cpu_seconds() - c0) * 1000.0 / frames;
-    qsort(ms, (size_t)frames, sizeof *ms, cmp_double);
+    qsort(ms, (size_t)frames, sizeof *ms, cu_bench_cmp_double);
     o.median_ms = ms[frames / 2];
     o.mean_ms = sum / frames;
     free(ms);

@@ -32,23 +32,6 @@
 #include "app/clouds.h"
 #endif
 
-static int cmp_double(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return x < y ? -1 : x > y;
-}
-
-static double median(double *v, int n) {
-    if (n <= 0) return NAN;
-    qsort(v, (size_t)n, sizeof *v, cmp_double);
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-static void sleep_s(double s) {
-    if (!(s > 0)) return;
-    struct timespec ts = {(time_t)s, (long)((s - floor(s)) * 1e9)};
-    nanosleep(&ts, NULL);
-}
-
 /* A scene of n clouds on a grid in front of the camera, bake settings as given. */
 static char *many_clouds_scene(int n, int views, int res, int voxels, int orders) {
     size_t cap = 4096 + (size_t)n * 400;
@@ -134,12 +117,12 @@ static int frames_gl(const cu_scene *sc, int W, int H, int idle_frames, double *
     int ns = 0;
     for (int k = 0; same && k < nb; k++)
         if (busy_clouds[k] >= idle_clouds) same[ns++] = busy[k];
-    *busy_same_ms = ns ? 1e3 * median(same, ns) : NAN;
+    *busy_same_ms = ns ? 1e3 * cu_bench_median(same, ns) : NAN;
     *busy_same_n = ns;
     free(same);
     free(busy_clouds);
-    *busy_ms = 1e3 * median(busy, nb);
-    *idle_ms = 1e3 * median(idle, ni);
+    *busy_ms = 1e3 * cu_bench_median(busy, nb);
+    *idle_ms = 1e3 * cu_bench_median(idle, ni);
     *busy_n = nb;
     *bake_s = t_baked;
     printf("frames on %s\n", cu_gfx_query_renderer());
@@ -178,10 +161,10 @@ static int frames_cpu(const cu_scene *sc, int idle_frames, double *busy_ms, doub
             if (t_baked == 0) t_baked = cu_wall_seconds() - t0;
             idle[ni++] = dt;
         }
-        sleep_s(1.0 / 60 - dt);
+        cu_bench_sleep(1.0 / 60 - dt);
     }
-    *busy_ms = 1e3 * median(busy, nb);
-    *idle_ms = 1e3 * median(idle, ni);
+    *busy_ms = 1e3 * cu_bench_median(busy, nb);
+    *idle_ms = 1e3 * cu_bench_median(idle, ni);
     *busy_n = nb;
     *bake_s = t_baked;
     free(busy);
@@ -279,7 +262,7 @@ static int edit_latency(int voxels, int res, int views, int orders, bool default
                 seen_full = now - te;
                 break;
             }
-            sleep_s(1.0 / 60 - (cu_wall_seconds() - f0));
+            cu_bench_sleep(1.0 / 60 - (cu_wall_seconds() - f0));
         }
         tp[e] = 1e3 * seen_preview;
         ts[e] = 1e3 * seen_screen;
@@ -287,9 +270,9 @@ static int edit_latency(int voxels, int res, int views, int orders, bool default
         printf("  edit %d: preview on screen after %.1f ms, on-screen views at full resolution after %.1f ms, "
                "whole set at full resolution after %.1f ms\n", e + 1, tp[e], ts[e], tf[e]);
     }
-    *prev_ms = median(tp, edits);
-    *screen_ms = median(ts, edits);
-    *full_ms = median(tf, edits);
+    *prev_ms = cu_bench_median(tp, edits);
+    *screen_ms = cu_bench_median(ts, edits);
+    *full_ms = cu_bench_median(tf, edits);
     free(tp);
     free(ts);
     free(tf);

@@ -30,11 +30,6 @@
 #include "ecs/reflect.h"
 #include "scene/scene.h"
 
-static int cmp_double(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
 typedef struct sky_times { double median_ms, cpu_ms, draw_ms; int quads; } sky_times;
 
 /* Median wall ms of `frames` whole frames: the source's frame call (when src) and the draw;
@@ -64,8 +59,8 @@ static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_des
         cpu[i] = (t1 - t0) * 1000.0;
         o.quads = f.cloud_count;
     }
-    qsort(ms, (size_t)frames, sizeof *ms, cmp_double);
-    qsort(cpu, (size_t)frames, sizeof *cpu, cmp_double);
+    qsort(ms, (size_t)frames, sizeof *ms, cu_bench_cmp_double);
+    qsort(cpu, (size_t)frames, sizeof *cpu, cu_bench_cmp_double);
     o.median_ms = ms[frames / 2];
     o.cpu_ms = cpu[frames / 2];
     o.draw_ms = o.median_ms - o.cpu_ms;

@@ -1,7 +1,10 @@
 /* cmd_bench.c — `cumulus bench NAME [--strict] [ARGS]`: runs a registered benchmark. */
+#include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <sys/utsname.h>
+#include <time.h>
 
 #include "app/bench.h"
 #include "app/cli.h"
@@ -13,6 +16,23 @@ static int g_nbench;
 
 void cu_bench_register(const char *name, const char *summary, cu_bench_fn fn) {
     if (g_nbench < 32) g_benches[g_nbench++] = (bench){name, summary, fn};
+}
+
+int cu_bench_cmp_double(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+double cu_bench_median(double *v, int n) {
+    if (n <= 0) return NAN;
+    qsort(v, (size_t)n, sizeof *v, cu_bench_cmp_double);
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+void cu_bench_sleep(double s) {
+    if (!(s > 0)) return;
+    struct timespec ts = {(time_t)s, (long)((s - floor(s)) * 1e9)};
+    nanosleep(&ts, NULL);
 }
 
 void cu_bench_print_machine(void) {
