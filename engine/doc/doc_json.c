@@ -34,10 +34,13 @@ void cu_doc_line_col(const char *text, size_t len, size_t off, int *line, int *c
     *col = c;
 }
 
-/* Strings are skipped so brackets inside them do not count. */
-size_t cu_doc_depth_check(const char *t, size_t len, int max_depth) {
-    int depth = 0;
+/* One pass over the text's brackets, strings skipped so brackets inside them do not count: the
+ * offset of the first bracket deeper than max_depth (SIZE_MAX: none; max_depth < 0: not looked
+ * for), and whether the text ends inside a string or an open array or object (a file cut short). */
+static size_t scan_brackets(const char *t, size_t len, int max_depth, bool *ends_open) {
+    long depth = 0;
     bool in_str = false;
+    size_t deep = SIZE_MAX;
     for (size_t i = 0; i < len; i++) {
         char c = t[i];
         if (in_str) {
@@ -47,30 +50,25 @@ size_t cu_doc_depth_check(const char *t, size_t len, int max_depth) {
         }
         if (c == '"') in_str = true;
         else if (c == '[' || c == '{') {
-            if (++depth > max_depth) return i;
+            if (++depth > max_depth && max_depth >= 0 && deep == SIZE_MAX) {
+                deep = i;
+                if (!ends_open) return deep;
+            }
         } else if (c == ']' || c == '}') {
             depth--;
         }
     }
-    return SIZE_MAX;
+    if (ends_open) *ends_open = in_str || depth > 0;
+    return deep;
 }
+
+size_t cu_doc_depth_check(const char *t, size_t len, int max_depth) { return scan_brackets(t, len, max_depth, NULL); }
 
 /* Whether the text ends inside a string or an open array or object (a file cut short). */
 static bool ends_open(const char *t, size_t len) {
-    long depth = 0;
-    bool in_str = false;
-    for (size_t i = 0; i < len; i++) {
-        char c = t[i];
-        if (in_str) {
-            if (c == '\\') i++;
-            else if (c == '"') in_str = false;
-            continue;
-        }
-        if (c == '"') in_str = true;
-        else if (c == '[' || c == '{') depth++;
-        else if (c == ']' || c == '}') depth--;
-    }
-    return in_str || depth > 0;
+    bool open = false;
+    scan_brackets(t, len, -1, &open);
+    return open;
 }
 
 /* Whether offset off lies directly inside an object, after its '{' or a ',' (where a key must come). */
