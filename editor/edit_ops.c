@@ -560,29 +560,15 @@ bool cu_edoc_ellipsoid_set_field(cu_edoc *d, int i, int k, const char *name, int
  * went through an optional section (a cloud's "bake"/"phase"), and the section's field. */
 static const cu_field *resolve(const cu_type *t, void *obj, const char *path, void **holder, bool **presence,
                                const cu_field **section, void **section_obj) {
-    char buf[256];
-    snprintf(buf, sizeof buf, "%s", path);
-    char *p = buf;
-    *presence = NULL;
-    for (;;) {
-        char *dot = strchr(p, '.');
-        if (dot) *dot = 0;
-        const cu_field *f = cu_reflect_field(t, p);
-        if (!f) return NULL;
-        if (!dot) {
-            *holder = obj;
-            return f;
-        }
-        if (f->type != CU_F_STRUCT) return NULL;
-        if ((f->flags & CU_FIELD_PRESENCE) && f->present_offset && !*presence) {
-            *presence = (bool *)((char *)obj + f->present_offset);
-            *section = f;
-            *section_obj = obj;
-        }
-        obj = cu_reflect_ptr(f, obj);
-        t = f->sub;
-        p = dot + 1;
+    const cu_field *sec = NULL;
+    void *sobj = NULL;
+    const cu_field *f = cu_reflect_path(t, obj, path, holder, &sec, &sobj);
+    *presence = f && sec ? (bool *)((char *)sobj + sec->present_offset) : NULL;
+    if (f && sec) {
+        *section = sec;
+        *section_obj = sobj;
     }
+    return f;
 }
 
 bool cu_edoc_get_field(const cu_edoc *d, int i, const char *path, int elem, double *out) {

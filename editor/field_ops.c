@@ -21,27 +21,6 @@ int cu_edoc_field_of(const cu_edoc *d, int cloud) {
     return d->scene.clouds[cloud].field - 1;
 }
 
-/* Field f of type t at a dotted path ("area.min"), and the object holding it. */
-static const cu_field *field_at(const cu_type *t, void *obj, const char *path, void **holder) {
-    char buf[64];
-    snprintf(buf, sizeof buf, "%s", path);
-    char *p = buf;
-    for (;;) {
-        char *dot = strchr(p, '.');
-        if (dot) *dot = 0;
-        const cu_field *f = cu_reflect_field(t, p);
-        if (!f) return NULL;
-        if (!dot) {
-            *holder = obj;
-            return f;
-        }
-        if (f->type != CU_F_STRUCT) return NULL;
-        obj = cu_reflect_ptr(f, obj);
-        t = f->sub;
-        p = dot + 1;
-    }
-}
-
 /* Re-expand after an edit already made to d->scene; on a refusal put `before` back. Takes before. */
 static bool finish(cu_edoc *d, cu_scene *before, const char *label) {
     int bad, sub;
@@ -66,14 +45,14 @@ static bool snapshot(cu_edoc *d, cu_scene *before) {
 bool cu_edoc_field_set(cu_edoc *d, int k, const char *path, int elem, double value) {
     if (k < 0 || k >= d->scene.field_count) return false;
     void *holder = NULL;
-    const cu_field *f = field_at(&cu_type_cloud_field, &d->scene.fields[k], path, &holder);
+    const cu_field *f = cu_reflect_path(&cu_type_cloud_field, &d->scene.fields[k], path, &holder, NULL, NULL);
     double old;
     if (!f || !cu_reflect_get_number(f, holder, elem, &old)) return false;
     if (!cu_reflect_in_range(f, value) || old == value) return false;
     cu_scene before;
     if (!snapshot(d, &before)) return false;
     /* the snapshot may have moved nothing, but look the field up again to be safe */
-    f = field_at(&cu_type_cloud_field, &d->scene.fields[k], path, &holder);
+    f = cu_reflect_path(&cu_type_cloud_field, &d->scene.fields[k], path, &holder, NULL, NULL);
     cu_reflect_set_number(f, holder, elem, value);
     char label[64];
     snprintf(label, sizeof label, "field %.20s %.24s", d->scene.fields[k].name, path);

@@ -345,24 +345,10 @@ static double step_value(const cu_field *f, double v, int dir) {
     return nv;
 }
 
-static const cu_field *field_of(const cu_type *t, const char *path) {
-    char buf[64];
-    snprintf(buf, sizeof buf, "%s", path);
-    char *p = buf;
-    for (;;) {
-        char *dot = strchr(p, '.');
-        if (dot) *dot = 0;
-        const cu_field *f = cu_reflect_field(t, p);
-        if (!f || !dot) return f;
-        t = f->sub;
-        p = dot + 1;
-    }
-}
-
 static bool apply(const cu_panel_row *r, cu_edoc *d, int dir) {
     switch (r->action) {
     case CU_PA_FIELD: {
-        const cu_field *f = field_of(r->cloud < 0 ? &cu_type_scene : &cu_type_cloud, r->path);
+        const cu_field *f = cu_reflect_path(r->cloud < 0 ? &cu_type_scene : &cu_type_cloud, NULL, r->path, NULL, NULL, NULL);
         double v = 0;
         if (!f) return false;
         if (r->cloud >= 0 && !strncmp(r->path, "bake.", 5) && !d->scene.clouds[r->cloud].has_bake)

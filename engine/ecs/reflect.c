@@ -272,6 +272,32 @@ const cu_field *cu_reflect_field(const cu_type *t, const char *name) {
     return NULL;
 }
 
+const cu_field *cu_reflect_path(const cu_type *t, void *obj, const char *path, void **holder,
+                                const cu_field **section, void **section_obj) {
+    char buf[256];
+    if (!t || !path || strlen(path) >= sizeof buf) return NULL;
+    memcpy(buf, path, strlen(path) + 1);
+    if (section) *section = NULL;
+    for (char *p = buf;;) {
+        char *dot = strchr(p, '.');
+        if (dot) *dot = 0;
+        const cu_field *f = cu_reflect_field(t, p);
+        if (!f) return NULL;
+        if (!dot) {
+            if (holder) *holder = obj;
+            return f;
+        }
+        if (f->type != CU_F_STRUCT) return NULL;
+        if (section && !*section && (f->flags & CU_FIELD_PRESENCE) && f->present_offset) {
+            *section = f;
+            if (section_obj) *section_obj = obj;
+        }
+        if (obj) obj = cu_reflect_ptr(f, obj);
+        t = f->sub;
+        p = dot + 1;
+    }
+}
+
 const char *cu_reflect_enum_name(const cu_enum_item *items, int value) {
     if (!items) return NULL;
     for (; items->name; items++)

@@ -87,6 +87,13 @@ bool cu_reflect_copy(const cu_type *t, void *dst, const void *src);
 bool cu_reflect_equal(const cu_type *t, const void *a, const void *b);
 /* Find a field by name; NULL if absent. */
 const cu_field *cu_reflect_field(const cu_type *t, const char *name);
+/* Resolve a dotted path ("area.min", "bake.views") from type t. obj may be NULL (the field alone);
+ * else *holder (when holder is not NULL) is the object holding the field. section, when not NULL,
+ * gets the first optional section (CU_FIELD_PRESENCE with a presence flag) the path went through,
+ * or NULL, and *section_obj the object holding that section. NULL for an unknown name, a step
+ * through a field that is no struct, or a path of 256 characters or more. */
+const cu_field *cu_reflect_path(const cu_type *t, void *obj, const char *path, void **holder,
+                                const cu_field **section, void **section_obj);
 /* Name of an enum value (NULL if none), value of an enum name (-1 if none). */
 const char *cu_reflect_enum_name(const cu_enum_item *items, int value);
 int cu_reflect_enum_value(const cu_enum_item *items, const char *name);

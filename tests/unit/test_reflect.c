@@ -183,6 +183,28 @@ TEST(reflect, field_lookup_and_numbers) {
     cu_reflect_free(&root_type, &r);
 }
 
+TEST(reflect, dotted_paths_find_the_holder_and_the_section) {
+    root r;
+    cu_reflect_defaults(&root_type, &r);
+    void *holder = NULL, *sobj = NULL;
+    const cu_field *sec = NULL;
+    const cu_field *f = cu_reflect_path(&root_type, &r, "main.pos", &holder, &sec, &sobj);
+    CHECK(f == cu_reflect_field(&node_type, "pos"));
+    CHECK(holder == (void *)&r.main);
+    CHECK(sec == cu_reflect_field(&root_type, "main") && sobj == (void *)&r); /* through an optional section */
+    f = cu_reflect_path(&root_type, &r, "seed", &holder, &sec, &sobj);
+    CHECK(f == cu_reflect_field(&root_type, "seed") && holder == (void *)&r && sec == NULL);
+    CHECK(cu_reflect_path(&root_type, NULL, "main.pos", NULL, NULL, NULL) == cu_reflect_field(&node_type, "pos"));
+    CHECK(cu_reflect_path(&root_type, &r, "main.nope", &holder, NULL, NULL) == NULL);
+    CHECK(cu_reflect_path(&root_type, &r, "seed.x", &holder, NULL, NULL) == NULL); /* through a number */
+    CHECK(cu_reflect_path(&root_type, &r, "", &holder, NULL, NULL) == NULL);
+    char longp[300];
+    memset(longp, 'a', sizeof longp - 1);
+    longp[sizeof longp - 1] = 0;
+    CHECK(cu_reflect_path(&root_type, &r, longp, &holder, NULL, NULL) == NULL);
+    cu_reflect_free(&root_type, &r);
+}
+
 TEST(reflect, enum_names) {
     CHECK_STR(cu_reflect_enum_name(colour_items, 5), "blue");
     CHECK(cu_reflect_enum_name(colour_items, 2) == NULL);
