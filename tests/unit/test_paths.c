@@ -144,6 +144,14 @@ TEST(paths_cli, play_refuses_hostile_scripts_unless_allowed) {
     CHECK_EQ_INT(run(a, &err), 2);
     snprintf(want, sizeof want, "%s:2:11: \"scene\": ../../../../etc/passwd: path leaves the script's folder", h);
     CHECK_MSG(err && strstr(err, want), "stderr: %s", err ? err : "");
+#ifndef CUMULUS_HAVE_GL
+    /* A build without a renderer refuses the hostile name first (above), then any playthrough. */
+    snprintf(a, sizeof a, "--allow-any-path play %s --out %s", h, tmp("hostile_play_out"));
+    CHECK_EQ_INT(run(a, &err), 3);
+    CHECK_MSG(err && strstr(err, "no renderer") && !strstr(err, "path leaves"), "stderr: %s", err ? err : "");
+    free(err);
+    return;
+#endif
     /* With the flag the name is used: /etc/passwd is then read as a scene, which it is not. */
     snprintf(a, sizeof a, "--allow-any-path play %s --out %s", h, tmp("hostile_play_out"));
     CHECK_EQ_INT(run(a, &err), 2);
