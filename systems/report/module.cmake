@@ -2,6 +2,7 @@
 # and the numerical stability matrix (tests/stability).
 add_library(cu_report STATIC
   systems/report/report_metrics.c
+  systems/report/report_light.c
   systems/report/report_plot.c
   systems/report/report_sweep.c)
 cu_module_include(cu_report systems/report)

@@ -86,4 +86,53 @@ cu_status cu_report_run(const cu_report_desc *d, cu_error *err);
 /* The sweeps it writes (NULL-terminated), for checks. */
 extern const char *const cu_report_sweeps[];
 
+/* ---- the light-model sweep (report_light.c, docs/accuracy.md "Light models") -------------------
+ * Each light model against the path tracer from eight directions around the sun (cu_report_light_views:
+ * the angle between the line of sight and the direction to the sun, and from below), on the
+ * scene's cloud, the single cloud and it three times thicker, each with Cornette–Shanks 0.85,
+ * Henyey–Greenstein 0.85 and isotropic scattering. Writes DIR/light_sweep.csv, .json, .md, .svg. */
+#define CU_REPORT_LIGHT_VIEWS 8
+#define CU_REPORT_LIGHT_MAX_MODELS 16
+extern const char *const cu_report_light_views[CU_REPORT_LIGHT_VIEWS];
+
+typedef struct cu_report_light_desc {
+    const cu_cloud_desc *scene_cloud;  /* the scene's cloud (cases "<name>-PHASE", "<name>5-PHASE": at β = 5/m) */
+    const cu_cloud_desc *single_cloud; /* the single cloud (cases "single-PHASE", "thick-PHASE": 3× its β) */
+    const cu_sun *sun;                 /* its direction (irradiance 1 and no ambient light are used) */
+    const char *out_dir;
+    bool quick;                        /* cases single-iso, single-hg; models paper, flux, views; 48x36 px, 32 spp */
+    const char *models;                /* comma list (paper, flux, deltam, views, truncN); NULL: the mode's */
+    const char *cases;                 /* comma list of CLOUD-PHASE (PHASE cs, hg, iso); NULL: the mode's (9 in full) */
+    const char *views;                 /* comma list of cu_report_light_views; NULL: all eight */
+    int width;                         /* image width (height 3/4 of it); 0: 48 quick, 96 full */
+    int ref_spp;                       /* 0: 32 quick, 64 full */
+    int ref_voxels;                    /* the reference's grid; 0: 100 (the bake's) */
+    int bake_resolution;               /* the ring view timed for bake_s; 0: 64 quick, 256 full */
+    int threads;                       /* <= 0: all cores */
+    bool progress;                     /* a line per case and model on stderr */
+    unsigned long long seed;           /* the path tracer's; 0 = 1 */
+    bool generic_loop;
+} cu_report_light_desc;
+
+typedef struct cu_report_light_row {
+    char cloud[CU_NAME_MAX + 2], phase[4], view[8], model[16];
+    double ref_mean, bake_mean, ratio, abslog, block_rmse, ref_noise, net_rmse;
+    bool met;                          /* abslog <= 0.08 and net_rmse <= 0.15 */
+    int pixels, blocks;
+    double light_s, ring_view_s, bake_s, view_s; /* wall seconds */
+} cu_report_light_row;
+
+typedef struct cu_report_light_result {
+    cu_report_light_row *rows;         /* case by case, model by model, view by view */
+    int nrows, nmodels;
+    char models[CU_REPORT_LIGHT_MAX_MODELS][16];
+    int met[CU_REPORT_LIGHT_MAX_MODELS];    /* views within both targets, per model */
+    bool front[CU_REPORT_LIGHT_MAX_MODELS]; /* on the Pareto front of mean |log| against mean bake_s */
+} cu_report_light_result;
+
+/* Runs the sweep and writes its files. Returns 0, CU_EXIT_INPUT (bad list: err names the flag,
+ * --models, --cases, --views or --resolution) or CU_EXIT_IO. */
+cu_status cu_report_light_run(const cu_report_light_desc *d, cu_report_light_result *res, cu_error *err);
+void cu_report_light_result_free(cu_report_light_result *res);
+
 #endif
