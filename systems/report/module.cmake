@@ -19,3 +19,13 @@ if(CUMULUS_TESTS)
   set_tests_properties(test_report_quick PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>" TIMEOUT 120)
   set_tests_properties(test_report_quick PROPERTIES SKIP_RETURN_CODE ${CU_TEST_SKIP_STATUS})
 endif()
+# The light-model sweep (`cumulus report --light-sweep`, docs/accuracy.md "Light models"): in process
+# (structure, 1 vs 2 threads, known cases, bad lists) and, as test_report_light_quick, the CLI's --quick.
+cu_add_test(test_report_light SOURCES tests/unit/test_report_light.c
+  LIBS cu_report cu_scene PkgConfig::CJSON TIMEOUT 120)
+if(CUMULUS_TESTS)
+  add_dependencies(test_report_light cumulus)
+  add_test(NAME test_report_light_quick COMMAND test_report_light quick_cli WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
+  set_tests_properties(test_report_light_quick PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>" TIMEOUT 120)
+  set_tests_properties(test_report_light_quick PROPERTIES SKIP_RETURN_CODE ${CU_TEST_SKIP_STATUS})
+endif()

@@ -100,7 +100,7 @@ typedef struct cu_report_light_desc {
     const cu_cloud_desc *single_cloud; /* the single cloud (cases "single-PHASE", "thick-PHASE": 3× its β) */
     const cu_sun *sun;                 /* its direction (irradiance 1 and no ambient light are used) */
     const char *out_dir;
-    bool quick;                        /* cases single-iso, single-hg; models paper, flux, views; 48x36 px, 32 spp */
+    bool quick;                        /* cases single-iso, single-hg, <name>-cs; models paper, flux, views; 64x48 px, 32 spp */
     const char *models;                /* comma list (paper, flux, deltam, views, truncN); NULL: the mode's */
     const char *cases;                 /* comma list of CLOUD-PHASE (PHASE cs, hg, iso); NULL: the mode's (9 in full) */
     const char *views;                 /* comma list of cu_report_light_views; NULL: all eight */

@@ -297,7 +297,7 @@ static cu_status setup(run *r, const cu_report_light_desc *d, cu_error *err) {
         cu_error_set(err, CU_EXIT_INPUT, "report: light sweep: the scene's cloud, the single cloud, the sun and --out are needed");
         return CU_EXIT_INPUT;
     }
-    r->w = d->width > 0 ? d->width : (d->quick ? 48 : 96);
+    r->w = d->width > 0 ? d->width : (d->quick ? 64 : 96);
     r->h = r->w * 3 / 4;
     if (r->w % 4 || r->h < 4) {
         cu_error_set(err, CU_EXIT_INPUT, "--resolution: %d: the light sweep's images need a width divisible by 4 (height 3/4 of it)", r->w);
@@ -325,10 +325,11 @@ static cu_status setup(run *r, const cu_report_light_desc *d, cu_error *err) {
         return CU_EXIT_INPUT;
     }
     r->nmodels = n;
-    char quick_cases[2][16], full_cases[9][CU_NAME_MAX + 8];
+    char quick_cases[3][CU_NAME_MAX + 8], full_cases[9][CU_NAME_MAX + 8];
     const char *sc = d->scene_cloud->name;
     snprintf(quick_cases[0], sizeof quick_cases[0], "single-iso");
     snprintf(quick_cases[1], sizeof quick_cases[1], "single-hg");
+    snprintf(quick_cases[2], sizeof quick_cases[2], "%s-cs", sc);
     static const char *const clouds[3] = {NULL, "single", "thick"}, *const phases[3] = {"cs", "hg", "iso"};
     for (int c = 0; c < 3; c++)
         for (int p = 0; p < 3; p++) snprintf(full_cases[3 * c + p], sizeof full_cases[0], "%s-%s", c ? clouds[c] : sc, phases[p]);
@@ -346,7 +347,7 @@ static cu_status setup(run *r, const cu_report_light_desc *d, cu_error *err) {
         }
         r->ncases = n;
     } else {
-        r->ncases = d->quick ? 2 : 9;
+        r->ncases = d->quick ? 3 : 9;
         for (int i = 0; i < r->ncases; i++) case_make(d, d->quick ? quick_cases[i] : full_cases[i], &r->cases[i]);
     }
     if (d->views && *d->views) {
