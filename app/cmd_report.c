@@ -36,6 +36,8 @@ static int light_sweep(const cu_scene *s, int cloud, const char *single_path, co
     }
     cu_report_light_desc d = *base;
     d.scene_cloud = &s->clouds[cloud];
+    d.scene_clouds = s->clouds;
+    d.scene_cloud_count = s->cloud_count;
     d.single_cloud = &single.clouds[0];
     d.sun = &s->sun;
     cu_report_light_result res;

@@ -96,7 +96,9 @@ extern const char *const cu_report_sweeps[];
 extern const char *const cu_report_light_views[CU_REPORT_LIGHT_VIEWS];
 
 typedef struct cu_report_light_desc {
-    const cu_cloud_desc *scene_cloud;  /* the scene's cloud (cases "<name>-PHASE", "<name>5-PHASE": at β = 5/m) */
+    const cu_cloud_desc *scene_cloud;  /* the scene's cloud of the default cases ("<name>-PHASE"; "<name>5-PHASE": at β = 5/m) */
+    const cu_cloud_desc *scene_clouds; /* the scene's clouds: any of them may be named in cases (may be NULL) */
+    int scene_cloud_count;
     const cu_cloud_desc *single_cloud; /* the single cloud (cases "single-PHASE", "thick-PHASE": 3× its β) */
     const cu_sun *sun;                 /* its direction (irradiance 1 and no ambient light are used) */
     const char *out_dir;

@@ -6,8 +6,9 @@
  * Views, by the angle between the eye's line of sight and the direction toward the sun: 0°
  * (looking toward the sun: the sun behind the cloud), 30°, 60°, 90°, 120°, 150°, 180° (the sun
  * behind the eye), in the vertical plane through the sun, on the horizontal side s × up; and from
- * straight below. The eyes are `distance` from the cloud centre, which is put at (0, 1500, 0);
- * every camera looks at the centre with a 40° vertical field of view.
+ * straight below. The eyes are 3000 m from the scene's cloud's centre, 2500 m from the single
+ * cloud's (another cloud of the scene: 3000 m × its bounding radius over the scene cloud's), which
+ * is put at (0, 1500, 0); every camera looks at the centre with a 40° vertical field of view.
  * Clouds: the scene's cloud (the embedded scene's cloud 0, `castle`), the single cloud
  * (assets/scenes/single_cloud.json), the single cloud with three times its β ("thick"), and the
  * scene's cloud at β = 5/m ("<name>5", the stiff case; only when asked for). Phase functions:
@@ -122,7 +123,8 @@ static bool phase_make(const char *name, cu_phase_desc *ph) {
     return true;
 }
 
-/* "CLOUD-PHASE": CLOUD the scene cloud's name, single, thick or <name>5. */
+/* "CLOUD-PHASE": CLOUD the name of one of the scene's clouds, single, thick or <name>5 (the
+ * scene's cloud d->scene_cloud at β = 5/m). */
 static bool case_make(const cu_report_light_desc *d, const char *spec, lcase *k) {
     memset(k, 0, sizeof *k);
     const char *dash = strrchr(spec, '-');
@@ -133,10 +135,19 @@ static bool case_make(const cu_report_light_desc *d, const char *spec, lcase *k)
     snprintf(k->phase, sizeof k->phase, "%s", dash + 1);
     char stiff[CU_NAME_MAX + 2];
     snprintf(stiff, sizeof stiff, "%s5", d->scene_cloud->name);
-    if (!strcmp(k->cloud, d->scene_cloud->name) || !strcmp(k->cloud, stiff)) {
+    const cu_cloud_desc *named = NULL;
+    for (int i = 0; i < d->scene_cloud_count && !named; i++)
+        if (!strcmp(k->cloud, d->scene_clouds[i].name)) named = &d->scene_clouds[i];
+    if (!named && !strcmp(k->cloud, d->scene_cloud->name)) named = d->scene_cloud;
+    if (named) { /* framed as the scene's cloud is: 3000 m for it, in proportion to the bounding radius for the others */
+        k->c = *named;
+        k->dist = 3000;
+        if (named != d->scene_cloud && strcmp(named->name, d->scene_cloud->name))
+            k->dist = 3000 * fmax(cu_cloud_bounding_radius(named), 1.0) / fmax(cu_cloud_bounding_radius(d->scene_cloud), 1.0);
+    } else if (!strcmp(k->cloud, stiff)) {
         k->c = *d->scene_cloud;
         k->dist = 3000;
-        if (!strcmp(k->cloud, stiff)) k->c.extinction = 5.0;
+        k->c.extinction = 5.0;
     } else if (!strcmp(k->cloud, "single") || !strcmp(k->cloud, "thick")) {
         k->c = *d->single_cloud;
         k->dist = 2500;
@@ -337,8 +348,8 @@ static cu_status setup(run *r, const cu_report_light_desc *d, cu_error *err) {
         n = split(d->cases, items, MAX_CASES);
         for (int i = 0; i < n; i++)
             if (!case_make(d, items[i], &r->cases[i])) {
-                cu_error_set(err, CU_EXIT_INPUT, "--cases: %s: not a case (CLOUD-PHASE, CLOUD %s, single, thick or %s5, PHASE cs, hg or iso)",
-                             items[i], sc, sc);
+                cu_error_set(err, CU_EXIT_INPUT, "--cases: %s: not a case (CLOUD-PHASE, CLOUD a cloud of the scene, single, thick or %s5, PHASE cs, hg or iso)",
+                             items[i], sc);
                 return CU_EXIT_INPUT;
             }
         if (n <= 0) {
