@@ -322,17 +322,16 @@ static cu_status setup(run *r, const cu_report_light_desc *d, cu_error *err) {
     r->sun.ambient[0] = r->sun.ambient[1] = 0;
     char items[MAX_CASES > MAX_MODELS ? MAX_CASES : MAX_MODELS][32];
     const char *ml = d->models && *d->models ? d->models : (d->quick ? "paper,flux,views" : "paper,flux,deltam,views");
-    int n = split(ml, items, MAX_MODELS);
+    int n = split(ml, items, MAX_MODELS), bad = -1;
     cu_phase_desc cs = {.model = CU_PHASE_CORNETTE_SHANKS, .g = 0.85};
-    for (int i = 0; i < n; i++) {
-        if (!model_make(items[i], &cs, &r->models[i])) n = -1 - i;
-        for (int j = 0; n >= 0 && j < i; j++)
-            if (!strcmp(items[i], items[j])) n = -1 - i;
-        if (n < 0) break;
+    for (int i = 0; i < n && bad < 0; i++) {
+        if (!model_make(items[i], &cs, &r->models[i])) bad = i;
+        for (int j = 0; bad < 0 && j < i; j++)
+            if (!strcmp(items[i], items[j])) bad = i;
     }
-    if (n <= 0) {
+    if (n <= 0 || bad >= 0) {
         cu_error_set(err, CU_EXIT_INPUT, "--models: %s: a comma list of paper, flux, deltam, views, truncN (N in 1..89 degrees), each once%s%s",
-                     ml, n < 0 && n != -1 ? "; not known: " : "", n < -1 ? items[-1 - n] : "");
+                     ml, bad >= 0 ? "; not this one: " : "", bad >= 0 ? items[bad] : "");
         return CU_EXIT_INPUT;
     }
     r->nmodels = n;
