@@ -708,7 +708,7 @@ static cu_status write_outputs(const run *r, cu_report_light_result *res, cu_err
     if (!st) {
         cu_report_series ser[MAX_MODELS];
         double px[MAX_MODELS][MAX_CASES], py[MAX_MODELS][MAX_CASES];
-        char lab[MAX_MODELS][MAX_CASES][40];
+        char lab[MAX_MODELS][MAX_CASES][CU_NAME_MAX + 8];
         const char *labp[MAX_MODELS][MAX_CASES];
         for (int m = 0; m < r->nmodels; m++) {
             for (int k = 0; k < r->ncases; k++) {
