@@ -704,27 +704,19 @@ static cu_status write_outputs(const run *r, cu_report_light_result *res, cu_err
         st = bwrite(&b, dir, "light_sweep.md", err);
     }
 
-    /* The plot: per model one point per case (its mean |log| against its bake time) */
+    /* The plot: per model its mean |log| over every view against its mean bake time (the front of
+     * the per-model table) */
     if (!st) {
         cu_report_series ser[MAX_MODELS];
-        double px[MAX_MODELS][MAX_CASES], py[MAX_MODELS][MAX_CASES];
-        char lab[MAX_MODELS][MAX_CASES][CU_NAME_MAX + 8];
-        const char *labp[MAX_MODELS][MAX_CASES];
+        const char *labp[MAX_MODELS];
         for (int m = 0; m < r->nmodels; m++) {
-            for (int k = 0; k < r->ncases; k++) {
-                msum s;
-                summarise(res, r->models[m].name, r->cases[k].cloud, r->cases[k].phase, NULL, &s);
-                px[m][k] = s.mean_bake_s;
-                py[m][k] = s.mean_abslog;
-                snprintf(lab[m][k], sizeof lab[m][k], "%s-%s", r->cases[k].cloud, r->cases[k].phase);
-                labp[m][k] = lab[m][k];
-            }
-            ser[m] = (cu_report_series){.name = r->models[m].name, .x = px[m], .y = py[m], .labels = labp[m], .n = r->ncases};
+            labp[m] = r->models[m].name;
+            ser[m] = (cu_report_series){.name = r->models[m].name, .x = &xs[m], .y = &ys[m], .labels = &labp[m], .n = 1};
         }
         char path[1100];
         cu_path_join(path, sizeof path, dir, "light_sweep.svg");
-        st = cu_report_plot_svg(path, "light models: mean |log(bake/reference)| over the views of each case, vs bake time",
-                                "bake time of the cloud (s, wall)", "mean |log| radiance ratio", ser, r->nmodels, err);
+        st = cu_report_plot_svg(path, "light models: error vs bake time", "bake time of the cloud (s, wall)",
+                                "mean |log(bake/reference)|", ser, r->nmodels, err);
     }
     return st;
 }
