@@ -332,6 +332,7 @@ typedef struct gpu_slot {
     cu_view_key key;
     uint32_t tex;       /* 0 = free slot */
     uint64_t bytes, tick, pin_frame;
+    int first;          /* the first mip level the texture holds (cu_gpu_cache_trim) */
 } gpu_slot;
 
 struct cu_gpu_cache {
@@ -490,6 +491,7 @@ uint32_t cu_gpu_cache_upload(cu_gpu_cache *c, cu_view_key key, const cu_image *i
         if (was_pinned) c->st.pinned_bytes = c->st.pinned_bytes - s->bytes + bytes;
         s->bytes = bytes;
         s->tex = tex;
+        s->first = 0;
         s->tick = ++c->tick;
         c->st.swaps++;
         c->st.uploads++;
@@ -518,7 +520,7 @@ uint32_t cu_gpu_cache_upload(cu_gpu_cache *c, cu_view_key key, const cu_image *i
             return 0;
         }
         gpu_slot *s = &c->slots[slot];
-        *s = (gpu_slot){key, tex, bytes, ++c->tick, 0};
+        *s = (gpu_slot){key, tex, bytes, ++c->tick, 0, 0};
         c->st.bytes += bytes;
         c->st.count++;
         c->st.uploads++;
@@ -554,3 +556,58 @@ int cu_gpu_cache_evict_hash(cu_gpu_cache *c, uint64_t hash) {
 }
 
 cu_gpu_cache_stats cu_gpu_cache_query_stats(cu_gpu_cache *c) { return c->st; }
+
+uint32_t cu_gpu_cache_trim(cu_gpu_cache *c, cu_view_key key, int first) {
+    int slot = km_find(&c->index, key);
+    if (slot < 0) return 0;
+    gpu_slot *s = &c->slots[slot];
+    if (first < 0 || first == s->first || !c->desc.remake) return s->tex;
+    bool pinned = gpu_pinned(c, s);
+    uint64_t bytes = 0;
+    if (first < s->first && !pinned) {
+        /* bringing levels back to an unpinned entry: only with room (the remake tells the size,
+         * so it is made first and dropped when it does not fit) */
+        uint32_t tex = c->desc.remake(c->desc.user, s->tex, first, &bytes);
+        if (!tex) return s->tex;
+        uint64_t need = bytes > s->bytes ? bytes - s->bytes : 0, evictable = 0;
+        for (int i = 0; i < c->nslots; i++)
+            if (c->slots[i].tex && i != slot && !gpu_pinned(c, &c->slots[i])) evictable += c->slots[i].bytes;
+        if (c->st.bytes - evictable + need > c->desc.budget_bytes) {
+            c->desc.release(c->desc.user, tex);
+            c->st.refused++;
+            return s->tex;
+        }
+        gpu_make_room(c, need, slot);
+        s = &c->slots[slot];
+        c->desc.release(c->desc.user, s->tex);
+        c->st.bytes = c->st.bytes - s->bytes + bytes;
+        s->tex = tex;
+    } else {
+        uint32_t tex = c->desc.remake(c->desc.user, s->tex, first, &bytes);
+        if (!tex) return s->tex;
+        uint64_t need = bytes > s->bytes ? bytes - s->bytes : 0;
+        if (need) gpu_make_room(c, need, slot); /* pinned: what cannot go stays (over budget) */
+        s = &c->slots[slot];
+        c->desc.release(c->desc.user, s->tex);
+        c->st.bytes = c->st.bytes - s->bytes + bytes;
+        if (pinned) c->st.pinned_bytes = c->st.pinned_bytes - s->bytes + bytes;
+        s->tex = tex;
+    }
+    if (first > s->first) c->st.trims++;
+    else c->st.grows++;
+    s->bytes = bytes;
+    s->first = first;
+    s->tick = ++c->tick;
+    if (c->st.bytes > c->desc.budget_bytes) c->st.over_budget++;
+    return s->tex;
+}
+
+int cu_gpu_cache_first(cu_gpu_cache *c, cu_view_key key) {
+    int slot = km_find(&c->index, key);
+    return slot < 0 ? -1 : c->slots[slot].first;
+}
+
+uint64_t cu_gpu_cache_bytes(cu_gpu_cache *c, cu_view_key key) {
+    int slot = km_find(&c->index, key);
+    return slot < 0 ? 0 : c->slots[slot].bytes;
+}

@@ -96,10 +96,14 @@ typedef struct cu_gpu_cache_desc {
     cu_gpu_release_fn release; /* required */
     cu_gpu_evicted_fn evicted; /* optional; NULL: the cache emits a "texture-evicted" event itself */
     void *user;
+    /* optional, mip trimming (cu_gpu_cache_trim): texture tex remade with only its levels
+     * first.. (first 0: every level), its exact bytes in *bytes; 0 = it cannot be (tex stays) */
+    uint32_t (*remake)(void *user, uint32_t tex, int first, uint64_t *bytes);
 } cu_gpu_cache_desc;
 
 typedef struct cu_gpu_cache_stats {
     uint64_t hits, misses, uploads, swaps, evictions, refused, failed, over_budget;
+    uint64_t trims, grows; /* cu_gpu_cache_trim calls that dropped / brought back levels */
     uint64_t bytes, pinned_bytes, budget_bytes;
     int count, pinned;
 } cu_gpu_cache_stats;
@@ -127,6 +131,17 @@ bool cu_gpu_cache_evict(cu_gpu_cache *c, cu_view_key key);
 /* Release every texture of a hash; returns how many. */
 int cu_gpu_cache_evict_hash(cu_gpu_cache *c, uint64_t hash);
 bool cu_gpu_cache_is_pinned(cu_gpu_cache *c, cu_view_key key);
+/* Mip trimming (docs/sky_scale.md §2): keep only levels first.. of key's texture (desc.remake
+ * makes the new one, the old one is released; the bytes counted become the new texture's exact
+ * bytes). A trim to fewer levels always fits; bringing levels back is a pinned upload when key is
+ * pinned (it goes through over the budget, counted in over_budget) and otherwise needs room (LRU
+ * unpinned entries are evicted; refused when they would not make it). Returns the texture now
+ * resident (the old one when nothing changed or it could not be remade), 0 when key is not. */
+uint32_t cu_gpu_cache_trim(cu_gpu_cache *c, cu_view_key key, int first);
+/* The first level key's texture holds (0 after an upload), -1 when it is not resident. */
+int cu_gpu_cache_first(cu_gpu_cache *c, cu_view_key key);
+/* key's counted bytes, 0 when it is not resident. */
+uint64_t cu_gpu_cache_bytes(cu_gpu_cache *c, cu_view_key key);
 cu_gpu_cache_stats cu_gpu_cache_query_stats(cu_gpu_cache *c);
 
 #endif

@@ -257,6 +257,78 @@ TEST(gpu_cache, budget_counts_compact_bytes_exactly) {
     cu_image_free(&one);
 }
 
+/* Mip trimming (docs/sky_scale.md §2): a remake of a 256² la-rgtc layer keeping levels first..;
+ * the bytes counted are exactly those levels', a trim always fits, bringing levels back to an
+ * unpinned entry needs room (refused otherwise: the trimmed texture stays), to a pinned one it
+ * goes through over the budget. */
+static uint32_t fake_remake(void *user, uint32_t tex, int first, uint64_t *bytes) {
+    (void)tex;
+    fake_gpu *g = user;
+    *bytes = cu_texenc_bytes(CU_TEXENC_LA_RGTC, 256, 256, first);
+    g->live++;
+    return ++g->next;
+}
+
+TEST(gpu_cache, trim_counts_the_levels_kept) {
+    fake_gpu g = {0};
+    const uint64_t full = cu_texenc_bytes(CU_TEXENC_LA_RGTC, 256, 256, 0);
+    const uint64_t from2 = cu_texenc_bytes(CU_TEXENC_LA_RGTC, 256, 256, 2);
+    CHECK_EQ_INT(from2, 16 * (256 + 64 + 16 + 4 + 1 + 1 + 1)); /* 64², 32², ... 1×1 in 4×4 blocks */
+    cu_gpu_cache *c = cu_gpu_cache_make(&(cu_gpu_cache_desc){.budget_bytes = 2 * full, .upload = fake_upload,
+        .release = fake_release, .user = &g, .bytes = compact_bytes, .remake = fake_remake});
+    cu_image img = make_img(256, 256, 0.25f);
+    uint32_t t0 = cu_gpu_cache_upload(c, K(5, 0, 0), &img);
+    CHECK(t0 != 0 && cu_gpu_cache_upload(c, K(5, 1, 0), &img) != 0);
+    CHECK_EQ_INT(cu_gpu_cache_first(c, K(5, 0, 0)), 0);
+    CHECK_EQ_INT(cu_gpu_cache_first(c, K(5, 9, 0)), -1);
+    uint32_t t1 = cu_gpu_cache_trim(c, K(5, 0, 0), 2);
+    CHECK(t1 != 0 && t1 != t0);
+    CHECK_EQ_INT(cu_gpu_cache_find(c, K(5, 0, 0)), t1);
+    CHECK_EQ_INT(cu_gpu_cache_first(c, K(5, 0, 0)), 2);
+    CHECK_EQ_INT(cu_gpu_cache_bytes(c, K(5, 0, 0)), from2);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).bytes, full + from2);
+    CHECK_EQ_INT(g.live, 2); /* the old texture was released */
+    CHECK_EQ_INT(cu_gpu_cache_trim(c, K(5, 0, 0), 2), t1); /* nothing to do */
+    /* a third full layer fits next to the trimmed one only after evicting: fill the budget */
+    CHECK(cu_gpu_cache_upload(c, K(5, 2, 0), &(cu_image){64, 64, img.rgba}) != 0);
+    uint64_t before = cu_gpu_cache_query_stats(c).bytes;
+    /* unpinned, no room without evicting: K(5,1) and K(5,2) are older, so they go */
+    uint32_t t2 = cu_gpu_cache_trim(c, K(5, 0, 0), 0);
+    CHECK(t2 != 0 && t2 != t1);
+    CHECK_EQ_INT(cu_gpu_cache_first(c, K(5, 0, 0)), 0);
+    CHECK(cu_gpu_cache_query_stats(c).bytes <= 2 * full);
+    CHECK(cu_gpu_cache_query_stats(c).evictions >= 1);
+    CHECK(before > 0);
+    /* pinned: levels come back even over the budget */
+    cu_gpu_cache_trim(c, K(5, 0, 0), 3);
+    cu_gpu_cache_begin_frame(c);
+    cu_gpu_cache_pin(c, K(5, 0, 0));
+    for (int v = 1; v < 3; v++) {
+        cu_gpu_cache_pin(c, K(5, v, 0));
+        cu_gpu_cache_upload(c, K(5, v, 0), &img);
+    }
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).bytes, 2 * full + cu_texenc_bytes(CU_TEXENC_LA_RGTC, 256, 256, 3));
+    cu_gpu_cache_trim(c, K(5, 0, 0), 0);
+    CHECK_EQ_INT(cu_gpu_cache_first(c, K(5, 0, 0)), 0);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).bytes, 3 * full);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).pinned_bytes, 3 * full);
+    CHECK(cu_gpu_cache_query_stats(c).over_budget >= 1);
+    /* unpinned and nothing evictable: refused, the trimmed texture stays */
+    cu_gpu_cache_begin_frame(c);
+    cu_gpu_cache_pin(c, K(5, 1, 0));
+    cu_gpu_cache_pin(c, K(5, 2, 0));
+    uint32_t t3 = cu_gpu_cache_trim(c, K(5, 0, 0), 4);
+    uint64_t refused = cu_gpu_cache_query_stats(c).refused;
+    CHECK_EQ_INT(cu_gpu_cache_trim(c, K(5, 0, 0), 0), t3);
+    CHECK_EQ_INT(cu_gpu_cache_first(c, K(5, 0, 0)), 4);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).refused, refused + 1);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).trims, 3);
+    CHECK_EQ_INT(cu_gpu_cache_query_stats(c).grows, 2);
+    cu_gpu_cache_destroy(c);
+    CHECK_EQ_INT(g.live, 0);
+    cu_image_free(&img);
+}
+
 TEST(gpu_cache, evicted_hook_and_single_evict) {
     fake_gpu g = {0};
     void *user[1] = {&g};
