@@ -126,6 +126,10 @@ cu_texture cu_gfx_texture_make_encoded(const cu_texenc *e, int first);
 bool cu_gfx_texture_update(cu_texture t, const void *data);
 void cu_gfx_texture_destroy(cu_texture t); /* invalidates the handle; a queued upload is dropped */
 cu_res_state cu_gfx_texture_state(cu_texture t);
+/* Upload t's queued pixels now instead of at the next cu_gfx_frame_begin (counted in this frame's
+ * upload bytes): a texture that replaces one on show (a trimmed layer, docs/sky_scale.md §2) is
+ * drawable at once. Returns whether t is valid afterwards. */
+bool cu_gfx_texture_flush(cu_texture t);
 size_t cu_gfx_texture_bytes(cu_texture t); /* upload size, 0 for an invalid handle */
 
 /* ---- shaders: NAME.vert + NAME.frag from ASSETS/shaders; `#include "x.glsl"` lines are expanded ---- */

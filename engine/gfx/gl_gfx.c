@@ -451,6 +451,18 @@ static void upload(tex_slot *t) {
     }
 }
 
+bool cu_gfx_texture_flush(cu_texture h) {
+    int s = TEX_SLOT(h.id);
+    if (s < 0 || !g.live) return false;
+    tex_slot *t = &g.tex[s];
+    if (t->pending) {
+        upload(t);
+        g.stats.frame_upload_bytes += t->bytes;
+        g.stats.frame_uploads++;
+    }
+    return t->state == CU_RES_VALID;
+}
+
 void cu_gfx_frame_begin(void) {
     if (!g.live) return;
     g.stats.frame++;

@@ -38,6 +38,7 @@ typedef struct cu_view_slot {
     cu_job job;       /* the relight job in flight for this slot (busy), to supersede while queued */
     uint64_t prev_res_frame; /* cu_clouds_quads call that resolved the fading layer */
     uint32_t prev_tex;
+    int tex_w, tex_h; /* size of the stored image (its layer's level 0; mip trimming) */
 } cu_view_slot;
 
 /* One scene cloud's baked views. Slots 0..n-1 ring views, n the under view, n+1 the sun
@@ -82,6 +83,13 @@ typedef struct cu_view_set {
     uint64_t dispatch_entity;  /* cu_entity id the dispatch last baked it for (its Blend, centre) */
     uint64_t quad_frame;       /* cu_clouds_quads call that last drew it */
     bool quad_partial;         /* ... and whether one of its quads drew a preview or a substitute */
+    /* mip trimming (docs/sky_scale.md §2): metres of the quad per pixel over the quad's size, at
+     * least, for its nearest quad of this frame (mip_r, frame mip_frame), and the ratio its layers
+     * are trimmed for (mip_ratio; mip_known false: none yet, every level kept) */
+    double mip_r, mip_ratio, mip_win_min;
+    int mip_win_n;             /* frames in the current window of larger ratios (hysteresis) */
+    uint64_t mip_frame;
+    bool mip_known, mip_dirty; /* dirty: a layer was stored since the last trim pass */
 } cu_view_set;
 
 struct cu_clouds {
@@ -142,6 +150,11 @@ struct cu_clouds {
     uint64_t gpu_max_bytes;    /* most bytes resident after an upload */
     bool gbounded;             /* a finite budget (d.gpu_budget_bytes): ring images are kept on
                                   the CPU so evicted layers can be uploaded again */
+    /* mip trimming (docs/sky_scale.md §2): the frame's height in pixels (cu_clouds_set_frame_height),
+     * tan of half the vertical fov and the largest angle off the view axis of the last
+     * cu_clouds_set_view; trimming needs all three and gpu.layer_remake */
+    int view_h;
+    double tan_half, theta_max;
     /* shadows */
     bool has_ground;
     cu_heightfield hf;
@@ -202,6 +215,13 @@ void cu_clouds_slot_store(cu_clouds *m, cu_view_set *vs, int k, cu_image *img);
 void cu_clouds_slot_store_relit(cu_clouds *m, cu_view_set *vs, int k, cu_image *img, cu_v3 lit);
 /* End slot k's cross-fade: the old layer is released. */
 void cu_clouds_slot_fade_end(cu_clouds *m, cu_view_set *vs, int k);
+/* Mip trimming (docs/sky_scale.md §2): whether it is on for this frame; the set's ratio for the
+ * frame (mip_r of its nearest quad) → its trimmed ratio, with hysteresis, and every resident layer
+ * of the set remade to the levels that ratio samples. */
+bool cu_clouds_trim_on(const cu_clouds *m);
+void cu_clouds_trim_set(cu_clouds *m, cu_view_set *vs);
+/* The first level slot k keeps at ratio r (0: every level). */
+int cu_clouds_trim_first(const cu_view_slot *sl, double r);
 
 /* cloud_bake_jobs.c */
 /* The job key of set vs's current generation (cu_jobs_cancel_key). */

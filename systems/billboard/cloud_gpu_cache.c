@@ -6,6 +6,7 @@
  * the slot shows (a full-resolution image replaces the preview under the same key). Under a finite
  * budget the CPU copy of every layer is kept, so an evicted layer is uploaded again from it.
  */
+#include <math.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -36,6 +37,11 @@ static void cache_release(void *user, uint32_t id) {
     if (m->d.gpu.destroy) m->d.gpu.destroy(m->d.gpu.user, id);
 }
 
+static uint32_t cache_remake(void *user, uint32_t tex, int first, uint64_t *bytes) {
+    cu_clouds *m = user;
+    return m->d.gpu.layer_remake(m->d.gpu.user, tex, first, bytes);
+}
+
 static void cache_evicted(void *user, cu_view_key key, uint64_t bytes) {
     cu_clouds *m = user;
     m->stats.evictions++;
@@ -54,13 +60,71 @@ bool cu_clouds_gpu_cache_make(cu_clouds *m) {
         .budget_bytes = m->gbounded ? m->d.gpu_budget_bytes : UINT64_MAX / 4,
         .bytes_per_texel = 11, /* RGBA16F (8) + mip chain (a third), rounded up */
         .bytes = m->d.gpu.layer_bytes ? cache_bytes : NULL,
-        .upload = cache_upload, .release = cache_release, .evicted = cache_evicted, .user = m});
+        .upload = cache_upload, .release = cache_release, .evicted = cache_evicted, .user = m,
+        .remake = m->d.gpu.layer_remake ? cache_remake : NULL});
     return m->gcache != NULL;
 }
 
 static void gpu_note_peak(cu_clouds *m) {
     uint64_t b = cu_gpu_cache_query_stats(m->gcache).bytes;
     if (b > m->gpu_max_bytes) m->gpu_max_bytes = b;
+}
+
+/* ---- mip trimming (docs/sky_scale.md §2) ----
+ * A quad's texels per pixel are at least r · w for a layer of w texels (cloud_quads.c: r is the
+ * metres of the quad under one pixel, at least, over the quad's side). A trilinear fetch there
+ * reads levels floor(log2(r·w)) and up, so a layer keeps levels floor(log2(r·w)) − 1 .. (one level
+ * finer than needed: the GPU's own level selection may round or approximate ρ below the exact
+ * value), and only as far as level 0 of the trimmed texture is an exact halving of its size (so
+ * the GPU's level of detail there is exactly the full texture's minus first). */
+bool cu_clouds_trim_on(const cu_clouds *m) {
+    return m->gcache && m->d.gpu.layer_remake && !m->d.keep_all_mips && m->cull && m->view_h > 0 && m->tan_half > 0;
+}
+
+int cu_clouds_trim_first(const cu_view_slot *sl, double r) {
+    int w = sl->tex_w, h = sl->tex_h;
+    if (!(r > 0) || w <= 0 || h <= 0) return 0;
+    double lod = log2(r * (double)(w > h ? w : h));
+    if (!(lod >= 2)) return 0;
+    int first = lod > 30 ? 30 : (int)floor(lod) - 1;
+    int k = 0;
+    while (k < first && ((w >> k) & 1) == 0 && ((h >> k) & 1) == 0 && (w >> (k + 1)) > 0 && (h >> (k + 1)) > 0) k++;
+    return k;
+}
+
+/* Remake slot k's resident layer for ratio r (nothing when it is not resident). */
+static void trim_slot(cu_clouds *m, cu_view_set *vs, int k, double r) {
+    int want = cu_clouds_trim_first(&vs->slots[k], r);
+    for (int par = 0; par < 2; par++) { /* the shown layer and, while it fades out, the old one */
+        cu_view_key key = cu_clouds_layer_key_parity(vs, k, par);
+        int cur = cu_gpu_cache_first(m->gcache, key);
+        if (cur >= 0 && want != cur) cu_gpu_cache_trim(m->gcache, key, want);
+    }
+}
+
+void cu_clouds_trim_set(cu_clouds *m, cu_view_set *vs) {
+    double r = vs->mip_r;
+    bool changed = false;
+    if (!vs->mip_known || r < vs->mip_ratio) {
+        /* first seen, or nearer than it is trimmed for: finer levels come back now */
+        vs->mip_ratio = vs->mip_known ? r : r / sqrt(2.0);
+        vs->mip_known = true;
+        vs->mip_win_n = 0;
+        changed = true;
+    } else {
+        vs->mip_win_min = vs->mip_win_n == 0 ? r : fmin(vs->mip_win_min, r);
+        int frames = m->d.trim_frames > 0 ? m->d.trim_frames : 30;
+        if (++vs->mip_win_n >= frames) {
+            /* farther for a whole window: trim for its nearest, half a level short of it */
+            double t = vs->mip_win_min / sqrt(2.0);
+            if (t > vs->mip_ratio) vs->mip_ratio = t, changed = true;
+            vs->mip_win_n = 0;
+        }
+    }
+    if (!changed && !vs->mip_dirty) return;
+    vs->mip_dirty = false;
+    for (int k = 0; k <= vs->n; k++)
+        if (vs->slots[k].state == SLOT_READY) trim_slot(m, vs, k, vs->mip_ratio);
 }
 
 /* The texture of slot k for this frame (cu_clouds_quads call qf): pinned, found, or uploaded again
@@ -82,6 +146,10 @@ uint32_t cu_clouds_layer_tex(cu_clouds *m, cu_view_set *vs, int k, uint64_t qf, 
     uint32_t id = cu_gpu_cache_find(m->gcache, key);
     if (!id && sl->img.rgba) {
         id = cu_gpu_cache_upload(m->gcache, key, &sl->img);
+        if (id && vs->mip_known && cu_clouds_trim_on(m)) { /* evicted and back: as trimmed as the set */
+            int want = cu_clouds_trim_first(sl, vs->mip_ratio);
+            if (want > 0) id = cu_gpu_cache_trim(m->gcache, key, want);
+        }
         if (id) {
             if (sl->uploaded) {
                 m->stats.reuploads++;
@@ -103,6 +171,9 @@ void cu_clouds_slot_store(cu_clouds *m, cu_view_set *vs, int k, cu_image *img) {
     cu_view_slot *sl = &vs->slots[k];
     cu_image_free(&sl->img);
     bool layer = k <= vs->n; /* ring views and the under view are drawn */
+    sl->tex_w = img->width;
+    sl->tex_h = img->height;
+    if (layer) vs->mip_dirty = true; /* trimmed like the set's other layers at the next quads */
     sl->uploaded = false;
     sl->res_frame = 0; /* resolved again at the next quads */
     if (layer && m->gcache) {
@@ -175,6 +246,23 @@ cu_clouds_gpu_stats cu_clouds_query_gpu(const cu_clouds *m) {
     r.evictions = s.evictions;
     r.reuploads = m->stats.reuploads;
     r.over_budget = s.over_budget;
+    r.trims = s.trims;
+    r.grows = s.grows;
+    r.full_bytes = r.bytes;
+    if (m->d.gpu.layer_bytes)
+        for (int i = 0; i < m->set_count; i++) {
+            const cu_view_set *vs = &m->sets[i];
+            for (int k = 0; vs->slots && k <= vs->n; k++)
+                for (int par = 0; par < 2; par++) {
+                    cu_view_key key = cu_clouds_layer_key_parity(vs, k, par);
+                    int first = cu_gpu_cache_first(m->gcache, key);
+                    if (first > 0) {
+                        const cu_view_slot *sl = &vs->slots[k];
+                        cu_image dims = {.width = sl->tex_w, .height = sl->tex_h};
+                        r.full_bytes += m->d.gpu.layer_bytes(m->d.gpu.user, &dims) - cu_gpu_cache_bytes(m->gcache, key);
+                    }
+                }
+        }
     return r;
 }
 

@@ -202,10 +202,14 @@ void cu_clouds_set_view(cu_clouds *m, cu_v3 eye, cu_v3 look, double fov_deg, dou
     if (!(fov_deg > 0 && fov_deg < 180) || !(aspect > 0) || !isfinite(aspect)) return;
     double t = tan(0.5 * fov_deg * CU_DEG), half = atan(t * sqrt(1 + aspect * aspect));
     if (!(half < 0.5 * CU_PI)) return;
+    m->tan_half = t;
+    m->theta_max = half;
     m->cull = true;
     m->cone_cos = cos(half);
     m->cone_sin = sin(half);
 }
+
+void cu_clouds_set_frame_height(cu_clouds *m, int pixels) { m->view_h = pixels > 0 ? pixels : 0; }
 
 cu_entity cu_clouds_spawn_one(cu_clouds *m, int i, const double center[3]) {
     if (i < 0 || i >= m->set_count) return (cu_entity){0};

@@ -114,6 +114,53 @@ static void radix_far_first(struct quad_item *a, struct quad_item *tmp, int n) {
     memcpy(tmp, a, (size_t)n * sizeof *a);
 }
 
+/* Mip trimming (docs/sky_scale.md §2): the metres of the quad under one pixel, at least, over the
+ * quad's side (so a layer of w texels has at least r·w texels per pixel). A pixel at angle θ off the
+ * view axis spans at least cos²θ / f radians along either screen axis (f = the focal length in
+ * pixels, H / 2 / tan(fov/2)), and a span perpendicular to the ray at distance d covers at least
+ * its own length on any plane it meets; d is at least the distance to the quad's centre less its
+ * half diagonal, θ at most the centre's angle plus the quad's angular radius, capped by the
+ * frame's corner. 0 when the eye is within the quad's reach. */
+static double quad_ratio(const cu_clouds *m, const cu_billboard_c *q) {
+    cu_v3 axis = cu_v3_sub(m->look, m->eye);
+    double al = cu_v3_len(axis), hs = q->half_size * sqrt(2.0);
+    cu_v3 rel = cu_v3_sub(cu_v3_make(q->center[0], q->center[1], q->center[2]), m->eye);
+    double dist = cu_v3_len(rel), dmin = dist - hs;
+    if (!(dmin > 0) || !(al > 0) || !(q->half_size > 0)) return 0;
+    double c = cu_v3_dot(rel, axis) / (dist * al);
+    double th = acos(c > 1 ? 1 : c < -1 ? -1 : c) + asin(hs / dist < 1 ? hs / dist : 1);
+    if (th > m->theta_max) th = m->theta_max;
+    double f = 0.5 * m->view_h / m->tan_half, ct = cos(th);
+    return dmin * ct * ct / f / (2.0 * q->half_size);
+}
+
+/* Each drawn set's ratio this frame (its nearest quad), then its layers trimmed for it; with
+ * trimming off, every trimmed layer gets its levels back. */
+static void trim_frame(cu_clouds *m, int n, uint64_t qf) {
+    if (!cu_clouds_trim_on(m)) {
+        for (int i = 0; i < m->set_count; i++)
+            if (m->sets[i].mip_known) {
+                m->sets[i].mip_known = false;
+                m->sets[i].mip_r = 0;
+                m->sets[i].mip_ratio = 0;
+                m->sets[i].mip_dirty = true;
+                for (int k = 0; k <= m->sets[i].n; k++) {
+                    cu_view_key key = cu_clouds_layer_key(&m->sets[i], k);
+                    if (cu_gpu_cache_first(m->gcache, key) > 0) cu_gpu_cache_trim(m->gcache, key, 0);
+                }
+            }
+        return;
+    }
+    for (int j = 0; j < n; j++) {
+        cu_view_set *vs = &m->sets[m->items[j].vs - m->sets];
+        double r = quad_ratio(m, m->items[j].q);
+        if (vs->mip_frame != qf) vs->mip_frame = qf, vs->mip_r = r;
+        else if (r < vs->mip_r) vs->mip_r = r;
+    }
+    for (int i = 0; i < m->set_count; i++)
+        if (m->sets[i].mip_frame == qf) cu_clouds_trim_set(m, &m->sets[i]);
+}
+
 int cu_clouds_quads(cu_clouds *m, const cu_cloud_quad **out) {
     int n = 0;
     int total = cu_component_count(m->world, m->c.views);
@@ -146,7 +193,10 @@ int cu_clouds_quads(cu_clouds *m, const cu_cloud_quad **out) {
          * evicts a layer another quad of this frame uses; then make them resident (a neighbour
          * evicted earlier is uploaded again now, a frame before the camera reaches it) */
         cu_gpu_cache_begin_frame(m->gcache);
-        for (int pass = 0; pass < 2; pass++)
+        for (int pass = 0; pass < 2; pass++) {
+            /* after the pins (levels that come back to a layer this frame draws go through as a
+             * pinned upload) and before any texture is resolved: trimmed for this frame */
+            if (pass == 1 && m->d.gpu.layer_remake) trim_frame(m, n, qf);
             for (int j = 0; j < n; j++) {
                 cu_view_set *vs = &m->sets[m->items[j].vs - m->sets];
                 int f = m->items[j].b->view[0];
@@ -159,6 +209,7 @@ int cu_clouds_quads(cu_clouds *m, const cu_cloud_quad **out) {
                 if (pass == 0) pin_slot(m, vs, vs->n, qf);
                 else cu_clouds_layer_tex(m, vs, vs->n, qf, &ready);
             }
+        }
     }
     int nout = 0;
     for (int j = 0; j < n; j++) {

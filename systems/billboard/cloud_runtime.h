@@ -129,6 +129,10 @@ typedef struct cu_clouds_gpu {
     /* optional: the GPU bytes of the texture layer_make makes of img (the budget counts them);
      * NULL: RGBA16F with mips, w·h·11 */
     uint64_t (*layer_bytes)(void *user, const cu_image *img);
+    /* optional, mip trimming (docs/sky_scale.md §2): layer `id` made again with only its levels
+     * first.. (first 0: all of them), drawable at once, its exact bytes in *bytes; the module then
+     * destroys id. 0: it cannot be (id stays). NULL: layers keep every level. */
+    uint32_t (*layer_remake)(void *user, uint32_t id, int first, uint64_t *bytes);
 } cu_clouds_gpu;
 
 enum { CU_CLOUDS_SHADOWS_SCENE = 0, CU_CLOUDS_SHADOWS_PHYSICAL, CU_CLOUDS_SHADOWS_PAPER, CU_CLOUDS_SHADOWS_OFF };
@@ -174,6 +178,13 @@ typedef struct cu_clouds_desc {
      * lighting's sun is more than relight_angle degrees from the true sun (0 = 1°). */
     double fade_time;
     double relight_angle;
+    /* mip trimming (docs/sky_scale.md §2; needs gpu.layer_remake, a view with a fov and the frame's
+     * height, cu_clouds_set_frame_height): each cloud's layers keep only the mip levels its nearest
+     * quad can sample, one level finer for safety; levels come back in the very cu_clouds_quads
+     * call whose quads need them, and are dropped only after trim_frames calls (0 = 30) in which
+     * no quad needed them, half a level past the boundary (hysteresis). keep_all_mips: off. */
+    bool keep_all_mips;
+    int trim_frames;
 } cu_clouds_desc;
 
 typedef struct cu_clouds cu_clouds;
@@ -206,6 +217,9 @@ void cu_clouds_set_observer(cu_clouds *m, cu_v3 eye, cu_v3 look);
  * bounding sphere lies wholly outside the view's cone are culled (Blend.visible = 0, no quad, no
  * blend computed). fov_deg <= 0: no culling. */
 void cu_clouds_set_view(cu_clouds *m, cu_v3 eye, cu_v3 look, double fov_deg, double aspect);
+/* The height in pixels of the frames drawn (mip trimming, cu_clouds_desc.keep_all_mips: a frame
+ * taller than this may sample trimmed levels); 0 (the default): unknown, every level is kept. */
+void cu_clouds_set_frame_height(cu_clouds *m, int pixels);
 
 /* Load a bake folder written by cu_bake_scene / `cumulus bake` into the view cache of every
  * cloud whose manifest hash matches. Returns 0, CU_EXIT_INPUT (malformed manifest) or CU_EXIT_IO. */
@@ -305,6 +319,8 @@ typedef struct cu_clouds_gpu_stats {
     uint64_t bytes, pinned_bytes, budget_bytes, max_bytes; /* max_bytes: most resident after any quads call */
     int resident, pinned;
     uint64_t uploads, evictions, reuploads, over_budget;
+    uint64_t trims, grows;  /* layers remade with fewer / more mip levels (docs/sky_scale.md §2) */
+    uint64_t full_bytes;    /* what the resident layers would hold with every level */
 } cu_clouds_gpu_stats;
 cu_clouds_gpu_stats cu_clouds_query_gpu(const cu_clouds *m);
 /* Generation and timing of scene cloud i's set (tests, bench, editor): t_edit = cu_wall_seconds() of its

@@ -2,6 +2,7 @@
 #include "billboard_gl/cloud_gpu_gl.h"
 
 #include <stdlib.h>
+#include <string.h>
 
 #include "assets/disk_cache.h"
 
@@ -54,6 +55,47 @@ static cu_status encode_cached(cu_clouds_gl_layers *cfg, const cu_image *src, in
     return 0;
 }
 
+/* ---- the encoded layers kept for trimming: texture id → cu_texenc (a short array; a layer's copy
+ * leaves with its texture) ---- */
+struct cu_clouds_gl_kept {
+    uint32_t id;
+    cu_texenc e;
+};
+
+static int kept_find(const cu_clouds_gl_layers *cfg, uint32_t id) {
+    for (int i = 0; i < cfg->kept_count; i++)
+        if (cfg->kept[i].id == id) return i;
+    return -1;
+}
+
+/* Takes e (zeroed) into the copies kept under id; false (e untouched) when out of memory. */
+static bool kept_add(cu_clouds_gl_layers *cfg, uint32_t id, cu_texenc *e) {
+    if (cfg->kept_count == cfg->kept_cap) {
+        int cap = cfg->kept_cap ? 2 * cfg->kept_cap : 64;
+        struct cu_clouds_gl_kept *n = realloc(cfg->kept, (size_t)cap * sizeof *n);
+        if (!n) return false;
+        cfg->kept = n;
+        cfg->kept_cap = cap;
+    }
+    cfg->kept[cfg->kept_count++] = (struct cu_clouds_gl_kept){id, *e};
+    cfg->kept_bytes += e->bytes;
+    memset(e, 0, sizeof *e);
+    return true;
+}
+
+static void kept_drop(cu_clouds_gl_layers *cfg, uint32_t id) {
+    int i = kept_find(cfg, id);
+    if (i < 0) return;
+    cfg->kept_bytes -= cfg->kept[i].e.bytes;
+    cu_texenc_free(&cfg->kept[i].e);
+    cfg->kept[i] = cfg->kept[--cfg->kept_count];
+    if (cfg->kept_count == 0) { /* the module's last layer went: nothing left to free later */
+        free(cfg->kept);
+        cfg->kept = NULL;
+        cfg->kept_cap = 0;
+    }
+}
+
 /* The layer as texture_format (0: RGBA16F), as baked (per unit I0). */
 static uint32_t make_layer(cu_clouds_gl_layers *cfg, int texture_format, const cu_image *img) {
     int f = cu_clouds_texenc_format(texture_format);
@@ -61,8 +103,27 @@ static uint32_t make_layer(cu_clouds_gl_layers *cfg, int texture_format, const c
     uint32_t id = 0;
     cu_texenc e;
     if (encode_cached(cfg, img, f, &e) == 0) id = cu_gfx_texture_make_encoded(&e, 0).id;
+    if (id && cfg && cfg->trim) kept_add(cfg, id, &e);
     cu_texenc_free(&e);
     return id;
+}
+
+/* Layer `id` again with levels first.. only, from its kept encoded copy, uploaded now (it
+ * replaces the one on show in the same frame); 0 when there is no copy or it cannot be made. */
+static uint32_t gpu_layer_remake(void *user, uint32_t id, int first, uint64_t *bytes) {
+    cu_clouds_gl_layers *cfg = user;
+    int i = cfg ? kept_find(cfg, id) : -1;
+    if (i < 0 || first < 0 || first >= cfg->kept[i].e.levels) return 0;
+    const cu_texenc *e = &cfg->kept[i].e;
+    cu_texture t = cu_gfx_texture_make_encoded(e, first);
+    if (!t.id) return 0;
+    if (!cu_gfx_texture_flush(t)) {
+        cu_gfx_texture_destroy(t);
+        return 0;
+    }
+    *bytes = cu_texenc_bytes(e->format, e->width, e->height, first);
+    cfg->kept[i].id = t.id; /* the copy follows the new texture; the old one is destroyed next */
+    return t.id;
 }
 
 static uint32_t gpu_layer(void *user, const cu_image *img) {
@@ -95,6 +156,11 @@ static void gpu_destroy(void *user, uint32_t id) {
     cu_gfx_texture_destroy((cu_texture){id});
 }
 
+static void gpu_layer_destroy(void *user, uint32_t id) {
+    kept_drop(user, id);
+    cu_gfx_texture_destroy((cu_texture){id});
+}
+
 /* A layer is drawn once engine/gfx has uploaded it (cu_gfx_frame_begin, under its byte budget). */
 static bool gpu_layer_ready(void *user, uint32_t id) {
     (void)user;
@@ -102,10 +168,10 @@ static bool gpu_layer_ready(void *user, uint32_t id) {
 }
 
 cu_clouds_gpu cu_clouds_gpu_gl(void) {
-    return (cu_clouds_gpu){gpu_layer, gpu_shadow, gpu_shadow_update, gpu_destroy, NULL, gpu_layer_ready, NULL};
+    return (cu_clouds_gpu){gpu_layer, gpu_shadow, gpu_shadow_update, gpu_destroy, NULL, gpu_layer_ready, NULL, NULL};
 }
 
 cu_clouds_gpu cu_clouds_gpu_gl_layers(const cu_clouds_gl_layers *cfg) {
-    return (cu_clouds_gpu){gpu_layer_fmt, gpu_shadow, gpu_shadow_update, gpu_destroy, (void *)cfg, gpu_layer_ready,
-                           gpu_layer_bytes};
+    return (cu_clouds_gpu){gpu_layer_fmt, gpu_shadow, gpu_shadow_update, gpu_layer_destroy, (void *)cfg,
+                           gpu_layer_ready, gpu_layer_bytes, gpu_layer_remake};
 }

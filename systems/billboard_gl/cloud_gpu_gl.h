@@ -21,6 +21,14 @@ typedef struct cu_clouds_gl_layers {
     int format;                  /* cu_texture_format */
     struct cu_disk_cache *cache; /* optional: encoded layers (assets/disk_cache.h) */
     uint64_t encoded, cache_hits; /* layers encoded here, layers taken from the cache */
+    /* mip trimming (docs/sky_scale.md §2): keep every compact layer's encoded levels on the CPU
+     * (kept_bytes), so that the module can remake its texture with only the coarser levels a
+     * distant cloud samples and bring the finer ones back when it comes near (layer_remake).
+     * A kept copy goes with its texture. RGBA16F layers are never trimmed. */
+    bool trim;
+    struct cu_clouds_gl_kept *kept; /* internal: texture id → encoded layer */
+    int kept_count, kept_cap;
+    uint64_t kept_bytes;
 } cu_clouds_gl_layers;
 cu_clouds_gpu cu_clouds_gpu_gl_layers(const cu_clouds_gl_layers *cfg);
 /* The texenc format (core/texenc.h) of a cu_texture_format; 0 for RGBA16F. */

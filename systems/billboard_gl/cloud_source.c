@@ -69,6 +69,7 @@ typedef struct source_state {
     char (*plan_names)[CU_NAME_MAX]; /* the planned scene's cloud names (plan.cloud_count) */
     uint64_t reloads_seen;     /* module stats.reloads handled (the scene watcher's) */
     uint64_t remakes;     /* modules made again by module_remake (a new module may reuse the old address) */
+    int frame_height;     /* mip trimming: the frames' height (cu_clouds_set_frame_height) */
 } source_state;
 
 static void module_teardown(source_state *s) {
@@ -160,6 +161,7 @@ static cu_status module_build(source_state *s, cu_error *err) {
     cu_clouds_desc cd = s->base;
     cd.scene = &s->scene;
     s->layers.format = s->scene.runtime.texture_format;
+    s->layers.trim = !cd.keep_all_mips;
     cd.gpu = cu_clouds_gpu_gl_layers(&s->layers);
     cd.plan = s->has_plan ? &s->plan : NULL;
     s->m = s->w ? cu_clouds_import(s->w, &cd) : NULL;
@@ -263,6 +265,8 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
     cd->shadows = d->shadows;
     cd->gpu_budget_bytes = d->gpu_budget_bytes;
     cd->generic_loop = d->generic_loop;
+    cd->keep_all_mips = d->keep_all_mips;
+    s->frame_height = d->frame_height > 0 ? d->frame_height : 720;
     snprintf(s->assets_dir, sizeof s->assets_dir, "%s", d->paths.assets_dir ? d->paths.assets_dir : "");
     cd->paths = (cu_path_policy){.assets_dir = s->assets_dir, .contained = d->paths.contained};
     s->async = d->async;
@@ -407,6 +411,7 @@ static int source_frame(void *user, const cu_view_desc *v, const cu_cloud_quad *
     }
     /* cull to the view's cone; the target's aspect is not in the view desc: 2.4 covers 21:9 */
     cu_clouds_set_view(s->m, cu_v3_from(v->eye), cu_v3_from(v->look), v->fov > 0 ? v->fov : 60, 2.4);
+    cu_clouds_set_frame_height(s->m, s->frame_height);
     cu_world_progress(s->w, dt);
     cu_jobs_dowork(0, 0.002);
     return cu_clouds_quads(s->m, quads);

@@ -57,6 +57,11 @@ typedef struct cu_clouds_source_desc {
     bool generic_loop;      /* cu_clouds_desc.generic_loop (its bakes and those of cache_dir) */
     cu_path_policy paths;   /* cu_clouds_desc.paths, for the manifests of bake_dir and cache_dir
                              * (copied; zero: any name) */
+    /* mip trimming (docs/sky_scale.md §2): the height in pixels of the tallest frame drawn (0 =
+     * 720, the plan's frame; a taller frame may sample a distant cloud's trimmed levels);
+     * keep_all_mips: no trimming (cu_clouds_desc.keep_all_mips) */
+    int frame_height;
+    bool keep_all_mips;
 } cu_clouds_source_desc;
 
 /* The make of the source (d NULL: every setting 0). The state is released by the source's destroy. */

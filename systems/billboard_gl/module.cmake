@@ -9,4 +9,6 @@ if(CUMULUS_GL)
   target_link_libraries(cu_billboard_gl PUBLIC cu_billboard cu_frame cu_plan cu_scene cu_core PRIVATE cu_gfx)
   cu_add_test(test_runtime_gpu SOURCES tests/unit/test_runtime_gpu.c LIBS cu_billboard_gl PkgConfig::CJSON
               LABELS gfx TIMEOUT 600)
+  cu_add_test(test_runtime_gpu_trim SOURCES tests/unit/test_mip_trim.c LIBS cu_billboard_gl cu_gfx
+              LABELS gfx TIMEOUT 300)
 endif()
