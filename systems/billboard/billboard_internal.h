@@ -155,6 +155,10 @@ struct cu_clouds {
      * cu_clouds_set_view; trimming needs all three and gpu.layer_remake */
     int view_h;
     double tan_half, theta_max;
+    /* what a worker prepared for the image being stored now (gpu.layer_prepare): the next
+     * layer upload from that image takes it (cu_clouds_slot_store_prepared) */
+    void *next_prepared;
+    const cu_image *next_prepared_img;
     /* shadows */
     bool has_ground;
     cu_heightfield hf;
@@ -213,6 +217,9 @@ void cu_clouds_slot_store(cu_clouds *m, cu_view_set *vs, int k, cu_image *img);
 /* The same for a relit image of a slot already shown: the old layer stays and fades out over
  * m->fade_time (cu_clouds_quads draws both); lit = the new image's sun. */
 void cu_clouds_slot_store_relit(cu_clouds *m, cu_view_set *vs, int k, cu_image *img, cu_v3 lit);
+/* The same two with what a worker prepared for img (gpu.layer_prepare; taken, may be NULL). */
+void cu_clouds_slot_store_prepared(cu_clouds *m, cu_view_set *vs, int k, cu_image *img, void *prepared);
+void cu_clouds_slot_store_relit_prepared(cu_clouds *m, cu_view_set *vs, int k, cu_image *img, cu_v3 lit, void *prepared);
 /* End slot k's cross-fade: the old layer is released. */
 void cu_clouds_slot_fade_end(cu_clouds *m, cu_view_set *vs, int k);
 /* Mip trimming (docs/sky_scale.md §2): whether it is on for this frame; the set's ratio for the

@@ -34,6 +34,7 @@ typedef struct bake_job {
     cu_sun sun;
     int threads;
     bool generic_loop;
+    cu_clouds_gpu gpu;     /* layer_prepare runs here (docs/sky_scale.md §1: encoding off the main thread) */
     cu_cloud_volume *cv;   /* the set's volume (view jobs; kept alive by cv_users / retired) */
     cu_bake_view view;
     cu_bake_shadow_map sm;
@@ -43,6 +44,7 @@ typedef struct bake_job {
     cu_cloud_volume *cv_out;
     cu_image img;
     cu_image pimg[3];
+    void *prep, *pprep[3]; /* gpu.layer_prepare of img / pimg (NULL: none) */
 } bake_job;
 
 uint64_t cu_clouds_set_key(const cu_clouds *m, const cu_view_set *vs) {
@@ -69,6 +71,8 @@ static cu_status job_run(cu_job_ctx *ctx, void *data) {
             st = cu_volume_render(&cv.volume, &j->pview[i].camera, cv.irradiance, j->threads, &j->pimg[i], NULL, &ctx->err);
         }
         cu_cloud_volume_unload(&cv);
+        for (int i = 0; i < j->pcount && !st && j->gpu.layer_prepare; i++)
+            j->pprep[i] = j->gpu.layer_prepare(j->gpu.user, &j->pimg[i]);
         return st;
     }
     if (j->slot == -3) {
@@ -94,7 +98,9 @@ static cu_status job_run(cu_job_ctx *ctx, void *data) {
         return cu_volume_render_transmittance(&j->cv->volume, cu_v3_make(0, 0, 0), j->sm.right_obj, j->sm.up_obj,
                                               j->sm.dir_obj, j->sm.size, j->sm.resolution, j->threads, &j->img,
                                               &ctx->err);
-    return cu_bake_view_render(j->cv, &j->view, j->threads, &j->img, NULL, &ctx->err); /* maybe reduced by the plan */
+    cu_status st = cu_bake_view_render(j->cv, &j->view, j->threads, &j->img, NULL, &ctx->err); /* maybe reduced by the plan */
+    if (!st && j->gpu.layer_prepare && !cu_job_cancelled(ctx)) j->prep = j->gpu.layer_prepare(j->gpu.user, &j->img);
+    return st;
 }
 
 static void job_free(bake_job *j) {
@@ -105,6 +111,11 @@ static void job_free(bake_job *j) {
     }
     cu_image_free(&j->img);
     for (int i = 0; i < 3; i++) cu_image_free(&j->pimg[i]);
+    if (j->gpu.layer_prepared_free) {
+        if (j->prep) j->gpu.layer_prepared_free(j->gpu.user, j->prep);
+        for (int i = 0; i < 3; i++)
+            if (j->pprep[i]) j->gpu.layer_prepared_free(j->gpu.user, j->pprep[i]);
+    }
     if (j->has_desc) cu_reflect_free(&cu_type_cloud, &j->desc);
     free(j);
 }
@@ -160,8 +171,9 @@ static void release_cv(cu_clouds *m, cu_view_set *vs, const bake_job *j) {
 
 /* Store img into slot k at a level (1 preview, 2 full): the texture is swapped in here, on the
  * main thread, so it shows from the next frame on. */
-static void slot_store_level(cu_clouds *m, cu_view_set *vs, int k, cu_image *img, int level) {
-    cu_clouds_slot_store(m, vs, k, img);
+static void slot_store_level(cu_clouds *m, cu_view_set *vs, int k, cu_image *img, int level, void **prep) {
+    cu_clouds_slot_store_prepared(m, vs, k, img, *prep);
+    *prep = NULL;
     vs->slots[k].level = level;
     if (level < 2) m->stats.previews++;
     else m->stats.fulls++;
@@ -258,7 +270,7 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
                 cu_view_slot *sl = &vs->slots[j->pslots[i]];
                 if (sl->state == SLOT_READY && sl->level >= 2) continue; /* full came first */
                 bool busy = sl->busy;
-                slot_store_level(m, vs, j->pslots[i], &j->pimg[i], 1);
+                slot_store_level(m, vs, j->pslots[i], &j->pimg[i], 1, &j->pprep[i]);
                 sl->busy = busy;
                 sl->lit = j->lit;
             }
@@ -293,11 +305,12 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
         sl->job = (cu_job){0};
         if (j->slot == vs->n + 1) vs->sm = j->sm; /* the map and its placement change together */
         if (j->relit && sl->state == SLOT_READY && sl->level >= 2) {
-            cu_clouds_slot_store_relit(m, vs, j->slot, &j->img, j->lit);
+            cu_clouds_slot_store_relit_prepared(m, vs, j->slot, &j->img, j->lit, j->prep);
+            j->prep = NULL;
             m->stats.relit_views++;
             cu_clouds_set_refresh(vs);
         } else {
-            slot_store_level(m, vs, j->slot, &j->img, 2);
+            slot_store_level(m, vs, j->slot, &j->img, 2, &j->prep);
             sl->lit = j->lit;
         }
     } else {
@@ -355,6 +368,7 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     j->sun = vs->sun;
     j->threads = m->d.bake_threads > 0 ? m->d.bake_threads : 1;
     j->generic_loop = m->d.generic_loop;
+    if (slot == -2 || (slot >= 0 && slot <= vs->n)) j->gpu = m->d.gpu; /* drawn layers: prepared on the worker */
     /* relight work (docs/time_of_day.md) is what a moving sun waits for: it takes every core
      * unless bake_threads says otherwise (the same bytes for any count) */
     if (m->d.bake_threads <= 0 && (slot == -3 || (slot >= 0 && vs->slots[slot].state == SLOT_READY && vs->slots[slot].level >= 2)))

@@ -22,7 +22,14 @@ cu_view_key cu_clouds_layer_key(const cu_view_set *vs, int k) {
 
 static uint32_t cache_upload(void *user, const cu_image *img) {
     cu_clouds *m = user;
-    uint32_t id = m->d.gpu.layer_make(m->d.gpu.user, img);
+    uint32_t id;
+    if (m->next_prepared && img == m->next_prepared_img && m->d.gpu.layer_make_prepared) {
+        void *p = m->next_prepared;
+        m->next_prepared = NULL;
+        id = m->d.gpu.layer_make_prepared(m->d.gpu.user, img, p);
+    } else {
+        id = m->d.gpu.layer_make(m->d.gpu.user, img);
+    }
     if (id) m->stats.textures_made++;
     return id;
 }
@@ -277,4 +284,26 @@ cu_clouds_textures cu_clouds_query_textures(const cu_clouds *m) {
     t.shadow_maps = m->shadow_tex != 0;
     t.layers_made = m->stats.textures_made;
     return t;
+}
+
+/* A worker's prepared layer goes with the first upload of its image (the store's own); when the
+ * store uploads nothing (no room under the budget) it is freed, and a later upload encodes. */
+static void prepared_drop(cu_clouds *m) {
+    if (m->next_prepared && m->d.gpu.layer_prepared_free) m->d.gpu.layer_prepared_free(m->d.gpu.user, m->next_prepared);
+    m->next_prepared = NULL;
+    m->next_prepared_img = NULL;
+}
+
+void cu_clouds_slot_store_prepared(cu_clouds *m, cu_view_set *vs, int k, cu_image *img, void *prepared) {
+    m->next_prepared = prepared;
+    m->next_prepared_img = img;
+    cu_clouds_slot_store(m, vs, k, img);
+    prepared_drop(m);
+}
+
+void cu_clouds_slot_store_relit_prepared(cu_clouds *m, cu_view_set *vs, int k, cu_image *img, cu_v3 lit, void *prepared) {
+    m->next_prepared = prepared;
+    m->next_prepared_img = img;
+    cu_clouds_slot_store_relit(m, vs, k, img, lit);
+    prepared_drop(m);
 }

@@ -133,6 +133,13 @@ typedef struct cu_clouds_gpu {
      * first.. (first 0: all of them), drawable at once, its exact bytes in *bytes; the module then
      * destroys id. 0: it cannot be (id stays). NULL: layers keep every level. */
     uint32_t (*layer_remake)(void *user, uint32_t id, int first, uint64_t *bytes);
+    /* optional, the part of layer_make that needs no GL (encoding a compact layer,
+     * docs/sky_scale.md §1), called on the job worker that baked img, concurrently with other
+     * workers and the main thread: its result (NULL: none) is handed to layer_make_prepared on the
+     * main thread with the same image, or to layer_prepared_free when the view is dropped. */
+    void *(*layer_prepare)(void *user, const cu_image *img);
+    uint32_t (*layer_make_prepared)(void *user, const cu_image *img, void *prepared); /* takes prepared */
+    void (*layer_prepared_free)(void *user, void *prepared);
 } cu_clouds_gpu;
 
 enum { CU_CLOUDS_SHADOWS_SCENE = 0, CU_CLOUDS_SHADOWS_PHYSICAL, CU_CLOUDS_SHADOWS_PAPER, CU_CLOUDS_SHADOWS_OFF };

@@ -22,6 +22,8 @@ cu_add_test(test_runtime SOURCES tests/unit/test_runtime.c LIBS ${CU_RUNTIME_LIB
 cu_add_test(test_runtime_reload SOURCES tests/unit/test_runtime_reload.c LIBS ${CU_RUNTIME_LIBS} cu_plan LABELS tsan TIMEOUT 120)
 # Time of day (docs/time_of_day.md): relight from the kept grid, never undrawn, cross-fade, superseded work
 cu_add_test(test_time_of_day SOURCES tests/unit/test_time_of_day.c LIBS ${CU_RUNTIME_LIBS} LABELS tsan TIMEOUT 180)
+# Compact layers encoded on the job workers, uploaded on the main thread (docs/sky_scale.md §1; tsan)
+cu_add_test(test_layer_encode SOURCES tests/unit/test_layer_encode.c LIBS ${CU_RUNTIME_LIBS} LABELS tsan TIMEOUT 120)
 # The run time following a plan (cu_clouds_desc.plan, docs/plan.md): entities, products, shadow system
 # and the texture counters.
 cu_add_test(test_bake_plan_runtime SOURCES tests/unit/test_bake_plan_runtime.c LIBS ${CU_RUNTIME_LIBS} cu_plan TIMEOUT 120)

@@ -38,14 +38,14 @@ static cu_status encode_cached(cu_clouds_gl_layers *cfg, const cu_image *src, in
         free(data);
         cu_cache_entry_free(&ce);
         if (ok && e->format == f && e->width == src->width && e->height == src->height) {
-            cfg->cache_hits++;
+            __atomic_fetch_add(&cfg->cache_hits, 1, __ATOMIC_RELAXED); /* workers too (layer_prepare) */
             return 0;
         }
         if (ok) cu_texenc_free(e);
     }
     cu_status st = cu_texenc_encode(src, f, e, &err);
     if (st) return st;
-    cfg->encoded++;
+    __atomic_fetch_add(&cfg->encoded, 1, __ATOMIC_RELAXED);
     unsigned char *bytes = NULL;
     size_t n = 0;
     if (cu_texenc_pack(e, &bytes, &n, &err) == 0 &&
@@ -126,6 +126,35 @@ static uint32_t gpu_layer_remake(void *user, uint32_t id, int first, uint64_t *b
     return t.id;
 }
 
+/* ---- encoding on the job workers (cu_clouds_gpu.layer_prepare), the upload on the main thread ---- */
+static void *gpu_layer_prepare(void *user, const cu_image *img) {
+    cu_clouds_gl_layers *cfg = user;
+    int f = cu_clouds_texenc_format(cfg->format);
+    cu_texenc *e = f ? malloc(sizeof *e) : NULL;
+    if (!e) return NULL;
+    if (encode_cached(cfg, img, f, e)) {
+        free(e);
+        return NULL;
+    }
+    return e;
+}
+
+static void gpu_layer_prepared_free(void *user, void *prepared) {
+    (void)user;
+    cu_texenc_free(prepared);
+    free(prepared);
+}
+
+static uint32_t gpu_layer_make_prepared(void *user, const cu_image *img, void *prepared) {
+    cu_clouds_gl_layers *cfg = user;
+    cu_texenc *e = prepared;
+    if (!e) return make_layer(cfg, cfg->format, img);
+    uint32_t id = cu_gfx_texture_make_encoded(e, 0).id;
+    if (id && cfg->trim) kept_add(cfg, id, e);
+    gpu_layer_prepared_free(cfg, e);
+    return id;
+}
+
 static uint32_t gpu_layer(void *user, const cu_image *img) {
     (void)user;
     return make_layer(NULL, CU_TEXTURE_RGBA16F, img);
@@ -168,10 +197,13 @@ static bool gpu_layer_ready(void *user, uint32_t id) {
 }
 
 cu_clouds_gpu cu_clouds_gpu_gl(void) {
-    return (cu_clouds_gpu){gpu_layer, gpu_shadow, gpu_shadow_update, gpu_destroy, NULL, gpu_layer_ready, NULL, NULL};
+    return (cu_clouds_gpu){gpu_layer, gpu_shadow, gpu_shadow_update, gpu_destroy, NULL, gpu_layer_ready, NULL, NULL,
+                           NULL, NULL, NULL};
 }
 
 cu_clouds_gpu cu_clouds_gpu_gl_layers(const cu_clouds_gl_layers *cfg) {
     return (cu_clouds_gpu){gpu_layer_fmt, gpu_shadow, gpu_shadow_update, gpu_layer_destroy, (void *)cfg,
-                           gpu_layer_ready, gpu_layer_bytes, gpu_layer_remake};
+                           gpu_layer_ready, gpu_layer_bytes, gpu_layer_remake,
+                           cu_clouds_texenc_format(cfg->format) ? gpu_layer_prepare : NULL, gpu_layer_make_prepared,
+                           gpu_layer_prepared_free};
 }
