@@ -1,5 +1,5 @@
 /* bench_sky.c — `cumulus bench sky [--clouds N] [--json] [--frames F] [--size WxH] [--seed S]
- * [--small-bake] [--no-templates] [--strict]`: a sky at game scale (docs/sky_scale.md).
+ * [--small-bake] [--no-templates] [--encode-on-main] [--strict]`: a sky at game scale (docs/sky_scale.md).
  *
  * The default scene's clouds become the templates of one cloud field (docs/scene.md "Cloud
  * fields") of N clouds over the terrain (centres over 90 % of the terrain square, one shared
@@ -17,7 +17,9 @@
  * templates'; reported (targets_met), and with --strict a miss exits 1. --json prints one object
  * (keys: clouds, templates, sets, shared, empty_ms, sky_ms, fps, ratio, cpu_ms, draw_ms,
  * shadows_ms (the field's frame with its shadows on the terrain but no quad drawn), quads,
- * gpu_bytes, bake_s, templates_bake_s, small_bake, width, height, frames, targets_met, renderer). */
+ * gpu_bytes, bake_s, templates_bake_s, small_bake, width, height, frames, targets_met, renderer,
+ * gpu_bytes_resident and gpu_bytes_full (the layers after the timed frames, mip-trimmed, and with
+ * every level), layers_made and main_layer_ms (main-thread time making layers, the field's bake)). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -92,12 +94,13 @@ static cu_status make_timed(cu_gfx_scene *gs, const cu_scene *s, const cu_cloud_
 
 CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: frame with and without clouds, GPU bytes, bake") {
     int n = 200, w = 1280, h = 720, frames = 30, seed = 1, r;
-    bool json = false, small = false, templates = true;
+    bool json = false, small = false, templates = true, on_main = false;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--strict")) continue;
         if (!strcmp(argv[i], "--json")) { json = true; continue; }
         if (!strcmp(argv[i], "--small-bake")) { small = true; continue; }
         if (!strcmp(argv[i], "--no-templates")) { templates = false; continue; }
+        if (!strcmp(argv[i], "--encode-on-main")) { on_main = true; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--clouds", 1, CU_FIELD_MAX_CLOUDS, &n))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--frames", 1, 100000, &frames))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--seed", 0, 2147483647, &seed))) { if (r < 0) return 2; continue; }
@@ -160,6 +163,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     /* every set baked in this run: no bake folder, no disk cache, synchronous */
     static cu_clouds_source_desc desc;
     memset(&desc, 0, sizeof desc);
+    desc.encode_on_main = on_main; /* the former path: layers encoded where they are made */
     cu_cloud_source src = cu_clouds_source(&desc);
     cu_gfx_scene g_empty, g_sky;
     double t_empty = 0, t_sky = 0, t_tpl = 0;
@@ -187,6 +191,9 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     sky_times ts = time_sky(t, &g_sky, &v, frames, true);
     cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
     cu_clouds_gpu_stats gpu = cu_clouds_query_gpu(cu_clouds_source_module(g_sky.clouds_user));
+    /* the layers' bytes after the timed frames (mip trimming, docs/sky_scale.md §2) and the main
+     * thread's time making layers during the field's bake (encoding is on the workers) */
+    cu_clouds_stats mst = cu_clouds_query_stats(cu_clouds_source_module(g_sky.clouds_user));
     {
         cu_frame_desc f = cu_gfx_scene_frame(&g_sky, &v);
         f.cloud_count = src.frame(g_sky.clouds_user, &v, &f.clouds);
@@ -203,10 +210,12 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         printf("{\"clouds\": %d, \"templates\": %d, \"sets\": %d, \"shared\": %d, \"empty_ms\": %.3f, \"sky_ms\": %.3f, "
                "\"fps\": %.2f, \"ratio\": %.3f, \"cpu_ms\": %.3f, \"draw_ms\": %.3f, \"shadows_ms\": %.3f, \"quads\": %d, \"gpu_bytes\": %llu, "
                "\"bake_s\": %.3f, \"templates_bake_s\": %.3f, \"small_bake\": %s, \"width\": %d, \"height\": %d, "
-               "\"frames\": %d, \"targets_met\": %s, \"renderer\": \"%s\"}\n",
+               "\"frames\": %d, \"targets_met\": %s, \"renderer\": \"%s\", \"gpu_bytes_resident\": %llu, "
+               "\"gpu_bytes_full\": %llu, \"layers_made\": %llu, \"main_layer_ms\": %.3f}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
-               met ? "true" : "false", cu_gfx_query_renderer());
+               met ? "true" : "false", cu_gfx_query_renderer(), (unsigned long long)gpu.bytes,
+               (unsigned long long)gpu.full_bytes, (unsigned long long)mst.textures_made, 1000.0 * mst.layer_make_s);
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -226,7 +235,13 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         printf("    [cloud pass: %d quads, %d with 3 fetches, %d magnified, %d scissored, %d empty; %.0f %% of their "
                "boxes shaded]\n",
                cs.quads, cs.three_fetch, cs.magnified, cs.scissored, cs.empty, 100.0 * cs.area_fraction);
-        printf("  cloud textures   %.1f MiB on the GPU (most resident), %d textures\n", mib, gpu.resident);
+        printf("  cloud textures   %.1f MiB on the GPU (most resident), %d textures; after the frames %.1f MiB "
+               "resident, %.1f MiB with every mip level (%llu trims, %llu grows)\n",
+               mib, gpu.resident, gpu.bytes / 1048576.0, gpu.full_bytes / 1048576.0, (unsigned long long)gpu.trims,
+               (unsigned long long)gpu.grows);
+        printf("  main thread      %llu layers made in %.1f ms during the field's bake (%.2f ms per set)\n",
+               (unsigned long long)mst.textures_made, 1000.0 * mst.layer_make_s,
+               sets > 0 ? 1000.0 * mst.layer_make_s / sets : 0.0);
         printf("  bake             field %.2f s (%d sets, %d clouds drawing another's set)", bake_s, sets, shared);
         if (templates)
             printf("; the %d templates alone %.2f s (%.2fx, target <= 2x: %s)", fl->cloud_count, tpl_s,

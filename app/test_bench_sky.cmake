@@ -47,3 +47,17 @@ execute_process(COMMAND ${CUMULUS} bench sky --clouds 0 RESULT_VARIABLE rc2 ERRO
 if(NOT rc2 EQUAL 2 OR NOT err2 MATCHES "--clouds")
   message(SEND_ERROR "bench sky --clouds 0: exit ${rc2}, expected 2 naming the flag\n${err2}")
 endif()
+# mip trimming and the layers' main-thread time (docs/sky_scale.md §2, §1): resident bytes within
+# the full chains' bytes, the layers made counted
+foreach(key gpu_bytes_resident gpu_bytes_full layers_made main_layer_ms)
+  string(JSON v ERROR_VARIABLE e GET "${out}" ${key})
+  if(e)
+    message(SEND_ERROR "bench sky --json: no key '${key}' (${e})\n${out}")
+  endif()
+  set(${key} "${v}")
+endforeach()
+if(gpu_bytes_resident LESS 1 OR gpu_bytes_resident GREATER gpu_bytes_full OR gpu_bytes_full GREATER gpu_bytes
+   OR layers_made LESS 1)
+  message(SEND_ERROR "bench sky --json: resident ${gpu_bytes_resident}, full ${gpu_bytes_full}, most ${gpu_bytes}, "
+                     "${layers_made} layers made\n${out}")
+endif()

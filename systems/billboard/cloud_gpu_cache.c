@@ -11,6 +11,7 @@
 #include <string.h>
 
 #include "billboard/billboard_internal.h"
+#include "core/util.h"
 
 cu_view_key cu_clouds_layer_key_parity(const cu_view_set *vs, int k, int parity) {
     return (cu_view_key){(uint64_t)vs->uid << 32 | vs->gen, k < vs->n ? k : CU_VIEW_UNDER, parity & 1};
@@ -23,6 +24,7 @@ cu_view_key cu_clouds_layer_key(const cu_view_set *vs, int k) {
 static uint32_t cache_upload(void *user, const cu_image *img) {
     cu_clouds *m = user;
     uint32_t id;
+    double t0 = cu_wall_seconds();
     if (m->next_prepared && img == m->next_prepared_img && m->d.gpu.layer_make_prepared) {
         void *p = m->next_prepared;
         m->next_prepared = NULL;
@@ -30,6 +32,7 @@ static uint32_t cache_upload(void *user, const cu_image *img) {
     } else {
         id = m->d.gpu.layer_make(m->d.gpu.user, img);
     }
+    m->stats.layer_make_s += cu_wall_seconds() - t0;
     if (id) m->stats.textures_made++;
     return id;
 }

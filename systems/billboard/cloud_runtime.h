@@ -302,6 +302,8 @@ typedef struct cu_clouds_stats {
     uint64_t previews, fulls;/* preview / full-resolution views swapped in */
     uint64_t reloads, reload_failed, files_swapped;
     uint64_t textures_made;  /* layer textures made by gpu.layer_make (counted) */
+    double layer_make_s;     /* main-thread wall seconds inside gpu.layer_make / layer_make_prepared
+                                (encoding included where no worker prepared the layer) */
     uint64_t clouds_added, clouds_removed; /* by cu_clouds_reload_scene */
     uint64_t evictions, reuploads;         /* GPU cache: layers evicted by the budget / uploaded again */
     /* time of day (docs/time_of_day.md) */

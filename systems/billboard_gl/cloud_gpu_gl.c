@@ -204,6 +204,7 @@ cu_clouds_gpu cu_clouds_gpu_gl(void) {
 cu_clouds_gpu cu_clouds_gpu_gl_layers(const cu_clouds_gl_layers *cfg) {
     return (cu_clouds_gpu){gpu_layer_fmt, gpu_shadow, gpu_shadow_update, gpu_layer_destroy, (void *)cfg,
                            gpu_layer_ready, gpu_layer_bytes, gpu_layer_remake,
-                           cu_clouds_texenc_format(cfg->format) ? gpu_layer_prepare : NULL, gpu_layer_make_prepared,
+                           cu_clouds_texenc_format(cfg->format) && !cfg->encode_on_main ? gpu_layer_prepare : NULL,
+                           gpu_layer_make_prepared,
                            gpu_layer_prepared_free};
 }

@@ -26,6 +26,8 @@ typedef struct cu_clouds_gl_layers {
      * distant cloud samples and bring the finer ones back when it comes near (layer_remake).
      * A kept copy goes with its texture. RGBA16F layers are never trimmed. */
     bool trim;
+    bool encode_on_main; /* encode on the main thread when a layer is made (no layer_prepare: the
+                            former path, for benchmarks); default: on the job worker that baked it */
     struct cu_clouds_gl_kept *kept; /* internal: texture id → encoded layer */
     int kept_count, kept_cap;
     uint64_t kept_bytes;

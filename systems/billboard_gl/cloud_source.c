@@ -70,6 +70,7 @@ typedef struct source_state {
     uint64_t reloads_seen;     /* module stats.reloads handled (the scene watcher's) */
     uint64_t remakes;     /* modules made again by module_remake (a new module may reuse the old address) */
     int frame_height;     /* mip trimming: the frames' height (cu_clouds_set_frame_height) */
+    bool encode_on_main;  /* the layers' encoding on the main thread (benchmarks) */
 } source_state;
 
 static void module_teardown(source_state *s) {
@@ -162,6 +163,7 @@ static cu_status module_build(source_state *s, cu_error *err) {
     cd.scene = &s->scene;
     s->layers.format = s->scene.runtime.texture_format;
     s->layers.trim = !cd.keep_all_mips;
+    s->layers.encode_on_main = s->encode_on_main;
     cd.gpu = cu_clouds_gpu_gl_layers(&s->layers);
     cd.plan = s->has_plan ? &s->plan : NULL;
     s->m = s->w ? cu_clouds_import(s->w, &cd) : NULL;
@@ -267,6 +269,7 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
     cd->generic_loop = d->generic_loop;
     cd->keep_all_mips = d->keep_all_mips;
     s->frame_height = d->frame_height > 0 ? d->frame_height : 720;
+    s->encode_on_main = d->encode_on_main;
     snprintf(s->assets_dir, sizeof s->assets_dir, "%s", d->paths.assets_dir ? d->paths.assets_dir : "");
     cd->paths = (cu_path_policy){.assets_dir = s->assets_dir, .contained = d->paths.contained};
     s->async = d->async;
