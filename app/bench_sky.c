@@ -1,5 +1,5 @@
 /* bench_sky.c — `cumulus bench sky [--clouds N] [--json] [--frames F] [--size WxH] [--seed S]
- * [--small-bake] [--no-templates] [--encode-on-main] [--strict]`: a sky at game scale (docs/sky_scale.md).
+ * [--small-bake] [--no-templates] [--encode-on-main] [--texture-format F] [--strict]`: a sky at game scale (docs/sky_scale.md).
  *
  * The default scene's clouds become the templates of one cloud field (docs/scene.md "Cloud
  * fields") of N clouds over the terrain (centres over 90 % of the terrain square, one shared
@@ -95,12 +95,23 @@ static cu_status make_timed(cu_gfx_scene *gs, const cu_scene *s, const cu_cloud_
 CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: frame with and without clouds, GPU bytes, bake") {
     int n = 200, w = 1280, h = 720, frames = 30, seed = 1, r;
     bool json = false, small = false, templates = true, on_main = false;
+    int format = -1; /* --texture-format: the scene's runtime.texture_format for every scene of the run */
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--strict")) continue;
         if (!strcmp(argv[i], "--json")) { json = true; continue; }
         if (!strcmp(argv[i], "--small-bake")) { small = true; continue; }
         if (!strcmp(argv[i], "--no-templates")) { templates = false; continue; }
         if (!strcmp(argv[i], "--encode-on-main")) { on_main = true; continue; }
+        if (!strcmp(argv[i], "--texture-format")) {
+            const char *f = i + 1 < argc ? argv[++i] : "";
+            format = !strcmp(f, "la-rgtc") ? CU_TEXTURE_LA_RGTC : !strcmp(f, "bc3") ? CU_TEXTURE_BC3
+                   : !strcmp(f, "rgba16f") ? CU_TEXTURE_RGBA16F : -2;
+            if (format == -2) {
+                cu_cli_error("bench", "sky: --texture-format %s: not la-rgtc, bc3 or rgba16f", f);
+                return 2;
+            }
+            continue;
+        }
         if ((r = cu_flag_int(argc, argv, &i, "--clouds", 1, CU_FIELD_MAX_CLOUDS, &n))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--frames", 1, 100000, &frames))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--seed", 0, 2147483647, &seed))) { if (r < 0) return 2; continue; }
@@ -116,6 +127,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         return st;
     }
     if (small) small_bake(&base.bake);
+    if (format >= 0) base.runtime.texture_format = (cu_texture_format)format;
     /* the shared height: the middle of the templates' heights */
     double lo = INFINITY, hi = -INFINITY;
     for (int i = 0; i < base.cloud_count; i++) {

@@ -155,7 +155,7 @@ TEST(mip_trim, far_clouds_drop_levels_and_frames_stay_the_same) {
         double px_across = 2 * 500.0 / far * (0.5 * H / tan(30 * CU_DEG));
         CHECK_MSG(tf.max_first <= (int)floor(log2(128.0 / px_across)), "first %d for %.1f px across", tf.max_first,
                   px_across);
-        printf("mip_trim: far (%.0f m, %.1f px across): %llu of %llu bytes resident (levels %d..%d dropped), "
+        printf("mip_trim: far (%.0f m, %.1f px across): %llu of %llu bytes resident (first level kept %d..%d), "
                "near: %llu\n", far, px_across, (unsigned long long)tf.bytes, (unsigned long long)tf.full,
                tf.min_first, tf.max_first, (unsigned long long)tn.bytes);
         /* the frames: the same bytes */
