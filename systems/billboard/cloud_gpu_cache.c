@@ -259,7 +259,7 @@ cu_clouds_gpu_stats cu_clouds_query_gpu(const cu_clouds *m) {
     r.trims = s.trims;
     r.grows = s.grows;
     r.full_bytes = r.bytes;
-    if (m->d.gpu.layer_bytes)
+    if (m->d.gpu.layer_bytes && s.trims > 0) /* nothing was ever trimmed: every layer is whole */
         for (int i = 0; i < m->set_count; i++) {
             const cu_view_set *vs = &m->sets[i];
             for (int k = 0; vs->slots && k <= vs->n; k++)
