@@ -150,6 +150,9 @@ const char *cu_gfx_assets_dir(void);
 cu_target cu_gfx_target_make(int width, int height);
 void cu_gfx_target_destroy(cu_target t);
 bool cu_gfx_target_size(cu_target t, int *width, int *height);
+/* The height of the tallest render target alive (a window's frame is drawn through one), 0 = none:
+ * what a frame can be at most (mip trimming, docs/sky_scale.md §2). */
+int cu_gfx_target_height_max(void);
 /* Read back the 8-bit sRGB image (straight RGBA, row 0 on top): w*h*4 bytes. */
 cu_status cu_gfx_target_read_rgba8(cu_target t, uint8_t *out, cu_error *err);
 /* Read back the HDR colour (premultiplied linear RGBA floats, row 0 on top) into img (allocated).

@@ -179,6 +179,13 @@ void cu_gfx_finish(void) {
 void cu_gl_count_draw(int n) { g.draws += n; }
 void cu_gl_frame_draws_reset(void) { g.draws = 0; }
 
+int cu_gfx_target_height_max(void) {
+    int h = 0;
+    for (int i = 0; g.live && i < MAX_TARGETS; i++)
+        if (g.target[i].used && g.target[i].t.height > h) h = g.target[i].t.height;
+    return h;
+}
+
 cu_gfx_stats cu_gfx_query_stats(void) {
     cu_gfx_stats s = g.stats;
     s.pending_uploads = 0;

@@ -268,7 +268,7 @@ cu_status cu_clouds_source_make(const cu_scene *scene, const cu_clouds_source_de
     cd->gpu_budget_bytes = d->gpu_budget_bytes;
     cd->generic_loop = d->generic_loop;
     cd->keep_all_mips = d->keep_all_mips;
-    s->frame_height = d->frame_height > 0 ? d->frame_height : 720;
+    s->frame_height = d->frame_height;
     s->encode_on_main = d->encode_on_main;
     snprintf(s->assets_dir, sizeof s->assets_dir, "%s", d->paths.assets_dir ? d->paths.assets_dir : "");
     cd->paths = (cu_path_policy){.assets_dir = s->assets_dir, .contained = d->paths.contained};
@@ -414,7 +414,8 @@ static int source_frame(void *user, const cu_view_desc *v, const cu_cloud_quad *
     }
     /* cull to the view's cone; the target's aspect is not in the view desc: 2.4 covers 21:9 */
     cu_clouds_set_view(s->m, cu_v3_from(v->eye), cu_v3_from(v->look), v->fov > 0 ? v->fov : 60, 2.4);
-    cu_clouds_set_frame_height(s->m, s->frame_height);
+    int th = cu_gfx_target_height_max(); /* no frame is taller than the tallest target */
+    cu_clouds_set_frame_height(s->m, s->frame_height > 0 ? s->frame_height : th);
     cu_world_progress(s->w, dt);
     cu_jobs_dowork(0, 0.002);
     return cu_clouds_quads(s->m, quads);

@@ -58,7 +58,7 @@ typedef struct cu_clouds_source_desc {
     cu_path_policy paths;   /* cu_clouds_desc.paths, for the manifests of bake_dir and cache_dir
                              * (copied; zero: any name) */
     /* mip trimming (docs/sky_scale.md §2): the height in pixels of the tallest frame drawn (0 =
-     * 720, the plan's frame; a taller frame may sample a distant cloud's trimmed levels);
+     * that of the tallest render target alive, cu_gfx_target_height_max: a window's frames too);
      * keep_all_mips: no trimming (cu_clouds_desc.keep_all_mips) */
     int frame_height;
     bool keep_all_mips;

@@ -3,7 +3,7 @@
  *
  * One cloud (8 ring views of 128² in "la-rgtc"), drawn alone at 640×360 from far (40 km: a few
  * pixels wide), near (2.5 km) and far again, by a source that trims and by one that keeps every
- * level (cu_clouds_source_desc.keep_all_mips):
+ * level (cu_clouds_source_desc.keep_all_mips; the frame height is the source's default: the tallest target):
  * - far: the layers hold fewer levels, and the GPU bytes the module counts are exactly what engine/gfx
  *   holds for the textures resident, which is the full chains' bytes less the levels dropped; it
  *   never trims below the level the cloud's on-screen size asks for (an estimate made here from
@@ -92,7 +92,7 @@ static void draw(void *src, cu_target t, double dist, shot *out) {
 static void *make_source(const cu_scene *sc, bool keep_all) {
     void *src = NULL;
     cu_error err = {0};
-    cu_status st = cu_clouds_source_make(sc, &(cu_clouds_source_desc){.threads = 2, .no_plan = true, .frame_height = H,
+    cu_status st = cu_clouds_source_make(sc, &(cu_clouds_source_desc){.threads = 2, .no_plan = true,
                                                                     .keep_all_mips = keep_all}, &src, &err);
     CHECK_MSG(st == 0, "source: %s", err.msg);
     for (int i = 0; i < 1000 && cu_gfx_query_stats().pending_uploads; i++) cu_gfx_frame_begin();
@@ -172,6 +172,73 @@ TEST(mip_trim, far_clouds_drop_levels_and_frames_stay_the_same) {
         CHECK_EQ_INT(diff_px(&tf3, &kf), 0);
     }
     free(tf.px); free(tn.px); free(tf2.px); free(tf3.px); free(kf.px); free(kn.px);
+    cu_gfx_target_destroy(t);
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+}
+
+/* The bound at its tightest: coming nearer, the layers hold exactly the levels the bound allows
+ * (no hysteresis margin), so a sweep from 60 km to 3 km with the cloud in the centre and near the
+ * frame's corner (the largest angle off the view axis) must give frames equal byte for byte to
+ * those drawn with every level. */
+static void draw_at(void *src, cu_target t, const double eye[3], const double look[3], uint8_t *px, uint64_t *bytes) {
+    cu_view_desc v = {.fov = 60, .near_plane = 1, .far_plane = 200000};
+    memcpy(v.eye, eye, sizeof v.eye);
+    memcpy(v.look, look, sizeof v.look);
+    cu_frame_desc f = {0};
+    f.view = v;
+    f.sun_direction[1] = 1;
+    f.no_sky = f.no_terrain = true;
+    f.cloud_count = cu_clouds_gfx_source.frame(src, &v, &f.clouds);
+    cu_error err = {0};
+    CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
+    CHECK(cu_gfx_target_read_rgba8(t, px, &err) == 0);
+    *bytes = cu_clouds_query_gpu(cu_clouds_source_module(src)).bytes;
+}
+
+TEST(mip_trim, sweep_nearer_centre_and_corner_same_frames) {
+    cu_scene sc;
+    cu_error err = {0};
+    CHECK_MSG(cu_scene_load_memory(&sc, k_scene, strlen(k_scene), "test", &err) == 0, "scene: %s", err.msg);
+    cu_gfx_session s;
+    if (cu_gfx_session_begin_headless(&s, NULL, &err)) {
+        CHECK_MSG(false, "headless session: %s", err.msg);
+        cu_scene_free(&sc);
+        return;
+    }
+    cu_target t = cu_gfx_target_make(W, H);
+    enum { STEPS = 16 };
+    size_t fb = (size_t)W * H * 4;
+    uint8_t *a = malloc(2 * STEPS * fb), *b = malloc(2 * STEPS * fb);
+    uint64_t ba[2 * STEPS], bb[2 * STEPS];
+    for (int pass = 0; pass < 2 && a && b; pass++) {
+        void *src = make_source(&sc, pass == 1);
+        if (!src) break;
+        for (int i = 0; i < 2 * STEPS; i++) {
+            int step = i / 2;
+            double d = 60000 * pow(3000.0 / 60000, step / (double)(STEPS - 1)); /* 60 km → 3 km */
+            double eye[3] = {-d, 1500, 0}, look[3] = {0, 1500, 0};
+            if (i & 1) { /* the cloud near the top-right corner: look away from it */
+                double off = 0.8 * tan(30 * CU_DEG) * d;
+                look[1] = 1500 - off;
+                look[2] = -off * 16.0 / 9.0;
+            }
+            draw_at(src, t, eye, look, (pass ? b : a) + (size_t)i * fb, pass ? &bb[i] : &ba[i]);
+        }
+        cu_clouds_gfx_source.destroy(src);
+    }
+    int trimmed = 0, differ = 0;
+    for (int i = 0; a && b && i < 2 * STEPS; i++) {
+        trimmed += ba[i] < bb[i];
+        int n = 0;
+        for (size_t p = 0; p < fb; p++) n += a[(size_t)i * fb + p] != b[(size_t)i * fb + p];
+        CHECK_MSG(n == 0, "step %d (%s): %d channel values differ", i / 2, i & 1 ? "corner" : "centre", n);
+        differ += n > 0;
+    }
+    CHECK(trimmed >= STEPS / 2); /* most of the sweep is trimmed */
+    printf("mip_trim sweep: %d of %d frames drawn from trimmed layers, %d differ\n", trimmed, 2 * STEPS, differ);
+    free(a);
+    free(b);
     cu_gfx_target_destroy(t);
     cu_gfx_session_end(&s);
     cu_scene_free(&sc);
