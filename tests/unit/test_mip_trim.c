@@ -11,7 +11,8 @@
  * - the frames with and without trimming are the same bytes (the GPU samples only kept levels);
  * - coming near, every level is back in the same frame (the bound: 0 frames), and the frame is
  *   the untrimmed one;
- * - going far again, nothing is dropped for trim_frames − 1 frames (hysteresis), then it is.
+ * - going far again, nothing is dropped for trim_frames − 1 frames (hysteresis), then it is;
+ *   near and far in turn every frame remake each layer once, not every frame.
  */
 #include <math.h>
 #include <stdint.h>
@@ -119,6 +120,7 @@ TEST(mip_trim, far_clouds_drop_levels_and_frames_stay_the_same) {
     const double far = 40000, near = 2500;
     /* the trimming source: far, near (at once), then far for FRAMES frames */
     shot tf = {0}, tn = {0}, tf2 = {0}, tf3 = {0};
+    uint64_t d_trims = 99, d_grows = 99;
     void *src = make_source(&sc, false);
     if (src) {
         for (int i = 0; i < 3; i++) draw(src, t, far, NULL);
@@ -127,6 +129,13 @@ TEST(mip_trim, far_clouds_drop_levels_and_frames_stay_the_same) {
         for (int i = 0; i < FRAMES - 2; i++) draw(src, t, far, NULL);
         draw(src, t, far, &tf2); /* the 29th frame far: still every level */
         draw(src, t, far, &tf3); /* the 30th: trimmed again */
+        /* no thrashing: near and far in turn for 60 frames bring the levels back once (9 layers)
+         * and never drop them (the window of far frames holds the near ones too) */
+        cu_clouds_gpu_stats g0 = cu_clouds_query_gpu(cu_clouds_source_module(src));
+        for (int i = 0; i < 60; i++) draw(src, t, i & 1 ? far : near, NULL);
+        cu_clouds_gpu_stats g1 = cu_clouds_query_gpu(cu_clouds_source_module(src));
+        d_trims = g1.trims - g0.trims;
+        d_grows = g1.grows - g0.grows;
         cu_clouds_gfx_source.destroy(src);
     }
     /* the same frames with every level */
@@ -170,6 +179,8 @@ TEST(mip_trim, far_clouds_drop_levels_and_frames_stay_the_same) {
         CHECK(tf3.min_first >= 1);
         CHECK_EQ_INT(tf3.bytes, tf.bytes);
         CHECK_EQ_INT(diff_px(&tf3, &kf), 0);
+        CHECK_EQ_INT(d_grows, 9);
+        CHECK_EQ_INT(d_trims, 0);
     }
     free(tf.px); free(tn.px); free(tf2.px); free(tf3.px); free(kf.px); free(kn.px);
     cu_gfx_target_destroy(t);
