@@ -156,10 +156,6 @@ uint32_t cu_clouds_layer_tex(cu_clouds *m, cu_view_set *vs, int k, uint64_t qf, 
     uint32_t id = cu_gpu_cache_find(m->gcache, key);
     if (!id && sl->img.rgba) {
         id = cu_gpu_cache_upload(m->gcache, key, &sl->img);
-        if (id && vs->mip_known && cu_clouds_trim_on(m)) { /* evicted and back: as trimmed as the set */
-            int want = cu_clouds_trim_first(sl, vs->mip_ratio);
-            if (want > 0) id = cu_gpu_cache_trim(m->gcache, key, want);
-        }
         if (id) {
             if (sl->uploaded) {
                 m->stats.reuploads++;
@@ -169,6 +165,12 @@ uint32_t cu_clouds_layer_tex(cu_clouds *m, cu_view_set *vs, int k, uint64_t qf, 
             sl->uploaded = true;
             gpu_note_peak(m);
         }
+    }
+    if (id && vs->mip_known && cu_clouds_trim_on(m)) {
+        /* the levels the set is trimmed for, whatever the set pass could not do (an upload again
+         * after an eviction; levels that did not come back to an unpinned layer): pinned now */
+        int want = cu_clouds_trim_first(sl, vs->mip_ratio);
+        if (cu_gpu_cache_first(m->gcache, key) != want) id = cu_gpu_cache_trim(m->gcache, key, want);
     }
     sl->res_frame = qf;
     sl->res_tex = id;

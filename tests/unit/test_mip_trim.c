@@ -12,7 +12,10 @@
  * - coming near, every level is back in the same frame (the bound: 0 frames), and the frame is
  *   the untrimmed one;
  * - going far again, nothing is dropped for trim_frames − 1 frames (hysteresis), then it is;
- *   near and far in turn every frame remake each layer once, not every frame.
+ *   near and far in turn every frame remake each layer once, not every frame;
+ * - under a GPU budget between the trimmed and the full bytes the far frames settle (nothing
+ *   evicts) within the budget, the near frame brings the drawn layers back over it (pinned), and
+ *   both frames are the untrimmed ones.
  */
 #include <math.h>
 #include <stdint.h>
@@ -43,6 +46,7 @@ typedef struct shot {
     uint64_t bytes, full;  /* the module's GPU bytes, and with every level */
     uint64_t gfx_bytes;    /* engine/gfx's bytes of the textures resident */
     int min_first, max_first; /* over the ring + under layers */
+    int resident;             /* of the 9 layers */
 } shot;
 
 /* The levels a layer of w×h dropped, from its texture's bytes (la-rgtc chain from level first). */
@@ -80,7 +84,8 @@ static void draw(void *src, cu_target t, double dist, shot *out) {
     out->max_first = -1;
     for (int k = 0; k <= 8; k++) {
         uint32_t id = cu_clouds_view_texture(m, e, k);
-        CHECK(id != 0);
+        if (!id) continue; /* evicted (under a budget) */
+        out->resident++;
         size_t b = cu_gfx_texture_bytes((cu_texture){id});
         out->gfx_bytes += b;
         int fl = first_of(b, 128, 128);
@@ -90,15 +95,18 @@ static void draw(void *src, cu_target t, double dist, shot *out) {
     }
 }
 
-static void *make_source(const cu_scene *sc, bool keep_all) {
+static void *make_source_budget(const cu_scene *sc, bool keep_all, uint64_t budget) {
     void *src = NULL;
     cu_error err = {0};
     cu_status st = cu_clouds_source_make(sc, &(cu_clouds_source_desc){.threads = 2, .no_plan = true,
-                                                                    .keep_all_mips = keep_all}, &src, &err);
+                                                                    .keep_all_mips = keep_all,
+                                                                    .gpu_budget_bytes = budget}, &src, &err);
     CHECK_MSG(st == 0, "source: %s", err.msg);
     for (int i = 0; i < 1000 && cu_gfx_query_stats().pending_uploads; i++) cu_gfx_frame_begin();
     return st ? NULL : src;
 }
+
+static void *make_source(const cu_scene *sc, bool keep_all) { return make_source_budget(sc, keep_all, 0); }
 
 static int diff_px(const shot *a, const shot *b) {
     int n = 0;
@@ -147,8 +155,33 @@ TEST(mip_trim, far_clouds_drop_levels_and_frames_stay_the_same) {
         draw(src, t, near, &kn);
         cu_clouds_gfx_source.destroy(src);
     }
+    /* under a budget between the trimmed and the full bytes: far, every layer fits once trimmed;
+     * near, the drawn layers come back whole over the budget (pinned) */
+    shot bf = {0}, bn = {0};
+    const uint64_t budget = 60000;
+    src = make_source_budget(&sc, false, budget);
+    if (src) {
+        for (int i = 0; i < 3; i++) draw(src, t, far, NULL);
+        draw(src, t, far, &bf);
+        cu_gfx_frame_begin();
+        uint64_t ev = cu_clouds_query_gpu(cu_clouds_source_module(src)).evictions;
+        for (int i = 0; i < 5; i++) draw(src, t, far, NULL);
+        CHECK_EQ_INT(cu_clouds_query_gpu(cu_clouds_source_module(src)).evictions, ev); /* settled: nothing evicts */
+        draw(src, t, near, &bn);
+        cu_clouds_gfx_source.destroy(src);
+    }
+    if (bf.px && kf.px && bn.px && kn.px) {
+        CHECK(bf.bytes <= budget);
+        CHECK_EQ_INT(bf.bytes, bf.gfx_bytes); /* what is resident (the layers the budget let in), trimmed */
+        CHECK(bf.resident >= 6 && bf.min_first == tf.min_first && bf.max_first == tf.max_first);
+        CHECK_EQ_INT(diff_px(&bf, &kf), 0);
+        CHECK(bn.bytes > budget);
+        CHECK_EQ_INT(diff_px(&bn, &kn), 0);
+    }
+    free(bf.px); free(bn.px);
     if (tf.px && kf.px && tn.px && kn.px && tf2.px && tf3.px) {
         /* far: trimmed, counted exactly; the levels dropped are the difference */
+        CHECK(tf.resident == 9 && tn.resident == 9 && kf.resident == 9 && tf3.resident == 9);
         CHECK_EQ_INT(kf.bytes, kf.full);
         CHECK_EQ_INT(kf.max_first, 0);
         CHECK(tf.min_first >= 1);
