@@ -126,6 +126,10 @@ cu_texture cu_gfx_texture_make_encoded(const cu_texenc *e, int first);
 bool cu_gfx_texture_update(cu_texture t, const void *data);
 void cu_gfx_texture_destroy(cu_texture t); /* invalidates the handle; a queued upload is dropped */
 cu_res_state cu_gfx_texture_state(cu_texture t);
+/* Upload t's queued pixels now instead of at the next cu_gfx_frame_begin (counted in this frame's
+ * upload bytes): a texture that replaces one on show (a trimmed layer, docs/sky_scale.md §2) is
+ * drawable at once. Returns whether t is valid afterwards. */
+bool cu_gfx_texture_flush(cu_texture t);
 size_t cu_gfx_texture_bytes(cu_texture t); /* upload size, 0 for an invalid handle */
 
 /* ---- shaders: NAME.vert + NAME.frag from ASSETS/shaders; `#include "x.glsl"` lines are expanded ---- */
@@ -146,6 +150,9 @@ const char *cu_gfx_assets_dir(void);
 cu_target cu_gfx_target_make(int width, int height);
 void cu_gfx_target_destroy(cu_target t);
 bool cu_gfx_target_size(cu_target t, int *width, int *height);
+/* The height of the tallest render target alive (a window's frame is drawn through one), 0 = none:
+ * what a frame can be at most (mip trimming, docs/sky_scale.md §2). */
+int cu_gfx_target_height_max(void);
 /* Read back the 8-bit sRGB image (straight RGBA, row 0 on top): w*h*4 bytes. */
 cu_status cu_gfx_target_read_rgba8(cu_target t, uint8_t *out, cu_error *err);
 /* Read back the HDR colour (premultiplied linear RGBA floats, row 0 on top) into img (allocated).

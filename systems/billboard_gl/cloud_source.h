@@ -57,6 +57,12 @@ typedef struct cu_clouds_source_desc {
     bool generic_loop;      /* cu_clouds_desc.generic_loop (its bakes and those of cache_dir) */
     cu_path_policy paths;   /* cu_clouds_desc.paths, for the manifests of bake_dir and cache_dir
                              * (copied; zero: any name) */
+    /* mip trimming (docs/sky_scale.md §2): the height in pixels of the tallest frame drawn (0 =
+     * that of the tallest render target alive, cu_gfx_target_height_max: a window's frames too);
+     * keep_all_mips: no trimming (cu_clouds_desc.keep_all_mips) */
+    int frame_height;
+    bool keep_all_mips;
+    bool encode_on_main;    /* cu_clouds_gl_layers.encode_on_main (benchmarks) */
 } cu_clouds_source_desc;
 
 /* The make of the source (d NULL: every setting 0). The state is released by the source's destroy. */
