@@ -86,7 +86,9 @@ uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const c
      * at draw time and change no byte. The unit irradiance is still hashed so that the hashes (and
      * bytes) of views baked under the white sun are those of earlier builds. */
     for (int k = 0; k < 3; k++) h = hash_f64(h, 1.0);
-    if (sun->ambient[0] > 0 || sun->ambient[1] > 0) { /* beyond the paper; absent: old hashes stay */
+    if (sun->ambient_layout == CU_AMBIENT_SPLIT) /* sky and ground per unit radiance: their values are not baked */
+        h = cu_fnv1a64("ambient-split", 13, h);
+    else if (sun->ambient[0] > 0 || sun->ambient[1] > 0) { /* beyond the paper; absent: old hashes stay */
         h = cu_fnv1a64("ambient", 7, h);
         h = hash_f64(h, sun->ambient[0]);
         h = hash_f64(h, sun->ambient[1]);
@@ -196,6 +198,7 @@ static cu_status volume_light(cu_cloud_volume *cv, const cu_cloud_desc *c, const
                           .pattern_far_radius = s->pattern_far_radius > s->pattern_radius ? s->pattern_far_radius : 0,
                           .ambient_sky = sun->ambient[0],
                           .ambient_ground = sun->ambient[1],
+                          .ambient_split = sun->ambient_layout == CU_AMBIENT_SPLIT,
                           .ms_voxels = s->ms_voxels,
                           .ms_photons = s->ms_photons,
                           .ms_flux = s->ms_phase == CU_MS_FLUX && s->ms_photons > 0,

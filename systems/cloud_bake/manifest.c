@@ -388,6 +388,8 @@ static cu_status manifest_cloud(cJSON *clouds, const cu_bake_desc *d, int ci, co
     }
     cu_v3 sun = cu_v3_norm(cu_v3_from(d->scene->sun.direction));
     cJSON_AddBoolToObject(o, "sun_visible", sun.y >= 0);
+    /* what R, G, B of the views hold (docs/time_of_day.md §7); absent: the grey light per unit I0 */
+    if (d->scene->sun.ambient_layout == CU_AMBIENT_SPLIT) cJSON_AddStringToObject(o, "channels", "sun-sky-ground");
     cJSON *views = cJSON_AddArrayToObject(o, "views");
     char rel[PATH_CAP], stem[PATH_CAP];
     for (int i = 0; (sel->products & CU_BAKE_RING) && i < s->views; i++) {

@@ -157,6 +157,7 @@ cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err) {
     v->simd = pick_simd(d->generic_loop);
     memset(&v->ms_shape, 0, sizeof v->ms_shape);
     v->has_ambient = lf && lf->ambient;
+    v->split_light = lf && lf->ambient_sky_unit && lf->ambient_ground_unit ? lf : NULL;
     v->dir_light = lf && (lf->ms_dir || lf->ms_peak || lf->ms_view) && !(d->ms_lobes && lf->ms_lobes > 0) ? lf : NULL;
     if (lf && d->ms_lobes && lf->ms_lobes > 0 && lf->ms_lobes <= CU_LIGHT_MS_LOBES) {
         v->ms_shape.ms_lobes = lf->ms_lobes;
@@ -525,9 +526,68 @@ void cu_volume_aim(cu_volume *v, cu_v3 eye, cu_v3 fwd, int threads) {
     if (v->dir_light && v->lit && v->cells) dir_repack(v, v->cells, eye, fwd, threads);
 }
 
+/* The cells of one ambient part of a split light field: no direct light, the isotropic channel
+ * ω·amb (amb the part's unit-radiance field), nothing in the fourth. */
+typedef struct amb_ctx {
+    const cu_volume *v;
+    float *cells;
+    const float *amb;
+} amb_ctx;
+
+static void amb_pack(void *vctx, int z, int thread) {
+    (void)thread;
+    amb_ctx *c = vctx;
+    const cu_volume *v = c->v;
+    for (int y = 0; y < v->ny; y++)
+        for (int x = 0; x < v->nx; x++) {
+            size_t si = (size_t)x + (size_t)v->nx * ((size_t)y + (size_t)v->ny * (size_t)z);
+            size_t di = ((size_t)(x + 1) + (size_t)v->px * ((size_t)(y + 1) + (size_t)v->py * (size_t)(z + 1))) * 4;
+            float e = c->amb[si];
+            c->cells[di + 1] = 0.0f;
+            c->cells[di + 2] = ms_channel(0.0f, e > 0 ? e : 0.0f, v->omega);
+            c->cells[di + 3] = 0.0f;
+        }
+}
+
+/* Split ambient light (cu_volume.split_light): R = the sun's light per unit I0, G = a unit sky's,
+ * B = a unit ground's; alpha from the sun's cast (the same density, the same march). */
+static cu_status render_split(const cu_volume *v, const cu_camera *cam, int k, int threads, cu_image *img,
+                              uint64_t *samples, cu_error *err) {
+    cu_volume sun = *v;
+    sun.split_light = NULL;
+    cu_status st = cu_volume_render_supersampled(&sun, cam, NULL, k, threads, img, samples, err);
+    if (st) return st;
+    size_t bytes = (size_t)v->px * (size_t)v->py * (size_t)v->pz * 4 * sizeof(float);
+    cu_volume part = *v;
+    part.split_light = part.dir_light = NULL;
+    part.has_ambient = false;
+    part.ms_shape.ms_lobes = 0;
+    if (!(part.cells = aligned_alloc(64, (bytes + 63) / 64 * 64))) {
+        cu_image_free(img);
+        cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory for a view's sample volume");
+        return CU_EXIT_IO;
+    }
+    memcpy(part.cells, v->cells, bytes);
+    for (int c = 1; c <= 2 && !st; c++) {
+        amb_ctx ac = {v, part.cells, c == 1 ? v->split_light->ambient_sky_unit : v->split_light->ambient_ground_unit};
+        cu_parallel_for(v->nz, threads, amb_pack, &ac);
+        cu_image one;
+        uint64_t ns = 0;
+        if ((st = cu_volume_render_supersampled(&part, cam, NULL, k, threads, &one, &ns, err))) break;
+        const size_t np = (size_t)img->width * (size_t)img->height;
+        for (size_t i = 0; i < np; i++) img->rgba[i * 4 + (size_t)c] = one.rgba[i * 4];
+        if (samples) *samples += ns;
+        cu_image_free(&one);
+    }
+    free(part.cells);
+    if (st) cu_image_free(img);
+    return st;
+}
+
 cu_status cu_volume_render_supersampled(const cu_volume *v, const cu_camera *cam, const double irradiance[3], int k,
                                         int threads, cu_image *img, uint64_t *samples, cu_error *err) {
     if (k < 1) k = 1;
+    if (v->split_light && v->lit) return render_split(v, cam, k, threads, img, samples, err);
     cu_volume view; /* with the flux term: this image's own ms channel */
     if (v->dir_light && v->lit) {
         view = *v;

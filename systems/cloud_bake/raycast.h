@@ -90,6 +90,11 @@ typedef struct cu_volume {
      * the ms channel for the camera's direction from the cloud (ms + ms_dir·ω_o) into a copy of the
      * cells for that image; cu_volume_trace and the transmittance map use ms alone. */
     const cu_light_field *dir_light;
+    /* The light field when its ambient light is split by source (ambient_sky_unit and
+     * ambient_ground_unit; borrowed): cu_volume_render* then casts the image three times — the sun's
+     * light (these cells, which hold no ambient light), a sky of unit radiance alone and a ground of
+     * unit radiance alone — into R, G and B (docs/time_of_day.md §7); alpha is the same in all three. */
+    const cu_light_field *split_light;
 } cu_volume;
 
 /* Build the padded sample volume and its brick grid. Returns CU_EXIT_INPUT for a missing or

@@ -1058,9 +1058,36 @@ static cu_status ambient_light(const cu_grid *g, const cu_light_params *p, float
 static cu_status light_compute_sun(const cu_grid *g, const cu_light_params *p, cu_light_field *out,
                                    cu_light_timings *timings, cu_error *err);
 
+/* One ambient field of the split (light.h ambient_split): a sky of radiance `sky` and a ground of
+ * radiance `ground` (one of them 1, the other 0), single scattering and, with photons, the further
+ * orders, into a new array *dst. */
+static cu_status ambient_part(const cu_grid *g, const cu_light_params *p, double sky, double ground, float **dst,
+                              cu_light_field *out, cu_light_timings *timings, cu_error *err) {
+    const size_t n = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+    cu_light_params q = *p;
+    q.ambient_sky = sky;
+    q.ambient_ground = ground;
+    double t0 = cu_wall_seconds();
+    if (!(*dst = calloc(n, sizeof(float))) || ambient_light(g, &q, *dst)) {
+        cu_error_set(err, CU_EXIT_IO, "light: out of memory for the ambient light");
+        return CU_EXIT_IO;
+    }
+    if (timings) timings->absorption += cu_wall_seconds() - t0;
+    if (p->ms_photons > 0 && p->orders >= 2 && p->albedo > 0)
+        return scatter_coarse(g, &q, cu_v3_make(0, 1, 0), ms_factor(g, &q), *dst, true, *dst, out, timings, err);
+    return 0;
+}
+
 cu_status cu_light_compute(const cu_grid *g, const cu_light_params *p, cu_light_field *out,
                            cu_light_timings *timings, cu_error *err) {
     cu_status st = light_compute_sun(g, p, out, timings, err);
+    if (!st && p->ambient_split && p->extinction > 0) {
+        st = ambient_part(g, p, 1.0, 0.0, &out->ambient_sky_unit, out, timings, err);
+        if (!st) st = ambient_part(g, p, 0.0, 1.0, &out->ambient_ground_unit, out, timings, err);
+        if (st) cu_light_field_free(out);
+        return st;
+    }
+    if (p->ambient_split) return st;
     if (st || !(p->ambient_sky > 0 || p->ambient_ground > 0) || !(p->extinction > 0)) return st;
     double t0 = cu_wall_seconds();
     const size_t n = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
@@ -1241,6 +1268,8 @@ void cu_light_field_free(cu_light_field *f) {
     free(f->direct);
     free(f->ms);
     free(f->ambient);
+    free(f->ambient_sky_unit);
+    free(f->ambient_ground_unit);
     free(f->ms_dir);
     f->ms_dir = NULL;
     free(f->ms_peak);
@@ -1249,6 +1278,7 @@ void cu_light_field_free(cu_light_field *f) {
     f->direct = NULL;
     f->ms = NULL;
     f->ambient = NULL;
+    f->ambient_sky_unit = f->ambient_ground_unit = NULL;
     f->nx = f->ny = f->nz = 0;
     f->ms_lobes = 0;
 }

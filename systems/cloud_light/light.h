@@ -42,6 +42,11 @@ typedef struct cu_light_params {
      * singly scattered (docs/light.md §8). Object space = world space for y, so yaw does not
      * matter. Computed also when the sun is below the horizon. */
     double ambient_sky, ambient_ground;
+    /* The ambient light split by source (docs/time_of_day.md §7; false: the sum above in `ambient`):
+     * the sky's and the ground's parts are computed per unit radiance into ambient_sky_unit and
+     * ambient_ground_unit whatever ambient_sky / ambient_ground say, so a caller scales them at
+     * draw time. */
+    bool ambient_split;
     /* Multiple scattering on a coarser grid, beyond the paper, docs/contract.md §3.8 (0 = off: the voxel grid's own): orders
      * 2..M are computed on cells of f×f×f voxels (f = ceil(longest side / ms_voxels)) — so a
      * pattern radius of R cells reaches f·R voxels — and interpolated back (docs/light.md §8). */
@@ -101,6 +106,9 @@ typedef struct cu_light_field {
     double ms_lobe_g[CU_LIGHT_MS_LOBES], ms_lobe_w[CU_LIGHT_MS_LOBES];
     /* Isotropic in-scattered ambient radiance per unit I0 (owned), NULL without ambient light. */
     float *ambient;
+    /* cu_light_params.ambient_split (owned, else NULL): the isotropic in-scattered radiance of a sky
+     * of unit radiance alone and of a ground of unit radiance alone (all orders the sun's light has). */
+    float *ambient_sky_unit, *ambient_ground_unit;
     /* First-order angular term of ms (cu_light_params.ms_flux; owned, NULL without): 3 arrays of
      * nx·ny·nz floats (x, y, z components, one after another), so that the in-scattered radiance
      * toward an observer in direction ω_o (unit, from the point toward the observer) is

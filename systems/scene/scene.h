@@ -50,6 +50,9 @@ typedef enum cu_ms_phase_mode { CU_MS_ISOTROPIC = 0, CU_MS_LOBES = 1, CU_MS_FLUX
 /* bake.ms_peak: none (the photons scatter with the phase function itself) or delta-m (its forward
  * peak carried with the unscattered light, docs/light.md §10) or truncated (the peak above
  * bake.ms_peak_angle) */
+/* How a bake stores the ambient light (sun.ambient_layout, docs/time_of_day.md §7): mixed into the
+ * sun's light at the scene's sun.ambient, or split by source into R, G, B (sun, unit sky, unit ground). */
+typedef enum cu_ambient_layout { CU_AMBIENT_MIXED = 0, CU_AMBIENT_SPLIT = 1 } cu_ambient_layout;
 typedef enum cu_ms_peak_mode { CU_MS_PEAK_NONE = 0, CU_MS_PEAK_DELTA_M = 1, CU_MS_PEAK_TRUNCATED = 2 } cu_ms_peak_mode;
 
 typedef struct cu_phase_desc {
@@ -105,6 +108,9 @@ typedef struct cu_sun {
     /* Beyond the paper, docs/contract.md §3.8 (default 0, 0 = none): uniform ambient radiance per unit I0 of the sky
      * hemisphere and of the ground hemisphere lighting the clouds (bake and reference alike). */
     double ambient[2];
+    /* cu_ambient_layout (default mixed): split bakes the sun's, a unit sky's and a unit ground's light
+     * into R, G, B of every view, so sun.ambient (and any sky or ground colour) applies at draw time. */
+    int ambient_layout; /* cu_ambient_layout */
     /* Optional (docs/scene.md "sun.time"): a time of day that, when present, sets `direction` on load
      * (systems/solar: NOAA/Spencer; +x east, −z north). Absent: direction is as given. */
     bool has_time;

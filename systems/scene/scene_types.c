@@ -31,6 +31,7 @@ static const cu_enum_item under_modes[] = {{"paper", CU_UNDER_PAPER}, {"calibrat
 static const cu_enum_item texture_formats[] = {
     {"la-rgtc", CU_TEXTURE_LA_RGTC}, {"bc3", CU_TEXTURE_BC3}, {"rgba16f", CU_TEXTURE_RGBA16F}, {NULL, 0}};
 static const cu_enum_item absorption_modes[] = {{"upstream", CU_ABSORB_UPSTREAM}, {"exact", CU_ABSORB_EXACT}, {NULL, 0}};
+static const cu_enum_item ambient_layouts[] = {{"mixed", CU_AMBIENT_MIXED}, {"split", CU_AMBIENT_SPLIT}, {NULL, 0}};
 static const cu_enum_item ms_phase_modes[] = {
     {"isotropic", CU_MS_ISOTROPIC}, {"lobes", CU_MS_LOBES}, {"flux", CU_MS_FLUX}, {"views", CU_MS_VIEWS}, {NULL, 0}};
 static const cu_enum_item ms_peak_modes[] = {
@@ -99,6 +100,9 @@ static const cu_field sun_fields[] = {
         "RGB irradiance I0 on a plane perpendicular to the sun"),
     CU_FIELD_NUM(cu_sun, "ambient", CU_F_F64, ambient, 2, 0, 0, 10, "1/sr", CU_FIELD_SKIP_DEFAULT,
         "sky and ground radiance (per unit I0) lighting the clouds besides the sun; 0 = none (docs/contract.md §3.8)"),
+    CU_FIELD_ENUM(cu_sun, "ambient_layout", ambient_layout, ambient_layouts, CU_AMBIENT_MIXED, CU_FIELD_SKIP_DEFAULT,
+                  "mixed = the ambient light baked in at sun.ambient; split = the sun's, a unit sky's and a unit ground's light "
+                  "baked into R, G, B, combined at draw time (docs/time_of_day.md §7)"),
     CU_FIELD_SUB(cu_sun, "time", time, cu_type_sun_time, CU_FIELD_PRESENCE | CU_FIELD_INLINE, offsetof(cu_sun, has_time),
         "optional time of day: sets direction on load (NOAA solar position; +x east, -z north)"),
 };
