@@ -19,9 +19,13 @@ uniform sampler2D u_prev3;
 uniform vec4 u_prev_decode[4]; // the decode of each prev_k, as u_decode
 #endif
 uniform vec3 u_irradiance;
+uniform int u_split;    // 1: layers hold sun, unit sky, unit ground light in r, g, b (docs/time_of_day.md §7)
+uniform vec3 u_sky;     // u_split: the sky's and the ground's radiance (linear RGB)
+uniform vec3 u_ground;
 uniform float u_exposure; // the display exposure on a direct frame (linear sRGB blending), else 1
 out vec4 o_color;
 vec4 layer(vec4 t, vec4 d) { // rgba16f layers: d = (1, 1, 1, 0), t exactly as sampled
+    if (d.w > 1.5) return vec4(t.r * d.x, t.g * d.yz, t.g); // split luminance + alpha: sky, ground = alpha · d.yz
     return d.w > 0.5 ? vec4(t.r * d.xyz, t.g) : vec4(t.rgb * d.xyz, t.a);
 }
 void main() {
@@ -39,5 +43,6 @@ void main() {
     c += v_weights.w * layer(texture(u_layer3, v_uv_under), u_decode[3]);
 #endif
 #endif
-    o_color = vec4(c.rgb * (u_irradiance * u_exposure), c.a);
+    if (u_split != 0) o_color = vec4((u_irradiance * c.r + u_sky * c.g + u_ground * c.b) * u_exposure, c.a);
+    else o_color = vec4(c.rgb * (u_irradiance * u_exposure), c.a);
 }

@@ -289,6 +289,8 @@ static void encode_level(const cu_image *lv, int format, const float inv[3], boo
 
 cu_status cu_texenc_encode(const cu_image *img, int format, cu_texenc *out, cu_error *err) {
     memset(out, 0, sizeof *out);
+    const bool split = (format & CU_TEXENC_SPLIT) != 0;
+    format &= ~CU_TEXENC_SPLIT;
     if (!img || !img->rgba || img->width <= 0 || img->height <= 0 || img->width > 16384 || img->height > 16384 ||
         (format != CU_TEXENC_LA_RGTC && format != CU_TEXENC_BC3)) {
         cu_error_set(err, CU_EXIT_INPUT, "texenc: bad image or format %d", format);
@@ -297,8 +299,8 @@ cu_status cu_texenc_encode(const cu_image *img, int format, cu_texenc *out, cu_e
     int w = img->width, h = img->height;
     size_t n = (size_t)w * (size_t)h;
     bool grey = true;
-    double sum[3] = {0}, lsum = 0;
-    float lmax = 0, cmax = 0;
+    double sum[3] = {0}, lsum = 0, ga = 0, ba = 0, aa = 0;
+    float lmax = 0, cmax = 0, rmax = 0;
     out->box[0] = w; out->box[1] = h; out->box[2] = -1; out->box[3] = -1;
     for (size_t p = 0; p < n; p++) {
         const float *v = img->rgba + 4 * p;
@@ -306,6 +308,10 @@ cu_status cu_texenc_encode(const cu_image *img, int format, cu_texenc *out, cu_e
         for (int c = 0; c < 3; c++) { sum[c] += v[c]; if (v[c] > cmax) cmax = v[c]; }
         float l = (v[0] + v[1] + v[2]) / 3.0f;
         lsum += l;
+        if (v[0] > rmax) rmax = v[0];
+        ga += (double)v[1] * v[3];
+        ba += (double)v[2] * v[3];
+        aa += (double)v[3] * v[3];
         if (l > lmax) lmax = l;
         if (v[0] != 0 || v[1] != 0 || v[2] != 0 || v[3] != 0) {
             int x = (int)(p % (size_t)w), y = (int)(p / (size_t)w);
@@ -316,7 +322,15 @@ cu_status cu_texenc_encode(const cu_image *img, int format, cu_texenc *out, cu_e
         }
     }
     float inv[3];
-    if (format == CU_TEXENC_LA_RGTC) {
+    if (format == CU_TEXENC_LA_RGTC && split) { /* the sun's light and alpha exact-ish; sky, ground ∝ alpha */
+        float scale = rmax > 1 ? rmax : 1;
+        out->decode[0] = scale;
+        out->decode[1] = aa > 0 ? (float)(ga / aa) : 0.0f;
+        out->decode[2] = aa > 0 ? (float)(ba / aa) : 0.0f;
+        out->decode[3] = 2;
+        for (int c = 0; c < 3; c++) inv[c] = 1.0f / scale;
+        grey = true; /* red = R */
+    } else if (format == CU_TEXENC_LA_RGTC) {
         float scale = grey ? (cmax > 1 ? cmax : 1) : (lmax > 1 ? lmax : 1);
         for (int c = 0; c < 3; c++) {
             double chroma = grey || lsum <= 0 ? 1.0 : sum[c] / lsum;
@@ -382,7 +396,12 @@ cu_status cu_texenc_decode(const cu_texenc *e, int level, cu_image *out, cu_erro
                 int l[16];
                 bc4_decode(blk, l);
                 bc4_decode(blk + 8, a);
-                for (int c = 0; c < 3; c++) o[c] = e->decode[c] * ((float)l[i] / 255.0f);
+                if (e->decode[3] > 1.5) { /* split (CU_TEXENC_SPLIT) */
+                    o[0] = e->decode[0] * ((float)l[i] / 255.0f);
+                    o[1] = e->decode[1] * ((float)a[i] / 255.0f);
+                    o[2] = e->decode[2] * ((float)a[i] / 255.0f);
+                } else
+                    for (int c = 0; c < 3; c++) o[c] = e->decode[c] * ((float)l[i] / 255.0f);
             } else {
                 int rgb[16][3];
                 bc4_decode(blk, a);

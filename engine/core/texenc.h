@@ -29,13 +29,20 @@
 #include "core/log.h"
 
 enum { CU_TEXENC_LA_RGTC = 1, CU_TEXENC_BC3 = 2 };
+/* Or'ed into cu_texenc_encode's format for a layer whose R, G, B are three lights (sun, sky, ground;
+ * docs/time_of_day.md §7). LA_RGTC | SPLIT: red = R / scale, green = alpha, and G, B become
+ * alpha · k (k per layer, the least-squares ratio ΣG·A / ΣA², and likewise for B); decode =
+ * (scale, k_G, k_B, 2). BC3 | SPLIT is BC3 (its three channels carry the three lights). The
+ * encoded format stays LA_RGTC or BC3. */
+#define CU_TEXENC_SPLIT 0x10
 #define CU_TEXENC_MAX_LEVELS 16
 
 typedef struct cu_texenc {
     int format;            /* CU_TEXENC_* */
     int width, height;     /* level 0 */
     int levels;            /* down to 1×1 */
-    float decode[4];       /* rgb multiplier; [3] = 1 luminance + alpha, 0 RGB + alpha */
+    float decode[4];       /* rgb multiplier; [3] = 1 luminance + alpha, 0 RGB + alpha, 2 split
+                              luminance + alpha (CU_TEXENC_SPLIT: G, B = alpha · decode[1], [2]) */
     size_t offset[CU_TEXENC_MAX_LEVELS], size[CU_TEXENC_MAX_LEVELS];
     size_t bytes;          /* all levels */
     unsigned char *data;   /* owned (cu_texenc_free) */

@@ -617,6 +617,9 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         glUniformMatrix4fv(glGetUniformLocation(progs[v], "u_view_proj"), 1, GL_FALSE, vp);
         set3(progs[v], "u_eye", b->eye.x, b->eye.y, b->eye.z);
         set3(progs[v], "u_irradiance", irr.x, irr.y, irr.z);
+        set3(progs[v], "u_sky", f->cloud_sky[0], f->cloud_sky[1], f->cloud_sky[2]);
+        set3(progs[v], "u_ground", f->cloud_ground[0], f->cloud_ground[1], f->cloud_ground[2]);
+        glUniform1i(glGetUniformLocation(progs[v], "u_split"), f->cloud_split ? 1 : 0);
         glUniform1f(glGetUniformLocation(progs[v], "u_exposure"), exposure);
         for (int k = 0; k < CU_CLOUD_LAYERS; k++) glUniform1i(glGetUniformLocation(progs[v], samplers[k]), k);
     }

@@ -90,6 +90,11 @@ typedef struct cu_frame_desc {
     double shadow_origin[2], shadow_extent[2];
     const cu_cloud_quad *clouds;
     int cloud_count;
+    /* The clouds' layers hold the sun's light per unit I0, a unit sky's and a unit ground's in R, G, B
+     * (docs/time_of_day.md §7): drawn as I0·R + cloud_sky·G + cloud_ground·B (linear RGB radiances).
+     * false: grey layers per unit I0, drawn as I0·rgb. */
+    bool cloud_split;
+    double cloud_sky[3], cloud_ground[3];
     bool no_sky, no_terrain;  /* clouds alone over a transparent background (the --float output) */
     bool use_background;      /* a flat background instead of the sky (tests, editor) */
     float background[4];      /* premultiplied linear RGBA */

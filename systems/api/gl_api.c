@@ -225,7 +225,8 @@ void api_gl_end(api_world *a) {
 
 cu_clouds_gpu api_gl_gpu(api_world *a) {
     api_gl *g = a->gl;
-    g->layers = (cu_clouds_gl_layers){.format = a->scene.runtime.texture_format};
+    g->layers = (cu_clouds_gl_layers){.format = a->scene.runtime.texture_format,
+                                      .split = a->scene.sun.ambient_layout == CU_AMBIENT_SPLIT};
     return cu_clouds_gpu_gl_layers(&g->layers);
 }
 

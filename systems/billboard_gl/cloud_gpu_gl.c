@@ -36,7 +36,8 @@ static cu_status encode_cached(cu_clouds_gl_layers *cfg, const cu_image *src, in
                   cu_texenc_unpack(data, n, e, &err) == 0;
         free(data);
         cu_cache_entry_free(&ce);
-        if (ok && e->format == f && e->width == src->width && e->height == src->height) {
+        if (ok && e->format == (f & ~CU_TEXENC_SPLIT) && (e->decode[3] > 1.5) == (f == (CU_TEXENC_LA_RGTC | CU_TEXENC_SPLIT)) &&
+            e->width == src->width && e->height == src->height) {
             cfg->cache_hits++;
             return 0;
         }
@@ -58,6 +59,7 @@ static cu_status encode_cached(cu_clouds_gl_layers *cfg, const cu_image *src, in
 static uint32_t make_layer(cu_clouds_gl_layers *cfg, int texture_format, const cu_image *img) {
     int f = cu_clouds_texenc_format(texture_format);
     if (!f) return cu_gfx_texture_make_layer(img).id;
+    if (cfg && cfg->split) f |= CU_TEXENC_SPLIT;
     uint32_t id = 0;
     cu_texenc e;
     if (encode_cached(cfg, img, f, &e) == 0) id = cu_gfx_texture_make_encoded(&e, 0).id;

@@ -19,6 +19,7 @@ cu_clouds_gpu cu_clouds_gpu_gl(void);
  * them without encoding (docs/sky_scale.md §3). */
 typedef struct cu_clouds_gl_layers {
     int format;                  /* cu_texture_format */
+    bool split;                  /* the layers hold sun, sky, ground light in R, G, B (sun.ambient_layout split) */
     struct cu_disk_cache *cache; /* optional: encoded layers (assets/disk_cache.h) */
     uint64_t encoded, cache_hits; /* layers encoded here, layers taken from the cache */
 } cu_clouds_gl_layers;

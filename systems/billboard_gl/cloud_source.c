@@ -160,6 +160,7 @@ static cu_status module_build(source_state *s, cu_error *err) {
     cu_clouds_desc cd = s->base;
     cd.scene = &s->scene;
     s->layers.format = s->scene.runtime.texture_format;
+    s->layers.split = s->scene.sun.ambient_layout == CU_AMBIENT_SPLIT;
     cd.gpu = cu_clouds_gpu_gl_layers(&s->layers);
     cd.plan = s->has_plan ? &s->plan : NULL;
     s->m = s->w ? cu_clouds_import(s->w, &cd) : NULL;

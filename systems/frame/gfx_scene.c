@@ -179,6 +179,8 @@ cu_status cu_gfx_scene_make(cu_gfx_scene *gs, const cu_scene *s, const cu_cloud_
     memset(gs, 0, sizeof *gs);
     memcpy(gs->sun, s->sun.direction, sizeof gs->sun);
     memcpy(gs->irradiance, s->sun.irradiance, sizeof gs->irradiance);
+    gs->ambient_split = s->sun.ambient_layout == CU_AMBIENT_SPLIT;
+    memcpy(gs->ambient_scene, s->sun.ambient, sizeof gs->ambient_scene);
     cu_gfx_sky_params(cu_v3_from(s->sun.direction), &gs->sky);
     if (s->has_terrain) {
         double t0 = cu_wall_seconds();
@@ -252,6 +254,29 @@ bool cu_gfx_scene_set_sun(cu_gfx_scene *gs, const double direction[3], const dou
     return changed;
 }
 
+bool cu_gfx_scene_set_ambient(cu_gfx_scene *gs, const double sky[3], const double ground[3]) {
+    if (!sky && !ground) {
+        bool was = gs->ambient_set;
+        gs->ambient_set = false;
+        return was && gs->ambient_split;
+    }
+    bool changed = !gs->ambient_set;
+    if (!gs->ambient_set) /* the one not given keeps what the frames showed */
+        for (int c = 0; c < 3; c++) {
+            gs->ambient_sky[c] = gs->irradiance[c] * gs->ambient_scene[0];
+            gs->ambient_ground[c] = gs->irradiance[c] * gs->ambient_scene[1];
+        }
+    gs->ambient_set = true;
+    for (int c = 0; c < 3; c++) {
+        double a = sky ? (sky[c] >= 0 && isfinite(sky[c]) ? sky[c] : 0) : gs->ambient_sky[c];
+        double b = ground ? (ground[c] >= 0 && isfinite(ground[c]) ? ground[c] : 0) : gs->ambient_ground[c];
+        if (a != gs->ambient_sky[c] || b != gs->ambient_ground[c]) changed = true;
+        gs->ambient_sky[c] = a;
+        gs->ambient_ground[c] = b;
+    }
+    return changed && gs->ambient_split;
+}
+
 void cu_gfx_scene_destroy(cu_gfx_scene *gs) {
     const cu_cloud_source *src = cu_gfx_scene_clouds(gs);
     if (src && src->destroy && gs->clouds_user) src->destroy(gs->clouds_user);
@@ -269,6 +294,11 @@ cu_frame_desc cu_gfx_scene_frame(const cu_gfx_scene *gs, const cu_view_desc *v) 
     memcpy(f.sun_direction, gs->sun, sizeof f.sun_direction);
     memcpy(f.sun_irradiance, gs->irradiance, sizeof f.sun_irradiance);
     f.sky = gs->sky;
+    f.cloud_split = gs->ambient_split;
+    for (int c = 0; c < 3 && gs->ambient_split; c++) {
+        f.cloud_sky[c] = gs->ambient_set ? gs->ambient_sky[c] : gs->irradiance[c] * gs->ambient_scene[0];
+        f.cloud_ground[c] = gs->ambient_set ? gs->ambient_ground[c] : gs->irradiance[c] * gs->ambient_scene[1];
+    }
     f.terrain = gs->terrain;
     f.terrain_height = gs->terrain_height;
     cu_sky_desc sd = cu_sky_desc_resolve(NULL);

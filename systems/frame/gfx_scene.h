@@ -58,6 +58,10 @@ typedef struct cu_gfx_scene {
     cu_mesh terrain;
     double terrain_height;
     double sun[3], irradiance[3];
+    /* The clouds' ambient light when their layers split it (sun.ambient_layout split): the sky's and
+     * the ground's radiance, I0 · sun.ambient until cu_gfx_scene_set_ambient (ambient_set). */
+    bool ambient_split, ambient_set;
+    double ambient_scene[2], ambient_sky[3], ambient_ground[3];
     cu_sky_params sky;
     double terrain_generate_s, terrain_mesh_s; /* CPU seconds of the terrain system */
     bool has_clouds;                            /* a cloud source was given */
@@ -79,6 +83,12 @@ cu_frame_desc cu_gfx_scene_frame(const cu_gfx_scene *gs, const cu_view_desc *v);
  * in the very next cu_gfx_scene_frame. The clouds' baked light is the cloud source's (it may lag
  * the true sun by a relight); this function bakes nothing. False when nothing changed. */
 bool cu_gfx_scene_set_sun(cu_gfx_scene *gs, const double direction[3], const double irradiance[3]);
+/* The sky's and the ground's radiance lighting the clouds (linear RGB, the units of I0 · sun.ambient;
+ * negative or not finite: 0) from the next frame on, for a scene whose bake splits the ambient light
+ * (sun.ambient_layout split, docs/time_of_day.md §7): no bake, the frame combines the layers. NULL
+ * sky and ground: back to I0 · sun.ambient (following the sun). A scene with mixed layers keeps
+ * its baked ambient light (nothing changes). False when the frames do not change. */
+bool cu_gfx_scene_set_ambient(cu_gfx_scene *gs, const double sky[3], const double ground[3]);
 /* cu_sky → cu_sky_params for a sun direction (Preetham defaults of sky.h). */
 void cu_gfx_sky_params(cu_v3 sun, cu_sky_params *out);
 
