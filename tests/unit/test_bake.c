@@ -352,6 +352,83 @@ TEST(bake, tint_and_intensity_change_no_byte) {
     CHECK(cu_bake_hash(&f.cloud[0], &s, &sun) != h0);
 }
 
+/* docs/time_of_day.md §7: with sun.ambient_layout split the views hold the sun's light per unit I0, a
+ * unit sky's and a unit ground's in R, G, B, so no sky or ground level (nor the sun's colour)
+ * changes a byte, and R + a·G + b·B is what a mixed bake at sun.ambient = (a, b) holds. */
+static float *read_pfm(const char *dir, const char *name, int *n) {
+    char p[1024];
+    snprintf(p, sizeof p, "%s/%s", dir, name);
+    int w = 0, h = 0, ch = 0;
+    float *data = NULL;
+    if (cu_pfm_read(p, &w, &h, &ch, &data, NULL) || ch != 3) {
+        free(data);
+        return NULL;
+    }
+    *n = w * h;
+    return data;
+}
+
+TEST(bake, ambient_split_sky_and_ground_change_no_byte) {
+    fixture f;
+    make_fixture(&f);
+    f.scene.sun.ambient_layout = CU_AMBIENT_SPLIT;
+    f.scene.sun.ambient[0] = 0.04;
+    f.scene.sun.ambient[1] = 0.02;
+    cu_bake_settings s = cu_scene_cloud_bake(&f.scene, 0);
+    uint64_t h0 = cu_bake_hash(&f.cloud[0], &s, &f.scene.sun);
+    const char *o1 = dir_for("split_a"), *o2 = dir_for("split_b"), *o3 = dir_for("split_mixed");
+    cu_bake_report r;
+    CHECK_EQ_INT(bake(&f, o1, 2, true, NULL, &r), 0);
+    f.scene.sun.ambient[0] = 0.3; /* a brighter sky, a black ground, a sunset: the same bake */
+    f.scene.sun.ambient[1] = 0.0;
+    f.scene.sun.irradiance[1] = 0.55;
+    CHECK(cu_bake_hash(&f.cloud[0], &s, &f.scene.sun) == h0);
+    CHECK_EQ_INT(bake(&f, o2, 1, true, NULL, &r), 0); /* and 1 thread against 2 */
+    for (int i = 0; i < NFILES; i++) {
+        size_t n1 = 0, n2 = 0;
+        char *a = slurp(o1, FILES[i], &n1), *b = slurp(o2, FILES[i], &n2);
+        CHECK_MSG(a && b && n1 == n2 && !memcmp(a, b, n1), "%s differs between two skies", FILES[i]);
+        if (i == NFILES - 1) CHECK_MSG(a && strstr(a, "\"sun-sky-ground\""), "manifest names no layout");
+        free(a);
+        free(b);
+    }
+    cu_sun sun = f.scene.sun;
+    sun.direction[1] += 0.05;
+    CHECK(cu_bake_hash(&f.cloud[0], &s, &sun) != h0); /* a new direction relights */
+    sun = f.scene.sun;
+    sun.ambient_layout = CU_AMBIENT_MIXED;
+    CHECK(cu_bake_hash(&f.cloud[0], &s, &sun) != h0);
+    /* the mixed bake at (a, b) against R + a·G + b·B of the split one */
+    const double a = 0.3, b = 0.1;
+    f.scene.sun.ambient_layout = CU_AMBIENT_MIXED;
+    f.scene.sun.ambient[0] = a;
+    f.scene.sun.ambient[1] = b;
+    CHECK_EQ_INT(bake(&f, o3, 2, true, NULL, &r), 0);
+    const char *views[] = {"cloud_0_one/view_002.pfm", "cloud_0_one/under.pfm"};
+    for (int v = 0; v < 2; v++) {
+        int n = 0, m = 0;
+        float *sp = read_pfm(o1, views[v], &n), *mx = read_pfm(o3, views[v], &m);
+        CHECK(sp && mx && n == m && n > 0);
+        double worst = 0, amb = 0, gmax = 0, bmax = 0;
+        for (int i = 0; sp && mx && n == m && i < n; i++) {
+            const float *p = sp + 3 * i, *q = mx + 3 * i;
+            double combo = p[0] + a * p[1] + b * p[2];
+            double e = fabs(combo - q[0]) / (1e-6 + fabs(q[0]));
+            if (e > worst) worst = e;
+            if (fabs(q[0] - p[0]) > amb) amb = fabs(q[0] - p[0]);
+            if (p[1] > gmax) gmax = p[1];
+            if (p[2] > bmax) bmax = p[2];
+            CHECK_MSG(q[0] == q[1] && q[1] == q[2], "%s: a mixed view is grey", views[v]);
+        }
+        printf("  %s: split vs mixed at ambient (%.1f, %.1f): worst relative error %.2e; ambient part up to %.4f; "
+               "unit sky up to %.4f, unit ground up to %.4f\n", views[v], a, b, worst, amb, gmax, bmax);
+        CHECK_MSG(worst < 1e-4, "%s: R + a·G + b·B is %.3g off the mixed bake", views[v], worst);
+        CHECK(amb > 1e-3 && gmax > 0 && bmax > 0); /* the ambient light is there, in both channels */
+        free(sp);
+        free(mx);
+    }
+}
+
 static bool pfm_all(const char *dir, const char *name, bool (*pred)(float), int *count) {
     char p[1024];
     snprintf(p, sizeof p, "%s/%s", dir, name);
