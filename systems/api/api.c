@@ -526,6 +526,26 @@ bool cumulus_set_sun(cumulus_world world, const double direction[3], const doubl
     return true;
 }
 
+bool cumulus_set_ambient(cumulus_world world, const double sky[3], const double ground[3]) {
+    api_world *a = world_get(world);
+    if (!a || !a->has_scene || a->scene.sun.ambient_layout != CU_AMBIENT_SPLIT) return false;
+    if (!sky && !ground) {
+        a->ambient_set = false;
+        return true;
+    }
+    if (!a->ambient_set) /* the one not given keeps what the frames showed: I0 · sun.ambient */
+        for (int k = 0; k < 3; k++) {
+            a->ambient[0][k] = a->scene.sun.irradiance[k] * a->scene.sun.ambient[0];
+            a->ambient[1][k] = a->scene.sun.irradiance[k] * a->scene.sun.ambient[1];
+        }
+    a->ambient_set = true;
+    for (int k = 0; k < 3; k++) {
+        if (sky) a->ambient[0][k] = sky[k] >= 0 && isfinite(sky[k]) ? sky[k] : 0;
+        if (ground) a->ambient[1][k] = ground[k] >= 0 && isfinite(ground[k]) ? ground[k] : 0;
+    }
+    return true; /* the layers are per unit radiance: nothing to bake (docs/time_of_day.md §7) */
+}
+
 /* ---- frame ------------------------------------------------------------------------------------ */
 
 static void hot_reload_check(api_world *a, double dt) {

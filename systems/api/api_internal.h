@@ -29,6 +29,8 @@ typedef struct api_world {
 
     cu_scene scene;
     bool has_scene;
+    bool ambient_set;    /* cumulus_set_ambient: ambient[0] sky, [1] ground (linear RGB) */
+    double ambient[2][3];
     uint32_t scene_version;
     char scene_path[1024];     /* "" when loaded from memory */
     struct timespec mtime;

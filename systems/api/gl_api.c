@@ -280,6 +280,7 @@ cumulus_result api_gl_render(api_world *a, const cumulus_render_desc *d) {
     /* sky, terrain light and the clouds' I0 follow the true sun in this very frame (a tint or a
      * dimmer sun is only this: the layers are per unit I0; docs/time_of_day.md) */
     cu_gfx_scene_set_sun(&g->gs, a->scene.sun.direction, a->scene.sun.irradiance);
+    cu_gfx_scene_set_ambient(&g->gs, a->ambient_set ? a->ambient[0] : NULL, a->ambient_set ? a->ambient[1] : NULL);
     cu_frame_desc f = cu_gfx_scene_frame(&g->gs, &v);
     f.cloud_count = cu_clouds_quads(a->m, &f.clouds);
     cu_clouds_shadow_map sm = cu_clouds_query_shadow(a->m);

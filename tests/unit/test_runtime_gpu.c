@@ -782,3 +782,127 @@ TEST(runtime_gpu, compact_layers_against_rgba16f_frames) {
     cu_gfx_session_end(&s);
     cu_scene_free(&sc);
 }
+
+/* ---- split ambient light (docs/time_of_day.md §7) ---- */
+
+enum { SPLIT_W = 640, SPLIT_H = 360, SPLIT_NV = 4 };
+
+/* The four views of compact_layers_against_rgba16f_frames from the cloud source src (NULL: no
+ * clouds) into out[k] (malloc'ed RGBA8). */
+static void split_frames(cu_gfx_scene *gs, void *src, cu_target t, uint8_t **out) {
+    static const double eyes[SPLIT_NV][3] = {{-4200, 1000, -1800}, {-2500, 2300, 3500}, {3000, 2100, -2500}, {-300, 1150, 150}};
+    static const double looks[SPLIT_NV][3] = {{600, 800, 800}, {0, 1600, 500}, {0, 1600, 500}, {-200, 1800, 450}};
+    cu_error err = {0};
+    for (int k = 0; k < SPLIT_NV; k++) {
+        cu_view_desc v = {.fov = 60, .near_plane = 0.5, .far_plane = 200000};
+        memcpy(v.eye, eyes[k], sizeof v.eye);
+        memcpy(v.look, looks[k], sizeof v.look);
+        cu_frame_desc f = cu_gfx_scene_frame(gs, &v);
+        if (src) {
+            f.cloud_count = cu_clouds_gfx_source.frame(src, &v, &f.clouds);
+            upload_all();
+            f.cloud_count = cu_clouds_gfx_source.frame(src, &v, &f.clouds);
+        }
+        out[k] = malloc((size_t)SPLIT_W * SPLIT_H * 4);
+        CHECK(out[k] && cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, out[k], &err) == 0);
+    }
+}
+
+/* |a − ref| per 8-bit channel over the cloud pixels (ref differs from empty): mean and 99th percentile. */
+static void split_error(uint8_t **a, uint8_t **ref, uint8_t **empty, double *mean, int *p99, int *maxd) {
+    uint64_t hist[256] = {0}, n = 0;
+    double sum = 0;
+    for (int k = 0; k < SPLIT_NV; k++)
+        for (size_t p = 0; a[k] && ref[k] && empty[k] && p < (size_t)SPLIT_W * SPLIT_H * 4; p += 4) {
+            if (!memcmp(ref[k] + p, empty[k] + p, 3)) continue;
+            for (int c = 0; c < 3; c++) {
+                int d = abs((int)a[k][p + (size_t)c] - (int)ref[k][p + (size_t)c]);
+                hist[d]++, n++, sum += d;
+            }
+        }
+    *mean = n ? sum / (double)n : 0;
+    *p99 = *maxd = 0;
+    uint64_t acc = 0;
+    for (int d = 0; d < 256; d++) {
+        if (hist[d]) *maxd = d;
+        if (acc < (uint64_t)(0.99 * (double)n) && acc + hist[d] >= (uint64_t)(0.99 * (double)n)) *p99 = d;
+        acc += hist[d];
+    }
+    CHECK(n > 0);
+}
+
+/* The default scene with sun.ambient_layout "split": its frames with the scene's ambient light
+ * against the mixed bake's (the frames of today's default layout: photon noise apart, the same
+ * light), and, at the scene's ambient light and at a coloured sky and ground set at run time
+ * (cu_gfx_scene_set_ambient, no bake), each compact format against rgba16f; la-rgtc must keep the
+ * targets of compact_layers_against_rgba16f_frames (1.5/255 mean, 6/255 p99, 3 MiB per cloud). */
+TEST(runtime_gpu, split_ambient_layers_against_rgba16f_frames) {
+    cu_scene sc;
+    cu_error err = {0};
+    if (cu_scene_load_default(&sc, &err)) { CHECK_MSG(false, "%s", err.msg); return; }
+    cu_gfx_session s;
+    if (!begin(&s)) { cu_scene_free(&sc); return; }
+    enum { RUNS = 4 };
+    static const int formats[RUNS] = {CU_TEXTURE_RGBA16F, CU_TEXTURE_LA_RGTC, CU_TEXTURE_BC3, CU_TEXTURE_RGBA16F};
+    static const int layouts[RUNS] = {CU_AMBIENT_SPLIT, CU_AMBIENT_SPLIT, CU_AMBIENT_SPLIT, CU_AMBIENT_MIXED};
+    static const char *names[RUNS] = {"split rgba16f", "split la-rgtc", "split bc3", "mixed rgba16f"};
+    const double sky[3] = {0.10, 0.16, 0.30}, ground[3] = {0.09, 0.07, 0.04}; /* a deep blue sky over warm ground */
+    char cache[700];
+    snprintf(cache, sizeof cache, "%s/split-cache", cu_test_tmpdir());
+    uint8_t *frames[RUNS][2][SPLIT_NV] = {{{0}}}, *empty[SPLIT_NV] = {0};
+    cu_target t = cu_gfx_target_make(SPLIT_W, SPLIT_H);
+    for (int r = 0; r < RUNS; r++) {
+        sc.runtime.texture_format = formats[r];
+        sc.sun.ambient_layout = layouts[r];
+        cu_gfx_scene gs;
+        if (cu_gfx_scene_make(&gs, &sc, NULL, &err)) { CHECK_MSG(false, "%s", err.msg); continue; }
+        void *src = NULL;
+        cu_status st = cu_clouds_source_make(&sc, &(cu_clouds_source_desc){.cache_dir = cache, .threads = 2}, &src, &err);
+        CHECK_MSG(st == 0, "%s", err.msg);
+        if (!st) {
+            upload_all();
+            if (r == 0) split_frames(&gs, NULL, t, empty);
+            split_frames(&gs, src, t, frames[r][0]);
+            if (layouts[r] == CU_AMBIENT_SPLIT) {
+                CHECK(cu_gfx_scene_set_ambient(&gs, sky, ground));
+                CHECK(!cu_gfx_scene_set_ambient(&gs, sky, ground)); /* the same again: no change */
+                split_frames(&gs, src, t, frames[r][1]);
+                CHECK_EQ_INT(cu_clouds_gfx_source.pending(src), 0); /* nothing to bake */
+            } else
+                CHECK(!cu_gfx_scene_set_ambient(&gs, sky, ground)); /* mixed layers: their baked light */
+            if (formats[r] == CU_TEXTURE_LA_RGTC) CHECK(33 * cu_clouds_layer_gpu_bytes(formats[r], 256, 256) <= 3u * 1048576u);
+            cu_clouds_gfx_source.destroy(src);
+        }
+        cu_gfx_scene_destroy(&gs);
+    }
+    double mean;
+    int p99, maxd;
+    split_error(frames[3][0], frames[0][0], empty, &mean, &p99, &maxd);
+    printf("split rgba16f against mixed rgba16f (the scene's ambient light): cloud pixels mean %.3f/255, p99 %d/255, max %d/255\n",
+           mean, p99, maxd);
+    CHECK_MSG(mean <= 0.5 && p99 <= 3, "split against mixed: mean %.3f/255, p99 %d/255", mean, p99);
+    split_error(frames[0][1], frames[0][0], empty, &mean, &p99, &maxd);
+    printf("the coloured sky and ground against the scene's ambient light (rgba16f): cloud pixels mean %.3f/255, max %d/255\n",
+           mean, maxd);
+    CHECK_MSG(mean > 2, "a coloured sky changes the clouds: mean %.3f/255", mean);
+    for (int r = 1; r <= 2; r++)
+        for (int a = 0; a < 2; a++) {
+            split_error(frames[r][a], frames[0][a], empty, &mean, &p99, &maxd);
+            printf("%s against split rgba16f, %s: cloud pixels mean %.3f/255, p99 %d/255, max %d/255\n", names[r],
+                   a ? "coloured sky and ground" : "the scene's ambient light", mean, p99, maxd);
+            /* at the scene's own ambient light the default format's targets; at a sky 2.5–7.5 times
+             * as bright, coloured, the per-layer ratio of sky and ground to alpha shows
+             * (docs/time_of_day.md §7: measured 1.97/255 mean, 9/255 p99) */
+            if (formats[r] == CU_TEXTURE_LA_RGTC && a == 0)
+                CHECK_MSG(mean <= 1.5 && p99 <= 6, "%s: mean %.3f/255, p99 %d/255", names[r], mean, p99);
+            if (formats[r] == CU_TEXTURE_LA_RGTC && a == 1)
+                CHECK_MSG(mean <= 3 && p99 <= 12, "%s, coloured: mean %.3f/255, p99 %d/255", names[r], mean, p99);
+        }
+    for (int k = 0; k < SPLIT_NV; k++) {
+        for (int r = 0; r < RUNS; r++) free(frames[r][0][k]), free(frames[r][1][k]);
+        free(empty[k]);
+    }
+    cu_gfx_target_destroy(t);
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+}

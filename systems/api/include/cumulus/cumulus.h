@@ -181,6 +181,13 @@ bool cumulus_cloud_valid(cumulus_world world, cumulus_cloud cloud);
  * .lit_sun; docs/time_of_day.md). Cheap every frame. Applied at the next cumulus_update. */
 bool cumulus_set_sun(cumulus_world world, const double direction[3], const double irradiance[3]);
 
+/* The sky's and the ground's radiance lighting the clouds (linear RGB, the units of I0 · the scene's
+ * sun.ambient; NULL = unchanged; both NULL = back to I0 · sun.ambient, following the sun), for a
+ * scene whose bake splits the ambient light (sun.ambient_layout "split", docs/time_of_day.md §7):
+ * no bake, no log line, no allocation; the next cumulus_render draws with it. False (nothing
+ * changes) without a scene or when the scene's ambient light is baked in (layout "mixed"). */
+bool cumulus_set_ambient(cumulus_world world, const double sky[3], const double ground[3]);
+
 /* The sun from a time of day (NOAA's solar position, Spencer's declination and equation of time;
  * docs/time_of_day.md): hours of local mean solar time 0 … 24 (the clock time on the central
  * meridian of the time zone; elsewhere add (longitude − 15°·zone)/15° h), latitude −90 … 90 degrees
