@@ -287,3 +287,96 @@ TEST(api_gl, tint_recolours_clouds_without_a_bake) {
     free(b);
     fx_end(&f);
 }
+
+/* docs/time_of_day.md §7: a scene that bakes its ambient light split by source (sun.ambient_layout
+ * "split") takes a new sky and ground radiance from cumulus_set_ambient with no bake, and its
+ * clouds then look as a fresh mixed bake at that ambient light, channel by channel: sky (0.3,
+ * 0.04, 0.3) over ground (0.1, 0.02, 0.1) gives the red and blue of a bake at sun.ambient (0.3,
+ * 0.1) and the green of one at (0.04, 0.02). rgba16f layers; the scene is lit by the pattern
+ * (no photon noise), so only rounding separates them. */
+static const char *k_amb_scene =
+    "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2], \"ambient\": [%g, %g]%s}, \"shadows\": \"off\","
+    " \"runtime\": {\"texture_format\": \"rgba16f\"},"
+    " \"bake\": {\"views\": 4, \"resolution\": 32, \"voxels\": 20, \"orders\": 2, \"pattern_radius\": 2},"
+    " \"clouds\": [{\"name\": \"a\", \"position\": [0, 1500, 0], \"extinction\": 0.01,"
+    "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [600, 400, 500], \"density_center\": 1, \"density_surface\": 0.3}]}],"
+    " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0]}}";
+
+/* Load the ambient scene into a new world of f (the old one destroyed) and draw its clouds alone. */
+static bool amb_world(fx *f, double sky, double ground, bool split) {
+    cumulus_world_destroy(f->sky);
+    char text[2048];
+    snprintf(text, sizeof text, k_amb_scene, sky, ground, split ? ", \"ambient_layout\": \"split\"" : "");
+    f->sky = cumulus_world_make(&(cumulus_world_desc){.gl = true, .threads = 2, .sync_bake = true});
+    bool ok = cumulus_load_memory(f->sky, text, strlen(text), "amb-test") == CUMULUS_OK;
+    CHECK_MSG(ok, "load: %s", cumulus_last_error(f->sky));
+    return ok;
+}
+
+static void amb_draw(fx *f, unsigned char *px) {
+    cumulus_camera cam = {.eye = {-3000, 50, 0}, .look = {0, 1500, 0}, .fov = 60};
+    CHECK(cumulus_update(f->sky, 0.016, &cam) == CUMULUS_OK);
+    glBindFramebuffer(GL_FRAMEBUFFER, f->fbo);
+    glViewport(0, 0, f->w, f->h);
+    glClearColor(0, 0, 0, 0);
+    glClearDepth(1.0);
+    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+    CHECK(cumulus_render(f->sky, &(cumulus_render_desc){.framebuffer = f->fbo, .width = f->w, .height = f->h,
+                                                         .no_sky = true, .over_everything = true}) == CUMULUS_OK);
+    glPixelStorei(GL_PACK_ALIGNMENT, 1);
+    glReadPixels(0, 0, f->w, f->h, GL_RGBA, GL_UNSIGNED_BYTE, px);
+}
+
+TEST(api_gl, ambient_recolours_clouds_without_a_bake) {
+    fx f;
+    if (!fx_begin(&f, 64, 48, true)) return;
+    size_t n = (size_t)f.w * (size_t)f.h * 4;
+    unsigned char *split0 = malloc(n), *split1 = malloc(n), *mixed_a = malloc(n), *mixed_b = malloc(n);
+    const double sky[3] = {0.3, 0.04, 0.3}, ground[3] = {0.1, 0.02, 0.1};
+    if (amb_world(&f, 0.04, 0.02, false)) {
+        amb_draw(&f, mixed_a);
+        CHECK(!cumulus_set_ambient(f.sky, sky, ground)); /* baked in: nothing changes */
+    }
+    if (amb_world(&f, 0.3, 0.1, false)) amb_draw(&f, mixed_b);
+    if (amb_world(&f, 0.04, 0.02, true)) {
+        amb_draw(&f, split0);
+        cumulus_event ev;
+        while (cumulus_poll_event(f.sky, &ev)) {}
+        CHECK(cumulus_set_ambient(f.sky, sky, ground));
+        int pending = 0, bake_events = 0;
+        for (int i = 0; i < 20; i++) {
+            CHECK(cumulus_update(f.sky, 0.016, NULL) == CUMULUS_OK);
+            pending += cumulus_query_bakes_pending(f.sky);
+            while (cumulus_poll_event(f.sky, &ev))
+                bake_events += ev.type == CUMULUS_EVENT_BAKE_PROGRESS || ev.type == CUMULUS_EVENT_BAKE_DONE ||
+                               ev.type == CUMULUS_EVENT_BAKE_FAILED;
+        }
+        CHECK_EQ_INT(pending, 0);
+        CHECK_EQ_INT(bake_events, 0);
+        amb_draw(&f, split1);
+    }
+    int cloud = 0, bad = 0, worst = 0, changed = 0;
+    for (size_t i = 0; i < n; i += 4) {
+        if (mixed_a[i + 3] == 0) continue;
+        cloud++;
+        int d[5] = {abs(split0[i] - mixed_a[i]), abs(split0[i + 1] - mixed_a[i + 1]), abs(split1[i] - mixed_b[i]),
+                    abs(split1[i + 1] - mixed_a[i + 1]), abs(split1[i + 2] - mixed_b[i + 2])};
+        for (int k = 0; k < 5; k++) {
+            if (d[k] > worst) worst = d[k];
+            bad += d[k] > 1;
+        }
+        bad += split1[i + 3] != mixed_a[i + 3] || split0[i + 3] != mixed_a[i + 3];
+        changed += split1[i] != split0[i];
+    }
+    fprintf(stderr, "ambient: %d cloud pixels, largest difference from the mixed bakes %d/255, %d pixels recoloured\n", cloud,
+            worst, changed);
+    CHECK_MSG(cloud > 20, "cloud pixels: %d", cloud);
+    CHECK_MSG(bad == 0, "%d channel values off the mixed bakes by more than 1/255 (worst %d)", bad, worst);
+    CHECK_MSG(changed > cloud / 2, "the new sky changed %d of %d pixels", changed, cloud);
+    CHECK(cumulus_set_ambient(f.sky, NULL, NULL)); /* back to I0 · sun.ambient */
+    free(split0);
+    free(split1);
+    free(mixed_a);
+    free(mixed_b);
+    fx_end(&f);
+}
