@@ -99,7 +99,9 @@ CU_RENDER_MODE(render_volume, "volume") {
         if (a->orders > 0) s.orders = a->orders;
         if (!(s.ray_step > 0)) s.ray_step = 0.5;
         cu_v3 eye = cu_v3_from(a->eye); /* bake.ms_phase views: tallied toward this camera */
-        st = cu_cloud_volume_load_toward(&cv[i], &sc->clouds[i], &s, &sc->sun, &eye, 1, a->threads, cu_app.generic_loop,
+        cu_sun sun = sc->sun; /* the traced rays carry the scene's ambient light mixed in */
+        sun.ambient_layout = CU_AMBIENT_MIXED;
+        st = cu_cloud_volume_load_toward(&cv[i], &sc->clouds[i], &s, &sun, &eye, 1, a->threads, cu_app.generic_loop,
                                          &tim, &err);
         if (st) {
             cu_cli_error("render", "%s", err.msg);
