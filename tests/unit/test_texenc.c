@@ -259,3 +259,53 @@ TEST(texenc, pack_unpack) {
     cu_texenc_free(&e);
     cu_image_free(&img);
 }
+
+/* CU_TEXENC_SPLIT (docs/time_of_day.md §7): a layer of three lights — R the sun's, G and B a sky's
+ * and a ground's — in la-rgtc keeps R and alpha within the BC4 bound, and G, B become alpha times
+ * the layer's least-squares ratio; bc3 | split is plain bc3; the decode survives pack/unpack. */
+TEST(texenc, split_layers) {
+    cu_image img = blob(64, 48, 2.0f, 0.0f);
+    double ga = 0, ba = 0, aa = 0, rmax = 0;
+    for (size_t p = 0; p < (size_t)64 * 48; p++) { /* sky 0.3·alpha·(1 + a bit), ground 0.1·alpha */
+        float *v = img.rgba + 4 * p;
+        rmax = fmax(rmax, v[0]);
+        v[1] = 0.3f * v[3] * (1.0f + 0.2f * (float)(p % 7) / 7.0f);
+        v[2] = 0.1f * v[3];
+        ga += (double)v[1] * v[3], ba += (double)v[2] * v[3], aa += (double)v[3] * v[3];
+    }
+    cu_texenc e, b, u;
+    cu_error err = {0};
+    CHECK_EQ_INT(cu_texenc_encode(&img, CU_TEXENC_LA_RGTC | CU_TEXENC_SPLIT, &e, &err), 0);
+    CHECK_EQ_INT(e.format, CU_TEXENC_LA_RGTC);
+    CHECK(e.decode[3] == 2.0f);
+    CHECK(rmax > 1);
+    CHECK_NEAR(e.decode[0], rmax, 1e-6); /* scale: the largest R */
+    CHECK_NEAR(e.decode[1], ga / aa, 1e-6);
+    CHECK_NEAR(e.decode[2], 0.1, 1e-6);
+    cu_image dec;
+    CHECK_EQ_INT(cu_texenc_decode(&e, 0, &dec, &err), 0);
+    CHECK(over_bound(&img, &dec, 0, e.decode[0], 1.0 / 10, 1.5 / 255) <= 0);
+    CHECK(over_bound(&img, &dec, 3, 1.0, 1.0 / 10, 1.5 / 255) <= 0);
+    int off = 0;
+    for (size_t p = 0; p < (size_t)64 * 48; p++) { /* G = k·alpha; B exact but for alpha's rounding (k = 0.1) */
+        CHECK_NEAR(dec.rgba[4 * p + 1], e.decode[1] * dec.rgba[4 * p + 3], 1e-6);
+        off += fabs(dec.rgba[4 * p + 2] - img.rgba[4 * p + 2]) > 0.1 * fabs(dec.rgba[4 * p + 3] - img.rgba[4 * p + 3]) + 1e-6;
+    }
+    CHECK_EQ_INT(off, 0);
+    unsigned char *bytes = NULL;
+    size_t n = 0;
+    CHECK_EQ_INT(cu_texenc_pack(&e, &bytes, &n, &err), 0);
+    CHECK_EQ_INT(cu_texenc_unpack(bytes, n, &u, &err), 0);
+    CHECK(u.decode[3] == 2.0f && u.decode[1] == e.decode[1] && u.bytes == e.bytes && !memcmp(u.data, e.data, e.bytes));
+    CHECK_EQ_INT(cu_texenc_encode(&img, CU_TEXENC_BC3 | CU_TEXENC_SPLIT, &b, &err), 0);
+    cu_texenc plain;
+    CHECK_EQ_INT(cu_texenc_encode(&img, CU_TEXENC_BC3, &plain, &err), 0);
+    CHECK(b.format == CU_TEXENC_BC3 && b.bytes == plain.bytes && !memcmp(b.data, plain.data, b.bytes));
+    free(bytes);
+    cu_texenc_free(&plain);
+    cu_texenc_free(&b);
+    cu_texenc_free(&u);
+    cu_texenc_free(&e);
+    cu_image_free(&dec);
+    cu_image_free(&img);
+}
