@@ -133,14 +133,19 @@ TEST(time_of_day, light_change_never_undraws_and_reuses_the_grid) {
 
 /* Relit from the kept grid for sun S1 = a fresh bake under S1, every slot, byte for byte, with 1 or
  * 2 workers and 1 or 2 threads inside each job. */
-TEST(time_of_day, relit_views_equal_a_fresh_bake_for_that_sun) {
+static void relit_views_equal(bool split) {
     double s0[3], s1[3];
     sun_at(25, 40, s0);
     sun_at(40, 70, s1);
     cu_scene sc0, sc1;
     if (!load_scene(&sc0, s0, 0.01) || !load_scene(&sc1, s1, 0.01)) return;
+    if (split) { /* the ambient light split by source (docs/time_of_day.md §7) */
+        sc0.sun.ambient_layout = sc1.sun.ambient_layout = CU_AMBIENT_SPLIT;
+        sc0.sun.ambient[0] = sc1.sun.ambient[0] = 0.04;
+    }
     cu_image ref[10] = {{0}};
     for (int run = 0; run < 3; run++) {
+        if (split && run == 1) continue; /* split: the reference run, then 2 workers × 2 threads */
         int workers = run == 0 ? 1 : 2, inner = run == 2 ? 2 : 1;
         if (cu_jobs_setup(&(cu_jobs_desc){.threads = workers})) { CHECK(0); break; }
         if (run == 0) { /* the reference: a fresh bake under S1 */
@@ -153,6 +158,10 @@ TEST(time_of_day, relit_views_equal_a_fresh_bake_for_that_sun) {
                 CHECK(im != NULL);
                 if (im && cu_image_alloc(&ref[k], im->width, im->height) == 0)
                     memcpy(ref[k].rgba, im->rgba, (size_t)im->width * (size_t)im->height * 4 * sizeof(float));
+                int split_px = 0; /* a split view's G (unit sky) is not its R (the sun's) */
+                for (size_t p = 0; im && p < (size_t)im->width * (size_t)im->height; p++)
+                    split_px += im->rgba[4 * p + 1] != im->rgba[4 * p];
+                CHECK_MSG(split && k < 9 ? split_px > 0 : split_px == 0, "slot %d: %d split pixels", k, split_px); /* 9: the transmittance map */
             }
             cu_clouds_destroy(m);
             cu_world_destroy(w);
@@ -181,6 +190,12 @@ TEST(time_of_day, relit_views_equal_a_fresh_bake_for_that_sun) {
     cu_scene_free(&sc0);
     cu_scene_free(&sc1);
 }
+
+TEST(time_of_day, relit_views_equal_a_fresh_bake_for_that_sun) { relit_views_equal(false); }
+
+/* The same with the ambient light split by source: R (the sun's), G and B (a unit sky's and
+ * ground's) of every relit view equal the fresh bake's. */
+TEST(time_of_day, relit_split_views_equal_a_fresh_bake_for_that_sun) { relit_views_equal(true); }
 
 /* The sun moves on through ten positions while the first relight runs: no work is done for the
  * suns in between (the next relight takes the newest sun), the work in flight never exceeds the
