@@ -233,6 +233,7 @@ cu_clouds_gpu api_gl_gpu(api_world *a) {
 cu_status api_gl_scene(api_world *a, cu_error *err) {
     api_gl *g = a->gl;
     api_gl_scene_release(a);
+    g->layers.split = a->scene.sun.ambient_layout == CU_AMBIENT_SPLIT; /* the layers baked from now on */
     cu_status st = cu_gfx_scene_make(&g->gs, &a->scene, NULL, err); /* the API draws its clouds itself */
     g->has_gs = st == 0;
     return st;

@@ -402,6 +402,7 @@ static int source_frame(void *user, const cu_view_desc *v, const cu_cloud_quad *
     uint64_t reloads = cu_clouds_query_stats(s->m).reloads;
     if (reloads != s->reloads_seen) { /* the watcher gave the module an edited scene: plan it again */
         s->reloads_seen = reloads;
+        s->layers.split = s->m->scene->sun.ambient_layout == CU_AMBIENT_SPLIT;
         cu_error e = {0};
         replan(s, s->m->scene, &e);
         if (!s->m) return 0;
@@ -479,6 +480,7 @@ cu_status cu_clouds_source_reload(void *user, const cu_scene *scene, int *change
     }
     cu_status st = cu_clouds_reload_scene(s->m, scene, changed, err);
     if (st) return st; /* the running scene stays, with its sun */
+    s->layers.split = scene->sun.ambient_layout == CU_AMBIENT_SPLIT; /* a layout change bakes again (its hash) */
     /* the edited scene's plan; a module made again bakes (or loads) every cloud */
     uint64_t before = s->remakes; /* not the module pointer: the allocator may hand the new one the same address */
     st = replan(s, scene, err);
