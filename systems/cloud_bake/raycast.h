@@ -93,7 +93,8 @@ typedef struct cu_volume {
     /* The light field when its ambient light is split by source (ambient_sky_unit and
      * ambient_ground_unit; borrowed): cu_volume_render* then casts the image three times — the sun's
      * light (these cells, which hold no ambient light), a sky of unit radiance alone and a ground of
-     * unit radiance alone — into R, G and B (docs/time_of_day.md §7); alpha is the same in all three. */
+     * unit radiance alone — into R, G and B (docs/time_of_day.md §7); alpha is the same in all three.
+     * The render's irradiance is not applied then: each channel is per unit light. */
     const cu_light_field *split_light;
 } cu_volume;
 
