@@ -868,6 +868,11 @@ TEST(runtime_gpu, split_ambient_layers_against_rgba16f_frames) {
                 CHECK(!cu_gfx_scene_set_ambient(&gs, sky, ground)); /* the same again: no change */
                 split_frames(&gs, src, t, frames[r][1]);
                 CHECK_EQ_INT(cu_clouds_gfx_source.pending(src), 0); /* nothing to bake */
+                for (int a = 0; a < 2 && getenv("RT_DUMP"); a++) {
+                    char pth[800];
+                    snprintf(pth, sizeof pth, "%s/split_%d_%s_0.png", cu_test_tmpdir(), r, a ? "coloured" : "scene");
+                    if (frames[r][a][0]) cu_png_write_rgba8(pth, SPLIT_W, SPLIT_H, 4, frames[r][a][0], &err);
+                }
             } else
                 CHECK(!cu_gfx_scene_set_ambient(&gs, sky, ground)); /* mixed layers: their baked light */
             if (formats[r] == CU_TEXTURE_LA_RGTC) CHECK(33 * cu_clouds_layer_gpu_bytes(formats[r], 256, 256) <= 3u * 1048576u);
