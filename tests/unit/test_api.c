@@ -439,6 +439,42 @@ TEST(api, sun_at_time_of_day) {
 /* A tint or a dimmer sun through cumulus_set_sun (same direction) bakes nothing: the baked views are
  * per unit I0 (docs/time_of_day.md "Colour and intensity"), so no bake is pending and no bake event
  * comes in the frames after it, while the new irradiance is the scene's. */
+/* docs/time_of_day.md §7: in a scene whose bake splits the ambient light, a new sky and ground
+ * radiance bakes nothing (no pending bake, no bake event); a mixed scene refuses the call. */
+TEST(api, ambient_change_bakes_nothing_in_a_split_scene) {
+    char text[4096];
+    const char *base = scene_text(4), *at = strstr(base, "[0.4, 0.8, 0.2]}");
+    CHECK(at != NULL);
+    if (!at) return;
+    snprintf(text, sizeof text, "%.*s[0.4, 0.8, 0.2], \"ambient\": [0.04, 0.02], \"ambient_layout\": \"split\"}%s",
+             (int)(at - base), base, at + strlen("[0.4, 0.8, 0.2]}"));
+    cumulus_world w = cumulus_world_make(&(cumulus_world_desc){.threads = 2, .sync_bake = true});
+    CHECK_MSG(cumulus_load_memory(w, text, strlen(text), "split") == CUMULUS_OK, "load: %s", cumulus_last_error(w));
+    cumulus_update(w, 0.016, NULL);
+    CHECK_EQ_INT(cumulus_query_bakes_pending(w), 0);
+    cumulus_event ev;
+    while (cumulus_poll_event(w, &ev)) {}
+    const double skies[3][3] = {{0.01, 0.01, 0.02}, {0.3, 0.2, 0.1}, {0, 0, 0}}, ground[3] = {0.05, 0.04, 0.03};
+    int pending = 0, bake_events = 0;
+    for (int k = 0; k < 3; k++) {
+        CHECK(cumulus_set_ambient(w, skies[k], k == 1 ? ground : NULL));
+        for (int i = 0; i < 10; i++) {
+            CHECK(cumulus_update(w, 0.016, NULL) == CUMULUS_OK);
+            pending += cumulus_query_bakes_pending(w);
+            while (cumulus_poll_event(w, &ev))
+                bake_events += ev.type == CUMULUS_EVENT_BAKE_PROGRESS || ev.type == CUMULUS_EVENT_BAKE_DONE ||
+                               ev.type == CUMULUS_EVENT_BAKE_FAILED;
+        }
+    }
+    CHECK(cumulus_set_ambient(w, NULL, NULL));
+    CHECK_EQ_INT(pending, 0);
+    CHECK_EQ_INT(bake_events, 0);
+    cumulus_world_destroy(w);
+    cumulus_world m = make_loaded(true, 4); /* mixed: the ambient light is baked in */
+    CHECK(!cumulus_set_ambient(m, skies[0], ground));
+    cumulus_world_destroy(m);
+}
+
 TEST(api, tint_change_bakes_nothing) {
     cumulus_world w = make_loaded(false, 4);
     for (int i = 0; i < 2000 && cumulus_query_bakes_pending(w) > 0; i++) {
