@@ -225,13 +225,15 @@ void api_gl_end(api_world *a) {
 
 cu_clouds_gpu api_gl_gpu(api_world *a) {
     api_gl *g = a->gl;
-    g->layers = (cu_clouds_gl_layers){.format = a->scene.runtime.texture_format};
+    g->layers = (cu_clouds_gl_layers){.format = a->scene.runtime.texture_format,
+                                      .split = a->scene.sun.ambient_layout == CU_AMBIENT_SPLIT};
     return cu_clouds_gpu_gl_layers(&g->layers);
 }
 
 cu_status api_gl_scene(api_world *a, cu_error *err) {
     api_gl *g = a->gl;
     api_gl_scene_release(a);
+    g->layers.split = a->scene.sun.ambient_layout == CU_AMBIENT_SPLIT; /* the layers baked from now on */
     cu_status st = cu_gfx_scene_make(&g->gs, &a->scene, NULL, err); /* the API draws its clouds itself */
     g->has_gs = st == 0;
     return st;
@@ -279,6 +281,7 @@ cumulus_result api_gl_render(api_world *a, const cumulus_render_desc *d) {
     /* sky, terrain light and the clouds' I0 follow the true sun in this very frame (a tint or a
      * dimmer sun is only this: the layers are per unit I0; docs/time_of_day.md) */
     cu_gfx_scene_set_sun(&g->gs, a->scene.sun.direction, a->scene.sun.irradiance);
+    cu_gfx_scene_set_ambient(&g->gs, a->ambient_set ? a->ambient[0] : NULL, a->ambient_set ? a->ambient[1] : NULL);
     cu_frame_desc f = cu_gfx_scene_frame(&g->gs, &v);
     f.cloud_count = cu_clouds_quads(a->m, &f.clouds);
     cu_clouds_shadow_map sm = cu_clouds_query_shadow(a->m);

@@ -37,7 +37,8 @@ static cu_status encode_cached(cu_clouds_gl_layers *cfg, const cu_image *src, in
                   cu_texenc_unpack(data, n, e, &err) == 0;
         free(data);
         cu_cache_entry_free(&ce);
-        if (ok && e->format == f && e->width == src->width && e->height == src->height) {
+        if (ok && e->format == (f & ~CU_TEXENC_SPLIT) && (e->decode[3] > 1.5) == (f == (CU_TEXENC_LA_RGTC | CU_TEXENC_SPLIT)) &&
+            e->width == src->width && e->height == src->height) {
             __atomic_fetch_add(&cfg->cache_hits, 1, __ATOMIC_RELAXED); /* workers too (layer_prepare) */
             return 0;
         }
@@ -96,9 +97,15 @@ static void kept_drop(cu_clouds_gl_layers *cfg, uint32_t id) {
     }
 }
 
+/* The encoder's format for texture_format (0: RGBA16F, not encoded), with the split ambient layout. */
+static int layer_format(const cu_clouds_gl_layers *cfg, int texture_format) {
+    int f = cu_clouds_texenc_format(texture_format);
+    return f && cfg && cfg->split ? f | CU_TEXENC_SPLIT : f;
+}
+
 /* The layer as texture_format (0: RGBA16F), as baked (per unit I0). */
 static uint32_t make_layer(cu_clouds_gl_layers *cfg, int texture_format, const cu_image *img) {
-    int f = cu_clouds_texenc_format(texture_format);
+    int f = layer_format(cfg, texture_format);
     if (!f) return cu_gfx_texture_make_layer(img).id;
     uint32_t id = 0;
     cu_texenc e;
@@ -129,7 +136,7 @@ static uint32_t gpu_layer_remake(void *user, uint32_t id, int first, uint64_t *b
 /* ---- encoding on the job workers (cu_clouds_gpu.layer_prepare), the upload on the main thread ---- */
 static void *gpu_layer_prepare(void *user, const cu_image *img) {
     cu_clouds_gl_layers *cfg = user;
-    int f = cu_clouds_texenc_format(cfg->format);
+    int f = layer_format(cfg, cfg->format);
     cu_texenc *e = f ? malloc(sizeof *e) : NULL;
     if (!e) return NULL;
     if (encode_cached(cfg, img, f, e)) {

@@ -164,6 +164,7 @@ static cu_status module_build(source_state *s, cu_error *err) {
     s->layers.format = s->scene.runtime.texture_format;
     s->layers.trim = !cd.keep_all_mips;
     s->layers.encode_on_main = s->encode_on_main;
+    s->layers.split = s->scene.sun.ambient_layout == CU_AMBIENT_SPLIT;
     cd.gpu = cu_clouds_gpu_gl_layers(&s->layers);
     cd.plan = s->has_plan ? &s->plan : NULL;
     s->m = s->w ? cu_clouds_import(s->w, &cd) : NULL;
@@ -408,6 +409,7 @@ static int source_frame(void *user, const cu_view_desc *v, const cu_cloud_quad *
     uint64_t reloads = cu_clouds_query_stats(s->m).reloads;
     if (reloads != s->reloads_seen) { /* the watcher gave the module an edited scene: plan it again */
         s->reloads_seen = reloads;
+        s->layers.split = s->m->scene->sun.ambient_layout == CU_AMBIENT_SPLIT;
         cu_error e = {0};
         replan(s, s->m->scene, &e);
         if (!s->m) return 0;
@@ -487,6 +489,7 @@ cu_status cu_clouds_source_reload(void *user, const cu_scene *scene, int *change
     }
     cu_status st = cu_clouds_reload_scene(s->m, scene, changed, err);
     if (st) return st; /* the running scene stays, with its sun */
+    s->layers.split = scene->sun.ambient_layout == CU_AMBIENT_SPLIT; /* a layout change bakes again (its hash) */
     /* the edited scene's plan; a module made again bakes (or loads) every cloud */
     uint64_t before = s->remakes; /* not the module pointer: the allocator may hand the new one the same address */
     st = replan(s, scene, err);
