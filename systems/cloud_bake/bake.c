@@ -152,7 +152,7 @@ static cu_status volume_light(cu_cloud_volume *cv, const cu_cloud_desc *c, const
                               cu_bake_timings *t, cu_error *err) {
     /* bake.ms_phase views: the directions of the tallies, object space (the ring views and the under
      * view, as cu_bake_ring_view and cu_bake_under_view place them, unless the caller names eyes) */
-    cu_v3 tdir[CU_BAKE_MAX_VIEW_TALLIES];
+    cu_v3 tdir[CU_BAKE_MAX_VIEW_TALLIES], teye[CU_BAKE_MAX_VIEW_TALLIES];
     int ntd = 0;
     if (s->ms_phase == CU_MS_VIEWS && s->ms_photons > 0) {
         int n = eyes ? neyes : (s->views > 0 ? s->views : 1) + 1;
@@ -172,7 +172,7 @@ static cu_status volume_light(cu_cloud_volume *cv, const cu_cloud_desc *c, const
             } else e = cu_v3_make(c->position[0], 0.0, c->position[2]);
             cu_v3 o = cu_yaw_to_object(cu_v3_sub(e, centre), c->yaw);
             double l = cu_v3_len(o);
-            if (l > 0) tdir[ntd++] = cu_v3_scale(o, 1.0 / l);
+            if (l > 0) teye[ntd] = o, tdir[ntd++] = cu_v3_scale(o, 1.0 / l);
         }
     }
     cv->sun_world = sun_unit(sun);
@@ -205,6 +205,7 @@ static cu_status volume_light(cu_cloud_volume *cv, const cu_cloud_desc *c, const
                           .ms_peak_angle = s->ms_peak == CU_MS_PEAK_TRUNCATED && s->ms_photons > 0 ? s->ms_peak_angle : 0.0,
                           .ms_views = ntd ? tdir : NULL,
                           .ms_view_count = ntd,
+                          .ms_view_eyes = ntd ? teye : NULL,
                           .threads = threads};
     cu_light_timings lt = {0};
     st = cu_light_compute(&cv->grid, &lp, &cv->light, &lt, err);

@@ -789,6 +789,7 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
         out->ms_view_count = p->ms_view_count;
         out->ms_view_nx = g->nx, out->ms_view_ny = g->ny, out->ms_view_nz = g->nz, out->ms_view_f = 1;
         pd.views = out->ms_view_dir, pd.nviews = p->ms_view_count, pd.view_ms = out->ms_view;
+        pd.view_eyes = p->ms_view_eyes;
         if (!(pd.view_norm = malloc(ncell * sizeof(float)))) {
             cu_error_set(err, CU_EXIT_IO, "light: out of memory for the per-view tallies");
             return CU_EXIT_IO;

@@ -71,6 +71,11 @@ typedef struct cu_light_params {
      * function toward that view (cu_light_field.ms_view). Not with ms_peak / ms_peak_angle. */
     const cu_v3 *ms_views;
     int ms_view_count;
+    /* NULL, or per view the observer's position (object space, metres, as the grid's origin): the
+     * phase function is then taken toward the observer from where the light is, not along
+     * ms_views[k] everywhere (a baked view is a perspective view from a few km; toward the sun the
+     * in-scattered light changes across the cloud's ±10° of it: docs/light.md §10). */
+    const cu_v3 *ms_view_eyes;
 } cu_light_params;
 
 #define CU_LIGHT_MAX_VIEWS CU_BAKE_MAX_VIEW_TALLIES

@@ -28,10 +28,14 @@ typedef struct ph_ctx {
                             or NULL */
     const float *ptab;   /* p over μ ∈ [−1, 1] at PH_PTAB + 1 points, nearest entry (per-view tallies) */
     const float *vdir;   /* the views' directions, x[nviews] y[nviews] z[nviews] */
+    const float *veye;   /* NULL, or the observers' positions in cells from the grid's corner, the same layout */
 } ph_ctx;
 
 #define PH_PTAB 8192
 #define PH_VIEW_CHUNKS 4 /* chunks at most with per-view tallies */
+/* With observers' positions: the direction toward each is taken again after this many cells of a
+ * flight (a flight of 2 cells of 40 m turns the line to an observer 3 km away by under 1.5°). */
+#define PH_VIEW_RELOOK 2.0
 
 static cu_v3 iso_dir(cu_rng *r) {
     double z = 1.0 - 2.0 * cu_rng_f64(r), phi = 2.0 * CU_PI * cu_rng_f64(r);
@@ -72,9 +76,31 @@ typedef struct ph_tally {
     float pk[CU_PHOTONS_MAX_VIEWS]; /* this flight's p(dir·view_k) */
 } ph_tally;
 
-static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau, double w, int m, const ph_tally *t) {
+/* This flight's p(dir·view_k): toward views[k], or toward the observer k from the point p (cells). */
+static void look(const ph_ctx *c, ph_tally *t, const double p[3], cu_v3 dir) {
+    const int nv = c->d->nviews;
+    const float dx = (float)dir.x, dy = (float)dir.y, dz = (float)dir.z, hs = 0.5f * PH_PTAB;
+    const float *ve = c->veye;
+    const float px = (float)p[0], py = (float)p[1], pz = (float)p[2];
+    for (int v = 0; v < nv; v++) {
+        float mu;
+        if (ve) {
+            float ux = ve[v] - px, uy = ve[nv + v] - py, uz = ve[2 * nv + v] - pz;
+            float r2 = ux * ux + uy * uy + uz * uz;
+            mu = r2 > 0 ? (dx * ux + dy * uy + dz * uz) / sqrtf(r2) : 1.0f;
+        } else {
+            mu = dx * c->vdir[v] + dy * c->vdir[nv + v] + dz * c->vdir[2 * nv + v];
+        }
+        int j = (int)((mu + 1.0f) * hs + 0.5f);
+        t->pk[v] = c->ptab[j < 0 ? 0 : (j > PH_PTAB ? PH_PTAB : j)];
+    }
+}
+
+static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau, double w, int m, ph_tally *t) {
     const double dv[3] = {dir.x, dir.y, dir.z};
     const int n[3] = {c->nx, c->ny, c->nz};
+    const bool relook = t && t->views && c->veye;
+    double since = 0; /* cells flown since the directions to the observers were taken */
     for (;;) {
         double best = INFINITY;
         int axis = 0;
@@ -103,6 +129,10 @@ static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau,
         tau -= s * l;
         idx[axis] += dv[axis] > 0 ? 1 : -1;
         if (idx[axis] < 0 || idx[axis] >= n[axis] || !isfinite(l)) return false;
+        if (relook && (since += l) >= PH_VIEW_RELOOK) {
+            look(c, t, p, dir);
+            since = 0;
+        }
     }
 }
 
@@ -200,15 +230,7 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
             dir = SCATTER(prop);
         }
         for (int m = 1;; m++) { /* scatterings so far: the flight feeds order m + 1 */
-            if (tally.views) {
-                const int nv = d->nviews;
-                const float dx = (float)dir.x, dy = (float)dir.y, dz = (float)dir.z, hs = 0.5f * PH_PTAB;
-                for (int v = 0; v < nv; v++) {
-                    float mu = dx * c->vdir[v] + dy * c->vdir[nv + v] + dz * c->vdir[2 * nv + v];
-                    int j = (int)((mu + 1.0f) * hs + 0.5f);
-                    tally.pk[v] = c->ptab[j < 0 ? 0 : (j > PH_PTAB ? PH_PTAB : j)];
-                }
-            }
+            if (tally.views) look(c, &tally, p, dir);
             if (!fly(c, p, idx, dir, -log(1.0 - cu_rng_f64(&rng)), w, m, &tally)) break;
             if (m + 1 >= M) break; /* the next flight would feed order m + 2 > M */
             w *= albedo;
@@ -284,7 +306,7 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
                 .p_sky = d->sky + d->ground > 0 ? fmax(d->sky, 0) / (fmax(d->sky, 0) + fmax(d->ground, 0)) : 1.0};
     float *ptab = NULL;
     if (nv) {
-        if (!(ptab = malloc((PH_PTAB + 1 + 3 * (size_t)nv) * sizeof(float))) ||
+        if (!(ptab = malloc((PH_PTAB + 1 + 6 * (size_t)nv) * sizeof(float))) ||
             !(c.vtally = calloc((size_t)chunks, sizeof(float *)))) {
             free(ptab);
             goto oom_early;
@@ -296,6 +318,15 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
         float *vd = ptab + PH_PTAB + 1;
         for (int v = 0; v < nv; v++)
             vd[v] = (float)d->views[v].x, vd[nv + v] = (float)d->views[v].y, vd[2 * nv + v] = (float)d->views[v].z;
+        if (d->view_eyes) {
+            float *ve = vd + 3 * nv;
+            for (int v = 0; v < nv; v++) {
+                ve[v] = (float)((d->view_eyes[v].x - g->origin[0]) / h);
+                ve[nv + v] = (float)((d->view_eyes[v].y - g->origin[1]) / h);
+                ve[2 * nv + v] = (float)((d->view_eyes[v].z - g->origin[2]) / h);
+            }
+            c.veye = ve;
+        }
         c.ptab = ptab;
         c.vdir = vd;
         for (int k = 0; k < chunks; k++)

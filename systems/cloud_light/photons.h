@@ -80,6 +80,10 @@ typedef struct cu_photons_desc {
      * estimator, one tally per flight, was measured noisier and no faster: docs/light.md §10.) */
     const cu_v3 *views;
     int nviews;
+    /* NULL, or per view the observer's position (the grid's frame, metres): p is then taken toward
+     * it from where each flight is (each flight's start, again every PH_VIEW_RELOOK cells along it),
+     * p(dir·(eye − x)/|eye − x|), instead of along views[k] everywhere. */
+    const cu_v3 *view_eyes;
     float *view_ms, *view_norm;
 } cu_photons_desc;
 
