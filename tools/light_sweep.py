@@ -54,7 +54,7 @@ MODELS = {
                "ms_peak": "delta-m"},
 }
 MODELS["views"] = dict(MODELS["flux"], ms_phase="views")
-for _k in (4, 10):  # bias against noise (docs/light.md §10): the same tallies with 4× and 10× the photons
+for _k in (2, 3, 4, 10):  # bias against noise (docs/light.md §10): the same tallies with 2, 3, 4 and 10 times the photons
     MODELS["views_x%d" % _k] = dict(MODELS["views"], ms_photons=_k * 100000)
 for _a in (10, 20, 30, 45):  # the truncated peak of §10, by its half-angle
     MODELS["trunc%d" % _a] = dict(MODELS["flux"], ms_peak="truncated", ms_peak_angle=_a)

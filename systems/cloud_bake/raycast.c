@@ -471,6 +471,7 @@ typedef struct dir_ctx {
     cu_v3 o;
     float peak; /* delta-M's peak light toward o: p_HG(ms_peak_g, (−L)·o)/(4π) */
     const float *vms; /* the per-view tally toward o on the voxels, or NULL (then ms + ms_dir·o) */
+    const float *src; /* NULL: cells are repacked in place; else each slice is first copied from src */
 } dir_ctx;
 
 static void dir_pack(void *vctx, int z, int thread) {
@@ -480,6 +481,10 @@ static void dir_pack(void *vctx, int z, int thread) {
     const cu_light_field *lf = v->dir_light;
     const size_t n = (size_t)lf->nx * (size_t)lf->ny * (size_t)lf->nz;
     const float ox = (float)c->o.x, oy = (float)c->o.y, oz = (float)c->o.z;
+    if (c->src) { /* this slice's copy, packed while it is in the cache (the padding slices: dir_cells) */
+        const size_t sl = (size_t)v->px * (size_t)v->py * 4, at = sl * (size_t)(z + 1);
+        memcpy(c->cells + at, c->src + at, sl * sizeof(float));
+    }
     for (int y = 0; y < lf->ny; y++)
         for (int x = 0; x < lf->nx; x++) {
             size_t si = (size_t)x + (size_t)lf->nx * ((size_t)y + (size_t)lf->ny * (size_t)z);
@@ -495,9 +500,9 @@ static void dir_pack(void *vctx, int z, int thread) {
         }
 }
 
-static void dir_repack(const cu_volume *v, float *cells, cu_v3 eye, cu_v3 fwd, int threads) {
+static void dir_repack(const cu_volume *v, float *cells, const float *src, cu_v3 eye, cu_v3 fwd, int threads) {
     double r = cu_v3_len(eye);
-    dir_ctx c = {v, cells, r > 1e-9 ? cu_v3_scale(eye, 1.0 / r) : cu_v3_scale(cu_v3_norm(fwd), -1.0), 0.0f, NULL};
+    dir_ctx c = {v, cells, r > 1e-9 ? cu_v3_scale(eye, 1.0 / r) : cu_v3_scale(cu_v3_norm(fwd), -1.0), 0.0f, NULL, src};
     float *vms = NULL;
     int k = cu_light_view_find(v->dir_light, c.o);
     if (k >= 0 && (vms = malloc((size_t)v->nx * (size_t)v->ny * (size_t)v->nz * sizeof(float)))) {
@@ -516,13 +521,15 @@ static float *dir_cells(const cu_volume *v, const cu_camera *cam, int threads) {
     size_t bytes = (size_t)v->px * (size_t)v->py * (size_t)v->pz * 4 * sizeof(float);
     float *cells = aligned_alloc(64, (bytes + 63) / 64 * 64);
     if (!cells) return NULL;
-    memcpy(cells, v->cells, bytes);
-    dir_repack(v, cells, cam->eye, cam->fwd, threads);
+    const size_t sl = (size_t)v->px * (size_t)v->py * 4; /* the two padding slices; dir_pack copies the rest */
+    memcpy(cells, v->cells, sl * sizeof(float));
+    memcpy(cells + sl * (size_t)(v->pz - 1), v->cells + sl * (size_t)(v->pz - 1), sl * sizeof(float));
+    dir_repack(v, cells, v->cells, cam->eye, cam->fwd, threads);
     return cells;
 }
 
 void cu_volume_aim(cu_volume *v, cu_v3 eye, cu_v3 fwd, int threads) {
-    if (v->dir_light && v->lit && v->cells) dir_repack(v, v->cells, eye, fwd, threads);
+    if (v->dir_light && v->lit && v->cells) dir_repack(v, v->cells, NULL, eye, fwd, threads);
 }
 
 cu_status cu_volume_render_supersampled(const cu_volume *v, const cu_camera *cam, const double irradiance[3], int k,

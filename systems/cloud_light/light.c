@@ -1188,11 +1188,13 @@ void cu_light_view_ms(const cu_light_field *f, int k, float *dst) {
         memcpy(dst, src, n * sizeof(float));
         return;
     }
-    /* the same arithmetic as upsample_add, only where ms is not 0 (elsewhere every tally is 0 too:
-     * a cell with a view's light has had photons, so it has ms) */
+    /* trilinear as upsample_add (the same weights), separably: per voxel row the four coarse rows
+     * it lies between are blended once (bilinear in y, z), then each voxel is one blend in x; only
+     * where ms is not 0 (elsewhere every tally is 0 too: a cell with a view's light has had
+     * photons, so it has ms) */
     const int F = f->ms_view_f, sx = f->ms_view_nx, sxy = f->ms_view_nx * f->ms_view_ny;
     int *ia = malloc(sizeof(int) * (size_t)(f->nx + f->ny + f->nz) * 2);
-    double *wt = malloc(sizeof(double) * (size_t)(f->nx + f->ny + f->nz));
+    double *wt = malloc(sizeof(double) * ((size_t)(f->nx + f->ny + f->nz) + (size_t)sx));
     if (!ia || !wt) { /* no room for the tables: the plain upsampling */
         free(ia);
         free(wt);
@@ -1207,24 +1209,29 @@ void cu_light_view_ms(const cu_light_field *f, int k, float *dst) {
     view_axis(f->nx, f->ms_view_nx, F, xa, xb, wx);
     view_axis(f->ny, f->ms_view_ny, F, ya, yb, wy);
     view_axis(f->nz, f->ms_view_nz, F, za, zb, wz);
+    double *cr = wz + f->nz; /* the coarse row blended in y and z */
     for (int z = 0; z < f->nz; z++)
         for (int y = 0; y < f->ny; y++) {
             size_t row = (size_t)f->nx * ((size_t)y + (size_t)f->ny * (size_t)z);
             const double fy = wy[y], fz = wz[z];
             const float *s00 = src + (size_t)ya[y] * sx + (size_t)za[z] * sxy, *s10 = src + (size_t)yb[y] * sx + (size_t)za[z] * sxy;
             const float *s01 = src + (size_t)ya[y] * sx + (size_t)zb[z] * sxy, *s11 = src + (size_t)yb[y] * sx + (size_t)zb[z] * sxy;
+            bool any = false;
+            for (int x = 0; x < f->nx && !any; x++) any = f->ms[row + (size_t)x] != 0.0f;
+            if (!any) {
+                memset(dst + row, 0, (size_t)f->nx * sizeof(float));
+                continue;
+            }
+            for (int i = 0; i < sx; i++)
+                cr[i] = ((double)s00[i] * (1 - fy) + (double)s10[i] * fy) * (1 - fz) +
+                        ((double)s01[i] * (1 - fy) + (double)s11[i] * fy) * fz;
             for (int x = 0; x < f->nx; x++) {
                 if (!(f->ms[row + (size_t)x] != 0.0f)) {
                     dst[row + (size_t)x] = 0.0f;
                     continue;
                 }
                 const double fx = wx[x];
-                const int a = xa[x], b = xb[x];
-                double v0 = ((double)s00[a] * (1 - fx) + (double)s00[b] * fx) * (1 - fy) +
-                            ((double)s10[a] * (1 - fx) + (double)s10[b] * fx) * fy;
-                double v1 = ((double)s01[a] * (1 - fx) + (double)s01[b] * fx) * (1 - fy) +
-                            ((double)s11[a] * (1 - fx) + (double)s11[b] * fx) * fy;
-                float v = (float)(v0 * (1 - fz) + v1 * fz);
+                float v = (float)(cr[xa[x]] * (1 - fx) + cr[xb[x]] * fx);
                 dst[row + (size_t)x] = 0.0f + (fabsf(v) < LIGHT_TINY ? 0.0f : v);
             }
         }

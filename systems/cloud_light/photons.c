@@ -27,11 +27,21 @@ typedef struct ph_ctx {
     float **vtally;      /* per chunk: Σ w·ℓ·p(μ_k) per cell and view ([cell·(nviews + 1) + k], k = nviews: p = 1),
                             or NULL */
     const float *ptab;   /* p over μ ∈ [−1, 1] at PH_PTAB + 1 points, nearest entry (per-view tallies) */
+    const float *vtab[CU_PHOTONS_MAX_VIEWS]; /* per view: ptab, or p blurred by that view's angle (ph_blur) */
     const float *vdir;   /* the views' directions, x[nviews] y[nviews] z[nviews] */
     const float *veye;   /* NULL, or the observers' positions in cells from the grid's corner, the same layout */
 } ph_ctx;
 
 #define PH_PTAB 8192
+/* Per-view tallies away from the sun tally with the phase function's forward peak blurred (ph_blur;
+ * docs/light.md §10 measured the widths): the tally toward a view is dominated by the rare photons
+ * that fly within a few degrees of it (p reaches 80–90 there), and where the light field is smooth
+ * in angle (every view but those toward the sun) a blurred peak has the same mean and far less
+ * variance. */
+#define PH_BLUR_LEVELS 4   /* blurred tables: widths PH_BLUR_MAX·i/PH_BLUR_LEVELS, i = 1..4 */
+#define PH_BLUR_MAX 15.0   /* degrees: the Gaussian's width for views 90° or more from the sunlight's direction */
+#define PH_BLUR_FROM 30.0  /* degrees: views closer to it tally with p itself (the light there is peaked too) */
+#define PH_BLUR_CUT 20.0   /* degrees: only the peak above p(20°) is blurred, the smooth rest is kept exactly */
 #define PH_VIEW_CHUNKS 4 /* chunks at most with per-view tallies */
 /* With observers' positions: the direction toward each is taken again after this many cells of a
  * flight (a flight of 2 cells of 40 m turns the line to an observer 3 km away by under 1.5°). */
@@ -59,10 +69,10 @@ static cu_v3 scatter_cut(const cu_photons_desc *d, double pc, cu_v3 in, cu_rng *
     }
 }
 
-/* Distance (in cell units) from u along d to the next boundary of cell i on one axis. */
-static double to_boundary(double u, double d, int i) {
-    if (d > 0) return ((double)(i + 1) - u) / d;
-    if (d < 0) return ((double)i - u) / d;
+/* Distance (in cell units) from u along d (inv = 1/d) to the next boundary of cell i on one axis. */
+static double to_boundary(double u, double d, double inv, int i) {
+    if (d > 0) return ((double)(i + 1) - u) * inv;
+    if (d < 0) return ((double)i - u) * inv;
     return INFINITY;
 }
 
@@ -92,12 +102,13 @@ static void look(const ph_ctx *c, ph_tally *t, const double p[3], cu_v3 dir) {
             mu = dx * c->vdir[v] + dy * c->vdir[nv + v] + dz * c->vdir[2 * nv + v];
         }
         int j = (int)((mu + 1.0f) * hs + 0.5f);
-        t->pk[v] = c->ptab[j < 0 ? 0 : (j > PH_PTAB ? PH_PTAB : j)];
+        t->pk[v] = c->vtab[v][j < 0 ? 0 : (j > PH_PTAB ? PH_PTAB : j)];
     }
 }
 
 static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau, double w, int m, ph_tally *t) {
     const double dv[3] = {dir.x, dir.y, dir.z};
+    const double iv[3] = {dir.x != 0 ? 1.0 / dir.x : 0.0, dir.y != 0 ? 1.0 / dir.y : 0.0, dir.z != 0 ? 1.0 / dir.z : 0.0};
     const int n[3] = {c->nx, c->ny, c->nz};
     const bool relook = t && t->views && c->veye;
     double since = 0; /* cells flown since the directions to the observers were taken */
@@ -105,7 +116,7 @@ static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau,
         double best = INFINITY;
         int axis = 0;
         for (int a = 0; a < 3; a++) {
-            double ta = to_boundary(p[a], dv[a], idx[a]);
+            double ta = to_boundary(p[a], dv[a], iv[a], idx[a]);
             if (ta < 0) ta = 0;
             if (ta < best) best = ta, axis = a;
         }
@@ -181,6 +192,8 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
 #define SCATTER(in) (cut ? scatter_cut(d, pc, (in), &rng) : scatter_dir(d->phase, (in), &rng))
     const double ctr[3] = {0.5 * nx, 0.5 * ny, 0.5 * nz};
     const double Rb = 0.5 * sqrt((double)nx * nx + (double)ny * ny + (double)nz * nz) + 1e-9;
+    cu_v3 sun_t, sun_b; /* the frame of the sun's beam, the same for every photon */
+    cu_frame(down, &sun_t, &sun_b);
     for (long long k = k0; k < k1; k++) {
         cu_rng rng = cu_rng_seed(cu_hash3(seed, 0x5054u, (uint64_t)k), (uint64_t)k);
         double p[3];
@@ -210,8 +223,8 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
                 double z = cu_rng_f64(&rng), ph = 2.0 * CU_PI * cu_rng_f64(&rng), r = sqrt(fmax(0.0, 1.0 - z * z));
                 prop = cu_v3_make(r * cos(ph), sky ? -z : z, r * sin(ph)); /* light from the sky travels down */
             }
-            cu_v3 t, b;
-            cu_frame(prop, &t, &b);
+            cu_v3 t = sun_t, b = sun_b;
+            if (d->birth == CU_PHOTONS_FROM_SKY) cu_frame(prop, &t, &b);
             double u1, u2;
             if (d->birth == CU_PHOTONS_FROM_SUN) { /* the R2 sequence: low discrepancy over the disk */
                 u1 = fmod(0.5 + 0.7548776662466927 * (double)k + 1e-3 * cu_rng_f64(&rng), 1.0);
@@ -241,6 +254,42 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
 }
 
 #undef SCATTER
+
+/* The phase function blurred on the sphere by a Gaussian of width sigma (radians), at the table's
+ * PH_PTAB + 1 cosines: p~ = Σ_l (2l + 1)/2 · p_l · exp(−l(l + 1)σ²/2) · P_l(μ), p_l = ∫ p·P_l dμ
+ * (a midpoint rule in θ, PH_BLUR_NODES nodes; l up to where the kernel is below 1e-6, at most
+ * PH_BLUR_LMAX). With a smooth light field the tally with p~ has the same mean as with p (the kernel
+ * keeps l = 0 exactly and l = 1 within σ²), and far less variance where p is peaked. */
+#define PH_BLUR_NODES 4096
+#define PH_BLUR_LMAX 400
+static void ph_blur(const cu_phase *ph, double sigma, double cut, float *out) {
+    const double pc = cu_phase_eval_exact(ph->model, ph->g, cut); /* the peak above the cut is blurred, the rest kept */
+    int L = (int)ceil(sqrt(2.0 * 13.8 / (sigma * sigma)));
+    if (L > PH_BLUR_LMAX) L = PH_BLUR_LMAX;
+    double pl[PH_BLUR_LMAX + 1] = {0};
+    for (int i = 0; i < PH_BLUR_NODES; i++) {
+        double th = CU_PI * (i + 0.5) / PH_BLUR_NODES, mu = cos(th);
+        double w = fmax(cu_phase_eval_exact(ph->model, ph->g, mu) - pc, 0.0) * sin(th) * (CU_PI / PH_BLUR_NODES);
+        double a = 1.0, b = mu; /* P_0, P_1 */
+        pl[0] += w * a;
+        if (L >= 1) pl[1] += w * b;
+        for (int l = 2; l <= L; l++) {
+            double cq = ((2.0 * l - 1.0) * mu * b - (l - 1.0) * a) / l;
+            a = b, b = cq;
+            pl[l] += w * cq;
+        }
+    }
+    for (int l = 0; l <= L; l++) pl[l] *= (2.0 * l + 1.0) / 2.0 * exp(-0.5 * l * (l + 1.0) * sigma * sigma);
+    for (int j = 0; j <= PH_PTAB; j++) {
+        double mu = -1.0 + 2.0 * j / PH_PTAB, a = 1.0, b = mu, s = pl[0] + (L >= 1 ? pl[1] * mu : 0.0);
+        for (int l = 2; l <= L; l++) {
+            double cq = ((2.0 * l - 1.0) * mu * b - (l - 1.0) * a) / l;
+            a = b, b = cq;
+            s += pl[l] * cq;
+        }
+        out[j] = (float)(fmin(cu_phase_eval_exact(ph->model, ph->g, mu), pc) + (s > 0 ? s : 0.0));
+    }
+}
 
 cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double *order_power, cu_error *err) {
     const cu_grid *g = d->grid;
@@ -306,7 +355,7 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
                 .p_sky = d->sky + d->ground > 0 ? fmax(d->sky, 0) / (fmax(d->sky, 0) + fmax(d->ground, 0)) : 1.0};
     float *ptab = NULL;
     if (nv) {
-        if (!(ptab = malloc((PH_PTAB + 1 + 6 * (size_t)nv) * sizeof(float))) ||
+        if (!(ptab = malloc(((PH_PTAB + 1) * (1 + (size_t)PH_BLUR_LEVELS) + 6 * (size_t)nv) * sizeof(float))) ||
             !(c.vtally = calloc((size_t)chunks, sizeof(float *)))) {
             free(ptab);
             goto oom_early;
@@ -315,7 +364,17 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
             double mu = -1.0 + 2.0 * j / PH_PTAB;
             ptab[j] = (float)(d->phase ? cu_phase_eval_exact(d->phase->model, d->phase->g, mu) : 1.0);
         }
-        float *vd = ptab + PH_PTAB + 1;
+        /* per view: p itself toward the sun, blurred further from it (PH_BLUR_LEVELS widths) */
+        bool made[PH_BLUR_LEVELS + 1] = {true};
+        const cu_v3 down = cu_v3_scale(d->sun_dir, -1.0);
+        for (int v = 0; v < nv; v++) {
+            double th = acos(cu_clamp(cu_v3_dot(cu_v3_norm(d->views[v]), down), -1.0, 1.0)) / CU_DEG;
+            int lev = d->phase ? (int)floor(PH_BLUR_LEVELS * cu_clamp((th - PH_BLUR_FROM) / (90.0 - PH_BLUR_FROM), 0.0, 1.0) + 0.5) : 0;
+            float *tb = ptab + (size_t)lev * (PH_PTAB + 1);
+            if (!made[lev]) ph_blur(d->phase, PH_BLUR_MAX * CU_DEG * lev / PH_BLUR_LEVELS, cos(PH_BLUR_CUT * CU_DEG), tb), made[lev] = true;
+            c.vtab[v] = tb;
+        }
+        float *vd = ptab + (PH_PTAB + 1) * (1 + (size_t)PH_BLUR_LEVELS);
         for (int v = 0; v < nv; v++)
             vd[v] = (float)d->views[v].x, vd[nv + v] = (float)d->views[v].y, vd[2 * nv + v] = (float)d->views[v].z;
         if (d->view_eyes) {

@@ -77,7 +77,10 @@ typedef struct cu_photons_desc {
      * function toward that view, accumulated in float per chunk), written to
      * view_ms[k·cells + cell]; and the same with p = 1 in view_norm (ms, in the same arithmetic),
      * so that view_ms/view_norm is the angular factor. At most CU_PHOTONS_MAX_VIEWS. (A collision
-     * estimator, one tally per flight, was measured noisier and no faster: docs/light.md §10.) */
+     * estimator, one tally per flight, was measured noisier and no faster: docs/light.md §10.)
+     * For a view more than 30° from the sunlight's direction −sun_dir, p's forward peak (above
+     * p(20°)) is blurred on the sphere by a Gaussian of up to 15° (from 90° on): the same mean where
+     * the light is smooth in angle, far less variance (photons.c ph_blur). */
     const cu_v3 *views;
     int nviews;
     /* NULL, or per view the observer's position (the grid's frame, metres): p is then taken toward
