@@ -69,10 +69,10 @@ static cu_v3 scatter_cut(const cu_photons_desc *d, double pc, cu_v3 in, cu_rng *
     }
 }
 
-/* Distance (in cell units) from u along d (inv = 1/d) to the next boundary of cell i on one axis. */
-static double to_boundary(double u, double d, double inv, int i) {
-    if (d > 0) return ((double)(i + 1) - u) * inv;
-    if (d < 0) return ((double)i - u) * inv;
+/* Distance (in cell units) from u along d to the next boundary of cell i on one axis. */
+static double to_boundary(double u, double d, int i) {
+    if (d > 0) return ((double)(i + 1) - u) / d;
+    if (d < 0) return ((double)i - u) / d;
     return INFINITY;
 }
 
@@ -108,7 +108,6 @@ static void look(const ph_ctx *c, ph_tally *t, const double p[3], cu_v3 dir) {
 
 static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau, double w, int m, ph_tally *t) {
     const double dv[3] = {dir.x, dir.y, dir.z};
-    const double iv[3] = {dir.x != 0 ? 1.0 / dir.x : 0.0, dir.y != 0 ? 1.0 / dir.y : 0.0, dir.z != 0 ? 1.0 / dir.z : 0.0};
     const int n[3] = {c->nx, c->ny, c->nz};
     const bool relook = t && t->views && c->veye;
     double since = 0; /* cells flown since the directions to the observers were taken */
@@ -116,7 +115,7 @@ static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau,
         double best = INFINITY;
         int axis = 0;
         for (int a = 0; a < 3; a++) {
-            double ta = to_boundary(p[a], dv[a], iv[a], idx[a]);
+            double ta = to_boundary(p[a], dv[a], idx[a]);
             if (ta < 0) ta = 0;
             if (ta < best) best = ta, axis = a;
         }

@@ -164,17 +164,19 @@ TEST(light_peak, same_bytes_for_one_and_two_threads) {
     CHECK_EQ_INT(cu_phase_init(&cs, &dc, NULL), 0);
     double f = cu_phase_peak_fraction(cs.model, cs.g);
     const cu_v3 dirs[3] = {cu_v3_make(0, -1, 0), cu_v3_make(1, 0, 0), cu_v3_make(-0.4, 0.8, 0.2)};
-    for (int mode = 0; mode < 3; mode++) { /* delta-M, truncation, per-view tallies */
+    const cu_v3 eyes[3] = {cu_v3_make(240, -3000, 240), cu_v3_make(3240, 240, 240), cu_v3_make(-960, 2640, 840)};
+    for (int mode = 0; mode < 4; mode++) { /* delta-M, truncation, per-view tallies, toward observers */
         cu_light_field a, b;
         cu_light_params p1 = params(&cs, 0.03, mode ? 0 : f, 1), p2 = params(&cs, 0.03, mode ? 0 : f, 2);
         if (mode == 1) p1.ms_peak_angle = p2.ms_peak_angle = 20;
-        if (mode == 2) p1.ms_views = p2.ms_views = dirs, p1.ms_view_count = p2.ms_view_count = 3;
+        if (mode >= 2) p1.ms_views = p2.ms_views = dirs, p1.ms_view_count = p2.ms_view_count = 3;
+        if (mode == 3) p1.ms_view_eyes = p2.ms_view_eyes = eyes;
         CHECK_EQ_INT(cu_light_compute(&g, &p1, &a, NULL, NULL), 0);
         CHECK_EQ_INT(cu_light_compute(&g, &p2, &b, NULL, NULL), 0);
         CHECK(same(a.direct, b.direct, n) && same(a.ms, b.ms, n) && same(a.ms_dir, b.ms_dir, 3 * n) &&
               same(a.ms_peak, b.ms_peak, n));
-        CHECK(mode == 2 || (a.ms_peak != NULL && a.ms_peak_g == b.ms_peak_g));
-        if (mode == 2) {
+        CHECK(mode >= 2 || (a.ms_peak != NULL && a.ms_peak_g == b.ms_peak_g));
+        if (mode >= 2) {
             size_t nc = (size_t)a.ms_view_nx * a.ms_view_ny * a.ms_view_nz;
             CHECK(a.ms_view && b.ms_view && a.ms_view_count == 3 && same(a.ms_view, b.ms_view, 3 * nc));
         }
@@ -211,10 +213,13 @@ TEST(light_peak, stiff_cases_stay_finite) {
     for (int a = 0; a < 2; a++)
         for (int b = 0; b < 2; b++)
             for (int s = 0; s < 3; s++)
-                for (int mode = 0; mode < 3; mode++) { /* delta-M, truncation, per-view tallies */
+                for (int mode = 0; mode < 4; mode++) { /* delta-M, truncation, per-view tallies, toward observers */
                     cu_light_params p = params(phases[a], betas[b], mode ? 0 : cu_phase_peak_fraction(phases[a]->model, phases[a]->g), 2);
                     if (mode == 1) p.ms_peak_angle = 20;
-                    if (mode == 2) p.ms_views = suns, p.ms_view_count = 3;
+                    if (mode >= 2) p.ms_views = suns, p.ms_view_count = 3;
+                    /* observers far off, inside the cloud, and on a corner of the ms cells */
+                    const cu_v3 eyes[3] = {cu_v3_make(1200, 2640, 720), cu_v3_make(250, 230, 245), cu_v3_make(240, 240, 240)};
+                    if (mode == 3) p.ms_view_eyes = eyes;
                     p.sun_dir = suns[s];
                     p.sun_visible = suns[s].y >= 0;
                     p.ambient_sky = 0.04, p.ambient_ground = 0.02;
@@ -321,6 +326,46 @@ TEST(light_peak, view_tallies_are_the_phase_weighted_fluence) {
     free(fine);
     cu_phase_fini(&iso);
     cu_phase_fini(&hg);
+    cu_phase_fini(&cs);
+    free(g.density);
+}
+
+/* Observers' positions (cu_light_params.ms_view_eyes): an observer very far away along a view's
+ * direction tallies what the direction alone tallies; a near one, looking toward the sun, sees the
+ * cloud's cells at up to ~25° off the sunlight's direction, where the forward-peaked light is
+ * dimmer: its tally is lower than the parallel one (docs/light.md §10: the view toward the sun was
+ * ×1.09 of the path tracer with one direction for a perspective view from 3 km). */
+TEST(light_peak, view_tallies_toward_observers) {
+    cu_grid g = sphere(1.0);
+    cu_phase cs;
+    cu_phase_desc dc = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
+    CHECK_EQ_INT(cu_phase_init(&cs, &dc, NULL), 0);
+    const size_t n = (size_t)N * N * N;
+    const cu_v3 ctr = cu_v3_make(240, 240, 240);
+    const cu_v3 dirs[3] = {cu_v3_norm(cu_v3_make(-0.4, -0.8, -0.2)), cu_v3_make(1, 0, 0), cu_v3_norm(cu_v3_make(0.4, 0.8, 0.2))};
+    double sums[3][3]; /* [directions, far observers, near observers][view] */
+    float *fine = malloc(n * sizeof(float));
+    for (int mode = 0; mode < 3; mode++) {
+        cu_v3 eyes[3];
+        for (int k = 0; k < 3; k++) eyes[k] = cu_v3_add(ctr, cu_v3_scale(dirs[k], mode == 1 ? 1e7 : 600.0));
+        cu_light_params p = params(&cs, 0.02, 0, 2);
+        p.ms_views = dirs, p.ms_view_count = 3, p.ms_view_eyes = mode ? eyes : NULL;
+        cu_light_field lf;
+        CHECK_EQ_INT(cu_light_compute(&g, &p, &lf, NULL, NULL), 0);
+        for (int k = 0; k < 3; k++) {
+            cu_light_view_ms(&lf, k, fine);
+            sums[mode][k] = 0;
+            for (size_t i = 0; i < n; i++) sums[mode][k] += fine[i];
+        }
+        cu_light_field_free(&lf);
+    }
+    for (int k = 0; k < 3; k++) {
+        printf("light_peak: view %d: direction %.5g, observer at 1e7 m %.5g, at 600 m %.5g\n", k, sums[0][k], sums[1][k],
+               sums[2][k]);
+        CHECK_MSG(fabs(sums[1][k] / sums[0][k] - 1) < 2e-3, "view %d: far observer %g, direction %g", k, sums[1][k], sums[0][k]);
+    }
+    CHECK_MSG(sums[2][0] < 0.97 * sums[0][0], "toward the sun: near observer %g, direction %g", sums[2][0], sums[0][0]);
+    free(fine);
     cu_phase_fini(&cs);
     free(g.density);
 }
