@@ -19,12 +19,13 @@ if(CUMULUS_TESTS)
   add_dependencies(test_light_beyond cumulus)
   set_tests_properties(test_light_beyond PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>")
   # The light-model sweep of docs/light.md §10 at its CI size (--quick: about 10 s, 16 views;
-  # measured views 0.048, flux 0.402 mean |log|; 0.07 is a factor of 1.46).
+  # measured views 0.036, flux 0.402 mean |log|; 0.045 is a factor of 1.25, and fails for the
+  # tallies along one direction per view, 0.048).
   find_program(CU_PYTHON3_LIGHT python3)
   if(CU_PYTHON3_LIGHT)
     add_test(NAME test_light_sweep_quick
              COMMAND ${CU_PYTHON3_LIGHT} ${CMAKE_SOURCE_DIR}/tools/light_sweep.py $<TARGET_FILE:cumulus> --quick
-                     --models flux,views --out ${CMAKE_BINARY_DIR}/test-tmp/light_sweep_quick --check views=0.07
+                     --models flux,views --out ${CMAKE_BINARY_DIR}/test-tmp/light_sweep_quick --check views=0.045
                      --beats views,flux
              WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
     set_tests_properties(test_light_sweep_quick PROPERTIES TIMEOUT 600)
