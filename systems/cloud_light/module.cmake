@@ -18,7 +18,7 @@ cu_add_test(test_light_beyond SOURCES tests/unit/test_light_beyond.c TIMEOUT 300
 if(CUMULUS_TESTS)
   add_dependencies(test_light_beyond cumulus)
   set_tests_properties(test_light_beyond PROPERTIES ENVIRONMENT "CUMULUS_BIN=$<TARGET_FILE:cumulus>")
-  # The light-model sweep of docs/light.md §10 at its CI size (--quick: about 10 s, 16 views;
+  # The light-model sweep of docs/light.md §10 at its CI size (--quick: a few seconds, 16 views;
   # measured views 0.036, flux 0.402 mean |log|; 0.045 is a factor of 1.25, and fails for the
   # tallies along one direction per view, 0.048).
   find_program(CU_PYTHON3_LIGHT python3)
