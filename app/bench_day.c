@@ -249,6 +249,11 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
            (unsigned long long)(st.relights - st0.relights), (unsigned long long)(st.relit_views - st0.relit_views),
            (unsigned long long)(st.superseded - st0.superseded),
            (unsigned long long)(st.voxelisations - st0.voxelisations), (unsigned long long)(st.edits - st0.edits));
+    if (!o->no_shadows)
+        printf("  ground shadow map: %llu rebuilds swapped in, each over at most %llu frames (%d caster-texels per frame; "
+               "docs/time_of_day.md §8)\n",
+               (unsigned long long)(st.shadow_builds - st0.shadow_builds), (unsigned long long)st.shadow_frames_max,
+               CU_CLOUDS_SHADOW_BUDGET);
     *met = m1 && m2 && m3;
     free(upd);
     cu_clouds_destroy(m);

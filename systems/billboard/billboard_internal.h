@@ -152,6 +152,7 @@ struct cu_clouds {
     int shadow_tex_w, shadow_tex_h;
     uint64_t shadow_version, shadow_key;
     bool shadow_valid;
+    struct cu_shadow_build *sbuild; /* the rebuild in progress (shadow.c), NULL until the first */
 };
 
 /* shadow.c */

@@ -791,6 +791,7 @@ bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s) {
         cu_jobs_flush(0.02);
     }
     cu_world_progress(w, 0); /* copy the final states into CloudViews */
+    cu_clouds_shadow_finish(m); /* the ground map of the final casters, not a few rows of it */
     for (int i = 0; i < m->set_count; i++) {
         int s = m->sets[i].state;
         if (m->sets[i].seen_frame == m->frame && (s == CU_VIEWS_PENDING || s == CU_VIEWS_PREVIEW)) return false;

@@ -33,8 +33,9 @@
  *        turns images into textures when cu_jobs_dowork delivers them.
  *   CU_ON_BLEND "cloud_blend_weights"  cu_blend_compute (systems/cloud_blend) per cloud: the
  *        formulas live there only; this writes Blend and the Billboard angles.
- *   CU_ON_PRE_RENDER "cloud_shadow"    (absent with shadows "off") recomputes the ground shadow
- *        map when a caster's under view / transmittance map arrived or it moved.
+ *   CU_ON_PRE_RENDER "cloud_shadow"    (absent with shadows "off") rebuilds the ground shadow
+ *        map when a caster's under view / transmittance map arrived or it moved, a few rows per
+ *        progress into a second buffer swapped in when complete (cu_clouds_desc.shadow_budget).
  * Threads: the world, the view cache and the textures belong to the main thread.
  *
  * Missing views (state preview): a ring slot whose view is not baked yet shows the nearest baked
@@ -139,6 +140,10 @@ typedef struct cu_clouds_desc {
     int views, resolution, voxels, orders; /* bake overrides, 0 = the scene's */
     int shadows;            /* 0: the scene's; else cu_shadow_mode + 1 (CU_CLOUDS_SHADOWS_*) */
     int shadow_resolution;  /* texels on the long side of the ground map; 0 = 1024 */
+    /* the ground map is rebuilt over several progress calls (docs/time_of_day.md §8): at most
+     * this many caster-texels each (a row is never split), the finished map swapped in whole;
+     * 0 = CU_CLOUDS_SHADOW_BUDGET; < 0: the whole map in the progress its casters changed */
+    int shadow_budget;
     int inflight_per_cloud; /* view jobs in flight (queued, running or awaiting delivery) per
                                cloud; 0 = 2·threads + 2 */
     int bake_threads;       /* threads inside one job (the prepare step); 0 = 1 */
@@ -182,6 +187,9 @@ typedef struct cu_clouds cu_clouds;
  * measured error is in docs/time_of_day.md. */
 #define CU_CLOUDS_RELIGHT_ANGLE 1.0
 #define CU_CLOUDS_FADE_TIME 0.5
+/* The default of cu_clouds_desc.shadow_budget (caster-texels per progress; the measured cost per
+ * caster-texel is in docs/time_of_day.md §8). */
+#define CU_CLOUDS_SHADOW_BUDGET 131072
 
 /* Register the components and systems into w (needs engine/jobs set up to bake). Returns NULL
  * (logged) on bad input or OOM. Release with cu_clouds_destroy before cu_world_destroy. */
@@ -288,6 +296,8 @@ typedef struct cu_clouds_stats {
     uint64_t relights;       /* relight jobs delivered (a new light field from the kept grid) */
     uint64_t relit_views;    /* relit views swapped in (each cross-fades) */
     uint64_t superseded;     /* queued relight view jobs cancelled: a newer light field came */
+    uint64_t shadow_builds;  /* ground shadow maps swapped in */
+    uint64_t shadow_frames_max; /* most progress calls one of them took (start to swap) */
 } cu_clouds_stats;
 cu_clouds_stats cu_clouds_query_stats(const cu_clouds *m);
 /* What the module holds now (a terrain-only scene holds nothing): live layer textures
@@ -350,6 +360,12 @@ typedef struct cu_clouds_shadow_map {
     uint64_t version;     /* bumped on every recompute */
 } cu_clouds_shadow_map;
 cu_clouds_shadow_map cu_clouds_query_shadow(const cu_clouds *m);
+
+/* Finish the ground map now: the rebuild in progress, then one for the casters as they are (what
+ * cu_clouds_bake_all does before it returns, so a synchronous render draws the final map). */
+void cu_clouds_shadow_finish(cu_clouds *m);
+/* Whether a rebuild of the ground map is in progress (the map shown is the previous one). */
+bool cu_clouds_shadow_building(const cu_clouds *m);
 
 /* Terrain height at (x, z) used by the shadow map (0 outside the terrain or without one). */
 double cu_clouds_ground_height(const cu_clouds *m, double x, double z);

@@ -136,10 +136,89 @@ static uint64_t mixd(uint64_t h, double d) {
     return mix(h, b);
 }
 
-/* Recompute the ground map from every caster (footprints already written). */
-static void rebuild(cu_clouds *m, const double u[4], int casters) {
-    m->shadow_valid = false;
-    if (!m->has_ground || casters == 0 || !(u[2] > u[0]) || !(u[3] > u[1])) return;
+/* ---- the ground map's rebuild, spread over frames (docs/time_of_day.md §8) --------------------
+ * When what the map depends on changes (the key below), a build starts: the casters' footprints
+ * are written, the texel grid is laid out over their union, and each caster is copied (its
+ * placement and a copy of its image: the set may get a new image, be edited or removed while the
+ * build runs). Each progress then evaluates rows of the map into a second buffer, at most
+ * shadow_budget caster-texels (a row is never split); when the last row is done the buffer is
+ * swapped in whole, in that one progress, with the texture update and the version: a frame draws
+ * either the old map or the new one, never a mix. The map's bytes do not depend on how the rows
+ * were spread (each texel is the same product, in the same caster order, of the same factors as
+ * cu_clouds_caster_factor; ctest test_time_of_day: shadow_build_same_bytes). A key that changes
+ * while a build runs starts the next build when this one is swapped in (a build is never
+ * restarted, so a sky whose casters keep changing still gets new maps). */
+
+typedef struct shadow_caster {
+    uint32_t uid;          /* the set's uid and version: an unchanged image is reused by the next build */
+    uint64_t version;
+    cu_v3 C, mc;           /* cloud centre; physical: the map's centre for this entity */
+    cu_bake_shadow_map sm; /* physical: the placement */
+    double side;           /* paper: the under view's side, 2R */
+    cu_image img;          /* copy of the under view (paper) / transmittance map (physical) */
+    int i0, i1, j0, j1;    /* texel rectangle of its footprint */
+} shadow_caster;
+
+struct cu_shadow_build {
+    bool active;
+    int w, h;
+    double texel;
+    double origin[2], extent[2];
+    float *lit;            /* the buffer being filled (swapped with m->lit when done) */
+    int lit_cap;
+    shadow_caster *cs, *old;
+    int n, n_old, cap, cap_old;
+    int row;               /* next row to evaluate */
+    double *height;        /* one row of terrain heights */
+    int height_cap;
+    int frames;            /* progress calls this build has taken so far */
+};
+
+/* The factor of caster s at ground point p: cu_clouds_caster_factor's arithmetic on the copy. */
+static inline double caster_eval(int mode, const shadow_caster *s, cu_v3 p) {
+    if (mode == CU_SHADOWS_PAPER) {
+        if (!(s->C.y > p.y)) return 1.0;
+        double u = (p.x - s->C.x) / s->side + 0.5, v = 0.5 - (p.z - s->C.z) / s->side;
+        if (!(u >= 0 && u <= 1 && v >= 0 && v <= 1)) return 1.0;
+        return cu_clamp(1.0 - sample(&s->img, u, v, k_luma), 0, 1);
+    }
+    const cu_bake_shadow_map *sm = &s->sm;
+    cu_v3 d = cu_v3_sub(p, s->mc);
+    if (!(cu_v3_dot(d, sm->dir) > 0)) return 1.0;
+    double u = cu_v3_dot(d, sm->right) / sm->size + 0.5, v = 0.5 - cu_v3_dot(d, sm->up) / sm->size;
+    if (!(u >= 0 && u <= 1 && v >= 0 && v <= 1)) return 1.0;
+    return cu_clamp(sample(&s->img, u, v, k_avg), 0, 1);
+}
+
+static void build_free_casters(shadow_caster *cs, int n) {
+    for (int i = 0; i < n; i++) cu_image_free(&cs[i].img);
+}
+
+static struct cu_shadow_build *build_of(cu_clouds *m) {
+    if (!m->sbuild) m->sbuild = calloc(1, sizeof *m->sbuild);
+    return m->sbuild;
+}
+
+/* The copy of caster vs's image: the previous build's when the set's image is the same one. */
+static bool caster_image(struct cu_shadow_build *b, shadow_caster *s, const cu_image *src) {
+    for (int k = 0; k < b->n_old; k++) {
+        shadow_caster *o = &b->old[k];
+        if (o->img.rgba && o->uid == s->uid && o->version == s->version && o->img.width == src->width &&
+            o->img.height == src->height) {
+            s->img = o->img;
+            memset(&o->img, 0, sizeof o->img);
+            return true;
+        }
+    }
+    if (cu_image_alloc(&s->img, src->width, src->height)) return false;
+    memcpy(s->img.rgba, src->rgba, sizeof(float) * 4 * (size_t)src->width * (size_t)src->height);
+    return true;
+}
+
+/* Lay out a build over the union u of the footprints (already written into the ShadowCaster
+ * columns) and copy its casters. false: no map (no ground, no caster, out of memory). */
+static bool build_start(cu_clouds *m, struct cu_shadow_build *b, const double u[4], int casters) {
+    if (!m->has_ground || casters == 0 || !(u[2] > u[0]) || !(u[3] > u[1])) return false;
     int res = m->d.shadow_resolution > 0 ? m->d.shadow_resolution : 1024;
     if (res > 8192) res = 8192;
     double ex = u[2] - u[0], ez = u[3] - u[1];
@@ -149,19 +228,41 @@ static void rebuild(cu_clouds *m, const double u[4], int casters) {
     if (w < 3) w = 3;
     if (h < 3) h = 3;
     size_t nt = (size_t)w * (size_t)h;
-    if ((int)nt > m->lit_cap) {
-        float *nl = realloc(m->lit, nt * sizeof *nl);
-        if (!nl) return;
-        m->lit = nl;
-        m->lit_cap = (int)nt;
+    if ((int)nt > b->lit_cap) {
+        float *nl = realloc(b->lit, nt * sizeof *nl);
+        if (!nl) return false;
+        b->lit = nl;
+        b->lit_cap = (int)nt;
     }
-    m->lit_w = w;
-    m->lit_h = h;
-    m->lit_origin[0] = u[0] - texel;
-    m->lit_origin[1] = u[1] - texel;
-    m->lit_extent[0] = w * texel;
-    m->lit_extent[1] = h * texel;
-    for (size_t k = 0; k < nt; k++) m->lit[k] = 1.0f;
+    if (w > b->height_cap) {
+        double *nh = realloc(b->height, (size_t)w * sizeof *nh);
+        if (!nh) return false;
+        b->height = nh;
+        b->height_cap = w;
+    }
+    /* the previous casters become the pool their unchanged images are taken from */
+    shadow_caster *t = b->old;
+    int tc = b->cap_old;
+    build_free_casters(b->old, b->n_old);
+    b->old = b->cs;
+    b->n_old = b->n;
+    b->cap_old = b->cap;
+    b->cs = t;
+    b->cap = tc;
+    b->n = 0;
+    if (casters > b->cap) {
+        shadow_caster *nc = realloc(b->cs, (size_t)casters * sizeof *nc);
+        if (!nc) return false;
+        b->cs = nc;
+        b->cap = casters;
+    }
+    b->w = w;
+    b->h = h;
+    b->texel = texel;
+    b->origin[0] = u[0] - texel;
+    b->origin[1] = u[1] - texel;
+    b->extent[0] = w * texel;
+    b->extent[1] = h * texel;
     cu_iter it = cu_query_iter(m->world, &(cu_query_desc){.with = {m->c.cloud, m->c.views, m->c.shadow}});
     while (cu_iter_next(&it)) {
         const cu_cloud_c *c = cu_iter_column(&it, 0);
@@ -169,23 +270,91 @@ static void rebuild(cu_clouds *m, const double u[4], int casters) {
         const cu_shadow_caster_c *f = cu_iter_column(&it, 2);
         for (int i = 0; i < it.count; i++) {
             const cu_view_set *vs = set_for(m, &v[i]);
-            if (!vs || !(f[i].max[0] > f[i].min[0])) continue;
-            int i0 = (int)floor((f[i].min[0] - m->lit_origin[0]) / texel), i1 = (int)ceil((f[i].max[0] - m->lit_origin[0]) / texel);
-            int j0 = (int)floor((f[i].min[1] - m->lit_origin[1]) / texel), j1 = (int)ceil((f[i].max[1] - m->lit_origin[1]) / texel);
-            if (i0 < 1) i0 = 1;
-            if (j0 < 1) j0 = 1;
-            if (i1 > w - 1) i1 = w - 1;
-            if (j1 > h - 1) j1 = h - 1;
-            for (int j = j0; j < j1; j++) {
-                double z = m->lit_origin[1] + (j + 0.5) * texel;
-                for (int ii = i0; ii < i1; ii++) {
-                    double x = m->lit_origin[0] + (ii + 0.5) * texel;
-                    cu_v3 p = cu_v3_make(x, cu_clouds_ground_height(m, x, z), z);
-                    m->lit[(size_t)j * (size_t)w + (size_t)ii] *= (float)cu_clouds_caster_factor(m, vs, &c[i], p);
-                }
-            }
+            if (!vs || !(f[i].max[0] > f[i].min[0]) || b->n >= b->cap) continue;
+            /* what cu_clouds_caster_factor reads; a caster it would give 1 everywhere is left out */
+            const cu_view_slot *sl = &vs->slots[m->shadows == CU_SHADOWS_PAPER ? vs->n : vs->n + 1];
+            if (sl->state != SLOT_READY || !sl->img.rgba || (m->shadows != CU_SHADOWS_PAPER && !vs->has_sm)) continue;
+            shadow_caster *s = &b->cs[b->n];
+            memset(s, 0, sizeof *s);
+            s->uid = vs->uid;
+            s->version = vs->version;
+            s->C = cu_v3_from(c[i].center);
+            s->side = 2.0 * vs->radius;
+            s->sm = vs->sm;
+            s->mc = cu_v3_add(vs->sm.center, cu_v3_sub(s->C, cu_v3_from(vs->desc.position)));
+            int i0 = (int)floor((f[i].min[0] - b->origin[0]) / texel), i1 = (int)ceil((f[i].max[0] - b->origin[0]) / texel);
+            int j0 = (int)floor((f[i].min[1] - b->origin[1]) / texel), j1 = (int)ceil((f[i].max[1] - b->origin[1]) / texel);
+            s->i0 = i0 < 1 ? 1 : i0;
+            s->j0 = j0 < 1 ? 1 : j0;
+            s->i1 = i1 > w - 1 ? w - 1 : i1;
+            s->j1 = j1 > h - 1 ? h - 1 : j1;
+            if (!caster_image(b, s, &sl->img)) continue;
+            b->n++;
         }
     }
+    build_free_casters(b->old, b->n_old); /* images no caster took */
+    b->n_old = 0;
+    b->row = 0;
+    b->frames = 0;
+    b->active = true;
+    return true;
+}
+
+/* Evaluate rows until budget caster-texels (< 0: no limit) are spent; true when the map is done. */
+static bool build_step(cu_clouds *m, struct cu_shadow_build *b, long budget) {
+    long spent = 0;
+    const int w = b->w, mode = m->shadows;
+    const double texel = b->texel;
+    b->frames++;
+    while (b->row < b->h && (budget < 0 || spent < budget)) {
+        int j = b->row++;
+        float *row = b->lit + (size_t)j * (size_t)w;
+        for (int i = 0; i < w; i++) row[i] = 1.0f;
+        int lo = w, hi = 0;
+        for (int k = 0; k < b->n; k++) {
+            const shadow_caster *s = &b->cs[k];
+            if (j < s->j0 || j >= s->j1 || s->i1 <= s->i0) continue;
+            if (s->i0 < lo) lo = s->i0;
+            if (s->i1 > hi) hi = s->i1;
+        }
+        spent += w / 8 + 1;
+        if (lo >= hi) continue;
+        double z = b->origin[1] + (j + 0.5) * texel;
+        for (int ii = lo; ii < hi; ii++) {
+            double x = b->origin[0] + (ii + 0.5) * texel;
+            b->height[ii] = cu_clouds_ground_height(m, x, z);
+        }
+        spent += hi - lo;
+        for (int k = 0; k < b->n; k++) {
+            const shadow_caster *s = &b->cs[k];
+            if (j < s->j0 || j >= s->j1) continue;
+            for (int ii = s->i0; ii < s->i1; ii++) {
+                double x = b->origin[0] + (ii + 0.5) * texel;
+                double f = caster_eval(mode, s, cu_v3_make(x, b->height[ii], z));
+                if (f != 1.0) row[ii] *= (float)f; /* × 1 changes no float */
+            }
+            spent += s->i1 > s->i0 ? s->i1 - s->i0 : 0;
+        }
+    }
+    return b->row >= b->h;
+}
+
+/* The finished build becomes the map (one progress: buffer, placement, version and texture). */
+static void build_swap(cu_clouds *m, struct cu_shadow_build *b) {
+    float *t = m->lit;
+    int tc = m->lit_cap;
+    m->lit = b->lit;
+    m->lit_cap = b->lit_cap;
+    b->lit = t;
+    b->lit_cap = tc;
+    int w = b->w, h = b->h;
+    m->lit_w = w;
+    m->lit_h = h;
+    memcpy(m->lit_origin, b->origin, sizeof m->lit_origin);
+    memcpy(m->lit_extent, b->extent, sizeof m->lit_extent);
+    b->active = false;
+    m->stats.shadow_builds++;
+    if ((uint64_t)b->frames > m->stats.shadow_frames_max) m->stats.shadow_frames_max = (uint64_t)b->frames;
     m->shadow_version++;
     m->shadow_valid = true;
     const cu_clouds_gpu *g = &m->d.gpu;
@@ -201,11 +370,9 @@ static void rebuild(cu_clouds *m, const double u[4], int casters) {
     }
 }
 
-/* Per frame only a hash of what the map depends on (each caster's set, the version of its
- * under view / transmittance map, its centre); footprints and the map are recomputed when it
- * changes, so a static sky costs one pass over the casters and no projection. */
-static void shadow_run(cu_iter *it) {
-    cu_clouds *m = it->user;
+/* The hash of what the map depends on (each caster's set, the version of its under view /
+ * transmittance map, its centre). */
+static uint64_t shadow_key_of(cu_clouds *m, cu_iter *it) {
     uint64_t key = 0xcbf29ce484222325ull;
     int n = 0;
     while (cu_iter_next(it)) {
@@ -219,10 +386,13 @@ static void shadow_run(cu_iter *it) {
             n++;
         }
     }
-    key = mix(key, (uint64_t)n);
-    if (key == m->shadow_key) return;
-    m->shadow_key = key;
-    double u[4] = {1e300, 1e300, -1e300, -1e300};
+    return mix(key, (uint64_t)n);
+}
+
+/* Footprints into the ShadowCaster columns, their union into u; returns the casters. */
+static int write_footprints(cu_clouds *m, double u[4]) {
+    u[0] = u[1] = 1e300;
+    u[2] = u[3] = -1e300;
     int casters = 0;
     cu_iter jt = cu_query_iter(m->world, &(cu_query_desc){.with = {m->c.cloud, m->c.views, m->c.shadow}});
     while (cu_iter_next(&jt)) {
@@ -256,8 +426,45 @@ static void shadow_run(cu_iter *it) {
             casters++;
         }
     }
-    rebuild(m, u, casters);
+    return casters;
 }
+
+/* One progress of the shadow map: a build starts when the key changed and none runs, and the
+ * running one goes on by budget caster-texels (< 0: to its end). A static sky costs one pass
+ * over the casters (the key) and no projection. */
+static void shadow_advance(cu_clouds *m, uint64_t key, long budget) {
+    struct cu_shadow_build *b = build_of(m);
+    if (!b) return;
+    if (!b->active && key != m->shadow_key) {
+        m->shadow_key = key;
+        double u[4];
+        int casters = write_footprints(m, u);
+        if (!build_start(m, b, u, casters)) {
+            m->shadow_valid = false; /* nothing casts a shadow now (or out of memory): no map */
+            return;
+        }
+    }
+    if (b->active && build_step(m, b, budget)) build_swap(m, b);
+}
+
+static long shadow_budget(const cu_clouds *m) {
+    return m->d.shadow_budget < 0 ? -1 : m->d.shadow_budget > 0 ? m->d.shadow_budget : CU_CLOUDS_SHADOW_BUDGET;
+}
+
+static void shadow_run(cu_iter *it) {
+    cu_clouds *m = it->user;
+    shadow_advance(m, shadow_key_of(m, it), shadow_budget(m));
+}
+
+void cu_clouds_shadow_finish(cu_clouds *m) {
+    if (!m || m->shadows == CU_SHADOWS_OFF || !m->c.shadow.id || !m->c.shadow_system.id) return;
+    for (int pass = 0; pass < 2; pass++) {
+        cu_iter it = cu_query_iter(m->world, &(cu_query_desc){.with = {m->c.cloud, m->c.views, m->c.shadow}});
+        shadow_advance(m, shadow_key_of(m, &it), -1); /* the build running, then one for the casters now */
+    }
+}
+
+bool cu_clouds_shadow_building(const cu_clouds *m) { return m && m->sbuild && m->sbuild->active; }
 
 void cu_clouds_shadow_register(cu_clouds *m) {
     m->c.shadow_system = cu_system_register(m->world, &(cu_system_desc){
@@ -269,6 +476,17 @@ void cu_clouds_shadow_register(cu_clouds *m) {
 }
 
 void cu_clouds_shadow_free(cu_clouds *m) {
+    struct cu_shadow_build *b = m->sbuild;
+    if (b) {
+        build_free_casters(b->cs, b->n);
+        build_free_casters(b->old, b->n_old);
+        free(b->cs);
+        free(b->old);
+        free(b->lit);
+        free(b->height);
+        free(b);
+        m->sbuild = NULL;
+    }
     if (m->shadow_tex && m->d.gpu.destroy) m->d.gpu.destroy(m->d.gpu.user, m->shadow_tex);
     m->shadow_tex = 0;
     free(m->lit);

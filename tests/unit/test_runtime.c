@@ -376,6 +376,7 @@ TEST(runtime, shadow_physical_is_the_map_transmittance) {
     cu_clouds_spawn_one(f.m, 0, NULL);
     cu_world_progress(f.w, 0);
     CHECK_NEAR(cu_clouds_shadow_at(f.m, p0), one * one, 1e-9);
+    cu_clouds_shadow_finish(f.m); /* the ground map is rebuilt over frames (docs/time_of_day.md §8) */
     /* the ground map holds the same function at its texel centres */
     cu_clouds_shadow_map gm = cu_clouds_query_shadow(f.m);
     CHECK(gm.lit != NULL && gm.width > 2 && gm.height > 2);

@@ -352,3 +352,123 @@ TEST(time_of_day, shape_edit_during_relight_never_shows_stale_views) {
 }
 
 
+
+/* ---- the ground shadow map, rebuilt over frames (docs/time_of_day.md §8) ---------------------- */
+
+static const char *k_shadow_scene =
+    "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]},"
+    " \"terrain\": {\"seed\": 3, \"size\": 8000, \"resolution\": 65, \"height\": 300},"
+    " \"shadows\": \"%s\","
+    " \"bake\": {\"views\": 8, \"resolution\": 24, \"voxels\": 20, \"orders\": 2, \"pattern_radius\": 2},"
+    " \"clouds\": [{\"name\": \"a\", \"position\": [200, 1500, -100], \"extinction\": 0.01,"
+    "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [400, 250, 300], \"density_center\": 1, \"density_surface\": 0.2}]},"
+    "  {\"name\": \"b\", \"position\": [-300, 1300, 200], \"extinction\": 0.02, \"yaw\": 30,"
+    "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [300, 200, 250], \"density_center\": 1, \"density_surface\": 0.3}]}],"
+    " \"camera\": {\"eye\": [-3000, 50, 0], \"look\": [0, 1500, 0]}}";
+
+typedef struct map_copy {
+    float *lit;
+    int w, h;
+    double origin[2], extent[2];
+    uint64_t version;
+} map_copy;
+
+static map_copy copy_map(const cu_clouds *m) {
+    map_copy c = {0};
+    cu_clouds_shadow_map s = cu_clouds_query_shadow(m);
+    if (!s.lit) return c;
+    c.lit = malloc(sizeof(float) * (size_t)s.width * (size_t)s.height);
+    if (c.lit) memcpy(c.lit, s.lit, sizeof(float) * (size_t)s.width * (size_t)s.height);
+    c.w = s.width;
+    c.h = s.height;
+    memcpy(c.origin, s.origin, sizeof c.origin);
+    memcpy(c.extent, s.extent, sizeof c.extent);
+    c.version = s.version;
+    return c;
+}
+
+static bool same_map(const cu_clouds *m, const map_copy *c) {
+    cu_clouds_shadow_map s = cu_clouds_query_shadow(m);
+    return s.lit && c->lit && s.width == c->w && s.height == c->h && !memcmp(s.origin, c->origin, sizeof c->origin) &&
+           !memcmp(s.extent, c->extent, sizeof c->extent) &&
+           !memcmp(s.lit, c->lit, sizeof(float) * (size_t)c->w * (size_t)c->h);
+}
+
+/* Two modules over the same scene, one rebuilding its ground map a few rows per progress
+ * (shadow_budget 600 caster-texels), one in the progress its casters change (shadow_budget < 0,
+ * the synchronous map): after a caster moves, every frame of the first shows the old map whole
+ * until the new one is swapped in, and the new one has the synchronous one's bytes; with 1 and 2
+ * workers, physical and paper shadows. The map holds cu_clouds_shadow_at at its texel centres. */
+TEST(time_of_day, shadow_build_same_bytes) {
+    const char *modes[] = {"physical", "paper"};
+    for (int threads = 1; threads <= 2; threads++)
+        for (int mi = 0; mi < 2; mi++) {
+            if (cu_jobs_setup(&(cu_jobs_desc){.threads = threads})) { CHECK(0); return; }
+            char text[4096];
+            snprintf(text, sizeof text, k_shadow_scene, modes[mi]);
+            cu_scene sc;
+            cu_error err = {0};
+            if (cu_scene_load_memory(&sc, text, strlen(text), "test", &err)) {
+                CHECK_MSG(0, "scene: %s", err.msg);
+                cu_jobs_shutdown();
+                return;
+            }
+            cu_world *w[2];
+            cu_clouds *m[2];
+            cu_entity e[2][2];
+            for (int k = 0; k < 2; k++) {
+                w[k] = cu_world_make(NULL);
+                m[k] = cu_clouds_import(w[k], &(cu_clouds_desc){.scene = &sc, .shadow_budget = k == 0 ? 600 : -1});
+                e[k][0] = cu_clouds_spawn_one(m[k], 0, NULL);
+                e[k][1] = cu_clouds_spawn_one(m[k], 1, NULL);
+                cu_clouds_set_observer(m[k], cu_v3_make(-3000, 50, 0), cu_v3_make(0, 1500, 0));
+                CHECK(cu_clouds_bake_all(m[k], w[k], 120)); /* finishes the map */
+            }
+            map_copy m0 = copy_map(m[0]), s0 = copy_map(m[1]);
+            CHECK_MSG(m0.lit && same_map(m[1], &m0), "%s, %d worker(s): the first maps differ", modes[mi], threads);
+            CHECK(!cu_clouds_shadow_building(m[0]));
+            /* cloud a moves 150 m east in both */
+            for (int k = 0; k < 2; k++) {
+                cu_cloud_c *c = cu_get(w[k], e[k][0], cu_clouds_query_components(m[k]).cloud);
+                CHECK(c != NULL);
+                if (c) c->center[0] += 150;
+            }
+            frame(m[1], w[1], 1.0 / 30);
+            CHECK(cu_clouds_query_shadow(m[1]).version > s0.version && !cu_clouds_shadow_building(m[1]));
+            map_copy s1 = copy_map(m[1]);
+            CHECK(s1.lit && !same_map(m[1], &m0)); /* the move changed the map */
+            int frames = 0, torn = 0;
+            for (; frames < 10000; frames++) {
+                frame(m[0], w[0], 1.0 / 30);
+                if (cu_clouds_query_shadow(m[0]).version != m0.version) break;
+                CHECK(cu_clouds_shadow_building(m[0]));
+                torn += !same_map(m[0], &m0); /* the old map, whole, until the swap */
+            }
+            CHECK_EQ_INT(torn, 0);
+            CHECK_MSG(frames >= 2, "%s: the rebuild took %d frames: not spread", modes[mi], frames);
+            CHECK_MSG(same_map(m[0], &s1), "%s, %d worker(s): the map rebuilt over %d frames differs from the synchronous one",
+                      modes[mi], threads, frames + 1);
+            CHECK_EQ_INT((int)cu_clouds_query_stats(m[0]).shadow_frames_max, frames + 1);
+            cu_clouds_shadow_map g = cu_clouds_query_shadow(m[0]);
+            double worst = 0, lo = 1;
+            for (int j = 0; g.lit && j < g.height; j += 5)
+                for (int i = 0; i < g.width; i += 5) {
+                    double x = g.origin[0] + (i + 0.5) * g.extent[0] / g.width, z = g.origin[1] + (j + 0.5) * g.extent[1] / g.height;
+                    cu_v3 p = cu_v3_make(x, cu_clouds_ground_height(m[0], x, z), z);
+                    double got = g.lit[(size_t)j * (size_t)g.width + (size_t)i];
+                    worst = fmax(worst, fabs(got - cu_clouds_shadow_at(m[0], p)));
+                    lo = fmin(lo, got);
+                }
+            CHECK_MSG(worst < 1e-5, "%s: map vs shadow_at: worst %.3g", modes[mi], worst);
+            CHECK_MSG(lo < 0.9, "%s: no shadow on the map (darkest %.3f)", modes[mi], lo);
+            free(m0.lit);
+            free(s0.lit);
+            free(s1.lit);
+            for (int k = 0; k < 2; k++) {
+                cu_clouds_destroy(m[k]);
+                cu_world_destroy(w[k]);
+            }
+            cu_scene_free(&sc);
+            cu_jobs_shutdown();
+        }
+}
