@@ -1,8 +1,10 @@
 /* bench_day.c — `cumulus bench day [--seconds S] [--rate DEG_PER_S] [--fps F] [--frames N]
- * [--size WxH] [--relight-angle DEG] [--fade S] [--no-gl] [--no-shadows] [--error-table] [--strict] [SCENE]`: the
+ * [--size WxH] [--relight-angle DEG] [--fade S] [--lead S|-1] [--trace] [--no-gl] [--no-shadows] [--error-table] [--strict] [SCENE]`: the
  * sun moving over a scene (default: the embedded default scene), docs/time_of_day.md.
  * --error-table only measures the error of views lit for a lagging sun (0. below) and exits;
  * --no-shadows runs part 1 without the ground shadow system (what its map rebuilds cost).
+ * --lead: how far ahead relights aim (cu_clouds_desc.relight_lead: 0 = measured, the default;
+ * -1 = the true sun, no prediction; S seconds). --trace prints each cloud's lag once a second.
  *
  * 1. Run time (no drawing, what a game's update does): the cloud module with the scene's plan,
  *    first bake (cu_clouds_bake_all), then S seconds (default 30) of frames paced by the wall
@@ -70,9 +72,9 @@ static double angle_deg(const double a[3], const double b[3]) {
 }
 
 typedef struct day_opts {
-    double seconds, rate, fps, relight_angle, fade;
+    double seconds, rate, fps, relight_angle, fade, lead;
     int frames, W, H;
-    bool no_gl, error_table, no_shadows;
+    bool no_gl, error_table, no_shadows, trace;
 } day_opts;
 
 /* ---- 0. the error of a lagging sun (--error-table) --------------------------------------------
@@ -152,6 +154,7 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
     cu_world *w = cu_world_make(NULL);
     cu_clouds *m = cu_clouds_import(w, &(cu_clouds_desc){.scene = sc, .plan = have_plan ? &plan : NULL,
                                                           .relight_angle = o->relight_angle, .fade_time = o->fade,
+                                                          .relight_lead = o->lead,
                                                           .shadows = o->no_shadows ? CU_CLOUDS_SHADOWS_OFF : 0});
     if (!m) return -1;
     int clouds = cu_clouds_spawn(m);
@@ -169,8 +172,10 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
     if (!upd) return -1;
     cu_clouds_components c = cu_clouds_query_components(m);
     int undrawn_frames = 0, frames = 0;
-    double lag_sum = 0, lag_max = 0, lag_all_max = 0;
-    long lag_n = 0;
+    double lag_sum = 0, lag_max = 0, lag_all_max = 0, lead_sum = 0, lead_max = 0;
+    long lag_n = 0, lead_n = 0;
+    double lag_max_t = 0;
+    const char *lag_max_cloud = "";
     double start = cu_wall_seconds(), t_prev = 0;
     for (int f = 0; f < nf; f++) {
         cu_bench_sleep(start + f / o->fps - cu_wall_seconds()); /* paced by the wall clock */
@@ -186,6 +191,12 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
         cu_clouds_quads(m, &q);
         upd[frames++] = 1e3 * (cu_wall_seconds() - u0);
         worst_cpu = fmax(worst_cpu, 1e3 * (cu_thread_cpu_seconds() - c0));
+        double lead_s = 0;
+        if (cu_clouds_query_aim(m, &lead_s, NULL, NULL)) {
+            lead_sum += lead_s;
+            lead_n++;
+            lead_max = fmax(lead_max, lead_s);
+        }
         t_prev = t;
         bool undrawn = false;
         cu_iter it = cu_query_iter(w, &(cu_query_desc){.with = {c.views, c.blend}});
@@ -205,10 +216,30 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
                 if (!b[i].visible) continue;
                 lag_sum += a;
                 lag_n++;
-                if (a > lag_max) lag_max = a;
+                if (a > lag_max) {
+                    lag_max = a;
+                    lag_max_t = t;
+                    const cu_cloud_c *cc = cu_get(w, it.entities[i], c.cloud);
+                    lag_max_cloud = cc ? sc->clouds[cc->scene_index].name : "?";
+                }
             }
         }
         undrawn_frames += undrawn;
+        if (o->trace && f % (int)fmax(1, round(o->fps)) == 0) { /* once a second: each cloud's lag */
+            double lead_s = 0, rate = 0;
+            cu_clouds_query_aim(m, &lead_s, &rate, NULL);
+            cu_clouds_stats ts = cu_clouds_query_stats(m);
+            printf("  trace t %5.1f s  lead %.2f s  rate %.2f°/s  relights %3llu  lag:", t, lead_s, rate,
+                   (unsigned long long)(ts.relights - st0.relights));
+            cu_iter jt = cu_query_iter(w, &(cu_query_desc){.with = {c.blend}});
+            while (cu_iter_next(&jt))
+                for (int i = 0; i < jt.count; i++) {
+                    double lit[3];
+                    const cu_blend_c *b = cu_iter_column(&jt, 0);
+                    printf(" %5.1f%s", cu_clouds_lit_sun(m, jt.entities[i], lit) ? angle_deg(lit, sun) : NAN, b[i].visible ? "" : "c");
+                }
+            printf("\n");
+        }
     }
     /* per cloud at the end: its lag and whether it is in view */
     {
@@ -241,6 +272,7 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
     printf("  lighting lag of the visible clouds: mean %.2f°, max %.2f° (target ≤ 3°: %s; goal 1.5°: %s); "
            "all clouds, culled included: max %.2f°\n",
            mean, lag_max, m2 ? "met" : "MISSED", lag_max <= 1.5 ? "met" : "missed", lag_all_max);
+    printf("  the largest lag: %s at t = %.1f s\n", lag_max_cloud, lag_max_t);
     printf("  update (set_sun + set_view + progress + deliveries + quads): median %.3f ms, worst %.3f ms wall (target < 8 ms: "
            "%s), worst %.3f ms of the thread's CPU time (what preemption by other work does not inflate)\n",
            med, worst, m3 ? "met" : "MISSED", worst_cpu);
@@ -249,6 +281,8 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
            (unsigned long long)(st.relights - st0.relights), (unsigned long long)(st.relit_views - st0.relit_views),
            (unsigned long long)(st.superseded - st0.superseded),
            (unsigned long long)(st.voxelisations - st0.voxelisations), (unsigned long long)(st.edits - st0.edits));
+    printf("  relights aim ahead (docs/time_of_day.md §4): lead mean %.2f s, max %.2f s over the frames%s\n",
+           lead_n ? lead_sum / (double)lead_n : 0, lead_max, o->lead < 0 ? " (--lead -1: the true sun)" : "");
     if (!o->no_shadows)
         printf("  ground shadow map: %llu rebuilds swapped in, each over at most %llu frames (%d caster-texels per frame; "
                "docs/time_of_day.md §8)\n",
@@ -353,15 +387,18 @@ CU_BENCH(bench_day, "day", "the sun moving 1°/s over the default scene: undrawn
         if (!strcmp(a, "--no-gl")) { o.no_gl = true; continue; }
         if (!strcmp(a, "--error-table")) { o.error_table = true; continue; }
         if (!strcmp(a, "--no-shadows")) { o.no_shadows = true; continue; }
+        if (!strcmp(a, "--trace")) { o.trace = true; continue; }
         bool has = i + 1 < argc;
         double *dst = !strcmp(a, "--seconds") ? &o.seconds : !strcmp(a, "--rate") ? &o.rate : !strcmp(a, "--fps") ? &o.fps
-                      : !strcmp(a, "--relight-angle") ? &o.relight_angle : !strcmp(a, "--fade") ? &o.fade : NULL;
+                      : !strcmp(a, "--relight-angle") ? &o.relight_angle : !strcmp(a, "--fade") ? &o.fade
+                      : !strcmp(a, "--lead") ? &o.lead : NULL;
         if (dst) {
             char *end = NULL;
             double x = has ? strtod(argv[i + 1], &end) : NAN;
-            bool pos = dst == &o.relight_angle || dst == &o.fade ? x >= 0 : x > 0;
+            bool pos = dst == &o.lead ? (x == -1 || x >= 0) : dst == &o.relight_angle || dst == &o.fade ? x >= 0 : x > 0;
             if (!has || !end || *end || !isfinite(x) || !pos || (dst == &o.seconds && x > 3600) || (dst == &o.fps && x > 1000)) {
-                cu_cli_error("bench day", "%s: expected a positive number, got '%s'", a, has ? argv[i + 1] : "");
+                cu_cli_error("bench day", "%s: expected %s, got '%s'", a,
+                             dst == &o.lead ? "0 or more seconds, or -1" : "a positive number", has ? argv[i + 1] : "");
                 return 2;
             }
             *dst = x;

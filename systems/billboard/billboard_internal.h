@@ -61,6 +61,8 @@ typedef struct cu_view_set {
     cu_v3 cv_sun;
     int relight;               /* a relight job (new light field from cv's grid) is in flight */
     cu_v3 relight_sun;
+    double t_relight;          /* module time of its last relight submit (0: none in a steady motion) */
+    bool relight_open;         /* ... whose first relit view has not arrived yet */
     cu_cloud_desc desc;        /* deep copy the workers read */
     cu_bake_settings s;
     double radius;
@@ -100,7 +102,20 @@ struct cu_clouds {
     double relight_cos;        /* relight when a drawn layer's sun is farther than this from sun */
     double fade_time;          /* seconds of a cross-fade */
     double time;               /* module clock: the dt of every progress, summed */
-    cu_v3 sun_idle;            /* the sun when the dispatch last went idle */
+    cu_v3 sun_idle;            /* the aim when the dispatch last went idle */
+    /* the sun's motion, estimated from cu_clouds_set_sun over the module clock: relights aim at
+     * the sun of the time their views will be drawn (docs/time_of_day.md §4) */
+    cu_v3 aim;                 /* the sun relight jobs are lit for and the scheduler measures against */
+    cu_v3 sun_prev;            /* the last sample (unit) and its module time */
+    double sun_t;
+    bool sun_sampled, sun_set;  /* sun_set: cu_clouds_set_sun since the last progress */
+    cu_v3 spin_axis;           /* the sun turns about it at spin_rate radians per second */
+    double spin_rate, spin_since; /* spin_since: module time the motion became steady */
+    int spin_ok;               /* steady samples in a row (0 after a jump or a stop) */
+    double lead_lat, lead_period; /* measured: relight submit → first relit view, relight to relight of a set (s) */
+    int lead_lat_n, lead_period_n;
+    double lead_gap, t_relight_any; /* time between two relight submits of any sets; the last one */
+    int lead_gap_n;
     double idle_cos;           /* cos of a quarter of the relight angle */
     bool fades;                /* some slot is cross-fading */
     int relight_inflight;      /* relight jobs and relit views in flight (the relight scheduler) */

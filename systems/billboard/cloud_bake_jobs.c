@@ -189,7 +189,7 @@ static void maybe_unload(cu_clouds *m, cu_view_set *vs) {
         /* while some slot's lighting is off, the light field stays: the next views are cast through
          * it (freed at once, a relight that took longer than the sun needs to move the relight
          * angle was never used, and the set relit for ever without casting a view) */
-        cu_v3 sun = cu_v3_norm(m->sun);
+        cu_v3 sun = m->aim;
         for (int k = 0; k < vs->n + 2; k++)
             if (stale_light(m, vs, k, sun)) return;
     }
@@ -293,6 +293,13 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
         sl->job = (cu_job){0};
         if (j->slot == vs->n + 1) vs->sm = j->sm; /* the map and its placement change together */
         if (j->relit && sl->state == SLOT_READY && sl->level >= 2) {
+            if (vs->relight_open && cu_v3_dot(j->lit, vs->relight_sun) > 1 - 1e-12 && m->spin_ok >= 3 &&
+                vs->t_relight >= m->spin_since) {
+                /* the first relit view of the last relight: its latency (the lead) */
+                double L = m->time - vs->t_relight;
+                m->lead_lat = m->lead_lat_n++ ? m->lead_lat + 0.2 * (L - m->lead_lat) : L;
+                vs->relight_open = false;
+            }
             cu_clouds_slot_store_relit(m, vs, j->slot, &j->img, j->lit);
             m->stats.relit_views++;
             cu_clouds_set_refresh(vs);
@@ -365,11 +372,13 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
             return false;
         }
         j->has_desc = true;
-        /* a new light field is made for the true sun (docs/time_of_day.md) */
-        j->sun.direction[0] = m->sun.x;
-        j->sun.direction[1] = m->sun.y;
-        j->sun.direction[2] = m->sun.z;
-        j->lit = cu_v3_norm(m->sun);
+        /* a new light field is made for the true sun, a relight for the aim: the sun of the time
+         * its views will be drawn (docs/time_of_day.md §4) */
+        cu_v3 ls = slot == -3 || vs->ready_ring > 0 ? m->aim : m->sun;
+        j->sun.direction[0] = ls.x;
+        j->sun.direction[1] = ls.y;
+        j->sun.direction[2] = ls.z;
+        j->lit = cu_v3_norm(ls);
         if (slot == -3) j->cv = vs->cv; /* the relight reads its grid */
     } else {
         j->cv = vs->cv;
@@ -445,6 +454,18 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     if (slot == -3) {
         vs->relight = 1;
         vs->relight_sun = j->lit;
+        /* the time between two relights of a set, while the sun turns steadily (the lead) */
+        if (vs->t_relight > 0 && m->spin_ok >= 3 && vs->t_relight >= m->spin_since) {
+            double T = m->time - vs->t_relight;
+            m->lead_period = m->lead_period_n++ ? m->lead_period + 0.2 * (T - m->lead_period) : T;
+        }
+        if (m->t_relight_any > 0 && m->spin_ok >= 3 && m->t_relight_any >= m->spin_since) {
+            double g = m->time - m->t_relight_any;
+            m->lead_gap = m->lead_gap_n++ ? m->lead_gap + 0.2 * (g - m->lead_gap) : g;
+        }
+        m->t_relight_any = m->time;
+        vs->t_relight = m->time;
+        vs->relight_open = true;
     } else if (slot == -2) vs->preview = 1;
     else if (slot < 0) vs->prep = PREP_QUEUED;
     else {
@@ -457,6 +478,75 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
              CU_EVF_INT("resolution", slot >= 0 && slot <= vs->n ? cu_bake_view_resolution(&j->view) /* the plan's */
                                       : slot == vs->n + 1 ? j->sm.resolution : j->s.resolution));
     return true;
+}
+
+/* ---- the sun's motion (docs/time_of_day.md §4) -------------------------------------------------
+ * The sun set for a progress of dt > 0 is a sample at the module time after it: the angle from the
+ * last sample over the module time between them is the sun's angular velocity (about the axis of the two), smoothed
+ * over about a quarter of a second. A step of more than CU_CLOUDS_SUN_JUMP degrees is a jump (no
+ * prediction until the motion is steady again: 3 samples), and so is a sun not set for
+ * SUN_STILL_S. The aim is the true sun turned on by rate × lead. */
+#define SUN_STILL_S 0.5
+#define SUN_SMOOTH_S 0.25
+
+static void sun_sample(cu_clouds *m, cu_v3 u) {
+    double dt = m->time - m->sun_t;
+    if (!m->sun_sampled) {
+        m->sun_sampled = true;
+    } else if (dt > 0) {
+        double c = cu_v3_dot(m->sun_prev, u), ang = acos(fmax(-1.0, fmin(1.0, c)));
+        cu_v3 ax = cu_v3_cross(m->sun_prev, u);
+        double al = cu_v3_len(ax), rate = ang / dt;
+        if (ang > CU_CLOUDS_SUN_JUMP * CU_DEG || dt > SUN_STILL_S || !isfinite(rate)) {
+            m->spin_ok = 0; /* a jump: the next relight is for the true sun */
+            m->spin_rate = 0;
+        } else {
+            double a = fmin(1.0, dt / SUN_SMOOTH_S);
+            if (m->spin_ok == 0) {
+                m->spin_rate = rate;
+                if (al > 1e-12) m->spin_axis = cu_v3_scale(ax, 1.0 / al);
+            } else {
+                m->spin_rate += a * (rate - m->spin_rate);
+                if (al > 1e-12) m->spin_axis = cu_v3_norm(cu_v3_add(m->spin_axis, cu_v3_scale(cu_v3_sub(cu_v3_scale(ax, 1.0 / al), m->spin_axis), a)));
+            }
+            if (++m->spin_ok == 3) m->spin_since = m->time;
+        }
+    }
+    m->sun_prev = u;
+    m->sun_t = m->time;
+}
+
+/* Seconds the relights aim ahead: the desc's, or the measured latency + half the period. */
+static double relight_lead(const cu_clouds *m) {
+    double lead = m->d.relight_lead;
+    if (lead < 0) return 0;
+    if (lead == 0) {
+        double period = m->lead_period;
+        if (!m->lead_period_n) { /* no set relit twice yet: a round of every drawn set */
+            int drawn = 0;
+            for (int i = 0; i < m->set_count; i++) drawn += m->sets[i].seen_frame == m->frame && m->sets[i].state != CU_VIEWS_PENDING;
+            period = m->lead_gap_n ? m->lead_gap * drawn : 0;
+        }
+        lead = m->lead_lat_n && period > 0 ? m->lead_lat + 0.5 * period : 0;
+    }
+    return fmin(lead, CU_CLOUDS_LEAD_MAX_S);
+}
+
+static cu_v3 rotate_about(cu_v3 v, cu_v3 k, double a) { /* Rodrigues, k unit */
+    double c = cos(a), s = sin(a);
+    return cu_v3_add(cu_v3_add(cu_v3_scale(v, c), cu_v3_scale(cu_v3_cross(k, v), s)),
+                     cu_v3_scale(k, cu_v3_dot(k, v) * (1 - c)));
+}
+
+static void aim_update(cu_clouds *m) {
+    cu_v3 s = cu_v3_norm(m->sun);
+    double lead = relight_lead(m), rate = m->spin_rate;
+    if (m->spin_ok < 3 || !(rate > 0) || rate > CU_CLOUDS_SUN_FAST * CU_DEG || !(lead > 0)) {
+        m->aim = s;
+        return;
+    }
+    double a = fmin(rate * lead, CU_CLOUDS_LEAD_MAX_DEG * CU_DEG);
+    m->aim = cu_v3_norm(rotate_about(s, m->spin_axis, a));
 }
 
 /* Whether slot k still needs its full-resolution bake. */
@@ -500,23 +590,31 @@ static double relight_next(const cu_clouds *m, int si, int *slot, int *priority)
     const cu_cloud_c *c = cu_entity_alive(m->world, e) ? cu_get(m->world, e, m->c.cloud) : NULL;
     const cu_blend_c *b = c ? cu_get(m->world, e, m->c.blend) : NULL;
     if (!c) return 0;
-    cu_v3 sun = cu_v3_norm(m->sun);
+    cu_v3 sun = m->aim; /* the true sun moved on by the lead (docs/time_of_day.md §4) */
     bool shown = b && b->visible;
+    /* the drawn layers and their share of the quad (the ground shadow counts as a half) */
     int drawn[5], nd = 0;
+    double dw[5];
     if (shown) {
         for (int k = 0; k < 3; k++)
-            if (b->weight[k] > 0 && b->view[k] >= 0 && b->view[k] < vs->n) drawn[nd++] = b->view[k];
-        if (b->under_weight > 0) drawn[nd++] = vs->n;
+            if (b->weight[k] > 0 && b->view[k] >= 0 && b->view[k] < vs->n) { dw[nd] = b->weight[k]; drawn[nd++] = b->view[k]; }
+        if (b->under_weight > 0) { dw[nd] = b->under_weight; drawn[nd++] = vs->n; }
         int sk = cu_clouds_shadow_slot(m, vs);
-        if (sk >= 0) drawn[nd++] = sk;
+        if (sk >= 0) { dw[nd] = 0.5; drawn[nd++] = sk; }
     }
-    double lag_drawn = 0, lag_any = 0;
+    /* the error on screen of a stale drawn layer is about its share × its lag (the error grows
+     * linearly with the lag, §3): the layer of the largest such product goes first, and the set's
+     * lag is that product */
+    double lag_drawn = 0, lag_any = 0, dlag[5] = {0};
     for (int k = 0; k < vs->n + 2; k++) {
         if (!stale_light(m, vs, k, sun)) continue;
         double a = angle_between(vs->slots[k].lit, sun);
         lag_any = fmax(lag_any, a);
         for (int q = 0; q < nd; q++)
-            if (drawn[q] == k) lag_drawn = fmax(lag_drawn, a);
+            if (drawn[q] == k) {
+                dlag[q] = fmax(dlag[q], dw[q] * a);
+                lag_drawn = fmax(lag_drawn, dlag[q]);
+            }
     }
     if (lag_any == 0) return 0;
     double dist = cu_v3_len(cu_v3_sub(cu_v3_from(c->center), m->eye));
@@ -533,8 +631,10 @@ static double relight_next(const cu_clouds *m, int si, int *slot, int *priority)
     /* the drawn layers through the light field there is (when it brings them nearer), then the
      * next light field: with a sun that moves during a relight the newest field is always a little
      * off, and relighting first would never cast a view */
+    int qbest = -1;
     for (int q = 0; q < nd; q++)
-        if (RELIGHT_OK(drawn[q])) { *slot = drawn[q]; *priority = base + 50; return score; }
+        if (RELIGHT_OK(drawn[q]) && (qbest < 0 || dlag[q] > dlag[qbest])) qbest = q;
+    if (qbest >= 0) { *slot = drawn[qbest]; *priority = base + 50; return score; }
     if ((!vs->cv_lit || cu_v3_dot(vs->cv_sun, sun) < m->relight_cos) && !vs->relight) {
         *slot = -3;
         *priority = base;
@@ -677,6 +777,16 @@ void cu_clouds_dispatch_run(cu_iter *it) {
     cu_clouds *m = it->user;
     bool can_bake = !m->d.no_bake && cu_jobs_valid() && !m->destroying;
     if (isfinite(it->dt) && it->dt > 0) m->time += it->dt;
+    if (isfinite(it->dt) && it->dt > 0 && m->sun_set) { /* the sun set for this progress, at its time */
+        m->sun_set = false;
+        sun_sample(m, cu_v3_norm(m->sun));
+        aim_update(m);
+    } else if (m->spin_ok && m->time - m->sun_t > SUN_STILL_S) { /* not set for a while: the sun stands */
+        m->spin_ok = 0;
+        m->spin_rate = 0;
+        aim_update(m);
+        m->dispatch_idle = false;
+    }
     if (m->fades) end_fades(m);
     uint64_t epoch = sets_epoch(m);
     int count = cu_component_count(it->world, m->c.views);
@@ -711,7 +821,7 @@ void cu_clouds_dispatch_run(cu_iter *it) {
     m->dispatch_idle = idle;
     m->dispatch_epoch = sets_epoch(m);
     m->dispatch_count = count;
-    if (idle) m->sun_idle = m->sun;
+    if (idle) m->sun_idle = m->aim;
 }
 
 void cu_clouds_set_sun(cu_clouds *m, const double dir[3]) {
@@ -720,8 +830,23 @@ void cu_clouds_set_sun(cu_clouds *m, const double dir[3]) {
     double n = cu_v3_len(d);
     if (!(n > 0) || !isfinite(n)) return;
     m->sun = d;
-    /* the idle dispatch looks again once the sun has moved a quarter of the relight angle */
-    if (cu_v3_dot(cu_v3_scale(d, 1.0 / n), cu_v3_norm(m->sun_idle)) < m->idle_cos) m->dispatch_idle = false;
+    m->sun_set = true; /* sampled by the next progress, at its module time */
+    aim_update(m);
+    /* the idle dispatch looks again once the aim has moved a quarter of the relight angle */
+    if (cu_v3_dot(m->aim, cu_v3_norm(m->sun_idle)) < m->idle_cos) m->dispatch_idle = false;
+}
+
+bool cu_clouds_query_aim(const cu_clouds *m, double *lead_s, double *rate_deg, double dir[3]) {
+    if (!m) return false;
+    double lead = m->spin_ok >= 3 && m->spin_rate > 0 ? relight_lead(m) : 0;
+    if (lead_s) *lead_s = lead;
+    if (rate_deg) *rate_deg = m->spin_ok ? m->spin_rate / CU_DEG : 0;
+    if (dir) {
+        dir[0] = m->aim.x;
+        dir[1] = m->aim.y;
+        dir[2] = m->aim.z;
+    }
+    return true;
 }
 
 bool cu_clouds_lit_sun(const cu_clouds *m, cu_entity e, double dir[3]) {

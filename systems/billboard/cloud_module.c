@@ -87,6 +87,7 @@ cu_clouds *cu_clouds_import(cu_world *w, const cu_clouds_desc *d) {
     m->sun = cu_v3_from(d->scene->sun.direction);
     if (!(cu_v3_len(m->sun) > 0) || !isfinite(cu_v3_len(m->sun))) m->sun = cu_v3_make(0, 1, 0);
     m->sun_idle = m->sun;
+    m->aim = cu_v3_norm(m->sun); /* the relights' aim (cloud_bake_jobs.c) */
     double qa = d->relight_angle > 0 && d->relight_angle < 90 ? d->relight_angle : CU_CLOUDS_RELIGHT_ANGLE;
     m->relight_cos = cos(qa * CU_DEG);
     m->idle_cos = cos(0.25 * qa * CU_DEG);

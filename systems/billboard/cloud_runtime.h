@@ -179,6 +179,14 @@ typedef struct cu_clouds_desc {
      * lighting's sun is more than relight_angle degrees from the true sun (0 = 1°). */
     double fade_time;
     double relight_angle;
+    /* relights aim ahead (docs/time_of_day.md §4): while the sun turns steadily (its angular
+     * velocity estimated from successive cu_clouds_set_sun calls over the progress dt), a relight is
+     * lit for the sun relight_lead seconds on (0 = measured: the time from a relight's submit to its
+     * first relit view plus half the time between two relights of a set — until a set was relit twice,
+     * the time between two relights of any sets times the sets drawn; < 0 = the true sun). No
+     * prediction after a jump (more than CU_CLOUDS_SUN_JUMP degrees in one step), above
+     * CU_CLOUDS_SUN_FAST °/s, or when the sun was not set for 0.5 s. */
+    double relight_lead;
 } cu_clouds_desc;
 
 typedef struct cu_clouds cu_clouds;
@@ -190,6 +198,13 @@ typedef struct cu_clouds cu_clouds;
 /* The default of cu_clouds_desc.shadow_budget (caster-texels per progress; the measured cost per
  * caster-texel is in docs/time_of_day.md §8). */
 #define CU_CLOUDS_SHADOW_BUDGET 131072
+/* The sun's motion relights predict (cu_clouds_desc.relight_lead): a step larger than JUMP degrees
+ * is a jump, a rate above FAST degrees per second is not predicted, and LEAD_MAX caps how far
+ * ahead (seconds and degrees). */
+#define CU_CLOUDS_SUN_JUMP 5.0
+#define CU_CLOUDS_SUN_FAST 15.0
+#define CU_CLOUDS_LEAD_MAX_S 6.0
+#define CU_CLOUDS_LEAD_MAX_DEG 8.0
 
 /* Register the components and systems into w (needs engine/jobs set up to bake). Returns NULL
  * (logged) on bad input or OOM. Release with cu_clouds_destroy before cu_world_destroy. */
@@ -299,6 +314,10 @@ typedef struct cu_clouds_stats {
     uint64_t shadow_builds;  /* ground shadow maps swapped in */
     uint64_t shadow_frames_max; /* most progress calls one of them took (start to swap) */
 } cu_clouds_stats;
+/* The relights' aim now (docs/time_of_day.md §4): *lead_s = how far ahead of the true sun in
+ * seconds (0: the true sun), *rate_deg = the sun's estimated angular velocity (°/s), dir = the
+ * aim (unit); false without a module. */
+bool cu_clouds_query_aim(const cu_clouds *m, double *lead_s, double *rate_deg, double dir[3]);
 cu_clouds_stats cu_clouds_query_stats(const cu_clouds *m);
 /* What the module holds now (a terrain-only scene holds nothing): live layer textures
  * (ring and under views), the ground shadow map texture (0 or 1), CPU images kept, and the layer
