@@ -36,6 +36,7 @@ typedef struct cu_view_slot {
     double fade_t0;   /* module clock (cu_clouds.time) when the relit image arrived */
     cu_v3 prev_lit;
     cu_job job;       /* the relight job in flight for this slot (busy), to supersede while queued */
+    cu_v3 busy_lit;   /* the sun of that job's light */
     uint64_t prev_res_frame; /* cu_clouds_quads call that resolved the fading layer */
     uint32_t prev_tex;
 } cu_view_slot;
@@ -116,9 +117,11 @@ struct cu_clouds {
     int lead_lat_n, lead_period_n;
     double lead_gap, t_relight_any; /* time between two relight submits of any sets; the last one */
     int lead_gap_n;
+    double job_s, frame_dt;    /* run time of a relight item, progress dt (moving averages, s) */
     double idle_cos;           /* cos of a quarter of the relight angle */
     bool fades;                /* some slot is cross-fading */
     int relight_inflight;      /* relight jobs and relit views in flight (the relight scheduler) */
+    int relight_fields;        /* ... of which relight and prepare jobs (light fields) */
     uint64_t jobs_moved;       /* jobs submitted + delivered (stall detection) */
     uint64_t dispatch_epoch;   /* sets' states when the dispatch last found nothing to do */
     int dispatch_count;        /* CloudViews count then */

@@ -27,6 +27,7 @@ typedef struct bake_job {
     cu_v3 lit;      /* the sun direction of its light (views: cv's; prepare, relight: j->sun's) */
     uint32_t gen;   /* the set's generation at submit: a result of an older one is dropped */
     double t_submit;
+    double run_s;   /* worker: the wall seconds run() took (read at delivery) */
     /* worker inputs (copied at submit) */
     cu_cloud_desc desc; /* deep copy (prepare, preview): an edit may replace the set's meanwhile */
     bool has_desc;
@@ -57,8 +58,17 @@ static cu_view_set *job_set(cu_clouds *m, const bake_job *j) {
     return NULL;
 }
 
+static cu_status job_body(cu_job_ctx *ctx, bake_job *j);
+
 static cu_status job_run(cu_job_ctx *ctx, void *data) {
     bake_job *j = data;
+    double t0 = cu_wall_seconds();
+    cu_status st = job_body(ctx, j);
+    j->run_s = cu_wall_seconds() - t0;
+    return st;
+}
+
+static cu_status job_body(cu_job_ctx *ctx, bake_job *j) {
     if (j->slot == -2) {
         /* the preview: a coarse volume and the front views at low resolution, one job, so it
          * arrives long before the full-resolution prepare step is through */
@@ -99,6 +109,7 @@ static cu_status job_run(cu_job_ctx *ctx, void *data) {
 
 static void job_free(bake_job *j) {
     if (j->relight_work) j->m->relight_inflight--;
+    if (j->relight_work && j->slot < 0) j->m->relight_fields--;
     if (j->cv_out) {
         cu_cloud_volume_unload(j->cv_out);
         free(j->cv_out);
@@ -240,7 +251,8 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
     m->jobs_moved++;
     CU_EVENT(CU_EV_BAKE_DONE, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
              CU_EVF_INT("slot", j->slot), CU_EVF_INT("generation", j->gen),
-             CU_EVF_BOOL("ok", state == CU_JOB_DONE), CU_EVF_NUM("ms", 1000 * (cu_wall_seconds() - j->t_submit)));
+             CU_EVF_BOOL("ok", state == CU_JOB_DONE), CU_EVF_NUM("ms", 1000 * (cu_wall_seconds() - j->t_submit)),
+             CU_EVF_NUM("run_ms", 1000 * j->run_s));
     if (j->slot == -3) {
         vs->relight = 0;
         if (state == CU_JOB_DONE && !m->destroying) {
@@ -317,6 +329,8 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
     cu_clouds_set_refresh(vs);
     maybe_unload(m, vs);
     bool rw = j->relight_work;
+    if (rw && state == CU_JOB_DONE && j->run_s > 0) /* what a relight item costs (the pipeline's depth) */
+        m->job_s = m->job_s > 0 ? m->job_s + 0.2 * (j->run_s - m->job_s) : j->run_s;
     job_free(j);
     if (rw) relight_pass(m); /* keep the relight pipeline full (not a frame later) */
 }
@@ -449,6 +463,7 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     if (slot == -3 || j->relit || (slot == -1 && vs->ready_ring > 0)) {
         j->relight_work = true; /* counted by the relight scheduler */
         m->relight_inflight++;
+        if (slot < 0) m->relight_fields++;
     }
 
     if (slot == -3) {
@@ -470,6 +485,7 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     else if (slot < 0) vs->prep = PREP_QUEUED;
     else {
         vs->slots[slot].busy = true;
+        vs->slots[slot].busy_lit = j->lit;
         vs->slots[slot].job = h;
         if (vs->slots[slot].state == SLOT_EMPTY) vs->slots[slot].state = SLOT_QUEUED;
     }
@@ -566,6 +582,11 @@ static bool needs_relight(const cu_clouds *m, const cu_view_set *vs, int k, cu_v
     return !vs->slots[k].busy && !vs->slots[k].fading && stale_light(m, vs, k, sun);
 }
 
+/* Whether another light field may be queued: at most threads + 1 relight (and prepare) jobs, however
+ * deep the pipeline of views is (a relight is the long item: queued ones cannot follow the lag,
+ * and the set whose field just arrived would be relit again before the others). */
+static bool fields_free(const cu_clouds *m) { return m->relight_fields < cu_jobs_threads() + 1; }
+
 /* The angle in degrees between two unit vectors. */
 static double angle_between(cu_v3 a, cu_v3 b) { return acos(fmax(-1.0, fmin(1.0, cu_v3_dot(a, b)))) / CU_DEG; }
 
@@ -577,10 +598,12 @@ static double angle_between(cu_v3 a, cu_v3 b) { return acos(fmax(-1.0, fmin(1.0,
  * drawn layers, the under view and the transmittance map, then the ring by angular distance from
  * the front (so a relight and the views of the previous one overlap). *slot = -3 (relight), a slot, or -4 (nothing to submit now).
  * The score: the lag (degrees) of its worst stale drawn layer (a quarter of its worst stale slot's
- * when none is drawn), times 1 + 0.05·its angular size (100·radius/distance, at most 99) for a
- * visible cloud, 0.1 for a culled one: the scheduler takes the largest, so the lag decides and near
- * and large clouds go first among those that lag alike (by size alone a large near cloud, relit
- * again and again, starved the small far ones: docs/time_of_day.md). */
+ * when none is drawn), times 1 + 0.005·its angular size (100·radius/distance, at most 99: at most
+ * ×1.5) for a visible cloud, 0.1 for a culled one: the scheduler takes the largest, so the lag
+ * decides and near and large clouds go first among those that lag alike (by size alone a large
+ * near cloud, relit again and again, starved the small far ones; with 1 + 0.05·size, at most ×6,
+ * a sun moving 3°/s relit the nearest cloud every second and left others 20° behind:
+ * docs/time_of_day.md §5). */
 static double relight_next(const cu_clouds *m, int si, int *slot, int *priority) {
     const cu_view_set *vs = &m->sets[si];
     *slot = -4;
@@ -592,37 +615,35 @@ static double relight_next(const cu_clouds *m, int si, int *slot, int *priority)
     if (!c) return 0;
     cu_v3 sun = m->aim; /* the true sun moved on by the lead (docs/time_of_day.md §4) */
     bool shown = b && b->visible;
-    /* the drawn layers and their share of the quad (the ground shadow counts as a half) */
     int drawn[5], nd = 0;
-    double dw[5];
     if (shown) {
         for (int k = 0; k < 3; k++)
-            if (b->weight[k] > 0 && b->view[k] >= 0 && b->view[k] < vs->n) { dw[nd] = b->weight[k]; drawn[nd++] = b->view[k]; }
-        if (b->under_weight > 0) { dw[nd] = b->under_weight; drawn[nd++] = vs->n; }
+            if (b->weight[k] > 0 && b->view[k] >= 0 && b->view[k] < vs->n) drawn[nd++] = b->view[k];
+        if (b->under_weight > 0) drawn[nd++] = vs->n;
         int sk = cu_clouds_shadow_slot(m, vs);
-        if (sk >= 0) { dw[nd] = 0.5; drawn[nd++] = sk; }
+        if (sk >= 0) drawn[nd++] = sk;
     }
-    /* the error on screen of a stale drawn layer is about its share × its lag (the error grows
-     * linearly with the lag, §3): the layer of the largest such product goes first, and the set's
-     * lag is that product */
-    double lag_drawn = 0, lag_any = 0, dlag[5] = {0};
+    double lag_drawn = 0, lag_any = 0;
     for (int k = 0; k < vs->n + 2; k++) {
         if (!stale_light(m, vs, k, sun)) continue;
-        double a = angle_between(vs->slots[k].lit, sun);
+        /* a slot whose relit view is on the way counts with that view's light (else the set
+         * whose field just arrived, its drawn views in flight, looked the most behind and was
+         * relit again before every other) */
+        const cu_view_slot *sl = &vs->slots[k];
+        cu_v3 eff = sl->busy ? sl->busy_lit : sl->lit;
+        if (sl->busy && cu_v3_dot(eff, sun) >= m->relight_cos) continue;
+        double a = angle_between(eff, sun);
         lag_any = fmax(lag_any, a);
         for (int q = 0; q < nd; q++)
-            if (drawn[q] == k) {
-                dlag[q] = fmax(dlag[q], dw[q] * a);
-                lag_drawn = fmax(lag_drawn, dlag[q]);
-            }
+            if (drawn[q] == k) lag_drawn = fmax(lag_drawn, a);
     }
     if (lag_any == 0) return 0;
     double dist = cu_v3_len(cu_v3_sub(cu_v3_from(c->center), m->eye));
     double size = dist > 0 ? fmin(99, 100 * c->radius / dist) : 99;
-    double score = (lag_drawn > 0 ? lag_drawn : 0.25 * lag_any) * (shown ? 1 + 0.05 * size : 0.1);
+    double score = (lag_drawn > 0 ? lag_drawn : 0.25 * lag_any) * (shown ? 1 + 0.005 * size : 0.1);
     int base = (shown ? 2300 : 1500) + (int)size;
     if (!vs->cv) { /* views from a bake folder: voxelise first (the prepare job lights for this sun) */
-        if (vs->prep == PREP_NONE) { *slot = -1; *priority = base; }
+        if (vs->prep == PREP_NONE && fields_free(m)) { *slot = -1; *priority = base; }
         return score;
     }
     if (vs->prep != PREP_READY || vs->inflight >= m->inflight_cap) return score;
@@ -631,11 +652,9 @@ static double relight_next(const cu_clouds *m, int si, int *slot, int *priority)
     /* the drawn layers through the light field there is (when it brings them nearer), then the
      * next light field: with a sun that moves during a relight the newest field is always a little
      * off, and relighting first would never cast a view */
-    int qbest = -1;
     for (int q = 0; q < nd; q++)
-        if (RELIGHT_OK(drawn[q]) && (qbest < 0 || dlag[q] > dlag[qbest])) qbest = q;
-    if (qbest >= 0) { *slot = drawn[qbest]; *priority = base + 50; return score; }
-    if ((!vs->cv_lit || cu_v3_dot(vs->cv_sun, sun) < m->relight_cos) && !vs->relight) {
+        if (RELIGHT_OK(drawn[q])) { *slot = drawn[q]; *priority = base + 50; return score; }
+    if ((!vs->cv_lit || cu_v3_dot(vs->cv_sun, sun) < m->relight_cos) && !vs->relight && fields_free(m)) {
         *slot = -3;
         *priority = base;
         return score;
@@ -664,7 +683,11 @@ static double relight_next(const cu_clouds *m, int si, int *slot, int *priority)
  * priority could not). Runs after each dispatch and each relight delivery. */
 static void relight_pass(cu_clouds *m) {
     if (m->d.no_bake || !cu_jobs_valid() || m->destroying) return;
-    int cap = cu_jobs_threads() + 1;
+    /* results are delivered once a frame: jobs shorter than a frame get a deeper pipeline, or the
+     * workers would sit idle until the next frame (at most 8 per worker) */
+    int per = 1;
+    if (m->job_s > 0 && m->frame_dt > m->job_s) per = (int)fmin(8.0, ceil(m->frame_dt / m->job_s));
+    int cap = cu_jobs_threads() * per + 1;
     for (int guard = 0; m->relight_inflight < cap && guard < 64; guard++) {
         int best = -1, bslot = -4, bprio = 0;
         double bscore = 0;
@@ -776,7 +799,10 @@ static void end_fades(cu_clouds *m) {
 void cu_clouds_dispatch_run(cu_iter *it) {
     cu_clouds *m = it->user;
     bool can_bake = !m->d.no_bake && cu_jobs_valid() && !m->destroying;
-    if (isfinite(it->dt) && it->dt > 0) m->time += it->dt;
+    if (isfinite(it->dt) && it->dt > 0) {
+        m->time += it->dt;
+        m->frame_dt = m->frame_dt > 0 ? m->frame_dt + 0.1 * (fmin(it->dt, 1.0) - m->frame_dt) : fmin(it->dt, 1.0);
+    }
     if (isfinite(it->dt) && it->dt > 0 && m->sun_set) { /* the sun set for this progress, at its time */
         m->sun_set = false;
         sun_sample(m, cu_v3_norm(m->sun));
