@@ -604,10 +604,9 @@ static double angle_between(cu_v3 a, cu_v3 b) { return acos(fmax(-1.0, fmin(1.0,
  * near cloud, relit again and again, starved the small far ones; with 1 + 0.05·size, at most ×6,
  * a sun moving 3°/s relit the nearest cloud every second and left others 20° behind:
  * docs/time_of_day.md §5). */
-static double relight_next(const cu_clouds *m, int si, int *slot, int *priority) {
+static double relight_next(const cu_clouds *m, int si, int *slot) {
     const cu_view_set *vs = &m->sets[si];
     *slot = -4;
-    *priority = 0;
     cu_entity e = {vs->dispatch_entity};
     if (!e.id || vs->seen_frame != m->frame || vs->prep == PREP_FAILED || !vs->slots) return 0;
     const cu_cloud_c *c = cu_entity_alive(m->world, e) ? cu_get(m->world, e, m->c.cloud) : NULL;
@@ -641,9 +640,8 @@ static double relight_next(const cu_clouds *m, int si, int *slot, int *priority)
     double dist = cu_v3_len(cu_v3_sub(cu_v3_from(c->center), m->eye));
     double size = dist > 0 ? fmin(99, 100 * c->radius / dist) : 99;
     double score = (lag_drawn > 0 ? lag_drawn : 0.25 * lag_any) * (shown ? 1 + 0.005 * size : 0.1);
-    int base = (shown ? 2300 : 1500) + (int)size;
     if (!vs->cv) { /* views from a bake folder: voxelise first (the prepare job lights for this sun) */
-        if (vs->prep == PREP_NONE && fields_free(m)) { *slot = -1; *priority = base; }
+        if (vs->prep == PREP_NONE && fields_free(m)) *slot = -1;
         return score;
     }
     if (vs->prep != PREP_READY || vs->inflight >= m->inflight_cap) return score;
@@ -653,15 +651,14 @@ static double relight_next(const cu_clouds *m, int si, int *slot, int *priority)
      * next light field: with a sun that moves during a relight the newest field is always a little
      * off, and relighting first would never cast a view */
     for (int q = 0; q < nd; q++)
-        if (RELIGHT_OK(drawn[q])) { *slot = drawn[q]; *priority = base + 50; return score; }
+        if (RELIGHT_OK(drawn[q])) { *slot = drawn[q]; return score; }
     if ((!vs->cv_lit || cu_v3_dot(vs->cv_sun, sun) < m->relight_cos) && !vs->relight && fields_free(m)) {
         *slot = -3;
-        *priority = base;
         return score;
     }
     if (!vs->cv_lit) return score;
     for (int k = vs->n; k < vs->n + 2; k++)
-        if (RELIGHT_OK(k)) { *slot = k; *priority = base - 100; return score; }
+        if (RELIGHT_OK(k)) { *slot = k; return score; }
     double dx = m->eye.x - c->center[0], dz = m->eye.z - c->center[2];
     double phi = (dx == 0 && dz == 0) ? 0 : atan2(dz, dx) / CU_DEG;
     if (!isfinite(phi)) phi = 0;
@@ -673,14 +670,18 @@ static double relight_next(const cu_clouds *m, int si, int *slot, int *priority)
         if (d < bd) { bd = d; *slot = k; }
     }
 #undef RELIGHT_OK
-    if (*slot >= 0) *priority = base - 200 - (int)fmin(bd, 99);
     return score;
 }
 
-/* The relight scheduler: while fewer than threads + 1 relight jobs and relit views are in flight,
- * submit the next item of the set with the largest score (relight_next). Jobs are submitted only
- * when a worker is about to be free, so the choice follows the lag as it grows (a queued job's
- * priority could not). Runs after each dispatch and each relight delivery. */
+/* The relight scheduler: while fewer than threads + 1 relight jobs and relit views are in flight
+ * (deeper when they are shorter than a frame), submit the next item of the set with the largest
+ * score (relight_next). Jobs are submitted only when a worker is about to be free, so the choice
+ * follows the lag as it grows (a queued job's priority could not). They all have one priority, so
+ * the workers take them in the order chosen: with priorities by kind, a set's low-priority views
+ * queued in a deep pipeline never ran, held its in-flight budget, and the set was never relit
+ * again (play_day in the ASan build once measured 58° at 60 s with them). Runs after each dispatch and each relight
+ * delivery. */
+#define RELIGHT_PRIORITY 2300
 static void relight_pass(cu_clouds *m) {
     if (m->d.no_bake || !cu_jobs_valid() || m->destroying) return;
     /* results are delivered once a frame: jobs shorter than a frame get a deeper pipeline, or the
@@ -689,14 +690,14 @@ static void relight_pass(cu_clouds *m) {
     if (m->job_s > 0 && m->frame_dt > m->job_s) per = (int)fmin(8.0, ceil(m->frame_dt / m->job_s));
     int cap = cu_jobs_threads() * per + 1;
     for (int guard = 0; m->relight_inflight < cap && guard < 64; guard++) {
-        int best = -1, bslot = -4, bprio = 0;
+        int best = -1, bslot = -4;
         double bscore = 0;
         for (int i = 0; i < m->set_count; i++) {
-            int slot, prio;
-            double sc = relight_next(m, i, &slot, &prio);
-            if (slot != -4 && sc > bscore) { bscore = sc; best = i; bslot = slot; bprio = prio; }
+            int slot;
+            double sc = relight_next(m, i, &slot);
+            if (slot != -4 && sc > bscore) { bscore = sc; best = i; bslot = slot; }
         }
-        if (best < 0 || !submit(m, best, bslot, bprio)) break;
+        if (best < 0 || !submit(m, best, bslot, RELIGHT_PRIORITY)) break;
     }
 }
 
