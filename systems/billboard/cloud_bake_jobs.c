@@ -599,7 +599,9 @@ static double angle_between(cu_v3 a, cu_v3 b) { return acos(fmax(-1.0, fmin(1.0,
  * the front (so a relight and the views of the previous one overlap). *slot = -3 (relight), a slot, or -4 (nothing to submit now).
  * The score: the lag (degrees) of its worst stale drawn layer (a quarter of its worst stale slot's
  * when none is drawn), times 1 + 0.005·its angular size (100·radius/distance, at most 99: at most
- * ×1.5) for a visible cloud, 0.1 for a culled one: the scheduler takes the largest, so the lag
+ * ×1.5) for a visible cloud, 1 for a culled one (whose drawn layers are none: a quarter of its lag;
+ * with 0.1, a tenth of that, a cloud out of view for a while came into view 50° behind: play_day
+ * at 60 s): the scheduler takes the largest, so the lag
  * decides and near and large clouds go first among those that lag alike (by size alone a large
  * near cloud, relit again and again, starved the small far ones; with 1 + 0.05·size, at most ×6,
  * a sun moving 3°/s relit the nearest cloud every second and left others 20° behind:
@@ -639,7 +641,7 @@ static double relight_next(const cu_clouds *m, int si, int *slot) {
     if (lag_any == 0) return 0;
     double dist = cu_v3_len(cu_v3_sub(cu_v3_from(c->center), m->eye));
     double size = dist > 0 ? fmin(99, 100 * c->radius / dist) : 99;
-    double score = (lag_drawn > 0 ? lag_drawn : 0.25 * lag_any) * (shown ? 1 + 0.005 * size : 0.1);
+    double score = (lag_drawn > 0 ? lag_drawn : 0.25 * lag_any) * (shown ? 1 + 0.005 * size : 1.0);
     if (!vs->cv) { /* views from a bake folder: voxelise first (the prepare job lights for this sun) */
         if (vs->prep == PREP_NONE && fields_free(m)) *slot = -1;
         return score;
