@@ -107,6 +107,7 @@ struct cu_clouds {
     /* the sun's motion, estimated from cu_clouds_set_sun over the module clock: relights aim at
      * the sun of the time their views will be drawn (docs/time_of_day.md §4) */
     cu_v3 aim;                 /* the sun relight jobs are lit for and the scheduler measures against */
+    bool aiming;               /* aim is ahead of the true sun (else it is the true sun, normalised) */
     cu_v3 sun_prev;            /* the last sample (unit) and its module time */
     double sun_t;
     bool sun_sampled, sun_set;  /* sun_set: cu_clouds_set_sun since the last progress */

@@ -388,7 +388,7 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
         j->has_desc = true;
         /* a new light field is made for the true sun, a relight for the aim: the sun of the time
          * its views will be drawn (docs/time_of_day.md §4) */
-        cu_v3 ls = slot == -3 || vs->ready_ring > 0 ? m->aim : m->sun;
+        cu_v3 ls = m->aiming && (slot == -3 || vs->ready_ring > 0) ? m->aim : m->sun;
         j->sun.direction[0] = ls.x;
         j->sun.direction[1] = ls.y;
         j->sun.direction[2] = ls.z;
@@ -557,7 +557,8 @@ static cu_v3 rotate_about(cu_v3 v, cu_v3 k, double a) { /* Rodrigues, k unit */
 static void aim_update(cu_clouds *m) {
     cu_v3 s = cu_v3_norm(m->sun);
     double lead = relight_lead(m), rate = m->spin_rate;
-    if (m->spin_ok < 3 || !(rate > 0) || rate > CU_CLOUDS_SUN_FAST * CU_DEG || !(lead > 0)) {
+    m->aiming = !(m->spin_ok < 3 || !(rate > 0) || rate > CU_CLOUDS_SUN_FAST * CU_DEG || !(lead > 0));
+    if (!m->aiming) {
         m->aim = s;
         return;
     }
@@ -867,7 +868,7 @@ void cu_clouds_set_sun(cu_clouds *m, const double dir[3]) {
 
 bool cu_clouds_query_aim(const cu_clouds *m, double *lead_s, double *rate_deg, double dir[3]) {
     if (!m) return false;
-    double lead = m->spin_ok >= 3 && m->spin_rate > 0 ? relight_lead(m) : 0;
+    double lead = m->aiming ? relight_lead(m) : 0;
     if (lead_s) *lead_s = lead;
     if (rate_deg) *rate_deg = m->spin_ok ? m->spin_rate / CU_DEG : 0;
     if (dir) {
