@@ -209,6 +209,7 @@ CU_BENCH(bench_clouds, "clouds", "cloud systems per frame for 10 .. 100000 cloud
             }
             double r0 = cu_thread_cpu_seconds();
             cu_world_progress(w, 1.0 / 60);
+            cu_clouds_shadow_finish(m); /* the whole map: a progress builds only a slice of it */
             rebuild = cu_thread_cpu_seconds() - r0 - ms / 1e3;
         }
         printf("%8d %8d %11.4f %10.4f %10.4f %10.4f %12.4f %10.4f %14.2f\n", n, visible, ms, mq, ms + mq, mw,
