@@ -36,6 +36,7 @@ typedef struct cu_view_slot {
     double fade_t0;   /* module clock (cu_clouds.time) when the relit image arrived */
     cu_v3 prev_lit;
     cu_job job;       /* the relight job in flight for this slot (busy), to supersede while queued */
+    cu_v3 busy_lit;   /* the sun of that job's light */
     uint64_t prev_res_frame; /* cu_clouds_quads call that resolved the fading layer */
     uint32_t prev_tex;
     int tex_w, tex_h; /* size of the stored image (its layer's level 0; mip trimming) */
@@ -62,6 +63,8 @@ typedef struct cu_view_set {
     cu_v3 cv_sun;
     int relight;               /* a relight job (new light field from cv's grid) is in flight */
     cu_v3 relight_sun;
+    double t_relight;          /* module time of its last relight submit (0: none in a steady motion) */
+    bool relight_open;         /* ... whose first relit view has not arrived yet */
     cu_cloud_desc desc;        /* deep copy the workers read */
     cu_bake_settings s;
     double radius;
@@ -108,10 +111,26 @@ struct cu_clouds {
     double relight_cos;        /* relight when a drawn layer's sun is farther than this from sun */
     double fade_time;          /* seconds of a cross-fade */
     double time;               /* module clock: the dt of every progress, summed */
-    cu_v3 sun_idle;            /* the sun when the dispatch last went idle */
+    cu_v3 sun_idle;            /* the aim when the dispatch last went idle */
+    /* the sun's motion, estimated from cu_clouds_set_sun over the module clock: relights aim at
+     * the sun of the time their views will be drawn (docs/time_of_day.md §4) */
+    cu_v3 aim;                 /* the sun relight jobs are lit for and the scheduler measures against */
+    bool aiming;               /* aim is ahead of the true sun (else it is the true sun, normalised) */
+    cu_v3 sun_prev;            /* the last sample (unit) and its module time */
+    double sun_t;
+    bool sun_sampled, sun_set;  /* sun_set: cu_clouds_set_sun since the last progress */
+    cu_v3 spin_axis;           /* the sun turns about it at spin_rate radians per second */
+    double spin_rate, spin_since; /* spin_since: module time the motion became steady */
+    int spin_ok;               /* steady samples in a row (0 after a jump or a stop) */
+    double lead_lat, lead_period; /* measured: relight submit → first relit view, relight to relight of a set (s) */
+    int lead_lat_n, lead_period_n;
+    double lead_gap, t_relight_any; /* time between two relight submits of any sets; the last one */
+    int lead_gap_n;
+    double job_s, frame_dt;    /* run time of a relight item, progress dt (moving averages, s) */
     double idle_cos;           /* cos of a quarter of the relight angle */
     bool fades;                /* some slot is cross-fading */
     int relight_inflight;      /* relight jobs and relit views in flight (the relight scheduler) */
+    int relight_fields;        /* ... of which relight and prepare jobs (light fields) */
     uint64_t jobs_moved;       /* jobs submitted + delivered (stall detection) */
     uint64_t dispatch_epoch;   /* sets' states when the dispatch last found nothing to do */
     int dispatch_count;        /* CloudViews count then */
@@ -169,6 +188,7 @@ struct cu_clouds {
     int shadow_tex_w, shadow_tex_h;
     uint64_t shadow_version, shadow_key;
     bool shadow_valid;
+    struct cu_shadow_build *sbuild; /* the rebuild in progress (shadow.c), NULL until the first */
 };
 
 /* shadow.c */

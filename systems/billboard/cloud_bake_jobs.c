@@ -27,6 +27,7 @@ typedef struct bake_job {
     cu_v3 lit;      /* the sun direction of its light (views: cv's; prepare, relight: j->sun's) */
     uint32_t gen;   /* the set's generation at submit: a result of an older one is dropped */
     double t_submit;
+    double run_s;   /* worker: the wall seconds run() took (read at delivery) */
     /* worker inputs (copied at submit) */
     cu_cloud_desc desc; /* deep copy (prepare, preview): an edit may replace the set's meanwhile */
     bool has_desc;
@@ -59,8 +60,17 @@ static cu_view_set *job_set(cu_clouds *m, const bake_job *j) {
     return NULL;
 }
 
+static cu_status job_body(cu_job_ctx *ctx, bake_job *j);
+
 static cu_status job_run(cu_job_ctx *ctx, void *data) {
     bake_job *j = data;
+    double t0 = cu_wall_seconds();
+    cu_status st = job_body(ctx, j);
+    j->run_s = cu_wall_seconds() - t0;
+    return st;
+}
+
+static cu_status job_body(cu_job_ctx *ctx, bake_job *j) {
     if (j->slot == -2) {
         /* the preview: a coarse volume and the front views at low resolution, one job, so it
          * arrives long before the full-resolution prepare step is through */
@@ -105,6 +115,7 @@ static cu_status job_run(cu_job_ctx *ctx, void *data) {
 
 static void job_free(bake_job *j) {
     if (j->relight_work) j->m->relight_inflight--;
+    if (j->relight_work && j->slot < 0) j->m->relight_fields--;
     if (j->cv_out) {
         cu_cloud_volume_unload(j->cv_out);
         free(j->cv_out);
@@ -201,7 +212,7 @@ static void maybe_unload(cu_clouds *m, cu_view_set *vs) {
         /* while some slot's lighting is off, the light field stays: the next views are cast through
          * it (freed at once, a relight that took longer than the sun needs to move the relight
          * angle was never used, and the set relit for ever without casting a view) */
-        cu_v3 sun = cu_v3_norm(m->sun);
+        cu_v3 sun = m->aim;
         for (int k = 0; k < vs->n + 2; k++)
             if (stale_light(m, vs, k, sun)) return;
     }
@@ -252,7 +263,8 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
     m->jobs_moved++;
     CU_EVENT(CU_EV_BAKE_DONE, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", job_kind(j)),
              CU_EVF_INT("slot", j->slot), CU_EVF_INT("generation", j->gen),
-             CU_EVF_BOOL("ok", state == CU_JOB_DONE), CU_EVF_NUM("ms", 1000 * (cu_wall_seconds() - j->t_submit)));
+             CU_EVF_BOOL("ok", state == CU_JOB_DONE), CU_EVF_NUM("ms", 1000 * (cu_wall_seconds() - j->t_submit)),
+             CU_EVF_NUM("run_ms", 1000 * j->run_s));
     if (j->slot == -3) {
         vs->relight = 0;
         if (state == CU_JOB_DONE && !m->destroying) {
@@ -305,6 +317,13 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
         sl->job = (cu_job){0};
         if (j->slot == vs->n + 1) vs->sm = j->sm; /* the map and its placement change together */
         if (j->relit && sl->state == SLOT_READY && sl->level >= 2) {
+            if (vs->relight_open && cu_v3_dot(j->lit, vs->relight_sun) > 1 - 1e-12 && m->spin_ok >= 3 &&
+                vs->t_relight >= m->spin_since) {
+                /* the first relit view of the last relight: its latency (the lead) */
+                double L = m->time - vs->t_relight;
+                m->lead_lat = m->lead_lat_n++ ? m->lead_lat + 0.2 * (L - m->lead_lat) : L;
+                vs->relight_open = false;
+            }
             cu_clouds_slot_store_relit_prepared(m, vs, j->slot, &j->img, j->lit, j->prep);
             j->prep = NULL;
             m->stats.relit_views++;
@@ -323,6 +342,8 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
     cu_clouds_set_refresh(vs);
     maybe_unload(m, vs);
     bool rw = j->relight_work;
+    if (rw && state == CU_JOB_DONE && j->run_s > 0) /* what a relight item costs (the pipeline's depth) */
+        m->job_s = m->job_s > 0 ? m->job_s + 0.2 * (j->run_s - m->job_s) : j->run_s;
     job_free(j);
     if (rw) relight_pass(m); /* keep the relight pipeline full (not a frame later) */
 }
@@ -379,11 +400,13 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
             return false;
         }
         j->has_desc = true;
-        /* a new light field is made for the true sun (docs/time_of_day.md) */
-        j->sun.direction[0] = m->sun.x;
-        j->sun.direction[1] = m->sun.y;
-        j->sun.direction[2] = m->sun.z;
-        j->lit = cu_v3_norm(m->sun);
+        /* a new light field is made for the true sun, a relight for the aim: the sun of the time
+         * its views will be drawn (docs/time_of_day.md §4) */
+        cu_v3 ls = m->aiming && (slot == -3 || vs->ready_ring > 0) ? m->aim : m->sun;
+        j->sun.direction[0] = ls.x;
+        j->sun.direction[1] = ls.y;
+        j->sun.direction[2] = ls.z;
+        j->lit = cu_v3_norm(ls);
         if (slot == -3) j->cv = vs->cv; /* the relight reads its grid */
     } else {
         j->cv = vs->cv;
@@ -454,15 +477,29 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     if (slot == -3 || j->relit || (slot == -1 && vs->ready_ring > 0)) {
         j->relight_work = true; /* counted by the relight scheduler */
         m->relight_inflight++;
+        if (slot < 0) m->relight_fields++;
     }
 
     if (slot == -3) {
         vs->relight = 1;
         vs->relight_sun = j->lit;
+        /* the time between two relights of a set, while the sun turns steadily (the lead) */
+        if (vs->t_relight > 0 && m->spin_ok >= 3 && vs->t_relight >= m->spin_since) {
+            double T = m->time - vs->t_relight;
+            m->lead_period = m->lead_period_n++ ? m->lead_period + 0.2 * (T - m->lead_period) : T;
+        }
+        if (m->t_relight_any > 0 && m->spin_ok >= 3 && m->t_relight_any >= m->spin_since) {
+            double g = m->time - m->t_relight_any;
+            m->lead_gap = m->lead_gap_n++ ? m->lead_gap + 0.2 * (g - m->lead_gap) : g;
+        }
+        m->t_relight_any = m->time;
+        vs->t_relight = m->time;
+        vs->relight_open = true;
     } else if (slot == -2) vs->preview = 1;
     else if (slot < 0) vs->prep = PREP_QUEUED;
     else {
         vs->slots[slot].busy = true;
+        vs->slots[slot].busy_lit = j->lit;
         vs->slots[slot].job = h;
         if (vs->slots[slot].state == SLOT_EMPTY) vs->slots[slot].state = SLOT_QUEUED;
     }
@@ -471,6 +508,76 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
              CU_EVF_INT("resolution", slot >= 0 && slot <= vs->n ? cu_bake_view_resolution(&j->view) /* the plan's */
                                       : slot == vs->n + 1 ? j->sm.resolution : j->s.resolution));
     return true;
+}
+
+/* ---- the sun's motion (docs/time_of_day.md §4) -------------------------------------------------
+ * The sun set for a progress of dt > 0 is a sample at the module time after it: the angle from the
+ * last sample over the module time between them is the sun's angular velocity (about the axis of the two), smoothed
+ * over about a quarter of a second. A step of more than CU_CLOUDS_SUN_JUMP degrees is a jump (no
+ * prediction until the motion is steady again: 3 samples), and so is a sun not set for
+ * SUN_STILL_S. The aim is the true sun turned on by rate × lead. */
+#define SUN_STILL_S 0.5
+#define SUN_SMOOTH_S 0.25
+
+static void sun_sample(cu_clouds *m, cu_v3 u) {
+    double dt = m->time - m->sun_t;
+    if (!m->sun_sampled) {
+        m->sun_sampled = true;
+    } else if (dt > 0) {
+        double c = cu_v3_dot(m->sun_prev, u), ang = acos(fmax(-1.0, fmin(1.0, c)));
+        cu_v3 ax = cu_v3_cross(m->sun_prev, u);
+        double al = cu_v3_len(ax), rate = ang / dt;
+        if (ang > CU_CLOUDS_SUN_JUMP * CU_DEG || dt > SUN_STILL_S || !isfinite(rate)) {
+            m->spin_ok = 0; /* a jump: the next relight is for the true sun */
+            m->spin_rate = 0;
+        } else {
+            double a = fmin(1.0, dt / SUN_SMOOTH_S);
+            if (m->spin_ok == 0) {
+                m->spin_rate = rate;
+                if (al > 1e-12) m->spin_axis = cu_v3_scale(ax, 1.0 / al);
+            } else {
+                m->spin_rate += a * (rate - m->spin_rate);
+                if (al > 1e-12) m->spin_axis = cu_v3_norm(cu_v3_add(m->spin_axis, cu_v3_scale(cu_v3_sub(cu_v3_scale(ax, 1.0 / al), m->spin_axis), a)));
+            }
+            if (++m->spin_ok == 3) m->spin_since = m->time;
+        }
+    }
+    m->sun_prev = u;
+    m->sun_t = m->time;
+}
+
+/* Seconds the relights aim ahead: the desc's, or the measured latency + half the period. */
+static double relight_lead(const cu_clouds *m) {
+    double lead = m->d.relight_lead;
+    if (lead < 0) return 0;
+    if (lead == 0) {
+        double period = m->lead_period;
+        if (!m->lead_period_n) { /* no set relit twice yet: a round of every drawn set */
+            int drawn = 0;
+            for (int i = 0; i < m->set_count; i++) drawn += m->sets[i].seen_frame == m->frame && m->sets[i].state != CU_VIEWS_PENDING;
+            period = m->lead_gap_n ? m->lead_gap * drawn : 0;
+        }
+        lead = m->lead_lat_n && period > 0 ? m->lead_lat + 0.5 * period : 0;
+    }
+    return fmin(lead, CU_CLOUDS_LEAD_MAX_S);
+}
+
+static cu_v3 rotate_about(cu_v3 v, cu_v3 k, double a) { /* Rodrigues, k unit */
+    double c = cos(a), s = sin(a);
+    return cu_v3_add(cu_v3_add(cu_v3_scale(v, c), cu_v3_scale(cu_v3_cross(k, v), s)),
+                     cu_v3_scale(k, cu_v3_dot(k, v) * (1 - c)));
+}
+
+static void aim_update(cu_clouds *m) {
+    cu_v3 s = cu_v3_norm(m->sun);
+    double lead = relight_lead(m), rate = m->spin_rate;
+    m->aiming = !(m->spin_ok < 3 || !(rate > 0) || rate > CU_CLOUDS_SUN_FAST * CU_DEG || !(lead > 0));
+    if (!m->aiming) {
+        m->aim = s;
+        return;
+    }
+    double a = fmin(rate * lead, CU_CLOUDS_LEAD_MAX_DEG * CU_DEG);
+    m->aim = cu_v3_norm(rotate_about(s, m->spin_axis, a));
 }
 
 /* Whether slot k still needs its full-resolution bake. */
@@ -490,6 +597,11 @@ static bool needs_relight(const cu_clouds *m, const cu_view_set *vs, int k, cu_v
     return !vs->slots[k].busy && !vs->slots[k].fading && stale_light(m, vs, k, sun);
 }
 
+/* Whether another light field may be queued: at most threads + 1 relight (and prepare) jobs, however
+ * deep the pipeline of views is (a relight is the long item: queued ones cannot follow the lag,
+ * and the set whose field just arrived would be relit again before the others). */
+static bool fields_free(const cu_clouds *m) { return m->relight_fields < cu_jobs_threads() + 1; }
+
 /* The angle in degrees between two unit vectors. */
 static double angle_between(cu_v3 a, cu_v3 b) { return acos(fmax(-1.0, fmin(1.0, cu_v3_dot(a, b)))) / CU_DEG; }
 
@@ -501,20 +613,23 @@ static double angle_between(cu_v3 a, cu_v3 b) { return acos(fmax(-1.0, fmin(1.0,
  * drawn layers, the under view and the transmittance map, then the ring by angular distance from
  * the front (so a relight and the views of the previous one overlap). *slot = -3 (relight), a slot, or -4 (nothing to submit now).
  * The score: the lag (degrees) of its worst stale drawn layer (a quarter of its worst stale slot's
- * when none is drawn), times 1 + 0.05·its angular size (100·radius/distance, at most 99) for a
- * visible cloud, 0.1 for a culled one: the scheduler takes the largest, so the lag decides and near
- * and large clouds go first among those that lag alike (by size alone a large near cloud, relit
- * again and again, starved the small far ones: docs/time_of_day.md). */
-static double relight_next(const cu_clouds *m, int si, int *slot, int *priority) {
+ * when none is drawn), times 1 + 0.005·its angular size (100·radius/distance, at most 99: at most
+ * ×1.5) for a visible cloud, 1 for a culled one (whose drawn layers are none: a quarter of its lag;
+ * with 0.1, a tenth of that, a cloud out of view for a while came into view 50° behind: play_day
+ * at 60 s): the scheduler takes the largest, so the lag
+ * decides and near and large clouds go first among those that lag alike (by size alone a large
+ * near cloud, relit again and again, starved the small far ones; with 1 + 0.05·size, at most ×6,
+ * a sun moving 3°/s relit the nearest cloud every second and left others 20° behind:
+ * docs/time_of_day.md §5). */
+static double relight_next(const cu_clouds *m, int si, int *slot) {
     const cu_view_set *vs = &m->sets[si];
     *slot = -4;
-    *priority = 0;
     cu_entity e = {vs->dispatch_entity};
     if (!e.id || vs->seen_frame != m->frame || vs->prep == PREP_FAILED || !vs->slots) return 0;
     const cu_cloud_c *c = cu_entity_alive(m->world, e) ? cu_get(m->world, e, m->c.cloud) : NULL;
     const cu_blend_c *b = c ? cu_get(m->world, e, m->c.blend) : NULL;
     if (!c) return 0;
-    cu_v3 sun = cu_v3_norm(m->sun);
+    cu_v3 sun = m->aim; /* the true sun moved on by the lead (docs/time_of_day.md §4) */
     bool shown = b && b->visible;
     int drawn[5], nd = 0;
     if (shown) {
@@ -527,7 +642,13 @@ static double relight_next(const cu_clouds *m, int si, int *slot, int *priority)
     double lag_drawn = 0, lag_any = 0;
     for (int k = 0; k < vs->n + 2; k++) {
         if (!stale_light(m, vs, k, sun)) continue;
-        double a = angle_between(vs->slots[k].lit, sun);
+        /* a slot whose relit view is on the way counts with that view's light (else the set
+         * whose field just arrived, its drawn views in flight, looked the most behind and was
+         * relit again before every other) */
+        const cu_view_slot *sl = &vs->slots[k];
+        cu_v3 eff = sl->busy ? sl->busy_lit : sl->lit;
+        if (sl->busy && cu_v3_dot(eff, sun) >= m->relight_cos) continue;
+        double a = angle_between(eff, sun);
         lag_any = fmax(lag_any, a);
         for (int q = 0; q < nd; q++)
             if (drawn[q] == k) lag_drawn = fmax(lag_drawn, a);
@@ -535,10 +656,9 @@ static double relight_next(const cu_clouds *m, int si, int *slot, int *priority)
     if (lag_any == 0) return 0;
     double dist = cu_v3_len(cu_v3_sub(cu_v3_from(c->center), m->eye));
     double size = dist > 0 ? fmin(99, 100 * c->radius / dist) : 99;
-    double score = (lag_drawn > 0 ? lag_drawn : 0.25 * lag_any) * (shown ? 1 + 0.05 * size : 0.1);
-    int base = (shown ? 2300 : 1500) + (int)size;
+    double score = (lag_drawn > 0 ? lag_drawn : 0.25 * lag_any) * (shown ? 1 + 0.005 * size : 1.0);
     if (!vs->cv) { /* views from a bake folder: voxelise first (the prepare job lights for this sun) */
-        if (vs->prep == PREP_NONE) { *slot = -1; *priority = base; }
+        if (vs->prep == PREP_NONE && fields_free(m)) *slot = -1;
         return score;
     }
     if (vs->prep != PREP_READY || vs->inflight >= m->inflight_cap) return score;
@@ -548,15 +668,14 @@ static double relight_next(const cu_clouds *m, int si, int *slot, int *priority)
      * next light field: with a sun that moves during a relight the newest field is always a little
      * off, and relighting first would never cast a view */
     for (int q = 0; q < nd; q++)
-        if (RELIGHT_OK(drawn[q])) { *slot = drawn[q]; *priority = base + 50; return score; }
-    if ((!vs->cv_lit || cu_v3_dot(vs->cv_sun, sun) < m->relight_cos) && !vs->relight) {
+        if (RELIGHT_OK(drawn[q])) { *slot = drawn[q]; return score; }
+    if ((!vs->cv_lit || cu_v3_dot(vs->cv_sun, sun) < m->relight_cos) && !vs->relight && fields_free(m)) {
         *slot = -3;
-        *priority = base;
         return score;
     }
     if (!vs->cv_lit) return score;
     for (int k = vs->n; k < vs->n + 2; k++)
-        if (RELIGHT_OK(k)) { *slot = k; *priority = base - 100; return score; }
+        if (RELIGHT_OK(k)) { *slot = k; return score; }
     double dx = m->eye.x - c->center[0], dz = m->eye.z - c->center[2];
     double phi = (dx == 0 && dz == 0) ? 0 : atan2(dz, dx) / CU_DEG;
     if (!isfinite(phi)) phi = 0;
@@ -568,26 +687,34 @@ static double relight_next(const cu_clouds *m, int si, int *slot, int *priority)
         if (d < bd) { bd = d; *slot = k; }
     }
 #undef RELIGHT_OK
-    if (*slot >= 0) *priority = base - 200 - (int)fmin(bd, 99);
     return score;
 }
 
-/* The relight scheduler: while fewer than threads + 1 relight jobs and relit views are in flight,
- * submit the next item of the set with the largest score (relight_next). Jobs are submitted only
- * when a worker is about to be free, so the choice follows the lag as it grows (a queued job's
- * priority could not). Runs after each dispatch and each relight delivery. */
+/* The relight scheduler: while fewer than threads + 1 relight jobs and relit views are in flight
+ * (deeper when they are shorter than a frame), submit the next item of the set with the largest
+ * score (relight_next). Jobs are submitted only when a worker is about to be free, so the choice
+ * follows the lag as it grows (a queued job's priority could not). They all have one priority, so
+ * the workers take them in the order chosen: with priorities by kind, a set's low-priority views
+ * queued in a deep pipeline never ran, held its in-flight budget, and the set was never relit
+ * again (play_day in the ASan build once measured 58° at 60 s with them). Runs after each dispatch and each relight
+ * delivery. */
+#define RELIGHT_PRIORITY 2300
 static void relight_pass(cu_clouds *m) {
     if (m->d.no_bake || !cu_jobs_valid() || m->destroying) return;
-    int cap = cu_jobs_threads() + 1;
+    /* results are delivered once a frame: jobs shorter than a frame get a deeper pipeline, or the
+     * workers would sit idle until the next frame (at most 8 per worker) */
+    int per = 1;
+    if (m->job_s > 0 && m->frame_dt > m->job_s) per = (int)fmin(8.0, ceil(m->frame_dt / m->job_s));
+    int cap = cu_jobs_threads() * per + 1;
     for (int guard = 0; m->relight_inflight < cap && guard < 64; guard++) {
-        int best = -1, bslot = -4, bprio = 0;
+        int best = -1, bslot = -4;
         double bscore = 0;
         for (int i = 0; i < m->set_count; i++) {
-            int slot, prio;
-            double sc = relight_next(m, i, &slot, &prio);
-            if (slot != -4 && sc > bscore) { bscore = sc; best = i; bslot = slot; bprio = prio; }
+            int slot;
+            double sc = relight_next(m, i, &slot);
+            if (slot != -4 && sc > bscore) { bscore = sc; best = i; bslot = slot; }
         }
-        if (best < 0 || !submit(m, best, bslot, bprio)) break;
+        if (best < 0 || !submit(m, best, bslot, RELIGHT_PRIORITY)) break;
     }
 }
 
@@ -690,7 +817,20 @@ static void end_fades(cu_clouds *m) {
 void cu_clouds_dispatch_run(cu_iter *it) {
     cu_clouds *m = it->user;
     bool can_bake = !m->d.no_bake && cu_jobs_valid() && !m->destroying;
-    if (isfinite(it->dt) && it->dt > 0) m->time += it->dt;
+    if (isfinite(it->dt) && it->dt > 0) {
+        m->time += it->dt;
+        m->frame_dt = m->frame_dt > 0 ? m->frame_dt + 0.1 * (fmin(it->dt, 1.0) - m->frame_dt) : fmin(it->dt, 1.0);
+    }
+    if (isfinite(it->dt) && it->dt > 0 && m->sun_set) { /* the sun set for this progress, at its time */
+        m->sun_set = false;
+        sun_sample(m, cu_v3_norm(m->sun));
+        aim_update(m);
+    } else if (m->spin_ok && m->time - m->sun_t > SUN_STILL_S) { /* not set for a while: the sun stands */
+        m->spin_ok = 0;
+        m->spin_rate = 0;
+        aim_update(m);
+        m->dispatch_idle = false;
+    }
     if (m->fades) end_fades(m);
     uint64_t epoch = sets_epoch(m);
     int count = cu_component_count(it->world, m->c.views);
@@ -725,7 +865,7 @@ void cu_clouds_dispatch_run(cu_iter *it) {
     m->dispatch_idle = idle;
     m->dispatch_epoch = sets_epoch(m);
     m->dispatch_count = count;
-    if (idle) m->sun_idle = m->sun;
+    if (idle) m->sun_idle = m->aim;
 }
 
 void cu_clouds_set_sun(cu_clouds *m, const double dir[3]) {
@@ -734,8 +874,23 @@ void cu_clouds_set_sun(cu_clouds *m, const double dir[3]) {
     double n = cu_v3_len(d);
     if (!(n > 0) || !isfinite(n)) return;
     m->sun = d;
-    /* the idle dispatch looks again once the sun has moved a quarter of the relight angle */
-    if (cu_v3_dot(cu_v3_scale(d, 1.0 / n), cu_v3_norm(m->sun_idle)) < m->idle_cos) m->dispatch_idle = false;
+    m->sun_set = true; /* sampled by the next progress, at its module time */
+    aim_update(m);
+    /* the idle dispatch looks again once the aim has moved a quarter of the relight angle */
+    if (cu_v3_dot(m->aim, cu_v3_norm(m->sun_idle)) < m->idle_cos) m->dispatch_idle = false;
+}
+
+bool cu_clouds_query_aim(const cu_clouds *m, double *lead_s, double *rate_deg, double dir[3]) {
+    if (!m) return false;
+    double lead = m->aiming ? relight_lead(m) : 0;
+    if (lead_s) *lead_s = lead;
+    if (rate_deg) *rate_deg = m->spin_ok ? m->spin_rate / CU_DEG : 0;
+    if (dir) {
+        dir[0] = m->aim.x;
+        dir[1] = m->aim.y;
+        dir[2] = m->aim.z;
+    }
+    return true;
 }
 
 bool cu_clouds_lit_sun(const cu_clouds *m, cu_entity e, double dir[3]) {
@@ -805,6 +960,7 @@ bool cu_clouds_bake_all(cu_clouds *m, cu_world *w, double timeout_s) {
         cu_jobs_flush(0.02);
     }
     cu_world_progress(w, 0); /* copy the final states into CloudViews */
+    cu_clouds_shadow_finish(m); /* the ground map of the final casters, not a few rows of it */
     for (int i = 0; i < m->set_count; i++) {
         int s = m->sets[i].state;
         if (m->sets[i].seen_frame == m->frame && (s == CU_VIEWS_PENDING || s == CU_VIEWS_PREVIEW)) return false;
