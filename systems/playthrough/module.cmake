@@ -39,4 +39,7 @@ if(CUMULUS_TESTS AND CUMULUS_GL)
     set_tests_properties(play_${s} PROPERTIES LABELS play TIMEOUT 600
                          SKIP_REGULAR_EXPRESSION "only unavailable assertions failed")
   endforeach()
+  # day.json runs in real time: its lighting-lag bound measures how fast relights keep up, so it
+  # runs alone, not beside another test taking the same two cores (docs/time_of_day.md §5)
+  set_tests_properties(play_day PROPERTIES RUN_SERIAL TRUE)
 endif()
