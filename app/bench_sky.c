@@ -30,11 +30,34 @@
 #include "ecs/reflect.h"
 #include "scene/scene.h"
 
-typedef struct sky_times { double median_ms, cpu_ms, draw_ms; int quads; } sky_times;
+typedef struct sky_times { double median_ms, cpu_ms, draw_ms; int quads, cached, builds; } sky_times;
+
+/* A camera path: per frame (1/60 s of game time) the eye moves by `step` metres along the initial
+ * horizontal view direction and the view turns by `turn` radians about +y. */
+typedef struct sky_path { double step, turn; } sky_path;
+
+static cu_view_desc path_view(const cu_view_desc *v, const sky_path *p, int i) {
+    cu_view_desc o = *v;
+    if (!p) return o;
+    double d[3] = {v->look[0] - v->eye[0], v->look[1] - v->eye[1], v->look[2] - v->eye[2]};
+    double hl = sqrt(d[0] * d[0] + d[2] * d[2]);
+    double fx = hl > 0 ? d[0] / hl : 1, fz = hl > 0 ? d[2] / hl : 0;
+    double a = p->turn * i, c = cos(a), s = sin(a);
+    o.eye[0] = v->eye[0] + p->step * i * fx;
+    o.eye[2] = v->eye[2] + p->step * i * fz;
+    o.eye[1] = v->eye[1];
+    o.look[0] = o.eye[0] + c * d[0] - s * d[2];
+    o.look[1] = o.eye[1] + d[1];
+    o.look[2] = o.eye[2] + s * d[0] + c * d[2];
+    return o;
+}
 
 /* Median wall ms of `frames` whole frames: the source's frame call (when src) and the draw;
- * quads false: the source's frame runs but no quad is drawn (the terrain keeps the clouds' shadows). */
-static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_desc *v, int frames, bool quads) {
+ * quads false: the source's frame runs but no quad is drawn (the terrain keeps the clouds' shadows).
+ * path: the camera moves (NULL: the view v every frame). cached, builds: the far-cloud cache's
+ * quads in the median frame's place (the last frame) and the frames that drew it anew. */
+static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_desc *v, int frames, bool quads,
+                          const sky_path *path) {
     sky_times o = {0};
     double *ms = malloc((size_t)frames * sizeof *ms), *cpu = malloc((size_t)frames * sizeof *cpu);
     if (!ms || !cpu) {
@@ -45,10 +68,11 @@ static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_des
     const cu_cloud_source *src = cu_gfx_scene_clouds(gs);
     cu_error err = {0};
     for (int i = -3; i < frames; i++) { /* 3 warm-up frames */
+        cu_view_desc vi = path_view(v, path, i + 3);
         double t0 = cu_wall_seconds();
         cu_gfx_frame_begin();
-        cu_frame_desc f = cu_gfx_scene_frame(gs, v);
-        if (src && src->frame) f.cloud_count = src->frame(gs->clouds_user, v, &f.clouds);
+        cu_frame_desc f = cu_gfx_scene_frame(gs, &vi);
+        if (src && src->frame) f.cloud_count = src->frame(gs->clouds_user, &vi, &f.clouds);
         if (!quads) f.cloud_count = 0;
         double t1 = cu_wall_seconds();
         cu_renderer_draw(t, 0, 0, &f, &err);
@@ -58,6 +82,9 @@ static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_des
         ms[i] = (t2 - t0) * 1000.0;
         cpu[i] = (t1 - t0) * 1000.0;
         o.quads = f.cloud_count;
+        cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
+        o.cached = cs.cached;
+        o.builds += cs.cache_builds;
     }
     qsort(ms, (size_t)frames, sizeof *ms, cu_bench_cmp_double);
     qsort(cpu, (size_t)frames, sizeof *cpu, cu_bench_cmp_double);
@@ -67,6 +94,54 @@ static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_des
     free(ms);
     free(cpu);
     return o;
+}
+
+/* Mean and 99th percentile of |a − b| over the 8-bit channels (RGB) of two w×h frames, /255. */
+static void frame_diff(const uint8_t *a, const uint8_t *b, int w, int h, double *mean, int *p99, int *maxd) {
+    long hist[256] = {0}, n = 0;
+    double sum = 0;
+    for (size_t i = 0; i < (size_t)w * (size_t)h * 4; i++) {
+        if (i % 4 == 3) continue;
+        int d = abs(a[i] - b[i]);
+        hist[d]++;
+        sum += d;
+        n++;
+    }
+    *mean = n ? sum / n : 0;
+    long acc = 0;
+    *p99 = 0;
+    *maxd = 0;
+    for (int d = 0; d < 256; d++) {
+        if (hist[d]) *maxd = d;
+        if (acc < 0.99 * n) *p99 = d;
+        acc += hist[d];
+    }
+}
+
+/* The static frame drawn directly and from the far-cloud cache (third frame of the same view):
+ * their difference over the whole frame. */
+static bool cache_error(cu_target t, const cu_gfx_scene *gs, const cu_view_desc *v, int w, int h, double *mean, int *p99,
+                        int *maxd) {
+    uint8_t *a = malloc((size_t)w * h * 4), *b = malloc((size_t)w * h * 4);
+    const cu_cloud_source *src = cu_gfx_scene_clouds(gs);
+    cu_error err = {0};
+    bool ok = a && b;
+    for (int pass = 0; ok && pass < 2; pass++) {
+        cu_cloud_cache_desc cd = {.off = pass == 0};
+        cu_renderer_set_cloud_cache(&cd);
+        for (int k = 0; k < 3 && ok; k++) {
+            cu_gfx_frame_begin();
+            cu_frame_desc f = cu_gfx_scene_frame(gs, v);
+            f.cloud_count = src->frame(gs->clouds_user, v, &f.clouds);
+            ok = cu_renderer_draw(t, 0, 0, &f, &err) == 0;
+        }
+        ok = ok && cu_gfx_target_read_rgba8(t, pass ? b : a, &err) == 0;
+    }
+    cu_renderer_set_cloud_cache(NULL);
+    if (ok) frame_diff(a, b, w, h, mean, p99, maxd);
+    free(a);
+    free(b);
+    return ok;
 }
 
 static void small_bake(cu_bake_settings *b) {
@@ -182,10 +257,23 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     memcpy(v.eye, base.camera.eye, sizeof v.eye);
     memcpy(v.look, base.camera.look, sizeof v.look);
     for (int i = 0; i < 200 && cu_gfx_query_stats().pending_uploads; i++) cu_gfx_frame_begin();
-    sky_times te = time_sky(t, &g_empty, &v, frames, true);
-    sky_times tsh = time_sky(t, &g_sky, &v, frames, false);
-    sky_times ts = time_sky(t, &g_sky, &v, frames, true);
+    /* moving: 20 m/s along the view at 60 frames per second of game time, and the same turning
+     * 30 degrees per second */
+    const sky_path fly = {20.0 / 60, 0}, fly_turn = {20.0 / 60, 30.0 / 60 * 3.14159265358979 / 180};
+    sky_times te = time_sky(t, &g_empty, &v, frames, true, NULL);
+    sky_times tsh = time_sky(t, &g_sky, &v, frames, false, NULL);
+    cu_renderer_set_cloud_cache(&(cu_cloud_cache_desc){.off = true});
+    sky_times td = time_sky(t, &g_sky, &v, frames, true, NULL);
     cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
+    sky_times tdf = time_sky(t, &g_sky, &v, frames, true, &fly_turn);
+    cu_renderer_set_cloud_cache(NULL);
+    sky_times tf = time_sky(t, &g_sky, &v, frames, true, &fly);
+    sky_times tft = time_sky(t, &g_sky, &v, frames, true, &fly_turn);
+    sky_times tem = time_sky(t, &g_empty, &v, frames, true, &fly_turn);
+    sky_times ts = time_sky(t, &g_sky, &v, frames, true, NULL);
+    double err_mean = 0;
+    int err_p99 = 0, err_max = 0;
+    bool err_ok = cache_error(t, &g_sky, &v, w, h, &err_mean, &err_p99, &err_max);
     cu_clouds_gpu_stats gpu = cu_clouds_query_gpu(cu_clouds_source_module(g_sky.clouds_user));
     {
         cu_frame_desc f = cu_gfx_scene_frame(&g_sky, &v);
@@ -203,10 +291,13 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         printf("{\"clouds\": %d, \"templates\": %d, \"sets\": %d, \"shared\": %d, \"empty_ms\": %.3f, \"sky_ms\": %.3f, "
                "\"fps\": %.2f, \"ratio\": %.3f, \"cpu_ms\": %.3f, \"draw_ms\": %.3f, \"shadows_ms\": %.3f, \"quads\": %d, \"gpu_bytes\": %llu, "
                "\"bake_s\": %.3f, \"templates_bake_s\": %.3f, \"small_bake\": %s, \"width\": %d, \"height\": %d, "
-               "\"frames\": %d, \"targets_met\": %s, \"renderer\": \"%s\"}\n",
+               "\"frames\": %d, \"targets_met\": %s, \"renderer\": \"%s\", \"direct_ms\": %.3f, \"cached\": %d, "
+               "\"fly_ms\": %.3f, \"fly_builds\": %d, \"fly_turn_ms\": %.3f, \"fly_turn_direct_ms\": %.3f, \"fly_turn_empty_ms\": %.3f, "
+               "\"cache_mean\": %.4f, \"cache_p99\": %d, \"cache_max\": %d}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
-               met ? "true" : "false", cu_gfx_query_renderer());
+               met ? "true" : "false", cu_gfx_query_renderer(), td.median_ms, ts.cached, tf.median_ms, tf.builds, tft.median_ms,
+               tdf.median_ms, tem.median_ms, err_ok ? err_mean : -1.0, err_ok ? err_p99 : -1, err_ok ? err_max : -1);
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -223,7 +314,14 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         printf("  with clouds      median %7.2f ms (%6.1f fps), %.2fx the cloudless frame; source frame (cull, blend, "
                "sort) %.2f ms, draw %.2f ms, %d quads\n",
                ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, ts.quads);
-        printf("    [cloud pass: %d quads, %d with 3 fetches, %d magnified, %d scissored, %d empty; %.0f %% of their "
+        printf("    from the far-cloud cache: %d of the quads (docs/sky_scale.md §5); every quad drawn directly: median "
+               "%.2f ms (%.2fx); cached against direct frame: mean %.3f/255, p99 %d/255, max %d/255\n",
+               ts.cached, td.median_ms, td.median_ms / te.median_ms, err_mean, err_p99, err_max);
+        printf("  moving 20 m/s    median %7.2f ms (%6.1f fps), %d of %d frames drew the cache anew\n", tf.median_ms,
+               1000.0 / tf.median_ms, tf.builds, frames);
+        printf("  moving, turning 30 deg/s  median %7.2f ms (%6.1f fps, %.2fx its cloudless %.2f ms); directly: %.2f ms\n",
+               tft.median_ms, 1000.0 / tft.median_ms, tft.median_ms / tem.median_ms, tem.median_ms, tdf.median_ms);
+        printf("    [direct cloud pass: %d quads, %d with 3 fetches, %d magnified, %d scissored, %d empty; %.0f %% of their "
                "boxes shaded]\n",
                cs.quads, cs.three_fetch, cs.magnified, cs.scissored, cs.empty, 100.0 * cs.area_fraction);
         printf("  cloud textures   %.1f MiB on the GPU (most resident), %d textures\n", mib, gpu.resident);

@@ -44,8 +44,27 @@ typedef struct renderer_state {
     size_t order_cap;
     unsigned char *quad_flags; /* per sorted quad this frame: QUAD_* */
     int (*quad_box)[4];        /* per sorted quad with QUAD_SCISSOR: x, y, w, h in pixels */
-    size_t flags_cap, box_cap;
+    double *quad_area;         /* per sorted quad: the pixels of its box it shades (the cache's cost model) */
+    size_t flags_cap, box_cap, area_cap;
     cu_renderer_cloud_stats cstats;
+    /* the far-cloud cache (draw_clouds) */
+    cu_shader cache_depth_prog, cache_comp;
+    cu_cloud_cache_desc cache_desc;
+    GLuint cache_fbo, cache_color, cache_depth;
+    int cache_w, cache_h;
+    bool cache_valid, cache_direct, cache_rz;
+    uint32_t cache_target;
+    float cache_vp[16], cache_irr[3], cache_exposure;
+    double cache_eye[3], cache_plane;
+    int cache_box[4];
+    int cache_n;
+    struct cache_quad *cache_quads;
+    size_t cache_cap;
+    bool prev_ok;              /* the previous frame's view, for "the orientation held" */
+    uint32_t prev_target;
+    int prev_w, prev_h;
+    float prev_vp[16];
+    double prev_eye[3];
 } renderer_state;
 
 static renderer_state r;
@@ -73,11 +92,13 @@ static GLuint tex1x1(const uint8_t rgba[4]) {
 cu_status cu_renderer_setup(cu_error *err) {
     if (r.live) return 0;
     memset(&r, 0, sizeof r);
-    const char *names[8] = {"sky", "terrain", "cloud", "present", "sky_lut", "cloud", "terrain", "cloud"};
-    const char *defines[8] = {NULL, NULL, NULL, NULL, NULL, "CU_UNDER_VIEW", "CU_NO_SHADOW", "CU_FADE"};
-    cu_shader *slots[8] = {&r.sky, &r.terrain, &r.cloud, &r.present, &r.sky_lut, &r.cloud_under, &r.terrain_lit,
-                           &r.cloud_fade};
-    for (int i = 0; i < 8; i++) {
+    const char *names[10] = {"sky", "terrain", "cloud", "present", "sky_lut", "cloud", "terrain", "cloud",
+                             "cloud_cache", "cloud_cache"};
+    const char *defines[10] = {NULL, NULL, NULL, NULL, NULL, "CU_UNDER_VIEW", "CU_NO_SHADOW", "CU_FADE",
+                               "CU_CACHE_DEPTH", NULL};
+    cu_shader *slots[10] = {&r.sky, &r.terrain, &r.cloud, &r.present, &r.sky_lut, &r.cloud_under, &r.terrain_lit,
+                            &r.cloud_fade, &r.cache_depth_prog, &r.cache_comp};
+    for (int i = 0; i < 10; i++) {
         *slots[i] = cu_gfx_shader_load_variant(names[i], defines[i], err);
         if (!slots[i]->id) {
             for (int k = 0; k < i; k++) cu_gfx_shader_destroy(*slots[k]);
@@ -168,6 +189,14 @@ void cu_renderer_shutdown(void) {
     cu_gfx_shader_destroy(r.cloud_under);
     cu_gfx_shader_destroy(r.cloud_fade);
     cu_gfx_shader_destroy(r.terrain_lit);
+    cu_gfx_shader_destroy(r.cache_depth_prog);
+    cu_gfx_shader_destroy(r.cache_comp);
+    if (r.cache_fbo) {
+        glDeleteFramebuffers(1, &r.cache_fbo);
+        GLuint ct[2] = {r.cache_color, r.cache_depth};
+        glDeleteTextures(2, ct);
+    }
+    free(r.cache_quads);
     glDeleteSamplers(1, &r.bilinear);
     cu_gfx_shader_destroy(r.present);
     cu_gfx_shader_destroy(r.sky_lut);
@@ -190,6 +219,7 @@ void cu_renderer_shutdown(void) {
     free(r.vis);
     free(r.quad_flags);
     free(r.quad_box);
+    free(r.quad_area);
     memset(&r, 0, sizeof r);
 }
 
@@ -542,15 +572,304 @@ static bool screen_box(const cu_cloud_quad *q, const float rect[4], const view_b
     return true;
 }
 
+/* The programs and uniforms of the cloud quads for this frame (they persist in the programs, so
+ * draw_quads may be called for several ranges and framebuffers). */
+typedef struct cloud_progs { GLuint prog[3]; GLint dec_loc[3], prev_dec_loc; } cloud_progs;
+
+static cloud_progs setup_cloud_programs(const view_basis *b, const float *vp, cu_v3 irr, float exposure) {
+    cloud_progs cp;
+    static const char *samplers[CU_CLOUD_LAYERS] = {"u_layer0", "u_layer1", "u_layer2", "u_layer3"};
+    static const char *prev_samplers[CU_CLOUD_LAYERS] = {"u_prev0", "u_prev1", "u_prev2", "u_prev3"};
+    cp.prog[0] = cu_gl_program(r.cloud);
+    cp.prog[1] = cu_gl_program(r.cloud_under);
+    cp.prog[2] = cu_gl_program(r.cloud_fade);
+    for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+        glUseProgram(cp.prog[2]);
+        glUniform1i(glGetUniformLocation(cp.prog[2], prev_samplers[k]), CU_CLOUD_LAYERS + k);
+    }
+    cp.prev_dec_loc = glGetUniformLocation(cp.prog[2], "u_prev_decode");
+    for (int v = 0; v < 3; v++) {
+        glUseProgram(cp.prog[v]);
+        cp.dec_loc[v] = glGetUniformLocation(cp.prog[v], "u_decode");
+        glUniformMatrix4fv(glGetUniformLocation(cp.prog[v], "u_view_proj"), 1, GL_FALSE, vp);
+        set3(cp.prog[v], "u_eye", b->eye.x, b->eye.y, b->eye.z);
+        set3(cp.prog[v], "u_irradiance", irr.x, irr.y, irr.z);
+        glUniform1f(glGetUniformLocation(cp.prog[v], "u_exposure"), exposure);
+        for (int k = 0; k < CU_CLOUD_LAYERS; k++) glUniform1i(glGetUniformLocation(cp.prog[v], samplers[k]), k);
+    }
+    return cp;
+}
+
+/* Draw the sorted quads [from, to) (instance data already uploaded) into the bound framebuffer:
+ * consecutive quads sharing their layers and flags in one instanced draw. */
+static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, int to) {
+    GLuint bound_prog = 0, bound_sampler = 0;
+    int start = from, n = to;
+    while (start < n) {
+        const cu_cloud_quad *first = &f->clouds[r.order[start].i];
+        int fl = r.quad_flags[start] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_FADE);
+        int end = start + 1;
+        bool scissor = (r.quad_flags[start] & QUAD_SCISSOR) != 0;
+        while (!scissor && end < n && same_layers(first, &f->clouds[r.order[end].i]) &&
+               (r.quad_flags[end] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_SCISSOR | QUAD_FADE)) == fl)
+            end++;
+        if (fl & QUAD_EMPTY) { start = end; continue; }
+        if (scissor) {
+            glEnable(GL_SCISSOR_TEST);
+            glScissor(r.quad_box[start][0], r.quad_box[start][1], r.quad_box[start][2], r.quad_box[start][3]);
+        }
+        GLuint prog = cp->prog[(fl & QUAD_FADE) ? 2 : (fl & QUAD_UNDER) ? 1 : 0];
+        if (prog != bound_prog) { glUseProgram(prog); bound_prog = prog; }
+        GLuint smp = (fl & QUAD_MAGNIFIED) ? r.bilinear : 0;
+        float dec[4 * CU_CLOUD_LAYERS]; /* each layer's decode (compact layers, core/texenc.h) */
+        int pv = (fl & QUAD_FADE) ? 2 : (fl & QUAD_UNDER) ? 1 : 0;
+        static const float plain[4] = {1, 1, 1, 0};
+        for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+            cu_gl_texture_info_t ti;
+            memcpy(dec + 4 * k, cu_gl_texture_info(first->layers[k], &ti) ? ti.decode : plain, sizeof plain);
+        }
+        glUniform4fv(cp->dec_loc[pv], CU_CLOUD_LAYERS, dec);
+        if (fl & QUAD_FADE) { /* the decode of the layers faded out (they may differ in scale) */
+            for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+                cu_gl_texture_info_t ti;
+                memcpy(dec + 4 * k, cu_gl_texture_info(first->prev[k], &ti) ? ti.decode : plain, sizeof plain);
+            }
+            glUniform4fv(cp->prev_dec_loc, CU_CLOUD_LAYERS, dec);
+        }
+        for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+            GLuint t = cu_gl_texture(first->layers[k]);
+            glActiveTexture(GL_TEXTURE0 + (GLenum)k);
+            glBindTexture(GL_TEXTURE_2D, t ? t : r.clear);
+            if (smp != bound_sampler) glBindSampler((GLuint)k, smp);
+        }
+        bound_sampler = smp;
+        if (fl & QUAD_FADE)
+            for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+                GLuint t = cu_gl_texture(first->prev[k]);
+                glActiveTexture(GL_TEXTURE0 + (GLenum)(CU_CLOUD_LAYERS + k));
+                glBindTexture(GL_TEXTURE_2D, t ? t : r.clear);
+            }
+        /* baseInstance needs GL 4.2, so offset the instance attributes instead */
+        GLsizei stride = INST_FLOATS * sizeof(float);
+        size_t off = (size_t)start * (size_t)stride;
+        glVertexAttribPointer(1, 3, GL_FLOAT, GL_FALSE, stride, (void *)off);
+        glVertexAttribPointer(2, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 3 * sizeof(float)));
+        glVertexAttribPointer(3, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 7 * sizeof(float)));
+        glVertexAttribPointer(4, 1, GL_FLOAT, GL_FALSE, stride, (void *)(off + 11 * sizeof(float)));
+        glVertexAttribPointer(5, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 12 * sizeof(float)));
+        glDrawArraysInstanced(GL_TRIANGLE_STRIP, 0, 4, end - start);
+        cu_gl_count_draw(1);
+        if (scissor) glDisable(GL_SCISSOR_TEST);
+        start = end;
+    }
+    for (int k = 0; k < CU_CLOUD_LAYERS && bound_sampler; k++) glBindSampler((GLuint)k, 0);
+}
+
+/* ---------------------------------------------------------------- the far-cloud cache
+ *
+ * docs/sky_scale.md §5. The farthest quads of the back-to-front order (a prefix of it, so the
+ * blending order is the direct path's) are drawn once into a screen-sized premultiplied RGBA16F
+ * texture and composited by one pass while the view and those quads stay within the error bound:
+ * the same orientation and projection (the view-projection matrix, which holds no translation,
+ * the same to 1e-6), and every cached quad's corners moved on screen by at most
+ * parallax_px (the eye's translation, the quad's own move, size, yaw, tilt and under-view turn,
+ * in metres at the quad's nearest view depth, times the most pixels a metre at that depth spans
+ * anywhere on screen; same_orientation allows a thousandth of a pixel more), its layer weights and fades changed by at most weight_tol, its textures
+ * and flags the same. Terrain: the cache is drawn against the frame's depth with every terrain
+ * pixel nearer than the cache's plane (a view depth in front of every cached quad) moved to the
+ * far plane; the composite lies at that plane and is depth-tested, so near terrain hides the
+ * cache wherever it is now and far terrain hid the cached quads as in the direct frame. The cache
+ * is made only on a frame whose orientation equals the previous frame's (a turning camera takes
+ * the direct path, with no cost added), and a moving eye caches only the quads that stay within
+ * the bound for reuse_frames frames at its present speed. */
+
+#define CACHE_IDS (2 * CU_CLOUD_LAYERS)
+
+typedef struct cache_quad {
+    float inst[INST_FLOATS];
+    uint32_t ids[CACHE_IDS];
+    unsigned char flags;
+    double zmin; /* nearest view depth of the quad's corners from the cache's eye */
+} cache_quad;
+
+static void quad_ids(const cu_cloud_quad *q, uint32_t ids[CACHE_IDS]) {
+    for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+        ids[k] = q->layers[k].id;
+        ids[CU_CLOUD_LAYERS + k] = q->prev[k].id;
+    }
+}
+
+/* Nearest view depth (along fwd) of the quad's corners, from the eye of b. */
+static double quad_zmin(const float *o, const view_basis *b) {
+    double cy = cos(o[5]), sy = sin(o[5]), ct = cos(o[6]), st = sin(o[6]);
+    cu_v3 n = cu_v3_make(ct * cy, -st, ct * sy), up = cu_v3_make(st * cy, ct, st * sy);
+    cu_v3 right = cu_v3_cross(up, n);
+    cu_v3 rel = cu_v3_sub(cu_v3_make(o[0], o[1], o[2]), b->eye);
+    double z = INFINITY;
+    for (int k = 0; k < 4; k++) {
+        cu_v3 p = cu_v3_add(rel, cu_v3_add(cu_v3_scale(right, (k & 1 ? 1 : -1) * (double)o[3]),
+                                           cu_v3_scale(up, (k & 2 ? 1 : -1) * (double)o[4])));
+        z = fmin(z, cu_v3_dot(p, b->fwd));
+    }
+    return z;
+}
+
+/* The most pixels one metre at view depth 1 m spans anywhere on the screen (the corners of the
+ * image plane magnify by 1 + tan², the worst case over directions). */
+static double pixels_per_radian(const view_basis *b, int h) {
+    double t2 = b->tan_half * b->tan_half * (1 + b->aspect * b->aspect);
+    return (h > 0 ? h : 1) / (2.0 * b->tan_half) * (1 + t2);
+}
+
+/* How far (metres) the quad's content may have moved since it was cached: the eye's and the
+ * centre's displacement, the change of its size, and its turn (yaw, tilt, under view) times its
+ * half diagonal. */
+static double quad_move(const float *a, const float *c, double eye_move) {
+    double dc = sqrt((double)(a[0] - c[0]) * (a[0] - c[0]) + (double)(a[1] - c[1]) * (a[1] - c[1]) +
+                     (double)(a[2] - c[2]) * (a[2] - c[2]));
+    double rad = sqrt((double)a[3] * a[3] + (double)a[4] * a[4]);
+    double turn = fabs((double)a[5] - c[5]) + fabs((double)a[6] - c[6]) + fabs((double)a[11] - c[11]);
+    return eye_move + dc + fabs((double)a[3] - c[3]) + fabs((double)a[4] - c[4]) + rad * turn;
+}
+
+static bool cache_quad_matches(const cache_quad *cq, const float *o, const uint32_t ids[CACHE_IDS], int flags,
+                               double eye_move, double px_per_rad) {
+    const double wt = r.cache_desc.weight_tol > 0 ? r.cache_desc.weight_tol : 1.0 / 128;
+    const double px = r.cache_desc.parallax_px > 0 ? r.cache_desc.parallax_px : 0.5;
+    if (memcmp(cq->ids, ids, sizeof cq->ids) != 0) return false;
+    if ((cq->flags & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_FADE)) !=
+        (flags & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_FADE)))
+        return false;
+    for (int k = 0; k < CU_CLOUD_LAYERS; k++)
+        if (fabs((double)cq->inst[7 + k] - o[7 + k]) > wt || fabs((double)cq->inst[12 + k] - o[12 + k]) > wt) return false;
+    double z = cq->zmin - eye_move;
+    if (!(z > 0)) return false;
+    return quad_move(cq->inst, o, eye_move) / z * px_per_rad <= px;
+}
+
+static bool cache_targets(int w, int h) {
+    if (r.cache_fbo && r.cache_w == w && r.cache_h == h) return true;
+    if (r.cache_fbo) {
+        glDeleteFramebuffers(1, &r.cache_fbo);
+        GLuint t[2] = {r.cache_color, r.cache_depth};
+        glDeleteTextures(2, t);
+        r.cache_fbo = r.cache_color = r.cache_depth = 0;
+    }
+    GLuint t[2];
+    glGenTextures(2, t);
+    for (int i = 0; i < 2; i++) {
+        glBindTexture(GL_TEXTURE_2D, t[i]);
+        if (i == 0) glTexImage2D(GL_TEXTURE_2D, 0, GL_RGBA16F, w, h, 0, GL_RGBA, GL_FLOAT, NULL);
+        else glTexImage2D(GL_TEXTURE_2D, 0, GL_DEPTH_COMPONENT32F, w, h, 0, GL_DEPTH_COMPONENT, GL_FLOAT, NULL);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+    }
+    glBindTexture(GL_TEXTURE_2D, 0);
+    r.cache_color = t[0];
+    r.cache_depth = t[1];
+    glGenFramebuffers(1, &r.cache_fbo);
+    glBindFramebuffer(GL_FRAMEBUFFER, r.cache_fbo);
+    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, r.cache_color, 0);
+    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_TEXTURE_2D, r.cache_depth, 0);
+    bool ok = glCheckFramebufferStatus(GL_FRAMEBUFFER) == GL_FRAMEBUFFER_COMPLETE;
+    r.cache_w = w;
+    r.cache_h = h;
+    if (!ok) {
+        CU_WARN(TAG, "far-cloud cache framebuffer %dx%d incomplete: clouds drawn directly", w, h);
+        glDeleteFramebuffers(1, &r.cache_fbo);
+        glDeleteTextures(2, t);
+        r.cache_fbo = r.cache_color = r.cache_depth = 0;
+    }
+    return ok;
+}
+
+/* NDC z of view depth z (the projection of basis_view_proj; with glClipControl's 0..1 range it is
+ * also the window depth). */
+static double ndc_of_depth(const view_basis *b, bool rz, double z) {
+    double n = b->near_p, F = b->far_p;
+    double p10 = rz ? n / (F - n) : -(F + n) / (F - n), p14 = rz ? F * n / (F - n) : -2.0 * F * n / (F - n);
+    return (-p10 * z + p14) / z;
+}
+
+/* Composite the cache at view depth `plane`, depth-tested against the frame (scissored to the
+ * cached quads' screen box). */
+static void cache_composite(const view_basis *b, bool rz, double plane) {
+    glEnable(GL_SCISSOR_TEST);
+    glScissor(r.cache_box[0], r.cache_box[1], r.cache_box[2], r.cache_box[3]);
+    GLuint p = cu_gl_program(r.cache_comp);
+    glUseProgram(p);
+    glUniform1f(glGetUniformLocation(p, "u_ndc_z"), (float)ndc_of_depth(b, rz, plane));
+    glActiveTexture(GL_TEXTURE0);
+    glBindTexture(GL_TEXTURE_2D, r.cache_color);
+    glUniform1i(glGetUniformLocation(p, "u_cache"), 0);
+    glBindVertexArray(r.empty_vao);
+    glDrawArrays(GL_TRIANGLES, 0, 3);
+    cu_gl_count_draw(1);
+    glBindVertexArray(r.quad_vao);
+    glDisable(GL_SCISSOR_TEST);
+}
+
+/* Which of the sorted quads the cache takes (the farthest m), or 0. A cross-fading quad ends the
+ * candidates (its fade changes every frame), as does one reaching nearer than 4× the near plane.
+ * A moving eye (speed: metres since the last frame) keeps a cache of quads nearer than z for about
+ * K = z·parallax_px / (speed · pixels_per_radian) frames, so m is chosen by the pixels shaded per
+ * frame: the direct quads' boxes every frame, plus the cached ones' and a pass over the screen
+ * (the cache's depth) once per K frames, plus the composite's box; m = 0 when that spares less
+ * than a tenth, or K < reuse_frames (a cache that would be drawn again too soon). */
+static int cache_prefix(int n, const view_basis *b, int vp_w, int vp_h, double eye_speed) {
+    int frames = r.cache_desc.reuse_frames > 0 ? r.cache_desc.reuse_frames : 8;
+    double px = r.cache_desc.parallax_px > 0 ? r.cache_desc.parallax_px : 0.5;
+    double ppr = pixels_per_radian(b, vp_h), screen = (double)vp_w * vp_h, total = 0;
+    for (int j = 0; j < n; j++) total += r.quad_area[j];
+    double best = total, zmin = INFINITY, before = 0;
+    int best_m = 0;
+    for (int m = 1; m <= n; m++) {
+        const float *o = r.inst + (size_t)(m - 1) * INST_FLOATS;
+        if (r.quad_flags[m - 1] & QUAD_FADE) break;
+        zmin = fmin(zmin, quad_zmin(o, b));
+        if (!(zmin > 4 * b->near_p)) break;
+        before += r.quad_area[m - 1];
+        double k = eye_speed > 0 ? zmin * px / (eye_speed * ppr) : INFINITY;
+        if (k < frames) continue;
+        double cost = (total - before) + (before + 0.25 * screen) / k + 0.25 * fmin(before, screen);
+        if (cost < best) { best = cost; best_m = m; }
+    }
+    return best < 0.9 * total ? best_m : 0;
+}
+
+/* Whether two view-projection matrices (no translation in them) are the same orientation and
+ * projection: every element within 1e-6 of the largest (a turn of about 1e-6 rad, a thousandth of
+ * a pixel; the same camera recomputed from a moved eye rounds differently in the last bits). */
+static bool same_orientation(const float *a, const float *b) {
+    float m = 0, d = 0;
+    for (int i = 0; i < 16; i++) {
+        m = fmaxf(m, fabsf(a[i]));
+        d = fmaxf(d, fabsf(a[i] - b[i]));
+    }
+    return d <= 1e-6f * m;
+}
+
 static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float *vp, int vp_w, int vp_h, cu_v3 irr,
-                        float exposure) {
+                        float exposure, const cu_gl_target_info *t, GLuint fbo, bool rz, bool direct, uint32_t target_id) {
     int n = f->cloud_count;
     memset(&r.cstats, 0, sizeof r.cstats);
+    bool same_view = r.prev_ok && r.prev_target == target_id && r.prev_w == vp_w && r.prev_h == vp_h &&
+                     same_orientation(r.prev_vp, vp);
+    double eye_speed = sqrt((b->eye.x - r.prev_eye[0]) * (b->eye.x - r.prev_eye[0]) +
+                            (b->eye.y - r.prev_eye[1]) * (b->eye.y - r.prev_eye[1]) +
+                            (b->eye.z - r.prev_eye[2]) * (b->eye.z - r.prev_eye[2]));
+    r.prev_ok = true;
+    r.prev_target = target_id;
+    r.prev_w = vp_w;
+    r.prev_h = vp_h;
+    memcpy(r.prev_vp, vp, sizeof r.prev_vp);
+    r.prev_eye[0] = b->eye.x; r.prev_eye[1] = b->eye.y; r.prev_eye[2] = b->eye.z;
     if (n <= 0 || !f->clouds) return;
     if (!cu_grow((void **)&r.order, &r.order_cap, (size_t)n, sizeof *r.order, 64, 0) ||
         !cu_grow((void **)&r.inst, &r.inst_host_cap, (size_t)n * INST_FLOATS, sizeof(float), 64, 0) ||
         !cu_grow((void **)&r.quad_flags, &r.flags_cap, (size_t)n, 1, 64, 0) ||
-        !cu_grow((void **)&r.quad_box, &r.box_cap, (size_t)n, sizeof *r.quad_box, 64, 0))
+        !cu_grow((void **)&r.quad_box, &r.box_cap, (size_t)n, sizeof *r.quad_box, 64, 0) ||
+        !cu_grow((void **)&r.quad_area, &r.area_cap, (size_t)n, sizeof *r.quad_area, 64, 0))
         return;
     for (int i = 0; i < n; i++) {
         const cu_cloud_quad *q = &f->clouds[i];
@@ -581,6 +900,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         /* a scissor box where it spares at least a tenth of the quad's own box */
         int full[4], *bx = r.quad_box[j];
         static const float whole[4] = {-1, -1, 1, 1};
+        r.quad_area[j] = (double)vp_w * vp_h; /* unknown: the screen */
         if (!(fl & (QUAD_EMPTY | QUAD_UNDER | QUAD_FADE)) && screen_box(q, whole, b, vp, vp_w, vp_h, full) &&
             screen_box(q, rect, b, vp, vp_w, vp_h, bx)) {
             double fa = (double)full[2] * full[3], ta = (double)bx[2] * bx[3];
@@ -588,6 +908,9 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
             else if (ta < 0.9 * fa) fl |= QUAD_SCISSOR;
             full_area += fa;
             drawn_area += (fl & QUAD_EMPTY) ? 0 : (fl & QUAD_SCISSOR) ? ta : fa;
+            r.quad_area[j] = (fl & QUAD_EMPTY) ? 0 : (fl & QUAD_SCISSOR) ? ta : fa;
+        } else if ((fl & QUAD_EMPTY) || (!(fl & QUAD_FADE) && screen_box(q, whole, b, vp, vp_w, vp_h, full))) {
+            r.quad_area[j] = (fl & QUAD_EMPTY) ? 0 : (double)full[2] * full[3];
         }
         r.quad_flags[j] = (unsigned char)fl;
         r.cstats.quads++;
@@ -597,96 +920,135 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         r.cstats.scissored += (fl & (QUAD_SCISSOR | QUAD_EMPTY)) == QUAD_SCISSOR;
     }
     r.cstats.area_fraction = full_area > 0 ? drawn_area / full_area : 1;
+
+    /* the far-cloud cache: reuse it, make it, or draw every quad directly */
+    int cached = 0;
+    bool use = false, build = false;
+    float irr_f[3] = {(float)irr.x, (float)irr.y, (float)irr.z};
+    if (!r.exact_only && !r.cache_desc.off) {
+        bool key = r.cache_valid && r.cache_target == target_id && r.cache_direct == direct &&
+                   r.cache_rz == rz && r.cache_exposure == exposure && !memcmp(r.cache_irr, irr_f, sizeof irr_f) &&
+                   same_orientation(r.cache_vp, vp) && r.cache_w == vp_w && r.cache_h == vp_h && r.cache_n <= n;
+        double ppr = pixels_per_radian(b, vp_h);
+        double em = sqrt((b->eye.x - r.cache_eye[0]) * (b->eye.x - r.cache_eye[0]) +
+                         (b->eye.y - r.cache_eye[1]) * (b->eye.y - r.cache_eye[1]) +
+                         (b->eye.z - r.cache_eye[2]) * (b->eye.z - r.cache_eye[2]));
+        for (int j = 0; key && j < r.cache_n; j++) {
+            uint32_t ids[CACHE_IDS];
+            quad_ids(&f->clouds[r.order[j].i], ids);
+            key = cache_quad_matches(&r.cache_quads[j], r.inst + (size_t)j * INST_FLOATS, ids, r.quad_flags[j], em, ppr);
+        }
+        if (key && r.cache_plane - em > 2 * b->near_p) {
+            use = true;
+            cached = r.cache_n;
+        } else if (same_view) {
+            r.cache_valid = false;
+            cached = cache_prefix(n, b, vp_w, vp_h, eye_speed);
+            if (cached > 0 && cache_targets(vp_w, vp_h) &&
+                cu_grow((void **)&r.cache_quads, &r.cache_cap, (size_t)cached, sizeof *r.cache_quads, 64, 0))
+                build = use = true;
+            else
+                cached = 0;
+        } else {
+            r.cache_valid = false;
+        }
+    }
+
     glBindVertexArray(r.quad_vao);
     glBindBuffer(GL_ARRAY_BUFFER, r.inst_vbo);
     if ((size_t)n > r.inst_cap) r.inst_cap = (size_t)n;
     glBufferData(GL_ARRAY_BUFFER, (GLsizeiptr)(r.inst_cap * INST_FLOATS * sizeof(float)), NULL, GL_STREAM_DRAW);
     glBufferSubData(GL_ARRAY_BUFFER, 0, (GLsizeiptr)((size_t)n * INST_FLOATS * sizeof(float)), r.inst);
-    static const char *samplers[CU_CLOUD_LAYERS] = {"u_layer0", "u_layer1", "u_layer2", "u_layer3"};
-    static const char *prev_samplers[CU_CLOUD_LAYERS] = {"u_prev0", "u_prev1", "u_prev2", "u_prev3"};
-    GLuint progs[3] = {cu_gl_program(r.cloud), cu_gl_program(r.cloud_under), cu_gl_program(r.cloud_fade)};
-    for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
-        glUseProgram(progs[2]);
-        glUniform1i(glGetUniformLocation(progs[2], prev_samplers[k]), CU_CLOUD_LAYERS + k);
-    }
-    GLint dec_loc[3];
-    GLint prev_dec_loc = glGetUniformLocation(progs[2], "u_prev_decode");
-    for (int v = 0; v < 3; v++) {
-        glUseProgram(progs[v]);
-        dec_loc[v] = glGetUniformLocation(progs[v], "u_decode");
-        glUniformMatrix4fv(glGetUniformLocation(progs[v], "u_view_proj"), 1, GL_FALSE, vp);
-        set3(progs[v], "u_eye", b->eye.x, b->eye.y, b->eye.z);
-        set3(progs[v], "u_irradiance", irr.x, irr.y, irr.z);
-        glUniform1f(glGetUniformLocation(progs[v], "u_exposure"), exposure);
-        for (int k = 0; k < CU_CLOUD_LAYERS; k++) glUniform1i(glGetUniformLocation(progs[v], samplers[k]), k);
-    }
+    cloud_progs cp = setup_cloud_programs(b, vp, irr, exposure);
     glEnable(GL_BLEND);
     glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA); /* premultiplied "over" */
     glDepthMask(GL_FALSE);
-    GLuint bound_prog = 0, bound_sampler = 0;
-    int start = 0;
-    while (start < n) {
-        const cu_cloud_quad *first = &f->clouds[r.order[start].i];
-        int fl = r.quad_flags[start] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_FADE);
-        int end = start + 1;
-        bool scissor = (r.quad_flags[start] & QUAD_SCISSOR) != 0;
-        while (!scissor && end < n && same_layers(first, &f->clouds[r.order[end].i]) &&
-               (r.quad_flags[end] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_SCISSOR | QUAD_FADE)) == fl)
-            end++;
-        if (fl & QUAD_EMPTY) { start = end; continue; }
-        if (scissor) {
-            glEnable(GL_SCISSOR_TEST);
-            glScissor(r.quad_box[start][0], r.quad_box[start][1], r.quad_box[start][2], r.quad_box[start][3]);
-        }
-        GLuint prog = progs[(fl & QUAD_FADE) ? 2 : (fl & QUAD_UNDER) ? 1 : 0];
-        if (prog != bound_prog) { glUseProgram(prog); bound_prog = prog; }
-        GLuint smp = (fl & QUAD_MAGNIFIED) ? r.bilinear : 0;
-        float dec[4 * CU_CLOUD_LAYERS]; /* each layer's decode (compact layers, core/texenc.h) */
-        int pv = (fl & QUAD_FADE) ? 2 : (fl & QUAD_UNDER) ? 1 : 0;
-        static const float plain[4] = {1, 1, 1, 0};
-        for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
-            cu_gl_texture_info_t ti;
-            memcpy(dec + 4 * k, cu_gl_texture_info(first->layers[k], &ti) ? ti.decode : plain, sizeof plain);
-        }
-        glUniform4fv(dec_loc[pv], CU_CLOUD_LAYERS, dec);
-        if (fl & QUAD_FADE) { /* the decode of the layers faded out (they may differ in scale) */
-            for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
-                cu_gl_texture_info_t ti;
-                memcpy(dec + 4 * k, cu_gl_texture_info(first->prev[k], &ti) ? ti.decode : plain, sizeof plain);
+    if (build) {
+        /* the plane: in front of every cached quad (a thousandth nearer, for rounding) */
+        double plane = INFINITY;
+        int box[4] = {vp_w, vp_h, 0, 0}; /* x0, y0, x1, y1 */
+        for (int j = 0; j < cached; j++) {
+            cache_quad *cq = &r.cache_quads[j];
+            const float *o = r.inst + (size_t)j * INST_FLOATS;
+            memcpy(cq->inst, o, sizeof cq->inst);
+            quad_ids(&f->clouds[r.order[j].i], cq->ids);
+            cq->flags = r.quad_flags[j];
+            cq->zmin = quad_zmin(o, b);
+            plane = fmin(plane, cq->zmin);
+            int qb[4];
+            static const float whole[4] = {-1, -1, 1, 1};
+            if (cq->flags & QUAD_EMPTY) continue;
+            if (!screen_box(&f->clouds[r.order[j].i], whole, b, vp, vp_w, vp_h, qb)) {
+                qb[0] = qb[1] = 0; qb[2] = vp_w; qb[3] = vp_h;
             }
-            glUniform4fv(prev_dec_loc, CU_CLOUD_LAYERS, dec);
+            if (qb[2] <= 0 || qb[3] <= 0) continue;
+            box[0] = box[0] < qb[0] ? box[0] : qb[0];
+            box[1] = box[1] < qb[1] ? box[1] : qb[1];
+            box[2] = box[2] > qb[0] + qb[2] ? box[2] : qb[0] + qb[2];
+            box[3] = box[3] > qb[1] + qb[3] ? box[3] : qb[1] + qb[3];
         }
-        for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
-            GLuint t = cu_gl_texture(first->layers[k]);
-            glActiveTexture(GL_TEXTURE0 + (GLenum)k);
-            glBindTexture(GL_TEXTURE_2D, t ? t : r.clear);
-            if (smp != bound_sampler) glBindSampler((GLuint)k, smp);
-        }
-        bound_sampler = smp;
-        if (fl & QUAD_FADE)
-            for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
-                GLuint t = cu_gl_texture(first->prev[k]);
-                glActiveTexture(GL_TEXTURE0 + (GLenum)(CU_CLOUD_LAYERS + k));
-                glBindTexture(GL_TEXTURE_2D, t ? t : r.clear);
-            }
-        /* baseInstance needs GL 4.2, so offset the instance attributes instead */
-        GLsizei stride = INST_FLOATS * sizeof(float);
-        size_t off = (size_t)start * (size_t)stride;
-        glVertexAttribPointer(1, 3, GL_FLOAT, GL_FALSE, stride, (void *)off);
-        glVertexAttribPointer(2, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 3 * sizeof(float)));
-        glVertexAttribPointer(3, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 7 * sizeof(float)));
-        glVertexAttribPointer(4, 1, GL_FLOAT, GL_FALSE, stride, (void *)(off + 11 * sizeof(float)));
-        glVertexAttribPointer(5, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 12 * sizeof(float)));
-        glDrawArraysInstanced(GL_TRIANGLE_STRIP, 0, 4, end - start);
+        plane *= 0.999;
+        r.cache_plane = plane;
+        r.cache_box[0] = box[0]; r.cache_box[1] = box[1];
+        r.cache_box[2] = box[2] > box[0] ? box[2] - box[0] : 0;
+        r.cache_box[3] = box[3] > box[1] ? box[3] - box[1] : 0;
+        /* the cache's depth: the frame's, terrain nearer than the plane moved to the far plane */
+        glBindFramebuffer(GL_FRAMEBUFFER, r.cache_fbo);
+        glDisable(GL_BLEND);
+        glClearColor(0, 0, 0, 0);
+        glClear(GL_COLOR_BUFFER_BIT);
+        GLuint p = cu_gl_program(r.cache_depth_prog);
+        glUseProgram(p);
+        glUniform1f(glGetUniformLocation(p, "u_ndc_z"), 0.0f);
+        glActiveTexture(GL_TEXTURE0);
+        glBindTexture(GL_TEXTURE_2D, t->depth);
+        glUniform1i(glGetUniformLocation(p, "u_depth"), 0);
+        double pl = ndc_of_depth(b, rz, plane);
+        glUniform1f(glGetUniformLocation(p, "u_plane"), (float)(rz ? pl : 0.5 * pl + 0.5));
+        glUniform1f(glGetUniformLocation(p, "u_far"), rz ? 0.0f : 1.0f);
+        glUniform1i(glGetUniformLocation(p, "u_reversed"), rz ? 1 : 0);
+        glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
+        glDepthMask(GL_TRUE);
+        glDepthFunc(GL_ALWAYS);
+        glBindVertexArray(r.empty_vao);
+        glDrawArrays(GL_TRIANGLES, 0, 3);
         cu_gl_count_draw(1);
-        if (scissor) glDisable(GL_SCISSOR_TEST);
-        start = end;
+        glBindVertexArray(r.quad_vao);
+        glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+        glDepthMask(GL_FALSE);
+        glDepthFunc(rz ? GL_GREATER : GL_LESS);
+        glEnable(GL_BLEND);
+        draw_quads(f, &cp, 0, cached);
+        glBindFramebuffer(GL_FRAMEBUFFER, fbo);
+        r.cache_valid = true;
+        r.cache_n = cached;
+        r.cache_target = target_id;
+        r.cache_direct = direct;
+        r.cache_rz = rz;
+        r.cache_exposure = exposure;
+        memcpy(r.cache_irr, irr_f, sizeof irr_f);
+        memcpy(r.cache_vp, vp, sizeof r.cache_vp);
+        r.cache_eye[0] = b->eye.x; r.cache_eye[1] = b->eye.y; r.cache_eye[2] = b->eye.z;
+        r.cstats.cache_builds = 1;
     }
-    for (int k = 0; k < CU_CLOUD_LAYERS && bound_sampler; k++) glBindSampler((GLuint)k, 0);
+    if (use) {
+        double em = sqrt((b->eye.x - r.cache_eye[0]) * (b->eye.x - r.cache_eye[0]) +
+                         (b->eye.y - r.cache_eye[1]) * (b->eye.y - r.cache_eye[1]) +
+                         (b->eye.z - r.cache_eye[2]) * (b->eye.z - r.cache_eye[2]));
+        if (r.cache_box[2] > 0 && r.cache_box[3] > 0) cache_composite(b, rz, r.cache_plane - em);
+        r.cstats.cached = cached;
+    }
+    draw_quads(f, &cp, cached, n);
     glDepthMask(GL_TRUE);
     glDisable(GL_BLEND);
     glActiveTexture(GL_TEXTURE0);
     glBindVertexArray(0);
+}
+
+void cu_renderer_set_cloud_cache(const cu_cloud_cache_desc *d) {
+    cu_cloud_cache_desc z = {0};
+    r.cache_desc = d ? *d : z;
+    r.cache_valid = false;
 }
 
 bool cu_renderer_set_shortcuts(bool on) {
@@ -832,7 +1194,7 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
         glDepthFunc(rz ? GL_GREATER : GL_LESS);
     }
 
-    draw_clouds(f, &b, vp, w, h, irr, shade_exposure); /* 3. clouds */
+    draw_clouds(f, &b, vp, w, h, irr, shade_exposure, &t, direct ? t.ldr_fbo : t.hdr_fbo, rz, direct, target.id); /* 3. clouds */
 
     glDisable(GL_DEPTH_TEST);
     glDisable(GL_FRAMEBUFFER_SRGB);

@@ -116,6 +116,8 @@ int cu_renderer_last_lit_chunks(void);
 typedef struct cu_renderer_cloud_stats {
     int quads, empty, three_fetch, magnified, scissored;
     double area_fraction;
+    int cached;       /* quads taken from the far-cloud cache (cu_renderer_set_cloud_cache) */
+    int cache_builds; /* 1 when this frame drew the cache anew */
 } cu_renderer_cloud_stats;
 cu_renderer_cloud_stats cu_renderer_last_clouds(void);
 /* The renderer's pixel-preserving shortcuts (on by default): the 3-fetch cloud program where the
@@ -124,6 +126,22 @@ cu_renderer_cloud_stats cu_renderer_last_clouds(void);
  * texels are all 1.0. Off: every quad
  * and terrain pixel takes the general path (tests compare the two). Returns the previous setting. */
 bool cu_renderer_set_shortcuts(bool on);
+/* The far-cloud cache (docs/sky_scale.md §5, gl_renderer.c): the farthest quads are drawn once
+ * into a screen-sized texture and composited by one pass while the camera keeps its orientation
+ * and every cached quad stays within the bound below; near quads are drawn directly on top. Not a
+ * pixel-preserving shortcut: a cached frame differs from the direct one by the rounding of its
+ * blending (measured in docs/sky_scale.md) and by up to parallax_px of movement. A frame whose
+ * orientation differs from the previous frame's is drawn directly (so every first frame of a view
+ * is today's), as is every frame with the shortcuts off. Zero fields are the defaults. */
+typedef struct cu_cloud_cache_desc {
+    bool off;          /* never cache */
+    double parallax_px;/* 0: 0.5 — the most a cached quad may have moved on screen since it was cached */
+    double weight_tol; /* 0: 1/128 — the most a cached quad's layer weight or fade may have changed */
+    int reuse_frames;  /* 0: 8 — a moving eye caches the quads that stay within parallax_px this many
+                          frames at its speed of the last frame */
+} cu_cloud_cache_desc;
+/* NULL: the defaults. Drops the cache. */
+void cu_renderer_set_cloud_cache(const cu_cloud_cache_desc *desc);
 /* Column-major 4×4 matrices of the view (for tests and for picking). */
 void cu_renderer_view_proj(const cu_view_desc *v, int w, int h, bool reversed_z, float out[16]);
 

@@ -29,6 +29,7 @@
 #include "core/rng.h"
 #include "core/util.h"
 #include "terrain/sky.h"
+#include "terrain/terrain.h"
 #include "tests/test.h"
 
 static bool begin(cu_gfx_session *s, const cu_gfx_desc *d) {
@@ -219,6 +220,8 @@ TEST(gfx, cloud_pass_composites_premultiplied_over) {
     };
     f.clouds = two;
     f.cloud_count = 2;
+    /* the same view again: without the far-cloud cache, which would draw them once into its texture */
+    cu_renderer_set_cloud_cache(&(cu_cloud_cache_desc){.off = true});
     CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
     CHECK(cu_gfx_target_read_image(t, &img, &err) == 0);
     for (int k = 0; k < 3; k++) {
@@ -615,6 +618,7 @@ TEST(gfx, cloud_shortcuts_leave_pixels_unchanged) {
     cu_gfx_session s;
     cu_gfx_scene gs;
     if (!open_terrain_only(&sc, &s, &gs)) return;
+    cu_renderer_set_cloud_cache(&(cu_cloud_cache_desc){.off = true}); /* not pixel-preserving: far_cloud_cache */
     enum { NT = 9 };
     cu_texture tex[NT] = {
         soft_disc(256), soft_disc(64), partial_layer(256, 256, 0.5, 0.7, 0.45, 0.25, 0.9f),
@@ -750,6 +754,7 @@ TEST(gfx, cloud_shortcuts_leave_pixels_unchanged) {
     free(a);
     free(b);
     free(unshadowed);
+    cu_renderer_set_cloud_cache(NULL);
     for (int k = 0; k < NT; k++) cu_gfx_texture_destroy(tex[k]);
     cu_gfx_texture_destroy(shadow);
     cu_gfx_target_destroy(t);
@@ -808,6 +813,173 @@ TEST(gfx, sun_change_reaches_the_next_frame) {
     free(before);
     free(after);
     free(fresh);
+    cu_gfx_target_destroy(t);
+    cu_gfx_scene_destroy(&gs);
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+}
+
+/* Difference statistics of two RGBA8 frames over the pixels of `mask` (all when NULL), /255 per
+ * RGB channel: mean, 99th percentile, largest. */
+typedef struct diff_stats { double mean; int p99, max; long px; } diff_stats;
+static diff_stats frame_diff(const uint8_t *a, const uint8_t *b, const uint8_t *mask, size_t npx) {
+    long hist[256] = {0}, n = 0;
+    double sum = 0;
+    diff_stats o = {0};
+    for (size_t i = 0; i < npx; i++) {
+        if (mask && !mask[i]) continue;
+        o.px++;
+        for (int c = 0; c < 3; c++) {
+            int d = abs(a[4 * i + c] - b[4 * i + c]);
+            hist[d]++;
+            sum += d;
+            n++;
+        }
+    }
+    o.mean = n ? sum / n : 0;
+    long acc = 0;
+    for (int d = 0; d < 256; d++) {
+        if (hist[d]) o.max = d;
+        if (acc < 0.99 * n) o.p99 = d;
+        acc += hist[d];
+    }
+    return o;
+}
+
+static bool px_differs(const uint8_t *a, const uint8_t *b, size_t i, int tol) {
+    for (int c = 0; c < 3; c++)
+        if (abs(a[4 * i + c] - b[4 * i + c]) > tol) return true;
+    return false;
+}
+
+/* The far-cloud cache (renderer.h cu_renderer_set_cloud_cache, docs/sky_scale.md §5) against the
+ * direct frame: 48 quads 1.5–14 km out (soft, partial and opaque layers, some with the under view)
+ * over the terrain-only scene at 480×270, from three static cameras (one low in the valley looking
+ * at the rim, so that hills hide parts of the quads), one eye flying at 0.15 m per frame (9 m/s at 60 Hz) for 24
+ * frames, and one turning. Every frame is compared with the same frame drawn with the shortcuts
+ * off (the exact path, which never caches and equals the direct path: cloud_shortcuts_leave_pixels_unchanged).
+ * Cloud pixels: where either frame differs from the cloudless one. Bounds, static: mean 0.25/255,
+ * 99th percentile 2/255; moving: mean 1/255, 99th percentile 6/255. The hill: pixels of the quads
+ * (seen without terrain) that the direct frame shows as terrain must stay terrain in the cached
+ * frame (at most 0.2 % of them off by more than 2/255, none when static). The cache must have been
+ * used (static: from the second frame on; flying: more frames reuse it than draw it), and a
+ * turning view must never use it and give the exact bytes. */
+TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
+    cu_scene sc;
+    cu_error err = {0};
+    cu_gfx_session s;
+    cu_gfx_scene gs;
+    if (!open_terrain_only(&sc, &s, &gs)) return;
+    cu_renderer_set_cloud_cache(NULL);
+    enum { NT = 6, NQ = 48 };
+    cu_texture tex[NT] = {soft_disc(256), soft_disc(64), partial_layer(256, 256, 0.5, 0.6, 0.4, 0.3, 0.9f),
+                          partial_layer(200, 120, 0.5, 0.5, 0.5, 0.5, 1.0f), uniform_layer(16, 16, 0.7f, 0.7f, 0.7f, 0.8f),
+                          partial_layer(128, 128, 0.4, 0.5, 0.35, 0.45, 0.6f)};
+    upload_all();
+    const int W = 480, H = 270;
+    size_t npx = (size_t)W * H;
+    cu_target t = cu_gfx_target_make(W, H);
+    uint8_t *cached = malloc(npx * 4), *exact = malloc(npx * 4), *empty = malloc(npx * 4);
+    uint8_t *sky_q = malloc(npx * 4), *sky_e = malloc(npx * 4), *mask = malloc(npx);
+    double vy = cu_heightfield_height(&gs.hf, 0, 0) + 40;
+    /* the quads: ahead of the valley camera (looking along +x) and around */
+    cu_cloud_quad q[NQ];
+    memset(q, 0, sizeof q);
+    cu_rng rng = cu_rng_seed(20261224, 21);
+    for (int i = 0; i < NQ; i++) {
+        double d = 1500 * pow(14000.0 / 1500, cu_rng_f64(&rng)), a = (cu_rng_f64(&rng) - 0.5) * 1.4;
+        q[i].center[0] = (float)(d * cos(a));
+        q[i].center[2] = (float)(d * sin(a));
+        q[i].center[1] = (float)(vy + 100 + 700 * cu_rng_f64(&rng));
+        q[i].half_size[0] = (float)(300 + 700 * cu_rng_f64(&rng));
+        q[i].half_size[1] = (float)(q[i].half_size[0] * (0.5 + 0.5 * cu_rng_f64(&rng)));
+        q[i].yaw = (float)atan2(-q[i].center[2], -q[i].center[0]);
+        double w[4], sum = 0;
+        for (int k = 0; k < 4; k++) {
+            q[i].layers[k] = tex[cu_rng_u32(&rng) % NT];
+            w[k] = cu_rng_f64(&rng);
+        }
+        if (cu_rng_f64(&rng) < 0.7) w[3] = 0;
+        for (int k = 0; k < 4; k++) sum += w[k];
+        for (int k = 0; k < 4; k++) q[i].weights[k] = (float)(w[k] / sum);
+        q[i].under_rotation = (float)(6.28 * cu_rng_f64(&rng));
+    }
+    /* cameras: 0 low in the valley toward the rim, 1 higher across the field, 2 looking up; 3 flying
+     * (0.15 m per frame along x), 4 turning 0.5° per frame */
+    const double eyes[5][3] = {{0, vy, 0}, {-2500, vy + 900, 1200}, {800, vy + 200, -600}, {0, vy + 30, 300}, {0, vy + 60, -200}};
+    const double dirs[5][3] = {{1000, 15, 0}, {1000, -40, -150}, {1000, 350, 120}, {1000, 25, 20}, {1000, 30, 0}};
+    const int nframes[5] = {4, 4, 4, 24, 12};
+    diff_stats worst[2];
+    memset(worst, 0, sizeof worst);
+    long occluded = 0, leaks[2] = {0, 0};
+    int used[5] = {0}, builds[5] = {0}, turning_differ = 0;
+    for (int cam = 0; cam < 5; cam++) {
+        for (int fr = 0; fr < nframes[cam]; fr++) {
+            cu_view_desc v = {.fov = 60};
+            double yaw = cam == 4 ? fr * 0.5 * 3.14159265358979 / 180 : 0;
+            for (int k = 0; k < 3; k++) v.eye[k] = eyes[cam][k];
+            if (cam == 3) v.eye[0] += 0.15 * fr;
+            v.look[0] = v.eye[0] + cos(yaw) * dirs[cam][0] - sin(yaw) * dirs[cam][2];
+            v.look[1] = v.eye[1] + dirs[cam][1];
+            v.look[2] = v.eye[2] + sin(yaw) * dirs[cam][0] + cos(yaw) * dirs[cam][2];
+            cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
+            f.clouds = q;
+            f.cloud_count = NQ;
+            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, cached, &err) == 0);
+            cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
+            used[cam] += cs.cached > 0;
+            builds[cam] += cs.cache_builds;
+            if (cam < 3 && fr >= 1) CHECK_MSG(cs.cached > 0, "camera %d frame %d: the cache was not used", cam, fr);
+            cu_renderer_set_shortcuts(false);
+            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, exact, &err) == 0);
+            f.cloud_count = 0;
+            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, empty, &err) == 0);
+            if (cam == 0 || cam == 3) { /* the quads without the terrain */
+                f.no_terrain = true;
+                CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, sky_e, &err) == 0);
+                f.cloud_count = NQ;
+                CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, sky_q, &err) == 0);
+            }
+            cu_renderer_set_shortcuts(true);
+            if (cam == 4) {
+                CHECK_MSG(cs.cached == 0, "turning frame %d used the cache", fr);
+                turning_differ += memcmp(cached, exact, npx * 4) != 0;
+                continue;
+            }
+            for (size_t i = 0; i < npx; i++) mask[i] = px_differs(exact, empty, i, 0) || px_differs(cached, empty, i, 0);
+            diff_stats d = frame_diff(cached, exact, mask, npx);
+            int mv = cam == 3;
+            if (d.mean > worst[mv].mean) worst[mv].mean = d.mean;
+            if (d.p99 > worst[mv].p99) worst[mv].p99 = d.p99;
+            if (d.max > worst[mv].max) worst[mv].max = d.max;
+            worst[mv].px += d.px;
+            if (cam == 0 || cam == 3)
+                for (size_t i = 0; i < npx; i++) {
+                    if (!px_differs(sky_q, sky_e, i, 8) || px_differs(exact, empty, i, 0)) continue;
+                    occluded += mv == 0;
+                    leaks[mv] += px_differs(cached, empty, i, 2);
+                }
+            if (fr == nframes[cam] - 1) { /* to look at: the last cached frame of each camera */
+                char path[64];
+                snprintf(path, sizeof path, "far_cloud_cache_%d.png", cam);
+                cu_png_write_rgba8(path, W, H, 4, cached, &err);
+            }
+        }
+    }
+    printf("far-cloud cache vs direct (%s): static cloud pixels %ld: mean %.3f/255, p99 %d/255, max %d/255; flying "
+           "%ld: mean %.3f/255, p99 %d/255, max %d/255; %d of %d flying frames used it, %d drew it; hidden by the hill "
+           "%ld px, leaking static %ld, flying %ld\n",
+           cu_gfx_query_renderer(), worst[0].px, worst[0].mean, worst[0].p99, worst[0].max, worst[1].px, worst[1].mean,
+           worst[1].p99, worst[1].max, used[3], nframes[3], builds[3], occluded, leaks[0], leaks[1]);
+    CHECK_MSG(worst[0].mean <= 0.25 && worst[0].p99 <= 2, "static: mean %.3f, p99 %d", worst[0].mean, worst[0].p99);
+    CHECK_MSG(worst[1].mean <= 1.0 && worst[1].p99 <= 6, "flying: mean %.3f, p99 %d", worst[1].mean, worst[1].p99);
+    CHECK_MSG(worst[0].px > 20000, "only %ld cloud pixels", worst[0].px);
+    CHECK_MSG(occluded > 1000, "the hill hides only %ld quad pixels", occluded);
+    CHECK_MSG(leaks[0] == 0 && leaks[1] <= occluded / 500, "clouds through the hill: static %ld, flying %ld", leaks[0], leaks[1]);
+    CHECK_MSG(used[3] > builds[3] && builds[3] >= 1, "flying: %d frames used the cache, %d drew it", used[3], builds[3]);
+    CHECK_EQ_INT(turning_differ, 0);
+    free(cached); free(exact); free(empty); free(sky_q); free(sky_e); free(mask);
+    for (int k = 0; k < NT; k++) cu_gfx_texture_destroy(tex[k]);
     cu_gfx_target_destroy(t);
     cu_gfx_scene_destroy(&gs);
     cu_gfx_session_end(&s);
