@@ -13,6 +13,9 @@
 
 #define TAG "GFX"
 
+/* a camera: position, axes, half field (tangent), aspect, planes */
+typedef struct view_basis { cu_v3 eye, right, up, fwd; double tan_half, aspect, near_p, far_p; } view_basis;
+
 typedef struct renderer_state {
     bool live;
     cu_shader sky, terrain, cloud, present, sky_lut;
@@ -48,23 +51,26 @@ typedef struct renderer_state {
     size_t flags_cap, box_cap, area_cap;
     cu_renderer_cloud_stats cstats;
     /* the far-cloud cache (draw_clouds) */
-    cu_shader cache_depth_prog, cache_comp;
+    cu_shader cache_terrain, cache_comp;
     cu_cloud_cache_desc cache_desc;
     GLuint cache_fbo, cache_color, cache_depth;
-    int cache_w, cache_h;
-    bool cache_valid, cache_direct, cache_rz;
+    int cache_tw, cache_th;     /* its texture */
+    bool cache_valid, cache_direct, cache_rz, cache_made;
     uint32_t cache_target;
-    float cache_vp[16], cache_irr[3], cache_exposure;
-    double cache_eye[3], cache_plane;
-    int cache_box[4];
-    int cache_n;
+    float cache_irr[3], cache_exposure;
+    int cache_fw, cache_fh;     /* the frame it was made for: size, projection */
+    double cache_frame_tan[4];
+    view_basis cache_b;  /* its camera: the frame's eye and axes, a wider field, near = its plane */
+    double cache_tx, cache_ty;  /* its half field, tangents */
+    double cache_box[4];        /* its content, texture coordinates u0 v0 u1 v1 */
+    int cache_n, cache_uses, cache_fails;
+    long frame_no, cache_next_build;
     struct cache_quad *cache_quads;
     size_t cache_cap;
-    bool prev_ok;              /* the previous frame's view, for "the orientation held" */
+    bool prev_ok;               /* the previous frame's camera: the speed and turn of the last frame */
     uint32_t prev_target;
     int prev_w, prev_h;
-    float prev_vp[16];
-    double prev_eye[3];
+    view_basis prev_b;
 } renderer_state;
 
 static renderer_state r;
@@ -95,9 +101,9 @@ cu_status cu_renderer_setup(cu_error *err) {
     const char *names[10] = {"sky", "terrain", "cloud", "present", "sky_lut", "cloud", "terrain", "cloud",
                              "cloud_cache", "cloud_cache"};
     const char *defines[10] = {NULL, NULL, NULL, NULL, NULL, "CU_UNDER_VIEW", "CU_NO_SHADOW", "CU_FADE",
-                               "CU_CACHE_DEPTH", NULL};
+                               "CU_CACHE_TERRAIN", NULL};
     cu_shader *slots[10] = {&r.sky, &r.terrain, &r.cloud, &r.present, &r.sky_lut, &r.cloud_under, &r.terrain_lit,
-                            &r.cloud_fade, &r.cache_depth_prog, &r.cache_comp};
+                            &r.cloud_fade, &r.cache_terrain, &r.cache_comp};
     for (int i = 0; i < 10; i++) {
         *slots[i] = cu_gfx_shader_load_variant(names[i], defines[i], err);
         if (!slots[i]->id) {
@@ -189,7 +195,7 @@ void cu_renderer_shutdown(void) {
     cu_gfx_shader_destroy(r.cloud_under);
     cu_gfx_shader_destroy(r.cloud_fade);
     cu_gfx_shader_destroy(r.terrain_lit);
-    cu_gfx_shader_destroy(r.cache_depth_prog);
+    cu_gfx_shader_destroy(r.cache_terrain);
     cu_gfx_shader_destroy(r.cache_comp);
     if (r.cache_fbo) {
         glDeleteFramebuffers(1, &r.cache_fbo);
@@ -225,7 +231,6 @@ void cu_renderer_shutdown(void) {
 
 /* ---------------------------------------------------------------- camera */
 
-typedef struct view_basis { cu_v3 eye, right, up, fwd; double tan_half, aspect, near_p, far_p; } view_basis;
 
 static view_basis make_basis(const cu_view_desc *v, int w, int h) {
     double fov = v->fov > 0 ? v->fov : 60.0;
@@ -668,28 +673,39 @@ static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, 
 /* ---------------------------------------------------------------- the far-cloud cache
  *
  * docs/sky_scale.md §5. The farthest quads of the back-to-front order (a prefix of it, so the
- * blending order is the direct path's) are drawn once into a screen-sized premultiplied RGBA16F
- * texture and composited by one pass while the view and those quads stay within the error bound:
- * the same orientation and projection (the view-projection matrix, which holds no translation,
- * the same to 1e-6), and every cached quad's corners moved on screen by at most
- * parallax_px (the eye's translation, the quad's own move, size, yaw, tilt and under-view turn,
- * in metres at the quad's nearest view depth, times the most pixels a metre at that depth spans
- * anywhere on screen; same_orientation allows a thousandth of a pixel more), its layer weights and fades changed by at most weight_tol, its textures
- * and flags the same. Terrain: the cache is drawn against the frame's depth with every terrain
- * pixel nearer than the cache's plane (a view depth in front of every cached quad) moved to the
- * far plane; the composite lies at that plane and is depth-tested, so near terrain hides the
- * cache wherever it is now and far terrain hid the cached quads as in the direct frame. The cache
- * is made only on a frame whose orientation equals the previous frame's (a turning camera takes
- * the direct path, with no cost added), and a moving eye caches only the quads that stay within
- * the bound for reuse_frames frames at its present speed. */
+ * blending order is the direct path's) are drawn once into a premultiplied RGBA16F texture seen
+ * from the frame's eye with a field CACHE_MARGIN wider on each side at the frame's pixel size,
+ * and composited by one pass that looks each pixel's ray up in it (the nearest texel: bilinear
+ * filtering measured worse, blurring the terrain's silhouettes across the cached quads; exactly
+ * the texel centres while the orientation is the cache's). It is reused while
+ * - the frame's field still lies inside the cache's (a turning camera reuses it until it turns
+ *   past the margin), with the same projection, target, exposure and irradiance;
+ * - every cached quad's corners moved on screen by at most parallax_px: the eye's translation,
+ *   the quad's own move, size change, yaw, tilt and under-view turn, in metres at the quad's
+ *   nearest view depth, times the most pixels a metre at unit depth spans anywhere on screen;
+ *   and the terrain kept in the cache (beyond its plane) by at most parallax_px too;
+ * - every cached quad's layer weights and fades changed by at most weight_tol, its textures and
+ *   flags the same.
+ * Terrain: the cache's camera has its near plane at `plane`, 0.8 of the nearest cached quad's view
+ * depth; the terrain's depth is drawn into the cache with it, so the terrain beyond the plane hides
+ * the cached quads as in the direct frame and the nearer terrain is clipped away. The composite
+ * lies at the view depth plane / g, g the least cosine-like factor between the frame's field and
+ * the cache's axis (1 when the orientation is the cache's), so every terrain point the cache left
+ * out lies in front of it and hides it, and it must lie in front of every cached quad (else the
+ * cache is made again). A cache is made only when the camera's speed and turn of the last frame
+ * let it last reuse_frames frames (so every first frame of a view, and every frame of a camera
+ * that jumps or turns fast, is drawn directly, with no cost added), and only for the prefix that
+ * saves pixels by the cost model of cache_prefix; a cache that was not reused once delays the
+ * next by 2, 4, … 64 frames. */
 
 #define CACHE_IDS (2 * CU_CLOUD_LAYERS)
+#define CACHE_MARGIN 0.125 /* the cache's field beyond the frame's on each side, a fraction of its size */
 
 typedef struct cache_quad {
     float inst[INST_FLOATS];
     uint32_t ids[CACHE_IDS];
     unsigned char flags;
-    double zmin; /* nearest view depth of the quad's corners from the cache's eye */
+    double zmin; /* nearest view depth of the quad's corners when cached */
 } cache_quad;
 
 static void quad_ids(const cu_cloud_quad *q, uint32_t ids[CACHE_IDS]) {
@@ -699,17 +715,17 @@ static void quad_ids(const cu_cloud_quad *q, uint32_t ids[CACHE_IDS]) {
     }
 }
 
-/* Nearest view depth (along fwd) of the quad's corners, from the eye of b. */
-static double quad_zmin(const float *o, const view_basis *b) {
+/* Nearest view depth (along fwd, from eye) of the corners of the quad of instance data o. */
+static double quad_zmin(const float *o, cu_v3 eye, cu_v3 fwd) {
     double cy = cos(o[5]), sy = sin(o[5]), ct = cos(o[6]), st = sin(o[6]);
     cu_v3 n = cu_v3_make(ct * cy, -st, ct * sy), up = cu_v3_make(st * cy, ct, st * sy);
     cu_v3 right = cu_v3_cross(up, n);
-    cu_v3 rel = cu_v3_sub(cu_v3_make(o[0], o[1], o[2]), b->eye);
+    cu_v3 rel = cu_v3_sub(cu_v3_make(o[0], o[1], o[2]), eye);
     double z = INFINITY;
     for (int k = 0; k < 4; k++) {
         cu_v3 p = cu_v3_add(rel, cu_v3_add(cu_v3_scale(right, (k & 1 ? 1 : -1) * (double)o[3]),
                                            cu_v3_scale(up, (k & 2 ? 1 : -1) * (double)o[4])));
-        z = fmin(z, cu_v3_dot(p, b->fwd));
+        z = fmin(z, cu_v3_dot(p, fwd));
     }
     return z;
 }
@@ -732,10 +748,11 @@ static double quad_move(const float *a, const float *c, double eye_move) {
     return eye_move + dc + fabs((double)a[3] - c[3]) + fabs((double)a[4] - c[4]) + rad * turn;
 }
 
+static double cache_px(void) { return r.cache_desc.parallax_px > 0 ? r.cache_desc.parallax_px : 0.5; }
+
 static bool cache_quad_matches(const cache_quad *cq, const float *o, const uint32_t ids[CACHE_IDS], int flags,
                                double eye_move, double px_per_rad) {
     const double wt = r.cache_desc.weight_tol > 0 ? r.cache_desc.weight_tol : 1.0 / 128;
-    const double px = r.cache_desc.parallax_px > 0 ? r.cache_desc.parallax_px : 0.5;
     if (memcmp(cq->ids, ids, sizeof cq->ids) != 0) return false;
     if ((cq->flags & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_FADE)) !=
         (flags & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_FADE)))
@@ -744,11 +761,11 @@ static bool cache_quad_matches(const cache_quad *cq, const float *o, const uint3
         if (fabs((double)cq->inst[7 + k] - o[7 + k]) > wt || fabs((double)cq->inst[12 + k] - o[12 + k]) > wt) return false;
     double z = cq->zmin - eye_move;
     if (!(z > 0)) return false;
-    return quad_move(cq->inst, o, eye_move) / z * px_per_rad <= px;
+    return quad_move(cq->inst, o, eye_move) / z * px_per_rad <= cache_px();
 }
 
 static bool cache_targets(int w, int h) {
-    if (r.cache_fbo && r.cache_w == w && r.cache_h == h) return true;
+    if (r.cache_fbo && r.cache_tw == w && r.cache_th == h) return true;
     if (r.cache_fbo) {
         glDeleteFramebuffers(1, &r.cache_fbo);
         GLuint t[2] = {r.cache_color, r.cache_depth};
@@ -763,6 +780,8 @@ static bool cache_targets(int w, int h) {
         else glTexImage2D(GL_TEXTURE_2D, 0, GL_DEPTH_COMPONENT32F, w, h, 0, GL_DEPTH_COMPONENT, GL_FLOAT, NULL);
         glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
         glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
     }
     glBindTexture(GL_TEXTURE_2D, 0);
     r.cache_color = t[0];
@@ -772,8 +791,8 @@ static bool cache_targets(int w, int h) {
     glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, r.cache_color, 0);
     glFramebufferTexture2D(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_TEXTURE_2D, r.cache_depth, 0);
     bool ok = glCheckFramebufferStatus(GL_FRAMEBUFFER) == GL_FRAMEBUFFER_COMPLETE;
-    r.cache_w = w;
-    r.cache_h = h;
+    r.cache_tw = w;
+    r.cache_th = h;
     if (!ok) {
         CU_WARN(TAG, "far-cloud cache framebuffer %dx%d incomplete: clouds drawn directly", w, h);
         glDeleteFramebuffers(1, &r.cache_fbo);
@@ -791,14 +810,78 @@ static double ndc_of_depth(const view_basis *b, bool rz, double z) {
     return (-p10 * z + p14) / z;
 }
 
-/* Composite the cache at view depth `plane`, depth-tested against the frame (scissored to the
- * cached quads' screen box). */
-static void cache_composite(const view_basis *b, bool rz, double plane) {
+/* The homogeneous map (row-major 3×3) from a window position (x, y, 1) of the frame of basis b,
+ * w×h pixels, to (u·s, v·s, s), u, v the cache's texture coordinates: the pixel's ray
+ * fwd + x'·tx·right + y'·ty·up (x', y' in −1…1) projected by the cache's camera. */
+static void cache_reproj(const view_basis *b, int w, int h, double M[9]) {
+    double tx = b->tan_half * b->aspect, ty = b->tan_half;
+    cu_v3 a[3] = {cu_v3_scale(b->right, 2 * tx / w), cu_v3_scale(b->up, 2 * ty / h),
+                  cu_v3_sub(cu_v3_sub(b->fwd, cu_v3_scale(b->right, tx)), cu_v3_scale(b->up, ty))};
+    cu_v3 rows[3] = {cu_v3_add(cu_v3_scale(r.cache_b.right, 0.5 / r.cache_tx), cu_v3_scale(r.cache_b.fwd, 0.5)),
+                     cu_v3_add(cu_v3_scale(r.cache_b.up, 0.5 / r.cache_ty), cu_v3_scale(r.cache_b.fwd, 0.5)),
+                     r.cache_b.fwd};
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) M[3 * i + j] = cu_v3_dot(rows[i], a[j]);
+}
+
+/* Whether the frame's field lies inside the cache's (a texel and a half from its border), and the
+ * least dot product g of the frame's corner rays (fwd + x·tx·right + y·ty·up, |x|, |y| = 1)
+ * with the cache's axis. */
+static bool cache_covers(const view_basis *b, int w, int h, const double M[9], double *g) {
+    double tx = b->tan_half * b->aspect, ty = b->tan_half;
+    double eu = 1.5 / r.cache_tw, ev = 1.5 / r.cache_th;
+    *g = INFINITY;
+    for (int k = 0; k < 4; k++) {
+        double X = (k & 1) ? w : 0, Y = (k & 2) ? h : 0;
+        double s = M[6] * X + M[7] * Y + M[8];
+        if (!(s > 0)) return false;
+        double u = (M[0] * X + M[1] * Y + M[2]) / s, v = (M[3] * X + M[4] * Y + M[5]) / s;
+        if (!(u >= eu && u <= 1 - eu && v >= ev && v <= 1 - ev)) return false;
+        cu_v3 d = cu_v3_add(b->fwd, cu_v3_add(cu_v3_scale(b->right, (k & 1 ? 1 : -1) * tx),
+                                              cu_v3_scale(b->up, (k & 2 ? 1 : -1) * ty)));
+        *g = fmin(*g, cu_v3_dot(d, r.cache_b.fwd));
+    }
+    return *g > 0;
+}
+
+/* Composite the cache at view depth `plane` of the frame, depth-tested against it, scissored to
+ * where the cache's content box lands in the frame. */
+static void cache_composite(const view_basis *b, int w, int h, bool rz, double plane, const double M[9]) {
+    /* the content box's corners mapped back into the frame (the inverse of M) */
+    double inv[9], det = M[0] * (M[4] * M[8] - M[5] * M[7]) - M[1] * (M[3] * M[8] - M[5] * M[6]) +
+                         M[2] * (M[3] * M[7] - M[4] * M[6]);
+    int box[4] = {0, 0, w, h};
+    if (fabs(det) > 0) {
+        inv[0] = (M[4] * M[8] - M[5] * M[7]) / det; inv[1] = (M[2] * M[7] - M[1] * M[8]) / det;
+        inv[2] = (M[1] * M[5] - M[2] * M[4]) / det; inv[3] = (M[5] * M[6] - M[3] * M[8]) / det;
+        inv[4] = (M[0] * M[8] - M[2] * M[6]) / det; inv[5] = (M[2] * M[3] - M[0] * M[5]) / det;
+        inv[6] = (M[3] * M[7] - M[4] * M[6]) / det; inv[7] = (M[1] * M[6] - M[0] * M[7]) / det;
+        inv[8] = (M[0] * M[4] - M[1] * M[3]) / det;
+        double x0 = 1e30, y0 = 1e30, x1 = -1e30, y1 = -1e30;
+        bool ok = true;
+        for (int k = 0; k < 4 && ok; k++) {
+            double u = r.cache_box[k & 1 ? 2 : 0], v = r.cache_box[k & 2 ? 3 : 1];
+            double s = inv[6] * u + inv[7] * v + inv[8];
+            ok = s > 0;
+            double X = (inv[0] * u + inv[1] * v + inv[2]) / s, Y = (inv[3] * u + inv[4] * v + inv[5]) / s;
+            x0 = fmin(x0, X); x1 = fmax(x1, X); y0 = fmin(y0, Y); y1 = fmax(y1, Y);
+        }
+        if (ok) {
+            double bx0 = fmax(floor(x0) - 2, 0), by0 = fmax(floor(y0) - 2, 0);
+            double bx1 = fmin(ceil(x1) + 2, w), by1 = fmin(ceil(y1) + 2, h);
+            if (bx1 <= bx0 || by1 <= by0) return;
+            box[0] = (int)bx0; box[1] = (int)by0; box[2] = (int)(bx1 - bx0); box[3] = (int)(by1 - by0);
+        }
+    }
     glEnable(GL_SCISSOR_TEST);
-    glScissor(r.cache_box[0], r.cache_box[1], r.cache_box[2], r.cache_box[3]);
+    glScissor(box[0], box[1], box[2], box[3]);
     GLuint p = cu_gl_program(r.cache_comp);
     glUseProgram(p);
     glUniform1f(glGetUniformLocation(p, "u_ndc_z"), (float)ndc_of_depth(b, rz, plane));
+    float m3[9]; /* column-major */
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) m3[3 * j + i] = (float)M[3 * i + j];
+    glUniformMatrix3fv(glGetUniformLocation(p, "u_reproj"), 1, GL_FALSE, m3);
     glActiveTexture(GL_TEXTURE0);
     glBindTexture(GL_TEXTURE_2D, r.cache_color);
     glUniform1i(glGetUniformLocation(p, "u_cache"), 0);
@@ -810,60 +893,140 @@ static void cache_composite(const view_basis *b, bool rz, double plane) {
 }
 
 /* Which of the sorted quads the cache takes (the farthest m), or 0. A cross-fading quad ends the
- * candidates (its fade changes every frame), as does one reaching nearer than 4× the near plane.
- * A moving eye (speed: metres since the last frame) keeps a cache of quads nearer than z for about
- * K = z·parallax_px / (speed · pixels_per_radian) frames, so m is chosen by the pixels shaded per
- * frame: the direct quads' boxes every frame, plus the cached ones' and a pass over the screen
- * (the cache's depth) once per K frames, plus the composite's box; m = 0 when that spares less
- * than a tenth, or K < reuse_frames (a cache that would be drawn again too soon). */
-static int cache_prefix(int n, const view_basis *b, int vp_w, int vp_h, double eye_speed) {
+ * candidates (its fade changes every frame), as does one reaching nearer than 5× the near plane.
+ * With the eye's speed (metres) and turn (radians) of the last frame, a cache of quads as near as
+ * z lasts about K = min(0.8·z·parallax_px / (speed·pixels_per_radian), margin / turn) frames, so m
+ * is chosen by the pixels shaded per frame: the direct quads' boxes every frame, plus once per K
+ * frames the cached ones' (times the cache's larger field) and a terrain depth pass, plus the
+ * composite; m = 0 when that spares less than a tenth, or K < reuse_frames. */
+static int cache_prefix(int n, const view_basis *b, int vp_w, int vp_h, double eye_speed, double turn) {
     int frames = r.cache_desc.reuse_frames > 0 ? r.cache_desc.reuse_frames : 8;
-    double px = r.cache_desc.parallax_px > 0 ? r.cache_desc.parallax_px : 0.5;
-    double ppr = pixels_per_radian(b, vp_h), screen = (double)vp_w * vp_h, total = 0;
+    double px = cache_px(), ppr = pixels_per_radian(b, vp_h), screen = (double)vp_w * vp_h, total = 0;
+    double grow = (1 + 2 * CACHE_MARGIN) * (1 + 2 * CACHE_MARGIN);
+    double k_turn = turn > 0 ? CACHE_MARGIN * 2 * b->tan_half / turn : INFINITY;
+    if (k_turn < frames) return 0;
     for (int j = 0; j < n; j++) total += r.quad_area[j];
     double best = total, zmin = INFINITY, before = 0;
     int best_m = 0;
     for (int m = 1; m <= n; m++) {
         const float *o = r.inst + (size_t)(m - 1) * INST_FLOATS;
         if (r.quad_flags[m - 1] & QUAD_FADE) break;
-        zmin = fmin(zmin, quad_zmin(o, b));
-        if (!(zmin > 4 * b->near_p)) break;
+        zmin = fmin(zmin, quad_zmin(o, b->eye, b->fwd));
+        if (!(zmin > 5 * b->near_p)) break;
         before += r.quad_area[m - 1];
-        double k = eye_speed > 0 ? zmin * px / (eye_speed * ppr) : INFINITY;
+        double k = eye_speed > 0 ? 0.8 * zmin * px / (eye_speed * ppr) : INFINITY;
+        k = fmin(k, k_turn);
         if (k < frames) continue;
-        double cost = (total - before) + (before + 0.25 * screen) / k + 0.25 * fmin(before, screen);
+        double cost = (total - before) + (before * grow + 0.25 * screen * grow) / k + 0.25 * fmin(before, screen);
         if (cost < best) { best = cost; best_m = m; }
     }
     return best < 0.9 * total ? best_m : 0;
 }
 
-/* Whether two view-projection matrices (no translation in them) are the same orientation and
- * projection: every element within 1e-6 of the largest (a turn of about 1e-6 rad, a thousandth of
- * a pixel; the same camera recomputed from a moved eye rounds differently in the last bits). */
-static bool same_orientation(const float *a, const float *b) {
-    float m = 0, d = 0;
-    for (int i = 0; i < 16; i++) {
-        m = fmaxf(m, fabsf(a[i]));
-        d = fmaxf(d, fabsf(a[i] - b[i]));
+/* Draw the cache anew: its camera, the terrain's depth, the first m sorted quads. */
+static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int h, bool rz, int m, cu_v3 irr,
+                        float exposure) {
+    double zmin = INFINITY;
+    for (int j = 0; j < m; j++) zmin = fmin(zmin, quad_zmin(r.inst + (size_t)j * INST_FLOATS, b->eye, b->fwd));
+    int mx = (int)ceil(CACHE_MARGIN * w), my = (int)ceil(CACHE_MARGIN * h), tw = w + 2 * mx, th = h + 2 * my;
+    if (!cu_grow((void **)&r.cache_quads, &r.cache_cap, (size_t)m, sizeof *r.cache_quads, 64, 0) ||
+        !cache_targets(tw, th))
+        return false;
+    view_basis bc = *b;
+    r.cache_tx = b->tan_half * b->aspect * tw / w;
+    r.cache_ty = b->tan_half * th / h;
+    bc.tan_half = r.cache_ty;
+    bc.aspect = r.cache_tx / r.cache_ty;
+    bc.near_p = 0.8 * zmin;
+    r.cache_b = bc;
+    float vpc[16];
+    basis_view_proj(&bc, rz, vpc);
+    glBindFramebuffer(GL_FRAMEBUFFER, r.cache_fbo);
+    glViewport(0, 0, tw, th);
+    glClearColor(0, 0, 0, 0);
+    glClearDepth(rz ? 0.0 : 1.0);
+    glDepthMask(GL_TRUE);
+    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+    cu_gl_mesh_info mi;
+    if (!f->no_terrain && cu_gl_mesh(f->terrain, &mi)) { /* the terrain's depth, beyond the near plane */
+        GLuint p = cu_gl_program(r.cache_terrain);
+        glUseProgram(p);
+        glUniformMatrix4fv(glGetUniformLocation(p, "u_view_proj"), 1, GL_FALSE, vpc);
+        set3(p, "u_eye", b->eye.x, b->eye.y, b->eye.z);
+        glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
+        glDisable(GL_BLEND);
+        glBindVertexArray(mi.vao);
+        if (mi.chunks) {
+            int chunks = r.chunks_drawn, lit = r.lit_chunks;
+            long tris = r.tris_drawn;
+            shadow_lookup all = {.all_lit = true};
+            const GLuint progs[2] = {p, p};
+            draw_chunks(&mi, &bc, vpc, progs, &all);
+            r.chunks_drawn = chunks; r.lit_chunks = lit; r.tris_drawn = tris;
+        } else {
+            glDrawElements(GL_TRIANGLES, mi.index_count, GL_UNSIGNED_INT, NULL);
+        }
+        cu_gl_count_draw(1);
+        glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+        glBindVertexArray(r.quad_vao);
+        glBindBuffer(GL_ARRAY_BUFFER, r.inst_vbo);
     }
-    return d <= 1e-6f * m;
+    glDepthMask(GL_FALSE);
+    glEnable(GL_BLEND);
+    /* the quads, scissored to their content in the cache's pixels; the content box, uv */
+    double box[4] = {1, 1, 0, 0};
+    for (int j = 0; j < m; j++) {
+        cache_quad *cq = &r.cache_quads[j];
+        const cu_cloud_quad *q = &f->clouds[r.order[j].i];
+        const float *o = r.inst + (size_t)j * INST_FLOATS;
+        memcpy(cq->inst, o, sizeof cq->inst);
+        quad_ids(q, cq->ids);
+        cq->flags = r.quad_flags[j];
+        cq->zmin = quad_zmin(o, b->eye, b->fwd);
+        r.quad_flags[j] &= (unsigned char)~QUAD_SCISSOR;
+        if (cq->flags & QUAD_EMPTY) continue;
+        float rect[4] = {-1, -1, 1, 1};
+        if (!(cq->flags & (QUAD_UNDER | QUAD_FADE))) plan_quad(q, o + 7, &bc, th, rect);
+        int full[4], *bx = r.quad_box[j];
+        static const float whole[4] = {-1, -1, 1, 1};
+        if (!screen_box(q, rect, &bc, vpc, tw, th, bx)) { bx[0] = bx[1] = 0; bx[2] = tw; bx[3] = th; }
+        else if (screen_box(q, whole, &bc, vpc, tw, th, full) && (double)bx[2] * bx[3] < 0.9 * (double)full[2] * full[3])
+            r.quad_flags[j] |= QUAD_SCISSOR;
+        if (bx[2] <= 0 || bx[3] <= 0) { r.quad_flags[j] |= QUAD_EMPTY; continue; }
+        box[0] = fmin(box[0], (double)bx[0] / tw);
+        box[1] = fmin(box[1], (double)bx[1] / th);
+        box[2] = fmax(box[2], (double)(bx[0] + bx[2]) / tw);
+        box[3] = fmax(box[3], (double)(bx[1] + bx[3]) / th);
+    }
+    memcpy(r.cache_box, box, sizeof box);
+    cloud_progs cpc = setup_cloud_programs(&bc, vpc, irr, exposure);
+    draw_quads(f, &cpc, 0, m);
+    r.cache_n = m;
+    r.cache_fw = w;
+    r.cache_fh = h;
+    r.cache_frame_tan[0] = b->tan_half; r.cache_frame_tan[1] = b->aspect;
+    r.cache_frame_tan[2] = b->near_p; r.cache_frame_tan[3] = b->far_p;
+    return true;
+}
+
+static double angle_between(cu_v3 a, cu_v3 b) {
+    double c = cu_v3_dot(a, b) / (cu_v3_len(a) * cu_v3_len(b));
+    return acos(c > 1 ? 1 : c < -1 ? -1 : c);
 }
 
 static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float *vp, int vp_w, int vp_h, cu_v3 irr,
-                        float exposure, const cu_gl_target_info *t, GLuint fbo, bool rz, bool direct, uint32_t target_id) {
+                        float exposure, GLuint fbo, bool rz, bool direct, uint32_t target_id) {
     int n = f->cloud_count;
     memset(&r.cstats, 0, sizeof r.cstats);
-    bool same_view = r.prev_ok && r.prev_target == target_id && r.prev_w == vp_w && r.prev_h == vp_h &&
-                     same_orientation(r.prev_vp, vp);
-    double eye_speed = sqrt((b->eye.x - r.prev_eye[0]) * (b->eye.x - r.prev_eye[0]) +
-                            (b->eye.y - r.prev_eye[1]) * (b->eye.y - r.prev_eye[1]) +
-                            (b->eye.z - r.prev_eye[2]) * (b->eye.z - r.prev_eye[2]));
+    r.frame_no++;
+    bool follows = r.prev_ok && r.prev_target == target_id && r.prev_w == vp_w && r.prev_h == vp_h;
+    double eye_speed = cu_v3_len(cu_v3_sub(b->eye, r.prev_b.eye));
+    double turn = follows ? angle_between(b->fwd, r.prev_b.fwd) + angle_between(b->up, r.prev_b.up) : INFINITY;
     r.prev_ok = true;
     r.prev_target = target_id;
     r.prev_w = vp_w;
     r.prev_h = vp_h;
-    memcpy(r.prev_vp, vp, sizeof r.prev_vp);
-    r.prev_eye[0] = b->eye.x; r.prev_eye[1] = b->eye.y; r.prev_eye[2] = b->eye.z;
+    r.prev_b = *b;
     if (n <= 0 || !f->clouds) return;
     if (!cu_grow((void **)&r.order, &r.order_cap, (size_t)n, sizeof *r.order, 64, 0) ||
         !cu_grow((void **)&r.inst, &r.inst_host_cap, (size_t)n * INST_FLOATS, sizeof(float), 64, 0) ||
@@ -924,33 +1087,38 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     /* the far-cloud cache: reuse it, make it, or draw every quad directly */
     int cached = 0;
     bool use = false, build = false;
+    double M[9], plane = 0;
     float irr_f[3] = {(float)irr.x, (float)irr.y, (float)irr.z};
     if (!r.exact_only && !r.cache_desc.off) {
-        bool key = r.cache_valid && r.cache_target == target_id && r.cache_direct == direct &&
-                   r.cache_rz == rz && r.cache_exposure == exposure && !memcmp(r.cache_irr, irr_f, sizeof irr_f) &&
-                   same_orientation(r.cache_vp, vp) && r.cache_w == vp_w && r.cache_h == vp_h && r.cache_n <= n;
-        double ppr = pixels_per_radian(b, vp_h);
-        double em = sqrt((b->eye.x - r.cache_eye[0]) * (b->eye.x - r.cache_eye[0]) +
-                         (b->eye.y - r.cache_eye[1]) * (b->eye.y - r.cache_eye[1]) +
-                         (b->eye.z - r.cache_eye[2]) * (b->eye.z - r.cache_eye[2]));
+        const double frame_tan[4] = {b->tan_half, b->aspect, b->near_p, b->far_p};
+        bool key = r.cache_valid && r.cache_target == target_id && r.cache_direct == direct && r.cache_rz == rz &&
+                   r.cache_exposure == exposure && !memcmp(r.cache_irr, irr_f, sizeof irr_f) && r.cache_fw == vp_w &&
+                   r.cache_fh == vp_h && !memcmp(r.cache_frame_tan, frame_tan, sizeof frame_tan) && r.cache_n <= n;
+        double ppr = pixels_per_radian(b, vp_h), em = cu_v3_len(cu_v3_sub(b->eye, r.cache_b.eye)), g = 0;
+        if (key) {
+            cache_reproj(b, vp_w, vp_h, M);
+            key = cache_covers(b, vp_w, vp_h, M, &g) && em * ppr / r.cache_b.near_p <= cache_px();
+        }
+        double zcur = INFINITY;
         for (int j = 0; key && j < r.cache_n; j++) {
             uint32_t ids[CACHE_IDS];
+            const float *o = r.inst + (size_t)j * INST_FLOATS;
             quad_ids(&f->clouds[r.order[j].i], ids);
-            key = cache_quad_matches(&r.cache_quads[j], r.inst + (size_t)j * INST_FLOATS, ids, r.quad_flags[j], em, ppr);
+            key = cache_quad_matches(&r.cache_quads[j], o, ids, r.quad_flags[j], em, ppr);
+            zcur = fmin(zcur, quad_zmin(o, b->eye, b->fwd));
         }
-        if (key && r.cache_plane - em > 2 * b->near_p) {
+        if (key) { /* the composite's plane: behind every terrain point the cache left out, before every cached quad */
+            plane = r.cache_b.near_p / g;
+            key = plane <= 0.999 * zcur && plane > 2 * b->near_p;
+        }
+        if (key) {
             use = true;
             cached = r.cache_n;
-        } else if (same_view) {
-            r.cache_valid = false;
-            cached = cache_prefix(n, b, vp_w, vp_h, eye_speed);
-            if (cached > 0 && cache_targets(vp_w, vp_h) &&
-                cu_grow((void **)&r.cache_quads, &r.cache_cap, (size_t)cached, sizeof *r.cache_quads, 64, 0))
-                build = use = true;
-            else
-                cached = 0;
+            r.cache_uses++;
         } else {
             r.cache_valid = false;
+            if (follows && r.frame_no >= r.cache_next_build) cached = cache_prefix(n, b, vp_w, vp_h, eye_speed, turn);
+            if (cached > 0) build = true;
         }
     }
 
@@ -959,83 +1127,36 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     if ((size_t)n > r.inst_cap) r.inst_cap = (size_t)n;
     glBufferData(GL_ARRAY_BUFFER, (GLsizeiptr)(r.inst_cap * INST_FLOATS * sizeof(float)), NULL, GL_STREAM_DRAW);
     glBufferSubData(GL_ARRAY_BUFFER, 0, (GLsizeiptr)((size_t)n * INST_FLOATS * sizeof(float)), r.inst);
-    cloud_progs cp = setup_cloud_programs(b, vp, irr, exposure);
     glEnable(GL_BLEND);
     glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA); /* premultiplied "over" */
     glDepthMask(GL_FALSE);
     if (build) {
-        /* the plane: in front of every cached quad (a thousandth nearer, for rounding) */
-        double plane = INFINITY;
-        int box[4] = {vp_w, vp_h, 0, 0}; /* x0, y0, x1, y1 */
-        for (int j = 0; j < cached; j++) {
-            cache_quad *cq = &r.cache_quads[j];
-            const float *o = r.inst + (size_t)j * INST_FLOATS;
-            memcpy(cq->inst, o, sizeof cq->inst);
-            quad_ids(&f->clouds[r.order[j].i], cq->ids);
-            cq->flags = r.quad_flags[j];
-            cq->zmin = quad_zmin(o, b);
-            plane = fmin(plane, cq->zmin);
-            int qb[4];
-            static const float whole[4] = {-1, -1, 1, 1};
-            if (cq->flags & QUAD_EMPTY) continue;
-            if (!screen_box(&f->clouds[r.order[j].i], whole, b, vp, vp_w, vp_h, qb)) {
-                qb[0] = qb[1] = 0; qb[2] = vp_w; qb[3] = vp_h;
-            }
-            if (qb[2] <= 0 || qb[3] <= 0) continue;
-            box[0] = box[0] < qb[0] ? box[0] : qb[0];
-            box[1] = box[1] < qb[1] ? box[1] : qb[1];
-            box[2] = box[2] > qb[0] + qb[2] ? box[2] : qb[0] + qb[2];
-            box[3] = box[3] > qb[1] + qb[3] ? box[3] : qb[1] + qb[3];
-        }
-        plane *= 0.999;
-        r.cache_plane = plane;
-        r.cache_box[0] = box[0]; r.cache_box[1] = box[1];
-        r.cache_box[2] = box[2] > box[0] ? box[2] - box[0] : 0;
-        r.cache_box[3] = box[3] > box[1] ? box[3] - box[1] : 0;
-        /* the cache's depth: the frame's, terrain nearer than the plane moved to the far plane */
-        glBindFramebuffer(GL_FRAMEBUFFER, r.cache_fbo);
-        glDisable(GL_BLEND);
-        glClearColor(0, 0, 0, 0);
-        glClear(GL_COLOR_BUFFER_BIT);
-        GLuint p = cu_gl_program(r.cache_depth_prog);
-        glUseProgram(p);
-        glUniform1f(glGetUniformLocation(p, "u_ndc_z"), 0.0f);
-        glActiveTexture(GL_TEXTURE0);
-        glBindTexture(GL_TEXTURE_2D, t->depth);
-        glUniform1i(glGetUniformLocation(p, "u_depth"), 0);
-        double pl = ndc_of_depth(b, rz, plane);
-        glUniform1f(glGetUniformLocation(p, "u_plane"), (float)(rz ? pl : 0.5 * pl + 0.5));
-        glUniform1f(glGetUniformLocation(p, "u_far"), rz ? 0.0f : 1.0f);
-        glUniform1i(glGetUniformLocation(p, "u_reversed"), rz ? 1 : 0);
-        glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
-        glDepthMask(GL_TRUE);
-        glDepthFunc(GL_ALWAYS);
-        glBindVertexArray(r.empty_vao);
-        glDrawArrays(GL_TRIANGLES, 0, 3);
-        cu_gl_count_draw(1);
-        glBindVertexArray(r.quad_vao);
-        glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
-        glDepthMask(GL_FALSE);
-        glDepthFunc(rz ? GL_GREATER : GL_LESS);
-        glEnable(GL_BLEND);
-        draw_quads(f, &cp, 0, cached);
+        /* a cache that was never reused delays the next one */
+        r.cache_fails = r.cache_made && r.cache_uses == 0 ? (r.cache_fails < 6 ? r.cache_fails + 1 : 6) : 0;
+        bool ok = cache_build(f, b, vp_w, vp_h, rz, cached, irr, exposure);
         glBindFramebuffer(GL_FRAMEBUFFER, fbo);
-        r.cache_valid = true;
-        r.cache_n = cached;
-        r.cache_target = target_id;
-        r.cache_direct = direct;
-        r.cache_rz = rz;
-        r.cache_exposure = exposure;
-        memcpy(r.cache_irr, irr_f, sizeof irr_f);
-        memcpy(r.cache_vp, vp, sizeof r.cache_vp);
-        r.cache_eye[0] = b->eye.x; r.cache_eye[1] = b->eye.y; r.cache_eye[2] = b->eye.z;
-        r.cstats.cache_builds = 1;
+        glViewport(0, 0, vp_w, vp_h);
+        if (ok) {
+            r.cache_valid = true;
+            r.cache_made = true;
+            r.cache_uses = 0;
+            r.cache_next_build = r.frame_no + (r.cache_fails ? (1L << r.cache_fails) : 0);
+            r.cache_target = target_id;
+            r.cache_direct = direct;
+            r.cache_rz = rz;
+            r.cache_exposure = exposure;
+            memcpy(r.cache_irr, irr_f, sizeof irr_f);
+            r.cstats.cache_builds = 1;
+            cache_reproj(b, vp_w, vp_h, M);
+            plane = r.cache_b.near_p;
+            use = true;
+        } else {
+            cached = 0;
+        }
     }
+    cloud_progs cp = setup_cloud_programs(b, vp, irr, exposure);
     if (use) {
-        double em = sqrt((b->eye.x - r.cache_eye[0]) * (b->eye.x - r.cache_eye[0]) +
-                         (b->eye.y - r.cache_eye[1]) * (b->eye.y - r.cache_eye[1]) +
-                         (b->eye.z - r.cache_eye[2]) * (b->eye.z - r.cache_eye[2]));
-        if (r.cache_box[2] > 0 && r.cache_box[3] > 0) cache_composite(b, rz, r.cache_plane - em);
+        cache_composite(b, vp_w, vp_h, rz, plane, M);
         r.cstats.cached = cached;
     }
     draw_quads(f, &cp, cached, n);
@@ -1194,7 +1315,7 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
         glDepthFunc(rz ? GL_GREATER : GL_LESS);
     }
 
-    draw_clouds(f, &b, vp, w, h, irr, shade_exposure, &t, direct ? t.ldr_fbo : t.hdr_fbo, rz, direct, target.id); /* 3. clouds */
+    draw_clouds(f, &b, vp, w, h, irr, shade_exposure, direct ? t.ldr_fbo : t.hdr_fbo, rz, direct, target.id); /* 3. clouds */
 
     glDisable(GL_DEPTH_TEST);
     glDisable(GL_FRAMEBUFFER_SRGB);

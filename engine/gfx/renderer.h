@@ -18,6 +18,8 @@
  *              same four layer textures go in one draw) with premultiplied "over"
  *              (glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA)); the fragment shader forms the convex
  *              combination Σ w_k·layer_k of the premultiplied layers. Depth-tested, not written.
+ *              While the view holds, the farthest of them come from the far-cloud cache instead
+ *              (cu_renderer_set_cloud_cache below): one composite pass, then the rest directly;
  *   4. present (HDR frames) clamp, un-premultiply, sRGB-encode (the formula of core/image.h) into
  *              the target's 8-bit copy. For a window the 8-bit copy is then blitted into the
  *              default framebuffer.

@@ -856,14 +856,17 @@ static bool px_differs(const uint8_t *a, const uint8_t *b, size_t i, int tol) {
  * direct frame: 48 quads 1.5–14 km out (soft, partial and opaque layers, some with the under view)
  * over the terrain-only scene at 480×270, from three static cameras (one low in the valley looking
  * at the rim, so that hills hide parts of the quads), one eye flying at 0.15 m per frame (9 m/s at 60 Hz) for 24
- * frames, and one turning. Every frame is compared with the same frame drawn with the shortcuts
+ * frames, one turning 0.5° per frame (30°/s) for 24, and one jumping 17° per frame. Every frame is compared with the same frame drawn with the shortcuts
  * off (the exact path, which never caches and equals the direct path: cloud_shortcuts_leave_pixels_unchanged).
  * Cloud pixels: where either frame differs from the cloudless one. Bounds, static: mean 0.25/255,
- * 99th percentile 2/255; moving: mean 1/255, 99th percentile 6/255. The hill: pixels of the quads
+ * 99th percentile 2/255; flying: mean 1/255, 99th percentile 6/255; turning (the cached quads were
+ * drawn at other places of the screen, so other mip levels and the nearest texel of a rotated
+ * grid): mean 1.5/255, 99th percentile 6/255, the bounds docs/sky_scale.md §1 set for the compact
+ * layers. The hill: pixels of the quads
  * (seen without terrain) that the direct frame shows as terrain must stay terrain in the cached
- * frame (at most 0.2 % of them off by more than 2/255, none when static). The cache must have been
- * used (static: from the second frame on; flying: more frames reuse it than draw it), and a
- * turning view must never use it and give the exact bytes. */
+ * frame (at most 0.2 % of them off by more than 2/255 when flying, 1 % when turning, none when static). The cache must have been
+ * used (static: from the second frame on; flying and turning: more frames reuse it than draw it),
+ * and a jumping view must never use it and give the exact bytes. */
 TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
     cu_scene sc;
     cu_error err = {0};
@@ -873,7 +876,7 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
     cu_renderer_set_cloud_cache(NULL);
     enum { NT = 6, NQ = 48 };
     cu_texture tex[NT] = {soft_disc(256), soft_disc(64), partial_layer(256, 256, 0.5, 0.6, 0.4, 0.3, 0.9f),
-                          partial_layer(200, 120, 0.5, 0.5, 0.5, 0.5, 1.0f), uniform_layer(16, 16, 0.7f, 0.7f, 0.7f, 0.8f),
+                          partial_layer(200, 120, 0.5, 0.5, 0.5, 0.5, 1.0f), partial_layer(64, 64, 0.5, 0.5, 0.5, 0.5, 0.8f),
                           partial_layer(128, 128, 0.4, 0.5, 0.35, 0.45, 0.6f)};
     upload_all();
     const int W = 480, H = 270;
@@ -905,18 +908,20 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
         q[i].under_rotation = (float)(6.28 * cu_rng_f64(&rng));
     }
     /* cameras: 0 low in the valley toward the rim, 1 higher across the field, 2 looking up; 3 flying
-     * (0.15 m per frame along x), 4 turning 0.5° per frame */
-    const double eyes[5][3] = {{0, vy, 0}, {-2500, vy + 900, 1200}, {800, vy + 200, -600}, {0, vy + 30, 300}, {0, vy + 60, -200}};
-    const double dirs[5][3] = {{1000, 15, 0}, {1000, -40, -150}, {1000, 350, 120}, {1000, 25, 20}, {1000, 30, 0}};
-    const int nframes[5] = {4, 4, 4, 24, 12};
-    diff_stats worst[2];
+     * (0.15 m per frame along x), 4 turning 0.5° per frame, 5 jumping 0.3 rad per frame */
+    const double eyes[6][3] = {{0, vy, 0}, {-2500, vy + 900, 1200}, {800, vy + 200, -600}, {0, vy + 30, 300},
+                               {0, vy + 60, -200}, {-500, vy + 100, 0}};
+    const double dirs[6][3] = {{1000, 15, 0}, {1000, -40, -150}, {1000, 350, 120}, {1000, 25, 20}, {1000, 30, 0},
+                               {1000, 20, 0}};
+    const int nframes[6] = {4, 4, 4, 24, 24, 6};
+    diff_stats worst[3];
     memset(worst, 0, sizeof worst);
-    long occluded = 0, leaks[2] = {0, 0};
-    int used[5] = {0}, builds[5] = {0}, turning_differ = 0;
-    for (int cam = 0; cam < 5; cam++) {
+    long occluded[3] = {0, 0, 0}, leaks[3] = {0, 0, 0};
+    int used[6] = {0}, builds[6] = {0}, jumping_differ = 0;
+    for (int cam = 0; cam < 6; cam++) {
         for (int fr = 0; fr < nframes[cam]; fr++) {
             cu_view_desc v = {.fov = 60};
-            double yaw = cam == 4 ? fr * 0.5 * 3.14159265358979 / 180 : 0;
+            double yaw = cam == 4 ? fr * 0.5 * 3.14159265358979 / 180 : cam == 5 ? fr * 0.3 : 0;
             for (int k = 0; k < 3; k++) v.eye[k] = eyes[cam][k];
             if (cam == 3) v.eye[0] += 0.15 * fr;
             v.look[0] = v.eye[0] + cos(yaw) * dirs[cam][0] - sin(yaw) * dirs[cam][2];
@@ -934,29 +939,29 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
             CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, exact, &err) == 0);
             f.cloud_count = 0;
             CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, empty, &err) == 0);
-            if (cam == 0 || cam == 3) { /* the quads without the terrain */
+            if (cam == 0 || cam == 3 || cam == 4) { /* the quads without the terrain */
                 f.no_terrain = true;
                 CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, sky_e, &err) == 0);
                 f.cloud_count = NQ;
                 CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, sky_q, &err) == 0);
             }
             cu_renderer_set_shortcuts(true);
-            if (cam == 4) {
-                CHECK_MSG(cs.cached == 0, "turning frame %d used the cache", fr);
-                turning_differ += memcmp(cached, exact, npx * 4) != 0;
+            if (cam == 5) {
+                CHECK_MSG(cs.cached == 0, "jumping frame %d used the cache", fr);
+                jumping_differ += memcmp(cached, exact, npx * 4) != 0;
                 continue;
             }
             for (size_t i = 0; i < npx; i++) mask[i] = px_differs(exact, empty, i, 0) || px_differs(cached, empty, i, 0);
             diff_stats d = frame_diff(cached, exact, mask, npx);
-            int mv = cam == 3;
+            int mv = cam == 3 ? 1 : cam == 4 ? 2 : 0;
             if (d.mean > worst[mv].mean) worst[mv].mean = d.mean;
             if (d.p99 > worst[mv].p99) worst[mv].p99 = d.p99;
             if (d.max > worst[mv].max) worst[mv].max = d.max;
             worst[mv].px += d.px;
-            if (cam == 0 || cam == 3)
+            if (cam == 0 || cam == 3 || cam == 4)
                 for (size_t i = 0; i < npx; i++) {
                     if (!px_differs(sky_q, sky_e, i, 8) || px_differs(exact, empty, i, 0)) continue;
-                    occluded += mv == 0;
+                    occluded[mv]++;
                     leaks[mv] += px_differs(cached, empty, i, 2);
                 }
             if (fr == nframes[cam] - 1) { /* to look at: the last cached frame of each camera */
@@ -967,17 +972,23 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
         }
     }
     printf("far-cloud cache vs direct (%s): static cloud pixels %ld: mean %.3f/255, p99 %d/255, max %d/255; flying "
-           "%ld: mean %.3f/255, p99 %d/255, max %d/255; %d of %d flying frames used it, %d drew it; hidden by the hill "
-           "%ld px, leaking static %ld, flying %ld\n",
+           "%ld: mean %.3f/255, p99 %d/255, max %d/255; %d of %d flying frames used it, %d drew it; turning %d, %d; "
+           "hidden by the hill %ld px, leaking static %ld, flying %ld of %ld\n",
            cu_gfx_query_renderer(), worst[0].px, worst[0].mean, worst[0].p99, worst[0].max, worst[1].px, worst[1].mean,
-           worst[1].p99, worst[1].max, used[3], nframes[3], builds[3], occluded, leaks[0], leaks[1]);
+           worst[1].p99, worst[1].max, used[3], nframes[3], builds[3], used[4], builds[4], occluded[0], leaks[0], leaks[1], occluded[1]);
+    printf("turning %ld: mean %.3f/255, p99 %d/255, max %d/255; leaking %ld of %ld\n", worst[2].px, worst[2].mean,
+           worst[2].p99, worst[2].max, leaks[2], occluded[2]);
     CHECK_MSG(worst[0].mean <= 0.25 && worst[0].p99 <= 2, "static: mean %.3f, p99 %d", worst[0].mean, worst[0].p99);
     CHECK_MSG(worst[1].mean <= 1.0 && worst[1].p99 <= 6, "flying: mean %.3f, p99 %d", worst[1].mean, worst[1].p99);
+    CHECK_MSG(worst[2].mean <= 1.5 && worst[2].p99 <= 6, "turning: mean %.3f, p99 %d", worst[2].mean, worst[2].p99);
     CHECK_MSG(worst[0].px > 20000, "only %ld cloud pixels", worst[0].px);
-    CHECK_MSG(occluded > 1000, "the hill hides only %ld quad pixels", occluded);
-    CHECK_MSG(leaks[0] == 0 && leaks[1] <= occluded / 500, "clouds through the hill: static %ld, flying %ld", leaks[0], leaks[1]);
+    CHECK_MSG(occluded[0] > 1000 && occluded[1] > 1000 && occluded[2] > 1000, "the hill hides only %ld, %ld, %ld quad pixels",
+              occluded[0], occluded[1], occluded[2]);
+    CHECK_MSG(leaks[0] == 0 && leaks[1] <= occluded[1] / 500 && leaks[2] <= occluded[2] / 100,
+              "clouds through the hill: static %ld, flying %ld, turning %ld", leaks[0], leaks[1], leaks[2]);
     CHECK_MSG(used[3] > builds[3] && builds[3] >= 1, "flying: %d frames used the cache, %d drew it", used[3], builds[3]);
-    CHECK_EQ_INT(turning_differ, 0);
+    CHECK_MSG(used[4] > builds[4] && builds[4] >= 1, "turning: %d frames used the cache, %d drew it", used[4], builds[4]);
+    CHECK_EQ_INT(jumping_differ, 0);
     free(cached); free(exact); free(empty); free(sky_q); free(sky_e); free(mask);
     for (int k = 0; k < NT; k++) cu_gfx_texture_destroy(tex[k]);
     cu_gfx_target_destroy(t);
