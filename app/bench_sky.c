@@ -17,7 +17,15 @@
  * templates'; reported (targets_met), and with --strict a miss exits 1. --json prints one object
  * (keys: clouds, templates, sets, shared, empty_ms, sky_ms, fps, ratio, cpu_ms, draw_ms,
  * shadows_ms (the field's frame with its shadows on the terrain but no quad drawn), quads,
- * gpu_bytes, bake_s, templates_bake_s, small_bake, width, height, frames, targets_met, renderer). */
+ * gpu_bytes, bake_s, templates_bake_s, small_bake, width, height, frames, targets_met, renderer,
+ * and the far-cloud cache's (docs/sky_scale.md §5): direct_ms (every quad drawn directly, static),
+ * cached (quads from the cache in the static frame), fly_ms / fly_builds (the eye moving 20 m/s
+ * along the view, 60 frames per second of game time, and the frames that drew the cache anew),
+ * fly_turn_ms (moving and turning 30°/s), fly_turn_direct_ms (the same directly), fly_turn_empty_ms
+ * (the same without clouds), cache_mean / cache_p99 / cache_max (the static cached frame against
+ * the direct one, /255 over all RGB values), turn_ms / turn_builds (turning 30°/s in place) and
+ * turn_mean / turn_p99 / turn_max (its 12th frame against the direct one)). The 60 fps target is judged on the
+ * static camera (sky_ms). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -118,26 +126,31 @@ static void frame_diff(const uint8_t *a, const uint8_t *b, int w, int h, double 
     }
 }
 
-/* The static frame drawn directly and from the far-cloud cache (third frame of the same view):
- * their difference over the whole frame. */
-static bool cache_error(cu_target t, const cu_gfx_scene *gs, const cu_view_desc *v, int w, int h, double *mean, int *p99,
-                        int *maxd) {
+/* The frame `frames` of a camera path (NULL: the static view) drawn with the far-cloud cache after
+ * the frames before it, against the same view drawn by the exact path (cu_renderer_set_shortcuts
+ * false: never cached, the direct path's pixels): their difference over the whole frame. */
+static bool cache_error(cu_target t, const cu_gfx_scene *gs, const cu_view_desc *v, const sky_path *path, int frames, int w,
+                        int h, double *mean, int *p99, int *maxd) {
     uint8_t *a = malloc((size_t)w * h * 4), *b = malloc((size_t)w * h * 4);
     const cu_cloud_source *src = cu_gfx_scene_clouds(gs);
     cu_error err = {0};
     bool ok = a && b;
-    for (int pass = 0; ok && pass < 2; pass++) {
-        cu_cloud_cache_desc cd = {.off = pass == 0};
-        cu_renderer_set_cloud_cache(&cd);
-        for (int k = 0; k < 3 && ok; k++) {
-            cu_gfx_frame_begin();
-            cu_frame_desc f = cu_gfx_scene_frame(gs, v);
-            f.cloud_count = src->frame(gs->clouds_user, v, &f.clouds);
-            ok = cu_renderer_draw(t, 0, 0, &f, &err) == 0;
-        }
-        ok = ok && cu_gfx_target_read_rgba8(t, pass ? b : a, &err) == 0;
+    cu_view_desc vi = *v;
+    for (int k = 0; k <= frames && ok; k++) {
+        vi = path_view(v, path, k);
+        cu_gfx_frame_begin();
+        cu_frame_desc f = cu_gfx_scene_frame(gs, &vi);
+        f.cloud_count = src->frame(gs->clouds_user, &vi, &f.clouds);
+        ok = cu_renderer_draw(t, 0, 0, &f, &err) == 0;
     }
-    cu_renderer_set_cloud_cache(NULL);
+    ok = ok && cu_gfx_target_read_rgba8(t, a, &err) == 0;
+    if (ok) {
+        bool was = cu_renderer_set_shortcuts(false);
+        cu_frame_desc f = cu_gfx_scene_frame(gs, &vi);
+        f.cloud_count = src->frame(gs->clouds_user, &vi, &f.clouds);
+        ok = cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, b, &err) == 0;
+        cu_renderer_set_shortcuts(was);
+    }
     if (ok) frame_diff(a, b, w, h, mean, p99, maxd);
     free(a);
     free(b);
@@ -259,7 +272,8 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     for (int i = 0; i < 200 && cu_gfx_query_stats().pending_uploads; i++) cu_gfx_frame_begin();
     /* moving: 20 m/s along the view at 60 frames per second of game time, and the same turning
      * 30 degrees per second */
-    const sky_path fly = {20.0 / 60, 0}, fly_turn = {20.0 / 60, 30.0 / 60 * 3.14159265358979 / 180};
+    const sky_path fly = {20.0 / 60, 0}, fly_turn = {20.0 / 60, 30.0 / 60 * 3.14159265358979 / 180},
+                   turn = {0, 30.0 / 60 * 3.14159265358979 / 180};
     sky_times te = time_sky(t, &g_empty, &v, frames, true, NULL);
     sky_times tsh = time_sky(t, &g_sky, &v, frames, false, NULL);
     cu_renderer_set_cloud_cache(&(cu_cloud_cache_desc){.off = true});
@@ -270,10 +284,12 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     sky_times tf = time_sky(t, &g_sky, &v, frames, true, &fly);
     sky_times tft = time_sky(t, &g_sky, &v, frames, true, &fly_turn);
     sky_times tem = time_sky(t, &g_empty, &v, frames, true, &fly_turn);
+    sky_times tt = time_sky(t, &g_sky, &v, frames, true, &turn);
     sky_times ts = time_sky(t, &g_sky, &v, frames, true, NULL);
-    double err_mean = 0;
-    int err_p99 = 0, err_max = 0;
-    bool err_ok = cache_error(t, &g_sky, &v, w, h, &err_mean, &err_p99, &err_max);
+    double err_mean = -1, turn_mean = -1;
+    int err_p99 = -1, err_max = -1, turn_p99 = -1, turn_max = -1;
+    cache_error(t, &g_sky, &v, NULL, 3, w, h, &err_mean, &err_p99, &err_max);
+    cache_error(t, &g_sky, &v, &turn, 12, w, h, &turn_mean, &turn_p99, &turn_max);
     cu_clouds_gpu_stats gpu = cu_clouds_query_gpu(cu_clouds_source_module(g_sky.clouds_user));
     {
         cu_frame_desc f = cu_gfx_scene_frame(&g_sky, &v);
@@ -293,11 +309,11 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "\"bake_s\": %.3f, \"templates_bake_s\": %.3f, \"small_bake\": %s, \"width\": %d, \"height\": %d, "
                "\"frames\": %d, \"targets_met\": %s, \"renderer\": \"%s\", \"direct_ms\": %.3f, \"cached\": %d, "
                "\"fly_ms\": %.3f, \"fly_builds\": %d, \"fly_turn_ms\": %.3f, \"fly_turn_direct_ms\": %.3f, \"fly_turn_empty_ms\": %.3f, "
-               "\"cache_mean\": %.4f, \"cache_p99\": %d, \"cache_max\": %d}\n",
+               "\"cache_mean\": %.4f, \"cache_p99\": %d, \"cache_max\": %d, \"turn_ms\": %.3f, \"turn_builds\": %d, \"turn_mean\": %.4f, \"turn_p99\": %d, \"turn_max\": %d}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
                met ? "true" : "false", cu_gfx_query_renderer(), td.median_ms, ts.cached, tf.median_ms, tf.builds, tft.median_ms,
-               tdf.median_ms, tem.median_ms, err_ok ? err_mean : -1.0, err_ok ? err_p99 : -1, err_ok ? err_max : -1);
+               tdf.median_ms, tem.median_ms, err_mean, err_p99, err_max, tt.median_ms, tt.builds, turn_mean, turn_p99, turn_max);
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -319,8 +335,13 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                ts.cached, td.median_ms, td.median_ms / te.median_ms, err_mean, err_p99, err_max);
         printf("  moving 20 m/s    median %7.2f ms (%6.1f fps), %d of %d frames drew the cache anew\n", tf.median_ms,
                1000.0 / tf.median_ms, tf.builds, frames);
-        printf("  moving, turning 30 deg/s  median %7.2f ms (%6.1f fps, %.2fx its cloudless %.2f ms); directly: %.2f ms\n",
-               tft.median_ms, 1000.0 / tft.median_ms, tft.median_ms / tem.median_ms, tem.median_ms, tdf.median_ms);
+        printf("  moving, turning 30 deg/s  median %7.2f ms (%6.1f fps, %.2fx its cloudless %.2f ms), %d of %d frames drew "
+               "the cache anew; directly: %.2f ms\n",
+               tft.median_ms, 1000.0 / tft.median_ms, tft.median_ms / tem.median_ms, tem.median_ms, tft.builds, frames,
+               tdf.median_ms);
+        printf("  turning 30 deg/s in place  median %7.2f ms (%6.1f fps), %d of %d frames drew the cache anew; its 12th "
+               "frame against the direct one: mean %.3f/255, p99 %d/255, max %d/255\n",
+               tt.median_ms, 1000.0 / tt.median_ms, tt.builds, frames, turn_mean, turn_p99, turn_max);
         printf("    [direct cloud pass: %d quads, %d with 3 fetches, %d magnified, %d scissored, %d empty; %.0f %% of their "
                "boxes shaded]\n",
                cs.quads, cs.three_fetch, cs.magnified, cs.scissored, cs.empty, 100.0 * cs.area_fraction);

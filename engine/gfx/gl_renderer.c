@@ -754,8 +754,9 @@ static bool cache_quad_matches(const cache_quad *cq, const float *o, const uint3
                                double eye_move, double px_per_rad) {
     const double wt = r.cache_desc.weight_tol > 0 ? r.cache_desc.weight_tol : 1.0 / 128;
     if (memcmp(cq->ids, ids, sizeof cq->ids) != 0) return false;
-    if ((cq->flags & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_FADE)) !=
-        (flags & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_FADE)))
+    /* the programs and sampling (emptiness follows from the textures and weights, or is the
+     * frame's screen box, which the cache's field exceeds) */
+    if ((cq->flags & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_FADE)) != (flags & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_FADE)))
         return false;
     for (int k = 0; k < CU_CLOUD_LAYERS; k++)
         if (fabs((double)cq->inst[7 + k] - o[7 + k]) > wt || fabs((double)cq->inst[12 + k] - o[12 + k]) > wt) return false;
@@ -981,12 +982,15 @@ static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int 
         const float *o = r.inst + (size_t)j * INST_FLOATS;
         memcpy(cq->inst, o, sizeof cq->inst);
         quad_ids(q, cq->ids);
-        cq->flags = r.quad_flags[j];
         cq->zmin = quad_zmin(o, b->eye, b->fwd);
-        r.quad_flags[j] &= (unsigned char)~QUAD_SCISSOR;
-        if (cq->flags & QUAD_EMPTY) continue;
+        /* the flags again in the cache's field: a quad off the frame's screen (empty there) may
+         * lie in the cache's margin */
         float rect[4] = {-1, -1, 1, 1};
-        if (!(cq->flags & (QUAD_UNDER | QUAD_FADE))) plan_quad(q, o + 7, &bc, th, rect);
+        int fl = r.quad_flags[j] & (QUAD_UNDER | QUAD_FADE);
+        if (!fl) fl = plan_quad(q, o + 7, &bc, th, rect);
+        r.quad_flags[j] = (unsigned char)fl;
+        cq->flags = (unsigned char)fl;
+        if (fl & QUAD_EMPTY) continue;
         int full[4], *bx = r.quad_box[j];
         static const float whole[4] = {-1, -1, 1, 1};
         if (!screen_box(q, rect, &bc, vpc, tw, th, bx)) { bx[0] = bx[1] = 0; bx[2] = tw; bx[3] = th; }
@@ -1007,6 +1011,20 @@ static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int 
     r.cache_frame_tan[0] = b->tan_half; r.cache_frame_tan[1] = b->aspect;
     r.cache_frame_tan[2] = b->near_p; r.cache_frame_tan[3] = b->far_p;
     return true;
+}
+
+/* Whether a cached quad lies wholly off the screen of the frame (its box there is empty). */
+static bool cached_off_screen(const cache_quad *cq, const view_basis *b, const float *vp, int w, int h) {
+    cu_cloud_quad q;
+    memset(&q, 0, sizeof q);
+    memcpy(q.center, cq->inst, sizeof q.center);
+    q.half_size[0] = cq->inst[3];
+    q.half_size[1] = cq->inst[4];
+    q.yaw = cq->inst[5];
+    q.tilt = cq->inst[6];
+    static const float whole[4] = {-1, -1, 1, 1};
+    int box[4];
+    return (cq->flags & QUAD_EMPTY) || (screen_box(&q, whole, b, vp, w, h, box) && (box[2] <= 0 || box[3] <= 0));
 }
 
 static double angle_between(cu_v3 a, cu_v3 b) {
@@ -1099,13 +1117,28 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
             cache_reproj(b, vp_w, vp_h, M);
             key = cache_covers(b, vp_w, vp_h, M, &g) && em * ppr / r.cache_b.near_p <= cache_px();
         }
+        /* the cached quads, in order, among this frame's: a quad of either list that the other
+         * lacks must be off this frame's screen (one culled or entering the source's view cone
+         * beyond the frame) or empty; `cached` ends after the last one matched */
         double zcur = INFINITY;
-        for (int j = 0; key && j < r.cache_n; j++) {
-            uint32_t ids[CACHE_IDS];
-            const float *o = r.inst + (size_t)j * INST_FLOATS;
-            quad_ids(&f->clouds[r.order[j].i], ids);
-            key = cache_quad_matches(&r.cache_quads[j], o, ids, r.quad_flags[j], em, ppr);
-            zcur = fmin(zcur, quad_zmin(o, b->eye, b->fwd));
+        int j = 0, last = 0;
+        for (int c = 0; key && c < r.cache_n; c++) {
+            const cache_quad *cq = &r.cache_quads[c];
+            bool matched = false;
+            while (j < n) {
+                uint32_t ids[CACHE_IDS];
+                const float *o = r.inst + (size_t)j * INST_FLOATS;
+                quad_ids(&f->clouds[r.order[j].i], ids);
+                if (cache_quad_matches(cq, o, ids, r.quad_flags[j], em, ppr)) {
+                    zcur = fmin(zcur, quad_zmin(o, b->eye, b->fwd));
+                    matched = true;
+                    last = ++j;
+                    break;
+                }
+                if (r.quad_area[j] != 0) break; /* on screen: it must be matched, or c be off screen */
+                j++;
+            }
+            if (!matched) key = cached_off_screen(cq, b, vp, vp_w, vp_h);
         }
         if (key) { /* the composite's plane: behind every terrain point the cache left out, before every cached quad */
             plane = r.cache_b.near_p / g;
@@ -1113,7 +1146,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         }
         if (key) {
             use = true;
-            cached = r.cache_n;
+            cached = last;
             r.cache_uses++;
         } else {
             r.cache_valid = false;
