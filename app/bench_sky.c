@@ -24,7 +24,8 @@
  * fly_turn_ms (moving and turning 30°/s), fly_turn_direct_ms (the same directly), fly_turn_empty_ms
  * (the same without clouds), cache_mean / cache_p99 / cache_max (the static cached frame against
  * the direct one, /255 over all RGB values), turn_ms / turn_builds (turning 30°/s in place) and
- * turn_mean / turn_p99 / turn_max (its 12th frame against the direct one)). The 60 fps target is judged on the
+ * turn_mean / turn_p99 / turn_max (its 12th frame against the direct one), empty_proc_ms /
+ * shadows_proc_ms / sky_proc_ms / direct_proc_ms (the median CPU time of all the process's threads per frame)). The 60 fps target is judged on the
  * static camera (sky_ms). */
 #include <math.h>
 #include <stdio.h>
@@ -38,7 +39,9 @@
 #include "ecs/reflect.h"
 #include "scene/scene.h"
 
-typedef struct sky_times { double median_ms, cpu_ms, draw_ms; int quads, cached, builds; } sky_times;
+/* proc_ms: the median CPU time of the whole process per frame (every llvmpipe thread with the main
+ * one): on a loaded machine it moves far less than the wall time */
+typedef struct sky_times { double median_ms, cpu_ms, draw_ms, proc_ms; int quads, cached, builds; } sky_times;
 
 /* A camera path: per frame (1/60 s of game time) the eye moves by `step` metres along the initial
  * horizontal view direction and the view turns by `turn` radians about +y. */
@@ -68,15 +71,18 @@ static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_des
                           const sky_path *path) {
     sky_times o = {0};
     double *ms = malloc((size_t)frames * sizeof *ms), *cpu = malloc((size_t)frames * sizeof *cpu);
-    if (!ms || !cpu) {
+    double *proc = malloc((size_t)frames * sizeof *proc);
+    if (!ms || !cpu || !proc) {
         free(ms);
         free(cpu);
+        free(proc);
         return o;
     }
     const cu_cloud_source *src = cu_gfx_scene_clouds(gs);
     cu_error err = {0};
     for (int i = -3; i < frames; i++) { /* 3 warm-up frames */
         cu_view_desc vi = path_view(v, path, i + 3);
+        double p0 = cu_process_cpu_seconds();
         double t0 = cu_wall_seconds();
         cu_gfx_frame_begin();
         cu_frame_desc f = cu_gfx_scene_frame(gs, &vi);
@@ -86,8 +92,10 @@ static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_des
         cu_renderer_draw(t, 0, 0, &f, &err);
         cu_gfx_finish();
         double t2 = cu_wall_seconds();
+        double p2 = cu_process_cpu_seconds();
         if (i < 0) continue;
         ms[i] = (t2 - t0) * 1000.0;
+        proc[i] = (p2 - p0) * 1000.0;
         cpu[i] = (t1 - t0) * 1000.0;
         o.quads = f.cloud_count;
         cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
@@ -96,11 +104,14 @@ static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_des
     }
     qsort(ms, (size_t)frames, sizeof *ms, cu_bench_cmp_double);
     qsort(cpu, (size_t)frames, sizeof *cpu, cu_bench_cmp_double);
+    qsort(proc, (size_t)frames, sizeof *proc, cu_bench_cmp_double);
+    o.proc_ms = proc[frames / 2];
     o.median_ms = ms[frames / 2];
     o.cpu_ms = cpu[frames / 2];
     o.draw_ms = o.median_ms - o.cpu_ms;
     free(ms);
     free(cpu);
+    free(proc);
     return o;
 }
 
@@ -309,11 +320,11 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "\"bake_s\": %.3f, \"templates_bake_s\": %.3f, \"small_bake\": %s, \"width\": %d, \"height\": %d, "
                "\"frames\": %d, \"targets_met\": %s, \"renderer\": \"%s\", \"direct_ms\": %.3f, \"cached\": %d, "
                "\"fly_ms\": %.3f, \"fly_builds\": %d, \"fly_turn_ms\": %.3f, \"fly_turn_direct_ms\": %.3f, \"fly_turn_empty_ms\": %.3f, "
-               "\"cache_mean\": %.4f, \"cache_p99\": %d, \"cache_max\": %d, \"turn_ms\": %.3f, \"turn_builds\": %d, \"turn_mean\": %.4f, \"turn_p99\": %d, \"turn_max\": %d}\n",
+               "\"cache_mean\": %.4f, \"cache_p99\": %d, \"cache_max\": %d, \"empty_proc_ms\": %.3f, \"shadows_proc_ms\": %.3f, \"sky_proc_ms\": %.3f, \"direct_proc_ms\": %.3f, \"turn_ms\": %.3f, \"turn_builds\": %d, \"turn_mean\": %.4f, \"turn_p99\": %d, \"turn_max\": %d}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
                met ? "true" : "false", cu_gfx_query_renderer(), td.median_ms, ts.cached, tf.median_ms, tf.builds, tft.median_ms,
-               tdf.median_ms, tem.median_ms, err_mean, err_p99, err_max, tt.median_ms, tt.builds, turn_mean, turn_p99, turn_max);
+               tdf.median_ms, tem.median_ms, err_mean, err_p99, err_max, te.proc_ms, tsh.proc_ms, ts.proc_ms, td.proc_ms, tt.median_ms, tt.builds, turn_mean, turn_p99, turn_max);
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -325,14 +336,18 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "frames, headless EGL on %s, load average %.2f %.2f %.2f\n",
                n, fl->cloud_count, half, height, seed, small ? " [--small-bake]" : "", w, h, frames,
                cu_gfx_query_renderer(), load[0], load[1], load[2]);
-        printf("  without clouds   median %7.2f ms (%6.1f fps)\n", te.median_ms, 1000.0 / te.median_ms);
-        printf("  shadows only     median %7.2f ms: the field's shadows on the terrain, no quad drawn\n", tsh.median_ms);
+        printf("  without clouds   median %7.2f ms (%6.1f fps), CPU of all threads %.2f ms\n", te.median_ms,
+               1000.0 / te.median_ms, te.proc_ms);
+        printf("  shadows only     median %7.2f ms: the field's shadows on the terrain, no quad drawn; CPU of all threads %.2f ms\n",
+               tsh.median_ms, tsh.proc_ms);
         printf("  with clouds      median %7.2f ms (%6.1f fps), %.2fx the cloudless frame; source frame (cull, blend, "
                "sort) %.2f ms, draw %.2f ms, %d quads\n",
                ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, ts.quads);
-        printf("    from the far-cloud cache: %d of the quads (docs/sky_scale.md §5); every quad drawn directly: median "
-               "%.2f ms (%.2fx); cached against direct frame: mean %.3f/255, p99 %d/255, max %d/255\n",
-               ts.cached, td.median_ms, td.median_ms / te.median_ms, err_mean, err_p99, err_max);
+        printf("    from the far-cloud cache: %d of the quads (docs/sky_scale.md §5); CPU of all threads %.2f ms (%.2fx "
+               "the cloudless); every quad drawn directly: median %.2f ms (%.2fx), CPU %.2f ms; cached against direct "
+               "frame: mean %.3f/255, p99 %d/255, max %d/255\n",
+               ts.cached, ts.proc_ms, ts.proc_ms / te.proc_ms, td.median_ms, td.median_ms / te.median_ms, td.proc_ms,
+               err_mean, err_p99, err_max);
         printf("  moving 20 m/s    median %7.2f ms (%6.1f fps), %d of %d frames drew the cache anew\n", tf.median_ms,
                1000.0 / tf.median_ms, tf.builds, frames);
         printf("  moving, turning 30 deg/s  median %7.2f ms (%6.1f fps, %.2fx its cloudless %.2f ms), %d of %d frames drew "

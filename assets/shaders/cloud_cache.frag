@@ -3,15 +3,22 @@
 // CU_CACHE_TERRAIN: depth only;
 // otherwise: the composite: the cached premultiplied colour seen along this pixel's ray (the cache's
 //   camera has this frame's eye; u_reproj maps the window position to the cache's texture
-//   coordinates, homogeneous), the nearest texel (the texture's filter), blended "over".
+//   coordinates, homogeneous), the nearest texel (the texture's filter), blended "over"; while
+//   the orientation is the cache's, the texel is fetched at the pixel's position plus the margin.
 #ifdef CU_CACHE_TERRAIN
 void main() {}
 #else
 uniform sampler2D u_cache;
 uniform mat3 u_reproj;
+uniform ivec2 u_offset; // the cache's orientation is the frame's: the texel is the pixel plus this
+uniform int u_aligned;
 out vec4 o_color;
 void main() {
-    vec3 h = u_reproj * vec3(gl_FragCoord.xy, 1.0);
-    o_color = texture(u_cache, h.xy / h.z);
+    if (u_aligned != 0) {
+        o_color = texelFetch(u_cache, ivec2(gl_FragCoord.xy) + u_offset, 0);
+    } else {
+        vec3 h = u_reproj * vec3(gl_FragCoord.xy, 1.0);
+        o_color = texture(u_cache, h.xy / h.z);
+    }
 }
 #endif

@@ -55,7 +55,7 @@ typedef struct renderer_state {
     cu_cloud_cache_desc cache_desc;
     GLuint cache_fbo, cache_color, cache_depth;
     int cache_tw, cache_th;     /* its texture */
-    bool cache_valid, cache_direct, cache_rz, cache_made;
+    bool cache_valid, cache_direct, cache_rz, cache_made, cache_still;
     uint32_t cache_target;
     float cache_irr[3], cache_exposure;
     int cache_fw, cache_fh;     /* the frame it was made for: size, projection */
@@ -687,7 +687,8 @@ static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, 
  * - every cached quad's layer weights and fades changed by at most weight_tol, its textures and
  *   flags the same.
  * Terrain: the cache's camera has its near plane at `plane`, 0.8 of the nearest cached quad's view
- * depth; the terrain's depth is drawn into the cache with it, so the terrain beyond the plane hides
+ * depth (the frame's near plane when a cached quad reaches about the eye: a cloud overhead; such a
+ * cache is reused only for the very same view); the terrain's depth is drawn into the cache with it, so the terrain beyond the plane hides
  * the cached quads as in the direct frame and the nearer terrain is clipped away. The composite
  * lies at the view depth plane / g, g the least cosine-like factor between the frame's field and
  * the cache's axis (1 when the orientation is the cache's), so every terrain point the cache left
@@ -696,7 +697,7 @@ static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, 
  * let it last reuse_frames frames (so every first frame of a view, and every frame of a camera
  * that jumps or turns fast, is drawn directly, with no cost added), and only for the prefix that
  * saves pixels by the cost model of cache_prefix; a cache that was not reused once delays the
- * next by 2, 4, … 64 frames. */
+ * next by 2, 4, 8, 16 frames (unless the camera is still). */
 
 #define CACHE_IDS (2 * CU_CLOUD_LAYERS)
 #define CACHE_MARGIN 0.125 /* the cache's field beyond the frame's on each side, a fraction of its size */
@@ -760,9 +761,9 @@ static bool cache_quad_matches(const cache_quad *cq, const float *o, const uint3
         return false;
     for (int k = 0; k < CU_CLOUD_LAYERS; k++)
         if (fabs((double)cq->inst[7 + k] - o[7 + k]) > wt || fabs((double)cq->inst[12 + k] - o[12 + k]) > wt) return false;
-    double z = cq->zmin - eye_move;
-    if (!(z > 0)) return false;
-    return quad_move(cq->inst, o, eye_move) / z * px_per_rad <= cache_px();
+    double z = cq->zmin - eye_move, mv = quad_move(cq->inst, o, eye_move);
+    if (!(z > 0)) return mv == 0; /* reaching the eye's plane: only while nothing moved */
+    return mv / z * px_per_rad <= cache_px();
 }
 
 static bool cache_targets(int w, int h) {
@@ -883,6 +884,13 @@ static void cache_composite(const view_basis *b, int w, int h, bool rz, double p
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++) m3[3 * j + i] = (float)M[3 * i + j];
     glUniformMatrix3fv(glGetUniformLocation(p, "u_reproj"), 1, GL_FALSE, m3);
+    /* the same orientation (M a translation by the margin, to rounding): fetch the texel directly */
+    double ox = M[2] * r.cache_tw - 0.0, oy = M[5] * r.cache_th;
+    bool aligned = fabs(M[8] - 1) < 1e-9 && fabs(M[6]) < 1e-12 && fabs(M[7]) < 1e-12 && fabs(M[1]) < 1e-12 &&
+                   fabs(M[3]) < 1e-12 && fabs(M[0] * r.cache_tw - 1) < 1e-9 && fabs(M[4] * r.cache_th - 1) < 1e-9 &&
+                   fabs(ox - round(ox)) < 1e-6 && fabs(oy - round(oy)) < 1e-6;
+    glUniform1i(glGetUniformLocation(p, "u_aligned"), aligned ? 1 : 0);
+    glUniform2i(glGetUniformLocation(p, "u_offset"), (int)round(ox), (int)round(oy));
     glActiveTexture(GL_TEXTURE0);
     glBindTexture(GL_TEXTURE_2D, r.cache_color);
     glUniform1i(glGetUniformLocation(p, "u_cache"), 0);
@@ -893,8 +901,16 @@ static void cache_composite(const view_basis *b, int w, int h, bool rz, double p
     glDisable(GL_SCISSOR_TEST);
 }
 
+/* The cache's near plane for cached quads as near as zmin: 0.8 zmin, or the frame's own near plane
+ * for quads reaching within 5 of it (a cloud about the eye; then the cache holds only while
+ * nothing moves or turns). */
+static double cache_near(double zmin, const view_basis *b) {
+    return zmin > 5 * b->near_p ? 0.8 * zmin : b->near_p;
+}
+
 /* Which of the sorted quads the cache takes (the farthest m), or 0. A cross-fading quad ends the
- * candidates (its fade changes every frame), as does one reaching nearer than 5× the near plane.
+ * candidates (its fade changes every frame); one reaching nearer than 5× the near plane can be
+ * cached only while the camera is still.
  * With the eye's speed (metres) and turn (radians) of the last frame, a cache of quads as near as
  * z lasts about K = min(0.8·z·parallax_px / (speed·pixels_per_radian), margin / turn) frames, so m
  * is chosen by the pixels shaded per frame: the direct quads' boxes every frame, plus once per K
@@ -913,9 +929,9 @@ static int cache_prefix(int n, const view_basis *b, int vp_w, int vp_h, double e
         const float *o = r.inst + (size_t)(m - 1) * INST_FLOATS;
         if (r.quad_flags[m - 1] & QUAD_FADE) break;
         zmin = fmin(zmin, quad_zmin(o, b->eye, b->fwd));
-        if (!(zmin > 5 * b->near_p)) break;
         before += r.quad_area[m - 1];
-        double k = eye_speed > 0 ? 0.8 * zmin * px / (eye_speed * ppr) : INFINITY;
+        double k = eye_speed > 0 ? cache_near(zmin, b) * px / (eye_speed * ppr) : INFINITY;
+        if (!(zmin > 5 * b->near_p)) k = eye_speed > 0 || turn > 0 ? 0 : INFINITY;
         k = fmin(k, k_turn);
         if (k < frames) continue;
         double cost = (total - before) + (before * grow + 0.25 * screen * grow) / k + 0.25 * fmin(before, screen);
@@ -938,7 +954,7 @@ static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int 
     r.cache_ty = b->tan_half * th / h;
     bc.tan_half = r.cache_ty;
     bc.aspect = r.cache_tx / r.cache_ty;
-    bc.near_p = 0.8 * zmin;
+    bc.near_p = cache_near(zmin, b);
     r.cache_b = bc;
     float vpc[16];
     basis_view_proj(&bc, rz, vpc);
@@ -986,8 +1002,8 @@ static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int 
         /* the flags again in the cache's field: a quad off the frame's screen (empty there) may
          * lie in the cache's margin */
         float rect[4] = {-1, -1, 1, 1};
-        int fl = r.quad_flags[j] & (QUAD_UNDER | QUAD_FADE);
-        if (!fl) fl = plan_quad(q, o + 7, &bc, th, rect);
+        int fl = r.quad_flags[j] & (QUAD_UNDER | QUAD_FADE | QUAD_MAGNIFIED);
+        if (!(fl & (QUAD_UNDER | QUAD_FADE))) fl = plan_quad(q, o + 7, &bc, th, rect);
         r.quad_flags[j] = (unsigned char)fl;
         cq->flags = (unsigned char)fl;
         if (fl & QUAD_EMPTY) continue;
@@ -1027,9 +1043,8 @@ static bool cached_off_screen(const cache_quad *cq, const view_basis *b, const f
     return (cq->flags & QUAD_EMPTY) || (screen_box(&q, whole, b, vp, w, h, box) && (box[2] <= 0 || box[3] <= 0));
 }
 
-static double angle_between(cu_v3 a, cu_v3 b) {
-    double c = cu_v3_dot(a, b) / (cu_v3_len(a) * cu_v3_len(b));
-    return acos(c > 1 ? 1 : c < -1 ? -1 : c);
+static double angle_between(cu_v3 a, cu_v3 b) { /* exactly 0 for equal directions */
+    return atan2(cu_v3_len(cu_v3_cross(a, b)), cu_v3_dot(a, b));
 }
 
 static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float *vp, int vp_w, int vp_h, cu_v3 irr,
@@ -1140,18 +1155,27 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
             }
             if (!matched) key = cached_off_screen(cq, b, vp, vp_w, vp_h);
         }
-        if (key) { /* the composite's plane: behind every terrain point the cache left out, before every cached quad */
+        if (key && r.cache_b.near_p <= b->near_p) { /* quads about the eye: only the very view it was made for */
+            plane = 1.001 * b->near_p;
+            key = g >= 1 - 1e-9 && em == 0;
+        } else if (key) { /* the composite's plane: behind every terrain point the cache left out, before every cached quad */
             plane = r.cache_b.near_p / g;
             key = plane <= 0.999 * zcur && plane > 2 * b->near_p;
         }
+        /* a still camera may always make one, and makes it again once if the cache it has was
+         * made while moving (it may have left near quads out) */
+        bool still = follows && eye_speed == 0 && turn == 0;
+        if (key && still && !r.cache_still && last < n) key = false;
         if (key) {
             use = true;
             cached = last;
             r.cache_uses++;
         } else {
             r.cache_valid = false;
-            if (follows && r.frame_no >= r.cache_next_build) cached = cache_prefix(n, b, vp_w, vp_h, eye_speed, turn);
+            if (follows && (still || r.frame_no >= r.cache_next_build))
+                cached = cache_prefix(n, b, vp_w, vp_h, eye_speed, turn);
             if (cached > 0) build = true;
+            r.cache_still = still;
         }
     }
 
@@ -1165,7 +1189,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     glDepthMask(GL_FALSE);
     if (build) {
         /* a cache that was never reused delays the next one */
-        r.cache_fails = r.cache_made && r.cache_uses == 0 ? (r.cache_fails < 6 ? r.cache_fails + 1 : 6) : 0;
+        r.cache_fails = r.cache_made && r.cache_uses == 0 ? (r.cache_fails < 4 ? r.cache_fails + 1 : 4) : 0;
         bool ok = cache_build(f, b, vp_w, vp_h, rz, cached, irr, exposure);
         glBindFramebuffer(GL_FRAMEBUFFER, fbo);
         glViewport(0, 0, vp_w, vp_h);
@@ -1181,7 +1205,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
             memcpy(r.cache_irr, irr_f, sizeof irr_f);
             r.cstats.cache_builds = 1;
             cache_reproj(b, vp_w, vp_h, M);
-            plane = r.cache_b.near_p;
+            plane = r.cache_b.near_p > b->near_p ? r.cache_b.near_p : 1.001 * b->near_p;
             use = true;
         } else {
             cached = 0;
