@@ -67,6 +67,9 @@ typedef struct renderer_state {
     long frame_no, cache_next_build;
     struct cache_quad *cache_quads;
     size_t cache_cap;
+    unsigned char *cache_tiles; /* cache_ntx × cache_nty: tiles of CACHE_TILE² cache pixels with content */
+    int cache_ntx, cache_nty;
+    size_t cache_tiles_cap;
     bool prev_ok;               /* the previous frame's camera: the speed and turn of the last frame */
     uint32_t prev_target;
     int prev_w, prev_h;
@@ -203,6 +206,7 @@ void cu_renderer_shutdown(void) {
         glDeleteTextures(2, ct);
     }
     free(r.cache_quads);
+    free(r.cache_tiles);
     glDeleteSamplers(1, &r.bilinear);
     cu_gfx_shader_destroy(r.present);
     cu_gfx_shader_destroy(r.sky_lut);
@@ -700,6 +704,7 @@ static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, 
  * next by 2, 4, 8, 16 frames (unless the camera is still). */
 
 #define CACHE_IDS (2 * CU_CLOUD_LAYERS)
+#define CACHE_TILE 64 /* pixels: the composite covers only the tiles the cached quads' boxes touch (aligned) */
 #define CACHE_MARGIN 0.125 /* the cache's field beyond the frame's on each side, a fraction of its size */
 
 typedef struct cache_quad {
@@ -895,8 +900,25 @@ static void cache_composite(const view_basis *b, int w, int h, bool rz, double p
     glBindTexture(GL_TEXTURE_2D, r.cache_color);
     glUniform1i(glGetUniformLocation(p, "u_cache"), 0);
     glBindVertexArray(r.empty_vao);
-    glDrawArrays(GL_TRIANGLES, 0, 3);
-    cu_gl_count_draw(1);
+    if (!aligned) {
+        glDrawArrays(GL_TRIANGLES, 0, 3);
+        cu_gl_count_draw(1);
+    } else { /* the runs of touched tiles in each row, in the frame's pixels */
+        int dx = (int)round(ox), dy = (int)round(oy);
+        for (int ty = 0; ty < r.cache_nty; ty++)
+            for (int tx = 0; tx < r.cache_ntx;) {
+                if (!r.cache_tiles[(size_t)ty * r.cache_ntx + (size_t)tx]) { tx++; continue; }
+                int t0 = tx;
+                while (tx < r.cache_ntx && r.cache_tiles[(size_t)ty * r.cache_ntx + (size_t)tx]) tx++;
+                int x0 = t0 * CACHE_TILE - dx, x1 = tx * CACHE_TILE - dx, y0 = ty * CACHE_TILE - dy, y1 = y0 + CACHE_TILE;
+                x0 = x0 < box[0] ? box[0] : x0; y0 = y0 < box[1] ? box[1] : y0;
+                x1 = x1 > box[0] + box[2] ? box[0] + box[2] : x1; y1 = y1 > box[1] + box[3] ? box[1] + box[3] : y1;
+                if (x1 <= x0 || y1 <= y0) continue;
+                glScissor(x0, y0, x1 - x0, y1 - y0);
+                glDrawArrays(GL_TRIANGLES, 0, 3);
+                cu_gl_count_draw(1);
+            }
+    }
     glBindVertexArray(r.quad_vao);
     glDisable(GL_SCISSOR_TEST);
 }
@@ -938,6 +960,46 @@ static int cache_prefix(int n, const view_basis *b, int vp_w, int vp_h, double e
         if (cost < best) { best = cost; best_m = m; }
     }
     return best < 0.9 * total ? best_m : 0;
+}
+
+/* The pixel box (as screen_box) of the quad's rectangle clipped to view depths beyond the near
+ * plane of b: for a quad reaching behind the eye, whose box screen_box cannot give. */
+static bool clipped_box(const cu_cloud_quad *q, const float rect[4], const view_basis *b, const float *vp, int w, int h,
+                        int box[4]) {
+    double cy = cos(q->yaw), sy = sin(q->yaw), ct = cos(q->tilt), st = sin(q->tilt);
+    cu_v3 n = cu_v3_make(ct * cy, -st, ct * sy), up = cu_v3_make(st * cy, ct, st * sy);
+    cu_v3 right = cu_v3_cross(up, n);
+    cu_v3 rel = cu_v3_sub(cu_v3_make(q->center[0], q->center[1], q->center[2]), b->eye);
+    static const int order[4] = {0, 1, 3, 2}; /* the corners around the rectangle */
+    cu_v3 in[4], out[8];
+    for (int k = 0; k < 4; k++) {
+        int c = order[k];
+        in[k] = cu_v3_add(rel, cu_v3_add(cu_v3_scale(right, rect[c & 1 ? 2 : 0] * q->half_size[0]),
+                                          cu_v3_scale(up, rect[c & 2 ? 3 : 1] * q->half_size[1])));
+    }
+    double zn = 1.0001 * b->near_p;
+    int no = 0;
+    for (int k = 0; k < 4; k++) { /* Sutherland–Hodgman against view depth >= zn */
+        cu_v3 a = in[k], c = in[(k + 1) % 4];
+        double za = cu_v3_dot(a, b->fwd) - zn, zc = cu_v3_dot(c, b->fwd) - zn;
+        if (za >= 0) out[no++] = a;
+        if ((za >= 0) != (zc >= 0)) out[no++] = cu_v3_add(a, cu_v3_scale(cu_v3_sub(c, a), za / (za - zc)));
+    }
+    if (no == 0) { box[0] = box[1] = box[2] = box[3] = 0; return true; }
+    double x0 = 1e30, y0 = 1e30, x1 = -1e30, y1 = -1e30;
+    for (int k = 0; k < no; k++) {
+        cu_v3 p = out[k];
+        double c[4];
+        for (int i = 0; i < 4; i++) c[i] = vp[i] * p.x + vp[4 + i] * p.y + vp[8 + i] * p.z + vp[12 + i];
+        if (!(c[3] > 0)) return false;
+        double sx = (c[0] / c[3] * 0.5 + 0.5) * w, syy = (c[1] / c[3] * 0.5 + 0.5) * h;
+        x0 = fmin(x0, sx); x1 = fmax(x1, sx); y0 = fmin(y0, syy); y1 = fmax(y1, syy);
+    }
+    double bx0 = fmax(floor(x0) - 1, 0), by0 = fmax(floor(y0) - 1, 0);
+    double bx1 = fmin(ceil(x1) + 1, w), by1 = fmin(ceil(y1) + 1, h);
+    if (bx1 <= bx0 || by1 <= by0) { box[0] = box[1] = box[2] = box[3] = 0; return true; }
+    box[0] = (int)bx0; box[1] = (int)by0; box[2] = (int)(bx1 - bx0); box[3] = (int)(by1 - by0);
+    return true;
 }
 
 /* Draw the cache anew: its camera, the terrain's depth, the first m sorted quads. */
@@ -990,8 +1052,13 @@ static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int 
     }
     glDepthMask(GL_FALSE);
     glEnable(GL_BLEND);
-    /* the quads, scissored to their content in the cache's pixels; the content box, uv */
+    /* the quads, scissored to their content in the cache's pixels; the content box, uv, and the
+     * tiles their boxes touch */
     double box[4] = {1, 1, 0, 0};
+    r.cache_ntx = (tw + CACHE_TILE - 1) / CACHE_TILE;
+    r.cache_nty = (th + CACHE_TILE - 1) / CACHE_TILE;
+    if (!cu_grow((void **)&r.cache_tiles, &r.cache_tiles_cap, (size_t)r.cache_ntx * r.cache_nty, 1, 64, 0)) return false;
+    memset(r.cache_tiles, 0, (size_t)r.cache_ntx * r.cache_nty);
     for (int j = 0; j < m; j++) {
         cache_quad *cq = &r.cache_quads[j];
         const cu_cloud_quad *q = &f->clouds[r.order[j].i];
@@ -1009,10 +1076,14 @@ static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int 
         if (fl & QUAD_EMPTY) continue;
         int full[4], *bx = r.quad_box[j];
         static const float whole[4] = {-1, -1, 1, 1};
-        if (!screen_box(q, rect, &bc, vpc, tw, th, bx)) { bx[0] = bx[1] = 0; bx[2] = tw; bx[3] = th; }
-        else if (screen_box(q, whole, &bc, vpc, tw, th, full) && (double)bx[2] * bx[3] < 0.9 * (double)full[2] * full[3])
+        if (!screen_box(q, rect, &bc, vpc, tw, th, bx)) {
+            if (!clipped_box(q, rect, &bc, vpc, tw, th, bx)) { bx[0] = bx[1] = 0; bx[2] = tw; bx[3] = th; }
+        } else if (screen_box(q, whole, &bc, vpc, tw, th, full) && (double)bx[2] * bx[3] < 0.9 * (double)full[2] * full[3])
             r.quad_flags[j] |= QUAD_SCISSOR;
         if (bx[2] <= 0 || bx[3] <= 0) { r.quad_flags[j] |= QUAD_EMPTY; continue; }
+        for (int ty = bx[1] / CACHE_TILE; ty <= (bx[1] + bx[3] - 1) / CACHE_TILE; ty++)
+            for (int tx = bx[0] / CACHE_TILE; tx <= (bx[0] + bx[2] - 1) / CACHE_TILE; tx++)
+                r.cache_tiles[(size_t)ty * r.cache_ntx + (size_t)tx] = 1;
         box[0] = fmin(box[0], (double)bx[0] / tw);
         box[1] = fmin(box[1], (double)bx[1] / th);
         box[2] = fmax(box[2], (double)(bx[0] + bx[2]) / tw);
