@@ -187,6 +187,9 @@ static void compare_scene(const char *name, tally *t) {
         return;
     }
     upload_all();
+    /* pruned and full frames of one view one after the other: each drawn directly (the far-cloud
+     * cache would draw the second from the cache, docs/sky_scale.md §5) */
+    cu_renderer_set_cloud_cache(&(cu_cloud_cache_desc){.off = true});
     cu_clouds_textures tp = cu_clouds_query_textures(((src_state *)pruned.clouds_user)->m);
     cu_clouds_textures tf = cu_clouds_query_textures(((src_state *)full.clouds_user)->m);
     cu_target tg = cu_gfx_target_make(W, H);
