@@ -70,7 +70,7 @@ typedef struct renderer_state {
     unsigned char *cache_tiles; /* cache_ntx × cache_nty: tiles of CACHE_TILE² cache pixels with content */
     int cache_ntx, cache_nty;
     size_t cache_tiles_cap;
-    bool prev_ok;               /* the previous frame's camera: the speed and turn of the last frame */
+    bool prev_ok, prev_still;   /* the previous frame's camera: the speed and turn of the last frame */
     uint32_t prev_target;
     int prev_w, prev_h;
     view_basis prev_b;
@@ -701,7 +701,7 @@ static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, 
  * let it last reuse_frames frames (so every first frame of a view, and every frame of a camera
  * that jumps or turns fast, is drawn directly, with no cost added), and only for the prefix that
  * saves pixels by the cost model of cache_prefix; a cache that was not reused once delays the
- * next by 2, 4, 8, 16 frames (unless the camera is still). */
+ * next by 2, 4, 8, 16 frames (a camera that has just stopped may make one at once). */
 
 #define CACHE_IDS (2 * CU_CLOUD_LAYERS)
 #define CACHE_TILE 64 /* pixels: the composite covers only the tiles the cached quads' boxes touch (aligned) */
@@ -1233,9 +1233,11 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
             plane = r.cache_b.near_p / g;
             key = plane <= 0.999 * zcur && plane > 2 * b->near_p;
         }
-        /* a still camera may always make one, and makes it again once if the cache it has was
-         * made while moving (it may have left near quads out) */
+        /* a camera that has just stopped may make one at once, and a still camera makes it again
+         * once if the cache it has was made while moving (it may have left near quads out) */
         bool still = follows && eye_speed == 0 && turn == 0;
+        if (still && !r.prev_still) r.cache_next_build = 0;
+        r.prev_still = still;
         if (key && still && !r.cache_still && last < n) key = false;
         if (key) {
             use = true;
@@ -1243,8 +1245,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
             r.cache_uses++;
         } else {
             r.cache_valid = false;
-            if (follows && (still || r.frame_no >= r.cache_next_build))
-                cached = cache_prefix(n, b, vp_w, vp_h, eye_speed, turn);
+            if (follows && r.frame_no >= r.cache_next_build) cached = cache_prefix(n, b, vp_w, vp_h, eye_speed, turn);
             if (cached > 0) build = true;
             r.cache_still = still;
         }
