@@ -19,7 +19,16 @@
  * shadows_ms (the field's frame with its shadows on the terrain but no quad drawn), quads,
  * gpu_bytes, bake_s, templates_bake_s, small_bake, width, height, frames, targets_met, renderer,
  * gpu_bytes_resident and gpu_bytes_full (the layers after the timed frames, mip-trimmed, and with
- * every level), layers_made and main_layer_ms (main-thread time making layers, the field's bake)). */
+ * every level), layers_made and main_layer_ms (main-thread time making layers, the field's bake),
+ * and the far-cloud cache's (docs/sky_scale.md §5): direct_ms (every quad drawn directly, static),
+ * cached (quads from the cache in the static frame), fly_ms / fly_builds (the eye moving 20 m/s
+ * along the view, 60 frames per second of game time, and the frames that drew the cache anew),
+ * fly_turn_ms (moving and turning 30°/s), fly_turn_direct_ms (the same directly), fly_turn_empty_ms
+ * (the same without clouds), cache_mean / cache_p99 / cache_max (the static cached frame against
+ * the direct one, /255 over all RGB values), turn_ms / turn_builds (turning 30°/s in place) and
+ * turn_mean / turn_p99 / turn_max (its 12th frame against the direct one), empty_proc_ms /
+ * shadows_proc_ms / sky_proc_ms / direct_proc_ms (the median CPU time of all the process's threads
+ * per frame)). The 60 fps target is judged on the static camera (sky_ms). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -32,43 +41,133 @@
 #include "ecs/reflect.h"
 #include "scene/scene.h"
 
-typedef struct sky_times { double median_ms, cpu_ms, draw_ms; int quads; } sky_times;
+/* proc_ms: the median CPU time of the whole process per frame (every llvmpipe thread with the main
+ * one): on a loaded machine it moves far less than the wall time */
+typedef struct sky_times { double median_ms, cpu_ms, draw_ms, proc_ms; int quads, cached, builds; } sky_times;
+
+/* A camera path: per frame (1/60 s of game time) the eye moves by `step` metres along the initial
+ * horizontal view direction and the view turns by `turn` radians about +y. */
+typedef struct sky_path { double step, turn; } sky_path;
+
+static cu_view_desc path_view(const cu_view_desc *v, const sky_path *p, int i) {
+    cu_view_desc o = *v;
+    if (!p) return o;
+    double d[3] = {v->look[0] - v->eye[0], v->look[1] - v->eye[1], v->look[2] - v->eye[2]};
+    double hl = sqrt(d[0] * d[0] + d[2] * d[2]);
+    double fx = hl > 0 ? d[0] / hl : 1, fz = hl > 0 ? d[2] / hl : 0;
+    double a = p->turn * i, c = cos(a), s = sin(a);
+    o.eye[0] = v->eye[0] + p->step * i * fx;
+    o.eye[2] = v->eye[2] + p->step * i * fz;
+    o.eye[1] = v->eye[1];
+    o.look[0] = o.eye[0] + c * d[0] - s * d[2];
+    o.look[1] = o.eye[1] + d[1];
+    o.look[2] = o.eye[2] + s * d[0] + c * d[2];
+    return o;
+}
 
 /* Median wall ms of `frames` whole frames: the source's frame call (when src) and the draw;
- * quads false: the source's frame runs but no quad is drawn (the terrain keeps the clouds' shadows). */
-static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_desc *v, int frames, bool quads) {
+ * quads false: the source's frame runs but no quad is drawn (the terrain keeps the clouds' shadows).
+ * path: the camera moves (NULL: the view v every frame). cached, builds: the far-cloud cache's
+ * quads in the median frame's place (the last frame) and the frames that drew it anew. */
+static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_desc *v, int frames, bool quads,
+                          const sky_path *path) {
     sky_times o = {0};
     double *ms = malloc((size_t)frames * sizeof *ms), *cpu = malloc((size_t)frames * sizeof *cpu);
-    if (!ms || !cpu) {
+    double *proc = malloc((size_t)frames * sizeof *proc);
+    if (!ms || !cpu || !proc) {
         free(ms);
         free(cpu);
+        free(proc);
         return o;
     }
     const cu_cloud_source *src = cu_gfx_scene_clouds(gs);
     cu_error err = {0};
     for (int i = -3; i < frames; i++) { /* 3 warm-up frames */
+        cu_view_desc vi = path_view(v, path, i + 3);
+        double p0 = cu_process_cpu_seconds();
         double t0 = cu_wall_seconds();
         cu_gfx_frame_begin();
-        cu_frame_desc f = cu_gfx_scene_frame(gs, v);
-        if (src && src->frame) f.cloud_count = src->frame(gs->clouds_user, v, &f.clouds);
+        cu_frame_desc f = cu_gfx_scene_frame(gs, &vi);
+        if (src && src->frame) f.cloud_count = src->frame(gs->clouds_user, &vi, &f.clouds);
         if (!quads) f.cloud_count = 0;
         double t1 = cu_wall_seconds();
         cu_renderer_draw(t, 0, 0, &f, &err);
         cu_gfx_finish();
         double t2 = cu_wall_seconds();
+        double p2 = cu_process_cpu_seconds();
         if (i < 0) continue;
         ms[i] = (t2 - t0) * 1000.0;
+        proc[i] = (p2 - p0) * 1000.0;
         cpu[i] = (t1 - t0) * 1000.0;
         o.quads = f.cloud_count;
+        cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
+        o.cached = cs.cached;
+        o.builds += cs.cache_builds;
     }
     qsort(ms, (size_t)frames, sizeof *ms, cu_bench_cmp_double);
     qsort(cpu, (size_t)frames, sizeof *cpu, cu_bench_cmp_double);
+    qsort(proc, (size_t)frames, sizeof *proc, cu_bench_cmp_double);
+    o.proc_ms = proc[frames / 2];
     o.median_ms = ms[frames / 2];
     o.cpu_ms = cpu[frames / 2];
     o.draw_ms = o.median_ms - o.cpu_ms;
     free(ms);
     free(cpu);
+    free(proc);
     return o;
+}
+
+/* Mean and 99th percentile of |a − b| over the 8-bit channels (RGB) of two w×h frames, /255. */
+static void frame_diff(const uint8_t *a, const uint8_t *b, int w, int h, double *mean, int *p99, int *maxd) {
+    long hist[256] = {0}, n = 0;
+    double sum = 0;
+    for (size_t i = 0; i < (size_t)w * (size_t)h * 4; i++) {
+        if (i % 4 == 3) continue;
+        int d = abs(a[i] - b[i]);
+        hist[d]++;
+        sum += d;
+        n++;
+    }
+    *mean = n ? sum / n : 0;
+    long acc = 0;
+    *p99 = 0;
+    *maxd = 0;
+    for (int d = 0; d < 256; d++) {
+        if (hist[d]) *maxd = d;
+        if (acc < 0.99 * n) *p99 = d;
+        acc += hist[d];
+    }
+}
+
+/* The frame `frames` of a camera path (NULL: the static view) drawn with the far-cloud cache after
+ * the frames before it, against the same view drawn by the exact path (cu_renderer_set_shortcuts
+ * false: never cached, the direct path's pixels): their difference over the whole frame. */
+static bool cache_error(cu_target t, const cu_gfx_scene *gs, const cu_view_desc *v, const sky_path *path, int frames, int w,
+                        int h, double *mean, int *p99, int *maxd) {
+    uint8_t *a = malloc((size_t)w * h * 4), *b = malloc((size_t)w * h * 4);
+    const cu_cloud_source *src = cu_gfx_scene_clouds(gs);
+    cu_error err = {0};
+    bool ok = a && b;
+    cu_view_desc vi = *v;
+    for (int k = 0; k <= frames && ok; k++) {
+        vi = path_view(v, path, k);
+        cu_gfx_frame_begin();
+        cu_frame_desc f = cu_gfx_scene_frame(gs, &vi);
+        f.cloud_count = src->frame(gs->clouds_user, &vi, &f.clouds);
+        ok = cu_renderer_draw(t, 0, 0, &f, &err) == 0;
+    }
+    ok = ok && cu_gfx_target_read_rgba8(t, a, &err) == 0;
+    if (ok) {
+        bool was = cu_renderer_set_shortcuts(false);
+        cu_frame_desc f = cu_gfx_scene_frame(gs, &vi);
+        f.cloud_count = src->frame(gs->clouds_user, &vi, &f.clouds);
+        ok = cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, b, &err) == 0;
+        cu_renderer_set_shortcuts(was);
+    }
+    if (ok) frame_diff(a, b, w, h, mean, p99, maxd);
+    free(a);
+    free(b);
+    return ok;
 }
 
 static void small_bake(cu_bake_settings *b) {
@@ -198,10 +297,26 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     memcpy(v.eye, base.camera.eye, sizeof v.eye);
     memcpy(v.look, base.camera.look, sizeof v.look);
     for (int i = 0; i < 200 && cu_gfx_query_stats().pending_uploads; i++) cu_gfx_frame_begin();
-    sky_times te = time_sky(t, &g_empty, &v, frames, true);
-    sky_times tsh = time_sky(t, &g_sky, &v, frames, false);
-    sky_times ts = time_sky(t, &g_sky, &v, frames, true);
+    /* moving: 20 m/s along the view at 60 frames per second of game time, and the same turning
+     * 30 degrees per second */
+    const sky_path fly = {20.0 / 60, 0}, fly_turn = {20.0 / 60, 30.0 / 60 * 3.14159265358979 / 180},
+                   turn = {0, 30.0 / 60 * 3.14159265358979 / 180};
+    sky_times te = time_sky(t, &g_empty, &v, frames, true, NULL);
+    sky_times tsh = time_sky(t, &g_sky, &v, frames, false, NULL);
+    cu_renderer_set_cloud_cache(&(cu_cloud_cache_desc){.off = true});
+    sky_times td = time_sky(t, &g_sky, &v, frames, true, NULL);
     cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
+    sky_times tdf = time_sky(t, &g_sky, &v, frames, true, &fly_turn);
+    cu_renderer_set_cloud_cache(NULL);
+    sky_times tf = time_sky(t, &g_sky, &v, frames, true, &fly);
+    sky_times tft = time_sky(t, &g_sky, &v, frames, true, &fly_turn);
+    sky_times tem = time_sky(t, &g_empty, &v, frames, true, &fly_turn);
+    sky_times tt = time_sky(t, &g_sky, &v, frames, true, &turn);
+    sky_times ts = time_sky(t, &g_sky, &v, frames, true, NULL);
+    double err_mean = -1, turn_mean = -1;
+    int err_p99 = -1, err_max = -1, turn_p99 = -1, turn_max = -1;
+    cache_error(t, &g_sky, &v, NULL, 3, w, h, &err_mean, &err_p99, &err_max);
+    cache_error(t, &g_sky, &v, &turn, 12, w, h, &turn_mean, &turn_p99, &turn_max);
     cu_clouds_gpu_stats gpu = cu_clouds_query_gpu(cu_clouds_source_module(g_sky.clouds_user));
     /* the layers' bytes after the timed frames (mip trimming, docs/sky_scale.md §2) and the main
      * thread's time making layers during the field's bake (encoding is on the workers) */
@@ -223,11 +338,18 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "\"fps\": %.2f, \"ratio\": %.3f, \"cpu_ms\": %.3f, \"draw_ms\": %.3f, \"shadows_ms\": %.3f, \"quads\": %d, \"gpu_bytes\": %llu, "
                "\"bake_s\": %.3f, \"templates_bake_s\": %.3f, \"small_bake\": %s, \"width\": %d, \"height\": %d, "
                "\"frames\": %d, \"targets_met\": %s, \"renderer\": \"%s\", \"gpu_bytes_resident\": %llu, "
-               "\"gpu_bytes_full\": %llu, \"layers_made\": %llu, \"main_layer_ms\": %.3f}\n",
+               "\"gpu_bytes_full\": %llu, \"layers_made\": %llu, \"main_layer_ms\": %.3f, \"direct_ms\": %.3f, \"cached\": %d, "
+               "\"fly_ms\": %.3f, \"fly_builds\": %d, \"fly_turn_ms\": %.3f, \"fly_turn_direct_ms\": %.3f, "
+               "\"fly_turn_empty_ms\": %.3f, \"cache_mean\": %.4f, \"cache_p99\": %d, \"cache_max\": %d, "
+               "\"empty_proc_ms\": %.3f, \"shadows_proc_ms\": %.3f, \"sky_proc_ms\": %.3f, \"direct_proc_ms\": %.3f, "
+               "\"turn_ms\": %.3f, \"turn_builds\": %d, \"turn_mean\": %.4f, \"turn_p99\": %d, \"turn_max\": %d}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
                met ? "true" : "false", cu_gfx_query_renderer(), (unsigned long long)gpu.bytes,
-               (unsigned long long)gpu.full_bytes, (unsigned long long)mst.textures_made, 1000.0 * mst.layer_make_s);
+               (unsigned long long)gpu.full_bytes, (unsigned long long)mst.textures_made, 1000.0 * mst.layer_make_s,
+               td.median_ms, ts.cached, tf.median_ms, tf.builds, tft.median_ms, tdf.median_ms, tem.median_ms, err_mean,
+               err_p99, err_max, te.proc_ms, tsh.proc_ms, ts.proc_ms, td.proc_ms, tt.median_ms, tt.builds, turn_mean,
+               turn_p99, turn_max);
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -239,12 +361,28 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "frames, headless EGL on %s, load average %.2f %.2f %.2f\n",
                n, fl->cloud_count, half, height, seed, small ? " [--small-bake]" : "", w, h, frames,
                cu_gfx_query_renderer(), load[0], load[1], load[2]);
-        printf("  without clouds   median %7.2f ms (%6.1f fps)\n", te.median_ms, 1000.0 / te.median_ms);
-        printf("  shadows only     median %7.2f ms: the field's shadows on the terrain, no quad drawn\n", tsh.median_ms);
+        printf("  without clouds   median %7.2f ms (%6.1f fps), CPU of all threads %.2f ms\n", te.median_ms,
+               1000.0 / te.median_ms, te.proc_ms);
+        printf("  shadows only     median %7.2f ms: the field's shadows on the terrain, no quad drawn; CPU of all threads %.2f ms\n",
+               tsh.median_ms, tsh.proc_ms);
         printf("  with clouds      median %7.2f ms (%6.1f fps), %.2fx the cloudless frame; source frame (cull, blend, "
                "sort) %.2f ms, draw %.2f ms, %d quads\n",
                ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, ts.quads);
-        printf("    [cloud pass: %d quads, %d with 3 fetches, %d magnified, %d scissored, %d empty; %.0f %% of their "
+        printf("    from the far-cloud cache: %d of the quads (docs/sky_scale.md §5); CPU of all threads %.2f ms (%.2fx "
+               "the cloudless); every quad drawn directly: median %.2f ms (%.2fx), CPU %.2f ms; cached against direct "
+               "frame: mean %.3f/255, p99 %d/255, max %d/255\n",
+               ts.cached, ts.proc_ms, ts.proc_ms / te.proc_ms, td.median_ms, td.median_ms / te.median_ms, td.proc_ms,
+               err_mean, err_p99, err_max);
+        printf("  moving 20 m/s    median %7.2f ms (%6.1f fps), %d of %d frames drew the cache anew\n", tf.median_ms,
+               1000.0 / tf.median_ms, tf.builds, frames);
+        printf("  moving, turning 30 deg/s  median %7.2f ms (%6.1f fps, %.2fx its cloudless %.2f ms), %d of %d frames drew "
+               "the cache anew; directly: %.2f ms\n",
+               tft.median_ms, 1000.0 / tft.median_ms, tft.median_ms / tem.median_ms, tem.median_ms, tft.builds, frames,
+               tdf.median_ms);
+        printf("  turning 30 deg/s in place  median %7.2f ms (%6.1f fps), %d of %d frames drew the cache anew; its 12th "
+               "frame against the direct one: mean %.3f/255, p99 %d/255, max %d/255\n",
+               tt.median_ms, 1000.0 / tt.median_ms, tt.builds, frames, turn_mean, turn_p99, turn_max);
+        printf("    [direct cloud pass: %d quads, %d with 3 fetches, %d magnified, %d scissored, %d empty; %.0f %% of their "
                "boxes shaded]\n",
                cs.quads, cs.three_fetch, cs.magnified, cs.scissored, cs.empty, 100.0 * cs.area_fraction);
         printf("  cloud textures   %.1f MiB on the GPU (most resident), %d textures; after the frames %.1f MiB "

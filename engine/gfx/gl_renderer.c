@@ -13,6 +13,9 @@
 
 #define TAG "GFX"
 
+/* a camera: position, axes, half field (tangent), aspect, planes */
+typedef struct view_basis { cu_v3 eye, right, up, fwd; double tan_half, aspect, near_p, far_p; } view_basis;
+
 typedef struct renderer_state {
     bool live;
     cu_shader sky, terrain, cloud, present, sky_lut;
@@ -44,8 +47,34 @@ typedef struct renderer_state {
     size_t order_cap;
     unsigned char *quad_flags; /* per sorted quad this frame: QUAD_* */
     int (*quad_box)[4];        /* per sorted quad with QUAD_SCISSOR: x, y, w, h in pixels */
-    size_t flags_cap, box_cap;
+    double *quad_area;         /* per sorted quad: the pixels of its box it shades (the cache's cost model) */
+    size_t flags_cap, box_cap, area_cap;
     cu_renderer_cloud_stats cstats;
+    /* the far-cloud cache (draw_clouds) */
+    cu_shader cache_terrain, cache_comp;
+    cu_cloud_cache_desc cache_desc;
+    GLuint cache_fbo, cache_color, cache_depth;
+    int cache_tw, cache_th;     /* its texture */
+    bool cache_valid, cache_direct, cache_rz, cache_made, cache_still;
+    uint32_t cache_target;
+    float cache_irr[3], cache_exposure;
+    double cache_amb[7]; /* the split ambient light the cache was drawn with: on/off, sky, ground */
+    int cache_fw, cache_fh;     /* the frame it was made for: size, projection */
+    double cache_frame_tan[4];
+    view_basis cache_b;  /* its camera: the frame's eye and axes, a wider field, near = its plane */
+    double cache_tx, cache_ty;  /* its half field, tangents */
+    double cache_box[4];        /* its content, texture coordinates u0 v0 u1 v1 */
+    int cache_n, cache_uses, cache_fails;
+    long frame_no, cache_next_build;
+    struct cache_quad *cache_quads;
+    size_t cache_cap;
+    unsigned char *cache_tiles; /* cache_ntx × cache_nty: tiles of CACHE_TILE² cache pixels with content */
+    int cache_ntx, cache_nty;
+    size_t cache_tiles_cap;
+    bool prev_ok, prev_still;   /* the previous frame's camera: the speed and turn of the last frame */
+    uint32_t prev_target;
+    int prev_w, prev_h;
+    view_basis prev_b;
 } renderer_state;
 
 static renderer_state r;
@@ -73,11 +102,13 @@ static GLuint tex1x1(const uint8_t rgba[4]) {
 cu_status cu_renderer_setup(cu_error *err) {
     if (r.live) return 0;
     memset(&r, 0, sizeof r);
-    const char *names[8] = {"sky", "terrain", "cloud", "present", "sky_lut", "cloud", "terrain", "cloud"};
-    const char *defines[8] = {NULL, NULL, NULL, NULL, NULL, "CU_UNDER_VIEW", "CU_NO_SHADOW", "CU_FADE"};
-    cu_shader *slots[8] = {&r.sky, &r.terrain, &r.cloud, &r.present, &r.sky_lut, &r.cloud_under, &r.terrain_lit,
-                           &r.cloud_fade};
-    for (int i = 0; i < 8; i++) {
+    const char *names[10] = {"sky", "terrain", "cloud", "present", "sky_lut", "cloud", "terrain", "cloud",
+                             "cloud_cache", "cloud_cache"};
+    const char *defines[10] = {NULL, NULL, NULL, NULL, NULL, "CU_UNDER_VIEW", "CU_NO_SHADOW", "CU_FADE",
+                               "CU_CACHE_TERRAIN", NULL};
+    cu_shader *slots[10] = {&r.sky, &r.terrain, &r.cloud, &r.present, &r.sky_lut, &r.cloud_under, &r.terrain_lit,
+                            &r.cloud_fade, &r.cache_terrain, &r.cache_comp};
+    for (int i = 0; i < 10; i++) {
         *slots[i] = cu_gfx_shader_load_variant(names[i], defines[i], err);
         if (!slots[i]->id) {
             for (int k = 0; k < i; k++) cu_gfx_shader_destroy(*slots[k]);
@@ -168,6 +199,15 @@ void cu_renderer_shutdown(void) {
     cu_gfx_shader_destroy(r.cloud_under);
     cu_gfx_shader_destroy(r.cloud_fade);
     cu_gfx_shader_destroy(r.terrain_lit);
+    cu_gfx_shader_destroy(r.cache_terrain);
+    cu_gfx_shader_destroy(r.cache_comp);
+    if (r.cache_fbo) {
+        glDeleteFramebuffers(1, &r.cache_fbo);
+        GLuint ct[2] = {r.cache_color, r.cache_depth};
+        glDeleteTextures(2, ct);
+    }
+    free(r.cache_quads);
+    free(r.cache_tiles);
     glDeleteSamplers(1, &r.bilinear);
     cu_gfx_shader_destroy(r.present);
     cu_gfx_shader_destroy(r.sky_lut);
@@ -190,12 +230,12 @@ void cu_renderer_shutdown(void) {
     free(r.vis);
     free(r.quad_flags);
     free(r.quad_box);
+    free(r.quad_area);
     memset(&r, 0, sizeof r);
 }
 
 /* ---------------------------------------------------------------- camera */
 
-typedef struct view_basis { cu_v3 eye, right, up, fwd; double tan_half, aspect, near_p, far_p; } view_basis;
 
 static view_basis make_basis(const cu_view_desc *v, int w, int h) {
     double fov = v->fov > 0 ? v->fov : 60.0;
@@ -542,15 +582,566 @@ static bool screen_box(const cu_cloud_quad *q, const float rect[4], const view_b
     return true;
 }
 
-static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float *vp, int vp_w, int vp_h, cu_v3 irr,
+/* The programs and uniforms of the cloud quads for this frame (they persist in the programs, so
+ * draw_quads may be called for several ranges and framebuffers). */
+typedef struct cloud_progs { GLuint prog[3]; GLint dec_loc[3], prev_dec_loc; } cloud_progs;
+
+static cloud_progs setup_cloud_programs(const cu_frame_desc *f, const view_basis *b, const float *vp, cu_v3 irr,
+                                        float exposure) {
+    cloud_progs cp;
+    static const char *samplers[CU_CLOUD_LAYERS] = {"u_layer0", "u_layer1", "u_layer2", "u_layer3"};
+    static const char *prev_samplers[CU_CLOUD_LAYERS] = {"u_prev0", "u_prev1", "u_prev2", "u_prev3"};
+    cp.prog[0] = cu_gl_program(r.cloud);
+    cp.prog[1] = cu_gl_program(r.cloud_under);
+    cp.prog[2] = cu_gl_program(r.cloud_fade);
+    for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+        glUseProgram(cp.prog[2]);
+        glUniform1i(glGetUniformLocation(cp.prog[2], prev_samplers[k]), CU_CLOUD_LAYERS + k);
+    }
+    cp.prev_dec_loc = glGetUniformLocation(cp.prog[2], "u_prev_decode");
+    for (int v = 0; v < 3; v++) {
+        glUseProgram(cp.prog[v]);
+        cp.dec_loc[v] = glGetUniformLocation(cp.prog[v], "u_decode");
+        glUniformMatrix4fv(glGetUniformLocation(cp.prog[v], "u_view_proj"), 1, GL_FALSE, vp);
+        set3(cp.prog[v], "u_eye", b->eye.x, b->eye.y, b->eye.z);
+        set3(cp.prog[v], "u_irradiance", irr.x, irr.y, irr.z);
+        set3(cp.prog[v], "u_sky", f->cloud_sky[0], f->cloud_sky[1], f->cloud_sky[2]);
+        set3(cp.prog[v], "u_ground", f->cloud_ground[0], f->cloud_ground[1], f->cloud_ground[2]);
+        glUniform1i(glGetUniformLocation(cp.prog[v], "u_split"), f->cloud_split ? 1 : 0);
+        glUniform1f(glGetUniformLocation(cp.prog[v], "u_exposure"), exposure);
+        for (int k = 0; k < CU_CLOUD_LAYERS; k++) glUniform1i(glGetUniformLocation(cp.prog[v], samplers[k]), k);
+    }
+    return cp;
+}
+
+/* Draw the sorted quads [from, to) (instance data already uploaded) into the bound framebuffer:
+ * consecutive quads sharing their layers and flags in one instanced draw. */
+static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, int to) {
+    GLuint bound_prog = 0, bound_sampler = 0;
+    int start = from, n = to;
+    while (start < n) {
+        const cu_cloud_quad *first = &f->clouds[r.order[start].i];
+        int fl = r.quad_flags[start] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_FADE);
+        int end = start + 1;
+        bool scissor = (r.quad_flags[start] & QUAD_SCISSOR) != 0;
+        while (!scissor && end < n && same_layers(first, &f->clouds[r.order[end].i]) &&
+               (r.quad_flags[end] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_SCISSOR | QUAD_FADE)) == fl)
+            end++;
+        if (fl & QUAD_EMPTY) { start = end; continue; }
+        if (scissor) {
+            glEnable(GL_SCISSOR_TEST);
+            glScissor(r.quad_box[start][0], r.quad_box[start][1], r.quad_box[start][2], r.quad_box[start][3]);
+        }
+        GLuint prog = cp->prog[(fl & QUAD_FADE) ? 2 : (fl & QUAD_UNDER) ? 1 : 0];
+        if (prog != bound_prog) { glUseProgram(prog); bound_prog = prog; }
+        GLuint smp = (fl & QUAD_MAGNIFIED) ? r.bilinear : 0;
+        float dec[4 * CU_CLOUD_LAYERS]; /* each layer's decode (compact layers, core/texenc.h) */
+        int pv = (fl & QUAD_FADE) ? 2 : (fl & QUAD_UNDER) ? 1 : 0;
+        static const float plain[4] = {1, 1, 1, 0};
+        for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+            cu_gl_texture_info_t ti;
+            memcpy(dec + 4 * k, cu_gl_texture_info(first->layers[k], &ti) ? ti.decode : plain, sizeof plain);
+        }
+        glUniform4fv(cp->dec_loc[pv], CU_CLOUD_LAYERS, dec);
+        if (fl & QUAD_FADE) { /* the decode of the layers faded out (they may differ in scale) */
+            for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+                cu_gl_texture_info_t ti;
+                memcpy(dec + 4 * k, cu_gl_texture_info(first->prev[k], &ti) ? ti.decode : plain, sizeof plain);
+            }
+            glUniform4fv(cp->prev_dec_loc, CU_CLOUD_LAYERS, dec);
+        }
+        for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+            GLuint t = cu_gl_texture(first->layers[k]);
+            glActiveTexture(GL_TEXTURE0 + (GLenum)k);
+            glBindTexture(GL_TEXTURE_2D, t ? t : r.clear);
+            if (smp != bound_sampler) glBindSampler((GLuint)k, smp);
+        }
+        bound_sampler = smp;
+        if (fl & QUAD_FADE)
+            for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+                GLuint t = cu_gl_texture(first->prev[k]);
+                glActiveTexture(GL_TEXTURE0 + (GLenum)(CU_CLOUD_LAYERS + k));
+                glBindTexture(GL_TEXTURE_2D, t ? t : r.clear);
+            }
+        /* baseInstance needs GL 4.2, so offset the instance attributes instead */
+        GLsizei stride = INST_FLOATS * sizeof(float);
+        size_t off = (size_t)start * (size_t)stride;
+        glVertexAttribPointer(1, 3, GL_FLOAT, GL_FALSE, stride, (void *)off);
+        glVertexAttribPointer(2, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 3 * sizeof(float)));
+        glVertexAttribPointer(3, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 7 * sizeof(float)));
+        glVertexAttribPointer(4, 1, GL_FLOAT, GL_FALSE, stride, (void *)(off + 11 * sizeof(float)));
+        glVertexAttribPointer(5, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 12 * sizeof(float)));
+        glDrawArraysInstanced(GL_TRIANGLE_STRIP, 0, 4, end - start);
+        cu_gl_count_draw(1);
+        if (scissor) glDisable(GL_SCISSOR_TEST);
+        start = end;
+    }
+    for (int k = 0; k < CU_CLOUD_LAYERS && bound_sampler; k++) glBindSampler((GLuint)k, 0);
+}
+
+/* ---------------------------------------------------------------- the far-cloud cache
+ *
+ * docs/sky_scale.md §5. The farthest quads of the back-to-front order (a prefix of it, so the
+ * blending order is the direct path's) are drawn once into a premultiplied RGBA16F texture seen
+ * from the frame's eye with a field CACHE_MARGIN wider on each side at the frame's pixel size,
+ * and composited by one pass that looks each pixel's ray up in it (the nearest texel: bilinear
+ * filtering measured worse, blurring the terrain's silhouettes across the cached quads; exactly
+ * the texel centres while the orientation is the cache's). It is reused while
+ * - the frame's field still lies inside the cache's (a turning camera reuses it until it turns
+ *   past the margin), with the same projection, target, exposure and irradiance;
+ * - every cached quad's corners moved on screen by at most parallax_px: the eye's translation,
+ *   the quad's own move, size change, yaw, tilt and under-view turn, in metres at the quad's
+ *   nearest view depth, times the most pixels a metre at unit depth spans anywhere on screen;
+ *   and the terrain kept in the cache (beyond its plane) by at most parallax_px too;
+ * - every cached quad's layer weights and fades changed by at most weight_tol, its textures and
+ *   flags the same.
+ * Terrain: the cache's camera has its near plane at `plane`, 0.8 of the nearest cached quad's view
+ * depth (the frame's near plane when a cached quad reaches about the eye: a cloud overhead; such a
+ * cache is reused only for the very same view); the terrain's depth is drawn into the cache with it, so the terrain beyond the plane hides
+ * the cached quads as in the direct frame and the nearer terrain is clipped away. The composite
+ * lies at the view depth plane / g, g the least cosine-like factor between the frame's field and
+ * the cache's axis (1 when the orientation is the cache's), so every terrain point the cache left
+ * out lies in front of it and hides it, and it must lie in front of every cached quad (else the
+ * cache is made again). A cache is made only when the camera's speed and turn of the last frame
+ * let it last reuse_frames frames (so every first frame of a view, and every frame of a camera
+ * that jumps or turns fast, is drawn directly, with no cost added), and only for the prefix that
+ * saves pixels by the cost model of cache_prefix; a cache that was not reused once delays the
+ * next by 2, 4, 8, 16 frames (a camera that has just stopped may make one at once). */
+
+#define CACHE_IDS (2 * CU_CLOUD_LAYERS)
+#define CACHE_TILE 64 /* pixels: the composite covers only the tiles the cached quads' boxes touch (aligned) */
+#define CACHE_MARGIN 0.125 /* the cache's field beyond the frame's on each side, a fraction of its size */
+
+typedef struct cache_quad {
+    float inst[INST_FLOATS];
+    uint32_t ids[CACHE_IDS];
+    unsigned char flags;
+    double zmin; /* nearest view depth of the quad's corners when cached */
+} cache_quad;
+
+static void quad_ids(const cu_cloud_quad *q, uint32_t ids[CACHE_IDS]) {
+    for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+        ids[k] = q->layers[k].id;
+        ids[CU_CLOUD_LAYERS + k] = q->prev[k].id;
+    }
+}
+
+/* Nearest view depth (along fwd, from eye) of the corners of the quad of instance data o. */
+static double quad_zmin(const float *o, cu_v3 eye, cu_v3 fwd) {
+    double cy = cos(o[5]), sy = sin(o[5]), ct = cos(o[6]), st = sin(o[6]);
+    cu_v3 n = cu_v3_make(ct * cy, -st, ct * sy), up = cu_v3_make(st * cy, ct, st * sy);
+    cu_v3 right = cu_v3_cross(up, n);
+    cu_v3 rel = cu_v3_sub(cu_v3_make(o[0], o[1], o[2]), eye);
+    double z = INFINITY;
+    for (int k = 0; k < 4; k++) {
+        cu_v3 p = cu_v3_add(rel, cu_v3_add(cu_v3_scale(right, (k & 1 ? 1 : -1) * (double)o[3]),
+                                           cu_v3_scale(up, (k & 2 ? 1 : -1) * (double)o[4])));
+        z = fmin(z, cu_v3_dot(p, fwd));
+    }
+    return z;
+}
+
+/* The most pixels one metre at view depth 1 m spans anywhere on the screen (the corners of the
+ * image plane magnify by 1 + tan², the worst case over directions). */
+static double pixels_per_radian(const view_basis *b, int h) {
+    double t2 = b->tan_half * b->tan_half * (1 + b->aspect * b->aspect);
+    return (h > 0 ? h : 1) / (2.0 * b->tan_half) * (1 + t2);
+}
+
+/* How far (metres) the quad's content may have moved since it was cached: the eye's and the
+ * centre's displacement, the change of its size, and its turn (yaw, tilt, under view) times its
+ * half diagonal. */
+static double quad_move(const float *a, const float *c, double eye_move) {
+    double dc = sqrt((double)(a[0] - c[0]) * (a[0] - c[0]) + (double)(a[1] - c[1]) * (a[1] - c[1]) +
+                     (double)(a[2] - c[2]) * (a[2] - c[2]));
+    double rad = sqrt((double)a[3] * a[3] + (double)a[4] * a[4]);
+    double turn = fabs((double)a[5] - c[5]) + fabs((double)a[6] - c[6]) + fabs((double)a[11] - c[11]);
+    return eye_move + dc + fabs((double)a[3] - c[3]) + fabs((double)a[4] - c[4]) + rad * turn;
+}
+
+static double cache_px(void) { return r.cache_desc.parallax_px > 0 ? r.cache_desc.parallax_px : 0.5; }
+
+static bool cache_quad_matches(const cache_quad *cq, const float *o, const uint32_t ids[CACHE_IDS], int flags,
+                               double eye_move, double px_per_rad) {
+    const double wt = r.cache_desc.weight_tol > 0 ? r.cache_desc.weight_tol : 1.0 / 128;
+    if (memcmp(cq->ids, ids, sizeof cq->ids) != 0) return false;
+    /* the programs and sampling (emptiness follows from the textures and weights, or is the
+     * frame's screen box, which the cache's field exceeds) */
+    if ((cq->flags & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_FADE)) != (flags & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_FADE)))
+        return false;
+    for (int k = 0; k < CU_CLOUD_LAYERS; k++)
+        if (fabs((double)cq->inst[7 + k] - o[7 + k]) > wt || fabs((double)cq->inst[12 + k] - o[12 + k]) > wt) return false;
+    double z = cq->zmin - eye_move, mv = quad_move(cq->inst, o, eye_move);
+    if (!(z > 0)) return mv == 0; /* reaching the eye's plane: only while nothing moved */
+    return mv / z * px_per_rad <= cache_px();
+}
+
+static bool cache_targets(int w, int h) {
+    if (r.cache_fbo && r.cache_tw == w && r.cache_th == h) return true;
+    if (r.cache_fbo) {
+        glDeleteFramebuffers(1, &r.cache_fbo);
+        GLuint t[2] = {r.cache_color, r.cache_depth};
+        glDeleteTextures(2, t);
+        r.cache_fbo = r.cache_color = r.cache_depth = 0;
+    }
+    GLuint t[2];
+    glGenTextures(2, t);
+    for (int i = 0; i < 2; i++) {
+        glBindTexture(GL_TEXTURE_2D, t[i]);
+        if (i == 0) glTexImage2D(GL_TEXTURE_2D, 0, GL_RGBA16F, w, h, 0, GL_RGBA, GL_FLOAT, NULL);
+        else glTexImage2D(GL_TEXTURE_2D, 0, GL_DEPTH_COMPONENT32F, w, h, 0, GL_DEPTH_COMPONENT, GL_FLOAT, NULL);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+    }
+    glBindTexture(GL_TEXTURE_2D, 0);
+    r.cache_color = t[0];
+    r.cache_depth = t[1];
+    glGenFramebuffers(1, &r.cache_fbo);
+    glBindFramebuffer(GL_FRAMEBUFFER, r.cache_fbo);
+    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, r.cache_color, 0);
+    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_TEXTURE_2D, r.cache_depth, 0);
+    bool ok = glCheckFramebufferStatus(GL_FRAMEBUFFER) == GL_FRAMEBUFFER_COMPLETE;
+    r.cache_tw = w;
+    r.cache_th = h;
+    if (!ok) {
+        CU_WARN(TAG, "far-cloud cache framebuffer %dx%d incomplete: clouds drawn directly", w, h);
+        glDeleteFramebuffers(1, &r.cache_fbo);
+        glDeleteTextures(2, t);
+        r.cache_fbo = r.cache_color = r.cache_depth = 0;
+    }
+    return ok;
+}
+
+/* NDC z of view depth z (the projection of basis_view_proj; with glClipControl's 0..1 range it is
+ * also the window depth). */
+static double ndc_of_depth(const view_basis *b, bool rz, double z) {
+    double n = b->near_p, F = b->far_p;
+    double p10 = rz ? n / (F - n) : -(F + n) / (F - n), p14 = rz ? F * n / (F - n) : -2.0 * F * n / (F - n);
+    return (-p10 * z + p14) / z;
+}
+
+/* The homogeneous map (row-major 3×3) from a window position (x, y, 1) of the frame of basis b,
+ * w×h pixels, to (u·s, v·s, s), u, v the cache's texture coordinates: the pixel's ray
+ * fwd + x'·tx·right + y'·ty·up (x', y' in −1…1) projected by the cache's camera. */
+static void cache_reproj(const view_basis *b, int w, int h, double M[9]) {
+    double tx = b->tan_half * b->aspect, ty = b->tan_half;
+    cu_v3 a[3] = {cu_v3_scale(b->right, 2 * tx / w), cu_v3_scale(b->up, 2 * ty / h),
+                  cu_v3_sub(cu_v3_sub(b->fwd, cu_v3_scale(b->right, tx)), cu_v3_scale(b->up, ty))};
+    cu_v3 rows[3] = {cu_v3_add(cu_v3_scale(r.cache_b.right, 0.5 / r.cache_tx), cu_v3_scale(r.cache_b.fwd, 0.5)),
+                     cu_v3_add(cu_v3_scale(r.cache_b.up, 0.5 / r.cache_ty), cu_v3_scale(r.cache_b.fwd, 0.5)),
+                     r.cache_b.fwd};
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) M[3 * i + j] = cu_v3_dot(rows[i], a[j]);
+}
+
+/* Whether the frame's field lies inside the cache's (a texel and a half from its border), and the
+ * least dot product g of the frame's corner rays (fwd + x·tx·right + y·ty·up, |x|, |y| = 1)
+ * with the cache's axis. */
+static bool cache_covers(const view_basis *b, int w, int h, const double M[9], double *g) {
+    double tx = b->tan_half * b->aspect, ty = b->tan_half;
+    double eu = 1.5 / r.cache_tw, ev = 1.5 / r.cache_th;
+    *g = INFINITY;
+    for (int k = 0; k < 4; k++) {
+        double X = (k & 1) ? w : 0, Y = (k & 2) ? h : 0;
+        double s = M[6] * X + M[7] * Y + M[8];
+        if (!(s > 0)) return false;
+        double u = (M[0] * X + M[1] * Y + M[2]) / s, v = (M[3] * X + M[4] * Y + M[5]) / s;
+        if (!(u >= eu && u <= 1 - eu && v >= ev && v <= 1 - ev)) return false;
+        cu_v3 d = cu_v3_add(b->fwd, cu_v3_add(cu_v3_scale(b->right, (k & 1 ? 1 : -1) * tx),
+                                              cu_v3_scale(b->up, (k & 2 ? 1 : -1) * ty)));
+        *g = fmin(*g, cu_v3_dot(d, r.cache_b.fwd));
+    }
+    return *g > 0;
+}
+
+/* Composite the cache at view depth `plane` of the frame, depth-tested against it, scissored to
+ * where the cache's content box lands in the frame. */
+static void cache_composite(const view_basis *b, int w, int h, bool rz, double plane, const double M[9]) {
+    /* the content box's corners mapped back into the frame (the inverse of M) */
+    double inv[9], det = M[0] * (M[4] * M[8] - M[5] * M[7]) - M[1] * (M[3] * M[8] - M[5] * M[6]) +
+                         M[2] * (M[3] * M[7] - M[4] * M[6]);
+    int box[4] = {0, 0, w, h};
+    if (fabs(det) > 0) {
+        inv[0] = (M[4] * M[8] - M[5] * M[7]) / det; inv[1] = (M[2] * M[7] - M[1] * M[8]) / det;
+        inv[2] = (M[1] * M[5] - M[2] * M[4]) / det; inv[3] = (M[5] * M[6] - M[3] * M[8]) / det;
+        inv[4] = (M[0] * M[8] - M[2] * M[6]) / det; inv[5] = (M[2] * M[3] - M[0] * M[5]) / det;
+        inv[6] = (M[3] * M[7] - M[4] * M[6]) / det; inv[7] = (M[1] * M[6] - M[0] * M[7]) / det;
+        inv[8] = (M[0] * M[4] - M[1] * M[3]) / det;
+        double x0 = 1e30, y0 = 1e30, x1 = -1e30, y1 = -1e30;
+        bool ok = true;
+        for (int k = 0; k < 4 && ok; k++) {
+            double u = r.cache_box[k & 1 ? 2 : 0], v = r.cache_box[k & 2 ? 3 : 1];
+            double s = inv[6] * u + inv[7] * v + inv[8];
+            ok = s > 0;
+            double X = (inv[0] * u + inv[1] * v + inv[2]) / s, Y = (inv[3] * u + inv[4] * v + inv[5]) / s;
+            x0 = fmin(x0, X); x1 = fmax(x1, X); y0 = fmin(y0, Y); y1 = fmax(y1, Y);
+        }
+        if (ok) {
+            double bx0 = fmax(floor(x0) - 2, 0), by0 = fmax(floor(y0) - 2, 0);
+            double bx1 = fmin(ceil(x1) + 2, w), by1 = fmin(ceil(y1) + 2, h);
+            if (bx1 <= bx0 || by1 <= by0) return;
+            box[0] = (int)bx0; box[1] = (int)by0; box[2] = (int)(bx1 - bx0); box[3] = (int)(by1 - by0);
+        }
+    }
+    glEnable(GL_SCISSOR_TEST);
+    glScissor(box[0], box[1], box[2], box[3]);
+    GLuint p = cu_gl_program(r.cache_comp);
+    glUseProgram(p);
+    glUniform1f(glGetUniformLocation(p, "u_ndc_z"), (float)ndc_of_depth(b, rz, plane));
+    float m3[9]; /* column-major */
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) m3[3 * j + i] = (float)M[3 * i + j];
+    glUniformMatrix3fv(glGetUniformLocation(p, "u_reproj"), 1, GL_FALSE, m3);
+    /* the same orientation (M a translation by the margin, to rounding): fetch the texel directly */
+    double ox = M[2] * r.cache_tw - 0.0, oy = M[5] * r.cache_th;
+    bool aligned = fabs(M[8] - 1) < 1e-9 && fabs(M[6]) < 1e-12 && fabs(M[7]) < 1e-12 && fabs(M[1]) < 1e-12 &&
+                   fabs(M[3]) < 1e-12 && fabs(M[0] * r.cache_tw - 1) < 1e-9 && fabs(M[4] * r.cache_th - 1) < 1e-9 &&
+                   fabs(ox - round(ox)) < 1e-6 && fabs(oy - round(oy)) < 1e-6;
+    glUniform1i(glGetUniformLocation(p, "u_aligned"), aligned ? 1 : 0);
+    glUniform2i(glGetUniformLocation(p, "u_offset"), (int)round(ox), (int)round(oy));
+    glActiveTexture(GL_TEXTURE0);
+    glBindTexture(GL_TEXTURE_2D, r.cache_color);
+    glUniform1i(glGetUniformLocation(p, "u_cache"), 0);
+    glBindVertexArray(r.empty_vao);
+    if (!aligned) {
+        glDrawArrays(GL_TRIANGLES, 0, 3);
+        cu_gl_count_draw(1);
+    } else { /* the runs of touched tiles in each row, in the frame's pixels */
+        int dx = (int)round(ox), dy = (int)round(oy);
+        for (int ty = 0; ty < r.cache_nty; ty++)
+            for (int tx = 0; tx < r.cache_ntx;) {
+                if (!r.cache_tiles[(size_t)ty * r.cache_ntx + (size_t)tx]) { tx++; continue; }
+                int t0 = tx;
+                while (tx < r.cache_ntx && r.cache_tiles[(size_t)ty * r.cache_ntx + (size_t)tx]) tx++;
+                int x0 = t0 * CACHE_TILE - dx, x1 = tx * CACHE_TILE - dx, y0 = ty * CACHE_TILE - dy, y1 = y0 + CACHE_TILE;
+                x0 = x0 < box[0] ? box[0] : x0; y0 = y0 < box[1] ? box[1] : y0;
+                x1 = x1 > box[0] + box[2] ? box[0] + box[2] : x1; y1 = y1 > box[1] + box[3] ? box[1] + box[3] : y1;
+                if (x1 <= x0 || y1 <= y0) continue;
+                glScissor(x0, y0, x1 - x0, y1 - y0);
+                glDrawArrays(GL_TRIANGLES, 0, 3);
+                cu_gl_count_draw(1);
+            }
+    }
+    glBindVertexArray(r.quad_vao);
+    glDisable(GL_SCISSOR_TEST);
+}
+
+/* The cache's near plane for cached quads as near as zmin: 0.8 zmin, or the frame's own near plane
+ * for quads reaching within 5 of it (a cloud about the eye; then the cache holds only while
+ * nothing moves or turns). */
+static double cache_near(double zmin, const view_basis *b) {
+    return zmin > 5 * b->near_p ? 0.8 * zmin : b->near_p;
+}
+
+/* Which of the sorted quads the cache takes (the farthest m), or 0. A cross-fading quad ends the
+ * candidates (its fade changes every frame); one reaching nearer than 5× the near plane can be
+ * cached only while the camera is still.
+ * With the eye's speed (metres) and turn (radians) of the last frame, a cache of quads as near as
+ * z lasts about K = min(0.8·z·parallax_px / (speed·pixels_per_radian), margin / turn) frames, so m
+ * is chosen by the pixels shaded per frame: the direct quads' boxes every frame, plus once per K
+ * frames the cached ones' (times the cache's larger field) and a terrain depth pass, plus the
+ * composite; m = 0 when that spares less than a tenth, or K < reuse_frames. */
+static int cache_prefix(int n, const view_basis *b, int vp_w, int vp_h, double eye_speed, double turn) {
+    int frames = r.cache_desc.reuse_frames > 0 ? r.cache_desc.reuse_frames : 8;
+    double px = cache_px(), ppr = pixels_per_radian(b, vp_h), screen = (double)vp_w * vp_h, total = 0;
+    double grow = (1 + 2 * CACHE_MARGIN) * (1 + 2 * CACHE_MARGIN);
+    double k_turn = turn > 0 ? CACHE_MARGIN * 2 * b->tan_half / turn : INFINITY;
+    if (k_turn < frames) return 0;
+    for (int j = 0; j < n; j++) total += r.quad_area[j];
+    double best = total, zmin = INFINITY, before = 0;
+    int best_m = 0;
+    for (int m = 1; m <= n; m++) {
+        const float *o = r.inst + (size_t)(m - 1) * INST_FLOATS;
+        if (r.quad_flags[m - 1] & QUAD_FADE) break;
+        zmin = fmin(zmin, quad_zmin(o, b->eye, b->fwd));
+        before += r.quad_area[m - 1];
+        double k = eye_speed > 0 ? cache_near(zmin, b) * px / (eye_speed * ppr) : INFINITY;
+        if (!(zmin > 5 * b->near_p)) k = eye_speed > 0 || turn > 0 ? 0 : INFINITY;
+        k = fmin(k, k_turn);
+        if (k < frames) continue;
+        double cost = (total - before) + (before * grow + 0.25 * screen * grow) / k + 0.25 * fmin(before, screen);
+        if (cost < best) { best = cost; best_m = m; }
+    }
+    return best < 0.9 * total ? best_m : 0;
+}
+
+/* The pixel box (as screen_box) of the quad's rectangle clipped to view depths beyond the near
+ * plane of b: for a quad reaching behind the eye, whose box screen_box cannot give. */
+static bool clipped_box(const cu_cloud_quad *q, const float rect[4], const view_basis *b, const float *vp, int w, int h,
+                        int box[4]) {
+    double cy = cos(q->yaw), sy = sin(q->yaw), ct = cos(q->tilt), st = sin(q->tilt);
+    cu_v3 n = cu_v3_make(ct * cy, -st, ct * sy), up = cu_v3_make(st * cy, ct, st * sy);
+    cu_v3 right = cu_v3_cross(up, n);
+    cu_v3 rel = cu_v3_sub(cu_v3_make(q->center[0], q->center[1], q->center[2]), b->eye);
+    static const int order[4] = {0, 1, 3, 2}; /* the corners around the rectangle */
+    cu_v3 in[4], out[8];
+    for (int k = 0; k < 4; k++) {
+        int c = order[k];
+        in[k] = cu_v3_add(rel, cu_v3_add(cu_v3_scale(right, rect[c & 1 ? 2 : 0] * q->half_size[0]),
+                                          cu_v3_scale(up, rect[c & 2 ? 3 : 1] * q->half_size[1])));
+    }
+    double zn = 1.0001 * b->near_p;
+    int no = 0;
+    for (int k = 0; k < 4; k++) { /* Sutherland–Hodgman against view depth >= zn */
+        cu_v3 a = in[k], c = in[(k + 1) % 4];
+        double za = cu_v3_dot(a, b->fwd) - zn, zc = cu_v3_dot(c, b->fwd) - zn;
+        if (za >= 0) out[no++] = a;
+        if ((za >= 0) != (zc >= 0)) out[no++] = cu_v3_add(a, cu_v3_scale(cu_v3_sub(c, a), za / (za - zc)));
+    }
+    if (no == 0) { box[0] = box[1] = box[2] = box[3] = 0; return true; }
+    double x0 = 1e30, y0 = 1e30, x1 = -1e30, y1 = -1e30;
+    for (int k = 0; k < no; k++) {
+        cu_v3 p = out[k];
+        double c[4];
+        for (int i = 0; i < 4; i++) c[i] = vp[i] * p.x + vp[4 + i] * p.y + vp[8 + i] * p.z + vp[12 + i];
+        if (!(c[3] > 0)) return false;
+        double sx = (c[0] / c[3] * 0.5 + 0.5) * w, syy = (c[1] / c[3] * 0.5 + 0.5) * h;
+        x0 = fmin(x0, sx); x1 = fmax(x1, sx); y0 = fmin(y0, syy); y1 = fmax(y1, syy);
+    }
+    double bx0 = fmax(floor(x0) - 1, 0), by0 = fmax(floor(y0) - 1, 0);
+    double bx1 = fmin(ceil(x1) + 1, w), by1 = fmin(ceil(y1) + 1, h);
+    if (bx1 <= bx0 || by1 <= by0) { box[0] = box[1] = box[2] = box[3] = 0; return true; }
+    box[0] = (int)bx0; box[1] = (int)by0; box[2] = (int)(bx1 - bx0); box[3] = (int)(by1 - by0);
+    return true;
+}
+
+/* Draw the cache anew: its camera, the terrain's depth, the first m sorted quads. */
+static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int h, bool rz, int m, cu_v3 irr,
                         float exposure) {
+    double zmin = INFINITY;
+    for (int j = 0; j < m; j++) zmin = fmin(zmin, quad_zmin(r.inst + (size_t)j * INST_FLOATS, b->eye, b->fwd));
+    int mx = (int)ceil(CACHE_MARGIN * w), my = (int)ceil(CACHE_MARGIN * h), tw = w + 2 * mx, th = h + 2 * my;
+    if (!cu_grow((void **)&r.cache_quads, &r.cache_cap, (size_t)m, sizeof *r.cache_quads, 64, 0) ||
+        !cache_targets(tw, th))
+        return false;
+    view_basis bc = *b;
+    r.cache_tx = b->tan_half * b->aspect * tw / w;
+    r.cache_ty = b->tan_half * th / h;
+    bc.tan_half = r.cache_ty;
+    bc.aspect = r.cache_tx / r.cache_ty;
+    bc.near_p = cache_near(zmin, b);
+    r.cache_b = bc;
+    float vpc[16];
+    basis_view_proj(&bc, rz, vpc);
+    glBindFramebuffer(GL_FRAMEBUFFER, r.cache_fbo);
+    glViewport(0, 0, tw, th);
+    glClearColor(0, 0, 0, 0);
+    glClearDepth(rz ? 0.0 : 1.0);
+    glDepthMask(GL_TRUE);
+    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+    cu_gl_mesh_info mi;
+    if (!f->no_terrain && cu_gl_mesh(f->terrain, &mi)) { /* the terrain's depth, beyond the near plane */
+        GLuint p = cu_gl_program(r.cache_terrain);
+        glUseProgram(p);
+        glUniformMatrix4fv(glGetUniformLocation(p, "u_view_proj"), 1, GL_FALSE, vpc);
+        set3(p, "u_eye", b->eye.x, b->eye.y, b->eye.z);
+        glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
+        glDisable(GL_BLEND);
+        glBindVertexArray(mi.vao);
+        if (mi.chunks) {
+            int chunks = r.chunks_drawn, lit = r.lit_chunks;
+            long tris = r.tris_drawn;
+            shadow_lookup all = {.all_lit = true};
+            const GLuint progs[2] = {p, p};
+            draw_chunks(&mi, &bc, vpc, progs, &all);
+            r.chunks_drawn = chunks; r.lit_chunks = lit; r.tris_drawn = tris;
+        } else {
+            glDrawElements(GL_TRIANGLES, mi.index_count, GL_UNSIGNED_INT, NULL);
+        }
+        cu_gl_count_draw(1);
+        glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+        glBindVertexArray(r.quad_vao);
+        glBindBuffer(GL_ARRAY_BUFFER, r.inst_vbo);
+    }
+    glDepthMask(GL_FALSE);
+    glEnable(GL_BLEND);
+    /* the quads, scissored to their content in the cache's pixels; the content box, uv, and the
+     * tiles their boxes touch */
+    double box[4] = {1, 1, 0, 0};
+    r.cache_ntx = (tw + CACHE_TILE - 1) / CACHE_TILE;
+    r.cache_nty = (th + CACHE_TILE - 1) / CACHE_TILE;
+    if (!cu_grow((void **)&r.cache_tiles, &r.cache_tiles_cap, (size_t)r.cache_ntx * r.cache_nty, 1, 64, 0)) return false;
+    memset(r.cache_tiles, 0, (size_t)r.cache_ntx * r.cache_nty);
+    for (int j = 0; j < m; j++) {
+        cache_quad *cq = &r.cache_quads[j];
+        const cu_cloud_quad *q = &f->clouds[r.order[j].i];
+        const float *o = r.inst + (size_t)j * INST_FLOATS;
+        memcpy(cq->inst, o, sizeof cq->inst);
+        quad_ids(q, cq->ids);
+        cq->zmin = quad_zmin(o, b->eye, b->fwd);
+        /* the flags again in the cache's field: a quad off the frame's screen (empty there) may
+         * lie in the cache's margin */
+        float rect[4] = {-1, -1, 1, 1};
+        int fl = r.quad_flags[j] & (QUAD_UNDER | QUAD_FADE | QUAD_MAGNIFIED);
+        if (!(fl & (QUAD_UNDER | QUAD_FADE))) fl = plan_quad(q, o + 7, &bc, th, rect);
+        r.quad_flags[j] = (unsigned char)fl;
+        cq->flags = (unsigned char)fl;
+        if (fl & QUAD_EMPTY) continue;
+        int full[4], *bx = r.quad_box[j];
+        static const float whole[4] = {-1, -1, 1, 1};
+        if (!screen_box(q, rect, &bc, vpc, tw, th, bx)) {
+            if (!clipped_box(q, rect, &bc, vpc, tw, th, bx)) { bx[0] = bx[1] = 0; bx[2] = tw; bx[3] = th; }
+        } else if (screen_box(q, whole, &bc, vpc, tw, th, full) && (double)bx[2] * bx[3] < 0.9 * (double)full[2] * full[3])
+            r.quad_flags[j] |= QUAD_SCISSOR;
+        if (bx[2] <= 0 || bx[3] <= 0) { r.quad_flags[j] |= QUAD_EMPTY; continue; }
+        for (int ty = bx[1] / CACHE_TILE; ty <= (bx[1] + bx[3] - 1) / CACHE_TILE; ty++)
+            for (int tx = bx[0] / CACHE_TILE; tx <= (bx[0] + bx[2] - 1) / CACHE_TILE; tx++)
+                r.cache_tiles[(size_t)ty * r.cache_ntx + (size_t)tx] = 1;
+        box[0] = fmin(box[0], (double)bx[0] / tw);
+        box[1] = fmin(box[1], (double)bx[1] / th);
+        box[2] = fmax(box[2], (double)(bx[0] + bx[2]) / tw);
+        box[3] = fmax(box[3], (double)(bx[1] + bx[3]) / th);
+    }
+    memcpy(r.cache_box, box, sizeof box);
+    cloud_progs cpc = setup_cloud_programs(f, &bc, vpc, irr, exposure);
+    draw_quads(f, &cpc, 0, m);
+    r.cache_n = m;
+    r.cache_fw = w;
+    r.cache_fh = h;
+    r.cache_frame_tan[0] = b->tan_half; r.cache_frame_tan[1] = b->aspect;
+    r.cache_frame_tan[2] = b->near_p; r.cache_frame_tan[3] = b->far_p;
+    return true;
+}
+
+/* Whether a cached quad lies wholly off the screen of the frame (its box there is empty). */
+static bool cached_off_screen(const cache_quad *cq, const view_basis *b, const float *vp, int w, int h) {
+    cu_cloud_quad q;
+    memset(&q, 0, sizeof q);
+    memcpy(q.center, cq->inst, sizeof q.center);
+    q.half_size[0] = cq->inst[3];
+    q.half_size[1] = cq->inst[4];
+    q.yaw = cq->inst[5];
+    q.tilt = cq->inst[6];
+    static const float whole[4] = {-1, -1, 1, 1};
+    int box[4];
+    return (cq->flags & QUAD_EMPTY) || (screen_box(&q, whole, b, vp, w, h, box) && (box[2] <= 0 || box[3] <= 0));
+}
+
+static double angle_between(cu_v3 a, cu_v3 b) { /* exactly 0 for equal directions */
+    return atan2(cu_v3_len(cu_v3_cross(a, b)), cu_v3_dot(a, b));
+}
+
+static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float *vp, int vp_w, int vp_h, cu_v3 irr,
+                        float exposure, GLuint fbo, bool rz, bool direct, uint32_t target_id) {
     int n = f->cloud_count;
     memset(&r.cstats, 0, sizeof r.cstats);
+    r.frame_no++;
+    bool follows = r.prev_ok && r.prev_target == target_id && r.prev_w == vp_w && r.prev_h == vp_h;
+    double eye_speed = cu_v3_len(cu_v3_sub(b->eye, r.prev_b.eye));
+    double turn = follows ? angle_between(b->fwd, r.prev_b.fwd) + angle_between(b->up, r.prev_b.up) : INFINITY;
+    r.prev_ok = true;
+    r.prev_target = target_id;
+    r.prev_w = vp_w;
+    r.prev_h = vp_h;
+    r.prev_b = *b;
     if (n <= 0 || !f->clouds) return;
     if (!cu_grow((void **)&r.order, &r.order_cap, (size_t)n, sizeof *r.order, 64, 0) ||
         !cu_grow((void **)&r.inst, &r.inst_host_cap, (size_t)n * INST_FLOATS, sizeof(float), 64, 0) ||
         !cu_grow((void **)&r.quad_flags, &r.flags_cap, (size_t)n, 1, 64, 0) ||
-        !cu_grow((void **)&r.quad_box, &r.box_cap, (size_t)n, sizeof *r.quad_box, 64, 0))
+        !cu_grow((void **)&r.quad_box, &r.box_cap, (size_t)n, sizeof *r.quad_box, 64, 0) ||
+        !cu_grow((void **)&r.quad_area, &r.area_cap, (size_t)n, sizeof *r.quad_area, 64, 0))
         return;
     for (int i = 0; i < n; i++) {
         const cu_cloud_quad *q = &f->clouds[i];
@@ -581,6 +1172,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         /* a scissor box where it spares at least a tenth of the quad's own box */
         int full[4], *bx = r.quad_box[j];
         static const float whole[4] = {-1, -1, 1, 1};
+        r.quad_area[j] = (double)vp_w * vp_h; /* unknown: the screen */
         if (!(fl & (QUAD_EMPTY | QUAD_UNDER | QUAD_FADE)) && screen_box(q, whole, b, vp, vp_w, vp_h, full) &&
             screen_box(q, rect, b, vp, vp_w, vp_h, bx)) {
             double fa = (double)full[2] * full[3], ta = (double)bx[2] * bx[3];
@@ -588,6 +1180,9 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
             else if (ta < 0.9 * fa) fl |= QUAD_SCISSOR;
             full_area += fa;
             drawn_area += (fl & QUAD_EMPTY) ? 0 : (fl & QUAD_SCISSOR) ? ta : fa;
+            r.quad_area[j] = (fl & QUAD_EMPTY) ? 0 : (fl & QUAD_SCISSOR) ? ta : fa;
+        } else if ((fl & QUAD_EMPTY) || (!(fl & QUAD_FADE) && screen_box(q, whole, b, vp, vp_w, vp_h, full))) {
+            r.quad_area[j] = (fl & QUAD_EMPTY) ? 0 : (double)full[2] * full[3];
         }
         r.quad_flags[j] = (unsigned char)fl;
         r.cstats.quads++;
@@ -597,99 +1192,123 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         r.cstats.scissored += (fl & (QUAD_SCISSOR | QUAD_EMPTY)) == QUAD_SCISSOR;
     }
     r.cstats.area_fraction = full_area > 0 ? drawn_area / full_area : 1;
+
+    /* the far-cloud cache: reuse it, make it, or draw every quad directly */
+    int cached = 0;
+    bool use = false, build = false;
+    double M[9], plane = 0;
+    float irr_f[3] = {(float)irr.x, (float)irr.y, (float)irr.z};
+    double amb[7] = {f->cloud_split ? 1 : 0, f->cloud_sky[0], f->cloud_sky[1], f->cloud_sky[2],
+                     f->cloud_ground[0], f->cloud_ground[1], f->cloud_ground[2]};
+    if (!f->cloud_split) memset(amb, 0, sizeof amb); /* a mixed scene's layers ignore them */
+    if (!r.exact_only && !r.cache_desc.off) {
+        const double frame_tan[4] = {b->tan_half, b->aspect, b->near_p, b->far_p};
+        bool key = r.cache_valid && r.cache_target == target_id && r.cache_direct == direct && r.cache_rz == rz &&
+                   r.cache_exposure == exposure && !memcmp(r.cache_irr, irr_f, sizeof irr_f) &&
+                   !memcmp(r.cache_amb, amb, sizeof amb) && r.cache_fw == vp_w &&
+                   r.cache_fh == vp_h && !memcmp(r.cache_frame_tan, frame_tan, sizeof frame_tan) && r.cache_n <= n;
+        double ppr = pixels_per_radian(b, vp_h), em = cu_v3_len(cu_v3_sub(b->eye, r.cache_b.eye)), g = 0;
+        if (key) {
+            cache_reproj(b, vp_w, vp_h, M);
+            key = cache_covers(b, vp_w, vp_h, M, &g) && em * ppr / r.cache_b.near_p <= cache_px();
+        }
+        /* the cached quads, in order, among this frame's: a quad of either list that the other
+         * lacks must be off this frame's screen (one culled or entering the source's view cone
+         * beyond the frame) or empty; `cached` ends after the last one matched */
+        double zcur = INFINITY;
+        int j = 0, last = 0;
+        for (int c = 0; key && c < r.cache_n; c++) {
+            const cache_quad *cq = &r.cache_quads[c];
+            bool matched = false;
+            while (j < n) {
+                uint32_t ids[CACHE_IDS];
+                const float *o = r.inst + (size_t)j * INST_FLOATS;
+                quad_ids(&f->clouds[r.order[j].i], ids);
+                if (cache_quad_matches(cq, o, ids, r.quad_flags[j], em, ppr)) {
+                    zcur = fmin(zcur, quad_zmin(o, b->eye, b->fwd));
+                    matched = true;
+                    last = ++j;
+                    break;
+                }
+                if (r.quad_area[j] != 0) break; /* on screen: it must be matched, or c be off screen */
+                j++;
+            }
+            if (!matched) key = cached_off_screen(cq, b, vp, vp_w, vp_h);
+        }
+        if (key && r.cache_b.near_p <= b->near_p) { /* quads about the eye: only the very view it was made for */
+            plane = 1.001 * b->near_p;
+            key = g >= 1 - 1e-9 && em == 0;
+        } else if (key) { /* the composite's plane: behind every terrain point the cache left out, before every cached quad */
+            plane = r.cache_b.near_p / g;
+            key = plane <= 0.999 * zcur && plane > 2 * b->near_p;
+        }
+        /* a camera that has just stopped may make one at once, and a still camera makes it again
+         * once if the cache it has was made while moving (it may have left near quads out) */
+        bool still = follows && eye_speed == 0 && turn == 0;
+        if (still && !r.prev_still) r.cache_next_build = 0;
+        r.prev_still = still;
+        if (key && still && !r.cache_still && last < n) key = false;
+        if (key) {
+            use = true;
+            cached = last;
+            r.cache_uses++;
+        } else {
+            r.cache_valid = false;
+            if (follows && r.frame_no >= r.cache_next_build) cached = cache_prefix(n, b, vp_w, vp_h, eye_speed, turn);
+            if (cached > 0) build = true;
+            r.cache_still = still;
+        }
+    }
+
     glBindVertexArray(r.quad_vao);
     glBindBuffer(GL_ARRAY_BUFFER, r.inst_vbo);
     if ((size_t)n > r.inst_cap) r.inst_cap = (size_t)n;
     glBufferData(GL_ARRAY_BUFFER, (GLsizeiptr)(r.inst_cap * INST_FLOATS * sizeof(float)), NULL, GL_STREAM_DRAW);
     glBufferSubData(GL_ARRAY_BUFFER, 0, (GLsizeiptr)((size_t)n * INST_FLOATS * sizeof(float)), r.inst);
-    static const char *samplers[CU_CLOUD_LAYERS] = {"u_layer0", "u_layer1", "u_layer2", "u_layer3"};
-    static const char *prev_samplers[CU_CLOUD_LAYERS] = {"u_prev0", "u_prev1", "u_prev2", "u_prev3"};
-    GLuint progs[3] = {cu_gl_program(r.cloud), cu_gl_program(r.cloud_under), cu_gl_program(r.cloud_fade)};
-    for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
-        glUseProgram(progs[2]);
-        glUniform1i(glGetUniformLocation(progs[2], prev_samplers[k]), CU_CLOUD_LAYERS + k);
-    }
-    GLint dec_loc[3];
-    GLint prev_dec_loc = glGetUniformLocation(progs[2], "u_prev_decode");
-    for (int v = 0; v < 3; v++) {
-        glUseProgram(progs[v]);
-        dec_loc[v] = glGetUniformLocation(progs[v], "u_decode");
-        glUniformMatrix4fv(glGetUniformLocation(progs[v], "u_view_proj"), 1, GL_FALSE, vp);
-        set3(progs[v], "u_eye", b->eye.x, b->eye.y, b->eye.z);
-        set3(progs[v], "u_irradiance", irr.x, irr.y, irr.z);
-        set3(progs[v], "u_sky", f->cloud_sky[0], f->cloud_sky[1], f->cloud_sky[2]);
-        set3(progs[v], "u_ground", f->cloud_ground[0], f->cloud_ground[1], f->cloud_ground[2]);
-        glUniform1i(glGetUniformLocation(progs[v], "u_split"), f->cloud_split ? 1 : 0);
-        glUniform1f(glGetUniformLocation(progs[v], "u_exposure"), exposure);
-        for (int k = 0; k < CU_CLOUD_LAYERS; k++) glUniform1i(glGetUniformLocation(progs[v], samplers[k]), k);
-    }
     glEnable(GL_BLEND);
     glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA); /* premultiplied "over" */
     glDepthMask(GL_FALSE);
-    GLuint bound_prog = 0, bound_sampler = 0;
-    int start = 0;
-    while (start < n) {
-        const cu_cloud_quad *first = &f->clouds[r.order[start].i];
-        int fl = r.quad_flags[start] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_FADE);
-        int end = start + 1;
-        bool scissor = (r.quad_flags[start] & QUAD_SCISSOR) != 0;
-        while (!scissor && end < n && same_layers(first, &f->clouds[r.order[end].i]) &&
-               (r.quad_flags[end] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_SCISSOR | QUAD_FADE)) == fl)
-            end++;
-        if (fl & QUAD_EMPTY) { start = end; continue; }
-        if (scissor) {
-            glEnable(GL_SCISSOR_TEST);
-            glScissor(r.quad_box[start][0], r.quad_box[start][1], r.quad_box[start][2], r.quad_box[start][3]);
+    if (build) {
+        /* a cache that was never reused delays the next one */
+        r.cache_fails = r.cache_made && r.cache_uses == 0 ? (r.cache_fails < 4 ? r.cache_fails + 1 : 4) : 0;
+        bool ok = cache_build(f, b, vp_w, vp_h, rz, cached, irr, exposure);
+        glBindFramebuffer(GL_FRAMEBUFFER, fbo);
+        glViewport(0, 0, vp_w, vp_h);
+        if (ok) {
+            r.cache_valid = true;
+            r.cache_made = true;
+            r.cache_uses = 0;
+            r.cache_next_build = r.frame_no + (r.cache_fails ? (1L << r.cache_fails) : 0);
+            r.cache_target = target_id;
+            r.cache_direct = direct;
+            r.cache_rz = rz;
+            r.cache_exposure = exposure;
+            memcpy(r.cache_irr, irr_f, sizeof irr_f);
+            memcpy(r.cache_amb, amb, sizeof amb);
+            r.cstats.cache_builds = 1;
+            cache_reproj(b, vp_w, vp_h, M);
+            plane = r.cache_b.near_p > b->near_p ? r.cache_b.near_p : 1.001 * b->near_p;
+            use = true;
+        } else {
+            cached = 0;
         }
-        GLuint prog = progs[(fl & QUAD_FADE) ? 2 : (fl & QUAD_UNDER) ? 1 : 0];
-        if (prog != bound_prog) { glUseProgram(prog); bound_prog = prog; }
-        GLuint smp = (fl & QUAD_MAGNIFIED) ? r.bilinear : 0;
-        float dec[4 * CU_CLOUD_LAYERS]; /* each layer's decode (compact layers, core/texenc.h) */
-        int pv = (fl & QUAD_FADE) ? 2 : (fl & QUAD_UNDER) ? 1 : 0;
-        static const float plain[4] = {1, 1, 1, 0};
-        for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
-            cu_gl_texture_info_t ti;
-            memcpy(dec + 4 * k, cu_gl_texture_info(first->layers[k], &ti) ? ti.decode : plain, sizeof plain);
-        }
-        glUniform4fv(dec_loc[pv], CU_CLOUD_LAYERS, dec);
-        if (fl & QUAD_FADE) { /* the decode of the layers faded out (they may differ in scale) */
-            for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
-                cu_gl_texture_info_t ti;
-                memcpy(dec + 4 * k, cu_gl_texture_info(first->prev[k], &ti) ? ti.decode : plain, sizeof plain);
-            }
-            glUniform4fv(prev_dec_loc, CU_CLOUD_LAYERS, dec);
-        }
-        for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
-            GLuint t = cu_gl_texture(first->layers[k]);
-            glActiveTexture(GL_TEXTURE0 + (GLenum)k);
-            glBindTexture(GL_TEXTURE_2D, t ? t : r.clear);
-            if (smp != bound_sampler) glBindSampler((GLuint)k, smp);
-        }
-        bound_sampler = smp;
-        if (fl & QUAD_FADE)
-            for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
-                GLuint t = cu_gl_texture(first->prev[k]);
-                glActiveTexture(GL_TEXTURE0 + (GLenum)(CU_CLOUD_LAYERS + k));
-                glBindTexture(GL_TEXTURE_2D, t ? t : r.clear);
-            }
-        /* baseInstance needs GL 4.2, so offset the instance attributes instead */
-        GLsizei stride = INST_FLOATS * sizeof(float);
-        size_t off = (size_t)start * (size_t)stride;
-        glVertexAttribPointer(1, 3, GL_FLOAT, GL_FALSE, stride, (void *)off);
-        glVertexAttribPointer(2, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 3 * sizeof(float)));
-        glVertexAttribPointer(3, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 7 * sizeof(float)));
-        glVertexAttribPointer(4, 1, GL_FLOAT, GL_FALSE, stride, (void *)(off + 11 * sizeof(float)));
-        glVertexAttribPointer(5, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 12 * sizeof(float)));
-        glDrawArraysInstanced(GL_TRIANGLE_STRIP, 0, 4, end - start);
-        cu_gl_count_draw(1);
-        if (scissor) glDisable(GL_SCISSOR_TEST);
-        start = end;
     }
-    for (int k = 0; k < CU_CLOUD_LAYERS && bound_sampler; k++) glBindSampler((GLuint)k, 0);
+    cloud_progs cp = setup_cloud_programs(f, b, vp, irr, exposure);
+    if (use) {
+        cache_composite(b, vp_w, vp_h, rz, plane, M);
+        r.cstats.cached = cached;
+    }
+    draw_quads(f, &cp, cached, n);
     glDepthMask(GL_TRUE);
     glDisable(GL_BLEND);
     glActiveTexture(GL_TEXTURE0);
     glBindVertexArray(0);
+}
+
+void cu_renderer_set_cloud_cache(const cu_cloud_cache_desc *d) {
+    cu_cloud_cache_desc z = {0};
+    r.cache_desc = d ? *d : z;
+    r.cache_valid = false;
 }
 
 bool cu_renderer_set_shortcuts(bool on) {
@@ -835,7 +1454,7 @@ cu_status cu_renderer_draw(cu_target target, int w, int h, const cu_frame_desc *
         glDepthFunc(rz ? GL_GREATER : GL_LESS);
     }
 
-    draw_clouds(f, &b, vp, w, h, irr, shade_exposure); /* 3. clouds */
+    draw_clouds(f, &b, vp, w, h, irr, shade_exposure, direct ? t.ldr_fbo : t.hdr_fbo, rz, direct, target.id); /* 3. clouds */
 
     glDisable(GL_DEPTH_TEST);
     glDisable(GL_FRAMEBUFFER_SRGB);
