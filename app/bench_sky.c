@@ -327,7 +327,8 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         cu_renderer_draw(t, 0, 0, &f, &err);
         cu_gfx_screenshot_png(t, 0, 0, "bench_sky.png", &err);
     }
-    double bake_s = t_sky - t_empty, tpl_s = templates ? t_tpl - t_empty : 0;
+    /* differences of two makes: a bake smaller than the cloudless make's noise counts as 0 */
+    double bake_s = fmax(0.0, t_sky - t_empty), tpl_s = templates ? fmax(0.0, t_tpl - t_empty) : 0;
     double fps = 1000.0 / ts.median_ms, ratio = ts.median_ms / te.median_ms;
     double mib = gpu.max_bytes / 1048576.0;
     /* the targets of docs/sky_scale.md: the frame and memory at 200 clouds, the field's bake

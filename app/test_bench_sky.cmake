@@ -36,8 +36,10 @@ endif()
 if(cached LESS 1 OR cache_p99 GREATER 2 OR cache_p99 LESS 0 OR turn_p99 GREATER 6 OR turn_p99 LESS 0)
   message(SEND_ERROR "bench sky --json: far-cloud cache: ${cached} quads cached, p99 ${cache_p99} static, ${turn_p99} turning\n${out}")
 endif()
-if(sky_ms LESS_EQUAL 0 OR empty_ms LESS_EQUAL 0 OR bake_s LESS_EQUAL 0 OR templates_bake_s LESS_EQUAL 0)
-  message(SEND_ERROR "bench sky --json: times must be > 0\n${out}")
+# the bake times are differences of two makes (with and without clouds): a small bake may be lost in
+# the noise of the cloudless make, and is then printed as 0, never as a negative time
+if(sky_ms LESS_EQUAL 0 OR empty_ms LESS_EQUAL 0 OR bake_s LESS 0 OR templates_bake_s LESS 0)
+  message(SEND_ERROR "bench sky --json: frame times must be > 0, bake times >= 0\n${out}")
 endif()
 # fps = 1000 / sky_ms, ratio = sky_ms / empty_ms, sky_ms = cpu_ms + draw_ms (CMake has integer math only)
 find_program(PY python3)
