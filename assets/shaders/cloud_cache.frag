@@ -4,7 +4,9 @@
 // otherwise: the composite: the cached premultiplied colour seen along this pixel's ray (the cache's
 //   camera has this frame's eye; u_reproj maps the window position to the cache's texture
 //   coordinates, homogeneous), the nearest texel (the texture's filter), blended "over"; while
-//   the orientation is the cache's, the texel is fetched at the pixel's position plus the margin.
+//   the orientation is the cache's, the texel is fetched at the pixel's position plus the margin;
+//   u_scale: the irradiance times the exposure when the cache was drawn for unit light (a scene
+//   whose layers mix their light: the colour is linear in it), else 1.
 #ifdef CU_CACHE_TERRAIN
 void main() {}
 #else
@@ -12,13 +14,16 @@ uniform sampler2D u_cache;
 uniform mat3 u_reproj;
 uniform ivec2 u_offset; // the cache's orientation is the frame's: the texel is the pixel plus this
 uniform int u_aligned;
+uniform vec3 u_scale;
 out vec4 o_color;
 void main() {
+    vec4 c;
     if (u_aligned != 0) {
-        o_color = texelFetch(u_cache, ivec2(gl_FragCoord.xy) + u_offset, 0);
+        c = texelFetch(u_cache, ivec2(gl_FragCoord.xy) + u_offset, 0);
     } else {
         vec3 h = u_reproj * vec3(gl_FragCoord.xy, 1.0);
-        o_color = texture(u_cache, h.xy / h.z);
+        c = texture(u_cache, h.xy / h.z);
     }
+    o_color = vec4(c.rgb * u_scale, c.a);
 }
 #endif

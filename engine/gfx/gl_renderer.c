@@ -858,7 +858,8 @@ static bool cache_covers(const view_basis *b, int w, int h, const double M[9], d
 
 /* Composite the cache at view depth `plane` of the frame, depth-tested against it, scissored to
  * where the cache's content box lands in the frame. */
-static void cache_composite(const view_basis *b, int w, int h, bool rz, double plane, const double M[9]) {
+static void cache_composite(const view_basis *b, int w, int h, bool rz, double plane, const double M[9],
+                            const float scale[3]) {
     /* the content box's corners mapped back into the frame (the inverse of M) */
     double inv[9], det = M[0] * (M[4] * M[8] - M[5] * M[7]) - M[1] * (M[3] * M[8] - M[5] * M[6]) +
                          M[2] * (M[3] * M[7] - M[4] * M[6]);
@@ -900,6 +901,7 @@ static void cache_composite(const view_basis *b, int w, int h, bool rz, double p
                    fabs(M[3]) < 1e-12 && fabs(M[0] * r.cache_tw - 1) < 1e-9 && fabs(M[4] * r.cache_th - 1) < 1e-9 &&
                    fabs(ox - round(ox)) < 1e-6 && fabs(oy - round(oy)) < 1e-6;
     glUniform1i(glGetUniformLocation(p, "u_aligned"), aligned ? 1 : 0);
+    glUniform3f(glGetUniformLocation(p, "u_scale"), scale[0], scale[1], scale[2]);
     glUniform2i(glGetUniformLocation(p, "u_offset"), (int)round(ox), (int)round(oy));
     glActiveTexture(GL_TEXTURE0);
     glBindTexture(GL_TEXTURE_2D, r.cache_color);
@@ -1197,14 +1199,22 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     int cached = 0;
     bool use = false, build = false;
     double M[9], plane = 0;
+    /* A scene whose layers mix their light draws the cache for unit light and scales it in the
+     * composite (the colour is linear in irradiance × exposure), so a sun whose colour or
+     * intensity changes every frame keeps the cache; split layers draw it with their light. */
+    bool unit = !f->cloud_split;
     float irr_f[3] = {(float)irr.x, (float)irr.y, (float)irr.z};
+    float key_exposure = unit ? 1.0f : exposure;
+    float scale[3] = {irr_f[0] * exposure, irr_f[1] * exposure, irr_f[2] * exposure};
+    if (unit) irr_f[0] = irr_f[1] = irr_f[2] = 1.0f;
+    else scale[0] = scale[1] = scale[2] = 1.0f;
     double amb[7] = {f->cloud_split ? 1 : 0, f->cloud_sky[0], f->cloud_sky[1], f->cloud_sky[2],
                      f->cloud_ground[0], f->cloud_ground[1], f->cloud_ground[2]};
     if (!f->cloud_split) memset(amb, 0, sizeof amb); /* a mixed scene's layers ignore them */
     if (!r.exact_only && !r.cache_desc.off) {
         const double frame_tan[4] = {b->tan_half, b->aspect, b->near_p, b->far_p};
         bool key = r.cache_valid && r.cache_target == target_id && r.cache_direct == direct && r.cache_rz == rz &&
-                   r.cache_exposure == exposure && !memcmp(r.cache_irr, irr_f, sizeof irr_f) &&
+                   r.cache_exposure == key_exposure && !memcmp(r.cache_irr, irr_f, sizeof irr_f) &&
                    !memcmp(r.cache_amb, amb, sizeof amb) && r.cache_fw == vp_w &&
                    r.cache_fh == vp_h && !memcmp(r.cache_frame_tan, frame_tan, sizeof frame_tan) && r.cache_n <= n;
         double ppr = pixels_per_radian(b, vp_h), em = cu_v3_len(cu_v3_sub(b->eye, r.cache_b.eye)), g = 0;
@@ -1271,7 +1281,8 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     if (build) {
         /* a cache that was never reused delays the next one */
         r.cache_fails = r.cache_made && r.cache_uses == 0 ? (r.cache_fails < 4 ? r.cache_fails + 1 : 4) : 0;
-        bool ok = cache_build(f, b, vp_w, vp_h, rz, cached, irr, exposure);
+        cu_v3 build_irr = unit ? cu_v3_make(1, 1, 1) : irr;
+        bool ok = cache_build(f, b, vp_w, vp_h, rz, cached, build_irr, key_exposure);
         glBindFramebuffer(GL_FRAMEBUFFER, fbo);
         glViewport(0, 0, vp_w, vp_h);
         if (ok) {
@@ -1282,7 +1293,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
             r.cache_target = target_id;
             r.cache_direct = direct;
             r.cache_rz = rz;
-            r.cache_exposure = exposure;
+            r.cache_exposure = key_exposure;
             memcpy(r.cache_irr, irr_f, sizeof irr_f);
             memcpy(r.cache_amb, amb, sizeof amb);
             r.cstats.cache_builds = 1;
@@ -1295,7 +1306,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     }
     cloud_progs cp = setup_cloud_programs(f, b, vp, irr, exposure);
     if (use) {
-        cache_composite(b, vp_w, vp_h, rz, plane, M);
+        cache_composite(b, vp_w, vp_h, rz, plane, M, scale);
         r.cstats.cached = cached;
     }
     draw_quads(f, &cp, cached, n);

@@ -996,3 +996,71 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
     cu_gfx_session_end(&s);
     cu_scene_free(&sc);
 }
+
+/* A sun whose colour and intensity change every frame (a sunset) keeps the far-cloud cache: a
+ * scene whose layers mix their light draws it for unit light and scales it in the composite. */
+TEST(gfx, far_cloud_cache_survives_a_changing_sun_colour) {
+    cu_scene sc;
+    cu_error err = {0};
+    cu_gfx_session s;
+    cu_gfx_scene gs;
+    if (!open_terrain_only(&sc, &s, &gs)) return;
+    cu_renderer_set_cloud_cache(NULL);
+    enum { NQ = 24 };
+    cu_texture tex[2] = {soft_disc(128), partial_layer(128, 128, 0.4, 0.5, 0.35, 0.45, 0.7f)};
+    upload_all();
+    const int W = 320, H = 180;
+    size_t npx = (size_t)W * H;
+    cu_target t = cu_gfx_target_make(W, H);
+    uint8_t *cached = malloc(npx * 4), *exact = malloc(npx * 4), *mask = malloc(npx);
+    double vy = cu_heightfield_height(&gs.hf, 0, 0) + 40;
+    cu_cloud_quad q[NQ];
+    memset(q, 0, sizeof q);
+    cu_rng rng = cu_rng_seed(20261224, 22);
+    for (int i = 0; i < NQ; i++) {
+        double d = 2000 + 10000 * cu_rng_f64(&rng), a = (cu_rng_f64(&rng) - 0.5) * 1.2;
+        q[i].center[0] = (float)(d * cos(a));
+        q[i].center[2] = (float)(d * sin(a));
+        q[i].center[1] = (float)(vy + 300 + 600 * cu_rng_f64(&rng));
+        q[i].half_size[0] = q[i].half_size[1] = (float)(400 + 500 * cu_rng_f64(&rng));
+        q[i].yaw = (float)atan2(-q[i].center[2], -q[i].center[0]);
+        q[i].layers[0] = tex[i % 2];
+        q[i].weights[0] = 1;
+    }
+    cu_view_desc v = {.fov = 60, .eye = {0, vy, 0}, .look = {1000, vy + 15, 0}};
+    int used = 0, builds = 0;
+    double worst_mean = 0;
+    int worst_p99 = 0;
+    for (int fr = 0; fr < 8; fr++) {
+        cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
+        double k = 1.0 - 0.08 * fr; /* dimmer and redder every frame */
+        f.sun_irradiance[0] *= k;
+        f.sun_irradiance[1] *= k * k;
+        f.sun_irradiance[2] *= k * k * k;
+        f.clouds = q;
+        f.cloud_count = NQ;
+        CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, cached, &err) == 0);
+        cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
+        if (fr >= 2) {
+            used += cs.cached > 0;
+            builds += cs.cache_builds;
+        }
+        cu_renderer_set_shortcuts(false);
+        CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, exact, &err) == 0);
+        cu_renderer_set_shortcuts(true);
+        for (size_t i = 0; i < npx; i++) mask[i] = 1;
+        diff_stats d = frame_diff(cached, exact, mask, npx);
+        if (d.mean > worst_mean) worst_mean = d.mean;
+        if (d.p99 > worst_p99) worst_p99 = d.p99;
+    }
+    printf("changing sun colour: %d of 6 frames from the cache, %d drew it anew; against direct: mean %.3f/255, p99 %d/255\n",
+           used, builds, worst_mean, worst_p99);
+    CHECK_MSG(used == 6 && builds == 0, "the cache was used in %d of 6 frames and drawn %d times", used, builds);
+    CHECK_MSG(worst_mean <= 0.25 && worst_p99 <= 2, "mean %.3f, p99 %d", worst_mean, worst_p99);
+    free(cached); free(exact); free(mask);
+    for (int k = 0; k < 2; k++) cu_gfx_texture_destroy(tex[k]);
+    cu_gfx_target_destroy(t);
+    cu_gfx_scene_destroy(&gs);
+    cu_gfx_session_end(&s);
+    cu_scene_free(&sc);
+}
