@@ -87,7 +87,9 @@ static int error_table(const cu_scene *sc) {
     static const double lags[] = {0.5, 1, 2, 4, 8};
     enum { NL = 5 };
     double mean[NL] = {0}, worst_view[NL] = {0}, worst_px[NL] = {0};
-    int views = 0, threads = cu_cpu_count();
+    int views = 0, threads = cu_cpu_count(), relights = 0;
+    double relight_s = 0;
+    uint64_t field_hash = 1469598103934665603ull; /* FNV-1a over the relit light fields' bytes */
     cu_v3 s0 = cu_v3_norm(cu_v3_from(sc->sun.direction));
     double t0 = cu_wall_seconds();
     for (int ci = 0; ci < sc->cloud_count; ci++) {
@@ -110,7 +112,22 @@ static int error_table(const cu_scene *sc) {
             cu_sun sun = sc->sun;
             sun_path(s0, lags[l], 1.0, sun.direction);
             cu_cloud_volume cv;
+            double tr = cu_wall_seconds();
             if (cu_cloud_volume_relight(&cv, &ref, c, &s, &sun, threads, cu_app.generic_loop, NULL, &err)) continue;
+            relight_s += cu_wall_seconds() - tr;
+            relights++;
+            {
+                const cu_light_field *lf = &cv.light;
+                size_t nf = (size_t)lf->nx * (size_t)lf->ny * (size_t)lf->nz;
+                size_t nvw = (size_t)lf->ms_view_count * (size_t)lf->ms_view_nx * (size_t)lf->ms_view_ny * (size_t)lf->ms_view_nz;
+                const float *arr[6] = {lf->direct, lf->ms, lf->ambient, lf->ambient_sky_unit, lf->ambient_ground_unit, lf->ms_view};
+                for (int a = 0; a < 6; a++)
+                    for (size_t q = 0; arr[a] && q < (a == 5 ? nvw : nf); q++) {
+                        uint32_t u;
+                        memcpy(&u, &arr[a][q], sizeof u);
+                        field_hash = (field_hash ^ u) * 1099511628211ull;
+                    }
+            }
             for (int k = 0; k < nv; k++) {
                 cu_image img = {0};
                 if (cu_bake_view_render(&cv, &v[k], threads, &img, NULL, &err)) continue;
@@ -141,6 +158,8 @@ static int error_table(const cu_scene *sc) {
     printf("  |---:|---:|---:|---:|\n");
     for (int l = 0; l < NL; l++)
         printf("  | %.1f° | %.3f | %.3f | %.0f |\n", lags[l], views ? mean[l] / views : NAN, worst_view[l], worst_px[l]);
+    printf("  relights (cu_cloud_volume_relight, %d threads): %d, mean %.3f s; light fields' FNV-1a %016llx\n", threads,
+           relights, relights ? relight_s / relights : 0.0, (unsigned long long)field_hash);
     return 0;
 }
 
@@ -281,6 +300,11 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
            (unsigned long long)(st.relights - st0.relights), (unsigned long long)(st.relit_views - st0.relit_views),
            (unsigned long long)(st.superseded - st0.superseded),
            (unsigned long long)(st.voxelisations - st0.voxelisations), (unsigned long long)(st.edits - st0.edits));
+    {
+        unsigned long long nr = (unsigned long long)(st.relights - st0.relights);
+        printf("  relight (light field from the kept grid, on the bake worker): mean %.3f s over %llu\n",
+               nr ? (st.relight_s - st0.relight_s) / (double)nr : 0.0, nr);
+    }
     printf("  relights aim ahead (docs/time_of_day.md §4): lead mean %.2f s, max %.2f s over the frames%s\n",
            lead_n ? lead_sum / (double)lead_n : 0, lead_max, o->lead < 0 ? " (--lead -1: the true sun)" : "");
     if (!o->no_shadows)

@@ -245,6 +245,7 @@ static void relight_done(cu_clouds *m, cu_view_set *vs, bake_job *j) {
     vs->cv_lit = true;
     vs->cv_sun = j->lit;
     m->stats.relights++;
+    m->stats.relight_s += j->run_s;
     for (int k = 0; k < vs->n + 2; k++) {
         cu_view_slot *sl = &vs->slots[k];
         if (sl->busy && sl->job.id && cu_jobs_state(sl->job) == CU_JOB_PENDING && cu_jobs_cancel(sl->job))

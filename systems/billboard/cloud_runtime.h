@@ -332,6 +332,7 @@ typedef struct cu_clouds_stats {
     /* time of day (docs/time_of_day.md) */
     uint64_t voxelisations;  /* prepare jobs delivered (voxelise + light) */
     uint64_t relights;       /* relight jobs delivered (a new light field from the kept grid) */
+    double relight_s;        /* the worker's wall seconds in those relight jobs, summed */
     uint64_t relit_views;    /* relit views swapped in (each cross-fades) */
     uint64_t superseded;     /* queued relight view jobs cancelled: a newer light field came */
     uint64_t shadow_builds;  /* ground shadow maps swapped in */
