@@ -713,45 +713,86 @@ oom:
  * cells (docs/light.md §10 measured it). Where B(norm) = 0 (no collision near) the view gets ms. */
 #define LIGHT_VIEW_SMOOTH 4
 
-static void blur121(const cu_grid *g, float *v, float *tmp) {
+/* One pass of [1 2 1]/4 along axis a from src into dst (cells past the faces count as 0). Per cell
+ * exactly 0.25·l + 0.5·v + 0.25·r in that order, so the bytes do not depend on the loop layout. */
+static void blur_axis(const cu_grid *g, int a, const float *restrict src, float *restrict dst) {
     const int n[3] = {g->nx, g->ny, g->nz};
-    const size_t st[3] = {1, (size_t)g->nx, (size_t)g->nx * (size_t)g->ny};
-    const size_t nc = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
-    for (int a = 0; a < 3; a++) {
-        if (n[a] < 2) continue;
-        for (size_t i = 0; i < nc; i++) {
-            int c = (int)((i / st[a]) % (size_t)n[a]);
-            float l = c > 0 ? v[i - st[a]] : 0.0f, r = c + 1 < n[a] ? v[i + st[a]] : 0.0f;
-            tmp[i] = 0.25f * l + 0.5f * v[i] + 0.25f * r;
+    const size_t st = a == 0 ? 1 : a == 1 ? (size_t)g->nx : (size_t)g->nx * (size_t)g->ny;
+    const size_t outer = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz / (st * (size_t)n[a]);
+    const int na = n[a];
+    for (size_t o = 0; o < outer; o++) {
+        const float *s = src + o * st * (size_t)na;
+        float *d = dst + o * st * (size_t)na;
+        if (st == 1) {
+            d[0] = 0.25f * 0.0f + 0.5f * s[0] + 0.25f * s[1];
+            for (int c = 1; c + 1 < na; c++) d[c] = 0.25f * s[c - 1] + 0.5f * s[c] + 0.25f * s[c + 1];
+            d[na - 1] = 0.25f * s[na - 2] + 0.5f * s[na - 1] + 0.25f * 0.0f;
+            continue;
         }
-        memcpy(v, tmp, nc * sizeof(float));
+        for (size_t k = 0; k < st; k++) d[k] = 0.25f * 0.0f + 0.5f * s[k] + 0.25f * s[k + st];
+        for (int c = 1; c + 1 < na; c++) {
+            const float *sl = s + (size_t)(c - 1) * st, *sc = sl + st, *sr = sc + st;
+            float *dc = d + (size_t)c * st;
+            for (size_t k = 0; k < st; k++) dc[k] = 0.25f * sl[k] + 0.5f * sc[k] + 0.25f * sr[k];
+        }
+        const float *sl = s + (size_t)(na - 2) * st, *sc = sl + st;
+        float *dc = d + (size_t)(na - 1) * st;
+        for (size_t k = 0; k < st; k++) dc[k] = 0.25f * sl[k] + 0.5f * sc[k] + 0.25f * 0.0f;
     }
 }
 
-static cu_status smooth_views(const cu_grid *g, const float *ms, const float *norm, float *views, int nv, cu_error *err) {
+/* LIGHT_VIEW_SMOOTH passes of [1 2 1]/4 along x, y, z (in that order) of src, between the buffers
+ * a and b; returns the one that holds the result (src itself when no axis has 2 cells). */
+static const float *blur_passes(const cu_grid *g, const float *src, float *a, float *b) {
+    const int n[3] = {g->nx, g->ny, g->nz};
+    const float *cur = src;
+    for (int k = 0; k < LIGHT_VIEW_SMOOTH; k++)
+        for (int ax = 0; ax < 3; ax++) {
+            if (n[ax] < 2) continue;
+            float *dst = cur == a ? b : a;
+            blur_axis(g, ax, cur, dst);
+            cur = dst;
+        }
+    return cur;
+}
+
+typedef struct smooth_ctx {
+    const cu_grid *g;
+    const float *ms, *bm;
+    float *views;
+    float *scratch; /* 2 grids per thread */
+    size_t nc;
+} smooth_ctx;
+
+static void smooth_view(void *vctx, int v, int thread) {
+    const smooth_ctx *c = vctx;
+    const size_t nc = c->nc;
+    float *x = c->views + (size_t)v * nc;
+    float *a = c->scratch + (size_t)thread * 2 * nc, *b = a + nc;
+    const float *bv = blur_passes(c->g, x, a, b);
+    const float *ms = c->ms, *bm = c->bm;
+    for (size_t i = 0; i < nc; i++) {
+        float y = bm[i] > 0 ? ms[i] * (bv[i] / bm[i]) : ms[i]; /* no collision near: no shape, isotropic */
+        x[i] = y < LIGHT_TINY ? 0.0f : y;
+    }
+}
+
+static cu_status smooth_views(const cu_grid *g, const float *ms, const float *norm, float *views, int nv, int threads,
+                              cu_error *err) {
     const size_t nc = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
-    float *bm = malloc(nc * sizeof(float)), *bv = malloc(nc * sizeof(float)), *tmp = malloc(nc * sizeof(float));
-    if (!bm || !bv || !tmp) {
-        free(bm);
-        free(bv);
-        free(tmp);
+    int nt = threads > 0 ? threads : cu_cpu_count();
+    if (nt > nv) nt = nv;
+    if (nt < 1) nt = 1;
+    /* per thread two grids for the view's passes, and two more for the norm's */
+    float *scratch = malloc((size_t)(2 * nt + 2) * nc * sizeof(float));
+    if (!scratch) {
         cu_error_set(err, CU_EXIT_IO, "light: out of memory for smoothing the per-view tallies");
         return CU_EXIT_IO;
     }
-    memcpy(bm, norm, nc * sizeof(float));
-    for (int k = 0; k < LIGHT_VIEW_SMOOTH; k++) blur121(g, bm, tmp);
-    for (int v = 0; v < nv; v++) {
-        float *x = views + (size_t)v * nc;
-        memcpy(bv, x, nc * sizeof(float));
-        for (int k = 0; k < LIGHT_VIEW_SMOOTH; k++) blur121(g, bv, tmp);
-        for (size_t i = 0; i < nc; i++) {
-            float y = bm[i] > 0 ? ms[i] * (bv[i] / bm[i]) : ms[i]; /* no collision near: no shape, isotropic */
-            x[i] = y < LIGHT_TINY ? 0.0f : y;
-        }
-    }
-    free(bm);
-    free(bv);
-    free(tmp);
+    float *na = scratch + (size_t)2 * nt * nc, *nb = na + nc;
+    smooth_ctx c = {g, ms, blur_passes(g, norm, na, nb), views, scratch, nc};
+    cu_parallel_for(nv, nt, smooth_view, &c);
+    free(scratch);
     return 0;
 }
 
@@ -815,7 +856,7 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
         }
     }
     free(fl);
-    if (!st && out->ms_view) st = smooth_views(g, out->ms, pd.view_norm, out->ms_view, out->ms_view_count, err);
+    if (!st && out->ms_view) st = smooth_views(g, out->ms, pd.view_norm, out->ms_view, out->ms_view_count, p->threads, err);
     free(pd.view_norm);
     if (st || ambient) {
         if (tm) tm->scattering += cu_wall_seconds() - t0;
