@@ -151,7 +151,7 @@ static cu_status volume_shape(cu_cloud_volume *cv, const cu_cloud_desc *c, const
 /* Light cv's grid for sun: phase, light field, sample volume (what depends on the sun). */
 static cu_status volume_light(cu_cloud_volume *cv, const cu_cloud_desc *c, const cu_bake_settings *s,
                               const cu_sun *sun, const cu_v3 *eyes, int neyes, int threads, bool generic_loop,
-                              cu_bake_timings *t, cu_error *err) {
+                              const cu_light_field *ambient_from, cu_bake_timings *t, cu_error *err) {
     /* bake.ms_phase views: the directions of the tallies, object space (the ring views and the under
      * view, as cu_bake_ring_view and cu_bake_under_view place them, unless the caller names eyes) */
     cu_v3 tdir[CU_BAKE_MAX_VIEW_TALLIES], teye[CU_BAKE_MAX_VIEW_TALLIES];
@@ -209,7 +209,8 @@ static cu_status volume_light(cu_cloud_volume *cv, const cu_cloud_desc *c, const
                           .ms_views = ntd ? tdir : NULL,
                           .ms_view_count = ntd,
                           .ms_view_eyes = ntd ? teye : NULL,
-                          .threads = threads};
+                          .threads = threads,
+                          .ambient_from = ambient_from};
     cu_light_timings lt = {0};
     st = cu_light_compute(&cv->grid, &lp, &cv->light, &lt, err);
     if (st) {
@@ -262,7 +263,7 @@ cu_status cu_cloud_volume_load_toward(cu_cloud_volume *cv, const cu_cloud_desc *
         t->generator += t1 - t0;
         t->ellipsoids += c->ellipsoid_count;
     }
-    return volume_light(cv, c, s, sun, eyes, neyes, threads, generic_loop, t, err);
+    return volume_light(cv, c, s, sun, eyes, neyes, threads, generic_loop, NULL, t, err);
 }
 
 cu_status cu_cloud_volume_relight(cu_cloud_volume *cv, const cu_cloud_volume *shape, const cu_cloud_desc *c,
@@ -278,16 +279,16 @@ cu_status cu_cloud_volume_relight(cu_cloud_volume *cv, const cu_cloud_volume *sh
     cv->position = shape->position;
     cv->yaw = shape->yaw;
     cv->radius = shape->radius;
-    return volume_light(cv, c, s, sun, NULL, 0, threads, generic_loop, t, err);
+    /* the ambient light does not depend on the sun: shape's, when it was lit for the same inputs */
+    return volume_light(cv, c, s, sun, NULL, 0, threads, generic_loop, &shape->light, t, err);
 }
 
 void cu_cloud_volume_unlight(cu_cloud_volume *cv) {
     if (!cv) return;
     cu_volume_fini(&cv->volume);
-    cu_light_field_free(&cv->light);
+    cu_light_field_keep_ambient(&cv->light); /* the ambient part stays for cu_cloud_volume_relight */
     cu_phase_fini(&cv->phase);
     memset(&cv->volume, 0, sizeof cv->volume);
-    memset(&cv->light, 0, sizeof cv->light);
     memset(&cv->phase, 0, sizeof cv->phase);
 }
 

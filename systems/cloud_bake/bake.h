@@ -80,14 +80,15 @@ cu_status cu_cloud_volume_load_toward(cu_cloud_volume *cv, const cu_cloud_desc *
                                       cu_bake_timings *t, cu_error *err);
 void cu_cloud_volume_unload(cu_cloud_volume *cv);
 /* Relight: a volume for `sun` whose voxel grid is a copy of shape's (voxelised for the same
- * cloud and settings; only its grid and placement are read, so shape may be unlit), lit as
+ * cloud and settings; its grid, placement and ambient light are read, so shape may be unlit; the
+ * ambient light is copied when it was lit for the same medium and ambient radiances), lit as
  * cu_cloud_volume_load lights it: the same bytes as a load for that sun, without voxelising
  * (docs/time_of_day.md). Release with cu_cloud_volume_unload. */
 cu_status cu_cloud_volume_relight(cu_cloud_volume *cv, const cu_cloud_volume *shape, const cu_cloud_desc *c,
                                   const cu_bake_settings *s, const cu_sun *sun, int threads, bool generic_loop,
                                   cu_bake_timings *t, cu_error *err);
-/* Free what depends on the sun (light field, phase, sample volume); the grid and placement stay
- * (what cu_cloud_volume_relight reads). */
+/* Free what depends on the sun (light field, phase, sample volume); the grid, placement and the
+ * ambient light (which no sun changes) stay: what cu_cloud_volume_relight reads. */
 void cu_cloud_volume_unlight(cu_cloud_volume *cv);
 /* Trace a world-space ray through the cloud. */
 /* bake.ms_phase "flux": aim the cloud's ms channel at a world eye (cu_volume_aim) before tracing. */

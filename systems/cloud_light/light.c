@@ -1120,9 +1120,52 @@ static cu_status ambient_part(const cu_grid *g, const cu_light_params *p, double
     return 0;
 }
 
+/* Every input of the ambient parts (ambient_light, ambient_part, the sky photons of scatter_coarse):
+ * the grid's size, the medium, the phase function, the photons and their grid, the radiances. */
+static void ambient_inputs(const cu_grid *g, const cu_light_params *p, double in[16]) {
+    memset(in, 0, 16 * sizeof(double));
+    in[0] = 1; /* set */
+    in[1] = g->nx, in[2] = g->ny, in[3] = g->nz, in[4] = g->voxel;
+    in[5] = p->extinction, in[6] = p->albedo, in[7] = p->orders, in[8] = p->ms_photons, in[9] = ms_factor(g, p);
+    in[10] = p->phase ? 1 + p->phase->model : 0, in[11] = p->phase ? p->phase->g : 0;
+    in[12] = p->phase ? p->phase->table_size : 0;
+    in[13] = p->ambient_sky, in[14] = p->ambient_ground, in[15] = p->ambient_split;
+}
+
+static float *dup_floats(const float *src, size_t n) {
+    float *d = src ? malloc(n * sizeof(float)) : NULL;
+    if (d) memcpy(d, src, n * sizeof(float));
+    return d;
+}
+
+/* The ambient parts of p->ambient_from into out, when they came from the same inputs: true if so
+ * (*st: 0, or CU_EXIT_IO when a copy found no memory). */
+static bool ambient_reuse(const cu_grid *g, const cu_light_params *p, cu_light_field *out, cu_status *st,
+                          cu_error *err) {
+    const cu_light_field *f = p->ambient_from;
+    *st = 0;
+    if (!f || f->nx != g->nx || f->ny != g->ny || f->nz != g->nz) return false;
+    for (int i = 0; i < 16; i++)
+        if (f->ambient_in[i] != out->ambient_in[i]) return false;
+    const size_t n = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+    out->ambient = dup_floats(f->ambient, n);
+    out->ambient_sky_unit = dup_floats(f->ambient_sky_unit, n);
+    out->ambient_ground_unit = dup_floats(f->ambient_ground_unit, n);
+    if ((f->ambient && !out->ambient) || (f->ambient_sky_unit && !out->ambient_sky_unit) ||
+        (f->ambient_ground_unit && !out->ambient_ground_unit)) {
+        cu_light_field_free(out);
+        cu_error_set(err, CU_EXIT_IO, "light: out of memory for the ambient light");
+        *st = CU_EXIT_IO;
+    }
+    return true;
+}
+
 cu_status cu_light_compute(const cu_grid *g, const cu_light_params *p, cu_light_field *out,
                            cu_light_timings *timings, cu_error *err) {
     cu_status st = light_compute_sun(g, p, out, timings, err);
+    if (st) return st;
+    ambient_inputs(g, p, out->ambient_in);
+    if (ambient_reuse(g, p, out, &st, err)) return st;
     if (!st && p->ambient_split && p->extinction > 0) {
         st = ambient_part(g, p, 1.0, 0.0, &out->ambient_sky_unit, out, timings, err);
         if (!st) st = ambient_part(g, p, 0.0, 1.0, &out->ambient_ground_unit, out, timings, err);
@@ -1307,6 +1350,16 @@ void cu_light_view_ms(const cu_light_field *f, int k, float *dst) {
     free(wt);
 }
 
+void cu_light_field_keep_ambient(cu_light_field *f) {
+    if (!f) return;
+    cu_light_field keep = {.nx = f->nx, .ny = f->ny, .nz = f->nz, .ambient = f->ambient,
+                           .ambient_sky_unit = f->ambient_sky_unit, .ambient_ground_unit = f->ambient_ground_unit};
+    memcpy(keep.ambient_in, f->ambient_in, sizeof keep.ambient_in);
+    f->ambient = f->ambient_sky_unit = f->ambient_ground_unit = NULL;
+    cu_light_field_free(f);
+    *f = keep;
+}
+
 void cu_light_field_free(cu_light_field *f) {
     if (!f) return;
     free(f->ms_view);
@@ -1330,4 +1383,5 @@ void cu_light_field_free(cu_light_field *f) {
     f->ambient_sky_unit = f->ambient_ground_unit = NULL;
     f->nx = f->ny = f->nz = 0;
     f->ms_lobes = 0;
+    memset(f->ambient_in, 0, sizeof f->ambient_in);
 }

@@ -81,6 +81,11 @@ typedef struct cu_light_params {
      * ms_views[k] everywhere (a baked view is a perspective view from a few km; toward the sun the
      * in-scattered light changes across the cloud's ±10° of it: docs/light.md §10). */
     const cu_v3 *ms_view_eyes;
+    /* NULL, or a field lit before on a grid of the same densities (a relight: the same voxel grid,
+     * another sun): its ambient parts (ambient, ambient_*_unit) are copied instead of computed when
+     * they were computed from the same inputs as this call's (cu_light_field.ambient_in): the same
+     * bytes, since none of them depends on the sun. */
+    const struct cu_light_field *ambient_from;
 } cu_light_params;
 
 #define CU_LIGHT_MAX_VIEWS CU_BAKE_MAX_VIEW_TALLIES
@@ -134,6 +139,9 @@ typedef struct cu_light_field {
     float *ms_view;
     cu_v3 *ms_view_dir;
     int ms_view_count, ms_view_nx, ms_view_ny, ms_view_nz, ms_view_f;
+    /* What the ambient parts were computed from (grid size, medium, phase, photons, radiances;
+     * all 0: nothing yet), compared by cu_light_params.ambient_from. */
+    double ambient_in[16];
 } cu_light_field;
 
 typedef struct cu_light_timings {
@@ -143,6 +151,9 @@ typedef struct cu_light_timings {
 cu_status cu_light_compute(const cu_grid *g, const cu_light_params *p, cu_light_field *out,
                            cu_light_timings *timings, cu_error *err);
 void cu_light_field_free(cu_light_field *f);
+/* Free everything but the ambient parts and what they were computed from (ambient_in, the size):
+ * what a later cu_light_params.ambient_from on the same grid reads. */
+void cu_light_field_keep_ambient(cu_light_field *f);
 /* Σ_k w_k·p_HG(g_k, μ) over the field's ms lobes (1 when it has none), μ the cosine between −L and
  * the direction toward the observer, as for single scattering. Optional: see cu_light_field. */
 double cu_light_ms_phase(const cu_light_field *f, double mu);
