@@ -1129,7 +1129,9 @@ static void ambient_inputs(const cu_grid *g, const cu_light_params *p, double in
     in[5] = p->extinction, in[6] = p->albedo, in[7] = p->orders, in[8] = p->ms_photons, in[9] = ms_factor(g, p);
     in[10] = p->phase ? 1 + p->phase->model : 0, in[11] = p->phase ? p->phase->g : 0;
     in[12] = p->phase ? p->phase->table_size : 0;
-    in[13] = p->ambient_sky, in[14] = p->ambient_ground, in[15] = p->ambient_split;
+    /* split: the parts are per unit radiance, whatever the radiances say */
+    in[13] = p->ambient_split ? 0 : p->ambient_sky, in[14] = p->ambient_split ? 0 : p->ambient_ground;
+    in[15] = p->ambient_split;
 }
 
 static float *dup_floats(const float *src, size_t n) {

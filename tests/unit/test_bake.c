@@ -445,6 +445,59 @@ static bool pfm_all(const char *dir, const char *name, bool (*pred)(float), int 
 static bool is_zero(float x) { return x == 0.0f; }
 static bool is_finite(float x) { return isfinite(x) && x >= 0; }
 
+/* Two light fields with the same bytes in every array (what the views are cast through). */
+static bool same_light(const cu_light_field *a, const cu_light_field *b) {
+    if (a->nx != b->nx || a->ny != b->ny || a->nz != b->nz || a->ms_view_count != b->ms_view_count) return false;
+    const size_t n = (size_t)a->nx * (size_t)a->ny * (size_t)a->nz;
+    const size_t nv = (size_t)a->ms_view_count * (size_t)a->ms_view_nx * (size_t)a->ms_view_ny * (size_t)a->ms_view_nz;
+    const float *x[6] = {a->direct, a->ms, a->ambient, a->ambient_sky_unit, a->ambient_ground_unit, a->ms_view};
+    const float *y[6] = {b->direct, b->ms, b->ambient, b->ambient_sky_unit, b->ambient_ground_unit, b->ms_view};
+    for (int k = 0; k < 6; k++) {
+        if (!x[k] != !y[k]) return false;
+        if (x[k] && memcmp(x[k], y[k], (k == 5 ? nv : n) * sizeof(float))) return false;
+    }
+    return true;
+}
+
+/* A relight from the kept (unlit) grid has the bytes of a load for the new sun, the ambient light
+ * (copied from the kept volume when its inputs are the same) included; with other ambient
+ * radiances it is computed again, and still matches a load. Photons, per-view tallies, both
+ * ambient layouts. */
+TEST(bake, relight_has_the_bytes_of_a_load) {
+    for (int layout = 0; layout < 2; layout++) {
+        fixture f;
+        make_fixture(&f);
+        f.scene.bake.orders = 4;
+        f.scene.bake.ms_photons = 4096;
+        f.scene.bake.ms_voxels = 10;
+        f.scene.bake.ms_phase = CU_MS_VIEWS;
+        f.scene.sun.ambient_layout = layout ? CU_AMBIENT_SPLIT : CU_AMBIENT_MIXED;
+        f.scene.sun.ambient[0] = 0.04;
+        f.scene.sun.ambient[1] = 0.02;
+        cu_bake_settings s = cu_scene_cloud_bake(&f.scene, 0);
+        cu_error err = {0};
+        cu_cloud_volume shape, re, ref;
+        CHECK_MSG(cu_cloud_volume_load(&shape, &f.cloud[0], &s, &f.scene.sun, 2, false, NULL, &err) == 0, "%s", err.msg);
+        CHECK(shape.light.ambient || shape.light.ambient_sky_unit);
+        cu_cloud_volume_unlight(&shape);
+        CHECK(!shape.light.direct && !shape.light.ms && !shape.light.ms_view);
+        for (int step = 0; step < 2; step++) {
+            cu_sun sun = f.scene.sun;
+            sun.direction[0] = 0.3;
+            sun.direction[1] = 0.8;
+            sun.direction[2] = 0.2;
+            if (step) sun.ambient[0] = 0.1, sun.ambient[1] = 0.05; /* other ambient inputs: computed again */
+            CHECK_MSG(cu_cloud_volume_relight(&re, &shape, &f.cloud[0], &s, &sun, 1, false, NULL, &err) == 0, "%s", err.msg);
+            CHECK_MSG(cu_cloud_volume_load(&ref, &f.cloud[0], &s, &sun, 2, false, NULL, &err) == 0, "%s", err.msg);
+            CHECK_MSG(same_light(&re.light, &ref.light), "layout %d step %d: the relight differs from a load", layout, step);
+            /* step 1 fails if the ambient light were copied for other radiances */
+            cu_cloud_volume_unload(&re);
+            cu_cloud_volume_unload(&ref);
+        }
+        cu_cloud_volume_unload(&shape);
+    }
+}
+
 TEST(bake, sun_below_horizon_and_zero_albedo) {
     fixture f;
     make_fixture(&f);
