@@ -875,8 +875,9 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
  * is the trilinear interpolation of the coarse ms (ms is the smooth, diffuse part of the light). */
 /* dst[v] += the trilinear interpolation of the coarse cells' values at fine voxel centre v (cells
  * of f³ voxels; clamped at the grid's faces). */
-static void upsample_add(const cu_grid *gc, const float *coarse, const cu_grid *g, int f, float *dst) {
-    for (int z = 0; z < g->nz; z++) {
+static void upsample_add_z(const cu_grid *gc, const float *coarse, const cu_grid *g, int f, float *dst, int zlo,
+                           int zhi) {
+    for (int z = zlo; z < zhi; z++) {
         double uz = (z + 0.5) / f - 0.5;
         int z0 = (int)floor(uz);
         double fz = uz - z0;
@@ -903,6 +904,30 @@ static void upsample_add(const cu_grid *gc, const float *coarse, const cu_grid *
             }
         }
     }
+}
+
+static void upsample_add(const cu_grid *gc, const float *coarse, const cu_grid *g, int f, float *dst) {
+    upsample_add_z(gc, coarse, g, f, dst, 0, g->nz);
+}
+
+/* upsample_add with the fine grid's z slices on threads (each voxel is one item's: the same bytes) */
+typedef struct up_add_ctx {
+    const cu_grid *gc, *g;
+    const float *coarse;
+    float *dst;
+    int f, per;
+} up_add_ctx;
+
+static void up_add_item(void *vctx, int item, int thread) {
+    (void)thread;
+    const up_add_ctx *u = vctx;
+    int z1 = (item + 1) * u->per;
+    upsample_add_z(u->gc, u->coarse, u->g, u->f, u->dst, item * u->per, z1 < u->g->nz ? z1 : u->g->nz);
+}
+
+static void upsample_add_par(const cu_grid *gc, const float *coarse, const cu_grid *g, int f, float *dst, int threads) {
+    up_add_ctx u = {gc, g, coarse, dst, f, 4};
+    cu_parallel_for((g->nz + u.per - 1) / u.per, threads, up_add_item, &u);
 }
 
 static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v3 L, int f, const float *src,
@@ -956,9 +981,10 @@ static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v
         memcpy(out->ms_lobe_w, oc.ms_lobe_w, sizeof oc.ms_lobe_w);
     }
     double t0 = cu_wall_seconds();
-    upsample_add(&gc, oc.ms, g, f, dst);
+    upsample_add_par(&gc, oc.ms, g, f, dst, p->threads);
     if (dir)
-        for (int k = 0; k < 3; k++) upsample_add(&gc, oc.ms_dir + (size_t)k * nc, g, f, out->ms_dir + (size_t)k * nf);
+        for (int k = 0; k < 3; k++)
+            upsample_add_par(&gc, oc.ms_dir + (size_t)k * nc, g, f, out->ms_dir + (size_t)k * nf, p->threads);
     if (tm) tm->scattering += cu_wall_seconds() - t0;
 done:
     free(sr);

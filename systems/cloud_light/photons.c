@@ -290,6 +290,33 @@ static void ph_blur(const cu_phase *ph, double sigma, double cut, float *out) {
     }
 }
 
+/* The per-view tallies' sums over the chunks, a block of PH_VSUM_CELLS cells per item: each value
+ * is 0 + chunk 0 + chunk 1 + ... in double (the same sums in the same order for any threads). */
+#define PH_VSUM_CELLS 1024
+typedef struct ph_vsum_ctx {
+    const ph_ctx *c;
+    double scale;
+    size_t blocks;
+} ph_vsum_ctx;
+
+static void ph_vsum(void *vctx, int item, int thread) {
+    (void)thread;
+    const ph_vsum_ctx *vc = vctx;
+    const ph_ctx *c = vc->c;
+    const cu_photons_desc *d = c->d;
+    const int nv = d->nviews, chunks = c->chunks;
+    const size_t n = c->ncell, i0 = (size_t)item * PH_VSUM_CELLS;
+    const size_t i1 = i0 + PH_VSUM_CELLS < n ? i0 + PH_VSUM_CELLS : n;
+    for (size_t i = i0; i < i1; i++)
+        for (int v = 0; v <= nv; v++) {
+            const size_t j = i * (size_t)(nv + 1) + (size_t)v;
+            double acc = 0.0;
+            for (int k = 0; k < chunks; k++) acc += c->vtally[k][j];
+            float x = (float)(acc * vc->scale);
+            (v < nv ? d->view_ms + (size_t)v * n : d->view_norm)[i] = x < 1e-30f ? 0.0f : x;
+        }
+}
+
 cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double *order_power, cu_error *err) {
     const cu_grid *g = d->grid;
     const size_t n = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
@@ -412,18 +439,9 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
                 flux[3 * i + (size_t)a] = (float)(fs * scale);
             }
     }
-    if (nv) { /* chunk by chunk in order (the same sums as per cell), streaming through memory */
-        const size_t nt = n * (size_t)(nv + 1);
-        double *acc = calloc(nt, sizeof(double));
-        if (!acc) goto oom;
-        for (int k = 0; k < chunks; k++)
-            for (size_t j = 0; j < nt; j++) acc[j] += c.vtally[k][j];
-        for (size_t i = 0; i < n; i++)
-            for (int v = 0; v <= nv; v++) {
-                float x = (float)(acc[i * (size_t)(nv + 1) + (size_t)v] * scale);
-                (v < nv ? d->view_ms + (size_t)v * n : d->view_norm)[i] = x < 1e-30f ? 0.0f : x;
-            }
-        free(acc);
+    if (nv) { /* per cell the chunks' sums in chunk order (0 + chunk 0 + chunk 1 ...), blocks of cells in parallel */
+        ph_vsum_ctx vc = {&c, scale, (n + PH_VSUM_CELLS - 1) / PH_VSUM_CELLS};
+        cu_parallel_for((int)vc.blocks, d->threads, ph_vsum, &vc);
     }
     if (order_power)
         for (int k = 0; k < chunks; k++)
