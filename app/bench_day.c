@@ -89,6 +89,7 @@ static int error_table(const cu_scene *sc) {
     double mean[NL] = {0}, worst_view[NL] = {0}, worst_px[NL] = {0};
     int views = 0, threads = cu_cpu_count(), relights = 0;
     double relight_s = 0;
+    cu_bake_timings rt = {0}; /* the relights' stages */
     uint64_t field_hash = 1469598103934665603ull; /* FNV-1a over the relit light fields' bytes */
     cu_v3 s0 = cu_v3_norm(cu_v3_from(sc->sun.direction));
     double t0 = cu_wall_seconds();
@@ -113,7 +114,7 @@ static int error_table(const cu_scene *sc) {
             sun_path(s0, lags[l], 1.0, sun.direction);
             cu_cloud_volume cv;
             double tr = cu_wall_seconds();
-            if (cu_cloud_volume_relight(&cv, &ref, c, &s, &sun, threads, cu_app.generic_loop, NULL, &err)) continue;
+            if (cu_cloud_volume_relight(&cv, &ref, c, &s, &sun, threads, cu_app.generic_loop, &rt, &err)) continue;
             relight_s += cu_wall_seconds() - tr;
             relights++;
             {
@@ -160,6 +161,10 @@ static int error_table(const cu_scene *sc) {
         printf("  | %.1f° | %.3f | %.3f | %.0f |\n", lags[l], views ? mean[l] / views : NAN, worst_view[l], worst_px[l]);
     printf("  relights (cu_cloud_volume_relight, %d threads): %d, mean %.3f s; light fields' FNV-1a %016llx\n", threads,
            relights, relights ? relight_s / relights : 0.0, (unsigned long long)field_hash);
+    if (relights)
+        printf("    per relight: absorption %.1f ms, multiple scattering %.1f ms, sample volume %.1f ms, rest %.1f ms\n",
+               1e3 * rt.absorption / relights, 1e3 * (rt.scattering + rt.pattern) / relights, 1e3 * rt.raycast / relights,
+               1e3 * (relight_s - rt.absorption - rt.scattering - rt.pattern - rt.raycast) / relights);
     return 0;
 }
 

@@ -47,6 +47,14 @@ static inline float ms_channel(float b, float e, float omega) {
 
 /* Interleave one source slice; negative or NaN densities (the formula allows ρs < 0) would mean
  * negative extinction, which no medium has: they are clamped to 0 here. */
+/* Padded z plane z of the cells to 0 (the border stays 0; init_pack fills the inside). */
+static void init_zero(void *vctx, int z, int thread) {
+    (void)thread;
+    cu_volume *v = ((init_ctx *)vctx)->v;
+    const size_t plane = (size_t)v->px * (size_t)v->py * 4;
+    memset(v->cells + (size_t)z * plane, 0, plane * sizeof(float));
+}
+
 static void init_pack(void *vctx, int z, int thread) {
     (void)thread;
     init_ctx *c = vctx;
@@ -177,10 +185,10 @@ cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err) {
         cu_error_set(err, CU_EXIT_IO, "BAKE: out of memory for a %dx%dx%d sample volume", g->nx, g->ny, g->nz);
         return CU_EXIT_IO;
     }
-    memset(v->cells, 0, ncell * 4 * sizeof(float));
-    /* Three passes over z-slices, each slice written by one item: the same bytes for any thread
-     * count, and a 512³ grid (1 GB of cells) is prepared in seconds rather than tens of them. */
+    /* Zeroing and three passes over z-slices, each slice written by one item: the same bytes for
+     * any thread count, and a 512³ grid (1 GB of cells) is prepared in seconds rather than tens of them. */
     init_ctx ic = {v, g, lf};
+    cu_parallel_for(v->pz, d->threads, init_zero, &ic);
     cu_parallel_for(g->nz, d->threads, init_pack, &ic);
     cu_parallel_for(v->pz - 1, d->threads, init_cells, &ic);
     cu_parallel_for(v->bz, d->threads, init_bricks, &ic);
@@ -507,7 +515,7 @@ static void dir_repack(const cu_volume *v, float *cells, const float *src, cu_v3
     float *vms = NULL;
     int k = cu_light_view_find(v->dir_light, c.o);
     if (k >= 0 && (vms = malloc((size_t)v->nx * (size_t)v->ny * (size_t)v->nz * sizeof(float)))) {
-        cu_light_view_ms(v->dir_light, k, vms);
+        cu_light_view_ms_threads(v->dir_light, k, vms, threads);
         c.vms = vms;
     } /* no tally toward o (or no memory for it): the flux term */
     if (v->dir_light->ms_peak) {

@@ -1319,7 +1319,54 @@ static void view_axis(int n, int nc, int f, int *a, int *b, double *w) {
     }
 }
 
-void cu_light_view_ms(const cu_light_field *f, int k, float *dst) {
+/* One z slice of cu_light_view_ms: the tables of view_axis, a coarse row's scratch cr. */
+typedef struct view_ms_ctx {
+    const cu_light_field *f;
+    const float *src;
+    float *dst;
+    const int *xa, *xb, *ya, *yb, *za, *zb;
+    const double *wx, *wy, *wz;
+    double *cr; /* per thread ms_view_nx doubles */
+} view_ms_ctx;
+
+static void view_ms_slice(void *vctx, int z, int thread) {
+    const view_ms_ctx *c = vctx;
+    const cu_light_field *f = c->f;
+    const float *src = c->src;
+    float *dst = c->dst;
+    const int sx = f->ms_view_nx, sxy = f->ms_view_nx * f->ms_view_ny;
+    const int *xa = c->xa, *xb = c->xb, *ya = c->ya, *yb = c->yb, *za = c->za, *zb = c->zb;
+    const double *wx = c->wx, *wy = c->wy, *wz = c->wz;
+    double *cr = c->cr + (size_t)thread * (size_t)sx; /* the coarse row blended in y and z */
+    for (int y = 0; y < f->ny; y++) {
+        size_t row = (size_t)f->nx * ((size_t)y + (size_t)f->ny * (size_t)z);
+        const double fy = wy[y], fz = wz[z];
+        const float *s00 = src + (size_t)ya[y] * sx + (size_t)za[z] * sxy, *s10 = src + (size_t)yb[y] * sx + (size_t)za[z] * sxy;
+        const float *s01 = src + (size_t)ya[y] * sx + (size_t)zb[z] * sxy, *s11 = src + (size_t)yb[y] * sx + (size_t)zb[z] * sxy;
+        bool any = false;
+        for (int x = 0; x < f->nx && !any; x++) any = f->ms[row + (size_t)x] != 0.0f;
+        if (!any) {
+            memset(dst + row, 0, (size_t)f->nx * sizeof(float));
+            continue;
+        }
+        for (int i = 0; i < sx; i++)
+            cr[i] = ((double)s00[i] * (1 - fy) + (double)s10[i] * fy) * (1 - fz) +
+                    ((double)s01[i] * (1 - fy) + (double)s11[i] * fy) * fz;
+        for (int x = 0; x < f->nx; x++) {
+            if (!(f->ms[row + (size_t)x] != 0.0f)) {
+                dst[row + (size_t)x] = 0.0f;
+                continue;
+            }
+            const double fx = wx[x];
+            float v = (float)(cr[xa[x]] * (1 - fx) + cr[xb[x]] * fx);
+            dst[row + (size_t)x] = 0.0f + (fabsf(v) < LIGHT_TINY ? 0.0f : v);
+        }
+    }
+}
+
+void cu_light_view_ms(const cu_light_field *f, int k, float *dst) { cu_light_view_ms_threads(f, k, dst, 1); }
+
+void cu_light_view_ms_threads(const cu_light_field *f, int k, float *dst, int threads) {
     const size_t n = (size_t)f->nx * (size_t)f->ny * (size_t)f->nz;
     const size_t nc = (size_t)f->ms_view_nx * (size_t)f->ms_view_ny * (size_t)f->ms_view_nz;
     const float *src = f->ms_view + (size_t)k * nc;
@@ -1330,10 +1377,14 @@ void cu_light_view_ms(const cu_light_field *f, int k, float *dst) {
     /* trilinear as upsample_add (the same weights), separably: per voxel row the four coarse rows
      * it lies between are blended once (bilinear in y, z), then each voxel is one blend in x; only
      * where ms is not 0 (elsewhere every tally is 0 too: a cell with a view's light has had
-     * photons, so it has ms) */
-    const int F = f->ms_view_f, sx = f->ms_view_nx, sxy = f->ms_view_nx * f->ms_view_ny;
+     * photons, so it has ms). z slices on threads: each voxel is one item's, the same bytes. */
+    const int F = f->ms_view_f, sx = f->ms_view_nx;
+    int nt = threads > 0 ? threads : cu_cpu_count();
+    if (nt > f->nz) nt = f->nz;
+    if (nt > 256) nt = 256;
+    if (nt < 1) nt = 1;
     int *ia = malloc(sizeof(int) * (size_t)(f->nx + f->ny + f->nz) * 2);
-    double *wt = malloc(sizeof(double) * ((size_t)(f->nx + f->ny + f->nz) + (size_t)sx));
+    double *wt = malloc(sizeof(double) * ((size_t)(f->nx + f->ny + f->nz) + (size_t)sx * (size_t)nt));
     if (!ia || !wt) { /* no room for the tables: the plain upsampling */
         free(ia);
         free(wt);
@@ -1348,32 +1399,8 @@ void cu_light_view_ms(const cu_light_field *f, int k, float *dst) {
     view_axis(f->nx, f->ms_view_nx, F, xa, xb, wx);
     view_axis(f->ny, f->ms_view_ny, F, ya, yb, wy);
     view_axis(f->nz, f->ms_view_nz, F, za, zb, wz);
-    double *cr = wz + f->nz; /* the coarse row blended in y and z */
-    for (int z = 0; z < f->nz; z++)
-        for (int y = 0; y < f->ny; y++) {
-            size_t row = (size_t)f->nx * ((size_t)y + (size_t)f->ny * (size_t)z);
-            const double fy = wy[y], fz = wz[z];
-            const float *s00 = src + (size_t)ya[y] * sx + (size_t)za[z] * sxy, *s10 = src + (size_t)yb[y] * sx + (size_t)za[z] * sxy;
-            const float *s01 = src + (size_t)ya[y] * sx + (size_t)zb[z] * sxy, *s11 = src + (size_t)yb[y] * sx + (size_t)zb[z] * sxy;
-            bool any = false;
-            for (int x = 0; x < f->nx && !any; x++) any = f->ms[row + (size_t)x] != 0.0f;
-            if (!any) {
-                memset(dst + row, 0, (size_t)f->nx * sizeof(float));
-                continue;
-            }
-            for (int i = 0; i < sx; i++)
-                cr[i] = ((double)s00[i] * (1 - fy) + (double)s10[i] * fy) * (1 - fz) +
-                        ((double)s01[i] * (1 - fy) + (double)s11[i] * fy) * fz;
-            for (int x = 0; x < f->nx; x++) {
-                if (!(f->ms[row + (size_t)x] != 0.0f)) {
-                    dst[row + (size_t)x] = 0.0f;
-                    continue;
-                }
-                const double fx = wx[x];
-                float v = (float)(cr[xa[x]] * (1 - fx) + cr[xb[x]] * fx);
-                dst[row + (size_t)x] = 0.0f + (fabsf(v) < LIGHT_TINY ? 0.0f : v);
-            }
-        }
+    view_ms_ctx c = {f, src, dst, xa, xb, ya, yb, za, zb, wx, wy, wz, wz + f->nz};
+    cu_parallel_for(f->nz, nt, view_ms_slice, &c);
     free(ia);
     free(wt);
 }

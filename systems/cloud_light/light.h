@@ -161,5 +161,7 @@ double cu_light_ms_phase(const cu_light_field *f, double mu);
 int cu_light_view_find(const cu_light_field *f, cu_v3 o);
 /* View k's tally interpolated to every voxel centre (trilinear, as ms is): dst has nx·ny·nz floats. */
 void cu_light_view_ms(const cu_light_field *f, int k, float *dst);
+/* The same on `threads` threads (<= 0: all cores): the same bytes. */
+void cu_light_view_ms_threads(const cu_light_field *f, int k, float *dst, int threads);
 
 #endif
