@@ -713,45 +713,86 @@ oom:
  * cells (docs/light.md §10 measured it). Where B(norm) = 0 (no collision near) the view gets ms. */
 #define LIGHT_VIEW_SMOOTH 4
 
-static void blur121(const cu_grid *g, float *v, float *tmp) {
+/* One pass of [1 2 1]/4 along axis a from src into dst (cells past the faces count as 0). Per cell
+ * exactly 0.25·l + 0.5·v + 0.25·r in that order, so the bytes do not depend on the loop layout. */
+static void blur_axis(const cu_grid *g, int a, const float *restrict src, float *restrict dst) {
     const int n[3] = {g->nx, g->ny, g->nz};
-    const size_t st[3] = {1, (size_t)g->nx, (size_t)g->nx * (size_t)g->ny};
-    const size_t nc = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
-    for (int a = 0; a < 3; a++) {
-        if (n[a] < 2) continue;
-        for (size_t i = 0; i < nc; i++) {
-            int c = (int)((i / st[a]) % (size_t)n[a]);
-            float l = c > 0 ? v[i - st[a]] : 0.0f, r = c + 1 < n[a] ? v[i + st[a]] : 0.0f;
-            tmp[i] = 0.25f * l + 0.5f * v[i] + 0.25f * r;
+    const size_t st = a == 0 ? 1 : a == 1 ? (size_t)g->nx : (size_t)g->nx * (size_t)g->ny;
+    const size_t outer = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz / (st * (size_t)n[a]);
+    const int na = n[a];
+    for (size_t o = 0; o < outer; o++) {
+        const float *s = src + o * st * (size_t)na;
+        float *d = dst + o * st * (size_t)na;
+        if (st == 1) {
+            d[0] = 0.25f * 0.0f + 0.5f * s[0] + 0.25f * s[1];
+            for (int c = 1; c + 1 < na; c++) d[c] = 0.25f * s[c - 1] + 0.5f * s[c] + 0.25f * s[c + 1];
+            d[na - 1] = 0.25f * s[na - 2] + 0.5f * s[na - 1] + 0.25f * 0.0f;
+            continue;
         }
-        memcpy(v, tmp, nc * sizeof(float));
+        for (size_t k = 0; k < st; k++) d[k] = 0.25f * 0.0f + 0.5f * s[k] + 0.25f * s[k + st];
+        for (int c = 1; c + 1 < na; c++) {
+            const float *sl = s + (size_t)(c - 1) * st, *sc = sl + st, *sr = sc + st;
+            float *dc = d + (size_t)c * st;
+            for (size_t k = 0; k < st; k++) dc[k] = 0.25f * sl[k] + 0.5f * sc[k] + 0.25f * sr[k];
+        }
+        const float *sl = s + (size_t)(na - 2) * st, *sc = sl + st;
+        float *dc = d + (size_t)(na - 1) * st;
+        for (size_t k = 0; k < st; k++) dc[k] = 0.25f * sl[k] + 0.5f * sc[k] + 0.25f * 0.0f;
     }
 }
 
-static cu_status smooth_views(const cu_grid *g, const float *ms, const float *norm, float *views, int nv, cu_error *err) {
+/* LIGHT_VIEW_SMOOTH passes of [1 2 1]/4 along x, y, z (in that order) of src, between the buffers
+ * a and b; returns the one that holds the result (src itself when no axis has 2 cells). */
+static const float *blur_passes(const cu_grid *g, const float *src, float *a, float *b) {
+    const int n[3] = {g->nx, g->ny, g->nz};
+    const float *cur = src;
+    for (int k = 0; k < LIGHT_VIEW_SMOOTH; k++)
+        for (int ax = 0; ax < 3; ax++) {
+            if (n[ax] < 2) continue;
+            float *dst = cur == a ? b : a;
+            blur_axis(g, ax, cur, dst);
+            cur = dst;
+        }
+    return cur;
+}
+
+typedef struct smooth_ctx {
+    const cu_grid *g;
+    const float *ms, *bm;
+    float *views;
+    float *scratch; /* 2 grids per thread */
+    size_t nc;
+} smooth_ctx;
+
+static void smooth_view(void *vctx, int v, int thread) {
+    const smooth_ctx *c = vctx;
+    const size_t nc = c->nc;
+    float *x = c->views + (size_t)v * nc;
+    float *a = c->scratch + (size_t)thread * 2 * nc, *b = a + nc;
+    const float *bv = blur_passes(c->g, x, a, b);
+    const float *ms = c->ms, *bm = c->bm;
+    for (size_t i = 0; i < nc; i++) {
+        float y = bm[i] > 0 ? ms[i] * (bv[i] / bm[i]) : ms[i]; /* no collision near: no shape, isotropic */
+        x[i] = y < LIGHT_TINY ? 0.0f : y;
+    }
+}
+
+static cu_status smooth_views(const cu_grid *g, const float *ms, const float *norm, float *views, int nv, int threads,
+                              cu_error *err) {
     const size_t nc = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
-    float *bm = malloc(nc * sizeof(float)), *bv = malloc(nc * sizeof(float)), *tmp = malloc(nc * sizeof(float));
-    if (!bm || !bv || !tmp) {
-        free(bm);
-        free(bv);
-        free(tmp);
+    int nt = threads > 0 ? threads : cu_cpu_count();
+    if (nt > nv) nt = nv;
+    if (nt < 1) nt = 1;
+    /* per thread two grids for the view's passes, and two more for the norm's */
+    float *scratch = malloc((size_t)(2 * nt + 2) * nc * sizeof(float));
+    if (!scratch) {
         cu_error_set(err, CU_EXIT_IO, "light: out of memory for smoothing the per-view tallies");
         return CU_EXIT_IO;
     }
-    memcpy(bm, norm, nc * sizeof(float));
-    for (int k = 0; k < LIGHT_VIEW_SMOOTH; k++) blur121(g, bm, tmp);
-    for (int v = 0; v < nv; v++) {
-        float *x = views + (size_t)v * nc;
-        memcpy(bv, x, nc * sizeof(float));
-        for (int k = 0; k < LIGHT_VIEW_SMOOTH; k++) blur121(g, bv, tmp);
-        for (size_t i = 0; i < nc; i++) {
-            float y = bm[i] > 0 ? ms[i] * (bv[i] / bm[i]) : ms[i]; /* no collision near: no shape, isotropic */
-            x[i] = y < LIGHT_TINY ? 0.0f : y;
-        }
-    }
-    free(bm);
-    free(bv);
-    free(tmp);
+    float *na = scratch + (size_t)2 * nt * nc, *nb = na + nc;
+    smooth_ctx c = {g, ms, blur_passes(g, norm, na, nb), views, scratch, nc};
+    cu_parallel_for(nv, nt, smooth_view, &c);
+    free(scratch);
     return 0;
 }
 
@@ -815,7 +856,7 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
         }
     }
     free(fl);
-    if (!st && out->ms_view) st = smooth_views(g, out->ms, pd.view_norm, out->ms_view, out->ms_view_count, err);
+    if (!st && out->ms_view) st = smooth_views(g, out->ms, pd.view_norm, out->ms_view, out->ms_view_count, p->threads, err);
     free(pd.view_norm);
     if (st || ambient) {
         if (tm) tm->scattering += cu_wall_seconds() - t0;
@@ -834,8 +875,9 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
  * is the trilinear interpolation of the coarse ms (ms is the smooth, diffuse part of the light). */
 /* dst[v] += the trilinear interpolation of the coarse cells' values at fine voxel centre v (cells
  * of f³ voxels; clamped at the grid's faces). */
-static void upsample_add(const cu_grid *gc, const float *coarse, const cu_grid *g, int f, float *dst) {
-    for (int z = 0; z < g->nz; z++) {
+static void upsample_add_z(const cu_grid *gc, const float *coarse, const cu_grid *g, int f, float *dst, int zlo,
+                           int zhi) {
+    for (int z = zlo; z < zhi; z++) {
         double uz = (z + 0.5) / f - 0.5;
         int z0 = (int)floor(uz);
         double fz = uz - z0;
@@ -862,6 +904,30 @@ static void upsample_add(const cu_grid *gc, const float *coarse, const cu_grid *
             }
         }
     }
+}
+
+static void upsample_add(const cu_grid *gc, const float *coarse, const cu_grid *g, int f, float *dst) {
+    upsample_add_z(gc, coarse, g, f, dst, 0, g->nz);
+}
+
+/* upsample_add with the fine grid's z slices on threads (each voxel is one item's: the same bytes) */
+typedef struct up_add_ctx {
+    const cu_grid *gc, *g;
+    const float *coarse;
+    float *dst;
+    int f, per;
+} up_add_ctx;
+
+static void up_add_item(void *vctx, int item, int thread) {
+    (void)thread;
+    const up_add_ctx *u = vctx;
+    int z1 = (item + 1) * u->per;
+    upsample_add_z(u->gc, u->coarse, u->g, u->f, u->dst, item * u->per, z1 < u->g->nz ? z1 : u->g->nz);
+}
+
+static void upsample_add_par(const cu_grid *gc, const float *coarse, const cu_grid *g, int f, float *dst, int threads) {
+    up_add_ctx u = {gc, g, coarse, dst, f, 4};
+    cu_parallel_for((g->nz + u.per - 1) / u.per, threads, up_add_item, &u);
 }
 
 static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v3 L, int f, const float *src,
@@ -915,9 +981,10 @@ static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v
         memcpy(out->ms_lobe_w, oc.ms_lobe_w, sizeof oc.ms_lobe_w);
     }
     double t0 = cu_wall_seconds();
-    upsample_add(&gc, oc.ms, g, f, dst);
+    upsample_add_par(&gc, oc.ms, g, f, dst, p->threads);
     if (dir)
-        for (int k = 0; k < 3; k++) upsample_add(&gc, oc.ms_dir + (size_t)k * nc, g, f, out->ms_dir + (size_t)k * nf);
+        for (int k = 0; k < 3; k++)
+            upsample_add_par(&gc, oc.ms_dir + (size_t)k * nc, g, f, out->ms_dir + (size_t)k * nf, p->threads);
     if (tm) tm->scattering += cu_wall_seconds() - t0;
 done:
     free(sr);
@@ -1079,9 +1146,54 @@ static cu_status ambient_part(const cu_grid *g, const cu_light_params *p, double
     return 0;
 }
 
+/* Every input of the ambient parts (ambient_light, ambient_part, the sky photons of scatter_coarse):
+ * the grid's size, the medium, the phase function, the photons and their grid, the radiances. */
+static void ambient_inputs(const cu_grid *g, const cu_light_params *p, double in[16]) {
+    memset(in, 0, 16 * sizeof(double));
+    in[0] = 1; /* set */
+    in[1] = g->nx, in[2] = g->ny, in[3] = g->nz, in[4] = g->voxel;
+    in[5] = p->extinction, in[6] = p->albedo, in[7] = p->orders, in[8] = p->ms_photons, in[9] = ms_factor(g, p);
+    in[10] = p->phase ? 1 + p->phase->model : 0, in[11] = p->phase ? p->phase->g : 0;
+    in[12] = p->phase ? p->phase->table_size : 0;
+    /* split: the parts are per unit radiance, whatever the radiances say */
+    in[13] = p->ambient_split ? 0 : p->ambient_sky, in[14] = p->ambient_split ? 0 : p->ambient_ground;
+    in[15] = p->ambient_split;
+}
+
+static float *dup_floats(const float *src, size_t n) {
+    float *d = src ? malloc(n * sizeof(float)) : NULL;
+    if (d) memcpy(d, src, n * sizeof(float));
+    return d;
+}
+
+/* The ambient parts of p->ambient_from into out, when they came from the same inputs: true if so
+ * (*st: 0, or CU_EXIT_IO when a copy found no memory). */
+static bool ambient_reuse(const cu_grid *g, const cu_light_params *p, cu_light_field *out, cu_status *st,
+                          cu_error *err) {
+    const cu_light_field *f = p->ambient_from;
+    *st = 0;
+    if (!f || f->nx != g->nx || f->ny != g->ny || f->nz != g->nz) return false;
+    for (int i = 0; i < 16; i++)
+        if (f->ambient_in[i] != out->ambient_in[i]) return false;
+    const size_t n = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+    out->ambient = dup_floats(f->ambient, n);
+    out->ambient_sky_unit = dup_floats(f->ambient_sky_unit, n);
+    out->ambient_ground_unit = dup_floats(f->ambient_ground_unit, n);
+    if ((f->ambient && !out->ambient) || (f->ambient_sky_unit && !out->ambient_sky_unit) ||
+        (f->ambient_ground_unit && !out->ambient_ground_unit)) {
+        cu_light_field_free(out);
+        cu_error_set(err, CU_EXIT_IO, "light: out of memory for the ambient light");
+        *st = CU_EXIT_IO;
+    }
+    return true;
+}
+
 cu_status cu_light_compute(const cu_grid *g, const cu_light_params *p, cu_light_field *out,
                            cu_light_timings *timings, cu_error *err) {
     cu_status st = light_compute_sun(g, p, out, timings, err);
+    if (st) return st;
+    ambient_inputs(g, p, out->ambient_in);
+    if (ambient_reuse(g, p, out, &st, err)) return st;
     if (!st && p->ambient_split && p->extinction > 0) {
         st = ambient_part(g, p, 1.0, 0.0, &out->ambient_sky_unit, out, timings, err);
         if (!st) st = ambient_part(g, p, 0.0, 1.0, &out->ambient_ground_unit, out, timings, err);
@@ -1207,7 +1319,54 @@ static void view_axis(int n, int nc, int f, int *a, int *b, double *w) {
     }
 }
 
-void cu_light_view_ms(const cu_light_field *f, int k, float *dst) {
+/* One z slice of cu_light_view_ms: the tables of view_axis, a coarse row's scratch cr. */
+typedef struct view_ms_ctx {
+    const cu_light_field *f;
+    const float *src;
+    float *dst;
+    const int *xa, *xb, *ya, *yb, *za, *zb;
+    const double *wx, *wy, *wz;
+    double *cr; /* per thread ms_view_nx doubles */
+} view_ms_ctx;
+
+static void view_ms_slice(void *vctx, int z, int thread) {
+    const view_ms_ctx *c = vctx;
+    const cu_light_field *f = c->f;
+    const float *src = c->src;
+    float *dst = c->dst;
+    const int sx = f->ms_view_nx, sxy = f->ms_view_nx * f->ms_view_ny;
+    const int *xa = c->xa, *xb = c->xb, *ya = c->ya, *yb = c->yb, *za = c->za, *zb = c->zb;
+    const double *wx = c->wx, *wy = c->wy, *wz = c->wz;
+    double *cr = c->cr + (size_t)thread * (size_t)sx; /* the coarse row blended in y and z */
+    for (int y = 0; y < f->ny; y++) {
+        size_t row = (size_t)f->nx * ((size_t)y + (size_t)f->ny * (size_t)z);
+        const double fy = wy[y], fz = wz[z];
+        const float *s00 = src + (size_t)ya[y] * sx + (size_t)za[z] * sxy, *s10 = src + (size_t)yb[y] * sx + (size_t)za[z] * sxy;
+        const float *s01 = src + (size_t)ya[y] * sx + (size_t)zb[z] * sxy, *s11 = src + (size_t)yb[y] * sx + (size_t)zb[z] * sxy;
+        bool any = false;
+        for (int x = 0; x < f->nx && !any; x++) any = f->ms[row + (size_t)x] != 0.0f;
+        if (!any) {
+            memset(dst + row, 0, (size_t)f->nx * sizeof(float));
+            continue;
+        }
+        for (int i = 0; i < sx; i++)
+            cr[i] = ((double)s00[i] * (1 - fy) + (double)s10[i] * fy) * (1 - fz) +
+                    ((double)s01[i] * (1 - fy) + (double)s11[i] * fy) * fz;
+        for (int x = 0; x < f->nx; x++) {
+            if (!(f->ms[row + (size_t)x] != 0.0f)) {
+                dst[row + (size_t)x] = 0.0f;
+                continue;
+            }
+            const double fx = wx[x];
+            float v = (float)(cr[xa[x]] * (1 - fx) + cr[xb[x]] * fx);
+            dst[row + (size_t)x] = 0.0f + (fabsf(v) < LIGHT_TINY ? 0.0f : v);
+        }
+    }
+}
+
+void cu_light_view_ms(const cu_light_field *f, int k, float *dst) { cu_light_view_ms_threads(f, k, dst, 1); }
+
+void cu_light_view_ms_threads(const cu_light_field *f, int k, float *dst, int threads) {
     const size_t n = (size_t)f->nx * (size_t)f->ny * (size_t)f->nz;
     const size_t nc = (size_t)f->ms_view_nx * (size_t)f->ms_view_ny * (size_t)f->ms_view_nz;
     const float *src = f->ms_view + (size_t)k * nc;
@@ -1218,10 +1377,14 @@ void cu_light_view_ms(const cu_light_field *f, int k, float *dst) {
     /* trilinear as upsample_add (the same weights), separably: per voxel row the four coarse rows
      * it lies between are blended once (bilinear in y, z), then each voxel is one blend in x; only
      * where ms is not 0 (elsewhere every tally is 0 too: a cell with a view's light has had
-     * photons, so it has ms) */
-    const int F = f->ms_view_f, sx = f->ms_view_nx, sxy = f->ms_view_nx * f->ms_view_ny;
+     * photons, so it has ms). z slices on threads: each voxel is one item's, the same bytes. */
+    const int F = f->ms_view_f, sx = f->ms_view_nx;
+    int nt = threads > 0 ? threads : cu_cpu_count();
+    if (nt > f->nz) nt = f->nz;
+    if (nt > 256) nt = 256;
+    if (nt < 1) nt = 1;
     int *ia = malloc(sizeof(int) * (size_t)(f->nx + f->ny + f->nz) * 2);
-    double *wt = malloc(sizeof(double) * ((size_t)(f->nx + f->ny + f->nz) + (size_t)sx));
+    double *wt = malloc(sizeof(double) * ((size_t)(f->nx + f->ny + f->nz) + (size_t)sx * (size_t)nt));
     if (!ia || !wt) { /* no room for the tables: the plain upsampling */
         free(ia);
         free(wt);
@@ -1236,34 +1399,20 @@ void cu_light_view_ms(const cu_light_field *f, int k, float *dst) {
     view_axis(f->nx, f->ms_view_nx, F, xa, xb, wx);
     view_axis(f->ny, f->ms_view_ny, F, ya, yb, wy);
     view_axis(f->nz, f->ms_view_nz, F, za, zb, wz);
-    double *cr = wz + f->nz; /* the coarse row blended in y and z */
-    for (int z = 0; z < f->nz; z++)
-        for (int y = 0; y < f->ny; y++) {
-            size_t row = (size_t)f->nx * ((size_t)y + (size_t)f->ny * (size_t)z);
-            const double fy = wy[y], fz = wz[z];
-            const float *s00 = src + (size_t)ya[y] * sx + (size_t)za[z] * sxy, *s10 = src + (size_t)yb[y] * sx + (size_t)za[z] * sxy;
-            const float *s01 = src + (size_t)ya[y] * sx + (size_t)zb[z] * sxy, *s11 = src + (size_t)yb[y] * sx + (size_t)zb[z] * sxy;
-            bool any = false;
-            for (int x = 0; x < f->nx && !any; x++) any = f->ms[row + (size_t)x] != 0.0f;
-            if (!any) {
-                memset(dst + row, 0, (size_t)f->nx * sizeof(float));
-                continue;
-            }
-            for (int i = 0; i < sx; i++)
-                cr[i] = ((double)s00[i] * (1 - fy) + (double)s10[i] * fy) * (1 - fz) +
-                        ((double)s01[i] * (1 - fy) + (double)s11[i] * fy) * fz;
-            for (int x = 0; x < f->nx; x++) {
-                if (!(f->ms[row + (size_t)x] != 0.0f)) {
-                    dst[row + (size_t)x] = 0.0f;
-                    continue;
-                }
-                const double fx = wx[x];
-                float v = (float)(cr[xa[x]] * (1 - fx) + cr[xb[x]] * fx);
-                dst[row + (size_t)x] = 0.0f + (fabsf(v) < LIGHT_TINY ? 0.0f : v);
-            }
-        }
+    view_ms_ctx c = {f, src, dst, xa, xb, ya, yb, za, zb, wx, wy, wz, wz + f->nz};
+    cu_parallel_for(f->nz, nt, view_ms_slice, &c);
     free(ia);
     free(wt);
+}
+
+void cu_light_field_keep_ambient(cu_light_field *f) {
+    if (!f) return;
+    cu_light_field keep = {.nx = f->nx, .ny = f->ny, .nz = f->nz, .ambient = f->ambient,
+                           .ambient_sky_unit = f->ambient_sky_unit, .ambient_ground_unit = f->ambient_ground_unit};
+    memcpy(keep.ambient_in, f->ambient_in, sizeof keep.ambient_in);
+    f->ambient = f->ambient_sky_unit = f->ambient_ground_unit = NULL;
+    cu_light_field_free(f);
+    *f = keep;
 }
 
 void cu_light_field_free(cu_light_field *f) {
@@ -1289,4 +1438,5 @@ void cu_light_field_free(cu_light_field *f) {
     f->ambient_sky_unit = f->ambient_ground_unit = NULL;
     f->nx = f->ny = f->nz = 0;
     f->ms_lobes = 0;
+    memset(f->ambient_in, 0, sizeof f->ambient_in);
 }
