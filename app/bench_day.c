@@ -192,7 +192,7 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
     cu_clouds_stats st0 = cu_clouds_query_stats(m);
     cu_v3 s0 = cu_v3_norm(cu_v3_from(sc->sun.direction));
     int nf = (int)ceil(o->seconds * o->fps) + 1;
-    double *upd = malloc(sizeof(double) * (size_t)nf), worst_cpu = 0;
+    double *upd = malloc(sizeof(double) * (size_t)nf), worst_cpu = 0, worst_part[4] = {0}, worst_t = 0;
     if (!upd) return -1;
     cu_clouds_components c = cu_clouds_query_components(m);
     int undrawn_frames = 0, frames = 0;
@@ -206,15 +206,25 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
         double t = cu_wall_seconds() - start;
         double sun[3];
         sun_path(s0, o->rate, t, sun);
-        double u0 = cu_wall_seconds(), c0 = cu_thread_cpu_seconds();
+        double u0 = cu_wall_seconds(), c0 = cu_thread_cpu_seconds(), cp[4];
         cu_clouds_set_sun(m, sun);
         cu_clouds_set_view(m, eye, look, fov, 16.0 / 9.0);
+        cp[0] = cu_thread_cpu_seconds();
         cu_world_progress(w, t - t_prev);
+        cp[1] = cu_thread_cpu_seconds();
         cu_jobs_dowork(0, 0.002);
+        cp[2] = cu_thread_cpu_seconds();
         const cu_cloud_quad *q;
         cu_clouds_quads(m, &q);
+        cp[3] = cu_thread_cpu_seconds();
         upd[frames++] = 1e3 * (cu_wall_seconds() - u0);
-        worst_cpu = fmax(worst_cpu, 1e3 * (cu_thread_cpu_seconds() - c0));
+        double cpu_ms = 1e3 * (cp[3] - c0);
+        if (cpu_ms > worst_cpu) { /* the worst frame's parts, for where the time goes */
+            worst_cpu = cpu_ms;
+            worst_part[0] = 1e3 * (cp[0] - c0);
+            for (int k = 1; k < 4; k++) worst_part[k] = 1e3 * (cp[k] - cp[k - 1]);
+            worst_t = t;
+        }
         double lead_s = 0;
         if (cu_clouds_query_aim(m, &lead_s, NULL, NULL)) {
             lead_sum += lead_s;
@@ -300,6 +310,8 @@ static int run_time(const cu_scene *sc, const day_opts *o, bool *met) {
     printf("  update (set_sun + set_view + progress + deliveries + quads): median %.3f ms, worst %.3f ms wall (target < 8 ms: "
            "%s), worst %.3f ms of the thread's CPU time (what preemption by other work does not inflate)\n",
            med, worst, m3 ? "met" : "MISSED", worst_cpu);
+    printf("  the worst frame's CPU (t = %.1f s): set_sun + set_view %.3f ms, progress %.3f ms, deliveries %.3f ms, "
+           "quads %.3f ms\n", worst_t, worst_part[0], worst_part[1], worst_part[2], worst_part[3]);
     printf("  work: %llu relights (light fields from the kept grids), %llu relit views, %llu superseded, "
            "%llu voxelisations after the first bake, %llu edits\n",
            (unsigned long long)(st.relights - st0.relights), (unsigned long long)(st.relit_views - st0.relit_views),

@@ -251,6 +251,10 @@ void cu_clouds_trim_set(cu_clouds *m, cu_view_set *vs);
 int cu_clouds_trim_first(const cu_view_slot *sl, double r);
 
 /* cloud_bake_jobs.c */
+/* Unload and free a volume no job reads any more: on a bake worker when the job system runs (its
+ * tens of MB would otherwise be given back inside the caller's frame: docs/time_of_day.md §5),
+ * else at once. */
+void cu_clouds_volume_free(cu_cloud_volume *cv);
 /* The job key of set vs's current generation (cu_jobs_cancel_key). */
 uint64_t cu_clouds_set_key(const cu_clouds *m, const cu_view_set *vs);
 /* The bake-dispatch system (CU_ON_BAKE_DISPATCH). */

@@ -116,10 +116,7 @@ static cu_status job_body(cu_job_ctx *ctx, bake_job *j) {
 static void job_free(bake_job *j) {
     if (j->relight_work) j->m->relight_inflight--;
     if (j->relight_work && j->slot < 0) j->m->relight_fields--;
-    if (j->cv_out) {
-        cu_cloud_volume_unload(j->cv_out);
-        free(j->cv_out);
-    }
+    if (j->cv_out) cu_clouds_volume_free(j->cv_out);
     cu_image_free(&j->img);
     for (int i = 0; i < 3; i++) cu_image_free(&j->pimg[i]);
     if (j->gpu.layer_prepared_free) {
@@ -138,13 +135,56 @@ static const char *job_kind(const bake_job *j) {
     return "view";
 }
 
+/* The volume's memory given back on a worker: run() frees it; drop() (cancelled, or at shutdown)
+ * frees it when run() did not. Before every bake (it takes a few ms), so memory never piles up
+ * behind a queue of relights. */
+typedef struct volume_free_job { cu_cloud_volume *cv; bool freed; } volume_free_job;
+
+static cu_status volume_free_run(cu_job_ctx *ctx, void *data) {
+    (void)ctx;
+    volume_free_job *f = data;
+    cu_cloud_volume_unload(f->cv);
+    free(f->cv);
+    f->freed = true;
+    return 0;
+}
+
+static void volume_free_drop(cu_job job, void *data) {
+    (void)job;
+    volume_free_job *f = data;
+    if (!f->freed) {
+        cu_cloud_volume_unload(f->cv);
+        free(f->cv);
+    }
+    free(f);
+}
+
+static void volume_free_done(cu_job job, cu_job_state state, void *data, const cu_error *err) {
+    (void)state;
+    (void)err;
+    volume_free_drop(job, data);
+}
+
+void cu_clouds_volume_free(cu_cloud_volume *cv) {
+    if (!cv) return;
+    volume_free_job *f = cu_jobs_valid() ? malloc(sizeof *f) : NULL;
+    if (f) {
+        *f = (volume_free_job){cv, false};
+        if (cu_jobs_submit(&(cu_job_desc){.run = volume_free_run, .done = volume_free_done, .drop = volume_free_drop,
+                                           .data = f, .priority = 1 << 30, .name = "cloud_volume_free"}).id)
+            return;
+        free(f);
+    }
+    cu_cloud_volume_unload(cv);
+    free(cv);
+}
+
 /* A volume of an older generation that jobs still read: freed when the last of them is delivered. */
 static void retired_release(cu_clouds *m, cu_cloud_volume *cv) {
     for (int i = 0; i < m->retired_count; i++) {
         if (m->retired[i].cv != cv) continue;
         if (--m->retired[i].refs <= 0) {
-            cu_cloud_volume_unload(cv);
-            free(cv);
+            cu_clouds_volume_free(cv);
             m->retired[i] = m->retired[--m->retired_count];
         }
         return;
@@ -222,8 +262,7 @@ static void maybe_unload(cu_clouds *m, cu_view_set *vs) {
         vs->cv_lit = false;
         return;
     }
-    cu_cloud_volume_unload(vs->cv);
-    free(vs->cv);
+    cu_clouds_volume_free(vs->cv);
     vs->cv = NULL;
     vs->cv_lit = false;
     if (vs->prep == PREP_READY && !all) vs->prep = PREP_NONE;

@@ -42,8 +42,7 @@ void cu_clouds_retire_volume(cu_clouds *m, cu_view_set *vs) {
             /* out of memory: the volume leaks rather than being freed under a worker */
             if (m->retired_count < m->retired_cap) m->retired[m->retired_count++] = (struct cu_retired_volume){vs->cv, vs->cv_users};
         } else {
-            cu_cloud_volume_unload(vs->cv);
-            free(vs->cv);
+            cu_clouds_volume_free(vs->cv);
         }
         vs->cv = NULL;
     }

@@ -210,7 +210,16 @@ static bool caster_image(struct cu_shadow_build *b, shadow_caster *s, const cu_i
             return true;
         }
     }
-    if (cu_image_alloc(&s->img, src->width, src->height)) return false;
+    /* the same set's older image of the same size lends its buffer: a relit map is copied into
+     * memory already touched, not into fresh pages (which cost the frame several ms) */
+    for (int k = 0; k < b->n_old && !s->img.rgba; k++) {
+        shadow_caster *o = &b->old[k];
+        if (o->img.rgba && o->uid == s->uid && o->img.width == src->width && o->img.height == src->height) {
+            s->img = o->img;
+            memset(&o->img, 0, sizeof o->img);
+        }
+    }
+    if (!s->img.rgba && cu_image_alloc(&s->img, src->width, src->height)) return false;
     memcpy(s->img.rgba, src->rgba, sizeof(float) * 4 * (size_t)src->width * (size_t)src->height);
     return true;
 }
