@@ -5,6 +5,7 @@
 #define CU_APP_BENCH_H
 
 #include <stdbool.h>
+#include <stdio.h>
 
 typedef int (*cu_bench_fn)(int argc, char **argv, bool strict);
 void cu_bench_register(const char *name, const char *summary, cu_bench_fn fn);
@@ -14,6 +15,11 @@ void cu_bench_print_machine(void); /* CPU model, cores, OS: one line */
 int cu_bench_cmp_double(const void *a, const void *b);
 double cu_bench_median(double *v, int n);
 void cu_bench_sleep(double s);
+/* The error of views lit for a sun lagging the true one by 0.5, 1, 2, 4 and 8 degrees, as a
+ * markdown table on out (app/bench_day.c; `cumulus bench day --error-table`, `cumulus report
+ * --sun-lag`): 0, or -1 when a cloud cannot be lit. */
+struct cu_scene;
+int cu_day_lag_table(const struct cu_scene *sc, FILE *out);
 
 #define CU_BENCH(ident, name, summary)                                                 \
     static int ident(int argc, char **argv, bool strict);                              \

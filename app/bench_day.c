@@ -82,8 +82,9 @@ typedef struct day_opts {
  * settings) lit for the scene's sun S, against the same views lit for S turned by δ = 0.5, 1, 2, 4,
  * 8° along the bench's path (relit from the same grid: cu_cloud_volume_relight). Per δ: the mean
  * over the clouds' views of mean |Δ| of the 8-bit sRGB values of the premultiplied colour (in
- * 1/255), the largest such mean of one view, and the largest |Δ| of one pixel channel (1/255). */
-static int error_table(const cu_scene *sc) {
+ * 1/255), the largest such mean of one view, and the largest |Δ| of one pixel channel (1/255).
+ * Also `cumulus report --sun-lag` (app/cmd_report.c), which writes it to sun_lag.md. */
+int cu_day_lag_table(const cu_scene *sc, FILE *out) {
     static const double lags[] = {0.5, 1, 2, 4, 8};
     enum { NL = 5 };
     double mean[NL] = {0}, worst_view[NL] = {0}, worst_px[NL] = {0};
@@ -99,7 +100,7 @@ static int error_table(const cu_scene *sc) {
         cu_cloud_volume ref;
         cu_error err = {0};
         if (cu_cloud_volume_load(&ref, c, &s, &sc->sun, threads, cu_app.generic_loop, NULL, &err)) {
-            printf("error table: cloud '%s': %s\n", c->name, err.msg);
+            fprintf(out, "error table: cloud '%s': %s\n", c->name, err.msg);
             return -1;
         }
         int nv = 0;
@@ -153,16 +154,16 @@ static int error_table(const cu_scene *sc) {
         free(base);
         cu_cloud_volume_unload(&ref);
     }
-    printf("error of views lit for a sun lagging the true one (%d clouds, %d views: every 4th ring view + the under "
+    fprintf(out, "error of views lit for a sun lagging the true one (%d clouds, %d views: every 4th ring view + the under "
            "view of each; 8-bit sRGB of the premultiplied colour; %.1f s):\n", sc->cloud_count, views, cu_wall_seconds() - t0);
-    printf("  | lag | mean |Δ| (1/255) | worst view's mean |Δ| (1/255) | worst pixel |Δ| (1/255) |\n");
-    printf("  |---:|---:|---:|---:|\n");
+    fprintf(out, "  | lag | mean |Δ| (1/255) | worst view's mean |Δ| (1/255) | worst pixel |Δ| (1/255) |\n");
+    fprintf(out, "  |---:|---:|---:|---:|\n");
     for (int l = 0; l < NL; l++)
-        printf("  | %.1f° | %.3f | %.3f | %.0f |\n", lags[l], views ? mean[l] / views : NAN, worst_view[l], worst_px[l]);
-    printf("  relights (cu_cloud_volume_relight, %d threads): %d, mean %.3f s; light fields' FNV-1a %016llx\n", threads,
+        fprintf(out, "  | %.1f° | %.3f | %.3f | %.0f |\n", lags[l], views ? mean[l] / views : NAN, worst_view[l], worst_px[l]);
+    fprintf(out, "  relights (cu_cloud_volume_relight, %d threads): %d, mean %.3f s; light fields' FNV-1a %016llx\n", threads,
            relights, relights ? relight_s / relights : 0.0, (unsigned long long)field_hash);
     if (relights)
-        printf("    per relight: absorption %.1f ms, multiple scattering %.1f ms, sample volume %.1f ms, rest %.1f ms\n",
+        fprintf(out, "    per relight: absorption %.1f ms, multiple scattering %.1f ms, sample volume %.1f ms, rest %.1f ms\n",
                1e3 * rt.absorption / relights, 1e3 * (rt.scattering + rt.pattern) / relights, 1e3 * rt.raycast / relights,
                1e3 * (relight_s - rt.absorption - rt.scattering - rt.pattern - rt.raycast) / relights);
     return 0;
@@ -482,7 +483,7 @@ CU_BENCH(bench_day, "day", "the sun moving 1°/s over the default scene: undrawn
     print_load("at the start");
     printf("scene: %s (%d clouds)\n", scene_path ? scene_path : "the embedded default scene", sc.cloud_count);
     if (o.error_table) {
-        int e = error_table(&sc);
+        int e = cu_day_lag_table(&sc, stdout);
         print_load("at the end");
         cu_scene_free(&sc);
         return e ? CU_EXIT_IO : 0;

@@ -2,6 +2,7 @@
  * error against run time (systems/report/report.h). SCENE defaults to the embedded scene ("default"
  * or "-" name it too); one cloud is measured (--cloud I, default 0). After the run, every CSV is
  * checked for shape and the plots for existence, so `--quick` in ctest fails when they are not.
+ * `--sun-lag` writes the error of views lit for a lagging sun (docs/time_of_day.md §3) to sun_lag.md.
  * `--light-sweep` runs the light-model sweep instead (docs/accuracy.md "Light models"): SCENE's
  * cloud I and sun, and the single cloud of --single-scene (default assets/scenes/single_cloud.json).
  */
@@ -10,6 +11,7 @@
 
 #include <stdlib.h>
 
+#include "app/bench.h"
 #include "app/cli.h"
 #include "core/util.h"
 #include "report/report.h"
@@ -67,11 +69,47 @@ static int light_sweep(const cu_scene *s, int cloud, const char *single_path, co
     return st;
 }
 
+/* --sun-lag: the table of `cumulus bench day --error-table` for this scene, to OUT/sun_lag.md (the
+ * relight angle of docs/time_of_day.md §3 is chosen from it) and to stdout. */
+static int sun_lag_table(const cu_scene *s, const char *out) {
+    char *buf = NULL;
+    size_t len = 0;
+    FILE *f = open_memstream(&buf, &len);
+    if (!f) {
+        cu_cli_error("report", "--sun-lag: out of memory");
+        return CU_EXIT_IO;
+    }
+    fprintf(f, "# The error of a lagging sun\n\n`cumulus report --sun-lag` (docs/time_of_day.md §3)\n\n");
+    int rc = cu_day_lag_table(s, f);
+    fclose(f);
+    if (rc) {
+        fputs(buf ? buf : "", stderr);
+        free(buf);
+        cu_cli_error("report", "--sun-lag: a cloud could not be lit");
+        return CU_EXIT_IO;
+    }
+    char path[1100];
+    cu_path_join(path, sizeof path, out, "sun_lag.md");
+    cu_error err = {0};
+    cu_status st = cu_mkdirs(out, &err);
+    if (!st) st = cu_write_file_atomic(path, buf, len, &err);
+    fputs(buf, stdout);
+    free(buf);
+    if (st) {
+        cu_cli_error("report", "%s", err.msg);
+        return st;
+    }
+    printf("report: %s\n", path);
+    return 0;
+}
+
 CU_COMMAND(cmd_report, "report", "[SCENE] --out DIR [--quick] [--cloud I] [--resolution PX] [--spp N] [--ref-voxels N] [--threads T] [--seed S] [--no-progress] "
-           "| --light-sweep [--models LIST] [--cases LIST] [--views LIST] [--single-scene FILE] [--bake-resolution PX]",
-           "error-against-run-time sweeps: CSV, SVG plots, index.html; --light-sweep: light models vs the path tracer") {
+           "| --light-sweep [--models LIST] [--cases LIST] [--views LIST] [--single-scene FILE] [--bake-resolution PX] "
+           "| --sun-lag",
+           "error-against-run-time sweeps: CSV, SVG plots, index.html; --light-sweep: light models vs the path tracer; "
+           "--sun-lag: the error of views lit for a lagging sun") {
     const char *path = NULL, *out = NULL, *light_only = NULL, *single_path = NULL;
-    bool light = false;
+    bool light = false, sun_lag = false;
     cu_report_light_desc ld = {.progress = true};
     cu_report_desc d = {.progress = true, .seed = 1, .generic_loop = cu_app.generic_loop};
     int seed = 1;
@@ -87,6 +125,7 @@ CU_COMMAND(cmd_report, "report", "[SCENE] --out DIR [--quick] [--cloud I] [--res
         if ((r = cu_flag_int(argc, argv, &i, "--seed", 1, 1 << 30, &seed))) { if (r < 0) return CU_EXIT_INPUT; continue; }
         if (cu_flag_bool(argv, &i, "--quick", &b)) { d.quick = true; continue; }
         if (cu_flag_bool(argv, &i, "--light-sweep", &b)) { light = true; continue; }
+        if (cu_flag_bool(argv, &i, "--sun-lag", &b)) { sun_lag = true; continue; }
         const char *flag = argv[i];
         if ((r = cu_flag_str(argc, argv, &i, "--models", &ld.models)) || (r = cu_flag_str(argc, argv, &i, "--cases", &ld.cases)) ||
             (r = cu_flag_str(argc, argv, &i, "--views", &ld.views)) ||
@@ -111,6 +150,10 @@ CU_COMMAND(cmd_report, "report", "[SCENE] --out DIR [--quick] [--cloud I] [--res
         cu_cli_error("report", "--out: missing (the output folder)");
         return CU_EXIT_INPUT;
     }
+    if (light && sun_lag) {
+        cu_cli_error("report", "--sun-lag: not with --light-sweep (one at a time)");
+        return CU_EXIT_INPUT;
+    }
     if (light_only && !light) {
         cu_cli_error("report", "%s: only with --light-sweep", light_only);
         return CU_EXIT_INPUT;
@@ -129,6 +172,11 @@ CU_COMMAND(cmd_report, "report", "[SCENE] --out DIR [--quick] [--cloud I] [--res
         cu_cli_error("report", "--cloud: %d: the scene has %d clouds", d.cloud, s.cloud_count);
         cu_scene_free(&s);
         return CU_EXIT_INPUT;
+    }
+    if (sun_lag) {
+        int rc = sun_lag_table(&s, out);
+        cu_scene_free(&s);
+        return rc;
     }
     if (light) {
         ld.out_dir = out;

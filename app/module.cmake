@@ -30,4 +30,8 @@ if(CUMULUS_GL AND CUMULUS_TESTS)
            COMMAND ${CMAKE_COMMAND} -DCUMULUS=$<TARGET_FILE:cumulus> -DTMP=${CMAKE_BINARY_DIR}/test-tmp/bench-sky
                    -P ${CMAKE_SOURCE_DIR}/app/test_bench_sky.cmake)
   set_tests_properties(test_bench_sky PROPERTIES LABELS gfx TIMEOUT 180)
+  add_test(NAME test_report_sun_lag
+           COMMAND ${CMAKE_COMMAND} -DCUMULUS=$<TARGET_FILE:cumulus> -DSCENE=${CMAKE_SOURCE_DIR}/assets/scenes/single_cloud.json
+                   -DTMP=${CMAKE_BINARY_DIR}/report-sun-lag -P ${CMAKE_SOURCE_DIR}/app/test_report_sun_lag.cmake)
+  set_tests_properties(test_report_sun_lag PROPERTIES TIMEOUT 300)
 endif()
