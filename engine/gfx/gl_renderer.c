@@ -556,6 +556,26 @@ static int plan_quad(const cu_cloud_quad *q, const float w[CU_CLOUD_LAYERS], con
     return flags;
 }
 
+/* The pixel box of eye-relative points pts[0..n) under vp (column-major), one pixel wider on every
+ * side and clipped to the w×h target: false when a point's clip w is not above wmin (behind the
+ * eye); an empty box {0, 0, 0, 0} when nothing of it is on the target. */
+static bool pixel_box(const cu_v3 *pts, int n, const float *vp, int w, int h, double wmin, int box[4]) {
+    double x0 = 1e30, y0 = 1e30, x1 = -1e30, y1 = -1e30;
+    for (int k = 0; k < n; k++) {
+        cu_v3 p = pts[k];
+        double c[4];
+        for (int i = 0; i < 4; i++) c[i] = vp[i] * p.x + vp[4 + i] * p.y + vp[8 + i] * p.z + vp[12 + i];
+        if (!(c[3] > wmin)) return false;
+        double sx = (c[0] / c[3] * 0.5 + 0.5) * w, syy = (c[1] / c[3] * 0.5 + 0.5) * h;
+        x0 = fmin(x0, sx); x1 = fmax(x1, sx); y0 = fmin(y0, syy); y1 = fmax(y1, syy);
+    }
+    double bx0 = fmax(floor(x0) - 1, 0), by0 = fmax(floor(y0) - 1, 0);
+    double bx1 = fmin(ceil(x1) + 1, w), by1 = fmin(ceil(y1) + 1, h);
+    if (bx1 <= bx0 || by1 <= by0) { box[0] = box[1] = box[2] = box[3] = 0; return true; }
+    box[0] = (int)bx0; box[1] = (int)by0; box[2] = (int)(bx1 - bx0); box[3] = (int)(by1 - by0);
+    return true;
+}
+
 /* The pixel box (x, y, w, h; GL's lower-left origin) that holds the projection of the quad's
  * corner-coordinate rectangle, one pixel wider on every side; false when a corner is behind the
  * eye (then no box). vp maps eye-relative positions to clip space (column-major). */
@@ -565,21 +585,11 @@ static bool screen_box(const cu_cloud_quad *q, const float rect[4], const view_b
     cu_v3 n = cu_v3_make(ct * cy, -st, ct * sy), up = cu_v3_make(st * cy, ct, st * sy);
     cu_v3 right = cu_v3_cross(up, n);
     cu_v3 rel = cu_v3_sub(cu_v3_make(q->center[0], q->center[1], q->center[2]), b->eye);
-    double x0 = 1e30, y0 = 1e30, x1 = -1e30, y1 = -1e30;
-    for (int k = 0; k < 4; k++) {
-        cu_v3 p = cu_v3_add(rel, cu_v3_add(cu_v3_scale(right, rect[k & 1 ? 2 : 0] * q->half_size[0]),
-                                           cu_v3_scale(up, rect[k & 2 ? 3 : 1] * q->half_size[1])));
-        double c[4];
-        for (int i = 0; i < 4; i++) c[i] = vp[i] * p.x + vp[4 + i] * p.y + vp[8 + i] * p.z + vp[12 + i];
-        if (!(c[3] > 1e-6)) return false;
-        double sx = (c[0] / c[3] * 0.5 + 0.5) * w, syy = (c[1] / c[3] * 0.5 + 0.5) * h;
-        x0 = fmin(x0, sx); x1 = fmax(x1, sx); y0 = fmin(y0, syy); y1 = fmax(y1, syy);
-    }
-    double bx0 = fmax(floor(x0) - 1, 0), by0 = fmax(floor(y0) - 1, 0);
-    double bx1 = fmin(ceil(x1) + 1, w), by1 = fmin(ceil(y1) + 1, h);
-    if (bx1 <= bx0 || by1 <= by0) { box[0] = box[1] = box[2] = box[3] = 0; return true; }
-    box[0] = (int)bx0; box[1] = (int)by0; box[2] = (int)(bx1 - bx0); box[3] = (int)(by1 - by0);
-    return true;
+    cu_v3 pts[4];
+    for (int k = 0; k < 4; k++)
+        pts[k] = cu_v3_add(rel, cu_v3_add(cu_v3_scale(right, rect[k & 1 ? 2 : 0] * q->half_size[0]),
+                                          cu_v3_scale(up, rect[k & 2 ? 3 : 1] * q->half_size[1])));
+    return pixel_box(pts, 4, vp, w, h, 1e-6, box);
 }
 
 /* The programs and uniforms of the cloud quads for this frame (they persist in the programs, so
@@ -993,20 +1003,7 @@ static bool clipped_box(const cu_cloud_quad *q, const float rect[4], const view_
         if ((za >= 0) != (zc >= 0)) out[no++] = cu_v3_add(a, cu_v3_scale(cu_v3_sub(c, a), za / (za - zc)));
     }
     if (no == 0) { box[0] = box[1] = box[2] = box[3] = 0; return true; }
-    double x0 = 1e30, y0 = 1e30, x1 = -1e30, y1 = -1e30;
-    for (int k = 0; k < no; k++) {
-        cu_v3 p = out[k];
-        double c[4];
-        for (int i = 0; i < 4; i++) c[i] = vp[i] * p.x + vp[4 + i] * p.y + vp[8 + i] * p.z + vp[12 + i];
-        if (!(c[3] > 0)) return false;
-        double sx = (c[0] / c[3] * 0.5 + 0.5) * w, syy = (c[1] / c[3] * 0.5 + 0.5) * h;
-        x0 = fmin(x0, sx); x1 = fmax(x1, sx); y0 = fmin(y0, syy); y1 = fmax(y1, syy);
-    }
-    double bx0 = fmax(floor(x0) - 1, 0), by0 = fmax(floor(y0) - 1, 0);
-    double bx1 = fmin(ceil(x1) + 1, w), by1 = fmin(ceil(y1) + 1, h);
-    if (bx1 <= bx0 || by1 <= by0) { box[0] = box[1] = box[2] = box[3] = 0; return true; }
-    box[0] = (int)bx0; box[1] = (int)by0; box[2] = (int)(bx1 - bx0); box[3] = (int)(by1 - by0);
-    return true;
+    return pixel_box(out, no, vp, w, h, 0, box);
 }
 
 /* Draw the cache anew: its camera, the terrain's depth, the first m sorted quads. */
