@@ -87,6 +87,13 @@ static bool open_terrain_only(cu_scene *sc, cu_gfx_session *s, cu_gfx_scene *gs)
     return true;
 }
 
+/* What open_terrain_only opened, closed. */
+static void close_terrain_only(cu_scene *sc, cu_gfx_session *s, cu_gfx_scene *gs) {
+    cu_gfx_scene_destroy(gs);
+    cu_gfx_session_end(s);
+    cu_scene_free(sc);
+}
+
 static void upload_all(void) {
     for (int i = 0; i < 100 && cu_gfx_query_stats().pending_uploads; i++) cu_gfx_frame_begin();
 }
@@ -398,9 +405,7 @@ TEST(gfx, terrain_only_frame_matches_golden) {
     }
     free(px);
     cu_gfx_target_destroy(t);
-    cu_gfx_scene_destroy(&gs);
-    cu_gfx_session_end(&s);
-    cu_scene_free(&sc);
+    close_terrain_only(&sc, &s, &gs);
 }
 
 /* Direct frames (renderer.h): an opaque frame drawn straight into the 8-bit sRGB target equals the
@@ -458,9 +463,7 @@ TEST(gfx, direct_frame_equals_hdr_frame) {
     free(c);
     cu_gfx_texture_destroy(disc);
     cu_gfx_target_destroy(t);
-    cu_gfx_scene_destroy(&gs);
-    cu_gfx_session_end(&s);
-    cu_scene_free(&sc);
+    close_terrain_only(&sc, &s, &gs);
 }
 
 /* Reversed-Z at kilometre scale: two planes facing the eye 20 km away and 1 m apart, the far one
@@ -758,9 +761,7 @@ TEST(gfx, cloud_shortcuts_leave_pixels_unchanged) {
     for (int k = 0; k < NT; k++) cu_gfx_texture_destroy(tex[k]);
     cu_gfx_texture_destroy(shadow);
     cu_gfx_target_destroy(t);
-    cu_gfx_scene_destroy(&gs);
-    cu_gfx_session_end(&s);
-    cu_scene_free(&sc);
+    close_terrain_only(&sc, &s, &gs);
 }
 
 /* A sun change in a running scene (docs/time_of_day.md "Sky, terrain and shadows"): after
@@ -814,9 +815,7 @@ TEST(gfx, sun_change_reaches_the_next_frame) {
     free(after);
     free(fresh);
     cu_gfx_target_destroy(t);
-    cu_gfx_scene_destroy(&gs);
-    cu_gfx_session_end(&s);
-    cu_scene_free(&sc);
+    close_terrain_only(&sc, &s, &gs);
 }
 
 /* Difference statistics of two RGBA8 frames over the pixels of `mask` (all when NULL), /255 per
@@ -992,9 +991,7 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
     free(cached); free(exact); free(empty); free(sky_q); free(sky_e); free(mask);
     for (int k = 0; k < NT; k++) cu_gfx_texture_destroy(tex[k]);
     cu_gfx_target_destroy(t);
-    cu_gfx_scene_destroy(&gs);
-    cu_gfx_session_end(&s);
-    cu_scene_free(&sc);
+    close_terrain_only(&sc, &s, &gs);
 }
 
 /* A sun whose colour and intensity change every frame (a sunset) keeps the far-cloud cache: a
@@ -1060,7 +1057,5 @@ TEST(gfx, far_cloud_cache_survives_a_changing_sun_colour) {
     free(cached); free(exact); free(mask);
     for (int k = 0; k < 2; k++) cu_gfx_texture_destroy(tex[k]);
     cu_gfx_target_destroy(t);
-    cu_gfx_scene_destroy(&gs);
-    cu_gfx_session_end(&s);
-    cu_scene_free(&sc);
+    close_terrain_only(&sc, &s, &gs);
 }

@@ -108,6 +108,19 @@ static void *make_source_budget(const cu_scene *sc, bool keep_all, uint64_t budg
 
 static void *make_source(const cu_scene *sc, bool keep_all) { return make_source_budget(sc, keep_all, 0); }
 
+/* The test scene loaded and a headless session begun; false (checked, nothing left open) when not. */
+static bool open_scene(cu_scene *sc, cu_gfx_session *s) {
+    cu_error err = {0};
+    CHECK_MSG(cu_scene_load_memory(sc, k_scene, strlen(k_scene), "test", &err) == 0, "scene: %s", err.msg);
+    if (err.status) return false;
+    if (cu_gfx_session_begin_headless(s, NULL, &err)) {
+        CHECK_MSG(false, "headless session: %s", err.msg);
+        cu_scene_free(sc);
+        return false;
+    }
+    return true;
+}
+
 static int diff_px(const shot *a, const shot *b) {
     int n = 0;
     for (size_t i = 0; i < (size_t)W * H * 4; i++) n += a->px[i] != b->px[i];
@@ -116,14 +129,8 @@ static int diff_px(const shot *a, const shot *b) {
 
 TEST(mip_trim, far_clouds_drop_levels_and_frames_stay_the_same) {
     cu_scene sc;
-    cu_error err = {0};
-    CHECK_MSG(cu_scene_load_memory(&sc, k_scene, strlen(k_scene), "test", &err) == 0, "scene: %s", err.msg);
     cu_gfx_session s;
-    if (cu_gfx_session_begin_headless(&s, NULL, &err)) {
-        CHECK_MSG(false, "headless session: %s", err.msg);
-        cu_scene_free(&sc);
-        return;
-    }
+    if (!open_scene(&sc, &s)) return;
     cu_target t = cu_gfx_target_make(W, H);
     const double far = 40000, near = 2500;
     /* the trimming source: far, near (at once), then far for FRAMES frames */
@@ -242,14 +249,8 @@ static void draw_at(void *src, cu_target t, const double eye[3], const double lo
 
 TEST(mip_trim, sweep_nearer_centre_and_corner_same_frames) {
     cu_scene sc;
-    cu_error err = {0};
-    CHECK_MSG(cu_scene_load_memory(&sc, k_scene, strlen(k_scene), "test", &err) == 0, "scene: %s", err.msg);
     cu_gfx_session s;
-    if (cu_gfx_session_begin_headless(&s, NULL, &err)) {
-        CHECK_MSG(false, "headless session: %s", err.msg);
-        cu_scene_free(&sc);
-        return;
-    }
+    if (!open_scene(&sc, &s)) return;
     cu_target t = cu_gfx_target_make(W, H);
     enum { STEPS = 16 };
     size_t fb = (size_t)W * H * 4;
