@@ -46,6 +46,17 @@ static void random_cloud(int n, uint64_t seed, int voxels, cu_grid *g, cu_phase 
     CHECK_EQ_INT(cu_phase_init(ph, &pd, NULL), 0);
 }
 
+/* The smooth test cloud: one ellipsoid (300 × 200 × 250 m, density 1 at the centre, 0.2 at the
+ * surface) voxelised on `voxels` cells; with ph, also the CS g = 0.85 phase function. */
+static void ellipsoid_cloud(int voxels, cu_grid *g, cu_phase *ph) {
+    cu_ellipsoid e = {{0, 0, 0}, {300, 200, 250}, 1.0, 0.2};
+    cu_cloud_desc c = make_cloud(&e, 1);
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, voxels, 2, g, NULL), 0);
+    if (!ph) return;
+    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
+    CHECK_EQ_INT(cu_phase_init(ph, &pd, NULL), 0);
+}
+
 static cu_light_params params(cu_v3 sun, double beta, const cu_phase *ph, int orders, int mode, int threads) {
     cu_light_params p;
     memset(&p, 0, sizeof p);
@@ -177,13 +188,9 @@ TEST(light, upstream_vs_exact) {
 }
 
 TEST(light, sun_directions_are_finite) {
-    cu_ellipsoid e = {{0, 0, 0}, {300, 200, 250}, 1.0, 0.2};
-    cu_cloud_desc c = make_cloud(&e, 1);
     cu_grid g;
-    CHECK_EQ_INT(cu_cloud_voxelize(&c, 24, 2, &g, NULL), 0);
     cu_phase ph;
-    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
-    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    ellipsoid_cloud(24, &g, &ph);
     const cu_v3 dirs[] = {{0, 1, 0}, {1, 0, 0}, {0, 0, -1}, {1, 1, 1}, {1, 0, 1}, {0.3, 0, -0.7}, {0.2, -0.9, 0.1}, {0, -1, 0}};
     for (int i = 0; i < 8; i++)
         for (int mode = 0; mode < 2; mode++) {
@@ -262,10 +269,8 @@ TEST(light, huge_optical_depth) {
 }
 
 TEST(light, no_scattered_light_without_albedo_or_orders) {
-    cu_ellipsoid e = {{0, 0, 0}, {300, 200, 250}, 1.0, 0.2};
-    cu_cloud_desc c = make_cloud(&e, 1);
     cu_grid g;
-    CHECK_EQ_INT(cu_cloud_voxelize(&c, 24, 2, &g, NULL), 0);
+    ellipsoid_cloud(24, &g, NULL);
     cu_light_params p = params(cu_v3_make(0.4, 0.8, 0.2), 0.01, NULL, 3, CU_ABSORB_UPSTREAM, 2);
     cu_light_field a, b, m;
     CHECK_EQ_INT(cu_light_compute(&g, &p, &a, NULL, NULL), 0);
@@ -390,10 +395,8 @@ TEST(light, convolution_matches_naive_sum) {
 /* The paper's cosine table reaches the pattern: a 2-entry table (p linear in θ between the two
  * ends) must change ms; a fine table must nearly reproduce the exact phase. */
 TEST(light, phase_table_mode_is_honoured) {
-    cu_ellipsoid e = {{0, 0, 0}, {300, 200, 250}, 1.0, 0.2};
-    cu_cloud_desc c = make_cloud(&e, 1);
     cu_grid g;
-    CHECK_EQ_INT(cu_cloud_voxelize(&c, 20, 2, &g, NULL), 0);
+    ellipsoid_cloud(20, &g, NULL);
     const int sizes[3] = {0, 2, 100000};
     double tot[3];
     for (int k = 0; k < 3; k++) {
@@ -659,13 +662,9 @@ TEST(light, far_field_matches_direct_convolution) {
 /* The optional angular shape of ms: lobes g_n = <μ>^n, weights summing to 1, and a 4π-average of 1
  * (so applying it moves light between directions without creating or losing any). */
 TEST(light, ms_lobes_conserve_energy) {
-    cu_ellipsoid e = {{0, 0, 0}, {300, 200, 250}, 1.0, 0.2};
-    cu_cloud_desc c = make_cloud(&e, 1);
     cu_grid g;
-    CHECK_EQ_INT(cu_cloud_voxelize(&c, 24, 2, &g, NULL), 0);
     cu_phase ph;
-    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
-    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    ellipsoid_cloud(24, &g, &ph);
     cu_light_params p = params(cu_v3_make(0.4, 0.8, 0.2), 0.01, &ph, 5, CU_ABSORB_UPSTREAM, 2);
     cu_light_field f;
     CHECK_EQ_INT(cu_light_compute(&g, &p, &f, NULL, NULL), 0);
