@@ -43,7 +43,13 @@
 
 /* proc_ms: the median CPU time of the whole process per frame (every llvmpipe thread with the main
  * one): on a loaded machine it moves far less than the wall time */
-typedef struct sky_times { double median_ms, cpu_ms, draw_ms, proc_ms; int quads, cached, builds; } sky_times;
+/* cached, builds, build_frames, slices: the far-cloud cache's quads in the last frame, the slices drawn
+ * anew over the timed frames, the frames that drew any, the most slices composited in a frame; cached_mean:
+ * the quads from the cache per frame */
+typedef struct sky_times {
+    double median_ms, cpu_ms, draw_ms, proc_ms, cached_mean;
+    int quads, cached, builds, build_frames, slices;
+} sky_times;
 
 /* A camera path: per frame (1/60 s of game time) the eye moves by `step` metres along the initial
  * horizontal view direction and the view turns by `turn` radians about +y. */
@@ -103,6 +109,9 @@ static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_des
         cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
         o.cached = cs.cached;
         o.builds += cs.cache_builds;
+        o.build_frames += cs.cache_builds > 0;
+        if (cs.cache_slices > o.slices) o.slices = cs.cache_slices;
+        o.cached_mean += (double)cs.cached / frames;
     }
     qsort(ms, (size_t)frames, sizeof *ms, cu_bench_cmp_double);
     qsort(cpu, (size_t)frames, sizeof *cpu, cu_bench_cmp_double);
@@ -139,32 +148,38 @@ static void frame_diff(const uint8_t *a, const uint8_t *b, int w, int h, double 
     }
 }
 
-/* The frame `frames` of a camera path (NULL: the static view) drawn with the far-cloud cache after
- * the frames before it, against the same view drawn by the exact path (cu_renderer_set_shortcuts
- * false: never cached, the direct path's pixels): their difference over the whole frame. */
-static bool cache_error(cu_target t, const cu_gfx_scene *gs, const cu_view_desc *v, const sky_path *path, int frames, int w,
-                        int h, double *mean, int *p99, int *maxd) {
+/* The frames from..to of a camera path (NULL: the static view) drawn with the far-cloud cache
+ * after the frames before them, each against the same view drawn by the exact path
+ * (cu_renderer_set_shortcuts false: never cached, the direct path's pixels): the worst of their
+ * differences over the whole frame (mean, 99th percentile and largest, each the worst frame's). */
+static bool cache_error(cu_target t, const cu_gfx_scene *gs, const cu_view_desc *v, const sky_path *path, int from,
+                        int to, int w, int h, double *mean, int *p99, int *maxd) {
     uint8_t *a = malloc((size_t)w * h * 4), *b = malloc((size_t)w * h * 4);
     const cu_cloud_source *src = cu_gfx_scene_clouds(gs);
     cu_error err = {0};
     bool ok = a && b;
-    cu_view_desc vi = *v;
-    for (int k = 0; k <= frames && ok; k++) {
-        vi = path_view(v, path, k);
+    *mean = 0;
+    *p99 = *maxd = 0;
+    for (int k = 0; k <= to && ok; k++) {
+        cu_view_desc vi = path_view(v, path, k);
         cu_gfx_frame_begin();
         cu_frame_desc f = cu_gfx_scene_frame(gs, &vi);
         f.cloud_count = src->frame(gs->clouds_user, &vi, &f.clouds);
         ok = cu_renderer_draw(t, 0, 0, &f, &err) == 0;
-    }
-    ok = ok && cu_gfx_target_read_rgba8(t, a, &err) == 0;
-    if (ok) {
+        if (!ok || k < from) continue;
+        ok = cu_gfx_target_read_rgba8(t, a, &err) == 0;
         bool was = cu_renderer_set_shortcuts(false);
-        cu_frame_desc f = cu_gfx_scene_frame(gs, &vi);
-        f.cloud_count = src->frame(gs->clouds_user, &vi, &f.clouds);
-        ok = cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, b, &err) == 0;
+        ok = ok && cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, b, &err) == 0;
         cu_renderer_set_shortcuts(was);
+        double m;
+        int p, x;
+        if (ok) {
+            frame_diff(a, b, w, h, &m, &p, &x);
+            *mean = fmax(*mean, m);
+            *p99 = p > *p99 ? p : *p99;
+            *maxd = x > *maxd ? x : *maxd;
+        }
     }
-    if (ok) frame_diff(a, b, w, h, mean, p99, maxd);
     free(a);
     free(b);
     return ok;
@@ -315,8 +330,13 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     sky_times ts = time_sky(t, &g_sky, &v, frames, true, NULL);
     double err_mean = -1, turn_mean = -1;
     int err_p99 = -1, err_max = -1, turn_p99 = -1, turn_max = -1;
-    cache_error(t, &g_sky, &v, NULL, 3, w, h, &err_mean, &err_p99, &err_max);
-    cache_error(t, &g_sky, &v, &turn, 12, w, h, &turn_mean, &turn_p99, &turn_max);
+    cache_error(t, &g_sky, &v, NULL, 3, 3, w, h, &err_mean, &err_p99, &err_max);
+    cache_error(t, &g_sky, &v, &turn, 12, 12, w, h, &turn_mean, &turn_p99, &turn_max);
+    /* moving: every frame from the 4th to the 27th (several slices made again in them) */
+    double fly_mean = -1, fly_turn_mean = -1;
+    int fly_p99 = -1, fly_max = -1, fly_turn_p99 = -1, fly_turn_max = -1;
+    cache_error(t, &g_sky, &v, &fly, 4, 27, w, h, &fly_mean, &fly_p99, &fly_max);
+    cache_error(t, &g_sky, &v, &fly_turn, 4, 27, w, h, &fly_turn_mean, &fly_turn_p99, &fly_turn_max);
     cu_clouds_gpu_stats gpu = cu_clouds_query_gpu(cu_clouds_source_module(g_sky.clouds_user));
     /* the layers' bytes after the timed frames (mip trimming, docs/sky_scale.md §2) and the main
      * thread's time making layers during the field's bake (encoding is on the workers) */
@@ -334,6 +354,11 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     /* the targets of docs/sky_scale.md: the frame and memory at 200 clouds, the field's bake
      * within 2x its templates' (when measured) */
     bool met = (n != 200 || (fps >= 60 && ratio <= 1.6 && mib <= 512)) && (!templates || bake_s <= 2 * tpl_s);
+    /* the same frame targets for the moving cameras (flying against the static cloudless frame,
+     * flying and turning against its own cloudless frame) */
+    double fly_ratio = tf.median_ms / te.median_ms, fly_turn_ratio = tft.median_ms / tem.median_ms;
+    bool moving_met = n != 200 || (1000.0 / tf.median_ms >= 60 && fly_ratio <= 1.6 && 1000.0 / tft.median_ms >= 60 &&
+                                   fly_turn_ratio <= 1.6);
     if (json) {
         printf("{\"clouds\": %d, \"templates\": %d, \"sets\": %d, \"shared\": %d, \"empty_ms\": %.3f, \"sky_ms\": %.3f, "
                "\"fps\": %.2f, \"ratio\": %.3f, \"cpu_ms\": %.3f, \"draw_ms\": %.3f, \"shadows_ms\": %.3f, \"quads\": %d, \"gpu_bytes\": %llu, "
@@ -343,14 +368,22 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "\"fly_ms\": %.3f, \"fly_builds\": %d, \"fly_turn_ms\": %.3f, \"fly_turn_direct_ms\": %.3f, "
                "\"fly_turn_empty_ms\": %.3f, \"cache_mean\": %.4f, \"cache_p99\": %d, \"cache_max\": %d, "
                "\"empty_proc_ms\": %.3f, \"shadows_proc_ms\": %.3f, \"sky_proc_ms\": %.3f, \"direct_proc_ms\": %.3f, "
-               "\"turn_ms\": %.3f, \"turn_builds\": %d, \"turn_mean\": %.4f, \"turn_p99\": %d, \"turn_max\": %d}\n",
+               "\"turn_ms\": %.3f, \"turn_builds\": %d, \"turn_mean\": %.4f, \"turn_p99\": %d, \"turn_max\": %d, "
+               "\"fly_ratio\": %.3f, \"fly_build_frames\": %d, \"fly_slices\": %d, \"fly_cached\": %.2f, "
+               "\"fly_mean\": %.4f, \"fly_p99\": %d, \"fly_max\": %d, \"fly_proc_ms\": %.3f, "
+               "\"fly_turn_ratio\": %.3f, \"fly_turn_builds\": %d, \"fly_turn_build_frames\": %d, "
+               "\"fly_turn_slices\": %d, \"fly_turn_cached\": %.2f, \"fly_turn_mean\": %.4f, \"fly_turn_p99\": %d, "
+               "\"fly_turn_max\": %d, \"fly_turn_proc_ms\": %.3f, \"fly_turn_empty_proc_ms\": %.3f, "
+               "\"moving_targets_met\": %s}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
                met ? "true" : "false", cu_gfx_query_renderer(), (unsigned long long)gpu.bytes,
                (unsigned long long)gpu.full_bytes, (unsigned long long)mst.textures_made, 1000.0 * mst.layer_make_s,
                td.median_ms, ts.cached, tf.median_ms, tf.builds, tft.median_ms, tdf.median_ms, tem.median_ms, err_mean,
                err_p99, err_max, te.proc_ms, tsh.proc_ms, ts.proc_ms, td.proc_ms, tt.median_ms, tt.builds, turn_mean,
-               turn_p99, turn_max);
+               turn_p99, turn_max, fly_ratio, tf.build_frames, tf.slices, tf.cached_mean, fly_mean, fly_p99, fly_max,
+               tf.proc_ms, fly_turn_ratio, tft.builds, tft.build_frames, tft.slices, tft.cached_mean, fly_turn_mean,
+               fly_turn_p99, fly_turn_max, tft.proc_ms, tem.proc_ms, moving_met ? "true" : "false");
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -374,12 +407,17 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "frame: mean %.3f/255, p99 %d/255, max %d/255\n",
                ts.cached, ts.proc_ms, ts.proc_ms / te.proc_ms, td.median_ms, td.median_ms / te.median_ms, td.proc_ms,
                err_mean, err_p99, err_max);
-        printf("  moving 20 m/s    median %7.2f ms (%6.1f fps), %d of %d frames drew the cache anew\n", tf.median_ms,
-               1000.0 / tf.median_ms, tf.builds, frames);
-        printf("  moving, turning 30 deg/s  median %7.2f ms (%6.1f fps, %.2fx its cloudless %.2f ms), %d of %d frames drew "
-               "the cache anew; directly: %.2f ms\n",
-               tft.median_ms, 1000.0 / tft.median_ms, tft.median_ms / tem.median_ms, tem.median_ms, tft.builds, frames,
-               tdf.median_ms);
+        printf("  moving 20 m/s    median %7.2f ms (%6.1f fps, %.2fx the cloudless), CPU of all threads %.2f ms; "
+               "%.1f quads a frame from the cache in up to %d depth slices, %d slices drawn anew in %d of %d frames; "
+               "frames 4-27 against the direct ones: mean %.3f/255, p99 %d/255, max %d/255 (worst frame each)\n",
+               tf.median_ms, 1000.0 / tf.median_ms, fly_ratio, tf.proc_ms, tf.cached_mean, tf.slices, tf.builds,
+               tf.build_frames, frames, fly_mean, fly_p99, fly_max);
+        printf("  moving, turning 30 deg/s  median %7.2f ms (%6.1f fps, %.2fx its cloudless %.2f ms), CPU %.2f ms "
+               "(cloudless %.2f); %.1f quads from the cache in up to %d slices, %d slices drawn anew in %d of %d "
+               "frames; directly: %.2f ms; frames 4-27 against the direct ones: mean %.3f/255, p99 %d/255, max %d/255\n",
+               tft.median_ms, 1000.0 / tft.median_ms, fly_turn_ratio, tem.median_ms, tft.proc_ms, tem.proc_ms,
+               tft.cached_mean, tft.slices, tft.builds, tft.build_frames, frames, tdf.median_ms, fly_turn_mean,
+               fly_turn_p99, fly_turn_max);
         printf("  turning 30 deg/s in place  median %7.2f ms (%6.1f fps), %d of %d frames drew the cache anew; its 12th "
                "frame against the direct one: mean %.3f/255, p99 %d/255, max %d/255\n",
                tt.median_ms, 1000.0 / tt.median_ms, tt.builds, frames, turn_mean, turn_p99, turn_max);
@@ -399,7 +437,8 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                    tpl_s > 0 ? bake_s / tpl_s : 0, bake_s <= 2 * tpl_s ? "met" : "MISSED");
         printf("\n");
         if (n == 200)
-            printf("  targets (200 clouds: >= 60 fps, <= 1.6x cloudless, <= 512 MiB): %s\n", met ? "met" : "MISSED");
+            printf("  targets (200 clouds: >= 60 fps, <= 1.6x cloudless, <= 512 MiB): %s; moving 20 m/s and moving + "
+                   "turning (>= 60 fps, <= 1.6x cloudless): %s\n", met ? "met" : "MISSED", moving_met ? "met" : "MISSED");
         printf("  last frame: bench_sky.png\n");
         cu_bench_print_machine();
     }

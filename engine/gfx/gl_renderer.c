@@ -16,6 +16,21 @@
 /* a camera: position, axes, half field (tangent), aspect, planes */
 typedef struct view_basis { cu_v3 eye, right, up, fwd; double tan_half, aspect, near_p, far_p; } view_basis;
 
+/* One depth slice of the far-cloud cache (docs/sky_scale.md §5): a contiguous range of the
+ * back-to-front order drawn from the eye of the frame that made it, reprojected as the plane at
+ * view depth 1/inv_d of its camera (a homography for the eye's translation since). */
+#define CACHE_SLICES 4
+typedef struct cache_slice {
+    GLuint color;               /* premultiplied RGBA16F, cache_tw × cache_th */
+    view_basis b;               /* its camera: the eye and axes it was made from, a wider field, near = its plane */
+    double inv_d;               /* 1 / the depth of the plane it is reprojected as */
+    double box[4];              /* its content, texture coordinates u0 v0 u1 v1 */
+    unsigned char *tiles;       /* cache_ntx × cache_nty: tiles of CACHE_TILE² pixels with content */
+    size_t tiles_cap;
+    int first, n, uses;         /* its quads: cache_quads[first, first + n) */
+    bool still;                 /* made while the camera stood still */
+} cache_slice;
+
 typedef struct renderer_state {
     bool live;
     cu_shader sky, terrain, cloud, present, sky_lut;
@@ -50,27 +65,25 @@ typedef struct renderer_state {
     double *quad_area;         /* per sorted quad: the pixels of its box it shades (the cache's cost model) */
     size_t flags_cap, box_cap, area_cap;
     cu_renderer_cloud_stats cstats;
-    /* the far-cloud cache (draw_clouds) */
+    /* the far-cloud cache (draw_clouds): depth slices of the back-to-front order */
     cu_shader cache_terrain, cache_comp;
     cu_cloud_cache_desc cache_desc;
-    GLuint cache_fbo, cache_color, cache_depth;
-    int cache_tw, cache_th;     /* its texture */
-    bool cache_valid, cache_direct, cache_rz, cache_made, cache_still;
+    GLuint cache_fbo, cache_depth; /* shared by the slices: the depth is needed only while one is drawn */
+    int cache_tw, cache_th;     /* its textures */
+    bool cache_direct, cache_rz, cache_made, cache_unused;
     uint32_t cache_target;
     float cache_irr[3], cache_exposure;
     double cache_amb[7]; /* the split ambient light the cache was drawn with: on/off, sky, ground */
     int cache_fw, cache_fh;     /* the frame it was made for: size, projection */
     double cache_frame_tan[4];
-    view_basis cache_b;  /* its camera: the frame's eye and axes, a wider field, near = its plane */
-    double cache_tx, cache_ty;  /* its half field, tangents */
-    double cache_box[4];        /* its content, texture coordinates u0 v0 u1 v1 */
-    int cache_n, cache_uses, cache_fails;
+    double cache_tx, cache_ty;  /* the slices' half field, tangents */
+    struct cache_slice cache_s[CACHE_SLICES];
+    int cache_ns, cache_fails;  /* slices held (farthest first) */
     long frame_no, cache_next_build;
-    struct cache_quad *cache_quads;
+    double cache_nf;            /* the near planes' factor for slices made this frame (cache_near) */
+    struct cache_quad *cache_quads; /* every slice's quads, in order */
     size_t cache_cap;
-    unsigned char *cache_tiles; /* cache_ntx × cache_nty: tiles of CACHE_TILE² cache pixels with content */
     int cache_ntx, cache_nty;
-    size_t cache_tiles_cap;
     bool prev_ok, prev_still;   /* the previous frame's camera: the speed and turn of the last frame */
     uint32_t prev_target;
     int prev_w, prev_h;
@@ -78,6 +91,7 @@ typedef struct renderer_state {
 } renderer_state;
 
 static renderer_state r;
+static void cache_release(void);
 
 #define INST_FLOATS 16 /* + under_rotation, the layers' cross-fade */
 #define LUT_W 256 /* sky LUT: 1.4° per texel in azimuth */
@@ -201,13 +215,9 @@ void cu_renderer_shutdown(void) {
     cu_gfx_shader_destroy(r.terrain_lit);
     cu_gfx_shader_destroy(r.cache_terrain);
     cu_gfx_shader_destroy(r.cache_comp);
-    if (r.cache_fbo) {
-        glDeleteFramebuffers(1, &r.cache_fbo);
-        GLuint ct[2] = {r.cache_color, r.cache_depth};
-        glDeleteTextures(2, ct);
-    }
+    cache_release();
     free(r.cache_quads);
-    free(r.cache_tiles);
+    for (int k = 0; k < CACHE_SLICES; k++) free(r.cache_s[k].tiles);
     glDeleteSamplers(1, &r.bilinear);
     cu_gfx_shader_destroy(r.present);
     cu_gfx_shader_destroy(r.sky_lut);
@@ -692,31 +702,39 @@ static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, 
 /* ---------------------------------------------------------------- the far-cloud cache
  *
  * docs/sky_scale.md §5. The farthest quads of the back-to-front order (a prefix of it, so the
- * blending order is the direct path's) are drawn once into a premultiplied RGBA16F texture seen
+ * blending order is the direct path's) are drawn once into premultiplied RGBA16F textures seen
  * from the frame's eye with a field CACHE_MARGIN wider on each side at the frame's pixel size,
- * and composited by one pass that looks each pixel's ray up in it (the nearest texel: bilinear
+ * and composited by passes that look each pixel's ray up in them (the nearest texel: bilinear
  * filtering measured worse, blurring the terrain's silhouettes across the cached quads; exactly
- * the texel centres while the orientation is the cache's). It is reused while
- * - the frame's field still lies inside the cache's (a turning camera reuses it until it turns
- *   past the margin), with the same projection, target, exposure and irradiance;
- * - every cached quad's corners moved on screen by at most parallax_px: the eye's translation,
- *   the quad's own move, size change, yaw, tilt and under-view turn, in metres at the quad's
- *   nearest view depth, times the most pixels a metre at unit depth spans anywhere on screen;
- *   and the terrain kept in the cache (beyond its plane) by at most parallax_px too;
- * - every cached quad's layer weights and fades changed by at most weight_tol, its textures and
- *   flags the same.
- * Terrain: the cache's camera has its near plane at `plane`, 0.8 of the nearest cached quad's view
- * depth (the frame's near plane when a cached quad reaches about the eye: a cloud overhead; such a
- * cache is reused only for the very same view); the terrain's depth is drawn into the cache with it, so the terrain beyond the plane hides
- * the cached quads as in the direct frame and the nearer terrain is clipped away. The composite
- * lies at the view depth plane / g, g the least cosine-like factor between the frame's field and
- * the cache's axis (1 when the orientation is the cache's), so every terrain point the cache left
- * out lies in front of it and hides it, and it must lie in front of every cached quad (else the
- * cache is made again). A cache is made only when the camera's speed and turn of the last frame
- * let it last reuse_frames frames (so every first frame of a view, and every frame of a camera
- * that jumps or turns fast, is drawn directly, with no cost added), and only for the prefix that
- * saves pixels by the cost model of cache_prefix; a cache that was not reused once delays the
- * next by 2, 4, 8, 16 frames (a camera that has just stopped may make one at once). */
+ * the texel centres while the orientation and eye are the cache's). The prefix is cut into up to
+ * CACHE_SLICES depth slices, each a contiguous range of the order (farthest first, so compositing
+ * them back to front keeps the blending order), each drawn from the eye of the frame that made it
+ * and reprojected for the eye's translation since as the plane at its depth d (a homography;
+ * a point at view depth z then lands off by |t|·|1/z − 1/d| radians, about), so a far slice
+ * outlives a near one and each is made again on its own. A slice is reused while
+ * - the frame's field still lies inside its own (a turning camera reuses it until it turns past
+ *   the margin), with the same projection, target, exposure and irradiance;
+ * - every quad of it moved on screen by at most parallax_px: the eye's translation against the
+ *   plane (at the quad's nearest and farthest view depth), the quad's own move, size change,
+ *   yaw, tilt and under-view turn, in metres at its nearest view depth, times the most pixels a
+ *   metre at unit depth spans anywhere on screen; and the terrain kept in it (beyond its near
+ *   plane) by at most parallax_px too;
+ * - every quad of it keeps its layer weights and fades within weight_tol, its textures and flags;
+ * - and every slice farther than it is reused (the ranges follow each other in the order).
+ * Terrain: a slice's camera has its near plane at `near`, 0.8 of its nearest quad's view depth
+ * (the frame's near plane when a quad reaches about the eye: a cloud overhead; such a slice is
+ * reused only for the very same view); the terrain's depth is drawn into the slice with it, so the
+ * terrain beyond the plane hides its quads as in the direct frame and the nearer terrain is
+ * clipped away. Its composite lies at the view depth (near − t·fwd) / g, t the eye's translation
+ * since and g the least cosine-like factor between the frame's field and the slice's axis (1 when
+ * the orientation is the slice's), so every terrain point the slice left out lies in front of it
+ * and hides it, and it must lie in front of every quad of the slice (else the slice is made
+ * again). Slices are made only when the camera's speed and turn of the last frame let them last
+ * reuse_frames frames (so every first frame of a view, and every frame of a camera that jumps or
+ * turns fast, is drawn directly, with no cost added), and only for the prefix and cuts that save
+ * pixels by the cost model of cache_plan; a still camera makes one slice; a slice that was not
+ * reused once delays the next by 2, 4, 8, 16 frames (a camera that has just stopped may make one
+ * at once). */
 
 #define CACHE_IDS (2 * CU_CLOUD_LAYERS)
 #define CACHE_TILE 64 /* pixels: the composite covers only the tiles the cached quads' boxes touch (aligned) */
@@ -726,7 +744,7 @@ typedef struct cache_quad {
     float inst[INST_FLOATS];
     uint32_t ids[CACHE_IDS];
     unsigned char flags;
-    double zmin; /* nearest view depth of the quad's corners when cached */
+    double zmin, zmax; /* nearest and farthest view depth of the quad's corners when cached */
 } cache_quad;
 
 static void quad_ids(const cu_cloud_quad *q, uint32_t ids[CACHE_IDS]) {
@@ -736,18 +754,28 @@ static void quad_ids(const cu_cloud_quad *q, uint32_t ids[CACHE_IDS]) {
     }
 }
 
-/* Nearest view depth (along fwd, from eye) of the corners of the quad of instance data o. */
-static double quad_zmin(const float *o, cu_v3 eye, cu_v3 fwd) {
+/* Nearest and farthest view depth (along fwd, from eye) of the corners of the quad of instance
+ * data o (every point of the quad lies between them). */
+static void quad_zrange(const float *o, cu_v3 eye, cu_v3 fwd, double *zlo, double *zhi) {
     double cy = cos(o[5]), sy = sin(o[5]), ct = cos(o[6]), st = sin(o[6]);
     cu_v3 n = cu_v3_make(ct * cy, -st, ct * sy), up = cu_v3_make(st * cy, ct, st * sy);
     cu_v3 right = cu_v3_cross(up, n);
     cu_v3 rel = cu_v3_sub(cu_v3_make(o[0], o[1], o[2]), eye);
-    double z = INFINITY;
+    double lo = INFINITY, hi = -INFINITY;
     for (int k = 0; k < 4; k++) {
         cu_v3 p = cu_v3_add(rel, cu_v3_add(cu_v3_scale(right, (k & 1 ? 1 : -1) * (double)o[3]),
                                            cu_v3_scale(up, (k & 2 ? 1 : -1) * (double)o[4])));
-        z = fmin(z, cu_v3_dot(p, fwd));
+        double z = cu_v3_dot(p, fwd);
+        lo = fmin(lo, z);
+        hi = fmax(hi, z);
     }
+    *zlo = lo;
+    if (zhi) *zhi = hi;
+}
+
+static double quad_zmin(const float *o, cu_v3 eye, cu_v3 fwd) {
+    double z;
+    quad_zrange(o, eye, fwd, &z, NULL);
     return z;
 }
 
@@ -771,8 +799,47 @@ static double quad_move(const float *a, const float *c, double eye_move) {
 
 static double cache_px(void) { return r.cache_desc.parallax_px > 0 ? r.cache_desc.parallax_px : 0.5; }
 
+/* The screen error (radians, times the pixels per radian gives pixels) of a point at view depth z
+ * of a slice reprojected as the plane 1/inv_d after the eye moved by em metres: the point is drawn
+ * where the plane's point on its ray from the slice's eye is, off by em·|1 − z·inv_d| metres at a
+ * view depth of at least z − em. inv_d = 0: rotation only, em / (z − em). */
+static double plane_err(double z, double inv_d, double em) {
+    if (em == 0) return 0;
+    return z > em ? em * fabs(1 - z * inv_d) / (z - em) : INFINITY;
+}
+
+/* Corner k (0…3) of the quad of instance data o, in world coordinates. */
+static cu_v3 quad_corner(const float *o, int k) {
+    double cy = cos(o[5]), sy = sin(o[5]), ct = cos(o[6]), st = sin(o[6]);
+    cu_v3 n = cu_v3_make(ct * cy, -st, ct * sy), up = cu_v3_make(st * cy, ct, st * sy);
+    cu_v3 right = cu_v3_cross(up, n);
+    return cu_v3_add(cu_v3_make(o[0], o[1], o[2]), cu_v3_add(cu_v3_scale(right, (k & 1 ? 1 : -1) * (double)o[3]),
+                                                             cu_v3_scale(up, (k & 2 ? 1 : -1) * (double)o[4])));
+}
+
+/* The largest angle (radians), seen from the eye now, between a corner of the quad as the slice
+ * shows it (the cached corner moved along its ray from the slice's eye onto the slice's plane;
+ * with inv_d 0 the ray's direction) and the same corner of the quad now (o): the eye's
+ * translation against the plane and the quad's own move, size change, yaw and tilt together. */
+static double corner_err(const cache_quad *cq, const float *o, const cache_slice *sl, cu_v3 eye) {
+    double worst = 0;
+    for (int k = 0; k < 4; k++) {
+        cu_v3 pc = cu_v3_sub(quad_corner(cq->inst, k), sl->b.eye), pn = cu_v3_sub(quad_corner(o, k), eye);
+        cu_v3 shown;
+        if (sl->inv_d > 0) {
+            double z = cu_v3_dot(pc, sl->b.fwd);
+            if (!(z > 0)) return INFINITY;
+            shown = cu_v3_sub(cu_v3_add(sl->b.eye, cu_v3_scale(pc, 1 / (z * sl->inv_d))), eye);
+        } else {
+            shown = pc;
+        }
+        worst = fmax(worst, atan2(cu_v3_len(cu_v3_cross(shown, pn)), cu_v3_dot(shown, pn)));
+    }
+    return worst;
+}
+
 static bool cache_quad_matches(const cache_quad *cq, const float *o, const uint32_t ids[CACHE_IDS], int flags,
-                               double eye_move, double px_per_rad) {
+                               const cache_slice *sl, cu_v3 eye, double eye_move, double px_per_rad) {
     const double wt = r.cache_desc.weight_tol > 0 ? r.cache_desc.weight_tol : 1.0 / 128;
     if (memcmp(cq->ids, ids, sizeof cq->ids) != 0) return false;
     /* the programs and sampling (emptiness follows from the textures and weights, or is the
@@ -781,45 +848,56 @@ static bool cache_quad_matches(const cache_quad *cq, const float *o, const uint3
         return false;
     for (int k = 0; k < CU_CLOUD_LAYERS; k++)
         if (fabs((double)cq->inst[7 + k] - o[7 + k]) > wt || fabs((double)cq->inst[12 + k] - o[12 + k]) > wt) return false;
-    double z = cq->zmin - eye_move, mv = quad_move(cq->inst, o, eye_move);
-    if (!(z > 0)) return mv == 0; /* reaching the eye's plane: only while nothing moved */
-    return mv / z * px_per_rad <= cache_px();
+    if (!(cq->zmin - eye_move > 0)) return quad_move(cq->inst, o, eye_move) == 0; /* reaching the eye's plane: only while nothing moved */
+    if (!memcmp(cq->inst, o, sizeof cq->inst) && eye_move == 0) return true;
+    return corner_err(cq, o, sl, eye) * px_per_rad <= cache_px();
 }
 
-static bool cache_targets(int w, int h) {
-    if (r.cache_fbo && r.cache_tw == w && r.cache_th == h) return true;
-    if (r.cache_fbo) {
-        glDeleteFramebuffers(1, &r.cache_fbo);
-        GLuint t[2] = {r.cache_color, r.cache_depth};
-        glDeleteTextures(2, t);
-        r.cache_fbo = r.cache_color = r.cache_depth = 0;
-    }
-    GLuint t[2];
-    glGenTextures(2, t);
-    for (int i = 0; i < 2; i++) {
-        glBindTexture(GL_TEXTURE_2D, t[i]);
-        if (i == 0) glTexImage2D(GL_TEXTURE_2D, 0, GL_RGBA16F, w, h, 0, GL_RGBA, GL_FLOAT, NULL);
-        else glTexImage2D(GL_TEXTURE_2D, 0, GL_DEPTH_COMPONENT32F, w, h, 0, GL_DEPTH_COMPONENT, GL_FLOAT, NULL);
-        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
-        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
-        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
-        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
-    }
+/* Drop every slice's textures and the framebuffer. */
+static void cache_release(void) {
+    for (int k = 0; k < CACHE_SLICES; k++)
+        if (r.cache_s[k].color) {
+            glDeleteTextures(1, &r.cache_s[k].color);
+            r.cache_s[k].color = 0;
+        }
+    if (r.cache_depth) glDeleteTextures(1, &r.cache_depth);
+    if (r.cache_fbo) glDeleteFramebuffers(1, &r.cache_fbo);
+    r.cache_fbo = r.cache_depth = 0;
+    r.cache_ns = 0;
+}
+
+static GLuint cache_texture(int w, int h, bool depth) {
+    GLuint t;
+    glGenTextures(1, &t);
+    glBindTexture(GL_TEXTURE_2D, t);
+    if (!depth) glTexImage2D(GL_TEXTURE_2D, 0, GL_RGBA16F, w, h, 0, GL_RGBA, GL_FLOAT, NULL);
+    else glTexImage2D(GL_TEXTURE_2D, 0, GL_DEPTH_COMPONENT32F, w, h, 0, GL_DEPTH_COMPONENT, GL_FLOAT, NULL);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
     glBindTexture(GL_TEXTURE_2D, 0);
-    r.cache_color = t[0];
-    r.cache_depth = t[1];
-    glGenFramebuffers(1, &r.cache_fbo);
+    return t;
+}
+
+/* The framebuffer with slice k's colour and the shared depth, w×h, bound; false (and nothing
+ * held) when it cannot be made. Other slices of another size are dropped. */
+static bool cache_targets(int w, int h, int k) {
+    if (r.cache_fbo && (r.cache_tw != w || r.cache_th != h)) cache_release();
+    if (!r.cache_fbo) {
+        r.cache_depth = cache_texture(w, h, true);
+        glGenFramebuffers(1, &r.cache_fbo);
+        r.cache_tw = w;
+        r.cache_th = h;
+    }
+    if (!r.cache_s[k].color) r.cache_s[k].color = cache_texture(w, h, false);
     glBindFramebuffer(GL_FRAMEBUFFER, r.cache_fbo);
-    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, r.cache_color, 0);
+    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, r.cache_s[k].color, 0);
     glFramebufferTexture2D(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_TEXTURE_2D, r.cache_depth, 0);
     bool ok = glCheckFramebufferStatus(GL_FRAMEBUFFER) == GL_FRAMEBUFFER_COMPLETE;
-    r.cache_tw = w;
-    r.cache_th = h;
     if (!ok) {
         CU_WARN(TAG, "far-cloud cache framebuffer %dx%d incomplete: clouds drawn directly", w, h);
-        glDeleteFramebuffers(1, &r.cache_fbo);
-        glDeleteTextures(2, t);
-        r.cache_fbo = r.cache_color = r.cache_depth = 0;
+        cache_release();
     }
     return ok;
 }
@@ -833,23 +911,32 @@ static double ndc_of_depth(const view_basis *b, bool rz, double z) {
 }
 
 /* The homogeneous map (row-major 3×3) from a window position (x, y, 1) of the frame of basis b,
- * w×h pixels, to (u·s, v·s, s), u, v the cache's texture coordinates: the pixel's ray
- * fwd + x'·tx·right + y'·ty·up (x', y' in −1…1) projected by the cache's camera. */
-static void cache_reproj(const view_basis *b, int w, int h, double M[9]) {
+ * w×h pixels, to (u·s, v·s, s), u, v the slice's texture coordinates: the pixel's ray
+ * D = fwd + x'·tx·right + y'·ty·up (x', y' in −1…1) from the frame's eye meets the slice's plane
+ * (view depth d = 1/inv_d of the slice's camera) at t + D·(d − t·f)/(D·f) from the slice's eye,
+ * t the eye's translation since and f the slice's axis, which the slice's camera projects; times
+ * (D·f)/d that is H·D, H = (1 − (t·f)·inv_d)·I + inv_d·t fᵀ (the identity while the eye stays). */
+static void cache_reproj(const cache_slice *sl, const view_basis *b, int w, int h, double M[9]) {
     double tx = b->tan_half * b->aspect, ty = b->tan_half;
     cu_v3 a[3] = {cu_v3_scale(b->right, 2 * tx / w), cu_v3_scale(b->up, 2 * ty / h),
                   cu_v3_sub(cu_v3_sub(b->fwd, cu_v3_scale(b->right, tx)), cu_v3_scale(b->up, ty))};
-    cu_v3 rows[3] = {cu_v3_add(cu_v3_scale(r.cache_b.right, 0.5 / r.cache_tx), cu_v3_scale(r.cache_b.fwd, 0.5)),
-                     cu_v3_add(cu_v3_scale(r.cache_b.up, 0.5 / r.cache_ty), cu_v3_scale(r.cache_b.fwd, 0.5)),
-                     r.cache_b.fwd};
+    cu_v3 t = cu_v3_sub(b->eye, sl->b.eye);
+    if ((t.x != 0 || t.y != 0 || t.z != 0) && sl->inv_d > 0) {
+        double c = 1 - cu_v3_dot(t, sl->b.fwd) * sl->inv_d;
+        for (int j = 0; j < 3; j++)
+            a[j] = cu_v3_add(cu_v3_scale(a[j], c), cu_v3_scale(t, sl->inv_d * cu_v3_dot(sl->b.fwd, a[j])));
+    }
+    cu_v3 rows[3] = {cu_v3_add(cu_v3_scale(sl->b.right, 0.5 / r.cache_tx), cu_v3_scale(sl->b.fwd, 0.5)),
+                     cu_v3_add(cu_v3_scale(sl->b.up, 0.5 / r.cache_ty), cu_v3_scale(sl->b.fwd, 0.5)),
+                     sl->b.fwd};
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++) M[3 * i + j] = cu_v3_dot(rows[i], a[j]);
 }
 
-/* Whether the frame's field lies inside the cache's (a texel and a half from its border), and the
+/* Whether the frame's field lies inside the slice's (a texel and a half from its border), and the
  * least dot product g of the frame's corner rays (fwd + x·tx·right + y·ty·up, |x|, |y| = 1)
- * with the cache's axis. */
-static bool cache_covers(const view_basis *b, int w, int h, const double M[9], double *g) {
+ * with the slice's axis. */
+static bool cache_covers(const cache_slice *sl, const view_basis *b, int w, int h, const double M[9], double *g) {
     double tx = b->tan_half * b->aspect, ty = b->tan_half;
     double eu = 1.5 / r.cache_tw, ev = 1.5 / r.cache_th;
     *g = INFINITY;
@@ -861,15 +948,15 @@ static bool cache_covers(const view_basis *b, int w, int h, const double M[9], d
         if (!(u >= eu && u <= 1 - eu && v >= ev && v <= 1 - ev)) return false;
         cu_v3 d = cu_v3_add(b->fwd, cu_v3_add(cu_v3_scale(b->right, (k & 1 ? 1 : -1) * tx),
                                               cu_v3_scale(b->up, (k & 2 ? 1 : -1) * ty)));
-        *g = fmin(*g, cu_v3_dot(d, r.cache_b.fwd));
+        *g = fmin(*g, cu_v3_dot(d, sl->b.fwd));
     }
     return *g > 0;
 }
 
-/* Composite the cache at view depth `plane` of the frame, depth-tested against it, scissored to
- * where the cache's content box lands in the frame. */
-static void cache_composite(const view_basis *b, int w, int h, bool rz, double plane, const double M[9],
-                            const float scale[3]) {
+/* Composite slice sl at view depth `plane` of the frame, depth-tested against it, scissored to
+ * where its content box lands in the frame. */
+static void cache_composite(const cache_slice *sl, const view_basis *b, int w, int h, bool rz, double plane,
+                            const double M[9], const float scale[3]) {
     /* the content box's corners mapped back into the frame (the inverse of M) */
     double inv[9], det = M[0] * (M[4] * M[8] - M[5] * M[7]) - M[1] * (M[3] * M[8] - M[5] * M[6]) +
                          M[2] * (M[3] * M[7] - M[4] * M[6]);
@@ -883,7 +970,7 @@ static void cache_composite(const view_basis *b, int w, int h, bool rz, double p
         double x0 = 1e30, y0 = 1e30, x1 = -1e30, y1 = -1e30;
         bool ok = true;
         for (int k = 0; k < 4 && ok; k++) {
-            double u = r.cache_box[k & 1 ? 2 : 0], v = r.cache_box[k & 2 ? 3 : 1];
+            double u = sl->box[k & 1 ? 2 : 0], v = sl->box[k & 2 ? 3 : 1];
             double s = inv[6] * u + inv[7] * v + inv[8];
             ok = s > 0;
             double X = (inv[0] * u + inv[1] * v + inv[2]) / s, Y = (inv[3] * u + inv[4] * v + inv[5]) / s;
@@ -905,7 +992,7 @@ static void cache_composite(const view_basis *b, int w, int h, bool rz, double p
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++) m3[3 * j + i] = (float)M[3 * i + j];
     glUniformMatrix3fv(glGetUniformLocation(p, "u_reproj"), 1, GL_FALSE, m3);
-    /* the same orientation (M a translation by the margin, to rounding): fetch the texel directly */
+    /* the same orientation and eye (M a translation by the margin, to rounding): fetch the texel directly */
     double ox = M[2] * r.cache_tw - 0.0, oy = M[5] * r.cache_th;
     bool aligned = fabs(M[8] - 1) < 1e-9 && fabs(M[6]) < 1e-12 && fabs(M[7]) < 1e-12 && fabs(M[1]) < 1e-12 &&
                    fabs(M[3]) < 1e-12 && fabs(M[0] * r.cache_tw - 1) < 1e-9 && fabs(M[4] * r.cache_th - 1) < 1e-9 &&
@@ -914,7 +1001,7 @@ static void cache_composite(const view_basis *b, int w, int h, bool rz, double p
     glUniform3f(glGetUniformLocation(p, "u_scale"), scale[0], scale[1], scale[2]);
     glUniform2i(glGetUniformLocation(p, "u_offset"), (int)round(ox), (int)round(oy));
     glActiveTexture(GL_TEXTURE0);
-    glBindTexture(GL_TEXTURE_2D, r.cache_color);
+    glBindTexture(GL_TEXTURE_2D, sl->color);
     glUniform1i(glGetUniformLocation(p, "u_cache"), 0);
     glBindVertexArray(r.empty_vao);
     if (!aligned) {
@@ -924,9 +1011,9 @@ static void cache_composite(const view_basis *b, int w, int h, bool rz, double p
         int dx = (int)round(ox), dy = (int)round(oy);
         for (int ty = 0; ty < r.cache_nty; ty++)
             for (int tx = 0; tx < r.cache_ntx;) {
-                if (!r.cache_tiles[(size_t)ty * r.cache_ntx + (size_t)tx]) { tx++; continue; }
+                if (!sl->tiles[(size_t)ty * r.cache_ntx + (size_t)tx]) { tx++; continue; }
                 int t0 = tx;
-                while (tx < r.cache_ntx && r.cache_tiles[(size_t)ty * r.cache_ntx + (size_t)tx]) tx++;
+                while (tx < r.cache_ntx && sl->tiles[(size_t)ty * r.cache_ntx + (size_t)tx]) tx++;
                 int x0 = t0 * CACHE_TILE - dx, x1 = tx * CACHE_TILE - dx, y0 = ty * CACHE_TILE - dy, y1 = y0 + CACHE_TILE;
                 x0 = x0 < box[0] ? box[0] : x0; y0 = y0 < box[1] ? box[1] : y0;
                 x1 = x1 > box[0] + box[2] ? box[0] + box[2] : x1; y1 = y1 > box[1] + box[3] ? box[1] + box[3] : y1;
@@ -940,43 +1027,127 @@ static void cache_composite(const view_basis *b, int w, int h, bool rz, double p
     glDisable(GL_SCISSOR_TEST);
 }
 
-/* The cache's near plane for cached quads as near as zmin: 0.8 zmin, or the frame's own near plane
- * for quads reaching within 5 of it (a cloud about the eye; then the cache holds only while
- * nothing moves or turns). */
+/* A slice's near plane for quads as near as zmin: nf·zmin (r.cache_nf: 0.8 for an eye that stays,
+ * nearer to the quads for one that moves, cache_near_factor), or the frame's own near plane for
+ * quads reaching within 5 of it (a cloud about the eye; then the slice holds only while nothing
+ * moves or turns). */
 static double cache_near(double zmin, const view_basis *b) {
-    return zmin > 5 * b->near_p ? 0.8 * zmin : b->near_p;
+    return zmin > 5 * b->near_p ? r.cache_nf * zmin : b->near_p;
 }
 
-/* Which of the sorted quads the cache takes (the farthest m), or 0. A cross-fading quad ends the
- * candidates (its fade changes every frame); one reaching nearer than 5× the near plane can be
- * cached only while the camera is still.
- * With the eye's speed (metres) and turn (radians) of the last frame, a cache of quads as near as
- * z lasts about K = min(0.8·z·parallax_px / (speed·pixels_per_radian), margin / turn) frames, so m
- * is chosen by the pixels shaded per frame: the direct quads' boxes every frame, plus once per K
- * frames the cached ones' (times the cache's larger field) and a terrain depth pass, plus the
- * composite; m = 0 when that spares less than a tenth, or K < reuse_frames. */
-static int cache_prefix(int n, const view_basis *b, int vp_w, int vp_h, double eye_speed, double turn) {
+/* The near plane's factor for slices made by an eye moving `speed` metres and turning `turn`
+ * radians a frame. The gap between the plane and the quads is what lets the composite's plane,
+ * (near − t·fwd)/g, stay in front of them while the camera turns (g falls with the turn); the
+ * terrain between the plane and the quads is baked into the slice, so the gap also widens the
+ * depths whose parallax the slice must bound. An eye that stays keeps 0.8 (today's turning
+ * margin); a moving one takes the turn of reuse_frames frames at its rate: 0.99·g, g = cos θ −
+ * sin θ·|corner tangent|, at most 0.99 and at least 0.8. */
+static double cache_near_factor(const view_basis *b, double speed, double turn, int frames) {
+    if (!(speed > 0)) return 0.8;
+    double th = turn * frames, tc = b->tan_half * sqrt(1 + b->aspect * b->aspect);
+    double g = th < 1 ? cos(th) - sin(th) * tc : 0;
+    return fmax(0.8, fmin(0.99, 0.99 * g));
+}
+
+/* The plane (1 / its depth) a slice whose content and terrain lie between view depths a and z1 is
+ * reprojected as: the one that halves the largest |1/z − 1/d| over them. */
+static double slice_inv_d(double a, double z1) { return 0.5 * (1 / a + (z1 > a ? 1 / z1 : 1 / a)); }
+
+/* About how many frames a slice of quads between view depths z0 and z1 stays within parallax_px
+ * for an eye moving `speed` metres a frame: its terrain and quads lie in [a, z1], a its near
+ * plane, off by em·(1/a − 1/z1)/2 · a/(a − em) radians at most after em metres, and its quads
+ * turn to face the eye by `own` radians of screen per metre (their yaw follows the eye: the half
+ * diagonal over the distance, at the quad's nearest depth); INFINITY for a still eye, 0 for a
+ * slice reaching about the eye that moves or turns. */
+static double slice_life(double z0, double z1, double own, const view_basis *b, double speed, double turn, double ppr,
+                         double px) {
+    if (!(z0 > 5 * b->near_p)) return speed > 0 || turn > 0 ? 0 : INFINITY;
+    if (!(speed > 0)) return INFINITY;
+    double a = cache_near(z0, b), e = 0.5 * (1 / a - (z1 > a ? 1 / z1 : 1 / a)) + own;
+    double em = px * a / (e * ppr * a + px); /* em·e·ppr·a/(a − em) = px */
+    return em / speed;
+}
+
+/* The quad's own screen motion per metre of the eye's travel (slice_life): a billboard whose yaw
+ * (and tilt) follows the eye turns by up to 1/distance radians per metre, which moves its corners
+ * by the half diagonal times that along its normal, nearly along the line of sight: on screen
+ * that is the half diagonal over the distance again, seen at its nearest view depth. */
+static double quad_own_rate(const float *o, cu_v3 eye, double zlo) {
+    double dx = o[0] - eye.x, dy = o[1] - eye.y, dz = o[2] - eye.z, dist = sqrt(dx * dx + dy * dy + dz * dz);
+    double rad = sqrt((double)o[3] * o[3] + (double)o[4] * o[4]);
+    return dist > 0 && zlo > 0 ? rad * rad / (dist * dist) / zlo : INFINITY;
+}
+
+/* Which of the sorted quads [from, n) the cache takes next and how they are cut into slices:
+ * writes cuts[0] = from < cuts[1] < … < cuts[ns] (slice k: the quads [cuts[k], cuts[k+1])) and
+ * returns ns (0: none). A cross-fading quad ends the candidates (its fade changes every frame).
+ * Slices are cut far to near, each as deep as lets it last L frames (L = reuse_frames × 1, 2 or
+ * 4, the one the cost wants), at most max_s of them; a slice of frames K costs, per frame, its
+ * quads' boxes (times the cache's larger field) and a terrain depth pass once per K frames and
+ * its composite every frame, against the direct quads' boxes every frame; the prefix and L of
+ * least cost are chosen, none when that spares less than a tenth. A still eye makes one slice. */
+/* The cost model's weights, in pixels of a direct quad's box (three trilinear fetches of compact
+ * layers and a blend): a slice's composite per pixel of its quads' boxes (at most the screen), and
+ * its terrain depth pass per pixel of the slice. Measured on the 200-cloud bench (docs/sky_scale.md
+ * §5, CPU of all threads at 1280×720): the direct quads cost ~38 ns per box pixel (80 ms for 2.1 M),
+ * a whole-screen composite ~5.6 ms (0.16 of a box pixel per screen pixel), a terrain depth pass
+ * ~4 ms (its vertex stage; 0.1 per cache pixel). */
+#define CACHE_COMP_COST 0.16
+#define CACHE_TERRAIN_COST 0.1
+static int cache_plan(int from, int n, const view_basis *b, int vp_w, int vp_h, double eye_speed, double turn,
+                      int max_s, int cuts[CACHE_SLICES + 1]) {
     int frames = r.cache_desc.reuse_frames > 0 ? r.cache_desc.reuse_frames : 8;
     double px = cache_px(), ppr = pixels_per_radian(b, vp_h), screen = (double)vp_w * vp_h, total = 0;
     double grow = (1 + 2 * CACHE_MARGIN) * (1 + 2 * CACHE_MARGIN);
     double k_turn = turn > 0 ? CACHE_MARGIN * 2 * b->tan_half / turn : INFINITY;
-    if (k_turn < frames) return 0;
-    for (int j = 0; j < n; j++) total += r.quad_area[j];
-    double best = total, zmin = INFINITY, before = 0;
-    int best_m = 0;
-    for (int m = 1; m <= n; m++) {
-        const float *o = r.inst + (size_t)(m - 1) * INST_FLOATS;
-        if (r.quad_flags[m - 1] & QUAD_FADE) break;
-        zmin = fmin(zmin, quad_zmin(o, b->eye, b->fwd));
-        before += r.quad_area[m - 1];
-        double k = eye_speed > 0 ? cache_near(zmin, b) * px / (eye_speed * ppr) : INFINITY;
-        if (!(zmin > 5 * b->near_p)) k = eye_speed > 0 || turn > 0 ? 0 : INFINITY;
-        k = fmin(k, k_turn);
-        if (k < frames) continue;
-        double cost = (total - before) + (before * grow + 0.25 * screen * grow) / k + 0.25 * fmin(before, screen);
-        if (cost < best) { best = cost; best_m = m; }
+    if (k_turn < frames || max_s < 1 || from >= n) return 0;
+    for (int j = from; j < n; j++) total += r.quad_area[j];
+    double best = total;
+    int best_ns = 0;
+    static const double mult[3] = {1, 2, 4};
+    for (int li = 0; li < (eye_speed > 0 ? 3 : 1); li++) {
+        double L = frames * mult[li];
+        int ns = 0, c[CACHE_SLICES + 1];
+        double closed = 0, before = 0, s_area = 0, s_lo = INFINITY, s_hi = -INFINITY, s_own = 0, s_k = 0;
+        double k_prev = INFINITY; /* a slice is made again when any slice before it is: its life is at most theirs */
+        for (int m = from + 1; m <= n; m++) {
+            const float *o = r.inst + (size_t)(m - 1) * INST_FLOATS;
+            if (r.quad_flags[m - 1] & QUAD_FADE) break;
+            double zlo, zhi;
+            quad_zrange(o, b->eye, b->fwd, &zlo, &zhi);
+            double own = eye_speed > 0 ? quad_own_rate(o, b->eye, zlo) : 0;
+            double k = ns ? fmin(fmin(slice_life(fmin(s_lo, zlo), fmax(s_hi, zhi), fmax(s_own, own), b, eye_speed, turn,
+                                                 ppr, px), k_turn), k_prev) : 0;
+            if (ns && (k >= L || (ns == max_s && k >= frames))) { /* into the open slice */
+                s_lo = fmin(s_lo, zlo);
+                s_hi = fmax(s_hi, zhi);
+                s_own = fmax(s_own, own);
+                s_k = k;
+            } else { /* a new slice */
+                double k1 = fmin(fmin(slice_life(zlo, zhi, own, b, eye_speed, turn, ppr, px), k_turn), ns ? s_k : INFINITY);
+                if (ns == max_s || k1 < frames) break;
+                if (ns) closed += (s_area * grow + CACHE_TERRAIN_COST * screen * grow) / s_k + CACHE_COMP_COST * fmin(s_area, screen);
+                if (ns) k_prev = s_k;
+                c[ns++] = m - 1;
+                s_area = 0;
+                s_lo = zlo;
+                s_hi = zhi;
+                s_own = own;
+                s_k = k1;
+            }
+            s_area += r.quad_area[m - 1];
+            before += r.quad_area[m - 1];
+            double cost = (total - before) + closed + (s_area * grow + CACHE_TERRAIN_COST * screen * grow) / s_k +
+                          CACHE_COMP_COST * fmin(s_area, screen);
+            if (cost < best) {
+                best = cost;
+                best_ns = ns;
+                memcpy(cuts, c, (size_t)ns * sizeof *c);
+                cuts[ns] = m;
+            }
+        }
     }
-    return best < 0.9 * total ? best_m : 0;
+    return best < 0.9 * total ? best_ns : 0;
 }
 
 /* The pixel box (as screen_box) of the quad's rectangle clipped to view depths beyond the near
@@ -1006,14 +1177,22 @@ static bool clipped_box(const cu_cloud_quad *q, const float rect[4], const view_
     return pixel_box(out, no, vp, w, h, 0, box);
 }
 
-/* Draw the cache anew: its camera, the terrain's depth, the first m sorted quads. */
-static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int h, bool rz, int m, cu_v3 irr,
-                        float exposure) {
-    double zmin = INFINITY;
-    for (int j = 0; j < m; j++) zmin = fmin(zmin, quad_zmin(r.inst + (size_t)j * INST_FLOATS, b->eye, b->fwd));
+/* Draw slice k anew: its camera, the terrain's depth, the sorted quads [from, to); the slices
+ * before k are kept. */
+static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int h, bool rz, int k, int from, int to,
+                        cu_v3 irr, float exposure) {
+    cache_slice *sl = &r.cache_s[k];
+    double zmin = INFINITY, zmax = -INFINITY;
+    for (int j = from; j < to; j++) {
+        double lo, hi;
+        quad_zrange(r.inst + (size_t)j * INST_FLOATS, b->eye, b->fwd, &lo, &hi);
+        zmin = fmin(zmin, lo);
+        zmax = fmax(zmax, hi);
+    }
+    int first = k ? r.cache_s[k - 1].first + r.cache_s[k - 1].n : 0, m = to - from;
     int mx = (int)ceil(CACHE_MARGIN * w), my = (int)ceil(CACHE_MARGIN * h), tw = w + 2 * mx, th = h + 2 * my;
-    if (!cu_grow((void **)&r.cache_quads, &r.cache_cap, (size_t)m, sizeof *r.cache_quads, 64, 0) ||
-        !cache_targets(tw, th))
+    if (!cu_grow((void **)&r.cache_quads, &r.cache_cap, (size_t)(first + m), sizeof *r.cache_quads, 64, 0) ||
+        !cache_targets(tw, th, k))
         return false;
     view_basis bc = *b;
     r.cache_tx = b->tan_half * b->aspect * tw / w;
@@ -1021,10 +1200,13 @@ static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int 
     bc.tan_half = r.cache_ty;
     bc.aspect = r.cache_tx / r.cache_ty;
     bc.near_p = cache_near(zmin, b);
-    r.cache_b = bc;
+    sl->b = bc;
+    sl->inv_d = slice_inv_d(bc.near_p, zmax);
+    sl->first = first;
+    sl->n = m;
+    sl->uses = 0;
     float vpc[16];
     basis_view_proj(&bc, rz, vpc);
-    glBindFramebuffer(GL_FRAMEBUFFER, r.cache_fbo);
     glViewport(0, 0, tw, th);
     glClearColor(0, 0, 0, 0);
     glClearDepth(rz ? 0.0 : 1.0);
@@ -1061,15 +1243,15 @@ static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int 
     double box[4] = {1, 1, 0, 0};
     r.cache_ntx = (tw + CACHE_TILE - 1) / CACHE_TILE;
     r.cache_nty = (th + CACHE_TILE - 1) / CACHE_TILE;
-    if (!cu_grow((void **)&r.cache_tiles, &r.cache_tiles_cap, (size_t)r.cache_ntx * r.cache_nty, 1, 64, 0)) return false;
-    memset(r.cache_tiles, 0, (size_t)r.cache_ntx * r.cache_nty);
-    for (int j = 0; j < m; j++) {
-        cache_quad *cq = &r.cache_quads[j];
+    if (!cu_grow((void **)&sl->tiles, &sl->tiles_cap, (size_t)r.cache_ntx * r.cache_nty, 1, 64, 0)) return false;
+    memset(sl->tiles, 0, (size_t)r.cache_ntx * r.cache_nty);
+    for (int j = from; j < to; j++) {
+        cache_quad *cq = &r.cache_quads[first + j - from];
         const cu_cloud_quad *q = &f->clouds[r.order[j].i];
         const float *o = r.inst + (size_t)j * INST_FLOATS;
         memcpy(cq->inst, o, sizeof cq->inst);
         quad_ids(q, cq->ids);
-        cq->zmin = quad_zmin(o, b->eye, b->fwd);
+        quad_zrange(o, b->eye, b->fwd, &cq->zmin, &cq->zmax);
         /* the flags again in the cache's field: a quad off the frame's screen (empty there) may
          * lie in the cache's margin */
         float rect[4] = {-1, -1, 1, 1};
@@ -1087,16 +1269,15 @@ static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int 
         if (bx[2] <= 0 || bx[3] <= 0) { r.quad_flags[j] |= QUAD_EMPTY; continue; }
         for (int ty = bx[1] / CACHE_TILE; ty <= (bx[1] + bx[3] - 1) / CACHE_TILE; ty++)
             for (int tx = bx[0] / CACHE_TILE; tx <= (bx[0] + bx[2] - 1) / CACHE_TILE; tx++)
-                r.cache_tiles[(size_t)ty * r.cache_ntx + (size_t)tx] = 1;
+                sl->tiles[(size_t)ty * r.cache_ntx + (size_t)tx] = 1;
         box[0] = fmin(box[0], (double)bx[0] / tw);
         box[1] = fmin(box[1], (double)bx[1] / th);
         box[2] = fmax(box[2], (double)(bx[0] + bx[2]) / tw);
         box[3] = fmax(box[3], (double)(bx[1] + bx[3]) / th);
     }
-    memcpy(r.cache_box, box, sizeof box);
+    memcpy(sl->box, box, sizeof box);
     cloud_progs cpc = setup_cloud_programs(f, &bc, vpc, irr, exposure);
-    draw_quads(f, &cpc, 0, m);
-    r.cache_n = m;
+    draw_quads(f, &cpc, from, to);
     r.cache_fw = w;
     r.cache_fh = h;
     r.cache_frame_tan[0] = b->tan_half; r.cache_frame_tan[1] = b->aspect;
@@ -1192,10 +1373,9 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     }
     r.cstats.area_fraction = full_area > 0 ? drawn_area / full_area : 1;
 
-    /* the far-cloud cache: reuse it, make it, or draw every quad directly */
-    int cached = 0;
-    bool use = false, build = false;
-    double M[9], plane = 0;
+    /* the far-cloud cache: reuse its slices, make them, or draw every quad directly */
+    int cached = 0, nbuild = 0, cuts[CACHE_SLICES + 1];
+    double Ms[CACHE_SLICES][9], planes[CACHE_SLICES];
     /* A scene whose layers mix their light draws the cache for unit light and scales it in the
      * composite (the colour is linear in irradiance × exposure), so a sun whose colour or
      * intensity changes every frame keeps the cache; split layers draw it with their light. */
@@ -1210,60 +1390,76 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     if (!f->cloud_split) memset(amb, 0, sizeof amb); /* a mixed scene's layers ignore them */
     if (!r.exact_only && !r.cache_desc.off) {
         const double frame_tan[4] = {b->tan_half, b->aspect, b->near_p, b->far_p};
-        bool key = r.cache_valid && r.cache_target == target_id && r.cache_direct == direct && r.cache_rz == rz &&
+        bool key = r.cache_ns > 0 && r.cache_target == target_id && r.cache_direct == direct && r.cache_rz == rz &&
                    r.cache_exposure == key_exposure && !memcmp(r.cache_irr, irr_f, sizeof irr_f) &&
                    !memcmp(r.cache_amb, amb, sizeof amb) && r.cache_fw == vp_w &&
-                   r.cache_fh == vp_h && !memcmp(r.cache_frame_tan, frame_tan, sizeof frame_tan) && r.cache_n <= n;
-        double ppr = pixels_per_radian(b, vp_h), em = cu_v3_len(cu_v3_sub(b->eye, r.cache_b.eye)), g = 0;
-        if (key) {
-            cache_reproj(b, vp_w, vp_h, M);
-            key = cache_covers(b, vp_w, vp_h, M, &g) && em * ppr / r.cache_b.near_p <= cache_px();
-        }
-        /* the cached quads, in order, among this frame's: a quad of either list that the other
+                   r.cache_fh == vp_h && !memcmp(r.cache_frame_tan, frame_tan, sizeof frame_tan) &&
+                   r.cache_s[r.cache_ns - 1].first + r.cache_s[r.cache_ns - 1].n <= n;
+        double ppr = pixels_per_radian(b, vp_h);
+        /* each slice's quads, in order, among this frame's: a quad of either list that the other
          * lacks must be off this frame's screen (one culled or entering the source's view cone
-         * beyond the frame) or empty; `cached` ends after the last one matched */
-        double zcur = INFINITY;
-        int j = 0, last = 0;
-        for (int c = 0; key && c < r.cache_n; c++) {
-            const cache_quad *cq = &r.cache_quads[c];
-            bool matched = false;
-            while (j < n) {
-                uint32_t ids[CACHE_IDS];
-                const float *o = r.inst + (size_t)j * INST_FLOATS;
-                quad_ids(&f->clouds[r.order[j].i], ids);
-                if (cache_quad_matches(cq, o, ids, r.quad_flags[j], em, ppr)) {
-                    zcur = fmin(zcur, quad_zmin(o, b->eye, b->fwd));
-                    matched = true;
-                    last = ++j;
-                    break;
+         * beyond the frame) or empty; a slice ends after its last quad matched, and holds only
+         * while every slice before it holds */
+        int valid = 0, j = 0, last = 0;
+        bool all_still = true;
+        for (int k = 0; key && k < r.cache_ns; k++) {
+            const cache_slice *sl = &r.cache_s[k];
+            cu_v3 t = cu_v3_sub(b->eye, sl->b.eye);
+            double em = cu_v3_len(t), g = 0, plane = 0, zcur = INFINITY;
+            cache_reproj(sl, b, vp_w, vp_h, Ms[k]);
+            bool ok = cache_covers(sl, b, vp_w, vp_h, Ms[k], &g) &&
+                      plane_err(sl->b.near_p, sl->inv_d, em) * ppr <= cache_px();
+            int jj = j, lj = last;
+            for (int c = sl->first; ok && c < sl->first + sl->n; c++) {
+                const cache_quad *cq = &r.cache_quads[c];
+                bool matched = false;
+                while (jj < n) {
+                    uint32_t ids[CACHE_IDS];
+                    const float *o = r.inst + (size_t)jj * INST_FLOATS;
+                    quad_ids(&f->clouds[r.order[jj].i], ids);
+                    if (cache_quad_matches(cq, o, ids, r.quad_flags[jj], sl, b->eye, em, ppr)) {
+                        zcur = fmin(zcur, quad_zmin(o, b->eye, b->fwd));
+                        matched = true;
+                        lj = ++jj;
+                        break;
+                    }
+                    if (r.quad_area[jj] != 0) break; /* on screen: it must be matched, or c be off screen */
+                    jj++;
                 }
-                if (r.quad_area[j] != 0) break; /* on screen: it must be matched, or c be off screen */
-                j++;
+                if (!matched) ok = cached_off_screen(cq, b, vp, vp_w, vp_h);
             }
-            if (!matched) key = cached_off_screen(cq, b, vp, vp_w, vp_h);
+            if (ok && sl->b.near_p <= b->near_p) { /* quads about the eye: only the very view it was made for */
+                plane = 1.001 * b->near_p;
+                ok = g >= 1 - 1e-9 && em == 0;
+            } else if (ok) { /* the composite's plane: behind every terrain point the slice left out, before its quads */
+                plane = (sl->b.near_p - cu_v3_dot(t, sl->b.fwd)) / g;
+                ok = plane <= 0.999 * zcur && plane > 2 * b->near_p;
+            }
+            if (!ok) break;
+            planes[k] = plane;
+            j = jj;
+            last = lj;
+            valid = k + 1;
+            all_still &= sl->still;
         }
-        if (key && r.cache_b.near_p <= b->near_p) { /* quads about the eye: only the very view it was made for */
-            plane = 1.001 * b->near_p;
-            key = g >= 1 - 1e-9 && em == 0;
-        } else if (key) { /* the composite's plane: behind every terrain point the cache left out, before every cached quad */
-            plane = r.cache_b.near_p / g;
-            key = plane <= 0.999 * zcur && plane > 2 * b->near_p;
-        }
-        /* a camera that has just stopped may make one at once, and a still camera makes it again
-         * once if the cache it has was made while moving (it may have left near quads out) */
+        /* a camera that has just stopped may make one at once, and a still camera makes the cache
+         * again once if it was made while moving (it may have left near quads out or cut slices) */
         bool still = follows && eye_speed == 0 && turn == 0;
         if (still && !r.prev_still) r.cache_next_build = 0;
         r.prev_still = still;
-        if (key && still && !r.cache_still && last < n) key = false;
-        if (key) {
-            use = true;
-            cached = last;
-            r.cache_uses++;
-        } else {
-            r.cache_valid = false;
-            if (follows && r.frame_no >= r.cache_next_build) cached = cache_prefix(n, b, vp_w, vp_h, eye_speed, turn);
-            if (cached > 0) build = true;
-            r.cache_still = still;
+        if (valid > 0 && still && !all_still && (last < n || valid > 1)) valid = 0;
+        for (int k = 0; k < valid; k++) r.cache_s[k].uses++;
+        cached = last;
+        if (valid < r.cache_ns || r.cache_ns == 0) { /* the slices from `valid` on are made again, or none */
+            for (int k = valid; k < r.cache_ns; k++)
+                if (r.cache_s[k].uses == 0) r.cache_unused = true;
+            r.cache_ns = valid;
+            if (!valid) cached = 0;
+            int max_s = r.cache_desc.slices > 0 && r.cache_desc.slices < CACHE_SLICES ? r.cache_desc.slices : CACHE_SLICES;
+            int frames = r.cache_desc.reuse_frames > 0 ? r.cache_desc.reuse_frames : 8;
+            r.cache_nf = cache_near_factor(b, follows ? eye_speed : 0, follows ? turn : 0, frames);
+            if (follows && r.frame_no >= r.cache_next_build)
+                nbuild = cache_plan(cached, n, b, vp_w, vp_h, eye_speed, turn, max_s - valid, cuts);
         }
     }
 
@@ -1275,17 +1471,30 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     glEnable(GL_BLEND);
     glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA); /* premultiplied "over" */
     glDepthMask(GL_FALSE);
-    if (build) {
-        /* a cache that was never reused delays the next one */
-        r.cache_fails = r.cache_made && r.cache_uses == 0 ? (r.cache_fails < 4 ? r.cache_fails + 1 : 4) : 0;
+    if (nbuild > 0) {
+        /* a slice that was never reused delays the next one */
+        r.cache_fails = r.cache_made && r.cache_unused ? (r.cache_fails < 4 ? r.cache_fails + 1 : 4) : 0;
+        r.cache_unused = false;
         cu_v3 build_irr = unit ? cu_v3_make(1, 1, 1) : irr;
-        bool ok = cache_build(f, b, vp_w, vp_h, rz, cached, build_irr, key_exposure);
+        bool still = r.prev_still;
+        for (int k = 0; k < nbuild; k++) {
+            int s = r.cache_ns;
+            if (!cache_build(f, b, vp_w, vp_h, rz, s, cuts[k], cuts[k + 1], build_irr, key_exposure)) {
+                r.cache_ns = 0; /* the slices' textures are gone */
+                cached = 0;
+                break;
+            }
+            r.cache_s[s].still = still;
+            cache_reproj(&r.cache_s[s], b, vp_w, vp_h, Ms[s]);
+            planes[s] = r.cache_s[s].b.near_p > b->near_p ? r.cache_s[s].b.near_p : 1.001 * b->near_p;
+            r.cache_ns = s + 1;
+            cached = cuts[k + 1];
+            r.cstats.cache_builds++;
+        }
         glBindFramebuffer(GL_FRAMEBUFFER, fbo);
         glViewport(0, 0, vp_w, vp_h);
-        if (ok) {
-            r.cache_valid = true;
+        if (r.cstats.cache_builds > 0) {
             r.cache_made = true;
-            r.cache_uses = 0;
             r.cache_next_build = r.frame_no + (r.cache_fails ? (1L << r.cache_fails) : 0);
             r.cache_target = target_id;
             r.cache_direct = direct;
@@ -1293,18 +1502,13 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
             r.cache_exposure = key_exposure;
             memcpy(r.cache_irr, irr_f, sizeof irr_f);
             memcpy(r.cache_amb, amb, sizeof amb);
-            r.cstats.cache_builds = 1;
-            cache_reproj(b, vp_w, vp_h, M);
-            plane = r.cache_b.near_p > b->near_p ? r.cache_b.near_p : 1.001 * b->near_p;
-            use = true;
-        } else {
-            cached = 0;
         }
     }
     cloud_progs cp = setup_cloud_programs(f, b, vp, irr, exposure);
-    if (use) {
-        cache_composite(b, vp_w, vp_h, rz, plane, M, scale);
+    for (int k = 0; k < r.cache_ns && cached > 0; k++) cache_composite(&r.cache_s[k], b, vp_w, vp_h, rz, planes[k], Ms[k], scale);
+    if (r.cache_ns > 0 && cached > 0) {
         r.cstats.cached = cached;
+        r.cstats.cache_slices = r.cache_ns;
     }
     draw_quads(f, &cp, cached, n);
     glDepthMask(GL_TRUE);
@@ -1316,7 +1520,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
 void cu_renderer_set_cloud_cache(const cu_cloud_cache_desc *d) {
     cu_cloud_cache_desc z = {0};
     r.cache_desc = d ? *d : z;
-    r.cache_valid = false;
+    r.cache_ns = 0;
 }
 
 bool cu_renderer_set_shortcuts(bool on) {

@@ -124,7 +124,8 @@ typedef struct cu_renderer_cloud_stats {
     int quads, empty, three_fetch, magnified, scissored;
     double area_fraction;
     int cached;       /* quads taken from the far-cloud cache (cu_renderer_set_cloud_cache) */
-    int cache_builds; /* 1 when this frame drew the cache anew */
+    int cache_builds; /* slices of the cache this frame drew anew (0 when it drew none) */
+    int cache_slices; /* slices composited (depth slices of the cached quads, farthest first) */
 } cu_renderer_cloud_stats;
 cu_renderer_cloud_stats cu_renderer_last_clouds(void);
 /* The renderer's pixel-preserving shortcuts (on by default): the 3-fetch cloud program where the
@@ -146,6 +147,8 @@ typedef struct cu_cloud_cache_desc {
     double weight_tol; /* 0: 1/128 — the most a cached quad's layer weight or fade may have changed */
     int reuse_frames;  /* 0: 8 — a moving eye caches the quads that stay within parallax_px this many
                           frames at its speed of the last frame */
+    int slices;        /* 0: 4 — the most depth slices the cached quads are cut into (1: one cache
+                          reprojected for the eye's turn and translation as one plane) */
 } cu_cloud_cache_desc;
 /* NULL: the defaults. Drops the cache. */
 void cu_renderer_set_cloud_cache(const cu_cloud_cache_desc *desc);
