@@ -210,6 +210,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     int n = 200, w = 1280, h = 720, frames = 30, seed = 1, r;
     bool json = false, small = false, templates = true, on_main = false;
     int format = -1; /* --texture-format: the scene's runtime.texture_format for every scene of the run */
+    int slices = 0;  /* --cache-slices: the far-cloud cache's most depth slices (0: the renderer's default) */
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--strict")) continue;
         if (!strcmp(argv[i], "--json")) { json = true; continue; }
@@ -229,6 +230,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         if ((r = cu_flag_int(argc, argv, &i, "--clouds", 1, CU_FIELD_MAX_CLOUDS, &n))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--frames", 1, 100000, &frames))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--seed", 0, 2147483647, &seed))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_int(argc, argv, &i, "--cache-slices", 1, 4, &slices))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_size(argc, argv, &i, "--size", &w, &h))) { if (r < 0) return 2; continue; }
         cu_cli_error("bench", "sky: %s: unknown flag", argv[i]);
         return 2;
@@ -316,13 +318,15 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
      * 30 degrees per second */
     const sky_path fly = {20.0 / 60, 0}, fly_turn = {20.0 / 60, 30.0 / 60 * 3.14159265358979 / 180},
                    turn = {0, 30.0 / 60 * 3.14159265358979 / 180};
+    const cu_cloud_cache_desc cache_on = {.slices = slices};
+    cu_renderer_set_cloud_cache(&cache_on);
     sky_times te = time_sky(t, &g_empty, &v, frames, true, NULL);
     sky_times tsh = time_sky(t, &g_sky, &v, frames, false, NULL);
     cu_renderer_set_cloud_cache(&(cu_cloud_cache_desc){.off = true});
     sky_times td = time_sky(t, &g_sky, &v, frames, true, NULL);
     cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
     sky_times tdf = time_sky(t, &g_sky, &v, frames, true, &fly_turn);
-    cu_renderer_set_cloud_cache(NULL);
+    cu_renderer_set_cloud_cache(&cache_on);
     sky_times tf = time_sky(t, &g_sky, &v, frames, true, &fly);
     sky_times tft = time_sky(t, &g_sky, &v, frames, true, &fly_turn);
     sky_times tem = time_sky(t, &g_empty, &v, frames, true, &fly_turn);
@@ -374,7 +378,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "\"fly_turn_ratio\": %.3f, \"fly_turn_builds\": %d, \"fly_turn_build_frames\": %d, "
                "\"fly_turn_slices\": %d, \"fly_turn_cached\": %.2f, \"fly_turn_mean\": %.4f, \"fly_turn_p99\": %d, "
                "\"fly_turn_max\": %d, \"fly_turn_proc_ms\": %.3f, \"fly_turn_empty_proc_ms\": %.3f, "
-               "\"moving_targets_met\": %s}\n",
+               "\"moving_targets_met\": %s, \"cache_slices\": %d}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
                met ? "true" : "false", cu_gfx_query_renderer(), (unsigned long long)gpu.bytes,
@@ -383,7 +387,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                err_p99, err_max, te.proc_ms, tsh.proc_ms, ts.proc_ms, td.proc_ms, tt.median_ms, tt.builds, turn_mean,
                turn_p99, turn_max, fly_ratio, tf.build_frames, tf.slices, tf.cached_mean, fly_mean, fly_p99, fly_max,
                tf.proc_ms, fly_turn_ratio, tft.builds, tft.build_frames, tft.slices, tft.cached_mean, fly_turn_mean,
-               fly_turn_p99, fly_turn_max, tft.proc_ms, tem.proc_ms, moving_met ? "true" : "false");
+               fly_turn_p99, fly_turn_max, tft.proc_ms, tem.proc_ms, moving_met ? "true" : "false", slices ? slices : 4);
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -392,8 +396,8 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
             fclose(la);
         }
         printf("bench sky: %d clouds from %d templates (field over x, z in ±%.0f m at %.0f m, seed %d)%s, %dx%d, %d "
-               "frames, headless EGL on %s, load average %.2f %.2f %.2f\n",
-               n, fl->cloud_count, half, height, seed, small ? " [--small-bake]" : "", w, h, frames,
+               "frames, far-cloud cache in at most %d depth slices, headless EGL on %s, load average %.2f %.2f %.2f\n",
+               n, fl->cloud_count, half, height, seed, small ? " [--small-bake]" : "", w, h, frames, slices ? slices : 4,
                cu_gfx_query_renderer(), load[0], load[1], load[2]);
         printf("  without clouds   median %7.2f ms (%6.1f fps), CPU of all threads %.2f ms\n", te.median_ms,
                1000.0 / te.median_ms, te.proc_ms);

@@ -865,7 +865,11 @@ static bool px_differs(const uint8_t *a, const uint8_t *b, size_t i, int tol) {
  * (seen without terrain) that the direct frame shows as terrain must stay terrain in the cached
  * frame (at most 0.2 % of them off by more than 2/255 when flying, 1 % when turning, none when static). The cache must have been
  * used (static: from the second frame on; flying and turning: more frames reuse it than draw it),
- * and a jumping view must never use it and give the exact bytes. */
+ * and a jumping view must never use it and give the exact bytes. A seventh camera flies at a game's
+ * speed, 20 m/s at 60 Hz, 25° off its view for 24 frames: the depth slices reprojected for the
+ * translation (docs/sky_scale.md §5 "A moving camera") must keep at least 85 % of the quads cached
+ * in all but 2 frames, in at least 2 slices, drawing slices anew in fewer than half the frames that
+ * used them, within the flying bounds (mean 1/255, p99 6/255, 0.2 % through the hill). */
 TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
     cu_scene sc;
     cu_error err = {0};
@@ -907,22 +911,28 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
         q[i].under_rotation = (float)(6.28 * cu_rng_f64(&rng));
     }
     /* cameras: 0 low in the valley toward the rim, 1 higher across the field, 2 looking up; 3 flying
-     * (0.15 m per frame along x), 4 turning 0.5° per frame, 5 jumping 0.3 rad per frame */
-    const double eyes[6][3] = {{0, vy, 0}, {-2500, vy + 900, 1200}, {800, vy + 200, -600}, {0, vy + 30, 300},
-                               {0, vy + 60, -200}, {-500, vy + 100, 0}};
-    const double dirs[6][3] = {{1000, 15, 0}, {1000, -40, -150}, {1000, 350, 120}, {1000, 25, 20}, {1000, 30, 0},
-                               {1000, 20, 0}};
-    const int nframes[6] = {4, 4, 4, 24, 24, 6};
-    diff_stats worst[3];
+     * (0.15 m per frame along x), 4 turning 0.5° per frame, 5 jumping 0.3 rad per frame, 6 flying at a
+     * game's speed, 20 m/s at 60 Hz (1/3 m per frame, 25° off the view: the depth slices) */
+    const double eyes[7][3] = {{0, vy, 0}, {-2500, vy + 900, 1200}, {800, vy + 200, -600}, {0, vy + 30, 300},
+                               {0, vy + 60, -200}, {-500, vy + 100, 0}, {-300, vy + 40, 100}};
+    const double dirs[7][3] = {{1000, 15, 0}, {1000, -40, -150}, {1000, 350, 120}, {1000, 25, 20}, {1000, 30, 0},
+                               {1000, 20, 0}, {1000, 25, 0}};
+    const int nframes[7] = {4, 4, 4, 24, 24, 6, 24};
+    diff_stats worst[4];
     memset(worst, 0, sizeof worst);
-    long occluded[3] = {0, 0, 0}, leaks[3] = {0, 0, 0};
-    int used[6] = {0}, builds[6] = {0}, jumping_differ = 0;
-    for (int cam = 0; cam < 6; cam++) {
+    long occluded[4] = {0, 0, 0, 0}, leaks[4] = {0, 0, 0, 0};
+    int used[7] = {0}, builds[7] = {0}, build_frames[7] = {0}, jumping_differ = 0, most_slices = 0;
+    double cached_quads = 0;
+    for (int cam = 0; cam < 7; cam++) {
         for (int fr = 0; fr < nframes[cam]; fr++) {
             cu_view_desc v = {.fov = 60};
             double yaw = cam == 4 ? fr * 0.5 * 3.14159265358979 / 180 : cam == 5 ? fr * 0.3 : 0;
             for (int k = 0; k < 3; k++) v.eye[k] = eyes[cam][k];
             if (cam == 3) v.eye[0] += 0.15 * fr;
+            if (cam == 6) {
+                v.eye[0] += 20.0 / 60 * fr * cos(0.436);
+                v.eye[2] += 20.0 / 60 * fr * sin(0.436);
+            }
             v.look[0] = v.eye[0] + cos(yaw) * dirs[cam][0] - sin(yaw) * dirs[cam][2];
             v.look[1] = v.eye[1] + dirs[cam][1];
             v.look[2] = v.eye[2] + sin(yaw) * dirs[cam][0] + cos(yaw) * dirs[cam][2];
@@ -933,12 +943,17 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
             cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
             used[cam] += cs.cached > 0;
             builds[cam] += cs.cache_builds;
+            build_frames[cam] += cs.cache_builds > 0;
+            if (cam == 6) {
+                cached_quads += (double)cs.cached / nframes[cam];
+                if (cs.cache_slices > most_slices) most_slices = cs.cache_slices;
+            }
             if (cam < 3 && fr >= 1) CHECK_MSG(cs.cached > 0, "camera %d frame %d: the cache was not used", cam, fr);
             cu_renderer_set_shortcuts(false);
             CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, exact, &err) == 0);
             f.cloud_count = 0;
             CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, empty, &err) == 0);
-            if (cam == 0 || cam == 3 || cam == 4) { /* the quads without the terrain */
+            if (cam == 0 || cam == 3 || cam == 4 || cam == 6) { /* the quads without the terrain */
                 f.no_terrain = true;
                 CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, sky_e, &err) == 0);
                 f.cloud_count = NQ;
@@ -952,12 +967,12 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
             }
             for (size_t i = 0; i < npx; i++) mask[i] = px_differs(exact, empty, i, 0) || px_differs(cached, empty, i, 0);
             diff_stats d = frame_diff(cached, exact, mask, npx);
-            int mv = cam == 3 ? 1 : cam == 4 ? 2 : 0;
+            int mv = cam == 3 ? 1 : cam == 4 ? 2 : cam == 6 ? 3 : 0;
             if (d.mean > worst[mv].mean) worst[mv].mean = d.mean;
             if (d.p99 > worst[mv].p99) worst[mv].p99 = d.p99;
             if (d.max > worst[mv].max) worst[mv].max = d.max;
             worst[mv].px += d.px;
-            if (cam == 0 || cam == 3 || cam == 4)
+            if (cam == 0 || cam == 3 || cam == 4 || cam == 6)
                 for (size_t i = 0; i < npx; i++) {
                     if (!px_differs(sky_q, sky_e, i, 8) || px_differs(exact, empty, i, 0)) continue;
                     occluded[mv]++;
@@ -988,6 +1003,18 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
     CHECK_MSG(used[3] > builds[3] && builds[3] >= 1, "flying: %d frames used the cache, %d drew it", used[3], builds[3]);
     CHECK_MSG(used[4] > builds[4] && builds[4] >= 1, "turning: %d frames used the cache, %d drew it", used[4], builds[4]);
     CHECK_EQ_INT(jumping_differ, 0);
+    /* 20 m/s: the slices keep most quads cached (drawn anew in few frames), within the flying bounds */
+    printf("flying 20 m/s %ld: mean %.3f/255, p99 %d/255, max %d/255; %d of %d frames used the cache, %d drew slices "
+           "(%d slices), up to %d slices, %.1f of %d quads a frame from the cache; leaking %ld of %ld\n",
+           worst[3].px, worst[3].mean, worst[3].p99, worst[3].max, used[6], nframes[6], build_frames[6], builds[6],
+           most_slices, cached_quads, NQ, leaks[3], occluded[3]);
+    CHECK_MSG(worst[3].mean <= 1.0 && worst[3].p99 <= 6, "flying 20 m/s: mean %.3f, p99 %d", worst[3].mean, worst[3].p99);
+    CHECK_MSG(used[6] >= nframes[6] - 2 && build_frames[6] < used[6] / 2 && builds[6] >= 1,
+              "flying 20 m/s: %d frames used the cache, %d drew it", used[6], build_frames[6]);
+    CHECK_MSG(most_slices >= 2 && cached_quads >= 0.85 * NQ, "flying 20 m/s: %d slices, %.1f quads cached a frame",
+              most_slices, cached_quads);
+    CHECK_MSG(occluded[3] > 1000 && leaks[3] <= occluded[3] / 500, "flying 20 m/s: clouds through the hill %ld of %ld",
+              leaks[3], occluded[3]);
     free(cached); free(exact); free(empty); free(sky_q); free(sky_e); free(mask);
     for (int k = 0; k < NT; k++) cu_gfx_texture_destroy(tex[k]);
     cu_gfx_target_destroy(t);
