@@ -1,5 +1,5 @@
 /* bench_sky.c — `cumulus bench sky [--clouds N] [--json] [--frames F] [--size WxH] [--seed S]
- * [--small-bake] [--no-templates] [--encode-on-main] [--texture-format F] [--strict]`: a sky at game scale (docs/sky_scale.md).
+ * [--small-bake] [--no-templates] [--encode-on-main] [--texture-format F] [--cache-slices N] [--strict]`: a sky at game scale (docs/sky_scale.md).
  *
  * The default scene's clouds become the templates of one cloud field (docs/scene.md "Cloud
  * fields") of N clouds over the terrain (centres over 90 % of the terrain square, one shared
@@ -28,7 +28,14 @@
  * the direct one, /255 over all RGB values), turn_ms / turn_builds (turning 30°/s in place) and
  * turn_mean / turn_p99 / turn_max (its 12th frame against the direct one), empty_proc_ms /
  * shadows_proc_ms / sky_proc_ms / direct_proc_ms (the median CPU time of all the process's threads
- * per frame)). The 60 fps target is judged on the static camera (sky_ms). */
+ * per frame), and for the moving cameras (docs/sky_scale.md §5 "A moving camera"): fly_ratio /
+ * fly_turn_ratio (against the static and the moving cloudless frame), fly_build_frames /
+ * fly_turn_build_frames (frames that drew any slice anew; *_builds count the slices), fly_slices /
+ * fly_turn_slices (the most depth slices composited in a frame), fly_cached / fly_turn_cached (quads
+ * from the cache per frame), fly_mean / fly_p99 / fly_max and fly_turn_* (frames 4-27 against the
+ * direct ones, the worst frame each), fly_proc_ms / fly_turn_proc_ms / fly_turn_empty_proc_ms,
+ * moving_targets_met (>= 60 fps and <= 1.6x cloudless for both) and cache_slices (--cache-slices N:
+ * the most slices, 1-4; default 4)). The 60 fps target is judged on the static camera (sky_ms). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>

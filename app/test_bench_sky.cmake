@@ -36,6 +36,22 @@ endif()
 if(cached LESS 1 OR cache_p99 GREATER 2 OR cache_p99 LESS 0 OR turn_p99 GREATER 6 OR turn_p99 LESS 0)
   message(SEND_ERROR "bench sky --json: far-cloud cache: ${cached} quads cached, p99 ${cache_p99} static, ${turn_p99} turning\n${out}")
 endif()
+# the moving cameras (docs/sky_scale.md §5 "A moving camera"): the slices' keys, within the moving
+# bounds (99th percentile 6/255) and consistent (a frame that drew slices drew at least one)
+foreach(key fly_build_frames fly_slices fly_cached fly_p99 fly_turn_builds fly_turn_build_frames fly_turn_slices
+            fly_turn_p99 fly_ratio fly_turn_ratio cache_slices fly_builds)
+  string(JSON v ERROR_VARIABLE e GET "${out}" ${key})
+  if(e)
+    message(SEND_ERROR "bench sky --json: no key '${key}' (${e})\n${out}")
+  endif()
+  set(${key} "${v}")
+endforeach()
+if(fly_p99 LESS 0 OR fly_p99 GREATER 6 OR fly_turn_p99 LESS 0 OR fly_turn_p99 GREATER 6 OR fly_slices GREATER 4
+   OR fly_turn_slices GREATER 4 OR NOT cache_slices EQUAL 4 OR fly_builds LESS fly_build_frames
+   OR fly_turn_builds LESS fly_turn_build_frames)
+  message(SEND_ERROR "bench sky --json: moving: p99 ${fly_p99} / ${fly_turn_p99}, slices ${fly_slices} / ${fly_turn_slices} "
+                     "of ${cache_slices}, builds ${fly_builds} in ${fly_build_frames} frames\n${out}")
+endif()
 # the bake times are differences of two makes (with and without clouds): a small bake may be lost in
 # the noise of the cloudless make, and is then printed as 0, never as a negative time
 if(sky_ms LESS_EQUAL 0 OR empty_ms LESS_EQUAL 0 OR bake_s LESS 0 OR templates_bake_s LESS 0)
@@ -53,6 +69,10 @@ endif()
 execute_process(COMMAND ${CUMULUS} bench sky --clouds 0 RESULT_VARIABLE rc2 ERROR_VARIABLE err2 OUTPUT_QUIET)
 if(NOT rc2 EQUAL 2 OR NOT err2 MATCHES "--clouds")
   message(SEND_ERROR "bench sky --clouds 0: exit ${rc2}, expected 2 naming the flag\n${err2}")
+endif()
+execute_process(COMMAND ${CUMULUS} bench sky --cache-slices 5 RESULT_VARIABLE rc3 ERROR_VARIABLE err3 OUTPUT_QUIET)
+if(NOT rc3 EQUAL 2 OR NOT err3 MATCHES "--cache-slices")
+  message(SEND_ERROR "bench sky --cache-slices 5: exit ${rc3}, expected 2 naming the flag\n${err3}")
 endif()
 # mip trimming and the layers' main-thread time (docs/sky_scale.md §2, §1): resident bytes within
 # the full chains' bytes, the layers made counted

@@ -135,8 +135,9 @@ cu_renderer_cloud_stats cu_renderer_last_clouds(void);
  * and terrain pixel takes the general path (tests compare the two). Returns the previous setting. */
 bool cu_renderer_set_shortcuts(bool on);
 /* The far-cloud cache (docs/sky_scale.md §5, gl_renderer.c): the farthest quads are drawn once
- * into a screen-sized texture and composited by one pass while the camera keeps its orientation
- * and every cached quad stays within the bound below; near quads are drawn directly on top. Not a
+ * into screen-sized textures (depth slices of the back-to-front order, each reprojected for the
+ * camera's turn and translation as a plane at its depth) and composited by one pass each while
+ * every cached quad stays within the bound below; near quads are drawn directly on top. Not a
  * pixel-preserving shortcut: a cached frame differs from the direct one by the rounding of its
  * blending (measured in docs/sky_scale.md) and by up to parallax_px of movement. A frame whose
  * orientation differs from the previous frame's is drawn directly (so every first frame of a view
