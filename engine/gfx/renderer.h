@@ -124,7 +124,8 @@ typedef struct cu_renderer_cloud_stats {
     int quads, empty, three_fetch, magnified, scissored;
     double area_fraction;
     int cached;       /* quads taken from the far-cloud cache (cu_renderer_set_cloud_cache) */
-    int cache_builds; /* 1 when this frame drew the cache anew */
+    int cache_builds; /* slices of the cache this frame drew anew (0 when it drew none) */
+    int cache_slices; /* slices composited (depth slices of the cached quads, farthest first) */
 } cu_renderer_cloud_stats;
 cu_renderer_cloud_stats cu_renderer_last_clouds(void);
 /* The renderer's pixel-preserving shortcuts (on by default): the 3-fetch cloud program where the
@@ -134,8 +135,9 @@ cu_renderer_cloud_stats cu_renderer_last_clouds(void);
  * and terrain pixel takes the general path (tests compare the two). Returns the previous setting. */
 bool cu_renderer_set_shortcuts(bool on);
 /* The far-cloud cache (docs/sky_scale.md §5, gl_renderer.c): the farthest quads are drawn once
- * into a screen-sized texture and composited by one pass while the camera keeps its orientation
- * and every cached quad stays within the bound below; near quads are drawn directly on top. Not a
+ * into screen-sized textures (depth slices of the back-to-front order, each reprojected for the
+ * camera's turn and translation as a plane at its depth) and composited by one pass each while
+ * every cached quad stays within the bound below; near quads are drawn directly on top. Not a
  * pixel-preserving shortcut: a cached frame differs from the direct one by the rounding of its
  * blending (measured in docs/sky_scale.md) and by up to parallax_px of movement. A frame whose
  * orientation differs from the previous frame's is drawn directly (so every first frame of a view
@@ -146,6 +148,8 @@ typedef struct cu_cloud_cache_desc {
     double weight_tol; /* 0: 1/128 — the most a cached quad's layer weight or fade may have changed */
     int reuse_frames;  /* 0: 8 — a moving eye caches the quads that stay within parallax_px this many
                           frames at its speed of the last frame */
+    int slices;        /* 0: 4 — the most depth slices the cached quads are cut into (1: one cache
+                          reprojected for the eye's turn and translation as one plane) */
 } cu_cloud_cache_desc;
 /* NULL: the defaults. Drops the cache. */
 void cu_renderer_set_cloud_cache(const cu_cloud_cache_desc *desc);
