@@ -654,6 +654,17 @@ int cumulus_query_bakes_pending(cumulus_world world) {
     return a && a->m ? cu_clouds_incomplete(a->m) : 0;
 }
 
+bool cumulus_query_gpu(cumulus_world world, cumulus_gpu_info *info) {
+    api_world *a = world_get(world);
+    if (!a || !info) return false;
+    memset(info, 0, sizeof *info);
+    if (!a->m) return true;
+    cu_clouds_gpu_stats g = cu_clouds_query_gpu(a->m);
+    *info = (cumulus_gpu_info){.bytes = g.bytes, .full_bytes = g.full_bytes, .peak_bytes = g.max_bytes,
+                               .textures = g.resident};
+    return true;
+}
+
 bool cumulus_query_cloud(cumulus_world world, cumulus_cloud cloud, cumulus_cloud_info *info) {
     api_world *a = world_get(world);
     api_cloud *p = cloud_get(a, cloud);

@@ -225,8 +225,10 @@ void api_gl_end(api_world *a) {
 
 cu_clouds_gpu api_gl_gpu(api_world *a) {
     api_gl *g = a->gl;
+    /* trim: the encoded levels stay on the CPU so that a distant cloud's textures keep only the
+     * levels cumulus_render's frame samples (docs/sky_scale.md §2) */
     g->layers = (cu_clouds_gl_layers){.format = a->scene.runtime.texture_format,
-                                      .split = a->scene.sun.ambient_layout == CU_AMBIENT_SPLIT};
+                                      .split = a->scene.sun.ambient_layout == CU_AMBIENT_SPLIT, .trim = true};
     return cu_clouds_gpu_gl_layers(&g->layers);
 }
 
@@ -283,6 +285,9 @@ cumulus_result api_gl_render(api_world *a, const cumulus_render_desc *d) {
     cu_gfx_scene_set_sun(&g->gs, a->scene.sun.direction, a->scene.sun.irradiance);
     cu_gfx_scene_set_ambient(&g->gs, a->ambient_set ? a->ambient[0] : NULL, a->ambient_set ? a->ambient[1] : NULL);
     cu_frame_desc f = cu_gfx_scene_frame(&g->gs, &v);
+    /* mip trimming for the height of this very frame: cu_clouds_quads brings back any level it needs
+     * before a texture is resolved, and drops levels only after frames that did not need them */
+    cu_clouds_set_frame_height(a->m, d->height);
     f.cloud_count = cu_clouds_quads(a->m, &f.clouds);
     cu_clouds_shadow_map sm = cu_clouds_query_shadow(a->m);
     if (sm.texture) {

@@ -67,7 +67,8 @@ if(CUMULUS_GL)
   cu_add_test(test_api_gl SOURCES tests/unit/test_api_gl.c LIBS cumulus_lib PkgConfig::EPOXY LABELS gfx TIMEOUT 180)
   if(CUMULUS_TESTS)
     # its own GL context (engine/platform's header; the code is in libcumulus)
-    target_include_directories(test_api_gl PRIVATE $<TARGET_PROPERTY:cu_platform,INTERFACE_INCLUDE_DIRECTORIES>)
+    target_include_directories(test_api_gl PRIVATE $<TARGET_PROPERTY:cu_platform,INTERFACE_INCLUDE_DIRECTORIES>
+                               $<TARGET_PROPERTY:cu_gfx,INTERFACE_INCLUDE_DIRECTORIES>) # the far-cloud cache off
   endif()
 endif()
 if(CUMULUS_TESTS AND CUMULUS_GL)

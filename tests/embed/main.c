@@ -9,7 +9,9 @@
  *   - sky pixels (where the game drew nothing) match the reference within TOL per channel;
  *   - ground pixels still hold exactly the game's colour (cumulus did not draw over them);
  *   - the GL state the game had set (program, VAO, viewport, framebuffer, depth func, blend) is
- *     the same after cumulus_render.
+ *     the same after cumulus_render;
+ *   - a view of the same sky at an eighth of the size holds fewer GPU bytes (cumulus_query_gpu:
+ *     distant layers keep only the mip levels the frame samples), and the full size gets them back.
  * Usage: embed_game SCENE --eye X,Y,Z --look X,Y,Z --fov DEG --size WxH [--ref REF.png] [--out OUT.ppm]
  * Exit 0: all checks hold; 1: a check failed; 2: bad arguments; 3: setup failed.
  */
@@ -270,8 +272,32 @@ int main(int argc, char **argv) {
     glFinish();
     clock_gettime(CLOCK_MONOTONIC, &t1);
     double frame_ms = ((double)(t1.tv_sec - t0.tv_sec) * 1e3 + (double)(t1.tv_nsec - t0.tv_nsec) / 1e6) / 10;
+    /* GPU memory: a small view of the same sky (a minimap, a reflection) at an eighth of the size
+     * holds fewer bytes once its frames never needed the finer mip levels (60 frames: past the
+     * hysteresis), and the full-size frame brings them back in that very call */
+    cumulus_gpu_info g_full = {0}, g_small = {0}, g_back = {0};
+    cumulus_query_gpu(sky, &g_full);
+    int sw = W / 8 > 0 ? W / 8 : 1, sh = H / 8 > 0 ? H / 8 : 1;
+    cumulus_camera small_cam = cam;
+    small_cam.aspect = (double)sw / sh;
+    for (int i = 0; i < 60; i++) {
+        cumulus_update(sky, 1.0 / 60, &small_cam);
+        cumulus_render(sky, &(cumulus_render_desc){.framebuffer = fbo, .width = sw, .height = sh});
+    }
+    cumulus_query_gpu(sky, &g_small);
+    cumulus_update(sky, 1.0 / 60, &cam);
+    cumulus_render(sky, &(cumulus_render_desc){.framebuffer = fbo, .width = W, .height = H});
+    cumulus_query_gpu(sky, &g_back);
+    if (!(g_full.bytes > 0 && g_small.bytes < g_full.bytes && g_back.bytes == g_full.bytes &&
+          g_full.full_bytes == g_full.bytes)) {
+        fprintf(stderr, "embed_game: GPU bytes %llu (%dx%d), %llu (%dx%d), %llu (back), every level %llu\n",
+                (unsigned long long)g_full.bytes, W, H, (unsigned long long)g_small.bytes, sw, sh,
+                (unsigned long long)g_back.bytes, (unsigned long long)g_full.full_bytes);
+        fails++;
+    }
     printf("{\"frame_ms\": %.3f, \"renderer\": \"%s\", ", frame_ms, (const char *)glGetString(GL_RENDERER));
-    printf("\"cloud_pixels\": %ld, ", cloud_px);
+    printf("\"cloud_pixels\": %ld, \"gpu_bytes\": %llu, \"gpu_bytes_small\": %llu, ", cloud_px,
+           (unsigned long long)g_full.bytes, (unsigned long long)g_small.bytes);
     printf("\"width\": %d, \"height\": %d, \"sky_pixels\": %ld, \"ground_pixels\": %ld, \"sky_mismatch\": %ld, "
            "\"ground_mismatch\": %ld, \"max_diff\": %d, \"tolerance\": %d, \"clouds\": %d}\n",
            W, H, sky_px, ground_px, sky_bad, ground_bad, max_diff, TOL, cumulus_query_cloud_count(sky));

@@ -83,7 +83,13 @@ TEST(api, load_sync_bakes_and_events) {
     }
     CHECK_EQ_INT(loaded, 1);
     CHECK_EQ_INT(done, 2);
+    /* headless: no GPU textures (docs/embedding.md "GPU memory"); bad arguments are refused */
+    cumulus_gpu_info g = {.bytes = 7, .textures = 7};
+    CHECK(cumulus_query_gpu(w, &g));
+    CHECK(g.bytes == 0 && g.full_bytes == 0 && g.peak_bytes == 0 && g.textures == 0);
+    CHECK(!cumulus_query_gpu(w, NULL));
     cumulus_world_destroy(w);
+    CHECK(!cumulus_query_gpu(w, &g));
 }
 
 TEST(api, async_bake_progress_events) {

@@ -11,6 +11,7 @@
 #include <string.h>
 
 #include "cumulus/cumulus.h"
+#include "gfx/renderer.h"
 #include "platform/platform.h"
 #include "tests/test.h"
 
@@ -28,7 +29,7 @@ typedef struct fx {
     cumulus_world sky;
 } fx;
 
-static bool fx_begin(fx *f, int w, int h, bool sync) {
+static bool fx_begin_scene(fx *f, int w, int h, bool sync, const char *scene) {
     memset(f, 0, sizeof *f);
     cu_error err = {0};
     f->ctx = cu_context_make_headless(NULL, &err);
@@ -50,10 +51,12 @@ static bool fx_begin(fx *f, int w, int h, bool sync) {
     f->sky = cumulus_world_make(&(cumulus_world_desc){.gl = true, .threads = 2, .sync_bake = sync});
     CHECK(f->sky.id != 0);
     if (!f->sky.id) return false;
-    CHECK_MSG(cumulus_load_memory(f->sky, k_scene, strlen(k_scene), "gl-test") == CUMULUS_OK, "load: %s",
+    CHECK_MSG(cumulus_load_memory(f->sky, scene, strlen(scene), "gl-test") == CUMULUS_OK, "load: %s",
               cumulus_last_error(f->sky));
     return true;
 }
+
+static bool fx_begin(fx *f, int w, int h, bool sync) { return fx_begin_scene(f, w, h, sync, k_scene); }
 
 static void fx_end(fx *f) {
     cumulus_world_destroy(f->sky);
@@ -378,5 +381,93 @@ TEST(api_gl, ambient_recolours_clouds_without_a_bake) {
     free(split1);
     free(mixed_a);
     free(mixed_b);
+    fx_end(&f);
+}
+
+/* Mip trimming through the API (docs/sky_scale.md §2, docs/embedding.md "GPU memory"): cumulus_render
+ * tells the cloud module the height of the frame it draws, so a distant cloud drawn into a small
+ * frame holds fewer GPU bytes than in a large one (cumulus_query_gpu), while every frame stays
+ * byte for byte the frame drawn from all levels: the large frame trims nothing; the small frames
+ * keep every level for the hysteresis' 29 frames and drop them at the 30th, with the same pixels;
+ * the large frame brings them back in that very call, with the same pixels as before. */
+static const char *k_far_scene =
+    "{\"version\": 1, \"sun\": {\"direction\": [0.4, 0.8, 0.2]}, \"shadows\": \"off\","
+    " \"bake\": {\"views\": 4, \"resolution\": 128, \"voxels\": 20, \"orders\": 2, \"pattern_radius\": 2},"
+    " \"clouds\": [{\"name\": \"far\", \"position\": [0, 1500, 0], \"extinction\": 0.01,"
+    "   \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [600, 400, 500], \"density_center\": 1, \"density_surface\": 0.3}]}],"
+    " \"camera\": {\"eye\": [-10000, 900, 0], \"look\": [0, 1500, 0]}}";
+
+static void far_frame(fx *f, int w, int h, unsigned char *px) {
+    cumulus_camera cam = {.eye = {-10000, 900, 0}, .look = {0, 1500, 0}, .fov = 60, .aspect = (double)w / h};
+    CHECK(cumulus_update(f->sky, 1.0 / 60, &cam) == CUMULUS_OK);
+    glBindFramebuffer(GL_FRAMEBUFFER, f->fbo);
+    glViewport(0, 0, f->w, f->h);
+    glClearColor(0, 0, 0, 0);
+    glClearDepth(1.0);
+    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+    CHECK(cumulus_render(f->sky, &(cumulus_render_desc){.framebuffer = f->fbo, .width = w, .height = h}) == CUMULUS_OK);
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, f->fbo);
+    glPixelStorei(GL_PACK_ALIGNMENT, 1);
+    glReadPixels(0, 0, w, h, GL_RGBA, GL_UNSIGNED_BYTE, px);
+}
+
+static long px_diff(const unsigned char *a, const unsigned char *b, size_t n) {
+    long d = 0;
+    for (size_t i = 0; i < n; i++) d += a[i] != b[i];
+    return d;
+}
+
+TEST(api_gl, small_frame_trims_a_distant_cloud) {
+    enum { LW = 640, LH = 360, SW = 80, SH = 45 };
+    fx f;
+    if (!fx_begin_scene(&f, LW, LH, true, k_far_scene)) return;
+    /* every frame draws its quads directly: the far-cloud cache (docs/sky_scale.md §5) would
+     * composite a static camera's later frames from its first one and sample no layer */
+    cu_renderer_set_cloud_cache(&(cu_cloud_cache_desc){.off = true});
+    unsigned char *large0 = malloc((size_t)LW * LH * 4), *large1 = malloc((size_t)LW * LH * 4);
+    unsigned char *small0 = malloc((size_t)SW * SH * 4), *small = malloc((size_t)SW * SH * 4);
+    cumulus_gpu_info g0, g;
+    far_frame(&f, LW, LH, large0);
+    CHECK(cumulus_query_gpu(f.sky, &g0));
+    fprintf(stderr, "far cloud at %dx%d: %llu of %llu bytes, %d textures\n", LW, LH, (unsigned long long)g0.bytes,
+            (unsigned long long)g0.full_bytes, g0.textures);
+    CHECK_MSG(g0.textures == 5, "textures: %d (4 ring views + under view)", g0.textures);
+    CHECK_MSG(g0.bytes > 0 && g0.bytes == g0.full_bytes, "the large frame holds %llu of %llu bytes",
+              (unsigned long long)g0.bytes, (unsigned long long)g0.full_bytes);
+    long cloud = 0;
+    for (long i = 0; i < (long)LW * LH; i++) cloud += large0[4 * i + 3] > 0;
+    CHECK_MSG(cloud > 50, "cloud pixels in the large frame: %ld", cloud);
+    /* small frames: levels are dropped at the end of the first window of 30 frames in which no
+     * frame needed them (the window that began with the large frame holds it: 29 + 30 frames) */
+    int trimmed_at = -1;
+    long differ = 0;
+    for (int i = 0; i < 70; i++) {
+        far_frame(&f, SW, SH, i == 0 ? small0 : small);
+        CHECK(cumulus_query_gpu(f.sky, &g));
+        if (g.bytes < g0.bytes && trimmed_at < 0) trimmed_at = i;
+        if (i > 0) differ += px_diff(small0, small, (size_t)SW * SH * 4) != 0;
+    }
+    fprintf(stderr, "far cloud at %dx%d: %llu of %llu bytes (trimmed at small frame %d)\n", SW, SH,
+            (unsigned long long)g.bytes, (unsigned long long)g.full_bytes, trimmed_at);
+    CHECK_MSG(trimmed_at >= 29 && trimmed_at <= 59, "levels dropped at small frame %d", trimmed_at);
+    long small_cloud = 0;
+    for (long i = 0; i < (long)SW * SH; i++) small_cloud += small0[4 * i + 3] > 0;
+    CHECK_MSG(small_cloud >= 4, "cloud pixels in the small frame: %ld", small_cloud);
+    CHECK_MSG(differ == 0, "%ld small frames differ from the first (drawn from every level)", differ);
+    CHECK_MSG(g.bytes < g0.bytes / 4, "the small frame holds %llu bytes, the large one %llu", (unsigned long long)g.bytes,
+              (unsigned long long)g0.bytes);
+    CHECK(g.full_bytes == g0.full_bytes && g.peak_bytes >= g0.bytes && g.textures == g0.textures);
+    /* the large frame again: every level back in that very call, the same pixels */
+    far_frame(&f, LW, LH, large1);
+    CHECK(cumulus_query_gpu(f.sky, &g));
+    CHECK_MSG(g.bytes == g0.bytes, "back at %dx%d: %llu bytes, before %llu", LW, LH, (unsigned long long)g.bytes,
+              (unsigned long long)g0.bytes);
+    CHECK_MSG(px_diff(large0, large1, (size_t)LW * LH * 4) == 0, "the large frame differs after the trim");
+    CHECK_EQ_INT(glGetError(), GL_NO_ERROR);
+    cu_renderer_set_cloud_cache(NULL);
+    free(large0);
+    free(large1);
+    free(small0);
+    free(small);
     fx_end(&f);
 }

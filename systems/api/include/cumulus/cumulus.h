@@ -323,6 +323,19 @@ typedef struct cumulus_render_desc {
  * Returns CUMULUS_ERROR_INPUT for a world without .gl or a bad desc, CUMULUS_ERROR_IO on GL errors. */
 cumulus_result cumulus_render(cumulus_world world, const cumulus_render_desc *desc);
 
+/* GPU memory of the cloud textures (worlds made with .gl = true; zeros when headless). Each
+ * cumulus_render trims every cloud's layers to the mip levels that frame's height (desc.height)
+ * and the camera of the last update (with .fov and .aspect) let it sample: a distant cloud or a
+ * small frame holds fewer bytes, and levels a nearer cloud or a taller frame needs come back in
+ * that very cumulus_render (docs/sky_scale.md §2, docs/embedding.md "GPU memory"). */
+typedef struct cumulus_gpu_info {
+    uint64_t bytes;              /* cloud textures resident now */
+    uint64_t full_bytes;         /* what the same textures would hold with every mip level */
+    uint64_t peak_bytes;         /* the most resident after any cumulus_render */
+    int textures;                /* cloud textures resident now */
+} cumulus_gpu_info;
+bool cumulus_query_gpu(cumulus_world world, cumulus_gpu_info *info);
+
 #ifdef __cplusplus
 }
 #endif
