@@ -1,5 +1,5 @@
 /* bench_sky.c — `cumulus bench sky [--clouds N] [--json] [--frames F] [--size WxH] [--seed S]
- * [--small-bake] [--no-templates] [--encode-on-main] [--texture-format F] [--strict]`: a sky at game scale (docs/sky_scale.md).
+ * [--small-bake] [--no-templates] [--encode-on-main] [--texture-format F] [--cache DIR] [--strict]`: a sky at game scale (docs/sky_scale.md).
  *
  * The default scene's clouds become the templates of one cloud field (docs/scene.md "Cloud
  * fields") of N clouds over the terrain (centres over 90 % of the terrain square, one shared
@@ -28,7 +28,11 @@
  * the direct one, /255 over all RGB values), turn_ms / turn_builds (turning 30°/s in place) and
  * turn_mean / turn_p99 / turn_max (its 12th frame against the direct one), empty_proc_ms /
  * shadows_proc_ms / sky_proc_ms / direct_proc_ms (the median CPU time of all the process's threads
- * per frame)). The 60 fps target is judged on the static camera (sky_ms). */
+ * per frame), views_loaded / load_main_ms / load_wall_ms (with --cache DIR the field's views come
+ * from that runtime cache folder, baked into it first when it does not hold them: the views stored
+ * from it, the main thread's CPU and wall ms inside the load; --encode-on-main also decodes and
+ * encodes them on the main thread, as before docs/sky_scale.md §3's change)). The 60 fps target is
+ * judged on the static camera (sky_ms). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -194,6 +198,7 @@ static cu_status make_timed(cu_gfx_scene *gs, const cu_scene *s, const cu_cloud_
 CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: frame with and without clouds, GPU bytes, bake") {
     int n = 200, w = 1280, h = 720, frames = 30, seed = 1, r;
     bool json = false, small = false, templates = true, on_main = false;
+    const char *cache = NULL; /* --cache DIR: the field's views from / into a runtime cache folder */
     int format = -1; /* --texture-format: the scene's runtime.texture_format for every scene of the run */
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--strict")) continue;
@@ -211,6 +216,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
             }
             continue;
         }
+        if ((r = cu_flag_str(argc, argv, &i, "--cache", &cache))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--clouds", 1, CU_FIELD_MAX_CLOUDS, &n))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--frames", 1, 100000, &frames))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--seed", 0, 2147483647, &seed))) { if (r < 0) return 2; continue; }
@@ -284,7 +290,11 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         if ((st = make_timed(&g_tpl, &tpl, &src, &t_tpl, &err))) goto fail;
         cu_gfx_scene_destroy(&g_tpl);
     }
+    /* --cache: the field loads its views from the folder when it holds them (a warm start: the
+     * load's main-thread time is load_main_ms), else bakes into it first (docs/sky_scale.md §3) */
+    desc.cache_dir = cache;
     if ((st = make_timed(&g_sky, &sky, &src, &t_sky, &err))) goto fail;
+    desc.cache_dir = NULL;
 
     const cu_plan *plan = cu_clouds_source_plan(g_sky.clouds_user);
     int sets = 0, shared = 0;
@@ -343,14 +353,16 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "\"fly_ms\": %.3f, \"fly_builds\": %d, \"fly_turn_ms\": %.3f, \"fly_turn_direct_ms\": %.3f, "
                "\"fly_turn_empty_ms\": %.3f, \"cache_mean\": %.4f, \"cache_p99\": %d, \"cache_max\": %d, "
                "\"empty_proc_ms\": %.3f, \"shadows_proc_ms\": %.3f, \"sky_proc_ms\": %.3f, \"direct_proc_ms\": %.3f, "
-               "\"turn_ms\": %.3f, \"turn_builds\": %d, \"turn_mean\": %.4f, \"turn_p99\": %d, \"turn_max\": %d}\n",
+               "\"turn_ms\": %.3f, \"turn_builds\": %d, \"turn_mean\": %.4f, \"turn_p99\": %d, \"turn_max\": %d, "
+               "\"views_loaded\": %llu, \"load_main_ms\": %.3f, \"load_wall_ms\": %.3f}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
                met ? "true" : "false", cu_gfx_query_renderer(), (unsigned long long)gpu.bytes,
                (unsigned long long)gpu.full_bytes, (unsigned long long)mst.textures_made, 1000.0 * mst.layer_make_s,
                td.median_ms, ts.cached, tf.median_ms, tf.builds, tft.median_ms, tdf.median_ms, tem.median_ms, err_mean,
                err_p99, err_max, te.proc_ms, tsh.proc_ms, ts.proc_ms, td.proc_ms, tt.median_ms, tt.builds, turn_mean,
-               turn_p99, turn_max);
+               turn_p99, turn_max, (unsigned long long)mst.views_loaded, 1000.0 * mst.load_main_cpu_s,
+               1000.0 * mst.load_wall_s);
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -393,6 +405,10 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         printf("  main thread      %llu layers made in %.1f ms during the field's bake (%.2f ms per set)\n",
                (unsigned long long)mst.textures_made, 1000.0 * mst.layer_make_s,
                sets > 0 ? 1000.0 * mst.layer_make_s / sets : 0.0);
+        if (cache)
+            printf("  bake folder      %s: %llu views loaded, main thread %.1f ms of CPU in the load (%.1f ms wall)%s\n",
+                   cache, (unsigned long long)mst.views_loaded, 1000.0 * mst.load_main_cpu_s, 1000.0 * mst.load_wall_s,
+                   on_main ? " [--encode-on-main: decoded and encoded on the main thread]" : "");
         printf("  bake             field %.2f s (%d sets, %d clouds drawing another's set)", bake_s, sets, shared);
         if (templates)
             printf("; the %d templates alone %.2f s (%.2fx, target <= 2x: %s)", fl->cloud_count, tpl_s,

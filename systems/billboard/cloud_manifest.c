@@ -52,20 +52,6 @@ static uint64_t file_sig(const char *path) {
     return h ? h : 1;
 }
 
-static bool load_slot(cu_clouds *m, cu_view_set *vs, int k, const char *dir, const char *file, cu_error *err) {
-    if (!file) return false;
-    char path[2048];
-    snprintf(path, sizeof path, "%s/%s", dir, file);
-    cu_image img = {0};
-    if (cu_image_read_png(&img, path, err)) return false;
-    cu_clouds_slot_store(m, vs, k, &img);
-    vs->slots[k].file_sig = file_sig(path);
-    CU_EVENT(CU_EV_TEXTURE_SWAPPED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("slot", k), CU_EVF_STR("level", "full"),
-             CU_EVF_STR("file", path), CU_EVF_INT("generation", vs->gen),
-             CU_EVF_STR("state", vs->state == CU_VIEWS_FULL ? "full" : "preview"));
-    return true;
-}
-
 /* Every file a manifest names is relative to its folder and, under a contained policy
  * (cu_clouds_desc.paths; `cumulus` unless --allow-any-path), stays inside it: a manifest from
  * elsewhere must not make the program read ../../etc/passwd. Checked for the whole manifest
@@ -161,8 +147,178 @@ static cu_view_set *next_match(cu_clouds *m, const cu_doc_node *c, int *i, unsig
     return NULL;
 }
 
+/* ---- loading a folder off the main thread (docs/sky_scale.md §3) ----------------------------------
+ * One job per file: the PNG's decode and, for a ring or under layer, gpu.layer_prepare (the compact
+ * encoding, or the encoded layer from the runtime's layer cache) run on an engine/jobs worker; the
+ * calling thread only stores each result (the texture made of the prepared blocks). Results are
+ * stored in the manifest's order, each as soon as it and every one before it have arrived, with at
+ * most LOAD_WINDOW files in flight (so a large folder never holds more than that many decoded
+ * images): textures, the GPU cache's order and every event are those of a load on one thread, and
+ * the blocks are the same bytes whichever thread encoded them. */
+#define LOAD_WINDOW 16
+
+typedef struct load_item {
+    int group;           /* index into the groups: one matched (manifest cloud, set) */
+    int slot;            /* -1: a view with a bad index or no file (fails); -2: nothing to load */
+    char path[2048];
+    cu_clouds_gpu gpu;   /* what the worker calls (layer_prepare of ring and under layers) */
+    bool layer;
+    cu_image img;        /* worker outputs */
+    void *prep;
+    int state;           /* 0 in flight, 1 decoded, 2 failed (set on the main thread at delivery) */
+    char msg[sizeof(cu_error){0}.msg];
+} load_item;
+
+typedef struct load_group {
+    int set;
+    int items, stored;
+    bool ok;
+} load_group;
+
+static cu_status load_run(cu_job_ctx *ctx, void *data) {
+    load_item *it = data;
+    cu_status st = cu_image_read_png(&it->img, it->path, &ctx->err);
+    if (!st && it->layer && it->gpu.layer_prepare) it->prep = it->gpu.layer_prepare(it->gpu.user, &it->img);
+    return st;
+}
+
+static void load_done(cu_job job, cu_job_state state, void *data, const cu_error *err) {
+    (void)job;
+    load_item *it = data;
+    it->state = state == CU_JOB_DONE ? 1 : 2;
+    if (it->state == 2) snprintf(it->msg, sizeof it->msg, "%s", err && err->msg[0] ? err->msg : "cannot be read");
+}
+
+static void load_drop(cu_job job, void *data) {
+    (void)job;
+    load_item *it = data;
+    it->state = 2;
+    snprintf(it->msg, sizeof it->msg, "load cancelled");
+}
+
+static void item_free(cu_clouds *m, load_item *it) {
+    cu_image_free(&it->img);
+    if (it->prep && m->d.gpu.layer_prepared_free) m->d.gpu.layer_prepared_free(m->d.gpu.user, it->prep);
+    it->prep = NULL;
+}
+
+/* Start item i: on a worker when the job system runs and the module does not load on the main
+ * thread, else here and now (the former path: decode, then the layer made when stored). */
+static void item_start(cu_clouds *m, load_item *it) {
+    if (it->slot == -2) {
+        it->state = 1;
+        return;
+    }
+    if (it->slot < 0) {
+        it->state = 2;
+        snprintf(it->msg, sizeof it->msg, "a view index out of range");
+        return;
+    }
+    bool workers = !m->d.load_on_main && cu_jobs_valid();
+    if (workers && cu_jobs_submit(&(cu_job_desc){.run = load_run, .done = load_done, .drop = load_drop, .data = it,
+                                                 .priority = 4000, .name = "cloud_load"}).id)
+        return;
+    cu_error e = {0};
+    it->state = cu_image_read_png(&it->img, it->path, &e) ? 2 : 1;
+    if (it->state == 2) snprintf(it->msg, sizeof it->msg, "%s", e.msg);
+}
+
+/* Store a delivered item into its slot (main thread). */
+static void item_store(cu_clouds *m, load_item *it, load_group *g) {
+    cu_view_set *vs = &m->sets[g->set];
+    if (it->slot == -2) return;
+    if (it->state != 1 || vs->slots[it->slot].busy) { /* a bake in flight fills a busy slot */
+        if (it->state != 1) g->ok = false;
+        item_free(m, it);
+        return;
+    }
+    cu_clouds_slot_store_prepared(m, vs, it->slot, &it->img, it->prep);
+    it->prep = NULL;
+    vs->slots[it->slot].file_sig = file_sig(it->path);
+    m->stats.views_loaded++;
+    CU_EVENT(CU_EV_TEXTURE_SWAPPED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("slot", it->slot), CU_EVF_STR("level", "full"),
+             CU_EVF_STR("file", it->path), CU_EVF_INT("generation", vs->gen),
+             CU_EVF_STR("state", vs->state == CU_VIEWS_FULL ? "full" : "preview"));
+}
+
+/* Every view of a matched cloud stored (or failed): counted, or its missing views left to bake. */
+static void group_end(cu_clouds *m, const load_group *g, const load_item *bad, const char *path, const char *dir,
+                      int *loaded, cu_error *err) {
+    cu_view_set *vs = &m->sets[g->set];
+    if (!g->ok) {
+        if (err && bad) cu_error_set(err, CU_EXIT_IO, "%s", bad->msg);
+        CU_WARN("CLOUDS", "%s: cloud '%s': incomplete bake (%s); missing views are baked", path, vs->desc.name,
+                bad ? bad->msg : "?");
+        for (int k = 0; k < vs->n + 2; k++)
+            if (vs->slots[k].state == SLOT_FAILED) vs->slots[k].state = SLOT_EMPTY;
+        cu_clouds_set_refresh(vs);
+        return;
+    }
+    if (loaded) (*loaded)++;
+    CU_EVENT(CU_EV_CACHE_HIT, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_HASH("hash", vs->hash), CU_EVF_STR("dir", dir));
+}
+
+/* The files of every matched cloud, in the manifest's order (ring views, under view, map). */
+static bool collect(cu_clouds *m, const char *dir, const cu_doc_node *clouds, load_item **items, int *n,
+                    load_group **groups, int *ng) {
+    int cap = 0, gcap = 0;
+    bool *taken = calloc((size_t)m->set_count + 1, 1); /* a set two manifest clouds match loads once */
+    if (!taken) return false;
+    for (const cu_doc_node *c = clouds->child; c; c = c->next) {
+        unsigned pr;
+        cu_view_set *vs;
+        for (int i = 0; (vs = next_match(m, c, &i, &pr));) {
+            if (vs->state == CU_VIEWS_FULL || vs->inflight > 0 || taken[vs - m->sets]) continue;
+            taken[vs - m->sets] = true;
+            const cu_doc_node *views = member(c, "views", CU_DOC_ARRAY);
+            const cu_doc_node *u = cu_doc_find(c, "under"), *t = cu_doc_find(c, "transmittance");
+            /* a product the selection leaves out is null there and not wanted here */
+            int want = count_of(views) + ((pr & CU_BAKE_UNDER) && u ? 1 : 0) + ((pr & CU_BAKE_TRANS) && t ? 1 : 0);
+            bool none = want == 0; /* nothing to load (the plan keeps no product): one empty item */
+            if (none) want = 1;
+            if (*n + want > cap || *ng + 1 > gcap) {
+                int nc = cap ? 2 * cap : 64, ngc = gcap ? 2 * gcap : 16;
+                while (nc < *n + want) nc *= 2;
+                load_item *ni = realloc(*items, (size_t)nc * sizeof *ni);
+                if (ni) *items = ni;
+                load_group *gi = ni ? realloc(*groups, (size_t)ngc * sizeof *gi) : NULL;
+                if (gi) *groups = gi;
+                if (!ni || !gi) {
+                    free(taken);
+                    return false;
+                }
+                cap = nc;
+                gcap = ngc;
+            }
+            load_group *g = &(*groups)[(*ng)++];
+            *g = (load_group){.set = (int)(vs - m->sets), .ok = true};
+            for (int q = 0; q < want; q++) {
+                int nv = count_of(views);
+                const cu_doc_node *v = q < nv ? cu_doc_element(views, q) : NULL;
+                int k = q < nv ? index_of(v) : (q == nv && (pr & CU_BAKE_UNDER) && u) ? vs->n : vs->n + 1;
+                const char *file = q < nv ? str_of(v, "file") : str_of(k == vs->n ? u : t, "file");
+                load_item *it = &(*items)[(*n)++];
+                memset(it, 0, sizeof *it);
+                it->group = *ng - 1;
+                g->items++;
+                if (none) {
+                    it->slot = -2;
+                    continue;
+                }
+                it->slot = (q < nv && (k < 0 || k >= vs->n)) || !file ? -1 : k;
+                if (file) snprintf(it->path, sizeof it->path, "%s/%s", dir, file);
+                it->layer = k <= vs->n;
+                it->gpu = m->d.gpu;
+            }
+        }
+    }
+    free(taken);
+    return true;
+}
+
 cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu_error *err) {
     if (loaded) *loaded = 0;
+    double t0 = cu_wall_seconds(), c0 = cu_thread_cpu_seconds();
     char path[2048];
     cu_doc doc;
     const cu_doc_node *clouds;
@@ -171,39 +327,41 @@ cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu
         cu_doc_free(&doc);
         return rst;
     }
-    for (const cu_doc_node *c = clouds->child; c; c = c->next) {
-        unsigned pr;
-        cu_view_set *vs;
-        for (int i = 0; (vs = next_match(m, c, &i, &pr));) {
-            if (vs->state == CU_VIEWS_FULL || vs->inflight > 0) continue;
-            bool ok = true;
-            for (const cu_doc_node *v = member(c, "views", CU_DOC_ARRAY)->child; v; v = v->next) {
-                int k = index_of(v);
-                if (k < 0 || k >= vs->n || !load_slot(m, vs, k, dir, str_of(v, "file"), err)) ok = false;
-            }
-            const cu_doc_node *u = cu_doc_find(c, "under");
-            const cu_doc_node *t = cu_doc_find(c, "transmittance");
-            /* a product the selection leaves out is null there and not wanted here */
-            if ((pr & CU_BAKE_UNDER) && u && !load_slot(m, vs, vs->n, dir, str_of(u, "file"), err)) ok = false;
-            if ((pr & CU_BAKE_TRANS) && t && !load_slot(m, vs, vs->n + 1, dir, str_of(t, "file"), err)) ok = false;
-            if (!ok) {
-                CU_WARN("CLOUDS", "%s: cloud '%s': incomplete bake (%s); missing views are baked", path, vs->desc.name,
-                        err && err->msg[0] ? err->msg : "?");
-                for (int k = 0; k < vs->n + 2; k++)
-                    if (vs->slots[k].state == SLOT_FAILED) vs->slots[k].state = SLOT_EMPTY;
-                cu_clouds_set_refresh(vs);
-                continue;
-            }
-            if (loaded) (*loaded)++;
-            CU_EVENT(CU_EV_CACHE_HIT, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_HASH("hash", vs->hash),
-                     CU_EVF_STR("dir", dir));
-        }
+    load_item *items = NULL;
+    load_group *groups = NULL;
+    int n = 0, ng = 0;
+    if (!collect(m, dir, clouds, &items, &n, &groups, &ng)) {
+        cu_doc_free(&doc);
+        free(items);
+        free(groups);
+        cu_error_set(err, CU_EXIT_IO, "%s: out of memory", path);
+        return CU_EXIT_IO;
     }
     cu_doc_free(&doc);
+    const load_item **bad = ng ? calloc((size_t)ng, sizeof *bad) : NULL;
+    int started = 0;
+    for (int cur = 0; cur < n;) {
+        while (started < n && started - cur < LOAD_WINDOW) item_start(m, &items[started++]);
+        load_item *it = &items[cur];
+        if (it->state == 0) { /* in flight: deliver what arrived, wait a little for the rest */
+            cu_jobs_flush(0.0005);
+            continue;
+        }
+        load_group *g = &groups[it->group];
+        item_store(m, it, g);
+        if (!g->ok && bad && !bad[it->group]) bad[it->group] = it;
+        if (++g->stored == g->items) group_end(m, g, bad ? bad[it->group] : NULL, path, dir, loaded, err);
+        cur++;
+    }
+    free(bad);
+    free(items);
+    free(groups);
     for (int i = 0; i < m->set_count; i++) /* what the bake folder could not give */
         if (m->sets[i].state != CU_VIEWS_FULL)
             CU_EVENT(CU_EV_CACHE_MISS, CU_EVF_STR("cloud", m->sets[i].desc.name), CU_EVF_HASH("hash", m->sets[i].hash),
                      CU_EVF_STR("dir", dir));
+    m->stats.load_wall_s += cu_wall_seconds() - t0;
+    m->stats.load_main_cpu_s += cu_thread_cpu_seconds() - c0;
     return 0;
 }
 

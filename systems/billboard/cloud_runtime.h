@@ -205,6 +205,11 @@ typedef struct cu_clouds_desc {
      * prediction after a jump (more than CU_CLOUDS_SUN_JUMP degrees in one step), above
      * CU_CLOUDS_SUN_FAST °/s, or when the sun was not set for 0.5 s. */
     double relight_lead;
+    /* cu_clouds_load_manifest decodes the bake folder's PNGs and prepares their layers
+     * (gpu.layer_prepare: the compact encoding) on the engine/jobs workers, the main thread only
+     * stores them (docs/sky_scale.md §3). load_on_main: all of it on the calling thread, as before
+     * (benchmarks). */
+    bool load_on_main;
 } cu_clouds_desc;
 
 typedef struct cu_clouds cu_clouds;
@@ -337,6 +342,10 @@ typedef struct cu_clouds_stats {
     uint64_t superseded;     /* queued relight view jobs cancelled: a newer light field came */
     uint64_t shadow_builds;  /* ground shadow maps swapped in */
     uint64_t shadow_frames_max; /* most progress calls one of them took (start to swap) */
+    /* cu_clouds_load_manifest (docs/sky_scale.md §3): views stored from bake folders, the calling
+     * thread's CPU seconds and the wall seconds inside it */
+    uint64_t views_loaded;
+    double load_main_cpu_s, load_wall_s;
 } cu_clouds_stats;
 /* The relights' aim now (docs/time_of_day.md §4): *lead_s = how far ahead of the true sun in
  * seconds (0: the true sun), *rate_deg = the sun's estimated angular velocity (°/s), dir = the

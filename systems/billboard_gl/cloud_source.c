@@ -164,6 +164,7 @@ static cu_status module_build(source_state *s, cu_error *err) {
     s->layers.format = s->scene.runtime.texture_format;
     s->layers.trim = !cd.keep_all_mips;
     s->layers.encode_on_main = s->encode_on_main;
+    cd.load_on_main = s->encode_on_main; /* the former path: a bake folder decoded and encoded here */
     s->layers.split = s->scene.sun.ambient_layout == CU_AMBIENT_SPLIT;
     cd.gpu = cu_clouds_gpu_gl_layers(&s->layers);
     cd.plan = s->has_plan ? &s->plan : NULL;

@@ -62,7 +62,7 @@ typedef struct cu_clouds_source_desc {
      * keep_all_mips: no trimming (cu_clouds_desc.keep_all_mips) */
     int frame_height;
     bool keep_all_mips;
-    bool encode_on_main;    /* cu_clouds_gl_layers.encode_on_main (benchmarks) */
+    bool encode_on_main;    /* cu_clouds_gl_layers.encode_on_main and cu_clouds_desc.load_on_main (benchmarks) */
 } cu_clouds_source_desc;
 
 /* The make of the source (d NULL: every setting 0). The state is released by the source's destroy. */
