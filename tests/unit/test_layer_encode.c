@@ -5,7 +5,11 @@
  * - every ring and under layer of a bake is encoded on a worker (never on the main thread), and
  *   the main thread only makes the texture of what the worker encoded;
  * - the encoded blocks are the same bytes with 1 and 2 worker threads, and the same as encoding
- *   the delivered image on the main thread (core/texenc.h cu_texenc_encode).
+ *   the delivered image on the main thread (core/texenc.h cu_texenc_encode);
+ * - a bake folder (manifest.json + PNGs of cu_bake_scene) loaded with cu_clouds_load_manifest is
+ *   decoded and encoded on the workers too (docs/sky_scale.md §3): the same blocks with 1 and 2
+ *   threads and as the former load on the main thread (cu_clouds_desc.load_on_main), each slot's
+ *   image within the 8-bit files' rounding of the freshly baked view of that slot.
  */
 #include <pthread.h>
 #include <stdint.h>
@@ -14,6 +18,8 @@
 #include <string.h>
 
 #include "billboard/cloud_runtime.h"
+#include "cloud_bake/bake.h"
+#include "core/image.h"
 #include "core/texenc.h"
 #include "jobs/jobs.h"
 #include "tests/test.h"
@@ -95,9 +101,15 @@ static uint32_t f_make(void *user, const cu_image *img) {
 
 static void f_destroy(void *user, uint32_t id) { (void)user; (void)id; }
 
+static bool img_dup(cu_image *dst, const cu_image *src) {
+    if (cu_image_alloc(dst, src->width, src->height)) return false;
+    memcpy(dst->rgba, src->rgba, (size_t)src->width * (size_t)src->height * 4 * sizeof(float));
+    return true;
+}
+
 /* Bake the scene's cloud with `threads` workers; the hashes of its 9 layers (ring + under) as the
  * textures hold them, and of the delivered images encoded here. */
-static bool bake(int threads, uint64_t got[9], uint64_t ref[9], fake *f) {
+static bool bake_imgs(int threads, uint64_t got[9], uint64_t ref[9], fake *f, cu_image imgs[9]) {
     memset(f, 0, sizeof *f);
     f->main = pthread_self();
     if (cu_jobs_setup(&(cu_jobs_desc){.threads = threads})) {
@@ -121,6 +133,7 @@ static bool bake(int threads, uint64_t got[9], uint64_t ref[9], fake *f) {
         CHECK(id > 0 && id <= MAX_TEX && img);
         if (!(id > 0 && id <= MAX_TEX && img)) { ok = false; break; }
         got[k] = f->hash[id];
+        if (imgs) CHECK(img_dup(&imgs[k], img));
         cu_texenc te;
         CHECK(cu_texenc_encode(img, CU_TEXENC_LA_RGTC, &te, &err) == 0);
         ref[k] = enc_hash(&te);
@@ -132,6 +145,8 @@ static bool bake(int threads, uint64_t got[9], uint64_t ref[9], fake *f) {
     cu_jobs_shutdown();
     return ok;
 }
+
+static bool bake(int threads, uint64_t got[9], uint64_t ref[9], fake *f) { return bake_imgs(threads, got, ref, f, NULL); }
 
 TEST(layer_encode, on_the_workers_same_bytes_1_and_2_threads) {
     uint64_t g1[9], r1[9], g2[9], r2[9];
@@ -151,4 +166,121 @@ TEST(layer_encode, on_the_workers_same_bytes_1_and_2_threads) {
     }
     printf("layer_encode: 9 layers encoded on the workers, the same blocks with 1 and 2 threads "
            "(%d and %d textures made from worker encodings)\n", f1.made_prepared, f2.made_prepared);
+}
+
+/* Load the folder into a module with `threads` workers (on_main: the former path); the hashes of
+ * the 9 layers as the textures hold them; imgs (optional) get copies of the loaded images. */
+static bool load(int threads, bool on_main, const char *dir, uint64_t got[9], fake *f, cu_image imgs[9],
+                 cu_clouds_stats *st) {
+    memset(f, 0, sizeof *f);
+    f->main = pthread_self();
+    if (cu_jobs_setup(&(cu_jobs_desc){.threads = threads})) {
+        CHECK(0);
+        return false;
+    }
+    cu_scene sc;
+    cu_error err = {0};
+    bool ok = cu_scene_load_memory(&sc, k_scene, strlen(k_scene), "test", &err) == 0;
+    CHECK_MSG(ok, "scene: %s", err.msg);
+    cu_world *w = ok ? cu_world_make(NULL) : NULL;
+    cu_clouds_gpu gpu = {.layer_make = f_make, .destroy = f_destroy, .user = f, .layer_prepare = f_prepare,
+                         .layer_make_prepared = f_make_prepared, .layer_prepared_free = f_prepared_free};
+    cu_clouds *m = w ? cu_clouds_import(w, &(cu_clouds_desc){.scene = &sc, .gpu = gpu, .keep_images = true,
+                                                             .no_bake = true, .load_on_main = on_main})
+                     : NULL;
+    cu_entity e = m ? cu_clouds_spawn_one(m, 0, NULL) : (cu_entity){0};
+    int loaded = 0;
+    ok = e.id && cu_clouds_load_manifest(m, dir, &loaded, &err) == 0;
+    CHECK_MSG(ok && loaded == 1, "load: %s (%d loaded)", err.msg, loaded);
+    ok = ok && loaded == 1;
+    if (ok) {
+        cu_world_progress(w, 0);
+        CHECK_EQ_INT(cu_clouds_incomplete(m), 0);
+        *st = cu_clouds_query_stats(m);
+    }
+    for (int k = 0; ok && k < 9; k++) {
+        uint32_t id = cu_clouds_view_texture(m, e, k);
+        const cu_image *img = cu_clouds_view_image(m, e, k);
+        CHECK(id > 0 && id <= MAX_TEX && img);
+        if (!(id > 0 && id <= MAX_TEX && img)) { ok = false; break; }
+        got[k] = f->hash[id];
+        if (imgs) CHECK(img_dup(&imgs[k], img));
+    }
+    if (m) cu_clouds_destroy(m);
+    if (w) cu_world_destroy(w);
+    cu_scene_free(&sc);
+    cu_jobs_shutdown();
+    return ok;
+}
+
+TEST(layer_encode, bake_folder_loads_on_the_workers) {
+    char dir[1024];
+    snprintf(dir, sizeof dir, "%s/layer_encode_bake", cu_test_tmpdir());
+    cu_scene sc;
+    cu_error err = {0};
+    if (cu_scene_load_memory(&sc, k_scene, strlen(k_scene), "test", &err)) { CHECK_MSG(0, "%s", err.msg); return; }
+    cu_bake_report rep;
+    cu_status bst = cu_bake_scene(&(cu_bake_desc){.scene = &sc, .out_dir = dir, .threads = 2}, &rep, &err);
+    cu_scene_free(&sc);
+    CHECK_MSG(bst == 0, "bake: %s", err.msg);
+    if (bst) return;
+    /* the fresh bake of the same cloud in memory (its images kept), for the slots' contents */
+    uint64_t fg[9], fr[9];
+    fake ff;
+    cu_image fresh[9] = {{0}};
+    if (!bake_imgs(2, fg, fr, &ff, fresh)) return;
+    uint64_t g1[9], g2[9], g0[9];
+    fake f1, f2, f0;
+    cu_image li[9] = {{0}};
+    cu_clouds_stats s1, s2, s0;
+    if (!load(1, false, dir, g1, &f1, li, &s1) || !load(2, false, dir, g2, &f2, NULL, &s2) ||
+        !load(2, true, dir, g0, &f0, NULL, &s0))
+        return;
+    for (int k = 0; k < 9; k++) {
+        CHECK_MSG(g1[k] == g2[k], "slot %d: the folder's layer differs with 1 and 2 threads", k);
+        CHECK_MSG(g1[k] == g0[k], "slot %d: the folder's layer differs from the load on the main thread", k);
+        /* the loaded image, encoded here: the same blocks */
+        cu_texenc te;
+        CHECK(cu_texenc_encode(&li[k], CU_TEXENC_LA_RGTC, &te, &err) == 0);
+        CHECK_MSG(enc_hash(&te) == g1[k], "slot %d: the worker's blocks differ from the loaded image's encoding", k);
+        cu_texenc_free(&te);
+    }
+    for (int i = 0; i < 2; i++) {
+        const fake *f = i ? &f2 : &f1;
+        CHECK_EQ_INT(f->made_main, 0);          /* nothing encoded on the main thread */
+        CHECK_EQ_INT(f->prepared_on_main, 0);
+        CHECK_EQ_INT(f->made_prepared, 9);      /* every layer from a worker's encoding */
+        CHECK_EQ_INT(f->prepared, 9);
+    }
+    CHECK_EQ_INT(f0.made_main, 9); /* the former path: every layer encoded on the main thread */
+    CHECK_EQ_INT(f0.prepared, 0);
+    CHECK(s1.views_loaded == 10 && s2.views_loaded == 10 && s0.views_loaded == 10); /* 8 ring, under, map */
+    /* each slot holds its own view: within the rounding of the 8-bit straight sRGB files of the
+     * freshly baked one (compared in that encoding; a transparent texel's colour is undefined) */
+    int worst = 0;
+    for (int k = 0; k < 9; k++) {
+        CHECK(fresh[k].width == li[k].width && fresh[k].height == li[k].height);
+        if (fresh[k].width != li[k].width || fresh[k].height != li[k].height) continue;
+        size_t nb = (size_t)li[k].width * (size_t)li[k].height * 4;
+        uint8_t *a = malloc(nb), *b = malloc(nb);
+        if (a && b) {
+            cu_image_to_rgba8(&fresh[k], a);
+            cu_image_to_rgba8(&li[k], b);
+            for (size_t p = 0; p < nb; p++) {
+                if (a[p | 3] == 0 && b[p | 3] == 0) continue;
+                int d = abs((int)a[p] - (int)b[p]);
+                if (d > worst) worst = d;
+            }
+        }
+        free(a);
+        free(b);
+    }
+    CHECK_MSG(worst <= 1, "a loaded slot differs from the fresh bake's by %d/255", worst);
+    printf("layer_encode: a bake folder's 9 layers encoded on the workers, the same blocks with 1 and 2 threads and "
+           "as the main thread's load; main thread %.2f ms CPU (1 worker), %.2f ms (2), %.2f ms loading on it\n",
+           1000 * s1.load_main_cpu_s, 1000 * s2.load_main_cpu_s, 1000 * s0.load_main_cpu_s);
+    for (int k = 0; k < 9; k++) {
+        cu_image_free(&li[k]);
+        cu_image_free(&fresh[k]);
+    }
 }
