@@ -208,7 +208,9 @@ static cu_status module_build(api_world *a, cu_error *err) {
     if (a->bake_dir[0]) {
         int loaded = 0;
         cu_error e = {0};
-        if (cu_clouds_load_manifest(a->m, a->bake_dir, &loaded, &e)) CU_WARN("API", "bake folder not used: %s", e.msg);
+        /* background bakes: the folder's files load on the workers too, the views arrive in cumulus_update */
+        if ((a->desc.sync_bake ? cu_clouds_load_manifest : cu_clouds_load_manifest_async)(a->m, a->bake_dir, &loaded, &e))
+            CU_WARN("API", "bake folder not used: %s", e.msg);
     }
     if (a->gl) {
         cu_status st = api_gl_scene(a, err);

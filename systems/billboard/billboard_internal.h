@@ -40,6 +40,7 @@ typedef struct cu_view_slot {
     uint64_t prev_res_frame; /* cu_clouds_quads call that resolved the fading layer */
     uint32_t prev_tex;
     int tex_w, tex_h; /* size of the stored image (its layer's level 0; mip trimming) */
+    bool loading;     /* its bake folder's file is being decoded on a worker (busy; no bake meanwhile) */
 } cu_view_slot;
 
 /* One scene cloud's baked views. Slots 0..n-1 ring views, n the under view, n+1 the sun
@@ -251,6 +252,11 @@ void cu_clouds_trim_set(cu_clouds *m, cu_view_set *vs);
 int cu_clouds_trim_first(const cu_view_slot *sl, double r);
 
 /* cloud_bake_jobs.c */
+/* Decode the bake folder's file `path` for slot k of set si on a worker (and prepare its layer,
+ * gpu.layer_prepare), stored when cu_jobs_dowork delivers it; the set bakes nothing while one of
+ * its files is loading, and a file that cannot be read leaves its slot to be baked. sig: the
+ * file's size/mtime (hot reload). False when it could not be submitted. */
+bool cu_clouds_load_submit(cu_clouds *m, int si, int k, const char *path, uint64_t sig);
 /* Unload and free a volume no job reads any more: on a bake worker when the job system runs (its
  * tens of MB would otherwise be given back inside the caller's frame: docs/time_of_day.md §5),
  * else at once. */

@@ -11,9 +11,11 @@
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include "billboard/billboard_internal.h"
 #include "plan/plan.h"
+#include "core/image.h"
 #include "core/util.h"
 
 typedef struct bake_job {
@@ -46,6 +48,8 @@ typedef struct bake_job {
     cu_image img;
     cu_image pimg[3];
     void *prep, *pprep[3]; /* gpu.layer_prepare of img / pimg (NULL: none) */
+    char *file;            /* a bake folder's PNG to decode instead of a view to cast (cu_clouds_load_submit) */
+    uint64_t file_sig;
 } bake_job;
 
 uint64_t cu_clouds_set_key(const cu_clouds *m, const cu_view_set *vs) {
@@ -71,6 +75,11 @@ static cu_status job_run(cu_job_ctx *ctx, void *data) {
 }
 
 static cu_status job_body(cu_job_ctx *ctx, bake_job *j) {
+    if (j->file) { /* a bake folder's view: decoded, its layer prepared (docs/sky_scale.md §3) */
+        cu_status st = cu_image_read_png(&j->img, j->file, &ctx->err);
+        if (!st && j->gpu.layer_prepare && !cu_job_cancelled(ctx)) j->prep = j->gpu.layer_prepare(j->gpu.user, &j->img);
+        return st;
+    }
     if (j->slot == -2) {
         /* the preview: a coarse volume and the front views at low resolution, one job, so it
          * arrives long before the full-resolution prepare step is through */
@@ -125,10 +134,12 @@ static void job_free(bake_job *j) {
             if (j->pprep[i]) j->gpu.layer_prepared_free(j->gpu.user, j->pprep[i]);
     }
     if (j->has_desc) cu_reflect_free(&cu_type_cloud, &j->desc);
+    free(j->file);
     free(j);
 }
 
 static const char *job_kind(const bake_job *j) {
+    if (j->file) return "load";
     if (j->slot == -3) return "relight";
     if (j->slot == -2) return "preview";
     if (j->slot == -1) return "prepare";
@@ -351,6 +362,24 @@ static void job_done(cu_job job, cu_job_state state, void *data, const cu_error 
             if (state != CU_JOB_DONE)
                 CU_ERROR("CLOUDS", "cloud '%s': bake failed: %s", vs->desc.name, err && err->msg[0] ? err->msg : "?");
         }
+    } else if (j->file) {
+        cu_view_slot *sl = &vs->slots[j->slot];
+        sl->busy = false;
+        sl->loading = false;
+        sl->job = (cu_job){0};
+        if (sl->state == SLOT_QUEUED) sl->state = SLOT_EMPTY; /* stored now, or left to the bake */
+        if (state == CU_JOB_DONE && !m->destroying) {
+            cu_clouds_slot_store_prepared(m, vs, j->slot, &j->img, j->prep);
+            j->prep = NULL;
+            sl->file_sig = j->file_sig;
+            m->stats.views_loaded++;
+            CU_EVENT(CU_EV_TEXTURE_SWAPPED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_INT("slot", j->slot),
+                     CU_EVF_STR("level", "full"), CU_EVF_STR("file", j->file), CU_EVF_INT("generation", vs->gen),
+                     CU_EVF_STR("state", vs->state == CU_VIEWS_FULL ? "full" : "preview"));
+        } else if (state != CU_JOB_DONE) {
+            CU_WARN("CLOUDS", "cloud '%s': %s; the view is baked", vs->desc.name,
+                    err && err->msg[0] ? err->msg : "a bake folder's file cannot be read");
+        }
     } else if (state == CU_JOB_DONE && !m->destroying) {
         cu_view_slot *sl = &vs->slots[j->slot];
         sl->busy = false;
@@ -403,6 +432,7 @@ static void job_drop(cu_job job, void *data) {
     else if (j->slot < 0) vs->prep = PREP_NONE;
     else {
         vs->slots[j->slot].busy = false;
+        vs->slots[j->slot].loading = false;
         vs->slots[j->slot].job = (cu_job){0};
         if (vs->slots[j->slot].state == SLOT_QUEUED) vs->slots[j->slot].state = SLOT_EMPTY;
     }
@@ -547,6 +577,46 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
              CU_EVF_INT("slot", slot), CU_EVF_INT("generation", vs->gen), CU_EVF_INT("priority", priority),
              CU_EVF_INT("resolution", slot >= 0 && slot <= vs->n ? cu_bake_view_resolution(&j->view) /* the plan's */
                                       : slot == vs->n + 1 ? j->sm.resolution : j->s.resolution));
+    return true;
+}
+
+bool cu_clouds_load_submit(cu_clouds *m, int si, int k, const char *path, uint64_t sig) {
+    cu_view_set *vs = &m->sets[si];
+    if (k < 0 || k >= vs->n + 2 || vs->slots[k].busy || !cu_jobs_valid()) return false;
+    bake_job *j = calloc(1, sizeof *j);
+    size_t len = strlen(path) + 1;
+    if (!j || !(j->file = malloc(len))) {
+        free(j);
+        return false;
+    }
+    memcpy(j->file, path, len);
+    j->m = m;
+    j->set = si;
+    j->uid = vs->uid;
+    snprintf(j->cloud, sizeof j->cloud, "%s", vs->desc.name);
+    j->slot = k;
+    j->gen = vs->gen;
+    j->t_submit = cu_wall_seconds();
+    j->s = vs->s;
+    j->sun = vs->sun;
+    j->file_sig = sig;
+    j->lit = cu_v3_norm(cu_v3_from(vs->sun.direction));
+    if (k <= vs->n) j->gpu = m->d.gpu; /* drawn layers: prepared on the worker */
+    cu_job h = cu_jobs_submit(&(cu_job_desc){.run = job_run, .done = job_done, .drop = job_drop, .data = j,
+                                             .priority = 4000, .key = cu_clouds_set_key(m, vs), .name = "cloud_load"});
+    if (!h.id) {
+        job_free(j);
+        return false;
+    }
+    vs->inflight++;
+    m->jobs_moved++;
+    cu_view_slot *sl = &vs->slots[k];
+    sl->busy = true;
+    sl->loading = true;
+    sl->job = h;
+    if (sl->state == SLOT_EMPTY) sl->state = SLOT_QUEUED;
+    CU_EVENT(CU_EV_BAKE_QUEUED, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_STR("job", "load"), CU_EVF_INT("slot", k),
+             CU_EVF_INT("generation", vs->gen), CU_EVF_INT("priority", 4000), CU_EVF_STR("file", path));
     return true;
 }
 
@@ -764,6 +834,8 @@ static void dispatch_set(cu_clouds *m, int si, const cu_cloud_c *c, cu_entity e)
     vs->dispatch_entity = e.id;
     cu_clouds_plan_refresh(m, vs);
     if (vs->state == CU_VIEWS_FULL || vs->prep == PREP_FAILED) return;
+    for (int k = 0; k < vs->n + 2; k++) /* its bake folder's files first: what they miss bakes after */
+        if (vs->slots[k].loading) return;
     if (vs->preview == 0) {
         if (m->d.progressive && cu_clouds_plan_view_res(m, vs) > preview_res(m) && vs->ready_ring == 0 &&
             (cu_clouds_planned(m, si) & CU_PLAN_RING))

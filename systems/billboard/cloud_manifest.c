@@ -365,6 +365,48 @@ cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu
     return 0;
 }
 
+cu_status cu_clouds_load_manifest_async(cu_clouds *m, const char *dir, int *queued, cu_error *err) {
+    if (m->d.load_on_main || !cu_jobs_valid()) return cu_clouds_load_manifest(m, dir, queued, err);
+    if (queued) *queued = 0;
+    double t0 = cu_wall_seconds(), c0 = cu_thread_cpu_seconds();
+    char path[2048];
+    cu_doc doc;
+    const cu_doc_node *clouds;
+    cu_status rst = read_manifest(m, dir, path, sizeof path, &doc, &clouds, err);
+    if (rst) {
+        cu_doc_free(&doc);
+        return rst;
+    }
+    load_item *items = NULL;
+    load_group *groups = NULL;
+    int n = 0, ng = 0;
+    bool ok = collect(m, dir, clouds, &items, &n, &groups, &ng);
+    cu_doc_free(&doc);
+    if (!ok) {
+        free(items);
+        free(groups);
+        cu_error_set(err, CU_EXIT_IO, "%s: out of memory", path);
+        return CU_EXIT_IO;
+    }
+    /* a file that is not named well or cannot be submitted is left to the bake */
+    for (int g = 0, i = 0; g < ng; g++) {
+        int sent = 0;
+        for (; i < n && items[i].group == g; i++)
+            if (items[i].slot >= 0 && cu_clouds_load_submit(m, groups[g].set, items[i].slot, items[i].path, file_sig(items[i].path)))
+                sent++;
+        if (sent == 0) continue;
+        if (queued) (*queued)++;
+        const cu_view_set *vs = &m->sets[groups[g].set];
+        CU_EVENT(CU_EV_CACHE_HIT, CU_EVF_STR("cloud", vs->desc.name), CU_EVF_HASH("hash", vs->hash), CU_EVF_STR("dir", dir),
+                 CU_EVF_INT("queued", sent));
+    }
+    free(items);
+    free(groups);
+    m->stats.load_wall_s += cu_wall_seconds() - t0;
+    m->stats.load_main_cpu_s += cu_thread_cpu_seconds() - c0;
+    return 0;
+}
+
 /* ---- hot reload --------------------------------------------------------------------------------- */
 
 enum { WALK_REFRESH, WALK_WATCH };

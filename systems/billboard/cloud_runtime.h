@@ -259,6 +259,12 @@ void cu_clouds_set_frame_height(cu_clouds *m, int pixels);
 /* Load a bake folder written by cu_bake_scene / `cumulus bake` into the view cache of every
  * cloud whose manifest hash matches. Returns 0, CU_EXIT_INPUT (malformed manifest) or CU_EXIT_IO. */
 cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu_error *err);
+/* The same without waiting (docs/sky_scale.md §3): each file's decode and layer preparation is
+ * submitted to engine/jobs and the view is stored when cu_jobs_dowork delivers it (a frame's
+ * delivery budget); a set bakes nothing while its files load, and what they miss bakes after.
+ * *queued = clouds whose files were submitted. Without a job system (or with load_on_main) it is
+ * cu_clouds_load_manifest. */
+cu_status cu_clouds_load_manifest_async(cu_clouds *m, const char *dir, int *queued, cu_error *err);
 
 /* Progress + deliver until every cloud is full (or failed), or timeout_s passes. Returns true
  * when everything is baked. The synchronous mode of headless renders and tests. */

@@ -181,10 +181,12 @@ static cu_status module_build(source_state *s, cu_error *err) {
     if (*dir) {
         int loaded = 0;
         cu_error e = {0};
-        if (cu_clouds_load_manifest(s->m, dir, &loaded, &e))
+        /* in the background mode the files load on the workers while frames are drawn */
+        if ((s->async ? cu_clouds_load_manifest_async : cu_clouds_load_manifest)(s->m, dir, &loaded, &e))
             CU_WARN("CLOUDS", "bake folder not used: %s", e.msg);
         else
-            CU_INFO("CLOUDS", "%s: %d of %d clouds loaded from the bake", dir, loaded, scene->cloud_count);
+            CU_INFO("CLOUDS", "%s: %d of %d clouds %s the bake", dir, loaded, scene->cloud_count,
+                    s->async ? "loading from" : "loaded from");
     }
     const char *cache = s->cache_dir;
     if (!s->async && *cache) {

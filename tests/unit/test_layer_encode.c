@@ -9,7 +9,9 @@
  * - a bake folder (manifest.json + PNGs of cu_bake_scene) loaded with cu_clouds_load_manifest is
  *   decoded and encoded on the workers too (docs/sky_scale.md §3): the same blocks with 1 and 2
  *   threads and as the former load on the main thread (cu_clouds_desc.load_on_main), each slot's
- *   image within the 8-bit files' rounding of the freshly baked view of that slot.
+ *   image within the 8-bit files' rounding of the freshly baked view of that slot;
+ * - cu_clouds_load_manifest_async returns before any view is stored, bakes nothing while the files
+ *   load, stores the same blocks as the synchronous load, and a file that cannot be read is baked.
  */
 #include <pthread.h>
 #include <stdint.h>
@@ -283,4 +285,82 @@ TEST(layer_encode, bake_folder_loads_on_the_workers) {
         cu_image_free(&li[k]);
         cu_image_free(&fresh[k]);
     }
+}
+
+/* The background load: the same blocks as the synchronous one, nothing voxelised or baked for a
+ * set whose files are all there, and a missing file baked (on a worker) instead. */
+static bool load_async(const char *dir, uint64_t got[9], fake *f, cu_clouds_stats *st, bool *early_full) {
+    memset(f, 0, sizeof *f);
+    f->main = pthread_self();
+    if (cu_jobs_setup(&(cu_jobs_desc){.threads = 2})) {
+        CHECK(0);
+        return false;
+    }
+    cu_scene sc;
+    cu_error err = {0};
+    bool ok = cu_scene_load_memory(&sc, k_scene, strlen(k_scene), "test", &err) == 0;
+    cu_world *w = ok ? cu_world_make(NULL) : NULL;
+    cu_clouds_gpu gpu = {.layer_make = f_make, .destroy = f_destroy, .user = f, .layer_prepare = f_prepare,
+                         .layer_make_prepared = f_make_prepared, .layer_prepared_free = f_prepared_free};
+    cu_clouds *m = w ? cu_clouds_import(w, &(cu_clouds_desc){.scene = &sc, .gpu = gpu, .keep_images = true}) : NULL;
+    cu_entity e = m ? cu_clouds_spawn_one(m, 0, NULL) : (cu_entity){0};
+    int queued = 0;
+    ok = e.id && cu_clouds_load_manifest_async(m, dir, &queued, &err) == 0;
+    CHECK_MSG(ok && queued == 1, "load: %s (%d queued)", err.msg, queued);
+    *early_full = ok && cu_clouds_query_stats(m).views_loaded > 0;
+    ok = ok && cu_clouds_bake_all(m, w, 120);
+    CHECK(ok);
+    if (ok) *st = cu_clouds_query_stats(m);
+    for (int k = 0; ok && k < 9; k++) {
+        uint32_t id = cu_clouds_view_texture(m, e, k);
+        CHECK(id > 0 && id <= MAX_TEX);
+        if (!(id > 0 && id <= MAX_TEX)) { ok = false; break; }
+        got[k] = f->hash[id];
+    }
+    if (m) cu_clouds_destroy(m);
+    if (w) cu_world_destroy(w);
+    cu_scene_free(&sc);
+    cu_jobs_shutdown();
+    return ok;
+}
+
+TEST(layer_encode, bake_folder_loads_in_the_background) {
+    char dir[1024], dir2[1024];
+    snprintf(dir, sizeof dir, "%s/layer_encode_async", cu_test_tmpdir());
+    snprintf(dir2, sizeof dir2, "%s/layer_encode_async_missing", cu_test_tmpdir());
+    cu_scene sc;
+    cu_error err = {0};
+    if (cu_scene_load_memory(&sc, k_scene, strlen(k_scene), "test", &err)) { CHECK_MSG(0, "%s", err.msg); return; }
+    cu_bake_report rep;
+    bool baked = cu_bake_scene(&(cu_bake_desc){.scene = &sc, .out_dir = dir, .threads = 2}, &rep, &err) == 0 &&
+                 cu_bake_scene(&(cu_bake_desc){.scene = &sc, .out_dir = dir2, .threads = 2}, &rep, &err) == 0;
+    cu_scene_free(&sc);
+    CHECK_MSG(baked, "bake: %s", err.msg);
+    if (!baked) return;
+    uint64_t gs[9], ga[9], gm[9];
+    fake fs, fa, fm;
+    cu_clouds_stats ss, sa, sm;
+    bool early = true, early2 = true;
+    if (!load(2, false, dir, gs, &fs, NULL, &ss) || !load_async(dir, ga, &fa, &sa, &early)) return;
+    CHECK_MSG(!early, "a view was stored before cu_clouds_load_manifest_async returned");
+    for (int k = 0; k < 9; k++) CHECK_MSG(ga[k] == gs[k], "slot %d: the background load's blocks differ", k);
+    CHECK_EQ_INT(fa.made_main, 0);
+    CHECK_EQ_INT(fa.prepared_on_main, 0);
+    CHECK_EQ_INT(fa.made_prepared, 9);
+    CHECK(sa.views_loaded == 10 && sa.voxelisations == 0 && sa.fulls == 0); /* nothing baked */
+    /* a ring view's file gone: the other files load, that view is baked on a worker */
+    char gone[1200];
+    snprintf(gone, sizeof gone, "%s/cloud_0_a/view_003.png", dir2);
+    FILE *probe = fopen(gone, "rb");
+    CHECK_MSG(probe != NULL, "no %s in the bake folder", gone);
+    if (!probe) return;
+    fclose(probe);
+    CHECK(remove(gone) == 0);
+    if (!load_async(dir2, gm, &fm, &sm, &early2)) return;
+    CHECK(sm.views_loaded == 9 && sm.voxelisations == 1 && sm.fulls >= 1);
+    CHECK_EQ_INT(fm.made_main, 0);
+    CHECK_EQ_INT(fm.prepared_on_main, 0);
+    for (int k = 0; k < 9; k++)
+        if (k != 3) CHECK_MSG(gm[k] == gs[k], "slot %d: a loaded view differs when another is baked", k);
+    printf("layer_encode: background load of 10 files (nothing baked); with one file gone 9 loaded, 1 view baked\n");
 }
