@@ -1,5 +1,5 @@
 /* bench_sky.c — `cumulus bench sky [--clouds N] [--json] [--frames F] [--size WxH] [--seed S]
- * [--small-bake] [--no-templates] [--encode-on-main] [--texture-format F] [--cache DIR] [--strict]`: a sky at game scale (docs/sky_scale.md).
+ * [--small-bake] [--no-templates] [--encode-on-main] [--texture-format F] [--cache DIR [--load-async]] [--strict]`: a sky at game scale (docs/sky_scale.md).
  *
  * The default scene's clouds become the templates of one cloud field (docs/scene.md "Cloud
  * fields") of N clouds over the terrain (centres over 90 % of the terrain square, one shared
@@ -31,8 +31,11 @@
  * per frame), views_loaded / load_main_ms / load_wall_ms (with --cache DIR the field's views come
  * from that runtime cache folder, baked into it first when it does not hold them: the views stored
  * from it, the main thread's CPU and wall ms inside the load; --encode-on-main also decodes and
- * encodes them on the main thread, as before docs/sky_scale.md §3's change)). The 60 fps target is
- * judged on the static camera (sky_ms). */
+ * encodes them on the main thread, as before docs/sky_scale.md §3's change), and with --load-async
+ * async_frames / async_frame_max_ms / async_frame_median_ms / async_s / async_views / async_submit_ms
+ * (the field started again in the background mode from DIR as a bake folder: frames drawn until
+ * every view is in, the source's frame call per frame, the main-thread CPU of the load's submit)).
+ * The 60 fps target is judged on the static camera (sky_ms). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -199,6 +202,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     int n = 200, w = 1280, h = 720, frames = 30, seed = 1, r;
     bool json = false, small = false, templates = true, on_main = false;
     const char *cache = NULL; /* --cache DIR: the field's views from / into a runtime cache folder */
+    bool load_async = false;  /* --load-async: also start the field in the background mode from DIR */
     int format = -1; /* --texture-format: the scene's runtime.texture_format for every scene of the run */
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--strict")) continue;
@@ -206,6 +210,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         if (!strcmp(argv[i], "--small-bake")) { small = true; continue; }
         if (!strcmp(argv[i], "--no-templates")) { templates = false; continue; }
         if (!strcmp(argv[i], "--encode-on-main")) { on_main = true; continue; }
+        if (!strcmp(argv[i], "--load-async")) { load_async = true; continue; }
         if (!strcmp(argv[i], "--texture-format")) {
             const char *f = i + 1 < argc ? argv[++i] : "";
             format = !strcmp(f, "la-rgtc") ? CU_TEXTURE_LA_RGTC : !strcmp(f, "bc3") ? CU_TEXTURE_BC3
@@ -337,6 +342,50 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         cu_renderer_draw(t, 0, 0, &f, &err);
         cu_gfx_screenshot_png(t, 0, 0, "bench_sky.png", &err);
     }
+    /* --load-async: the field made again in the background mode from the folder DIR holds (as a
+     * bake folder: no layer cache, so every layer is decoded and encoded again) and drawn until
+     * every view is in: the frames' source call (where the views arriving are stored) is what a
+     * start from a bake folder costs the frame (docs/sky_scale.md §3) */
+    int async_frames = 0;
+    double async_max_ms = 0, async_med_ms = 0, async_s = 0, async_main_ms = 0;
+    uint64_t async_loaded = 0;
+    if (cache && load_async) {
+        static cu_clouds_source_desc adesc;
+        memset(&adesc, 0, sizeof adesc);
+        adesc.encode_on_main = on_main;
+        adesc.async = true;
+        adesc.bake_dir = cache;
+        cu_cloud_source asrc = cu_clouds_source(&adesc);
+        cu_gfx_scene g_async;
+        double t0 = cu_wall_seconds();
+        if ((st = cu_gfx_scene_make(&g_async, &sky, &asrc, &err))) goto fail;
+        const int cap = 20000;
+        double *fms = malloc(cap * sizeof *fms);
+        cu_clouds *am = cu_clouds_source_module(g_async.clouds_user);
+        while (fms && am && async_frames < cap) {
+            cu_gfx_frame_begin();
+            cu_frame_desc f = cu_gfx_scene_frame(&g_async, &v);
+            double f0 = cu_wall_seconds();
+            f.cloud_count = asrc.frame(g_async.clouds_user, &v, &f.clouds);
+            fms[async_frames++] = 1000.0 * (cu_wall_seconds() - f0);
+            cu_renderer_draw(t, 0, 0, &f, &err);
+            cu_gfx_finish();
+            if (cu_clouds_incomplete(am) == 0) break;
+        }
+        async_s = cu_wall_seconds() - t0;
+        if (am) {
+            cu_clouds_stats as = cu_clouds_query_stats(am);
+            async_loaded = as.views_loaded;
+            async_main_ms = 1000.0 * as.load_main_cpu_s;
+        }
+        if (fms && async_frames > 0) {
+            for (int i = 0; i < async_frames; i++) async_max_ms = fmax(async_max_ms, fms[i]);
+            qsort(fms, (size_t)async_frames, sizeof *fms, cu_bench_cmp_double);
+            async_med_ms = fms[async_frames / 2];
+        }
+        free(fms);
+        cu_gfx_scene_destroy(&g_async);
+    }
     /* differences of two makes: a bake smaller than the cloudless make's noise counts as 0 */
     double bake_s = fmax(0.0, t_sky - t_empty), tpl_s = templates ? fmax(0.0, t_tpl - t_empty) : 0;
     double fps = 1000.0 / ts.median_ms, ratio = ts.median_ms / te.median_ms;
@@ -354,7 +403,9 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "\"fly_turn_empty_ms\": %.3f, \"cache_mean\": %.4f, \"cache_p99\": %d, \"cache_max\": %d, "
                "\"empty_proc_ms\": %.3f, \"shadows_proc_ms\": %.3f, \"sky_proc_ms\": %.3f, \"direct_proc_ms\": %.3f, "
                "\"turn_ms\": %.3f, \"turn_builds\": %d, \"turn_mean\": %.4f, \"turn_p99\": %d, \"turn_max\": %d, "
-               "\"views_loaded\": %llu, \"load_main_ms\": %.3f, \"load_wall_ms\": %.3f}\n",
+               "\"views_loaded\": %llu, \"load_main_ms\": %.3f, \"load_wall_ms\": %.3f, \"async_frames\": %d, "
+               "\"async_frame_max_ms\": %.3f, \"async_frame_median_ms\": %.3f, \"async_s\": %.3f, \"async_views\": %llu, "
+               "\"async_submit_ms\": %.3f}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
                met ? "true" : "false", cu_gfx_query_renderer(), (unsigned long long)gpu.bytes,
@@ -362,7 +413,8 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                td.median_ms, ts.cached, tf.median_ms, tf.builds, tft.median_ms, tdf.median_ms, tem.median_ms, err_mean,
                err_p99, err_max, te.proc_ms, tsh.proc_ms, ts.proc_ms, td.proc_ms, tt.median_ms, tt.builds, turn_mean,
                turn_p99, turn_max, (unsigned long long)mst.views_loaded, 1000.0 * mst.load_main_cpu_s,
-               1000.0 * mst.load_wall_s);
+               1000.0 * mst.load_wall_s, async_frames, async_max_ms, async_med_ms, async_s,
+               (unsigned long long)async_loaded, async_main_ms);
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -409,6 +461,10 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
             printf("  bake folder      %s: %llu views loaded, main thread %.1f ms of CPU in the load (%.1f ms wall)%s\n",
                    cache, (unsigned long long)mst.views_loaded, 1000.0 * mst.load_main_cpu_s, 1000.0 * mst.load_wall_s,
                    on_main ? " [--encode-on-main: decoded and encoded on the main thread]" : "");
+        if (cache && load_async)
+            printf("  background start from %s: %llu views in %.2f s over %d frames; the source's frame call "
+                   "(views stored there) median %.2f ms, at most %.2f ms; the load's submit %.1f ms of main-thread CPU\n",
+                   cache, (unsigned long long)async_loaded, async_s, async_frames, async_med_ms, async_max_ms, async_main_ms);
         printf("  bake             field %.2f s (%d sets, %d clouds drawing another's set)", bake_s, sets, shared);
         if (templates)
             printf("; the %d templates alone %.2f s (%.2fx, target <= 2x: %s)", fl->cloud_count, tpl_s,

@@ -344,7 +344,7 @@ cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu
         while (started < n && started - cur < LOAD_WINDOW) item_start(m, &items[started++]);
         load_item *it = &items[cur];
         if (it->state == 0) { /* in flight: deliver what arrived, wait a little for the rest */
-            cu_jobs_flush(0.0005);
+            cu_jobs_flush(0.004); /* sleeps on the completion queue; the workers stay LOAD_WINDOW files ahead */
             continue;
         }
         load_group *g = &groups[it->group];
