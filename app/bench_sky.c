@@ -32,9 +32,10 @@
  * from that runtime cache folder, baked into it first when it does not hold them: the views stored
  * from it, the main thread's CPU and wall ms inside the load; --encode-on-main also decodes and
  * encodes them on the main thread, as before docs/sky_scale.md §3's change), and with --load-async
- * async_frames / async_frame_max_ms / async_frame_median_ms / async_s / async_views / async_submit_ms
- * (the field started again in the background mode from DIR as a bake folder: frames drawn until
- * every view is in, the source's frame call per frame, the main-thread CPU of the load's submit)).
+ * async_frames / async_frame_max_ms / async_frame_median_ms / async_s / async_views / async_submit_ms /
+ * async_first_ms / async_max_at (the field started again in the background mode from DIR as a bake
+ * folder: frames drawn until every view is in, the source's frame call per frame: the median, the
+ * first frame, the largest after it and its index; the main-thread CPU of the load's submit)).
  * The 60 fps target is judged on the static camera (sky_ms). */
 #include <math.h>
 #include <stdio.h>
@@ -346,8 +347,8 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
      * bake folder: no layer cache, so every layer is decoded and encoded again) and drawn until
      * every view is in: the frames' source call (where the views arriving are stored) is what a
      * start from a bake folder costs the frame (docs/sky_scale.md §3) */
-    int async_frames = 0;
-    double async_max_ms = 0, async_med_ms = 0, async_s = 0, async_main_ms = 0;
+    int async_frames = 0, async_max_at = -1;
+    double async_first_ms = 0, async_max_ms = 0, async_med_ms = 0, async_s = 0, async_main_ms = 0;
     uint64_t async_loaded = 0;
     if (cache && load_async) {
         static cu_clouds_source_desc adesc;
@@ -379,7 +380,9 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
             async_main_ms = 1000.0 * as.load_main_cpu_s;
         }
         if (fms && async_frames > 0) {
-            for (int i = 0; i < async_frames; i++) async_max_ms = fmax(async_max_ms, fms[i]);
+            async_first_ms = fms[0];
+            for (int i = 1; i < async_frames; i++) /* the first frame blends and shades every cloud first */
+                if (fms[i] > async_max_ms) async_max_ms = fms[i], async_max_at = i;
             qsort(fms, (size_t)async_frames, sizeof *fms, cu_bench_cmp_double);
             async_med_ms = fms[async_frames / 2];
         }
@@ -405,7 +408,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "\"turn_ms\": %.3f, \"turn_builds\": %d, \"turn_mean\": %.4f, \"turn_p99\": %d, \"turn_max\": %d, "
                "\"views_loaded\": %llu, \"load_main_ms\": %.3f, \"load_wall_ms\": %.3f, \"async_frames\": %d, "
                "\"async_frame_max_ms\": %.3f, \"async_frame_median_ms\": %.3f, \"async_s\": %.3f, \"async_views\": %llu, "
-               "\"async_submit_ms\": %.3f}\n",
+               "\"async_submit_ms\": %.3f, \"async_first_ms\": %.3f, \"async_max_at\": %d}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
                met ? "true" : "false", cu_gfx_query_renderer(), (unsigned long long)gpu.bytes,
@@ -414,7 +417,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                err_p99, err_max, te.proc_ms, tsh.proc_ms, ts.proc_ms, td.proc_ms, tt.median_ms, tt.builds, turn_mean,
                turn_p99, turn_max, (unsigned long long)mst.views_loaded, 1000.0 * mst.load_main_cpu_s,
                1000.0 * mst.load_wall_s, async_frames, async_max_ms, async_med_ms, async_s,
-               (unsigned long long)async_loaded, async_main_ms);
+               (unsigned long long)async_loaded, async_main_ms, async_first_ms, async_max_at);
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -463,8 +466,10 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                    on_main ? " [--encode-on-main: decoded and encoded on the main thread]" : "");
         if (cache && load_async)
             printf("  background start from %s: %llu views in %.2f s over %d frames; the source's frame call "
-                   "(views stored there) median %.2f ms, at most %.2f ms; the load's submit %.1f ms of main-thread CPU\n",
-                   cache, (unsigned long long)async_loaded, async_s, async_frames, async_med_ms, async_max_ms, async_main_ms);
+                   "(views stored there) median %.2f ms, first frame %.2f ms, after it at most %.2f ms (frame %d); "
+                   "the load's submit %.1f ms of main-thread CPU\n",
+                   cache, (unsigned long long)async_loaded, async_s, async_frames, async_med_ms, async_first_ms, async_max_ms,
+                   async_max_at, async_main_ms);
         printf("  bake             field %.2f s (%d sets, %d clouds drawing another's set)", bake_s, sets, shared);
         if (templates)
             printf("; the %d templates alone %.2f s (%.2fx, target <= 2x: %s)", fl->cloud_count, tpl_s,
