@@ -68,3 +68,26 @@ if(gpu_bytes_resident LESS 1 OR gpu_bytes_resident GREATER gpu_bytes_full OR gpu
   message(SEND_ERROR "bench sky --json: resident ${gpu_bytes_resident}, full ${gpu_bytes_full}, most ${gpu_bytes}, "
                      "${layers_made} layers made\n${out}")
 endif()
+# a start from a bake folder (docs/sky_scale.md §3): --cache DIR bakes the field into DIR the first
+# time and loads it the second; --load-async starts it again in the background mode from DIR: every
+# view the folder holds arrives, over at least one frame
+file(REMOVE_RECURSE ${TMP}/sky-cache)
+foreach(pass cold warm)
+  execute_process(COMMAND ${CUMULUS} bench sky --clouds 12 --small-bake --frames 3 --no-templates --cache ${TMP}/sky-cache
+                          --load-async --json
+                  RESULT_VARIABLE rc OUTPUT_VARIABLE wout ERROR_VARIABLE err WORKING_DIRECTORY ${TMP})
+  if(NOT rc EQUAL 0)
+    message(FATAL_ERROR "bench sky --cache (${pass}): exit ${rc}\n${err}")
+  endif()
+endforeach()
+foreach(key views_loaded load_main_ms load_wall_ms async_frames async_views async_first_ms async_frame_max_ms)
+  string(JSON v ERROR_VARIABLE e GET "${wout}" ${key})
+  if(e)
+    message(SEND_ERROR "bench sky --cache --json: no key '${key}' (${e})\n${wout}")
+  endif()
+  set(${key} "${v}")
+endforeach()
+if(views_loaded LESS 1 OR NOT async_views EQUAL views_loaded OR async_frames LESS 1)
+  message(SEND_ERROR "bench sky --cache: ${views_loaded} views loaded, ${async_views} in the background over "
+                     "${async_frames} frames\n${wout}")
+endif()
