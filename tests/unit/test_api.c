@@ -278,6 +278,66 @@ TEST(api, headless_bake_through_cache) {
     cumulus_world_destroy(w);
 }
 
+/* A load that rebuilds the clouds (a scene with other clouds) takes the unchanged ones from the
+ * folder of the last cumulus_bake; without .sync_bake their files load on the workers: the call
+ * returns before any view is stored, and the views arrive in cumulus_update (docs/embedding.md
+ * "Threading", docs/sky_scale.md §3). */
+TEST(api, rebuild_loads_the_bake_folder_in_the_background) {
+    char cache[1024];
+    snprintf(cache, sizeof cache, "%s/api_cache_async", cu_test_tmpdir());
+    char cmd[1100];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", cache);
+    CHECK(system(cmd) == 0);
+    cumulus_world w = cumulus_world_make(&(cumulus_world_desc){.threads = 2, .cache_dir = cache});
+    const char *t = scene_text(4);
+    CHECK(cumulus_load_memory(w, t, strlen(t), "test") == CUMULUS_OK);
+    cumulus_bake_result r;
+    CHECK_MSG(cumulus_bake(w, NULL, &r) == CUMULUS_OK, "bake: %s", cumulus_last_error(w));
+    for (int i = 0; i < 20000 && cumulus_query_bakes_pending(w) > 0; i++) cumulus_update(w, 0.016, NULL);
+    CHECK_EQ_INT(cumulus_query_bakes_pending(w), 0);
+    /* the same two clouds and a third: another cloud list, so the runtime is made again */
+    char text[5000];
+    snprintf(text, sizeof text, "%s", t);
+    char *end = strstr(text, "}]}],");
+    CHECK(end != NULL);
+    if (!end) {
+        cumulus_world_destroy(w);
+        return;
+    }
+    const char *third = ", {\"name\": \"c\", \"position\": [900, 1400, 600], \"extinction\": 0.01,"
+                        " \"ellipsoids\": [{\"center\": [0, 0, 0], \"radii\": [250, 200, 250], \"density_center\": 1,"
+                        " \"density_surface\": 0.2}]}],";
+    char tail[4096];
+    snprintf(tail, sizeof tail, "%s", end + strlen("}]}],"));
+    snprintf(end, sizeof text - (size_t)(end - text), "}]}%s%s", third, tail);
+    cumulus_event ev;
+    while (cumulus_poll_event(w, &ev)) {}
+    CHECK_MSG(cumulus_load_memory(w, text, strlen(text), "test3") == CUMULUS_OK, "load: %s", cumulus_last_error(w));
+    /* nothing stored yet: a and b wait for their files as c for its bake (a load on the calling
+     * thread would have left only c pending) */
+    CHECK_EQ_INT(cumulus_query_bakes_pending(w), 3);
+    cumulus_cloud cl[3];
+    CHECK_EQ_INT(cumulus_query_clouds(w, cl, 3), 3);
+    cumulus_cloud_info info;
+    int done = 0;
+    for (int i = 0; i < 20000 && cumulus_query_bakes_pending(w) > 0; i++) {
+        cumulus_update(w, 0.016, NULL);
+        while (cumulus_poll_event(w, &ev)) done += ev.type == CUMULUS_EVENT_BAKE_DONE;
+        struct timespec ts = {0, 1000000};
+        nanosleep(&ts, NULL);
+    }
+    CHECK_EQ_INT(cumulus_query_bakes_pending(w), 0);
+    cumulus_update(w, 0.016, NULL); /* the clouds' states follow the views delivered in the last one */
+    while (cumulus_poll_event(w, &ev)) done += ev.type == CUMULUS_EVENT_BAKE_DONE;
+    CHECK_EQ_INT(done, 3);
+    for (int i = 0; i < 3; i++) {
+        CHECK(cumulus_query_cloud(w, cl[i], &info));
+        CHECK_MSG(info.state == CUMULUS_CLOUD_READY && info.views_ready == 4, "cloud %s: state %d, %d views", info.name,
+                  info.state, info.views_ready);
+    }
+    cumulus_world_destroy(w);
+}
+
 typedef struct log_capture {
     int api_warnings;
     char last[512];
