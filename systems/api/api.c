@@ -208,7 +208,9 @@ static cu_status module_build(api_world *a, cu_error *err) {
     if (a->bake_dir[0]) {
         int loaded = 0;
         cu_error e = {0};
-        if (cu_clouds_load_manifest(a->m, a->bake_dir, &loaded, &e)) CU_WARN("API", "bake folder not used: %s", e.msg);
+        /* background bakes: the folder's files load on the workers too, the views arrive in cumulus_update */
+        if ((a->desc.sync_bake ? cu_clouds_load_manifest : cu_clouds_load_manifest_async)(a->m, a->bake_dir, &loaded, &e))
+            CU_WARN("API", "bake folder not used: %s", e.msg);
     }
     if (a->gl) {
         cu_status st = api_gl_scene(a, err);
@@ -652,6 +654,17 @@ double cumulus_query_bake_progress(cumulus_world world) {
 int cumulus_query_bakes_pending(cumulus_world world) {
     api_world *a = world_get(world);
     return a && a->m ? cu_clouds_incomplete(a->m) : 0;
+}
+
+bool cumulus_query_gpu(cumulus_world world, cumulus_gpu_info *info) {
+    api_world *a = world_get(world);
+    if (!a || !info) return false;
+    memset(info, 0, sizeof *info);
+    if (!a->m) return true;
+    cu_clouds_gpu_stats g = cu_clouds_query_gpu(a->m);
+    *info = (cumulus_gpu_info){.bytes = g.bytes, .full_bytes = g.full_bytes, .peak_bytes = g.max_bytes,
+                               .textures = g.resident};
+    return true;
 }
 
 bool cumulus_query_cloud(cumulus_world world, cumulus_cloud cloud, cumulus_cloud_info *info) {

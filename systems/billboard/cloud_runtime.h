@@ -205,6 +205,11 @@ typedef struct cu_clouds_desc {
      * prediction after a jump (more than CU_CLOUDS_SUN_JUMP degrees in one step), above
      * CU_CLOUDS_SUN_FAST °/s, or when the sun was not set for 0.5 s. */
     double relight_lead;
+    /* cu_clouds_load_manifest decodes the bake folder's PNGs and prepares their layers
+     * (gpu.layer_prepare: the compact encoding) on the engine/jobs workers, the main thread only
+     * stores them (docs/sky_scale.md §3). load_on_main: all of it on the calling thread, as before
+     * (benchmarks). */
+    bool load_on_main;
 } cu_clouds_desc;
 
 typedef struct cu_clouds cu_clouds;
@@ -254,6 +259,12 @@ void cu_clouds_set_frame_height(cu_clouds *m, int pixels);
 /* Load a bake folder written by cu_bake_scene / `cumulus bake` into the view cache of every
  * cloud whose manifest hash matches. Returns 0, CU_EXIT_INPUT (malformed manifest) or CU_EXIT_IO. */
 cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu_error *err);
+/* The same without waiting (docs/sky_scale.md §3): each file's decode and layer preparation is
+ * submitted to engine/jobs and the view is stored when cu_jobs_dowork delivers it (a frame's
+ * delivery budget); a set bakes nothing while its files load, and what they miss bakes after.
+ * *queued = clouds whose files were submitted. Without a job system (or with load_on_main) it is
+ * cu_clouds_load_manifest. */
+cu_status cu_clouds_load_manifest_async(cu_clouds *m, const char *dir, int *queued, cu_error *err);
 
 /* Progress + deliver until every cloud is full (or failed), or timeout_s passes. Returns true
  * when everything is baked. The synchronous mode of headless renders and tests. */
@@ -337,6 +348,10 @@ typedef struct cu_clouds_stats {
     uint64_t superseded;     /* queued relight view jobs cancelled: a newer light field came */
     uint64_t shadow_builds;  /* ground shadow maps swapped in */
     uint64_t shadow_frames_max; /* most progress calls one of them took (start to swap) */
+    /* cu_clouds_load_manifest (docs/sky_scale.md §3): views stored from bake folders, the calling
+     * thread's CPU seconds and the wall seconds inside it */
+    uint64_t views_loaded;
+    double load_main_cpu_s, load_wall_s;
 } cu_clouds_stats;
 /* The relights' aim now (docs/time_of_day.md §4): *lead_s = how far ahead of the true sun in
  * seconds (0: the true sun), *rate_deg = the sun's estimated angular velocity (°/s), dir = the
