@@ -104,7 +104,7 @@ static int sun_lag_table(const cu_scene *s, const char *out) {
 }
 
 CU_COMMAND(cmd_report, "report", "[SCENE] --out DIR [--quick] [--cloud I] [--resolution PX] [--spp N] [--ref-voxels N] [--threads T] [--seed S] [--no-progress] "
-           "| --light-sweep [--models LIST] [--cases LIST] [--views LIST] [--single-scene FILE] [--bake-resolution PX] "
+           "| --light-sweep [--models LIST] [--cases LIST] [--views LIST] [--single-scene FILE] [--bake-resolution PX] [--ref-cache DIR] "
            "| --sun-lag",
            "error-against-run-time sweeps: CSV, SVG plots, index.html; --light-sweep: light models vs the path tracer; "
            "--sun-lag: the error of views lit for a lagging sun") {
@@ -130,6 +130,7 @@ CU_COMMAND(cmd_report, "report", "[SCENE] --out DIR [--quick] [--cloud I] [--res
         if ((r = cu_flag_str(argc, argv, &i, "--models", &ld.models)) || (r = cu_flag_str(argc, argv, &i, "--cases", &ld.cases)) ||
             (r = cu_flag_str(argc, argv, &i, "--views", &ld.views)) ||
             (r = cu_flag_str(argc, argv, &i, "--single-scene", &single_path)) ||
+            (r = cu_flag_str(argc, argv, &i, "--ref-cache", &ld.ref_cache)) ||
             (r = cu_flag_int(argc, argv, &i, "--bake-resolution", 8, 4096, &ld.bake_resolution))) {
             if (r < 0) return CU_EXIT_INPUT;
             light_only = flag;

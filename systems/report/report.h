@@ -99,7 +99,7 @@ typedef struct cu_report_light_desc {
     const cu_cloud_desc *scene_cloud;  /* the scene's cloud of the default cases ("<name>-PHASE"; "<name>5-PHASE": at β = 5/m) */
     const cu_cloud_desc *scene_clouds; /* the scene's clouds: any of them may be named in cases (may be NULL) */
     int scene_cloud_count;
-    const cu_cloud_desc *single_cloud; /* the single cloud (cases "single-PHASE", "thick-PHASE": 3× its β) */
+    const cu_cloud_desc *single_cloud; /* the single cloud (cases "single-PHASE", "thick-PHASE": 3× its β, "big-PHASE": 3× its size) */
     const cu_sun *sun;                 /* its direction (irradiance 1 and no ambient light are used) */
     const char *out_dir;
     bool quick;                        /* cases single-iso, single-hg, <name>-cs; models paper, flux, views; 64x48 px, 32 spp */
@@ -114,6 +114,7 @@ typedef struct cu_report_light_desc {
     bool progress;                     /* a line per case and model on stderr */
     unsigned long long seed;           /* the path tracer's; 0 = 1 */
     bool generic_loop;
+    const char *ref_cache;             /* NULL, or a folder of reference images kept between runs (--ref-cache) */
 } cu_report_light_desc;
 
 typedef struct cu_report_light_row {

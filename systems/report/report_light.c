@@ -10,8 +10,10 @@
  * cloud's (another cloud of the scene: 3000 m × its bounding radius over the scene cloud's), which
  * is put at (0, 1500, 0); every camera looks at the centre with a 40° vertical field of view.
  * Clouds: the scene's cloud (the embedded scene's cloud 0, `castle`), the single cloud
- * (assets/scenes/single_cloud.json), the single cloud with three times its β ("thick"), and the
- * scene's cloud at β = 5/m ("<name>5", the stiff case; only when asked for). Phase functions:
+ * (assets/scenes/single_cloud.json), the single cloud with three times its β ("thick"), the single
+ * cloud three times larger in every dimension at its own β ("big": the optical depths of "thick",
+ * seen from the same 2500 m, so it spans three times the angle: ±25° of the view), and the scene's
+ * cloud at β = 5/m ("<name>5", the stiff case; only when asked for). Phase functions:
  * Cornette–Shanks 0.85, Henyey–Greenstein 0.85, isotropic. The sun: the scene's direction,
  * irradiance 1, no ambient light (the sweep measures the sun's multiple scattering).
  *
@@ -32,6 +34,7 @@
  * Every file is written atomically; the error figures do not depend on the thread count.
  */
 #include <math.h>
+#include <stdint.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -63,6 +66,7 @@ typedef struct lcase {
     cu_cloud_desc c;
     cu_phase_desc ph;
     double dist;
+    cu_ellipsoid *owned; /* "big": its scaled ellipsoids (freed with the run), else NULL */
 } lcase;
 
 /* The sweep's bake settings before the model's: the default scene's geometry of the bake. */
@@ -126,7 +130,7 @@ static bool phase_make(const char *name, cu_phase_desc *ph) {
     return true;
 }
 
-/* "CLOUD-PHASE": CLOUD the name of one of the scene's clouds, single, thick or <name>5 (the
+/* "CLOUD-PHASE": CLOUD the name of one of the scene's clouds, single, thick, big or <name>5 (the
  * scene's cloud d->scene_cloud at β = 5/m). */
 static bool case_make(const cu_report_light_desc *d, const char *spec, lcase *k) {
     memset(k, 0, sizeof *k);
@@ -155,6 +159,16 @@ static bool case_make(const cu_report_light_desc *d, const char *spec, lcase *k)
         k->c = *d->single_cloud;
         k->dist = 2500;
         if (!strcmp(k->cloud, "thick")) k->c.extinction *= 3;
+    } else if (!strcmp(k->cloud, "big")) { /* every centre and half-axis ×3, β and densities the single cloud's */
+        k->c = *d->single_cloud;
+        k->dist = 2500;
+        int n = k->c.ellipsoid_count;
+        if (n > 0 && !(k->owned = malloc((size_t)n * sizeof *k->owned))) return false;
+        for (int i = 0; i < n; i++) {
+            k->owned[i] = k->c.ellipsoids[i];
+            for (int a = 0; a < 3; a++) k->owned[i].center[a] *= 3, k->owned[i].radii[a] *= 3;
+        }
+        k->c.ellipsoids = k->owned;
     } else {
         return false;
     }
@@ -306,6 +320,7 @@ static void say(run *r, const char *fmt, ...) {
 
 static cu_status setup(run *r, const cu_report_light_desc *d, cu_error *err) {
     memset(r, 0, sizeof *r);
+    cu_status st;
     r->d = d;
     if (!d->scene_cloud || !d->single_cloud || !d->sun || !d->out_dir) {
         cu_error_set(err, CU_EXIT_INPUT, "report: light sweep: the scene's cloud, the single cloud, the sun and --out are needed");
@@ -338,19 +353,19 @@ static cu_status setup(run *r, const cu_report_light_desc *d, cu_error *err) {
         return CU_EXIT_INPUT;
     }
     r->nmodels = n;
-    char quick_cases[3][CU_NAME_MAX + 8], full_cases[9][CU_NAME_MAX + 8];
+    char quick_cases[3][CU_NAME_MAX + 8], full_cases[12][CU_NAME_MAX + 8];
     const char *sc = d->scene_cloud->name;
     snprintf(quick_cases[0], sizeof quick_cases[0], "single-iso");
     snprintf(quick_cases[1], sizeof quick_cases[1], "single-hg");
     snprintf(quick_cases[2], sizeof quick_cases[2], "%s-cs", sc);
-    static const char *const clouds[3] = {NULL, "single", "thick"}, *const phases[3] = {"cs", "hg", "iso"};
-    for (int c = 0; c < 3; c++)
+    static const char *const clouds[4] = {NULL, "single", "thick", "big"}, *const phases[3] = {"cs", "hg", "iso"};
+    for (int c = 0; c < 4; c++)
         for (int p = 0; p < 3; p++) snprintf(full_cases[3 * c + p], sizeof full_cases[0], "%s-%s", c ? clouds[c] : sc, phases[p]);
     if (d->cases && *d->cases) {
         n = split(d->cases, items, MAX_CASES);
         for (int i = 0; i < n; i++)
             if (!case_make(d, items[i], &r->cases[i])) {
-                cu_error_set(err, CU_EXIT_INPUT, "--cases: %s: not a case (CLOUD-PHASE, CLOUD a cloud of the scene, single, thick or %s5, PHASE cs, hg or iso)",
+                cu_error_set(err, CU_EXIT_INPUT, "--cases: %s: not a case (CLOUD-PHASE, CLOUD a cloud of the scene, single, thick, big or %s5, PHASE cs, hg or iso)",
                              items[i], sc);
                 return CU_EXIT_INPUT;
             }
@@ -360,7 +375,7 @@ static cu_status setup(run *r, const cu_report_light_desc *d, cu_error *err) {
         }
         r->ncases = n;
     } else {
-        r->ncases = d->quick ? 3 : 9;
+        r->ncases = d->quick ? 3 : 12;
         for (int i = 0; i < r->ncases; i++) case_make(d, d->quick ? quick_cases[i] : full_cases[i], &r->cases[i]);
     }
     if (d->views && *d->views) {
@@ -394,7 +409,87 @@ static cu_status setup(run *r, const cu_report_light_desc *d, cu_error *err) {
         }
     r->steps = r->ncases * (1 + r->nmodels);
     r->t0 = cu_wall_seconds();
+    if (d->ref_cache && (st = cu_mkdirs(d->ref_cache, err))) return st;
     return cu_mkdirs(d->out_dir, err);
+}
+
+/* The cases' own storage (setup zeroes the run, so the cases not made hold NULL). */
+static void cases_free(run *r) {
+    for (int i = 0; i < MAX_CASES; i++) free(r->cases[i].owned), r->cases[i].owned = NULL;
+}
+
+/* The reference cache (--ref-cache DIR): one file per case and view, named by the case, the view,
+ * the size, the samples and a hash of what the image depends on (the voxels' density, β, ω, the
+ * phase function, the sun, the eye, the seed); the file holds that key again and is used only when
+ * it matches bit for bit, else the image is rendered and the file written (atomically). */
+#define REF_KEY 16
+#define REF_MAGIC 0x31464552u /* "REF1" */
+static uint64_t ref_hash(const double *key) {
+    uint64_t h = 1469598103934665603ull;
+    const unsigned char *b = (const unsigned char *)key;
+    for (size_t i = 0; i < REF_KEY * sizeof(double); i++) h = (h ^ b[i]) * 1099511628211ull;
+    return h;
+}
+
+static void ref_key(const run *r, const lcase *k, const cu_grid *g, const cu_ref_render_desc *q, double key[REF_KEY]) {
+    memset(key, 0, REF_KEY * sizeof(double));
+    uint64_t dh = 1469598103934665603ull; /* the voxels' density, byte by byte */
+    const size_t n = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+    const unsigned char *b = (const unsigned char *)g->density;
+    for (size_t i = 0; i < n * sizeof(float); i++) dh = (dh ^ b[i]) * 1099511628211ull;
+    key[0] = (double)(dh >> 11), key[1] = g->voxel, key[2] = k->c.extinction, key[3] = k->c.albedo;
+    key[4] = k->ph.model, key[5] = k->ph.g, key[6] = r->sun.direction[0], key[7] = r->sun.direction[1];
+    key[8] = r->sun.direction[2], key[9] = q->eye[0], key[10] = q->eye[1], key[11] = q->eye[2];
+    key[12] = (double)q->seed, key[13] = q->spp, key[14] = q->width, key[15] = q->height;
+}
+
+static bool ref_load(const char *path, const double *key, int w, int h, cu_ref_image *img) {
+    cu_error e = {0};
+    size_t size = 0, np = (size_t)w * (size_t)h;
+    const size_t want = sizeof(uint32_t) + REF_KEY * sizeof(double) + 8 * np * sizeof(float);
+    char *buf = cu_read_file(path, &size, want, &e);
+    if (!buf) return false;
+    uint32_t magic;
+    memcpy(&magic, buf, sizeof magic);
+    bool ok = size == want && magic == REF_MAGIC && !memcmp(buf + sizeof magic, key, REF_KEY * sizeof(double));
+    memset(img, 0, sizeof *img);
+    if (ok) {
+        img->width = w, img->height = h, img->spp = (int)key[13];
+        img->radiance = malloc(3 * np * sizeof(float)), img->alpha = malloc(np * sizeof(float));
+        img->stderr_rgb = malloc(3 * np * sizeof(float)), img->alpha_stderr = malloc(np * sizeof(float));
+        ok = img->radiance && img->alpha && img->stderr_rgb && img->alpha_stderr;
+        if (ok) {
+            const char *p = buf + sizeof magic + REF_KEY * sizeof(double);
+            memcpy(img->radiance, p, 3 * np * sizeof(float)), p += 3 * np * sizeof(float);
+            memcpy(img->alpha, p, np * sizeof(float)), p += np * sizeof(float);
+            memcpy(img->stderr_rgb, p, 3 * np * sizeof(float)), p += 3 * np * sizeof(float);
+            memcpy(img->alpha_stderr, p, np * sizeof(float));
+        } else {
+            cu_ref_image_free(img);
+        }
+    }
+    free(buf);
+    return ok;
+}
+
+static cu_status ref_save(const char *path, const double *key, const cu_ref_image *img, cu_error *err) {
+    const size_t np = (size_t)img->width * (size_t)img->height;
+    const size_t size = sizeof(uint32_t) + REF_KEY * sizeof(double) + 8 * np * sizeof(float);
+    char *buf = malloc(size), *p = buf;
+    if (!buf) {
+        cu_error_set(err, CU_EXIT_IO, "report: out of memory");
+        return CU_EXIT_IO;
+    }
+    const uint32_t magic = REF_MAGIC;
+    memcpy(p, &magic, sizeof magic), p += sizeof magic;
+    memcpy(p, key, REF_KEY * sizeof(double)), p += REF_KEY * sizeof(double);
+    memcpy(p, img->radiance, 3 * np * sizeof(float)), p += 3 * np * sizeof(float);
+    memcpy(p, img->alpha, np * sizeof(float)), p += np * sizeof(float);
+    memcpy(p, img->stderr_rgb, 3 * np * sizeof(float)), p += 3 * np * sizeof(float);
+    memcpy(p, img->alpha_stderr, np * sizeof(float));
+    cu_status st = cu_write_file_atomic(path, buf, size, err);
+    free(buf);
+    return st;
 }
 
 /* The references of one case: one image per view. */
@@ -409,14 +504,23 @@ static cu_status case_references(run *r, const lcase *k, const cu_v3 *eyes, cu_r
     memcpy(rd.sun_dir, r->sun.direction, sizeof rd.sun_dir);
     memcpy(rd.irradiance, r->sun.irradiance, sizeof rd.irradiance);
     cu_ref_scene *rs = NULL;
-    st = cu_ref_scene_make(&rs, &rd, err);
     for (int v = 0; v < r->nviews && !st; v++) {
         cu_v3 e = eyes[r->views[v]];
         cu_ref_render_desc q = {.fov = 40, .width = r->w, .height = r->h, .spp = r->spp, .seed = r->d->seed ? r->d->seed : 1,
                                 .threads = r->threads, .quiet = true};
         q.eye[0] = e.x, q.eye[1] = e.y, q.eye[2] = e.z;
         memcpy(q.look, k->c.position, sizeof q.look);
+        char path[1200] = "";
+        double key[REF_KEY];
+        if (r->d->ref_cache) {
+            ref_key(r, k, &grid, &q, key);
+            snprintf(path, sizeof path, "%s/%s-%s-%s-%dx%d-%dspp-%016llx.ref", r->d->ref_cache, k->cloud, k->phase,
+                     cu_report_light_views[r->views[v]], r->w, r->h, r->spp, (unsigned long long)ref_hash(key));
+            if (ref_load(path, key, r->w, r->h, &refs[v])) continue;
+        }
+        if (!rs && (st = cu_ref_scene_make(&rs, &rd, err))) break;
         st = cu_ref_render(rs, &q, &refs[v], err);
+        if (!st && *path) st = ref_save(path, key, &refs[v], err);
     }
     cu_ref_scene_destroy(rs);
     cu_grid_free(&grid);
@@ -733,6 +837,7 @@ cu_status cu_report_light_run(const cu_report_light_desc *d, cu_report_light_res
     }
     cu_status st = setup(r, d, err);
     if (st) {
+        cases_free(r);
         free(r);
         return st;
     }
@@ -772,6 +877,7 @@ cu_status cu_report_light_run(const cu_report_light_desc *d, cu_report_light_res
     }
     free(refs);
     if (!st) st = write_outputs(r, res, err);
+    cases_free(r);
     free(r);
     if (st) cu_report_light_result_free(res);
     return st;
