@@ -710,8 +710,11 @@ oom:
  * fluence ms of the same photons is far less noisy, and the angular factor view/norm (norm: the
  * same tally with p = 1, photons.h) varies slowly in space; so each view becomes
  * ms·B(view)/B(norm), B a binomial blur of LIGHT_VIEW_SMOOTH passes of [1 2 1]/4 per axis on the
- * cells (docs/light.md §10 measured it). Where B(norm) = 0 (no collision near) the view gets ms. */
-#define LIGHT_VIEW_SMOOTH 4
+ * cells (docs/light.md §10 measured it: 4 passes until session 7, where the stretch-midpoint tally
+ * and the wider blur on the sphere of photons.c took over part of the noise and 4 passes showed as
+ * a bias of ±20 % at two cells' scale in a close view and ×0.92 from below the castle). Where
+ * B(norm) = 0 (no collision near) the view gets ms. */
+#define LIGHT_VIEW_SMOOTH 2
 
 /* One pass of [1 2 1]/4 along axis a from src into dst (cells past the faces count as 0). Per cell
  * exactly 0.25·l + 0.5·v + 0.25·r in that order, so the bytes do not depend on the loop layout. */

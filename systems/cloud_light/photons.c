@@ -38,8 +38,13 @@ typedef struct ph_ctx {
  * that fly within a few degrees of it (p reaches 80–90 there), and where the light field is smooth
  * in angle (every view but those toward the sun) a blurred peak has the same mean and far less
  * variance. */
-#define PH_BLUR_LEVELS 4   /* blurred tables: widths PH_BLUR_MAX·i/PH_BLUR_LEVELS, i = 1..4 */
-#define PH_BLUR_MAX 15.0   /* degrees: the Gaussian's width for views 90° or more from the sunlight's direction */
+#define PH_BLUR_LEVELS 4   /* blurred tables: widths PH_BLUR_MAX·i/PH_BLUR_LEVELS, i = 1..PH_BLUR_TABLES */
+#define PH_BLUR_MAX 15.0   /* degrees: the Gaussian's width for views 90°–120° from the sunlight's direction */
+#define PH_BLUR_BACK 45.0  /* degrees: the width for views 150° or more from it (the sun's side: diffuse back light) */
+#define PH_BLUR_BACK_FROM 120.0 /* degrees: the width grows from PH_BLUR_MAX here ... */
+#define PH_BLUR_BACK_AT 150.0   /* ... to PH_BLUR_BACK here */
+#define PH_BLUR_STEP (PH_BLUR_MAX / PH_BLUR_LEVELS)
+#define PH_BLUR_TABLES 12  /* PH_BLUR_BACK / PH_BLUR_STEP */
 #define PH_BLUR_FROM 30.0  /* degrees: views closer to it tally with p itself (the light there is peaked too) */
 #define PH_BLUR_CUT 20.0   /* degrees: only the peak above p(20°) is blurred, the smooth rest is kept exactly */
 #define PH_VIEW_CHUNKS 4 /* chunks at most with per-view tallies */
@@ -80,10 +85,16 @@ static double to_boundary(double u, double d, int i) {
  * p and idx are its point and cell) or the photon leaves the grid (false). With a tally, a photon
  * that has scattered m times adds w·ℓ (and its moments) per cell crossed, and its order m + 1's
  * scattered power. */
+#define PH_SEG_MAX 16 /* cells of one look's stretch of a flight held before they are tallied */
 typedef struct ph_tally {
     double *ms, *flux, *opow;
     float *views;
     float pk[CU_PHOTONS_MAX_VIEWS]; /* this flight's p(dir·view_k) */
+    /* With observers' positions: the cells (and w·ℓ) of the stretch since the last look, tallied
+     * when it ends with p toward the observers from its midpoint. */
+    size_t seg_ci[PH_SEG_MAX];
+    float seg_q[PH_SEG_MAX];
+    int nseg;
 } ph_tally;
 
 /* This flight's p(dir·view_k): toward views[k], or toward the observer k from the point p (cells). */
@@ -106,11 +117,31 @@ static void look(const ph_ctx *c, ph_tally *t, const double p[3], cu_v3 dir) {
     }
 }
 
+/* Tally the stretch held in t (its cells' w·ℓ times p toward each observer from the stretch's
+ * midpoint p0 + dir·len/2): along a flight the cosine to an observer at distance r falls as
+ * (1 − μ²)·s/r, so p from the stretch's start would be biased high by about that at half its length
+ * (×1.04 at 30° from the sun for a cloud of ±25° in the view, docs/light.md §10 session 7); from
+ * the midpoint the error is of second order. */
+static void flush(const ph_ctx *c, ph_tally *t, const double p0[3], cu_v3 dir, double len) {
+    if (!t->nseg) return;
+    const double mid[3] = {p0[0] + dir.x * 0.5 * len, p0[1] + dir.y * 0.5 * len, p0[2] + dir.z * 0.5 * len};
+    look(c, t, mid, dir);
+    const int nv = c->d->nviews;
+    for (int s = 0; s < t->nseg; s++) {
+        float *tv = t->views + t->seg_ci[s] * (size_t)(nv + 1), q = t->seg_q[s];
+        for (int k = 0; k < nv; k++) tv[k] += q * t->pk[k];
+        tv[nv] += q;
+    }
+    t->nseg = 0;
+}
+
 static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau, double w, int m, ph_tally *t) {
     const double dv[3] = {dir.x, dir.y, dir.z};
     const int n[3] = {c->nx, c->ny, c->nz};
     const bool relook = t && t->views && c->veye;
     double since = 0; /* cells flown since the directions to the observers were taken */
+    double p0[3] = {p[0], p[1], p[2]}; /* where that stretch began */
+    if (relook) t->nseg = 0;
     for (;;) {
         double best = INFINITY;
         int axis = 0;
@@ -127,7 +158,10 @@ static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau,
             t->ms[ci] += w * l;
             if (t->flux) t->flux[3 * ci] += w * l * dir.x, t->flux[3 * ci + 1] += w * l * dir.y, t->flux[3 * ci + 2] += w * l * dir.z;
             t->opow[m - 1] += w * l * s * c->d->albedo;
-            if (t->views) { /* track length, weighted by p toward each view; [nv]: p = 1 */
+            if (relook) { /* held until the stretch ends */
+                t->seg_ci[t->nseg] = ci, t->seg_q[t->nseg] = (float)(w * l);
+                t->nseg++;
+            } else if (t->views) { /* track length, weighted by p toward each view; [nv]: p = 1 */
                 const int nv = c->d->nviews;
                 float *tv = t->views + ci * (size_t)(nv + 1), q = (float)(w * l);
                 for (int k = 0; k < nv; k++) tv[k] += q * t->pk[k];
@@ -135,12 +169,20 @@ static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau,
             }
         }
         for (int a = 0; a < 3; a++) p[a] += dv[a] * l;
-        if (hit) return true;
+        if (relook) since += l;
+        if (hit) {
+            if (relook) flush(c, t, p0, dir, since);
+            return true;
+        }
         tau -= s * l;
         idx[axis] += dv[axis] > 0 ? 1 : -1;
-        if (idx[axis] < 0 || idx[axis] >= n[axis] || !isfinite(l)) return false;
-        if (relook && (since += l) >= PH_VIEW_RELOOK) {
-            look(c, t, p, dir);
+        if (idx[axis] < 0 || idx[axis] >= n[axis] || !isfinite(l)) {
+            if (relook) flush(c, t, p0, dir, isfinite(since) ? since : 0.0);
+            return false;
+        }
+        if (relook && (since >= PH_VIEW_RELOOK || t->nseg == PH_SEG_MAX)) {
+            flush(c, t, p0, dir, since);
+            for (int a = 0; a < 3; a++) p0[a] = p[a];
             since = 0;
         }
     }
@@ -180,8 +222,8 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
     const int M = d->orders;
     const int nx = c->nx, ny = c->ny, nz = c->nz;
     const double albedo = d->albedo;
-    ph_tally tally = {c->tally[chunk], c->ftally ? c->ftally[chunk] : NULL, c->opow + (size_t)chunk * (size_t)(M - 1),
-                      c->vtally ? c->vtally[chunk] : NULL, {0}};
+    ph_tally tally = {.ms = c->tally[chunk], .flux = c->ftally ? c->ftally[chunk] : NULL,
+                      .opow = c->opow + (size_t)chunk * (size_t)(M - 1), .views = c->vtally ? c->vtally[chunk] : NULL};
     const long long N = d->photons;
     long long k0 = N * chunk / c->chunks, k1 = N * (chunk + 1) / c->chunks;
     const unsigned seed = d->seed ? d->seed : PH_DEFAULT_SEED;
@@ -242,7 +284,7 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
             dir = SCATTER(prop);
         }
         for (int m = 1;; m++) { /* scatterings so far: the flight feeds order m + 1 */
-            if (tally.views) look(c, &tally, p, dir);
+            if (tally.views && !c->veye) look(c, &tally, p, dir); /* with observers: at each stretch's end (flush) */
             if (!fly(c, p, idx, dir, -log(1.0 - cu_rng_f64(&rng)), w, m, &tally)) break;
             if (m + 1 >= M) break; /* the next flight would feed order m + 2 > M */
             w *= albedo;
@@ -381,7 +423,7 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
                 .p_sky = d->sky + d->ground > 0 ? fmax(d->sky, 0) / (fmax(d->sky, 0) + fmax(d->ground, 0)) : 1.0};
     float *ptab = NULL;
     if (nv) {
-        if (!(ptab = malloc(((PH_PTAB + 1) * (1 + (size_t)PH_BLUR_LEVELS) + 6 * (size_t)nv) * sizeof(float))) ||
+        if (!(ptab = malloc(((PH_PTAB + 1) * (1 + (size_t)PH_BLUR_TABLES) + 6 * (size_t)nv) * sizeof(float))) ||
             !(c.vtally = calloc((size_t)chunks, sizeof(float *)))) {
             free(ptab);
             goto oom_early;
@@ -391,16 +433,19 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
             ptab[j] = (float)(d->phase ? cu_phase_eval_exact(d->phase->model, d->phase->g, mu) : 1.0);
         }
         /* per view: p itself toward the sun, blurred further from it (PH_BLUR_LEVELS widths) */
-        bool made[PH_BLUR_LEVELS + 1] = {true};
+        bool made[PH_BLUR_TABLES + 1] = {true};
         const cu_v3 down = cu_v3_scale(d->sun_dir, -1.0);
         for (int v = 0; v < nv; v++) {
             double th = acos(cu_clamp(cu_v3_dot(cu_v3_norm(d->views[v]), down), -1.0, 1.0)) / CU_DEG;
-            int lev = d->phase ? (int)floor(PH_BLUR_LEVELS * cu_clamp((th - PH_BLUR_FROM) / (90.0 - PH_BLUR_FROM), 0.0, 1.0) + 0.5) : 0;
+            double wd = PH_BLUR_MAX * cu_clamp((th - PH_BLUR_FROM) / (90.0 - PH_BLUR_FROM), 0.0, 1.0) +
+                        (PH_BLUR_BACK - PH_BLUR_MAX) * cu_clamp((th - PH_BLUR_BACK_FROM) / (PH_BLUR_BACK_AT - PH_BLUR_BACK_FROM), 0.0, 1.0);
+            int lev = d->phase ? (int)floor(wd / PH_BLUR_STEP + 0.5) : 0;
+            if (lev > PH_BLUR_TABLES) lev = PH_BLUR_TABLES;
             float *tb = ptab + (size_t)lev * (PH_PTAB + 1);
             if (!made[lev]) ph_blur(d->phase, PH_BLUR_MAX * CU_DEG * lev / PH_BLUR_LEVELS, cos(PH_BLUR_CUT * CU_DEG), tb), made[lev] = true;
             c.vtab[v] = tb;
         }
-        float *vd = ptab + (PH_PTAB + 1) * (1 + (size_t)PH_BLUR_LEVELS);
+        float *vd = ptab + (PH_PTAB + 1) * (1 + (size_t)PH_BLUR_TABLES);
         for (int v = 0; v < nv; v++)
             vd[v] = (float)d->views[v].x, vd[nv + v] = (float)d->views[v].y, vd[2 * nv + v] = (float)d->views[v].z;
         if (d->view_eyes) {
