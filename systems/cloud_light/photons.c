@@ -49,8 +49,9 @@ typedef struct ph_ctx {
 #define PH_BLUR_CUT 20.0   /* degrees: only the peak above p(20°) is blurred, the smooth rest is kept exactly */
 #define PH_VIEW_CHUNKS 4 /* chunks at most with per-view tallies */
 /* With observers' positions: the direction toward each is taken again after this many cells of a
- * flight (a flight of 2 cells of 40 m turns the line to an observer 3 km away by under 1.5°). */
-#define PH_VIEW_RELOOK 2.0
+ * flight, from the stretch's midpoint (flush), so its error is of second order in the stretch's
+ * length: 2 and 4 cells gave the same sweep (docs/light.md §10 session 7), 4 costs half the looks. */
+#define PH_VIEW_RELOOK 4.0
 
 static cu_v3 iso_dir(cu_rng *r) {
     double z = 1.0 - 2.0 * cu_rng_f64(r), phi = 2.0 * CU_PI * cu_rng_f64(r);
