@@ -40,11 +40,11 @@ typedef struct ph_ctx {
  * variance. */
 #define PH_BLUR_LEVELS 4   /* blurred tables: widths PH_BLUR_MAX·i/PH_BLUR_LEVELS, i = 1..PH_BLUR_TABLES */
 #define PH_BLUR_MAX 15.0   /* degrees: the Gaussian's width for views 90°–120° from the sunlight's direction */
-#define PH_BLUR_BACK 45.0  /* degrees: the width for views 150° or more from it (the sun's side: diffuse back light) */
+#define PH_BLUR_BACK 35.0  /* degrees: the width for views 150° or more from it (the sun's side: diffuse back light) */
 #define PH_BLUR_BACK_FROM 120.0 /* degrees: the width grows from PH_BLUR_MAX here ... */
 #define PH_BLUR_BACK_AT 150.0   /* ... to PH_BLUR_BACK here */
 #define PH_BLUR_STEP (PH_BLUR_MAX / PH_BLUR_LEVELS)
-#define PH_BLUR_TABLES 12  /* PH_BLUR_BACK / PH_BLUR_STEP */
+#define PH_BLUR_TABLES 12  /* at least PH_BLUR_BACK / PH_BLUR_STEP */
 #define PH_BLUR_FROM 30.0  /* degrees: views closer to it tally with p itself (the light there is peaked too) */
 #define PH_BLUR_CUT 20.0   /* degrees: only the peak above p(20°) is blurred, the smooth rest is kept exactly */
 #define PH_VIEW_CHUNKS 4 /* chunks at most with per-view tallies */
