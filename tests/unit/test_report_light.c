@@ -2,8 +2,10 @@
  * docs/accuracy.md "Light models"): the figures' structure, the same error figures on 1 and 2
  * threads, the known cases (the isotropic side view within its bound, the paper model's backlit
  * Henyey–Greenstein view missed), bad lists refused; and `--light-sweep --quick` end to end
- * (case quick_cli, run by ctest as test_report_light_quick with CUMULUS_BIN).
+ * (case quick_cli, run by ctest as test_report_light_quick with CUMULUS_BIN); the case big and the
+ * reference cache (--ref-cache).
  */
+#include <dirent.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -132,6 +134,75 @@ TEST(report_light, figures_threads_and_known_cases) {
         st = cu_report_light_run(&b, &r, &err);
         CHECK_MSG(st == CU_EXIT_INPUT && strstr(err.msg, bad[i].flag), "bad %zu: status %d, '%s'", i, st, err.msg);
     }
+    unload(&s);
+}
+
+/* The case big (the single cloud ×3 in size at its own β, from the same eyes: docs/light.md §10
+ * session 7) and the reference cache. Measured at 64×48, 32 spp: big, CS, 0° ×0.989 and 90°
+ * ×1.001 with the per-view tallies looked up from each stretch's midpoint; ×1.054 and ×1.079 with
+ * the look from the stretch's start (session 6): bound |log| 0.04. */
+TEST(report_light, big_case_and_reference_cache) {
+    scenes s;
+    load(&s);
+    if (!s.ok) return;
+    char out[512], cache[512];
+    cu_path_join(out, sizeof out, cu_test_tmpdir(), "light_big");
+    cu_path_join(cache, sizeof cache, cu_test_tmpdir(), "light_big_refs");
+    cu_report_light_desc d = desc(&s, out);
+    d.cases = "single-cs,big-cs";
+    d.views = "0,90";
+    d.models = "views";
+    d.threads = 2;
+    d.ref_cache = cache;
+    cu_report_light_result r1, r2, r3;
+    cu_error err = {0};
+    cu_status st = cu_report_light_run(&d, &r1, &err);
+    CHECK_MSG(st == 0, "%s", err.msg);
+    if (st) return;
+    CHECK_EQ_INT(r1.nrows, 4);
+    const cu_report_light_row *sg = find(&r1, "single", "cs", "90", "views"), *bg = find(&r1, "big", "cs", "90", "views");
+    const cu_report_light_row *b0 = find(&r1, "big", "cs", "0", "views");
+    CHECK(sg && bg && b0);
+    if (!sg || !bg || !b0) return;
+    /* three times larger from the same eye: about 9× the pixels (measured 12×) */
+    CHECK_MSG(bg->pixels > 8 * sg->pixels, "big %d px, single %d px", bg->pixels, sg->pixels);
+    CHECK_MSG(b0->abslog <= 0.04 && bg->abslog <= 0.04, "big, CS: 0° ×%g, 90° ×%g", b0->ratio, bg->ratio);
+    /* the second run reads the references back: the same figures bit for bit */
+    st = cu_report_light_run(&d, &r2, &err);
+    CHECK_MSG(st == 0, "%s", err.msg);
+    /* a cache file that does not match (here: cut short) is rendered again and rewritten */
+    char f[1200];
+    snprintf(f, sizeof f, "%s", cache);
+    int nfiles = 0;
+    char first[256] = "";
+    DIR *dir = opendir(cache);
+    for (struct dirent *e; dir && (e = readdir(dir));)
+        if (strstr(e->d_name, ".ref") && !strstr(e->d_name, ".tmp")) {
+            if (!nfiles++) snprintf(first, sizeof first, "%s", e->d_name);
+        }
+    if (dir) closedir(dir);
+    CHECK_MSG(nfiles == 4, "%d reference files in %s", nfiles, cache);
+    if (nfiles > 0) {
+        cu_path_join(f, sizeof f, cache, first);
+        CHECK(cu_write_file_atomic(f, "REF1", 4, &err) == 0);
+    }
+    st = st ? st : cu_report_light_run(&d, &r3, &err);
+    CHECK_MSG(st == 0, "%s", err.msg);
+    if (!st) {
+        size_t size = 0;
+        char *t = cu_read_file(f, &size, 1 << 24, &err);
+        CHECK_MSG(t && size > 4, "%s: %zu bytes after the rerun", f, size);
+        free(t);
+        for (int i = 0; i < r1.nrows; i++)
+            CHECK_MSG(r1.rows[i].ref_mean == r2.rows[i].ref_mean && r1.rows[i].ref_noise == r2.rows[i].ref_noise &&
+                          r1.rows[i].bake_mean == r2.rows[i].bake_mean && r1.rows[i].ref_mean == r3.rows[i].ref_mean &&
+                          r1.rows[i].ref_noise == r3.rows[i].ref_noise,
+                      "row %d: reference mean %.17g, from the cache %.17g, rendered again %.17g", i, r1.rows[i].ref_mean,
+                      r2.rows[i].ref_mean, r3.rows[i].ref_mean);
+        cu_report_light_result_free(&r2);
+        cu_report_light_result_free(&r3);
+    }
+    cu_report_light_result_free(&r1);
     unload(&s);
 }
 
