@@ -104,7 +104,7 @@ typedef struct cu_report_light_desc {
     const char *out_dir;
     bool quick;                        /* cases single-iso, single-hg, <name>-cs; models paper, flux, views; 64x48 px, 32 spp */
     const char *models;                /* comma list (paper, flux, deltam, views, truncN); NULL: the mode's */
-    const char *cases;                 /* comma list of CLOUD-PHASE (PHASE cs, hg, iso); NULL: the mode's (9 in full) */
+    const char *cases;                 /* comma list of CLOUD-PHASE (PHASE cs, hg, iso); NULL: the mode's (12 in full) */
     const char *views;                 /* comma list of cu_report_light_views; NULL: all eight */
     int width;                         /* image width (height 3/4 of it); 0: 48 quick, 96 full */
     int ref_spp;                       /* 0: 32 quick, 64 full */
