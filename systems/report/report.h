@@ -99,12 +99,12 @@ typedef struct cu_report_light_desc {
     const cu_cloud_desc *scene_cloud;  /* the scene's cloud of the default cases ("<name>-PHASE"; "<name>5-PHASE": at β = 5/m) */
     const cu_cloud_desc *scene_clouds; /* the scene's clouds: any of them may be named in cases (may be NULL) */
     int scene_cloud_count;
-    const cu_cloud_desc *single_cloud; /* the single cloud (cases "single-PHASE", "thick-PHASE": 3× its β) */
+    const cu_cloud_desc *single_cloud; /* the single cloud (cases "single-PHASE", "thick-PHASE": 3× its β, "big-PHASE": 3× its size) */
     const cu_sun *sun;                 /* its direction (irradiance 1 and no ambient light are used) */
     const char *out_dir;
     bool quick;                        /* cases single-iso, single-hg, <name>-cs; models paper, flux, views; 64x48 px, 32 spp */
     const char *models;                /* comma list (paper, flux, deltam, views, truncN); NULL: the mode's */
-    const char *cases;                 /* comma list of CLOUD-PHASE (PHASE cs, hg, iso); NULL: the mode's (9 in full) */
+    const char *cases;                 /* comma list of CLOUD-PHASE (PHASE cs, hg, iso); NULL: the mode's (12 in full) */
     const char *views;                 /* comma list of cu_report_light_views; NULL: all eight */
     int width;                         /* image width (height 3/4 of it); 0: 48 quick, 96 full */
     int ref_spp;                       /* 0: 32 quick, 64 full */
@@ -114,6 +114,7 @@ typedef struct cu_report_light_desc {
     bool progress;                     /* a line per case and model on stderr */
     unsigned long long seed;           /* the path tracer's; 0 = 1 */
     bool generic_loop;
+    const char *ref_cache;             /* NULL, or a folder of reference images kept between runs (--ref-cache) */
 } cu_report_light_desc;
 
 typedef struct cu_report_light_row {
