@@ -192,6 +192,11 @@ cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err) {
     cu_parallel_for(g->nz, d->threads, init_pack, &ic);
     cu_parallel_for(v->pz - 1, d->threads, init_cells, &ic);
     cu_parallel_for(v->bz, d->threads, init_bricks, &ic);
+    float rho_max = 0; /* the densest voxel decides whether the volume is optically thick */
+    const size_t nsrc = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
+    for (size_t i = 0; i < nsrc; i++)
+        if (g->density[i] > rho_max) rho_max = g->density[i];
+    v->thick = (double)v->beta * v->voxel * rho_max > CU_VOLUME_THICK_TAU;
     return 0;
 }
 
@@ -207,8 +212,9 @@ void cu_volume_fini(cu_volume *v) {
 
 /* Clip the line U0 + t·d to the source grid box in U-space; [*t0, *t1] in, narrowed out.
  * Returns false when nothing is left. */
-static bool clip_box(const cu_volume *v, const double U0[3], const double d[3], double *t0, double *t1) {
-    const double lo = 0.5, hi[3] = {v->nx + 0.5, v->ny + 0.5, v->nz + 0.5};
+static bool clip_box_grown(const cu_volume *v, const double U0[3], const double d[3], double *t0, double *t1,
+                           double grow) {
+    const double lo = 0.5 - grow, hi[3] = {v->nx + 0.5 + grow, v->ny + 0.5 + grow, v->nz + 0.5 + grow};
     double a = *t0, b = *t1;
     for (int k = 0; k < 3; k++) {
         if (fabs(d[k]) < 1e-300) {
@@ -229,6 +235,10 @@ static bool clip_box(const cu_volume *v, const double U0[3], const double d[3], 
     *t0 = a;
     *t1 = b;
     return true;
+}
+
+static bool clip_box(const cu_volume *v, const double U0[3], const double d[3], double *t0, double *t1) {
+    return clip_box_grown(v, U0, d, t0, t1, 0.0);
 }
 
 /* The march state shared by the lit and the depth-only loops. */
@@ -332,12 +342,148 @@ static void finish_ray(const cu_volume *v, const march *m, int k, float L, float
     r->samples = samples;
 }
 
+/* ---- optically thick volumes (cu_volume.thick; docs/light.md §10 "Optically thick clouds") -----
+ * At β·ρ·h of tens per voxel the light a view ray gathers comes from a skin far thinner than one
+ * voxel or one step: the one-sample-per-step march puts it at the step's middle, and the direct
+ * light interpolated from voxel centres (exp(−τ) there: 1 outside, 0 one voxel in) has nothing to do
+ * with the light where the ray stops. So in a thick volume a lit ray is marched here instead:
+ *  - a step whose optical depth exceeds THICK_SUB is cut into sub-steps of at most THICK_SUB each
+ *    (the trilinear density at each sub-step's middle), so T falls where the density is;
+ *  - at every sample the sun's optical depth is marched from the sample itself through the same
+ *    trilinear density (sun_depth: adaptive steps of at most THICK_SUN_DTAU, stopping at
+ *    THICK_SUN_TAU_MAX or the grid's box), which in a thick cloud ends within a voxel or two;
+ *  - ms (and ambient light) is the density-weighted interpolation Σwρ·ms / Σwρ of the 8 corners,
+ *    so the skin of a surface voxel takes that voxel's light instead of a ramp down to the empty
+ *    neighbours' zero.
+ * Scalar and in double; only thick volumes come here (the default scene has none). */
+#define THICK_SUB 0.25
+#define THICK_SUB_MAX 4096
+#define THICK_SUN_DTAU 0.25
+#define THICK_SUN_TAU_MAX 40.0
+
+/* The 8 corners of the cell containing U (U-space, inside the padded box): the trilinear ρ, and
+ * Σwρ·c for the light channels 1..3. */
+static inline double thick_fetch(const cu_volume *v, const double U[3], double lw[4]) {
+    int ix = (int)U[0], iy = (int)U[1], iz = (int)U[2];
+    if (ix < 0) ix = 0;
+    if (iy < 0) iy = 0;
+    if (iz < 0) iz = 0;
+    if (ix > v->px - 2) ix = v->px - 2;
+    if (iy > v->py - 2) iy = v->py - 2;
+    if (iz > v->pz - 2) iz = v->pz - 2;
+    double fx = U[0] - ix, fy = U[1] - iy, fz = U[2] - iz;
+    double rho = 0;
+    if (lw) lw[0] = lw[1] = lw[2] = lw[3] = 0;
+    for (int c = 0; c < 8; c++) {
+        int ax = c & 1, ay = (c >> 1) & 1, az = c >> 2;
+        double w = (ax ? fx : 1 - fx) * (ay ? fy : 1 - fy) * (az ? fz : 1 - fz);
+        const float *cell = v->cells + ((size_t)(ix + ax) + (size_t)v->px * ((size_t)(iy + ay) + (size_t)v->py * (size_t)(iz + az))) * 4;
+        double wr = w * cell[0];
+        rho += wr;
+        if (lw && wr > 0) {
+            lw[0] += wr;
+            lw[1] += wr * cell[1];
+            lw[2] += wr * cell[2];
+            lw[3] += wr * cell[3];
+        }
+    }
+    return rho;
+}
+
+/* Optical depth from U toward the sun (U-space, voxel units) through the trilinear density. */
+static double sun_depth(const cu_volume *v, const double U[3]) {
+    const double L[3] = {v->sun_dir.x, v->sun_dir.y, v->sun_dir.z}, kv = (double)v->beta * v->voxel;
+    double t0 = 0, t1 = INFINITY; /* the trilinear density's support: the grid box grown by half a voxel */
+    if (!clip_box_grown(v, U, L, &t0, &t1, 0.5)) return 0.0;
+    double t = 0, h = 0.5, tau = 0;
+    while (t < t1 && tau < THICK_SUN_TAU_MAX) {
+        if (t + h > t1) h = t1 - t;
+        double m = t + 0.5 * h, P[3] = {U[0] + L[0] * m, U[1] + L[1] * m, U[2] + L[2] * m};
+        double x = kv * thick_fetch(v, P, NULL) * h;
+        if (x > THICK_SUN_DTAU && h > 1.0 / 1024) { /* too thick a step: halve it and retry */
+            h *= 0.5;
+            continue;
+        }
+        tau += x;
+        t += h;
+        if (x < 0.25 * THICK_SUN_DTAU && h < 0.5) h = fmin(0.5, 2 * h);
+    }
+    return tau;
+}
+
+static void thick_trace(const cu_volume *v, const march *m, double P, double A, float q, cu_ray_result *r) {
+    const double kx = m->kx, dt = m->dt, tmin = v->t_min;
+    double L = 0, T = 1, tau = 0;
+    int samples = 0, k = 0;
+    for (; k < m->nsteps; k++) {
+        double t = (k + 0.5) * dt, U[3], lw[4];
+        for (int a = 0; a < 3; a++) U[a] = m->o[a] + (double)m->d[a] * t;
+        int ci = (int)U[0] + v->px * ((int)U[1] + v->py * (int)U[2]);
+        if (!v->cell_occupied[ci]) continue;
+        samples++;
+        /* the step's optical depth, bounded by its middle and both ends */
+        double rmax = thick_fetch(v, U, NULL);
+        for (int e = -1; e <= 1; e += 2) {
+            double E[3];
+            for (int a = 0; a < 3; a++) E[a] = U[a] + (double)m->d[a] * 0.5 * dt * e;
+            double re = thick_fetch(v, E, NULL);
+            if (re > rmax) rmax = re;
+        }
+        if (!(rmax > 0)) continue;
+        int n = (int)ceil(kx * rmax / THICK_SUB);
+        if (n < 1) n = 1;
+        if (n > THICK_SUB_MAX) n = THICK_SUB_MAX;
+        bool stop = false;
+        for (int j = 0; j < n && !stop; j++) {
+            double ts = t - 0.5 * dt + (j + 0.5) * dt / n, S[3];
+            for (int a = 0; a < 3; a++) S[a] = m->o[a] + (double)m->d[a] * ts;
+            double rho = thick_fetch(v, S, lw);
+            double x = kx * rho / n;
+            if (!(x > 0)) continue;
+            tau += x;
+            double a = -expm1(-x), Ta = T * a;
+            double direct = exp(-sun_depth(v, S));
+            double J = direct * P + lw[2] / lw[0] + (A != 0 ? A * lw[3] / lw[0] : 0.0);
+            L += Ta * J;
+            T -= Ta;
+            stop = T < tmin;
+        }
+        if (stop) {
+            k++;
+            break;
+        }
+    }
+    if (v->exact_alpha) /* the rest of the line's optical depth, one midpoint sample per step */
+        for (; k < m->nsteps; k++) {
+            double U[3];
+            for (int a = 0; a < 3; a++) U[a] = m->o[a] + (double)m->d[a] * (k + 0.5) * dt;
+            tau += kx * thick_fetch(v, U, NULL);
+        }
+    finish_ray(v, m, m->nsteps, (float)L, (float)T, (float)tau, samples, q, r);
+}
+
 void cu_volume_trace(const cu_volume *v, cu_v3 o, cu_v3 d, cu_ray_result *r) {
     memset(r, 0, sizeof *r);
     d = cu_v3_norm(d);
     double U0[3], dd[3] = {d.x, d.y, d.z};
     to_U(v, o, U0);
     march m;
+    if (v->thick && v->lit) { /* the march over the trilinear density's whole support */
+        double t0 = 0.0, t1 = INFINITY;
+        if (!clip_box_grown(v, U0, dd, &t0, &t1, 0.5)) return;
+        int n = (int)ceil((t1 - t0) / v->step);
+        m.nsteps = n < 1 ? 1 : n;
+        m.dt = (float)((t1 - t0) / m.nsteps);
+        m.kx = v->beta * (float)v->voxel * m.dt;
+        for (int a = 0; a < 3; a++) {
+            m.o[a] = (float)(U0[a] + dd[a] * t0);
+            m.d[a] = (float)dd[a];
+            m.tb_inv[a] = dd[a] != 0 ? (float)(1.0 / dd[a]) : INFINITY;
+        }
+        float q = 1.0f, P = ray_phase(v, d, &q);
+        thick_trace(v, &m, P * v->omega, v->ms_shape.ms_lobes > 0 && v->has_ambient ? 1.0f / q : 0.0f, q, r);
+        return;
+    }
     if (!setup_march(v, U0, dd, 0.0, INFINITY, &m)) return;
     float L = 0, T = 1, tau = 0;
     int samples = 0;
@@ -353,7 +499,7 @@ void cu_volume_trace(const cu_volume *v, cu_v3 o, cu_v3 d, cu_ray_result *r) {
  * side by side, run_march_pair; the generic one one after the other). */
 static void trace_group(const cu_volume *v, cu_v3 o, const cu_v3 *dirs, cu_ray_result *r) {
 #ifdef CU_MARCH_V3
-    if (v->simd && v->lit) {
+    if (v->simd && v->lit && !v->thick) {
         march m[MARCH_RAYS];
         ray2_v3 ray[MARCH_RAYS];
         float P[MARCH_RAYS], A[MARCH_RAYS], q[MARCH_RAYS];

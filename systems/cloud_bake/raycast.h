@@ -65,6 +65,9 @@ typedef struct cu_volume_desc {
 
 /* A prepared volume: padded, interleaved (ρ, direct, ω·ms, ω·ambient or 0) cells and the brick grid.
  * Ambient light shares ms's channel unless ms has an angular shape (then the fourth). */
+/* β·ρ·h of one voxel above which a volume is optically thick (cu_volume.thick). */
+#define CU_VOLUME_THICK_TAU 4.0
+
 typedef struct cu_volume {
     int nx, ny, nz;               /* cells of the source grid */
     int px, py, pz;               /* padded: n + 2 (a ring of zero cells, no bounds checks) */
@@ -82,6 +85,11 @@ typedef struct cu_volume {
     const cu_phase *phase;
     cu_v3 sun_dir;
     bool simd;                    /* the AVX2 + FMA inner loop (raycast_march.inc) */
+    /* Optically thick (docs/light.md §10 "Optically thick clouds"): some voxel has β·ρ·h above
+     * CU_VOLUME_THICK_TAU. Lit rays then take the skin march of raycast.c (sub-steps where one step
+     * is optically thick, the sun's optical depth marched from each sample, ms carried to the skin);
+     * never set for a thinner volume, whose bytes do not change. */
+    bool thick;
     /* The angular shape of ms (cu_volume_desc.ms_lobes): only the lobe fields are used; ms_lobes
      * = 0 is the paper's isotropic ms. */
     cu_light_field ms_shape;
