@@ -44,12 +44,13 @@ typedef struct ph_ctx {
 #define PH_BLUR_CUT 20.0   /* degrees: only the peak above p(20°) is blurred, the smooth rest is kept exactly */
 #define PH_VIEW_CHUNKS 4 /* chunks at most with per-view tallies */
 /* Optically thick cells (docs/light.md §10 "Optically thick clouds"): a photon that has had its M
- * scatterings in a cell of optical depth above PH_THICK_TAU (per cell side) keeps going, up to
- * PH_THICK_ORDERS scatterings, while it scatters in such cells; its power goes to the last order's
- * bin. Deep in a thick cloud light of orders beyond M is most of what comes out, and a photon there
- * is far from any boundary after M scatterings. No cell of the default scene comes near it. */
+ * scatterings keeps going, up to PH_THICK_ORDERS scatterings, while it scatters in a cell of optical
+ * depth above PH_THICK_TAU (per cell side); the power of orders beyond M goes to the last order's
+ * bin. In such cells light of orders beyond M is most of what comes out (60 % of it in the castle
+ * at β = 5/m); in a thinner cloud photons leave long before. No cell of the default scene comes
+ * near it (its largest is 0.6). */
 #define PH_THICK_TAU 20.0
-#define PH_THICK_ORDERS 4096
+#define PH_THICK_ORDERS 32768
 /* With observers' positions: the direction toward each is taken again after this many cells of a
  * flight (a flight of 2 cells of 40 m turns the line to an observer 3 km away by under 1.5°). */
 #define PH_VIEW_RELOOK 2.0
@@ -252,8 +253,8 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
             if (tally.views) look(c, &tally, p, dir);
             if (!fly(c, p, idx, dir, -log(1.0 - cu_rng_f64(&rng)), w, m < M ? m : M - 1, &tally)) break;
             if (m + 1 >= M && /* the next flight would feed order m + 2 > M: only in a thick cell */
-                !(m < PH_THICK_ORDERS &&
-                  c->sig[(size_t)idx[0] + (size_t)nx * ((size_t)idx[1] + (size_t)ny * (size_t)idx[2])] > PH_THICK_TAU))
+                !(m + 1 < PH_THICK_ORDERS && c->sig[(size_t)idx[0] + (size_t)nx * ((size_t)idx[1] + (size_t)ny * (size_t)idx[2])] >
+                                        PH_THICK_TAU))
                 break;
             w *= albedo;
             if (!(w > 0)) break;
