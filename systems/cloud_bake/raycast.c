@@ -196,7 +196,9 @@ cu_status cu_volume_init(cu_volume *v, const cu_volume_desc *d, cu_error *err) {
     const size_t nsrc = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
     for (size_t i = 0; i < nsrc; i++)
         if (g->density[i] > rho_max) rho_max = g->density[i];
-    v->thick = (double)v->beta * v->voxel * rho_max > CU_VOLUME_THICK_TAU;
+    v->thick_sun = false; /* a field without direct light (the sun below the horizon) stays without */
+    for (size_t i = 0; lf && i < nsrc && !v->thick_sun; i++) v->thick_sun = lf->direct[i] > 0;
+    v->thick = (double)v->beta * v->voxel * rho_max > CU_VOLUME_THICK_TAU && cu_v3_len(v->sun_dir) > 0.5; /* a sun to march to */
     return 0;
 }
 
@@ -442,7 +444,7 @@ static void thick_trace(const cu_volume *v, const march *m, double P, double A, 
             if (!(x > 0)) continue;
             tau += x;
             double a = -expm1(-x), Ta = T * a;
-            double direct = exp(-sun_depth(v, S));
+            double direct = v->thick_sun ? exp(-sun_depth(v, S)) : 0.0;
             double J = direct * P + lw[2] / lw[0] + (A != 0 ? A * lw[3] / lw[0] : 0.0);
             L += Ta * J;
             T -= Ta;

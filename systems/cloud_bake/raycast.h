@@ -90,6 +90,7 @@ typedef struct cu_volume {
      * is optically thick, the sun's optical depth marched from each sample, ms carried to the skin);
      * never set for a thinner volume, whose bytes do not change. */
     bool thick;
+    bool thick_sun;               /* the light field has direct light somewhere (else the skin march has none either) */
     /* The angular shape of ms (cu_volume_desc.ms_lobes): only the lobe fields are used; ms_lobes
      * = 0 is the paper's isotropic ms. */
     cu_light_field ms_shape;

@@ -487,3 +487,112 @@ TEST(raycast, grouped_rays_equal_single_rays) {
     free_light(&lf);
     cu_grid_free(&g);
 }
+
+/* A box of density 1 filling the grid (16³ voxels of 10 m): at β = 5/m every voxel has β·ρ·h = 50. */
+static cu_grid full_box(void) {
+    cu_grid g;
+    const double o[3] = {-80, -80, -80};
+    CHECK_EQ_INT(cu_grid_alloc(&g, 16, 16, 16, 10.0, o), 0);
+    for (size_t i = 0; i < 16 * 16 * 16; i++) g.density[i] = 1.0f;
+    return g;
+}
+
+/* The skin march of optically thick volumes (docs/light.md §10 "Optically thick clouds"): a view ray
+ * onto the top face of a thick box, lit by the sun through that face. Laterally the density is
+ * uniform and along y it ramps from 1 at the last voxel centre to 0 half a voxel past the face, so
+ * near the face's middle the medium is plane-stratified, where single scattering from a half-space
+ * is ω·p(μ)/(4π)·μ0/(μ0 + μv) whatever the profile. The light field's direct light is 1e-11 (about
+ * exp(−τ) at the voxel centres; only the sun's depth marched from each sample lights the skin) and
+ * its ms 0. The one-sample-per-step march gives about 0 here (and, with exp(−τ) at voxel centres, a third of the truth on the castle at β = 5/m). */
+TEST(raycast, thick_volume_skin_matches_half_space_single_scattering) {
+    cu_grid g = full_box();
+    cu_light_field lf = const_light(&g, 1e-11f, 0.0f); /* about exp(−τ) at the centres: none of it reaches the skin */
+    cu_phase ph;
+    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.85, 0};
+    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    const cu_v3 suns[3] = {cu_v3_make(0.3, 1.0, 0.2), cu_v3_make(-0.6, 0.5, 0.1), cu_v3_make(0.1, 0.3, -0.9)};
+    const cu_v3 dirs[3] = {cu_v3_make(0.4, -1.0, -0.1), cu_v3_make(-0.2, -0.6, 0.5), cu_v3_make(0.0, -1.0, 0.0)};
+    double worst = 0;
+    for (int s = 0; s < 3; s++)
+        for (int k = 0; k < 3; k++) {
+            cu_volume v;
+            cu_volume_desc d = {.grid = &g, .light = &lf, .extinction = 5.0, .albedo = 0.9, .phase = &ph, .sun_dir = suns[s], .step = 1};
+            CHECK_EQ_INT(cu_volume_init(&v, &d, NULL), 0);
+            CHECK(v.thick);
+            cu_v3 L = cu_v3_norm(suns[s]), dv = cu_v3_norm(dirs[k]);
+            cu_v3 eye = cu_v3_sub(cu_v3_make(3, 80, -2), cu_v3_scale(dv, 500)); /* aimed at the top face's middle */
+            cu_ray_result r;
+            cu_volume_trace(&v, eye, dv, &r);
+            double mu0 = L.y, muv = -dv.y;
+            double want = 0.9 * cu_phase_eval(&ph, cu_v3_dot(L, dv)) / (4 * CU_PI) * mu0 / (mu0 + muv);
+            double e = fabs(r.radiance / want - 1);
+            if (e > worst) worst = e;
+            CHECK_MSG(e < 0.02, "sun %d view %d: %.6g, half-space %.6g", s, k, r.radiance, want);
+            CHECK(r.alpha > 0.999f);
+            cu_volume_fini(&v);
+        }
+    printf("thick skin against the half-space: worst %.4f\n", worst);
+    /* the same box ten times thinner per voxel is not thick and takes the ordinary march */
+    cu_volume v;
+    cu_volume_desc d = {.grid = &g, .light = &lf, .extinction = 0.3, .albedo = 0.9, .phase = &ph, .sun_dir = suns[0]};
+    CHECK_EQ_INT(cu_volume_init(&v, &d, NULL), 0);
+    CHECK(!v.thick);
+    cu_volume_fini(&v);
+    free_light(&lf);
+    cu_phase_fini(&ph);
+    cu_grid_free(&g);
+}
+
+/* Stiff thick cases: τ of 50 per voxel, g = 0.99, the sun high, at the horizon and below, light in
+ * every channel: every pixel finite and >= 0, alpha <= 1, and 1 vs 2 threads the same bytes. */
+TEST(raycast, thick_volume_stiff_cases_finite_and_thread_independent) {
+    cu_ellipsoid e;
+    cu_cloud_desc c = one_ellipsoid(&e);
+    cu_grid g;
+    CHECK_EQ_INT(cu_cloud_voxelize(&c, 24, 1, &g, NULL), 0);
+    cu_light_field lf = const_light(&g, 0.7f, 0.05f);
+    cu_phase ph;
+    cu_phase_desc pd = {CU_PHASE_CORNETTE_SHANKS, 0.99, 0};
+    CHECK_EQ_INT(cu_phase_init(&ph, &pd, NULL), 0);
+    const cu_v3 suns[3] = {cu_v3_make(0.4, 0.8, 0.2), cu_v3_make(1.0, 0.0, 0.3), cu_v3_make(0.3, -0.8, 0.2)};
+    for (int s = 0; s < 3; s++) {
+        cu_volume v;
+        cu_volume_desc d = {.grid = &g, .light = &lf, .extinction = 50.0 / g.voxel, .albedo = 1, .phase = &ph,
+                            .sun_dir = suns[s], .exact_alpha = s == 1};
+        CHECK_EQ_INT(cu_volume_init(&v, &d, NULL), 0);
+        CHECK(v.thick);
+        cu_camera cam = cu_camera_look(cu_v3_sub(cu_v3_make(0, 0, 0), cu_v3_scale(cu_v3_norm(suns[(s + 1) % 3]), 2000)),
+                                       cu_v3_make(0, 0, 0), 30, 24, 24);
+        cu_image a, b;
+        CHECK_EQ_INT(cu_volume_render(&v, &cam, (double[3]){1, 1, 1}, 1, &a, NULL, NULL), 0);
+        CHECK_EQ_INT(cu_volume_render(&v, &cam, (double[3]){1, 1, 1}, 2, &b, NULL, NULL), 0);
+        int bad = 0, lit = 0;
+        for (int i = 0; i < 24 * 24 * 4; i++) {
+            if (!isfinite(a.rgba[i]) || a.rgba[i] < 0 || (i % 4 == 3 && a.rgba[i] > 1)) bad++;
+            if (i % 4 == 0 && a.rgba[i] > 0) lit++;
+        }
+        CHECK_MSG(bad == 0, "sun %d: %d bad values", s, bad);
+        CHECK(lit > 0);
+        if (s == 2) { /* a field without direct light (the sun below the horizon): the skin march adds none */
+            cu_light_field dark = const_light(&g, 0.0f, 0.0f);
+            cu_volume vd;
+            d.light = &dark;
+            CHECK_EQ_INT(cu_volume_init(&vd, &d, NULL), 0);
+            cu_image z;
+            CHECK_EQ_INT(cu_volume_render(&vd, &cam, (double[3]){1, 1, 1}, 2, &z, NULL, NULL), 0);
+            double sum = 0;
+            for (int i = 0; i < 24 * 24; i++) sum += z.rgba[i * 4];
+            CHECK(sum == 0.0);
+            cu_image_free(&z);
+            cu_volume_fini(&vd);
+            free_light(&dark);
+        }
+        CHECK(memcmp(a.rgba, b.rgba, sizeof(float) * 24 * 24 * 4) == 0);
+        cu_image_free(&a);
+        cu_image_free(&b);
+        cu_volume_fini(&v);
+    }
+    free_light(&lf);
+    cu_phase_fini(&ph);
+    cu_grid_free(&g);
+}
