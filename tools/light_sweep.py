@@ -8,7 +8,8 @@ it runs `cumulus report --light-sweep` with the flags below, prints its light_sw
 its light_sweep.json.
 
 usage: tools/light_sweep.py CUMULUS [--quick | --heavy] [--beta5] [--models a,b,..] [--out DIR] [--csv FILE]
-                           [--check MODEL=BOUND[,MODEL=BOUND..]] [--beats A,B]
+                           [--check MODEL=BOUND[,MODEL=BOUND..]] [--beats A,B] [--views LIST]
+                           [--worst MODEL:VIEWS=BOUND]
   --quick: the castle and the thick cloud, CS 0.85, 64x48 px, reference 32 spp (about 5 s)
            (`cumulus report --light-sweep --cases castle-cs,thick-cs --resolution 64 --spp 32 --bake-resolution 64`)
   default: all clouds and phase functions, 96x72 px, 64 spp (`cumulus report --light-sweep`);
@@ -18,6 +19,8 @@ usage: tools/light_sweep.py CUMULUS [--quick | --heavy] [--beta5] [--models a,b,
   --csv: a copy of its light_sweep.csv
   --check: exit 1 unless each MODEL's mean |log| is at most BOUND; --beats: unless A's mean |log|
   and mean net block RMSE are both below B's (ctest test_light_sweep_quick)
+  --views: passed on (default: all eight); --worst: exit 1 unless MODEL's |log| is at most BOUND in
+  every view of VIEWS (a '+' list, e.g. views:90+180=0.2; ctest test_light_thick_quick)
 """
 import json
 import os
@@ -33,7 +36,7 @@ def main():
         return 2
     exe = os.path.abspath(argv[0])
     mode, models, out, csv, beta5 = "default", "paper,flux,views", "light_sweep", None, False
-    checks, beats = {}, None
+    checks, beats, views, worst = {}, None, None, []
     i = 1
     while i < len(argv):
         a = argv[i]
@@ -41,7 +44,7 @@ def main():
             mode = a[2:]
         elif a == "--beta5":
             beta5 = True
-        elif a in ("--check", "--beats", "--models", "--out", "--csv"):
+        elif a in ("--check", "--beats", "--models", "--out", "--csv", "--views", "--worst"):
             if i + 1 >= len(argv):
                 print("light_sweep.py: %s: missing value" % a, file=sys.stderr)
                 return 2
@@ -62,6 +65,16 @@ def main():
                     return 2
             elif a == "--models":
                 models = v
+            elif a == "--views":
+                views = v
+            elif a == "--worst":
+                try:
+                    mv, b = v.split("=")
+                    m, vl = mv.split(":")
+                    worst.append((m, vl.split("+"), float(b)))
+                except ValueError:
+                    print("light_sweep.py: --worst %s: MODEL:VIEW+VIEW..=BOUND" % v, file=sys.stderr)
+                    return 2
             elif a == "--out":
                 out = v
             else:
@@ -70,13 +83,15 @@ def main():
             print("light_sweep.py: %s: unknown flag" % a, file=sys.stderr)
             return 2
         i += 1
-    for m in list(checks) + (beats or []):
+    for m in list(checks) + (beats or []) + [w[0] for w in worst]:
         if m not in models.split(","):
             print("light_sweep.py: model %s: not in --models" % m, file=sys.stderr)
             return 2
     cmd = [exe, "report", "--light-sweep", "--out", out, "--models", models, "--threads", "2"]
     cmd += {"quick": ["--resolution", "64", "--spp", "32", "--bake-resolution", "64"],
             "default": [], "heavy": ["--resolution", "160", "--spp", "256"]}[mode]
+    if views:
+        cmd += ["--views", views]
     if beta5:
         cmd += ["--cases", "castle5-cs"]
     elif mode == "quick":
@@ -102,6 +117,14 @@ def main():
         print("check: %s (|log| %.3f, net RMSE %.3f) %s %s (%.3f, %.3f)" %
               (beats[0], a["mean_abslog"], a["mean_net_rmse"], "beats" if ok else "does not beat (FAILED)", beats[1],
                b["mean_abslog"], b["mean_net_rmse"]))
+    rows = json.load(open(os.path.join(out, "light_sweep.json")))["rows"] if worst else []
+    for m, vl, bound in worst:
+        for v in vl:
+            got = [r for r in rows if r["model"] == m and r["view"] == v]
+            ok = len(got) > 0 and all(r["abslog"] <= bound for r in got)
+            fails += not ok
+            print("check: %s view %s |log| %s %s %.3f" % (m, v, ", ".join("%.3f" % r["abslog"] for r in got) or "none",
+                                                       "<=" if ok else "> (FAILED)", bound))
     return 1 if fails else 0
 
 

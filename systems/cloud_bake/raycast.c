@@ -358,10 +358,10 @@ static void finish_ray(const cu_volume *v, const march *m, int k, float L, float
  *    so the skin of a surface voxel takes that voxel's light instead of a ramp down to the empty
  *    neighbours' zero.
  * Scalar and in double; only thick volumes come here (the default scene has none). */
-#define THICK_SUB 0.25
+#define THICK_SUB 0.5
 #define THICK_SUB_MAX 4096
-#define THICK_SUN_DTAU 0.25
-#define THICK_SUN_TAU_MAX 40.0
+#define THICK_SUN_DTAU 0.5
+#define THICK_SUN_TAU_MAX 15.0
 
 /* The 8 corners of the cell containing U (U-space, inside the padded box): the trilinear ρ, and
  * Σwρ·c for the light channels 1..3. */
@@ -397,7 +397,8 @@ static double sun_depth(const cu_volume *v, const double U[3]) {
     const double L[3] = {v->sun_dir.x, v->sun_dir.y, v->sun_dir.z}, kv = (double)v->beta * v->voxel;
     double t0 = 0, t1 = INFINITY; /* the trilinear density's support: the grid box grown by half a voxel */
     if (!clip_box_grown(v, U, L, &t0, &t1, 0.5)) return 0.0;
-    double t = 0, h = 0.5, tau = 0;
+    double h = 0.5, tau = 0, r0 = thick_fetch(v, U, NULL), t = 0;
+    if (kv * r0 * h > THICK_SUN_DTAU) h = fmax(1.0 / 1024, THICK_SUN_DTAU / (kv * r0)); /* the first step from the local density */
     while (t < t1 && tau < THICK_SUN_TAU_MAX) {
         if (t + h > t1) h = t1 - t;
         double m = t + 0.5 * h, P[3] = {U[0] + L[0] * m, U[1] + L[1] * m, U[2] + L[2] * m};
@@ -444,7 +445,8 @@ static void thick_trace(const cu_volume *v, const march *m, double P, double A, 
             if (!(x > 0)) continue;
             tau += x;
             double a = -expm1(-x), Ta = T * a;
-            double direct = v->thick_sun ? exp(-sun_depth(v, S)) : 0.0;
+            /* the sun's depth only where its light could still count (1e-5 of what the ray has) */
+            double direct = v->thick_sun && Ta * P >= 1e-5 * L ? exp(-sun_depth(v, S)) : 0.0;
             double J = direct * P + lw[2] / lw[0] + (A != 0 ? A * lw[3] / lw[0] : 0.0);
             L += Ta * J;
             T -= Ta;

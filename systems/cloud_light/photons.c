@@ -48,7 +48,7 @@ typedef struct ph_ctx {
  * depth above PH_THICK_TAU (per cell side); the power of orders beyond M goes to the last order's
  * bin. In such cells light of orders beyond M is most of what comes out (60 % of it in the castle
  * at β = 5/m); in a thinner cloud photons leave long before. No cell of the default scene comes
- * near it (its largest is 0.6). */
+ * near it (its largest is 0.75, `cumulus bake default`). */
 #define PH_THICK_TAU 20.0
 #define PH_THICK_ORDERS 32768
 /* With observers' positions: the direction toward each is taken again after this many cells of a
