@@ -397,8 +397,7 @@ static double sun_depth(const cu_volume *v, const double U[3]) {
     const double L[3] = {v->sun_dir.x, v->sun_dir.y, v->sun_dir.z}, kv = (double)v->beta * v->voxel;
     double t0 = 0, t1 = INFINITY; /* the trilinear density's support: the grid box grown by half a voxel */
     if (!clip_box_grown(v, U, L, &t0, &t1, 0.5)) return 0.0;
-    double h = 0.5, tau = 0, r0 = thick_fetch(v, U, NULL), t = 0;
-    if (kv * r0 * h > THICK_SUN_DTAU) h = fmax(1.0 / 1024, THICK_SUN_DTAU / (kv * r0)); /* the first step from the local density */
+    double h = 0.5, tau = 0, t = 0;
     while (t < t1 && tau < THICK_SUN_TAU_MAX) {
         if (t + h > t1) h = t1 - t;
         double m = t + 0.5 * h, P[3] = {U[0] + L[0] * m, U[1] + L[1] * m, U[2] + L[2] * m};
