@@ -30,8 +30,8 @@ if(CUMULUS_TESTS)
              WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
     set_tests_properties(test_light_sweep_quick PROPERTIES TIMEOUT 600)
     # The optically thick castle (β = 5/m, docs/light.md §10 "Optically thick clouds") at the quick
-    # size: measured mean |log| 0.128 (0.87 before the thick treatment), 120°/150°/180° 0.060 /
-    # 0.059 / 0.031; the bounds 0.2 and 0.15 (±16 %) leave a factor of 1.5 and 2.5.
+    # size: measured mean |log| 0.127 (0.87 before the thick treatment), 120°/150°/180° 0.059 /
+    # 0.058 / 0.030; the bounds 0.2 and 0.15 (±16 %) leave a factor of 1.6 and 2.5.
     add_test(NAME test_light_thick_quick
              COMMAND ${CU_PYTHON3_LIGHT} ${CMAKE_SOURCE_DIR}/tools/light_sweep.py $<TARGET_FILE:cumulus> --quick --beta5
                      --models views --out ${CMAKE_BINARY_DIR}/test-tmp/light_thick_quick --check views=0.2
