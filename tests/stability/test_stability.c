@@ -553,12 +553,16 @@ static double bake_time(double tau) {
     return best;
 }
 
+/* τ = 1e4 (exp(−τ) far below the smallest float in most voxels) against τ = 500, which the ray
+ * caster marches the same way: β·ρ·h is above CU_VOLUME_THICK_TAU in both, so both take the skin
+ * march of optically thick volumes (docs/light.md §10 "Optically thick clouds"), which costs more
+ * per ray than the plain march of τ = 10 (printed, as τ = 1e6 is, not compared). */
 TEST(stability, denormals_do_not_slow_the_bake) {
     g_cases++;
-    double t10 = bake_time(10), t1e4 = bake_time(1e4), t1e6 = bake_time(1e6);
-    printf("stability: bake (40 voxels, 4 views 48², 1 thread, best of 3): tau 10 %.4f s, tau 1e4 %.4f s (ratio %.2f), tau 1e6 %.4f s\n",
-           t10, t1e4, t1e4 / t10, t1e6);
-    CHECK_MSG(t1e4 / t10 < 3.0, "tau 1e4 bake %.4f s vs tau 10 %.4f s: ratio %.2f >= 3", t1e4, t10, t1e4 / t10);
+    double t10 = bake_time(10), t500 = bake_time(500), t1e4 = bake_time(1e4), t1e6 = bake_time(1e6);
+    printf("stability: bake (40 voxels, 4 views 48², 1 thread, best of 3): tau 10 %.4f s, tau 500 %.4f s, tau 1e4 %.4f s "
+           "(ratio %.2f), tau 1e6 %.4f s (ratio %.2f)\n", t10, t500, t1e4, t1e4 / t500, t1e6, t1e6 / t500);
+    CHECK_MSG(t1e4 / t500 < 3.0, "tau 1e4 bake %.4f s vs tau 500 %.4f s: ratio %.2f >= 3", t1e4, t500, t1e4 / t500);
 }
 
 /* Runs last (suite/case names sort after the others? no: registration order) — so count here. */
