@@ -436,11 +436,22 @@ static void thick_trace(const cu_volume *v, const march *m, double P, double A, 
         if (n < 1) n = 1;
         if (n > THICK_SUB_MAX) n = THICK_SUB_MAX;
         bool stop = false;
-        for (int j = 0; j < n && !stop; j++) {
-            double ts = t - 0.5 * dt + (j + 0.5) * dt / n, S[3];
+        /* adaptive sub-steps from dt/n: halved where one would exceed THICK_SUB, doubled where
+         * one is under a quarter of it (empty stretches of the step cost a few samples) */
+        const double s1 = t + 0.5 * dt, hmin = dt / THICK_SUB_MAX;
+        double s = t - 0.5 * dt, h = dt / n;
+        while (s < s1 && !stop) {
+            if (s + h > s1) h = s1 - s;
+            double ts = s + 0.5 * h, S[3];
             for (int a = 0; a < 3; a++) S[a] = m->o[a] + (double)m->d[a] * ts;
             double rho = thick_fetch(v, S, lw);
-            double x = kx * rho / n;
+            double x = kx / dt * rho * h;
+            if (x > THICK_SUB && h > hmin) {
+                h *= 0.5;
+                continue;
+            }
+            s += h;
+            if (x < 0.25 * THICK_SUB) h *= 2;
             if (!(x > 0)) continue;
             tau += x;
             double a = -expm1(-x), Ta = T * a;
