@@ -48,6 +48,14 @@ typedef struct ph_ctx {
 #define PH_BLUR_FROM 30.0  /* degrees: views closer to it tally with p itself (the light there is peaked too) */
 #define PH_BLUR_CUT 20.0   /* degrees: only the peak above p(20°) is blurred, the smooth rest is kept exactly */
 #define PH_VIEW_CHUNKS 4 /* chunks at most with per-view tallies */
+/* Optically thick cells (docs/light.md §10 "Optically thick clouds"): a photon that has had its M
+ * scatterings keeps going, up to PH_THICK_ORDERS scatterings, while it scatters in a cell of optical
+ * depth above PH_THICK_TAU (per cell side); the power of orders beyond M goes to the last order's
+ * bin. In such cells light of orders beyond M is most of what comes out (60 % of it in the castle
+ * at β = 5/m); in a thinner cloud photons leave long before. No cell of the default scene comes
+ * near it (its largest is 0.75, `cumulus bake default`). */
+#define PH_THICK_TAU 20.0
+#define PH_THICK_ORDERS 32768
 /* With observers' positions: the direction toward each is taken again after this many cells of a
  * flight, from the stretch's midpoint (flush), so its error is of second order in the stretch's
  * length: 2 and 4 cells gave the same sweep (docs/light.md §10 session 7), 4 costs half the looks. */
@@ -286,8 +294,11 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
         }
         for (int m = 1;; m++) { /* scatterings so far: the flight feeds order m + 1 */
             if (tally.views && !c->veye) look(c, &tally, p, dir); /* with observers: at each stretch's end (flush) */
-            if (!fly(c, p, idx, dir, -log(1.0 - cu_rng_f64(&rng)), w, m, &tally)) break;
-            if (m + 1 >= M) break; /* the next flight would feed order m + 2 > M */
+            if (!fly(c, p, idx, dir, -log(1.0 - cu_rng_f64(&rng)), w, m < M ? m : M - 1, &tally)) break;
+            if (m + 1 >= M && /* the next flight would feed order m + 2 > M: only in a thick cell */
+                !(m + 1 < PH_THICK_ORDERS && c->sig[(size_t)idx[0] + (size_t)nx * ((size_t)idx[1] + (size_t)ny * (size_t)idx[2])] >
+                                        PH_THICK_TAU))
+                break;
             w *= albedo;
             if (!(w > 0)) break;
             dir = SCATTER(dir);
