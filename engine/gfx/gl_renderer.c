@@ -664,6 +664,7 @@ static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, 
             GLuint t = cu_gl_texture(first->layers[k]);
             glActiveTexture(GL_TEXTURE0 + (GLenum)k);
             glBindTexture(GL_TEXTURE_2D, t ? t : r.clear);
+            r.cstats.binds++;
             if (smp != bound_sampler) glBindSampler((GLuint)k, smp);
         }
         bound_sampler = smp;
@@ -672,6 +673,7 @@ static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, 
                 GLuint t = cu_gl_texture(first->prev[k]);
                 glActiveTexture(GL_TEXTURE0 + (GLenum)(CU_CLOUD_LAYERS + k));
                 glBindTexture(GL_TEXTURE_2D, t ? t : r.clear);
+                r.cstats.binds++;
             }
         /* baseInstance needs GL 4.2, so offset the instance attributes instead */
         GLsizei stride = INST_FLOATS * sizeof(float);
@@ -683,6 +685,7 @@ static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, 
         glVertexAttribPointer(5, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 12 * sizeof(float)));
         glDrawArraysInstanced(GL_TRIANGLE_STRIP, 0, 4, end - start);
         cu_gl_count_draw(1);
+        r.cstats.draws++;
         if (scissor) glDisable(GL_SCISSOR_TEST);
         start = end;
     }

@@ -125,6 +125,8 @@ typedef struct cu_renderer_cloud_stats {
     double area_fraction;
     int cached;       /* quads taken from the far-cloud cache (cu_renderer_set_cloud_cache) */
     int cache_builds; /* 1 when this frame drew the cache anew */
+    int draws;        /* instanced quad draws of the cloud pass (into the frame and the cache) */
+    int binds;        /* layer textures bound for them (glBindTexture calls) */
 } cu_renderer_cloud_stats;
 cu_renderer_cloud_stats cu_renderer_last_clouds(void);
 /* The renderer's pixel-preserving shortcuts (on by default): the 3-fetch cloud program where the
