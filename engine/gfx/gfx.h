@@ -73,8 +73,17 @@ typedef struct cu_gfx_stats {
     size_t pending_bytes;
     int live_textures, live_meshes;
     int draw_calls;            /* in the last drawn frame */
+    /* layer pools (docs/sky_scale.md "Layer pools"): arrays, their slices allocated and in use, and
+     * their GPU bytes: every allocated slice (pool_bytes), of which not in use (pool_spare_bytes).
+     * A texture's own bytes (cu_gfx_texture_bytes) are those of its slice. */
+    int pool_arrays, pool_slices, pool_slices_used;
+    size_t pool_bytes, pool_spare_bytes;
 } cu_gfx_stats;
 cu_gfx_stats cu_gfx_query_stats(void);
+/* Layer pools on (default) or off (every compact layer an array of one slice: the cloud pass then
+ * batches only quads sharing their textures, as before pools; tests compare the two). Affects the
+ * uploads after the call; returns the previous setting. */
+bool cu_gfx_set_layer_pools(bool on);
 
 /* ---- meshes: triangles, positions + normals (+ optional linear albedo colours), 3 floats each,
  * 32-bit indices; uploaded at once (geometry is made at load time, not streamed) ---- */

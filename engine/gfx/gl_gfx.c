@@ -36,7 +36,26 @@ typedef struct tex_slot {
     int enc_levels;
     size_t enc_size[CU_TEXENC_MAX_LEVELS];
     float decode[4];      /* the layer's decode (texenc.h); (1, 1, 1, 0) for other textures */
+    int pool, slice;      /* a compact layer's slice: pool index + 1 (0: none) and its slice there */
 } tex_slot;
+
+/* Layer pools (docs/sky_scale.md "Layer pools"): compact layers of one class (encoding, size of
+ * level 0, level count) are slices of one GL_TEXTURE_2D_ARRAY, so quads whose layers share their
+ * arrays draw in one instanced call. An array grows by a half (glCopyImageSubData into a larger
+ * one) or, without copies, gets a sibling of its class; freed slices are reused; an array whose
+ * last slice is freed is deleted. Other RGBA textures (RGBA16F layers, whose levels are
+ * glGenerateMipmap's, which cannot be limited to one slice) are arrays of one slice of their own. */
+#define MAX_POOLS 256
+#define POOL_FIRST 8 /* slices of a class's first array */
+typedef struct layer_pool {
+    bool used;
+    int enc, width, height, levels; /* the class */
+    GLuint gl;
+    int cap, live;
+    unsigned char *taken; /* per slice */
+    size_t level_bytes[CU_TEXENC_MAX_LEVELS]; /* one slice's bytes per level */
+    size_t slice_bytes;
+} layer_pool;
 
 typedef struct mesh_slot {
     uint16_t gen;
@@ -81,9 +100,15 @@ typedef struct gfx_state {
     uint64_t seq;
     cu_gfx_stats stats;
     int draws;
+    layer_pool pools[MAX_POOLS];
+    bool copy_image;   /* glCopyImageSubData (GL 4.3 or ARB_copy_image): pools grow in place */
+    bool pools_off;    /* cu_gfx_set_layer_pools(false): every layer an array of its own */
 } gfx_state;
 
 static gfx_state g;
+
+static bool is_array(const struct tex_slot *t);
+static void pool_release(struct tex_slot *t);
 
 /* ---------------------------------------------------------------- handles */
 
@@ -147,6 +172,7 @@ cu_status cu_gfx_setup(const cu_gfx_desc *desc, cu_error *err) {
     g.srgb_direct = (epoxy_gl_version() >= 43 || (epoxy_has_gl_extension("GL_ARB_texture_view") &&
                                                   epoxy_has_gl_extension("GL_ARB_texture_storage"))) &&
                     !d.hdr_always;
+    g.copy_image = epoxy_gl_version() >= 43 || epoxy_has_gl_extension("GL_ARB_copy_image");
     g.live = true;
     CU_DEBUG(TAG, "OpenGL %d.%d on %s, %s depth, upload budget %zu bytes/frame, assets %s", epoxy_gl_version() / 10,
             epoxy_gl_version() % 10, g.renderer, g.reversed_z ? "reversed-Z" : "conventional", d.upload_budget, g.assets);
@@ -203,7 +229,22 @@ cu_gfx_stats cu_gfx_query_stats(void) {
         for (int i = 0; i < MAX_MESHES; i++) s.live_meshes += g.mesh[i].used;
     }
     s.draw_calls = g.draws;
+    for (int i = 0; g.live && i < MAX_POOLS; i++) {
+        const layer_pool *p = &g.pools[i];
+        if (!p->used) continue;
+        s.pool_arrays++;
+        s.pool_slices += p->cap;
+        s.pool_slices_used += p->live;
+        s.pool_bytes += (size_t)p->cap * p->slice_bytes;
+        s.pool_spare_bytes += (size_t)(p->cap - p->live) * p->slice_bytes;
+    }
     return s;
+}
+
+bool cu_gfx_set_layer_pools(bool on) {
+    bool was = !g.pools_off;
+    g.pools_off = !on;
+    return was;
 }
 
 /* ---------------------------------------------------------------- textures */
@@ -362,7 +403,8 @@ void cu_gfx_texture_destroy(cu_texture h) {
     int s = TEX_SLOT(h.id);
     if (s < 0) return;
     tex_slot *t = &g.tex[s];
-    if (t->gl) glDeleteTextures(1, &t->gl);
+    if (t->pool) pool_release(t);
+    else if (t->gl) glDeleteTextures(1, &t->gl);
     free(t->pending);
     free(t->ones);
     free(t->pending_ones);
@@ -383,7 +425,8 @@ size_t cu_gfx_texture_bytes(cu_texture h) {
 
 GLuint cu_gl_texture(cu_texture h) {
     int s = TEX_SLOT(h.id);
-    return (s >= 0 && g.tex[s].state == CU_RES_VALID) ? g.tex[s].gl : 0;
+    if (s < 0 || g.tex[s].state != CU_RES_VALID) return 0;
+    return g.tex[s].pool ? g.pools[g.tex[s].pool - 1].gl : g.tex[s].gl;
 }
 
 GLuint cu_gl_texture_info(cu_texture h, cu_gl_texture_info_t *out) {
@@ -396,25 +439,133 @@ GLuint cu_gl_texture_info(cu_texture h, cu_gl_texture_info_t *out) {
     memcpy(out->box, t->box, sizeof out->box);
     out->ones = t->ones;
     memcpy(out->decode, t->decode, sizeof out->decode);
-    return t->gl;
+    out->array = t->pool || is_array(t);
+    out->slice = t->slice;
+    return t->pool ? g.pools[t->pool - 1].gl : t->gl;
 }
 
-/* A compact layer: every level as it was encoded (no glGenerateMipmap). */
+/* RGBA textures are 2D arrays (the cloud pass samples every layer as one): of one slice unless pooled */
+static bool is_array(const tex_slot *t) {
+    fmt_info fi;
+    return t->enc || (format_info(t->desc.format, &fi) && fi.format == GL_RGBA);
+}
+
+static GLenum enc_internal(int enc) {
+    return enc == CU_TEXENC_LA_RGTC ? GL_COMPRESSED_RG_RGTC2 : GL_COMPRESSED_RGBA_S3TC_DXT5_EXT;
+}
+
+static void pool_params(GLint levels) {
+    glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_MAX_LEVEL, levels - 1);
+    glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+    glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+    glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_MIN_FILTER, GL_LINEAR_MIPMAP_LINEAR);
+}
+
+/* A new array of `cap` slices of the class (zeroed levels); 0 without memory. */
+static GLuint pool_alloc(const layer_pool *p, int cap) {
+    size_t most = 0;
+    for (int l = 0; l < p->levels; l++) most = p->level_bytes[l] > most ? p->level_bytes[l] : most;
+    unsigned char *zero = calloc((size_t)cap, most);
+    if (!zero) return 0;
+    GLuint a;
+    glGenTextures(1, &a);
+    glBindTexture(GL_TEXTURE_2D_ARRAY, a);
+    for (int l = 0; l < p->levels; l++) {
+        int w = (p->width >> l) > 0 ? p->width >> l : 1, h = (p->height >> l) > 0 ? p->height >> l : 1;
+        glCompressedTexImage3D(GL_TEXTURE_2D_ARRAY, l, enc_internal(p->enc), w, h, cap, 0,
+                               (GLsizei)(p->level_bytes[l] * (size_t)cap), zero);
+    }
+    pool_params(p->levels);
+    free(zero);
+    return a;
+}
+
+/* Grow array p by a half (at least POOL_FIRST slices), copying its slices; false when it cannot. */
+static bool pool_grow(layer_pool *p) {
+    int cap = p->cap + (p->cap / 2 > POOL_FIRST ? p->cap / 2 : POOL_FIRST);
+    unsigned char *taken = realloc(p->taken, (size_t)cap);
+    if (!taken) return false;
+    p->taken = taken;
+    GLuint a = pool_alloc(p, cap);
+    if (!a) return false;
+    for (int l = 0; l < p->levels; l++) {
+        int w = (p->width >> l) > 0 ? p->width >> l : 1, h = (p->height >> l) > 0 ? p->height >> l : 1;
+        glCopyImageSubData(p->gl, GL_TEXTURE_2D_ARRAY, l, 0, 0, 0, a, GL_TEXTURE_2D_ARRAY, l, 0, 0, 0, w, h, p->cap);
+    }
+    glDeleteTextures(1, &p->gl);
+    memset(p->taken + p->cap, 0, (size_t)(cap - p->cap));
+    p->gl = a;
+    p->cap = cap;
+    return true;
+}
+
+/* A free slice for texture t's class: in an array of the class with room, else in one grown, else
+ * in a new array (the class's first, or a sibling). Sets t->pool, t->slice; false when none. */
+static bool pool_take(tex_slot *t) {
+    int w = t->desc.width, h = t->desc.height, spare = -1, same = -1, total = 0;
+    for (int i = 0; i < MAX_POOLS; i++) {
+        layer_pool *p = &g.pools[i];
+        if (!p->used) { if (spare < 0) spare = i; continue; }
+        if (p->enc != t->enc || p->width != w || p->height != h || p->levels != t->enc_levels) continue;
+        total += p->cap;
+        if (p->live < p->cap) { same = i; break; }
+        if (same < 0) same = i;
+    }
+    int at = -1;
+    if (same >= 0 && g.pools[same].live < g.pools[same].cap) at = same;
+    else if (same >= 0 && g.copy_image && !g.pools_off && pool_grow(&g.pools[same])) at = same;
+    else if (spare >= 0) {
+        layer_pool *p = &g.pools[spare];
+        memset(p, 0, sizeof *p);
+        p->enc = t->enc; p->width = w; p->height = h; p->levels = t->enc_levels;
+        for (int l = 0; l < p->levels; l++) { p->level_bytes[l] = t->enc_size[l]; p->slice_bytes += t->enc_size[l]; }
+        p->cap = g.pools_off ? 1 : total / 2 > POOL_FIRST ? total / 2 : POOL_FIRST;
+        p->taken = calloc((size_t)p->cap, 1);
+        p->gl = p->taken ? pool_alloc(p, p->cap) : 0;
+        if (!p->gl) { free(p->taken); p->taken = NULL; return false; }
+        p->used = true;
+        at = spare;
+    }
+    if (at < 0) return false;
+    layer_pool *p = &g.pools[at];
+    int k = 0;
+    while (p->taken[k]) k++;
+    p->taken[k] = 1;
+    p->live++;
+    t->pool = at + 1;
+    t->slice = k;
+    return true;
+}
+
+static void pool_release(tex_slot *t) {
+    layer_pool *p = &g.pools[t->pool - 1];
+    p->taken[t->slice] = 0;
+    if (--p->live == 0) {
+        glDeleteTextures(1, &p->gl);
+        free(p->taken);
+        memset(p, 0, sizeof *p);
+    }
+    t->pool = 0;
+    t->slice = 0;
+}
+
+/* A compact layer: every level as it was encoded (no glGenerateMipmap), into its slice. */
 static void upload_encoded(tex_slot *t) {
-    GLenum internal = t->enc == CU_TEXENC_LA_RGTC ? GL_COMPRESSED_RG_RGTC2 : GL_COMPRESSED_RGBA_S3TC_DXT5_EXT;
-    if (!t->gl) glGenTextures(1, &t->gl);
-    glBindTexture(GL_TEXTURE_2D, t->gl);
-    const unsigned char *p = t->pending;
+    if (!t->pool && !pool_take(t)) {
+        glGetError();
+        return; /* reported as a failed upload below */
+    }
+    const layer_pool *p = &g.pools[t->pool - 1];
+    glBindTexture(GL_TEXTURE_2D_ARRAY, p->gl);
+    const unsigned char *px = t->pending;
     for (int l = 0; l < t->enc_levels; l++) {
         int w = (t->desc.width >> l) > 0 ? t->desc.width >> l : 1, h = (t->desc.height >> l) > 0 ? t->desc.height >> l : 1;
-        glCompressedTexImage2D(GL_TEXTURE_2D, l, internal, w, h, 0, (GLsizei)t->enc_size[l], p);
-        p += t->enc_size[l];
+        glCompressedTexSubImage3D(GL_TEXTURE_2D_ARRAY, l, 0, 0, t->slice, w, h, 1, enc_internal(t->enc),
+                                  (GLsizei)t->enc_size[l], px);
+        px += t->enc_size[l];
     }
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAX_LEVEL, t->enc_levels - 1);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR_MIPMAP_LINEAR);
+    glBindTexture(GL_TEXTURE_2D_ARRAY, 0);
 }
 
 static void upload(tex_slot *t) {
@@ -423,6 +574,27 @@ static void upload(tex_slot *t) {
     while (glGetError() != GL_NO_ERROR) {}
     if (t->enc) {
         upload_encoded(t);
+    } else if (is_array(t)) { /* an array of one slice */
+        bool fresh = t->gl == 0;
+        if (fresh) glGenTextures(1, &t->gl);
+        glBindTexture(GL_TEXTURE_2D_ARRAY, t->gl);
+        glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+        if (fresh) {
+            glTexImage3D(GL_TEXTURE_2D_ARRAY, 0, fi.internal, t->desc.width, t->desc.height, 1, 0, fi.format, fi.type,
+                         t->pending);
+            GLint wrap = t->desc.repeat ? GL_REPEAT : GL_CLAMP_TO_EDGE;
+            glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_WRAP_S, wrap);
+            glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_WRAP_T, wrap);
+            GLint mag = t->desc.nearest ? GL_NEAREST : GL_LINEAR;
+            GLint min = t->desc.mipmaps ? (t->desc.nearest ? GL_NEAREST_MIPMAP_NEAREST : GL_LINEAR_MIPMAP_LINEAR) : mag;
+            glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_MAG_FILTER, mag);
+            glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_MIN_FILTER, min);
+        } else {
+            glTexSubImage3D(GL_TEXTURE_2D_ARRAY, 0, 0, 0, 0, t->desc.width, t->desc.height, 1, fi.format, fi.type,
+                            t->pending);
+        }
+        if (t->desc.mipmaps) glGenerateMipmap(GL_TEXTURE_2D_ARRAY);
+        glBindTexture(GL_TEXTURE_2D_ARRAY, 0);
     } else {
         bool fresh = t->gl == 0;
         if (fresh) glGenTextures(1, &t->gl);
@@ -450,8 +622,9 @@ static void upload(tex_slot *t) {
     free(t->ones);
     t->ones = t->pending_ones;
     t->pending_ones = NULL;
-    if (e != GL_NO_ERROR) {
-        CU_WARN(TAG, "texture upload %dx%d failed: GL error 0x%x", t->desc.width, t->desc.height, (unsigned)e);
+    if (e != GL_NO_ERROR || (t->enc && !t->pool)) {
+        CU_WARN(TAG, "texture upload %dx%d failed: GL error 0x%x%s", t->desc.width, t->desc.height, (unsigned)e,
+                t->enc && !t->pool ? " (no layer pool slice)" : "");
         t->state = CU_RES_FAILED;
     } else {
         t->state = CU_RES_VALID;

@@ -7,7 +7,7 @@
 
 #include "gfx/gfx.h"
 
-GLuint cu_gl_texture(cu_texture t);  /* 0 unless VALID */
+GLuint cu_gl_texture(cu_texture t);  /* 0 unless VALID; RGBA textures: a GL_TEXTURE_2D_ARRAY (info.slice) */
 GLuint cu_gl_program(cu_shader s);   /* 0 unless VALID */
 /* Size, mipmaps and the content box of a VALID texture: the texels (x0, y0, x1, y1 inclusive;
  * row 0 = the top row) outside which every texel of level 0 is zero (x0 > x1: all zero; formats
@@ -21,6 +21,8 @@ typedef struct cu_gl_texture_info_t {
     int box[4];
     const unsigned char *ones;
     float decode[4]; /* a compact layer's decode (core/texenc.h); (1, 1, 1, 0) otherwise */
+    bool array;      /* the GL name is a GL_TEXTURE_2D_ARRAY (every RGBA texture and compact layer) ... */
+    int slice;       /* ... and the texture is this slice of it (a layer pool's, docs/sky_scale.md) */
 } cu_gl_texture_info_t;
 GLuint cu_gl_texture_info(cu_texture t, cu_gl_texture_info_t *out);
 #define CU_GL_CHUNK 16 /* cells per chunk side */

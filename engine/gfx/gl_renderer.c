@@ -30,8 +30,12 @@ typedef struct renderer_state {
     GLuint empty_vao;          /* for full-screen triangles */
     GLuint sky_vao, sky_ebo;   /* the sky grid's triangles (vertices come from gl_VertexID) */
     GLuint quad_vao, quad_vbo, inst_vbo;
+    GLuint stream_vbo;         /* draw_quads' instances: the drawn quads with their layers' slices */
+    float *stream;
+    int *order_drawn;          /* per stream instance: its index in the sorted order */
+    size_t stream_cap, stream_vbo_cap, drawn_cap;
     size_t inst_cap;           /* instances the buffer holds */
-    GLuint white, clear;       /* 1×1 fallback textures: all-lit shadow, transparent layer */
+    GLuint white, clear;       /* 1×1 fallback textures: all-lit shadow, transparent layer (an array) */
     cu_target window_target;   /* internal target for window frames */
     float *inst;               /* CPU staging of instance data */
     size_t inst_host_cap;
@@ -80,22 +84,28 @@ typedef struct renderer_state {
 static renderer_state r;
 
 #define INST_FLOATS 16 /* + under_rotation, the layers' cross-fade */
+/* draw_quads' instance stream: centre + under rotation, half size + yaw + tilt, weights, the box
+ * shaded (pixels), fades, slices, slices faded out, decodes (4 × 4), decodes faded out (4 × 4) */
+#define STREAM_FLOATS 60
 #define LUT_W 256 /* sky LUT: 1.4° per texel in azimuth */
 #define LUT_H 128
 #define LUT_UNIT 3 /* centre 3, half w/h + yaw + tilt 4, weights 4 */
 #define SKY_GX 64 /* sky grid cells: 20 px at 1280×720 */
 #define SKY_GY 36
 
-static GLuint tex1x1(const uint8_t rgba[4]) {
+/* a 1×1 texture; array: a GL_TEXTURE_2D_ARRAY of one slice (the cloud pass's layers are arrays) */
+static GLuint tex1x1(const uint8_t rgba[4], bool array) {
+    GLenum tg = array ? GL_TEXTURE_2D_ARRAY : GL_TEXTURE_2D;
     GLuint t;
     glGenTextures(1, &t);
-    glBindTexture(GL_TEXTURE_2D, t);
-    glTexImage2D(GL_TEXTURE_2D, 0, GL_RGBA8, 1, 1, 0, GL_RGBA, GL_UNSIGNED_BYTE, rgba);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
-    glBindTexture(GL_TEXTURE_2D, 0);
+    glBindTexture(tg, t);
+    if (array) glTexImage3D(tg, 0, GL_RGBA8, 1, 1, 1, 0, GL_RGBA, GL_UNSIGNED_BYTE, rgba);
+    else glTexImage2D(tg, 0, GL_RGBA8, 1, 1, 0, GL_RGBA, GL_UNSIGNED_BYTE, rgba);
+    glTexParameteri(tg, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+    glTexParameteri(tg, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+    glTexParameteri(tg, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glTexParameteri(tg, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+    glBindTexture(tg, 0);
     return t;
 }
 
@@ -143,23 +153,12 @@ cu_status cu_renderer_setup(cu_error *err) {
     glEnableVertexAttribArray(0);
     glVertexAttribPointer(0, 2, GL_FLOAT, GL_FALSE, 0, NULL);
     glGenBuffers(1, &r.inst_vbo);
-    glBindBuffer(GL_ARRAY_BUFFER, r.inst_vbo);
-    GLsizei stride = INST_FLOATS * sizeof(float);
-    glEnableVertexAttribArray(1);
-    glVertexAttribPointer(1, 3, GL_FLOAT, GL_FALSE, stride, (void *)0);
-    glVertexAttribDivisor(1, 1);
-    glEnableVertexAttribArray(2);
-    glVertexAttribPointer(2, 4, GL_FLOAT, GL_FALSE, stride, (void *)(3 * sizeof(float)));
-    glVertexAttribDivisor(2, 1);
-    glEnableVertexAttribArray(3);
-    glVertexAttribPointer(3, 4, GL_FLOAT, GL_FALSE, stride, (void *)(7 * sizeof(float)));
-    glVertexAttribDivisor(3, 1);
-    glEnableVertexAttribArray(4);
-    glVertexAttribPointer(4, 1, GL_FLOAT, GL_FALSE, stride, (void *)(11 * sizeof(float)));
-    glVertexAttribDivisor(4, 1);
-    glEnableVertexAttribArray(5);
-    glVertexAttribPointer(5, 4, GL_FLOAT, GL_FALSE, stride, (void *)(12 * sizeof(float)));
-    glVertexAttribDivisor(5, 1);
+    glGenBuffers(1, &r.stream_vbo);
+    glBindBuffer(GL_ARRAY_BUFFER, r.stream_vbo);
+    for (GLuint a = 1; a < 16; a++) { /* pointers set per draw (draw_quads) */
+        glEnableVertexAttribArray(a);
+        glVertexAttribDivisor(a, 1);
+    }
     glBindVertexArray(0);
     glGenSamplers(1, &r.bilinear);
     glSamplerParameteri(r.bilinear, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
@@ -185,8 +184,8 @@ cu_status cu_renderer_setup(cu_error *err) {
         cu_renderer_shutdown();
         return CU_EXIT_IO;
     }
-    r.white = tex1x1((const uint8_t[4]){255, 255, 255, 255});
-    r.clear = tex1x1((const uint8_t[4]){0, 0, 0, 0});
+    r.white = tex1x1((const uint8_t[4]){255, 255, 255, 255}, false);
+    r.clear = tex1x1((const uint8_t[4]){0, 0, 0, 0}, true);
     r.live = true;
     return 0;
 }
@@ -220,6 +219,9 @@ void cu_renderer_shutdown(void) {
     glDeleteVertexArrays(1, &r.quad_vao);
     glDeleteBuffers(1, &r.quad_vbo);
     glDeleteBuffers(1, &r.inst_vbo);
+    glDeleteBuffers(1, &r.stream_vbo);
+    free(r.stream);
+    free(r.order_drawn);
     GLuint t[2] = {r.white, r.clear};
     glDeleteTextures(2, t);
     free(r.inst);
@@ -469,12 +471,6 @@ static int cmp_far_first(const void *a, const void *b) {
     return (ia > ib) - (ia < ib); /* stable: declaration order among equal distances */
 }
 
-static bool same_layers(const cu_cloud_quad *a, const cu_cloud_quad *b) {
-    for (int k = 0; k < CU_CLOUD_LAYERS; k++)
-        if (a->layers[k].id != b->layers[k].id || a->prev[k].id != b->prev[k].id) return false;
-    return true;
-}
-
 enum { QUAD_UNDER = 1, QUAD_MAGNIFIED = 2, QUAD_EMPTY = 4, QUAD_SCISSOR = 8, QUAD_FADE = 16 };
 
 /* Shortcuts that leave every pixel as it was (renderer.h, cu_renderer_set_shortcuts):
@@ -594,7 +590,7 @@ static bool screen_box(const cu_cloud_quad *q, const float rect[4], const view_b
 
 /* The programs and uniforms of the cloud quads for this frame (they persist in the programs, so
  * draw_quads may be called for several ranges and framebuffers). */
-typedef struct cloud_progs { GLuint prog[3]; GLint dec_loc[3], prev_dec_loc; } cloud_progs;
+typedef struct cloud_progs { GLuint prog[3]; } cloud_progs;
 
 static cloud_progs setup_cloud_programs(const cu_frame_desc *f, const view_basis *b, const float *vp, cu_v3 irr,
                                         float exposure) {
@@ -608,10 +604,8 @@ static cloud_progs setup_cloud_programs(const cu_frame_desc *f, const view_basis
         glUseProgram(cp.prog[2]);
         glUniform1i(glGetUniformLocation(cp.prog[2], prev_samplers[k]), CU_CLOUD_LAYERS + k);
     }
-    cp.prev_dec_loc = glGetUniformLocation(cp.prog[2], "u_prev_decode");
     for (int v = 0; v < 3; v++) {
         glUseProgram(cp.prog[v]);
-        cp.dec_loc[v] = glGetUniformLocation(cp.prog[v], "u_decode");
         glUniformMatrix4fv(glGetUniformLocation(cp.prog[v], "u_view_proj"), 1, GL_FALSE, vp);
         set3(cp.prog[v], "u_eye", b->eye.x, b->eye.y, b->eye.z);
         set3(cp.prog[v], "u_irradiance", irr.x, irr.y, irr.z);
@@ -624,72 +618,116 @@ static cloud_progs setup_cloud_programs(const cu_frame_desc *f, const view_basis
     return cp;
 }
 
-/* Draw the sorted quads [from, to) (instance data already uploaded) into the bound framebuffer:
- * consecutive quads sharing their layers and flags in one instanced draw. */
+/* The slot of a quad's layers that program variant v samples, and whether its texture matters
+ * there: a layer whose weight (or fade) is 0 adds 0 × a finite fetch, so any array may stand in. */
+static bool slot_sampled(int v, int unit) { return unit < 3 || (unit == 3 && v > 0) || v == 2; }
+
+/* Draw the sorted quads [from, to) (their instance data in r.inst) into the bound framebuffer.
+ * Every layer is a slice of a 2D array (a layer pool, docs/sky_scale.md "Layer pools"), its slice
+ * and decode instance attributes; the quads drawn (empty ones left out) are copied into one
+ * stream in the same back-to-front order, and consecutive ones that use the same program and
+ * sampling and whose layers in use lie in the same arrays go into one instanced draw. A quad's
+ * scissor box (its content on screen) is its instance's box, outside which the fragment shader
+ * discards: the pixels are those of a scissor rectangle, and scissored quads batch too. */
 static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, int to) {
-    GLuint bound_prog = 0, bound_sampler = 0;
-    int start = from, n = to;
-    while (start < n) {
-        const cu_cloud_quad *first = &f->clouds[r.order[start].i];
-        int fl = r.quad_flags[start] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_FADE);
-        int end = start + 1;
-        bool scissor = (r.quad_flags[start] & QUAD_SCISSOR) != 0;
-        while (!scissor && end < n && same_layers(first, &f->clouds[r.order[end].i]) &&
-               (r.quad_flags[end] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_EMPTY | QUAD_SCISSOR | QUAD_FADE)) == fl)
-            end++;
-        if (fl & QUAD_EMPTY) { start = end; continue; }
-        if (scissor) {
-            glEnable(GL_SCISSOR_TEST);
-            glScissor(r.quad_box[start][0], r.quad_box[start][1], r.quad_box[start][2], r.quad_box[start][3]);
+    if (to <= from) return;
+    if (!cu_grow((void **)&r.stream, &r.stream_cap, (size_t)(to - from) * STREAM_FLOATS, sizeof(float), 64, 0) ||
+        !cu_grow((void **)&r.order_drawn, &r.drawn_cap, (size_t)(to - from), sizeof(int), 64, 0))
+        return;
+    static const float plain[4] = {1, 1, 1, 0};
+    int m = 0;
+    for (int j = from; j < to; j++) {
+        if (r.quad_flags[j] & QUAD_EMPTY) continue;
+        const cu_cloud_quad *q = &f->clouds[r.order[j].i];
+        const float *o = r.inst + (size_t)j * INST_FLOATS;
+        float *d = r.stream + (size_t)m * STREAM_FLOATS;
+        memcpy(d, o, 3 * sizeof(float));
+        d[3] = o[11];
+        memcpy(d + 4, o + 3, 8 * sizeof(float)); /* half size, yaw, tilt, weights */
+        if (r.quad_flags[j] & QUAD_SCISSOR) { /* the scissor rectangle's pixel centres */
+            const int *bx = r.quad_box[j];
+            d[12] = (float)bx[0]; d[13] = (float)bx[1];
+            d[14] = (float)(bx[0] + bx[2]); d[15] = (float)(bx[1] + bx[3]);
+        } else {
+            d[12] = d[13] = -1e30f;
+            d[14] = d[15] = 1e30f;
         }
-        GLuint prog = cp->prog[(fl & QUAD_FADE) ? 2 : (fl & QUAD_UNDER) ? 1 : 0];
+        memcpy(d + 16, o + 12, 4 * sizeof(float));
+        for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+            cu_gl_texture_info_t ti, tp;
+            bool a = cu_gl_texture_info(q->layers[k], &ti) != 0, b = cu_gl_texture_info(q->prev[k], &tp) != 0;
+            d[20 + k] = a ? (float)ti.slice : 0.0f;
+            d[24 + k] = b ? (float)tp.slice : 0.0f;
+            memcpy(d + 28 + 4 * k, a ? ti.decode : plain, sizeof plain);
+            memcpy(d + 44 + 4 * k, b ? tp.decode : plain, sizeof plain);
+        }
+        r.order_drawn[m] = j;
+        m++;
+    }
+    if (m == 0) return;
+    glBindBuffer(GL_ARRAY_BUFFER, r.stream_vbo);
+    if ((size_t)m > r.stream_vbo_cap) {
+        r.stream_vbo_cap = (size_t)m;
+        glBufferData(GL_ARRAY_BUFFER, (GLsizeiptr)(r.stream_vbo_cap * STREAM_FLOATS * sizeof(float)), NULL, GL_STREAM_DRAW);
+    }
+    glBufferSubData(GL_ARRAY_BUFFER, 0, (GLsizeiptr)((size_t)m * STREAM_FLOATS * sizeof(float)), r.stream);
+    GLuint bound_prog = 0, bound_sampler = 0, bound_tex[2 * CU_CLOUD_LAYERS] = {0};
+    int start = 0;
+    while (start < m) {
+        int j0 = r.order_drawn[start];
+        int fl = r.quad_flags[j0] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_FADE);
+        int v = (fl & QUAD_FADE) ? 2 : (fl & QUAD_UNDER) ? 1 : 0;
+        int units = v == 2 ? 2 * CU_CLOUD_LAYERS : CU_CLOUD_LAYERS;
+        GLuint want[2 * CU_CLOUD_LAYERS] = {0}; /* 0: not decided by a quad of the run yet */
+        int end = start;
+        while (end < m) {
+            int j = r.order_drawn[end];
+            if ((r.quad_flags[j] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_FADE)) != fl) break;
+            const cu_cloud_quad *q = &f->clouds[r.order[j].i];
+            const float *o = r.inst + (size_t)j * INST_FLOATS;
+            GLuint got[2 * CU_CLOUD_LAYERS];
+            memcpy(got, want, sizeof got);
+            bool fits = true;
+            for (int u = 0; u < units && fits; u++) {
+                int k = u % CU_CLOUD_LAYERS;
+                if (!slot_sampled(v, u) || (u < CU_CLOUD_LAYERS ? o[7 + k] : o[12 + k]) == 0.0f) continue;
+                GLuint t = cu_gl_texture(u < CU_CLOUD_LAYERS ? q->layers[k] : q->prev[k]);
+                if (!t) continue; /* its weight is 0 (draw_clouds) */
+                if (!got[u]) got[u] = t;
+                else fits = got[u] == t;
+            }
+            if (!fits) break;
+            memcpy(want, got, sizeof want);
+            end++;
+        }
+        GLuint prog = cp->prog[v];
         if (prog != bound_prog) { glUseProgram(prog); bound_prog = prog; }
         GLuint smp = (fl & QUAD_MAGNIFIED) ? r.bilinear : 0;
-        float dec[4 * CU_CLOUD_LAYERS]; /* each layer's decode (compact layers, core/texenc.h) */
-        int pv = (fl & QUAD_FADE) ? 2 : (fl & QUAD_UNDER) ? 1 : 0;
-        static const float plain[4] = {1, 1, 1, 0};
-        for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
-            cu_gl_texture_info_t ti;
-            memcpy(dec + 4 * k, cu_gl_texture_info(first->layers[k], &ti) ? ti.decode : plain, sizeof plain);
-        }
-        glUniform4fv(cp->dec_loc[pv], CU_CLOUD_LAYERS, dec);
-        if (fl & QUAD_FADE) { /* the decode of the layers faded out (they may differ in scale) */
-            for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
-                cu_gl_texture_info_t ti;
-                memcpy(dec + 4 * k, cu_gl_texture_info(first->prev[k], &ti) ? ti.decode : plain, sizeof plain);
-            }
-            glUniform4fv(cp->prev_dec_loc, CU_CLOUD_LAYERS, dec);
-        }
-        for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
-            GLuint t = cu_gl_texture(first->layers[k]);
-            glActiveTexture(GL_TEXTURE0 + (GLenum)k);
-            glBindTexture(GL_TEXTURE_2D, t ? t : r.clear);
-            r.cstats.binds++;
-            if (smp != bound_sampler) glBindSampler((GLuint)k, smp);
-        }
-        bound_sampler = smp;
-        if (fl & QUAD_FADE)
-            for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
-                GLuint t = cu_gl_texture(first->prev[k]);
-                glActiveTexture(GL_TEXTURE0 + (GLenum)(CU_CLOUD_LAYERS + k));
-                glBindTexture(GL_TEXTURE_2D, t ? t : r.clear);
+        for (int u = 0; u < units; u++) {
+            if (!slot_sampled(v, u)) continue;
+            GLuint t = want[u] ? want[u] : (bound_tex[u] ? bound_tex[u] : r.clear);
+            if (t != bound_tex[u]) {
+                glActiveTexture(GL_TEXTURE0 + (GLenum)u);
+                glBindTexture(GL_TEXTURE_2D_ARRAY, t);
+                bound_tex[u] = t;
                 r.cstats.binds++;
             }
+        }
+        if (smp != bound_sampler)
+            for (int u = 0; u < CU_CLOUD_LAYERS; u++) glBindSampler((GLuint)u, smp);
+        bound_sampler = smp;
         /* baseInstance needs GL 4.2, so offset the instance attributes instead */
-        GLsizei stride = INST_FLOATS * sizeof(float);
+        GLsizei stride = STREAM_FLOATS * sizeof(float);
         size_t off = (size_t)start * (size_t)stride;
-        glVertexAttribPointer(1, 3, GL_FLOAT, GL_FALSE, stride, (void *)off);
-        glVertexAttribPointer(2, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 3 * sizeof(float)));
-        glVertexAttribPointer(3, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 7 * sizeof(float)));
-        glVertexAttribPointer(4, 1, GL_FLOAT, GL_FALSE, stride, (void *)(off + 11 * sizeof(float)));
-        glVertexAttribPointer(5, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + 12 * sizeof(float)));
+        for (GLuint a = 1; a < 16; a++)
+            glVertexAttribPointer(a, 4, GL_FLOAT, GL_FALSE, stride, (void *)(off + (a - 1) * 4 * sizeof(float)));
         glDrawArraysInstanced(GL_TRIANGLE_STRIP, 0, 4, end - start);
         cu_gl_count_draw(1);
         r.cstats.draws++;
-        if (scissor) glDisable(GL_SCISSOR_TEST);
         start = end;
     }
     for (int k = 0; k < CU_CLOUD_LAYERS && bound_sampler; k++) glBindSampler((GLuint)k, 0);
+    glBindBuffer(GL_ARRAY_BUFFER, r.inst_vbo);
 }
 
 /* ---------------------------------------------------------------- the far-cloud cache
