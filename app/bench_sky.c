@@ -1,5 +1,5 @@
 /* bench_sky.c — `cumulus bench sky [--clouds N] [--json] [--frames F] [--size WxH] [--seed S]
- * [--small-bake] [--no-templates] [--encode-on-main] [--texture-format F] [--strict]`: a sky at game scale (docs/sky_scale.md).
+ * [--small-bake] [--no-templates] [--encode-on-main] [--texture-format F] [--no-layer-pools] [--strict]`: a sky at game scale (docs/sky_scale.md).
  *
  * The default scene's clouds become the templates of one cloud field (docs/scene.md "Cloud
  * fields") of N clouds over the terrain (centres over 90 % of the terrain square, one shared
@@ -28,7 +28,10 @@
  * the direct one, /255 over all RGB values), turn_ms / turn_builds (turning 30°/s in place) and
  * turn_mean / turn_p99 / turn_max (its 12th frame against the direct one), empty_proc_ms /
  * shadows_proc_ms / sky_proc_ms / direct_proc_ms (the median CPU time of all the process's threads
- * per frame)). The 60 fps target is judged on the static camera (sky_ms). */
+ * per frame), cloud_draws / cloud_binds (the direct frame's instanced draws and layer binds),
+ * layer_pools, pool_arrays, pool_slices, pool_slices_used, pool_bytes, pool_spare_bytes (engine/gfx's
+ * layer pools after the frames; --no-layer-pools makes every layer an array of its own)). The 60 fps
+ * target is judged on the static camera (sky_ms). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -193,7 +196,7 @@ static cu_status make_timed(cu_gfx_scene *gs, const cu_scene *s, const cu_cloud_
 
 CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: frame with and without clouds, GPU bytes, bake") {
     int n = 200, w = 1280, h = 720, frames = 30, seed = 1, r;
-    bool json = false, small = false, templates = true, on_main = false;
+    bool json = false, small = false, templates = true, on_main = false, pools = true;
     int format = -1; /* --texture-format: the scene's runtime.texture_format for every scene of the run */
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--strict")) continue;
@@ -201,6 +204,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         if (!strcmp(argv[i], "--small-bake")) { small = true; continue; }
         if (!strcmp(argv[i], "--no-templates")) { templates = false; continue; }
         if (!strcmp(argv[i], "--encode-on-main")) { on_main = true; continue; }
+        if (!strcmp(argv[i], "--no-layer-pools")) { pools = false; continue; }
         if (!strcmp(argv[i], "--texture-format")) {
             const char *f = i + 1 < argc ? argv[++i] : "";
             format = !strcmp(f, "la-rgtc") ? CU_TEXTURE_LA_RGTC : !strcmp(f, "bc3") ? CU_TEXTURE_BC3
@@ -271,6 +275,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         cu_cli_error("bench", "sky: %s", err.msg);
         return CU_EXIT_IO;
     }
+    cu_gfx_set_layer_pools(pools); /* --no-layer-pools: every layer an array of its own (as before pools) */
     /* every set baked in this run: no bake folder, no disk cache, synchronous */
     static cu_clouds_source_desc desc;
     memset(&desc, 0, sizeof desc);
@@ -318,6 +323,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     cache_error(t, &g_sky, &v, NULL, 3, w, h, &err_mean, &err_p99, &err_max);
     cache_error(t, &g_sky, &v, &turn, 12, w, h, &turn_mean, &turn_p99, &turn_max);
     cu_clouds_gpu_stats gpu = cu_clouds_query_gpu(cu_clouds_source_module(g_sky.clouds_user));
+    cu_gfx_stats gst = cu_gfx_query_stats(); /* the layer pools (docs/sky_scale.md "Layer pools") */
     /* the layers' bytes after the timed frames (mip trimming, docs/sky_scale.md §2) and the main
      * thread's time making layers during the field's bake (encoding is on the workers) */
     cu_clouds_stats mst = cu_clouds_query_stats(cu_clouds_source_module(g_sky.clouds_user));
@@ -344,14 +350,16 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "\"fly_turn_empty_ms\": %.3f, \"cache_mean\": %.4f, \"cache_p99\": %d, \"cache_max\": %d, "
                "\"empty_proc_ms\": %.3f, \"shadows_proc_ms\": %.3f, \"sky_proc_ms\": %.3f, \"direct_proc_ms\": %.3f, "
                "\"turn_ms\": %.3f, \"turn_builds\": %d, \"turn_mean\": %.4f, \"turn_p99\": %d, \"turn_max\": %d, "
-               "\"cloud_draws\": %d, \"cloud_binds\": %d}\n",
+               "\"cloud_draws\": %d, \"cloud_binds\": %d, \"layer_pools\": %s, \"pool_arrays\": %d, \"pool_slices\": %d, "
+               "\"pool_slices_used\": %d, \"pool_bytes\": %zu, \"pool_spare_bytes\": %zu}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
                met ? "true" : "false", cu_gfx_query_renderer(), (unsigned long long)gpu.bytes,
                (unsigned long long)gpu.full_bytes, (unsigned long long)mst.textures_made, 1000.0 * mst.layer_make_s,
                td.median_ms, ts.cached, tf.median_ms, tf.builds, tft.median_ms, tdf.median_ms, tem.median_ms, err_mean,
                err_p99, err_max, te.proc_ms, tsh.proc_ms, ts.proc_ms, td.proc_ms, tt.median_ms, tt.builds, turn_mean,
-               turn_p99, turn_max, cs.draws, cs.binds);
+               turn_p99, turn_max, cs.draws, cs.binds, pools ? "true" : "false", gst.pool_arrays, gst.pool_slices,
+               gst.pool_slices_used, gst.pool_bytes, gst.pool_spare_bytes);
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -391,6 +399,9 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "resident, %.1f MiB with every mip level (%llu trims, %llu grows)\n",
                mib, gpu.resident, gpu.bytes / 1048576.0, gpu.full_bytes / 1048576.0, (unsigned long long)gpu.trims,
                (unsigned long long)gpu.grows);
+        printf("  layer pools      %s: %d arrays, %d of %d slices in use, %.1f MiB allocated (%.1f MiB in slices not in use)\n",
+               pools ? "on" : "off (--no-layer-pools)", gst.pool_arrays, gst.pool_slices_used, gst.pool_slices,
+               gst.pool_bytes / 1048576.0, gst.pool_spare_bytes / 1048576.0);
         printf("  main thread      %llu layers made in %.1f ms during the field's bake (%.2f ms per set)\n",
                (unsigned long long)mst.textures_made, 1000.0 * mst.layer_make_s,
                sets > 0 ? 1000.0 * mst.layer_make_s / sets : 0.0);

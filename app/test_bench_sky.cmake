@@ -68,3 +68,20 @@ if(gpu_bytes_resident LESS 1 OR gpu_bytes_resident GREATER gpu_bytes_full OR gpu
   message(SEND_ERROR "bench sky --json: resident ${gpu_bytes_resident}, full ${gpu_bytes_full}, most ${gpu_bytes}, "
                      "${layers_made} layers made\n${out}")
 endif()
+# layer pools (docs/sky_scale.md "Layer pools"): the direct frame's draws and binds, and the pools'
+# bytes: those of the slices in use are exactly the module's resident layers (la-rgtc: every layer
+# is a slice), the rest is counted as spare
+foreach(key cloud_draws cloud_binds layer_pools pool_arrays pool_slices pool_slices_used pool_bytes pool_spare_bytes)
+  string(JSON v ERROR_VARIABLE e GET "${out}" ${key})
+  if(e)
+    message(SEND_ERROR "bench sky --json: no key '${key}' (${e})\n${out}")
+  endif()
+  set(${key} "${v}")
+endforeach()
+math(EXPR pool_used_bytes "${pool_bytes} - ${pool_spare_bytes}")
+if(cloud_draws LESS 1 OR cloud_draws GREATER quads OR cloud_binds LESS 1 OR pool_arrays LESS 1
+   OR pool_slices_used GREATER pool_slices OR NOT pool_used_bytes EQUAL gpu_bytes_resident)
+  message(SEND_ERROR "bench sky --json: ${cloud_draws} draws, ${cloud_binds} binds for ${quads} quads; ${pool_arrays} pool "
+                     "arrays, ${pool_slices_used} of ${pool_slices} slices, ${pool_used_bytes} bytes in use against "
+                     "${gpu_bytes_resident} resident\n${out}")
+endif()

@@ -45,7 +45,7 @@ typedef struct tex_slot {
  * one) or, without copies, gets a sibling of its class; freed slices are reused; an array whose
  * last slice is freed is deleted. Other RGBA textures (RGBA16F layers, whose levels are
  * glGenerateMipmap's, which cannot be limited to one slice) are arrays of one slice of their own. */
-#define MAX_POOLS 256
+#define MAX_POOLS 1024 /* arrays (cu_gfx_set_layer_pools(false): one per layer) */
 #define POOL_FIRST 8 /* slices of a class's first array */
 typedef struct layer_pool {
     bool used;

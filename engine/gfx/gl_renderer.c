@@ -471,7 +471,14 @@ static int cmp_far_first(const void *a, const void *b) {
     return (ia > ib) - (ia < ib); /* stable: declaration order among equal distances */
 }
 
-enum { QUAD_UNDER = 1, QUAD_MAGNIFIED = 2, QUAD_EMPTY = 4, QUAD_SCISSOR = 8, QUAD_FADE = 16 };
+/* QUAD_SPLIT: a scissored quad drawn on its own with a scissor rectangle (draw_quads): one whose
+ * scissor spares more than SPLIT_PX pixels of its box (one 64² bin of llvmpipe's rasteriser); the
+ * others batch with their box as a discard rectangle. Measured on the 200-cloud field
+ * (docs/sky_scale.md "Layer pools", CPU of all threads per direct frame, two runs each): every
+ * scissored quad alone 110 draws, 102.9–103.8 ms; this 26 draws, 104.8–105.7 ms; none alone 3
+ * draws, 113.8–118.6 ms (discarded pixels are rasterised and their fragments started). */
+#define SPLIT_PX 4096.0
+enum { QUAD_UNDER = 1, QUAD_MAGNIFIED = 2, QUAD_EMPTY = 4, QUAD_SCISSOR = 8, QUAD_FADE = 16, QUAD_SPLIT = 32 };
 
 /* Shortcuts that leave every pixel as it was (renderer.h, cu_renderer_set_shortcuts):
  * - the under view is fetched only where its weight is non-zero (the 3-fetch program otherwise);
@@ -626,9 +633,11 @@ static bool slot_sampled(int v, int unit) { return unit < 3 || (unit == 3 && v >
  * Every layer is a slice of a 2D array (a layer pool, docs/sky_scale.md "Layer pools"), its slice
  * and decode instance attributes; the quads drawn (empty ones left out) are copied into one
  * stream in the same back-to-front order, and consecutive ones that use the same program and
- * sampling and whose layers in use lie in the same arrays go into one instanced draw. A quad's
- * scissor box (its content on screen) is its instance's box, outside which the fragment shader
- * discards: the pixels are those of a scissor rectangle, and scissored quads batch too. */
+ * sampling and whose layers in use lie in the same arrays go into one instanced draw. A scissored
+ * quad's box (its content on screen) is its instance's box, outside which the fragment shader
+ * discards: the same pixels as the scissor rectangle, so scissored quads batch too, except those
+ * with QUAD_SPLIT, drawn alone with the scissor. So draws <= 1 + the changes of (program,
+ * sampling, arrays) along the order + 2 x the QUAD_SPLIT quads. */
 static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, int to) {
     if (to <= from) return;
     if (!cu_grow((void **)&r.stream, &r.stream_cap, (size_t)(to - from) * STREAM_FLOATS, sizeof(float), 64, 0) ||
@@ -644,7 +653,7 @@ static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, 
         memcpy(d, o, 3 * sizeof(float));
         d[3] = o[11];
         memcpy(d + 4, o + 3, 8 * sizeof(float)); /* half size, yaw, tilt, weights */
-        if (r.quad_flags[j] & QUAD_SCISSOR) { /* the scissor rectangle's pixel centres */
+        if ((r.quad_flags[j] & (QUAD_SCISSOR | QUAD_SPLIT)) == QUAD_SCISSOR) { /* the scissor rectangle's pixel centres */
             const int *bx = r.quad_box[j];
             d[12] = (float)bx[0]; d[13] = (float)bx[1];
             d[14] = (float)(bx[0] + bx[2]); d[15] = (float)(bx[1] + bx[3]);
@@ -680,8 +689,14 @@ static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, 
         int units = v == 2 ? 2 * CU_CLOUD_LAYERS : CU_CLOUD_LAYERS;
         GLuint want[2 * CU_CLOUD_LAYERS] = {0}; /* 0: not decided by a quad of the run yet */
         int end = start;
-        while (end < m) {
+        bool sc = (r.quad_flags[j0] & QUAD_SPLIT) != 0;
+        if (sc) {
+            glEnable(GL_SCISSOR_TEST);
+            glScissor(r.quad_box[j0][0], r.quad_box[j0][1], r.quad_box[j0][2], r.quad_box[j0][3]);
+        }
+        while (end < m && (!sc || end == start)) {
             int j = r.order_drawn[end];
+            if (end > start && (r.quad_flags[j] & QUAD_SPLIT)) break;
             if ((r.quad_flags[j] & (QUAD_UNDER | QUAD_MAGNIFIED | QUAD_FADE)) != fl) break;
             const cu_cloud_quad *q = &f->clouds[r.order[j].i];
             const float *o = r.inst + (size_t)j * INST_FLOATS;
@@ -724,6 +739,8 @@ static void draw_quads(const cu_frame_desc *f, const cloud_progs *cp, int from, 
         glDrawArraysInstanced(GL_TRIANGLE_STRIP, 0, 4, end - start);
         cu_gl_count_draw(1);
         r.cstats.draws++;
+        r.cstats.split += sc;
+        if (sc) glDisable(GL_SCISSOR_TEST);
         start = end;
     }
     for (int k = 0; k < CU_CLOUD_LAYERS && bound_sampler; k++) glBindSampler((GLuint)k, 0);
@@ -1217,7 +1234,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
             screen_box(q, rect, b, vp, vp_w, vp_h, bx)) {
             double fa = (double)full[2] * full[3], ta = (double)bx[2] * bx[3];
             if (ta <= 0) fl |= QUAD_EMPTY;
-            else if (ta < 0.9 * fa) fl |= QUAD_SCISSOR;
+            else if (ta < 0.9 * fa) fl |= QUAD_SCISSOR | (fa - ta > SPLIT_PX ? QUAD_SPLIT : 0);
             full_area += fa;
             drawn_area += (fl & QUAD_EMPTY) ? 0 : (fl & QUAD_SCISSOR) ? ta : fa;
             r.quad_area[j] = (fl & QUAD_EMPTY) ? 0 : (fl & QUAD_SCISSOR) ? ta : fa;

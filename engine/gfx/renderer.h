@@ -127,6 +127,7 @@ typedef struct cu_renderer_cloud_stats {
     int cache_builds; /* 1 when this frame drew the cache anew */
     int draws;        /* instanced quad draws of the cloud pass (into the frame and the cache) */
     int binds;        /* layer textures bound for them (glBindTexture calls) */
+    int split;        /* of the draws, scissored quads drawn alone (their scissor spares many pixels) */
 } cu_renderer_cloud_stats;
 cu_renderer_cloud_stats cu_renderer_last_clouds(void);
 /* The renderer's pixel-preserving shortcuts (on by default): the 3-fetch cloud program where the

@@ -27,6 +27,7 @@
 #include "core/image.h"
 #include "core/cmath.h"
 #include "core/rng.h"
+#include "core/texenc.h"
 #include "core/util.h"
 #include "terrain/sky.h"
 #include "terrain/terrain.h"
@@ -1056,6 +1057,180 @@ TEST(gfx, far_cloud_cache_survives_a_changing_sun_colour) {
     CHECK_MSG(worst_mean <= 0.25 && worst_p99 <= 2, "mean %.3f, p99 %d", worst_mean, worst_p99);
     free(cached); free(exact); free(mask);
     for (int k = 0; k < 2; k++) cu_gfx_texture_destroy(tex[k]);
+    cu_gfx_target_destroy(t);
+    close_terrain_only(&sc, &s, &gs);
+}
+
+/* A compact (la-rgtc) layer: an elliptic soft blob of w × h, made from its levels `first`… (a mip-
+ * trimmed layer's class); *e keeps the encoding. */
+static cu_texture encoded_blob(int w, int h, double cx, double cy, double rx, double ry, float shade, int first, cu_texenc *e) {
+    cu_image img;
+    cu_image_alloc(&img, w, h);
+    for (int y = 0; y < h; y++)
+        for (int x = 0; x < w; x++) {
+            double dx = ((x + 0.5) / w - cx) / rx, dy = ((y + 0.5) / h - cy) / ry;
+            double r2 = dx * dx + dy * dy;
+            float a = r2 >= 1 ? 0.0f : (float)((1 - r2) * (1 - r2));
+            float *p = img.rgba + 4 * ((size_t)y * (size_t)w + (size_t)x);
+            p[0] = p[1] = p[2] = a * shade; p[3] = a;
+        }
+    cu_error err = {0};
+    CHECK_MSG(cu_texenc_encode(&img, CU_TEXENC_LA_RGTC, e, &err) == 0, "%s", err.msg);
+    cu_image_free(&img);
+    return cu_gfx_texture_make_encoded(e, first);
+}
+
+/* Layer pools (docs/sky_scale.md "Layer pools"): a field of 64 quads drawing 4 sets of compact
+ * layers (3 ring views + the under view each: 3 sets of 64² and one of 32², the class a mip-trimmed
+ * 64² layer falls into), some with the under view, most scissored to their content, over
+ * terrain_only's camera. With the pools the 16 layers are slices of 2 arrays (the 64² class grew
+ * from 8 to 16 slices by copying) and the pass takes at most 1 + (changes of class or program
+ * along the back-to-front order) + 2 × (magnified quads) draws — scissored quads cost none — and
+ * at most 4 binds per draw; without them (every layer an array of its own, as before pools) it
+ * takes one draw per run of quads sharing all their layers. The frames are the same bytes, and
+ * the same bytes as the per-texture path drew before pools
+ * (assets/goldens/layer_pools_field_480x270.png, written by that renderer: exact on llvmpipe). */
+TEST(gfx, layer_pools_draw_a_field_in_few_calls) {
+    cu_scene sc;
+    cu_error err = {0};
+    cu_gfx_session s;
+    cu_gfx_scene gs;
+    if (!open_terrain_only(&sc, &s, &gs)) return;
+    cu_renderer_set_cloud_cache(&(cu_cloud_cache_desc){.off = true});
+    enum { SETS = 4, NL = 4 * SETS, NQ = 64 };
+    const int W = 480, H = 270;
+    size_t nb = (size_t)W * H * 4;
+    cu_texenc enc[NL];
+    cu_texture tex[NL];
+    int first[NL];
+    for (int i = 0; i < NL; i++) {
+        int set = i / 4, k = i % 4;
+        first[i] = set == 3 ? 1 : 0;
+        tex[i] = encoded_blob(64, 64, 0.5 + 0.04 * k - 0.05 * set, 0.55 - 0.03 * k, 0.25 + 0.05 * set, 0.2 + 0.04 * k,
+                              0.6f + 0.1f * (float)k, first[i], &enc[i]);
+    }
+    upload_all();
+    cu_gfx_stats gst = cu_gfx_query_stats();
+    size_t held = 0;
+    for (int i = 0; i < NL; i++) held += cu_gfx_texture_bytes(tex[i]);
+    printf("layer pools: %d arrays, %d of %d slices in use, %zu bytes (%zu spare); the layers' own bytes %zu\n",
+           gst.pool_arrays, gst.pool_slices_used, gst.pool_slices, gst.pool_bytes, gst.pool_spare_bytes, held);
+    CHECK_EQ_INT(gst.pool_arrays, 2);
+    CHECK_EQ_INT(gst.pool_slices_used, NL);
+    CHECK_EQ_INT(gst.pool_slices, 16 + 8);
+    CHECK(gst.pool_bytes - gst.pool_spare_bytes == held);
+    CHECK(gst.pool_spare_bytes == 4 * (cu_texenc_bytes(CU_TEXENC_LA_RGTC, 64, 64, 0) + cu_texenc_bytes(CU_TEXENC_LA_RGTC, 64, 64, 1)));
+    /* a freed slice is reused */
+    cu_gfx_texture_destroy(tex[5]);
+    tex[5] = cu_gfx_texture_make_encoded(&enc[5], 0);
+    upload_all();
+    CHECK_EQ_INT(cu_gfx_query_stats().pool_slices, 16 + 8);
+
+    double vy = cu_heightfield_height(&gs.hf, 0, 0) + 40;
+    cu_cloud_quad q[NQ];
+    memset(q, 0, sizeof q);
+    cu_rng rng = cu_rng_seed(20261224, 1939);
+    int set_of[NQ];
+    for (int i = 0; i < NQ; i++) {
+        double d = 1500 * pow(12000.0 / 1500, cu_rng_f64(&rng)), a = (cu_rng_f64(&rng) - 0.5) * 1.2;
+        q[i].center[0] = (float)(d * cos(a));
+        q[i].center[2] = (float)(d * sin(a));
+        q[i].center[1] = (float)(vy + 900 + 900 * cu_rng_f64(&rng));
+        q[i].half_size[0] = (float)(250 + 500 * cu_rng_f64(&rng));
+        q[i].half_size[1] = (float)(q[i].half_size[0] * (0.6 + 0.4 * cu_rng_f64(&rng)));
+        q[i].yaw = (float)atan2(-q[i].center[2], -q[i].center[0]);
+        /* sets 0-2 (64²) for most quads, set 3 (32²) for a few */
+        int set = cu_rng_f64(&rng) < 0.08 ? 3 : (int)(cu_rng_u32(&rng) % 3);
+        set_of[i] = set;
+        double w[4], sum = 0;
+        for (int k = 0; k < 4; k++) w[k] = 0.1 + cu_rng_f64(&rng);
+        if (i % 9 != 4) w[3] = 0; /* the under view on a few */
+        for (int k = 0; k < 4; k++) sum += w[k];
+        for (int k = 0; k < 4; k++) q[i].weights[k] = (float)(w[k] / sum);
+        q[i].under_rotation = (float)(6.28 * cu_rng_f64(&rng));
+    }
+    /* view 0: terrain_only's camera (the golden); view 1: amid the field, where some quads' scissor
+     * spares more than a 64² bin (drawn alone) */
+    cu_view_desc v[2] = {{.fov = sc.camera.fov, .near_plane = sc.camera.near_plane, .far_plane = sc.camera.far_plane},
+                         {.eye = {1000, vy + 1300, 0}, .look = {5000, vy + 1100, 300}, .fov = sc.camera.fov}};
+    memcpy(v[0].eye, sc.camera.eye, sizeof v[0].eye);
+    memcpy(v[0].look, sc.camera.look, sizeof v[0].look);
+    int changes[2] = {0, 0};
+    for (int c = 0; c < 2; c++) { /* changes of (class, program) along the renderer's back-to-front order */
+        int order[NQ];
+        double d2[NQ];
+        for (int i = 0; i < NQ; i++) {
+            double dx = q[i].center[0] - v[c].eye[0], dy = q[i].center[1] - v[c].eye[1], dz = q[i].center[2] - v[c].eye[2];
+            d2[i] = (float)(dx * dx + dy * dy + dz * dz);
+            order[i] = i;
+        }
+        for (int i = 1; i < NQ; i++) /* insertion sort: far first, ties in declaration order */
+            for (int j = i; j > 0 && d2[order[j]] > d2[order[j - 1]]; j--) { int tmp = order[j]; order[j] = order[j - 1]; order[j - 1] = tmp; }
+        for (int j = 1; j < NQ; j++) {
+            int a = order[j - 1], b = order[j];
+            changes[c] += (set_of[a] == 3) != (set_of[b] == 3) || (q[a].weights[3] != 0) != (q[b].weights[3] != 0);
+        }
+    }
+    cu_target t = cu_gfx_target_make(W, H);
+    uint8_t *pooled[2] = {malloc(nb), malloc(nb)}, *single[2] = {malloc(nb), malloc(nb)};
+    cu_renderer_cloud_stats on[2], off[2];
+    for (int pass = 0; pass < 2; pass++) {
+        for (int i = 0; i < NQ; i++)
+            for (int k = 0; k < 4; k++) q[i].layers[k] = tex[4 * set_of[i] + k];
+        for (int c = 0; c < 2; c++) {
+            cu_frame_desc f = cu_gfx_scene_frame(&gs, &v[c]);
+            f.clouds = q;
+            f.cloud_count = NQ;
+            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0);
+            CHECK(cu_gfx_target_read_rgba8(t, pass ? single[c] : pooled[c], &err) == 0);
+            *(pass ? &off[c] : &on[c]) = cu_renderer_last_clouds();
+        }
+        if (pass == 0) { /* again with every layer an array of its own */
+            for (int i = 0; i < NL; i++) cu_gfx_texture_destroy(tex[i]);
+            CHECK_EQ_INT(cu_gfx_query_stats().pool_arrays, 0);
+            bool was = cu_gfx_set_layer_pools(false);
+            for (int i = 0; i < NL; i++) tex[i] = cu_gfx_texture_make_encoded(&enc[i], first[i]);
+            upload_all();
+            cu_gfx_set_layer_pools(was);
+            CHECK_EQ_INT(cu_gfx_query_stats().pool_arrays, NL);
+        }
+    }
+    for (int c = 0; c < 2; c++) {
+        const cu_renderer_cloud_stats *o = &on[c];
+        int bound = 1 + changes[c] + 2 * o->magnified + 2 * o->split;
+        printf("layer pools, view %d: %d quads of %d sets (%d empty, %d scissored, %d of them drawn alone, %d magnified, %d "
+               "with the under view): %d draws, %d binds (bound %d draws); without pools %d draws, %d binds\n",
+               c, o->quads, SETS, o->empty, o->scissored, o->split, o->magnified, o->quads - o->three_fetch, o->draws,
+               o->binds, bound, off[c].draws, off[c].binds);
+        CHECK_MSG(o->draws <= bound, "view %d: %d draws, bound %d", c, o->draws, bound);
+        CHECK(o->binds <= 4 * o->draws);
+        CHECK_MSG(memcmp(pooled[c], single[c], nb) == 0, "view %d: the pooled frame differs from the per-texture one", c);
+    }
+    CHECK_MSG(on[0].scissored >= NQ / 4 && on[0].quads - on[0].three_fetch >= 4, "%d scissored, %d under", on[0].scissored,
+              on[0].quads - on[0].three_fetch);
+    CHECK_MSG(off[0].draws >= 2 * on[0].draws, "without pools %d draws, with %d", off[0].draws, on[0].draws);
+    CHECK_MSG(on[1].split >= 2 && on[1].quads - on[1].empty >= 20, "view 1: %d quads drawn alone, %d not empty",
+              on[1].split, on[1].quads - on[1].empty);
+    cu_png_write_rgba8("layer_pools_view1.png", W, H, 4, pooled[1], &err); /* to look at */
+    cu_test_check_golden("layer_pools_field_480x270.png", pooled[0], W, H);
+    if (strstr(cu_gfx_query_renderer(), "llvmpipe")) {
+        char path[600];
+        snprintf(path, sizeof path, "%s/assets/goldens/layer_pools_field_480x270.png", CUMULUS_SOURCE_DIR);
+        int gw = 0, gh = 0, gn = 0;
+        unsigned char *gp = stbi_load(path, &gw, &gh, &gn, 4);
+        CHECK_MSG(gp && gw == W && gh == H && memcmp(gp, pooled[0], nb) == 0,
+                  "llvmpipe: the pooled frame is not the per-texture renderer's bytes (%s)", path);
+        stbi_image_free(gp);
+    }
+    for (int c = 0; c < 2; c++) {
+        free(pooled[c]);
+        free(single[c]);
+    }
+    for (int i = 0; i < NL; i++) {
+        cu_gfx_texture_destroy(tex[i]);
+        cu_texenc_free(&enc[i]);
+    }
+    cu_renderer_set_cloud_cache(NULL);
     cu_gfx_target_destroy(t);
     close_terrain_only(&sc, &s, &gs);
 }
