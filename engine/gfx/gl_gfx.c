@@ -43,15 +43,13 @@ typedef struct tex_slot {
  * level 0, level count) are slices of one GL_TEXTURE_2D_ARRAY, so quads whose layers share their
  * arrays draw in one instanced call. An array grows by a half (glCopyImageSubData into a larger
  * one) or, without copies, gets a sibling of its class; freed slices are reused; an array whose
- * last slice is freed is deleted. RGBA16F layers (mip-mapped, clamped, linear) are pooled where
- * glCopyImageSubData exists: their levels are made by glGenerateMipmap in a 2D texture of their
- * own, as before pools, and copied into their slice (GL 3.3 cannot generate one slice's levels).
- * Other RGBA textures are arrays of one slice of their own. */
+ * last slice is freed is deleted. Other RGBA textures (RGBA16F layers, whose levels are
+ * glGenerateMipmap's, which cannot be limited to one slice) are arrays of one slice of their own. */
 #define MAX_POOLS 1024 /* arrays (cu_gfx_set_layer_pools(false): one per layer) */
 #define POOL_FIRST 8 /* slices of a class's first array */
 typedef struct layer_pool {
     bool used;
-    int enc, width, height, levels; /* the class (enc 0: RGBA16F layers with glGenerateMipmap's levels) */
+    int enc, width, height, levels; /* the class */
     GLuint gl;
     int cap, live;
     unsigned char *taken; /* per slice */
@@ -110,7 +108,6 @@ typedef struct gfx_state {
 static gfx_state g;
 
 static bool is_array(const struct tex_slot *t);
-static bool raw_pooled(const struct tex_slot *t);
 static void pool_release(struct tex_slot *t);
 
 /* ---------------------------------------------------------------- handles */
@@ -476,11 +473,8 @@ static GLuint pool_alloc(const layer_pool *p, int cap) {
     glBindTexture(GL_TEXTURE_2D_ARRAY, a);
     for (int l = 0; l < p->levels; l++) {
         int w = (p->width >> l) > 0 ? p->width >> l : 1, h = (p->height >> l) > 0 ? p->height >> l : 1;
-        if (p->enc)
-            glCompressedTexImage3D(GL_TEXTURE_2D_ARRAY, l, enc_internal(p->enc), w, h, cap, 0,
-                                   (GLsizei)(p->level_bytes[l] * (size_t)cap), zero);
-        else
-            glTexImage3D(GL_TEXTURE_2D_ARRAY, l, GL_RGBA16F, w, h, cap, 0, GL_RGBA, GL_HALF_FLOAT, zero);
+        glCompressedTexImage3D(GL_TEXTURE_2D_ARRAY, l, enc_internal(p->enc), w, h, cap, 0,
+                               (GLsizei)(p->level_bytes[l] * (size_t)cap), zero);
     }
     pool_params(p->levels);
     free(zero);
@@ -510,11 +504,10 @@ static bool pool_grow(layer_pool *p) {
  * in a new array (the class's first, or a sibling). Sets t->pool, t->slice; false when none. */
 static bool pool_take(tex_slot *t) {
     int w = t->desc.width, h = t->desc.height, spare = -1, same = -1, total = 0;
-    int levels = t->enc ? t->enc_levels : cu_texenc_levels(w, h);
     for (int i = 0; i < MAX_POOLS; i++) {
         layer_pool *p = &g.pools[i];
         if (!p->used) { if (spare < 0) spare = i; continue; }
-        if (p->enc != t->enc || p->width != w || p->height != h || p->levels != levels) continue;
+        if (p->enc != t->enc || p->width != w || p->height != h || p->levels != t->enc_levels) continue;
         total += p->cap;
         if (p->live < p->cap) { same = i; break; }
         if (same < 0) same = i;
@@ -525,12 +518,8 @@ static bool pool_take(tex_slot *t) {
     else if (spare >= 0) {
         layer_pool *p = &g.pools[spare];
         memset(p, 0, sizeof *p);
-        p->enc = t->enc; p->width = w; p->height = h; p->levels = levels;
-        for (int l = 0; l < p->levels; l++) {
-            size_t lw = (size_t)((w >> l) > 0 ? w >> l : 1), lh = (size_t)((h >> l) > 0 ? h >> l : 1);
-            p->level_bytes[l] = t->enc ? t->enc_size[l] : lw * lh * 8; /* RGBA16F: 8 bytes a texel */
-            p->slice_bytes += p->level_bytes[l];
-        }
+        p->enc = t->enc; p->width = w; p->height = h; p->levels = t->enc_levels;
+        for (int l = 0; l < p->levels; l++) { p->level_bytes[l] = t->enc_size[l]; p->slice_bytes += t->enc_size[l]; }
         p->cap = g.pools_off ? 1 : total / 2 > POOL_FIRST ? total / 2 : POOL_FIRST;
         p->taken = calloc((size_t)p->cap, 1);
         p->gl = p->taken ? pool_alloc(p, p->cap) : 0;
@@ -579,38 +568,12 @@ static void upload_encoded(tex_slot *t) {
     glBindTexture(GL_TEXTURE_2D_ARRAY, 0);
 }
 
-/* A pooled RGBA16F layer: level 0 and glGenerateMipmap in a 2D texture (the layer as it was made
- * before pools), every level copied into its slice. */
-static bool raw_pooled(const tex_slot *t) {
-    return !t->enc && t->desc.format == CU_PIXEL_RGBA16F && t->desc.mipmaps && !t->desc.repeat && !t->desc.nearest &&
-           g.copy_image;
-}
-
-static void upload_raw_pooled(tex_slot *t, const fmt_info *fi) {
-    if (!t->pool && !pool_take(t)) return; /* reported as a failed upload */
-    const layer_pool *p = &g.pools[t->pool - 1];
-    GLuint s2;
-    glGenTextures(1, &s2);
-    glBindTexture(GL_TEXTURE_2D, s2);
-    glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-    glTexImage2D(GL_TEXTURE_2D, 0, fi->internal, t->desc.width, t->desc.height, 0, fi->format, fi->type, t->pending);
-    glGenerateMipmap(GL_TEXTURE_2D);
-    glBindTexture(GL_TEXTURE_2D, 0);
-    for (int l = 0; l < p->levels; l++) {
-        int w = (p->width >> l) > 0 ? p->width >> l : 1, h = (p->height >> l) > 0 ? p->height >> l : 1;
-        glCopyImageSubData(s2, GL_TEXTURE_2D, l, 0, 0, 0, p->gl, GL_TEXTURE_2D_ARRAY, l, 0, 0, t->slice, w, h, 1);
-    }
-    glDeleteTextures(1, &s2);
-}
-
 static void upload(tex_slot *t) {
     fmt_info fi;
     format_info(t->desc.format, &fi);
     while (glGetError() != GL_NO_ERROR) {}
     if (t->enc) {
         upload_encoded(t);
-    } else if (raw_pooled(t)) {
-        upload_raw_pooled(t, &fi);
     } else if (is_array(t)) { /* an array of one slice */
         bool fresh = t->gl == 0;
         if (fresh) glGenTextures(1, &t->gl);
@@ -659,10 +622,9 @@ static void upload(tex_slot *t) {
     free(t->ones);
     t->ones = t->pending_ones;
     t->pending_ones = NULL;
-    bool no_slice = (t->enc || raw_pooled(t)) && !t->pool;
-    if (e != GL_NO_ERROR || no_slice) {
+    if (e != GL_NO_ERROR || (t->enc && !t->pool)) {
         CU_WARN(TAG, "texture upload %dx%d failed: GL error 0x%x%s", t->desc.width, t->desc.height, (unsigned)e,
-                no_slice ? " (no layer pool slice)" : "");
+                t->enc && !t->pool ? " (no layer pool slice)" : "");
         t->state = CU_RES_FAILED;
     } else {
         t->state = CU_RES_VALID;
