@@ -1,5 +1,5 @@
 /* bench_sky.c — `cumulus bench sky [--clouds N] [--json] [--frames F] [--size WxH] [--seed S]
- * [--small-bake] [--no-templates] [--encode-on-main] [--texture-format F] [--cache-slices N] [--cache DIR [--load-async]] [--strict]`: a sky at game scale (docs/sky_scale.md).
+ * [--small-bake] [--no-templates] [--encode-on-main] [--texture-format F] [--cache-slices N] [--cache DIR [--load-async]] [--no-layer-pools] [--strict]`: a sky at game scale (docs/sky_scale.md).
  *
  * The default scene's clouds become the templates of one cloud field (docs/scene.md "Cloud
  * fields") of N clouds over the terrain (centres over 90 % of the terrain square, one shared
@@ -44,8 +44,11 @@
  * async_frames / async_frame_max_ms / async_frame_median_ms / async_s / async_views / async_submit_ms /
  * async_first_ms / async_max_at (the field started again in the background mode from DIR as a bake
  * folder: frames drawn until every view is in, the source's frame call per frame: the median, the
- * first frame, the largest after it and its index; the main-thread CPU of the load's submit)).
- * The 60 fps target is judged on the static camera (sky_ms). */
+ * first frame, the largest after it and its index; the main-thread CPU of the load's submit),
+ * cloud_draws / cloud_binds (the direct frame's instanced draws and layer binds),
+ * layer_pools, pool_arrays, pool_slices, pool_slices_used, pool_bytes, pool_spare_bytes (engine/gfx's
+ * layer pools after the frames; --no-layer-pools makes every layer an array of its own)). The 60 fps
+ * target is judged on the static camera (sky_ms). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -226,7 +229,7 @@ static cu_status make_timed(cu_gfx_scene *gs, const cu_scene *s, const cu_cloud_
 
 CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: frame with and without clouds, GPU bytes, bake") {
     int n = 200, w = 1280, h = 720, frames = 30, seed = 1, r;
-    bool json = false, small = false, templates = true, on_main = false;
+    bool json = false, small = false, templates = true, on_main = false, pools = true;
     const char *cache = NULL; /* --cache DIR: the field's views from / into a runtime cache folder */
     bool load_async = false;  /* --load-async: also start the field in the background mode from DIR */
     int format = -1; /* --texture-format: the scene's runtime.texture_format for every scene of the run */
@@ -238,6 +241,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         if (!strcmp(argv[i], "--no-templates")) { templates = false; continue; }
         if (!strcmp(argv[i], "--encode-on-main")) { on_main = true; continue; }
         if (!strcmp(argv[i], "--load-async")) { load_async = true; continue; }
+        if (!strcmp(argv[i], "--no-layer-pools")) { pools = false; continue; }
         if (!strcmp(argv[i], "--texture-format")) {
             const char *f = i + 1 < argc ? argv[++i] : "";
             format = !strcmp(f, "la-rgtc") ? CU_TEXTURE_LA_RGTC : !strcmp(f, "bc3") ? CU_TEXTURE_BC3
@@ -310,6 +314,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         cu_cli_error("bench", "sky: %s", err.msg);
         return CU_EXIT_IO;
     }
+    cu_gfx_set_layer_pools(pools); /* --no-layer-pools: every layer an array of its own (as before pools) */
     /* every set baked in this run: no bake folder, no disk cache, synchronous */
     static cu_clouds_source_desc desc;
     memset(&desc, 0, sizeof desc);
@@ -368,6 +373,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     cache_error(t, &g_sky, &v, &fly, 4, 27, w, h, &fly_mean, &fly_p99, &fly_max);
     cache_error(t, &g_sky, &v, &fly_turn, 4, 27, w, h, &fly_turn_mean, &fly_turn_p99, &fly_turn_max);
     cu_clouds_gpu_stats gpu = cu_clouds_query_gpu(cu_clouds_source_module(g_sky.clouds_user));
+    cu_gfx_stats gst = cu_gfx_query_stats(); /* the layer pools (docs/sky_scale.md "Layer pools") */
     /* the layers' bytes after the timed frames (mip trimming, docs/sky_scale.md §2) and the main
      * thread's time making layers during the field's bake (encoding is on the workers) */
     cu_clouds_stats mst = cu_clouds_query_stats(cu_clouds_source_module(g_sky.clouds_user));
@@ -453,7 +459,10 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "\"moving_targets_met\": %s, \"cache_slices\": %d, \"fly_max_ms\": %.3f, \"fly_turn_max_ms\": %.3f, "
                "\"views_loaded\": %llu, \"load_main_ms\": %.3f, \"load_wall_ms\": %.3f, \"async_frames\": %d, "
                "\"async_frame_max_ms\": %.3f, \"async_frame_median_ms\": %.3f, \"async_s\": %.3f, \"async_views\": %llu, "
-               "\"async_submit_ms\": %.3f, \"async_first_ms\": %.3f, \"async_max_at\": %d}\n",
+               "\"async_submit_ms\": %.3f, \"async_first_ms\": %.3f, \"async_max_at\": %d, "
+
+               "\"cloud_draws\": %d, \"cloud_binds\": %d, \"layer_pools\": %s, \"pool_arrays\": %d, \"pool_slices\": %d, "
+               "\"pool_slices_used\": %d, \"pool_bytes\": %zu, \"pool_spare_bytes\": %zu}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
                met ? "true" : "false", cu_gfx_query_renderer(), (unsigned long long)gpu.bytes,
@@ -465,7 +474,10 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                fly_turn_p99, fly_turn_max, tft.proc_ms, tem.proc_ms, moving_met ? "true" : "false", slices ? slices : 4, tf.max_ms, tft.max_ms,
                (unsigned long long)mst.views_loaded, 1000.0 * mst.load_main_cpu_s,
                1000.0 * mst.load_wall_s, async_frames, async_max_ms, async_med_ms, async_s,
-               (unsigned long long)async_loaded, async_main_ms, async_first_ms, async_max_at);
+               (unsigned long long)async_loaded, async_main_ms, async_first_ms, async_max_at,
+
+               cs.draws, cs.binds, pools ? "true" : "false", gst.pool_arrays, gst.pool_slices,
+               gst.pool_slices_used, gst.pool_bytes, gst.pool_spare_bytes);
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -506,12 +518,15 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "frame against the direct one: mean %.3f/255, p99 %d/255, max %d/255\n",
                tt.median_ms, 1000.0 / tt.median_ms, tt.builds, frames, turn_mean, turn_p99, turn_max);
         printf("    [direct cloud pass: %d quads, %d with 3 fetches, %d magnified, %d scissored, %d empty; %.0f %% of their "
-               "boxes shaded]\n",
-               cs.quads, cs.three_fetch, cs.magnified, cs.scissored, cs.empty, 100.0 * cs.area_fraction);
+               "boxes shaded; %d draws, %d layer binds]\n",
+               cs.quads, cs.three_fetch, cs.magnified, cs.scissored, cs.empty, 100.0 * cs.area_fraction, cs.draws, cs.binds);
         printf("  cloud textures   %.1f MiB on the GPU (most resident), %d textures; after the frames %.1f MiB "
                "resident, %.1f MiB with every mip level (%llu trims, %llu grows)\n",
                mib, gpu.resident, gpu.bytes / 1048576.0, gpu.full_bytes / 1048576.0, (unsigned long long)gpu.trims,
                (unsigned long long)gpu.grows);
+        printf("  layer pools      %s: %d arrays, %d of %d slices in use, %.1f MiB allocated (%.1f MiB in slices not in use)\n",
+               pools ? "on" : "off (--no-layer-pools)", gst.pool_arrays, gst.pool_slices_used, gst.pool_slices,
+               gst.pool_bytes / 1048576.0, gst.pool_spare_bytes / 1048576.0);
         printf("  main thread      %llu layers made in %.1f ms during the field's bake (%.2f ms per set)\n",
                (unsigned long long)mst.textures_made, 1000.0 * mst.layer_make_s,
                sets > 0 ? 1000.0 * mst.layer_make_s / sets : 0.0);

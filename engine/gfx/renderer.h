@@ -126,6 +126,9 @@ typedef struct cu_renderer_cloud_stats {
     int cached;       /* quads taken from the far-cloud cache (cu_renderer_set_cloud_cache) */
     int cache_builds; /* slices of the cache this frame drew anew (0 when it drew none) */
     int cache_slices; /* slices composited (depth slices of the cached quads, farthest first) */
+    int draws;        /* instanced quad draws of the cloud pass (into the frame and the cache) */
+    int binds;        /* layer textures bound for them (glBindTexture calls) */
+    int split;        /* of the draws, scissored quads drawn alone (their scissor spares many pixels) */
 } cu_renderer_cloud_stats;
 cu_renderer_cloud_stats cu_renderer_last_clouds(void);
 /* The renderer's pixel-preserving shortcuts (on by default): the 3-fetch cloud program where the
