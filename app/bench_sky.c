@@ -36,7 +36,10 @@
  * direct ones, the worst frame each), fly_proc_ms / fly_turn_proc_ms / fly_turn_empty_proc_ms,
  * moving_targets_met (>= 60 fps and <= 1.6x cloudless for both), cache_slices (--cache-slices N:
  * the most slices, 1-4; default 4) and fly_max_ms / fly_turn_max_ms (the slowest frame: one that
- * made slices)). The 60 fps target is judged on the static camera (sky_ms). */
+ * made slices), direct_max_ms / fly_turn_direct_max_ms (the slowest frame drawn directly, static
+ * and flying + turning), *_max_proc_ms (the most CPU of all threads a frame took, the same five
+ * runs), fly_turn_direct_proc_ms, fly_most_builds / fly_turn_most_builds (the most slices made in
+ * one frame: at most 1)). The 60 fps target is judged on the static camera (sky_ms). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -56,7 +59,8 @@
  * the quads from the cache per frame */
 typedef struct sky_times {
     double median_ms, cpu_ms, draw_ms, proc_ms, cached_mean, max_ms; /* max_ms: the slowest frame (one that made slices) */
-    int quads, cached, builds, build_frames, slices;
+    double max_proc_ms;                                               /* the most CPU of all threads a frame took */
+    int quads, cached, builds, build_frames, slices, most_builds;     /* most_builds: the most slices made in a frame */
 } sky_times;
 
 /* A camera path: per frame (1/60 s of game time) the eye moves by `step` metres along the initial
@@ -118,6 +122,7 @@ static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_des
         o.cached = cs.cached;
         o.builds += cs.cache_builds;
         o.build_frames += cs.cache_builds > 0;
+        if (cs.cache_builds > o.most_builds) o.most_builds = cs.cache_builds;
         if (cs.cache_slices > o.slices) o.slices = cs.cache_slices;
         o.cached_mean += (double)cs.cached / frames;
     }
@@ -126,6 +131,7 @@ static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_des
     qsort(proc, (size_t)frames, sizeof *proc, cu_bench_cmp_double);
     o.proc_ms = proc[frames / 2];
     o.max_ms = ms[frames - 1];
+    o.max_proc_ms = proc[frames - 1];
     o.median_ms = ms[frames / 2];
     o.cpu_ms = cpu[frames / 2];
     o.draw_ms = o.median_ms - o.cpu_ms;
@@ -387,7 +393,10 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "\"fly_turn_ratio\": %.3f, \"fly_turn_builds\": %d, \"fly_turn_build_frames\": %d, "
                "\"fly_turn_slices\": %d, \"fly_turn_cached\": %.2f, \"fly_turn_mean\": %.4f, \"fly_turn_p99\": %d, "
                "\"fly_turn_max\": %d, \"fly_turn_proc_ms\": %.3f, \"fly_turn_empty_proc_ms\": %.3f, "
-               "\"moving_targets_met\": %s, \"cache_slices\": %d, \"fly_max_ms\": %.3f, \"fly_turn_max_ms\": %.3f}\n",
+               "\"moving_targets_met\": %s, \"cache_slices\": %d, \"fly_max_ms\": %.3f, \"fly_turn_max_ms\": %.3f, "
+               "\"direct_max_ms\": %.3f, \"fly_turn_direct_max_ms\": %.3f, \"fly_max_proc_ms\": %.3f, "
+               "\"fly_turn_max_proc_ms\": %.3f, \"direct_max_proc_ms\": %.3f, \"fly_turn_direct_max_proc_ms\": %.3f, "
+               "\"fly_turn_direct_proc_ms\": %.3f, \"fly_most_builds\": %d, \"fly_turn_most_builds\": %d}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
                met ? "true" : "false", cu_gfx_query_renderer(), (unsigned long long)gpu.bytes,
@@ -396,7 +405,9 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                err_p99, err_max, te.proc_ms, tsh.proc_ms, ts.proc_ms, td.proc_ms, tt.median_ms, tt.builds, turn_mean,
                turn_p99, turn_max, fly_ratio, tf.build_frames, tf.slices, tf.cached_mean, fly_mean, fly_p99, fly_max,
                tf.proc_ms, fly_turn_ratio, tft.builds, tft.build_frames, tft.slices, tft.cached_mean, fly_turn_mean,
-               fly_turn_p99, fly_turn_max, tft.proc_ms, tem.proc_ms, moving_met ? "true" : "false", slices ? slices : 4, tf.max_ms, tft.max_ms);
+               fly_turn_p99, fly_turn_max, tft.proc_ms, tem.proc_ms, moving_met ? "true" : "false", slices ? slices : 4, tf.max_ms, tft.max_ms,
+               td.max_ms, tdf.max_ms, tf.max_proc_ms, tft.max_proc_ms, td.max_proc_ms, tdf.max_proc_ms, tdf.proc_ms,
+               tf.most_builds, tft.most_builds);
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -422,17 +433,18 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                err_mean, err_p99, err_max);
         printf("  moving 20 m/s    median %7.2f ms (%6.1f fps, %.2fx the cloudless), CPU of all threads %.2f ms; "
                "%.1f quads a frame from the cache in up to %d depth slices, %d slices drawn anew in %d of %d frames; "
-               "slowest frame %.2f ms; frames 4-27 against the direct ones: mean %.3f/255, p99 %d/255, max %d/255 "
-               "(worst frame each)\n",
+               "at most %d in a frame; slowest frame %.2f ms (CPU %.2f; static direct frames: slowest %.2f ms, CPU %.2f); "
+               "frames 4-27 against the direct ones: mean %.3f/255, p99 %d/255, max %d/255 (worst frame each)\n",
                tf.median_ms, 1000.0 / tf.median_ms, fly_ratio, tf.proc_ms, tf.cached_mean, tf.slices, tf.builds,
-               tf.build_frames, frames, tf.max_ms, fly_mean, fly_p99, fly_max);
+               tf.build_frames, frames, tf.most_builds, tf.max_ms, tf.max_proc_ms, td.max_ms, td.max_proc_ms, fly_mean,
+               fly_p99, fly_max);
         printf("  moving, turning 30 deg/s  median %7.2f ms (%6.1f fps, %.2fx its cloudless %.2f ms), CPU %.2f ms "
                "(cloudless %.2f); %.1f quads from the cache in up to %d slices, %d slices drawn anew in %d of %d "
-               "frames (slowest %.2f ms); directly: %.2f ms; frames 4-27 against the direct ones: mean %.3f/255, p99 %d/255, "
-               "max %d/255\n",
+               "frames (slowest %.2f ms, CPU %.2f); directly: %.2f ms, CPU %.2f (slowest %.2f ms, CPU %.2f); frames 4-27 "
+               "against the direct ones: mean %.3f/255, p99 %d/255, max %d/255\n",
                tft.median_ms, 1000.0 / tft.median_ms, fly_turn_ratio, tem.median_ms, tft.proc_ms, tem.proc_ms,
-               tft.cached_mean, tft.slices, tft.builds, tft.build_frames, frames, tft.max_ms, tdf.median_ms, fly_turn_mean,
-               fly_turn_p99, fly_turn_max);
+               tft.cached_mean, tft.slices, tft.builds, tft.build_frames, frames, tft.max_ms, tft.max_proc_ms,
+               tdf.median_ms, tdf.proc_ms, tdf.max_ms, tdf.max_proc_ms, fly_turn_mean, fly_turn_p99, fly_turn_max);
         printf("  turning 30 deg/s in place  median %7.2f ms (%6.1f fps), %d of %d frames drew the cache anew; its 12th "
                "frame against the direct one: mean %.3f/255, p99 %d/255, max %d/255\n",
                tt.median_ms, 1000.0 / tt.median_ms, tt.builds, frames, turn_mean, turn_p99, turn_max);

@@ -27,8 +27,13 @@ typedef struct cache_slice {
     double box[4];              /* its content, texture coordinates u0 v0 u1 v1 */
     unsigned char *tiles;       /* cache_ntx × cache_nty: tiles of CACHE_TILE² pixels with content */
     size_t tiles_cap;
-    int first, n, uses;         /* its quads: cache_quads[first, first + n) */
+    struct cache_quad *quads;   /* its quads as drawn, in order */
+    size_t quads_cap;
+    int n, uses;
     bool still;                 /* made while the camera stood still */
+    /* this frame: the sorted quads [at, end) it stands for, its reprojection and composite plane */
+    int at, end;
+    double M[9], plane;
 } cache_slice;
 
 typedef struct renderer_state {
@@ -81,8 +86,6 @@ typedef struct renderer_state {
     int cache_ns, cache_fails;  /* slices held (farthest first) */
     long frame_no, cache_next_build;
     double cache_nf;            /* the near planes' factor for slices made this frame (cache_near) */
-    struct cache_quad *cache_quads; /* every slice's quads, in order */
-    size_t cache_cap;
     int cache_ntx, cache_nty;
     bool prev_ok, prev_still;   /* the previous frame's camera: the speed and turn of the last frame */
     uint32_t prev_target;
@@ -216,8 +219,10 @@ void cu_renderer_shutdown(void) {
     cu_gfx_shader_destroy(r.cache_terrain);
     cu_gfx_shader_destroy(r.cache_comp);
     cache_release();
-    free(r.cache_quads);
-    for (int k = 0; k < CACHE_SLICES; k++) free(r.cache_s[k].tiles);
+    for (int k = 0; k < CACHE_SLICES; k++) {
+        free(r.cache_s[k].tiles);
+        free(r.cache_s[k].quads);
+    }
     glDeleteSamplers(1, &r.bilinear);
     cu_gfx_shader_destroy(r.present);
     cu_gfx_shader_destroy(r.sky_lut);
@@ -1085,7 +1090,9 @@ static double quad_own_rate(const float *o, cu_v3 eye, double zlo) {
  * 4, the one the cost wants), at most max_s of them; a slice of frames K costs, per frame, its
  * quads' boxes (times the cache's larger field) and a terrain depth pass once per K frames and
  * its composite every frame, against the direct quads' boxes every frame; the prefix and L of
- * least cost are chosen, none when that spares less than a tenth. A still eye makes one slice. */
+ * least cost are chosen, none when that spares less than a tenth; gain[k] is what slice k spares a
+ * frame (its quads' boxes less its own cost). A still eye makes one slice. Each slice is reused
+ * and made again on its own (draw_clouds), so its life is predicted from its own quads. */
 /* The cost model's weights, in pixels of a direct quad's box (three trilinear fetches of compact
  * layers and a blend): a slice's composite per pixel of its quads' boxes (at most the screen), and
  * its terrain depth pass per pixel of the slice. Measured on the 200-cloud bench (docs/sky_scale.md
@@ -1095,12 +1102,13 @@ static double quad_own_rate(const float *o, cu_v3 eye, double zlo) {
 #define CACHE_COMP_COST 0.16
 #define CACHE_TERRAIN_COST 0.1
 static int cache_plan(int from, int n, const view_basis *b, int vp_w, int vp_h, double eye_speed, double turn,
-                      int max_s, int cuts[CACHE_SLICES + 1]) {
+                      int max_s, int cuts[CACHE_SLICES + 1], double gain[CACHE_SLICES]) {
     int frames = r.cache_desc.reuse_frames > 0 ? r.cache_desc.reuse_frames : 8;
     double px = cache_px(), ppr = pixels_per_radian(b, vp_h), screen = (double)vp_w * vp_h, total = 0;
     double grow = (1 + 2 * CACHE_MARGIN) * (1 + 2 * CACHE_MARGIN);
     double k_turn = turn > 0 ? CACHE_MARGIN * 2 * b->tan_half / turn : INFINITY;
     if (k_turn < frames || max_s < 1 || from >= n) return 0;
+    if (max_s > CACHE_SLICES) max_s = CACHE_SLICES;
     for (int j = from; j < n; j++) total += r.quad_area[j];
     double best = total;
     int best_ns = 0;
@@ -1108,26 +1116,29 @@ static int cache_plan(int from, int n, const view_basis *b, int vp_w, int vp_h, 
     for (int li = 0; li < (eye_speed > 0 ? 3 : 1); li++) {
         double L = frames * mult[li];
         int ns = 0, c[CACHE_SLICES + 1];
+        double c_area[CACHE_SLICES], c_k[CACHE_SLICES]; /* each slice's box pixels and life */
         double closed = 0, before = 0, s_area = 0, s_lo = INFINITY, s_hi = -INFINITY, s_own = 0, s_k = 0;
-        double k_prev = INFINITY; /* a slice is made again when any slice before it is: its life is at most theirs */
         for (int m = from + 1; m <= n; m++) {
             const float *o = r.inst + (size_t)(m - 1) * INST_FLOATS;
             if (r.quad_flags[m - 1] & QUAD_FADE) break;
             double zlo, zhi;
             quad_zrange(o, b->eye, b->fwd, &zlo, &zhi);
             double own = eye_speed > 0 ? quad_own_rate(o, b->eye, zlo) : 0;
-            double k = ns ? fmin(fmin(slice_life(fmin(s_lo, zlo), fmax(s_hi, zhi), fmax(s_own, own), b, eye_speed, turn,
-                                                 ppr, px), k_turn), k_prev) : 0;
+            double k = ns ? fmin(slice_life(fmin(s_lo, zlo), fmax(s_hi, zhi), fmax(s_own, own), b, eye_speed, turn,
+                                            ppr, px), k_turn) : 0;
             if (ns && (k >= L || (ns == max_s && k >= frames))) { /* into the open slice */
                 s_lo = fmin(s_lo, zlo);
                 s_hi = fmax(s_hi, zhi);
                 s_own = fmax(s_own, own);
                 s_k = k;
             } else { /* a new slice */
-                double k1 = fmin(fmin(slice_life(zlo, zhi, own, b, eye_speed, turn, ppr, px), k_turn), ns ? s_k : INFINITY);
+                double k1 = fmin(slice_life(zlo, zhi, own, b, eye_speed, turn, ppr, px), k_turn);
                 if (ns == max_s || k1 < frames) break;
-                if (ns) closed += (s_area * grow + CACHE_TERRAIN_COST * screen * grow) / s_k + CACHE_COMP_COST * fmin(s_area, screen);
-                if (ns) k_prev = s_k;
+                if (ns) {
+                    closed += (s_area * grow + CACHE_TERRAIN_COST * screen * grow) / s_k + CACHE_COMP_COST * fmin(s_area, screen);
+                    c_area[ns - 1] = s_area;
+                    c_k[ns - 1] = s_k;
+                }
                 c[ns++] = m - 1;
                 s_area = 0;
                 s_lo = zlo;
@@ -1144,6 +1155,11 @@ static int cache_plan(int from, int n, const view_basis *b, int vp_w, int vp_h, 
                 best_ns = ns;
                 memcpy(cuts, c, (size_t)ns * sizeof *c);
                 cuts[ns] = m;
+                c_area[ns - 1] = s_area;
+                c_k[ns - 1] = s_k;
+                for (int i = 0; i < ns; i++) /* what each slice spares a frame */
+                    gain[i] = c_area[i] - (c_area[i] * grow + CACHE_TERRAIN_COST * screen * grow) / c_k[i] -
+                              CACHE_COMP_COST * fmin(c_area[i], screen);
             }
         }
     }
@@ -1177,8 +1193,8 @@ static bool clipped_box(const cu_cloud_quad *q, const float rect[4], const view_
     return pixel_box(out, no, vp, w, h, 0, box);
 }
 
-/* Draw slice k anew: its camera, the terrain's depth, the sorted quads [from, to); the slices
- * before k are kept. */
+/* Draw slice k anew: its camera, the terrain's depth, the sorted quads [from, to); the other
+ * slices are kept. */
 static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int h, bool rz, int k, int from, int to,
                         cu_v3 irr, float exposure) {
     cache_slice *sl = &r.cache_s[k];
@@ -1189,9 +1205,9 @@ static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int 
         zmin = fmin(zmin, lo);
         zmax = fmax(zmax, hi);
     }
-    int first = k ? r.cache_s[k - 1].first + r.cache_s[k - 1].n : 0, m = to - from;
+    int m = to - from;
     int mx = (int)ceil(CACHE_MARGIN * w), my = (int)ceil(CACHE_MARGIN * h), tw = w + 2 * mx, th = h + 2 * my;
-    if (!cu_grow((void **)&r.cache_quads, &r.cache_cap, (size_t)(first + m), sizeof *r.cache_quads, 64, 0) ||
+    if (!cu_grow((void **)&sl->quads, &sl->quads_cap, (size_t)m, sizeof *sl->quads, 64, 0) ||
         !cache_targets(tw, th, k))
         return false;
     view_basis bc = *b;
@@ -1202,8 +1218,9 @@ static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int 
     bc.near_p = cache_near(zmin, b);
     sl->b = bc;
     sl->inv_d = slice_inv_d(bc.near_p, zmax);
-    sl->first = first;
     sl->n = m;
+    sl->at = from;
+    sl->end = to;
     sl->uses = 0;
     float vpc[16];
     basis_view_proj(&bc, rz, vpc);
@@ -1246,7 +1263,7 @@ static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int 
     if (!cu_grow((void **)&sl->tiles, &sl->tiles_cap, (size_t)r.cache_ntx * r.cache_nty, 1, 64, 0)) return false;
     memset(sl->tiles, 0, (size_t)r.cache_ntx * r.cache_nty);
     for (int j = from; j < to; j++) {
-        cache_quad *cq = &r.cache_quads[first + j - from];
+        cache_quad *cq = &sl->quads[j - from];
         const cu_cloud_quad *q = &f->clouds[r.order[j].i];
         const float *o = r.inst + (size_t)j * INST_FLOATS;
         memcpy(cq->inst, o, sizeof cq->inst);
@@ -1373,9 +1390,8 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     }
     r.cstats.area_fraction = full_area > 0 ? drawn_area / full_area : 1;
 
-    /* the far-cloud cache: reuse its slices, make them, or draw every quad directly */
-    int cached = 0, nbuild = 0, cuts[CACHE_SLICES + 1];
-    double Ms[CACHE_SLICES][9], planes[CACHE_SLICES];
+    /* the far-cloud cache: reuse its slices, make one, or draw every quad directly */
+    int nbuild = 0, bcut[2] = {0, 0}, bpos = 0;
     /* A scene whose layers mix their light draws the cache for unit light and scales it in the
      * composite (the colour is linear in irradiance × exposure), so a sun whose colour or
      * intensity changes every frame keeps the cache; split layers draw it with their light. */
@@ -1388,30 +1404,42 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     double amb[7] = {f->cloud_split ? 1 : 0, f->cloud_sky[0], f->cloud_sky[1], f->cloud_sky[2],
                      f->cloud_ground[0], f->cloud_ground[1], f->cloud_ground[2]};
     if (!f->cloud_split) memset(amb, 0, sizeof amb); /* a mixed scene's layers ignore them */
-    if (!r.exact_only && !r.cache_desc.off) {
+    bool use_cache = !r.exact_only && !r.cache_desc.off; /* an exact frame keeps the slices for the next */
+    if (use_cache) {
         const double frame_tan[4] = {b->tan_half, b->aspect, b->near_p, b->far_p};
         bool key = r.cache_ns > 0 && r.cache_target == target_id && r.cache_direct == direct && r.cache_rz == rz &&
                    r.cache_exposure == key_exposure && !memcmp(r.cache_irr, irr_f, sizeof irr_f) &&
                    !memcmp(r.cache_amb, amb, sizeof amb) && r.cache_fw == vp_w &&
-                   r.cache_fh == vp_h && !memcmp(r.cache_frame_tan, frame_tan, sizeof frame_tan) &&
-                   r.cache_s[r.cache_ns - 1].first + r.cache_s[r.cache_ns - 1].n <= n;
+                   r.cache_fh == vp_h && !memcmp(r.cache_frame_tan, frame_tan, sizeof frame_tan);
         double ppr = pixels_per_radian(b, vp_h);
-        /* each slice's quads, in order, among this frame's: a quad of either list that the other
-         * lacks must be off this frame's screen (one culled or entering the source's view cone
-         * beyond the frame) or empty; a slice ends after its last quad matched, and holds only
-         * while every slice before it holds */
-        int valid = 0, j = 0, last = 0;
-        bool all_still = true;
+        /* Each slice holds on its own: its quads, in order, among this frame's, from the first of
+         * them on this screen (found at or after the end of the last slice that holds): a quad of
+         * either list that the other lacks must be off this frame's screen (one culled or entering
+         * the source's view cone beyond the frame) or empty. The quads between the slices that
+         * hold (those of a slice that failed among them) are drawn directly in their place. */
+        int j = 0, held = 0;
+        bool hold[CACHE_SLICES] = {false}, all_still = true;
         for (int k = 0; key && k < r.cache_ns; k++) {
-            const cache_slice *sl = &r.cache_s[k];
+            cache_slice *sl = &r.cache_s[k];
             cu_v3 t = cu_v3_sub(b->eye, sl->b.eye);
             double em = cu_v3_len(t), g = 0, plane = 0, zcur = INFINITY;
-            cache_reproj(sl, b, vp_w, vp_h, Ms[k]);
-            bool ok = cache_covers(sl, b, vp_w, vp_h, Ms[k], &g) &&
+            cache_reproj(sl, b, vp_w, vp_h, sl->M);
+            bool ok = cache_covers(sl, b, vp_w, vp_h, sl->M, &g) &&
                       plane_err(sl->b.near_p, sl->inv_d, em) * ppr <= cache_px();
-            int jj = j, lj = last;
-            for (int c = sl->first; ok && c < sl->first + sl->n; c++) {
-                const cache_quad *cq = &r.cache_quads[c];
+            int anchor = -1, at = -1;
+            for (int c = 0; ok && c < sl->n && anchor < 0; c++)
+                if (!cached_off_screen(&sl->quads[c], b, vp, vp_w, vp_h)) anchor = c;
+            for (int jj = j; ok && anchor >= 0 && jj < n && at < 0; jj++) {
+                uint32_t ids[CACHE_IDS];
+                quad_ids(&f->clouds[r.order[jj].i], ids);
+                if (cache_quad_matches(&sl->quads[anchor], r.inst + (size_t)jj * INST_FLOATS, ids, r.quad_flags[jj], sl,
+                                       b->eye, em, ppr))
+                    at = jj;
+            }
+            ok = ok && at >= 0;
+            int jj = at, lj = at;
+            for (int c = anchor; ok && c < sl->n; c++) {
+                const cache_quad *cq = &sl->quads[c];
                 bool matched = false;
                 while (jj < n) {
                     uint32_t ids[CACHE_IDS];
@@ -1435,11 +1463,13 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
                 plane = (sl->b.near_p - cu_v3_dot(t, sl->b.fwd)) / g;
                 ok = plane <= 0.999 * zcur && plane > 2 * b->near_p;
             }
-            if (!ok) break;
-            planes[k] = plane;
-            j = jj;
-            last = lj;
-            valid = k + 1;
+            if (!ok) continue;
+            hold[k] = true;
+            held++;
+            sl->plane = plane;
+            sl->at = at;
+            sl->end = lj;
+            j = lj;
             all_still &= sl->still;
         }
         /* a camera that has just stopped may make one at once, and a still camera makes the cache
@@ -1447,19 +1477,50 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         bool still = follows && eye_speed == 0 && turn == 0;
         if (still && !r.prev_still) r.cache_next_build = 0;
         r.prev_still = still;
-        if (valid > 0 && still && !all_still && (last < n || valid > 1)) valid = 0;
-        for (int k = 0; k < valid; k++) r.cache_s[k].uses++;
-        cached = last;
-        if (valid < r.cache_ns || r.cache_ns == 0) { /* the slices from `valid` on are made again, or none */
-            for (int k = valid; k < r.cache_ns; k++)
+        if (held > 0 && still && !all_still) {
+            int k0 = 0;
+            while (!hold[k0]) k0++;
+            if (held > 1 || r.cache_s[k0].at > 0 || r.cache_s[k0].end < n) {
+                memset(hold, 0, sizeof hold);
+                held = 0;
+            }
+        }
+        /* the slices that hold first, in order; the others keep their textures for the next */
+        cache_slice keep[CACHE_SLICES];
+        int nk = 0;
+        for (int k = 0; k < r.cache_ns; k++)
+            if (hold[k]) {
+                r.cache_s[k].uses++;
+                keep[nk++] = r.cache_s[k];
+            }
+        for (int k = 0; k < r.cache_ns; k++)
+            if (!hold[k]) {
                 if (r.cache_s[k].uses == 0) r.cache_unused = true;
-            r.cache_ns = valid;
-            if (!valid) cached = 0;
-            int max_s = r.cache_desc.slices > 0 && r.cache_desc.slices < CACHE_SLICES ? r.cache_desc.slices : CACHE_SLICES;
+                keep[nk++] = r.cache_s[k];
+            }
+        memcpy(r.cache_s, keep, (size_t)nk * sizeof *keep);
+        r.cache_ns = held;
+        /* at most one slice made a frame: of the runs of quads drawn directly (before, between and
+         * after the slices that hold), the slice the cost model finds sparing the most */
+        int max_s = r.cache_desc.slices > 0 && r.cache_desc.slices < CACHE_SLICES ? r.cache_desc.slices : CACHE_SLICES;
+        if (follows && r.frame_no >= r.cache_next_build && held < max_s) {
             int frames = r.cache_desc.reuse_frames > 0 ? r.cache_desc.reuse_frames : 8;
-            r.cache_nf = cache_near_factor(b, follows ? eye_speed : 0, follows ? turn : 0, frames);
-            if (follows && r.frame_no >= r.cache_next_build)
-                nbuild = cache_plan(cached, n, b, vp_w, vp_h, eye_speed, turn, max_s - valid, cuts);
+            r.cache_nf = cache_near_factor(b, eye_speed, turn, frames);
+            double best = 0;
+            for (int g = 0; g <= held; g++) {
+                int ga = g ? r.cache_s[g - 1].end : 0, gb = g < held ? r.cache_s[g].at : n;
+                int cuts[CACHE_SLICES + 1];
+                double gain[CACHE_SLICES];
+                int ns = cache_plan(ga, gb, b, vp_w, vp_h, eye_speed, turn, max_s - held, cuts, gain);
+                for (int i = 0; i < ns; i++)
+                    if (gain[i] > best) {
+                        best = gain[i];
+                        bcut[0] = cuts[i];
+                        bcut[1] = cuts[i + 1];
+                        bpos = g;
+                        nbuild = 1;
+                    }
+            }
         }
     }
 
@@ -1476,24 +1537,20 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         r.cache_fails = r.cache_made && r.cache_unused ? (r.cache_fails < 4 ? r.cache_fails + 1 : 4) : 0;
         r.cache_unused = false;
         cu_v3 build_irr = unit ? cu_v3_make(1, 1, 1) : irr;
-        bool still = r.prev_still;
-        for (int k = 0; k < nbuild; k++) {
-            int s = r.cache_ns;
-            if (!cache_build(f, b, vp_w, vp_h, rz, s, cuts[k], cuts[k + 1], build_irr, key_exposure)) {
-                r.cache_ns = 0; /* the slices' textures are gone */
-                cached = 0;
-                break;
-            }
-            r.cache_s[s].still = still;
-            cache_reproj(&r.cache_s[s], b, vp_w, vp_h, Ms[s]);
-            planes[s] = r.cache_s[s].b.near_p > b->near_p ? r.cache_s[s].b.near_p : 1.001 * b->near_p;
-            r.cache_ns = s + 1;
-            cached = cuts[k + 1];
+        /* the new slice takes its place in the order, with the textures of a slice no longer held */
+        cache_slice spare = r.cache_s[r.cache_ns];
+        memmove(&r.cache_s[bpos + 1], &r.cache_s[bpos], (size_t)(r.cache_ns - bpos) * sizeof spare);
+        r.cache_s[bpos] = spare;
+        int ns = ++r.cache_ns;
+        if (!cache_build(f, b, vp_w, vp_h, rz, bpos, bcut[0], bcut[1], build_irr, key_exposure)) {
+            r.cache_ns = 0; /* the slices' textures are gone */
+        } else {
+            cache_slice *sl = &r.cache_s[bpos];
+            r.cache_ns = ns; /* (textures of another size were dropped only where none held) */
+            sl->still = r.prev_still;
+            cache_reproj(sl, b, vp_w, vp_h, sl->M);
+            sl->plane = sl->b.near_p > b->near_p ? sl->b.near_p : 1.001 * b->near_p;
             r.cstats.cache_builds++;
-        }
-        glBindFramebuffer(GL_FRAMEBUFFER, fbo);
-        glViewport(0, 0, vp_w, vp_h);
-        if (r.cstats.cache_builds > 0) {
             r.cache_made = true;
             r.cache_next_build = r.frame_no + (r.cache_fails ? (1L << r.cache_fails) : 0);
             r.cache_target = target_id;
@@ -1503,14 +1560,21 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
             memcpy(r.cache_irr, irr_f, sizeof irr_f);
             memcpy(r.cache_amb, amb, sizeof amb);
         }
+        glBindFramebuffer(GL_FRAMEBUFFER, fbo);
+        glViewport(0, 0, vp_w, vp_h);
     }
     cloud_progs cp = setup_cloud_programs(f, b, vp, irr, exposure);
-    for (int k = 0; k < r.cache_ns && cached > 0; k++) cache_composite(&r.cache_s[k], b, vp_w, vp_h, rz, planes[k], Ms[k], scale);
-    if (r.cache_ns > 0 && cached > 0) {
-        r.cstats.cached = cached;
-        r.cstats.cache_slices = r.cache_ns;
+    /* back to front: the quads before each slice directly, the slice, and the quads after the last */
+    int pos = 0, ncomp = use_cache ? r.cache_ns : 0;
+    for (int k = 0; k < ncomp; k++) {
+        cache_slice *sl = &r.cache_s[k];
+        if (sl->at > pos) draw_quads(f, &cp, pos, sl->at);
+        cache_composite(sl, b, vp_w, vp_h, rz, sl->plane, sl->M, scale);
+        r.cstats.cached += sl->end - sl->at;
+        pos = sl->end;
     }
-    draw_quads(f, &cp, cached, n);
+    r.cstats.cache_slices = ncomp;
+    draw_quads(f, &cp, pos, n);
     glDepthMask(GL_TRUE);
     glDisable(GL_BLEND);
     glActiveTexture(GL_TEXTURE0);

@@ -869,7 +869,7 @@ static bool px_differs(const uint8_t *a, const uint8_t *b, size_t i, int tol) {
  * speed, 20 m/s at 60 Hz, 25° off its view for 24 frames: the depth slices reprojected for the
  * translation (docs/sky_scale.md §5 "A moving camera") must keep at least 85 % of the quads cached
  * in all but 2 frames, in at least 2 slices, drawing slices anew in fewer than half the frames that
- * used them, within the flying bounds (mean 1/255, p99 6/255, 0.2 % through the hill). */
+ * used them, within the flying bounds (mean 1/255, p99 6/255, 0.2 % through the hill); no frame of any camera makes more than one slice. */
 TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
     cu_scene sc;
     cu_error err = {0};
@@ -921,7 +921,7 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
     diff_stats worst[4];
     memset(worst, 0, sizeof worst);
     long occluded[4] = {0, 0, 0, 0}, leaks[4] = {0, 0, 0, 0};
-    int used[7] = {0}, builds[7] = {0}, build_frames[7] = {0}, jumping_differ = 0, most_slices = 0;
+    int used[7] = {0}, builds[7] = {0}, build_frames[7] = {0}, jumping_differ = 0, most_slices = 0, most_builds = 0;
     double cached_quads = 0;
     for (int cam = 0; cam < 7; cam++) {
         for (int fr = 0; fr < nframes[cam]; fr++) {
@@ -944,6 +944,7 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
             used[cam] += cs.cached > 0;
             builds[cam] += cs.cache_builds;
             build_frames[cam] += cs.cache_builds > 0;
+            if (cs.cache_builds > most_builds) most_builds = cs.cache_builds;
             if (cam == 6) {
                 cached_quads += (double)cs.cached / nframes[cam];
                 if (cs.cache_slices > most_slices) most_slices = cs.cache_slices;
@@ -1005,9 +1006,13 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
     CHECK_EQ_INT(jumping_differ, 0);
     /* 20 m/s: the slices keep most quads cached (drawn anew in few frames), within the flying bounds */
     printf("flying 20 m/s %ld: mean %.3f/255, p99 %d/255, max %d/255; %d of %d frames used the cache, %d drew slices "
-           "(%d slices), up to %d slices, %.1f of %d quads a frame from the cache; leaking %ld of %ld\n",
+           "(%d slices, at most %d in a frame), up to %d slices, %.1f of %d quads a frame from the cache; leaking %ld of "
+           "%ld\n",
            worst[3].px, worst[3].mean, worst[3].p99, worst[3].max, used[6], nframes[6], build_frames[6], builds[6],
-           most_slices, cached_quads, NQ, leaks[3], occluded[3]);
+           most_builds, most_slices, cached_quads, NQ, leaks[3], occluded[3]);
+    /* a steady frame: no camera's frame makes more than one slice (the others hold, or their quads
+     * are drawn directly in their place until their turn comes) */
+    CHECK_MSG(most_builds <= 1, "a frame made %d slices", most_builds);
     CHECK_MSG(worst[3].mean <= 1.0 && worst[3].p99 <= 6, "flying 20 m/s: mean %.3f, p99 %d", worst[3].mean, worst[3].p99);
     CHECK_MSG(used[6] >= nframes[6] - 2 && build_frames[6] < used[6] / 2 && builds[6] >= 1,
               "flying 20 m/s: %d frames used the cache, %d drew it", used[6], build_frames[6]);
