@@ -1,5 +1,5 @@
 /* bench_sky.c — `cumulus bench sky [--clouds N] [--json] [--frames F] [--size WxH] [--seed S]
- * [--small-bake] [--no-templates] [--encode-on-main] [--texture-format F] [--cache-slices N] [--strict]`: a sky at game scale (docs/sky_scale.md).
+ * [--small-bake] [--no-templates] [--encode-on-main] [--texture-format F] [--cache-slices N] [--near-div N] [--strict]`: a sky at game scale (docs/sky_scale.md).
  *
  * The default scene's clouds become the templates of one cloud field (docs/scene.md "Cloud
  * fields") of N clouds over the terrain (centres over 90 % of the terrain square, one shared
@@ -39,7 +39,9 @@
  * made slices), direct_max_ms / fly_turn_direct_max_ms (the slowest frame drawn directly, static
  * and flying + turning), *_max_proc_ms (the most CPU of all threads a frame took, the same five
  * runs), fly_turn_direct_proc_ms, fly_most_builds / fly_turn_most_builds (the most slices made in
- * one frame: at most 1)). The 60 fps target is judged on the static camera (sky_ms). */
+ * one frame: at most 1), near_div (--near-div N: the magnified near quads of a moving camera drawn
+ * at 1/N of the resolution, 1-4; default 2) and fly_near / fly_turn_near (such quads a frame)).
+ * The 60 fps target is judged on the static camera (sky_ms). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -60,6 +62,7 @@
 typedef struct sky_times {
     double median_ms, cpu_ms, draw_ms, proc_ms, cached_mean, max_ms; /* max_ms: the slowest frame (one that made slices) */
     double max_proc_ms;                                               /* the most CPU of all threads a frame took */
+    double near_mean;                                                 /* quads a frame drawn at the lower resolution */
     int quads, cached, builds, build_frames, slices, most_builds;     /* most_builds: the most slices made in a frame */
 } sky_times;
 
@@ -125,6 +128,7 @@ static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_des
         if (cs.cache_builds > o.most_builds) o.most_builds = cs.cache_builds;
         if (cs.cache_slices > o.slices) o.slices = cs.cache_slices;
         o.cached_mean += (double)cs.cached / frames;
+        o.near_mean += (double)cs.near_low / frames;
     }
     qsort(ms, (size_t)frames, sizeof *ms, cu_bench_cmp_double);
     qsort(cpu, (size_t)frames, sizeof *cpu, cu_bench_cmp_double);
@@ -226,6 +230,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     bool json = false, small = false, templates = true, on_main = false;
     int format = -1; /* --texture-format: the scene's runtime.texture_format for every scene of the run */
     int slices = 0;  /* --cache-slices: the far-cloud cache's most depth slices (0: the renderer's default) */
+    int near_div = 0; /* --near-div: the magnified near quads' resolution divisor while moving (0: the default, 2) */
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--strict")) continue;
         if (!strcmp(argv[i], "--json")) { json = true; continue; }
@@ -246,6 +251,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         if ((r = cu_flag_int(argc, argv, &i, "--frames", 1, 100000, &frames))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--seed", 0, 2147483647, &seed))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--cache-slices", 1, 4, &slices))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_int(argc, argv, &i, "--near-div", 1, 4, &near_div))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_size(argc, argv, &i, "--size", &w, &h))) { if (r < 0) return 2; continue; }
         cu_cli_error("bench", "sky: %s: unknown flag", argv[i]);
         return 2;
@@ -333,7 +339,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
      * 30 degrees per second */
     const sky_path fly = {20.0 / 60, 0}, fly_turn = {20.0 / 60, 30.0 / 60 * 3.14159265358979 / 180},
                    turn = {0, 30.0 / 60 * 3.14159265358979 / 180};
-    const cu_cloud_cache_desc cache_on = {.slices = slices};
+    const cu_cloud_cache_desc cache_on = {.slices = slices, .near_div = near_div};
     cu_renderer_set_cloud_cache(&cache_on);
     sky_times te = time_sky(t, &g_empty, &v, frames, true, NULL);
     sky_times tsh = time_sky(t, &g_sky, &v, frames, false, NULL);
@@ -396,7 +402,8 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "\"moving_targets_met\": %s, \"cache_slices\": %d, \"fly_max_ms\": %.3f, \"fly_turn_max_ms\": %.3f, "
                "\"direct_max_ms\": %.3f, \"fly_turn_direct_max_ms\": %.3f, \"fly_max_proc_ms\": %.3f, "
                "\"fly_turn_max_proc_ms\": %.3f, \"direct_max_proc_ms\": %.3f, \"fly_turn_direct_max_proc_ms\": %.3f, "
-               "\"fly_turn_direct_proc_ms\": %.3f, \"fly_most_builds\": %d, \"fly_turn_most_builds\": %d}\n",
+               "\"fly_turn_direct_proc_ms\": %.3f, \"fly_most_builds\": %d, \"fly_turn_most_builds\": %d, "
+               "\"near_div\": %d, \"fly_near\": %.2f, \"fly_turn_near\": %.2f}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
                met ? "true" : "false", cu_gfx_query_renderer(), (unsigned long long)gpu.bytes,
@@ -407,7 +414,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                tf.proc_ms, fly_turn_ratio, tft.builds, tft.build_frames, tft.slices, tft.cached_mean, fly_turn_mean,
                fly_turn_p99, fly_turn_max, tft.proc_ms, tem.proc_ms, moving_met ? "true" : "false", slices ? slices : 4, tf.max_ms, tft.max_ms,
                td.max_ms, tdf.max_ms, tf.max_proc_ms, tft.max_proc_ms, td.max_proc_ms, tdf.max_proc_ms, tdf.proc_ms,
-               tf.most_builds, tft.most_builds);
+               tf.most_builds, tft.most_builds, near_div ? near_div : 2, tf.near_mean, tft.near_mean);
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -432,11 +439,11 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                ts.cached, ts.proc_ms, ts.proc_ms / te.proc_ms, td.median_ms, td.median_ms / te.median_ms, td.proc_ms,
                err_mean, err_p99, err_max);
         printf("  moving 20 m/s    median %7.2f ms (%6.1f fps, %.2fx the cloudless), CPU of all threads %.2f ms; "
-               "%.1f quads a frame from the cache in up to %d depth slices, %d slices drawn anew in %d of %d frames; "
-               "at most %d in a frame; slowest frame %.2f ms (CPU %.2f; static direct frames: slowest %.2f ms, CPU %.2f); "
+               "%.1f quads a frame from the cache in up to %d depth slices, %.1f at 1/%d resolution, %d slices drawn anew "
+               "in %d of %d frames; at most %d in a frame; slowest frame %.2f ms (CPU %.2f; static direct frames: slowest %.2f ms, CPU %.2f); "
                "frames 4-27 against the direct ones: mean %.3f/255, p99 %d/255, max %d/255 (worst frame each)\n",
-               tf.median_ms, 1000.0 / tf.median_ms, fly_ratio, tf.proc_ms, tf.cached_mean, tf.slices, tf.builds,
-               tf.build_frames, frames, tf.most_builds, tf.max_ms, tf.max_proc_ms, td.max_ms, td.max_proc_ms, fly_mean,
+               tf.median_ms, 1000.0 / tf.median_ms, fly_ratio, tf.proc_ms, tf.cached_mean, tf.slices, tf.near_mean,
+               near_div ? near_div : 2, tf.builds, tf.build_frames, frames, tf.most_builds, tf.max_ms, tf.max_proc_ms, td.max_ms, td.max_proc_ms, fly_mean,
                fly_p99, fly_max);
         printf("  moving, turning 30 deg/s  median %7.2f ms (%6.1f fps, %.2fx its cloudless %.2f ms), CPU %.2f ms "
                "(cloudless %.2f); %.1f quads from the cache in up to %d slices, %d slices drawn anew in %d of %d "

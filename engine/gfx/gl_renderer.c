@@ -87,6 +87,8 @@ typedef struct renderer_state {
     long frame_no, cache_next_build;
     double cache_nf;            /* the near planes' factor for slices made this frame (cache_near) */
     int cache_ntx, cache_nty;
+    GLuint near_fbo, near_color, near_depth; /* the magnified near quads' low-resolution target (draw_near) */
+    int near_w, near_h;
     bool prev_ok, prev_still;   /* the previous frame's camera: the speed and turn of the last frame */
     uint32_t prev_target;
     int prev_w, prev_h;
@@ -95,6 +97,7 @@ typedef struct renderer_state {
 
 static renderer_state r;
 static void cache_release(void);
+static void near_release(void);
 
 #define INST_FLOATS 16 /* + under_rotation, the layers' cross-fade */
 #define LUT_W 256 /* sky LUT: 1.4° per texel in azimuth */
@@ -219,6 +222,7 @@ void cu_renderer_shutdown(void) {
     cu_gfx_shader_destroy(r.cache_terrain);
     cu_gfx_shader_destroy(r.cache_comp);
     cache_release();
+    near_release();
     for (int k = 0; k < CACHE_SLICES; k++) {
         free(r.cache_s[k].tiles);
         free(r.cache_s[k].quads);
@@ -1090,8 +1094,8 @@ static double quad_own_rate(const float *o, cu_v3 eye, double zlo) {
  * 4, the one the cost wants), at most max_s of them; a slice of frames K costs, per frame, its
  * quads' boxes (times the cache's larger field) and a terrain depth pass once per K frames and
  * its composite every frame, against the direct quads' boxes every frame; the prefix and L of
- * least cost are chosen, none when that spares less than a tenth; gain[k] is what slice k spares a
- * frame (its quads' boxes less its own cost). A still eye makes one slice. Each slice is reused
+ * least cost are chosen (none when nothing is spared; *spared: what the plan spares a frame);
+ * gain[k] is what slice k spares a frame (its quads' boxes less its own cost). A still eye makes one slice. Each slice is reused
  * and made again on its own (draw_clouds), so its life is predicted from its own quads. */
 /* The cost model's weights, in pixels of a direct quad's box (three trilinear fetches of compact
  * layers and a blend): a slice's composite per pixel of its quads' boxes (at most the screen), and
@@ -1102,7 +1106,7 @@ static double quad_own_rate(const float *o, cu_v3 eye, double zlo) {
 #define CACHE_COMP_COST 0.16
 #define CACHE_TERRAIN_COST 0.1
 static int cache_plan(int from, int n, const view_basis *b, int vp_w, int vp_h, double eye_speed, double turn,
-                      int max_s, int cuts[CACHE_SLICES + 1], double gain[CACHE_SLICES]) {
+                      int max_s, int cuts[CACHE_SLICES + 1], double gain[CACHE_SLICES], double *spared) {
     int frames = r.cache_desc.reuse_frames > 0 ? r.cache_desc.reuse_frames : 8;
     double px = cache_px(), ppr = pixels_per_radian(b, vp_h), screen = (double)vp_w * vp_h, total = 0;
     double grow = (1 + 2 * CACHE_MARGIN) * (1 + 2 * CACHE_MARGIN);
@@ -1163,7 +1167,8 @@ static int cache_plan(int from, int n, const view_basis *b, int vp_w, int vp_h, 
             }
         }
     }
-    return best < 0.9 * total ? best_ns : 0;
+    *spared = total - best;
+    return best < total ? best_ns : 0;
 }
 
 /* The pixel box (as screen_box) of the quad's rectangle clipped to view depths beyond the near
@@ -1318,6 +1323,151 @@ static bool cached_off_screen(const cache_quad *cq, const view_basis *b, const f
 
 static double angle_between(cu_v3 a, cu_v3 b) { /* exactly 0 for equal directions */
     return atan2(cu_v3_len(cu_v3_cross(a, b)), cu_v3_dot(a, b));
+}
+
+static void near_release(void) {
+    if (r.near_color) glDeleteTextures(1, &r.near_color);
+    if (r.near_depth) glDeleteTextures(1, &r.near_depth);
+    if (r.near_fbo) glDeleteFramebuffers(1, &r.near_fbo);
+    r.near_fbo = r.near_color = r.near_depth = 0;
+    r.near_w = r.near_h = 0;
+}
+
+/* The low-resolution target w×h (RGBA16F premultiplied, bilinear, and a depth), bound; false when
+ * it cannot be made. */
+static bool near_target(int w, int h) {
+    if (r.near_fbo && (r.near_w != w || r.near_h != h)) near_release();
+    if (!r.near_fbo) {
+        r.near_color = cache_texture(w, h, false);
+        glBindTexture(GL_TEXTURE_2D, r.near_color);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+        glBindTexture(GL_TEXTURE_2D, 0);
+        r.near_depth = cache_texture(w, h, true);
+        glGenFramebuffers(1, &r.near_fbo);
+        glBindFramebuffer(GL_FRAMEBUFFER, r.near_fbo);
+        glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, r.near_color, 0);
+        glFramebufferTexture2D(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_TEXTURE_2D, r.near_depth, 0);
+        r.near_w = w;
+        r.near_h = h;
+        if (glCheckFramebufferStatus(GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE) {
+            CU_WARN(TAG, "near-cloud target %dx%d incomplete: clouds drawn directly", w, h);
+            near_release();
+            return false;
+        }
+    }
+    glBindFramebuffer(GL_FRAMEBUFFER, r.near_fbo);
+    return true;
+}
+
+/* Whether sorted quad j may be drawn at 1/div of the frame's resolution (draw_direct): empty, or
+ * seen everywhere at no more than NEAR_LOD mip levels above level 0 of its layers in use (a texel
+ * spans at least 2^-NEAR_LOD pixels of the frame; the bound of plan_quad: a pixel covers at most
+ * d²/D · 2 tan(fov/2) / height metres of the quad's plane). At the lower resolution the layers are
+ * filtered as ever (mip-mapped): what is lost is the detail finer than div pixels, which a layer
+ * whose texels span about a pixel hardly has. */
+#define NEAR_LOD 0.5
+static bool near_ok(const cu_frame_desc *f, int j, const view_basis *b, int vp_h) {
+    int fl = r.quad_flags[j];
+    if (fl & QUAD_EMPTY) return true;
+    if (fl & QUAD_FADE) return false;
+    if (fl & QUAD_MAGNIFIED) return true;
+    const cu_cloud_quad *q = &f->clouds[r.order[j].i];
+    const float *o = r.inst + (size_t)j * INST_FLOATS;
+    cu_v3 rel = cu_v3_sub(cu_v3_make(q->center[0], q->center[1], q->center[2]), b->eye), pc[4];
+    double cy = cos(q->yaw), sy = sin(q->yaw), ct = cos(q->tilt), st = sin(q->tilt);
+    cu_v3 n = cu_v3_make(ct * cy, -st, ct * sy);
+    double D = fabs(cu_v3_dot(n, rel)), d2max = 0;
+    for (int k = 0; k < 4; k++) {
+        pc[k] = cu_v3_sub(quad_corner(o, k), b->eye);
+        d2max = fmax(d2max, cu_v3_dot(pc[k], pc[k]));
+    }
+    if (!(D > 1e-6 * sqrt(d2max))) return false;
+    double rho = d2max / D * 2.0 * b->tan_half / (vp_h > 0 ? vp_h : 1);
+    for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+        cu_gl_texture_info_t ti;
+        if (o[7 + k] == 0.0f || !cu_gl_texture_info(q->layers[k], &ti)) continue;
+        double tex_m = fmin(2.0 * q->half_size[0] / ti.width, 2.0 * q->half_size[1] / ti.height);
+        if (!(tex_m > 0 && log2(rho / tex_m) <= NEAR_LOD)) return false;
+    }
+    return true;
+}
+
+/* The direct quads [from, to) of a frame (docs/sky_scale.md §5 "Near quads"): with div > 1 (a
+ * moving camera), each run of quads whose texels span about a pixel or more everywhere (near_ok) whose boxes make the low
+ * resolution pay (it spares 1 − 1/div² of their pixels, against a composite over their boxes and the
+ * terrain depth's copy) is drawn into a target 1/div the frame's size — premultiplied "over" from
+ * clear, with the frame's terrain depth copied down for occlusion — and composited upsampled
+ * (bilinear) in its place of the back-to-front order, depth-tested at a plane in front of all its
+ * quads (a hill nearer than every one of them hides the run at the frame's resolution); the other
+ * quads are drawn as they are. *depth_copied: whether the target already holds this frame's depth. */
+static void draw_direct(const cu_frame_desc *f, const cloud_progs *cp, const view_basis *b, int w, int h, bool rz,
+                        GLuint fbo, int from, int to, int div, bool *depth_copied) {
+    double screen = (double)w * h;
+    int j = from;
+    while (div > 1 && j < to) {
+        if (!near_ok(f, j, b, h)) { j++; continue; }
+        int e = j;
+        double area = 0;
+        while (e < to && near_ok(f, e, b, h)) area += r.quad_area[e++];
+        if (!(area * (1 - 1.0 / (div * div)) > CACHE_COMP_COST * fmin(area, screen) + 0.05 * screen)) { j = e; continue; }
+        int nw = (w + div - 1) / div, nh = (h + div - 1) / div;
+        if (!near_target(nw, nh)) break;
+        if (j > from) { /* the quads before the run, as they are */
+            glBindFramebuffer(GL_FRAMEBUFFER, fbo);
+            draw_quads(f, cp, from, j);
+            glBindFramebuffer(GL_FRAMEBUFFER, r.near_fbo);
+        }
+        if (!*depth_copied) {
+            glBindFramebuffer(GL_READ_FRAMEBUFFER, fbo);
+            glBlitFramebuffer(0, 0, w, h, 0, 0, nw, nh, GL_DEPTH_BUFFER_BIT, GL_NEAREST);
+            glBindFramebuffer(GL_FRAMEBUFFER, r.near_fbo);
+            *depth_copied = true;
+        }
+        glViewport(0, 0, nw, nh);
+        glClearColor(0, 0, 0, 0);
+        glClear(GL_COLOR_BUFFER_BIT);
+        /* the run's boxes in the target's pixels, their union (the composite's box) and nearest depth */
+        double x0 = w, y0 = h, x1 = 0, y1 = 0, zmin = INFINITY;
+        for (int k = j; k < e; k++) {
+            if (r.quad_flags[k] & QUAD_EMPTY) continue;
+            zmin = fmin(zmin, quad_zmin(r.inst + (size_t)k * INST_FLOATS, b->eye, b->fwd));
+            int full[4] = {0, 0, w, h}, *bx = r.quad_box[k];
+            if (r.quad_flags[k] & QUAD_SCISSOR) {
+                memcpy(full, bx, sizeof full);
+                int a0 = bx[0] * nw / w, b0 = bx[1] * nh / h;
+                int a1 = ((bx[0] + bx[2]) * nw + w - 1) / w, b1 = ((bx[1] + bx[3]) * nh + h - 1) / h;
+                bx[0] = a0; bx[1] = b0; bx[2] = a1 - a0; bx[3] = b1 - b0;
+            } else { /* the quad's whole box (at most the screen) */
+                const cu_cloud_quad *q = &f->clouds[r.order[k].i];
+                static const float whole[4] = {-1, -1, 1, 1};
+                float vp[16];
+                basis_view_proj(b, rz, vp);
+                int sb[4];
+                if (screen_box(q, whole, b, vp, w, h, sb)) memcpy(full, sb, sizeof full);
+            }
+            x0 = fmin(x0, full[0]); y0 = fmin(y0, full[1]);
+            x1 = fmax(x1, full[0] + full[2]); y1 = fmax(y1, full[1] + full[3]);
+        }
+        draw_quads(f, cp, j, e);
+        glBindFramebuffer(GL_FRAMEBUFFER, fbo);
+        glViewport(0, 0, w, h);
+        if (x1 > x0 && y1 > y0) {
+            cache_slice run;
+            memset(&run, 0, sizeof run);
+            run.color = r.near_color;
+            run.box[0] = x0 / w; run.box[1] = y0 / h; run.box[2] = x1 / w; run.box[3] = y1 / h;
+            double M[9] = {1.0 / w, 0, 0, 0, 1.0 / h, 0, 0, 0, 1};
+            double plane = zmin > 2 * b->near_p && isfinite(zmin) ? 0.999 * zmin : 1.001 * b->near_p;
+            static const float one[3] = {1, 1, 1};
+            cache_composite(&run, b, w, h, rz, plane, M, one);
+            r.cstats.near_low += e - j;
+        }
+        from = j = e;
+    }
+    glBindFramebuffer(GL_FRAMEBUFFER, fbo);
+    glViewport(0, 0, w, h);
+    draw_quads(f, cp, from, to);
 }
 
 static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float *vp, int vp_w, int vp_h, cu_v3 irr,
@@ -1501,17 +1651,21 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         memcpy(r.cache_s, keep, (size_t)nk * sizeof *keep);
         r.cache_ns = held;
         /* at most one slice made a frame: of the runs of quads drawn directly (before, between and
-         * after the slices that hold), the slice the cost model finds sparing the most */
+         * after the slices that hold), the slice the cost model finds sparing the most (a cache
+         * begins only where its plan spares a tenth of the frame; a slice added to it where it
+         * spares anything) */
         int max_s = r.cache_desc.slices > 0 && r.cache_desc.slices < CACHE_SLICES ? r.cache_desc.slices : CACHE_SLICES;
         if (follows && r.frame_no >= r.cache_next_build && held < max_s) {
             int frames = r.cache_desc.reuse_frames > 0 ? r.cache_desc.reuse_frames : 8;
             r.cache_nf = cache_near_factor(b, eye_speed, turn, frames);
-            double best = 0;
+            double best = 0, frame_total = 0;
+            for (int jq = 0; jq < n; jq++) frame_total += r.quad_area[jq];
             for (int g = 0; g <= held; g++) {
                 int ga = g ? r.cache_s[g - 1].end : 0, gb = g < held ? r.cache_s[g].at : n;
                 int cuts[CACHE_SLICES + 1];
-                double gain[CACHE_SLICES];
-                int ns = cache_plan(ga, gb, b, vp_w, vp_h, eye_speed, turn, max_s - held, cuts, gain);
+                double gain[CACHE_SLICES], spared = 0;
+                int ns = cache_plan(ga, gb, b, vp_w, vp_h, eye_speed, turn, max_s - held, cuts, gain, &spared);
+                if (!held && spared < 0.1 * frame_total) ns = 0; /* a first cache must spare a tenth of the frame */
                 for (int i = 0; i < ns; i++)
                     if (gain[i] > best) {
                         best = gain[i];
@@ -1566,15 +1720,17 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     cloud_progs cp = setup_cloud_programs(f, b, vp, irr, exposure);
     /* back to front: the quads before each slice directly, the slice, and the quads after the last */
     int pos = 0, ncomp = use_cache ? r.cache_ns : 0;
+    int div = !use_cache || !follows || (eye_speed == 0 && turn == 0) ? 1 : r.cache_desc.near_div > 0 ? r.cache_desc.near_div : 2;
+    bool depth_copied = false;
     for (int k = 0; k < ncomp; k++) {
         cache_slice *sl = &r.cache_s[k];
-        if (sl->at > pos) draw_quads(f, &cp, pos, sl->at);
+        if (sl->at > pos) draw_direct(f, &cp, b, vp_w, vp_h, rz, fbo, pos, sl->at, div, &depth_copied);
         cache_composite(sl, b, vp_w, vp_h, rz, sl->plane, sl->M, scale);
         r.cstats.cached += sl->end - sl->at;
         pos = sl->end;
     }
     r.cstats.cache_slices = ncomp;
-    draw_quads(f, &cp, pos, n);
+    draw_direct(f, &cp, b, vp_w, vp_h, rz, fbo, pos, n, div, &depth_copied);
     glDepthMask(GL_TRUE);
     glDisable(GL_BLEND);
     glActiveTexture(GL_TEXTURE0);

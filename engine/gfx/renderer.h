@@ -126,6 +126,7 @@ typedef struct cu_renderer_cloud_stats {
     int cached;       /* quads taken from the far-cloud cache (cu_renderer_set_cloud_cache) */
     int cache_builds; /* slices of the cache this frame drew anew (0 when it drew none) */
     int cache_slices; /* slices composited (depth slices of the cached quads, farthest first) */
+    int near_low;     /* quads drawn at a lower resolution (cu_cloud_cache_desc.near_div) */
 } cu_renderer_cloud_stats;
 cu_renderer_cloud_stats cu_renderer_last_clouds(void);
 /* The renderer's pixel-preserving shortcuts (on by default): the 3-fetch cloud program where the
@@ -150,6 +151,9 @@ typedef struct cu_cloud_cache_desc {
                           frames at its speed of the last frame */
     int slices;        /* 0: 4 — the most depth slices the cached quads are cut into (1: one cache
                           reprojected for the eye's turn and translation as one plane) */
+    int near_div;      /* 0: 2 — while the camera moves or turns, runs of quads drawn directly that are
+                          magnified everywhere are drawn at 1/near_div of the frame's resolution and
+                          composited upsampled in their place (1: at full resolution) */
 } cu_cloud_cache_desc;
 /* NULL: the defaults. Drops the cache. */
 void cu_renderer_set_cloud_cache(const cu_cloud_cache_desc *desc);

@@ -1026,6 +1026,105 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
     close_terrain_only(&sc, &s, &gs);
 }
 
+/* Near quads of a moving camera (docs/sky_scale.md §5 "Near quads"): big quads 400 m - 3 km out
+ * with small layers, magnified everywhere at 480x270, seen from low in the valley (hills across
+ * them) by a camera flying 20 m/s: from its second frame on they are drawn at half the resolution
+ * and composited upsampled, within the flying bounds of the direct frames (cloud pixels: mean
+ * 1/255, 99th percentile 6/255; through the hill at most 2 % of the hidden quad pixels: the half
+ * resolution's terrain depth misses single pixels of the silhouette); the first frame and a still
+ * camera's frames draw none at the low resolution; near_div 1 draws none. */
+TEST(gfx, far_cloud_cache_draws_magnified_near_quads_at_half_resolution) {
+    cu_scene sc;
+    cu_error err = {0};
+    cu_gfx_session s;
+    cu_gfx_scene gs;
+    if (!open_terrain_only(&sc, &s, &gs)) return;
+    cu_renderer_set_cloud_cache(NULL);
+    enum { NQ = 12, NF = 12 };
+    cu_texture tex[2] = {soft_disc(64), partial_layer(64, 64, 0.4, 0.5, 0.35, 0.45, 0.7f)};
+    upload_all();
+    const int W = 480, H = 270;
+    size_t npx = (size_t)W * H;
+    cu_target t = cu_gfx_target_make(W, H);
+    uint8_t *cached = malloc(npx * 4), *exact = malloc(npx * 4), *empty = malloc(npx * 4);
+    uint8_t *sky_q = malloc(npx * 4), *sky_e = malloc(npx * 4), *mask = malloc(npx);
+    double vy = cu_heightfield_height(&gs.hf, 0, 0) + 40;
+    cu_cloud_quad q[NQ];
+    memset(q, 0, sizeof q);
+    cu_rng rng = cu_rng_seed(20261224, 22);
+    for (int i = 0; i < NQ; i++) {
+        double d = 400 * pow(3000.0 / 400, cu_rng_f64(&rng)), a = (cu_rng_f64(&rng) - 0.5) * 1.2;
+        q[i].center[0] = (float)(d * cos(a));
+        q[i].center[2] = (float)(d * sin(a));
+        q[i].center[1] = (float)(vy + 50 + 250 * cu_rng_f64(&rng));
+        q[i].half_size[0] = (float)(200 + 300 * cu_rng_f64(&rng));
+        q[i].half_size[1] = (float)(q[i].half_size[0] * (0.5 + 0.5 * cu_rng_f64(&rng)));
+        q[i].yaw = (float)atan2(-q[i].center[2], -q[i].center[0]);
+        for (int k = 0; k < 3; k++) q[i].layers[k] = tex[cu_rng_u32(&rng) % 2];
+        q[i].weights[0] = 0.5f; q[i].weights[1] = 0.3f; q[i].weights[2] = 0.2f;
+    }
+    diff_stats worst = {0};
+    long occluded = 0, leaks = 0;
+    int low_frames = 0, low_first = -1, low_still = -1, low_div1 = -1;
+    for (int pass = 0; pass < 3; pass++) { /* 0: flying, 1: still, 2: flying with near_div 1 */
+        cu_renderer_set_cloud_cache(pass == 2 ? &(cu_cloud_cache_desc){.near_div = 1} : NULL);
+        for (int fr = 0; fr < NF; fr++) {
+            cu_view_desc v = {.fov = 60};
+            v.eye[0] = 0; v.eye[1] = vy; v.eye[2] = 0;
+            if (pass != 1) {
+                v.eye[0] += 20.0 / 60 * fr * cos(0.3);
+                v.eye[2] += 20.0 / 60 * fr * sin(0.3);
+            }
+            v.look[0] = v.eye[0] + 1000; v.look[1] = v.eye[1] + 15; v.look[2] = v.eye[2];
+            cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
+            f.clouds = q;
+            f.cloud_count = NQ;
+            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, cached, &err) == 0);
+            cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
+            if (pass == 1 && fr > 0 && cs.near_low > low_still) low_still = cs.near_low;
+            if (pass == 2 && cs.near_low > low_div1) low_div1 = cs.near_low;
+            if (pass != 0) continue;
+            if (fr == 0) low_first = cs.near_low;
+            low_frames += cs.near_low > 0;
+            bool was = cu_renderer_set_shortcuts(false);
+            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, exact, &err) == 0);
+            f.cloud_count = 0; /* the references after the frame (the renderer follows the eye's speed) */
+            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, empty, &err) == 0);
+            f.no_terrain = true;
+            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, sky_e, &err) == 0);
+            f.cloud_count = NQ;
+            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, sky_q, &err) == 0);
+            cu_renderer_set_shortcuts(was);
+            for (size_t i = 0; i < npx; i++) mask[i] = px_differs(exact, empty, i, 0) || px_differs(cached, empty, i, 0);
+            diff_stats d = frame_diff(cached, exact, mask, npx);
+            if (d.mean > worst.mean) worst.mean = d.mean;
+            if (d.p99 > worst.p99) worst.p99 = d.p99;
+            if (d.max > worst.max) worst.max = d.max;
+            worst.px += d.px;
+            for (size_t i = 0; i < npx; i++) {
+                if (!px_differs(sky_q, sky_e, i, 8) || px_differs(exact, empty, i, 0)) continue;
+                occluded++;
+                leaks += px_differs(cached, empty, i, 2);
+            }
+            if (fr == NF - 1) cu_png_write_rgba8("far_cloud_near_low.png", W, H, 4, cached, &err);
+            if (fr == NF - 1) cu_png_write_rgba8("far_cloud_near_exact.png", W, H, 4, exact, &err);
+        }
+    }
+    printf("near quads at half resolution: %d of %d flying frames (first frame %d quads, still %d, near_div 1 %d); "
+           "cloud pixels %ld: mean %.3f/255, p99 %d/255, max %d/255; through the hill %ld of %ld\n",
+           low_frames, NF, low_first, low_still, low_div1, worst.px, worst.mean, worst.p99, worst.max, leaks, occluded);
+    CHECK_MSG(low_frames >= NF - 1 && low_first == 0 && low_still == 0 && low_div1 == 0,
+              "low-resolution frames: %d flying, first %d, still %d, near_div 1 %d", low_frames, low_first, low_still,
+              low_div1);
+    CHECK_MSG(worst.mean <= 1.0 && worst.p99 <= 6, "near quads: mean %.3f, p99 %d", worst.mean, worst.p99);
+    CHECK_MSG(occluded > 1000 && leaks <= occluded / 50, "near quads through the hill: %ld of %ld", leaks, occluded);
+    cu_renderer_set_cloud_cache(NULL);
+    free(cached); free(exact); free(empty); free(sky_q); free(sky_e); free(mask);
+    for (int k = 0; k < 2; k++) cu_gfx_texture_destroy(tex[k]);
+    cu_gfx_target_destroy(t);
+    close_terrain_only(&sc, &s, &gs);
+}
+
 /* A sun whose colour and intensity change every frame (a sunset) keeps the far-cloud cache: a
  * scene whose layers mix their light draws it for unit light and scales it in the composite. */
 TEST(gfx, far_cloud_cache_survives_a_changing_sun_colour) {
