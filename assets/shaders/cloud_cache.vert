@@ -1,5 +1,5 @@
 #version 330 core
-// The far-cloud cache (docs/sky_scale.md §5), two programs:
+// The far-cloud cache (docs/sky_scale.md §5), three programs (CU_CACHE_DEPTH_COPY: as the composite):
 // CU_CACHE_TERRAIN: the terrain's depth alone, in the cache's camera (its near plane is the cache's
 //   plane, so the terrain nearer than it is clipped away);
 // otherwise: one triangle covering the screen at the depth u_ndc_z, the composite's plane.

@@ -71,7 +71,7 @@ typedef struct renderer_state {
     size_t flags_cap, box_cap, area_cap;
     cu_renderer_cloud_stats cstats;
     /* the far-cloud cache (draw_clouds): depth slices of the back-to-front order */
-    cu_shader cache_terrain, cache_comp;
+    cu_shader cache_terrain, cache_comp, near_depth_copy;
     cu_cloud_cache_desc cache_desc;
     GLuint cache_fbo, cache_depth; /* shared by the slices: the depth is needed only while one is drawn */
     int cache_tw, cache_th;     /* its textures */
@@ -89,6 +89,8 @@ typedef struct renderer_state {
     int cache_ntx, cache_nty;
     GLuint near_fbo, near_color, near_depth; /* the magnified near quads' low-resolution target (draw_near) */
     int near_w, near_h;
+    unsigned char *near_tiles; /* the frame's CACHE_TILE² tiles a low-resolution run's boxes touch */
+    size_t near_tiles_cap;
     bool prev_ok, prev_still;   /* the previous frame's camera: the speed and turn of the last frame */
     uint32_t prev_target;
     int prev_w, prev_h;
@@ -122,13 +124,13 @@ static GLuint tex1x1(const uint8_t rgba[4]) {
 cu_status cu_renderer_setup(cu_error *err) {
     if (r.live) return 0;
     memset(&r, 0, sizeof r);
-    const char *names[10] = {"sky", "terrain", "cloud", "present", "sky_lut", "cloud", "terrain", "cloud",
-                             "cloud_cache", "cloud_cache"};
-    const char *defines[10] = {NULL, NULL, NULL, NULL, NULL, "CU_UNDER_VIEW", "CU_NO_SHADOW", "CU_FADE",
-                               "CU_CACHE_TERRAIN", NULL};
-    cu_shader *slots[10] = {&r.sky, &r.terrain, &r.cloud, &r.present, &r.sky_lut, &r.cloud_under, &r.terrain_lit,
-                            &r.cloud_fade, &r.cache_terrain, &r.cache_comp};
-    for (int i = 0; i < 10; i++) {
+    const char *names[11] = {"sky", "terrain", "cloud", "present", "sky_lut", "cloud", "terrain", "cloud",
+                             "cloud_cache", "cloud_cache", "cloud_cache"};
+    const char *defines[11] = {NULL, NULL, NULL, NULL, NULL, "CU_UNDER_VIEW", "CU_NO_SHADOW", "CU_FADE",
+                               "CU_CACHE_TERRAIN", NULL, "CU_CACHE_DEPTH_COPY"};
+    cu_shader *slots[11] = {&r.sky, &r.terrain, &r.cloud, &r.present, &r.sky_lut, &r.cloud_under, &r.terrain_lit,
+                            &r.cloud_fade, &r.cache_terrain, &r.cache_comp, &r.near_depth_copy};
+    for (int i = 0; i < 11; i++) {
         *slots[i] = cu_gfx_shader_load_variant(names[i], defines[i], err);
         if (!slots[i]->id) {
             for (int k = 0; k < i; k++) cu_gfx_shader_destroy(*slots[k]);
@@ -221,8 +223,12 @@ void cu_renderer_shutdown(void) {
     cu_gfx_shader_destroy(r.terrain_lit);
     cu_gfx_shader_destroy(r.cache_terrain);
     cu_gfx_shader_destroy(r.cache_comp);
+    cu_gfx_shader_destroy(r.near_depth_copy);
     cache_release();
     near_release();
+    free(r.near_tiles);
+    r.near_tiles = NULL;
+    r.near_tiles_cap = 0;
     for (int k = 0; k < CACHE_SLICES; k++) {
         free(r.cache_s[k].tiles);
         free(r.cache_s[k].quads);
@@ -1404,13 +1410,39 @@ static bool near_ok(const cu_frame_desc *f, int j, const view_basis *b, int vp_h
 static void draw_direct(const cu_frame_desc *f, const cloud_progs *cp, const view_basis *b, int w, int h, bool rz,
                         GLuint fbo, int from, int to, int div, bool *depth_copied) {
     double screen = (double)w * h;
-    int j = from;
-    while (div > 1 && j < to) {
+    int ntx = (w + CACHE_TILE - 1) / CACHE_TILE, nty = (h + CACHE_TILE - 1) / CACHE_TILE, j = from;
+    float vp[16];
+    basis_view_proj(b, rz, vp);
+    while (div > 1 && j < to &&
+           cu_grow((void **)&r.near_tiles, &r.near_tiles_cap, (size_t)ntx * nty, 1, 64, 0)) {
         if (!near_ok(f, j, b, h)) { j++; continue; }
         int e = j;
-        double area = 0;
-        while (e < to && near_ok(f, e, b, h)) area += r.quad_area[e++];
-        if (!(area * (1 - 1.0 / (div * div)) > CACHE_COMP_COST * fmin(area, screen) + 0.05 * screen)) { j = e; continue; }
+        double area = 0, zmin = INFINITY;
+        memset(r.near_tiles, 0, (size_t)ntx * nty);
+        for (; e < to && near_ok(f, e, b, h); e++) { /* the run, the tiles its boxes touch, its nearest depth */
+            if (r.quad_flags[e] & QUAD_EMPTY) continue;
+            area += r.quad_area[e];
+            zmin = fmin(zmin, quad_zmin(r.inst + (size_t)e * INST_FLOATS, b->eye, b->fwd));
+            int bx[4] = {0, 0, w, h};
+            if (r.quad_flags[e] & QUAD_SCISSOR) memcpy(bx, r.quad_box[e], sizeof bx);
+            else {
+                static const float whole[4] = {-1, -1, 1, 1};
+                int sb[4];
+                if (screen_box(&f->clouds[r.order[e].i], whole, b, vp, w, h, sb)) memcpy(bx, sb, sizeof bx);
+            }
+            if (bx[2] <= 0 || bx[3] <= 0) continue;
+            for (int ty = bx[1] / CACHE_TILE; ty <= (bx[1] + bx[3] - 1) / CACHE_TILE && ty < nty; ty++)
+                for (int tx = bx[0] / CACHE_TILE; tx <= (bx[0] + bx[2] - 1) / CACHE_TILE && tx < ntx; tx++)
+                    r.near_tiles[(size_t)ty * ntx + (size_t)tx] = 1;
+        }
+        double tiles = 0;
+        for (size_t k = 0; k < (size_t)ntx * nty; k++) tiles += r.near_tiles[k];
+        tiles *= (double)CACHE_TILE * CACHE_TILE;
+        /* it pays where it spares more than its composite (over the tiles) and the depth's copy */
+        if (!(area * (1 - 1.0 / (div * div)) > CACHE_COMP_COST * fmin(tiles, screen) + (*depth_copied ? 0 : 0.05 * screen))) {
+            j = e;
+            continue;
+        }
         int nw = (w + div - 1) / div, nh = (h + div - 1) / div;
         if (!near_target(nw, nh)) break;
         if (j > from) { /* the quads before the run, as they are */
@@ -1418,51 +1450,81 @@ static void draw_direct(const cu_frame_desc *f, const cloud_progs *cp, const vie
             draw_quads(f, cp, from, j);
             glBindFramebuffer(GL_FRAMEBUFFER, r.near_fbo);
         }
-        if (!*depth_copied) {
+        glViewport(0, 0, nw, nh);
+        if (!*depth_copied) { /* the frame's depth, one sample per target pixel (a blit costs llvmpipe ~10 ms) */
+            GLint type = 0, tex = 0, func = GL_LESS;
             glBindFramebuffer(GL_READ_FRAMEBUFFER, fbo);
-            glBlitFramebuffer(0, 0, w, h, 0, 0, nw, nh, GL_DEPTH_BUFFER_BIT, GL_NEAREST);
-            glBindFramebuffer(GL_FRAMEBUFFER, r.near_fbo);
+            glGetFramebufferAttachmentParameteriv(GL_READ_FRAMEBUFFER, GL_DEPTH_ATTACHMENT,
+                                                  GL_FRAMEBUFFER_ATTACHMENT_OBJECT_TYPE, &type);
+            if (type == GL_TEXTURE)
+                glGetFramebufferAttachmentParameteriv(GL_READ_FRAMEBUFFER, GL_DEPTH_ATTACHMENT,
+                                                      GL_FRAMEBUFFER_ATTACHMENT_OBJECT_NAME, &tex);
+            if (tex) {
+                glBindFramebuffer(GL_FRAMEBUFFER, r.near_fbo);
+                GLuint p = cu_gl_program(r.near_depth_copy);
+                glUseProgram(p);
+                glUniform1f(glGetUniformLocation(p, "u_ndc_z"), 0.0f);
+                glUniform1i(glGetUniformLocation(p, "u_div"), div);
+                glActiveTexture(GL_TEXTURE0);
+                glBindTexture(GL_TEXTURE_2D, (GLuint)tex);
+                glUniform1i(glGetUniformLocation(p, "u_depth"), 0);
+                glGetIntegerv(GL_DEPTH_FUNC, &func);
+                glDepthFunc(GL_ALWAYS);
+                glDepthMask(GL_TRUE);
+                glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
+                glBindVertexArray(r.empty_vao);
+                glDrawArrays(GL_TRIANGLES, 0, 3);
+                cu_gl_count_draw(1);
+                glBindVertexArray(r.quad_vao);
+                glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+                glDepthMask(GL_FALSE);
+                glDepthFunc((GLenum)func);
+            } else {
+                glBlitFramebuffer(0, 0, w, h, 0, 0, nw, nh, GL_DEPTH_BUFFER_BIT, GL_NEAREST);
+                glBindFramebuffer(GL_FRAMEBUFFER, r.near_fbo);
+            }
             *depth_copied = true;
         }
-        glViewport(0, 0, nw, nh);
         glClearColor(0, 0, 0, 0);
         glClear(GL_COLOR_BUFFER_BIT);
-        /* the run's boxes in the target's pixels, their union (the composite's box) and nearest depth */
-        double x0 = w, y0 = h, x1 = 0, y1 = 0, zmin = INFINITY;
-        for (int k = j; k < e; k++) {
-            if (r.quad_flags[k] & QUAD_EMPTY) continue;
-            zmin = fmin(zmin, quad_zmin(r.inst + (size_t)k * INST_FLOATS, b->eye, b->fwd));
-            int full[4] = {0, 0, w, h}, *bx = r.quad_box[k];
-            if (r.quad_flags[k] & QUAD_SCISSOR) {
-                memcpy(full, bx, sizeof full);
+        for (int k = j; k < e; k++) /* the scissor boxes in the target's pixels */
+            if ((r.quad_flags[k] & (QUAD_SCISSOR | QUAD_EMPTY)) == QUAD_SCISSOR) {
+                int *bx = r.quad_box[k];
                 int a0 = bx[0] * nw / w, b0 = bx[1] * nh / h;
                 int a1 = ((bx[0] + bx[2]) * nw + w - 1) / w, b1 = ((bx[1] + bx[3]) * nh + h - 1) / h;
                 bx[0] = a0; bx[1] = b0; bx[2] = a1 - a0; bx[3] = b1 - b0;
-            } else { /* the quad's whole box (at most the screen) */
-                const cu_cloud_quad *q = &f->clouds[r.order[k].i];
-                static const float whole[4] = {-1, -1, 1, 1};
-                float vp[16];
-                basis_view_proj(b, rz, vp);
-                int sb[4];
-                if (screen_box(q, whole, b, vp, w, h, sb)) memcpy(full, sb, sizeof full);
             }
-            x0 = fmin(x0, full[0]); y0 = fmin(y0, full[1]);
-            x1 = fmax(x1, full[0] + full[2]); y1 = fmax(y1, full[1] + full[3]);
-        }
         draw_quads(f, cp, j, e);
         glBindFramebuffer(GL_FRAMEBUFFER, fbo);
         glViewport(0, 0, w, h);
-        if (x1 > x0 && y1 > y0) {
-            cache_slice run;
-            memset(&run, 0, sizeof run);
-            run.color = r.near_color;
-            run.box[0] = x0 / w; run.box[1] = y0 / h; run.box[2] = x1 / w; run.box[3] = y1 / h;
-            double M[9] = {1.0 / w, 0, 0, 0, 1.0 / h, 0, 0, 0, 1};
-            double plane = zmin > 2 * b->near_p && isfinite(zmin) ? 0.999 * zmin : 1.001 * b->near_p;
-            static const float one[3] = {1, 1, 1};
-            cache_composite(&run, b, w, h, rz, plane, M, one);
-            r.cstats.near_low += e - j;
-        }
+        /* the composite: bilinear (the texture's filter) at the pixel's place, over the touched
+         * tiles, depth-tested at a plane in front of all the run's quads */
+        GLuint p = cu_gl_program(r.cache_comp);
+        glUseProgram(p);
+        double plane = zmin > 2 * b->near_p && isfinite(zmin) ? 0.999 * zmin : 1.001 * b->near_p;
+        glUniform1f(glGetUniformLocation(p, "u_ndc_z"), (float)ndc_of_depth(b, rz, plane));
+        const float m3[9] = {1.0f / w, 0, 0, 0, 1.0f / h, 0, 0, 0, 1}; /* column-major: u = x / w, v = y / h */
+        glUniformMatrix3fv(glGetUniformLocation(p, "u_reproj"), 1, GL_FALSE, m3);
+        glUniform1i(glGetUniformLocation(p, "u_aligned"), 0);
+        glUniform3f(glGetUniformLocation(p, "u_scale"), 1, 1, 1);
+        glUniform2i(glGetUniformLocation(p, "u_offset"), 0, 0);
+        glActiveTexture(GL_TEXTURE0);
+        glBindTexture(GL_TEXTURE_2D, r.near_color);
+        glUniform1i(glGetUniformLocation(p, "u_cache"), 0);
+        glBindVertexArray(r.empty_vao);
+        glEnable(GL_SCISSOR_TEST);
+        for (int ty = 0; ty < nty; ty++)
+            for (int tx = 0; tx < ntx;) {
+                if (!r.near_tiles[(size_t)ty * ntx + (size_t)tx]) { tx++; continue; }
+                int t0 = tx;
+                while (tx < ntx && r.near_tiles[(size_t)ty * ntx + (size_t)tx]) tx++;
+                glScissor(t0 * CACHE_TILE, ty * CACHE_TILE, (tx - t0) * CACHE_TILE, CACHE_TILE);
+                glDrawArrays(GL_TRIANGLES, 0, 3);
+                cu_gl_count_draw(1);
+            }
+        glDisable(GL_SCISSOR_TEST);
+        glBindVertexArray(r.quad_vao);
+        r.cstats.near_low += e - j;
         from = j = e;
     }
     glBindFramebuffer(GL_FRAMEBUFFER, fbo);
@@ -1720,7 +1782,9 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     cloud_progs cp = setup_cloud_programs(f, b, vp, irr, exposure);
     /* back to front: the quads before each slice directly, the slice, and the quads after the last */
     int pos = 0, ncomp = use_cache ? r.cache_ns : 0;
-    int div = !use_cache || !follows || (eye_speed == 0 && turn == 0) ? 1 : r.cache_desc.near_div > 0 ? r.cache_desc.near_div : 2;
+    /* the near quads at a lower resolution: only on frames of a moving eye that use the cache (never a
+     * first frame of a view, a jump, a still or only turning camera) */
+    int div = !ncomp || !follows || eye_speed == 0 ? 1 : r.cache_desc.near_div > 0 ? r.cache_desc.near_div : 2;
     bool depth_copied = false;
     for (int k = 0; k < ncomp; k++) {
         cache_slice *sl = &r.cache_s[k];
