@@ -39,8 +39,8 @@
  * made slices), direct_max_ms / fly_turn_direct_max_ms (the slowest frame drawn directly, static
  * and flying + turning), *_max_proc_ms (the most CPU of all threads a frame took, the same five
  * runs), fly_turn_direct_proc_ms, fly_most_builds / fly_turn_most_builds (the most slices made in
- * one frame: at most 1), near_div (--near-div N: the magnified near quads of a moving camera drawn
- * at 1/N of the resolution, 1-4; default 2) and fly_near / fly_turn_near (such quads a frame)).
+ * one frame: at most 1), near_div (--near-div N: the near quads of a moving camera drawn at 1/N
+ * of the resolution, 1-4; default 1: off) and fly_near / fly_turn_near (such quads a frame)).
  * The 60 fps target is judged on the static camera (sky_ms). */
 #include <math.h>
 #include <stdio.h>
@@ -230,7 +230,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     bool json = false, small = false, templates = true, on_main = false;
     int format = -1; /* --texture-format: the scene's runtime.texture_format for every scene of the run */
     int slices = 0;  /* --cache-slices: the far-cloud cache's most depth slices (0: the renderer's default) */
-    int near_div = 0; /* --near-div: the magnified near quads' resolution divisor while moving (0: the default, 2) */
+    int near_div = 0; /* --near-div: the near quads' resolution divisor while moving (0: the default, off) */
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--strict")) continue;
         if (!strcmp(argv[i], "--json")) { json = true; continue; }
@@ -414,7 +414,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                tf.proc_ms, fly_turn_ratio, tft.builds, tft.build_frames, tft.slices, tft.cached_mean, fly_turn_mean,
                fly_turn_p99, fly_turn_max, tft.proc_ms, tem.proc_ms, moving_met ? "true" : "false", slices ? slices : 4, tf.max_ms, tft.max_ms,
                td.max_ms, tdf.max_ms, tf.max_proc_ms, tft.max_proc_ms, td.max_proc_ms, tdf.max_proc_ms, tdf.proc_ms,
-               tf.most_builds, tft.most_builds, near_div ? near_div : 2, tf.near_mean, tft.near_mean);
+               tf.most_builds, tft.most_builds, near_div > 1 ? near_div : 1, tf.near_mean, tft.near_mean);
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -443,7 +443,8 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "in %d of %d frames; at most %d in a frame; slowest frame %.2f ms (CPU %.2f; static direct frames: slowest %.2f ms, CPU %.2f); "
                "frames 4-27 against the direct ones: mean %.3f/255, p99 %d/255, max %d/255 (worst frame each)\n",
                tf.median_ms, 1000.0 / tf.median_ms, fly_ratio, tf.proc_ms, tf.cached_mean, tf.slices, tf.near_mean,
-               near_div ? near_div : 2, tf.builds, tf.build_frames, frames, tf.most_builds, tf.max_ms, tf.max_proc_ms, td.max_ms, td.max_proc_ms, fly_mean,
+               near_div > 1 ? near_div : 1, tf.builds, tf.build_frames, frames, tf.most_builds, tf.max_ms, tf.max_proc_ms,
+               td.max_ms, td.max_proc_ms, fly_mean,
                fly_p99, fly_max);
         printf("  moving, turning 30 deg/s  median %7.2f ms (%6.1f fps, %.2fx its cloudless %.2f ms), CPU %.2f ms "
                "(cloudless %.2f); %.1f quads from the cache in up to %d slices, %d slices drawn anew in %d of %d "

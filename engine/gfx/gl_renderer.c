@@ -1370,9 +1370,10 @@ static bool near_target(int w, int h) {
  * seen everywhere at no more than NEAR_LOD mip levels above level 0 of its layers in use (a texel
  * spans at least 2^-NEAR_LOD pixels of the frame; the bound of plan_quad: a pixel covers at most
  * d²/D · 2 tan(fov/2) / height metres of the quad's plane). At the lower resolution the layers are
- * filtered as ever (mip-mapped): what is lost is the detail finer than div pixels, which a layer
- * whose texels span about a pixel hardly has. */
-#define NEAR_LOD 0.5
+ * filtered as ever (mip-mapped): what is lost is the detail finer than div pixels, which soft
+ * cloud layers whose texels span half a pixel or more hardly have (NEAR_LOD 1: measured on the
+ * bench, docs/sky_scale.md §5 "Near quads"; 0.5 left too few quads to pay). */
+#define NEAR_LOD 1.0
 static bool near_ok(const cu_frame_desc *f, int j, const view_basis *b, int vp_h) {
     int fl = r.quad_flags[j];
     if (fl & QUAD_EMPTY) return true;
@@ -1400,10 +1401,11 @@ static bool near_ok(const cu_frame_desc *f, int j, const view_basis *b, int vp_h
 }
 
 /* The direct quads [from, to) of a frame (docs/sky_scale.md §5 "Near quads"): with div > 1 (a
- * moving camera), each run of quads whose texels span about a pixel or more everywhere (near_ok) whose boxes make the low
- * resolution pay (it spares 1 − 1/div² of their pixels, against a composite over their boxes and the
- * terrain depth's copy) is drawn into a target 1/div the frame's size — premultiplied "over" from
- * clear, with the frame's terrain depth copied down for occlusion — and composited upsampled
+ * moving camera that uses the cache), each run of quads whose texels span half a pixel or more
+ * everywhere (near_ok) where the lower resolution pays (it spares 1 − 1/div² of their boxes'
+ * pixels, against a composite over the 64-pixel tiles their boxes touch and the depth's copy) is
+ * drawn into a target 1/div the frame's size — premultiplied "over" from clear, with the frame's
+ * depth (the terrain) copied down, one sample per pixel, for occlusion — and composited upsampled
  * (bilinear) in its place of the back-to-front order, depth-tested at a plane in front of all its
  * quads (a hill nearer than every one of them hides the run at the frame's resolution); the other
  * quads are drawn as they are. *depth_copied: whether the target already holds this frame's depth. */
@@ -1784,7 +1786,7 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     int pos = 0, ncomp = use_cache ? r.cache_ns : 0;
     /* the near quads at a lower resolution: only on frames of a moving eye that use the cache (never a
      * first frame of a view, a jump, a still or only turning camera) */
-    int div = !ncomp || !follows || eye_speed == 0 ? 1 : r.cache_desc.near_div > 0 ? r.cache_desc.near_div : 2;
+    int div = !ncomp || !follows || eye_speed == 0 || r.cache_desc.near_div < 2 ? 1 : r.cache_desc.near_div;
     bool depth_copied = false;
     for (int k = 0; k < ncomp; k++) {
         cache_slice *sl = &r.cache_s[k];

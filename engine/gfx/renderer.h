@@ -151,9 +151,10 @@ typedef struct cu_cloud_cache_desc {
                           frames at its speed of the last frame */
     int slices;        /* 0: 4 — the most depth slices the cached quads are cut into (1: one cache
                           reprojected for the eye's turn and translation as one plane) */
-    int near_div;      /* 0: 2 — while the camera moves or turns, runs of quads drawn directly that are
-                          magnified everywhere are drawn at 1/near_div of the frame's resolution and
-                          composited upsampled in their place (1: at full resolution) */
+    int near_div;      /* 0 or 1: off — 2…4: on frames of a moving eye that use the cache, runs of quads drawn
+                          directly whose texels span half a pixel or more are drawn at 1/near_div
+                          of the frame's resolution and composited upsampled in their place
+                          (docs/sky_scale.md §5 "Near quads": no measurable gain on llvmpipe yet) */
 } cu_cloud_cache_desc;
 /* NULL: the defaults. Drops the cache. */
 void cu_renderer_set_cloud_cache(const cu_cloud_cache_desc *desc);

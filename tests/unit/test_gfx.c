@@ -1032,7 +1032,7 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
  * and composited upsampled, within the flying bounds of the direct frames (cloud pixels: mean
  * 1/255, 99th percentile 6/255; through the hill at most 2 % of the hidden quad pixels: the half
  * resolution's terrain depth misses single pixels of the silhouette); the first frame and a still
- * camera's frames draw none at the low resolution; near_div 1 draws none. */
+ * camera's frames draw none at the low resolution; near_div 1 (the default) draws none. */
 TEST(gfx, far_cloud_cache_draws_magnified_near_quads_at_half_resolution) {
     cu_scene sc;
     cu_error err = {0};
@@ -1067,7 +1067,7 @@ TEST(gfx, far_cloud_cache_draws_magnified_near_quads_at_half_resolution) {
     long occluded = 0, leaks = 0;
     int low_frames = 0, low_first = -1, low_still = -1, low_div1 = -1;
     for (int pass = 0; pass < 3; pass++) { /* 0: flying, 1: still, 2: flying with near_div 1 */
-        cu_renderer_set_cloud_cache(pass == 2 ? &(cu_cloud_cache_desc){.near_div = 1} : NULL);
+        cu_renderer_set_cloud_cache(&(cu_cloud_cache_desc){.near_div = pass == 2 ? 1 : 2});
         for (int fr = 0; fr < NF; fr++) {
             cu_view_desc v = {.fov = 60};
             v.eye[0] = 0; v.eye[1] = vy; v.eye[2] = 0;
