@@ -1,5 +1,5 @@
 /* bench_sky.c — `cumulus bench sky [--clouds N] [--json] [--frames F] [--size WxH] [--seed S]
- * [--small-bake] [--no-templates] [--encode-on-main] [--texture-format F] [--cache-slices N] [--cache DIR [--load-async]] [--no-layer-pools] [--strict]`: a sky at game scale (docs/sky_scale.md).
+ * [--small-bake] [--no-templates] [--encode-on-main] [--texture-format F] [--cache-slices N] [--cache DIR [--load-async]] [--no-layer-pools] [--near-div N] [--strict]`: a sky at game scale (docs/sky_scale.md).
  *
  * The default scene's clouds become the templates of one cloud field (docs/scene.md "Cloud
  * fields") of N clouds over the terrain (centres over 90 % of the terrain square, one shared
@@ -36,7 +36,11 @@
  * direct ones, the worst frame each), fly_proc_ms / fly_turn_proc_ms / fly_turn_empty_proc_ms,
  * moving_targets_met (>= 60 fps and <= 1.6x cloudless for both), cache_slices (--cache-slices N:
  * the most slices, 1-4; default 4) and fly_max_ms / fly_turn_max_ms (the slowest frame: one that
- * made slices),
+ * made slices), direct_max_ms / fly_turn_direct_max_ms (the slowest frame drawn directly, static
+ * and flying + turning), *_max_proc_ms (the most CPU of all threads a frame took, the same five
+ * runs), fly_turn_direct_proc_ms, fly_most_builds / fly_turn_most_builds (the most slices made in
+ * one frame: at most 1), near_div (--near-div N: the near quads of a moving camera drawn at 1/N
+ * of the resolution, 1-4; default 1: off), fly_near / fly_turn_near (such quads a frame),
  * views_loaded / load_main_ms / load_wall_ms (with --cache DIR the field's views come
  * from that runtime cache folder, baked into it first when it does not hold them: the views stored
  * from it, the main thread's CPU and wall ms inside the load; --encode-on-main also decodes and
@@ -68,7 +72,9 @@
  * the quads from the cache per frame */
 typedef struct sky_times {
     double median_ms, cpu_ms, draw_ms, proc_ms, cached_mean, max_ms; /* max_ms: the slowest frame (one that made slices) */
-    int quads, cached, builds, build_frames, slices;
+    double max_proc_ms;                                               /* the most CPU of all threads a frame took */
+    double near_mean;                                                 /* quads a frame drawn at the lower resolution */
+    int quads, cached, builds, build_frames, slices, most_builds;     /* most_builds: the most slices made in a frame */
 } sky_times;
 
 /* A camera path: per frame (1/60 s of game time) the eye moves by `step` metres along the initial
@@ -130,14 +136,17 @@ static sky_times time_sky(cu_target t, const cu_gfx_scene *gs, const cu_view_des
         o.cached = cs.cached;
         o.builds += cs.cache_builds;
         o.build_frames += cs.cache_builds > 0;
+        if (cs.cache_builds > o.most_builds) o.most_builds = cs.cache_builds;
         if (cs.cache_slices > o.slices) o.slices = cs.cache_slices;
         o.cached_mean += (double)cs.cached / frames;
+        o.near_mean += (double)cs.near_low / frames;
     }
     qsort(ms, (size_t)frames, sizeof *ms, cu_bench_cmp_double);
     qsort(cpu, (size_t)frames, sizeof *cpu, cu_bench_cmp_double);
     qsort(proc, (size_t)frames, sizeof *proc, cu_bench_cmp_double);
     o.proc_ms = proc[frames / 2];
     o.max_ms = ms[frames - 1];
+    o.max_proc_ms = proc[frames - 1];
     o.median_ms = ms[frames / 2];
     o.cpu_ms = cpu[frames / 2];
     o.draw_ms = o.median_ms - o.cpu_ms;
@@ -234,6 +243,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
     bool load_async = false;  /* --load-async: also start the field in the background mode from DIR */
     int format = -1; /* --texture-format: the scene's runtime.texture_format for every scene of the run */
     int slices = 0;  /* --cache-slices: the far-cloud cache's most depth slices (0: the renderer's default) */
+    int near_div = 0; /* --near-div: the near quads' resolution divisor while moving (0: the default, off) */
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--strict")) continue;
         if (!strcmp(argv[i], "--json")) { json = true; continue; }
@@ -257,6 +267,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
         if ((r = cu_flag_int(argc, argv, &i, "--frames", 1, 100000, &frames))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--seed", 0, 2147483647, &seed))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_int(argc, argv, &i, "--cache-slices", 1, 4, &slices))) { if (r < 0) return 2; continue; }
+        if ((r = cu_flag_int(argc, argv, &i, "--near-div", 1, 4, &near_div))) { if (r < 0) return 2; continue; }
         if ((r = cu_flag_size(argc, argv, &i, "--size", &w, &h))) { if (r < 0) return 2; continue; }
         cu_cli_error("bench", "sky: %s: unknown flag", argv[i]);
         return 2;
@@ -349,7 +360,7 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
      * 30 degrees per second */
     const sky_path fly = {20.0 / 60, 0}, fly_turn = {20.0 / 60, 30.0 / 60 * 3.14159265358979 / 180},
                    turn = {0, 30.0 / 60 * 3.14159265358979 / 180};
-    const cu_cloud_cache_desc cache_on = {.slices = slices};
+    const cu_cloud_cache_desc cache_on = {.slices = slices, .near_div = near_div};
     cu_renderer_set_cloud_cache(&cache_on);
     sky_times te = time_sky(t, &g_empty, &v, frames, true, NULL);
     sky_times tsh = time_sky(t, &g_sky, &v, frames, false, NULL);
@@ -460,9 +471,13 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                "\"views_loaded\": %llu, \"load_main_ms\": %.3f, \"load_wall_ms\": %.3f, \"async_frames\": %d, "
                "\"async_frame_max_ms\": %.3f, \"async_frame_median_ms\": %.3f, \"async_s\": %.3f, \"async_views\": %llu, "
                "\"async_submit_ms\": %.3f, \"async_first_ms\": %.3f, \"async_max_at\": %d, "
-
                "\"cloud_draws\": %d, \"cloud_binds\": %d, \"layer_pools\": %s, \"pool_arrays\": %d, \"pool_slices\": %d, "
-               "\"pool_slices_used\": %d, \"pool_bytes\": %zu, \"pool_spare_bytes\": %zu}\n",
+               "\"pool_slices_used\": %d, \"pool_bytes\": %zu, \"pool_spare_bytes\": %zu, "
+
+               "\"direct_max_ms\": %.3f, \"fly_turn_direct_max_ms\": %.3f, \"fly_max_proc_ms\": %.3f, "
+               "\"fly_turn_max_proc_ms\": %.3f, \"direct_max_proc_ms\": %.3f, \"fly_turn_direct_max_proc_ms\": %.3f, "
+               "\"fly_turn_direct_proc_ms\": %.3f, \"fly_most_builds\": %d, \"fly_turn_most_builds\": %d, "
+               "\"near_div\": %d, \"fly_near\": %.2f, \"fly_turn_near\": %.2f}\n",
                n, fl->cloud_count, sets, shared, te.median_ms, ts.median_ms, fps, ratio, ts.cpu_ms, ts.draw_ms, tsh.median_ms, ts.quads,
                (unsigned long long)gpu.max_bytes, bake_s, tpl_s, small ? "true" : "false", w, h, frames,
                met ? "true" : "false", cu_gfx_query_renderer(), (unsigned long long)gpu.bytes,
@@ -475,9 +490,11 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                (unsigned long long)mst.views_loaded, 1000.0 * mst.load_main_cpu_s,
                1000.0 * mst.load_wall_s, async_frames, async_max_ms, async_med_ms, async_s,
                (unsigned long long)async_loaded, async_main_ms, async_first_ms, async_max_at,
-
                cs.draws, cs.binds, pools ? "true" : "false", gst.pool_arrays, gst.pool_slices,
-               gst.pool_slices_used, gst.pool_bytes, gst.pool_spare_bytes);
+               gst.pool_slices_used, gst.pool_bytes, gst.pool_spare_bytes,
+
+               td.max_ms, tdf.max_ms, tf.max_proc_ms, tft.max_proc_ms, td.max_proc_ms, tdf.max_proc_ms, tdf.proc_ms,
+               tf.most_builds, tft.most_builds, near_div > 1 ? near_div : 1, tf.near_mean, tft.near_mean);
     } else {
         double load[3] = {0, 0, 0};
         FILE *la = fopen("/proc/loadavg", "r");
@@ -502,18 +519,20 @@ CU_BENCH(bench_sky, "sky", "a field of N clouds over the terrain at 1280x720: fr
                ts.cached, ts.proc_ms, ts.proc_ms / te.proc_ms, td.median_ms, td.median_ms / te.median_ms, td.proc_ms,
                err_mean, err_p99, err_max);
         printf("  moving 20 m/s    median %7.2f ms (%6.1f fps, %.2fx the cloudless), CPU of all threads %.2f ms; "
-               "%.1f quads a frame from the cache in up to %d depth slices, %d slices drawn anew in %d of %d frames; "
-               "slowest frame %.2f ms; frames 4-27 against the direct ones: mean %.3f/255, p99 %d/255, max %d/255 "
-               "(worst frame each)\n",
-               tf.median_ms, 1000.0 / tf.median_ms, fly_ratio, tf.proc_ms, tf.cached_mean, tf.slices, tf.builds,
-               tf.build_frames, frames, tf.max_ms, fly_mean, fly_p99, fly_max);
+               "%.1f quads a frame from the cache in up to %d depth slices, %.1f at 1/%d resolution, %d slices drawn anew "
+               "in %d of %d frames; at most %d in a frame; slowest frame %.2f ms (CPU %.2f; static direct frames: slowest %.2f ms, CPU %.2f); "
+               "frames 4-27 against the direct ones: mean %.3f/255, p99 %d/255, max %d/255 (worst frame each)\n",
+               tf.median_ms, 1000.0 / tf.median_ms, fly_ratio, tf.proc_ms, tf.cached_mean, tf.slices, tf.near_mean,
+               near_div > 1 ? near_div : 1, tf.builds, tf.build_frames, frames, tf.most_builds, tf.max_ms, tf.max_proc_ms,
+               td.max_ms, td.max_proc_ms, fly_mean,
+               fly_p99, fly_max);
         printf("  moving, turning 30 deg/s  median %7.2f ms (%6.1f fps, %.2fx its cloudless %.2f ms), CPU %.2f ms "
                "(cloudless %.2f); %.1f quads from the cache in up to %d slices, %d slices drawn anew in %d of %d "
-               "frames (slowest %.2f ms); directly: %.2f ms; frames 4-27 against the direct ones: mean %.3f/255, p99 %d/255, "
-               "max %d/255\n",
+               "frames (slowest %.2f ms, CPU %.2f); directly: %.2f ms, CPU %.2f (slowest %.2f ms, CPU %.2f); frames 4-27 "
+               "against the direct ones: mean %.3f/255, p99 %d/255, max %d/255\n",
                tft.median_ms, 1000.0 / tft.median_ms, fly_turn_ratio, tem.median_ms, tft.proc_ms, tem.proc_ms,
-               tft.cached_mean, tft.slices, tft.builds, tft.build_frames, frames, tft.max_ms, tdf.median_ms, fly_turn_mean,
-               fly_turn_p99, fly_turn_max);
+               tft.cached_mean, tft.slices, tft.builds, tft.build_frames, frames, tft.max_ms, tft.max_proc_ms,
+               tdf.median_ms, tdf.proc_ms, tdf.max_ms, tdf.max_proc_ms, fly_turn_mean, fly_turn_p99, fly_turn_max);
         printf("  turning 30 deg/s in place  median %7.2f ms (%6.1f fps), %d of %d frames drew the cache anew; its 12th "
                "frame against the direct one: mean %.3f/255, p99 %d/255, max %d/255\n",
                tt.median_ms, 1000.0 / tt.median_ms, tt.builds, frames, turn_mean, turn_p99, turn_max);

@@ -27,8 +27,13 @@ typedef struct cache_slice {
     double box[4];              /* its content, texture coordinates u0 v0 u1 v1 */
     unsigned char *tiles;       /* cache_ntx × cache_nty: tiles of CACHE_TILE² pixels with content */
     size_t tiles_cap;
-    int first, n, uses;         /* its quads: cache_quads[first, first + n) */
+    struct cache_quad *quads;   /* its quads as drawn, in order */
+    size_t quads_cap;
+    int n, uses;
     bool still;                 /* made while the camera stood still */
+    /* this frame: the sorted quads [at, end) it stands for, its reprojection and composite plane */
+    int at, end;
+    double M[9], plane;
 } cache_slice;
 
 typedef struct renderer_state {
@@ -70,7 +75,7 @@ typedef struct renderer_state {
     size_t flags_cap, box_cap, area_cap;
     cu_renderer_cloud_stats cstats;
     /* the far-cloud cache (draw_clouds): depth slices of the back-to-front order */
-    cu_shader cache_terrain, cache_comp;
+    cu_shader cache_terrain, cache_comp, near_depth_copy;
     cu_cloud_cache_desc cache_desc;
     GLuint cache_fbo, cache_depth; /* shared by the slices: the depth is needed only while one is drawn */
     int cache_tw, cache_th;     /* its textures */
@@ -85,9 +90,11 @@ typedef struct renderer_state {
     int cache_ns, cache_fails;  /* slices held (farthest first) */
     long frame_no, cache_next_build;
     double cache_nf;            /* the near planes' factor for slices made this frame (cache_near) */
-    struct cache_quad *cache_quads; /* every slice's quads, in order */
-    size_t cache_cap;
     int cache_ntx, cache_nty;
+    GLuint near_fbo, near_color, near_depth; /* the magnified near quads' low-resolution target (draw_near) */
+    int near_w, near_h;
+    unsigned char *near_tiles; /* the frame's CACHE_TILE² tiles a low-resolution run's boxes touch */
+    size_t near_tiles_cap;
     bool prev_ok, prev_still;   /* the previous frame's camera: the speed and turn of the last frame */
     uint32_t prev_target;
     int prev_w, prev_h;
@@ -96,6 +103,7 @@ typedef struct renderer_state {
 
 static renderer_state r;
 static void cache_release(void);
+static void near_release(void);
 
 #define INST_FLOATS 16 /* + under_rotation, the layers' cross-fade */
 /* draw_quads' instance stream: centre + under rotation, half size + yaw + tilt, weights, the box
@@ -126,13 +134,13 @@ static GLuint tex1x1(const uint8_t rgba[4], bool array) {
 cu_status cu_renderer_setup(cu_error *err) {
     if (r.live) return 0;
     memset(&r, 0, sizeof r);
-    const char *names[10] = {"sky", "terrain", "cloud", "present", "sky_lut", "cloud", "terrain", "cloud",
-                             "cloud_cache", "cloud_cache"};
-    const char *defines[10] = {NULL, NULL, NULL, NULL, NULL, "CU_UNDER_VIEW", "CU_NO_SHADOW", "CU_FADE",
-                               "CU_CACHE_TERRAIN", NULL};
-    cu_shader *slots[10] = {&r.sky, &r.terrain, &r.cloud, &r.present, &r.sky_lut, &r.cloud_under, &r.terrain_lit,
-                            &r.cloud_fade, &r.cache_terrain, &r.cache_comp};
-    for (int i = 0; i < 10; i++) {
+    const char *names[11] = {"sky", "terrain", "cloud", "present", "sky_lut", "cloud", "terrain", "cloud",
+                             "cloud_cache", "cloud_cache", "cloud_cache"};
+    const char *defines[11] = {NULL, NULL, NULL, NULL, NULL, "CU_UNDER_VIEW", "CU_NO_SHADOW", "CU_FADE",
+                               "CU_CACHE_TERRAIN", NULL, "CU_CACHE_DEPTH_COPY"};
+    cu_shader *slots[11] = {&r.sky, &r.terrain, &r.cloud, &r.present, &r.sky_lut, &r.cloud_under, &r.terrain_lit,
+                            &r.cloud_fade, &r.cache_terrain, &r.cache_comp, &r.near_depth_copy};
+    for (int i = 0; i < 11; i++) {
         *slots[i] = cu_gfx_shader_load_variant(names[i], defines[i], err);
         if (!slots[i]->id) {
             for (int k = 0; k < i; k++) cu_gfx_shader_destroy(*slots[k]);
@@ -214,9 +222,16 @@ void cu_renderer_shutdown(void) {
     cu_gfx_shader_destroy(r.terrain_lit);
     cu_gfx_shader_destroy(r.cache_terrain);
     cu_gfx_shader_destroy(r.cache_comp);
+    cu_gfx_shader_destroy(r.near_depth_copy);
     cache_release();
-    free(r.cache_quads);
-    for (int k = 0; k < CACHE_SLICES; k++) free(r.cache_s[k].tiles);
+    near_release();
+    free(r.near_tiles);
+    r.near_tiles = NULL;
+    r.near_tiles_cap = 0;
+    for (int k = 0; k < CACHE_SLICES; k++) {
+        free(r.cache_s[k].tiles);
+        free(r.cache_s[k].quads);
+    }
     glDeleteSamplers(1, &r.bilinear);
     cu_gfx_shader_destroy(r.present);
     cu_gfx_shader_destroy(r.sky_lut);
@@ -1143,7 +1158,9 @@ static double quad_own_rate(const float *o, cu_v3 eye, double zlo) {
  * 4, the one the cost wants), at most max_s of them; a slice of frames K costs, per frame, its
  * quads' boxes (times the cache's larger field) and a terrain depth pass once per K frames and
  * its composite every frame, against the direct quads' boxes every frame; the prefix and L of
- * least cost are chosen, none when that spares less than a tenth. A still eye makes one slice. */
+ * least cost are chosen (none when nothing is spared; *spared: what the plan spares a frame);
+ * gain[k] is what slice k spares a frame (its quads' boxes less its own cost). A still eye makes one slice. Each slice is reused
+ * and made again on its own (draw_clouds), so its life is predicted from its own quads. */
 /* The cost model's weights, in pixels of a direct quad's box (three trilinear fetches of compact
  * layers and a blend): a slice's composite per pixel of its quads' boxes (at most the screen), and
  * its terrain depth pass per pixel of the slice. Measured on the 200-cloud bench (docs/sky_scale.md
@@ -1153,12 +1170,13 @@ static double quad_own_rate(const float *o, cu_v3 eye, double zlo) {
 #define CACHE_COMP_COST 0.16
 #define CACHE_TERRAIN_COST 0.1
 static int cache_plan(int from, int n, const view_basis *b, int vp_w, int vp_h, double eye_speed, double turn,
-                      int max_s, int cuts[CACHE_SLICES + 1]) {
+                      int max_s, int cuts[CACHE_SLICES + 1], double gain[CACHE_SLICES], double *spared) {
     int frames = r.cache_desc.reuse_frames > 0 ? r.cache_desc.reuse_frames : 8;
     double px = cache_px(), ppr = pixels_per_radian(b, vp_h), screen = (double)vp_w * vp_h, total = 0;
     double grow = (1 + 2 * CACHE_MARGIN) * (1 + 2 * CACHE_MARGIN);
     double k_turn = turn > 0 ? CACHE_MARGIN * 2 * b->tan_half / turn : INFINITY;
     if (k_turn < frames || max_s < 1 || from >= n) return 0;
+    if (max_s > CACHE_SLICES) max_s = CACHE_SLICES;
     for (int j = from; j < n; j++) total += r.quad_area[j];
     double best = total;
     int best_ns = 0;
@@ -1166,26 +1184,29 @@ static int cache_plan(int from, int n, const view_basis *b, int vp_w, int vp_h, 
     for (int li = 0; li < (eye_speed > 0 ? 3 : 1); li++) {
         double L = frames * mult[li];
         int ns = 0, c[CACHE_SLICES + 1];
+        double c_area[CACHE_SLICES], c_k[CACHE_SLICES]; /* each slice's box pixels and life */
         double closed = 0, before = 0, s_area = 0, s_lo = INFINITY, s_hi = -INFINITY, s_own = 0, s_k = 0;
-        double k_prev = INFINITY; /* a slice is made again when any slice before it is: its life is at most theirs */
         for (int m = from + 1; m <= n; m++) {
             const float *o = r.inst + (size_t)(m - 1) * INST_FLOATS;
             if (r.quad_flags[m - 1] & QUAD_FADE) break;
             double zlo, zhi;
             quad_zrange(o, b->eye, b->fwd, &zlo, &zhi);
             double own = eye_speed > 0 ? quad_own_rate(o, b->eye, zlo) : 0;
-            double k = ns ? fmin(fmin(slice_life(fmin(s_lo, zlo), fmax(s_hi, zhi), fmax(s_own, own), b, eye_speed, turn,
-                                                 ppr, px), k_turn), k_prev) : 0;
+            double k = ns ? fmin(slice_life(fmin(s_lo, zlo), fmax(s_hi, zhi), fmax(s_own, own), b, eye_speed, turn,
+                                            ppr, px), k_turn) : 0;
             if (ns && (k >= L || (ns == max_s && k >= frames))) { /* into the open slice */
                 s_lo = fmin(s_lo, zlo);
                 s_hi = fmax(s_hi, zhi);
                 s_own = fmax(s_own, own);
                 s_k = k;
             } else { /* a new slice */
-                double k1 = fmin(fmin(slice_life(zlo, zhi, own, b, eye_speed, turn, ppr, px), k_turn), ns ? s_k : INFINITY);
+                double k1 = fmin(slice_life(zlo, zhi, own, b, eye_speed, turn, ppr, px), k_turn);
                 if (ns == max_s || k1 < frames) break;
-                if (ns) closed += (s_area * grow + CACHE_TERRAIN_COST * screen * grow) / s_k + CACHE_COMP_COST * fmin(s_area, screen);
-                if (ns) k_prev = s_k;
+                if (ns) {
+                    closed += (s_area * grow + CACHE_TERRAIN_COST * screen * grow) / s_k + CACHE_COMP_COST * fmin(s_area, screen);
+                    c_area[ns - 1] = s_area;
+                    c_k[ns - 1] = s_k;
+                }
                 c[ns++] = m - 1;
                 s_area = 0;
                 s_lo = zlo;
@@ -1202,10 +1223,16 @@ static int cache_plan(int from, int n, const view_basis *b, int vp_w, int vp_h, 
                 best_ns = ns;
                 memcpy(cuts, c, (size_t)ns * sizeof *c);
                 cuts[ns] = m;
+                c_area[ns - 1] = s_area;
+                c_k[ns - 1] = s_k;
+                for (int i = 0; i < ns; i++) /* what each slice spares a frame */
+                    gain[i] = c_area[i] - (c_area[i] * grow + CACHE_TERRAIN_COST * screen * grow) / c_k[i] -
+                              CACHE_COMP_COST * fmin(c_area[i], screen);
             }
         }
     }
-    return best < 0.9 * total ? best_ns : 0;
+    *spared = total - best;
+    return best < total ? best_ns : 0;
 }
 
 /* The pixel box (as screen_box) of the quad's rectangle clipped to view depths beyond the near
@@ -1235,8 +1262,8 @@ static bool clipped_box(const cu_cloud_quad *q, const float rect[4], const view_
     return pixel_box(out, no, vp, w, h, 0, box);
 }
 
-/* Draw slice k anew: its camera, the terrain's depth, the sorted quads [from, to); the slices
- * before k are kept. */
+/* Draw slice k anew: its camera, the terrain's depth, the sorted quads [from, to); the other
+ * slices are kept. */
 static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int h, bool rz, int k, int from, int to,
                         cu_v3 irr, float exposure) {
     cache_slice *sl = &r.cache_s[k];
@@ -1247,9 +1274,9 @@ static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int 
         zmin = fmin(zmin, lo);
         zmax = fmax(zmax, hi);
     }
-    int first = k ? r.cache_s[k - 1].first + r.cache_s[k - 1].n : 0, m = to - from;
+    int m = to - from;
     int mx = (int)ceil(CACHE_MARGIN * w), my = (int)ceil(CACHE_MARGIN * h), tw = w + 2 * mx, th = h + 2 * my;
-    if (!cu_grow((void **)&r.cache_quads, &r.cache_cap, (size_t)(first + m), sizeof *r.cache_quads, 64, 0) ||
+    if (!cu_grow((void **)&sl->quads, &sl->quads_cap, (size_t)m, sizeof *sl->quads, 64, 0) ||
         !cache_targets(tw, th, k))
         return false;
     view_basis bc = *b;
@@ -1260,8 +1287,9 @@ static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int 
     bc.near_p = cache_near(zmin, b);
     sl->b = bc;
     sl->inv_d = slice_inv_d(bc.near_p, zmax);
-    sl->first = first;
     sl->n = m;
+    sl->at = from;
+    sl->end = to;
     sl->uses = 0;
     float vpc[16];
     basis_view_proj(&bc, rz, vpc);
@@ -1304,7 +1332,7 @@ static bool cache_build(const cu_frame_desc *f, const view_basis *b, int w, int 
     if (!cu_grow((void **)&sl->tiles, &sl->tiles_cap, (size_t)r.cache_ntx * r.cache_nty, 1, 64, 0)) return false;
     memset(sl->tiles, 0, (size_t)r.cache_ntx * r.cache_nty);
     for (int j = from; j < to; j++) {
-        cache_quad *cq = &r.cache_quads[first + j - from];
+        cache_quad *cq = &sl->quads[j - from];
         const cu_cloud_quad *q = &f->clouds[r.order[j].i];
         const float *o = r.inst + (size_t)j * INST_FLOATS;
         memcpy(cq->inst, o, sizeof cq->inst);
@@ -1359,6 +1387,209 @@ static bool cached_off_screen(const cache_quad *cq, const view_basis *b, const f
 
 static double angle_between(cu_v3 a, cu_v3 b) { /* exactly 0 for equal directions */
     return atan2(cu_v3_len(cu_v3_cross(a, b)), cu_v3_dot(a, b));
+}
+
+static void near_release(void) {
+    if (r.near_color) glDeleteTextures(1, &r.near_color);
+    if (r.near_depth) glDeleteTextures(1, &r.near_depth);
+    if (r.near_fbo) glDeleteFramebuffers(1, &r.near_fbo);
+    r.near_fbo = r.near_color = r.near_depth = 0;
+    r.near_w = r.near_h = 0;
+}
+
+/* The low-resolution target w×h (RGBA16F premultiplied, bilinear, and a depth), bound; false when
+ * it cannot be made. */
+static bool near_target(int w, int h) {
+    if (r.near_fbo && (r.near_w != w || r.near_h != h)) near_release();
+    if (!r.near_fbo) {
+        r.near_color = cache_texture(w, h, false);
+        glBindTexture(GL_TEXTURE_2D, r.near_color);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+        glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+        glBindTexture(GL_TEXTURE_2D, 0);
+        r.near_depth = cache_texture(w, h, true);
+        glGenFramebuffers(1, &r.near_fbo);
+        glBindFramebuffer(GL_FRAMEBUFFER, r.near_fbo);
+        glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, r.near_color, 0);
+        glFramebufferTexture2D(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_TEXTURE_2D, r.near_depth, 0);
+        r.near_w = w;
+        r.near_h = h;
+        if (glCheckFramebufferStatus(GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE) {
+            CU_WARN(TAG, "near-cloud target %dx%d incomplete: clouds drawn directly", w, h);
+            near_release();
+            return false;
+        }
+    }
+    glBindFramebuffer(GL_FRAMEBUFFER, r.near_fbo);
+    return true;
+}
+
+/* Whether sorted quad j may be drawn at 1/div of the frame's resolution (draw_direct): empty, or
+ * seen everywhere at no more than NEAR_LOD mip levels above level 0 of its layers in use (a texel
+ * spans at least 2^-NEAR_LOD pixels of the frame; the bound of plan_quad: a pixel covers at most
+ * d²/D · 2 tan(fov/2) / height metres of the quad's plane). At the lower resolution the layers are
+ * filtered as ever (mip-mapped): what is lost is the detail finer than div pixels, which soft
+ * cloud layers whose texels span half a pixel or more hardly have (NEAR_LOD 1: measured on the
+ * bench, docs/sky_scale.md §5 "Near quads"; 0.5 left too few quads to pay). */
+#define NEAR_LOD 1.0
+static bool near_ok(const cu_frame_desc *f, int j, const view_basis *b, int vp_h) {
+    int fl = r.quad_flags[j];
+    if (fl & QUAD_EMPTY) return true;
+    if (fl & QUAD_FADE) return false;
+    if (fl & QUAD_MAGNIFIED) return true;
+    const cu_cloud_quad *q = &f->clouds[r.order[j].i];
+    const float *o = r.inst + (size_t)j * INST_FLOATS;
+    cu_v3 rel = cu_v3_sub(cu_v3_make(q->center[0], q->center[1], q->center[2]), b->eye), pc[4];
+    double cy = cos(q->yaw), sy = sin(q->yaw), ct = cos(q->tilt), st = sin(q->tilt);
+    cu_v3 n = cu_v3_make(ct * cy, -st, ct * sy);
+    double D = fabs(cu_v3_dot(n, rel)), d2max = 0;
+    for (int k = 0; k < 4; k++) {
+        pc[k] = cu_v3_sub(quad_corner(o, k), b->eye);
+        d2max = fmax(d2max, cu_v3_dot(pc[k], pc[k]));
+    }
+    if (!(D > 1e-6 * sqrt(d2max))) return false;
+    double rho = d2max / D * 2.0 * b->tan_half / (vp_h > 0 ? vp_h : 1);
+    for (int k = 0; k < CU_CLOUD_LAYERS; k++) {
+        cu_gl_texture_info_t ti;
+        if (o[7 + k] == 0.0f || !cu_gl_texture_info(q->layers[k], &ti)) continue;
+        double tex_m = fmin(2.0 * q->half_size[0] / ti.width, 2.0 * q->half_size[1] / ti.height);
+        if (!(tex_m > 0 && log2(rho / tex_m) <= NEAR_LOD)) return false;
+    }
+    return true;
+}
+
+/* The direct quads [from, to) of a frame (docs/sky_scale.md §5 "Near quads"): with div > 1 (a
+ * moving camera that uses the cache), each run of quads whose texels span half a pixel or more
+ * everywhere (near_ok) where the lower resolution pays (it spares 1 − 1/div² of their boxes'
+ * pixels, against a composite over the 64-pixel tiles their boxes touch and the depth's copy) is
+ * drawn into a target 1/div the frame's size — premultiplied "over" from clear, with the frame's
+ * depth (the terrain) copied down, one sample per pixel, for occlusion — and composited upsampled
+ * (bilinear) in its place of the back-to-front order, depth-tested at a plane in front of all its
+ * quads (a hill nearer than every one of them hides the run at the frame's resolution); the other
+ * quads are drawn as they are. *depth_copied: whether the target already holds this frame's depth. */
+static void draw_direct(const cu_frame_desc *f, const cloud_progs *cp, const view_basis *b, int w, int h, bool rz,
+                        GLuint fbo, int from, int to, int div, bool *depth_copied) {
+    double screen = (double)w * h;
+    int ntx = (w + CACHE_TILE - 1) / CACHE_TILE, nty = (h + CACHE_TILE - 1) / CACHE_TILE, j = from;
+    float vp[16];
+    basis_view_proj(b, rz, vp);
+    while (div > 1 && j < to &&
+           cu_grow((void **)&r.near_tiles, &r.near_tiles_cap, (size_t)ntx * nty, 1, 64, 0)) {
+        if (!near_ok(f, j, b, h)) { j++; continue; }
+        int e = j;
+        double area = 0, zmin = INFINITY;
+        memset(r.near_tiles, 0, (size_t)ntx * nty);
+        for (; e < to && near_ok(f, e, b, h); e++) { /* the run, the tiles its boxes touch, its nearest depth */
+            if (r.quad_flags[e] & QUAD_EMPTY) continue;
+            area += r.quad_area[e];
+            zmin = fmin(zmin, quad_zmin(r.inst + (size_t)e * INST_FLOATS, b->eye, b->fwd));
+            int bx[4] = {0, 0, w, h};
+            if (r.quad_flags[e] & QUAD_SCISSOR) memcpy(bx, r.quad_box[e], sizeof bx);
+            else {
+                static const float whole[4] = {-1, -1, 1, 1};
+                int sb[4];
+                if (screen_box(&f->clouds[r.order[e].i], whole, b, vp, w, h, sb)) memcpy(bx, sb, sizeof bx);
+            }
+            if (bx[2] <= 0 || bx[3] <= 0) continue;
+            for (int ty = bx[1] / CACHE_TILE; ty <= (bx[1] + bx[3] - 1) / CACHE_TILE && ty < nty; ty++)
+                for (int tx = bx[0] / CACHE_TILE; tx <= (bx[0] + bx[2] - 1) / CACHE_TILE && tx < ntx; tx++)
+                    r.near_tiles[(size_t)ty * ntx + (size_t)tx] = 1;
+        }
+        double tiles = 0;
+        for (size_t k = 0; k < (size_t)ntx * nty; k++) tiles += r.near_tiles[k];
+        tiles *= (double)CACHE_TILE * CACHE_TILE;
+        /* it pays where it spares more than its composite (over the tiles) and the depth's copy */
+        if (!(area * (1 - 1.0 / (div * div)) > CACHE_COMP_COST * fmin(tiles, screen) + (*depth_copied ? 0 : 0.05 * screen))) {
+            j = e;
+            continue;
+        }
+        int nw = (w + div - 1) / div, nh = (h + div - 1) / div;
+        if (!near_target(nw, nh)) break;
+        if (j > from) { /* the quads before the run, as they are */
+            glBindFramebuffer(GL_FRAMEBUFFER, fbo);
+            draw_quads(f, cp, from, j);
+            glBindFramebuffer(GL_FRAMEBUFFER, r.near_fbo);
+        }
+        glViewport(0, 0, nw, nh);
+        if (!*depth_copied) { /* the frame's depth, one sample per target pixel (a blit costs llvmpipe ~10 ms) */
+            GLint type = 0, tex = 0, func = GL_LESS;
+            glBindFramebuffer(GL_READ_FRAMEBUFFER, fbo);
+            glGetFramebufferAttachmentParameteriv(GL_READ_FRAMEBUFFER, GL_DEPTH_ATTACHMENT,
+                                                  GL_FRAMEBUFFER_ATTACHMENT_OBJECT_TYPE, &type);
+            if (type == GL_TEXTURE)
+                glGetFramebufferAttachmentParameteriv(GL_READ_FRAMEBUFFER, GL_DEPTH_ATTACHMENT,
+                                                      GL_FRAMEBUFFER_ATTACHMENT_OBJECT_NAME, &tex);
+            if (tex) {
+                glBindFramebuffer(GL_FRAMEBUFFER, r.near_fbo);
+                GLuint p = cu_gl_program(r.near_depth_copy);
+                glUseProgram(p);
+                glUniform1f(glGetUniformLocation(p, "u_ndc_z"), 0.0f);
+                glUniform1i(glGetUniformLocation(p, "u_div"), div);
+                glActiveTexture(GL_TEXTURE0);
+                glBindTexture(GL_TEXTURE_2D, (GLuint)tex);
+                glUniform1i(glGetUniformLocation(p, "u_depth"), 0);
+                glGetIntegerv(GL_DEPTH_FUNC, &func);
+                glDepthFunc(GL_ALWAYS);
+                glDepthMask(GL_TRUE);
+                glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
+                glBindVertexArray(r.empty_vao);
+                glDrawArrays(GL_TRIANGLES, 0, 3);
+                cu_gl_count_draw(1);
+                glBindVertexArray(r.quad_vao);
+                glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+                glDepthMask(GL_FALSE);
+                glDepthFunc((GLenum)func);
+            } else {
+                glBlitFramebuffer(0, 0, w, h, 0, 0, nw, nh, GL_DEPTH_BUFFER_BIT, GL_NEAREST);
+                glBindFramebuffer(GL_FRAMEBUFFER, r.near_fbo);
+            }
+            *depth_copied = true;
+        }
+        glClearColor(0, 0, 0, 0);
+        glClear(GL_COLOR_BUFFER_BIT);
+        for (int k = j; k < e; k++) /* the scissor boxes in the target's pixels */
+            if ((r.quad_flags[k] & (QUAD_SCISSOR | QUAD_EMPTY)) == QUAD_SCISSOR) {
+                int *bx = r.quad_box[k];
+                int a0 = bx[0] * nw / w, b0 = bx[1] * nh / h;
+                int a1 = ((bx[0] + bx[2]) * nw + w - 1) / w, b1 = ((bx[1] + bx[3]) * nh + h - 1) / h;
+                bx[0] = a0; bx[1] = b0; bx[2] = a1 - a0; bx[3] = b1 - b0;
+            }
+        draw_quads(f, cp, j, e);
+        glBindFramebuffer(GL_FRAMEBUFFER, fbo);
+        glViewport(0, 0, w, h);
+        /* the composite: bilinear (the texture's filter) at the pixel's place, over the touched
+         * tiles, depth-tested at a plane in front of all the run's quads */
+        GLuint p = cu_gl_program(r.cache_comp);
+        glUseProgram(p);
+        double plane = zmin > 2 * b->near_p && isfinite(zmin) ? 0.999 * zmin : 1.001 * b->near_p;
+        glUniform1f(glGetUniformLocation(p, "u_ndc_z"), (float)ndc_of_depth(b, rz, plane));
+        const float m3[9] = {1.0f / w, 0, 0, 0, 1.0f / h, 0, 0, 0, 1}; /* column-major: u = x / w, v = y / h */
+        glUniformMatrix3fv(glGetUniformLocation(p, "u_reproj"), 1, GL_FALSE, m3);
+        glUniform1i(glGetUniformLocation(p, "u_aligned"), 0);
+        glUniform3f(glGetUniformLocation(p, "u_scale"), 1, 1, 1);
+        glUniform2i(glGetUniformLocation(p, "u_offset"), 0, 0);
+        glActiveTexture(GL_TEXTURE0);
+        glBindTexture(GL_TEXTURE_2D, r.near_color);
+        glUniform1i(glGetUniformLocation(p, "u_cache"), 0);
+        glBindVertexArray(r.empty_vao);
+        glEnable(GL_SCISSOR_TEST);
+        for (int ty = 0; ty < nty; ty++)
+            for (int tx = 0; tx < ntx;) {
+                if (!r.near_tiles[(size_t)ty * ntx + (size_t)tx]) { tx++; continue; }
+                int t0 = tx;
+                while (tx < ntx && r.near_tiles[(size_t)ty * ntx + (size_t)tx]) tx++;
+                glScissor(t0 * CACHE_TILE, ty * CACHE_TILE, (tx - t0) * CACHE_TILE, CACHE_TILE);
+                glDrawArrays(GL_TRIANGLES, 0, 3);
+                cu_gl_count_draw(1);
+            }
+        glDisable(GL_SCISSOR_TEST);
+        glBindVertexArray(r.quad_vao);
+        r.cstats.near_low += e - j;
+        from = j = e;
+    }
+    glBindFramebuffer(GL_FRAMEBUFFER, fbo);
+    glViewport(0, 0, w, h);
+    draw_quads(f, cp, from, to);
 }
 
 static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float *vp, int vp_w, int vp_h, cu_v3 irr,
@@ -1431,9 +1662,8 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     }
     r.cstats.area_fraction = full_area > 0 ? drawn_area / full_area : 1;
 
-    /* the far-cloud cache: reuse its slices, make them, or draw every quad directly */
-    int cached = 0, nbuild = 0, cuts[CACHE_SLICES + 1];
-    double Ms[CACHE_SLICES][9], planes[CACHE_SLICES];
+    /* the far-cloud cache: reuse its slices, make one, or draw every quad directly */
+    int nbuild = 0, bcut[2] = {0, 0}, bpos = 0;
     /* A scene whose layers mix their light draws the cache for unit light and scales it in the
      * composite (the colour is linear in irradiance × exposure), so a sun whose colour or
      * intensity changes every frame keeps the cache; split layers draw it with their light. */
@@ -1446,30 +1676,42 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
     double amb[7] = {f->cloud_split ? 1 : 0, f->cloud_sky[0], f->cloud_sky[1], f->cloud_sky[2],
                      f->cloud_ground[0], f->cloud_ground[1], f->cloud_ground[2]};
     if (!f->cloud_split) memset(amb, 0, sizeof amb); /* a mixed scene's layers ignore them */
-    if (!r.exact_only && !r.cache_desc.off) {
+    bool use_cache = !r.exact_only && !r.cache_desc.off; /* an exact frame keeps the slices for the next */
+    if (use_cache) {
         const double frame_tan[4] = {b->tan_half, b->aspect, b->near_p, b->far_p};
         bool key = r.cache_ns > 0 && r.cache_target == target_id && r.cache_direct == direct && r.cache_rz == rz &&
                    r.cache_exposure == key_exposure && !memcmp(r.cache_irr, irr_f, sizeof irr_f) &&
                    !memcmp(r.cache_amb, amb, sizeof amb) && r.cache_fw == vp_w &&
-                   r.cache_fh == vp_h && !memcmp(r.cache_frame_tan, frame_tan, sizeof frame_tan) &&
-                   r.cache_s[r.cache_ns - 1].first + r.cache_s[r.cache_ns - 1].n <= n;
+                   r.cache_fh == vp_h && !memcmp(r.cache_frame_tan, frame_tan, sizeof frame_tan);
         double ppr = pixels_per_radian(b, vp_h);
-        /* each slice's quads, in order, among this frame's: a quad of either list that the other
-         * lacks must be off this frame's screen (one culled or entering the source's view cone
-         * beyond the frame) or empty; a slice ends after its last quad matched, and holds only
-         * while every slice before it holds */
-        int valid = 0, j = 0, last = 0;
-        bool all_still = true;
+        /* Each slice holds on its own: its quads, in order, among this frame's, from the first of
+         * them on this screen (found at or after the end of the last slice that holds): a quad of
+         * either list that the other lacks must be off this frame's screen (one culled or entering
+         * the source's view cone beyond the frame) or empty. The quads between the slices that
+         * hold (those of a slice that failed among them) are drawn directly in their place. */
+        int j = 0, held = 0;
+        bool hold[CACHE_SLICES] = {false}, all_still = true;
         for (int k = 0; key && k < r.cache_ns; k++) {
-            const cache_slice *sl = &r.cache_s[k];
+            cache_slice *sl = &r.cache_s[k];
             cu_v3 t = cu_v3_sub(b->eye, sl->b.eye);
             double em = cu_v3_len(t), g = 0, plane = 0, zcur = INFINITY;
-            cache_reproj(sl, b, vp_w, vp_h, Ms[k]);
-            bool ok = cache_covers(sl, b, vp_w, vp_h, Ms[k], &g) &&
+            cache_reproj(sl, b, vp_w, vp_h, sl->M);
+            bool ok = cache_covers(sl, b, vp_w, vp_h, sl->M, &g) &&
                       plane_err(sl->b.near_p, sl->inv_d, em) * ppr <= cache_px();
-            int jj = j, lj = last;
-            for (int c = sl->first; ok && c < sl->first + sl->n; c++) {
-                const cache_quad *cq = &r.cache_quads[c];
+            int anchor = -1, at = -1;
+            for (int c = 0; ok && c < sl->n && anchor < 0; c++)
+                if (!cached_off_screen(&sl->quads[c], b, vp, vp_w, vp_h)) anchor = c;
+            for (int jj = j; ok && anchor >= 0 && jj < n && at < 0; jj++) {
+                uint32_t ids[CACHE_IDS];
+                quad_ids(&f->clouds[r.order[jj].i], ids);
+                if (cache_quad_matches(&sl->quads[anchor], r.inst + (size_t)jj * INST_FLOATS, ids, r.quad_flags[jj], sl,
+                                       b->eye, em, ppr))
+                    at = jj;
+            }
+            ok = ok && at >= 0;
+            int jj = at, lj = at;
+            for (int c = anchor; ok && c < sl->n; c++) {
+                const cache_quad *cq = &sl->quads[c];
                 bool matched = false;
                 while (jj < n) {
                     uint32_t ids[CACHE_IDS];
@@ -1493,11 +1735,13 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
                 plane = (sl->b.near_p - cu_v3_dot(t, sl->b.fwd)) / g;
                 ok = plane <= 0.999 * zcur && plane > 2 * b->near_p;
             }
-            if (!ok) break;
-            planes[k] = plane;
-            j = jj;
-            last = lj;
-            valid = k + 1;
+            if (!ok) continue;
+            hold[k] = true;
+            held++;
+            sl->plane = plane;
+            sl->at = at;
+            sl->end = lj;
+            j = lj;
             all_still &= sl->still;
         }
         /* a camera that has just stopped may make one at once, and a still camera makes the cache
@@ -1505,19 +1749,54 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         bool still = follows && eye_speed == 0 && turn == 0;
         if (still && !r.prev_still) r.cache_next_build = 0;
         r.prev_still = still;
-        if (valid > 0 && still && !all_still && (last < n || valid > 1)) valid = 0;
-        for (int k = 0; k < valid; k++) r.cache_s[k].uses++;
-        cached = last;
-        if (valid < r.cache_ns || r.cache_ns == 0) { /* the slices from `valid` on are made again, or none */
-            for (int k = valid; k < r.cache_ns; k++)
+        if (held > 0 && still && !all_still) {
+            int k0 = 0;
+            while (!hold[k0]) k0++;
+            if (held > 1 || r.cache_s[k0].at > 0 || r.cache_s[k0].end < n) {
+                memset(hold, 0, sizeof hold);
+                held = 0;
+            }
+        }
+        /* the slices that hold first, in order; the others keep their textures for the next */
+        cache_slice keep[CACHE_SLICES];
+        int nk = 0;
+        for (int k = 0; k < r.cache_ns; k++)
+            if (hold[k]) {
+                r.cache_s[k].uses++;
+                keep[nk++] = r.cache_s[k];
+            }
+        for (int k = 0; k < r.cache_ns; k++)
+            if (!hold[k]) {
                 if (r.cache_s[k].uses == 0) r.cache_unused = true;
-            r.cache_ns = valid;
-            if (!valid) cached = 0;
-            int max_s = r.cache_desc.slices > 0 && r.cache_desc.slices < CACHE_SLICES ? r.cache_desc.slices : CACHE_SLICES;
+                keep[nk++] = r.cache_s[k];
+            }
+        memcpy(r.cache_s, keep, (size_t)nk * sizeof *keep);
+        r.cache_ns = held;
+        /* at most one slice made a frame: of the runs of quads drawn directly (before, between and
+         * after the slices that hold), the slice the cost model finds sparing the most (a cache
+         * begins only where its plan spares a tenth of the frame; a slice added to it where it
+         * spares anything) */
+        int max_s = r.cache_desc.slices > 0 && r.cache_desc.slices < CACHE_SLICES ? r.cache_desc.slices : CACHE_SLICES;
+        if (follows && r.frame_no >= r.cache_next_build && held < max_s) {
             int frames = r.cache_desc.reuse_frames > 0 ? r.cache_desc.reuse_frames : 8;
-            r.cache_nf = cache_near_factor(b, follows ? eye_speed : 0, follows ? turn : 0, frames);
-            if (follows && r.frame_no >= r.cache_next_build)
-                nbuild = cache_plan(cached, n, b, vp_w, vp_h, eye_speed, turn, max_s - valid, cuts);
+            r.cache_nf = cache_near_factor(b, eye_speed, turn, frames);
+            double best = 0, frame_total = 0;
+            for (int jq = 0; jq < n; jq++) frame_total += r.quad_area[jq];
+            for (int g = 0; g <= held; g++) {
+                int ga = g ? r.cache_s[g - 1].end : 0, gb = g < held ? r.cache_s[g].at : n;
+                int cuts[CACHE_SLICES + 1];
+                double gain[CACHE_SLICES], spared = 0;
+                int ns = cache_plan(ga, gb, b, vp_w, vp_h, eye_speed, turn, max_s - held, cuts, gain, &spared);
+                if (!held && spared < 0.1 * frame_total) ns = 0; /* a first cache must spare a tenth of the frame */
+                for (int i = 0; i < ns; i++)
+                    if (gain[i] > best) {
+                        best = gain[i];
+                        bcut[0] = cuts[i];
+                        bcut[1] = cuts[i + 1];
+                        bpos = g;
+                        nbuild = 1;
+                    }
+            }
         }
     }
 
@@ -1534,24 +1813,20 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
         r.cache_fails = r.cache_made && r.cache_unused ? (r.cache_fails < 4 ? r.cache_fails + 1 : 4) : 0;
         r.cache_unused = false;
         cu_v3 build_irr = unit ? cu_v3_make(1, 1, 1) : irr;
-        bool still = r.prev_still;
-        for (int k = 0; k < nbuild; k++) {
-            int s = r.cache_ns;
-            if (!cache_build(f, b, vp_w, vp_h, rz, s, cuts[k], cuts[k + 1], build_irr, key_exposure)) {
-                r.cache_ns = 0; /* the slices' textures are gone */
-                cached = 0;
-                break;
-            }
-            r.cache_s[s].still = still;
-            cache_reproj(&r.cache_s[s], b, vp_w, vp_h, Ms[s]);
-            planes[s] = r.cache_s[s].b.near_p > b->near_p ? r.cache_s[s].b.near_p : 1.001 * b->near_p;
-            r.cache_ns = s + 1;
-            cached = cuts[k + 1];
+        /* the new slice takes its place in the order, with the textures of a slice no longer held */
+        cache_slice spare = r.cache_s[r.cache_ns];
+        memmove(&r.cache_s[bpos + 1], &r.cache_s[bpos], (size_t)(r.cache_ns - bpos) * sizeof spare);
+        r.cache_s[bpos] = spare;
+        int ns = ++r.cache_ns;
+        if (!cache_build(f, b, vp_w, vp_h, rz, bpos, bcut[0], bcut[1], build_irr, key_exposure)) {
+            r.cache_ns = 0; /* the slices' textures are gone */
+        } else {
+            cache_slice *sl = &r.cache_s[bpos];
+            r.cache_ns = ns; /* (textures of another size were dropped only where none held) */
+            sl->still = r.prev_still;
+            cache_reproj(sl, b, vp_w, vp_h, sl->M);
+            sl->plane = sl->b.near_p > b->near_p ? sl->b.near_p : 1.001 * b->near_p;
             r.cstats.cache_builds++;
-        }
-        glBindFramebuffer(GL_FRAMEBUFFER, fbo);
-        glViewport(0, 0, vp_w, vp_h);
-        if (r.cstats.cache_builds > 0) {
             r.cache_made = true;
             r.cache_next_build = r.frame_no + (r.cache_fails ? (1L << r.cache_fails) : 0);
             r.cache_target = target_id;
@@ -1561,14 +1836,25 @@ static void draw_clouds(const cu_frame_desc *f, const view_basis *b, const float
             memcpy(r.cache_irr, irr_f, sizeof irr_f);
             memcpy(r.cache_amb, amb, sizeof amb);
         }
+        glBindFramebuffer(GL_FRAMEBUFFER, fbo);
+        glViewport(0, 0, vp_w, vp_h);
     }
     cloud_progs cp = setup_cloud_programs(f, b, vp, irr, exposure);
-    for (int k = 0; k < r.cache_ns && cached > 0; k++) cache_composite(&r.cache_s[k], b, vp_w, vp_h, rz, planes[k], Ms[k], scale);
-    if (r.cache_ns > 0 && cached > 0) {
-        r.cstats.cached = cached;
-        r.cstats.cache_slices = r.cache_ns;
+    /* back to front: the quads before each slice directly, the slice, and the quads after the last */
+    int pos = 0, ncomp = use_cache ? r.cache_ns : 0;
+    /* the near quads at a lower resolution: only on frames of a moving eye that use the cache (never a
+     * first frame of a view, a jump, a still or only turning camera) */
+    int div = !ncomp || !follows || eye_speed == 0 || r.cache_desc.near_div < 2 ? 1 : r.cache_desc.near_div;
+    bool depth_copied = false;
+    for (int k = 0; k < ncomp; k++) {
+        cache_slice *sl = &r.cache_s[k];
+        if (sl->at > pos) draw_direct(f, &cp, b, vp_w, vp_h, rz, fbo, pos, sl->at, div, &depth_copied);
+        cache_composite(sl, b, vp_w, vp_h, rz, sl->plane, sl->M, scale);
+        r.cstats.cached += sl->end - sl->at;
+        pos = sl->end;
     }
-    draw_quads(f, &cp, cached, n);
+    r.cstats.cache_slices = ncomp;
+    draw_direct(f, &cp, b, vp_w, vp_h, rz, fbo, pos, n, div, &depth_copied);
     glDepthMask(GL_TRUE);
     glDisable(GL_BLEND);
     glActiveTexture(GL_TEXTURE0);

@@ -129,6 +129,7 @@ typedef struct cu_renderer_cloud_stats {
     int draws;        /* instanced quad draws of the cloud pass (into the frame and the cache) */
     int binds;        /* layer textures bound for them (glBindTexture calls) */
     int split;        /* of the draws, scissored quads drawn alone (their scissor spares many pixels) */
+    int near_low;     /* quads drawn at a lower resolution (cu_cloud_cache_desc.near_div) */
 } cu_renderer_cloud_stats;
 cu_renderer_cloud_stats cu_renderer_last_clouds(void);
 /* The renderer's pixel-preserving shortcuts (on by default): the 3-fetch cloud program where the
@@ -153,6 +154,10 @@ typedef struct cu_cloud_cache_desc {
                           frames at its speed of the last frame */
     int slices;        /* 0: 4 — the most depth slices the cached quads are cut into (1: one cache
                           reprojected for the eye's turn and translation as one plane) */
+    int near_div;      /* 0 or 1: off — 2…4: on frames of a moving eye that use the cache, runs of quads drawn
+                          directly whose texels span half a pixel or more are drawn at 1/near_div
+                          of the frame's resolution and composited upsampled in their place
+                          (docs/sky_scale.md §5 "Near quads": no measurable gain on llvmpipe yet) */
 } cu_cloud_cache_desc;
 /* NULL: the defaults. Drops the cache. */
 void cu_renderer_set_cloud_cache(const cu_cloud_cache_desc *desc);
