@@ -30,12 +30,15 @@ if(CUMULUS_TESTS)
              WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
     set_tests_properties(test_light_sweep_quick PROPERTIES TIMEOUT 600)
     # The optically thick castle (β = 5/m, docs/light.md §10 "Optically thick clouds") at the quick
-    # size: measured mean |log| 0.127 (0.87 before the thick treatment), 120°/150°/180° 0.059 /
-    # 0.058 / 0.030; the bounds 0.2 and 0.15 (±16 %) leave a factor of 1.6 and 2.5.
+    # size: measured (main 76220ee) mean |log| 0.104 (0.87 before the thick treatment); per view
+    # 0° 0.078, 30° 0.206, 60° 0.057, 90° 0.139, 120° 0.001, 150° 0.018, 180° 0.005, below 0.330.
+    # The bounds: the mean 0.14; the six views that are within ±25 % must stay there (0.223), the
+    # sun's side (120°–180°) within ±6 % (0.06). 30° (just inside here, out at 96 px) and below are
+    # not held: docs/light.md names them as not reached.
     add_test(NAME test_light_thick_quick
              COMMAND ${CU_PYTHON3_LIGHT} ${CMAKE_SOURCE_DIR}/tools/light_sweep.py $<TARGET_FILE:cumulus> --quick --beta5
-                     --models views --out ${CMAKE_BINARY_DIR}/test-tmp/light_thick_quick --check views=0.2
-                     --worst views:120+150+180=0.15
+                     --models views --out ${CMAKE_BINARY_DIR}/test-tmp/light_thick_quick --check views=0.14
+                     --worst views:0+60+90+120+150+180=0.223 --worst views:120+150+180=0.06
              WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
     set_tests_properties(test_light_thick_quick PROPERTIES TIMEOUT 600)
   endif()
