@@ -49,6 +49,32 @@ static cu_v3 sun_unit(const cu_sun *sun) {
     return l;
 }
 
+/* bake.ms_cell (docs/light.md §10, "Session 7, large clouds"): where ms_voxels would make the ms
+ * cells (f voxels a side, f as light.c's ms_factor) larger than ms_cell metres, the smaller f that
+ * keeps them within it (at most CU_BAKE_MAX_PHOTON_SIDE cells a side), as the ms_voxels that gives
+ * it, and the photons times (f / f')³: as many per cell as before. Otherwise (false) the settings
+ * as they are. From the cloud's grid shape, so the hash and the bake agree. */
+static bool ms_grid_for_cell(const cu_cloud_desc *c, const cu_bake_settings *s, int *ms_voxels, int *ms_photons) {
+    *ms_voxels = s->ms_voxels;
+    *ms_photons = s->ms_photons;
+    int n[3];
+    double voxel;
+    if (!(s->ms_cell > 0) || s->ms_photons <= 0 || s->ms_voxels <= 0 || !cu_cloud_grid_shape(c, s->voxels, n, &voxel))
+        return false;
+    int nmax = n[0] > n[1] ? (n[0] > n[2] ? n[0] : n[2]) : (n[1] > n[2] ? n[1] : n[2]);
+    if (s->ms_voxels >= nmax || !(voxel > 0)) return false;
+    int f0 = (nmax + s->ms_voxels - 1) / s->ms_voxels;
+    if (f0 * voxel <= s->ms_cell) return false;
+    int f = (int)floor(s->ms_cell / voxel), fmin = (nmax + CU_BAKE_MAX_PHOTON_SIDE - 1) / CU_BAKE_MAX_PHOTON_SIDE;
+    if (f < fmin) f = fmin;
+    if (f < 1) f = 1;
+    if (f >= f0) return false;
+    *ms_voxels = (nmax + f - 1) / f; /* ceil(nmax / it) == f */
+    double k = (double)f0 / f, np = s->ms_photons * k * k * k;
+    *ms_photons = np < CU_BAKE_MAX_PHOTONS ? (int)lround(np) : CU_BAKE_MAX_PHOTONS;
+    return true;
+}
+
 uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const cu_sun *sun) {
     uint64_t h = CU_FNV_OFFSET;
     h = cu_fnv1a64("cumulus-bake", 12, h);
@@ -102,6 +128,12 @@ uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const c
     if (s->ms_photons) { /* beyond the paper; absent: old hashes stay */
         h = cu_fnv1a64("photons", 7, h);
         h = hash_i(h, s->ms_photons);
+    }
+    int ms_voxels, ms_photons;
+    if (ms_grid_for_cell(c, s, &ms_voxels, &ms_photons)) { /* only where it changes the grid: old hashes stay */
+        h = cu_fnv1a64("ms_cell", 7, h);
+        h = hash_i(h, ms_voxels);
+        h = hash_i(h, ms_photons);
     }
     if (s->ms_peak) { /* beyond the paper; absent: old hashes stay */
         h = cu_fnv1a64("peak", 4, h);
@@ -187,6 +219,8 @@ static cu_status volume_light(cu_cloud_volume *cv, const cu_cloud_desc *c, const
         cu_cloud_volume_unload(cv);
         return st;
     }
+    int ms_voxels, ms_photons;
+    ms_grid_for_cell(c, s, &ms_voxels, &ms_photons);
     cu_light_params lp = {.sun_dir = cv->sun_object,
                           .sun_visible = cv->sun_visible,
                           .extinction = c->extinction,
@@ -199,8 +233,8 @@ static cu_status volume_light(cu_cloud_volume *cv, const cu_cloud_desc *c, const
                           .ambient_sky = sun->ambient[0],
                           .ambient_ground = sun->ambient[1],
                           .ambient_split = sun->ambient_layout == CU_AMBIENT_SPLIT,
-                          .ms_voxels = s->ms_voxels,
-                          .ms_photons = s->ms_photons,
+                          .ms_voxels = ms_voxels,
+                          .ms_photons = ms_photons,
                           .ms_flux = s->ms_phase == CU_MS_FLUX && s->ms_photons > 0,
                           .ms_peak = s->ms_peak == CU_MS_PEAK_DELTA_M && s->ms_photons > 0
                                          ? cu_phase_peak_fraction(cv->phase.model, cv->phase.g)

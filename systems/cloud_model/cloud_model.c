@@ -255,6 +255,15 @@ double cu_cloud_bounding_radius(const cu_cloud_desc *c) {
     return best;
 }
 
+bool cu_cloud_grid_shape(const cu_cloud_desc *c, int voxels, int n[3], double *voxel) {
+    if (validate(c, voxels, NULL)) return false;
+    grid_layout L;
+    layout(c, voxels, &L);
+    for (int k = 0; k < 3; k++) n[k] = L.n[k];
+    *voxel = L.h;
+    return true;
+}
+
 size_t cu_cloud_grid_bytes(const cu_cloud_desc *c, int voxels) {
     if (validate(c, voxels, NULL)) return 0;
     grid_layout L;

@@ -36,5 +36,8 @@ float cu_grid_sample(const cu_grid *g, double x, double y, double z);
 double cu_cloud_bounding_radius(const cu_cloud_desc *c);
 /* Bytes the grid for these settings would need (for memory budgets, before allocating). */
 size_t cu_cloud_grid_bytes(const cu_cloud_desc *c, int voxels);
+/* The grid's cells a side and voxel size (metres) for these settings, as cu_cloud_voxelize makes
+ * them, without allocating; false (n and voxel untouched) for input it would reject. */
+bool cu_cloud_grid_shape(const cu_cloud_desc *c, int voxels, int n[3], double *voxel);
 
 #endif

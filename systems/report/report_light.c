@@ -88,8 +88,10 @@ static cu_bake_settings base_settings(const cu_phase_desc *ph) {
 
 /* paper: the reference pattern, M 3, R 4, isotropic ms; flux: photons 10⁵, M 32, ms_voxels 32, the
  * P1 flux term (docs/light.md §9); deltam: flux with ms_peak delta-m; views: the photons' per-view
- * tallies, M 64 (the default scene's); views_xN: those with N (2..100) times the photons; views_mN: on N (4..256) ms cells a side; truncN: flux with the
+ * tallies, M 64 (the default scene's); views_xN: those with N (2..100) times the photons; views_mN: on N (4..256) ms cells a side; views_mNxK: on N cells with K times the photons; truncN: flux with the
  * peak truncated at N degrees. */
+#define LIGHT_SWEEP_MS_CELL 60.0 /* m: the default scene's bake.ms_cell (docs/light.md §10, "Session 7, large clouds") */
+
 static bool model_make(const char *name, const cu_phase_desc *ph, model *m) {
     cu_bake_settings b = base_settings(ph);
     int a = 0, x = 0, mc = 0;
@@ -100,7 +102,8 @@ static bool model_make(const char *name, const cu_phase_desc *ph, model *m) {
     } else if (!strcmp(name, "flux") || !strcmp(name, "deltam") || !strcmp(name, "views") ||
                (sscanf(name, "trunc%d%c", &a, &tail) == 1 && a > 0 && a < 90) ||
                (sscanf(name, "views_x%d%c", &x, &tail) == 1 && x >= 2 && x <= 100) ||
-               (sscanf(name, "views_m%d%c", &mc, &tail) == 1 && mc >= 4 && mc <= 256)) {
+               (sscanf(name, "views_m%d%c", &mc, &tail) == 1 && mc >= 4 && mc <= 256) ||
+               (sscanf(name, "views_m%dx%d%c", &mc, &x, &tail) == 2 && mc >= 4 && mc <= 256 && x >= 2 && x <= 100)) {
         b.orders = 32;
         b.pattern_radius = 16;
         b.ms_phase = CU_MS_FLUX;
@@ -109,7 +112,10 @@ static bool model_make(const char *name, const cu_phase_desc *ph, model *m) {
         if (!strcmp(name, "deltam")) b.ms_peak = CU_MS_PEAK_DELTA_M;
         if (!strcmp(name, "views") || x || mc) b.ms_phase = CU_MS_VIEWS;
         if (mc) b.ms_voxels = mc; /* views_mN: the tallies on N ms cells a side (the grid's error) */
-        if (b.ms_phase == CU_MS_VIEWS) b.orders = 64; /* the default scene's: an isotropic photon in the castle needs more than 32 */
+        if (b.ms_phase == CU_MS_VIEWS) {
+            b.orders = 64;   /* the default scene's: an isotropic photon in the castle needs more than 32 */
+            if (!mc) b.ms_cell = LIGHT_SWEEP_MS_CELL; /* the default scene's bake.ms_cell */
+        }
         if (x) b.ms_photons = 100000 * x; /* views_xN: the same tallies with N times the photons (noise against bias) */
         if (a > 0) {
             b.ms_peak = CU_MS_PEAK_TRUNCATED;
@@ -351,7 +357,7 @@ static cu_status setup(run *r, const cu_report_light_desc *d, cu_error *err) {
             if (!strcmp(items[i], items[j])) bad = i;
     }
     if (n <= 0 || bad >= 0) {
-        cu_error_set(err, CU_EXIT_INPUT, "--models: %s: a comma list of paper, flux, deltam, views, views_xN (N in 2..100), views_mN (N in 4..256), truncN (N in 1..89 degrees), each once%s%s",
+        cu_error_set(err, CU_EXIT_INPUT, "--models: %s: a comma list of paper, flux, deltam, views, views_xN (N in 2..100), views_mN (N in 4..256), views_mNxK, truncN (N in 1..89 degrees), each once%s%s",
                      ml, bad >= 0 ? "; not this one: " : "", bad >= 0 ? items[bad] : "");
         return CU_EXIT_INPUT;
     }

@@ -80,6 +80,9 @@ typedef struct cu_bake_settings {
                              through the cloud (on the ms_voxels grid when set; docs/light.md §9) */
     int ms_peak;          /* cu_ms_peak_mode: none, delta-m or truncated (need ms_photons; docs/light.md §10) */
     double ms_peak_angle; /* truncated: the peak's half-angle, degrees (default 20) */
+    double ms_cell;       /* 0 = off; else (with ms_voxels and ms_photons) the ms cells of a cloud are at most
+                             this many metres where ms_voxels would give larger ones, with the photons per cell
+                             kept (docs/light.md §10, "Session 7, large clouds") */
 } cu_bake_settings;
 
 /* The bake rules that span fields (what one field's min/max cannot say: orders past

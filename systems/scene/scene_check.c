@@ -186,6 +186,10 @@ const char *cu_bake_settings_problem(const cu_bake_settings *b, char *msg, size_
         snprintf(msg, cap, "ms_peak needs bake.ms_photons > 0 (the photons carry the scaled medium)");
         return "ms_peak";
     }
+    if (b->ms_cell > 0 && (b->ms_photons == 0 || b->ms_voxels == 0)) {
+        snprintf(msg, cap, "ms_cell refines the photons' grid of bake.ms_voxels cells: needs ms_voxels and ms_photons > 0");
+        return "ms_cell";
+    }
     return NULL;
 }
 

@@ -75,6 +75,9 @@ static const cu_field bake_fields[] = {
     CU_FIELD_NUM(cu_bake_settings, "ms_voxels", CU_F_I32, ms_voxels, 1, 0, 0, CU_MAX_VOXELS, "voxels", CU_FIELD_SKIP_DEFAULT,
         "0 = off (docs/contract.md §3.4); else multiple scattering on a coarser grid of this many cells a side "
         "(reaches farther)"),
+    CU_FIELD_NUM(cu_bake_settings, "ms_cell", CU_F_F64, ms_cell, 1, 0, 0, 1e6, "m", CU_FIELD_SKIP_DEFAULT,
+        "0 = off; else the ms cells are at most this many metres where ms_voxels would make them larger (a large "
+        "cloud gets more cells, the photons per cell kept; needs ms_voxels and ms_photons)"),
     CU_FIELD_NUM(cu_bake_settings, "ms_photons", CU_F_I32, ms_photons, 1, 0, 0, CU_BAKE_MAX_PHOTONS, "", CU_FIELD_SKIP_DEFAULT,
         "0 = the reference pattern (docs/contract.md §3.4); else multiple scattering by tracing this many photons through the cloud"),
     CU_FIELD_ENUM(cu_bake_settings, "ms_peak", ms_peak, ms_peak_modes, CU_MS_PEAK_NONE, CU_FIELD_SKIP_DEFAULT,
