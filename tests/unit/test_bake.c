@@ -590,3 +590,38 @@ TEST(bake, select_makes_only_the_chosen_products) {
     snprintf(p, sizeof p, "%s/cloud_0_one/transmittance.png", out);
     CHECK(!cu_file_exists(p)); /* the earlier map is removed: the folder holds what the manifest names */
 }
+
+/* bake.ms_cell (docs/light.md §10, "Session 7, large clouds"): a cloud whose ms cells are within
+ * it keeps its hash and grid; one whose cells are larger gets the finer grid with the photons per
+ * cell kept, the same light as those settings given directly. */
+TEST(bake, ms_cell_refines_only_large_cells) {
+    fixture f;
+    make_fixture(&f);
+    f.scene.bake.orders = 4;
+    f.scene.bake.ms_photons = 1000;
+    f.scene.bake.ms_voxels = 5; /* f = 4 on the fixture's 20 voxels */
+    f.scene.bake.ms_phase = CU_MS_VIEWS;
+    cu_bake_settings s = cu_scene_cloud_bake(&f.scene, 0);
+    int n[3];
+    double v = 0;
+    CHECK(cu_cloud_grid_shape(&f.cloud[0], s.voxels, n, &v));
+    CHECK_EQ_INT(n[0] > n[1] ? (n[0] > n[2] ? n[0] : n[2]) : (n[1] > n[2] ? n[1] : n[2]), 20);
+    uint64_t h0 = cu_bake_hash(&f.cloud[0], &s, &f.scene.sun);
+    cu_bake_settings wide = s, fine = s, direct = s;
+    wide.ms_cell = 4 * v * 1.01; /* the cells (4 voxels) fit: nothing changes */
+    CHECK(cu_bake_hash(&f.cloud[0], &wide, &f.scene.sun) == h0);
+    fine.ms_cell = 2.5 * v; /* f 2: 10 cells a side, 8 times the photons */
+    CHECK(cu_bake_hash(&f.cloud[0], &fine, &f.scene.sun) != h0);
+    direct.ms_voxels = 10;
+    direct.ms_photons = 8000;
+    cu_error err = {0};
+    cu_cloud_volume a, b, c;
+    CHECK_MSG(cu_cloud_volume_load(&a, &f.cloud[0], &wide, &f.scene.sun, 2, false, NULL, &err) == 0, "%s", err.msg);
+    CHECK_MSG(cu_cloud_volume_load(&b, &f.cloud[0], &fine, &f.scene.sun, 2, false, NULL, &err) == 0, "%s", err.msg);
+    CHECK_MSG(cu_cloud_volume_load(&c, &f.cloud[0], &direct, &f.scene.sun, 1, false, NULL, &err) == 0, "%s", err.msg);
+    CHECK_MSG(same_light(&b.light, &c.light), "ms_cell: not the light of ms_voxels 10 with 8000 photons");
+    CHECK_MSG(!same_light(&a.light, &b.light), "ms_cell: the finer grid gave the coarse one's light");
+    cu_cloud_volume_unload(&a);
+    cu_cloud_volume_unload(&b);
+    cu_cloud_volume_unload(&c);
+}

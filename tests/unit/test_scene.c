@@ -355,6 +355,8 @@ TEST(scene, error_limits_from_tables) {
         {"\"bake\": {\"ms_phase\": \"flux\"}", "bake.ms_phase"},
         {"\"bake\": {\"voxels\": 200, \"ms_photons\": 1000}", "bake.ms_voxels"},
         {"\"bake\": {\"ms_photons\": 10000001}", "bake.ms_photons"},
+        {"\"bake\": {\"ms_cell\": -1}", "bake.ms_cell"},
+        {"\"bake\": {\"ms_cell\": 60, \"ms_photons\": 1000}", "bake.ms_cell"},
         {"\"bake\": {\"phase\": {\"g\": 1}}", "bake.phase.g"},
         {"\"bake\": {\"views\": 2.5}", "bake.views"},
         {"\"clouds\": [{\"name\": \"a\", \"position\": [0, 0, 0], \"albedo\": 1.5, \"ellipsoids\": [{\"radii\": [1, 1, 1]}]}]", "clouds[0].albedo"},
