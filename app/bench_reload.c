@@ -194,6 +194,7 @@ static int take_default_light(cu_scene *sc) {
     sc->bake.ms_photons = d.bake.ms_photons;
     sc->bake.ms_peak = d.bake.ms_peak;
     sc->bake.ms_peak_angle = d.bake.ms_peak_angle;
+    sc->bake.ms_cell = d.bake.ms_cell;
     sc->sun.ambient[0] = d.sun.ambient[0];
     sc->sun.ambient[1] = d.sun.ambient[1];
     cu_scene_free(&d);

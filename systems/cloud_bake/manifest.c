@@ -70,6 +70,7 @@ static cu_status check_settings(const cu_cloud_desc *c, const cu_bake_settings *
     else if (s->ms_photons < 0 || s->ms_photons > CU_PHOTONS_MAX) bad = "ms_photons";
     else if (s->ms_peak < CU_MS_PEAK_NONE || s->ms_peak > CU_MS_PEAK_TRUNCATED) bad = "ms_peak";
     else if (s->ms_peak == CU_MS_PEAK_TRUNCATED && !(s->ms_peak_angle > 0 && s->ms_peak_angle <= 90)) bad = "ms_peak_angle";
+    else if (!(s->ms_cell >= 0 && s->ms_cell <= 1e6)) bad = "ms_cell";
     if (bad) {
         cu_error_set(err, CU_EXIT_INPUT, "cloud '%s': bake.%s is out of range", c->name, bad);
         return CU_EXIT_INPUT;
