@@ -54,7 +54,7 @@ static cu_v3 sun_unit(const cu_sun *sun) {
  * keeps them within it (at most CU_BAKE_MAX_PHOTON_SIDE cells a side), as the ms_voxels that gives
  * it, and the photons times (f / f')³: as many per cell as before. Otherwise (false) the settings
  * as they are. From the cloud's grid shape, so the hash and the bake agree. */
-static bool ms_grid_for_cell(const cu_cloud_desc *c, const cu_bake_settings *s, int *ms_voxels, int *ms_photons) {
+bool cu_bake_ms_grid(const cu_cloud_desc *c, const cu_bake_settings *s, int *ms_voxels, int *ms_photons) {
     *ms_voxels = s->ms_voxels;
     *ms_photons = s->ms_photons;
     int n[3];
@@ -130,7 +130,7 @@ uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const c
         h = hash_i(h, s->ms_photons);
     }
     int ms_voxels, ms_photons;
-    if (ms_grid_for_cell(c, s, &ms_voxels, &ms_photons)) { /* only where it changes the grid: old hashes stay */
+    if (cu_bake_ms_grid(c, s, &ms_voxels, &ms_photons)) { /* only where it changes the grid: old hashes stay */
         h = cu_fnv1a64("ms_cell", 7, h);
         h = hash_i(h, ms_voxels);
         h = hash_i(h, ms_photons);
@@ -220,7 +220,7 @@ static cu_status volume_light(cu_cloud_volume *cv, const cu_cloud_desc *c, const
         return st;
     }
     int ms_voxels, ms_photons;
-    ms_grid_for_cell(c, s, &ms_voxels, &ms_photons);
+    cu_bake_ms_grid(c, s, &ms_voxels, &ms_photons);
     cu_light_params lp = {.sun_dir = cv->sun_object,
                           .sun_visible = cv->sun_visible,
                           .extinction = c->extinction,

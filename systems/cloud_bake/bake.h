@@ -142,6 +142,10 @@ void cu_bake_shadow_map_place(const cu_cloud_desc *c, double radius, cu_v3 sun_w
  * centre's height above the ground and the yaw (they place the observers in object space). The
  * cloud's x/z position and name do not change the images and are not hashed. */
 uint64_t cu_bake_hash(const cu_cloud_desc *c, const cu_bake_settings *s, const cu_sun *sun);
+/* The ms grid and photons cloud c is baked with (bake.ms_cell, docs/light.md §10 "Session 7, large
+ * clouds"): s->ms_voxels and s->ms_photons, or, where the cells would be larger than s->ms_cell
+ * metres, the finer grid and the photons that keep as many per cell (true then). */
+bool cu_bake_ms_grid(const cu_cloud_desc *c, const cu_bake_settings *s, int *ms_voxels, int *ms_photons);
 
 /* Products of one cloud's bake (the same values as the plan's CU_PLAN_* bits). */
 enum { CU_BAKE_RING = 1u << 0, CU_BAKE_UNDER = 1u << 1, CU_BAKE_TRANS = 1u << 2,

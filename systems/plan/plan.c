@@ -163,8 +163,10 @@ cu_plan_estimate cu_plan_estimate_cloud(const cu_cloud_desc *c, const cu_bake_se
      * light's passes together (the default scene's 7 clouds, 2e5 photons, M = 32: 2.2 s on 2 threads) */
     double photon_s = 0;
     if (st->orders > 1 && st->ms_photons > 0) {
+        int ms_voxels, photons; /* a large cloud's finer grid takes more photons (bake.ms_cell) */
+        cu_bake_ms_grid(c, st, &ms_voxels, &photons);
         light = k->light * 0.25;
-        photon_s = 1e-7 * (double)st->ms_photons * (double)st->orders / (k->threads > 0 ? k->threads : 1);
+        photon_s = 1e-7 * (double)photons * (double)st->orders / (k->threads > 0 ? k->threads : 1);
     }
     e.voxels = vox;
     e.pixels = px_all;

@@ -614,6 +614,10 @@ TEST(bake, ms_cell_refines_only_large_cells) {
     CHECK(cu_bake_hash(&f.cloud[0], &fine, &f.scene.sun) != h0);
     direct.ms_voxels = 10;
     direct.ms_photons = 8000;
+    int mv = 0, mp = 0;
+    CHECK(!cu_bake_ms_grid(&f.cloud[0], &wide, &mv, &mp) && mv == 5 && mp == 1000);
+    CHECK(cu_bake_ms_grid(&f.cloud[0], &fine, &mv, &mp));
+    CHECK_MSG(mv == 10 && mp == 8000, "cu_bake_ms_grid: %d cells, %d photons", mv, mp);
     cu_error err = {0};
     cu_cloud_volume a, b, c;
     CHECK_MSG(cu_cloud_volume_load(&a, &f.cloud[0], &wide, &f.scene.sun, 2, false, NULL, &err) == 0, "%s", err.msg);

@@ -454,6 +454,22 @@ TEST(plan, estimates_scale_with_pixels_and_products) {
     CHECK_NEAR(half.texture_bytes, 0.25 * all.texture_bytes, 1);
     CHECK_NEAR(all.texture_bytes, 34.0 * 256 * 256 * 8 * 4 / 3, 1);
     CHECK_EQ_INT(cu_plan_estimate_cloud(&s.clouds[0], &st, 0, 0, 0, &k).images, 0);
+    /* bake.ms_cell: a cloud whose ms cells it refines is estimated with the photons the bake
+     * traces (cu_bake_ms_grid), the same as the explicit finer grid with those photons */
+    st = cu_scene_cloud_bake(&s, 0);
+    st.orders = 32;
+    st.ms_photons = 100000;
+    st.ms_voxels = 25;
+    cu_bake_settings fine = st, direct = st;
+    fine.ms_cell = 1; /* far below a voxel: the finest grid the bake allows */
+    int mv = 0, mp = 0;
+    CHECK(cu_bake_ms_grid(&s.clouds[0], &fine, &mv, &mp) && mp > st.ms_photons);
+    direct.ms_voxels = mv;
+    direct.ms_photons = mp;
+    double t0 = cu_plan_estimate_cloud(&s.clouds[0], &st, CU_PLAN_ALL, 0, 0, &k).seconds;
+    double t1 = cu_plan_estimate_cloud(&s.clouds[0], &fine, CU_PLAN_ALL, 0, 0, &k).seconds;
+    double t2 = cu_plan_estimate_cloud(&s.clouds[0], &direct, CU_PLAN_ALL, 0, 0, &k).seconds;
+    CHECK_MSG(t1 > t0 && fabs(t1 - t2) <= 1e-9 * t2, "ms_cell: %g s, coarse %g s, the same grid explicitly %g s", t1, t0, t2);
     cu_scene_free(&s);
 }
 
