@@ -574,45 +574,28 @@ static void upload(tex_slot *t) {
     while (glGetError() != GL_NO_ERROR) {}
     if (t->enc) {
         upload_encoded(t);
-    } else if (is_array(t)) { /* an array of one slice */
-        bool fresh = t->gl == 0;
+    } else { /* an array of one slice, or a 2D texture */
+        bool fresh = t->gl == 0, array = is_array(t);
+        GLenum target = array ? GL_TEXTURE_2D_ARRAY : GL_TEXTURE_2D;
+        int w = t->desc.width, h = t->desc.height;
         if (fresh) glGenTextures(1, &t->gl);
-        glBindTexture(GL_TEXTURE_2D_ARRAY, t->gl);
+        glBindTexture(target, t->gl);
         glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+        if (fresh && array) glTexImage3D(target, 0, fi.internal, w, h, 1, 0, fi.format, fi.type, t->pending);
+        else if (fresh) glTexImage2D(target, 0, fi.internal, w, h, 0, fi.format, fi.type, t->pending);
+        else if (array) glTexSubImage3D(target, 0, 0, 0, 0, w, h, 1, fi.format, fi.type, t->pending);
+        else glTexSubImage2D(target, 0, 0, 0, w, h, fi.format, fi.type, t->pending);
         if (fresh) {
-            glTexImage3D(GL_TEXTURE_2D_ARRAY, 0, fi.internal, t->desc.width, t->desc.height, 1, 0, fi.format, fi.type,
-                         t->pending);
             GLint wrap = t->desc.repeat ? GL_REPEAT : GL_CLAMP_TO_EDGE;
-            glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_WRAP_S, wrap);
-            glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_WRAP_T, wrap);
+            glTexParameteri(target, GL_TEXTURE_WRAP_S, wrap);
+            glTexParameteri(target, GL_TEXTURE_WRAP_T, wrap);
             GLint mag = t->desc.nearest ? GL_NEAREST : GL_LINEAR;
             GLint min = t->desc.mipmaps ? (t->desc.nearest ? GL_NEAREST_MIPMAP_NEAREST : GL_LINEAR_MIPMAP_LINEAR) : mag;
-            glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_MAG_FILTER, mag);
-            glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_MIN_FILTER, min);
-        } else {
-            glTexSubImage3D(GL_TEXTURE_2D_ARRAY, 0, 0, 0, 0, t->desc.width, t->desc.height, 1, fi.format, fi.type,
-                            t->pending);
+            glTexParameteri(target, GL_TEXTURE_MAG_FILTER, mag);
+            glTexParameteri(target, GL_TEXTURE_MIN_FILTER, min);
         }
-        if (t->desc.mipmaps) glGenerateMipmap(GL_TEXTURE_2D_ARRAY);
-        glBindTexture(GL_TEXTURE_2D_ARRAY, 0);
-    } else {
-        bool fresh = t->gl == 0;
-        if (fresh) glGenTextures(1, &t->gl);
-        glBindTexture(GL_TEXTURE_2D, t->gl);
-        glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-        if (fresh) {
-            glTexImage2D(GL_TEXTURE_2D, 0, fi.internal, t->desc.width, t->desc.height, 0, fi.format, fi.type, t->pending);
-            GLint wrap = t->desc.repeat ? GL_REPEAT : GL_CLAMP_TO_EDGE;
-            glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, wrap);
-            glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, wrap);
-            GLint mag = t->desc.nearest ? GL_NEAREST : GL_LINEAR;
-            GLint min = t->desc.mipmaps ? (t->desc.nearest ? GL_NEAREST_MIPMAP_NEAREST : GL_LINEAR_MIPMAP_LINEAR) : mag;
-            glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, mag);
-            glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, min);
-        } else {
-            glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, t->desc.width, t->desc.height, fi.format, fi.type, t->pending);
-        }
-        if (t->desc.mipmaps) glGenerateMipmap(GL_TEXTURE_2D);
+        if (t->desc.mipmaps) glGenerateMipmap(target);
+        if (array) glBindTexture(GL_TEXTURE_2D_ARRAY, 0);
     }
     glBindTexture(GL_TEXTURE_2D, 0);
     GLenum e = glGetError();

@@ -316,28 +316,37 @@ static bool collect(cu_clouds *m, const char *dir, const cu_doc_node *clouds, lo
     return true;
 }
 
-cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu_error *err) {
-    if (loaded) *loaded = 0;
-    double t0 = cu_wall_seconds(), c0 = cu_thread_cpu_seconds();
-    char path[2048];
+/* The manifest of bake folder dir read (its path written to path) and its files collected into
+ * items and their groups; on failure nothing is left allocated. */
+static cu_status read_items(cu_clouds *m, const char *dir, char *path, size_t cap, load_item **items, int *n,
+                            load_group **groups, int *ng, cu_error *err) {
     cu_doc doc;
     const cu_doc_node *clouds;
-    cu_status rst = read_manifest(m, dir, path, sizeof path, &doc, &clouds, err);
+    cu_status rst = read_manifest(m, dir, path, cap, &doc, &clouds, err);
     if (rst) {
         cu_doc_free(&doc);
         return rst;
     }
+    bool ok = collect(m, dir, clouds, items, n, groups, ng);
+    cu_doc_free(&doc);
+    if (ok) return 0;
+    free(*items);
+    free(*groups);
+    *items = NULL;
+    *groups = NULL;
+    cu_error_set(err, CU_EXIT_IO, "%s: out of memory", path);
+    return CU_EXIT_IO;
+}
+
+cu_status cu_clouds_load_manifest(cu_clouds *m, const char *dir, int *loaded, cu_error *err) {
+    if (loaded) *loaded = 0;
+    double t0 = cu_wall_seconds(), c0 = cu_thread_cpu_seconds();
+    char path[2048];
     load_item *items = NULL;
     load_group *groups = NULL;
     int n = 0, ng = 0;
-    if (!collect(m, dir, clouds, &items, &n, &groups, &ng)) {
-        cu_doc_free(&doc);
-        free(items);
-        free(groups);
-        cu_error_set(err, CU_EXIT_IO, "%s: out of memory", path);
-        return CU_EXIT_IO;
-    }
-    cu_doc_free(&doc);
+    cu_status rst = read_items(m, dir, path, sizeof path, &items, &n, &groups, &ng, err);
+    if (rst) return rst;
     const load_item **bad = ng ? calloc((size_t)ng, sizeof *bad) : NULL;
     int started = 0;
     for (int cur = 0; cur < n;) {
@@ -370,24 +379,11 @@ cu_status cu_clouds_load_manifest_async(cu_clouds *m, const char *dir, int *queu
     if (queued) *queued = 0;
     double t0 = cu_wall_seconds(), c0 = cu_thread_cpu_seconds();
     char path[2048];
-    cu_doc doc;
-    const cu_doc_node *clouds;
-    cu_status rst = read_manifest(m, dir, path, sizeof path, &doc, &clouds, err);
-    if (rst) {
-        cu_doc_free(&doc);
-        return rst;
-    }
     load_item *items = NULL;
     load_group *groups = NULL;
     int n = 0, ng = 0;
-    bool ok = collect(m, dir, clouds, &items, &n, &groups, &ng);
-    cu_doc_free(&doc);
-    if (!ok) {
-        free(items);
-        free(groups);
-        cu_error_set(err, CU_EXIT_IO, "%s: out of memory", path);
-        return CU_EXIT_IO;
-    }
+    cu_status rst = read_items(m, dir, path, sizeof path, &items, &n, &groups, &ng, err);
+    if (rst) return rst;
     /* a file that is not named well or cannot be submitted is left to the bake */
     for (int g = 0, i = 0; g < ng; g++) {
         int sent = 0;
