@@ -444,10 +444,12 @@ static void job_drop(cu_job job, void *data) {
 
 static int preview_res(const cu_clouds *m) { return m->d.preview_resolution > 0 ? m->d.preview_resolution : 64; }
 
-static bool submit(cu_clouds *m, int set, int slot, int priority) {
-    cu_view_set *vs = &m->sets[set];
+/* A job for slot `slot` of set `set` as the set is now (its identity, generation, settings, sun);
+ * NULL when out of memory. */
+static bake_job *job_new(cu_clouds *m, int set, int slot) {
+    const cu_view_set *vs = &m->sets[set];
     bake_job *j = calloc(1, sizeof *j);
-    if (!j) return false;
+    if (!j) return NULL;
     j->m = m;
     j->set = set;
     j->uid = vs->uid;
@@ -457,6 +459,13 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
     j->t_submit = cu_wall_seconds();
     j->s = vs->s;
     j->sun = vs->sun;
+    return j;
+}
+
+static bool submit(cu_clouds *m, int set, int slot, int priority) {
+    cu_view_set *vs = &m->sets[set];
+    bake_job *j = job_new(m, set, slot);
+    if (!j) return false;
     j->threads = m->d.bake_threads > 0 ? m->d.bake_threads : 1;
     j->generic_loop = m->d.generic_loop;
     if (slot == -2 || (slot >= 0 && slot <= vs->n)) j->gpu = m->d.gpu; /* drawn layers: prepared on the worker */
@@ -583,22 +592,13 @@ static bool submit(cu_clouds *m, int set, int slot, int priority) {
 bool cu_clouds_load_submit(cu_clouds *m, int si, int k, const char *path, uint64_t sig) {
     cu_view_set *vs = &m->sets[si];
     if (k < 0 || k >= vs->n + 2 || vs->slots[k].busy || !cu_jobs_valid()) return false;
-    bake_job *j = calloc(1, sizeof *j);
+    bake_job *j = job_new(m, si, k);
     size_t len = strlen(path) + 1;
     if (!j || !(j->file = malloc(len))) {
         free(j);
         return false;
     }
     memcpy(j->file, path, len);
-    j->m = m;
-    j->set = si;
-    j->uid = vs->uid;
-    snprintf(j->cloud, sizeof j->cloud, "%s", vs->desc.name);
-    j->slot = k;
-    j->gen = vs->gen;
-    j->t_submit = cu_wall_seconds();
-    j->s = vs->s;
-    j->sun = vs->sun;
     j->file_sig = sig;
     j->lit = cu_v3_norm(cu_v3_from(vs->sun.direction));
     if (k <= vs->n) j->gpu = m->d.gpu; /* drawn layers: prepared on the worker */
