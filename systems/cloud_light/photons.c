@@ -54,7 +54,9 @@ typedef struct ph_ctx {
  * bin. In such cells light of orders beyond M is most of what comes out (60 % of it in the castle
  * at β = 5/m); in a thinner cloud photons leave long before. No cell of the default scene comes
  * near it (its largest is 0.75, `cumulus bake default`). */
+#ifndef PH_THICK_TAU /* -DPH_THICK_TAU=1e30: orders stop at M everywhere (the by-order measurements of docs/light.md §10) */
 #define PH_THICK_TAU 20.0
+#endif
 #define PH_THICK_ORDERS 32768
 /* With observers' positions: the direction toward each is taken again after this many cells of a
  * flight, from the stretch's midpoint (flush), so its error is of second order in the stretch's
