@@ -66,7 +66,7 @@ typedef struct cu_volume_desc {
 /* A prepared volume: padded, interleaved (ρ, direct, ω·ms, ω·ambient or 0) cells and the brick grid.
  * Ambient light shares ms's channel unless ms has an angular shape (then the fourth). */
 /* β·ρ·h of one voxel above which a volume is optically thick (cu_volume.thick). */
-#define CU_VOLUME_THICK_TAU 4.0
+#define CU_VOLUME_THICK_TAU CU_LIGHT_THICK_TAU
 
 typedef struct cu_volume {
     int nx, ny, nz;               /* cells of the source grid */

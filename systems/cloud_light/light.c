@@ -763,7 +763,8 @@ typedef struct smooth_ctx {
     const cu_grid *g;
     const float *ms, *bm;
     float *views;
-    float *scratch; /* 2 grids per thread */
+    float *scratch; /* 2 grids per thread (4 with skin) */
+    const float *skin; /* NULL, or per view the cells' ρ·T̃ means (photons.h view_skin) */
     size_t nc;
 } smooth_ctx;
 
@@ -772,6 +773,15 @@ static void smooth_view(void *vctx, int v, int thread) {
     const size_t nc = c->nc;
     float *x = c->views + (size_t)v * nc;
     float *a = c->scratch + (size_t)thread * 2 * nc, *b = a + nc;
+    if (c->skin) { /* B(ρ·T̃·J)/B(ρ·T̃): J where the view sees the cloud; no skin near: ms */
+        float *sa = c->scratch + (size_t)thread * 4 * nc, *sb = sa + nc, *ta = sb + nc, *tb = ta + nc;
+        const float *bv = blur_passes(c->g, x, sa, sb), *bs = blur_passes(c->g, c->skin + (size_t)v * nc, ta, tb);
+        for (size_t i = 0; i < nc; i++) {
+            float y = bs[i] > 1e-20f ? bv[i] / bs[i] : c->ms[i];
+            x[i] = y < LIGHT_TINY ? 0.0f : y;
+        }
+        return;
+    }
     const float *bv = blur_passes(c->g, x, a, b);
     const float *ms = c->ms, *bm = c->bm;
     for (size_t i = 0; i < nc; i++) {
@@ -780,20 +790,20 @@ static void smooth_view(void *vctx, int v, int thread) {
     }
 }
 
-static cu_status smooth_views(const cu_grid *g, const float *ms, const float *norm, float *views, int nv, int threads,
-                              cu_error *err) {
+static cu_status smooth_views(const cu_grid *g, const float *ms, const float *norm, const float *skin, float *views,
+                              int nv, int threads, cu_error *err) {
     const size_t nc = (size_t)g->nx * (size_t)g->ny * (size_t)g->nz;
     int nt = threads > 0 ? threads : cu_cpu_count();
     if (nt > nv) nt = nv;
     if (nt < 1) nt = 1;
     /* per thread two grids for the view's passes, and two more for the norm's */
-    float *scratch = malloc((size_t)(2 * nt + 2) * nc * sizeof(float));
+    float *scratch = malloc((size_t)((skin ? 4 : 2) * nt + 2) * nc * sizeof(float));
     if (!scratch) {
         cu_error_set(err, CU_EXIT_IO, "light: out of memory for smoothing the per-view tallies");
         return CU_EXIT_IO;
     }
-    float *na = scratch + (size_t)2 * nt * nc, *nb = na + nc;
-    smooth_ctx c = {g, ms, blur_passes(g, norm, na, nb), views, scratch, nc};
+    float *na = scratch + (size_t)(skin ? 4 : 2) * nt * nc, *nb = na + nc;
+    smooth_ctx c = {g, ms, blur_passes(g, norm, na, nb), views, scratch, skin, nc};
     cu_parallel_for(nv, nt, smooth_view, &c);
     free(scratch);
     return 0;
@@ -802,8 +812,8 @@ static cu_status smooth_views(const cu_grid *g, const float *ms, const float *no
 /* ---- multiple scattering by photon tracing (beyond the paper, docs/contract.md §3.8, opt-in; photons.h) ----
  * On the grid g (the coarse one from scatter_coarse, or a copy of the voxels), whose `direct` is
  * in out. The orders' powers give the ms lobes' weights as the pattern's energies do in scatter. */
-static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_v3 L, bool ambient,
-                                 cu_light_field *out, cu_light_timings *tm, cu_error *err) {
+static cu_status scatter_photons(const cu_grid *g, const cu_grid *fine, int mf, const cu_light_params *p, cu_v3 L,
+                                 bool ambient, cu_light_field *out, cu_light_timings *tm, cu_error *err) {
     double t0 = cu_wall_seconds();
     int M = p->orders;
     double power[CU_PHOTONS_MAX_ORDERS];
@@ -811,6 +821,15 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
                           .birth = ambient ? CU_PHOTONS_FROM_SKY : CU_PHOTONS_FROM_SUN, .sky = p->ambient_sky,
                           .ground = p->ambient_ground, .extinction = p->extinction, .albedo = p->albedo,
                           .orders = M, .photons = p->ms_photons, .threads = p->threads, .seed = ambient ? 0xA4B1u : 0};
+    /* an optically thick cloud: the photons fly through the voxels' trilinear density (photons.h) */
+    if (fine) {
+        float rmax = 0.0f;
+        const size_t nf = (size_t)fine->nx * (size_t)fine->ny * (size_t)fine->nz;
+        for (size_t i = 0; i < nf; i++)
+            if (fine->density[i] > rmax) rmax = fine->density[i];
+        if (p->extinction * rmax * fine->voxel > CU_LIGHT_THICK_TAU) pd.medium = fine, pd.medium_f = mf;
+    }
+    float *vtau = NULL, *vskin = NULL; /* the per-view tallies where each view sees the thick cloud (photons.h) */
     /* delta-M (light.h ms_peak): the sun's photons cross the scaled medium; their first flight is the
      * scaled unscattered light, which `direct` already holds (light_compute_sun) */
     cu_phase scaled = {.model = CU_PHASE_HENYEY_GREENSTEIN};
@@ -838,6 +857,22 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
             cu_error_set(err, CU_EXIT_IO, "light: out of memory for the per-view tallies");
             return CU_EXIT_IO;
         }
+        if (pd.medium) {
+            const cu_grid *m = pd.medium;
+            const size_t nvox = (size_t)m->nx * (size_t)m->ny * (size_t)m->nz, nv = (size_t)p->ms_view_count;
+            vtau = malloc(nv * nvox * sizeof(float));
+            vskin = malloc(nv * ncell * sizeof(float));
+            bool ok = vtau && vskin;
+            for (size_t k = 0; ok && k < nv; k++) /* the view's optical depth, as the sun's is swept for `direct` */
+                ok = !absorb_upstream(m, out->ms_view_dir[k], p->extinction, 1, p->threads, vtau + k * nvox);
+            for (size_t i = 0; ok && i < nv * nvox; i++) vtau[i] = flush_exp(vtau[i]); /* τ → T */
+            if (!ok) {
+                free(vtau), free(vskin), free(pd.view_norm);
+                cu_error_set(err, CU_EXIT_IO, "light: out of memory for the per-view tallies");
+                return CU_EXIT_IO;
+            }
+            pd.view_tau = vtau, pd.view_skin = vskin;
+        }
     }
     float *fl = !ambient && out->ms_dir ? malloc(3 * ncell * sizeof(float)) : NULL;
     if (!ambient && out->ms_dir && !fl) {
@@ -859,8 +894,11 @@ static cu_status scatter_photons(const cu_grid *g, const cu_light_params *p, cu_
         }
     }
     free(fl);
-    if (!st && out->ms_view) st = smooth_views(g, out->ms, pd.view_norm, out->ms_view, out->ms_view_count, p->threads, err);
+    if (!st && out->ms_view)
+        st = smooth_views(g, out->ms, pd.view_norm, vskin, out->ms_view, out->ms_view_count, p->threads, err);
     free(pd.view_norm);
+    free(vtau);
+    free(vskin);
     if (st || ambient) {
         if (tm) tm->scattering += cu_wall_seconds() - t0;
         return st;
@@ -970,7 +1008,7 @@ static cu_status scatter_coarse(const cu_grid *g, const cu_light_params *p, cu_v
         gc.density[c] = (float)(sr[c] * inv);
         oc.direct[c] = sr[c] > 0 ? (float)(ss[c] / sr[c]) : 0.0f;
     }
-    if (p->ms_photons > 0) st = scatter_photons(&gc, p, L, ambient, &oc, tm, err);
+    if (p->ms_photons > 0) st = scatter_photons(&gc, g, f, p, L, ambient, &oc, tm, err);
     else st = scatter(&gc, p, L, p->phase, &oc, tm, err);
     if (st) goto done;
     if (!ambient && oc.ms_view) { /* the per-view tallies stay on the coarse cells (cu_light_view_ms) */

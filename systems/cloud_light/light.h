@@ -90,6 +90,11 @@ typedef struct cu_light_params {
 
 #define CU_LIGHT_MAX_VIEWS CU_BAKE_MAX_VIEW_TALLIES
 
+/* β·ρ·h of one voxel above which a cloud is optically thick (docs/light.md §10 "Optically thick
+ * clouds"): the photons then fly through the voxels' trilinear density (photons.h medium) and the
+ * ray caster takes its skin march (raycast.h cu_volume.thick). The default scene's largest is 0.19. */
+#define CU_LIGHT_THICK_TAU 4.0
+
 /* The similarity (delta-M) scaling of a medium of extinction sigma, albedo omega and a phase
  * function of mean cosine g1 whose forward peak fraction f is taken out: σ' = σ(1 − ωf),
  * ω' = ω(1 − f)/(1 − ωf), g' = (g1 − f)/(1 − f) (clamped to [0, 0.999]; f is clamped to

@@ -30,6 +30,13 @@ typedef struct ph_ctx {
     const float *vtab[CU_PHOTONS_MAX_VIEWS]; /* per view: ptab, or p blurred by that view's angle (ph_blur) */
     const float *vdir;   /* the views' directions, x[nviews] y[nviews] z[nviews] */
     const float *veye;   /* NULL, or the observers' positions in cells from the grid's corner, the same layout */
+    /* desc.medium: the voxels' trilinear density, and per cell the majorant's optical depth per cell
+     * side (β·max ρ·h over the voxels within one voxel of the cell); else NULL */
+    const cu_grid *med;
+    int mf;
+    const float *maj;
+    const float *vtau;   /* desc.view_tau, or NULL */
+    size_t nvox;         /* the medium's voxels */
 } ph_ctx;
 
 #define PH_PTAB 8192
@@ -54,7 +61,9 @@ typedef struct ph_ctx {
  * bin. In such cells light of orders beyond M is most of what comes out (60 % of it in the castle
  * at β = 5/m); in a thinner cloud photons leave long before. No cell of the default scene comes
  * near it (its largest is 0.75, `cumulus bake default`). */
+#ifndef PH_THICK_TAU
 #define PH_THICK_TAU 20.0
+#endif
 #define PH_THICK_ORDERS 32768
 /* With observers' positions: the direction toward each is taken again after this many cells of a
  * flight, from the stretch's midpoint (flush), so its error is of second order in the stretch's
@@ -104,6 +113,10 @@ typedef struct ph_tally {
     size_t seg_ci[PH_SEG_MAX];
     float seg_q[PH_SEG_MAX];
     int nseg;
+    /* With desc.view_tau: per stretch entry and view, w·ℓ·ρ·T̃ (what the view sees of it), and the
+     * current piece's ρ·T̃ per view. */
+    float seg_qv[PH_SEG_MAX][CU_PHOTONS_MAX_VIEWS];
+    float wk[CU_PHOTONS_MAX_VIEWS];
 } ph_tally;
 
 /* This flight's p(dir·view_k): toward views[k], or toward the observer k from the point p (cells). */
@@ -138,13 +151,85 @@ static void flush(const ph_ctx *c, ph_tally *t, const double p0[3], cu_v3 dir, d
     const int nv = c->d->nviews;
     for (int s = 0; s < t->nseg; s++) {
         float *tv = t->views + t->seg_ci[s] * (size_t)(nv + 1), q = t->seg_q[s];
-        for (int k = 0; k < nv; k++) tv[k] += q * t->pk[k];
+        if (c->vtau)
+            for (int k = 0; k < nv; k++) tv[k] += t->seg_qv[s][k] * t->pk[k];
+        else
+            for (int k = 0; k < nv; k++) tv[k] += q * t->pk[k];
         tv[nv] += q;
     }
     t->nseg = 0;
 }
 
-static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau, double w, int m, ph_tally *t) {
+/* desc.medium's trilinear density at p (cells): voxel centres at i + 0.5, voxels outside count as
+ * zero (the path tracer's vol_density). */
+static double med_density(const ph_ctx *c, const double p[3]) {
+    const cu_grid *g = c->med;
+    const int n[3] = {g->nx, g->ny, g->nz};
+    int i0[3];
+    double a[3];
+    for (int k = 0; k < 3; k++) {
+        double u = p[k] * c->mf - 0.5, fl = floor(u);
+        i0[k] = (int)fl, a[k] = u - fl;
+    }
+    double sum = 0;
+    for (int k = 0; k < 8; k++) {
+        int x = i0[0] + (k & 1), y = i0[1] + ((k >> 1) & 1), z = i0[2] + ((k >> 2) & 1);
+        if (x < 0 || y < 0 || z < 0 || x >= n[0] || y >= n[1] || z >= n[2]) continue;
+        double w = ((k & 1) ? a[0] : 1 - a[0]) * (((k >> 1) & 1) ? a[1] : 1 - a[1]) * (((k >> 2) & 1) ? a[2] : 1 - a[2]);
+        float r = g->density[cu_grid_index(g, x, y, z)];
+        sum += w * (r > 0 ? r : 0.0f);
+    }
+    return sum;
+}
+
+/* The view's transmittance T_k at the eight corners i0 + {0, 1}³ of a cell of the voxel-centre
+ * lattice (clamped to the grid; corner q has offset (q & 1, q >> 1 & 1, q >> 2 & 1)). T̃_k is their
+ * trilinear interpolation: at most 1, and ρ·T̃_k is a product of two trilinear functions, whose
+ * integral over an octant is exact (ph_skin_item). */
+static void skin_corners(const ph_ctx *c, int k, const int i0[3], double tc[8]) {
+    const cu_grid *m = c->med;
+    const int n[3] = {m->nx, m->ny, m->nz};
+    const float *vt = c->vtau + (size_t)k * c->nvox;
+    for (int q = 0; q < 8; q++) {
+        int v[3];
+        for (int a = 0; a < 3; a++) {
+            v[a] = i0[a] + ((q >> a) & 1);
+            v[a] = v[a] < 0 ? 0 : (v[a] >= n[a] ? n[a] - 1 : v[a]);
+        }
+        tc[q] = vt[cu_grid_index(m, v[0], v[1], v[2])];
+    }
+}
+
+/* The skin weights at p (cells) into t->wk: ρ(p)·T̃_k(p) per view (desc.view_tau, here already
+ * the transmittances). */
+static void skin_weights(const ph_ctx *c, const double p[3], ph_tally *t) {
+    const int nv = c->d->nviews;
+    double rho = med_density(c, p);
+    if (!(rho > 0)) {
+        for (int k = 0; k < nv; k++) t->wk[k] = 0.0f;
+        return;
+    }
+    int i0[3];
+    double f[3];
+    for (int a = 0; a < 3; a++) {
+        double u = p[a] * c->mf - 0.5, fl = floor(u);
+        i0[a] = (int)fl, f[a] = u - fl;
+    }
+    double wq[8];
+    for (int q = 0; q < 8; q++)
+        wq[q] = ((q & 1) ? f[0] : 1 - f[0]) * (((q >> 1) & 1) ? f[1] : 1 - f[1]) * (((q >> 2) & 1) ? f[2] : 1 - f[2]);
+    for (int k = 0; k < nv; k++) {
+        double tc[8], T = 0;
+        skin_corners(c, k, i0, tc);
+        for (int q = 0; q < 8; q++) T += wq[q] * tc[q];
+        t->wk[k] = (float)(rho * T);
+    }
+}
+
+/* With desc.medium, tau is the optical depth against the cell's majorant; at a tentative collision
+ * the photon collides with probability ρ(x)/max, else it draws a new depth from rng and flies on. */
+static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau, double w, int m, ph_tally *t,
+                cu_rng *rng) {
     const double dv[3] = {dir.x, dir.y, dir.z};
     const int n[3] = {c->nx, c->ny, c->nz};
     const bool relook = t && t->views && c->veye;
@@ -160,25 +245,42 @@ static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau,
             if (ta < best) best = ta, axis = a;
         }
         size_t ci = (size_t)idx[0] + (size_t)c->nx * ((size_t)idx[1] + (size_t)c->ny * (size_t)idx[2]);
-        double s = c->sig[ci];
+        double s = c->maj ? c->maj[ci] : c->sig[ci];
         bool hit = s * best >= tau;
         double l = hit ? tau / s : best;
         if (t) {
             t->ms[ci] += w * l;
             if (t->flux) t->flux[3 * ci] += w * l * dir.x, t->flux[3 * ci + 1] += w * l * dir.y, t->flux[3 * ci + 2] += w * l * dir.z;
-            t->opow[m - 1] += w * l * s * c->d->albedo;
-            if (relook) { /* held until the stretch ends */
-                t->seg_ci[t->nseg] = ci, t->seg_q[t->nseg] = (float)(w * l);
-                t->nseg++;
+            t->opow[m - 1] += w * l * c->sig[ci] * c->d->albedo;
+            const bool skin = t->views && c->vtau;
+            if (skin) { /* what each view sees of this piece: ρ·T̃ at its middle */
+                const double mid[3] = {p[0] + dv[0] * 0.5 * l, p[1] + dv[1] * 0.5 * l, p[2] + dv[2] * 0.5 * l};
+                skin_weights(c, mid, t);
+            }
+            if (relook) { /* held until the stretch ends; a null collision goes on in the same entry */
+                const int nv = c->d->nviews;
+                int e = t->nseg && t->seg_ci[t->nseg - 1] == ci ? t->nseg - 1 : t->nseg;
+                if (e == t->nseg) {
+                    t->seg_ci[e] = ci, t->seg_q[e] = 0.0f, t->nseg++;
+                    if (skin)
+                        for (int k = 0; k < nv; k++) t->seg_qv[e][k] = 0.0f;
+                }
+                t->seg_q[e] += (float)(w * l);
+                if (skin)
+                    for (int k = 0; k < nv; k++) t->seg_qv[e][k] += (float)(w * l) * t->wk[k];
             } else if (t->views) { /* track length, weighted by p toward each view; [nv]: p = 1 */
                 const int nv = c->d->nviews;
                 float *tv = t->views + ci * (size_t)(nv + 1), q = (float)(w * l);
-                for (int k = 0; k < nv; k++) tv[k] += q * t->pk[k];
+                for (int k = 0; k < nv; k++) tv[k] += (skin ? q * t->wk[k] : q) * t->pk[k];
                 tv[nv] += q;
             }
         }
         for (int a = 0; a < 3; a++) p[a] += dv[a] * l;
         if (relook) since += l;
+        if (hit && c->maj && cu_rng_f64(rng) * s > c->d->extinction * med_density(c, p) * c->med->voxel * c->mf) {
+            tau = -log(1.0 - cu_rng_f64(rng)); /* a null collision */
+            continue;
+        }
         if (hit) {
             if (relook) flush(c, t, p0, dir, since);
             return true;
@@ -263,6 +365,14 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
             idx[0] = (int)(lo % (size_t)nx), idx[1] = (int)((lo / (size_t)nx) % (size_t)ny);
             idx[2] = (int)(lo / ((size_t)nx * ny));
             for (int a = 0; a < 3; a++) p[a] = idx[a] + cu_rng_f64(&rng);
+            /* with a medium: the position ∝ ρ within the cell, by rejection (a few tries at most
+             * where the cell is nearly full; a cell whose majorant is far above its density keeps
+             * the last try after 64) */
+            for (int tries = 0; c->maj && tries < 64; tries++) {
+                double rm = c->maj[lo] / (c->d->extinction * c->med->voxel * c->mf);
+                if (cu_rng_f64(&rng) * rm <= med_density(c, p)) break;
+                for (int a = 0; a < 3; a++) p[a] = idx[a] + cu_rng_f64(&rng);
+            }
             dir = SCATTER(down);
         } else {
             /* from outside: the sun's beam, or sky/ground radiance from a random direction, through a
@@ -288,13 +398,13 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
             for (int a = 0; a < 3; a++) s0[a] = ctr[a] - 2.0 * Rb * pv[a] + rr * (cos(aa) * tv[a] + sin(aa) * bv[a]);
             if (!enter_box(c, s0, prop, p, idx)) continue;
             /* the first flight is the unscattered light (single scattering is the ray caster's) */
-            if (!fly(c, p, idx, prop, -log(1.0 - cu_rng_f64(&rng)), 0, 1, NULL)) continue;
+            if (!fly(c, p, idx, prop, -log(1.0 - cu_rng_f64(&rng)), 0, 1, NULL, &rng)) continue;
             w *= albedo;
             dir = SCATTER(prop);
         }
         for (int m = 1;; m++) { /* scatterings so far: the flight feeds order m + 1 */
             if (tally.views && !c->veye) look(c, &tally, p, dir); /* with observers: at each stretch's end (flush) */
-            if (!fly(c, p, idx, dir, -log(1.0 - cu_rng_f64(&rng)), w, m < M ? m : M - 1, &tally)) break;
+            if (!fly(c, p, idx, dir, -log(1.0 - cu_rng_f64(&rng)), w, m < M ? m : M - 1, &tally, &rng)) break;
             if (m + 1 >= M && /* the next flight would feed order m + 2 > M: only in a thick cell */
                 !(m + 1 < PH_THICK_ORDERS && c->sig[(size_t)idx[0] + (size_t)nx * ((size_t)idx[1] + (size_t)ny * (size_t)idx[2])] >
                                         PH_THICK_TAU))
@@ -342,6 +452,77 @@ static void ph_blur(const cu_phase *ph, double sigma, double cut, float *out) {
         }
         out[j] = (float)(fmin(cu_phase_eval_exact(ph->model, ph->g, mu), pc) + (s > 0 ? s : 0.0));
     }
+}
+
+/* desc.view_skin for view `item`: per cell the mean of ρ·T̃ (skin_lin), summed exactly over the
+ * eight octants of each cell of the voxel-centre lattice (each octant lies in one voxel, so in one
+ * cell): ρ is trilinear and T̃ the exponential of a linear function there, so each octant's
+ * integral is a sum over the corners of products of one-dimensional integrals (skin_axis). */
+typedef struct ph_skin_ctx {
+    const ph_ctx *c;
+    float *out;
+} ph_skin_ctx;
+
+/* ∫ ℓ_b1·ℓ_b2 over half h of [0, 1] (ℓ_0 = 1 − x, ℓ_1 = x): [h][b1 + b2] */
+static const double k_skin_half[2][3] = {{7.0 / 24, 1.0 / 12, 1.0 / 24}, {1.0 / 24, 1.0 / 12, 7.0 / 24}};
+
+static void ph_skin_item(void *vctx, int k, int thread) {
+    (void)thread;
+    const ph_skin_ctx *sc = vctx;
+    const ph_ctx *c = sc->c;
+    const cu_grid *m = c->med;
+    const int n[3] = {m->nx, m->ny, m->nz}, f = c->mf;
+    double *acc = calloc(c->ncell, sizeof(double));
+    float *out = sc->out + (size_t)k * c->ncell;
+    if (!acc) { /* no memory: no skin weighting for this view (the caller falls back to ms) */
+        memset(out, 0, c->ncell * sizeof(float));
+        return;
+    }
+    for (int z = -1; z < n[2]; z++)
+        for (int y = -1; y < n[1]; y++)
+            for (int x = -1; x < n[0]; x++) {
+                const int i0[3] = {x, y, z};
+                double rc[8], tc[8], any = 0, tmax = 0;
+                for (int q = 0; q < 8; q++) {
+                    int v[3], in = 1;
+                    for (int a = 0; a < 3; a++) {
+                        v[a] = i0[a] + ((q >> a) & 1);
+                        if (v[a] < 0 || v[a] >= n[a]) in = 0;
+                    }
+                    float r = in ? m->density[cu_grid_index(m, v[0], v[1], v[2])] : 0.0f;
+                    rc[q] = r > 0 ? r : 0.0;
+                    any += rc[q];
+                }
+                if (!(any > 0)) continue;
+                skin_corners(c, k, i0, tc);
+                for (int q = 0; q < 8; q++) tmax = tc[q] > tmax ? tc[q] : tmax;
+                if (!(tmax > 0)) continue;
+                for (int o = 0; o < 8; o++) { /* octant: half (o >> a) & 1 on axis a, in voxel i0 + that */
+                    int v[3], in = 1, h[3];
+                    for (int a = 0; a < 3; a++) {
+                        h[a] = (o >> a) & 1;
+                        v[a] = i0[a] + h[a];
+                        if (v[a] < 0 || v[a] >= n[a]) in = 0;
+                    }
+                    if (!in) continue;
+                    double sum = 0;
+                    for (int q = 0; q < 8; q++) {
+                        if (!(rc[q] > 0)) continue;
+                        double tq = 0;
+                        for (int r = 0; r < 8; r++)
+                            tq += tc[r] * k_skin_half[h[0]][(q & 1) + (r & 1)] * k_skin_half[h[1]][((q >> 1) & 1) + ((r >> 1) & 1)] *
+                                  k_skin_half[h[2]][((q >> 2) & 1) + ((r >> 2) & 1)];
+                        sum += rc[q] * tq;
+                    }
+                    acc[(size_t)(v[0] / f) + (size_t)c->nx * ((size_t)(v[1] / f) + (size_t)c->ny * (size_t)(v[2] / f))] += sum;
+                }
+            }
+    const double inv = 1.0 / ((double)f * f * f);
+    for (size_t i = 0; i < c->ncell; i++) {
+        float b = (float)(acc[i] * inv);
+        out[i] = b < 1e-30f ? 0.0f : b;
+    }
+    free(acc);
 }
 
 /* The per-view tallies' sums over the chunks, a block of PH_VSUM_CELLS cells per item: each value
@@ -396,6 +577,7 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
     const double h = g->voxel, vol = h * h * h, ss = d->extinction * d->albedo;
     const bool field = d->birth == CU_PHOTONS_FROM_FIELD;
     double *cdf = field ? malloc((n + 1) * sizeof(double)) : NULL; /* only born-scattered photons need it */
+    float *maj = NULL; /* desc.medium's majorants */
     float *sig = malloc(n * sizeof(float));
     if ((field && !cdf) || !sig) goto oom_early;
     double P = 0;
@@ -418,6 +600,34 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
         free(sig);
         return 0;
     }
+    const cu_grid *med = d->medium;
+    const int mf = d->medium_f;
+    if (med) {
+        if (mf < 1 || (med->nx + mf - 1) / mf != g->nx || (med->ny + mf - 1) / mf != g->ny ||
+            (med->nz + mf - 1) / mf != g->nz) {
+            free(cdf);
+            free(sig);
+            cu_error_set(err, CU_EXIT_INPUT, "light: the photons' medium (%dx%dx%d voxels, %d a cell) does not match their %dx%dx%d cells",
+                         med->nx, med->ny, med->nz, mf, g->nx, g->ny, g->nz);
+            return CU_EXIT_INPUT;
+        }
+        if (!(maj = malloc(n * sizeof(float)))) goto oom_early;
+        /* a cell's majorant: the largest voxel from one before its first to one past its last on each
+         * axis (the trilinear density in the cell is a convex combination of those) */
+        for (int z = 0; z < g->nz; z++)
+            for (int y = 0; y < g->ny; y++)
+                for (int x = 0; x < g->nx; x++) {
+                    float mx = 0.0f;
+                    for (int vz = z * mf - 1; vz <= (z + 1) * mf; vz++)
+                        for (int vy = y * mf - 1; vy <= (y + 1) * mf; vy++)
+                            for (int vx = x * mf - 1; vx <= (x + 1) * mf; vx++) {
+                                if (vx < 0 || vy < 0 || vz < 0 || vx >= med->nx || vy >= med->ny || vz >= med->nz) continue;
+                                float r = med->density[cu_grid_index(med, vx, vy, vz)];
+                                if (r > mx) mx = r;
+                            }
+                    maj[cu_grid_index(g, x, y, z)] = (float)(d->extinction * mx * h) * 1.0001f;
+                }
+    }
     if (field) {
         for (size_t i = 1; i <= n; i++) cdf[i] /= P;
         cdf[n] = 1.0;
@@ -430,7 +640,9 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
     /* at least PH_CHUNK_PHOTONS photons per chunk: each chunk zeroes and sums a whole tally */
     if (chunks > d->photons / PH_CHUNK_PHOTONS) chunks = d->photons / PH_CHUNK_PHOTONS;
     if (chunks < 1) chunks = 1;
-    ph_ctx c = {.d = d, .nx = g->nx, .ny = g->ny, .nz = g->nz, .ncell = n, .cdf = cdf, .sig = sig,
+    ph_ctx c = {.d = d, .nx = g->nx, .ny = g->ny, .nz = g->nz, .ncell = n, .cdf = cdf, .sig = sig, .med = med, .mf = mf, .maj = maj,
+                .vtau = med && nv && d->view_tau && d->view_skin ? d->view_tau : NULL,
+                .nvox = med ? (size_t)med->nx * (size_t)med->ny * (size_t)med->nz : 0,
                 .w0 = P / (double)d->photons, .chunks = chunks,
                 .p_sky = d->sky + d->ground > 0 ? fmax(d->sky, 0) / (fmax(d->sky, 0) + fmax(d->ground, 0)) : 1.0};
     float *ptab = NULL;
@@ -438,6 +650,7 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
         if (!(ptab = malloc(((PH_PTAB + 1) * (1 + (size_t)PH_BLUR_TABLES) + 6 * (size_t)nv) * sizeof(float))) ||
             !(c.vtally = calloc((size_t)chunks, sizeof(float *)))) {
             free(ptab);
+            free(maj);
             goto oom_early;
         }
         for (int j = 0; j <= PH_PTAB; j++) {
@@ -500,6 +713,10 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
         ph_vsum_ctx vc = {&c, scale, (n + PH_VSUM_CELLS - 1) / PH_VSUM_CELLS};
         cu_parallel_for((int)vc.blocks, d->threads, ph_vsum, &vc);
     }
+    if (c.vtau) { /* what each view sees of each cell (one item per view: the same bytes for any threads) */
+        ph_skin_ctx sk = {&c, d->view_skin};
+        cu_parallel_for(nv, d->threads, ph_skin_item, &sk);
+    }
     if (order_power)
         for (int k = 0; k < chunks; k++)
             for (int j = 0; j < d->orders - 1; j++) order_power[j] += c.opow[(size_t)k * (size_t)(d->orders - 1) + (size_t)j];
@@ -513,6 +730,7 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
     for (int k = 0; nv && k < chunks; k++) free(c.vtally[k]);
     free(c.vtally);
     free(ptab);
+    free(maj);
     free(cdf);
     free(sig);
     return 0;
@@ -527,6 +745,7 @@ oom:
     for (int k = 0; c.vtally && k < chunks; k++) free(c.vtally[k]);
     free(c.vtally);
     free(ptab);
+    free(maj);
 oom_early:
     free(cdf);
     free(sig);

@@ -54,6 +54,22 @@ typedef enum cu_photons_birth { CU_PHOTONS_FROM_FIELD = 0, CU_PHOTONS_FROM_SUN =
 
 typedef struct cu_photons_desc {
     const cu_grid *grid;   /* cells of constant density (the coarse ms grid, or the voxels) */
+    /* NULL, or the voxels whose trilinear density (between voxel centres, as the path tracer's:
+     * reference.c vol_density) the photons then fly through instead of the cells' constant one: grid
+     * cells of medium_f³ voxels, the same origin. Flights are then delta tracking against each cell's
+     * majorant (the largest voxel within one of its voxels), the tallies stay per cell. Used for
+     * optically thick clouds (docs/light.md §10 "Optically thick clouds"), where the edges' density
+     * ramps, thinner than a cell, are where the light toward the sun comes through. */
+    const cu_grid *medium;
+    int medium_f;
+    /* With medium and per-view tallies: NULL, or per view k the optical depth toward views[k] at the
+     * medium's voxel centres (view_tau[k·voxels + i]). The per-view tallies are then taken where the
+     * view sees the cloud (docs/light.md §10 "Optically thick clouds"): view_ms[k] is the cell's mean
+     * of ρ·T̃_k·J_k and view_skin[k] (written, nviews·cells floats) the cell's mean of ρ·T̃_k, so that
+     * view_ms/view_skin is J_k weighted by how much of each point the view sees (T̃_k = exp(−τ̃),
+     * τ̃ linear in each cell of the voxel-centre lattice: photons.c skin_lin). */
+    const float *view_tau;
+    float *view_skin;
     const float *direct;   /* the first scattering's source per cell: power σs·direct·V per unit I0
                               (exp(−τ) for the sun; 4π·J for ambient light, J its singly scattered radiance) */
     cu_v3 sun_dir;         /* unit, toward the sun, grid space */
