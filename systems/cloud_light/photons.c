@@ -182,47 +182,81 @@ static double med_density(const ph_ctx *c, const double p[3]) {
     return sum;
 }
 
-/* The view's transmittance T_k at the eight corners i0 + {0, 1}³ of a cell of the voxel-centre
- * lattice (clamped to the grid; corner q has offset (q & 1, q >> 1 & 1, q >> 2 & 1)). T̃_k is their
- * trilinear interpolation: at most 1, and ρ·T̃_k is a product of two trilinear functions, whose
- * integral over an octant is exact (ph_skin_item). */
-static void skin_corners(const ph_ctx *c, int k, const int i0[3], double tc[8]) {
+/* Where each view sees a thick cloud (desc.view_tau): the weight of a point x for view k is
+ * ρ(x)·T_k(x), T_k the transmittance from x toward the view through the medium's trilinear density,
+ * marched (view_depth). A point where the trilinear interpolation of T_k at the voxel centres
+ * (desc.view_tau, the view's τ swept as the sun's is for `direct`, here as T) is below
+ * PH_SKIN_SEEN gets weight 0 without a march: deep inside the cloud from that side. The cell's
+ * integral of the same weight (ph_skin_exact) applies the same rule, so the ratio of the two is a
+ * weighted mean of J. */
+#define PH_SKIN_SEEN 1e-4
+#define PH_SKIN_TAU_MAX 15.0
+
+/* The trilinear interpolation at p (cells) of view k's T at the voxel centres (clamped to the grid). */
+static double skin_seen(const ph_ctx *c, int k, const double p[3]) {
     const cu_grid *m = c->med;
     const int n[3] = {m->nx, m->ny, m->nz};
     const float *vt = c->vtau + (size_t)k * c->nvox;
-    for (int q = 0; q < 8; q++) {
-        int v[3];
-        for (int a = 0; a < 3; a++) {
-            v[a] = i0[a] + ((q >> a) & 1);
-            v[a] = v[a] < 0 ? 0 : (v[a] >= n[a] ? n[a] - 1 : v[a]);
-        }
-        tc[q] = vt[cu_grid_index(m, v[0], v[1], v[2])];
-    }
-}
-
-/* The skin weights at p (cells) into t->wk: ρ(p)·T̃_k(p) per view (desc.view_tau, here already
- * the transmittances). */
-static void skin_weights(const ph_ctx *c, const double p[3], ph_tally *t) {
-    const int nv = c->d->nviews;
-    double rho = med_density(c, p);
-    if (!(rho > 0)) {
-        for (int k = 0; k < nv; k++) t->wk[k] = 0.0f;
-        return;
-    }
     int i0[3];
-    double f[3];
+    double f[3], T = 0;
     for (int a = 0; a < 3; a++) {
         double u = p[a] * c->mf - 0.5, fl = floor(u);
         i0[a] = (int)fl, f[a] = u - fl;
     }
-    double wq[8];
-    for (int q = 0; q < 8; q++)
-        wq[q] = ((q & 1) ? f[0] : 1 - f[0]) * (((q >> 1) & 1) ? f[1] : 1 - f[1]) * (((q >> 2) & 1) ? f[2] : 1 - f[2]);
+    for (int q = 0; q < 8; q++) {
+        int v[3];
+        double w = 1;
+        for (int a = 0; a < 3; a++) {
+            int b = (q >> a) & 1;
+            v[a] = i0[a] + b;
+            v[a] = v[a] < 0 ? 0 : (v[a] >= n[a] ? n[a] - 1 : v[a]);
+            w *= b ? f[a] : 1 - f[a];
+        }
+        T += w * vt[cu_grid_index(m, v[0], v[1], v[2])];
+    }
+    return T;
+}
+
+/* Optical depth from p (cells) along the unit u through the medium's trilinear density: adaptive
+ * steps of at most 0.5 optical depths (from half a voxel, down to 1/1024 of that, up to two
+ * voxels), stopping at PH_SKIN_TAU_MAX or the grid's box. */
+#define PH_SKIN_STEP 0.5 /* voxels */
+static double view_depth(const ph_ctx *c, const double p[3], const double u[3]) {
+    const double kc = c->d->extinction * c->med->voxel * c->mf; /* per cell of ρ = 1 */
+    const double n[3] = {c->nx, c->ny, c->nz};
+    double t1 = INFINITY;
+    for (int a = 0; a < 3; a++) {
+        if (u[a] > 0) t1 = fmin(t1, (n[a] - p[a]) / u[a]);
+        else if (u[a] < 0) t1 = fmin(t1, -p[a] / u[a]);
+    }
+    const double hmax = PH_SKIN_STEP / c->mf;
+    double h = hmax, tau = 0, t = 0;
+    while (t < t1 && tau < PH_SKIN_TAU_MAX) {
+        if (t + h > t1) h = t1 - t;
+        double m = t + 0.5 * h, q[3] = {p[0] + u[0] * m, p[1] + u[1] * m, p[2] + u[2] * m};
+        double x = kc * med_density(c, q) * h;
+        if (x > 0.5 && h > hmax / 1024) {
+            h *= 0.5;
+            continue;
+        }
+        tau += x;
+        t += h;
+        if (x < 0.125 && h < 4 * hmax) h = fmin(4 * hmax, 2 * h);
+    }
+    return tau;
+}
+
+/* The skin weights at p (cells) into t->wk: ρ(p)·T_k(p) per view. */
+static void skin_weights(const ph_ctx *c, const double p[3], ph_tally *t) {
+    const int nv = c->d->nviews;
+    double rho = med_density(c, p);
     for (int k = 0; k < nv; k++) {
-        double tc[8], T = 0;
-        skin_corners(c, k, i0, tc);
-        for (int q = 0; q < 8; q++) T += wq[q] * tc[q];
-        t->wk[k] = (float)(rho * T);
+        double w = 0;
+        if (rho > 0 && skin_seen(c, k, p) > PH_SKIN_SEEN) {
+            const double u[3] = {c->vdir[k], c->vdir[nv + k], c->vdir[2 * nv + k]};
+            w = rho * exp(-view_depth(c, p, u));
+        }
+        t->wk[k] = (float)w;
     }
 }
 
@@ -454,73 +488,78 @@ static void ph_blur(const cu_phase *ph, double sigma, double cut, float *out) {
     }
 }
 
-/* desc.view_skin for view `item`: per cell the mean of ρ·T̃ (skin_lin), summed exactly over the
- * eight octants of each cell of the voxel-centre lattice (each octant lies in one voxel, so in one
- * cell): ρ is trilinear and T̃ the exponential of a linear function there, so each octant's
- * integral is a sum over the corners of products of one-dimensional integrals (skin_axis). */
+/* desc.view_skin for view k: per cell the mean of the skin weight ρ·T_k (skin_weights), by
+ * parallel rays toward the view half a voxel apart, each marched away from the view through the
+ * trilinear density as view_depth marches (so T at each step's middle is the same march's),
+ * until PH_SKIN_TAU_MAX or the box; each step adds ρ·T·ℓ·(ray spacing)² to its middle's cell. */
 typedef struct ph_skin_ctx {
     const ph_ctx *c;
     float *out;
 } ph_skin_ctx;
 
-/* ∫ ℓ_b1·ℓ_b2 over half h of [0, 1] (ℓ_0 = 1 − x, ℓ_1 = x): [h][b1 + b2] */
-static const double k_skin_half[2][3] = {{7.0 / 24, 1.0 / 12, 1.0 / 24}, {1.0 / 24, 1.0 / 12, 7.0 / 24}};
-
 static void ph_skin_item(void *vctx, int k, int thread) {
     (void)thread;
     const ph_skin_ctx *sc = vctx;
     const ph_ctx *c = sc->c;
-    const cu_grid *m = c->med;
-    const int n[3] = {m->nx, m->ny, m->nz}, f = c->mf;
-    double *acc = calloc(c->ncell, sizeof(double));
+    const int nv = c->d->nviews;
     float *out = sc->out + (size_t)k * c->ncell;
-    if (!acc) { /* no memory: no skin weighting for this view (the caller falls back to ms) */
+    const double u[3] = {c->vdir[k], c->vdir[nv + k], c->vdir[2 * nv + k]};
+    cu_v3 e1, e2;
+    cu_frame(cu_v3_make(u[0], u[1], u[2]), &e1, &e2);
+    const double ev1[3] = {e1.x, e1.y, e1.z}, ev2[3] = {e2.x, e2.y, e2.z};
+    const double n[3] = {c->nx, c->ny, c->nz}, ctr[3] = {0.5 * n[0], 0.5 * n[1], 0.5 * n[2]};
+    const double R = 0.5 * sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    const double sp = PH_SKIN_STEP / c->mf, kc = c->d->extinction * c->med->voxel * c->mf, hmax = PH_SKIN_STEP / c->mf;
+    double *acc = calloc(c->ncell, sizeof(double));
+    if (!acc) { /* no memory: no skin for this view (the caller falls back to ms) */
         memset(out, 0, c->ncell * sizeof(float));
         return;
     }
-    for (int z = -1; z < n[2]; z++)
-        for (int y = -1; y < n[1]; y++)
-            for (int x = -1; x < n[0]; x++) {
-                const int i0[3] = {x, y, z};
-                double rc[8], tc[8], any = 0, tmax = 0;
-                for (int q = 0; q < 8; q++) {
-                    int v[3], in = 1;
-                    for (int a = 0; a < 3; a++) {
-                        v[a] = i0[a] + ((q >> a) & 1);
-                        if (v[a] < 0 || v[a] >= n[a]) in = 0;
-                    }
-                    float r = in ? m->density[cu_grid_index(m, v[0], v[1], v[2])] : 0.0f;
-                    rc[q] = r > 0 ? r : 0.0;
-                    any += rc[q];
+    const int nr = (int)ceil(2 * R / sp);
+    for (int i = 0; i < nr; i++)
+        for (int j = 0; j < nr; j++) {
+            const double a = -R + (i + 0.5) * sp, b = -R + (j + 0.5) * sp, d[3] = {-u[0], -u[1], -u[2]};
+            double o[3], t0 = 0, t1 = INFINITY;
+            for (int x = 0; x < 3; x++) o[x] = ctr[x] + u[x] * 2 * R + a * ev1[x] + b * ev2[x];
+            for (int x = 0; x < 3; x++) {
+                if (d[x] == 0) {
+                    if (o[x] < 0 || o[x] > n[x]) t1 = -1;
+                    continue;
                 }
-                if (!(any > 0)) continue;
-                skin_corners(c, k, i0, tc);
-                for (int q = 0; q < 8; q++) tmax = tc[q] > tmax ? tc[q] : tmax;
-                if (!(tmax > 0)) continue;
-                for (int o = 0; o < 8; o++) { /* octant: half (o >> a) & 1 on axis a, in voxel i0 + that */
-                    int v[3], in = 1, h[3];
-                    for (int a = 0; a < 3; a++) {
-                        h[a] = (o >> a) & 1;
-                        v[a] = i0[a] + h[a];
-                        if (v[a] < 0 || v[a] >= n[a]) in = 0;
-                    }
-                    if (!in) continue;
-                    double sum = 0;
-                    for (int q = 0; q < 8; q++) {
-                        if (!(rc[q] > 0)) continue;
-                        double tq = 0;
-                        for (int r = 0; r < 8; r++)
-                            tq += tc[r] * k_skin_half[h[0]][(q & 1) + (r & 1)] * k_skin_half[h[1]][((q >> 1) & 1) + ((r >> 1) & 1)] *
-                                  k_skin_half[h[2]][((q >> 2) & 1) + ((r >> 2) & 1)];
-                        sum += rc[q] * tq;
-                    }
-                    acc[(size_t)(v[0] / f) + (size_t)c->nx * ((size_t)(v[1] / f) + (size_t)c->ny * (size_t)(v[2] / f))] += sum;
+                double ta = -o[x] / d[x], tb = (n[x] - o[x]) / d[x];
+                if (ta > tb) {
+                    double y = ta;
+                    ta = tb, tb = y;
                 }
+                t0 = fmax(t0, ta), t1 = fmin(t1, tb);
             }
-    const double inv = 1.0 / ((double)f * f * f);
+            if (!(t0 < t1)) continue;
+            double t = t0, h = hmax, tau = 0;
+            while (t < t1 && tau < PH_SKIN_TAU_MAX) {
+                if (t + h > t1) h = t1 - t;
+                double m = t + 0.5 * h, q[3] = {o[0] + d[0] * m, o[1] + d[1] * m, o[2] + d[2] * m};
+                double r = med_density(c, q), x = kc * r * h;
+                if (x > 0.5 && h > hmax / 1024) {
+                    h *= 0.5;
+                    continue;
+                }
+                if (r > 0 && skin_seen(c, k, q) > PH_SKIN_SEEN) {
+                    int ci[3];
+                    for (int y = 0; y < 3; y++) {
+                        ci[y] = (int)floor(q[y]);
+                        ci[y] = ci[y] < 0 ? 0 : (ci[y] >= (int)n[y] ? (int)n[y] - 1 : ci[y]);
+                    }
+                    acc[(size_t)ci[0] + (size_t)c->nx * ((size_t)ci[1] + (size_t)c->ny * (size_t)ci[2])] +=
+                        r * exp(-(tau + 0.5 * x)) * h * sp * sp;
+                }
+                tau += x;
+                t += h;
+                if (x < 0.125 && h < 4 * hmax) h = fmin(4 * hmax, 2 * h);
+            }
+        }
     for (size_t i = 0; i < c->ncell; i++) {
-        float b = (float)(acc[i] * inv);
-        out[i] = b < 1e-30f ? 0.0f : b;
+        float v = (float)acc[i];
+        out[i] = v < 1e-30f ? 0.0f : v;
     }
     free(acc);
 }

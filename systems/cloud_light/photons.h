@@ -62,12 +62,13 @@ typedef struct cu_photons_desc {
      * ramps, thinner than a cell, are where the light toward the sun comes through. */
     const cu_grid *medium;
     int medium_f;
-    /* With medium and per-view tallies: NULL, or per view k the optical depth toward views[k] at the
-     * medium's voxel centres (view_tau[k·voxels + i]). The per-view tallies are then taken where the
-     * view sees the cloud (docs/light.md §10 "Optically thick clouds"): view_ms[k] is the cell's mean
-     * of ρ·T̃_k·J_k and view_skin[k] (written, nviews·cells floats) the cell's mean of ρ·T̃_k, so that
-     * view_ms/view_skin is J_k weighted by how much of each point the view sees (T̃_k = exp(−τ̃),
-     * τ̃ linear in each cell of the voxel-centre lattice: photons.c skin_lin). */
+    /* With medium and per-view tallies: NULL, or per view k the view's transmittance at the
+     * medium's voxel centres (view_tau[k·voxels + i], exp(−τ) toward views[k]). The per-view
+     * tallies are then taken where the view sees the cloud (docs/light.md §10 "Optically thick
+     * clouds"): view_ms[k] is the cell's mean of ρ·T_k·J_k and view_skin[k] (written, nviews·cells
+     * floats) the cell's mean of ρ·T_k, so that view_ms/view_skin is J_k weighted by how much of each
+     * point the view sees; T_k is marched from the point through the trilinear density (photons.c
+     * skin_weights), view_tau only says where it is negligible. */
     const float *view_tau;
     float *view_skin;
     const float *direct;   /* the first scattering's source per cell: power σs·direct·V per unit I0
