@@ -30,6 +30,13 @@ typedef struct ph_ctx {
     const float *vtab[CU_PHOTONS_MAX_VIEWS]; /* per view: ptab, or p blurred by that view's angle (ph_blur) */
     const float *vdir;   /* the views' directions, x[nviews] y[nviews] z[nviews] */
     const float *veye;   /* NULL, or the observers' positions in cells from the grid's corner, the same layout */
+    /* desc.medium: the voxels' trilinear density, and per cell the majorant's optical depth per cell
+     * side (β·max ρ·h over the voxels within one voxel of the cell); else NULL */
+    const cu_grid *med;
+    int mf;
+    const float *maj;
+    const float *vtau;   /* desc.view_tau, or NULL */
+    size_t nvox;         /* the medium's voxels */
 } ph_ctx;
 
 #define PH_PTAB 8192
@@ -106,6 +113,10 @@ typedef struct ph_tally {
     size_t seg_ci[PH_SEG_MAX];
     float seg_q[PH_SEG_MAX];
     int nseg;
+    /* With desc.view_tau: per stretch entry and view, w·ℓ·ρ·T̃ (what the view sees of it), and the
+     * current piece's ρ·T̃ per view. */
+    float seg_qv[PH_SEG_MAX][CU_PHOTONS_MAX_VIEWS];
+    float wk[CU_PHOTONS_MAX_VIEWS];
 } ph_tally;
 
 /* This flight's p(dir·view_k): toward views[k], or toward the observer k from the point p (cells). */
@@ -140,13 +151,119 @@ static void flush(const ph_ctx *c, ph_tally *t, const double p0[3], cu_v3 dir, d
     const int nv = c->d->nviews;
     for (int s = 0; s < t->nseg; s++) {
         float *tv = t->views + t->seg_ci[s] * (size_t)(nv + 1), q = t->seg_q[s];
-        for (int k = 0; k < nv; k++) tv[k] += q * t->pk[k];
+        if (c->vtau)
+            for (int k = 0; k < nv; k++) tv[k] += t->seg_qv[s][k] * t->pk[k];
+        else
+            for (int k = 0; k < nv; k++) tv[k] += q * t->pk[k];
         tv[nv] += q;
     }
     t->nseg = 0;
 }
 
-static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau, double w, int m, ph_tally *t) {
+/* desc.medium's trilinear density at p (cells): voxel centres at i + 0.5, voxels outside count as
+ * zero (the path tracer's vol_density). */
+static double med_density(const ph_ctx *c, const double p[3]) {
+    const cu_grid *g = c->med;
+    const int n[3] = {g->nx, g->ny, g->nz};
+    int i0[3];
+    double a[3];
+    for (int k = 0; k < 3; k++) {
+        double u = p[k] * c->mf - 0.5, fl = floor(u);
+        i0[k] = (int)fl, a[k] = u - fl;
+    }
+    double sum = 0;
+    for (int k = 0; k < 8; k++) {
+        int x = i0[0] + (k & 1), y = i0[1] + ((k >> 1) & 1), z = i0[2] + ((k >> 2) & 1);
+        if (x < 0 || y < 0 || z < 0 || x >= n[0] || y >= n[1] || z >= n[2]) continue;
+        double w = ((k & 1) ? a[0] : 1 - a[0]) * (((k >> 1) & 1) ? a[1] : 1 - a[1]) * (((k >> 2) & 1) ? a[2] : 1 - a[2]);
+        float r = g->density[cu_grid_index(g, x, y, z)];
+        sum += w * (r > 0 ? r : 0.0f);
+    }
+    return sum;
+}
+
+/* Where each view sees a thick cloud (desc.view_tau): the weight of a point x for view k is
+ * ρ(x)·T_k(x), T_k the transmittance from x toward the view through the medium's trilinear density,
+ * marched (view_depth). A point where the trilinear interpolation of T_k at the voxel centres
+ * (desc.view_tau, the view's τ swept as the sun's is for `direct`, here as T) is below
+ * PH_SKIN_SEEN gets weight 0 without a march: deep inside the cloud from that side. The cell's
+ * integral of the same weight (ph_skin_exact) applies the same rule, so the ratio of the two is a
+ * weighted mean of J. */
+#define PH_SKIN_SEEN 1e-4
+#define PH_SKIN_TAU_MAX 15.0
+
+/* The trilinear interpolation at p (cells) of view k's T at the voxel centres (clamped to the grid). */
+static double skin_seen(const ph_ctx *c, int k, const double p[3]) {
+    const cu_grid *m = c->med;
+    const int n[3] = {m->nx, m->ny, m->nz};
+    const float *vt = c->vtau + (size_t)k * c->nvox;
+    int i0[3];
+    double f[3], T = 0;
+    for (int a = 0; a < 3; a++) {
+        double u = p[a] * c->mf - 0.5, fl = floor(u);
+        i0[a] = (int)fl, f[a] = u - fl;
+    }
+    for (int q = 0; q < 8; q++) {
+        int v[3];
+        double w = 1;
+        for (int a = 0; a < 3; a++) {
+            int b = (q >> a) & 1;
+            v[a] = i0[a] + b;
+            v[a] = v[a] < 0 ? 0 : (v[a] >= n[a] ? n[a] - 1 : v[a]);
+            w *= b ? f[a] : 1 - f[a];
+        }
+        T += w * vt[cu_grid_index(m, v[0], v[1], v[2])];
+    }
+    return T;
+}
+
+/* Optical depth from p (cells) along the unit u through the medium's trilinear density: adaptive
+ * steps of at most 0.5 optical depths (from half a voxel, down to 1/1024 of that, up to two
+ * voxels), stopping at PH_SKIN_TAU_MAX or the grid's box. */
+#define PH_SKIN_STEP 0.5 /* voxels */
+static double view_depth(const ph_ctx *c, const double p[3], const double u[3]) {
+    const double kc = c->d->extinction * c->med->voxel * c->mf; /* per cell of ρ = 1 */
+    const double n[3] = {c->nx, c->ny, c->nz};
+    double t1 = INFINITY;
+    for (int a = 0; a < 3; a++) {
+        if (u[a] > 0) t1 = fmin(t1, (n[a] - p[a]) / u[a]);
+        else if (u[a] < 0) t1 = fmin(t1, -p[a] / u[a]);
+    }
+    const double hmax = PH_SKIN_STEP / c->mf;
+    double h = hmax, tau = 0, t = 0;
+    while (t < t1 && tau < PH_SKIN_TAU_MAX) {
+        if (t + h > t1) h = t1 - t;
+        double m = t + 0.5 * h, q[3] = {p[0] + u[0] * m, p[1] + u[1] * m, p[2] + u[2] * m};
+        double x = kc * med_density(c, q) * h;
+        if (x > 0.5 && h > hmax / 1024) {
+            h *= 0.5;
+            continue;
+        }
+        tau += x;
+        t += h;
+        if (x < 0.125 && h < 4 * hmax) h = fmin(4 * hmax, 2 * h);
+    }
+    return tau;
+}
+
+/* The skin weights at p (cells) into t->wk: ρ(p)·T_k(p) per view. */
+static void skin_weights(const ph_ctx *c, const double p[3], ph_tally *t) {
+    const int nv = c->d->nviews;
+    double rho = med_density(c, p);
+    for (int k = 0; k < nv; k++) {
+        double w = 0;
+        if (rho > 0 && skin_seen(c, k, p) > PH_SKIN_SEEN) {
+            const double u[3] = {c->vdir[k], c->vdir[nv + k], c->vdir[2 * nv + k]};
+            w = rho * exp(-view_depth(c, p, u));
+        }
+        t->wk[k] = (float)w;
+    }
+}
+
+/* With desc.medium, tau is the optical depth against the cell's majorant; at a tentative collision
+ * the photon collides with probability ρ(x)/max, else it draws a new depth from rng and flies on. */
+static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau, double w, int m, ph_tally *t,
+                cu_rng *rng) {
     const double dv[3] = {dir.x, dir.y, dir.z};
     const int n[3] = {c->nx, c->ny, c->nz};
     const bool relook = t && t->views && c->veye;
@@ -162,25 +279,42 @@ static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau,
             if (ta < best) best = ta, axis = a;
         }
         size_t ci = (size_t)idx[0] + (size_t)c->nx * ((size_t)idx[1] + (size_t)c->ny * (size_t)idx[2]);
-        double s = c->sig[ci];
+        double s = c->maj ? c->maj[ci] : c->sig[ci];
         bool hit = s * best >= tau;
         double l = hit ? tau / s : best;
         if (t) {
             t->ms[ci] += w * l;
             if (t->flux) t->flux[3 * ci] += w * l * dir.x, t->flux[3 * ci + 1] += w * l * dir.y, t->flux[3 * ci + 2] += w * l * dir.z;
-            t->opow[m - 1] += w * l * s * c->d->albedo;
-            if (relook) { /* held until the stretch ends */
-                t->seg_ci[t->nseg] = ci, t->seg_q[t->nseg] = (float)(w * l);
-                t->nseg++;
+            t->opow[m - 1] += w * l * c->sig[ci] * c->d->albedo;
+            const bool skin = t->views && c->vtau;
+            if (skin) { /* what each view sees of this piece: ρ·T̃ at its middle */
+                const double mid[3] = {p[0] + dv[0] * 0.5 * l, p[1] + dv[1] * 0.5 * l, p[2] + dv[2] * 0.5 * l};
+                skin_weights(c, mid, t);
+            }
+            if (relook) { /* held until the stretch ends; a null collision goes on in the same entry */
+                const int nv = c->d->nviews;
+                int e = t->nseg && t->seg_ci[t->nseg - 1] == ci ? t->nseg - 1 : t->nseg;
+                if (e == t->nseg) {
+                    t->seg_ci[e] = ci, t->seg_q[e] = 0.0f, t->nseg++;
+                    if (skin)
+                        for (int k = 0; k < nv; k++) t->seg_qv[e][k] = 0.0f;
+                }
+                t->seg_q[e] += (float)(w * l);
+                if (skin)
+                    for (int k = 0; k < nv; k++) t->seg_qv[e][k] += (float)(w * l) * t->wk[k];
             } else if (t->views) { /* track length, weighted by p toward each view; [nv]: p = 1 */
                 const int nv = c->d->nviews;
                 float *tv = t->views + ci * (size_t)(nv + 1), q = (float)(w * l);
-                for (int k = 0; k < nv; k++) tv[k] += q * t->pk[k];
+                for (int k = 0; k < nv; k++) tv[k] += (skin ? q * t->wk[k] : q) * t->pk[k];
                 tv[nv] += q;
             }
         }
         for (int a = 0; a < 3; a++) p[a] += dv[a] * l;
         if (relook) since += l;
+        if (hit && c->maj && cu_rng_f64(rng) * s > c->d->extinction * med_density(c, p) * c->med->voxel * c->mf) {
+            tau = -log(1.0 - cu_rng_f64(rng)); /* a null collision */
+            continue;
+        }
         if (hit) {
             if (relook) flush(c, t, p0, dir, since);
             return true;
@@ -265,6 +399,14 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
             idx[0] = (int)(lo % (size_t)nx), idx[1] = (int)((lo / (size_t)nx) % (size_t)ny);
             idx[2] = (int)(lo / ((size_t)nx * ny));
             for (int a = 0; a < 3; a++) p[a] = idx[a] + cu_rng_f64(&rng);
+            /* with a medium: the position ∝ ρ within the cell, by rejection (a few tries at most
+             * where the cell is nearly full; a cell whose majorant is far above its density keeps
+             * the last try after 64) */
+            for (int tries = 0; c->maj && tries < 64; tries++) {
+                double rm = c->maj[lo] / (c->d->extinction * c->med->voxel * c->mf);
+                if (cu_rng_f64(&rng) * rm <= med_density(c, p)) break;
+                for (int a = 0; a < 3; a++) p[a] = idx[a] + cu_rng_f64(&rng);
+            }
             dir = SCATTER(down);
         } else {
             /* from outside: the sun's beam, or sky/ground radiance from a random direction, through a
@@ -290,13 +432,13 @@ static void ph_chunk(void *vctx, int chunk, int thread) {
             for (int a = 0; a < 3; a++) s0[a] = ctr[a] - 2.0 * Rb * pv[a] + rr * (cos(aa) * tv[a] + sin(aa) * bv[a]);
             if (!enter_box(c, s0, prop, p, idx)) continue;
             /* the first flight is the unscattered light (single scattering is the ray caster's) */
-            if (!fly(c, p, idx, prop, -log(1.0 - cu_rng_f64(&rng)), 0, 1, NULL)) continue;
+            if (!fly(c, p, idx, prop, -log(1.0 - cu_rng_f64(&rng)), 0, 1, NULL, &rng)) continue;
             w *= albedo;
             dir = SCATTER(prop);
         }
         for (int m = 1;; m++) { /* scatterings so far: the flight feeds order m + 1 */
             if (tally.views && !c->veye) look(c, &tally, p, dir); /* with observers: at each stretch's end (flush) */
-            if (!fly(c, p, idx, dir, -log(1.0 - cu_rng_f64(&rng)), w, m < M ? m : M - 1, &tally)) break;
+            if (!fly(c, p, idx, dir, -log(1.0 - cu_rng_f64(&rng)), w, m < M ? m : M - 1, &tally, &rng)) break;
             if (m + 1 >= M && /* the next flight would feed order m + 2 > M: only in a thick cell */
                 !(m + 1 < PH_THICK_ORDERS && c->sig[(size_t)idx[0] + (size_t)nx * ((size_t)idx[1] + (size_t)ny * (size_t)idx[2])] >
                                         PH_THICK_TAU))
@@ -344,6 +486,82 @@ static void ph_blur(const cu_phase *ph, double sigma, double cut, float *out) {
         }
         out[j] = (float)(fmin(cu_phase_eval_exact(ph->model, ph->g, mu), pc) + (s > 0 ? s : 0.0));
     }
+}
+
+/* desc.view_skin for view k: per cell the mean of the skin weight ρ·T_k (skin_weights), by
+ * parallel rays toward the view half a voxel apart, each marched away from the view through the
+ * trilinear density as view_depth marches (so T at each step's middle is the same march's),
+ * until PH_SKIN_TAU_MAX or the box; each step adds ρ·T·ℓ·(ray spacing)² to its middle's cell. */
+typedef struct ph_skin_ctx {
+    const ph_ctx *c;
+    float *out;
+} ph_skin_ctx;
+
+static void ph_skin_item(void *vctx, int k, int thread) {
+    (void)thread;
+    const ph_skin_ctx *sc = vctx;
+    const ph_ctx *c = sc->c;
+    const int nv = c->d->nviews;
+    float *out = sc->out + (size_t)k * c->ncell;
+    const double u[3] = {c->vdir[k], c->vdir[nv + k], c->vdir[2 * nv + k]};
+    cu_v3 e1, e2;
+    cu_frame(cu_v3_make(u[0], u[1], u[2]), &e1, &e2);
+    const double ev1[3] = {e1.x, e1.y, e1.z}, ev2[3] = {e2.x, e2.y, e2.z};
+    const double n[3] = {c->nx, c->ny, c->nz}, ctr[3] = {0.5 * n[0], 0.5 * n[1], 0.5 * n[2]};
+    const double R = 0.5 * sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    const double sp = PH_SKIN_STEP / c->mf, kc = c->d->extinction * c->med->voxel * c->mf, hmax = PH_SKIN_STEP / c->mf;
+    double *acc = calloc(c->ncell, sizeof(double));
+    if (!acc) { /* no memory: no skin for this view (the caller falls back to ms) */
+        memset(out, 0, c->ncell * sizeof(float));
+        return;
+    }
+    const int nr = (int)ceil(2 * R / sp);
+    for (int i = 0; i < nr; i++)
+        for (int j = 0; j < nr; j++) {
+            const double a = -R + (i + 0.5) * sp, b = -R + (j + 0.5) * sp, d[3] = {-u[0], -u[1], -u[2]};
+            double o[3], t0 = 0, t1 = INFINITY;
+            for (int x = 0; x < 3; x++) o[x] = ctr[x] + u[x] * 2 * R + a * ev1[x] + b * ev2[x];
+            for (int x = 0; x < 3; x++) {
+                if (d[x] == 0) {
+                    if (o[x] < 0 || o[x] > n[x]) t1 = -1;
+                    continue;
+                }
+                double ta = -o[x] / d[x], tb = (n[x] - o[x]) / d[x];
+                if (ta > tb) {
+                    double y = ta;
+                    ta = tb, tb = y;
+                }
+                t0 = fmax(t0, ta), t1 = fmin(t1, tb);
+            }
+            if (!(t0 < t1)) continue;
+            double t = t0, h = hmax, tau = 0;
+            while (t < t1 && tau < PH_SKIN_TAU_MAX) {
+                if (t + h > t1) h = t1 - t;
+                double m = t + 0.5 * h, q[3] = {o[0] + d[0] * m, o[1] + d[1] * m, o[2] + d[2] * m};
+                double r = med_density(c, q), x = kc * r * h;
+                if (x > 0.5 && h > hmax / 1024) {
+                    h *= 0.5;
+                    continue;
+                }
+                if (r > 0 && skin_seen(c, k, q) > PH_SKIN_SEEN) {
+                    int ci[3];
+                    for (int y = 0; y < 3; y++) {
+                        ci[y] = (int)floor(q[y]);
+                        ci[y] = ci[y] < 0 ? 0 : (ci[y] >= (int)n[y] ? (int)n[y] - 1 : ci[y]);
+                    }
+                    acc[(size_t)ci[0] + (size_t)c->nx * ((size_t)ci[1] + (size_t)c->ny * (size_t)ci[2])] +=
+                        r * exp(-(tau + 0.5 * x)) * h * sp * sp;
+                }
+                tau += x;
+                t += h;
+                if (x < 0.125 && h < 4 * hmax) h = fmin(4 * hmax, 2 * h);
+            }
+        }
+    for (size_t i = 0; i < c->ncell; i++) {
+        float v = (float)acc[i];
+        out[i] = v < 1e-30f ? 0.0f : v;
+    }
+    free(acc);
 }
 
 /* The per-view tallies' sums over the chunks, a block of PH_VSUM_CELLS cells per item: each value
@@ -398,6 +616,7 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
     const double h = g->voxel, vol = h * h * h, ss = d->extinction * d->albedo;
     const bool field = d->birth == CU_PHOTONS_FROM_FIELD;
     double *cdf = field ? malloc((n + 1) * sizeof(double)) : NULL; /* only born-scattered photons need it */
+    float *maj = NULL; /* desc.medium's majorants */
     float *sig = malloc(n * sizeof(float));
     if ((field && !cdf) || !sig) goto oom_early;
     double P = 0;
@@ -420,6 +639,34 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
         free(sig);
         return 0;
     }
+    const cu_grid *med = d->medium;
+    const int mf = d->medium_f;
+    if (med) {
+        if (mf < 1 || (med->nx + mf - 1) / mf != g->nx || (med->ny + mf - 1) / mf != g->ny ||
+            (med->nz + mf - 1) / mf != g->nz) {
+            free(cdf);
+            free(sig);
+            cu_error_set(err, CU_EXIT_INPUT, "light: the photons' medium (%dx%dx%d voxels, %d a cell) does not match their %dx%dx%d cells",
+                         med->nx, med->ny, med->nz, mf, g->nx, g->ny, g->nz);
+            return CU_EXIT_INPUT;
+        }
+        if (!(maj = malloc(n * sizeof(float)))) goto oom_early;
+        /* a cell's majorant: the largest voxel from one before its first to one past its last on each
+         * axis (the trilinear density in the cell is a convex combination of those) */
+        for (int z = 0; z < g->nz; z++)
+            for (int y = 0; y < g->ny; y++)
+                for (int x = 0; x < g->nx; x++) {
+                    float mx = 0.0f;
+                    for (int vz = z * mf - 1; vz <= (z + 1) * mf; vz++)
+                        for (int vy = y * mf - 1; vy <= (y + 1) * mf; vy++)
+                            for (int vx = x * mf - 1; vx <= (x + 1) * mf; vx++) {
+                                if (vx < 0 || vy < 0 || vz < 0 || vx >= med->nx || vy >= med->ny || vz >= med->nz) continue;
+                                float r = med->density[cu_grid_index(med, vx, vy, vz)];
+                                if (r > mx) mx = r;
+                            }
+                    maj[cu_grid_index(g, x, y, z)] = (float)(d->extinction * mx * h) * 1.0001f;
+                }
+    }
     if (field) {
         for (size_t i = 1; i <= n; i++) cdf[i] /= P;
         cdf[n] = 1.0;
@@ -432,7 +679,9 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
     /* at least PH_CHUNK_PHOTONS photons per chunk: each chunk zeroes and sums a whole tally */
     if (chunks > d->photons / PH_CHUNK_PHOTONS) chunks = d->photons / PH_CHUNK_PHOTONS;
     if (chunks < 1) chunks = 1;
-    ph_ctx c = {.d = d, .nx = g->nx, .ny = g->ny, .nz = g->nz, .ncell = n, .cdf = cdf, .sig = sig,
+    ph_ctx c = {.d = d, .nx = g->nx, .ny = g->ny, .nz = g->nz, .ncell = n, .cdf = cdf, .sig = sig, .med = med, .mf = mf, .maj = maj,
+                .vtau = med && nv && d->view_tau && d->view_skin ? d->view_tau : NULL,
+                .nvox = med ? (size_t)med->nx * (size_t)med->ny * (size_t)med->nz : 0,
                 .w0 = P / (double)d->photons, .chunks = chunks,
                 .p_sky = d->sky + d->ground > 0 ? fmax(d->sky, 0) / (fmax(d->sky, 0) + fmax(d->ground, 0)) : 1.0};
     float *ptab = NULL;
@@ -440,6 +689,7 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
         if (!(ptab = malloc(((PH_PTAB + 1) * (1 + (size_t)PH_BLUR_TABLES) + 6 * (size_t)nv) * sizeof(float))) ||
             !(c.vtally = calloc((size_t)chunks, sizeof(float *)))) {
             free(ptab);
+            free(maj);
             goto oom_early;
         }
         for (int j = 0; j <= PH_PTAB; j++) {
@@ -502,6 +752,10 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
         ph_vsum_ctx vc = {&c, scale, (n + PH_VSUM_CELLS - 1) / PH_VSUM_CELLS};
         cu_parallel_for((int)vc.blocks, d->threads, ph_vsum, &vc);
     }
+    if (c.vtau) { /* what each view sees of each cell (one item per view: the same bytes for any threads) */
+        ph_skin_ctx sk = {&c, d->view_skin};
+        cu_parallel_for(nv, d->threads, ph_skin_item, &sk);
+    }
     if (order_power)
         for (int k = 0; k < chunks; k++)
             for (int j = 0; j < d->orders - 1; j++) order_power[j] += c.opow[(size_t)k * (size_t)(d->orders - 1) + (size_t)j];
@@ -515,6 +769,7 @@ cu_status cu_photons_ms(const cu_photons_desc *d, float *ms, float *flux, double
     for (int k = 0; nv && k < chunks; k++) free(c.vtally[k]);
     free(c.vtally);
     free(ptab);
+    free(maj);
     free(cdf);
     free(sig);
     return 0;
@@ -529,6 +784,7 @@ oom:
     for (int k = 0; c.vtally && k < chunks; k++) free(c.vtally[k]);
     free(c.vtally);
     free(ptab);
+    free(maj);
 oom_early:
     free(cdf);
     free(sig);
