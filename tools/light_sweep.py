@@ -9,7 +9,7 @@ its light_sweep.json.
 
 usage: tools/light_sweep.py CUMULUS [--quick | --heavy] [--beta5] [--models a,b,..] [--out DIR] [--csv FILE]
                            [--check MODEL=BOUND[,MODEL=BOUND..]] [--beats A,B] [--views LIST]
-                           [--worst MODEL:VIEWS=BOUND]
+                           [--worst MODEL:VIEWS=BOUND] [--spp N] [--ref-cache DIR]
   --quick: the castle and the thick cloud, CS 0.85, 64x48 px, reference 32 spp (about 5 s)
            (`cumulus report --light-sweep --cases castle-cs,thick-cs --resolution 64 --spp 32 --bake-resolution 64`)
   default: all clouds and phase functions, 96x72 px, 64 spp (`cumulus report --light-sweep`);
@@ -21,6 +21,9 @@ usage: tools/light_sweep.py CUMULUS [--quick | --heavy] [--beta5] [--models a,b,
   and mean net block RMSE are both below B's (ctest test_light_sweep_quick)
   --views: passed on (default: all eight); --worst: exit 1 unless MODEL's |log| is at most BOUND in
   every view of VIEWS (a '+' list, e.g. views:90+180=0.2; ctest test_light_thick_quick)
+  --spp: the references' samples per pixel (after the mode's); --ref-cache: passed on (references
+  kept between runs). The thick case's check at full size (docs/light.md §10 session 8):
+  light_sweep.py CUMULUS --beta5 --models views --spp 256 --worst views:0+30+60+90+120+150+180+below=0.223
 """
 import json
 import os
@@ -36,7 +39,7 @@ def main():
         return 2
     exe = os.path.abspath(argv[0])
     mode, models, out, csv, beta5 = "default", "paper,flux,views", "light_sweep", None, False
-    checks, beats, views, worst = {}, None, None, []
+    checks, beats, views, worst, spp, refcache = {}, None, None, [], None, None
     i = 1
     while i < len(argv):
         a = argv[i]
@@ -44,7 +47,7 @@ def main():
             mode = a[2:]
         elif a == "--beta5":
             beta5 = True
-        elif a in ("--check", "--beats", "--models", "--out", "--csv", "--views", "--worst"):
+        elif a in ("--check", "--beats", "--models", "--out", "--csv", "--views", "--worst", "--spp", "--ref-cache"):
             if i + 1 >= len(argv):
                 print("light_sweep.py: %s: missing value" % a, file=sys.stderr)
                 return 2
@@ -77,6 +80,13 @@ def main():
                     return 2
             elif a == "--out":
                 out = v
+            elif a == "--spp":
+                if not v.isdigit() or int(v) < 1:
+                    print("light_sweep.py: --spp %s: a positive integer" % v, file=sys.stderr)
+                    return 2
+                spp = v
+            elif a == "--ref-cache":
+                refcache = v
             else:
                 csv = v
         else:
@@ -90,6 +100,10 @@ def main():
     cmd = [exe, "report", "--light-sweep", "--out", out, "--models", models, "--threads", "2"]
     cmd += {"quick": ["--resolution", "64", "--spp", "32", "--bake-resolution", "64"],
             "default": [], "heavy": ["--resolution", "160", "--spp", "256"]}[mode]
+    if spp:
+        cmd += ["--spp", spp]
+    if refcache:
+        cmd += ["--ref-cache", refcache]
     if views:
         cmd += ["--views", views]
     if beta5:
