@@ -764,7 +764,7 @@ typedef struct smooth_ctx {
     const float *ms, *bm;
     float *views;
     float *scratch; /* 2 grids per thread (4 with skin) */
-    const float *skin; /* NULL, or per view the cells' ρ·T̃ means (photons.h view_skin) */
+    const float *skin; /* NULL, or per view the cells' ρ·T means (photons.h view_skin) */
     size_t nc;
 } smooth_ctx;
 
@@ -773,7 +773,7 @@ static void smooth_view(void *vctx, int v, int thread) {
     const size_t nc = c->nc;
     float *x = c->views + (size_t)v * nc;
     float *a = c->scratch + (size_t)thread * 2 * nc, *b = a + nc;
-    if (c->skin) { /* B(ρ·T̃·J)/B(ρ·T̃): J where the view sees the cloud; no skin near: ms */
+    if (c->skin) { /* B(ρ·T·J)/B(ρ·T): J where the view sees the cloud; no skin near: ms */
         float *sa = c->scratch + (size_t)thread * 4 * nc, *sb = sa + nc, *ta = sb + nc, *tb = ta + nc;
         const float *bv = blur_passes(c->g, x, sa, sb), *bs = blur_passes(c->g, c->skin + (size_t)v * nc, ta, tb);
         for (size_t i = 0; i < nc; i++) {

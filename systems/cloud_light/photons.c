@@ -113,8 +113,8 @@ typedef struct ph_tally {
     size_t seg_ci[PH_SEG_MAX];
     float seg_q[PH_SEG_MAX];
     int nseg;
-    /* With desc.view_tau: per stretch entry and view, w·ℓ·ρ·T̃ (what the view sees of it), and the
-     * current piece's ρ·T̃ per view. */
+    /* With desc.view_tau: per stretch entry and view, w·ℓ·ρ·T (what the view sees of it), and the
+     * current piece's ρ·T per view (skin_weights). */
     float seg_qv[PH_SEG_MAX][CU_PHOTONS_MAX_VIEWS];
     float wk[CU_PHOTONS_MAX_VIEWS];
 } ph_tally;
@@ -160,26 +160,32 @@ static void flush(const ph_ctx *c, ph_tally *t, const double p0[3], cu_v3 dir, d
     t->nseg = 0;
 }
 
-/* desc.medium's trilinear density at p (cells): voxel centres at i + 0.5, voxels outside count as
- * zero (the path tracer's vol_density). */
+/* desc.medium's trilinear density at p (cells), as the path tracer sees it (cu_grid_sample). */
 static double med_density(const ph_ctx *c, const double p[3]) {
     const cu_grid *g = c->med;
-    const int n[3] = {g->nx, g->ny, g->nz};
-    int i0[3];
-    double a[3];
-    for (int k = 0; k < 3; k++) {
-        double u = p[k] * c->mf - 0.5, fl = floor(u);
-        i0[k] = (int)fl, a[k] = u - fl;
+    const double h = g->voxel * c->mf;
+    return cu_grid_sample(g, g->origin[0] + p[0] * h, g->origin[1] + p[1] * h, g->origin[2] + p[2] * h);
+}
+
+/* Where the line s + t·d (cells) crosses the box [0, n]³ for t >= 0: false if it misses. */
+static bool box_clip(const ph_ctx *c, const double s[3], const double d[3], double *t0, double *t1) {
+    const int n[3] = {c->nx, c->ny, c->nz};
+    double lo = 0, hi = INFINITY;
+    for (int a = 0; a < 3; a++) {
+        if (d[a] == 0) {
+            if (s[a] < 0 || s[a] > n[a]) return false;
+            continue;
+        }
+        double ta = (0 - s[a]) / d[a], tb = (n[a] - s[a]) / d[a];
+        if (ta > tb) {
+            double x = ta;
+            ta = tb, tb = x;
+        }
+        if (ta > lo) lo = ta;
+        if (tb < hi) hi = tb;
     }
-    double sum = 0;
-    for (int k = 0; k < 8; k++) {
-        int x = i0[0] + (k & 1), y = i0[1] + ((k >> 1) & 1), z = i0[2] + ((k >> 2) & 1);
-        if (x < 0 || y < 0 || z < 0 || x >= n[0] || y >= n[1] || z >= n[2]) continue;
-        double w = ((k & 1) ? a[0] : 1 - a[0]) * (((k >> 1) & 1) ? a[1] : 1 - a[1]) * (((k >> 2) & 1) ? a[2] : 1 - a[2]);
-        float r = g->density[cu_grid_index(g, x, y, z)];
-        sum += w * (r > 0 ? r : 0.0f);
-    }
-    return sum;
+    *t0 = lo, *t1 = hi;
+    return lo < hi;
 }
 
 /* Where each view sees a thick cloud (desc.view_tau): the weight of a point x for view k is
@@ -187,7 +193,7 @@ static double med_density(const ph_ctx *c, const double p[3]) {
  * marched (view_depth). A point where the trilinear interpolation of T_k at the voxel centres
  * (desc.view_tau, the view's τ swept as the sun's is for `direct`, here as T) is below
  * PH_SKIN_SEEN gets weight 0 without a march: deep inside the cloud from that side. The cell's
- * integral of the same weight (ph_skin_exact) applies the same rule, so the ratio of the two is a
+ * integral of the same weight (ph_skin_item) applies the same rule, so the ratio of the two is a
  * weighted mean of J. */
 #define PH_SKIN_SEEN 1e-4
 #define PH_SKIN_TAU_MAX 15.0
@@ -223,12 +229,8 @@ static double skin_seen(const ph_ctx *c, int k, const double p[3]) {
 #define PH_SKIN_STEP 0.5 /* voxels */
 static double view_depth(const ph_ctx *c, const double p[3], const double u[3]) {
     const double kc = c->d->extinction * c->med->voxel * c->mf; /* per cell of ρ = 1 */
-    const double n[3] = {c->nx, c->ny, c->nz};
-    double t1 = INFINITY;
-    for (int a = 0; a < 3; a++) {
-        if (u[a] > 0) t1 = fmin(t1, (n[a] - p[a]) / u[a]);
-        else if (u[a] < 0) t1 = fmin(t1, -p[a] / u[a]);
-    }
+    double t0, t1;
+    if (!box_clip(c, p, u, &t0, &t1)) return 0.0;
     const double hmax = PH_SKIN_STEP / c->mf;
     double h = hmax, tau = 0, t = 0;
     while (t < t1 && tau < PH_SKIN_TAU_MAX) {
@@ -287,7 +289,7 @@ static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau,
             if (t->flux) t->flux[3 * ci] += w * l * dir.x, t->flux[3 * ci + 1] += w * l * dir.y, t->flux[3 * ci + 2] += w * l * dir.z;
             t->opow[m - 1] += w * l * c->sig[ci] * c->d->albedo;
             const bool skin = t->views && c->vtau;
-            if (skin) { /* what each view sees of this piece: ρ·T̃ at its middle */
+            if (skin) { /* what each view sees of this piece: ρ·T at its middle */
                 const double mid[3] = {p[0] + dv[0] * 0.5 * l, p[1] + dv[1] * 0.5 * l, p[2] + dv[2] * 0.5 * l};
                 skin_weights(c, mid, t);
             }
@@ -337,21 +339,8 @@ static bool fly(const ph_ctx *c, double p[3], int idx[3], cu_v3 dir, double tau,
 static bool enter_box(const ph_ctx *c, const double s[3], cu_v3 dir, double p[3], int idx[3]) {
     const double dv[3] = {dir.x, dir.y, dir.z};
     const int n[3] = {c->nx, c->ny, c->nz};
-    double t0 = 0, t1 = INFINITY;
-    for (int a = 0; a < 3; a++) {
-        if (dv[a] == 0) {
-            if (s[a] < 0 || s[a] > n[a]) return false;
-            continue;
-        }
-        double ta = (0 - s[a]) / dv[a], tb = (n[a] - s[a]) / dv[a];
-        if (ta > tb) {
-            double x = ta;
-            ta = tb, tb = x;
-        }
-        if (ta > t0) t0 = ta;
-        if (tb < t1) t1 = tb;
-    }
-    if (!(t0 < t1)) return false;
+    double t0, t1;
+    if (!box_clip(c, s, dv, &t0, &t1)) return false;
     for (int a = 0; a < 3; a++) {
         p[a] = s[a] + dv[a] * t0;
         int i = (int)floor(p[a]);
@@ -519,21 +508,9 @@ static void ph_skin_item(void *vctx, int k, int thread) {
     for (int i = 0; i < nr; i++)
         for (int j = 0; j < nr; j++) {
             const double a = -R + (i + 0.5) * sp, b = -R + (j + 0.5) * sp, d[3] = {-u[0], -u[1], -u[2]};
-            double o[3], t0 = 0, t1 = INFINITY;
+            double o[3], t0, t1;
             for (int x = 0; x < 3; x++) o[x] = ctr[x] + u[x] * 2 * R + a * ev1[x] + b * ev2[x];
-            for (int x = 0; x < 3; x++) {
-                if (d[x] == 0) {
-                    if (o[x] < 0 || o[x] > n[x]) t1 = -1;
-                    continue;
-                }
-                double ta = -o[x] / d[x], tb = (n[x] - o[x]) / d[x];
-                if (ta > tb) {
-                    double y = ta;
-                    ta = tb, tb = y;
-                }
-                t0 = fmax(t0, ta), t1 = fmin(t1, tb);
-            }
-            if (!(t0 < t1)) continue;
+            if (!box_clip(c, o, d, &t0, &t1)) continue;
             double t = t0, h = hmax, tau = 0;
             while (t < t1 && tau < PH_SKIN_TAU_MAX) {
                 if (t + h > t1) h = t1 - t;
