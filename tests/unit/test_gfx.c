@@ -852,6 +852,63 @@ static bool px_differs(const uint8_t *a, const uint8_t *b, size_t i, int tol) {
     return false;
 }
 
+/* The far-cloud cache's checks: a frame drawn with the shortcuts (cached) against the same frame
+ * without them (exact), the cloudless frame (empty) and, where the hill is checked, the quads drawn
+ * without the terrain (sky_e without them, sky_q with them). */
+typedef struct fc_bufs {
+    size_t npx;
+    uint8_t *cached, *exact, *empty, *sky_q, *sky_e, *mask;
+} fc_bufs;
+
+static fc_bufs fc_bufs_make(size_t npx) {
+    fc_bufs b = {npx, malloc(npx * 4), malloc(npx * 4), malloc(npx * 4), malloc(npx * 4), malloc(npx * 4), malloc(npx)};
+    return b;
+}
+
+static void fc_bufs_free(fc_bufs *b) {
+    free(b->cached); free(b->exact); free(b->empty); free(b->sky_q); free(b->sky_e); free(b->mask);
+}
+
+/* The references of frame f (its cloud_count quads): exact, empty and, with hill, sky_e and sky_q;
+ * the shortcuts are off for them and as before after. */
+static void fc_draw_refs(cu_target t, cu_frame_desc f, const fc_bufs *b, bool hill, cu_error *err) {
+    const int nq = f.cloud_count;
+    bool was = cu_renderer_set_shortcuts(false);
+    CHECK(cu_renderer_draw(t, 0, 0, &f, err) == 0 && cu_gfx_target_read_rgba8(t, b->exact, err) == 0);
+    f.cloud_count = 0;
+    CHECK(cu_renderer_draw(t, 0, 0, &f, err) == 0 && cu_gfx_target_read_rgba8(t, b->empty, err) == 0);
+    if (hill) {
+        f.no_terrain = true;
+        CHECK(cu_renderer_draw(t, 0, 0, &f, err) == 0 && cu_gfx_target_read_rgba8(t, b->sky_e, err) == 0);
+        f.cloud_count = nq;
+        CHECK(cu_renderer_draw(t, 0, 0, &f, err) == 0 && cu_gfx_target_read_rgba8(t, b->sky_q, err) == 0);
+    }
+    cu_renderer_set_shortcuts(was);
+}
+
+/* cached against exact over the cloud pixels (where either differs from empty) into the worst of
+ * a (mean, p99, max; pixels summed) and, with hill, the quad pixels the hill hides in the exact frame
+ * (occluded) and those of them the cached frame shows off by more than 2/255 (leaks). */
+typedef struct fc_acc {
+    diff_stats worst;
+    long occluded, leaks;
+} fc_acc;
+
+static void fc_compare(const fc_bufs *b, bool hill, fc_acc *a) {
+    for (size_t i = 0; i < b->npx; i++) b->mask[i] = px_differs(b->exact, b->empty, i, 0) || px_differs(b->cached, b->empty, i, 0);
+    diff_stats d = frame_diff(b->cached, b->exact, b->mask, b->npx);
+    if (d.mean > a->worst.mean) a->worst.mean = d.mean;
+    if (d.p99 > a->worst.p99) a->worst.p99 = d.p99;
+    if (d.max > a->worst.max) a->worst.max = d.max;
+    a->worst.px += d.px;
+    if (!hill) return;
+    for (size_t i = 0; i < b->npx; i++) {
+        if (!px_differs(b->sky_q, b->sky_e, i, 8) || px_differs(b->exact, b->empty, i, 0)) continue;
+        a->occluded++;
+        a->leaks += px_differs(b->cached, b->empty, i, 2);
+    }
+}
+
 /* The far-cloud cache (renderer.h cu_renderer_set_cloud_cache, docs/sky_scale.md §5) against the
  * direct frame: 48 quads 1.5–14 km out (soft, partial and opaque layers, some with the under view)
  * over the terrain-only scene at 480×270, from three static cameras (one low in the valley looking
@@ -886,8 +943,7 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
     const int W = 480, H = 270;
     size_t npx = (size_t)W * H;
     cu_target t = cu_gfx_target_make(W, H);
-    uint8_t *cached = malloc(npx * 4), *exact = malloc(npx * 4), *empty = malloc(npx * 4);
-    uint8_t *sky_q = malloc(npx * 4), *sky_e = malloc(npx * 4), *mask = malloc(npx);
+    fc_bufs b = fc_bufs_make(npx);
     double vy = cu_heightfield_height(&gs.hf, 0, 0) + 40;
     /* the quads: ahead of the valley camera (looking along +x) and around */
     cu_cloud_quad q[NQ];
@@ -919,9 +975,8 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
     const double dirs[7][3] = {{1000, 15, 0}, {1000, -40, -150}, {1000, 350, 120}, {1000, 25, 20}, {1000, 30, 0},
                                {1000, 20, 0}, {1000, 25, 0}};
     const int nframes[7] = {4, 4, 4, 24, 24, 6, 24};
-    diff_stats worst[4];
-    memset(worst, 0, sizeof worst);
-    long occluded[4] = {0, 0, 0, 0}, leaks[4] = {0, 0, 0, 0};
+    fc_acc acc[4];
+    memset(acc, 0, sizeof acc);
     int used[7] = {0}, builds[7] = {0}, build_frames[7] = {0}, jumping_differ = 0, most_slices = 0, most_builds = 0;
     double cached_quads = 0;
     for (int cam = 0; cam < 7; cam++) {
@@ -940,7 +995,7 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
             cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
             f.clouds = q;
             f.cloud_count = NQ;
-            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, cached, &err) == 0);
+            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, b.cached, &err) == 0);
             cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
             used[cam] += cs.cached > 0;
             builds[cam] += cs.cache_builds;
@@ -951,42 +1006,24 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
                 if (cs.cache_slices > most_slices) most_slices = cs.cache_slices;
             }
             if (cam < 3 && fr >= 1) CHECK_MSG(cs.cached > 0, "camera %d frame %d: the cache was not used", cam, fr);
-            cu_renderer_set_shortcuts(false);
-            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, exact, &err) == 0);
-            f.cloud_count = 0;
-            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, empty, &err) == 0);
-            if (cam == 0 || cam == 3 || cam == 4 || cam == 6) { /* the quads without the terrain */
-                f.no_terrain = true;
-                CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, sky_e, &err) == 0);
-                f.cloud_count = NQ;
-                CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, sky_q, &err) == 0);
-            }
-            cu_renderer_set_shortcuts(true);
+            const bool hill = cam == 0 || cam == 3 || cam == 4 || cam == 6; /* the quads without the terrain too */
+            fc_draw_refs(t, f, &b, hill, &err);
             if (cam == 5) {
                 CHECK_MSG(cs.cached == 0, "jumping frame %d used the cache", fr);
-                jumping_differ += memcmp(cached, exact, npx * 4) != 0;
+                jumping_differ += memcmp(b.cached, b.exact, npx * 4) != 0;
                 continue;
             }
-            for (size_t i = 0; i < npx; i++) mask[i] = px_differs(exact, empty, i, 0) || px_differs(cached, empty, i, 0);
-            diff_stats d = frame_diff(cached, exact, mask, npx);
-            int mv = cam == 3 ? 1 : cam == 4 ? 2 : cam == 6 ? 3 : 0;
-            if (d.mean > worst[mv].mean) worst[mv].mean = d.mean;
-            if (d.p99 > worst[mv].p99) worst[mv].p99 = d.p99;
-            if (d.max > worst[mv].max) worst[mv].max = d.max;
-            worst[mv].px += d.px;
-            if (cam == 0 || cam == 3 || cam == 4 || cam == 6)
-                for (size_t i = 0; i < npx; i++) {
-                    if (!px_differs(sky_q, sky_e, i, 8) || px_differs(exact, empty, i, 0)) continue;
-                    occluded[mv]++;
-                    leaks[mv] += px_differs(cached, empty, i, 2);
-                }
+            fc_compare(&b, hill, &acc[cam == 3 ? 1 : cam == 4 ? 2 : cam == 6 ? 3 : 0]);
             if (fr == nframes[cam] - 1) { /* to look at: the last cached frame of each camera */
                 char path[64];
                 snprintf(path, sizeof path, "far_cloud_cache_%d.png", cam);
-                cu_png_write_rgba8(path, W, H, 4, cached, &err);
+                cu_png_write_rgba8(path, W, H, 4, b.cached, &err);
             }
         }
     }
+    const diff_stats worst[4] = {acc[0].worst, acc[1].worst, acc[2].worst, acc[3].worst};
+    const long occluded[4] = {acc[0].occluded, acc[1].occluded, acc[2].occluded, acc[3].occluded};
+    const long leaks[4] = {acc[0].leaks, acc[1].leaks, acc[2].leaks, acc[3].leaks};
     printf("far-cloud cache vs direct (%s): static cloud pixels %ld: mean %.3f/255, p99 %d/255, max %d/255; flying "
            "%ld: mean %.3f/255, p99 %d/255, max %d/255; %d of %d flying frames used it, %d drew it; turning %d, %d; "
            "hidden by the hill %ld px, leaking static %ld, flying %ld of %ld\n",
@@ -1021,7 +1058,7 @@ TEST(gfx, far_cloud_cache_stays_near_the_direct_frame) {
               most_slices, cached_quads);
     CHECK_MSG(occluded[3] > 1000 && leaks[3] <= occluded[3] / 500, "flying 20 m/s: clouds through the hill %ld of %ld",
               leaks[3], occluded[3]);
-    free(cached); free(exact); free(empty); free(sky_q); free(sky_e); free(mask);
+    fc_bufs_free(&b);
     for (int k = 0; k < NT; k++) cu_gfx_texture_destroy(tex[k]);
     cu_gfx_target_destroy(t);
     close_terrain_only(&sc, &s, &gs);
@@ -1047,8 +1084,7 @@ TEST(gfx, far_cloud_cache_draws_magnified_near_quads_at_half_resolution) {
     const int W = 480, H = 270;
     size_t npx = (size_t)W * H;
     cu_target t = cu_gfx_target_make(W, H);
-    uint8_t *cached = malloc(npx * 4), *exact = malloc(npx * 4), *empty = malloc(npx * 4);
-    uint8_t *sky_q = malloc(npx * 4), *sky_e = malloc(npx * 4), *mask = malloc(npx);
+    fc_bufs b = fc_bufs_make(npx);
     double vy = cu_heightfield_height(&gs.hf, 0, 0) + 40;
     cu_cloud_quad q[NQ];
     memset(q, 0, sizeof q);
@@ -1064,8 +1100,7 @@ TEST(gfx, far_cloud_cache_draws_magnified_near_quads_at_half_resolution) {
         for (int k = 0; k < 3; k++) q[i].layers[k] = tex[cu_rng_u32(&rng) % 2];
         q[i].weights[0] = 0.5f; q[i].weights[1] = 0.3f; q[i].weights[2] = 0.2f;
     }
-    diff_stats worst = {0};
-    long occluded = 0, leaks = 0;
+    fc_acc acc = {0};
     int low_frames = 0, low_first = -1, low_still = -1, low_div1 = -1;
     for (int pass = 0; pass < 3; pass++) { /* 0: flying, 1: still, 2: flying with near_div 1 */
         cu_renderer_set_cloud_cache(&(cu_cloud_cache_desc){.near_div = pass == 2 ? 1 : 2});
@@ -1080,47 +1115,31 @@ TEST(gfx, far_cloud_cache_draws_magnified_near_quads_at_half_resolution) {
             cu_frame_desc f = cu_gfx_scene_frame(&gs, &v);
             f.clouds = q;
             f.cloud_count = NQ;
-            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, cached, &err) == 0);
+            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, b.cached, &err) == 0);
             cu_renderer_cloud_stats cs = cu_renderer_last_clouds();
             if (pass == 1 && fr > 0 && cs.near_low > low_still) low_still = cs.near_low;
             if (pass == 2 && cs.near_low > low_div1) low_div1 = cs.near_low;
             if (pass != 0) continue;
             if (fr == 0) low_first = cs.near_low;
             low_frames += cs.near_low > 0;
-            bool was = cu_renderer_set_shortcuts(false);
-            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, exact, &err) == 0);
-            f.cloud_count = 0; /* the references after the frame (the renderer follows the eye's speed) */
-            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, empty, &err) == 0);
-            f.no_terrain = true;
-            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, sky_e, &err) == 0);
-            f.cloud_count = NQ;
-            CHECK(cu_renderer_draw(t, 0, 0, &f, &err) == 0 && cu_gfx_target_read_rgba8(t, sky_q, &err) == 0);
-            cu_renderer_set_shortcuts(was);
-            for (size_t i = 0; i < npx; i++) mask[i] = px_differs(exact, empty, i, 0) || px_differs(cached, empty, i, 0);
-            diff_stats d = frame_diff(cached, exact, mask, npx);
-            if (d.mean > worst.mean) worst.mean = d.mean;
-            if (d.p99 > worst.p99) worst.p99 = d.p99;
-            if (d.max > worst.max) worst.max = d.max;
-            worst.px += d.px;
-            for (size_t i = 0; i < npx; i++) {
-                if (!px_differs(sky_q, sky_e, i, 8) || px_differs(exact, empty, i, 0)) continue;
-                occluded++;
-                leaks += px_differs(cached, empty, i, 2);
-            }
-            if (fr == NF - 1) cu_png_write_rgba8("far_cloud_near_low.png", W, H, 4, cached, &err);
-            if (fr == NF - 1) cu_png_write_rgba8("far_cloud_near_exact.png", W, H, 4, exact, &err);
+            fc_draw_refs(t, f, &b, true, &err); /* the references after the frame (the renderer follows the eye's speed) */
+            fc_compare(&b, true, &acc);
+            if (fr == NF - 1) cu_png_write_rgba8("far_cloud_near_low.png", W, H, 4, b.cached, &err);
+            if (fr == NF - 1) cu_png_write_rgba8("far_cloud_near_exact.png", W, H, 4, b.exact, &err);
         }
     }
     printf("near quads at half resolution: %d of %d flying frames (first frame %d quads, still %d, near_div 1 %d); "
            "cloud pixels %ld: mean %.3f/255, p99 %d/255, max %d/255; through the hill %ld of %ld\n",
-           low_frames, NF, low_first, low_still, low_div1, worst.px, worst.mean, worst.p99, worst.max, leaks, occluded);
+           low_frames, NF, low_first, low_still, low_div1, acc.worst.px, acc.worst.mean, acc.worst.p99, acc.worst.max,
+           acc.leaks, acc.occluded);
     CHECK_MSG(low_frames >= NF - 1 && low_first == 0 && low_still == 0 && low_div1 == 0,
               "low-resolution frames: %d flying, first %d, still %d, near_div 1 %d", low_frames, low_first, low_still,
               low_div1);
-    CHECK_MSG(worst.mean <= 1.0 && worst.p99 <= 6, "near quads: mean %.3f, p99 %d", worst.mean, worst.p99);
-    CHECK_MSG(occluded > 1000 && leaks <= occluded / 50, "near quads through the hill: %ld of %ld", leaks, occluded);
+    CHECK_MSG(acc.worst.mean <= 1.0 && acc.worst.p99 <= 6, "near quads: mean %.3f, p99 %d", acc.worst.mean, acc.worst.p99);
+    CHECK_MSG(acc.occluded > 1000 && acc.leaks <= acc.occluded / 50, "near quads through the hill: %ld of %ld", acc.leaks,
+              acc.occluded);
     cu_renderer_set_cloud_cache(NULL);
-    free(cached); free(exact); free(empty); free(sky_q); free(sky_e); free(mask);
+    fc_bufs_free(&b);
     for (int k = 0; k < 2; k++) cu_gfx_texture_destroy(tex[k]);
     cu_gfx_target_destroy(t);
     close_terrain_only(&sc, &s, &gs);
