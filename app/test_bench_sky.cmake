@@ -2,6 +2,18 @@
 # one JSON object with the documented keys, values that agree with each other, a bad flag exits 2.
 # Small: 12 clouds, --small-bake, 3 frames (the figures in docs/sky_scale.md come from full runs).
 # Usage: cmake -DCUMULUS=path/to/cumulus -DTMP=scratch/dir -P test_bench_sky.cmake
+# read_keys(WHAT JSON KEY...): each KEY of the JSON object into the variable KEY of the caller; a
+# missing key is an error naming WHAT and the key.
+function(read_keys what json)
+  foreach(key ${ARGN})
+    string(JSON v ERROR_VARIABLE e GET "${json}" ${key})
+    if(e)
+      message(SEND_ERROR "${what}: no key '${key}' (${e})\n${json}")
+    endif()
+    set(${key} "${v}" PARENT_SCOPE)
+  endforeach()
+endfunction()
+
 file(MAKE_DIRECTORY ${TMP})
 execute_process(COMMAND ${CUMULUS} bench sky --clouds 12 --small-bake --frames 3 --json
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err WORKING_DIRECTORY ${TMP})
@@ -9,14 +21,8 @@ if(NOT rc EQUAL 0)
   message(FATAL_ERROR "bench sky --json: exit ${rc}\n${err}")
 endif()
 string(STRIP "${out}" out)
-foreach(key clouds templates sets shared empty_ms sky_ms fps ratio cpu_ms draw_ms shadows_ms quads gpu_bytes bake_s
+read_keys("bench sky --json" "${out}" clouds templates sets shared empty_ms sky_ms fps ratio cpu_ms draw_ms shadows_ms quads gpu_bytes bake_s
             templates_bake_s width height frames direct_ms cached fly_ms turn_ms cache_p99 turn_p99)
-  string(JSON v ERROR_VARIABLE e GET "${out}" ${key})
-  if(e)
-    message(SEND_ERROR "bench sky --json: no key '${key}' (${e})\n${out}")
-  endif()
-  set(${key} "${v}")
-endforeach()
 string(JSON kind TYPE "${out}" clouds)
 if(NOT kind STREQUAL "NUMBER")
   message(SEND_ERROR "clouds is ${kind}, not a number")
@@ -38,14 +44,8 @@ if(cached LESS 1 OR cache_p99 GREATER 2 OR cache_p99 LESS 0 OR turn_p99 GREATER 
 endif()
 # the moving cameras (docs/sky_scale.md §5 "A moving camera"): the slices' keys, within the moving
 # bounds (99th percentile 6/255) and consistent (a frame that drew slices drew at least one)
-foreach(key fly_build_frames fly_slices fly_cached fly_p99 fly_turn_builds fly_turn_build_frames fly_turn_slices
+read_keys("bench sky --json" "${out}" fly_build_frames fly_slices fly_cached fly_p99 fly_turn_builds fly_turn_build_frames fly_turn_slices
             fly_turn_p99 fly_ratio fly_turn_ratio cache_slices fly_builds)
-  string(JSON v ERROR_VARIABLE e GET "${out}" ${key})
-  if(e)
-    message(SEND_ERROR "bench sky --json: no key '${key}' (${e})\n${out}")
-  endif()
-  set(${key} "${v}")
-endforeach()
 if(fly_p99 LESS 0 OR fly_p99 GREATER 6 OR fly_turn_p99 LESS 0 OR fly_turn_p99 GREATER 6 OR fly_slices GREATER 4
    OR fly_turn_slices GREATER 4 OR NOT cache_slices EQUAL 4 OR fly_builds LESS fly_build_frames
    OR fly_turn_builds LESS fly_turn_build_frames)
@@ -76,13 +76,7 @@ if(NOT rc3 EQUAL 2 OR NOT err3 MATCHES "--cache-slices")
 endif()
 # mip trimming and the layers' main-thread time (docs/sky_scale.md §2, §1): resident bytes within
 # the full chains' bytes, the layers made counted
-foreach(key gpu_bytes_resident gpu_bytes_full layers_made main_layer_ms)
-  string(JSON v ERROR_VARIABLE e GET "${out}" ${key})
-  if(e)
-    message(SEND_ERROR "bench sky --json: no key '${key}' (${e})\n${out}")
-  endif()
-  set(${key} "${v}")
-endforeach()
+read_keys("bench sky --json" "${out}" gpu_bytes_resident gpu_bytes_full layers_made main_layer_ms)
 if(gpu_bytes_resident LESS 1 OR gpu_bytes_resident GREATER gpu_bytes_full OR gpu_bytes_full GREATER gpu_bytes
    OR layers_made LESS 1)
   message(SEND_ERROR "bench sky --json: resident ${gpu_bytes_resident}, full ${gpu_bytes_full}, most ${gpu_bytes}, "
@@ -100,13 +94,7 @@ foreach(pass cold warm)
     message(FATAL_ERROR "bench sky --cache (${pass}): exit ${rc}\n${err}")
   endif()
 endforeach()
-foreach(key views_loaded load_main_ms load_wall_ms async_frames async_views async_first_ms async_frame_max_ms)
-  string(JSON v ERROR_VARIABLE e GET "${wout}" ${key})
-  if(e)
-    message(SEND_ERROR "bench sky --cache --json: no key '${key}' (${e})\n${wout}")
-  endif()
-  set(${key} "${v}")
-endforeach()
+read_keys("bench sky --cache --json" "${wout}" views_loaded load_main_ms load_wall_ms async_frames async_views async_first_ms async_frame_max_ms)
 if(views_loaded LESS 1 OR NOT async_views EQUAL views_loaded OR async_frames LESS 1)
   message(SEND_ERROR "bench sky --cache: ${views_loaded} views loaded, ${async_views} in the background over "
                      "${async_frames} frames\n${wout}")
@@ -114,13 +102,7 @@ endif()
 # layer pools (docs/sky_scale.md "Layer pools"): the direct frame's draws and binds, and the pools'
 # bytes: those of the slices in use are exactly the module's resident layers (la-rgtc: every layer
 # is a slice), the rest is counted as spare
-foreach(key cloud_draws cloud_binds layer_pools pool_arrays pool_slices pool_slices_used pool_bytes pool_spare_bytes)
-  string(JSON v ERROR_VARIABLE e GET "${out}" ${key})
-  if(e)
-    message(SEND_ERROR "bench sky --json: no key '${key}' (${e})\n${out}")
-  endif()
-  set(${key} "${v}")
-endforeach()
+read_keys("bench sky --json" "${out}" cloud_draws cloud_binds layer_pools pool_arrays pool_slices pool_slices_used pool_bytes pool_spare_bytes)
 math(EXPR pool_used_bytes "${pool_bytes} - ${pool_spare_bytes}")
 if(cloud_draws LESS 1 OR cloud_draws GREATER quads OR cloud_binds LESS 1 OR pool_arrays LESS 1
    OR pool_slices_used GREATER pool_slices OR NOT pool_used_bytes EQUAL gpu_bytes_resident)
