@@ -72,6 +72,10 @@ void cu_test_check_golden(const char *name, const unsigned char *px, int w, int 
 /* Path of a scratch directory for this test executable (created on first use). */
 const char *cu_test_tmpdir(void);
 
+/* dst = cu_test_tmpdir()/name, removed with everything in it (a failed removal fails the test);
+ * not created. */
+void cu_test_scratch(char *dst, size_t cap, const char *name);
+
 /* Sleep ms milliseconds (resumed after signals). */
 void cu_test_sleep_ms(double ms);
 /* The path of a helper executable: $ENV when set, else NAME beside this test executable (ctest sets

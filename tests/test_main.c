@@ -95,6 +95,13 @@ const char *cu_test_tmpdir(void) {
     return dir;
 }
 
+void cu_test_scratch(char *dst, size_t cap, const char *name) {
+    snprintf(dst, cap, "%s/%s", cu_test_tmpdir(), name);
+    char cmd[1200];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dst);
+    CHECK(system(cmd) == 0);
+}
+
 const char *cu_test_cumulus_bin(void) {
     const char *b = getenv("CUMULUS_BIN");
     return b && *b ? b : "./cumulus";

@@ -252,10 +252,7 @@ TEST(api, hot_reload_good_and_broken) {
 
 TEST(api, headless_bake_through_cache) {
     char cache[1024];
-    snprintf(cache, sizeof cache, "%s/api_cache", cu_test_tmpdir());
-    char cmd[1100];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s'", cache);
-    CHECK(system(cmd) == 0);
+    cu_test_scratch(cache, sizeof cache, "api_cache");
     cumulus_world w = cumulus_world_make(&(cumulus_world_desc){.threads = 2, .cache_dir = cache});
     const char *t = scene_text(4);
     CHECK(cumulus_load_memory(w, t, strlen(t), "test") == CUMULUS_OK);
@@ -284,10 +281,7 @@ TEST(api, headless_bake_through_cache) {
  * "Threading", docs/sky_scale.md §3). */
 TEST(api, rebuild_loads_the_bake_folder_in_the_background) {
     char cache[1024];
-    snprintf(cache, sizeof cache, "%s/api_cache_async", cu_test_tmpdir());
-    char cmd[1100];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s'", cache);
-    CHECK(system(cmd) == 0);
+    cu_test_scratch(cache, sizeof cache, "api_cache_async");
     cumulus_world w = cumulus_world_make(&(cumulus_world_desc){.threads = 2, .cache_dir = cache});
     const char *t = scene_text(4);
     CHECK(cumulus_load_memory(w, t, strlen(t), "test") == CUMULUS_OK);
@@ -413,10 +407,8 @@ static void set_extinctions(char *text, const char *e1, const char *e2) {
 }
 
 TEST(api, bake_cache_stays_within_budget) {
-    char cache[1024], cmd[1200];
-    snprintf(cache, sizeof cache, "%s/api_cache_budget", cu_test_tmpdir());
-    snprintf(cmd, sizeof cmd, "rm -rf '%s'", cache);
-    CHECK(system(cmd) == 0);
+    char cache[1024];
+    cu_test_scratch(cache, sizeof cache, "api_cache_budget");
     const char *a = scene_text(4);
     char b[4096];
     snprintf(b, sizeof b, "%s", a);

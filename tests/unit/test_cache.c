@@ -21,12 +21,6 @@
 #include "assets/events.h"
 #include "core/util.h"
 
-static void scratch(char *dst, size_t cap, const char *name) {
-    snprintf(dst, cap, "%s/%s", cu_test_tmpdir(), name);
-    char cmd[1200];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dst);
-    CHECK(system(cmd) == 0);
-}
 
 /* Deterministic content of file k of version v (sizes differ per file and version). */
 static size_t make_content(unsigned char *buf, size_t cap, int v, int k) {
@@ -99,7 +93,7 @@ static void data_file_path(cu_disk_cache *dc, uint64_t hash, int level, const ch
 
 TEST(cache, round_trip) {
     char dir[1024];
-    scratch(dir, sizeof dir, "rt");
+    cu_test_scratch(dir, sizeof dir, "rt");
     cu_error err;
     cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
     CHECK(dc != NULL);
@@ -192,7 +186,7 @@ static void damage_case(damage kind, cu_cache_result expect) {
     char dir[1024];
     char name[32];
     snprintf(name, sizeof name, "damage%d", (int)kind);
-    scratch(dir, sizeof dir, name);
+    cu_test_scratch(dir, sizeof dir, name);
     cu_error err;
     cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
     if (!dc) {
@@ -310,7 +304,7 @@ TEST(cache, parse_record_never_crashes) {
 
 TEST(cache, levels_for_progressive_bakes) {
     char dir[1024];
-    scratch(dir, sizeof dir, "levels");
+    cu_test_scratch(dir, sizeof dir, "levels");
     cu_error err;
     cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
     const uint64_t h = 42;
@@ -364,7 +358,7 @@ static uint64_t disk_bytes(const char *dir) {
 
 TEST(cache, gc_keeps_the_budget_lru) {
     char dir[1024];
-    scratch(dir, sizeof dir, "gc");
+    cu_test_scratch(dir, sizeof dir, "gc");
     cu_error err;
     /* One entry of 3 files is about 3.1-3.8 kB; a budget of 20 kB holds about 5. */
     const uint64_t budget = 20000;
@@ -397,7 +391,7 @@ TEST(cache, gc_keeps_the_budget_lru) {
 
 TEST(cache, stale_temporaries_are_cleaned) {
     char dir[1024];
-    scratch(dir, sizeof dir, "stale");
+    cu_test_scratch(dir, sizeof dir, "stale");
     CHECK(cu_mkdirs(dir, NULL) == 0);
     /* A dead pid: a child that has exited and been reaped. */
     pid_t child = fork();
@@ -483,7 +477,7 @@ TEST(cache, fault_injection_every_step) {
             for (int k = 1; k <= 6; k += (k == 1 ? 2 : 3)) { /* 1, 3, 6 files */
                 char name[32];
                 snprintf(name, sizeof name, "fault_%d_%d_%d", e, with_old, k);
-                scratch(dir, sizeof dir, name);
+                cu_test_scratch(dir, sizeof dir, name);
                 int points = 0;
                 int failures = fault_sweep(dir, k, with_old != 0, &points);
                 CHECK_EQ_INT(points, 3 * k + 5);
@@ -522,7 +516,7 @@ TEST(cache, events_are_json_lines) {
     CHECK(small[strlen(small) - 1] == '}');
     /* Through the log in JSON mode: the cache's own events. */
     char dir[1024];
-    scratch(dir, sizeof dir, "events");
+    cu_test_scratch(dir, sizeof dir, "events");
     cu_error err;
     cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir}, &err);
     cu_log_set_json(true);
@@ -548,7 +542,7 @@ TEST(cache, paper_sized_entry_timing) {
     /* A paper-sized cloud: 32 ring views + under + sun map, 256² PNGs of ~150 kB (random bytes,
      * as incompressible as PNG data). Prints put and verified-get times. */
     char dir[1024];
-    scratch(dir, sizeof dir, "paper");
+    cu_test_scratch(dir, sizeof dir, "paper");
     cu_error err;
     cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
     enum { N = 34, SZ = 150000 };
@@ -582,7 +576,7 @@ TEST(cache, adopt_an_edited_file) {
     /* "An edited PNG in the cache is picked up": a deliberate edit is adopted (new record), after
      * which get verifies the edited bytes; damage that is not adopted stays a corrupt miss. */
     char dir[1024];
-    scratch(dir, sizeof dir, "adopt");
+    cu_test_scratch(dir, sizeof dir, "adopt");
     cu_error err;
     cu_disk_cache *dc = cu_disk_cache_open(&(cu_disk_cache_desc){.dir = dir, .quiet = true}, &err);
     CHECK_EQ_INT(put_version(dc, 11, 0, 1, 2, &err), 0);

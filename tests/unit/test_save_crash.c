@@ -29,10 +29,7 @@
 #include "tests/crash/scene_writer.h"
 
 static void fresh_dir(char *dst, size_t cap, const char *name) {
-    snprintf(dst, cap, "%s/%s", cu_test_tmpdir(), name);
-    char cmd[1200];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dst);
-    CHECK(system(cmd) == 0);
+    cu_test_scratch(dst, cap, name);
     CHECK(cu_mkdirs(dst, NULL) == 0);
 }
 
