@@ -109,42 +109,72 @@ static bool img_dup(cu_image *dst, const cu_image *src) {
     return true;
 }
 
-/* Bake the scene's cloud with `threads` workers; the hashes of its 9 layers (ring + under) as the
- * textures hold them, and of the delivered images encoded here. */
-static bool bake_imgs(int threads, uint64_t got[9], uint64_t ref[9], fake *f, cu_image imgs[9]) {
+/* What each case opens: the jobs with `threads` workers, the test scene, a world, and the fake GPU
+ * on f (zeroed, its main thread this one). */
+typedef struct enc_env {
+    cu_scene sc;
+    bool scene;
+    cu_world *w;
+    cu_clouds_gpu gpu;
+} enc_env;
+
+static bool env_open(enc_env *v, int threads, fake *f) {
+    memset(v, 0, sizeof *v);
     memset(f, 0, sizeof *f);
     f->main = pthread_self();
     if (cu_jobs_setup(&(cu_jobs_desc){.threads = threads})) {
         CHECK(0);
         return false;
     }
-    cu_scene sc;
     cu_error err = {0};
-    bool ok = cu_scene_load_memory(&sc, k_scene, strlen(k_scene), "test", &err) == 0;
-    CHECK_MSG(ok, "scene: %s", err.msg);
-    cu_world *w = ok ? cu_world_make(NULL) : NULL;
-    cu_clouds_gpu gpu = {.layer_make = f_make, .destroy = f_destroy, .user = f, .layer_prepare = f_prepare,
-                         .layer_make_prepared = f_make_prepared, .layer_prepared_free = f_prepared_free};
-    cu_clouds *m = w ? cu_clouds_import(w, &(cu_clouds_desc){.scene = &sc, .gpu = gpu, .keep_images = true}) : NULL;
-    cu_entity e = m ? cu_clouds_spawn_one(m, 0, NULL) : (cu_entity){0};
-    ok = e.id && cu_clouds_bake_all(m, w, 120);
-    CHECK(ok);
-    for (int k = 0; ok && k < 9; k++) {
+    v->scene = cu_scene_load_memory(&v->sc, k_scene, strlen(k_scene), "test", &err) == 0;
+    CHECK_MSG(v->scene, "scene: %s", err.msg);
+    v->w = v->scene ? cu_world_make(NULL) : NULL;
+    v->gpu = (cu_clouds_gpu){.layer_make = f_make, .destroy = f_destroy, .user = f, .layer_prepare = f_prepare,
+                             .layer_make_prepared = f_make_prepared, .layer_prepared_free = f_prepared_free};
+    return v->w != NULL;
+}
+
+static void env_close(enc_env *v, cu_clouds *m) {
+    if (m) cu_clouds_destroy(m);
+    if (v->w) cu_world_destroy(v->w);
+    if (v->scene) cu_scene_free(&v->sc);
+    cu_jobs_shutdown();
+}
+
+/* The hashes of e's 9 layers as the textures hold them; with ref, also of its images encoded here,
+ * with imgs copies of them (both need the images kept). */
+static bool read_layers(cu_clouds *m, cu_entity e, const fake *f, uint64_t got[9], uint64_t *ref, cu_image *imgs) {
+    for (int k = 0; k < 9; k++) {
         uint32_t id = cu_clouds_view_texture(m, e, k);
-        const cu_image *img = cu_clouds_view_image(m, e, k);
-        CHECK(id > 0 && id <= MAX_TEX && img);
-        if (!(id > 0 && id <= MAX_TEX && img)) { ok = false; break; }
+        const cu_image *img = ref || imgs ? cu_clouds_view_image(m, e, k) : NULL;
+        bool have = id > 0 && id <= MAX_TEX && (img || !(ref || imgs));
+        CHECK(have);
+        if (!have) return false;
         got[k] = f->hash[id];
         if (imgs) CHECK(img_dup(&imgs[k], img));
-        cu_texenc te;
-        CHECK(cu_texenc_encode(img, CU_TEXENC_LA_RGTC, &te, &err) == 0);
-        ref[k] = enc_hash(&te);
-        cu_texenc_free(&te);
+        if (ref) {
+            cu_texenc te;
+            cu_error err = {0};
+            CHECK(cu_texenc_encode(img, CU_TEXENC_LA_RGTC, &te, &err) == 0);
+            ref[k] = enc_hash(&te);
+            cu_texenc_free(&te);
+        }
     }
-    if (m) cu_clouds_destroy(m);
-    if (w) cu_world_destroy(w);
-    cu_scene_free(&sc);
-    cu_jobs_shutdown();
+    return true;
+}
+
+/* Bake the scene's cloud with `threads` workers; the hashes of its 9 layers (ring + under) as the
+ * textures hold them, and of the delivered images encoded here. */
+static bool bake_imgs(int threads, uint64_t got[9], uint64_t ref[9], fake *f, cu_image imgs[9]) {
+    enc_env v;
+    bool ok = env_open(&v, threads, f);
+    cu_clouds *m = ok ? cu_clouds_import(v.w, &(cu_clouds_desc){.scene = &v.sc, .gpu = v.gpu, .keep_images = true}) : NULL;
+    cu_entity e = m ? cu_clouds_spawn_one(m, 0, NULL) : (cu_entity){0};
+    ok = e.id && cu_clouds_bake_all(m, v.w, 120);
+    CHECK(ok);
+    ok = ok && read_layers(m, e, f, got, ref, imgs);
+    env_close(&v, m);
     return ok;
 }
 
@@ -174,44 +204,24 @@ TEST(layer_encode, on_the_workers_same_bytes_1_and_2_threads) {
  * the 9 layers as the textures hold them; imgs (optional) get copies of the loaded images. */
 static bool load(int threads, bool on_main, const char *dir, uint64_t got[9], fake *f, cu_image imgs[9],
                  cu_clouds_stats *st) {
-    memset(f, 0, sizeof *f);
-    f->main = pthread_self();
-    if (cu_jobs_setup(&(cu_jobs_desc){.threads = threads})) {
-        CHECK(0);
-        return false;
-    }
-    cu_scene sc;
+    enc_env v;
     cu_error err = {0};
-    bool ok = cu_scene_load_memory(&sc, k_scene, strlen(k_scene), "test", &err) == 0;
-    CHECK_MSG(ok, "scene: %s", err.msg);
-    cu_world *w = ok ? cu_world_make(NULL) : NULL;
-    cu_clouds_gpu gpu = {.layer_make = f_make, .destroy = f_destroy, .user = f, .layer_prepare = f_prepare,
-                         .layer_make_prepared = f_make_prepared, .layer_prepared_free = f_prepared_free};
-    cu_clouds *m = w ? cu_clouds_import(w, &(cu_clouds_desc){.scene = &sc, .gpu = gpu, .keep_images = true,
-                                                             .no_bake = true, .load_on_main = on_main})
-                     : NULL;
+    bool ok = env_open(&v, threads, f);
+    cu_clouds *m = ok ? cu_clouds_import(v.w, &(cu_clouds_desc){.scene = &v.sc, .gpu = v.gpu, .keep_images = true,
+                                                                .no_bake = true, .load_on_main = on_main})
+                      : NULL;
     cu_entity e = m ? cu_clouds_spawn_one(m, 0, NULL) : (cu_entity){0};
     int loaded = 0;
     ok = e.id && cu_clouds_load_manifest(m, dir, &loaded, &err) == 0;
     CHECK_MSG(ok && loaded == 1, "load: %s (%d loaded)", err.msg, loaded);
     ok = ok && loaded == 1;
     if (ok) {
-        cu_world_progress(w, 0);
+        cu_world_progress(v.w, 0);
         CHECK_EQ_INT(cu_clouds_incomplete(m), 0);
         *st = cu_clouds_query_stats(m);
     }
-    for (int k = 0; ok && k < 9; k++) {
-        uint32_t id = cu_clouds_view_texture(m, e, k);
-        const cu_image *img = cu_clouds_view_image(m, e, k);
-        CHECK(id > 0 && id <= MAX_TEX && img);
-        if (!(id > 0 && id <= MAX_TEX && img)) { ok = false; break; }
-        got[k] = f->hash[id];
-        if (imgs) CHECK(img_dup(&imgs[k], img));
-    }
-    if (m) cu_clouds_destroy(m);
-    if (w) cu_world_destroy(w);
-    cu_scene_free(&sc);
-    cu_jobs_shutdown();
+    ok = ok && read_layers(m, e, f, got, NULL, imgs);
+    env_close(&v, m);
     return ok;
 }
 
@@ -290,37 +300,20 @@ TEST(layer_encode, bake_folder_loads_on_the_workers) {
 /* The background load: the same blocks as the synchronous one, nothing voxelised or baked for a
  * set whose files are all there, and a missing file baked (on a worker) instead. */
 static bool load_async(const char *dir, uint64_t got[9], fake *f, cu_clouds_stats *st, bool *early_full) {
-    memset(f, 0, sizeof *f);
-    f->main = pthread_self();
-    if (cu_jobs_setup(&(cu_jobs_desc){.threads = 2})) {
-        CHECK(0);
-        return false;
-    }
-    cu_scene sc;
+    enc_env v;
     cu_error err = {0};
-    bool ok = cu_scene_load_memory(&sc, k_scene, strlen(k_scene), "test", &err) == 0;
-    cu_world *w = ok ? cu_world_make(NULL) : NULL;
-    cu_clouds_gpu gpu = {.layer_make = f_make, .destroy = f_destroy, .user = f, .layer_prepare = f_prepare,
-                         .layer_make_prepared = f_make_prepared, .layer_prepared_free = f_prepared_free};
-    cu_clouds *m = w ? cu_clouds_import(w, &(cu_clouds_desc){.scene = &sc, .gpu = gpu, .keep_images = true}) : NULL;
+    bool ok = env_open(&v, 2, f);
+    cu_clouds *m = ok ? cu_clouds_import(v.w, &(cu_clouds_desc){.scene = &v.sc, .gpu = v.gpu, .keep_images = true}) : NULL;
     cu_entity e = m ? cu_clouds_spawn_one(m, 0, NULL) : (cu_entity){0};
     int queued = 0;
     ok = e.id && cu_clouds_load_manifest_async(m, dir, &queued, &err) == 0;
     CHECK_MSG(ok && queued == 1, "load: %s (%d queued)", err.msg, queued);
     *early_full = ok && cu_clouds_query_stats(m).views_loaded > 0;
-    ok = ok && cu_clouds_bake_all(m, w, 120);
+    ok = ok && cu_clouds_bake_all(m, v.w, 120);
     CHECK(ok);
     if (ok) *st = cu_clouds_query_stats(m);
-    for (int k = 0; ok && k < 9; k++) {
-        uint32_t id = cu_clouds_view_texture(m, e, k);
-        CHECK(id > 0 && id <= MAX_TEX);
-        if (!(id > 0 && id <= MAX_TEX)) { ok = false; break; }
-        got[k] = f->hash[id];
-    }
-    if (m) cu_clouds_destroy(m);
-    if (w) cu_world_destroy(w);
-    cu_scene_free(&sc);
-    cu_jobs_shutdown();
+    ok = ok && read_layers(m, e, f, got, NULL, NULL);
+    env_close(&v, m);
     return ok;
 }
 
