@@ -15,6 +15,7 @@ option(CUMULUS_TESTS "Build the tests" ON)
 option(CUMULUS_STRICT "Treat warnings as errors, add -Wconversion -Wshadow" OFF)
 option(CUMULUS_SANITIZE "Build with -fsanitize=address,undefined" OFF)
 option(CUMULUS_TSAN "Build with -fsanitize=thread" OFF)
+option(CUMULUS_HEAVY_TESTS "Add the long accuracy checks (minutes each; not in make test)" OFF)
 
 if(NOT CUMULUS_GL)
   set(CUMULUS_EDITOR OFF)

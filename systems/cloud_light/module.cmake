@@ -42,5 +42,16 @@ if(CUMULUS_TESTS)
                      --worst views:0+90+120+150+180+below=0.223 --worst views:120+150+180=0.06
              WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
     set_tests_properties(test_light_thick_quick PROPERTIES TIMEOUT 1500)
+    # The same castle at the sweep's size against 256-spp references: every one of the eight views
+    # within ±25 % (#20's thick case; docs/light.md §10 session 8 measured |log| 0.026–0.123, the
+    # worst from below). Minutes: the references, then 70 s of light. Only with CUMULUS_HEAVY_TESTS.
+    if(CUMULUS_HEAVY_TESTS)
+      add_test(NAME test_light_thick_full
+               COMMAND ${CU_PYTHON3_LIGHT} ${CMAKE_SOURCE_DIR}/tools/light_sweep.py $<TARGET_FILE:cumulus> --beta5
+                       --models views --spp 256 --out ${CMAKE_BINARY_DIR}/test-tmp/light_thick_full
+                       --worst views:0+30+60+90+120+150+180+below=0.223
+               WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
+      set_tests_properties(test_light_thick_full PROPERTIES TIMEOUT 3600)
+    endif()
   endif()
 endif()
