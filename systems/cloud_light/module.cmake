@@ -31,10 +31,10 @@ if(CUMULUS_TESTS)
     set_tests_properties(test_light_sweep_quick PROPERTIES TIMEOUT 600)
     # The optically thick castle (β = 5/m, docs/light.md §10 "Optically thick clouds") at the quick
     # size (64×48, 32-spp references, bake views of 64 px): measured (session 8, the skin tallies)
-    # mean |log| 0.092 (0.87 before the thick treatment); per view 0° ×0.99, 30° ×1.27, 60° ×1.24,
-    # 90° ×0.96, 120° ×0.97, 150° ×0.99, 180° ×1.02, below ×1.19. The bounds: the mean 0.14; 0°,
+    # mean |log| 0.104 (0.87 before the thick treatment); per view 0° ×1.03, 30° ×1.32, 60° ×1.29,
+    # 90° ×0.87, 120° ×1.02, 150° ×1.02, 180° ×1.02, below ×1.09. The bounds: the mean 0.14; 0°,
     # 90°–180° within ±25 % (0.223), the sun's side (120°–180°) within ±6 % (0.06). 30° and 60° are
-    # near or past 0.223 here only (at 96×72 against 256 spp they are ×1.10 and ×1.08), and the
+    # past 0.223 here only (at 96×72 against 256 spp they are ×1.13 and ×1.11), and the
     # 32-spp reference's own noise is largest toward the sun, so they are not held at this size.
     add_test(NAME test_light_thick_quick
              COMMAND ${CU_PYTHON3_LIGHT} ${CMAKE_SOURCE_DIR}/tools/light_sweep.py $<TARGET_FILE:cumulus> --quick --beta5
@@ -43,8 +43,8 @@ if(CUMULUS_TESTS)
              WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
     set_tests_properties(test_light_thick_quick PROPERTIES TIMEOUT 1500)
     # The same castle at the sweep's size against 256-spp references: every one of the eight views
-    # within ±25 % (#20's thick case; docs/light.md §10 session 8 measured |log| 0.026–0.123, the
-    # worst from below). Minutes: the references, then 70 s of light. Only with CUMULUS_HEAVY_TESTS.
+    # within ±25 % (#20's thick case; docs/light.md §10 session 8 measured |log| 0.002–0.121, the
+    # worst at 30°). Minutes: the references, then about 40 s of light. Only with CUMULUS_HEAVY_TESTS.
     if(CUMULUS_HEAVY_TESTS)
       add_test(NAME test_light_thick_full
                COMMAND ${CU_PYTHON3_LIGHT} ${CMAKE_SOURCE_DIR}/tools/light_sweep.py $<TARGET_FILE:cumulus> --beta5

@@ -197,14 +197,20 @@ static bool box_clip(const ph_ctx *c, const double s[3], const double d[3], doub
  * weighted mean of J. */
 #define PH_SKIN_SEEN 1e-4
 #define PH_SKIN_TAU_MAX 15.0
+#define PH_SKIN_STEP 0.5 /* voxels: the skin rays' spacing and longest step (ph_skin_item) */
 
-/* The trilinear interpolation at p (cells) of view k's T at the voxel centres (clamped to the grid). */
-static double skin_seen(const ph_ctx *c, int k, const double p[3]) {
+/* The voxel-centre lattice around p (cells): the 8 corners' indices (clamped to the grid) and
+ * trilinear weights, the same for every view (skin_seen). */
+typedef struct skin_lat {
+    size_t idx[8];
+    double w[8];
+} skin_lat;
+
+static void skin_lattice(const ph_ctx *c, const double p[3], skin_lat *l) {
     const cu_grid *m = c->med;
     const int n[3] = {m->nx, m->ny, m->nz};
-    const float *vt = c->vtau + (size_t)k * c->nvox;
     int i0[3];
-    double f[3], T = 0;
+    double f[3];
     for (int a = 0; a < 3; a++) {
         double u = p[a] * c->mf - 0.5, fl = floor(u);
         i0[a] = (int)fl, f[a] = u - fl;
@@ -218,32 +224,79 @@ static double skin_seen(const ph_ctx *c, int k, const double p[3]) {
             v[a] = v[a] < 0 ? 0 : (v[a] >= n[a] ? n[a] - 1 : v[a]);
             w *= b ? f[a] : 1 - f[a];
         }
-        T += w * vt[cu_grid_index(m, v[0], v[1], v[2])];
+        l->idx[q] = cu_grid_index(m, v[0], v[1], v[2]);
+        l->w[q] = w;
     }
+}
+
+/* The trilinear interpolation of view k's T at the voxel centres (desc.view_tau) on lattice l. */
+static double skin_seen(const ph_ctx *c, int k, const skin_lat *l) {
+    const float *vt = c->vtau + (size_t)k * c->nvox;
+    double T = 0;
+    for (int q = 0; q < 8; q++) T += l->w[q] * vt[l->idx[q]];
     return T;
 }
 
-/* Optical depth from p (cells) along the unit u through the medium's trilinear density: adaptive
- * steps of at most 0.5 optical depths (from half a voxel, down to 1/1024 of that, up to two
- * voxels), stopping at PH_SKIN_TAU_MAX or the grid's box. */
-#define PH_SKIN_STEP 0.5 /* voxels */
+/* A cell of the grid with no density within a voxel of it (majorant 0) at p + u·t (cells): true,
+ * and *t_out where the line leaves it. */
+static bool empty_cell(const ph_ctx *c, const double p[3], const double u[3], double t, double *t_out) {
+    const int n[3] = {c->nx, c->ny, c->nz};
+    int ce[3];
+    double tx = INFINITY;
+    for (int a = 0; a < 3; a++) {
+        double pa = p[a] + u[a] * t;
+        ce[a] = (int)floor(pa);
+        ce[a] = ce[a] < 0 ? 0 : (ce[a] >= n[a] ? n[a] - 1 : ce[a]);
+        double b = to_boundary(pa, u[a], ce[a]);
+        if (b >= 0 && b < tx) tx = b;
+    }
+    if (c->maj[(size_t)ce[0] + (size_t)c->nx * ((size_t)ce[1] + (size_t)c->ny * (size_t)ce[2])] > 0) return false;
+    *t_out = t + (tx > 1e-9 ? tx : 1e-9);
+    return true;
+}
+
+/* The next plane of the voxel-centre lattice (where p·f − 0.5 is whole) on each axis after t, and
+ * the spacing of the planes along the line. */
+static void lattice_planes(double f, const double p[3], const double u[3], double t, double nxt[3], double dt[3]) {
+    for (int a = 0; a < 3; a++) {
+        double l0 = (p[a] + u[a] * t) * f - 0.5, fl = floor(l0), v = u[a] * f;
+        if (v > 0) nxt[a] = t + (fl + 1 - l0) / v, dt[a] = 1 / v;
+        else if (v < 0) nxt[a] = t + ((fl < l0 ? fl : fl - 1) - l0) / v, dt[a] = -1 / v;
+        else nxt[a] = dt[a] = INFINITY;
+    }
+}
+
+/* Optical depth from p (cells) along the unit u through the medium's trilinear density, stopping
+ * at PH_SKIN_TAU_MAX or the grid's box. Exact up to rounding: the line is cut at the planes of the
+ * voxel-centre lattice, and within one lattice cell the density is a cubic along it, which
+ * Simpson's rule integrates exactly (two density samples per cell crossed); grid cells whose
+ * majorant is 0 are crossed without samples. */
 static double view_depth(const ph_ctx *c, const double p[3], const double u[3]) {
-    const double kc = c->d->extinction * c->med->voxel * c->mf; /* per cell of ρ = 1 */
     double t0, t1;
     if (!box_clip(c, p, u, &t0, &t1)) return 0.0;
-    const double hmax = PH_SKIN_STEP / c->mf;
-    double h = hmax, tau = 0, t = 0;
+    const double f = c->mf, kc = c->d->extinction * c->med->voxel * f; /* per cell of ρ = 1 */
+    double nxt[3], dt[3], t = t0, tau = 0, q[3], ra;
+    lattice_planes(f, p, u, t, nxt, dt);
+    for (int a = 0; a < 3; a++) q[a] = p[a] + u[a] * t;
+    ra = med_density(c, q);
     while (t < t1 && tau < PH_SKIN_TAU_MAX) {
-        if (t + h > t1) h = t1 - t;
-        double m = t + 0.5 * h, q[3] = {p[0] + u[0] * m, p[1] + u[1] * m, p[2] + u[2] * m};
-        double x = kc * med_density(c, q) * h;
-        if (x > 0.5 && h > hmax / 1024) {
-            h *= 0.5;
+        double te;
+        if (ra == 0 && empty_cell(c, p, u, t, &te)) { /* the density is 0 on its far side too */
+            t = te;
+            lattice_planes(f, p, u, t, nxt, dt);
             continue;
         }
-        tau += x;
-        t += h;
-        if (x < 0.125 && h < 4 * hmax) h = fmin(4 * hmax, 2 * h);
+        double tn = fmin(fmin(nxt[0], nxt[1]), fmin(nxt[2], t1));
+        if (tn > t) {
+            double tm = 0.5 * (t + tn), qm[3], qb[3];
+            for (int a = 0; a < 3; a++) qm[a] = p[a] + u[a] * tm, qb[a] = p[a] + u[a] * tn;
+            double rm = med_density(c, qm), rb = med_density(c, qb);
+            tau += kc * (tn - t) * (ra + 4 * rm + rb) / 6;
+            ra = rb;
+            t = tn;
+        }
+        for (int a = 0; a < 3; a++)
+            if (nxt[a] <= tn) nxt[a] += dt[a];
     }
     return tau;
 }
@@ -252,9 +305,11 @@ static double view_depth(const ph_ctx *c, const double p[3], const double u[3]) 
 static void skin_weights(const ph_ctx *c, const double p[3], ph_tally *t) {
     const int nv = c->d->nviews;
     double rho = med_density(c, p);
+    skin_lat l;
+    if (rho > 0) skin_lattice(c, p, &l);
     for (int k = 0; k < nv; k++) {
         double w = 0;
-        if (rho > 0 && skin_seen(c, k, p) > PH_SKIN_SEEN) {
+        if (rho > 0 && skin_seen(c, k, &l) > PH_SKIN_SEEN) {
             const double u[3] = {c->vdir[k], c->vdir[nv + k], c->vdir[2 * nv + k]};
             w = rho * exp(-view_depth(c, p, u));
         }
@@ -511,16 +566,29 @@ static void ph_skin_item(void *vctx, int k, int thread) {
             double o[3], t0, t1;
             for (int x = 0; x < 3; x++) o[x] = ctr[x] + u[x] * 2 * R + a * ev1[x] + b * ev2[x];
             if (!box_clip(c, o, d, &t0, &t1)) continue;
-            double t = t0, h = hmax, tau = 0;
+            double t = t0, h = hmax, tau = 0, qa[3] = {o[0] + d[0] * t, o[1] + d[1] * t, o[2] + d[2] * t};
+            double ra = med_density(c, qa);
             while (t < t1 && tau < PH_SKIN_TAU_MAX) {
+                double te;
+                if (ra == 0 && empty_cell(c, o, d, t, &te)) { /* a cell with majorant 0: on to its far side */
+                    t = te;
+                    continue;
+                }
                 if (t + h > t1) h = t1 - t;
                 double m = t + 0.5 * h, q[3] = {o[0] + d[0] * m, o[1] + d[1] * m, o[2] + d[2] * m};
-                double r = med_density(c, q), x = kc * r * h;
+                double qb[3] = {o[0] + d[0] * (t + h), o[1] + d[1] * (t + h), o[2] + d[2] * (t + h)};
+                double r = med_density(c, q), rb = med_density(c, qb), x = kc * h * (ra + 4 * r + rb) / 6; /* Simpson */
                 if (x > 0.5 && h > hmax / 1024) {
                     h *= 0.5;
                     continue;
                 }
-                if (r > 0 && skin_seen(c, k, q) > PH_SKIN_SEEN) {
+                bool seen = false;
+                if (r > 0) {
+                    skin_lat l;
+                    skin_lattice(c, q, &l);
+                    seen = skin_seen(c, k, &l) > PH_SKIN_SEEN;
+                }
+                if (seen) {
                     int ci[3];
                     for (int y = 0; y < 3; y++) {
                         ci[y] = (int)floor(q[y]);
@@ -531,6 +599,7 @@ static void ph_skin_item(void *vctx, int k, int thread) {
                 }
                 tau += x;
                 t += h;
+                ra = rb;
                 if (x < 0.125 && h < 4 * hmax) h = fmin(4 * hmax, 2 * h);
             }
         }
