@@ -31,8 +31,8 @@ if(CUMULUS_TESTS)
     set_tests_properties(test_light_sweep_quick PROPERTIES TIMEOUT 600)
     # The optically thick castle (β = 5/m, docs/light.md §10 "Optically thick clouds") at the quick
     # size (64×48, 32-spp references, bake views of 64 px): measured (session 8, the skin tallies)
-    # mean |log| 0.104 (0.87 before the thick treatment); per view 0° ×1.03, 30° ×1.32, 60° ×1.29,
-    # 90° ×0.87, 120° ×1.02, 150° ×1.02, 180° ×1.02, below ×1.09. The bounds: the mean 0.14; 0°,
+    # mean |log| 0.099 (0.87 before the thick treatment); per view 0° ×1.03, 30° ×1.31, 60° ×1.29,
+    # 90° ×0.87, 120° ×1.02, 150° ×1.02, 180° ×1.02, below ×1.05. The bounds: the mean 0.14; 0°,
     # 90°–180° within ±25 % (0.223), the sun's side (120°–180°) within ±6 % (0.06). 30° and 60° are
     # past 0.223 here only (at 96×72 against 256 spp they are ×1.13 and ×1.11), and the
     # 32-spp reference's own noise is largest toward the sun, so they are not held at this size.

@@ -197,7 +197,9 @@ static bool box_clip(const ph_ctx *c, const double s[3], const double d[3], doub
  * weighted mean of J. */
 #define PH_SKIN_SEEN 1e-4
 #define PH_SKIN_TAU_MAX 15.0
-#define PH_SKIN_STEP 0.5 /* voxels: the skin rays' spacing and longest step (ph_skin_item) */
+#define PH_SKIN_STEP 0.5     /* voxels: the skin rays' longest step (ph_skin_item) */
+#define PH_SKIN_SPACING 0.25 /* voxels: the skin rays' spacing (at 0.5 a cloud's edge seen edge-on was
+                                1/3 low: test_light_photons skin_integral_matches_a_quadrature_of_the_slab) */
 
 /* The voxel-centre lattice around p (cells): the 8 corners' indices (clamped to the grid) and
  * trilinear weights, the same for every view (skin_seen). */
@@ -533,9 +535,10 @@ static void ph_blur(const cu_phase *ph, double sigma, double cut, float *out) {
 }
 
 /* desc.view_skin for view k: per cell the mean of the skin weight ρ·T_k (skin_weights), by
- * parallel rays toward the view half a voxel apart, each marched away from the view through the
- * trilinear density as view_depth marches (so T at each step's middle is the same march's),
- * until PH_SKIN_TAU_MAX or the box; each step adds ρ·T·ℓ·(ray spacing)² to its middle's cell. */
+ * parallel rays toward the view PH_SKIN_SPACING apart, each marched away from the view through the
+ * trilinear density (steps of at most 0.5 optical depths and PH_SKIN_STEP, Simpson on each; cells
+ * with majorant 0 crossed without samples) until PH_SKIN_TAU_MAX or the box; each step adds
+ * ρ·T·ℓ·(ray spacing)² at its middle to that point's cell, where T̃ says the view sees it. */
 typedef struct ph_skin_ctx {
     const ph_ctx *c;
     float *out;
@@ -553,7 +556,7 @@ static void ph_skin_item(void *vctx, int k, int thread) {
     const double ev1[3] = {e1.x, e1.y, e1.z}, ev2[3] = {e2.x, e2.y, e2.z};
     const double n[3] = {c->nx, c->ny, c->nz}, ctr[3] = {0.5 * n[0], 0.5 * n[1], 0.5 * n[2]};
     const double R = 0.5 * sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-    const double sp = PH_SKIN_STEP / c->mf, kc = c->d->extinction * c->med->voxel * c->mf, hmax = PH_SKIN_STEP / c->mf;
+    const double sp = PH_SKIN_SPACING / c->mf, kc = c->d->extinction * c->med->voxel * c->mf, hmax = PH_SKIN_STEP / c->mf;
     double *acc = calloc(c->ncell, sizeof(double));
     if (!acc) { /* no memory: no skin for this view (the caller falls back to ms) */
         memset(out, 0, c->ncell * sizeof(float));

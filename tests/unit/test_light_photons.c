@@ -323,3 +323,74 @@ TEST(light_photons, photons_from_outside_agree_with_born_ones) {
     free(fl);
     free_world(&w);
 }
+
+/* The skin's cell integral (photons.h view_skin, photons.c ph_skin_item) against a quadrature of
+ * its definition: a box of 8³ voxels of density 1 (β·h = 10: thick), seen along +x. The trilinear
+ * density is ρx(x)·ρy(y)·ρz(z), each 1 between the outer voxel centres and a ramp to 0.5 at the
+ * box's faces, and the transmittance toward the view from (x, y, z) is exp(−s·τx(x)), s = ρy·ρz,
+ * τx(x) = β∫_x^8 ρx. So Σ_(j,k) view_skin[i, j, k] = ∫∫ dy dz ∫_i^(i+1) s·ρx·exp(−s·τx) dx, by
+ * midpoint sums here (800 points a voxel in x, 160 across y and z), where the voxel-centre T
+ * interpolated (T̃, a function of x alone here: every centre has s = 1) exceeds 1e-4, as the
+ * weight's definition says. Checked for the two layers of cells nearest the view, within 2 %.
+ * With the photons' medium set, the per-view tally then has the same weight: its ratio to
+ * view_skin is finite and >= 0 in every cell the view sees. */
+static double slab_rho(double x, int n) { return x < 0.5 ? x + 0.5 : (x > n - 0.5 ? n + 0.5 - x : 1.0); }
+
+TEST(light_photons, skin_integral_matches_a_quadrature_of_the_slab) {
+    enum { N = 8, NX = 800, NY = 160 };
+    const double beta = 10.0;
+    cu_grid g = {.nx = N, .ny = N, .nz = N, .voxel = 1.0};
+    const size_t n = (size_t)N * N * N;
+    g.density = malloc(n * sizeof(float));
+    float *direct = calloc(n, sizeof(float)), *ms = calloc(n, sizeof(float)), *tau = malloc(n * sizeof(float));
+    float *vms = calloc(n, sizeof(float)), *vnorm = calloc(n, sizeof(float)), *skin = calloc(n, sizeof(float));
+    for (size_t i = 0; i < n; i++) g.density[i] = 1.0f;
+    for (int z = 0; z < N; z++) /* T toward +x at the voxel centres, exactly (inside, s = 1) */
+        for (int y = 0; y < N; y++)
+            for (int x = 0; x < N; x++) tau[cu_grid_index(&g, x, y, z)] = (float)exp(-beta * ((N - 1 - x) + 0.375));
+    const cu_v3 view = cu_v3_make(1, 0, 0);
+    cu_photons_desc d = {.grid = &g, .medium = &g, .medium_f = 1, .direct = direct, .sun_dir = cu_v3_make(0, 1, 0),
+                         .birth = CU_PHOTONS_FROM_SUN, .extinction = beta, .albedo = 0.9, .orders = 4, .photons = 20000,
+                         .threads = 2, .views = &view, .nviews = 1, .view_ms = vms, .view_norm = vnorm,
+                         .view_tau = tau, .view_skin = skin};
+    cu_error err = {0};
+    CHECK_MSG(cu_photons_ms(&d, ms, NULL, NULL, &err) == 0, "%s", err.msg);
+    /* τx(x) on a fine grid from the face inward */
+    double *tx = malloc((N * NX + 1) * sizeof(double));
+    tx[N * NX] = 0;
+    for (int q = N * NX - 1; q >= 0; q--) tx[q] = tx[q + 1] + beta * slab_rho((q + 0.5) / NX, N) / NX;
+    double *seen_t = malloc((size_t)N * NX * sizeof(double)); /* T̃(x) */
+    for (int q = 0; q < N * NX; q++) {
+        double x = (q + 0.5) / NX, u = x - 0.5, fl = floor(u), a = u - fl;
+        int c0 = fl < 0 ? 0 : (fl > N - 1 ? N - 1 : (int)fl), c1 = c0 + 1 > N - 1 ? N - 1 : c0 + 1;
+        seen_t[q] = (1 - a) * exp(-beta * ((N - 1 - c0) + 0.375)) + a * exp(-beta * ((N - 1 - c1) + 0.375));
+    }
+    for (int i = N - 2; i < N; i++) {
+        double want = 0, got = 0;
+        for (int b = 0; b < NY; b++)
+            for (int c = 0; c < NY; c++) {
+                double s = slab_rho((b + 0.5) * N / NY, N) * slab_rho((c + 0.5) * N / NY, N), f = 0;
+                for (int q = i * NX; q < (i + 1) * NX; q++) {
+                    double x = (q + 0.5) / NX;
+                    if (!(seen_t[q] > 1e-4)) continue; /* T̃: not seen */
+                    f += s * slab_rho(x, N) * exp(-s * 0.5 * (tx[q] + tx[q + 1])) / NX;
+                }
+                want += f * ((double)N / NY) * ((double)N / NY);
+            }
+        for (int z = 0; z < N; z++)
+            for (int y = 0; y < N; y++) got += skin[cu_grid_index(&g, i, y, z)];
+        printf("photons: skin integral of layer %d: %.6g, quadrature %.6g (%+.2f%%)\n", i, got, want, 100 * (got / want - 1));
+        CHECK_NEAR(got / want, 1.0, 0.02);
+    }
+    int seen = 0;
+    for (size_t i = 0; i < n; i++)
+        if (skin[i] > 0) {
+            double r = vms[i] / skin[i];
+            CHECK(isfinite(r) && r >= 0);
+            seen++;
+        }
+    CHECK(seen >= 2 * N * N);
+    free(tx);
+    free(seen_t);
+    free(g.density), free(direct), free(ms), free(tau), free(vms), free(vnorm), free(skin);
+}
