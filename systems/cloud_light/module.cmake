@@ -43,7 +43,7 @@ if(CUMULUS_TESTS)
              WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
     set_tests_properties(test_light_thick_quick PROPERTIES TIMEOUT 1500)
     # The same castle at the sweep's size against 256-spp references: every one of the eight views
-    # within ±25 % (#20's thick case; docs/light.md §10 session 8 measured |log| 0.002–0.121, the
+    # within ±25 % (#20's thick case; docs/light.md §10 session 8 measured |log| 0.002–0.123, the
     # worst at 30°). Minutes: the references, then about 40 s of light. Only with CUMULUS_HEAVY_TESTS.
     if(CUMULUS_HEAVY_TESTS)
       add_test(NAME test_light_thick_full
