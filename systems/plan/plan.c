@@ -15,6 +15,7 @@
 #include <string.h>
 
 #include "cloud_bake/bake.h"
+#include "cloud_light/light.h"
 #include "cloud_blend/blend.h"
 #include "cloud_model/cloud_model.h"
 #include "core/cmath.h"
@@ -120,6 +121,23 @@ static uint64_t share_key(const cu_cloud_desc *c, const cu_bake_settings *st, co
     return cu_bake_hash(&k, st, &so);
 }
 
+/* An optically thick cloud (docs/light.md §10 "Optically thick clouds": some voxel with β·ρ·h >
+ * CU_LIGHT_THICK_TAU) takes the light's thick path, whose per-view tallies cost per photon and view
+ * (a march toward each view from every piece of track near the skin): about 2.6e-5 s of CPU per
+ * photon and view tally, measured on the castle at β = 5/m with 33 tallies (85 s of CPU, 1e5
+ * photons; docs/plan.md). The densest voxel is taken as the densest ellipsoid's largest density,
+ * at most 1 (the generator's clamp). */
+#define PLAN_THICK_TALLY_S 2.6e-5
+
+static bool plan_thick(const cu_cloud_desc *c, const cu_bake_settings *st) {
+    double rho = 0, h;
+    int n[3];
+    for (int i = 0; i < c->ellipsoid_count; i++)
+        rho = fmax(rho, fmax(c->ellipsoids[i].density_center, c->ellipsoids[i].density_surface));
+    if (!cu_cloud_grid_shape(c, st->voxels, n, &h)) return false;
+    return c->extinction * fmin(rho, 1.0) * h > CU_LIGHT_THICK_TAU;
+}
+
 static double wrap360(double a) {
     a = fmod(a, 360.0);
     if (a < 0) a += 360.0;
@@ -167,6 +185,9 @@ cu_plan_estimate cu_plan_estimate_cloud(const cu_cloud_desc *c, const cu_bake_se
         cu_bake_ms_grid(c, st, &ms_voxels, &photons);
         light = k->light * 0.25;
         photon_s = 1e-7 * (double)photons * (double)st->orders / (k->threads > 0 ? k->threads : 1);
+        if (st->ms_phase == CU_MS_VIEWS && plan_thick(c, st)) /* the ring views and the under view */
+            photon_s += PLAN_THICK_TALLY_S * (double)photons * (double)((st->views > 0 ? st->views : 1) + 1) /
+                        (k->threads > 0 ? k->threads : 1);
     }
     e.voxels = vox;
     e.pixels = px_all;

@@ -470,6 +470,26 @@ TEST(plan, estimates_scale_with_pixels_and_products) {
     double t1 = cu_plan_estimate_cloud(&s.clouds[0], &fine, CU_PLAN_ALL, 0, 0, &k).seconds;
     double t2 = cu_plan_estimate_cloud(&s.clouds[0], &direct, CU_PLAN_ALL, 0, 0, &k).seconds;
     CHECK_MSG(t1 > t0 && fabs(t1 - t2) <= 1e-9 * t2, "ms_cell: %g s, coarse %g s, the same grid explicitly %g s", t1, t0, t2);
+    /* an optically thick cloud (some voxel's β·ρ·h > 4, docs/light.md §10) with per-view tallies
+     * takes the thick path: 2.6e-5 s of CPU per photon and tally more (32 ring views + the under
+     * view), and a thick cloud without per-view tallies does not */
+    st.ms_phase = CU_MS_VIEWS;
+    st.views = 32;
+    cu_cloud_desc thick = s.clouds[0];
+    double h;
+    int gn[3];
+    CHECK(cu_cloud_grid_shape(&thick, st.voxels, gn, &h));
+    double rho = 0;
+    for (int i = 0; i < thick.ellipsoid_count; i++)
+        rho = fmax(rho, fmax(thick.ellipsoids[i].density_center, thick.ellipsoids[i].density_surface));
+    thick.extinction = 8.0 / (fmin(rho, 1.0) * h); /* β·ρ·h = 8 */
+    double thin_s = cu_plan_estimate_cloud(&s.clouds[0], &st, CU_PLAN_ALL, 0, 0, &k).seconds;
+    double thick_s = cu_plan_estimate_cloud(&thick, &st, CU_PLAN_ALL, 0, 0, &k).seconds;
+    double want = 2.6e-5 * st.ms_photons * 33 / k.threads;
+    CHECK_MSG(fabs(thick_s - thin_s - want) <= 1e-6 * want, "thick: %g s, thin %g s, the tallies %g s", thick_s, thin_s, want);
+    st.ms_phase = CU_MS_FLUX;
+    CHECK_NEAR(cu_plan_estimate_cloud(&thick, &st, CU_PLAN_ALL, 0, 0, &k).seconds,
+               cu_plan_estimate_cloud(&s.clouds[0], &st, CU_PLAN_ALL, 0, 0, &k).seconds, 1e-9);
     cu_scene_free(&s);
 }
 
